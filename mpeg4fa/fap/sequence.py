@@ -1,0 +1,275 @@
+"""FAP frames and sequences: the typed, numpy-backed currency of the whole package.
+
+A :class:`FapSequence` holds ``n`` frames:
+
+* ``values``  — ``(n, 68)`` low-level FAP values in FAPU (column ``k`` is FAP ``k + 1``);
+  ``int32`` for integer data, ``float64`` when a source file carries decimal values
+  (our choice, see ``docs/conformance.md``). Columns 0 and 1 (FAPs 1 and 2) stay 0: the
+  high-level FAPs live in ``viseme`` and ``expression``.
+* ``mask``    — ``(n, 68)`` bool, True where the FAP is transmitted in that frame.
+* ``viseme``  — ``(n, 4)`` int32: viseme_select1, viseme_select2, viseme_blend, viseme_def.
+* ``expression`` — ``(n, 6)`` int32: expression_select1, expression_intensity1,
+  expression_select2, expression_intensity2, init_face, expression_def.
+* ``frame_numbers`` — ``(n,)`` int64, the frame numbers as written in the source (0- or
+  1-based, possibly with gaps); ``frame_rate`` in frames per second.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mpeg4fa.errors import FapRangeError
+from mpeg4fa.fap.tables import (
+    MAX_BLEND,
+    MAX_INTENSITY,
+    NUM_EXPRESSIONS,
+    NUM_FAPS,
+    NUM_VISEMES,
+    QP,
+)
+
+VISEME_FIELDS: tuple[str, ...] = ("viseme_select1", "viseme_select2", "viseme_blend",
+                                  "viseme_def")
+EXPRESSION_FIELDS: tuple[str, ...] = ("expression_select1", "expression_intensity1",
+                                      "expression_select2", "expression_intensity2",
+                                      "init_face", "expression_def")
+
+# Inclusive upper bound of every FAP 1/2 sub-field (§3.8, §9); lower bounds are 0.
+_VISEME_MAX = (NUM_VISEMES - 1, NUM_VISEMES - 1, MAX_BLEND, 1)
+_EXPRESSION_MAX = (NUM_EXPRESSIONS - 1, MAX_INTENSITY, NUM_EXPRESSIONS - 1, MAX_INTENSITY, 1, 1)
+
+#: Largest magnitude of a low-level FAP the FBA bitstream can carry: the widest range a
+#: 5-bit min/max code gives (31 · 60 quantised units, §3.4) times the FAP's QP (§4.6).
+#: Our choice of "valid range" for low-level FAPs — the standard gives none.
+CODABLE_MAX: np.ndarray = (31 * 60 * QP.astype(np.int64))
+CODABLE_MAX.setflags(write=False)
+
+
+@dataclass(frozen=True)
+class VisemeParams:
+    """FAP 1 (§3.8): two visemes (0..14) and their blend (0..63, 63 = only ``select1``)."""
+
+    select1: int = 0
+    select2: int = 0
+    blend: int = 0
+    definition: int = 0
+
+    def as_tuple(self) -> tuple[int, int, int, int]:
+        return (self.select1, self.select2, self.blend, self.definition)
+
+
+@dataclass(frozen=True)
+class ExpressionParams:
+    """FAP 2 (§3.8): two expressions (0..6) with intensities (0..63) and two flags."""
+
+    select1: int = 0
+    intensity1: int = 0
+    select2: int = 0
+    intensity2: int = 0
+    init_face: int = 0
+    definition: int = 0
+
+    def as_tuple(self) -> tuple[int, int, int, int, int, int]:
+        return (self.select1, self.intensity1, self.select2, self.intensity2, self.init_face,
+                self.definition)
+
+
+@dataclass
+class FapFrame:
+    """One frame: 68 values (FAPU) with their mask, and FAP 1/2 when masked."""
+
+    values: np.ndarray
+    mask: np.ndarray
+    viseme: VisemeParams | None = None
+    expression: ExpressionParams | None = None
+    frame_number: int = 0
+
+    def __post_init__(self) -> None:
+        self.values = np.asarray(self.values)
+        self.mask = np.asarray(self.mask, dtype=bool)
+        if self.values.shape != (NUM_FAPS,) or self.mask.shape != (NUM_FAPS,):
+            raise ValueError("FapFrame needs 68 values and a 68-entry mask")
+        if self.mask[0] and self.viseme is None:
+            self.viseme = VisemeParams()
+        if self.mask[1] and self.expression is None:
+            self.expression = ExpressionParams()
+
+    @classmethod
+    def from_dict(cls, faps: dict[int, float], *, viseme: VisemeParams | None = None,
+                  expression: ExpressionParams | None = None,
+                  frame_number: int = 0) -> FapFrame:
+        """A frame from ``{fap_number: value}`` for low-level FAPs (3..68)."""
+        values = np.zeros(NUM_FAPS, dtype=np.int32 if all(
+            float(v).is_integer() for v in faps.values()) else np.float64)
+        mask = np.zeros(NUM_FAPS, dtype=bool)
+        for number, value in faps.items():
+            if not 3 <= number <= NUM_FAPS:
+                raise KeyError(f"low-level FAP number {number} outside 3..68")
+            values[number - 1] = value
+            mask[number - 1] = True
+        mask[0] = viseme is not None
+        mask[1] = expression is not None
+        return cls(values, mask, viseme, expression, frame_number)
+
+
+@dataclass
+class FapSequence:
+    """``n`` FAP frames at ``frame_rate`` fps, stored column-wise in numpy arrays."""
+
+    values: np.ndarray
+    mask: np.ndarray
+    viseme: np.ndarray
+    expression: np.ndarray
+    frame_rate: float = 25.0
+    frame_numbers: np.ndarray | None = None
+    name: str = ""
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        values = np.asarray(self.values)
+        if values.dtype.kind in "iub":
+            values = values.astype(np.int32, copy=False)
+        else:
+            values = values.astype(np.float64, copy=False)
+        self.values = np.atleast_2d(values) if values.size else values.reshape(0, NUM_FAPS)
+        n = self.values.shape[0]
+        self.mask = np.asarray(self.mask, dtype=bool).reshape(n, NUM_FAPS)
+        self.viseme = np.asarray(self.viseme, dtype=np.int32).reshape(n, 4)
+        self.expression = np.asarray(self.expression, dtype=np.int32).reshape(n, 6)
+        if self.values.shape != (n, NUM_FAPS):
+            raise ValueError(f"values must be (n, {NUM_FAPS}), got {self.values.shape}")
+        if self.frame_numbers is None:
+            self.frame_numbers = np.arange(n, dtype=np.int64)
+        else:
+            self.frame_numbers = np.asarray(self.frame_numbers, dtype=np.int64).reshape(n)
+        self.frame_rate = float(self.frame_rate)
+
+    # -- construction -------------------------------------------------------------------
+    @classmethod
+    def empty(cls, n: int, frame_rate: float = 25.0, *, dtype: type = np.int32,
+              name: str = "") -> FapSequence:
+        """``n`` frames with every FAP unmasked and zero."""
+        return cls(np.zeros((n, NUM_FAPS), dtype=dtype), np.zeros((n, NUM_FAPS), dtype=bool),
+                   np.zeros((n, 4), dtype=np.int32), np.zeros((n, 6), dtype=np.int32),
+                   frame_rate, np.arange(n, dtype=np.int64), name)
+
+    @classmethod
+    def from_frames(cls, frames: Iterable[FapFrame], frame_rate: float = 25.0, *,
+                    name: str = "") -> FapSequence:
+        """Stack frames into a sequence (decimal values anywhere make it float64)."""
+        frames = list(frames)
+        decimal = any(f.values.dtype.kind == "f" for f in frames)
+        seq = cls.empty(len(frames), frame_rate, dtype=np.float64 if decimal else np.int32,
+                        name=name)
+        for i, f in enumerate(frames):
+            seq.values[i] = f.values
+            seq.mask[i] = f.mask
+            if f.viseme is not None:
+                seq.viseme[i] = f.viseme.as_tuple()
+            if f.expression is not None:
+                seq.expression[i] = f.expression.as_tuple()
+            seq.frame_numbers[i] = f.frame_number
+        return seq
+
+    # -- access ---------------------------------------------------------------------------
+    def __len__(self) -> int:
+        return self.values.shape[0]
+
+    def __getitem__(self, i: int) -> FapFrame:
+        if not -len(self) <= i < len(self):
+            raise IndexError(f"frame {i} outside 0..{len(self) - 1}")
+        return FapFrame(
+            self.values[i].copy(), self.mask[i].copy(),
+            VisemeParams(*map(int, self.viseme[i])) if self.mask[i, 0] else None,
+            ExpressionParams(*map(int, self.expression[i])) if self.mask[i, 1] else None,
+            int(self.frame_numbers[i]))
+
+    def __iter__(self) -> Iterator[FapFrame]:
+        for i in range(len(self)):
+            yield self[i]
+
+    def slice(self, start: int, stop: int) -> FapSequence:
+        """Frames ``start:stop`` as a new sequence (arrays copied)."""
+        return FapSequence(self.values[start:stop].copy(), self.mask[start:stop].copy(),
+                           self.viseme[start:stop].copy(), self.expression[start:stop].copy(),
+                           self.frame_rate, self.frame_numbers[start:stop].copy(), self.name,
+                           dict(self.meta))
+
+    def copy(self) -> FapSequence:
+        return self.slice(0, len(self))
+
+    @property
+    def is_decimal(self) -> bool:
+        """True when values are stored as float64 (a source with decimal values)."""
+        return self.values.dtype.kind == "f"
+
+    @property
+    def timestamps(self) -> np.ndarray:
+        """Presentation time of each frame in seconds, from its frame number."""
+        first = self.frame_numbers[0] if len(self) else 0
+        return (self.frame_numbers - first) / self.frame_rate
+
+    @property
+    def duration(self) -> float:
+        """Duration in seconds: the span of the frame numbers plus one frame."""
+        if not len(self):
+            return 0.0
+        return float(self.frame_numbers[-1] - self.frame_numbers[0] + 1) / self.frame_rate
+
+    def faps_used(self) -> list[int]:
+        """FAP numbers (1..68) masked in at least one frame."""
+        return [int(k) + 1 for k in np.flatnonzero(self.mask.any(axis=0))]
+
+    def masked_values(self) -> np.ndarray:
+        """``values`` with unmasked entries set to 0 (a copy)."""
+        return np.where(self.mask, self.values, 0)
+
+    def equals(self, other: FapSequence, *, frame_numbers: bool = True) -> bool:
+        """Value identity of the transmitted data (masked values, high-level fields, masks)."""
+        if len(self) != len(other) or not np.array_equal(self.mask, other.mask):
+            return False
+        if not np.array_equal(self.masked_values(), other.masked_values()):
+            return False
+        vm, em = self.mask[:, :1], self.mask[:, 1:2]
+        if not np.array_equal(np.where(vm, self.viseme, 0), np.where(vm, other.viseme, 0)):
+            return False
+        if not np.array_equal(np.where(em, self.expression, 0),
+                              np.where(em, other.expression, 0)):
+            return False
+        return not frame_numbers or np.array_equal(self.frame_numbers, other.frame_numbers)
+
+    # -- validation -----------------------------------------------------------------------
+    def validate(self) -> FapSequence:
+        """Check every masked value; raise :class:`FapRangeError` naming frame and FAP.
+
+        FAP 1/2 sub-fields must lie in their ranges (§3.8, §9); low-level FAPs must be finite
+        and within :data:`CODABLE_MAX` (what an FBA bitstream can carry).
+        """
+        for col, maxima, fields in ((0, _VISEME_MAX, VISEME_FIELDS),
+                                    (1, _EXPRESSION_MAX, EXPRESSION_FIELDS)):
+            data = self.viseme if col == 0 else self.expression
+            bad = self.mask[:, col:col + 1] & ((data < 0) | (data > np.array(maxima)))
+            if bad.any():
+                frame, sub = map(int, np.argwhere(bad)[0])
+                raise FapRangeError(f"value {int(data[frame, sub])} outside 0..{maxima[sub]}",
+                                    frame=frame, fap=col + 1, field=fields[sub],
+                                    value=float(data[frame, sub]))
+        low = self.values[:, 2:]
+        with np.errstate(invalid="ignore"):
+            bad = self.mask[:, 2:] & (~np.isfinite(low.astype(np.float64))
+                                      | (np.abs(low) > CODABLE_MAX[2:]))
+        if bad.any():
+            frame, k = map(int, np.argwhere(bad)[0])
+            v = self.values[frame, k + 2]
+            raise FapRangeError(
+                f"value {v} outside ±{int(CODABLE_MAX[k + 2])} (the codable range)",
+                frame=frame, fap=k + 3, value=float(v))
+        if len(self) > 1 and np.any(np.diff(self.frame_numbers) <= 0):
+            frame = int(np.flatnonzero(np.diff(self.frame_numbers) <= 0)[0]) + 1
+            raise FapRangeError("frame numbers must increase", frame=frame)
+        if not self.frame_rate > 0:
+            raise FapRangeError(f"frame rate {self.frame_rate} must be positive")
+        return self

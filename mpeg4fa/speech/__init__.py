@@ -1,0 +1,1 @@
+"""Speech: audio loading, speech codecs (G.723.1, Opus) and speech-driven lip sync."""
