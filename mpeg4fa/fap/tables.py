@@ -82,10 +82,10 @@ _LOW_LEVEL_ROWS = """
 5|raise_b_midlip|inner lower-lip midpoint, vertical|MNS|B|up|2|2.3|2|1860|600
 6|stretch_l_cornerlip|inner left lip corner, horizontal|MW|B|left|2|2.4|2|600|180
 7|stretch_r_cornerlip|inner right lip corner, horizontal|MW|B|right|2|2.5|2|600|180
-8|lower_t_lip_lm|inner upper lip, point midway left corner-middle, vertical|MNS|B|down|2|2.6|2|600|180
-9|lower_t_lip_rm|inner upper lip, point midway right corner-middle, vertical|MNS|B|down|2|2.7|2|600|180
-10|raise_b_lip_lm|inner lower lip, point midway left corner-middle, vertical|MNS|B|up|2|2.8|2|1860|600
-11|raise_b_lip_rm|inner lower lip, point midway right corner-middle, vertical|MNS|B|up|2|2.9|2|1860|600
+8|lower_t_lip_lm|inner upper lip, left midway point, vertical|MNS|B|down|2|2.6|2|600|180
+9|lower_t_lip_rm|inner upper lip, right midway point, vertical|MNS|B|down|2|2.7|2|600|180
+10|raise_b_lip_lm|inner lower lip, left midway point, vertical|MNS|B|up|2|2.8|2|1860|600
+11|raise_b_lip_rm|inner lower lip, right midway point, vertical|MNS|B|up|2|2.9|2|1860|600
 12|raise_l_cornerlip|inner left lip corner, vertical|MNS|B|up|2|2.4|2|600|180
 13|raise_r_cornerlip|inner right lip corner, vertical|MNS|B|up|2|2.5|2|600|180
 14|thrust_jaw|jaw, forward/backward (depth)|MNS|U|forward|2|2.1|1|600|180
@@ -250,7 +250,7 @@ EXPRESSIONS: tuple[ExpressionInfo, ...] = (
     ExpressionInfo(3, "anger", "inner brows pulled down and together, eyes wide, lips pressed"),
     ExpressionInfo(4, "fear", "brows raised and drawn together, inner brows bent up, tense eyes"),
     ExpressionInfo(5, "disgust", "relaxed brows and lids, upper lip raised and curled"),
-    ExpressionInfo(6, "surprise", "raised brows, upper lids wide open, relaxed lower lids, open jaw"),
+    ExpressionInfo(6, "surprise", "raised brows, upper lids wide open, open jaw"),
 )
 
 NUM_VISEMES = len(VISEMES)  # 15 (NVISEME, V-COM)
