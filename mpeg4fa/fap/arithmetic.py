@@ -1,0 +1,304 @@
+"""The FBA adaptive arithmetic coder: 16-bit registers, descending cumulative tables.
+
+Facts: ``mpeg4-fba-facts.md`` §4.1–§4.5 (coder and model update), §3.7 (the 22-zero marker
+stuffing) and §3.6 (the decoder's 14-bit look-ahead). Everything here is numba-compiled;
+Python code drives it through :class:`ModelSet` and the ``encode_segment`` /
+``decode_segment`` kernels.
+
+Models. A model with ``n`` symbols is the slice ``cum[off : off + n + 1]`` of one flat
+``int32`` array: ``cum[off + n] = 0`` and ``cum[off + k]`` is the sum of the frequencies of
+symbols ``k .. n-1``, so ``cum[off]`` is the total and symbol ``s`` owns the interval
+``[cum[off+s+1], cum[off+s])`` (§4.2). Frequencies are never stored: ``freq[k] = cum[k] -
+cum[k+1]``.
+
+Bit buffers. The encoder writes one bit per ``uint8`` element of a growable array (packed
+to bytes once at the end); the decoder reads MSB-first from packed bytes. Both sides count
+positions in raw bits, stuffing bits included, so the decoder's 14-bit rewind is exact.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+TOP = 65535
+Q1 = 16384
+Q2 = 32768
+Q3 = 49152
+MAX_FREQUENCY = 16383
+#: Bits the decoder has read beyond the end of a segment when its last symbol is decoded
+#: (it preloads 16 bits; the encoder's flush emits at least 2): §3.6 ``adjust_bits``.
+LOOKAHEAD_BITS = 14
+#: After this many coder zeros a stuffing ``1`` is inserted (§3.7).
+ZERO_RUN_LIMIT = 22
+
+# Decoder status codes returned by the kernels (0 = fine).
+OK = 0
+ERR_STUFFING = 1  # a 0 where the 22-zero rule demands a stuffing 1 (V-DEC aborts here)
+ERR_SYMBOL = 2  # the code value points outside the model (corrupt data)
+
+
+# -- models -----------------------------------------------------------------------------
+
+@numba.njit(cache=True)
+def _init_models(cum: np.ndarray, off: np.ndarray, nsym: np.ndarray) -> None:
+    for m in range(nsym.shape[0]):
+        n = nsym[m]
+        base = off[m]
+        for k in range(n + 1):
+            cum[base + k] = n - k
+
+
+class ModelSet:
+    """A set of uniform adaptive models, one per id, built from symbol counts (§4.5).
+
+    ``sizes[m]`` is the number of symbols of model ``m`` (0 = unused model). All models are
+    rebuilt uniform by :meth:`reset` — the FBA coder does that at every intra frame.
+    """
+
+    __slots__ = ("cum", "nsym", "off")
+
+    def __init__(self, sizes: np.ndarray) -> None:
+        self.nsym = np.asarray(sizes, dtype=np.int64).copy()
+        if np.any(self.nsym < 0):
+            raise ValueError("model sizes must be >= 0")
+        self.off = np.zeros(self.nsym.shape[0], dtype=np.int64)
+        if self.nsym.shape[0] > 1:
+            np.cumsum(self.nsym[:-1] + 1, out=self.off[1:])
+        self.cum = np.zeros(int((self.nsym + 1).sum()), dtype=np.int32)
+        _init_models(self.cum, self.off, self.nsym)
+
+    def copy(self) -> ModelSet:
+        other = ModelSet.__new__(ModelSet)
+        other.cum, other.nsym, other.off = self.cum.copy(), self.nsym.copy(), self.off.copy()
+        return other
+
+    def table(self, model: int) -> np.ndarray:
+        """The cumulative table of ``model`` (a view, ``n + 1`` entries)."""
+        base = self.off[model]
+        return self.cum[base:base + self.nsym[model] + 1]
+
+
+@numba.njit(cache=True)
+def _update(cum: np.ndarray, base: int, n: int, s: int) -> None:
+    """Adaptive update after coding symbol ``s`` (§4.5): halve at the limit, then count."""
+    if cum[base] == MAX_FREQUENCY:
+        total = 0
+        for k in range(n - 1, -1, -1):
+            f = cum[base + k] - cum[base + k + 1]
+            total += (f + 1) // 2
+            cum[base + k] = total
+        cum[base + n] = 0
+    for k in range(s + 1):
+        cum[base + k] += 1
+
+
+# -- encoder ----------------------------------------------------------------------------
+# Encoder state, an int64 array: [low, high, pending opposite bits, zero run].
+
+@numba.njit(cache=True)
+def _put_coder_bit(bits: np.ndarray, pos: int, st: np.ndarray, bit: int) -> int:
+    """Append one coder bit through the 22-zero stuffing filter (§3.7); returns new pos."""
+    if st[3] == ZERO_RUN_LIMIT:
+        bits[pos] = 1
+        pos += 1
+        st[3] = 0
+    bits[pos] = bit
+    pos += 1
+    if bit:
+        st[3] = 0
+    else:
+        st[3] += 1
+    return pos
+
+
+@numba.njit(cache=True)
+def _put_with_pending(bits: np.ndarray, pos: int, st: np.ndarray, bit: int) -> int:
+    pos = _put_coder_bit(bits, pos, st, bit)
+    while st[2] > 0:
+        pos = _put_coder_bit(bits, pos, st, 1 - bit)
+        st[2] -= 1
+    return pos
+
+
+@numba.njit(cache=True)
+def encode_segment(bits: np.ndarray, pos: int, cum: np.ndarray, off: np.ndarray,
+                   nsym: np.ndarray, models: np.ndarray, symbols: np.ndarray,
+                   adapt: bool) -> int:
+    """Code ``symbols[i]`` with model ``models[i]`` as one segment, then flush (§4.3).
+
+    Writes bits from ``bits[pos]`` on (the caller guarantees room, see
+    :func:`segment_capacity`) and returns the new position. Returns ``-1 - i`` if symbol
+    ``i`` is outside its model (nothing useful is written then). With ``adapt`` the models
+    are updated after each symbol (P-frame models; §4.5).
+    """
+    st = np.zeros(4, dtype=np.int64)
+    st[1] = TOP
+    for i in range(symbols.shape[0]):
+        m = models[i]
+        s = symbols[i]
+        n = nsym[m]
+        if s < 0 or s >= n:
+            return -1 - i
+        base = off[m]
+        low = st[0]
+        high = st[1]
+        length = high - low + 1
+        total = cum[base]
+        high = low - 1 + (length * cum[base + s]) // total
+        low = low + (length * cum[base + s + 1]) // total
+        while True:
+            if high < Q2:
+                st[0] = low
+                st[1] = high
+                pos = _put_with_pending(bits, pos, st, 0)
+            elif low >= Q2:
+                st[0] = low
+                st[1] = high
+                pos = _put_with_pending(bits, pos, st, 1)
+                low -= Q2
+                high -= Q2
+            elif low >= Q1 and high < Q3:
+                st[2] += 1
+                low -= Q1
+                high -= Q1
+            else:
+                break
+            low = 2 * low
+            high = 2 * high + 1
+        st[0] = low
+        st[1] = high
+        if adapt:
+            _update(cum, base, n, s)
+    # encoder_flush: one more pending bit, then the bit selecting the quarter of low.
+    st[2] += 1
+    pos = _put_with_pending(bits, pos, st, 0 if st[0] < Q1 else 1)
+    return pos
+
+
+def segment_capacity(n_symbols: int) -> int:
+    """An upper bound of the bits one segment of ``n_symbols`` can produce.
+
+    Each symbol narrows the interval by at most ``MAX_FREQUENCY`` (< 2^14), so it costs at
+    most 15 bits; stuffing adds one bit per 22; the flush at most 2 plus pending bits.
+    """
+    return 2 * (16 * n_symbols + 8) + 16
+
+
+# -- decoder ----------------------------------------------------------------------------
+# Decoder state, an int64 array: [low, high, code, zero run, position (bits), status].
+
+@numba.njit(cache=True)
+def _raw_bit(buf: np.ndarray, nbits: int, pos: int) -> int:
+    if pos >= nbits:
+        return 0
+    return (buf[pos >> 3] >> (7 - (pos & 7))) & 1
+
+
+@numba.njit(cache=True)
+def _get_coder_bit(buf: np.ndarray, nbits: int, st: np.ndarray) -> int:
+    """Read one bit through the stuffing filter (§3.7, V-DEC ``bit_out_psc_layer``).
+
+    Bits past the end of the data read as 0 without the stuffing check: only the
+    look-ahead of the last segment can get there, and its bits never change a symbol.
+    """
+    pos = st[4]
+    bit = _raw_bit(buf, nbits, pos)
+    pos += 1
+    if st[3] == ZERO_RUN_LIMIT:
+        if bit == 0 and pos <= nbits:
+            st[5] = ERR_STUFFING
+        bit = _raw_bit(buf, nbits, pos)
+        pos += 1
+        st[3] = 1 if bit == 0 else 0
+    elif bit == 0:
+        st[3] += 1
+    else:
+        st[3] = 0
+    st[4] = pos
+    return bit
+
+
+@numba.njit(cache=True)
+def decoder_reset(buf: np.ndarray, nbits: int, st: np.ndarray) -> None:
+    """Start a segment: fresh registers, preload 16 filtered bits (§4.4)."""
+    st[0] = 0
+    st[1] = TOP
+    st[3] = 0
+    code = 0
+    for _ in range(16):
+        code = 2 * code + _get_coder_bit(buf, nbits, st)
+    st[2] = code
+
+
+@numba.njit(cache=True)
+def decode_symbol(buf: np.ndarray, nbits: int, st: np.ndarray, cum: np.ndarray, base: int,
+                  n: int) -> int:
+    """Decode one symbol of the model at ``cum[base : base+n+1]`` (§4.4); -1 on error."""
+    low = st[0]
+    high = st[1]
+    code = st[2]
+    length = high - low + 1
+    total = cum[base]
+    t = ((code - low + 1) * total - 1) // length
+    # smallest k >= 1 with cum[k] <= t; cum is strictly decreasing (all freqs >= 1)
+    if t < 0 or t >= total:
+        # the code value left [low, high]: only corrupt data gets here
+        st[5] = ERR_SYMBOL
+        return -1
+    lo = 1
+    hi = n
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if cum[base + mid] <= t:
+            hi = mid
+        else:
+            lo = mid + 1
+    s = lo - 1
+    high = low - 1 + (length * cum[base + s]) // total
+    low = low + (length * cum[base + s + 1]) // total
+    while True:
+        if high < Q2:
+            pass
+        elif low >= Q2:
+            code -= Q2
+            low -= Q2
+            high -= Q2
+        elif low >= Q1 and high < Q3:
+            code -= Q1
+            low -= Q1
+            high -= Q1
+        else:
+            break
+        low = 2 * low
+        high = 2 * high + 1
+        code = 2 * code + _get_coder_bit(buf, nbits, st)
+    st[0] = low
+    st[1] = high
+    st[2] = code
+    return s
+
+
+@numba.njit(cache=True)
+def decode_segment(buf: np.ndarray, nbits: int, pos: int, cum: np.ndarray, off: np.ndarray,
+                   nsym: np.ndarray, models: np.ndarray, adapt: bool,
+                   out: np.ndarray) -> tuple[int, int]:
+    """Decode one segment of ``models.shape[0]`` symbols starting at bit ``pos``.
+
+    Returns ``(new_pos, status)``; ``new_pos`` is after the 14-bit rewind (§3.6), i.e. the
+    position of the first bit after the segment.
+    """
+    st = np.zeros(6, dtype=np.int64)
+    st[4] = pos
+    decoder_reset(buf, nbits, st)
+    for i in range(models.shape[0]):
+        m = models[i]
+        base = off[m]
+        n = nsym[m]
+        s = decode_symbol(buf, nbits, st, cum, base, n)
+        if st[5] != OK:
+            return st[4], st[5]
+        out[i] = s
+        if adapt:
+            _update(cum, base, n, s)
+    return st[4] - LOOKAHEAD_BITS, st[5]

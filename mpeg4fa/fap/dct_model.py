@@ -1,0 +1,241 @@
+"""The segment model of the FAP DCT mode: what one segment carries, before any bits.
+
+A :class:`DctSegment` covers up to 16 consecutive frames with one mask. It holds
+
+* the continuous *tracks*, each DCT coded: ``viseme_blend`` when FAP 1 is masked,
+  ``expression_intensity1``/``expression_intensity2`` when FAP 2 is masked, then every
+  masked low-level FAP 3..68 in ascending order; row ``t`` of ``levels`` holds the 16
+  quantised coefficients of track ``t`` (DC first) and ``steps[t]`` its DC step Q;
+* the categorical FAP 1/2 fields (selects and flags), sent as *change events* — a DCT of a
+  viseme number means nothing (our choice; facts §5 is silent on FAP 1/2).
+
+Steps (facts §5 gives only "Q for DC, Q/3 for AC"; the per-FAP scaling is our choice, the
+same as the predictive mode's §4.6): low-level FAP i uses ``Q = QP[i] · s``, blend and
+intensities ``Q = s``, with ``s = fap_quant`` or 1 when ``fap_quant`` is 0.
+
+Run-length form (:func:`ac_runs`): the 15 AC levels become ``(run, level)`` pairs, ``run`` =
+zeros before a non-zero level, ending at the last non-zero level (the end of block is
+signalled by the syntax, see ``dct_codec``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mpeg4fa.fap.dct_transform import SEGMENT_LENGTH, forward, pad_segment, quantise, reconstruct
+from mpeg4fa.fap.tables import MAX_BLEND, MAX_INTENSITY, QP
+
+#: Names of the DCT-coded FAP 1/2 sub-fields, in track order.
+VISEME_TRACKS: tuple[str, ...] = ("viseme_blend",)
+EXPRESSION_TRACKS: tuple[str, ...] = ("expression_intensity1", "expression_intensity2")
+#: Column of each high-level track in FapSequence.viseme / FapSequence.expression.
+_VISEME_COLUMN = {"viseme_blend": 2}
+_EXPRESSION_COLUMN = {"expression_intensity1": 1, "expression_intensity2": 3}
+#: Columns of the categorical state in FapSequence.viseme: select1, select2, viseme_def.
+VISEME_STATE_COLUMNS: tuple[int, ...] = (0, 1, 3)
+#: Columns of the categorical state in FapSequence.expression: select1, select2, init_face,
+#: expression_def.
+EXPRESSION_STATE_COLUMNS: tuple[int, ...] = (0, 2, 4, 5)
+
+
+def quant_scale(fap_quant: int) -> int:
+    """The scale s of the steps: ``fap_quant``, or 1 when it is 0 (a DCT cannot be lossless;
+    same rule as the range scaling of facts §3.4)."""
+    return fap_quant if fap_quant > 0 else 1
+
+
+def track_names(mask: np.ndarray) -> tuple[str, ...]:
+    """Track names for a 68-entry mask: high-level sub-fields, then ``"fap<n>"``."""
+    names: list[str] = []
+    if mask[0]:
+        names += VISEME_TRACKS
+    if mask[1]:
+        names += EXPRESSION_TRACKS
+    names += [f"fap{k + 1}" for k in np.flatnonzero(mask[2:]) + 2]
+    return tuple(names)
+
+
+def track_steps(names: tuple[str, ...], fap_quant: int) -> np.ndarray:
+    """The DC step Q of every track (int64)."""
+    s = quant_scale(fap_quant)
+    return np.array([int(QP[int(n[3:]) - 1]) * s if n.startswith("fap") else s for n in names],
+                    dtype=np.int64)
+
+
+@dataclass
+class DctSegment:
+    """One segment: ``length`` frames (1..16) starting at sequence frame ``start``."""
+
+    intra: bool
+    start: int
+    length: int
+    mask: np.ndarray
+    fap_quant: int
+    levels: np.ndarray
+    viseme_events: list[tuple[int, tuple[int, ...]]] = field(default_factory=list)
+    expression_events: list[tuple[int, tuple[int, ...]]] = field(default_factory=list)
+
+    @property
+    def tracks(self) -> tuple[str, ...]:
+        return track_names(self.mask)
+
+    @property
+    def steps(self) -> np.ndarray:
+        return track_steps(self.tracks, self.fap_quant)
+
+
+def _events(states: np.ndarray, previous: tuple[int, ...] | None) -> list:
+    """Change events of a categorical state over a segment: ``(frame, state)`` wherever the
+    state differs from the frame before (or from ``previous`` at frame 0; an intra segment
+    passes None and always gets an event at frame 0, its directly coded initial state)."""
+    events = []
+    last = previous
+    for n, row in enumerate(states):
+        state = tuple(int(v) for v in row)
+        if state != last:
+            events.append((n, state))
+            last = state
+    return events
+
+
+def _track_values(seq, names: tuple[str, ...], frames: slice) -> np.ndarray:
+    rows = []
+    for name in names:
+        if name.startswith("fap"):
+            rows.append(seq.values[frames, int(name[3:]) - 1])
+        elif name in _VISEME_COLUMN:
+            rows.append(seq.viseme[frames, _VISEME_COLUMN[name]])
+        else:
+            rows.append(seq.expression[frames, _EXPRESSION_COLUMN[name]])
+    return np.array(rows, dtype=np.float64).reshape(len(names), -1)
+
+
+def make_segment(seq, start: int, length: int, *, intra: bool, fap_quant: int,
+                 previous_viseme: tuple[int, ...] | None = None,
+                 previous_expression: tuple[int, ...] | None = None,
+                 ac_dead_zone: float = 0.0) -> DctSegment:
+    """Quantise frames ``start .. start+length-1`` of ``seq`` (a FapSequence whose mask is
+    constant over them) into a segment; ``previous_*`` are the decoder's categorical states
+    after the previous segment (ignored for an intra segment)."""
+    mask = seq.mask[start].copy()
+    frames = slice(start, start + length)
+    names = track_names(mask)
+    steps = track_steps(names, fap_quant)
+    values = pad_segment(_track_values(seq, names, frames))
+    levels = quantise(forward(values), steps, ac_dead_zone=ac_dead_zone)
+    seg = DctSegment(intra, start, length, mask, fap_quant, levels)
+    if mask[0]:
+        seg.viseme_events = _events(seq.viseme[frames][:, VISEME_STATE_COLUMNS],
+                                    None if intra else previous_viseme)
+    if mask[1]:
+        seg.expression_events = _events(seq.expression[frames][:, EXPRESSION_STATE_COLUMNS],
+                                        None if intra else previous_expression)
+    return seg
+
+
+def plan_segments(seq, fap_quant: int, *, intra_frames: int = 0,
+                  ac_dead_zone: float = 0.0) -> list[DctSegment]:
+    """Split ``seq`` into segments and quantise them.
+
+    A segment ends after 16 frames, before a mask change and before a gap in the frame
+    numbers; a mask change starts an intra segment, and so does the first segment boundary
+    at least ``intra_frames`` frames after the last intra segment began (0: only at the start
+    and at mask changes).
+    """
+    n = len(seq)
+    segments: list[DctSegment] = []
+    start, last_intra = 0, 0
+    viseme_state: tuple[int, ...] | None = None
+    expression_state: tuple[int, ...] | None = None
+    while start < n:
+        stop = start + 1
+        while (stop < n and stop - start < SEGMENT_LENGTH
+               and np.array_equal(seq.mask[stop], seq.mask[start])
+               and seq.frame_numbers[stop] == seq.frame_numbers[stop - 1] + 1):
+            stop += 1
+        intra = (not segments
+                 or not np.array_equal(seq.mask[start], seq.mask[start - 1])
+                 or (intra_frames > 0 and start - last_intra >= intra_frames))
+        if intra:
+            last_intra = start
+        seg = make_segment(seq, start, stop - start, intra=intra, fap_quant=fap_quant,
+                           previous_viseme=viseme_state, previous_expression=expression_state,
+                           ac_dead_zone=ac_dead_zone)
+        if seg.viseme_events:
+            viseme_state = seg.viseme_events[-1][1]
+        if seg.expression_events:
+            expression_state = seg.expression_events[-1][1]
+        segments.append(seg)
+        start = stop
+    return segments
+
+
+def ac_runs(ac_levels: np.ndarray) -> list[tuple[int, int]]:
+    """``(run, level)`` pairs of the AC levels up to the last non-zero one."""
+    pairs, run = [], 0
+    for level in ac_levels:
+        if level == 0:
+            run += 1
+        else:
+            pairs.append((run, int(level)))
+            run = 0
+    return pairs
+
+
+def from_runs(pairs: list[tuple[int, int]], count: int = SEGMENT_LENGTH - 1) -> np.ndarray:
+    """Inverse of :func:`ac_runs`: ``count`` AC levels (int64)."""
+    ac = np.zeros(count, dtype=np.int64)
+    pos = 0
+    for run, level in pairs:
+        pos += run
+        ac[pos] = level
+        pos += 1
+    return ac
+
+
+@dataclass
+class DecodedSegment:
+    """A segment's frames as decoded: ``values`` (L, 68) int32 low-level FAPs, ``viseme``
+    (L, 4) and ``expression`` (L, 6) int32, and the segment's mask."""
+
+    mask: np.ndarray
+    values: np.ndarray
+    viseme: np.ndarray
+    expression: np.ndarray
+
+
+def _state_rows(events, initial: tuple[int, ...] | None, length: int, width: int) -> np.ndarray:
+    rows = np.zeros((length, width), dtype=np.int32)
+    state = initial if initial is not None else (0,) * width
+    pending = dict(events)
+    for n in range(length):
+        state = pending.get(n, state)
+        rows[n] = state
+    return rows
+
+
+def decode_values(seg: DctSegment, previous_viseme: tuple[int, ...] | None,
+                  previous_expression: tuple[int, ...] | None) -> DecodedSegment:
+    """The frames a segment decodes to (normative reconstruction, see dct_transform)."""
+    length = seg.length
+    values = np.zeros((length, 68), dtype=np.int32)
+    viseme = np.zeros((length, 4), dtype=np.int32)
+    expression = np.zeros((length, 6), dtype=np.int32)
+    names = seg.tracks
+    recon = reconstruct(seg.levels, seg.steps)[:, :length] if names else np.zeros((0, length))
+    for t, name in enumerate(names):
+        if name.startswith("fap"):
+            values[:, int(name[3:]) - 1] = recon[t]
+        elif name in _VISEME_COLUMN:
+            viseme[:, _VISEME_COLUMN[name]] = np.clip(recon[t], 0, MAX_BLEND)
+        else:
+            expression[:, _EXPRESSION_COLUMN[name]] = np.clip(recon[t], 0, MAX_INTENSITY)
+    if seg.mask[0]:
+        viseme[:, VISEME_STATE_COLUMNS] = _state_rows(
+            seg.viseme_events, None if seg.intra else previous_viseme, length, 3)
+    if seg.mask[1]:
+        expression[:, EXPRESSION_STATE_COLUMNS] = _state_rows(
+            seg.expression_events, None if seg.intra else previous_expression, length, 4)
+    return DecodedSegment(seg.mask.copy(), values, viseme, expression)

@@ -1,0 +1,14 @@
+"""Deterministic software rendering of textured meshes (the reference decoder's pixels).
+
+``render(meshes, camera, width, height, background=None)`` draws a list of
+:class:`TexturedMesh` through a :class:`Camera` into an ``(height, width, 3)`` uint8 frame;
+the same input gives the same bits on every machine (see :mod:`mpeg4fa.render.rasterizer`).
+"""
+
+from mpeg4fa.render.camera import Camera
+from mpeg4fa.render.composite import DEFAULT_BACKGROUND, load_background, make_background
+from mpeg4fa.render.mesh import RenderError, TexturedMesh
+from mpeg4fa.render.rasterizer import render
+
+__all__ = ["Camera", "DEFAULT_BACKGROUND", "RenderError", "TexturedMesh", "load_background",
+           "make_background", "render"]

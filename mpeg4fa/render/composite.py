@@ -1,0 +1,76 @@
+"""Backgrounds for compositing: a flat colour, an image array or an image file.
+
+The face is composited over the background by the rasteriser itself
+(``display = α·projected + (1 − α)·background`` with α the mesh alpha, paper Section 2);
+this module only produces the ``(height, width, 3)`` uint8 buffer it starts from.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from PIL import Image, ImageColor, UnidentifiedImageError
+
+from mpeg4fa.render.mesh import RenderError
+
+#: What :func:`make_background` accepts: ``None``, an RGB triple, a colour string, an image.
+Background = None | tuple[int, int, int] | str | np.ndarray
+
+#: The default background: neutral grey.
+DEFAULT_BACKGROUND: tuple[int, int, int] = (128, 128, 128)
+
+
+def parse_colour(text: str) -> tuple[int, int, int]:
+    """An RGB triple from a colour name (``"white"``), ``"#rrggbb"`` or ``"r,g,b"``."""
+    parts = text.split(",")
+    try:
+        if len(parts) == 3:
+            rgb = tuple(int(p) for p in parts)
+        else:
+            rgb = ImageColor.getrgb(text.strip())[:3]
+    except ValueError as exc:
+        raise RenderError(f"not a colour: {text!r}") from exc
+    if not all(0 <= c <= 255 for c in rgb):
+        raise RenderError(f"colour components must lie in 0..255: {text!r}")
+    return rgb  # type: ignore[return-value]
+
+
+def make_background(background: Background, width: int, height: int) -> np.ndarray:
+    """A fresh ``(height, width, 3)`` uint8 buffer filled from ``background``."""
+    if background is None:
+        background = DEFAULT_BACKGROUND
+    if isinstance(background, str):
+        background = parse_colour(background)
+    if isinstance(background, np.ndarray):
+        if background.dtype != np.uint8 or background.shape != (height, width, 3):
+            raise RenderError(f"background image must be ({height}, {width}, 3) uint8, got "
+                              f"{background.shape} {background.dtype}")
+        return background.copy()
+    try:
+        rgb = [int(c) for c in background]
+    except (TypeError, ValueError) as exc:
+        raise RenderError(f"background must be an image or an RGB colour, got "
+                          f"{background!r}") from exc
+    if len(rgb) != 3 or not all(0 <= c <= 255 for c in rgb):
+        raise RenderError(f"background colour must be three values 0..255, got {background!r}")
+    out = np.empty((height, width, 3), dtype=np.uint8)
+    out[:, :] = rgb
+    return out
+
+
+def load_background(path: str | Path, width: int, height: int) -> np.ndarray:
+    """An image file scaled to cover ``width × height`` (centre crop, box filter), uint8 RGB."""
+    try:
+        with Image.open(path) as img:
+            img = img.convert("RGB")
+            scale = max(width / img.width, height / img.height)
+            w, h = max(width, round(img.width * scale)), max(height, round(img.height * scale))
+            img = img.resize((w, h), Image.Resampling.BOX)
+            left, top = (w - width) // 2, (h - height) // 2
+            return np.asarray(img.crop((left, top, left + width, top + height)),
+                              dtype=np.uint8).copy()
+    except (UnidentifiedImageError, OSError) as exc:
+        if isinstance(exc, FileNotFoundError):
+            raise
+        raise RenderError(f"{path}: cannot read background image: {exc}") from exc

@@ -1,0 +1,328 @@
+"""The deterministic triangle rasteriser: clipping, fixed-point edge functions, z-buffer,
+perspective-correct bilinear texturing and integer alpha blending.
+
+Why every machine produces the same bits (docs/conformance.md, render section):
+
+* geometry is float64 with IEEE-754 ``+ − × ÷`` only, each expression written out in a fixed
+  order; numba compiles without ``fastmath``, so LLVM neither reassociates nor contracts
+  ``a*b + c`` into a fused multiply-add (tests/test_render_determinism.py checks the machine
+  code for FMA instructions); no libm call is made in any kernel;
+* screen positions are snapped to a fixed-point grid of 1/256 px and coverage is decided by
+  exact int64 edge functions with the top-left fill rule: a pixel centre on an edge shared by
+  two triangles belongs to exactly one of them (no cracks, no double blending);
+* texture filtering and blending are integer: bilinear weights in 1/256 steps, colours
+  combined with ``(a·src + (255 − a)·dst + 127) // 255``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numba
+import numpy as np
+
+from mpeg4fa.render.camera import Camera
+from mpeg4fa.render.composite import Background, make_background
+from mpeg4fa.render.mesh import RenderError, TexturedMesh
+
+#: Sub-pixel precision of the fixed-point screen grid (bits): positions are multiples of 1/256 px.
+SUBPIXEL_BITS = 8
+#: Guard band (px from the viewport centre): geometry beyond it is clipped away, which bounds
+#: fixed-point coordinates by 2^28 and edge-function products by 2^58 (no int64 overflow).
+GUARD_PX = float(1 << 19)
+#: Largest width or height :func:`render` accepts.
+MAX_SIZE = 16384
+
+_ONE = 1 << SUBPIXEL_BITS
+_HALF = _ONE >> 1
+
+
+@numba.njit(cache=True)
+def _transform(points, vp, width, height):
+    """Clip-space rows ``(hx, hy, hw, d)`` of ``points`` (N, 3) float64 for the camera ``vp``."""
+    n = points.shape[0]
+    out = np.empty((n, 4), dtype=np.float64)
+    k = vp[12]
+    persp = vp[13] != 0.0
+    for i in range(n):
+        qx = points[i, 0] - vp[9]
+        qy = points[i, 1] - vp[10]
+        qz = points[i, 2] - vp[11]
+        x = vp[0] * qx + vp[1] * qy + vp[2] * qz
+        y = vp[3] * qx + vp[4] * qy + vp[5] * qz
+        d = vp[6] * qx + vp[7] * qy + vp[8] * qz
+        out[i, 0] = k * x
+        out[i, 1] = -(k * y)
+        out[i, 2] = d if persp else 1.0
+        out[i, 3] = d
+    return out
+
+
+@numba.njit(cache=True)
+def project_points(points, vp, width, height):
+    """``(sx, sy, d)`` per point: screen position in px (y down) and view depth in mm."""
+    clip = _transform(points, vp, width, height)
+    out = np.empty((points.shape[0], 3), dtype=np.float64)
+    for i in range(points.shape[0]):
+        out[i, 0] = width * 0.5 + clip[i, 0] / clip[i, 2]
+        out[i, 1] = height * 0.5 + clip[i, 1] / clip[i, 2]
+        out[i, 2] = clip[i, 3]
+    return out
+
+
+@numba.njit(cache=True)
+def _screen_vertex(src, i, dst, j, cx, cy, persp):
+    """Row ``j`` of ``dst`` ← screen form of clip row ``i`` of ``src`` (hx, hy, hw, d, u, v):
+    fixed-point X, Y (integer-valued floats), 1/w, depth key (larger = nearer), u, v."""
+    iw = 1.0 / src[i, 2]
+    dst[j, 0] = np.floor((cx + src[i, 0] * iw) * _ONE + 0.5)
+    dst[j, 1] = np.floor((cy + src[i, 1] * iw) * _ONE + 0.5)
+    dst[j, 2] = iw
+    dst[j, 3] = iw if persp else -src[i, 3]
+    dst[j, 4] = src[i, 4]
+    dst[j, 5] = src[i, 5]
+
+
+@numba.njit(cache=True)
+def _sample(img, c, u, v):
+    """Bilinear texel of channel ``c`` of ``img`` (H, W, C) at (u, v) (v = 0 top row),
+    clamp-to-edge addressing, integer result 0..255."""
+    th = img.shape[0]
+    tw = img.shape[1]
+    # Clamp before the float→int conversion (out-of-range conversion is undefined in LLVM).
+    u = min(max(u, -1.0), 2.0)
+    v = min(max(v, -1.0), 2.0)
+    fx = np.int64(np.floor((u * tw - 0.5) * 256.0))
+    fy = np.int64(np.floor((v * th - 0.5) * 256.0))
+    x0 = fx >> 8
+    y0 = fy >> 8
+    wx = fx & 255
+    wy = fy & 255
+    x1 = min(max(x0 + 1, 0), tw - 1)
+    y1 = min(max(y0 + 1, 0), th - 1)
+    x0 = min(max(x0, 0), tw - 1)
+    y0 = min(max(y0, 0), th - 1)
+    top = np.int64(img[y0, x0, c]) * (256 - wx) + np.int64(img[y0, x1, c]) * wx
+    bottom = np.int64(img[y1, x0, c]) * (256 - wx) + np.int64(img[y1, x1, c]) * wx
+    return (top * (256 - wy) + bottom * wy + 32768) >> 16
+
+
+@numba.njit(cache=True)
+def _edge_bias(xa, ya, xb, yb):
+    """0 for a top or left edge a→b (pixel centres on it are inside), −1 otherwise.
+
+    With y down and the triangle ordered so that its signed area is positive, a top edge is
+    horizontal with dx > 0 and a left edge has dy < 0.
+    """
+    dy = yb - ya
+    if dy < 0 or (dy == 0 and xb - xa > 0):
+        return 0
+    return -1
+
+
+@numba.njit(cache=True)
+def _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth):
+    """Fill one triangle given by rows a, b, c of the screen-vertex table ``sv``."""
+    h = colour.shape[0]
+    w = colour.shape[1]
+    x0 = np.int64(sv[a, 0])
+    y0 = np.int64(sv[a, 1])
+    x1 = np.int64(sv[b, 0])
+    y1 = np.int64(sv[b, 1])
+    x2 = np.int64(sv[c, 0])
+    y2 = np.int64(sv[c, 1])
+    area = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0)
+    if area == 0:
+        return
+    if area < 0:
+        b, c = c, b
+        x1, x2 = x2, x1
+        y1, y2 = y2, y1
+        area = -area
+    # Pixel (i, j) has its centre at (i·ONE + HALF, j·ONE + HALF); bounding box of centres.
+    i_lo = max(-((_HALF - min(x0, x1, x2)) // _ONE), 0)
+    i_hi = min((max(x0, x1, x2) - _HALF) // _ONE, w - 1)
+    j_lo = max(-((_HALF - min(y0, y1, y2)) // _ONE), 0)
+    j_hi = min((max(y0, y1, y2) - _HALF) // _ONE, h - 1)
+    if i_lo > i_hi or j_lo > j_hi:
+        return
+    px = i_lo * _ONE + _HALF
+    py = j_lo * _ONE + _HALF
+    # E0 is the weight of vertex a (edge b→c), E1 of b (edge c→a), E2 of c (edge a→b).
+    e0 = (x2 - x1) * (py - y1) - (y2 - y1) * (px - x1) + _edge_bias(x1, y1, x2, y2)
+    e1 = (x0 - x2) * (py - y2) - (y0 - y2) * (px - x2) + _edge_bias(x2, y2, x0, y0)
+    e2 = (x1 - x0) * (py - y0) - (y1 - y0) * (px - x0) + _edge_bias(x0, y0, x1, y1)
+    b0 = _edge_bias(x1, y1, x2, y2)
+    b1 = _edge_bias(x2, y2, x0, y0)
+    b2 = _edge_bias(x0, y0, x1, y1)
+    dx0 = -(y2 - y1) * _ONE
+    dx1 = -(y0 - y2) * _ONE
+    dx2 = -(y1 - y0) * _ONE
+    dy0 = (x2 - x1) * _ONE
+    dy1 = (x0 - x2) * _ONE
+    dy2 = (x1 - x0) * _ONE
+    inv_area = 1.0 / np.float64(area)
+    k0 = sv[a, 3]
+    k1 = sv[b, 3]
+    k2 = sv[c, 3]
+    w0 = sv[a, 2]
+    w1 = sv[b, 2]
+    w2 = sv[c, 2]
+    u0 = sv[a, 4]
+    u1 = sv[b, 4]
+    u2 = sv[c, 4]
+    v0 = sv[a, 5]
+    v1 = sv[b, 5]
+    v2 = sv[c, 5]
+    for j in range(j_lo, j_hi + 1):
+        r0 = e0
+        r1 = e1
+        r2 = e2
+        for i in range(i_lo, i_hi + 1):
+            if r0 >= 0 and r1 >= 0 and r2 >= 0:
+                # Exact edge values (the bias removed) as barycentric numerators.
+                f0 = np.float64(r0 - b0)
+                f1 = np.float64(r1 - b1)
+                f2 = np.float64(r2 - b2)
+                key = (f0 * k0 + f1 * k1 + f2 * k2) * inv_area
+                if key > depth[j, i]:
+                    q0 = f0 * w0
+                    q1 = f1 * w1
+                    q2 = f2 * w2
+                    s = q0 + q1 + q2
+                    u = (q0 * u0 + q1 * u1 + q2 * u2) / s
+                    v = (q0 * v0 + q1 * v1 + q2 * v2) / s
+                    a_ = _sample(alpha, 0, u, v) if has_alpha else 255
+                    if a_ > 0:
+                        depth[j, i] = key
+                        for ch in range(3):
+                            src = _sample(tex, ch, u, v)
+                            dst = np.int64(colour[j, i, ch])
+                            colour[j, i, ch] = (a_ * src + (255 - a_) * dst + 127) // 255
+            r0 += dx0
+            r1 += dx1
+            r2 += dx2
+        e0 += dy0
+        e1 += dy1
+        e2 += dy2
+
+
+@numba.njit(cache=True)
+def _plane_value(row, p, near, guard):
+    """Signed distance-like value of clip row ``row`` to clip plane ``p`` (≥ 0 inside)."""
+    if p == 0:
+        return row[3] - near
+    if p == 1:
+        return guard * row[2] - row[0]
+    if p == 2:
+        return guard * row[2] + row[0]
+    if p == 3:
+        return guard * row[2] - row[1]
+    return guard * row[2] + row[1]
+
+
+@numba.njit(cache=True)
+def _clip_polygon(poly, n, scratch, near, guard):
+    """Sutherland–Hodgman clip of the ``n`` rows of ``poly`` against the near plane and the
+    guard band; returns the new count (result in ``poly``).
+
+    A crossing point is always interpolated from the inside vertex towards the outside one,
+    so two triangles sharing a clipped edge get bit-identical new vertices.
+    """
+    for p in range(5):
+        m = 0
+        for s in range(n):
+            e = (s + 1) % n
+            fs = _plane_value(poly[s], p, near, guard)
+            fe = _plane_value(poly[e], p, near, guard)
+            if fs >= 0.0:
+                scratch[m, :] = poly[s, :]
+                m += 1
+            if (fs >= 0.0) != (fe >= 0.0):
+                if fs >= 0.0:
+                    ins, out, fi, fo = s, e, fs, fe
+                else:
+                    ins, out, fi, fo = e, s, fe, fs
+                t = fi / (fi - fo)
+                for q in range(6):
+                    scratch[m, q] = poly[ins, q] + t * (poly[out, q] - poly[ins, q])
+                m += 1
+        n = m
+        poly[:n, :] = scratch[:n, :]
+        if n < 3:
+            return 0
+    return n
+
+
+@numba.njit(cache=True)
+def _draw_mesh(points, triangles, uv, tex, alpha, has_alpha, vp, near, colour, depth):
+    """Draw one mesh into ``colour`` / ``depth`` (modified in place)."""
+    h = colour.shape[0]
+    w = colour.shape[1]
+    cx = w * 0.5
+    cy = h * 0.5
+    persp = vp[13] != 0.0
+    clip4 = _transform(points, vp, w, h)
+    n = points.shape[0]
+    clip = np.empty((n, 6), dtype=np.float64)
+    inside = np.empty(n, dtype=np.bool_)
+    sv = np.empty((n, 6), dtype=np.float64)
+    for i in range(n):
+        for q in range(4):
+            clip[i, q] = clip4[i, q]
+        clip[i, 4] = np.float64(uv[i, 0])
+        clip[i, 5] = np.float64(uv[i, 1])
+        ok = True
+        for p in range(5):
+            if _plane_value(clip[i], p, near, GUARD_PX) < 0.0:
+                ok = False
+        inside[i] = ok
+        if ok:
+            _screen_vertex(clip, i, sv, i, cx, cy, persp)
+    poly = np.empty((16, 6), dtype=np.float64)
+    scratch = np.empty((16, 6), dtype=np.float64)
+    psv = np.empty((16, 6), dtype=np.float64)
+    for t in range(triangles.shape[0]):
+        a = triangles[t, 0]
+        b = triangles[t, 1]
+        c = triangles[t, 2]
+        if inside[a] and inside[b] and inside[c]:
+            _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth)
+            continue
+        poly[0, :] = clip[a, :]
+        poly[1, :] = clip[b, :]
+        poly[2, :] = clip[c, :]
+        m = _clip_polygon(poly, 3, scratch, near, GUARD_PX)
+        for k in range(m):
+            _screen_vertex(poly, k, psv, k, cx, cy, persp)
+        for k in range(1, m - 1):
+            _raster_triangle(psv, 0, k, k + 1, tex, alpha, has_alpha, colour, depth)
+
+
+def render(meshes: Sequence[TexturedMesh], camera: Camera, width: int, height: int,
+           background: Background = None) -> np.ndarray:
+    """Draw ``meshes`` in order through ``camera``; return a ``(height, width, 3)`` uint8 frame.
+
+    ``background`` is an ``(height, width, 3)`` uint8 image, an RGB triple or ``None``
+    (neutral grey). A fragment is drawn where it is strictly nearer than what is already
+    there and blended by its alpha texel; fragments with alpha > 0 write depth. Draw
+    partly transparent meshes after what they cover (the image plane before the mask).
+    """
+    if not (isinstance(width, int | np.integer) and isinstance(height, int | np.integer)
+            and 1 <= width <= MAX_SIZE and 1 <= height <= MAX_SIZE):
+        raise RenderError(f"frame size must be 1..{MAX_SIZE} px, got {width}×{height}")
+    if not isinstance(camera, Camera):
+        raise RenderError(f"camera must be a Camera, got {type(camera).__name__}")
+    colour = make_background(background, int(width), int(height))
+    depth = np.full((height, width), -np.inf, dtype=np.float64)
+    vp = camera.view_params(int(height))
+    no_alpha = np.zeros((1, 1, 1), dtype=np.uint8)
+    for mesh in meshes:
+        if not isinstance(mesh, TexturedMesh):
+            raise RenderError(f"meshes must be TexturedMesh, got {type(mesh).__name__}")
+        if not len(mesh.triangles):
+            continue
+        alpha = no_alpha if mesh.alpha is None else mesh.alpha[:, :, None]
+        _draw_mesh(mesh.vertices.astype(np.float64), mesh.triangles, mesh.uv, mesh.texture,
+                   alpha, mesh.alpha is not None, vp, float(camera.near), colour, depth)
+    return colour

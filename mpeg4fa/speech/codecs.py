@@ -1,0 +1,377 @@
+"""Speech codecs through PyAV/FFmpeg: G.723.1 (6.3 kbit/s, with silence detection → SID and
+untransmitted frames) and Opus (libopus, VBR, pauses dropped as timestamp gaps).
+
+A coded talk is a :class:`SpeechTrack`: codec frames on a fixed slot grid (30 ms for G.723.1,
+``frame_ms`` for Opus). Frame ``k`` of the grid starts at ``k * frame_ms`` milliseconds; a slot
+with no :class:`SpeechFrame` was not transmitted. For G.723.1 this is the "untransmitted"
+frame type (bits 11), which a container may either drop (VRT does) or store as the 1-byte
+frame ``0x03`` (ASF does, so that FFmpeg's decoder produces comfort noise for the slot and
+the decoded duration stays right); for Opus it is a gap that the decoder fills with silence.
+
+Facts used (``shared/spec/asf-and-speech-facts.md``): FFmpeg's G.723.1 encoder only writes
+24-byte 6.3 kbit/s frames and has no VAD (§2.6); its decoder takes 24/20/4/1-byte frames,
+the frame type being the 2 least significant bits of the first byte (§5); a SID frame is the
+2 type bits ``10``, the three 8-bit LSP VQ indices and a 6-bit gain index, read LSB-first.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import lru_cache
+from math import gcd
+from pathlib import Path
+
+import av
+import numpy as np
+from scipy.signal import resample_poly
+
+from mpeg4fa.errors import Mpeg4faError
+from mpeg4fa.speech.audio import load_audio
+from mpeg4fa.speech.silence import detect_voice, frame_levels
+
+SPEECH_CODECS: tuple[str, ...] = ("g723_1", "opus")
+
+#: G.723.1: 8 kHz, 240 samples = 30 ms per frame; bytes per frame by the 2 type bits (§5).
+G723_RATE = 8000
+G723_FRAME = 240
+G723_SIZES = (24, 20, 4, 1)
+G723_UNTRANSMITTED = b"\x03"
+#: Opus works at 48 kHz internally; the native FFmpeg decoder always outputs 48 kHz.
+OPUS_RATE = 8000
+OPUS_DECODE_RATE = 48000
+#: Frame durations libopus accepts that make sense for speech (ms).
+OPUS_FRAME_MS = (20, 40, 60)
+
+#: A new SID frame is sent when the comfort-noise gain index moves this far from the last
+#: one sent (our choice: Annex A's SID update rule is not available).
+SID_GAIN_STEP = 3
+
+
+class SpeechCodecError(Mpeg4faError, ValueError):
+    """Speech could not be encoded or decoded (unknown codec, bad frame, bad parameters)."""
+
+
+@dataclass(frozen=True)
+class SpeechFrame:
+    """One transmitted codec frame: ``index`` on the slot grid, ``data`` its bytes."""
+
+    index: int
+    data: bytes
+
+
+@dataclass
+class SpeechTrack:
+    """A coded talk: codec name, slot grid, transmitted frames in increasing slot order.
+
+    ``sample_rate`` (Hz) is the rate the audio was coded at and is decoded back to;
+    ``num_samples`` the exact length of the original audio at that rate; ``config`` the
+    codec's extra data (Opus: the 19-byte ``OpusHead``); ``bitrate`` the nominal rate
+    (bit/s) given to the encoder.
+    """
+
+    codec: str
+    sample_rate: int
+    frame_ms: int
+    num_samples: int
+    bitrate: int
+    frames: list[SpeechFrame] = field(default_factory=list)
+    config: bytes = b""
+
+    @property
+    def duration(self) -> float:
+        """Duration in seconds."""
+        return self.num_samples / self.sample_rate
+
+    @property
+    def num_slots(self) -> int:
+        """Number of frame slots covering the duration."""
+        per = self.sample_rate * self.frame_ms // 1000
+        return -(-self.num_samples // per)
+
+    @property
+    def payload_bytes(self) -> int:
+        return sum(len(f.data) for f in self.frames)
+
+    def payload_bitrate(self) -> float:
+        """Bits per second of transmitted frame bytes over the duration."""
+        return 8.0 * self.payload_bytes / self.duration if self.num_samples else 0.0
+
+    def pts_ms(self, frame: SpeechFrame) -> int:
+        """Presentation time of ``frame`` in milliseconds."""
+        return frame.index * self.frame_ms
+
+
+def g723_frame_size(first_byte: int) -> int:
+    """Length in bytes of the G.723.1 frame that starts with ``first_byte`` (§5)."""
+    return G723_SIZES[first_byte & 3]
+
+
+def split_g723(data: bytes) -> list[bytes]:
+    """Split back-to-back G.723.1 frames using only their type bits (raw ``.tco`` layout)."""
+    frames, pos = [], 0
+    while pos < len(data):
+        size = g723_frame_size(data[pos])
+        if pos + size > len(data):
+            raise SpeechCodecError(f"G.723.1 frame at byte {pos} needs {size} bytes, "
+                                   f"{len(data) - pos} left")
+        frames.append(bytes(data[pos:pos + size]))
+        pos += size
+    return frames
+
+
+def _s16(samples: np.ndarray) -> np.ndarray:
+    return np.round(np.clip(samples, -1.0, 1.0) * 32767.0).astype(np.int16)
+
+
+def _encoder(name: str, rate: int, bitrate: int, options: dict[str, str]) -> av.CodecContext:
+    ctx = av.CodecContext.create(name, "w")
+    ctx.sample_rate = rate
+    ctx.layout = "mono"
+    ctx.format = "s16"
+    ctx.bit_rate = bitrate
+    ctx.options = options
+    try:
+        ctx.open()
+    except av.error.FFmpegError as exc:
+        raise SpeechCodecError(f"cannot open the {name} encoder at {bitrate} bit/s: {exc}") \
+            from None
+    return ctx
+
+
+def _encode_all(ctx: av.CodecContext, pcm: np.ndarray) -> list[av.Packet]:
+    """Feed ``pcm`` (s16, a multiple of the frame size) frame by frame; flush."""
+    size = ctx.frame_size
+    packets: list[av.Packet] = []
+    for start in range(0, len(pcm), size):
+        frame = av.AudioFrame.from_ndarray(pcm[start:start + size].reshape(1, -1),
+                                           format="s16", layout="mono")
+        frame.sample_rate = ctx.sample_rate
+        frame.pts = start
+        packets.extend(ctx.encode(frame))
+    packets.extend(ctx.encode(None))
+    return packets
+
+
+# -- G.723.1 ------------------------------------------------------------------------------
+
+def make_sid(active_frame: bytes, gain_index: int) -> bytes:
+    """A 4-byte SID frame with the LSP indices of ``active_frame`` and ``gain_index`` (0..63).
+
+    Bit layout, LSB first (§5): 2 type bits (``10``), LSP band 2, 1, 0 (8 bits each, the
+    same bits 2..25 as in an active frame), 6-bit gain index.
+    """
+    if not 0 <= gain_index <= 63:
+        raise SpeechCodecError(f"SID gain index {gain_index} outside 0..63")
+    word = int.from_bytes(active_frame[:4], "little")
+    lsp = (word >> 2) & 0xFFFFFF
+    return (2 | (lsp << 2) | (gain_index << 26)).to_bytes(4, "little")
+
+
+@lru_cache(maxsize=1)
+def _sid_gain_levels() -> np.ndarray:
+    """Steady comfort-noise level (dBFS) FFmpeg's decoder makes for each SID gain index.
+
+    Measured once: a SID frame followed by 30 untransmitted frames, level of the last 10
+    (the decoder ramps the noise up over the first frames).
+    """
+    levels = np.empty(64)
+    lsp_frame = bytes(4)
+    for gain in range(64):
+        ctx = _g723_decoder()
+        out = []
+        for data in [make_sid(lsp_frame, gain)] + [G723_UNTRANSMITTED] * 30:
+            out.extend(f.to_ndarray().reshape(-1) for f in ctx.decode(av.Packet(data)))
+        tail = np.concatenate(out)[-10 * G723_FRAME:].astype(np.float64) / 32768.0
+        levels[gain] = 20.0 * np.log10(max(float(np.sqrt(np.mean(tail ** 2))), 1e-7))
+    return levels
+
+
+def sid_gain_for_level(level_db: float) -> int:
+    """The SID gain index whose comfort noise is closest to ``level_db`` (dBFS)."""
+    return int(np.argmin(np.abs(_sid_gain_levels() - level_db)))
+
+
+def _encode_g723(x: np.ndarray, bitrate: int, silence: bool) -> SpeechTrack:
+    if bitrate != 6300:
+        raise SpeechCodecError(f"G.723.1: FFmpeg's encoder only writes 6300 bit/s, not "
+                               f"{bitrate}")
+    n_slots = max(1, -(-len(x) // G723_FRAME))
+    pcm = np.zeros(n_slots * G723_FRAME, dtype=np.int16)
+    pcm[:len(x)] = _s16(x)
+    ctx = _encoder("g723_1", G723_RATE, bitrate, {})
+    active: dict[int, bytes] = {}
+    for packet in _encode_all(ctx, pcm):
+        index = int(packet.pts) // G723_FRAME
+        if 0 <= index < n_slots:
+            active[index] = bytes(packet)
+    if len(active) != n_slots:
+        raise SpeechCodecError(f"G.723.1 encoder returned {len(active)} of {n_slots} frames")
+    voiced = detect_voice(x, G723_RATE, 30) if silence else np.ones(n_slots, dtype=bool)
+    levels = frame_levels(x, G723_FRAME)
+    frames: list[SpeechFrame] = []
+    last_gain: int | None = None
+    for k in range(n_slots):
+        if voiced[k]:
+            frames.append(SpeechFrame(k, active[k]))
+            last_gain = None
+            continue
+        gain = sid_gain_for_level(float(levels[k]))
+        if last_gain is None or abs(gain - last_gain) >= SID_GAIN_STEP:
+            frames.append(SpeechFrame(k, make_sid(active[k], gain)))
+            last_gain = gain
+    return SpeechTrack("g723_1", G723_RATE, 30, len(x), bitrate, frames)
+
+
+def _g723_decoder() -> av.CodecContext:
+    ctx = av.CodecContext.create("g723_1", "r")
+    ctx.sample_rate = G723_RATE
+    ctx.layout = "mono"
+    return ctx
+
+
+def g723_slot_stream(track: SpeechTrack) -> list[bytes]:
+    """One frame per slot: the transmitted frames, ``0x03`` for every untransmitted slot."""
+    slots = [G723_UNTRANSMITTED] * track.num_slots
+    for frame in track.frames:
+        if frame.index >= len(slots):
+            raise SpeechCodecError(f"G.723.1 frame at slot {frame.index} beyond the "
+                                   f"{len(slots)} slots of the track")
+        slots[frame.index] = frame.data
+    return slots
+
+
+def _decode_g723(track: SpeechTrack) -> np.ndarray:
+    ctx = _g723_decoder()
+    out = np.zeros(track.num_slots * G723_FRAME, dtype=np.float32)
+    for k, data in enumerate(g723_slot_stream(track)):
+        if len(data) != g723_frame_size(data[0]):
+            raise SpeechCodecError(f"G.723.1 frame at slot {k} is {len(data)} bytes, its "
+                                   f"type says {g723_frame_size(data[0])}")
+        try:
+            pcm = [f.to_ndarray().reshape(-1) for f in ctx.decode(av.Packet(data))]
+        except av.error.FFmpegError as exc:
+            raise SpeechCodecError(f"G.723.1 frame at slot {k}: {exc}") from None
+        if pcm:
+            chunk = np.concatenate(pcm)[:G723_FRAME].astype(np.float32) / 32768.0
+            out[k * G723_FRAME:k * G723_FRAME + len(chunk)] = chunk
+    return out[:track.num_samples]
+
+
+# -- Opus ---------------------------------------------------------------------------------
+
+def _encode_opus(x: np.ndarray, rate: int, bitrate: int, silence: bool,
+                 frame_ms: int) -> SpeechTrack:
+    if frame_ms not in OPUS_FRAME_MS:
+        raise SpeechCodecError(f"Opus frame duration {frame_ms} ms not in {OPUS_FRAME_MS}")
+    size = rate * frame_ms // 1000
+    n_slots = max(1, -(-len(x) // size))
+    # One more frame of input so that the encoder's look-ahead (pre-skip) is flushed out.
+    pcm = np.zeros((n_slots + 1) * size, dtype=np.int16)
+    pcm[:len(x)] = _s16(x)
+    ctx = _encoder("libopus", rate, bitrate, {"application": "voip", "vbr": "on",
+                                              "frame_duration": str(frame_ms)})
+    config = bytes(ctx.extradata or b"")
+    packets = _encode_all(ctx, pcm)
+    voiced = detect_voice(x, rate, frame_ms) if silence else np.ones(n_slots, dtype=bool)
+    frames: list[SpeechFrame] = []
+    for packet in packets:
+        # Packet pts are shifted back by the pre-skip: packet k starts at k*size - pre-skip.
+        index = -(-int(packet.pts) // size) if packet.pts is not None else len(frames)
+        if not 0 <= index <= n_slots:
+            continue
+        # A packet also carries the start of the next slot (look-ahead): keep it if either
+        # slot holds speech.
+        near = voiced[max(0, index - 1):min(n_slots, index + 1)]
+        if near.any():
+            frames.append(SpeechFrame(index, bytes(packet)))
+    return SpeechTrack("opus", rate, frame_ms, len(x), bitrate, frames, config)
+
+
+def opus_preskip(config: bytes) -> int:
+    """Pre-skip in 48 kHz samples from an ``OpusHead`` (RFC 7845 §5.1), 0 if absent."""
+    if len(config) >= 12 and config[:8] == b"OpusHead":
+        return int.from_bytes(config[10:12], "little")
+    return 0
+
+
+def _decode_opus(track: SpeechTrack) -> np.ndarray:
+    ctx = av.CodecContext.create("opus", "r")
+    ctx.sample_rate = OPUS_DECODE_RATE
+    ctx.layout = "mono"
+    per = OPUS_DECODE_RATE * track.frame_ms // 1000
+    out = np.zeros((track.num_slots + 2) * per, dtype=np.float32)
+    for frame in track.frames:
+        if frame.index > track.num_slots:
+            raise SpeechCodecError(f"Opus frame at slot {frame.index} beyond the "
+                                   f"{track.num_slots} slots of the track")
+        try:
+            pcm = [f.to_ndarray().reshape(-1) for f in ctx.decode(av.Packet(frame.data))]
+        except av.error.FFmpegError as exc:
+            raise SpeechCodecError(f"Opus frame at slot {frame.index}: {exc}") from None
+        if pcm:
+            chunk = np.concatenate(pcm)[:per]
+            out[frame.index * per:frame.index * per + len(chunk)] = chunk
+    skip = opus_preskip(track.config)
+    ratio = OPUS_DECODE_RATE // track.sample_rate
+    y = resample_poly(out[skip:], 1, ratio).astype(np.float32)
+    return _fit(y, track.num_samples)
+
+
+def _fit(y: np.ndarray, n: int) -> np.ndarray:
+    if len(y) >= n:
+        return y[:n]
+    return np.concatenate([y, np.zeros(n - len(y), dtype=np.float32)])
+
+
+# -- public -------------------------------------------------------------------------------
+
+def codec_sample_rate(codec: str) -> int:
+    """The rate (Hz) audio is resampled to before ``codec`` encodes it."""
+    if codec == "g723_1":
+        return G723_RATE
+    if codec == "opus":
+        return OPUS_RATE
+    raise SpeechCodecError(f"unknown speech codec {codec!r}; use one of {SPEECH_CODECS}")
+
+
+def default_bitrate(codec: str) -> int:
+    """Nominal bit rate (bit/s) used when none is given: G.723.1 6300, Opus 6000 VBR."""
+    codec_sample_rate(codec)
+    return 6300 if codec == "g723_1" else 6000
+
+
+def encode_speech(samples: np.ndarray, sample_rate: int, codec: str = "g723_1", *,
+                  bitrate: int | None = None, silence: bool = True,
+                  frame_ms: int = 20) -> SpeechTrack:
+    """Encode mono float samples (full scale 1.0) at ``sample_rate`` Hz with ``codec``.
+
+    The audio is resampled to the codec's rate. ``silence`` turns on silence detection:
+    G.723.1 pauses become one SID frame (re-sent when the noise level changes) followed by
+    untransmitted slots; Opus frames in pauses are dropped. ``frame_ms`` is Opus's frame
+    duration (G.723.1 is always 30 ms).
+    """
+    rate = codec_sample_rate(codec)
+    bitrate = default_bitrate(codec) if bitrate is None else int(bitrate)
+    x = np.asarray(samples, dtype=np.float64).reshape(-1)
+    if sample_rate != rate:
+        g = gcd(int(sample_rate), rate)
+        x = resample_poly(x, rate // g, int(sample_rate) // g)
+    if codec == "g723_1":
+        return _encode_g723(x, bitrate, silence)
+    return _encode_opus(x, rate, bitrate, silence, frame_ms)
+
+
+def encode_speech_file(path: str | Path, codec: str = "g723_1", **kwargs) -> SpeechTrack:
+    """Encode the first audio stream of any file PyAV opens (resampled to the codec's rate)."""
+    rate = codec_sample_rate(codec)
+    return encode_speech(load_audio(path, sample_rate=rate), rate, codec, **kwargs)
+
+
+def decode_speech(track: SpeechTrack) -> np.ndarray:
+    """Decode ``track`` to float32 mono samples at ``track.sample_rate``, exactly
+    ``track.num_samples`` long (untransmitted slots become comfort noise or silence)."""
+    if track.codec == "g723_1":
+        return _decode_g723(track)
+    if track.codec == "opus":
+        return _decode_opus(track)
+    raise SpeechCodecError(f"unknown speech codec {track.codec!r}")

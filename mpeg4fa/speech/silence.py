@@ -1,0 +1,63 @@
+"""Silence detection for discontinuous speech transmission (the paper's §5.2, "G.723.1 with
+silent detection").
+
+An energy detector with an adaptive noise floor and a hangover, one decision per codec frame.
+The paper used G.723.1 Annex A's VAD, whose text is not available to us; this detector is
+our choice (documented in ``docs/conformance.md``): a frame is *voiced* when its level is more
+than :data:`MARGIN_DB` above the noise floor of the signal and above :data:`ABSOLUTE_FLOOR_DB`,
+and a voiced run keeps :data:`HANGOVER_FRAMES` more frames so that word endings and the
+onset of the next syllable are never cut.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: Level (dBFS, full scale 1.0) below which a frame is silent whatever the noise floor.
+ABSOLUTE_FLOOR_DB = -55.0
+#: How far above the noise floor (dB) a frame must be to count as speech.
+MARGIN_DB = 12.0
+#: Percentile of the frame levels taken as the noise floor.
+FLOOR_PERCENTILE = 10.0
+#: Frames kept voiced after the last voiced one, and before the first one (onset).
+HANGOVER_FRAMES = 6
+ONSET_FRAMES = 2
+#: Silent runs shorter than this many frames are kept voiced (no gain from DTX).
+MIN_SILENCE_FRAMES = 6
+
+
+def frame_levels(samples: np.ndarray, frame_len: int) -> np.ndarray:
+    """RMS level in dBFS of each ``frame_len``-sample frame (the last one zero-padded)."""
+    x = np.asarray(samples, dtype=np.float64).reshape(-1)
+    n = max(1, -(-len(x) // frame_len))
+    padded = np.zeros(n * frame_len)
+    padded[:len(x)] = x
+    rms = np.sqrt(np.mean(padded.reshape(n, frame_len) ** 2, axis=1))
+    return 20.0 * np.log10(np.maximum(rms, 1e-7))
+
+
+def detect_voice(samples: np.ndarray, sample_rate: int, frame_ms: float) -> np.ndarray:
+    """One bool per ``frame_ms`` frame of ``samples`` (float, full scale 1.0): True = speech."""
+    frame_len = int(round(sample_rate * frame_ms / 1000.0))
+    levels = frame_levels(samples, frame_len)
+    floor = float(np.percentile(levels, FLOOR_PERCENTILE))
+    threshold = max(floor + MARGIN_DB, ABSOLUTE_FLOOR_DB)
+    raw = levels > threshold
+    voiced = raw.copy()
+    # Hangover after and onset before every voiced frame.
+    for k in np.flatnonzero(raw):
+        voiced[max(0, k - ONSET_FRAMES):k + HANGOVER_FRAMES + 1] = True
+    # Fill silent runs too short to be worth switching to comfort noise.
+    k = 0
+    n = len(voiced)
+    while k < n:
+        if voiced[k]:
+            k += 1
+            continue
+        end = k
+        while end < n and not voiced[end]:
+            end += 1
+        if end - k < MIN_SILENCE_FRAMES and k > 0 and end < n:
+            voiced[k:end] = True
+        k = end
+    return voiced

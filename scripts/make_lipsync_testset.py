@@ -1,0 +1,201 @@
+"""Build the lip-sync test set in ``tests/data/lipsync/``: English sentences synthesised by
+espeak-ng at several voices and speeds, with espeak-ng's own phoneme timings as ground truth.
+
+Timings come from the phoneme events of the libespeak-ng API (``espeak_Initialize`` with
+``espeakINITIALIZE_PHONEME_EVENTS``; each ``espeakEVENT_PHONEME`` carries the phoneme
+mnemonic and the output sample where the phoneme starts). The command-line ``--pho`` option
+only works with MBROLA voices, which Debian ships outside ``main``; the API events work with
+the formant voices too. A phoneme ends where the next event (phoneme or end of message)
+starts. espeak mnemonics are mapped to ARPAbet by :data:`ESPEAK_TO_ARPABET`; pauses (``_``,
+``_:``, ``_!``) become ``SIL``.
+
+Audio is resampled to 16 kHz mono and stored as FLAC; ``truth.json`` holds the text, the
+voice, the rate and the phone segments (seconds) of every utterance.
+
+Run: ``.venv/bin/python scripts/make_lipsync_testset.py`` (needs the Debian package
+``espeak-ng``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import json
+from fractions import Fraction
+from pathlib import Path
+
+import av
+import numpy as np
+
+OUT = Path(__file__).resolve().parents[1] / "tests" / "data" / "lipsync"
+
+SENTENCES = (
+    "Please bring the blue map to the meeting room.",
+    "The children watched the fireworks over the harbor.",
+    "Five quiet violins played through the long evening.",
+    "My father thinks that the weather will change soon.",
+    "Judge Shaw chose a cheap jacket in June.",
+    "A big gray goat kicked the gate open.",
+    "Seven zebras rested near the river bank.",
+    "We should cook the noodles with fresh garlic.",
+    "Turn left at the red light and drive north.",
+    "Our new office is on the third floor.",
+    "How many apples are left in the yellow bowl?",
+    "The pilot read the weather report aloud.",
+    "Thank you for the lovely flowers and the card.",
+    "Ships sail out of the old port every morning.",
+    "Can you measure the width of this wooden table?",
+    "Tom bought two tickets for the late show.",
+    "The boy pushed the heavy box across the floor.",
+    "Usually the train leaves at nine thirty.",
+    "Warm soup is good on a cold winter night.",
+    "Please speak slowly and clearly into the microphone.",
+)
+
+#: (name, espeak voice, words per minute). Formant voices only: Debian main has no MBROLA
+#: voice packages. Three American voices (male, female variant, fast male variant) and one
+#: British RP voice.
+VOICES = (
+    ("us_m_165", "en-us", 165),
+    ("us_f3_140", "en-us+f3", 140),
+    ("us_m3_200", "en-us+m3", 200),
+    ("rp_m_170", "en-gb-x-rp", 170),
+)
+
+#: espeak-ng English phoneme mnemonics → ARPAbet (diphthongs and r-coloured vowels by
+#: their first element where ARPAbet has no single phone; the scoring then takes the nucleus).
+ESPEAK_TO_ARPABET = {
+    "_": "SIL", "_:": "SIL", "_!": "SIL", "_^_": "SIL",
+    "p": "P", "b": "B", "m": "M", "f": "F", "v": "V", "T": "TH", "D": "DH",
+    "t": "T", "d": "D", "t#": "T", "t2": "T", "d#": "D", "*": "DX", "?": "T",
+    "k": "K", "g": "G", "N": "NG", "h": "HH", "x": "HH",
+    "tS": "CH", "dZ": "JH", "S": "SH", "Z": "ZH",
+    "s": "S", "z": "Z", "n": "N", "l": "L", "n-": "N", "m-": "M", "l/": "L", "L": "L",
+    "r": "R", "r-": "R", "3": "ER", "3:": "ER", "@r": "ER", "r/": "R",
+    "w": "W", "j": "Y", "W": "W", ";": "Y",
+    "a": "AE", "aa": "AE", "a#": "AH", "A:": "AA", "A@": "AA", "A#": "AA", "0": "AA",
+    "V": "AH", "@": "AH", "@2": "AH", "@5": "AH", "@L": "L", "a2": "AH",
+    "aI": "AY", "aI@": "AY", "aI3": "AY", "aU": "AW", "aU@": "AW",
+    "e": "EH", "E": "EH", "e@": "EH", "eI": "EY", "E2": "EH", "E3": "EH",
+    "i": "IY", "i:": "IY", "i@": "IY", "i@3": "IY", "I": "IH", "I2": "IH", "I#": "IH",
+    "O": "AO", "O:": "AO", "O2": "AO", "O@": "AO", "o@": "AO", "0#": "AA", "OI": "OY",
+    "oU": "OW", "oU#": "OW", "o": "OW", "@U": "OW",
+    "u": "UW", "u:": "UW", "U": "UH", "U@": "UH", "u@": "UW",
+}
+
+_PHONEME_EVENT, _END_EVENT, _SAMPLERATE_EVENT = 7, 6, 8
+
+
+class _EventId(ctypes.Union):
+    _fields_ = [("number", ctypes.c_int), ("name", ctypes.c_char_p),
+                ("string", ctypes.c_char * 8)]
+
+
+class _Event(ctypes.Structure):
+    # espeak_EVENT of speak_lib.h (API revision 12)
+    _fields_ = [("type", ctypes.c_int), ("unique_identifier", ctypes.c_uint),
+                ("text_position", ctypes.c_int), ("length", ctypes.c_int),
+                ("audio_position", ctypes.c_int), ("sample", ctypes.c_int),
+                ("user_data", ctypes.c_void_p), ("id", _EventId)]
+
+
+_Callback = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.POINTER(ctypes.c_short), ctypes.c_int,
+                             ctypes.POINTER(_Event))
+
+
+class Espeak:
+    """libespeak-ng in synchronous mode with phoneme events."""
+
+    def __init__(self) -> None:
+        self.lib = ctypes.CDLL("libespeak-ng.so.1")
+        # AUDIO_OUTPUT_SYNCHRONOUS = 2, espeakINITIALIZE_PHONEME_EVENTS = 1
+        self.rate = self.lib.espeak_Initialize(2, 0, None, 1)
+        self._samples: list[np.ndarray] = []
+        self._events: list[tuple[int, str]] = []
+        self._cb = _Callback(self._callback)
+        self.lib.espeak_SetSynthCallback(self._cb)
+
+    def _callback(self, wav, n, events) -> int:
+        if n > 0:
+            self._samples.append(np.ctypeslib.as_array(wav, shape=(n,)).copy())
+        i = 0
+        while events[i].type != 0:
+            e = events[i]
+            if e.type == _PHONEME_EVENT:
+                self._events.append((e.sample, bytes(e.id.string).split(b"\0")[0].decode()))
+            i += 1
+        return 0
+
+    def synth(self, text: str, voice: str, wpm: int) -> tuple[np.ndarray, list[tuple[int, str]]]:
+        """int16 samples at :attr:`rate` and (start sample, mnemonic) phoneme events."""
+        if self.lib.espeak_SetVoiceByName(voice.encode()) != 0:
+            raise SystemExit(f"espeak-ng voice {voice!r} not available")
+        self.lib.espeak_SetParameter(1, wpm, 0)  # espeakRATE, absolute
+        self._samples, self._events = [], []
+        data = text.encode()
+        self.lib.espeak_Synth(data, len(data) + 1, 0, 1, 0, 0, None, None)
+        self.lib.espeak_Synchronize()
+        samples = np.concatenate(self._samples) if self._samples else np.zeros(0, np.int16)
+        return samples, list(self._events)
+
+
+def segments(events: list[tuple[int, str]], n_samples: int, rate: int) -> list[list]:
+    """Phone segments ``[arpabet, espeak, start_s, end_s]``; pauses merged into SIL."""
+    out: list[list] = []
+    bounds = [s for s, _ in events[1:]] + [n_samples]
+    for (start, name), end in zip(events, bounds, strict=True):
+        if end <= start:
+            continue
+        if name not in ESPEAK_TO_ARPABET:
+            raise SystemExit(f"no ARPAbet mapping for espeak phoneme {name!r}")
+        arpa = ESPEAK_TO_ARPABET[name]
+        if out and arpa == "SIL" and out[-1][0] == "SIL":
+            out[-1][3] = round(end / rate, 5)
+            continue
+        out.append([arpa, name, round(start / rate, 5), round(end / rate, 5)])
+    return out
+
+
+def write_flac(path: Path, samples: np.ndarray, rate: int) -> None:
+    """16 kHz mono 16-bit FLAC of int16 ``samples`` at ``rate``."""
+    with av.open(str(path), "w", format="flac") as out:
+        stream = out.add_stream("flac", rate=16000, layout="mono")
+        stream.format = "s16"
+        resampler = av.AudioResampler(format="s16", layout="mono", rate=16000)
+        frame = av.AudioFrame.from_ndarray(samples.reshape(1, -1), format="s16", layout="mono")
+        frame.sample_rate = rate
+        frame.time_base = Fraction(1, rate)
+        frame.pts = 0
+        for chunk in [*resampler.resample(frame), *resampler.resample(None)]:
+            for packet in stream.encode(chunk):
+                out.mux(packet)
+        for packet in stream.encode(None):
+            out.mux(packet)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("-o", "--out", type=Path, default=OUT)
+    args = parser.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    engine = Espeak()
+    utterances = []
+    for voice_name, voice, wpm in VOICES:
+        for k, text in enumerate(SENTENCES):
+            samples, events = engine.synth(text, voice, wpm)
+            name = f"{voice_name}_{k:02d}"
+            write_flac(args.out / f"{name}.flac", samples, engine.rate)
+            utterances.append({
+                "name": name, "file": f"{name}.flac", "text": text, "voice": voice,
+                "wpm": wpm, "duration": round(len(samples) / engine.rate, 5),
+                "phones": segments(events, len(samples), engine.rate)})
+    truth = {"generator": "scripts/make_lipsync_testset.py",
+             "timing_source": "libespeak-ng espeakEVENT_PHONEME sample positions",
+             "utterances": utterances}
+    (args.out / "truth.json").write_text(json.dumps(truth, indent=1) + "\n")
+    print(f"{len(utterances)} utterances in {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
