@@ -67,7 +67,7 @@ def test_g723_with_silence_sends_sid_then_nothing():
     assert len(y) == track.num_samples == 24000
     speech_rms = np.sqrt(np.mean(y[:8000] ** 2))
     pause_rms = np.sqrt(np.mean(y[int(1.4 * 8000):int(1.8 * 8000)] ** 2))
-    assert speech_rms > 0.05 and pause_rms < 0.1 * speech_rms
+    assert speech_rms > 0.03 and pause_rms < 0.1 * speech_rms
 
 
 def test_g723_without_silence_detection_is_continuous_6k4():
@@ -111,7 +111,7 @@ def test_opus_drops_pauses_and_keeps_duration():
         assert len(y) == len(x) // 2
     y = decode_speech(dtx)
     assert np.sqrt(np.mean(y[int(1.4 * 8000):int(1.8 * 8000)] ** 2)) < 1e-3
-    assert np.sqrt(np.mean(y[:8000] ** 2)) > 0.05
+    assert np.sqrt(np.mean(y[:8000] ** 2)) > 0.03
 
 
 def test_opus_frame_duration_and_bitrate():

@@ -1,0 +1,306 @@
+"""Bit syntax of one DCT segment (coding_type 1): writer and reader.
+
+The syntax is ours (facts §5: the segment syntax and the Huffman tables are NOT FOUND); it
+is specified in ``docs/formats/fap-dct.md`` §4. Every bit of a segment passes through the
+22-zero stuffing filter (§3.7) so that no segment can emulate a start code, and resync at
+the next plane start code stays possible.
+
+::
+
+    dct_segment:
+      full_segment                  1      1: 16 frames; 0: segment_length_minus1 (4) follows
+      if FAP 1 masked: viseme_events        (state fields 4, 4, 1)
+      if FAP 2 masked: expression_events    (state fields 3, 3, 1, 1)
+      for every track (viseme_blend, expression intensities, low-level FAPs ascending):
+        dc   intra: INTRA_DC category + category mantissa bits
+             inter: DC_DIFF magnitude + sign, or ESC + 16-bit two's complement difference
+        ac   (run, |level|) AC codes + sign, ESC + run (4) + level (16), ... , EOB
+             (EOB left out when the last non-zero level is coefficient 15)
+
+    events (intra): initial state; then {1, frame (4), state}*, 0
+    events (inter): {1, frame (4), state}*, 0        frames strictly increasing, < length
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mpeg4fa.errors import FapRangeError, Mpeg4faError
+from mpeg4fa.fap.bitio import BitReader, BitReadError, BitWriter, StuffingReader, StuffingWriter
+from mpeg4fa.fap.dct_model import DctSegment, ac_runs, from_runs, track_names
+from mpeg4fa.fap.dct_tables import (
+    AC,
+    DC_DIFF,
+    END_OF_BLOCK,
+    ESCAPE,
+    ESCAPE_LEVEL_BITS,
+    ESCAPE_RUN_BITS,
+    INTRA_DC,
+)
+from mpeg4fa.fap.dct_transform import SEGMENT_LENGTH
+from mpeg4fa.fap.tables import NUM_EXPRESSIONS, NUM_VISEMES
+
+#: Bits of the categorical state fields: viseme select1, select2, viseme_def.
+VISEME_STATE_BITS: tuple[int, ...] = (4, 4, 1)
+#: expression select1, select2, init_face, expression_def.
+EXPRESSION_STATE_BITS: tuple[int, ...] = (3, 3, 1, 1)
+_STATE_LIMITS = {VISEME_STATE_BITS: (NUM_VISEMES, NUM_VISEMES, 2),
+                 EXPRESSION_STATE_BITS: (NUM_EXPRESSIONS, NUM_EXPRESSIONS, 2, 2)}
+#: Largest level magnitude the syntax carries (escape payloads are 16-bit two's complement).
+MAX_LEVEL = (1 << (ESCAPE_LEVEL_BITS - 1)) - 1
+_FRAME_BITS = 4
+_AC_COUNT = SEGMENT_LENGTH - 1
+
+
+class DctStreamError(Mpeg4faError):
+    """A DCT segment that breaks the syntax, at ``bit_offset`` in the stream."""
+
+    def __init__(self, message: str, *, bit_offset: int, frame: int | None = None) -> None:
+        where = f"bit {bit_offset}" + (f", frame {frame}" if frame is not None else "")
+        super().__init__(f"{where}: {message}")
+        self.bit_offset, self.frame, self.reason = bit_offset, frame, message
+
+
+@dataclass
+class TrackBits:
+    """Where the bits of one track went (for ``inspect --show-frames``)."""
+
+    name: str
+    dc_bits: int
+    ac_bits: int
+
+
+@dataclass
+class SegmentBits:
+    """Bit counts of one segment: header (length + events) and per track."""
+
+    header_bits: int = 0
+    tracks: list[TrackBits] = field(default_factory=list)
+
+    @property
+    def total(self) -> int:
+        return self.header_bits + sum(t.dc_bits + t.ac_bits for t in self.tracks)
+
+
+# -- writing ------------------------------------------------------------------------------
+class _Out:
+    """Stuffed bit output with a count of the bits produced (stuffing included)."""
+
+    def __init__(self, writer: BitWriter) -> None:
+        self.writer = writer
+        self.stuff = StuffingWriter(writer)
+
+    @property
+    def pos(self) -> int:
+        return self.writer.pos
+
+    def put(self, nbits: int, value: int) -> None:
+        for shift in range(nbits - 1, -1, -1):
+            self.stuff.put((value >> shift) & 1)
+
+    def code(self, table, symbol) -> None:
+        self.put(table.code(symbol)[1], table.code(symbol)[0])
+
+
+def _category(value: int) -> tuple[int, int]:
+    """JPEG-style size category of ``value`` and its mantissa bits (negative values as the
+    one's complement of their magnitude)."""
+    cat = abs(value).bit_length()
+    return cat, (value if value >= 0 else value + (1 << cat) - 1)
+
+
+def _put_signed(out: _Out, value: int) -> None:
+    out.put(ESCAPE_LEVEL_BITS, value & ((1 << ESCAPE_LEVEL_BITS) - 1))
+
+
+def _write_events(out: _Out, events, intra: bool, widths: tuple[int, ...]) -> None:
+    todo = list(events)
+    if intra:
+        _, state = todo.pop(0)
+        for w, v in zip(widths, state, strict=True):
+            out.put(w, v)
+    for frame, state in todo:
+        out.put(1, 1)
+        out.put(_FRAME_BITS, frame)
+        for w, v in zip(widths, state, strict=True):
+            out.put(w, v)
+    out.put(1, 0)
+
+
+def _check_level(seg: DctSegment, track: int, value: int) -> None:
+    if abs(value) > MAX_LEVEL:
+        name = seg.tracks[track]
+        raise FapRangeError(f"DCT level {value} of track {name} exceeds ±{MAX_LEVEL}; use a "
+                            "larger fap_quant", frame=seg.start,
+                            fap=int(name[3:]) if name.startswith("fap") else None)
+
+
+def write_segment(writer: BitWriter, seg: DctSegment,
+                  previous_dc: np.ndarray | None) -> SegmentBits:
+    """Append ``seg`` to ``writer``; ``previous_dc`` holds the DC levels of the previous
+    segment (the predictors of an inter segment, one per track)."""
+    out = _Out(writer)
+    start = out.pos
+    if seg.length == SEGMENT_LENGTH:
+        out.put(1, 1)
+    else:
+        out.put(1, 0)
+        out.put(4, seg.length - 1)
+    if seg.mask[0]:
+        _write_events(out, seg.viseme_events, seg.intra, VISEME_STATE_BITS)
+    if seg.mask[1]:
+        _write_events(out, seg.expression_events, seg.intra, EXPRESSION_STATE_BITS)
+    bits = SegmentBits(header_bits=out.pos - start)
+    for t, name in enumerate(seg.tracks):
+        t0 = out.pos
+        dc = int(seg.levels[t, 0])
+        _check_level(seg, t, dc)
+        if seg.intra:
+            cat, mantissa = _category(dc)
+            out.code(INTRA_DC, cat)
+            out.put(cat, mantissa)
+        else:
+            diff = dc - int(previous_dc[t])
+            _check_level(seg, t, diff)
+            if abs(diff) in DC_DIFF:
+                out.code(DC_DIFF, abs(diff))
+                if diff:
+                    out.put(1, diff < 0)
+            else:
+                out.code(DC_DIFF, ESCAPE)
+                _put_signed(out, diff)
+        t1 = out.pos
+        pairs = ac_runs(seg.levels[t, 1:])
+        for run, level in pairs:
+            _check_level(seg, t, level)
+            if (run, abs(level)) in AC:
+                out.code(AC, (run, abs(level)))
+                out.put(1, level < 0)
+            else:
+                out.code(AC, ESCAPE)
+                out.put(ESCAPE_RUN_BITS, run)
+                _put_signed(out, level)
+        if not pairs or sum(r + 1 for r, _ in pairs) < _AC_COUNT:
+            out.code(AC, END_OF_BLOCK)
+        bits.tracks.append(TrackBits(name, t1 - t0, out.pos - t1))
+    return bits
+
+
+# -- reading ------------------------------------------------------------------------------
+class _In:
+    """Stuffed bit input; every failure becomes a :class:`DctStreamError`."""
+
+    def __init__(self, reader: BitReader, frame: int | None) -> None:
+        self.reader = reader
+        self.stuff = StuffingReader(reader)
+        self.frame = frame
+
+    @property
+    def pos(self) -> int:
+        return self.reader.pos
+
+    def fail(self, message: str, at: int | None = None):
+        return DctStreamError(message, bit_offset=self.pos if at is None else at,
+                              frame=self.frame)
+
+    def bit(self) -> int:
+        try:
+            return self.stuff.get()
+        except BitReadError as exc:
+            raise DctStreamError(exc.reason, bit_offset=exc.bit_offset,
+                                 frame=self.frame) from None
+
+    def get(self, nbits: int) -> int:
+        value = 0
+        for _ in range(nbits):
+            value = (value << 1) | self.bit()
+        return value
+
+    def signed(self) -> int:
+        value = self.get(ESCAPE_LEVEL_BITS)
+        return value - (1 << ESCAPE_LEVEL_BITS) if value >> (ESCAPE_LEVEL_BITS - 1) else value
+
+    def symbol(self, table):
+        at = self.pos
+        sym = table.decode(self.bit)
+        if sym is None:
+            raise self.fail(f"no {table.name} code matches", at)
+        return sym
+
+
+def _read_state(inp: _In, widths: tuple[int, ...]) -> tuple[int, ...]:
+    at = inp.pos
+    state = tuple(inp.get(w) for w in widths)
+    for v, limit in zip(state, _STATE_LIMITS[widths], strict=True):
+        if v >= limit:
+            raise inp.fail(f"categorical value {v} outside 0..{limit - 1}", at)
+    return state
+
+
+def _read_events(inp: _In, intra: bool, widths: tuple[int, ...], length: int) -> list:
+    events = []
+    if intra:
+        events.append((0, _read_state(inp, widths)))
+    while inp.bit():
+        at = inp.pos
+        frame = inp.get(_FRAME_BITS)
+        if frame >= length or (events and frame <= events[-1][0]):
+            raise inp.fail(f"event frame {frame} out of order or past the segment "
+                           f"({length} frames)", at)
+        events.append((frame, _read_state(inp, widths)))
+    return events
+
+
+def read_segment(reader: BitReader, *, intra: bool, mask: np.ndarray, fap_quant: int,
+                 previous_dc: np.ndarray | None, start: int = 0,
+                 ) -> tuple[DctSegment, SegmentBits]:
+    """Parse one segment at the reader's position (the inverse of :func:`write_segment`);
+    ``start`` is the index of its first frame (for error messages and the result)."""
+    inp = _In(reader, start)
+    begin = inp.pos
+    length = SEGMENT_LENGTH if inp.bit() else inp.get(4) + 1
+    seg = DctSegment(intra, start, length, np.asarray(mask, dtype=bool).copy(), fap_quant,
+                     np.zeros((len(track_names(mask)), SEGMENT_LENGTH), dtype=np.int64))
+    if seg.mask[0]:
+        seg.viseme_events = _read_events(inp, intra, VISEME_STATE_BITS, length)
+    if seg.mask[1]:
+        seg.expression_events = _read_events(inp, intra, EXPRESSION_STATE_BITS, length)
+    bits = SegmentBits(header_bits=inp.pos - begin)
+    for t, name in enumerate(seg.tracks):
+        t0 = inp.pos
+        if intra:
+            cat = inp.symbol(INTRA_DC)
+            mantissa = inp.get(cat)
+            dc = mantissa if cat == 0 or mantissa >> (cat - 1) else mantissa - (1 << cat) + 1
+        else:
+            sym = inp.symbol(DC_DIFF)
+            if sym == ESCAPE:
+                diff = inp.signed()
+            else:
+                diff = -sym if sym and inp.bit() else sym
+            dc = int(previous_dc[t]) + diff
+            if abs(dc) > MAX_LEVEL:
+                raise inp.fail(f"DC level {dc} of track {name} exceeds ±{MAX_LEVEL}", t0)
+        seg.levels[t, 0] = dc
+        t1 = inp.pos
+        pairs, pos = [], 0
+        while pos < _AC_COUNT:
+            at = inp.pos
+            sym = inp.symbol(AC)
+            if sym == END_OF_BLOCK:
+                break
+            if sym == ESCAPE:
+                run, level = inp.get(ESCAPE_RUN_BITS), inp.signed()
+                if level == 0:
+                    raise inp.fail("escaped AC level 0", at)
+            else:
+                run, level = sym[0], -sym[1] if inp.bit() else sym[1]
+            pos += run + 1
+            if pos > _AC_COUNT:
+                raise inp.fail(f"AC run past coefficient {_AC_COUNT} in track {name}", at)
+            pairs.append((run, level))
+        seg.levels[t, 1:] = from_runs(pairs)
+        bits.tracks.append(TrackBits(name, t1 - t0, inp.pos - t1))
+    return seg, bits
