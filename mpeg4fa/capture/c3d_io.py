@@ -162,11 +162,11 @@ def _read_with_py_c3d(raw: bytes) -> C3DData:
     xyz = pts[:, :, :3].copy()
     xyz[invalid] = np.nan
     units = reader.get("POINT:UNITS")
-    alabels = [s.strip() for s in reader.analog_labels] if channels else []
+    alabels = [s.strip() for s in reader.analog_labels[:channels]] if channels else []
     return C3DData(
-        xyz, [s.strip() for s in reader.point_labels], float(reader.point_rate),
+        xyz, [s.strip() for s in reader.point_labels[:m]], float(reader.point_rate),
         units.string_value.strip() if units is not None else "",
-        np.where(invalid, np.nan, pts[:, :, 3]), pts[:, :, 4].astype(np.uint8),
+        np.where(invalid, np.nan, pts[:, :, 3]), np.where(invalid, 0, pts[:, :, 4]).astype(np.uint8),
         int(reader.first_frame), analog, float(reader.analog_rate), alabels,
         reader.proc_type.lower(), "float" if reader.point_scale < 0 else "int",
         float(reader.point_scale), "c3d")
@@ -231,10 +231,6 @@ class _NativeReader:
         data_block = int(scalar("POINT:DATA_START", float(np.frombuffer(raw[16:18],
                                                                         self.uint16)[0])))
         n = last - first + 1
-        if "POINT:FRAMES" in params:
-            n_param = int(self.values(params["POINT:FRAMES"])[0]) & 0xFFFF
-            if n_param != n and n < 0:
-                n = n_param
         if n < 0 or not rate > 0:
             raise self.fail(f"frame range {first}..{last} at {rate} Hz is invalid", 6)
         is_float = scale < 0
@@ -332,11 +328,10 @@ class _NativeReader:
             name = raw[pos + 2:pos + 2 + n_len].decode("latin-1").upper()
             next_off = int(np.frombuffer(raw[pos + 2 + n_len:pos + 4 + n_len], self.int16)[0])
             body = pos + 4 + n_len
-            stop = body - 2 + next_off if next_off > 0 else end
-            if stop > end or (next_off != 0 and next_off < 2):
-                raise self.fail(f"parameter {name}: pointer {next_off} outside the section", pos)
+            pointed = body - 2 + next_off
             if gid < 0:
                 groups[-gid] = name
+                content_end = body + 1 + (raw[body] if body < end else 0)
             else:
                 if body + 2 > end:
                     raise self.fail(f"parameter {name} is truncated", body)
@@ -346,13 +341,24 @@ class _NativeReader:
                 dims = tuple(raw[body + 2:body + 2 + nd])
                 size = abs(ptype) * (math.prod(dims) if nd else 1)
                 data_at = body + 2 + nd
-                # The data must fit before the next record; the description-length byte may
-                # be missing when the pointer lands right after the data (Facial-Sing.c3d).
-                if data_at + size > stop:
-                    raise self.fail(f"parameter {name}: {size} data bytes do not fit before "
-                                    "the next parameter", data_at)
+                if data_at + size > end:
+                    raise self.fail(f"parameter {name}: {size} data bytes run past the "
+                                    "parameter section", data_at)
                 pending.append((gid, name, _Param(ptype, dims, raw[data_at:data_at + size],
                                                   data_at)))
+                content_end = data_at + size
+                # Facial-Sing.c3d: the pointer lands right after the data, the
+                # description-length byte is missing; accept that and nothing shorter.
+                if next_off and pointed == content_end:
+                    content_end = pointed
+                elif content_end < end:
+                    content_end += 1 + raw[content_end]
+            if content_end > end:
+                raise self.fail(f"parameter {name}: description runs past the parameter "
+                                "section", pos)
+            # Some writers (c3d.org's SGI samples) store the pointer in the wrong byte order:
+            # trust it only when it lands between the record's end and the section's end.
+            stop = pointed if next_off and content_end <= pointed <= end else content_end
             if next_off == 0:
                 break
             pos = stop

@@ -94,31 +94,26 @@ def _update(cum: np.ndarray, base: int, n: int, s: int) -> None:
 
 
 # -- encoder ----------------------------------------------------------------------------
-# Encoder state, an int64 array: [low, high, pending opposite bits, zero run].
 
-@numba.njit(cache=True)
-def _put_coder_bit(bits: np.ndarray, pos: int, st: np.ndarray, bit: int) -> int:
-    """Append one coder bit through the 22-zero stuffing filter (§3.7); returns new pos."""
-    if st[3] == ZERO_RUN_LIMIT:
+@numba.njit(cache=True, inline="always")
+def _put_coder_bit(bits: np.ndarray, pos: int, zerorun: int, bit: int):
+    """Append one coder bit through the 22-zero stuffing filter (§3.7); (pos, zerorun)."""
+    if zerorun == ZERO_RUN_LIMIT:
         bits[pos] = 1
         pos += 1
-        st[3] = 0
+        zerorun = 0
     bits[pos] = bit
     pos += 1
-    if bit:
-        st[3] = 0
-    else:
-        st[3] += 1
-    return pos
+    return pos, (0 if bit else zerorun + 1)
 
 
-@numba.njit(cache=True)
-def _put_with_pending(bits: np.ndarray, pos: int, st: np.ndarray, bit: int) -> int:
-    pos = _put_coder_bit(bits, pos, st, bit)
-    while st[2] > 0:
-        pos = _put_coder_bit(bits, pos, st, 1 - bit)
-        st[2] -= 1
-    return pos
+@numba.njit(cache=True, inline="always")
+def _put_with_pending(bits: np.ndarray, pos: int, zerorun: int, pending: int, bit: int):
+    """A bit followed by the deferred opposite bits (V-ENC ``bit_opp_bits``)."""
+    pos, zerorun = _put_coder_bit(bits, pos, zerorun, bit)
+    for _ in range(pending):
+        pos, zerorun = _put_coder_bit(bits, pos, zerorun, 1 - bit)
+    return pos, zerorun
 
 
 @numba.njit(cache=True)
@@ -130,10 +125,12 @@ def encode_segment(bits: np.ndarray, pos: int, cum: np.ndarray, off: np.ndarray,
     Writes bits from ``bits[pos]`` on (the caller guarantees room, see
     :func:`segment_capacity`) and returns the new position. Returns ``-1 - i`` if symbol
     ``i`` is outside its model (nothing useful is written then). With ``adapt`` the models
-    are updated after each symbol (P-frame models; §4.5).
+    are updated after each symbol (§4.5).
     """
-    st = np.zeros(4, dtype=np.int64)
-    st[1] = TOP
+    low = 0
+    high = TOP
+    pending = 0
+    zerorun = 0
     for i in range(symbols.shape[0]):
         m = models[i]
         s = symbols[i]
@@ -141,38 +138,31 @@ def encode_segment(bits: np.ndarray, pos: int, cum: np.ndarray, off: np.ndarray,
         if s < 0 or s >= n:
             return -1 - i
         base = off[m]
-        low = st[0]
-        high = st[1]
         length = high - low + 1
-        total = cum[base]
+        total = np.int64(cum[base])
         high = low - 1 + (length * cum[base + s]) // total
         low = low + (length * cum[base + s + 1]) // total
         while True:
             if high < Q2:
-                st[0] = low
-                st[1] = high
-                pos = _put_with_pending(bits, pos, st, 0)
+                pos, zerorun = _put_with_pending(bits, pos, zerorun, pending, 0)
+                pending = 0
             elif low >= Q2:
-                st[0] = low
-                st[1] = high
-                pos = _put_with_pending(bits, pos, st, 1)
+                pos, zerorun = _put_with_pending(bits, pos, zerorun, pending, 1)
+                pending = 0
                 low -= Q2
                 high -= Q2
             elif low >= Q1 and high < Q3:
-                st[2] += 1
+                pending += 1
                 low -= Q1
                 high -= Q1
             else:
                 break
             low = 2 * low
             high = 2 * high + 1
-        st[0] = low
-        st[1] = high
         if adapt:
             _update(cum, base, n, s)
     # encoder_flush: one more pending bit, then the bit selecting the quarter of low.
-    st[2] += 1
-    pos = _put_with_pending(bits, pos, st, 0 if st[0] < Q1 else 1)
+    pos, zerorun = _put_with_pending(bits, pos, zerorun, pending + 1, 0 if low < Q1 else 1)
     return pos
 
 
@@ -186,119 +176,97 @@ def segment_capacity(n_symbols: int) -> int:
 
 
 # -- decoder ----------------------------------------------------------------------------
-# Decoder state, an int64 array: [low, high, code, zero run, position (bits), status].
+# The decoder keeps its registers in locals (a state array would cost a memory round trip
+# per bit); helpers return updated tuples and are inlined.
 
-@numba.njit(cache=True)
-def _raw_bit(buf: np.ndarray, nbits: int, pos: int) -> int:
-    if pos >= nbits:
-        return 0
-    return (buf[pos >> 3] >> (7 - (pos & 7))) & 1
+@numba.njit(cache=True, inline="always")
+def _get_coder_bit(buf: np.ndarray, nbits: int, pos: int, zerorun: int):
+    """One bit through the stuffing filter (§3.7, V-DEC ``bit_out_psc_layer``).
 
-
-@numba.njit(cache=True)
-def _get_coder_bit(buf: np.ndarray, nbits: int, st: np.ndarray) -> int:
-    """Read one bit through the stuffing filter (§3.7, V-DEC ``bit_out_psc_layer``).
-
-    Bits past the end of the data read as 0 without the stuffing check: only the
-    look-ahead of the last segment can get there, and its bits never change a symbol.
+    Returns (bit, pos, zerorun, stuffing_error). Bits past the end of the data read as 0
+    without the stuffing check: only the look-ahead of a last segment gets there, and
+    look-ahead bits never change a decoded symbol.
     """
-    pos = st[4]
-    bit = _raw_bit(buf, nbits, pos)
+    bit = 0
+    if pos < nbits:
+        bit = (buf[pos >> 3] >> (7 - (pos & 7))) & 1
     pos += 1
-    if st[3] == ZERO_RUN_LIMIT:
-        if bit == 0 and pos <= nbits:
-            st[5] = ERR_STUFFING
-        bit = _raw_bit(buf, nbits, pos)
+    bad = False
+    if zerorun == ZERO_RUN_LIMIT:
+        bad = bit == 0 and pos <= nbits
+        bit = 0
+        if pos < nbits:
+            bit = (buf[pos >> 3] >> (7 - (pos & 7))) & 1
         pos += 1
-        st[3] = 1 if bit == 0 else 0
+        zerorun = 1 if bit == 0 else 0
     elif bit == 0:
-        st[3] += 1
+        zerorun += 1
     else:
-        st[3] = 0
-    st[4] = pos
-    return bit
-
-
-@numba.njit(cache=True)
-def decoder_reset(buf: np.ndarray, nbits: int, st: np.ndarray) -> None:
-    """Start a segment: fresh registers, preload 16 filtered bits (§4.4)."""
-    st[0] = 0
-    st[1] = TOP
-    st[3] = 0
-    code = 0
-    for _ in range(16):
-        code = 2 * code + _get_coder_bit(buf, nbits, st)
-    st[2] = code
-
-
-@numba.njit(cache=True)
-def decode_symbol(buf: np.ndarray, nbits: int, st: np.ndarray, cum: np.ndarray, base: int,
-                  n: int) -> int:
-    """Decode one symbol of the model at ``cum[base : base+n+1]`` (§4.4); -1 on error."""
-    low = st[0]
-    high = st[1]
-    code = st[2]
-    length = high - low + 1
-    total = cum[base]
-    t = ((code - low + 1) * total - 1) // length
-    # smallest k >= 1 with cum[k] <= t; cum is strictly decreasing (all freqs >= 1)
-    if t < 0 or t >= total:
-        # the code value left [low, high]: only corrupt data gets here
-        st[5] = ERR_SYMBOL
-        return -1
-    lo = 1
-    hi = n
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if cum[base + mid] <= t:
-            hi = mid
-        else:
-            lo = mid + 1
-    s = lo - 1
-    high = low - 1 + (length * cum[base + s]) // total
-    low = low + (length * cum[base + s + 1]) // total
-    while True:
-        if high < Q2:
-            pass
-        elif low >= Q2:
-            code -= Q2
-            low -= Q2
-            high -= Q2
-        elif low >= Q1 and high < Q3:
-            code -= Q1
-            low -= Q1
-            high -= Q1
-        else:
-            break
-        low = 2 * low
-        high = 2 * high + 1
-        code = 2 * code + _get_coder_bit(buf, nbits, st)
-    st[0] = low
-    st[1] = high
-    st[2] = code
-    return s
+        zerorun = 0
+    return bit, pos, zerorun, bad
 
 
 @numba.njit(cache=True)
 def decode_segment(buf: np.ndarray, nbits: int, pos: int, cum: np.ndarray, off: np.ndarray,
                    nsym: np.ndarray, models: np.ndarray, adapt: bool,
                    out: np.ndarray) -> tuple[int, int]:
-    """Decode one segment of ``models.shape[0]`` symbols starting at bit ``pos``.
+    """Decode one segment: symbol ``i`` with model ``models[i]`` into ``out[i]`` (§4.4).
 
-    Returns ``(new_pos, status)``; ``new_pos`` is after the 14-bit rewind (§3.6), i.e. the
-    position of the first bit after the segment.
+    Starts with a fresh coder at bit ``pos`` (16 bits preloaded), updates the models when
+    ``adapt``. Returns ``(new_pos, status)``; ``new_pos`` is after the 14-bit rewind (§3.6),
+    i.e. the first bit after the segment.
     """
-    st = np.zeros(6, dtype=np.int64)
-    st[4] = pos
-    decoder_reset(buf, nbits, st)
+    low = 0
+    high = TOP
+    zerorun = 0
+    code = 0
+    for _ in range(16):
+        bit, pos, zerorun, bad = _get_coder_bit(buf, nbits, pos, zerorun)
+        if bad:
+            return pos, ERR_STUFFING
+        code = 2 * code + bit
     for i in range(models.shape[0]):
         m = models[i]
         base = off[m]
         n = nsym[m]
-        s = decode_symbol(buf, nbits, st, cum, base, n)
-        if st[5] != OK:
-            return st[4], st[5]
+        length = high - low + 1
+        total = np.int64(cum[base])
+        t = ((code - low + 1) * total - 1) // length
+        if t < 0 or t >= total:
+            # the code value left [low, high]: only corrupt data gets here
+            return pos, ERR_SYMBOL
+        # smallest k >= 1 with cum[k] <= t (cum strictly decreasing: all freqs >= 1)
+        lo = 1
+        hi = n
+        while lo < hi:
+            mid = (lo + hi) >> 1
+            if cum[base + mid] <= t:
+                hi = mid
+            else:
+                lo = mid + 1
+        s = lo - 1
+        high = low - 1 + (length * cum[base + s]) // total
+        low = low + (length * cum[base + s + 1]) // total
+        while True:
+            if high < Q2:
+                pass
+            elif low >= Q2:
+                code -= Q2
+                low -= Q2
+                high -= Q2
+            elif low >= Q1 and high < Q3:
+                code -= Q1
+                low -= Q1
+                high -= Q1
+            else:
+                break
+            low = 2 * low
+            high = 2 * high + 1
+            bit, pos, zerorun, bad = _get_coder_bit(buf, nbits, pos, zerorun)
+            if bad:
+                return pos, ERR_STUFFING
+            code = 2 * code + bit
         out[i] = s
         if adapt:
             _update(cum, base, n, s)
-    return st[4] - LOOKAHEAD_BITS, st[5]
+    return pos - LOOKAHEAD_BITS, OK

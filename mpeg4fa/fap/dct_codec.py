@@ -12,13 +12,17 @@ the next plane start code stays possible.
       if FAP 1 masked: viseme_events        (state fields 4, 4, 1)
       if FAP 2 masked: expression_events    (state fields 3, 3, 1, 1)
       for every track (viseme_blend, expression intensities, low-level FAPs ascending):
-        dc   intra: INTRA_DC category + category mantissa bits
-             inter: DC_DIFF magnitude + sign, or ESC + 16-bit two's complement difference
-        ac   (run, |level|) AC codes + sign, ESC + run (4) + level (16), ... , EOB
+        dc   intra: sized(level)
+             inter: DC_DIFF magnitude + sign, or ESC + sized(difference)
+        ac   (run, |level|) AC codes + sign, or ESC + run (4) + sized(level); ...; EOB
              (EOB left out when the last non-zero level is coefficient 15)
 
-    events (intra): initial state; then {1, frame (4), state}*, 0
-    events (inter): {1, frame (4), state}*, 0        frames strictly increasing, < length
+    events (intra): state; then {1, frame (4), shift (1), state'}*, 0
+    events (inter): {1, frame (4), shift (1), state'}*, 0
+                    frames strictly increasing and < length; state' leaves out select1
+                    when shift = 1 (select1 := the previous select2)
+    sized(v):       INTRA_DC category c = bit length of |v| (0..15), then c mantissa bits
+                    (v itself if v > 0, v + 2^c - 1 if v < 0: JPEG's rule)
 """
 
 from __future__ import annotations
@@ -27,40 +31,40 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mpeg4fa.errors import FapRangeError, Mpeg4faError
+from mpeg4fa.errors import FapRangeError
 from mpeg4fa.fap.bitio import BitReader, BitReadError, BitWriter, StuffingReader, StuffingWriter
-from mpeg4fa.fap.dct_model import DctSegment, ac_runs, from_runs, track_names
+from mpeg4fa.fap.dct_model import DctSegment, SegmentContext, ac_runs, from_runs, track_names
 from mpeg4fa.fap.dct_tables import (
     AC,
     DC_DIFF,
     END_OF_BLOCK,
     ESCAPE,
-    ESCAPE_LEVEL_BITS,
     ESCAPE_RUN_BITS,
     INTRA_DC,
 )
 from mpeg4fa.fap.dct_transform import SEGMENT_LENGTH
+from mpeg4fa.fap.fba_syntax import FbaStreamError
 from mpeg4fa.fap.tables import NUM_EXPRESSIONS, NUM_VISEMES
 
 #: Bits of the categorical state fields: viseme select1, select2, viseme_def.
 VISEME_STATE_BITS: tuple[int, ...] = (4, 4, 1)
 #: expression select1, select2, init_face, expression_def.
 EXPRESSION_STATE_BITS: tuple[int, ...] = (3, 3, 1, 1)
-_STATE_LIMITS = {VISEME_STATE_BITS: (NUM_VISEMES, NUM_VISEMES, 2),
-                 EXPRESSION_STATE_BITS: (NUM_EXPRESSIONS, NUM_EXPRESSIONS, 2, 2)}
-#: Largest level magnitude the syntax carries (escape payloads are 16-bit two's complement).
-MAX_LEVEL = (1 << (ESCAPE_LEVEL_BITS - 1)) - 1
+#: Exclusive upper bounds of the state fields, by state width (3: viseme, 4: expression).
+_STATE_LIMITS = {3: (NUM_VISEMES, NUM_VISEMES, 2),
+                 4: (NUM_EXPRESSIONS, NUM_EXPRESSIONS, 2, 2)}
+#: Largest level (or DC difference) magnitude the syntax carries: 15 size categories.
+MAX_LEVEL = (1 << (len(INTRA_DC.symbols) - 1)) - 1
 _FRAME_BITS = 4
 _AC_COUNT = SEGMENT_LENGTH - 1
 
 
-class DctStreamError(Mpeg4faError):
-    """A DCT segment that breaks the syntax, at ``bit_offset`` in the stream."""
+class DctStreamError(FbaStreamError):
+    """A DCT segment that breaks the syntax, at ``bit_offset`` in the stream (an
+    :class:`FbaStreamError`, so the FBA decoder's strict and resync modes handle it)."""
 
     def __init__(self, message: str, *, bit_offset: int, frame: int | None = None) -> None:
-        where = f"bit {bit_offset}" + (f", frame {frame}" if frame is not None else "")
-        super().__init__(f"{where}: {message}")
-        self.bit_offset, self.frame, self.reason = bit_offset, frame, message
+        super().__init__(f"DCT segment: {message}", bit_offset=bit_offset, frame=frame)
 
 
 @dataclass
@@ -84,6 +88,27 @@ class SegmentBits:
         return self.header_bits + sum(t.dc_bits + t.ac_bits for t in self.tracks)
 
 
+# -- bit costs (for the encoder's rate-distortion choices) -----------------------------------
+def sized_bits(value: int) -> int:
+    """Bits of ``value`` size coded (INTRA_DC category and mantissa)."""
+    cat = abs(int(value)).bit_length()
+    return INTRA_DC.code(cat)[1] + cat
+
+
+def ac_bits(ac_levels: np.ndarray) -> int:
+    """Bits of one track's 15 AC levels in this syntax (codes, signs, escapes, EOB)."""
+    pairs = ac_runs(ac_levels)
+    total = 0
+    for run, level in pairs:
+        if (run, abs(level)) in AC:
+            total += AC.code((run, abs(level)))[1] + 1
+        else:
+            total += AC.code(ESCAPE)[1] + ESCAPE_RUN_BITS + sized_bits(level)
+    if not pairs or sum(r + 1 for r, _ in pairs) < _AC_COUNT:
+        total += AC.code(END_OF_BLOCK)[1]
+    return total
+
+
 # -- writing ------------------------------------------------------------------------------
 class _Out:
     """Stuffed bit output with a count of the bits produced (stuffing included)."""
@@ -104,29 +129,41 @@ class _Out:
         self.put(table.code(symbol)[1], table.code(symbol)[0])
 
 
-def _category(value: int) -> tuple[int, int]:
-    """JPEG-style size category of ``value`` and its mantissa bits (negative values as the
-    one's complement of their magnitude)."""
+def _put_sized(out: _Out, value: int) -> None:
+    """``value`` as an INTRA_DC size category and its mantissa (negative values as the
+    one's complement of their magnitude, as JPEG does)."""
     cat = abs(value).bit_length()
-    return cat, (value if value >= 0 else value + (1 << cat) - 1)
+    out.code(INTRA_DC, cat)
+    out.put(cat, value if value >= 0 else value + (1 << cat) - 1)
 
 
-def _put_signed(out: _Out, value: int) -> None:
-    out.put(ESCAPE_LEVEL_BITS, value & ((1 << ESCAPE_LEVEL_BITS) - 1))
+def _write_state(out: _Out, state: tuple[int, ...], previous: tuple[int, ...] | None,
+                 widths: tuple[int, ...]) -> None:
+    """A categorical state; after a previous state, a ``shift`` bit first: 1 when the new
+    select1 is the previous select2 (a viseme/expression transition moving on), which
+    then is not sent."""
+    if previous is not None:
+        shift = state[0] == previous[1]
+        out.put(1, shift)
+        if shift:
+            state, widths = state[1:], widths[1:]
+    for w, v in zip(widths, state, strict=True):
+        out.put(w, v)
 
 
-def _write_events(out: _Out, events, intra: bool, widths: tuple[int, ...]) -> None:
+def _write_events(out: _Out, events, intra: bool, previous: tuple[int, ...] | None,
+                  widths: tuple[int, ...]) -> tuple[int, ...] | None:
     todo = list(events)
     if intra:
-        _, state = todo.pop(0)
-        for w, v in zip(widths, state, strict=True):
-            out.put(w, v)
+        _, previous = todo.pop(0)
+        _write_state(out, previous, None, widths)
     for frame, state in todo:
         out.put(1, 1)
         out.put(_FRAME_BITS, frame)
-        for w, v in zip(widths, state, strict=True):
-            out.put(w, v)
+        _write_state(out, state, previous, widths)
+        previous = state
     out.put(1, 0)
+    return previous
 
 
 def _check_level(seg: DctSegment, track: int, value: int) -> None:
@@ -137,10 +174,10 @@ def _check_level(seg: DctSegment, track: int, value: int) -> None:
                             fap=int(name[3:]) if name.startswith("fap") else None)
 
 
-def write_segment(writer: BitWriter, seg: DctSegment,
-                  previous_dc: np.ndarray | None) -> SegmentBits:
-    """Append ``seg`` to ``writer``; ``previous_dc`` holds the DC levels of the previous
-    segment (the predictors of an inter segment, one per track)."""
+def write_segment(writer: BitWriter, seg: DctSegment, previous: SegmentContext | None,
+                  ) -> SegmentBits:
+    """Append ``seg`` to ``writer``; ``previous`` is the context after the previous segment
+    (DC predictors and categorical states; None or ignored for an intra segment)."""
     out = _Out(writer)
     start = out.pos
     if seg.length == SEGMENT_LENGTH:
@@ -148,21 +185,22 @@ def write_segment(writer: BitWriter, seg: DctSegment,
     else:
         out.put(1, 0)
         out.put(4, seg.length - 1)
+    ctx = None if seg.intra else previous
     if seg.mask[0]:
-        _write_events(out, seg.viseme_events, seg.intra, VISEME_STATE_BITS)
+        _write_events(out, seg.viseme_events, seg.intra, ctx and ctx.viseme,
+                      VISEME_STATE_BITS)
     if seg.mask[1]:
-        _write_events(out, seg.expression_events, seg.intra, EXPRESSION_STATE_BITS)
+        _write_events(out, seg.expression_events, seg.intra, ctx and ctx.expression,
+                      EXPRESSION_STATE_BITS)
     bits = SegmentBits(header_bits=out.pos - start)
     for t, name in enumerate(seg.tracks):
         t0 = out.pos
         dc = int(seg.levels[t, 0])
         _check_level(seg, t, dc)
         if seg.intra:
-            cat, mantissa = _category(dc)
-            out.code(INTRA_DC, cat)
-            out.put(cat, mantissa)
+            _put_sized(out, dc)
         else:
-            diff = dc - int(previous_dc[t])
+            diff = dc - int(ctx.dc[t])
             _check_level(seg, t, diff)
             if abs(diff) in DC_DIFF:
                 out.code(DC_DIFF, abs(diff))
@@ -170,7 +208,7 @@ def write_segment(writer: BitWriter, seg: DctSegment,
                     out.put(1, diff < 0)
             else:
                 out.code(DC_DIFF, ESCAPE)
-                _put_signed(out, diff)
+                _put_sized(out, diff)
         t1 = out.pos
         pairs = ac_runs(seg.levels[t, 1:])
         for run, level in pairs:
@@ -181,7 +219,7 @@ def write_segment(writer: BitWriter, seg: DctSegment,
             else:
                 out.code(AC, ESCAPE)
                 out.put(ESCAPE_RUN_BITS, run)
-                _put_signed(out, level)
+                _put_sized(out, level)
         if not pairs or sum(r + 1 for r, _ in pairs) < _AC_COUNT:
             out.code(AC, END_OF_BLOCK)
         bits.tracks.append(TrackBits(name, t1 - t0, out.pos - t1))
@@ -209,8 +247,10 @@ class _In:
         try:
             return self.stuff.get()
         except BitReadError as exc:
-            raise DctStreamError(exc.reason, bit_offset=exc.bit_offset,
-                                 frame=self.frame) from None
+            ended = self.reader.pos >= self.reader.nbits - 1
+            # "data ends" is what the FBA stream decoder recognises as truncated input
+            reason = "data ends inside a DCT segment" if ended else exc.reason
+            raise DctStreamError(reason, bit_offset=exc.bit_offset, frame=self.frame) from None
 
     def get(self, nbits: int) -> int:
         value = 0
@@ -218,9 +258,13 @@ class _In:
             value = (value << 1) | self.bit()
         return value
 
-    def signed(self) -> int:
-        value = self.get(ESCAPE_LEVEL_BITS)
-        return value - (1 << ESCAPE_LEVEL_BITS) if value >> (ESCAPE_LEVEL_BITS - 1) else value
+    def sized(self) -> int:
+        """The inverse of ``_put_sized``."""
+        cat = self.symbol(INTRA_DC)
+        mantissa = self.get(cat)
+        if cat == 0 or mantissa >> (cat - 1):
+            return mantissa
+        return mantissa - (1 << cat) + 1
 
     def symbol(self, table):
         at = self.pos
@@ -230,57 +274,70 @@ class _In:
         return sym
 
 
-def _read_state(inp: _In, widths: tuple[int, ...]) -> tuple[int, ...]:
+def _read_state(inp: _In, previous: tuple[int, ...] | None,
+                widths: tuple[int, ...]) -> tuple[int, ...]:
+    head: tuple[int, ...] = ()
+    if previous is not None and inp.bit():
+        head, widths = (previous[1],), widths[1:]
     at = inp.pos
-    state = tuple(inp.get(w) for w in widths)
-    for v, limit in zip(state, _STATE_LIMITS[widths], strict=True):
+    state = head + tuple(inp.get(w) for w in widths)
+    for v, limit in zip(state, _STATE_LIMITS[len(state)], strict=True):
         if v >= limit:
             raise inp.fail(f"categorical value {v} outside 0..{limit - 1}", at)
     return state
 
 
-def _read_events(inp: _In, intra: bool, widths: tuple[int, ...], length: int) -> list:
+def _read_events(inp: _In, intra: bool, previous: tuple[int, ...] | None,
+                 widths: tuple[int, ...], length: int) -> list:
     events = []
     if intra:
-        events.append((0, _read_state(inp, widths)))
+        previous = _read_state(inp, None, widths)
+        events.append((0, previous))
     while inp.bit():
         at = inp.pos
         frame = inp.get(_FRAME_BITS)
         if frame >= length or (events and frame <= events[-1][0]):
             raise inp.fail(f"event frame {frame} out of order or past the segment "
                            f"({length} frames)", at)
-        events.append((frame, _read_state(inp, widths)))
+        previous = _read_state(inp, previous, widths)
+        events.append((frame, previous))
     return events
 
 
 def read_segment(reader: BitReader, *, intra: bool, mask: np.ndarray, fap_quant: int,
-                 previous_dc: np.ndarray | None, start: int = 0,
+                 previous: SegmentContext | None, start: int = 0,
                  ) -> tuple[DctSegment, SegmentBits]:
     """Parse one segment at the reader's position (the inverse of :func:`write_segment`);
-    ``start`` is the index of its first frame (for error messages and the result)."""
+    ``previous`` is the context after the previous segment (needed for an inter segment),
+    ``start`` the index of its first frame (for error messages and the result)."""
     inp = _In(reader, start)
     begin = inp.pos
     length = SEGMENT_LENGTH if inp.bit() else inp.get(4) + 1
     seg = DctSegment(intra, start, length, np.asarray(mask, dtype=bool).copy(), fap_quant,
                      np.zeros((len(track_names(mask)), SEGMENT_LENGTH), dtype=np.int64))
+    if not intra and previous is None:
+        raise inp.fail("inter DCT segment without a preceding intra segment", begin)
+    ctx = None if intra else previous
     if seg.mask[0]:
-        seg.viseme_events = _read_events(inp, intra, VISEME_STATE_BITS, length)
+        seg.viseme_events = _read_events(inp, intra, ctx and ctx.viseme, VISEME_STATE_BITS,
+                                         length)
     if seg.mask[1]:
-        seg.expression_events = _read_events(inp, intra, EXPRESSION_STATE_BITS, length)
+        seg.expression_events = _read_events(inp, intra, ctx and ctx.expression,
+                                             EXPRESSION_STATE_BITS, length)
     bits = SegmentBits(header_bits=inp.pos - begin)
     for t, name in enumerate(seg.tracks):
         t0 = inp.pos
         if intra:
-            cat = inp.symbol(INTRA_DC)
-            mantissa = inp.get(cat)
-            dc = mantissa if cat == 0 or mantissa >> (cat - 1) else mantissa - (1 << cat) + 1
+            dc = inp.sized()
         else:
             sym = inp.symbol(DC_DIFF)
             if sym == ESCAPE:
-                diff = inp.signed()
+                diff = inp.sized()
+            elif sym and inp.bit():
+                diff = -sym
             else:
-                diff = -sym if sym and inp.bit() else sym
-            dc = int(previous_dc[t]) + diff
+                diff = sym
+            dc = int(ctx.dc[t]) + diff
             if abs(dc) > MAX_LEVEL:
                 raise inp.fail(f"DC level {dc} of track {name} exceeds ±{MAX_LEVEL}", t0)
         seg.levels[t, 0] = dc
@@ -292,7 +349,7 @@ def read_segment(reader: BitReader, *, intra: bool, mask: np.ndarray, fap_quant:
             if sym == END_OF_BLOCK:
                 break
             if sym == ESCAPE:
-                run, level = inp.get(ESCAPE_RUN_BITS), inp.signed()
+                run, level = inp.get(ESCAPE_RUN_BITS), inp.sized()
                 if level == 0:
                     raise inp.fail("escaped AC level 0", at)
             else:

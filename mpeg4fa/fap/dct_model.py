@@ -20,11 +20,19 @@ signalled by the syntax, see ``dct_codec``).
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from mpeg4fa.fap.dct_transform import SEGMENT_LENGTH, forward, pad_segment, quantise, reconstruct
+from mpeg4fa.fap.dct_transform import (
+    AC_DIVISOR,
+    SEGMENT_LENGTH,
+    forward,
+    pad_segment,
+    quantise,
+    reconstruct,
+)
 from mpeg4fa.fap.tables import MAX_BLEND, MAX_INTENSITY, QP
 
 #: Names of the DCT-coded FAP 1/2 sub-fields, in track order.
@@ -86,6 +94,25 @@ class DctSegment:
         return track_steps(self.tracks, self.fap_quant)
 
 
+@dataclass
+class SegmentContext:
+    """What an inter segment is predicted from: the previous segment's DC levels (one per
+    track) and the categorical FAP 1/2 states at its last frame (None if not masked)."""
+
+    dc: np.ndarray
+    viseme: tuple[int, ...] | None
+    expression: tuple[int, ...] | None
+
+    @classmethod
+    def after(cls, seg: DctSegment, before: SegmentContext | None) -> SegmentContext:
+        """The context following ``seg`` (``before``: the one ``seg`` was coded with)."""
+        ctx = None if seg.intra else before
+        viseme = seg.viseme_events[-1][1] if seg.viseme_events else ctx and ctx.viseme
+        expression = (seg.expression_events[-1][1] if seg.expression_events
+                      else ctx and ctx.expression)
+        return cls(seg.levels[:, 0].copy(), viseme, expression)
+
+
 def _events(states: np.ndarray, previous: tuple[int, ...] | None) -> list:
     """Change events of a categorical state over a segment: ``(frame, state)`` wherever the
     state differs from the frame before (or from ``previous`` at frame 0; an intra segment
@@ -100,7 +127,8 @@ def _events(states: np.ndarray, previous: tuple[int, ...] | None) -> list:
     return events
 
 
-def _track_values(seq, names: tuple[str, ...], frames: slice) -> np.ndarray:
+def track_values(seq, names: tuple[str, ...], frames: slice) -> np.ndarray:
+    """``(tracks, frames)`` float64 values of the named tracks over ``frames`` of ``seq``."""
     rows = []
     for name in names:
         if name.startswith("fap"):
@@ -112,63 +140,107 @@ def _track_values(seq, names: tuple[str, ...], frames: slice) -> np.ndarray:
     return np.array(rows, dtype=np.float64).reshape(len(names), -1)
 
 
+def rd_optimise(coeffs: np.ndarray, levels: np.ndarray, step: float, lam: float,
+                rate: Callable[[np.ndarray], int]) -> np.ndarray:
+    """Rate-distortion refinement of one track's AC levels (encoder only, not normative).
+
+    Greedy: while some change of one non-zero level towards zero (to 0, or by one step)
+    lowers ``J = Σ (coeff - level·step)² + lam · rate(levels)``, make the best one.
+    ``coeffs``/``levels`` are the 15 AC values; ``step`` the AC step (FAPU).
+    """
+    levels = levels.copy()
+    cost = float(((coeffs - levels * step) ** 2).sum()) + lam * rate(levels)
+    while True:
+        best = None
+        for k in np.flatnonzero(levels):
+            old = int(levels[k])
+            for cand in {0, old - (1 if old > 0 else -1)}:
+                levels[k] = cand
+                j = float(((coeffs - levels * step) ** 2).sum()) + lam * rate(levels)
+                if j < cost - 1e-9 and (best is None or j < best[0]):
+                    best = (j, k, cand)
+            levels[k] = old
+        if best is None:
+            return levels
+        cost, k, cand = best
+        levels[k] = cand
+
+
 def make_segment(seq, start: int, length: int, *, intra: bool, fap_quant: int,
-                 previous_viseme: tuple[int, ...] | None = None,
-                 previous_expression: tuple[int, ...] | None = None,
-                 ac_dead_zone: float = 0.0) -> DctSegment:
+                 previous: SegmentContext | None = None, ac_dead_zone: float = 0.0,
+                 rd_lambda: float = 0.0,
+                 rate: Callable[[np.ndarray], int] | None = None) -> DctSegment:
     """Quantise frames ``start .. start+length-1`` of ``seq`` (a FapSequence whose mask is
-    constant over them) into a segment; ``previous_*`` are the decoder's categorical states
-    after the previous segment (ignored for an intra segment)."""
+    constant over them) into a segment; ``previous`` is the context after the previous
+    segment (ignored for an intra segment). With ``rd_lambda`` > 0 and a ``rate`` function
+    (bits of 15 AC levels), the AC levels are refined by :func:`rd_optimise` with
+    ``lam = rd_lambda · step²``."""
     mask = seq.mask[start].copy()
     frames = slice(start, start + length)
     names = track_names(mask)
     steps = track_steps(names, fap_quant)
-    values = pad_segment(_track_values(seq, names, frames))
-    levels = quantise(forward(values), steps, ac_dead_zone=ac_dead_zone)
+    values = pad_segment(track_values(seq, names, frames))
+    coeffs = forward(values)
+    levels = quantise(coeffs, steps, ac_dead_zone=ac_dead_zone)
+    if rd_lambda > 0 and rate is not None:
+        for t in range(len(names)):
+            step = steps[t] / AC_DIVISOR
+            levels[t, 1:] = rd_optimise(coeffs[t, 1:], levels[t, 1:], step,
+                                        rd_lambda * step * step, rate)
     seg = DctSegment(intra, start, length, mask, fap_quant, levels)
+    ctx = None if intra else previous
     if mask[0]:
         seg.viseme_events = _events(seq.viseme[frames][:, VISEME_STATE_COLUMNS],
-                                    None if intra else previous_viseme)
+                                    ctx and ctx.viseme)
     if mask[1]:
         seg.expression_events = _events(seq.expression[frames][:, EXPRESSION_STATE_COLUMNS],
-                                        None if intra else previous_expression)
+                                        ctx and ctx.expression)
     return seg
 
 
-def plan_segments(seq, fap_quant: int, *, intra_frames: int = 0,
-                  ac_dead_zone: float = 0.0) -> list[DctSegment]:
-    """Split ``seq`` into segments and quantise them.
+def segment_bounds(seq, *, intra_frames: int = 0,
+                   forced_intra: Iterable[int] = ()) -> list[tuple[int, int, bool]]:
+    """``(start, length, intra)`` of every segment of ``seq``.
 
-    A segment ends after 16 frames, before a mask change and before a gap in the frame
-    numbers; a mask change starts an intra segment, and so does the first segment boundary
-    at least ``intra_frames`` frames after the last intra segment began (0: only at the start
-    and at mask changes).
+    A segment ends after 16 frames and before every intra frame. Intra frames: the first,
+    every mask change, every frame in ``forced_intra`` (an encoder driver's schedule), and
+    the first segment boundary at least ``intra_frames`` frames after the last intra frame
+    (0: no period).
     """
     n = len(seq)
-    segments: list[DctSegment] = []
+    forced = set(forced_intra)
+    changes = np.flatnonzero((seq.mask[1:] != seq.mask[:-1]).any(axis=1)) + 1
+    forced.update(int(c) for c in changes)
+    forced.add(0)
+    bounds: list[tuple[int, int, bool]] = []
     start, last_intra = 0, 0
-    viseme_state: tuple[int, ...] | None = None
-    expression_state: tuple[int, ...] | None = None
     while start < n:
-        stop = start + 1
-        while (stop < n and stop - start < SEGMENT_LENGTH
-               and np.array_equal(seq.mask[stop], seq.mask[start])
-               and seq.frame_numbers[stop] == seq.frame_numbers[stop - 1] + 1):
-            stop += 1
-        intra = (not segments
-                 or not np.array_equal(seq.mask[start], seq.mask[start - 1])
-                 or (intra_frames > 0 and start - last_intra >= intra_frames))
+        intra = start in forced or (intra_frames > 0 and start - last_intra >= intra_frames)
         if intra:
             last_intra = start
-        seg = make_segment(seq, start, stop - start, intra=intra, fap_quant=fap_quant,
-                           previous_viseme=viseme_state, previous_expression=expression_state,
-                           ac_dead_zone=ac_dead_zone)
-        if seg.viseme_events:
-            viseme_state = seg.viseme_events[-1][1]
-        if seg.expression_events:
-            expression_state = seg.expression_events[-1][1]
-        segments.append(seg)
+        stop = start + 1
+        while stop < n and stop - start < SEGMENT_LENGTH and stop not in forced:
+            stop += 1
+        bounds.append((start, stop - start, intra))
         start = stop
+    return bounds
+
+
+def plan_segments(seq, fap_quant: int, *, intra_frames: int = 0,
+                  forced_intra: Iterable[int] = (), ac_dead_zone: float = 0.0,
+                  rd_lambda: float = 0.0,
+                  rate: Callable[[np.ndarray], int] | None = None) -> list[DctSegment]:
+    """Split ``seq`` into segments (:func:`segment_bounds`) and quantise them (options as
+    :func:`make_segment`)."""
+    segments: list[DctSegment] = []
+    ctx: SegmentContext | None = None
+    for start, length, intra in segment_bounds(seq, intra_frames=intra_frames,
+                                               forced_intra=forced_intra):
+        seg = make_segment(seq, start, length, intra=intra, fap_quant=fap_quant,
+                           previous=ctx, ac_dead_zone=ac_dead_zone, rd_lambda=rd_lambda,
+                           rate=rate)
+        ctx = SegmentContext.after(seg, ctx)
+        segments.append(seg)
     return segments
 
 
@@ -216,10 +288,10 @@ def _state_rows(events, initial: tuple[int, ...] | None, length: int, width: int
     return rows
 
 
-def decode_values(seg: DctSegment, previous_viseme: tuple[int, ...] | None,
-                  previous_expression: tuple[int, ...] | None) -> DecodedSegment:
+def decode_values(seg: DctSegment, previous: SegmentContext | None) -> DecodedSegment:
     """The frames a segment decodes to (normative reconstruction, see dct_transform)."""
     length = seg.length
+    ctx = None if seg.intra else previous
     values = np.zeros((length, 68), dtype=np.int32)
     viseme = np.zeros((length, 4), dtype=np.int32)
     expression = np.zeros((length, 6), dtype=np.int32)
@@ -234,8 +306,8 @@ def decode_values(seg: DctSegment, previous_viseme: tuple[int, ...] | None,
             expression[:, _EXPRESSION_COLUMN[name]] = np.clip(recon[t], 0, MAX_INTENSITY)
     if seg.mask[0]:
         viseme[:, VISEME_STATE_COLUMNS] = _state_rows(
-            seg.viseme_events, None if seg.intra else previous_viseme, length, 3)
+            seg.viseme_events, None if ctx is None else ctx.viseme, length, 3)
     if seg.mask[1]:
         expression[:, EXPRESSION_STATE_COLUMNS] = _state_rows(
-            seg.expression_events, None if seg.intra else previous_expression, length, 4)
+            seg.expression_events, None if ctx is None else ctx.expression, length, 4)
     return DecodedSegment(seg.mask.copy(), values, viseme, expression)

@@ -55,11 +55,14 @@ def _unit(a: Vec3, what: str) -> Vec3:
 
 
 def _tan(x: float) -> float:
-    """tan(x) for |x| < π/2 from 30 Taylor terms of sin and cos, in a fixed order.
+    """tan(x) for 0 < x < π/2 from 30 Taylor terms of sin and cos, in a fixed order
+    (above π/4 as 1 / tan(π/2 − x), where the series converges fast).
 
     libm's ``tan`` is not required to be correctly rounded and differs between platforms by
     an ulp now and then; this evaluation uses only IEEE-754 basic operations, so it does not.
     """
+    if x > math.pi / 4:
+        return 1.0 / _tan(math.pi / 2 - x)
     x2 = x * x
     s, c = x, 1.0
     ts, tc = x, 1.0

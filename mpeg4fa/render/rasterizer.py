@@ -11,7 +11,7 @@ Why every machine produces the same bits (docs/conformance.md, render section):
   exact int64 edge functions with the top-left fill rule: a pixel centre on an edge shared by
   two triangles belongs to exactly one of them (no cracks, no double blending);
 * texture filtering and blending are integer: bilinear weights in 1/256 steps, colours
-  combined with ``(a·src + (255 − a)·dst + 127) // 255``.
+  combined with ``round((a·src + (255 − a)·dst) / 255)`` (:func:`blend`).
 """
 
 from __future__ import annotations
@@ -84,27 +84,38 @@ def _screen_vertex(src, i, dst, j, cx, cy, persp):
 
 
 @numba.njit(cache=True)
-def _sample(img, c, u, v):
-    """Bilinear texel of channel ``c`` of ``img`` (H, W, C) at (u, v) (v = 0 top row),
-    clamp-to-edge addressing, integer result 0..255."""
-    th = img.shape[0]
-    tw = img.shape[1]
+def _texel_grid(th, tw, u, v):
+    """Bilinear footprint of (u, v) (v = 0 top row) in a ``th × tw`` texture: the two columns,
+    two rows (clamp-to-edge) and the weights of the second ones in 1/256 steps."""
     # Clamp before the float→int conversion (out-of-range conversion is undefined in LLVM).
     u = min(max(u, -1.0), 2.0)
     v = min(max(v, -1.0), 2.0)
-    fx = np.int64(np.floor((u * tw - 0.5) * 256.0))
-    fy = np.int64(np.floor((v * th - 0.5) * 256.0))
+    # Texel-space position rounded to the nearest 1/256 (a 1:1 mapping reproduces texels).
+    fx = np.int64(np.floor((u * tw - 0.5) * 256.0 + 0.5))
+    fy = np.int64(np.floor((v * th - 0.5) * 256.0 + 0.5))
     x0 = fx >> 8
     y0 = fy >> 8
-    wx = fx & 255
-    wy = fy & 255
     x1 = min(max(x0 + 1, 0), tw - 1)
     y1 = min(max(y0 + 1, 0), th - 1)
     x0 = min(max(x0, 0), tw - 1)
     y0 = min(max(y0, 0), th - 1)
+    return x0, x1, y0, y1, fx & 255, fy & 255
+
+
+@numba.njit(cache=True)
+def _bilerp(img, c, x0, x1, y0, y1, wx, wy):
+    """Channel ``c`` of ``img`` (H, W, C) filtered over the footprint, rounded, 0..255."""
     top = np.int64(img[y0, x0, c]) * (256 - wx) + np.int64(img[y0, x1, c]) * wx
     bottom = np.int64(img[y1, x0, c]) * (256 - wx) + np.int64(img[y1, x1, c]) * wx
     return (top * (256 - wy) + bottom * wy + 32768) >> 16
+
+
+@numba.njit(cache=True)
+def blend(a, src, dst):
+    """``round((a·src + (255 − a)·dst) / 255)`` for 0 ≤ a, src, dst ≤ 255, exactly, without a
+    division (the quotient is never a tie: 2x = 255·odd has no integer solution)."""
+    x = a * src + (255 - a) * dst + 128
+    return (x + (x >> 8)) >> 8
 
 
 @numba.njit(cache=True)
@@ -121,10 +132,27 @@ def _edge_bias(xa, ya, xb, yb):
 
 
 @numba.njit(cache=True)
+def _span(r, step, lo, hi):
+    """Narrow ``lo..hi`` (pixel offsets along a row) to where ``r + k·step >= 0``, exactly."""
+    if step > 0:
+        if r < 0:
+            lo = max(lo, (-r + step - 1) // step)
+    elif step < 0:
+        if r < 0:
+            return 1, 0
+        hi = min(hi, r // (-step))
+    elif r < 0:
+        return 1, 0
+    return lo, hi
+
+
+@numba.njit(cache=True)
 def _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth):
     """Fill one triangle given by rows a, b, c of the screen-vertex table ``sv``."""
     h = colour.shape[0]
     w = colour.shape[1]
+    th = tex.shape[0]
+    tw = tex.shape[1]
     x0 = np.int64(sv[a, 0])
     y0 = np.int64(sv[a, 1])
     x1 = np.int64(sv[b, 0])
@@ -148,13 +176,14 @@ def _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth):
         return
     px = i_lo * _ONE + _HALF
     py = j_lo * _ONE + _HALF
-    # E0 is the weight of vertex a (edge b→c), E1 of b (edge c→a), E2 of c (edge a→b).
-    e0 = (x2 - x1) * (py - y1) - (y2 - y1) * (px - x1) + _edge_bias(x1, y1, x2, y2)
-    e1 = (x0 - x2) * (py - y2) - (y0 - y2) * (px - x2) + _edge_bias(x2, y2, x0, y0)
-    e2 = (x1 - x0) * (py - y0) - (y1 - y0) * (px - x0) + _edge_bias(x0, y0, x1, y1)
+    # E0 is the weight of vertex a (edge b→c), E1 of b (edge c→a), E2 of c (edge a→b); the
+    # top-left bias makes "inside" exactly "biased E >= 0" for all three.
     b0 = _edge_bias(x1, y1, x2, y2)
     b1 = _edge_bias(x2, y2, x0, y0)
     b2 = _edge_bias(x0, y0, x1, y1)
+    e0 = (x2 - x1) * (py - y1) - (y2 - y1) * (px - x1) + b0
+    e1 = (x0 - x2) * (py - y2) - (y0 - y2) * (px - x2) + b1
+    e2 = (x1 - x0) * (py - y0) - (y1 - y0) * (px - x0) + b2
     dx0 = -(y2 - y1) * _ONE
     dx1 = -(y0 - y2) * _ONE
     dx2 = -(y1 - y0) * _ONE
@@ -174,34 +203,32 @@ def _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth):
     v0 = sv[a, 5]
     v1 = sv[b, 5]
     v2 = sv[c, 5]
+    n = i_hi - i_lo
     for j in range(j_lo, j_hi + 1):
-        r0 = e0
-        r1 = e1
-        r2 = e2
-        for i in range(i_lo, i_hi + 1):
-            if r0 >= 0 and r1 >= 0 and r2 >= 0:
-                # Exact edge values (the bias removed) as barycentric numerators.
-                f0 = np.float64(r0 - b0)
-                f1 = np.float64(r1 - b1)
-                f2 = np.float64(r2 - b2)
-                key = (f0 * k0 + f1 * k1 + f2 * k2) * inv_area
-                if key > depth[j, i]:
-                    q0 = f0 * w0
-                    q1 = f1 * w1
-                    q2 = f2 * w2
-                    s = q0 + q1 + q2
-                    u = (q0 * u0 + q1 * u1 + q2 * u2) / s
-                    v = (q0 * v0 + q1 * v1 + q2 * v2) / s
-                    a_ = _sample(alpha, 0, u, v) if has_alpha else 255
-                    if a_ > 0:
-                        depth[j, i] = key
-                        for ch in range(3):
-                            src = _sample(tex, ch, u, v)
-                            dst = np.int64(colour[j, i, ch])
-                            colour[j, i, ch] = (a_ * src + (255 - a_) * dst + 127) // 255
-            r0 += dx0
-            r1 += dx1
-            r2 += dx2
+        lo, hi = _span(e0, dx0, 0, n)
+        lo, hi = _span(e1, dx1, lo, hi)
+        lo, hi = _span(e2, dx2, lo, hi)
+        for k in range(lo, hi + 1):
+            i = i_lo + k
+            # Exact edge values (bias removed) as barycentric numerators.
+            f0 = np.float64(e0 + k * dx0 - b0)
+            f1 = np.float64(e1 + k * dx1 - b1)
+            f2 = np.float64(e2 + k * dx2 - b2)
+            key = (f0 * k0 + f1 * k1 + f2 * k2) * inv_area
+            if key > depth[j, i]:
+                q0 = f0 * w0
+                q1 = f1 * w1
+                q2 = f2 * w2
+                s = 1.0 / (q0 + q1 + q2)
+                u = (q0 * u0 + q1 * u1 + q2 * u2) * s
+                v = (q0 * v0 + q1 * v1 + q2 * v2) * s
+                tx0, tx1, ty0, ty1, wx, wy = _texel_grid(th, tw, u, v)
+                op = _bilerp(alpha, 0, tx0, tx1, ty0, ty1, wx, wy) if has_alpha else 255
+                if op > 0:
+                    depth[j, i] = key
+                    for ch in range(3):
+                        src = _bilerp(tex, ch, tx0, tx1, ty0, ty1, wx, wy)
+                        colour[j, i, ch] = blend(op, src, np.int64(colour[j, i, ch]))
         e0 += dy0
         e1 += dy1
         e2 += dy2

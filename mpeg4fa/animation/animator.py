@@ -1,0 +1,373 @@
+"""FAP frames → deformed, rotated, textured meshes of a 2½-D head (paper Section 4.2).
+
+Pipeline for one frame:
+
+1. FAP 1/2 are folded into the low-level values (:mod:`.keyframes`); masked low-level FAPs
+   are added on top (our rule, docs/conformance.md).
+2. Each translational FAP moves its feature point by ``value × FAPU`` along its axis
+   (:class:`mpeg4fa.fdp.fapu.Fapu`). The lower lip and chin ride with the jaw (FAPs 3, 14, 15);
+   eyelid contours follow FAPs 19–22 along the eye's lens profile so that a closed lid lies
+   exactly on the other lid; the pupil vertices follow the eyeball FAPs 23–26.
+3. Three RBF fields (eq. 7, φ(r) = e^(−r/64)) carry these control displacements to every
+   vertex: the upper lip from the upper mouth, nose and cheek points; the lower lip from the
+   lower mouth and chin points; everything else (face, hindbrain, neck) from one field over
+   all face points, so there are no seams. Static vertices (hindbrain rim, bottom of the neck)
+   are zero-displacement controls in every field.
+4. Head rotation (FAPs 48–50, about the neck joint) with a weight that is 1 on the head and
+   falls to 0 down the neck, applied alike to the mask, the mouth cavity and the image plane.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import LinearNDInterpolator
+
+from mpeg4fa.animation.keyframes import low_level_from_high
+from mpeg4fa.animation.rbf import RbfSystem, apply
+from mpeg4fa.fap.sequence import FapFrame
+from mpeg4fa.fap.tables import FAPS, NUM_FAPS
+from mpeg4fa.fdp.fapu import ANGLE_UNIT, Fapu
+from mpeg4fa.fdp.head_model import LOWER_LIP, NECK, UPPER_LIP, HeadModel
+from mpeg4fa.render import Camera, TexturedMesh
+
+#: Feature points whose displacement follows the jaw, with the fraction (our choice).
+JAW_RIDE: dict[str, float] = {
+    "2.3": 1.0, "8.2": 1.0, "2.8": 0.95, "2.9": 0.95, "8.7": 0.95, "8.8": 0.95,
+    "2.4": 0.5, "2.5": 0.5, "8.3": 0.5, "8.4": 0.5, "2.10": 1.0, "2.11": 1.0, "2.12": 1.0,
+    "2.13": 0.3, "2.14": 0.3,
+}
+#: Feature points no FAP drives that follow the mean of others (our choice).
+DERIVED: dict[str, tuple[str, ...]] = {
+    "8.9": ("8.1", "8.5"), "8.10": ("8.1", "8.6"),
+}
+INNER_UPPER = ("2.2", "2.6", "2.7")
+INNER_LOWER = ("2.3", "2.8", "2.9")
+UPPER_FIELD = INNER_UPPER + ("2.4", "2.5", "8.1", "8.5", "8.6", "8.9", "8.10", "8.3", "8.4",
+                             "9.15", "9.1", "9.2", "9.3", "5.1", "5.2", "5.3", "5.4")
+LOWER_FIELD = INNER_LOWER + ("2.4", "2.5", "8.2", "8.7", "8.8", "8.3", "8.4", "2.1", "2.10",
+                             "2.11", "2.12", "2.13", "2.14", "5.1", "5.2")
+#: Eyeball radius relative to the eye separation ES0 (≈ 12 mm for 64 mm), our choice.
+EYEBALL_RADIUS_ES = 12.0 / 64.0
+#: Rotation weights are quantised to this many steps (a few distinct rotations per frame).
+WEIGHT_STEPS = 64
+#: Image-plane grid spacing, photo pixels.
+PLANE_STEP_PX = 16
+
+
+def _sincos(x: float) -> tuple[float, float]:
+    """sin and cos from a fixed Taylor evaluation (IEEE basic operations only, so the same
+    bits on every machine; |x| ≤ π after range reduction by 2π)."""
+    two_pi = 6.283185307179586
+    x = x - two_pi * round(x / two_pi)
+    x2 = x * x
+    s, c, ts, tc = x, 1.0, x, 1.0
+    for k in range(1, 16):
+        ts = -ts * x2 / ((2 * k) * (2 * k + 1))
+        tc = -tc * x2 / ((2 * k - 1) * (2 * k))
+        s += ts
+        c += tc
+    return s, c
+
+
+def rotation_matrix(pitch: float, yaw: float, roll: float) -> np.ndarray:
+    """R = Ry(yaw) · Rx(pitch) · Rz(roll), radians; +pitch nods down, +yaw turns to the face's
+    left, +roll tilts the top of the head to the face's right (FAPs 48–50, facts §6.2)."""
+    sp, cp = _sincos(pitch)
+    sy, cy = _sincos(yaw)
+    sr, cr = _sincos(roll)
+    rx = np.array([[1, 0, 0], [0, cp, -sp], [0, sp, cp]])
+    ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
+    rz = np.array([[cr, -sr, 0], [sr, cr, 0], [0, 0, 1]])
+    return ry @ rx @ rz
+
+
+@dataclass
+class _Field:
+    """One RBF field: control vertices (indices into the control table) and the vertices it
+    moves, with the precomputed influence matrix."""
+
+    controls: np.ndarray
+    targets: np.ndarray
+    influence: np.ndarray
+
+
+def _one_ring(triangles: np.ndarray, v: int) -> np.ndarray:
+    return np.setdiff1d(np.unique(triangles[(triangles == v).any(axis=1)]), [v])
+
+
+def _cavity_texture() -> np.ndarray:
+    """A small procedural mouth-interior texture: upper teeth, dark mouth, lower teeth."""
+    h, w = 64, 128
+    img = np.zeros((h, w, 3), np.float64)
+    y = (np.arange(h)[:, None] + 0.5) / h
+    x = (np.arange(w)[None, :] + 0.5) / w
+    dark = np.array([52.0, 18.0, 20.0])
+    img[:] = dark * (0.55 + 0.45 * np.sin(np.pi * x))[..., None]
+    tooth = np.abs(((x * 14) % 1.0) - 0.5) < 0.45
+    shade = 0.75 + 0.25 * np.sin(np.pi * x)
+    upper = (y < 0.30) & tooth
+    lower = (y > 0.80) & tooth
+    img[np.broadcast_to(upper, (h, w))] = 0
+    img += (np.broadcast_to(upper, (h, w))[..., None]
+            * (np.array([236.0, 230.0, 214.0]) * shade[..., None]))
+    lower_b = np.broadcast_to(lower, (h, w))
+    img[lower_b] = (np.array([205.0, 198.0, 182.0]) * np.broadcast_to(shade, (h, w))[..., None]
+                    )[lower_b]
+    return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+
+
+class FaceAnimator:
+    """Animates one :class:`HeadModel`; the RBF systems are factorised once, here."""
+
+    def __init__(self, head: HeadModel) -> None:
+        self.head = head
+        self.neutral = head.vertices.astype(np.float64)
+        self.fapu = Fapu.from_feature_points(head.feature_point_positions())
+        fp = head.feature_points
+        self._fap_matrix = self.fapu.displacement_matrix()  # (68, 3) mm per FAPU
+        self._fap_point = np.array([fp.get(f.feature_point, -1) if f.feature_point else -1
+                                    for f in FAPS])
+        self._setup_eyes()
+        self._setup_controls()
+        self._setup_cavity()
+        self._setup_fields()
+        self._setup_rotation_weights()
+        self._setup_plane()
+
+    # -- construction ---------------------------------------------------------------------
+    def _setup_eyes(self) -> None:
+        """Eye contours from the one-ring of each pupil vertex, split into the two lids."""
+        fp, v = self.head.feature_points, self.neutral
+        self._eyes = []
+        for pupil, top, bottom, corners in (("3.5", "3.1", "3.3", ("3.7", "3.11")),
+                                            ("3.6", "3.2", "3.4", ("3.8", "3.12"))):
+            p = fp[pupil]
+            ring = _one_ring(self.head.triangles, p)
+            c0, c1 = fp[corners[0]], fp[corners[1]]
+            mid_y = 0.5 * (v[c0, 1] + v[c1, 1])
+            lid = ring[~np.isin(ring, (c0, c1))]
+            up, lo = lid[v[lid, 1] > mid_y], lid[v[lid, 1] <= mid_y]
+            # the lens profile: opening at each contour vertex relative to the middle
+            x_lo = v[lo, 0]
+            gap_mid = v[fp[top], 1] - v[fp[bottom], 1]
+            y_lo_at_up = np.interp(v[up, 0], np.sort(x_lo), v[lo, 1][np.argsort(x_lo)])
+            x_up = v[up, 0]
+            y_up_at_lo = np.interp(v[lo, 0], np.sort(x_up), v[up, 1][np.argsort(x_up)])
+            prof_up = np.clip((v[up, 1] - y_lo_at_up) / gap_mid, 0, 1)
+            prof_lo = np.clip((y_up_at_lo - v[lo, 1]) / gap_mid, 0, 1)
+            self._eyes.append((p, fp[top], fp[bottom], up, prof_up, lo, prof_lo,
+                               abs(v[c0, 0] - v[c1, 0]) / 2))
+
+    def _setup_controls(self) -> None:
+        """The control table: every vertex whose displacement is set explicitly."""
+        head, fp = self.head, self.head.feature_points
+        ctrl = set(np.flatnonzero(head.static).tolist())
+        ctrl |= {v for label, v in fp.items()}
+        for eye in self._eyes:
+            ctrl |= {eye[0], eye[1], eye[2]} | set(eye[3].tolist()) | set(eye[5].tolist())
+        self._ctrl = np.array(sorted(ctrl))
+        self._ctrl_pos = {int(v): i for i, v in enumerate(self._ctrl)}
+
+    def _setup_cavity(self) -> None:
+        """A grid behind the mouth, set back from the neutral mask surface (hidden when the
+        lips are closed); its upper rows move with the upper lip, the rest with the lower."""
+        v, fp = self.neutral, self.head.feature_points
+        scale = self.fapu.es0 / 64.0
+        x0, x1 = v[fp["8.4"], 0] - 1.5 * scale, v[fp["8.3"], 0] + 1.5 * scale
+        y_top, y_bot = v[fp["8.1"], 1] + 1.0 * scale, v[fp["8.2"], 1] - 2.0 * scale
+        slit = v[fp["2.2"], 1]
+        xs = np.linspace(x0, x1, 11)
+        ys = np.concatenate([np.linspace(y_top, slit, 4)[:-1], np.linspace(slit, y_bot, 6)])
+        gx, gy = np.meshgrid(xs, ys)
+        xy = np.column_stack([gx.ravel(), gy.ravel()])
+        pts, keep = np.unique(np.round(v[:, :2], 4), axis=0, return_index=True)
+        surface = LinearNDInterpolator(pts, v[keep, 2])(xy)
+        z = np.nan_to_num(surface, nan=np.nanmin(surface)) - 6.0 * scale
+        self._cavity_neutral = np.column_stack([xy, z])
+        nx, ny = len(xs), len(ys)
+        idx = np.arange(nx * ny).reshape(ny, nx)
+        a, b, c, d = idx[:-1, :-1], idx[:-1, 1:], idx[1:, :-1], idx[1:, 1:]
+        # counter-clockwise seen from +z (rows go down in y)
+        self._cavity_tris = np.concatenate([np.stack([a, c, b], -1).reshape(-1, 3),
+                                            np.stack([b, c, d], -1).reshape(-1, 3)])
+        self._cavity_uv = np.column_stack([(gx.ravel() - x0) / (x1 - x0),
+                                           (y_top - gy.ravel()) / (y_top - y_bot)])
+        self._cavity_upper = gy.ravel() > slit + 1e-9
+        self._cavity_texture = _cavity_texture()
+
+    def _setup_fields(self) -> None:
+        head, fp, v = self.head, self.head.feature_points, self.neutral
+        static = set(np.flatnonzero(head.static).tolist())
+        lid_ctrl: set[int] = set()
+        for eye in self._eyes:
+            lid_ctrl |= {eye[0], eye[1], eye[2]} | set(eye[3].tolist()) | set(eye[5].tolist())
+        inner = {fp[p] for p in INNER_UPPER + INNER_LOWER if p in fp}
+        face_ctrl = (static | {i for i in fp.values()} | lid_ctrl) - inner
+        upper_ctrl = static | {fp[p] for p in UPPER_FIELD if p in fp}
+        lower_ctrl = static | {fp[p] for p in LOWER_FIELD if p in fp}
+        regions = head.regions
+        n = len(v)
+        explicit = np.zeros(n, bool)
+        explicit[self._ctrl] = True
+        upper_t = np.flatnonzero((regions == UPPER_LIP) & ~explicit)
+        lower_t = np.flatnonzero((regions == LOWER_LIP) & ~explicit)
+        face_t = np.flatnonzero((regions != UPPER_LIP) & (regions != LOWER_LIP) & ~explicit)
+        cav = self._cavity_neutral
+        self._fields = []
+        for ctrl, targets, cav_sel in ((face_ctrl, face_t, None),
+                                       (upper_ctrl, upper_t, self._cavity_upper),
+                                       (lower_ctrl, lower_t, ~self._cavity_upper)):
+            c = np.array(sorted(ctrl))
+            system = RbfSystem.fit(v[c])
+            pts = v[targets] if cav_sel is None else np.vstack([v[targets], cav[cav_sel]])
+            self._fields.append((_Field(np.array([self._ctrl_pos[int(i)] for i in c]),
+                                        targets, system.influence(pts)), cav_sel))
+
+    def _weights(self, xy: np.ndarray) -> np.ndarray:
+        """Rotation weight at neutral positions: 1 on the head, 0 on the body (quantised)."""
+        x, y = xy[:, 0], xy[:, 1]
+        y_top = self._chin_y
+        ramp = np.clip((y - self._neck_bottom_y) / (y_top - self._neck_bottom_y), 0, 1)
+        neck_w = ramp * ramp * (3 - 2 * ramp)
+        side = np.clip((np.abs(x) - self._neck_half) / self._neck_half + 1.0, 0, 1)
+        neck_w = neck_w * (1 - side * side * (3 - 2 * side))
+        head_t = np.clip((y - (y_top - 0.25 * (y_top - self._neck_bottom_y))) /
+                         (0.25 * (y_top - self._neck_bottom_y)), 0, 1)
+        head_w = head_t * head_t * (3 - 2 * head_t)
+        w = np.maximum(neck_w, head_w)
+        return np.rint(w * WEIGHT_STEPS).astype(np.int64)
+
+    def _setup_rotation_weights(self) -> None:
+        v, fp, head = self.neutral, self.head.feature_points, self.head
+        self._chin_y = float(v[fp["2.1"], 1])
+        neck = head.regions == NECK
+        self._neck_bottom_y = float(v[:, 1].min())
+        self._neck_half = float(np.abs(v[neck, 0]).max()) if neck.any() else 40.0
+        self._w_mask = self._weights(v[:, :2])
+        self._w_cavity = self._weights(self._cavity_neutral[:, :2])
+
+    def _setup_plane(self) -> None:
+        head = self.head
+        h, w = head.texture.shape[:2]
+        xs = np.unique(np.append(np.arange(0, w, PLANE_STEP_PX), w)).astype(np.float64)
+        ys = np.unique(np.append(np.arange(0, h, PLANE_STEP_PX), h)).astype(np.float64)
+        gx, gy = np.meshgrid(xs, ys)
+        px = np.column_stack([gx.ravel(), gy.ravel()])
+        xy = head.photo_to_model(px)
+        self._plane_neutral = np.column_stack([xy, np.full(len(xy), head.plane_z)])
+        self._plane_uv = np.column_stack([px[:, 0] / w, px[:, 1] / h]).astype(np.float32)
+        nx, ny = len(xs), len(ys)
+        idx = np.arange(nx * ny).reshape(ny, nx)
+        a, b, c, d = idx[:-1, :-1], idx[:-1, 1:], idx[1:, :-1], idx[1:, 1:]
+        self._plane_tris = np.concatenate([np.stack([a, c, b], -1).reshape(-1, 3),
+                                           np.stack([b, c, d], -1).reshape(-1, 3)])
+        self._w_plane = self._weights(xy)
+
+    # -- per frame ------------------------------------------------------------------------
+    def low_level(self, frame: FapFrame | None) -> np.ndarray:
+        """(68,) float64 FAPU: FAP 1/2 folded in, plus the masked low-level values."""
+        if frame is None:
+            return np.zeros(NUM_FAPS)
+        v = low_level_from_high(frame.viseme if frame.mask[0] else None,
+                                frame.expression if frame.mask[1] else None)
+        low = np.where(frame.mask, np.asarray(frame.values, dtype=np.float64), 0.0)
+        low[:2] = 0.0
+        return v + low
+
+    def control_displacements(self, values: np.ndarray) -> np.ndarray:
+        """(C,3) mm: displacement of every control vertex for 68 FAP values."""
+        fp = self.head.feature_points
+        d_fap = values[:, None] * self._fap_matrix
+        disp: dict[str, np.ndarray] = {}
+        for k, f in enumerate(FAPS):
+            if f.feature_point and f.axis is not None and f.feature_point in fp:
+                disp[f.feature_point] = disp.get(f.feature_point, 0.0) + d_fap[k]
+        jaw = d_fap[2] + d_fap[13] + d_fap[14]
+        for label, frac in JAW_RIDE.items():
+            if label in fp:
+                disp[label] = disp.get(label, 0.0) + frac * jaw
+        for label, sources in DERIVED.items():
+            if label in fp:
+                disp[label] = np.mean([disp.get(s, np.zeros(3)) for s in sources], axis=0)
+        out = np.zeros((len(self._ctrl), 3))
+        for label, d in disp.items():
+            out[self._ctrl_pos[fp[label]]] = d
+        # eyelids along the lens profile; pupils between the lids and turned by the eyeballs
+        radius = EYEBALL_RADIUS_ES * self.fapu.es0
+        for side, (p, top, bottom, up, prof_up, lo, prof_lo, half_w) in enumerate(self._eyes):
+            d_top = out[self._ctrl_pos[top]].copy()
+            d_bot = out[self._ctrl_pos[bottom]].copy()
+            for verts, prof, d in ((up, prof_up, d_top), (lo, prof_lo, d_bot)):
+                for vi, pr in zip(verts, prof, strict=True):
+                    out[self._ctrl_pos[int(vi)]] = d * pr
+            yaw = values[22 + side] * ANGLE_UNIT
+            pitch = values[24 + side] * ANGLE_UNIT
+            sy, _ = _sincos(yaw)
+            sp, _ = _sincos(pitch)
+            shift = np.array([np.clip(radius * sy, -0.45 * half_w, 0.45 * half_w),
+                              -radius * sp, 0.0])
+            out[self._ctrl_pos[p]] = 0.5 * (d_top + d_bot) + shift
+        return out
+
+    def deform(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Mask vertices (V,3) and cavity vertices, mm, for 68 FAP values (before rotation)."""
+        ctrl_d = self.control_displacements(np.asarray(values, dtype=np.float64))
+        disp = np.zeros_like(self.neutral)
+        disp[self._ctrl] = ctrl_d
+        cav_disp = np.zeros_like(self._cavity_neutral)
+        for field, cav_sel in self._fields:
+            res = apply(field.influence, np.ascontiguousarray(ctrl_d[field.controls]))
+            nt = len(field.targets)
+            disp[field.targets] = res[:nt]
+            if cav_sel is not None:
+                cav_disp[cav_sel] = res[nt:]
+        return self.neutral + disp, self._cavity_neutral + cav_disp
+
+    def _rotate(self, points: np.ndarray, weights: np.ndarray, values: np.ndarray
+                ) -> np.ndarray:
+        angles = values[47:50] * ANGLE_UNIT  # pitch, yaw, roll
+        if not np.any(angles):
+            return points
+        joint = self.head.neck_joint.astype(np.float64)
+        out = points.copy()
+        for level in np.unique(weights):
+            if level == 0:
+                continue
+            sel = weights == level
+            t = level / WEIGHT_STEPS
+            r = rotation_matrix(angles[0] * t, angles[1] * t, angles[2] * t)
+            q = points[sel] - joint
+            # fixed-order 3×3 product (no BLAS) for reproducible bits
+            out[sel] = joint + (q[:, :1] * r[:, 0] + q[:, 1:2] * r[:, 1] + q[:, 2:3] * r[:, 2])
+        return out
+
+    def meshes(self, frame: FapFrame | None = None,
+               values: np.ndarray | None = None) -> list[TexturedMesh]:
+        """Image plane, mouth cavity and mask for one frame (or 68 ``values``), in draw order."""
+        vals = self.low_level(frame) if values is None else np.asarray(values, np.float64)
+        mask_v, cav_v = self.deform(vals)
+        mask_v = self._rotate(mask_v, self._w_mask, vals)
+        cav_v = self._rotate(cav_v, self._w_cavity, vals)
+        plane_v = self._rotate(self._plane_neutral, self._w_plane, vals)
+        head = self.head
+        return [
+            TexturedMesh(plane_v, self._plane_tris, self._plane_uv, head.texture, head.alpha),
+            TexturedMesh(cav_v, self._cavity_tris, self._cavity_uv, self._cavity_texture),
+            TexturedMesh(mask_v, head.triangles, head.uv, head.texture),
+        ]
+
+
+def default_camera(head: HeadModel, kind: str = "perspective") -> Camera:
+    """The suggested front view of ``head``: head and shoulders, centred on the face."""
+    v = head.vertices.astype(np.float64)
+    top = float(v[:, 1].max())
+    bottom = float(v[:, 1].min())
+    height = 1.45 * (top - bottom)
+    cy = 0.5 * (top + bottom) + 0.02 * height
+    if kind == "orthographic":
+        return Camera.orthographic((0.0, cy, 1000.0), (0.0, cy, 0.0), height=height)
+    distance = 1200.0
+    fov = 2.0 * np.degrees(np.arctan(0.5 * height / (distance - 50.0)))
+    return Camera.perspective((0.0, cy, distance), (0.0, cy, 0.0), fov_y=round(fov, 3))

@@ -1,0 +1,168 @@
+"""Individualisation (paper Section 2): fit the generic mask to one front photo.
+
+Input: the photo and a point file (JSON, ``docs/formats/head-model.md`` §"Photo point file")
+with the 2-D pixel positions of the feature points, a few rim anchors of the mask and the
+person's contour. The generic mask's x, y are warped onto the photo by an RBF interpolant
+(φ(r) = e^(−r/64), affine term; :mod:`mpeg4fa.animation.rbf`) through the feature points and
+anchors; depth is the generic depth scaled by the warp's overall scale. The photo becomes the
+texture (uv = the orthographic front projection, so the neutral model reproduces the photo) and
+the image plane behind the mask; the alpha table is 255 inside the contour, 0 outside, with a
+linear ramp of :data:`RAMP_PX` pixels centred on the contour line.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+from matplotlib.path import Path as PolyPath
+from PIL import Image
+from scipy import ndimage
+
+from mpeg4fa.animation.rbf import warp
+from mpeg4fa.errors import FileFormatError
+from mpeg4fa.fdp.generic_head import RIM_ANCHORS, generic_head
+from mpeg4fa.fdp.head_model import DATA_DIR, HeadModel
+from mpeg4fa.fdp.points import LABELS
+
+#: Width (photo pixels) of the alpha ramp across the contour.
+RAMP_PX = 3.0
+#: The image plane lies this far behind the mask's rim (mm, before scaling).
+PLANE_OFFSET = 1.0
+DEFAULT_POINTS = DATA_DIR / "grace_hopper.json"
+
+
+class PhotoPointsError(FileFormatError):
+    """A photo point file that is missing fields or holds unusable points."""
+
+
+def load_photo_points(path: str | Path) -> dict:
+    """Read and check a photo point file; returns the parsed dict with numpy arrays."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise PhotoPointsError(f"cannot read point file: {exc}", path=str(path)) from None
+    if not isinstance(data, dict) or data.get("format") != "mpeg4fa-photo-points":
+        raise PhotoPointsError("not an mpeg4fa photo point file (format field)", path=str(path))
+    out = {"path": path, "image": data.get("image")}
+    for key in ("feature_points", "rim"):
+        table = data.get(key)
+        if not isinstance(table, dict):
+            raise PhotoPointsError(f"'{key}' must be an object", path=str(path))
+        for label, xy in table.items():
+            if key == "feature_points" and label not in LABELS:
+                raise PhotoPointsError(f"unknown feature point {label!r}", path=str(path))
+            if key == "rim" and label not in RIM_ANCHORS:
+                raise PhotoPointsError(f"unknown rim anchor {label!r}", path=str(path))
+            if not (isinstance(xy, list) and len(xy) == 2
+                    and all(isinstance(c, int | float) for c in xy)):
+                raise PhotoPointsError(f"{key} {label}: need [x, y] pixels", path=str(path))
+        out[key] = {k: np.asarray(v, np.float64) for k, v in table.items()}
+    contour = np.asarray(data.get("contour", []), dtype=np.float64)
+    if contour.ndim != 2 or contour.shape[1] != 2 or len(contour) < 3:
+        raise PhotoPointsError("'contour' must be a list of at least 3 [x, y] points",
+                               path=str(path))
+    out["contour"] = contour
+    return out
+
+
+def contour_alpha(contour: np.ndarray, width: int, height: int,
+                  ramp: float = RAMP_PX) -> np.ndarray:
+    """(H,W) uint8 alpha: 255 inside the polygon, 0 outside, linear across ``ramp`` pixels."""
+    yy, xx = np.mgrid[0:height, 0:width]
+    centres = np.column_stack([xx.ravel() + 0.5, yy.ravel() + 0.5])
+    inside = PolyPath(np.vstack([contour, contour[:1]]), closed=True).contains_points(centres)
+    inside = inside.reshape(height, width)
+    # signed distance to the contour, positive inside (pixel units)
+    d_in = ndimage.distance_transform_edt(inside)
+    d_out = ndimage.distance_transform_edt(~inside)
+    signed = np.where(inside, d_in - 0.5, 0.5 - d_out)
+    a = np.clip(0.5 + signed / ramp, 0.0, 1.0)
+    return np.rint(a * 255).astype(np.uint8)
+
+
+def individualise(generic: HeadModel, photo: np.ndarray, points: dict,
+                  name: str = "") -> HeadModel:
+    """Fit ``generic`` to ``photo`` (H,W,3 uint8) with the parsed ``points`` file.
+
+    Needs at least the FAPU points (3.1, 3.3, 3.5, 3.6, 9.15, 2.2, 8.3, 8.4) in the file.
+    """
+    photo = np.ascontiguousarray(photo, dtype=np.uint8)
+    h, w = photo.shape[:2]
+    fp_px = points["feature_points"]
+    missing = [p for p in ("3.1", "3.3", "3.5", "3.6", "9.15", "2.2", "8.3", "8.4")
+               if p not in fp_px]
+    if missing:
+        raise PhotoPointsError(f"point file lacks feature points {', '.join(missing)}",
+                               path=str(points.get("path", "<points>")))
+    gv = generic.vertices.astype(np.float64)
+    gfp = generic.feature_points
+    # scale: the photo's eye separation becomes the generic one (mm per photo pixel)
+    es_px = fp_px["3.5"][0] - fp_px["3.6"][0]
+    es_mm = gv[gfp["3.5"], 0] - gv[gfp["3.6"], 0]
+    if not es_px > 0:
+        raise PhotoPointsError("3.5 must lie right of 3.6 in the photo (the face's left is "
+                               "the viewer's right)", path=str(points.get("path", "<points>")))
+    pixel_mm = float(np.float32(es_mm / es_px))
+    # origin: the photo pixel that lands on the generic eyes' midpoint
+    eye_mid_px = 0.5 * (fp_px["3.5"] + fp_px["3.6"])
+    eye_mid_mm = 0.5 * (gv[gfp["3.5"], :2] + gv[gfp["3.6"], :2])
+    origin = np.array([eye_mid_px[0] - eye_mid_mm[0] / pixel_mm,
+                       eye_mid_px[1] + eye_mid_mm[1] / pixel_mm], np.float32)
+
+    def to_mm(px: np.ndarray) -> np.ndarray:
+        return np.array([(px[0] - origin[0]) * pixel_mm, (origin[1] - px[1]) * pixel_mm])
+
+    src, dst = [], []
+    seen: set[tuple[float, float]] = set()  # the lips touch: 2.2 and 2.3 share a position
+    for label, px in fp_px.items():
+        key = tuple(gv[gfp[label], :2]) if label in gfp else None
+        if key is not None and key not in seen:
+            seen.add(key)
+            src.append(gv[gfp[label], :2])
+            dst.append(to_mm(px))
+    rim = np.flatnonzero(gv[:, 2] == 0.0)  # the rim lies exactly on z = 0
+    for name_, px in points["rim"].items():
+        ax, ay = RIM_ANCHORS[name_]
+        v = rim[np.argmin(np.hypot(gv[rim, 0] - ax, gv[rim, 1] - ay))]
+        if tuple(gv[v, :2]) not in seen:
+            seen.add(tuple(gv[v, :2]))
+            src.append(gv[v, :2])
+            dst.append(to_mm(px))
+    src_a, dst_a = np.array(src), np.array(dst)
+    xy = warp(src_a, dst_a, gv[:, :2])
+    # overall scale of the fit: least-squares affine map src → dst
+    aff, *_ = np.linalg.lstsq(np.column_stack([src_a, np.ones(len(src_a))]), dst_a, rcond=None)
+    scale = float(np.sqrt(abs(np.linalg.det(aff[:2, :2]))))
+    z = gv[:, 2] * scale
+    vertices = np.column_stack([xy, z])
+    neck = generic.neck_joint.astype(np.float64)
+    neck_xy = warp(src_a, dst_a, neck[None, :2])[0]
+    neck_joint = np.array([neck_xy[0], neck_xy[1], neck[2] * scale])
+    alpha = contour_alpha(points["contour"], w, h)
+    head = HeadModel(vertices, generic.triangles, np.zeros((len(vertices), 2)), generic.regions,
+                     generic.feature_points, generic.static, neck_joint, photo, alpha,
+                     pixel_mm, origin, -PLANE_OFFSET * scale, name)
+    head.uv = head.projected_uv()
+    # put the geometry on the blob's grid so that file, blob and memory agree exactly
+    return HeadModel.from_bytes(head.to_bytes(), photo, alpha)
+
+
+def individualise_files(photo_path: str | Path, points_path: str | Path,
+                        generic: HeadModel | None = None) -> HeadModel:
+    """:func:`individualise` from a photo file and a point file."""
+    points = load_photo_points(points_path)
+    try:
+        photo = np.asarray(Image.open(photo_path).convert("RGB"))
+    except OSError as exc:
+        raise PhotoPointsError(f"cannot read photo: {exc}", path=str(photo_path)) from None
+    return individualise(generic or generic_head(), photo, points, Path(photo_path).stem)
+
+
+def build_default_head() -> HeadModel:
+    """The embedded default: matplotlib's ``grace_hopper.jpg`` (public domain) with the
+    project's feature points (``mpeg4fa/data/head/grace_hopper.json``)."""
+    points = load_photo_points(DEFAULT_POINTS)
+    return individualise_files(DATA_DIR / points["image"], DEFAULT_POINTS)

@@ -1,0 +1,217 @@
+"""Global head-motion estimation and compensation (paper Section 3).
+
+:func:`estimate_head_motion` alternates (up to convergence):
+
+1. per-frame rigid fit of the head template to the markers that count as rigid
+   (:mod:`mpeg4fa.capture.rigid`, linear or SVD); frames with too few or degenerate
+   reference markers are flagged and interpolated;
+2. the rotation pivot from eq. 4 given those rotations (:mod:`mpeg4fa.capture.pivot`);
+3. the residual translation about the pivot by eq. 3,
+   ``T_k = t_k + R_k c - c`` (so that ``p = R_k (q - c) + c + T_k``);
+4. optionally (our additions, off in the paper's setting): a zero-phase Savitzky–Golay
+   filter of the rotation (axis-angle) and of ``T_k`` over time, and the quasi-rigid
+   refinement, which re-estimates the head template as the mean compensated shape and
+   weights every marker by how rigid it proved (spread of its compensated position), so
+   that markers such as the nose bridge help and lips never do.
+
+:func:`compensate` applies the inverse transforms: compensated positions are in the
+coordinates of the reference frame's head pose.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.signal import savgol_filter
+
+from mpeg4fa.capture.pivot import PivotWeights, estimate_pivot
+from mpeg4fa.capture.rigid import (
+    FITTERS,
+    interpolate_motion,
+    rotation_angle,
+    rotation_matrices,
+    rotation_vectors,
+)
+from mpeg4fa.errors import Mpeg4faError
+
+#: Smallest marker spread (mm) the quasi-rigid weighting distinguishes (noise-free data).
+SPREAD_FLOOR = 0.01
+
+
+class CaptureError(Mpeg4faError, ValueError):
+    """Capture data that cannot be processed (missing reference markers, bad options)."""
+
+
+@dataclass
+class CompensationOptions:
+    """How :func:`estimate_head_motion` works.
+
+    ``smooth`` is the Savitzky–Golay window in seconds (0: per-frame motion, the paper);
+    ``quasi_rigid`` enables the template/weight refinement; markers whose spread exceeds
+    ``rigidity_cut`` times the reference markers' spread get weight 0.
+    """
+
+    method: str = "svd"
+    ref_frame: int = 0
+    smooth: float = 0.0
+    smooth_order: int = 3
+    quasi_rigid: bool = False
+    rigidity_cut: float = 2.0
+    pivot_guess: np.ndarray | None = None
+    pivot_weights: PivotWeights = field(default_factory=PivotWeights)
+    optimizer: str = "gd"
+    tol_mm: float = 1e-3
+    tol_deg: float = 1e-4
+    max_iter: int = 30
+
+
+@dataclass
+class HeadMotion:
+    """Per-frame head motion relative to the reference frame: ``p_k = R_k p_ref + t_k``
+    (mm, capture coordinates), and ``p_k = R_k (p_ref - c) + c + T_k`` about the pivot."""
+
+    rotations: np.ndarray            # (n, 3, 3)
+    translations: np.ndarray         # (n, 3) t_k
+    pivot: np.ndarray                # (3,) c
+    pivot_translations: np.ndarray   # (n, 3) T_k (eq. 3)
+    interpolated: np.ndarray         # (n,) bool: frame had no usable reference
+    weights: np.ndarray              # (m,) final marker weights (0 = not used)
+    template: np.ndarray             # (m, 3) head shape in the reference pose (NaN unknown)
+    iterations: int
+    converged: bool
+    history: list[dict]
+    method: str
+    ref_frame: int
+
+    def report(self, labels: list[str] | None = None) -> dict:
+        """The JSON report of ``mpeg4fa capture compensate``."""
+        out = {
+            "method": self.method,
+            "ref_frame": self.ref_frame,
+            "pivot": [float(v) for v in self.pivot],
+            "iterations": self.iterations,
+            "converged": self.converged,
+            "history": self.history,
+            "interpolated_frames": [int(k) for k in np.flatnonzero(self.interpolated)],
+            "frames": [{"frame": k, "R": np.round(self.rotations[k], 9).tolist(),
+                        "t": np.round(self.translations[k], 6).tolist(),
+                        "T": np.round(self.pivot_translations[k], 6).tolist(),
+                        "interpolated": bool(self.interpolated[k])}
+                       for k in range(len(self.rotations))],
+        }
+        if labels is not None:
+            out["weights"] = {lab: float(w) for lab, w in zip(labels, self.weights,
+                                                               strict=True)}
+        return out
+
+
+def compensate(points: np.ndarray, motion: HeadMotion) -> np.ndarray:
+    """Remove the head motion: ``R_kᵀ (p_k - t_k)`` for every frame (NaN stays NaN)."""
+    return np.einsum("nji,nmj->nmi", motion.rotations,
+                     points - motion.translations[:, None, :])
+
+
+def _smooth(x: np.ndarray, window: int, order: int) -> np.ndarray:
+    if window <= order + 1 or len(x) < window:
+        return x
+    return savgol_filter(x, window, order, axis=0, mode="interp")
+
+
+def estimate_head_motion(points: np.ndarray, reference: list[int], rate: float,
+                         options: CompensationOptions | None = None) -> HeadMotion:
+    """Estimate the head motion of ``points`` ``(n, m, 3)`` (mm, NaN = missing) from the
+    reference markers (column indices ``reference``), frame rate ``rate`` Hz."""
+    opt = options or CompensationOptions()
+    if opt.method not in FITTERS:
+        raise CaptureError(f"method must be one of {', '.join(FITTERS)}, not {opt.method!r}")
+    points = np.asarray(points, dtype=np.float64)
+    n, m = points.shape[:2]
+    if n == 0:
+        raise CaptureError("no frames")
+    if len(reference) < 3:
+        raise CaptureError("at least three reference markers are needed")
+    if not 0 <= opt.ref_frame < n:
+        raise CaptureError(f"reference frame {opt.ref_frame} outside 0..{n - 1}")
+    ref = np.asarray(reference)
+    valid = np.isfinite(points).all(axis=2)
+    missing = [int(j) for j in ref if not valid[opt.ref_frame, j]]
+    if missing:
+        raise CaptureError(f"reference frame {opt.ref_frame}: reference marker(s) "
+                           f"{missing} missing; choose another reference frame")
+    fit = FITTERS[opt.method]
+    weights = np.zeros(m)
+    weights[ref] = 1.0
+    template = np.where(valid[opt.ref_frame][:, None], points[opt.ref_frame], np.nan)
+    origin = (np.asarray(opt.pivot_guess, dtype=np.float64) if opt.pivot_guess is not None
+              else template[ref].mean(axis=0))
+    window = int(round(opt.smooth * rate)) | 1 if opt.smooth > 0 else 0
+
+    pivot = origin.copy()
+    r_prev = None
+    history: list[dict] = []
+    converged = False
+    it = 0
+    for it in range(1, opt.max_iter + 1):
+        used = np.flatnonzero(weights > 0)
+        r, t, ok = fit(template[used], points[:, used], weights[used])
+        if not ok.any():
+            raise CaptureError("no frame has three usable, non-collinear reference markers")
+        r, t = interpolate_motion(r, t, ok)
+        w_frames = np.where(valid[:, used], weights[used], 0.0)
+        w_frames[~ok] = 0.0
+        res = estimate_pivot(template[used], points[:, used], r, w_frames, origin,
+                             start=pivot, weights=opt.pivot_weights, optimizer=opt.optimizer)
+        step_mm = float(np.linalg.norm(res.pivot - pivot))
+        pivot = res.pivot
+        big_t = t + np.einsum("nij,j->ni", r, pivot) - pivot          # eq. 3
+        if window:
+            r = rotation_matrices(_smooth(rotation_vectors(r), window, opt.smooth_order))
+            big_t = _smooth(big_t, window, opt.smooth_order)
+        t = pivot + big_t - np.einsum("nij,j->ni", r, pivot)
+        step_deg = (float(np.degrees(rotation_angle(
+            np.einsum("nij,nkj->nik", r, r_prev)).max())) if r_prev is not None else np.inf)
+        w_step = 0.0
+        if opt.quasi_rigid:
+            comp = np.einsum("nji,nmj->nmi", r, points - t[:, None, :])
+            comp[~ok] = np.nan
+            template, new_w = _rigidity_weights(comp, ref, opt.rigidity_cut)
+            w_step = float(np.abs(new_w - weights).max())
+            weights = new_w
+        history.append({"iteration": it, "pivot": [float(v) for v in pivot],
+                        "pivot_cost": res.cost, "pivot_step_mm": step_mm,
+                        "rotation_step_deg": None if r_prev is None else step_deg,
+                        "descent_iterations": res.iterations,
+                        "markers_used": int((weights > 0).sum())})
+        r_prev = r
+        if it > 1 and step_mm < opt.tol_mm and step_deg < opt.tol_deg and w_step < 1e-3:
+            converged = True
+            break
+
+    # express everything relative to the reference frame's (estimated) pose
+    r0, t0 = r[opt.ref_frame], t[opt.ref_frame]
+    rot = np.einsum("nij,kj->nik", r, r0)
+    trans = t - np.einsum("nij,j->ni", rot, t0)
+    template = template @ r0.T + t0
+    big_t = trans + np.einsum("nij,j->ni", rot, pivot) - pivot
+    return HeadMotion(rot, trans, pivot, big_t, ~ok, weights, template, it, converged,
+                      history, opt.method, opt.ref_frame)
+
+
+def _rigidity_weights(comp: np.ndarray, ref: np.ndarray, cut: float
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """Head template (mean compensated shape) and rigidity weights in [0, 1]."""
+    with np.errstate(invalid="ignore"):
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            template = np.nanmean(comp, axis=0)
+            spread = np.sqrt(np.nanmean(((comp - template) ** 2).sum(axis=2), axis=0) / 3.0)
+    spread_ref = max(float(np.median(spread[ref])), SPREAD_FLOOR)
+    spread = np.where(np.isfinite(spread), spread, np.inf)
+    w = (spread_ref / np.maximum(spread, spread_ref)) ** 2
+    w[spread > cut * spread_ref] = 0.0
+    w[ref] = np.maximum(w[ref], 1e-3)
+    w[~np.isfinite(template).all(axis=1)] = 0.0
+    return template, w

@@ -1,0 +1,91 @@
+"""The container-neutral record of a talk: speech track, FAP track and head assets.
+
+Both containers (VRT, ASF) mux a :class:`Talk` and demux it back bit-exactly: the same
+speech frames on the same slots, the same FAP access units on the same frame numbers, the
+same head-asset bytes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from fractions import Fraction
+
+from mpeg4fa.speech.codecs import SpeechTrack
+
+#: FAP payload codecs carried by the containers and their 1-byte ids (VRT and ASF).
+FAP_CODECS: dict[str, int] = {"raw": 1, "arith": 2, "dct": 3}
+FAP_CODEC_NAMES: dict[int, str] = {v: k for k, v in FAP_CODECS.items()}
+
+
+@dataclass(frozen=True)
+class FapUnit:
+    """One FAP access unit: the coded bytes of FAP frame ``index`` (0-based)."""
+
+    index: int
+    data: bytes
+
+
+@dataclass
+class FapTrack:
+    """Time-stamped FAP access units of one codec at ``frame_rate`` frames per second.
+
+    ``config`` is what the FAP decoder needs before the first unit (the codec's stream
+    header); ``units`` are in increasing frame order.
+    """
+
+    codec: str
+    frame_rate: float
+    units: list[FapUnit] = field(default_factory=list)
+    config: bytes = b""
+
+    def pts_ms(self, unit: FapUnit) -> int:
+        """Presentation time of ``unit`` in whole milliseconds."""
+        return round(unit.index * 1000 / self.frame_rate)
+
+    @property
+    def rate_fraction(self) -> Fraction:
+        """The frame rate as a fraction with a denominator ≤ 1001 (stored in containers)."""
+        return Fraction(self.frame_rate).limit_denominator(1001)
+
+    @property
+    def payload_bytes(self) -> int:
+        return sum(len(u.data) for u in self.units)
+
+    @property
+    def duration_ms(self) -> int:
+        """End of the last frame in milliseconds (0 without units)."""
+        if not self.units:
+            return 0
+        return round((self.units[-1].index + 1) * 1000 / self.frame_rate)
+
+
+@dataclass
+class HeadAssets:
+    """The head as carried in a container header (§5, Fig. 7): the serialised head model,
+    the texture JPEG, an optional background JPEG and the alpha-blending table as a
+    greyscale PNG in texture space."""
+
+    model: bytes
+    texture: bytes = b""
+    background: bytes = b""
+    alpha: bytes = b""
+
+    @property
+    def total_bytes(self) -> int:
+        return len(self.model) + len(self.texture) + len(self.background) + len(self.alpha)
+
+
+@dataclass
+class Talk:
+    """What a container carries; any part may be absent."""
+
+    speech: SpeechTrack | None = None
+    faps: FapTrack | None = None
+    head: HeadAssets | None = None
+    title: str = ""
+
+    @property
+    def duration_ms(self) -> int:
+        """The longer of the speech and FAP durations, in milliseconds."""
+        speech = round(self.speech.duration * 1000) if self.speech else 0
+        return max(speech, self.faps.duration_ms if self.faps else 0)

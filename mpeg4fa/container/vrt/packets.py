@@ -1,0 +1,436 @@
+"""VRT stream layout (``docs/formats/vrt.md``): file header, packet framing and one class per
+packet type, registered by its type code, each with symmetric ``parse``/``render``.
+
+Everything is little-endian. A packet is::
+
+    0   2  sync  b"VP"
+    2   1  type
+    3   3  payload length n (unsigned 24-bit)
+    6   4  pts, milliseconds (header packets: 0)
+    10  n  payload
+    10+n 4 CRC-32 (zlib.crc32) of bytes 2 .. 10+n (type, length, pts, payload)
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+from mpeg4fa.container.talk import FAP_CODEC_NAMES, FAP_CODECS, FapUnit
+from mpeg4fa.errors import FileFormatError
+from mpeg4fa.speech.codecs import SpeechFrame, g723_frame_size
+
+MAGIC = b"VRTS"
+VERSION = 1
+FILE_HEADER_SIZE = 12
+SYNC = b"VP"
+PACKET_HEADER_SIZE = 10
+CRC_SIZE = 4
+PACKET_OVERHEAD = PACKET_HEADER_SIZE + CRC_SIZE
+MAX_PAYLOAD = (1 << 24) - 1
+
+#: Speech codec ids in the StreamInfo packet.
+SPEECH_CODECS: dict[str, int] = {"g723_1": 1, "opus": 2}
+SPEECH_CODEC_NAMES: dict[int, str] = {v: k for k, v in SPEECH_CODECS.items()}
+#: Run stream ids inside a Media packet.
+RUN_SPEECH, RUN_FAP = 0, 1
+
+
+class VrtError(FileFormatError):
+    """A VRT stream does not follow docs/formats/vrt.md (names the stream and byte offset)."""
+
+
+def crc32(data: bytes) -> int:
+    return zlib.crc32(data) & 0xFFFFFFFF
+
+
+# -- file header --------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class FileHeader:
+    """The 12-byte file header: magic, version, flags, header packet count, CRC-32."""
+
+    header_packets: int
+    version: int = VERSION
+    flags: int = 0
+
+    def render(self) -> bytes:
+        head = MAGIC + struct.pack("<BBH", self.version, self.flags, self.header_packets)
+        return head + struct.pack("<I", crc32(head))
+
+    @classmethod
+    def parse(cls, data: bytes, path: str | None = None) -> FileHeader:
+        if len(data) < FILE_HEADER_SIZE:
+            raise VrtError(f"file header needs {FILE_HEADER_SIZE} bytes, got {len(data)}",
+                           path=path, offset=0)
+        if data[:4] != MAGIC:
+            raise VrtError(f"bad magic {data[:4]!r}, expected {MAGIC!r}", path=path, offset=0)
+        version, flags, count = struct.unpack_from("<BBH", data, 4)
+        if version != VERSION:
+            raise VrtError(f"unsupported VRT version {version}", path=path, offset=4)
+        (crc,) = struct.unpack_from("<I", data, 8)
+        if crc != crc32(data[:8]):
+            raise VrtError("file header CRC mismatch", path=path, offset=8)
+        return cls(count, version, flags)
+
+
+# -- packet framing -----------------------------------------------------------------------
+
+def frame_packet(ptype: int, pts_ms: int, payload: bytes) -> bytes:
+    """Sync, header, payload and CRC of one packet."""
+    if len(payload) > MAX_PAYLOAD:
+        raise VrtError(f"packet payload of {len(payload)} bytes exceeds {MAX_PAYLOAD}")
+    if not 0 <= pts_ms <= 0xFFFFFFFF:
+        raise VrtError(f"pts {pts_ms} ms outside 0..2^32-1")
+    body = struct.pack("<B", ptype) + len(payload).to_bytes(3, "little") + \
+        struct.pack("<I", pts_ms) + payload
+    return SYNC + body + struct.pack("<I", crc32(body))
+
+
+@dataclass(frozen=True)
+class PacketHeader:
+    """The fixed 10 bytes before a payload."""
+
+    ptype: int
+    length: int
+    pts_ms: int
+
+    @classmethod
+    def parse(cls, data: bytes) -> PacketHeader | None:
+        """The header at the start of ``data`` (≥ 10 bytes), or None if the sync is wrong."""
+        if data[:2] != SYNC:
+            return None
+        ptype = data[2]
+        length = int.from_bytes(data[3:6], "little")
+        (pts,) = struct.unpack_from("<I", data, 6)
+        return cls(ptype, length, pts)
+
+    @property
+    def total(self) -> int:
+        return PACKET_OVERHEAD + self.length
+
+
+def check_crc(packet: bytes) -> bool:
+    """True when the CRC at the end of ``packet`` (a whole framed packet) matches."""
+    (crc,) = struct.unpack_from("<I", packet, len(packet) - CRC_SIZE)
+    return crc == crc32(packet[2:-CRC_SIZE])
+
+
+# -- bounded reads ------------------------------------------------------------------------
+
+class _Cursor:
+    """Bounds-checked reads from a payload; errors name the stream offset."""
+
+    def __init__(self, data: bytes, offset: int, path: str | None) -> None:
+        self.data, self.pos, self.base, self.path = data, 0, offset, path
+
+    def fail(self, message: str) -> VrtError:
+        return VrtError(message, path=self.path, offset=self.base + self.pos)
+
+    def take(self, n: int) -> bytes:
+        if n < 0 or self.pos + n > len(self.data):
+            raise self.fail(f"needs {n} bytes, {len(self.data) - self.pos} left in packet")
+        out = self.data[self.pos:self.pos + n]
+        self.pos += n
+        return out
+
+    def unpack(self, fmt: str) -> tuple:
+        return struct.unpack(fmt, self.take(struct.calcsize(fmt)))
+
+    def peek_byte(self) -> int:
+        if not self.left:
+            raise self.fail("packet ends inside a run")
+        return self.data[self.pos]
+
+    def leb128(self) -> int:
+        value = shift = 0
+        while True:
+            (byte,) = self.take(1)
+            value |= (byte & 0x7F) << shift
+            if byte < 0x80:
+                return value
+            shift += 7
+            if shift > 28:
+                raise self.fail("LEB128 number longer than 5 bytes")
+
+    def string(self) -> str:
+        (n,) = self.unpack("<H")
+        try:
+            return self.take(n).decode("utf-8")
+        except UnicodeDecodeError:
+            raise self.fail("string is not UTF-8") from None
+
+    @property
+    def left(self) -> int:
+        return len(self.data) - self.pos
+
+
+def leb128(value: int) -> bytes:
+    """Unsigned LEB128: 7 bits per byte, least significant first, high bit = more."""
+    out = bytearray()
+    while True:
+        byte = value & 0x7F
+        value >>= 7
+        if value:
+            out.append(byte | 0x80)
+        else:
+            out.append(byte)
+            return bytes(out)
+
+
+# -- packet types -------------------------------------------------------------------------
+
+PACKET_TYPES: dict[int, type[VrtPacket]] = {}
+
+
+def _register(cls: type[VrtPacket]) -> type[VrtPacket]:
+    PACKET_TYPES[cls.TYPE] = cls
+    return cls
+
+
+class VrtPacket:
+    """Base of all packet types: ``TYPE`` code, ``HEADER`` (part of the stream header)."""
+
+    TYPE: ClassVar[int]
+    HEADER: ClassVar[bool] = True
+    pts_ms: int = 0
+
+    def render_payload(self) -> bytes:
+        raise TypeError(f"{type(self).__name__} has no payload renderer")
+
+    @classmethod
+    def parse_payload(cls, cursor: _Cursor, pts_ms: int) -> VrtPacket:
+        raise TypeError(f"{cls.__name__} has no payload parser")
+
+    def render(self) -> bytes:
+        return frame_packet(self.TYPE, self.pts_ms, self.render_payload())
+
+
+def parse_packet(packet: bytes, offset: int = 0, path: str | None = None,
+                 speech_codec: str = "g723_1") -> VrtPacket:
+    """The typed packet of one framed, CRC-checked packet starting at stream ``offset``.
+
+    ``speech_codec`` (from the StreamInfo packet) says how speech runs are delimited.
+    """
+    header = PacketHeader.parse(packet)
+    if header is None:
+        raise VrtError("no packet sync", path=path, offset=offset)
+    cls = PACKET_TYPES.get(header.ptype)
+    if cls is None:
+        return UnknownPacket(header.ptype, packet[PACKET_HEADER_SIZE:-CRC_SIZE], header.pts_ms)
+    cursor = _Cursor(packet[PACKET_HEADER_SIZE:-CRC_SIZE], offset + PACKET_HEADER_SIZE, path)
+    if cls is MediaPacket:
+        result = MediaPacket.parse_payload(cursor, header.pts_ms, speech_codec)
+    else:
+        result = cls.parse_payload(cursor, header.pts_ms)
+    if cursor.left:
+        raise cursor.fail(f"{cursor.left} unexpected bytes at the end of a "
+                          f"{cls.__name__}")
+    return result
+
+
+@dataclass
+class UnknownPacket(VrtPacket):
+    """A packet of a type this version does not know (kept, skipped by players)."""
+
+    ptype: int
+    payload: bytes
+    pts_ms: int = 0
+
+    def render(self) -> bytes:
+        return frame_packet(self.ptype, self.pts_ms, self.payload)
+
+
+@_register
+@dataclass
+class StreamInfo(VrtPacket):
+    """Type 0x01, the first header packet: what the streams are.
+
+    ``speech_codec`` is "" when there is no speech; ``fap_codec`` "" when no FAPs.
+    """
+
+    TYPE: ClassVar[int] = 0x01
+    duration_ms: int = 0
+    speech_codec: str = ""
+    speech_rate: int = 0
+    speech_frame_ms: int = 0
+    speech_bitrate: int = 0
+    speech_samples: int = 0
+    speech_config: bytes = b""
+    fap_codec: str = ""
+    fap_rate_num: int = 25
+    fap_rate_den: int = 1
+    fap_frames: int = 0
+    fap_config: bytes = b""
+    title: str = ""
+    pts_ms: int = 0
+
+    def render_payload(self) -> bytes:
+        title = self.title.encode("utf-8")
+        return b"".join([
+            struct.pack("<I", self.duration_ms),
+            struct.pack("<BIHII", SPEECH_CODECS.get(self.speech_codec, 0), self.speech_rate,
+                        self.speech_frame_ms, self.speech_bitrate, self.speech_samples),
+            struct.pack("<H", len(self.speech_config)), self.speech_config,
+            struct.pack("<BHHI", FAP_CODECS.get(self.fap_codec, 0), self.fap_rate_num,
+                        self.fap_rate_den, self.fap_frames),
+            struct.pack("<I", len(self.fap_config)), self.fap_config,
+            struct.pack("<H", len(title)), title,
+        ])
+
+    @classmethod
+    def parse_payload(cls, cursor: _Cursor, pts_ms: int) -> StreamInfo:
+        (duration,) = cursor.unpack("<I")
+        sc, rate, frame_ms, bitrate, samples = cursor.unpack("<BIHII")
+        if sc and sc not in SPEECH_CODEC_NAMES:
+            raise cursor.fail(f"unknown speech codec id {sc}")
+        (n,) = cursor.unpack("<H")
+        speech_config = cursor.take(n)
+        fc, num, den, frames = cursor.unpack("<BHHI")
+        if fc and fc not in FAP_CODEC_NAMES:
+            raise cursor.fail(f"unknown FAP codec id {fc}")
+        if fc and (num == 0 or den == 0):
+            raise cursor.fail(f"FAP frame rate {num}/{den} is not positive")
+        if sc and (rate == 0 or frame_ms == 0):
+            raise cursor.fail("speech sample rate and frame duration must be positive")
+        (n,) = cursor.unpack("<I")
+        fap_config = cursor.take(n)
+        title = cursor.string()
+        return cls(duration, SPEECH_CODEC_NAMES.get(sc, ""), rate, frame_ms, bitrate, samples,
+                   speech_config, FAP_CODEC_NAMES.get(fc, ""), num, den, frames, fap_config,
+                   title, pts_ms)
+
+
+@dataclass
+class _BlobPacket(VrtPacket):
+    """A header packet whose payload is one opaque blob."""
+
+    data: bytes = b""
+    pts_ms: int = 0
+
+    def render_payload(self) -> bytes:
+        return self.data
+
+    @classmethod
+    def parse_payload(cls, cursor: _Cursor, pts_ms: int) -> _BlobPacket:
+        return cls(cursor.take(cursor.left), pts_ms)
+
+
+@_register
+class HeadModelPacket(_BlobPacket):
+    """Type 0x02: the serialised head model (``HeadModel.to_bytes()``)."""
+
+    TYPE: ClassVar[int] = 0x02
+
+
+@_register
+class TexturePacket(_BlobPacket):
+    """Type 0x03: the face texture, a JPEG file."""
+
+    TYPE: ClassVar[int] = 0x03
+
+
+@_register
+class BackgroundPacket(_BlobPacket):
+    """Type 0x04: the optional background image, a JPEG file."""
+
+    TYPE: ClassVar[int] = 0x04
+
+
+@_register
+class AlphaPacket(_BlobPacket):
+    """Type 0x05: the alpha-blending table in texture space, a greyscale PNG file."""
+
+    TYPE: ClassVar[int] = 0x05
+
+
+@_register
+@dataclass
+class MediaPacket(VrtPacket):
+    """Type 0x10: speech frames and FAP access units of one time window, as runs.
+
+    Run: stream (BYTE, 0 speech / 1 FAP), first slot or frame index (LEB128), count
+    (LEB128, ≥ 1), then ``count`` units on consecutive indices. G.723.1 frames are stored back to back
+    (self-delimiting by their type bits); Opus frames and FAP units are each preceded by
+    a LEB128 length. The speech codec comes from the StreamInfo packet (``speech_codec``).
+    """
+
+    TYPE: ClassVar[int] = 0x10
+    HEADER: ClassVar[bool] = False
+    pts_ms: int = 0
+    speech: list[SpeechFrame] = field(default_factory=list)
+    faps: list[FapUnit] = field(default_factory=list)
+    speech_codec: str = "g723_1"
+
+    def render_payload(self) -> bytes:
+        out = bytearray()
+        for stream, units in ((RUN_SPEECH, self.speech), (RUN_FAP, self.faps)):
+            self_delimiting = stream == RUN_SPEECH and self.speech_codec == "g723_1"
+            for run in _runs(units):
+                out += bytes([stream]) + leb128(run[0].index) + leb128(len(run))
+                for unit in run:
+                    if not self_delimiting:
+                        out += leb128(len(unit.data))
+                    out += unit.data
+        return bytes(out)
+
+    @classmethod
+    def parse_payload(cls, cursor: _Cursor, pts_ms: int,
+                      speech_codec: str = "g723_1") -> MediaPacket:
+        packet = cls(pts_ms, speech_codec=speech_codec)
+        while cursor.left:
+            (stream,) = cursor.take(1)
+            first = cursor.leb128()
+            count = cursor.leb128()
+            if stream not in (RUN_SPEECH, RUN_FAP):
+                raise cursor.fail(f"unknown run stream {stream}")
+            # Every unit takes at least one byte: the count cannot exceed what is left.
+            if count == 0 or count > cursor.left:
+                raise cursor.fail(f"run count {count} impossible with {cursor.left} bytes "
+                                  "left")
+            for k in range(count):
+                if stream == RUN_SPEECH and speech_codec == "g723_1":
+                    size = g723_frame_size(cursor.peek_byte())
+                else:
+                    size = cursor.leb128()
+                data = cursor.take(size)
+                if stream == RUN_SPEECH:
+                    packet.speech.append(SpeechFrame(first + k, data))
+                else:
+                    packet.faps.append(FapUnit(first + k, data))
+        return packet
+
+
+def _runs(units: list) -> list[list]:
+    """Split units (sorted by index) into runs of consecutive indices."""
+    runs: list[list] = []
+    for unit in units:
+        if runs and unit.index == runs[-1][-1].index + 1:
+            runs[-1].append(unit)
+        else:
+            runs.append([unit])
+    return runs
+
+
+@_register
+@dataclass
+class EndPacket(VrtPacket):
+    """Type 0x7F, the last packet: how many packets came before it (file header excluded).
+
+    Its pts is the duration in ms. A stream without it was cut short.
+    """
+
+    TYPE: ClassVar[int] = 0x7F
+    HEADER: ClassVar[bool] = False
+    packet_count: int = 0
+    pts_ms: int = 0
+
+    def render_payload(self) -> bytes:
+        return struct.pack("<I", self.packet_count)
+
+    @classmethod
+    def parse_payload(cls, cursor: _Cursor, pts_ms: int) -> EndPacket:
+        (count,) = cursor.unpack("<I")
+        return cls(count, pts_ms)

@@ -1,0 +1,275 @@
+"""The DCT face coder (``coding_type`` 1) inside the ``fba_object`` stream.
+
+Registered with :func:`mpeg4fa.fap.fba_syntax.register_face_coder`. Stream structure (our
+choice, facts §5 is silent on how planes relate to segments; ``docs/formats/fap-dct.md``
+§2): every frame keeps its own ``fba_object_plane`` (so plane headers, PTS, skip counts,
+packets and plane start codes work as in the predictive mode), and
+
+* the plane of a segment's first frame carries the whole segment: an intra plane
+  (``coding_type`` = 1) an intra segment, a P plane an inter segment;
+* the planes of the segment's other frames carry no face data at all (header only);
+* intra segments start at intra planes only, so a decoder can start (seek, resync) at any
+  intra plane; a mask change starts an intra plane, hence an intra segment.
+
+The encoder therefore needs a look-ahead of one segment (16 frames).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mpeg4fa.fap.bitio import BitReader, BitWriter
+from mpeg4fa.fap.dct_codec import SegmentBits, ac_bits, read_segment, write_segment
+from mpeg4fa.fap.dct_model import (
+    DctSegment,
+    DecodedSegment,
+    SegmentContext,
+    decode_values,
+    plan_segments,
+)
+from mpeg4fa.fap.fba_encoder import (
+    FbaEncodeResult,
+    FbaEncoderOptions,
+    FbaWriter,
+    frame_rate_fields,
+)
+from mpeg4fa.fap.fba_syntax import (
+    DCT_CODING,
+    FaceCoder,
+    FaceFrame,
+    FbaStreamError,
+    IntraHeader,
+    PlaneHeader,
+    mask_types_for,
+    register_face_coder,
+)
+from mpeg4fa.fap.sequence import FapSequence
+
+
+@dataclass(frozen=True)
+class SegmentRecord:
+    """One decoded segment, for ``inspect --show-frames``: where it starts (frame index
+    and bit offset), its length, type, quantised coefficients and bits."""
+
+    frame: int
+    bit_offset: int
+    segment: DctSegment
+    bits: SegmentBits
+
+    def as_dict(self) -> dict:
+        seg, bits = self.segment, self.bits
+        return {
+            "frame": self.frame, "length": seg.length, "type": "I" if seg.intra else "P",
+            "bit_offset": self.bit_offset, "bits": bits.total, "header_bits": bits.header_bits,
+            "fap_quant": seg.fap_quant,
+            "viseme_events": [[f, list(s)] for f, s in seg.viseme_events],
+            "expression_events": [[f, list(s)] for f, s in seg.expression_events],
+            "tracks": [
+                {"track": tb.name, "step": int(step), "dc": int(levels[0]),
+                 "ac": [int(v) for v in levels[1:]], "dc_bits": tb.dc_bits,
+                 "ac_bits": tb.ac_bits}
+                for tb, step, levels in zip(bits.tracks, seg.steps, seg.levels, strict=True)],
+        }
+
+
+def _frames(dec: DecodedSegment) -> list[FaceFrame]:
+    return [FaceFrame(dec.values[n].astype(np.int64), dec.viseme[n].astype(np.int64),
+                      dec.expression[n].astype(np.int64)) for n in range(len(dec.values))]
+
+
+@dataclass
+class DctDecoderState:
+    """What the decoder carries between planes: the governing intra header, the prediction
+    context of the last segment, and the decoded frames of the current segment still to be
+    handed out (one per plane)."""
+
+    header: IntraHeader | None = None
+    context: SegmentContext | None = None
+    pending: list[FaceFrame] = field(default_factory=list)
+
+    def copy(self) -> DctDecoderState:
+        return DctDecoderState(self.header, self.context, list(self.pending))
+
+
+class DctDecoder:
+    """The :class:`~mpeg4fa.fap.fba_syntax.FaceDecoder` of ``coding_type`` 1. ``segments``
+    logs every segment decoded (for inspection)."""
+
+    def __init__(self) -> None:
+        self.state = DctDecoderState()
+        self.segments: list[SegmentRecord] = []
+
+    def _segment(self, r: BitReader, intra: bool, frame: int) -> FaceFrame:
+        s = self.state
+        at = r.pos
+        seg, bits = read_segment(r, intra=intra, mask=s.header.mask, fap_quant=s.header.quant,
+                                 previous=s.context, start=frame)
+        decoded = decode_values(seg, s.context)
+        s.context = SegmentContext.after(seg, s.context)
+        s.pending = _frames(decoded)
+        self.segments.append(SegmentRecord(frame, at, seg, bits))
+        return s.pending.pop(0)
+
+    def decode_intra(self, r: BitReader, header: IntraHeader, frame: int) -> FaceFrame:
+        # An intra plane always starts an intra segment; frames left of a segment cut short
+        # (after a resync) are dropped.
+        self.state = DctDecoderState(header)
+        return self._segment(r, True, frame)
+
+    def decode_predictive(self, r: BitReader, frame: int) -> FaceFrame:
+        s = self.state
+        if s.pending:
+            return s.pending.pop(0)
+        if s.header is None:
+            raise FbaStreamError("DCT P plane before an intra plane", bit_offset=r.pos,
+                                 frame=frame)
+        return self._segment(r, False, frame)
+
+
+# -- encoding -------------------------------------------------------------------------------
+class DctEncoder:
+    """The :class:`~mpeg4fa.fap.fba_syntax.FaceEncoder` of ``coding_type`` 1.
+
+    Segments are planned ahead from the whole sequence (the 16-frame look-ahead):
+    :meth:`encode_intra` receives the segments of the intra period it opens and writes each
+    one at the plane of its first frame; the other planes get no face data. ``targets`` are
+    therefore not used. ``segment_bits`` logs the bits of every segment written.
+    """
+
+    def __init__(self) -> None:
+        self.context: SegmentContext | None = None
+        self.queue: dict[int, DctSegment] = {}
+        self.pending: list[FaceFrame] = []
+        self.segment_bits: list[tuple[int, SegmentBits]] = []
+
+    def _emit(self, w: BitWriter, frame: int) -> FaceFrame:
+        seg = self.queue.pop(frame, None)
+        if seg is None:
+            raise ValueError(f"no DCT segment planned to start at frame {frame}")
+        self.segment_bits.append((frame, write_segment(w, seg, self.context)))
+        decoded = decode_values(seg, self.context)
+        self.context = SegmentContext.after(seg, self.context)
+        self.pending = _frames(decoded)
+        return self.pending.pop(0)
+
+    def encode_intra(self, w: BitWriter, header: IntraHeader, target: FaceFrame, frame: int,
+                     *, segments: list[DctSegment]) -> FaceFrame:
+        if not segments or not segments[0].intra or segments[0].start != frame:
+            raise ValueError(f"the segments of an intra period must start with an intra "
+                             f"segment at frame {frame}")
+        self.context = None
+        self.queue = {seg.start: seg for seg in segments}
+        return self._emit(w, frame)
+
+    def encode_predictive(self, w: BitWriter, target: FaceFrame, frame: int) -> FaceFrame:
+        if self.pending:
+            return self.pending.pop(0)
+        return self._emit(w, frame)
+
+
+@dataclass
+class DctEncoderOptions(FbaEncoderOptions):
+    """:class:`~mpeg4fa.fap.fba_encoder.FbaEncoderOptions` for the DCT mode.
+
+    ``quant`` is ``fap_quant`` (DC step ``QP · fap_quant``, AC step a third of it; 0 acts as
+    1); intra segments start at the first segment boundary ``intra_period`` frames or more
+    after the last one, and at mask changes. ``rd_lambda`` > 0 lets the encoder drop AC
+    levels whose bits cost more than they buy (``J = D + λ·step²·R``, not normative);
+    ``minmax`` does not apply. Defaults chosen on the talking-head benchmark.
+    """
+
+    quant: int = 4
+    intra_period: int = 128
+    rd_lambda: float = 0.1
+
+
+class DctFbaEncoder:
+    """FapSequence → FBA face stream in the DCT mode (the *mpeg4fa DCT profile*)."""
+
+    def __init__(self, options: DctEncoderOptions | None = None) -> None:
+        self.options = options or DctEncoderOptions()
+
+    def plan(self, seq: FapSequence) -> list[DctSegment]:
+        """The segments the stream will carry (validated input)."""
+        opt = self.options
+        return plan_segments(seq, opt.quant, intra_frames=opt.intra_period,
+                             rd_lambda=opt.rd_lambda, rate=ac_bits)
+
+    def encode(self, seq: FapSequence, packetised: bool = False) -> FbaEncodeResult:
+        opt = self.options
+        seq.validate()
+        n = len(seq)
+        segments = self.plan(seq)
+        rate = opt.frame_rate or seq.frame_rate
+        rate_fields = frame_rate_fields(rate)
+        fn = seq.frame_numbers
+        skips = np.zeros(n, dtype=np.int64)
+        if opt.skip_frames and n > 1:
+            skips[:-1] = np.diff(fn) - 1
+        writer = FbaWriter(packetised)
+        recon = FapSequence.empty(n, rate, name=seq.name)
+        recon.mask[:] = seq.mask
+        recon.frame_numbers[:] = fn - (fn[0] if n else 0)
+        periods: list[list[DctSegment]] = []
+        for seg in segments:
+            if seg.intra:
+                periods.append([])
+            periods[-1].append(seg)
+        empty = FaceFrame(np.zeros(68, dtype=np.int64), np.zeros(4, dtype=np.int64),
+                          np.zeros(6, dtype=np.int64))
+        for p, period in enumerate(periods):
+            first = period[0].start
+            stop = period[-1].start + period[-1].length
+            mask = seq.mask[first]
+            tc = None
+            if opt.time_codes:
+                secs = int((fn[first] - fn[0]) / rate)
+                tc = (min(secs // 3600, 31), (secs // 60) % 60, 1, secs % 60)
+            # the plane before a start code or the end code must not fit in the byte the
+            # stuffing fills, or a decoder takes it for stuffing (§1.3): see _skip_field
+            before_code = packetised or p + 1 == len(periods) or opt.start_codes
+            header = PlaneHeader(True, 1, rate_fields, tc, int(skips[first]) or None,
+                                 start_code=opt.start_codes and not packetised)
+            intra = IntraHeader(opt.quant, mask_types_for(mask, opt.explicit_mask_type),
+                                mask.copy(), 0, DCT_CODING)
+            faces = [writer.intra(header, intra, empty, first, segments=period)]
+            for k in range(first + 1, stop):
+                last = packetised or (k + 1 == stop and before_code)
+                skip = _skip_field(int(skips[k]), last)
+                header = PlaneHeader(False, 1, skip=skip)
+                faces.append(writer.predictive(header, empty, k))
+            for k, face in enumerate(faces, start=first):
+                recon.values[k] = np.where(mask, face.values, 0)
+                recon.viseme[k] = face.viseme if mask[0] else 0
+                recon.expression[k] = face.expression if mask[1] else 0
+        data = writer.finish()
+        bits = np.array([e - b for b, e in writer.spans], dtype=np.int64)
+        return FbaEncodeResult(data, recon, [p[0].start for p in periods],
+                               [opt.quant] * len(periods), bits,
+                               writer.packets(data) if packetised else [])
+
+
+def _skip_field(skip: int, pad: bool) -> int | None:
+    """``number_of_frames_to_skip`` for a P plane header (None: ``skip_frames`` = 0).
+
+    A continuation plane is only its 4-bit header (a one-frame segment can be short too).
+    Just before stuffing and a start code (or the end code) such a plane can sit inside the
+    byte the stuffing completes, and a decoder following the V-DEC rule of §1.3 (peek the
+    32 bits after the stuffing) takes it for stuffing and loses the frame. ``pad`` then
+    sends ``skip_frames`` = 1 with ``number_of_frames_to_skip`` = 0 (4 more bits, same
+    meaning), which makes the plane at least 8 bits long: it always reaches the next byte
+    boundary. Our choice (docs/formats/fap-dct.md §2).
+    """
+    if skip:
+        return skip
+    return 0 if pad else None
+
+
+def encode_dct_fba(seq: FapSequence, options: DctEncoderOptions | None = None) -> bytes:
+    """Encode ``seq`` as a complete FBA face stream in the DCT mode."""
+    return DctFbaEncoder(options).encode(seq).data
+
+
+register_face_coder(FaceCoder(DCT_CODING, "dct", DctDecoder, DctEncoder))

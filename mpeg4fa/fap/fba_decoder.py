@@ -1,0 +1,417 @@
+"""FBA face bitstream → :class:`~mpeg4fa.fap.sequence.FapSequence`, with per-frame header
+information and bit counts; whole streams (:func:`decode_fba`) or incrementally
+(:class:`FbaStreamDecoder`: bytes as they arrive, or one packet per frame).
+
+Facts: ``mpeg4-fba-facts.md`` §1.2 (layout, optional plane start codes, end detection),
+§2 (header, PTS), §3–§4 (face data, via the coder registered for the intra frame's
+``coding_type``). Decisions where the standard text was not available are in
+``docs/formats/fba.md`` and ``docs/conformance.md``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mpeg4fa.fap.bitio import BitReader, BitReadError
+from mpeg4fa.fap.fba_syntax import (
+    DEFAULT_FRAME_RATE,
+    END_CODES,
+    OBJECT_START_CODES,
+    PLANE_START_CODES,
+    FaceDecoder,
+    FaceFrame,
+    FbaStreamError,
+    IntraHeader,
+    PlaneHeader,
+    face_coder,
+    frame_rate_value,
+    read_intra_header,
+    read_plane_header,
+)
+from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, FapSequence, VisemeParams
+from mpeg4fa.fap.tables import NUM_FAPS
+
+ERROR_MODES = ("strict", "resync")
+
+
+@dataclass(frozen=True)
+class FbaFrameInfo:
+    """What the plane header and the governing intra frame say about one frame.
+
+    ``bits`` counts the frame's bits (its plane start code and the stuffing before it
+    included); ``pts`` is in seconds; ``mask`` lists the coded FAP numbers.
+    """
+
+    index: int
+    is_intra: bool
+    paramset: int
+    quant: int
+    coding_type: int
+    mask: tuple[int, ...]
+    bits: int
+    bit_offset: int
+    pts: float
+    skip: int
+    start_code: bool
+    frame_rate: float
+    time_code: tuple[int, int, int, int] | None = None
+
+    @property
+    def type(self) -> str:
+        return "I" if self.is_intra else "P"
+
+
+@dataclass(frozen=True)
+class LostRegion:
+    """Stream bits skipped by ``errors="resync"``: from ``bit_offset`` (where frame
+    ``frame`` began) up to ``resume_bit`` (a plane start code, or the end), and why."""
+
+    frame: int
+    bit_offset: int
+    resume_bit: int | None
+    reason: str
+
+
+@dataclass
+class FbaDecodeResult:
+    """A decoded stream: the sequence plus per-frame arrays (index = frame)."""
+
+    sequence: FapSequence
+    is_intra: np.ndarray
+    bit_offset: np.ndarray
+    bits: np.ndarray
+    skip: np.ndarray
+    start_code: np.ndarray
+    pts: np.ndarray
+    intra_index: np.ndarray
+    intra_headers: list[IntraHeader]
+    time_codes: dict[int, tuple[int, int, int, int]]
+    frame_rates: np.ndarray
+    total_bits: int
+    lost: list[LostRegion] = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return len(self.sequence)
+
+    def frame_info(self, i: int) -> FbaFrameInfo:
+        intra = self.intra_headers[int(self.intra_index[i])]
+        return FbaFrameInfo(
+            i, bool(self.is_intra[i]), 1, intra.quant, intra.coding_type,
+            tuple(int(k) + 1 for k in np.flatnonzero(intra.mask)), int(self.bits[i]),
+            int(self.bit_offset[i]), float(self.pts[i]), int(self.skip[i]),
+            bool(self.start_code[i]), float(self.frame_rates[i]), self.time_codes.get(i))
+
+    @property
+    def frames(self) -> list[FbaFrameInfo]:
+        return [self.frame_info(i) for i in range(len(self))]
+
+    @property
+    def frame_rate(self) -> float:
+        return self.sequence.frame_rate
+
+    @property
+    def duration(self) -> float:
+        """Seconds covered: last PTS plus that frame's duration (skips included)."""
+        if not len(self):
+            return 0.0
+        return float(self.pts[-1] + (self.skip[-1] + 1) / self.frame_rates[-1])
+
+    @property
+    def bitrate(self) -> float:
+        """Average bit rate in kbit/s over :attr:`duration`."""
+        return self.total_bits / self.duration / 1000.0 if self.duration else 0.0
+
+
+class _Collector:
+    """Accumulates decoded frames as array chunks."""
+
+    def __init__(self) -> None:
+        self.values: list[np.ndarray] = []
+        self.viseme: list[np.ndarray] = []
+        self.expression: list[np.ndarray] = []
+        self.skip: list[np.ndarray] = []
+        self.start: list[np.ndarray] = []
+        self.end: list[np.ndarray] = []
+        self.intra: list[np.ndarray] = []
+        self.start_code: list[np.ndarray] = []
+        self.intra_index: list[np.ndarray] = []
+        self.rate: list[np.ndarray] = []
+        self.count = 0
+
+    def add(self, values, viseme, expression, skip, start, end, intra, start_code, intra_index,
+            rate) -> None:
+        n = len(skip)
+        self.values.append(values.reshape(n, NUM_FAPS))
+        self.viseme.append(viseme.reshape(n, 4))
+        self.expression.append(expression.reshape(n, 6))
+        self.skip.append(np.asarray(skip, dtype=np.int64))
+        self.start.append(np.asarray(start, dtype=np.int64))
+        self.end.append(np.asarray(end, dtype=np.int64))
+        self.intra.append(np.full(n, intra, dtype=bool))
+        self.start_code.append(np.broadcast_to(np.asarray(start_code, dtype=bool), (n,)))
+        self.intra_index.append(np.full(n, intra_index, dtype=np.int64))
+        self.rate.append(np.full(n, rate, dtype=np.float64))
+        self.count += n
+
+    @staticmethod
+    def _cat(chunks: list[np.ndarray], shape: tuple[int, ...], dtype) -> np.ndarray:
+        return np.concatenate(chunks) if chunks else np.zeros(shape, dtype=dtype)
+
+
+class _FaceStreamState:
+    """Decoder state across frames: the coder of the current intra period and clocks."""
+
+    def __init__(self) -> None:
+        self.coders: dict[int, FaceDecoder] = {}
+        self.coder: FaceDecoder | None = None
+        self.intra_headers: list[IntraHeader] = []
+        self.rate = DEFAULT_FRAME_RATE
+        self.time_codes: dict[int, tuple[int, int, int, int]] = {}
+
+    def decode_frame(self, r: BitReader, index: int) -> tuple[PlaneHeader, FaceFrame, int]:
+        """One frame through the Python path; returns (header, face, start bit)."""
+        start = r.pos
+        h = read_plane_header(r)
+        if h.is_intra:
+            intra = read_intra_header(r)
+            coder = face_coder(intra.coding_type)
+            if intra.coding_type not in self.coders:
+                self.coders[intra.coding_type] = coder.decoder()
+            self.coder = self.coders[intra.coding_type]
+            face = self.coder.decode_intra(r, intra, index)
+            self.intra_headers.append(intra)
+            if h.frame_rate is not None and frame_rate_value(h.frame_rate) > 0:
+                self.rate = frame_rate_value(h.frame_rate)
+            if h.time_code is not None:
+                self.time_codes[index] = h.time_code
+        else:
+            if self.coder is None:
+                raise FbaStreamError("P frame before the first intra frame", bit_offset=start,
+                                     frame=index)
+            face = self.coder.decode_predictive(r, index)
+        return h, face, start
+
+
+def _mask_face(face: FaceFrame, mask: np.ndarray) -> np.ndarray:
+    return np.where(mask, face.values, 0)
+
+
+def _truncated(exc: Exception) -> bool:
+    return isinstance(exc, BitReadError) or "ends" in str(exc)
+
+
+def decode_fba(data: bytes, errors: str = "strict") -> FbaDecodeResult:
+    """Decode a whole FBA face stream (object start code … end code).
+
+    ``errors="strict"`` raises :class:`FbaStreamError` naming the bit offset and frame;
+    ``"resync"`` drops the damaged frame, skips to the next plane start code that begins
+    an intra frame and records a :class:`LostRegion`.
+    """
+    if errors not in ERROR_MODES:
+        raise ValueError(f"errors must be one of {ERROR_MODES}")
+    r = BitReader(data)
+    if r.nbits < 32 or r.peek(32) not in OBJECT_START_CODES:
+        raise FbaStreamError("not an FBA stream: no fba_object_start_code", bit_offset=0)
+    r.pos = 32
+    state = _FaceStreamState()
+    out = _Collector()
+    lost: list[LostRegion] = []
+    while True:
+        peek = r.nextbits_bytealigned()
+        if peek in END_CODES:
+            break
+        if peek is None and r.remaining < 8:
+            exc: Exception = FbaStreamError("stream ends without the end code",
+                                            bit_offset=r.pos, frame=out.count)
+            if errors == "strict":
+                raise exc
+            lost.append(LostRegion(out.count, r.pos, None, str(exc)))
+            break
+        frame_start = r.pos
+        try:
+            _decode_some(r, state, out)
+        except (FbaStreamError, BitReadError) as exc:
+            if errors == "strict":
+                if isinstance(exc, BitReadError):
+                    raise FbaStreamError(f"truncated stream: {exc.reason}",
+                                         bit_offset=exc.bit_offset, frame=out.count) from None
+                raise
+            resume = _resync(r, state, max(frame_start, getattr(exc, "bit_offset", 0) or 0))
+            lost.append(LostRegion(out.count, frame_start, resume, str(exc)))
+            if resume is None:
+                break
+    return _result(out, state, r.nbits, lost)
+
+
+def _resync(r: BitReader, state: _FaceStreamState, after: int) -> int | None:
+    """Move ``r`` before the next plane start code followed by an intra frame."""
+    search = after + 1
+    while True:
+        at = r.find_start_code(PLANE_START_CODES, search)
+        if at is None:
+            return None
+        if at + 33 <= r.nbits and r.peek(1, at + 32):
+            r.pos = at - 8  # read_plane_header finds the code after a (virtual) stuffing byte
+            state.coder = None
+            return at
+        search = at + 8
+
+
+def _decode_some(r: BitReader, state: _FaceStreamState, out: _Collector) -> None:
+    """Decode one frame in Python, then as many following P frames as the fast path takes."""
+    index = out.count
+    h, face, start = state.decode_frame(r, index)
+    intra_idx = len(state.intra_headers) - 1
+    mask = state.intra_headers[intra_idx].mask
+    out.add(_mask_face(face, mask)[None], face.viseme[None], face.expression[None],
+            [h.frames_skipped], [start], [r.pos], h.is_intra, h.start_code, intra_idx,
+            state.rate)
+    run = getattr(state.coder, "decode_run", None)
+    if run is None:
+        return
+    from mpeg4fa.fap.predictive import STOP_DATA, STOP_LIMIT, STOP_PARAMSET
+
+    while True:
+        res = run(r, 1 << 30, out.count)
+        n = len(res["skip"])
+        if n:
+            out.add(res["values"], res["viseme"], res["expression"], np.maximum(res["skip"], 0),
+                    res["start"], res["end"], False, np.zeros(n, dtype=bool), intra_idx,
+                    state.rate)
+        if res["stop"] == STOP_LIMIT:
+            continue
+        if res["stop"] == STOP_PARAMSET:
+            read_plane_header(r)  # raises the paramset error at the right offset
+        if res["stop"] == STOP_DATA and r.nextbits_bytealigned() not in END_CODES:
+            raise FbaStreamError("truncated stream: data ends inside a frame",
+                                 bit_offset=r.pos, frame=out.count)
+        return
+
+
+def _result(out: _Collector, state: _FaceStreamState, nbits: int,
+            lost: list[LostRegion]) -> FbaDecodeResult:
+    n = out.count
+    cat = _Collector._cat
+    values = cat(out.values, (0, NUM_FAPS), np.int64)
+    skip = cat(out.skip, (0,), np.int64)
+    intra_index = cat(out.intra_index, (0,), np.int64)
+    rates = cat(out.rate, (0,), np.float64)
+    masks = np.array([h.mask for h in state.intra_headers], dtype=bool).reshape(-1, NUM_FAPS)
+    mask = masks[intra_index] if n else np.zeros((0, NUM_FAPS), dtype=bool)
+    steps = np.concatenate([[0.0], ((skip + 1) / rates)[:-1]]) if n else np.zeros(0)
+    pts = np.cumsum(steps)
+    frame_numbers = np.concatenate([[0], np.cumsum(skip + 1)[:-1]]) if n else np.zeros(0)
+    first_rate = float(rates[0]) if n else DEFAULT_FRAME_RATE
+    seq = FapSequence(values.astype(np.int32), mask, cat(out.viseme, (0, 4), np.int64),
+                      cat(out.expression, (0, 6), np.int64), first_rate, frame_numbers)
+    seq.viseme[~mask[:, 0]] = 0
+    seq.expression[~mask[:, 1]] = 0
+    start = cat(out.start, (0,), np.int64)
+    end = cat(out.end, (0,), np.int64)
+    return FbaDecodeResult(seq, cat(out.intra, (0,), bool), start, end - start, skip,
+                           cat(out.start_code, (0,), bool), pts, intra_index,
+                           state.intra_headers, state.time_codes, rates, nbits, lost)
+
+
+class FbaStreamDecoder:
+    """Frame-at-a-time decoding for players and containers.
+
+    Two ways to feed it: :meth:`feed` with consecutive pieces of a ``.fba`` byte stream
+    (frames come out as soon as they are complete), or :meth:`decode_packet` with one
+    access unit per call as :func:`mpeg4fa.fap.fba_encoder.encode_fba_packets` makes them
+    (see ``docs/formats/fba.md``). Frames are :class:`~mpeg4fa.fap.sequence.FapFrame`
+    with ``frame_number`` counting decoded frames plus skips.
+    """
+
+    #: A frame never needs more bits than this (68 FAPs, four min/max tables, headers).
+    MAX_FRAME_BITS = 16384
+
+    def __init__(self) -> None:
+        self._state = _FaceStreamState()
+        self._buffer = b""
+        self._pos = 0  # bit position in _buffer
+        self._started = False
+        self.finished = False
+        self.frames_decoded = 0
+        self._next_number = 0
+
+    @property
+    def frame_rate(self) -> float:
+        return self._state.rate
+
+    def _frame(self, h: PlaneHeader, face: FaceFrame) -> FapFrame:
+        mask = self._state.intra_headers[-1].mask
+        frame = FapFrame(_mask_face(face, mask).astype(np.int32), mask.copy(),
+                         VisemeParams(*map(int, face.viseme)) if mask[0] else None,
+                         ExpressionParams(*map(int, face.expression)) if mask[1] else None,
+                         self._next_number)
+        self._next_number += h.frames_skipped + 1
+        self.frames_decoded += 1
+        return frame
+
+    def feed(self, data: bytes, final: bool = False) -> list[FapFrame]:
+        """Add bytes; return the frames completed by them (``final`` at end of input)."""
+        keep = self._pos >> 3
+        self._buffer = self._buffer[keep:] + bytes(data)
+        self._pos -= 8 * keep
+        r = BitReader(self._buffer, self._pos)
+        frames: list[FapFrame] = []
+        if not self._started:
+            if r.nbits < 32:
+                return frames
+            if r.peek(32) not in OBJECT_START_CODES:
+                raise FbaStreamError("not an FBA stream: no fba_object_start_code",
+                                     bit_offset=0)
+            r.pos = 32
+            self._started = True
+        while not self.finished:
+            need = r.aligned_position() + 32
+            if need > r.nbits and not final:
+                break
+            if r.nextbits_bytealigned() in END_CODES:
+                self.finished = True
+                break
+            safe = final or r.nbits - r.pos >= self.MAX_FRAME_BITS
+            saved = None if safe else self._snapshot()
+            start = r.pos
+            try:
+                h, face, _ = self._state.decode_frame(r, self.frames_decoded)
+            except (FbaStreamError, BitReadError) as exc:
+                if saved is not None and _truncated(exc):
+                    self._restore(saved)
+                    r.pos = start
+                    break
+                raise
+            frames.append(self._frame(h, face))
+        self._pos = r.pos
+        return frames
+
+    def decode_packet(self, packet: bytes) -> FapFrame | None:
+        """Decode one access unit (plane start code, one plane, stuffing). A packet holding
+        only the fba_object_start_code (the decoder configuration) returns None."""
+        r = BitReader(packet)
+        if r.nbits >= 32 and r.peek(32) in OBJECT_START_CODES:
+            if r.nbits <= 40:
+                return None
+            r.pos = 32
+        if r.nbits >= 32 and r.peek(32) in PLANE_START_CODES:
+            r.pos = 32
+        h, face, _ = self._state.decode_frame(r, self.frames_decoded)
+        return self._frame(h, face)
+
+    def _snapshot(self):
+        s = self._state
+        coder = s.coder
+        inner = getattr(coder, "state", None)
+        return (coder, None if inner is None else inner.copy(), len(s.intra_headers), s.rate,
+                dict(s.time_codes), dict(s.coders))
+
+    def _restore(self, saved) -> None:
+        coder, inner, n_intra, rate, time_codes, coders = saved
+        s = self._state
+        s.coder, s.rate, s.time_codes, s.coders = coder, rate, time_codes, coders
+        del s.intra_headers[n_intra:]
+        if inner is not None:
+            coder.state = inner

@@ -1,0 +1,375 @@
+"""FapSequence → FBA face bitstream (predictive coding), as a whole ``.fba`` stream or as
+one packet per frame.
+
+:class:`FbaWriter` lays out the stream (object start code, planes, stuffing, end code) and
+drives the face coder; :class:`FbaEncoder` decides, from :class:`FbaEncoderOptions` and the
+data, where intra frames go, which ``fap_quant`` and which min/max ranges each intra period
+uses, so that every valid sequence encodes (no value is ever out of range: a change too
+large for the widest P range starts an intra frame there; a value too large for the I range
+at the requested ``fap_quant`` raises ``fap_quant`` for that intra period). The EPF-driven
+encoder that reproduces the reference encoder is :mod:`mpeg4fa.fap.epf`.
+
+Facts: ``mpeg4-fba-facts.md`` §1–§4, §12 (send min/max on every intra frame).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mpeg4fa.errors import FapRangeError
+from mpeg4fa.fap.bitio import BitWriter
+from mpeg4fa.fap.fba_syntax import (
+    FBA_OBJECT_END_CODE,
+    FBA_OBJECT_PLANE_START_CODE,
+    FBA_OBJECT_START_CODE,
+    MAX_RANGE_CODE,
+    PREDICTIVE_CODING,
+    RANGE_DELTA,
+    FaceFrame,
+    IntraHeader,
+    PlaneHeader,
+    Ranges,
+    face_coder,
+    mask_types_for,
+    write_intra_header,
+    write_plane_header,
+)
+from mpeg4fa.fap.predictive import VE_QUANTISED, dequantize, quantize
+from mpeg4fa.fap.sequence import FapSequence
+from mpeg4fa.fap.tables import NUM_FAPS, QP
+
+QP64 = QP.astype(np.int64)
+MINMAX_MODES = ("always", "auto")
+
+
+@dataclass
+class FbaEncoderOptions:
+    """How :class:`FbaEncoder` codes a sequence.
+
+    * ``quant`` — ``fap_quant`` 0..31 (0 = no quantisation; step = QP · fap_quant);
+    * ``intra_period`` — an intra frame every N frames (0: only the first); intra frames
+      are also sent whenever the mask changes, and where a change overflows the P range;
+    * ``minmax`` — ``"always"``: send all four min/max tables in every intra frame (what
+      §12 recommends; the ranges are the tightest that hold the intra period's data);
+      ``"auto"``: rely on the decoder's current ranges and send tables only when they do
+      not hold the data;
+    * ``frame_rate`` — fps written in every intra frame (None: the sequence's rate);
+    * ``time_codes`` — write a time code (h:m:s of the frame's time) in intra frames;
+    * ``start_codes`` — plane start code (after ``next_start_code`` stuffing) before every
+      intra frame, the resynchronisation points;
+    * ``skip_frames`` — code gaps in the sequence's frame numbers as ``skip_frames``;
+    * ``explicit_mask_type`` — 1 or 2 for groups that are partly coded (§3.3).
+    """
+
+    quant: int = 2
+    intra_period: int = 25
+    minmax: str = "always"
+    frame_rate: float | None = None
+    time_codes: bool = False
+    start_codes: bool = True
+    skip_frames: bool = True
+    explicit_mask_type: int = 1
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.quant <= 31:
+            raise ValueError(f"fap_quant {self.quant} outside 0..31")
+        if self.intra_period < 0:
+            raise ValueError("intra_period must be >= 0")
+        if self.minmax not in MINMAX_MODES:
+            raise ValueError(f"minmax must be one of {MINMAX_MODES}")
+        if self.explicit_mask_type not in (1, 2):
+            raise ValueError("explicit_mask_type must be 1 or 2")
+
+
+def frame_rate_fields(rate: float) -> tuple[int, int, int]:
+    """(frame_rate, seconds, frequency_offset) coding ``rate`` fps exactly if possible,
+    else the nearest 1/16 fps (§2)."""
+    if not 0 < rate < 256:
+        raise FapRangeError(f"frame rate {rate} outside what the header codes (0 < r < 256)")
+    for offset, value in ((0, rate), (1, rate * 1001.0 / 1000.0)):
+        whole = int(value)
+        sixteenths = round((value - whole) * 16)
+        if sixteenths == 16:
+            whole, sixteenths = whole + 1, 0
+        coded = (whole + sixteenths / 16) * (1000.0 / 1001.0 if offset else 1.0)
+        if abs(coded - rate) < 1e-6 and whole <= 255:
+            return whole, sixteenths, offset
+    whole = int(rate)
+    return whole, min(15, round((rate - whole) * 16)), 0
+
+
+def _target(seq_values: np.ndarray, viseme: np.ndarray, expression: np.ndarray,
+            i: int) -> FaceFrame:
+    return FaceFrame(seq_values[i], viseme[i].astype(np.int64), expression[i].astype(np.int64))
+
+
+class FbaWriter:
+    """Writes one FBA face stream frame by frame.
+
+    With ``packetised`` every plane starts with a plane start code and ends with
+    ``next_start_code`` stuffing, so that each frame's bytes form one access unit
+    (:attr:`packets`); the stream stays a valid V-DEC stream (docs/formats/fba.md).
+    """
+
+    def __init__(self, packetised: bool = False) -> None:
+        self.w = BitWriter()
+        self.w.write(32, FBA_OBJECT_START_CODE)
+        self.packetised = packetised
+        self.coder = None
+        self.coding_type: int | None = None
+        self.spans: list[tuple[int, int]] = []  # (start bit, end bit) per frame
+        self._packet_spans: list[tuple[int, int]] = []
+
+    def _begin(self, header: PlaneHeader) -> int:
+        start = self.w.pos
+        if self.packetised:
+            self.w.next_start_code()
+            header = PlaneHeader(header.is_intra, header.paramset, header.frame_rate,
+                                 header.time_code, header.skip, start_code=False)
+            self._packet_spans.append((self.w.pos, -1))
+            self.w.write(32, FBA_OBJECT_PLANE_START_CODE)
+        write_plane_header(self.w, header)
+        return start
+
+    def _end(self, start: int) -> None:
+        self.spans.append((start, self.w.pos))
+        if self.packetised:
+            begin, _ = self._packet_spans[-1]
+            end = self.w.pos + self.w.free_in_byte
+            self._packet_spans[-1] = (begin, end)
+
+    def intra(self, header: PlaneHeader, intra: IntraHeader, target: FaceFrame, frame: int,
+              ranges: Ranges | None = None, **coder_args) -> FaceFrame:
+        """Write an intra frame. ``ranges`` (predictive coding) are the encoder's symbol
+        ranges for the period it opens; ``coder_args`` go to the coder's ``encode_intra``."""
+        if intra.coding_type != self.coding_type:
+            self.coder = face_coder(intra.coding_type).encoder()
+            self.coding_type = intra.coding_type
+        if ranges is not None:
+            self.coder.state.ranges = ranges
+        start = self._begin(header)
+        write_intra_header(self.w, intra)
+        recon = self.coder.encode_intra(self.w, intra, target, frame, **coder_args)
+        self._end(start)
+        return recon
+
+    def predictive(self, header: PlaneHeader, target: FaceFrame, frame: int) -> FaceFrame:
+        start = self._begin(header)
+        recon = self.coder.encode_predictive(self.w, target, frame)
+        self._end(start)
+        return recon
+
+    def finish(self) -> bytes:
+        """Stuffing and the end code; the whole stream's bytes."""
+        self.w.next_start_code()
+        self.w.write(32, FBA_OBJECT_END_CODE)
+        return self.w.to_bytes()
+
+    def packets(self, data: bytes) -> list[bytes]:
+        """Each frame's access unit, sliced out of the finished stream ``data``."""
+        return [data[b // 8:e // 8] for b, e in self._packet_spans]
+
+
+@dataclass
+class FbaEncodeResult:
+    """What :meth:`FbaEncoder.encode` produced: bytes, the decoder's reconstruction, and
+    per-frame facts."""
+
+    data: bytes
+    reconstruction: FapSequence
+    intra_frames: list[int]
+    quants: list[int]
+    frame_bits: np.ndarray
+    packets: list[bytes] = field(default_factory=list)
+
+
+def _levels_fit(levels: np.ndarray, quant: int) -> np.ndarray:
+    """Which quantised levels a 5-bit range code can hold at ``quant`` (range = 31·60/q)."""
+    limit = MAX_RANGE_CODE * RANGE_DELTA // (quant or 1)
+    return np.abs(levels) <= limit
+
+
+def _codes_for(levels_max: np.ndarray, quant: int) -> np.ndarray:
+    """Smallest codes whose range (code·60/q, truncated) covers ``levels_max`` ≥ 0."""
+    return -(-(levels_max * (quant or 1)) // RANGE_DELTA)
+
+
+class FbaEncoder:
+    """Our encoder: plans intra periods, quantisers and ranges, then writes the stream."""
+
+    def __init__(self, options: FbaEncoderOptions | None = None) -> None:
+        self.options = options or FbaEncoderOptions()
+
+    def encode(self, seq: FapSequence, packetised: bool = False) -> FbaEncodeResult:
+        opt = self.options
+        seq.validate()
+        n = len(seq)
+        values = np.rint(seq.values).astype(np.int64) if seq.is_decimal else \
+            seq.values.astype(np.int64)
+        values = np.where(seq.mask, values, 0)
+        rate = opt.frame_rate or seq.frame_rate
+        rate_fields = frame_rate_fields(rate)
+        fn = seq.frame_numbers
+        skips = np.zeros(n, dtype=np.int64)
+        if opt.skip_frames and n > 1:
+            skips[:-1] = np.diff(fn) - 1
+        writer = FbaWriter(packetised)
+        decoder_ranges = Ranges()  # the decoder's view, to mirror its default rules
+        recon = FapSequence.empty(n, rate, name=seq.name)
+        recon.mask[:] = seq.mask
+        recon.frame_numbers[:] = fn - (fn[0] if n else 0)
+        intra_frames: list[int] = []
+        quants: list[int] = []
+        i = 0
+        while i < n:
+            end = self._period_end(seq, i)
+            quant = self._intra_quant(values[i], seq.mask[i], opt.quant)
+            end, codes = self._plan(values, seq, i, end, quant)
+            mask = seq.mask[i]
+            flags = (True,) * 4
+            decoder_ranges.install_defaults_if_unset(quant)
+            if opt.minmax == "auto" and self._covers(decoder_ranges, codes, mask, quant):
+                flags = (False,) * 4
+            sent = np.where(np.array(flags)[:, None] & mask[None, :], codes, -1)
+            decoder_ranges.apply_codes(sent, quant)
+            decoder_ranges.set_ve_scaled(quant)
+            t = (fn[i] - fn[0]) / rate
+            tc = None
+            if opt.time_codes:
+                secs = int(t)
+                tc = (min(secs // 3600, 31), (secs // 60) % 60, 1, secs % 60)
+            header = PlaneHeader(True, 1, rate_fields, tc, int(skips[i]) if skips[i] else None,
+                                 start_code=opt.start_codes and not packetised)
+            intra = IntraHeader(quant, mask_types_for(mask, opt.explicit_mask_type), mask.copy(),
+                                0, PREDICTIVE_CODING)
+            target = _target(values, seq.viseme, seq.expression, i)
+            face = self._write(writer, header, i == n - 1, writer.intra, intra, target, i,
+                               ranges=decoder_ranges.copy(), flags=flags, codes=codes)
+            self._store(recon, i, face)
+            intra_frames.append(i)
+            quants.append(quant)
+            for k in range(i + 1, end):
+                header = PlaneHeader(False, 1, skip=int(skips[k]) if skips[k] else None)
+                target = _target(values, seq.viseme, seq.expression, k)
+                face = self._write(writer, header, k == n - 1, writer.predictive, target, k)
+                self._store(recon, k, face)
+            i = end
+        data = writer.finish()
+        bits = np.array([e - b for b, e in writer.spans], dtype=np.int64)
+        return FbaEncodeResult(data, recon, intra_frames, quants, bits,
+                               writer.packets(data) if packetised else [])
+
+    @staticmethod
+    def _write(writer: FbaWriter, header: PlaneHeader, last: bool, method, *args,
+               **kwargs) -> FaceFrame:
+        """Write one frame. The last frame must not end in the byte it starts in: the
+        decoder's end-code look-ahead from its start would find the end code and drop it
+        (V-DEC does the same, §1.2); such a frame is rewritten after a plane start code."""
+        if not last or header.start_code or writer.packetised:
+            return method(header, *args, **kwargs)
+        pos, state = writer.w.pos, writer.coder.state.copy() if writer.coder else None
+        face = method(header, *args, **kwargs)
+        start, end = writer.spans[-1]
+        if start >> 3 != end >> 3:
+            return face
+        writer.w.pos = pos
+        writer.spans.pop()
+        if state is not None:
+            writer.coder.state = state
+        return method(PlaneHeader(header.is_intra, header.paramset, header.frame_rate,
+                                  header.time_code, header.skip, start_code=True),
+                      *args, **kwargs)
+
+    @staticmethod
+    def _store(recon: FapSequence, i: int, face: FaceFrame) -> None:
+        recon.values[i] = np.where(recon.mask[i], face.values, 0)
+        recon.viseme[i] = face.viseme if recon.mask[i, 0] else 0
+        recon.expression[i] = face.expression if recon.mask[i, 1] else 0
+
+    def _period_end(self, seq: FapSequence, start: int) -> int:
+        """First frame after ``start`` that must be intra (period or mask change)."""
+        n = len(seq)
+        stop = n if not self.options.intra_period else min(n, start + self.options.intra_period)
+        changed = np.flatnonzero(np.any(seq.mask[start + 1:stop] != seq.mask[start], axis=1))
+        return start + 1 + int(changed[0]) if changed.size else stop
+
+    @staticmethod
+    def _intra_quant(x: np.ndarray, mask: np.ndarray, quant: int) -> int:
+        """``quant``, raised until every intra level fits the widest I range."""
+        low = np.flatnonzero(mask[2:]) + 2
+        for q in range(quant, 32):
+            if q == 0 and np.all(np.abs(x[low]) <= MAX_RANGE_CODE * RANGE_DELTA):
+                return 0
+            if q and np.all(_levels_fit(quantize(x[low], QP64[low] * q), q)):
+                return q
+        raise FapRangeError("value too large for any fap_quant")  # validate() prevents this
+
+    def _plan(self, values: np.ndarray, seq: FapSequence, start: int, end: int,
+              quant: int) -> tuple[int, np.ndarray]:
+        """Simulate the closed loop over frames ``start..end-1``; cut the period at the first
+        frame whose change overflows the widest P range. Returns (end, codes (4, 68))."""
+        mask = seq.mask[start]
+        low = np.flatnonzero(mask[2:]) + 2
+        steps = QP64[low] * quant
+        level = quantize(values[start, low], steps)
+        prev = dequantize(level, steps)
+        codes = np.zeros((4, NUM_FAPS), dtype=np.int64)
+        codes[0, low] = _codes_for(np.maximum(level, 0), quant)
+        codes[1, low] = _codes_for(np.maximum(-level, 0), quant)
+        ve_max = Ranges()
+        ve_max.set_ve_scaled(quant)
+        vq = VE_QUANTISED
+        ve_prev = self._ve(seq, start)
+        ve_prev = np.where(vq, dequantize(np.where(vq, quantize(ve_prev, quant), ve_prev),
+                                          quant), ve_prev)
+        pmax = np.zeros(low.shape[0], dtype=np.int64)
+        pmin = np.zeros(low.shape[0], dtype=np.int64)
+        for k in range(start + 1, end):
+            d = quantize(values[k, low] - prev, steps)
+            ve = self._ve(seq, k)
+            dv = np.where(vq, quantize(ve - ve_prev, quant), ve - ve_prev)
+            coded = np.concatenate([mask[0].repeat(3), mask[1].repeat(4)])
+            if not np.all(_levels_fit(d, quant)) or np.any(
+                    coded & ((dv < ve_max.ve_p_min) | (dv > ve_max.ve_p_max))):
+                end = k
+                break
+            prev = prev + dequantize(d, steps)
+            ve_prev = ve_prev + np.where(vq, dequantize(dv, quant), dv)
+            np.maximum(pmax, d, out=pmax)
+            np.minimum(pmin, d, out=pmin)
+        codes[2, low] = _codes_for(pmax, quant)
+        codes[3, low] = _codes_for(-pmin, quant)
+        return end, codes
+
+    @staticmethod
+    def _ve(seq: FapSequence, i: int) -> np.ndarray:
+        return np.concatenate([seq.viseme[i, :3], seq.expression[i, :4]]).astype(np.int64)
+
+    @staticmethod
+    def _covers(r: Ranges, codes: np.ndarray, mask: np.ndarray, quant: int) -> bool:
+        """Do the decoder's current ranges hold what ``codes`` describe for ``mask``?"""
+        low = np.flatnonzero(mask[2:]) + 2
+        need = codes[:, low] * RANGE_DELTA // (quant or 1)
+        return bool(np.all(r.i_max[low] >= need[0]) and np.all(-r.i_min[low] >= need[1])
+                    and np.all(r.p_max[low] >= need[2]) and np.all(-r.p_min[low] >= need[3]))
+
+
+def encode_fba(seq: FapSequence, options: FbaEncoderOptions | None = None) -> bytes:
+    """Encode ``seq`` as a complete FBA face stream (``.fba`` bytes)."""
+    return FbaEncoder(options).encode(seq).data
+
+
+def encode_fba_packets(seq: FapSequence,
+                       options: FbaEncoderOptions | None = None) -> tuple[bytes, list[bytes]]:
+    """Encode ``seq`` as one access unit per frame, for containers.
+
+    Returns ``(config, packets)``: ``config`` is the 5-byte decoder configuration (the
+    fba_object_start_code and one stuffing byte) and ``packets[i]`` holds frame i (plane
+    start code, plane, stuffing to a byte boundary). ``config + b"".join(packets)`` plus the
+    end code is a valid ``.fba`` stream; :meth:`FbaStreamDecoder.decode_packet` decodes each
+    packet. See docs/formats/fba.md.
+    """
+    result = FbaEncoder(options).encode(seq, packetised=True)
+    return result.data[:5], result.packets

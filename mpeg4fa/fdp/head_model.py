@@ -1,0 +1,473 @@
+"""The 2½-D head model record: a textured face mask with labelled feature points, and the
+image plane that carries the photo behind it (paper Section 2).
+
+One :class:`HeadModel` is what the renderer animates and what a VRT container header carries.
+Files: :func:`save_head`/:func:`load_head` (a trimesh mesh file — PLY, OBJ or GLB — plus a JSON
+side file for the labels, and PNG files for texture and alpha). Bytes: :meth:`HeadModel.to_bytes`
+/ :meth:`HeadModel.from_bytes`, the compact serialisation of ``docs/formats/head-model.md``
+(geometry and labels only; the texture travels as JPEG and the alpha table separately).
+
+Units: millimetres; axes +x towards the face's own left, +y up, +z out of the face.
+"""
+
+from __future__ import annotations
+
+import functools
+import io
+import json
+import struct
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import trimesh
+from PIL import Image
+
+from mpeg4fa.errors import FileFormatError
+from mpeg4fa.fdp.points import LABELS, FeaturePoints
+
+#: Region names; ``HeadModel.regions`` holds indices into this tuple.
+REGIONS: tuple[str, ...] = ("hindbrain", "upper_lip", "lower_lip", "face", "neck")
+HINDBRAIN, UPPER_LIP, LOWER_LIP, FACE, NECK = range(len(REGIONS))
+
+#: Vertex coordinates are stored on a grid of 1/64 mm (docs/formats/head-model.md).
+VERTEX_STEP = 1.0 / 64.0
+#: Texture coordinates are stored as 16-bit fractions of 65535.
+UV_SCALE = 65535.0
+MAGIC = b"M4HM"
+VERSION = 1
+#: Upper bounds a blob may claim (a 16-bit index space).
+MAX_VERTICES = 65535
+MAX_TRIANGLES = 131072
+
+
+class HeadModelError(FileFormatError):
+    """A head-model blob or file set that does not follow docs/formats/head-model.md."""
+
+
+@dataclass
+class HeadModel:
+    """A face mask (vertices in mm) with labels, texture, alpha table and image plane.
+
+    * ``vertices`` (V,3) float32 mm, ``triangles`` (T,3) int32 (counter-clockwise seen from +z);
+    * ``uv`` (V,2) float32 in [0,1], v = 0 at the top row of ``texture``;
+    * ``regions`` (V,) uint8 indices into :data:`REGIONS`; ``static`` (V,) bool: vertices that
+      never move (hindbrain rim, bottom of the neck);
+    * ``feature_points`` ``{"g.i": vertex index}``; ``neck_joint`` (3,) mm, the centre of the
+      head rotations (feature point 7.1, FAPs 48–50);
+    * ``texture`` (H,W,3) uint8 photo, ``alpha`` (H,W) uint8 (255 = person, 0 = background,
+      a linear ramp across the contour), both in texture space, or None for a generic head;
+    * the image plane: photo pixel ``(px, py)`` lies at ``x = (px − image_origin[0])·pixel_mm``,
+      ``y = (image_origin[1] − py)·pixel_mm``, ``z = plane_z`` (pixel centres at +0.5).
+    """
+
+    vertices: np.ndarray
+    triangles: np.ndarray
+    uv: np.ndarray
+    regions: np.ndarray
+    feature_points: dict[str, int]
+    static: np.ndarray
+    neck_joint: np.ndarray
+    texture: np.ndarray | None = None
+    alpha: np.ndarray | None = None
+    pixel_mm: float = 1.0
+    image_origin: np.ndarray = field(default_factory=lambda: np.zeros(2, np.float32))
+    plane_z: float = 0.0
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        self.vertices = np.ascontiguousarray(self.vertices, dtype=np.float32).reshape(-1, 3)
+        self.triangles = np.ascontiguousarray(self.triangles, dtype=np.int32).reshape(-1, 3)
+        n = len(self.vertices)
+        self.uv = np.ascontiguousarray(self.uv, dtype=np.float32).reshape(n, 2)
+        self.regions = np.ascontiguousarray(self.regions, dtype=np.uint8).reshape(n)
+        self.static = np.ascontiguousarray(self.static, dtype=bool).reshape(n)
+        self.neck_joint = np.asarray(self.neck_joint, dtype=np.float32).reshape(3)
+        self.image_origin = np.asarray(self.image_origin, dtype=np.float32).reshape(2)
+        self.pixel_mm = float(np.float32(self.pixel_mm))
+        self.plane_z = float(np.float32(self.plane_z))
+        self.feature_points = {str(k): int(v) for k, v in self.feature_points.items()}
+        if self.triangles.size and (self.triangles.min() < 0 or self.triangles.max() >= n):
+            raise ValueError(f"triangle indices must lie in 0..{n - 1}")
+        if self.regions.size and self.regions.max() >= len(REGIONS):
+            raise ValueError(f"region indices must lie in 0..{len(REGIONS) - 1}")
+        for label, v in self.feature_points.items():
+            if label not in LABELS or not 0 <= v < n:
+                raise ValueError(f"feature point {label!r} → vertex {v} is not valid")
+        if self.texture is not None:
+            self.texture = np.ascontiguousarray(self.texture, dtype=np.uint8)
+            if self.texture.ndim != 3 or self.texture.shape[2] != 3:
+                raise ValueError(f"texture must be (H, W, 3), got {self.texture.shape}")
+            if self.alpha is None:
+                self.alpha = np.full(self.texture.shape[:2], 255, np.uint8)
+        if self.alpha is not None:
+            self.alpha = np.ascontiguousarray(self.alpha, dtype=np.uint8)
+            if self.texture is None or self.alpha.shape != self.texture.shape[:2]:
+                raise ValueError("alpha must have the texture's (H, W)")
+
+    # -- derived data -------------------------------------------------------------------
+    def feature_point_positions(self) -> FeaturePoints:
+        """Positions (mm) of the labelled feature points plus 7.1 = the neck joint."""
+        fp = FeaturePoints()
+        for label, v in self.feature_points.items():
+            fp[label] = self.vertices[v].astype(np.float64)
+        fp["7.1"] = self.neck_joint.astype(np.float64)
+        return fp
+
+    def region_mask(self, name: str) -> np.ndarray:
+        """(V,) bool: the vertices of region ``name``."""
+        return self.regions == REGIONS.index(name)
+
+    def photo_to_model(self, pixels: np.ndarray) -> np.ndarray:
+        """(N,2) photo pixel coordinates → (N,2) model x, y in mm (on the image plane)."""
+        p = np.asarray(pixels, dtype=np.float64)
+        o = self.image_origin.astype(np.float64)
+        return np.stack([(p[:, 0] - o[0]) * self.pixel_mm, (o[1] - p[:, 1]) * self.pixel_mm],
+                        axis=1)
+
+    def projected_uv(self, vertices: np.ndarray | None = None) -> np.ndarray:
+        """(V,2) texture coordinates of the orthographic front projection onto the photo."""
+        if self.texture is None:
+            raise ValueError("a head without texture has no photo to project onto")
+        v = (self.vertices if vertices is None else vertices).astype(np.float64)
+        h, w = self.texture.shape[:2]
+        o = self.image_origin.astype(np.float64)
+        px = v[:, 0] / self.pixel_mm + o[0]
+        py = o[1] - v[:, 1] / self.pixel_mm
+        return np.stack([px / w, py / h], axis=1).astype(np.float32)
+
+    def plane_rectangle(self) -> np.ndarray:
+        """(4,3) corners of the image plane in mm: top-left, top-right, bottom-right,
+        bottom-left of the photo."""
+        if self.texture is None:
+            raise ValueError("a head without texture has no image plane")
+        h, w = self.texture.shape[:2]
+        xy = self.photo_to_model(np.array([[0, 0], [w, 0], [w, h], [0, h]], float))
+        return np.column_stack([xy, np.full(4, self.plane_z)]).astype(np.float32)
+
+    # -- texture and alpha for containers -------------------------------------------------
+    def texture_jpeg(self, quality: int = 90) -> bytes:
+        """The texture as a baseline JPEG (what a container carries)."""
+        if self.texture is None:
+            raise ValueError("this head has no texture")
+        buf = io.BytesIO()
+        Image.fromarray(self.texture).save(buf, format="JPEG", quality=int(quality),
+                                           optimize=True)
+        return buf.getvalue()
+
+    def alpha_bytes(self) -> bytes:
+        """The alpha table as PNG bytes (8-bit greyscale, lossless)."""
+        if self.alpha is None:
+            raise ValueError("this head has no alpha table")
+        buf = io.BytesIO()
+        Image.fromarray(self.alpha, mode="L").save(buf, format="PNG", optimize=True)
+        return buf.getvalue()
+
+    @staticmethod
+    def texture_from_jpeg(data: bytes) -> np.ndarray:
+        """Decode a texture JPEG into (H,W,3) uint8."""
+        try:
+            return np.asarray(Image.open(io.BytesIO(data)).convert("RGB"))
+        except Exception as exc:
+            raise HeadModelError(f"texture is not a decodable image: {exc}",
+                                 path="<texture>") from None
+
+    @staticmethod
+    def alpha_from_bytes(data: bytes) -> np.ndarray:
+        """Decode :meth:`alpha_bytes` output into (H,W) uint8."""
+        try:
+            return np.asarray(Image.open(io.BytesIO(data)).convert("L"))
+        except Exception as exc:
+            raise HeadModelError(f"alpha table is not a decodable image: {exc}",
+                                 path="<alpha>") from None
+
+    # -- compact serialisation ------------------------------------------------------------
+    def to_bytes(self) -> bytes:
+        """The geometry-and-labels blob of docs/formats/head-model.md (texture excluded)."""
+        return _encode(self)
+
+    @classmethod
+    def from_bytes(cls, data: bytes, texture: np.ndarray | None = None,
+                   alpha: np.ndarray | None = None, *, path: str = "<head>") -> HeadModel:
+        """Parse a :meth:`to_bytes` blob; attach ``texture``/``alpha`` decoded elsewhere.
+
+        Raises :class:`HeadModelError` naming the byte offset of the first problem.
+        """
+        return _decode(bytes(data), texture, alpha, path)
+
+
+# -- blob encoding --------------------------------------------------------------------------
+
+def _zigzag(a: np.ndarray) -> np.ndarray:
+    a = a.astype(np.int64)
+    return np.where(a >= 0, 2 * a, -2 * a - 1).astype(np.uint64)
+
+
+def _unzigzag(a: np.ndarray) -> np.ndarray:
+    a = a.astype(np.int64)
+    return np.where(a & 1, -(a >> 1) - 1, a >> 1)
+
+
+def _varints(values: np.ndarray) -> bytes:
+    out = bytearray()
+    for v in values.tolist():
+        while v >= 0x80:
+            out.append((v & 0x7F) | 0x80)
+            v >>= 7
+        out.append(v)
+    return bytes(out)
+
+
+class _Reader:
+    """Bounds-checked reader over the inflated payload; offsets are payload offsets."""
+
+    def __init__(self, data: bytes, path: str, base: int) -> None:
+        self.data, self.pos, self.path, self.base = data, 0, path, base
+
+    def fail(self, message: str) -> HeadModelError:
+        return HeadModelError(f"{message} (payload offset {self.pos})", path=self.path,
+                              offset=self.base)
+
+    def take(self, n: int) -> bytes:
+        if self.pos + n > len(self.data):
+            raise self.fail(f"payload ends early: need {n} bytes")
+        chunk = self.data[self.pos:self.pos + n]
+        self.pos += n
+        return chunk
+
+    def unpack(self, fmt: str) -> tuple:
+        return struct.unpack(fmt, self.take(struct.calcsize(fmt)))
+
+    def varints(self, count: int) -> np.ndarray:
+        out = np.empty(count, dtype=np.int64)
+        data, pos = self.data, self.pos
+        for i in range(count):
+            v = shift = 0
+            while True:
+                if pos >= len(data):
+                    self.pos = pos
+                    raise self.fail("payload ends inside a varint")
+                b = data[pos]
+                pos += 1
+                v |= (b & 0x7F) << shift
+                shift += 7
+                if not b & 0x80:
+                    break
+                if shift > 35:
+                    self.pos = pos
+                    raise self.fail("varint longer than 5 bytes")
+            out[i] = v
+        self.pos = pos
+        return out
+
+
+def _quantise_vertices(v: np.ndarray) -> np.ndarray:
+    q = np.rint(v.astype(np.float64) / VERTEX_STEP)
+    if np.abs(q).max(initial=0) > 2**31 - 1:
+        raise ValueError("vertex coordinates too large to serialise")
+    return q.astype(np.int64)
+
+
+def _quantise_uv(uv: np.ndarray) -> np.ndarray:
+    return np.rint(np.clip(uv.astype(np.float64), 0.0, 1.0) * UV_SCALE).astype(np.int64)
+
+
+def _encode(head: HeadModel) -> bytes:
+    n, t = len(head.vertices), len(head.triangles)
+    if n > MAX_VERTICES or t > MAX_TRIANGLES:
+        raise ValueError(f"head too large to serialise ({n} vertices, {t} triangles)")
+    qv = _quantise_vertices(head.vertices)
+    qv_delta = np.diff(qv, axis=0, prepend=np.zeros((1, 3), np.int64))
+    quv = _quantise_uv(head.uv)
+    # uv mode 1: the uv are exactly the (quantised) orthographic projection onto the photo.
+    uv_mode = 0
+    if head.texture is not None:
+        proj = _quantise_uv(head.projected_uv(qv * VERTEX_STEP))
+        if np.array_equal(proj, quv):
+            uv_mode = 1
+    tri = head.triangles.astype(np.int64).reshape(-1)
+    tri_delta = np.diff(tri, prepend=0)
+    labels = sorted(head.feature_points, key=LABELS.index)
+    tex_h, tex_w = head.texture.shape[:2] if head.texture is not None else (0, 0)
+    payload = bytearray()
+    payload += struct.pack("<HIBB", n, t, len(labels), uv_mode)
+    payload += struct.pack("<3f", *head.neck_joint.tolist())
+    payload += struct.pack("<f2ffHH", head.pixel_mm, *head.image_origin.tolist(), head.plane_z,
+                           tex_w, tex_h)
+    name = head.name.encode("utf-8")[:255]
+    payload += struct.pack("<B", len(name)) + name
+    payload += _varints(_zigzag(qv_delta.T.reshape(-1)))
+    if uv_mode == 0:
+        uv_delta = np.diff(quv, axis=0, prepend=np.zeros((1, 2), np.int64))
+        payload += _varints(_zigzag(uv_delta.T.reshape(-1)))
+    payload += _varints(_zigzag(tri_delta))
+    payload += head.regions.tobytes()
+    payload += np.packbits(head.static, bitorder="little").tobytes()
+    for label in labels:
+        g, i = (int(x) for x in label.split("."))
+        payload += struct.pack("<BB", g, i)
+    payload += _varints(np.array([head.feature_points[lb] for lb in labels], np.int64))
+    body = zlib.compress(bytes(payload), 9)
+    return MAGIC + struct.pack("<BBI", VERSION, 0, len(payload)) + body
+
+
+def _decode(data: bytes, texture: np.ndarray | None, alpha: np.ndarray | None,
+            path: str) -> HeadModel:
+    if len(data) < 10 or data[:4] != MAGIC:
+        raise HeadModelError("not a head-model blob (magic 'M4HM' missing)", path=path, offset=0)
+    version, flags, size = struct.unpack_from("<BBI", data, 4)
+    if version != VERSION:
+        raise HeadModelError(f"unsupported head-model version {version}", path=path, offset=4)
+    if flags != 0:
+        raise HeadModelError(f"reserved flags {flags:#x} must be 0", path=path, offset=5)
+    # the payload size is bounded by what the largest legal model needs
+    limit = 64 + MAX_VERTICES * 32 + MAX_TRIANGLES * 15 + 84 * 7 + 255
+    if size > limit:
+        raise HeadModelError(f"declared payload size {size} exceeds the limit {limit}",
+                             path=path, offset=6)
+    try:
+        inflater = zlib.decompressobj()
+        payload = inflater.decompress(data[10:], size + 1)
+    except zlib.error as exc:
+        raise HeadModelError(f"compressed payload is corrupt: {exc}", path=path,
+                             offset=10) from None
+    if len(payload) != size or not inflater.eof:
+        raise HeadModelError(f"payload inflates to {len(payload)} bytes, header says {size}"
+                             + ("" if inflater.eof else " (stream truncated)"),
+                             path=path, offset=10)
+    if inflater.unused_data:
+        raise HeadModelError("trailing bytes after the compressed payload", path=path,
+                             offset=len(data) - len(inflater.unused_data))
+    r = _Reader(payload, path, 10)
+    n, t, n_labels, uv_mode = r.unpack("<HIBB")
+    if t > MAX_TRIANGLES or n_labels > len(LABELS) or uv_mode > 1:
+        raise r.fail(f"header out of range (triangles {t}, labels {n_labels}, uv mode "
+                     f"{uv_mode})")
+    neck = np.array(r.unpack("<3f"), np.float32)
+    pixel_mm, ox, oy, plane_z, tex_w, tex_h = r.unpack("<f2ffHH")
+    (name_len,) = r.unpack("<B")
+    name = r.take(name_len).decode("utf-8", errors="replace")
+    qv = np.cumsum(_unzigzag(r.varints(3 * n)).reshape(3, n).T, axis=0)
+    vertices = (qv * VERTEX_STEP).astype(np.float32)
+    if uv_mode == 0:
+        quv = np.cumsum(_unzigzag(r.varints(2 * n)).reshape(2, n).T, axis=0)
+    tri = np.cumsum(_unzigzag(r.varints(3 * t)))
+    if t and (tri.min() < 0 or tri.max() >= n):
+        raise r.fail(f"triangle index outside 0..{n - 1}")
+    regions = np.frombuffer(r.take(n), np.uint8).copy()
+    if n and regions.max() >= len(REGIONS):
+        raise r.fail(f"region index {int(regions.max())} outside 0..{len(REGIONS) - 1}")
+    static = np.unpackbits(np.frombuffer(r.take((n + 7) // 8), np.uint8),
+                           bitorder="little")[:n].astype(bool)
+    labels = []
+    for _ in range(n_labels):
+        g, i = r.unpack("<BB")
+        label = f"{g}.{i}"
+        if label not in LABELS:
+            raise r.fail(f"unknown feature point {label}")
+        labels.append(label)
+    fp_vertices = r.varints(n_labels)
+    if n_labels and fp_vertices.max() >= n:
+        raise r.fail("feature point vertex index out of range")
+    if r.pos != len(payload):
+        raise r.fail(f"{len(payload) - r.pos} unparsed payload bytes")
+    if texture is not None and texture.shape[:2] != (tex_h, tex_w):
+        raise HeadModelError(f"texture is {texture.shape[1]}×{texture.shape[0]}, the head "
+                             f"expects {tex_w}×{tex_h}", path=path)
+    head = HeadModel(vertices, tri.reshape(t, 3), np.zeros((n, 2), np.float32), regions,
+                     dict(zip(labels, fp_vertices.tolist(), strict=True)), static, neck,
+                     texture, alpha, pixel_mm, np.array([ox, oy], np.float32), plane_z, name)
+    if uv_mode == 1:
+        if tex_w == 0 or tex_h == 0:
+            raise r.fail("uv mode 1 needs the texture size")
+        h, w = tex_h, tex_w
+        o = head.image_origin.astype(np.float64)
+        v = vertices.astype(np.float64)
+        uv = np.stack([(v[:, 0] / head.pixel_mm + o[0]) / w,
+                       (o[1] - v[:, 1] / head.pixel_mm) / h], axis=1)
+        quv = _quantise_uv(uv)
+    head.uv = (quv / UV_SCALE).astype(np.float32)
+    return head
+
+
+# -- files ----------------------------------------------------------------------------------
+
+def _side_paths(path: Path) -> tuple[Path, Path, Path]:
+    return (path.with_suffix(".json"), path.with_name(path.stem + "_texture.png"),
+            path.with_name(path.stem + "_alpha.png"))
+
+
+def save_head(head: HeadModel, path: str | Path) -> None:
+    """Write ``path`` (.ply, .obj or .glb, through trimesh) plus ``<stem>.json`` (labels,
+    regions, static flags, uv, image plane) and, for a textured head, ``<stem>_texture.png``
+    and ``<stem>_alpha.png``."""
+    path = Path(path)
+    if path.suffix.lower() not in (".ply", ".obj", ".glb"):
+        raise ValueError(f"head mesh must be .ply, .obj or .glb, not {path.suffix!r}")
+    mesh = trimesh.Trimesh(head.vertices, head.triangles, process=False)
+    mesh.export(path)
+    meta_path, tex_path, alpha_path = _side_paths(path)
+    meta = {
+        "format": "mpeg4fa-head", "version": 1, "name": head.name,
+        "mesh": path.name, "regions_names": list(REGIONS),
+        "regions": head.regions.tolist(),
+        "static": np.flatnonzero(head.static).tolist(),
+        "feature_points": dict(sorted(head.feature_points.items(),
+                                      key=lambda kv: LABELS.index(kv[0]))),
+        "neck_joint": head.neck_joint.tolist(),
+        "uv": np.round(head.uv.astype(np.float64), 7).tolist(),
+        "pixel_mm": head.pixel_mm, "image_origin": head.image_origin.tolist(),
+        "plane_z": head.plane_z,
+        "texture": tex_path.name if head.texture is not None else None,
+        "alpha": alpha_path.name if head.alpha is not None else None,
+    }
+    meta_path.write_text(json.dumps(meta, separators=(",", ":")) + "\n")
+    if head.texture is not None:
+        Image.fromarray(head.texture).save(tex_path)
+        Image.fromarray(head.alpha, mode="L").save(alpha_path)
+
+
+def load_head(path: str | Path) -> HeadModel:
+    """Read what :func:`save_head` wrote; :class:`HeadModelError` names the file at fault."""
+    path = Path(path)
+    meta_path, _, _ = _side_paths(path)
+    try:
+        mesh = trimesh.load(path, force="mesh", process=False, maintain_order=True)
+    except Exception as exc:
+        raise HeadModelError(f"cannot read mesh: {exc}", path=str(path)) from None
+    try:
+        meta = json.loads(meta_path.read_text())
+    except (OSError, ValueError) as exc:
+        raise HeadModelError(f"cannot read labels: {exc}", path=str(meta_path)) from None
+    if meta.get("format") != "mpeg4fa-head":
+        raise HeadModelError("not an mpeg4fa head label file", path=str(meta_path))
+    n = len(mesh.vertices)
+    try:
+        static = np.zeros(n, bool)
+        static[np.asarray(meta["static"], dtype=np.int64)] = True
+        texture = alpha = None
+        if meta.get("texture"):
+            texture = np.asarray(Image.open(path.with_name(meta["texture"])).convert("RGB"))
+            alpha = np.asarray(Image.open(path.with_name(meta["alpha"])).convert("L"))
+        return HeadModel(np.asarray(mesh.vertices), np.asarray(mesh.faces), meta["uv"],
+                         meta["regions"], meta["feature_points"], static, meta["neck_joint"],
+                         texture, alpha, meta["pixel_mm"], meta["image_origin"],
+                         meta["plane_z"], meta.get("name", ""))
+    except (KeyError, IndexError, TypeError, ValueError, OSError) as exc:
+        raise HeadModelError(f"inconsistent head files: {exc}", path=str(meta_path)) from None
+
+
+DATA_DIR = Path(__file__).resolve().parents[1] / "data" / "head"
+
+
+@functools.cache
+def _default_head() -> HeadModel:
+    from mpeg4fa.animation.individualise import build_default_head
+    return build_default_head()
+
+
+def default_head() -> HeadModel:
+    """The individualised Grace Hopper head (built once per process from the committed
+    generic mask, photo and feature points; geometry on the 1/64 mm grid of the blob)."""
+    return _default_head()

@@ -1,0 +1,95 @@
+"""Offline lip sync: speech (and optionally its transcript) → a :class:`FapSequence`.
+
+speech ─► :class:`~mpeg4fa.speech.phonemes.PhoneRecognizer` (recognise, or align with the
+text) ─► phones ─► :mod:`~mpeg4fa.speech.viseme_map` ─► viseme segments ─►
+:mod:`~mpeg4fa.speech.coarticulation` ─► FAP 1 (+ jaw/lip FAPs, FAP 2) per frame.
+
+Frame ``i`` of the result covers [i/fps, (i+1)/fps) and is computed at its centre; the clip
+has ``ceil(duration × fps)`` frames.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+
+from mpeg4fa.fap.sequence import FapSequence
+from mpeg4fa.speech.audio import load_audio
+from mpeg4fa.speech.coarticulation import (
+    EmotionSpan,
+    VisemeSegment,
+    envelope,
+    fap1_track,
+    fap2_track,
+    frame_arrays,
+    frame_times,
+    lip_faps,
+    to_visemes,
+)
+from mpeg4fa.speech.phonemes import SAMPLE_RATE, PhoneRecognizer, PhoneSegment
+from mpeg4fa.speech.viseme_map import viseme_table
+
+
+@cache
+def default_recognizer() -> PhoneRecognizer:
+    """One shared :class:`PhoneRecognizer` with the default settings (built on first use)."""
+    return PhoneRecognizer()
+
+
+def as_samples(audio: str | Path | np.ndarray) -> np.ndarray:
+    """16 kHz mono float32 samples from a path (any format PyAV reads) or an array."""
+    if isinstance(audio, str | Path):
+        return load_audio(audio, SAMPLE_RATE)
+    x = np.asarray(audio, dtype=np.float32)
+    if x.ndim != 1:
+        raise ValueError(f"audio samples must be mono (1-D), got shape {x.shape}")
+    return x
+
+
+def speech_phones(audio: str | Path | np.ndarray, text: str | None = None, *,
+                  recognizer: PhoneRecognizer | None = None) -> list[PhoneSegment]:
+    """Timed phones of ``audio``: recognised, or forced-aligned when ``text`` is given."""
+    rec = recognizer or default_recognizer()
+    samples = as_samples(audio)
+    return rec.align(samples, text) if text else rec.recognize(samples)
+
+
+def visemes_to_sequence(segs: Sequence[VisemeSegment], samples: np.ndarray, *,
+                        fps: float = 30.0, emotion: Sequence[EmotionSpan] = (),
+                        n_frames: int | None = None) -> FapSequence:
+    """The FAP sequence of viseme segments, with the jaw following ``samples``' envelope."""
+    if not fps > 0:
+        raise ValueError(f"frame rate {fps} must be positive")
+    if n_frames is None:
+        n_frames = math.ceil(len(samples) / SAMPLE_RATE * fps - 1e-9)
+    times = frame_times(n_frames, fps)
+    track = fap1_track(segs, times)
+    lips = lip_faps(track, envelope(samples, times, SAMPLE_RATE))
+    expression = fap2_track(list(emotion), times) if emotion else None
+    values, mask, viseme = frame_arrays(track, lips, expression)
+    seq = FapSequence(values, mask, viseme,
+                      expression if expression is not None else np.zeros((n_frames, 6)),
+                      frame_rate=fps, name="lipsync")
+    seq.meta["visemes"] = [(s.viseme, s.start, s.end) for s in segs]
+    return seq
+
+
+def lipsync(audio: str | Path | np.ndarray, text: str | None = None, *, fps: float = 30.0,
+            emotion: Sequence[EmotionSpan] | EmotionSpan | None = None, language: str = "en",
+            recognizer: PhoneRecognizer | None = None) -> FapSequence:
+    """Speech → FAP sequence at ``fps``: FAP 1 visemes, jaw/lip FAPs, FAP 2 when ``emotion``.
+
+    ``audio`` is a file path or 16 kHz mono float samples; ``text`` (optional) is the
+    transcript used for forced alignment; ``emotion`` one span or several.
+    """
+    samples = as_samples(audio)
+    phones = speech_phones(samples, text, recognizer=recognizer)
+    segs = to_visemes(phones, viseme_table(language))
+    spans = [emotion] if isinstance(emotion, EmotionSpan) else list(emotion or ())
+    seq = visemes_to_sequence(segs, samples, fps=fps, emotion=spans)
+    seq.meta["phones"] = [(p.phone, p.start, p.end) for p in phones]
+    return seq

@@ -1,0 +1,258 @@
+"""Speech → timed phones with pocketsphinx and its bundled en-us models.
+
+Two ways in:
+
+* :meth:`PhoneRecognizer.recognize` — audio alone: 1-best phone decoding with the bundled
+  phone language model (``en-us-phone.lm.bin``), context-independent phones.
+* :meth:`PhoneRecognizer.align` — audio plus transcript: forced alignment of the words'
+  dictionary pronunciations (``cmudict-en-us.dict``), tried with pocketsphinx's own beams
+  first and with wide beams (and no bestpath pass) when that fails; words missing from the
+  dictionary get a letter-to-sound spelling (:func:`spell_out`).
+
+Our choices (measured by ``benchmarks/lipsync.py``, documented in ``docs/conformance.md``):
+
+* the model's ``feat.params`` asks for spectral-subtraction noise removal; we switch it off
+  (the config key alone does not override the model file, so we pass our own copy of the
+  feature parameters) — with it, clean and synthetic speech lose whole words to silence;
+* phone-LM weight 1.0 and beams 1e-20 for recognition;
+* silence recognised inside energetic stretches (less than :attr:`speech_floor_db` below the
+  utterance's peak frame energy) is given to the neighbouring phones;
+* a constant time offset (:data:`TIME_OFFSET`) turns frame numbers into seconds: frame ``i``
+  is the 25.6 ms window starting at ``i`` × 10 ms, whose centre is 12.8 ms after its start.
+"""
+
+from __future__ import annotations
+
+import re
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pocketsphinx import Config, Decoder, get_model_path
+
+from mpeg4fa.errors import Mpeg4faError
+
+SAMPLE_RATE = 16000
+FRAME_S = 0.01
+#: Seconds added to ``frame × 10 ms`` to place phone boundaries (see module docstring):
+#: half the window minus half a frame, then the residual bias measured on the espeak-ng set.
+TIME_OFFSET = 0.0078
+
+_WIDE_BEAMS = {"beam": 1e-100, "pbeam": 1e-100, "wbeam": 1e-80, "lpbeam": 1e-80,
+               "lponlybeam": 1e-80, "bestpath": False}
+
+
+class PhoneRecognitionError(Mpeg4faError):
+    """pocketsphinx could not be set up or gave no result."""
+
+
+@dataclass(frozen=True)
+class PhoneSegment:
+    """One phone (ARPAbet, or ``SIL``) from ``start`` to ``end`` seconds."""
+
+    phone: str
+    start: float
+    end: float
+
+    @property
+    def duration(self) -> float:
+        return self.end - self.start
+
+
+def model_dir() -> Path:
+    """The bundled en-us model directory (acoustic model ``en-us/``, dictionary, LMs)."""
+    return Path(get_model_path()) / "en-us"
+
+
+def to_pcm16(samples: np.ndarray) -> bytes:
+    """Float samples in [-1, 1] as little-endian 16-bit PCM bytes."""
+    x = np.clip(np.asarray(samples, dtype=np.float32), -1.0, 1.0)
+    return (x * 32767.0).astype("<i2").tobytes()
+
+
+def words_of(text: str) -> list[str]:
+    """Lower-case words of a transcript (letters, digits spelled by the caller, apostrophes)."""
+    return re.findall(r"[a-z]+(?:'[a-z]+)*", text.lower())
+
+
+_LETTER_RULES = (
+    ("tch", "CH"), ("sch", "S K"), ("ch", "CH"), ("sh", "SH"), ("th", "TH"), ("ph", "F"),
+    ("wh", "W"), ("ng", "NG"), ("ck", "K"), ("qu", "K W"), ("ee", "IY"), ("ea", "IY"),
+    ("oo", "UW"), ("ou", "AW"), ("ow", "OW"), ("ai", "EY"), ("ay", "EY"), ("oa", "OW"),
+    ("oi", "OY"), ("oy", "OY"), ("au", "AO"), ("aw", "AO"), ("ie", "IY"), ("ei", "EY"),
+    ("a", "AE"), ("b", "B"), ("c", "K"), ("d", "D"), ("e", "EH"), ("f", "F"), ("g", "G"),
+    ("h", "HH"), ("i", "IH"), ("j", "JH"), ("k", "K"), ("l", "L"), ("m", "M"), ("n", "N"),
+    ("o", "AA"), ("p", "P"), ("q", "K"), ("r", "R"), ("s", "S"), ("t", "T"), ("u", "AH"),
+    ("v", "V"), ("w", "W"), ("x", "K S"), ("y", "Y"), ("z", "Z"),
+)
+
+
+def spell_out(word: str) -> str:
+    """A rough ARPAbet pronunciation from spelling, for words missing from the dictionary.
+
+    Our own letter-to-sound rules (greedy, longest letter group first, doubled letters and a
+    final silent ``e`` dropped); good enough to keep the alignment's timing, not a G2P.
+    """
+    w = re.sub(r"(.)\1", r"\1", re.sub(r"[^a-z]", "", word.lower()))
+    if len(w) > 2 and w.endswith("e"):
+        w = w[:-1]
+    phones: list[str] = []
+    i = 0
+    while i < len(w):
+        for letters, arpa in _LETTER_RULES:
+            if w.startswith(letters, i):
+                phones.append(arpa)
+                i += len(letters)
+                break
+        else:
+            i += 1
+    return " ".join(phones) or "AH"
+
+
+class PhoneRecognizer:
+    """pocketsphinx decoders for phone recognition and forced alignment (16 kHz mono)."""
+
+    def __init__(self, *, noise_removal: bool = False, phone_lw: float = 1.0,
+                 phone_beam: float = 1e-20, time_offset: float = TIME_OFFSET,
+                 speech_floor_db: float | None = -35.0) -> None:
+        self.time_offset = time_offset
+        self.speech_floor_db = speech_floor_db
+        self._tmp = tempfile.TemporaryDirectory(prefix="mpeg4fa-ps-")
+        self._featparams = self._feature_params(noise_removal)
+        try:
+            self._phone = Decoder(self._config(
+                {"allphone": str(model_dir() / "en-us-phone.lm.bin")}, lw=phone_lw,
+                beam=phone_beam, pbeam=phone_beam))
+            self._align_default = Decoder(self._config())
+            self._align_wide = Decoder(self._config(None, **_WIDE_BEAMS))
+        except (RuntimeError, ValueError) as exc:
+            raise PhoneRecognitionError(f"cannot set up pocketsphinx: {exc}") from None
+
+    def _feature_params(self, noise_removal: bool) -> str:
+        text = (model_dir() / "en-us" / "feat.params").read_text()
+        flag = "yes" if noise_removal else "no"
+        text = re.sub(r"-remove_noise\s+\S+", f"-remove_noise {flag}", text)
+        path = Path(self._tmp.name) / "feat.params"
+        path.write_text(text)
+        return str(path)
+
+    def _config(self, search: dict[str, str] | None = None, **settings: object) -> Config:
+        # the search type must be given when the Config is built, not set afterwards
+        config = Config(loglevel="FATAL", **(search or {}))
+        config["featparams"] = self._featparams
+        for key, value in settings.items():
+            config[key] = value
+        return config
+
+    # -- frames ↔ seconds -------------------------------------------------------------
+    def _segment(self, phone: str, first: int, last: int) -> PhoneSegment:
+        start = max(0.0, first * FRAME_S + self.time_offset)
+        return PhoneSegment(phone, start, (last + 1) * FRAME_S + self.time_offset)
+
+    # -- recognition ------------------------------------------------------------------
+    def new_phone_decoder(self) -> Decoder:
+        """A fresh phone-recognition decoder with this recognizer's settings (for streams)."""
+        return Decoder(self._phone.config)
+
+    def phone_segments(self, dec: Decoder, energy_db: np.ndarray | None = None
+                       ) -> list[PhoneSegment]:
+        """The (partial or final) phone segments of a phone decoder, silence filled in
+        where ``energy_db`` (per 10 ms frame, see :func:`frame_energy_db`) is loud."""
+        segs = [self._segment(s.word, s.start_frame, s.end_frame) for s in dec.seg()]
+        if self.speech_floor_db is not None and energy_db is not None:
+            segs = fill_inner_silence(segs, energy_db, self.speech_floor_db)
+        return segs
+
+    def recognize(self, samples: np.ndarray) -> list[PhoneSegment]:
+        """Phones of 16 kHz mono ``samples`` from the audio alone."""
+        dec = self._phone
+        dec.start_utt()
+        dec.process_raw(to_pcm16(samples), full_utt=True)
+        dec.end_utt()
+        return self.phone_segments(dec, frame_energy_db(samples))
+
+    def align(self, samples: np.ndarray, text: str) -> list[PhoneSegment]:
+        """Phones of ``samples`` forced-aligned to the words of ``text``.
+
+        Falls back to :meth:`recognize` when the transcript has no words or the alignment
+        fails even with wide beams (recorded nowhere else: check for a non-empty result).
+        """
+        words = words_of(text)
+        if not words:
+            return self.recognize(samples)
+        pcm = to_pcm16(samples)
+        for dec in (self._align_default, self._align_wide):
+            segs = self._align_with(dec, pcm, words)
+            if segs:
+                return segs
+        return self.recognize(samples)
+
+    def _align_with(self, dec: Decoder, pcm: bytes, words: list[str]) -> list[PhoneSegment]:
+        for w in set(words):
+            if dec.lookup_word(w) is None:
+                dec.add_word(w, spell_out(w), True)
+        try:
+            dec.set_align_text(" ".join(words))
+            dec.start_utt()
+            dec.process_raw(pcm, full_utt=True)
+            dec.end_utt()
+            if dec.hyp() is None:
+                return []
+            dec.set_alignment()
+            dec.start_utt()
+            dec.process_raw(pcm, full_utt=True)
+            dec.end_utt()
+            alignment = dec.get_alignment()
+        except RuntimeError:
+            return []
+        if alignment is None:
+            return []
+        return [self._segment(p.name, p.start, p.start + p.duration - 1)
+                for word in alignment for p in word]
+
+
+def frame_energy_db(samples: np.ndarray, hop: int = 160, window: int = 400) -> np.ndarray:
+    """Energy (dB re full scale) of 25 ms windows every 10 ms, one value per 10 ms frame."""
+    x = np.asarray(samples, dtype=np.float64)
+    n = (len(x) + hop - 1) // hop
+    padded = np.concatenate([x, np.zeros(n * hop + window - len(x))])
+    frames = np.lib.stride_tricks.sliding_window_view(padded, window)[::hop][:n]
+    return 10.0 * np.log10(np.mean(frames ** 2, axis=1) + 1e-10)
+
+
+def fill_inner_silence(segs: list[PhoneSegment], energy_db: np.ndarray,
+                       floor_db: float) -> list[PhoneSegment]:
+    """Give silence segments that lie in energetic audio to their neighbours.
+
+    A ``SIL`` segment whose 10 ms frames (``energy_db``) are all within ``floor_db`` of the
+    peak frame energy is
+    split at its middle between the phones before and after it (our choice: the en-us
+    silence model wins too often inside voiced stretches, measured +2.6 % frame accuracy).
+    """
+    if not segs:
+        return segs
+    loud = energy_db > energy_db.max() + floor_db
+    out = list(segs)
+    for k, seg in enumerate(segs):
+        if seg.phone != "SIL" or not 0 < k < len(segs) - 1:
+            continue
+        a = int(round(seg.start / FRAME_S))
+        b = max(a + 1, int(round(seg.end / FRAME_S)))
+        if b > len(loud) or not loud[a:b].all():
+            continue
+        mid = 0.5 * (seg.start + seg.end)
+        out[k - 1] = PhoneSegment(out[k - 1].phone, out[k - 1].start, mid)
+        out[k] = PhoneSegment(segs[k + 1].phone, mid, seg.end)
+    return _merge(out)
+
+
+def _merge(segs: list[PhoneSegment]) -> list[PhoneSegment]:
+    """Join neighbours with the same phone."""
+    out: list[PhoneSegment] = []
+    for s in segs:
+        if out and out[-1].phone == s.phone and abs(out[-1].end - s.start) < 1e-9:
+            out[-1] = PhoneSegment(s.phone, out[-1].start, s.end)
+        else:
+            out.append(s)
+    return out

@@ -1,0 +1,150 @@
+"""Streaming lip sync: feed 16 kHz audio chunks, get FAP frames with bounded latency.
+
+:class:`StreamingLipSync` runs pocketsphinx's phone decoder incrementally. After each chunk
+it reads the partial phone segmentation and treats everything older than
+:attr:`~StreamingLipSync.lookahead` seconds before the end of the audio fed so far as
+settled; a frame is emitted once its centre plus the cross-fade half-width
+(:data:`~mpeg4fa.speech.coarticulation.RAMP`) and one frame for the flicker check lie in the
+settled part. Emitted frames never change.
+
+Latency (audio fed − end of the newest emitted frame) is therefore about
+``lookahead + RAMP + 1.5 frames`` plus the chunk length: 150 + 40 + 15–50 ms at the
+defaults. Differences from :func:`mpeg4fa.speech.lipsync.lipsync`: the envelope reference is
+the loudest 30 ms window so far instead of the clip's 95th percentile, and silence filling
+uses the peak energy so far.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, VisemeParams
+from mpeg4fa.speech.coarticulation import (
+    RAMP,
+    EmotionSpan,
+    envelope,
+    fap1_track,
+    fap2_track,
+    frame_arrays,
+    frame_times,
+    lip_faps,
+    remove_flicker,
+    to_visemes,
+)
+from mpeg4fa.speech.lipsync import default_recognizer
+from mpeg4fa.speech.phonemes import SAMPLE_RATE, PhoneRecognizer, frame_energy_db, to_pcm16
+from mpeg4fa.speech.viseme_map import viseme_table
+
+#: Default seconds of audio kept unsettled at the end of the stream.
+LOOKAHEAD = 0.15
+#: Smallest envelope reference RMS (about −34 dBFS), so the first quiet frames stay quiet.
+MIN_REFERENCE = 0.02
+
+
+class StreamingLipSync:
+    """Incremental speech → FAP frames (audio alone; no transcript).
+
+    ``feed(samples)`` takes 16 kHz mono float32 samples and returns the frames that became
+    final; ``flush()`` ends the stream and returns the rest. Frame numbers start at 0 and
+    frame ``i`` covers [i/fps, (i+1)/fps).
+    """
+
+    def __init__(self, fps: float = 30.0, *, emotion: Sequence[EmotionSpan] = (),
+                 lookahead: float = LOOKAHEAD, language: str = "en",
+                 recognizer: PhoneRecognizer | None = None) -> None:
+        if not fps > 0:
+            raise ValueError(f"frame rate {fps} must be positive")
+        self.fps = float(fps)
+        self.lookahead = lookahead
+        self.emotion = list(emotion)
+        self._table = viseme_table(language)
+        self._rec = recognizer or default_recognizer()
+        self._dec = self._rec.new_phone_decoder()
+        self._dec.start_utt()
+        self._samples: list[np.ndarray] = []
+        self._n_samples = 0
+        self._energy = np.zeros(0)
+        self._reference = MIN_REFERENCE
+        self._next_frame = 0
+        self._last_fap1: np.ndarray | None = None
+        self._open = True
+        #: (audio seconds fed, frame end seconds) of every emitted frame, for latency stats.
+        self.emissions: list[tuple[float, float]] = []
+
+    @property
+    def fed_seconds(self) -> float:
+        return self._n_samples / SAMPLE_RATE
+
+    def _audio(self) -> np.ndarray:
+        if len(self._samples) > 1:
+            self._samples = [np.concatenate(self._samples)]
+        return self._samples[0] if self._samples else np.zeros(0, dtype=np.float32)
+
+    def feed(self, samples: np.ndarray) -> list[FapFrame]:
+        """Add 16 kHz mono samples; return the frames that are now final."""
+        if not self._open:
+            raise RuntimeError("StreamingLipSync.feed after flush")
+        x = np.asarray(samples, dtype=np.float32).reshape(-1)
+        if not x.size:
+            return []
+        self._samples.append(x)
+        self._n_samples += x.size
+        self._dec.process_raw(to_pcm16(x))
+        settled = self.fed_seconds - self.lookahead
+        last = int(np.floor((settled - RAMP) * self.fps - 0.5)) - 1
+        return self._emit(last)
+
+    def flush(self) -> list[FapFrame]:
+        """End the stream: decode what is left and return every remaining frame."""
+        if not self._open:
+            return []
+        self._dec.end_utt()
+        self._open = False
+        last = int(np.ceil(self.fed_seconds * self.fps - 1e-9)) - 1
+        return self._emit(last, final=True)
+
+    def _emit(self, last: int, final: bool = False) -> list[FapFrame]:
+        first = self._next_frame
+        if last < first:
+            return []
+        audio = self._audio()
+        n_energy = len(self._energy)
+        # energy of the 10 ms frames not computed yet (the last three windows may still grow)
+        start = max(0, n_energy - 3)
+        fresh = frame_energy_db(audio[start * 160:])
+        self._energy = np.concatenate([self._energy[:start], fresh])
+        phones = self._rec.phone_segments(self._dec, self._energy)
+        segs = to_visemes(phones, self._table)
+        # one frame after the range for the flicker check (unless the stream is over)
+        stop = last + 1 if final else last + 2
+        times = frame_times(stop - first, self.fps, first)
+        track = fap1_track(segs, times, keep_flicker=True)
+        if self._last_fap1 is not None:
+            track = remove_flicker(np.vstack([self._last_fap1, track]))[1:]
+        else:
+            track = remove_flicker(track)
+        track = track[:last + 1 - first]
+        times = times[:last + 1 - first]
+        self._reference = max(self._reference, float(np.max(
+            envelope(audio, times, SAMPLE_RATE, reference=1.0), initial=0.0)))
+        lips = lip_faps(track, envelope(audio, times, SAMPLE_RATE, reference=self._reference))
+        expression = fap2_track(self.emotion, times) if self.emotion else None
+        values, mask, viseme = frame_arrays(track, lips, expression)
+        frames = []
+        for k in range(len(track)):
+            frames.append(FapFrame(
+                values[k], mask[k], VisemeParams(*map(int, viseme[k])),
+                ExpressionParams(*map(int, expression[k])) if expression is not None else None,
+                first + k))
+            if not final:
+                self.emissions.append((self.fed_seconds, (first + k + 1) / self.fps))
+        self._last_fap1 = track[-1:].copy()
+        self._next_frame = last + 1
+        return frames
+
+    def latency(self) -> tuple[float, float]:
+        """Mean and largest latency (s) of the frames emitted before :meth:`flush`."""
+        lat = [fed - end for fed, end in self.emissions]
+        return (float(np.mean(lat)), float(np.max(lat))) if lat else (0.0, 0.0)

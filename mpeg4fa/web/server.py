@@ -1,0 +1,404 @@
+"""``mpeg4fa serve``: an aiohttp server for .vrt talks, their index and the browser player.
+
+Routes (the HTTP API is described in ``docs/web.md``):
+
+* ``GET /`` — the player page; ``GET /static/...`` — its JavaScript modules (package data);
+* ``GET /api/fap-tables`` — the FAP tables (QP, default ranges, groups) the JavaScript FBA
+  decoder uses, so they exist once, in :mod:`mpeg4fa.fap.tables`;
+* ``GET /api/talks`` — JSON index of the talks (name, URL, size, and what
+  ``mpeg4fa inspect`` knows about each: duration, streams, header size);
+* ``GET /talks/NAME.vrt`` — the talk's bytes: without ``Range`` as a chunked stream written
+  as it is read (a browser starts playing after the header packets), with a single
+  ``Range: bytes=...`` as ``206 Partial Content``.
+
+Why aiohttp: it is one well-kept library that gives both the asyncio HTTP/1.1 server
+(chunked transfer, keep-alive with an idle timeout, header-size limits) and the client the
+tests and the benchmark drive it with; starlette + uvicorn would need two packages and an
+ASGI layer for the same features.
+
+Safety: the served root is fixed at start; a request names a talk by a relative path that is
+resolved and must stay under the root (``..``, absolute paths, NUL bytes and symlinks leading
+out are refused with 404, logged as a warning); only regular ``.vrt`` files are served;
+only ``GET``/``HEAD`` are accepted and request bodies are refused. Limits (:class:`Limits`):
+concurrent requests, request line/header size, idle time of a connection and of a stalled
+reader.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import os
+import re
+import stat
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from aiohttp import web
+
+from mpeg4fa import probe as probe_mod
+from mpeg4fa.errors import Mpeg4faError
+
+log = logging.getLogger("mpeg4fa.web")
+
+STATIC_DIR = Path(__file__).resolve().parent / "static"
+TALK_SUFFIX = ".vrt"
+VRT_MEDIA_TYPE = "application/x-mpeg4fa-vrt"
+
+
+class ServeError(Mpeg4faError):
+    """The served path is unusable (missing, not a directory or .vrt file)."""
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Resource limits of one server.
+
+    ``max_requests``: requests in flight at once (a streaming client holds one); beyond it a
+    request gets ``503`` with ``Retry-After``. ``max_header_bytes``: longest request line and
+    header field (aiohttp's ``max_line_size``/``max_field_size``; longer gets ``400``).
+    ``max_body_bytes``: request body size (we take none; larger gets ``413``).
+    ``idle_timeout``: seconds a connection may stay idle before or between requests.
+    ``stall_timeout``: seconds a chunk may wait for a client that stopped reading before the
+    stream is aborted. ``chunk_bytes``: size of the chunks of a progressive response.
+    """
+
+    max_requests: int = 256
+    max_header_bytes: int = 8190
+    max_body_bytes: int = 1024
+    idle_timeout: float = 15.0
+    stall_timeout: float = 30.0
+    chunk_bytes: int = 4096
+
+
+@dataclass(frozen=True)
+class ByteRange:
+    """An inclusive byte range ``first..last`` of a file of ``size`` bytes."""
+
+    first: int
+    last: int
+    size: int
+
+    @property
+    def length(self) -> int:
+        return self.last - self.first + 1
+
+    def content_range(self) -> str:
+        return f"bytes {self.first}-{self.last}/{self.size}"
+
+
+_RANGE_RE = re.compile(r"^\s*bytes\s*=\s*(\d*)\s*-\s*(\d*)\s*$")
+
+
+def parse_range(header: str, size: int) -> ByteRange | None:
+    """The single byte range of a ``Range`` header (RFC 9110 §14.1.2) for a ``size``-byte file.
+
+    Returns None when the header is not a single ``bytes`` range (the whole file is sent
+    then, as RFC 9110 allows); raises ``ValueError`` when the range is unsatisfiable.
+    Multiple ranges are answered with the whole file: the player never asks for them
+    (our choice, it keeps responses single-part).
+    """
+    m = _RANGE_RE.match(header)
+    if m is None:
+        return None
+    start, end = m.group(1), m.group(2)
+    if not start and not end:
+        return None
+    if not start:  # suffix range: the last N bytes
+        n = int(end)
+        if n == 0 or size == 0:
+            raise ValueError("empty suffix range")
+        return ByteRange(max(0, size - n), size - 1, size)
+    first = int(start)
+    last = int(end) if end else size - 1
+    if first >= size:
+        raise ValueError(f"range starts at {first}, file has {size} bytes")
+    if last < first:
+        return None
+    return ByteRange(first, min(last, size - 1), size)
+
+
+class TalkLibrary:
+    """The talks under one root: a directory (all ``.vrt`` files below it) or one file."""
+
+    def __init__(self, path: str | Path) -> None:
+        path = Path(path)
+        if not path.exists():
+            raise ServeError(f"{path}: no such file or directory")
+        resolved = path.resolve()
+        if resolved.is_dir():
+            self.root, self.only = resolved, None
+        elif resolved.is_file() and resolved.suffix == TALK_SUFFIX:
+            self.root, self.only = resolved.parent, resolved.name
+        else:
+            raise ServeError(f"{path}: neither a directory nor a {TALK_SUFFIX} file")
+        self._probe_cache: dict[str, tuple[tuple[int, int], dict]] = {}
+
+    def names(self) -> list[str]:
+        """Relative POSIX paths of every talk, sorted."""
+        if self.only is not None:
+            return [self.only]
+        out = []
+        for dirpath, dirnames, filenames in os.walk(self.root):
+            dirnames[:] = sorted(d for d in dirnames if not d.startswith("."))
+            for name in filenames:
+                if name.endswith(TALK_SUFFIX) and not name.startswith("."):
+                    full = Path(dirpath) / name
+                    if self._inside(full):
+                        out.append(full.relative_to(self.root).as_posix())
+        return sorted(out)
+
+    def _inside(self, path: Path) -> bool:
+        try:
+            real = path.resolve(strict=True)
+        except (OSError, RuntimeError):
+            return False
+        return real.is_relative_to(self.root) and stat.S_ISREG(real.stat().st_mode)
+
+    def resolve(self, name: str) -> Path | None:
+        """The file of talk ``name``, or None if it is not a servable talk under the root."""
+        if not name or "\x00" in name or "\\" in name or name.startswith("/"):
+            return None
+        parts = name.split("/")
+        if any(p in ("", ".", "..") or p.startswith(".") for p in parts):
+            return None
+        if not name.endswith(TALK_SUFFIX):
+            return None
+        if self.only is not None and name != self.only:
+            return None
+        path = self.root.joinpath(*parts)
+        return path.resolve() if self._inside(path) else None
+
+    def describe(self, name: str) -> dict:
+        """Index entry of one talk: name, URL, size, and the prober's summary if it has one."""
+        path = self.root / name
+        st = path.stat()
+        entry: dict = {"name": name, "url": "/talks/" + name, "size": st.st_size,
+                       "mtime": st.st_mtime}
+        key = (st.st_size, st.st_mtime_ns)
+        cached = self._probe_cache.get(name)
+        if cached is None or cached[0] != key:
+            try:
+                info = probe_mod.probe(path)
+            except Mpeg4faError as exc:
+                info = {"error": str(exc)}
+            cached = (key, info)
+            self._probe_cache[name] = cached
+        info = cached[1]
+        if "error" in info:
+            entry["error"] = info["error"]
+        for field in ("format", "duration", "header_bytes", "bit_rate"):
+            if field in info:
+                entry[field] = info[field]
+        if "streams" in info:
+            entry["streams"] = [{k: s[k] for k in ("type", "codec", "bitrate") if k in s}
+                                for s in info["streams"]]
+        return entry
+
+
+LIBRARY = web.AppKey("library", TalkLibrary)
+LIMITS = web.AppKey("limits", Limits)
+STATE = web.AppKey("state", dict)
+
+
+@web.middleware
+async def _limit_middleware(request: web.Request, handler):
+    state = request.app[STATE]
+    limits = request.app[LIMITS]
+    if request.method not in ("GET", "HEAD"):
+        raise web.HTTPMethodNotAllowed(request.method, ["GET", "HEAD"])
+    if request.content_length and request.content_length > limits.max_body_bytes:
+        raise web.HTTPRequestEntityTooLarge(limits.max_body_bytes, request.content_length)
+    if state["active"] >= limits.max_requests:
+        state["rejected"] += 1
+        log.warning("%s %s: 503, %d requests in flight (limit %d)", request.remote,
+                    request.path, state["active"], limits.max_requests)
+        raise web.HTTPServiceUnavailable(headers={"Retry-After": "1"},
+                                         text="too many requests in flight\n")
+    state["active"] += 1
+    try:
+        return await handler(request)
+    finally:
+        state["active"] -= 1
+
+
+async def _player_page(request: web.Request) -> web.FileResponse:
+    return web.FileResponse(STATIC_DIR / "index.html",
+                            headers={"Cache-Control": "no-cache"})
+
+
+async def _fap_tables(request: web.Request) -> web.Response:
+    """The FAP tables the JavaScript FBA decoder needs, from :mod:`mpeg4fa.fap.tables`."""
+    from mpeg4fa.fap import tables
+
+    return web.json_response({
+        "qp": tables.QP.tolist(),
+        "iDefaultMax": tables.I_DEFAULT_MAX.tolist(),
+        "pDefaultMax": tables.P_DEFAULT_MAX.tolist(),
+        "groupBounds": list(tables.GROUP_BOUNDS),
+    }, headers={"Cache-Control": "max-age=3600"})
+
+
+async def _talk_index(request: web.Request) -> web.Response:
+    library = request.app[LIBRARY]
+    loop = asyncio.get_running_loop()
+    # Probing reads files: keep it off the event loop.
+    talks = await loop.run_in_executor(None, lambda: [library.describe(n)
+                                                      for n in library.names()])
+    return web.json_response({"talks": talks})
+
+
+def _not_found(request: web.Request, name: str) -> web.HTTPNotFound:
+    log.warning("%s: refused talk path %r (not a .vrt file under the served root)",
+                request.remote, name)
+    return web.HTTPNotFound(text="no such talk\n")
+
+
+async def _talk(request: web.Request) -> web.StreamResponse:
+    library = request.app[LIBRARY]
+    limits = request.app[LIMITS]
+    name = request.match_info["name"]
+    path = library.resolve(name)
+    if path is None:
+        raise _not_found(request, name)
+    with open(path, "rb") as fh:
+        size = os.fstat(fh.fileno()).st_size
+        headers = {"Accept-Ranges": "bytes", "Content-Type": VRT_MEDIA_TYPE,
+                   "Cache-Control": "no-cache"}
+        rng = None
+        if "Range" in request.headers:
+            try:
+                rng = parse_range(request.headers["Range"], size)
+            except ValueError as exc:
+                log.info("%s %s: 416 (%s)", request.remote, name, exc)
+                raise web.HTTPRequestRangeNotSatisfiable(
+                    headers={"Content-Range": f"bytes */{size}"}) from exc
+        resp = web.StreamResponse(status=206 if rng else 200, headers=headers)
+        if rng is not None:
+            resp.headers["Content-Range"] = rng.content_range()
+            resp.content_length = rng.length
+            first, remaining = rng.first, rng.length
+        else:
+            # Progressive: chunked, written as read, so the player parses the header packets
+            # while the rest is still on its way.
+            resp.enable_chunked_encoding()
+            first, remaining = 0, size
+        await resp.prepare(request)
+        if request.method == "HEAD":
+            return resp
+        fh.seek(first)
+        sent = 0
+        started = time.monotonic()
+        loop = asyncio.get_running_loop()
+        while remaining > 0:
+            chunk = await loop.run_in_executor(None, fh.read, min(limits.chunk_bytes,
+                                                                  remaining))
+            if not chunk:
+                break
+            try:
+                await asyncio.wait_for(resp.write(chunk), limits.stall_timeout)
+            except TimeoutError:
+                log.warning("%s %s: client stalled for %.0f s after %d bytes, aborting",
+                            request.remote, name, limits.stall_timeout, sent)
+                request.transport.close()
+                return resp
+            sent += len(chunk)
+            remaining -= len(chunk)
+        await resp.write_eof()
+        log.info("%s %s: sent %d bytes%s in %.2f s", request.remote, name, sent,
+                 f" ({rng.content_range()})" if rng else " (chunked)",
+                 time.monotonic() - started)
+        return resp
+
+
+def make_app(path: str | Path, limits: Limits | None = None) -> web.Application:
+    """The aiohttp application serving the talks at ``path`` (directory or .vrt file)."""
+    limits = limits or Limits()
+    app = web.Application(middlewares=[_limit_middleware],
+                          client_max_size=limits.max_body_bytes)
+    app[LIBRARY] = TalkLibrary(path)
+    app[LIMITS] = limits
+    app[STATE] = {"active": 0, "rejected": 0}
+    app.router.add_get("/", _player_page)
+    app.router.add_get("/api/talks", _talk_index)
+    app.router.add_get("/api/fap-tables", _fap_tables)
+    app.router.add_get("/talks/{name:.+}", _talk)
+    app.router.add_static("/static/", STATIC_DIR, follow_symlinks=False)
+    return app
+
+
+def handler_args(limits: Limits) -> dict:
+    """Keyword arguments for aiohttp's per-connection handler that apply ``limits``."""
+    return {"keepalive_timeout": limits.idle_timeout,
+            "max_line_size": limits.max_header_bytes,
+            "max_field_size": limits.max_header_bytes}
+
+
+async def start(path: str | Path, host: str = "127.0.0.1", port: int = 8000,
+                limits: Limits | None = None) -> web.AppRunner:
+    """Start serving in the running event loop; returns the runner (``await runner.cleanup()``)."""
+    limits = limits or Limits()
+    app = make_app(path, limits)
+    runner = web.AppRunner(app, **handler_args(limits),
+                           access_log_format='%a "%r" %s %b bytes %Tf s "%{User-Agent}i"')
+    await runner.setup()
+    site = web.TCPSite(runner, host, port, backlog=limits.max_requests)
+    await site.start()
+    return runner
+
+
+def bound_port(runner: web.AppRunner) -> int:
+    """The TCP port ``runner`` listens on (useful with ``port=0``)."""
+    for address in runner.addresses:
+        if isinstance(address, tuple):
+            return int(address[1])
+    raise ServeError("server is not listening")
+
+
+class ServerThread:
+    """``mpeg4fa serve`` in a background thread with its own event loop (tests, benchmarks).
+
+    ``with ServerThread(path) as srv: srv.url`` — listens on loopback, any free port.
+    """
+
+    def __init__(self, path: str | Path, limits: Limits | None = None,
+                 host: str = "127.0.0.1") -> None:
+        self.path, self.limits, self.host = path, limits, host
+        self.url = ""
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._thread: threading.Thread | None = None
+        self._ready = threading.Event()
+        self._error: BaseException | None = None
+
+    def __enter__(self) -> ServerThread:
+        self._thread = threading.Thread(target=self._run, name="mpeg4fa-serve", daemon=True)
+        self._thread.start()
+        self._ready.wait(30)
+        if self._error is not None:
+            raise self._error
+        return self
+
+    def _run(self) -> None:
+        loop = asyncio.new_event_loop()
+        self._loop = loop
+        try:
+            runner = loop.run_until_complete(start(self.path, self.host, 0, self.limits))
+        except BaseException as exc:  # reported to the starting thread
+            self._error = exc
+            self._ready.set()
+            loop.close()
+            return
+        self.url = f"http://{self.host}:{bound_port(runner)}"
+        self._ready.set()
+        try:
+            loop.run_forever()
+        finally:
+            loop.run_until_complete(runner.cleanup())
+            loop.close()
+
+    def __exit__(self, *exc) -> None:
+        if self._loop is not None and self._thread is not None:
+            self._loop.call_soon_threadsafe(self._loop.stop)
+            self._thread.join(30)

@@ -1,0 +1,129 @@
+// Speech through Web Audio, and the audio clock the animation follows.
+//
+// Opus frames (VRT speech packets, one per slot of `frameMs`) are decoded with WebCodecs'
+// AudioDecoder and scheduled as AudioBufferSourceNodes at their slot times on the
+// AudioContext clock. Slot i starts at i·frameMs − pre-skip (the OpusHead pre-skip, 48 kHz
+// samples): the timing mpeg4fa.speech.codecs.decode_speech uses. Slots missing from the stream
+// (silence dropped by the encoder) are silent. G.723.1 talks are asked from the server as Opus
+// (`?speech=opus`): browsers have no G.723.1 decoder.
+
+const OPUS_RATE = 48000;
+
+function opusPreskip(config) {
+  const magic = String.fromCharCode(...config.subarray(0, 8));
+  return config.length >= 12 && magic === "OpusHead" ? config[10] | (config[11] << 8) : 0;
+}
+
+/** The talk clock: seconds of talk time, from the AudioContext's output timestamp. */
+export class AudioClock {
+  constructor(ctx) {
+    this.ctx = ctx;
+    this.t0 = null;
+  }
+
+  /** Start talk time 0 `delay` seconds from now; returns the context time of talk time 0. */
+  start(delay = 0.15) {
+    this.t0 = this.ctx.currentTime + delay;
+    return this.t0;
+  }
+
+  get started() {
+    return this.t0 !== null;
+  }
+
+  /** Talk time (s) of the sample leaving the speakers now (null before start). */
+  now() {
+    if (this.t0 === null) return null;
+    const ts = this.ctx.getOutputTimestamp ? this.ctx.getOutputTimestamp() : null;
+    let t = this.ctx.currentTime;
+    if (ts && ts.contextTime !== undefined && ts.performanceTime > 0) {
+      // contextTime is what is audible at performanceTime; move it on to now
+      t = ts.contextTime + (performance.now() - ts.performanceTime) / 1000;
+    }
+    return t - this.t0;
+  }
+}
+
+export class SpeechPlayer {
+  /** `info`: the VRT StreamInfo (speechCodec, speechFrameMs, speechConfig). */
+  constructor(ctx, clock, info) {
+    if (info.speechCodec !== "opus") {
+      throw new Error(`speech codec ${info.speechCodec} cannot be played; ask for ?speech=opus`);
+    }
+    this.ctx = ctx;
+    this.clock = clock;
+    this.frameS = info.speechFrameMs / 1000;
+    this.offsetS = -opusPreskip(info.speechConfig) / OPUS_RATE;
+    this.pending = [];
+    this.decoded = 0;
+    this.scheduled = 0;
+    this.late = 0;
+    this.errors = [];
+    this.gain = ctx.createGain();
+    this.gain.connect(ctx.destination);
+    this.output = this.gain;
+    this.decoder = new AudioDecoder({
+      output: (data) => this._output(data),
+      error: (e) => this.errors.push(String(e)),
+    });
+    this.decoder.configure({ codec: "opus", sampleRate: OPUS_RATE, numberOfChannels: 1 });
+  }
+
+  static async supported() {
+    if (typeof AudioDecoder === "undefined") return false;
+    const r = await AudioDecoder.isConfigSupported({ codec: "opus", sampleRate: OPUS_RATE,
+      numberOfChannels: 1 });
+    return r.supported;
+  }
+
+  push(frames) {
+    for (const f of frames) {
+      this.decoder.decode(new EncodedAudioChunk({ type: "key",
+        timestamp: Math.round(f.index * this.frameS * 1e6), data: f.data }));
+    }
+  }
+
+  async flush() {
+    await this.decoder.flush();
+  }
+
+  _output(data) {
+    const n = data.numberOfFrames;
+    const pcm = new Float32Array(n);
+    data.copyTo(pcm, { planeIndex: 0, format: "f32-planar" });
+    const when = data.timestamp / 1e6 + this.offsetS;
+    data.close();
+    this.decoded++;
+    const buffer = new AudioBuffer({ length: n, numberOfChannels: 1, sampleRate: OPUS_RATE });
+    buffer.copyToChannel(pcm, 0);
+    this.pending.push({ when, buffer });
+    if (this.clock.started) this._schedule();
+  }
+
+  /** Schedule every decoded chunk on the context clock (after clock.start). */
+  _schedule() {
+    const t0 = this.clock.t0;
+    for (const { when, buffer } of this.pending) {
+      let at = t0 + when;
+      let skip = 0;
+      if (at < 0) { skip = -at; at = 0; }
+      const late = this.ctx.currentTime - at;
+      if (late > 0) {
+        // arrived too late for its slot: play what is still ahead
+        this.late++;
+        skip += late;
+        at = this.ctx.currentTime;
+      }
+      if (skip >= buffer.duration) continue;
+      const src = new AudioBufferSourceNode(this.ctx, { buffer });
+      src.connect(this.gain);
+      src.start(at, skip);
+      this.scheduled++;
+    }
+    this.pending = [];
+  }
+
+  start() {
+    this._schedule();
+  }
+}

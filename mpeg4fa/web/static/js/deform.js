@@ -1,0 +1,280 @@
+// FAP frame → deformed and rotated meshes of the 2½-D head, the browser side of
+// mpeg4fa/animation/animator.py (FaceAnimator.meshes). The server sends the head's animation
+// rig (mpeg4fa/web/rig.py: control vertices, the linear FAP → control map, pupils, RBF field
+// memberships, mouth cavity, camera); the RBF influence matrices, the image-plane grid and the
+// rotation weights are recomputed here with the Python decoder's arithmetic.
+
+import { apply, influence } from "./rbf.js";
+
+const NUM_FAPS = 68;
+const MAX_BLEND = 63;
+const MAX_INTENSITY = 63;
+
+/** numpy's rint (round half to even). */
+function rint(x) {
+  const f = Math.floor(x);
+  const d = x - f;
+  if (d > 0.5) return f + 1;
+  if (d < 0.5) return f;
+  return f % 2 === 0 ? f : f + 1;
+}
+
+/** sin and cos by the animator's fixed Taylor evaluation (same bits as the Python side). */
+function sincos(x) {
+  const twoPi = 6.283185307179586;
+  // Python's round() is half-to-even, like rint
+  x -= twoPi * rint(x / twoPi);
+  const x2 = x * x;
+  let s = x;
+  let c = 1;
+  let ts = x;
+  let tc = 1;
+  for (let k = 1; k < 16; k++) {
+    ts = (-ts * x2) / ((2 * k) * (2 * k + 1));
+    tc = (-tc * x2) / ((2 * k - 1) * (2 * k));
+    s += ts;
+    c += tc;
+  }
+  return [s, c];
+}
+
+/** R = Ry(yaw)·Rx(pitch)·Rz(roll) as 3×3 rows. */
+function rotationMatrix(pitch, yaw, roll) {
+  const [sp, cp] = sincos(pitch);
+  const [sy, cy] = sincos(yaw);
+  const [sr, cr] = sincos(roll);
+  const rx = [[1, 0, 0], [0, cp, -sp], [0, sp, cp]];
+  const ry = [[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]];
+  const rz = [[cr, -sr, 0], [sr, cr, 0], [0, 0, 1]];
+  const mul = (a, b) => a.map((row) => [0, 1, 2].map((j) =>
+    row[0] * b[0][j] + row[1] * b[1][j] + row[2] * b[2][j]));
+  return mul(mul(ry, rx), rz);
+}
+
+const smooth = (t) => t * t * (3 - 2 * t);
+const clip = (x, lo, hi) => Math.min(hi, Math.max(lo, x));
+
+/** Grid of quads (a c b, then b c d per cell, like the animator) over nx × ny points. */
+function gridTriangles(nx, ny) {
+  const first = [];
+  const second = [];
+  for (let r = 0; r < ny - 1; r++) {
+    for (let q = 0; q < nx - 1; q++) {
+      const a = r * nx + q;
+      const b = a + 1;
+      const c = a + nx;
+      const d = c + 1;
+      first.push(a, c, b);
+      second.push(b, c, d);
+    }
+  }
+  return new Uint32Array(first.concat(second));
+}
+
+export class FaceAnimator {
+  /** `head` from parseHeadModel, `rig` from /api/rig/NAME. */
+  constructor(head, rig) {
+    this.head = head;
+    this.rig = rig;
+    const nv = head.vertices.length / 3;
+    this.nv = nv;
+    this.neutral = Float64Array.from(head.vertices);
+    this.controls = Int32Array.from(rig.controls);
+    this.linear = rig.linear;
+    this.joint = head.neckJoint.map(Number);
+    this.au = rig.angleUnit;
+    const cav = rig.cavity;
+    this.cavityNeutral = Float64Array.from(cav.vertices);
+    this.cavityTriangles = Uint32Array.from(cav.triangles);
+    this.cavityUv = Float32Array.from(cav.uv);
+    this.fields = rig.fields.map((f) => {
+      const centres = new Float64Array(3 * f.controls.length);
+      f.controls.forEach((ci, j) => {
+        const v = this.controls[ci];
+        for (let a = 0; a < 3; a++) centres[3 * j + a] = this.neutral[3 * v + a];
+      });
+      const cavity = f.cavity || [];
+      const points = new Float64Array(3 * (f.targets.length + cavity.length));
+      f.targets.forEach((v, i) => {
+        for (let a = 0; a < 3; a++) points[3 * i + a] = this.neutral[3 * v + a];
+      });
+      cavity.forEach((k, i) => {
+        for (let a = 0; a < 3; a++) {
+          points[3 * (f.targets.length + i) + a] = this.cavityNeutral[3 * k + a];
+        }
+      });
+      return { controls: Int32Array.from(f.controls), targets: Int32Array.from(f.targets),
+        cavity: Int32Array.from(cavity), m: points.length / 3, n: f.controls.length,
+        b: influence(centres, points) };
+    });
+    this._setupPlane();
+    const w = (xyz) => {
+      const n = xyz.length / 3;
+      const out = new Int32Array(n);
+      for (let i = 0; i < n; i++) out[i] = this._weight(xyz[3 * i], xyz[3 * i + 1]);
+      return out;
+    };
+    this.wMask = w(this.neutral);
+    this.wCavity = w(this.cavityNeutral);
+    this.wPlane = w(this.planeNeutral);
+  }
+
+  _setupPlane() {
+    const h = this.head;
+    const [tw, th] = h.textureSize;
+    const step = this.rig.plane.stepPx;
+    const axis = (n) => {
+      const out = [];
+      for (let p = 0; p < n; p += step) out.push(p);
+      if (out[out.length - 1] !== n) out.push(n);
+      return out;
+    };
+    const xs = axis(tw);
+    const ys = axis(th);
+    const [ox, oy] = h.imageOrigin;
+    const pts = [];
+    const uv = [];
+    for (const py of ys) {
+      for (const px of xs) {
+        pts.push((px - ox) * h.pixelMm, (oy - py) * h.pixelMm, h.planeZ);
+        uv.push(px / tw, py / th);
+      }
+    }
+    this.planeNeutral = Float64Array.from(pts);
+    this.planeUv = Float32Array.from(uv);
+    this.planeTriangles = gridTriangles(xs.length, ys.length);
+  }
+
+  /** Rotation weight level (0..steps) at a neutral x, y: the animator's _weights. */
+  _weight(x, y) {
+    const { steps, chinY, neckBottomY, neckHalf } = this.rig.weights;
+    const span = chinY - neckBottomY;
+    let neck = smooth(clip((y - neckBottomY) / span, 0, 1));
+    const side = clip((Math.abs(x) - neckHalf) / neckHalf + 1.0, 0, 1);
+    neck *= 1 - side * side * (3 - 2 * side);
+    const headT = clip((y - (chinY - 0.25 * span)) / (0.25 * span), 0, 1);
+    return rint(Math.max(neck, smooth(headT)) * steps);
+  }
+
+  /** 68 FAPU values of a decoded frame: FAP 1/2 through the key frames plus the masked
+   * low-level values; `override` {select, intensity} replaces the frame's expression. */
+  lowLevel(frame, override = null) {
+    const v = new Float64Array(NUM_FAPS);
+    if (!frame) return v;
+    const kf = this.rig.keyframes;
+    if (frame.mask[0] && frame.viseme) {
+      const [s1, s2, blend] = frame.viseme;
+      const a = blend / MAX_BLEND;
+      for (let k = 0; k < NUM_FAPS; k++) {
+        v[k] = a * kf.visemes[s1][k] + (1 - a) * kf.visemes[s2][k];
+      }
+    }
+    let expr = frame.mask[1] && frame.expression ? frame.expression : null;
+    if (override) expr = [override.select, override.intensity, 0, 0];
+    if (expr) {
+      const [e1, i1, e2, i2] = expr;
+      for (let k = 0; k < NUM_FAPS; k++) {
+        v[k] += (i1 / MAX_INTENSITY) * kf.expressions[e1][k]
+          + (i2 / MAX_INTENSITY) * kf.expressions[e2][k];
+      }
+    }
+    for (let k = 2; k < NUM_FAPS; k++) if (frame.mask[k]) v[k] += frame.values[k];
+    return v;
+  }
+
+  /** (C×3) control displacements, mm. */
+  controlDisplacements(values) {
+    const out = new Float64Array(3 * this.controls.length);
+    for (const [k, c, dx, dy, dz] of this.linear) {
+      const x = values[k];
+      if (x !== 0) {
+        out[3 * c] += x * dx;
+        out[3 * c + 1] += x * dy;
+        out[3 * c + 2] += x * dz;
+      }
+    }
+    for (const eye of this.rig.eyes) {
+      const [sy] = sincos(values[eye.yawFap] * this.au);
+      const [sp] = sincos(values[eye.pitchFap] * this.au);
+      const lim = 0.45 * eye.halfWidth;
+      out[3 * eye.pupil] += clip(eye.radius * sy, -lim, lim);
+      out[3 * eye.pupil + 1] += -eye.radius * sp;
+    }
+    return out;
+  }
+
+  _rotate(points, weights, values) {
+    const angles = [values[47] * this.au, values[48] * this.au, values[49] * this.au];
+    if (!angles.some((a) => a !== 0)) return points;
+    const steps = this.rig.weights.steps;
+    const [jx, jy, jz] = this.joint;
+    const out = Float64Array.from(points);
+    const mats = new Map();
+    for (let i = 0; i < weights.length; i++) {
+      const level = weights[i];
+      if (level === 0) continue;
+      let r = mats.get(level);
+      if (!r) {
+        const t = level / steps;
+        r = rotationMatrix(angles[0] * t, angles[1] * t, angles[2] * t);
+        mats.set(level, r);
+      }
+      const qx = points[3 * i] - jx;
+      const qy = points[3 * i + 1] - jy;
+      const qz = points[3 * i + 2] - jz;
+      for (let a = 0; a < 3; a++) {
+        const j = [jx, jy, jz][a];
+        out[3 * i + a] = j + (qx * r[a][0] + qy * r[a][1] + qz * r[a][2]);
+      }
+    }
+    return out;
+  }
+
+  /** {plane, cavity, mask}: Float32Array vertex positions (mm) for one frame. */
+  meshes(frame, override = null) {
+    const values = this.lowLevel(frame, override);
+    const ctrl = this.controlDisplacements(values);
+    const disp = new Float64Array(3 * this.nv);
+    this.controls.forEach((v, c) => {
+      for (let a = 0; a < 3; a++) disp[3 * v + a] = ctrl[3 * c + a];
+    });
+    const cavDisp = new Float64Array(this.cavityNeutral.length);
+    for (const f of this.fields) {
+      const d = new Float64Array(3 * f.n);
+      f.controls.forEach((c, j) => {
+        for (let a = 0; a < 3; a++) d[3 * j + a] = ctrl[3 * c + a];
+      });
+      const res = apply(f.b, f.m, f.n, d, new Float64Array(3 * f.m));
+      const nt = f.targets.length;
+      f.targets.forEach((v, i) => {
+        for (let a = 0; a < 3; a++) disp[3 * v + a] = res[3 * i + a];
+      });
+      f.cavity.forEach((k, i) => {
+        for (let a = 0; a < 3; a++) cavDisp[3 * k + a] = res[3 * (nt + i) + a];
+      });
+    }
+    const mask = new Float64Array(3 * this.nv);
+    for (let i = 0; i < mask.length; i++) mask[i] = this.neutral[i] + disp[i];
+    const cav = new Float64Array(this.cavityNeutral.length);
+    for (let i = 0; i < cav.length; i++) cav[i] = this.cavityNeutral[i] + cavDisp[i];
+    return {
+      plane: Float32Array.from(this._rotate(this.planeNeutral, this.wPlane, values)),
+      cavity: Float32Array.from(this._rotate(cav, this.wCavity, values)),
+      mask: Float32Array.from(this._rotate(mask, this.wMask, values)),
+    };
+  }
+
+  /** The cavity texture as ImageData (RGB from the rig, opaque). */
+  cavityImage() {
+    const t = this.rig.cavity.texture;
+    const rgb = Uint8Array.from(atob(t.rgb), (ch) => ch.charCodeAt(0));
+    const rgba = new Uint8ClampedArray(t.width * t.height * 4);
+    for (let i = 0; i < t.width * t.height; i++) {
+      rgba[4 * i] = rgb[3 * i];
+      rgba[4 * i + 1] = rgb[3 * i + 1];
+      rgba[4 * i + 2] = rgb[3 * i + 2];
+      rgba[4 * i + 3] = 255;
+    }
+    return new ImageData(rgba, t.width, t.height);
+  }
+}

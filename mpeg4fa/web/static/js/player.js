@@ -1,0 +1,237 @@
+// The talking-head player: fetch a VRT talk progressively (through the parser's bounded
+// ring buffer), decode its FAP units and speech as they arrive, and draw the deformed head
+// at the frame the audio clock says is audible now.
+
+import { AudioClock, SpeechPlayer } from "./audio.js";
+import { FaceAnimator } from "./deform.js";
+import { FBA_OBJECT_START, FBA_PLANE_START, BitReader, FbaDecoder } from "./fba.js";
+import { parseHeadModel, planeRectangle } from "./headmodel.js";
+import { Renderer } from "./renderer.js";
+import { VrtParser } from "./vrt.js";
+
+/** Seconds of FAP frames buffered ahead before playback starts (or the stream's end). */
+const START_AHEAD_S = 0.4;
+
+async function image(bytes, type) {
+  return createImageBitmap(new Blob([bytes], { type }), { premultiplyAlpha: "none",
+    colorSpaceConversion: "none", imageOrientation: "none" });
+}
+
+/** Decoder of one FAP unit (VRT access unit) → frame {values, mask, viseme, expression}. */
+function fapDecoder(info, tables) {
+  if (info.fapCodec === "arith") {
+    const dec = new FbaDecoder(tables);
+    return (unit) => {
+      // An access unit: plane start code, one fba_object_plane, stuffing (docs/formats/fba.md)
+      const r = new BitReader(unit);
+      if (r.nbits >= 32 && FBA_OBJECT_START.includes(r.peek(32))) r.pos = 32;
+      if (r.nbits - r.pos >= 32 && FBA_PLANE_START.includes(r.peek(32))) r.pos += 32;
+      return dec.decodeFrame(r);
+    };
+  }
+  throw new Error(`FAP codec ${info.fapCodec || "(none)"} is not playable in the browser`);
+}
+
+/** Orthographic front view of the image plane `rect` (4 corners, mm): the photo fills the
+ * view's height, as the 2½-D head is meant to be seen (paper Section 2). */
+export function frontCamera(rect, planeZ) {
+  const xs = rect.map((c) => c[0]);
+  const ys = rect.map((c) => c[1]);
+  const cx = (Math.min(...xs) + Math.max(...xs)) / 2;
+  const cy = (Math.min(...ys) + Math.max(...ys)) / 2;
+  const height = Math.max(...ys) - Math.min(...ys);
+  const dist = 4 * height;
+  return { eye: [cx, cy, planeZ + dist], target: [cx, cy, planeZ], up: [0, 1, 0], height,
+    near: 1, far: 2 * dist };
+}
+
+export class Player {
+  constructor(canvas, tables) {
+    this.canvas = canvas;
+    this.tables = tables;
+    this.renderer = new Renderer(canvas);
+    this.ctx = new AudioContext({ latencyHint: "interactive" });
+    this.clock = new AudioClock(this.ctx);
+    this.reset();
+  }
+
+  reset() {
+    if (this.abort) this.abort.abort();
+    this.abort = null;
+    this.info = null;
+    this.frames = [];
+    this.speech = null;
+    this.animator = null;
+    this.meshes = [];
+    this.ended = false;
+    this.playing = false;
+    this.expressionOverride = null;
+    this.stats = { bytes: 0, headerBytes: 0, loadStart: 0, headerAt: null, firstFrameAt: null,
+      framesDrawn: 0, drawMs: 0, drops: [], avLog: [], errors: [], lastIndex: -1 };
+  }
+
+  /** Load and play the talk at `url`; resolves when the whole stream has been read. */
+  async load(url, { autoplay = true } = {}) {
+    this.reset();
+    this.stats.loadStart = performance.now();
+    this.abort = new AbortController();
+    const sep = url.includes("?") ? "&" : "?";
+    // Browsers have no G.723.1 decoder: ask the server for the talk with Opus speech.
+    const resp = await fetch(`${url}${sep}speech=opus`, { signal: this.abort.signal });
+    if (!resp.ok) throw new Error(`${url}: HTTP ${resp.status}`);
+    const parser = new VrtParser();
+    this.parser = parser;
+    const reader = resp.body.getReader();
+    this.autoplay = autoplay;
+    for (;;) {
+      const { done, value } = await reader.read();
+      if (done) break;
+      this.stats.bytes += value.length;
+      for (let pos = 0; pos < value.length;) {
+        const n = Math.min(parser.free, value.length - pos);
+        const events = parser.push(value.subarray(pos, pos + n));
+        pos += n;
+        for (const ev of events) await this._event(ev);
+      }
+    }
+    for (const ev of parser.close()) await this._event(ev);
+    this.ended = true;
+    if (this.speech) await this.speech.flush();
+    if (parser.error) this.stats.errors.push(parser.error.message);
+    this._maybeStart();
+    return this.stats;
+  }
+
+  async _event(ev) {
+    if (ev.type === "header") await this._header(ev);
+    else if (ev.type === "media") this._media(ev);
+    else if (ev.type === "drop") this.stats.drops.push(ev);
+  }
+
+  async _header(ev) {
+    this.info = ev.info;
+    this.stats.headerBytes = ev.headerBytes;
+    this.stats.headerAt = performance.now();
+    const a = ev.assets;
+    if (!a.model) throw new Error("the talk carries no head model");
+    const head = await parseHeadModel(a.model);
+    this.head = head;
+    const r = this.renderer;
+    const photo = await image(a.texture, "image/jpeg");
+    const alpha = a.alpha && a.alpha.length ? await image(a.alpha, "image/png") : null;
+    this.photo = photo;
+    this.talkBackground = a.background && a.background.length
+      ? await image(a.background, "image/jpeg") : null;
+    const colour = r.texture(photo);
+    const alphaTex = alpha ? r.texture(alpha) : null;
+    this.animator = new FaceAnimator(head, this.tables);
+    const rect = planeRectangle(head);
+    const plane = r.mesh({ vertices: new Float32Array(rect.flat()),
+      triangles: new Uint32Array([0, 3, 2, 0, 2, 1]),
+      uv: new Float32Array([0, 0, 1, 0, 1, 1, 0, 1]), colour, alpha: alphaTex });
+    const mask = r.mesh({ vertices: this.animator.deform(null), triangles: head.triangles,
+      uv: head.uv, colour, alpha: alphaTex, dynamic: true });
+    this.planeMesh = plane;
+    this.maskMesh = mask;
+    this.meshes = [plane, mask];
+    r.setCamera(frontCamera(rect, head.planeZ));
+    if (!this.backgroundChoice) r.setBackground(this.talkBackground || [128, 128, 128]);
+    else this.setBackground(this.backgroundChoice);
+    this.decodeFap = this.info.fapCodec ? fapDecoder(this.info, this.tables) : null;
+    if (this.info.speechCodec) {
+      this.speech = new SpeechPlayer(this.ctx, this.clock, this.info);
+    }
+  }
+
+  _media(ev) {
+    if (this.speech && ev.speech.length) this.speech.push(ev.speech);
+    for (const unit of ev.faps) {
+      try {
+        this.frames[unit.index] = this.decodeFap(unit.data);
+      } catch (e) {
+        this.stats.errors.push(`FAP unit ${unit.index}: ${e.message}`);
+      }
+    }
+    this._maybeStart();
+  }
+
+  _maybeStart() {
+    if (!this.autoplay || this.playing || !this.info) return;
+    const ahead = this.frames.length / (this.info.fapRate || 25);
+    if (ahead >= START_AHEAD_S || this.ended) this.play();
+  }
+
+  play() {
+    if (this.playing) return;
+    this.playing = true;
+    if (this.ctx.state === "suspended") this.ctx.resume();
+    this.clock.start();
+    if (this.speech) this.speech.start();
+    const tick = () => {
+      if (!this.playing) return;
+      this.drawNow();
+      requestAnimationFrame(tick);
+    };
+    requestAnimationFrame(tick);
+  }
+
+  stop() {
+    this.playing = false;
+    if (this.abort) this.abort.abort();
+    this.ctx.suspend();
+  }
+
+  /** The decoded frame to show at talk time t (s): the last one at or before t. */
+  frameAt(t) {
+    let i = Math.min(Math.floor(t * (this.info.fapRate || 25) + 1e-9), this.frames.length - 1);
+    while (i >= 0 && !this.frames[i]) i--;
+    return i;
+  }
+
+  /** Draw the frame that is audible now; records the audio time and the frame's pts. */
+  drawNow() {
+    const t = this.clock.now();
+    if (t === null || t < 0) return;
+    const i = this.frameAt(t);
+    if (i < 0) return;
+    const t1 = performance.now();
+    if (i !== this.stats.lastIndex || this._dirty) {
+      const frame = this.frames[i];
+      this.renderer.updateVertices(this.maskMesh,
+        this.animator.deform(frame, this.expressionOverride));
+      this._dirty = false;
+    }
+    this.renderer.draw(this.meshes);
+    this.stats.drawMs += performance.now() - t1;
+    this.stats.framesDrawn++;
+    this.stats.lastIndex = i;
+    if (this.stats.firstFrameAt === null) this.stats.firstFrameAt = performance.now();
+    if (this.stats.avLog.length < 100000) {
+      this.stats.avLog.push([t, i / (this.info.fapRate || 25), performance.now()]);
+    }
+  }
+
+  /** The paper's emotion slider (Fig. 6): expression 0..6 at intensity 0..63 over the talk's
+   * own FAP 2; null gives the talk's expression back. */
+  setExpression(select, intensity) {
+    this.expressionOverride = select === null ? null : { select, intensity };
+    this._dirty = true;
+  }
+
+  /** Background: "talk" (the talk's own, if any), "photo" (no replacement), an RGB array,
+   * or an ImageBitmap. */
+  setBackground(choice) {
+    this.backgroundChoice = choice;
+    if (!this.photo) return;
+    const r = this.renderer;
+    if (choice === "photo") {
+      r.setBackground(this.photo);
+      this.planeMesh.alpha = null;
+    } else {
+      this.planeMesh.alpha = this.maskMesh.alpha;
+      if (choice === "talk") r.setBackground(this.talkBackground || [128, 128, 128]);
+      else r.setBackground(choice);
+    }
+    this._dirty = true;
+  }
+}

@@ -1,0 +1,197 @@
+"""The DCT mode inside the fba_object stream: encode/decode, packets, seeking from intra
+planes, mask changes, skipped frames, resync and fuzzing of corrupted streams."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from mpeg4fa.errors import Mpeg4faError
+from mpeg4fa.fap.dct_coder import DctDecoder, DctEncoderOptions, DctFbaEncoder, encode_dct_fba
+from mpeg4fa.fap.dct_train import speech_like
+from mpeg4fa.fap.fapfile import read_fap
+from mpeg4fa.fap.fba_decoder import FbaStreamDecoder, decode_fba
+from mpeg4fa.fap.fba_syntax import (
+    DCT_CODING,
+    FBA_OBJECT_PLANE_START_CODE,
+    FBA_OBJECT_START_CODE,
+    FbaStreamError,
+)
+from mpeg4fa.fap.sequence import FapSequence
+from mpeg4fa.fap.tables import QP
+
+
+def _talk(frames: int = 120, seed: int = 5) -> FapSequence:
+    return speech_like(frames, 30.0, seed=seed, lips=False)
+
+
+def _encode(seq: FapSequence, **options):
+    return DctFbaEncoder(DctEncoderOptions(**options)).encode(seq)
+
+
+@pytest.mark.parametrize("quant", [1, 4, 17])
+def test_decoder_reproduces_the_encoder_reconstruction(quant):
+    seq = _talk(150)
+    res = _encode(seq, quant=quant, intra_period=64)
+    dec = decode_fba(res.data)
+    assert dec.sequence.equals(res.reconstruction)
+    assert [info.coding_type for info in dec.frames[:1]] == [DCT_CODING]
+    assert list(np.flatnonzero(dec.is_intra)) == res.intra_frames == [0, 64, 128]
+    # categorical FAP 1/2 fields are lossless, blend and intensities within a few steps
+    assert np.array_equal(dec.sequence.viseme[:, [0, 1, 3]], seq.viseme[:, [0, 1, 3]])
+    assert np.abs(dec.sequence.viseme[:, 2] - seq.viseme[:, 2]).max() <= 3 * quant + 2
+
+
+def test_third_party_sequences_round_trip(shared_data):
+    for path in sorted((shared_data / "fap").rglob("*.fap")):
+        seq = read_fap(path)
+        res = _encode(seq, quant=2)
+        dec = decode_fba(res.data).sequence
+        assert dec.equals(res.reconstruction), path.name
+        assert np.array_equal(dec.mask, seq.mask), path.name
+        low = seq.mask.copy()
+        low[:, :2] = False
+        # in units of the DC step Q = QP·fap_quant (AC step Q/3), the worst error is small
+        err = (np.abs(dec.values - seq.values) / (QP * 2))[low]
+        assert err.size == 0 or err.max() <= 2.0, path.name
+
+
+def test_masks_changing_mid_segment_start_an_intra_segment():
+    seq = _talk(60)
+    seq.mask[23:, 18:22] = False  # eyelids stop being sent at frame 23
+    seq.mask[41:, 19] = True
+    res = _encode(seq, quant=3)
+    dec = decode_fba(res.data)
+    assert list(np.flatnonzero(dec.is_intra)) == [0, 23, 41]
+    assert np.array_equal(dec.sequence.mask, seq.mask)
+    assert dec.sequence.equals(res.reconstruction)
+
+
+def test_skipped_frames_and_time_codes_survive():
+    seq = _talk(40)
+    seq.frame_numbers[20:] += 5
+    res = _encode(seq, quant=4, time_codes=True)
+    dec = decode_fba(res.data)
+    assert dec.sequence.frame_numbers.tolist() == seq.frame_numbers.tolist()
+    assert dec.sequence.equals(res.reconstruction)
+
+
+def test_planes_before_start_codes_are_padded_so_no_frame_is_lost():
+    # every length gives a different position of the last plane inside its byte
+    for n in range(17, 33):
+        seq = _talk(n)
+        for opts in ({"intra_period": 16}, {"intra_period": 0, "start_codes": False}):
+            res = _encode(seq, quant=5, **opts)
+            assert len(decode_fba(res.data)) == n
+
+
+def test_packets_decode_one_by_one():
+    seq = _talk(40)
+    enc = DctFbaEncoder(DctEncoderOptions(quant=4, intra_period=32))
+    res = enc.encode(seq, packetised=True)
+    assert len(res.packets) == 40
+    dec = FbaStreamDecoder()
+    frames = [dec.decode_packet(p) for p in res.packets]
+    got = FapSequence.from_frames(frames, 30.0)
+    assert got.equals(res.reconstruction)
+    assert len(decode_fba(res.data)) == 40
+
+
+def test_streaming_feed_byte_by_byte():
+    seq = _talk(50)
+    data = encode_dct_fba(seq, DctEncoderOptions(quant=6, intra_period=32))
+    dec = FbaStreamDecoder()
+    frames = []
+    for k in range(len(data)):
+        frames += dec.feed(data[k:k + 1], final=k == len(data) - 1)
+    assert dec.finished
+    assert FapSequence.from_frames(frames, 30.0).equals(decode_fba(data).sequence)
+
+
+def _intra_plane_offsets(data: bytes) -> list[int]:
+    code = FBA_OBJECT_PLANE_START_CODE.to_bytes(4, "big")
+    out, at = [], data.find(code)
+    while at >= 0:
+        out.append(at)
+        at = data.find(code, at + 1)
+    return out
+
+
+def test_decoding_starts_at_any_intra_segment():
+    seq = _talk(130)
+    res = _encode(seq, quant=4, intra_period=32)
+    full = decode_fba(res.data).sequence
+    offsets = _intra_plane_offsets(res.data)
+    assert len(offsets) == len(res.intra_frames) == 5
+    for at, first in zip(offsets, res.intra_frames, strict=True):
+        tail = FBA_OBJECT_START_CODE.to_bytes(4, "big") + b"\x7f" + res.data[at:]
+        part = decode_fba(tail).sequence
+        assert len(part) == len(seq) - first
+        assert np.array_equal(part.values, full.values[first:])
+        assert np.array_equal(part.viseme, full.viseme[first:])
+        assert np.array_equal(part.expression, full.expression[first:])
+
+
+def test_corruption_is_reported_with_bit_offset_and_resync_recovers():
+    seq = _talk(130)
+    res = _encode(seq, quant=4, intra_period=32)
+    full = decode_fba(res.data).sequence
+    offsets = _intra_plane_offsets(res.data)
+    bad = bytearray(res.data)
+    for k in range(offsets[1] + 12, offsets[1] + 40):
+        bad[k] = 0x00  # wipe part of the second intra segment
+    with pytest.raises(FbaStreamError) as exc:
+        decode_fba(bytes(bad))
+    assert exc.value.bit_offset is not None and exc.value.frame is not None
+    got = decode_fba(bytes(bad), errors="resync")
+    assert got.lost and got.lost[0].resume_bit == 8 * offsets[2]
+    tail = len(seq) - res.intra_frames[2]
+    assert np.array_equal(got.sequence.values[-tail:], full.values[-tail:])
+
+
+def test_truncated_stream_raises_a_typed_error():
+    data = encode_dct_fba(_talk(40), DctEncoderOptions(quant=4))
+    for cut in (10, len(data) // 3, len(data) - 6):
+        with pytest.raises(FbaStreamError):
+            decode_fba(data[:cut])
+
+
+def test_decoder_logs_segments_for_inspection():
+    seq = _talk(40)
+    data = encode_dct_fba(seq, DctEncoderOptions(quant=4))
+    from mpeg4fa.fap.bitio import BitReader
+    from mpeg4fa.fap.fba_syntax import read_intra_header, read_plane_header
+
+    r = BitReader(data, 32)
+    read_plane_header(r)
+    dec = DctDecoder()
+    dec.decode_intra(r, read_intra_header(r), 0)
+    record = dec.segments[0].as_dict()
+    assert record["frame"] == 0 and record["length"] == 16 and record["type"] == "I"
+    tracks = [t["track"] for t in record["tracks"]]
+    assert tracks == ["viseme_blend", "expression_intensity1", "expression_intensity2",
+                      "fap19", "fap20", "fap21", "fap22", "fap48", "fap49", "fap50"]
+    assert record["bits"] == record["header_bits"] + sum(
+        t["dc_bits"] + t["ac_bits"] for t in record["tracks"])
+    assert all(len(t["ac"]) == 15 for t in record["tracks"])
+
+
+_GOLDEN = encode_dct_fba(_talk(48, seed=9), DctEncoderOptions(quant=3, intra_period=16))
+
+
+@given(st.lists(st.tuples(st.integers(5, len(_GOLDEN) - 1), st.integers(0, 255)),
+                min_size=1, max_size=6),
+       st.sampled_from(["strict", "resync"]))
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+def test_fuzzed_streams_fail_cleanly(mutations, mode):
+    data = bytearray(_GOLDEN)
+    for at, value in mutations:
+        data[at] = value
+    try:
+        res = decode_fba(bytes(data), errors=mode)
+    except Mpeg4faError:
+        return
+    # whatever decodes is bounded by what the bytes can hold: at least 4 bits per frame
+    assert len(res) <= 2 * len(data)

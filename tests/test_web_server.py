@@ -1,0 +1,202 @@
+"""The aiohttp server of ``mpeg4fa serve``: index, progressive and ranged talks, limits, safety."""
+
+from __future__ import annotations
+
+import asyncio
+import os
+from pathlib import Path
+
+import aiohttp
+import pytest
+from aiohttp.test_utils import TestClient, TestServer
+
+from mpeg4fa.cli import main
+from mpeg4fa.web.server import (
+    STATIC_DIR,
+    Limits,
+    ServeError,
+    TalkLibrary,
+    bound_port,
+    handler_args,
+    make_app,
+    parse_range,
+    start,
+)
+
+
+@pytest.fixture()
+def talks(tmp_path: Path) -> Path:
+    root = tmp_path / "talks"
+    (root / "sub").mkdir(parents=True)
+    (root / "a.vrt").write_bytes(bytes(range(256)) * 100)  # 25600 bytes
+    (root / "sub" / "b.vrt").write_bytes(b"VRT" + os.urandom(1000))
+    (root / "notes.txt").write_text("not a talk")
+    (root / ".hidden.vrt").write_bytes(b"x")
+    (tmp_path / "secret.vrt").write_bytes(b"outside the root")
+    (root / "link.vrt").symlink_to(tmp_path / "secret.vrt")
+    return root
+
+
+def run_client(app, coro_fn, **server_kwargs):
+    async def go():
+        async with TestClient(TestServer(app, **server_kwargs)) as client:
+            return await coro_fn(client)
+    return asyncio.run(go())
+
+
+def test_parse_range():
+    assert parse_range("bytes=0-9", 100).content_range() == "bytes 0-9/100"
+    assert parse_range("bytes=90-", 100).length == 10
+    assert parse_range("bytes=-5", 100).first == 95
+    assert parse_range("bytes=50-1000", 100).last == 99
+    assert parse_range("bytes=0-1,5-6", 100) is None  # multi-range: whole file
+    assert parse_range("items=0-1", 100) is None
+    with pytest.raises(ValueError):
+        parse_range("bytes=100-", 100)
+    with pytest.raises(ValueError):
+        parse_range("bytes=-0", 100)
+
+
+def test_library_lists_only_talks_inside_root(talks: Path):
+    lib = TalkLibrary(talks)
+    assert lib.names() == ["a.vrt", "sub/b.vrt"]
+    assert lib.resolve("a.vrt") == (talks / "a.vrt").resolve()
+    for bad in ["../secret.vrt", "sub/../../secret.vrt", "/etc/passwd", "link.vrt",
+                "notes.txt", ".hidden.vrt", "sub//b.vrt", "a.vrt\x00", "sub\\b.vrt", ""]:
+        assert lib.resolve(bad) is None, bad
+    one = TalkLibrary(talks / "sub" / "b.vrt")
+    assert one.names() == ["b.vrt"]
+    assert one.resolve("b.vrt") is not None
+    assert TalkLibrary(talks / "a.vrt").resolve("sub/b.vrt") is None
+    with pytest.raises(ServeError):
+        TalkLibrary(talks / "notes.txt")
+    with pytest.raises(ServeError):
+        TalkLibrary(talks / "missing")
+
+
+def test_index_page_and_static(talks: Path):
+    async def go(client: TestClient):
+        r = await client.get("/api/talks")
+        assert r.status == 200
+        index = await r.json()
+        names = [t["name"] for t in index["talks"]]
+        assert names == ["a.vrt", "sub/b.vrt"]
+        assert index["talks"][0]["size"] == 25600
+        assert index["talks"][0]["url"] == "/talks/a.vrt"
+        page = await client.get("/")
+        assert page.status == 200
+        assert '<script type="module"' in await page.text()
+        for js in sorted((STATIC_DIR / "js").glob("*.js")):
+            r = await client.get(f"/static/js/{js.name}")
+            assert r.status == 200, js.name
+            assert "javascript" in r.content_type
+            assert await r.read() == js.read_bytes()
+        r = await client.get("/static/../server.py")
+        assert r.status in (403, 404)
+    run_client(make_app(talks), go)
+
+
+def test_progressive_chunked_stream(talks: Path):
+    data = (talks / "a.vrt").read_bytes()
+
+    async def go(client: TestClient):
+        r = await client.get("/talks/a.vrt")
+        assert r.status == 200
+        assert r.headers["Transfer-Encoding"] == "chunked"
+        assert r.headers["Accept-Ranges"] == "bytes"
+        chunks = [c async for c, _ in r.content.iter_chunks()]
+        assert b"".join(chunks) == data
+        assert len(chunks) > 1
+        head = await client.head("/talks/sub/b.vrt")
+        assert head.status == 200
+    run_client(make_app(talks, Limits(chunk_bytes=1000)), go)
+
+
+def test_range_requests(talks: Path):
+    data = (talks / "a.vrt").read_bytes()
+
+    async def go(client: TestClient):
+        r = await client.get("/talks/a.vrt", headers={"Range": "bytes=100-199"})
+        assert r.status == 206
+        assert r.headers["Content-Range"] == "bytes 100-199/25600"
+        assert r.headers["Content-Length"] == "100"
+        assert await r.read() == data[100:200]
+        r = await client.get("/talks/a.vrt", headers={"Range": "bytes=-10"})
+        assert await r.read() == data[-10:]
+        r = await client.get("/talks/a.vrt", headers={"Range": "bytes=25000-"})
+        assert await r.read() == data[25000:]
+        r = await client.get("/talks/a.vrt", headers={"Range": "bytes=30000-"})
+        assert r.status == 416
+        assert r.headers["Content-Range"] == "bytes */25600"
+        r = await client.get("/talks/a.vrt", headers={"Range": "bytes=0-1,4-5"})
+        assert r.status == 200
+        assert await r.read() == data
+    run_client(make_app(talks), go)
+
+
+def test_path_escapes_are_refused(talks: Path):
+    async def go(client: TestClient):
+        for bad in ["/talks/..%2Fsecret.vrt", "/talks/sub/..%2F..%2Fsecret.vrt",
+                    "/talks/link.vrt", "/talks/notes.txt", "/talks/%2Fetc%2Fpasswd",
+                    "/talks/.hidden.vrt", "/talks/missing.vrt"]:
+            r = await client.get(bad)
+            assert r.status == 404, bad
+            assert b"outside" not in await r.read()
+    run_client(make_app(talks), go)
+
+
+def test_methods_and_request_size(talks: Path):
+    async def go(client: TestClient):
+        r = await client.post("/talks/a.vrt", data=b"x")
+        assert r.status == 405
+        r = await client.get("/api/talks", headers={"X-Long": "y" * 9000})
+        assert r.status == 400
+    run_client(make_app(talks), go, **handler_args(Limits()))
+
+
+def test_request_limit_gives_503(talks: Path):
+    limits = Limits(max_requests=2, chunk_bytes=256)
+
+    async def go(client: TestClient):
+        # Two streams held open (not read to the end) fill the limit.
+        held = [await client.get("/talks/a.vrt") for _ in range(2)]
+        r = await client.get("/api/talks")
+        assert r.status == 503
+        assert r.headers["Retry-After"] == "1"
+        for h in held:
+            await h.read()
+        r = await client.get("/api/talks")
+        assert r.status == 200
+    run_client(make_app(talks, limits), go)
+
+
+def test_idle_connection_is_closed(talks: Path):
+    async def go():
+        runner = await start(talks, "127.0.0.1", 0, Limits(idle_timeout=0.3))
+        try:
+            reader, writer = await asyncio.open_connection("127.0.0.1", bound_port(runner))
+            # Send nothing: the server must hang up after the idle timeout.
+            data = await asyncio.wait_for(reader.read(), 10)
+            assert data == b""
+            writer.close()
+        finally:
+            await runner.cleanup()
+    asyncio.run(go())
+
+
+def test_serve_cli_rejects_bad_path(tmp_path: Path, capsys):
+    assert main(["serve", str(tmp_path / "nope")]) == 2
+    assert "no such file" in capsys.readouterr().err
+
+
+def test_server_over_tcp_with_aiohttp_client(talks: Path):
+    async def go():
+        runner = await start(talks, "127.0.0.1", 0)
+        try:
+            url = f"http://127.0.0.1:{bound_port(runner)}"
+            async with aiohttp.ClientSession() as session, \
+                    session.get(url + "/talks/sub/b.vrt") as r:
+                assert await r.read() == (talks / "sub" / "b.vrt").read_bytes()
+        finally:
+            await runner.cleanup()
+    asyncio.run(go())
