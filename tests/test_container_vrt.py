@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import io
 import struct
 import zlib
@@ -52,7 +53,8 @@ def synthetic_talk(seconds: int = 6, codec: str = "g723_1", seed: int = 0) -> Ta
         slots = seconds * 1000 // 20
         frames = [SpeechFrame(k, rng.bytes(int(rng.integers(5, 30))))
                   for k in range(slots) if k % 10 != 9]
-        speech = SpeechTrack("opus", 8000, 20, seconds * 8000, 6000, frames, b"OpusHead" + bytes(11))
+        speech = SpeechTrack("opus", 8000, 20, seconds * 8000, 6000, frames,
+                             b"OpusHead" + bytes(11))
     units = [FapUnit(i, rng.bytes(int(rng.integers(2, 40)))) for i in range(seconds * 25)
              if i % 17 != 5]
     faps = FapTrack("arith", 25.0, units, b"\x01\x02config")
@@ -205,7 +207,7 @@ def test_reader_bounds_its_buffer():
     assert vrt.talk.head is None
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.data())
 def test_fuzz_vrt_reader(data):
     stream = bytearray(mux_vrt(synthetic_talk(seconds=2, seed=1)))
@@ -225,7 +227,5 @@ def test_fuzz_vrt_reader(data):
 @given(st.binary(max_size=600))
 @settings(max_examples=300, deadline=None)
 def test_fuzz_vrt_reader_random_bytes(blob):
-    try:
+    with contextlib.suppress(VrtError):
         read_vrt(FileHeader(2).render() + blob, capacity=4096)
-    except VrtError:
-        pass

@@ -170,7 +170,10 @@ def _round_trip(seq: FapSequence, q: int, **kw) -> tuple[list[DctSegment], int]:
         assert np.array_equal(got.levels, seg.levels)
         assert got.viseme_events == seg.viseme_events
         assert got.expression_events == seg.expression_events
-        assert sum(t.ac_bits for t in bits.tracks) == sum(ac_bits(lv[1:]) for lv in got.levels)
+        # copied tracks (same_as_previous) cost one bit and no AC bits
+        assert sum(t.ac_bits for t in bits.tracks) == sum(
+            ac_bits(lv[1:]) for lv, tb in zip(got.levels, bits.tracks, strict=True)
+            if tb.ac_bits)
         ctx = SegmentContext.after(got, ctx)
     assert r.pos == w.pos
     return segs, w.pos
@@ -203,6 +206,19 @@ def test_escapes_and_large_levels_round_trip():
     seq.mask[:, 2] = True
     seq.values[:10, 2] = 5000
     _round_trip(seq, 1)
+
+
+def test_identical_tracks_are_sent_once():
+    seq = _talk(16)
+    seq.values[:, 19] = seq.values[:, 18]  # right upper eyelid = left
+    seg = plan_segments(seq, 2)[0]
+    w = BitWriter()
+    bits = write_segment(w, seg, None)
+    by_name = {t.name: t for t in bits.tracks}
+    assert (by_name["fap20"].dc_bits, by_name["fap20"].ac_bits) == (1, 0)
+    got, _ = read_segment(BitReader(w.to_bytes()), intra=True, mask=seg.mask, fap_quant=2,
+                          previous=None)
+    assert np.array_equal(got.levels, seg.levels)
 
 
 def test_short_last_segment_and_zero_tracks():

@@ -195,3 +195,38 @@ def test_fuzzed_streams_fail_cleanly(mutations, mode):
         return
     # whatever decodes is bounded by what the bytes can hold: at least 4 bits per frame
     assert len(res) <= 2 * len(data)
+
+
+@st.composite
+def _sequences(draw):
+    n = draw(st.integers(1, 40))
+    seq = FapSequence.empty(n, 25.0)
+    faps = draw(st.lists(st.integers(1, 68), min_size=0, max_size=6, unique=True))
+    change = draw(st.integers(0, n))
+    rng = np.random.default_rng(draw(st.integers(0, 2 ** 16)))
+    for f in faps:
+        seq.mask[:, f - 1] = True
+        if f > 2:
+            limit = int(1860 * QP[f - 1])
+            seq.values[:, f - 1] = rng.integers(-limit, limit + 1, n)
+    if faps:
+        seq.mask[change:, faps[0] - 1] = False
+    seq.viseme[:] = np.stack([rng.integers(0, 15, n), rng.integers(0, 15, n),
+                              rng.integers(0, 64, n), rng.integers(0, 2, n)], axis=1)
+    seq.expression[:] = np.stack([rng.integers(0, 7, n), rng.integers(0, 64, n),
+                                  rng.integers(0, 7, n), rng.integers(0, 64, n),
+                                  rng.integers(0, 2, n), rng.integers(0, 2, n)], axis=1)
+    return seq
+
+
+@given(_sequences(), st.integers(0, 31), st.sampled_from([0, 7, 16]))
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+def test_any_valid_sequence_encodes_and_decodes(seq, quant, period):
+    res = _encode(seq, quant=quant, intra_period=period)
+    dec = decode_fba(res.data).sequence
+    assert dec.equals(res.reconstruction)
+    assert np.array_equal(dec.mask, seq.mask)
+    vm, em = seq.mask[:, 0], seq.mask[:, 1]
+    assert np.array_equal(dec.viseme[vm][:, [0, 1, 3]], seq.viseme[vm][:, [0, 1, 3]])
+    assert np.array_equal(dec.expression[em][:, [0, 2, 4, 5]],
+                          seq.expression[em][:, [0, 2, 4, 5]])

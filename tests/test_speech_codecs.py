@@ -22,24 +22,13 @@ from mpeg4fa.speech.codecs import (
     sid_gain_for_level,
     split_g723,
 )
-from mpeg4fa.speech.silence import detect_voice
+from mpeg4fa.speech.silence import detect_voice, speech_like_signal
 
 
-def talk(seconds: float = 3.0, rate: int = 16000, pause: tuple[float, float] = (1.2, 1.9),
-         noise: float = 0.0) -> np.ndarray:
-    """A voiced, speech-like signal (harmonics of 120 Hz shaped by two formants, syllable
-    envelope) with a digital-silence pause."""
-    t = np.arange(int(seconds * rate)) / rate
-    f0 = 120 + 20 * np.sin(2 * np.pi * 0.7 * t)
-    phase = 2 * np.pi * np.cumsum(f0) / rate
-    voice = sum(np.sin(k * phase) * (np.exp(-((k * 120 - 700) / 300) ** 2)
-                                     + 0.5 * np.exp(-((k * 120 - 1220) / 300) ** 2))
-                for k in range(1, 30))
-    env = 0.6 + 0.4 * np.sin(2 * np.pi * 3 * t)
-    x = 0.25 * voice * env / np.max(np.abs(voice))
-    x[(t >= pause[0]) & (t < pause[1])] = 0.0
-    rng = np.random.default_rng(7)
-    return x + noise * rng.standard_normal(len(x))
+def talk(seconds: float = 3.0, rate: int = 16000, pause: tuple[float, float] = (1.2, 1.9)
+         ) -> np.ndarray:
+    """A voiced, speech-like signal with one digital-silence pause."""
+    return speech_like_signal(seconds, rate, (pause,))
 
 
 def test_silence_detector_marks_the_pause():

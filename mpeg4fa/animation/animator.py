@@ -34,7 +34,7 @@ from mpeg4fa.render import Camera, TexturedMesh
 
 #: Feature points whose displacement follows the jaw, with the fraction (our choice).
 JAW_RIDE: dict[str, float] = {
-    "2.3": 1.0, "8.2": 1.0, "2.8": 0.95, "2.9": 0.95, "8.7": 0.95, "8.8": 0.95,
+    "2.3": 1.0, "8.2": 1.0, "2.8": 0.85, "2.9": 0.85, "8.7": 0.9, "8.8": 0.9,
     "2.4": 0.5, "2.5": 0.5, "8.3": 0.5, "8.4": 0.5, "2.10": 1.0, "2.11": 1.0, "2.12": 1.0,
     "2.13": 0.3, "2.14": 0.3,
 }
@@ -50,6 +50,8 @@ LOWER_FIELD = INNER_LOWER + ("2.4", "2.5", "8.2", "8.7", "8.8", "8.3", "8.4", "2
                              "2.11", "2.12", "2.13", "2.14", "5.1", "5.2")
 #: Eyeball radius relative to the eye separation ES0 (≈ 12 mm for 64 mm), our choice.
 EYEBALL_RADIUS_ES = 12.0 / 64.0
+#: Fraction of the lower-lip field the lower part of the mouth cavity follows (our choice).
+CAVITY_LOWER_FOLLOW = 0.85
 #: Rotation weights are quantised to this many steps (a few distinct rotations per frame).
 WEIGHT_STEPS = 64
 #: Image-plane grid spacing, photo pixels.
@@ -93,28 +95,44 @@ class _Field:
     influence: np.ndarray
 
 
+@dataclass
+class _Eye:
+    """Vertex indices of one eye opening and its lens profile (neutral face)."""
+
+    pupil: int
+    top: int
+    bottom: int
+    middle: np.ndarray
+    upper: np.ndarray
+    lower: np.ndarray
+    opening: np.ndarray  # lid gap at each column / gap at the middle
+    middle_at: np.ndarray  # where the middle row sits between the lids (0 lower, 1 upper)
+    half_width: float
+
+    def vertices(self) -> set[int]:
+        return set(self.middle.tolist()) | set(self.upper.tolist()) | set(self.lower.tolist())
+
+
 def _one_ring(triangles: np.ndarray, v: int) -> np.ndarray:
     return np.setdiff1d(np.unique(triangles[(triangles == v).any(axis=1)]), [v])
 
 
-def _cavity_texture() -> np.ndarray:
-    """A small procedural mouth-interior texture: upper teeth, dark mouth, lower teeth."""
-    h, w = 64, 128
-    img = np.zeros((h, w, 3), np.float64)
+def _cavity_texture(upper_teeth: tuple[float, float], lower_teeth: tuple[float, float]
+                    ) -> np.ndarray:
+    """A small procedural mouth interior: dark mouth with an upper and a lower row of teeth
+    between the given texture v ranges (0 = top of the cavity grid)."""
+    h, w = 128, 128
     y = (np.arange(h)[:, None] + 0.5) / h
     x = (np.arange(w)[None, :] + 0.5) / w
-    dark = np.array([52.0, 18.0, 20.0])
-    img[:] = dark * (0.55 + 0.45 * np.sin(np.pi * x))[..., None]
-    tooth = np.abs(((x * 14) % 1.0) - 0.5) < 0.45
-    shade = 0.75 + 0.25 * np.sin(np.pi * x)
-    upper = (y < 0.30) & tooth
-    lower = (y > 0.80) & tooth
-    img[np.broadcast_to(upper, (h, w))] = 0
-    img += (np.broadcast_to(upper, (h, w))[..., None]
-            * (np.array([236.0, 230.0, 214.0]) * shade[..., None]))
-    lower_b = np.broadcast_to(lower, (h, w))
-    img[lower_b] = (np.array([205.0, 198.0, 182.0]) * np.broadcast_to(shade, (h, w))[..., None]
-                    )[lower_b]
+    # darker towards the corners of the mouth
+    shade = (0.35 + 0.65 * np.sin(np.pi * x)) * np.ones_like(y)
+    img = np.array([70.0, 24.0, 28.0]) * shade[..., None]
+    gaps = np.abs(((x * 12) % 1.0) - 0.5) > 0.44
+    for (top, bottom), colour in ((upper_teeth, (222.0, 212.0, 190.0)),
+                                  (lower_teeth, (196.0, 186.0, 166.0))):
+        band = (y >= top) & (y < bottom) & ~gaps
+        col = np.array(colour) * (0.55 + 0.45 * shade)[..., None]
+        img = np.where(band[..., None], col, img)
     return np.clip(np.rint(img), 0, 255).astype(np.uint8)
 
 
@@ -138,27 +156,40 @@ class FaceAnimator:
 
     # -- construction ---------------------------------------------------------------------
     def _setup_eyes(self) -> None:
-        """Eye contours from the one-ring of each pupil vertex, split into the two lids."""
-        fp, v = self.head.feature_points, self.neutral
+        """Each eye opening is a strip of three rows between the corners: upper lid, middle
+        row (through the pupil) and lower lid. Walk the middle row from the pupil to both
+        corners; above and below each middle vertex sit its lid vertices."""
+        fp, v, tri = self.head.feature_points, self.neutral, self.head.triangles
         self._eyes = []
         for pupil, top, bottom, corners in (("3.5", "3.1", "3.3", ("3.7", "3.11")),
                                             ("3.6", "3.2", "3.4", ("3.8", "3.12"))):
-            p = fp[pupil]
-            ring = _one_ring(self.head.triangles, p)
-            c0, c1 = fp[corners[0]], fp[corners[1]]
-            mid_y = 0.5 * (v[c0, 1] + v[c1, 1])
-            lid = ring[~np.isin(ring, (c0, c1))]
-            up, lo = lid[v[lid, 1] > mid_y], lid[v[lid, 1] <= mid_y]
-            # the lens profile: opening at each contour vertex relative to the middle
-            x_lo = v[lo, 0]
+            ends = {fp[corners[0]], fp[corners[1]]}
+            row = [fp[pupil]]
+            for direction in (1.0, -1.0):
+                cur = fp[pupil]
+                while True:
+                    ring = _one_ring(tri, cur)
+                    d = v[ring, :2] - v[cur, :2]
+                    score = direction * d[:, 0] / np.hypot(d[:, 0], d[:, 1])
+                    nxt = int(ring[np.argmax(score)])
+                    if nxt in ends or len(row) > 32:
+                        break
+                    row = row + [nxt] if direction > 0 else [nxt] + row
+                    cur = nxt
+            mids, ups, los = np.array(row), [], []
+            for m in mids:
+                ring = _one_ring(tri, int(m))
+                d = v[ring, :2] - v[m, :2]
+                vertical = d[:, 1] / np.hypot(d[:, 0], d[:, 1])
+                ups.append(int(ring[np.argmax(vertical)]))
+                los.append(int(ring[np.argmin(vertical)]))
+            ups_a, los_a = np.array(ups), np.array(los)
             gap_mid = v[fp[top], 1] - v[fp[bottom], 1]
-            y_lo_at_up = np.interp(v[up, 0], np.sort(x_lo), v[lo, 1][np.argsort(x_lo)])
-            x_up = v[up, 0]
-            y_up_at_lo = np.interp(v[lo, 0], np.sort(x_up), v[up, 1][np.argsort(x_up)])
-            prof_up = np.clip((v[up, 1] - y_lo_at_up) / gap_mid, 0, 1)
-            prof_lo = np.clip((y_up_at_lo - v[lo, 1]) / gap_mid, 0, 1)
-            self._eyes.append((p, fp[top], fp[bottom], up, prof_up, lo, prof_lo,
-                               abs(v[c0, 0] - v[c1, 0]) / 2))
+            gaps = v[ups_a, 1] - v[los_a, 1]
+            s_mid = (v[mids, 1] - v[los_a, 1]) / gaps
+            self._eyes.append(_Eye(fp[pupil], fp[top], fp[bottom], mids, ups_a, los_a,
+                                   gaps / gap_mid, s_mid,
+                                   abs(v[fp[corners[0]], 0] - v[fp[corners[1]], 0]) / 2))
 
     def _setup_controls(self) -> None:
         """The control table: every vertex whose displacement is set explicitly."""
@@ -166,7 +197,7 @@ class FaceAnimator:
         ctrl = set(np.flatnonzero(head.static).tolist())
         ctrl |= {v for label, v in fp.items()}
         for eye in self._eyes:
-            ctrl |= {eye[0], eye[1], eye[2]} | set(eye[3].tolist()) | set(eye[5].tolist())
+            ctrl |= eye.vertices()
         self._ctrl = np.array(sorted(ctrl))
         self._ctrl_pos = {int(v): i for i, v in enumerate(self._ctrl)}
 
@@ -178,8 +209,10 @@ class FaceAnimator:
         x0, x1 = v[fp["8.4"], 0] - 1.5 * scale, v[fp["8.3"], 0] + 1.5 * scale
         y_top, y_bot = v[fp["8.1"], 1] + 1.0 * scale, v[fp["8.2"], 1] - 2.0 * scale
         slit = v[fp["2.2"], 1]
+        split = slit - 2.5 * scale  # upper teeth hang this far below the lip line
         xs = np.linspace(x0, x1, 11)
-        ys = np.concatenate([np.linspace(y_top, slit, 4)[:-1], np.linspace(slit, y_bot, 6)])
+        lower_top = split - 0.6 * scale  # the strip above it stretches as the mouth opens
+        ys = np.concatenate([np.linspace(y_top, split, 5), np.linspace(lower_top, y_bot, 6)])
         gx, gy = np.meshgrid(xs, ys)
         xy = np.column_stack([gx.ravel(), gy.ravel()])
         pts, keep = np.unique(np.round(v[:, :2], 4), axis=0, return_index=True)
@@ -192,17 +225,24 @@ class FaceAnimator:
         # counter-clockwise seen from +z (rows go down in y)
         self._cavity_tris = np.concatenate([np.stack([a, c, b], -1).reshape(-1, 3),
                                             np.stack([b, c, d], -1).reshape(-1, 3)])
+        span = y_top - y_bot
         self._cavity_uv = np.column_stack([(gx.ravel() - x0) / (x1 - x0),
-                                           (y_top - gy.ravel()) / (y_top - y_bot)])
-        self._cavity_upper = gy.ravel() > slit + 1e-9
-        self._cavity_texture = _cavity_texture()
+                                           (y_top - gy.ravel()) / span])
+        self._cavity_upper = gy.ravel() > split - 1e-9
+
+        def frac(y: float) -> float:
+            return float((y_top - y) / span)
+
+        self._cavity_texture = _cavity_texture(
+            (frac(slit + 2.0 * scale), frac(split)),
+            (frac(lower_top - 0.2 * scale), frac(lower_top - 3.0 * scale)))
 
     def _setup_fields(self) -> None:
         head, fp, v = self.head, self.head.feature_points, self.neutral
         static = set(np.flatnonzero(head.static).tolist())
         lid_ctrl: set[int] = set()
         for eye in self._eyes:
-            lid_ctrl |= {eye[0], eye[1], eye[2]} | set(eye[3].tolist()) | set(eye[5].tolist())
+            lid_ctrl |= eye.vertices()
         inner = {fp[p] for p in INNER_UPPER + INNER_LOWER if p in fp}
         face_ctrl = (static | {i for i in fp.values()} | lid_ctrl) - inner
         upper_ctrl = static | {fp[p] for p in UPPER_FIELD if p in fp}
@@ -216,14 +256,16 @@ class FaceAnimator:
         face_t = np.flatnonzero((regions != UPPER_LIP) & (regions != LOWER_LIP) & ~explicit)
         cav = self._cavity_neutral
         self._fields = []
-        for ctrl, targets, cav_sel in ((face_ctrl, face_t, None),
-                                       (upper_ctrl, upper_t, self._cavity_upper),
-                                       (lower_ctrl, lower_t, ~self._cavity_upper)):
+        for ctrl, targets, cav_sel, follow in (
+                (face_ctrl, face_t, None, 0.0),
+                (upper_ctrl, upper_t, self._cavity_upper, 1.0),
+                # the lower teeth lag behind the lower lip so that they show when it drops
+                (lower_ctrl, lower_t, ~self._cavity_upper, CAVITY_LOWER_FOLLOW)):
             c = np.array(sorted(ctrl))
             system = RbfSystem.fit(v[c])
             pts = v[targets] if cav_sel is None else np.vstack([v[targets], cav[cav_sel]])
             self._fields.append((_Field(np.array([self._ctrl_pos[int(i)] for i in c]),
-                                        targets, system.influence(pts)), cav_sel))
+                                        targets, system.influence(pts)), cav_sel, follow))
 
     def _weights(self, xy: np.ndarray) -> np.ndarray:
         """Rotation weight at neutral positions: 1 on the head, 0 on the body (quantised)."""
@@ -294,21 +336,37 @@ class FaceAnimator:
         out = np.zeros((len(self._ctrl), 3))
         for label, d in disp.items():
             out[self._ctrl_pos[fp[label]]] = d
-        # eyelids along the lens profile; pupils between the lids and turned by the eyeballs
+        # eyelids (FAPs 19-22): f_u, f_l are the closed fractions of the opening at the middle
+        # (1 = the lid reaches the other lid). Column i moves by τ_u, τ_l of its own gap
+        # towards its partner: τ = f·(1 − e) + e·(f_u + f_l)/2, with e = 0 in the middle
+        # (the FAP's exact motion) and e = 1 at the eye corners. τ_u + τ_l = f_u + f_l in
+        # every column, so when the middle closes the whole lid line closes, and it closes
+        # on a line through the corners instead of folding over the skin around them.
+        pos, v0 = self._ctrl_pos, self.neutral
         radius = EYEBALL_RADIUS_ES * self.fapu.es0
-        for side, (p, top, bottom, up, prof_up, lo, prof_lo, half_w) in enumerate(self._eyes):
-            d_top = out[self._ctrl_pos[top]].copy()
-            d_bot = out[self._ctrl_pos[bottom]].copy()
-            for verts, prof, d in ((up, prof_up, d_top), (lo, prof_lo, d_bot)):
-                for vi, pr in zip(verts, prof, strict=True):
-                    out[self._ctrl_pos[int(vi)]] = d * pr
-            yaw = values[22 + side] * ANGLE_UNIT
-            pitch = values[24 + side] * ANGLE_UNIT
-            sy, _ = _sincos(yaw)
-            sp, _ = _sincos(pitch)
-            shift = np.array([np.clip(radius * sy, -0.45 * half_w, 0.45 * half_w),
-                              -radius * sp, 0.0])
-            out[self._ctrl_pos[p]] = 0.5 * (d_top + d_bot) + shift
+        for side, eye in enumerate(self._eyes):
+            gap_mid = v0[eye.top, 1] - v0[eye.bottom, 1]
+            f_u = -out[pos[eye.top], 1] / gap_mid
+            f_l = out[pos[eye.bottom], 1] / gap_mid
+            e = np.clip(2.0 * (1.0 - eye.opening), 0.0, 1.0)
+            half = 0.5 * (f_u + f_l)
+            tau_u = f_u * (1 - e) + e * half
+            tau_l = f_l * (1 - e) + e * half
+            span = v0[eye.lower] - v0[eye.upper]  # from each upper-lid vertex to its partner
+            for col in range(len(eye.middle)):
+                du, dl = tau_u[col] * span[col], -tau_l[col] * span[col]
+                out[pos[int(eye.upper[col])]] = du
+                out[pos[int(eye.lower[col])]] = dl
+                s = eye.middle_at[col]
+                out[pos[int(eye.middle[col])]] = (1 - s) * dl + s * du
+            d_top, d_bot = out[pos[eye.top]], out[pos[eye.bottom]]
+            sy, _ = _sincos(values[22 + side] * ANGLE_UNIT)
+            sp, _ = _sincos(values[24 + side] * ANGLE_UNIT)
+            gap = max(self.neutral[eye.top, 1] + d_top[1] - self.neutral[eye.bottom, 1]
+                      - d_bot[1], 0.0)
+            limit = 0.3 * eye.half_width
+            out[pos[eye.pupil], 0] += np.clip(radius * sy, -limit, limit)
+            out[pos[eye.pupil], 1] += np.clip(-radius * sp, -0.3 * gap, 0.3 * gap)
         return out
 
     def deform(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -317,12 +375,12 @@ class FaceAnimator:
         disp = np.zeros_like(self.neutral)
         disp[self._ctrl] = ctrl_d
         cav_disp = np.zeros_like(self._cavity_neutral)
-        for field, cav_sel in self._fields:
+        for field, cav_sel, follow in self._fields:
             res = apply(field.influence, np.ascontiguousarray(ctrl_d[field.controls]))
             nt = len(field.targets)
             disp[field.targets] = res[:nt]
             if cav_sel is not None:
-                cav_disp[cav_sel] = res[nt:]
+                cav_disp[cav_sel] = follow * res[nt:]
         return self.neutral + disp, self._cavity_neutral + cav_disp
 
     def _rotate(self, points: np.ndarray, weights: np.ndarray, values: np.ndarray

@@ -37,9 +37,9 @@ def mouth_shape(jaw: float = 0, upper: float = 0, lower: float = 0, width: float
     """
     return _vector({
         3: jaw,
-        4: -upper, 8: -0.8 * upper, 9: -0.8 * upper,
+        4: -upper, 8: -0.7 * upper, 9: -0.7 * upper,
         51: -0.9 * upper, 55: -0.75 * upper, 56: -0.75 * upper,
-        5: -lower, 10: -0.8 * lower, 11: -0.8 * lower,
+        5: -lower, 10: -0.7 * lower, 11: -0.7 * lower,
         52: -0.9 * lower, 57: -0.75 * lower, 58: -0.75 * lower,
         6: width, 7: width, 53: width, 54: width,
         12: corners_up, 13: corners_up, 59: corners_up, 60: corners_up,

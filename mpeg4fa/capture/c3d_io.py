@@ -16,6 +16,7 @@ from __future__ import annotations
 import io
 import math
 import struct
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -141,8 +142,6 @@ def _check_header(raw: bytes, path: str) -> None:
 
 
 def _read_with_py_c3d(raw: bytes) -> C3DData:
-    import warnings
-
     import c3d
 
     with warnings.catch_warnings():
@@ -166,7 +165,8 @@ def _read_with_py_c3d(raw: bytes) -> C3DData:
     return C3DData(
         xyz, [s.strip() for s in reader.point_labels[:m]], float(reader.point_rate),
         units.string_value.strip() if units is not None else "",
-        np.where(invalid, np.nan, pts[:, :, 3]), np.where(invalid, 0, pts[:, :, 4]).astype(np.uint8),
+        np.where(invalid, np.nan, pts[:, :, 3]),
+        np.where(invalid, 0, pts[:, :, 4]).astype(np.uint8),
         int(reader.first_frame), analog, float(reader.analog_rate), alabels,
         reader.proc_type.lower(), "float" if reader.point_scale < 0 else "int",
         float(reader.point_scale), "c3d")
@@ -385,8 +385,10 @@ def write_c3d(data: C3DData, path: str | Path) -> None:
     block[:, :, 4] = np.where(valid, data.cameras, 0)
     empty = np.zeros((0, 0), dtype=np.float32)
     writer.add_frames([(block[k], empty) for k in range(n)])
-    with open(path, "wb") as fh:
-        writer.write(fh)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")     # py-c3d warns that there is no analog data
+        with open(path, "wb") as fh:
+            writer.write(fh)
 
 
 # -- inspect -------------------------------------------------------------------------------

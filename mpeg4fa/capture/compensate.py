@@ -20,14 +20,17 @@ coordinates of the reference frame's head pose.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.signal import savgol_filter
 
+from mpeg4fa.capture.c3d_io import C3DData
 from mpeg4fa.capture.pivot import PivotWeights, estimate_pivot
 from mpeg4fa.capture.rigid import (
     FITTERS,
+    fit_svd,
     interpolate_motion,
     rotation_angle,
     rotation_matrices,
@@ -158,9 +161,10 @@ def estimate_head_motion(points: np.ndarray, reference: list[int], rate: float,
         if not ok.any():
             raise CaptureError("no frame has three usable, non-collinear reference markers")
         r, t = interpolate_motion(r, t, ok)
-        w_frames = np.where(valid[:, used], weights[used], 0.0)
+        # eq. 4 over the reference markers (the paper's rigid triangle)
+        w_frames = np.where(valid[:, ref], weights[ref], 0.0)
         w_frames[~ok] = 0.0
-        res = estimate_pivot(template[used], points[:, used], r, w_frames, origin,
+        res = estimate_pivot(template[ref], points[:, ref], r, w_frames, origin,
                              start=pivot, weights=opt.pivot_weights, optimizer=opt.optimizer)
         step_mm = float(np.linalg.norm(res.pivot - pivot))
         pivot = res.pivot
@@ -175,7 +179,12 @@ def estimate_head_motion(points: np.ndarray, reference: list[int], rate: float,
         if opt.quasi_rigid:
             comp = np.einsum("nji,nmj->nmi", r, points - t[:, None, :])
             comp[~ok] = np.nan
-            template, new_w = _rigidity_weights(comp, ref, opt.rigidity_cut)
+            shape, new_w = _rigidity_weights(comp, ref, opt.rigidity_cut)
+            # keep the template's pose (the mean shape is only defined up to a rigid motion;
+            # without this the smoothed fits let it drift a little every iteration)
+            both = np.flatnonzero((new_w > 0) & np.isfinite(template).all(axis=1))
+            r_fix, t_fix, _ = fit_svd(shape[both], template[None, both], new_w[both])
+            template = shape @ r_fix[0].T + t_fix[0]
             w_step = float(np.abs(new_w - weights).max())
             weights = new_w
         history.append({"iteration": it, "pivot": [float(v) for v in pivot],
@@ -201,13 +210,10 @@ def estimate_head_motion(points: np.ndarray, reference: list[int], rate: float,
 def _rigidity_weights(comp: np.ndarray, ref: np.ndarray, cut: float
                       ) -> tuple[np.ndarray, np.ndarray]:
     """Head template (mean compensated shape) and rigidity weights in [0, 1]."""
-    with np.errstate(invalid="ignore"):
-        import warnings
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            template = np.nanmean(comp, axis=0)
-            spread = np.sqrt(np.nanmean(((comp - template) ** 2).sum(axis=2), axis=0) / 3.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)   # markers never seen: NaN, weight 0
+        template = np.nanmean(comp, axis=0)
+        spread = np.sqrt(np.nanmean(((comp - template) ** 2).sum(axis=2), axis=0) / 3.0)
     spread_ref = max(float(np.median(spread[ref])), SPREAD_FLOOR)
     spread = np.where(np.isfinite(spread), spread, np.inf)
     w = (spread_ref / np.maximum(spread, spread_ref)) ** 2
@@ -215,3 +221,32 @@ def _rigidity_weights(comp: np.ndarray, ref: np.ndarray, cut: float
     w[ref] = np.maximum(w[ref], 1e-3)
     w[~np.isfinite(template).all(axis=1)] = 0.0
     return template, w
+
+
+def compensate_capture(data: C3DData, reference: list[str],
+                       options: CompensationOptions | None = None
+                       ) -> tuple[C3DData, HeadMotion]:
+    """Estimate and remove the head motion of a C3D recording; ``reference`` are marker
+    labels. Returns the compensated recording (same labels, rate, validity) and the motion."""
+    try:
+        ref = [data.index(lab) for lab in reference]
+    except KeyError as exc:
+        raise CaptureError(str(exc.args[0])) from None
+    motion = estimate_head_motion(data.points, ref, data.rate, options)
+    out = C3DData(compensate(data.points, motion), list(data.labels), data.rate, data.units,
+                  data.residuals.copy(), data.cameras.copy(), data.first_frame,
+                  processor="intel", storage="float", scale=-1.0)
+    return out, motion
+
+
+def rigidity(points: np.ndarray, columns: list[int]) -> dict:
+    """Spread of the pairwise distances of the markers ``columns`` over time (mm): the
+    standard deviation of every pair's distance, and their mean and maximum."""
+    p = points[:, columns]
+    i, j = np.triu_indices(len(columns), 1)
+    d = np.linalg.norm(p[:, i] - p[:, j], axis=2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        sd = np.nanstd(d, axis=0)
+    return {"pair_std_mm": [float(v) for v in sd], "mean_std_mm": float(np.nanmean(sd)),
+            "max_std_mm": float(np.nanmax(sd))}

@@ -124,7 +124,7 @@ def pivot_cost(c: np.ndarray, q: np.ndarray, p: np.ndarray, r: np.ndarray, w: np
 def estimate_pivot(q: np.ndarray, p: np.ndarray, r: np.ndarray, w: np.ndarray,
                    origin: np.ndarray, start: np.ndarray | None = None,
                    weights: PivotWeights = PivotWeights(), *, optimizer: str = "gd",
-                   tol: float = 1e-6, gtol: float = 1e-9, max_iter: int = 5000) -> PivotResult:
+                   tol: float = 1e-6, gtol: float = 1e-6, max_iter: int = 5000) -> PivotResult:
     """Minimise eq. 4 from ``start`` (default ``origin``).
 
     ``optimizer="gd"``: gradient descent with Barzilai–Borwein steps and Armijo
@@ -161,9 +161,11 @@ def estimate_pivot(q: np.ndarray, p: np.ndarray, r: np.ndarray, w: np.ndarray,
         while True:   # Armijo backtracking on the BB step
             c_new = c - step * g
             cost_new, g_new = f(c_new)
-            if cost_new <= cost - 1e-4 * step * gg or step < 1e-12:
+            if cost_new <= cost - 1e-4 * step * gg:
                 break
             step *= 0.5
+            if step < 1e-14:    # no descent left at floating-point precision: stationary
+                return PivotResult(c, float(cost), it, True)
         dc, dg = c_new - c, g_new - g
         moved = float(np.sqrt(dc @ dc))
         c, cost, g = c_new, cost_new, g_new

@@ -55,8 +55,9 @@ def fit_linear(ref: np.ndarray, cur: np.ndarray, weights: np.ndarray | float = 1
     frames; ``[u1' u2' u3'] = R [u1 u2 u3]`` is a 3×3 linear system for ``R`` (eq. 1). With
     more markers, the anchor ``p1`` is the heaviest valid marker of the frame, ``p2`` the next
     heaviest; the columns are every ``unit(pj - p1)`` and the cross product of each with
-    ``unit(p2 - p1)``, and ``R`` is their weighted least-squares solution. ``R`` is then re-orthonormalised to the nearest
-    rotation (:func:`nearest_rotation`) and ``t`` follows by substitution (eq. 2).
+    ``unit(p2 - p1)``, and ``R`` is their weighted least-squares solution. ``R`` is then
+    re-orthonormalised to the nearest rotation (:func:`nearest_rotation`) and ``t`` follows
+    by substitution (eq. 2).
     """
     ref = np.asarray(ref, dtype=np.float64)
     cur = np.asarray(cur, dtype=np.float64)

@@ -125,6 +125,17 @@ class BitReader:
     def read_flag(self) -> bool:
         return bool(self.read(1))
 
+    def read_bits(self, nbits: int) -> np.ndarray:
+        """The next ``nbits`` bits as a ``uint8`` array of 0/1 (consumed)."""
+        start, end = self.pos, self.pos + nbits
+        if end > self.nbits:
+            raise BitReadError(f"{nbits}-bit read past the end of the data ({self.nbits} bits)",
+                               bit_offset=start)
+        first = start >> 3
+        bits = np.unpackbits(self.buf[first:(end + 7) >> 3])[start - 8 * first:end - 8 * first]
+        self.pos = end
+        return bits
+
     def aligned_position(self) -> int:
         """Where ``next_start_code`` stuffing would end: the next byte boundary, or one whole
         byte further when already aligned (V-BUF: the reader assumes the ``0x7F`` byte)."""

@@ -12,15 +12,19 @@ the next plane start code stays possible.
       if FAP 1 masked: viseme_events        (state fields 4, 4, 1)
       if FAP 2 masked: expression_events    (state fields 3, 3, 1, 1)
       for every track (viseme_blend, expression intensities, low-level FAPs ascending):
+        same_as_previous (1, not for the first track): 1 = the 16 levels of the track
+             before, nothing else follows for this track
         dc   intra: sized(level)
              inter: DC_DIFF magnitude + sign, or ESC + sized(difference)
         ac   (run, |level|) AC codes + sign, or ESC + run (4) + sized(level); ...; EOB
              (EOB left out when the last non-zero level is coefficient 15)
 
-    events (intra): state; then {1, frame (4), shift (1), state'}*, 0
-    events (inter): {1, frame (4), shift (1), state'}*, 0
-                    frames strictly increasing and < length; state' leaves out select1
-                    when shift = 1 (select1 := the previous select2)
+    events (intra): state (at frame 0); then {1, delta, change}*, 0
+    events (inter): {1, delta, change}*, 0
+                    delta: Exp-Golomb (order 0) of frame - previous event frame - 1
+                    (previous = -1 at the start of an inter segment), frame < length
+                    change: 0 swap selects | 10 select2 := select1 | 110 select2 := v |
+                    1110 select1 := select2, select2 := v | 1111 every field
     sized(v):       INTRA_DC category c = bit length of |v| (0..15), then c mantissa bits
                     (v itself if v > 0, v + 2^c - 1 if v < 0: JPEG's rule)
 """
@@ -55,7 +59,11 @@ _STATE_LIMITS = {3: (NUM_VISEMES, NUM_VISEMES, 2),
                  4: (NUM_EXPRESSIONS, NUM_EXPRESSIONS, 2, 2)}
 #: Largest level (or DC difference) magnitude the syntax carries: 15 size categories.
 MAX_LEVEL = (1 << (len(INTRA_DC.symbols) - 1)) - 1
-_FRAME_BITS = 4
+#: Change types of a categorical state (select1, select2, flags...) as (code, length):
+#: swap the selects; select2 := select1; select2 := v; shift (select1 := select2,
+#: select2 := v); explicit (every field). Flags change only through "explicit".
+CHANGE_CODES: tuple[tuple[int, int], ...] = ((0b0, 1), (0b10, 2), (0b110, 3), (0b1110, 4),
+                                             (0b1111, 4))
 _AC_COUNT = SEGMENT_LENGTH - 1
 
 
@@ -89,24 +97,27 @@ class SegmentBits:
 
 
 # -- bit costs (for the encoder's rate-distortion choices) -----------------------------------
+_LENGTHS = {table: {sym: n for sym, (_, n) in table.codes.items()}
+            for table in (INTRA_DC, DC_DIFF, AC)}
+_AC_LENGTH = _LENGTHS[AC]
+_SIZE_LENGTH = [_LENGTHS[INTRA_DC][c] + c for c in range(len(INTRA_DC.symbols))]
+_AC_ESCAPE = _AC_LENGTH[ESCAPE] + ESCAPE_RUN_BITS
+_AC_EOB = _AC_LENGTH[END_OF_BLOCK]
+
+
 def sized_bits(value: int) -> int:
     """Bits of ``value`` size coded (INTRA_DC category and mantissa)."""
-    cat = abs(int(value)).bit_length()
-    return INTRA_DC.code(cat)[1] + cat
+    return _SIZE_LENGTH[abs(int(value)).bit_length()]
 
 
 def ac_bits(ac_levels: np.ndarray) -> int:
     """Bits of one track's 15 AC levels in this syntax (codes, signs, escapes, EOB)."""
-    pairs = ac_runs(ac_levels)
-    total = 0
-    for run, level in pairs:
-        if (run, abs(level)) in AC:
-            total += AC.code((run, abs(level)))[1] + 1
-        else:
-            total += AC.code(ESCAPE)[1] + ESCAPE_RUN_BITS + sized_bits(level)
-    if not pairs or sum(r + 1 for r, _ in pairs) < _AC_COUNT:
-        total += AC.code(END_OF_BLOCK)[1]
-    return total
+    total, pos = 0, 0
+    for run, level in ac_runs(ac_levels):
+        n = _AC_LENGTH.get((run, abs(level)))
+        total += n + 1 if n is not None else _AC_ESCAPE + _SIZE_LENGTH[abs(level).bit_length()]
+        pos += run + 1
+    return total if pos == _AC_COUNT else total + _AC_EOB
 
 
 # -- writing ------------------------------------------------------------------------------
@@ -137,33 +148,49 @@ def _put_sized(out: _Out, value: int) -> None:
     out.put(cat, value if value >= 0 else value + (1 << cat) - 1)
 
 
-def _write_state(out: _Out, state: tuple[int, ...], previous: tuple[int, ...] | None,
-                 widths: tuple[int, ...]) -> None:
-    """A categorical state; after a previous state, a ``shift`` bit first: 1 when the new
-    select1 is the previous select2 (a viseme/expression transition moving on), which
-    then is not sent."""
-    if previous is not None:
-        shift = state[0] == previous[1]
-        out.put(1, shift)
-        if shift:
-            state, widths = state[1:], widths[1:]
-    for w, v in zip(widths, state, strict=True):
-        out.put(w, v)
+def _change(state: tuple[int, ...], previous: tuple[int, ...]) -> tuple[int, tuple[int, ...]]:
+    """The cheapest change type turning ``previous`` into ``state`` (index into
+    :data:`CHANGE_CODES`) and the fields it sends."""
+    s1, s2, *flags = previous
+    n1, n2, *new_flags = state
+    if new_flags == flags:
+        if (n1, n2) == (s2, s1):
+            return 0, ()
+        if n1 == s1 and n2 == s1:
+            return 1, ()
+        if n1 == s1:
+            return 2, (n2,)
+        if n1 == s2:
+            return 3, (n2,)
+    return 4, state
+
+
+def _put_delta(out: _Out, delta: int) -> None:
+    """``delta`` ≥ 0 as an order-0 Exp-Golomb code."""
+    n = (delta + 1).bit_length()
+    out.put(n - 1, 0)
+    out.put(n, delta + 1)
 
 
 def _write_events(out: _Out, events, intra: bool, previous: tuple[int, ...] | None,
-                  widths: tuple[int, ...]) -> tuple[int, ...] | None:
+                  widths: tuple[int, ...]) -> None:
     todo = list(events)
+    last = -1
     if intra:
-        _, previous = todo.pop(0)
-        _write_state(out, previous, None, widths)
+        last, previous = todo.pop(0)
+        for w, v in zip(widths, previous, strict=True):
+            out.put(w, v)
     for frame, state in todo:
         out.put(1, 1)
-        out.put(_FRAME_BITS, frame)
-        _write_state(out, state, previous, widths)
-        previous = state
+        _put_delta(out, frame - last - 1)
+        kind, fields = _change(state, previous)
+        code, length = CHANGE_CODES[kind]
+        out.put(length, code)
+        field_widths = widths if kind == 4 else widths[1:2]
+        for w, v in zip(field_widths, fields, strict=False):
+            out.put(w, v)
+        previous, last = state, frame
     out.put(1, 0)
-    return previous
 
 
 def _check_level(seg: DctSegment, track: int, value: int) -> None:
@@ -195,6 +222,13 @@ def write_segment(writer: BitWriter, seg: DctSegment, previous: SegmentContext |
     bits = SegmentBits(header_bits=out.pos - start)
     for t, name in enumerate(seg.tracks):
         t0 = out.pos
+        if t:
+            # same_as_previous: left/right pairs (eyelids, lip corners) often move alike
+            same = bool(np.array_equal(seg.levels[t], seg.levels[t - 1]))
+            out.put(1, same)
+            if same:
+                bits.tracks.append(TrackBits(name, out.pos - t0, 0))
+                continue
         dc = int(seg.levels[t, 0])
         _check_level(seg, t, dc)
         if seg.intra:
@@ -274,32 +308,53 @@ class _In:
         return sym
 
 
-def _read_state(inp: _In, previous: tuple[int, ...] | None,
-                widths: tuple[int, ...]) -> tuple[int, ...]:
-    head: tuple[int, ...] = ()
-    if previous is not None and inp.bit():
-        head, widths = (previous[1],), widths[1:]
-    at = inp.pos
-    state = head + tuple(inp.get(w) for w in widths)
+def _check_state(inp: _In, state: tuple[int, ...], at: int) -> tuple[int, ...]:
     for v, limit in zip(state, _STATE_LIMITS[len(state)], strict=True):
         if v >= limit:
             raise inp.fail(f"categorical value {v} outside 0..{limit - 1}", at)
     return state
 
 
+def _read_delta(inp: _In) -> int:
+    zeros = 0
+    while not inp.bit():
+        zeros += 1
+        if zeros > 4:  # frames are < 16: deltas need at most 4 leading zeros
+            raise inp.fail("event frame delta too long")
+    return ((1 << zeros) | inp.get(zeros)) - 1
+
+
 def _read_events(inp: _In, intra: bool, previous: tuple[int, ...] | None,
                  widths: tuple[int, ...], length: int) -> list:
     events = []
+    last = -1
     if intra:
-        previous = _read_state(inp, None, widths)
+        at = inp.pos
+        previous = _check_state(inp, tuple(inp.get(w) for w in widths), at)
+        last = 0
         events.append((0, previous))
     while inp.bit():
         at = inp.pos
-        frame = inp.get(_FRAME_BITS)
-        if frame >= length or (events and frame <= events[-1][0]):
-            raise inp.fail(f"event frame {frame} out of order or past the segment "
-                           f"({length} frames)", at)
-        previous = _read_state(inp, previous, widths)
+        frame = last + 1 + _read_delta(inp)
+        if frame >= length:
+            raise inp.fail(f"event at frame {frame} past the segment ({length} frames)", at)
+        kind = 0
+        while kind < 4 and inp.bit():  # the prefix codes of CHANGE_CODES
+            kind += 1
+        at = inp.pos
+        s1, s2, *flags = previous
+        if kind == 0:
+            state = (s2, s1, *flags)
+        elif kind == 1:
+            state = (s1, s1, *flags)
+        elif kind == 2:
+            state = (s1, inp.get(widths[1]), *flags)
+        elif kind == 3:
+            state = (s2, inp.get(widths[1]), *flags)
+        else:
+            state = tuple(inp.get(w) for w in widths)
+        previous = _check_state(inp, state, at)
+        last = frame
         events.append((frame, previous))
     return events
 
@@ -327,6 +382,10 @@ def read_segment(reader: BitReader, *, intra: bool, mask: np.ndarray, fap_quant:
     bits = SegmentBits(header_bits=inp.pos - begin)
     for t, name in enumerate(seg.tracks):
         t0 = inp.pos
+        if t and inp.bit():
+            seg.levels[t] = seg.levels[t - 1]
+            bits.tracks.append(TrackBits(name, inp.pos - t0, 0))
+            continue
         if intra:
             dc = inp.sized()
         else:

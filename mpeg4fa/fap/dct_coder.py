@@ -109,8 +109,15 @@ class DctDecoder:
         decoded = decode_values(seg, s.context)
         s.context = SegmentContext.after(seg, s.context)
         s.pending = _frames(decoded)
+        while self.segments and self.segments[-1].frame >= frame:
+            self.segments.pop()  # a streaming decoder retried this segment with more bytes
         self.segments.append(SegmentRecord(frame, at, seg, bits))
         return s.pending.pop(0)
+
+    def inspect_details(self) -> dict:
+        """What ``mpeg4fa inspect --show-frames`` adds for DCT streams: every segment with
+        its DC/AC levels and bits (see :meth:`SegmentRecord.as_dict`)."""
+        return {"segments": [rec.as_dict() for rec in self.segments]}
 
     def decode_intra(self, r: BitReader, header: IntraHeader, frame: int) -> FaceFrame:
         # An intra plane always starts an intra segment; frames left of a segment cut short
@@ -182,7 +189,7 @@ class DctEncoderOptions(FbaEncoderOptions):
 
     quant: int = 4
     intra_period: int = 128
-    rd_lambda: float = 0.1
+    rd_lambda: float = 0.2
 
 
 class DctFbaEncoder:

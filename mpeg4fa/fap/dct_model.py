@@ -137,7 +137,7 @@ def track_values(seq, names: tuple[str, ...], frames: slice) -> np.ndarray:
             rows.append(seq.viseme[frames, _VISEME_COLUMN[name]])
         else:
             rows.append(seq.expression[frames, _EXPRESSION_COLUMN[name]])
-    return np.array(rows, dtype=np.float64).reshape(len(names), -1)
+    return np.array(rows, dtype=np.float64).reshape(len(names), frames.stop - frames.start)
 
 
 def rd_optimise(coeffs: np.ndarray, levels: np.ndarray, step: float, lam: float,
@@ -246,14 +246,10 @@ def plan_segments(seq, fap_quant: int, *, intra_frames: int = 0,
 
 def ac_runs(ac_levels: np.ndarray) -> list[tuple[int, int]]:
     """``(run, level)`` pairs of the AC levels up to the last non-zero one."""
-    pairs, run = [], 0
-    for level in ac_levels:
-        if level == 0:
-            run += 1
-        else:
-            pairs.append((run, int(level)))
-            run = 0
-    return pairs
+    ac_levels = np.asarray(ac_levels)
+    nz = np.flatnonzero(ac_levels)
+    runs = np.diff(nz, prepend=-1) - 1
+    return list(zip(runs.tolist(), ac_levels[nz].tolist(), strict=True))
 
 
 def from_runs(pairs: list[tuple[int, int]], count: int = SEGMENT_LENGTH - 1) -> np.ndarray:

@@ -25,7 +25,7 @@ from mpeg4fa.fap.fapfile import read_fap
 from mpeg4fa.fap.sequence import FapSequence
 
 #: fap_quant values the statistics are gathered at.
-TRAIN_QUANTS: tuple[int, ...] = (4, 8, 16, 24)
+TRAIN_QUANTS: tuple[int, ...] = (2, 4, 8, 16, 31)
 #: A symbol needs this many training occurrences to get its own code.
 MIN_COUNT = 4
 #: Longest codeword.
@@ -67,24 +67,27 @@ def speech_like(frames: int, frame_rate: float = 30.0, *, seed: int = 0,
     rng = np.random.default_rng(seed)
     seq = FapSequence.empty(frames, frame_rate, name=f"speech_like_{seed}")
     dt = 1.0 / frame_rate
-    # visemes: 70-220 ms each, transitions spread over 3 frames of blend
-    t, vis = 0.0, []
+    # visemes of 70-220 ms; around each boundary a smoothstep cross-fade over ±40 ms:
+    # select1 is the dominant viseme, select2 the one it fades with (itself outside the
+    # fades), blend = 63 × the dominant's weight (a common coarticulation model)
+    vis: list[int] = []
     while len(vis) < frames:
-        v = int(rng.integers(0, 15))
-        dur = max(1, int(rng.uniform(0.07, 0.22) / dt))
-        vis += [v] * dur
-        t += dur * dt
-    vis = np.array(vis[:frames])
-    nxt = vis.copy()
-    change = np.flatnonzero(np.diff(vis)) + 1
-    for a, b in zip(np.r_[0, change], np.r_[change, frames], strict=True):
-        nxt[a:b] = vis[b] if b < frames else vis[a]
-    blend = np.full(frames, 63)
-    for c in change:
-        for k, w in enumerate((48, 32, 16)):
-            if c - 3 + k >= 0:
-                blend[c - 3 + k] = w
-    seq.viseme[:, 0], seq.viseme[:, 1], seq.viseme[:, 2] = vis, nxt, blend
+        vis += [int(rng.integers(0, 15))] * max(2, int(rng.uniform(0.07, 0.22) * frame_rate))
+    vis_arr = np.array(vis[:frames])
+    sel1, sel2 = vis_arr.copy(), vis_arr.copy()
+    weight = np.ones(frames)
+    times = np.arange(frames) * dt
+    for c in np.flatnonzero(np.diff(vis_arr)) + 1:
+        b = (c - 0.5) * dt
+        near = np.abs(times - b) < 0.04
+        x = np.clip((times[near] - (b - 0.04)) / 0.08, 0, 1)
+        w_next = x * x * (3 - 2 * x)
+        nxt = w_next >= 0.5
+        sel1[near] = np.where(nxt, vis_arr[c], vis_arr[c - 1])
+        sel2[near] = np.where(nxt, vis_arr[c - 1], vis_arr[c])
+        weight[near] = np.where(nxt, w_next, 1 - w_next)
+    seq.viseme[:, 0], seq.viseme[:, 1] = sel1, sel2
+    seq.viseme[:, 2] = np.rint(weight * 63)
     # expression: one of 7, held 2-6 s, intensity easing in and out
     n = 0
     while n < frames:
@@ -116,7 +119,7 @@ def speech_like(frames: int, frame_rate: float = 30.0, *, seed: int = 0,
         targets = rng.uniform(-1, 1, (15, len(_LIP_FAPS))) * 300
         targets[:, 0] = np.abs(targets[:, 0]) * 2  # open_jaw is unidirectional
         targets[0] = 0  # silence
-        track = _smooth(targets[vis], 0.45)
+        track = _smooth(targets[vis_arr], 0.45)
         for j, f in enumerate(_LIP_FAPS):
             seq.values[:, f - 1] = np.round(track[:, j])
         seq.mask[:, [f - 1 for f in _LIP_FAPS]] = True

@@ -32,6 +32,7 @@ from mpeg4fa.fap.fba_syntax import (
 )
 from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, FapSequence, VisemeParams
 from mpeg4fa.fap.tables import NUM_FAPS
+from mpeg4fa.probe import Prober
 
 ERROR_MODES = ("strict", "resync")
 
@@ -91,6 +92,8 @@ class FbaDecodeResult:
     frame_rates: np.ndarray
     total_bits: int
     lost: list[LostRegion] = field(default_factory=list)
+    #: The face decoders used, by coding_type (for coder-specific inspection details).
+    face_decoders: dict = field(default_factory=dict)
 
     def __len__(self) -> int:
         return len(self.sequence)
@@ -312,7 +315,8 @@ def _result(out: _Collector, state: _FaceStreamState, nbits: int,
     end = cat(out.end, (0,), np.int64)
     return FbaDecodeResult(seq, cat(out.intra, (0,), bool), start, end - start, skip,
                            cat(out.start_code, (0,), bool), pts, intra_index,
-                           state.intra_headers, state.time_codes, rates, nbits, lost)
+                           state.intra_headers, state.time_codes, rates, nbits, lost,
+                           state.coders)
 
 
 class FbaStreamDecoder:
@@ -415,3 +419,44 @@ class FbaStreamDecoder:
         del s.intra_headers[n_intra:]
         if inner is not None:
             coder.state = inner
+
+
+def _detect(head: bytes, path: str) -> bool:
+    return len(head) >= 4 and int.from_bytes(head[:4], "big") in OBJECT_START_CODES
+
+
+def describe_fba(result: FbaDecodeResult, nbytes: int, show_frames: bool) -> dict:
+    """The ffprobe-like summary of a decoded stream (what ``mpeg4fa inspect`` prints)."""
+    coding = sorted({face_coder(h.coding_type).name for h in result.intra_headers})
+    info = {"format": "fba", "coding": "+".join(coding), "frame_rate": result.frame_rate,
+            "frame_count": len(result), "duration": result.duration,
+            "bitrate": result.bitrate, "bytes": nbytes,
+            "intra_frames": int(result.is_intra.sum()),
+            "plane_start_codes": int(result.start_code.sum()),
+            "faps": result.sequence.faps_used()}
+    if result.lost:
+        info["lost"] = [vars(x) for x in result.lost]
+    if show_frames:
+        info["frames"] = [
+            {"index": f.index, "type": f.type, "paramset": f.paramset, "quant": f.quant,
+             "mask": list(f.mask), "bits": f.bits, "pts": f.pts, "skip": f.skip,
+             "bit_offset": f.bit_offset, "start_code": f.start_code,
+             **({"time_code": list(f.time_code)} if f.time_code else {})}
+            for f in result.frames]
+        for decoder in result.face_decoders.values():  # e.g. the DCT mode's segments
+            info.update(getattr(decoder, "inspect_details", dict)())
+    return info
+
+
+def _probe(path: str, show_frames: bool) -> dict:
+    with open(path, "rb") as fh:
+        data = fh.read()
+    try:
+        result = decode_fba(data)
+    except FbaStreamError as exc:
+        raise FbaStreamError(exc.reason, bit_offset=exc.bit_offset, frame=exc.frame,
+                             path=path) from None
+    return {"filename": path, **describe_fba(result, len(data), show_frames)}
+
+
+PROBER = Prober("fba", _detect, _probe)

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mpeg4fa.errors import FapRangeError
+from mpeg4fa.fap.arithmetic import LOOKAHEAD_BITS, ZERO_RUN_LIMIT
 from mpeg4fa.fap.bitio import BitWriter
 from mpeg4fa.fap.fba_syntax import (
     FBA_OBJECT_END_CODE,
@@ -121,6 +122,52 @@ class FbaWriter:
         self.coding_type: int | None = None
         self.spans: list[tuple[int, int]] = []  # (start bit, end bit) per frame
         self._packet_spans: list[tuple[int, int]] = []
+        #: level changes handed to the predictive coder (see FbaEncoder._write_period)
+        self.tweaks: dict[tuple[int, int], tuple[int, int]] = {}
+
+    def mark(self) -> tuple[int, int, int, int]:
+        """A point :meth:`rewind` can return to (the next frame must be intra)."""
+        segments = len(getattr(self.coder, "segments", ()))
+        return self.w.pos, len(self.spans), len(self._packet_spans), segments
+
+    def rewind(self, mark: tuple[int, int, int, int]) -> None:
+        pos, spans, packets, segments = mark
+        self.w.pos = pos
+        del self.spans[spans:]
+        del self._packet_spans[packets:]
+        if hasattr(self.coder, "segments"):
+            del self.coder.segments[segments:]
+
+    def find_hazard(self, mark: tuple[int, int, int, int], next_intra: bool,
+                    start_code: bool) -> tuple[int, int] | None:
+        """The first (frame, segment) written since ``mark`` whose end trips the decoder's
+        look-ahead: it reads 14 bits past a segment through the 22-zero filter (§3.6), so
+        a segment ending in z ≥ 9 zeros followed by 22 − z more zeros desynchronises it.
+        ``next_intra``/``start_code`` say what will follow the last frame."""
+        bits = self.w.bits
+        follow = BitWriter(64)
+        follow.pos = self.w.pos & 7  # same bit phase, for the stuffing length
+        if next_intra and not (start_code or self.packetised):
+            follow.write_flag(1)
+        else:
+            follow.next_start_code()
+            follow.write(32, FBA_OBJECT_PLANE_START_CODE if next_intra else FBA_OBJECT_END_CODE)
+        tail = follow.bits[self.w.pos & 7:follow.pos]
+        for frame, seg, start, end in getattr(self.coder, "segments", ())[mark[3]:]:
+            z = 0
+            while z < end - start and bits[end - 1 - z] == 0:
+                z += 1
+            if z < ZERO_RUN_LIMIT - LOOKAHEAD_BITS + 1:
+                continue
+            window = bits[end:min(end + LOOKAHEAD_BITS, self.w.pos)]
+            if window.shape[0] < LOOKAHEAD_BITS:
+                window = np.concatenate([window, tail])[:LOOKAHEAD_BITS]
+            run = z
+            for b in window:
+                if run == ZERO_RUN_LIMIT:
+                    return frame, seg
+                run = 0 if b else run + 1
+        return None
 
     def _begin(self, header: PlaneHeader) -> int:
         start = self.w.pos
@@ -147,6 +194,8 @@ class FbaWriter:
         if intra.coding_type != self.coding_type:
             self.coder = face_coder(intra.coding_type).encoder()
             self.coding_type = intra.coding_type
+        if hasattr(self.coder, "tweaks"):
+            self.coder.tweaks = self.tweaks
         if ranges is not None:
             self.coder.state.ranges = ranges
         start = self._begin(header)
@@ -183,6 +232,9 @@ class FbaEncodeResult:
     quants: list[int]
     frame_bits: np.ndarray
     packets: list[bytes] = field(default_factory=list)
+    #: (frame, segment) whose last quantised level was moved one step to dodge the
+    #: decoder's look-ahead hazard (segment 0 = FAP 1, 1 = FAP 2, 2 = low-level FAPs)
+    adjusted: list[tuple[int, int]] = field(default_factory=list)
 
 
 def _levels_fit(levels: np.ndarray, quant: int) -> np.ndarray:
@@ -208,14 +260,16 @@ class FbaEncoder:
         n = len(seq)
         values = np.rint(seq.values).astype(np.int64) if seq.is_decimal else \
             seq.values.astype(np.int64)
-        values = np.where(seq.mask, values, 0)
+        self._values = np.where(seq.mask, values, 0)
+        self._seq = seq
         rate = opt.frame_rate or seq.frame_rate
-        rate_fields = frame_rate_fields(rate)
+        self._rate_fields = frame_rate_fields(rate)
         fn = seq.frame_numbers
-        skips = np.zeros(n, dtype=np.int64)
+        self._skips = np.zeros(n, dtype=np.int64)
         if opt.skip_frames and n > 1:
-            skips[:-1] = np.diff(fn) - 1
+            self._skips[:-1] = np.diff(fn) - 1
         writer = FbaWriter(packetised)
+        self._adjusted: list[tuple[int, int]] = []
         decoder_ranges = Ranges()  # the decoder's view, to mirror its default rules
         recon = FapSequence.empty(n, rate, name=seq.name)
         recon.mask[:] = seq.mask
@@ -225,41 +279,102 @@ class FbaEncoder:
         i = 0
         while i < n:
             end = self._period_end(seq, i)
-            quant = self._intra_quant(values[i], seq.mask[i], opt.quant)
-            end, codes = self._plan(values, seq, i, end, quant)
+            quant = self._intra_quant(self._values[i], seq.mask[i], opt.quant)
+            end, codes = self._plan(self._values, seq, i, end, quant)
             mask = seq.mask[i]
+            ranges = decoder_ranges.copy()
+            ranges.install_defaults_if_unset(quant)
             flags = (True,) * 4
-            decoder_ranges.install_defaults_if_unset(quant)
-            if opt.minmax == "auto" and self._covers(decoder_ranges, codes, mask, quant):
+            if opt.minmax == "auto" and self._covers(ranges, codes, mask, quant):
                 flags = (False,) * 4
-            sent = np.where(np.array(flags)[:, None] & mask[None, :], codes, -1)
-            decoder_ranges.apply_codes(sent, quant)
-            decoder_ranges.set_ve_scaled(quant)
+            ranges.apply_codes(np.where(np.array(flags)[:, None] & mask[None, :], codes, -1),
+                               quant)
+            ranges.set_ve_scaled(quant)
             t = (fn[i] - fn[0]) / rate
             tc = None
             if opt.time_codes:
                 secs = int(t)
                 tc = (min(secs // 3600, 31), (secs // 60) % 60, 1, secs % 60)
-            header = PlaneHeader(True, 1, rate_fields, tc, int(skips[i]) if skips[i] else None,
-                                 start_code=opt.start_codes and not packetised)
-            intra = IntraHeader(quant, mask_types_for(mask, opt.explicit_mask_type), mask.copy(),
-                                0, PREDICTIVE_CODING)
-            target = _target(values, seq.viseme, seq.expression, i)
-            face = self._write(writer, header, i == n - 1, writer.intra, intra, target, i,
-                               ranges=decoder_ranges.copy(), flags=flags, codes=codes)
-            self._store(recon, i, face)
+            faces = self._write_period(writer, i, end, quant, ranges, flags, codes, tc)
+            for k, face in enumerate(faces, start=i):
+                self._store(recon, k, face)
+            decoder_ranges = ranges
             intra_frames.append(i)
             quants.append(quant)
-            for k in range(i + 1, end):
-                header = PlaneHeader(False, 1, skip=int(skips[k]) if skips[k] else None)
-                target = _target(values, seq.viseme, seq.expression, k)
-                face = self._write(writer, header, k == n - 1, writer.predictive, target, k)
-                self._store(recon, k, face)
             i = end
         data = writer.finish()
         bits = np.array([e - b for b, e in writer.spans], dtype=np.int64)
         return FbaEncodeResult(data, recon, intra_frames, quants, bits,
-                               writer.packets(data) if packetised else [])
+                               writer.packets(data) if packetised else [], self._adjusted)
+
+    #: Re-encodings of one intra period allowed to dodge look-ahead hazards.
+    MAX_ATTEMPTS = 64
+
+    def _write_period(self, writer: FbaWriter, start: int, end: int, quant: int,
+                      ranges: Ranges, flags: tuple[bool, ...], codes: np.ndarray,
+                      tc: tuple[int, int, int, int] | None) -> list[FaceFrame]:
+        """Write frames ``start..end-1`` (one intra period); re-encode it with one-step
+        level changes until no segment trips the decoder's look-ahead (docs/formats/fba.md).
+        """
+        opt, seq, n = self.options, self._seq, len(self._seq)
+        skips = self._skips
+        mask = seq.mask[start]
+        intra = IntraHeader(quant, mask_types_for(mask, opt.explicit_mask_type), mask.copy(), 0,
+                            PREDICTIVE_CODING)
+        tweaks: dict[tuple[int, int], tuple[int, int]] = {}
+        tried: dict[tuple[int, int], int] = {}
+        mark = writer.mark()
+        hazard: tuple[int, int] | None = None
+        for _ in range(self.MAX_ATTEMPTS):
+            writer.tweaks = tweaks
+            try:
+                faces = [self._write(
+                    writer, PlaneHeader(True, 1, self._rate_fields, tc,
+                                        int(skips[start]) if skips[start] else None,
+                                        start_code=opt.start_codes and not writer.packetised),
+                    start == n - 1, writer.intra, intra, self._frame(start), start,
+                    ranges=ranges.copy(), flags=flags, codes=codes)]
+                for k in range(start + 1, end):
+                    header = PlaneHeader(False, 1, skip=int(skips[k]) if skips[k] else None)
+                    faces.append(self._write(writer, header, k == n - 1, writer.predictive,
+                                             self._frame(k), k))
+            except FapRangeError:
+                if hazard is None:
+                    raise
+                # the level change tried for ``hazard`` left its range: try the next one
+            else:
+                found = writer.find_hazard(mark, next_intra=end < n,
+                                           start_code=opt.start_codes)
+                if found is None:
+                    self._adjusted.extend(sorted(tweaks))
+                    return faces
+                hazard = found
+            writer.rewind(mark)
+            tweaks[hazard] = self._next_tweak(hazard, tried)
+        raise FapRangeError("could not avoid the decoder look-ahead hazard", frame=start)
+
+    def _frame(self, i: int) -> FaceFrame:
+        return _target(self._values, self._seq.viseme, self._seq.expression, i)
+
+    def _next_tweak(self, hazard: tuple[int, int], tried: dict[tuple[int, int], int]
+                    ) -> tuple[int, int]:
+        """The next (symbol index, ±1) to try for segment ``hazard`` = (frame, segment):
+        the quantised fields only (blend/intensities for FAP 1/2), last symbol first."""
+        frame, seg = hazard
+        if seg == 0:
+            candidates = [2]
+        elif seg == 1:
+            candidates = [3, 1]
+        else:
+            count = int(self._seq.mask[frame, 2:].sum()) if self._seq.mask[frame, 2:].any() else 0
+            candidates = list(range(count - 1, max(count - 8, 0) - 1, -1))
+        options = [(idx, d) for idx in candidates for d in (-1, 1)]
+        k = tried.get(hazard, 0)
+        if k >= len(options):
+            raise FapRangeError("no level change avoids the decoder look-ahead hazard",
+                                frame=frame)
+        tried[hazard] = k + 1
+        return options[k]
 
     @staticmethod
     def _write(writer: FbaWriter, header: PlaneHeader, last: bool, method, *args,
@@ -269,13 +384,13 @@ class FbaEncoder:
         (V-DEC does the same, §1.2); such a frame is rewritten after a plane start code."""
         if not last or header.start_code or writer.packetised:
             return method(header, *args, **kwargs)
-        pos, state = writer.w.pos, writer.coder.state.copy() if writer.coder else None
+        mark = writer.mark()
+        state = writer.coder.state.copy() if writer.coder else None
         face = method(header, *args, **kwargs)
         start, end = writer.spans[-1]
         if start >> 3 != end >> 3:
             return face
-        writer.w.pos = pos
-        writer.spans.pop()
+        writer.rewind(mark)
         if state is not None:
             writer.coder.state = state
         return method(PlaneHeader(header.is_intra, header.paramset, header.frame_rate,

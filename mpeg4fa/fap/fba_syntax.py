@@ -69,7 +69,7 @@ class FbaStreamError(FileFormatError):
         text = f"{', '.join(where)}: {message}" if where else message
         super().__init__(text, path=path or "<fba stream>",
                          offset=None if bit_offset is None else bit_offset // 8)
-        self.bit_offset, self.frame = bit_offset, frame
+        self.bit_offset, self.frame, self.reason = bit_offset, frame, message
 
 
 # -- C arithmetic ---------------------------------------------------------------------------
@@ -249,43 +249,62 @@ def read_intra_header(r: BitReader) -> IntraHeader:
 
 # -- new min/max tables (§3.4) -----------------------------------------------------------------
 
-def _minmax_layout(mask: np.ndarray):
-    """(FAP index, marker before it?, coded?) for FAPs 3..68 in bitstream order."""
-    j = 0
+def _minmax_layout(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """Bit layout of one min/max table for ``mask`` (§3.4): positions of the marker bits,
+    start positions of the 5-bit codes (one per masked FAP 3..68, ascending) and the
+    table's length in bits. A marker precedes every 4th FAP position of a group."""
+    markers, codes = [], []
+    pos = j = 0
     for i in range(2, NUM_FAPS):
         if i in _GROUP_STARTS:
             j = 0
-        yield i, j % 4 == 0, bool(mask[i])
+        if j % 4 == 0:
+            markers.append(pos)
+            pos += 1
+        if mask[i]:
+            codes.append(pos)
+            pos += 5
         j += 1
+    return np.array(markers, dtype=np.int64), np.array(codes, dtype=np.int64), pos
+
+
+_WEIGHTS = np.array([16, 8, 4, 2, 1], dtype=np.int64)
 
 
 def write_minmax(w: BitWriter, flags: tuple[bool, bool, bool, bool], codes: np.ndarray,
                  mask: np.ndarray) -> None:
     """Write the flagged tables of ``codes`` ((4, 68) 5-bit codes, order of
     :data:`MINMAX_TABLES`) for the masked FAPs, with their marker bits."""
+    markers, starts, length = _minmax_layout(mask)
+    low = np.flatnonzero(mask[2:]) + 2
     for t in range(4):
         if not flags[t]:
             continue
-        for i, marker, coded in _minmax_layout(mask):
-            if marker:
-                w.write_flag(1)
-            if coded:
-                w.write(5, int(codes[t, i]))
+        values = np.asarray(codes[t], dtype=np.int64)[low]
+        if np.any((values < 0) | (values > MAX_RANGE_CODE)):
+            raise ValueError(f"{MINMAX_TABLES[t]} codes must be 0..{MAX_RANGE_CODE}")
+        bits = np.zeros(length, dtype=np.uint8)
+        bits[markers] = 1
+        bits[starts[:, None] + np.arange(5)] = (values[:, None] // _WEIGHTS) & 1
+        w.write_bits(bits)
 
 
 def read_minmax(r: BitReader, flags: tuple[bool, bool, bool, bool],
                 mask: np.ndarray) -> np.ndarray:
     """The inverse of :func:`write_minmax`; entries not transmitted are -1."""
     codes = np.full((4, NUM_FAPS), -1, dtype=np.int64)
+    markers, starts, length = _minmax_layout(mask)
+    low = np.flatnonzero(mask[2:]) + 2
     for t in range(4):
         if not flags[t]:
             continue
-        for i, marker, coded in _minmax_layout(mask):
-            if marker and not r.read_flag():
-                raise FbaStreamError(f"marker bit in the {MINMAX_TABLES[t]} table is 0",
-                                     bit_offset=r.pos - 1)
-            if coded:
-                codes[t, i] = r.read(5)
+        at = r.pos
+        bits = r.read_bits(length).astype(np.int64)
+        if not bits[markers].all():
+            bad = int(markers[np.argmin(bits[markers])])
+            raise FbaStreamError(f"marker bit in the {MINMAX_TABLES[t]} table is 0",
+                                 bit_offset=at + bad)
+        codes[t, low] = bits[starts[:, None] + np.arange(5)] @ _WEIGHTS
     return codes
 
 
@@ -413,9 +432,10 @@ def register_face_coder(coder: FaceCoder) -> None:
 
 def face_coder(coding_type: int) -> FaceCoder:
     """The coder registered for ``coding_type`` (raises FbaStreamError if none)."""
-    if coding_type not in _FACE_CODERS:
-        for module in FACE_CODER_MODULES:
-            importlib.import_module(module)
+    for module in FACE_CODER_MODULES:
+        if coding_type in _FACE_CODERS:
+            break
+        importlib.import_module(module)
     try:
         return _FACE_CODERS[coding_type]
     except KeyError:

@@ -265,6 +265,7 @@ class PredictiveDecoder:
     def __init__(self) -> None:
         self.state = PredictiveState()
         self.last_minmax: tuple[tuple[bool, ...], np.ndarray] | None = None
+        self._run: dict[str, np.ndarray] | None = None  # output buffers of decode_run
 
     def _segment(self, r: BitReader, models: np.ndarray, adapt: bool, frame: int) -> np.ndarray:
         m = self.state.models
@@ -308,14 +309,16 @@ class PredictiveDecoder:
         s = self.state
         m = s.models
         cap = max(0, min(limit, RUN_CHUNK, (r.nbits - r.pos) // 4 + 1))
-        out = {
-            "values": np.zeros((cap, NUM_FAPS), dtype=np.int64),
-            "viseme": np.zeros((cap, 4), dtype=np.int64),
-            "expression": np.zeros((cap, 6), dtype=np.int64),
-            "skip": np.zeros(cap, dtype=np.int64),
-            "start": np.zeros(cap, dtype=np.int64),
-            "end": np.zeros(cap, dtype=np.int64),
-        }
+        if self._run is None:
+            self._run = {
+                "values": np.zeros((RUN_CHUNK, NUM_FAPS), dtype=np.int64),
+                "viseme": np.zeros((RUN_CHUNK, 4), dtype=np.int64),
+                "expression": np.zeros((RUN_CHUNK, 6), dtype=np.int64),
+                "skip": np.zeros(RUN_CHUNK, dtype=np.int64),
+                "start": np.zeros(RUN_CHUNK, dtype=np.int64),
+                "end": np.zeros(RUN_CHUNK, dtype=np.int64),
+            }
+        out = self._run
         n, pos, stop, status = _decode_p_run(
             r.buf, r.nbits, r.pos, cap, m.cum, m.off, m.nsym, s.low, s.steps, s.ranges.p_min,
             s.ranges.ve_p_min, s.quant, bool(s.mask[0]), bool(s.mask[1]), s.fap_prev,
@@ -324,10 +327,10 @@ class PredictiveDecoder:
         if status != OK:
             raise _status_error(status, pos, first_frame + n)
         r.pos = pos
-        for key in out:
-            out[key] = out[key][:n]
-        out["stop"] = stop
-        return out
+        res = {key: value[:n].copy() for key, value in out.items()}
+        res["values"][:, ~s.mask] = 0
+        res["stop"] = stop
+        return res
 
     def decode_predictive(self, r: BitReader, frame: int) -> FaceFrame:
         s = self.state
@@ -363,10 +366,26 @@ class PredictiveEncoder:
 
     def __init__(self) -> None:
         self.state = PredictiveState()
+        #: (frame, segment) -> (symbol index, level change): deliberate one-step changes a
+        #: driver asks for to dodge the look-ahead hazard (docs/formats/fba.md).
+        self.tweaks: dict[tuple[int, int], tuple[int, int]] = {}
+        #: (frame, segment, first bit, end bit) of every segment written; segment 0 = FAP 1,
+        #: 1 = FAP 2, 2 = low-level FAPs.
+        self.segments: list[tuple[int, int, int, int]] = []
+
+    def _tweak(self, frame: int, seg: int, level: np.ndarray) -> np.ndarray:
+        change = self.tweaks.get((frame, seg))
+        if change is None:
+            return level
+        level = level.copy()
+        level[change[0]] += change[1]
+        return level
 
     def _segment(self, w: BitWriter, models: np.ndarray, symbols: np.ndarray, adapt: bool,
-                 frame: int, what: list[tuple[int, str | None]], intra: bool) -> None:
+                 frame: int, what: list[tuple[int, str | None]], intra: bool,
+                 seg: int) -> None:
         m = self.state.models
+        start = w.pos
         bits = w.reserve(segment_capacity(symbols.shape[0]))
         pos = encode_segment(bits, w.pos, m.cum, m.off, m.nsym, models, symbols.astype(np.int64),
                              adapt)
@@ -380,6 +399,7 @@ class PredictiveEncoder:
                 f"the coded range {-self._offset(models[k])}..{n - 1 - self._offset(models[k])}",
                 frame=frame, fap=fap, field=name)
         w.pos = pos
+        self.segments.append((frame, seg, start, pos))
 
     def _offset(self, model: int) -> int:
         """-min of the range a model codes (symbol = value - min)."""
@@ -415,16 +435,17 @@ class PredictiveEncoder:
                 continue
             ids = np.array(fields, dtype=np.int64)
             level = np.where(VE_QUANTISED[ids], quantize(ve[ids], q), ve[ids])
+            level = self._tweak(frame, fap, level)
             self._segment(w, I_VE + ids, level - rg.ve_i_min[ids], True, frame,
-                          self._ve_what(fields), True)
+                          self._ve_what(fields), True, fap)
             s.ve_prev[ids] = np.where(VE_QUANTISED[ids], dequantize(level, q), level)
             for k, bit in enumerate(raw):
                 s.flags[fap + k] = int(bit)
                 w.write(1, int(bit))
         x = np.asarray(target.values, dtype=np.int64)[s.low]
-        level = quantize(x, s.steps[s.low])
+        level = self._tweak(frame, 2, quantize(x, s.steps[s.low]))
         self._segment(w, I_FAP + s.low, level - rg.i_min[s.low], True, frame, self._low_what(),
-                      True)
+                      True, 2)
         s.fap_prev[s.low] = dequantize(level, s.steps[s.low])
         return s.frame()
 
@@ -438,9 +459,9 @@ class PredictiveEncoder:
                 continue
             ids = np.array(fields, dtype=np.int64)
             diff = ve[ids] - s.ve_prev[ids]
-            level = np.where(VE_QUANTISED[ids], quantize(diff, q), diff)
+            level = self._tweak(frame, fap, np.where(VE_QUANTISED[ids], quantize(diff, q), diff))
             self._segment(w, P_VE + ids, level - rg.ve_p_min[ids], True, frame,
-                          self._ve_what(fields), False)
+                          self._ve_what(fields), False, fap)
             s.ve_prev[ids] += np.where(VE_QUANTISED[ids], dequantize(level, q), level)
             for k, bit in enumerate(raw):
                 s.flags[fap + k] = int(bit)
@@ -448,8 +469,9 @@ class PredictiveEncoder:
         steps = s.steps[s.low]
         level = quantize(np.asarray(target.values, dtype=np.int64)[s.low] - s.fap_prev[s.low],
                          steps)
+        level = self._tweak(frame, 2, level)
         self._segment(w, P_FAP + s.low, level - rg.p_min[s.low], True, frame, self._low_what(),
-                      False)
+                      False, 2)
         s.fap_prev[s.low] += dequantize(level, steps)
         return s.frame()
 

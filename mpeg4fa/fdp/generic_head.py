@@ -53,7 +53,7 @@ RIM_ANCHORS: dict[str, tuple[float, float]] = {
     "neck_bottom_left": (45.0, -140.0), "neck_bottom_right": (-45.0, -140.0),
 }
 #: Gap used only while triangulating, so that Delaunay keeps the two lip contours apart.
-_SLIT_GAP = 1.6
+_SLIT_GAP = 2.4
 
 
 def _mirror(points: dict[str, tuple[float, float]], pairs: dict[str, str]) -> None:
@@ -97,7 +97,7 @@ def _feature_layout() -> dict[str, tuple[float, float]]:
     up = _eye_arc(1, True)
     lo = _eye_arc(1, False)
     p: dict[str, tuple[float, float]] = {
-        "3.5": (EYE_CENTRE_X, EYE_Y), "3.1": tuple(up[2]), "3.3": tuple(lo[2]),
+        "3.5": tuple(0.5 * (up[2] + lo[2])), "3.1": tuple(up[2]), "3.3": tuple(lo[2]),
         "3.7": (EYE_CENTRE_X + EYE_HALF_WIDTH, EYE_Y),
         "3.11": (EYE_CENTRE_X - EYE_HALF_WIDTH, EYE_Y),
         "4.1": (17.0, 49.5), "4.3": (33.0, 54.0), "4.5": (49.0, 49.0),
@@ -212,6 +212,10 @@ def _fill_points(outline: PolyPath, fixed: np.ndarray) -> np.ndarray:
     gx = gx + (np.arange(len(ys))[:, None] % 2) * step / 2
     cand = np.column_stack([gx.ravel(), gy.ravel()])
     cand = cand[outline.contains_points(cand, radius=-2.0)]
+    for sx in (1.0, -1.0):  # nothing inside the eye openings but their own strips
+        e = (((cand[:, 0] - sx * EYE_CENTRE_X) / (EYE_HALF_WIDTH + 2.0)) ** 2
+             + ((cand[:, 1] - EYE_Y) / (EYE_HALF_HEIGHT + 2.0)) ** 2)
+        cand = cand[e >= 1.0]
     spacing = _spacing(cand)
     order = np.lexsort((cand[:, 0], cand[:, 1], spacing))
     accepted = [tuple(p) for p in fixed]
@@ -256,15 +260,21 @@ def build_generic_head() -> HeadModel:
     for x, yi, yu, yl in zip(inner[1:-1, 0], inner[1:-1, 1], ou, ol, strict=True):
         fixed.append(("upper_red", (x, 0.5 * (yi + yu))))
         fixed.append(("lower_red", (x, 0.5 * (yi + yl))))
+    eyes = []  # per eye: (left corner, upper arc, middle row, lower arc, right corner)
     for s in (1.0, -1.0):
         c = (s * EYE_CENTRE_X, EYE_Y)
-        fixed.append(("pupil", c))
+        up, lo = _eye_arc(s, True), _eye_arc(s, False)
+        start = len(fixed)
         fixed.append(("eye_corner", (c[0] - EYE_HALF_WIDTH, EYE_Y)))
         fixed.append(("eye_corner", (c[0] + EYE_HALF_WIDTH, EYE_Y)))
-        for p in _eye_arc(s, True):
+        for p in up:
             fixed.append(("lid_upper", tuple(p)))
-        for p in _eye_arc(s, False):
+        for p in lo:
             fixed.append(("lid_lower", tuple(p)))
+        for p in 0.5 * (up + lo):  # the middle row; its centre is the pupil
+            fixed.append(("eye_mid", tuple(p)))
+        eyes.append((start, list(range(start + 2, start + 7)), list(range(start + 12, start + 17)),
+                     list(range(start + 7, start + 12)), start + 1))
         # a ring of skin around the eye keeps the lids' triangles well shaped
         for a in np.linspace(0, 2 * np.pi, 15)[:-1]:
             fixed.append(("eye_ring", (c[0] + (EYE_HALF_WIDTH + 4.0) * np.cos(a),
@@ -293,6 +303,19 @@ def build_generic_head() -> HeadModel:
     lo = tri_xy[kinds_arr == "inner_lower"]
     slit = np.vstack([inner[:1], up, inner[-1:], lo[::-1]])
     keep &= ~PolyPath(np.vstack([slit, slit[:1]]), closed=True).contains_points(cent)
+    # the eye openings are strips of three rows (upper lid, middle, lower lid) so that a lid
+    # closes onto the other one without folding over
+    eye_tris = []
+    for cl, up_i, mid_i, lo_i, cr in eyes:
+        lens = xy[[cl, *up_i, cr, *lo_i[::-1]]]
+        keep &= ~PolyPath(np.vstack([lens, lens[:1]]), closed=True).contains_points(cent)
+        cols = list(zip(up_i, mid_i, lo_i, strict=True))
+        eye_tris += [(cl, cols[0][0], cols[0][1]), (cl, cols[0][1], cols[0][2]),
+                     (cols[-1][0], cr, cols[-1][1]), (cols[-1][1], cr, cols[-1][2])]
+        for (u0, m0, l0), (u1, m1, l1) in zip(cols[:-1], cols[1:], strict=True):
+            eye_tris += [(u0, u1, m1), (u0, m1, m0), (m0, m1, l1), (m0, l1, l0)]
+    tri = np.vstack([tri[keep], np.array(eye_tris)])
+    keep = np.ones(len(tri), bool)
     # counter-clockwise seen from +z; slivers along the hull are dropped
     a, b, c = (tri_xy[tri[:, k]] for k in range(3))
     cross = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])

@@ -6,9 +6,14 @@ the same input gives the same bits on every machine (see :mod:`mpeg4fa.render.ra
 """
 
 from mpeg4fa.render.camera import Camera
-from mpeg4fa.render.composite import DEFAULT_BACKGROUND, load_background, make_background
+from mpeg4fa.render.composite import (
+    DEFAULT_BACKGROUND,
+    fit_background,
+    load_background,
+    make_background,
+)
 from mpeg4fa.render.mesh import RenderError, TexturedMesh
 from mpeg4fa.render.rasterizer import render
 
-__all__ = ["Camera", "DEFAULT_BACKGROUND", "RenderError", "TexturedMesh", "load_background",
-           "make_background", "render"]
+__all__ = ["Camera", "DEFAULT_BACKGROUND", "RenderError", "TexturedMesh", "fit_background",
+           "load_background", "make_background", "render"]

@@ -59,18 +59,24 @@ def make_background(background: Background, width: int, height: int) -> np.ndarr
     return out
 
 
+def fit_background(image: np.ndarray, width: int, height: int) -> np.ndarray:
+    """An ``(H, W, 3)`` uint8 picture scaled to cover ``width × height`` (box filter) and
+    centre-cropped."""
+    img = Image.fromarray(np.ascontiguousarray(image, dtype=np.uint8))
+    scale = max(width / img.width, height / img.height)
+    w, h = max(width, round(img.width * scale)), max(height, round(img.height * scale))
+    img = img.resize((w, h), Image.Resampling.BOX)
+    left, top = (w - width) // 2, (h - height) // 2
+    return np.asarray(img.crop((left, top, left + width, top + height)), dtype=np.uint8).copy()
+
+
 def load_background(path: str | Path, width: int, height: int) -> np.ndarray:
-    """An image file scaled to cover ``width × height`` (centre crop, box filter), uint8 RGB."""
+    """An image file as a ``(height, width, 3)`` uint8 background (:func:`fit_background`)."""
     try:
         with Image.open(path) as img:
-            img = img.convert("RGB")
-            scale = max(width / img.width, height / img.height)
-            w, h = max(width, round(img.width * scale)), max(height, round(img.height * scale))
-            img = img.resize((w, h), Image.Resampling.BOX)
-            left, top = (w - width) // 2, (h - height) // 2
-            return np.asarray(img.crop((left, top, left + width, top + height)),
-                              dtype=np.uint8).copy()
+            rgb = np.asarray(img.convert("RGB"))
+    except FileNotFoundError:
+        raise
     except (UnidentifiedImageError, OSError) as exc:
-        if isinstance(exc, FileNotFoundError):
-            raise
         raise RenderError(f"{path}: cannot read background image: {exc}") from exc
+    return fit_background(rgb, width, height)

@@ -132,15 +132,29 @@ def _edge_bias(xa, ya, xb, yb):
 
 
 @numba.njit(cache=True)
+def _first_inside(r, step):
+    """Smallest k ≥ 0 with r + k·step ≥ 0 for r < 0 < step: a float estimate (an int64
+    division costs ten times more) corrected by the exact integer test, so the result is
+    exact."""
+    k = np.int64(np.float64(-r) / np.float64(step))
+    while r + k * step < 0:
+        k += 1
+    while k > 0 and r + (k - 1) * step >= 0:
+        k -= 1
+    return k
+
+
+@numba.njit(cache=True)
 def _span(r, step, lo, hi):
     """Narrow ``lo..hi`` (pixel offsets along a row) to where ``r + k·step >= 0``, exactly."""
     if step > 0:
         if r < 0:
-            lo = max(lo, (-r + step - 1) // step)
+            lo = max(lo, _first_inside(r, step))
     elif step < 0:
         if r < 0:
             return 1, 0
-        hi = min(hi, r // (-step))
+        # last k with r + k·step ≥ 0 is one before the first k with (−r − 1) + k·(−step) ≥ 0
+        hi = min(hi, _first_inside(-r - 1, -step) - 1)
     elif r < 0:
         return 1, 0
     return lo, hi
@@ -203,32 +217,49 @@ def _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth):
     v0 = sv[a, 5]
     v1 = sv[b, 5]
     v2 = sv[c, 5]
+    key_r = s_r = u_r = v_r = 0.0
+    drow = depth[0]
+    crow = colour[0]
+    # Along a row, the exact edge values are F_i(k) = (e_i − b_i) + k·dx_i, so depth key and
+    # the perspective numerators Σ F_i·w_i·(1, u, v) are affine in k: per row their value at
+    # k = 0 is formed from the exact integers, per pixel one product and one sum each.
+    fdx0 = np.float64(dx0)
+    fdx1 = np.float64(dx1)
+    fdx2 = np.float64(dx2)
+    key_k = (fdx0 * k0 + fdx1 * k1 + fdx2 * k2) * inv_area
+    s_k = fdx0 * w0 + fdx1 * w1 + fdx2 * w2
+    u_k = fdx0 * (w0 * u0) + fdx1 * (w1 * u1) + fdx2 * (w2 * u2)
+    v_k = fdx0 * (w0 * v0) + fdx1 * (w1 * v1) + fdx2 * (w2 * v2)
     n = i_hi - i_lo
     for j in range(j_lo, j_hi + 1):
         lo, hi = _span(e0, dx0, 0, n)
         lo, hi = _span(e1, dx1, lo, hi)
         lo, hi = _span(e2, dx2, lo, hi)
+        if lo <= hi:
+            f0 = np.float64(e0 - b0)
+            f1 = np.float64(e1 - b1)
+            f2 = np.float64(e2 - b2)
+            key_r = (f0 * k0 + f1 * k1 + f2 * k2) * inv_area
+            s_r = f0 * w0 + f1 * w1 + f2 * w2
+            u_r = f0 * (w0 * u0) + f1 * (w1 * u1) + f2 * (w2 * u2)
+            v_r = f0 * (w0 * v0) + f1 * (w1 * v1) + f2 * (w2 * v2)
+            drow = depth[j]
+            crow = colour[j]
         for k in range(lo, hi + 1):
             i = i_lo + k
-            # Exact edge values (bias removed) as barycentric numerators.
-            f0 = np.float64(e0 + k * dx0 - b0)
-            f1 = np.float64(e1 + k * dx1 - b1)
-            f2 = np.float64(e2 + k * dx2 - b2)
-            key = (f0 * k0 + f1 * k1 + f2 * k2) * inv_area
-            if key > depth[j, i]:
-                q0 = f0 * w0
-                q1 = f1 * w1
-                q2 = f2 * w2
-                s = 1.0 / (q0 + q1 + q2)
-                u = (q0 * u0 + q1 * u1 + q2 * u2) * s
-                v = (q0 * v0 + q1 * v1 + q2 * v2) * s
+            fk = np.float64(k)
+            key = key_r + fk * key_k
+            if key > drow[i]:
+                s = 1.0 / (s_r + fk * s_k)
+                u = (u_r + fk * u_k) * s
+                v = (v_r + fk * v_k) * s
                 tx0, tx1, ty0, ty1, wx, wy = _texel_grid(th, tw, u, v)
                 op = _bilerp(alpha, 0, tx0, tx1, ty0, ty1, wx, wy) if has_alpha else 255
                 if op > 0:
-                    depth[j, i] = key
+                    drow[i] = key
                     for ch in range(3):
                         src = _bilerp(tex, ch, tx0, tx1, ty0, ty1, wx, wy)
-                        colour[j, i, ch] = blend(op, src, np.int64(colour[j, i, ch]))
+                        crow[i, ch] = blend(op, src, np.int64(crow[i, ch]))
         e0 += dy0
         e1 += dy1
         e2 += dy2

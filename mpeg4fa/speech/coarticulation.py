@@ -11,12 +11,10 @@ Coarticulation model (our choice; the standard only defines the FAP 1 fields, §
 * ``viseme_select1`` is always the dominant viseme, ``viseme_select2`` the one it blends with
   and ``viseme_blend`` = 63 × weight of select1 (≥ 32 in every frame);
 * no viseme is dominant for a single frame only: a one-frame run takes its neighbour's FAP 1;
-* jaw (FAP 3) and lip FAPs (4, 5, 6, 7, 12, 13, 16, 17) blend the key-frame vectors of
-  :data:`VISEME_LIP_FAPS` with the FAP 1 weights; the jaw is scaled by the audio envelope
-  (louder → wider, between :data:`JAW_QUIET` and :data:`JAW_LOUD` of the key value).
-
-:data:`VISEME_LIP_FAPS` is our own small table (no viseme key-frame table exists in
-``mpeg4fa/animation/`` yet); values are FAPU (MNS for vertical, MW for horizontal).
+* jaw (FAP 3) and the lip FAPs (:data:`LIP_FAPS`) blend the animation's viseme key frames
+  (:data:`mpeg4fa.animation.keyframes.VISEME_KEYFRAMES`, FAPU) with the FAP 1 weights, as
+  §9.3 blends visemes; the jaw is then scaled by the audio envelope (louder → wider, between
+  :data:`JAW_QUIET` and :data:`JAW_LOUD` of the key value).
 """
 
 from __future__ import annotations
@@ -26,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mpeg4fa.animation.keyframes import VISEME_KEYFRAMES
 from mpeg4fa.fap.tables import MAX_BLEND, MAX_INTENSITY, NUM_FAPS, expression_number
 from mpeg4fa.speech.phonemes import PhoneSegment
 from mpeg4fa.speech.viseme_map import VisemeTable, viseme_table
@@ -40,28 +39,11 @@ JAW_QUIET, JAW_LOUD = 0.6, 1.15
 #: Seconds over which an emotion of a time range fades in and out.
 EMOTION_RAMP = 0.25
 
-#: Low-level FAPs driven by the viseme track, in this column order.
-LIP_FAPS: tuple[int, ...] = (3, 4, 5, 6, 7, 12, 13, 16, 17)
-#: Key-frame value of each :data:`LIP_FAPS` entry per viseme (rows 0..14), FAPU.
-#: open_jaw, lower_t_midlip, raise_b_midlip, stretch_l/r_cornerlip, raise_l/r_cornerlip,
-#: push_b_lip, push_t_lip.
-VISEME_LIP_FAPS = np.array([
-    [0, 0, 0, 0, 0, 0, 0, 0, 0],                  # 0 silence: neutral
-    [40, 120, 260, 0, 0, 0, 0, 40, 40],            # 1 p b m: lips pressed together
-    [110, -40, 330, 20, 20, 0, 0, -60, 0],         # 2 f v: lower lip to upper teeth
-    [160, -30, 60, 30, 30, 0, 0, 0, 0],            # 3 th dh: tongue between teeth
-    [160, 0, 40, 40, 40, 0, 0, 0, 0],              # 4 t d
-    [230, 0, 0, 30, 30, 0, 0, 0, 0],               # 5 k g
-    [130, -60, 40, -80, -80, 0, 0, 180, 180],      # 6 ch jh sh: protruded, rounded
-    [80, -20, 60, 90, 90, 0, 0, 0, 0],             # 7 s z: teeth close, spread
-    [190, 0, 0, 30, 30, 0, 0, 0, 0],               # 8 n l
-    [160, -30, 0, -90, -90, 0, 0, 120, 120],       # 9 r: rounded
-    [520, -60, -40, 50, 50, 0, 0, 0, 0],           # 10 A: wide open
-    [340, -40, -20, 110, 110, 20, 20, 0, 0],       # 11 e: open, spread
-    [210, -20, 0, 150, 150, 30, 30, 0, 0],         # 12 I: spread
-    [420, -40, -40, -130, -130, 0, 0, 160, 160],   # 13 Q: open, rounded
-    [190, -20, -20, -210, -210, 0, 0, 260, 260],   # 14 U: small round opening, protruded
-], dtype=np.float64)
+#: Low-level FAPs driven by the viseme track: those the animation key frames use.
+LIP_FAPS: tuple[int, ...] = tuple(int(k) + 1 for k in np.flatnonzero(
+    np.any(VISEME_KEYFRAMES != 0, axis=0)))
+_KEYS = VISEME_KEYFRAMES[:, [f - 1 for f in LIP_FAPS]]
+_JAW = LIP_FAPS.index(3)
 
 
 @dataclass(frozen=True)
@@ -116,6 +98,28 @@ def to_visemes(phones: Iterable[PhoneSegment],
             out[-1] = VisemeSegment(v, out[-1].start, max(out[-1].end, p.end))
         elif p.end > p.start:
             out.append(VisemeSegment(v, p.start, p.end))
+    return out
+
+
+def shift_boundaries(segs: Sequence[VisemeSegment], shift: Sequence[float],
+                     min_duration: float = 0.01) -> list[VisemeSegment]:
+    """Move every boundary between touching segments by ``shift[v]`` seconds, ``v`` being
+    the viseme entered there (positive: later), keeping each segment ≥ ``min_duration``.
+
+    This corrects a recogniser's systematic timing bias per viseme class (tables in
+    :mod:`mpeg4fa.speech.lipsync`, fitted by ``benchmarks/lipsync.py``).
+    """
+    out = list(segs)
+    for k in range(1, len(out)):
+        prev, cur = out[k - 1], out[k]
+        if abs(cur.start - prev.end) > 1e-6:
+            continue
+        b = cur.start + shift[cur.viseme]
+        b = min(max(b, prev.start + min_duration), cur.end - min_duration)
+        if b <= prev.start or b >= cur.end:
+            continue
+        out[k - 1] = VisemeSegment(prev.viseme, prev.start, b)
+        out[k] = VisemeSegment(cur.viseme, b, cur.end)
     return out
 
 
@@ -184,9 +188,9 @@ def remove_flicker(track: np.ndarray) -> np.ndarray:
 def lip_faps(track: np.ndarray, envelope: np.ndarray) -> np.ndarray:
     """``(n, len(LIP_FAPS))`` FAPU values from a FAP 1 track and an envelope in [0, 1]."""
     w1 = track[:, 2:3] / MAX_BLEND
-    values = w1 * VISEME_LIP_FAPS[track[:, 0]] + (1 - w1) * VISEME_LIP_FAPS[track[:, 1]]
+    values = w1 * _KEYS[track[:, 0]] + (1 - w1) * _KEYS[track[:, 1]]
     env = np.clip(np.asarray(envelope, dtype=np.float64), 0.0, 1.0)
-    values[:, 0] *= JAW_QUIET + (JAW_LOUD - JAW_QUIET) * env
+    values[:, _JAW] *= JAW_QUIET + (JAW_LOUD - JAW_QUIET) * env
     return np.rint(values).astype(np.int32)
 
 
@@ -197,13 +201,15 @@ def envelope(samples: np.ndarray, times: np.ndarray, sample_rate: int, *,
     ``reference`` defaults to the 95th percentile of the clip's windows (a streaming caller
     passes a running value so that earlier frames do not change).
     """
-    x = np.asarray(samples, dtype=np.float64)
+    x = np.asarray(samples)
     half = max(1, int(window * sample_rate / 2))
-    csum = np.concatenate([[0.0], np.cumsum(x * x)])
     centre = np.rint(np.asarray(times) * sample_rate).astype(np.int64)
     lo = np.clip(centre - half, 0, len(x))
     hi = np.clip(centre + half, 0, len(x))
-    rms = np.sqrt((csum[hi] - csum[lo]) / np.maximum(hi - lo, 1))
+    base = int(lo.min()) if lo.size else 0
+    part = x[base:int(hi.max()) if hi.size else 0].astype(np.float64)
+    csum = np.concatenate([[0.0], np.cumsum(part * part)])
+    rms = np.sqrt((csum[hi - base] - csum[lo - base]) / np.maximum(hi - lo, 1))
     if reference is None:
         reference = float(np.percentile(rms, 95)) if rms.size else 0.0
     return np.clip(rms / reference, 0.0, 1.0) if reference > 0 else np.zeros_like(rms)

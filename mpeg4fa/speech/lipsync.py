@@ -28,10 +28,25 @@ from mpeg4fa.speech.coarticulation import (
     frame_arrays,
     frame_times,
     lip_faps,
+    shift_boundaries,
     to_visemes,
 )
 from mpeg4fa.speech.phonemes import SAMPLE_RATE, PhoneRecognizer, PhoneSegment
 from mpeg4fa.speech.viseme_map import viseme_table
+
+
+def _ms(table: dict[int, float]) -> np.ndarray:
+    out = np.zeros(15)
+    for v, ms in table.items():
+        out[v] = ms / 1000.0
+    return out
+
+
+#: Seconds each boundary into viseme v is moved (index v), correcting the systematic timing
+#: bias of recognised / forced-aligned phones against espeak-ng's phoneme timings; fitted by
+#: ``benchmarks/lipsync.py`` (shrunk towards 0; our choice, see conformance).
+RECOGNISED_SHIFT: np.ndarray = _ms({})
+ALIGNED_SHIFT: np.ndarray = _ms({})
 
 
 @cache
@@ -88,7 +103,8 @@ def lipsync(audio: str | Path | np.ndarray, text: str | None = None, *, fps: flo
     """
     samples = as_samples(audio)
     phones = speech_phones(samples, text, recognizer=recognizer)
-    segs = to_visemes(phones, viseme_table(language))
+    segs = shift_boundaries(to_visemes(phones, viseme_table(language)),
+                            ALIGNED_SHIFT if text else RECOGNISED_SHIFT)
     spans = [emotion] if isinstance(emotion, EmotionSpan) else list(emotion or ())
     seq = visemes_to_sequence(segs, samples, fps=fps, emotion=spans)
     seq.meta["phones"] = [(p.phone, p.start, p.end) for p in phones]

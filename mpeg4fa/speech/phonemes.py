@@ -39,7 +39,10 @@ FRAME_S = 0.01
 #: half the window minus half a frame, then the residual bias measured on the espeak-ng set.
 TIME_OFFSET = 0.0078
 
-_WIDE_BEAMS = {"beam": 1e-100, "pbeam": 1e-100, "wbeam": 1e-80, "lpbeam": 1e-80,
+#: Forced alignment: no optional silence between words (the closures of stops and the
+#: gaps of synthetic speech became silence otherwise: 72.4 → 78.1 % frame accuracy).
+_ALIGN = {"fsgusefiller": False}
+_WIDE_BEAMS = {**_ALIGN, "beam": 1e-100, "pbeam": 1e-100, "wbeam": 1e-80, "lpbeam": 1e-80,
                "lponlybeam": 1e-80, "bestpath": False}
 
 
@@ -115,19 +118,38 @@ class PhoneRecognizer:
 
     def __init__(self, *, noise_removal: bool = False, phone_lw: float = 1.0,
                  phone_beam: float = 1e-20, time_offset: float = TIME_OFFSET,
-                 speech_floor_db: float | None = -35.0) -> None:
+                 speech_floor_db: float | None = -35.0, align_retry: bool = True,
+                 quiet_floor_db: float | None = -40.0) -> None:
+        """Settings (defaults are ours, see the module docstring): ``noise_removal`` keeps the
+        model's spectral subtraction; ``phone_lw``/``phone_beam`` are the phone decoder's LM
+        weight and beams; ``speech_floor_db=None`` disables silence filling;
+        ``align_retry=False`` gives up after the default-beam alignment;
+        ``quiet_floor_db=None`` keeps aligned phones over quiet stretches."""
+        self.quiet_floor_db = quiet_floor_db
         self.time_offset = time_offset
         self.speech_floor_db = speech_floor_db
+        self.align_retry = align_retry
         self._tmp = tempfile.TemporaryDirectory(prefix="mpeg4fa-ps-")
         self._featparams = self._feature_params(noise_removal)
         try:
             self._phone = Decoder(self._config(
                 {"allphone": str(model_dir() / "en-us-phone.lm.bin")}, lw=phone_lw,
                 beam=phone_beam, pbeam=phone_beam))
-            self._align_default = Decoder(self._config())
-            self._align_wide = Decoder(self._config(None, **_WIDE_BEAMS))
         except (RuntimeError, ValueError) as exc:
             raise PhoneRecognitionError(f"cannot set up pocketsphinx: {exc}") from None
+        self._aligners: list[Decoder] = []
+
+    def _alignment_decoders(self) -> list[Decoder]:
+        """pocketsphinx's default beams, then wide beams; built on first use (the
+        dictionary takes seconds to load)."""
+        if not self._aligners:
+            try:
+                self._aligners = [Decoder(self._config(None, **_ALIGN))]
+                if self.align_retry:
+                    self._aligners.append(Decoder(self._config(None, **_WIDE_BEAMS)))
+            except (RuntimeError, ValueError) as exc:
+                raise PhoneRecognitionError(f"cannot set up pocketsphinx: {exc}") from None
+        return self._aligners
 
     def _feature_params(self, noise_removal: bool) -> str:
         text = (model_dir() / "en-us" / "feat.params").read_text()
@@ -173,7 +195,8 @@ class PhoneRecognizer:
         return self.phone_segments(dec, frame_energy_db(samples))
 
     def align(self, samples: np.ndarray, text: str) -> list[PhoneSegment]:
-        """Phones of ``samples`` forced-aligned to the words of ``text``.
+        """Phones of ``samples`` forced-aligned to the words of ``text``, quiet stretches
+        made silence (:func:`quiet_to_silence`).
 
         Falls back to :meth:`recognize` when the transcript has no words or the alignment
         fails even with wide beams (recorded nowhere else: check for a non-empty result).
@@ -182,10 +205,13 @@ class PhoneRecognizer:
         if not words:
             return self.recognize(samples)
         pcm = to_pcm16(samples)
-        for dec in (self._align_default, self._align_wide):
+        for dec in self._alignment_decoders():
             segs = self._align_with(dec, pcm, words)
             if segs:
-                return segs
+                if self.quiet_floor_db is None:
+                    return segs
+                return quiet_to_silence(segs, frame_energy_db(samples), self.quiet_floor_db,
+                                        time_offset=self.time_offset)
         return self.recognize(samples)
 
     def _align_with(self, dec: Decoder, pcm: bytes, words: list[str]) -> list[PhoneSegment]:
@@ -244,6 +270,47 @@ def fill_inner_silence(segs: list[PhoneSegment], energy_db: np.ndarray,
         mid = 0.5 * (seg.start + seg.end)
         out[k - 1] = PhoneSegment(out[k - 1].phone, out[k - 1].start, mid)
         out[k] = PhoneSegment(segs[k + 1].phone, mid, seg.end)
+    return _merge(out)
+
+
+def quiet_to_silence(segs: list[PhoneSegment], energy_db: np.ndarray, floor_db: float,
+                     min_run: float = 0.05, time_offset: float = TIME_OFFSET
+                     ) -> list[PhoneSegment]:
+    """Make silence of quiet stretches: 10 ms frames more than ``-floor_db`` below the peak,
+    in runs of at least ``min_run`` seconds or touching either end of the audio.
+
+    Our choice: forced alignment without optional silences (see ``_ALIGN``) lets phones run
+    over pauses and the lead-in and lead-out; this gives them back (+2.6 % frame accuracy).
+    Frame ``j`` spans ``[j, j + 1)`` × 10 ms + ``time_offset``, as the decoder's frames do.
+    """
+    quiet = energy_db < energy_db.max() + floor_db if energy_db.size else energy_db
+    runs = []
+    j = 0
+    while j < len(quiet):
+        if quiet[j]:
+            k = j
+            while k < len(quiet) and quiet[k]:
+                k += 1
+            if (k - j) * FRAME_S >= min_run - 1e-9 or j == 0 or k == len(quiet):
+                runs.append((j * FRAME_S + time_offset if j else 0.0,
+                             k * FRAME_S + time_offset))
+            j = k
+        else:
+            j += 1
+    if not runs:
+        return segs
+    out: list[PhoneSegment] = []
+    for seg in segs:
+        start = seg.start
+        for a, b in runs:
+            if b <= start or a >= seg.end:
+                continue
+            if a > start:
+                out.append(PhoneSegment(seg.phone, start, a))
+            out.append(PhoneSegment("SIL", max(a, start), min(b, seg.end)))
+            start = min(b, seg.end)
+        if start < seg.end:
+            out.append(PhoneSegment(seg.phone, start, seg.end))
     return _merge(out)
 
 

@@ -61,3 +61,24 @@ def detect_voice(samples: np.ndarray, sample_rate: int, frame_ms: float) -> np.n
             voiced[k:end] = True
         k = end
     return voiced
+
+
+def speech_like_signal(seconds: float = 3.0, rate: int = 16000,
+                       pauses: tuple[tuple[float, float], ...] = ((1.2, 1.9),),
+                       syllables_hz: float = 3.0) -> np.ndarray:
+    """A synthetic voiced signal for tests and benchmarks: harmonics of a 120 ± 20 Hz pitch
+    shaped by formants at 700 and 1220 Hz, a syllable-rate envelope, and digital-silence
+    ``pauses`` (start, end) in seconds. Peak 0.25 full scale."""
+    t = np.arange(int(seconds * rate)) / rate
+    f0 = 120 + 20 * np.sin(2 * np.pi * 0.7 * t)
+    phase = 2 * np.pi * np.cumsum(f0) / rate
+    voice = np.zeros_like(t)
+    for k in range(1, 30):
+        weight = np.exp(-((k * 120 - 700) / 300) ** 2) \
+            + 0.5 * np.exp(-((k * 120 - 1220) / 300) ** 2)
+        voice += weight * np.sin(k * phase)
+    env = 0.6 + 0.4 * np.sin(2 * np.pi * syllables_hz * t)
+    x = 0.25 * voice * env / np.max(np.abs(voice))
+    for start, end in pauses:
+        x[(t >= start) & (t < end)] = 0.0
+    return x

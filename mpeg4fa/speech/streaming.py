@@ -8,7 +8,7 @@ settled; a frame is emitted once its centre plus the cross-fade half-width
 settled part. Emitted frames never change.
 
 Latency (audio fed − end of the newest emitted frame) is therefore about
-``lookahead + RAMP + 1.5 frames`` plus the chunk length: 150 + 40 + 15–50 ms at the
+``lookahead + RAMP + 1.5 frames`` plus up to one chunk: 120 + 40 + 15–50 ms at the
 defaults. Differences from :func:`mpeg4fa.speech.lipsync.lipsync`: the envelope reference is
 the loudest 30 ms window so far instead of the clip's 95th percentile, and silence filling
 uses the peak energy so far.
@@ -31,14 +31,15 @@ from mpeg4fa.speech.coarticulation import (
     frame_times,
     lip_faps,
     remove_flicker,
+    shift_boundaries,
     to_visemes,
 )
-from mpeg4fa.speech.lipsync import default_recognizer
+from mpeg4fa.speech.lipsync import RECOGNISED_SHIFT, default_recognizer
 from mpeg4fa.speech.phonemes import SAMPLE_RATE, PhoneRecognizer, frame_energy_db, to_pcm16
 from mpeg4fa.speech.viseme_map import viseme_table
 
 #: Default seconds of audio kept unsettled at the end of the stream.
-LOOKAHEAD = 0.15
+LOOKAHEAD = 0.12
 #: Smallest envelope reference RMS (about −34 dBFS), so the first quiet frames stay quiet.
 MIN_REFERENCE = 0.02
 
@@ -116,7 +117,7 @@ class StreamingLipSync:
         fresh = frame_energy_db(audio[start * 160:])
         self._energy = np.concatenate([self._energy[:start], fresh])
         phones = self._rec.phone_segments(self._dec, self._energy)
-        segs = to_visemes(phones, self._table)
+        segs = shift_boundaries(to_visemes(phones, self._table), RECOGNISED_SHIFT)
         # one frame after the range for the flicker check (unless the stream is over)
         stop = last + 1 if final else last + 2
         times = frame_times(stop - first, self.fps, first)

@@ -25,13 +25,15 @@ MATCH_WINDOW = 0.1
 
 @dataclass(frozen=True)
 class VisemeScore:
-    """Accuracies in [0, 1]; ``boundary_error_ms`` is the mean over matched changes."""
+    """Accuracies in [0, 1]; ``boundary_error_ms`` is the mean absolute timing error over
+    matched changes, ``boundary_bias_ms`` the mean signed one (positive: predicted late)."""
 
     frames: int
     accuracy: float
     speech_accuracy: float
     speech_silence_accuracy: float
     boundary_error_ms: float
+    boundary_bias_ms: float
     matched_boundaries: int
     true_boundaries: int
 
@@ -60,10 +62,13 @@ def _changes(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return idx, labels[idx]
 
 
-def boundary_errors(pred: np.ndarray, truth: np.ndarray,
-                    window: float = MATCH_WINDOW) -> np.ndarray:
+def boundary_errors(pred: np.ndarray, truth: np.ndarray, window: float = MATCH_WINDOW,
+                    entered: bool = False) -> np.ndarray:
     """Timing errors (s) of true viseme changes matched by a predicted change into the same
-    viseme within ``window`` (nearest one; each predicted change used once)."""
+    viseme within ``window`` (nearest one; each predicted change used once).
+
+    With ``entered=True`` returns ``(m, 2)``: the viseme entered and the error.
+    """
     t_idx, t_to = _changes(truth)
     p_idx, p_to = _changes(pred)
     used = np.zeros(len(p_idx), dtype=bool)
@@ -74,8 +79,9 @@ def boundary_errors(pred: np.ndarray, truth: np.ndarray,
         if cand.size:
             j = cand[np.argmin(np.abs(p_idx[cand] - i))]
             used[j] = True
-            errors.append((p_idx[j] - i) / SCORE_RATE)
-    return np.asarray(errors, dtype=np.float64)
+            errors.append((to, (p_idx[j] - i) / SCORE_RATE))
+    table = np.asarray(errors, dtype=np.float64).reshape(-1, 2)
+    return table if entered else table[:, 1]
 
 
 def score(pred: np.ndarray, truth: np.ndarray) -> VisemeScore:
@@ -92,6 +98,7 @@ def score(pred: np.ndarray, truth: np.ndarray) -> VisemeScore:
         speech_accuracy=float(np.mean(pred[speech] == truth[speech])) if speech.any() else 0.0,
         speech_silence_accuracy=float(np.mean((pred != 0) == speech)) if len(truth) else 0.0,
         boundary_error_ms=float(np.mean(np.abs(errors)) * 1000) if errors.size else 0.0,
+        boundary_bias_ms=float(np.mean(errors) * 1000) if errors.size else 0.0,
         matched_boundaries=int(errors.size),
         true_boundaries=n_true,
     )

@@ -22,7 +22,8 @@ CHROMIUM_FLAGS = (
     "--enable-unsafe-swiftshader", "--disable-quic", "--no-first-run",
     "--disable-background-networking", "--disable-component-update", "--disable-sync",
     "--autoplay-policy=no-user-gesture-required", "--disable-dev-shm-usage",
-    "--mute-audio",
+    "--mute-audio", "--disable-renderer-backgrounding", "--disable-background-timer-throttling",
+    "--disable-backgrounding-occluded-windows", "--disable-gpu-vsync", "--disable-frame-rate-limit",
 )
 
 

@@ -37,7 +37,7 @@ EYEBALL_FAPS = (22, 23, 24, 25)
 def _linear_map(anim: FaceAnimator) -> list[list[float]]:
     """Sparse rows ``[fap index, control index, dx, dy, dz]`` (mm per FAPU)."""
     zero = anim.control_displacements(np.zeros(68))
-    pupils = {anim._ctrl_pos[eye[0]] for eye in anim._eyes}
+    pupils = {anim._ctrl_pos[eye.pupil] for eye in anim._eyes}
     rows: list[list[float]] = []
     for k in range(68):
         if k in (0, 1):
@@ -56,18 +56,27 @@ def animation_rig(head: HeadModel) -> dict:
     """The JSON-able rig of ``head`` (see the module docstring)."""
     anim = FaceAnimator(head)
     radius = animator_mod.EYEBALL_RADIUS_ES * anim.fapu.es0
-    eyes = [{"pupil": anim._ctrl_pos[eye[0]], "halfWidth": float(eye[7]), "radius": radius,
+    pos = anim._ctrl_pos
+    # The pupil shift (FaceAnimator.control_displacements): x += clip(r·sin(yaw), ±limitX),
+    # y += clip(−r·sin(pitch), ±gapFraction·gap), gap = the lid opening after the lid FAPs.
+    eyes = [{"pupil": pos[eye.pupil], "top": pos[eye.top], "bottom": pos[eye.bottom],
+             "topY": float(anim.neutral[eye.top, 1]),
+             "bottomY": float(anim.neutral[eye.bottom, 1]),
+             "radius": radius, "limitX": 0.3 * eye.half_width, "gapFraction": 0.3,
              "yawFap": 22 + side, "pitchFap": 24 + side}
             for side, eye in enumerate(anim._eyes)]
     fields = []
-    for field, cav_sel in anim._fields:
+    for field, cav_sel, *follow in anim._fields:
         fields.append({
             "controls": field.controls.tolist(),
             "targets": field.targets.tolist(),
             "cavity": None if cav_sel is None else np.flatnonzero(cav_sel).tolist(),
+            # how much of the field's displacement the cavity points take
+            "follow": float(follow[0]) if follow else 1.0,
         })
     cam = default_camera(head)
-    cav_tex = anim._cavity_texture
+    _, cavity, _ = anim.meshes(None)
+    cav_tex = cavity.texture
     return {
         "version": 1,
         "controls": anim._ctrl.tolist(),
@@ -76,8 +85,8 @@ def animation_rig(head: HeadModel) -> dict:
         "fields": fields,
         "cavity": {
             "vertices": anim._cavity_neutral.reshape(-1).tolist(),
-            "triangles": anim._cavity_tris.reshape(-1).tolist(),
-            "uv": anim._cavity_uv.reshape(-1).tolist(),
+            "triangles": cavity.triangles.reshape(-1).tolist(),
+            "uv": cavity.uv.reshape(-1).tolist(),
             "texture": {"width": int(cav_tex.shape[1]), "height": int(cav_tex.shape[0]),
                         "rgb": base64.b64encode(cav_tex.tobytes()).decode("ascii")},
         },

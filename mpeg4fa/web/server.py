@@ -7,7 +7,10 @@ Routes (the HTTP API is described in ``docs/web.md``):
   decoder uses, so they exist once, in :mod:`mpeg4fa.fap.tables`;
 * ``GET /api/talks`` — JSON index of the talks (name, URL, size, and what
   ``mpeg4fa inspect`` knows about each: duration, streams, header size);
-* ``GET /talks/NAME.vrt`` — the talk's bytes: without ``Range`` as a chunked stream written
+* ``GET /api/rig/NAME.vrt`` — the animation rig of the talk's head (:mod:`mpeg4fa.web.rig`),
+  what the player needs to deform the mesh as the Python decoder does;
+* ``GET /talks/NAME.vrt`` — the talk's bytes (``?speech=opus``: with G.723.1 speech
+  transcoded to Opus, which browsers can decode): without ``Range`` as a chunked stream written
   as it is read (a browser starts playing after the header packets), with a single
   ``Range: bytes=...`` as ``206 Partial Content``.
 
@@ -27,19 +30,25 @@ reader.
 from __future__ import annotations
 
 import asyncio
+import io
 import logging
 import os
 import re
 import stat
 import threading
 import time
+from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 
 from aiohttp import web
 
 from mpeg4fa import probe as probe_mod
+from mpeg4fa.container.vrt import HeaderEvent, iter_vrt, mux_vrt, read_vrt
 from mpeg4fa.errors import Mpeg4faError
+from mpeg4fa.fdp.head_model import HeadModel
+from mpeg4fa.speech.codecs import decode_speech, encode_speech
+from mpeg4fa.web.rig import animation_rig
 
 log = logging.getLogger("mpeg4fa.web")
 
@@ -135,6 +144,9 @@ class TalkLibrary:
         else:
             raise ServeError(f"{path}: neither a directory nor a {TALK_SUFFIX} file")
         self._probe_cache: dict[str, tuple[tuple[int, int], dict]] = {}
+        self._rig_cache: dict[str, tuple[tuple[int, int], dict]] = {}
+        self._opus_cache: OrderedDict[str, tuple[tuple[int, int], bytes | None]] = \
+            OrderedDict()
 
     def names(self) -> list[str]:
         """Relative POSIX paths of every talk, sorted."""
@@ -198,6 +210,65 @@ class TalkLibrary:
         return entry
 
 
+    def _key(self, name: str) -> tuple[int, int]:
+        st = (self.root / name).stat()
+        return (st.st_size, st.st_mtime_ns)
+
+    def rig(self, name: str) -> dict:
+        """The animation rig (:func:`mpeg4fa.web.rig.animation_rig`) of the talk's head."""
+        key = self._key(name)
+        cached = self._rig_cache.get(name)
+        if cached is None or cached[0] != key:
+            cached = (key, animation_rig(talk_head(self.root / name)))
+            self._rig_cache[name] = cached
+        return cached[1]
+
+    def opus_version(self, name: str) -> bytes | None:
+        """The talk with its G.723.1 speech transcoded to Opus (None if it has no G.723.1
+        speech). The last :data:`OPUS_CACHE_TALKS` results are kept in memory."""
+        key = self._key(name)
+        cached = self._opus_cache.get(name)
+        if cached is None or cached[0] != key:
+            started = time.monotonic()
+            cached = (key, transcode_to_opus(self.root / name))
+            if cached[1] is not None:
+                log.info("%s: G.723.1 speech transcoded to Opus in %.2f s", name,
+                         time.monotonic() - started)
+            self._opus_cache[name] = cached
+            while len(self._opus_cache) > OPUS_CACHE_TALKS:
+                self._opus_cache.popitem(last=False)
+        self._opus_cache.move_to_end(name)
+        return cached[1]
+
+
+#: How many transcoded talks the server keeps in memory.
+OPUS_CACHE_TALKS = 8
+
+
+def talk_head(path: Path) -> HeadModel:
+    """The head model carried in the header of the VRT talk at ``path`` (texture, alpha)."""
+    for event in iter_vrt(path):
+        if isinstance(event, HeaderEvent):
+            assets = event.head
+            if assets is None:
+                raise ServeError(f"{path.name}: the talk carries no head model")
+            texture = HeadModel.texture_from_jpeg(assets.texture) if assets.texture else None
+            alpha = HeadModel.alpha_from_bytes(assets.alpha) if assets.alpha else None
+            return HeadModel.from_bytes(assets.model, texture, alpha, path=str(path))
+    raise ServeError(f"{path.name}: no VRT header")
+
+
+def transcode_to_opus(path: Path) -> bytes | None:
+    """The VRT talk at ``path`` re-muxed with its G.723.1 speech decoded and coded as Opus
+    (browsers have no G.723.1 decoder); None when there is nothing to transcode."""
+    talk = read_vrt(path).talk
+    if talk.speech is None or talk.speech.codec != "g723_1":
+        return None
+    pcm = decode_speech(talk.speech)
+    talk.speech = encode_speech(pcm, talk.speech.sample_rate, "opus")
+    return mux_vrt(talk)
+
+
 LIBRARY = web.AppKey("library", TalkLibrary)
 LIMITS = web.AppKey("limits", Limits)
 STATE = web.AppKey("state", dict)
@@ -238,6 +309,7 @@ async def _fap_tables(request: web.Request) -> web.Response:
         "iDefaultMax": tables.I_DEFAULT_MAX.tolist(),
         "pDefaultMax": tables.P_DEFAULT_MAX.tolist(),
         "groupBounds": list(tables.GROUP_BOUNDS),
+        "expressions": [e.name for e in tables.EXPRESSIONS],
     }, headers={"Cache-Control": "max-age=3600"})
 
 
@@ -256,6 +328,22 @@ def _not_found(request: web.Request, name: str) -> web.HTTPNotFound:
     return web.HTTPNotFound(text="no such talk\n")
 
 
+async def _rig(request: web.Request) -> web.Response:
+    library = request.app[LIBRARY]
+    name = request.match_info["name"]
+    if library.resolve(name) is None:
+        raise _not_found(request, name)
+    loop = asyncio.get_running_loop()
+    try:
+        rig = await loop.run_in_executor(None, library.rig, name)
+    except Mpeg4faError as exc:
+        log.warning("%s: no animation rig: %s", name, exc)
+        raise web.HTTPUnprocessableEntity(text=f"{exc}\n") from None
+    resp = web.json_response(rig, headers={"Cache-Control": "no-cache"})
+    resp.enable_compression()
+    return resp
+
+
 async def _talk(request: web.Request) -> web.StreamResponse:
     library = request.app[LIBRARY]
     limits = request.app[LIMITS]
@@ -263,8 +351,16 @@ async def _talk(request: web.Request) -> web.StreamResponse:
     path = library.resolve(name)
     if path is None:
         raise _not_found(request, name)
-    with open(path, "rb") as fh:
-        size = os.fstat(fh.fileno()).st_size
+    body: bytes | None = None
+    if request.query.get("speech") == "opus":
+        loop = asyncio.get_running_loop()
+        try:
+            body = await loop.run_in_executor(None, library.opus_version, name)
+        except Mpeg4faError as exc:
+            log.warning("%s: cannot transcode to Opus: %s", name, exc)
+            raise web.HTTPUnprocessableEntity(text=f"{exc}\n") from None
+    with (open(path, "rb") if body is None else io.BytesIO(body)) as fh:
+        size = len(body) if body is not None else os.fstat(fh.fileno()).st_size
         headers = {"Accept-Ranges": "bytes", "Content-Type": VRT_MEDIA_TYPE,
                    "Cache-Control": "no-cache"}
         rng = None
@@ -325,6 +421,7 @@ def make_app(path: str | Path, limits: Limits | None = None) -> web.Application:
     app.router.add_get("/api/talks", _talk_index)
     app.router.add_get("/api/fap-tables", _fap_tables)
     app.router.add_get("/talks/{name:.+}", _talk)
+    app.router.add_get("/api/rig/{name:.+}", _rig)
     app.router.add_static("/static/", STATIC_DIR, follow_symlinks=False)
     return app
 

@@ -352,9 +352,10 @@ class MediaPacket(VrtPacket):
     """Type 0x10: speech frames and FAP access units of one time window, as runs.
 
     Run: stream (BYTE, 0 speech / 1 FAP), first slot or frame index (LEB128), count
-    (LEB128, ≥ 1), then ``count`` units on consecutive indices. G.723.1 frames are stored back to back
-    (self-delimiting by their type bits); Opus frames and FAP units are each preceded by
-    a LEB128 length. The speech codec comes from the StreamInfo packet (``speech_codec``).
+    (LEB128, ≥ 1), then ``count`` units on consecutive indices. G.723.1 frames are stored
+    back to back (self-delimiting by their type bits); Opus frames and FAP units are each
+    preceded by a LEB128 length. The speech codec comes from the StreamInfo packet
+    (``speech_codec``).
     """
 
     TYPE: ClassVar[int] = 0x10

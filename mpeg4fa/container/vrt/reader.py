@@ -317,6 +317,14 @@ def assemble(events: Iterable[Event]) -> VrtFile:
     return VrtFile(talk, size, header.header_bytes if header else 0, packets, drops, info)
 
 
+def parse_header_packets(blob: bytes, path: str | None = None) -> HeaderEvent:
+    """The header carried by VRT header packets laid back to back without a file header
+    or End packet (how ASF's Talk object stores them); damaged packets are left out."""
+    reader = VrtStreamReader(max(DEFAULT_CAPACITY, len(blob) + FILE_HEADER_SIZE), path)
+    events = reader.feed(FileHeader(0).render() + blob) + reader.close()
+    return next(e for e in events if isinstance(e, HeaderEvent))
+
+
 def read_vrt(source: str | Path | bytes, *, capacity: int = DEFAULT_CAPACITY) -> VrtFile:
     """Read a whole VRT file (path or bytes). Damaged packets are skipped and listed in
     ``drops``; a stream cut short raises :class:`VrtError`."""

@@ -104,7 +104,8 @@ export class FaceAnimator {
         }
       });
       return { controls: Int32Array.from(f.controls), targets: Int32Array.from(f.targets),
-        cavity: Int32Array.from(cavity), m: points.length / 3, n: f.controls.length,
+        cavity: Int32Array.from(cavity), follow: f.follow, m: points.length / 3,
+        n: f.controls.length,
         b: influence(centres, points) };
     });
     this._setupPlane();
@@ -193,12 +194,15 @@ export class FaceAnimator {
         out[3 * c + 2] += x * dz;
       }
     }
+    // the pupils turn with the eyeballs within the lid opening (the non-linear term)
     for (const eye of this.rig.eyes) {
       const [sy] = sincos(values[eye.yawFap] * this.au);
       const [sp] = sincos(values[eye.pitchFap] * this.au);
-      const lim = 0.45 * eye.halfWidth;
-      out[3 * eye.pupil] += clip(eye.radius * sy, -lim, lim);
-      out[3 * eye.pupil + 1] += -eye.radius * sp;
+      const gap = Math.max(eye.topY + out[3 * eye.top + 1] - eye.bottomY
+        - out[3 * eye.bottom + 1], 0);
+      const limY = eye.gapFraction * gap;
+      out[3 * eye.pupil] += clip(eye.radius * sy, -eye.limitX, eye.limitX);
+      out[3 * eye.pupil + 1] += clip(-eye.radius * sp, -limY, limY);
     }
     return out;
   }
@@ -250,7 +254,7 @@ export class FaceAnimator {
         for (let a = 0; a < 3; a++) disp[3 * v + a] = res[3 * i + a];
       });
       f.cavity.forEach((k, i) => {
-        for (let a = 0; a < 3; a++) cavDisp[3 * k + a] = res[3 * (nt + i) + a];
+        for (let a = 0; a < 3; a++) cavDisp[3 * k + a] = f.follow * res[3 * (nt + i) + a];
       });
     }
     const mask = new Float64Array(3 * this.nv);

@@ -184,7 +184,7 @@ const ceil60 = (v) => Math.ceil(Math.abs(v) / RANGE_DELTA) * RANGE_DELTA;
  *
  * decodeStream(bytes) decodes a whole stream (with or without the object start code);
  * decodeFrame(reader) decodes one fba_object_plane at reader.pos.
- * A frame is {index, pts (ms), intra, values: Int32Array(68) (FAPU; 0 where unmasked),
+ * A frame is {index, pts (ms), timeCodeMs (of the governing intra frame, or null), intra, values: Int32Array(68) (FAPU; 0 where unmasked),
  * mask: Uint8Array(68), viseme: [select1, select2, blend, def] | null,
  * expression: [select1, intensity1, select2, intensity2, init_face, def] | null, bits}.
  */
@@ -288,7 +288,10 @@ export class FbaDecoder {
     this._faceData(reader, intra, frame, out);
     out.mask = this.mask.slice();
     const rate = this.frameRate > 0 ? this.frameRate : DEFAULT_FRAME_RATE;
-    out.pts = this.isTimeCode ? this.timeCodeMs : this.nextPts;
+    // Presentation times follow the frame rate and skips (as the Python decoder does); a
+    // time code is wall-clock information and is reported, not used for timing.
+    out.pts = this.nextPts;
+    out.timeCodeMs = this.isTimeCode ? this.timeCodeMs : null;
     this.nextPts += ((skip + 1) * 1000) / rate;
     out.bits = reader.pos - start;
     this.frameIndex++;

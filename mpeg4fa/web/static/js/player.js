@@ -5,7 +5,7 @@
 import { AudioClock, SpeechPlayer } from "./audio.js";
 import { FaceAnimator } from "./deform.js";
 import { FBA_OBJECT_START, FBA_PLANE_START, BitReader, FbaDecoder } from "./fba.js";
-import { parseHeadModel, planeRectangle } from "./headmodel.js";
+import { parseHeadModel } from "./headmodel.js";
 import { Renderer } from "./renderer.js";
 import { VrtParser } from "./vrt.js";
 
@@ -30,19 +30,6 @@ function fapDecoder(info, tables) {
     };
   }
   throw new Error(`FAP codec ${info.fapCodec || "(none)"} is not playable in the browser`);
-}
-
-/** Orthographic front view of the image plane `rect` (4 corners, mm): the photo fills the
- * view's height, as the 2½-D head is meant to be seen (paper Section 2). */
-export function frontCamera(rect, planeZ) {
-  const xs = rect.map((c) => c[0]);
-  const ys = rect.map((c) => c[1]);
-  const cx = (Math.min(...xs) + Math.max(...xs)) / 2;
-  const cy = (Math.min(...ys) + Math.max(...ys)) / 2;
-  const height = Math.max(...ys) - Math.min(...ys);
-  const dist = 4 * height;
-  return { eye: [cx, cy, planeZ + dist], target: [cx, cy, planeZ], up: [0, 1, 0], height,
-    near: 1, far: 2 * dist };
 }
 
 export class Player {
@@ -78,6 +65,12 @@ export class Player {
     const sep = url.includes("?") ? "&" : "?";
     // Browsers have no G.723.1 decoder: ask the server for the talk with Opus speech.
     const resp = await fetch(`${url}${sep}speech=opus`, { signal: this.abort.signal });
+    // The animation rig of the talk's head (mpeg4fa/web/rig.py), fetched alongside.
+    this.rig = fetch(url.replace(/^\/talks\//, "/api/rig/"), { signal: this.abort.signal })
+      .then((r) => {
+        if (!r.ok) throw new Error(`rig of ${url}: HTTP ${r.status}`);
+        return r.json();
+      });
     if (!resp.ok) throw new Error(`${url}: HTTP ${resp.status}`);
     const parser = new VrtParser();
     this.parser = parser;
@@ -124,17 +117,21 @@ export class Player {
       ? await image(a.background, "image/jpeg") : null;
     const colour = r.texture(photo);
     const alphaTex = alpha ? r.texture(alpha) : null;
-    this.animator = new FaceAnimator(head, this.tables);
-    const rect = planeRectangle(head);
-    const plane = r.mesh({ vertices: new Float32Array(rect.flat()),
-      triangles: new Uint32Array([0, 3, 2, 0, 2, 1]),
-      uv: new Float32Array([0, 0, 1, 0, 1, 1, 0, 1]), colour, alpha: alphaTex });
-    const mask = r.mesh({ vertices: this.animator.deform(null), triangles: head.triangles,
-      uv: head.uv, colour, alpha: alphaTex, dynamic: true });
-    this.planeMesh = plane;
-    this.maskMesh = mask;
-    this.meshes = [plane, mask];
-    r.setCamera(frontCamera(rect, head.planeZ));
+    this.alphaTexture = alphaTex;
+    this.animator = new FaceAnimator(head, await this.rig);
+    const anim = this.animator;
+    const neutral = anim.meshes(null);
+    // Draw order of FaceAnimator.meshes: image plane (with the alpha table), mouth cavity,
+    // face mask (opaque, photo texture).
+    this.planeMesh = r.mesh({ vertices: neutral.plane, triangles: anim.planeTriangles,
+      uv: anim.planeUv, colour, alpha: alphaTex, dynamic: true });
+    this.cavityMesh = r.mesh({ vertices: neutral.cavity, triangles: anim.cavityTriangles,
+      uv: anim.cavityUv, colour: r.texture(anim.cavityImage()), dynamic: true });
+    this.maskMesh = r.mesh({ vertices: neutral.mask, triangles: head.triangles, uv: head.uv,
+      colour, dynamic: true });
+    this.meshes = [this.planeMesh, this.cavityMesh, this.maskMesh];
+    const cam = this.animator.rig.camera;
+    r.setCamera({ ...cam, near: 1 });
     if (!this.backgroundChoice) r.setBackground(this.talkBackground || [128, 128, 128]);
     else this.setBackground(this.backgroundChoice);
     this.decodeFap = this.info.fapCodec ? fapDecoder(this.info, this.tables) : null;
@@ -196,9 +193,10 @@ export class Player {
     if (i < 0) return;
     const t1 = performance.now();
     if (i !== this.stats.lastIndex || this._dirty) {
-      const frame = this.frames[i];
-      this.renderer.updateVertices(this.maskMesh,
-        this.animator.deform(frame, this.expressionOverride));
+      const m = this.animator.meshes(this.frames[i], this.expressionOverride);
+      this.renderer.updateVertices(this.planeMesh, m.plane);
+      this.renderer.updateVertices(this.cavityMesh, m.cavity);
+      this.renderer.updateVertices(this.maskMesh, m.mask);
       this._dirty = false;
     }
     this.renderer.draw(this.meshes);
@@ -228,7 +226,7 @@ export class Player {
       r.setBackground(this.photo);
       this.planeMesh.alpha = null;
     } else {
-      this.planeMesh.alpha = this.maskMesh.alpha;
+      this.planeMesh.alpha = this.alphaTexture;
       if (choice === "talk") r.setBackground(this.talkBackground || [128, 128, 128]);
       else r.setBackground(choice);
     }

@@ -1,0 +1,201 @@
+"""Web player benchmark: time to first frame over slow links, browser frame rate, and 100
+concurrent loopback clients streaming a talk.
+
+Run: ``.venv/bin/python benchmarks/web.py [--json] [--seconds S]``. Uses Debian's Chromium
+(headless, WebGL on SwiftShader) through Selenium; links are throttled by Chromium's own
+network emulation (DevTools), loopback only. Also saves ``docs/img/player.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import aiohttp
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _report  # noqa: E402
+
+from mpeg4fa.container.talk import FapTrack, FapUnit, HeadAssets, Talk  # noqa: E402
+from mpeg4fa.container.vrt import mux_vrt  # noqa: E402
+from mpeg4fa.fap.fba_encoder import FbaEncoderOptions, encode_fba_packets  # noqa: E402
+from mpeg4fa.fap.sequence import FapSequence  # noqa: E402
+from mpeg4fa.fdp.head_model import default_head  # noqa: E402
+from mpeg4fa.speech.audio import load_audio  # noqa: E402
+from mpeg4fa.speech.codecs import encode_speech  # noqa: E402
+from mpeg4fa.web.browser import Browser  # noqa: E402
+from mpeg4fa.web.server import Limits, ServerThread  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+DEMO = ROOT / "mpeg4fa" / "data" / "demo" / "demo.flac"
+SCREENSHOT = ROOT / "docs" / "img" / "player.png"
+FPS = 25.0
+LINKS_KBIT = (56, 14)
+LINK_LATENCY_MS = 100
+CLIENTS = 100
+
+
+def make_talk(seconds: float) -> bytes:
+    """A talk of ``seconds``: the demo speech (Opus) and a 9-FAP arithmetic-coded stream."""
+    pcm = load_audio(DEMO, sample_rate=8000)[:int(8000 * seconds)]
+    n = int(seconds * FPS)
+    t = np.arange(n) / FPS
+    seq = FapSequence.empty(n, FPS)
+    seq.mask[:, [0, 1, 18, 19, 20, 21, 47, 48, 49]] = True
+    seq.viseme[:, 0] = (np.arange(n) // 3) % 15
+    seq.viseme[:, 1] = (np.arange(n) // 3 + 1) % 15
+    seq.viseme[:, 2] = 42
+    seq.expression[:, 0] = 1
+    seq.expression[:, 1] = 30
+    blink = (np.arange(n) % 60 < 3) * 1000
+    for k in (18, 19, 20, 21):
+        seq.values[:, k] = blink
+    seq.values[:, 47] = (10000 * np.sin(0.7 * t)).astype(int)
+    seq.values[:, 48] = (25000 * np.sin(0.5 * t)).astype(int)
+    seq.values[:, 49] = (6000 * np.sin(0.3 * t)).astype(int)
+    config, packets = encode_fba_packets(seq, FbaEncoderOptions(quant=2, intra_period=25))
+    faps = FapTrack("arith", FPS, [FapUnit(i, p) for i, p in enumerate(packets)], config)
+    head = default_head()
+    assets = HeadAssets(head.to_bytes(), head.texture_jpeg(), b"", head.alpha_bytes())
+    return mux_vrt(Talk(encode_speech(pcm, 8000, "opus"), faps, assets, "benchmark talk"))
+
+
+WAIT_FIRST_FRAME = """
+  const p = window.mpeg4fa.player;
+  const started = performance.now();
+  p.load('/talks/bench.vrt').catch((e) => p.stats.errors.push(String(e)));
+  while (p.stats.firstFrameAt === null && performance.now() - started < arguments[0] * 1000) {
+    await new Promise((r) => setTimeout(r, 50));
+  }
+  const s = p.stats;
+  return { first: s.firstFrameAt === null ? null : (s.firstFrameAt - started) / 1000,
+           header: s.headerAt === null ? null : (s.headerAt - started) / 1000,
+           headerBytes: s.headerBytes, errors: s.errors };
+"""
+
+
+def time_to_first_frame(url: str, kbit: int, timeout_s: float) -> dict:
+    """Open the player over a link of ``kbit`` kbit/s and time the first drawn frame."""
+    with Browser(640, 640) as b:
+        b.driver.get(url + "/")
+        b.run_async("while (!window.mpeg4fa) await new Promise(r => setTimeout(r, 50));"
+                    "return true;")
+        b.driver.set_network_conditions(offline=False, latency=LINK_LATENCY_MS,
+                                        download_throughput=kbit * 1000 // 8,
+                                        upload_throughput=kbit * 1000 // 8)
+        return b.run_async(WAIT_FIRST_FRAME, timeout_s)
+
+
+PLAY_FOR = """
+  const p = window.mpeg4fa.player;
+  await p.load('/talks/bench.vrt');
+  const t0 = p.clock.now();
+  const n0 = p.stats.framesDrawn;
+  const w0 = performance.now();
+  while (p.clock.now() - t0 < arguments[0]) await new Promise((r) => setTimeout(r, 100));
+  const frames = p.stats.framesDrawn - n0;
+  const wall = (performance.now() - w0) / 1000;
+  let t = performance.now();
+  for (let i = 0; i < 50; i++) p.animator.meshes(p.frames[i % p.frames.length]);
+  const meshMs = (performance.now() - t) / 50;
+  t = performance.now();
+  for (let i = 0; i < 50; i++) { p.renderer.draw(p.meshes); p.renderer.gl.finish(); }
+  const drawMs = (performance.now() - t) / 50;
+  const log = p.stats.avLog;
+  let worst = 0;
+  for (const [audio, pts] of log) worst = Math.max(worst, Math.abs(audio - pts));
+  return { fps: frames / wall, meshMs, drawMs, worstAvMs: worst * 1000, errors: p.stats.errors };
+"""
+
+
+def browser_frame_rate(url: str, seconds: float) -> dict:
+    with Browser(900, 700) as b:
+        b.driver.get(url + "/?talk=/talks/bench.vrt")
+        b.run_async("while (!window.mpeg4fa) await new Promise(r => setTimeout(r, 50));"
+                    "return true;")
+        result = b.run_async(PLAY_FOR, seconds)
+        SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
+        b.driver.save_screenshot(str(SCREENSHOT))
+        return result
+
+
+async def _concurrent(url: str, expected: bytes, clients: int) -> dict:
+    errors: list[str] = []
+    sizes: list[int] = []
+
+    async def one(session: aiohttp.ClientSession, k: int) -> None:
+        headers = {"Range": f"bytes={k * 97}-"} if k % 4 == 3 else {}
+        want = expected[k * 97:] if headers else expected
+        try:
+            async with session.get(url + "/talks/bench.vrt", headers=headers) as r:
+                body = await r.read()
+                if r.status not in (200, 206) or body != want:
+                    errors.append(f"client {k}: status {r.status}, {len(body)} bytes")
+                sizes.append(len(body))
+        except aiohttp.ClientError as exc:
+            errors.append(f"client {k}: {exc}")
+
+    connector = aiohttp.TCPConnector(limit=clients)
+    started = time.perf_counter()
+    async with aiohttp.ClientSession(connector=connector) as session:
+        await asyncio.gather(*(one(session, k) for k in range(clients)))
+    seconds = time.perf_counter() - started
+    return {"clients": clients, "errors": len(errors), "error_messages": errors[:5],
+            "seconds": seconds, "mbyte_per_s": sum(sizes) / seconds / 1e6}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    ap.add_argument("--seconds", type=float, default=10.0, help="length of the test talk")
+    args = ap.parse_args()
+    data = make_talk(args.seconds)
+    with tempfile.TemporaryDirectory() as tmp:
+        (Path(tmp) / "bench.vrt").write_bytes(data)
+        with ServerThread(tmp, Limits(max_requests=2 * CLIENTS)) as server:
+            ttff = {}
+            for kbit in LINKS_KBIT:
+                # bounded: the whole talk at the link's rate, plus a margin
+                ttff[kbit] = time_to_first_frame(server.url, kbit,
+                                                 8 * len(data) / (kbit * 1000) + 30)
+            fps = browser_frame_rate(server.url, min(5.0, args.seconds - 1))
+            conc = asyncio.run(_concurrent(server.url, data, CLIENTS))
+    header_bytes = ttff[LINKS_KBIT[0]]["headerBytes"]
+    out = {
+        "talk_bytes": len(data), "header_bytes": header_bytes, "talk_seconds": args.seconds,
+        "time_to_first_frame_s": {str(k): v["first"] for k, v in ttff.items()},
+        "time_to_header_s": {str(k): v["header"] for k, v in ttff.items()},
+        "browser_fps": fps["fps"], "mesh_ms_per_frame": fps["meshMs"],
+        "draw_ms_per_frame": fps["drawMs"], "worst_av_offset_ms": fps["worstAvMs"],
+        "concurrent": conc,
+        "errors": [e for v in ttff.values() for e in v["errors"]] + fps["errors"],
+    }
+    rows = [[f"time to first frame, {k} kbit/s (+{LINK_LATENCY_MS} ms latency)",
+             f"{v['first']:.2f} s" if v["first"] is not None else "timeout"]
+            for k, v in ttff.items()]
+    rows += [
+        ["talk / header bytes", f"{len(data)} / {header_bytes}"],
+        ["browser frame rate (headless, SwiftShader)", f"{fps['fps']:.1f} fps"],
+        ["deformation per frame (JS)", f"{fps['meshMs']:.2f} ms"],
+        ["WebGL draw per frame", f"{fps['drawMs']:.2f} ms"],
+        ["worst audio/animation offset", f"{fps['worstAvMs']:.1f} ms"],
+        [f"{CLIENTS} concurrent loopback clients", f"{conc['errors']} errors, "
+         f"{conc['seconds']:.2f} s, {conc['mbyte_per_s']:.1f} MB/s"],
+    ]
+    if args.json:
+        _report.emit_json(out)
+    else:
+        _report.print_table("web player", ["measure", "value"], rows)
+    _report.update_section("web", "Web player (`benchmarks/web.py`, "
+                           f"{args.seconds:.0f} s talk, Chromium headless):\n\n"
+                           + _report.markdown_table(["measure", "value"], rows))
+    return 0 if not out["errors"] and conc["errors"] == 0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,266 @@
+"""Adjustment of compensated capture to a head model and conversion to FAPs (paper
+Section 4.2), and key-frame extraction.
+
+1. Face axes: from the neutral frame's landmarks (x from the right to the left eyelid and
+   mouth corner, y from the chin to the forehead made orthogonal to x, z = x × y), or the
+   marker set's ``axes`` when landmarks are missing.
+2. Displacements of every marker from the neutral frame, in face axes (mm).
+3. Scaling to the head (Section 4.2, the ratios are head / subject): upper-face x by the
+   lower-eyelid distance, upper-face y by the forehead–nose-tip distance; lower face (lips,
+   chin) x by the mouth width, y by the nose-tip–chin distance; z everywhere by the
+   cheek–lip depth distance.
+4. FAP values: each marker on an FDP feature point drives the translational FAPs of that
+   point; the value is the displacement's projection on the FAP's positive direction
+   divided by the head's FAPU unit (``mpeg4fa.fdp.fapu.Fapu``). Head rotation gives FAPs
+   48–50 (pitch, yaw, roll in AU) when the motion is supplied.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from mpeg4fa.capture.compensate import CaptureError, HeadMotion
+from mpeg4fa.capture.markerset import MarkerSet
+from mpeg4fa.fap.sequence import FapSequence
+from mpeg4fa.fap.tables import FAPS, NUM_FAPS, expression_number, viseme_number
+from mpeg4fa.fdp.fapu import Fapu
+from mpeg4fa.fdp.points import FeaturePoints
+
+#: The landmarks measured on the head model, as feature points (mean of the list). The FDP
+#: has no sourced forehead point: our choice is the midpoint of the inner eyebrows 4.1/4.2.
+HEAD_LANDMARKS: dict[str, tuple[str, ...]] = {
+    "eyelid_l": ("3.3",), "eyelid_r": ("3.4",), "forehead": ("4.1", "4.2"),
+    "nose_tip": ("9.3",), "mouth_corner_l": ("8.3",), "mouth_corner_r": ("8.4",),
+    "chin": ("2.1",), "cheek": ("5.1", "5.2"), "lip": ("8.1",),
+}
+#: FAPs 48, 49, 50: head pitch (about +x, positive = down), yaw (about +y, positive =
+#: left), roll (about +z, positive = right), facts §6.2 axis convention.
+HEAD_ROTATION_FAPS = (48, 49, 50)
+
+
+@dataclass(frozen=True)
+class Scaling:
+    """Per-region (x, y, z) scale factors head / subject (Section 4.2)."""
+
+    upper: tuple[float, float, float]
+    lower: tuple[float, float, float]
+
+    def as_dict(self) -> dict:
+        return {"upper": list(self.upper), "lower": list(self.lower)}
+
+
+def _landmark(points: np.ndarray, labels: list[str], names: list[str]) -> np.ndarray:
+    """Mean position of the markers ``names`` in one frame ``points`` ``(m, 3)``."""
+    idx = [labels.index(n) for n in names if n in labels]
+    if len(idx) != len(names):
+        raise CaptureError(f"landmark markers {names} not all in the capture")
+    return points[idx].mean(axis=0)
+
+
+def face_axes(neutral: np.ndarray, labels: list[str], markers: MarkerSet) -> np.ndarray:
+    """3×3 rows +x (face's left), +y (up), +z (out of the face) in capture coordinates."""
+    lm = markers.landmarks
+    need = ("eyelid_l", "eyelid_r", "mouth_corner_l", "mouth_corner_r", "forehead", "chin")
+    if not all(k in lm for k in need):
+        return markers.axes
+    p = {k: _landmark(neutral, labels, lm[k]) for k in need}
+    if not all(np.isfinite(v).all() for v in p.values()):
+        return markers.axes
+    x = (p["eyelid_l"] - p["eyelid_r"]) + (p["mouth_corner_l"] - p["mouth_corner_r"])
+    x /= np.linalg.norm(x)
+    y = p["forehead"] - p["chin"]
+    y -= (y @ x) * x
+    y /= np.linalg.norm(y)
+    return np.stack([x, y, np.cross(x, y)])
+
+
+def _distances(pos: dict[str, np.ndarray]) -> dict[str, float]:
+    """The five Section 4.2 distances (face axes, mm)."""
+    return {
+        "eyelids_x": abs(pos["eyelid_l"][0] - pos["eyelid_r"][0]),
+        "forehead_nose_y": abs(pos["forehead"][1] - pos["nose_tip"][1]),
+        "mouth_width_x": abs(pos["mouth_corner_l"][0] - pos["mouth_corner_r"][0]),
+        "nose_chin_y": abs(pos["nose_tip"][1] - pos["chin"][1]),
+        "cheek_lip_z": abs(pos["lip"][2] - pos["cheek"][2]),
+    }
+
+
+def head_distances(head_points: FeaturePoints | dict) -> dict[str, float]:
+    """Section 4.2 distances on the head model (feature points in head axes, mm)."""
+    fp = head_points
+    pos = {}
+    for k, ids in HEAD_LANDMARKS.items():
+        missing = [i for i in ids if i not in fp]
+        if missing:
+            raise CaptureError(f"head model lacks feature point(s) {', '.join(missing)}")
+        pos[k] = np.mean([np.asarray(fp[i], dtype=np.float64) for i in ids], axis=0)
+    return _distances(pos)
+
+
+def subject_distances(neutral_face: np.ndarray, labels: list[str],
+                      markers: MarkerSet) -> dict[str, float]:
+    """Section 4.2 distances on the captured neutral face (face axes, mm)."""
+    missing = [k for k in HEAD_LANDMARKS if k not in markers.landmarks]
+    if missing:
+        raise CaptureError(f"marker set lacks landmark(s) {', '.join(missing)}")
+    pos = {k: _landmark(neutral_face, labels, markers.landmarks[k]) for k in HEAD_LANDMARKS}
+    bad = [k for k, v in pos.items() if not np.isfinite(v).all()]
+    if bad:
+        raise CaptureError(f"landmark(s) {', '.join(bad)} missing in the neutral frame")
+    return _distances(pos)
+
+
+def scaling(subject: dict[str, float], head: dict[str, float]) -> Scaling:
+    """Scale factors head / subject of each distance."""
+    def ratio(k: str) -> float:
+        if not subject[k] > 1e-6:
+            raise CaptureError(f"subject distance {k} is zero; check the landmarks")
+        return head[k] / subject[k]
+
+    z = ratio("cheek_lip_z")
+    return Scaling((ratio("eyelids_x"), ratio("forehead_nose_y"), z),
+                   (ratio("mouth_width_x"), ratio("nose_chin_y"), z))
+
+
+@dataclass
+class FapConversion:
+    """Result of :func:`capture_to_faps`."""
+
+    sequence: FapSequence
+    scaling: Scaling
+    axes: np.ndarray
+    displacements: np.ndarray      # (n, m, 3) scaled displacements in face axes, mm
+
+
+def capture_to_faps(compensated: np.ndarray, labels: list[str], rate: float,
+                    markers: MarkerSet, head_points: FeaturePoints | dict,
+                    fapu: Fapu, *, neutral_frame: int = 0, motion: HeadMotion | None = None,
+                    name: str = "") -> FapConversion:
+    """Convert compensated trajectories ``(n, m, 3)`` (mm) to a FAP sequence for a head with
+    feature points ``head_points`` and units ``fapu``. FAPs of a marker missing in a frame
+    are left unmasked in that frame (never zero-filled)."""
+    n, m = compensated.shape[:2]
+    if not 0 <= neutral_frame < n:
+        raise CaptureError(f"neutral frame {neutral_frame} outside 0..{n - 1}")
+    neutral = compensated[neutral_frame]
+    axes = face_axes(neutral, labels, markers)
+    face = compensated @ axes.T
+    neutral_face = face[neutral_frame]
+    scale = scaling(subject_distances(neutral_face, labels, markers), head_distances(head_points))
+    disp = face - neutral_face[None]
+    factors = np.ones((m, 3))
+    for j, label in enumerate(labels):
+        region = markers.region_of(label)
+        if region == "upper":
+            factors[j] = scale.upper
+        elif region in ("lips", "chin"):
+            factors[j] = scale.lower
+    disp = disp * factors[None]
+
+    values = np.zeros((n, NUM_FAPS))
+    mask = np.zeros((n, NUM_FAPS), dtype=bool)
+    direction = fapu.displacement_matrix()      # one FAPU of displacement per FAP
+    unit_len2 = (direction ** 2).sum(axis=1)
+    for label, fp_id in markers.feature_points.items():
+        if label not in labels:
+            continue
+        j = labels.index(label)
+        ok = np.isfinite(disp[:, j]).all(axis=1)
+        for info in FAPS:
+            k = info.number - 1
+            if info.feature_point != fp_id or unit_len2[k] == 0:
+                continue
+            v = np.where(ok, disp[:, j] @ direction[k] / unit_len2[k], 0.0)
+            if info.bidirectional is False:
+                v = np.maximum(v, 0.0)   # our choice: unidirectional FAPs never go negative
+            values[:, k] = v
+            mask[:, k] = ok
+    if motion is not None:
+        r_face = np.einsum("ij,njk,lk->nil", axes, motion.rotations, axes)
+        # our choice of composition: R = R_y(yaw) R_x(pitch) R_z(roll) (intrinsic Y-X-Z)
+        yaw, pitch, roll = Rotation.from_matrix(r_face).as_euler("YXZ").T
+        for fap, angle in zip(HEAD_ROTATION_FAPS, (pitch, yaw, roll), strict=True):
+            values[:, fap - 1] = angle / fapu.unit("AU")
+            mask[:, fap - 1] = True
+    seq = FapSequence(np.rint(values).astype(np.int32), mask, np.zeros((n, 4)),
+                      np.zeros((n, 6)), rate, np.arange(n), name)
+    return FapConversion(seq, scale, axes, disp)
+
+
+def resample(seq: FapSequence, fps: float) -> FapSequence:
+    """``seq`` at ``fps`` frames per second (nearest source frame; masks follow)."""
+    if not fps > 0:
+        raise CaptureError(f"frame rate {fps} must be positive")
+    n_out = max(1, int(np.floor(seq.duration * fps + 1e-9)))
+    src = np.minimum(np.rint(np.arange(n_out) * seq.frame_rate / fps).astype(int),
+                     len(seq) - 1)
+    return FapSequence(seq.values[src], seq.mask[src], seq.viseme[src], seq.expression[src],
+                       fps, np.arange(n_out), seq.name, dict(seq.meta))
+
+
+@dataclass
+class KeyFrame:
+    """The apex of one labelled time range: ``kind`` is ``"viseme"`` or ``"expression"``,
+    ``number`` its MPEG-4 number, ``frame`` the chosen frame, ``faps`` ``{fap: value}``."""
+
+    kind: str
+    number: int
+    name: str
+    start: float
+    end: float
+    frame: int
+    faps: dict[int, int]
+
+    def as_dict(self) -> dict:
+        return {"kind": self.kind, "number": self.number, "name": self.name,
+                "start": self.start, "end": self.end, "frame": self.frame,
+                "faps": {str(k): v for k, v in self.faps.items()}}
+
+
+def load_labels(path: str | Path) -> list[dict]:
+    """Labelled ranges: a JSON list of ``{"start": s, "end": s, "viseme"|"expression": name
+    or number}`` (seconds from the first frame)."""
+    from mpeg4fa.capture.markerset import MarkerSetError
+
+    try:
+        items = json.loads(Path(path).read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise MarkerSetError(exc.msg, path=str(path), line=exc.lineno,
+                             column=exc.colno) from exc
+    if not isinstance(items, list) or not all(isinstance(i, dict) for i in items):
+        raise MarkerSetError("labels must be a JSON list of objects", path=str(path))
+    return items
+
+
+def extract_key_frames(seq: FapSequence, labels: list[dict]) -> list[KeyFrame]:
+    """For every labelled range, the frame of largest FAP activity (sum of |value| over the
+    masked low-level FAPs 3..47, head rotation excluded) and its FAP values."""
+    out = []
+    t = seq.timestamps
+    active = np.where(seq.mask, np.abs(seq.values.astype(np.float64)), 0.0)
+    active[:, [f - 1 for f in HEAD_ROTATION_FAPS]] = 0.0
+    score = active.sum(axis=1)
+    for i, item in enumerate(labels):
+        kinds = [k for k in ("viseme", "expression") if k in item]
+        if len(kinds) != 1 or "start" not in item or "end" not in item:
+            raise CaptureError(f"label {i}: needs start, end and one of viseme/expression")
+        kind = kinds[0]
+        ident = item[kind]
+        lookup = viseme_number if kind == "viseme" else expression_number
+        try:
+            number = lookup(ident)
+        except KeyError as exc:
+            raise CaptureError(f"label {i}: {exc.args[0]}") from None
+        start, end = float(item["start"]), float(item["end"])
+        inside = np.flatnonzero((t >= start) & (t <= end))
+        if inside.size == 0:
+            raise CaptureError(f"label {i}: no frame between {start} s and {end} s")
+        k = int(inside[np.argmax(score[inside])])
+        faps = {int(f) + 1: int(seq.values[k, f]) for f in np.flatnonzero(seq.mask[k])}
+        out.append(KeyFrame(kind, number, str(ident), start, end, k, faps))
+    return out

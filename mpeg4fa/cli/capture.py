@@ -1,0 +1,202 @@
+"""``mpeg4fa capture compensate|to-fap``: head-motion compensation of C3D captures and
+conversion of captures to FAP files (paper Sections 3 and 4.2)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from mpeg4fa.capture.adjust import capture_to_faps, extract_key_frames, load_labels, resample
+from mpeg4fa.capture.c3d_io import C3DData, read_c3d, write_c3d
+from mpeg4fa.capture.compensate import (
+    CaptureError,
+    CompensationOptions,
+    HeadMotion,
+    compensate_capture,
+    rigidity,
+)
+from mpeg4fa.capture.markerset import DEFAULTS, MarkerSet, default_markerset, load_markerset
+from mpeg4fa.capture.pivot import PivotWeights
+
+
+def _markers(spec: str | None) -> MarkerSet | None:
+    if spec is None:
+        return None
+    if not Path(spec).exists() and spec in DEFAULTS:
+        return default_markerset(spec)
+    return load_markerset(spec)
+
+
+def _vector(text: str, what: str) -> np.ndarray:
+    try:
+        v = np.array([float(x) for x in text.split(",")])
+    except ValueError:
+        raise CaptureError(f"{what} must be x,y,z, not {text!r}") from None
+    if v.shape != (3,):
+        raise CaptureError(f"{what} must be x,y,z, not {text!r}")
+    return v
+
+
+def _options(args: argparse.Namespace, markers: MarkerSet | None) -> CompensationOptions:
+    guess = (_vector(args.pivot_guess, "--pivot-guess") if args.pivot_guess
+             else (markers.pivot_guess if markers is not None else None))
+    return CompensationOptions(
+        method=args.method, ref_frame=args.ref_frame, smooth=args.smooth,
+        quasi_rigid=args.quasi_rigid, pivot_guess=guess, optimizer=args.optimizer,
+        pivot_weights=PivotWeights(args.w1, args.w2, args.w3, args.pull))
+
+
+def _reference(args: argparse.Namespace, markers: MarkerSet | None) -> list[str]:
+    if args.reference:
+        return [s.strip() for s in args.reference.split(",") if s.strip()]
+    if markers is not None:
+        return markers.reference
+    raise CaptureError("give --reference A,B,C or --markers SET.json")
+
+
+def _compensate(args: argparse.Namespace) -> tuple[C3DData, C3DData, HeadMotion, list[str],
+                                                    MarkerSet | None]:
+    markers = _markers(args.markers)
+    data = read_c3d(args.input)
+    reference = _reference(args, markers)
+    out, motion = compensate_capture(data, reference, _options(args, markers))
+    return data, out, motion, reference, markers
+
+
+def run_compensate(args: argparse.Namespace) -> int:
+    data, out, motion, reference, _ = _compensate(args)
+    write_c3d(out, args.output)
+    report = motion.report(data.labels)
+    ref_idx = [data.index(r) for r in reference]
+    report["reference"] = reference
+    report["rate"] = data.rate
+    report["units"] = data.units
+    with np.errstate(invalid="ignore"):
+        report["reference_spread_mm"] = {
+            "raw": float(np.nanmean(np.nanstd(data.points[:, ref_idx], axis=0))),
+            "compensated": float(np.nanmean(np.nanstd(out.points[:, ref_idx], axis=0))),
+        }
+    report["reference_pair_distance_std_mm"] = rigidity(data.points, ref_idx)
+    Path(args.report).write_text(json.dumps(report, indent=1) + "\n", encoding="utf-8")
+    if args.plot:
+        plot_trajectories(data, out, reference, args.plot)
+    print(f"{args.output}: {data.n_frames} frames compensated ({motion.method}, "
+          f"{motion.iterations} iterations); pivot "
+          f"{', '.join(f'{v:.1f}' for v in motion.pivot)} {data.units}")
+    return 0
+
+
+def plot_trajectories(raw: C3DData, comp: C3DData, reference: list[str], path: str,
+                      labels: list[str] | None = None) -> None:
+    """Raw vs compensated x/y/z of a reference marker and two face markers (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if labels is None:
+        others = [lab for lab in raw.labels if lab not in reference
+                  and raw.valid[:, raw.index(lab)].mean() > 0.5]
+        labels = [reference[0]] + others[:1] + others[-1:]
+    t = np.arange(raw.n_frames) / raw.rate
+    fig, axes = plt.subplots(len(labels), 3, figsize=(12, 2.4 * len(labels)), squeeze=False,
+                             sharex=True)
+    for row, lab in enumerate(labels):
+        j = raw.index(lab)
+        for ax_i, axis in enumerate("xyz"):
+            ax = axes[row, ax_i]
+            r = raw.points[:, j, ax_i]
+            c = comp.points[:, j, ax_i]
+            ax.plot(t, r - np.nanmean(r), lw=0.8, label="raw")
+            ax.plot(t, c - np.nanmean(c), lw=0.8, label="compensated")
+            ax.set_title(f"{lab} {axis}", fontsize=9)
+            ax.set_ylabel(raw.units or "units")
+    axes[0, 0].legend(fontsize=8)
+    for ax in axes[-1]:
+        ax.set_xlabel("s")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def run_to_fap(args: argparse.Namespace) -> int:
+    from mpeg4fa.fap.fapfile import write_fap
+    from mpeg4fa.fdp.fapu import Fapu
+    from mpeg4fa.fdp.head_model import default_head, load_head
+
+    data, out, motion, _, markers = _compensate(args)
+    if markers is None:
+        raise CaptureError("to-fap needs --markers (feature-point mapping and regions)")
+    head = load_head(args.head) if args.head else default_head()
+    points = head.feature_point_positions()
+    try:
+        fapu = Fapu.from_feature_points(points)
+    except ValueError as exc:
+        raise CaptureError(f"head model: {exc}") from None
+    conv = capture_to_faps(out.points, out.labels, out.rate, markers, points, fapu,
+                           neutral_frame=args.neutral_frame,
+                           motion=motion if args.head_rotation else None,
+                           name=Path(args.input).stem)
+    seq = resample(conv.sequence, args.fps) if args.fps else conv.sequence
+    write_fap(seq, args.output)
+    if args.labels:
+        keys = extract_key_frames(seq, load_labels(args.labels))
+        target = args.keyframes or str(Path(args.output).with_suffix(".keys.json"))
+        Path(target).write_text(json.dumps([k.as_dict() for k in keys], indent=1) + "\n",
+                                encoding="utf-8")
+    print(f"{args.output}: {len(seq)} frames at {seq.frame_rate:g} fps, "
+          f"{len(seq.faps_used())} FAPs")
+    return 0
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("input", metavar="IN.c3d")
+    p.add_argument("--reference", metavar="A,B,C[,...]",
+                   help="rigid reference markers (default: the marker set's)")
+    p.add_argument("--markers", metavar="SET.json",
+                   help=f"marker-set JSON, or a default name ({', '.join(DEFAULTS)})")
+    p.add_argument("--method", choices=("linear", "svd"), default="svd",
+                   help="per-frame rigid fit: the paper's linear method or SVD (default)")
+    p.add_argument("--ref-frame", type=int, default=0, help="reference frame (0-based)")
+    p.add_argument("--smooth", type=float, default=0.0, metavar="SECONDS",
+                   help="Savitzky-Golay window for the head motion (0 = per frame)")
+    p.add_argument("--quasi-rigid", action="store_true",
+                   help="also use markers that prove rigid, weighted by their rigidity")
+    p.add_argument("--pivot-guess", metavar="X,Y,Z", help="origin of eq. 4's pull")
+    p.add_argument("--optimizer", choices=("gd", "scipy"), default="gd",
+                   help="pivot search: gradient descent (default) or scipy L-BFGS-B")
+    pw = PivotWeights()
+    p.add_argument("--w1", type=float, default=pw.w1, help="eq. 4 angle-term weight")
+    p.add_argument("--w2", type=float, default=pw.w2, help="eq. 4 edge-length weight")
+    p.add_argument("--w3", type=float, default=pw.w3, help="eq. 4 pull weight")
+    p.add_argument("--pull", type=float, default=pw.C, help="eq. 4 pull scale C (1/mm²)")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("capture", help="motion capture: head-motion compensation, C3D → FAP")
+    cmds = p.add_subparsers(dest="capture_command", metavar="ACTION", required=True)
+
+    c = cmds.add_parser("compensate", help="remove global head motion from a C3D capture")
+    _common(c)
+    c.add_argument("-o", "--output", required=True, metavar="OUT.c3d")
+    c.add_argument("--report", required=True, metavar="OUT.json",
+                   help="pivot, iterations, per-frame R and t")
+    c.add_argument("--plot", metavar="OUT.png", help="raw vs compensated trajectories")
+    c.set_defaults(func=run_compensate)
+
+    f = cmds.add_parser("to-fap", help="convert a C3D capture to a FAP file for a head model")
+    _common(f)
+    f.add_argument("--head", metavar="HEAD", help="head model file (default: built-in head)")
+    f.add_argument("-o", "--output", required=True, metavar="OUT.fap")
+    f.add_argument("--neutral-frame", type=int, default=0, help="frame of the neutral face")
+    f.add_argument("--fps", type=float, help="output frame rate (default: the capture's)")
+    f.add_argument("--head-rotation", action="store_true",
+                   help="also write head pitch/yaw/roll (FAPs 48-50)")
+    f.add_argument("--labels", metavar="RANGES.json",
+                   help="labelled viseme/expression time ranges for key frames")
+    f.add_argument("--keyframes", metavar="OUT.json",
+                   help="key-frame output (default: OUT.keys.json next to the FAP file)")
+    f.set_defaults(func=run_to_fap)

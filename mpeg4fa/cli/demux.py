@@ -1,0 +1,54 @@
+"""``mpeg4fa demux IN.vrt|IN.asf -o DIR``: write the FAP stream, the speech and the head."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from mpeg4fa.container.files import read_talk
+from mpeg4fa.container.payloads import fap_stream_bytes, head_from_assets
+from mpeg4fa.fdp.head_model import save_head
+from mpeg4fa.speech.audio import save_wav
+from mpeg4fa.speech.codecs import decode_speech, g723_slot_stream
+
+FAP_SUFFIX = {"arith": ".fba", "dct": ".fba", "raw": ".rfap"}
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("demux", help="split a .vrt or .asf into its streams",
+                              description=__doc__)
+    p.add_argument("input")
+    p.add_argument("-o", "--output", required=True, help="directory to write into")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    talk = read_talk(args.input)
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    if talk.faps is not None:
+        path = out / f"faps{FAP_SUFFIX.get(talk.faps.codec, '.bin')}"
+        path.write_bytes(fap_stream_bytes(talk.faps))
+        written.append(path)
+    if talk.speech is not None:
+        if talk.speech.codec == "g723_1":
+            path = out / "speech.tco"
+            path.write_bytes(b"".join(g723_slot_stream(talk.speech)))
+            written.append(path)
+        path = out / "speech.wav"
+        save_wav(path, decode_speech(talk.speech), talk.speech.sample_rate)
+        written.append(path)
+    if talk.head is not None:
+        for name, data in (("head.bin", talk.head.model), ("texture.jpg", talk.head.texture),
+                           ("background.jpg", talk.head.background),
+                           ("alpha.png", talk.head.alpha)):
+            if data:
+                (out / name).write_bytes(data)
+                written.append(out / name)
+        path = out / "head.ply"
+        save_head(head_from_assets(talk.head), path)
+        written.append(path)
+    for path in written:
+        print(path)
+    return 0

@@ -1,0 +1,211 @@
+"""The conformance runner behind ``mpeg4fa conformance [DIR]``.
+
+A conformance directory holds a ``manifest.json`` with ``entries``; each entry has a
+``kind`` naming the checker that verifies it against the installed library, plus the files
+and expectations that checker needs (paths relative to the directory). The runner returns
+one :class:`EntryResult` per entry with its :class:`Check` outcomes.
+
+Kinds defined here (docs/conformance.md):
+
+* ``fba-golden`` — ``source`` (.fap), ``options`` (:class:`FbaEncoderOptions` fields),
+  ``stream`` (.fba), ``expected`` (.fap), ``sha256``: encoding the source reproduces the
+  stream's bytes, decoding the stream gives exactly the expected values/masks/frames;
+* ``raw-golden`` — the same for the raw FAP stream (``options``: ``drop_other``);
+* ``fba-epf`` — ``input``, ``epf``, ``fba``, ``decoded``, ``sha256`` (the layout of
+  ``shared/data/fba/visage-ref``; entries without ``kind`` that have ``epf`` are this kind):
+  the EPF-driven encoder reproduces the stream, the decoder its reference output;
+* ``fba-resync`` — a damaged ``stream``: strict decoding fails with a typed error,
+  ``errors="resync"`` gives ``expected`` and ``lost`` lost regions.
+
+Adding a kind: write ``check(entry: dict, root: Path) -> list[Check]`` in your module and
+call :func:`register_checker`; either list the module in :data:`CHECKER_MODULES` or give
+the entries a ``"checker_module"`` field naming it (imported on demand).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import json
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mpeg4fa
+from mpeg4fa.errors import FileFormatError, Mpeg4faError
+
+#: Default suite: the repository's ``conformance/`` directory.
+DEFAULT_DIR = Path(mpeg4fa.__file__).resolve().parents[1] / "conformance"
+
+
+@dataclass
+class Check:
+    """One verified property; ``passed`` is None when it could not be run (``detail``)."""
+
+    label: str
+    passed: bool | None
+    detail: str = ""
+
+
+@dataclass
+class EntryResult:
+    name: str
+    kind: str
+    checks: list[Check] = field(default_factory=list)
+
+    @property
+    def passed(self) -> bool:
+        return all(c.passed is not False for c in self.checks) and any(
+            c.passed for c in self.checks)
+
+
+Checker = Callable[[dict, Path], list[Check]]
+_CHECKERS: dict[str, Checker] = {}
+#: Modules imported before a run so that their checkers register themselves.
+CHECKER_MODULES: list[str] = []
+
+
+def register_checker(kind: str, checker: Checker) -> None:
+    """Make ``checker`` verify manifest entries of ``kind``."""
+    _CHECKERS[kind] = checker
+
+
+def resolve(root: Path, rel: str) -> Path:
+    """``rel`` relative to the suite directory, else to the data root two levels up
+    (the visage-ref manifest's paths are relative to ``shared/data``)."""
+    for base in (root, root.parent.parent):
+        if (base / rel).exists():
+            return base / rel
+    return root / rel
+
+
+def sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def entry_kind(entry: dict) -> str:
+    return entry.get("kind") or ("fba-epf" if "epf" in entry else "unknown")
+
+
+def load_manifest(root: Path) -> dict:
+    path = root / "manifest.json"
+    try:
+        manifest = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise FileFormatError("no manifest.json in the conformance directory",
+                              path=str(path)) from None
+    except json.JSONDecodeError as exc:
+        raise FileFormatError(f"invalid JSON: {exc.msg}", path=str(path), line=exc.lineno,
+                              column=exc.colno) from None
+    if not isinstance(manifest.get("entries"), list):
+        raise FileFormatError("manifest has no 'entries' list", path=str(path))
+    return manifest
+
+
+def run_conformance(root: str | Path | None = None) -> list[EntryResult]:
+    """Run every entry of ``root``'s manifest (default :data:`DEFAULT_DIR`)."""
+    root = Path(root) if root is not None else DEFAULT_DIR
+    manifest = load_manifest(root)
+    for module in CHECKER_MODULES:
+        importlib.import_module(module)
+    results = []
+    for i, entry in enumerate(manifest["entries"]):
+        kind = entry_kind(entry)
+        name = entry.get("name") or entry.get("fba") or entry.get("stream") or f"entry {i}"
+        result = EntryResult(str(name), kind)
+        if "checker_module" in entry and kind not in _CHECKERS:
+            importlib.import_module(entry["checker_module"])
+        checker = _CHECKERS.get(kind)
+        if checker is None:
+            result.checks.append(Check("kind", False, f"no checker for kind {kind!r}"))
+        else:
+            try:
+                result.checks.extend(checker(entry, root))
+            except (Mpeg4faError, OSError, KeyError, ValueError) as exc:
+                result.checks.append(Check("run", False, f"{type(exc).__name__}: {exc}"))
+        results.append(result)
+    return results
+
+
+# -- the codec's checkers ----------------------------------------------------------------
+
+def _same(decoded, expected, frame_numbers: bool = True) -> Check:
+    """Decoded and expected FapSequences agree in frame count, values, masks (and frame
+    numbers)."""
+    if len(decoded) != len(expected):
+        return Check("decode", False, f"{len(decoded)} frames, expected {len(expected)}")
+    if decoded.equals(expected, frame_numbers=frame_numbers):
+        return Check("decode", True, f"{len(decoded)} frames")
+    return Check("decode", False, "values, masks or frame numbers differ")
+
+
+def _stream_checks(entry: dict, root: Path, encode, decode) -> list[Check]:
+    from mpeg4fa.fap.fapfile import read_fap
+
+    stream = resolve(root, entry["stream"]).read_bytes()
+    checks = [Check("sha256", sha256(stream) == entry["sha256"], "stored stream bytes")]
+    checks.append(_same(decode(stream), read_fap(resolve(root, entry["expected"]))))
+    source = resolve(root, entry["source"])
+    if source.exists():
+        data = encode(read_fap(source), entry.get("options", {}))
+        checks.append(Check("encode", sha256(data) == entry["sha256"],
+                            f"{len(data)} bytes" + ("" if data == stream else
+                                                    f", stream has {len(stream)}")))
+    else:
+        checks.append(Check("encode", None, f"source {entry['source']} not available"))
+    return checks
+
+
+def _check_fba_golden(entry: dict, root: Path) -> list[Check]:
+    from mpeg4fa.fap.fba_decoder import decode_fba
+    from mpeg4fa.fap.fba_encoder import FbaEncoderOptions, encode_fba
+
+    return _stream_checks(entry, root,
+                          lambda seq, opt: encode_fba(seq, FbaEncoderOptions(**opt)),
+                          lambda data: decode_fba(data).sequence)
+
+
+def _check_raw_golden(entry: dict, root: Path) -> list[Check]:
+    from mpeg4fa.fap.raw import decode_raw, encode_raw
+
+    return _stream_checks(entry, root, lambda seq, opt: encode_raw(seq, **opt), decode_raw)
+
+
+def _check_fba_epf(entry: dict, root: Path) -> list[Check]:
+    from mpeg4fa.fap.epf import encode_with_epf, read_epf
+    from mpeg4fa.fap.fapfile import read_fap
+    from mpeg4fa.fap.fba_decoder import decode_fba
+
+    stream = resolve(root, entry["fba"]).read_bytes()
+    checks = [Check("sha256", sha256(stream) == entry["sha256"], "stored stream bytes")]
+    expected = read_fap(resolve(root, entry["decoded"]))
+    checks.append(_same(decode_fba(stream).sequence, expected, frame_numbers=False))
+    data = encode_with_epf(read_epf(resolve(root, entry["epf"])),
+                           read_fap(resolve(root, entry["input"])))
+    checks.append(Check("encode", sha256(data) == entry["sha256"], f"{len(data)} bytes"))
+    return checks
+
+
+def _check_fba_resync(entry: dict, root: Path) -> list[Check]:
+    from mpeg4fa.fap.fapfile import read_fap
+    from mpeg4fa.fap.fba_decoder import decode_fba
+    from mpeg4fa.fap.fba_syntax import FbaStreamError
+
+    stream = resolve(root, entry["stream"]).read_bytes()
+    checks = [Check("sha256", sha256(stream) == entry["sha256"], "stored stream bytes")]
+    try:
+        decode_fba(stream)
+        checks.append(Check("strict", False, "damaged stream decoded without an error"))
+    except FbaStreamError as exc:
+        checks.append(Check("strict", True, str(exc)))
+    result = decode_fba(stream, errors="resync")
+    checks.append(_same(result.sequence, read_fap(resolve(root, entry["expected"]))))
+    checks.append(Check("lost", len(result.lost) == entry["lost"],
+                        f"{len(result.lost)} lost regions, expected {entry['lost']}"))
+    return checks
+
+
+register_checker("fba-golden", _check_fba_golden)
+register_checker("raw-golden", _check_raw_golden)
+register_checker("fba-epf", _check_fba_epf)
+register_checker("fba-resync", _check_fba_resync)

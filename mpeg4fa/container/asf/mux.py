@@ -1,0 +1,202 @@
+"""ASF muxer: a :class:`Talk` to a real ASF file (paper §5.1; docs/formats/asf.md).
+
+FFmpeg's own ASF muxer cannot write a non-audio/video stream (facts §0.1), so this writer
+is ours. Stream 1 is the G.723.1 speech (Audio Media, WAVEFORMATEX tag 0x0042, one media
+object per 30 ms slot, untransmitted slots as the 1-byte frame 0x03 so that FFmpeg decodes
+the full duration); stream 2 is the FAP stream (Command Media: FFmpeg exposes it as a data
+stream), one media object per FAP access unit. The head assets and stream info travel in
+our Talk header object. Objects under 256 bytes go into compressed payloads (one length
+byte each); larger ones into normal payloads, fragmented across packets when needed.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from mpeg4fa.container.asf import guids
+from mpeg4fa.container.asf.objects import (
+    AUDIO_SPREAD_SPAN1,
+    G723_WAVEFORMAT,
+    AsfError,
+    ContentDescription,
+    DataObjectHeader,
+    FileProperties,
+    HeaderExtension,
+    HeaderObject,
+    SimpleIndex,
+    StreamBitrateProperties,
+    StreamProperties,
+    TalkObject,
+)
+from mpeg4fa.container.asf.packets import (
+    MAX_PAYLOADS,
+    PACKET_HEADER_BYTES,
+    PAYLOAD_HEADER_BYTES,
+    DataPacket,
+    compressed_payload,
+    normal_payload,
+)
+from mpeg4fa.container.talk import Talk
+from mpeg4fa.container.vrt.writer import header_packets
+from mpeg4fa.speech.codecs import g723_slot_stream
+
+SPEECH_STREAM = 1
+FAP_STREAM = 2
+#: Our choice of packet size: large enough that the 63-payload limit rarely bites at these
+#: rates, small enough that the last packet's padding stays small.
+DEFAULT_PACKET_SIZE = 2048
+#: Presentation times include this preroll (ms). Our choice: 0, nothing needs buffering
+#: beyond the header.
+PREROLL_MS = 0
+MAX_COMPRESSED_OBJECT = 255
+
+
+def media_objects(talk: Talk) -> list[tuple[int, int, bytes]]:
+    """(pts ms, stream number, bytes) of every media object, in presentation order."""
+    objects: list[tuple[int, int, bytes]] = []
+    if talk.speech is not None:
+        if talk.speech.codec != "g723_1":
+            raise AsfError(f"{talk.speech.codec} speech cannot go into ASF: FFmpeg maps no "
+                           "WAVEFORMATEX tag to it (facts §0.5); use G.723.1 or a VRT stream")
+        objects += [(k * talk.speech.frame_ms, SPEECH_STREAM, data)
+                    for k, data in enumerate(g723_slot_stream(talk.speech))]
+    if talk.faps is not None:
+        objects += [(talk.faps.pts_ms(u), FAP_STREAM, u.data) for u in talk.faps.units]
+    objects.sort(key=lambda o: (o[0], o[1]))
+    return objects
+
+
+class _Packer:
+    """Greedy packing of media objects into fixed-size packets."""
+
+    def __init__(self, packet_size: int, preroll: int) -> None:
+        self.size, self.preroll = packet_size, preroll
+        self.packets: list[DataPacket] = []
+        self.numbers: dict[int, int] = {}
+        self._new()
+
+    def _new(self) -> None:
+        self.packet: DataPacket | None = None
+        self.groups: dict[int, tuple[int, int, int, int]] = {}  # stream -> (idx, last, delta, n)
+
+    def _current(self, pts: int) -> DataPacket:
+        if self.packet is None:
+            self.packet = DataPacket(pts, 0)
+            self.packets.append(self.packet)
+        return self.packet
+
+    def flush(self) -> None:
+        if self.packet is not None:
+            times = [p.presentation_time - self.preroll for p in self.packet.payloads]
+            self.packet.send_time = min(times)
+            self.packet.duration = min(max(times) - min(times), 0xFFFF)
+        self._new()
+
+    def _number(self, stream: int) -> int:
+        n = self.numbers.get(stream, 0)
+        self.numbers[stream] = n + 1
+        return n
+
+    def add(self, pts: int, stream: int, data: bytes) -> None:
+        if len(data) <= MAX_COMPRESSED_OBJECT:
+            self._add_small(pts, stream, data)
+        else:
+            self._add_large(pts, stream, data)
+
+    def _room(self) -> int:
+        return self.size - (self.packet.used() if self.packet else PACKET_HEADER_BYTES)
+
+    def _add_small(self, pts: int, stream: int, data: bytes) -> None:
+        group = self.groups.get(stream)
+        if group is not None and self._room() >= 1 + len(data):
+            index, last, delta, n = group
+            step = pts - last
+            if (n == 1 and 1 <= step <= 255) or (n > 1 and step == delta):
+                payload = self.packet.payloads[index]
+                payload.replicated = bytes([step])
+                payload.data += bytes([len(data)]) + data
+                self.groups[stream] = (index, pts, step, n + 1)
+                self._number(stream)
+                return
+        cost = PAYLOAD_HEADER_BYTES + 1 + 1 + len(data)
+        if self._room() < cost or (self.packet and len(self.packet.payloads) >= MAX_PAYLOADS):
+            self.flush()
+        packet = self._current(pts)
+        packet.payloads.append(compressed_payload(stream, self._number(stream),
+                                                  pts + self.preroll, 0, [data]))
+        self.groups[stream] = (len(packet.payloads) - 1, pts, 0, 1)
+
+    def _add_large(self, pts: int, stream: int, data: bytes) -> None:
+        number = self._number(stream)
+        offset = 0
+        while offset < len(data):
+            room = self._room() - PAYLOAD_HEADER_BYTES - 8
+            if room < 1 or (self.packet and len(self.packet.payloads) >= MAX_PAYLOADS):
+                self.flush()
+                continue
+            chunk = data[offset:offset + room]
+            packet = self._current(pts)
+            packet.payloads.append(normal_payload(stream, number, len(data), offset,
+                                                  pts + self.preroll, chunk, key=True))
+            self.groups.pop(stream, None)
+            offset += len(chunk)
+
+
+def _index(packets: list[DataPacket], duration_ms: int) -> SimpleIndex:
+    """One entry per second: the last packet that starts at or before that time."""
+    entries = []
+    p = 0
+    for t in range(0, duration_ms + 1, 1000):
+        while p + 1 < len(packets) and packets[p + 1].send_time <= t:
+            p += 1
+        entries.append((p, 1))
+    return SimpleIndex(10_000_000, entries)
+
+
+def mux_asf(talk: Talk, *, packet_size: int = DEFAULT_PACKET_SIZE,
+            preroll_ms: int = PREROLL_MS) -> bytes:
+    """The whole ASF file of ``talk``."""
+    if not 100 <= packet_size <= 65536:
+        raise AsfError(f"packet size {packet_size} outside 100..65536")
+    packer = _Packer(packet_size, preroll_ms)
+    for pts, stream, data in media_objects(talk):
+        packer.add(pts, stream, data)
+    packer.flush()
+    packets = packer.packets
+    duration = talk.duration_ms
+    streams, bitrates = [], {}
+    if talk.speech is not None:
+        streams.append(StreamProperties(guids.AUDIO_MEDIA, guids.AUDIO_SPREAD, SPEECH_STREAM,
+                                        G723_WAVEFORMAT.render(), AUDIO_SPREAD_SPAN1))
+        bitrates[SPEECH_STREAM] = round(talk.speech.payload_bitrate())
+    if talk.faps is not None:
+        streams.append(StreamProperties(guids.COMMAND_MEDIA, guids.NO_ERROR_CORRECTION,
+                                        FAP_STREAM))
+        seconds = max(duration, 1) / 1000
+        bitrates[FAP_STREAM] = round(8 * talk.faps.payload_bytes / seconds)
+    if not streams:
+        raise AsfError("nothing to mux: the talk has neither speech nor FAPs")
+    props = FileProperties(packet_count=len(packets), play_duration=(duration + preroll_ms)
+                           * 10_000, send_duration=duration * 10_000, preroll=preroll_ms,
+                           min_packet_size=packet_size, max_packet_size=packet_size,
+                           max_bitrate=sum(bitrates.values()))
+    children = [props, HeaderExtension()]
+    if talk.title:
+        children.append(ContentDescription(title=talk.title))
+    children += streams
+    children.append(StreamBitrateProperties(bitrates))
+    children.append(TalkObject(b"".join(p.render() for p in header_packets(talk))))
+    header = HeaderObject(children)
+    data_size = DataObjectHeader.SIZE + len(packets) * packet_size
+    index = _index(packets, duration).render()
+    props.file_size = len(header.render()) + data_size + len(index)
+    body = b"".join(p.render(packet_size) for p in packets)
+    return header.render() + DataObjectHeader(data_size, bytes(16), len(packets)).render() + \
+        body + index
+
+
+def write_asf(talk: Talk, path: str | Path, **kwargs) -> int:
+    """Write ``talk`` as an ASF file; return its size in bytes."""
+    data = mux_asf(talk, **kwargs)
+    Path(path).write_bytes(data)
+    return len(data)

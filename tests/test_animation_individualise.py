@@ -1,0 +1,82 @@
+"""Individualisation: the Grace Hopper default head and the photo point file."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from mpeg4fa.animation.individualise import (
+    DEFAULT_POINTS,
+    PhotoPointsError,
+    contour_alpha,
+    individualise_files,
+    load_photo_points,
+)
+from mpeg4fa.fdp.generic_head import generic_head
+from mpeg4fa.fdp.head_model import DATA_DIR, default_head
+
+
+def test_feature_points_land_on_the_photo_positions():
+    head = default_head()
+    pts = load_photo_points(DEFAULT_POINTS)
+    h, w = head.texture.shape[:2]
+    for label, px in pts["feature_points"].items():
+        uv = head.uv[head.feature_points[label]]
+        np.testing.assert_allclose(uv * [w, h], px, atol=0.05, err_msg=label)
+
+
+def test_default_head_is_the_photo_with_a_scaled_generic_depth():
+    head, gen = default_head(), generic_head()
+    assert head.texture.shape == (600, 512, 3)
+    assert head.name == "grace_hopper"
+    g_depth = np.ptp(gen.vertices[:, 2])
+    ratio = np.ptp(head.vertices[:, 2]) / g_depth
+    assert 0.8 < ratio < 1.3
+    # depth is a uniform scaling of the generic depth
+    nz = gen.vertices[:, 2] > 1
+    r = head.vertices[nz, 2] / gen.vertices[nz, 2]
+    assert np.ptp(r) < 0.02
+    assert head.plane_z < head.vertices[:, 2].min()
+
+
+def test_alpha_is_one_inside_zero_outside_with_a_linear_ramp():
+    a = contour_alpha(np.array([[10.0, 10.0], [50.0, 10.0], [50.0, 50.0], [10.0, 50.0]]),
+                      60, 60, ramp=4.0)
+    assert a[30, 30] == 255 and a[2, 2] == 0 and a[30, 57] == 0
+    row = a[30, 5:16].astype(int)
+    assert np.all(np.diff(row) >= 0)
+    ramp = row[(row > 0) & (row < 255)]
+    assert 3 <= len(ramp) <= 5
+    steps = np.diff(ramp)
+    assert steps.max() - steps.min() <= 1  # linear
+
+
+def test_default_alpha_separates_person_and_background():
+    head = default_head()
+    a = head.alpha
+    assert a[10, 480] == 0          # sky, top right
+    assert a[100, 40] == 0          # flag
+    assert a[250, 265] == 255       # face
+    assert a[550, 256] == 255       # uniform
+    assert 0 < (a[(a > 0) & (a < 255)]).size < 0.05 * a.size
+
+
+def test_bad_point_files(tmp_path):
+    p = tmp_path / "pts.json"
+    p.write_text(json.dumps({"format": "other"}))
+    with pytest.raises(PhotoPointsError, match="format"):
+        load_photo_points(p)
+    data = json.loads(DEFAULT_POINTS.read_text())
+    data["feature_points"]["99.1"] = [1, 2]
+    p.write_text(json.dumps(data))
+    with pytest.raises(PhotoPointsError, match="99.1"):
+        load_photo_points(p)
+    data = json.loads(DEFAULT_POINTS.read_text())
+    del data["feature_points"]["3.5"]
+    p.write_text(json.dumps(data))
+    with pytest.raises(PhotoPointsError, match="3.5"):
+        individualise_files(DATA_DIR / "grace_hopper.jpg", p)
+    with pytest.raises(PhotoPointsError, match="cannot read"):
+        load_photo_points(tmp_path / "missing.json")

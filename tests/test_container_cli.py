@@ -1,0 +1,64 @@
+"""``mpeg4fa mux`` / ``demux`` / ``inspect`` on .vrt and .asf, with a real FAP file, real
+speech encoding and the default head."""
+
+from __future__ import annotations
+
+import json
+
+import av
+import pytest
+
+from mpeg4fa.cli import main
+from mpeg4fa.container.files import read_talk
+from mpeg4fa.container.payloads import fap_stream_bytes, fap_track
+from mpeg4fa.fap.fapfile import read_fap
+from mpeg4fa.speech.audio import save_wav
+from mpeg4fa.speech.silence import speech_like_signal
+
+
+@pytest.fixture(scope="module")
+def inputs(tmp_path_factory, shared_data):
+    d = tmp_path_factory.mktemp("mux")
+    save_wav(d / "speech.wav", speech_like_signal(4.0, 16000, ((1.5, 2.5),)), 16000)
+    return shared_data / "fap" / "xface" / "anger.fap", d / "speech.wav", d
+
+
+@pytest.mark.parametrize("suffix", [".vrt", ".asf"])
+def test_mux_demux_inspect(inputs, suffix, capsys):
+    fap, wav, d = inputs
+    out = d / f"talk{suffix}"
+    assert main(["mux", "--faps", str(fap), "--speech", str(wav), "-o", str(out)]) == 0
+    talk = read_talk(out)
+    expected = fap_track(read_fap(fap), "arith")
+    assert talk.faps.units == expected.units and talk.faps.config == expected.config
+    assert talk.head is not None and len(talk.head.texture) > 1000
+    assert main(["demux", str(out), "-o", str(d / f"demux{suffix}")]) == 0
+    fba = (d / f"demux{suffix}" / "faps.fba").read_bytes()
+    assert fba == fap_stream_bytes(expected)
+    for name in ("speech.wav", "speech.tco", "head.ply", "texture.jpg", "alpha.png"):
+        assert (d / f"demux{suffix}" / name).is_file()
+    with av.open(str(d / f"demux{suffix}" / "speech.wav")) as c:
+        assert abs(float(c.duration) / 1e6 - 4.0) < 0.05
+    capsys.readouterr()
+    assert main(["inspect", str(out), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["format"] == suffix[1:] and abs(info["duration"] - 4.32) < 0.5
+    kinds = {s["type"]: s for s in info["streams"]}
+    assert kinds["audio"]["codec"] == "g723_1" and kinds["data"]["codec"] == "arith"
+    assert all(s["bitrate"] > 0 for s in info["streams"])
+    assert info["header_bytes"] > 10000
+
+
+def test_mux_opus_vrt_and_errors(inputs, capsys):
+    fap, wav, d = inputs
+    out = d / "opus.vrt"
+    assert main(["mux", "--faps", str(fap), "--speech", str(wav), "--speech-codec", "opus",
+                 "-o", str(out)]) == 0
+    assert read_talk(out).speech.codec == "opus"
+    assert main(["mux", "--faps", str(fap), "--speech", str(wav), "--speech-codec", "opus",
+                 "-o", str(d / "opus.asf")]) == 2
+    assert main(["mux", "--faps", str(fap), "-o", str(d / "talk.mp4")]) == 2
+    bad = d / "bad.vrt"
+    bad.write_bytes(out.read_bytes()[:500])
+    assert main(["demux", str(bad), "-o", str(d / "bad")]) == 2
+    assert "cut at byte 500" in capsys.readouterr().err

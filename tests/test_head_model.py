@@ -1,0 +1,191 @@
+"""Head model record: the committed generic mask, files and the compact blob."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from mpeg4fa.fdp.generic_head import build_generic_head, generic_head
+from mpeg4fa.fdp.head_model import (
+    REGIONS,
+    HeadModel,
+    HeadModelError,
+    default_head,
+    load_head,
+    save_head,
+)
+
+
+def _signed_areas(v: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    a, b, c = v[tri[:, 0], :2], v[tri[:, 1], :2], v[tri[:, 2], :2]
+    return 0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1])
+                  - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+
+
+def _boundary_loops(tri: np.ndarray) -> list[list[int]]:
+    edges: dict[tuple[int, int], int] = {}
+    for t in tri:
+        for a, b in ((t[0], t[1]), (t[1], t[2]), (t[2], t[0])):
+            key = (min(a, b), max(a, b))
+            edges[key] = edges.get(key, 0) + 1
+    assert max(edges.values()) <= 2, "non-manifold edge"
+    boundary = [e for e, n in edges.items() if n == 1]
+    nxt: dict[int, list[int]] = {}
+    for a, b in boundary:
+        nxt.setdefault(a, []).append(b)
+        nxt.setdefault(b, []).append(a)
+    assert all(len(n) == 2 for n in nxt.values()), "boundary is not a set of simple loops"
+    loops, seen = [], set()
+    for start in nxt:
+        if start in seen:
+            continue
+        loop, prev, cur = [start], None, start
+        seen.add(start)
+        while True:
+            a, b = nxt[cur]
+            step = a if a != prev else b
+            if step == start:
+                break
+            loop.append(step)
+            seen.add(step)
+            prev, cur = cur, step
+        loops.append(loop)
+    return loops
+
+
+def test_committed_generic_head_is_what_the_generator_builds():
+    built, stored = build_generic_head(), generic_head()
+    np.testing.assert_array_equal(built.vertices, stored.vertices)
+    np.testing.assert_array_equal(built.triangles, stored.triangles)
+    np.testing.assert_array_equal(built.regions, stored.regions)
+    np.testing.assert_array_equal(built.static, stored.static)
+    assert built.feature_points == stored.feature_points
+
+
+def test_generic_head_shape_and_labels():
+    h = generic_head()
+    assert 800 <= len(h.triangles) <= 1000
+    assert set(np.unique(h.regions)) == set(range(len(REGIONS)))
+    for label in ("2.1", "2.2", "2.3", "2.4", "2.5", "3.1", "3.3", "3.5", "3.6", "4.1", "4.6",
+                  "5.1", "8.1", "8.2", "8.3", "8.4", "9.3", "9.15"):
+        assert label in h.feature_points
+    # the lips touch in the neutral face but are separate vertices (the mouth slit)
+    i2, i3 = h.feature_points["2.2"], h.feature_points["2.3"]
+    assert i2 != i3
+    np.testing.assert_array_equal(h.vertices[i2], h.vertices[i3])
+    # the neck joint lies behind the face, below the mouth
+    assert h.neck_joint[2] < h.vertices[h.feature_points["9.3"], 2]
+    assert h.neck_joint[1] < h.vertices[h.feature_points["2.2"], 1]
+
+
+def test_generic_mesh_is_a_clean_disc_with_a_mouth_slit():
+    h = generic_head()
+    areas = _signed_areas(h.vertices, h.triangles)
+    assert areas.min() > 0.2, "every triangle counter-clockwise and not degenerate"
+    loops = sorted(_boundary_loops(h.triangles), key=len)
+    assert len(loops) == 2  # the rim and the slit between the lips; eyes are not holes
+    slit = set(loops[0])
+    fp = h.feature_points
+    assert {fp["2.2"], fp["2.3"], fp["2.4"], fp["2.5"]} <= slit
+    rim = np.array(loops[1])
+    assert np.all(h.vertices[rim, 2] == 0.0)
+    assert h.static[rim[h.vertices[rim, 1] > 0]].all()  # the hindbrain rim never moves
+    assert h.static[h.regions == REGIONS.index("hindbrain")].any()
+    assert h.static[h.regions == REGIONS.index("neck")].any()
+    used = np.zeros(len(h.vertices), bool)
+    used[h.triangles] = True
+    assert used.all()
+
+
+def test_blob_round_trip_is_exact_and_small():
+    h = default_head()
+    blob = h.to_bytes()
+    assert len(blob) < 8000
+    back = HeadModel.from_bytes(blob, h.texture, h.alpha)
+    np.testing.assert_array_equal(back.vertices, h.vertices)
+    np.testing.assert_array_equal(back.uv, h.uv)
+    np.testing.assert_array_equal(back.triangles, h.triangles)
+    np.testing.assert_array_equal(back.regions, h.regions)
+    np.testing.assert_array_equal(back.static, h.static)
+    np.testing.assert_array_equal(back.neck_joint, h.neck_joint)
+    assert back.feature_points == h.feature_points
+    assert (back.pixel_mm, back.plane_z, back.name) == (h.pixel_mm, h.plane_z, h.name)
+    assert back.to_bytes() == blob
+    # without its texture the blob still carries the geometry (uv from the projection)
+    bare = HeadModel.from_bytes(blob)
+    np.testing.assert_array_equal(bare.uv, h.uv)
+    assert bare.texture is None
+
+
+def test_blob_of_a_generic_head_keeps_explicit_uv():
+    h = generic_head()
+    back = HeadModel.from_bytes(h.to_bytes())
+    np.testing.assert_allclose(back.uv, h.uv, atol=1.0 / 65535)
+    np.testing.assert_allclose(back.vertices, h.vertices, atol=1.0 / 128)
+
+
+@pytest.mark.parametrize("bad, what", [
+    (b"XXXX" + bytes(20), "magic"),
+    (b"M4HM\x02\x00" + bytes(10), "version"),
+    (b"M4HM\x01\x00\xff\xff\xff\x7f" + bytes(10), "exceeds"),
+])
+def test_blob_header_errors(bad, what):
+    with pytest.raises(HeadModelError, match=what):
+        HeadModel.from_bytes(bad)
+
+
+def test_blob_truncated_and_texture_mismatch():
+    h = default_head()
+    blob = h.to_bytes()
+    with pytest.raises(HeadModelError, match="truncated|inflates"):
+        HeadModel.from_bytes(blob[:-10])
+    with pytest.raises(HeadModelError, match="texture is"):
+        HeadModel.from_bytes(blob, np.zeros((10, 10, 3), np.uint8))
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.data())
+def test_corrupted_blobs_raise_only_head_model_errors(data):
+    blob = bytearray(default_head().to_bytes())
+    for _ in range(data.draw(st.integers(1, 4))):
+        i = data.draw(st.integers(0, len(blob) - 1))
+        blob[i] = data.draw(st.integers(0, 255))
+    try:
+        HeadModel.from_bytes(bytes(blob))
+    except HeadModelError:
+        pass
+
+
+@pytest.mark.parametrize("ext", [".ply", ".obj", ".glb"])
+def test_save_and_load_round_trip(tmp_path, ext):
+    h = default_head()
+    path = tmp_path / f"head{ext}"
+    save_head(h, path)
+    back = load_head(path)
+    np.testing.assert_array_equal(back.vertices, h.vertices)
+    np.testing.assert_array_equal(back.triangles, h.triangles)
+    np.testing.assert_allclose(back.uv, h.uv, atol=1e-6)
+    np.testing.assert_array_equal(back.texture, h.texture)
+    np.testing.assert_array_equal(back.alpha, h.alpha)
+    assert back.feature_points == h.feature_points
+    assert back.to_bytes() == h.to_bytes()
+
+
+def test_load_errors_name_the_file(tmp_path):
+    path = tmp_path / "head.ply"
+    save_head(generic_head(), path)
+    (tmp_path / "head.json").write_text("{not json")
+    with pytest.raises(HeadModelError, match="head.json"):
+        load_head(path)
+
+
+def test_texture_and_alpha_bytes():
+    h = default_head()
+    tex = HeadModel.texture_from_jpeg(h.texture_jpeg(85))
+    assert tex.shape == h.texture.shape
+    assert np.abs(tex.astype(int) - h.texture).mean() < 6
+    np.testing.assert_array_equal(HeadModel.alpha_from_bytes(h.alpha_bytes()), h.alpha)
+    with pytest.raises(HeadModelError):
+        HeadModel.texture_from_jpeg(b"not a jpeg")

@@ -1,0 +1,391 @@
+"""The browser player in Debian's Chromium (headless, WebGL on SwiftShader), driven by Selenium.
+
+Checks the JavaScript ports against the Python code they mirror — FBA decoder, VRT parser,
+head-model parser, deformation — and the player itself: frames drawn on the canvas change
+with the FAPs and resemble the Python rasteriser's picture, G.723.1 talks arrive as Opus,
+the audio the page plays is where the animation says it is (within 40 ms).
+"""
+
+from __future__ import annotations
+
+import base64
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mpeg4fa.animation.animator import FaceAnimator, default_camera
+from mpeg4fa.container.talk import FapTrack, FapUnit, HeadAssets, Talk
+from mpeg4fa.container.vrt import mux_vrt, read_vrt
+from mpeg4fa.fap.fapfile import read_fap
+from mpeg4fa.fap.fba_decoder import decode_fba
+from mpeg4fa.fap.fba_encoder import FbaEncoderOptions, encode_fba, encode_fba_packets
+from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, FapSequence, VisemeParams
+from mpeg4fa.fdp.head_model import HeadModel, default_head
+from mpeg4fa.render import render
+from mpeg4fa.speech.audio import load_audio
+from mpeg4fa.speech.codecs import decode_speech, encode_speech
+from mpeg4fa.web.browser import Browser
+from mpeg4fa.web.server import ServerThread
+
+DEMO = Path(__file__).resolve().parents[1] / "mpeg4fa" / "data" / "demo" / "demo.flac"
+FPS = 25.0
+
+B64 = "const bytes = (s) => Uint8Array.from(atob(s), (c) => c.charCodeAt(0));"
+
+
+def b64(data: bytes) -> str:
+    return base64.b64encode(data).decode("ascii")
+
+
+def talking_sequence(n: int) -> FapSequence:
+    """A synthetic talk: visemes, an expression, jaw, lips, eyelids, eyeballs, head turns."""
+    t = np.arange(n) / FPS
+    seq = FapSequence.empty(n, FPS)
+    seq.mask[:, [0, 1, 2, 18, 19, 22, 23, 47, 48, 49, 51, 52]] = True
+    seq.viseme[:, 0] = (np.arange(n) // 3) % 15
+    seq.viseme[:, 1] = (np.arange(n) // 3 + 4) % 15
+    seq.viseme[:, 2] = (31 + 31 * np.sin(2 * np.pi * t)).astype(int)
+    seq.expression[:, 0] = 1
+    seq.expression[:, 1] = (np.arange(n) * 2) % 64
+    seq.values[:, 2] = (300 + 300 * np.sin(2 * np.pi * 1.5 * t)).astype(int)  # open_jaw
+    seq.values[:, 18] = seq.values[:, 19] = (np.arange(n) % 40 == 0) * 900  # blinks
+    seq.values[:, 22] = seq.values[:, 23] = (20000 * np.sin(t)).astype(int)  # eyeballs
+    seq.values[:, 47] = (15000 * np.sin(0.7 * t)).astype(int)  # head pitch
+    seq.values[:, 48] = (30000 * np.sin(0.5 * t)).astype(int)  # yaw
+    seq.values[:, 49] = (8000 * np.sin(0.3 * t)).astype(int)  # roll
+    seq.values[:, 51] = (-100 * np.sin(3 * t)).astype(int)
+    seq.values[:, 52] = (150 * np.sin(2 * t)).astype(int)
+    return seq
+
+
+@pytest.fixture(scope="module")
+def head() -> HeadModel:
+    return default_head()
+
+
+@pytest.fixture(scope="module")
+def talks(tmp_path_factory, head: HeadModel) -> dict:
+    root = tmp_path_factory.mktemp("talks")
+    pcm = load_audio(DEMO, sample_rate=8000)[:8000 * 4]
+    seq = talking_sequence(100)
+    config, packets = encode_fba_packets(seq, FbaEncoderOptions(quant=1, intra_period=25))
+    faps = FapTrack("arith", FPS, [FapUnit(i, p) for i, p in enumerate(packets)], config)
+    assets = HeadAssets(head.to_bytes(), head.texture_jpeg(), b"", head.alpha_bytes())
+    out = {"root": root, "seq": seq, "head_blob": assets.model}
+    for name, codec in (("opus", "opus"), ("g723", "g723_1")):
+        speech = encode_speech(pcm, 8000, codec)
+        data = mux_vrt(Talk(speech, faps, assets, f"test talk ({codec})"))
+        (root / f"{name}.vrt").write_bytes(data)
+        out[name] = data
+        out[f"{name}_speech"] = speech
+    return out
+
+
+@pytest.fixture(scope="module")
+def page(talks):
+    with ServerThread(talks["root"]) as server, Browser(700, 700) as browser:
+        browser.driver.get(server.url + "/")
+        browser.run_async("while (!window.mpeg4fa) await new Promise(r => setTimeout(r, 50));"
+                          "return true;")
+        yield browser
+
+
+def js_decode(page: Browser, streams: list[bytes]) -> list[dict]:
+    return page.run_async(B64 + """
+      const { FbaDecoder } = await import('/static/js/fba.js');
+      const tables = await (await fetch('/api/fap-tables')).json();
+      return arguments[0].map((s) => {
+        const frames = new FbaDecoder(tables).decodeStream(bytes(s));
+        return { values: frames.map((f) => Array.from(f.values)),
+                 mask: frames.map((f) => Array.from(f.mask)),
+                 viseme: frames.map((f) => f.viseme || [0, 0, 0, 0]),
+                 expression: frames.map((f) => f.expression || [0, 0, 0, 0, 0, 0]),
+                 pts: frames.map((f) => f.pts) };
+      });""", [b64(s) for s in streams])
+
+
+def assert_same_sequence(js: dict, seq: FapSequence, name: str) -> None:
+    mask = np.array(js["mask"], bool).reshape(-1, 68)
+    values = np.array(js["values"]).reshape(-1, 68)
+    assert mask.shape == seq.mask.shape, name
+    assert (mask == seq.mask).all(), name
+    assert (np.where(mask, values, 0) == np.where(seq.mask, seq.values, 0)).all(), name
+    vis, exp = seq.mask[:, 0], seq.mask[:, 1]
+    assert (np.array(js["viseme"])[vis] == seq.viseme[vis]).all(), name
+    assert (np.array(js["expression"])[exp] == seq.expression[exp]).all(), name
+
+
+def test_js_fba_decoder_equals_reference_decoder_output(page, shared_data: Path):
+    """All 45 third-party VisageSDK streams decode in the browser to the public decoder's
+    output (values, masks, FAP 1/2 fields, frame count)."""
+    ref = shared_data / "fba" / "visage-ref"
+    streams = sorted(ref.glob("*.fba"))
+    assert len(streams) == 45
+    results = js_decode(page, [p.read_bytes() for p in streams])
+    for path, js in zip(streams, results, strict=True):
+        assert_same_sequence(js, read_fap(path.with_name(path.stem + ".dec.fap")), path.name)
+
+
+def test_js_fba_decoder_equals_python_decoder(page, shared_data: Path):
+    """Our Python decoder and the JS port agree frame by frame (values and pts) on the
+    third-party streams and on streams of our encoder over its options."""
+    streams = [p.read_bytes() for p in sorted((shared_data / "fba" / "visage-ref")
+                                                .glob("*.q8.fba"))]
+    seq = talking_sequence(80)
+    seq.frame_numbers = np.arange(80) + (np.arange(80) >= 40) * 3  # a skip of 3 frames
+    for opts in (FbaEncoderOptions(quant=1, intra_period=0),
+                 FbaEncoderOptions(quant=8, intra_period=10, time_codes=True),
+                 FbaEncoderOptions(quant=31, intra_period=7, minmax="auto",
+                                   explicit_mask_type=2),
+                 FbaEncoderOptions(quant=0, intra_period=30, start_codes=False)):
+        streams.append(encode_fba(seq, opts))
+    for path in sorted((shared_data / "fap" / "xface").glob("*.fap"))[:3]:
+        streams.append(encode_fba(read_fap(path), FbaEncoderOptions(quant=4)))
+    results = js_decode(page, streams)
+    for k, (data, js) in enumerate(zip(streams, results, strict=True)):
+        py = decode_fba(data)
+        assert_same_sequence(js, py.sequence, f"stream {k}")
+        np.testing.assert_allclose(np.array(js["pts"]) / 1000.0, py.pts, atol=1e-9,
+                                   err_msg=f"stream {k}")
+
+
+def test_js_vrt_parser_equals_python_reader(page, talks):
+    """Fed in awkward chunk sizes, with one packet damaged, the JS parser yields what the
+    Python reader yields: header size, every speech frame and FAP unit, the same drop."""
+    data = bytearray(talks["opus"])
+    py = read_vrt(bytes(data))
+    victim = py.packets[len(py.packets) // 2]
+    data[victim.offset + 14] ^= 0xFF  # corrupt a payload byte: CRC mismatch
+    damaged = read_vrt(bytes(data))
+    assert len(damaged.drops) == 1
+    for chunk in (7, 4096):
+        js = page.run_async(B64 + """
+          const { VrtParser } = await import('/static/js/vrt.js');
+          const data = bytes(arguments[0]);
+          const p = new VrtParser(1 << 17);
+          const events = [];
+          for (let i = 0; i < data.length; i += arguments[1]) {
+            events.push(...p.push(data.subarray(i, i + arguments[1])));
+          }
+          events.push(...p.close());
+          const hex = (u) => Array.from(u, (b) => b.toString(16).padStart(2, '0')).join('');
+          const media = events.filter((e) => e.type === 'media');
+          const header = events.find((e) => e.type === 'header');
+          return { headerBytes: header.headerBytes, title: header.info.title,
+                   speech: media.flatMap((m) => m.speech.map((u) => [u.index, hex(u.data)])),
+                   faps: media.flatMap((m) => m.faps.map((u) => [u.index, hex(u.data)])),
+                   drops: events.filter((e) => e.type === 'drop').map((d) => [d.offset, d.size]),
+                   ended: p.ended };
+        """, b64(bytes(data)), chunk)
+        talk = damaged.talk
+        assert js["headerBytes"] == damaged.header_bytes
+        assert js["title"] == talk.title
+        assert js["speech"] == [[f.index, f.data.hex()] for f in talk.speech.frames]
+        assert js["faps"] == [[u.index, u.data.hex()] for u in talk.faps.units]
+        assert js["drops"] == [[d.offset, d.size] for d in damaged.drops]
+        assert js["ended"]
+
+
+def test_js_head_model_parser_equals_python(page, talks):
+    blob = talks["head_blob"]
+    py = HeadModel.from_bytes(blob)
+    js = page.run_async(B64 + """
+      const { parseHeadModel } = await import('/static/js/headmodel.js');
+      const h = await parseHeadModel(bytes(arguments[0]));
+      return { vertices: Array.from(h.vertices), triangles: Array.from(h.triangles),
+               uv: Array.from(h.uv), regions: Array.from(h.regions),
+               static: Array.from(h.static), fp: Object.fromEntries(h.featurePoints),
+               neck: h.neckJoint, pixelMm: h.pixelMm, origin: h.imageOrigin,
+               planeZ: h.planeZ, size: h.textureSize };
+    """, b64(blob))
+    assert np.array_equal(np.array(js["vertices"], np.float32).reshape(-1, 3), py.vertices)
+    assert np.array_equal(np.array(js["triangles"]).reshape(-1, 3), py.triangles)
+    assert np.array_equal(np.array(js["uv"], np.float32).reshape(-1, 2), py.uv)
+    assert np.array_equal(js["regions"], py.regions)
+    assert np.array_equal(np.array(js["static"], bool), py.static)
+    assert js["fp"] == py.feature_points
+    assert np.array_equal(np.array(js["neck"], np.float32), py.neck_joint)
+    assert js["planeZ"] == py.plane_z and js["pixelMm"] == py.pixel_mm
+
+
+def test_js_deformation_equals_python_animator(page, talks, head):
+    """The browser's plane, cavity and mask vertices equal FaceAnimator.meshes (within
+    float32 rounding) for frames mixing visemes, expressions, jaw, lids, eyeballs, rotation."""
+    anim = FaceAnimator(head)
+    seq = talks["seq"]
+    picks = [0, 7, 13, 33, 58, 77, 99]
+    frames = []
+    for i in picks:
+        f = seq[i]
+        frames.append({"values": f.values.tolist(), "mask": f.mask.astype(int).tolist(),
+                       "viseme": list(f.viseme.as_tuple()),
+                       "expression": list(f.expression.as_tuple())})
+    extra = FapFrame.from_dict({3: 800, 19: 1000, 20: -300, 24: -40000, 26: 25000,
+                                48: -20000, 49: 45000, 50: -12000, 31: 200, 60: -90},
+                               viseme=VisemeParams(9, 3, 20),
+                               expression=ExpressionParams(6, 63, 2, 30))
+    frames.append({"values": extra.values.tolist(), "mask": extra.mask.astype(int).tolist(),
+                   "viseme": list(extra.viseme.as_tuple()),
+                   "expression": list(extra.expression.as_tuple())})
+    js = page.run_async("""
+      const { FaceAnimator } = await import('/static/js/deform.js');
+      const { parseHeadModel } = await import('/static/js/headmodel.js');
+      const talk = await (await fetch('/talks/opus.vrt')).arrayBuffer();
+      const { VrtParser } = await import('/static/js/vrt.js');
+      const header = new VrtParser().push(new Uint8Array(talk)).find((e) => e.type === 'header');
+      const head = await parseHeadModel(header.assets.model);
+      const rig = await (await fetch('/api/rig/opus.vrt')).json();
+      const anim = new FaceAnimator(head, rig);
+      return arguments[0].map((f) => {
+        const m = anim.meshes(f);
+        return [Array.from(m.plane), Array.from(m.cavity), Array.from(m.mask)];
+      });
+    """, frames)
+    for k, got in enumerate(js):
+        frame = extra if k == len(picks) else seq[picks[k]]
+        want = anim.meshes(frame)
+        for part, mesh in zip(got, want, strict=True):
+            err = np.abs(np.array(part).reshape(-1, 3) - mesh.vertices).max()
+            assert err < 1e-3, (k, err)
+
+
+def canvas_pixels(page: Browser, script: str) -> np.ndarray:
+    """Run ``script`` (with ``p`` = the player) and return the canvas as (H, W, 3) uint8."""
+    out = page.run_async("const p = window.mpeg4fa.player;" + script + """
+      const px = p.renderer.pixels();
+      let s = ''; for (let i = 0; i < px.length; i += 8192)
+        s += String.fromCharCode(...px.subarray(i, i + 8192));
+      return [btoa(s), p.canvas.width, p.canvas.height];""")
+    raw = np.frombuffer(base64.b64decode(out[0]), np.uint8)
+    return raw.reshape(out[2], out[1], 4)[..., :3]
+
+
+SHOW = """
+  const m = p.animator.meshes(p.frames[arguments[0]]);
+  p.renderer.updateVertices(p.planeMesh, m.plane);
+  p.renderer.updateVertices(p.cavityMesh, m.cavity);
+  p.renderer.updateVertices(p.maskMesh, m.mask);
+  p.renderer.draw(p.meshes);
+"""
+
+
+def test_player_draws_frames_that_follow_the_faps(page, talks, head):
+    """Load a talk; the canvas shows the head (like the Python rasteriser's picture), and
+    frames with different FAPs draw different mouths and head poses."""
+    stats = page.run_async("""
+      const p = window.mpeg4fa.player;
+      p.canvas.width = 256; p.canvas.height = 256;
+      return await p.load('/talks/opus.vrt', { autoplay: false });""")
+    assert not stats["errors"]
+    assert stats["headerBytes"] == read_vrt(talks["opus"]).header_bytes
+
+    def shot(i: int) -> np.ndarray:
+        return page.run_async("const p = window.mpeg4fa.player;" + SHOW + """
+          const px = p.renderer.pixels();
+          let s = ''; for (let i = 0; i < px.length; i += 8192)
+            s += String.fromCharCode(...px.subarray(i, i + 8192));
+          return btoa(s);""", i)
+
+    def pixels(i: int) -> np.ndarray:
+        raw = np.frombuffer(base64.b64decode(shot(i)), np.uint8)
+        return raw.reshape(256, 256, 4)[..., :3]
+
+    frame0 = pixels(0)
+    for i in (20, 60):
+        changed = np.abs(pixels(i).astype(int) - frame0.astype(int)).max(axis=2) > 40
+        assert changed.mean() > 0.002, i
+    assert np.array_equal(pixels(0), frame0)  # same FAPs, same picture
+    # the browser's picture resembles the reference rasteriser's
+    anim = FaceAnimator(head)
+    ref = render(anim.meshes(talks["seq"][0]), default_camera(head), 256, 256,
+                 background=(128, 128, 128))
+    corr = np.corrcoef(ref.reshape(-1).astype(float), frame0.reshape(-1).astype(float))[0, 1]
+    assert corr > 0.9, corr
+
+
+def test_audio_and_animation_stay_within_40ms(page, talks):
+    """Play a talk while recording what Web Audio plays (with its context time): the speech
+    is heard at the talk times the Python decoder gives it, and every drawn frame is the
+    one for the audio clock's time, both within 40 ms."""
+    result = page.run_async("""
+      const p = window.mpeg4fa.player;
+      const src = `class Rec extends AudioWorkletProcessor {
+        process(inputs) { const ch = inputs[0][0];
+          if (ch) this.port.postMessage([currentTime, ch.slice(0)]); return true; } }
+        registerProcessor('rec', Rec);`;
+      await p.ctx.audioWorklet.addModule(URL.createObjectURL(new Blob([src],
+        { type: 'text/javascript' })));
+      const blocks = [];
+      await p.load('/talks/opus.vrt', { autoplay: false });
+      const rec = new AudioWorkletNode(p.ctx, 'rec');
+      rec.port.onmessage = (e) => blocks.push(e.data);
+      p.speech.output.connect(rec);
+      const sink = new GainNode(p.ctx, { gain: 0 });  // keeps the recorder pulled
+      rec.connect(sink).connect(p.ctx.destination);
+      p.play();
+      while (p.clock.now() < 4.1) await new Promise((r) => setTimeout(r, 100));
+      p.playing = false;
+      const t0 = p.clock.t0;
+      const rate = p.ctx.sampleRate;
+      const pcm = new Float32Array(blocks.reduce((n, b) => n + b[1].length, 0));
+      let at = 0;
+      for (const b of blocks) { pcm.set(b[1], at); at += b[1].length; }
+      let s = ''; const u8 = new Uint8Array(pcm.buffer);
+      for (let i = 0; i < u8.length; i += 8192) {
+        s += String.fromCharCode(...u8.subarray(i, i + 8192));
+      }
+      return { start: blocks.length ? blocks[0][0] - t0 : null, rate, pcm: btoa(s),
+               avLog: p.stats.avLog, drawn: p.stats.framesDrawn, late: p.speech.late,
+               scheduled: p.speech.scheduled, errors: p.stats.errors.concat(p.speech.errors) };
+    """)
+    assert not result["errors"]
+    assert result["scheduled"] > 50 and result["late"] == 0
+    # animation: every drawn frame is the frame of the audio clock's time
+    log = np.array(result["avLog"])
+    log = log[log[:, 0] < len(talks["seq"]) / FPS]  # while there are FAP frames
+    assert len(log) > 20
+    assert np.abs(log[:, 0] - log[:, 1]).max() <= 0.040
+    # audio: the recorded output lines up with the Python decoder's speech
+    rate = result["rate"]
+    heard = np.frombuffer(base64.b64decode(result["pcm"]), np.float32)
+    ref = decode_speech(talks["opus_speech"])  # 8 kHz, talk time 0 at sample 0
+
+    def envelope(x: np.ndarray, sr: float) -> np.ndarray:
+        """RMS in 10 ms windows."""
+        w = int(round(sr / 100))
+        n = len(x) // w
+        return np.sqrt((x[:n * w].astype(np.float64) ** 2).reshape(n, w).mean(axis=1))
+
+    e_ref, e_heard = envelope(ref, 8000), envelope(heard, rate)
+    # window w of the recording starts at talk time start + w·10 ms
+    shift = int(round(-result["start"] * 100))
+    assert shift >= 0  # the recorder ran before talk time 0
+
+    def score(lag: int) -> float:
+        seg = e_heard[shift + lag:shift + lag + 300]
+        return float(np.corrcoef(seg, e_ref[:len(seg)])[0, 1])
+
+    lags = range(-10, 11)  # 10 ms steps
+    best = max(lags, key=score)
+    assert score(best) > 0.8, score(best)
+    assert abs(best) * 10 <= 40, best
+
+
+def test_g723_talk_plays_as_opus(page, talks):
+    """Browsers have no G.723.1 decoder: the player asks for ?speech=opus and the server
+    transcodes; the FAPs are untouched."""
+    got = page.run_async("""
+      const p = window.mpeg4fa.player;
+      await p.load('/talks/g723.vrt', { autoplay: false });
+      await p.speech.flush();
+      return { codec: p.info.speechCodec, decoded: p.speech.decoded, frames: p.frames.length,
+               errors: p.stats.errors };
+    """)
+    assert got == {"codec": "opus", "decoded": got["decoded"], "frames": 100, "errors": []}
+    assert got["decoded"] > 50
+
+
+def test_index_lists_the_talks(page):
+    index = page.run_async("return await (await fetch('/api/talks')).json();")
+    assert [t["name"] for t in index["talks"]] == ["g723.vrt", "opus.vrt"]
