@@ -94,6 +94,7 @@ def time_to_first_frame(url: str, kbit: int, timeout_s: float) -> dict:
 PLAY_FOR = """
   const p = window.mpeg4fa.player;
   await p.load('/talks/bench.vrt');
+  while (!p.playing) await new Promise((r) => setTimeout(r, 20));
   const t0 = p.clock.now();
   const n0 = p.stats.framesDrawn;
   const w0 = performance.now();
@@ -109,13 +110,14 @@ PLAY_FOR = """
   const log = p.stats.avLog;
   let worst = 0;
   for (const [audio, pts] of log) worst = Math.max(worst, Math.abs(audio - pts));
-  return { fps: frames / wall, meshMs, drawMs, worstAvMs: worst * 1000, errors: p.stats.errors };
+  return { fps: frames / wall, meshMs, drawMs, worstAvMs: worst * 1000, errors: p.stats.errors,
+           capacityFps: 1000 / (meshMs + drawMs) };
 """
 
 
 def browser_frame_rate(url: str, seconds: float) -> dict:
     with Browser(900, 700) as b:
-        b.driver.get(url + "/?talk=/talks/bench.vrt")
+        b.driver.get(url + "/")
         b.run_async("while (!window.mpeg4fa) await new Promise(r => setTimeout(r, 50));"
                     "return true;")
         result = b.run_async(PLAY_FOR, seconds)
@@ -171,7 +173,8 @@ def main() -> int:
         "time_to_first_frame_s": {str(k): v["first"] for k, v in ttff.items()},
         "time_to_header_s": {str(k): v["header"] for k, v in ttff.items()},
         "browser_fps": fps["fps"], "mesh_ms_per_frame": fps["meshMs"],
-        "draw_ms_per_frame": fps["drawMs"], "worst_av_offset_ms": fps["worstAvMs"],
+        "draw_ms_per_frame": fps["drawMs"], "capacity_fps": fps["capacityFps"],
+        "worst_av_offset_ms": fps["worstAvMs"],
         "concurrent": conc,
         "errors": [e for v in ttff.values() for e in v["errors"]] + fps["errors"],
     }
@@ -181,6 +184,7 @@ def main() -> int:
     rows += [
         ["talk / header bytes", f"{len(data)} / {header_bytes}"],
         ["browser frame rate (headless, SwiftShader)", f"{fps['fps']:.1f} fps"],
+        ["frame rate the per-frame work allows", f"{fps['capacityFps']:.0f} fps"],
         ["deformation per frame (JS)", f"{fps['meshMs']:.2f} ms"],
         ["WebGL draw per frame", f"{fps['drawMs']:.2f} ms"],
         ["worst audio/animation offset", f"{fps['worstAvMs']:.1f} ms"],

@@ -108,23 +108,25 @@ def run_conformance(root: str | Path | None = None) -> list[EntryResult]:
     manifest = load_manifest(root)
     for module in CHECKER_MODULES:
         importlib.import_module(module)
-    results = []
-    for i, entry in enumerate(manifest["entries"]):
-        kind = entry_kind(entry)
-        name = entry.get("name") or entry.get("fba") or entry.get("stream") or f"entry {i}"
-        result = EntryResult(str(name), kind)
-        if "checker_module" in entry and kind not in _CHECKERS:
-            importlib.import_module(entry["checker_module"])
-        checker = _CHECKERS.get(kind)
-        if checker is None:
-            result.checks.append(Check("kind", False, f"no checker for kind {kind!r}"))
-        else:
-            try:
-                result.checks.extend(checker(entry, root))
-            except (Mpeg4faError, OSError, KeyError, ValueError) as exc:
-                result.checks.append(Check("run", False, f"{type(exc).__name__}: {exc}"))
-        results.append(result)
-    return results
+    return [run_entry(entry, root, i) for i, entry in enumerate(manifest["entries"])]
+
+
+def run_entry(entry: dict, root: Path, index: int = 0) -> EntryResult:
+    """Run one manifest entry (paths relative to ``root``)."""
+    kind = entry_kind(entry)
+    name = entry.get("name") or entry.get("fba") or entry.get("stream") or f"entry {index}"
+    result = EntryResult(str(name), kind)
+    if "checker_module" in entry and kind not in _CHECKERS:
+        importlib.import_module(entry["checker_module"])
+    checker = _CHECKERS.get(kind)
+    if checker is None:
+        result.checks.append(Check("kind", False, f"no checker for kind {kind!r}"))
+        return result
+    try:
+        result.checks.extend(checker(entry, root))
+    except (Mpeg4faError, OSError, KeyError, ValueError) as exc:
+        result.checks.append(Check("run", False, f"{type(exc).__name__}: {exc}"))
+    return result
 
 
 # -- the codec's checkers ----------------------------------------------------------------

@@ -10,12 +10,13 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mpeg4fa.capture.c3d_io import (
+    PROBER,
     C3DData,
     C3DError,
-    PROBER,
     _NativeReader,
     _read_with_py_c3d,
     read_c3d,
+    read_c3d_bytes,
     write_c3d,
 )
 
@@ -85,7 +86,6 @@ def test_facial_sing_needs_own_reader(c3d_dir):
     assert d.valid.mean() == pytest.approx(0.967, abs=0.001)
     frames_with_gap = (~d.valid[:, :37]).any(axis=1).sum()
     assert frames_with_gap == 434
-    assert not np.any(d.points[d.valid] == 0.0) or True
     assert np.isnan(d.points[~d.valid]).all()
 
 
@@ -107,6 +107,10 @@ def test_truncated_and_bad_key(c3d_dir, tmp_path):
     cut.write_bytes(raw[:len(raw) // 2])
     with pytest.raises(C3DError, match="frames of .* announced"):
         read_c3d(cut)
+    raw01 = (c3d_dir / "sample01_Eb015pi.c3d").read_bytes()
+    for size in (len(raw01) - 600, len(raw01) // 2, 5000):      # py-c3d would truncate
+        with pytest.raises(C3DError, match="announced"):
+            read_c3d_bytes(raw01[:size], "cut01.c3d")
     bad = tmp_path / "bad.c3d"
     bad.write_bytes(raw[:1] + b"\x51" + raw[2:])
     with pytest.raises(C3DError, match="key 0x50"):
@@ -138,17 +142,17 @@ def test_prober(c3d_dir):
     assert not PROBER.detect(b"2.1 name 25 10\n", "a.fap")
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.data())
 def test_fuzz_corruption_gives_typed_errors(c3d_dir, data):
     raw = bytearray((c3d_dir / "sample02_pc_int.c3d").read_bytes())
     for _ in range(data.draw(st.integers(1, 8))):
         pos = data.draw(st.integers(0, 6000))
         raw[pos] = data.draw(st.integers(0, 255))
-    cut = data.draw(st.integers(600, len(raw)))
-    blob = bytes(raw[:cut])
+    cut = data.draw(st.integers(0, len(raw)))
     try:
-        _NativeReader(blob, "fuzz").read() if blob[1] == 0x50 and 2 <= blob[0] <= 10 \
-            and blob[(blob[0] - 1) * 512 + 3] in (84, 85, 86) else None
-    except C3DError:
-        pass
+        d = read_c3d_bytes(bytes(raw[:cut]), "fuzz.c3d")
+    except C3DError as exc:
+        assert "fuzz.c3d" in str(exc)
+    else:
+        assert d.points.shape[1] == len(d.labels)

@@ -170,12 +170,31 @@ def test_decoder_logs_segments_for_inspection():
     dec.decode_intra(r, read_intra_header(r), 0)
     record = dec.segments[0].as_dict()
     assert record["frame"] == 0 and record["length"] == 16 and record["type"] == "I"
-    tracks = [t["track"] for t in record["tracks"]]
-    assert tracks == ["viseme_blend", "expression_intensity1", "expression_intensity2",
-                      "fap19", "fap20", "fap21", "fap22", "fap48", "fap49", "fap50"]
+    assert record["viseme_events"].startswith("0:(")
+    rows = dec.segments[0].track_rows()
+    assert [t["track"] for t in rows] == [
+        "viseme_blend", "expression_intensity1", "expression_intensity2", "fap19", "fap20",
+        "fap21", "fap22", "fap48", "fap49", "fap50"]
     assert record["bits"] == record["header_bits"] + sum(
-        t["dc_bits"] + t["ac_bits"] for t in record["tracks"])
-    assert all(len(t["ac"]) == 15 for t in record["tracks"])
+        t["dc_bits"] + t["ac_bits"] for t in rows)
+    levels = dec.segments[0].segment.levels
+    assert rows[3]["dc"] == levels[3, 0]
+    assert rows[3]["ac"].split() == [str(v) for v in levels[3, 1:len(rows[3]["ac"].split()) + 1]]
+
+
+def test_inspect_shows_segments(tmp_path):
+    from mpeg4fa.probe import probe
+
+    path = tmp_path / "talk.fba"
+    path.write_bytes(encode_dct_fba(_talk(40), DctEncoderOptions(quant=4)))
+    info = probe(path, show_frames=True)
+    assert info["coding"] == "dct" and info["frame_count"] == 40
+    assert [s["frame"] for s in info["segments"]] == [0, 16, 32]
+    assert [s["type"] for s in info["segments"]] == ["I", "P", "P"]
+    assert len(info["segment_tracks"]) == 3 * 10
+    # the plane carrying a segment holds its bits; the others are header-only
+    frame_bits = {f["index"]: f["bits"] for f in info["frames"]}
+    assert frame_bits[17] in (4, 8) and frame_bits[16] > info["segments"][1]["bits"]
 
 
 _GOLDEN = encode_dct_fba(_talk(48, seed=9), DctEncoderOptions(quant=3, intra_period=16))

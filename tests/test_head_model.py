@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -152,10 +154,9 @@ def test_corrupted_blobs_raise_only_head_model_errors(data):
     for _ in range(data.draw(st.integers(1, 4))):
         i = data.draw(st.integers(0, len(blob) - 1))
         blob[i] = data.draw(st.integers(0, 255))
-    try:
+    # anything but a HeadModelError (or success) fails the test
+    with contextlib.suppress(HeadModelError):
         HeadModel.from_bytes(bytes(blob))
-    except HeadModelError:
-        pass
 
 
 @pytest.mark.parametrize("ext", [".ply", ".obj", ".glb"])

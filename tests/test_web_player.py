@@ -9,6 +9,7 @@ the audio the page plays is where the animation says it is (within 40 ms).
 from __future__ import annotations
 
 import base64
+import json
 from pathlib import Path
 
 import numpy as np
@@ -17,9 +18,11 @@ import pytest
 from mpeg4fa.animation.animator import FaceAnimator, default_camera
 from mpeg4fa.container.talk import FapTrack, FapUnit, HeadAssets, Talk
 from mpeg4fa.container.vrt import mux_vrt, read_vrt
+from mpeg4fa.errors import Mpeg4faError
 from mpeg4fa.fap.fapfile import read_fap
 from mpeg4fa.fap.fba_decoder import decode_fba
 from mpeg4fa.fap.fba_encoder import FbaEncoderOptions, encode_fba, encode_fba_packets
+from mpeg4fa.fap.raw import decode_raw
 from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, FapSequence, VisemeParams
 from mpeg4fa.fdp.head_model import HeadModel, default_head
 from mpeg4fa.render import render
@@ -148,6 +151,47 @@ def test_js_fba_decoder_equals_python_decoder(page, shared_data: Path):
         assert_same_sequence(js, py.sequence, f"stream {k}")
         np.testing.assert_allclose(np.array(js["pts"]) / 1000.0, py.pts, atol=1e-9,
                                    err_msg=f"stream {k}")
+
+
+def test_js_decoders_equal_python_on_every_golden_stream(page, project_root: Path):
+    """Every stream of conformance/manifest.json: the JS FBA and raw decoders give what the
+    Python decoders give (and what the manifest expects); the damaged stream is refused."""
+    root = project_root / "conformance"
+    entries = json.loads((root / "manifest.json").read_text())["entries"]
+    kinds = {e["kind"] for e in entries}
+    assert {"fba-golden", "raw-golden"} <= kinds
+    got = page.run_async(B64 + """
+      const { FbaDecoder } = await import('/static/js/fba.js');
+      const { RawFapDecoder } = await import('/static/js/rawfap.js');
+      const tables = await (await fetch('/api/fap-tables')).json();
+      return arguments[0].map(([kind, s]) => {
+        try {
+          const frames = kind === 'raw-golden' ? RawFapDecoder.decodeStream(bytes(s))
+            : new FbaDecoder(tables).decodeStream(bytes(s));
+          return { values: frames.map((f) => Array.from(f.values)),
+                   mask: frames.map((f) => Array.from(f.mask)),
+                   viseme: frames.map((f) => f.viseme || [0, 0, 0, 0]),
+                   expression: frames.map((f) => f.expression || [0, 0, 0, 0, 0, 0]),
+                   pts: frames.map((f) => f.pts) };
+        } catch (e) { return { error: String(e) }; }
+      });""", [[e["kind"], b64((root / e["stream"]).read_bytes())] for e in entries])
+    for entry, js in zip(entries, got, strict=True):
+        data = (root / entry["stream"]).read_bytes()
+        if entry["kind"].startswith("dct-"):
+            # DCT coding (coding_type 1) is not in the browser player: refused clearly
+            assert "DCT" in js["error"] and "bit" in js["error"], entry["name"]
+            continue
+        if entry["kind"] == "fba-resync":
+            assert "error" in js and "bit" in js["error"], entry["name"]
+            with pytest.raises(Mpeg4faError):
+                decode_fba(data)
+            continue
+        assert "error" not in js, (entry["name"], js.get("error"))
+        py = decode_raw(data) if entry["kind"] == "raw-golden" else decode_fba(data).sequence
+        assert_same_sequence(js, py, entry["name"])
+        assert_same_sequence(js, read_fap(root / entry["expected"]), entry["name"])
+        np.testing.assert_allclose(np.array(js["pts"]) / 1000.0, py.timestamps, atol=1e-9,
+                                   err_msg=entry["name"])
 
 
 def test_js_vrt_parser_equals_python_reader(page, talks):

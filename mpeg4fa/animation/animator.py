@@ -352,13 +352,20 @@ class FaceAnimator:
             half = 0.5 * (f_u + f_l)
             tau_u = f_u * (1 - e) + e * half
             tau_l = f_l * (1 - e) + e * half
-            span = v0[eye.lower] - v0[eye.upper]  # from each upper-lid vertex to its partner
+            up0, lo0, mid0 = v0[eye.upper], v0[eye.lower], v0[eye.middle]
+            span = lo0 - up0  # from each upper-lid vertex to its partner
             for col in range(len(eye.middle)):
                 du, dl = tau_u[col] * span[col], -tau_l[col] * span[col]
                 out[pos[int(eye.upper[col])]] = du
                 out[pos[int(eye.lower[col])]] = dl
+                # the middle vertex keeps its place between the lids; its offset from the
+                # lid-to-lid segment shrinks with the opening, so a closed column is one point
                 s = eye.middle_at[col]
-                out[pos[int(eye.middle[col])]] = (1 - s) * dl + s * du
+                top, bot = up0[col] + du, lo0[col] + dl
+                offset = mid0[col] - (lo0[col] + s * (up0[col] - lo0[col]))
+                still_open = max(1.0 - tau_u[col] - tau_l[col], 0.0)
+                out[pos[int(eye.middle[col])]] = (bot + s * (top - bot) + still_open * offset
+                                                  - mid0[col])
             d_top, d_bot = out[pos[eye.top]], out[pos[eye.bottom]]
             sy, _ = _sincos(values[22 + side] * ANGLE_UNIT)
             sp, _ = _sincos(values[24 + side] * ANGLE_UNIT)

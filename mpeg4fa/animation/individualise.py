@@ -23,7 +23,7 @@ from scipy import ndimage
 from mpeg4fa.animation.rbf import warp
 from mpeg4fa.errors import FileFormatError
 from mpeg4fa.fdp.generic_head import RIM_ANCHORS, generic_head
-from mpeg4fa.fdp.head_model import DATA_DIR, HeadModel
+from mpeg4fa.fdp.head_model import DATA_DIR, VERTEX_STEP, HeadModel
 from mpeg4fa.fdp.points import LABELS
 
 #: Width (photo pixels) of the alpha ramp across the contour.
@@ -137,7 +137,8 @@ def individualise(generic: HeadModel, photo: np.ndarray, points: dict,
     aff, *_ = np.linalg.lstsq(np.column_stack([src_a, np.ones(len(src_a))]), dst_a, rcond=None)
     scale = float(np.sqrt(abs(np.linalg.det(aff[:2, :2]))))
     z = gv[:, 2] * scale
-    vertices = np.column_stack([xy, z])
+    # on the blob's 1/64 mm grid, so that file, blob and memory agree exactly
+    vertices = np.rint(np.column_stack([xy, z]) / VERTEX_STEP) * VERTEX_STEP
     neck = generic.neck_joint.astype(np.float64)
     neck_xy = warp(src_a, dst_a, neck[None, :2])[0]
     neck_joint = np.array([neck_xy[0], neck_xy[1], neck[2] * scale])
@@ -146,8 +147,7 @@ def individualise(generic: HeadModel, photo: np.ndarray, points: dict,
                      generic.feature_points, generic.static, neck_joint, photo, alpha,
                      pixel_mm, origin, -PLANE_OFFSET * scale, name)
     head.uv = head.projected_uv()
-    # put the geometry on the blob's grid so that file, blob and memory agree exactly
-    return HeadModel.from_bytes(head.to_bytes(), photo, alpha)
+    return head
 
 
 def individualise_files(photo_path: str | Path, points_path: str | Path,

@@ -50,7 +50,7 @@ def mouth_shape(jaw: float = 0, upper: float = 0, lower: float = 0, width: float
 #: (number, name) → mouth parameters; numbering as tables.VISEMES.
 _VISEME_PARAMS: dict[int, dict[str, float]] = {
     0: {},
-    1: dict(jaw=60, upper=-15, lower=-75, width=-20, protrude=60),          # PP: lips pressed
+    1: dict(jaw=60, lower=-60, width=-25, protrude=70),                     # PP: lips pressed
     2: dict(jaw=110, upper=90, lower=-70, lower_back=160),                  # FF: lip to teeth
     3: dict(jaw=170, upper=50, lower=30, width=15),                          # TH
     4: dict(jaw=200, upper=45, lower=35, width=35),                          # DD
@@ -81,24 +81,24 @@ _EXPRESSIONS: dict[int, dict[int, float]] = {
     0: {},
     1: {  # joy
         **_sym(12, 190), **_sym(59, 210), **_sym(6, 90), **_sym(53, 100), **_sym(41, 160),
-        **_sym(21, 160), **_sym(31, 30), **_sym(33, 30), **_sym(35, 20), 3: 90, 4: -60,
+        **_sym(21, 160), **_sym(31, 20), **_sym(33, 20), **_sym(35, 10), 3: 90, 4: -60,
         51: -60, 5: -20, 52: -20},
     2: {  # sadness
-        **_sym(31, 130), **_sym(33, 30), **_sym(35, -60), **_sym(37, 40), **_sym(19, 280),
+        **_sym(31, 90), **_sym(33, 20), **_sym(35, -50), **_sym(37, 40), **_sym(19, 280),
         **_sym(12, -130), **_sym(59, -150), 18: 90, 5: 40, 52: 40},
     3: {  # anger
-        **_sym(31, -170), **_sym(33, -90), **_sym(35, -20), **_sym(37, 90), **_sym(19, -160),
+        **_sym(31, -110), **_sym(33, -60), **_sym(35, -10), **_sym(37, 80), **_sym(19, -160),
         **_sym(21, 120), **_sym(12, -70), **_sym(59, -80), **_sym(6, -30), **_sym(53, -30),
         4: 35, 5: 35, 51: 35, 52: 35},
     4: {  # fear
-        **_sym(31, 220), **_sym(33, 160), **_sym(35, 90), **_sym(37, 60), **_sym(19, -260),
+        **_sym(31, 110), **_sym(33, 80), **_sym(35, 45), **_sym(37, 60), **_sym(19, -260),
         **_sym(6, 90), **_sym(53, 90), **_sym(12, -50), **_sym(59, -50), 3: 160},
     5: {  # disgust (stronger on the face's left)
         4: -130, 51: -160, 8: -150, 9: -80, 55: -190, 56: -100, 63: 90, 61: 50, 62: 40,
-        **_sym(31, -90), **_sym(33, -40), **_sym(21, 160), **_sym(12, -60), **_sym(59, -70),
+        **_sym(31, -70), **_sym(33, -30), **_sym(21, 160), **_sym(12, -60), **_sym(59, -70),
         3: 70, 5: 40, 52: 40},
     6: {  # surprise
-        **_sym(31, 260), **_sym(33, 220), **_sym(35, 160), **_sym(19, -320), 3: 420, 4: -40,
+        **_sym(31, 120), **_sym(33, 100), **_sym(35, 80), **_sym(19, -320), 3: 300, 4: -40,
         51: -40, **_sym(6, -40), **_sym(53, -40)},
 }
 

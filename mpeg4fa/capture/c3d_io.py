@@ -115,8 +115,11 @@ class C3DData:
 # -- reading -------------------------------------------------------------------------------
 def read_c3d(path: str | Path) -> C3DData:
     """Read a C3D file (py-c3d, or our reader for files py-c3d rejects)."""
-    path = str(path)
-    raw = Path(path).read_bytes()
+    return read_c3d_bytes(Path(path).read_bytes(), str(path))
+
+
+def read_c3d_bytes(raw: bytes, path: str = "<c3d>") -> C3DData:
+    """Read C3D data held in memory (``path`` names it in errors)."""
     _check_header(raw, path)
     try:
         return _read_with_py_c3d(raw)
@@ -150,6 +153,9 @@ def _read_with_py_c3d(raw: bytes) -> C3DData:
         frames = list(reader.read_frames(copy=True))
     m = int(reader.point_used)
     n = len(frames)
+    if n != int(reader.last_frame) - int(reader.first_frame) + 1:
+        # py-c3d stops quietly at the end of a truncated file; our reader reports it
+        raise ValueError("py-c3d read fewer frames than announced")
     pts = np.empty((n, m, 5))
     channels, per_frame = int(reader.analog_used), int(reader.analog_per_frame)
     analog = np.zeros((n, channels, per_frame))

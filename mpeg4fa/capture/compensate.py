@@ -64,8 +64,8 @@ class CompensationOptions:
     pivot_guess: np.ndarray | None = None
     pivot_weights: PivotWeights = field(default_factory=PivotWeights)
     optimizer: str = "gd"
-    tol_mm: float = 1e-3
-    tol_deg: float = 1e-4
+    tol_mm: float = 1e-2
+    tol_deg: float = 1e-3
     max_iter: int = 30
 
 

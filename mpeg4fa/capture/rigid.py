@@ -22,9 +22,8 @@ DEGENERATE_RATIO = 1e-8
 def nearest_rotation(m: np.ndarray) -> np.ndarray:
     """The rotation closest to each 3×3 matrix in Frobenius norm (polar decomposition by SVD:
     ``U diag(1, 1, det(U Vᵀ)) Vᵀ``)."""
-    u, _, vt = np.linalg.svd(m)
-    d = np.sign(np.linalg.det(u @ vt))
-    d[d == 0] = 1.0
+    u, _, vt = np.linalg.svd(np.asarray(m, dtype=np.float64))
+    d = np.where(np.linalg.det(u @ vt) < 0, -1.0, 1.0)
     u[..., :, 2] *= d[..., None]
     return u @ vt
 

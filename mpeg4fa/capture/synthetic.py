@@ -96,20 +96,24 @@ def speech_motion(t: np.ndarray, rng: np.random.Generator) -> np.ndarray:
 def generate(duration: float = 10.0, rate: float = 60.0, noise: float = 0.0, *,
              rotation_deg: tuple[float, float, float] = (8.0, 12.0, 4.0),
              translation_mm: float = 2.0, speech: bool = True, seed: int = 0,
-             pivot: tuple[float, float, float] = PIVOT) -> SyntheticCapture:
+             pivot: tuple[float, float, float] = PIVOT,
+             neutral_start: float = 0.0) -> SyntheticCapture:
     """Generate ``duration`` s at ``rate`` Hz.
 
     The head rotates about ``pivot`` with pitch/yaw/roll amplitudes ``rotation_deg``
     (smooth sums of sines, 0.1–0.8 Hz), translates by at most ``translation_mm`` (zero
     mean, 0.1–0.3 Hz), moves non-rigidly like speech (``speech``), and every coordinate
-    gets Gaussian noise of standard deviation ``noise`` mm.
+    gets Gaussian noise of standard deviation ``noise`` mm. The face stays neutral for the
+    first ``neutral_start`` s, then the non-rigid motion fades in over 0.2 s.
     """
     rng = np.random.default_rng(seed)
     n = int(round(duration * rate))
     t = np.arange(n) / rate
     labels = list(NEUTRAL)
     neutral = np.array([NEUTRAL[k] for k in labels])
-    nonrigid = neutral[None] + (speech_motion(t, rng) if speech else 0.0)
+    fade = np.clip((t - neutral_start) / 0.2, 0.0, 1.0) if neutral_start > 0 else 1.0
+    motion = speech_motion(t, rng) * np.reshape(fade, (-1, 1, 1)) if speech else 0.0
+    nonrigid = neutral[None] + motion
     amp = np.radians(rotation_deg)
     rv = np.stack([amp[0] * _wave(t, rng, (0.13, 0.47)), amp[1] * _wave(t, rng, (0.09, 0.31)),
                    amp[2] * _wave(t, rng, (0.21, 0.77))], axis=1)

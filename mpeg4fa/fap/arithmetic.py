@@ -84,9 +84,11 @@ def _update(cum: np.ndarray, base: int, n: int, s: int) -> None:
     """Adaptive update after coding symbol ``s`` (§4.5): halve at the limit, then count."""
     if cum[base] == MAX_FREQUENCY:
         total = 0
+        old_next = 0  # the old cum[k + 1] (cum[k + 1] itself is already rewritten)
         for k in range(n - 1, -1, -1):
-            f = cum[base + k] - cum[base + k + 1]
-            total += (f + 1) // 2
+            old = cum[base + k]
+            total += (old - old_next + 1) // 2
+            old_next = old
             cum[base + k] = total
         cum[base + n] = 0
     for k in range(s + 1):

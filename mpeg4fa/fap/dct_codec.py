@@ -23,8 +23,9 @@ the next plane start code stays possible.
     events (inter): {1, delta, change}*, 0
                     delta: Exp-Golomb (order 0) of frame - previous event frame - 1
                     (previous = -1 at the start of an inter segment), frame < length
-                    change: 0 swap selects | 10 select2 := select1 | 110 select2 := v |
-                    1110 select1 := select2, select2 := v | 1111 every field
+                    change: 00 swap selects | 01 select2 := select1 | 100 select2 := v |
+                    101 push (select2 := select1, select1 := v) |
+                    110 shift (select1 := select2, select2 := v) | 111 every field
     sized(v):       INTRA_DC category c = bit length of |v| (0..15), then c mantissa bits
                     (v itself if v > 0, v + 2^c - 1 if v < 0: JPEG's rule)
 """
@@ -60,10 +61,12 @@ _STATE_LIMITS = {3: (NUM_VISEMES, NUM_VISEMES, 2),
 #: Largest level (or DC difference) magnitude the syntax carries: 15 size categories.
 MAX_LEVEL = (1 << (len(INTRA_DC.symbols) - 1)) - 1
 #: Change types of a categorical state (select1, select2, flags...) as (code, length):
-#: swap the selects; select2 := select1; select2 := v; shift (select1 := select2,
-#: select2 := v); explicit (every field). Flags change only through "explicit".
-CHANGE_CODES: tuple[tuple[int, int], ...] = ((0b0, 1), (0b10, 2), (0b110, 3), (0b1110, 4),
-                                             (0b1111, 4))
+#: 0 swap the selects; 1 select2 := select1; 2 select2 := v; 3 push (select2 := select1,
+#: select1 := v); 4 shift (select1 := select2, select2 := v); 5 explicit (every field).
+#: Flags change only through "explicit".
+CHANGE_CODES: tuple[tuple[int, int], ...] = ((0b00, 2), (0b01, 2), (0b100, 3), (0b101, 3),
+                                             (0b110, 3), (0b111, 3))
+_EXPLICIT = 5
 _AC_COUNT = SEGMENT_LENGTH - 1
 
 
@@ -149,20 +152,22 @@ def _put_sized(out: _Out, value: int) -> None:
 
 
 def _change(state: tuple[int, ...], previous: tuple[int, ...]) -> tuple[int, tuple[int, ...]]:
-    """The cheapest change type turning ``previous`` into ``state`` (index into
-    :data:`CHANGE_CODES`) and the fields it sends."""
+    """The first change type of :data:`CHANGE_CODES` that turns ``previous`` into
+    ``state``, and the fields it sends."""
     s1, s2, *flags = previous
     n1, n2, *new_flags = state
     if new_flags == flags:
         if (n1, n2) == (s2, s1):
             return 0, ()
-        if n1 == s1 and n2 == s1:
+        if (n1, n2) == (s1, s1):
             return 1, ()
         if n1 == s1:
             return 2, (n2,)
+        if n2 == s1:
+            return 3, (n1,)
         if n1 == s2:
-            return 3, (n2,)
-    return 4, state
+            return 4, (n2,)
+    return _EXPLICIT, state
 
 
 def _put_delta(out: _Out, delta: int) -> None:
@@ -186,7 +191,7 @@ def _write_events(out: _Out, events, intra: bool, previous: tuple[int, ...] | No
         kind, fields = _change(state, previous)
         code, length = CHANGE_CODES[kind]
         out.put(length, code)
-        field_widths = widths if kind == 4 else widths[1:2]
+        field_widths = widths if kind == _EXPLICIT else widths[:1]
         for w, v in zip(field_widths, fields, strict=False):
             out.put(w, v)
         previous, last = state, frame
@@ -338,9 +343,9 @@ def _read_events(inp: _In, intra: bool, previous: tuple[int, ...] | None,
         frame = last + 1 + _read_delta(inp)
         if frame >= length:
             raise inp.fail(f"event at frame {frame} past the segment ({length} frames)", at)
-        kind = 0
-        while kind < 4 and inp.bit():  # the prefix codes of CHANGE_CODES
-            kind += 1
+        kind = inp.get(2)
+        if kind >= 2:  # 1xx: the 3-bit codes 100..111 are kinds 2..5
+            kind = 2 + ((kind & 1) << 1 | inp.bit())
         at = inp.pos
         s1, s2, *flags = previous
         if kind == 0:
@@ -348,9 +353,11 @@ def _read_events(inp: _In, intra: bool, previous: tuple[int, ...] | None,
         elif kind == 1:
             state = (s1, s1, *flags)
         elif kind == 2:
-            state = (s1, inp.get(widths[1]), *flags)
+            state = (s1, inp.get(widths[0]), *flags)
         elif kind == 3:
-            state = (s2, inp.get(widths[1]), *flags)
+            state = (inp.get(widths[0]), s1, *flags)
+        elif kind == 4:
+            state = (s2, inp.get(widths[0]), *flags)
         else:
             state = tuple(inp.get(w) for w in widths)
         previous = _check_state(inp, state, at)

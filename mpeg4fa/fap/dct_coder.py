@@ -59,19 +59,31 @@ class SegmentRecord:
     bits: SegmentBits
 
     def as_dict(self) -> dict:
+        """The segment's fields (events as ``frame:(fields)`` text)."""
         seg, bits = self.segment, self.bits
-        return {
-            "frame": self.frame, "length": seg.length, "type": "I" if seg.intra else "P",
-            "bit_offset": self.bit_offset, "bits": bits.total, "header_bits": bits.header_bits,
-            "fap_quant": seg.fap_quant,
-            "viseme_events": [[f, list(s)] for f, s in seg.viseme_events],
-            "expression_events": [[f, list(s)] for f, s in seg.expression_events],
-            "tracks": [
-                {"track": tb.name, "step": int(step), "dc": int(levels[0]),
-                 "ac": [int(v) for v in levels[1:]], "dc_bits": tb.dc_bits,
-                 "ac_bits": tb.ac_bits}
-                for tb, step, levels in zip(bits.tracks, seg.steps, seg.levels, strict=True)],
-        }
+
+        def events(evs) -> str:
+            return " ".join(f"{f}:({','.join(map(str, st))})" for f, st in evs)
+
+        return {"frame": self.frame, "type": "I" if seg.intra else "P",
+                "length": seg.length, "fap_quant": seg.fap_quant,
+                "bit_offset": self.bit_offset, "bits": bits.total,
+                "header_bits": bits.header_bits,
+                "viseme_events": events(seg.viseme_events),
+                "expression_events": events(seg.expression_events)}
+
+    def track_rows(self) -> list[dict]:
+        """One row per track: DC step, DC level, AC levels up to the last non-zero one (as
+        text), and their bits."""
+        seg, bits = self.segment, self.bits
+        rows = []
+        for tb, step, levels in zip(bits.tracks, seg.steps, seg.levels, strict=True):
+            nz = np.flatnonzero(levels[1:])
+            ac = levels[1:nz[-1] + 2] if nz.size else levels[:0]
+            rows.append({"frame": self.frame, "track": tb.name, "step": int(step),
+                         "dc": int(levels[0]), "ac": " ".join(map(str, ac.tolist())),
+                         "dc_bits": tb.dc_bits, "ac_bits": tb.ac_bits})
+        return rows
 
 
 def _frames(dec: DecodedSegment) -> list[FaceFrame]:
@@ -115,9 +127,11 @@ class DctDecoder:
         return s.pending.pop(0)
 
     def inspect_details(self) -> dict:
-        """What ``mpeg4fa inspect --show-frames`` adds for DCT streams: every segment with
-        its DC/AC levels and bits (see :meth:`SegmentRecord.as_dict`)."""
-        return {"segments": [rec.as_dict() for rec in self.segments]}
+        """What ``mpeg4fa inspect --show-frames`` adds for DCT streams: every segment
+        (``segments``) and every track of every segment with its DC/AC levels and bits
+        (``segment_tracks``); ``frame`` links the two."""
+        return {"segments": [rec.as_dict() for rec in self.segments],
+                "segment_tracks": [row for rec in self.segments for row in rec.track_rows()]}
 
     def decode_intra(self, r: BitReader, header: IntraHeader, frame: int) -> FaceFrame:
         # An intra plane always starts an intra segment; frames left of a segment cut short

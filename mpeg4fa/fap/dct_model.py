@@ -33,6 +33,7 @@ from mpeg4fa.fap.dct_transform import (
     quantise,
     reconstruct,
 )
+from mpeg4fa.fap.sequence import CODABLE_MAX
 from mpeg4fa.fap.tables import MAX_BLEND, MAX_INTENSITY, QP
 
 #: Names of the DCT-coded FAP 1/2 sub-fields, in track order.
@@ -285,7 +286,8 @@ def _state_rows(events, initial: tuple[int, ...] | None, length: int, width: int
 
 
 def decode_values(seg: DctSegment, previous: SegmentContext | None) -> DecodedSegment:
-    """The frames a segment decodes to (normative reconstruction, see dct_transform)."""
+    """The frames a segment decodes to (normative reconstruction, see dct_transform;
+    low-level FAPs are clamped to ±CODABLE_MAX, blend and intensities to 0..63)."""
     length = seg.length
     ctx = None if seg.intra else previous
     values = np.zeros((length, 68), dtype=np.int32)
@@ -295,7 +297,9 @@ def decode_values(seg: DctSegment, previous: SegmentContext | None) -> DecodedSe
     recon = reconstruct(seg.levels, seg.steps)[:, :length] if names else np.zeros((0, length))
     for t, name in enumerate(names):
         if name.startswith("fap"):
-            values[:, int(name[3:]) - 1] = recon[t]
+            k = int(name[3:]) - 1
+            # clamp to what a FAP may be (sequence.CODABLE_MAX): rounding overshoot only
+            values[:, k] = np.clip(recon[t], -CODABLE_MAX[k], CODABLE_MAX[k])
         elif name in _VISEME_COLUMN:
             viseme[:, _VISEME_COLUMN[name]] = np.clip(recon[t], 0, MAX_BLEND)
         else:

@@ -92,6 +92,9 @@ class FbaDecodeResult:
     frame_rates: np.ndarray
     total_bits: int
     lost: list[LostRegion] = field(default_factory=list)
+    #: per intra frame (same order as ``intra_headers``): which of the four min/max tables
+    #: (I max, I min, P max, P min) it sent; empty for coders without tables
+    minmax_sent: list[tuple[bool, ...]] = field(default_factory=list)
     #: The face decoders used, by coding_type (for coder-specific inspection details).
     face_decoders: dict = field(default_factory=dict)
 
@@ -170,6 +173,7 @@ class _FaceStreamState:
         self.coders: dict[int, FaceDecoder] = {}
         self.coder: FaceDecoder | None = None
         self.intra_headers: list[IntraHeader] = []
+        self.minmax_sent: list[tuple[bool, ...]] = []  # per intra frame: the four table flags
         self.rate = DEFAULT_FRAME_RATE
         self.time_codes: dict[int, tuple[int, int, int, int]] = {}
 
@@ -185,6 +189,8 @@ class _FaceStreamState:
             self.coder = self.coders[intra.coding_type]
             face = self.coder.decode_intra(r, intra, index)
             self.intra_headers.append(intra)
+            minmax = getattr(self.coder, "last_minmax", None)
+            self.minmax_sent.append(tuple(minmax[0]) if minmax else ())
             if h.frame_rate is not None and frame_rate_value(h.frame_rate) > 0:
                 self.rate = frame_rate_value(h.frame_rate)
             if h.time_code is not None:
@@ -316,7 +322,7 @@ def _result(out: _Collector, state: _FaceStreamState, nbits: int,
     return FbaDecodeResult(seq, cat(out.intra, (0,), bool), start, end - start, skip,
                            cat(out.start_code, (0,), bool), pts, intra_index,
                            state.intra_headers, state.time_codes, rates, nbits, lost,
-                           state.coders)
+                           minmax_sent=state.minmax_sent, face_decoders=state.coders)
 
 
 class FbaStreamDecoder:

@@ -124,6 +124,8 @@ class FbaWriter:
         self._packet_spans: list[tuple[int, int]] = []
         #: level changes handed to the predictive coder (see FbaEncoder._write_period)
         self.tweaks: dict[tuple[int, int], tuple[int, int]] = {}
+        #: keep reconstructions within the valid ranges (our encoder; not the EPF path)
+        self.limit_reconstruction = False
 
     def mark(self) -> tuple[int, int, int, int]:
         """A point :meth:`rewind` can return to (the next frame must be intra)."""
@@ -196,6 +198,7 @@ class FbaWriter:
             self.coding_type = intra.coding_type
         if hasattr(self.coder, "tweaks"):
             self.coder.tweaks = self.tweaks
+            self.coder.limit_reconstruction = self.limit_reconstruction
         if ranges is not None:
             self.coder.state.ranges = ranges
         start = self._begin(header)
@@ -269,6 +272,7 @@ class FbaEncoder:
         if opt.skip_frames and n > 1:
             self._skips[:-1] = np.diff(fn) - 1
         writer = FbaWriter(packetised)
+        writer.limit_reconstruction = True
         self._adjusted: list[tuple[int, int]] = []
         decoder_ranges = Ranges()  # the decoder's view, to mirror its default rules
         recon = FapSequence.empty(n, rate, name=seq.name)

@@ -38,7 +38,15 @@ from mpeg4fa.fap.fba_syntax import (
     register_face_coder,
     write_minmax,
 )
-from mpeg4fa.fap.tables import NUM_FAPS, QP
+from mpeg4fa.fap.sequence import CODABLE_MAX
+from mpeg4fa.fap.tables import (
+    MAX_BLEND,
+    MAX_INTENSITY,
+    NUM_EXPRESSIONS,
+    NUM_FAPS,
+    NUM_VISEMES,
+    QP,
+)
 
 I_VE, I_FAP, P_VE, P_FAP = 0, 7, 75, 82
 NUM_MODELS = 150
@@ -48,6 +56,9 @@ VE_FIELDS = ("viseme_select1", "viseme_select2", "viseme_blend", "expression_sel
              "expression_intensity1", "expression_select2", "expression_intensity2")
 VE_QUANTISED = np.array([False, False, True, False, True, False, True])
 _VE_MODELS = np.arange(P_VE, P_VE + 7, dtype=np.int64)
+#: Largest valid value of each ve field (viseme 0..14, expression 0..6, blend/intensity 63).
+_VE_MAX = np.array([NUM_VISEMES - 1, NUM_VISEMES - 1, MAX_BLEND, NUM_EXPRESSIONS - 1,
+                    MAX_INTENSITY, NUM_EXPRESSIONS - 1, MAX_INTENSITY], dtype=np.int64)
 _VIS_VE = (0, 1, 2)
 _EXP_VE = (3, 4, 5, 6)
 _EXP_COLUMNS = (0, 1, 2, 3)  # expression_select1, intensity1, select2, intensity2
@@ -372,6 +383,22 @@ class PredictiveEncoder:
         #: (frame, segment, first bit, end bit) of every segment written; segment 0 = FAP 1,
         #: 1 = FAP 2, 2 = low-level FAPs.
         self.segments: list[tuple[int, int, int, int]] = []
+        #: Keep reconstructions valid (blend/intensity 0..63, |low-level| within the
+        #: codable range) by rounding the other way at the edges. The reference encoder
+        #: does not (a blend of 63 at fap_quant 8 reconstructs as 64); the EPF path leaves
+        #: this off, our encoder turns it on.
+        self.limit_reconstruction = False
+
+    def _limit(self, level: np.ndarray, prev: np.ndarray, step: np.ndarray, lo: np.ndarray,
+               hi: np.ndarray) -> np.ndarray:
+        """``level`` moved toward zero where ``prev + level·step`` would leave [lo, hi]."""
+        if not self.limit_reconstruction:
+            return level
+        step = np.where(step == 0, 1, step)
+        recon = prev + level * step
+        over = np.maximum(recon - hi, 0)
+        under = np.maximum(lo - recon, 0)
+        return level - (-(-over // step)) + (-(-under // step))
 
     def _tweak(self, frame: int, seg: int, level: np.ndarray) -> np.ndarray:
         change = self.tweaks.get((frame, seg))
@@ -436,6 +463,7 @@ class PredictiveEncoder:
             ids = np.array(fields, dtype=np.int64)
             level = np.where(VE_QUANTISED[ids], quantize(ve[ids], q), ve[ids])
             level = self._tweak(frame, fap, level)
+            level = self._limit(level, 0, np.where(VE_QUANTISED[ids], q, 1), 0, _VE_MAX[ids])
             self._segment(w, I_VE + ids, level - rg.ve_i_min[ids], True, frame,
                           self._ve_what(fields), True, fap)
             s.ve_prev[ids] = np.where(VE_QUANTISED[ids], dequantize(level, q), level)
@@ -444,6 +472,7 @@ class PredictiveEncoder:
                 w.write(1, int(bit))
         x = np.asarray(target.values, dtype=np.int64)[s.low]
         level = self._tweak(frame, 2, quantize(x, s.steps[s.low]))
+        level = self._limit(level, 0, s.steps[s.low], -CODABLE_MAX[s.low], CODABLE_MAX[s.low])
         self._segment(w, I_FAP + s.low, level - rg.i_min[s.low], True, frame, self._low_what(),
                       True, 2)
         s.fap_prev[s.low] = dequantize(level, s.steps[s.low])
@@ -460,6 +489,8 @@ class PredictiveEncoder:
             ids = np.array(fields, dtype=np.int64)
             diff = ve[ids] - s.ve_prev[ids]
             level = self._tweak(frame, fap, np.where(VE_QUANTISED[ids], quantize(diff, q), diff))
+            level = self._limit(level, s.ve_prev[ids], np.where(VE_QUANTISED[ids], q, 1), 0,
+                                _VE_MAX[ids])
             self._segment(w, P_VE + ids, level - rg.ve_p_min[ids], True, frame,
                           self._ve_what(fields), False, fap)
             s.ve_prev[ids] += np.where(VE_QUANTISED[ids], dequantize(level, q), level)
@@ -470,6 +501,8 @@ class PredictiveEncoder:
         level = quantize(np.asarray(target.values, dtype=np.int64)[s.low] - s.fap_prev[s.low],
                          steps)
         level = self._tweak(frame, 2, level)
+        level = self._limit(level, s.fap_prev[s.low], steps, -CODABLE_MAX[s.low],
+                            CODABLE_MAX[s.low])
         self._segment(w, P_FAP + s.low, level - rg.p_min[s.low], True, frame, self._low_what(),
                       False, 2)
         s.fap_prev[s.low] += dequantize(level, steps)

@@ -280,7 +280,7 @@ def build_generic_head() -> HeadModel:
             fixed.append(("eye_ring", (c[0] + (EYE_HALF_WIDTH + 4.0) * np.cos(a),
                                        EYE_Y + (EYE_HALF_HEIGHT + 4.5) * np.sin(a))))
     labelled = {tuple(np.round(xy, 6)) for _, xy in fixed}
-    for label, xy in layout.items():
+    for xy in layout.values():
         if tuple(np.round(xy, 6)) not in labelled:
             fixed.append(("feature", xy))
             labelled.add(tuple(np.round(xy, 6)))
@@ -357,7 +357,7 @@ def build_generic_head() -> HeadModel:
     rho = np.sqrt((x / a) ** 2 + (np.maximum(y - TOP_CENTRE_Y, 0) / TOP_HALF_HEIGHT) ** 2)
     hind = (rho > 0.8) & (y > JAW_ANGLE[1] + 8) & (regions == FACE)
     regions[hind] = HINDBRAIN
-    static = ((kinds_arr == "rim") & (y > JAW_ANGLE[1] - 1)) | (y < NECK_BOTTOM_Y + 30)
+    static = ((kinds_arr == "rim") & (y > JAW_ANGLE[1] - 1)) | (y < NECK_BOTTOM_Y + 10)
     static |= (regions == HINDBRAIN) & (rho > 0.9)
 
     lo_, hi_ = xy.min(axis=0), xy.max(axis=0)

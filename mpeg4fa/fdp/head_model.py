@@ -127,15 +127,14 @@ class HeadModel:
                         axis=1)
 
     def projected_uv(self, vertices: np.ndarray | None = None) -> np.ndarray:
-        """(V,2) texture coordinates of the orthographic front projection onto the photo."""
+        """(V,2) texture coordinates of the orthographic front projection onto the photo
+        (on the blob's 16-bit uv grid)."""
         if self.texture is None:
             raise ValueError("a head without texture has no photo to project onto")
-        v = (self.vertices if vertices is None else vertices).astype(np.float64)
         h, w = self.texture.shape[:2]
-        o = self.image_origin.astype(np.float64)
-        px = v[:, 0] / self.pixel_mm + o[0]
-        py = o[1] - v[:, 1] / self.pixel_mm
-        return np.stack([px / w, py / h], axis=1).astype(np.float32)
+        q = _projection_q(self.vertices if vertices is None else vertices, self.pixel_mm,
+                          self.image_origin, w, h)
+        return (q / UV_SCALE).astype(np.float32)
 
     def plane_rectangle(self) -> np.ndarray:
         """(4,3) corners of the image plane in mm: top-left, top-right, bottom-right,
@@ -273,6 +272,16 @@ def _quantise_uv(uv: np.ndarray) -> np.ndarray:
     return np.rint(np.clip(uv.astype(np.float64), 0.0, 1.0) * UV_SCALE).astype(np.int64)
 
 
+def _projection_q(vertices: np.ndarray, pixel_mm: float, origin: np.ndarray, w: int, h: int
+                  ) -> np.ndarray:
+    """Quantised uv of the front projection, in float64 (uv mode 1 of the blob)."""
+    v = np.asarray(vertices, dtype=np.float64)
+    o = np.asarray(origin, dtype=np.float32).astype(np.float64)
+    pm = float(np.float32(pixel_mm))
+    uv = np.stack([(v[:, 0] / pm + o[0]) / w, (o[1] - v[:, 1] / pm) / h], axis=1)
+    return _quantise_uv(uv)
+
+
 def _encode(head: HeadModel) -> bytes:
     n, t = len(head.vertices), len(head.triangles)
     if n > MAX_VERTICES or t > MAX_TRIANGLES:
@@ -283,7 +292,8 @@ def _encode(head: HeadModel) -> bytes:
     # uv mode 1: the uv are exactly the (quantised) orthographic projection onto the photo.
     uv_mode = 0
     if head.texture is not None:
-        proj = _quantise_uv(head.projected_uv(qv * VERTEX_STEP))
+        h, w = head.texture.shape[:2]
+        proj = _projection_q(qv * VERTEX_STEP, head.pixel_mm, head.image_origin, w, h)
         if np.array_equal(proj, quv):
             uv_mode = 1
     tri = head.triangles.astype(np.int64).reshape(-1)
@@ -381,12 +391,7 @@ def _decode(data: bytes, texture: np.ndarray | None, alpha: np.ndarray | None,
     if uv_mode == 1:
         if tex_w == 0 or tex_h == 0:
             raise r.fail("uv mode 1 needs the texture size")
-        h, w = tex_h, tex_w
-        o = head.image_origin.astype(np.float64)
-        v = vertices.astype(np.float64)
-        uv = np.stack([(v[:, 0] / head.pixel_mm + o[0]) / w,
-                       (o[1] - v[:, 1] / head.pixel_mm) / h], axis=1)
-        quv = _quantise_uv(uv)
+        quv = _projection_q(vertices, head.pixel_mm, head.image_origin, tex_w, tex_h)
     head.uv = (quv / UV_SCALE).astype(np.float32)
     return head
 

@@ -15,6 +15,7 @@ gives the same bits on every machine (see docs/conformance.md, render section).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -54,6 +55,7 @@ def _unit(a: Vec3, what: str) -> Vec3:
     return (a[0] / n, a[1] / n, a[2] / n)
 
 
+@functools.lru_cache(maxsize=64)
 def _tan(x: float) -> float:
     """tan(x) for 0 < x < π/2 from 30 Taylor terms of sin and cos, in a fixed order
     (above π/4 as 1 / tan(π/2 − x), where the series converges fast).

@@ -54,9 +54,7 @@ def make_background(background: Background, width: int, height: int) -> np.ndarr
                           f"{background!r}") from exc
     if len(rgb) != 3 or not all(0 <= c <= 255 for c in rgb):
         raise RenderError(f"background colour must be three values 0..255, got {background!r}")
-    out = np.empty((height, width, 3), dtype=np.uint8)
-    out[:, :] = rgb
-    return out
+    return np.broadcast_to(np.array(rgb, dtype=np.uint8), (height, width, 3)).copy()
 
 
 def fit_background(image: np.ndarray, width: int, height: int) -> np.ndarray:

@@ -77,6 +77,7 @@ class _Packer:
 
     def _new(self) -> None:
         self.packet: DataPacket | None = None
+        self.last_pts = 0
         self.groups: dict[int, tuple[int, int, int, int]] = {}  # stream -> (idx, last, delta, n)
 
     def _current(self, pts: int) -> DataPacket:
@@ -87,9 +88,9 @@ class _Packer:
 
     def flush(self) -> None:
         if self.packet is not None:
-            times = [p.presentation_time - self.preroll for p in self.packet.payloads]
-            self.packet.send_time = min(times)
-            self.packet.duration = min(max(times) - min(times), 0xFFFF)
+            first = min(p.presentation_time - self.preroll for p in self.packet.payloads)
+            self.packet.send_time = first
+            self.packet.duration = min(self.last_pts - first, 0xFFFF)
         self._new()
 
     def _number(self, stream: int) -> int:
@@ -98,6 +99,7 @@ class _Packer:
         return n
 
     def add(self, pts: int, stream: int, data: bytes) -> None:
+        """Append one media object (objects come in presentation order)."""
         if len(data) <= MAX_COMPRESSED_OBJECT:
             self._add_small(pts, stream, data)
         else:
@@ -117,6 +119,7 @@ class _Packer:
                 payload.data += bytes([len(data)]) + data
                 self.groups[stream] = (index, pts, step, n + 1)
                 self._number(stream)
+                self.last_pts = pts
                 return
         cost = PAYLOAD_HEADER_BYTES + 1 + 1 + len(data)
         if self._room() < cost or (self.packet and len(self.packet.payloads) >= MAX_PAYLOADS):
@@ -125,6 +128,7 @@ class _Packer:
         packet.payloads.append(compressed_payload(stream, self._number(stream),
                                                   pts + self.preroll, 0, [data]))
         self.groups[stream] = (len(packet.payloads) - 1, pts, 0, 1)
+        self.last_pts = pts
 
     def _add_large(self, pts: int, stream: int, data: bytes) -> None:
         number = self._number(stream)
@@ -139,6 +143,7 @@ class _Packer:
             packet.payloads.append(normal_payload(stream, number, len(data), offset,
                                                   pts + self.preroll, chunk, key=True))
             self.groups.pop(stream, None)
+            self.last_pts = pts
             offset += len(chunk)
 
 

@@ -36,6 +36,10 @@ SPEECH_CODECS: dict[str, int] = {"g723_1": 1, "opus": 2}
 SPEECH_CODEC_NAMES: dict[int, str] = {v: k for k, v in SPEECH_CODECS.items()}
 #: Run stream ids inside a Media packet.
 RUN_SPEECH, RUN_FAP = 0, 1
+#: StreamInfo FAP flag: every FAP unit began with the FBA plane start code, which is not
+#: stored (a reader puts it back), like start codes in length-prefixed video samples.
+FAP_FLAG_NO_START_CODE = 0x01
+FBA_PLANE_START_CODE = b"\x00\x00\x01\xbb"
 
 
 class VrtError(FileFormatError):
@@ -209,10 +213,11 @@ class VrtPacket:
 
 
 def parse_packet(packet: bytes, offset: int = 0, path: str | None = None,
-                 speech_codec: str = "g723_1") -> VrtPacket:
+                 info: StreamInfo | None = None) -> VrtPacket:
     """The typed packet of one framed, CRC-checked packet starting at stream ``offset``.
 
-    ``speech_codec`` (from the StreamInfo packet) says how speech runs are delimited.
+    ``info`` (the stream's StreamInfo packet) says how the units of Media packets are
+    stored.
     """
     header = PacketHeader.parse(packet)
     if header is None:
@@ -222,7 +227,7 @@ def parse_packet(packet: bytes, offset: int = 0, path: str | None = None,
         return UnknownPacket(header.ptype, packet[PACKET_HEADER_SIZE:-CRC_SIZE], header.pts_ms)
     cursor = _Cursor(packet[PACKET_HEADER_SIZE:-CRC_SIZE], offset + PACKET_HEADER_SIZE, path)
     if cls is MediaPacket:
-        result = MediaPacket.parse_payload(cursor, header.pts_ms, speech_codec)
+        result = MediaPacket.parse_payload(cursor, header.pts_ms, info)
     else:
         result = cls.parse_payload(cursor, header.pts_ms)
     if cursor.left:
@@ -260,6 +265,7 @@ class StreamInfo(VrtPacket):
     speech_samples: int = 0
     speech_config: bytes = b""
     fap_codec: str = ""
+    fap_flags: int = 0
     fap_rate_num: int = 25
     fap_rate_den: int = 1
     fap_frames: int = 0
@@ -274,8 +280,8 @@ class StreamInfo(VrtPacket):
             struct.pack("<BIHII", SPEECH_CODECS.get(self.speech_codec, 0), self.speech_rate,
                         self.speech_frame_ms, self.speech_bitrate, self.speech_samples),
             struct.pack("<H", len(self.speech_config)), self.speech_config,
-            struct.pack("<BHHI", FAP_CODECS.get(self.fap_codec, 0), self.fap_rate_num,
-                        self.fap_rate_den, self.fap_frames),
+            struct.pack("<BBHHI", FAP_CODECS.get(self.fap_codec, 0), self.fap_flags,
+                        self.fap_rate_num, self.fap_rate_den, self.fap_frames),
             struct.pack("<I", len(self.fap_config)), self.fap_config,
             struct.pack("<H", len(title)), title,
         ])
@@ -288,7 +294,7 @@ class StreamInfo(VrtPacket):
             raise cursor.fail(f"unknown speech codec id {sc}")
         (n,) = cursor.unpack("<H")
         speech_config = cursor.take(n)
-        fc, num, den, frames = cursor.unpack("<BHHI")
+        fc, fap_flags, num, den, frames = cursor.unpack("<BBHHI")
         if fc and fc not in FAP_CODEC_NAMES:
             raise cursor.fail(f"unknown FAP codec id {fc}")
         if fc and (num == 0 or den == 0):
@@ -299,8 +305,8 @@ class StreamInfo(VrtPacket):
         fap_config = cursor.take(n)
         title = cursor.string()
         return cls(duration, SPEECH_CODEC_NAMES.get(sc, ""), rate, frame_ms, bitrate, samples,
-                   speech_config, FAP_CODEC_NAMES.get(fc, ""), num, den, frames, fap_config,
-                   title, pts_ms)
+                   speech_config, FAP_CODEC_NAMES.get(fc, ""), fap_flags, num, den, frames,
+                   fap_config, title, pts_ms)
 
 
 @dataclass
@@ -364,23 +370,30 @@ class MediaPacket(VrtPacket):
     speech: list[SpeechFrame] = field(default_factory=list)
     faps: list[FapUnit] = field(default_factory=list)
     speech_codec: str = "g723_1"
+    fap_flags: int = 0
 
     def render_payload(self) -> bytes:
         out = bytearray()
+        strip = len(FBA_PLANE_START_CODE) if self.fap_flags & FAP_FLAG_NO_START_CODE else 0
         for stream, units in ((RUN_SPEECH, self.speech), (RUN_FAP, self.faps)):
             self_delimiting = stream == RUN_SPEECH and self.speech_codec == "g723_1"
             for run in _runs(units):
                 out += bytes([stream]) + leb128(run[0].index) + leb128(len(run))
                 for unit in run:
+                    data = unit.data[strip:] if stream == RUN_FAP else unit.data
                     if not self_delimiting:
-                        out += leb128(len(unit.data))
-                    out += unit.data
+                        out += leb128(len(data))
+                    out += data
         return bytes(out)
 
     @classmethod
     def parse_payload(cls, cursor: _Cursor, pts_ms: int,
-                      speech_codec: str = "g723_1") -> MediaPacket:
-        packet = cls(pts_ms, speech_codec=speech_codec)
+                      info: StreamInfo | None = None) -> MediaPacket:
+        speech_codec = info.speech_codec if info is not None and info.speech_codec else \
+            "g723_1"
+        fap_flags = info.fap_flags if info is not None else 0
+        prefix = FBA_PLANE_START_CODE if fap_flags & FAP_FLAG_NO_START_CODE else b""
+        packet = cls(pts_ms, speech_codec=speech_codec, fap_flags=fap_flags)
         while cursor.left:
             (stream,) = cursor.take(1)
             first = cursor.leb128()
@@ -400,7 +413,7 @@ class MediaPacket(VrtPacket):
                 if stream == RUN_SPEECH:
                     packet.speech.append(SpeechFrame(first + k, data))
                 else:
-                    packet.faps.append(FapUnit(first + k, data))
+                    packet.faps.append(FapUnit(first + k, prefix + data))
         return packet
 
 

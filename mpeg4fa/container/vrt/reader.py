@@ -179,10 +179,8 @@ class VrtStreamReader:
                 self._resync("CRC mismatch", final)
                 continue
             offset = ring.offset
-            codec = self.info.speech_codec if self.info and self.info.speech_codec else \
-                "g723_1"
             try:
-                packet = parse_packet(raw, offset, self.path, codec)
+                packet = parse_packet(raw, offset, self.path, self.info)
             except VrtError as exc:
                 self._start_drop(offset, f"bad packet content: {exc.reason}")
                 ring.consume(header.total)

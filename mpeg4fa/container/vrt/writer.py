@@ -13,6 +13,8 @@ from pathlib import Path
 
 from mpeg4fa.container.talk import Talk
 from mpeg4fa.container.vrt.packets import (
+    FAP_FLAG_NO_START_CODE,
+    FBA_PLANE_START_CODE,
     AlphaPacket,
     BackgroundPacket,
     EndPacket,
@@ -49,6 +51,9 @@ def stream_info(talk: Talk) -> StreamInfo:
             rate.denominator
         info.fap_frames = len(f.units)
         info.fap_config = f.config
+        if f.codec in ("arith", "dct") and f.units and all(
+                u.data.startswith(FBA_PLANE_START_CODE) for u in f.units):
+            info.fap_flags |= FAP_FLAG_NO_START_CODE
     return info
 
 
@@ -76,8 +81,8 @@ def _window_starts(duration_ms: int) -> list[int]:
     return starts
 
 
-def media_packets(talk: Talk) -> list[MediaPacket]:
-    """The Media packets of ``talk``: one per non-empty window."""
+def media_packets(talk: Talk, info: StreamInfo) -> list[MediaPacket]:
+    """The Media packets of ``talk`` (stored as ``info`` says): one per non-empty window."""
     units: list[tuple[int, int, object]] = []
     if talk.speech is not None:
         units += [(talk.speech.pts_ms(f), 0, f) for f in talk.speech.frames]
@@ -86,7 +91,8 @@ def media_packets(talk: Talk) -> list[MediaPacket]:
     last = max((t for t, _, _ in units), default=0)
     starts = _window_starts(last + 1)
     codec = talk.speech.codec if talk.speech is not None else "g723_1"
-    packets = [MediaPacket(start, speech_codec=codec) for start in starts]
+    packets = [MediaPacket(start, speech_codec=codec, fap_flags=info.fap_flags)
+               for start in starts]
     w = 0
     for t, stream, unit in sorted(units, key=lambda u: (u[0], u[1])):
         while w + 1 < len(starts) and starts[w + 1] <= t:
@@ -101,7 +107,7 @@ def media_packets(talk: Talk) -> list[MediaPacket]:
 def mux_vrt(talk: Talk) -> bytes:
     """The whole VRT stream of ``talk``."""
     head = header_packets(talk)
-    body = head + media_packets(talk)
+    body = head + media_packets(talk, head[0])
     parts = [FileHeader(len(head)).render()] + [p.render() for p in body]
     parts.append(EndPacket(len(body), talk.duration_ms).render())
     return b"".join(parts)

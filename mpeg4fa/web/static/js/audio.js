@@ -55,6 +55,11 @@ export class SpeechPlayer {
     this.frameS = info.speechFrameMs / 1000;
     this.offsetS = -opusPreskip(info.speechConfig) / OPUS_RATE;
     this.pending = [];
+    // Slot indices of the frames handed to the decoder, in order: Opus gives one output per
+    // packet, and Chromium stamps outputs by its own sample count, which ignores the gaps
+    // of dropped silent frames, so outputs are matched to inputs by order instead.
+    this.slots = [];
+    this.slotSamples = Math.round((OPUS_RATE * info.speechFrameMs) / 1000);
     this.decoded = 0;
     this.scheduled = 0;
     this.late = 0;
@@ -78,6 +83,7 @@ export class SpeechPlayer {
 
   push(frames) {
     for (const f of frames) {
+      this.slots.push(f.index);
       this.decoder.decode(new EncodedAudioChunk({ type: "key",
         timestamp: Math.round(f.index * this.frameS * 1e6), data: f.data }));
     }
@@ -88,14 +94,17 @@ export class SpeechPlayer {
   }
 
   _output(data) {
-    const n = data.numberOfFrames;
-    const pcm = new Float32Array(n);
+    const slot = this.slots.shift();
+    const pcm = new Float32Array(data.numberOfFrames);
     data.copyTo(pcm, { planeIndex: 0, format: "f32-planar" });
-    const when = data.timestamp / 1e6 + this.offsetS;
     data.close();
+    // like mpeg4fa.speech.codecs: a frame's samples fill its own slot and no more
+    const n = Math.min(pcm.length, this.slotSamples);
+    if (slot === undefined || n === 0) return;
+    const when = slot * this.frameS + this.offsetS;
     this.decoded++;
     const buffer = new AudioBuffer({ length: n, numberOfChannels: 1, sampleRate: OPUS_RATE });
-    buffer.copyToChannel(pcm, 0);
+    buffer.copyToChannel(pcm.subarray(0, n), 0);
     this.pending.push({ when, buffer });
     if (this.clock.started) this._schedule();
   }

@@ -6,6 +6,7 @@ import { AudioClock, SpeechPlayer } from "./audio.js";
 import { FaceAnimator } from "./deform.js";
 import { FBA_OBJECT_START, FBA_PLANE_START, BitReader, FbaDecoder } from "./fba.js";
 import { parseHeadModel } from "./headmodel.js";
+import { RawFapDecoder } from "./rawfap.js";
 import { Renderer } from "./renderer.js";
 import { VrtParser } from "./vrt.js";
 
@@ -29,6 +30,10 @@ function fapDecoder(info, tables) {
       return dec.decodeFrame(r);
     };
   }
+  if (info.fapCodec === "raw") {
+    const dec = new RawFapDecoder(info.fapConfig);
+    return (unit) => dec.decode(unit);
+  }
   throw new Error(`FAP codec ${info.fapCodec || "(none)"} is not playable in the browser`);
 }
 
@@ -44,6 +49,11 @@ export class Player {
 
   reset() {
     if (this.abort) this.abort.abort();
+    if (this.speech) {
+      // silence what the previous talk still has scheduled
+      this.speech.gain.disconnect();
+      if (this.speech.decoder.state !== "closed") this.speech.decoder.close();
+    }
     this.abort = null;
     this.info = null;
     this.frames = [];
@@ -60,17 +70,20 @@ export class Player {
   /** Load and play the talk at `url`; resolves when the whole stream has been read. */
   async load(url, { autoplay = true } = {}) {
     this.reset();
+    // A newer load supersedes this one: its loop stops at the next chunk.
+    const generation = (this.generation = (this.generation || 0) + 1);
     this.stats.loadStart = performance.now();
     this.abort = new AbortController();
     const sep = url.includes("?") ? "&" : "?";
     // Browsers have no G.723.1 decoder: ask the server for the talk with Opus speech.
-    const resp = await fetch(`${url}${sep}speech=opus`, { signal: this.abort.signal });
     // The animation rig of the talk's head (mpeg4fa/web/rig.py), fetched alongside.
     this.rig = fetch(url.replace(/^\/talks\//, "/api/rig/"), { signal: this.abort.signal })
       .then((r) => {
         if (!r.ok) throw new Error(`rig of ${url}: HTTP ${r.status}`);
         return r.json();
       });
+    this.rig.catch(() => {}); // a failure is reported where the header awaits it
+    const resp = await fetch(`${url}${sep}speech=opus`, { signal: this.abort.signal });
     if (!resp.ok) throw new Error(`${url}: HTTP ${resp.status}`);
     const parser = new VrtParser();
     this.parser = parser;
@@ -78,13 +91,20 @@ export class Player {
     this.autoplay = autoplay;
     for (;;) {
       const { done, value } = await reader.read();
+      if (generation !== this.generation) {
+        reader.cancel();
+        throw new Error(`loading ${url} was superseded by another load`);
+      }
       if (done) break;
       this.stats.bytes += value.length;
       for (let pos = 0; pos < value.length;) {
         const n = Math.min(parser.free, value.length - pos);
         const events = parser.push(value.subarray(pos, pos + n));
         pos += n;
-        for (const ev of events) await this._event(ev);
+        for (const ev of events) {
+          await this._event(ev);
+          if (generation !== this.generation) return this.stats;
+        }
       }
     }
     for (const ev of parser.close()) await this._event(ev);
@@ -189,6 +209,13 @@ export class Player {
   drawNow() {
     const t = this.clock.now();
     if (t === null || t < 0) return;
+    const durationS = (this.info.durationMs || 0) / 1000;
+    if (this.ended && t > durationS + 0.25) {
+      // the talk is over: stop the loop, keep the last picture
+      this.playing = false;
+      this.stats.finished = true;
+      return;
+    }
     const i = this.frameAt(t);
     if (i < 0) return;
     const t1 = performance.now();

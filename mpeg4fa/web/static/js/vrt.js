@@ -115,6 +115,7 @@ function parseInfo(c) {
   const fc = c.u8();
   info.fapCodec = fc ? FAP_CODECS[fc] : "";
   if (fc && !info.fapCodec) throw new VrtError(`unknown FAP codec id ${fc}`, c.base);
+  info.fapFlags = c.u8();
   const num = c.u16();
   const den = c.u16();
   if (fc && (num === 0 || den === 0)) throw new VrtError("FAP frame rate is not positive", c.base);
@@ -125,7 +126,13 @@ function parseInfo(c) {
   return info;
 }
 
-function parseMedia(c, pts, speechCodec) {
+/** FAP flag: every FBA unit began with the plane start code, which is not stored. */
+const FAP_FLAG_NO_START_CODE = 0x01;
+const FBA_PLANE_START_CODE = [0x00, 0x00, 0x01, 0xbb];
+
+function parseMedia(c, pts, info) {
+  const speechCodec = info && info.speechCodec ? info.speechCodec : "g723_1";
+  const restore = info && info.fapFlags & FAP_FLAG_NO_START_CODE;
   const out = { type: "media", pts, speech: [], faps: [] };
   while (c.left) {
     const stream = c.u8();
@@ -143,7 +150,14 @@ function parseMedia(c, pts, speechCodec) {
       } else {
         size = c.leb128();
       }
-      const unit = { index: first + k, data: c.take(size) };
+      let data = c.take(size);
+      if (stream === 1 && restore) {
+        const full = new Uint8Array(size + 4);
+        full.set(FBA_PLANE_START_CODE);
+        full.set(data, 4);
+        data = full;
+      }
+      const unit = { index: first + k, data };
       (stream === 0 ? out.speech : out.faps).push(unit);
     }
   }
@@ -272,11 +286,7 @@ export class VrtParser {
       case T_TEXTURE: event = { type: "asset", key: "texture", data: c.take(c.left) }; break;
       case T_BACKGROUND: event = { type: "asset", key: "background", data: c.take(c.left) }; break;
       case T_ALPHA: event = { type: "asset", key: "alpha", data: c.take(c.left) }; break;
-      case T_MEDIA: {
-        const codec = this.info && this.info.speechCodec ? this.info.speechCodec : "g723_1";
-        event = parseMedia(c, pts, codec);
-        break;
-      }
+      case T_MEDIA: event = parseMedia(c, pts, this.info); break;
       case T_END: event = { type: "end", packetCount: c.u32(), pts }; break;
       default: event = { type: "unknown", ptype, pts }; c.take(c.left);
     }

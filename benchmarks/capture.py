@@ -1,0 +1,184 @@
+"""Capture benchmark: head-motion compensation on synthetic ground truth and on
+Facial-Sing.c3d.
+
+Synthetic: 60 s at 60 fps of the 23-marker face (``mpeg4fa.capture.synthetic``), head
+rotating about a known pivot (±8°/±12°/±4° pitch/yaw/roll), 2 mm translation (none in the
+"pure rotation" case), speech-like non-rigid motion, Gaussian noise 0 / 0.1 / 0.5 mm.
+Reported per method: mean rotation error (degrees), pivot error (mm), residual non-rigid
+error (per-axis RMS after one rigid alignment of the whole sequence, mm, face markers) and
+the time to estimate and compensate the minute.
+
+Run: ``.venv/bin/python benchmarks/capture.py [--json]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _report  # noqa: E402
+
+from mpeg4fa.capture.c3d_io import read_c3d  # noqa: E402
+from mpeg4fa.capture.compensate import (  # noqa: E402
+    CompensationOptions,
+    compensate,
+    compensate_capture,
+    estimate_head_motion,
+    rigidity,
+)
+from mpeg4fa.capture.markerset import default_markerset  # noqa: E402
+from mpeg4fa.capture.rigid import rotation_angle  # noqa: E402
+from mpeg4fa.capture.synthetic import generate, residual_error  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+FACIAL_SING = ROOT.parent / "shared" / "data" / "c3d" / "Facial-Sing.c3d"
+PLOT = ROOT / "docs" / "img" / "capture-facial-sing.png"
+
+METHODS = {
+    "linear (paper, per frame)": CompensationOptions(method="linear"),
+    "svd (per frame)": CompensationOptions(method="svd"),
+    "linear + filter + quasi-rigid": CompensationOptions(method="linear", smooth=0.3,
+                                                         quasi_rigid=True),
+    "svd + filter + quasi-rigid": CompensationOptions(method="svd", smooth=0.3,
+                                                      quasi_rigid=True),
+}
+SCENARIOS = [  # name, noise mm, translation mm, residual target mm, pivot target mm
+    ("pure rotation, noise 0", 0.0, 0.0, 0.05, 1.0),
+    ("noise 0", 0.0, 2.0, None, None),
+    ("noise 0.1 mm", 0.1, 2.0, 0.2, None),
+    ("noise 0.5 mm", 0.5, 2.0, 0.7, None),
+]
+SPEED_TARGET_S = 1.0
+
+
+def _timed(fn, repeats: int):
+    """Result and best-of CPU time of this process (the machine is shared, so wall-clock
+    time measures the neighbours too) and best wall-clock time, in seconds."""
+    best, wall, out = np.inf, np.inf, None
+    for _ in range(repeats):
+        t0, w0 = time.process_time(), time.perf_counter()
+        out = fn()
+        best = min(best, time.process_time() - t0)
+        wall = min(wall, time.perf_counter() - w0)
+    return out, best, wall
+
+
+def synthetic_rows(repeats: int) -> list[dict]:
+    rows = []
+    for scen, noise, trans, r_target, p_target in SCENARIOS:
+        sc = generate(60.0, 60.0, noise, translation_mm=trans, seed=11)
+        ref = sc.reference_indices()
+        face = [j for j in range(len(sc.labels)) if j not in ref]
+        for name, opt in METHODS.items():
+            def run(opt=opt, sc=sc, ref=ref):
+                motion = estimate_head_motion(sc.points, ref, sc.rate, opt)
+                return motion, compensate(sc.points, motion)
+            (motion, comp), secs, wall = _timed(run, repeats)
+            rot = float(np.degrees(rotation_angle(np.einsum(
+                "nij,nkj->nik", motion.rotations, sc.rotations))).mean())
+            resid = residual_error(comp, sc.nonrigid, face)
+            pivot = float(np.linalg.norm(motion.pivot - sc.pivot))
+            ok = (r_target is None or resid <= r_target) and \
+                (p_target is None or pivot <= p_target)
+            rows.append({"scenario": scen, "method": name, "rotation_error_deg": rot,
+                         "pivot_error_mm": pivot, "residual_mm": resid,
+                         "residual_target_mm": r_target, "pivot_target_mm": p_target,
+                         "meets_target": ok if (r_target or p_target) else None,
+                         "seconds_per_minute_60fps": secs, "wall_seconds": wall,
+                         "iterations": motion.iterations})
+    return rows
+
+
+def facial_sing(repeats: int) -> list[dict]:
+    if not FACIAL_SING.exists():
+        return []
+    data = read_c3d(FACIAL_SING)
+    ms = default_markerset("facial-sing")
+    ref = [data.index(r) for r in ms.reference]
+    rows = []
+    pair = rigidity(data.points, ref)
+    raw_spread = float(np.nanmean(np.nanstd(data.points[:, ref], axis=0)))
+    for name, opt in METHODS.items():
+        (out, motion), secs, wall = _timed(
+            lambda opt=opt: compensate_capture(data, ms.reference, opt), repeats)
+        spread = float(np.nanmean(np.nanstd(out.points[:, ref], axis=0)))
+        face = [j for j in range(data.n_markers) if j not in ref and
+                data.labels[j] != "Unlabeled1"]
+        rows.append({"method": name, "root_spread_raw_mm": raw_spread,
+                     "root_spread_compensated_mm": spread,
+                     "root_pair_distance_std_mean_mm": pair["mean_std_mm"],
+                     "root_pair_distance_std_max_mm": pair["max_std_mm"],
+                     "face_spread_compensated_mm": float(np.nanmean(np.nanstd(
+                         out.points[:, face], axis=0))),
+                     "pivot": [round(float(v), 1) for v in motion.pivot],
+                     "seconds": secs, "wall_seconds": wall, "frames": data.n_frames})
+        if name == "svd (per frame)":
+            from mpeg4fa.cli.capture import plot_trajectories
+
+            PLOT.parent.mkdir(parents=True, exist_ok=True)
+            plot_trajectories(data, out, ms.reference, str(PLOT),
+                              ["root-1", "section7-2", "section14-2"])
+    return rows
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", action="store_true", help="print JSON instead of tables")
+    parser.add_argument("--repeats", type=int, default=3, help="timing repeats (best of)")
+    args = parser.parse_args()
+    syn = synthetic_rows(args.repeats)
+    real = facial_sing(args.repeats)
+    result = {"machine": _report.machine(), "synthetic": syn, "facial_sing": real,
+              "speed_target_s": SPEED_TARGET_S}
+    if args.json:
+        _report.emit_json(result)
+    cols = ["scenario", "method", "rotation error (deg)", "pivot error (mm)",
+            "residual (mm)", "target", "CPU s for 1 min @60 fps", "wall s"]
+    rows = [[r["scenario"], r["method"], r["rotation_error_deg"], r["pivot_error_mm"],
+             r["residual_mm"],
+             "" if r["meets_target"] is None else
+             ("met" if r["meets_target"] else "MISSED") + " (" + ", ".join(
+                 f"{k} ≤ {v}" for k, v in (("residual", r["residual_target_mm"]),
+                                           ("pivot", r["pivot_target_mm"])) if v) + ")",
+             r["seconds_per_minute_60fps"], r["wall_seconds"]] for r in syn]
+    cols_real = ["method", "root spread raw (mm)", "root spread compensated (mm)",
+                 "root pair-distance std mean / max (mm)", "face spread compensated (mm)",
+                 "pivot (mm)", "CPU s", "wall s"]
+    rows_real = [[r["method"], r["root_spread_raw_mm"], r["root_spread_compensated_mm"],
+                  f"{r['root_pair_distance_std_mean_mm']:.2f} / "
+                  f"{r['root_pair_distance_std_max_mm']:.2f}",
+                  r["face_spread_compensated_mm"], str(r["pivot"]), r["seconds"],
+                  r["wall_seconds"]]
+                 for r in real]
+    if not args.json:
+        _report.print_table("Capture: synthetic ground truth (60 s, 60 fps, 23 markers)",
+                            cols, rows)
+        if real:
+            _report.print_table("Capture: Facial-Sing.c3d (3000 frames, 100 Hz, 6 root "
+                                "markers)", cols_real, rows_real)
+    md = ("Synthetic ground truth: 60 s at 60 fps, 23 markers (`paper23`), pivot at the upper "
+          "neck, rotation ±8°/±12°/±4°, 2 mm translation except in the pure-rotation case, "
+          "speech-like non-rigid motion. Residual = per-axis RMS (face markers) between "
+          "compensated and true non-rigid positions after one rigid alignment of the whole "
+          "sequence; it includes the markers' own noise. Times are the best of "
+          f"{args.repeats} runs, CPU time of the process (target ≤ {SPEED_TARGET_S} s) and "
+          "wall-clock time, on a 2-core machine shared with other jobs.\n\n"
+          + _report.markdown_table(cols, rows))
+    if real:
+        md += ("\n\nFacial-Sing.c3d: spread = mean standard deviation of the six root "
+               "markers' positions over the 3000 frames (raw: head motion; compensated: what "
+               "is left). Pairwise distances between the roots are unchanged by the "
+               "per-frame rigid transforms, so their spread (the markers' own non-rigidity) "
+               "is the same before and after. Plot: `docs/img/capture-facial-sing.png`.\n\n"
+               + _report.markdown_table(cols_real, rows_real))
+    _report.update_section("capture", md)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

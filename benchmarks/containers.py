@@ -1,0 +1,157 @@
+"""Container benchmark: header size, bit rate split (speech / FAP / overhead) for a 30 s
+talk, container overhead, and time to first frame through a 56 kbit/s link.
+
+Run: ``.venv/bin/python benchmarks/containers.py [--json]``.
+Talk: 30 s of synthetic voiced speech with five pauses (G.723.1 with silence detection, or
+Opus 6 kbit/s VBR); FAPs at 25 fps arithmetic-coded one access unit per frame, either the
+speech-driven set (FAP 1 visemes + FAP 3 jaw) or a full face (visemes, expression, blinks,
+head rotation, jaw and lips); the default head with its texture scaled to 256 pixels.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from benchmarks._report import emit_json, markdown_table, print_table, update_section  # noqa: E402
+from mpeg4fa.container.asf.demux import iter_asf, read_asf  # noqa: E402
+from mpeg4fa.container.asf.mux import mux_asf  # noqa: E402
+from mpeg4fa.container.asf.packets import DataPacket  # noqa: E402
+from mpeg4fa.container.payloads import fap_track, head_assets  # noqa: E402
+from mpeg4fa.container.talk import Talk  # noqa: E402
+from mpeg4fa.container.vrt import PacketEvent, VrtStreamReader, mux_vrt, read_vrt  # noqa: E402
+from mpeg4fa.container.vrt.packets import MediaPacket  # noqa: E402
+from mpeg4fa.fap.dct_train import speech_like  # noqa: E402
+from mpeg4fa.fap.sequence import FapSequence  # noqa: E402
+from mpeg4fa.fdp.head_model import default_head  # noqa: E402
+from mpeg4fa.speech.codecs import encode_speech  # noqa: E402
+from mpeg4fa.speech.silence import speech_like_signal  # noqa: E402
+
+SECONDS = 30
+LINK_BPS = 56_000
+PAUSES = ((4.0, 4.8), (9.5, 10.9), (15.0, 15.6), (21.0, 22.5), (26.0, 26.9))
+TARGETS = {"header_kb": 30.0, "total_kbps": 8.0, "overhead": 0.05, "first_frame_s": 5.0}
+
+
+def fap_motion(kind: str) -> FapSequence:
+    seq = speech_like(SECONDS * 25, 25.0, seed=1)
+    if kind == "visemes+jaw":
+        keep = np.zeros(seq.mask.shape[1], dtype=bool)
+        keep[[0, 2]] = True
+        seq.mask &= keep
+    return seq
+
+
+def make_talk(codec: str, faps: str) -> Talk:
+    audio = speech_like_signal(SECONDS, 16000, PAUSES)
+    speech = encode_speech(audio, 16000, codec)
+    faps = fap_track(fap_motion(faps), "arith")
+    return Talk(speech, faps, head_assets(default_head()), "benchmark talk")
+
+
+def vrt_first_frame(data: bytes, chunk: int = 512) -> float:
+    """Seconds until the header and the first Media packet are parsed, reading ``chunk``
+    bytes at a time from a link of LINK_BPS (transfer time + our parse time)."""
+    reader = VrtStreamReader()
+    cpu = 0.0
+    for start in range(0, len(data), chunk):
+        t0 = time.perf_counter()
+        events = reader.feed(data[start:start + chunk])
+        cpu += time.perf_counter() - t0
+        if any(isinstance(e, PacketEvent) and isinstance(e.packet, MediaPacket)
+               for e in events):
+            return 8 * min(len(data), start + chunk) / LINK_BPS + cpu
+    return float("nan")
+
+
+class _Throttled:
+    """A file object that counts the bytes read (the link time follows from them)."""
+
+    def __init__(self, data: bytes) -> None:
+        self.data, self.pos = data, 0
+
+    def read(self, n: int) -> bytes:
+        out = self.data[self.pos:self.pos + n]
+        self.pos += len(out)
+        return out
+
+    def fileno(self) -> int:
+        raise OSError("not a real file")
+
+
+def asf_first_frame(data: bytes) -> float:
+    src = _Throttled(data)
+    t0 = time.perf_counter()
+    for event in iter_asf(src):
+        if hasattr(event, "packet") and isinstance(event.packet, DataPacket):
+            break
+    return 8 * src.pos / LINK_BPS + time.perf_counter() - t0
+
+
+def measure(container: str, codec: str, faps: str = "visemes+jaw") -> dict:
+    talk = make_talk(codec, faps)
+    seconds = talk.duration_ms / 1000
+    speech_bytes = talk.speech.payload_bytes
+    fap_bytes = talk.faps.payload_bytes
+    if container == "vrt":
+        data = mux_vrt(talk)
+        header = read_vrt(data).header_bytes
+        first = vrt_first_frame(data)
+    else:
+        data = mux_asf(talk)
+        header = read_asf(data).header_bytes
+        first = asf_first_frame(data)
+        # In ASF the untransmitted G.723.1 slots are real 1-byte media objects: payload.
+        speech_bytes = sum(len(o.data) for o in read_asf(data).objects if o.stream == 1)
+    media = len(data) - header
+    payload = speech_bytes + fap_bytes
+    return {
+        "container": container, "speech_codec": codec, "faps": faps, "seconds": seconds,
+        "file_bytes": len(data), "header_bytes": header,
+        "head_asset_bytes": talk.head.total_bytes,
+        "total_kbps": 8 * len(data) / seconds / 1000,
+        "media_kbps": 8 * media / seconds / 1000,
+        "speech_kbps": 8 * speech_bytes / seconds / 1000,
+        "fap_kbps": 8 * fap_bytes / seconds / 1000,
+        "overhead_kbps": 8 * (media - payload) / seconds / 1000,
+        "overhead": (media - payload) / payload,
+        "first_frame_s": first,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args()
+    results = [measure("vrt", "g723_1"), measure("vrt", "opus"), measure("asf", "g723_1"),
+               measure("vrt", "g723_1", "full face")]
+    columns = ["container", "speech", "FAPs", "header KB", "total kbit/s", "media kbit/s",
+               "speech kbit/s", "FAP kbit/s", "overhead kbit/s", "overhead %",
+               "first frame s @56k"]
+    rows = [[r["container"], r["speech_codec"], r["faps"], r["header_bytes"] / 1000,
+             r["total_kbps"], r["media_kbps"], r["speech_kbps"], r["fap_kbps"], r["overhead_kbps"],
+             100 * r["overhead"], r["first_frame_s"]] for r in results]
+    if args.json:
+        emit_json({"targets": TARGETS, "results": results})
+    else:
+        print_table(f"Containers, {SECONDS} s talk", columns, rows)
+    md = markdown_table(columns, rows) + (
+        "\n\nTargets: header ≤ 30 KB (default head, texture scaled to 256 px), total ≤ 8 "
+        "kbit/s for a 30 s talk (paper: 14), overhead ≤ 5 % of the media payload, first "
+        "frame ≤ 5 s through a 56 kbit/s link. *total* counts every byte of the file (header "
+        "included) over 30 s; *media* leaves the one-off header out; *overhead* is framing "
+        "bytes (packet headers, CRCs, run and length fields; for ASF payload headers and "
+        "padding) over speech + FAP payload bytes; the first-frame time is link time for the "
+        "bytes read until the header and the first media packet are parsed, plus our parse "
+        "time.")
+    update_section("containers", md)
+
+
+if __name__ == "__main__":
+    main()

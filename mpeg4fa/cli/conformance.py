@@ -1,0 +1,54 @@
+"""``mpeg4fa conformance [DIR] [--json]``: run a conformance manifest against the
+installed library; prints a pass/fail table, exits 1 if any entry fails.
+
+DIR defaults to the repository's ``conformance/`` suite; ``shared/data/fba/visage-ref``
+(the reference-codec streams) is another valid DIR.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from rich.console import Console
+from rich.table import Table
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("conformance", help="run a conformance suite (golden streams)")
+    p.add_argument("directory", nargs="?", default=None,
+                   help="directory with manifest.json (default: the bundled suite)")
+    p.add_argument("--json", action="store_true", help="print results as JSON")
+    p.set_defaults(func=run)
+
+
+def _mark(passed: bool | None) -> str:
+    return "pass" if passed else "n/a" if passed is None else "FAIL"
+
+
+def run(args: argparse.Namespace) -> int:
+    from mpeg4fa.conformance import DEFAULT_DIR, run_conformance
+
+    results = run_conformance(args.directory)
+    failed = [r for r in results if not r.passed]
+    if args.json:
+        print(json.dumps({
+            "directory": str(args.directory or DEFAULT_DIR), "entries": len(results),
+            "passed": len(results) - len(failed), "failed": len(failed),
+            "results": [{"name": r.name, "kind": r.kind, "passed": r.passed,
+                         "checks": [vars(c) for c in r.checks]} for r in results]}, indent=2))
+    else:
+        table = Table(title=f"conformance: {args.directory or DEFAULT_DIR}")
+        for col in ("entry", "kind", "result", "checks"):
+            table.add_column(col)
+        for r in results:
+            detail = ", ".join(f"{c.label} {_mark(c.passed)}" for c in r.checks)
+            table.add_row(r.name, r.kind, "pass" if r.passed else "[red]FAIL[/red]", detail)
+        console = Console()
+        console.print(table)
+        console.print(f"{len(results) - len(failed)}/{len(results)} entries passed")
+        for r in failed:
+            for c in r.checks:
+                if c.passed is False:
+                    console.print(f"[red]{r.name}[/red] {c.label}: {c.detail}")
+    return 1 if failed else 0

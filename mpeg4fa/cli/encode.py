@@ -1,0 +1,81 @@
+"""``mpeg4fa encode IN -o OUT [--mode arith|raw|dct] [--quant Q] [--intra N] [--epf PARAMS.epf]``.
+
+The input may be any FAP stream (format detected from its bytes, usually an ASCII .fap);
+the output is an FBA face bitstream (``arith``, predictive arithmetic coding) or the raw
+FAP stream, or an FBA stream in the DCT mode (``dct``, the mpeg4fa DCT profile,
+docs/formats/fap-dct.md; 16-frame look-ahead). ``--epf`` drives the encoder by an encoder
+parameter file exactly as the reference encoder does (the input must then be the FAP file
+the EPF refers to).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from mpeg4fa.errors import Mpeg4faError
+from mpeg4fa.fap.codecs import decode_any
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("encode", help="encode FAPs as an FBA bitstream or a raw FAP stream")
+    p.add_argument("input", help="input FAP data (.fap, .fba, raw stream)")
+    p.add_argument("-o", "--output", required=True, help="output file")
+    p.add_argument("--mode", choices=["arith", "raw", "dct"], default="arith",
+                   help="arith: FBA predictive arithmetic coding (default); raw: raw FAP stream;"
+                        " dct: FBA DCT mode (mpeg4fa DCT profile)")
+    p.add_argument("--quant", type=int, default=None,
+                   help="fap_quant 0..31 (default 2; dct: 4)")
+    p.add_argument("--intra", type=int, default=None,
+                   help="intra frame every N frames (0: first only; default 25; dct: 128, "
+                        "rounded up to a segment boundary)")
+    p.add_argument("--minmax", choices=["always", "auto"], default="always",
+                   help="send min/max tables in every intra frame (default) or when needed")
+    p.add_argument("--frame-rate", type=float, default=None, help="fps written in the stream")
+    p.add_argument("--time-codes", action="store_true", help="time codes in intra frames")
+    p.add_argument("--no-start-codes", action="store_true",
+                   help="no plane start code before intra frames")
+    p.add_argument("--epf", help="encoder parameter file (reference-encoder behaviour)")
+    p.add_argument("--drop-other", action="store_true",
+                   help="raw mode: drop FAPs the raw stream cannot carry instead of failing")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from mpeg4fa.fap.epf import encode_with_epf, read_epf
+    from mpeg4fa.fap.fba_encoder import FbaEncoderOptions, encode_fba
+    from mpeg4fa.fap.raw import encode_raw
+
+    seq = decode_any(Path(args.input).read_bytes())
+    if args.epf:
+        if args.mode != "arith":
+            raise Mpeg4faError("--epf needs --mode arith")
+        data = encode_with_epf(read_epf(args.epf), seq)
+    elif args.mode == "raw":
+        data = encode_raw(seq, drop_other=args.drop_other)
+    elif args.mode == "dct":
+        from mpeg4fa.fap.dct_coder import DctEncoderOptions, encode_dct_fba
+
+        dct = DctEncoderOptions(frame_rate=args.frame_rate, time_codes=args.time_codes,
+                                start_codes=not args.no_start_codes)
+        if args.quant is not None:
+            dct.quant = args.quant
+        if args.intra is not None:
+            dct.intra_period = args.intra
+        dct.__post_init__()
+        data = encode_dct_fba(seq, dct)
+    else:
+        chosen = {"quant": args.quant, "intra_period": args.intra}
+        try:
+            options = FbaEncoderOptions(
+                minmax=args.minmax, frame_rate=args.frame_rate, time_codes=args.time_codes,
+                start_codes=not args.no_start_codes,
+                **{k: v for k, v in chosen.items() if v is not None})
+        except ValueError as exc:
+            raise Mpeg4faError(str(exc)) from None
+        data = encode_fba(seq, options)
+    Path(args.output).write_bytes(data)
+    duration = seq.duration
+    rate = 8 * len(data) / duration / 1000 if duration else 0.0
+    print(f"{args.output}: {len(seq)} frames, {len(data)} bytes, {rate:.3f} kbit/s")
+    return 0

@@ -1,0 +1,1 @@
+"""Face definition: the 84 feature points, FAPU, and the head model."""

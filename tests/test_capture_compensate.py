@@ -1,0 +1,102 @@
+"""Head-motion estimation and compensation on synthetic ground truth and Facial-Sing.c3d."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mpeg4fa.capture.c3d_io import read_c3d
+from mpeg4fa.capture.compensate import (
+    CaptureError,
+    CompensationOptions,
+    compensate,
+    compensate_capture,
+    estimate_head_motion,
+    rigidity,
+)
+from mpeg4fa.capture.markerset import default_markerset
+from mpeg4fa.capture.rigid import rotation_angle
+from mpeg4fa.capture.synthetic import generate, residual_error
+
+
+def _score(sc, motion):
+    ref = sc.reference_indices()
+    face = [j for j in range(len(sc.labels)) if j not in ref]
+    comp = compensate(sc.points, motion)
+    rot = np.degrees(rotation_angle(np.einsum("nij,nkj->nik", motion.rotations,
+                                              sc.rotations))).mean()
+    return residual_error(comp, sc.nonrigid, face), rot, np.linalg.norm(motion.pivot - sc.pivot)
+
+
+@pytest.mark.parametrize("method", ["linear", "svd"])
+def test_noise_free_pure_rotation_is_exact(method):
+    sc = generate(8.0, 60.0, 0.0, translation_mm=0.0, seed=1)
+    motion = estimate_head_motion(sc.points, sc.reference_indices(), sc.rate,
+                                  CompensationOptions(method=method))
+    resid, rot, pivot_err = _score(sc, motion)
+    assert resid <= 0.05 and rot < 1e-6 and pivot_err <= 1.0
+    assert motion.converged and motion.iterations == 2
+    assert np.allclose(motion.rotations[0], np.eye(3)) and np.allclose(motion.translations[0], 0)
+    # the eq. 3 translation about the pivot vanishes for a pure rotation
+    assert np.abs(motion.pivot_translations).max() < 1e-2
+
+
+def test_smoothing_and_quasi_rigid_beat_per_frame_svd():
+    sc = generate(20.0, 60.0, 0.5, seed=2)
+    ref = sc.reference_indices()
+    plain = estimate_head_motion(sc.points, ref, sc.rate, CompensationOptions(method="svd"))
+    ours = estimate_head_motion(sc.points, ref, sc.rate, CompensationOptions(
+        method="svd", smooth=0.3, quasi_rigid=True))
+    r_plain, _, _ = _score(sc, plain)
+    r_ours, _, _ = _score(sc, ours)
+    assert r_ours <= 0.7 < r_plain
+    assert ours.converged
+    lab = dict(zip(sc.labels, ours.weights, strict=True))
+    assert lab["nose_bridge"] > 0.5 and lab["chin"] == 0.0 and lab["lip_lower"] == 0.0
+
+
+def test_missing_reference_markers_are_interpolated():
+    sc = generate(4.0, 60.0, 0.0, translation_mm=0.0, seed=4)
+    pts = sc.points.copy()
+    pts[50:60, 1] = np.nan                       # a reference marker occluded
+    motion = estimate_head_motion(pts, sc.reference_indices(), sc.rate)
+    assert motion.interpolated[50:60].all() and motion.interpolated.sum() == 10
+    assert np.isfinite(motion.rotations).all() and np.isfinite(motion.translations).all()
+    err = np.degrees(rotation_angle(np.einsum("nij,nkj->nik", motion.rotations,
+                                              sc.rotations)))
+    assert err[50:60].max() < 0.2          # linear interpolation of a smooth motion
+    comp = compensate(pts, motion)
+    assert np.isnan(comp[50:60, 1]).all() and np.isfinite(comp[50:60, 0]).all()
+
+
+def test_bad_input_is_reported():
+    sc = generate(1.0, 60.0, 0.0, seed=0)
+    pts = sc.points.copy()
+    pts[0, 0] = np.nan
+    with pytest.raises(CaptureError, match="reference frame 0"):
+        estimate_head_motion(pts, sc.reference_indices(), sc.rate)
+    with pytest.raises(CaptureError, match="three reference"):
+        estimate_head_motion(sc.points, [0, 1], sc.rate)
+    with pytest.raises(CaptureError, match="method"):
+        estimate_head_motion(sc.points, [0, 1, 2], sc.rate, CompensationOptions(method="x"))
+    pts = sc.points.copy()
+    pts[:, 2] = 0.5 * (pts[:, 0] + pts[:, 1])          # collinear reference markers
+    with pytest.raises(CaptureError, match="no frame"):
+        estimate_head_motion(pts, [0, 1, 2], sc.rate)
+
+
+def test_facial_sing_root_markers_become_still(shared_data):
+    data = read_c3d(shared_data / "c3d" / "Facial-Sing.c3d")
+    ms = default_markerset("facial-sing")
+    out, motion = compensate_capture(data, ms.reference)
+    ref = [data.index(r) for r in ms.reference]
+    raw_spread = np.nanstd(data.points[:, ref], axis=0).mean()
+    comp_spread = np.nanstd(out.points[:, ref], axis=0).mean()
+    assert raw_spread > 15.0 and comp_spread < 0.6
+    # pairwise distances are invariant under the per-frame rigid transforms
+    assert rigidity(out.points, ref)["mean_std_mm"] == pytest.approx(
+        rigidity(data.points, ref)["mean_std_mm"], abs=1e-6)
+    assert np.array_equal(out.valid, data.valid)
+    report = motion.report(data.labels)
+    assert len(report["frames"]) == 3000 and len(report["pivot"]) == 3
+    assert np.allclose(report["frames"][0]["R"], np.eye(3))

@@ -1,0 +1,74 @@
+"""The rotation pivot (eq. 4): gradient, recovery, optimisers, the pull."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from mpeg4fa.capture.pivot import PivotWeights, estimate_pivot, pivot_cost
+
+Q = np.array([[-50.0, 75, 55], [50, 75, 55], [0, 95, 70], [0, 10, 95]])
+C_TRUE = np.array([3.0, -75.0, -30.0])
+
+
+def rotations(n=600, axes=(1.0, 1.0, 1.0)):
+    t = np.arange(n) / 60.0
+    rv = np.stack([axes[0] * 0.15 * np.sin(1.3 * t), axes[1] * 0.2 * np.sin(0.7 * t + 1),
+                   axes[2] * 0.08 * np.sin(2.1 * t + 2)], axis=1)
+    return Rotation.from_rotvec(rv).as_matrix()
+
+
+def observe(r, c=C_TRUE):
+    return np.einsum("nij,mj->nmi", r, Q - c) + c
+
+
+def test_gradient_matches_finite_differences():
+    r = rotations(200)
+    p = observe(r) + np.random.default_rng(0).normal(0, 0.3, (200, 4, 3))
+    w = np.ones((200, 4))
+    origin = Q.mean(axis=0)
+    wts = PivotWeights(1.0, 0.5, 1.0, 1e-3)
+    c = np.array([10.0, -50.0, 0.0])
+    _, g = pivot_cost(c, Q, p, r, w, origin, wts)
+    h = 1e-5
+    num = [(pivot_cost(c + h * e, Q, p, r, w, origin, wts)[0]
+            - pivot_cost(c - h * e, Q, p, r, w, origin, wts)[0]) / (2 * h) for e in np.eye(3)]
+    assert np.allclose(g, num, rtol=1e-5, atol=1e-8)
+
+
+@pytest.mark.parametrize("optimizer", ["gd", "scipy"])
+def test_recovers_pivot_of_pure_rotation(optimizer):
+    r = rotations()
+    origin = Q.mean(axis=0)
+    res = estimate_pivot(Q, observe(r), r, np.ones((600, 4)), origin, optimizer=optimizer)
+    assert res.converged
+    assert np.linalg.norm(res.pivot - C_TRUE) < 0.05
+    pull = PivotWeights().C * float(np.sum((res.pivot - origin) ** 2))
+    assert res.cost == pytest.approx(pull, abs=1e-4)     # the data terms vanish
+
+
+def test_single_axis_pull_picks_closest_point_on_axis():
+    r = rotations(axes=(0.0, 1.0, 0.0))           # yaw only: the axis is x = 3, z = -30
+    origin = np.array([0.0, 40.0, 0.0])
+    res = estimate_pivot(Q, observe(r), r, np.ones((600, 4)), origin,
+                         weights=PivotWeights(C=1e-5))
+    assert res.pivot[0] == pytest.approx(3.0, abs=0.05)
+    assert res.pivot[2] == pytest.approx(-30.0, abs=0.05)
+    assert res.pivot[1] == pytest.approx(40.0, abs=0.5)   # free along the axis: the pull
+
+
+def test_zero_weights_ignore_samples():
+    r = rotations(100)
+    p = observe(r)
+    w = np.ones((100, 4))
+    p[10:20, 2] = np.nan
+    w[10:20, 2] = 0.0
+    res = estimate_pivot(Q, p, r, w, Q.mean(axis=0))
+    assert np.linalg.norm(res.pivot - C_TRUE) < 0.1
+
+
+def test_unknown_optimizer():
+    r = rotations(10)
+    with pytest.raises(ValueError):
+        estimate_pivot(Q, observe(r), r, np.ones((10, 4)), np.zeros(3), optimizer="newton")
