@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -138,9 +139,23 @@ def latency_ms(frame_rate: float) -> float:
     return 1000.0 * SEGMENT_LENGTH / frame_rate
 
 
+def dct_speed(seq: FapSequence) -> dict:
+    """DCT encode and decode speed at the default options, frames per CPU second."""
+    encoder = DctFbaEncoder(DctEncoderOptions())
+    t = time.process_time()
+    data = encoder.encode(seq).data
+    t_enc = time.process_time() - t
+    t = time.process_time()
+    decode_fba(data)
+    t_dec = time.process_time() - t
+    return {"encode_fps": len(seq) / t_enc, "decode_fps": len(seq) / t_dec}
+
+
 def run() -> dict:
-    results = {name: measure(seq, name == TALK) for name, seq in sequences().items()}
+    seqs = sequences()
+    results = {name: measure(seq, name == TALK) for name, seq in seqs.items()}
     return {"machine": _report.machine(), "results": results,
+            "dct_speed": {name: dct_speed(seq) for name, seq in seqs.items()},
             "target": target(results[TALK]),
             "dct_lookahead_frames": SEGMENT_LENGTH,
             "dct_lookahead_ms_30fps": latency_ms(30.0),
@@ -165,7 +180,11 @@ def markdown(data: dict) -> str:
             f"({data['dct_lookahead_ms_30fps']:.0f} ms at 30 fps, "
             f"{data['dct_lookahead_ms_25fps']:.0f} ms at 25 fps); the arithmetic and raw "
             f"coders have none. Curves: `docs/img/fap-rd.png`.\n\n"
-            + _report.markdown_table(cols, rows))
+            + _report.markdown_table(cols, rows) + "\n\nDCT speed (default options, one "
+            "core, frames per CPU second; Python bit syntax, no numba):\n\n"
+            + _report.markdown_table(["sequence", "encode fps", "decode fps"], [
+                [name, round(v["encode_fps"]), round(v["decode_fps"])]
+                for name, v in data["dct_speed"].items()]))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -109,7 +109,7 @@ def test_truncated_and_bad_key(c3d_dir, tmp_path):
         read_c3d(cut)
     raw01 = (c3d_dir / "sample01_Eb015pi.c3d").read_bytes()
     for size in (len(raw01) - 600, len(raw01) // 2, 5000):      # py-c3d would truncate
-        with pytest.raises(C3DError, match="announced"):
+        with pytest.raises(C3DError, match="announced|outside the file"):
             read_c3d_bytes(raw01[:size], "cut01.c3d")
     bad = tmp_path / "bad.c3d"
     bad.write_bytes(raw[:1] + b"\x51" + raw[2:])

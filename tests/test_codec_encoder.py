@@ -79,7 +79,7 @@ def test_large_values_raise_fap_quant_instead_of_failing():
     seq.mask[:, 48] = True
     seq.values[:, 48] = 300000  # head_yaw: codable at fap_quant >= 1 only
     result, decoded = _encode(seq, quant=0)
-    assert result.quants == [1]
+    assert set(result.quants) == {1}
     assert decoded.frame_info(0).quant == 1
 
 

@@ -221,6 +221,22 @@ def test_identical_tracks_are_sent_once():
     assert np.array_equal(got.levels, seg.levels)
 
 
+def test_long_zero_runs_are_stuffed_so_no_start_code_is_emulated():
+    # DC 0 and fifteen AC levels +1 are all-zero codewords ("00", "00" + sign 0)
+    levels = np.zeros((1, 16), dtype=np.int64)
+    levels[0, 1:] = 1
+    mask = np.zeros(68, dtype=bool)
+    mask[18] = True
+    seg = DctSegment(True, 0, 16, mask, 1, levels)
+    w = BitWriter()
+    write_segment(w, seg, None)
+    bits = "".join(map(str, w.bits[:w.pos]))
+    assert "0" * 23 not in bits and "0" * 22 + "1" in bits
+    got, _ = read_segment(BitReader(w.to_bytes()), intra=True, mask=mask, fap_quant=1,
+                          previous=None)
+    assert np.array_equal(got.levels, levels)
+
+
 def test_short_last_segment_and_zero_tracks():
     seq = FapSequence.empty(5, 25.0)
     seq.mask[:, 0] = True  # only FAP 1

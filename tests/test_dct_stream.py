@@ -9,7 +9,13 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mpeg4fa.errors import Mpeg4faError
-from mpeg4fa.fap.dct_coder import DctDecoder, DctEncoderOptions, DctFbaEncoder, encode_dct_fba
+from mpeg4fa.fap.dct_coder import (
+    DctDecoder,
+    DctEncoderOptions,
+    DctFbaEncoder,
+    encode_dct_fba,
+    encode_dct_fba_packets,
+)
 from mpeg4fa.fap.dct_train import speech_like
 from mpeg4fa.fap.fapfile import read_fap
 from mpeg4fa.fap.fba_decoder import FbaStreamDecoder, decode_fba
@@ -97,6 +103,10 @@ def test_packets_decode_one_by_one():
     got = FapSequence.from_frames(frames, 30.0)
     assert got.equals(res.reconstruction)
     assert len(decode_fba(res.data)) == 40
+    config, packets = encode_dct_fba_packets(seq, DctEncoderOptions(quant=4, intra_period=32))
+    assert dec.decode_packet(config) is None and packets == res.packets
+    assert decode_fba(config + b"".join(packets) + b"\x7f\x00\x00\x01\xb1").sequence.equals(
+        res.reconstruction)
 
 
 def test_streaming_feed_byte_by_byte():

@@ -91,6 +91,10 @@ def test_generic_mesh_is_a_clean_disc_with_a_mouth_slit():
     slit = set(loops[0])
     fp = h.feature_points
     assert {fp["2.2"], fp["2.3"], fp["2.4"], fp["2.5"]} <= slit
+    # the slit is bounded by the inner lip contours only (no notch at the lip corners)
+    lips = np.isin(h.regions, (REGIONS.index("upper_lip"), REGIONS.index("lower_lip")))
+    corners = {fp["2.4"], fp["2.5"]}
+    assert all(lips[v] or v in corners for v in slit)
     rim = np.array(loops[1])
     assert np.all(h.vertices[rim, 2] == 0.0)
     assert h.static[rim[h.vertices[rim, 1] > 0]].all()  # the hindbrain rim never moves

@@ -430,6 +430,37 @@ def test_g723_talk_plays_as_opus(page, talks):
     assert got["decoded"] > 50
 
 
+def test_emotion_slider_and_background_picker(page):
+    """The paper's emotion slider changes the face; a new background changes what is
+    outside the person and leaves the face alone; the page's controls drive both."""
+    def pixels(script: str) -> np.ndarray:
+        b = page.run_async("const p = window.mpeg4fa.player;" + script + SHOW + """
+          const px = p.renderer.pixels();
+          let s = ''; for (let i = 0; i < px.length; i += 8192)
+            s += String.fromCharCode(...px.subarray(i, i + 8192));
+          return btoa(s);""", 0)
+        return np.frombuffer(base64.b64decode(b), np.uint8).reshape(256, 256, 4)[..., :3]
+
+    base = pixels("p.canvas.width = 256; p.canvas.height = 256;"
+                  "await p.load('/talks/opus.vrt', { autoplay: false });")
+    joy = pixels("p.expressionOverride = { select: 1, intensity: 63 };")
+    assert (np.abs(joy.astype(int) - base).max(axis=2) > 40).mean() > 0.002
+    page.run_async("""
+      const sel = document.getElementById('background');
+      sel.value = '#2d6a9f'; sel.dispatchEvent(new Event('change'));
+      const ex = document.getElementById('expression');
+      ex.value = ''; ex.dispatchEvent(new Event('change')); return true;""")
+    blue = pixels("")
+    changed = np.abs(blue.astype(int) - base).max(axis=2) > 20
+    assert np.array_equal(blue[2, 2], [0x2d, 0x6a, 0x9f])  # a corner: background
+    assert changed[:, :20].mean() > 0.5  # the edges of the view are background
+    assert not changed[100:160, 100:156].any()  # the face is untouched
+
+
 def test_index_lists_the_talks(page):
     index = page.run_async("return await (await fetch('/api/talks')).json();")
     assert [t["name"] for t in index["talks"]] == ["g723.vrt", "opus.vrt"]
+    g723, opus = index["talks"]
+    assert g723["duration"] == pytest.approx(4.0, abs=0.05)
+    assert [s["codec"] for s in g723["streams"]] == ["g723_1", "arith"]
+    assert [s["codec"] for s in opus["streams"]] == ["opus", "arith"]

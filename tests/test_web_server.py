@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import asyncio
 import os
+import re
+import signal
+import subprocess
+import sys
 from pathlib import Path
 
 import aiohttp
@@ -182,6 +186,34 @@ def test_idle_connection_is_closed(talks: Path):
         finally:
             await runner.cleanup()
     asyncio.run(go())
+
+
+def test_serve_cli_serves_until_interrupted(talks: Path):
+    """``mpeg4fa serve DIR --port 0`` logs its URL, serves, and stops on SIGINT."""
+    proc = subprocess.Popen([sys.executable, "-m", "mpeg4fa", "serve", str(talks), "--port",
+                             "0"], stderr=subprocess.PIPE, text=True)
+    try:
+        url = None
+        for _ in range(200):
+            line = proc.stderr.readline()
+            m = re.search(r"serving .* at (http://127\.0\.0\.1:\d+/)", line)
+            if m:
+                url = m.group(1)
+                break
+        assert url, "no 'serving ... at URL' log line"
+
+        async def get():
+            async with aiohttp.ClientSession() as session, \
+                    session.get(url + "api/talks") as r:
+                return await r.json()
+        index = asyncio.run(get())
+        assert [t["name"] for t in index["talks"]] == ["a.vrt", "sub/b.vrt"]
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(30) == 130
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
 
 
 def test_serve_cli_rejects_bad_path(tmp_path: Path, capsys):

@@ -399,12 +399,14 @@ def write_c3d(data: C3DData, path: str | Path) -> None:
 
 # -- inspect -------------------------------------------------------------------------------
 def _detect(head: bytes, path: str) -> bool:
+    """The C3D key (byte 1 = 0x50, parameter block ≥ 2) and a valid processor byte; a file
+    with the key but a bad processor byte is still ours when named ``.c3d``, so that it gets
+    a C3D error rather than "unrecognised format"."""
     if len(head) < 2 or head[1] != 0x50 or head[0] < 2:
         return False
     start = (head[0] - 1) * _BLOCK
-    # the parameter section's second byte is 0x50 too in most writers; not required
-    return start + 4 > len(head) or head[start + 3] in PROCESSORS or path.lower().endswith(
-        ".c3d")
+    return (start + 4 > len(head) or head[start + 3] in PROCESSORS
+            or path.lower().endswith(".c3d"))
 
 
 def _probe(path: str, show_frames: bool) -> dict:

@@ -122,9 +122,11 @@ def _smooth(x: np.ndarray, window: int, order: int) -> np.ndarray:
 
 
 def estimate_head_motion(points: np.ndarray, reference: list[int], rate: float,
-                         options: CompensationOptions | None = None) -> HeadMotion:
+                         options: CompensationOptions | None = None,
+                         labels: list[str] | None = None) -> HeadMotion:
     """Estimate the head motion of ``points`` ``(n, m, 3)`` (mm, NaN = missing) from the
-    reference markers (column indices ``reference``), frame rate ``rate`` Hz."""
+    reference markers (column indices ``reference``), frame rate ``rate`` Hz; ``labels``
+    name the markers in error messages."""
     opt = options or CompensationOptions()
     if opt.method not in FITTERS:
         raise CaptureError(f"method must be one of {', '.join(FITTERS)}, not {opt.method!r}")
@@ -138,10 +140,13 @@ def estimate_head_motion(points: np.ndarray, reference: list[int], rate: float,
         raise CaptureError(f"reference frame {opt.ref_frame} outside 0..{n - 1}")
     ref = np.asarray(reference)
     valid = np.isfinite(points).all(axis=2)
-    missing = [int(j) for j in ref if not valid[opt.ref_frame, j]]
+    missing = [labels[j] if labels else str(j) for j in ref if not valid[opt.ref_frame, j]]
     if missing:
+        good = np.flatnonzero(valid[:, ref].all(axis=1))
+        hint = f" (first complete frame: {good[0]})" if good.size else ""
         raise CaptureError(f"reference frame {opt.ref_frame}: reference marker(s) "
-                           f"{missing} missing; choose another reference frame")
+                           f"{', '.join(missing)} missing; choose another reference "
+                           f"frame{hint}")
     fit = FITTERS[opt.method]
     weights = np.zeros(m)
     weights[ref] = 1.0
@@ -232,7 +237,7 @@ def compensate_capture(data: C3DData, reference: list[str],
         ref = [data.index(lab) for lab in reference]
     except KeyError as exc:
         raise CaptureError(str(exc.args[0])) from None
-    motion = estimate_head_motion(data.points, ref, data.rate, options)
+    motion = estimate_head_motion(data.points, ref, data.rate, options, data.labels)
     out = C3DData(compensate(data.points, motion), list(data.labels), data.rate, data.units,
                   data.residuals.copy(), data.cameras.copy(), data.first_frame,
                   processor="intel", storage="float", scale=-1.0)

@@ -293,4 +293,13 @@ def encode_dct_fba(seq: FapSequence, options: DctEncoderOptions | None = None) -
     return DctFbaEncoder(options).encode(seq).data
 
 
+def encode_dct_fba_packets(seq: FapSequence, options: DctEncoderOptions | None = None,
+                           ) -> tuple[bytes, list[bytes]]:
+    """``(config, packets)`` of ``seq`` in the DCT mode, one access unit per frame, as
+    :func:`mpeg4fa.fap.fba_encoder.encode_fba_packets` makes them for the predictive mode
+    (a segment's packets after the first carry only a padded plane header)."""
+    result = DctFbaEncoder(options).encode(seq, packetised=True)
+    return result.data[:5], result.packets
+
+
 register_face_coder(FaceCoder(DCT_CODING, "dct", DctDecoder, DctEncoder))

@@ -150,20 +150,22 @@ def rd_optimise(coeffs: np.ndarray, levels: np.ndarray, step: float, lam: float,
     ``coeffs``/``levels`` are the 15 AC values; ``step`` the AC step (FAPU).
     """
     levels = levels.copy()
-    cost = float(((coeffs - levels * step) ** 2).sum()) + lam * rate(levels)
+    bits = rate(levels)
     while True:
-        best = None
+        best, best_gain = None, 1e-9
         for k in np.flatnonzero(levels):
             old = int(levels[k])
+            err_old = (coeffs[k] - old * step) ** 2
             for cand in {0, old - (1 if old > 0 else -1)}:
                 levels[k] = cand
-                j = float(((coeffs - levels * step) ** 2).sum()) + lam * rate(levels)
-                if j < cost - 1e-9 and (best is None or j < best[0]):
-                    best = (j, k, cand)
+                new_bits = rate(levels)
+                gain = err_old - (coeffs[k] - cand * step) ** 2 + lam * (bits - new_bits)
+                if gain > best_gain:
+                    best, best_gain = (k, cand, new_bits), gain
             levels[k] = old
         if best is None:
             return levels
-        cost, k, cand = best
+        k, cand, bits = best
         levels[k] = cand
 
 

@@ -178,7 +178,20 @@ class _FaceStreamState:
         self.time_codes: dict[int, tuple[int, int, int, int]] = {}
 
     def decode_frame(self, r: BitReader, index: int) -> tuple[PlaneHeader, FaceFrame, int]:
-        """One frame through the Python path; returns (header, face, start bit)."""
+        """One frame through the Python path; returns (header, face, start bit).
+
+        Errors get the frame index and the bit offset (truncation included)."""
+        try:
+            return self._decode_frame(r, index)
+        except BitReadError as exc:
+            raise FbaStreamError(f"truncated stream: {exc.reason}", bit_offset=exc.bit_offset,
+                                 frame=index) from None
+        except FbaStreamError as exc:
+            if exc.frame is not None:
+                raise
+            raise FbaStreamError(exc.reason, bit_offset=exc.bit_offset, frame=index) from None
+
+    def _decode_frame(self, r: BitReader, index: int) -> tuple[PlaneHeader, FaceFrame, int]:
         start = r.pos
         h = read_plane_header(r)
         if h.is_intra:

@@ -273,6 +273,7 @@ class FbaEncoder:
             self._skips[:-1] = np.diff(fn) - 1
         writer = FbaWriter(packetised)
         writer.limit_reconstruction = True
+        self._start_code = opt.start_codes  # plane start code before the next intra frame
         self._adjusted: list[tuple[int, int]] = []
         decoder_ranges = Ranges()  # the decoder's view, to mirror its default rules
         recon = FapSequence.empty(n, rate, name=seq.name)
@@ -300,6 +301,10 @@ class FbaEncoder:
                 secs = int(t)
                 tc = (min(secs // 3600, 31), (secs // 60) % 60, 1, secs % 60)
             faces = self._write_period(writer, i, end, quant, ranges, flags, codes, tc)
+            if faces is None:
+                # the last frame must become an intra frame of its own (see _write_period)
+                end -= 1
+                faces = self._write_period(writer, i, end, quant, ranges, flags, codes, tc)
             for k, face in enumerate(faces, start=i):
                 self._store(recon, k, face)
             decoder_ranges = ranges
@@ -316,9 +321,14 @@ class FbaEncoder:
 
     def _write_period(self, writer: FbaWriter, start: int, end: int, quant: int,
                       ranges: Ranges, flags: tuple[bool, ...], codes: np.ndarray,
-                      tc: tuple[int, int, int, int] | None) -> list[FaceFrame]:
+                      tc: tuple[int, int, int, int] | None) -> list[FaceFrame] | None:
         """Write frames ``start..end-1`` (one intra period); re-encode it with one-step
         level changes until no segment trips the decoder's look-ahead (docs/formats/fba.md).
+
+        Returns None (nothing written) when the period is the last one and its last frame
+        ends in the byte it starts in: the decoder's end-code look-ahead from that frame's
+        start would find the end code and drop the frame (§1.2); the caller then codes that
+        frame as an intra period of its own.
         """
         opt, seq, n = self.options, self._seq, len(self._seq)
         skips = self._skips
@@ -332,25 +342,31 @@ class FbaEncoder:
         for _ in range(self.MAX_ATTEMPTS):
             writer.tweaks = tweaks
             try:
-                faces = [self._write(
-                    writer, PlaneHeader(True, 1, self._rate_fields, tc,
-                                        int(skips[start]) if skips[start] else None,
-                                        start_code=opt.start_codes and not writer.packetised),
-                    start == n - 1, writer.intra, intra, self._frame(start), start,
-                    ranges=ranges.copy(), flags=flags, codes=codes)]
+                header = PlaneHeader(True, 1, self._rate_fields, tc,
+                                     int(skips[start]) if skips[start] else None,
+                                     start_code=self._start_code and not writer.packetised)
+                faces = [writer.intra(header, intra, self._frame(start), start,
+                                      ranges=ranges.copy(), flags=flags, codes=codes)]
                 for k in range(start + 1, end):
                     header = PlaneHeader(False, 1, skip=int(skips[k]) if skips[k] else None)
-                    faces.append(self._write(writer, header, k == n - 1, writer.predictive,
-                                             self._frame(k), k))
+                    faces.append(writer.predictive(header, self._frame(k), k))
             except FapRangeError:
                 if hazard is None:
                     raise
                 # the level change tried for ``hazard`` left its range: try the next one
             else:
-                found = writer.find_hazard(mark, next_intra=end < n,
-                                           start_code=opt.start_codes)
+                first, last = writer.spans[-1]
+                # A start code right after a frame that ends in its first byte would be seen
+                # by the decoder's look-ahead from that frame's start, which then skips it.
+                short = first >> 3 == last >> 3 and not writer.packetised
+                if short and end == n:
+                    writer.rewind(mark)
+                    return None
+                next_code = opt.start_codes and end < n and not short
+                found = writer.find_hazard(mark, next_intra=end < n, start_code=next_code)
                 if found is None:
                     self._adjusted.extend(sorted(tweaks))
+                    self._start_code = next_code
                     return faces
                 hazard = found
             writer.rewind(mark)
@@ -379,27 +395,6 @@ class FbaEncoder:
                                 frame=frame)
         tried[hazard] = k + 1
         return options[k]
-
-    @staticmethod
-    def _write(writer: FbaWriter, header: PlaneHeader, last: bool, method, *args,
-               **kwargs) -> FaceFrame:
-        """Write one frame. The last frame must not end in the byte it starts in: the
-        decoder's end-code look-ahead from its start would find the end code and drop it
-        (V-DEC does the same, §1.2); such a frame is rewritten after a plane start code."""
-        if not last or header.start_code or writer.packetised:
-            return method(header, *args, **kwargs)
-        mark = writer.mark()
-        state = writer.coder.state.copy() if writer.coder else None
-        face = method(header, *args, **kwargs)
-        start, end = writer.spans[-1]
-        if start >> 3 != end >> 3:
-            return face
-        writer.rewind(mark)
-        if state is not None:
-            writer.coder.state = state
-        return method(PlaneHeader(header.is_intra, header.paramset, header.frame_rate,
-                                  header.time_code, header.skip, start_code=True),
-                      *args, **kwargs)
 
     @staticmethod
     def _store(recon: FapSequence, i: int, face: FaceFrame) -> None:

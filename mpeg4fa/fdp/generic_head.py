@@ -230,6 +230,31 @@ def _fill_points(outline: PolyPath, fixed: np.ndarray) -> np.ndarray:
     return acc[len(fixed):]
 
 
+def _close_notches(tri: np.ndarray, xy: np.ndarray, allowed: np.ndarray) -> np.ndarray:
+    """Fill the notches Delaunay can leave where a cut (outline, slit) skipped a contour
+    edge: every boundary vertex that is not on the rim or the slit gets the triangle that
+    joins it to its two boundary neighbours (counter-clockwise)."""
+    while True:
+        edges: dict[tuple[int, int], int] = {}
+        for t in tri:
+            for a, b in ((t[0], t[1]), (t[1], t[2]), (t[2], t[0])):
+                key = (min(a, b), max(a, b))
+                edges[key] = edges.get(key, 0) + 1
+        nbrs: dict[int, list[int]] = {}
+        for (a, b), count in edges.items():
+            if count == 1:
+                nbrs.setdefault(int(a), []).append(int(b))
+                nbrs.setdefault(int(b), []).append(int(a))
+        stray = [v for v in sorted(nbrs) if not allowed[v] and len(nbrs[v]) == 2]
+        if not stray:
+            return tri
+        v = stray[0]
+        a, b = nbrs[v]
+        p, q, r = xy[a], xy[v], xy[b]
+        cross = (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0])
+        tri = np.vstack([tri, [a, v, b] if cross > 0 else [a, b, v]])
+
+
 def build_generic_head() -> HeadModel:
     """Construct the generic mask (deterministic; ~900 triangles)."""
     layout = _feature_layout()
@@ -322,6 +347,8 @@ def build_generic_head() -> HeadModel:
     keep &= np.abs(cross) > 0.5
     tri[cross < 0] = tri[cross < 0][:, [0, 2, 1]]
     tri = tri[keep]
+    tri = _close_notches(tri, tri_xy, np.isin(kinds_arr, ("rim", "corner", "inner_upper",
+                                                          "inner_lower")))
     # drop vertices no triangle uses, then order vertices and triangles top-down
     used = np.unique(tri)
     remap = -np.ones(len(xy), np.int64)

@@ -1,0 +1,102 @@
+"""``mpeg4fa talk SPEECH [...] -o OUT.vrt|OUT.asf|OUT.mp4``: speech in, talking head out."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+from rich.table import Table
+
+from mpeg4fa.speech.codecs import SPEECH_CODECS
+from mpeg4fa.talk import TalkResult, talk
+
+
+def add_talk_options(p: argparse.ArgumentParser) -> None:
+    """The options `talk` and `demo` share."""
+    p.add_argument("--emotion", action="append", metavar="NAME:INTENSITY[@START-END]",
+                   help="expression for the clip or a time range, e.g. joy:30 (repeatable)")
+    p.add_argument("--background", help="background image behind the head (MP4)")
+    p.add_argument("--mode", choices=["arith", "dct", "raw"], default="arith",
+                   help="FAP coding in the stream (default arith)")
+    p.add_argument("--speech-codec", choices=SPEECH_CODECS, default="g723_1")
+    p.add_argument("--fps", type=float, default=30.0, help="FAP frame rate (default 30)")
+    p.add_argument("--size", type=int, default=256, help="MP4 frame size in px (default 256)")
+    p.add_argument("--faps", choices=["paper", "all"], default="paper",
+                   help="paper: the nine high-level FAPs (default); all: also lip FAPs")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def run_talk(speech: str | Path, outputs: list[Path], args: argparse.Namespace,
+             **kwargs) -> TalkResult:
+    """Run :func:`mpeg4fa.talk.talk` with a progress bar and print its report."""
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+               TimeRemainingColumn())
+    with Progress(*columns, disable=args.quiet or args.json, transient=True) as bar:
+        task = bar.add_task("lip sync, coding, muxing", total=None)
+
+        def progress(step: str, done: int, total: int) -> None:
+            bar.update(task, description=step, completed=done, total=total)
+
+        result = talk(speech, outputs, emotion=args.emotion, background=args.background,
+                      mode=args.mode, speech_codec=args.speech_codec, fps=args.fps,
+                      size=args.size, faps=args.faps, progress=progress, **kwargs)
+    print_report(result.report, args.json)
+    return result
+
+
+def print_report(report: dict, as_json: bool) -> None:
+    """The talk report: duration, bit rate per stream against the paper, header, speed."""
+    if as_json:
+        print(json.dumps(report, indent=2))
+        return
+    paper = report["paper"]
+    table = Table(title=f"talk: {report['speech']} ({report['duration']:.2f} s, "
+                        f"{report['frames']} frames at {report['frame_rate']:g} fps)")
+    for col in ("what", "value", "paper"):
+        table.add_column(col)
+    total = report["speech_kbits"] + report["fap_kbits"]
+    table.add_row(f"speech ({report['speech_codec']})", f"{report['speech_kbits']:.2f} kbit/s",
+                  "")
+    table.add_row(f"FAPs ({report['fap_mode']})", f"{report['fap_kbits']:.3f} kbit/s", "")
+    table.add_row("speech + FAPs", f"{total:.2f} kbit/s", f"{paper['total_kbits']:g} kbit/s")
+    table.add_row("header (head model, texture, alpha)",
+                  f"{report['header_bytes'] / 1000:.1f} KB", f"{paper['header_kb']:g} KB")
+    for path, info in report["files"].items():
+        if "total_kbits" in info:
+            table.add_row(path, f"{info['bytes']} B, {info['total_kbits']:.2f} kbit/s in all",
+                          "")
+        else:
+            table.add_row(path, f"{info['bytes']} B, {info['frames']} frames "
+                                f"{info['size']}×{info['size']}", "")
+    table.add_row("lip sync time", f"{report['lipsync_seconds']:.2f} s", "")
+    if "render_fps" in report:
+        table.add_row("render speed", f"{report['render_fps']:.0f} frames/s", "20 fps (software)")
+    Console().print(table)
+
+
+def run(args: argparse.Namespace) -> int:
+    text = args.text
+    if args.text_file:
+        text = Path(args.text_file).read_text()
+    run_talk(args.speech, [Path(o) for o in args.output], args, text=text, head=args.head,
+             portrait=args.portrait, points=args.points)
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("talk", help="speech in, talking head out (.vrt, .asf, .mp4)",
+                       description=__doc__)
+    p.add_argument("speech", help="any audio file PyAV can open")
+    p.add_argument("--text", help="transcript (forced alignment: sharper lip sync)")
+    p.add_argument("--text-file", help="transcript from a file")
+    p.add_argument("--portrait", help="front photo to individualise the head from")
+    p.add_argument("--points", help="the photo's feature points (JSON)")
+    p.add_argument("--head", help="a saved head model instead of the default")
+    p.add_argument("-o", "--output", action="append", required=True,
+                   help="OUT.vrt, OUT.asf or OUT.mp4 (repeatable)")
+    add_talk_options(p)
+    p.set_defaults(func=run)

@@ -1,0 +1,82 @@
+"""Contact sheets of the reference decoder: every viseme, every expression and head turns of
+the default head at 256², labelled — ``docs/img/visemes.png`` and ``docs/img/expressions.png``.
+
+    python -m mpeg4fa.render.contact_sheet [OUT_DIR]
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+from PIL import Image, ImageDraw
+
+from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, VisemeParams
+from mpeg4fa.fap.tables import EXPRESSIONS, MAX_BLEND, MAX_INTENSITY, VISEMES
+from mpeg4fa.render.decoder import DEFAULT_SIZE, FaceRenderer
+
+LABEL_PX = 18
+DOCS_IMG = Path(__file__).resolve().parents[2] / "docs" / "img"
+
+
+def sheet(pictures: list[np.ndarray], labels: list[str], columns: int) -> Image.Image:
+    """Pictures in a grid, each with its label in a strip above it (white on black)."""
+    h, w = pictures[0].shape[:2]
+    rows = math.ceil(len(pictures) / columns)
+    out = Image.new("RGB", (columns * w, rows * (h + LABEL_PX)), (0, 0, 0))
+    draw = ImageDraw.Draw(out)
+    for k, (pic, label) in enumerate(zip(pictures, labels, strict=True)):
+        x, y = (k % columns) * w, (k // columns) * (h + LABEL_PX)
+        draw.text((x + 4, y + 3), label, fill=(255, 255, 255))
+        out.paste(Image.fromarray(pic), (x, y + LABEL_PX))
+    return out
+
+
+def _degrees_au(deg: float) -> int:
+    """An angle in degrees as FAP angle units (1e-5 rad)."""
+    return round(math.radians(deg) * 1e5)
+
+
+def viseme_sheet(renderer: FaceRenderer) -> Image.Image:
+    pics, labels = [], []
+    for v in VISEMES:
+        frame = FapFrame.from_dict({}, viseme=VisemeParams(v.number, v.number, MAX_BLEND))
+        pics.append(renderer.frame(frame))
+        labels.append(f"{v.number} {v.name} ({' '.join(v.examples) or 'silence'})")
+    return sheet(pics, labels, 5)
+
+
+def expression_sheet(renderer: FaceRenderer) -> Image.Image:
+    pics, labels = [], []
+    for e in EXPRESSIONS:
+        frame = FapFrame.from_dict({}, expression=ExpressionParams(e.number, MAX_INTENSITY))
+        pics.append(renderer.frame(frame))
+        labels.append(f"{e.number} {e.name} (intensity {MAX_INTENSITY})")
+    joy = ExpressionParams(1, MAX_INTENSITY)
+    for fap, deg, name in ((49, -30, "yaw -30"), (49, 30, "yaw +30"), (48, 15, "pitch +15"),
+                           (48, -15, "pitch -15"), (50, 15, "roll +15"),
+                           (49, 30, "joy, viseme aa, yaw +30")):
+        extra = {"viseme": VisemeParams(10, 10, MAX_BLEND), "expression": joy} \
+            if name.startswith("joy") else {}
+        pics.append(renderer.frame(FapFrame.from_dict({fap: _degrees_au(deg)}, **extra)))
+        labels.append(f"{name} deg (FAP {fap})" if not extra else name + " deg")
+    return sheet(pics, labels, 7)
+
+
+def main(argv: list[str] | None = None) -> int:
+    from mpeg4fa.fdp.head_model import default_head
+
+    args = sys.argv[1:] if argv is None else argv
+    out = Path(args[0]) if args else DOCS_IMG
+    out.mkdir(parents=True, exist_ok=True)
+    renderer = FaceRenderer(default_head(), DEFAULT_SIZE)
+    viseme_sheet(renderer).save(out / "visemes.png", optimize=True)
+    expression_sheet(renderer).save(out / "expressions.png", optimize=True)
+    print(f"wrote {out / 'visemes.png'} and {out / 'expressions.png'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,186 @@
+"""The main job: speech in, talking head out (paper Fig. 1 end to end).
+
+speech audio → lip sync (FAP 1 visemes, jaw/lip FAPs, FAP 2 emotion) → FAP stream
+(raw, arithmetic or DCT) → individualised 2½-D head → VRT stream and/or ASF file with the
+speech (G.723.1 or Opus) → for ``.mp4`` the reference decoder's frames with the speech.
+
+The MP4 shows what a receiver of the VRT/ASF stream shows: it is rendered from the *decoded*
+FAP stream and carries the *decoded* speech.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from mpeg4fa.animation.idle_motion import add_idle_motion
+from mpeg4fa.container.asf.mux import mux_asf
+from mpeg4fa.container.payloads import fap_sequence, fap_track, head_assets
+from mpeg4fa.container.talk import Talk
+from mpeg4fa.container.vrt.packets import FileHeader
+from mpeg4fa.container.vrt.writer import header_packets, mux_vrt
+from mpeg4fa.errors import Mpeg4faError
+from mpeg4fa.fap.sequence import FapSequence
+from mpeg4fa.fdp.head_model import HeadModel, default_head, load_head
+from mpeg4fa.speech.audio import load_audio
+from mpeg4fa.speech.coarticulation import EmotionSpan
+from mpeg4fa.speech.codecs import decode_speech, encode_speech
+from mpeg4fa.speech.lipsync import lipsync
+
+#: Bit rate and header size of the paper's system (Section 5), for the report.
+PAPER_KBITS = 14.0
+PAPER_HEADER_KB = 120.0
+OUTPUT_SUFFIXES = (".vrt", ".asf", ".mp4")
+LIPSYNC_RATE = 16000
+
+
+class TalkError(Mpeg4faError, ValueError):
+    """The talk pipeline was asked for something it cannot do."""
+
+
+@dataclass
+class TalkResult:
+    """What :func:`talk` made: the FAP sequence, the container record, the files written
+    and a JSON-ready report (durations in s, rates in kbit/s, sizes in bytes)."""
+
+    sequence: FapSequence
+    container: Talk
+    head: HeadModel
+    outputs: dict[str, int] = field(default_factory=dict)
+    report: dict = field(default_factory=dict)
+
+
+def resolve_head(*, head: str | Path | HeadModel | None = None,
+                 portrait: str | Path | None = None,
+                 points: str | Path | None = None) -> HeadModel:
+    """The head to animate: a given model, a portrait individualised from its feature points,
+    or the embedded default (Grace Hopper)."""
+    if head is not None and portrait is not None:
+        raise TalkError("give either a head model or a portrait with points, not both")
+    if portrait is not None:
+        if points is None:
+            raise TalkError("a portrait needs its feature-point file (--points)")
+        from mpeg4fa.animation.individualise import individualise_files
+
+        return individualise_files(portrait, points)
+    if isinstance(head, HeadModel):
+        return head
+    return load_head(head) if head is not None else default_head()
+
+
+def _emotion_spans(emotion: str | EmotionSpan | Sequence[str | EmotionSpan] | None
+                   ) -> list[EmotionSpan]:
+    if emotion is None:
+        return []
+    items = [emotion] if isinstance(emotion, (str, EmotionSpan)) else list(emotion)
+    return [EmotionSpan.parse(e) if isinstance(e, str) else e for e in items]
+
+
+def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None = None,
+         head: str | Path | HeadModel | None = None, portrait: str | Path | None = None,
+         points: str | Path | None = None,
+         emotion: str | EmotionSpan | Sequence[str | EmotionSpan] | None = None,
+         background: str | Path | None = None, mode: str = "arith",
+         speech_codec: str = "g723_1", fps: float = 30.0, size: int = 256,
+         faps: str = "paper",
+         progress: Callable[[str, int, int], None] | None = None) -> TalkResult:
+    """Run the whole pipeline on the audio file ``speech`` and write every path in
+    ``outputs`` (``.vrt``, ``.asf`` and/or ``.mp4``, chosen by suffix).
+
+    ``text`` is the transcript (sharper lip sync by forced alignment); ``emotion`` e.g.
+    ``"joy:30"``; ``mode`` the FAP coding (``arith``, ``dct`` or ``raw``); ``size`` the MP4
+    frame size in px; ``faps`` ``"paper"`` sends the paper's nine high-level FAPs (viseme,
+    expression, eyelids with blinks, head rotation with a slow sway; the decoder derives the
+    lips from the visemes), ``"all"`` also the lip sync's low-level jaw and lip FAPs.
+    ``progress(step, done, total)`` is called while rendering.
+    """
+    paths = [Path(p) for p in outputs]
+    for p in paths:
+        if p.suffix.lower() not in OUTPUT_SUFFIXES:
+            raise TalkError(f"output {p.name!r} must end in .vrt, .asf or .mp4")
+    report: dict = {"speech": str(speech)}
+    t0 = time.perf_counter()
+    samples = load_audio(speech, LIPSYNC_RATE)
+    if not len(samples):
+        raise TalkError(f"{speech}: no audio samples")
+    seq = lipsync(samples, text, fps=fps, emotion=_emotion_spans(emotion))
+    if faps == "paper":
+        seq = paper_faps(seq)
+    elif faps != "all":
+        raise TalkError(f"faps must be 'paper' or 'all', not {faps!r}")
+    report["lipsync_seconds"] = time.perf_counter() - t0
+    head_model = resolve_head(head=head, portrait=portrait, points=points)
+    track = encode_speech(samples, LIPSYNC_RATE, speech_codec)
+    container = Talk(track, fap_track(seq, mode), head_assets(head_model),
+                     Path(speech).stem)
+    duration = max(container.duration_ms, 1) / 1000
+    head_packets = header_packets(container)
+    header = len(FileHeader(len(head_packets)).render()) + sum(
+        len(p.render()) for p in head_packets)
+    speech_bytes = track.payload_bytes
+    fap_bytes = container.faps.payload_bytes
+    report.update({
+        "duration": duration, "frames": len(seq), "frame_rate": fps, "fap_mode": mode,
+        "speech_codec": speech_codec,
+        "speech_kbits": 8 * speech_bytes / duration / 1000,
+        "fap_kbits": 8 * fap_bytes / duration / 1000,
+        "header_bytes": header,
+        "paper": {"total_kbits": PAPER_KBITS, "header_kb": PAPER_HEADER_KB},
+        "files": {},
+    })
+    result = TalkResult(seq, container, head_model, report=report)
+    for p in paths:
+        suffix = p.suffix.lower()
+        if suffix == ".mp4":
+            _write_mp4(result, p, background, size, progress)
+        else:
+            data = mux_vrt(container) if suffix == ".vrt" else mux_asf(container)
+            p.write_bytes(data)
+            result.outputs[str(p)] = len(data)
+            report["files"][str(p)] = {
+                "bytes": len(data), "total_kbits": 8 * len(data) / duration / 1000,
+                "overhead_kbits": 8 * (len(data) - speech_bytes - fap_bytes - header)
+                / duration / 1000}
+    return result
+
+
+def paper_faps(seq: FapSequence) -> FapSequence:
+    """Keep FAPs 1 and 2 of ``seq`` and add blinks and head sway: the paper's nine
+    high-level FAPs (Section 5.1)."""
+    high = seq.copy()
+    high.mask[:, 2:] = False
+    return add_idle_motion(high)
+
+
+def _write_mp4(result: TalkResult, path: Path, background: str | Path | None, size: int,
+               progress: Callable[[str, int, int], None] | None) -> None:
+    from mpeg4fa.render.composite import load_background
+    from mpeg4fa.render.decoder import FaceRenderer
+    from mpeg4fa.render.video import Mp4Writer
+
+    decoded = fap_sequence(result.container.faps)
+    speech = result.container.speech
+    audio = (decode_speech(speech), speech.sample_rate) if speech is not None else None
+    bg = load_background(background, size, size) if background is not None else None
+    renderer = FaceRenderer(result.head, size, background=bg)
+    t0 = time.perf_counter()
+    with Mp4Writer(path, size, size, decoded.frame_rate, audio) as sink:
+        for i, picture in enumerate(renderer.frames(decoded)):
+            sink.write(picture)
+            if progress is not None:
+                progress("render", i + 1, len(decoded))
+    seconds = time.perf_counter() - t0
+    result.outputs[str(path)] = path.stat().st_size
+    result.report["render_fps"] = len(decoded) / seconds if seconds > 0 else float("inf")
+    result.report["files"][str(path)] = {"bytes": path.stat().st_size, "frames": len(decoded),
+                                         "size": size}
+
+
+def demo_speech() -> tuple[Path, str]:
+    """The embedded demo clip (espeak-ng, see ``mpeg4fa/data/demo/SOURCE.md``) and its
+    transcript."""
+    base = Path(__file__).resolve().parent / "data" / "demo"
+    return base / "demo.flac", (base / "demo.txt").read_text().strip()
+
