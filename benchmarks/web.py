@@ -97,9 +97,11 @@ PLAY_FOR = """
   while (!p.playing) await new Promise((r) => setTimeout(r, 20));
   const t0 = p.clock.now();
   const n0 = p.stats.framesDrawn;
+  const k0 = p.stats.avLog.length;
   const w0 = performance.now();
   while (p.clock.now() - t0 < arguments[0]) await new Promise((r) => setTimeout(r, 100));
   const frames = p.stats.framesDrawn - n0;
+  const ticks = p.stats.avLog.length - k0;
   const wall = (performance.now() - w0) / 1000;
   let t = performance.now();
   for (let i = 0; i < 50; i++) p.animator.meshes(p.frames[i % p.frames.length]);
@@ -110,7 +112,8 @@ PLAY_FOR = """
   const log = p.stats.avLog;
   let worst = 0;
   for (const [audio, pts] of log) worst = Math.max(worst, Math.abs(audio - pts));
-  return { fps: frames / wall, meshMs, drawMs, worstAvMs: worst * 1000, errors: p.stats.errors,
+  return { fps: frames / wall, tickRate: ticks / wall, meshMs, drawMs,
+           worstAvMs: worst * 1000, errors: p.stats.errors,
            capacityFps: 1000 / (meshMs + drawMs) };
 """
 
@@ -172,7 +175,8 @@ def main() -> int:
         "talk_bytes": len(data), "header_bytes": header_bytes, "talk_seconds": args.seconds,
         "time_to_first_frame_s": {str(k): v["first"] for k, v in ttff.items()},
         "time_to_header_s": {str(k): v["header"] for k, v in ttff.items()},
-        "browser_fps": fps["fps"], "mesh_ms_per_frame": fps["meshMs"],
+        "browser_fps": fps["fps"], "animation_ticks_per_s": fps["tickRate"],
+        "mesh_ms_per_frame": fps["meshMs"],
         "draw_ms_per_frame": fps["drawMs"], "capacity_fps": fps["capacityFps"],
         "worst_av_offset_ms": fps["worstAvMs"],
         "concurrent": conc,
@@ -183,7 +187,8 @@ def main() -> int:
             for k, v in ttff.items()]
     rows += [
         ["talk / header bytes", f"{len(data)} / {header_bytes}"],
-        ["browser frame rate (headless, SwiftShader)", f"{fps['fps']:.1f} fps"],
+        ["frames drawn per second (new FAP frames; talk at 25 fps)", f"{fps['fps']:.1f}"],
+        ["animation ticks per second (headless, SwiftShader)", f"{fps['tickRate']:.1f}"],
         ["frame rate the per-frame work allows", f"{fps['capacityFps']:.0f} fps"],
         ["deformation per frame (JS)", f"{fps['meshMs']:.2f} ms"],
         ["WebGL draw per frame", f"{fps['drawMs']:.2f} ms"],

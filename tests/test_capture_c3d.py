@@ -156,3 +156,15 @@ def test_fuzz_corruption_gives_typed_errors(c3d_dir, data):
         assert "fuzz.c3d" in str(exc)
     else:
         assert d.points.shape[1] == len(d.labels)
+
+
+def test_more_than_65535_frames(tmp_path):
+    n = 66000                           # beyond the header's 16-bit frame numbers
+    pts = np.zeros((n, 1, 3))
+    pts[:, 0, 0] = np.arange(n) * 0.01
+    pts[5, 0] = np.nan
+    path = tmp_path / "long.c3d"
+    write_c3d(C3DData(pts, ["a"], 1000.0), path)
+    data = _NativeReader(path.read_bytes(), str(path)).read()
+    assert data.n_frames == n and data.valid.sum() == n - 1
+    assert np.nanmax(np.abs(data.points - pts)) < 1e-3

@@ -40,8 +40,8 @@ def test_truncated_stream_names_offset_and_frame(cut):
 def test_corrupted_marker_bit_is_reported():
     data = bytearray(GOLDEN)
     # the first intra frame's group-1 marker bit: start code + stuffing (40 bits), plane
-    # start code (32), header 1+2+1+13+1+19+1 bits, fap_quant 5 bits
-    pos = 72 + 38 + 5
+    # start code (32), header 1+2+1+13+1+18+1 bits, fap_quant 5 bits
+    pos = 72 + 37 + 5
     data[pos // 8] &= ~(0x80 >> (pos % 8))
     with pytest.raises(FbaStreamError, match="marker bit") as info:
         decode_fba(bytes(data))
@@ -57,12 +57,14 @@ def test_resync_skips_to_the_next_intra_frame():
         decode_fba(bytes(data))
     result = decode_fba(bytes(data), errors="resync")
     [lost] = result.lost
-    assert lost.resume_bit == good.bit_offset[100] + 32 + 8 - 40 or lost.resume_bit > 0
-    # frames 0..59 and 100.. survive; what comes out of the damaged period is dropped
-    assert len(result.sequence) < len(good.sequence)
+    # resumes at the plane start code of the intra frame 100 (after its stuffing)
+    assert lost.frame == 60 and abs(lost.bit_offset - good.bit_offset[60]) < 48
+    assert lost.resume_bit == (good.bit_offset[100] | 7) + 1
+    # frames before the damage (59 shares a byte with it) and from 100 on survive
     tail = len(good.sequence) - 100
+    assert len(result.sequence) == 60 + tail
     assert np.array_equal(result.sequence.values[-tail:], good.sequence.values[100:])
-    assert np.array_equal(result.sequence.values[:60], good.sequence.values[:60])
+    assert np.array_equal(result.sequence.values[:59], good.sequence.values[:59])
 
 
 def test_p_frame_before_intra_is_an_error():

@@ -221,20 +221,27 @@ def test_identical_tracks_are_sent_once():
     assert np.array_equal(got.levels, seg.levels)
 
 
-def test_long_zero_runs_are_stuffed_so_no_start_code_is_emulated():
-    # DC 0 and fifteen AC levels +1 are all-zero codewords ("00", "00" + sign 0)
-    levels = np.zeros((1, 16), dtype=np.int64)
-    levels[0, 1:] = 1
+@pytest.mark.parametrize("before", [0, 1, 4])
+@pytest.mark.parametrize("zeros", range(1, 16))
+def test_long_zero_runs_are_stuffed_so_no_start_code_is_emulated(before, zeros):
+    # DC 0 and AC levels +1 are all-zero codewords ("00", "00" + sign 0): segments ending
+    # in zero runs of every length, after 0..4 zeros of a plane header
+    levels = np.zeros((2, 16), dtype=np.int64)
+    levels[0, 16 - zeros:] = 1
+    levels[1, 1:] = 1
     mask = np.zeros(68, dtype=bool)
-    mask[18] = True
+    mask[18:20] = True
     seg = DctSegment(True, 0, 16, mask, 1, levels)
     w = BitWriter()
+    w.write(before + 1, 1 << before)  # a 1 then `before` zeros (the end of a plane header)
     write_segment(w, seg, None)
+    end = w.pos
+    w.write(4, 0b0010)  # the next P plane header: two more zeros
     bits = "".join(map(str, w.bits[:w.pos]))
-    assert "0" * 23 not in bits and "0" * 22 + "1" in bits
-    got, _ = read_segment(BitReader(w.to_bytes()), intra=True, mask=mask, fap_quant=1,
-                          previous=None)
-    assert np.array_equal(got.levels, levels)
+    assert "0" * 23 not in bits
+    r = BitReader(w.to_bytes(), before + 1)
+    got, _ = read_segment(r, intra=True, mask=mask, fap_quant=1, previous=None)
+    assert np.array_equal(got.levels, levels) and r.pos == end
 
 
 def test_short_last_segment_and_zero_tracks():

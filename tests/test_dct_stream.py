@@ -105,7 +105,7 @@ def test_packets_decode_one_by_one():
     assert len(decode_fba(res.data)) == 40
     config, packets = encode_dct_fba_packets(seq, DctEncoderOptions(quant=4, intra_period=32))
     assert dec.decode_packet(config) is None and packets == res.packets
-    assert decode_fba(config + b"".join(packets) + b"\x7f\x00\x00\x01\xb1").sequence.equals(
+    assert decode_fba(config + b"".join(packets) + b"\x00\x00\x01\xb1").sequence.equals(
         res.reconstruction)
 
 

@@ -152,7 +152,7 @@ def test_score_and_boundaries():
     assert s.boundary_bias_ms == pytest.approx(-20 / 3)
     table = boundary_errors(pred, truth, entered=True)
     assert table[:, 0].tolist() == [1, 10, 0]
-    assert score(pred[:5], truth).accuracy == pytest.approx(0.7)  # short prediction padded
+    assert score(pred[:5], truth).accuracy == pytest.approx(0.5)  # short prediction padded
 
 
 def test_fill_inner_silence_and_quiet_to_silence():

@@ -306,7 +306,7 @@ def canvas_pixels(page: Browser, script: str) -> np.ndarray:
 
 
 SHOW = """
-  const m = p.animator.meshes(p.frames[arguments[0]]);
+  const m = p.animator.meshes(p.frames[arguments[0]], p.expressionOverride);
   p.renderer.updateVertices(p.planeMesh, m.plane);
   p.renderer.updateVertices(p.cavityMesh, m.cavity);
   p.renderer.updateVertices(p.maskMesh, m.mask);

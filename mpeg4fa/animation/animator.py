@@ -58,31 +58,45 @@ WEIGHT_STEPS = 64
 PLANE_STEP_PX = 16
 
 
-def _sincos(x: float) -> tuple[float, float]:
-    """sin and cos from a fixed Taylor evaluation (IEEE basic operations only, so the same
-    bits on every machine; |x| ≤ π after range reduction by 2π)."""
+def _sincos(x: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
+    """sin and cos (elementwise) from a fixed Taylor evaluation: IEEE basic operations only,
+    so the same bits on every machine (|x| ≤ π after range reduction by 2π)."""
     two_pi = 6.283185307179586
-    x = x - two_pi * round(x / two_pi)
+    x = np.asarray(x, dtype=np.float64)
+    x = x - two_pi * np.rint(x / two_pi)
     x2 = x * x
-    s, c, ts, tc = x, 1.0, x, 1.0
+    s, c, ts, tc = x.copy(), np.ones_like(x), x.copy(), np.ones_like(x)
     for k in range(1, 16):
         ts = -ts * x2 / ((2 * k) * (2 * k + 1))
         tc = -tc * x2 / ((2 * k - 1) * (2 * k))
-        s += ts
-        c += tc
+        s = s + ts
+        c = c + tc
     return s, c
+
+
+def rotation_matrices(pitch: np.ndarray, yaw: np.ndarray, roll: np.ndarray) -> np.ndarray:
+    """(N,3,3) R = Ry(yaw) · Rx(pitch) · Rz(roll), radians, written out element by element
+    (no BLAS, so no fused or reordered arithmetic)."""
+    sp, cp = _sincos(pitch)
+    sy, cy = _sincos(yaw)
+    sr, cr = _sincos(roll)
+    r = np.empty(np.shape(sp) + (3, 3))
+    r[..., 0, 0] = cy * cr + sy * sp * sr
+    r[..., 0, 1] = sy * sp * cr - cy * sr
+    r[..., 0, 2] = sy * cp
+    r[..., 1, 0] = cp * sr
+    r[..., 1, 1] = cp * cr
+    r[..., 1, 2] = -sp
+    r[..., 2, 0] = cy * sp * sr - sy * cr
+    r[..., 2, 1] = sy * sr + cy * sp * cr
+    r[..., 2, 2] = cy * cp
+    return r
 
 
 def rotation_matrix(pitch: float, yaw: float, roll: float) -> np.ndarray:
     """R = Ry(yaw) · Rx(pitch) · Rz(roll), radians; +pitch nods down, +yaw turns to the face's
     left, +roll tilts the top of the head to the face's right (FAPs 48–50, facts §6.2)."""
-    sp, cp = _sincos(pitch)
-    sy, cy = _sincos(yaw)
-    sr, cr = _sincos(roll)
-    rx = np.array([[1, 0, 0], [0, cp, -sp], [0, sp, cp]])
-    ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
-    rz = np.array([[cr, -sr, 0], [sr, cr, 0], [0, 0, 1]])
-    return ry @ rx @ rz
+    return rotation_matrices(np.float64(pitch), np.float64(yaw), np.float64(roll))
 
 
 @dataclass
@@ -108,6 +122,13 @@ class _Eye:
     opening: np.ndarray  # lid gap at each column / gap at the middle
     middle_at: np.ndarray  # where the middle row sits between the lids (0 lower, 1 upper)
     half_width: float
+    gap: float = 0.0  # lid gap at the middle, mm
+    blend: np.ndarray | None = None  # e of the lid rule, 0 in the middle, 1 at the corners
+    span: np.ndarray | None = None  # upper-lid vertex → its lower-lid partner, mm
+    offset: np.ndarray | None = None  # middle vertex − its point on that segment, mm
+    upper_c: np.ndarray | None = None  # the same vertices as control-table rows
+    lower_c: np.ndarray | None = None
+    middle_c: np.ndarray | None = None
 
     def vertices(self) -> set[int]:
         return set(self.middle.tolist()) | set(self.upper.tolist()) | set(self.lower.tolist())
@@ -127,11 +148,16 @@ def _cavity_texture(upper_teeth: tuple[float, float], lower_teeth: tuple[float, 
     # darker towards the corners of the mouth
     shade = (0.35 + 0.65 * np.sin(np.pi * x)) * np.ones_like(y)
     img = np.array([70.0, 24.0, 28.0]) * shade[..., None]
-    gaps = np.abs(((x * 12) % 1.0) - 0.5) > 0.44
-    for (top, bottom), colour in ((upper_teeth, (222.0, 212.0, 190.0)),
-                                  (lower_teeth, (196.0, 186.0, 166.0))):
-        band = (y >= top) & (y < bottom) & ~gaps
-        col = np.array(colour) * (0.55 + 0.45 * shade)[..., None]
+    # teeth: soft gaps between them, shaded towards the gums and the mouth corners
+    tooth_x = np.abs(((x * 12) % 1.0) - 0.5) * 2.0
+    gap = 1.0 - 0.22 * np.clip((tooth_x - 0.75) / 0.25, 0.0, 1.0)
+    for (top, bottom), colour, gum_at_top in ((upper_teeth, (230.0, 222.0, 204.0), True),
+                                              (lower_teeth, (205.0, 196.0, 178.0), False)):
+        t = np.clip((y - top) / max(bottom - top, 1e-6), 0.0, 1.0)
+        band = (y >= top) & (y < bottom)
+        gum = (1 - t) if gum_at_top else t
+        light = (0.6 + 0.4 * np.sin(np.pi * x)) * gap * (1.0 - 0.25 * gum**3)
+        col = np.array(colour) * light[..., None]
         img = np.where(band[..., None], col, img)
     return np.clip(np.rint(img), 0, 255).astype(np.uint8)
 
@@ -200,6 +226,17 @@ class FaceAnimator:
             ctrl |= eye.vertices()
         self._ctrl = np.array(sorted(ctrl))
         self._ctrl_pos = {int(v): i for i, v in enumerate(self._ctrl)}
+        v0 = self.neutral
+        for eye in self._eyes:
+            eye.gap = float(v0[eye.top, 1] - v0[eye.bottom, 1])
+            eye.blend = np.clip(2.0 * (1.0 - eye.opening), 0.0, 1.0)
+            eye.span = v0[eye.lower] - v0[eye.upper]
+            on_segment = v0[eye.lower] + eye.middle_at[:, None] * (v0[eye.upper] - v0[eye.lower])
+            eye.offset = v0[eye.middle] - on_segment
+            eye.upper_c, eye.lower_c, eye.middle_c = (
+                np.array([self._ctrl_pos[int(i)] for i in rows])
+                for rows in (eye.upper, eye.lower, eye.middle))
+        self._setup_linear_map()
 
     def _setup_cavity(self) -> None:
         """A grid behind the mouth, set back from the neutral mask surface (hidden when the
@@ -318,24 +355,27 @@ class FaceAnimator:
         low[:2] = 0.0
         return v + low
 
-    def control_displacements(self, values: np.ndarray) -> np.ndarray:
-        """(C,3) mm: displacement of every control vertex for 68 FAP values."""
-        fp = self.head.feature_points
-        d_fap = values[:, None] * self._fap_matrix
-        disp: dict[str, np.ndarray] = {}
+    def _setup_linear_map(self) -> None:
+        """(3C, 68) matrix: FAP values → feature-point control displacements (mm), with the
+        jaw ride and the derived points folded in."""
+        fp, pos = self.head.feature_points, self._ctrl_pos
+        m = np.zeros((len(self._ctrl), 3, NUM_FAPS))
         for k, f in enumerate(FAPS):
             if f.feature_point and f.axis is not None and f.feature_point in fp:
-                disp[f.feature_point] = disp.get(f.feature_point, 0.0) + d_fap[k]
-        jaw = d_fap[2] + d_fap[13] + d_fap[14]
+                m[pos[fp[f.feature_point]], :, k] += self._fap_matrix[k]
         for label, frac in JAW_RIDE.items():
             if label in fp:
-                disp[label] = disp.get(label, 0.0) + frac * jaw
+                for k in (2, 13, 14):  # open_jaw, thrust_jaw, shift_jaw
+                    m[pos[fp[label]], :, k] += frac * self._fap_matrix[k]
         for label, sources in DERIVED.items():
             if label in fp:
-                disp[label] = np.mean([disp.get(s, np.zeros(3)) for s in sources], axis=0)
-        out = np.zeros((len(self._ctrl), 3))
-        for label, d in disp.items():
-            out[self._ctrl_pos[fp[label]]] = d
+                m[pos[fp[label]]] = np.mean([m[pos[fp[s]]] for s in sources if s in fp], axis=0)
+        self._linear = np.ascontiguousarray(m.reshape(-1, NUM_FAPS))
+
+    def control_displacements(self, values: np.ndarray) -> np.ndarray:
+        """(C,3) mm: displacement of every control vertex for 68 FAP values."""
+        values = np.asarray(values, dtype=np.float64)
+        out = apply(self._linear, values.reshape(-1, 1)).reshape(-1, 3)
         # eyelids (FAPs 19-22): f_u, f_l are the closed fractions of the opening at the middle
         # (1 = the lid reaches the other lid). Column i moves by τ_u, τ_l of its own gap
         # towards its partner: τ = f·(1 − e) + e·(f_u + f_l)/2, with e = 0 in the middle
@@ -345,32 +385,25 @@ class FaceAnimator:
         pos, v0 = self._ctrl_pos, self.neutral
         radius = EYEBALL_RADIUS_ES * self.fapu.es0
         for side, eye in enumerate(self._eyes):
-            gap_mid = v0[eye.top, 1] - v0[eye.bottom, 1]
-            f_u = -out[pos[eye.top], 1] / gap_mid
-            f_l = out[pos[eye.bottom], 1] / gap_mid
-            e = np.clip(2.0 * (1.0 - eye.opening), 0.0, 1.0)
+            f_u = -out[pos[eye.top], 1] / eye.gap
+            f_l = out[pos[eye.bottom], 1] / eye.gap
             half = 0.5 * (f_u + f_l)
-            tau_u = f_u * (1 - e) + e * half
-            tau_l = f_l * (1 - e) + e * half
-            up0, lo0, mid0 = v0[eye.upper], v0[eye.lower], v0[eye.middle]
-            span = lo0 - up0  # from each upper-lid vertex to its partner
-            for col in range(len(eye.middle)):
-                du, dl = tau_u[col] * span[col], -tau_l[col] * span[col]
-                out[pos[int(eye.upper[col])]] = du
-                out[pos[int(eye.lower[col])]] = dl
-                # the middle vertex keeps its place between the lids; its offset from the
-                # lid-to-lid segment shrinks with the opening, so a closed column is one point
-                s = eye.middle_at[col]
-                top, bot = up0[col] + du, lo0[col] + dl
-                offset = mid0[col] - (lo0[col] + s * (up0[col] - lo0[col]))
-                still_open = max(1.0 - tau_u[col] - tau_l[col], 0.0)
-                out[pos[int(eye.middle[col])]] = (bot + s * (top - bot) + still_open * offset
-                                                  - mid0[col])
-            d_top, d_bot = out[pos[eye.top]], out[pos[eye.bottom]]
+            tau_u = f_u * (1 - eye.blend) + eye.blend * half
+            tau_l = f_l * (1 - eye.blend) + eye.blend * half
+            du = tau_u[:, None] * eye.span
+            dl = -tau_l[:, None] * eye.span
+            out[eye.upper_c] = du
+            out[eye.lower_c] = dl
+            # the middle vertex keeps its place between the lids; its offset from the
+            # lid-to-lid segment shrinks with the opening, so a closed column is one point
+            top, bot = v0[eye.upper] + du, v0[eye.lower] + dl
+            still_open = np.maximum(1.0 - tau_u - tau_l, 0.0)[:, None]
+            at = eye.middle_at[:, None]
+            out[eye.middle_c] = bot + at * (top - bot) + still_open * eye.offset - v0[eye.middle]
             sy, _ = _sincos(values[22 + side] * ANGLE_UNIT)
             sp, _ = _sincos(values[24 + side] * ANGLE_UNIT)
-            gap = max(self.neutral[eye.top, 1] + d_top[1] - self.neutral[eye.bottom, 1]
-                      - d_bot[1], 0.0)
+            d_top, d_bot = out[pos[eye.top]], out[pos[eye.bottom]]
+            gap = max(float(eye.gap + d_top[1] - d_bot[1]), 0.0)
             limit = 0.3 * eye.half_width
             out[pos[eye.pupil], 0] += np.clip(radius * sy, -limit, limit)
             out[pos[eye.pupil], 1] += np.clip(-radius * sp, -0.3 * gap, 0.3 * gap)
@@ -392,21 +425,16 @@ class FaceAnimator:
 
     def _rotate(self, points: np.ndarray, weights: np.ndarray, values: np.ndarray
                 ) -> np.ndarray:
+        """Rotate ``points`` about the neck joint by their weight (k/64) of the head angles."""
         angles = values[47:50] * ANGLE_UNIT  # pitch, yaw, roll
         if not np.any(angles):
             return points
+        t = np.arange(WEIGHT_STEPS + 1) / WEIGHT_STEPS
+        r = rotation_matrices(angles[0] * t, angles[1] * t, angles[2] * t)[weights]
         joint = self.head.neck_joint.astype(np.float64)
-        out = points.copy()
-        for level in np.unique(weights):
-            if level == 0:
-                continue
-            sel = weights == level
-            t = level / WEIGHT_STEPS
-            r = rotation_matrix(angles[0] * t, angles[1] * t, angles[2] * t)
-            q = points[sel] - joint
-            # fixed-order 3×3 product (no BLAS) for reproducible bits
-            out[sel] = joint + (q[:, :1] * r[:, 0] + q[:, 1:2] * r[:, 1] + q[:, 2:3] * r[:, 2])
-        return out
+        q = points - joint
+        # a fixed-order 3×3 product, elementwise (reproducible bits)
+        return joint + (q[:, :1] * r[:, :, 0] + q[:, 1:2] * r[:, :, 1] + q[:, 2:3] * r[:, :, 2])
 
     def meshes(self, frame: FapFrame | None = None,
                values: np.ndarray | None = None) -> list[TexturedMesh]:

@@ -50,7 +50,7 @@ def mouth_shape(jaw: float = 0, upper: float = 0, lower: float = 0, width: float
 #: (number, name) → mouth parameters; numbering as tables.VISEMES.
 _VISEME_PARAMS: dict[int, dict[str, float]] = {
     0: {},
-    1: dict(jaw=60, lower=-60, width=-25, protrude=70),                     # PP: lips pressed
+    1: dict(width=-30, protrude=80),                                         # PP: lips pressed
     2: dict(jaw=110, upper=90, lower=-70, lower_back=160),                  # FF: lip to teeth
     3: dict(jaw=170, upper=50, lower=30, width=15),                          # TH
     4: dict(jaw=200, upper=45, lower=35, width=35),                          # DD

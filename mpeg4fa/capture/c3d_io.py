@@ -237,6 +237,18 @@ class _NativeReader:
         data_block = int(scalar("POINT:DATA_START", float(np.frombuffer(raw[16:18],
                                                                         self.uint16)[0])))
         n = last - first + 1
+        # the header's 16-bit frame numbers cannot count past 65535: longer files give the
+        # range in TRIAL:ACTUAL_START/END_FIELD (two 16-bit words each) or POINT:LONG_FRAMES
+        start_f, end_f = params.get("TRIAL:ACTUAL_START_FIELD"), params.get(
+            "TRIAL:ACTUAL_END_FIELD")
+        if start_f is not None and end_f is not None and start_f.type == end_f.type == 2 \
+                and len(start_f.data) == len(end_f.data) == 4:
+            lo_s, hi_s = np.frombuffer(start_f.data, self.uint16)
+            lo_e, hi_e = np.frombuffer(end_f.data, self.uint16)
+            first = int(lo_s) + 65536 * int(hi_s)
+            n = int(lo_e) + 65536 * int(hi_e) - first + 1
+        elif "POINT:LONG_FRAMES" in params and params["POINT:LONG_FRAMES"].data:
+            n = int(self.values(params["POINT:LONG_FRAMES"])[0])
         if n < 0 or not rate > 0:
             raise self.fail(f"frame range {first}..{last} at {rate} Hz is invalid", 6)
         is_float = scale < 0
@@ -281,6 +293,10 @@ class _NativeReader:
                                 f"{channels} channels", 4)
             per = analog_words // channels
             raw_a = values[:, 4 * m:].reshape(n, per, channels).transpose(0, 2, 1)
+            fmt = params.get("ANALOG:FORMAT")
+            if not is_float and fmt is not None and \
+                    fmt.data.decode("latin-1").strip().upper() == "UNSIGNED":
+                raw_a = np.mod(raw_a, 65536.0)      # stored as unsigned 16-bit words
             gen = scalar("ANALOG:GEN_SCALE", 1.0)
             sc = self.array(params.get("ANALOG:SCALE"), channels, 1.0)
             off = self.array(params.get("ANALOG:OFFSET"), channels, 0.0)

@@ -2,8 +2,9 @@
 
 The syntax is ours (facts §5: the segment syntax and the Huffman tables are NOT FOUND); it
 is specified in ``docs/formats/fap-dct.md`` §4. Every bit of a segment passes through the
-22-zero stuffing filter (§3.7) so that no segment can emulate a start code, and resync at
-the next plane start code stays possible.
+22-zero stuffing filter (§3.7), its zero run starting with the zeros just before the
+segment, and a segment ending in 21 or more zeros gets a closing 1 — so no segment, with
+what surrounds it, can emulate a start code, and resync at plane start codes stays safe.
 
 ::
 
@@ -18,6 +19,7 @@ the next plane start code stays possible.
              inter: DC_DIFF magnitude + sign, or ESC + sized(difference)
         ac   (run, |level|) AC codes + sign, or ESC + run (4) + sized(level); ...; EOB
              (EOB left out when the last non-zero level is coefficient 15)
+      closing 1 if the segment's bits end in 21 or more zeros
 
     events (intra): state (at frame 0); then {1, delta, change}*, 0
     events (inter): {1, delta, change}*, 0
@@ -37,7 +39,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mpeg4fa.errors import FapRangeError
-from mpeg4fa.fap.bitio import BitReader, BitReadError, BitWriter, StuffingReader, StuffingWriter
+from mpeg4fa.fap.bitio import (
+    ZERO_RUN_LIMIT,
+    BitReader,
+    BitReadError,
+    BitWriter,
+    StuffingReader,
+    StuffingWriter,
+)
 from mpeg4fa.fap.dct_model import DctSegment, SegmentContext, ac_runs, from_runs, track_names
 from mpeg4fa.fap.dct_tables import (
     AC,
@@ -67,6 +76,9 @@ MAX_LEVEL = (1 << (len(INTRA_DC.symbols) - 1)) - 1
 CHANGE_CODES: tuple[tuple[int, int], ...] = ((0b00, 2), (0b01, 2), (0b100, 3), (0b101, 3),
                                              (0b110, 3), (0b111, 3))
 _EXPLICIT = 5
+#: A segment ending in this many zeros gets a closing 1: the plane header or stuffing that
+#: follows adds at most 2 zeros, and 23 zeros and a 1 would look like a start code.
+CLOSING_RUN = ZERO_RUN_LIMIT - 1
 _AC_COUNT = SEGMENT_LENGTH - 1
 
 
@@ -100,10 +112,8 @@ class SegmentBits:
 
 
 # -- bit costs (for the encoder's rate-distortion choices) -----------------------------------
-_LENGTHS = {table: {sym: n for sym, (_, n) in table.codes.items()}
-            for table in (INTRA_DC, DC_DIFF, AC)}
-_AC_LENGTH = _LENGTHS[AC]
-_SIZE_LENGTH = [_LENGTHS[INTRA_DC][c] + c for c in range(len(INTRA_DC.symbols))]
+_AC_LENGTH = {sym: n for sym, (_, n) in AC.codes.items()}
+_SIZE_LENGTH = [INTRA_DC.code(c)[1] + c for c in INTRA_DC.symbols]
 _AC_ESCAPE = _AC_LENGTH[ESCAPE] + ESCAPE_RUN_BITS
 _AC_EOB = _AC_LENGTH[END_OF_BLOCK]
 
@@ -118,18 +128,27 @@ def ac_bits(ac_levels: np.ndarray) -> int:
     total, pos = 0, 0
     for run, level in ac_runs(ac_levels):
         n = _AC_LENGTH.get((run, abs(level)))
-        total += n + 1 if n is not None else _AC_ESCAPE + _SIZE_LENGTH[abs(level).bit_length()]
+        total += n + 1 if n is not None else _AC_ESCAPE + sized_bits(level)
         pos += run + 1
     return total if pos == _AC_COUNT else total + _AC_EOB
 
 
 # -- writing ------------------------------------------------------------------------------
+def _zeros_before(bit_at, pos: int) -> int:
+    """How many 0 bits end the stream just before ``pos`` (at most the stuffing limit)."""
+    n = 0
+    while n < ZERO_RUN_LIMIT and n < pos and bit_at(pos - 1 - n) == 0:
+        n += 1
+    return n
+
+
 class _Out:
-    """Stuffed bit output with a count of the bits produced (stuffing included)."""
+    """Stuffed bit output; the zero run starts with the zeros already before it."""
 
     def __init__(self, writer: BitWriter) -> None:
         self.writer = writer
         self.stuff = StuffingWriter(writer)
+        self.stuff.zerorun = _zeros_before(lambda i: int(writer.bits[i]), writer.pos)
 
     @property
     def pos(self) -> int:
@@ -262,6 +281,9 @@ def write_segment(writer: BitWriter, seg: DctSegment, previous: SegmentContext |
         if not pairs or sum(r + 1 for r, _ in pairs) < _AC_COUNT:
             out.code(AC, END_OF_BLOCK)
         bits.tracks.append(TrackBits(name, t1 - t0, out.pos - t1))
+    if out.stuff.zerorun >= CLOSING_RUN:
+        out.put(1, 1)  # closing bit: what follows a segment adds at most 2 zeros
+        bits.header_bits += 1
     return bits
 
 
@@ -272,6 +294,7 @@ class _In:
     def __init__(self, reader: BitReader, frame: int | None) -> None:
         self.reader = reader
         self.stuff = StuffingReader(reader)
+        self.stuff.zerorun = _zeros_before(lambda i: reader.peek(1, i), reader.pos)
         self.frame = frame
 
     @property
@@ -426,4 +449,9 @@ def read_segment(reader: BitReader, *, intra: bool, mask: np.ndarray, fap_quant:
             pairs.append((run, level))
         seg.levels[t, 1:] = from_runs(pairs)
         bits.tracks.append(TrackBits(name, t1 - t0, inp.pos - t1))
+    if inp.stuff.zerorun >= CLOSING_RUN:
+        at = inp.pos
+        if not inp.bit():
+            raise inp.fail("closing bit after a long zero run is 0", at)
+        bits.header_bits += 1
     return seg, bits

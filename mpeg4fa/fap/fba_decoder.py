@@ -260,8 +260,9 @@ def decode_fba(data: bytes, errors: str = "strict") -> FbaDecodeResult:
                     raise FbaStreamError(f"truncated stream: {exc.reason}",
                                          bit_offset=exc.bit_offset, frame=out.count) from None
                 raise
-            resume = _resync(r, state, max(frame_start, getattr(exc, "bit_offset", 0) or 0))
-            lost.append(LostRegion(out.count, frame_start, resume, str(exc)))
+            failed_at = max(frame_start, int(out.end[-1][-1]) if out.end else 0)
+            resume = _resync(r, state, max(failed_at, getattr(exc, "bit_offset", 0) or 0))
+            lost.append(LostRegion(out.count, failed_at, resume, str(exc)))
             if resume is None:
                 break
     return _result(out, state, r.nbits, lost)
@@ -302,6 +303,8 @@ def _decode_some(r: BitReader, state: _FaceStreamState, out: _Collector) -> None
             out.add(res["values"], res["viseme"], res["expression"], np.maximum(res["skip"], 0),
                     res["start"], res["end"], False, np.zeros(n, dtype=bool), intra_idx,
                     state.rate)
+        if res["error"] is not None:
+            raise res["error"]
         if res["stop"] == STOP_LIMIT:
             continue
         if res["stop"] == STOP_PARAMSET:

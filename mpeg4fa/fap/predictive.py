@@ -316,7 +316,9 @@ class PredictiveDecoder:
 
     def decode_run(self, r: BitReader, limit: int, first_frame: int) -> dict:
         """Decode up to ``limit`` P frames (headers included) from ``r.pos`` in one numba
-        call; returns the per-frame arrays and why it stopped (``STOP_*``)."""
+        call; returns the per-frame arrays, why it stopped (``STOP_*``) and the error that
+        stopped it (None, or an FbaStreamError for the caller to raise after keeping the
+        frames decoded before it)."""
         s = self.state
         m = s.models
         cap = max(0, min(limit, RUN_CHUNK, (r.nbits - r.pos) // 4 + 1))
@@ -335,12 +337,11 @@ class PredictiveDecoder:
             s.ranges.ve_p_min, s.quant, bool(s.mask[0]), bool(s.mask[1]), s.fap_prev,
             s.ve_prev, s.flags, _END, _PLANE, out["values"], out["viseme"], out["expression"],
             out["skip"], out["start"], out["end"])
-        if status != OK:
-            raise _status_error(status, pos, first_frame + n)
-        r.pos = pos
         res = {key: value[:n].copy() for key, value in out.items()}
         res["values"][:, ~s.mask] = 0
         res["stop"] = stop
+        res["error"] = None if status == OK else _status_error(status, pos, first_frame + n)
+        r.pos = int(res["end"][-1]) if n and status != OK else pos
         return res
 
     def decode_predictive(self, r: BitReader, frame: int) -> FaceFrame:

@@ -15,8 +15,7 @@ from collections.abc import Iterable
 
 from mpeg4fa.errors import FapRangeError
 from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, FapSequence, VisemeParams
-from mpeg4fa.fap.tables import MAX_BLEND, MAX_INTENSITY, expression_number, fap_info, \
-    viseme_number
+from mpeg4fa.fap.tables import MAX_BLEND, MAX_INTENSITY, expression_number, fap_info, viseme_number
 
 
 def _int(text: str, what: str, item: str) -> int:

@@ -19,7 +19,7 @@ AAC_BITRATE = 64000
 
 
 def frame_rate_fraction(fps: float) -> Fraction:
-    """``fps`` as a fraction with a denominator ≤ 1001 (29.97 → 30000/1001)."""
+    """``fps`` as a fraction with a denominator ≤ 1001 (float(30000/1001) → 30000/1001)."""
     if not fps > 0:
         raise RenderError(f"frame rate must be positive, got {fps}")
     return Fraction(fps).limit_denominator(1001)

@@ -218,21 +218,25 @@ export class Player {
     }
     const i = this.frameAt(t);
     if (i < 0) return;
-    const t1 = performance.now();
+    // Draw only when the picture changes (a new FAP frame, a new control setting): the
+    // compositor then has at most the FAP rate of new frames to show.
     if (i !== this.stats.lastIndex || this._dirty) {
+      const t1 = performance.now();
       const m = this.animator.meshes(this.frames[i], this.expressionOverride);
       this.renderer.updateVertices(this.planeMesh, m.plane);
       this.renderer.updateVertices(this.cavityMesh, m.cavity);
       this.renderer.updateVertices(this.maskMesh, m.mask);
       this._dirty = false;
+      this.renderer.draw(this.meshes);
+      this.stats.drawMs += performance.now() - t1;
+      this.stats.framesDrawn++;
+      this.stats.lastIndex = i;
+      if (this.stats.firstFrameAt === null) this.stats.firstFrameAt = performance.now();
     }
-    this.renderer.draw(this.meshes);
-    this.stats.drawMs += performance.now() - t1;
-    this.stats.framesDrawn++;
-    this.stats.lastIndex = i;
-    if (this.stats.firstFrameAt === null) this.stats.firstFrameAt = performance.now();
+    // what is on screen against what is heard, at every animation tick
     if (this.stats.avLog.length < 100000) {
-      this.stats.avLog.push([t, i / (this.info.fapRate || 25), performance.now()]);
+      this.stats.avLog.push([t, this.stats.lastIndex / (this.info.fapRate || 25),
+        performance.now()]);
     }
   }
 

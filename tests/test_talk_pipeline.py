@@ -1,0 +1,111 @@
+"""The main job end to end on a 3-second clip: lip sync → FAP stream → VRT, ASF, MP4."""
+
+from __future__ import annotations
+
+import json
+
+import av
+import numpy as np
+import pytest
+
+from mpeg4fa.cli import main
+from mpeg4fa.container.files import read_talk
+from mpeg4fa.container.payloads import fap_sequence
+from mpeg4fa.speech.audio import load_audio, save_wav
+from mpeg4fa.talk import TalkError, demo_speech, paper_faps, talk
+
+SECONDS = 3.0
+
+
+@pytest.fixture(scope="module")
+def clip(tmp_path_factory):
+    speech, _ = demo_speech()
+    samples = load_audio(speech, 16000)[: int(SECONDS * 16000)]
+    path = tmp_path_factory.mktemp("talk") / "clip.wav"
+    save_wav(path, samples, 16000)
+    return path
+
+
+@pytest.fixture(scope="module")
+def result(clip):
+    out = clip.parent
+    return talk(clip, [out / "t.vrt", out / "t.asf", out / "t.mp4"],
+                text="Hello. I am a synthetic head", size=96)
+
+
+def test_fap_stream_has_the_papers_nine_faps(result):
+    seq = result.sequence
+    assert len(seq) == round(SECONDS * 30)
+    assert seq.faps_used() == [1, 19, 20, 21, 22, 48, 49, 50]
+    visemes = set(seq.viseme[:, 0].tolist())
+    assert len(visemes) >= 4  # the mouth moves through several visemes
+    assert 0 in visemes  # and rests in the leading silence
+
+
+def test_containers_carry_the_talk_bit_exactly(result, clip):
+    for name in ("t.vrt", "t.asf"):
+        carried = read_talk(clip.parent / name)
+        assert [u.data for u in carried.faps.units] == [u.data for u in result.container.faps.units]
+        assert carried.speech.frames == result.container.speech.frames
+        assert carried.head.model == result.container.head.model
+    decoded = fap_sequence(result.container.faps)
+    assert np.array_equal(decoded.mask, result.sequence.mask)
+    assert np.array_equal(decoded.viseme[:, :2], result.sequence.viseme[:, :2])
+
+
+def test_rates_and_sizes_beat_the_paper(result):
+    r = result.report
+    assert r["duration"] == pytest.approx(SECONDS, abs=0.05)
+    assert r["speech_kbits"] + r["fap_kbits"] < r["paper"]["total_kbits"]
+    assert r["header_bytes"] < 30_000 < r["paper"]["header_kb"] * 1000
+
+
+def test_mp4_plays_with_speech_and_moving_lips(result, clip):
+    with av.open(str(clip.parent / "t.mp4")) as container:
+        video, audio = container.streams.video[0], container.streams.audio[0]
+        assert (video.codec_context.name, audio.codec_context.name) == ("h264", "aac")
+        audio_seconds = float(audio.duration * audio.time_base)
+        frames = [f.to_ndarray(format="rgb24") for f in container.decode(video)]
+    assert len(frames) == len(result.sequence)
+    assert audio_seconds == pytest.approx(SECONDS, abs=0.1)
+    # The mouth region changes between a silent frame and the most open viseme frame.
+    seq = result.sequence
+    open_frame = int(np.flatnonzero(np.isin(seq.viseme[:, 0], [10, 11, 13]))[0])
+    h = frames[0].shape[0]
+    mouth = (slice(int(0.55 * h), int(0.8 * h)), slice(int(0.3 * h), int(0.7 * h)))
+    diff = np.abs(frames[open_frame][mouth].astype(int) - frames[0][mouth].astype(int))
+    assert diff.mean() > 3
+
+
+def test_paper_faps_keeps_high_level_and_adds_idle_motion(result):
+    seq = result.sequence.copy()
+    seq.mask[:, 2] = True  # a low-level FAP the lip sync might send
+    again = paper_faps(seq)
+    assert not again.mask[:, 2].any()
+    assert again.mask[:, 18].all() and again.values[:, 18].max() > 500  # a blink
+    assert np.abs(again.values[:, 48]).max() > 1000  # head yaw sway
+
+
+def test_bad_requests_are_clear(clip, tmp_path):
+    with pytest.raises(TalkError, match="must end in"):
+        talk(clip, [tmp_path / "x.avi"])
+    with pytest.raises(TalkError, match="needs its feature-point file"):
+        talk(clip, [tmp_path / "x.vrt"], portrait=clip)
+
+
+def test_cli_talk_json(clip, tmp_path, capsys):
+    out = tmp_path / "cli.vrt"
+    assert main(["talk", str(clip), "-o", str(out), "--json", "--mode", "raw",
+                 "--speech-codec", "opus"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["fap_mode"] == "raw" and report["speech_codec"] == "opus"
+    assert report["files"][str(out)]["bytes"] == out.stat().st_size
+    assert read_talk(out).speech.codec == "opus"
+
+
+def test_demo_writes_the_three_files(tmp_path, capsys):
+    assert main(["demo", "-o", str(tmp_path), "--size", "64", "--quiet", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    for name in ("demo.vrt", "demo.asf", "demo.mp4"):
+        assert (tmp_path / name).stat().st_size == report["files"][str(tmp_path / name)]["bytes"]
+    assert report["duration"] == pytest.approx(5.1, abs=0.1)
