@@ -222,13 +222,13 @@ def test_identical_tracks_are_sent_once():
 
 
 @pytest.mark.parametrize("before", [0, 1, 4])
-@pytest.mark.parametrize("zeros", range(1, 16))
+@pytest.mark.parametrize("zeros", range(16))
 def test_long_zero_runs_are_stuffed_so_no_start_code_is_emulated(before, zeros):
     # DC 0 and AC levels +1 are all-zero codewords ("00", "00" + sign 0): segments ending
-    # in zero runs of every length, after 0..4 zeros of a plane header
+    # in zero runs of every length up to 22, after 0..4 zeros of a plane header
     levels = np.zeros((2, 16), dtype=np.int64)
-    levels[0, 16 - zeros:] = 1
-    levels[1, 1:] = 1
+    levels[0, 13:] = 1
+    levels[1, 16 - zeros:] = 1
     mask = np.zeros(68, dtype=bool)
     mask[18:20] = True
     seg = DctSegment(True, 0, 16, mask, 1, levels)

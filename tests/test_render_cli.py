@@ -72,10 +72,11 @@ def test_png_frames_of_a_stream(tmp_path, project_root):
 @pytest.mark.parametrize("container", ["vrt", "asf"])
 def test_mp4_with_the_speech_of_a_container(tmp_path, container):
     from mpeg4fa.container.asf.mux import write_asf
-    from mpeg4fa.container.payloads import fap_track
+    from mpeg4fa.container.payloads import fap_track, head_assets
     from mpeg4fa.container.talk import Talk
     from mpeg4fa.container.vrt import write_vrt
     from mpeg4fa.fap.sequence import FapSequence
+    from mpeg4fa.fdp.head_model import default_head
     from mpeg4fa.speech.codecs import encode_speech
 
     seq = FapSequence.empty(25, 25.0)
@@ -85,7 +86,9 @@ def test_mp4_with_the_speech_of_a_container(tmp_path, container):
     speech = encode_speech((0.4 * np.sin(2 * np.pi * 300 * t)).astype(np.float32), 8000)
     path = tmp_path / f"talk.{container}"
     write = write_vrt if container == "vrt" else write_asf
-    write(Talk(speech=speech, faps=fap_track(seq, "arith"), title="test"), path)
+    # the VRT also carries the head (texture scaled to 256 px), which the renderer then uses
+    head = head_assets(default_head()) if container == "vrt" else None
+    write(Talk(speech=speech, faps=fap_track(seq, "arith"), head=head, title="test"), path)
     out = tmp_path / "talk.mp4"
     assert main(["render", str(path), "-o", str(out), "--size", "48", "-q"]) == 0
     with av.open(str(out)) as c:

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from scipy.interpolate import LinearNDInterpolator
 
@@ -58,20 +59,31 @@ WEIGHT_STEPS = 64
 PLANE_STEP_PX = 16
 
 
-def _sincos(x: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
-    """sin and cos (elementwise) from a fixed Taylor evaluation: IEEE basic operations only,
-    so the same bits on every machine (|x| ≤ π after range reduction by 2π)."""
+@numba.njit(cache=True)
+def _sincos_kernel(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     two_pi = 6.283185307179586
-    x = np.asarray(x, dtype=np.float64)
-    x = x - two_pi * np.rint(x / two_pi)
-    x2 = x * x
-    s, c, ts, tc = x.copy(), np.ones_like(x), x.copy(), np.ones_like(x)
-    for k in range(1, 16):
-        ts = -ts * x2 / ((2 * k) * (2 * k + 1))
-        tc = -tc * x2 / ((2 * k - 1) * (2 * k))
-        s = s + ts
-        c = c + tc
-    return s, c
+    s_out = np.empty_like(x)
+    c_out = np.empty_like(x)
+    for i in range(x.size):
+        a = x[i] - two_pi * np.rint(x[i] / two_pi)
+        a2 = a * a
+        s, c, ts, tc = a, 1.0, a, 1.0
+        for k in range(1, 16):
+            ts = -ts * a2 / ((2 * k) * (2 * k + 1))
+            tc = -tc * a2 / ((2 * k - 1) * (2 * k))
+            s += ts
+            c += tc
+        s_out[i] = s
+        c_out[i] = c
+    return s_out, c_out
+
+
+def _sincos(x: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
+    """sin and cos (elementwise) from a fixed Taylor evaluation: IEEE basic operations in a
+    fixed order, no libm, so the same bits on every machine (|x| ≤ π after reduction)."""
+    a = np.asarray(x, dtype=np.float64)
+    s, c = _sincos_kernel(np.ascontiguousarray(a.reshape(-1)))
+    return s.reshape(a.shape), c.reshape(a.shape)
 
 
 def rotation_matrices(pitch: np.ndarray, yaw: np.ndarray, roll: np.ndarray) -> np.ndarray:

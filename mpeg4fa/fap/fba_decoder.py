@@ -122,7 +122,8 @@ class FbaDecodeResult:
         """Seconds covered: last PTS plus that frame's duration (skips included)."""
         if not len(self):
             return 0.0
-        return float(self.pts[-1] + (self.skip[-1] + 1) / self.frame_rates[-1])
+        rate = self.frame_rates[-1]
+        return float((round(self.pts[-1] * rate) + self.skip[-1] + 1) / rate)
 
     @property
     def bitrate(self) -> float:
@@ -325,9 +326,11 @@ def _result(out: _Collector, state: _FaceStreamState, nbits: int,
     rates = cat(out.rate, (0,), np.float64)
     masks = np.array([h.mask for h in state.intra_headers], dtype=bool).reshape(-1, NUM_FAPS)
     mask = masks[intra_index] if n else np.zeros((0, NUM_FAPS), dtype=bool)
-    steps = np.concatenate([[0.0], ((skip + 1) / rates)[:-1]]) if n else np.zeros(0)
-    pts = np.cumsum(steps)
     frame_numbers = np.concatenate([[0], np.cumsum(skip + 1)[:-1]]) if n else np.zeros(0)
+    if n and np.all(rates == rates[0]):
+        pts = frame_numbers / rates[0]  # exact multiples of the frame period
+    else:
+        pts = np.cumsum(np.concatenate([[0.0], ((skip + 1) / rates)[:-1]]) if n else [])
     first_rate = float(rates[0]) if n else DEFAULT_FRAME_RATE
     seq = FapSequence(values.astype(np.int32), mask, cat(out.viseme, (0, 4), np.int64),
                       cat(out.expression, (0, 6), np.int64), first_rate, frame_numbers)
