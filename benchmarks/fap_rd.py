@@ -38,18 +38,20 @@ SHARED = ROOT.parent / "shared" / "data" / "fap"
 PLOT = ROOT / "docs" / "img" / "fap-rd.png"
 ARITH_QUANTS = (1, 2, 4, 8, 16, 31)
 DCT_QUANTS = (1, 2, 4, 8, 12, 16, 24, 31)
-#: Intra periods compared: the arithmetic coder's default (25) and the DCT default (128).
-ARITH_PERIODS = (25, 128)
+#: Intra periods of the arithmetic coder: the one fap_codec.py uses (60) and the DCT
+#: default (128).
+ARITH_PERIODS = (60, 128)
 DCT_PERIOD = DctEncoderOptions().intra_period
 TALK = "talking head (9 FAPs, 30 fps)"
 STYLES = {"raw": {"marker": "s", "color": "tab:gray"},
-          "arith intra 25": {"marker": "^", "color": "tab:blue"},
+          "arith intra 60": {"marker": "^", "color": "tab:blue"},
           "arith intra 128": {"marker": "^", "color": "tab:green"}}
 
 
 def sequences() -> dict[str, FapSequence]:
-    """The benchmark sequences: a 60 s synthetic talking head and two Xface animations."""
-    seqs = {TALK: talking_head(1800, 30.0, seed=0)}
+    """The benchmark sequences: fap_codec.py's synthetic talking head (30 s) and two Xface
+    animations."""
+    seqs = {TALK: talking_head(900, 30.0, seed=0)}
     for name in ("anger", "joy"):
         path = SHARED / "xface" / f"{name}.fap"
         if path.exists():
@@ -187,6 +189,21 @@ def markdown(data: dict) -> str:
                 for name, v in data["dct_speed"].items()]))
 
 
+def show(data: dict) -> None:
+    """Print the curves as tables and the target verdict."""
+    for name, points in data["results"].items():
+        _report.print_table(f"Rate-distortion: {name}", ["codec", "setting", "kbit/s",
+                                                          "RMS (FAPU)"],
+                            [[p["codec"], p["setting"], p["kbps"], p["rms"]] for p in points])
+    print(markdown(data).split("\n\n")[0])
+
+
+def publish(data: dict) -> None:
+    """The plot (docs/img/fap-rd.png) and the ``fap_rd`` section of docs/benchmarks.md."""
+    plot(data["results"])
+    _report.update_section("fap_rd", markdown(data))
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--json", action="store_true", help="print the numbers as JSON")
@@ -197,15 +214,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         _report.emit_json(data)
     else:
-        for name, points in data["results"].items():
-            _report.print_table(f"Rate-distortion: {name}", ["codec", "setting", "kbit/s",
-                                                              "RMS (FAPU)"],
-                                [[p["codec"], p["setting"], p["kbps"], p["rms"]]
-                                 for p in points])
-        print(markdown(data).split("\n\n")[0])
+        show(data)
     if not args.no_docs:
-        plot(data["results"])
-        _report.update_section("fap_rd", markdown(data))
+        publish(data)
     return 0
 
 

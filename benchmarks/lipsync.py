@@ -179,7 +179,7 @@ def run(every: int) -> dict:
         utts, lambda u: phone_labels(nonoise.recognize(u["samples"]), n_of(u)))
     raw = PhoneRecognizer(time_offset=0.0, speech_floor_db=None, quiet_floor_db=None)
     decoded = {u["name"]: raw.recognize(u["samples"]) for u in utts}
-    results["A2 + phone LM weight 1, beams 1e-20"] = evaluate(
+    results["A2 + phone LM weight 0.25, beams 1e-20"] = evaluate(
         utts, lambda u: phone_labels(decoded[u["name"]], n_of(u)))
     results["A3 + frame-time offset"] = evaluate(
         utts, lambda u: phone_labels(shifted(decoded[u["name"]], TIME_OFFSET), n_of(u)))

@@ -38,6 +38,7 @@ FPS = 25.0
 LINKS_KBIT = (56, 14)
 LINK_LATENCY_MS = 100
 CLIENTS = 100
+CANVAS_SIZES = (256, 512)
 
 
 def make_talk(seconds: float) -> bytes:
@@ -93,6 +94,7 @@ def time_to_first_frame(url: str, kbit: int, timeout_s: float) -> dict:
 
 PLAY_FOR = """
   const p = window.mpeg4fa.player;
+  p.canvas.width = p.canvas.height = arguments[1];
   await p.load('/talks/bench.vrt');
   while (!p.playing) await new Promise((r) => setTimeout(r, 20));
   const t0 = p.clock.now();
@@ -118,15 +120,30 @@ PLAY_FOR = """
 """
 
 
-def browser_frame_rate(url: str, seconds: float) -> dict:
-    with Browser(900, 700) as b:
+SCREENSHOT_SETTINGS = """
+  for (const [id, value] of [['background', '#2d6a9f'], ['expression', '1']]) {
+    const el = document.getElementById(id);
+    el.value = value;
+    el.dispatchEvent(new Event('change'));
+  }
+  await new Promise((r) => setTimeout(r, 500));
+  return true;
+"""
+
+
+def browser_frame_rate(url: str, seconds: float) -> dict[int, dict]:
+    """Play the talk on canvases of 256² and 512² pixels; then a screenshot of the page."""
+    results = {}
+    with Browser(900, 760) as b:
         b.driver.get(url + "/")
         b.run_async("while (!window.mpeg4fa) await new Promise(r => setTimeout(r, 50));"
                     "return true;")
-        result = b.run_async(PLAY_FOR, seconds)
+        for size in CANVAS_SIZES:
+            results[size] = b.run_async(PLAY_FOR, seconds, size)
+        b.run_async(SCREENSHOT_SETTINGS)
         SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
         b.driver.save_screenshot(str(SCREENSHOT))
-        return result
+    return results
 
 
 async def _concurrent(url: str, expected: bytes, clients: int) -> dict:
@@ -168,27 +185,29 @@ def main() -> int:
                 # bounded: the whole talk at the link's rate, plus a margin
                 ttff[kbit] = time_to_first_frame(server.url, kbit,
                                                  8 * len(data) / (kbit * 1000) + 30)
-            fps = browser_frame_rate(server.url, min(5.0, args.seconds - 1))
+            rates = browser_frame_rate(server.url, min(4.0, args.seconds - 1))
             conc = asyncio.run(_concurrent(server.url, data, CLIENTS))
     header_bytes = ttff[LINKS_KBIT[0]]["headerBytes"]
+    fps = rates[CANVAS_SIZES[-1]]
     out = {
         "talk_bytes": len(data), "header_bytes": header_bytes, "talk_seconds": args.seconds,
         "time_to_first_frame_s": {str(k): v["first"] for k, v in ttff.items()},
         "time_to_header_s": {str(k): v["header"] for k, v in ttff.items()},
-        "browser_fps": fps["fps"], "animation_ticks_per_s": fps["tickRate"],
+        "browser_fps": {str(k): v["fps"] for k, v in rates.items()},
+        "animation_ticks_per_s": {str(k): v["tickRate"] for k, v in rates.items()},
         "mesh_ms_per_frame": fps["meshMs"],
         "draw_ms_per_frame": fps["drawMs"], "capacity_fps": fps["capacityFps"],
         "worst_av_offset_ms": fps["worstAvMs"],
         "concurrent": conc,
-        "errors": [e for v in ttff.values() for e in v["errors"]] + fps["errors"],
+        "errors": [e for v in (*ttff.values(), *rates.values()) for e in v["errors"]],
     }
     rows = [[f"time to first frame, {k} kbit/s (+{LINK_LATENCY_MS} ms latency)",
              f"{v['first']:.2f} s" if v["first"] is not None else "timeout"]
             for k, v in ttff.items()]
     rows += [
         ["talk / header bytes", f"{len(data)} / {header_bytes}"],
-        ["frames drawn per second (new FAP frames; talk at 25 fps)", f"{fps['fps']:.1f}"],
-        ["animation ticks per second (headless, SwiftShader)", f"{fps['tickRate']:.1f}"],
+        *[[f"frames drawn per second, {k}² canvas (talk at 25 fps; ticks/s)",
+           f"{v['fps']:.1f} ({v['tickRate']:.0f})"] for k, v in rates.items()],
         ["frame rate the per-frame work allows", f"{fps['capacityFps']:.0f} fps"],
         ["deformation per frame (JS)", f"{fps['meshMs']:.2f} ms"],
         ["WebGL draw per frame", f"{fps['drawMs']:.2f} ms"],

@@ -5,10 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mpeg4fa.animation import FaceAnimator, default_camera
+from mpeg4fa.animation import AnimationError, FaceAnimator, default_camera
 from mpeg4fa.animation.animator import rotation_matrix
 from mpeg4fa.animation.keyframes import EXPRESSION_KEYFRAMES, VISEME_KEYFRAMES, viseme_vector
+from mpeg4fa.errors import FapRangeError
 from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, VisemeParams
+from mpeg4fa.fdp.generic_head import generic_head
 from mpeg4fa.fdp.head_model import REGIONS, default_head
 from mpeg4fa.render import Camera, render
 
@@ -174,3 +176,16 @@ def test_default_camera_frames_the_head():
     cam = default_camera(head)
     assert cam.kind == "perspective"
     assert default_camera(head, "orthographic").kind == "orthographic"
+
+
+def test_heads_that_cannot_be_animated_and_bad_values(anim):
+    with pytest.raises(AnimationError, match="texture"):
+        FaceAnimator(generic_head())
+    with pytest.raises(AnimationError, match="68"):
+        anim.meshes(values=np.zeros(10))
+    with pytest.raises(AnimationError, match="finite"):
+        anim.meshes(values=np.full(68, np.nan))
+    with pytest.raises(FapRangeError, match="viseme_select1"):
+        anim.low_level(FapFrame.from_dict({}, viseme=VisemeParams(15, 0, 63)))
+    with pytest.raises(FapRangeError, match="expression_intensity2"):
+        anim.low_level(FapFrame.from_dict({}, expression=ExpressionParams(1, 10, 2, 64)))

@@ -17,13 +17,16 @@ def test_encode_decode_round_trip(tmp_path, capsys):
     assert main(["encode", str(tmp_path / "in.fap"), "-o", str(tmp_path / "out.bin"),
                  "--quant", "0", "--intra", "20"]) == 0
     assert "kbit/s" in capsys.readouterr().out
-    assert len(decode_fba((tmp_path / "out.bin").read_bytes()).intra_headers) == 3
+    decoded = decode_fba((tmp_path / "out.bin").read_bytes())
+    assert len(decoded.intra_headers) == 3
+    # fap_quant 0 is lossless for the eyelids; head rotations (±12000 AU) need a step
+    assert (decoded.sequence.values[:, 18:22] == seq.values[:, 18:22]).all()
     # the output format comes from --mode, not from the name
     assert main(["decode", str(tmp_path / "out.bin"), "-o", str(tmp_path / "x.fba")]) == 0
-    assert read_fap(tmp_path / "x.fba").equals(seq)
+    assert read_fap(tmp_path / "x.fba").equals(decoded.sequence)
     assert main(["decode", str(tmp_path / "out.bin"), "-o", str(tmp_path / "r.fap"),
                  "--mode", "raw"]) == 0
-    assert decode_raw((tmp_path / "r.fap").read_bytes()).equals(seq)
+    assert decode_raw((tmp_path / "r.fap").read_bytes()).equals(decoded.sequence)
 
 
 def test_encode_raw_and_epf(tmp_path, shared_data):

@@ -99,10 +99,13 @@ def test_fuzzed_streams_fail_cleanly(base, edits, cut, resync):
 @settings(max_examples=60, deadline=None)
 @given(st.binary(max_size=300))
 def test_random_bytes_after_start_code(tail):
+    data = bytes.fromhex("000001ba") + tail
     try:
-        decode_fba(bytes.fromhex("000001ba") + tail, errors="resync")
-    except FbaStreamError:
-        pass
+        result = decode_fba(data, errors="resync")
+    except FbaStreamError as exc:
+        assert exc.bit_offset is None or exc.bit_offset <= 8 * len(data) + 32
+    else:
+        assert len(result.sequence) <= 2 * len(data)
 
 
 def test_stream_decoder_feed_waits_for_data_and_rejects_garbage():

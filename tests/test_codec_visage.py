@@ -14,6 +14,7 @@ import pytest
 from mpeg4fa.fap.epf import encode_with_epf, read_epf
 from mpeg4fa.fap.fapfile import read_fap
 from mpeg4fa.fap.fba_decoder import decode_fba
+
 # parametrisation needs the list at import time; same location as the shared_data fixture
 REF = Path(__file__).resolve().parents[2] / "shared" / "data" / "fba" / "visage-ref"
 ENTRIES = json.loads((REF / "manifest.json").read_text())["entries"]

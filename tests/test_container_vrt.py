@@ -229,3 +229,16 @@ def test_fuzz_vrt_reader(data):
 def test_fuzz_vrt_reader_random_bytes(blob):
     with contextlib.suppress(VrtError):
         read_vrt(FileHeader(2).render() + blob, capacity=4096)
+
+
+def test_fba_plane_start_codes_are_not_stored():
+    talk = synthetic_talk(seconds=2)
+    plain = mux_vrt(talk)
+    code = b"\x00\x00\x01\xbb"
+    talk.faps.units = [FapUnit(u.index, code + u.data) for u in talk.faps.units]
+    stripped = mux_vrt(talk)
+    assert len(stripped) == len(plain)  # the 4 bytes per unit are not stored
+    vrt = read_vrt(stripped)
+    assert vrt.info.fap_flags == 1 and vrt.talk.faps.units == talk.faps.units
+    talk.faps.codec = "raw"  # only FBA streams have plane start codes
+    assert read_vrt(mux_vrt(talk)).info.fap_flags == 0

@@ -37,7 +37,7 @@ from mpeg4fa.fap.dct_transform import (
     quantise,
     reconstruct,
 )
-from mpeg4fa.fap.fba_syntax import FbaStreamError
+from mpeg4fa.fap.fba_syntax import FbaTruncatedError
 from mpeg4fa.fap.sequence import FapSequence
 
 
@@ -263,7 +263,7 @@ def test_corrupt_segments_raise_typed_errors_with_bit_offsets():
     with pytest.raises(DctStreamError) as exc:
         read_segment(BitReader(data[: len(data) // 2]), intra=True, mask=segs[0].mask,
                      fap_quant=4, previous=None, start=7)
-    assert isinstance(exc.value, FbaStreamError) and exc.value.frame == 7
+    assert isinstance(exc.value, FbaTruncatedError) and exc.value.frame == 7
     assert exc.value.bit_offset is not None and "bit" in str(exc.value)
     # a viseme number of 15 (4 bits, only 0..14 exist) in the initial state
     bad = BitWriter()

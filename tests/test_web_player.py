@@ -255,7 +255,8 @@ def test_js_head_model_parser_equals_python(page, talks):
 
 def test_js_deformation_equals_python_animator(page, talks, head):
     """The browser's plane, cavity and mask vertices equal FaceAnimator.meshes (within
-    float32 rounding) for frames mixing visemes, expressions, jaw, lids, eyeballs, rotation."""
+    1e-4 mm; identical in practice) for frames mixing visemes, expressions, jaw, lids,
+    eyeballs and head rotation."""
     anim = FaceAnimator(head)
     seq = talks["seq"]
     picks = [0, 7, 13, 33, 58, 77, 99]
@@ -291,7 +292,7 @@ def test_js_deformation_equals_python_animator(page, talks, head):
         want = anim.meshes(frame)
         for part, mesh in zip(got, want, strict=True):
             err = np.abs(np.array(part).reshape(-1, 3) - mesh.vertices).max()
-            assert err < 1e-3, (k, err)
+            assert err <= 1e-4, (k, err)  # identical in practice: float32 of the same sums
 
 
 def canvas_pixels(page: Browser, script: str) -> np.ndarray:

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import asyncio
+import logging
 import os
 import re
 import signal
+import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -186,6 +188,35 @@ def test_idle_connection_is_closed(talks: Path):
         finally:
             await runner.cleanup()
     asyncio.run(go())
+
+
+def test_stalled_reader_is_cut_off(tmp_path: Path, caplog):
+    """A client that stops reading has its stream aborted after the stall timeout."""
+    (tmp_path / "big.vrt").write_bytes(os.urandom(16 << 20))
+
+    async def go():
+        runner = await start(tmp_path, "127.0.0.1", 0,
+                             Limits(stall_timeout=0.5, chunk_bytes=1 << 16))
+        try:
+            sock = socket.socket()
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+            sock.setblocking(False)
+            await asyncio.get_running_loop().sock_connect(sock, ("127.0.0.1",
+                                                                 bound_port(runner)))
+            reader, writer = await asyncio.open_connection(sock=sock)
+            writer.write(b"GET /talks/big.vrt HTTP/1.1\r\nHost: test\r\n\r\n")
+            await writer.drain()
+            for _ in range(100):  # never read; wait (bounded) for the server to give up
+                await asyncio.sleep(0.1)
+                if any("stalled" in r.getMessage() for r in caplog.records):
+                    break
+            writer.close()
+        finally:
+            await runner.cleanup()
+
+    with caplog.at_level(logging.INFO, logger="mpeg4fa.web"):
+        asyncio.run(go())
+    assert any("stalled" in r.getMessage() for r in caplog.records)
 
 
 def test_serve_cli_serves_until_interrupted(talks: Path):

@@ -5,6 +5,6 @@ draw for one :class:`mpeg4fa.fap.sequence.FapFrame`; ``default_camera(head)`` th
 view.
 """
 
-from mpeg4fa.animation.animator import FaceAnimator, default_camera
+from mpeg4fa.animation.animator import AnimationError, FaceAnimator, default_camera
 
-__all__ = ["FaceAnimator", "default_camera"]
+__all__ = ["AnimationError", "FaceAnimator", "default_camera"]

@@ -27,6 +27,7 @@ from scipy.interpolate import LinearNDInterpolator
 
 from mpeg4fa.animation.keyframes import low_level_from_high
 from mpeg4fa.animation.rbf import RbfSystem, apply
+from mpeg4fa.errors import Mpeg4faError
 from mpeg4fa.fap.sequence import FapFrame
 from mpeg4fa.fap.tables import FAPS, NUM_FAPS
 from mpeg4fa.fdp.fapu import ANGLE_UNIT, Fapu
@@ -174,10 +175,24 @@ def _cavity_texture(upper_teeth: tuple[float, float], lower_teeth: tuple[float, 
     return np.clip(np.rint(img), 0, 255).astype(np.uint8)
 
 
+class AnimationError(Mpeg4faError, ValueError):
+    """A head that cannot be animated, or FAP values of the wrong shape."""
+
+
+#: Feature points the animator needs on the mask (FAPU, eyes, lips, jaw).
+REQUIRED_POINTS = ("2.1", "2.2", "2.3", "2.4", "2.5", "3.1", "3.2", "3.3", "3.4", "3.5", "3.6",
+                   "3.7", "3.8", "3.11", "3.12", "8.1", "8.2", "8.3", "8.4", "9.15")
+
+
 class FaceAnimator:
     """Animates one :class:`HeadModel`; the RBF systems are factorised once, here."""
 
     def __init__(self, head: HeadModel) -> None:
+        missing = [p for p in REQUIRED_POINTS if p not in head.feature_points]
+        if missing:
+            raise AnimationError(f"head {head.name!r} lacks feature points {', '.join(missing)}")
+        if head.texture is None:
+            raise AnimationError(f"head {head.name!r} has no texture: individualise it first")
         self.head = head
         self.neutral = head.vertices.astype(np.float64)
         self.fapu = Fapu.from_feature_points(head.feature_point_positions())
@@ -435,14 +450,20 @@ class FaceAnimator:
                 cav_disp[cav_sel] = follow * res[nt:]
         return self.neutral + disp, self._cavity_neutral + cav_disp
 
-    def _rotate(self, points: np.ndarray, weights: np.ndarray, values: np.ndarray
-                ) -> np.ndarray:
-        """Rotate ``points`` about the neck joint by their weight (k/64) of the head angles."""
+    def _rotations(self, values: np.ndarray) -> np.ndarray | None:
+        """(65,3,3) rotations for the weights k/64 of the head angles, None if there are none."""
         angles = values[47:50] * ANGLE_UNIT  # pitch, yaw, roll
         if not np.any(angles):
-            return points
+            return None
         t = np.arange(WEIGHT_STEPS + 1) / WEIGHT_STEPS
-        r = rotation_matrices(angles[0] * t, angles[1] * t, angles[2] * t)[weights]
+        return rotation_matrices(angles[0] * t, angles[1] * t, angles[2] * t)
+
+    def _rotate(self, points: np.ndarray, weights: np.ndarray, rotations: np.ndarray | None
+                ) -> np.ndarray:
+        """Rotate ``points`` about the neck joint by their weight of the head rotation."""
+        if rotations is None:
+            return points
+        r = rotations[weights]
         joint = self.head.neck_joint.astype(np.float64)
         q = points - joint
         # a fixed-order 3×3 product, elementwise (reproducible bits)
@@ -452,10 +473,13 @@ class FaceAnimator:
                values: np.ndarray | None = None) -> list[TexturedMesh]:
         """Image plane, mouth cavity and mask for one frame (or 68 ``values``), in draw order."""
         vals = self.low_level(frame) if values is None else np.asarray(values, np.float64)
+        if vals.shape != (NUM_FAPS,) or not np.isfinite(vals).all():
+            raise AnimationError(f"need 68 finite FAP values, got shape {vals.shape}")
         mask_v, cav_v = self.deform(vals)
-        mask_v = self._rotate(mask_v, self._w_mask, vals)
-        cav_v = self._rotate(cav_v, self._w_cavity, vals)
-        plane_v = self._rotate(self._plane_neutral, self._w_plane, vals)
+        rot = self._rotations(vals)
+        mask_v = self._rotate(mask_v, self._w_mask, rot)
+        cav_v = self._rotate(cav_v, self._w_cavity, rot)
+        plane_v = self._rotate(self._plane_neutral, self._w_plane, rot)
         head = self.head
         return [
             TexturedMesh(plane_v, self._plane_tris, self._plane_uv, head.texture, head.alpha),
@@ -465,14 +489,15 @@ class FaceAnimator:
 
 
 def default_camera(head: HeadModel, kind: str = "perspective") -> Camera:
-    """The suggested front view of ``head``: head and shoulders, centred on the face."""
+    """The suggested front view of ``head``: the face with hair line and neck, centred a
+    little above the middle of the mask (eye at 1.2 m for the perspective view)."""
     v = head.vertices.astype(np.float64)
-    top = float(v[:, 1].max())
-    bottom = float(v[:, 1].min())
-    height = 1.45 * (top - bottom)
-    cy = 0.5 * (top + bottom) + 0.02 * height
+    top, bottom = float(v[:, 1].max()), float(v[:, 1].min())
+    height = 1.2 * (top - bottom)
+    cy = 0.5 * (top + bottom) + 0.08 * height
     if kind == "orthographic":
         return Camera.orthographic((0.0, cy, 1000.0), (0.0, cy, 0.0), height=height)
     distance = 1200.0
+    # the visible height is measured at the depth of the face (about 50 mm in front)
     fov = 2.0 * np.degrees(np.arctan(0.5 * height / (distance - 50.0)))
     return Camera.perspective((0.0, cy, distance), (0.0, cy, 0.0), fov_y=round(fov, 3))

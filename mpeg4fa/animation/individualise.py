@@ -6,8 +6,8 @@ person's contour. The generic mask's x, y are warped onto the photo by an RBF in
 (φ(r) = e^(−r/64), affine term; :mod:`mpeg4fa.animation.rbf`) through the feature points and
 anchors; depth is the generic depth scaled by the warp's overall scale. The photo becomes the
 texture (uv = the orthographic front projection, so the neutral model reproduces the photo) and
-the image plane behind the mask; the alpha table is 255 inside the contour, 0 outside, with a
-linear ramp of :data:`RAMP_PX` pixels centred on the contour line.
+the image plane behind the mask; the alpha table is 0 outside the contour and rises linearly
+to 255 over :data:`RAMP_PX` pixels inside it.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from mpeg4fa.fdp.generic_head import RIM_ANCHORS, generic_head
 from mpeg4fa.fdp.head_model import DATA_DIR, VERTEX_STEP, HeadModel
 from mpeg4fa.fdp.points import LABELS
 
-#: Width (photo pixels) of the alpha ramp across the contour.
+#: Width (photo pixels) of the alpha ramp inside the contour.
 RAMP_PX = 3.0
 #: The image plane lies this far behind the mask's rim (mm, before scaling).
 PLANE_OFFSET = 1.0
@@ -70,7 +70,8 @@ def load_photo_points(path: str | Path) -> dict:
 
 def contour_alpha(contour: np.ndarray, width: int, height: int,
                   ramp: float = RAMP_PX) -> np.ndarray:
-    """(H,W) uint8 alpha: 255 inside the polygon, 0 outside, linear across ``ramp`` pixels."""
+    """(H,W) uint8 alpha: 0 outside the polygon, rising linearly to 255 over ``ramp`` pixels
+    inside it (distances between pixel centres and the contour)."""
     yy, xx = np.mgrid[0:height, 0:width]
     centres = np.column_stack([xx.ravel() + 0.5, yy.ravel() + 0.5])
     inside = PolyPath(np.vstack([contour, contour[:1]]), closed=True).contains_points(centres)
@@ -79,7 +80,8 @@ def contour_alpha(contour: np.ndarray, width: int, height: int,
     d_in = ndimage.distance_transform_edt(inside)
     d_out = ndimage.distance_transform_edt(~inside)
     signed = np.where(inside, d_in - 0.5, 0.5 - d_out)
-    a = np.clip(0.5 + signed / ramp, 0.0, 1.0)
+    # the ramp lies just inside the line, so no background pixel of the photo shows
+    a = np.clip(signed / ramp, 0.0, 1.0)
     return np.rint(a * 255).astype(np.uint8)
 
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mpeg4fa.errors import FapRangeError
 from mpeg4fa.fap.sequence import ExpressionParams, VisemeParams
 from mpeg4fa.fap.tables import MAX_BLEND, MAX_INTENSITY, NUM_EXPRESSIONS, NUM_FAPS, NUM_VISEMES
 
@@ -108,14 +109,27 @@ EXPRESSION_KEYFRAMES: np.ndarray = np.stack([_vector(_EXPRESSIONS[n])
 EXPRESSION_KEYFRAMES.setflags(write=False)
 
 
+def _check(value: int, top: int, fap: int, name: str) -> None:
+    if not 0 <= value <= top:
+        raise FapRangeError(f"value {value} outside 0..{top}", fap=fap, field=name,
+                            value=float(value))
+
+
 def viseme_vector(params: VisemeParams) -> np.ndarray:
     """FAP 1 → 68 low-level values: blend/63 · V(select1) + (1 − blend/63) · V(select2)."""
+    _check(params.select1, NUM_VISEMES - 1, 1, "viseme_select1")
+    _check(params.select2, NUM_VISEMES - 1, 1, "viseme_select2")
+    _check(params.blend, MAX_BLEND, 1, "viseme_blend")
     a = params.blend / MAX_BLEND
     return a * VISEME_KEYFRAMES[params.select1] + (1 - a) * VISEME_KEYFRAMES[params.select2]
 
 
 def expression_vector(params: ExpressionParams) -> np.ndarray:
     """FAP 2 → 68 low-level values: Σ intensity_k/63 · E(select_k) (our rule, §9.3)."""
+    _check(params.select1, NUM_EXPRESSIONS - 1, 2, "expression_select1")
+    _check(params.intensity1, MAX_INTENSITY, 2, "expression_intensity1")
+    _check(params.select2, NUM_EXPRESSIONS - 1, 2, "expression_select2")
+    _check(params.intensity2, MAX_INTENSITY, 2, "expression_intensity2")
     return (params.intensity1 / MAX_INTENSITY * EXPRESSION_KEYFRAMES[params.select1]
             + params.intensity2 / MAX_INTENSITY * EXPRESSION_KEYFRAMES[params.select2])
 

@@ -98,16 +98,17 @@ class RbfSystem:
 
 @numba.njit(cache=True)
 def apply(b: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """B @ values in a fixed summation order (float64), the per-frame product."""
+    """B @ values in a fixed summation order (float64, j ascending), the per-frame product."""
     m, n = b.shape
     k = values.shape[1]
-    out = np.zeros((m, k))
+    vt = np.ascontiguousarray(values.T)
+    out = np.empty((m, k))
     for i in range(m):
-        for j in range(n):
-            bij = b[i, j]
-            if bij != 0.0:
-                for c in range(k):
-                    out[i, c] += bij * values[j, c]
+        for c in range(k):
+            acc = 0.0
+            for j in range(n):
+                acc += b[i, j] * vt[c, j]
+            out[i, c] = acc
     return out
 
 

@@ -10,7 +10,7 @@ import argparse
 from pathlib import Path
 
 from mpeg4fa.cli.talk import add_talk_options, run_talk
-from mpeg4fa.talk import demo_speech
+from mpeg4fa.pipeline import demo_speech
 
 
 def run(args: argparse.Namespace) -> int:

@@ -10,8 +10,8 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
+from mpeg4fa.pipeline import TalkResult, talk
 from mpeg4fa.speech.codecs import SPEECH_CODECS
-from mpeg4fa.talk import TalkResult, talk
 
 
 def add_talk_options(p: argparse.ArgumentParser) -> None:
@@ -32,7 +32,7 @@ def add_talk_options(p: argparse.ArgumentParser) -> None:
 
 def run_talk(speech: str | Path, outputs: list[Path], args: argparse.Namespace,
              **kwargs) -> TalkResult:
-    """Run :func:`mpeg4fa.talk.talk` with a progress bar and print its report."""
+    """Run :func:`mpeg4fa.pipeline.talk` with a progress bar and print its report."""
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                TimeRemainingColumn())
     with Progress(*columns, disable=args.quiet or args.json, transient=True) as bar:

@@ -57,7 +57,7 @@ from mpeg4fa.fap.dct_tables import (
     INTRA_DC,
 )
 from mpeg4fa.fap.dct_transform import SEGMENT_LENGTH
-from mpeg4fa.fap.fba_syntax import FbaStreamError
+from mpeg4fa.fap.fba_syntax import FbaStreamError, FbaTruncatedError
 from mpeg4fa.fap.tables import NUM_EXPRESSIONS, NUM_VISEMES
 
 #: Bits of the categorical state fields: viseme select1, select2, viseme_def.
@@ -88,6 +88,10 @@ class DctStreamError(FbaStreamError):
 
     def __init__(self, message: str, *, bit_offset: int, frame: int | None = None) -> None:
         super().__init__(f"DCT segment: {message}", bit_offset=bit_offset, frame=frame)
+
+
+class DctTruncatedError(DctStreamError, FbaTruncatedError):
+    """The data ends inside a DCT segment (a streaming decoder waits for more bytes)."""
 
 
 @dataclass
@@ -309,10 +313,10 @@ class _In:
         try:
             return self.stuff.get()
         except BitReadError as exc:
-            ended = self.reader.pos >= self.reader.nbits - 1
-            # "data ends" is what the FBA stream decoder recognises as truncated input
-            reason = "data ends inside a DCT segment" if ended else exc.reason
-            raise DctStreamError(reason, bit_offset=exc.bit_offset, frame=self.frame) from None
+            if self.reader.pos >= self.reader.nbits - 1:
+                raise DctTruncatedError("data ends inside a DCT segment",
+                                        bit_offset=exc.bit_offset, frame=self.frame) from None
+            raise DctStreamError(exc.reason, bit_offset=exc.bit_offset, frame=self.frame) from None
 
     def get(self, nbits: int) -> int:
         value = 0

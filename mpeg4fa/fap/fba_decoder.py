@@ -23,6 +23,7 @@ from mpeg4fa.fap.fba_syntax import (
     FaceDecoder,
     FaceFrame,
     FbaStreamError,
+    FbaTruncatedError,
     IntraHeader,
     PlaneHeader,
     face_coder,
@@ -185,12 +186,12 @@ class _FaceStreamState:
         try:
             return self._decode_frame(r, index)
         except BitReadError as exc:
-            raise FbaStreamError(f"truncated stream: {exc.reason}", bit_offset=exc.bit_offset,
+            raise FbaTruncatedError(f"truncated stream: {exc.reason}", bit_offset=exc.bit_offset,
                                  frame=index) from None
         except FbaStreamError as exc:
             if exc.frame is not None:
                 raise
-            raise FbaStreamError(exc.reason, bit_offset=exc.bit_offset, frame=index) from None
+            raise type(exc)(exc.reason, bit_offset=exc.bit_offset, frame=index) from None
 
     def _decode_frame(self, r: BitReader, index: int) -> tuple[PlaneHeader, FaceFrame, int]:
         start = r.pos
@@ -222,7 +223,7 @@ def _mask_face(face: FaceFrame, mask: np.ndarray) -> np.ndarray:
 
 
 def _truncated(exc: Exception) -> bool:
-    return isinstance(exc, BitReadError) or "ends" in str(exc)
+    return isinstance(exc, (BitReadError, FbaTruncatedError))
 
 
 def decode_fba(data: bytes, errors: str = "strict") -> FbaDecodeResult:
@@ -246,7 +247,7 @@ def decode_fba(data: bytes, errors: str = "strict") -> FbaDecodeResult:
         if peek in END_CODES:
             break
         if peek is None and r.remaining < 8:
-            exc: Exception = FbaStreamError("stream ends without the end code",
+            exc: Exception = FbaTruncatedError("stream ends without the end code",
                                             bit_offset=r.pos, frame=out.count)
             if errors == "strict":
                 raise exc
@@ -258,7 +259,7 @@ def decode_fba(data: bytes, errors: str = "strict") -> FbaDecodeResult:
         except (FbaStreamError, BitReadError) as exc:
             if errors == "strict":
                 if isinstance(exc, BitReadError):
-                    raise FbaStreamError(f"truncated stream: {exc.reason}",
+                    raise FbaTruncatedError(f"truncated stream: {exc.reason}",
                                          bit_offset=exc.bit_offset, frame=out.count) from None
                 raise
             failed_at = max(frame_start, int(out.end[-1][-1]) if out.end else 0)
@@ -311,7 +312,7 @@ def _decode_some(r: BitReader, state: _FaceStreamState, out: _Collector) -> None
         if res["stop"] == STOP_PARAMSET:
             read_plane_header(r)  # raises the paramset error at the right offset
         if res["stop"] == STOP_DATA and r.nextbits_bytealigned() not in END_CODES:
-            raise FbaStreamError("truncated stream: data ends inside a frame",
+            raise FbaTruncatedError("truncated stream: data ends inside a frame",
                                  bit_offset=r.pos, frame=out.count)
         return
 
@@ -479,8 +480,8 @@ def _probe(path: str, show_frames: bool) -> dict:
     try:
         result = decode_fba(data)
     except FbaStreamError as exc:
-        raise FbaStreamError(exc.reason, bit_offset=exc.bit_offset, frame=exc.frame,
-                             path=path) from None
+        raise type(exc)(exc.reason, bit_offset=exc.bit_offset, frame=exc.frame,
+                        path=path) from None
     return {"filename": path, **describe_fba(result, len(data), show_frames)}
 
 

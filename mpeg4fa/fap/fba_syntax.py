@@ -72,6 +72,10 @@ class FbaStreamError(FileFormatError):
         self.bit_offset, self.frame, self.reason = bit_offset, frame, message
 
 
+class FbaTruncatedError(FbaStreamError):
+    """The data ends inside a frame (more bytes may complete it)."""
+
+
 # -- C arithmetic ---------------------------------------------------------------------------
 
 def cdiv(a: int, b: int) -> int:

@@ -32,6 +32,7 @@ from mpeg4fa.fap.fba_syntax import (
     FaceCoder,
     FaceFrame,
     FbaStreamError,
+    FbaTruncatedError,
     IntraHeader,
     Ranges,
     read_minmax,
@@ -287,7 +288,7 @@ class PredictiveDecoder:
         if status != OK:
             raise _status_error(status, pos, frame)
         if pos > r.nbits:
-            raise FbaStreamError("data ends inside an arithmetic-coded segment",
+            raise FbaTruncatedError("data ends inside an arithmetic-coded segment",
                                  bit_offset=start, frame=frame)
         r.pos = pos
         return out
@@ -355,7 +356,8 @@ class PredictiveDecoder:
         if status != OK:
             raise _status_error(int(status), int(pos), frame)
         if pos > r.nbits:
-            raise FbaStreamError("data ends inside a P frame", bit_offset=r.pos, frame=frame)
+            raise FbaTruncatedError("data ends inside a P frame", bit_offset=r.pos,
+                                    frame=frame)
         r.pos = int(pos)
         return s.frame()
 

@@ -2,7 +2,8 @@
 
 :func:`talking_head` imitates the paper's stream: the 9 high-level FAPs (viseme with
 blend, expression with intensity, four eyelids, three head rotations) at 30 fps — visemes
-change every 3–6 frames, blinks every 2–5 s, slow head motion in AU. :func:`full_face`
+change every 3–6 frames, expressions every 2–4 s, blinks every 2–5 s, slow head motion
+in AU. :func:`full_face`
 moves all 66 low-level FAPs smoothly (a worst case for bit rate and speed).
 """
 
@@ -21,10 +22,12 @@ def talking_head(n_frames: int = 300, frame_rate: float = 30.0, seed: int = 0) -
     rng = np.random.default_rng(seed)
     seq = FapSequence.empty(n_frames, frame_rate, name="synthetic_talk")
     seq.mask[:, np.array(TALK_FAPS) - 1] = True
-    # visemes: a new target every 3-6 frames, blended from the previous one over 2 frames
+    # visemes: a new target every 3-6 frames (about 7 per second), blended in over 3 frames
     current, previous, since = 0, 0, 0
     hold = int(rng.integers(3, 7))
-    expression, intensity = 0, 0
+    # expression: a new one every 2-4 s, its intensity ramping up over 10 frames
+    expression, target, intensity = 0, 0, 0
+    next_expression = int(rng.integers(2, 5) * frame_rate)
     for i in range(n_frames):
         if since >= hold:
             previous, current = current, int(rng.integers(0, NUM_VISEMES))
@@ -32,9 +35,11 @@ def talking_head(n_frames: int = 300, frame_rate: float = 30.0, seed: int = 0) -
         blend = min(63, 21 * (since + 1))
         seq.viseme[i] = (current, previous, blend, 0)
         since += 1
-        if i % int(2 * frame_rate) == 0:
-            expression = int(rng.integers(0, NUM_EXPRESSIONS))
-        intensity = int(np.clip(intensity + rng.integers(-4, 5), 0, 63))
+        if i == next_expression:
+            expression, target, intensity = int(rng.integers(0, NUM_EXPRESSIONS)), \
+                int(rng.integers(20, 64)), 0
+            next_expression += int(rng.integers(2, 5) * frame_rate)
+        intensity = min(target, intensity + max(1, target // 10))
         seq.expression[i] = (expression, intensity, 0, 0, 0, 0)
     t = np.arange(n_frames) / frame_rate
     lids = np.zeros(n_frames)

@@ -404,14 +404,23 @@ def _side_paths(path: Path) -> tuple[Path, Path, Path]:
 
 
 def save_head(head: HeadModel, path: str | Path) -> None:
-    """Write ``path`` (.ply, .obj or .glb, through trimesh) plus ``<stem>.json`` (labels,
-    regions, static flags, uv, image plane) and, for a textured head, ``<stem>_texture.png``
-    and ``<stem>_alpha.png``."""
+    """Write ``path`` (.ply, .obj or .glb, through trimesh; textured, so that mesh viewers show
+    the face) plus ``<stem>.json`` (labels, regions, static flags, uv, image plane) and, for a
+    textured head, ``<stem>_texture.png`` and ``<stem>_alpha.png``."""
     path = Path(path)
     if path.suffix.lower() not in (".ply", ".obj", ".glb"):
         raise ValueError(f"head mesh must be .ply, .obj or .glb, not {path.suffix!r}")
-    mesh = trimesh.Trimesh(head.vertices, head.triangles, process=False)
-    mesh.export(path)
+    visual = None
+    if head.texture is not None:
+        # trimesh (like OpenGL) puts v = 0 at the bottom of the image, we at the top
+        uv = head.uv.astype(np.float64)
+        visual = trimesh.visual.TextureVisuals(uv=np.column_stack([uv[:, 0], 1.0 - uv[:, 1]]),
+                                               image=Image.fromarray(head.texture))
+    mesh = trimesh.Trimesh(head.vertices, head.triangles, process=False, visual=visual)
+    if path.suffix.lower() == ".obj":
+        mesh.export(path, mtl_name=path.stem + ".mtl")
+    else:
+        mesh.export(path)
     meta_path, tex_path, alpha_path = _side_paths(path)
     meta = {
         "format": "mpeg4fa-head", "version": 1, "name": head.name,

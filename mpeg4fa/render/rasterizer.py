@@ -359,12 +359,15 @@ def _draw_mesh(points, triangles, uv, tex, alpha, has_alpha, vp, near, colour, d
 
 def render(meshes: Sequence[TexturedMesh], camera: Camera, width: int, height: int,
            background: Background = None) -> np.ndarray:
-    """Draw ``meshes`` in order through ``camera``; return a ``(height, width, 3)`` uint8 frame.
+    """Draw ``meshes`` through ``camera``; return a ``(height, width, 3)`` uint8 frame.
 
-    ``background`` is an ``(height, width, 3)`` uint8 image, an RGB triple or ``None``
-    (neutral grey). A fragment is drawn where it is strictly nearer than what is already
-    there and blended by its alpha texel; fragments with alpha > 0 write depth. Draw
-    partly transparent meshes after what they cover (the image plane before the mask).
+    ``background`` is an ``(height, width, 3)`` uint8 image, an RGB triple, a colour string
+    or ``None`` (neutral grey). Opaque meshes (``alpha`` None) are drawn first, then the
+    meshes with alpha, each group in list order (as a GPU renderer does: the z-buffer settles
+    opaque surfaces in any order, and what is hidden behind them is never textured). A
+    fragment is drawn where it is strictly nearer than what is already there and blended by
+    its alpha texel; fragments with alpha > 0 write depth. Among meshes with alpha, put the
+    ones behind first (the image plane before anything transparent on it).
     """
     if not (isinstance(width, int | np.integer) and isinstance(height, int | np.integer)
             and 1 <= width <= MAX_SIZE and 1 <= height <= MAX_SIZE):
@@ -375,9 +378,12 @@ def render(meshes: Sequence[TexturedMesh], camera: Camera, width: int, height: i
     depth = np.full((height, width), -np.inf, dtype=np.float64)
     vp = camera.view_params(int(height))
     no_alpha = np.zeros((1, 1, 1), dtype=np.uint8)
+    meshes = list(meshes)
     for mesh in meshes:
         if not isinstance(mesh, TexturedMesh):
             raise RenderError(f"meshes must be TexturedMesh, got {type(mesh).__name__}")
+    ordered = [m for m in meshes if m.alpha is None] + [m for m in meshes if m.alpha is not None]
+    for mesh in ordered:
         if not len(mesh.triangles):
             continue
         alpha = no_alpha if mesh.alpha is None else mesh.alpha[:, :, None]

@@ -14,9 +14,12 @@ Our choices (measured by ``benchmarks/lipsync.py``, documented in ``docs/conform
 * the model's ``feat.params`` asks for spectral-subtraction noise removal; we switch it off
   (the config key alone does not override the model file, so we pass our own copy of the
   feature parameters) — with it, clean and synthetic speech lose whole words to silence;
-* phone-LM weight 1.0 and beams 1e-20 for recognition;
+* phone-LM weight 0.25 (pocketsphinx: 6.5) and beams 1e-20 for recognition: the phone LM
+  learnt from read text outweighs the acoustics of unusual voices (benchmark rows A1–A2);
 * silence recognised inside energetic stretches (less than :attr:`speech_floor_db` below the
   utterance's peak frame energy) is given to the neighbouring phones;
+* forced alignment without optional silences between words, then quiet stretches made
+  silence (:func:`quiet_to_silence`);
 * a constant time offset (:data:`TIME_OFFSET`) turns frame numbers into seconds: frame ``i``
   is the 25.6 ms window starting at ``i`` × 10 ms, whose centre is 12.8 ms after its start.
 """
@@ -35,8 +38,12 @@ from mpeg4fa.errors import Mpeg4faError
 
 SAMPLE_RATE = 16000
 FRAME_S = 0.01
+#: Shortest input decoded (one 25.6 ms analysis window); shorter audio has no phones.
+MIN_SAMPLES = 410
+#: Frames quieter than this (dB re full scale) are silence whatever the peak (our choice).
+SILENCE_DBFS = -70.0
 #: Seconds added to ``frame × 10 ms`` to place phone boundaries (see module docstring):
-#: half the window minus half a frame, then the residual bias measured on the espeak-ng set.
+#: half the 25.6 ms window minus half a 10 ms frame.
 TIME_OFFSET = 0.0078
 
 #: Forced alignment: no optional silence between words (the closures of stops and the
@@ -116,7 +123,7 @@ def spell_out(word: str) -> str:
 class PhoneRecognizer:
     """pocketsphinx decoders for phone recognition and forced alignment (16 kHz mono)."""
 
-    def __init__(self, *, noise_removal: bool = False, phone_lw: float = 1.0,
+    def __init__(self, *, noise_removal: bool = False, phone_lw: float = 0.25,
                  phone_beam: float = 1e-20, time_offset: float = TIME_OFFSET,
                  speech_floor_db: float | None = -35.0, align_retry: bool = True,
                  quiet_floor_db: float | None = -40.0) -> None:
@@ -124,7 +131,7 @@ class PhoneRecognizer:
         model's spectral subtraction; ``phone_lw``/``phone_beam`` are the phone decoder's LM
         weight and beams; ``speech_floor_db=None`` disables silence filling;
         ``align_retry=False`` gives up after the default-beam alignment;
-        ``quiet_floor_db=None`` keeps aligned phones over quiet stretches."""
+        ``quiet_floor_db=None`` keeps phones over quiet stretches."""
         self.quiet_floor_db = quiet_floor_db
         self.time_offset = time_offset
         self.speech_floor_db = speech_floor_db
@@ -187,12 +194,19 @@ class PhoneRecognizer:
         return segs
 
     def recognize(self, samples: np.ndarray) -> list[PhoneSegment]:
-        """Phones of 16 kHz mono ``samples`` from the audio alone."""
+        """Phones of 16 kHz mono ``samples`` from the audio alone (none for < 25 ms), quiet
+        stretches made silence."""
+        if len(samples) < MIN_SAMPLES:
+            return []
         dec = self._phone
         dec.start_utt()
         dec.process_raw(to_pcm16(samples), full_utt=True)
         dec.end_utt()
-        return self.phone_segments(dec, frame_energy_db(samples))
+        energy = frame_energy_db(samples)
+        segs = self.phone_segments(dec, energy)
+        if self.quiet_floor_db is None:
+            return segs
+        return quiet_to_silence(segs, energy, self.quiet_floor_db, time_offset=self.time_offset)
 
     def align(self, samples: np.ndarray, text: str) -> list[PhoneSegment]:
         """Phones of ``samples`` forced-aligned to the words of ``text``, quiet stretches
@@ -202,7 +216,7 @@ class PhoneRecognizer:
         fails even with wide beams (recorded nowhere else: check for a non-empty result).
         """
         words = words_of(text)
-        if not words:
+        if not words or len(samples) < MIN_SAMPLES:
             return self.recognize(samples)
         pcm = to_pcm16(samples)
         for dec in self._alignment_decoders():
@@ -276,14 +290,17 @@ def fill_inner_silence(segs: list[PhoneSegment], energy_db: np.ndarray,
 def quiet_to_silence(segs: list[PhoneSegment], energy_db: np.ndarray, floor_db: float,
                      min_run: float = 0.05, time_offset: float = TIME_OFFSET
                      ) -> list[PhoneSegment]:
-    """Make silence of quiet stretches: 10 ms frames more than ``-floor_db`` below the peak,
-    in runs of at least ``min_run`` seconds or touching either end of the audio.
+    """Make silence of quiet stretches: 10 ms frames more than ``-floor_db`` below the peak
+    (or below :data:`SILENCE_DBFS`), in runs of at least ``min_run`` seconds or touching
+    either end of the audio.
 
     Our choice: forced alignment without optional silences (see ``_ALIGN``) lets phones run
     over pauses and the lead-in and lead-out; this gives them back (+2.6 % frame accuracy).
     Frame ``j`` spans ``[j, j + 1)`` × 10 ms + ``time_offset``, as the decoder's frames do.
     """
-    quiet = energy_db < energy_db.max() + floor_db if energy_db.size else energy_db
+    if not energy_db.size:
+        return segs
+    quiet = energy_db < max(energy_db.max() + floor_db, SILENCE_DBFS)
     runs = []
     j = 0
     while j < len(quiet):

@@ -398,7 +398,12 @@ async def _talk(request: web.Request) -> web.StreamResponse:
             except TimeoutError:
                 log.warning("%s %s: client stalled for %.0f s after %d bytes, aborting",
                             request.remote, name, limits.stall_timeout, sent)
-                request.transport.close()
+                if request.transport is not None:
+                    request.transport.close()
+                return resp
+            except ConnectionResetError:
+                log.info("%s %s: client went away after %d bytes", request.remote, name,
+                         sent)
                 return resp
             sent += len(chunk)
             remaining -= len(chunk)

@@ -11,7 +11,7 @@ import { Renderer } from "./renderer.js";
 import { VrtParser } from "./vrt.js";
 
 /** Seconds of FAP frames buffered ahead before playback starts (or the stream's end). */
-const START_AHEAD_S = 0.4;
+const START_AHEAD_S = 0.25;
 
 async function image(bytes, type) {
   return createImageBitmap(new Blob([bytes], { type }), { premultiplyAlpha: "none",

@@ -1,0 +1,49 @@
+"""``mpeg4fa encode --mode dct``, ``decode`` and ``inspect --show-frames`` on DCT streams."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from mpeg4fa.cli import main
+from mpeg4fa.fap.codecs import detect_fap_stream
+from mpeg4fa.fap.fapfile import read_fap
+from mpeg4fa.fap.fba_decoder import decode_fba
+
+
+def test_encode_decode_inspect(tmp_path, shared_data, capsys):
+    src = shared_data / "fap" / "xface" / "joy.fap"
+    out = tmp_path / "joy.fba"
+    assert main(["encode", str(src), "-o", str(out), "--mode", "dct", "--quant", "5",
+                 "--intra", "48"]) == 0
+    data = out.read_bytes()
+    assert detect_fap_stream(data) == "dct"
+    result = decode_fba(data)
+    assert result.intra_headers[0].quant == 5
+    assert list(np.flatnonzero(result.is_intra)) == [0, 48, 96]
+    dec = tmp_path / "joy.dec.fap"
+    assert main(["decode", str(out), "-o", str(dec)]) == 0
+    assert read_fap(dec).equals(result.sequence)
+    capsys.readouterr()
+    assert main(["inspect", str(out), "--show-frames", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["coding"] == "dct" and info["frame_count"] == len(read_fap(src))
+    assert info["segments"][0]["type"] == "I" and info["segments"][0]["length"] == 16
+    assert {row["track"] for row in info["segment_tracks"]} == {
+        f"fap{n}" for n in read_fap(src).faps_used()}
+
+
+def test_bad_dct_stream_is_a_clean_cli_error(tmp_path, capsys):
+    src = tmp_path / "talk.fap"
+    src.write_text("2.1 t 25 2\n" + "0 0 1" + " 0" * 65 + "\n0 120\n" + "0 0 1" + " 0" * 65
+                   + "\n1 130\n")
+    out = tmp_path / "t.fba"
+    assert main(["encode", str(src), "-o", str(out), "--mode", "dct"]) == 0
+    data = bytearray(out.read_bytes())
+    bad = tmp_path / "bad.fba"
+    bad.write_bytes(bytes(data[:-7]))  # cut inside the segment
+    capsys.readouterr()
+    assert main(["decode", str(bad), "-o", str(tmp_path / "x.fap")]) == 2
+    err = capsys.readouterr().err
+    assert "bit" in err and "frame 0" in err
