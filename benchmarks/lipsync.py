@@ -170,7 +170,7 @@ def run(every: int) -> dict:
 
     plain = PhoneRecognizer(noise_removal=True, phone_lw=6.5, phone_beam=1e-48,
                             time_offset=0.0, speech_floor_db=None, align_retry=False,
-                            quiet_floor_db=None)
+                            quiet_floor_db=None, align_fillers=True)
     results["A0 allphone, pocketsphinx defaults"] = evaluate(
         utts, lambda u: phone_labels(plain.recognize(u["samples"]), n_of(u)))
     nonoise = PhoneRecognizer(phone_lw=6.5, phone_beam=1e-48, time_offset=0.0,
@@ -188,20 +188,28 @@ def run(every: int) -> dict:
               for u in utts}
     results["A4 + silence filled in loud audio"] = evaluate(
         utts, lambda u: phone_labels(filled[u["name"]], n_of(u)))
-    a_vsegs = {k: to_visemes(v) for k, v in filled.items()}
-    results["A5 + coarticulated FAP 1 track"] = evaluate(
+    quiet_a = {u["name"]: quiet_to_silence(filled[u["name"]], frame_energy_db(u["samples"]),
+                                           -40.0) for u in utts}
+    results["A5 + quiet stretches to silence"] = evaluate(
+        utts, lambda u: phone_labels(quiet_a[u["name"]], n_of(u)))
+    a_vsegs = {k: to_visemes(v) for k, v in quiet_a.items()}
+    results["A6 + coarticulated FAP 1 track"] = evaluate(
         utts, lambda u: track(a_vsegs[u["name"]], u))
-    shifted_lovo("A6 + per-viseme boundary shift (leave-one-voice-out)", a_vsegs)
+    shifted_lovo("A7 + per-viseme boundary shift (leave-one-voice-out)", a_vsegs)
     final = PhoneRecognizer()
-    results["A7 lipsync(), audio only (shipped shifts)"] = evaluate(
+    results["A8 lipsync(), audio only (shipped shifts)"] = evaluate(
         utts, lambda u: dominant_visemes(lipsync(u["samples"], fps=SCORE_RATE,
                                                  recognizer=final))[:n_of(u)])
 
     results["T0 forced alignment, pocketsphinx defaults"] = evaluate(
         utts, lambda u: phone_labels(plain.align(u["samples"], u["text"]), n_of(u)))
+    fillers = PhoneRecognizer(time_offset=0.0, speech_floor_db=None, align_retry=False,
+                              quiet_floor_db=None, align_fillers=True)
+    results["T1 + noise removal off"] = evaluate(
+        utts, lambda u: phone_labels(fillers.align(u["samples"], u["text"]), n_of(u)))
     nonoise_align = PhoneRecognizer(time_offset=0.0, speech_floor_db=None, align_retry=False,
                                     quiet_floor_db=None)
-    results["T1 + noise removal off, no optional silences"] = evaluate(
+    results["T1b + no optional silences between words"] = evaluate(
         utts, lambda u: phone_labels(nonoise_align.align(u["samples"], u["text"]), n_of(u)))
     aligned = {u["name"]: raw.align(u["samples"], u["text"]) for u in utts}
     results["T2 + wide-beam retry"] = evaluate(
@@ -244,12 +252,12 @@ def rows(data: dict) -> list[list[object]]:
 def markdown(data: dict) -> str:
     res = data["results"]
     s = res["S streaming, audio only, 20 ms chunks"]
-    voices = sorted(res["A7 lipsync(), audio only (shipped shifts)"]["per_voice"])
+    voices = sorted(res["A8 lipsync(), audio only (shipped shifts)"]["per_voice"])
     per_voice = _report.markdown_table(
         ["configuration", *voices],
         [[name, *(round(100 * res[name]["per_voice"][v], 1) for v in voices)]
          for name in ("A0 allphone, pocketsphinx defaults",
-                      "A7 lipsync(), audio only (shipped shifts)",
+                      "A8 lipsync(), audio only (shipped shifts)",
                       "T0 forced alignment, pocketsphinx defaults",
                       "T7 lipsync(), with transcript (shipped shifts)")])
     return (

@@ -4,7 +4,8 @@ split into deformation (FAPs → meshes, mpeg4fa.animation) and rasterisation
 
 Times are CPU time of this process (``time.process_time``), i.e. one core's work, so that a
 busy shared machine does not count other processes' time. ``--json`` prints
-``{"fps": {"256": …, "512": …, "1024": …}, "deform_ms": …, "raster_ms": {…}, …}``.
+``{"fps": {"256": …, "512": …, "1024": …}, "deform_ms": …, "raster_ms": {…}, …}`` (the
+still-head case; ``still_head`` and ``turning_head`` hold both).
 
     .venv/bin/python benchmarks/render.py [--json] [--frames N]
 """
@@ -23,18 +24,19 @@ import _report  # noqa: E402
 
 from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, VisemeParams  # noqa: E402
 from mpeg4fa.fdp.head_model import default_head  # noqa: E402
-from mpeg4fa.render import render  # noqa: E402
+from mpeg4fa.render import RenderCache, render  # noqa: E402
 from mpeg4fa.render.decoder import FaceRenderer  # noqa: E402
 
 SIZES = (256, 512, 1024)
 TARGET_FPS = {256: 300.0, 1024: 30.0}
 
 
-def workload(n: int) -> list[FapFrame]:
-    """``n`` frames cycling through the visemes and expressions, the jaw and a head turn."""
+def workload(n: int, turning: bool) -> list[FapFrame]:
+    """``n`` frames cycling through the visemes and expressions, the jaw and the eyelids,
+    with the head still or turning (±0.3 rad about the neck, FAP 49)."""
     frames = []
     for i in range(n):
-        yaw = int(30000 * np.sin(i / 7.0))  # ±0.3 rad (FAP 49, AU = 1e-5 rad)
+        yaw = int(30000 * np.sin(i / 7.0)) if turning else 0  # AU = 1e-5 rad
         frames.append(FapFrame.from_dict(
             {3: 40 * (i % 5), 19: 20 * (i % 3), 20: 20 * (i % 3), 49: yaw},
             viseme=VisemeParams(i % 15, (i + 1) % 15, 32),
@@ -42,32 +44,42 @@ def workload(n: int) -> list[FapFrame]:
     return frames
 
 
-def measure(n_frames: int) -> dict:
+def _timed(n_frames: int, turning: bool) -> tuple[float, dict[int, float], int]:
+    """Deformation ms/frame and rasterisation ms/frame per size (a fresh renderer and layer
+    cache per size, so the still-head case pays for recording its image plane once)."""
     renderer = FaceRenderer(default_head())
-    frames = workload(n_frames)
+    frames = workload(n_frames, turning)
     renderer.frame(frames[0])  # numba compilation / cache load outside the timing
     t0 = time.process_time()
     meshes = [renderer.animator.meshes(f) for f in frames]
     deform_ms = (time.process_time() - t0) / n_frames * 1000
     raster_ms = {}
     for size in SIZES:
-        render(meshes[0], renderer.camera, size, size)
-        reps = max(1, round(n_frames * (256 / size) ** 2))
+        cache = RenderCache()
+        reps = max(4, round(n_frames * (256 / size) ** 2))
         t0 = time.process_time()
         for k in range(reps):
-            render(meshes[k % n_frames], renderer.camera, size, size)
+            render(meshes[k % n_frames], renderer.camera, size, size, cache=cache)
         raster_ms[size] = (time.process_time() - t0) / reps * 1000
-    fps = {str(s): 1000.0 / (deform_ms + raster_ms[s]) for s in SIZES}
-    return {
-        "fps": fps,
-        "deform_ms": deform_ms,
-        "raster_ms": {str(s): raster_ms[s] for s in SIZES},
-        "raster_fps": {str(s): 1000.0 / raster_ms[s] for s in SIZES},
-        "triangles": sum(len(m.triangles) for m in meshes[0]),
-        "frames": n_frames,
-        "targets_fps": {str(s): t for s, t in TARGET_FPS.items()},
-        "machine": _report.machine(),
-    }
+    return deform_ms, raster_ms, sum(len(m.triangles) for m in meshes[0])
+
+
+def measure(n_frames: int) -> dict:
+    result: dict = {"frames": n_frames, "targets_fps": {str(s): t for s, t in TARGET_FPS.items()},
+                    "machine": _report.machine()}
+    for name, turning in (("still_head", False), ("turning_head", True)):
+        deform_ms, raster_ms, triangles = _timed(n_frames, turning)
+        result[name] = {
+            "fps": {str(s): 1000.0 / (deform_ms + raster_ms[s]) for s in SIZES},
+            "deform_ms": deform_ms,
+            "raster_ms": {str(s): raster_ms[s] for s in SIZES},
+        }
+        result["triangles"] = triangles
+    # the headline numbers: a talking head without head motion (the paper's use)
+    result["fps"] = result["still_head"]["fps"]
+    result["deform_ms"] = result["still_head"]["deform_ms"]
+    result["raster_ms"] = result["still_head"]["raster_ms"]
+    return result
 
 
 def main() -> None:
@@ -76,9 +88,11 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=60, help="frames per measurement")
     args = parser.parse_args()
     result = measure(args.frames)
-    columns = ["size", "fps", "deform ms", "raster ms", "raster-only fps", "target fps"]
-    rows = [[f"{s}²", result["fps"][str(s)], result["deform_ms"], result["raster_ms"][str(s)],
-             result["raster_fps"][str(s)], TARGET_FPS.get(s, "—")] for s in SIZES]
+    columns = ["head", "size", "fps", "deform ms", "raster ms", "target fps"]
+    rows = [[name.replace("_", " "), f"{s}²", result[name]["fps"][str(s)],
+             result[name]["deform_ms"], result[name]["raster_ms"][str(s)],
+             TARGET_FPS.get(s, "—")]
+            for name in ("still_head", "turning_head") for s in SIZES]
     if args.json:
         _report.emit_json(result)
     else:
@@ -86,11 +100,13 @@ def main() -> None:
                             rows)
     _report.update_section("render", _report.markdown_table(columns, rows) + (
         f"\n\nDefault head ({result['triangles']} triangles: image plane, mouth cavity, mask), "
-        f"perspective camera, {result['frames']} frames cycling visemes, expressions, jaw, "
-        "eyelids and a ±17° head turn. CPU time of one process (one core). *deform* = FAPs → "
-        "meshes (mpeg4fa.animation, the same for every size), *raster* = meshes → pixels "
-        "(mpeg4fa.render). Targets: ≥ 300 fps at 256², ≥ 30 fps at 1024² (the paper: 300 fps "
-        "with OpenGL hardware, 20 fps in software)."))
+        f"perspective camera, {result['frames']} frames cycling visemes, expressions, jaw and "
+        "eyelids; *still head*: no head rotation (the image plane is composited from its "
+        "cached fragment layer, `RenderCache`), *turning head*: a ±17° yaw every frame (the "
+        "plane is rasterised every frame). CPU time of one process (one core) on a shared "
+        "2-core machine. *deform* = FAPs → meshes (mpeg4fa.animation), *raster* = meshes → "
+        "pixels (mpeg4fa.render). Targets: ≥ 300 fps at 256², ≥ 30 fps at 1024² (the paper: "
+        "300 fps with OpenGL hardware, 20 fps in software)."))
 
 
 if __name__ == "__main__":

@@ -221,7 +221,13 @@ def main() -> int:
         _report.print_table("web player", ["measure", "value"], rows)
     _report.update_section("web", "Web player (`benchmarks/web.py`, "
                            f"{args.seconds:.0f} s talk, Chromium headless):\n\n"
-                           + _report.markdown_table(["measure", "value"], rows))
+                           + _report.markdown_table(["measure", "value"], rows)
+                           + "\n\nChromium runs headless with WebGL on SwiftShader (software) "
+                           "on a 2-core machine shared with other jobs, so the frames drawn "
+                           "per second are bound by software compositing of the canvas; the "
+                           "per-frame work itself (deformation + draw calls) allows the rate "
+                           "in the table. Time to first frame is dominated by the VRT header "
+                           "(head model, texture JPEG, alpha PNG) at the link's rate.")
     return 0 if not out["errors"] and conc["errors"] == 0 else 1
 
 

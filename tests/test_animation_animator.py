@@ -115,14 +115,14 @@ def test_visemes_are_distinct_mouth_shapes(anim):
     assert abs(opening[1]) < 0.5
 
 
-def test_viseme_blend_and_expression_intensity():
+def test_viseme_blend_and_expression_intensity(anim):
     np.testing.assert_array_equal(viseme_vector(VisemeParams(10, 14, 63)), VISEME_KEYFRAMES[10])
     np.testing.assert_array_equal(viseme_vector(VisemeParams(10, 14, 0)), VISEME_KEYFRAMES[14])
     mid = viseme_vector(VisemeParams(10, 14, 21))
     np.testing.assert_allclose(mid, VISEME_KEYFRAMES[10] / 3 + VISEME_KEYFRAMES[14] * 2 / 3)
     anim_frame = FapFrame.from_dict({3: 100}, viseme=VisemeParams(4, 0, 63),
                                     expression=ExpressionParams(1, 21, 6, 63))
-    a = FaceAnimator.low_level(None, anim_frame)  # pure function of the frame
+    a = anim.low_level(anim_frame)
     expect = VISEME_KEYFRAMES[4] + EXPRESSION_KEYFRAMES[1] / 3 + EXPRESSION_KEYFRAMES[6]
     expect[2] += 100
     np.testing.assert_allclose(a, expect)

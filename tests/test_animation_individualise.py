@@ -80,3 +80,49 @@ def test_bad_point_files(tmp_path):
         individualise_files(DATA_DIR / "grace_hopper.jpg", p)
     with pytest.raises(PhotoPointsError, match="cannot read"):
         load_photo_points(tmp_path / "missing.json")
+
+
+def _areas(v, tri):
+    a, b, c = v[tri[:, 0], :2], v[tri[:, 1], :2], v[tri[:, 2], :2]
+    return 0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1])
+                  - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+
+
+def test_the_fitted_mask_does_not_fold():
+    head = default_head()
+    assert _areas(head.vertices, head.triangles).min() > 0.2
+
+
+_PAIRS = [("2.4", "2.5"), ("2.6", "2.7"), ("2.8", "2.9"), ("2.11", "2.12"), ("2.13", "2.14"),
+          ("3.1", "3.2"), ("3.3", "3.4"), ("3.5", "3.6"), ("3.7", "3.8"), ("3.11", "3.12"),
+          ("4.1", "4.2"), ("4.3", "4.4"), ("4.5", "4.6"), ("5.1", "5.2"), ("5.3", "5.4"),
+          ("8.3", "8.4"), ("8.5", "8.6"), ("8.7", "8.8"), ("8.9", "8.10"), ("9.1", "9.2")]
+_MATE = {**dict(_PAIRS), **{b: a for a, b in _PAIRS}}
+
+
+def test_a_mirrored_photo_gives_the_mirrored_head():
+    """The mirrored photo with mirrored points (left and right labels swapped) individualises
+    to the mirror image of the default head, without folds: the fit does not depend on the
+    side a feature is on."""
+    from mpeg4fa.animation.individualise import individualise
+    head = default_head()
+    pts = load_photo_points(DEFAULT_POINTS)
+    w = head.texture.shape[1]
+    fp = {_MATE.get(label, label): np.array([w - x, y])
+          for label, (x, y) in pts["feature_points"].items()}
+    swap = {"left": "right", "right": "left"}
+    rim = {"_".join(swap.get(p, p) for p in name.split("_")): np.array([w - x, y])
+           for name, (x, y) in pts["rim"].items()}
+    contour = pts["contour"].copy()
+    contour[:, 0] = w - contour[:, 0]
+    photo = np.ascontiguousarray(head.texture[:, ::-1])
+    mirrored = individualise(generic_head(), photo,
+                             {"feature_points": fp, "rim": rim, "contour": contour})
+    assert _areas(mirrored.vertices, mirrored.triangles).min() > 0.2
+    centre = (w / 2 - head.image_origin[0]) * head.pixel_mm
+    m_centre = (w / 2 - mirrored.image_origin[0]) * mirrored.pixel_mm
+    for label in pts["feature_points"]:
+        v = head.vertices[head.feature_points[label]]
+        q = mirrored.vertices[mirrored.feature_points[_MATE.get(label, label)]]
+        assert abs((q[0] - m_centre) + (v[0] - centre)) < 0.05, label
+        assert abs(q[1] - v[1]) < 0.05, label

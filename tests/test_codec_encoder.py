@@ -14,7 +14,7 @@ from mpeg4fa.fap.fba_encoder import (
     encode_fba_packets,
     frame_rate_fields,
 )
-from mpeg4fa.fap.fba_syntax import frame_rate_value
+from mpeg4fa.fap.fba_syntax import FbaStreamError, frame_rate_value
 from mpeg4fa.fap.predictive import quantize
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fap.synthetic import full_face, talking_head
@@ -114,13 +114,25 @@ def test_frame_rate_fields():
         frame_rate_fields(300.0)
 
 
-def test_lookahead_hazard_is_avoided():
-    """talking_head at fap_quant 2 / intra 90 has segments ending in 20+ zeros followed by
-    a P header (0 0 1): the decoder's look-ahead would eat the 1 as a stuffing bit."""
-    seq = talking_head(900, seed=0)
-    result, decoded = _encode(seq, quant=2, intra_period=90)
-    assert result.adjusted  # the encoder had to move a level somewhere
-    assert np.all(_max_error(seq, result.reconstruction)[:, 18:22] <= 2)
+def test_lookahead_hazard_is_avoided(monkeypatch):
+    """In this sequence a segment of frame 115 ends in a long zero run that the next bits
+    extend to 22 inside the decoder's 14-bit look-ahead (§3.6): written as is, the stream
+    desynchronises the (reference and our) decoder; the encoder moves one level instead."""
+    seq = talking_head(300, seed=4)
+    result, decoded = _encode(seq, quant=4, intra_period=100)
+    assert result.adjusted == [(115, 2)]
+    assert np.all(_max_error(seq, result.reconstruction)[:, 2:] <= 1.5 * 4 * QP[2:])
+
+    from mpeg4fa.fap.fba_encoder import FbaWriter
+
+    monkeypatch.setattr(FbaWriter, "find_hazard", lambda *args, **kwargs: None)
+    raw = FbaEncoder(FbaEncoderOptions(quant=4, intra_period=100)).encode(seq)
+    assert not raw.adjusted
+    try:
+        broken = decode_fba(raw.data).sequence
+    except FbaStreamError:
+        return
+    assert not broken.equals(raw.reconstruction)
 
 
 def test_reconstruction_stays_valid():

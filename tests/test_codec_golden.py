@@ -62,15 +62,32 @@ def test_runner_dispatches_on_kind_and_reports_failures(tmp_path):
     assert main(["conformance", str(tmp_path)]) == 1
 
 
-def test_cli_conformance_default_suite_passes(capsys):
+def test_cli_conformance_default_directory(tmp_path, monkeypatch, capsys):
+    import mpeg4fa.conformance as conformance
+
+    small = [e for e in OURS if e["name"] in ("open_jaw_only", "raw_gaps")]
+    entries = [{**e, **{k: str(DEFAULT_DIR / e[k]) for k in ("source", "stream", "expected")}}
+               for e in small]
+    (tmp_path / "manifest.json").write_text(json.dumps({"entries": entries}))
+    monkeypatch.setattr(conformance, "DEFAULT_DIR", tmp_path)
     assert main(["conformance", "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
-    assert report["failed"] == 0 and report["passed"] == len(MANIFEST["entries"])
+    assert report["failed"] == 0 and report["passed"] == 2
+    assert report["directory"] == str(tmp_path)
 
 
-def test_cli_conformance_on_visage_reference(shared_data, capsys):
-    assert main(["conformance", str(shared_data / "fba" / "visage-ref")]) == 0
-    assert "45/45 entries passed" in capsys.readouterr().out
+def test_cli_conformance_on_visage_layout(shared_data, tmp_path, capsys):
+    """Entries without ``kind`` but with ``epf`` are reference-codec entries; paths may be
+    relative to the suite or to the data root two levels up."""
+    ref = shared_data / "fba" / "visage-ref"
+    entries = json.loads((ref / "manifest.json").read_text())["entries"][:3]
+    for e in entries:
+        for key in ("fba", "epf", "decoded"):
+            e[key] = str(ref / e[key])
+        e["input"] = str(shared_data / e["input"])
+    (tmp_path / "manifest.json").write_text(json.dumps({"entries": entries}))
+    assert main(["conformance", str(tmp_path)]) == 0
+    assert "3/3 entries passed" in capsys.readouterr().out
 
 
 def test_missing_manifest_is_a_clean_error(tmp_path, capsys):

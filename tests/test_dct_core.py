@@ -277,3 +277,21 @@ def test_corrupt_segments_raise_typed_errors_with_bit_offsets():
     with pytest.raises(DctStreamError, match="intra"):
         read_segment(BitReader(data), intra=False, mask=segs[0].mask, fap_quant=4,
                      previous=None)
+
+
+@given(st.binary(min_size=0, max_size=64), st.booleans(), st.integers(0, 31),
+       st.lists(st.integers(0, 67), max_size=8))
+@settings(max_examples=200, deadline=None)
+def test_random_bytes_parse_or_fail_cleanly(data, intra, quant, faps):
+    mask = np.zeros(68, dtype=bool)
+    mask[faps] = True
+    previous = None if intra else SegmentContext(
+        np.zeros(len(track_names(mask)), dtype=np.int64), (0, 0, 0), (0, 0, 0, 0))
+    r = BitReader(data)
+    try:
+        seg, bits = read_segment(r, intra=intra, mask=mask, fap_quant=quant,
+                                 previous=previous)
+    except DctStreamError:
+        return
+    assert 1 <= seg.length <= 16 and r.pos <= 8 * len(data)
+    assert np.abs(seg.levels).max(initial=0) <= 32767

@@ -142,3 +142,29 @@ def test_streaming_matches_offline_layout_and_bounds_latency(rec):
     assert acc > 0.3
     with pytest.raises(RuntimeError):
         stream.feed(x[:100])
+
+
+def test_long_stream_restarts_utterances_and_stays_bounded(rec):
+    names = ["us_m_165_01", "us_m_165_02", "us_m_165_04", "us_m_165_06"]
+    gap = np.zeros(8000, dtype=np.float32)
+    parts, phones, t = [], [], 0.0
+    for name in names:
+        u = UTTS[name]
+        x = as_samples(DATA / u["file"])
+        phones += [(p[0], p[2] + t, p[3] + t) for p in u["phones"]]
+        parts += [x, gap]
+        t += (len(x) + len(gap)) / 16000
+    audio = np.concatenate(parts)
+    stream = StreamingLipSync(fps=50, recognizer=rec)
+    frames = []
+    for i in range(0, len(audio), 640):
+        frames += stream.feed(audio[i:i + 640])
+        assert len(stream._audio) < 8000  # bounded buffers
+        assert len(stream._energy) < 300
+    frames += stream.flush()
+    assert stream._utt_start > 6.0  # the decoder restarted at the pauses
+    assert [f.frame_number for f in frames] == list(range(len(frames)))
+    seq = FapSequence.from_frames(frames, 50)
+    labels = frame_labels(phones, math.ceil(len(audio) / 160))
+    pred = np.repeat(dominant_visemes(seq), 2)
+    assert score(pred, labels).accuracy > 0.3

@@ -7,8 +7,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from mpeg4fa.animation.keyframes import VISEME_KEYFRAMES
 from mpeg4fa.fap.tables import expression_number
 from mpeg4fa.speech.coarticulation import (
+    JAW_LOUD,
+    JAW_QUIET,
     LIP_FAPS,
     RAMP,
     EmotionSpan,
@@ -116,8 +119,15 @@ def test_lip_faps_follow_viseme_and_envelope():
     track = np.array([[10, 10, 63], [10, 10, 63], [1, 1, 63], [0, 0, 63]])
     vals = lip_faps(track, np.array([0.0, 1.0, 1.0, 1.0]))
     jaw = LIP_FAPS.index(3)
-    assert vals[1, jaw] > vals[0, jaw] > vals[2, jaw] > 0  # louder → wider; aa ≫ pbm
+    keys = VISEME_KEYFRAMES[:, [f - 1 for f in LIP_FAPS]]
+    assert vals[1, jaw] == round(keys[10, jaw] * JAW_LOUD)  # louder → wider
+    assert vals[0, jaw] == round(keys[10, jaw] * JAW_QUIET)
+    others = [k for k in range(len(LIP_FAPS)) if k != jaw]
+    assert np.array_equal(vals[2, others], np.rint(keys[1, others]))  # the p b m key frame
     assert np.all(vals[3] == 0)  # silence is neutral
+    half = lip_faps(np.array([[10, 1, 32]]), np.array([1.0]))[0]
+    mix = 32 / 63 * keys[10] + 31 / 63 * keys[1]
+    assert np.array_equal(half[others], np.rint(mix[others]))
 
 
 def test_emotion_parse_and_track():

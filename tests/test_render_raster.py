@@ -7,7 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from mpeg4fa.render import Camera, RenderError, TexturedMesh, make_background, render
+from mpeg4fa.render import (
+    Camera,
+    RenderCache,
+    RenderError,
+    TexturedMesh,
+    make_background,
+    render,
+)
 from mpeg4fa.render.camera import _tan
 from mpeg4fa.render.composite import parse_colour
 from mpeg4fa.render.rasterizer import blend
@@ -251,3 +258,27 @@ def test_backgrounds():
     assert make_background((1, 2, 3), 4, 2).shape == (2, 4, 3)
     with pytest.raises(RenderError):
         parse_colour("1,2,300")
+
+
+def test_cached_layers_give_the_same_pixels():
+    rng = np.random.default_rng(3)
+    tex = rng.integers(0, 256, (32, 32, 3), dtype=np.uint8)
+    alpha = rng.integers(0, 256, (32, 32), dtype=np.uint8)
+    plane = TexturedMesh(*grid_mesh(6, 90.0, z=-20.0, jitter=2.0), tex, alpha)
+    cam = Camera.perspective((10, 5, 200), (0, 0, 0), fov_y=30)
+    cache = RenderCache()
+    for step in range(5):
+        front = TexturedMesh(*grid_mesh(3, 30.0 + step, z=10.0), *flat((9, 99, 199)))
+        meshes = [plane, front]
+        assert np.array_equal(render(meshes, cam, 40, 40, cache=cache),
+                              render(meshes, cam, 40, 40)), step
+    assert cache.hits == 3  # drawn, recorded, then composited from the layer three times
+    # a mesh covering pixels twice (folded over itself) is never layered
+    v, t, uv = grid_mesh(2, 60.0)
+    folded = TexturedMesh(np.concatenate([v, v + [5, 0, 1]]), np.concatenate([t, t + len(v)]),
+                          np.concatenate([uv, uv]), tex, alpha)
+    cache = RenderCache()
+    for _ in range(3):
+        assert np.array_equal(render([folded], cam, 40, 40, cache=cache),
+                              render([folded], cam, 40, 40))
+    assert cache.hits == 0

@@ -15,6 +15,10 @@ Pipeline for one frame:
    are zero-displacement controls in every field.
 4. Head rotation (FAPs 48–50, about the neck joint) with a weight that is 1 on the head and
    falls to 0 down the neck, applied alike to the mask, the mouth cavity and the image plane.
+
+:meth:`FaceAnimator.meshes` returns, in draw order, the image plane (a 16-pixel grid carrying
+the photo and its alpha table), the mouth cavity (a grid behind the lips with a procedural
+teeth texture, seen only when the lips part) and the mask.
 """
 
 from __future__ import annotations
@@ -53,7 +57,7 @@ LOWER_FIELD = INNER_LOWER + ("2.4", "2.5", "8.2", "8.7", "8.8", "8.3", "8.4", "2
 #: Eyeball radius relative to the eye separation ES0 (≈ 12 mm for 64 mm), our choice.
 EYEBALL_RADIUS_ES = 12.0 / 64.0
 #: Fraction of the lower-lip field the lower part of the mouth cavity follows (our choice).
-CAVITY_LOWER_FOLLOW = 0.85
+CAVITY_LOWER_FOLLOW = 0.75
 #: Rotation weights are quantised to this many steps (a few distinct rotations per frame).
 WEIGHT_STEPS = 64
 #: Image-plane grid spacing, photo pixels.
@@ -271,7 +275,7 @@ class FaceAnimator:
         v, fp = self.neutral, self.head.feature_points
         scale = self.fapu.es0 / 64.0
         x0, x1 = v[fp["8.4"], 0] - 1.5 * scale, v[fp["8.3"], 0] + 1.5 * scale
-        y_top, y_bot = v[fp["8.1"], 1] + 1.0 * scale, v[fp["8.2"], 1] - 2.0 * scale
+        y_top, y_bot = v[fp["8.1"], 1] + 1.0 * scale, v[fp["8.2"], 1] - 8.0 * scale
         slit = v[fp["2.2"], 1]
         split = slit - 2.5 * scale  # upper teeth hang this far below the lip line
         xs = np.linspace(x0, x1, 11)

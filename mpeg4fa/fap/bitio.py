@@ -71,9 +71,6 @@ class BitWriter:
         self.bits[self.pos:self.pos + bits.shape[0]] = bits
         self.pos += bits.shape[0]
 
-    def extend(self, other: BitWriter) -> None:
-        self.write_bits(other.bits[:other.pos])
-
     @property
     def free_in_byte(self) -> int:
         """Bits still free in the current byte: 8 when byte aligned (V-ENC ``outcnt``)."""

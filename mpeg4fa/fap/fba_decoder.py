@@ -31,6 +31,7 @@ from mpeg4fa.fap.fba_syntax import (
     read_intra_header,
     read_plane_header,
 )
+from mpeg4fa.fap.predictive import STOP_DATA, STOP_LIMIT, STOP_PARAMSET
 from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, FapSequence, VisemeParams
 from mpeg4fa.fap.tables import NUM_FAPS
 from mpeg4fa.probe import Prober
@@ -296,8 +297,6 @@ def _decode_some(r: BitReader, state: _FaceStreamState, out: _Collector) -> None
     run = getattr(state.coder, "decode_run", None)
     if run is None:
         return
-    from mpeg4fa.fap.predictive import STOP_DATA, STOP_LIMIT, STOP_PARAMSET
-
     while True:
         res = run(r, 1 << 30, out.count)
         n = len(res["skip"])

@@ -84,10 +84,6 @@ def cdiv(a: int, b: int) -> int:
     return q if (a >= 0) == (b > 0) else -q
 
 
-def cdiv_array(a: np.ndarray, b: int) -> np.ndarray:
-    return np.sign(a) * (np.abs(a) // b)
-
-
 # -- plane header (§2) ------------------------------------------------------------------------
 
 @dataclass
@@ -312,11 +308,6 @@ def read_minmax(r: BitReader, flags: tuple[bool, bool, bool, bool],
     return codes
 
 
-def range_code(magnitude: int) -> int:
-    """The 5-bit code whose range (code · 60) covers ``magnitude`` (V-ENC: ceiling)."""
-    return -(-max(magnitude, 0) // RANGE_DELTA)
-
-
 # -- ranges of the predictive coder (§3.8, §4.7) ------------------------------------------------
 
 VE_I_MAX = (14, 14, 63, 6, 63, 6, 63)
@@ -348,9 +339,6 @@ class Ranges:
 
     def copy(self) -> Ranges:
         return Ranges(*(getattr(self, n).copy() for n in self.__dataclass_fields__))
-
-    def table(self, name: str) -> np.ndarray:
-        return getattr(self, name)
 
     def set_ve_scaled(self, quant: int) -> None:
         """Blend/intensity ranges for ``quant`` by the V-DEC rule (no change if 0)."""

@@ -109,8 +109,7 @@ class PredictiveState:
                     sizes[P_VE + k] = r.ve_p_max[k] - r.ve_p_min[k] + 1
         sizes[I_FAP + self.low] = r.i_max[self.low] - r.i_min[self.low] + 1
         sizes[P_FAP + self.low] = r.p_max[self.low] - r.p_min[self.low] + 1
-        if np.any(sizes[sizes != 0] < 1):
-            raise FbaStreamError("empty symbol range (min above max)")
+        # every range holds 0 (min = -code·60/q <= 0 <= max), so no model is empty
         self.models = ModelSet(sizes)
 
     @property

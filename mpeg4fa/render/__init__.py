@@ -13,7 +13,7 @@ from mpeg4fa.render.composite import (
     make_background,
 )
 from mpeg4fa.render.mesh import RenderError, TexturedMesh
-from mpeg4fa.render.rasterizer import render
+from mpeg4fa.render.rasterizer import RenderCache, render
 
-__all__ = ["Camera", "DEFAULT_BACKGROUND", "RenderError", "TexturedMesh", "fit_background",
-           "load_background", "make_background", "render"]
+__all__ = ["Camera", "DEFAULT_BACKGROUND", "RenderCache", "RenderError", "TexturedMesh",
+           "fit_background", "load_background", "make_background", "render"]

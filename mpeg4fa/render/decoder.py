@@ -12,7 +12,7 @@ from mpeg4fa.fap.tables import NUM_FAPS
 from mpeg4fa.fdp.head_model import HeadModel
 from mpeg4fa.render.camera import Camera
 from mpeg4fa.render.composite import Background, make_background
-from mpeg4fa.render.rasterizer import render
+from mpeg4fa.render.rasterizer import RenderCache, render
 
 #: Frame size of the conformance golden frames and the CLI default, px.
 DEFAULT_SIZE = 256
@@ -37,13 +37,16 @@ class FaceRenderer:
         self.animator = FaceAnimator(head)
         self.camera = camera if camera is not None else default_camera(head)
         self.background = make_background(background, self.width, self.height)
+        # the image plane is the same frame after frame while the head does not turn
+        self.cache = RenderCache()
 
     def frame(self, frame: FapFrame | None = None, values: np.ndarray | None = None
               ) -> np.ndarray:
         """The ``(height, width, 3)`` uint8 picture of one FAP frame (or 68 FAPU values;
         ``None`` for the neutral face)."""
         meshes = self.animator.meshes(frame, values)
-        return render(meshes, self.camera, self.width, self.height, self.background)
+        return render(meshes, self.camera, self.width, self.height, self.background,
+                      cache=self.cache)
 
     def frames(self, seq: FapSequence | Iterable[FapFrame],
                progress: Callable[[int], None] | None = None) -> Iterator[np.ndarray]:

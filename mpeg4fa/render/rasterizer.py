@@ -16,6 +16,8 @@ Why every machine produces the same bits (docs/conformance.md, render section):
 
 from __future__ import annotations
 
+import hashlib
+from collections import OrderedDict
 from collections.abc import Sequence
 
 import numba
@@ -161,8 +163,12 @@ def _span(r, step, lo, hi):
 
 
 @numba.njit(cache=True)
-def _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth):
-    """Fill one triangle given by rows a, b, c of the screen-vertex table ``sv``."""
+def _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth, record, lalpha):
+    """Fill one triangle given by rows a, b, c of the screen-vertex table ``sv``.
+
+    With ``record`` the fragments are not blended but stored — texel in ``colour``, depth key
+    in ``depth``, alpha in ``lalpha`` — and the return value counts pixels that received a
+    second fragment (then the layer is not a faithful substitute for drawing the mesh)."""
     h = colour.shape[0]
     w = colour.shape[1]
     th = tex.shape[0]
@@ -175,7 +181,7 @@ def _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth):
     y2 = np.int64(sv[c, 1])
     area = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0)
     if area == 0:
-        return
+        return 0
     if area < 0:
         b, c = c, b
         x1, x2 = x2, x1
@@ -187,7 +193,7 @@ def _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth):
     j_lo = max(-((_HALF - min(y0, y1, y2)) // _ONE), 0)
     j_hi = min((max(y0, y1, y2) - _HALF) // _ONE, h - 1)
     if i_lo > i_hi or j_lo > j_hi:
-        return
+        return 0
     px = i_lo * _ONE + _HALF
     py = j_lo * _ONE + _HALF
     # E0 is the weight of vertex a (edge b→c), E1 of b (edge c→a), E2 of c (edge a→b); the
@@ -220,6 +226,8 @@ def _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth):
     key_r = s_r = u_r = v_r = 0.0
     drow = depth[0]
     crow = colour[0]
+    arow = lalpha[0]
+    overlaps = 0
     # Along a row, the exact edge values are F_i(k) = (e_i − b_i) + k·dx_i, so depth key and
     # the perspective numerators Σ F_i·w_i·(1, u, v) are affine in k: per row their value at
     # k = 0 is formed from the exact integers, per pixel one product and one sum each.
@@ -236,6 +244,8 @@ def _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth):
         lo, hi = _span(e1, dx1, lo, hi)
         lo, hi = _span(e2, dx2, lo, hi)
         if lo <= hi:
+            if record:
+                arow = lalpha[j]
             f0 = np.float64(e0 - b0)
             f1 = np.float64(e1 - b1)
             f2 = np.float64(e2 - b2)
@@ -249,7 +259,7 @@ def _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth):
             i = i_lo + k
             fk = np.float64(k)
             key = key_r + fk * key_k
-            if key > drow[i]:
+            if record or key > drow[i]:
                 s = 1.0 / (s_r + fk * s_k)
                 u = (u_r + fk * u_k) * s
                 v = (v_r + fk * v_k) * s
@@ -257,12 +267,20 @@ def _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth):
                 op = _bilerp(alpha, 0, tx0, tx1, ty0, ty1, wx, wy) if has_alpha else 255
                 if op > 0:
                     drow[i] = key
-                    for ch in range(3):
-                        src = _bilerp(tex, ch, tx0, tx1, ty0, ty1, wx, wy)
-                        crow[i, ch] = blend(op, src, np.int64(crow[i, ch]))
+                    if record:
+                        if arow[i] != 0:
+                            overlaps += 1
+                        arow[i] = op
+                        for ch in range(3):
+                            crow[i, ch] = _bilerp(tex, ch, tx0, tx1, ty0, ty1, wx, wy)
+                    else:
+                        for ch in range(3):
+                            src = _bilerp(tex, ch, tx0, tx1, ty0, ty1, wx, wy)
+                            crow[i, ch] = blend(op, src, np.int64(crow[i, ch]))
         e0 += dy0
         e1 += dy1
         e2 += dy2
+    return overlaps
 
 
 @numba.njit(cache=True)
@@ -313,8 +331,10 @@ def _clip_polygon(poly, n, scratch, near, guard):
 
 
 @numba.njit(cache=True)
-def _draw_mesh(points, triangles, uv, tex, alpha, has_alpha, vp, near, colour, depth):
-    """Draw one mesh into ``colour`` / ``depth`` (modified in place)."""
+def _draw_mesh(points, triangles, uv, tex, alpha, has_alpha, vp, near, colour, depth, record,
+               lalpha):
+    """Draw one mesh into ``colour`` / ``depth`` (modified in place), or with ``record``
+    store its fragments (see :func:`_raster_triangle`); returns the overlap count."""
     h = colour.shape[0]
     w = colour.shape[1]
     cx = w * 0.5
@@ -340,12 +360,14 @@ def _draw_mesh(points, triangles, uv, tex, alpha, has_alpha, vp, near, colour, d
     poly = np.empty((16, 6), dtype=np.float64)
     scratch = np.empty((16, 6), dtype=np.float64)
     psv = np.empty((16, 6), dtype=np.float64)
+    overlaps = 0
     for t in range(triangles.shape[0]):
         a = triangles[t, 0]
         b = triangles[t, 1]
         c = triangles[t, 2]
         if inside[a] and inside[b] and inside[c]:
-            _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth)
+            overlaps += _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth,
+                                         record, lalpha)
             continue
         poly[0, :] = clip[a, :]
         poly[1, :] = clip[b, :]
@@ -354,11 +376,103 @@ def _draw_mesh(points, triangles, uv, tex, alpha, has_alpha, vp, near, colour, d
         for k in range(m):
             _screen_vertex(poly, k, psv, k, cx, cy, persp)
         for k in range(1, m - 1):
-            _raster_triangle(psv, 0, k, k + 1, tex, alpha, has_alpha, colour, depth)
+            overlaps += _raster_triangle(psv, 0, k, k + 1, tex, alpha, has_alpha, colour,
+                                         depth, record, lalpha)
+    return overlaps
+
+
+@numba.njit(cache=True)
+def _apply_layer(lkey, lrgb, lalpha, colour, depth):
+    """Composite recorded fragments exactly as drawing their mesh would."""
+    for j in range(colour.shape[0]):
+        for i in range(colour.shape[1]):
+            op = np.int64(lalpha[j, i])
+            if op > 0 and lkey[j, i] > depth[j, i]:
+                depth[j, i] = lkey[j, i]
+                for ch in range(3):
+                    colour[j, i, ch] = blend(op, np.int64(lrgb[j, i, ch]),
+                                             np.int64(colour[j, i, ch]))
+
+
+class RenderCache:
+    """Recorded fragments of meshes that are drawn unchanged frame after frame (typically the
+    image plane while the head does not turn); owned by one caller, passed to :func:`render`.
+
+    A mesh seen twice in a row with the same vertices, triangles and uv (compared by
+    content), the same texture and alpha arrays (by identity: do not modify them in place),
+    camera and size is rasterised once into a fragment layer and from then on composited from
+    it — bit-identical to drawing it, since each pixel keeps the one fragment the mesh gives
+    it and is blended with the same integer rule. Meshes covering a pixel twice are never
+    layered.
+    """
+
+    def __init__(self, capacity: int = 4) -> None:
+        self.capacity = capacity
+        self.hits = 0
+        self._entries: OrderedDict[tuple, object] = OrderedDict()
+
+    def key(self, mesh: TexturedMesh, camera: Camera, width: int, height: int) -> tuple:
+        digest = hashlib.blake2b(digest_size=16)
+        for arr in (mesh.vertices, mesh.triangles, mesh.uv):
+            digest.update(arr.tobytes())
+        return (digest.digest(), id(mesh.texture), id(mesh.alpha), camera, width, height)
+
+    def get(self, key: tuple) -> object:
+        entry = self._entries.get(key)
+        if entry is not None:
+            self._entries.move_to_end(key)
+        return entry
+
+    def put(self, key: tuple, entry: object) -> None:
+        self._entries[key] = entry
+        self._entries.move_to_end(key)
+        while len(self._entries) > self.capacity:
+            self._entries.popitem(last=False)
+
+
+#: Cache states of a mesh: drawn once (candidate), or not representable as a layer.
+_SEEN, _OVERLAPS = "seen", "overlaps"
+
+
+def _draw(mesh: TexturedMesh, vp: np.ndarray, near: float, colour: np.ndarray,
+          depth: np.ndarray, record: bool, lalpha: np.ndarray) -> int:
+    alpha = _NO_ALPHA if mesh.alpha is None else mesh.alpha[:, :, None]
+    return _draw_mesh(mesh.vertices.astype(np.float64), mesh.triangles, mesh.uv, mesh.texture,
+                      alpha, mesh.alpha is not None, vp, near, colour, depth, record, lalpha)
+
+
+def _draw_cached(mesh: TexturedMesh, camera: Camera, vp: np.ndarray, colour: np.ndarray,
+                 depth: np.ndarray, cache: RenderCache) -> None:
+    h, w = depth.shape
+    key = cache.key(mesh, camera, w, h)
+    entry = cache.get(key)
+    if entry is None or entry == _OVERLAPS:
+        _draw(mesh, vp, camera.near, colour, depth, False, _NO_LAYER)
+        if entry is None:
+            cache.put(key, _SEEN)
+        return
+    if entry == _SEEN:
+        lkey = np.full((h, w), -np.inf)
+        lrgb = np.zeros((h, w, 3), np.uint8)
+        lalpha = np.zeros((h, w), np.uint8)
+        if _draw(mesh, vp, camera.near, lrgb, lkey, True, lalpha):
+            cache.put(key, _OVERLAPS)
+            _draw(mesh, vp, camera.near, colour, depth, False, _NO_LAYER)
+            return
+        # the arrays are kept alive in the entry, so their ids in the key stay unique
+        entry = (lkey, lrgb, lalpha, mesh.texture, mesh.alpha)
+        cache.put(key, entry)
+    else:
+        cache.hits += 1
+    _apply_layer(entry[0], entry[1], entry[2], colour, depth)
+
+
+_NO_ALPHA = np.zeros((1, 1, 1), dtype=np.uint8)
+_NO_LAYER = np.zeros((1, 1), dtype=np.uint8)
 
 
 def render(meshes: Sequence[TexturedMesh], camera: Camera, width: int, height: int,
-           background: Background = None) -> np.ndarray:
+           background: Background = None, *, cache: RenderCache | None = None) -> np.ndarray:
     """Draw ``meshes`` through ``camera``; return a ``(height, width, 3)`` uint8 frame.
 
     ``background`` is an ``(height, width, 3)`` uint8 image, an RGB triple, a colour string
@@ -367,7 +481,9 @@ def render(meshes: Sequence[TexturedMesh], camera: Camera, width: int, height: i
     opaque surfaces in any order, and what is hidden behind them is never textured). A
     fragment is drawn where it is strictly nearer than what is already there and blended by
     its alpha texel; fragments with alpha > 0 write depth. Among meshes with alpha, put the
-    ones behind first (the image plane before anything transparent on it).
+    ones behind first (the image plane before anything transparent on it). ``cache`` (a
+    :class:`RenderCache`) speeds up meshes that do not change between calls; the pixels are
+    the same with or without it.
     """
     if not (isinstance(width, int | np.integer) and isinstance(height, int | np.integer)
             and 1 <= width <= MAX_SIZE and 1 <= height <= MAX_SIZE):
@@ -377,7 +493,6 @@ def render(meshes: Sequence[TexturedMesh], camera: Camera, width: int, height: i
     colour = make_background(background, int(width), int(height))
     depth = np.full((height, width), -np.inf, dtype=np.float64)
     vp = camera.view_params(int(height))
-    no_alpha = np.zeros((1, 1, 1), dtype=np.uint8)
     meshes = list(meshes)
     for mesh in meshes:
         if not isinstance(mesh, TexturedMesh):
@@ -386,7 +501,8 @@ def render(meshes: Sequence[TexturedMesh], camera: Camera, width: int, height: i
     for mesh in ordered:
         if not len(mesh.triangles):
             continue
-        alpha = no_alpha if mesh.alpha is None else mesh.alpha[:, :, None]
-        _draw_mesh(mesh.vertices.astype(np.float64), mesh.triangles, mesh.uv, mesh.texture,
-                   alpha, mesh.alpha is not None, vp, float(camera.near), colour, depth)
+        if cache is None:
+            _draw(mesh, vp, camera.near, colour, depth, False, _NO_LAYER)
+        else:
+            _draw_cached(mesh, camera, vp, colour, depth, cache)
     return colour

@@ -46,10 +46,7 @@ SILENCE_DBFS = -70.0
 #: half the 25.6 ms window minus half a 10 ms frame.
 TIME_OFFSET = 0.0078
 
-#: Forced alignment: no optional silence between words (the closures of stops and the
-#: gaps of synthetic speech became silence otherwise: 72.4 → 78.1 % frame accuracy).
-_ALIGN = {"fsgusefiller": False}
-_WIDE_BEAMS = {**_ALIGN, "beam": 1e-100, "pbeam": 1e-100, "wbeam": 1e-80, "lpbeam": 1e-80,
+_WIDE_BEAMS = {"beam": 1e-100, "pbeam": 1e-100, "wbeam": 1e-80, "lpbeam": 1e-80,
                "lponlybeam": 1e-80, "bestpath": False}
 
 
@@ -126,13 +123,17 @@ class PhoneRecognizer:
     def __init__(self, *, noise_removal: bool = False, phone_lw: float = 0.25,
                  phone_beam: float = 1e-20, time_offset: float = TIME_OFFSET,
                  speech_floor_db: float | None = -35.0, align_retry: bool = True,
-                 quiet_floor_db: float | None = -40.0) -> None:
+                 quiet_floor_db: float | None = -40.0, align_fillers: bool = False) -> None:
         """Settings (defaults are ours, see the module docstring): ``noise_removal`` keeps the
         model's spectral subtraction; ``phone_lw``/``phone_beam`` are the phone decoder's LM
         weight and beams; ``speech_floor_db=None`` disables silence filling;
         ``align_retry=False`` gives up after the default-beam alignment;
-        ``quiet_floor_db=None`` keeps phones over quiet stretches."""
+        ``quiet_floor_db=None`` keeps phones over quiet stretches; ``align_fillers=True``
+        lets the alignment insert optional silences between words (pocketsphinx's default)."""
         self.quiet_floor_db = quiet_floor_db
+        # no optional silence between words by default: the closures of stops and the gaps
+        # of synthetic speech became silence otherwise (72.4 → 78.1 % frame accuracy)
+        self._align_settings = {"fsgusefiller": align_fillers}
         self.time_offset = time_offset
         self.speech_floor_db = speech_floor_db
         self.align_retry = align_retry
@@ -151,9 +152,10 @@ class PhoneRecognizer:
         dictionary takes seconds to load)."""
         if not self._aligners:
             try:
-                self._aligners = [Decoder(self._config(None, **_ALIGN))]
+                self._aligners = [Decoder(self._config(None, **self._align_settings))]
                 if self.align_retry:
-                    self._aligners.append(Decoder(self._config(None, **_WIDE_BEAMS)))
+                    self._aligners.append(Decoder(self._config(
+                        None, **_WIDE_BEAMS, **self._align_settings)))
             except (RuntimeError, ValueError) as exc:
                 raise PhoneRecognitionError(f"cannot set up pocketsphinx: {exc}") from None
         return self._aligners
@@ -175,22 +177,27 @@ class PhoneRecognizer:
         return config
 
     # -- frames ↔ seconds -------------------------------------------------------------
-    def _segment(self, phone: str, first: int, last: int) -> PhoneSegment:
-        start = max(0.0, first * FRAME_S + self.time_offset)
-        return PhoneSegment(phone, start, (last + 1) * FRAME_S + self.time_offset)
+    def _segment(self, phone: str, first: int, last: int, offset: float = 0.0
+                 ) -> PhoneSegment:
+        start = max(offset, offset + first * FRAME_S + self.time_offset)
+        return PhoneSegment(phone, start, offset + (last + 1) * FRAME_S + self.time_offset)
 
     # -- recognition ------------------------------------------------------------------
     def new_phone_decoder(self) -> Decoder:
         """A fresh phone-recognition decoder with this recognizer's settings (for streams)."""
         return Decoder(self._phone.config)
 
-    def phone_segments(self, dec: Decoder, energy_db: np.ndarray | None = None
-                       ) -> list[PhoneSegment]:
-        """The (partial or final) phone segments of a phone decoder, silence filled in
-        where ``energy_db`` (per 10 ms frame, see :func:`frame_energy_db`) is loud."""
-        segs = [self._segment(s.word, s.start_frame, s.end_frame) for s in dec.seg()]
+    def phone_segments(self, dec: Decoder, energy_db: np.ndarray | None = None,
+                       offset: float = 0.0, *, first_frame: int = 0,
+                       peak_db: float | None = None) -> list[PhoneSegment]:
+        """The (partial or final) phone segments of a phone decoder whose utterance started
+        ``offset`` seconds into the audio, silence filled in where ``energy_db`` (per 10 ms
+        frame, see :func:`frame_energy_db` and :func:`fill_inner_silence`) is loud."""
+        segs = [self._segment(s.word, s.start_frame, s.end_frame, offset)
+                for s in dec.seg() or ()]  # None before the first frame
         if self.speech_floor_db is not None and energy_db is not None:
-            segs = fill_inner_silence(segs, energy_db, self.speech_floor_db)
+            segs = fill_inner_silence(segs, energy_db, self.speech_floor_db,
+                                      first_frame=first_frame, peak_db=peak_db)
         return segs
 
     def recognize(self, samples: np.ndarray) -> list[PhoneSegment]:
@@ -261,25 +268,28 @@ def frame_energy_db(samples: np.ndarray, hop: int = 160, window: int = 400) -> n
     return 10.0 * np.log10(np.mean(frames ** 2, axis=1) + 1e-10)
 
 
-def fill_inner_silence(segs: list[PhoneSegment], energy_db: np.ndarray,
-                       floor_db: float) -> list[PhoneSegment]:
+def fill_inner_silence(segs: list[PhoneSegment], energy_db: np.ndarray, floor_db: float,
+                       *, first_frame: int = 0, peak_db: float | None = None
+                       ) -> list[PhoneSegment]:
     """Give silence segments that lie in energetic audio to their neighbours.
 
-    A ``SIL`` segment whose 10 ms frames (``energy_db``) are all within ``floor_db`` of the
-    peak frame energy is
-    split at its middle between the phones before and after it (our choice: the en-us
+    A ``SIL`` segment whose 10 ms frames are all within ``floor_db`` of the peak frame energy
+    is split at its middle between the phones before and after it (our choice: the en-us
     silence model wins too often inside voiced stretches, measured +2.6 % frame accuracy).
+    ``energy_db[i]`` is frame ``first_frame + i``; ``peak_db`` defaults to its maximum (a
+    stream passes a window of the energy and the peak so far).
     """
-    if not segs:
+    if not segs or not energy_db.size:
         return segs
-    loud = energy_db > energy_db.max() + floor_db
+    peak = energy_db.max() if peak_db is None else peak_db
+    loud = energy_db > peak + floor_db
     out = list(segs)
     for k, seg in enumerate(segs):
         if seg.phone != "SIL" or not 0 < k < len(segs) - 1:
             continue
-        a = int(round(seg.start / FRAME_S))
-        b = max(a + 1, int(round(seg.end / FRAME_S)))
-        if b > len(loud) or not loud[a:b].all():
+        a = int(round(seg.start / FRAME_S)) - first_frame
+        b = max(a + 1, int(round(seg.end / FRAME_S)) - first_frame)
+        if a < 0 or b > len(loud) or not loud[a:b].all():
             continue
         mid = 0.5 * (seg.start + seg.end)
         out[k - 1] = PhoneSegment(out[k - 1].phone, out[k - 1].start, mid)
@@ -288,19 +298,23 @@ def fill_inner_silence(segs: list[PhoneSegment], energy_db: np.ndarray,
 
 
 def quiet_to_silence(segs: list[PhoneSegment], energy_db: np.ndarray, floor_db: float,
-                     min_run: float = 0.05, time_offset: float = TIME_OFFSET
+                     min_run: float = 0.05, time_offset: float = TIME_OFFSET, *,
+                     first_frame: int = 0, peak_db: float | None = None
                      ) -> list[PhoneSegment]:
     """Make silence of quiet stretches: 10 ms frames more than ``-floor_db`` below the peak
     (or below :data:`SILENCE_DBFS`), in runs of at least ``min_run`` seconds or touching
     either end of the audio.
 
-    Our choice: forced alignment without optional silences (see ``_ALIGN``) lets phones run
-    over pauses and the lead-in and lead-out; this gives them back (+2.6 % frame accuracy).
-    Frame ``j`` spans ``[j, j + 1)`` × 10 ms + ``time_offset``, as the decoder's frames do.
+    Our choice: forced alignment without optional silences (``align_fillers=False``) lets
+    phones run over pauses and the lead-in and lead-out; this gives them back (+2.6 % frame
+    accuracy).
+    Frame ``j`` spans ``[j, j + 1)`` × 10 ms + ``time_offset``, as the decoder's frames do;
+    ``first_frame`` and ``peak_db`` as for :func:`fill_inner_silence`.
     """
     if not energy_db.size:
         return segs
-    quiet = energy_db < max(energy_db.max() + floor_db, SILENCE_DBFS)
+    peak = energy_db.max() if peak_db is None else peak_db
+    quiet = energy_db < max(peak + floor_db, SILENCE_DBFS)
     runs = []
     j = 0
     while j < len(quiet):
@@ -308,9 +322,10 @@ def quiet_to_silence(segs: list[PhoneSegment], energy_db: np.ndarray, floor_db: 
             k = j
             while k < len(quiet) and quiet[k]:
                 k += 1
-            if (k - j) * FRAME_S >= min_run - 1e-9 or j == 0 or k == len(quiet):
-                runs.append((j * FRAME_S + time_offset if j else 0.0,
-                             k * FRAME_S + time_offset))
+            at_start = j == 0 and first_frame == 0
+            if (k - j) * FRAME_S >= min_run - 1e-9 or at_start or k == len(quiet):
+                runs.append((0.0 if at_start else (first_frame + j) * FRAME_S + time_offset,
+                             (first_frame + k) * FRAME_S + time_offset))
             j = k
         else:
             j += 1

@@ -35,13 +35,28 @@ from mpeg4fa.speech.coarticulation import (
     to_visemes,
 )
 from mpeg4fa.speech.lipsync import RECOGNISED_SHIFT, default_recognizer
-from mpeg4fa.speech.phonemes import SAMPLE_RATE, PhoneRecognizer, frame_energy_db, to_pcm16
+from mpeg4fa.speech.phonemes import (
+    SAMPLE_RATE,
+    SILENCE_DBFS,
+    PhoneRecognizer,
+    PhoneSegment,
+    frame_energy_db,
+    quiet_to_silence,
+    to_pcm16,
+)
 from mpeg4fa.speech.viseme_map import viseme_table
 
 #: Default seconds of audio kept unsettled at the end of the stream.
 LOOKAHEAD = 0.12
 #: Smallest envelope reference RMS (about −34 dBFS), so the first quiet frames stay quiet.
 MIN_REFERENCE = 0.02
+#: A new pocketsphinx utterance starts after this much quiet audio once the current one is
+#: :data:`MIN_UTTERANCE` long, and in any case after :data:`MAX_UTTERANCE` seconds, so that
+#: the work per chunk stays bounded on long streams (our choice).
+PAUSE, MIN_UTTERANCE, MAX_UTTERANCE = 0.25, 3.0, 20.0
+#: Seconds of finished utterances and of energy kept for the cross-fade and silence checks.
+KEEP = 1.0
+HOP = 160  # samples per 10 ms energy frame
 
 
 class StreamingLipSync:
@@ -49,7 +64,9 @@ class StreamingLipSync:
 
     ``feed(samples)`` takes 16 kHz mono float32 samples and returns the frames that became
     final; ``flush()`` ends the stream and returns the rest. Frame numbers start at 0 and
-    frame ``i`` covers [i/fps, (i+1)/fps).
+    frame ``i`` covers [i/fps, (i+1)/fps). Memory and work per chunk stay bounded on long
+    streams: only the last seconds of audio and energy are kept, and the decoder starts a
+    new utterance at pauses.
     """
 
     def __init__(self, fps: float = 30.0, *, emotion: Sequence[EmotionSpan] = (),
@@ -64,24 +81,24 @@ class StreamingLipSync:
         self._rec = recognizer or default_recognizer()
         self._dec = self._rec.new_phone_decoder()
         self._dec.start_utt()
-        self._samples: list[np.ndarray] = []
+        self._utt_start = 0.0
+        self._done: list[PhoneSegment] = []
+        self._audio = np.zeros(0, dtype=np.float32)  # samples from _audio_start on
+        self._audio_start = 0
         self._n_samples = 0
-        self._energy = np.zeros(0)
+        self._energy = np.zeros(0)  # 10 ms frames from _energy_start on
+        self._energy_start = 0
+        self._peak_db = -np.inf
         self._reference = MIN_REFERENCE
         self._next_frame = 0
         self._last_fap1: np.ndarray | None = None
         self._open = True
-        #: (audio seconds fed, frame end seconds) of every emitted frame, for latency stats.
+        #: (audio seconds fed, frame end seconds) of every frame emitted before flush().
         self.emissions: list[tuple[float, float]] = []
 
     @property
     def fed_seconds(self) -> float:
         return self._n_samples / SAMPLE_RATE
-
-    def _audio(self) -> np.ndarray:
-        if len(self._samples) > 1:
-            self._samples = [np.concatenate(self._samples)]
-        return self._samples[0] if self._samples else np.zeros(0, dtype=np.float32)
 
     def feed(self, samples: np.ndarray) -> list[FapFrame]:
         """Add 16 kHz mono samples; return the frames that are now final."""
@@ -90,12 +107,16 @@ class StreamingLipSync:
         x = np.asarray(samples, dtype=np.float32).reshape(-1)
         if not x.size:
             return []
-        self._samples.append(x)
+        self._audio = np.concatenate([self._audio, x])
         self._n_samples += x.size
         self._dec.process_raw(to_pcm16(x))
+        self._update_energy()
+        self._maybe_restart()
         settled = self.fed_seconds - self.lookahead
         last = int(np.floor((settled - RAMP) * self.fps - 0.5)) - 1
-        return self._emit(last)
+        frames = self._emit(last)
+        self._trim()
+        return frames
 
     def flush(self) -> list[FapFrame]:
         """End the stream: decode what is left and return every remaining frame."""
@@ -106,17 +127,54 @@ class StreamingLipSync:
         last = int(np.ceil(self.fed_seconds * self.fps - 1e-9)) - 1
         return self._emit(last, final=True)
 
+    def _update_energy(self) -> None:
+        # recompute the last three 10 ms frames: their 25 ms windows may have grown
+        total = self._energy_start + len(self._energy)
+        start = max(self._energy_start, total - 3)
+        fresh = frame_energy_db(self._audio[start * HOP - self._audio_start:])
+        self._energy = np.concatenate([self._energy[:start - self._energy_start], fresh])
+        self._peak_db = max(self._peak_db, float(fresh.max(initial=-np.inf)))
+
+    def _trim(self) -> None:
+        """Drop audio and energy no longer needed (before the next frame, minus margins)."""
+        t = self._next_frame / self.fps
+        growing = self._energy_start + len(self._energy) - 3  # first frame still recomputed
+        keep_e = max(self._energy_start, min(int((t - KEEP) / 0.01), growing))
+        self._energy = self._energy[keep_e - self._energy_start:]
+        self._energy_start = keep_e
+        keep_a = max(self._audio_start, min(int((t - 0.05) * SAMPLE_RATE), growing * HOP))
+        self._audio = self._audio[keep_a - self._audio_start:]
+        self._audio_start = keep_a
+
+    def _maybe_restart(self) -> None:
+        """End the decoder's utterance at a pause (or when too long) and start a new one."""
+        length = self.fed_seconds - self._utt_start
+        pause = int(PAUSE / 0.01)
+        tail = self._energy[-pause:]
+        quiet = len(tail) == pause and bool(np.all(
+            tail < max(self._peak_db - 40.0, SILENCE_DBFS)))
+        if not (length >= MAX_UTTERANCE or (quiet and length >= MIN_UTTERANCE)):
+            return
+        self._dec.end_utt()
+        self._done += self._phones_of_utterance()
+        self._dec.start_utt()
+        self._utt_start = self.fed_seconds
+
+    def _phones_of_utterance(self) -> list[PhoneSegment]:
+        return self._rec.phone_segments(self._dec, self._energy, self._utt_start,
+                                        first_frame=self._energy_start, peak_db=self._peak_db)
+
     def _emit(self, last: int, final: bool = False) -> list[FapFrame]:
         first = self._next_frame
         if last < first:
             return []
-        audio = self._audio()
-        n_energy = len(self._energy)
-        # energy of the 10 ms frames not computed yet (the last three windows may still grow)
-        start = max(0, n_energy - 3)
-        fresh = frame_energy_db(audio[start * 160:])
-        self._energy = np.concatenate([self._energy[:start], fresh])
-        phones = self._rec.phone_segments(self._dec, self._energy)
+        horizon = first / self.fps - KEEP
+        self._done = [p for p in self._done if p.end > horizon]
+        phones = self._done + self._phones_of_utterance()
+        if self._rec.quiet_floor_db is not None:
+            phones = quiet_to_silence(phones, self._energy, self._rec.quiet_floor_db,
+                                      time_offset=self._rec.time_offset,
+                                      first_frame=self._energy_start, peak_db=self._peak_db)
         segs = shift_boundaries(to_visemes(phones, self._table), RECOGNISED_SHIFT)
         # one frame after the range for the flicker check (unless the stream is over)
         stop = last + 1 if final else last + 2
@@ -128,9 +186,11 @@ class StreamingLipSync:
             track = remove_flicker(track)
         track = track[:last + 1 - first]
         times = times[:last + 1 - first]
+        local = times - self._audio_start / SAMPLE_RATE
         self._reference = max(self._reference, float(np.max(
-            envelope(audio, times, SAMPLE_RATE, reference=1.0), initial=0.0)))
-        lips = lip_faps(track, envelope(audio, times, SAMPLE_RATE, reference=self._reference))
+            envelope(self._audio, local, SAMPLE_RATE, reference=1.0), initial=0.0)))
+        lips = lip_faps(track, envelope(self._audio, local, SAMPLE_RATE,
+                                        reference=self._reference))
         expression = fap2_track(self.emotion, times) if self.emotion else None
         values, mask, viseme = frame_arrays(track, lips, expression)
         frames = []
