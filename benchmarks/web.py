@@ -21,9 +21,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _report  # noqa: E402
 
-from mpeg4fa.container.talk import FapTrack, FapUnit, HeadAssets, Talk  # noqa: E402
+from mpeg4fa.container.payloads import fap_track, head_assets  # noqa: E402
+from mpeg4fa.container.talk import Talk  # noqa: E402
 from mpeg4fa.container.vrt import mux_vrt  # noqa: E402
-from mpeg4fa.fap.fba_encoder import FbaEncoderOptions, encode_fba_packets  # noqa: E402
 from mpeg4fa.fap.sequence import FapSequence  # noqa: E402
 from mpeg4fa.fdp.head_model import default_head  # noqa: E402
 from mpeg4fa.speech.audio import load_audio  # noqa: E402
@@ -59,11 +59,10 @@ def make_talk(seconds: float) -> bytes:
     seq.values[:, 47] = (10000 * np.sin(0.7 * t)).astype(int)
     seq.values[:, 48] = (25000 * np.sin(0.5 * t)).astype(int)
     seq.values[:, 49] = (6000 * np.sin(0.3 * t)).astype(int)
-    config, packets = encode_fba_packets(seq, FbaEncoderOptions(quant=2, intra_period=25))
-    faps = FapTrack("arith", FPS, [FapUnit(i, p) for i, p in enumerate(packets)], config)
-    head = default_head()
-    assets = HeadAssets(head.to_bytes(), head.texture_jpeg(), b"", head.alpha_bytes())
-    return mux_vrt(Talk(encode_speech(pcm, 8000, "opus"), faps, assets, "benchmark talk"))
+    # The head as every muxer carries it (texture scaled to the 256-px budget).
+    assets = head_assets(default_head())
+    return mux_vrt(Talk(encode_speech(pcm, 8000, "opus"), fap_track(seq, "arith"), assets,
+                        "benchmark talk"))
 
 
 WAIT_FIRST_FRAME = """
