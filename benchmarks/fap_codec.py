@@ -154,8 +154,11 @@ def main() -> None:
                f"fap_quant {best[1]}, the finest step meeting 1 kbit/s (max error {best[6]} of "
                f"a step: {best[4]:g} FAPU/AU), vs **{best[3]} kbit/s** raw.\n\n")
     md = (summary + "Intra frame (with min/max tables and a plane start code) every 300 "
-          "frames.\n\n" + markdown_table(cols, rows) + "\n\nSpeed in frames per CPU second "
-          "on one core (best of 3; 68-FAP stream: intra every 250 frames, 9-FAP: every 300):"
+          "frames and at every mask change (the crystal files change their mask every frame). "
+          "\"raw kbit/s\" is the raw stream of the 9 high-level FAPs at the sequence's rate "
+          "(the other FAPs of the third-party files dropped).\n\n" + markdown_table(cols, rows)
+          + "\n\nSpeed in frames per CPU second on one core (best of 3; 68-FAP stream: intra "
+          "every 250 frames, 9-FAP: every 300):"
           "\n\n" + markdown_table(speed_cols, speed_rows)
           + "\n\nBit reader (why the decoder does not use bitstring):\n\n"
           + markdown_table(["reader", "fields/s"], io_rows))

@@ -23,11 +23,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _report  # noqa: E402
 
 from mpeg4fa.fap.sequence import FapSequence  # noqa: E402
-from mpeg4fa.speech.coarticulation import (  # noqa: E402
-    VisemeSegment,
+from mpeg4fa.speech.boundaries import (  # noqa: E402
+    refine_boundaries,
     shift_boundaries,
-    to_visemes,
+    spectral_flux,
 )
+from mpeg4fa.speech.coarticulation import VisemeSegment, to_visemes  # noqa: E402
 from mpeg4fa.speech.lipsync import as_samples, lipsync, visemes_to_sequence  # noqa: E402
 from mpeg4fa.speech.phonemes import (  # noqa: E402
     TIME_OFFSET,
@@ -167,6 +168,10 @@ def run(every: int) -> dict:
         results[name] = evaluate(utts, lambda u: track(
             shift_boundaries(vsegs[u["name"]], by_voice[u["voice"]]), u))
         fitted[name] = [round(1000 * x, 1) for x in fit_shifts(list(pairs.values()))]
+        results[name[:2] + "b + spectral boundary refinement"] = evaluate(
+            utts, lambda u: track(refine_boundaries(
+                shift_boundaries(vsegs[u["name"]], by_voice[u["voice"]]),
+                spectral_flux(u["samples"])), u))
 
     plain = PhoneRecognizer(noise_removal=True, phone_lw=6.5, phone_beam=1e-48,
                             time_offset=0.0, speech_floor_db=None, align_retry=False,

@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 
 from mpeg4fa.animation.keyframes import VISEME_KEYFRAMES
 from mpeg4fa.fap.tables import expression_number
+from mpeg4fa.speech.boundaries import refine_boundaries, shift_boundaries, spectral_flux
 from mpeg4fa.speech.coarticulation import (
     JAW_LOUD,
     JAW_QUIET,
@@ -21,7 +22,6 @@ from mpeg4fa.speech.coarticulation import (
     frame_times,
     lip_faps,
     remove_flicker,
-    shift_boundaries,
     to_visemes,
 )
 from mpeg4fa.speech.phonemes import PhoneSegment, fill_inner_silence, quiet_to_silence, spell_out
@@ -182,3 +182,19 @@ def test_spell_out():
     assert spell_out("shop") == "SH AA P"
     assert spell_out("kite") == "K IH T"
     assert spell_out("") == "AH"
+
+
+def test_refine_boundaries_moves_to_the_spectral_change():
+    sr = 16000
+    t = np.arange(int(0.4 * sr)) / sr
+    # a 300 Hz tone, then a 3 kHz tone from 0.213 s on
+    x = np.where(t < 0.213, np.sin(2 * np.pi * 300 * t), np.sin(2 * np.pi * 3000 * t))
+    flux = spectral_flux(x.astype(np.float32))
+    assert abs(np.argmax(flux) * 0.005 - 0.213) <= 0.005
+    segs = [VisemeSegment(10, 0.0, 0.2), VisemeSegment(7, 0.2, 0.4)]
+    out = refine_boundaries(segs, flux)
+    assert abs(out[0].end - 0.213) <= 0.005 and out[1].start == out[0].end
+    far = [VisemeSegment(10, 0.0, 0.15), VisemeSegment(7, 0.15, 0.4)]
+    moved = refine_boundaries(far, flux)  # the change is 63 ms away: at most 20 ms
+    assert moved[0].end == pytest.approx(0.17, abs=0.0051)
+    assert refine_boundaries(segs, flux, flux_start=10.0) == segs  # outside the flux range

@@ -409,7 +409,8 @@ def save_head(head: HeadModel, path: str | Path) -> None:
     textured head, ``<stem>_texture.png`` and ``<stem>_alpha.png``."""
     path = Path(path)
     if path.suffix.lower() not in (".ply", ".obj", ".glb"):
-        raise ValueError(f"head mesh must be .ply, .obj or .glb, not {path.suffix!r}")
+        raise HeadModelError(f"head mesh must be .ply, .obj or .glb, not {path.suffix!r}",
+                             path=str(path))
     visual = None
     if head.texture is not None:
         # trimesh (like OpenGL) puts v = 0 at the bottom of the image, we at the top

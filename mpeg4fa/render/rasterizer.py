@@ -40,7 +40,7 @@ _HALF = _ONE >> 1
 
 
 @numba.njit(cache=True)
-def _transform(points, vp, width, height):
+def _transform(points, vp):
     """Clip-space rows ``(hx, hy, hw, d)`` of ``points`` (N, 3) float64 for the camera ``vp``."""
     n = points.shape[0]
     out = np.empty((n, 4), dtype=np.float64)
@@ -63,7 +63,7 @@ def _transform(points, vp, width, height):
 @numba.njit(cache=True)
 def project_points(points, vp, width, height):
     """``(sx, sy, d)`` per point: screen position in px (y down) and view depth in mm."""
-    clip = _transform(points, vp, width, height)
+    clip = _transform(points, vp)
     out = np.empty((points.shape[0], 3), dtype=np.float64)
     for i in range(points.shape[0]):
         out[i, 0] = width * 0.5 + clip[i, 0] / clip[i, 2]
@@ -340,7 +340,7 @@ def _draw_mesh(points, triangles, uv, tex, alpha, has_alpha, vp, near, colour, d
     cx = w * 0.5
     cy = h * 0.5
     persp = vp[13] != 0.0
-    clip4 = _transform(points, vp, w, h)
+    clip4 = _transform(points, vp)
     n = points.shape[0]
     clip = np.empty((n, 6), dtype=np.float64)
     inside = np.empty(n, dtype=np.bool_)

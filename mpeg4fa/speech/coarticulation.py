@@ -101,28 +101,6 @@ def to_visemes(phones: Iterable[PhoneSegment],
     return out
 
 
-def shift_boundaries(segs: Sequence[VisemeSegment], shift: Sequence[float],
-                     min_duration: float = 0.01) -> list[VisemeSegment]:
-    """Move every boundary between touching segments by ``shift[v]`` seconds, ``v`` being
-    the viseme entered there (positive: later), keeping each segment ≥ ``min_duration``.
-
-    This corrects a recogniser's systematic timing bias per viseme class (tables in
-    :mod:`mpeg4fa.speech.lipsync`, fitted by ``benchmarks/lipsync.py``).
-    """
-    out = list(segs)
-    for k in range(1, len(out)):
-        prev, cur = out[k - 1], out[k]
-        if abs(cur.start - prev.end) > 1e-6:
-            continue
-        b = cur.start + shift[cur.viseme]
-        b = min(max(b, prev.start + min_duration), cur.end - min_duration)
-        if b <= prev.start or b >= cur.end:
-            continue
-        out[k - 1] = VisemeSegment(prev.viseme, prev.start, b)
-        out[k] = VisemeSegment(cur.viseme, b, cur.end)
-    return out
-
-
 def _tile(segs: Sequence[VisemeSegment]) -> tuple[np.ndarray, np.ndarray]:
     """Visemes and their start times covering the whole axis (silence in the gaps)."""
     visemes, starts = [0], [-np.inf]

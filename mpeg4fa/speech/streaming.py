@@ -21,6 +21,12 @@ from collections.abc import Sequence
 import numpy as np
 
 from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, VisemeParams
+from mpeg4fa.speech.boundaries import (
+    REFINE_WINDOW,
+    refine_boundaries,
+    shift_boundaries,
+    spectral_flux,
+)
 from mpeg4fa.speech.coarticulation import (
     RAMP,
     EmotionSpan,
@@ -31,7 +37,6 @@ from mpeg4fa.speech.coarticulation import (
     frame_times,
     lip_faps,
     remove_flicker,
-    shift_boundaries,
     to_visemes,
 )
 from mpeg4fa.speech.lipsync import RECOGNISED_SHIFT, default_recognizer
@@ -142,7 +147,9 @@ class StreamingLipSync:
         keep_e = max(self._energy_start, min(int((t - KEEP) / 0.01), growing))
         self._energy = self._energy[keep_e - self._energy_start:]
         self._energy_start = keep_e
-        keep_a = max(self._audio_start, min(int((t - 0.05) * SAMPLE_RATE), growing * HOP))
+        # audio for the envelope and for refining boundaries that still affect new frames
+        margin = RAMP + REFINE_WINDOW + 0.03
+        keep_a = max(self._audio_start, min(int((t - margin) * SAMPLE_RATE), growing * HOP))
         self._audio = self._audio[keep_a - self._audio_start:]
         self._audio_start = keep_a
 
@@ -176,6 +183,8 @@ class StreamingLipSync:
                                       time_offset=self._rec.time_offset,
                                       first_frame=self._energy_start, peak_db=self._peak_db)
         segs = shift_boundaries(to_visemes(phones, self._table), RECOGNISED_SHIFT)
+        segs = refine_boundaries(segs, spectral_flux(self._audio),
+                                 flux_start=self._audio_start / SAMPLE_RATE)
         # one frame after the range for the flicker check (unless the stream is over)
         stop = last + 1 if final else last + 2
         times = frame_times(stop - first, self.fps, first)
