@@ -274,7 +274,13 @@ def markdown(data: dict) -> str:
         + _report.markdown_table(COLUMNS, rows(data))
         + f"\n\nStreaming latency (audio fed − end of emitted frame): mean "
         f"{s['latency_mean_ms']:.0f} ms, max {s['latency_max_ms']:.0f} ms.\n\n"
-        "Accuracy per voice (%):\n\n" + per_voice + "\n")
+        "Accuracy per voice (%):\n\n" + per_voice + "\n\n"
+        "Tried and dropped (exploratory runs on every 4th utterance, not repeated here): "
+        "decoding words with the bundled trigram LM and dictionary and aligning that "
+        "hypothesis, 33 % (the word decoder loses most words of these voices; CPU RTF 0.9); "
+        "allphone decoding with context-dependent phones, 44 % at CPU RTF 5; phone "
+        "minimum-duration smoothing (20–50 ms), no gain; moving the dominant-viseme switch "
+        "±10 ms ahead of the boundary, −2 %.\n")
 
 
 def main() -> int:
@@ -284,7 +290,11 @@ def main() -> int:
     parser.add_argument("--json", action="store_true", help="print JSON")
     parser.add_argument("--no-docs", action="store_true",
                         help="do not update docs/benchmarks.md")
+    parser.add_argument("--render", type=Path, metavar="JSON",
+                        help="only rewrite the docs section from a saved --json output")
     args = parser.parse_args()
+    if args.render:
+        return render(args.render)
     data = run(args.every)
     if args.json:
         _report.emit_json(json.loads(json.dumps(data, default=lambda o: asdict(o))))
@@ -298,6 +308,12 @@ def main() -> int:
                   f"{shifts}")
     if not args.no_docs and args.every == 1:
         _report.update_section("lipsync", markdown(data))
+    return 0
+
+
+def render(path: Path) -> int:
+    """Rewrite the docs section from a saved ``--json`` output (no re-run)."""
+    _report.update_section("lipsync", markdown(json.loads(path.read_text())))
     return 0
 
 

@@ -36,6 +36,8 @@ class RingBuffer:
 
     def peek(self, n: int, at: int = 0) -> bytes:
         """``n`` bytes starting ``at`` bytes after the head (fewer if not buffered)."""
+        if at < 0:
+            raise ValueError("peek before the head of the ring buffer")
         n = max(0, min(n, self._size - at))
         begin = (self._start + at) % self.capacity
         first = min(n, self.capacity - begin)
@@ -43,12 +45,11 @@ class RingBuffer:
 
     def consume(self, n: int) -> None:
         """Drop ``n`` bytes from the head."""
-        n = min(n, self._size)
+        n = max(0, min(n, self._size))
         self._start = (self._start + n) % self.capacity
         self._size -= n
         self.offset += n
 
     def find(self, pattern: bytes, at: int = 0) -> int:
         """Index (from the head) of the first ``pattern`` at or after ``at``, or -1."""
-        index = self.peek(self._size).find(pattern, at)
-        return index
+        return self.peek(self._size).find(pattern, at)

@@ -2,6 +2,7 @@
 
 speech ─► :class:`~mpeg4fa.speech.phonemes.PhoneRecognizer` (recognise, or align with the
 text) ─► phones ─► :mod:`~mpeg4fa.speech.viseme_map` ─► viseme segments ─►
+:mod:`~mpeg4fa.speech.boundaries` (bias shift, spectral refinement) ─►
 :mod:`~mpeg4fa.speech.coarticulation` ─► FAP 1 (+ jaw/lip FAPs, FAP 2) per frame.
 
 Frame ``i`` of the result covers [i/fps, (i+1)/fps) and is computed at its centre; the clip

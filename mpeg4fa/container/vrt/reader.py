@@ -200,7 +200,8 @@ class VrtStreamReader:
         index = self.ring.find(SYNC)
         if index < 0:
             # Keep a last byte that may be the first half of a sync.
-            keep = 1 if self.ring.peek(1, len(self.ring) - 1) == SYNC[:1] else 0
+            keep = 1 if len(self.ring) and \
+                self.ring.peek(1, len(self.ring) - 1) == SYNC[:1] else 0
             self.ring.consume(len(self.ring) - keep)
             return False
         self.ring.consume(index)
