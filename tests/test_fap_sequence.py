@@ -77,3 +77,13 @@ def test_decimal_values_make_a_float_sequence():
     f = FapFrame.from_dict({3: 1.5})
     seq = FapSequence.from_frames([f, FapFrame.from_dict({3: 2}, frame_number=1)])
     assert seq.is_decimal and seq.values[0, 2] == 1.5
+
+
+def test_files_accept_values_beyond_the_codable_range():
+    from mpeg4fa.fap.fapfile import dumps_fap, loads_fap
+
+    seq = _seq()
+    seq.values[1, 2] = int(CODABLE_MAX[2]) + 8  # as a drifting P-frame decode can give
+    with pytest.raises(FapRangeError):
+        seq.validate()
+    assert loads_fap(dumps_fap(seq)).equals(seq)

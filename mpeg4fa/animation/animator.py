@@ -31,6 +31,7 @@ from scipy.interpolate import LinearNDInterpolator
 
 from mpeg4fa.animation.keyframes import low_level_from_high
 from mpeg4fa.animation.rbf import RbfSystem, apply
+from mpeg4fa.animation.rig import EyeRig, FieldRig, Rig
 from mpeg4fa.errors import Mpeg4faError
 from mpeg4fa.fap.sequence import FapFrame
 from mpeg4fa.fap.tables import FAPS, NUM_FAPS
@@ -56,6 +57,13 @@ LOWER_FIELD = INNER_LOWER + ("2.4", "2.5", "8.2", "8.7", "8.8", "8.3", "8.4", "2
                              "2.11", "2.12", "2.13", "2.14", "5.1", "5.2")
 #: Eyeball radius relative to the eye separation ES0 (≈ 12 mm for 64 mm), our choice.
 EYEBALL_RADIUS_ES = 12.0 / 64.0
+#: The pupil stays within this fraction of the eye half-width from its neutral place
+#: horizontally, and of the current lid opening vertically (our choice).
+PUPIL_LIMIT_X = 0.3
+PUPIL_LIMIT_Y = 0.3
+#: 0-based FAP indices turning (FAPs 23, 24) and tilting (FAPs 25, 26) the left, right eyeball.
+EYEBALL_YAW_FAPS = (22, 23)
+EYEBALL_PITCH_FAPS = (24, 25)
 #: Fraction of the lower-lip field the lower part of the mouth cavity follows (our choice).
 CAVITY_LOWER_FOLLOW = 0.75
 #: Rotation weights are quantised to this many steps (a few distinct rotations per frame).
@@ -431,14 +439,37 @@ class FaceAnimator:
             still_open = np.maximum(1.0 - tau_u - tau_l, 0.0)[:, None]
             at = eye.middle_at[:, None]
             out[eye.middle_c] = bot + at * (top - bot) + still_open * eye.offset - v0[eye.middle]
-            sy, _ = _sincos(values[22 + side] * ANGLE_UNIT)
-            sp, _ = _sincos(values[24 + side] * ANGLE_UNIT)
+            sy, _ = _sincos(values[EYEBALL_YAW_FAPS[side]] * ANGLE_UNIT)
+            sp, _ = _sincos(values[EYEBALL_PITCH_FAPS[side]] * ANGLE_UNIT)
             d_top, d_bot = out[pos[eye.top]], out[pos[eye.bottom]]
             gap = max(float(eye.gap + d_top[1] - d_bot[1]), 0.0)
-            limit = 0.3 * eye.half_width
+            limit = PUPIL_LIMIT_X * eye.half_width
             out[pos[eye.pupil], 0] += np.clip(radius * sy, -limit, limit)
-            out[pos[eye.pupil], 1] += np.clip(-radius * sp, -0.3 * gap, 0.3 * gap)
+            out[pos[eye.pupil], 1] += np.clip(-radius * sp, -PUPIL_LIMIT_Y * gap,
+                                              PUPIL_LIMIT_Y * gap)
         return out
+
+    def rig(self) -> Rig:
+        """The deformation rig (:mod:`mpeg4fa.animation.rig`): control table, RBF fields, eye
+        data, cavity points and rotation-weight numbers, as copies."""
+        pos = self._ctrl_pos
+        eyes = tuple(
+            EyeRig(pupil=pos[eye.pupil], top=pos[eye.top], bottom=pos[eye.bottom],
+                   middle=eye.middle_c.copy(), middle_offset=eye.offset.copy(), gap=eye.gap,
+                   half_width=float(eye.half_width), yaw_fap=EYEBALL_YAW_FAPS[side],
+                   pitch_fap=EYEBALL_PITCH_FAPS[side])
+            for side, eye in enumerate(self._eyes))
+        fields = tuple(
+            FieldRig(controls=field.controls.copy(), targets=field.targets.copy(),
+                     cavity=None if cav_sel is None else cav_sel.copy(), follow=float(follow))
+            for field, cav_sel, follow in self._fields)
+        return Rig(controls=self._ctrl.copy(), fields=fields, eyes=eyes,
+                   cavity_points=self._cavity_neutral.copy(),
+                   eyeball_radius=EYEBALL_RADIUS_ES * self.fapu.es0,
+                   pupil_limit_x=PUPIL_LIMIT_X, pupil_limit_y=PUPIL_LIMIT_Y,
+                   chin_y=self._chin_y, neck_bottom_y=self._neck_bottom_y,
+                   neck_half=self._neck_half, weight_steps=WEIGHT_STEPS,
+                   plane_step_px=PLANE_STEP_PX)
 
     def deform(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Mask vertices (V,3) and cavity vertices, mm, for 68 FAP values (before rotation)."""

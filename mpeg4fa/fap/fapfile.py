@@ -253,7 +253,7 @@ def format_number(value: float | int) -> str:
 
 def dumps_fap(seq: FapSequence, name: str | None = None) -> str:
     """The canonical version-2.1 text of ``seq`` (LF line ends, single spaces)."""
-    seq.validate()
+    seq.validate(codable=False)
     title = (name or seq.name or "mpeg4fa").strip() or "mpeg4fa"
     title = "_".join(title.split())
     out = [f"{WRITE_VERSION} {title} {format_number(seq.frame_rate)} {len(seq)}"]

@@ -242,11 +242,12 @@ class FapSequence:
         return not frame_numbers or np.array_equal(self.frame_numbers, other.frame_numbers)
 
     # -- validation -----------------------------------------------------------------------
-    def validate(self) -> FapSequence:
+    def validate(self, *, codable: bool = True) -> FapSequence:
         """Check every masked value; raise :class:`FapRangeError` naming frame and FAP.
 
         FAP 1/2 sub-fields must lie in their ranges (§3.8, §9); low-level FAPs must be finite
-        and within :data:`CODABLE_MAX` (what an FBA bitstream can carry).
+        and, when ``codable``, within :data:`CODABLE_MAX` (what an FBA intra frame can carry;
+        predictive frames of a decoded stream may drift past it, so files accept them).
         """
         for col, maxima, fields in ((0, _VISEME_MAX, VISEME_FIELDS),
                                     (1, _EXPRESSION_MAX, EXPRESSION_FIELDS)):
@@ -259,8 +260,10 @@ class FapSequence:
                                     value=float(data[frame, sub]))
         low = self.values[:, 2:]
         with np.errstate(invalid="ignore"):
-            bad = self.mask[:, 2:] & (~np.isfinite(low.astype(np.float64))
-                                      | (np.abs(low) > CODABLE_MAX[2:]))
+            bad = ~np.isfinite(low.astype(np.float64))
+            if codable:
+                bad |= np.abs(low) > CODABLE_MAX[2:]
+            bad &= self.mask[:, 2:]
         if bad.any():
             frame, k = map(int, np.argwhere(bad)[0])
             v = self.values[frame, k + 2]

@@ -5,16 +5,20 @@ What is carried and what is recomputed (our choice):
 
 * carried (small): the control vertices; the linear map from the 68 FAP values to control
   displacements (sparse, mm per FAPU — it folds in the FAPU, the FAP directions, the jaw
-  ride, derived points and the eyelid lens profiles); the pupil parameters (the only
-  non-linear control term: ``radius·sin(angle)``, clipped); per RBF field its control and
-  target vertices; the mouth cavity (neutral points, triangles, uv, texture); the numbers the
+  ride, derived points and the eyelid lens profiles); per eye the data of the two non-linear
+  control terms (the lid closure clamp of the middle row and the clipped pupil
+  ``radius·sin(angle)``, :mod:`mpeg4fa.animation.rig`); per RBF field its control and target
+  vertices; the mouth cavity (neutral points, triangles, uv, texture); the numbers the
   rotation weights are made from; the camera;
 * recomputed in the browser: the RBF influence matrices (eq. 7, same φ, same 2⁻³⁰ rounding),
   the image-plane grid and the rotation weights — each is a few lines of arithmetic on the
   head model, whereas the matrices themselves would be ~0.5 MB.
 
-The linear map is measured from the animator with unit impulses and checked against it
-(``tests/test_web_player.py`` compares the browser's vertices with :meth:`FaceAnimator.meshes`).
+Everything comes from the animator's public export :meth:`FaceAnimator.rig` and
+:meth:`FaceAnimator.control_displacements`. The linear map is measured with unit impulses
+(exact while the lids are apart: the closure clamp and the pupil term are left to the
+browser) and checked against the animator (``tests/test_web_player.py`` compares the
+browser's vertices with :meth:`FaceAnimator.meshes`).
 """
 
 from __future__ import annotations
@@ -23,21 +27,21 @@ import base64
 
 import numpy as np
 
-from mpeg4fa.animation import animator as animator_mod
 from mpeg4fa.animation.animator import FaceAnimator, default_camera
 from mpeg4fa.animation.keyframes import EXPRESSION_KEYFRAMES, VISEME_KEYFRAMES
+from mpeg4fa.animation.rig import Rig
 from mpeg4fa.fdp.fapu import ANGLE_UNIT
 from mpeg4fa.fdp.head_model import HeadModel
 
-#: 0-based FAP indices of the eyeball rotations (FAPs 23–26), which move the pupils
-#: non-linearly; their pupil rows are left out of the linear map.
-EYEBALL_FAPS = (22, 23, 24, 25)
+#: Version of the rig JSON (2: eyes carry the lid-closure clamp data).
+RIG_VERSION = 2
 
 
-def _linear_map(anim: FaceAnimator) -> list[list[float]]:
-    """Sparse rows ``[fap index, control index, dx, dy, dz]`` (mm per FAPU)."""
+def _linear_map(anim: FaceAnimator, rig: Rig) -> list[list[float]]:
+    """Sparse rows ``[fap index, control index, dx, dy, dz]`` (mm per FAPU); the eyeball
+    FAPs' pupil rows are left out (the pupil term is not linear)."""
     zero = anim.control_displacements(np.zeros(68))
-    pupils = {anim._ctrl_pos[eye.pupil] for eye in anim._eyes}
+    pupil_of = {fap: eye.pupil for eye in rig.eyes for fap in (eye.yaw_fap, eye.pitch_fap)}
     rows: list[list[float]] = []
     for k in range(68):
         if k in (0, 1):
@@ -46,7 +50,7 @@ def _linear_map(anim: FaceAnimator) -> list[list[float]]:
         e[k] = 1.0
         d = anim.control_displacements(e) - zero
         for c in np.flatnonzero(np.any(d != 0.0, axis=1)):
-            if k in EYEBALL_FAPS and int(c) in pupils:
+            if k in pupil_of and int(c) == pupil_of[k]:
                 continue
             rows.append([k, int(c), *d[c].tolist()])
     return rows
@@ -55,44 +59,41 @@ def _linear_map(anim: FaceAnimator) -> list[list[float]]:
 def animation_rig(head: HeadModel) -> dict:
     """The JSON-able rig of ``head`` (see the module docstring)."""
     anim = FaceAnimator(head)
-    radius = animator_mod.EYEBALL_RADIUS_ES * anim.fapu.es0
-    pos = anim._ctrl_pos
-    # The pupil shift (FaceAnimator.control_displacements): x += clip(r·sin(yaw), ±limitX),
-    # y += clip(−r·sin(pitch), ±gapFraction·gap), gap = the lid opening after the lid FAPs.
-    eyes = [{"pupil": pos[eye.pupil], "top": pos[eye.top], "bottom": pos[eye.bottom],
-             "topY": float(anim.neutral[eye.top, 1]),
-             "bottomY": float(anim.neutral[eye.bottom, 1]),
-             "radius": radius, "limitX": 0.3 * eye.half_width, "gapFraction": 0.3,
-             "yawFap": 22 + side, "pitchFap": 24 + side}
-            for side, eye in enumerate(anim._eyes)]
-    fields = []
-    for field, cav_sel, *follow in anim._fields:
-        fields.append({
-            "controls": field.controls.tolist(),
-            "targets": field.targets.tolist(),
-            "cavity": None if cav_sel is None else np.flatnonzero(cav_sel).tolist(),
-            # how much of the field's displacement the cavity points take
-            "follow": float(follow[0]) if follow else 1.0,
-        })
+    rig = anim.rig()
+    neutral_y = anim.neutral[rig.controls, 1]
+    # The non-linear terms (mpeg4fa.animation.rig): the middle row gains max(s − 1, 0)·offset
+    # over the linear map once the lids overlap; the pupil shift is
+    # x += clip(r·sin(yaw), ±limitX), y += clip(−r·sin(pitch), ±gapFraction·opening).
+    eyes = [{"pupil": eye.pupil, "top": eye.top, "bottom": eye.bottom,
+             "topY": float(neutral_y[eye.top]), "bottomY": float(neutral_y[eye.bottom]),
+             "gap": eye.gap, "middle": eye.middle.tolist(),
+             "middleOffset": eye.middle_offset.reshape(-1).tolist(),
+             "radius": rig.eyeball_radius, "limitX": rig.pupil_limit_x * eye.half_width,
+             "gapFraction": rig.pupil_limit_y, "yawFap": eye.yaw_fap, "pitchFap": eye.pitch_fap}
+            for eye in rig.eyes]
+    fields = [{"controls": f.controls.tolist(), "targets": f.targets.tolist(),
+               "cavity": None if f.cavity is None else np.flatnonzero(f.cavity).tolist(),
+               "follow": f.follow}  # how much of the field's displacement the cavity takes
+              for f in rig.fields]
     cam = default_camera(head)
     _, cavity, _ = anim.meshes(None)
     cav_tex = cavity.texture
     return {
-        "version": 1,
-        "controls": anim._ctrl.tolist(),
-        "linear": _linear_map(anim),
+        "version": RIG_VERSION,
+        "controls": rig.controls.tolist(),
+        "linear": _linear_map(anim, rig),
         "eyes": eyes,
         "fields": fields,
         "cavity": {
-            "vertices": anim._cavity_neutral.reshape(-1).tolist(),
+            "vertices": rig.cavity_points.reshape(-1).tolist(),
             "triangles": cavity.triangles.reshape(-1).tolist(),
             "uv": cavity.uv.reshape(-1).tolist(),
             "texture": {"width": int(cav_tex.shape[1]), "height": int(cav_tex.shape[0]),
                         "rgb": base64.b64encode(cav_tex.tobytes()).decode("ascii")},
         },
-        "plane": {"stepPx": animator_mod.PLANE_STEP_PX},
-        "weights": {"steps": animator_mod.WEIGHT_STEPS, "chinY": anim._chin_y,
-                    "neckBottomY": anim._neck_bottom_y, "neckHalf": anim._neck_half},
+        "plane": {"stepPx": rig.plane_step_px},
+        "weights": {"steps": rig.weight_steps, "chinY": rig.chin_y,
+                    "neckBottomY": rig.neck_bottom_y, "neckHalf": rig.neck_half},
         "angleUnit": ANGLE_UNIT,
         "keyframes": {"visemes": VISEME_KEYFRAMES.tolist(),
                       "expressions": EXPRESSION_KEYFRAMES.tolist()},

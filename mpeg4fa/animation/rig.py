@@ -1,0 +1,76 @@
+"""The deformation rig of a :class:`mpeg4fa.animation.animator.FaceAnimator`, exported.
+
+A :class:`Rig` holds what another implementation of the animator (the browser player,
+``mpeg4fa/web/static/js/deform.js``) needs besides the head model to deform the head exactly
+as the Python decoder does (paper Section 4.2): the control table, the three RBF fields, the
+eye data of the two non-linear control terms, the mouth cavity points and the numbers the
+rotation weights are made from. ``FaceAnimator.rig()`` builds it; arrays are copies.
+
+Control displacements (:meth:`FaceAnimator.control_displacements`) are linear in the 68 FAP
+values except for two terms, per eye (all rows below are rows of :attr:`Rig.controls`):
+
+* the lid closure: with ``s = (d[bottom].y − d[top].y) / gap`` the closed fraction of the
+  opening (both lids), the middle row keeps ``max(1 − s, 0)·middle_offset`` of its offset
+  from the lid-to-lid segment, so past closure (``s > 1``, the lids overlap) it stays on the
+  segment — a linear model would push it through;
+* the pupil: ``x += clip(r·sin(yaw), ±pupil_limit_x·half_width)``,
+  ``y += clip(−r·sin(pitch), ±pupil_limit_y·g)``, with ``r`` = :attr:`Rig.eyeball_radius`,
+  the angles the FAP values of ``yaw_fap``/``pitch_fap`` times ``ANGLE_UNIT``, and
+  ``g = max(gap + d[top].y − d[bottom].y, 0)`` the lid opening after the lid FAPs.
+
+RBF field ``f`` moves its ``targets`` by ``B·D`` with ``D`` the displacements of its
+``controls`` and ``B`` the eq. 7 influence matrix at the targets' (then the selected cavity
+points') neutral positions; the selected cavity points take ``follow`` of it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class EyeRig:
+    """One eye: ``pupil``, ``top`` (3.1/3.2), ``bottom`` (3.3/3.4) and ``middle`` (the middle
+    row, pupil included) are control-table rows; mm for lengths; FAPs 0-based."""
+
+    pupil: int
+    top: int
+    bottom: int
+    middle: np.ndarray  # (n,) int
+    middle_offset: np.ndarray  # (n, 3) mm: middle vertex − its point on the lid-to-lid segment
+    gap: float  # neutral lid opening at the middle (top − bottom, y), mm
+    half_width: float  # half the corner-to-corner width, mm
+    yaw_fap: int  # 0-based index of the FAP turning this eyeball (23/24 → 22/23)
+    pitch_fap: int  # 0-based index of the FAP tilting it (25/26 → 24/25)
+
+
+@dataclass(frozen=True)
+class FieldRig:
+    """One RBF field: its control-table rows, the mask vertices it moves and the cavity
+    points it moves (boolean selection over :attr:`Rig.cavity_points`, None: none) by
+    ``follow`` (0..1) of its displacement."""
+
+    controls: np.ndarray  # (n,) int, rows of Rig.controls
+    targets: np.ndarray  # (m,) int, mask vertex indices
+    cavity: np.ndarray | None  # (K,) bool
+    follow: float
+
+
+@dataclass(frozen=True)
+class Rig:
+    """What the animator deforms the head with (see the module docstring); mm throughout."""
+
+    controls: np.ndarray  # (C,) int: the mask vertex of each control-table row
+    fields: tuple[FieldRig, ...]  # in the order the animator applies them
+    eyes: tuple[EyeRig, ...]  # left, right
+    cavity_points: np.ndarray  # (K, 3) float64: neutral mouth-cavity grid
+    eyeball_radius: float  # r of the pupil term, mm
+    pupil_limit_x: float  # horizontal pupil limit, fraction of the eye half-width
+    pupil_limit_y: float  # vertical pupil limit, fraction of the current lid opening
+    chin_y: float  # rotation weights (FaceAnimator): full head rotation above this, mm
+    neck_bottom_y: float  # ... none at the bottom of the neck, mm
+    neck_half: float  # half width of the neck, mm
+    weight_steps: int  # weights are quantised to k / weight_steps
+    plane_step_px: int  # image-plane grid spacing, photo pixels
