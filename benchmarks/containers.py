@@ -26,7 +26,11 @@ from mpeg4fa.container.asf.packets import DataPacket  # noqa: E402
 from mpeg4fa.container.payloads import fap_track, head_assets  # noqa: E402
 from mpeg4fa.container.talk import Talk  # noqa: E402
 from mpeg4fa.container.vrt import PacketEvent, VrtStreamReader, mux_vrt, read_vrt  # noqa: E402
-from mpeg4fa.container.vrt.packets import MediaPacket  # noqa: E402
+from mpeg4fa.container.vrt.packets import (  # noqa: E402
+    FAP_FLAG_NO_START_CODE,
+    FBA_PLANE_START_CODE,
+    MediaPacket,
+)
 from mpeg4fa.fap.dct_train import speech_like  # noqa: E402
 from mpeg4fa.fap.sequence import FapSequence  # noqa: E402
 from mpeg4fa.fdp.head_model import default_head  # noqa: E402
@@ -101,8 +105,12 @@ def measure(container: str, codec: str, faps: str = "visemes+jaw") -> dict:
     fap_bytes = talk.faps.payload_bytes
     if container == "vrt":
         data = mux_vrt(talk)
-        header = read_vrt(data).header_bytes
+        vrt = read_vrt(data)
+        header = vrt.header_bytes
         first = vrt_first_frame(data)
+        if vrt.info.fap_flags & FAP_FLAG_NO_START_CODE:
+            # The plane start codes are implied, not carried: count what is stored.
+            fap_bytes -= len(FBA_PLANE_START_CODE) * len(talk.faps.units)
     else:
         data = mux_asf(talk)
         header = read_asf(data).header_bytes
@@ -147,9 +155,10 @@ def main() -> None:
         "frame ≤ 5 s through a 56 kbit/s link. *total* counts every byte of the file (header "
         "included) over 30 s; *media* leaves the one-off header out; *overhead* is framing "
         "bytes (packet headers, CRCs, run and length fields; for ASF payload headers and "
-        "padding) over speech + FAP payload bytes; the first-frame time is link time for the "
-        "bytes read until the header and the first media packet are parsed, plus our parse "
-        "time.")
+        "padding) over speech + FAP payload bytes, the FAP bytes being those stored (VRT "
+        "leaves out the 4-byte FBA plane start code of every access unit, ASF keeps it); "
+        "the first-frame time is link time for the bytes read until the header and the "
+        "first media packet are parsed, plus our parse time.")
     update_section("containers", md)
 
 

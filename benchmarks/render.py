@@ -101,15 +101,17 @@ def main() -> None:
     else:
         _report.print_table("mpeg4fa reference decoder (default head, one core)", columns,
                             rows)
-    _report.update_section("render", _report.markdown_table(columns, rows) + (
-        f"\n\nDefault head ({result['triangles']} triangles: image plane, mouth cavity, mask), "
-        f"perspective camera, {result['frames']} frames cycling visemes, expressions, jaw and "
-        "eyelids; *still head*: no head rotation (the image plane is composited from its "
-        "cached fragment layer, `RenderCache`, recorded before the timing), *turning head*: a ±17° yaw every frame (the "
-        "plane is rasterised every frame). CPU time of one process (one core) on a shared "
-        "2-core machine. *deform* = FAPs → meshes (mpeg4fa.animation), *raster* = meshes → "
-        "pixels (mpeg4fa.render). Targets: ≥ 300 fps at 256², ≥ 30 fps at 1024² (the paper: "
-        "300 fps with OpenGL hardware, 20 fps in software)."))
+    notes = (
+        f"Default head ({result['triangles']} triangles: image plane, mouth cavity, mask), "
+        f"perspective camera, {result['frames']} frames cycling visemes, expressions, jaw "
+        "and eyelids. *still head*: no head rotation (the image plane is composited from its "
+        "cached fragment layer, `RenderCache`, recorded before the timing); *turning head*: "
+        "a ±17° yaw every frame (the plane is rasterised every frame). CPU time of one "
+        "process (one core) on a shared 2-core machine. *deform* = FAPs → meshes "
+        "(mpeg4fa.animation), *raster* = meshes → pixels (mpeg4fa.render). Targets: ≥ 300 "
+        "fps at 256², ≥ 30 fps at 1024² (the paper: 300 fps with OpenGL hardware, 20 fps in "
+        "software).")
+    _report.update_section("render", _report.markdown_table(columns, rows) + "\n\n" + notes)
 
 
 if __name__ == "__main__":

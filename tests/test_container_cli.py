@@ -10,7 +10,7 @@ import pytest
 
 from mpeg4fa.cli import main
 from mpeg4fa.container.files import read_talk
-from mpeg4fa.container.payloads import fap_stream_bytes, fap_track
+from mpeg4fa.container.payloads import fap_sequence, fap_stream_bytes, fap_track
 from mpeg4fa.fap.fapfile import read_fap
 from mpeg4fa.speech.audio import save_wav
 from mpeg4fa.speech.silence import speech_like_signal
@@ -31,6 +31,7 @@ def test_mux_demux_inspect(inputs, suffix, capsys):
     talk = read_talk(out)
     expected = fap_track(read_fap(fap), "arith")
     assert talk.faps.units == expected.units and talk.faps.config == expected.config
+    assert len(fap_sequence(talk.faps)) == len(read_fap(fap))
     assert talk.head is not None and len(talk.head.texture) > 1000
     assert main(["demux", str(out), "-o", str(d / f"demux{suffix}")]) == 0
     fba = (d / f"demux{suffix}" / "faps.fba").read_bytes()
@@ -62,3 +63,28 @@ def test_mux_opus_vrt_and_errors(inputs, capsys):
     bad.write_bytes(out.read_bytes()[:500])
     assert main(["demux", str(bad), "-o", str(d / "bad")]) == 2
     assert "cut at byte 500" in capsys.readouterr().err
+
+
+def test_mux_with_head_file_and_show_frames(inputs, capsys):
+    from mpeg4fa.container.payloads import head_from_assets, scaled_head
+    from mpeg4fa.fdp.head_model import default_head, save_head
+
+    fap, wav, d = inputs
+    head = scaled_head(default_head(), 128)
+    save_head(head, d / "small.ply")
+    out = d / "small.vrt"
+    assert main(["mux", "--faps", str(fap), "--head", str(d / "small.ply"), "-o",
+                 str(out)]) == 0
+    talk = read_talk(out)
+    assert talk.speech is None and talk.faps.codec == "arith"
+    carried = head_from_assets(talk.head)
+    assert carried.texture.shape == head.texture.shape and len(carried.vertices) == \
+        len(head.vertices)
+    capsys.readouterr()
+    assert main(["inspect", str(out), "--json", "--show-frames"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    kinds = [p["type"] for p in info["packet_list"]]
+    assert kinds[:4] == ["StreamInfo", "HeadModelPacket", "TexturePacket", "AlphaPacket"]
+    assert kinds[-1] == "EndPacket" and "MediaPacket" in kinds
+    offsets = [p["offset"] for p in info["packet_list"]]
+    assert offsets[0] == 12 and offsets == sorted(offsets)

@@ -96,6 +96,11 @@ def test_mp4_with_the_speech_of_a_container(tmp_path, container):
         assert kinds == ["audio", "video"]
         assert c.streams.video[0].codec_context.name == "h264"
         assert sum(1 for _ in c.decode(video=0)) == 25
+    with av.open(str(out)) as c:
+        audio = np.concatenate([f.to_ndarray().ravel() for f in c.decode(audio=0)])
+        rate = c.streams.audio[0].rate
+    assert rate == 8000 and abs(len(audio) / rate - 1.0) < 0.2  # the 1 s of speech
+    assert np.sqrt(np.mean(audio[1000:7000] ** 2)) > 0.05  # and not silence
     assert frame_rate_fraction(30000 / 1001) == Fraction(30000, 1001)
     assert frame_rate_fraction(25.0) == 25
 
@@ -119,3 +124,28 @@ def test_bad_invocations_exit_2(tmp_path, project_root, capsys, args, message):
     args = [str(tmp_path / a) if a.startswith("x.") else a for a in args]
     assert main(args) == 2
     assert message in capsys.readouterr().err
+
+
+def test_still_with_a_head_file(tmp_path):
+    from mpeg4fa.fdp.head_model import default_head, save_head
+
+    save_head(default_head(), tmp_path / "head.ply")
+    a, b = tmp_path / "a.png", tmp_path / "b.png"
+    assert main(["render", "--still", "viseme=aa", "-o", str(a), "--size", "48", "-q"]) == 0
+    assert main(["render", "--still", "viseme=aa", "-o", str(b), "--size", "48", "-q",
+                 "--head", str(tmp_path / "head.ply")]) == 0
+    assert np.array_equal(np.asarray(Image.open(a)), np.asarray(Image.open(b)))
+
+
+def test_mp4_keeps_skipped_frames_in_time(tmp_path, project_root):
+    stream = project_root / "conformance" / "streams" / "skip_frames.fba"
+    seq = decode_any(stream.read_bytes())
+    out = tmp_path / "skips.mp4"
+    assert main(["render", str(stream), "-o", str(out), "--size", "32", "-q"]) == 0
+    with av.open(str(out)) as c:
+        v = c.streams.video[0]
+        pts = [f.pts for f in c.decode(video=0)]
+        tb = v.time_base
+    rate = frame_rate_fraction(seq.frame_rate)
+    want = [int((n - seq.frame_numbers[0]) / rate / tb) for n in seq.frame_numbers]
+    assert pts == want and pts[-1] > len(seq)  # the gaps are kept, not squeezed out

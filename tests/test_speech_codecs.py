@@ -91,8 +91,8 @@ def test_opus_drops_pauses_and_keeps_duration():
     x = talk()
     full = encode_speech(x, 16000, "opus", silence=False)
     dtx = encode_speech(x, 16000, "opus")
-    assert full.frame_ms == 20 and opus_preskip(full.config) == 312
-    assert len(dtx.frames) < len(full.frames) - 20
+    assert full.frame_ms == 40 and opus_preskip(full.config) == 312
+    assert len(dtx.frames) < len(full.frames) - 8  # the 0.7 s pause is 17 frames
     assert dtx.payload_bitrate() < full.payload_bitrate()
     assert 4000 < full.payload_bitrate() < 8000
     for track in (full, dtx):
@@ -131,3 +131,21 @@ def test_bad_codec_and_bad_frames():
     beyond = SpeechTrack("g723_1", 8000, 30, 480, 6300, [SpeechFrame(5, bytes(24))])
     with pytest.raises(SpeechCodecError, match="beyond"):
         decode_speech(beyond)
+
+
+def test_real_synthetic_speech_from_espeak(tmp_path):
+    """espeak-ng speech with a 900 ms break: the break becomes SID + untransmitted slots."""
+    import subprocess
+
+    path = tmp_path / "espeak.wav"
+    subprocess.run(["espeak-ng", "-m", "-w", str(path),
+                    '<speak>The synthetic head talks. <break time="900ms"/> Then it stops.'
+                    "</speak>"], check=True, capture_output=True)
+    track = encode_speech_file(path, "g723_1")
+    sizes = [len(f.data) for f in track.frames]
+    assert 4 in sizes and track.num_slots - len(track.frames) >= 15
+    assert track.payload_bitrate() < 6000
+    assert len(decode_speech(track)) == track.num_samples
+    opus = encode_speech_file(path, "opus")
+    assert len(opus.frames) < opus.num_slots - 10
+    assert len(decode_speech(opus)) == opus.num_samples

@@ -253,26 +253,16 @@ def test_js_head_model_parser_equals_python(page, talks):
     assert js["planeZ"] == py.plane_z and js["pixelMm"] == py.pixel_mm
 
 
-def test_js_deformation_equals_python_animator(page, talks, head):
-    """The browser's plane, cavity and mask vertices equal FaceAnimator.meshes (within
-    1e-4 mm; identical in practice) for frames mixing visemes, expressions, jaw, lids,
-    eyeballs and head rotation."""
-    anim = FaceAnimator(head)
-    seq = talks["seq"]
-    picks = [0, 7, 13, 33, 58, 77, 99]
-    frames = []
-    for i in picks:
-        f = seq[i]
-        frames.append({"values": f.values.tolist(), "mask": f.mask.astype(int).tolist(),
-                       "viseme": list(f.viseme.as_tuple()),
-                       "expression": list(f.expression.as_tuple())})
-    extra = FapFrame.from_dict({3: 800, 19: 1000, 20: -300, 24: -40000, 26: 25000,
-                                48: -20000, 49: 45000, 50: -12000, 31: 200, 60: -90},
-                               viseme=VisemeParams(9, 3, 20),
-                               expression=ExpressionParams(6, 63, 2, 30))
-    frames.append({"values": extra.values.tolist(), "mask": extra.mask.astype(int).tolist(),
-                   "viseme": list(extra.viseme.as_tuple()),
-                   "expression": list(extra.expression.as_tuple())})
+def frame_json(frame: FapFrame) -> dict:
+    return {"values": frame.values.tolist(), "mask": frame.mask.astype(int).tolist(),
+            "viseme": list(frame.viseme.as_tuple()) if frame.viseme else None,
+            "expression": list(frame.expression.as_tuple()) if frame.expression else None}
+
+
+def assert_js_meshes_equal_python(page: Browser, head: HeadModel, frames: list[FapFrame]
+                                  ) -> None:
+    """The browser's plane, cavity and mask vertices for ``frames`` (on the opus talk's head
+    and rig) equal FaceAnimator.meshes within 1e-4 mm (identical in practice)."""
     js = page.run_async("""
       const { FaceAnimator } = await import('/static/js/deform.js');
       const { parseHeadModel } = await import('/static/js/headmodel.js');
@@ -286,13 +276,35 @@ def test_js_deformation_equals_python_animator(page, talks, head):
         const m = anim.meshes(f);
         return [Array.from(m.plane), Array.from(m.cavity), Array.from(m.mask)];
       });
-    """, frames)
-    for k, got in enumerate(js):
-        frame = extra if k == len(picks) else seq[picks[k]]
+    """, [frame_json(f) for f in frames])
+    anim = FaceAnimator(head)
+    for k, (got, frame) in enumerate(zip(js, frames, strict=True)):
         want = anim.meshes(frame)
         for part, mesh in zip(got, want, strict=True):
             err = np.abs(np.array(part).reshape(-1, 3) - mesh.vertices).max()
             assert err <= 1e-4, (k, err)  # identical in practice: float32 of the same sums
+
+
+def test_js_deformation_equals_python_animator(page, talks, head):
+    """The browser's vertices equal FaceAnimator.meshes for frames mixing visemes,
+    expressions, jaw, lids, eyeballs and head rotation."""
+    seq = talks["seq"]
+    extra = FapFrame.from_dict({3: 800, 19: 1000, 20: -300, 24: -40000, 26: 25000,
+                                48: -20000, 49: 45000, 50: -12000, 31: 200, 60: -90},
+                               viseme=VisemeParams(9, 3, 20),
+                               expression=ExpressionParams(6, 63, 2, 30))
+    assert_js_meshes_equal_python(page, head, [seq[i] for i in (0, 7, 13, 33, 58, 77, 99)]
+                                  + [extra])
+
+
+def test_js_eyelids_past_closure_equal_python_animator(page, head):
+    """Lid values beyond closure (the lids overlap; 1024 IRISD = the opening): the middle
+    row is clamped onto the lid line as in FaceAnimator.control_displacements, not carried
+    on by the linear map (which differs there by ~0.3 mm at s = 1.5)."""
+    frames = [FapFrame.from_dict({19: top, 20: top, 21: bottom, 22: bottom, 23: yaw, 25: pitch})
+              for top, bottom, yaw, pitch in ((900, 600, 0, 0), (1500, 1500, 30000, -20000),
+                                              (2500, -200, -45000, 45000), (400, 2000, 0, 0))]
+    assert_js_meshes_equal_python(page, head, frames)
 
 
 def canvas_pixels(page: Browser, script: str) -> np.ndarray:

@@ -122,8 +122,9 @@ def run(args: argparse.Namespace) -> int:
     with Progress(*columns, disable=args.quiet, transient=False,
                   console=None) as progress, sink:
         task = progress.add_task("render", total=len(seq))
-        for picture in renderer.frames(seq, lambda _: progress.advance(task)):
-            sink.write(picture)
+        slots = seq.frame_numbers - seq.frame_numbers[0]
+        for i, picture in enumerate(renderer.frames(seq, lambda _: progress.advance(task))):
+            sink.write(picture, int(slots[i]))
     if not args.quiet:
         what = "with speech" if source.speech and isinstance(sink, Mp4Writer) else "no speech"
         print(f"wrote {out}: {sink.frames} frames at {seq.frame_rate:g} fps, "

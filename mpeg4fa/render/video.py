@@ -49,6 +49,7 @@ class Mp4Writer:
             self._audio.layout = "mono"
             self._audio.bit_rate = AAC_BITRATE
         self.frames = 0
+        self._next_slot = 0
 
     def __enter__(self) -> Mp4Writer:
         return self
@@ -59,14 +60,21 @@ class Mp4Writer:
         else:
             self._container.close()
 
-    def write(self, frame: np.ndarray) -> None:
-        """Append one ``(height, width, 3)`` uint8 RGB frame."""
+    def write(self, frame: np.ndarray, slot: int | None = None) -> None:
+        """Append one ``(height, width, 3)`` uint8 RGB frame, shown from frame slot ``slot``
+        (``slot / fps`` seconds; default: right after the previous frame). Slots must
+        increase; a gap holds the previous picture, so the video stays in step with the
+        speech when a stream skips frames."""
         if frame.shape != (self.height, self.width, 3) or frame.dtype != np.uint8:
             raise RenderError(f"frame must be ({self.height}, {self.width}, 3) uint8, got "
                               f"{frame.shape} {frame.dtype}")
+        slot = self._next_slot if slot is None else int(slot)
+        if slot < self._next_slot:
+            raise RenderError(f"frame slot {slot} does not follow slot {self._next_slot - 1}")
         vf = av.VideoFrame.from_ndarray(np.ascontiguousarray(frame), format="rgb24")
-        vf.pts = self.frames
+        vf.pts = slot
         self._container.mux(self._video.encode(vf))
+        self._next_slot = slot + 1
         self.frames += 1
 
     def _write_speech(self) -> None:
@@ -107,6 +115,7 @@ class PngWriter:
     def __exit__(self, exc_type, exc, tb) -> None:
         return None
 
-    def write(self, frame: np.ndarray) -> None:
+    def write(self, frame: np.ndarray, slot: int | None = None) -> None:
+        """Write the next frame (numbered in decoding order; ``slot`` is not used)."""
         Image.fromarray(frame).save(self.directory / f"frame_{self.frames:06d}.png")
         self.frames += 1

@@ -41,6 +41,9 @@ OPUS_RATE = 8000
 OPUS_DECODE_RATE = 48000
 #: Frame durations libopus accepts that make sense for speech (ms).
 OPUS_FRAME_MS = (20, 40, 60)
+#: Our default: 40 ms frames halve the per-frame container cost of 20 ms frames at a
+#: negligible rate cost (facts §2.5: CBR 6000 → 6.08 instead of 6.04 kbit/s).
+OPUS_DEFAULT_FRAME_MS = 40
 
 #: A new SID frame is sent when the comfort-noise gain index moves this far from the last
 #: one sent (our choice: Annex A's SID update rule is not available).
@@ -342,13 +345,13 @@ def default_bitrate(codec: str) -> int:
 
 def encode_speech(samples: np.ndarray, sample_rate: int, codec: str = "g723_1", *,
                   bitrate: int | None = None, silence: bool = True,
-                  frame_ms: int = 20) -> SpeechTrack:
+                  frame_ms: int = OPUS_DEFAULT_FRAME_MS) -> SpeechTrack:
     """Encode mono float samples (full scale 1.0) at ``sample_rate`` Hz with ``codec``.
 
     The audio is resampled to the codec's rate. ``silence`` turns on silence detection:
     G.723.1 pauses become one SID frame (re-sent when the noise level changes) followed by
     untransmitted slots; Opus frames in pauses are dropped. ``frame_ms`` is Opus's frame
-    duration (G.723.1 is always 30 ms).
+    duration, 20, 40 (default) or 60 ms (G.723.1 is always 30 ms).
     """
     rate = codec_sample_rate(codec)
     bitrate = default_bitrate(codec) if bitrate is None else int(bitrate)

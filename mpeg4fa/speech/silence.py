@@ -5,8 +5,8 @@ An energy detector with an adaptive noise floor and a hangover, one decision per
 The paper used G.723.1 Annex A's VAD, whose text is not available to us; this detector is
 our choice (documented in ``docs/conformance.md``): a frame is *voiced* when its level is more
 than :data:`MARGIN_DB` above the noise floor of the signal and above :data:`ABSOLUTE_FLOOR_DB`,
-and a voiced run keeps :data:`HANGOVER_FRAMES` more frames so that word endings and the
-onset of the next syllable are never cut.
+and a voiced run keeps :data:`HANGOVER_MS` more (and starts :data:`ONSET_MS` earlier) so
+that word endings and the onset of the next syllable are never cut.
 """
 
 from __future__ import annotations
@@ -19,11 +19,11 @@ ABSOLUTE_FLOOR_DB = -55.0
 MARGIN_DB = 12.0
 #: Percentile of the frame levels taken as the noise floor.
 FLOOR_PERCENTILE = 10.0
-#: Frames kept voiced after the last voiced one, and before the first one (onset).
-HANGOVER_FRAMES = 6
-ONSET_FRAMES = 2
-#: Silent runs shorter than this many frames are kept voiced (no gain from DTX).
-MIN_SILENCE_FRAMES = 6
+#: Time kept voiced after the last voiced frame, and before the first one (onset), ms.
+HANGOVER_MS = 180
+ONSET_MS = 60
+#: Silent runs shorter than this (ms) are kept voiced (no gain from DTX).
+MIN_SILENCE_MS = 180
 
 
 def frame_levels(samples: np.ndarray, frame_len: int) -> np.ndarray:
@@ -44,9 +44,11 @@ def detect_voice(samples: np.ndarray, sample_rate: int, frame_ms: float) -> np.n
     threshold = max(floor + MARGIN_DB, ABSOLUTE_FLOOR_DB)
     raw = levels > threshold
     voiced = raw.copy()
+    hangover, onset = round(HANGOVER_MS / frame_ms), round(ONSET_MS / frame_ms)
+    min_silence = round(MIN_SILENCE_MS / frame_ms)
     # Hangover after and onset before every voiced frame.
     for k in np.flatnonzero(raw):
-        voiced[max(0, k - ONSET_FRAMES):k + HANGOVER_FRAMES + 1] = True
+        voiced[max(0, k - onset):k + hangover + 1] = True
     # Fill silent runs too short to be worth switching to comfort noise.
     k = 0
     n = len(voiced)
@@ -57,7 +59,7 @@ def detect_voice(samples: np.ndarray, sample_rate: int, frame_ms: float) -> np.n
         end = k
         while end < n and not voiced[end]:
             end += 1
-        if end - k < MIN_SILENCE_FRAMES and k > 0 and end < n:
+        if end - k < min_silence and k > 0 and end < n:
             voiced[k:end] = True
         k = end
     return voiced

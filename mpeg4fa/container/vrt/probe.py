@@ -3,7 +3,14 @@ per stream, header size (ffprobe-like dict)."""
 
 from __future__ import annotations
 
-from mpeg4fa.container.vrt.packets import MAGIC, PACKET_OVERHEAD, MediaPacket, UnknownPacket
+from mpeg4fa.container.vrt.packets import (
+    FAP_FLAG_NO_START_CODE,
+    FBA_PLANE_START_CODE,
+    MAGIC,
+    PACKET_OVERHEAD,
+    MediaPacket,
+    UnknownPacket,
+)
 from mpeg4fa.container.vrt.reader import read_vrt
 from mpeg4fa.probe import Prober
 
@@ -27,10 +34,14 @@ def _probe(path: str, show_frames: bool) -> dict:
                         "duration": s.duration})
     if talk.faps is not None:
         f = talk.faps
+        # Bytes as stored: without the implied FBA plane start codes when flagged.
+        stored = f.payload_bytes
+        if vrt.info.fap_flags & FAP_FLAG_NO_START_CODE:
+            stored -= len(FBA_PLANE_START_CODE) * len(f.units)
         streams.append({"index": len(streams), "type": "data", "codec": f.codec,
                         "frame_rate": f.frame_rate, "frames": len(f.units),
-                        "bytes": f.payload_bytes,
-                        "bitrate": round(8 * f.payload_bytes / seconds),
+                        "bytes": stored, "access_unit_bytes": f.payload_bytes,
+                        "bitrate": round(8 * stored / seconds),
                         "duration": f.duration_ms / 1000})
     payload = sum(s["bytes"] for s in streams)
     media_bytes = sum(e.size for e in media)

@@ -1,8 +1,9 @@
 // FAP frame → deformed and rotated meshes of the 2½-D head, the browser side of
 // mpeg4fa/animation/animator.py (FaceAnimator.meshes). The server sends the head's animation
-// rig (mpeg4fa/web/rig.py: control vertices, the linear FAP → control map, pupils, RBF field
-// memberships, mouth cavity, camera); the RBF influence matrices, the image-plane grid and the
-// rotation weights are recomputed here with the Python decoder's arithmetic.
+// rig (mpeg4fa/web/rig.py: control vertices, the linear FAP → control map, lid closure and
+// pupils, RBF field memberships, mouth cavity, camera); the RBF influence matrices, the
+// image-plane grid and the rotation weights are recomputed here with the Python decoder's
+// arithmetic.
 
 import { apply, influence } from "./rbf.js";
 
@@ -194,8 +195,17 @@ export class FaceAnimator {
         out[3 * c + 2] += x * dz;
       }
     }
-    // the pupils turn with the eyeballs within the lid opening (the non-linear term)
+    // the two non-linear terms of FaceAnimator.control_displacements (mpeg4fa/animation/rig.py)
     for (const eye of this.rig.eyes) {
+      // lid closure: past closure (s > 1, the lids overlap) the middle row stays on the
+      // lid-to-lid segment, where the linear map would carry it on by (1 − s)·offset
+      const s = (out[3 * eye.bottom + 1] - out[3 * eye.top + 1]) / eye.gap;
+      if (s > 1) {
+        eye.middle.forEach((c, i) => {
+          for (let a = 0; a < 3; a++) out[3 * c + a] += (s - 1) * eye.middleOffset[3 * i + a];
+        });
+      }
+      // the pupils turn with the eyeballs within the lid opening
       const [sy] = sincos(values[eye.yawFap] * this.au);
       const [sp] = sincos(values[eye.pitchFap] * this.au);
       const gap = Math.max(eye.topY + out[3 * eye.top + 1] - eye.bottomY

@@ -1,0 +1,80 @@
+"""FaceAnimator.rig(): the exported deformation rig describes what the animator does."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mpeg4fa.animation import FaceAnimator
+from mpeg4fa.fdp.fapu import ANGLE_UNIT
+from mpeg4fa.fdp.head_model import default_head
+
+
+@pytest.fixture(scope="module")
+def anim() -> FaceAnimator:
+    return FaceAnimator(default_head())
+
+
+def test_fields_and_controls_cover_every_vertex_and_cavity_point_once(anim):
+    rig = anim.rig()
+    n = len(anim.neutral)
+    assert np.array_equal(rig.controls, np.unique(rig.controls))
+    count = np.zeros(n, int)
+    count[rig.controls] += 1
+    cavity = np.zeros(len(rig.cavity_points), int)
+    for f in rig.fields:
+        count[f.targets] += 1
+        assert f.controls.max() < len(rig.controls)
+        if f.cavity is not None:
+            cavity += f.cavity
+            assert 0.0 < f.follow <= 1.0
+    assert (count == 1).all()
+    assert (cavity == 1).all()
+    np.testing.assert_allclose(rig.cavity_points, anim.deform(np.zeros(68))[1], atol=1e-12)
+    # a copy: changing it leaves the animator alone
+    rig.controls[:] = 0
+    assert anim.rig().controls.any()
+
+
+def test_eye_rows_match_the_feature_points(anim):
+    rig, fp = anim.rig(), anim.head.feature_points
+    for eye, (pupil, top, bottom) in zip(rig.eyes, (("3.5", "3.1", "3.3"),
+                                                    ("3.6", "3.2", "3.4")), strict=True):
+        assert [rig.controls[eye.pupil], rig.controls[eye.top], rig.controls[eye.bottom]] == \
+            [fp[pupil], fp[top], fp[bottom]]
+        assert eye.pupil in eye.middle
+        assert eye.middle_offset.shape == (len(eye.middle), 3)
+        y = anim.neutral[rig.controls, 1]
+        assert eye.gap == y[eye.top] - y[eye.bottom] > 0
+
+
+def test_pupil_limits_are_the_ones_applied(anim):
+    rig = anim.rig()
+    for eye in rig.eyes:
+        v = np.zeros(68)
+        v[eye.yaw_fap] = 0.5 / ANGLE_UNIT  # r·sin(0.5 rad) is past the limit
+        d = anim.control_displacements(v)[eye.pupil]
+        assert d[0] == rig.pupil_limit_x * eye.half_width
+        v[eye.pitch_fap] = -0.5 / ANGLE_UNIT
+        d = anim.control_displacements(v)[eye.pupil]
+        assert d[1] == pytest.approx(rig.pupil_limit_y * eye.gap, abs=1e-12)
+        v[eye.pitch_fap] = 0.02 / ANGLE_UNIT  # within: the eyeball radius
+        d = anim.control_displacements(v)[eye.pupil]
+        assert d[1] == pytest.approx(-rig.eyeball_radius * np.sin(0.02), abs=1e-12)
+
+
+def test_displacements_are_linear_until_the_lids_overlap_then_clamped(anim):
+    """The rig's documented model: linear in the FAP values, except that past closure
+    (s > 1) the middle row gains (s − 1)·middle_offset over the linear extrapolation."""
+    rig = anim.rig()
+    closed = np.zeros(68)
+    closed[18:22] = 512.0  # each lid half way: s = 1 in both eyes (1024 IRISD = the gap)
+    at_closure = anim.control_displacements(closed)
+    for s in (1.0, 1.5, 2.5):
+        d = anim.control_displacements(s * closed)
+        want = s * at_closure
+        for eye in rig.eyes:
+            want[eye.middle] += (s - 1.0) * eye.middle_offset
+        np.testing.assert_allclose(d, want, rtol=0, atol=1e-9)
+    past = anim.control_displacements(2.0 * closed)
+    assert np.abs(past - 2.0 * at_closure).max() > 0.1  # the clamp is not a no-op
