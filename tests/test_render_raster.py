@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from mpeg4fa.render import (
     Camera,
@@ -282,3 +284,21 @@ def test_cached_layers_give_the_same_pixels():
         assert np.array_equal(render([folded], cam, 40, 40, cache=cache),
                               render([folded], cam, 40, 40))
     assert cache.hits == 0
+
+
+@settings(max_examples=60, deadline=None)
+@given(coords=st.lists(st.floats(-1e7, 1e7, allow_nan=False), min_size=9, max_size=9),
+       uvs=st.lists(st.floats(-5, 5, allow_nan=False), min_size=6, max_size=6),
+       persp=st.booleans())
+def test_any_triangle_renders_without_error(coords, uvs, persp):
+    # Arbitrary geometry (huge, degenerate, behind the eye, uv far outside [0, 1]) must draw
+    # without an error, stay inside the frame, and give the same bits twice.
+    rng = np.random.default_rng(5)
+    tex = rng.integers(0, 256, (5, 7, 3), dtype=np.uint8)
+    mesh = TexturedMesh(np.reshape(coords, (3, 3)), [[0, 1, 2]], np.reshape(uvs, (3, 2)), tex,
+                        rng.integers(0, 256, (5, 7), dtype=np.uint8))
+    cam = (Camera.perspective((0, 0, 50), (0, 0, 0), near=0.5) if persp
+           else Camera.orthographic((0, 0, 50), (0, 0, 0), height=100.0))
+    a = render([mesh], cam, 24, 18, background=(1, 2, 3))
+    assert a.shape == (18, 24, 3) and a.dtype == np.uint8
+    assert np.array_equal(a, render([mesh], cam, 24, 18, background=(1, 2, 3)))
