@@ -109,3 +109,13 @@ def test_demo_writes_the_three_files(tmp_path, capsys):
     for name in ("demo.vrt", "demo.asf", "demo.mp4"):
         assert (tmp_path / name).stat().st_size == report["files"][str(tmp_path / name)]["bytes"]
     assert report["duration"] == pytest.approx(5.1, abs=0.1)
+
+
+@pytest.mark.parametrize("mode", ["dct", "raw"])
+def test_other_fap_modes(clip, tmp_path, mode):
+    res = talk(clip, [tmp_path / "m.vrt"], mode=mode)
+    carried = read_talk(tmp_path / "m.vrt").faps
+    assert carried.codec == mode
+    decoded = fap_sequence(carried)
+    assert len(decoded) == len(res.sequence)
+    assert (decoded.viseme[:, 0] == res.sequence.viseme[:, 0]).mean() > 0.9

@@ -12,6 +12,7 @@ from PIL import Image
 from mpeg4fa.container.talk import FapTrack, FapUnit, HeadAssets
 from mpeg4fa.errors import Mpeg4faError
 from mpeg4fa.fap.codecs import decode_any
+from mpeg4fa.fap.dct_coder import encode_dct_fba_packets
 from mpeg4fa.fap.fba_encoder import encode_fba_packets
 from mpeg4fa.fap.fba_syntax import FBA_OBJECT_END_CODE
 from mpeg4fa.fap.raw import encode_raw_frames
@@ -19,7 +20,7 @@ from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fdp.head_model import HeadModel
 
 #: FAP codecs the muxers can packetise one access unit per frame.
-PACKETISED_FAP_CODECS: tuple[str, ...] = ("arith", "raw")
+PACKETISED_FAP_CODECS: tuple[str, ...] = ("arith", "dct", "raw")
 #: Our choice for the carried texture: longest side 256 pixels (the paper's 256×256
 #: texture budget), JPEG quality 80.
 TEXTURE_SIDE = 256
@@ -31,10 +32,12 @@ class PayloadError(Mpeg4faError, ValueError):
 
 
 def fap_track(seq: FapSequence, codec: str = "arith") -> FapTrack:
-    """Encode ``seq`` as one access unit per frame: FBA arithmetic packets (config = the
-    5-byte decoder configuration) or raw FAP packets (config = the 16-byte raw header)."""
+    """Encode ``seq`` as one access unit per frame: FBA arithmetic or DCT packets (config =
+    the 5-byte decoder configuration) or raw FAP packets (config = the 16-byte raw header)."""
     if codec == "arith":
         config, packets = encode_fba_packets(seq)
+    elif codec == "dct":
+        config, packets = encode_dct_fba_packets(seq)
     elif codec == "raw":
         config, packets = encode_raw_frames(seq)
     else:

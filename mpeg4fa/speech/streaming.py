@@ -177,7 +177,8 @@ class StreamingLipSync:
             return []
         horizon = first / self.fps - KEEP
         self._done = [p for p in self._done if p.end > horizon]
-        phones = self._done + self._phones_of_utterance()
+        # only the phones near the new frames matter (keeps the work per chunk bounded)
+        phones = [p for p in self._done + self._phones_of_utterance() if p.end > horizon]
         if self._rec.quiet_floor_db is not None:
             phones = quiet_to_silence(phones, self._energy, self._rec.quiet_floor_db,
                                       time_offset=self._rec.time_offset,
