@@ -168,3 +168,18 @@ def test_long_stream_restarts_utterances_and_stays_bounded(rec):
     labels = frame_labels(phones, math.ceil(len(audio) / 160))
     pred = np.repeat(dominant_visemes(seq), 2)
     assert score(pred, labels).accuracy > 0.3
+
+
+def test_cli_prints_timed_phones(tmp_path, capsys):
+    u = UTTS["us_f3_140_09"]
+    out = tmp_path / "p.fap"
+    assert main(["lipsync", str(DATA / u["file"]), "--text", u["text"], "--fps", "100",
+                 "--phones", "-o", str(out)]) == 0
+    timed = json.loads(capsys.readouterr().out)
+    seq = read_fap(out)
+    assert timed["visemes"][-1][2] <= len(seq) / 100 + 0.05
+    table = viseme_table("en")
+    spoken = [table.viseme(p) for p, _, _ in timed["phones"] if p != "SIL"]
+    assert spoken[:3] == [10, 9, 8]  # "Our new ...": AW, R or ER, N
+    starts = [s for _, s, _ in timed["visemes"]]
+    assert starts == sorted(starts)

@@ -62,6 +62,8 @@ def run(args: argparse.Namespace) -> int:
         from mpeg4fa.fap.fba_encoder import encode_fba
         args.output.write_bytes(encode_fba(seq))
     if args.phones:
-        print(json.dumps({"phones": seq.meta["phones"], "visemes": seq.meta["visemes"]},
-                         indent=1))
+        def rows(items: list[tuple]) -> list[list]:
+            return [[label, round(start, 4), round(end, 4)] for label, start, end in items]
+        print(json.dumps({"phones": rows(seq.meta["phones"]),
+                          "visemes": rows(seq.meta["visemes"])}))
     return 0
