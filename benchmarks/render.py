@@ -52,7 +52,7 @@ def _timed(n_frames: int, turning: bool) -> tuple[float, dict[int, float], int]:
     frames = workload(n_frames, turning)
     renderer.frame(frames[0])  # numba compilation / cache load outside the timing
     t0 = time.process_time()
-    meshes = [renderer.animator.meshes(f) for f in frames]
+    meshes = [renderer.animator.meshes(f, split_plane=True) for f in frames]
     deform_ms = (time.process_time() - t0) / n_frames * 1000
     raster_ms = {}
     for size in SIZES:

@@ -24,6 +24,7 @@ from mpeg4fa.container.vrt.writer import header_packets, mux_vrt
 from mpeg4fa.errors import Mpeg4faError
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fdp.head_model import HeadModel, default_head, load_head
+from mpeg4fa.probe import probe
 from mpeg4fa.speech.audio import load_audio
 from mpeg4fa.speech.coarticulation import EmotionSpan
 from mpeg4fa.speech.codecs import decode_speech, encode_speech
@@ -119,31 +120,43 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
     head_packets = header_packets(container)
     header = len(FileHeader(len(head_packets)).render()) + sum(
         len(p.render()) for p in head_packets)
-    speech_bytes = track.payload_bytes
-    fap_bytes = container.faps.payload_bytes
     report.update({
         "duration": duration, "frames": len(seq), "frame_rate": fps, "fap_mode": mode,
         "speech_codec": speech_codec,
-        "speech_kbits": 8 * speech_bytes / duration / 1000,
-        "fap_kbits": 8 * fap_bytes / duration / 1000,
+        "speech_kbits": 8 * track.payload_bytes / duration / 1000,
+        # FAP units as coded; the containers carry them without their plane start codes
+        # where the format signals packet boundaries (see the per-file figures).
+        "fap_kbits": 8 * container.faps.payload_bytes / duration / 1000,
         "header_bytes": header,
         "paper": {"total_kbits": PAPER_KBITS, "header_kb": PAPER_HEADER_KB},
         "files": {},
     })
     result = TalkResult(seq, container, head_model, report=report)
     for p in paths:
-        suffix = p.suffix.lower()
-        if suffix == ".mp4":
+        if p.suffix.lower() == ".mp4":
             _write_mp4(result, p, background, size, progress)
-        else:
-            data = mux_vrt(container) if suffix == ".vrt" else mux_asf(container)
-            p.write_bytes(data)
-            result.outputs[str(p)] = len(data)
-            report["files"][str(p)] = {
-                "bytes": len(data), "total_kbits": 8 * len(data) / duration / 1000,
-                "overhead_kbits": 8 * (len(data) - speech_bytes - fap_bytes - header)
-                / duration / 1000}
+            continue
+        data = mux_vrt(container) if p.suffix.lower() == ".vrt" else mux_asf(container)
+        p.write_bytes(data)
+        result.outputs[str(p)] = len(data)
+        report["files"][str(p)] = _container_figures(p, duration)
+    carried = [f for f in report["files"].values() if "fap_kbits" in f]
+    if carried:
+        report["fap_kbits"] = carried[0]["fap_kbits"]
     return result
+
+
+def _container_figures(path: Path, duration: float) -> dict:
+    """What a written VRT/ASF file carries, as its prober reports it (kbit/s over the talk's
+    duration; *media* is everything but the one-off header)."""
+    info = probe(path)
+    streams = {s["type"]: s for s in info["streams"]}
+    size = info["size"]
+    return {"bytes": size, "header_bytes": info["header_bytes"],
+            "speech_kbits": streams["audio"]["bitrate"] / 1000,
+            "fap_kbits": streams["data"]["bitrate"] / 1000,
+            "media_kbits": 8 * (size - info["header_bytes"]) / duration / 1000,
+            "total_kbits": 8 * size / duration / 1000}
 
 
 def paper_faps(seq: FapSequence) -> FapSequence:
@@ -168,12 +181,15 @@ def _write_mp4(result: TalkResult, path: Path, background: str | Path | None, si
     t0 = time.perf_counter()
     with Mp4Writer(path, size, size, decoded.frame_rate, audio) as sink:
         for i, picture in enumerate(renderer.frames(decoded)):
+            if i == 1:  # time from the second frame: the first one compiles the kernels
+                t0 = time.perf_counter()
             sink.write(picture)
             if progress is not None:
                 progress("render", i + 1, len(decoded))
     seconds = time.perf_counter() - t0
     result.outputs[str(path)] = path.stat().st_size
-    result.report["render_fps"] = len(decoded) / seconds if seconds > 0 else float("inf")
+    # Frames per second of rendering plus H.264 encoding, wall clock.
+    result.report["render_fps"] = (len(decoded) - 1) / seconds if seconds > 0 else 0.0
     result.report["files"][str(path)] = {"bytes": path.stat().st_size, "frames": len(decoded),
                                          "size": size}
 

@@ -12,7 +12,7 @@ from mpeg4fa.errors import FapRangeError
 from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, VisemeParams
 from mpeg4fa.fdp.generic_head import generic_head
 from mpeg4fa.fdp.head_model import REGIONS, default_head
-from mpeg4fa.render import Camera, render
+from mpeg4fa.render import Camera, RenderCache, render
 
 
 @pytest.fixture(scope="module")
@@ -146,6 +146,34 @@ def test_head_rotation_about_the_neck_joint(anim):
     # +pitch nods down, +roll tilts the top of the head to the face's right
     assert (rotation_matrix(0.2, 0, 0) @ [0, 0, 1])[1] < 0
     assert (rotation_matrix(0, 0, 0.2) @ [0, 1, 0])[0] < 0
+
+
+def test_split_plane_gives_the_same_pictures_and_keeps_its_unmoving_part(anim):
+    """With split_plane the image plane is its unmoving part (the same mesh every frame, so
+    RenderCache composites it while the head turns) and the rest; pixels equal the whole
+    plane drawn as one mesh, folds of the turned plane over its still part included."""
+    cam = default_camera(anim.head)
+    cache = RenderCache()
+    still = None
+    for pitch, yaw, roll in ((0, 0, 0), (-8000, 30000, 4000), (42000, 43000, 45000),
+                             (-58000, 0, 56000), (0, -30000, 0)):
+        vals = _vals(f3=300, f19=400, f48=pitch, f49=yaw, f50=roll)
+        whole = anim.meshes(values=vals)
+        split = anim.meshes(values=vals, split_plane=True)
+        assert len(split) == 4
+        for a, b in zip(split[2:], whole[1:], strict=True):
+            assert a.vertices.tobytes() == b.vertices.tobytes()
+        assert still is None or split[0] is still
+        still = split[0]
+        assert len(split[0].triangles) + len(split[1].triangles) == len(whole[0].triangles)
+        moved = (whole[0].vertices != anim._plane_neutral.astype(np.float32)).any(axis=1)
+        assert moved.any() == bool(pitch or yaw or roll)
+        unmoved = {tuple(p) for p in whole[0].vertices[~moved].tolist()}
+        assert all(tuple(p) in unmoved for p in split[0].vertices.tolist())
+        for size in (256, 512):
+            assert np.array_equal(render(split, cam, size, size, cache=cache),
+                                  render(whole, cam, size, size))
+    assert cache.hits >= 6  # the unmoving part, composited from its recorded layer
 
 
 def test_frames_are_reproducible(anim):

@@ -18,7 +18,12 @@ Pipeline for one frame:
 
 :meth:`FaceAnimator.meshes` returns, in draw order, the image plane (a 16-pixel grid carrying
 the photo and its alpha table), the mouth cavity (a grid behind the lips with a procedural
-teeth texture, seen only when the lips part) and the mask.
+teeth texture, seen only when the lips part) and the mask. With ``split_plane`` the image plane
+comes as two meshes: its unmoving part (triangles whose three vertices have rotation weight 0:
+the body and the sides of the neck), one and the same :class:`TexturedMesh` every frame, and
+the rest; a :class:`mpeg4fa.render.RenderCache` then composites the unmoving part from its
+recorded fragments while the head turns. The pictures are the same either way
+(tests/test_render_golden.py).
 """
 
 from __future__ import annotations
@@ -157,6 +162,31 @@ class _Eye:
 
     def vertices(self) -> set[int]:
         return set(self.middle.tolist()) | set(self.upper.tolist()) | set(self.lower.tolist())
+
+
+@dataclass(frozen=True)
+class _Weights:
+    """Quantised rotation weights of a point set: the points that move (weight > 0) and
+    their weights in steps of 1/WEIGHT_STEPS."""
+
+    moving: np.ndarray
+    steps: np.ndarray
+
+    @classmethod
+    def of(cls, steps: np.ndarray) -> _Weights:
+        moving = np.flatnonzero(steps)
+        return cls(moving, steps[moving])
+
+
+def _sub_mesh(points: np.ndarray, triangles: np.ndarray, uv: np.ndarray, head: HeadModel
+              ) -> tuple[TexturedMesh, np.ndarray]:
+    """The image-plane mesh of ``triangles`` alone (vertices renumbered in their order) and
+    the plane vertices it uses."""
+    used = np.unique(triangles)
+    renumber = np.zeros(len(points), dtype=np.int64)
+    renumber[used] = np.arange(len(used))
+    return TexturedMesh(points[used], renumber[triangles], uv[used], head.texture,
+                        head.alpha), used
 
 
 def _one_ring(triangles: np.ndarray, v: int) -> np.ndarray:
@@ -363,8 +393,8 @@ class FaceAnimator:
         neck = head.regions == NECK
         self._neck_bottom_y = float(v[:, 1].min())
         self._neck_half = float(np.abs(v[neck, 0]).max()) if neck.any() else 40.0
-        self._w_mask = self._weights(v[:, :2])
-        self._w_cavity = self._weights(self._cavity_neutral[:, :2])
+        self._w_mask = _Weights.of(self._weights(v[:, :2]))
+        self._w_cavity = _Weights.of(self._weights(self._cavity_neutral[:, :2]))
 
     def _setup_plane(self) -> None:
         head = self.head
@@ -381,7 +411,20 @@ class FaceAnimator:
         a, b, c, d = idx[:-1, :-1], idx[:-1, 1:], idx[1:, :-1], idx[1:, 1:]
         self._plane_tris = np.concatenate([np.stack([a, c, b], -1).reshape(-1, 3),
                                            np.stack([b, c, d], -1).reshape(-1, 3)])
-        self._w_plane = self._weights(xy)
+        weights = self._weights(xy)
+        self._w_plane = _Weights.of(weights)
+        # the unmoving part: weight 0 at all three corners, so never rotated
+        still = (weights[self._plane_tris] == 0).all(axis=1)
+        # the unmoving triangles first: drawn one after the other, the two parts are then
+        # exactly the whole plane drawn as one mesh (the rasteriser fills triangles in order)
+        self._plane_tris = np.concatenate([self._plane_tris[still], self._plane_tris[~still]])
+        n_still = int(still.sum())
+        self._plane_still = _sub_mesh(self._plane_neutral, self._plane_tris[:n_still],
+                                      self._plane_uv, head)[0]
+        moving, used = _sub_mesh(self._plane_neutral, self._plane_tris[n_still:], self._plane_uv,
+                                 head)
+        self._plane_moving = (self._plane_neutral[used], _Weights.of(weights[used]),
+                              moving.triangles, moving.uv)
 
     # -- per frame ------------------------------------------------------------------------
     def low_level(self, frame: FapFrame | None) -> np.ndarray:
@@ -493,20 +536,25 @@ class FaceAnimator:
         t = np.arange(WEIGHT_STEPS + 1) / WEIGHT_STEPS
         return rotation_matrices(angles[0] * t, angles[1] * t, angles[2] * t)
 
-    def _rotate(self, points: np.ndarray, weights: np.ndarray, rotations: np.ndarray | None
+    def _rotate(self, points: np.ndarray, weights: _Weights, rotations: np.ndarray | None
                 ) -> np.ndarray:
-        """Rotate ``points`` about the neck joint by their weight of the head rotation."""
+        """Rotate ``points`` about the neck joint by their weight of the head rotation; points
+        of weight 0 keep their exact coordinates."""
         if rotations is None:
             return points
-        r = rotations[weights]
+        r = rotations[weights.steps]
         joint = self.head.neck_joint.astype(np.float64)
-        q = points - joint
+        q = points[weights.moving] - joint
+        out = points.copy()
         # a fixed-order 3×3 product, elementwise (reproducible bits)
-        return joint + (q[:, :1] * r[:, :, 0] + q[:, 1:2] * r[:, :, 1] + q[:, 2:3] * r[:, :, 2])
+        out[weights.moving] = joint + (q[:, :1] * r[:, :, 0] + q[:, 1:2] * r[:, :, 1]
+                                       + q[:, 2:3] * r[:, :, 2])
+        return out
 
-    def meshes(self, frame: FapFrame | None = None,
-               values: np.ndarray | None = None) -> list[TexturedMesh]:
-        """Image plane, mouth cavity and mask for one frame (or 68 ``values``), in draw order."""
+    def meshes(self, frame: FapFrame | None = None, values: np.ndarray | None = None, *,
+               split_plane: bool = False) -> list[TexturedMesh]:
+        """Image plane, mouth cavity and mask for one frame (or 68 ``values``), in draw order;
+        with ``split_plane`` the plane is two meshes, its unmoving part first (module doc)."""
         vals = self.low_level(frame) if values is None else np.asarray(values, np.float64)
         if vals.shape != (NUM_FAPS,) or not np.isfinite(vals).all():
             raise AnimationError(f"need 68 finite FAP values, got shape {vals.shape}")
@@ -514,10 +562,17 @@ class FaceAnimator:
         rot = self._rotations(vals)
         mask_v = self._rotate(mask_v, self._w_mask, rot)
         cav_v = self._rotate(cav_v, self._w_cavity, rot)
-        plane_v = self._rotate(self._plane_neutral, self._w_plane, rot)
         head = self.head
-        return [
-            TexturedMesh(plane_v, self._plane_tris, self._plane_uv, head.texture, head.alpha),
+        if split_plane:
+            points, weights, tris, uv = self._plane_moving
+            planes = [self._plane_still,
+                      TexturedMesh(self._rotate(points, weights, rot), tris, uv, head.texture,
+                                   head.alpha)]
+        else:
+            plane_v = self._rotate(self._plane_neutral, self._w_plane, rot)
+            planes = [TexturedMesh(plane_v, self._plane_tris, self._plane_uv, head.texture,
+                                   head.alpha)]
+        return planes + [
             TexturedMesh(cav_v, self._cavity_tris, self._cavity_uv, self._cavity_texture),
             TexturedMesh(mask_v, head.triangles, head.uv, head.texture),
         ]

@@ -66,15 +66,17 @@ def print_report(report: dict, as_json: bool) -> None:
     table.add_row("header (head model, texture, alpha)",
                   f"{report['header_bytes'] / 1000:.1f} KB", f"{paper['header_kb']:g} KB")
     for path, info in report["files"].items():
-        if "total_kbits" in info:
-            table.add_row(path, f"{info['bytes']} B, {info['total_kbits']:.2f} kbit/s in all",
-                          "")
+        if "media_kbits" in info:
+            table.add_row(path, f"{info['bytes']} B: speech {info['speech_kbits']:.2f} + FAPs "
+                                f"{info['fap_kbits']:.2f} + framing = {info['media_kbits']:.2f} "
+                                f"kbit/s, header {info['header_bytes'] / 1000:.1f} KB", "")
         else:
             table.add_row(path, f"{info['bytes']} B, {info['frames']} frames "
                                 f"{info['size']}×{info['size']}", "")
     table.add_row("lip sync time", f"{report['lipsync_seconds']:.2f} s", "")
     if "render_fps" in report:
-        table.add_row("render speed", f"{report['render_fps']:.0f} frames/s", "20 fps (software)")
+        table.add_row("render + H.264 speed", f"{report['render_fps']:.0f} frames/s",
+                      "20 fps (software)")
     Console().print(table)
 
 

@@ -37,14 +37,15 @@ class FaceRenderer:
         self.animator = FaceAnimator(head)
         self.camera = camera if camera is not None else default_camera(head)
         self.background = make_background(background, self.width, self.height)
-        # the image plane is the same frame after frame while the head does not turn
+        # the image plane (with split_plane: its unmoving part even while the head turns) is
+        # the same frame after frame, so it is composited from recorded fragments
         self.cache = RenderCache()
 
     def frame(self, frame: FapFrame | None = None, values: np.ndarray | None = None
               ) -> np.ndarray:
         """The ``(height, width, 3)`` uint8 picture of one FAP frame (or 68 FAPU values;
         ``None`` for the neutral face)."""
-        meshes = self.animator.meshes(frame, values)
+        meshes = self.animator.meshes(frame, values, split_plane=True)
         return render(meshes, self.camera, self.width, self.height, self.background,
                       cache=self.cache)
 

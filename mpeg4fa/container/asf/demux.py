@@ -35,6 +35,7 @@ from mpeg4fa.container.asf.objects import (
 )
 from mpeg4fa.container.asf.packets import DataPacket
 from mpeg4fa.container.talk import FapTrack, FapUnit, Talk
+from mpeg4fa.container.vrt.packets import FAP_FLAG_NO_START_CODE, FBA_PLANE_START_CODE
 from mpeg4fa.container.vrt.reader import parse_header_packets
 from mpeg4fa.speech.codecs import (
     G723_FRAME,
@@ -271,24 +272,28 @@ def _talk(asf: AsfFile, path: str) -> Talk:
         elif stream.stream_type == guids.COMMAND_MEDIA and talk.faps is None:
             codec = info.fap_codec if info and info.fap_codec else "raw"
             rate = info.fap_rate_num / info.fap_rate_den if info and info.fap_codec else 25.0
-            units = [FapUnit(round(o.pts_ms * rate / 1000), o.data) for o in objects]
+            # Stream info FAP flags bit 0: the objects leave out the FBA plane start code.
+            start = FBA_PLANE_START_CODE if info and info.fap_flags & FAP_FLAG_NO_START_CODE \
+                else b""
+            units = [FapUnit(round(o.pts_ms * rate / 1000), start + o.data) for o in objects]
             talk.faps = FapTrack(codec, rate, units, info.fap_config if info else b"")
     return talk
 
 
 def _speech(objects: list[MediaObject], info, fmt: WaveFormat, path: str) -> SpeechTrack:
     frames: list[SpeechFrame] = []
+    slots = 0
     for obj in objects:
         try:
             parts = split_g723(obj.data)
         except SpeechCodecError as exc:
             raise AsfError(f"G.723.1 object at {obj.pts_ms} ms: {exc}", path=path,
                            offset=obj.offset) from None
+        # An object may hold several frames on consecutive slots (ours hold 8).
         first = round(obj.pts_ms / 30)
         frames += [SpeechFrame(first + k, f) for k, f in enumerate(parts)
                    if f != G723_UNTRANSMITTED]
-    slots = max((f.index for f in frames), default=-1) + 1
-    slots = max(slots, max((round(o.pts_ms / 30) + 1 for o in objects), default=0))
+        slots = max(slots, first + len(parts))
     if info is not None and info.speech_codec == "g723_1":
         return SpeechTrack("g723_1", 8000, 30, info.speech_samples, info.speech_bitrate,
                            frames, info.speech_config)

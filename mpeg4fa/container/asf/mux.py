@@ -2,11 +2,13 @@
 
 FFmpeg's own ASF muxer cannot write a non-audio/video stream (facts §0.1), so this writer
 is ours. Stream 1 is the G.723.1 speech (Audio Media, WAVEFORMATEX tag 0x0042, one media
-object per 30 ms slot, untransmitted slots as the 1-byte frame 0x03 so that FFmpeg decodes
-the full duration); stream 2 is the FAP stream (Command Media: FFmpeg exposes it as a data
-stream), one media object per FAP access unit. The head assets and stream info travel in
-our Talk header object. Objects under 256 bytes go into compressed payloads (one length
-byte each); larger ones into normal payloads, fragmented across packets when needed.
+object per 8 slots of 30 ms, untransmitted slots as the 1-byte frame 0x03 so that FFmpeg
+decodes the full duration); stream 2 is the FAP stream (Command Media: FFmpeg exposes it as
+a data stream), one media object per FAP access unit, without its FBA plane start code when
+the stream info says so. The head assets and stream info travel in our Talk header object.
+Objects under 256 bytes go into compressed payloads (one length byte each); larger ones
+into normal payloads, fragmented across packets when needed. The packet size is computed
+from the talk so that the last packet is nearly full.
 """
 
 from __future__ import annotations
@@ -37,31 +39,42 @@ from mpeg4fa.container.asf.packets import (
     normal_payload,
 )
 from mpeg4fa.container.talk import Talk
+from mpeg4fa.container.vrt.packets import FAP_FLAG_NO_START_CODE, FBA_PLANE_START_CODE
 from mpeg4fa.container.vrt.writer import header_packets
 from mpeg4fa.speech.codecs import g723_slot_stream
 
 SPEECH_STREAM = 1
 FAP_STREAM = 2
-#: Our choice of packet size: large enough that the 63-payload limit rarely bites at these
-#: rates, small enough that the last packet's padding stays small.
-DEFAULT_PACKET_SIZE = 2048
+#: Our choice: a computed packet size holds about this much of the talk, so that the fixed
+#: packet and payload headers cost < 1 % at 6-8 kbit/s while a packet still arrives in
+#: under a second on a 56 kbit/s link.
+PACKET_MS = 4000
+MIN_PACKET_SIZE, MAX_PACKET_SIZE = 100, 65536
+#: Our choice: G.723.1 slots per speech media object (8 × 30 ms = 240 ms ≤ the 255 ms a
+#: compressed payload's time delta can hold; 8 × 24 bytes ≤ the 255 bytes of a
+#: sub-payload). FFmpeg's decoder takes several frames per packet.
+SPEECH_GROUP_SLOTS = 8
 #: Presentation times include this preroll (ms). Our choice: 0, nothing needs buffering
 #: beyond the header.
 PREROLL_MS = 0
 MAX_COMPRESSED_OBJECT = 255
 
 
-def media_objects(talk: Talk) -> list[tuple[int, int, bytes]]:
-    """(pts ms, stream number, bytes) of every media object, in presentation order."""
+def media_objects(talk: Talk, strip_start_codes: bool = False) -> list[tuple[int, int, bytes]]:
+    """(pts ms, stream number, bytes) of every media object, in presentation order; FAP
+    units without their FBA plane start code if ``strip_start_codes``."""
     objects: list[tuple[int, int, bytes]] = []
     if talk.speech is not None:
         if talk.speech.codec != "g723_1":
             raise AsfError(f"{talk.speech.codec} speech cannot go into ASF: FFmpeg maps no "
                            "WAVEFORMATEX tag to it (facts §0.5); use G.723.1 or a VRT stream")
-        objects += [(k * talk.speech.frame_ms, SPEECH_STREAM, data)
-                    for k, data in enumerate(g723_slot_stream(talk.speech))]
+        slots = g723_slot_stream(talk.speech)
+        objects += [(k * talk.speech.frame_ms, SPEECH_STREAM,
+                     b"".join(slots[k:k + SPEECH_GROUP_SLOTS]))
+                    for k in range(0, len(slots), SPEECH_GROUP_SLOTS)]
     if talk.faps is not None:
-        objects += [(talk.faps.pts_ms(u), FAP_STREAM, u.data) for u in talk.faps.units]
+        cut = len(FBA_PLANE_START_CODE) if strip_start_codes else 0
+        objects += [(talk.faps.pts_ms(u), FAP_STREAM, u.data[cut:]) for u in talk.faps.units]
     objects.sort(key=lambda o: (o[0], o[1]))
     return objects
 
@@ -147,28 +160,60 @@ class _Packer:
             offset += len(chunk)
 
 
+def _pack(objects: list[tuple[int, int, bytes]], packet_size: int,
+          preroll: int) -> list[DataPacket]:
+    packer = _Packer(packet_size, preroll)
+    for pts, stream, data in objects:
+        packer.add(pts, stream, data)
+    packer.flush()
+    return packer.packets
+
+
+def packet_size_for(objects: list[tuple[int, int, bytes]], duration_ms: int,
+                    preroll: int = PREROLL_MS) -> int:
+    """Our choice of packet size: the smallest that packs the objects into one packet per
+    PACKET_MS of talk, so that only a few bytes of padding are left (binary search; the
+    greedy packing needs no more packets when the size grows)."""
+    count = max(1, -(-duration_ms // PACKET_MS))
+    lo = min(MAX_PACKET_SIZE,
+             max(MIN_PACKET_SIZE, -(-sum(len(o[2]) + 1 for o in objects) // count)))
+    hi = MAX_PACKET_SIZE
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if len(_pack(objects, mid, preroll)) <= count:
+            hi = mid
+        else:
+            lo = mid + 1
+    return lo
+
+
 def _index(packets: list[DataPacket], duration_ms: int) -> SimpleIndex:
-    """One entry per second: the last packet that starts at or before that time."""
+    """Entries every whole number of seconds about one packet's duration apart (our choice:
+    finer entries would repeat packets): the last packet starting at or before each time."""
+    step = max(1000, duration_ms // max(len(packets), 1) // 1000 * 1000)
     entries = []
     p = 0
-    for t in range(0, duration_ms + 1, 1000):
+    for t in range(0, duration_ms + 1, step):
         while p + 1 < len(packets) and packets[p + 1].send_time <= t:
             p += 1
         entries.append((p, 1))
-    return SimpleIndex(10_000_000, entries)
+    return SimpleIndex(step * 10_000, entries)
 
 
-def mux_asf(talk: Talk, *, packet_size: int = DEFAULT_PACKET_SIZE,
+def mux_asf(talk: Talk, *, packet_size: int | None = None,
             preroll_ms: int = PREROLL_MS) -> bytes:
-    """The whole ASF file of ``talk``."""
-    if not 100 <= packet_size <= 65536:
-        raise AsfError(f"packet size {packet_size} outside 100..65536")
-    packer = _Packer(packet_size, preroll_ms)
-    for pts, stream, data in media_objects(talk):
-        packer.add(pts, stream, data)
-    packer.flush()
-    packets = packer.packets
+    """The whole ASF file of ``talk``; ``packet_size`` None = computed
+    (:func:`packet_size_for`)."""
+    info_packets = header_packets(talk)
+    strip = bool(info_packets[0].fap_flags & FAP_FLAG_NO_START_CODE)
+    objects = media_objects(talk, strip)
     duration = talk.duration_ms
+    if packet_size is None:
+        packet_size = packet_size_for(objects, duration, preroll_ms)
+    if not MIN_PACKET_SIZE <= packet_size <= MAX_PACKET_SIZE:
+        raise AsfError(f"packet size {packet_size} outside {MIN_PACKET_SIZE}.."
+                       f"{MAX_PACKET_SIZE}")
+    packets = _pack(objects, packet_size, preroll_ms)
     streams, bitrates = [], {}
     if talk.speech is not None:
         streams.append(StreamProperties(guids.AUDIO_MEDIA, guids.AUDIO_SPREAD, SPEECH_STREAM,
@@ -190,7 +235,7 @@ def mux_asf(talk: Talk, *, packet_size: int = DEFAULT_PACKET_SIZE,
         children.append(ContentDescription(title=talk.title))
     children += streams
     children.append(StreamBitrateProperties(bitrates))
-    children.append(TalkObject(b"".join(p.render() for p in header_packets(talk))))
+    children.append(TalkObject(b"".join(p.render() for p in info_packets)))
     header = HeaderObject(children)
     data_size = DataObjectHeader.SIZE + len(packets) * packet_size
     index = _index(packets, duration).render()
