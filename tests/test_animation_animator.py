@@ -153,7 +153,7 @@ def test_split_plane_gives_the_same_pictures_and_keeps_its_unmoving_part(anim):
     RenderCache composites it while the head turns) and the rest; pixels equal the whole
     plane drawn as one mesh, folds of the turned plane over its still part included."""
     cam = default_camera(anim.head)
-    cache = RenderCache()
+    caches = {256: RenderCache(), 512: RenderCache()}
     still = None
     for pitch, yaw, roll in ((0, 0, 0), (-8000, 30000, 4000), (42000, 43000, 45000),
                              (-58000, 0, 56000), (0, -30000, 0)):
@@ -171,9 +171,10 @@ def test_split_plane_gives_the_same_pictures_and_keeps_its_unmoving_part(anim):
         unmoved = {tuple(p) for p in whole[0].vertices[~moved].tolist()}
         assert all(tuple(p) in unmoved for p in split[0].vertices.tolist())
         for size in (256, 512):
-            assert np.array_equal(render(split, cam, size, size, cache=cache),
+            assert np.array_equal(render(split, cam, size, size, cache=caches[size]),
                                   render(whole, cam, size, size))
-    assert cache.hits >= 6  # the unmoving part, composited from its recorded layer
+    # drawn, recorded, then composited from its layer in the three frames after
+    assert [c.hits for c in caches.values()] == [3, 3]
 
 
 def test_frames_are_reproducible(anim):
