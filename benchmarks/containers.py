@@ -113,10 +113,13 @@ def measure(container: str, codec: str, faps: str = "visemes+jaw") -> dict:
             fap_bytes -= len(FBA_PLANE_START_CODE) * len(talk.faps.units)
     else:
         data = mux_asf(talk)
-        header = read_asf(data).header_bytes
+        asf = read_asf(data)
+        header = asf.header_bytes
         first = asf_first_frame(data)
-        # In ASF the untransmitted G.723.1 slots are real 1-byte media objects: payload.
-        speech_bytes = sum(len(o.data) for o in read_asf(data).objects if o.stream == 1)
+        # In ASF the untransmitted G.723.1 slots are real 1-byte frames: payload. The FAP
+        # units are stored without their plane start code (stream info FAP flags bit 0).
+        speech_bytes = sum(len(o.data) for o in asf.objects if o.stream == 1)
+        fap_bytes = sum(len(o.data) for o in asf.objects if o.stream == 2)
     media = len(data) - header
     payload = speech_bytes + fap_bytes
     return {
@@ -139,9 +142,9 @@ def main() -> None:
     args = parser.parse_args()
     results = [measure("vrt", "g723_1"), measure("vrt", "opus"), measure("asf", "g723_1"),
                measure("vrt", "g723_1", "full face")]
-    columns = ["container", "speech", "FAPs", "header KB", "total kbit/s", "media kbit/s",
-               "speech kbit/s", "FAP kbit/s", "overhead kbit/s", "overhead %",
-               "first frame s @56k"]
+    columns = ["container", "speech", "FAPs", "header KB", "total kbit/s (header incl.)",
+               "media kbit/s (header excl.)", "speech kbit/s", "FAP kbit/s",
+               "overhead kbit/s", "overhead % of payload", "first frame s @56k"]
     rows = [[r["container"], r["speech_codec"], r["faps"], r["header_bytes"] / 1000,
              r["total_kbps"], r["media_kbps"], r["speech_kbps"], r["fap_kbps"], r["overhead_kbps"],
              100 * r["overhead"], r["first_frame_s"]] for r in results]
@@ -152,13 +155,15 @@ def main() -> None:
     md = markdown_table(columns, rows) + (
         "\n\nTargets: header ≤ 30 KB (default head, texture scaled to 256 px), total ≤ 8 "
         "kbit/s for a 30 s talk (paper: 14), overhead ≤ 5 % of the media payload, first "
-        "frame ≤ 5 s through a 56 kbit/s link. *total* counts every byte of the file (header "
-        "included) over 30 s; *media* leaves the one-off header out; *overhead* is framing "
-        "bytes (packet headers, CRCs, run and length fields; for ASF payload headers and "
-        "padding) over speech + FAP payload bytes, the FAP bytes being those stored (VRT "
-        "leaves out the 4-byte FBA plane start code of every access unit, ASF keeps it); "
-        "the first-frame time is link time for the bytes read until the header and the "
-        "first media packet are parsed, plus our parse time.")
+        "frame ≤ 5 s through a 56 kbit/s link. *total* counts every byte of the file over "
+        "30 s, the one-off header (head model, texture, alpha table: its own target ≤ 30 KB) "
+        "included; *media* = speech + FAP + overhead, the header left out; *overhead* is "
+        "framing bytes (VRT: packet headers, CRCs, run headers and length tables; ASF: "
+        "packet and payload headers, sub-payload lengths, padding, Data Object header and "
+        "Simple Index) over speech + FAP payload bytes, the FAP bytes being those stored "
+        "(both containers leave out the 4-byte FBA plane start code of every access unit, "
+        "signalled in the stream info); the first-frame time is link time for the bytes "
+        "read until the header and the first media packet are parsed, plus our parse time.")
     update_section("containers", md)
 
 

@@ -3,7 +3,8 @@ split into deformation (FAPs → meshes, mpeg4fa.animation) and rasterisation
 (meshes → pixels, mpeg4fa.render).
 
 Times are CPU time of this process (``time.process_time``), i.e. one core's work, so that a
-busy shared machine does not count other processes' time. ``--json`` prints
+busy shared machine does not count other processes' time; each is the best of ``--repeat``
+passes (other processes still slow ours down through shared caches and clock). ``--json`` prints
 ``{"fps": {"256": …, "512": …, "1024": …}, "deform_ms": …, "raster_ms": {…}, …}`` (the
 still-head case; ``still_head`` and ``turning_head`` hold both).
 
@@ -44,34 +45,51 @@ def workload(n: int, turning: bool) -> list[FapFrame]:
     return frames
 
 
-def _timed(n_frames: int, turning: bool) -> tuple[float, dict[int, float], int]:
-    """Deformation ms/frame and rasterisation ms/frame per size, in the steady state: a fresh
-    layer cache per size, warmed by two frames outside the timing (for a still head that
-    records the image-plane layer once, as the first frames of a long render do)."""
+def _best_ms(work, count: int, repeat: int) -> float:
+    """CPU ms per item of ``work()`` (which does ``count`` items), best of ``repeat`` runs."""
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.process_time()
+        work()
+        best = min(best, (time.process_time() - t0) / count * 1000)
+    return best
+
+
+def _timed(n_frames: int, turning: bool, repeat: int) -> tuple[float, dict[int, float], int]:
+    """Deformation ms/frame and rasterisation ms/frame per size, in the steady state, as the
+    decoder (FaceRenderer) runs: image plane split into its unmoving part and the rest, a
+    fresh layer cache per size, warmed by two frames outside the timing (that records the
+    layers of what does not change, as the first frames of a long render do)."""
     renderer = FaceRenderer(default_head())
     frames = workload(n_frames, turning)
     renderer.frame(frames[0])  # numba compilation / cache load outside the timing
-    t0 = time.process_time()
-    meshes = [renderer.animator.meshes(f, split_plane=True) for f in frames]
-    deform_ms = (time.process_time() - t0) / n_frames * 1000
+    meshes: list = []
+
+    def deform() -> None:
+        meshes[:] = [renderer.animator.meshes(f, split_plane=True) for f in frames]
+
+    deform_ms = _best_ms(deform, n_frames, repeat)
     raster_ms = {}
     for size in SIZES:
         cache = RenderCache()
         for k in range(2):
             render(meshes[k], renderer.camera, size, size, cache=cache)
         reps = max(8, round(n_frames * (256 / size) ** 2))
-        t0 = time.process_time()
-        for k in range(reps):
-            render(meshes[k % n_frames], renderer.camera, size, size, cache=cache)
-        raster_ms[size] = (time.process_time() - t0) / reps * 1000
+
+        def draw(size: int = size, cache: RenderCache = cache, reps: int = reps) -> None:
+            for k in range(reps):
+                render(meshes[k % n_frames], renderer.camera, size, size, cache=cache)
+
+        raster_ms[size] = _best_ms(draw, reps, repeat)
     return deform_ms, raster_ms, sum(len(m.triangles) for m in meshes[0])
 
 
-def measure(n_frames: int) -> dict:
-    result: dict = {"frames": n_frames, "targets_fps": {str(s): t for s, t in TARGET_FPS.items()},
+def measure(n_frames: int, repeat: int = 3) -> dict:
+    result: dict = {"frames": n_frames, "repeat": repeat,
+                    "targets_fps": {str(s): t for s, t in TARGET_FPS.items()},
                     "machine": _report.machine()}
     for name, turning in (("still_head", False), ("turning_head", True)):
-        deform_ms, raster_ms, triangles = _timed(n_frames, turning)
+        deform_ms, raster_ms, triangles = _timed(n_frames, turning, repeat)
         result[name] = {
             "fps": {str(s): 1000.0 / (deform_ms + raster_ms[s]) for s in SIZES},
             "deform_ms": deform_ms,
@@ -89,8 +107,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print JSON only")
     parser.add_argument("--frames", type=int, default=60, help="frames per measurement")
+    parser.add_argument("--repeat", type=int, default=3, help="passes; the best counts")
     args = parser.parse_args()
-    result = measure(args.frames)
+    result = measure(args.frames, args.repeat)
     columns = ["head", "size", "fps", "deform ms", "raster ms", "target fps"]
     rows = [[name.replace("_", " "), f"{s}²", result[name]["fps"][str(s)],
              result[name]["deform_ms"], result[name]["raster_ms"][str(s)],
@@ -102,12 +121,15 @@ def main() -> None:
         _report.print_table("mpeg4fa reference decoder (default head, one core)", columns,
                             rows)
     notes = (
-        f"Default head ({result['triangles']} triangles: image plane, mouth cavity, mask), "
+        f"Default head ({result['triangles']} triangles: image plane without its fully "
+        "transparent cells, mouth cavity, mask), "
         f"perspective camera, {result['frames']} frames cycling visemes, expressions, jaw "
-        "and eyelids. *still head*: no head rotation (the image plane is composited from its "
-        "cached fragment layer, `RenderCache`, recorded before the timing); *turning head*: "
-        "a ±17° yaw every frame (the plane is rasterised every frame). CPU time of one "
-        "process (one core) on a shared 2-core machine. *deform* = FAPs → meshes "
+        "and eyelids, decoded as `FaceRenderer` does (image plane split into its unmoving "
+        "part and the rest). *still head*: no head rotation (the whole image plane is "
+        "composited from cached fragment layers, `RenderCache`, recorded before the timing); "
+        "*turning head*: a ±17° yaw every frame (the plane's unmoving part comes from its "
+        "layer, the rest is rasterised every frame). CPU time of one process (one core) on a "
+        f"shared 2-core machine, best of {result['repeat']} passes. *deform* = FAPs → meshes "
         "(mpeg4fa.animation), *raster* = meshes → pixels (mpeg4fa.render). Targets: ≥ 300 "
         "fps at 256², ≥ 30 fps at 1024² (the paper: 300 fps with OpenGL hardware, 20 fps in "
         "software).")

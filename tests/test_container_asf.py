@@ -27,7 +27,9 @@ from mpeg4fa.container.asf.objects import (
 )
 from mpeg4fa.container.asf.packets import DataPacket
 from mpeg4fa.container.talk import FapTrack, FapUnit, HeadAssets, Talk
-from mpeg4fa.speech.codecs import encode_speech
+from mpeg4fa.container.vrt.packets import FAP_FLAG_NO_START_CODE, FBA_PLANE_START_CODE
+from mpeg4fa.container.vrt.reader import parse_header_packets
+from mpeg4fa.speech.codecs import decode_speech, encode_speech
 from mpeg4fa.speech.silence import speech_like_signal
 
 
@@ -49,7 +51,19 @@ def talk() -> Talk:
 
 @pytest.fixture(scope="module")
 def asf_bytes(talk) -> bytes:
-    return mux_asf(talk)
+    # A fixed small packet size: several packets, a fragmented object, a 1 s index.
+    return mux_asf(talk, packet_size=2048)
+
+
+@pytest.fixture(scope="module")
+def fba_talk(talk) -> Talk:
+    """The talk with FBA-like units (each begins with the plane start code), some of
+    them shorter than the 6 bytes FFmpeg needs at a packet's end once stripped."""
+    rng = np.random.default_rng(5)
+    units = [FapUnit(i, FBA_PLANE_START_CODE + rng.bytes(int(rng.integers(1, 9))))
+             for i in range(0, 450)]
+    speech = encode_speech(speech_signal(seconds=18.0, pause=(6.0, 7.5)), 16000, "g723_1")
+    return Talk(speech, FapTrack("arith", 25.0, units, talk.faps.config), talk.head)
 
 
 def test_ffmpeg_opens_our_asf(tmp_path, talk, asf_bytes):
@@ -78,7 +92,8 @@ def test_our_demuxer_is_bit_exact(talk, asf_bytes):
     assert asf.talk.faps.config == talk.faps.config and asf.talk.faps.codec == "arith"
     assert asf.talk.head == talk.head and asf.talk.title == "ASF talk"
     assert asf.size == len(asf_bytes)
-    assert asf.index is not None and len(asf.index.entries) == 5
+    assert asf.index is not None and asf.index.interval == 10_000_000
+    assert len(asf.index.entries) == 5
 
 
 def test_layout_follows_the_spec(asf_bytes):
@@ -109,6 +124,47 @@ def test_objects_render_what_they_parse(asf_bytes):
         raw = asf_bytes[record.offset:record.offset + 2048]
         assert record.packet.render(2048) == raw
         assert DataPacket.parse(raw).payloads == record.packet.payloads
+
+
+def test_computed_layout_strips_start_codes_and_ffmpeg_reads_every_object(tmp_path,
+                                                                         fba_talk):
+    data = mux_asf(fba_talk)
+    asf = read_asf(data)
+    # Our demuxer puts the plane start codes back: bit-exact.
+    assert asf.talk.faps.units == fba_talk.faps.units
+    assert asf.talk.speech.frames == fba_talk.speech.frames
+    assert asf.talk.speech.num_samples == fba_talk.speech.num_samples
+    info = parse_header_packets(asf.header.find(TalkObject)[0].packets).info
+    assert info.fap_flags & FAP_FLAG_NO_START_CODE
+    # 18 s: one packet per 8 s of talk, the size computed so that little is left as padding.
+    fp = asf.file_properties
+    assert fp.packet_count == len(asf.packets) == 3
+    assert sum(fp.max_packet_size - r.packet.used() for r in asf.packets) < 200
+    speech = [o for o in asf.objects if o.stream == 1]
+    assert len(speech[0].data) == 8 * 24 and speech[1].pts_ms == 240  # 8 slots per object
+    path = tmp_path / "fba.asf"
+    path.write_bytes(data)
+    with av.open(str(path)) as c:
+        fap = [(p.pts, bytes(p)) for p in c.demux(c.streams.data[0]) if p.size]
+    # FFmpeg sees every stored unit (short ones are never the last bytes of a packet).
+    assert fap == [(fba_talk.faps.pts_ms(u), u.data[4:]) for u in fba_talk.faps.units]
+    with av.open(str(path)) as c:
+        pcm = np.concatenate([f.to_ndarray().reshape(-1) for f in c.decode(c.streams.audio[0])])
+    assert len(pcm) == fba_talk.speech.num_slots * 240
+    ref = decode_speech(fba_talk.speech)
+    assert np.array_equal(pcm / 32768, ref)  # the same frames as our slot-by-slot decoding
+
+
+@pytest.mark.parametrize("packet_size", [None, 100, 150])
+def test_ffmpeg_reads_short_last_units_of_a_fap_only_asf(tmp_path, fba_talk, packet_size):
+    talk = Talk(None, fba_talk.faps, fba_talk.head)
+    data = mux_asf(talk, packet_size=packet_size)
+    assert read_asf(data).talk.faps.units == talk.faps.units
+    path = tmp_path / "faps.asf"
+    path.write_bytes(data)
+    with av.open(str(path)) as c:
+        fap = [bytes(p) for p in c.demux(c.streams.data[0]) if p.size]
+    assert fap == [u.data[4:] for u in talk.faps.units]
 
 
 def test_our_demuxer_reads_ffmpeg_asf(tmp_path):

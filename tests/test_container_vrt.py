@@ -30,8 +30,11 @@ from mpeg4fa.container.vrt.packets import (
     FileHeader,
     MediaPacket,
     StreamInfo,
+    _Cursor,
     frame_packet,
     parse_packet,
+    read_rice_lengths,
+    rice_lengths,
 )
 from mpeg4fa.speech.codecs import SpeechFrame, SpeechTrack
 
@@ -88,7 +91,7 @@ def test_round_trip_bit_exact(codec):
 def test_layout_matches_the_spec_page():
     talk = synthetic_talk(seconds=1)
     data = mux_vrt(talk)
-    assert data[:4] == b"VRTS" and data[4] == 1 and data[5] == 0
+    assert data[:4] == b"VRTS" and data[4] == 2 and data[5] == 0
     assert struct.unpack_from("<H", data, 6)[0] == 4  # info, model, texture, alpha
     assert struct.unpack_from("<I", data, 8)[0] == zlib.crc32(data[:8])
     assert data[12:14] == b"VP" and data[14] == 0x01
@@ -242,3 +245,26 @@ def test_fba_plane_start_codes_are_not_stored():
     assert vrt.info.fap_flags == 1 and vrt.talk.faps.units == talk.faps.units
     talk.faps.codec = "raw"  # only FBA streams have plane start codes
     assert read_vrt(mux_vrt(talk)).info.fap_flags == 0
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.integers(0, 70_000), min_size=1, max_size=60))
+def test_rice_length_tables_round_trip(lengths):
+    table = rice_lengths(lengths)
+    payload = table + bytes(sum(lengths))
+    cursor = _Cursor(payload, 0, "t.vrt")
+    assert read_rice_lengths(cursor, len(lengths)) == lengths
+    assert cursor.pos == len(table)
+
+
+def test_rice_length_tables_are_short_and_bounded():
+    # Lengths a few bytes apart: 2-4 bits each instead of a LEB128 byte.
+    lengths = [31, 33, 30, 35, 32, 29, 34, 31] * 6
+    assert len(rice_lengths(lengths)) <= 2 + len(lengths) * 4 // 8
+    table = rice_lengths([5, 9, 300])
+    with pytest.raises(VrtError, match="exceed"):  # units longer than the payload
+        read_rice_lengths(_Cursor(table + bytes(100), 0, "t.vrt"), 3)
+    with pytest.raises(VrtError, match="past the payload"):  # more units than the table
+        read_rice_lengths(_Cursor(b"\x00\x00\xff", 0, "t.vrt"), 9)
+    with pytest.raises(VrtError, match="Rice parameter"):
+        read_rice_lengths(_Cursor(b"\x00\x19\x00", 0, "t.vrt"), 1)

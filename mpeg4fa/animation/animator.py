@@ -96,6 +96,23 @@ def _sincos_kernel(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return s_out, c_out
 
 
+@numba.njit(cache=True)
+def _rotate_kernel(points: np.ndarray, moving: np.ndarray, steps: np.ndarray,
+                   rotations: np.ndarray, joint: np.ndarray) -> np.ndarray:
+    """A copy of ``points`` with each row ``moving[i]`` turned by ``rotations[steps[i]]``
+    about ``joint``: a fixed-order 3×3 product (no BLAS, no fastmath: reproducible bits)."""
+    out = points.copy()
+    for i in range(moving.size):
+        p = moving[i]
+        r = rotations[steps[i]]
+        qx = points[p, 0] - joint[0]
+        qy = points[p, 1] - joint[1]
+        qz = points[p, 2] - joint[2]
+        for k in range(3):
+            out[p, k] = joint[k] + (qx * r[k, 0] + qy * r[k, 1] + qz * r[k, 2])
+    return out
+
+
 def _sincos(x: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
     """sin and cos (elementwise) from a fixed Taylor evaluation: IEEE basic operations in a
     fixed order, no libm, so the same bits on every machine (|x| ≤ π after reduction)."""
@@ -187,6 +204,25 @@ def _sub_mesh(points: np.ndarray, triangles: np.ndarray, uv: np.ndarray, head: H
     renumber[used] = np.arange(len(used))
     return TexturedMesh(points[used], renumber[triangles], uv[used], head.texture,
                         head.alpha), used
+
+
+def _transparent(triangles: np.ndarray, uv: np.ndarray, alpha: np.ndarray) -> np.ndarray:
+    """Triangles whose every fragment has alpha 0 (so the rasteriser draws nothing of them,
+    not even depth): all texels within two of their uv bounding box are 0. A fragment's
+    (u, v) is a convex combination of the corners' (perspective-correct interpolation, also
+    after clipping), and its bilinear footprint reaches at most one texel, plus one for the
+    rounding to 1/256, beyond the box (mpeg4fa.render.rasterizer._texel_grid)."""
+    th, tw = alpha.shape
+    u = uv[triangles, 0].astype(np.float64) * tw - 0.5
+    v = uv[triangles, 1].astype(np.float64) * th - 0.5
+    x0 = np.clip(np.floor(u.min(axis=1)).astype(np.int64) - 2, 0, tw - 1)
+    x1 = np.clip(np.floor(u.max(axis=1)).astype(np.int64) + 3, 0, tw - 1)
+    y0 = np.clip(np.floor(v.min(axis=1)).astype(np.int64) - 2, 0, th - 1)
+    y1 = np.clip(np.floor(v.max(axis=1)).astype(np.int64) + 3, 0, th - 1)
+    area = np.zeros((th + 1, tw + 1), dtype=np.int64)  # summed-area table of alpha > 0
+    area[1:, 1:] = np.cumsum(np.cumsum(alpha > 0, axis=0), axis=1)
+    count = area[y1 + 1, x1 + 1] - area[y0, x1 + 1] - area[y1 + 1, x0] + area[y0, x0]
+    return count == 0
 
 
 def _one_ring(triangles: np.ndarray, v: int) -> np.ndarray:
@@ -409,15 +445,17 @@ class FaceAnimator:
         nx, ny = len(xs), len(ys)
         idx = np.arange(nx * ny).reshape(ny, nx)
         a, b, c, d = idx[:-1, :-1], idx[:-1, 1:], idx[1:, :-1], idx[1:, 1:]
-        self._plane_tris = np.concatenate([np.stack([a, c, b], -1).reshape(-1, 3),
-                                           np.stack([b, c, d], -1).reshape(-1, 3)])
+        tris = np.concatenate([np.stack([a, c, b], -1).reshape(-1, 3),
+                               np.stack([b, c, d], -1).reshape(-1, 3)])
+        # grid cells over the photo's background (alpha 0) draw nothing in any pose: dropped
+        tris = tris[~_transparent(tris, self._plane_uv, head.alpha)]
         weights = self._weights(xy)
         self._w_plane = _Weights.of(weights)
         # the unmoving part: weight 0 at all three corners, so never rotated
-        still = (weights[self._plane_tris] == 0).all(axis=1)
+        still = (weights[tris] == 0).all(axis=1)
         # the unmoving triangles first: drawn one after the other, the two parts are then
         # exactly the whole plane drawn as one mesh (the rasteriser fills triangles in order)
-        self._plane_tris = np.concatenate([self._plane_tris[still], self._plane_tris[~still]])
+        self._plane_tris = np.concatenate([tris[still], tris[~still]])
         n_still = int(still.sum())
         self._plane_still = _sub_mesh(self._plane_neutral, self._plane_tris[:n_still],
                                       self._plane_uv, head)[0]
@@ -542,14 +580,8 @@ class FaceAnimator:
         of weight 0 keep their exact coordinates."""
         if rotations is None:
             return points
-        r = rotations[weights.steps]
-        joint = self.head.neck_joint.astype(np.float64)
-        q = points[weights.moving] - joint
-        out = points.copy()
-        # a fixed-order 3×3 product, elementwise (reproducible bits)
-        out[weights.moving] = joint + (q[:, :1] * r[:, :, 0] + q[:, 1:2] * r[:, :, 1]
-                                       + q[:, 2:3] * r[:, :, 2])
-        return out
+        return _rotate_kernel(points, weights.moving, weights.steps, rotations,
+                              self.head.neck_joint.astype(np.float64))
 
     def meshes(self, frame: FapFrame | None = None, values: np.ndarray | None = None, *,
                split_plane: bool = False) -> list[TexturedMesh]:

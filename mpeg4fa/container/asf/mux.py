@@ -13,6 +13,7 @@ from the talk so that the last packet is nearly full.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 from mpeg4fa.container.asf import guids
@@ -35,29 +36,33 @@ from mpeg4fa.container.asf.packets import (
     PACKET_HEADER_BYTES,
     PAYLOAD_HEADER_BYTES,
     DataPacket,
+    Payload,
     compressed_payload,
     normal_payload,
 )
 from mpeg4fa.container.talk import Talk
 from mpeg4fa.container.vrt.packets import FAP_FLAG_NO_START_CODE, FBA_PLANE_START_CODE
 from mpeg4fa.container.vrt.writer import header_packets
-from mpeg4fa.speech.codecs import g723_slot_stream
+from mpeg4fa.speech.codecs import g723_slot_stream, split_g723
 
 SPEECH_STREAM = 1
 FAP_STREAM = 2
 #: Our choice: a computed packet size holds about this much of the talk, so that the fixed
 #: packet and payload headers cost < 1 % at 6-8 kbit/s while a packet still arrives in
 #: under a second on a 56 kbit/s link.
-PACKET_MS = 4000
+PACKET_MS = 8000
 MIN_PACKET_SIZE, MAX_PACKET_SIZE = 100, 65536
 #: Our choice: G.723.1 slots per speech media object (8 × 30 ms = 240 ms ≤ the 255 ms a
 #: compressed payload's time delta can hold; 8 × 24 bytes ≤ the 255 bytes of a
 #: sub-payload). FFmpeg's decoder takes several frames per packet.
 SPEECH_GROUP_SLOTS = 8
+G723_SLOT_MS = 30
 #: Presentation times include this preroll (ms). Our choice: 0, nothing needs buffering
 #: beyond the header.
 PREROLL_MS = 0
 MAX_COMPRESSED_OBJECT = 255
+#: Bytes (length byte + data) the last sub-payload of a packet needs for FFmpeg to read it.
+SAFE_TAIL = 6
 
 
 def media_objects(talk: Talk, strip_start_codes: bool = False) -> list[tuple[int, int, bytes]]:
@@ -82,8 +87,11 @@ def media_objects(talk: Talk, strip_start_codes: bool = False) -> list[tuple[int
 class _Packer:
     """Greedy packing of media objects into fixed-size packets."""
 
-    def __init__(self, packet_size: int, preroll: int) -> None:
-        self.size, self.preroll = packet_size, preroll
+    def __init__(self, packet_size: int, preroll: int,
+                 splitters: dict[int, tuple[int, Callable[[bytes], list[bytes]]]]) -> None:
+        """``splitters``: stream → (frame duration ms, function splitting an object into
+        frames) for streams whose objects may be cut between frames to fill a packet."""
+        self.size, self.preroll, self.splitters = packet_size, preroll, splitters
         self.packets: list[DataPacket] = []
         self.numbers: dict[int, int] = {}
         self._new()
@@ -100,11 +108,56 @@ class _Packer:
         return self.packet
 
     def flush(self) -> None:
+        deferred = self._safe_tail() if self.packet is not None else []
         if self.packet is not None:
             first = min(p.presentation_time - self.preroll for p in self.packet.payloads)
+            last = max(p.presentation_time - self.preroll for p in self.packet.payloads)
             self.packet.send_time = first
-            self.packet.duration = min(self.last_pts - first, 0xFFFF)
+            self.packet.duration = min(max(self.last_pts, last) - first, 0xFFFF)
         self._new()
+        for pts, stream, data, number in deferred:
+            self._add_small(pts, stream, data, number)
+
+    def _safe_tail(self) -> list[tuple[int, int, bytes, int]]:
+        """Make the packet end in a sub-payload of ≥ SAFE_TAIL bytes, or in a normal payload:
+        FFmpeg's asf demuxer stops reading a packet once fewer than 6 bytes of payload data
+        are left, and so loses a short last sub-payload. Moves another stream's last payload
+        to the end if that helps (each stream keeps its order), else turns the short last
+        object into a normal payload if there is room (or nothing else in the packet), else
+        returns it (and any short ones before it) to go into the next packet."""
+        payloads = self.packet.payloads
+
+        def short(p: Payload) -> bool:
+            return p.compressed and len(list(p.sub_payloads())[-1][1]) + 1 < SAFE_TAIL
+
+        deferred: list[tuple[int, int, bytes, int]] = []
+        while short(payloads[-1]):
+            lasts = {p.stream: i for i, p in enumerate(payloads)}
+            safe = [i for i in sorted(lasts.values()) if not short(payloads[i])]
+            if safe:
+                payloads.append(payloads.pop(safe[0]))
+                break
+            tail = payloads[-1]
+            subs = list(tail.sub_payloads())
+            time, data = subs[-1]
+            number = (tail.object_number + len(subs) - 1) & 0xFF
+            extra = PAYLOAD_HEADER_BYTES + 8 - 1 if len(subs) > 1 else 8 - 1
+            if (len(subs) == 1 and len(payloads) == 1) or (
+                    self._room() >= extra and len(payloads) < MAX_PAYLOADS):
+                # As a normal payload it stays in this packet.
+                if len(subs) == 1:
+                    payloads.pop()
+                else:
+                    tail.data = tail.data[:-1 - len(data)]
+                payloads.append(normal_payload(tail.stream, number, len(data), 0, time, data,
+                                               key=True))
+                break
+            if len(subs) == 1:
+                payloads.pop()
+            else:
+                tail.data = tail.data[:-1 - len(data)]
+            deferred.insert(0, (time - self.preroll, tail.stream, data, number))
+        return deferred
 
     def _number(self, stream: int) -> int:
         n = self.numbers.get(stream, 0)
@@ -121,25 +174,38 @@ class _Packer:
     def _room(self) -> int:
         return self.size - (self.packet.used() if self.packet else PACKET_HEADER_BYTES)
 
-    def _add_small(self, pts: int, stream: int, data: bytes) -> None:
+    def _add_small(self, pts: int, stream: int, data: bytes, number: int | None = None) -> None:
+        number = self._number(stream) if number is None else number
         group = self.groups.get(stream)
-        if group is not None and self._room() >= 1 + len(data):
+        if group is not None:
             index, last, delta, n = group
             step = pts - last
-            if (n == 1 and 1 <= step <= 255) or (n > 1 and step == delta):
+            continues = (n == 1 and 1 <= step <= 255) or (n > 1 and step == delta)
+            if continues and self._room() < 1 + len(data) and stream in self.splitters:
+                # Fill the packet with the frames that fit; the rest starts the next one.
+                frame_ms, split = self.splitters[stream]
+                frames, k, used = split(data), 0, 1
+                while k < len(frames) and used + len(frames[k]) <= self._room():
+                    used += len(frames[k])
+                    k += 1
+                if 0 < k < len(frames) and used >= SAFE_TAIL:
+                    self._add_small(pts, stream, b"".join(frames[:k]), number)
+                    self.flush()
+                    self._add_small(pts + k * frame_ms, stream, b"".join(frames[k:]))
+                    return
+            if continues and self._room() >= 1 + len(data):
                 payload = self.packet.payloads[index]
                 payload.replicated = bytes([step])
                 payload.data += bytes([len(data)]) + data
                 self.groups[stream] = (index, pts, step, n + 1)
-                self._number(stream)
                 self.last_pts = pts
                 return
         cost = PAYLOAD_HEADER_BYTES + 1 + 1 + len(data)
         if self._room() < cost or (self.packet and len(self.packet.payloads) >= MAX_PAYLOADS):
             self.flush()
         packet = self._current(pts)
-        packet.payloads.append(compressed_payload(stream, self._number(stream),
-                                                  pts + self.preroll, 0, [data]))
+        packet.payloads.append(compressed_payload(stream, number, pts + self.preroll, 0,
+                                                  [data]))
         self.groups[stream] = (len(packet.payloads) - 1, pts, 0, 1)
         self.last_pts = pts
 
@@ -162,18 +228,20 @@ class _Packer:
 
 def _pack(objects: list[tuple[int, int, bytes]], packet_size: int,
           preroll: int) -> list[DataPacket]:
-    packer = _Packer(packet_size, preroll)
+    packer = _Packer(packet_size, preroll, {SPEECH_STREAM: (G723_SLOT_MS, split_g723)})
     for pts, stream, data in objects:
         packer.add(pts, stream, data)
-    packer.flush()
+    while packer.packet is not None:  # a flush may carry a short last object over
+        packer.flush()
     return packer.packets
 
 
 def packet_size_for(objects: list[tuple[int, int, bytes]], duration_ms: int,
                     preroll: int = PREROLL_MS) -> int:
     """Our choice of packet size: the smallest that packs the objects into one packet per
-    PACKET_MS of talk, so that only a few bytes of padding are left (binary search; the
-    greedy packing needs no more packets when the size grows)."""
+    PACKET_MS of talk, so that only a few bytes of padding are left (binary search, taking
+    the greedy packing to need no more packets as the size grows; where that does not hold
+    the result still fits, with a little more padding)."""
     count = max(1, -(-duration_ms // PACKET_MS))
     lo = min(MAX_PACKET_SIZE,
              max(MIN_PACKET_SIZE, -(-sum(len(o[2]) + 1 for o in objects) // count)))

@@ -23,7 +23,7 @@ from mpeg4fa.errors import FileFormatError
 from mpeg4fa.speech.codecs import SpeechFrame, g723_frame_size
 
 MAGIC = b"VRTS"
-VERSION = 1
+VERSION = 2
 FILE_HEADER_SIZE = 12
 SYNC = b"VP"
 PACKET_HEADER_SIZE = 10
@@ -359,8 +359,9 @@ class MediaPacket(VrtPacket):
 
     Run: stream (BYTE, 0 speech / 1 FAP), first slot or frame index (LEB128), count
     (LEB128, ≥ 1), then ``count`` units on consecutive indices. G.723.1 frames are stored
-    back to back (self-delimiting by their type bits); Opus frames and FAP units are each
-    preceded by a LEB128 length. The speech codec comes from the StreamInfo packet
+    back to back (self-delimiting by their type bits); for Opus frames and FAP units a
+    Rice-coded length table (:func:`rice_lengths`) comes first, then the units back to
+    back. The speech codec comes from the StreamInfo packet
     (``speech_codec``).
     """
 
@@ -379,11 +380,10 @@ class MediaPacket(VrtPacket):
             self_delimiting = stream == RUN_SPEECH and self.speech_codec == "g723_1"
             for run in _runs(units):
                 out += bytes([stream]) + leb128(run[0].index) + leb128(len(run))
-                for unit in run:
-                    data = unit.data[strip:] if stream == RUN_FAP else unit.data
-                    if not self_delimiting:
-                        out += leb128(len(data))
-                    out += data
+                datas = [u.data[strip:] if stream == RUN_FAP else u.data for u in run]
+                if not self_delimiting:
+                    out += rice_lengths([len(d) for d in datas])
+                out += b"".join(datas)
         return bytes(out)
 
     @classmethod
@@ -400,21 +400,84 @@ class MediaPacket(VrtPacket):
             count = cursor.leb128()
             if stream not in (RUN_SPEECH, RUN_FAP):
                 raise cursor.fail(f"unknown run stream {stream}")
-            # Every unit takes at least one byte: the count cannot exceed what is left.
-            if count == 0 or count > cursor.left:
+            # Every unit takes at least one bit of the length table or one byte of a
+            # G.723.1 frame: the count cannot exceed what is left.
+            if count == 0 or count > 8 * cursor.left:
                 raise cursor.fail(f"run count {count} impossible with {cursor.left} bytes "
                                   "left")
+            self_delimiting = stream == RUN_SPEECH and speech_codec == "g723_1"
+            if self_delimiting and count > cursor.left:
+                raise cursor.fail(f"run count {count} impossible with {cursor.left} bytes "
+                                  "left")
+            sizes = None if self_delimiting else read_rice_lengths(cursor, count)
             for k in range(count):
-                if stream == RUN_SPEECH and speech_codec == "g723_1":
-                    size = g723_frame_size(cursor.peek_byte())
-                else:
-                    size = cursor.leb128()
+                size = g723_frame_size(cursor.peek_byte()) if sizes is None else sizes[k]
                 data = cursor.take(size)
                 if stream == RUN_SPEECH:
                     packet.speech.append(SpeechFrame(first + k, data))
                 else:
                     packet.faps.append(FapUnit(first + k, prefix + data))
         return packet
+
+
+#: Largest Rice parameter a length table may use (lengths < 2**24 need no more).
+MAX_RICE_K = 24
+
+
+def rice_lengths(lengths: list[int]) -> bytes:
+    """The length table of a run (docs/formats/vrt.md, "Length table"): LEB128 base (the
+    smallest length), BYTE k, then each length − base Rice-coded with parameter k (quotient
+    in unary as 1-bits ended by a 0-bit, then the k low bits, most significant first),
+    packed MSB-first and zero-padded to a byte. The writer picks the k that codes shortest."""
+    base = min(lengths)
+    deltas = [n - base for n in lengths]
+    best_k = min(range(MAX_RICE_K + 1),
+                 key=lambda k: sum((d >> k) + 1 + k for d in deltas))
+    bits: list[str] = []
+    for d in deltas:
+        low = format(d & ((1 << best_k) - 1), f"0{best_k}b") if best_k else ""
+        bits.append("1" * (d >> best_k) + "0" + low)
+    joined = "".join(bits)
+    joined += "0" * (-len(joined) % 8)
+    return leb128(base) + bytes([best_k]) + int(joined, 2).to_bytes(len(joined) // 8, "big")
+
+
+def read_rice_lengths(cursor: _Cursor, count: int) -> list[int]:
+    """Read the length table of a run of ``count`` units (see :func:`rice_lengths`); every
+    length is checked against the bytes left in the payload."""
+    base = cursor.leb128()
+    (k,) = cursor.take(1)
+    if k > MAX_RICE_K:
+        raise cursor.fail(f"Rice parameter {k} above {MAX_RICE_K}")
+    limit = cursor.left
+    if base > limit:
+        raise cursor.fail(f"unit length {base} exceeds the {limit} bytes left")
+    table = cursor.data[cursor.pos:cursor.pos + limit]
+    lengths, bit, total = [], 0, 0
+    nbits = 8 * len(table)
+    for _ in range(count):
+        q = 0
+        while True:
+            if bit >= nbits:
+                raise cursor.fail("length table runs past the payload")
+            one = (table[bit >> 3] >> (7 - (bit & 7))) & 1
+            bit += 1
+            if not one:
+                break
+            q += 1
+        if bit + k > nbits:
+            raise cursor.fail("length table runs past the payload")
+        low = 0
+        for _ in range(k):
+            low = (low << 1) | ((table[bit >> 3] >> (7 - (bit & 7))) & 1)
+            bit += 1
+        size = base + (q << k) + low
+        total += size
+        if total + (bit + 7) // 8 > limit:
+            raise cursor.fail(f"units of {total} bytes exceed the {limit} bytes left")
+        lengths.append(size)
+    cursor.take((bit + 7) // 8)
+    return lengths
 
 
 def _runs(units: list) -> list[list]:

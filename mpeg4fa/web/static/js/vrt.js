@@ -10,7 +10,7 @@
 import { RingBuffer } from "./ring.js";
 
 const MAGIC = [0x56, 0x52, 0x54, 0x53]; // "VRTS"
-const VERSION = 1;
+const VERSION = 2;
 const FILE_HEADER_SIZE = 12;
 const SYNC0 = 0x56; // "V"
 const SYNC1 = 0x50; // "P"
@@ -130,6 +130,44 @@ function parseInfo(c) {
 const FAP_FLAG_NO_START_CODE = 0x01;
 const FBA_PLANE_START_CODE = [0x00, 0x00, 0x01, 0xbb];
 
+/** Largest Rice parameter of a run's length table. */
+const MAX_RICE_K = 24;
+
+/** The length table of a run of `count` units: LEB128 base, BYTE k, then each
+ * length − base Rice-coded (unary quotient of 1-bits ended by a 0-bit, k low bits),
+ * MSB-first, zero-padded to a byte (docs/formats/vrt.md). */
+function readRiceLengths(c, count) {
+  const base = c.leb128();
+  const k = c.u8();
+  if (k > MAX_RICE_K) throw new VrtError(`Rice parameter ${k} above ${MAX_RICE_K}`, c.base + c.pos);
+  const limit = c.left;
+  if (base > limit) throw new VrtError(`unit length ${base} exceeds the ${limit} bytes left`, c.base + c.pos);
+  const nbits = 8 * limit;
+  const bitAt = (i) => (c.b[c.pos + (i >> 3)] >> (7 - (i & 7))) & 1;
+  const lengths = [];
+  let bit = 0;
+  let total = 0;
+  for (let n = 0; n < count; n++) {
+    let q = 0;
+    for (;;) {
+      if (bit >= nbits) throw new VrtError("length table runs past the payload", c.base + c.pos);
+      if (!bitAt(bit++)) break;
+      q++;
+    }
+    if (bit + k > nbits) throw new VrtError("length table runs past the payload", c.base + c.pos);
+    let low = 0;
+    for (let i = 0; i < k; i++) low = low * 2 + bitAt(bit++);
+    const size = base + q * 2 ** k + low;
+    total += size;
+    if (total + Math.ceil(bit / 8) > limit) {
+      throw new VrtError(`units of ${total} bytes exceed the ${limit} bytes left`, c.base + c.pos);
+    }
+    lengths.push(size);
+  }
+  c.pos += Math.ceil(bit / 8);
+  return lengths;
+}
+
 function parseMedia(c, pts, info) {
   const speechCodec = info && info.speechCodec ? info.speechCodec : "g723_1";
   const restore = info && info.fapFlags & FAP_FLAG_NO_START_CODE;
@@ -139,16 +177,18 @@ function parseMedia(c, pts, info) {
     const first = c.leb128();
     const count = c.leb128();
     if (stream !== 0 && stream !== 1) throw new VrtError(`unknown run stream ${stream}`, c.base);
-    if (count === 0 || count > c.left) {
+    const selfDelimiting = stream === 0 && speechCodec === "g723_1";
+    if (count === 0 || count > (selfDelimiting ? c.left : 8 * c.left)) {
       throw new VrtError(`run count ${count} impossible with ${c.left} bytes left`, c.base);
     }
+    const sizes = selfDelimiting ? null : readRiceLengths(c, count);
     for (let k = 0; k < count; k++) {
       let size;
-      if (stream === 0 && speechCodec === "g723_1") {
+      if (selfDelimiting) {
         c.need(1);
         size = G723_SIZES[c.b[c.pos] & 3];
       } else {
-        size = c.leb128();
+        size = sizes[k];
       }
       let data = c.take(size);
       if (stream === 1 && restore) {
