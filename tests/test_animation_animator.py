@@ -12,7 +12,7 @@ from mpeg4fa.errors import FapRangeError
 from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, VisemeParams
 from mpeg4fa.fdp.generic_head import generic_head
 from mpeg4fa.fdp.head_model import REGIONS, default_head
-from mpeg4fa.render import Camera, RenderCache, render
+from mpeg4fa.render import Camera, RenderCache, TexturedMesh, render
 
 
 @pytest.fixture(scope="module")
@@ -175,6 +175,24 @@ def test_split_plane_gives_the_same_pictures_and_keeps_its_unmoving_part(anim):
                                   render(whole, cam, size, size))
     # drawn, recorded, then composited from its layer in the three frames after
     assert [c.hits for c in caches.values()] == [3, 3]
+
+
+def test_plane_leaves_out_only_cells_that_draw_nothing(anim):
+    """The image plane lacks the grid cells over the photo's background; drawing the full
+    grid instead (same vertices) gives the same pixels in any pose."""
+    cam = default_camera(anim.head)
+    for pitch, yaw, roll in ((0, 0, 0), (-8000, 30000, 4000), (20000, -45000, -15000)):
+        plane = anim.meshes(values=_vals(f48=pitch, f49=yaw, f50=roll))[0]
+        nx, ny = len(np.unique(plane.uv[:, 0])), len(np.unique(plane.uv[:, 1]))
+        idx = np.arange(nx * ny).reshape(ny, nx)
+        a, b, c, d = idx[:-1, :-1], idx[:-1, 1:], idx[1:, :-1], idx[1:, 1:]
+        grid = np.concatenate([np.stack([a, c, b], -1).reshape(-1, 3),
+                               np.stack([b, c, d], -1).reshape(-1, 3)])
+        assert 0.2 * len(grid) < len(grid) - len(plane.triangles) < 0.5 * len(grid)
+        full = TexturedMesh(plane.vertices, grid, plane.uv, plane.texture, plane.alpha)
+        for size in (256, 512):
+            assert np.array_equal(render([plane], cam, size, size),
+                                  render([full], cam, size, size))
 
 
 def test_frames_are_reproducible(anim):

@@ -157,7 +157,9 @@ def test_js_decoders_equal_python_on_every_golden_stream(page, project_root: Pat
     """Every stream of conformance/manifest.json: the JS FBA and raw decoders give what the
     Python decoders give (and what the manifest expects); the damaged stream is refused."""
     root = project_root / "conformance"
-    entries = json.loads((root / "manifest.json").read_text())["entries"]
+    # Every entry that carries a FAP stream (the golden-frame entry carries pictures).
+    entries = [e for e in json.loads((root / "manifest.json").read_text())["entries"]
+               if "stream" in e]
     kinds = {e["kind"] for e in entries}
     assert {"fba-golden", "raw-golden"} <= kinds
     got = page.run_async(B64 + """

@@ -23,7 +23,8 @@ comes as two meshes: its unmoving part (triangles whose three vertices have rota
 the body and the sides of the neck), one and the same :class:`TexturedMesh` every frame, and
 the rest; a :class:`mpeg4fa.render.RenderCache` then composites the unmoving part from its
 recorded fragments while the head turns. The pictures are the same either way
-(tests/test_render_golden.py).
+(tests/test_animation_animator.py). Grid cells over the photo's background (alpha 0 wherever
+their fragments can sample) are left out of the plane: they would draw nothing.
 """
 
 from __future__ import annotations
