@@ -7,7 +7,9 @@ person's contour. The generic mask's x, y are warped onto the photo by an RBF in
 anchors; depth is the generic depth scaled by the warp's overall scale. The photo becomes the
 texture (uv = the orthographic front projection, so the neutral model reproduces the photo) and
 the image plane behind the mask; the alpha table is 0 outside the contour and rises linearly
-to 255 over :data:`RAMP_PX` pixels inside it.
+to 255 over :data:`RAMP_PX` pixels inside it. Near the contour the texture is decontaminated
+(:func:`decontaminate`) so that no colour of the photo's own background shows through the ramp
+or the bilinear filter when the head is composited on another background.
 """
 
 from __future__ import annotations
@@ -28,6 +30,15 @@ from mpeg4fa.fdp.points import LABELS
 
 #: Width (photo pixels) of the alpha ramp inside the contour.
 RAMP_PX = 3.0
+#: Decontamination band (photo pixels): texels this far inside the ramp are checked for
+#: background colour, texels this far outside the contour are filled (bilinear and JPEG
+#: neighbours), and the photo's background is sampled at least this far outside it.
+GUARD_PX = 3.0
+FILL_OUT_PX = 2.0
+BACKGROUND_PX = 2.0
+#: A guard-band texel less than this fraction foreground (the rest its local background
+#: colour) is replaced.
+MIN_FOREGROUND = 0.9
 #: The image plane lies this far behind the mask's rim (mm, before scaling).
 PLANE_OFFSET = 1.0
 DEFAULT_POINTS = DATA_DIR / "grace_hopper.json"
@@ -68,21 +79,66 @@ def load_photo_points(path: str | Path) -> dict:
     return out
 
 
-def contour_alpha(contour: np.ndarray, width: int, height: int,
-                  ramp: float = RAMP_PX) -> np.ndarray:
-    """(H,W) uint8 alpha: 0 outside the polygon, rising linearly to 255 over ``ramp`` pixels
-    inside it (distances between pixel centres and the contour)."""
+def contour_distance(contour: np.ndarray, width: int, height: int) -> np.ndarray:
+    """(H,W) float64 signed distance (pixels, positive inside) from every pixel centre to the
+    polygon ``contour``."""
     yy, xx = np.mgrid[0:height, 0:width]
     centres = np.column_stack([xx.ravel() + 0.5, yy.ravel() + 0.5])
     inside = PolyPath(np.vstack([contour, contour[:1]]), closed=True).contains_points(centres)
     inside = inside.reshape(height, width)
-    # signed distance to the contour, positive inside (pixel units)
     d_in = ndimage.distance_transform_edt(inside)
     d_out = ndimage.distance_transform_edt(~inside)
-    signed = np.where(inside, d_in - 0.5, 0.5 - d_out)
+    return np.where(inside, d_in - 0.5, 0.5 - d_out)
+
+
+def contour_alpha(contour: np.ndarray, width: int, height: int,
+                  ramp: float = RAMP_PX) -> np.ndarray:
+    """(H,W) uint8 alpha: 0 outside the polygon, rising linearly to 255 over ``ramp`` pixels
+    inside it (distances between pixel centres and the contour)."""
+    return ramp_alpha(contour_distance(contour, width, height), ramp)
+
+
+def ramp_alpha(signed: np.ndarray, ramp: float = RAMP_PX) -> np.ndarray:
+    """uint8 alpha from the signed contour distance (:func:`contour_distance`)."""
     # the ramp lies just inside the line, so no background pixel of the photo shows
-    a = np.clip(signed / ramp, 0.0, 1.0)
-    return np.rint(a * 255).astype(np.uint8)
+    return np.rint(np.clip(signed / ramp, 0.0, 1.0) * 255).astype(np.uint8)
+
+
+def decontaminate(photo: np.ndarray, signed: np.ndarray, ramp: float = RAMP_PX
+                  ) -> np.ndarray:
+    """The texture: ``photo`` (H,W,3 uint8) with the old background removed near the contour.
+
+    ``signed`` is :func:`contour_distance`. Our rule (the standard is silent; issue 7 item 8):
+    a texel's *foreground* colour is that of the nearest core texel (``signed ≥ ramp +
+    GUARD_PX``), its *background* colour that of the nearest photo texel at least
+    ``BACKGROUND_PX`` outside the contour. Replaced by the foreground colour are every texel of
+    the ramp and up to ``FILL_OUT_PX`` outside it (α < 1: their colour mixes the old
+    background in, and the bilinear filter and JPEG coding of the texture reach one to two
+    texels further), and every guard-band texel (``ramp ≤ signed < ramp + GUARD_PX``) that,
+    seen as a mix β·foreground + (1 − β)·background, has β < ``MIN_FOREGROUND`` (a contour
+    drawn a little outside the true edge, or JPEG ringing). Texels further inside are the
+    photo's own: the contour must not enclose background deeper than the guard band.
+    """
+    core = signed >= ramp + GUARD_PX
+    back = signed <= -BACKGROUND_PX
+    band = (signed > -FILL_OUT_PX) & ~core
+    if not core.any() or not band.any():
+        return photo.copy()
+    _, (fy, fx) = ndimage.distance_transform_edt(~core, return_indices=True)
+    out = photo.copy()
+    by, bx = np.nonzero(band)
+    fg = photo[fy[by, bx], fx[by, bx]].astype(np.int32)
+    replace = signed[by, bx] < ramp
+    if back.any():
+        _, (gy, gx) = ndimage.distance_transform_edt(~back, return_indices=True)
+        bg = photo[gy[by, bx], gx[by, bx]].astype(np.int32)
+        own = photo[by, bx].astype(np.int32)
+        # the texel as a mix β·foreground + (1 − β)·background (least squares along the line)
+        span = fg - bg
+        beta = ((own - bg) * span).sum(1) / np.maximum((span * span).sum(1), 1)
+        replace |= beta < MIN_FOREGROUND
+    out[by[replace], bx[replace]] = fg[replace].astype(np.uint8)
+    return out
 
 
 def individualise(generic: HeadModel, photo: np.ndarray, points: dict,
@@ -144,9 +200,11 @@ def individualise(generic: HeadModel, photo: np.ndarray, points: dict,
     neck = generic.neck_joint.astype(np.float64)
     neck_xy = warp(src_a, dst_a, neck[None, :2])[0]
     neck_joint = np.array([neck_xy[0], neck_xy[1], neck[2] * scale])
-    alpha = contour_alpha(points["contour"], w, h)
+    signed = contour_distance(points["contour"], w, h)
+    alpha = ramp_alpha(signed)
+    texture = decontaminate(photo, signed)
     head = HeadModel(vertices, generic.triangles, np.zeros((len(vertices), 2)), generic.regions,
-                     generic.feature_points, generic.static, neck_joint, photo, alpha,
+                     generic.feature_points, generic.static, neck_joint, texture, alpha,
                      pixel_mm, origin, -PLANE_OFFSET * scale, name)
     head.uv = head.projected_uv()
     return head
