@@ -2,19 +2,22 @@
 (``tests/data/lipsync/``, built by ``scripts/make_lipsync_testset.py``), scored as
 ``shared/spec/viseme-scoring.md`` says, with an ablation of every step of the pipeline.
 
-Run: ``.venv/bin/python benchmarks/lipsync.py [--every N] [--json] [--no-docs]``; it also
-prints the per-viseme boundary shifts fitted on all voices (the tables
-``RECOGNISED_SHIFT``/``ALIGNED_SHIFT`` of :mod:`mpeg4fa.speech.lipsync` are copied from it).
+Run: ``.venv/bin/python benchmarks/lipsync.py [--every N] [--json] [--no-docs]``.
+``--fit`` instead synthesises the training set (other espeak-ng voices and sentences,
+``scripts/make_lipsync_testset.py --set train``) and fits the boundary-shift tables the
+library ships (``mpeg4fa/data/lipsync/timing.json``), so the test set stays unseen.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
+import tempfile
 import time
 from collections.abc import Callable
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
@@ -24,10 +27,19 @@ import _report  # noqa: E402
 
 from mpeg4fa.fap.sequence import FapSequence  # noqa: E402
 from mpeg4fa.speech.boundaries import (  # noqa: E402
-    refine_boundaries,
+    TIMING_FILE,
     shift_boundaries,
-    spectral_flux,
+    timing_table,
 )
+from mpeg4fa.speech.boundary_model import (  # noqa: E402
+    MAX_MOVE,
+    AudioFeatures,
+    boundary_features,
+    boundary_model,
+    fit_boundary_model,
+    move_boundaries,
+)
+from mpeg4fa.speech.boundary_model import MODEL_FILE as BOUNDARY_MODEL_FILE  # noqa: E402
 from mpeg4fa.speech.coarticulation import VisemeSegment, to_visemes  # noqa: E402
 from mpeg4fa.speech.lipsync import as_samples, lipsync, visemes_to_sequence  # noqa: E402
 from mpeg4fa.speech.phonemes import (  # noqa: E402
@@ -39,6 +51,7 @@ from mpeg4fa.speech.phonemes import (  # noqa: E402
     quiet_to_silence,
 )
 from mpeg4fa.speech.streaming import StreamingLipSync  # noqa: E402
+from mpeg4fa.speech.viseme_map import viseme_table  # noqa: E402
 from mpeg4fa.speech.viseme_scoring import (  # noqa: E402
     SCORE_RATE,
     boundary_errors,
@@ -51,11 +64,13 @@ DATA = Path(__file__).resolve().parents[1] / "tests" / "data" / "lipsync"
 CHUNK = 320  # 20 ms of 16 kHz audio per streaming feed
 
 
-def load_set(every: int) -> list[dict]:
-    truth = json.loads((DATA / "truth.json").read_text())
+def load_set(every: int, data: Path = DATA) -> list[dict]:
+    """The utterances of a set built by ``scripts/make_lipsync_testset.py``, with samples
+    and 100 Hz ground-truth labels."""
+    truth = json.loads((data / "truth.json").read_text())
     utts = truth["utterances"][::every]
     for u in utts:
-        u["samples"] = as_samples(DATA / u["file"])
+        u["samples"] = as_samples(data / u["file"])
         n = int(np.ceil(u["duration"] * SCORE_RATE - 1e-9))
         u["labels"] = frame_labels([(p[0], p[2], p[3]) for p in u["phones"]], n)
     return utts
@@ -120,14 +135,111 @@ def streaming_run(utts: list[dict], rec: PhoneRecognizer) -> dict:
 
 
 def fit_shifts(pairs: list[tuple[np.ndarray, np.ndarray]], prior: float = 5.0) -> np.ndarray:
-    """Per entered viseme, minus the mean signed boundary error of (pred, truth) label
-    pairs, shrunk towards 0 as if ``prior`` extra changes had no error (seconds)."""
-    sums, counts = np.zeros(15), np.zeros(15)
-    for pred, truth in pairs:
-        table = boundary_errors(pred, truth, entered=True)
-        np.add.at(sums, table[:, 0].astype(int), table[:, 1])
-        np.add.at(counts, table[:, 0].astype(int), 1)
-    return -sums / (counts + prior)
+    """Boundary shifts (s) per (viseme left, viseme entered) from (pred, truth) label pairs:
+    minus the mean signed error of the matched changes, each pair's mean shrunk towards its
+    entered viseme's, and that towards 0, as if ``prior`` more changes had that value."""
+    table = np.concatenate([boundary_errors(p, t, pairs=True) for p, t in pairs])
+    left, entered, err = table[:, 0].astype(int), table[:, 1].astype(int), table[:, 2]
+    e_sum, e_n = np.zeros(15), np.zeros(15)
+    np.add.at(e_sum, entered, err)
+    np.add.at(e_n, entered, 1)
+    by_entered = e_sum / (e_n + prior)
+    p_sum, p_n = np.zeros((15, 15)), np.zeros((15, 15))
+    np.add.at(p_sum, (left, entered), err)
+    np.add.at(p_n, (left, entered), 1)
+    return -(p_sum + prior * by_entered[None, :]) / (p_n + prior)
+
+
+def truth_segments(u: dict) -> list[VisemeSegment]:
+    """Ground-truth viseme segments of an utterance (neighbours with one viseme joined)."""
+    table = viseme_table("en")
+    out: list[VisemeSegment] = []
+    for phone, _, start, end in u["phones"]:
+        v = table.viseme(phone)
+        if out and out[-1].viseme == v:
+            out[-1] = VisemeSegment(v, out[-1].start, end)
+        else:
+            out.append(VisemeSegment(v, start, end))
+    return out
+
+
+def matched_starts(pred: list[VisemeSegment], truth: list[VisemeSegment]) -> dict[int, float]:
+    """For predicted segments ``k`` whose boundary with ``k - 1`` corresponds to a true
+    one (both segments matched, in order, by an edit-distance alignment of the viseme
+    sequences), the true boundary time (s)."""
+    a, b = [t.viseme for t in truth], [p.viseme for p in pred]
+    cost = np.zeros((len(a) + 1, len(b) + 1))
+    cost[:, 0] = np.arange(len(a) + 1)
+    cost[0, :] = np.arange(len(b) + 1)
+    for i in range(1, len(a) + 1):
+        for j in range(1, len(b) + 1):
+            cost[i, j] = min(cost[i - 1, j] + 1, cost[i, j - 1] + 1,
+                             cost[i - 1, j - 1] + (a[i - 1] != b[j - 1]))
+    match = {}
+    i, j = len(a), len(b)
+    while i and j:
+        if cost[i, j] == cost[i - 1, j - 1] + (a[i - 1] != b[j - 1]):
+            if a[i - 1] == b[j - 1]:
+                match[j - 1] = i - 1
+            i, j = i - 1, j - 1
+        elif cost[i, j] == cost[i - 1, j] + 1:
+            i -= 1
+        else:
+            j -= 1
+    return {k: truth[match[k]].start for k in match
+            if k - 1 in match and match[k - 1] == match[k] - 1}
+
+
+def fit(out_dir: Path) -> int:
+    """Synthesise the training set (other voices and sentences than the test set's), run
+    the pipeline up to the viseme segments, fit the shift tables and the boundary models
+    and write them to ``out_dir``."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    import make_lipsync_testset
+
+    with tempfile.TemporaryDirectory(prefix="mpeg4fa-lipsync-train-") as tmp:
+        make_lipsync_testset.build(Path(tmp), train=True)
+        utts = load_set(1, Path(tmp))
+    rec = PhoneRecognizer()
+    tables, report = {}, {}
+    for kind, phones_of in (("recognised", lambda u: rec.recognize(u["samples"])),
+                            ("aligned", lambda u: rec.align(u["samples"], u["text"]))):
+        vsegs = {u["name"]: to_visemes(phones_of(u)) for u in utts}
+        pairs = [(segs_labels(vsegs[u["name"]], len(u["labels"])), u["labels"]) for u in utts]
+        table = fit_shifts(pairs)
+        tables[kind] = [[round(1000 * x, 1) for x in row] for row in table]
+        features, targets = [], []
+        for u in utts:
+            moved = shift_boundaries(vsegs[u["name"]], table)
+            x, index = boundary_features(moved, AudioFeatures.of(u["samples"]))
+            truth = matched_starts(moved, truth_segments(u))
+            for row, k in zip(x, index, strict=True):
+                if k in truth and abs(truth[k] - moved[k].start) < 2 * MAX_MOVE:
+                    features.append(row)
+                    targets.append(truth[k] - moved[k].start)
+        model = fit_boundary_model(np.array(features), np.array(targets))
+        (out_dir / BOUNDARY_MODEL_FILE.format(kind=kind).split("/")[-1]).write_bytes(
+            model.to_bytes())
+        err = np.abs(np.array(targets) - model.predict(np.array(features)))
+        report[kind] = {"boundaries": len(targets),
+                        "mean_abs_before_ms": round(1000 * float(np.mean(np.abs(targets))), 2),
+                        "mean_abs_after_ms": round(1000 * float(np.mean(err)), 2)}
+    voices = sorted({u["voice"] for u in utts})
+    data = {"generator": "benchmarks/lipsync.py --fit",
+            "training_set": {"utterances": len(utts), "voices": voices,
+                             "sentences": len({u["text"] for u in utts}),
+                             "source": "scripts/make_lipsync_testset.py --set train"},
+            "boundary_models": report,
+            "shrinkage_prior": 5.0,
+            "layout": "shift_ms[kind][viseme left][viseme entered]; positive: later",
+            "shift_ms": tables}
+    text = json.dumps(data, indent=1)
+    # one table row per line
+    text = re.sub(r"\[\s+(-?[\d.]+(?:,\s+-?[\d.]+)*)\s+\]",
+                  lambda m: "[" + ", ".join(m.group(1).split()).replace(",,", ",") + "]", text)
+    (out_dir / TIMING_FILE.split("/")[-1]).write_text(text + "\n")
+    print(f"fitted on {len(utts)} utterances ({', '.join(voices)}) → {out_dir}: {report}")
+    return 0
 
 
 def segs_labels(segs: list[VisemeSegment], n: int) -> np.ndarray:
@@ -142,7 +254,6 @@ def segs_labels(segs: list[VisemeSegment], n: int) -> np.ndarray:
 def run(every: int) -> dict:
     utts = load_set(every)
     results: dict[str, dict] = {}
-    fitted: dict[str, list[float]] = {}
 
     def n_of(u: dict) -> int:
         return len(u["labels"])
@@ -157,21 +268,22 @@ def run(every: int) -> dict:
         return sequence_labels(visemes_to_sequence(segs, u["samples"], fps=SCORE_RATE),
                                n_of(u))
 
-    def shifted_lovo(name: str, vsegs: dict[str, list[VisemeSegment]]) -> None:
-        """Boundary shifts fitted on the other voices (leave one voice out), and the table
-        fitted on all voices (what the library ships)."""
-        pairs = {u["name"]: (segs_labels(vsegs[u["name"]], n_of(u)), u["labels"])
-                 for u in utts}
-        by_voice = {}
-        for v in {u["voice"] for u in utts}:
-            by_voice[v] = fit_shifts([pairs[u["name"]] for u in utts if u["voice"] != v])
-        results[name] = evaluate(utts, lambda u: track(
-            shift_boundaries(vsegs[u["name"]], by_voice[u["voice"]]), u))
-        fitted[name] = [round(1000 * x, 1) for x in fit_shifts(list(pairs.values()))]
-        results[name[:2] + "b + spectral boundary refinement"] = evaluate(
-            utts, lambda u: track(refine_boundaries(
-                shift_boundaries(vsegs[u["name"]], by_voice[u["voice"]]),
-                spectral_flux(u["samples"])), u))
+    no_colouring = replace(viseme_table("en"), vowel_colouring=frozenset())
+
+    def timing_rows(tag: str, phones: dict[str, list[PhoneSegment]], kind: str) -> None:
+        """The rows from viseme segments on: R colouring, pair shifts, refinement."""
+        results[f"{tag}a + coarticulated FAP 1 track"] = evaluate(
+            utts, lambda u: track(to_visemes(phones[u["name"]], no_colouring), u))
+        vsegs = {k: to_visemes(v) for k, v in phones.items()}
+        results[f"{tag}b + post-vocalic R keeps the vowel's viseme"] = evaluate(
+            utts, lambda u: track(vsegs[u["name"]], u))
+        moved = {k: shift_boundaries(v, timing_table(kind)) for k, v in vsegs.items()}
+        results[f"{tag}c + viseme-pair boundary shift (fitted on the training set)"] = evaluate(
+            utts, lambda u: track(moved[u["name"]], u))
+        results[f"{tag}d + learned boundary model (fitted on the training set)"] = evaluate(
+            utts, lambda u: track(move_boundaries(moved[u["name"]],
+                                                  AudioFeatures.of(u["samples"]),
+                                                  boundary_model(kind)), u))
 
     plain = PhoneRecognizer(noise_removal=True, phone_lw=6.5, phone_beam=1e-48,
                             time_offset=0.0, speech_floor_db=None, align_retry=False,
@@ -189,20 +301,17 @@ def run(every: int) -> dict:
     results["A3 + frame-time offset"] = evaluate(
         utts, lambda u: phone_labels(shifted(decoded[u["name"]], TIME_OFFSET), n_of(u)))
     filled = {u["name"]: fill_inner_silence(shifted(decoded[u["name"]], TIME_OFFSET),
-                                            frame_energy_db(u["samples"]), -35.0)
+                                            frame_energy_db(u["samples"]), float("-inf"))
               for u in utts}
-    results["A4 + silence filled in loud audio"] = evaluate(
+    results["A4 + every inner silence given to its neighbours"] = evaluate(
         utts, lambda u: phone_labels(filled[u["name"]], n_of(u)))
     quiet_a = {u["name"]: quiet_to_silence(filled[u["name"]], frame_energy_db(u["samples"]),
                                            -40.0) for u in utts}
     results["A5 + quiet stretches to silence"] = evaluate(
         utts, lambda u: phone_labels(quiet_a[u["name"]], n_of(u)))
-    a_vsegs = {k: to_visemes(v) for k, v in quiet_a.items()}
-    results["A6 + coarticulated FAP 1 track"] = evaluate(
-        utts, lambda u: track(a_vsegs[u["name"]], u))
-    shifted_lovo("A7 + per-viseme boundary shift (leave-one-voice-out)", a_vsegs)
+    timing_rows("A6", quiet_a, "recognised")
     final = PhoneRecognizer()
-    results["A8 lipsync(), audio only (shipped shifts)"] = evaluate(
+    results["A7 lipsync(), audio only"] = evaluate(
         utts, lambda u: dominant_visemes(lipsync(u["samples"], fps=SCORE_RATE,
                                                  recognizer=final))[:n_of(u)])
 
@@ -226,18 +335,14 @@ def run(every: int) -> dict:
              for u in utts}
     results["T4 + quiet stretches to silence"] = evaluate(
         utts, lambda u: phone_labels(quiet[u["name"]], n_of(u)))
-    t_vsegs = {k: to_visemes(v) for k, v in quiet.items()}
-    results["T5 + coarticulated FAP 1 track"] = evaluate(
-        utts, lambda u: track(t_vsegs[u["name"]], u))
-    shifted_lovo("T6 + per-viseme boundary shift (leave-one-voice-out)", t_vsegs)
-    results["T7 lipsync(), with transcript (shipped shifts)"] = evaluate(
+    timing_rows("T5", quiet, "aligned")
+    results["T6 lipsync(), with transcript"] = evaluate(
         utts, lambda u: dominant_visemes(lipsync(u["samples"], u["text"], fps=SCORE_RATE,
                                                  recognizer=final))[:n_of(u)])
 
     results["S streaming, audio only, 20 ms chunks"] = streaming_run(utts, final)
     return {"utterances": len(utts), "audio_seconds": sum(u["duration"] for u in utts),
-            "voices": sorted({u["voice"] for u in utts}), "results": results,
-            "fitted_shifts_ms": fitted}
+            "voices": sorted({u["voice"] for u in utts}), "results": results}
 
 
 COLUMNS = ["configuration", "accuracy %", "speech frames %", "speech/silence %",
@@ -257,14 +362,14 @@ def rows(data: dict) -> list[list[object]]:
 def markdown(data: dict) -> str:
     res = data["results"]
     s = res["S streaming, audio only, 20 ms chunks"]
-    voices = sorted(res["A8 lipsync(), audio only (shipped shifts)"]["per_voice"])
+    voices = sorted(res["A7 lipsync(), audio only"]["per_voice"])
     per_voice = _report.markdown_table(
         ["configuration", *voices],
         [[name, *(round(100 * res[name]["per_voice"][v], 1) for v in voices)]
          for name in ("A0 allphone, pocketsphinx defaults",
-                      "A8 lipsync(), audio only (shipped shifts)",
+                      "A7 lipsync(), audio only",
                       "T0 forced alignment, pocketsphinx defaults",
-                      "T7 lipsync(), with transcript (shipped shifts)")])
+                      "T6 lipsync(), with transcript")])
     return (
         f"{data['utterances']} utterances, {data['audio_seconds']:.1f} s of espeak-ng speech "
         f"(formant voices {', '.join(data['voices'])}), frames at 100 Hz. Each row adds one "
@@ -292,9 +397,15 @@ def main() -> int:
                         help="do not update docs/benchmarks.md")
     parser.add_argument("--render", type=Path, metavar="JSON",
                         help="only rewrite the docs section from a saved --json output")
+    parser.add_argument("--fit", action="store_true",
+                        help="fit the boundary-shift tables and boundary models on the "
+                             "training set and write them to mpeg4fa/data/lipsync/ "
+                             "(no benchmark)")
     args = parser.parse_args()
     if args.render:
         return render(args.render)
+    if args.fit:
+        return fit(Path(__file__).resolve().parents[1] / "mpeg4fa" / "data" / "lipsync")
     data = run(args.every)
     if args.json:
         _report.emit_json(json.loads(json.dumps(data, default=lambda o: asdict(o))))
@@ -303,9 +414,6 @@ def main() -> int:
         s = data["results"]["S streaming, audio only, 20 ms chunks"]
         print(f"streaming latency: mean {s['latency_mean_ms']:.0f} ms, "
               f"max {s['latency_max_ms']:.0f} ms")
-        for name, shifts in data["fitted_shifts_ms"].items():
-            print(f"boundary shifts fitted on all voices for {name[:2]} (ms, viseme 0..14): "
-                  f"{shifts}")
     if not args.no_docs and args.every == 1:
         _report.update_section("lipsync", markdown(data))
     return 0

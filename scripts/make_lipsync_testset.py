@@ -52,6 +52,87 @@ SENTENCES = (
     "Please speak slowly and clearly into the microphone.",
 )
 
+#: Sentences of the training set (``--set train``), none of them in :data:`SENTENCES`: the
+#: timing corrections of the lip sync are fitted on it (``scripts/fit_lipsync_timing.py``),
+#: so that the test set stays unseen.
+TRAIN_SENTENCES = (
+    "The old man walked his dog along the beach.",
+    "She bought fresh bread and milk at the corner shop.",
+    "Every autumn the leaves turn orange and fall.",
+    "Bring me the thick book from the top shelf.",
+    "The quick brown fox jumps over the lazy dog.",
+    "We watched the sunset from the hill behind the village.",
+    "His voice echoed through the empty hall.",
+    "Put the heavy bags down by the front door.",
+    "Nobody knew where the treasure was buried.",
+    "The teacher asked the pupils to sit quietly.",
+    "A thin layer of ice covered the pond.",
+    "They played chess until midnight.",
+    "My brother fixed the broken chair with glue.",
+    "Fish swim slowly in the deep blue water.",
+    "Could you pass the salt and pepper, please?",
+    "The engine roared as the plane took off.",
+    "Sheep were grazing quietly in the green valley.",
+    "I found a shiny coin under the sofa.",
+    "The museum opens at ten on Sundays.",
+    "Vivid dreams woke her twice last night.",
+    "Both twins wore matching purple sweaters.",
+    "The baker makes fresh rolls every day.",
+    "Jack shouted loudly across the busy street.",
+    "Rain is falling on the roof of the garage.",
+    "The choir sang a beautiful song at the wedding.",
+    "We need more wood for the fire tonight.",
+    "Gentle waves washed over the smooth pebbles.",
+    "The doctor measured his pulse and blood pressure.",
+    "Mother poured hot tea into the yellow cups.",
+    "A tiny mouse ran behind the kitchen cupboard.",
+    "Three thousand people attended the concert.",
+    "The thief escaped through the back window.",
+    "Please leave your muddy boots outside.",
+    "Our neighbour grows tomatoes and beans.",
+    "The zoo keeper fed the hungry lions.",
+    "Which way is the railway station?",
+    "The farmer drove his tractor to the barn.",
+    "Math was always my favourite subject at school.",
+    "Strong winds damaged several houses on the coast.",
+    "The girl with the red scarf waved goodbye.",
+    "Join us for lunch on Thursday afternoon.",
+    "He measured the garden with a long tape.",
+    "The pupils visited a cheese factory.",
+    "Wash your hands before every meal.",
+    "The knight rode a white horse into battle.",
+    "Big black clouds gathered over the mountains.",
+    "Steam rose from the bowl of vegetable soup.",
+    "I usually jog around the park before breakfast.",
+    "The computer screen suddenly went dark.",
+    "Paul painted the fence a pale shade of green.",
+    "Ducks floated lazily on the calm river.",
+    "She hummed a cheerful tune while cooking.",
+    "The map shows every path through the forest.",
+    "Our flight was delayed by heavy fog.",
+    "The author signed copies of her new novel.",
+    "Few people live on that remote island.",
+    "Mix the flour, sugar and eggs in a bowl.",
+    "The judge listened carefully to both sides.",
+    "Frogs croaked all night beside the lake.",
+    "We thanked the driver and got off the bus.",
+)
+
+#: (name, espeak voice, words per minute) of the training set: other voice variants, accents
+#: and speeds than the test set's.
+TRAIN_VOICES = (
+    ("tr_us_m1_150", "en-us+m1", 150),
+    ("tr_us_f2_175", "en-us+f2", 175),
+    ("tr_us_m6_190", "en-us+m6", 190),
+    ("tr_gb_m2_160", "en+m2", 160),
+    ("tr_nyc_f4_145", "en-us-nyc+f4", 145),
+    ("tr_us_m2_135", "en-us+m2", 135),
+    ("tr_us_f1_160", "en-us+f1", 160),
+    ("tr_sc_m4_170", "en-gb-scotland+m4", 170),
+    ("tr_us_m7_205", "en-us+m7", 205),
+    ("tr_gb_f5_150", "en+f5", 150),
+)
+
 #: (name, espeak voice, words per minute). Formant voices only: Debian main has no MBROLA
 #: voice packages. Three American voices (male, female variant, fast male variant) and one
 #: British RP voice.
@@ -72,10 +153,11 @@ ESPEAK_TO_ARPABET = {
     "tS": "CH", "dZ": "JH", "S": "SH", "Z": "ZH",
     "s": "S", "z": "Z", "n": "N", "l": "L", "n-": "N", "m-": "M", "l/": "L", "L": "L",
     "r": "R", "r-": "R", "3": "ER", "3:": "ER", "@r": "ER", "r/": "R",
-    "w": "W", "j": "Y", "W": "W", ";": "Y",
+    "w": "W", "w#": "W", "j": "Y", "W": "W", ";": "Y",
     "a": "AE", "aa": "AE", "a#": "AH", "A:": "AA", "A@": "AA", "A#": "AA", "0": "AA",
-    "V": "AH", "@": "AH", "@2": "AH", "@5": "AH", "@L": "L", "a2": "AH",
-    "aI": "AY", "aI@": "AY", "aI3": "AY", "aU": "AW", "aU@": "AW",
+    "V": "AH", "VR": "AH", "IR": "IH", "@": "AH", "@2": "AH", "@5": "AH", "@-": "AH",
+    "@L": "L", "a2": "AH",
+    "aI": "AY", "aI@": "AY", "aI3": "AY", "aI2": "AY", "aU": "AW", "aU@": "AW",
     "e": "EH", "E": "EH", "e@": "EH", "eI": "EY", "E2": "EH", "E3": "EH",
     "i": "IY", "i:": "IY", "i@": "IY", "i@3": "IY", "I": "IH", "I2": "IH", "I#": "IH",
     "O": "AO", "O:": "AO", "O2": "AO", "O@": "AO", "o@": "AO", "0#": "AA", "OI": "OY",
@@ -176,15 +258,24 @@ def write_flac(path: Path, samples: np.ndarray, rate: int) -> None:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("-o", "--out", type=Path, default=OUT)
+    parser.add_argument("--set", choices=("test", "train"), default="test",
+                        help="the committed test set (default) or the training set")
     args = parser.parse_args()
-    args.out.mkdir(parents=True, exist_ok=True)
+    build(args.out, train=args.set == "train")
+    return 0
+
+
+def build(out: Path, *, train: bool = False) -> list[dict]:
+    """Synthesise the test (or training) set into ``out``; returns its utterances."""
+    out.mkdir(parents=True, exist_ok=True)
+    voices, sentences = (TRAIN_VOICES, TRAIN_SENTENCES) if train else (VOICES, SENTENCES)
     engine = Espeak()
     utterances = []
-    for voice_name, voice, wpm in VOICES:
-        for k, text in enumerate(SENTENCES):
+    for voice_name, voice, wpm in voices:
+        for k, text in enumerate(sentences):
             samples, events = engine.synth(text, voice, wpm)
             name = f"{voice_name}_{k:02d}"
-            write_flac(args.out / f"{name}.flac", samples, engine.rate)
+            write_flac(out / f"{name}.flac", samples, engine.rate)
             utterances.append({
                 "name": name, "file": f"{name}.flac", "text": text, "voice": voice,
                 "wpm": wpm, "duration": round(len(samples) / engine.rate, 5),
@@ -192,9 +283,9 @@ def main() -> int:
     truth = {"generator": "scripts/make_lipsync_testset.py",
              "timing_source": "libespeak-ng espeakEVENT_PHONEME sample positions",
              "utterances": utterances}
-    (args.out / "truth.json").write_text(json.dumps(truth, indent=1) + "\n")
-    print(f"{len(utterances)} utterances in {args.out}")
-    return 0
+    (out / "truth.json").write_text(json.dumps(truth, indent=1) + "\n")
+    print(f"{len(utterances)} utterances in {out}")
+    return utterances
 
 
 if __name__ == "__main__":

@@ -76,10 +76,12 @@ def test_sequence_layout_at_any_frame_rate(rec):
         seq.validate()
         assert seq.mask[:, 0].all() and seq.mask[:, 1].all() and seq.mask[:, 2].all()
         assert np.all(seq.expression[:, :2] == [1, 30])
-        # the jaw is open while speaking and closed in the final silence
+        # the jaw is open while speaking and closing in the final silence (espeak-ng leaves
+        # 5 ms after the last phone, less than the 40 ms cross-fade)
         assert seq.values[:, 2].max() > 100
         if fps == 100.0:
-            assert seq.values[-1, 2] == 0 and seq.viseme[-1, 0] == 0
+            assert seq.viseme[-1, 0] == 0
+            assert 0 <= seq.values[-1, 2] < seq.values[-4, 2] < seq.values[:, 2].max() / 2
     assert {v for v, _, _ in seq.meta["visemes"]} >= {0, 1, 10}
 
 

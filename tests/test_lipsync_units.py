@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from mpeg4fa.animation.keyframes import VISEME_KEYFRAMES
 from mpeg4fa.fap.tables import expression_number
-from mpeg4fa.speech.boundaries import refine_boundaries, shift_boundaries, spectral_flux
+from mpeg4fa.speech.boundaries import shift_boundaries, spectral_flux, timing_table
 from mpeg4fa.speech.coarticulation import (
     JAW_LOUD,
     JAW_QUIET,
@@ -107,12 +107,36 @@ def test_remove_flicker_copies_previous_frame():
 
 def test_shift_boundaries_moves_and_clamps():
     segs = [VisemeSegment(10, 0.0, 0.2), VisemeSegment(5, 0.2, 0.25)]
-    shift = np.zeros(15)
-    shift[5] = 0.02
+    shift = np.zeros((15, 15))
+    shift[10, 5] = 0.02
+    shift[1, 5] = -0.05  # another pair: not used here
     assert shift_boundaries(segs, shift)[1] == VisemeSegment(5, 0.22, 0.25)
-    shift[5] = 0.2  # would swallow the segment: clamped to keep 10 ms
+    shift[10, 5] = 0.2  # would swallow the segment: clamped to keep 10 ms
     out = shift_boundaries(segs, shift)
     assert out[1].start == pytest.approx(0.24) and out[0].end == pytest.approx(0.24)
+    gap = [VisemeSegment(10, 0.0, 0.2), VisemeSegment(5, 0.3, 0.4)]
+    assert shift_boundaries(gap, shift) == gap  # only touching segments share a boundary
+
+
+def test_shipped_timing_tables():
+    for kind in ("recognised", "aligned"):
+        table = timing_table(kind)
+        assert table.shape == (15, 15) and np.all(np.abs(table) < 0.05)
+        assert not table.flags.writeable
+    with pytest.raises(KeyError, match="nosuch"):
+        timing_table("nosuch")
+
+
+def test_post_vocalic_r_keeps_the_vowel():
+    def seq(*phones: str) -> list[PhoneSegment]:
+        return [PhoneSegment(p, 0.1 * k, 0.1 * (k + 1)) for k, p in enumerate(phones)]
+    # "harbor": HH AA R B ER — the R after AA before B is the vowel's colouring
+    assert [v.viseme for v in to_visemes(seq("HH", "AA", "R", "B", "ER"))] == [5, 10, 1, 9]
+    assert to_visemes(seq("AO", "R", "SIL"))[0] == VisemeSegment(13, 0.0, 0.2)  # "floor."
+    # "very": R before a vowel is a consonant; R first, or last with nothing known after it
+    assert [v.viseme for v in to_visemes(seq("V", "EH", "R", "IY"))] == [2, 11, 9, 12]
+    assert [v.viseme for v in to_visemes(seq("R", "AA"))] == [9, 10]
+    assert [v.viseme for v in to_visemes(seq("AA", "R"))] == [10, 9]
 
 
 def test_lip_faps_follow_viseme_and_envelope():
@@ -160,8 +184,8 @@ def test_score_and_boundaries():
     assert s.true_boundaries == 3 and s.matched_boundaries == 3
     assert s.boundary_error_ms == pytest.approx(20 / 3)
     assert s.boundary_bias_ms == pytest.approx(-20 / 3)
-    table = boundary_errors(pred, truth, entered=True)
-    assert table[:, 0].tolist() == [1, 10, 0]
+    table = boundary_errors(pred, truth, pairs=True)
+    assert table[:, 0].tolist() == [0, 1, 10] and table[:, 1].tolist() == [1, 10, 0]
     assert score(pred[:5], truth).accuracy == pytest.approx(0.5)  # short prediction padded
 
 
@@ -172,6 +196,9 @@ def test_fill_inner_silence_and_quiet_to_silence():
             PhoneSegment("T", 0.14, 0.4)]
     filled = fill_inner_silence(segs, energy, -35.0)
     assert [s.phone for s in filled] == ["AA", "T"]
+    assert fill_inner_silence(segs, energy - np.r_[np.zeros(10), 60, 60, 60, 60,
+                                                   np.zeros(26)], -35.0) == segs  # quiet
+    assert fill_inner_silence(segs, energy, float("-inf")) == filled
     assert filled[0].end == pytest.approx(0.12)
     quiet = quiet_to_silence(filled, energy, -40.0, time_offset=0.0)
     assert [s.phone for s in quiet] == ["AA", "T", "SIL"]
@@ -184,18 +211,13 @@ def test_spell_out():
     assert spell_out("") == "AH"
 
 
-def test_refine_boundaries_moves_to_the_spectral_change():
+def test_spectral_flux_peaks_at_the_change():
     sr = 16000
     t = np.arange(int(0.4 * sr)) / sr
     noise = 0.3 * np.random.default_rng(1).standard_normal(len(t))
     # a 300 Hz tone, then white noise from 0.213 s on
     x = np.where(t < 0.213, 0.5 * np.sin(2 * np.pi * 300 * t), noise)
     flux = spectral_flux(x.astype(np.float32))
+    assert len(flux) == 80
     assert abs((np.argmax(flux[2:-2]) + 2) * 0.005 - 0.213) <= 0.01
-    segs = [VisemeSegment(10, 0.0, 0.2), VisemeSegment(7, 0.2, 0.4)]
-    out = refine_boundaries(segs, flux)
-    assert abs(out[0].end - 0.213) <= 0.01 and out[1].start == out[0].end
-    far = [VisemeSegment(10, 0.0, 0.15), VisemeSegment(7, 0.15, 0.4)]
-    moved = refine_boundaries(far, flux)  # the change is 63 ms away: at most 20 ms
-    assert abs(moved[0].end - 0.15) <= 0.02 + 1e-9
-    assert refine_boundaries(segs, flux, flux_start=10.0) == segs  # outside the flux range
+    assert spectral_flux(np.zeros(100)).size == 1

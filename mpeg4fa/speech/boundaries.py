@@ -2,46 +2,61 @@
 
 pocketsphinx places boundaries on a 10 ms grid, every phone lasts at least three frames
 (one per HMM state) and its models are trained on other voices, so boundaries come out
-biased per class and jittered by a frame or two. Two corrections, both our choice
-(measured in ``benchmarks/lipsync.py``):
-
-* :func:`shift_boundaries` — a constant shift per entered viseme (systematic bias);
-* :func:`refine_boundaries` — each boundary moves to the largest spectral change
-  (:func:`spectral_flux`) within ±20 ms (at most a third of either neighbour), the classic
-  post-alignment boundary refinement.
+biased per class and jittered by a frame or two. :func:`shift_boundaries` removes the
+systematic bias — a constant shift per pair of visemes, from the tables of
+:func:`timing_table`, fitted on a training set of other espeak-ng voices and sentences than
+the test set's (``benchmarks/lipsync.py --fit``; our choice, measured there); the jitter is
+left to :mod:`mpeg4fa.speech.boundary_model`, which reads the acoustics this module
+describes (:func:`log_bands`, :func:`spectral_flux`).
 """
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
+from functools import cache
+from importlib import resources
 
 import numpy as np
 
 from mpeg4fa.speech.coarticulation import VisemeSegment
+
+#: The fitted shift tables (``benchmarks/lipsync.py --fit`` writes it).
+TIMING_FILE = "data/lipsync/timing.json"
 
 #: Spectral-flux analysis: 20 ms Hann windows every 5 ms, 24 linear bands, at 16 kHz.
 FLUX_HOP, FLUX_WINDOW, FLUX_BANDS = 80, 320, 24
 #: Band energies are floored 60 dB below the loudest band, so that leakage at a window's
 #: tapered edge does not count as a change.
 FLUX_FLOOR = 1e-6
-#: Largest distance (s) a boundary moves in :func:`refine_boundaries`.
-REFINE_WINDOW = 0.02
 
 
-def shift_boundaries(segs: Sequence[VisemeSegment], shift: Sequence[float],
+@cache
+def timing_table(kind: str) -> np.ndarray:
+    """The 15 × 15 boundary shifts (s) for ``kind`` ``"recognised"`` (phones from the audio
+    alone) or ``"aligned"`` (forced alignment): row = viseme left, column = viseme entered."""
+    data = json.loads(resources.files("mpeg4fa").joinpath(TIMING_FILE).read_text())
+    try:
+        table = np.asarray(data["shift_ms"][kind], dtype=np.float64) / 1000.0
+    except KeyError:
+        raise KeyError(f"no boundary-shift table {kind!r} in {TIMING_FILE}") from None
+    if table.shape != (15, 15):
+        raise ValueError(f"{TIMING_FILE}: table {kind!r} has shape {table.shape}, not 15 × 15")
+    table.flags.writeable = False
+    return table
+
+
+def shift_boundaries(segs: Sequence[VisemeSegment], shift: np.ndarray,
                      min_duration: float = 0.01) -> list[VisemeSegment]:
-    """Move every boundary between touching segments by ``shift[v]`` seconds, ``v`` being
-    the viseme entered there (positive: later), keeping each segment ≥ ``min_duration``.
-
-    The tables used by the pipeline are :data:`mpeg4fa.speech.lipsync.RECOGNISED_SHIFT` and
-    :data:`~mpeg4fa.speech.lipsync.ALIGNED_SHIFT`.
-    """
+    """Move every boundary between touching segments by ``shift[u, v]`` seconds, ``u`` being
+    the viseme left and ``v`` the one entered there (positive: later), keeping each segment
+    ≥ ``min_duration``; ``shift`` as :func:`timing_table` gives it."""
     out = list(segs)
     for k in range(1, len(out)):
         prev, cur = out[k - 1], out[k]
         if abs(cur.start - prev.end) > 1e-6:
             continue
-        b = cur.start + shift[cur.viseme]
+        b = cur.start + shift[prev.viseme, cur.viseme]
         b = min(max(b, prev.start + min_duration), cur.end - min_duration)
         if b <= prev.start or b >= cur.end:
             continue
@@ -50,42 +65,28 @@ def shift_boundaries(segs: Sequence[VisemeSegment], shift: Sequence[float],
     return out
 
 
-def spectral_flux(samples: np.ndarray) -> np.ndarray:
-    """Spectral change at ``i × 5 ms`` of 16 kHz samples: the distance between the log band
-    energies of the windows centred 5 ms before and 5 ms after (one value per hop)."""
+def log_bands(samples: np.ndarray) -> np.ndarray:
+    """Log10 energies ``(n, FLUX_BANDS)`` of 20 ms Hann windows centred at ``i × 5 ms`` of
+    16 kHz samples (floored :data:`FLUX_FLOOR` below the loudest band)."""
     x = np.asarray(samples, dtype=np.float64)
     n = len(x) // FLUX_HOP
-    if n < 3:
-        return np.zeros(n)
+    if n == 0:
+        return np.zeros((0, FLUX_BANDS))
     padded = np.concatenate([np.zeros(FLUX_WINDOW // 2), x, np.zeros(FLUX_WINDOW)])
     frames = np.lib.stride_tricks.sliding_window_view(padded, FLUX_WINDOW)[::FLUX_HOP][:n]
     power = np.abs(np.fft.rfft(frames * np.hanning(FLUX_WINDOW), axis=1)) ** 2
     edges = np.linspace(1, power.shape[1], FLUX_BANDS + 1).astype(int)
     bands = np.add.reduceat(power, edges[:-1], axis=1)
-    logs = np.log10(bands + FLUX_FLOOR * bands.max() + 1e-12)
+    return np.log10(bands + FLUX_FLOOR * bands.max() + 1e-12)
+
+
+def spectral_flux(samples: np.ndarray) -> np.ndarray:
+    """Spectral change at ``i × 5 ms`` of 16 kHz samples: the distance between the log band
+    energies (:func:`log_bands`) of the windows centred 5 ms before and 5 ms after."""
+    logs = log_bands(samples)
+    n = len(logs)
+    if n < 3:
+        return np.zeros(n)
     flux = np.zeros(n)
     flux[1:-1] = np.sqrt(np.sum((logs[2:] - logs[:-2]) ** 2, axis=1))
     return flux
-
-
-def refine_boundaries(segs: Sequence[VisemeSegment], flux: np.ndarray, *,
-                      flux_start: float = 0.0, window: float = REFINE_WINDOW,
-                      sample_rate: int = 16000) -> list[VisemeSegment]:
-    """Move each boundary between touching segments to the peak of ``flux`` (from
-    :func:`spectral_flux`; ``flux[0]`` at ``flux_start`` s) within ±``window`` s, at most a
-    third of either neighbour's duration; boundaries outside the flux range stay."""
-    out = list(segs)
-    step = FLUX_HOP / sample_rate
-    for k in range(1, len(out)):
-        prev, cur = out[k - 1], out[k]
-        if abs(cur.start - prev.end) > 1e-6:
-            continue
-        w = min(window, (prev.end - prev.start) / 3, (cur.end - cur.start) / 3)
-        lo = int(np.ceil((cur.start - w - flux_start) / step))
-        hi = int(np.floor((cur.start + w - flux_start) / step))
-        if lo < 0 or hi >= len(flux) or hi <= lo:
-            continue
-        b = flux_start + (lo + int(np.argmax(flux[lo:hi + 1]))) * step
-        out[k - 1] = VisemeSegment(prev.viseme, prev.start, b)
-        out[k] = VisemeSegment(cur.viseme, b, cur.end)
-    return out

@@ -89,11 +89,16 @@ class EmotionSpan:
 
 def to_visemes(phones: Iterable[PhoneSegment],
                table: VisemeTable | None = None) -> list[VisemeSegment]:
-    """Map phones to visemes and join neighbours with the same viseme."""
+    """Map phones to visemes and join neighbours with the same viseme; a phone that only
+    colours the vowel before it (:meth:`VisemeTable.colours`) takes that vowel's viseme."""
     table = table or viseme_table("en")
+    phones = list(phones)
     out: list[VisemeSegment] = []
-    for p in phones:
+    for k, p in enumerate(phones):
         v = table.viseme(p.phone)
+        if k > 0 and table.colours(phones[k - 1].phone, p.phone,
+                                   phones[k + 1].phone if k + 1 < len(phones) else None):
+            v = table.viseme(phones[k - 1].phone)
         if out and out[-1].viseme == v and p.start - out[-1].end < 1e-6:
             out[-1] = VisemeSegment(v, out[-1].start, max(out[-1].end, p.end))
         elif p.end > p.start:

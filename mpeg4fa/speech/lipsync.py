@@ -2,7 +2,8 @@
 
 speech ─► :class:`~mpeg4fa.speech.phonemes.PhoneRecognizer` (recognise, or align with the
 text) ─► phones ─► :mod:`~mpeg4fa.speech.viseme_map` ─► viseme segments ─►
-:mod:`~mpeg4fa.speech.boundaries` (bias shift, spectral refinement) ─►
+:mod:`~mpeg4fa.speech.boundaries` (bias shift) ─► :mod:`~mpeg4fa.speech.boundary_model`
+(learned timing) ─►
 :mod:`~mpeg4fa.speech.coarticulation` ─► FAP 1 (+ jaw/lip FAPs, FAP 2) per frame.
 
 Frame ``i`` of the result covers [i/fps, (i+1)/fps) and is computed at its centre; the clip
@@ -20,7 +21,8 @@ import numpy as np
 
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.speech.audio import load_audio
-from mpeg4fa.speech.boundaries import refine_boundaries, shift_boundaries, spectral_flux
+from mpeg4fa.speech.boundaries import shift_boundaries, timing_table
+from mpeg4fa.speech.boundary_model import AudioFeatures, boundary_model, move_boundaries
 from mpeg4fa.speech.coarticulation import (
     EmotionSpan,
     VisemeSegment,
@@ -34,17 +36,6 @@ from mpeg4fa.speech.coarticulation import (
 )
 from mpeg4fa.speech.phonemes import SAMPLE_RATE, PhoneRecognizer, PhoneSegment
 from mpeg4fa.speech.viseme_map import viseme_table
-
-#: Seconds each boundary into viseme v is moved (index v = 0..14), correcting the systematic
-#: timing bias of recognised / forced-aligned phones against espeak-ng's phoneme timings;
-#: fitted on the whole test set by ``benchmarks/lipsync.py`` (shrunk towards 0; our choice,
-#: see docs/conformance.md).
-RECOGNISED_SHIFT: np.ndarray = np.array([
-    10.8, -3.3, 5.7, -11.7, -8.9, 11.5, -7.1, 2.7, 6.5, -11.9, 0.1, -6.1, 11.5, 6.7, -4.1,
-]) / 1000.0
-ALIGNED_SHIFT: np.ndarray = np.array([
-    -7.6, 12.4, -3.2, 1.4, 20.3, 25.2, 9.3, 0.3, 7.9, -0.1, -3.2, 0.1, 9.0, 1.5, 2.6,
-]) / 1000.0
 
 
 @cache
@@ -101,9 +92,9 @@ def lipsync(audio: str | Path | np.ndarray, text: str | None = None, *, fps: flo
     """
     samples = as_samples(audio)
     phones = speech_phones(samples, text, recognizer=recognizer)
-    segs = shift_boundaries(to_visemes(phones, viseme_table(language)),
-                            ALIGNED_SHIFT if text else RECOGNISED_SHIFT)
-    segs = refine_boundaries(segs, spectral_flux(samples))
+    kind = "aligned" if text else "recognised"
+    segs = shift_boundaries(to_visemes(phones, viseme_table(language)), timing_table(kind))
+    segs = move_boundaries(segs, AudioFeatures.of(samples), boundary_model(kind))
     spans = [emotion] if isinstance(emotion, EmotionSpan) else list(emotion or ())
     seq = visemes_to_sequence(segs, samples, fps=fps, emotion=spans)
     seq.meta["phones"] = [(p.phone, p.start, p.end) for p in phones]

@@ -16,8 +16,10 @@ Our choices (measured by ``benchmarks/lipsync.py``, documented in ``docs/conform
   feature parameters) — with it, clean and synthetic speech lose whole words to silence;
 * phone-LM weight 0.25 (pocketsphinx: 6.5) and beams 1e-20 for recognition: the phone LM
   learnt from read text outweighs the acoustics of unusual voices (benchmark rows A1–A2);
-* silence recognised inside energetic stretches (less than :attr:`speech_floor_db` below the
-  utterance's peak frame energy) is given to the neighbouring phones;
+* silence is decided by the audio's energy alone: every silence the phone decoder puts
+  between two phones is given to them (``speech_floor_db=-inf``), and quiet stretches are
+  made silence afterwards (:func:`quiet_to_silence`), as after forced alignment — the en-us
+  silence model wins inside stop closures and unusual voices (speech/silence 88 → 97 %);
 * forced alignment without optional silences between words, then quiet stretches made
   silence (:func:`quiet_to_silence`);
 * a constant time offset (:data:`TIME_OFFSET`) turns frame numbers into seconds: frame ``i``
@@ -122,11 +124,12 @@ class PhoneRecognizer:
 
     def __init__(self, *, noise_removal: bool = False, phone_lw: float = 0.25,
                  phone_beam: float = 1e-20, time_offset: float = TIME_OFFSET,
-                 speech_floor_db: float | None = -35.0, align_retry: bool = True,
+                 speech_floor_db: float | None = float("-inf"), align_retry: bool = True,
                  quiet_floor_db: float | None = -40.0, align_fillers: bool = False) -> None:
         """Settings (defaults are ours, see the module docstring): ``noise_removal`` keeps the
         model's spectral subtraction; ``phone_lw``/``phone_beam`` are the phone decoder's LM
-        weight and beams; ``speech_floor_db=None`` disables silence filling;
+        weight and beams; ``speech_floor_db`` gives the neighbours only the inner silences
+        whose frames are all within that many dB of the peak (``None``: none);
         ``align_retry=False`` gives up after the default-beam alignment;
         ``quiet_floor_db=None`` keeps phones over quiet stretches; ``align_fillers=True``
         lets the alignment insert optional silences between words (pocketsphinx's default)."""

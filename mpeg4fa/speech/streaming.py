@@ -21,11 +21,13 @@ from collections.abc import Sequence
 import numpy as np
 
 from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, VisemeParams
-from mpeg4fa.speech.boundaries import (
-    REFINE_WINDOW,
-    refine_boundaries,
-    shift_boundaries,
-    spectral_flux,
+from mpeg4fa.speech.boundaries import shift_boundaries, timing_table
+from mpeg4fa.speech.boundary_model import (
+    CONTEXT,
+    MAX_MOVE,
+    AudioFeatures,
+    boundary_model,
+    move_boundaries,
 )
 from mpeg4fa.speech.coarticulation import (
     RAMP,
@@ -39,7 +41,7 @@ from mpeg4fa.speech.coarticulation import (
     remove_flicker,
     to_visemes,
 )
-from mpeg4fa.speech.lipsync import RECOGNISED_SHIFT, default_recognizer
+from mpeg4fa.speech.lipsync import default_recognizer
 from mpeg4fa.speech.phonemes import (
     SAMPLE_RATE,
     SILENCE_DBFS,
@@ -147,8 +149,9 @@ class StreamingLipSync:
         keep_e = max(self._energy_start, min(int((t - KEEP) / 0.01), growing))
         self._energy = self._energy[keep_e - self._energy_start:]
         self._energy_start = keep_e
-        # audio for the envelope and for refining boundaries that still affect new frames
-        margin = RAMP + REFINE_WINDOW + 0.03
+        # audio for the envelope and for the features of boundaries that still affect new
+        # frames (they move by up to MAX_MOVE and read CONTEXT on either side)
+        margin = RAMP + MAX_MOVE + CONTEXT
         keep_a = max(self._audio_start, min(int((t - margin) * SAMPLE_RATE), growing * HOP))
         self._audio = self._audio[keep_a - self._audio_start:]
         self._audio_start = keep_a
@@ -183,9 +186,10 @@ class StreamingLipSync:
             phones = quiet_to_silence(phones, self._energy, self._rec.quiet_floor_db,
                                       time_offset=self._rec.time_offset,
                                       first_frame=self._energy_start, peak_db=self._peak_db)
-        segs = shift_boundaries(to_visemes(phones, self._table), RECOGNISED_SHIFT)
-        segs = refine_boundaries(segs, spectral_flux(self._audio),
-                                 flux_start=self._audio_start / SAMPLE_RATE)
+        segs = shift_boundaries(to_visemes(phones, self._table), timing_table("recognised"))
+        segs = move_boundaries(segs, AudioFeatures.of(self._audio,
+                                                      self._audio_start / SAMPLE_RATE),
+                               boundary_model("recognised"))
         # one frame after the range for the flicker check (unless the stream is over)
         stop = last + 1 if final else last + 2
         times = frame_times(stop - first, self.fps, first)

@@ -28,6 +28,10 @@ class VisemeTable:
     phone_set: str
     mapping: dict[str, int]
     silence: frozenset[str]
+    #: Vowels of the phone set, and the consonants that only colour a vowel they follow
+    #: when no vowel comes next (see :meth:`colours`).
+    vowels: frozenset[str] = frozenset()
+    vowel_colouring: frozenset[str] = frozenset()
 
     def viseme(self, phone: str) -> int:
         """Viseme number of ``phone`` (case-insensitive; stress digits and ``(2)`` dropped)."""
@@ -40,13 +44,25 @@ class VisemeTable:
             raise VisemeMapError(f"no viseme for {self.phone_set} phone {phone!r} "
                                  f"({self.language})") from None
 
+    def colours(self, before: str, phone: str, after: str | None) -> bool:
+        """Whether ``phone`` between ``before`` and ``after`` (``None``: not known yet) only
+        colours the vowel ``before`` and so keeps that vowel's mouth shape."""
+        def key(p: str) -> str:
+            return p.split("(")[0].rstrip("012").upper()
+        return (after is not None and key(phone) in self.vowel_colouring
+                and key(before) in self.vowels and key(after) not in self.vowels)
+
 
 def _table(rows: dict[int, str]) -> dict[str, int]:
     return {phone: viseme for viseme, phones in rows.items() for phone in phones.split()}
 
 
 #: American English, CMU/ARPAbet phones (the phone set of pocketsphinx's en-us model).
-#: Diphthongs take the class of their nucleus.
+#: Diphthongs take the class of their nucleus. Post-vocalic R (after a vowel, before a
+#: consonant or a pause: "harbor", "north") is the r-colouring of that vowel in rhotic
+#: accents and silent in non-rhotic ones; the lips keep the vowel's shape, so it takes the
+#: vowel's viseme (our choice: the dictionary splits "ar" into AA + R, while the lips — and
+#: espeak-ng's single r-coloured phonemes — do not; measured in benchmarks/lipsync.py).
 ENGLISH_ARPABET = VisemeTable(
     language="en",
     phone_set="ARPAbet",
@@ -56,6 +72,9 @@ ENGLISH_ARPABET = VisemeTable(
         11: "EH EY", 12: "IH IY Y", 13: "AO OW OY", 14: "UH UW W",
     }),
     silence=frozenset({"SIL", "SP", "<SIL>", "<S>", "</S>", "[NOISE]", "[SPEECH]"}),
+    vowels=frozenset({"AA", "AE", "AH", "AO", "AW", "AY", "EH", "ER", "EY", "IH", "IY", "OW",
+                      "OY", "UH", "UW"}),
+    vowel_colouring=frozenset({"R"}),
 )
 
 TABLES: dict[str, VisemeTable] = {"en": ENGLISH_ARPABET}

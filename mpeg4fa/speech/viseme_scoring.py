@@ -63,11 +63,11 @@ def _changes(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def boundary_errors(pred: np.ndarray, truth: np.ndarray, window: float = MATCH_WINDOW,
-                    entered: bool = False) -> np.ndarray:
+                    pairs: bool = False) -> np.ndarray:
     """Timing errors (s) of true viseme changes matched by a predicted change into the same
     viseme within ``window`` (nearest one; each predicted change used once).
 
-    With ``entered=True`` returns ``(m, 2)``: the viseme entered and the error.
+    With ``pairs=True`` returns ``(m, 3)``: the true viseme left, the one entered, the error.
     """
     t_idx, t_to = _changes(truth)
     p_idx, p_to = _changes(pred)
@@ -79,9 +79,9 @@ def boundary_errors(pred: np.ndarray, truth: np.ndarray, window: float = MATCH_W
         if cand.size:
             j = cand[np.argmin(np.abs(p_idx[cand] - i))]
             used[j] = True
-            errors.append((to, (p_idx[j] - i) / SCORE_RATE))
-    table = np.asarray(errors, dtype=np.float64).reshape(-1, 2)
-    return table if entered else table[:, 1]
+            errors.append((truth[i - 1], to, (p_idx[j] - i) / SCORE_RATE))
+    table = np.asarray(errors, dtype=np.float64).reshape(-1, 3)
+    return table if pairs else table[:, 2]
 
 
 def score(pred: np.ndarray, truth: np.ndarray) -> VisemeScore:

@@ -1,0 +1,210 @@
+"""Learned boundary timing: a small neural network moves each viseme boundary from where
+the recogniser or aligner put it to where the phones really change.
+
+pocketsphinx places boundaries on a 10 ms grid with every phone at least 30 ms long (three
+HMM states), and its models were trained on other voices; what is left after the per-pair
+bias (:func:`~mpeg4fa.speech.boundaries.shift_boundaries`) is jitter that the acoustics
+around the boundary explain. For each boundary between touching viseme segments,
+:func:`boundary_features` describes the audio around it (spectral-flux profile and log band
+energies on a 5 ms grid, normalised over the surrounding :data:`NORM_RADIUS` seconds, so a
+stream sees the same numbers as a whole file), the two visemes and the neighbours'
+durations; an ensemble of one-hidden-layer networks predicts the offset (s), limited to
+±:data:`MAX_MOVE`. The networks are fitted on a training set of other espeak-ng voices and
+sentences than the test set's (``benchmarks/lipsync.py --fit``, :func:`fit_boundary_model`);
+they encode how that kind of speech is timed, so speech of another kind wants its own fit
+(our choice, not the standard's: docs/conformance.md, lip sync).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import cache
+from importlib import resources
+from io import BytesIO
+
+import numpy as np
+from scipy.optimize import minimize
+
+from mpeg4fa.speech.boundaries import FLUX_BANDS, FLUX_HOP, log_bands, spectral_flux
+from mpeg4fa.speech.coarticulation import VisemeSegment
+
+SAMPLE_RATE = 16000
+#: Grid of the features (s): one spectral-flux and log-band frame every 5 ms.
+STEP = FLUX_HOP / SAMPLE_RATE
+#: Flux values taken at −8 … +8 steps around the boundary, log bands at these steps.
+FLUX_STEPS = np.arange(-8, 9)
+BAND_STEPS = np.array([-8, -4, 0, 4, 8])
+#: Features are normalised over ±this many seconds around the boundary.
+NORM_RADIUS = 0.2
+#: Largest move (s) of a boundary, and the largest training target used.
+MAX_MOVE = 0.05
+#: Shortest segment (s) a move may leave.
+MIN_SEGMENT = 0.01
+#: Neighbour durations are capped at this (s) before they enter the features.
+MAX_DURATION = 0.3
+#: Audio (s) a boundary's features need on either side (for streams).
+CONTEXT = NORM_RADIUS + STEP
+#: Model files in the package, by kind (``"recognised"``, ``"aligned"``).
+MODEL_FILE = "data/lipsync/boundary-{kind}.npz"
+#: Length of a feature vector: flux profile, log bands, two one-hot visemes, two durations.
+N_FEATURES = len(FLUX_STEPS) + FLUX_BANDS * len(BAND_STEPS) + 30 + 2
+#: The networks are fitted on offsets in units of 10 ms (targets of order 1).
+_OUTPUT_UNIT = 0.01
+
+
+@dataclass(frozen=True)
+class BoundaryModel:
+    """Feature standardisation and an ensemble of tanh networks (output in seconds)."""
+
+    mean: np.ndarray   # (d,)
+    scale: np.ndarray  # (d,)
+    w1: np.ndarray     # (m, d, h)
+    b1: np.ndarray     # (m, h)
+    w2: np.ndarray     # (m, h)
+    b2: np.ndarray     # (m,)
+
+    def predict(self, features: np.ndarray) -> np.ndarray:
+        """Offsets (s) for ``(n, d)`` features: the ensemble mean, limited to ±MAX_MOVE."""
+        x = (np.asarray(features, dtype=np.float64) - self.mean) / self.scale
+        hidden = np.tanh(np.einsum("nd,mdh->mnh", x, self.w1) + self.b1[:, None, :])
+        out = np.einsum("mnh,mh->mn", hidden, self.w2) + self.b2[:, None]
+        return np.clip(out.mean(axis=0) * _OUTPUT_UNIT, -MAX_MOVE, MAX_MOVE)
+
+    def to_bytes(self) -> bytes:
+        """The model as ``.npz`` bytes (float32 weights)."""
+        buf = BytesIO()
+        np.savez_compressed(buf, **{k: getattr(self, k).astype(np.float32)
+                                    for k in ("mean", "scale", "w1", "b1", "w2", "b2")})
+        return buf.getvalue()
+
+    @classmethod
+    def from_bytes(cls, data: bytes) -> BoundaryModel:
+        with np.load(BytesIO(data)) as z:
+            model = cls(**{k: z[k].astype(np.float64)
+                           for k in ("mean", "scale", "w1", "b1", "w2", "b2")})
+        d = model.mean.shape[0]
+        if d != N_FEATURES or model.w1.shape[1] != d:
+            raise ValueError(f"boundary model has {d} features, this version uses {N_FEATURES}")
+        return model
+
+
+@cache
+def boundary_model(kind: str) -> BoundaryModel:
+    """The shipped model for ``kind`` ``"recognised"`` or ``"aligned"``."""
+    path = MODEL_FILE.format(kind=kind)
+    try:
+        data = resources.files("mpeg4fa").joinpath(path).read_bytes()
+    except FileNotFoundError:
+        raise KeyError(f"no boundary model {kind!r} ({path})") from None
+    return BoundaryModel.from_bytes(data)
+
+
+@dataclass(frozen=True)
+class AudioFeatures:
+    """Per-5-ms spectral flux and log band energies of a stretch of audio that starts
+    ``start`` seconds into the stream."""
+
+    flux: np.ndarray   # (n,)
+    bands: np.ndarray  # (n, FLUX_BANDS)
+    start: float = 0.0
+
+    @classmethod
+    def of(cls, samples: np.ndarray, start: float = 0.0) -> AudioFeatures:
+        return cls(spectral_flux(samples), log_bands(samples), start)
+
+
+def boundary_features(segs: Sequence[VisemeSegment], audio: AudioFeatures
+                      ) -> tuple[np.ndarray, list[int]]:
+    """Features ``(n, N_FEATURES)`` of the boundaries between touching segments that lie
+    inside the audio, and the index ``k`` of the segment each one starts."""
+    n = len(audio.flux)
+    rows, index = [], []
+    radius = int(round(NORM_RADIUS / STEP))
+    for k in range(1, len(segs)):
+        prev, cur = segs[k - 1], segs[k]
+        if abs(cur.start - prev.end) > 1e-6:
+            continue
+        c = int(round((cur.start - audio.start) / STEP))
+        if not 0 <= c < n:
+            continue
+        lo, hi = max(0, c - radius), min(n, c + radius + 1)
+        flux = audio.flux[lo:hi]
+        positive = flux[flux > 0]
+        flux_unit = float(np.median(positive)) if positive.size else 1.0
+        band_mean = audio.bands[lo:hi].mean(axis=0)
+        onehot = np.zeros(30)
+        onehot[prev.viseme] = 1.0
+        onehot[15 + cur.viseme] = 1.0
+        rows.append(np.concatenate([
+            audio.flux[np.clip(c + FLUX_STEPS, 0, n - 1)] / flux_unit,
+            (audio.bands[np.clip(c + BAND_STEPS, 0, n - 1)] - band_mean).ravel(),
+            onehot,
+            [min(prev.end - prev.start, MAX_DURATION), min(cur.end - cur.start, MAX_DURATION)],
+        ]))
+        index.append(k)
+    return np.asarray(rows, dtype=np.float64).reshape(-1, N_FEATURES), index
+
+
+def move_boundaries(segs: Sequence[VisemeSegment], audio: AudioFeatures,
+                    model: BoundaryModel) -> list[VisemeSegment]:
+    """Move every boundary that lies inside the audio by the model's offset, keeping each
+    segment at least :data:`MIN_SEGMENT` long."""
+    out = list(segs)
+    features, index = boundary_features(out, audio)
+    if not index:
+        return out
+    for offset, k in zip(model.predict(features), index, strict=True):
+        prev, cur = out[k - 1], out[k]
+        b = min(max(cur.start + offset, prev.start + MIN_SEGMENT), cur.end - MIN_SEGMENT)
+        if prev.start < b < cur.end:
+            out[k - 1] = VisemeSegment(prev.viseme, prev.start, b)
+            out[k] = VisemeSegment(cur.viseme, b, cur.end)
+    return out
+
+
+def fit_boundary_model(features: np.ndarray, targets: np.ndarray, *, hidden: int = 64,
+                       members: int = 3, l2: float = 1e-3, max_iter: int = 400
+                       ) -> BoundaryModel:
+    """Fit an ensemble of ``members`` networks (seeds 0, 1, …) to ``targets`` (s) with a
+    pseudo-Huber loss (δ = 10 ms) and L2 weight decay, by L-BFGS; deterministic."""
+    x = np.asarray(features, dtype=np.float64)
+    y = np.asarray(targets, dtype=np.float64) / _OUTPUT_UNIT
+    if x.ndim != 2 or x.shape[1] != N_FEATURES or len(x) != len(y) or len(y) < 2:
+        raise ValueError(f"need (n, {N_FEATURES}) features and n ≥ 2 targets, "
+                         f"got {x.shape} and {y.shape}")
+    mean = x.mean(axis=0)
+    scale = x.std(axis=0)
+    scale[scale < 1e-9] = 1.0
+    a = (x - mean) / scale
+    nets = [_fit_net(a, y, hidden, l2, max_iter, np.random.default_rng(seed))
+            for seed in range(members)]
+    return BoundaryModel(mean, scale, *(np.stack(p) for p in zip(*nets, strict=True)))
+
+
+def _fit_net(a: np.ndarray, y: np.ndarray, hidden: int, l2: float, max_iter: int,
+             rng: np.random.Generator) -> tuple[np.ndarray, ...]:
+    n, d = a.shape
+    shapes = ((d, hidden), (hidden,), (hidden,), ())
+    sizes = [int(np.prod(s)) for s in shapes]
+
+    def unpack(theta: np.ndarray) -> list[np.ndarray]:
+        parts = np.split(theta, np.cumsum(sizes)[:-1])
+        return [p.reshape(s) for p, s in zip(parts, shapes, strict=True)]
+
+    def loss(theta: np.ndarray) -> tuple[float, np.ndarray]:
+        w1, b1, w2, b2 = unpack(theta)
+        h = np.tanh(a @ w1 + b1)
+        r = h @ w2 + b2 - y
+        s = np.sqrt(1.0 + r * r)
+        g = r / s / n
+        gh = np.outer(g, w2) * (1.0 - h * h)
+        grad = [a.T @ gh + 2 * l2 * w1, gh.sum(axis=0), h.T @ g + 2 * l2 * w2,
+                np.asarray(g.sum())]
+        value = float(np.mean(s - 1.0) + l2 * (np.sum(w1 * w1) + np.sum(w2 * w2)))
+        return value, np.concatenate([p.ravel() for p in grad])
+
+    theta = np.concatenate([rng.normal(0, 1 / np.sqrt(d), d * hidden), np.zeros(hidden),
+                            rng.normal(0, 1 / np.sqrt(hidden), hidden), np.zeros(1)])
+    res = minimize(loss, theta, jac=True, method="L-BFGS-B", options={"maxiter": max_iter})
+    return tuple(unpack(res.x))
