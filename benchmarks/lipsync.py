@@ -380,12 +380,23 @@ def markdown(data: dict) -> str:
         + f"\n\nStreaming latency (audio fed − end of emitted frame): mean "
         f"{s['latency_mean_ms']:.0f} ms, max {s['latency_max_ms']:.0f} ms.\n\n"
         "Accuracy per voice (%):\n\n" + per_voice + "\n\n"
-        "Tried and dropped (exploratory runs on every 4th utterance, not repeated here): "
-        "decoding words with the bundled trigram LM and dictionary and aligning that "
-        "hypothesis, 33 % (the word decoder loses most words of these voices; CPU RTF 0.9); "
-        "allphone decoding with context-dependent phones, 44 % at CPU RTF 5; phone "
-        "minimum-duration smoothing (20–50 ms), no gain; moving the dominant-viseme switch "
-        "±10 ms ahead of the boundary, −2 %.\n")
+        "The rows marked *fitted on the training set* use the tables and networks in "
+        "`mpeg4fa/data/lipsync/`, fitted by `benchmarks/lipsync.py --fit` on 600 other "
+        "utterances (60 other sentences × 10 other espeak-ng voices); nothing is fitted on "
+        "this test set.\n\n"
+        "Tried and dropped (exploratory runs on every 2nd or 4th utterance, not repeated "
+        "here): decoding words with the bundled trigram LM and dictionary and aligning that "
+        "hypothesis, 44–45 % (the word decoder loses most words of these voices, e.g. "
+        "*Please bring the blue map…* → *the ring the two*; CPU RTF 0.3–0.9); allphone "
+        "decoding with context-dependent phones, 44 % at CPU RTF 5; vocal-tract-length "
+        "warping of the front end (inverse linear, 0.8–1.2), +0.7 points at best (1.1) and no "
+        "voice gains more than 3; alignment at 200 frames/s (5 ms), +0.3; phone LM weight "
+        "0.1–1, within ±2; a linear model instead of the networks for the boundary offsets, "
+        "85 % instead of 89–91 % with the transcript; phone minimum-duration smoothing "
+        "(20–50 ms), no gain; moving the dominant-viseme switch ±10 ms ahead of the "
+        "boundary, −2 %. Forcing the aligner onto espeak-ng's own phone sequence (an oracle "
+        "for the pronunciation) gave 85.7 % before the learned boundary model: the aligner's "
+        "timing, not the dictionary, was the limit with the transcript.\n")
 
 
 def main() -> int:

@@ -15,8 +15,15 @@ from mpeg4fa.fap.fapfile import read_fap
 from mpeg4fa.fap.fba_decoder import decode_fba
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.speech.audio import AudioError
-from mpeg4fa.speech.coarticulation import RAMP, EmotionSpan
-from mpeg4fa.speech.lipsync import as_samples, default_recognizer, lipsync
+from mpeg4fa.speech.boundaries import shift_boundaries, timing_table
+from mpeg4fa.speech.coarticulation import RAMP, EmotionSpan, to_visemes
+from mpeg4fa.speech.lipsync import (
+    as_samples,
+    default_recognizer,
+    lipsync,
+    speech_phones,
+    visemes_to_sequence,
+)
 from mpeg4fa.speech.streaming import StreamingLipSync
 from mpeg4fa.speech.viseme_map import viseme_table
 from mpeg4fa.speech.viseme_scoring import SCORE_RATE, dominant_visemes, frame_labels, score
@@ -64,6 +71,28 @@ def test_alignment_and_recognition_accuracy(rec, name):
     assert heard.accuracy > 0.3
     assert aligned.accuracy > heard.accuracy
     assert aligned.speech_silence_accuracy > 0.9
+
+
+def test_accuracy_on_a_slice_of_the_test_set(rec):
+    """Every 8th utterance (all four voices): the learned timing is what lifts the aligned
+    track to ~90 % (benchmarks/lipsync.py has the whole set and every step)."""
+    utts = TRUTH["utterances"][::8]
+    assert len({u["voice"] for u in utts}) == 4
+    aligned, heard, shifted_only = [], [], []
+    for u in utts:
+        x = as_samples(DATA / u["file"])
+        truth = truth_labels(u)
+        aligned.append(score(dominant_visemes(lipsync(x, u["text"], fps=100, recognizer=rec)),
+                             truth).accuracy)
+        heard.append(score(dominant_visemes(lipsync(x, fps=100, recognizer=rec)),
+                           truth).accuracy)
+        segs = shift_boundaries(to_visemes(speech_phones(x, u["text"], recognizer=rec)),
+                                timing_table("aligned"))
+        shifted_only.append(score(dominant_visemes(visemes_to_sequence(segs, x, fps=100)),
+                                  truth).accuracy)
+    assert np.mean(aligned) > 0.87
+    assert np.mean(aligned) > np.mean(shifted_only) + 0.05
+    assert np.mean(heard) > 0.45
 
 
 def test_sequence_layout_at_any_frame_rate(rec):
