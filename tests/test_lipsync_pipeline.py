@@ -173,6 +173,12 @@ def test_streaming_matches_offline_layout_and_bounds_latency(rec):
     assert acc > 0.3
     with pytest.raises(RuntimeError):
         stream.feed(x[:100])
+    # the next stream reuses the decoder given back at flush, with no state carried over
+    again = StreamingLipSync(fps=100, recognizer=rec)
+    assert again._dec is stream._dec
+    frames2 = [f for i in range(0, len(x), chunk) for f in again.feed(x[i:i + chunk])]
+    frames2 += again.flush()
+    assert FapSequence.from_frames(frames2, 100).equals(seq)
 
 
 def test_long_stream_restarts_utterances_and_stays_bounded(rec):

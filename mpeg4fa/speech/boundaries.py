@@ -81,9 +81,14 @@ def log_bands(samples: np.ndarray) -> np.ndarray:
 
 
 def spectral_flux(samples: np.ndarray) -> np.ndarray:
-    """Spectral change at ``i × 5 ms`` of 16 kHz samples: the distance between the log band
-    energies (:func:`log_bands`) of the windows centred 5 ms before and 5 ms after."""
-    logs = log_bands(samples)
+    """Spectral change at ``i × 5 ms`` of 16 kHz samples (:func:`band_flux` of
+    :func:`log_bands`)."""
+    return band_flux(log_bands(samples))
+
+
+def band_flux(logs: np.ndarray) -> np.ndarray:
+    """Spectral change per row of :func:`log_bands` output: the distance between the log
+    band energies of the windows 5 ms before and 5 ms after (0 at either end)."""
     n = len(logs)
     if n < 3:
         return np.zeros(n)

@@ -26,7 +26,7 @@ from io import BytesIO
 import numpy as np
 from scipy.optimize import minimize
 
-from mpeg4fa.speech.boundaries import FLUX_BANDS, FLUX_HOP, log_bands, spectral_flux
+from mpeg4fa.speech.boundaries import FLUX_BANDS, FLUX_HOP, band_flux, log_bands
 from mpeg4fa.speech.coarticulation import VisemeSegment
 
 SAMPLE_RATE = 16000
@@ -111,7 +111,8 @@ class AudioFeatures:
 
     @classmethod
     def of(cls, samples: np.ndarray, start: float = 0.0) -> AudioFeatures:
-        return cls(spectral_flux(samples), log_bands(samples), start)
+        bands = log_bands(samples)
+        return cls(band_flux(bands), bands, start)
 
 
 def boundary_features(segs: Sequence[VisemeSegment], audio: AudioFeatures

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import re
 import tempfile
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -47,6 +48,9 @@ SILENCE_DBFS = -70.0
 #: Seconds added to ``frame × 10 ms`` to place phone boundaries (see module docstring):
 #: half the 25.6 ms window minus half a 10 ms frame.
 TIME_OFFSET = 0.0078
+
+#: Stream decoders kept for reuse (:meth:`PhoneRecognizer.release_phone_decoder`).
+MAX_FREE_DECODERS = 4
 
 _WIDE_BEAMS = {"beam": 1e-100, "pbeam": 1e-100, "wbeam": 1e-80, "lpbeam": 1e-80,
                "lponlybeam": 1e-80, "bestpath": False}
@@ -149,6 +153,9 @@ class PhoneRecognizer:
         except (RuntimeError, ValueError) as exc:
             raise PhoneRecognitionError(f"cannot set up pocketsphinx: {exc}") from None
         self._aligners: list[Decoder] = []
+        self._free: list[Decoder] = []
+        self._lock = threading.Lock()
+        self._initial_cmn = self._phone.get_cmn()  # before any utterance
 
     def _alignment_decoders(self) -> list[Decoder]:
         """pocketsphinx's default beams, then wide beams; built on first use (the
@@ -187,8 +194,23 @@ class PhoneRecognizer:
 
     # -- recognition ------------------------------------------------------------------
     def new_phone_decoder(self) -> Decoder:
-        """A fresh phone-recognition decoder with this recognizer's settings (for streams)."""
+        """A phone-recognition decoder with this recognizer's settings, for a stream: one
+        given back by :meth:`release_phone_decoder` if there is one (building a decoder
+        loads the model, about 0.1 s of CPU)."""
+        with self._lock:
+            if self._free:
+                dec = self._free.pop()
+                # the live cepstral mean carries over between utterances: a new stream
+                # (another speaker, perhaps) starts from the model's initial mean again
+                dec.set_cmn(self._initial_cmn)
+                return dec
         return Decoder(self._phone.config)
+
+    def release_phone_decoder(self, dec: Decoder) -> None:
+        """Give back a stream's decoder whose utterance has ended, for the next stream."""
+        with self._lock:
+            if len(self._free) < MAX_FREE_DECODERS:
+                self._free.append(dec)
 
     def phone_segments(self, dec: Decoder, energy_db: np.ndarray | None = None,
                        offset: float = 0.0, *, first_frame: int = 0,

@@ -132,7 +132,9 @@ class StreamingLipSync:
         self._dec.end_utt()
         self._open = False
         last = int(np.ceil(self.fed_seconds * self.fps - 1e-9)) - 1
-        return self._emit(last, final=True)
+        frames = self._emit(last, final=True)
+        self._rec.release_phone_decoder(self._dec)
+        return frames
 
     def _update_energy(self) -> None:
         # recompute the last three 10 ms frames: their 25 ms windows may have grown
