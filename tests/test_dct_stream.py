@@ -120,6 +120,25 @@ def test_streaming_feed_byte_by_byte():
     assert FapSequence.from_frames(frames, 30.0).equals(decode_fba(data).sequence)
 
 
+def test_streaming_feed_of_segments_longer_than_two_kilobytes():
+    # white noise in all 66 low-level FAPs at the finest step: each 16-frame segment plane
+    # is about 20,000 bits, more than a chunk-fed decoder has when it starts on it
+    seq = _talk(64, seed=9)
+    rng = np.random.default_rng(0)
+    values = seq.values.copy()
+    values[:, 2:] = rng.integers(-400, 400, (len(values), 66))
+    mask = np.ones_like(seq.mask)
+    noisy = FapSequence(values, mask, seq.viseme, seq.expression, frame_rate=30.0)
+    data = encode_dct_fba(noisy, DctEncoderOptions(quant=1, rd_lambda=0))
+    assert len(data) * 8 / 4 > 16384
+    dec = FbaStreamDecoder()
+    frames = []
+    for k in range(0, len(data), 97):
+        frames += dec.feed(data[k:k + 97])
+    frames += dec.feed(b"", final=True)
+    assert FapSequence.from_frames(frames, 30.0).equals(decode_fba(data).sequence)
+
+
 def _intra_plane_offsets(data: bytes) -> list[int]:
     code = FBA_OBJECT_PLANE_START_CODE.to_bytes(4, "big")
     out, at = [], data.find(code)

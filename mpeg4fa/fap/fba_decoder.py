@@ -354,9 +354,6 @@ class FbaStreamDecoder:
     with ``frame_number`` counting decoded frames plus skips.
     """
 
-    #: A frame never needs more bits than this (68 FAPs, four min/max tables, headers).
-    MAX_FRAME_BITS = 16384
-
     def __init__(self) -> None:
         self._state = _FaceStreamState()
         self._buffer = b""
@@ -402,8 +399,9 @@ class FbaStreamDecoder:
             if r.nextbits_bytealigned() in END_CODES:
                 self.finished = True
                 break
-            safe = final or r.nbits - r.pos >= self.MAX_FRAME_BITS
-            saved = None if safe else self._snapshot()
+            # a plane (a DCT segment may hold 16 frames of 68 FAPs) can be longer than what
+            # has arrived: decode from a snapshot and wait for more when the data runs out
+            saved = None if final else self._snapshot()
             start = r.pos
             try:
                 h, face, _ = self._state.decode_frame(r, self.frames_decoded)

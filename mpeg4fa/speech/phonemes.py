@@ -299,8 +299,10 @@ def fill_inner_silence(segs: list[PhoneSegment], energy_db: np.ndarray, floor_db
     """Give silence segments that lie in energetic audio to their neighbours.
 
     A ``SIL`` segment whose 10 ms frames are all within ``floor_db`` of the peak frame energy
-    is split at its middle between the phones before and after it (our choice: the en-us
-    silence model wins too often inside voiced stretches, measured +2.6 % frame accuracy).
+    is split at its middle between the phones before and after it; ``floor_db=-inf`` (the
+    recogniser's default) gives every inner silence away and leaves silence to
+    :func:`quiet_to_silence` (our choice: the en-us silence model wins inside stop closures
+    and voiced stretches of unusual voices; benchmark rows A4–A5).
     ``energy_db[i]`` is frame ``first_frame + i``; ``peak_db`` defaults to its maximum (a
     stream passes a window of the energy and the peak so far).
     """
