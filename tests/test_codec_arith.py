@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from mpeg4fa.fap.arithmetic import (
+    ERR_STUFFING,
     LOOKAHEAD_BITS,
     MAX_FREQUENCY,
     OK,
+    ZERO_RUN_LIMIT,
     ModelSet,
     _update,
     decode_segment,
@@ -21,17 +23,20 @@ from mpeg4fa.fap.fba_encoder import FbaWriter
 from mpeg4fa.fap.fba_syntax import FaceFrame, IntraHeader, PlaneHeader, Ranges
 
 
-def _round_trip(sizes, models, symbols, adapt):
+def _round_trip(sizes, models, symbols, adapt, follow: int = 1):
+    """Encode one segment, follow it with ``follow`` (1, or 0 for zero padding), decode."""
     enc = ModelSet(np.array(sizes))
     bits = np.zeros(segment_capacity(len(symbols)) + 64, dtype=np.uint8)
     pos = encode_segment(bits, 0, enc.cum, enc.off, enc.nsym, models, symbols, adapt)
     assert pos > 0
+    trailing = pos - 1 - int(np.flatnonzero(bits[:pos])[-1]) if bits[:pos].any() else pos
+    bits[pos] = follow
     buf = np.packbits(bits[:pos + LOOKAHEAD_BITS + 2])
     dec = ModelSet(np.array(sizes))
     out = np.zeros(len(symbols), dtype=np.int64)
     end, status = decode_segment(buf, pos + 16, 0, dec.cum, dec.off, dec.nsym, models, adapt,
                                  out)
-    return pos, end, status, out, enc, dec
+    return pos, end, status, out, enc, dec, trailing
 
 
 @settings(max_examples=150, deadline=None)
@@ -40,22 +45,32 @@ def _round_trip(sizes, models, symbols, adapt):
         st.integers(0, len(sizes) - 1).flatmap(
             lambda m: st.tuples(st.just(m), st.integers(0, sizes[m] - 1))), max_size=300))),
     st.booleans())
+@example(case=([1, 1, 1, 194, 2134], [(4, 3), (4, 4), (4, 0), (3, 159), (3, 168)]),
+         adapt=False)  # ends in zeros: trips the look-ahead when zeros follow
 def test_segment_round_trip(case, adapt):
     sizes, pairs = case
     models = np.array([m for m, _ in pairs], dtype=np.int64)
     symbols = np.array([s for _, s in pairs], dtype=np.int64)
-    pos, end, status, out, enc, dec = _round_trip(sizes, models, symbols, adapt)
+    pos, end, status, out, enc, dec, trailing = _round_trip(sizes, models, symbols, adapt)
     assert status == OK
     assert end == pos  # the decoder is exactly 14 bits ahead at the end (§3.6)
     assert np.array_equal(out, symbols)
     assert np.array_equal(enc.cum, dec.cum)
+    # followed by zeros instead, the decoder's look-ahead trips exactly when the segment
+    # ends in ZERO_RUN_LIMIT − LOOKAHEAD_BITS + 1 or more zeros (the hazard that
+    # FbaWriter.find_hazard steers the encoder around)
+    _, _, zero_status, zero_out, _, _, _ = _round_trip(sizes, models, symbols, adapt, follow=0)
+    if trailing >= ZERO_RUN_LIMIT - LOOKAHEAD_BITS + 1:
+        assert zero_status == ERR_STUFFING
+    else:
+        assert zero_status == OK and np.array_equal(zero_out, symbols)
 
 
 def test_long_skewed_segment_halves_models():
     rng = np.random.default_rng(0)
     symbols = np.clip(rng.normal(30, 1, 40000).astype(np.int64), 0, 60)
     models = np.zeros(symbols.shape[0], dtype=np.int64)
-    pos, end, status, out, enc, _ = _round_trip([61], models, symbols, True)
+    pos, end, status, out, enc, _, _ = _round_trip([61], models, symbols, True)
     assert status == OK and end == pos and np.array_equal(out, symbols)
     assert enc.cum[0] <= MAX_FREQUENCY
     p = np.bincount(symbols) / symbols.shape[0]
