@@ -370,7 +370,29 @@ def markdown(data: dict) -> str:
                       "A7 lipsync(), audio only",
                       "T0 forced alignment, pocketsphinx defaults",
                       "T6 lipsync(), with transcript")])
+    audio, text = res["A7 lipsync(), audio only"], res["T6 lipsync(), with transcript"]
+    plain = res["A0 allphone, pocketsphinx defaults"]["accuracy"]
+
+    def verdict(ok: bool) -> str:
+        return "met" if ok else "**not met**"
+    targets = _report.markdown_table(
+        ["target (issue 8)", "measured", "verdict"],
+        [["audio only ≥ 70 %", f"{100 * audio['accuracy']:.1f} %",
+          verdict(audio["accuracy"] >= 0.7)],
+         ["with transcript ≥ 90 %", f"{100 * text['accuracy']:.1f} %",
+          verdict(text["accuracy"] >= 0.9)],
+         ["CPU RTF ≤ 0.2 (offline / streaming)",
+          f"{audio['cpu_rtf']:.3f}, {text['cpu_rtf']:.3f} / {s['cpu_rtf']:.3f}",
+          verdict(max(audio["cpu_rtf"], text["cpu_rtf"], s["cpu_rtf"]) <= 0.2)],
+         ["streaming latency ≤ 200 ms", f"mean {s['latency_mean_ms']:.0f} ms, max "
+          f"{s['latency_max_ms']:.0f} ms", verdict(s["latency_max_ms"] <= 200)]])
     return (
+        targets + "\n\n"
+        "Audio only, the bundled en-us acoustic model recognises espeak-ng's formant voices "
+        f"poorly (plain allphone: {100 * plain:.1f} % here; viseme-scoring.md measured 41 % "
+        "on formant "
+        "voices and 63 % on MBROLA voices, which Debian ships outside `main`); every step "
+        "below together lifts it to the figure above, short of the target.\n\n"
         f"{data['utterances']} utterances, {data['audio_seconds']:.1f} s of espeak-ng speech "
         f"(formant voices {', '.join(data['voices'])}), frames at 100 Hz. Each row adds one "
         "step to the row above it (A: audio only, T: with transcript). CPU RTF is CPU time "
