@@ -61,6 +61,7 @@ from mpeg4fa.speech.viseme_scoring import (  # noqa: E402
 )
 
 DATA = Path(__file__).resolve().parents[1] / "tests" / "data" / "lipsync"
+PACKAGE_DATA = Path(__file__).resolve().parents[1] / "mpeg4fa" / "data" / "lipsync"
 CHUNK = 320  # 20 ms of 16 kHz audio per streaming feed
 
 
@@ -190,16 +191,22 @@ def matched_starts(pred: list[VisemeSegment], truth: list[VisemeSegment]) -> dic
             if k - 1 in match and match[k - 1] == match[k] - 1}
 
 
-def fit(out_dir: Path) -> int:
-    """Synthesise the training set (other voices and sentences than the test set's), run
-    the pipeline up to the viseme segments, fit the shift tables and the boundary models
-    and write them to ``out_dir``."""
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
-    import make_lipsync_testset
+def fit(out_dir: Path, train_set: Path | None = None) -> int:
+    """Fit the shift tables and the boundary models on a training set and write them to
+    ``out_dir``: ``train_set`` (a folder with ``truth.json`` and audio in the layout of
+    ``scripts/make_lipsync_testset.py``), or by default the espeak-ng training set
+    (other voices and sentences than the test set's), synthesised for the fit."""
+    if train_set is not None:
+        utts = load_set(1, train_set)
+        source = str(train_set)
+    else:
+        sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+        import make_lipsync_testset
 
-    with tempfile.TemporaryDirectory(prefix="mpeg4fa-lipsync-train-") as tmp:
-        make_lipsync_testset.build(Path(tmp), train=True)
-        utts = load_set(1, Path(tmp))
+        with tempfile.TemporaryDirectory(prefix="mpeg4fa-lipsync-train-") as tmp:
+            make_lipsync_testset.build(Path(tmp), train=True)
+            utts = load_set(1, Path(tmp))
+        source = "scripts/make_lipsync_testset.py --set train"
     rec = PhoneRecognizer()
     tables, report = {}, {}
     for kind, phones_of in (("recognised", lambda u: rec.recognize(u["samples"])),
@@ -228,7 +235,7 @@ def fit(out_dir: Path) -> int:
     data = {"generator": "benchmarks/lipsync.py --fit",
             "training_set": {"utterances": len(utts), "voices": voices,
                              "sentences": len({u["text"] for u in utts}),
-                             "source": "scripts/make_lipsync_testset.py --set train"},
+                             "source": source},
             "boundary_models": report,
             "shrinkage_prior": 5.0,
             "layout": "shift_ms[kind][viseme left][viseme entered]; positive: later",
@@ -434,11 +441,17 @@ def main() -> int:
                         help="fit the boundary-shift tables and boundary models on the "
                              "training set and write them to mpeg4fa/data/lipsync/ "
                              "(no benchmark)")
+    parser.add_argument("--train-set", type=Path, metavar="DIR",
+                        help="with --fit: a labelled set (truth.json + audio) instead of "
+                             "the synthesised espeak-ng training set")
+    parser.add_argument("--out", type=Path, default=PACKAGE_DATA, metavar="DIR",
+                        help="with --fit: where to write the fitted files "
+                             "(default: mpeg4fa/data/lipsync/)")
     args = parser.parse_args()
     if args.render:
         return render(args.render)
     if args.fit:
-        return fit(Path(__file__).resolve().parents[1] / "mpeg4fa" / "data" / "lipsync")
+        return fit(args.out, args.train_set)
     data = run(args.every)
     if args.json:
         _report.emit_json(json.loads(json.dumps(data, default=lambda o: asdict(o))))

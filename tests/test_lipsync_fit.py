@@ -1,0 +1,42 @@
+"""Fitting the lip sync's timing corrections (benchmarks/lipsync.py --fit) on a labelled set
+in the test-set layout: a tiny set of four test utterances, written to a temporary folder."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from mpeg4fa.speech.boundary_model import N_FEATURES, BoundaryModel
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+import lipsync as bench  # noqa: E402
+
+
+def test_fit_on_a_labelled_set_writes_loadable_tables_and_models(tmp_path):
+    data = ROOT / "tests" / "data" / "lipsync"
+    truth = json.loads((data / "truth.json").read_text())
+    train = tmp_path / "train"
+    train.mkdir()
+    utts = truth["utterances"][::20]
+    for u in utts:
+        shutil.copy(data / u["file"], train / u["file"])
+    (train / "truth.json").write_text(json.dumps({**truth, "utterances": utts}))
+    out = tmp_path / "out"
+    out.mkdir()
+    assert bench.fit(out, train) == 0
+    timing = json.loads((out / "timing.json").read_text())
+    assert timing["training_set"]["utterances"] == 4
+    assert timing["training_set"]["source"] == str(train)
+    for kind in ("recognised", "aligned"):
+        table = np.array(timing["shift_ms"][kind])
+        assert table.shape == (15, 15) and np.all(np.abs(table) < 60)
+        model = BoundaryModel.from_bytes((out / f"boundary-{kind}.npz").read_bytes())
+        assert model.w1.shape == (3, N_FEATURES, 64)
+        report = timing["boundary_models"][kind]
+        assert report["boundaries"] > 20
+        assert report["mean_abs_after_ms"] < report["mean_abs_before_ms"]
