@@ -1,9 +1,10 @@
 """The browser player in Debian's Chromium (headless, WebGL on SwiftShader), driven by Selenium.
 
-Checks the JavaScript ports against the Python code they mirror — FBA decoder, VRT parser,
-head-model parser, deformation — and the player itself: frames drawn on the canvas change
-with the FAPs and resemble the Python rasteriser's picture, G.723.1 talks arrive as Opus,
-the audio the page plays is where the animation says it is (within 40 ms).
+Checks the JavaScript ports against the Python code they mirror — FBA decoder (arithmetic
+and DCT face coding), VRT parser, head-model parser, deformation — and the player itself:
+frames drawn on the canvas change with the FAPs and resemble the Python rasteriser's
+picture, G.723.1 talks arrive as Opus, DCT talks play, the audio the page plays is where the
+animation says it is (within 40 ms).
 """
 
 from __future__ import annotations
@@ -16,12 +17,15 @@ import numpy as np
 import pytest
 
 from mpeg4fa.animation.animator import FaceAnimator, default_camera
+from mpeg4fa.container.payloads import fap_track
 from mpeg4fa.container.talk import FapTrack, FapUnit, HeadAssets, Talk
 from mpeg4fa.container.vrt import mux_vrt, read_vrt
 from mpeg4fa.errors import Mpeg4faError
+from mpeg4fa.fap.dct_coder import DctEncoderOptions, encode_dct_fba
 from mpeg4fa.fap.fapfile import read_fap
-from mpeg4fa.fap.fba_decoder import decode_fba
+from mpeg4fa.fap.fba_decoder import FbaStreamDecoder, decode_fba
 from mpeg4fa.fap.fba_encoder import FbaEncoderOptions, encode_fba, encode_fba_packets
+from mpeg4fa.fap.fba_syntax import FbaStreamError
 from mpeg4fa.fap.raw import decode_raw
 from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, FapSequence, VisemeParams
 from mpeg4fa.fdp.head_model import HeadModel, default_head
@@ -82,6 +86,11 @@ def talks(tmp_path_factory, head: HeadModel) -> dict:
         (root / f"{name}.vrt").write_bytes(data)
         out[name] = data
         out[f"{name}_speech"] = speech
+    # the same talk with DCT-coded FAPs (coding_type 1, one plane per access unit)
+    dct = fap_track(seq, "dct")
+    out["dct_track"] = dct
+    out["dct"] = mux_vrt(Talk(out["opus_speech"], dct, assets, "test talk (dct)"))
+    (root / "dct.vrt").write_bytes(out["dct"])
     return out
 
 
@@ -155,7 +164,8 @@ def test_js_fba_decoder_equals_python_decoder(page, shared_data: Path):
 
 def test_js_decoders_equal_python_on_every_golden_stream(page, project_root: Path):
     """Every stream of conformance/manifest.json: the JS FBA and raw decoders give what the
-    Python decoders give (and what the manifest expects); the damaged stream is refused."""
+    Python decoders give (and what the manifest expects), DCT streams included; the damaged
+    streams are refused."""
     root = project_root / "conformance"
     # Every entry that carries a FAP stream (the golden-frame entry carries pictures).
     entries = [e for e in json.loads((root / "manifest.json").read_text())["entries"]
@@ -177,23 +187,145 @@ def test_js_decoders_equal_python_on_every_golden_stream(page, project_root: Pat
                    pts: frames.map((f) => f.pts) };
         } catch (e) { return { error: String(e) }; }
       });""", [[e["kind"], b64((root / e["stream"]).read_bytes())] for e in entries])
+    assert {"dct-golden", "dct-resync"} <= kinds
     for entry, js in zip(entries, got, strict=True):
         data = (root / entry["stream"]).read_bytes()
-        if entry["kind"].startswith("dct-"):
-            # DCT coding (coding_type 1) is not in the browser player: refused clearly
-            assert "DCT" in js["error"] and "bit" in js["error"], entry["name"]
-            continue
-        if entry["kind"] == "fba-resync":
+        if entry["kind"].endswith("-resync"):
             assert "error" in js and "bit" in js["error"], entry["name"]
             with pytest.raises(Mpeg4faError):
                 decode_fba(data)
             continue
         assert "error" not in js, (entry["name"], js.get("error"))
         py = decode_raw(data) if entry["kind"] == "raw-golden" else decode_fba(data).sequence
+        assert len(js["values"]) == len(py), entry["name"]
         assert_same_sequence(js, py, entry["name"])
         assert_same_sequence(js, read_fap(root / entry["expected"]), entry["name"])
         np.testing.assert_allclose(np.array(js["pts"]) / 1000.0, py.timestamps, atol=1e-9,
                                    err_msg=entry["name"])
+
+
+JS_DECODE_UNTIL_ERROR = B64 + """
+  const { FbaDecoder } = await import('/static/js/fba.js');
+  const tables = await (await fetch('/api/fap-tables')).json();
+  return arguments[0].map((s) => {
+    const dec = new FbaDecoder(tables);
+    const frames = [];
+    const decodeFrame = dec.decodeFrame.bind(dec);
+    dec.decodeFrame = (r) => { const f = decodeFrame(r); frames.push(f); return f; };
+    let error = null;
+    try { dec.decodeStream(bytes(s)); } catch (e) {
+      error = { name: e.name, message: e.message, bitOffset: e.bitOffset, frame: e.frame };
+    }
+    return { values: frames.map((f) => Array.from(f.values)),
+             mask: frames.map((f) => Array.from(f.mask)),
+             viseme: frames.map((f) => f.viseme), expression: frames.map((f) => f.expression),
+             skip: frames.map((f) => f.skip), intra: frames.map((f) => f.intra),
+             bits: frames.map((f) => f.bits), pts: frames.map((f) => f.pts), error };
+  });"""
+
+
+def assert_same_frames(js: dict, py, n: int, name: str, extra: bool = False) -> None:
+    """The JS decode has ``n`` frames (``n + 1`` with ``extra``) and the first ``n`` equal
+    those of the Python decode result ``py``: values, masks, FAP 1/2 fields (absent where FAP
+    1/2 are not masked), frame numbers, presentation times, frame types, bits per frame."""
+    seq = py.sequence
+    assert len(js["values"]) in ((n, n + 1) if extra else (n,)), name
+    js = {key: v[:n] for key, v in js.items() if isinstance(v, list)}
+    assert (np.array(js["mask"], bool).reshape(-1, 68) == seq.mask[:n]).all(), name
+    assert (np.array(js["values"]).reshape(-1, 68) == seq.values[:n]).all(), name
+    for k in range(n):
+        for field, col, arr in (("viseme", 0, seq.viseme), ("expression", 1, seq.expression)):
+            want = arr[k].tolist() if seq.mask[k, col] else None
+            assert js[field][k] == want, (name, k, field)
+    numbers = np.concatenate([[0], np.cumsum(np.array(js["skip"]) + 1)[:-1]])[:n]
+    assert (numbers == seq.frame_numbers[:n]).all(), name
+    np.testing.assert_allclose(np.array(js["pts"]) / 1000.0, py.pts[:n], atol=1e-9,
+                               err_msg=name)
+    assert js["intra"] == py.is_intra[:n].tolist(), name
+    assert js["bits"] == py.bits[:n].tolist(), name
+
+
+def test_js_dct_decoder_equals_python_decoder(page, project_root: Path):
+    """Every DCT golden stream (coding_type 1, conformance/dct/): the JS decoder gives the
+    Python decoder's frames — values, masks, viseme/expression fields, frame numbers, pts,
+    frame types, bits per frame — and the manifest's expected values. The damaged stream
+    (the JS decoder has no resync, like its arithmetic path) is refused with an FbaError at
+    the Python decoder's frame and bit, after the same frames."""
+    paths = sorted((project_root / "conformance" / "dct").glob("*.fba"))
+    assert len(paths) == 11
+    results = page.run_async(JS_DECODE_UNTIL_ERROR, [b64(p.read_bytes()) for p in paths])
+    for path, js in zip(paths, results, strict=True):
+        data = path.read_bytes()
+        if "damaged" in path.name:
+            with pytest.raises(FbaStreamError) as err:
+                decode_fba(data)
+            exc = err.value
+            # the damage turns an intra plane's coding_type to 0: both decoders fail in the
+            # arithmetic-coded data at the same stuffing violation; the JS decoder names the
+            # offending 0 bit, the Python kernel the position after the bit following it
+            assert js["error"]["name"] == "FbaError", path.name
+            assert js["error"]["frame"] == exc.frame, (path.name, js["error"])
+            assert 0 <= exc.bit_offset - js["error"]["bitOffset"] <= 2, (path.name, js["error"])
+            resync = decode_fba(data, errors="resync")
+            assert resync.lost and resync.lost[0].frame == exc.frame
+            assert_same_frames(js, resync, exc.frame, path.name)
+            continue
+        assert js["error"] is None, (path.name, js["error"])
+        py = decode_fba(data)
+        assert {h.coding_type for h in py.intra_headers} == {1}, path.name
+        assert_same_frames(js, py, len(py), path.name)
+        assert_same_sequence(js_zeroed(js), read_fap(path.with_name(path.stem + ".dec.fap")),
+                             path.name)
+
+
+def js_zeroed(js: dict) -> dict:
+    """``js`` with absent FAP 1/2 fields as zeros (the form assert_same_sequence takes)."""
+    return {**js, "viseme": [v or [0] * 4 for v in js["viseme"]],
+            "expression": [e or [0] * 6 for e in js["expression"]]}
+
+
+def damaged_dct_streams() -> list[bytes]:
+    """A DCT stream (intra and inter segments, FAP 1/2 events) with one bit flipped, for
+    every fifth bit after the object start code, and cut short every 61 bits."""
+    data = encode_dct_fba(talking_sequence(60), DctEncoderOptions(quant=2, intra_period=32))
+    out = []
+    for bit in range(32, 8 * len(data) - 32, 5):
+        damaged = bytearray(data)
+        damaged[bit // 8] ^= 0x80 >> (bit % 8)
+        out.append(bytes(damaged))
+    out += [data[:nbits // 8] for nbits in range(64, 8 * len(data), 61)]
+    return out
+
+
+def test_js_dct_decoder_errors_equal_python(page):
+    """Damaged and truncated DCT streams: where the Python decoder (strict) stops, the JS
+    decoder stops with an FbaError at the same frame and bit, after the same frames; where
+    the damage still parses, both decode the same frames. The errors cover the DCT
+    segment's checks (§6 of docs/formats/fap-dct.md)."""
+    streams = damaged_dct_streams()
+    results = page.run_async(JS_DECODE_UNTIL_ERROR, [b64(s) for s in streams])
+    reasons = set()
+    for k, (data, js) in enumerate(zip(streams, results, strict=True)):
+        try:
+            py = decode_fba(data)
+        except FbaStreamError as exc:
+            if exc.reason == "stream ends without the end code":
+                # cut between frames: FbaDecoder.decodeStream takes what is there, and a
+                # 4-bit plane header in the last byte for a frame (Python: for stuffing)
+                assert js["error"] is None, (k, js["error"])
+                assert_same_frames(js, decode_fba(data, errors="resync"), exc.frame,
+                                   f"cut {k}", extra=True)
+                continue
+            assert js["error"] is not None and js["error"]["name"] == "FbaError", k
+            assert (js["error"]["frame"], js["error"]["bitOffset"]) == \
+                (exc.frame, exc.bit_offset), (k, js["error"], str(exc))
+            assert_same_frames(js, decode_fba(data, errors="resync"), exc.frame, f"stream {k}")
+            reasons.add(exc.reason.split(" ")[2] if exc.reason.startswith("DCT") else "other")
+            continue
+        assert js["error"] is None, (k, js["error"])
+        assert_same_frames(js, py, len(py), f"stream {k}")
+    # truncation, categorical values, event frames and deltas, AC runs, escapes, stuffing
+    assert {"data", "categorical", "event", "AC", "escaped", "marker-bit"} <= reasons, reasons
 
 
 def test_js_vrt_parser_equals_python_reader(page, talks):
@@ -363,6 +495,73 @@ def test_player_draws_frames_that_follow_the_faps(page, talks, head):
     assert corr > 0.9, corr
 
 
+def test_player_plays_a_dct_talk(page, talks, head):
+    """A talk with DCT-coded FAPs plays: every access unit gives its frame, equal to the
+    Python packet decoder's (values, mask, FAP 1/2 fields, presentation time), the meshes
+    drawn for them equal FaceAnimator.meshes of the Python frames, the pictures change with
+    the FAPs, and played, the drawn frames follow the audio clock."""
+    track = talks["dct_track"]
+    py_dec = FbaStreamDecoder()
+    assert py_dec.decode_packet(track.config) is None
+    py = [py_dec.decode_packet(u.data) for u in track.units]
+    assert len(py) == len(talks["seq"]) == 100
+    picked = [0, 1, 7, 15, 16, 17, 33, 58, 77, 99]  # segment starts and continuation planes
+    got = page.run_async("""
+      const p = window.mpeg4fa.player;
+      p.canvas.width = 256; p.canvas.height = 256;
+      const stats = await p.load('/talks/dct.vrt', { autoplay: false });
+      const frames = p.frames.map((f) => ({ values: Array.from(f.values),
+        mask: Array.from(f.mask), viseme: f.viseme, expression: f.expression, pts: f.pts,
+        index: f.index }));
+      const meshes = arguments[0].map((i) => {
+        const m = p.animator.meshes(p.frames[i]);
+        return [Array.from(m.plane), Array.from(m.cavity), Array.from(m.mask)];
+      });
+      return { errors: stats.errors, codec: p.info.fapCodec, frames, meshes,
+               count: p.frames.length };""", picked)
+    assert got["errors"] == [] and got["codec"] == "dct"
+    assert got["count"] == 100
+    for k, (js, want) in enumerate(zip(got["frames"], py, strict=True)):
+        assert js["index"] == k
+        assert js["mask"] == want.mask.astype(int).tolist(), k
+        assert js["values"] == want.values.tolist(), k
+        assert js["viseme"] == (list(want.viseme.as_tuple()) if want.viseme else None), k
+        assert js["expression"] == (list(want.expression.as_tuple()) if want.expression
+                                    else None), k
+        assert js["pts"] / 1000.0 == pytest.approx(want.frame_number / FPS, abs=1e-9), k
+    anim = FaceAnimator(head)
+    for i, parts in zip(picked, got["meshes"], strict=True):
+        for part, mesh in zip(parts, anim.meshes(py[i]), strict=True):
+            assert np.abs(np.array(part).reshape(-1, 3) - mesh.vertices).max() <= 1e-4, i
+
+    def pixels(i: int) -> np.ndarray:
+        b = page.run_async("const p = window.mpeg4fa.player;" + SHOW + """
+          const px = p.renderer.pixels();
+          let s = ''; for (let i = 0; i < px.length; i += 8192)
+            s += String.fromCharCode(...px.subarray(i, i + 8192));
+          return btoa(s);""", i)
+        return np.frombuffer(base64.b64decode(b), np.uint8).reshape(256, 256, 4)[..., :3]
+
+    frame0 = pixels(0)
+    for i in (20, 60):
+        assert (np.abs(pixels(i).astype(int) - frame0).max(axis=2) > 40).mean() > 0.002, i
+    ref = render(anim.meshes(py[0]), default_camera(head), 256, 256,
+                 background=(128, 128, 128))
+    assert np.corrcoef(ref.reshape(-1).astype(float),
+                       frame0.reshape(-1).astype(float))[0, 1] > 0.9
+    played = page.run_async("""
+      const p = window.mpeg4fa.player;
+      p.play();
+      while (p.clock.now() === null || p.clock.now() < 1.5) {
+        await new Promise((r) => setTimeout(r, 50));
+      }
+      p.playing = false;
+      return { log: p.stats.avLog, drawn: p.stats.framesDrawn, errors: p.stats.errors };""")
+    assert played["errors"] == [] and played["drawn"] > 10
+    log = np.array(played["log"])
+    assert np.abs(log[:, 0] - log[:, 1]).max() <= 0.040
+
+
 def test_audio_and_animation_stay_within_40ms(page, talks):
     """Play a talk while recording what Web Audio plays (with its context time): the speech
     is heard at the talk times the Python decoder gives it, and every drawn frame is the
@@ -474,8 +673,9 @@ def test_emotion_slider_and_background_picker(page):
 
 def test_index_lists_the_talks(page):
     index = page.run_async("return await (await fetch('/api/talks')).json();")
-    assert [t["name"] for t in index["talks"]] == ["g723.vrt", "opus.vrt"]
-    g723, opus = index["talks"]
+    assert [t["name"] for t in index["talks"]] == ["dct.vrt", "g723.vrt", "opus.vrt"]
+    dct, g723, opus = index["talks"]
     assert g723["duration"] == pytest.approx(4.0, abs=0.05)
     assert [s["codec"] for s in g723["streams"]] == ["g723_1", "arith"]
     assert [s["codec"] for s in opus["streams"]] == ["opus", "arith"]
+    assert [s["codec"] for s in dct["streams"]] == ["opus", "dct"]

@@ -4,7 +4,8 @@ Routes (the HTTP API is described in ``docs/web.md``):
 
 * ``GET /`` — the player page; ``GET /static/...`` — its JavaScript modules (package data);
 * ``GET /api/fap-tables`` — the FAP tables (QP, default ranges, groups) the JavaScript FBA
-  decoder uses, so they exist once, in :mod:`mpeg4fa.fap.tables`;
+  decoder uses, and those of its DCT face coder (Huffman code lengths, integer inverse
+  basis), so they exist once, in :mod:`mpeg4fa.fap.tables` and :mod:`mpeg4fa.fap.dct_tables`;
 * ``GET /api/talks`` — JSON index of the talks (name, URL, size, and what
   ``mpeg4fa inspect`` knows about each: duration, streams, header size);
 * ``GET /api/rig/NAME.vrt`` — the animation rig of the talk's head (:mod:`mpeg4fa.web.rig`),
@@ -300,8 +301,33 @@ async def _player_page(request: web.Request) -> web.FileResponse:
                             headers={"Cache-Control": "no-cache"})
 
 
+def dct_tables() -> dict:
+    """What the JavaScript DCT face coder (``dct.js``, ``coding_type`` 1) needs: the canonical
+    Huffman codes as symbols and code lengths (:mod:`mpeg4fa.fap.dct_tables`; AC pairs as
+    ``[run, level]``), the normative inverse's integer basis (:mod:`mpeg4fa.fap.dct_transform`)
+    and the value limits of the reconstruction (``docs/formats/fap-dct.md`` §3, §7)."""
+    from mpeg4fa.fap import dct_tables as t
+    from mpeg4fa.fap import dct_transform, tables
+    from mpeg4fa.fap.sequence import CODABLE_MAX
+
+    def code(table) -> dict:
+        return {"name": table.name, "lengths": list(table.lengths),
+                "symbols": [list(s) if isinstance(s, tuple) else s for s in table.symbols]}
+
+    return {
+        "intraDc": code(t.INTRA_DC), "dcDiff": code(t.DC_DIFF), "ac": code(t.AC),
+        "endOfBlock": t.END_OF_BLOCK, "escape": t.ESCAPE, "escapeRunBits": t.ESCAPE_RUN_BITS,
+        "segmentLength": dct_transform.SEGMENT_LENGTH, "basisBits": dct_transform.BASIS_BITS,
+        "acDivisor": dct_transform.AC_DIVISOR, "intBasis": dct_transform.INT_BASIS.tolist(),
+        "codableMax": CODABLE_MAX.tolist(), "maxBlend": tables.MAX_BLEND,
+        "maxIntensity": tables.MAX_INTENSITY, "numVisemes": tables.NUM_VISEMES,
+        "numExpressions": tables.NUM_EXPRESSIONS,
+    }
+
+
 async def _fap_tables(request: web.Request) -> web.Response:
-    """The FAP tables the JavaScript FBA decoder needs, from :mod:`mpeg4fa.fap.tables`."""
+    """The FAP tables the JavaScript FBA decoder needs, from :mod:`mpeg4fa.fap.tables`, and
+    its DCT face coder's (:func:`dct_tables`)."""
     from mpeg4fa.fap import tables
 
     return web.json_response({
@@ -310,6 +336,7 @@ async def _fap_tables(request: web.Request) -> web.Response:
         "pDefaultMax": tables.P_DEFAULT_MAX.tolist(),
         "groupBounds": list(tables.GROUP_BOUNDS),
         "expressions": [e.name for e in tables.EXPRESSIONS],
+        "dct": dct_tables(),
     }, headers={"Cache-Control": "max-age=3600"})
 
 

@@ -2,10 +2,15 @@
 // (arithmetic-coded) FAP decoder. Facts: shared/spec/mpeg4-fba-facts.md §1–§4 (start codes,
 // plane header, face data, adaptive arithmetic coder, quantisation, ranges). It follows the
 // VisageSDK decoder semantics the Python decoder follows; the browser tests check that both
-// decode every golden stream to the same values.
+// decode every golden stream to the same values. Face data of intra planes with
+// coding_type 1 (and of the P planes after them) goes to the DCT face coder, dct.js
+// (docs/formats/fap-dct.md).
 //
-// The FAP tables (QP, default I/P ranges, group bounds) are not copied here: the player gets
-// them from the server (`/api/fap-tables`, generated from mpeg4fa/fap/tables.py).
+// The FAP tables (QP, default I/P ranges, group bounds, the DCT coder's tables) are not
+// copied here: the player gets them from the server (`/api/fap-tables`, generated from
+// mpeg4fa/fap/tables.py and dct_tables.py).
+
+import { DctDecoder } from "./dct.js";
 
 export const FBA_OBJECT_START = [0x1ba, 0x101];
 export const FBA_PLANE_START = [0x1bb, 0x103];
@@ -21,6 +26,7 @@ const LOOKAHEAD_BITS = 14; // §3.6 adjust_bits
 const ZERO_RUN_LIMIT = 22; // §3.7
 const RANGE_DELTA = 60; // §3.4
 const DEFAULT_FRAME_RATE = 30.0; // V-COM DEF_FRAME_RATE
+const DCT_CODING = 1; // coding_type of the DCT mode (docs/formats/fap-dct.md)
 
 /** Malformed or unsupported FBA data; `bitOffset` and `frame` say where. */
 export class FbaError extends Error {
@@ -30,6 +36,7 @@ export class FbaError extends Error {
     if (bitOffset !== null) where.push(`bit ${bitOffset}`);
     super(where.length ? `${where.join(", ")}: ${message}` : message);
     this.name = "FbaError";
+    this.reason = message;
     this.bitOffset = bitOffset;
     this.frame = frame;
   }
@@ -180,7 +187,8 @@ const ceil60 = (v) => Math.ceil(Math.abs(v) / RANGE_DELTA) * RANGE_DELTA;
 
 /**
  * Stateful decoder of one FBA face stream. `tables` = {qp, iDefaultMax, pDefaultMax,
- * groupBounds} (arrays of 68 / 11 integers, as /api/fap-tables serves them).
+ * groupBounds, dct} (arrays of 68 / 11 integers and the DCT coder's tables, as
+ * /api/fap-tables serves them).
  *
  * decodeStream(bytes) decodes a whole stream (with or without the object start code);
  * decodeFrame(reader) decodes one fba_object_plane at reader.pos.
@@ -213,6 +221,8 @@ export class FbaDecoder {
     this.pModels = null;
     this.veIModels = null;
     this.vePModels = null;
+    this.codingType = 0; // of the governing intra plane
+    this.dct = new DctDecoder(tables.dct, this.qp);
   }
 
   decodeStream(bytes) {
@@ -234,6 +244,16 @@ export class FbaDecoder {
   }
 
   decodeFrame(reader) {
+    try {
+      return this._decodeFrame(reader);
+    } catch (e) {
+      // errors of the bit reader (data ending inside a frame) get the frame, as in Python
+      if (!(e instanceof FbaError) || e.frame !== null) throw e;
+      throw new FbaError(e.reason, { bitOffset: e.bitOffset, frame: this.frameIndex });
+    }
+  }
+
+  _decodeFrame(reader) {
     const frame = this.frameIndex;
     const start = reader.pos;
     const at = reader.nextbitsBytealigned();
@@ -285,7 +305,8 @@ export class FbaDecoder {
       throw new FbaError("predictive frame before the first intra frame",
         { bitOffset: start, frame });
     }
-    this._faceData(reader, intra, frame, out);
+    if (this.codingType === DCT_CODING) this._dctFace(reader, intra, frame, out);
+    else this._faceData(reader, intra, frame, out);
     out.mask = this.mask.slice();
     const rate = this.frameRate > 0 ? this.frameRate : DEFAULT_FRAME_RATE;
     // Presentation times follow the frame rate and skips (as the Python decoder does); a
@@ -313,10 +334,15 @@ export class FbaDecoder {
       }
     }
     reader.read(1); // suggested_gender
-    if (reader.read(1) !== 0) {
-      throw new FbaError("DCT-coded face data (coding_type 1) is not supported here",
-        { bitOffset: reader.pos - 1, frame });
-    }
+    this.codingType = reader.read(1);
+    // coding_type 1: no min/max tables follow, the DCT segment does (fap-dct.md §2)
+    if (this.codingType !== DCT_CODING) this._predictiveIntraHeader(reader, fq, frame);
+    this.haveIntra = true;
+  }
+
+  /** The min/max tables and model resets of a predictive intra plane (§3.4, §4.5, §4.7). */
+  _predictiveIntraHeader(reader, fq, frame) {
+    const gb = this.groupBounds;
     const flags = [reader.read(1), reader.read(1), reader.read(1), reader.read(1)];
     const s = fq || 1;
     const scale = (v) => (fq ? trunc(v, fq) : v);
@@ -358,7 +384,16 @@ export class FbaDecoder {
     }
     this.veIModels = this.veMax.map((m) => makeModel(m + 1));
     this.vePModels = this.veMax.map((m) => makeModel(2 * m + 1));
-    this.haveIntra = true;
+  }
+
+  /** DCT face data (docs/formats/fap-dct.md §2): an intra plane decodes a whole segment,
+   * later planes take its frames one by one or carry the next segment. */
+  _dctFace(reader, intra, frame, out) {
+    const face = intra ? this.dct.intra(reader, this.mask, this.fapQuant, frame)
+      : this.dct.predictive(reader, frame);
+    out.values = face.values;
+    out.viseme = face.viseme;
+    out.expression = face.expression;
   }
 
   _faceData(reader, intra, frame, out) {

@@ -20,10 +20,12 @@ async function image(bytes, type) {
 
 /** Decoder of one FAP unit (VRT access unit) → frame {values, mask, viseme, expression}. */
 function fapDecoder(info, tables) {
-  if (info.fapCodec === "arith") {
+  if (info.fapCodec === "arith" || info.fapCodec === "dct") {
     const dec = new FbaDecoder(tables);
     return (unit) => {
-      // An access unit: plane start code, one fba_object_plane, stuffing (docs/formats/fba.md)
+      // An access unit: plane start code, one fba_object_plane, stuffing (docs/formats/fba.md).
+      // DCT units too are one plane, one frame: a segment's first plane carries the whole
+      // segment, the decoder hands its frames out one per plane (docs/formats/fap-dct.md §2).
       const r = new BitReader(unit);
       if (r.nbits >= 32 && FBA_OBJECT_START.includes(r.peek(32))) r.pos = 32;
       if (r.nbits - r.pos >= 32 && FBA_PLANE_START.includes(r.peek(32))) r.pos += 32;
@@ -43,7 +45,6 @@ export class Player {
     this.tables = tables;
     this.renderer = new Renderer(canvas);
     this.ctx = new AudioContext({ latencyHint: "interactive" });
-    this.clock = new AudioClock(this.ctx);
     this.reset();
   }
 
@@ -55,6 +56,8 @@ export class Player {
       if (this.speech.decoder.state !== "closed") this.speech.decoder.close();
     }
     this.abort = null;
+    // a new talk gets a new clock: speech of the next talk is scheduled from its own start
+    this.clock = new AudioClock(this.ctx);
     this.info = null;
     this.frames = [];
     this.speech = null;
