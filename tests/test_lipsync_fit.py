@@ -36,7 +36,7 @@ def test_fit_on_a_labelled_set_writes_loadable_tables_and_models(tmp_path):
         table = np.array(timing["shift_ms"][kind])
         assert table.shape == (15, 15) and np.all(np.abs(table) < 60)
         model = BoundaryModel.from_bytes((out / f"boundary-{kind}.npz").read_bytes())
-        assert model.w1.shape == (3, N_FEATURES, 64)
+        assert model.w1.shape == (5, N_FEATURES, 128)
         report = timing["boundary_models"][kind]
         assert report["boundaries"] > 20
         assert report["mean_abs_after_ms"] < report["mean_abs_before_ms"]

@@ -164,11 +164,16 @@ def move_boundaries(segs: Sequence[VisemeSegment], audio: AudioFeatures,
     return out
 
 
-def fit_boundary_model(features: np.ndarray, targets: np.ndarray, *, hidden: int = 64,
-                       members: int = 3, l2: float = 1e-3, max_iter: int = 400
+def fit_boundary_model(features: np.ndarray, targets: np.ndarray, *, hidden: int = 128,
+                       members: int = 5, l2: float = 1e-3, max_iter: int = 400
                        ) -> BoundaryModel:
     """Fit an ensemble of ``members`` networks (seeds 0, 1, …) to ``targets`` (s) with a
-    pseudo-Huber loss (δ = 10 ms) and L2 weight decay, by L-BFGS; deterministic."""
+    pseudo-Huber loss (δ = 10 ms) and L2 weight decay, by L-BFGS; deterministic.
+
+    The defaults were chosen on two training voices held out of the fit (en-us+m7, en+f5;
+    aligned boundaries, mean absolute error left): 64 units × 3 networks 4.41 ms, 32 × 3
+    4.65, 128 × 3 4.18, 256 × 3 4.25, 64 × 5 4.24, 128 × 5 4.09; L2 10⁻² 5.65, 3·10⁻⁴ 4.46.
+    """
     x = np.asarray(features, dtype=np.float64)
     y = np.asarray(targets, dtype=np.float64) / _OUTPUT_UNIT
     if x.ndim != 2 or x.shape[1] != N_FEATURES or len(x) != len(y) or len(y) < 2:
