@@ -191,11 +191,12 @@ def matched_starts(pred: list[VisemeSegment], truth: list[VisemeSegment]) -> dic
             if k - 1 in match and match[k - 1] == match[k] - 1}
 
 
-def fit(out_dir: Path, train_set: Path | None = None) -> int:
+def fit(out_dir: Path, train_set: Path | None = None, **model_options: int) -> int:
     """Fit the shift tables and the boundary models on a training set and write them to
     ``out_dir``: ``train_set`` (a folder with ``truth.json`` and audio in the layout of
     ``scripts/make_lipsync_testset.py``), or by default the espeak-ng training set
-    (other voices and sentences than the test set's), synthesised for the fit."""
+    (other voices and sentences than the test set's), synthesised for the fit;
+    ``model_options`` go to :func:`fit_boundary_model` (its defaults are the shipped ones)."""
     if train_set is not None:
         utts = load_set(1, train_set)
         source = str(train_set)
@@ -224,7 +225,7 @@ def fit(out_dir: Path, train_set: Path | None = None) -> int:
                 if k in truth and abs(truth[k] - moved[k].start) < 2 * MAX_MOVE:
                     features.append(row)
                     targets.append(truth[k] - moved[k].start)
-        model = fit_boundary_model(np.array(features), np.array(targets))
+        model = fit_boundary_model(np.array(features), np.array(targets), **model_options)
         (out_dir / BOUNDARY_MODEL_FILE.format(kind=kind).split("/")[-1]).write_bytes(
             model.to_bytes())
         err = np.abs(np.array(targets) - model.predict(np.array(features)))

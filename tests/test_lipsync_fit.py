@@ -28,7 +28,7 @@ def test_fit_on_a_labelled_set_writes_loadable_tables_and_models(tmp_path):
     (train / "truth.json").write_text(json.dumps({**truth, "utterances": utts}))
     out = tmp_path / "out"
     out.mkdir()
-    assert bench.fit(out, train) == 0
+    assert bench.fit(out, train, hidden=16, members=2) == 0  # small networks: a quick fit
     timing = json.loads((out / "timing.json").read_text())
     assert timing["training_set"]["utterances"] == 4
     assert timing["training_set"]["source"] == str(train)
@@ -36,7 +36,7 @@ def test_fit_on_a_labelled_set_writes_loadable_tables_and_models(tmp_path):
         table = np.array(timing["shift_ms"][kind])
         assert table.shape == (15, 15) and np.all(np.abs(table) < 60)
         model = BoundaryModel.from_bytes((out / f"boundary-{kind}.npz").read_bytes())
-        assert model.w1.shape == (5, N_FEATURES, 128)
+        assert model.w1.shape == (2, N_FEATURES, 16)
         report = timing["boundary_models"][kind]
         assert report["boundaries"] > 20
         assert report["mean_abs_after_ms"] < report["mean_abs_before_ms"]
