@@ -1,4 +1,4 @@
-"""Learned boundary timing: a small neural network moves each viseme boundary from where
+"""Learned boundary timing: small neural networks move each viseme boundary from where
 the recogniser or aligner put it to where the phones really change.
 
 pocketsphinx places boundaries on a 10 ms grid with every phone at least 30 ms long (three
@@ -37,7 +37,7 @@ FLUX_STEPS = np.arange(-8, 9)
 BAND_STEPS = np.array([-8, -4, 0, 4, 8])
 #: Features are normalised over ±this many seconds around the boundary.
 NORM_RADIUS = 0.2
-#: Largest move (s) of a boundary, and the largest training target used.
+#: Largest move (s) of a boundary (the fit uses targets up to twice this).
 MAX_MOVE = 0.05
 #: Shortest segment (s) a move may leave.
 MIN_SEGMENT = 0.01
