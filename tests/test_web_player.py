@@ -4,7 +4,8 @@ Checks the JavaScript ports against the Python code they mirror — FBA decoder 
 and DCT face coding), VRT parser, head-model parser, deformation — and the player itself:
 frames drawn on the canvas change with the FAPs and resemble the Python rasteriser's
 picture, G.723.1 talks arrive as Opus, DCT talks play, the audio the page plays is where the
-animation says it is (within 40 ms).
+animation says it is (within 40 ms), also after a pause and seeks, which the page's controls
+drive.
 """
 
 from __future__ import annotations
@@ -551,7 +552,7 @@ def test_player_plays_a_dct_talk(page, talks, head):
                        frame0.reshape(-1).astype(float))[0, 1] > 0.9
     played = page.run_async("""
       const p = window.mpeg4fa.player;
-      p.play();
+      p.resume();
       while (p.clock.now() === null || p.clock.now() < 1.5) {
         await new Promise((r) => setTimeout(r, 50));
       }
@@ -562,39 +563,84 @@ def test_player_plays_a_dct_talk(page, talks, head):
     assert np.abs(log[:, 0] - log[:, 1]).max() <= 0.040
 
 
+RECORD = """
+  const p = window.mpeg4fa.player;
+  // the recorder's module is added once to the page's AudioContext, which tests share
+  window.recorderModule = window.recorderModule || p.ctx.audioWorklet.addModule(
+    URL.createObjectURL(new Blob([`class Rec extends AudioWorkletProcessor {
+      process(inputs) {
+        // no input channel when nothing plays (paused): a silent block keeps the timeline
+        const ch = inputs[0][0] || new Float32Array(128);
+        this.port.postMessage([currentTime, ch.slice(0)]); return true; } }
+      registerProcessor('rec', Rec);`], { type: 'text/javascript' })));
+  await window.recorderModule;
+  const blocks = [];
+  // record what the talk's speech output plays, with the context time of each block
+  const record = () => {
+    const rec = new AudioWorkletNode(p.ctx, 'rec');
+    rec.port.onmessage = (e) => blocks.push(e.data);
+    p.speech.output.connect(rec);
+    const sink = new GainNode(p.ctx, { gain: 0 });  // keeps the recorder pulled
+    rec.connect(sink).connect(p.ctx.destination);
+  };
+  // the blocks are contiguous from the first: sample n was played at start + n / rate
+  const recording = () => {
+    const pcm = new Float32Array(blocks.reduce((n, b) => n + b[1].length, 0));
+    let at = 0;
+    for (const b of blocks) { pcm.set(b[1], at); at += b[1].length; }
+    let s = ''; const u8 = new Uint8Array(pcm.buffer);
+    for (let i = 0; i < u8.length; i += 8192) {
+      s += String.fromCharCode(...u8.subarray(i, i + 8192));
+    }
+    return { start: blocks.length ? blocks[0][0] : null, rate: p.ctx.sampleRate,
+             pcm: btoa(s) };
+  };
+  const until = async (cond) => {
+    while (!cond()) await new Promise((r) => setTimeout(r, 20));
+  };
+"""
+
+
+def envelope(x: np.ndarray, sr: float) -> np.ndarray:
+    """RMS in 10 ms windows."""
+    w = int(round(sr / 100))
+    n = len(x) // w
+    return np.sqrt((x[:n * w].astype(np.float64) ** 2).reshape(n, w).mean(axis=1))
+
+
+def heard_lag(rec: dict, ref: np.ndarray, t0: float, t_from: float, t_until: float
+              ) -> tuple[int, float]:
+    """Where the recording ``rec`` (of RECORD) of a run whose talk time 0 is context time
+    ``t0`` lines up with the Python decoder's speech ``ref`` (8 kHz) from talk time
+    ``t_from`` to ``t_until``: the best lag in ms (10 ms steps, ±100 ms) and its
+    correlation of 10 ms envelopes."""
+    heard = np.frombuffer(base64.b64decode(rec["pcm"]), np.float32)
+    e_ref, e_heard = envelope(ref, 8000), envelope(heard, rec["rate"])
+    # window w of the recording starts at context time start + w·10 ms
+    shift = int(round((t0 + t_from - rec["start"]) * 100))
+    assert shift >= 0  # the recorder ran before the run's start
+    first, n = int(round(t_from * 100)), int(round((t_until - t_from) * 100))
+
+    def score(lag: int) -> float:
+        seg = e_heard[shift + lag:shift + lag + n]
+        return float(np.corrcoef(seg, e_ref[first:first + len(seg)])[0, 1])
+
+    best = max(range(-10, 11), key=score)
+    return best * 10, score(best)
+
+
 def test_audio_and_animation_stay_within_40ms(page, talks):
     """Play a talk while recording what Web Audio plays (with its context time): the speech
     is heard at the talk times the Python decoder gives it, and every drawn frame is the
     one for the audio clock's time, both within 40 ms."""
-    result = page.run_async("""
-      const p = window.mpeg4fa.player;
-      const src = `class Rec extends AudioWorkletProcessor {
-        process(inputs) { const ch = inputs[0][0];
-          if (ch) this.port.postMessage([currentTime, ch.slice(0)]); return true; } }
-        registerProcessor('rec', Rec);`;
-      await p.ctx.audioWorklet.addModule(URL.createObjectURL(new Blob([src],
-        { type: 'text/javascript' })));
-      const blocks = [];
+    result = page.run_async(RECORD + """
       await p.load('/talks/opus.vrt', { autoplay: false });
-      const rec = new AudioWorkletNode(p.ctx, 'rec');
-      rec.port.onmessage = (e) => blocks.push(e.data);
-      p.speech.output.connect(rec);
-      const sink = new GainNode(p.ctx, { gain: 0 });  // keeps the recorder pulled
-      rec.connect(sink).connect(p.ctx.destination);
-      p.play();
+      record();
+      p.resume();
       while (p.clock.now() < 4.1) await new Promise((r) => setTimeout(r, 100));
       p.playing = false;
-      const t0 = p.clock.t0;
-      const rate = p.ctx.sampleRate;
-      const pcm = new Float32Array(blocks.reduce((n, b) => n + b[1].length, 0));
-      let at = 0;
-      for (const b of blocks) { pcm.set(b[1], at); at += b[1].length; }
-      let s = ''; const u8 = new Uint8Array(pcm.buffer);
-      for (let i = 0; i < u8.length; i += 8192) {
-        s += String.fromCharCode(...u8.subarray(i, i + 8192));
-      }
-      return { start: blocks.length ? blocks[0][0] - t0 : null, rate, pcm: btoa(s),
-               avLog: p.stats.avLog, drawn: p.stats.framesDrawn, late: p.speech.late,
+      return { rec: recording(), t0: p.clock.t0, avLog: p.stats.avLog,
+               drawn: p.stats.framesDrawn, late: p.speech.late,
                scheduled: p.speech.scheduled, errors: p.stats.errors.concat(p.speech.errors) };
     """)
     assert not result["errors"]
@@ -605,29 +651,152 @@ def test_audio_and_animation_stay_within_40ms(page, talks):
     assert len(log) > 20
     assert np.abs(log[:, 0] - log[:, 1]).max() <= 0.040
     # audio: the recorded output lines up with the Python decoder's speech
-    rate = result["rate"]
-    heard = np.frombuffer(base64.b64decode(result["pcm"]), np.float32)
-    ref = decode_speech(talks["opus_speech"])  # 8 kHz, talk time 0 at sample 0
+    lag, corr = heard_lag(result["rec"], decode_speech(talks["opus_speech"]), result["t0"],
+                          0.0, 3.0)
+    assert corr > 0.8, corr
+    assert abs(lag) <= 40, lag
 
-    def envelope(x: np.ndarray, sr: float) -> np.ndarray:
-        """RMS in 10 ms windows."""
-        w = int(round(sr / 100))
-        n = len(x) // w
-        return np.sqrt((x[:n * w].astype(np.float64) ** 2).reshape(n, w).mean(axis=1))
 
-    e_ref, e_heard = envelope(ref, 8000), envelope(heard, rate)
-    # window w of the recording starts at talk time start + w·10 ms
-    shift = int(round(-result["start"] * 100))
-    assert shift >= 0  # the recorder ran before talk time 0
+def assert_locked(log: list, end_s: float) -> None:
+    """Every drawn frame (avLog) is the frame of the audio clock's time, within 40 ms."""
+    log = np.array(log)
+    log = log[log[:, 0] < end_s]
+    assert len(log) > 20
+    assert np.abs(log[:, 0] - log[:, 1]).max() <= 0.040
 
-    def score(lag: int) -> float:
-        seg = e_heard[shift + lag:shift + lag + 300]
-        return float(np.corrcoef(seg, e_ref[:len(seg)])[0, 1])
 
-    lags = range(-10, 11)  # 10 ms steps
-    best = max(lags, key=score)
-    assert score(best) > 0.8, score(best)
-    assert abs(best) * 10 <= 40, best
+def test_pause_stops_and_resume_continues(page, talks):
+    """Paused, the clock, the drawn frame, the slider and the sound stand still; resumed
+    (with the page's button), the talk goes on from the paused time, its speech heard at the
+    Python decoder's times and the drawn frames following the audio clock, within 40 ms."""
+    r = page.run_async(RECORD + """
+      await p.load('/talks/opus.vrt', { autoplay: false });
+      record();
+      p.resume();
+      await until(() => p.currentTime >= 1.2);
+      p.pause();
+      const paused = { t: p.currentTime, index: p.stats.lastIndex, pausedAt: p.ctx.currentTime };
+      await new Promise((r) => requestAnimationFrame(r));  // the page's controls catch up
+      const still = [];
+      for (const end = performance.now() + 400; performance.now() < end;) {
+        still.push([p.currentTime, p.stats.lastIndex, p.stats.framesDrawn, p.playing,
+                    Number(document.getElementById('seek').value),
+                    document.getElementById('pause').textContent]);
+        await new Promise((r) => setTimeout(r, 40));
+      }
+      const resumedAt = p.ctx.currentTime;
+      document.getElementById('pause').click();
+      const resumed = { t: p.currentTime, t0: p.clock.t0, index: p.stats.lastIndex };
+      await until(() => p.currentTime >= paused.t + 1.2);
+      p.pause();
+      return { paused, still, resumed, resumedAt, rec: recording(), avLog: p.stats.avLog,
+               late: p.speech.late, errors: p.stats.errors.concat(p.speech.errors) };
+    """)
+    assert not r["errors"] and r["late"] == 0
+    paused = r["paused"]
+    assert 1.2 <= paused["t"] < 1.4
+    assert paused["index"] == int(paused["t"] * FPS)  # the frame of the paused time
+    assert len(r["still"]) >= 5 and all(row == r["still"][0] for row in r["still"])
+    t, index, _, playing, slider, button = r["still"][0]
+    assert (t, index, playing, button) == (paused["t"], paused["index"], False, "Resume")
+    assert slider == pytest.approx(paused["t"], abs=0.01)
+    # silence while paused (after the render quantum under way when pause() was called)
+    rec = r["rec"]
+    heard = np.frombuffer(base64.b64decode(rec["pcm"]), np.float32)
+    a, b = (int((t - rec["start"]) * rec["rate"]) for t in (paused["pausedAt"] + 0.05,
+                                                            r["resumedAt"]))
+    assert b - a > rec["rate"] * 0.3 and np.abs(heard[a:b]).max() == 0
+    # resumed at the paused time and frame, speech from there on where it belongs
+    assert r["resumed"]["t"] == paused["t"] and r["resumed"]["index"] == paused["index"]
+    lag, corr = heard_lag(rec, decode_speech(talks["opus_speech"]), r["resumed"]["t0"],
+                          paused["t"], paused["t"] + 1.1)
+    assert corr > 0.8 and abs(lag) <= 40, (corr, lag)
+    assert_locked(r["avLog"], len(talks["seq"]) / FPS)
+
+
+def test_seek_keeps_speech_and_animation_locked(page, talks):
+    """Seeks while playing — forward, backward, to 0, past the received end (clamped to it)
+    — show the frame of the new time at once and on the slider; then the speech is heard
+    from that time at the Python decoder's times and every drawn frame follows the audio
+    clock, within 40 ms. Once over, the talk stays at its end."""
+    r = page.run_async(RECORD + """
+      await p.load('/talks/opus.vrt', { autoplay: false });
+      record();
+      p.resume();
+      const seeks = [];
+      for (const [at, to, until_] of arguments[0]) {
+        await until(() => p.currentTime >= at);
+        const issued = p.ctx.currentTime;
+        const got = p.seek(to);
+        const shown = { got, t: p.currentTime, index: p.stats.lastIndex, t0: p.clock.t0 };
+        await new Promise((r) => requestAnimationFrame(r));
+        shown.slider = Number(document.getElementById('seek').value);
+        shown.max = Number(document.getElementById('seek').max);
+        seeks.push({ issued, ...shown });
+        if (until_ !== null) await until(() => p.currentTime >= until_);
+      }
+      await until(() => p.stats.finished);
+      seeks.push({ issued: p.ctx.currentTime });
+      return { seeks, rec: recording(), avLog: p.stats.avLog, end: p.currentTime,
+               index: p.stats.lastIndex, playing: p.playing, late: p.speech.late,
+               errors: p.stats.errors.concat(p.speech.errors) };
+    """, [[0.5, 2.0, 3.2], [0, 0.6, 1.8], [0, 0.0, 1.2], [0, 99, None]])
+    assert not r["errors"] and r["late"] == 0
+    ref = decode_speech(talks["opus_speech"])
+    end_s = len(talks["seq"]) / FPS
+    for k, (to, seek) in enumerate(zip((2.0, 0.6, 0.0, end_s), r["seeks"], strict=False)):
+        assert seek["got"] == seek["t"] == pytest.approx(to, abs=1e-9), k
+        assert seek["index"] == min(int(round(to * FPS)), len(talks["seq"]) - 1), k
+        assert seek["slider"] == pytest.approx(to, abs=0.01) and seek["max"] == end_s, k
+        if to < end_s:
+            until_s = r["seeks"][k + 1]["issued"] - seek["t0"] - 0.02
+            lag, corr = heard_lag(r["rec"], ref, seek["t0"], to, until_s)
+            assert corr > 0.8 and abs(lag) <= 40, (k, corr, lag)
+    assert_locked(r["avLog"], end_s)
+    assert r["end"] == end_s and r["index"] == len(talks["seq"]) - 1 and not r["playing"]
+
+
+def test_seek_while_paused_updates_picture(page, talks):
+    """Paused, a seek (by the page's slider too) draws the frame of the new time — the
+    picture that frame gives — and moves the slider; the emotion slider redraws the paused
+    picture; a seek past what has been received stops at its end."""
+    paused = page.run_async("""
+      const p = window.mpeg4fa.player;
+      p.canvas.width = 256; p.canvas.height = 256;
+      await p.load('/talks/opus.vrt', { autoplay: false });
+      p.resume();
+      while (p.currentTime < 0.3) await new Promise((r) => setTimeout(r, 20));
+      p.pause();
+      return p.stats.lastIndex;""")
+    sought = canvas_pixels(page, "p.seek(2.0);")
+    before = canvas_pixels(page, SHOW.replace("arguments[0]", str(paused)))
+    state = page.run_async("""
+      const p = window.mpeg4fa.player;
+      await new Promise((r) => requestAnimationFrame(r));
+      return [p.playing, p.currentTime, p.stats.lastIndex,
+              Number(document.getElementById('seek').value),
+              document.getElementById('time').textContent];""")
+    assert state == [False, 2.0, 50, 2.0, "2.00 s of 4.00 s"]
+    assert (np.abs(sought.astype(int) - before).max(axis=2) > 40).mean() > 0.002
+    assert np.array_equal(canvas_pixels(page, SHOW.replace("arguments[0]", "50")), sought)
+    # the page's slider seeks the paused talk
+    slid = canvas_pixels(page, """
+      const seek = document.getElementById('seek');
+      seek.value = '3.2'; seek.dispatchEvent(new Event('input'));""")
+    assert page.run_async("const p = window.mpeg4fa.player;"
+                          "return [p.playing, p.currentTime, p.stats.lastIndex];") == \
+        [False, 3.2, 80]
+    assert np.array_equal(canvas_pixels(page, SHOW.replace("arguments[0]", "80")), slid)
+    joy = canvas_pixels(page, """
+      const ex = document.getElementById('expression');
+      ex.value = '1'; ex.dispatchEvent(new Event('change'));""")
+    assert (np.abs(joy.astype(int) - slid).max(axis=2) > 40).mean() > 0.002
+    page.run_async("""
+      const ex = document.getElementById('expression');
+      ex.value = ''; ex.dispatchEvent(new Event('change')); return true;""")
+    end = page.run_async("const p = window.mpeg4fa.player;"
+                         "return [p.seek(1e6), p.seek(-3), p.seek(1e6), p.stats.lastIndex];")
+    assert end == [4.0, 0.0, 4.0, 99]
 
 
 def test_g723_talk_plays_as_opus(page, talks):

@@ -6,6 +6,10 @@
 // samples): the timing mpeg4fa.speech.codecs.decode_speech uses. Slots missing from the stream
 // (silence dropped by the encoder) are silent. G.723.1 talks are asked from the server as Opus
 // (`?speech=opus`): browsers have no G.723.1 decoder.
+//
+// Every decoded frame is kept for the talk (48 kHz float samples, ~11.5 MB a minute), so
+// that playback can start again at any talk time after a pause or a seek without decoding
+// anew; the sources scheduled for the current run are kept too, to silence them.
 
 const OPUS_RATE = 48000;
 
@@ -19,11 +23,15 @@ export class AudioClock {
   constructor(ctx) {
     this.ctx = ctx;
     this.t0 = null;
+    this.from = 0;
   }
 
-  /** Start talk time 0 `delay` seconds from now; returns the context time of talk time 0. */
-  start(delay = 0.15) {
-    this.t0 = this.ctx.currentTime + delay;
+  /** Start talk time `from` (s) `delay` seconds from now; returns the context time of talk
+   * time 0. */
+  start(delay = 0.15, from = 0) {
+    this.t0 = this.ctx.currentTime + delay - from;
+    // what plays is from here on: speech before it is not heard in this run
+    this.from = from;
     return this.t0;
   }
 
@@ -54,7 +62,9 @@ export class SpeechPlayer {
     this.clock = clock;
     this.frameS = info.speechFrameMs / 1000;
     this.offsetS = -opusPreskip(info.speechConfig) / OPUS_RATE;
-    this.pending = [];
+    this.chunks = [];
+    this.sources = new Set();
+    this.running = false;
     // Slot indices of the frames handed to the decoder, in order: Opus gives one output per
     // packet, and Chromium stamps outputs by its own sample count, which ignores the gaps
     // of dropped silent frames, so outputs are matched to inputs by order instead.
@@ -105,34 +115,45 @@ export class SpeechPlayer {
     this.decoded++;
     const buffer = new AudioBuffer({ length: n, numberOfChannels: 1, sampleRate: OPUS_RATE });
     buffer.copyToChannel(pcm.subarray(0, n), 0);
-    this.pending.push({ when, buffer });
-    if (this.clock.started) this._schedule();
+    const chunk = { when, buffer };
+    this.chunks.push(chunk);
+    if (this.running) this._schedule(chunk);
   }
 
-  /** Schedule every decoded chunk on the context clock (after clock.start). */
-  _schedule() {
-    const t0 = this.clock.t0;
-    for (const { when, buffer } of this.pending) {
-      let at = t0 + when;
-      let skip = 0;
-      if (at < 0) { skip = -at; at = 0; }
-      const late = this.ctx.currentTime - at;
-      if (late > 0) {
-        // arrived too late for its slot: play what is still ahead
-        this.late++;
-        skip += late;
-        at = this.ctx.currentTime;
-      }
-      if (skip >= buffer.duration) continue;
-      const src = new AudioBufferSourceNode(this.ctx, { buffer });
-      src.connect(this.gain);
-      src.start(at, skip);
-      this.scheduled++;
+  /** Schedule a decoded chunk on the context clock, for the run started at clock.from. */
+  _schedule({ when, buffer }) {
+    // a chunk straddling the run's start plays from there, one before it not at all
+    let skip = Math.max(0, this.clock.from - when);
+    if (skip >= buffer.duration) return;
+    let at = this.clock.t0 + when + skip;
+    const late = this.ctx.currentTime - at;
+    if (late > 0) {
+      // arrived too late for its slot: play what is still ahead
+      this.late++;
+      skip += late;
+      at = this.ctx.currentTime;
     }
-    this.pending = [];
+    if (skip >= buffer.duration) return;
+    const src = new AudioBufferSourceNode(this.ctx, { buffer });
+    src.connect(this.gain);
+    src.onended = () => this.sources.delete(src);
+    src.start(at, skip);
+    this.sources.add(src);
+    this.scheduled++;
   }
 
+  /** Play the speech from clock.from on (after clock.start): the chunks decoded so far, and
+   * those decoded later as they come. */
   start() {
-    this._schedule();
+    this.stop();
+    this.running = true;
+    for (const chunk of this.chunks) this._schedule(chunk);
+  }
+
+  /** Silence what is scheduled; decoded chunks are kept for the next start. */
+  stop() {
+    this.running = false;
+    for (const src of this.sources) src.stop();
+    this.sources.clear();
   }
 }

@@ -1,5 +1,6 @@
-// Player page wiring: the talk list (/api/talks), play button, the paper's emotion slider
-// (Fig. 6: an expression and its intensity over the talk) and the background picker.
+// Player page wiring: the talk list (/api/talks), play button, pause/resume button and time
+// slider, the paper's emotion slider (Fig. 6: an expression and its intensity over the talk)
+// and the background picker.
 // `window.mpeg4fa` exposes the player to scripts (the browser tests use it).
 
 import { Player } from "./player.js";
@@ -56,6 +57,24 @@ async function main() {
     }
   };
   $("play").addEventListener("click", play);
+  $("pause").addEventListener("click", () => {
+    if (player.playing) player.pause();
+    else player.resume();
+  });
+  // the slider spans what has been received: a talk still loading cannot be sought past it
+  $("seek").addEventListener("input", () => player.seek(Number($("seek").value)));
+  const position = () => {
+    const received = player.receivedS;
+    const t = player.currentTime;
+    $("seek").max = received.toFixed(2);
+    $("seek").value = t.toFixed(2);
+    $("time").textContent = `${t.toFixed(2)} s of ${received.toFixed(2)} s` +
+      (player.ended ? "" : " received");
+    $("pause").disabled = !player.info;
+    $("pause").textContent = player.playing ? "Pause" : "Resume";
+    requestAnimationFrame(position);
+  };
+  requestAnimationFrame(position);
   setInterval(() => {
     const s = player.stats;
     $("stats").textContent = `bytes ${s.bytes}\nheader ${s.headerBytes}\nframes drawn ${s.framesDrawn}` +

@@ -1,6 +1,7 @@
 // The talking-head player: fetch a VRT talk progressively (through the parser's bounded
 // ring buffer), decode its FAP units and speech as they arrive, and draw the deformed head
-// at the frame the audio clock says is audible now.
+// at the frame the audio clock says is audible now. Playback pauses, resumes and seeks within
+// what has been received: the decoded FAP frames and speech are kept for the talk.
 
 import { AudioClock, SpeechPlayer } from "./audio.js";
 import { FaceAnimator } from "./deform.js";
@@ -12,6 +13,8 @@ import { VrtParser } from "./vrt.js";
 
 /** Seconds of FAP frames buffered ahead before playback starts (or the stream's end). */
 const START_AHEAD_S = 0.25;
+/** Seconds between (re)starting the clock and the first speech: room to schedule it. */
+const START_DELAY_S = 0.15;
 
 async function image(bytes, type) {
   return createImageBitmap(new Blob([bytes], { type }), { premultiplyAlpha: "none",
@@ -65,6 +68,8 @@ export class Player {
     this.meshes = [];
     this.ended = false;
     this.playing = false;
+    // talk time of the picture while not playing (paused, sought, finished)
+    this.position = 0;
     this.expressionOverride = null;
     this.stats = { bytes: 0, headerBytes: 0, loadStart: 0, headerAt: null, firstFrameAt: null,
       framesDrawn: 0, drawMs: 0, drops: [], avLog: [], errors: [], lastIndex: -1 };
@@ -176,29 +181,77 @@ export class Player {
   }
 
   _maybeStart() {
-    if (!this.autoplay || this.playing || !this.info) return;
-    const ahead = this.frames.length / (this.info.fapRate || 25);
-    if (ahead >= START_AHEAD_S || this.ended) this.play();
+    // autoplay starts a talk once: a later pause is the user's
+    if (!this.autoplay || this.clock.started || !this.info) return;
+    if (this.receivedS >= START_AHEAD_S || this.ended) this.resume();
   }
 
-  play() {
-    if (this.playing) return;
+  /** Seconds of talk received so far: the decoded FAP frames' span, the whole talk at the
+   * stream's end. Playback and seeking stay within it. */
+  get receivedS() {
+    if (!this.info) return 0;
+    const framesS = this.frames.length / (this.info.fapRate || 25);
+    return this.ended ? Math.max(framesS, (this.info.durationMs || 0) / 1000) : framesS;
+  }
+
+  /** Talk time (s) of the picture: the audio clock's while playing (the run's start point
+   * until its speech begins), where playback stopped otherwise. */
+  get currentTime() {
+    return this.playing ? Math.max(this.clock.now(), this.clock.from) : this.position;
+  }
+
+  /** Play from the current position; at the end of a fully received talk, from its start. */
+  resume() {
+    if (this.playing || !this.info) return;
+    const end = this.ended && this.position >= this.receivedS;
+    this._run(end ? 0 : this.position);
+  }
+
+  /** Stop sound and picture at the current time (resume() goes on from there). */
+  pause() {
+    if (!this.playing) return;
+    this.position = Math.min(this.currentTime, this.receivedS);
+    this._halt();
+    this._drawAt(this.position);
+  }
+
+  /** Go to talk time `t` (s), clamped to [0, what has been received]; playing goes on from
+   * there, paused shows its frame. Returns the time gone to. */
+  seek(t) {
+    if (!this.info) return 0;
+    const to = Math.min(Math.max(Number(t) || 0, 0), this.receivedS);
+    if (this.playing) {
+      this._run(to);
+    } else {
+      this.position = to;
+      this._drawAt(to);
+    }
+    return to;
+  }
+
+  /** Start the clock, the speech and the drawing loop at talk time `from`. */
+  _run(from) {
     this.playing = true;
+    this.stats.finished = false;
     if (this.ctx.state === "suspended") this.ctx.resume();
-    this.clock.start();
+    this.clock.start(START_DELAY_S, from);
     if (this.speech) this.speech.start();
+    // the new time's picture at once, not after the start delay
+    this._drawAt(from);
+    // one loop at a time: a loop of an earlier run ends at its next tick
+    const loop = (this._loop = {});
     const tick = () => {
-      if (!this.playing) return;
+      if (!this.playing || this._loop !== loop) return;
       this.drawNow();
       requestAnimationFrame(tick);
     };
     requestAnimationFrame(tick);
   }
 
-  stop() {
+  /** End the run: the loop stops at its next tick, the speech now; the picture stays. */
+  _halt() {
     this.playing = false;
-    if (this.abort) this.abort.abort();
-    this.ctx.suspend();
+    if (this.speech) this.speech.stop();
   }
 
   /** The decoded frame to show at talk time t (s): the last one at or before t. */
@@ -211,16 +264,28 @@ export class Player {
   /** Draw the frame that is audible now; records the audio time and the frame's pts. */
   drawNow() {
     const t = this.clock.now();
-    if (t === null || t < 0) return;
+    // before the run's speech begins, its start frame (drawn by _run) stays
+    if (t === null || t < this.clock.from) return;
     const durationS = (this.info.durationMs || 0) / 1000;
     if (this.ended && t > durationS + 0.25) {
       // the talk is over: stop the loop, keep the last picture
-      this.playing = false;
+      this.position = this.receivedS;
+      this._halt();
       this.stats.finished = true;
       return;
     }
+    if (!this._drawAt(t)) return;
+    // what is on screen against what is heard, at every animation tick
+    if (this.stats.avLog.length < 100000) {
+      this.stats.avLog.push([t, this.stats.lastIndex / (this.info.fapRate || 25),
+        performance.now()]);
+    }
+  }
+
+  /** Show the frame of talk time t; false when there is none yet. */
+  _drawAt(t) {
     const i = this.frameAt(t);
-    if (i < 0) return;
+    if (i < 0) return false;
     // Draw only when the picture changes (a new FAP frame, a new control setting): the
     // compositor then has at most the FAP rate of new frames to show.
     if (i !== this.stats.lastIndex || this._dirty) {
@@ -236,18 +301,20 @@ export class Player {
       this.stats.lastIndex = i;
       if (this.stats.firstFrameAt === null) this.stats.firstFrameAt = performance.now();
     }
-    // what is on screen against what is heard, at every animation tick
-    if (this.stats.avLog.length < 100000) {
-      this.stats.avLog.push([t, this.stats.lastIndex / (this.info.fapRate || 25),
-        performance.now()]);
-    }
+    return true;
+  }
+
+  /** A control changed the picture: while playing the loop redraws, otherwise draw now. */
+  _redraw() {
+    this._dirty = true;
+    if (!this.playing && this.animator) this._drawAt(this.position);
   }
 
   /** The paper's emotion slider (Fig. 6): expression 0..6 at intensity 0..63 over the talk's
    * own FAP 2; null gives the talk's expression back. */
   setExpression(select, intensity) {
     this.expressionOverride = select === null ? null : { select, intensity };
-    this._dirty = true;
+    this._redraw();
   }
 
   /** Background: "talk" (the talk's own, if any), "photo" (no replacement), an RGB array,
@@ -264,6 +331,6 @@ export class Player {
       if (choice === "talk") r.setBackground(this.talkBackground || [128, 128, 128]);
       else r.setBackground(choice);
     }
-    this._dirty = true;
+    this._redraw();
   }
 }
