@@ -36,7 +36,7 @@ from mpeg4fa.capture.rigid import rotation_angle  # noqa: E402
 from mpeg4fa.capture.synthetic import generate, residual_error  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-FACIAL_SING = ROOT.parent / "shared" / "data" / "c3d" / "Facial-Sing.c3d"
+FACIAL_SING = ROOT / "tests" / "data" / "third_party" / "c3d" / "Facial-Sing.c3d"
 PLOT = ROOT / "docs" / "img" / "capture-facial-sing.png"
 
 METHODS = {

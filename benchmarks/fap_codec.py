@@ -29,7 +29,7 @@ from mpeg4fa.fap.raw import HEADER, encode_raw  # noqa: E402
 from mpeg4fa.fap.synthetic import full_face, talking_head  # noqa: E402
 from mpeg4fa.fap.tables import QP  # noqa: E402
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "fap"
+DATA = Path(__file__).resolve().parents[1] / "tests" / "data" / "third_party" / "fap"
 QUANTS = (1, 2, 4, 8, 16)
 
 

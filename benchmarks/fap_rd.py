@@ -34,7 +34,7 @@ from mpeg4fa.fap.sequence import FapSequence  # noqa: E402
 from mpeg4fa.fap.synthetic import talking_head  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-SHARED = ROOT.parent / "shared" / "data" / "fap"
+SHARED = ROOT / "tests" / "data" / "third_party" / "fap"
 PLOT = ROOT / "docs" / "img" / "fap-rd.png"
 ARITH_QUANTS = (1, 2, 4, 8, 16, 31)
 DCT_QUANTS = (1, 2, 4, 8, 12, 16, 24, 31)

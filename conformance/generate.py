@@ -1,8 +1,8 @@
 """Regenerate the golden conformance suite (sources, streams, expected outputs, manifest).
 
 Run ``.venv/bin/python conformance/generate.py`` from the repository root. The sources are
-deterministic synthetic sequences written here as ``sources/*.fap`` plus real sequences read
-in place from ``../shared/data/fap`` (referenced, not copied). Every stream is what our
+deterministic synthetic sequences written here as ``sources/*.fap`` plus real third-party
+sequences copied into ``sources/third_party/`` (each folder with its SOURCE.md). Every stream is what our
 encoder makes from its source with the entry's options; every expected file is what our
 decoder must produce from the stream (the encoder's closed-loop reconstruction). Running
 this again must leave every file unchanged; ``mpeg4fa conformance`` checks that the
@@ -27,7 +27,7 @@ from mpeg4fa.fap.synthetic import full_face, talking_head
 from mpeg4fa.fap.tables import QP
 
 ROOT = Path(__file__).resolve().parent
-SHARED = "../../shared/data/fap"  # relative to this directory
+THIRD_PARTY = "sources/third_party"  # relative to this directory; copies with their SOURCE.md
 
 
 def _masked(n: int, faps: list[int], rate: float = 25.0, seed: int = 0,
@@ -97,11 +97,11 @@ def _sources() -> dict[str, tuple[FapSequence | str, dict, list[str]]]:
     out["no_start_codes"] = (_masked(100, partial, seed=11, name="nosc"),
                              {"quant": 2, "intra_period": 25, "start_codes": False},
                              ["no plane start codes (reference-encoder layout)"])
-    out["xface_joy"] = (f"{SHARED}/xface/joy.fap", {"quant": 2},
+    out["xface_joy"] = (f"{THIRD_PARTY}/xface/joy.fap", {"quant": 2},
                         ["real sequence: Xface joy (25 fps, 108 frames)"])
-    out["vreng_eyes"] = (f"{SHARED}/vreng/eyes.fap", {"quant": 1, "intra_period": 10},
+    out["vreng_eyes"] = (f"{THIRD_PARTY}/vreng/eyes.fap", {"quant": 1, "intra_period": 10},
                          ["real sequence: VREng eyes (FAP 2.0, 1-based frame numbers)"])
-    out["crystal_emotion"] = (f"{SHARED}/crystal/basic_emotion.fap", {"quant": 1},
+    out["crystal_emotion"] = (f"{THIRD_PARTY}/crystal/basic_emotion.fap", {"quant": 1},
                               ["real sequence with decimal values (rounded to integers)"])
     return out
 

@@ -33,7 +33,7 @@ def test_suite_covers_what_the_issue_asks():
     assert any(len(e["intra_frames"]) > 1 and e["options"]["intra_period"] == 0
                for e in golden)  # a mask change forcing intra frames
     assert any(e["frames"] >= 3000 for e in golden)
-    assert any(e["source"].startswith("../../shared") for e in golden)
+    assert any(e["source"].startswith("sources/third_party/") for e in golden)
     assert any(e["kind"] == "raw-golden" for e in OURS)
     assert any(e["kind"] == "fba-resync" for e in OURS)
 

@@ -16,7 +16,7 @@ from mpeg4fa.fap.fapfile import read_fap
 from mpeg4fa.fap.fba_decoder import decode_fba
 
 # parametrisation needs the list at import time; same location as the shared_data fixture
-REF = Path(__file__).resolve().parents[2] / "shared" / "data" / "fba" / "visage-ref"
+REF = Path(__file__).resolve().parent / "data" / "third_party" / "fba" / "visage-ref"
 ENTRIES = json.loads((REF / "manifest.json").read_text())["entries"]
 
 

@@ -25,8 +25,8 @@ from mpeg4fa.fap.tables import (
 
 
 @pytest.fixture(scope="module")
-def facts(shared_data) -> str:
-    return (shared_data.parent / "spec" / "mpeg4-fba-facts.md").read_text()
+def facts(project_root) -> str:
+    return (project_root / "tests" / "data" / "spec" / "mpeg4-fba-facts.md").read_text()
 
 
 def _rows(facts: str, first: str, last: str) -> list[list[str]]:

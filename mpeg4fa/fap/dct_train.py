@@ -44,7 +44,7 @@ _EYELIDS = (19, 20, 21, 22)
 _HEAD = (48, 49, 50)
 
 TABLES_PY = Path(__file__).with_name("dct_tables.py")
-DEFAULT_DATA = Path(__file__).resolve().parents[3] / "shared" / "data" / "fap"
+DEFAULT_DATA = Path(__file__).resolve().parents[2] / "tests" / "data" / "third_party" / "fap"
 
 
 def _smooth(targets: np.ndarray, alpha: float) -> np.ndarray:
