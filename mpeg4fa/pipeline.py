@@ -2,10 +2,11 @@
 
 speech audio → lip sync (FAP 1 visemes, jaw/lip FAPs, FAP 2 emotion) → FAP stream
 (raw, arithmetic or DCT) → individualised 2½-D head → VRT stream and/or ASF file with the
-speech (G.723.1 or Opus) → for ``.mp4`` the reference decoder's frames with the speech.
+speech (G.723.1 or Opus) → for ``.mp4`` the FBA stream as its own track, the speech coded as
+Opus (or AAC-LC) from the source audio, and the reference decoder's frames as H.264.
 
-The MP4 shows what a receiver of the VRT/ASF stream shows: it is rendered from the *decoded*
-FAP stream and carries the *decoded* speech.
+The MP4's video shows what a receiver of the stream shows: it is rendered from the
+*decoded* FAP stream.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from pathlib import Path
 
 from mpeg4fa.animation.idle_motion import add_idle_motion
 from mpeg4fa.container.asf.mux import mux_asf
-from mpeg4fa.container.payloads import fap_sequence, fap_track, head_assets
+from mpeg4fa.container.payloads import fap_sequence, fap_stream_bytes, fap_track, head_assets
 from mpeg4fa.container.talk import Talk
 from mpeg4fa.container.vrt.packets import FileHeader
 from mpeg4fa.container.vrt.writer import header_packets, mux_vrt
@@ -27,7 +28,7 @@ from mpeg4fa.fdp.head_model import HeadModel, default_head, load_head
 from mpeg4fa.probe import probe
 from mpeg4fa.speech.audio import load_audio
 from mpeg4fa.speech.coarticulation import EmotionSpan
-from mpeg4fa.speech.codecs import decode_speech, encode_speech
+from mpeg4fa.speech.codecs import encode_speech
 from mpeg4fa.speech.lipsync import lipsync
 
 #: Bit rate and header size of the paper's system (Section 5), for the report.
@@ -85,7 +86,7 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
          emotion: str | EmotionSpan | Sequence[str | EmotionSpan] | None = None,
          background: str | Path | None = None, mode: str = "arith",
          speech_codec: str = "g723_1", fps: float = 30.0, size: int = 256,
-         faps: str = "paper",
+         faps: str = "paper", video: bool = True, mp4_speech: str = "opus",
          progress: Callable[[str, int, int], None] | None = None) -> TalkResult:
     """Run the whole pipeline on the audio file ``speech`` and write every path in
     ``outputs`` (``.vrt``, ``.asf`` and/or ``.mp4``, chosen by suffix).
@@ -134,7 +135,8 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
     result = TalkResult(seq, container, head_model, report=report)
     for p in paths:
         if p.suffix.lower() == ".mp4":
-            _write_mp4(result, p, background, size, progress)
+            _write_mp4(result, p, samples, background, size if video else 0, mp4_speech,
+                       progress)
             continue
         data = mux_vrt(container) if p.suffix.lower() == ".vrt" else mux_asf(container)
         p.write_bytes(data)
@@ -167,31 +169,42 @@ def paper_faps(seq: FapSequence) -> FapSequence:
     return add_idle_motion(high)
 
 
-def _write_mp4(result: TalkResult, path: Path, background: str | Path | None, size: int,
+def _write_mp4(result: TalkResult, path: Path, samples, background: str | Path | None,
+               size: int, speech_codec: str,
                progress: Callable[[str, int, int], None] | None) -> None:
+    """The MP4: FBA track, speech coded from the source ``samples`` (16 kHz), and when
+    ``size`` > 0 the face rendered from the decoded FAPs."""
+    from mpeg4fa.container.mp4.probe import PROBER
+    from mpeg4fa.container.mp4.talk import mux_talk, render_video, speech_track
     from mpeg4fa.render.composite import load_background
-    from mpeg4fa.render.decoder import FaceRenderer
-    from mpeg4fa.render.video import Mp4Writer
 
-    decoded = fap_sequence(result.container.faps)
-    speech = result.container.speech
-    audio = (decode_speech(speech), speech.sample_rate) if speech is not None else None
-    bg = load_background(background, size, size) if background is not None else None
-    renderer = FaceRenderer(result.head, size, background=bg)
-    t0 = time.perf_counter()
-    with Mp4Writer(path, size, size, decoded.frame_rate, audio) as sink:
-        for i, picture in enumerate(renderer.frames(decoded)):
-            if i == 1:  # time from the second frame: the first one compiles the kernels
-                t0 = time.perf_counter()
-            sink.write(picture)
-            if progress is not None:
-                progress("render", i + 1, len(decoded))
-    seconds = time.perf_counter() - t0
-    result.outputs[str(path)] = path.stat().st_size
-    # Frames per second of rendering plus H.264 encoding, wall clock.
-    result.report["render_fps"] = (len(decoded) - 1) / seconds if seconds > 0 else 0.0
-    result.report["files"][str(path)] = {"bytes": path.stat().st_size, "frames": len(decoded),
-                                         "size": size}
+    faps = result.container.faps
+    if faps.codec not in ("arith", "dct"):
+        raise TalkError(f"an MP4 carries an FBA stream: mode arith or dct, not {faps.codec!r}")
+    fba = fap_stream_bytes(faps)
+    speech = speech_track(samples, LIPSYNC_RATE, speech_codec)
+    video = None
+    if size:
+        decoded = fap_sequence(faps)
+        bg = load_background(background, size, size) if background is not None else None
+        t0 = time.perf_counter()
+        video = render_video(decoded, result.head, size, bg, progress)
+        seconds = time.perf_counter() - t0
+        # Frames per second of rendering plus H.264 encoding, wall clock.
+        result.report["render_fps"] = len(decoded) / seconds if seconds > 0 else 0.0
+    data = mux_talk(fba, speech, video)
+    path.write_bytes(data)
+    result.outputs[str(path)] = len(data)
+    info = PROBER.probe(str(path), False)
+    tracks = {t["type"]: t for t in info["tracks"]}
+    duration = max(info["duration"], 1e-3)
+    result.report["files"][str(path)] = {
+        "bytes": len(data), "frames": tracks["fba"]["samples"], "size": size,
+        "speech_kbits": tracks["audio"]["bitrate"] / 1000,
+        "fap_kbits": tracks["fba"]["bitrate"] / 1000,
+        "video_kbits": tracks["video"]["bitrate"] / 1000 if "video" in tracks else 0.0,
+        "overhead_bytes": info["overhead_bytes"],
+        "total_kbits": 8 * len(data) / duration / 1000}
 
 
 def demo_speech() -> tuple[Path, str]:

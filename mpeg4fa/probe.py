@@ -24,6 +24,7 @@ PROBER_MODULES: list[str] = [
     "mpeg4fa.fap.raw",
     "mpeg4fa.container.vrt.probe",
     "mpeg4fa.container.asf.probe",
+    "mpeg4fa.container.mp4.probe",
     "mpeg4fa.capture.c3d_io",
 ]
 

@@ -1,8 +1,8 @@
 """``mpeg4fa decode IN -o OUT [--mode fap|arith|raw] [--resync]``.
 
-The input's format is detected from its bytes (FBA bitstream, raw FAP stream or ASCII
-.fap); the output's format is ``--mode`` (default ``fap``, an ASCII FAP file), whatever
-the file names say.
+The input's format is detected from its bytes (FBA bitstream, raw FAP stream, ASCII .fap,
+or an MP4 file's FBA track); the output's format is ``--mode`` (default ``fap``, an ASCII
+FAP file), whatever the file names say.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from pathlib import Path
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("decode", help="decode an FBA/raw FAP stream to a FAP file")
-    p.add_argument("input", help="input stream (.fba, raw FAP stream, .fap)")
+    p.add_argument("input", help="input stream (.fba, raw FAP stream, .fap) or .mp4")
     p.add_argument("-o", "--output", required=True, help="output file")
     p.add_argument("--mode", choices=["fap", "arith", "raw"], default="fap",
                    help="output format: fap (ASCII, default), arith (FBA) or raw")
@@ -31,6 +31,10 @@ def run(args: argparse.Namespace) -> int:
     from mpeg4fa.fap.raw import encode_raw
 
     data = Path(args.input).read_bytes()
+    if data[4:8] == b"ftyp":
+        from mpeg4fa.container.mp4.talk import read_talk_mp4
+
+        data = read_talk_mp4(args.input).fba_bytes()
     kind = detect_fap_stream(data)
     if kind in ("arith", "dct"):
         result = decode_fba(data, errors="resync" if args.resync else "strict")

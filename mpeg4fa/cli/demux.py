@@ -1,11 +1,15 @@
-"""``mpeg4fa demux IN.vrt|IN.asf -o DIR``: write the FAP stream, the speech and the head."""
+"""``mpeg4fa demux IN.vrt|IN.asf|IN.mp4 -o DIR``: write the FAP stream, the speech and the
+head (an MP4: the FBA stream byte for byte, the speech track as an MP4 of its own and
+decoded to WAV, the video track as an MP4 of its own)."""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 
-from mpeg4fa.container.files import read_talk
+from mpeg4fa.container.files import container_kind, read_talk
+from mpeg4fa.container.mp4.boxes import Mp4Error
 from mpeg4fa.container.payloads import fap_stream_bytes, head_from_assets
 from mpeg4fa.fdp.head_model import save_head
 from mpeg4fa.speech.audio import save_wav
@@ -15,16 +19,45 @@ FAP_SUFFIX = {"arith": ".fba", "dct": ".fba", "raw": ".rfap"}
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser("demux", help="split a .vrt or .asf into its streams",
+    p = subparsers.add_parser("demux", help="split a .vrt, .asf or .mp4 into its streams",
                               description=__doc__)
     p.add_argument("input")
     p.add_argument("-o", "--output", required=True, help="directory to write into")
     p.set_defaults(func=run)
 
 
+def demux_mp4(path: str, out: Path) -> list[Path]:
+    """The streams of the MP4 talk at ``path`` written into ``out``."""
+    from mpeg4fa.container.mp4.file import write_mp4
+    from mpeg4fa.container.mp4.talk import read_talk_mp4
+
+    talk = read_talk_mp4(path)
+    if talk.fba is None:
+        raise Mp4Error("no FBA track (an MP4 without face animation)", path=path)
+    written = [out / "faps.fba"]
+    written[0].write_bytes(talk.fba_bytes())
+    if talk.speech is not None:
+        written.append(out / "speech.mp4")
+        written[-1].write_bytes(write_mp4([dataclasses.replace(talk.speech)]))
+        samples, rate = talk.speech_samples()
+        written.append(out / "speech.wav")
+        save_wav(written[-1], samples, rate)
+    if talk.video is not None:
+        written.append(out / "video.mp4")
+        written[-1].write_bytes(write_mp4([dataclasses.replace(talk.video)]))
+    return written
+
+
 def run(args: argparse.Namespace) -> int:
-    talk = read_talk(args.input)
     out = Path(args.output)
+    with open(args.input, "rb") as fh:
+        kind = container_kind(fh.read(16))
+    if kind == "mp4":
+        out.mkdir(parents=True, exist_ok=True)
+        for path in demux_mp4(args.input, out):
+            print(path)
+        return 0
+    talk = read_talk(args.input)
     out.mkdir(parents=True, exist_ok=True)
     written = []
     if talk.faps is not None:

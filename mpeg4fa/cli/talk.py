@@ -26,6 +26,10 @@ def add_talk_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--size", type=int, default=256, help="MP4 frame size in px (default 256)")
     p.add_argument("--faps", choices=["paper", "all"], default="paper",
                    help="paper: the nine high-level FAPs (default); all: also lip FAPs")
+    p.add_argument("--no-video", dest="video", action="store_false",
+                   help=".mp4: only the FBA track and the speech (no rendered H.264)")
+    p.add_argument("--mp4-speech", choices=["opus", "aac"], default="opus",
+                   help="speech codec of the .mp4 (default opus)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -43,7 +47,8 @@ def run_talk(speech: str | Path, outputs: list[Path], args: argparse.Namespace,
 
         result = talk(speech, outputs, emotion=args.emotion, background=args.background,
                       mode=args.mode, speech_codec=args.speech_codec, fps=args.fps,
-                      size=args.size, faps=args.faps, progress=progress, **kwargs)
+                      size=args.size, faps=args.faps, video=args.video,
+                      mp4_speech=args.mp4_speech, progress=progress, **kwargs)
     print_report(result.report, args.json)
     return result
 
@@ -71,8 +76,11 @@ def print_report(report: dict, as_json: bool) -> None:
                                 f"{info['fap_kbits']:.2f} + framing = {info['media_kbits']:.2f} "
                                 f"kbit/s, header {info['header_bytes'] / 1000:.1f} KB", "")
         else:
-            table.add_row(path, f"{info['bytes']} B, {info['frames']} frames "
-                                f"{info['size']}×{info['size']}", "")
+            video = (f", video {info['video_kbits']:.1f} kbit/s {info['size']}×{info['size']}"
+                     if info["size"] else "")
+            table.add_row(path, f"{info['bytes']} B: speech {info['speech_kbits']:.2f} + FBA "
+                                f"{info['fap_kbits']:.2f} kbit/s ({info['frames']} samples)"
+                                f"{video}, {info['total_kbits']:.2f} kbit/s in all", "")
     table.add_row("lip sync time", f"{report['lipsync_seconds']:.2f} s", "")
     if "render_fps" in report:
         table.add_row("render + H.264 speed", f"{report['render_fps']:.0f} frames/s",

@@ -13,16 +13,18 @@ from mpeg4fa.errors import FileFormatError
 
 
 def container_kind(head: bytes) -> str | None:
-    """``"vrt"``, ``"asf"`` or None from a file's first bytes."""
+    """``"vrt"``, ``"asf"``, ``"mp4"`` or None from a file's first bytes."""
     if head[:4] == MAGIC:
         return "vrt"
     if head[:16] == guids.HEADER:
         return "asf"
+    if head[4:8] == b"ftyp":
+        return "mp4"
     return None
 
 
 def read_talk(path: str | Path) -> Talk:
-    """The talk in a VRT or ASF file."""
+    """The talk in a VRT or ASF file (an MP4 talk: :mod:`mpeg4fa.container.mp4.talk`)."""
     with open(path, "rb") as fh:
         kind = container_kind(fh.read(16))
     if kind == "vrt":

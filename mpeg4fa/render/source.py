@@ -1,8 +1,9 @@
 """What to render: FAPs, and the head, speech and background a container may carry.
 
 Inputs are told apart by their first bytes: a VRT stream (``VRTS``), an ASF file (the ASF
-Header Object GUID), else any FAP stream :func:`mpeg4fa.fap.codecs.decode_any` knows (FBA
-bitstream, raw FAP stream, ASCII ``.fap``).
+Header Object GUID), an MP4 file (``ftyp`` box; its FBA track and speech, no head), else
+any FAP stream :func:`mpeg4fa.fap.codecs.decode_any` knows (FBA bitstream, raw FAP stream,
+ASCII ``.fap``).
 """
 
 from __future__ import annotations
@@ -49,6 +50,11 @@ def open_source(path: str | Path) -> RenderSource:
         from mpeg4fa.container.asf.demux import read_asf
 
         return _from_talk(read_asf(path).talk, "asf", path)
+    if first[4:8] == b"ftyp":
+        from mpeg4fa.container.mp4.talk import read_talk_mp4
+
+        talk = read_talk_mp4(path)
+        return RenderSource(talk.fap_sequence(), "mp4", speech=talk.speech_samples())
     from mpeg4fa.fap.codecs import decode_any, detect_fap_stream
     from mpeg4fa.fap.fapfile import read_fap
 

@@ -27,6 +27,7 @@ from fractions import Fraction
 from mpeg4fa.container.mp4 import boxes as b
 from mpeg4fa.container.mp4 import descriptors as d
 from mpeg4fa.container.mp4.boxes import Mp4Error
+from mpeg4fa.container.mp4.file import MOVIE_TIMESCALE
 from mpeg4fa.container.mp4.tracks import Mp4Track, Sample
 from mpeg4fa.fap.fba_syntax import (
     FBA_OBJECT_END_CODE,
@@ -60,6 +61,14 @@ def decoder_specific_info(config: bytes, profile: int = SIMPLE_FACE_ANIMATION_L1
     headers (14496-2 §6.2.2), then the FBA stream's configuration bytes."""
     return struct.pack(">IB", VISUAL_OBJECT_SEQUENCE_START_CODE, profile) \
         + VISUAL_OBJECT_HEADER + config
+
+
+def profile_level(info: bytes) -> int | None:
+    """The profile_and_level_indication of a DecoderSpecificInfo that starts with a visual
+    object sequence header, else None."""
+    if len(info) > 4 and int.from_bytes(info[:4], "big") == VISUAL_OBJECT_SEQUENCE_START_CODE:
+        return info[4]
+    return None
 
 
 def stream_config(info: bytes, path: str | None = None) -> bytes:
@@ -130,6 +139,10 @@ def fba_track(data: bytes, path: str | None = None) -> Mp4Track:
                for c in cuts]
     track = Mp4Track(FBA_HANDLER, timescale, b.Mp4SystemsEntry(), samples,
                      b.NullMediaHeader(), HANDLER_NAME)
+    # An explicit edit list (the whole media from time 0): without one FFmpeg reports the
+    # track one frame longer when an audio track with an edit list is beside it.
+    track.edits = b.Edits([b.EditList(entries=[(
+        -(-track.duration * MOVIE_TIMESCALE // timescale), 0, 0x10000)])])
     track.entry.children = [b.ElementaryStreamDescriptor(
         descriptor=d.EsDescriptor(decoder_config(track, decoder_specific_info(config))).render())]
     return track

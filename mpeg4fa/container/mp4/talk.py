@@ -139,3 +139,24 @@ def decode_audio(f: Mp4File, track: Mp4Track) -> tuple[np.ndarray, int]:
         raise Mp4Error(f"speech track {track.track_id} does not decode: {exc}",
                        path=f.path) from None
     return (np.concatenate(out) if out else np.zeros(0, np.float32)), rate
+
+
+def render_video(seq, head, size: int, background: np.ndarray | None = None,
+                 progress=None) -> list[Mp4Track]:
+    """The face of ``seq`` (a :class:`~mpeg4fa.fap.sequence.FapSequence`, as decoded)
+    rendered by the reference decoder on ``head`` at ``size``² pixels and coded as H.264:
+    the video track(s) of an MP4 PyAV wrote. ``progress(step, done, total)`` per frame."""
+    import tempfile
+
+    from mpeg4fa.render.decoder import FaceRenderer
+    from mpeg4fa.render.video import Mp4Writer
+
+    renderer = FaceRenderer(head, size, background=background)
+    with tempfile.TemporaryDirectory(prefix="mpeg4fa-mp4-") as tmp:
+        path = Path(tmp) / "video.mp4"
+        with Mp4Writer(path, size, size, seq.frame_rate) as sink:
+            for i, picture in enumerate(renderer.frames(seq)):
+                sink.write(picture)
+                if progress is not None:
+                    progress("render", i + 1, len(seq))
+        return video_tracks(path)

@@ -1,0 +1,59 @@
+"""The ``mp4`` prober: what ``mpeg4fa inspect`` prints for an MP4 file (tracks, codec,
+duration, sample count, bit rate, sync samples; the FBA track's descriptor fields)."""
+
+from __future__ import annotations
+
+from mpeg4fa.container.mp4.fba import fba_es_descriptor, profile_level
+from mpeg4fa.container.mp4.file import read_mp4
+from mpeg4fa.container.mp4.tracks import Mp4Track
+from mpeg4fa.probe import Prober
+
+#: Box types an MP4 file may start with (ftyp first by 14496-12 §4.3; some writers put
+#: free/skip or a wide box before it).
+_FIRST = (b"ftyp",)
+
+
+def _detect(head: bytes, path: str) -> bool:
+    return len(head) >= 8 and head[4:8] in _FIRST
+
+
+def describe_track(track: Mp4Track, path: str | None, show_frames: bool) -> dict:
+    """One track's summary (duration in seconds, bit rate in bit/s)."""
+    seconds = track.seconds
+    info = {"id": track.track_id, "handler": track.handler.decode("latin-1"),
+            "codec": track.codec, "timescale": track.timescale, "duration": seconds,
+            "samples": len(track.samples), "bytes": track.payload_bytes,
+            "bitrate": 8 * track.payload_bytes / seconds if seconds else 0.0,
+            "sync_samples": sum(s.sync for s in track.samples)}
+    es = fba_es_descriptor(track, path)
+    if es is not None:
+        info.update({"type": "fba", "stream_type": es.decoder.stream_type,
+                     "object_type": es.decoder.object_type,
+                     "profile_level": profile_level(es.decoder.specific_info)})
+    else:
+        info["type"] = {"vide": "video", "soun": "audio"}.get(info["handler"], "data")
+    if show_frames:
+        info["frames"] = [{"index": i, "dts": s.dts, "pts": s.dts + s.cts_offset,
+                           "duration": s.duration, "bytes": len(s.data), "sync": s.sync}
+                          for i, s in enumerate(track.samples)]
+    return info
+
+
+def _probe(path: str, show_frames: bool) -> dict:
+    f = read_mp4(path)
+    ftyp = f.boxes[0]
+    tracks = [describe_track(t, path, show_frames) for t in f.tracks]
+    iod = f.iod
+    info = {"filename": path, "format": "mp4", "brand": ftyp.major.decode("latin-1"),
+            "size": f.size, "duration": f.duration,
+            "bitrate": 8 * f.size / f.duration if f.duration else 0.0,
+            "payload_bytes": sum(t["bytes"] for t in tracks),
+            "fba_track": next((t["id"] for t in tracks if t["type"] == "fba"), None),
+            "tracks": tracks}
+    info["overhead_bytes"] = f.size - info["payload_bytes"]
+    if iod is not None:
+        info["visual_profile_level"] = iod.visual_profile
+    return info
+
+
+PROBER = Prober("mp4", _detect, _probe)
