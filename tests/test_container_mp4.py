@@ -1,0 +1,279 @@
+"""MP4 talks: the FBA stream as a track beside the speech (and video), checked by our own
+reader and by real readers (ffprobe, ffmpeg, MediaInfo's box trace)."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import struct
+import subprocess
+
+import pytest
+
+from mpeg4fa.cli import main
+from mpeg4fa.container.mp4 import boxes as b
+from mpeg4fa.container.mp4 import descriptors as d
+from mpeg4fa.container.mp4.boxes import Mp4Error
+from mpeg4fa.container.mp4.fba import cut_fba, fba_track
+from mpeg4fa.container.mp4.file import parse_mp4, read_mp4, write_mp4
+from mpeg4fa.container.mp4.talk import read_talk_mp4
+from mpeg4fa.container.payloads import fap_stream_bytes, fap_track
+from mpeg4fa.fap.fapfile import read_fap
+from mpeg4fa.fap.fba_decoder import decode_fba
+from mpeg4fa.speech.audio import save_wav
+from mpeg4fa.speech.silence import speech_like_signal
+
+SPEECH_SECONDS = 4.0
+
+
+def tool(name: str) -> str:
+    path = shutil.which(name)
+    assert path, f"{name} missing: run scripts/install-system-packages.sh"
+    return path
+
+
+def run(*cmd: str) -> subprocess.CompletedProcess:
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+
+
+@pytest.fixture(scope="module")
+def inputs(tmp_path_factory, shared_data):
+    d = tmp_path_factory.mktemp("mp4")
+    save_wav(d / "speech.wav", speech_like_signal(SPEECH_SECONDS, 16000, ((1.5, 2.5),)), 16000)
+    visage = shared_data / "fba" / "visage-ref" / "vreng_joy.q31.fba"
+    ours = d / "anger.fba"  # one access unit per frame (plane start code before each)
+    ours.write_bytes(fap_stream_bytes(fap_track(read_fap(shared_data / "fap" / "xface" /
+                                                          "anger.fap"), "arith")))
+    return {"dir": d, "wav": d / "speech.wav", "visage": visage, "ours": ours}
+
+
+@pytest.fixture(scope="module")
+def muxed(inputs):
+    """MP4s written by ``mpeg4fa mux`` from both kinds of .fba and both speech codecs."""
+    out = {}
+    for name, fba, codec in (("ours_opus", "ours", "opus"), ("visage_aac", "visage", "aac")):
+        path = inputs["dir"] / f"{name}.mp4"
+        assert main(["mux", "--faps", str(inputs[fba]), "--speech", str(inputs["wav"]),
+                     "--speech-codec", codec, "-o", str(path)]) == 0
+        out[name] = (path, inputs[fba])
+    return out
+
+
+def fba_facts(fba_path) -> tuple[int, float]:
+    """Samples and seconds the FBA track of ``fba_path`` must have (worked out from the
+    decoded stream: one sample per run of planes between plane start codes)."""
+    data = fba_path.read_bytes()
+    result = decode_fba(data)
+    samples = 1 + int(result.start_code[1:].sum())
+    return samples, result.duration
+
+
+@pytest.mark.parametrize("name", ["ours_opus", "visage_aac"])
+def test_demux_gives_fba_back_byte_for_byte(muxed, inputs, name, tmp_path):
+    path, fba = muxed[name]
+    assert main(["demux", str(path), "-o", str(tmp_path)]) == 0
+    assert (tmp_path / "faps.fba").read_bytes() == fba.read_bytes()
+    speech = read_mp4(tmp_path / "speech.mp4").tracks[0]
+    assert speech.samples == read_talk_mp4(path).speech.samples
+    assert (tmp_path / "speech.wav").stat().st_size > 16000
+
+
+def test_fba_track_samples_and_sync(muxed, inputs):
+    talk = read_talk_mp4(muxed["ours_opus"][0])
+    result = decode_fba(inputs["ours"].read_bytes())
+    assert len(talk.fba.samples) == len(result)  # one sample per frame
+    assert [s.sync for s in talk.fba.samples] == list(result.is_intra)
+    rate = result.frame_rates[0]
+    assert talk.fba.timescale / talk.fba.samples[0].duration == rate
+    assert [s.dts for s in talk.fba.samples] == [round(p * rate) for p in result.pts]
+    es = d.EsDescriptor.parse(b.Reader(talk.fba.esds().descriptor))
+    assert (es.decoder.stream_type, es.decoder.object_type) == (4, 0x20)
+    info = es.decoder.specific_info
+    assert info[:4] == b"\0\0\x01\xb0" and info[4] == 0x61  # Simple Face Animation @ L1
+    assert info[5:10] == b"\0\0\x01\xb5\x23"  # visual object, type 4 (FBA)
+    assert info[10:14] == b"\0\0\x01\xba"
+    visage = read_talk_mp4(muxed["visage_aac"][0])
+    samples, seconds = fba_facts(inputs["visage"])
+    assert len(visage.fba.samples) == samples and abs(visage.fba.seconds - seconds) < 1e-9
+
+
+@pytest.mark.parametrize("name", ["ours_opus", "visage_aac"])
+def test_ffprobe_and_ffmpeg(muxed, name):
+    path, fba = muxed[name]
+    samples, seconds = fba_facts(fba)
+    probe = run(tool("ffprobe"), "-v", "error", "-show_streams", "-of", "json", str(path))
+    assert probe.returncode == 0 and probe.stderr == ""
+    streams = json.loads(probe.stdout)["streams"]
+    audio = [s for s in streams if s["codec_type"] == "audio"]
+    data = [s for s in streams if s["codec_type"] == "data"]
+    assert len(audio) == 1 and audio[0]["codec_name"] == name.split("_")[1]
+    assert len(data) == 1 and int(data[0]["nb_frames"]) == samples
+    assert abs(float(data[0]["duration"]) - seconds) < 1e-3
+    assert abs(float(audio[0]["duration"]) - SPEECH_SECONDS) < 0.15
+    decode = run(tool("ffmpeg"), "-v", "error", "-i", str(path), "-map", "0:a", "-f", "null",
+                 "-")
+    assert decode.returncode == 0 and decode.stderr == ""
+
+
+@pytest.mark.parametrize("name", ["ours_opus", "visage_aac"])
+def test_mediainfo(muxed, name):
+    path, fba = muxed[name]
+    samples, seconds = fba_facts(fba)
+    out = run(tool("mediainfo"), "--Output=JSON", str(path))
+    tracks = json.loads(out.stdout)["media"]["track"]
+    other = [t for t in tracks if t["@type"] == "Other"]
+    audio = [t for t in tracks if t["@type"] == "Audio"]
+    assert len(other) == 1 and other[0]["Format"] == "mp4s-20"
+    assert int(other[0]["FrameCount"]) == samples
+    assert abs(float(other[0]["Duration"]) - seconds) < 1e-3
+    assert audio[0]["Format"] == {"opus": "Opus", "aac": "AAC"}[name.split("_")[1]]
+
+
+def _our_boxes(data: bytes) -> list[tuple[int, bytes]]:
+    """(offset, type) of every box, by our parser, walking the tree."""
+    out = []
+
+    def walk(r: b.Reader, container: bool) -> None:
+        while r.left >= 8:
+            start = r.base + r.pos
+            size, kind = struct.unpack(">I4s", r.data[r.pos:r.pos + 8])
+            out.append((start, kind))
+            body = r.sub(size)
+            body.pos = 8
+            if kind in (b"moov", b"trak", b"mdia", b"minf", b"dinf", b"stbl", b"edts"):
+                walk(b.Reader(body.data[8:], body.base + 8), True)
+            elif kind == b"stsd":
+                walk(b.Reader(body.data[16:], body.base + 16), True)
+
+    walk(b.Reader(data), True)
+    return out
+
+
+@pytest.mark.parametrize("name", ["ours_opus", "visage_aac"])
+def test_mediainfo_box_trace_matches_our_layout(muxed, name):
+    """MediaInfo's own parser finds every box we wrote at the offset we wrote it."""
+    path, _ = muxed[name]
+    trace = run(tool("mediainfo"), "--Details=1", str(path)).stdout
+    found = {(int(m.group(1), 16) - 4, m.group(2).encode())
+             for m in re.finditer(r"^([0-9A-F]{4,})\s+Name:\s+(\S{4})\s*$", trace, re.M)}
+    ours = _our_boxes(path.read_bytes())
+    # the sample entries' names are not printed as "Name:" lines; all other boxes are
+    expected = {(o, k) for o, k in ours if k not in (b"mp4s", b"mp4a", b"Opus")}
+    assert len(expected) > 30 and expected <= found
+    assert "fba_object_start" in trace and "visual_object_type:         4" in trace
+    assert "Simple Face Animation@L1" in trace
+
+
+def test_inspect_json(muxed, capsys):
+    path, fba = muxed["ours_opus"]
+    capsys.readouterr()
+    assert main(["inspect", str(path), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["format"] == "mp4" and info["fba_track"] is not None
+    fba_info = next(t for t in info["tracks"] if t["type"] == "fba")
+    result = decode_fba(fba.read_bytes())
+    assert fba_info["samples"] == len(result)
+    assert fba_info["sync_samples"] == int(result.is_intra.sum())
+    assert fba_info["bytes"] + 5 == len(fba.read_bytes())  # + the 5 configuration bytes
+    assert fba_info["object_type"] == 0x20 and fba_info["profile_level"] == 0x61
+    assert info["visual_profile_level"] == 0x61
+    assert info["payload_bytes"] + info["overhead_bytes"] == path.stat().st_size
+
+
+def test_decode_and_render_accept_mp4(muxed, tmp_path):
+    path, fba = muxed["ours_opus"]
+    assert main(["decode", str(path), "-o", str(tmp_path / "x.fap")]) == 0
+    expected = decode_fba(fba.read_bytes()).sequence
+    got = read_fap(tmp_path / "x.fap")
+    assert len(got) == len(expected)
+    assert (got.mask == expected.mask).all()
+    assert main(["render", str(path), "--size", "64", "-o", str(tmp_path / "r.mp4")]) == 0
+    video = read_mp4(tmp_path / "r.mp4")
+    kinds = sorted(t.handler for t in video.tracks)
+    assert kinds == [b"soun", b"vide"]  # the MP4's speech goes with the picture
+    assert len(next(t for t in video.tracks if t.handler == b"vide").samples) == len(expected)
+
+
+def test_foreign_and_damaged_mp4(inputs, tmp_path, capsys):
+    foreign = tmp_path / "h264.mp4"
+    made = run(tool("ffmpeg"), "-v", "error", "-f", "lavfi", "-i",
+               "testsrc=size=64x64:rate=10:duration=1", "-c:v", "libx264", "-pix_fmt",
+               "yuv420p", str(foreign))
+    assert made.returncode == 0, made.stderr
+    f = read_mp4(foreign)
+    assert [t.codec for t in f.tracks] == ["avc1"] and len(f.tracks[0].samples) == 10
+    capsys.readouterr()
+    assert main(["inspect", str(foreign), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["fba_track"] is None
+    for cmd in (["demux", str(foreign), "-o", str(tmp_path / "x")],
+                ["decode", str(foreign), "-o", str(tmp_path / "x.fap")]):
+        assert main(cmd) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "no FBA track" in err[0]
+    data = (inputs["dir"] / "ours_opus.mp4").read_bytes()
+    for cut in (7, 100, len(data) // 2, len(data) - 3):
+        bad = tmp_path / f"cut{cut}.mp4"
+        bad.write_bytes(data[:cut])
+        with pytest.raises(Mp4Error):
+            read_mp4(bad)
+        assert main(["inspect", str(bad)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and str(bad) in err[0] and "error" in err[0]
+    moov = data.index(b"moov") - 4
+    damaged = bytearray(data)
+    damaged[moov:moov + 4] = struct.pack(">I", 0xFFFFFF00)  # moov size beyond the file
+    with pytest.raises(Mp4Error, match=f"at byte {moov}"):
+        parse_mp4(bytes(damaged))
+    stsz = data.index(b"stz2")
+    damaged = bytearray(data)
+    damaged[stsz + 8:stsz + 12] = struct.pack(">I", 0x7FFFFFFF)  # sample count
+    with pytest.raises(Mp4Error):
+        parse_mp4(bytes(damaged))
+
+
+def test_boxes_render_back_what_ffmpeg_wrote(tmp_path):
+    """Symmetric parse/render: an MP4 FFmpeg wrote comes back byte for byte."""
+    path = tmp_path / "av.mp4"
+    made = run(tool("ffmpeg"), "-v", "error", "-f", "lavfi", "-i",
+               "testsrc=size=64x64:rate=10:duration=1", "-f", "lavfi", "-i",
+               "sine=frequency=300:sample_rate=16000:duration=1", "-c:v", "libx264",
+               "-c:a", "aac", "-shortest", str(path))
+    assert made.returncode == 0, made.stderr
+    data = path.read_bytes()
+    assert b.render_boxes(b.parse_file(data)) == data
+    f = parse_mp4(data)
+    again = parse_mp4(write_mp4(f.tracks))
+    for old, new in zip(f.tracks, again.tracks, strict=True):
+        assert old.samples == new.samples and old.entry == new.entry
+
+
+def test_fba_cut_without_start_codes(shared_data):
+    """A bit-concatenated stream (no plane start codes) is one sample covering all frames,
+    still byte for byte."""
+    data = (shared_data / "fba" / "visage-ref" / "synth_talk.q8.fba").read_bytes()
+    result = decode_fba(data)
+    config, cuts, rate = cut_fba(data)
+    assert config + b"".join(data[c.start:c.end] for c in cuts) == data
+    assert sum(c.frames for c in cuts) == round(result.duration * rate)
+    track = fba_track(data)
+    assert len(track.samples) == len(cuts) == 1 + int(result.start_code[1:].sum())
+
+
+def test_fap_only_talk_mp4_mux_with_video(inputs, tmp_path):
+    out = tmp_path / "video.mp4"
+    faps = inputs["dir"] / "short.fba"
+    data = inputs["ours"].read_bytes()
+    faps.write_bytes(data)
+    assert main(["mux", "--faps", str(faps), "--speech", str(inputs["wav"]), "--video",
+                 "--size", "64", "-o", str(out)]) == 0
+    probe = run(tool("ffprobe"), "-v", "error", "-show_streams", "-of", "json", str(out))
+    assert probe.stderr == ""
+    kinds = sorted(s["codec_type"] for s in json.loads(probe.stdout)["streams"])
+    assert kinds == ["audio", "data", "video"]
+    decode = run(tool("ffmpeg"), "-v", "error", "-i", str(out), "-map", "0:v", "-map", "0:a",
+                 "-f", "null", "-")
+    assert decode.returncode == 0 and decode.stderr == ""
+    talk = read_talk_mp4(out)
+    assert talk.fba_bytes() == data
+    assert len(talk.video.samples) == len(decode_fba(data))
