@@ -1,7 +1,7 @@
 """Container benchmark: header size, bit rate split (speech / FAP / overhead) for a 30 s
 talk, container overhead, and time to first frame through a 56 kbit/s link.
 
-Run: ``.venv/bin/python benchmarks/containers.py [--json]``.
+Run: ``.venv/bin/python benchmarks/containers.py [--json] [--no-video]``.
 Talk: 30 s of synthetic voiced speech with five pauses (G.723.1 with silence detection, or
 Opus 6 kbit/s VBR); FAPs at 25 fps arithmetic-coded one access unit per frame, either the
 speech-driven set (FAP 1 visemes + FAP 3 jaw) or a full face (visemes, expression, blinks,
@@ -23,7 +23,16 @@ from benchmarks._report import emit_json, markdown_table, print_table, update_se
 from mpeg4fa.container.asf.demux import iter_asf, read_asf  # noqa: E402
 from mpeg4fa.container.asf.mux import mux_asf  # noqa: E402
 from mpeg4fa.container.asf.packets import DataPacket  # noqa: E402
-from mpeg4fa.container.payloads import fap_track, head_assets  # noqa: E402
+from mpeg4fa.container.mp4 import boxes as mp4_boxes  # noqa: E402
+from mpeg4fa.container.mp4.fba import FBA_HANDLER  # noqa: E402
+from mpeg4fa.container.mp4.file import parse_mp4  # noqa: E402
+from mpeg4fa.container.mp4.talk import mux_talk, render_video, speech_track  # noqa: E402
+from mpeg4fa.container.payloads import (  # noqa: E402
+    fap_sequence,
+    fap_stream_bytes,
+    fap_track,
+    head_assets,
+)
 from mpeg4fa.container.talk import Talk  # noqa: E402
 from mpeg4fa.container.vrt import PacketEvent, VrtStreamReader, mux_vrt, read_vrt  # noqa: E402
 from mpeg4fa.container.vrt.packets import (  # noqa: E402
@@ -98,6 +107,54 @@ def asf_first_frame(data: bytes) -> float:
     return 8 * src.pos / LINK_BPS + time.perf_counter() - t0
 
 
+def mp4_first_frame(data: bytes) -> float:
+    """Seconds through the link until ``moov`` and the first chunk of every track have
+    arrived (the file is written moov first), plus our parse time."""
+    t0 = time.perf_counter()
+    f = parse_mp4(data)
+    moov = f.boxes[0].render() + f.movie.render()
+    ends = []
+    for trak in f.movie.children_of(mp4_boxes.Track):
+        stbl = trak.child(mp4_boxes.Media).child(mp4_boxes.MediaInformation).child(
+            mp4_boxes.SampleTable)
+        first = stbl.child(mp4_boxes.ChunkOffset).offsets[0]
+        per_chunk = stbl.child(mp4_boxes.SampleToChunk).entries[0][1]
+        sizes = (stbl.child(mp4_boxes.SampleSize) or stbl.child(mp4_boxes.CompactSampleSize))
+        ends.append(first + sum(sizes.sizes[:per_chunk]))
+    return 8 * max([len(moov), *ends]) / LINK_BPS + time.perf_counter() - t0
+
+
+def measure_mp4(faps: str = "visemes+jaw", video: bool = False) -> dict:
+    """The same talk as an MP4: FBA track, Opus speech coded from the same audio (no pauses
+    dropped: MP4 has no untransmitted frames), optionally the rendered face (H.264, 256²)."""
+    audio = speech_like_signal(SECONDS, 16000, PAUSES)
+    faps_track = fap_track(fap_motion(faps), "arith")
+    fba = fap_stream_bytes(faps_track)
+    speech = speech_track(audio, 16000, "opus")
+    tracks = render_video(fap_sequence(faps_track), default_head(), 256) if video else None
+    data = mux_talk(fba, speech, tracks)
+    f = parse_mp4(data)
+    seconds = SECONDS
+    by_kind = {}
+    for t in f.tracks:
+        kind = "fba" if t.handler == FBA_HANDLER else t.handler.decode()
+        by_kind[kind] = t.payload_bytes
+    payload = sum(by_kind.values())
+    header = len(f.boxes[0].render()) + len(f.movie.render())
+    return {
+        "container": "mp4" + (" + H.264 256²" if video else ""), "speech_codec": "opus",
+        "faps": faps, "seconds": seconds, "file_bytes": len(data), "header_bytes": header,
+        "head_asset_bytes": 0, "total_kbps": 8 * len(data) / seconds / 1000,
+        "media_kbps": 8 * (len(data) - header) / seconds / 1000,
+        "speech_kbps": 8 * by_kind["soun"] / seconds / 1000,
+        "fap_kbps": 8 * by_kind["fba"] / seconds / 1000,
+        "video_kbps": 8 * by_kind.get("vide", 0) / seconds / 1000,
+        "overhead_kbps": 8 * (len(data) - payload) / seconds / 1000,
+        "overhead": (len(data) - payload) / payload,
+        "first_frame_s": mp4_first_frame(data),
+    }
+
+
 def measure(container: str, codec: str, faps: str = "visemes+jaw") -> dict:
     talk = make_talk(codec, faps)
     seconds = talk.duration_ms / 1000
@@ -139,15 +196,20 @@ def measure(container: str, codec: str, faps: str = "visemes+jaw") -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--no-video", action="store_true",
+                        help="leave out the MP4 with rendered video (minutes of rendering)")
     args = parser.parse_args()
     results = [measure("vrt", "g723_1"), measure("vrt", "opus"), measure("asf", "g723_1"),
-               measure("vrt", "g723_1", "full face")]
+               measure_mp4(), measure("vrt", "g723_1", "full face"), measure_mp4("full face")]
+    if not args.no_video:
+        results.append(measure_mp4(video=True))
     columns = ["container", "speech", "FAPs", "header KB", "total kbit/s (header incl.)",
-               "media kbit/s (header excl.)", "speech kbit/s", "FAP kbit/s",
+               "media kbit/s (header excl.)", "speech kbit/s", "FAP kbit/s", "video kbit/s",
                "overhead kbit/s", "overhead % of payload", "first frame s @56k"]
     rows = [[r["container"], r["speech_codec"], r["faps"], r["header_bytes"] / 1000,
-             r["total_kbps"], r["media_kbps"], r["speech_kbps"], r["fap_kbps"], r["overhead_kbps"],
-             100 * r["overhead"], r["first_frame_s"]] for r in results]
+             r["total_kbps"], r["media_kbps"], r["speech_kbps"], r["fap_kbps"],
+             r.get("video_kbps", 0.0), r["overhead_kbps"], 100 * r["overhead"],
+             r["first_frame_s"]] for r in results]
     if args.json:
         emit_json({"targets": TARGETS, "results": results})
     else:
@@ -163,7 +225,13 @@ def main() -> None:
         "Simple Index) over speech + FAP payload bytes, the FAP bytes being those stored "
         "(both containers leave out the 4-byte FBA plane start code of every access unit, "
         "signalled in the stream info); the first-frame time is link time for the bytes "
-        "read until the header and the first media packet are parsed, plus our parse time.")
+        "read until the header and the first media packet are parsed, plus our parse time. "
+        "*mp4*: the same talk as an MP4 (FBA track, Opus 6 kbit/s VBR in 60 ms frames coded "
+        "from the same audio, every frame sent: MP4 has no untransmitted frames; no head "
+        "model), its *header* = ftyp + moov, its *overhead* every byte that is not a "
+        "sample (ftyp, moov with the sample tables, mdat header) over the sample bytes; "
+        "first frame = moov and the first chunk of each track through the link. Target "
+        "for a FAP-only MP4 of a 30 s talk: ≤ 8 kbit/s with every box.")
     update_section("containers", md)
 
 

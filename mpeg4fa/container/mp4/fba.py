@@ -13,9 +13,10 @@ The track: the ``mp4s`` sample entry (14496-14 §6.7.2, MpegSampleEntry) with an
 whose ES_Descriptor carries streamType 4 (visual) and objectTypeIndication 0x20 (ISO/IEC
 14496-2), and a DecoderSpecificInfo of a visual_object_sequence header
 (profile_and_level_indication Simple Face Animation) and a visual_object header of type
-FBA, followed by the stream's configuration bytes; handler ``meta`` with ``nmhd``. Our
-choice (docs/formats/mp4.md): the ``vide``/``mp4v`` pair makes FFmpeg take the track for
-MPEG-4 video and fail to decode it whenever it opens the file; the reader accepts both.
+FBA, followed by the stream's configuration bytes; handler ``gesm`` (MP4RA: general MPEG-4
+systems stream without a specific handler) with ``nmhd``. Our choice (docs/formats/mp4.md):
+the ``vide``/``mp4v`` pair makes FFmpeg take the track for MPEG-4 video and fail to decode
+it whenever it opens the file; the reader accepts both.
 """
 
 from __future__ import annotations
@@ -47,8 +48,8 @@ VISUAL_OBJECT_TYPE_FBA = 4
 #: then next_start_code() stuffing ('0' and '1's to the byte boundary): 0 0100 0 11.
 VISUAL_OBJECT_HEADER = struct.pack(">IB", VISUAL_OBJECT_START_CODE,
                                    (VISUAL_OBJECT_TYPE_FBA << 3) | 0b011)
-#: Handler type of the FBA track (our choice, see the module docstring).
-FBA_HANDLER = b"meta"
+#: Handler type of the FBA track (our choice, see the module docstring; MP4RA handlers).
+FBA_HANDLER = b"gesm"
 #: Handler name written into ``hdlr`` (free text; what MediaInfo shows as the title).
 HANDLER_NAME = b"MPEG-4 FBA (face animation)\0"
 _PLANE_CODES = tuple(struct.pack(">I", c) for c in (FBA_OBJECT_PLANE_START_CODE,

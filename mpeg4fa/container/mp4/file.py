@@ -20,8 +20,9 @@ from mpeg4fa.container.mp4.tracks import (
 
 #: Movie timescale (our choice: milliseconds, as FFmpeg writes).
 MOVIE_TIMESCALE = 1000
-#: Our choice: one chunk per track per half second of media (the interleaving step).
-CHUNK_SECONDS = 0.5
+#: Our choice: one chunk per track per second of media (the interleaving step; fewer
+#: chunks, smaller stco/stsc tables, at most one second of one track read ahead).
+CHUNK_SECONDS = 1.0
 
 
 @dataclass
