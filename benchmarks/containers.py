@@ -31,7 +31,7 @@ from mpeg4fa.container.vrt.packets import (  # noqa: E402
     FBA_PLANE_START_CODE,
     MediaPacket,
 )
-from mpeg4fa.fap.dct_train import speech_like  # noqa: E402
+from mpeg4fa.fap.dct.train import speech_like  # noqa: E402
 from mpeg4fa.fap.sequence import FapSequence  # noqa: E402
 from mpeg4fa.fdp.head_model import default_head  # noqa: E402
 from mpeg4fa.speech.codecs import encode_speech  # noqa: E402

@@ -23,8 +23,8 @@ from _report import emit_json, markdown_table, print_table, update_section  # no
 
 from mpeg4fa.fap.bitio import BitReader  # noqa: E402
 from mpeg4fa.fap.fapfile import read_fap  # noqa: E402
-from mpeg4fa.fap.fba_decoder import decode_fba  # noqa: E402
-from mpeg4fa.fap.fba_encoder import FbaEncoder, FbaEncoderOptions  # noqa: E402
+from mpeg4fa.fap.fba.decoder import decode_fba  # noqa: E402
+from mpeg4fa.fap.fba.encoder import FbaEncoder, FbaEncoderOptions  # noqa: E402
 from mpeg4fa.fap.raw import HEADER, encode_raw  # noqa: E402
 from mpeg4fa.fap.synthetic import full_face, talking_head  # noqa: E402
 from mpeg4fa.fap.tables import QP  # noqa: E402

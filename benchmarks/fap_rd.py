@@ -24,11 +24,11 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _report  # noqa: E402
 
-from mpeg4fa.fap.dct_coder import DctEncoderOptions, DctFbaEncoder  # noqa: E402
-from mpeg4fa.fap.dct_transform import SEGMENT_LENGTH  # noqa: E402
+from mpeg4fa.fap.dct.coder import DctEncoderOptions, DctFbaEncoder  # noqa: E402
+from mpeg4fa.fap.dct.transform import SEGMENT_LENGTH  # noqa: E402
 from mpeg4fa.fap.fapfile import read_fap  # noqa: E402
-from mpeg4fa.fap.fba_decoder import decode_fba  # noqa: E402
-from mpeg4fa.fap.fba_encoder import FbaEncoder, FbaEncoderOptions  # noqa: E402
+from mpeg4fa.fap.fba.decoder import decode_fba  # noqa: E402
+from mpeg4fa.fap.fba.encoder import FbaEncoder, FbaEncoderOptions  # noqa: E402
 from mpeg4fa.fap.raw import decode_raw, encode_raw  # noqa: E402
 from mpeg4fa.fap.sequence import FapSequence  # noqa: E402
 from mpeg4fa.fap.synthetic import talking_head  # noqa: E402

@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from mpeg4fa.fap.fapfile import read_fap, write_fap
-from mpeg4fa.fap.fba_decoder import decode_fba
-from mpeg4fa.fap.fba_encoder import FbaEncoder, FbaEncoderOptions
+from mpeg4fa.fap.fba.decoder import decode_fba
+from mpeg4fa.fap.fba.encoder import FbaEncoder, FbaEncoderOptions
 from mpeg4fa.fap.raw import decode_raw, encode_raw
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fap.synthetic import full_face, talking_head

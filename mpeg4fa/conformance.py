@@ -159,8 +159,8 @@ def _stream_checks(entry: dict, root: Path, encode, decode) -> list[Check]:
 
 
 def _check_fba_golden(entry: dict, root: Path) -> list[Check]:
-    from mpeg4fa.fap.fba_decoder import decode_fba
-    from mpeg4fa.fap.fba_encoder import FbaEncoderOptions, encode_fba
+    from mpeg4fa.fap.fba.decoder import decode_fba
+    from mpeg4fa.fap.fba.encoder import FbaEncoderOptions, encode_fba
 
     return _stream_checks(entry, root,
                           lambda seq, opt: encode_fba(seq, FbaEncoderOptions(**opt)),
@@ -174,9 +174,9 @@ def _check_raw_golden(entry: dict, root: Path) -> list[Check]:
 
 
 def _check_fba_epf(entry: dict, root: Path) -> list[Check]:
-    from mpeg4fa.fap.epf import encode_with_epf, read_epf
     from mpeg4fa.fap.fapfile import read_fap
-    from mpeg4fa.fap.fba_decoder import decode_fba
+    from mpeg4fa.fap.fba.decoder import decode_fba
+    from mpeg4fa.fap.fba.epf import encode_with_epf, read_epf
 
     stream = resolve(root, entry["fba"]).read_bytes()
     checks = [Check("sha256", sha256(stream) == entry["sha256"], "stored stream bytes")]
@@ -190,8 +190,8 @@ def _check_fba_epf(entry: dict, root: Path) -> list[Check]:
 
 def _check_fba_resync(entry: dict, root: Path) -> list[Check]:
     from mpeg4fa.fap.fapfile import read_fap
-    from mpeg4fa.fap.fba_decoder import decode_fba
-    from mpeg4fa.fap.fba_syntax import FbaStreamError
+    from mpeg4fa.fap.fba.decoder import decode_fba
+    from mpeg4fa.fap.fba.syntax import FbaStreamError
 
     stream = resolve(root, entry["stream"]).read_bytes()
     checks = [Check("sha256", sha256(stream) == entry["sha256"], "stored stream bytes")]

@@ -20,7 +20,7 @@ HEAD_BYTES = 4096
 #: Modules defining a ``PROBER``; the first whose ``detect`` accepts the file wins.
 PROBER_MODULES: list[str] = [
     "mpeg4fa.fap.fapfile",
-    "mpeg4fa.fap.fba_decoder",
+    "mpeg4fa.fap.fba.decoder",
     "mpeg4fa.fap.raw",
     "mpeg4fa.container.vrt.probe",
     "mpeg4fa.container.asf.probe",

@@ -6,7 +6,7 @@ import numpy as np
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from mpeg4fa.fap.arithmetic import (
+from mpeg4fa.fap.fba.arithmetic import (
     ERR_STUFFING,
     LOOKAHEAD_BITS,
     MAX_FREQUENCY,
@@ -18,9 +18,9 @@ from mpeg4fa.fap.arithmetic import (
     encode_segment,
     segment_capacity,
 )
-from mpeg4fa.fap.fba_decoder import decode_fba
-from mpeg4fa.fap.fba_encoder import FbaWriter
-from mpeg4fa.fap.fba_syntax import FaceFrame, IntraHeader, PlaneHeader, Ranges
+from mpeg4fa.fap.fba.decoder import decode_fba
+from mpeg4fa.fap.fba.encoder import FbaWriter
+from mpeg4fa.fap.fba.syntax import FaceFrame, IntraHeader, PlaneHeader, Ranges
 
 
 def _round_trip(sizes, models, symbols, adapt, follow: int = 1):

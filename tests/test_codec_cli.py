@@ -6,7 +6,7 @@ import json
 
 from mpeg4fa.cli import main
 from mpeg4fa.fap.fapfile import read_fap, write_fap
-from mpeg4fa.fap.fba_decoder import decode_fba
+from mpeg4fa.fap.fba.decoder import decode_fba
 from mpeg4fa.fap.raw import decode_raw
 from mpeg4fa.fap.synthetic import talking_head
 

@@ -6,16 +6,16 @@ import numpy as np
 import pytest
 
 from mpeg4fa.errors import FapRangeError
-from mpeg4fa.fap.fba_decoder import FbaStreamDecoder, decode_fba
-from mpeg4fa.fap.fba_encoder import (
+from mpeg4fa.fap.fba.decoder import FbaStreamDecoder, decode_fba
+from mpeg4fa.fap.fba.encoder import (
     FbaEncoder,
     FbaEncoderOptions,
     encode_fba,
     encode_fba_packets,
     frame_rate_fields,
 )
-from mpeg4fa.fap.fba_syntax import FbaStreamError, frame_rate_value
-from mpeg4fa.fap.predictive import quantize
+from mpeg4fa.fap.fba.predictive import quantize
+from mpeg4fa.fap.fba.syntax import FbaStreamError, frame_rate_value
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fap.synthetic import full_face, talking_head
 from mpeg4fa.fap.tables import QP
@@ -123,7 +123,7 @@ def test_lookahead_hazard_is_avoided(monkeypatch):
     assert result.adjusted == [(115, 2)]
     assert np.all(_max_error(seq, result.reconstruction)[:, 2:] <= 1.5 * 4 * QP[2:])
 
-    from mpeg4fa.fap.fba_encoder import FbaWriter
+    from mpeg4fa.fap.fba.encoder import FbaWriter
 
     monkeypatch.setattr(FbaWriter, "find_hazard", lambda *args, **kwargs: None)
     raw = FbaEncoder(FbaEncoderOptions(quant=4, intra_period=100)).encode(seq)

@@ -8,7 +8,7 @@ import pytest
 from mpeg4fa.errors import FapRangeError, FileFormatError
 from mpeg4fa.fap.codecs import decode_any, detect_fap_stream
 from mpeg4fa.fap.fapfile import dumps_fap
-from mpeg4fa.fap.fba_encoder import encode_fba
+from mpeg4fa.fap.fba.encoder import encode_fba
 from mpeg4fa.fap.raw import (
     FRAME_BYTES,
     HEADER,

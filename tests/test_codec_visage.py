@@ -11,9 +11,9 @@ from pathlib import Path
 
 import pytest
 
-from mpeg4fa.fap.epf import encode_with_epf, read_epf
 from mpeg4fa.fap.fapfile import read_fap
-from mpeg4fa.fap.fba_decoder import decode_fba
+from mpeg4fa.fap.fba.decoder import decode_fba
+from mpeg4fa.fap.fba.epf import encode_with_epf, read_epf
 
 # parametrisation needs the list at import time; same location as the shared_data fixture
 REF = Path(__file__).resolve().parent / "data" / "third_party" / "fba" / "visage-ref"

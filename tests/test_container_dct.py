@@ -11,7 +11,7 @@ from mpeg4fa.container.talk import Talk
 from mpeg4fa.container.vrt.reader import read_vrt
 from mpeg4fa.container.vrt.writer import mux_vrt
 from mpeg4fa.fap.codecs import decode_any
-from mpeg4fa.fap.dct_coder import encode_dct_fba
+from mpeg4fa.fap.dct.coder import encode_dct_fba
 from mpeg4fa.fap.fapfile import read_fap
 
 

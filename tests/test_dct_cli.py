@@ -9,7 +9,7 @@ import numpy as np
 from mpeg4fa.cli import main
 from mpeg4fa.fap.codecs import detect_fap_stream
 from mpeg4fa.fap.fapfile import read_fap
-from mpeg4fa.fap.fba_decoder import decode_fba
+from mpeg4fa.fap.fba.decoder import decode_fba
 
 
 def test_encode_decode_inspect(tmp_path, shared_data, capsys):

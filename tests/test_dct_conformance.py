@@ -8,7 +8,7 @@ import json
 import pytest
 
 from mpeg4fa.conformance import run_conformance
-from mpeg4fa.fap import dct_conformance
+from mpeg4fa.fap.dct import conformance as dct_conformance
 
 
 def _entries(project_root) -> list[dict]:

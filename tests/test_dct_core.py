@@ -9,14 +9,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mpeg4fa.fap.bitio import BitReader, BitWriter
-from mpeg4fa.fap.dct_codec import (
+from mpeg4fa.fap.dct.codec import (
     DctStreamError,
     ac_bits,
     read_segment,
     write_segment,
 )
-from mpeg4fa.fap.dct_huffman import HuffmanCode, limited_lengths
-from mpeg4fa.fap.dct_model import (
+from mpeg4fa.fap.dct.huffman import HuffmanCode, limited_lengths
+from mpeg4fa.fap.dct.model import (
     DctSegment,
     SegmentContext,
     ac_runs,
@@ -26,9 +26,9 @@ from mpeg4fa.fap.dct_model import (
     segment_bounds,
     track_names,
 )
-from mpeg4fa.fap.dct_tables import AC, DC_DIFF, END_OF_BLOCK, ESCAPE, INTRA_DC
-from mpeg4fa.fap.dct_train import speech_like
-from mpeg4fa.fap.dct_transform import (
+from mpeg4fa.fap.dct.tables import AC, DC_DIFF, END_OF_BLOCK, ESCAPE, INTRA_DC
+from mpeg4fa.fap.dct.train import speech_like
+from mpeg4fa.fap.dct.transform import (
     FLOAT_BASIS,
     INT_BASIS,
     SEGMENT_LENGTH,
@@ -37,7 +37,7 @@ from mpeg4fa.fap.dct_transform import (
     quantise,
     reconstruct,
 )
-from mpeg4fa.fap.fba_syntax import FbaTruncatedError
+from mpeg4fa.fap.fba.syntax import FbaTruncatedError
 from mpeg4fa.fap.sequence import FapSequence
 
 

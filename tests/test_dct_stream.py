@@ -9,17 +9,17 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mpeg4fa.errors import Mpeg4faError
-from mpeg4fa.fap.dct_coder import (
+from mpeg4fa.fap.dct.coder import (
     DctDecoder,
     DctEncoderOptions,
     DctFbaEncoder,
     encode_dct_fba,
     encode_dct_fba_packets,
 )
-from mpeg4fa.fap.dct_train import speech_like
+from mpeg4fa.fap.dct.train import speech_like
 from mpeg4fa.fap.fapfile import read_fap
-from mpeg4fa.fap.fba_decoder import FbaStreamDecoder, decode_fba
-from mpeg4fa.fap.fba_syntax import (
+from mpeg4fa.fap.fba.decoder import FbaStreamDecoder, decode_fba
+from mpeg4fa.fap.fba.syntax import (
     DCT_CODING,
     FBA_OBJECT_PLANE_START_CODE,
     FBA_OBJECT_START_CODE,
@@ -191,7 +191,7 @@ def test_decoder_logs_segments_for_inspection():
     seq = _talk(40)
     data = encode_dct_fba(seq, DctEncoderOptions(quant=4))
     from mpeg4fa.fap.bitio import BitReader
-    from mpeg4fa.fap.fba_syntax import read_intra_header, read_plane_header
+    from mpeg4fa.fap.fba.syntax import read_intra_header, read_plane_header
 
     r = BitReader(data, 32)
     read_plane_header(r)

@@ -12,7 +12,7 @@ import pytest
 
 from mpeg4fa.cli import main
 from mpeg4fa.fap.fapfile import read_fap
-from mpeg4fa.fap.fba_decoder import decode_fba
+from mpeg4fa.fap.fba.decoder import decode_fba
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.speech.audio import AudioError
 from mpeg4fa.speech.boundaries import shift_boundaries, timing_table

@@ -26,8 +26,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from mpeg4fa.fap.codecs import decode_any, detect_fap_stream
     from mpeg4fa.fap.fapfile import write_fap
-    from mpeg4fa.fap.fba_decoder import decode_fba
-    from mpeg4fa.fap.fba_encoder import encode_fba
+    from mpeg4fa.fap.fba.decoder import decode_fba
+    from mpeg4fa.fap.fba.encoder import encode_fba
     from mpeg4fa.fap.raw import encode_raw
 
     data = Path(args.input).read_bytes()

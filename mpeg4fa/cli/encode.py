@@ -42,8 +42,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mpeg4fa.fap.epf import encode_with_epf, read_epf
-    from mpeg4fa.fap.fba_encoder import FbaEncoderOptions, encode_fba
+    from mpeg4fa.fap.fba.encoder import FbaEncoderOptions, encode_fba
+    from mpeg4fa.fap.fba.epf import encode_with_epf, read_epf
     from mpeg4fa.fap.raw import encode_raw
 
     seq = decode_any(Path(args.input).read_bytes())
@@ -54,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
     elif args.mode == "raw":
         data = encode_raw(seq, drop_other=args.drop_other)
     elif args.mode == "dct":
-        from mpeg4fa.fap.dct_coder import DctEncoderOptions, encode_dct_fba
+        from mpeg4fa.fap.dct.coder import DctEncoderOptions, encode_dct_fba
 
         dct = DctEncoderOptions(frame_rate=args.frame_rate, time_codes=args.time_codes,
                                 start_codes=not args.no_start_codes)

@@ -59,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
         from mpeg4fa.fap.fapfile import write_fap
         write_fap(seq, args.output)
     else:
-        from mpeg4fa.fap.fba_encoder import encode_fba
+        from mpeg4fa.fap.fba.encoder import encode_fba
         args.output.write_bytes(encode_fba(seq))
     if args.phones:
         def rows(items: list[tuple]) -> list[list]:

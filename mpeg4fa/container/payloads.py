@@ -12,9 +12,9 @@ from PIL import Image
 from mpeg4fa.container.talk import FapTrack, FapUnit, HeadAssets
 from mpeg4fa.errors import Mpeg4faError
 from mpeg4fa.fap.codecs import decode_any
-from mpeg4fa.fap.dct_coder import encode_dct_fba_packets
-from mpeg4fa.fap.fba_encoder import encode_fba_packets
-from mpeg4fa.fap.fba_syntax import FBA_OBJECT_END_CODE
+from mpeg4fa.fap.dct.coder import encode_dct_fba_packets
+from mpeg4fa.fap.fba.encoder import encode_fba_packets
+from mpeg4fa.fap.fba.syntax import FBA_OBJECT_END_CODE
 from mpeg4fa.fap.raw import encode_raw_frames
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fdp.head_model import HeadModel

@@ -5,7 +5,7 @@ Facts: ``mpeg4-fba-facts.md`` §1.3 (``next_start_code`` stuffing, ``nextbits_by
 and §3.7 (stuffing). Fixed-length fields go through :class:`BitWriter` / :class:`BitReader`
 directly; bits produced by an entropy coder go through :class:`StuffingWriter` /
 :class:`StuffingReader` (the arithmetic coder has its own numba copy of the same rule in
-:mod:`mpeg4fa.fap.arithmetic`).
+:mod:`mpeg4fa.fap.fba.arithmetic`).
 
 The reader is ours rather than ``bitstring``: the decoder reads a handful of fields per
 frame from Python and hands the byte buffer to numba kernels for the coded segments, so it

@@ -10,8 +10,8 @@ from __future__ import annotations
 from mpeg4fa.errors import FileFormatError
 from mpeg4fa.fap.bitio import BitReader, BitReadError
 from mpeg4fa.fap.fapfile import loads_fap
-from mpeg4fa.fap.fba_decoder import decode_fba
-from mpeg4fa.fap.fba_syntax import (
+from mpeg4fa.fap.fba.decoder import decode_fba
+from mpeg4fa.fap.fba.syntax import (
     DCT_CODING,
     OBJECT_START_CODES,
     FbaStreamError,

@@ -5,7 +5,7 @@ Routes (the HTTP API is described in ``docs/web.md``):
 * ``GET /`` — the player page; ``GET /static/...`` — its JavaScript modules (package data);
 * ``GET /api/fap-tables`` — the FAP tables (QP, default ranges, groups) the JavaScript FBA
   decoder uses, and those of its DCT face coder (Huffman code lengths, integer inverse
-  basis), so they exist once, in :mod:`mpeg4fa.fap.tables` and :mod:`mpeg4fa.fap.dct_tables`;
+  basis), so they exist once, in :mod:`mpeg4fa.fap.tables` and :mod:`mpeg4fa.fap.dct.tables`;
 * ``GET /api/talks`` — JSON index of the talks (name, URL, size, and what
   ``mpeg4fa inspect`` knows about each: duration, streams, header size);
 * ``GET /api/rig/NAME.vrt`` — the animation rig of the talk's head (:mod:`mpeg4fa.web.rig`),
@@ -303,11 +303,12 @@ async def _player_page(request: web.Request) -> web.FileResponse:
 
 def dct_tables() -> dict:
     """What the JavaScript DCT face coder (``dct.js``, ``coding_type`` 1) needs: the canonical
-    Huffman codes as symbols and code lengths (:mod:`mpeg4fa.fap.dct_tables`; AC pairs as
-    ``[run, level]``), the normative inverse's integer basis (:mod:`mpeg4fa.fap.dct_transform`)
+    Huffman codes as symbols and code lengths (:mod:`mpeg4fa.fap.dct.tables`; AC pairs as
+    ``[run, level]``), the normative inverse's integer basis (:mod:`mpeg4fa.fap.dct.transform`)
     and the value limits of the reconstruction (``docs/formats/fap-dct.md`` §3, §7)."""
-    from mpeg4fa.fap import dct_tables as t
-    from mpeg4fa.fap import dct_transform, tables
+    from mpeg4fa.fap import tables
+    from mpeg4fa.fap.dct import tables as t
+    from mpeg4fa.fap.dct import transform as dct_transform
     from mpeg4fa.fap.sequence import CODABLE_MAX
 
     def code(table) -> dict:

@@ -1,12 +1,12 @@
 // The DCT face coder of the FBA stream (coding_type 1, the *mpeg4fa DCT profile*): a
-// JavaScript port of mpeg4fa/fap/dct_codec.py (segment bit syntax), dct_model.py (segments →
-// frames) and dct_transform.py (the normative integer inverse). Syntax and rules:
+// JavaScript port of mpeg4fa/fap/dct/codec.py (segment bit syntax), model.py (segments →
+// frames) and transform.py (the normative integer inverse). Syntax and rules:
 // docs/formats/fap-dct.md. The browser tests check that it decodes every DCT golden stream
 // to the Python decoder's values.
 //
 // The Huffman code lengths and the inverse's integer basis are not copied here: they come
 // from the server with the FAP tables (`/api/fap-tables`, key `dct`, generated from
-// mpeg4fa/fap/dct_tables.py and dct_transform.py).
+// mpeg4fa/fap/dct/tables.py and transform.py).
 
 import { FbaError } from "./fba.js";
 

@@ -21,8 +21,8 @@ from pathlib import Path
 import numpy as np
 
 from mpeg4fa.errors import EpfError, FapRangeError
-from mpeg4fa.fap.fba_encoder import FbaWriter
-from mpeg4fa.fap.fba_syntax import (
+from mpeg4fa.fap.fba.encoder import FbaWriter
+from mpeg4fa.fap.fba.syntax import (
     MAX_RANGE_CODE,
     PREDICTIVE_CODING,
     RANGE_DELTA,

@@ -15,7 +15,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mpeg4fa.fap.bitio import BitReader, BitReadError
-from mpeg4fa.fap.fba_syntax import (
+from mpeg4fa.fap.fba.predictive import STOP_DATA, STOP_LIMIT, STOP_PARAMSET
+from mpeg4fa.fap.fba.syntax import (
     DEFAULT_FRAME_RATE,
     END_CODES,
     OBJECT_START_CODES,
@@ -31,7 +32,6 @@ from mpeg4fa.fap.fba_syntax import (
     read_intra_header,
     read_plane_header,
 )
-from mpeg4fa.fap.predictive import STOP_DATA, STOP_LIMIT, STOP_PARAMSET
 from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, FapSequence, VisemeParams
 from mpeg4fa.fap.tables import NUM_FAPS
 from mpeg4fa.probe import Prober
@@ -349,7 +349,7 @@ class FbaStreamDecoder:
 
     Two ways to feed it: :meth:`feed` with consecutive pieces of a ``.fba`` byte stream
     (frames come out as soon as they are complete), or :meth:`decode_packet` with one
-    access unit per call as :func:`mpeg4fa.fap.fba_encoder.encode_fba_packets` makes them
+    access unit per call as :func:`mpeg4fa.fap.fba.encoder.encode_fba_packets` makes them
     (see ``docs/formats/fba.md``). Frames are :class:`~mpeg4fa.fap.sequence.FapFrame`
     with ``frame_number`` counting decoded frames plus skips.
     """

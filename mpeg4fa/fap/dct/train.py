@@ -3,10 +3,10 @@
 Training material: every third-party ``.fap`` sequence under ``shared/data/fap`` plus
 synthetic speech-like motion (:func:`speech_like`), each planned into segments at several
 ``fap_quant`` values. The symbol counts give optimal length-limited canonical codes
-(:func:`mpeg4fa.fap.dct_huffman.limited_lengths`); symbols seen fewer than
+(:func:`mpeg4fa.fap.dct.huffman.limited_lengths`); symbols seen fewer than
 :data:`MIN_COUNT` times stay out of the tables and are sent through the escape code.
 
-Run ``python -m mpeg4fa.fap.dct_train [DATA_DIR]`` to rewrite ``mpeg4fa/fap/dct_tables.py``
+Run ``python -m mpeg4fa.fap.dct.train [DATA_DIR]`` to rewrite ``mpeg4fa/fap/dct/tables.py``
 (``--check`` only compares). The output is deterministic.
 """
 
@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mpeg4fa.fap.dct_huffman import limited_lengths
-from mpeg4fa.fap.dct_model import ac_runs, plan_segments
+from mpeg4fa.fap.dct.huffman import limited_lengths
+from mpeg4fa.fap.dct.model import ac_runs, plan_segments
 from mpeg4fa.fap.fapfile import read_fap
 from mpeg4fa.fap.sequence import FapSequence
 
@@ -33,7 +33,7 @@ MAX_CODE_LENGTH = 16
 #: Largest DC-difference magnitude and AC level magnitude with a code of their own; larger
 #: ones always go through the escape code (keeps the tables small and not over-fitted).
 MAX_DIRECT = 31
-#: Width of an escaped AC run (fixed by the syntax, see dct_codec).
+#: Width of an escaped AC run (fixed by the syntax, see dct.codec).
 ESCAPE_RUN_BITS = 4
 #: Intra DC size categories 0..15 cover |level| ≤ 32767.
 INTRA_DC_CATEGORIES = 16
@@ -43,8 +43,8 @@ _LIP_FAPS = (3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 51, 52, 53, 54, 55, 56, 57, 58
 _EYELIDS = (19, 20, 21, 22)
 _HEAD = (48, 49, 50)
 
-TABLES_PY = Path(__file__).with_name("dct_tables.py")
-DEFAULT_DATA = Path(__file__).resolve().parents[2] / "tests" / "data" / "third_party" / "fap"
+TABLES_PY = Path(__file__).with_name("tables.py")
+DEFAULT_DATA = Path(__file__).resolve().parents[3] / "tests" / "data" / "third_party" / "fap"
 
 
 def _smooth(targets: np.ndarray, alpha: float) -> np.ndarray:
@@ -196,19 +196,19 @@ def _wrap(items: list[str], indent: str = " " * 8) -> str:
 
 
 def render_module(tables: dict[str, tuple[list, list[int]]], n_sequences: int) -> str:
-    """The source of ``dct_tables.py`` for the designed ``tables``."""
+    """The source of ``dct/tables.py`` for the designed ``tables``."""
     parts = [f'''"""Huffman tables of the *mpeg4fa DCT profile* (FAP DCT mode, coding_type 1).
 
 OUR DESIGN, NOT THE STANDARD'S: the MPEG-4 DCT-mode tables are NOT FOUND (facts §5). These
-were trained by ``python -m mpeg4fa.fap.dct_train`` on {n_sequences} sequences (the third-party
+were trained by ``python -m mpeg4fa.fap.dct.train`` on {n_sequences} sequences (the third-party
 ``.fap`` files and synthetic speech-like motion) at fap_quant {TRAIN_QUANTS}. Generated file:
 edit the trainer, not this file. Replacing this one module with the standard's tables (same
 names) switches the codec to them; the syntax is in ``docs/formats/fap-dct.md``.
 
-Codewords are canonical (see ``dct_huffman``): each table is its symbols and code lengths.
+Codewords are canonical (see ``dct.huffman``): each table is its symbols and code lengths.
 """
 
-from mpeg4fa.fap.dct_huffman import HuffmanCode
+from mpeg4fa.fap.dct.huffman import HuffmanCode
 
 #: AC symbol ending a track's coefficients.
 END_OF_BLOCK = "EOB"
@@ -239,11 +239,11 @@ ESCAPE_RUN_BITS = {ESCAPE_RUN_BITS}
 
 
 def tables_markdown() -> str:
-    """The published tables (``dct_tables.py``) and the inverse-transform matrix as the
+    """The published tables (``dct/tables.py``) and the inverse-transform matrix as the
     markdown of ``docs/formats/fap-dct.md`` between its ``BEGIN tables``/``END tables``
     markers."""
-    from mpeg4fa.fap import dct_tables
-    from mpeg4fa.fap.dct_transform import INT_BASIS
+    from mpeg4fa.fap.dct import tables as dct_tables
+    from mpeg4fa.fap.dct.transform import INT_BASIS
 
     def name(sym) -> str:
         if isinstance(sym, tuple):
@@ -272,7 +272,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("data", nargs="?", type=Path, default=DEFAULT_DATA,
                         help="folder of third-party .fap files (default: shared/data/fap)")
     parser.add_argument("--check", action="store_true",
-                        help="only report whether dct_tables.py matches the training")
+                        help="only report whether dct/tables.py matches the training")
     parser.add_argument("--markdown", action="store_true",
                         help="print the published tables as markdown and stop")
     args = parser.parse_args(argv)
@@ -283,7 +283,7 @@ def main(argv: list[str] | None = None) -> int:
     source = render_module(design(*count_symbols(seqs)), len(seqs))
     if args.check:
         same = TABLES_PY.exists() and TABLES_PY.read_text() == source
-        print("dct_tables.py is up to date" if same else "dct_tables.py differs from training")
+        print("dct/tables.py is up to date" if same else "dct/tables.py differs from training")
         return 0 if same else 1
     TABLES_PY.write_text(source)
     print(f"wrote {TABLES_PY}")

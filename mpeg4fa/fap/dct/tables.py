@@ -1,15 +1,15 @@
 """Huffman tables of the *mpeg4fa DCT profile* (FAP DCT mode, coding_type 1).
 
 OUR DESIGN, NOT THE STANDARD'S: the MPEG-4 DCT-mode tables are NOT FOUND (facts §5). These
-were trained by ``python -m mpeg4fa.fap.dct_train`` on 24 sequences (the third-party
+were trained by ``python -m mpeg4fa.fap.dct.train`` on 24 sequences (the third-party
 ``.fap`` files and synthetic speech-like motion) at fap_quant (2, 4, 8, 16, 31). Generated file:
 edit the trainer, not this file. Replacing this one module with the standard's tables (same
 names) switches the codec to them; the syntax is in ``docs/formats/fap-dct.md``.
 
-Codewords are canonical (see ``dct_huffman``): each table is its symbols and code lengths.
+Codewords are canonical (see ``dct.huffman``): each table is its symbols and code lengths.
 """
 
-from mpeg4fa.fap.dct_huffman import HuffmanCode
+from mpeg4fa.fap.dct.huffman import HuffmanCode
 
 #: AC symbol ending a track's coefficients.
 END_OF_BLOCK = "EOB"

@@ -7,7 +7,7 @@ data, where intra frames go, which ``fap_quant`` and which min/max ranges each i
 uses, so that every valid sequence encodes (no value is ever out of range: a change too
 large for the widest P range starts an intra frame there; a value too large for the I range
 at the requested ``fap_quant`` raises ``fap_quant`` for that intra period). The EPF-driven
-encoder that reproduces the reference encoder is :mod:`mpeg4fa.fap.epf`.
+encoder that reproduces the reference encoder is :mod:`mpeg4fa.fap.fba.epf`.
 
 Facts: ``mpeg4-fba-facts.md`` §1–§4, §12 (send min/max on every intra frame).
 """
@@ -19,9 +19,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mpeg4fa.errors import FapRangeError
-from mpeg4fa.fap.arithmetic import LOOKAHEAD_BITS, ZERO_RUN_LIMIT
 from mpeg4fa.fap.bitio import BitWriter
-from mpeg4fa.fap.fba_syntax import (
+from mpeg4fa.fap.fba.arithmetic import LOOKAHEAD_BITS, ZERO_RUN_LIMIT
+from mpeg4fa.fap.fba.predictive import VE_QUANTISED, dequantize, quantize
+from mpeg4fa.fap.fba.syntax import (
     FBA_OBJECT_END_CODE,
     FBA_OBJECT_PLANE_START_CODE,
     FBA_OBJECT_START_CODE,
@@ -37,7 +38,6 @@ from mpeg4fa.fap.fba_syntax import (
     write_intra_header,
     write_plane_header,
 )
-from mpeg4fa.fap.predictive import VE_QUANTISED, dequantize, quantize
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fap.tables import NUM_FAPS, QP
 

@@ -15,7 +15,7 @@ intensities ``Q = s``, with ``s = fap_quant`` or 1 when ``fap_quant`` is 0.
 
 Run-length form (:func:`ac_runs`): the 15 AC levels become ``(run, level)`` pairs, ``run`` =
 zeros before a non-zero level, ending at the last non-zero level (the end of block is
-signalled by the syntax, see ``dct_codec``).
+signalled by the syntax, see ``dct.codec``).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mpeg4fa.fap.dct_transform import (
+from mpeg4fa.fap.dct.transform import (
     AC_DIVISOR,
     SEGMENT_LENGTH,
     forward,
@@ -288,7 +288,7 @@ def _state_rows(events, initial: tuple[int, ...] | None, length: int, width: int
 
 
 def decode_values(seg: DctSegment, previous: SegmentContext | None) -> DecodedSegment:
-    """The frames a segment decodes to (normative reconstruction, see dct_transform;
+    """The frames a segment decodes to (normative reconstruction, see dct.transform;
     low-level FAPs are clamped to ±CODABLE_MAX, blend and intensities to 0..63)."""
     length = seg.length
     ctx = None if seg.intra else previous

@@ -47,8 +47,8 @@ from mpeg4fa.fap.bitio import (
     StuffingReader,
     StuffingWriter,
 )
-from mpeg4fa.fap.dct_model import DctSegment, SegmentContext, ac_runs, from_runs, track_names
-from mpeg4fa.fap.dct_tables import (
+from mpeg4fa.fap.dct.model import DctSegment, SegmentContext, ac_runs, from_runs, track_names
+from mpeg4fa.fap.dct.tables import (
     AC,
     DC_DIFF,
     END_OF_BLOCK,
@@ -56,8 +56,8 @@ from mpeg4fa.fap.dct_tables import (
     ESCAPE_RUN_BITS,
     INTRA_DC,
 )
-from mpeg4fa.fap.dct_transform import SEGMENT_LENGTH
-from mpeg4fa.fap.fba_syntax import FbaStreamError, FbaTruncatedError
+from mpeg4fa.fap.dct.transform import SEGMENT_LENGTH
+from mpeg4fa.fap.fba.syntax import FbaStreamError, FbaTruncatedError
 from mpeg4fa.fap.tables import NUM_EXPRESSIONS, NUM_VISEMES
 
 #: Bits of the categorical state fields: viseme select1, select2, viseme_def.

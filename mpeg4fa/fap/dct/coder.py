@@ -1,6 +1,6 @@
 """The DCT face coder (``coding_type`` 1) inside the ``fba_object`` stream.
 
-Registered with :func:`mpeg4fa.fap.fba_syntax.register_face_coder`. Stream structure (our
+Registered with :func:`mpeg4fa.fap.fba.syntax.register_face_coder`. Stream structure (our
 choice, facts §5 is silent on how planes relate to segments; ``docs/formats/fap-dct.md``
 §2): every frame keeps its own ``fba_object_plane`` (so plane headers, PTS, skip counts,
 packets and plane start codes work as in the predictive mode), and
@@ -21,21 +21,21 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mpeg4fa.fap.bitio import BitReader, BitWriter
-from mpeg4fa.fap.dct_codec import SegmentBits, ac_bits, read_segment, write_segment
-from mpeg4fa.fap.dct_model import (
+from mpeg4fa.fap.dct.codec import SegmentBits, ac_bits, read_segment, write_segment
+from mpeg4fa.fap.dct.model import (
     DctSegment,
     DecodedSegment,
     SegmentContext,
     decode_values,
     plan_segments,
 )
-from mpeg4fa.fap.fba_encoder import (
+from mpeg4fa.fap.fba.encoder import (
     FbaEncodeResult,
     FbaEncoderOptions,
     FbaWriter,
     frame_rate_fields,
 )
-from mpeg4fa.fap.fba_syntax import (
+from mpeg4fa.fap.fba.syntax import (
     DCT_CODING,
     FaceCoder,
     FaceFrame,
@@ -106,7 +106,7 @@ class DctDecoderState:
 
 
 class DctDecoder:
-    """The :class:`~mpeg4fa.fap.fba_syntax.FaceDecoder` of ``coding_type`` 1. ``segments``
+    """The :class:`~mpeg4fa.fap.fba.syntax.FaceDecoder` of ``coding_type`` 1. ``segments``
     logs every segment decoded (for inspection)."""
 
     def __init__(self) -> None:
@@ -151,7 +151,7 @@ class DctDecoder:
 
 # -- encoding -------------------------------------------------------------------------------
 class DctEncoder:
-    """The :class:`~mpeg4fa.fap.fba_syntax.FaceEncoder` of ``coding_type`` 1.
+    """The :class:`~mpeg4fa.fap.fba.syntax.FaceEncoder` of ``coding_type`` 1.
 
     Segments are planned ahead from the whole sequence (the 16-frame look-ahead):
     :meth:`encode_intra` receives the segments of the intra period it opens and writes each
@@ -192,7 +192,7 @@ class DctEncoder:
 
 @dataclass
 class DctEncoderOptions(FbaEncoderOptions):
-    """:class:`~mpeg4fa.fap.fba_encoder.FbaEncoderOptions` for the DCT mode.
+    """:class:`~mpeg4fa.fap.fba.encoder.FbaEncoderOptions` for the DCT mode.
 
     ``quant`` is ``fap_quant`` (DC step ``QP · fap_quant``, AC step a third of it; 0 acts as
     1); intra segments start at the first segment boundary ``intra_period`` frames or more
@@ -296,7 +296,7 @@ def encode_dct_fba(seq: FapSequence, options: DctEncoderOptions | None = None) -
 def encode_dct_fba_packets(seq: FapSequence, options: DctEncoderOptions | None = None,
                            ) -> tuple[bytes, list[bytes]]:
     """``(config, packets)`` of ``seq`` in the DCT mode, one access unit per frame, as
-    :func:`mpeg4fa.fap.fba_encoder.encode_fba_packets` makes them for the predictive mode
+    :func:`mpeg4fa.fap.fba.encoder.encode_fba_packets` makes them for the predictive mode
     (a segment's packets after the first carry only a padded plane header)."""
     result = DctFbaEncoder(options).encode(seq, packetised=True)
     return result.data[:5], result.packets

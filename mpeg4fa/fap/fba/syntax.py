@@ -9,7 +9,7 @@ ranges). Every ``read_*`` has a ``write_*`` twin producing the same bits.
 Face-data coders. The plane header and the common intra header (``fap_quant``, masks,
 ``suggested_gender``, ``coding_type``) are parsed here; what follows ``coding_type`` in an
 intra frame, and the whole data of the P frames after it, belongs to the coder registered
-for that ``coding_type`` (0 = predictive, :mod:`mpeg4fa.fap.predictive`). A coder for
+for that ``coding_type`` (0 = predictive, :mod:`mpeg4fa.fap.fba.predictive`). A coder for
 another type (the DCT mode, ``coding_type = 1``) registers itself with
 :func:`register_face_coder` and is found by :func:`face_coder`; see ``docs/formats/fba.md``.
 """
@@ -414,7 +414,7 @@ class FaceCoder:
 
 _FACE_CODERS: dict[int, FaceCoder] = {}
 #: Modules imported on first lookup so that their coders register themselves.
-FACE_CODER_MODULES: list[str] = ["mpeg4fa.fap.predictive", "mpeg4fa.fap.dct_coder"]
+FACE_CODER_MODULES: list[str] = ["mpeg4fa.fap.fba.predictive", "mpeg4fa.fap.dct.coder"]
 
 
 def register_face_coder(coder: FaceCoder) -> None:

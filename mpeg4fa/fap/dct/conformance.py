@@ -2,13 +2,13 @@
 the generator of the suite in ``conformance/dct/``.
 
 A ``dct-golden`` manifest entry has ``source`` (.fap), ``options``
-(:class:`~mpeg4fa.fap.dct_coder.DctEncoderOptions` fields), ``stream`` (.fba),
+(:class:`~mpeg4fa.fap.dct.coder.DctEncoderOptions` fields), ``stream`` (.fba),
 ``expected`` (.fap) and ``sha256``: encoding the source reproduces the stream byte for
 byte and decoding the stream gives exactly the expected values, masks and frames (the same
 checks as the codec's ``fba-golden`` kind). ``dct-resync`` entries are damaged DCT
 streams checked as the codec's ``fba-resync`` kind.
 
-``python -m mpeg4fa.fap.dct_conformance [DIR]`` rewrites the DCT suite in ``DIR/dct``
+``python -m mpeg4fa.fap.dct.conformance [DIR]`` rewrites the DCT suite in ``DIR/dct``
 (sources, streams, expected values) and replaces the DCT entries of ``DIR/manifest.json``
 (other entries are kept); run it only when the profile changes.
 """
@@ -31,10 +31,10 @@ from mpeg4fa.conformance import (
     register_checker,
     sha256,
 )
-from mpeg4fa.fap.dct_coder import DctEncoderOptions, encode_dct_fba
-from mpeg4fa.fap.dct_train import speech_like
+from mpeg4fa.fap.dct.coder import DctEncoderOptions, encode_dct_fba
+from mpeg4fa.fap.dct.train import speech_like
 from mpeg4fa.fap.fapfile import write_fap
-from mpeg4fa.fap.fba_decoder import decode_fba
+from mpeg4fa.fap.fba.decoder import decode_fba
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fap.tables import QP
 
@@ -42,7 +42,7 @@ KIND = "dct-golden"
 RESYNC_KIND = "dct-resync"
 SUITE = "dct"
 #: Manifest field that makes the runner import this module for the kinds above.
-CHECKER_MODULE = "mpeg4fa.fap.dct_conformance"
+CHECKER_MODULE = "mpeg4fa.fap.dct.conformance"
 
 
 def _check_dct_golden(entry: dict, root: Path) -> list[Check]:
@@ -174,7 +174,7 @@ def _damaged(out: Path, name: str) -> dict:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="write the DCT golden streams")
     parser.add_argument("directory", nargs="?", type=Path,
-                        default=Path(__file__).resolve().parents[2] / "conformance")
+                        default=Path(__file__).resolve().parents[3] / "conformance")
     args = parser.parse_args(argv)
     entries = make_suite(args.directory)
     path = args.directory / "manifest.json"

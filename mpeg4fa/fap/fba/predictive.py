@@ -3,9 +3,9 @@ arithmetic-coded segments of a frame, and a numba kernel that decodes runs of P 
 
 Facts: ``mpeg4-fba-facts.md`` §3.5 (segments), §3.8 (viseme/expression fields), §4.5
 (which models adapt), §4.6 (quantiser and prediction), §4.7 (ranges). Registered in
-:mod:`mpeg4fa.fap.fba_syntax` as the coder of ``coding_type`` 0.
+:mod:`mpeg4fa.fap.fba.syntax` as the coder of ``coding_type`` 0.
 
-Model ids in the :class:`~mpeg4fa.fap.arithmetic.ModelSet` of a :class:`PredictiveState`:
+Model ids in the :class:`~mpeg4fa.fap.fba.arithmetic.ModelSet` of a :class:`PredictiveState`:
 I models of the seven viseme/expression fields 0..6, of FAP index i ``7 + i``; P models
 ``75 + k`` and ``82 + i``.
 """
@@ -16,7 +16,8 @@ import numba
 import numpy as np
 
 from mpeg4fa.errors import FapRangeError
-from mpeg4fa.fap.arithmetic import (
+from mpeg4fa.fap.bitio import BitReader, BitWriter
+from mpeg4fa.fap.fba.arithmetic import (
     ERR_STUFFING,
     OK,
     ModelSet,
@@ -24,8 +25,7 @@ from mpeg4fa.fap.arithmetic import (
     encode_segment,
     segment_capacity,
 )
-from mpeg4fa.fap.bitio import BitReader, BitWriter
-from mpeg4fa.fap.fba_syntax import (
+from mpeg4fa.fap.fba.syntax import (
     END_CODES,
     PLANE_START_CODES,
     PREDICTIVE_CODING,
@@ -271,7 +271,7 @@ def _status_error(status: int, bit_offset: int, frame: int) -> FbaStreamError:
 
 
 class PredictiveDecoder:
-    """The :class:`~mpeg4fa.fap.fba_syntax.FaceDecoder` of ``coding_type`` 0."""
+    """The :class:`~mpeg4fa.fap.fba.syntax.FaceDecoder` of ``coding_type`` 0."""
 
     def __init__(self) -> None:
         self.state = PredictiveState()
@@ -370,7 +370,7 @@ def _ve_target(target: FaceFrame) -> np.ndarray:
 
 
 class PredictiveEncoder:
-    """The :class:`~mpeg4fa.fap.fba_syntax.FaceEncoder` of ``coding_type`` 0.
+    """The :class:`~mpeg4fa.fap.fba.syntax.FaceEncoder` of ``coding_type`` 0.
 
     The caller sets ``state.ranges`` before each intra frame (the encoder drivers decide
     them: the EPF driver by the reference encoder's rules, ours by what the data needs);

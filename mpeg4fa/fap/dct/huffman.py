@@ -3,7 +3,7 @@
 A code is given by its symbols (in table order) and one code length per symbol; codewords
 are assigned canonically (shorter codes first, ties in table order, each codeword the
 previous one plus one, shifted left when the length grows — the JPEG/DEFLATE rule). So a
-table is fully described by its lengths, which is what ``dct_tables.py`` publishes.
+table is fully described by its lengths, which is what ``dct/tables.py`` publishes.
 
 Design (:func:`limited_lengths`) is the package-merge algorithm, which gives optimal code
 lengths under a maximum length.
