@@ -33,12 +33,41 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="send min/max tables in every intra frame (default) or when needed")
     p.add_argument("--frame-rate", type=float, default=None, help="fps written in the stream")
     p.add_argument("--time-codes", action="store_true", help="time codes in intra frames")
+    p.add_argument("--time-code-start", type=_clock, default=None, metavar="[H:]M:S",
+                   help="arith: clock time of the first frame for --time-codes (default 0:00)")
     p.add_argument("--no-start-codes", action="store_true",
                    help="no plane start code before intra frames")
+    p.add_argument("--p-start-codes", action="store_true",
+                   help="arith: a plane start code before every P frame as well")
+    p.add_argument("--mask-type", type=_mask_types, default=None, metavar="T[,T...]",
+                   help="arith: fap_mask_type (1 or 2) of partly coded groups; one value, "
+                        "or 10 comma-separated values, one per group (default 1)")
     p.add_argument("--epf", help="encoder parameter file (reference-encoder behaviour)")
     p.add_argument("--drop-other", action="store_true",
                    help="raw mode: drop FAPs the raw stream cannot carry instead of failing")
     p.set_defaults(func=run)
+
+
+def _clock(text: str) -> float:
+    """``[H:]M:S`` or plain seconds → seconds."""
+    try:
+        parts = [float(x) for x in text.split(":")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a time: {text!r}") from None
+    if len(parts) > 3 or any(x < 0 for x in parts):
+        raise argparse.ArgumentTypeError(f"not a time: {text!r}")
+    seconds = 0.0
+    for x in parts:
+        seconds = 60 * seconds + x
+    return seconds
+
+
+def _mask_types(text: str) -> int | tuple[int, ...]:
+    try:
+        types = tuple(int(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not mask types: {text!r}") from None
+    return types[0] if len(types) == 1 else types
 
 
 def run(args: argparse.Namespace) -> int:
@@ -47,6 +76,11 @@ def run(args: argparse.Namespace) -> int:
     from mpeg4fa.fap.raw import encode_raw
 
     seq = decode_any(Path(args.input).read_bytes())
+    arith_only = {"--time-code-start": args.time_code_start is not None,
+                  "--p-start-codes": args.p_start_codes, "--mask-type": args.mask_type is not None}
+    used = [name for name, given in arith_only.items() if given]
+    if used and (args.epf or args.mode != "arith"):
+        raise Mpeg4faError(f"{', '.join(used)} needs --mode arith without --epf")
     if args.epf:
         if args.mode != "arith":
             raise Mpeg4faError("--epf needs --mode arith")
@@ -65,11 +99,12 @@ def run(args: argparse.Namespace) -> int:
         dct.__post_init__()
         data = encode_dct_fba(seq, dct)
     else:
-        chosen = {"quant": args.quant, "intra_period": args.intra}
+        chosen = {"quant": args.quant, "intra_period": args.intra,
+                  "time_code_start": args.time_code_start, "explicit_mask_type": args.mask_type}
         try:
             options = FbaEncoderOptions(
                 minmax=args.minmax, frame_rate=args.frame_rate, time_codes=args.time_codes,
-                start_codes=not args.no_start_codes,
+                start_codes=not args.no_start_codes, p_start_codes=args.p_start_codes,
                 **{k: v for k, v in chosen.items() if v is not None})
         except ValueError as exc:
             raise Mpeg4faError(str(exc)) from None

@@ -39,7 +39,7 @@ from mpeg4fa.fap.fba_syntax import (
 )
 from mpeg4fa.fap.predictive import VE_QUANTISED, dequantize, quantize
 from mpeg4fa.fap.sequence import FapSequence
-from mpeg4fa.fap.tables import NUM_FAPS, QP
+from mpeg4fa.fap.tables import NUM_FAPS, NUM_GROUPS, QP
 
 QP64 = QP.astype(np.int64)
 MINMAX_MODES = ("always", "auto")
@@ -58,10 +58,16 @@ class FbaEncoderOptions:
       not hold the data;
     * ``frame_rate`` — fps written in every intra frame (None: the sequence's rate);
     * ``time_codes`` — write a time code (h:m:s of the frame's time) in intra frames;
+    * ``time_code_start`` — the clock time (seconds) of the first frame, which the time
+      codes count from;
     * ``start_codes`` — plane start code (after ``next_start_code`` stuffing) before every
       intra frame, the resynchronisation points;
+    * ``p_start_codes`` — a plane start code before every P frame as well (one access unit
+      per plane, as in a packetised stream; left out after a frame too short for the
+      decoder to see it, docs/formats/fba.md);
     * ``skip_frames`` — code gaps in the sequence's frame numbers as ``skip_frames``;
-    * ``explicit_mask_type`` — 1 or 2 for groups that are partly coded (§3.3).
+    * ``explicit_mask_type`` — 1 or 2 for groups that are partly coded (§3.3): one value
+      for all groups, or a tuple of 10, one per group.
     """
 
     quant: int = 2
@@ -69,9 +75,11 @@ class FbaEncoderOptions:
     minmax: str = "always"
     frame_rate: float | None = None
     time_codes: bool = False
+    time_code_start: float = 0.0
     start_codes: bool = True
+    p_start_codes: bool = False
     skip_frames: bool = True
-    explicit_mask_type: int = 1
+    explicit_mask_type: int | tuple[int, ...] = 1
 
     def __post_init__(self) -> None:
         if not 0 <= self.quant <= 31:
@@ -80,8 +88,15 @@ class FbaEncoderOptions:
             raise ValueError("intra_period must be >= 0")
         if self.minmax not in MINMAX_MODES:
             raise ValueError(f"minmax must be one of {MINMAX_MODES}")
-        if self.explicit_mask_type not in (1, 2):
+        types = self.explicit_mask_type
+        if isinstance(types, int):
+            types = (types,)
+        elif len(types) != NUM_GROUPS:
+            raise ValueError(f"explicit_mask_type needs one type per group ({NUM_GROUPS})")
+        if any(t not in (1, 2) for t in types):
             raise ValueError("explicit_mask_type must be 1 or 2")
+        if not 0 <= self.time_code_start < 32 * 3600:
+            raise ValueError("time_code_start must be 0 s up to 32 h (5-bit hours)")
 
 
 def frame_rate_fields(rate: float) -> tuple[int, int, int]:
@@ -121,6 +136,7 @@ class FbaWriter:
         self.coder = None
         self.coding_type: int | None = None
         self.spans: list[tuple[int, int]] = []  # (start bit, end bit) per frame
+        self.heads: list[int] = []  # per frame: first bit of its header (after a start code)
         self._packet_spans: list[tuple[int, int]] = []
         #: level changes handed to the predictive coder (see FbaEncoder._write_period)
         self.tweaks: dict[tuple[int, int], tuple[int, int]] = {}
@@ -136,6 +152,7 @@ class FbaWriter:
         pos, spans, packets, segments = mark
         self.w.pos = pos
         del self.spans[spans:]
+        del self.heads[spans:]
         del self._packet_spans[packets:]
         if hasattr(self.coder, "segments"):
             del self.coder.segments[segments:]
@@ -173,14 +190,22 @@ class FbaWriter:
 
     def _begin(self, header: PlaneHeader) -> int:
         start = self.w.pos
-        if self.packetised:
+        if self.packetised or header.start_code:
             self.w.next_start_code()
+            if self.packetised:
+                self._packet_spans.append((self.w.pos, -1))
+            self.w.write(32, FBA_OBJECT_PLANE_START_CODE)
             header = PlaneHeader(header.is_intra, header.paramset, header.frame_rate,
                                  header.time_code, header.skip, start_code=False)
-            self._packet_spans.append((self.w.pos, -1))
-            self.w.write(32, FBA_OBJECT_PLANE_START_CODE)
+        self.heads.append(self.w.pos)
         write_plane_header(self.w, header)
         return start
+
+    def last_is_short(self) -> bool:
+        """Does the last frame end in the byte its header starts in? The decoder's start-code
+        look-ahead from that header (§1.2, §1.3) would then see a start code that follows
+        the frame, and skip the frame: no start code may follow it."""
+        return self.heads[-1] >> 3 == self.spans[-1][1] >> 3
 
     def _end(self, start: int) -> None:
         self.spans.append((start, self.w.pos))
@@ -295,7 +320,7 @@ class FbaEncoder:
             ranges.apply_codes(np.where(np.array(flags)[:, None] & mask[None, :], codes, -1),
                                quant)
             ranges.set_ve_scaled(quant)
-            t = (fn[i] - fn[0]) / rate
+            t = opt.time_code_start + (fn[i] - fn[0]) / rate
             tc = None
             if opt.time_codes:
                 secs = int(t)
@@ -348,17 +373,19 @@ class FbaEncoder:
                 faces = [writer.intra(header, intra, self._frame(start), start,
                                       ranges=ranges.copy(), flags=flags, codes=codes)]
                 for k in range(start + 1, end):
-                    header = PlaneHeader(False, 1, skip=int(skips[k]) if skips[k] else None)
+                    code = opt.p_start_codes and not writer.packetised and \
+                        not writer.last_is_short()
+                    header = PlaneHeader(False, 1, skip=int(skips[k]) if skips[k] else None,
+                                         start_code=code)
                     faces.append(writer.predictive(header, self._frame(k), k))
             except FapRangeError:
                 if hazard is None:
                     raise
                 # the level change tried for ``hazard`` left its range: try the next one
             else:
-                first, last = writer.spans[-1]
                 # A start code right after a frame that ends in its first byte would be seen
                 # by the decoder's look-ahead from that frame's start, which then skips it.
-                short = first >> 3 == last >> 3 and not writer.packetised
+                short = writer.last_is_short() and not writer.packetised
                 if short and end == n:
                     writer.rewind(mark)
                     return None

@@ -205,12 +205,16 @@ class IntraHeader:
     coding_type: int = PREDICTIVE_CODING
 
 
-def mask_types_for(mask: np.ndarray, explicit_type: int = 1) -> tuple[int, ...]:
-    """The cheapest mask type per group for ``mask``: 0 none, 3 all, else ``explicit_type``."""
+def mask_types_for(mask: np.ndarray, explicit_type: int | tuple[int, ...] = 1
+                   ) -> tuple[int, ...]:
+    """The cheapest mask type per group for ``mask``: 0 none, 3 all, else ``explicit_type``
+    (1 or 2; one value for every group or a tuple of 10, one per group)."""
+    explicit = (explicit_type,) * NUM_GROUPS if isinstance(explicit_type, int) \
+        else tuple(explicit_type)
     types = []
     for g in range(NUM_GROUPS):
         part = mask[GROUP_BOUNDS[g]:GROUP_BOUNDS[g + 1]]
-        types.append(0 if not part.any() else 3 if part.all() else explicit_type)
+        types.append(0 if not part.any() else 3 if part.all() else explicit[g])
     return tuple(types)
 
 
