@@ -63,8 +63,7 @@ class FbaEncoderOptions:
     * ``start_codes`` — plane start code (after ``next_start_code`` stuffing) before every
       intra frame, the resynchronisation points;
     * ``p_start_codes`` — a plane start code before every P frame as well (one access unit
-      per plane, as in a packetised stream; left out after a frame too short for the
-      decoder to see it, docs/formats/fba.md);
+      per plane, as in a packetised stream);
     * ``skip_frames`` — code gaps in the sequence's frame numbers as ``skip_frames``;
     * ``explicit_mask_type`` — 1 or 2 for groups that are partly coded (§3.3): one value
       for all groups, or a tuple of 10, one per group.
@@ -136,7 +135,6 @@ class FbaWriter:
         self.coder = None
         self.coding_type: int | None = None
         self.spans: list[tuple[int, int]] = []  # (start bit, end bit) per frame
-        self.heads: list[int] = []  # per frame: first bit of its header (after a start code)
         self._packet_spans: list[tuple[int, int]] = []
         #: level changes handed to the predictive coder (see FbaEncoder._write_period)
         self.tweaks: dict[tuple[int, int], tuple[int, int]] = {}
@@ -152,7 +150,6 @@ class FbaWriter:
         pos, spans, packets, segments = mark
         self.w.pos = pos
         del self.spans[spans:]
-        del self.heads[spans:]
         del self._packet_spans[packets:]
         if hasattr(self.coder, "segments"):
             del self.coder.segments[segments:]
@@ -190,22 +187,14 @@ class FbaWriter:
 
     def _begin(self, header: PlaneHeader) -> int:
         start = self.w.pos
-        if self.packetised or header.start_code:
+        if self.packetised:
             self.w.next_start_code()
-            if self.packetised:
-                self._packet_spans.append((self.w.pos, -1))
-            self.w.write(32, FBA_OBJECT_PLANE_START_CODE)
             header = PlaneHeader(header.is_intra, header.paramset, header.frame_rate,
                                  header.time_code, header.skip, start_code=False)
-        self.heads.append(self.w.pos)
+            self._packet_spans.append((self.w.pos, -1))
+            self.w.write(32, FBA_OBJECT_PLANE_START_CODE)
         write_plane_header(self.w, header)
         return start
-
-    def last_is_short(self) -> bool:
-        """Does the last frame end in the byte its header starts in? The decoder's start-code
-        look-ahead from that header (§1.2, §1.3) would then see a start code that follows
-        the frame, and skip the frame: no start code may follow it."""
-        return self.heads[-1] >> 3 == self.spans[-1][1] >> 3
 
     def _end(self, start: int) -> None:
         self.spans.append((start, self.w.pos))
@@ -373,19 +362,20 @@ class FbaEncoder:
                 faces = [writer.intra(header, intra, self._frame(start), start,
                                       ranges=ranges.copy(), flags=flags, codes=codes)]
                 for k in range(start + 1, end):
-                    code = opt.p_start_codes and not writer.packetised and \
-                        not writer.last_is_short()
+                    # a P frame with a start code of its own is never short (below)
                     header = PlaneHeader(False, 1, skip=int(skips[k]) if skips[k] else None,
-                                         start_code=code)
+                                         start_code=opt.p_start_codes and not writer.packetised)
                     faces.append(writer.predictive(header, self._frame(k), k))
             except FapRangeError:
                 if hazard is None:
                     raise
                 # the level change tried for ``hazard`` left its range: try the next one
             else:
+                first, last = writer.spans[-1]
                 # A start code right after a frame that ends in its first byte would be seen
                 # by the decoder's look-ahead from that frame's start, which then skips it.
-                short = writer.last_is_short() and not writer.packetised
+                # (A frame with a start code of its own starts before that code: never short.)
+                short = first >> 3 == last >> 3 and not writer.packetised
                 if short and end == n:
                     writer.rewind(mark)
                     return None
