@@ -820,3 +820,18 @@ def test_encode_command_refuses_bad_feature_options(args, message, tmp_path, cap
     assert code == 2
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err
+
+
+def test_dct_mode_takes_the_same_feature_options(tmp_path):
+    """The options above are FbaEncoderOptions fields, which the DCT mode inherits: it
+    honours them too (the hand-built bits are for the predictive mode only)."""
+    source = tmp_path / "src.fap"
+    source.write_text(MASK_CHANGE.source)
+    out = tmp_path / "out.fba"
+    assert main(["encode", str(source), "-o", str(out), "--mode", "dct", "--p-start-codes",
+                 "--time-codes", "--time-code-start", "1:00:00", "--mask-type", "2"]) == 0
+    result = decode_fba(out.read_bytes())
+    assert {h.coding_type for h in result.intra_headers} == {1}
+    assert result.start_code.all()
+    assert result.time_codes[0] == (1, 0, 1, 0)
+    assert [h.mask_types for h in result.intra_headers] == [(0, 2, 0, 0, 0, 0, 2, 0, 0, 0)] * 2

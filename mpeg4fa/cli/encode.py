@@ -34,13 +34,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--frame-rate", type=float, default=None, help="fps written in the stream")
     p.add_argument("--time-codes", action="store_true", help="time codes in intra frames")
     p.add_argument("--time-code-start", type=_clock, default=None, metavar="[H:]M:S",
-                   help="arith: clock time of the first frame for --time-codes (default 0:00)")
+                   help="clock time of the first frame for --time-codes (default 0:00)")
     p.add_argument("--no-start-codes", action="store_true",
                    help="no plane start code before intra frames")
     p.add_argument("--p-start-codes", action="store_true",
-                   help="arith: a plane start code before every P frame as well")
+                   help="a plane start code before every P frame as well")
     p.add_argument("--mask-type", type=_mask_types, default=None, metavar="T[,T...]",
-                   help="arith: fap_mask_type (1 or 2) of partly coded groups; one value, "
+                   help="fap_mask_type (1 or 2) of partly coded groups; one value, "
                         "or 10 comma-separated values, one per group (default 1)")
     p.add_argument("--epf", help="encoder parameter file (reference-encoder behaviour)")
     p.add_argument("--drop-other", action="store_true",
@@ -70,17 +70,30 @@ def _mask_types(text: str) -> int | tuple[int, ...]:
     return types[0] if len(types) == 1 else types
 
 
+def _options(kind: type, args: argparse.Namespace, **extra):
+    """``kind`` (FbaEncoderOptions or a subclass) from the command line; unset options keep
+    the class's defaults."""
+    chosen = {"quant": args.quant, "intra_period": args.intra,
+              "time_code_start": args.time_code_start, "explicit_mask_type": args.mask_type}
+    try:
+        return kind(frame_rate=args.frame_rate, time_codes=args.time_codes,
+                    start_codes=not args.no_start_codes, p_start_codes=args.p_start_codes,
+                    **extra, **{k: v for k, v in chosen.items() if v is not None})
+    except ValueError as exc:
+        raise Mpeg4faError(str(exc)) from None
+
+
 def run(args: argparse.Namespace) -> int:
     from mpeg4fa.fap.epf import encode_with_epf, read_epf
     from mpeg4fa.fap.fba_encoder import FbaEncoderOptions, encode_fba
     from mpeg4fa.fap.raw import encode_raw
 
     seq = decode_any(Path(args.input).read_bytes())
-    arith_only = {"--time-code-start": args.time_code_start is not None,
-                  "--p-start-codes": args.p_start_codes, "--mask-type": args.mask_type is not None}
-    used = [name for name, given in arith_only.items() if given]
-    if used and (args.epf or args.mode != "arith"):
-        raise Mpeg4faError(f"{', '.join(used)} needs --mode arith without --epf")
+    fba_only = {"--time-code-start": args.time_code_start is not None,
+                "--p-start-codes": args.p_start_codes, "--mask-type": args.mask_type is not None}
+    used = [name for name, given in fba_only.items() if given]
+    if used and (args.epf or args.mode == "raw"):
+        raise Mpeg4faError(f"{', '.join(used)} needs --mode arith or dct, without --epf")
     if args.epf:
         if args.mode != "arith":
             raise Mpeg4faError("--epf needs --mode arith")
@@ -90,25 +103,9 @@ def run(args: argparse.Namespace) -> int:
     elif args.mode == "dct":
         from mpeg4fa.fap.dct_coder import DctEncoderOptions, encode_dct_fba
 
-        dct = DctEncoderOptions(frame_rate=args.frame_rate, time_codes=args.time_codes,
-                                start_codes=not args.no_start_codes)
-        if args.quant is not None:
-            dct.quant = args.quant
-        if args.intra is not None:
-            dct.intra_period = args.intra
-        dct.__post_init__()
-        data = encode_dct_fba(seq, dct)
+        data = encode_dct_fba(seq, _options(DctEncoderOptions, args))
     else:
-        chosen = {"quant": args.quant, "intra_period": args.intra,
-                  "time_code_start": args.time_code_start, "explicit_mask_type": args.mask_type}
-        try:
-            options = FbaEncoderOptions(
-                minmax=args.minmax, frame_rate=args.frame_rate, time_codes=args.time_codes,
-                start_codes=not args.no_start_codes, p_start_codes=args.p_start_codes,
-                **{k: v for k, v in chosen.items() if v is not None})
-        except ValueError as exc:
-            raise Mpeg4faError(str(exc)) from None
-        data = encode_fba(seq, options)
+        data = encode_fba(seq, _options(FbaEncoderOptions, args, minmax=args.minmax))
     Path(args.output).write_bytes(data)
     duration = seq.duration
     rate = 8 * len(data) / duration / 1000 if duration else 0.0

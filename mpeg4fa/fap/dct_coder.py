@@ -34,6 +34,7 @@ from mpeg4fa.fap.fba_encoder import (
     FbaEncoderOptions,
     FbaWriter,
     frame_rate_fields,
+    time_code_fields,
 )
 from mpeg4fa.fap.fba_syntax import (
     DCT_CODING,
@@ -244,10 +245,8 @@ class DctFbaEncoder:
             first = period[0].start
             stop = period[-1].start + period[-1].length
             mask = seq.mask[first]
-            tc = None
-            if opt.time_codes:
-                secs = int((fn[first] - fn[0]) / rate)
-                tc = (min(secs // 3600, 31), (secs // 60) % 60, 1, secs % 60)
+            tc = time_code_fields(opt.time_code_start + (fn[first] - fn[0]) / rate) \
+                if opt.time_codes else None
             # the plane before a start code or the end code must not fit in the byte the
             # stuffing fills, or a decoder takes it for stuffing (§1.3): see _skip_field
             before_code = packetised or p + 1 == len(periods) or opt.start_codes
@@ -257,9 +256,11 @@ class DctFbaEncoder:
                                 mask.copy(), 0, DCT_CODING)
             faces = [writer.intra(header, intra, empty, first, segments=period)]
             for k in range(first + 1, stop):
-                last = packetised or (k + 1 == stop and before_code)
+                # with p_start_codes every plane is followed by a start code, as when packetised
+                last = packetised or opt.p_start_codes or (k + 1 == stop and before_code)
                 skip = _skip_field(int(skips[k]), last)
-                header = PlaneHeader(False, 1, skip=skip)
+                header = PlaneHeader(False, 1, skip=skip,
+                                     start_code=opt.p_start_codes and not packetised)
                 faces.append(writer.predictive(header, empty, k))
             for k, face in enumerate(faces, start=first):
                 recon.values[k] = np.where(mask, face.values, 0)

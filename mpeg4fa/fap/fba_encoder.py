@@ -115,6 +115,13 @@ def frame_rate_fields(rate: float) -> tuple[int, int, int]:
     return whole, min(15, round((rate - whole) * 16)), 0
 
 
+def time_code_fields(seconds: float) -> tuple[int, int, int, int]:
+    """(hours, minutes, marker_bit, seconds) of the time code for a clock time (§2); hours
+    are 5 bits (at most 31)."""
+    secs = int(seconds)
+    return min(secs // 3600, 31), (secs // 60) % 60, 1, secs % 60
+
+
 def _target(seq_values: np.ndarray, viseme: np.ndarray, expression: np.ndarray,
             i: int) -> FaceFrame:
     return FaceFrame(seq_values[i], viseme[i].astype(np.int64), expression[i].astype(np.int64))
@@ -309,11 +316,8 @@ class FbaEncoder:
             ranges.apply_codes(np.where(np.array(flags)[:, None] & mask[None, :], codes, -1),
                                quant)
             ranges.set_ve_scaled(quant)
-            t = opt.time_code_start + (fn[i] - fn[0]) / rate
-            tc = None
-            if opt.time_codes:
-                secs = int(t)
-                tc = (min(secs // 3600, 31), (secs // 60) % 60, 1, secs % 60)
+            tc = time_code_fields(opt.time_code_start + (fn[i] - fn[0]) / rate) \
+                if opt.time_codes else None
             faces = self._write_period(writer, i, end, quant, ranges, flags, codes, tc)
             if faces is None:
                 # the last frame must become an intra frame of its own (see _write_period)
