@@ -17,7 +17,12 @@ from pathlib import Path
 
 from mpeg4fa.animation.idle_motion import add_idle_motion
 from mpeg4fa.container.asf.mux import mux_asf
-from mpeg4fa.container.payloads import fap_sequence, fap_track, head_assets
+from mpeg4fa.container.payloads import (
+    PACKETISED_FAP_CODECS,
+    fap_sequence,
+    fap_track,
+    head_assets,
+)
 from mpeg4fa.container.talk import Talk
 from mpeg4fa.container.vrt.packets import FileHeader
 from mpeg4fa.container.vrt.writer import header_packets, mux_vrt
@@ -27,8 +32,8 @@ from mpeg4fa.fdp.head_model import HeadModel, default_head, load_head
 from mpeg4fa.probe import probe
 from mpeg4fa.speech.audio import load_audio
 from mpeg4fa.speech.coarticulation import EmotionSpan
-from mpeg4fa.speech.codecs import decode_speech, encode_speech
-from mpeg4fa.speech.lipsync import lipsync
+from mpeg4fa.speech.codecs import SPEECH_CODECS, decode_speech, encode_speech
+from mpeg4fa.speech.lipsync import check_fps, lipsync
 
 #: Bit rate and header size of the paper's system (Section 5), for the report.
 PAPER_KBITS = 14.0
@@ -91,28 +96,46 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
     ``outputs`` (``.vrt``, ``.asf`` and/or ``.mp4``, chosen by suffix).
 
     ``text`` is the transcript (sharper lip sync by forced alignment); ``emotion`` e.g.
-    ``"joy:30"``; ``mode`` the FAP coding (``arith``, ``dct`` or ``raw``); ``size`` the MP4
-    frame size in px; ``faps`` ``"paper"`` sends the paper's nine high-level FAPs (viseme,
-    expression, eyelids with blinks, head rotation with a slow sway; the decoder derives the
-    lips from the visemes), ``"all"`` also the lip sync's low-level jaw and lip FAPs.
+    ``"joy:30"``; ``background`` (MP4) an image file or a colour (``"white"``,
+    ``"#rrggbb"``, ``"r,g,b"``); ``mode`` the FAP coding (``arith``, ``dct`` or ``raw``);
+    ``size`` the MP4 frame size in px; ``faps`` ``"paper"`` sends the paper's nine
+    high-level FAPs (viseme, expression, eyelids with blinks, head rotation with a slow sway;
+    the decoder derives the lips from the visemes), ``"all"`` also the lip sync's low-level
+    jaw and lip FAPs.
     ``progress(step, done, total)`` is called while rendering.
     """
     paths = [Path(p) for p in outputs]
+    if not paths:
+        raise TalkError("no output: give at least one .vrt, .asf or .mp4 path")
     for p in paths:
         if p.suffix.lower() not in OUTPUT_SUFFIXES:
             raise TalkError(f"output {p.name!r} must end in .vrt, .asf or .mp4")
+    if faps not in ("paper", "all"):
+        raise TalkError(f"faps must be 'paper' or 'all', not {faps!r}")
+    if mode not in PACKETISED_FAP_CODECS:
+        raise TalkError(f"mode must be one of {', '.join(PACKETISED_FAP_CODECS)}, not {mode!r}")
+    if speech_codec not in SPEECH_CODECS:
+        raise TalkError(f"speech codec must be one of {', '.join(SPEECH_CODECS)}, not "
+                        f"{speech_codec!r}")
+    # Every argument is checked before the (seconds-long) lip sync starts.
+    check_fps(fps)
+    spans = _emotion_spans(emotion)
+    bg = None
+    if any(p.suffix.lower() == ".mp4" for p in paths):
+        from mpeg4fa.render.composite import background_from, check_frame_size
+
+        check_frame_size(size)
+        bg = background_from(background, size, size) if background is not None else None
+    head_model = resolve_head(head=head, portrait=portrait, points=points)
     report: dict = {"speech": str(speech)}
     t0 = time.perf_counter()
     samples = load_audio(speech, LIPSYNC_RATE)
     if not len(samples):
         raise TalkError(f"{speech}: no audio samples")
-    seq = lipsync(samples, text, fps=fps, emotion=_emotion_spans(emotion))
+    seq = lipsync(samples, text, fps=fps, emotion=spans)
     if faps == "paper":
         seq = paper_faps(seq)
-    elif faps != "all":
-        raise TalkError(f"faps must be 'paper' or 'all', not {faps!r}")
     report["lipsync_seconds"] = time.perf_counter() - t0
-    head_model = resolve_head(head=head, portrait=portrait, points=points)
     track = encode_speech(samples, LIPSYNC_RATE, speech_codec)
     container = Talk(track, fap_track(seq, mode), head_assets(head_model),
                      Path(speech).stem)
@@ -134,7 +157,7 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
     result = TalkResult(seq, container, head_model, report=report)
     for p in paths:
         if p.suffix.lower() == ".mp4":
-            _write_mp4(result, p, background, size, progress)
+            _write_mp4(result, p, bg, size, progress)
             continue
         data = mux_vrt(container) if p.suffix.lower() == ".vrt" else mux_asf(container)
         p.write_bytes(data)
@@ -167,17 +190,15 @@ def paper_faps(seq: FapSequence) -> FapSequence:
     return add_idle_motion(high)
 
 
-def _write_mp4(result: TalkResult, path: Path, background: str | Path | None, size: int,
+def _write_mp4(result: TalkResult, path: Path, background, size: int,
                progress: Callable[[str, int, int], None] | None) -> None:
-    from mpeg4fa.render.composite import load_background
     from mpeg4fa.render.decoder import FaceRenderer
     from mpeg4fa.render.video import Mp4Writer
 
     decoded = fap_sequence(result.container.faps)
     speech = result.container.speech
     audio = (decode_speech(speech), speech.sample_rate) if speech is not None else None
-    bg = load_background(background, size, size) if background is not None else None
-    renderer = FaceRenderer(result.head, size, background=bg)
+    renderer = FaceRenderer(result.head, size, background=background)
     t0 = time.perf_counter()
     with Mp4Writer(path, size, size, decoded.frame_rate, audio) as sink:
         for i, picture in enumerate(renderer.frames(decoded)):

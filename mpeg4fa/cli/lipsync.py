@@ -5,14 +5,16 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
-from mpeg4fa.errors import Mpeg4faError
-from mpeg4fa.speech.coarticulation import EmotionSpan
-
-
-class LipsyncArgumentError(Mpeg4faError):
-    """A bad command-line argument of ``mpeg4fa lipsync``."""
+from mpeg4fa.cli._common import (
+    UsageError,
+    add_emotion_option,
+    emotion_spans,
+    read_transcript,
+    writable,
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -27,9 +29,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     text.add_argument("--text", help="transcript of the speech (forced alignment)")
     text.add_argument("--text-file", type=Path, help="file holding the transcript")
     p.add_argument("--fps", type=float, default=30.0, help="output frame rate (default 30)")
-    p.add_argument("--emotion", action="append", default=[], metavar="NAME[:I][@S-E]",
-                   help="expression (joy, sadness, anger, fear, disgust, surprise) with "
-                        "intensity 0..63, optionally for seconds S to E; repeatable")
+    add_emotion_option(p)
     p.add_argument("--language", default="en", help="viseme table language (default en)")
     p.add_argument("--phones", action="store_true",
                    help="also print the timed phones and visemes as JSON")
@@ -39,20 +39,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mpeg4fa.speech.lipsync import lipsync
+    from mpeg4fa.speech.lipsync import check_fps, lipsync
 
     suffix = args.output.suffix.lower()
     if suffix not in (".fap", ".fba"):
-        raise LipsyncArgumentError(f"output {args.output}: extension must be .fap or .fba")
-    if not args.fps > 0:
-        raise LipsyncArgumentError(f"--fps {args.fps}: must be positive")
-    try:
-        spans = [EmotionSpan.parse(e) for e in args.emotion]
-    except ValueError as exc:
-        raise LipsyncArgumentError(str(exc)) from None
+        raise UsageError(f"output {args.output}: extension must be .fap or .fba")
+    writable(args.output)
+    check_fps(args.fps, "--fps")
+    spans = emotion_spans(args)
     text = args.text
     if args.text_file is not None:
-        text = args.text_file.read_text(encoding="utf-8")
+        text = read_transcript(args.text_file)
     seq = lipsync(args.speech, text, fps=args.fps, emotion=spans, language=args.language)
     seq.name = args.speech.stem
     if suffix == ".fap":
@@ -61,6 +58,10 @@ def run(args: argparse.Namespace) -> int:
     else:
         from mpeg4fa.fap.fba_encoder import encode_fba
         args.output.write_bytes(encode_fba(seq))
+    # With --phones stdout holds the JSON; the summary then goes to stderr.
+    print(f"{args.output}: {len(seq)} frames at {seq.frame_rate:g} fps, "
+          f"{len(seq.faps_used())} FAPs, {args.output.stat().st_size} bytes",
+          file=sys.stderr if args.phones else sys.stdout)
     if args.phones:
         def rows(items: list[tuple]) -> list[list]:
             return [[label, round(start, 4), round(end, 4)] for label, start, end in items]

@@ -12,11 +12,9 @@ import sys
 from pathlib import Path
 
 from PIL import Image
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
+from mpeg4fa.cli._common import progress_bar, writable
 from mpeg4fa.render.mesh import RenderError
-
-_MAX_SIZE = 4096
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -56,16 +54,10 @@ def _head(args: argparse.Namespace, carried):
 
 
 def _background(args: argparse.Namespace, carried, size: int):
-    from mpeg4fa.render.composite import fit_background, load_background, parse_colour
+    from mpeg4fa.render.composite import background_from, fit_background
 
     if args.background:
-        if Path(args.background).is_file():
-            return load_background(args.background, size, size)
-        try:
-            return parse_colour(args.background)
-        except RenderError:
-            raise RenderError(f"--background {args.background!r} is neither an image file "
-                              f"nor a colour") from None
+        return background_from(args.background, size, size)
     return None if carried is None else fit_background(carried, size, size)
 
 
@@ -83,6 +75,7 @@ def _still(args: argparse.Namespace) -> int:
     out = Path(args.output)
     if out.suffix.lower() != ".png":
         raise RenderError(f"--still writes a .png file, not {out}")
+    writable(out)
     frame = frame_from_assignments(args.still)
     head = _head(args, None)
     picture = _renderer(args, head, _background(args, None, args.size)).frame(frame)
@@ -93,8 +86,9 @@ def _still(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    if not 16 <= args.size <= _MAX_SIZE:
-        raise RenderError(f"--size must lie in 16..{_MAX_SIZE}, got {args.size}")
+    from mpeg4fa.render.composite import check_frame_size
+
+    check_frame_size(args.size)
     if args.still:
         if args.input:
             raise RenderError("give either an input file or --still, not both")
@@ -104,24 +98,23 @@ def run(args: argparse.Namespace) -> int:
     from mpeg4fa.render.source import open_source
     from mpeg4fa.render.video import Mp4Writer, PngWriter
 
+    out = Path(args.output)
+    if out.suffix.lower() == ".mp4":
+        writable(out)
+    elif out.suffix:
+        raise RenderError(f"output must be an .mp4 file or a directory, not {out}")
     source = open_source(args.input)
     seq = source.faps.validate()
     if not len(seq):
         raise RenderError(f"{args.input}: no FAP frames to render")
     renderer = _renderer(args, _head(args, source.head),
                          _background(args, source.background, args.size))
-    out = Path(args.output)
-    if out.suffix.lower() == ".mp4":
+    if out.suffix:
         sink = Mp4Writer(out, args.size, args.size, seq.frame_rate, source.speech)
-    elif out.suffix:
-        raise RenderError(f"output must be an .mp4 file or a directory, not {out}")
     else:
         sink = PngWriter(out)
-    columns = (TextColumn("rendering"), BarColumn(), MofNCompleteColumn(),
-               TextColumn("frames"), TimeRemainingColumn())
-    with Progress(*columns, disable=args.quiet, transient=False,
-                  console=None) as progress, sink:
-        task = progress.add_task("render", total=len(seq))
+    with progress_bar(args.quiet) as progress, sink:
+        task = progress.add_task("rendering", total=len(seq))
         slots = seq.frame_numbers - seq.frame_numbers[0]
         for i, picture in enumerate(renderer.frames(seq, lambda _: progress.advance(task))):
             sink.write(picture, int(slots[i]))

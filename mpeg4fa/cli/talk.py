@@ -7,18 +7,26 @@ import json
 from pathlib import Path
 
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
+from mpeg4fa.cli._common import (
+    UsageError,
+    add_emotion_option,
+    emotion_spans,
+    progress_bar,
+    read_transcript,
+    writable,
+)
 from mpeg4fa.pipeline import TalkResult, talk
 from mpeg4fa.speech.codecs import SPEECH_CODECS
+from mpeg4fa.speech.lipsync import check_fps
 
 
 def add_talk_options(p: argparse.ArgumentParser) -> None:
     """The options `talk` and `demo` share."""
-    p.add_argument("--emotion", action="append", metavar="NAME:INTENSITY[@START-END]",
-                   help="expression for the clip or a time range, e.g. joy:30 (repeatable)")
-    p.add_argument("--background", help="background image behind the head (MP4)")
+    add_emotion_option(p)
+    p.add_argument("--background", metavar="IMG|COLOUR",
+                   help="MP4 background: an image file or a colour (name, #rrggbb, r,g,b)")
     p.add_argument("--mode", choices=["arith", "dct", "raw"], default="arith",
                    help="FAP coding in the stream (default arith)")
     p.add_argument("--speech-codec", choices=SPEECH_CODECS, default="g723_1")
@@ -33,15 +41,17 @@ def add_talk_options(p: argparse.ArgumentParser) -> None:
 def run_talk(speech: str | Path, outputs: list[Path], args: argparse.Namespace,
              **kwargs) -> TalkResult:
     """Run :func:`mpeg4fa.pipeline.talk` with a progress bar and print its report."""
-    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-               TimeRemainingColumn())
-    with Progress(*columns, disable=args.quiet or args.json, transient=True) as bar:
+    for out in outputs:
+        writable(out)
+    check_fps(args.fps, "--fps")
+    spans = emotion_spans(args)
+    with progress_bar(args.quiet or args.json) as bar:
         task = bar.add_task("lip sync, coding, muxing", total=None)
 
         def progress(step: str, done: int, total: int) -> None:
             bar.update(task, description=step, completed=done, total=total)
 
-        result = talk(speech, outputs, emotion=args.emotion, background=args.background,
+        result = talk(speech, outputs, emotion=spans, background=args.background,
                       mode=args.mode, speech_codec=args.speech_codec, fps=args.fps,
                       size=args.size, faps=args.faps, progress=progress, **kwargs)
     print_report(result.report, args.json)
@@ -81,9 +91,9 @@ def print_report(report: dict, as_json: bool) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    text = args.text
-    if args.text_file:
-        text = Path(args.text_file).read_text()
+    if args.text is not None and args.text_file:
+        raise UsageError("give either --text or --text-file, not both")
+    text = read_transcript(args.text_file) if args.text_file else args.text
     run_talk(args.speech, [Path(o) for o in args.output], args, text=text, head=args.head,
              portrait=args.portrait, points=args.points)
     return 0

@@ -17,6 +17,10 @@ from mpeg4fa.render.mesh import RenderError
 #: What :func:`make_background` accepts: ``None``, an RGB triple, a colour string, an image.
 Background = None | tuple[int, int, int] | str | np.ndarray
 
+#: Frame sizes (width and height, px) the command line renders: at least the 16 px of one
+#: H.264 macroblock, at most 4096 (our choice: 4096² RGB buffers are 48 MiB each).
+MIN_FRAME_SIZE, MAX_FRAME_SIZE = 16, 4096
+
 #: The default background: neutral grey.
 DEFAULT_BACKGROUND: tuple[int, int, int] = (128, 128, 128)
 
@@ -34,6 +38,14 @@ def parse_colour(text: str) -> tuple[int, int, int]:
     if not all(0 <= c <= 255 for c in rgb):
         raise RenderError(f"colour components must lie in 0..255: {text!r}")
     return rgb  # type: ignore[return-value]
+
+
+def check_frame_size(size: int, what: str = "--size") -> int:
+    """``size`` if it lies in :data:`MIN_FRAME_SIZE`..:data:`MAX_FRAME_SIZE`."""
+    if not MIN_FRAME_SIZE <= size <= MAX_FRAME_SIZE:
+        raise RenderError(f"{what} must lie in {MIN_FRAME_SIZE}..{MAX_FRAME_SIZE} px, "
+                          f"got {size}")
+    return size
 
 
 def make_background(background: Background, width: int, height: int) -> np.ndarray:
@@ -78,3 +90,16 @@ def load_background(path: str | Path, width: int, height: int) -> np.ndarray:
     except (UnidentifiedImageError, OSError) as exc:
         raise RenderError(f"{path}: cannot read background image: {exc}") from exc
     return fit_background(rgb, width, height)
+
+
+def background_from(spec: str | Path, width: int, height: int
+                    ) -> tuple[int, int, int] | np.ndarray:
+    """What ``--background`` names, for ``render`` and ``talk`` alike: an image file (scaled
+    to cover ``width × height``) or else a colour (name, ``#rrggbb``, ``r,g,b``)."""
+    if Path(spec).is_file():
+        return load_background(spec, width, height)
+    try:
+        return parse_colour(str(spec))
+    except RenderError:
+        raise RenderError(f"--background {str(spec)!r} is neither an image file nor a colour "
+                          f"(a name like white, #rrggbb or r,g,b)") from None

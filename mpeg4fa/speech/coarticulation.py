@@ -25,7 +25,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from mpeg4fa.animation.keyframes import VISEME_KEYFRAMES
-from mpeg4fa.fap.tables import MAX_BLEND, MAX_INTENSITY, NUM_FAPS, expression_number
+from mpeg4fa.errors import Mpeg4faError
+from mpeg4fa.fap.tables import (
+    EXPRESSIONS,
+    MAX_BLEND,
+    MAX_INTENSITY,
+    NUM_FAPS,
+    expression_number,
+)
 from mpeg4fa.speech.phonemes import PhoneSegment
 from mpeg4fa.speech.viseme_map import VisemeTable, viseme_table
 
@@ -55,6 +62,14 @@ class VisemeSegment:
     end: float
 
 
+class EmotionError(Mpeg4faError, ValueError):
+    """An emotion specification (``joy:30@1-2``) that cannot be parsed."""
+
+
+#: The expression names :meth:`EmotionSpan.parse` takes (§9.2; ``neutral`` is 0).
+EMOTION_NAMES = tuple(e.name for e in EXPRESSIONS if e.number)
+
+
 @dataclass(frozen=True)
 class EmotionSpan:
     """An expression (§9.2 number) at ``intensity`` 0..63 from ``start`` to ``end`` seconds;
@@ -67,23 +82,36 @@ class EmotionSpan:
 
     @classmethod
     def parse(cls, spec: str) -> EmotionSpan:
-        """``NAME[:INTENSITY][@START-END]``, e.g. ``joy:30`` or ``anger:50@1.2-3.0``."""
+        """``NAME[:INTENSITY][@START-END]``, e.g. ``joy:30`` or ``anger:50@1.2-3.0``
+        (seconds); :class:`EmotionError` names what is wrong."""
         body, _, span = spec.partition("@")
         name, _, level = body.partition(":")
+
+        def fail(why: str) -> EmotionError:
+            return EmotionError(f"bad emotion {spec!r}: {why}")
+
         try:
             expression = expression_number(name.strip())
+        except KeyError as exc:
+            raise fail(f"{exc.args[0]} (known: {', '.join(EMOTION_NAMES)})") from None
+        try:
             intensity = int(level) if level else MAX_INTENSITY
-            start = end = None
-            if span:
-                a, _, b = span.partition("-")
+        except ValueError:
+            raise fail(f"intensity {level!r} is not a whole number 0..{MAX_INTENSITY}") from None
+        if not 0 <= intensity <= MAX_INTENSITY:
+            raise fail(f"intensity {intensity} outside 0..{MAX_INTENSITY}")
+        start = end = None
+        if span:
+            a, _, b = span.partition("-")
+            try:
                 start = float(a) if a else None
                 end = float(b) if b else None
-        except (KeyError, ValueError) as exc:
-            raise ValueError(f"bad emotion {spec!r} (NAME[:0..63][@START-END]): {exc}") from None
-        if not 0 <= intensity <= MAX_INTENSITY:
-            raise ValueError(f"bad emotion {spec!r}: intensity {intensity} outside 0..63")
+            except ValueError:
+                raise fail(f"time range {span!r} is not START-END (seconds)") from None
+            if any(t is not None and not 0 <= t < float("inf") for t in (start, end)):
+                raise fail(f"time range {span!r}: times must be finite seconds >= 0")
         if start is not None and end is not None and end <= start:
-            raise ValueError(f"bad emotion {spec!r}: end before start")
+            raise fail(f"time range {span!r} ends before it starts")
         return cls(expression, intensity, start, end)
 
 

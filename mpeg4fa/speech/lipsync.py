@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mpeg4fa.errors import Mpeg4faError
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.speech.audio import load_audio
 from mpeg4fa.speech.boundaries import shift_boundaries, timing_table
@@ -37,6 +38,22 @@ from mpeg4fa.speech.coarticulation import (
 from mpeg4fa.speech.phonemes import SAMPLE_RATE, PhoneRecognizer, PhoneSegment
 from mpeg4fa.speech.viseme_map import viseme_table
 
+#: Highest frame rate lip sync produces (our choice: ten times the 100 fps of the finest
+#: phone timing; beyond it the frames only repeat and a typo like 30000 would fill memory).
+MAX_FPS = 1000.0
+
+
+class LipsyncError(Mpeg4faError, ValueError):
+    """Lip sync was asked for something it cannot do (a bad frame rate, stereo samples)."""
+
+
+def check_fps(fps: float, what: str = "frame rate") -> float:
+    """``fps`` if it is a frame rate lip sync can produce (0 < fps ≤ :data:`MAX_FPS`);
+    ``what`` names it in the error (e.g. the option ``--fps``)."""
+    if not 0 < fps <= MAX_FPS:
+        raise LipsyncError(f"{what} {fps:g}: frames per second must lie in (0, {MAX_FPS:g}]")
+    return fps
+
 
 @cache
 def default_recognizer() -> PhoneRecognizer:
@@ -50,7 +67,7 @@ def as_samples(audio: str | Path | np.ndarray) -> np.ndarray:
         return load_audio(audio, SAMPLE_RATE)
     x = np.asarray(audio, dtype=np.float32)
     if x.ndim != 1:
-        raise ValueError(f"audio samples must be mono (1-D), got shape {x.shape}")
+        raise LipsyncError(f"audio samples must be mono (1-D), got shape {x.shape}")
     return x
 
 
@@ -66,8 +83,7 @@ def visemes_to_sequence(segs: Sequence[VisemeSegment], samples: np.ndarray, *,
                         fps: float = 30.0, emotion: Sequence[EmotionSpan] = (),
                         n_frames: int | None = None) -> FapSequence:
     """The FAP sequence of viseme segments, with the jaw following ``samples``' envelope."""
-    if not fps > 0:
-        raise ValueError(f"frame rate {fps} must be positive")
+    check_fps(fps)
     if n_frames is None:
         n_frames = math.ceil(len(samples) / SAMPLE_RATE * fps - 1e-9)
     times = frame_times(n_frames, fps)
@@ -90,6 +106,7 @@ def lipsync(audio: str | Path | np.ndarray, text: str | None = None, *, fps: flo
     ``audio`` is a file path or 16 kHz mono float samples; ``text`` (optional) is the
     transcript used for forced alignment; ``emotion`` one span or several.
     """
+    check_fps(fps)
     samples = as_samples(audio)
     phones = speech_phones(samples, text, recognizer=recognizer)
     kind = "aligned" if text else "recognised"

@@ -1,0 +1,66 @@
+"""What several commands share: the check of an output path, the ``--emotion`` option and
+its one parser, and the progress bar (on stderr, only when stderr is a terminal)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+from mpeg4fa.errors import Mpeg4faError
+
+
+class UsageError(Mpeg4faError, ValueError):
+    """Command-line arguments that cannot work together or name something that is not
+    there."""
+
+
+def writable(path: str | Path, what: str = "output") -> Path:
+    """``path`` as a :class:`Path` if a file can be written there: its directory exists and
+    it is not itself a directory. Checked before any work, so that a typo in ``-o`` fails
+    at once and names the path."""
+    path = Path(path)
+    parent = path.parent
+    if not parent.is_dir():
+        why = "is not a directory" if parent.exists() else "does not exist"
+        raise UsageError(f"{what} {path}: directory {parent} {why}")
+    if path.is_dir():
+        raise UsageError(f"{what} {path} is a directory, not a file")
+    return path
+
+
+def add_emotion_option(p: argparse.ArgumentParser) -> None:
+    """``--emotion NAME[:INTENSITY][@START-END]`` (repeatable), parsed by
+    :func:`emotion_spans`."""
+    p.add_argument("--emotion", action="append", default=[],
+                   metavar="NAME[:INTENSITY][@START-END]",
+                   help="expression (joy, sadness, anger, fear, disgust, surprise) at "
+                        "intensity 0..63 (default 63) for the clip or from START to END "
+                        "seconds, e.g. joy:30 or anger:50@1.2-3; repeatable")
+
+
+def emotion_spans(args: argparse.Namespace) -> list:
+    """The parsed ``--emotion`` options, :class:`~mpeg4fa.speech.coarticulation.EmotionSpan`
+    records (:class:`~mpeg4fa.speech.coarticulation.EmotionError` names a bad one)."""
+    from mpeg4fa.speech.coarticulation import EmotionSpan
+
+    return [EmotionSpan.parse(e) for e in args.emotion]
+
+
+def progress_bar(quiet: bool = False) -> Progress:
+    """A progress bar on stderr (stdout stays clean for reports and JSON); off when
+    ``quiet`` or when stderr is not a terminal (a log file gets no bar)."""
+    console = Console(stderr=True)
+    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                    TimeRemainingColumn(), console=console, transient=True,
+                    disable=quiet or not console.is_terminal)
+
+
+def read_transcript(path: str | Path) -> str:
+    """The text of a ``--text-file`` (UTF-8)."""
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise UsageError(f"--text-file {path}: not UTF-8 text (byte {exc.start})") from None
