@@ -102,20 +102,33 @@ def load_manifest(root: Path) -> dict:
     return manifest
 
 
-def run_conformance(root: str | Path | None = None) -> list[EntryResult]:
-    """Run every entry of ``root``'s manifest (default :data:`DEFAULT_DIR`)."""
+def run_conformance(root: str | Path | None = None,
+                    progress: Callable[[str, int, int], None] | None = None
+                    ) -> list[EntryResult]:
+    """Run every entry of ``root``'s manifest (default :data:`DEFAULT_DIR`);
+    ``progress(entry, done, total)`` is called before each entry."""
     root = Path(root) if root is not None else DEFAULT_DIR
     manifest = load_manifest(root)
     for module in CHECKER_MODULES:
         importlib.import_module(module)
-    return [run_entry(entry, root, i) for i, entry in enumerate(manifest["entries"])]
+    entries = manifest["entries"]
+    results = []
+    for i, entry in enumerate(entries):
+        if progress is not None:
+            progress(entry_name(entry, i), i, len(entries))
+        results.append(run_entry(entry, root, i))
+    return results
+
+
+def entry_name(entry: dict, index: int) -> str:
+    """What an entry is called in reports: its name, else its stream, else its index."""
+    return str(entry.get("name") or entry.get("fba") or entry.get("stream") or f"entry {index}")
 
 
 def run_entry(entry: dict, root: Path, index: int = 0) -> EntryResult:
     """Run one manifest entry (paths relative to ``root``)."""
     kind = entry_kind(entry)
-    name = entry.get("name") or entry.get("fba") or entry.get("stream") or f"entry {index}"
-    result = EntryResult(str(name), kind)
+    result = EntryResult(entry_name(entry, index), kind)
     if "checker_module" in entry and kind not in _CHECKERS:
         importlib.import_module(entry["checker_module"])
     checker = _CHECKERS.get(kind)

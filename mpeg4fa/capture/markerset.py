@@ -53,6 +53,14 @@ class MarkerSet:
                 return region
         return None
 
+    def labels(self) -> set[str]:
+        """Every marker label the set names (reference, feature points, regions,
+        landmarks)."""
+        out = set(self.reference) | set(self.feature_points)
+        for group in (*self.regions.values(), *self.landmarks.values()):
+            out.update(group)
+        return out
+
     def to_json(self) -> dict:
         out: dict = {"name": self.name, "description": self.description,
                      "reference": self.reference,
@@ -131,9 +139,18 @@ def load_markerset(path: str | Path) -> MarkerSet:
 def default_markerset(name: str) -> MarkerSet:
     """A shipped marker set: ``paper23`` or ``facial-sing``."""
     res = resources.files("mpeg4fa") / "data" / "markersets" / f"{name}.json"
-    if not res.is_file():
-        raise KeyError(f"no default marker set {name!r} (have: {', '.join(DEFAULTS)})")
+    if name not in DEFAULTS or not res.is_file():
+        raise MarkerSetError(f"no such file, nor a built-in marker set "
+                             f"({', '.join(DEFAULTS)})", path=name)
     return parse_markerset(json.loads(res.read_text(encoding="utf-8")), f"{name}.json")
+
+
+def recognise_markerset(labels: list[str]) -> MarkerSet | None:
+    """The built-in marker set whose every label is among a capture's ``labels`` (the one
+    naming the most markers if several are), or None."""
+    present = set(labels)
+    matches = [ms for ms in map(default_markerset, DEFAULTS) if ms.labels() <= present]
+    return max(matches, key=lambda ms: len(ms.labels()), default=None)
 
 
 #: Names of the shipped marker sets.

@@ -4,6 +4,8 @@ its one parser, and the progress bar (on stderr, only when stderr is a terminal)
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 from rich.console import Console
@@ -64,3 +66,32 @@ def read_transcript(path: str | Path) -> str:
         return Path(path).read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:
         raise UsageError(f"--text-file {path}: not UTF-8 text (byte {exc.start})") from None
+
+
+@contextmanager
+def progress_updates(quiet: bool, title: str) -> Iterator[Callable[[str, int, int], None]]:
+    """A :func:`progress_bar` driven by ``update(step, done, total)`` calls (the callback
+    :func:`mpeg4fa.pipeline.talk` and :func:`mpeg4fa.conformance.run_conformance` take);
+    ``title`` shows until the first call."""
+    with progress_bar(quiet) as bar:
+        task = bar.add_task(title, total=None)
+
+        def update(step: str, done: int, total: int) -> None:
+            bar.update(task, description=step, completed=done, total=total)
+
+        yield update
+
+
+@contextmanager
+def progress_steps(quiet: bool, total: int) -> Iterator[Callable[[str], None]]:
+    """A progress bar over ``total`` steps: each call of the callback names the step that
+    starts (the bar counts the ones finished)."""
+    with progress_updates(quiet, "") as update:
+        started = 0
+
+        def step(what: str) -> None:
+            nonlocal started
+            update(what, started, total)
+            started += 1
+
+        yield step

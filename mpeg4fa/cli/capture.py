@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -18,16 +20,29 @@ from mpeg4fa.capture.compensate import (
     compensate_capture,
     rigidity,
 )
-from mpeg4fa.capture.markerset import DEFAULTS, MarkerSet, default_markerset, load_markerset
+from mpeg4fa.capture.markerset import (
+    DEFAULTS,
+    MarkerSet,
+    default_markerset,
+    load_markerset,
+    recognise_markerset,
+)
 from mpeg4fa.capture.pivot import PivotWeights
+from mpeg4fa.cli._common import progress_steps, writable
 
 
-def _markers(spec: str | None) -> MarkerSet | None:
+def _markers(spec: str | None, data: C3DData, path: str) -> MarkerSet | None:
+    """The ``--markers`` file or built-in set; without it, the built-in set the capture's
+    labels match, if any."""
     if spec is None:
-        return None
-    if not Path(spec).exists() and spec in DEFAULTS:
-        return default_markerset(spec)
-    return load_markerset(spec)
+        found = recognise_markerset(data.labels)
+        if found is not None:
+            print(f"{path}: the marker labels match the built-in set {found.name!r}",
+                  file=sys.stderr)
+        return found
+    if Path(spec).is_file():
+        return load_markerset(spec)
+    return default_markerset(spec)
 
 
 def _vector(text: str, what: str) -> np.ndarray:
@@ -54,21 +69,29 @@ def _reference(args: argparse.Namespace, markers: MarkerSet | None) -> list[str]
         return [s.strip() for s in args.reference.split(",") if s.strip()]
     if markers is not None:
         return markers.reference
-    raise CaptureError("give --reference A,B,C or --markers SET.json")
+    raise CaptureError(f"{args.input}: the marker labels match no built-in set "
+                       f"({', '.join(DEFAULTS)}); give --reference A,B,C or --markers SET.json")
 
 
-def _compensate(args: argparse.Namespace) -> tuple[C3DData, C3DData, HeadMotion, list[str],
-                                                    MarkerSet | None]:
-    markers = _markers(args.markers)
+def _compensate(args: argparse.Namespace, step: Callable[[str], None],
+                need_markers: bool = False
+                ) -> tuple[C3DData, C3DData, HeadMotion, list[str], MarkerSet | None]:
+    step("reading the capture")
     data = read_c3d(args.input)
+    markers = _markers(args.markers, data, args.input)
+    if markers is None and need_markers:
+        raise CaptureError(f"{args.input}: the marker labels match no built-in set "
+                           f"({', '.join(DEFAULTS)}); give --markers SET.json (feature-point "
+                           f"mapping and regions)")
     reference = _reference(args, markers)
-    out, motion = compensate_capture(data, reference, _options(args, markers))
+    options = _options(args, markers)
+    step("fitting the head motion")
+    out, motion = compensate_capture(data, reference, options)
     return data, out, motion, reference, markers
 
 
-def run_compensate(args: argparse.Namespace) -> int:
-    data, out, motion, reference, _ = _compensate(args)
-    write_c3d(out, args.output)
+def _report(data: C3DData, out: C3DData, motion: HeadMotion, reference: list[str]) -> dict:
+    """The ``--report`` JSON: the motion, and the reference markers' spread before/after."""
     report = motion.report(data.labels)
     ref_idx = [data.index(r) for r in reference]
     report["reference"] = reference
@@ -80,9 +103,24 @@ def run_compensate(args: argparse.Namespace) -> int:
             "compensated": float(np.nanmean(np.nanstd(out.points[:, ref_idx], axis=0))),
         }
     report["reference_pair_distance_std_mm"] = rigidity(data.points, ref_idx)
-    Path(args.report).write_text(json.dumps(report, indent=1) + "\n", encoding="utf-8")
-    if args.plot:
-        plot_trajectories(data, out, reference, args.plot)
+    return report
+
+
+def run_compensate(args: argparse.Namespace) -> int:
+    outputs = [writable(args.output)]
+    outputs += [writable(p) for p in (args.report, args.plot) if p]
+    with progress_steps(args.quiet, 2 + len(outputs)) as step:
+        data, out, motion, reference, _ = _compensate(args, step)
+        step("writing the compensated capture")
+        write_c3d(out, args.output)
+        if args.report:
+            step("writing the report")
+            Path(args.report).write_text(
+                json.dumps(_report(data, out, motion, reference), indent=1) + "\n",
+                encoding="utf-8")
+        if args.plot:
+            step("plotting")
+            plot_trajectories(data, out, reference, args.plot)
     print(f"{args.output}: {data.n_frames} frames compensated ({motion.method}, "
           f"{motion.iterations} iterations); pivot "
           f"{', '.join(f'{v:.1f}' for v in motion.pivot)} {data.units}")
@@ -127,26 +165,33 @@ def run_to_fap(args: argparse.Namespace) -> int:
     from mpeg4fa.fdp.fapu import Fapu
     from mpeg4fa.fdp.head_model import default_head, load_head
 
-    data, out, motion, _, markers = _compensate(args)
-    if markers is None:
-        raise CaptureError("to-fap needs --markers (feature-point mapping and regions)")
+    writable(args.output)
+    keyframes = None
+    if args.labels:
+        keyframes = writable(args.keyframes or Path(args.output).with_suffix(".keys.json"))
+    if args.fps is not None and not args.fps > 0:
+        raise CaptureError(f"--fps {args.fps:g}: must be positive")
     head = load_head(args.head) if args.head else default_head()
     points = head.feature_point_positions()
     try:
         fapu = Fapu.from_feature_points(points)
     except ValueError as exc:
         raise CaptureError(f"head model: {exc}") from None
-    conv = capture_to_faps(out.points, out.labels, out.rate, markers, points, fapu,
-                           neutral_frame=args.neutral_frame,
-                           motion=motion if args.head_rotation else None,
-                           name=Path(args.input).stem)
-    seq = resample(conv.sequence, args.fps) if args.fps else conv.sequence
-    write_fap(seq, args.output)
-    if args.labels:
-        keys = extract_key_frames(seq, load_labels(args.labels))
-        target = args.keyframes or str(Path(args.output).with_suffix(".keys.json"))
-        Path(target).write_text(json.dumps([k.as_dict() for k in keys], indent=1) + "\n",
-                                encoding="utf-8")
+    labels = load_labels(args.labels) if args.labels else None
+    with progress_steps(args.quiet, 4) as step:
+        data, out, motion, _, markers = _compensate(args, step, need_markers=True)
+        step("converting to FAPs")
+        conv = capture_to_faps(out.points, out.labels, out.rate, markers, points, fapu,
+                               neutral_frame=args.neutral_frame,
+                               motion=motion if args.head_rotation else None,
+                               name=Path(args.input).stem)
+        seq = resample(conv.sequence, args.fps) if args.fps else conv.sequence
+        step("writing the FAP file")
+        write_fap(seq, args.output)
+        if keyframes is not None:
+            keys = extract_key_frames(seq, labels)
+            keyframes.write_text(json.dumps([k.as_dict() for k in keys], indent=1) + "\n",
+                                 encoding="utf-8")
     print(f"{args.output}: {len(seq)} frames at {seq.frame_rate:g} fps, "
           f"{len(seq.faps_used())} FAPs")
     return 0
@@ -157,7 +202,8 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--reference", metavar="A,B,C[,...]",
                    help="rigid reference markers (default: the marker set's)")
     p.add_argument("--markers", metavar="SET.json",
-                   help=f"marker-set JSON, or a default name ({', '.join(DEFAULTS)})")
+                   help=f"marker-set JSON, or a built-in set ({', '.join(DEFAULTS)}); "
+                        f"default: the built-in set the capture's labels match")
     p.add_argument("--method", choices=("linear", "svd"), default="svd",
                    help="per-frame rigid fit: the paper's linear method or SVD (default)")
     p.add_argument("--ref-frame", type=int, default=0, help="reference frame (0-based)")
@@ -173,6 +219,7 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--w2", type=float, default=pw.w2, help="eq. 4 edge-length weight")
     p.add_argument("--w3", type=float, default=pw.w3, help="eq. 4 pull weight")
     p.add_argument("--pull", type=float, default=pw.C, help="eq. 4 pull scale C (1/mm²)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -182,8 +229,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     c = cmds.add_parser("compensate", help="remove global head motion from a C3D capture")
     _common(c)
     c.add_argument("-o", "--output", required=True, metavar="OUT.c3d")
-    c.add_argument("--report", required=True, metavar="OUT.json",
-                   help="pivot, iterations, per-frame R and t")
+    c.add_argument("--report", metavar="OUT.json",
+                   help="write the pivot, iterations and per-frame R and t as JSON")
     c.add_argument("--plot", metavar="OUT.png", help="raw vs compensated trajectories")
     c.set_defaults(func=run_compensate)
 

@@ -13,12 +13,15 @@ import json
 from rich.console import Console
 from rich.table import Table
 
+from mpeg4fa.cli._common import progress_updates
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("conformance", help="run a conformance suite (golden streams)")
     p.add_argument("directory", nargs="?", default=None,
                    help="directory with manifest.json (default: the bundled suite)")
     p.add_argument("--json", action="store_true", help="print results as JSON")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
@@ -29,7 +32,8 @@ def _mark(passed: bool | None) -> str:
 def run(args: argparse.Namespace) -> int:
     from mpeg4fa.conformance import DEFAULT_DIR, run_conformance
 
-    results = run_conformance(args.directory)
+    with progress_updates(args.quiet, "conformance") as progress:
+        results = run_conformance(args.directory, progress)
     failed = [r for r in results if not r.passed]
     if args.json:
         print(json.dumps({

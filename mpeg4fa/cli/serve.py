@@ -42,6 +42,13 @@ async def _serve(args: argparse.Namespace) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from mpeg4fa.web.server import ServeError
+
+    if args.max_requests < 1:
+        raise ServeError(f"--max-requests {args.max_requests}: must be at least 1")
+    if not args.idle_timeout > 0:
+        raise ServeError(f"--idle-timeout {args.idle_timeout:g}: must be a positive number "
+                         f"of seconds")
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO,
                         format="%(asctime)s %(name)s %(levelname)s %(message)s",
                         stream=sys.stderr)

@@ -13,7 +13,7 @@ from mpeg4fa.cli._common import (
     UsageError,
     add_emotion_option,
     emotion_spans,
-    progress_bar,
+    progress_updates,
     read_transcript,
     writable,
 )
@@ -45,12 +45,7 @@ def run_talk(speech: str | Path, outputs: list[Path], args: argparse.Namespace,
         writable(out)
     check_fps(args.fps, "--fps")
     spans = emotion_spans(args)
-    with progress_bar(args.quiet or args.json) as bar:
-        task = bar.add_task("lip sync, coding, muxing", total=None)
-
-        def progress(step: str, done: int, total: int) -> None:
-            bar.update(task, description=step, completed=done, total=total)
-
+    with progress_updates(args.quiet or args.json, "lip sync, coding, muxing") as progress:
         result = talk(speech, outputs, emotion=spans, background=args.background,
                       mode=args.mode, speech_codec=args.speech_codec, fps=args.fps,
                       size=args.size, faps=args.faps, progress=progress, **kwargs)

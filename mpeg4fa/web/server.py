@@ -31,6 +31,7 @@ reader.
 from __future__ import annotations
 
 import asyncio
+import errno
 import io
 import logging
 import os
@@ -59,7 +60,8 @@ VRT_MEDIA_TYPE = "application/x-mpeg4fa-vrt"
 
 
 class ServeError(Mpeg4faError):
-    """The served path is unusable (missing, not a directory or .vrt file)."""
+    """The served path is unusable (missing, not a directory or .vrt file), or the server
+    cannot listen where it was asked to."""
 
 
 @dataclass(frozen=True)
@@ -468,13 +470,22 @@ def handler_args(limits: Limits) -> dict:
 async def start(path: str | Path, host: str = "127.0.0.1", port: int = 8000,
                 limits: Limits | None = None) -> web.AppRunner:
     """Start serving in the running event loop; returns the runner (``await runner.cleanup()``)."""
+    if not 0 <= port <= 65535:
+        raise ServeError(f"port {port}: TCP ports lie in 0..65535 (0 = any free port)")
     limits = limits or Limits()
     app = make_app(path, limits)
     runner = web.AppRunner(app, **handler_args(limits),
                            access_log_format='%a "%r" %s %b bytes %Tf s "%{User-Agent}i"')
     await runner.setup()
     site = web.TCPSite(runner, host, port, backlog=limits.max_requests)
-    await site.start()
+    try:
+        await site.start()
+    except OSError as exc:  # port in use, no such address, not allowed (< 1024)
+        await runner.cleanup()
+        why = exc.strerror or str(exc)
+        if exc.errno == errno.EADDRINUSE:
+            why = "address already in use (another server? try --port 0 for any free port)"
+        raise ServeError(f"cannot listen on {host}:{port}: {why}") from None
     return runner
 
 
