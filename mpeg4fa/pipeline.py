@@ -114,6 +114,9 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
         raise TalkError(f"faps must be 'paper' or 'all', not {faps!r}")
     if mode not in PACKETISED_FAP_CODECS:
         raise TalkError(f"mode must be one of {', '.join(PACKETISED_FAP_CODECS)}, not {mode!r}")
+    if mode == "raw" and faps == "all":
+        raise TalkError("mode 'raw' carries only FAPs 1, 2, 19-22 and 48-50, not the lip FAPs "
+                        "that faps 'all' adds: use faps 'paper', or mode 'arith' or 'dct'")
     if speech_codec not in SPEECH_CODECS:
         raise TalkError(f"speech codec must be one of {', '.join(SPEECH_CODECS)}, not "
                         f"{speech_codec!r}")

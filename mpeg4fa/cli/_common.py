@@ -95,3 +95,14 @@ def progress_steps(quiet: bool, total: int) -> Iterator[Callable[[str], None]]:
             started += 1
 
         yield step
+
+
+@contextmanager
+def drop_other_remedy() -> Iterator[None]:
+    """Name the ``--drop-other`` option when a raw FAP stream cannot carry a FAP."""
+    from mpeg4fa.fap.raw import RawFapsError
+
+    try:
+        yield
+    except RawFapsError as exc:
+        raise RawFapsError(exc.frame, exc.fap, "--drop-other drops the others") from None

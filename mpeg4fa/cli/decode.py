@@ -12,6 +12,11 @@ import sys
 from pathlib import Path
 
 
+#: How the summary line names what was decoded (the kinds of ``detect_fap_stream``).
+_STREAM_KINDS = {"arith": "an FBA stream (arithmetic coding)", "dct": "an FBA stream (DCT)",
+                 "raw": "a raw FAP stream", "fap": "an ASCII .fap file"}
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("decode", help="decode an FBA/raw FAP stream to a FAP file")
     p.add_argument("input", help="input stream (.fba, raw FAP stream, .fap)")
@@ -47,5 +52,5 @@ def run(args: argparse.Namespace) -> int:
         Path(args.output).write_bytes(encode_fba(seq))
     else:
         Path(args.output).write_bytes(encode_raw(seq))
-    print(f"{args.output}: {len(seq)} frames from a {kind} stream")
+    print(f"{args.output}: {len(seq)} frames decoded from {_STREAM_KINDS.get(kind, kind)}")
     return 0

@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from mpeg4fa.cli._common import drop_other_remedy
 from mpeg4fa.errors import Mpeg4faError
 from mpeg4fa.fap.codecs import decode_any
 
@@ -52,7 +53,8 @@ def run(args: argparse.Namespace) -> int:
             raise Mpeg4faError("--epf needs --mode arith")
         data = encode_with_epf(read_epf(args.epf), seq)
     elif args.mode == "raw":
-        data = encode_raw(seq, drop_other=args.drop_other)
+        with drop_other_remedy():
+            data = encode_raw(seq, drop_other=args.drop_other)
     elif args.mode == "dct":
         from mpeg4fa.fap.dct_coder import DctEncoderOptions, encode_dct_fba
 

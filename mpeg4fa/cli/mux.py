@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from mpeg4fa.cli._common import drop_other_remedy
 from mpeg4fa.container.asf.mux import write_asf
 from mpeg4fa.container.payloads import PACKETISED_FAP_CODECS, fap_track, head_assets
 from mpeg4fa.container.talk import Talk
@@ -30,6 +31,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-silence", action="store_true",
                    help="send every speech frame (no SID/dropped frames in pauses)")
     p.add_argument("--fap-codec", choices=PACKETISED_FAP_CODECS, default="arith")
+    p.add_argument("--drop-other", action="store_true",
+                   help="raw: drop FAPs the raw stream cannot carry instead of failing")
     p.add_argument("--head", help="head model (.ply/.obj/.glb with its .json); default: "
                                   "the embedded default head")
     p.add_argument("--title", default="")
@@ -44,7 +47,9 @@ def build_talk(args: argparse.Namespace) -> Talk:
         speech = encode_speech_file(args.speech, args.speech_codec,
                                     bitrate=args.speech_bitrate, silence=not args.no_silence)
     head = load_head(args.head) if args.head else default_head()
-    return Talk(speech, fap_track(seq, args.fap_codec), head_assets(head),
+    with drop_other_remedy():
+        faps = fap_track(seq, args.fap_codec, args.drop_other)
+    return Talk(speech, faps, head_assets(head),
                 args.title or Path(args.faps).stem)
 
 

@@ -31,15 +31,16 @@ class PayloadError(Mpeg4faError, ValueError):
     """A FAP track or head asset cannot be built or rebuilt."""
 
 
-def fap_track(seq: FapSequence, codec: str = "arith") -> FapTrack:
+def fap_track(seq: FapSequence, codec: str = "arith", drop_other: bool = False) -> FapTrack:
     """Encode ``seq`` as one access unit per frame: FBA arithmetic or DCT packets (config =
-    the 5-byte decoder configuration) or raw FAP packets (config = the 16-byte raw header)."""
+    the 5-byte decoder configuration) or raw FAP packets (config = the 16-byte raw header;
+    ``drop_other`` drops the FAPs it cannot carry instead of failing)."""
     if codec == "arith":
         config, packets = encode_fba_packets(seq)
     elif codec == "dct":
         config, packets = encode_dct_fba_packets(seq)
     elif codec == "raw":
-        config, packets = encode_raw_frames(seq)
+        config, packets = encode_raw_frames(seq, drop_other)
     else:
         raise PayloadError(f"FAP codec {codec!r} cannot be packetised per frame; use one of "
                            f"{PACKETISED_FAP_CODECS}")

@@ -69,6 +69,16 @@ class RawHeader:
         return cls(rate / 1000.0, count, bool(flags & FLAG_FRAME_NUMBERS))
 
 
+class RawFapsError(FapRangeError):
+    """A sequence to encode as a raw stream animates a FAP the raw stream cannot carry;
+    ``remedy`` says how to drop them (the command line names its own option)."""
+
+    def __init__(self, frame: int, fap: int,
+                 remedy: str = "drop_other=True drops the others") -> None:
+        super().__init__(f"the raw stream carries only FAPs 1, 2, 19-22 and 48-50; {remedy}",
+                         frame=frame, fap=fap)
+
+
 def _check_carried(seq: FapSequence, drop_other: bool) -> None:
     other = np.ones(NUM_FAPS, dtype=bool)
     other[np.array(RAW_FAPS) - 1] = False
@@ -76,8 +86,7 @@ def _check_carried(seq: FapSequence, drop_other: bool) -> None:
     if extra.any() and not drop_other:
         frame, k = map(int, np.argwhere(extra)[0])
         fap = int(np.flatnonzero(other)[k]) + 1
-        raise FapRangeError("the raw stream carries only FAPs 1, 2, 19-22 and 48-50 "
-                            "(pass drop_other=True to drop the others)", frame=frame, fap=fap)
+        raise RawFapsError(frame, fap)
 
 
 def _frame_words(seq: FapSequence) -> np.ndarray:

@@ -23,12 +23,17 @@ def load_audio(path: str | Path, sample_rate: int = 16000, mono: bool = True) ->
     layout = "mono" if mono else None
     try:
         container = av.open(path)
+    except av.error.InvalidDataError:
+        raise AudioError("not an audio file (FFmpeg recognises no audio or video format "
+                         "in it)", path=path) from None
     except (av.error.FFmpegError, UnicodeDecodeError) as exc:
-        raise AudioError(f"cannot open audio: {exc}", path=path) from None
+        raise AudioError(f"cannot open audio: {getattr(exc, 'strerror', None) or exc}",
+                         path=path) from None
     with container:
         streams = container.streams.audio
         if not streams:
-            raise AudioError("no audio stream", path=path)
+            raise AudioError(f"not an audio file: it holds no audio stream (format "
+                             f"{container.format.name})", path=path)
         stream = streams[0]
         resampler = av.AudioResampler(format="flt", layout=layout or stream.layout.name,
                                       rate=sample_rate)
@@ -40,7 +45,8 @@ def load_audio(path: str | Path, sample_rate: int = 16000, mono: bool = True) ->
             for out in resampler.resample(None):
                 chunks.append(out.to_ndarray())
         except av.error.FFmpegError as exc:
-            raise AudioError(f"cannot decode audio: {exc}", path=path) from None
+            raise AudioError(f"cannot decode audio: {exc.strerror or exc}", path=path) \
+                from None
     if not chunks:
         channels = 1 if mono else stream.channels
         data = np.zeros((channels, 0), dtype=np.float32)
