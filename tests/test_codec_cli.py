@@ -70,7 +70,7 @@ def test_inspect_fba_json(tmp_path, capsys):
     assert info["format"] == "fba" and info["frame_count"] == 50
     assert info["frame_rate"] == 25.0 and info["duration"] == 2.0
     assert info["bytes"] == (tmp_path / "s.fba").stat().st_size
-    assert info["bitrate"] == 8 * info["bytes"] / 2.0 / 1000
+    assert info["bitrate"] == 8 * info["bytes"] / 2.0  # bit/s
     f0, f1 = info["frames"][0], info["frames"][1]
     assert (f0["type"], f1["type"], f0["paramset"]) == ("I", "P", 1)
     assert f0["mask"] == [1, 2, 19, 20, 21, 22, 48, 49, 50] and f1["pts"] == 0.04
@@ -83,4 +83,4 @@ def test_inspect_raw(tmp_path, capsys):
     capsys.readouterr()
     assert main(["inspect", str(tmp_path / "s.raw"), "--json"]) == 0
     info = json.loads(capsys.readouterr().out)
-    assert info["format"] == "raw-fap" and abs(info["bitrate"] - 8.64) < 1e-9
+    assert info["format"] == "raw-fap" and abs(info["bitrate"] - 8640) < 1e-6

@@ -11,7 +11,6 @@ import argparse
 import sys
 from pathlib import Path
 
-
 #: How the summary line names what was decoded (the kinds of ``detect_fap_stream``).
 _STREAM_KINDS = {"arith": "an FBA stream (arithmetic coding)", "dct": "an FBA stream (DCT)",
                  "raw": "a raw FAP stream", "fap": "an ASCII .fap file"}

@@ -453,7 +453,9 @@ def describe_fba(result: FbaDecodeResult, nbytes: int, show_frames: bool) -> dic
     coding = sorted({face_coder(h.coding_type).name for h in result.intra_headers})
     info = {"format": "fba", "coding": "+".join(coding), "frame_rate": result.frame_rate,
             "frame_count": len(result), "duration": result.duration,
-            "bitrate": result.bitrate, "bytes": nbytes,
+            # bit/s, as every prober reports it (ffprobe's unit)
+            "bitrate": result.total_bits / result.duration if result.duration else 0.0,
+            "bytes": nbytes,
             "intra_frames": int(result.is_intra.sum()),
             "plane_start_codes": int(result.start_code.sum()),
             "faps": result.sequence.faps_used()}

@@ -193,7 +193,7 @@ def _probe(path: str, show_frames: bool) -> dict:
     duration = seq.duration
     info = {"format": "raw-fap", "filename": path, "frame_rate": seq.frame_rate,
             "frame_count": len(seq), "duration": duration,
-            "bitrate": 8 * (len(data) - HEADER.size) / duration / 1000.0 if duration else 0.0,
+            "bitrate": 8 * (len(data) - HEADER.size) / duration if duration else 0.0,  # bit/s
             "bytes": len(data), "faps": list(RAW_FAPS)}
     if show_frames:
         header = RawHeader.parse(data)
