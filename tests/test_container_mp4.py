@@ -20,7 +20,7 @@ from mpeg4fa.container.mp4.file import parse_mp4, read_mp4, write_mp4
 from mpeg4fa.container.mp4.talk import read_talk_mp4
 from mpeg4fa.container.payloads import fap_stream_bytes, fap_track
 from mpeg4fa.fap.fapfile import read_fap
-from mpeg4fa.fap.fba_decoder import decode_fba
+from mpeg4fa.fap.fba.decoder import decode_fba
 from mpeg4fa.speech.audio import save_wav
 from mpeg4fa.speech.silence import speech_like_signal
 

@@ -10,7 +10,7 @@ import pytest
 
 from mpeg4fa.cli import main
 from mpeg4fa.container.files import read_talk
-from mpeg4fa.container.payloads import fap_sequence
+from mpeg4fa.container.payloads import fap_sequence, fap_stream_bytes
 from mpeg4fa.pipeline import TalkError, demo_speech, paper_faps, talk
 from mpeg4fa.speech.audio import load_audio, save_wav
 
@@ -61,9 +61,13 @@ def test_rates_and_sizes_beat_the_paper(result):
 
 
 def test_mp4_plays_with_speech_and_moving_lips(result, clip):
+    from mpeg4fa.container.mp4.talk import read_talk_mp4
+
+    carried = read_talk_mp4(clip.parent / "t.mp4")  # the FBA stream as its own track
+    assert carried.fba_bytes() == fap_stream_bytes(result.container.faps)
     with av.open(str(clip.parent / "t.mp4")) as container:
         video, audio = container.streams.video[0], container.streams.audio[0]
-        assert (video.codec_context.name, audio.codec_context.name) == ("h264", "aac")
+        assert (video.codec_context.name, audio.codec_context.name) == ("h264", "opus")
         audio_seconds = float(audio.duration * audio.time_base)
         frames = [f.to_ndarray(format="rgb24") for f in container.decode(video)]
     assert len(frames) == len(result.sequence)

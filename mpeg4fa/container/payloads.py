@@ -12,9 +12,9 @@ from PIL import Image
 from mpeg4fa.container.talk import FapTrack, FapUnit, HeadAssets
 from mpeg4fa.errors import Mpeg4faError
 from mpeg4fa.fap.codecs import decode_any
-from mpeg4fa.fap.dct_coder import encode_dct_fba_packets
-from mpeg4fa.fap.fba_encoder import encode_fba_packets
-from mpeg4fa.fap.fba_syntax import FBA_OBJECT_END_CODE
+from mpeg4fa.fap.dct.coder import encode_dct_fba_packets
+from mpeg4fa.fap.fba.encoder import encode_fba_packets
+from mpeg4fa.fap.fba.syntax import FBA_OBJECT_END_CODE
 from mpeg4fa.fap.raw import encode_raw_frames
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fdp.head_model import HeadModel
@@ -31,15 +31,16 @@ class PayloadError(Mpeg4faError, ValueError):
     """A FAP track or head asset cannot be built or rebuilt."""
 
 
-def fap_track(seq: FapSequence, codec: str = "arith") -> FapTrack:
+def fap_track(seq: FapSequence, codec: str = "arith", drop_other: bool = False) -> FapTrack:
     """Encode ``seq`` as one access unit per frame: FBA arithmetic or DCT packets (config =
-    the 5-byte decoder configuration) or raw FAP packets (config = the 16-byte raw header)."""
+    the 5-byte decoder configuration) or raw FAP packets (config = the 16-byte raw header;
+    ``drop_other`` drops the FAPs it cannot carry instead of failing)."""
     if codec == "arith":
         config, packets = encode_fba_packets(seq)
     elif codec == "dct":
         config, packets = encode_dct_fba_packets(seq)
     elif codec == "raw":
-        config, packets = encode_raw_frames(seq)
+        config, packets = encode_raw_frames(seq, drop_other)
     else:
         raise PayloadError(f"FAP codec {codec!r} cannot be packetised per frame; use one of "
                            f"{PACKETISED_FAP_CODECS}")

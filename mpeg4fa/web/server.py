@@ -5,7 +5,7 @@ Routes (the HTTP API is described in ``docs/web.md``):
 * ``GET /`` — the player page; ``GET /static/...`` — its JavaScript modules (package data);
 * ``GET /api/fap-tables`` — the FAP tables (QP, default ranges, groups) the JavaScript FBA
   decoder uses, and those of its DCT face coder (Huffman code lengths, integer inverse
-  basis), so they exist once, in :mod:`mpeg4fa.fap.tables` and :mod:`mpeg4fa.fap.dct_tables`;
+  basis), so they exist once, in :mod:`mpeg4fa.fap.tables` and :mod:`mpeg4fa.fap.dct.tables`;
 * ``GET /api/talks`` — JSON index of the talks (name, URL, size, and what
   ``mpeg4fa inspect`` knows about each: duration, streams, header size);
 * ``GET /api/rig/NAME.vrt`` — the animation rig of the talk's head (:mod:`mpeg4fa.web.rig`),
@@ -31,6 +31,7 @@ reader.
 from __future__ import annotations
 
 import asyncio
+import errno
 import io
 import logging
 import os
@@ -59,7 +60,8 @@ VRT_MEDIA_TYPE = "application/x-mpeg4fa-vrt"
 
 
 class ServeError(Mpeg4faError):
-    """The served path is unusable (missing, not a directory or .vrt file)."""
+    """The served path is unusable (missing, not a directory or .vrt file), or the server
+    cannot listen where it was asked to."""
 
 
 @dataclass(frozen=True)
@@ -303,11 +305,12 @@ async def _player_page(request: web.Request) -> web.FileResponse:
 
 def dct_tables() -> dict:
     """What the JavaScript DCT face coder (``dct.js``, ``coding_type`` 1) needs: the canonical
-    Huffman codes as symbols and code lengths (:mod:`mpeg4fa.fap.dct_tables`; AC pairs as
-    ``[run, level]``), the normative inverse's integer basis (:mod:`mpeg4fa.fap.dct_transform`)
+    Huffman codes as symbols and code lengths (:mod:`mpeg4fa.fap.dct.tables`; AC pairs as
+    ``[run, level]``), the normative inverse's integer basis (:mod:`mpeg4fa.fap.dct.transform`)
     and the value limits of the reconstruction (``docs/formats/fap-dct.md`` §3, §7)."""
-    from mpeg4fa.fap import dct_tables as t
-    from mpeg4fa.fap import dct_transform, tables
+    from mpeg4fa.fap import tables
+    from mpeg4fa.fap.dct import tables as t
+    from mpeg4fa.fap.dct import transform as dct_transform
     from mpeg4fa.fap.sequence import CODABLE_MAX
 
     def code(table) -> dict:
@@ -468,13 +471,22 @@ def handler_args(limits: Limits) -> dict:
 async def start(path: str | Path, host: str = "127.0.0.1", port: int = 8000,
                 limits: Limits | None = None) -> web.AppRunner:
     """Start serving in the running event loop; returns the runner (``await runner.cleanup()``)."""
+    if not 0 <= port <= 65535:
+        raise ServeError(f"port {port}: TCP ports lie in 0..65535 (0 = any free port)")
     limits = limits or Limits()
     app = make_app(path, limits)
     runner = web.AppRunner(app, **handler_args(limits),
                            access_log_format='%a "%r" %s %b bytes %Tf s "%{User-Agent}i"')
     await runner.setup()
     site = web.TCPSite(runner, host, port, backlog=limits.max_requests)
-    await site.start()
+    try:
+        await site.start()
+    except OSError as exc:  # port in use, no such address, not allowed (< 1024)
+        await runner.cleanup()
+        why = exc.strerror or str(exc)
+        if exc.errno == errno.EADDRINUSE:
+            why = "address already in use (another server? try --port 0 for any free port)"
+        raise ServeError(f"cannot listen on {host}:{port}: {why}") from None
     return runner
 
 

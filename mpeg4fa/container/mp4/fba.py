@@ -30,7 +30,7 @@ from mpeg4fa.container.mp4 import descriptors as d
 from mpeg4fa.container.mp4.boxes import Mp4Error
 from mpeg4fa.container.mp4.file import MOVIE_TIMESCALE
 from mpeg4fa.container.mp4.tracks import Mp4Track, Sample
-from mpeg4fa.fap.fba_syntax import (
+from mpeg4fa.fap.fba.syntax import (
     FBA_OBJECT_END_CODE,
     FBA_OBJECT_PLANE_START_CODE,
     FBA_OBJECT_PLANE_START_CODE_OLD,
@@ -97,8 +97,8 @@ class FbaCut:
 
 def cut_fba(data: bytes, path: str | None = None) -> tuple[bytes, list[FbaCut], float]:
     """Configuration, samples and frame rate of the ``.fba`` stream ``data``."""
-    from mpeg4fa.fap.fba_decoder import decode_fba
-    from mpeg4fa.fap.fba_syntax import FbaStreamError
+    from mpeg4fa.fap.fba.decoder import decode_fba
+    from mpeg4fa.fap.fba.syntax import FbaStreamError
 
     try:
         result = decode_fba(data)
