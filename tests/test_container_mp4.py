@@ -277,3 +277,37 @@ def test_fap_only_talk_mp4_mux_with_video(inputs, tmp_path):
     talk = read_talk_mp4(out)
     assert talk.fba_bytes() == data
     assert len(talk.video.samples) == len(decode_fba(data))
+
+
+def test_serve_plays_an_mp4_talk(muxed, tmp_path):
+    """``mpeg4fa serve`` lists an MP4 talk and sends the player its FBA track and speech as
+    a VRT stream (with the default head's rig)."""
+    import asyncio
+
+    from aiohttp.test_utils import TestClient, TestServer
+
+    from mpeg4fa.container.vrt import read_vrt
+    from mpeg4fa.web.server import make_app
+
+    path, fba = muxed["ours_opus"]
+    root = tmp_path / "talks"
+    root.mkdir()
+    (root / "t.mp4").write_bytes(path.read_bytes())
+
+    async def go():
+        async with TestClient(TestServer(make_app(root))) as client:
+            index = await (await client.get("/api/talks")).json()
+            assert [t["name"] for t in index["talks"]] == ["t.mp4"]
+            assert {s["type"] for s in index["talks"][0]["streams"]} == {"audio", "fba"}
+            r = await client.get("/talks/t.mp4")
+            assert r.status == 200
+            body = await r.read()
+            rig = await client.get("/api/rig/t.mp4")
+            assert rig.status == 200 and "controls" in await rig.json()
+            return body
+
+    talk = read_vrt(asyncio.run(go())).talk
+    samples = read_talk_mp4(path).fba.samples
+    assert [u.data for u in talk.faps.units[:-1]] == [s.data for s in samples[:-1]]
+    assert talk.speech.codec == "opus" and abs(talk.speech.duration - SPEECH_SECONDS) < 0.15
+    assert talk.head is not None and talk.head.texture

@@ -1,4 +1,5 @@
-"""``mpeg4fa serve``: an aiohttp server for .vrt talks, their index and the browser player.
+"""``mpeg4fa serve``: an aiohttp server for .vrt (and .mp4) talks, their index and the browser
+player.
 
 Routes (the HTTP API is described in ``docs/web.md``):
 
@@ -13,7 +14,9 @@ Routes (the HTTP API is described in ``docs/web.md``):
 * ``GET /talks/NAME.vrt`` — the talk's bytes (``?speech=opus``: with G.723.1 speech
   transcoded to Opus, which browsers can decode): without ``Range`` as a chunked stream written
   as it is read (a browser starts playing after the header packets), with a single
-  ``Range: bytes=...`` as ``206 Partial Content``.
+  ``Range: bytes=...`` as ``206 Partial Content``. An ``.mp4`` talk is served as the VRT
+  stream of its FBA track and speech (:func:`mpeg4fa.container.mp4.talk.as_talk`: Opus
+  speech, the default head), built once and kept in memory like the Opus versions.
 
 Why aiohttp: it is one well-kept library that gives both the asyncio HTTP/1.1 server
 (chunked transfer, keep-alive with an idle timeout, header-size limits) and the client the
@@ -22,7 +25,8 @@ ASGI layer for the same features.
 
 Safety: the served root is fixed at start; a request names a talk by a relative path that is
 resolved and must stay under the root (``..``, absolute paths, NUL bytes and symlinks leading
-out are refused with 404, logged as a warning); only regular ``.vrt`` files are served;
+out are refused with 404, logged as a warning); only regular ``.vrt``/``.mp4`` files are
+served;
 only ``GET``/``HEAD`` are accepted and request bodies are refused. Limits (:class:`Limits`):
 concurrent requests, request line/header size, idle time of a connection and of a stalled
 reader.
@@ -56,6 +60,8 @@ log = logging.getLogger("mpeg4fa.web")
 
 STATIC_DIR = Path(__file__).resolve().parent / "static"
 TALK_SUFFIX = ".vrt"
+#: Talk files served: VRT as they are, MP4 muxed into VRT (see the module docstring).
+TALK_SUFFIXES = (TALK_SUFFIX, ".mp4")
 VRT_MEDIA_TYPE = "application/x-mpeg4fa-vrt"
 
 
@@ -142,10 +148,11 @@ class TalkLibrary:
         resolved = path.resolve()
         if resolved.is_dir():
             self.root, self.only = resolved, None
-        elif resolved.is_file() and resolved.suffix == TALK_SUFFIX:
+        elif resolved.is_file() and resolved.suffix in TALK_SUFFIXES:
             self.root, self.only = resolved.parent, resolved.name
         else:
-            raise ServeError(f"{path}: neither a directory nor a {TALK_SUFFIX} file")
+            raise ServeError(f"{path}: neither a directory nor a {' or '.join(TALK_SUFFIXES)} "
+                             "file")
         self._probe_cache: dict[str, tuple[tuple[int, int], dict]] = {}
         self._rig_cache: dict[str, tuple[tuple[int, int], dict]] = {}
         self._opus_cache: OrderedDict[str, tuple[tuple[int, int], bytes | None]] = \
@@ -159,7 +166,7 @@ class TalkLibrary:
         for dirpath, dirnames, filenames in os.walk(self.root):
             dirnames[:] = sorted(d for d in dirnames if not d.startswith("."))
             for name in filenames:
-                if name.endswith(TALK_SUFFIX) and not name.startswith("."):
+                if name.endswith(TALK_SUFFIXES) and not name.startswith("."):
                     full = Path(dirpath) / name
                     if self._inside(full):
                         out.append(full.relative_to(self.root).as_posix())
@@ -179,7 +186,7 @@ class TalkLibrary:
         parts = name.split("/")
         if any(p in ("", ".", "..") or p.startswith(".") for p in parts):
             return None
-        if not name.endswith(TALK_SUFFIX):
+        if not name.endswith(TALK_SUFFIXES):
             return None
         if self.only is not None and name != self.only:
             return None
@@ -207,9 +214,10 @@ class TalkLibrary:
         for field in ("format", "duration", "header_bytes", "bit_rate"):
             if field in info:
                 entry[field] = info[field]
-        if "streams" in info:
+        streams = info.get("streams", info.get("tracks"))  # VRT streams, MP4 tracks
+        if streams:
             entry["streams"] = [{k: s[k] for k in ("type", "codec", "bitrate") if k in s}
-                                for s in info["streams"]]
+                                for s in streams]
         return entry
 
 
@@ -222,21 +230,31 @@ class TalkLibrary:
         key = self._key(name)
         cached = self._rig_cache.get(name)
         if cached is None or cached[0] != key:
-            cached = (key, animation_rig(talk_head(self.root / name)))
+            vrt = self.vrt_version(name) if name.endswith(".mp4") else None
+            cached = (key, animation_rig(talk_head(self.root / name, vrt)))
             self._rig_cache[name] = cached
         return cached[1]
 
     def opus_version(self, name: str) -> bytes | None:
         """The talk with its G.723.1 speech transcoded to Opus (None if it has no G.723.1
-        speech). The last :data:`OPUS_CACHE_TALKS` results are kept in memory."""
+        speech; an MP4 talk: its VRT version). The last :data:`OPUS_CACHE_TALKS` results
+        are kept in memory."""
+        if name.endswith(".mp4"):
+            return self.vrt_version(name)
+        return self._cached(name, transcode_to_opus, "G.723.1 speech transcoded to Opus")
+
+    def vrt_version(self, name: str) -> bytes:
+        """The VRT stream of the MP4 talk ``name`` (kept like the Opus versions)."""
+        return self._cached(name, mp4_to_vrt, "MP4 muxed into VRT (speech coded as Opus)")
+
+    def _cached(self, name: str, make, what: str) -> bytes | None:
         key = self._key(name)
         cached = self._opus_cache.get(name)
         if cached is None or cached[0] != key:
             started = time.monotonic()
-            cached = (key, transcode_to_opus(self.root / name))
+            cached = (key, make(self.root / name))
             if cached[1] is not None:
-                log.info("%s: G.723.1 speech transcoded to Opus in %.2f s", name,
-                         time.monotonic() - started)
+                log.info("%s: %s in %.2f s", name, what, time.monotonic() - started)
             self._opus_cache[name] = cached
             while len(self._opus_cache) > OPUS_CACHE_TALKS:
                 self._opus_cache.popitem(last=False)
@@ -248,9 +266,10 @@ class TalkLibrary:
 OPUS_CACHE_TALKS = 8
 
 
-def talk_head(path: Path) -> HeadModel:
-    """The head model carried in the header of the VRT talk at ``path`` (texture, alpha)."""
-    for event in iter_vrt(path):
+def talk_head(path: Path, data: bytes | None = None) -> HeadModel:
+    """The head model carried in the header of the VRT talk at ``path`` (texture, alpha),
+    or in the VRT stream ``data`` made from it."""
+    for event in iter_vrt(path if data is None else io.BytesIO(data)):
         if isinstance(event, HeaderEvent):
             assets = event.head
             if assets is None:
@@ -270,6 +289,13 @@ def transcode_to_opus(path: Path) -> bytes | None:
     pcm = decode_speech(talk.speech)
     talk.speech = encode_speech(pcm, talk.speech.sample_rate, "opus")
     return mux_vrt(talk)
+
+
+def mp4_to_vrt(path: Path) -> bytes:
+    """The MP4 talk at ``path`` as a VRT stream for the player."""
+    from mpeg4fa.container.mp4.talk import as_talk
+
+    return mux_vrt(as_talk(path))
 
 
 LIBRARY = web.AppKey("library", TalkLibrary)
@@ -353,7 +379,7 @@ async def _talk_index(request: web.Request) -> web.Response:
 
 
 def _not_found(request: web.Request, name: str) -> web.HTTPNotFound:
-    log.warning("%s: refused talk path %r (not a .vrt file under the served root)",
+    log.warning("%s: refused talk path %r (not a .vrt/.mp4 file under the served root)",
                 request.remote, name)
     return web.HTTPNotFound(text="no such talk\n")
 
@@ -382,7 +408,7 @@ async def _talk(request: web.Request) -> web.StreamResponse:
     if path is None:
         raise _not_found(request, name)
     body: bytes | None = None
-    if request.query.get("speech") == "opus":
+    if request.query.get("speech") == "opus" or name.endswith(".mp4"):
         loop = asyncio.get_running_loop()
         try:
             body = await loop.run_in_executor(None, library.opus_version, name)

@@ -54,7 +54,8 @@ FBA_HANDLER = b"gesm"
 HANDLER_NAME = b"MPEG-4 FBA (face animation)\0"
 _PLANE_CODES = tuple(struct.pack(">I", c) for c in (FBA_OBJECT_PLANE_START_CODE,
                                                    FBA_OBJECT_PLANE_START_CODE_OLD))
-_END_CODE = struct.pack(">I", FBA_OBJECT_END_CODE)
+#: The FBA stream's end code (visual_object_sequence_end_code) as bytes.
+END_CODE = struct.pack(">I", FBA_OBJECT_END_CODE)
 
 
 def decoder_specific_info(config: bytes, profile: int = SIMPLE_FACE_ANIMATION_L1) -> bytes:

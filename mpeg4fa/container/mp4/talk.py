@@ -17,6 +17,7 @@ import numpy as np
 
 from mpeg4fa.container.mp4.boxes import Mp4Error
 from mpeg4fa.container.mp4.fba import (
+    END_CODE,
     SIMPLE_FACE_ANIMATION_L1,
     fba_es_descriptor,
     fba_stream,
@@ -24,6 +25,7 @@ from mpeg4fa.container.mp4.fba import (
 )
 from mpeg4fa.container.mp4.file import Mp4File, parse_mp4, write_mp4
 from mpeg4fa.container.mp4.tracks import Mp4Track
+from mpeg4fa.container.talk import FapTrack, FapUnit, Talk
 
 #: Speech codecs of the MP4 speech track, with PyAV's encoder names.
 MP4_SPEECH_CODECS: dict[str, str] = {"opus": "libopus", "aac": "aac"}
@@ -160,3 +162,34 @@ def render_video(seq, head, size: int, background: np.ndarray | None = None,
                 if progress is not None:
                     progress("render", i + 1, len(seq))
         return video_tracks(path)
+
+
+def as_talk(path: str | Path) -> Talk:
+    """The MP4 talk at ``path`` as the containers' :class:`~mpeg4fa.container.talk.Talk`
+    (what ``mpeg4fa serve`` muxes into VRT for the browser player): the FBA samples as FAP
+    units, the speech decoded and coded as Opus (the player's speech codec), and the
+    default head (an MP4 carries none)."""
+    from mpeg4fa.container.mp4.fba import cut_fba
+    from mpeg4fa.container.payloads import fap_track, head_assets
+    from mpeg4fa.fap.codecs import decode_any, detect_fap_stream
+    from mpeg4fa.fdp.head_model import default_head
+    from mpeg4fa.speech.codecs import encode_speech
+
+    mp4 = read_talk_mp4(path)
+    data = mp4.fba_bytes()
+    config, cuts, rate = cut_fba(data, str(path))
+    seq = decode_any(data)
+    codec = detect_fap_stream(data)
+    if len(cuts) == len(seq):  # one sample per frame: carried as they are
+        units = [FapUnit(c.frame, data[c.start:c.end]) for c in cuts]
+        end = units[-1].data
+        if end.endswith(END_CODE):
+            units[-1] = FapUnit(units[-1].index, end[:-len(END_CODE)])
+        faps = FapTrack(codec, rate, units, config)
+    else:  # planes without start codes between them: one unit per frame needs re-coding
+        faps = fap_track(seq, codec)
+    speech = None
+    if mp4.speech is not None:
+        samples, sr = mp4.speech_samples()
+        speech = encode_speech(samples, sr, "opus") if len(samples) else None
+    return Talk(speech, faps, head_assets(default_head()), Path(path).stem)
