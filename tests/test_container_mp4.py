@@ -3,6 +3,7 @@ reader and by real readers (ffprobe, ffmpeg, MediaInfo's box trace)."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import re
 import shutil
@@ -195,7 +196,7 @@ def test_decode_and_render_accept_mp4(muxed, tmp_path):
     assert len(next(t for t in video.tracks if t.handler == b"vide").samples) == len(expected)
 
 
-def test_foreign_and_damaged_mp4(inputs, tmp_path, capsys):
+def test_foreign_and_damaged_mp4(muxed, tmp_path, capsys):
     foreign = tmp_path / "h264.mp4"
     made = run(tool("ffmpeg"), "-v", "error", "-f", "lavfi", "-i",
                "testsrc=size=64x64:rate=10:duration=1", "-c:v", "libx264", "-pix_fmt",
@@ -211,7 +212,7 @@ def test_foreign_and_damaged_mp4(inputs, tmp_path, capsys):
         assert main(cmd) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and "no FBA track" in err[0]
-    data = (inputs["dir"] / "ours_opus.mp4").read_bytes()
+    data = muxed["ours_opus"][0].read_bytes()
     for cut in (7, 100, len(data) // 2, len(data) - 3):
         bad = tmp_path / f"cut{cut}.mp4"
         bad.write_bytes(data[:cut])
@@ -311,3 +312,50 @@ def test_serve_plays_an_mp4_talk(muxed, tmp_path):
     assert [u.data for u in talk.faps.units[:-1]] == [s.data for s in samples[:-1]]
     assert talk.speech.codec == "opus" and abs(talk.speech.duration - SPEECH_SECONDS) < 0.15
     assert talk.head is not None and talk.head.texture
+
+
+def _mutations(data: bytes, seed: int, count: int):
+    """Seeded damaged copies of ``data``: cuts, random bytes, and 32-bit sizes/counts
+    overwritten at box headers and table entries (where a parser trusts numbers)."""
+    import random
+
+    rng = random.Random(seed)
+    fields = [o for o, _ in _our_boxes(data)]
+    fields += [o + 12 for o, k in _our_boxes(data) if k in (b"stts", b"stsc", b"stco", b"stss",
+                                                            b"stsd", b"dref", b"elst")]
+    fields += [o + 16 for o, k in _our_boxes(data) if k in (b"stsz", b"stz2")]
+    values = (0, 1, 7, 8, 0xFF, 0xFFFF, 0x7FFFFFFF, 0xFFFFFFFF)
+    for _ in range(count):
+        bad = bytearray(data)
+        kind = rng.randrange(3)
+        if kind == 0:
+            bad = bad[:rng.randrange(len(bad))]
+        elif kind == 1:
+            for _ in range(rng.randrange(1, 8)):
+                bad[rng.randrange(len(bad))] = rng.randrange(256)
+        else:
+            pos = rng.choice(fields)
+            bad[pos:pos + 4] = struct.pack(">I", rng.choice(values))
+        yield bytes(bad)
+
+
+def test_damaged_mp4s_give_one_line_errors(muxed, tmp_path, capsys):
+    """No damaged MP4 makes a command raise, hang or print more than one error line."""
+    path, _ = muxed["ours_opus"]
+    bad = tmp_path / "bad.mp4"
+    outcomes = {0: 0, 2: 0}
+    for i, data in enumerate(_mutations(path.read_bytes(), 18, 300)):
+        bad.write_bytes(data)
+        with contextlib.suppress(Mp4Error):
+            parse_mp4(data)
+        cmds = [["inspect", str(bad), "--json"], ["decode", str(bad), "-o", str(tmp_path / "x")]]
+        if i % 10 == 0:
+            cmds.append(["demux", str(bad), "-o", str(tmp_path / "d")])
+        for cmd in cmds:
+            code = main(cmd)
+            err = capsys.readouterr().err.strip().splitlines()
+            assert code in (0, 2), (i, cmd)
+            outcomes[code] += 1
+            if code == 2:
+                assert len(err) == 1 and err[0].startswith(f"mpeg4fa {cmd[0]}: error: "), err
+    assert outcomes[2] > 100  # most damage is found, not silently read

@@ -28,11 +28,13 @@ class Mp4Error(FileFormatError):
 
 class Reader:
     """Bounds-checked big-endian reads from ``data[pos:end]``; errors name the file offset
-    ``base + pos``."""
+    ``base + pos``. ``file_size`` is the whole file's (what any count of samples is bounded
+    by)."""
 
     def __init__(self, data: bytes, base: int = 0, path: str | None = None,
-                 depth: int = 0) -> None:
+                 depth: int = 0, file_size: int | None = None) -> None:
         self.data, self.pos, self.base, self.path, self.depth = data, 0, base, path, depth
+        self.file_size = len(data) if file_size is None else file_size
 
     def fail(self, message: str) -> Mp4Error:
         return Mp4Error(message, path=self.path, offset=self.base + self.pos)
@@ -79,7 +81,7 @@ class Reader:
         if self.depth + 1 > MAX_DEPTH:
             self.pos = start
             raise self.fail(f"boxes nested deeper than {MAX_DEPTH}")
-        return Reader(data, self.base + start, self.path, self.depth + 1)
+        return Reader(data, self.base + start, self.path, self.depth + 1, self.file_size)
 
 
 BOXES: dict[bytes, type[Box]] = {}
@@ -642,9 +644,11 @@ class SampleSize(FullBox):
         size = r.u32()
         if size:
             n = r.u32()
-            # A constant size costs no table: bound the count by what a file could hold.
-            if n * size > (1 << 40):
-                raise r.fail(f"{n} samples of {size} bytes")
+            # A constant size costs no table: the samples must fit in the file.
+            if n * size > r.file_size:
+                r.pos -= 4
+                raise r.fail(f"{n} samples of {size} bytes do not fit in a file of "
+                             f"{r.file_size} bytes")
             return cls(v, f, [size] * n)
         n = r.count(4)
         return cls(v, f, list(struct.unpack(f">{n}I", r.take(4 * n))))
