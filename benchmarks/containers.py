@@ -232,6 +232,15 @@ def main() -> None:
         "sample (ftyp, moov with the sample tables, mdat header) over the sample bytes; "
         "first frame = moov and the first chunk of each track through the link. Target "
         "for a FAP-only MP4 of a 30 s talk: ≤ 8 kbit/s with every box.")
+    mp4 = next(r for r in results if r["container"] == "mp4" and r["faps"] == "visemes+jaw")
+    others = ", ".join(f"{r['container']} {100 * r['overhead']:.1f} %" for r in results[:3])
+    md += (f"\n\nVerdict: the FAP-only MP4 of the 30 s talk is {mp4['total_kbps']:.2f} kbit/s "
+           f"with every box ({'meets' if mp4['total_kbps'] <= TARGETS['total_kbps'] else 'misses'}"
+           f" the ≤ {TARGETS['total_kbps']:g} kbit/s target); its boxes are "
+           f"{100 * mp4['overhead']:.1f} % of the samples ({others} for VRT/ASF framing). "
+           "The MP4's FAP samples keep their 4-byte plane start code (part of the 14496-2 "
+           "access unit), which VRT and ASF leave out: 0.8 kbit/s at 25 fps of the MP4's "
+           "FAP figure.")
     update_section("containers", md)
 
 

@@ -55,14 +55,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def _speech_codec(args: argparse.Namespace, allowed: tuple[str, ...], where: str) -> str:
+    """``--speech-codec``, or the first of ``allowed`` (the container's default)."""
+    codec = args.speech_codec or allowed[0]
+    if codec not in allowed:
+        raise MuxError(f"{where} carries speech as {' or '.join(allowed)}, not {codec!r}")
+    return codec
+
+
 def build_talk(args: argparse.Namespace) -> Talk:
     seq: FapSequence = decode_any(Path(args.faps).read_bytes())
     speech = None
     if args.speech:
-        codec = args.speech_codec or "g723_1"
-        if codec not in SPEECH_CODECS:
-            raise MuxError(f"speech codec {codec!r} is for .mp4 only; .vrt/.asf take "
-                           f"{', '.join(SPEECH_CODECS)}")
+        codec = _speech_codec(args, SPEECH_CODECS, ".vrt/.asf")
         speech = encode_speech_file(args.speech, codec,
                                     bitrate=args.speech_bitrate, silence=not args.no_silence)
     head = load_head(args.head) if args.head else default_head()
@@ -91,10 +96,7 @@ def build_mp4(args: argparse.Namespace) -> tuple[bytes, float]:
     fba = fba_input(args.faps, args.fap_codec)
     speech = None
     if args.speech:
-        codec = args.speech_codec or "opus"
-        if codec not in MP4_SPEECH_CODECS:
-            raise MuxError(f"an MP4 carries speech as {' or '.join(MP4_SPEECH_CODECS)}, "
-                           f"not {codec!r}")
+        codec = _speech_codec(args, tuple(MP4_SPEECH_CODECS), ".mp4")
         speech = speech_track(load_audio(args.speech, 16000), 16000, codec,
                               args.speech_bitrate)
     seq = decode_any(fba)

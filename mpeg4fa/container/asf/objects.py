@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from typing import ClassVar
 
 from mpeg4fa.container.asf import guids
+from mpeg4fa.container.reader import ByteReader
 from mpeg4fa.errors import FileFormatError
 
 OBJECT_HEADER_SIZE = 24
@@ -23,28 +24,11 @@ class AsfError(FileFormatError):
     """An ASF file does not follow the ASF specification (names the file and byte offset)."""
 
 
-class Reader:
+class Reader(ByteReader):
     """Bounds-checked little-endian reads from ``data``; errors name ``base + pos``."""
 
-    def __init__(self, data: bytes, base: int = 0, path: str | None = None) -> None:
-        self.data, self.pos, self.base, self.path = data, 0, base, path
-
-    def fail(self, message: str) -> AsfError:
-        return AsfError(message, path=self.path, offset=self.base + self.pos)
-
-    @property
-    def left(self) -> int:
-        return len(self.data) - self.pos
-
-    def take(self, n: int) -> bytes:
-        if n < 0 or n > self.left:
-            raise self.fail(f"needs {n} bytes, only {self.left} left")
-        out = self.data[self.pos:self.pos + n]
-        self.pos += n
-        return out
-
-    def unpack(self, fmt: str) -> tuple:
-        return struct.unpack("<" + fmt, self.take(struct.calcsize("<" + fmt)))
+    ORDER = "<"
+    ERROR = AsfError
 
     def guid(self) -> bytes:
         return self.take(16)

@@ -15,6 +15,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import ClassVar
 
+from mpeg4fa.container.reader import ByteReader
 from mpeg4fa.errors import FileFormatError
 
 HEADER_SIZE = 8
@@ -26,32 +27,19 @@ class Mp4Error(FileFormatError):
     """An MP4 file does not follow ISO/IEC 14496-12/-14 (names the file and byte offset)."""
 
 
-class Reader:
+class Reader(ByteReader):
     """Bounds-checked big-endian reads from ``data[pos:end]``; errors name the file offset
     ``base + pos``. ``file_size`` is the whole file's (what any count of samples is bounded
-    by)."""
+    by); ``depth`` how deep in the box tree the reader is."""
+
+    ORDER = ">"
+    ERROR = Mp4Error
 
     def __init__(self, data: bytes, base: int = 0, path: str | None = None,
                  depth: int = 0, file_size: int | None = None) -> None:
-        self.data, self.pos, self.base, self.path, self.depth = data, 0, base, path, depth
+        super().__init__(data, base, path)
+        self.depth = depth
         self.file_size = len(data) if file_size is None else file_size
-
-    def fail(self, message: str) -> Mp4Error:
-        return Mp4Error(message, path=self.path, offset=self.base + self.pos)
-
-    @property
-    def left(self) -> int:
-        return len(self.data) - self.pos
-
-    def take(self, n: int) -> bytes:
-        if n < 0 or n > self.left:
-            raise self.fail(f"needs {n} bytes, only {self.left} left")
-        out = self.data[self.pos:self.pos + n]
-        self.pos += n
-        return out
-
-    def unpack(self, fmt: str) -> tuple:
-        return struct.unpack(">" + fmt, self.take(struct.calcsize(">" + fmt)))
 
     def u8(self) -> int:
         return self.unpack("B")[0]
