@@ -17,7 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
 
 from benchmarks._report import emit_json, markdown_table, print_table, update_section  # noqa: E402
 from mpeg4fa.container.asf.demux import iter_asf, read_asf  # noqa: E402
@@ -132,7 +133,13 @@ def measure_mp4(faps: str = "visemes+jaw", video: bool = False) -> dict:
     fba = fap_stream_bytes(faps_track)
     speech = speech_track(audio, 16000, "opus")
     tracks = render_video(fap_sequence(faps_track), default_head(), 256) if video else None
-    data = mux_talk(fba, speech, tracks)
+    row = measure_mp4_bytes(mux_talk(fba, speech, tracks))
+    row.update({"container": "mp4" + (" + H.264 256²" if video else ""), "faps": faps})
+    return row
+
+
+def measure_mp4_bytes(data: bytes) -> dict:
+    """The figures of one MP4 talk of SECONDS seconds."""
     f = parse_mp4(data)
     seconds = SECONDS
     by_kind = {}
@@ -142,8 +149,7 @@ def measure_mp4(faps: str = "visemes+jaw", video: bool = False) -> dict:
     payload = sum(by_kind.values())
     header = len(f.boxes[0].render()) + len(f.movie.render())
     return {
-        "container": "mp4" + (" + H.264 256²" if video else ""), "speech_codec": "opus",
-        "faps": faps, "seconds": seconds, "file_bytes": len(data), "header_bytes": header,
+        "speech_codec": "opus", "seconds": seconds, "file_bytes": len(data), "header_bytes": header,
         "head_asset_bytes": 0, "total_kbps": 8 * len(data) / seconds / 1000,
         "media_kbps": 8 * (len(data) - header) / seconds / 1000,
         "speech_kbps": 8 * by_kind["soun"] / seconds / 1000,
@@ -153,6 +159,28 @@ def measure_mp4(faps: str = "visemes+jaw", video: bool = False) -> dict:
         "overhead": (len(data) - payload) / payload,
         "first_frame_s": mp4_first_frame(data),
     }
+
+
+def measure_talk_mp4() -> dict:
+    """``mpeg4fa talk`` on 30 s of real speech (the espeak-ng sentences rp_m_170_* of
+    tests/data/lipsync, 0.25 s apart) written as a FAP-only MP4: the paper's nine FAPs at 30
+    fps, Opus speech."""
+    import tempfile
+
+    from mpeg4fa.pipeline import talk
+    from mpeg4fa.speech.audio import load_audio, save_wav
+
+    clips = sorted((ROOT / "tests" / "data" / "lipsync").glob("rp_m_170_*.flac"))
+    gap = np.zeros(4000, np.float32)
+    audio = np.concatenate([np.concatenate([load_audio(c, 16000), gap]) for c in clips])
+    with tempfile.TemporaryDirectory() as tmp:
+        wav, out = Path(tmp) / "talk.wav", Path(tmp) / "talk.mp4"
+        save_wav(wav, audio[:SECONDS * 16000], 16000)
+        talk(wav, [out], video=False)
+        data = out.read_bytes()
+    row = measure_mp4_bytes(data)
+    row.update({"container": "mp4 (talk pipeline)", "faps": "paper nine, 30 fps"})
+    return row
 
 
 def measure(container: str, codec: str, faps: str = "visemes+jaw") -> dict:
@@ -199,8 +227,10 @@ def main() -> None:
     parser.add_argument("--no-video", action="store_true",
                         help="leave out the MP4 with rendered video (minutes of rendering)")
     args = parser.parse_args()
+    talk = measure_talk_mp4()
     results = [measure("vrt", "g723_1"), measure("vrt", "opus"), measure("asf", "g723_1"),
-               measure_mp4(), measure("vrt", "g723_1", "full face"), measure_mp4("full face")]
+               measure_mp4(), measure("vrt", "g723_1", "full face"), measure_mp4("full face"),
+               talk]
     if not args.no_video:
         results.append(measure_mp4(video=True))
     columns = ["container", "speech", "FAPs", "header KB", "total kbit/s (header incl.)",
@@ -233,14 +263,15 @@ def main() -> None:
         "first frame = moov and the first chunk of each track through the link. Target "
         "for a FAP-only MP4 of a 30 s talk: ≤ 8 kbit/s with every box.")
     mp4 = next(r for r in results if r["container"] == "mp4" and r["faps"] == "visemes+jaw")
-    others = ", ".join(f"{r['container']} {100 * r['overhead']:.1f} %" for r in results[:3])
+    others = ", ".join(f"{r['container']}+{r['speech_codec']} {100 * r['overhead']:.1f} %"
+                       for r in results[:3])
     md += (f"\n\nVerdict: the FAP-only MP4 of the 30 s talk is {mp4['total_kbps']:.2f} kbit/s "
            f"with every box ({'meets' if mp4['total_kbps'] <= TARGETS['total_kbps'] else 'misses'}"
            f" the ≤ {TARGETS['total_kbps']:g} kbit/s target); its boxes are "
-           f"{100 * mp4['overhead']:.1f} % of the samples ({others} for VRT/ASF framing). "
-           "The MP4's FAP samples keep their 4-byte plane start code (part of the 14496-2 "
-           "access unit), which VRT and ASF leave out: 0.8 kbit/s at 25 fps of the MP4's "
-           "FAP figure.")
+           f"{100 * mp4['overhead']:.1f} % of the samples ({others} for VRT/ASF framing); "
+           f"the pipeline's own 30 s talk ({talk['faps']}) as a FAP-only MP4 is "
+           f"{talk['total_kbps']:.2f} kbit/s. Like VRT and ASF, the MP4 leaves out the "
+           "4-byte plane start code of every FAP access unit (docs/formats/mp4.md).")
     update_section("containers", md)
 
 

@@ -82,8 +82,14 @@ def test_demux_gives_fba_back_byte_for_byte(muxed, inputs, name, tmp_path):
 
 def test_fba_track_samples_and_sync(muxed, inputs):
     talk = read_talk_mp4(muxed["ours_opus"][0])
-    result = decode_fba(inputs["ours"].read_bytes())
+    data = inputs["ours"].read_bytes()
+    result = decode_fba(data)
     assert len(talk.fba.samples) == len(result)  # one sample per frame
+    # each sample is its frame's access unit without the plane start code
+    starts = [data.index(b"\0\0\x01\xbb", int(o) // 8) for o in result.bit_offset]
+    ends = starts[1:] + [len(data)]
+    assert [s.data for s in talk.fba.samples] == [data[a + 4:e] for a, e in
+                                                  zip(starts, ends, strict=True)]
     assert [s.sync for s in talk.fba.samples] == list(result.is_intra)
     rate = result.frame_rates[0]
     assert talk.fba.timescale / talk.fba.samples[0].duration == rate
@@ -176,7 +182,8 @@ def test_inspect_json(muxed, capsys):
     result = decode_fba(fba.read_bytes())
     assert fba_info["samples"] == len(result)
     assert fba_info["sync_samples"] == int(result.is_intra.sum())
-    assert fba_info["bytes"] + 5 == len(fba.read_bytes())  # + the 5 configuration bytes
+    # the 5 configuration bytes are in the esds, the plane start codes are left out
+    assert fba_info["bytes"] + 5 + 4 * len(result) == len(fba.read_bytes())
     assert fba_info["object_type"] == 0x20 and fba_info["profile_level"] == 0x61
     assert info["visual_profile_level"] == 0x61
     assert info["payload_bytes"] + info["overhead_bytes"] == path.stat().st_size
@@ -309,7 +316,8 @@ def test_serve_plays_an_mp4_talk(muxed, tmp_path):
 
     talk = read_vrt(asyncio.run(go())).talk
     samples = read_talk_mp4(path).fba.samples
-    assert [u.data for u in talk.faps.units[:-1]] == [s.data for s in samples[:-1]]
+    assert [u.data for u in talk.faps.units[:-1]] == [b"\0\0\x01\xbb" + s.data
+                                                      for s in samples[:-1]]
     assert talk.speech.codec == "opus" and abs(talk.speech.duration - SPEECH_SECONDS) < 0.15
     assert talk.head is not None and talk.head.texture
 

@@ -3,7 +3,9 @@
 A ``.fba`` stream is cut at its byte-aligned plane start codes: what comes before the first
 cut (the fba_object start code and its stuffing) is the decoder configuration, each piece
 from one cut to the next is one sample, and the end code stays at the end of the last
-sample. So the stream comes back byte for byte as configuration + samples. A stream coded
+sample. So the stream comes back byte for byte as configuration + samples (the writer leaves
+out each sample's plane start code when every sample has one; the reader puts them back).
+A stream coded
 one access unit per frame (our encoder's packetised layout: a plane start code before every
 plane) gives one sample per frame; a stream whose planes are bit-concatenated (the Visage
 reference encoder) can only be cut where it has start codes, and a sample then holds
@@ -137,8 +139,15 @@ def fba_track(data: bytes, path: str | None = None) -> Mp4Track:
     config, cuts, rate = cut_fba(data, path)
     fraction = Fraction(rate).limit_denominator(1001)
     timescale, tick = fraction.numerator, fraction.denominator
-    samples = [Sample(data[c.start:c.end], c.frame * tick, c.frames * tick, c.intra)
-               for c in cuts]
+    pieces = [data[c.start:c.end] for c in cuts]
+    if _strippable(config, pieces):
+        # The plane start code is optional in fba_object_plane() and the sample boundaries
+        # say where each plane starts: it is left out, as VRT and ASF do (4 bytes a frame,
+        # 0.96 kbit/s at 30 fps). fba_stream puts it back (see _strippable for why that is
+        # unambiguous).
+        pieces = [p[4:] for p in pieces]
+    samples = [Sample(p, c.frame * tick, c.frames * tick, c.intra)
+               for p, c in zip(pieces, cuts, strict=True)]
     track = Mp4Track(FBA_HANDLER, timescale, b.Mp4SystemsEntry(), samples,
                      b.NullMediaHeader(), HANDLER_NAME)
     # An explicit edit list (the whole media from time 0): without one FFmpeg reports the
@@ -182,10 +191,24 @@ def fba_es_descriptor(track: Mp4Track, path: str | None = None) -> d.EsDescripto
     return es
 
 
+def _strippable(config: bytes, pieces: list[bytes]) -> bool:
+    """Whether the writer leaves the plane start codes out: when every sample starts with
+    the current plane start code and the configuration ends in stuffing (frame 0 has a
+    start code). A reader then sees a first sample that does not start with a start code
+    after a stuffed configuration — which no stream has as written, because a plane that
+    follows the object start code without a start code follows it directly (a 4-byte
+    configuration)."""
+    return len(config) > 4 and all(p.startswith(_PLANE_CODES[0]) for p in pieces)
+
+
 def fba_stream(track: Mp4Track, path: str | None = None) -> bytes:
-    """The ``.fba`` stream of an FBA track: configuration + every sample, byte for byte."""
+    """The ``.fba`` stream of an FBA track: configuration + every sample (each after its
+    plane start code when the writer left those out), byte for byte as muxed."""
     es = fba_es_descriptor(track, path)
     if es is None:
         raise Mp4Error(f"track {track.track_id} is not an FBA track", path=path)
-    return stream_config(es.decoder.specific_info, path) + b"".join(s.data for s in
-                                                                     track.samples)
+    config = stream_config(es.decoder.specific_info, path)
+    samples = [s.data for s in track.samples]
+    if len(config) > 4 and samples and not samples[0].startswith(_PLANE_CODES):
+        samples = [_PLANE_CODES[0] + s for s in samples]
+    return config + b"".join(samples)
