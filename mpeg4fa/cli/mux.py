@@ -37,7 +37,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                               description=__doc__)
     p.add_argument("--faps", required=True, help="FAP input: .fap text, .fba or raw FAP")
     p.add_argument("--speech", help="any audio file PyAV can open")
-    p.add_argument("--speech-codec", choices=(*SPEECH_CODECS, *MP4_SPEECH_CODECS),
+    p.add_argument("--speech-codec",
+                   choices=list(dict.fromkeys((*SPEECH_CODECS, *MP4_SPEECH_CODECS))),
                    help="default g723_1 (.vrt/.asf), opus (.mp4; aac also possible)")
     p.add_argument("--speech-bitrate", type=int, help="bit/s (G.723.1: 6300 only)")
     p.add_argument("--no-silence", action="store_true",
@@ -102,6 +103,9 @@ def build_mp4(args: argparse.Namespace) -> tuple[bytes, float]:
     seq = decode_any(fba)
     video = None
     if args.video:
+        from mpeg4fa.render.composite import check_frame_size
+
+        check_frame_size(args.size)
         head = load_head(args.head) if args.head else default_head()
         video = render_video(seq, head, args.size)
     data = mux_talk(fba, speech, video)

@@ -11,7 +11,6 @@ the parser read or allocate beyond the bytes present.
 from __future__ import annotations
 
 import struct
-from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import ClassVar
 
@@ -109,12 +108,6 @@ class Box:
     def child(self, kind: type[Box]) -> Box | None:
         found = self.children_of(kind)
         return found[0] if found else None
-
-    def walk(self) -> Iterator[Box]:
-        """This box and every box inside it, depth first."""
-        yield self
-        for c in getattr(self, "children", ()):
-            yield from c.walk()
 
 
 @dataclass

@@ -21,11 +21,8 @@ MP4_IOD_TAG = 0x10
 
 #: objectTypeIndication (14496-1 Table 5; MP4RA): Visual ISO/IEC 14496-2.
 OTI_MPEG4_VISUAL = 0x20
-#: objectTypeIndication: Audio ISO/IEC 14496-3 (AAC).
-OTI_MPEG4_AUDIO = 0x40
 #: streamType (14496-1 Table 6).
 STREAM_TYPE_VISUAL = 0x04
-STREAM_TYPE_AUDIO = 0x05
 #: SLConfigDescriptor predefined = 2: the one 14496-14 §3.1.2 requires in MP4 files.
 SL_PREDEFINED_MP4 = 2
 

@@ -5,7 +5,6 @@ writer)."""
 
 from __future__ import annotations
 
-import bisect
 from dataclasses import dataclass, field
 
 from mpeg4fa.container.mp4 import boxes as b
@@ -251,9 +250,3 @@ def movie_duration(track: Mp4Track, movie_timescale: int) -> int:
         if elst is not None and elst.entries:
             return sum(e[0] for e in elst.entries)
     return -(-track.duration * movie_timescale // track.timescale)
-
-
-def sample_at(track: Mp4Track, seconds: float) -> int:
-    """Index of the sample shown at ``seconds`` (by decoding time)."""
-    dts = [s.dts for s in track.samples]
-    return max(0, bisect.bisect_right(dts, round(seconds * track.timescale)) - 1)
