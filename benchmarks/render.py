@@ -23,10 +23,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _report  # noqa: E402
 
+from mpeg4fa.animation.individualise import default_head  # noqa: E402
+from mpeg4fa.decoder.renderer import FaceRenderer  # noqa: E402
 from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, VisemeParams  # noqa: E402
-from mpeg4fa.fdp.head_model import default_head  # noqa: E402
 from mpeg4fa.render import RenderCache, render  # noqa: E402
-from mpeg4fa.render.decoder import FaceRenderer  # noqa: E402
 
 SIZES = (256, 512, 1024)
 TARGET_FPS = {256: 300.0, 1024: 30.0}

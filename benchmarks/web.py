@@ -21,11 +21,11 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _report  # noqa: E402
 
+from mpeg4fa.animation.individualise import default_head  # noqa: E402
 from mpeg4fa.container.payloads import fap_track, head_assets  # noqa: E402
 from mpeg4fa.container.talk import Talk  # noqa: E402
 from mpeg4fa.container.vrt import mux_vrt  # noqa: E402
 from mpeg4fa.fap.sequence import FapSequence  # noqa: E402
-from mpeg4fa.fdp.head_model import default_head  # noqa: E402
 from mpeg4fa.speech.audio import load_audio  # noqa: E402
 from mpeg4fa.speech.codecs import encode_speech  # noqa: E402
 from mpeg4fa.web.browser import Browser  # noqa: E402

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from mpeg4fa.animation.idle_motion import add_idle_motion
+from mpeg4fa.animation.individualise import default_head
 from mpeg4fa.container.asf.mux import mux_asf
 from mpeg4fa.container.payloads import fap_sequence, fap_track, head_assets
 from mpeg4fa.container.talk import Talk
@@ -23,7 +24,7 @@ from mpeg4fa.container.vrt.packets import FileHeader
 from mpeg4fa.container.vrt.writer import header_packets, mux_vrt
 from mpeg4fa.errors import Mpeg4faError
 from mpeg4fa.fap.sequence import FapSequence
-from mpeg4fa.fdp.head_model import HeadModel, default_head, load_head
+from mpeg4fa.fdp.head_model import HeadModel, load_head
 from mpeg4fa.probe import probe
 from mpeg4fa.speech.audio import load_audio
 from mpeg4fa.speech.coarticulation import EmotionSpan
@@ -169,9 +170,9 @@ def paper_faps(seq: FapSequence) -> FapSequence:
 
 def _write_mp4(result: TalkResult, path: Path, background: str | Path | None, size: int,
                progress: Callable[[str, int, int], None] | None) -> None:
+    from mpeg4fa.decoder.renderer import FaceRenderer
+    from mpeg4fa.decoder.video import Mp4Writer
     from mpeg4fa.render.composite import load_background
-    from mpeg4fa.render.decoder import FaceRenderer
-    from mpeg4fa.render.video import Mp4Writer
 
     decoded = fap_sequence(result.container.faps)
     speech = result.container.speech

@@ -7,11 +7,12 @@ import pytest
 
 from mpeg4fa.animation import AnimationError, FaceAnimator, default_camera
 from mpeg4fa.animation.animator import rotation_matrix
-from mpeg4fa.animation.keyframes import EXPRESSION_KEYFRAMES, VISEME_KEYFRAMES, viseme_vector
+from mpeg4fa.animation.individualise import default_head
 from mpeg4fa.errors import FapRangeError
+from mpeg4fa.fap.keyframes import EXPRESSION_KEYFRAMES, VISEME_KEYFRAMES, viseme_vector
 from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, VisemeParams
 from mpeg4fa.fdp.generic_head import generic_head
-from mpeg4fa.fdp.head_model import REGIONS, default_head
+from mpeg4fa.fdp.head_model import REGIONS
 from mpeg4fa.render import Camera, RenderCache, TexturedMesh, render
 
 

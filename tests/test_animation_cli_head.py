@@ -6,9 +6,9 @@ import json
 
 import numpy as np
 
-from mpeg4fa.animation.individualise import DEFAULT_POINTS
+from mpeg4fa.animation.individualise import DEFAULT_POINTS, default_head
 from mpeg4fa.cli import main
-from mpeg4fa.fdp.head_model import DATA_DIR, default_head, load_head
+from mpeg4fa.fdp.head_model import DATA_DIR, load_head
 
 
 def test_build_from_photo_and_points_equals_the_default_head(tmp_path, capsys):

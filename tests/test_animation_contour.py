@@ -12,10 +12,10 @@ from mpeg4fa.animation.individualise import (
     RAMP_PX,
     contour_distance,
     decontaminate,
+    default_head,
     ramp_alpha,
 )
-from mpeg4fa.fdp.head_model import default_head
-from mpeg4fa.render.decoder import FaceRenderer
+from mpeg4fa.decoder.renderer import FaceRenderer
 
 BLUE = np.array([60, 100, 200])
 RED = np.array([200, 40, 30])

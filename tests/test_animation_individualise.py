@@ -11,11 +11,12 @@ from mpeg4fa.animation.individualise import (
     DEFAULT_POINTS,
     PhotoPointsError,
     contour_alpha,
+    default_head,
     individualise_files,
     load_photo_points,
 )
 from mpeg4fa.fdp.generic_head import generic_head
-from mpeg4fa.fdp.head_model import DATA_DIR, default_head
+from mpeg4fa.fdp.head_model import DATA_DIR
 
 
 def test_feature_points_land_on_the_photo_positions():

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from mpeg4fa.animation import FaceAnimator
+from mpeg4fa.animation.individualise import default_head
 from mpeg4fa.fdp.fapu import ANGLE_UNIT
-from mpeg4fa.fdp.head_model import default_head
 
 
 @pytest.fixture(scope="module")

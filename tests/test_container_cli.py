@@ -66,8 +66,9 @@ def test_mux_opus_vrt_and_errors(inputs, capsys):
 
 
 def test_mux_with_head_file_and_show_frames(inputs, capsys):
+    from mpeg4fa.animation.individualise import default_head
     from mpeg4fa.container.payloads import head_from_assets, scaled_head
-    from mpeg4fa.fdp.head_model import default_head, save_head
+    from mpeg4fa.fdp.head_model import save_head
 
     fap, wav, d = inputs
     head = scaled_head(default_head(), 128)

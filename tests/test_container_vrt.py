@@ -36,7 +36,7 @@ from mpeg4fa.container.vrt.packets import (
     read_rice_lengths,
     rice_lengths,
 )
-from mpeg4fa.speech.codecs import SpeechFrame, SpeechTrack
+from mpeg4fa.speech.track import SpeechFrame, SpeechTrack
 
 
 def synthetic_talk(seconds: int = 6, codec: str = "g723_1", seed: int = 0) -> Talk:

@@ -7,8 +7,8 @@ import json
 
 import pytest
 
+from mpeg4fa.conformance import dct as dct_conformance
 from mpeg4fa.conformance import run_conformance
-from mpeg4fa.fap.dct import conformance as dct_conformance
 
 
 def _entries(project_root) -> list[dict]:
@@ -32,7 +32,7 @@ def test_golden_entry_passes(project_root, case):
     root = project_root / "conformance"
     entry = next(e for e in _entries(project_root) if e["name"] == case)
     checker = (dct_conformance._check_dct_golden if entry["kind"] == dct_conformance.KIND
-               else dct_conformance._check_fba_resync)
+               else dct_conformance.check_fba_resync)
     checks = checker(entry, root)
     assert checks and all(c.passed for c in checks), [(c.label, c.detail) for c in checks]
 

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mpeg4fa.animation.keyframes import VISEME_KEYFRAMES
+from mpeg4fa.fap.keyframes import VISEME_KEYFRAMES
 from mpeg4fa.fap.tables import expression_number
 from mpeg4fa.speech.boundaries import shift_boundaries, spectral_flux, timing_table
 from mpeg4fa.speech.coarticulation import (

@@ -10,11 +10,11 @@ import pytest
 from PIL import Image
 
 from mpeg4fa.cli import main
+from mpeg4fa.decoder.renderer import held_frames
+from mpeg4fa.decoder.still import frame_from_assignments
+from mpeg4fa.decoder.video import frame_rate_fraction
 from mpeg4fa.errors import FapRangeError
 from mpeg4fa.fap.codecs import decode_any
-from mpeg4fa.render.decoder import held_frames
-from mpeg4fa.render.still import frame_from_assignments
-from mpeg4fa.render.video import frame_rate_fraction
 
 SHORT = "dct/dct_short.fba"  # 5 frames
 
@@ -71,12 +71,12 @@ def test_png_frames_of_a_stream(tmp_path, project_root):
 
 @pytest.mark.parametrize("container", ["vrt", "asf"])
 def test_mp4_with_the_speech_of_a_container(tmp_path, container):
+    from mpeg4fa.animation.individualise import default_head
     from mpeg4fa.container.asf.mux import write_asf
     from mpeg4fa.container.payloads import fap_track, head_assets
     from mpeg4fa.container.talk import Talk
     from mpeg4fa.container.vrt import write_vrt
     from mpeg4fa.fap.sequence import FapSequence
-    from mpeg4fa.fdp.head_model import default_head
     from mpeg4fa.speech.codecs import encode_speech
 
     seq = FapSequence.empty(25, 25.0)
@@ -127,7 +127,8 @@ def test_bad_invocations_exit_2(tmp_path, project_root, capsys, args, message):
 
 
 def test_still_with_a_head_file(tmp_path):
-    from mpeg4fa.fdp.head_model import default_head, save_head
+    from mpeg4fa.animation.individualise import default_head
+    from mpeg4fa.fdp.head_model import save_head
 
     save_head(default_head(), tmp_path / "head.ply")
     a, b = tmp_path / "a.png", tmp_path / "b.png"

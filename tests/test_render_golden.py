@@ -8,10 +8,10 @@ import shutil
 import pytest
 
 from mpeg4fa.conformance import DEFAULT_DIR, load_manifest, run_entry
-from mpeg4fa.render.golden import FRAMES_FILE, golden_streams, load_frames, selected_frames
+from mpeg4fa.conformance.render import FRAMES_FILE, golden_streams, load_frames, selected_frames
 
 ENTRY = {"kind": "render-golden", "name": "golden frames", "frames": FRAMES_FILE,
-         "checker_module": "mpeg4fa.render.golden"}
+         "checker_module": "mpeg4fa.conformance.render"}
 
 
 def test_selected_frames():
@@ -35,7 +35,7 @@ def test_every_golden_frame_is_reproduced():
     result = run_entry(ENTRY, DEFAULT_DIR)
     failed = [f"{c.label}: {c.detail}" for c in result.checks if c.passed is not True]
     # A deliberate change of the head, the animation or the rasteriser changes the pictures:
-    # regenerate with `python -m mpeg4fa.render.golden --write` and say why in the commit.
+    # regenerate with `python -m mpeg4fa.conformance.render --write` and say why in the commit.
     assert not failed, failed
     assert result.passed and len(result.checks) == len(golden_streams(DEFAULT_DIR))
 

@@ -8,21 +8,23 @@ import pytest
 
 from mpeg4fa.speech.audio import save_wav
 from mpeg4fa.speech.codecs import (
+    decode_speech,
+    encode_speech,
+    encode_speech_file,
+    make_sid,
+    opus_preskip,
+    sid_gain_for_level,
+)
+from mpeg4fa.speech.silence import detect_voice, speech_like_signal
+from mpeg4fa.speech.track import (
     G723_UNTRANSMITTED,
     SpeechCodecError,
     SpeechFrame,
     SpeechTrack,
-    decode_speech,
-    encode_speech,
-    encode_speech_file,
     g723_frame_size,
     g723_slot_stream,
-    make_sid,
-    opus_preskip,
-    sid_gain_for_level,
     split_g723,
 )
-from mpeg4fa.speech.silence import detect_voice, speech_like_signal
 
 
 def talk(seconds: float = 3.0, rate: int = 16000, pause: tuple[float, float] = (1.2, 1.9)

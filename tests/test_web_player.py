@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 from mpeg4fa.animation.animator import FaceAnimator, default_camera
+from mpeg4fa.animation.individualise import default_head
 from mpeg4fa.container.payloads import fap_track
 from mpeg4fa.container.talk import FapTrack, FapUnit, HeadAssets, Talk
 from mpeg4fa.container.vrt import mux_vrt, read_vrt
@@ -29,7 +30,7 @@ from mpeg4fa.fap.fba.encoder import FbaEncoderOptions, encode_fba, encode_fba_pa
 from mpeg4fa.fap.fba.syntax import FbaStreamError
 from mpeg4fa.fap.raw import decode_raw
 from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, FapSequence, VisemeParams
-from mpeg4fa.fdp.head_model import HeadModel, default_head
+from mpeg4fa.fdp.head_model import HeadModel
 from mpeg4fa.render import render
 from mpeg4fa.speech.audio import load_audio
 from mpeg4fa.speech.codecs import decode_speech, encode_speech

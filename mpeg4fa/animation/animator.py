@@ -35,10 +35,10 @@ import numba
 import numpy as np
 from scipy.interpolate import LinearNDInterpolator
 
-from mpeg4fa.animation.keyframes import low_level_from_high
 from mpeg4fa.animation.rbf import RbfSystem, apply
 from mpeg4fa.animation.rig import EyeRig, FieldRig, Rig
 from mpeg4fa.errors import Mpeg4faError
+from mpeg4fa.fap.keyframes import low_level_from_high
 from mpeg4fa.fap.sequence import FapFrame
 from mpeg4fa.fap.tables import FAPS, NUM_FAPS
 from mpeg4fa.fdp.fapu import ANGLE_UNIT, Fapu

@@ -14,6 +14,7 @@ or the bilinear filter when the head is composited on another background.
 
 from __future__ import annotations
 
+import functools
 import json
 from pathlib import Path
 
@@ -221,8 +222,11 @@ def individualise_files(photo_path: str | Path, points_path: str | Path,
     return individualise(generic or generic_head(), photo, points, Path(photo_path).stem)
 
 
-def build_default_head() -> HeadModel:
-    """The embedded default: matplotlib's ``grace_hopper.jpg`` (public domain) with the
-    project's feature points (``mpeg4fa/data/head/grace_hopper.json``)."""
+@functools.cache
+def default_head() -> HeadModel:
+    """The individualised Grace Hopper head, built once per process: matplotlib's
+    ``grace_hopper.jpg`` (public domain) with the project's feature points
+    (``mpeg4fa/data/head/grace_hopper.json``) on the committed generic mask; geometry on
+    the 1/64 mm grid of the blob."""
     points = load_photo_points(DEFAULT_POINTS)
     return individualise_files(DATA_DIR / points["image"], DEFAULT_POINTS)

@@ -123,9 +123,10 @@ def plot_trajectories(raw: C3DData, comp: C3DData, reference: list[str], path: s
 
 
 def run_to_fap(args: argparse.Namespace) -> int:
+    from mpeg4fa.animation.individualise import default_head
     from mpeg4fa.fap.fapfile import write_fap
     from mpeg4fa.fdp.fapu import Fapu
-    from mpeg4fa.fdp.head_model import default_head, load_head
+    from mpeg4fa.fdp.head_model import load_head
 
     data, out, motion, _, markers = _compensate(args)
     if markers is None:

@@ -29,16 +29,17 @@ def _mark(passed: bool | None) -> str:
 def run(args: argparse.Namespace) -> int:
     from mpeg4fa.conformance import DEFAULT_DIR, run_conformance
 
-    results = run_conformance(args.directory)
+    directory = args.directory or DEFAULT_DIR
+    results = run_conformance(directory)
     failed = [r for r in results if not r.passed]
     if args.json:
         print(json.dumps({
-            "directory": str(args.directory or DEFAULT_DIR), "entries": len(results),
+            "directory": str(directory), "entries": len(results),
             "passed": len(results) - len(failed), "failed": len(failed),
             "results": [{"name": r.name, "kind": r.kind, "passed": r.passed,
                          "checks": [vars(c) for c in r.checks]} for r in results]}, indent=2))
     else:
-        table = Table(title=f"conformance: {args.directory or DEFAULT_DIR}")
+        table = Table(title=f"conformance: {directory}")
         for col in ("entry", "kind", "result", "checks"):
             table.add_column(col)
         for r in results:

@@ -9,7 +9,8 @@ from mpeg4fa.container.files import read_talk
 from mpeg4fa.container.payloads import fap_stream_bytes, head_from_assets
 from mpeg4fa.fdp.head_model import save_head
 from mpeg4fa.speech.audio import save_wav
-from mpeg4fa.speech.codecs import decode_speech, g723_slot_stream
+from mpeg4fa.speech.codecs import decode_speech
+from mpeg4fa.speech.track import g723_slot_stream
 
 FAP_SUFFIX = {"arith": ".fba", "dct": ".fba", "raw": ".rfap"}
 

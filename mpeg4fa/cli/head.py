@@ -70,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
         from mpeg4fa.animation.individualise import individualise_files
         head = individualise_files(args.photo, args.points)
     elif args.head_command == "default":
-        from mpeg4fa.fdp.head_model import default_head
+        from mpeg4fa.animation.individualise import default_head
         head = default_head()
     else:
         from mpeg4fa.fdp.generic_head import generic_head

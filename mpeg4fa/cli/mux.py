@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from mpeg4fa.animation.individualise import default_head
 from mpeg4fa.container.asf.mux import write_asf
 from mpeg4fa.container.payloads import PACKETISED_FAP_CODECS, fap_track, head_assets
 from mpeg4fa.container.talk import Talk
@@ -12,8 +13,9 @@ from mpeg4fa.container.vrt.writer import write_vrt
 from mpeg4fa.errors import Mpeg4faError
 from mpeg4fa.fap.codecs import decode_any
 from mpeg4fa.fap.sequence import FapSequence
-from mpeg4fa.fdp.head_model import default_head, load_head
-from mpeg4fa.speech.codecs import SPEECH_CODECS, encode_speech_file
+from mpeg4fa.fdp.head_model import load_head
+from mpeg4fa.speech.codecs import encode_speech_file
+from mpeg4fa.speech.track import SPEECH_CODECS
 
 
 class MuxError(Mpeg4faError, ValueError):

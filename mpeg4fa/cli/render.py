@@ -46,7 +46,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _head(args: argparse.Namespace, carried):
-    from mpeg4fa.fdp.head_model import default_head, load_head
+    from mpeg4fa.animation.individualise import default_head
+    from mpeg4fa.fdp.head_model import load_head
 
     head = load_head(args.head) if args.head else carried or default_head()
     if head.texture is None:
@@ -71,14 +72,14 @@ def _background(args: argparse.Namespace, carried, size: int):
 
 def _renderer(args: argparse.Namespace, head, background):
     from mpeg4fa.animation import default_camera
-    from mpeg4fa.render.decoder import FaceRenderer
+    from mpeg4fa.decoder.renderer import FaceRenderer
 
     return FaceRenderer(head, args.size, camera=default_camera(head, args.camera),
                         background=background)
 
 
 def _still(args: argparse.Namespace) -> int:
-    from mpeg4fa.render.still import frame_from_assignments
+    from mpeg4fa.decoder.still import frame_from_assignments
 
     out = Path(args.output)
     if out.suffix.lower() != ".png":
@@ -101,8 +102,8 @@ def run(args: argparse.Namespace) -> int:
         return _still(args)
     if not args.input:
         raise RenderError("an input file (or --still) is required")
-    from mpeg4fa.render.source import open_source
-    from mpeg4fa.render.video import Mp4Writer, PngWriter
+    from mpeg4fa.decoder.source import open_source
+    from mpeg4fa.decoder.video import Mp4Writer, PngWriter
 
     source = open_source(args.input)
     seq = source.faps.validate()

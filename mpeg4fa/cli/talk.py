@@ -11,7 +11,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from mpeg4fa.pipeline import TalkResult, talk
-from mpeg4fa.speech.codecs import SPEECH_CODECS
+from mpeg4fa.speech.track import SPEECH_CODECS
 
 
 def add_talk_options(p: argparse.ArgumentParser) -> None:

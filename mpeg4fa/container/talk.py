@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from fractions import Fraction
 
-from mpeg4fa.speech.codecs import SpeechTrack
+from mpeg4fa.speech.track import SpeechTrack
 
 #: FAP payload codecs carried by the containers and their 1-byte ids (VRT and ASF).
 FAP_CODECS: dict[str, int] = {"raw": 1, "arith": 2, "dct": 3}

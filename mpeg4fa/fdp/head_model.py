@@ -12,7 +12,6 @@ Units: millimetres; axes +x towards the face's own left, +y up, +z out of the fa
 
 from __future__ import annotations
 
-import functools
 import io
 import json
 import struct
@@ -474,15 +473,3 @@ def load_head(path: str | Path) -> HeadModel:
 
 
 DATA_DIR = Path(__file__).resolve().parents[1] / "data" / "head"
-
-
-@functools.cache
-def _default_head() -> HeadModel:
-    from mpeg4fa.animation.individualise import build_default_head
-    return build_default_head()
-
-
-def default_head() -> HeadModel:
-    """The individualised Grace Hopper head (built once per process from the committed
-    generic mask, photo and feature points; geometry on the 1/64 mm grid of the blob)."""
-    return _default_head()

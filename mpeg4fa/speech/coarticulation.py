@@ -12,7 +12,7 @@ Coarticulation model (our choice; the standard only defines the FAP 1 fields, §
   and ``viseme_blend`` = 63 × weight of select1 (≥ 32 in every frame);
 * no viseme is dominant for a single frame only: a one-frame run takes its neighbour's FAP 1;
 * jaw (FAP 3) and the lip FAPs (:data:`LIP_FAPS`) blend the animation's viseme key frames
-  (:data:`mpeg4fa.animation.keyframes.VISEME_KEYFRAMES`, FAPU) with the FAP 1 weights, as
+  (:data:`mpeg4fa.fap.keyframes.VISEME_KEYFRAMES`, FAPU) with the FAP 1 weights, as
   §9.3 blends visemes; the jaw is then scaled by the audio envelope (louder → wider, between
   :data:`JAW_QUIET` and :data:`JAW_LOUD` of the key value).
 """
@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mpeg4fa.animation.keyframes import VISEME_KEYFRAMES
+from mpeg4fa.fap.keyframes import VISEME_KEYFRAMES
 from mpeg4fa.fap.tables import MAX_BLEND, MAX_INTENSITY, NUM_FAPS, expression_number
 from mpeg4fa.speech.phonemes import PhoneSegment
 from mpeg4fa.speech.viseme_map import VisemeTable, viseme_table

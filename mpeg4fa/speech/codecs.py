@@ -16,7 +16,6 @@ the frame type being the 2 least significant bits of the first byte (§5); a SID
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from functools import lru_cache
 from math import gcd
 from pathlib import Path
@@ -25,17 +24,20 @@ import av
 import numpy as np
 from scipy.signal import resample_poly
 
-from mpeg4fa.errors import Mpeg4faError
 from mpeg4fa.speech.audio import load_audio
 from mpeg4fa.speech.silence import detect_voice, frame_levels
+from mpeg4fa.speech.track import (
+    G723_FRAME,
+    G723_RATE,
+    G723_UNTRANSMITTED,
+    SPEECH_CODECS,
+    SpeechCodecError,
+    SpeechFrame,
+    SpeechTrack,
+    g723_frame_size,
+    g723_slot_stream,
+)
 
-SPEECH_CODECS: tuple[str, ...] = ("g723_1", "opus")
-
-#: G.723.1: 8 kHz, 240 samples = 30 ms per frame; bytes per frame by the 2 type bits (§5).
-G723_RATE = 8000
-G723_FRAME = 240
-G723_SIZES = (24, 20, 4, 1)
-G723_UNTRANSMITTED = b"\x03"
 #: Opus works at 48 kHz internally; the native FFmpeg decoder always outputs 48 kHz.
 OPUS_RATE = 8000
 OPUS_DECODE_RATE = 48000
@@ -48,78 +50,6 @@ OPUS_DEFAULT_FRAME_MS = 40
 #: A new SID frame is sent when the comfort-noise gain index moves this far from the last
 #: one sent (our choice: Annex A's SID update rule is not available).
 SID_GAIN_STEP = 3
-
-
-class SpeechCodecError(Mpeg4faError, ValueError):
-    """Speech could not be encoded or decoded (unknown codec, bad frame, bad parameters)."""
-
-
-@dataclass(frozen=True)
-class SpeechFrame:
-    """One transmitted codec frame: ``index`` on the slot grid, ``data`` its bytes."""
-
-    index: int
-    data: bytes
-
-
-@dataclass
-class SpeechTrack:
-    """A coded talk: codec name, slot grid, transmitted frames in increasing slot order.
-
-    ``sample_rate`` (Hz) is the rate the audio was coded at and is decoded back to;
-    ``num_samples`` the exact length of the original audio at that rate; ``config`` the
-    codec's extra data (Opus: the 19-byte ``OpusHead``); ``bitrate`` the nominal rate
-    (bit/s) given to the encoder.
-    """
-
-    codec: str
-    sample_rate: int
-    frame_ms: int
-    num_samples: int
-    bitrate: int
-    frames: list[SpeechFrame] = field(default_factory=list)
-    config: bytes = b""
-
-    @property
-    def duration(self) -> float:
-        """Duration in seconds."""
-        return self.num_samples / self.sample_rate
-
-    @property
-    def num_slots(self) -> int:
-        """Number of frame slots covering the duration."""
-        per = self.sample_rate * self.frame_ms // 1000
-        return -(-self.num_samples // per)
-
-    @property
-    def payload_bytes(self) -> int:
-        return sum(len(f.data) for f in self.frames)
-
-    def payload_bitrate(self) -> float:
-        """Bits per second of transmitted frame bytes over the duration."""
-        return 8.0 * self.payload_bytes / self.duration if self.num_samples else 0.0
-
-    def pts_ms(self, frame: SpeechFrame) -> int:
-        """Presentation time of ``frame`` in milliseconds."""
-        return frame.index * self.frame_ms
-
-
-def g723_frame_size(first_byte: int) -> int:
-    """Length in bytes of the G.723.1 frame that starts with ``first_byte`` (§5)."""
-    return G723_SIZES[first_byte & 3]
-
-
-def split_g723(data: bytes) -> list[bytes]:
-    """Split back-to-back G.723.1 frames using only their type bits (raw ``.tco`` layout)."""
-    frames, pos = [], 0
-    while pos < len(data):
-        size = g723_frame_size(data[pos])
-        if pos + size > len(data):
-            raise SpeechCodecError(f"G.723.1 frame at byte {pos} needs {size} bytes, "
-                                   f"{len(data) - pos} left")
-        frames.append(bytes(data[pos:pos + size]))
-        pos += size
-    return frames
 
 
 def _s16(samples: np.ndarray) -> np.ndarray:
@@ -230,17 +160,6 @@ def _g723_decoder() -> av.CodecContext:
     ctx.sample_rate = G723_RATE
     ctx.layout = "mono"
     return ctx
-
-
-def g723_slot_stream(track: SpeechTrack) -> list[bytes]:
-    """One frame per slot: the transmitted frames, ``0x03`` for every untransmitted slot."""
-    slots = [G723_UNTRANSMITTED] * track.num_slots
-    for frame in track.frames:
-        if frame.index >= len(slots):
-            raise SpeechCodecError(f"G.723.1 frame at slot {frame.index} beyond the "
-                                   f"{len(slots)} slots of the track")
-        slots[frame.index] = frame.data
-    return slots
 
 
 def _decode_g723(track: SpeechTrack) -> np.ndarray:

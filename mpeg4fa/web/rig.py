@@ -28,8 +28,8 @@ import base64
 import numpy as np
 
 from mpeg4fa.animation.animator import FaceAnimator, default_camera
-from mpeg4fa.animation.keyframes import EXPRESSION_KEYFRAMES, VISEME_KEYFRAMES
 from mpeg4fa.animation.rig import Rig
+from mpeg4fa.fap.keyframes import EXPRESSION_KEYFRAMES, VISEME_KEYFRAMES
 from mpeg4fa.fdp.fapu import ANGLE_UNIT
 from mpeg4fa.fdp.head_model import HeadModel
 

@@ -37,7 +37,7 @@ from mpeg4fa.container.asf.packets import DataPacket
 from mpeg4fa.container.talk import FapTrack, FapUnit, Talk
 from mpeg4fa.container.vrt.packets import FAP_FLAG_NO_START_CODE, FBA_PLANE_START_CODE
 from mpeg4fa.container.vrt.reader import parse_header_packets
-from mpeg4fa.speech.codecs import (
+from mpeg4fa.speech.track import (
     G723_FRAME,
     G723_UNTRANSMITTED,
     SpeechCodecError,

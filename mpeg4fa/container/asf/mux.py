@@ -43,7 +43,7 @@ from mpeg4fa.container.asf.packets import (
 from mpeg4fa.container.talk import Talk
 from mpeg4fa.container.vrt.packets import FAP_FLAG_NO_START_CODE, FBA_PLANE_START_CODE
 from mpeg4fa.container.vrt.writer import header_packets
-from mpeg4fa.speech.codecs import g723_slot_stream, split_g723
+from mpeg4fa.speech.track import g723_slot_stream, split_g723
 
 SPEECH_STREAM = 1
 FAP_STREAM = 2

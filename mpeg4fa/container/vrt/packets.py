@@ -20,7 +20,7 @@ from typing import ClassVar
 
 from mpeg4fa.container.talk import FAP_CODEC_NAMES, FAP_CODECS, FapUnit
 from mpeg4fa.errors import FileFormatError
-from mpeg4fa.speech.codecs import SpeechFrame, g723_frame_size
+from mpeg4fa.speech.track import SpeechFrame, g723_frame_size
 
 MAGIC = b"VRTS"
 VERSION = 2

@@ -36,7 +36,7 @@ from mpeg4fa.container.vrt.packets import (
     check_crc,
     parse_packet,
 )
-from mpeg4fa.speech.codecs import SpeechTrack
+from mpeg4fa.speech.track import SpeechTrack
 
 #: Default ring-buffer capacity: room for a large head model packet.
 DEFAULT_CAPACITY = 1 << 20

@@ -15,7 +15,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mpeg4fa.fap.bitio import BitReader, BitReadError
-from mpeg4fa.fap.fba.predictive import STOP_DATA, STOP_LIMIT, STOP_PARAMSET
 from mpeg4fa.fap.fba.syntax import (
     DEFAULT_FRAME_RATE,
     END_CODES,
@@ -27,6 +26,7 @@ from mpeg4fa.fap.fba.syntax import (
     FbaTruncatedError,
     IntraHeader,
     PlaneHeader,
+    RunStop,
     face_coder,
     frame_rate_value,
     read_intra_header,
@@ -306,11 +306,11 @@ def _decode_some(r: BitReader, state: _FaceStreamState, out: _Collector) -> None
                     state.rate)
         if res["error"] is not None:
             raise res["error"]
-        if res["stop"] == STOP_LIMIT:
+        if res["stop"] == RunStop.LIMIT:
             continue
-        if res["stop"] == STOP_PARAMSET:
+        if res["stop"] == RunStop.PARAMSET:
             read_plane_header(r)  # raises the paramset error at the right offset
-        if res["stop"] == STOP_DATA and r.nextbits_bytealigned() not in END_CODES:
+        if res["stop"] == RunStop.DATA and r.nextbits_bytealigned() not in END_CODES:
             raise FbaTruncatedError("truncated stream: data ends inside a frame",
                                  bit_offset=r.pos, frame=out.count)
         return

@@ -35,6 +35,7 @@ from mpeg4fa.fap.fba.syntax import (
     FbaTruncatedError,
     IntraHeader,
     Ranges,
+    RunStop,
     read_minmax,
     register_face_coder,
     write_minmax,
@@ -136,8 +137,9 @@ class PredictiveState:
 
 # -- decoding -------------------------------------------------------------------------------
 
-# Why a P-frame run stopped (returned by _decode_p_run).
-STOP_LIMIT, STOP_INTRA, STOP_PLANE, STOP_END, STOP_DATA, STOP_PARAMSET = range(6)
+# Why a P-frame run stopped (returned by _decode_p_run as the plain int numba needs).
+STOP_LIMIT, STOP_INTRA, STOP_PLANE, STOP_END, STOP_DATA, STOP_PARAMSET = (
+    int(s) for s in RunStop)
 #: Most P frames one kernel call decodes (bounds the output arrays it allocates).
 RUN_CHUNK = 4096
 
@@ -316,7 +318,7 @@ class PredictiveDecoder:
 
     def decode_run(self, r: BitReader, limit: int, first_frame: int) -> dict:
         """Decode up to ``limit`` P frames (headers included) from ``r.pos`` in one numba
-        call; returns the per-frame arrays, why it stopped (``STOP_*``) and the error that
+        call; returns the per-frame arrays, why it stopped (a :class:`RunStop`) and the error that
         stopped it (None, or an FbaStreamError for the caller to raise after keeping the
         frames decoded before it)."""
         s = self.state
@@ -339,7 +341,7 @@ class PredictiveDecoder:
             out["skip"], out["start"], out["end"])
         res = {key: value[:n].copy() for key, value in out.items()}
         res["values"][:, ~s.mask] = 0
-        res["stop"] = stop
+        res["stop"] = RunStop(stop)
         res["error"] = None if status == OK else _status_error(status, pos, first_frame + n)
         r.pos = int(res["end"][-1]) if n and status != OK else pos
         return res

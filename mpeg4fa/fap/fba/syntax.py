@@ -19,6 +19,7 @@ from __future__ import annotations
 import importlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from enum import IntEnum
 from typing import Protocol
 
 import numpy as np
@@ -383,9 +384,26 @@ class FaceFrame:
     expression: np.ndarray
 
 
+class RunStop(IntEnum):
+    """Why a face decoder's fast run of P frames (its optional ``decode_run``) stopped, in
+    terms of the stream rather than of one coder: ``LIMIT`` (the frame limit, call again),
+    ``INTRA`` / ``PLANE`` (the next plane is an intra plane / has a header the driver reads),
+    ``END`` (an end code), ``DATA`` (the data ran out), ``PARAMSET`` (a plane header names a
+    parameter set the driver must reject)."""
+
+    LIMIT = 0
+    INTRA = 1
+    PLANE = 2
+    END = 3
+    DATA = 4
+    PARAMSET = 5
+
+
 class FaceDecoder(Protocol):
     """Decodes face data of one ``coding_type`` (everything after the common intra header
-    in intra frames, everything after the plane header in P frames)."""
+    in intra frames, everything after the plane header in P frames). A decoder may also
+    have ``decode_run(r, limit, first_frame) -> dict`` decoding many P frames at once; its
+    ``"stop"`` is a :class:`RunStop`."""
 
     def decode_intra(self, r: BitReader, header: IntraHeader, frame: int) -> FaceFrame: ...
 

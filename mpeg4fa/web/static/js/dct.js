@@ -18,7 +18,7 @@ const MAX_DELTA_ZEROS = 4; // §4.1: frames are < 16, an event delta has ≤ 4 l
 const VISEME_STATE_BITS = [4, 4, 1];
 const EXPRESSION_STATE_BITS = [3, 3, 1, 1];
 // Columns of the states in a frame's viseme [select1, select2, blend, def] and expression
-// [select1, intensity1, select2, intensity2, init_face, def] arrays (dct_model.py).
+// [select1, intensity1, select2, intensity2, init_face, def] arrays (fap/dct/model.py).
 const VISEME_STATE_COLUMNS = [0, 1, 3];
 const EXPRESSION_STATE_COLUMNS = [0, 2, 4, 5];
 // §4.1 change types, numbered as the 2-bit codes 00, 01 and the 3-bit codes 100..111 read

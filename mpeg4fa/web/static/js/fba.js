@@ -8,7 +8,7 @@
 //
 // The FAP tables (QP, default I/P ranges, group bounds, the DCT coder's tables) are not
 // copied here: the player gets them from the server (`/api/fap-tables`, generated from
-// mpeg4fa/fap/tables.py and dct_tables.py).
+// mpeg4fa/fap/tables.py and fap/dct/tables.py).
 
 import { DctDecoder } from "./dct.js";
 

@@ -5,7 +5,11 @@ A conformance directory holds a ``manifest.json`` with ``entries``; each entry h
 and expectations that checker needs (paths relative to the directory). The runner returns
 one :class:`EntryResult` per entry with its :class:`Check` outcomes.
 
-Kinds defined here (docs/conformance.md):
+The checkers live in this package, one module per part of the library
+(docs/conformance.md): :mod:`mpeg4fa.conformance.fba` (the FAP codec's kinds, always
+loaded), :mod:`mpeg4fa.conformance.dct` (``dct-golden``, ``dct-resync``) and
+:mod:`mpeg4fa.conformance.render` (``render-golden``), loaded on demand through the
+entries' ``checker_module``. The codec's kinds:
 
 * ``fba-golden`` — ``source`` (.fap), ``options`` (:class:`FbaEncoderOptions` fields),
   ``stream`` (.fba), ``expected`` (.fap), ``sha256``: encoding the source reproduces the
@@ -127,87 +131,3 @@ def run_entry(entry: dict, root: Path, index: int = 0) -> EntryResult:
     except (Mpeg4faError, OSError, KeyError, ValueError) as exc:
         result.checks.append(Check("run", False, f"{type(exc).__name__}: {exc}"))
     return result
-
-
-# -- the codec's checkers ----------------------------------------------------------------
-
-def _same(decoded, expected, frame_numbers: bool = True) -> Check:
-    """Decoded and expected FapSequences agree in frame count, values, masks (and frame
-    numbers)."""
-    if len(decoded) != len(expected):
-        return Check("decode", False, f"{len(decoded)} frames, expected {len(expected)}")
-    if decoded.equals(expected, frame_numbers=frame_numbers):
-        return Check("decode", True, f"{len(decoded)} frames")
-    return Check("decode", False, "values, masks or frame numbers differ")
-
-
-def _stream_checks(entry: dict, root: Path, encode, decode) -> list[Check]:
-    from mpeg4fa.fap.fapfile import read_fap
-
-    stream = resolve(root, entry["stream"]).read_bytes()
-    checks = [Check("sha256", sha256(stream) == entry["sha256"], "stored stream bytes")]
-    checks.append(_same(decode(stream), read_fap(resolve(root, entry["expected"]))))
-    source = resolve(root, entry["source"])
-    if source.exists():
-        data = encode(read_fap(source), entry.get("options", {}))
-        checks.append(Check("encode", sha256(data) == entry["sha256"],
-                            f"{len(data)} bytes" + ("" if data == stream else
-                                                    f", stream has {len(stream)}")))
-    else:
-        checks.append(Check("encode", None, f"source {entry['source']} not available"))
-    return checks
-
-
-def _check_fba_golden(entry: dict, root: Path) -> list[Check]:
-    from mpeg4fa.fap.fba.decoder import decode_fba
-    from mpeg4fa.fap.fba.encoder import FbaEncoderOptions, encode_fba
-
-    return _stream_checks(entry, root,
-                          lambda seq, opt: encode_fba(seq, FbaEncoderOptions(**opt)),
-                          lambda data: decode_fba(data).sequence)
-
-
-def _check_raw_golden(entry: dict, root: Path) -> list[Check]:
-    from mpeg4fa.fap.raw import decode_raw, encode_raw
-
-    return _stream_checks(entry, root, lambda seq, opt: encode_raw(seq, **opt), decode_raw)
-
-
-def _check_fba_epf(entry: dict, root: Path) -> list[Check]:
-    from mpeg4fa.fap.fapfile import read_fap
-    from mpeg4fa.fap.fba.decoder import decode_fba
-    from mpeg4fa.fap.fba.epf import encode_with_epf, read_epf
-
-    stream = resolve(root, entry["fba"]).read_bytes()
-    checks = [Check("sha256", sha256(stream) == entry["sha256"], "stored stream bytes")]
-    expected = read_fap(resolve(root, entry["decoded"]))
-    checks.append(_same(decode_fba(stream).sequence, expected, frame_numbers=False))
-    data = encode_with_epf(read_epf(resolve(root, entry["epf"])),
-                           read_fap(resolve(root, entry["input"])))
-    checks.append(Check("encode", sha256(data) == entry["sha256"], f"{len(data)} bytes"))
-    return checks
-
-
-def _check_fba_resync(entry: dict, root: Path) -> list[Check]:
-    from mpeg4fa.fap.fapfile import read_fap
-    from mpeg4fa.fap.fba.decoder import decode_fba
-    from mpeg4fa.fap.fba.syntax import FbaStreamError
-
-    stream = resolve(root, entry["stream"]).read_bytes()
-    checks = [Check("sha256", sha256(stream) == entry["sha256"], "stored stream bytes")]
-    try:
-        decode_fba(stream)
-        checks.append(Check("strict", False, "damaged stream decoded without an error"))
-    except FbaStreamError as exc:
-        checks.append(Check("strict", True, str(exc)))
-    result = decode_fba(stream, errors="resync")
-    checks.append(_same(result.sequence, read_fap(resolve(root, entry["expected"]))))
-    checks.append(Check("lost", len(result.lost) == entry["lost"],
-                        f"{len(result.lost)} lost regions, expected {entry['lost']}"))
-    return checks
-
-
-register_checker("fba-golden", _check_fba_golden)
-register_checker("raw-golden", _check_raw_golden)
-register_checker("fba-epf", _check_fba_epf)
-register_checker("fba-resync", _check_fba_resync)

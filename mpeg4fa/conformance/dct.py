@@ -8,7 +8,7 @@ byte and decoding the stream gives exactly the expected values, masks and frames
 checks as the codec's ``fba-golden`` kind). ``dct-resync`` entries are damaged DCT
 streams checked as the codec's ``fba-resync`` kind.
 
-``python -m mpeg4fa.fap.dct.conformance [DIR]`` rewrites the DCT suite in ``DIR/dct``
+``python -m mpeg4fa.conformance.dct [DIR]`` rewrites the DCT suite in ``DIR/dct``
 (sources, streams, expected values) and replaces the DCT entries of ``DIR/manifest.json``
 (other entries are kept); run it only when the profile changes.
 """
@@ -24,13 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mpeg4fa.conformance import (
-    Check,
-    _check_fba_resync,
-    _stream_checks,
-    register_checker,
-    sha256,
-)
+from mpeg4fa.conformance.fba import check_fba_resync, stream_checks
+from mpeg4fa.conformance.runner import Check, register_checker, sha256
 from mpeg4fa.fap.dct.coder import DctEncoderOptions, encode_dct_fba
 from mpeg4fa.fap.dct.train import speech_like
 from mpeg4fa.fap.fapfile import write_fap
@@ -42,11 +37,11 @@ KIND = "dct-golden"
 RESYNC_KIND = "dct-resync"
 SUITE = "dct"
 #: Manifest field that makes the runner import this module for the kinds above.
-CHECKER_MODULE = "mpeg4fa.fap.dct.conformance"
+CHECKER_MODULE = "mpeg4fa.conformance.dct"
 
 
 def _check_dct_golden(entry: dict, root: Path) -> list[Check]:
-    return _stream_checks(entry, root,
+    return stream_checks(entry, root,
                           lambda seq, opt: encode_dct_fba(seq, DctEncoderOptions(**opt)),
                           lambda data: decode_fba(data).sequence)
 
@@ -54,7 +49,7 @@ def _check_dct_golden(entry: dict, root: Path) -> list[Check]:
 register_checker(KIND, _check_dct_golden)
 # damaged DCT streams: the codec's fba-resync check, under a kind of our own so that the
 # codec's generator (conformance/generate.py) keeps these entries when it rewrites its own
-register_checker(RESYNC_KIND, _check_fba_resync)
+register_checker(RESYNC_KIND, check_fba_resync)
 
 
 # -- the suite ------------------------------------------------------------------------------

@@ -1,12 +1,12 @@
 """Golden frames: SHA-256 of selected frames of every golden FAP stream of the conformance
 suite, decoded by the reference decoder at 256×256 with the default head.
 
-``conformance/frames.json`` (written by ``python -m mpeg4fa.render.golden --write``) lists,
+``conformance/frames.json`` (written by ``python -m mpeg4fa.conformance.render --write``) lists,
 for each FAP stream named by an entry of ``conformance/manifest.json``, the stream's own
 SHA-256 and the SHA-256 of the RGB bytes (row-major, ``(256, 256, 3)`` uint8) of frames
 0, n/4, n/2, 3n/4 and n − 1. :func:`check` is the conformance checker of kind
 ``render-golden`` (one manifest entry ``{"kind": "render-golden", "frames": "frames.json",
-"checker_module": "mpeg4fa.render.golden"}``).
+"checker_module": "mpeg4fa.conformance.render"}``).
 """
 
 from __future__ import annotations
@@ -16,11 +16,11 @@ import hashlib
 import json
 from pathlib import Path
 
-from mpeg4fa.conformance import DEFAULT_DIR, Check, load_manifest, register_checker, resolve
+from mpeg4fa.conformance.runner import DEFAULT_DIR, Check, load_manifest, register_checker, resolve
+from mpeg4fa.decoder.renderer import DEFAULT_SIZE, FaceRenderer, held_frames
 from mpeg4fa.errors import FileFormatError
 from mpeg4fa.fap.codecs import decode_any
 from mpeg4fa.render.composite import DEFAULT_BACKGROUND
-from mpeg4fa.render.decoder import DEFAULT_SIZE, FaceRenderer, held_frames
 
 FRAMES_FILE = "frames.json"
 #: Manifest kinds whose entries carry a FAP stream, and how to decode it.
@@ -63,7 +63,7 @@ def golden_streams(root: Path) -> list[tuple[str, str, str]]:
 
 def default_renderer() -> FaceRenderer:
     """The golden-frame decoder: default head, default camera, grey, 256×256."""
-    from mpeg4fa.fdp.head_model import default_head
+    from mpeg4fa.animation.individualise import default_head
 
     return FaceRenderer(default_head(), DEFAULT_SIZE, background=DEFAULT_BACKGROUND)
 
@@ -79,7 +79,7 @@ def build(root: Path = DEFAULT_DIR) -> dict:
                         "stream_sha256": hashlib.sha256(data).hexdigest(), "frames": n,
                         "selected": digests})
     return {"suite": "mpeg4fa reference-decoder golden frames", "version": 1,
-            "generator": "python -m mpeg4fa.render.golden --write",
+            "generator": "python -m mpeg4fa.conformance.render --write",
             "size": DEFAULT_SIZE, "head": "default", "camera": "default perspective",
             "background": list(DEFAULT_BACKGROUND), "streams": streams}
 

@@ -1,7 +1,7 @@
 """Contact sheets of the reference decoder: every viseme, every expression and head turns of
 the default head at 256², labelled — ``docs/img/visemes.png`` and ``docs/img/expressions.png``.
 
-    python -m mpeg4fa.render.contact_sheet [OUT_DIR]
+    python -m mpeg4fa._tools.contact_sheet [OUT_DIR]
 """
 
 from __future__ import annotations
@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw
 
+from mpeg4fa.decoder.renderer import DEFAULT_SIZE, FaceRenderer
 from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, VisemeParams
 from mpeg4fa.fap.tables import EXPRESSIONS, MAX_BLEND, MAX_INTENSITY, VISEMES
-from mpeg4fa.render.decoder import DEFAULT_SIZE, FaceRenderer
 
 LABEL_PX = 18
 DOCS_IMG = Path(__file__).resolve().parents[2] / "docs" / "img"
@@ -66,7 +66,7 @@ def expression_sheet(renderer: FaceRenderer) -> Image.Image:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from mpeg4fa.fdp.head_model import default_head
+    from mpeg4fa.animation.individualise import default_head
 
     args = sys.argv[1:] if argv is None else argv
     out = Path(args[0]) if args else DOCS_IMG
