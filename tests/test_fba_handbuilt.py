@@ -41,8 +41,8 @@ import pytest
 
 from mpeg4fa.cli import main
 from mpeg4fa.fap.fapfile import loads_fap, read_fap
-from mpeg4fa.fap.fba_decoder import decode_fba
-from mpeg4fa.fap.fba_encoder import FbaEncoder, FbaEncoderOptions
+from mpeg4fa.fap.fba.decoder import decode_fba
+from mpeg4fa.fap.fba.encoder import FbaEncoder, FbaEncoderOptions
 
 # -- a reference arithmetic encoder, from the facts alone ------------------------------------
 

@@ -32,17 +32,18 @@ def _mark(passed: bool | None) -> str:
 def run(args: argparse.Namespace) -> int:
     from mpeg4fa.conformance import DEFAULT_DIR, run_conformance
 
+    directory = args.directory or DEFAULT_DIR
     with progress_updates(args.quiet, "conformance") as progress:
-        results = run_conformance(args.directory, progress)
+        results = run_conformance(directory, progress)
     failed = [r for r in results if not r.passed]
     if args.json:
         print(json.dumps({
-            "directory": str(args.directory or DEFAULT_DIR), "entries": len(results),
+            "directory": str(directory), "entries": len(results),
             "passed": len(results) - len(failed), "failed": len(failed),
             "results": [{"name": r.name, "kind": r.kind, "passed": r.passed,
                          "checks": [vars(c) for c in r.checks]} for r in results]}, indent=2))
     else:
-        table = Table(title=f"conformance: {args.directory or DEFAULT_DIR}")
+        table = Table(title=f"conformance: {directory}")
         for col in ("entry", "kind", "result", "checks"):
             table.add_column(col)
         for r in results:
