@@ -4,9 +4,9 @@ Run ``.venv/bin/python conformance/generate.py`` from the repository root. The s
 deterministic synthetic sequences written here as ``sources/*.fap`` plus real third-party
 sequences copied into ``sources/third_party/`` (each folder with its SOURCE.md). Every
 stream is what our encoder makes from its source with the entry's options; every expected
-file is what our decoder must produce from the stream (the encoder's closed-loop reconstruction). Running
-this again must leave every file unchanged; ``mpeg4fa conformance`` checks that the
-installed library still agrees.
+file is what our decoder must produce from the stream (the encoder's closed-loop
+reconstruction). Running this again must leave every file unchanged; ``mpeg4fa conformance``
+checks that the installed library still agrees.
 """
 
 from __future__ import annotations
