@@ -64,9 +64,11 @@ def test_errors_exit_2(synthetic_c3d, tmp_path, capsys, shared_data):
     rc = main(["capture", "compensate", str(path), "--reference", "ref_1,nope,ref_3",
                "-o", str(tmp_path / "x.c3d"), "--report", str(tmp_path / "x.json")])
     assert rc == 2 and "nope" in capsys.readouterr().err
-    rc = main(["capture", "compensate", str(path), "-o", str(tmp_path / "x.c3d"),
-               "--report", str(tmp_path / "x.json")])
-    assert rc == 2 and "--reference" in capsys.readouterr().err
+    # labels of no built-in set and no --reference: the message says what to give
+    other = shared_data / "c3d" / "sample01_Eb015vr.c3d"
+    rc = main(["capture", "compensate", str(other), "-o", str(tmp_path / "y.c3d")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "--reference" in err and str(other) in err
     rc = main(["inspect", str(shared_data / "c3d" / "examples_simple.c3d")])
     assert rc == 2 and "processor type 0" in capsys.readouterr().err
 
