@@ -21,13 +21,14 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from benchmarks._report import emit_json, markdown_table, print_table, update_section  # noqa: E402
+from mpeg4fa.animation.individualise import default_head  # noqa: E402
 from mpeg4fa.container.asf.demux import iter_asf, read_asf  # noqa: E402
 from mpeg4fa.container.asf.mux import mux_asf  # noqa: E402
 from mpeg4fa.container.asf.packets import DataPacket  # noqa: E402
 from mpeg4fa.container.mp4 import boxes as mp4_boxes  # noqa: E402
 from mpeg4fa.container.mp4.fba import FBA_HANDLER  # noqa: E402
 from mpeg4fa.container.mp4.file import parse_mp4  # noqa: E402
-from mpeg4fa.container.mp4.talk import mux_talk, render_video, speech_track  # noqa: E402
+from mpeg4fa.container.mp4.talk import mux_talk, speech_track  # noqa: E402
 from mpeg4fa.container.payloads import (  # noqa: E402
     fap_sequence,
     fap_stream_bytes,
@@ -41,9 +42,9 @@ from mpeg4fa.container.vrt.packets import (  # noqa: E402
     FBA_PLANE_START_CODE,
     MediaPacket,
 )
+from mpeg4fa.decoder.video import render_video  # noqa: E402
 from mpeg4fa.fap.dct.train import speech_like  # noqa: E402
 from mpeg4fa.fap.sequence import FapSequence  # noqa: E402
-from mpeg4fa.fdp.head_model import default_head  # noqa: E402
 from mpeg4fa.speech.codecs import encode_speech  # noqa: E402
 from mpeg4fa.speech.silence import speech_like_signal  # noqa: E402
 

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from mpeg4fa.animation.idle_motion import add_idle_motion
+from mpeg4fa.animation.individualise import default_head
 from mpeg4fa.container.asf.mux import mux_asf
 from mpeg4fa.container.payloads import (
     PACKETISED_FAP_CODECS,
@@ -30,7 +31,7 @@ from mpeg4fa.container.vrt.packets import FileHeader
 from mpeg4fa.container.vrt.writer import header_packets, mux_vrt
 from mpeg4fa.errors import Mpeg4faError
 from mpeg4fa.fap.sequence import FapSequence
-from mpeg4fa.fdp.head_model import HeadModel, default_head, load_head
+from mpeg4fa.fdp.head_model import HeadModel, load_head
 from mpeg4fa.probe import probe
 from mpeg4fa.speech.audio import load_audio
 from mpeg4fa.speech.coarticulation import EmotionSpan
@@ -210,7 +211,8 @@ def _write_mp4(result: TalkResult, path: Path, samples, background, size: int,
     ``size`` > 0 the face rendered from the decoded FAPs on ``background`` (an image array
     or None)."""
     from mpeg4fa.container.mp4.probe import PROBER
-    from mpeg4fa.container.mp4.talk import mux_talk, render_video, speech_track
+    from mpeg4fa.container.mp4.talk import mux_talk, speech_track
+    from mpeg4fa.decoder.video import render_video
 
     faps = result.container.faps
     fba = fap_stream_bytes(faps)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from mpeg4fa.animation.individualise import default_head
 from mpeg4fa.cli._common import drop_other_remedy
 from mpeg4fa.container.asf.mux import write_asf
 from mpeg4fa.container.mp4.talk import MP4_SPEECH_CODECS
@@ -24,8 +25,9 @@ from mpeg4fa.container.vrt.writer import write_vrt
 from mpeg4fa.errors import Mpeg4faError
 from mpeg4fa.fap.codecs import decode_any, detect_fap_stream
 from mpeg4fa.fap.sequence import FapSequence
-from mpeg4fa.fdp.head_model import default_head, load_head
-from mpeg4fa.speech.codecs import SPEECH_CODECS, encode_speech_file
+from mpeg4fa.fdp.head_model import load_head
+from mpeg4fa.speech.codecs import encode_speech_file
+from mpeg4fa.speech.track import SPEECH_CODECS
 
 
 class MuxError(Mpeg4faError, ValueError):
@@ -91,7 +93,8 @@ def fba_input(path: str, codec: str) -> bytes:
 
 def build_mp4(args: argparse.Namespace) -> tuple[bytes, float]:
     """The MP4 file's bytes and its duration in seconds."""
-    from mpeg4fa.container.mp4.talk import mux_talk, render_video, speech_track
+    from mpeg4fa.container.mp4.talk import mux_talk, speech_track
+    from mpeg4fa.decoder.video import render_video
     from mpeg4fa.speech.audio import load_audio
 
     fba = fba_input(args.faps, args.fap_codec)

@@ -1,5 +1,6 @@
 """A talk as an MP4 file: the FBA track beside the speech (Opus or AAC-LC, coded by PyAV)
-and optionally the rendered H.264 video, and back.
+and optionally the rendered H.264 video (made by :func:`mpeg4fa.decoder.video.render_video`),
+and back.
 
 The speech and video samples and sample entries come from MP4s PyAV writes (FFmpeg's
 encoders and muxer, so that their ``dOps``/``esds``/``avcC`` are what players expect);
@@ -68,7 +69,7 @@ def speech_track(samples: np.ndarray, rate: int, codec: str = "opus",
 
 
 def video_tracks(path: str | Path) -> list[Mp4Track]:
-    """The video tracks of the MP4 at ``path`` (e.g. what render.video.Mp4Writer wrote)."""
+    """The video tracks of the MP4 at ``path`` (e.g. what decoder.video.Mp4Writer wrote)."""
     return [t for t in parse_mp4(Path(path).read_bytes(), str(path)).tracks
             if t.handler == b"vide"]
 
@@ -143,36 +144,15 @@ def decode_audio(f: Mp4File, track: Mp4Track) -> tuple[np.ndarray, int]:
     return (np.concatenate(out) if out else np.zeros(0, np.float32)), rate
 
 
-def render_video(seq, head, size: int, background: np.ndarray | None = None,
-                 progress=None) -> list[Mp4Track]:
-    """The face of ``seq`` (a :class:`~mpeg4fa.fap.sequence.FapSequence`, as decoded)
-    rendered by the reference decoder on ``head`` at ``size``² pixels and coded as H.264:
-    the video track(s) of an MP4 PyAV wrote. ``progress(step, done, total)`` per frame."""
-    import tempfile
-
-    from mpeg4fa.render.decoder import FaceRenderer
-    from mpeg4fa.render.video import Mp4Writer
-
-    renderer = FaceRenderer(head, size, background=background)
-    with tempfile.TemporaryDirectory(prefix="mpeg4fa-mp4-") as tmp:
-        path = Path(tmp) / "video.mp4"
-        with Mp4Writer(path, size, size, seq.frame_rate) as sink:
-            for i, picture in enumerate(renderer.frames(seq)):
-                sink.write(picture)
-                if progress is not None:
-                    progress("render", i + 1, len(seq))
-        return video_tracks(path)
-
-
 def as_talk(path: str | Path) -> Talk:
     """The MP4 talk at ``path`` as the containers' :class:`~mpeg4fa.container.talk.Talk`
     (what ``mpeg4fa serve`` muxes into VRT for the browser player): the FBA samples as FAP
     units, the speech decoded and coded as Opus (the player's speech codec), and the
     default head (an MP4 carries none)."""
+    from mpeg4fa.animation.individualise import default_head
     from mpeg4fa.container.mp4.fba import cut_fba
     from mpeg4fa.container.payloads import fap_track, head_assets
     from mpeg4fa.fap.codecs import decode_any, detect_fap_stream
-    from mpeg4fa.fdp.head_model import default_head
     from mpeg4fa.speech.codecs import encode_speech
 
     mp4 = read_talk_mp4(path)

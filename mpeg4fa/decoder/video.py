@@ -1,5 +1,6 @@
 """Frame sinks: an MP4 file (H.264 video via PyAV/libx264, AAC speech track when there is
-speech) or a directory of numbered PNG frames."""
+speech) or a directory of numbered PNG frames; :func:`render_video`, the face as the H.264
+track of an MP4 talk."""
 
 from __future__ import annotations
 
@@ -97,6 +98,27 @@ class Mp4Writer:
         if self._audio is not None:
             self._write_speech()
         self._container.close()
+
+
+def render_video(seq, head, size: int, background=None, progress=None) -> list:
+    """The face of ``seq`` (a :class:`~mpeg4fa.fap.sequence.FapSequence`, as decoded)
+    rendered by the reference decoder on ``head`` at ``size``² pixels over ``background``
+    and coded as H.264: the video track(s) (:class:`mpeg4fa.container.mp4.tracks.Mp4Track`)
+    of the MP4 :class:`Mp4Writer` writes. ``progress(step, done, total)`` per frame."""
+    import tempfile
+
+    from mpeg4fa.container.mp4.talk import video_tracks
+    from mpeg4fa.decoder.renderer import FaceRenderer
+
+    renderer = FaceRenderer(head, size, background=background)
+    with tempfile.TemporaryDirectory(prefix="mpeg4fa-mp4-") as tmp:
+        path = Path(tmp) / "video.mp4"
+        with Mp4Writer(path, size, size, seq.frame_rate) as sink:
+            for i, picture in enumerate(renderer.frames(seq)):
+                sink.write(picture)
+                if progress is not None:
+                    progress("render", i + 1, len(seq))
+        return video_tracks(path)
 
 
 class PngWriter:
