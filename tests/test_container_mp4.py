@@ -49,14 +49,21 @@ def inputs(tmp_path_factory, shared_data):
     return {"dir": d, "wav": d / "speech.wav", "visage": visage, "ours": ours}
 
 
+#: The MP4s every real-reader test runs on: (FBA input, speech codec, rendered video).
+WRITTEN = {"ours_opus": ("ours", "opus", False), "visage_aac": ("visage", "aac", False),
+           "ours_video": ("ours", "opus", True)}
+
+
 @pytest.fixture(scope="module")
 def muxed(inputs):
-    """MP4s written by ``mpeg4fa mux`` from both kinds of .fba and both speech codecs."""
+    """MP4s written by ``mpeg4fa mux`` from both kinds of .fba, both speech codecs, with
+    and without the rendered video."""
     out = {}
-    for name, fba, codec in (("ours_opus", "ours", "opus"), ("visage_aac", "visage", "aac")):
+    for name, (fba, codec, video) in WRITTEN.items():
         path = inputs["dir"] / f"{name}.mp4"
+        extra = ["--video", "--size", "64"] if video else []
         assert main(["mux", "--faps", str(inputs[fba]), "--speech", str(inputs["wav"]),
-                     "--speech-codec", codec, "-o", str(path)]) == 0
+                     "--speech-codec", codec, *extra, "-o", str(path)]) == 0
         out[name] = (path, inputs[fba])
     return out
 
@@ -70,7 +77,7 @@ def fba_facts(fba_path) -> tuple[int, float]:
     return samples, result.duration
 
 
-@pytest.mark.parametrize("name", ["ours_opus", "visage_aac"])
+@pytest.mark.parametrize("name", list(WRITTEN))
 def test_demux_gives_fba_back_byte_for_byte(muxed, inputs, name, tmp_path):
     path, fba = muxed[name]
     assert main(["demux", str(path), "-o", str(tmp_path)]) == 0
@@ -105,27 +112,33 @@ def test_fba_track_samples_and_sync(muxed, inputs):
     assert len(visage.fba.samples) == samples and abs(visage.fba.seconds - seconds) < 1e-9
 
 
-@pytest.mark.parametrize("name", ["ours_opus", "visage_aac"])
+@pytest.mark.parametrize("name", list(WRITTEN))
 def test_ffprobe_and_ffmpeg(muxed, name):
     path, fba = muxed[name]
+    _, codec, video = WRITTEN[name]
     samples, seconds = fba_facts(fba)
     probe = run(tool("ffprobe"), "-v", "error", "-show_streams", "-of", "json", str(path))
     assert probe.returncode == 0 and probe.stderr == ""
     streams = json.loads(probe.stdout)["streams"]
-    audio = [s for s in streams if s["codec_type"] == "audio"]
-    data = [s for s in streams if s["codec_type"] == "data"]
-    assert len(audio) == 1 and audio[0]["codec_name"] == name.split("_")[1]
+    by_type = {t: [s for s in streams if s["codec_type"] == t] for t in ("audio", "data",
+                                                                         "video")}
+    audio, data = by_type["audio"], by_type["data"]
+    assert len(audio) == 1 and audio[0]["codec_name"] == codec
     assert len(data) == 1 and int(data[0]["nb_frames"]) == samples
     assert abs(float(data[0]["duration"]) - seconds) < 1e-3
     assert abs(float(audio[0]["duration"]) - SPEECH_SECONDS) < 0.15
-    decode = run(tool("ffmpeg"), "-v", "error", "-i", str(path), "-map", "0:a", "-f", "null",
-                 "-")
+    assert [s["codec_name"] for s in by_type["video"]] == (["h264"] if video else [])
+    if video:
+        assert int(by_type["video"][0]["nb_frames"]) == len(decode_fba(fba.read_bytes()))
+    maps = ["-map", "0:a", *(["-map", "0:v"] if video else [])]
+    decode = run(tool("ffmpeg"), "-v", "error", "-i", str(path), *maps, "-f", "null", "-")
     assert decode.returncode == 0 and decode.stderr == ""
 
 
-@pytest.mark.parametrize("name", ["ours_opus", "visage_aac"])
+@pytest.mark.parametrize("name", list(WRITTEN))
 def test_mediainfo(muxed, name):
     path, fba = muxed[name]
+    _, codec, video = WRITTEN[name]
     samples, seconds = fba_facts(fba)
     out = run(tool("mediainfo"), "--Output=JSON", str(path))
     tracks = json.loads(out.stdout)["media"]["track"]
@@ -134,7 +147,8 @@ def test_mediainfo(muxed, name):
     assert len(other) == 1 and other[0]["Format"] == "mp4s-20"
     assert int(other[0]["FrameCount"]) == samples
     assert abs(float(other[0]["Duration"]) - seconds) < 1e-3
-    assert audio[0]["Format"] == {"opus": "Opus", "aac": "AAC"}[name.split("_")[1]]
+    assert audio[0]["Format"] == {"opus": "Opus", "aac": "AAC"}[codec]
+    assert [t["Format"] for t in tracks if t["@type"] == "Video"] == (["AVC"] if video else [])
 
 
 def _our_boxes(data: bytes) -> list[tuple[int, bytes]]:
@@ -157,7 +171,7 @@ def _our_boxes(data: bytes) -> list[tuple[int, bytes]]:
     return out
 
 
-@pytest.mark.parametrize("name", ["ours_opus", "visage_aac"])
+@pytest.mark.parametrize("name", list(WRITTEN))
 def test_mediainfo_box_trace_matches_our_layout(muxed, name):
     """MediaInfo's own parser finds every box we wrote at the offset we wrote it."""
     path, _ = muxed[name]
@@ -166,7 +180,7 @@ def test_mediainfo_box_trace_matches_our_layout(muxed, name):
              for m in re.finditer(r"^([0-9A-F]{4,})\s+Name:\s+(\S{4})\s*$", trace, re.M)}
     ours = _our_boxes(path.read_bytes())
     # the sample entries' names are not printed as "Name:" lines; all other boxes are
-    expected = {(o, k) for o, k in ours if k not in (b"mp4s", b"mp4a", b"Opus")}
+    expected = {(o, k) for o, k in ours if k not in (b"mp4s", b"mp4a", b"Opus", b"avc1")}
     assert len(expected) > 30 and expected <= found
     assert "fba_object_start" in trace and "visual_object_type:         4" in trace
     assert "Simple Face Animation@L1" in trace
@@ -268,23 +282,12 @@ def test_fba_cut_without_start_codes(shared_data):
     assert len(track.samples) == len(cuts) == 1 + int(result.start_code[1:].sum())
 
 
-def test_fap_only_talk_mp4_mux_with_video(inputs, tmp_path):
-    out = tmp_path / "video.mp4"
-    faps = inputs["dir"] / "short.fba"
+def test_video_track_is_the_rendered_face(muxed, inputs):
+    talk = read_talk_mp4(muxed["ours_video"][0])
     data = inputs["ours"].read_bytes()
-    faps.write_bytes(data)
-    assert main(["mux", "--faps", str(faps), "--speech", str(inputs["wav"]), "--video",
-                 "--size", "64", "-o", str(out)]) == 0
-    probe = run(tool("ffprobe"), "-v", "error", "-show_streams", "-of", "json", str(out))
-    assert probe.stderr == ""
-    kinds = sorted(s["codec_type"] for s in json.loads(probe.stdout)["streams"])
-    assert kinds == ["audio", "data", "video"]
-    decode = run(tool("ffmpeg"), "-v", "error", "-i", str(out), "-map", "0:v", "-map", "0:a",
-                 "-f", "null", "-")
-    assert decode.returncode == 0 and decode.stderr == ""
-    talk = read_talk_mp4(out)
     assert talk.fba_bytes() == data
-    assert len(talk.video.samples) == len(decode_fba(data))
+    assert talk.video.codec == "avc1" and len(talk.video.samples) == len(decode_fba(data))
+    assert talk.file.iod.visual_profile == 0xFE  # H.264 beside the FBA stream
 
 
 def test_serve_plays_an_mp4_talk(muxed, tmp_path):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import subprocess
 
 import av
 import numpy as np
@@ -65,6 +66,15 @@ def test_mp4_plays_with_speech_and_moving_lips(result, clip):
 
     carried = read_talk_mp4(clip.parent / "t.mp4")  # the FBA stream as its own track
     assert carried.fba_bytes() == fap_stream_bytes(result.container.faps)
+    # real readers: ffprobe opens it without a message, MediaInfo counts the FBA samples
+    probe = subprocess.run(["ffprobe", "-v", "error", "-show_streams", str(clip.parent /
+                                                                         "t.mp4")],
+                           capture_output=True, text=True, timeout=60)
+    assert probe.returncode == 0 and probe.stderr == ""
+    info = subprocess.run(["mediainfo", "--Inform=Other;%FrameCount%", str(clip.parent /
+                                                                           "t.mp4")],
+                          capture_output=True, text=True, timeout=60)
+    assert int(info.stdout) == len(result.sequence)
     with av.open(str(clip.parent / "t.mp4")) as container:
         video, audio = container.streams.video[0], container.streams.audio[0]
         assert (video.codec_context.name, audio.codec_context.name) == ("h264", "opus")
