@@ -268,6 +268,14 @@ def test_boxes_render_back_what_ffmpeg_wrote(tmp_path):
     again = parse_mp4(write_mp4(f.tracks))
     for old, new in zip(f.tracks, again.tracks, strict=True):
         assert old.samples == new.samples and old.entry == new.entry
+    # a QuickTime movie (its hdlr fields and sound description are not MP4's) reads too
+    mov = tmp_path / "pcm.mov"
+    made = run(tool("ffmpeg"), "-v", "error", "-f", "lavfi", "-i",
+               "sine=frequency=300:sample_rate=16000:duration=1", "-c:a", "pcm_s16le", str(mov))
+    assert made.returncode == 0, made.stderr
+    data = mov.read_bytes()
+    assert b.render_boxes(b.parse_file(data)) == data
+    assert sum(len(s.data) for s in parse_mp4(data).tracks[0].samples) == 32000
 
 
 def test_fba_cut_without_start_codes(shared_data):

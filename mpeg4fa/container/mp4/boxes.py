@@ -377,21 +377,26 @@ class MediaHeader(FullBox):
 @register
 @dataclass
 class Handler(FullBox):
-    """``hdlr`` (§8.4.3): the handler type (``vide``, ``soun``, ...) and a name."""
+    """``hdlr`` (§8.4.3): the handler type (``vide``, ``soun``, ...) and a name;
+    ``pre_defined`` and ``reserved`` are 0 in MP4 (QuickTime writes its component type,
+    manufacturer and flags there)."""
 
     handler: bytes = b"vide"
     name: bytes = b"\0"
+    pre_defined: int = 0
+    reserved: bytes = bytes(12)
     TYPE: ClassVar[bytes] = b"hdlr"
 
     def render_body(self) -> bytes:
-        return self.full_header() + struct.pack(">I4s12x", 0, self.handler) + self.name
+        return (self.full_header() + struct.pack(">I4s", self.pre_defined, self.handler)
+                + self.reserved + self.name)
 
     @classmethod
     def parse_body(cls, r: Reader) -> Handler:
         v, f = cls.read_full(r)
-        _, handler = r.unpack("I4s")
-        r.take(12)
-        return cls(v, f, handler, r.take(r.left))
+        pre_defined, handler = r.unpack("I4s")
+        reserved = r.take(12)
+        return cls(v, f, handler, r.take(r.left), pre_defined, reserved)
 
 
 @register
@@ -774,13 +779,16 @@ class AudioSampleEntry(SampleEntry):
         return struct.pack(">8xHHHHI", self.channels, self.sample_size, 0, 0,
                            (self.sample_rate & 0xFFFF) << 16)
 
+    @classmethod
+    def parse_body(cls, r: Reader) -> SampleEntry | RawBox:
+        if r.data[8:10] not in (b"", b"\0\0"):
+            # A QuickTime sound description (version 1/2, more fields): not MP4 (14496-14
+            # §6.7); kept as bytes, so that the file still reads.
+            return RawBox(cls.TYPE, r.take(r.left))
+        return super().parse_body(r)
+
     def read_fields(self, r: Reader) -> None:
-        version = r.u16()
-        if version != 0:
-            r.pos -= 2
-            # QuickTime sound descriptions version 1/2 are not MP4 (14496-14 §6.7).
-            raise r.fail(f"audio sample entry version {version} (QuickTime), not MP4")
-        r.take(6)
+        r.take(8)
         self.channels, self.sample_size, _, _, rate = r.unpack("HHHHI")
         self.sample_rate = rate >> 16
 
