@@ -8,6 +8,7 @@ import pytest
 from mpeg4fa.errors import FapRangeError
 from mpeg4fa.fap.sequence import (
     CODABLE_MAX,
+    VE_CODABLE_MAX,
     ExpressionParams,
     FapFrame,
     FapSequence,
@@ -42,7 +43,7 @@ def test_validate_accepts_the_codable_range():
 
 @pytest.mark.parametrize("setup,fap,field", [
     (lambda s: s.viseme.__setitem__((2, 0), 15), 1, "viseme_select1"),
-    (lambda s: s.viseme.__setitem__((1, 2), 64), 1, "viseme_blend"),
+    (lambda s: s.viseme.__setitem__((1, 2), VE_CODABLE_MAX + 1), 1, "viseme_blend"),
     (lambda s: s.values.__setitem__((3, 2), int(CODABLE_MAX[2]) + 1), 3, None),
     (lambda s: s.values.__setitem__((1, 18), -1860 * 1 - 1), 19, None),
 ])

@@ -144,23 +144,27 @@ def _check(value: int, top: int, fap: int, name: str) -> None:
                             value=float(value))
 
 
+def _weight(value: int, top: int) -> float:
+    """``value / top`` clamped to 0..1 (blend and intensities, §9.3)."""
+    return min(max(value / top, 0.0), 1.0)
+
+
 def viseme_vector(params: VisemeParams) -> np.ndarray:
     """FAP 1 → 68 low-level values: blend/63 · V(select1) + (1 − blend/63) · V(select2)."""
     _check(params.select1, NUM_VISEMES - 1, 1, "viseme_select1")
     _check(params.select2, NUM_VISEMES - 1, 1, "viseme_select2")
-    _check(params.blend, MAX_BLEND, 1, "viseme_blend")
-    a = params.blend / MAX_BLEND
+    # a decoded blend may pass 63 (64 at fap_quant 8, §3.8): the face takes the weight
+    # clamped to 0..1, the only place the value is limited (docs/formats/fap.md)
+    a = _weight(params.blend, MAX_BLEND)
     return a * VISEME_KEYFRAMES[params.select1] + (1 - a) * VISEME_KEYFRAMES[params.select2]
 
 
 def expression_vector(params: ExpressionParams) -> np.ndarray:
     """FAP 2 → 68 low-level values: Σ intensity_k/63 · E(select_k) (our rule, §9.3)."""
     _check(params.select1, NUM_EXPRESSIONS - 1, 2, "expression_select1")
-    _check(params.intensity1, MAX_INTENSITY, 2, "expression_intensity1")
     _check(params.select2, NUM_EXPRESSIONS - 1, 2, "expression_select2")
-    _check(params.intensity2, MAX_INTENSITY, 2, "expression_intensity2")
-    return (params.intensity1 / MAX_INTENSITY * EXPRESSION_KEYFRAMES[params.select1]
-            + params.intensity2 / MAX_INTENSITY * EXPRESSION_KEYFRAMES[params.select2])
+    return (_weight(params.intensity1, MAX_INTENSITY) * EXPRESSION_KEYFRAMES[params.select1]
+            + _weight(params.intensity2, MAX_INTENSITY) * EXPRESSION_KEYFRAMES[params.select2])
 
 
 def low_level_from_high(viseme: VisemeParams | None,

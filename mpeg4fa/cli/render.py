@@ -41,6 +41,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                         "r,g,b); default: the container's, else grey")
     p.add_argument("--camera", choices=("perspective", "orthographic"),
                    default="perspective", help="projection (default perspective)")
+    p.add_argument("--frames", type=int, metavar="N",
+                   help="render only the first N frames (a quick look at a long stream)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -105,9 +107,14 @@ def run(args: argparse.Namespace) -> int:
     from mpeg4fa.render.video import Mp4Writer, PngWriter
 
     source = open_source(args.input)
-    seq = source.faps.validate()
+    # decoded values are rendered as the stream says (the animator clamps the weights)
+    seq = source.faps.validate(codable=False)
     if not len(seq):
         raise RenderError(f"{args.input}: no FAP frames to render")
+    if args.frames is not None:
+        if args.frames < 1:
+            raise RenderError(f"--frames must be at least 1, got {args.frames}")
+        seq = seq.slice(0, args.frames)
     renderer = _renderer(args, _head(args, source.head),
                          _background(args, source.background, args.size))
     out = Path(args.output)

@@ -184,6 +184,9 @@ class FapFileReader:
                 self._number(t, c, f"FAP 2 {f}", integer=True)
                 for (t, c), f in zip(toks[pos:pos + 6], EXPRESSION_FIELDS, strict=True)))
             pos += 6
+        for (tok, col) in toks[1:pos]:
+            if not -2**31 <= int(tok) < 2**31:
+                raise self._error(f"FAP 1/2 value {tok} does not fit 32 bits", column=col)
         low = [(k, *toks[pos + j]) for j, k in enumerate(np.flatnonzero(mask[2:]) + 2)]
         nums = [self._number(t, c, f"FAP {k + 1} ({FAPS[k].name})") for k, t, c in low]
         decimal = any(isinstance(v, float) for v in nums)

@@ -28,12 +28,14 @@ from mpeg4fa.fap.fba_syntax import (
     MAX_RANGE_CODE,
     PREDICTIVE_CODING,
     RANGE_DELTA,
+    VE_SCALED,
     FaceFrame,
     IntraHeader,
     PlaneHeader,
     Ranges,
     face_coder,
     mask_types_for,
+    ve_scaled_max,
     write_intra_header,
     write_plane_header,
 )
@@ -284,7 +286,8 @@ class FbaEncoder:
         i = 0
         while i < n:
             end = self._period_end(seq, i)
-            quant = self._intra_quant(self._values[i], seq.mask[i], opt.quant)
+            quant = self._intra_quant(self._values[i], seq.mask[i], opt.quant,
+                                      self._ve(seq, i))
             end, codes = self._plan(self._values, seq, i, end, quant)
             mask = seq.mask[i]
             ranges = decoder_ranges.copy()
@@ -410,10 +413,15 @@ class FbaEncoder:
         return start + 1 + int(changed[0]) if changed.size else stop
 
     @staticmethod
-    def _intra_quant(x: np.ndarray, mask: np.ndarray, quant: int) -> int:
-        """``quant``, raised until every intra level fits the widest I range."""
+    def _intra_quant(x: np.ndarray, mask: np.ndarray, quant: int, ve: np.ndarray) -> int:
+        """``quant``, raised until every intra level fits the widest I range, and every
+        blend/intensity its I range 0..(63 + q/2)/q (a decoded blend of 64 needs q ≥ 2)."""
         low = np.flatnonzero(mask[2:]) + 2
+        scaled = np.array([k in VE_SCALED for k in range(7)]) & np.concatenate(
+            [mask[0].repeat(3), mask[1].repeat(4)])
         for q in range(quant, 32):
+            if np.any(quantize(ve[scaled], q) > ve_scaled_max(q)):
+                continue
             if q == 0 and np.all(np.abs(x[low]) <= MAX_RANGE_CODE * RANGE_DELTA):
                 return 0
             if q and np.all(_levels_fit(quantize(x[low], QP64[low] * q), q)):

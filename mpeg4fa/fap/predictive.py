@@ -369,6 +369,12 @@ def _ve_target(target: FaceFrame) -> np.ndarray:
                            np.asarray(target.expression[list(_EXP_COLUMNS)], dtype=np.int64)])
 
 
+def _ve_hi(target: np.ndarray, ids: np.ndarray) -> np.ndarray:
+    """Upper bound of a ve reconstruction: the field's valid maximum, or the target itself
+    when it is larger (a decoded blend of 64 re-encodes as 64, not 56)."""
+    return np.maximum(_VE_MAX[ids], target)
+
+
 class PredictiveEncoder:
     """The :class:`~mpeg4fa.fap.fba_syntax.FaceEncoder` of ``coding_type`` 0.
 
@@ -385,10 +391,11 @@ class PredictiveEncoder:
         #: (frame, segment, first bit, end bit) of every segment written; segment 0 = FAP 1,
         #: 1 = FAP 2, 2 = low-level FAPs.
         self.segments: list[tuple[int, int, int, int]] = []
-        #: Keep reconstructions valid (blend/intensity 0..63, |low-level| within the
-        #: codable range) by rounding the other way at the edges. The reference encoder
-        #: does not (a blend of 63 at fap_quant 8 reconstructs as 64); the EPF path leaves
-        #: this off, our encoder turns it on.
+        #: Keep reconstructions valid (blend/intensity 0..63, or up to the target where a
+        #: decoded file gives more, e.g. 64; |low-level| within the codable range) by
+        #: rounding the other way at the edges. The reference encoder does not (a blend of
+        #: 63 at fap_quant 8 reconstructs as 64); the EPF path leaves this off, our encoder
+        #: turns it on.
         self.limit_reconstruction = False
 
     def _limit(self, level: np.ndarray, prev: np.ndarray, step: np.ndarray, lo: np.ndarray,
@@ -465,7 +472,8 @@ class PredictiveEncoder:
             ids = np.array(fields, dtype=np.int64)
             level = np.where(VE_QUANTISED[ids], quantize(ve[ids], q), ve[ids])
             level = self._tweak(frame, fap, level)
-            level = self._limit(level, 0, np.where(VE_QUANTISED[ids], q, 1), 0, _VE_MAX[ids])
+            level = self._limit(level, 0, np.where(VE_QUANTISED[ids], q, 1), 0,
+                                _ve_hi(ve[ids], ids))
             self._segment(w, I_VE + ids, level - rg.ve_i_min[ids], True, frame,
                           self._ve_what(fields), True, fap)
             s.ve_prev[ids] = np.where(VE_QUANTISED[ids], dequantize(level, q), level)
@@ -492,7 +500,7 @@ class PredictiveEncoder:
             diff = ve[ids] - s.ve_prev[ids]
             level = self._tweak(frame, fap, np.where(VE_QUANTISED[ids], quantize(diff, q), diff))
             level = self._limit(level, s.ve_prev[ids], np.where(VE_QUANTISED[ids], q, 1), 0,
-                                _VE_MAX[ids])
+                                _ve_hi(ve[ids], ids))
             self._segment(w, P_VE + ids, level - rg.ve_p_min[ids], True, frame,
                           self._ve_what(fields), False, fap)
             s.ve_prev[ids] += np.where(VE_QUANTISED[ids], dequantize(level, q), level)

@@ -24,8 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from mpeg4fa.errors import FapRangeError, FileFormatError
-from mpeg4fa.fap.sequence import FapSequence
-from mpeg4fa.fap.tables import NUM_FAPS
+from mpeg4fa.fap.sequence import EXPRESSION_FIELDS, VISEME_FIELDS, FapSequence
+from mpeg4fa.fap.tables import MAX_BLEND, NUM_FAPS
 from mpeg4fa.probe import Prober
 
 MAGIC = b"FAPR"
@@ -80,6 +80,20 @@ def _check_carried(seq: FapSequence, drop_other: bool) -> None:
                             "(pass drop_other=True to drop the others)", frame=frame, fap=fap)
 
 
+def _check_widths(seq: FapSequence) -> None:
+    """The raw words hold blend/intensities in 6 bits: 0..63, not the 64 or more an FBA
+    decoder may output (sequence.VE_CODABLE_MAX)."""
+    for col, data, fields in ((0, seq.viseme, (2,)), (1, seq.expression, (1, 3))):
+        for k in fields:
+            bad = seq.mask[:, col] & (data[:, k] > MAX_BLEND)
+            if bad.any():
+                frame = int(np.flatnonzero(bad)[0])
+                name = (VISEME_FIELDS if col == 0 else EXPRESSION_FIELDS)[k]
+                raise FapRangeError(f"value {int(data[frame, k])} outside 0..{MAX_BLEND} (6 bits "
+                                    "in the raw stream; --clamp clamps)", frame=frame,
+                                    fap=col + 1, field=name, value=float(data[frame, k]))
+
+
 def _frame_words(seq: FapSequence) -> np.ndarray:
     """(n, 9) uint32 words of every frame."""
     n = len(seq)
@@ -105,6 +119,7 @@ def encode_raw_frames(seq: FapSequence, drop_other: bool = False) -> tuple[bytes
     """``(header, packets)``: the 16-byte stream header and one 36-byte packet per frame
     (40 with frame numbers) — what a container carries per access unit."""
     seq.validate()
+    _check_widths(seq)
     _check_carried(seq, drop_other)
     fn = seq.frame_numbers
     numbered = bool(len(seq)) and not np.array_equal(fn, np.arange(len(seq)))

@@ -40,12 +40,27 @@ EXPRESSION_FIELDS: tuple[str, ...] = ("expression_select1", "expression_intensit
 # Inclusive upper bound of every FAP 1/2 sub-field (§3.8, §9); lower bounds are 0.
 _VISEME_MAX = (NUM_VISEMES - 1, NUM_VISEMES - 1, MAX_BLEND, 1)
 _EXPRESSION_MAX = (NUM_EXPRESSIONS - 1, MAX_INTENSITY, NUM_EXPRESSIONS - 1, MAX_INTENSITY, 1, 1)
+#: Sub-fields that are 1-bit flags (viseme_def; init_face, expression_def): a decoder reads
+#: them as single bits, so even a file of decoded values holds only 0 or 1.
+_VISEME_FLAGS = (False, False, False, True)
+_EXPRESSION_FLAGS = (False, False, False, False, True, True)
+#: Sub-fields scaled by fap_quant in the bitstream: viseme_blend, the two intensities.
+_VISEME_SCALED = (False, False, True, False)
+_EXPRESSION_SCALED = (False, True, False, True, False, False)
 
 #: Largest magnitude of a low-level FAP the FBA bitstream can carry: the widest range a
 #: 5-bit min/max code gives (31 · 60 quantised units, §3.4) times the FAP's QP (§4.6).
 #: Our choice of "valid range" for low-level FAPs — the standard gives none.
 CODABLE_MAX: np.ndarray = (31 * 60 * QP.astype(np.int64))
 CODABLE_MAX.setflags(write=False)
+
+#: Largest viseme_blend / expression intensity an FBA intra frame can carry: the symbol
+#: range is 0..(63 + q/2)/q at fap_quant q and a symbol s reconstructs as s·q (§3.8, V-DEC
+#: rule), so a decoder outputs up to q·((63 + q/2)/q) — 64 at q = 8, 75 at q = 25 — and
+#: streams made from values 0..63 hold such reconstructions. Our encoder accepts this
+#: range (and raises fap_quant for an intra period where it must); only P-frame drift of
+#: a damaged or hand-made stream goes further, which files keep but no encoder input may.
+VE_CODABLE_MAX: int = max(q * ((MAX_BLEND + q // 2) // q) for q in range(1, 32))
 
 
 @dataclass(frozen=True)
@@ -245,17 +260,21 @@ class FapSequence:
     def validate(self, *, codable: bool = True) -> FapSequence:
         """Check every masked value; raise :class:`FapRangeError` naming frame and FAP.
 
-        FAP 1/2 sub-fields must lie in their ranges (§3.8, §9); low-level FAPs must be finite
-        and, when ``codable``, within :data:`CODABLE_MAX` (what an FBA intra frame can carry;
-        predictive frames of a decoded stream may drift past it, so files accept them).
+        Always: finite low-level values, 0/1 flags, increasing frame numbers, a positive
+        frame rate. With ``codable`` (what an encoder takes): viseme and expression selects
+        within their tables, blend/intensities within 0..:data:`VE_CODABLE_MAX` and low-level
+        FAPs within :data:`CODABLE_MAX`. Without it (what ``.fap`` files take): any 32-bit
+        integer for the other FAP 1/2 sub-fields and any finite low-level value, because a
+        decoder outputs what the stream says (docs/formats/fap.md, "Decoded values").
         """
-        for col, maxima, fields in ((0, _VISEME_MAX, VISEME_FIELDS),
-                                    (1, _EXPRESSION_MAX, EXPRESSION_FIELDS)):
+        for col, fields in ((0, VISEME_FIELDS), (1, EXPRESSION_FIELDS)):
             data = self.viseme if col == 0 else self.expression
-            bad = self.mask[:, col:col + 1] & ((data < 0) | (data > np.array(maxima)))
+            lo, hi = self.high_level_limits(col, codable=codable)
+            bad = self.mask[:, col:col + 1] & ((data < lo) | (data > hi))
             if bad.any():
                 frame, sub = map(int, np.argwhere(bad)[0])
-                raise FapRangeError(f"value {int(data[frame, sub])} outside 0..{maxima[sub]}",
+                raise FapRangeError(f"value {int(data[frame, sub])} outside "
+                                    f"{int(lo[sub])}..{int(hi[sub])}",
                                     frame=frame, fap=col + 1, field=fields[sub],
                                     value=float(data[frame, sub]))
         low = self.values[:, 2:]
@@ -276,3 +295,98 @@ class FapSequence:
         if not self.frame_rate > 0:
             raise FapRangeError(f"frame rate {self.frame_rate} must be positive")
         return self
+
+    @staticmethod
+    def high_level_limits(col: int, *, codable: bool = True,
+                          scaled_max: int = VE_CODABLE_MAX) -> tuple[np.ndarray, np.ndarray]:
+        """Inclusive (lo, hi) of the sub-fields of FAP ``col + 1`` (0: viseme, 1: expression).
+
+        ``codable``: selects within their tables, blend/intensities 0..``scaled_max``;
+        else flags 0..1 and every other sub-field any 32-bit integer."""
+        maxima, flags, scaled = ((_VISEME_MAX, _VISEME_FLAGS, _VISEME_SCALED) if col == 0 else
+                                 (_EXPRESSION_MAX, _EXPRESSION_FLAGS, _EXPRESSION_SCALED))
+        flags, scaled = np.array(flags), np.array(scaled)
+        if codable:
+            return (np.zeros(len(maxima), np.int64),
+                    np.where(scaled, scaled_max, np.array(maxima, np.int64)))
+        return (np.where(flags, 0, -2**31), np.where(flags, 1, 2**31 - 1))
+
+    def clamped(self, *, scaled_max: int = VE_CODABLE_MAX) -> tuple[FapSequence, ClampReport]:
+        """A copy with every masked value moved into the codable range (see :meth:`validate`;
+        ``scaled_max`` bounds blend/intensities, e.g. 63 for the raw stream's 6 bits), and
+        the report of what moved. Non-finite low-level values are not clamped (they stay
+        an error)."""
+        out = self.copy()
+        changes: list[ClampedValue] = []
+        for col, fields in ((0, VISEME_FIELDS), (1, EXPRESSION_FIELDS)):
+            data = out.viseme if col == 0 else out.expression
+            lo, hi = self.high_level_limits(col, scaled_max=scaled_max)
+            new = np.clip(data, lo, hi)
+            moved = out.mask[:, col:col + 1] & (new != data)
+            for frame, sub in np.argwhere(moved):
+                changes.append(ClampedValue(int(frame), col + 1, fields[sub],
+                                            float(data[frame, sub]), float(new[frame, sub])))
+            data[moved] = new[moved]
+        low = out.values[:, 2:]
+        limit = CODABLE_MAX[2:].astype(low.dtype)
+        new = np.clip(low, -limit, limit)
+        moved = out.mask[:, 2:] & (new != low) & np.isfinite(low)
+        for frame, k in np.argwhere(moved):
+            changes.append(ClampedValue(int(frame), int(k) + 3, None, float(low[frame, k]),
+                                        float(new[frame, k])))
+        low[moved] = new[moved]
+        changes.sort(key=lambda c: (c.frame, c.fap, c.field or ""))
+        return out, ClampReport(changes)
+
+
+@dataclass(frozen=True)
+class ClampedValue:
+    """One value :meth:`FapSequence.clamped` moved: frame index, FAP number, FAP 1/2
+    sub-field (None for low-level FAPs), the value given and the value coded (FAPU)."""
+
+    frame: int
+    fap: int
+    field: str | None
+    value: float
+    clamped: float
+
+
+@dataclass
+class ClampReport:
+    """What ``--clamp`` changed, in frame order."""
+
+    values: list[ClampedValue] = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return len(self.values)
+
+    @property
+    def frames(self) -> list[int]:
+        return sorted({c.frame for c in self.values})
+
+    @property
+    def faps(self) -> list[int]:
+        return sorted({c.fap for c in self.values})
+
+    def summary(self, limit: int = 5) -> str:
+        """One line: how many values in how many frames, which FAPs, the first few."""
+        if not self.values:
+            return "no value needed clamping"
+        first = ", ".join(
+            f"frame {c.frame} FAP {c.fap}{' ' + c.field if c.field else ''} "
+            f"{c.value:g}->{c.clamped:g}" for c in self.values[:limit])
+        more = f", ... ({len(self.values) - limit} more)" if len(self.values) > limit else ""
+        return (f"clamped {len(self.values)} value(s) in {len(self.frames)} frame(s) "
+                f"(frames {_ranges(self.frames)}; FAPs {', '.join(map(str, self.faps))}): "
+                f"{first}{more}")
+
+
+def _ranges(numbers: list[int]) -> str:
+    """``[1, 2, 3, 7]`` → ``"1-3, 7"``."""
+    parts: list[str] = []
+    for n in numbers:
+        if parts and parts[-1][1] == n - 1:
+            parts[-1] = (parts[-1][0], n)
+        else:
+            parts.append((n, n))
+    return ", ".join(f"{a}-{b}" if a != b else str(a) for a, b in parts)
