@@ -6,6 +6,10 @@ bit offset, frame, FAP) so that the CLI can print it as one line and exit non-ze
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
 
 class Mpeg4faError(Exception):
     """Base class of every error this package raises on purpose."""
@@ -41,16 +45,52 @@ class FileFormatError(Mpeg4faError, ValueError):
 
     def __init__(self, message: str, *, path: str | None = None, line: int | None = None,
                  column: int | None = None, offset: int | None = None) -> None:
-        loc = path or "<input>"
-        if line is not None:
-            loc += f":{line}"
-            if column is not None:
-                loc += f":{column}"
-        if offset is not None:
-            loc += f" at byte {offset}"
-        super().__init__(f"{loc}: {message}")
         self.path, self.line, self.column, self.offset = path, line, column, offset
         self.reason = message
+        self._detail = message
+        super().__init__(self._located())
+
+    def _located(self) -> str:
+        loc = self.path or "<input>"
+        if self.line is not None:
+            loc += f":{self.line}"
+            if self.column is not None:
+                loc += f":{self.column}"
+        if self.offset is not None:
+            loc += f" at byte {self.offset}"
+        return f"{loc}: {self._detail}"
+
+    @property
+    def names_a_file(self) -> bool:
+        """False while the error only knows a placeholder (``<input>``, ``<fba stream>``)."""
+        return bool(self.path) and not self.path.startswith("<")
+
+    def name_file(self, path: str) -> None:
+        """Label the error with the user's file ``path`` if it has only a placeholder."""
+        if not self.names_a_file:
+            self.path = str(path)
+            self.args = (self._located(),)
+
+
+@contextmanager
+def naming_file(path: str | Path | None) -> Iterator[None]:
+    """Errors raised inside name the user's file ``path``: a :class:`FileFormatError` with a
+    placeholder gets ``path`` as its file, any other :class:`Mpeg4faError` (e.g. a
+    :class:`FapRangeError` of an encoder) whose message does not name it gets the prefix
+    ``path: ``. For library code that parses bytes without knowing where they came from.
+    ``None`` changes nothing."""
+    if path is None:
+        yield
+        return
+    try:
+        yield
+    except FileFormatError as exc:
+        exc.name_file(str(path))
+        raise
+    except Mpeg4faError as exc:
+        if str(path) not in str(exc):
+            exc.args = (f"{path}: {exc}",)
+        raise
 
 
 class FapFileError(FileFormatError):

@@ -1,8 +1,8 @@
 """``mpeg4fa decode IN -o OUT [--mode fap|arith|raw] [--resync]``.
 
-The input's format is detected from its bytes (FBA bitstream, raw FAP stream or ASCII
-.fap); the output's format is ``--mode`` (default ``fap``, an ASCII FAP file), whatever
-the file names say.
+The input's format is detected from its bytes: an FBA bitstream, a raw FAP stream, an
+ASCII .fap, or a VRT/ASF container (its FAP track is decoded). The output's format is
+``--mode`` (default ``fap``, an ASCII FAP file), whatever the file names say.
 """
 
 from __future__ import annotations
@@ -11,16 +11,43 @@ import argparse
 import sys
 from pathlib import Path
 
+from mpeg4fa.errors import FileFormatError, naming_file
+
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("decode", help="decode an FBA/raw FAP stream to a FAP file")
-    p.add_argument("input", help="input stream (.fba, raw FAP stream, .fap)")
+    p = sub.add_parser("decode", help="decode a FAP stream (or a container's FAP track) to a "
+                                      "FAP file")
+    p.add_argument("input", help="input stream (.fba, raw FAP stream, .fap) or container "
+                                 "(.vrt, .asf)")
     p.add_argument("-o", "--output", required=True, help="output file")
     p.add_argument("--mode", choices=["fap", "arith", "raw"], default="fap",
                    help="output format: fap (ASCII, default), arith (FBA) or raw")
     p.add_argument("--resync", action="store_true",
                    help="skip damaged frames to the next plane start code instead of failing")
     p.set_defaults(func=run)
+
+
+def _stream_bytes(path: Path, data: bytes) -> tuple[bytes, str]:
+    """The FAP stream in ``data`` and what it came from: the bytes themselves, or the FAP
+    track of a VRT/ASF container."""
+    from mpeg4fa.fap.codecs import detect_fap_stream
+
+    try:
+        return data, f"a {detect_fap_stream(data)} stream"
+    except FileFormatError:
+        from mpeg4fa.container.files import container_kind, read_talk
+        from mpeg4fa.container.payloads import fap_stream_bytes
+
+        kind = container_kind(data[:16])
+        if kind is None:
+            raise FileFormatError("not a FAP stream (FBA, raw FAP or ASCII FAP) nor a VRT/ASF "
+                                  "container", path=str(path), offset=0) from None
+        talk = read_talk(path)
+        if talk.faps is None or not talk.faps.units:
+            raise FileFormatError(f"the {kind.upper()} file carries no FAP track",
+                                  path=str(path)) from None
+        return fap_stream_bytes(talk.faps), f"the {talk.faps.codec} FAP track of a " \
+                                             f"{kind.upper()} file"
 
 
 def run(args: argparse.Namespace) -> int:
@@ -30,22 +57,23 @@ def run(args: argparse.Namespace) -> int:
     from mpeg4fa.fap.fba_encoder import encode_fba
     from mpeg4fa.fap.raw import encode_raw
 
-    data = Path(args.input).read_bytes()
-    kind = detect_fap_stream(data)
-    if kind in ("arith", "dct"):
-        result = decode_fba(data, errors="resync" if args.resync else "strict")
-        seq = result.sequence
-        for lost in result.lost:
-            end = "end of stream" if lost.resume_bit is None else f"bit {lost.resume_bit}"
-            print(f"mpeg4fa decode: frames lost from frame {lost.frame} (bit "
-                  f"{lost.bit_offset}) to {end}: {lost.reason}", file=sys.stderr)
-    else:
-        seq = decode_any(data)
+    path = Path(args.input)
+    with naming_file(args.input):
+        data, origin = _stream_bytes(path, path.read_bytes())
+        if detect_fap_stream(data) in ("arith", "dct"):
+            result = decode_fba(data, errors="resync" if args.resync else "strict")
+            seq = result.sequence
+            for lost in result.lost:
+                end = "end of stream" if lost.resume_bit is None else f"bit {lost.resume_bit}"
+                print(f"mpeg4fa decode: {args.input}: frames lost from frame {lost.frame} (bit "
+                      f"{lost.bit_offset}) to {end}: {lost.reason}", file=sys.stderr)
+        else:
+            seq = decode_any(data, name=args.input)
     if args.mode == "fap":
         write_fap(seq, args.output)
     elif args.mode == "arith":
         Path(args.output).write_bytes(encode_fba(seq))
     else:
         Path(args.output).write_bytes(encode_raw(seq))
-    print(f"{args.output}: {len(seq)} frames from a {kind} stream")
+    print(f"{args.output}: {len(seq)} frames from {origin}")
     return 0

@@ -1,4 +1,5 @@
-"""``mpeg4fa encode IN -o OUT [--mode arith|raw|dct] [--quant Q] [--intra N] [--epf PARAMS.epf]``.
+"""``mpeg4fa encode IN -o OUT [--mode arith|raw|dct] [--quant Q] [--intra N] [--epf PARAMS.epf]
+[--clamp]``.
 
 The input may be any FAP stream (format detected from its bytes, usually an ASCII .fap);
 the output is an FBA face bitstream (``arith``, predictive arithmetic coding) or the raw
@@ -11,10 +12,13 @@ the EPF refers to).
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
-from mpeg4fa.errors import Mpeg4faError
+from mpeg4fa.errors import Mpeg4faError, naming_file
 from mpeg4fa.fap.codecs import decode_any
+from mpeg4fa.fap.sequence import VE_CODABLE_MAX, ClampReport, FapSequence
+from mpeg4fa.fap.tables import MAX_BLEND
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -38,21 +42,48 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--epf", help="encoder parameter file (reference-encoder behaviour)")
     p.add_argument("--drop-other", action="store_true",
                    help="raw mode: drop FAPs the raw stream cannot carry instead of failing")
+    p.add_argument("--clamp", action="store_true",
+                   help="clamp values beyond what the stream can carry (low-level FAPs to "
+                        "±1860·QP, blend/intensities to 0..75, raw: 0..63) and report them, "
+                        "instead of failing")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    with naming_file(args.input):
+        data, seq = _encode(args, decode_any(Path(args.input).read_bytes(), name=args.input))
+    Path(args.output).write_bytes(data)
+    duration = seq.duration
+    rate = 8 * len(data) / duration / 1000 if duration else 0.0
+    print(f"{args.output}: {len(seq)} frames, {len(data)} bytes, {rate:.3f} kbit/s")
+    return 0
+
+
+def _clamp(args: argparse.Namespace, seq: FapSequence, scaled_max: int) -> FapSequence:
+    """``seq`` clamped (``--clamp``), the report on stderr."""
+    if not args.clamp:
+        return seq
+    seq, report = seq.clamped(scaled_max=scaled_max)
+    _report(args, report)
+    return seq
+
+
+def _report(args: argparse.Namespace, report: ClampReport) -> None:
+    if args.clamp:
+        print(f"mpeg4fa encode: {args.input}: {report.summary()}", file=sys.stderr)
+
+
+def _encode(args: argparse.Namespace, seq: FapSequence) -> tuple[bytes, FapSequence]:
     from mpeg4fa.fap.epf import encode_with_epf, read_epf
-    from mpeg4fa.fap.fba_encoder import FbaEncoderOptions, encode_fba
+    from mpeg4fa.fap.fba_encoder import FbaEncoder, FbaEncoderOptions
     from mpeg4fa.fap.raw import encode_raw
 
-    seq = decode_any(Path(args.input).read_bytes())
     if args.epf:
         if args.mode != "arith":
             raise Mpeg4faError("--epf needs --mode arith")
-        data = encode_with_epf(read_epf(args.epf), seq)
+        data = encode_with_epf(read_epf(args.epf), _clamp(args, seq, VE_CODABLE_MAX))
     elif args.mode == "raw":
-        data = encode_raw(seq, drop_other=args.drop_other)
+        data = encode_raw(_clamp(args, seq, MAX_BLEND), drop_other=args.drop_other)
     elif args.mode == "dct":
         from mpeg4fa.fap.dct_coder import DctEncoderOptions, encode_dct_fba
 
@@ -63,19 +94,25 @@ def run(args: argparse.Namespace) -> int:
         if args.intra is not None:
             dct.intra_period = args.intra
         dct.__post_init__()
-        data = encode_dct_fba(seq, dct)
+        data = encode_dct_fba(_clamp(args, seq, VE_CODABLE_MAX), dct)
     else:
         chosen = {"quant": args.quant, "intra_period": args.intra}
         try:
             options = FbaEncoderOptions(
                 minmax=args.minmax, frame_rate=args.frame_rate, time_codes=args.time_codes,
-                start_codes=not args.no_start_codes,
+                start_codes=not args.no_start_codes, clamp=args.clamp,
                 **{k: v for k, v in chosen.items() if v is not None})
         except ValueError as exc:
             raise Mpeg4faError(str(exc)) from None
-        data = encode_fba(seq, options)
-    Path(args.output).write_bytes(data)
-    duration = seq.duration
-    rate = 8 * len(data) / duration / 1000 if duration else 0.0
-    print(f"{args.output}: {len(seq)} frames, {len(data)} bytes, {rate:.3f} kbit/s")
-    return 0
+        result = FbaEncoder(options).encode(seq)
+        _report(args, result.clamped)
+        raised = [(f, q) for f, q in zip(result.intra_frames, result.quants, strict=True)
+                  if q != options.quant]
+        if raised:
+            where = ", ".join(f"frame {f}: {q}" for f, q in raised[:5])
+            more = f", ... ({len(raised) - 5} more)" if len(raised) > 5 else ""
+            print(f"mpeg4fa encode: {args.input}: fap_quant raised from {options.quant} in "
+                  f"{len(raised)} intra period(s) whose values it cannot code ({where}{more})",
+                  file=sys.stderr)
+        data = result.data
+    return data, seq

@@ -7,7 +7,7 @@ intra frame decides), ``"raw"`` the raw FAP stream (``FAPR``), ``"fap"`` an ASCI
 
 from __future__ import annotations
 
-from mpeg4fa.errors import FileFormatError
+from mpeg4fa.errors import FileFormatError, naming_file
 from mpeg4fa.fap.bitio import BitReader, BitReadError
 from mpeg4fa.fap.fapfile import loads_fap
 from mpeg4fa.fap.fba_decoder import decode_fba
@@ -54,11 +54,14 @@ def detect_fap_stream(data: bytes) -> str:
     raise FileFormatError("not a FAP stream (FBA, raw FAP or ASCII FAP)", offset=0)
 
 
-def decode_any(data: bytes, errors: str = "strict") -> FapSequence:
-    """Decode ``data`` of any kind :func:`detect_fap_stream` knows."""
-    kind = detect_fap_stream(data)
-    if kind in ("arith", "dct"):
-        return decode_fba(data, errors).sequence
-    if kind == "raw":
-        return decode_raw(data)
-    return loads_fap(data.decode("ascii"))
+def decode_any(data: bytes, errors: str = "strict", *, name: str | None = None) -> FapSequence:
+    """Decode ``data`` of any kind :func:`detect_fap_stream` knows; ``name`` (the file the
+    bytes came from) labels errors."""
+    with naming_file(name):
+        kind = detect_fap_stream(data)
+        if kind in ("arith", "dct"):
+            return decode_fba(data, errors).sequence
+        if kind == "raw":
+            return decode_raw(data)
+        # latin-1 as read_fap: comments may hold any byte
+        return loads_fap(data.decode("latin-1"), name or "<input>")

@@ -40,7 +40,7 @@ from mpeg4fa.fap.fba_syntax import (
     write_plane_header,
 )
 from mpeg4fa.fap.predictive import VE_QUANTISED, dequantize, quantize
-from mpeg4fa.fap.sequence import FapSequence
+from mpeg4fa.fap.sequence import ClampReport, FapSequence
 from mpeg4fa.fap.tables import NUM_FAPS, QP
 
 QP64 = QP.astype(np.int64)
@@ -63,7 +63,10 @@ class FbaEncoderOptions:
     * ``start_codes`` — plane start code (after ``next_start_code`` stuffing) before every
       intra frame, the resynchronisation points;
     * ``skip_frames`` — code gaps in the sequence's frame numbers as ``skip_frames``;
-    * ``explicit_mask_type`` — 1 or 2 for groups that are partly coded (§3.3).
+    * ``explicit_mask_type`` — 1 or 2 for groups that are partly coded (§3.3);
+    * ``clamp`` — move values no FBA stream can carry into the codable range
+      (:meth:`FapSequence.clamped`) instead of refusing them; ``FbaEncodeResult.clamped``
+      lists every value moved.
     """
 
     quant: int = 2
@@ -74,6 +77,7 @@ class FbaEncoderOptions:
     start_codes: bool = True
     skip_frames: bool = True
     explicit_mask_type: int = 1
+    clamp: bool = False
 
     def __post_init__(self) -> None:
         if not 0 <= self.quant <= 31:
@@ -240,6 +244,8 @@ class FbaEncodeResult:
     #: (frame, segment) whose last quantised level was moved one step to dodge the
     #: decoder's look-ahead hazard (segment 0 = FAP 1, 1 = FAP 2, 2 = low-level FAPs)
     adjusted: list[tuple[int, int]] = field(default_factory=list)
+    #: values moved into the codable range (``FbaEncoderOptions.clamp``)
+    clamped: ClampReport = field(default_factory=ClampReport)
 
 
 def _levels_fit(levels: np.ndarray, quant: int) -> np.ndarray:
@@ -261,6 +267,9 @@ class FbaEncoder:
 
     def encode(self, seq: FapSequence, packetised: bool = False) -> FbaEncodeResult:
         opt = self.options
+        clamped = ClampReport()
+        if opt.clamp:
+            seq, clamped = seq.clamped()
         seq.validate()
         n = len(seq)
         values = np.rint(seq.values).astype(np.int64) if seq.is_decimal else \
@@ -317,7 +326,8 @@ class FbaEncoder:
         data = writer.finish()
         bits = np.array([e - b for b, e in writer.spans], dtype=np.int64)
         return FbaEncodeResult(data, recon, intra_frames, quants, bits,
-                               writer.packets(data) if packetised else [], self._adjusted)
+                               writer.packets(data) if packetised else [], self._adjusted,
+                               clamped)
 
     #: Re-encodings of one intra period allowed to dodge look-ahead hazards.
     MAX_ATTEMPTS = 64
