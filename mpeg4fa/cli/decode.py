@@ -30,10 +30,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _stream_bytes(path: Path, data: bytes) -> tuple[bytes, str]:
     """The FAP stream in ``data`` and what it came from: the bytes themselves, or the FAP
     track of a VRT/ASF container."""
-    from mpeg4fa.fap.codecs import detect_fap_stream
+    from mpeg4fa.fap.codecs import STREAM_DESCRIPTIONS, detect_fap_stream
 
     try:
-        return data, f"a {detect_fap_stream(data)} stream"
+        return data, STREAM_DESCRIPTIONS[detect_fap_stream(data)]
     except FileFormatError:
         from mpeg4fa.container.files import container_kind, read_talk
         from mpeg4fa.container.payloads import fap_stream_bytes
@@ -46,7 +46,7 @@ def _stream_bytes(path: Path, data: bytes) -> tuple[bytes, str]:
         if talk.faps is None or not talk.faps.units:
             raise FileFormatError(f"the {kind.upper()} file carries no FAP track",
                                   path=str(path)) from None
-        return fap_stream_bytes(talk.faps), f"the {talk.faps.codec} FAP track of a " \
+        return fap_stream_bytes(talk.faps), f"the {talk.faps.codec} FAP track of the " \
                                              f"{kind.upper()} file"
 
 

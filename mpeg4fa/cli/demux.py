@@ -5,8 +5,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from mpeg4fa.container.files import read_talk
+from mpeg4fa.container.files import container_kind, read_talk
 from mpeg4fa.container.payloads import fap_stream_bytes, head_from_assets
+from mpeg4fa.errors import FileFormatError
+from mpeg4fa.fap.codecs import STREAM_DESCRIPTIONS, detect_fap_stream
 from mpeg4fa.fdp.head_model import save_head
 from mpeg4fa.speech.audio import save_wav
 from mpeg4fa.speech.codecs import decode_speech, g723_slot_stream
@@ -23,6 +25,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    with open(args.input, "rb") as fh:
+        head = fh.read(4096)
+    if container_kind(head) is None:
+        try:
+            kind = detect_fap_stream(head)
+        except FileFormatError:
+            kind = None
+        if kind is not None:
+            raise FileFormatError(f"{STREAM_DESCRIPTIONS[kind]}, not a container: `mpeg4fa "
+                                  f"decode {args.input} -o OUT.fap` decodes it, `mpeg4fa mux "
+                                  "--faps` puts it in one",
+                                  path=args.input, offset=0)
     talk = read_talk(args.input)
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)

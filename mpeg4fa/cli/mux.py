@@ -1,16 +1,26 @@
-"""``mpeg4fa mux --faps X.fap|X.fba --speech S.wav [...] -o OUT.vrt|OUT.asf``: mux a talk."""
+"""``mpeg4fa mux --faps X.fap|X.fba --speech S.wav [...] -o OUT.vrt|OUT.asf``: mux a talk.
+
+A ``.fba`` or raw FAP stream is carried as it is (``demux`` gives the same bytes back); it
+is transcoded only when ``--fap-codec`` names another codec or ``--quant`` is given, and a
+``.fap`` file is coded (both said on stderr)."""
 
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from mpeg4fa.container.asf.mux import write_asf
-from mpeg4fa.container.payloads import PACKETISED_FAP_CODECS, fap_track, head_assets
-from mpeg4fa.container.talk import Talk
+from mpeg4fa.container.payloads import (
+    PACKETISED_FAP_CODECS,
+    fap_track,
+    head_assets,
+    stream_track,
+)
+from mpeg4fa.container.talk import FapTrack, Talk
 from mpeg4fa.container.vrt.writer import write_vrt
-from mpeg4fa.errors import Mpeg4faError
-from mpeg4fa.fap.codecs import decode_any
+from mpeg4fa.errors import Mpeg4faError, naming_file
+from mpeg4fa.fap.codecs import decode_any, detect_fap_stream
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fdp.head_model import default_head, load_head
 from mpeg4fa.speech.codecs import SPEECH_CODECS, encode_speech_file
@@ -29,7 +39,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--speech-bitrate", type=int, help="bit/s (G.723.1: 6300 only)")
     p.add_argument("--no-silence", action="store_true",
                    help="send every speech frame (no SID/dropped frames in pauses)")
-    p.add_argument("--fap-codec", choices=PACKETISED_FAP_CODECS, default="arith")
+    p.add_argument("--fap-codec", choices=PACKETISED_FAP_CODECS, default=None,
+                   help="code the FAPs with this codec; default: a .fba or raw FAP stream "
+                        "is carried as it is (demux gives its bytes back), a .fap file is "
+                        "coded as arith")
+    p.add_argument("--quant", type=int, default=None,
+                   help="fap_quant to code with (arith, dct); a stream is then transcoded")
     p.add_argument("--head", help="head model (.ply/.obj/.glb with its .json); default: "
                                   "the embedded default head")
     p.add_argument("--title", default="")
@@ -37,15 +52,33 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def fap_input_track(args: argparse.Namespace) -> FapTrack:
+    """The FAP track of ``--faps``: a stream as it is, unless the input is a ``.fap`` file
+    or ``--fap-codec``/``--quant`` ask for other coding (then said on stderr)."""
+    data = Path(args.faps).read_bytes()
+    with naming_file(args.faps):
+        kind = detect_fap_stream(data)
+        if kind != "fap" and args.quant is None and args.fap_codec in (None, kind):
+            return stream_track(data, args.faps)
+        codec = args.fap_codec or "arith"
+        seq: FapSequence = decode_any(data, name=args.faps)
+        if args.quant is not None and not 0 <= args.quant <= 31:
+            raise MuxError(f"--quant {args.quant} outside 0..31")
+        track = fap_track(seq, codec, args.quant)
+    what = "coding the .fap file" if kind == "fap" else f"transcoding the {kind} stream"
+    quant = "" if args.quant is None else f" at fap_quant {args.quant}"
+    print(f"mpeg4fa mux: {args.faps}: {what} as {codec}{quant}", file=sys.stderr)
+    return track
+
+
 def build_talk(args: argparse.Namespace) -> Talk:
-    seq: FapSequence = decode_any(Path(args.faps).read_bytes())
+    track = fap_input_track(args)
     speech = None
     if args.speech:
         speech = encode_speech_file(args.speech, args.speech_codec,
                                     bitrate=args.speech_bitrate, silence=not args.no_silence)
     head = load_head(args.head) if args.head else default_head()
-    return Talk(speech, fap_track(seq, args.fap_codec), head_assets(head),
-                args.title or Path(args.faps).stem)
+    return Talk(speech, track, head_assets(head), args.title or Path(args.faps).stem)
 
 
 def run(args: argparse.Namespace) -> int:

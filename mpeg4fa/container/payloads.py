@@ -10,12 +10,13 @@ import numpy as np
 from PIL import Image
 
 from mpeg4fa.container.talk import FapTrack, FapUnit, HeadAssets
-from mpeg4fa.errors import Mpeg4faError
-from mpeg4fa.fap.codecs import decode_any
+from mpeg4fa.errors import Mpeg4faError, naming_file
+from mpeg4fa.fap.codecs import decode_any, detect_fap_stream
 from mpeg4fa.fap.dct_coder import encode_dct_fba_packets
+from mpeg4fa.fap.fba_decoder import decode_fba
 from mpeg4fa.fap.fba_encoder import encode_fba_packets
-from mpeg4fa.fap.fba_syntax import FBA_OBJECT_END_CODE
-from mpeg4fa.fap.raw import encode_raw_frames
+from mpeg4fa.fap.fba_syntax import FBA_OBJECT_END_CODE, PLANE_START_CODES
+from mpeg4fa.fap.raw import RawHeader, decode_raw, encode_raw_frames
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fdp.head_model import HeadModel
 
@@ -31,13 +32,22 @@ class PayloadError(Mpeg4faError, ValueError):
     """A FAP track or head asset cannot be built or rebuilt."""
 
 
-def fap_track(seq: FapSequence, codec: str = "arith") -> FapTrack:
+def fap_track(seq: FapSequence, codec: str = "arith", quant: int | None = None) -> FapTrack:
     """Encode ``seq`` as one access unit per frame: FBA arithmetic or DCT packets (config =
-    the 5-byte decoder configuration) or raw FAP packets (config = the 16-byte raw header)."""
+    the 5-byte decoder configuration) or raw FAP packets (config = the 16-byte raw header).
+    ``quant`` is the FBA modes' ``fap_quant`` (None: the encoder's default)."""
+    if quant is not None and codec == "raw":
+        raise PayloadError("the raw FAP stream has no quantiser")
     if codec == "arith":
-        config, packets = encode_fba_packets(seq)
+        from mpeg4fa.fap.fba_encoder import FbaEncoderOptions
+
+        config, packets = encode_fba_packets(
+            seq, None if quant is None else FbaEncoderOptions(quant=quant))
     elif codec == "dct":
-        config, packets = encode_dct_fba_packets(seq)
+        from mpeg4fa.fap.dct_coder import DctEncoderOptions
+
+        config, packets = encode_dct_fba_packets(
+            seq, None if quant is None else DctEncoderOptions(quant=quant))
     elif codec == "raw":
         config, packets = encode_raw_frames(seq)
     else:
@@ -49,11 +59,63 @@ def fap_track(seq: FapSequence, codec: str = "arith") -> FapTrack:
 
 def fap_stream_bytes(track: FapTrack) -> bytes:
     """The stand-alone FAP stream of ``track``: a ``.fba`` file (arith, dct) or a raw FAP
-    file — configuration, the access units in order, and the FBA end code."""
+    file — configuration, the access units in order, and the FBA end code unless the last
+    unit already ends with it (a stream carried as given, :func:`stream_track`; the FBA
+    stuffing rule keeps ``00 00 01`` out of coded data, so the test is exact)."""
     body = track.config + b"".join(u.data for u in track.units)
-    if track.codec in ("arith", "dct"):
-        return body + struct.pack(">I", FBA_OBJECT_END_CODE)
+    end = struct.pack(">I", FBA_OBJECT_END_CODE)
+    if track.codec in ("arith", "dct") and not body.endswith(end):
+        return body + end
     return body
+
+
+def stream_track(data: bytes, name: str | None = None) -> FapTrack:
+    """A FAP stream (``.fba`` or raw FAP) as a FAP track that carries its bytes unchanged:
+    :func:`fap_stream_bytes` of the result is ``data``.
+
+    Raw: config = the 16-byte header, one unit per frame. FBA: the stream is cut where
+    each frame ends — before the plane start code of the next frame where there is one,
+    else after the byte holding the frame's last bit; unit ``i`` is what completes frame
+    ``i`` (frames ending in the byte of the previous cut get no unit of their own), the
+    last unit keeps the stuffing and end code. When every frame but the first begins with
+    a plane start code the units are whole planes (``framing="plane"``, what
+    :func:`fap_track` makes); otherwise ``framing="stream"``. ``name`` labels errors.
+    """
+    with naming_file(name):
+        kind = detect_fap_stream(data)
+        if kind == "fap":
+            raise PayloadError("an ASCII .fap file is not a FAP stream: code it with "
+                               "fap_track")
+        if kind == "raw":
+            header = RawHeader.parse(data)
+            seq = decode_raw(data)
+            size, base = header.frame_bytes, len(data) - len(seq) * header.frame_bytes
+            units = [FapUnit(int(n), data[base + i * size:base + (i + 1) * size])
+                     for i, n in enumerate(seq.frame_numbers - seq.frame_numbers[:1])]
+            return FapTrack("raw", header.frame_rate, units, data[:base])
+        result = decode_fba(data)
+    n = len(result)
+    if not n:
+        raise PayloadError("the FBA stream holds no frame")
+    start, end = result.bit_offset, result.bit_offset + result.bits
+
+    codes = [struct.pack(">I", c) for c in PLANE_START_CODES]
+
+    def plane_code_at(i: int) -> int:
+        # the plane start code of frame i follows the next_start_code stuffing after the
+        # bit where frame i begins (the whole 4 bytes: a stuffing byte may be 00)
+        return min(at for at in (data.find(c, int(start[i]) // 8) for c in codes) if at >= 0)
+
+    cuts = [plane_code_at(0) if result.start_code[0] else 4]
+    cuts += [plane_code_at(i) if result.start_code[i] else -(-int(end[i - 1]) // 8)
+             for i in range(1, n)]
+    cuts.append(len(data))
+    numbers = result.sequence.frame_numbers
+    units = [FapUnit(int(numbers[i]), data[cuts[i]:cuts[i + 1]]) for i in range(n)
+             if cuts[i + 1] > cuts[i]]
+    codec = "dct" if detect_fap_stream(data) == "dct" else "arith"
+    framing = "plane" if bool(result.start_code[1:].all()) else "stream"
+    return FapTrack(codec, result.frame_rate, units, data[:cuts[0]], framing)
 
 
 def fap_sequence(track: FapTrack) -> FapSequence:

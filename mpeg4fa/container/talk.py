@@ -15,6 +15,8 @@ from mpeg4fa.speech.codecs import SpeechTrack
 #: FAP payload codecs carried by the containers and their 1-byte ids (VRT and ASF).
 FAP_CODECS: dict[str, int] = {"raw": 1, "arith": 2, "dct": 3}
 FAP_CODEC_NAMES: dict[int, str] = {v: k for k, v in FAP_CODECS.items()}
+#: What a FAP unit holds (FapTrack.framing).
+FAP_FRAMINGS: tuple[str, ...] = ("plane", "stream")
 
 
 @dataclass(frozen=True)
@@ -30,13 +32,19 @@ class FapTrack:
     """Time-stamped FAP access units of one codec at ``frame_rate`` frames per second.
 
     ``config`` is what the FAP decoder needs before the first unit (the codec's stream
-    header); ``units`` are in increasing frame order.
+    header); ``units`` are in increasing frame order. ``framing`` says what a unit is:
+    ``"plane"`` — one coded frame a decoder can take on its own (one FBA plane with its
+    start code, or one raw frame); ``"stream"`` — consecutive byte ranges of one FBA
+    stream carried as it was given, cut after the byte where frame ``index`` ends (its
+    frames are not byte aligned, docs/formats/vrt.md): feed them to a stream decoder.
+    Either way ``config`` + the units (+ the end code if they lack it) is the stream.
     """
 
     codec: str
     frame_rate: float
     units: list[FapUnit] = field(default_factory=list)
     config: bytes = b""
+    framing: str = "plane"
 
     def pts_ms(self, unit: FapUnit) -> int:
         """Presentation time of ``unit`` in whole milliseconds."""

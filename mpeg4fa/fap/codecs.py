@@ -22,6 +22,10 @@ from mpeg4fa.fap.raw import MAGIC, decode_raw
 from mpeg4fa.fap.sequence import FapSequence
 
 STREAM_KINDS = ("arith", "raw", "dct", "fap")
+#: How messages name each kind.
+STREAM_DESCRIPTIONS: dict[str, str] = {
+    "arith": "an FBA stream (arith)", "dct": "an FBA stream (dct)", "raw": "a raw FAP stream",
+    "fap": "an ASCII FAP file"}
 
 
 def _looks_like_fap_text(data: bytes) -> bool:

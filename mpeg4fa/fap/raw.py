@@ -90,7 +90,7 @@ def _check_widths(seq: FapSequence) -> None:
                 frame = int(np.flatnonzero(bad)[0])
                 name = (VISEME_FIELDS if col == 0 else EXPRESSION_FIELDS)[k]
                 raise FapRangeError(f"value {int(data[frame, k])} outside 0..{MAX_BLEND} (6 bits "
-                                    "in the raw stream; --clamp clamps)", frame=frame,
+                                    "in the raw stream)", frame=frame,
                                     fap=col + 1, field=name, value=float(data[frame, k]))
 
 

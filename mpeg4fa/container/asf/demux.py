@@ -35,7 +35,11 @@ from mpeg4fa.container.asf.objects import (
 )
 from mpeg4fa.container.asf.packets import DataPacket
 from mpeg4fa.container.talk import FapTrack, FapUnit, Talk
-from mpeg4fa.container.vrt.packets import FAP_FLAG_NO_START_CODE, FBA_PLANE_START_CODE
+from mpeg4fa.container.vrt.packets import (
+    FAP_FLAG_NO_START_CODE,
+    FBA_PLANE_START_CODE,
+    fap_framing,
+)
 from mpeg4fa.container.vrt.reader import parse_header_packets
 from mpeg4fa.speech.codecs import (
     G723_FRAME,
@@ -276,7 +280,8 @@ def _talk(asf: AsfFile, path: str) -> Talk:
             start = FBA_PLANE_START_CODE if info and info.fap_flags & FAP_FLAG_NO_START_CODE \
                 else b""
             units = [FapUnit(round(o.pts_ms * rate / 1000), start + o.data) for o in objects]
-            talk.faps = FapTrack(codec, rate, units, info.fap_config if info else b"")
+            talk.faps = FapTrack(codec, rate, units, info.fap_config if info else b"",
+                                 fap_framing(info.fap_flags if info else 0))
     return talk
 
 

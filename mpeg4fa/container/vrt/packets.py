@@ -39,7 +39,15 @@ RUN_SPEECH, RUN_FAP = 0, 1
 #: StreamInfo FAP flag: every FAP unit began with the FBA plane start code, which is not
 #: stored (a reader puts it back), like start codes in length-prefixed video samples.
 FAP_FLAG_NO_START_CODE = 0x01
+#: StreamInfo FAP flag: the units are consecutive pieces of one FBA stream carried as
+#: given (FapTrack.framing "stream"), not one plane each.
+FAP_FLAG_BYTE_STREAM = 0x02
 FBA_PLANE_START_CODE = b"\x00\x00\x01\xbb"
+
+
+def fap_framing(fap_flags: int) -> str:
+    """FapTrack.framing from the StreamInfo FAP flags."""
+    return "stream" if fap_flags & FAP_FLAG_BYTE_STREAM else "plane"
 
 
 class VrtError(FileFormatError):

@@ -34,6 +34,7 @@ from mpeg4fa.container.vrt.packets import (
     VrtError,
     VrtPacket,
     check_crc,
+    fap_framing,
     parse_packet,
 )
 from mpeg4fa.speech.codecs import SpeechTrack
@@ -312,7 +313,8 @@ def assemble(events: Iterable[Event]) -> VrtFile:
                                   [f for p in media for f in p.speech], info.speech_config)
     if info is not None and info.fap_codec:
         talk.faps = FapTrack(info.fap_codec, info.fap_rate_num / info.fap_rate_den,
-                             [u for p in media for u in p.faps], info.fap_config)
+                             [u for p in media for u in p.faps], info.fap_config,
+                             fap_framing(info.fap_flags))
     return VrtFile(talk, size, header.header_bytes if header else 0, packets, drops, info)
 
 

@@ -13,6 +13,7 @@ from pathlib import Path
 
 from mpeg4fa.container.talk import Talk
 from mpeg4fa.container.vrt.packets import (
+    FAP_FLAG_BYTE_STREAM,
     FAP_FLAG_NO_START_CODE,
     FBA_PLANE_START_CODE,
     AlphaPacket,
@@ -54,6 +55,8 @@ def stream_info(talk: Talk) -> StreamInfo:
         if f.codec in ("arith", "dct") and f.units and all(
                 u.data.startswith(FBA_PLANE_START_CODE) for u in f.units):
             info.fap_flags |= FAP_FLAG_NO_START_CODE
+        if f.framing == "stream":
+            info.fap_flags |= FAP_FLAG_BYTE_STREAM
     return info
 
 
