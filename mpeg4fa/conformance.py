@@ -40,7 +40,8 @@ DEFAULT_DIR = Path(mpeg4fa.__file__).resolve().parents[1] / "conformance"
 
 @dataclass
 class Check:
-    """One verified property; ``passed`` is None when it could not be run (``detail``)."""
+    """One verified property; ``passed`` is None when it could not be run (``detail``
+    says why) — which fails its entry like a failed check: nothing unverified passes."""
 
     label: str
     passed: bool | None
@@ -55,8 +56,36 @@ class EntryResult:
 
     @property
     def passed(self) -> bool:
-        return all(c.passed is not False for c in self.checks) and any(
-            c.passed for c in self.checks)
+        """Every check ran and passed (an entry without checks fails)."""
+        return bool(self.checks) and all(c.passed is True for c in self.checks)
+
+
+@dataclass(frozen=True)
+class Summary:
+    """Counts over a run: entries passed/failed, checks run/passed/failed/not run."""
+
+    entries: int
+    entries_passed: int
+    checks: int
+    checks_passed: int
+    checks_failed: int
+    checks_not_run: int
+
+    @classmethod
+    def of(cls, results: list[EntryResult]) -> Summary:
+        checks = [c for r in results for c in r.checks]
+        return cls(len(results), sum(r.passed for r in results), len(checks),
+                   sum(c.passed is True for c in checks), sum(c.passed is False for c in checks),
+                   sum(c.passed is None for c in checks))
+
+    @property
+    def checks_run(self) -> int:
+        return self.checks - self.checks_not_run
+
+    def line(self) -> str:
+        return (f"{self.entries_passed}/{self.entries} entries passed; {self.checks_run} of "
+                f"{self.checks} checks ran ({self.checks_passed} passed, {self.checks_failed} "
+                f"failed, {self.checks_not_run} could not run and count as failures)")
 
 
 Checker = Callable[[dict, Path], list[Check]]

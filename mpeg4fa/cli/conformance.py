@@ -1,5 +1,6 @@
 """``mpeg4fa conformance [DIR] [--json]``: run a conformance manifest against the
-installed library; prints a pass/fail table, exits 1 if any entry fails.
+installed library; prints a pass/fail table and how many checks ran, exits 1 if any entry
+fails (a check that could not run, e.g. for a missing source file, fails its entry).
 
 DIR defaults to the repository's ``conformance/`` suite; ``shared/data/fba/visage-ref``
 (the reference-codec streams) is another valid DIR.
@@ -23,18 +24,22 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _mark(passed: bool | None) -> str:
-    return "pass" if passed else "n/a" if passed is None else "FAIL"
+    return "pass" if passed else "NOT RUN" if passed is None else "FAIL"
 
 
 def run(args: argparse.Namespace) -> int:
-    from mpeg4fa.conformance import DEFAULT_DIR, run_conformance
+    from mpeg4fa.conformance import DEFAULT_DIR, Summary, run_conformance
 
     results = run_conformance(args.directory)
     failed = [r for r in results if not r.passed]
+    summary = Summary.of(results)
     if args.json:
         print(json.dumps({
             "directory": str(args.directory or DEFAULT_DIR), "entries": len(results),
             "passed": len(results) - len(failed), "failed": len(failed),
+            "checks": summary.checks, "checks_run": summary.checks_run,
+            "checks_passed": summary.checks_passed, "checks_failed": summary.checks_failed,
+            "checks_not_run": summary.checks_not_run,
             "results": [{"name": r.name, "kind": r.kind, "passed": r.passed,
                          "checks": [vars(c) for c in r.checks]} for r in results]}, indent=2))
     else:
@@ -46,9 +51,12 @@ def run(args: argparse.Namespace) -> int:
             table.add_row(r.name, r.kind, "pass" if r.passed else "[red]FAIL[/red]", detail)
         console = Console()
         console.print(table)
-        console.print(f"{len(results) - len(failed)}/{len(results)} entries passed")
+        console.print(summary.line())
         for r in failed:
             for c in r.checks:
-                if c.passed is False:
-                    console.print(f"[red]{r.name}[/red] {c.label}: {c.detail}")
+                if c.passed is not True:
+                    console.print(f"[red]{r.name}[/red] {c.label} {_mark(c.passed)}: "
+                                  f"{c.detail}")
+            if not r.checks:
+                console.print(f"[red]{r.name}[/red]: no check ran")
     return 1 if failed else 0

@@ -135,9 +135,9 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     results = check({"frames": FRAMES_FILE}, root)
     for c in results:
-        print(f"{'pass' if c.passed else 'n/a' if c.passed is None else 'FAIL'}  {c.label}: "
+        print(f"{'pass' if c.passed else 'NOT RUN' if c.passed is None else 'FAIL'}  {c.label}: "
               f"{c.detail}")
-    return 0 if all(c.passed is not False for c in results) else 1
+    return 0 if results and all(c.passed is True for c in results) else 1
 
 
 if __name__ == "__main__":
