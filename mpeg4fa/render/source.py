@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mpeg4fa.errors import FileFormatError
+from mpeg4fa.errors import FileFormatError, naming_file
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fdp.head_model import HeadModel
 
@@ -58,7 +58,7 @@ def open_source(path: str | Path) -> RenderSource:
     except FileFormatError:
         raise FileFormatError("not a FAP stream, VRT stream or ASF file",
                               path=str(path), offset=0) from None
-    seq = read_fap(path) if kind == "fap" else decode_any(data)
+    seq = read_fap(path) if kind == "fap" else decode_any(data, name=str(path))
     return RenderSource(seq, kind)
 
 
@@ -68,7 +68,8 @@ def _from_talk(talk, kind: str, path: Path) -> RenderSource:
 
     if talk.faps is None or not talk.faps.units:
         raise FileFormatError(f"the {kind.upper()} file carries no FAP track", path=str(path))
-    seq = fap_sequence(talk.faps)
+    with naming_file(path):
+        seq = fap_sequence(talk.faps)
     head = background = speech = None
     if talk.head is not None and talk.head.model:
         head = head_from_assets(talk.head)
