@@ -17,8 +17,8 @@ from mpeg4fa.cli import main
 from mpeg4fa.container.files import read_talk
 from mpeg4fa.container.payloads import fap_stream_bytes, stream_track
 from mpeg4fa.fap.fapfile import read_fap, write_fap
-from mpeg4fa.fap.fba_decoder import decode_fba
-from mpeg4fa.fap.fba_encoder import FbaEncoder, FbaEncoderOptions
+from mpeg4fa.fap.fba.decoder import decode_fba
+from mpeg4fa.fap.fba.encoder import FbaEncoder, FbaEncoderOptions
 from mpeg4fa.fap.sequence import CODABLE_MAX, FapSequence
 from mpeg4fa.speech.audio import save_wav
 from mpeg4fa.speech.silence import speech_like_signal
@@ -97,7 +97,7 @@ def test_stream_track_cuts_units_where_frames_end(streams):
     assert len(planes.units) == 150
     assert all(u.data.startswith(b"\x00\x00\x01\xbb") for u in planes.units)
     # a unit completes its frame: the stream decoder fed unit by unit has that frame by then
-    from mpeg4fa.fap.fba_decoder import FbaStreamDecoder
+    from mpeg4fa.fap.fba.decoder import FbaStreamDecoder
 
     track = stream_track(streams["visage"].read_bytes())
     dec = FbaStreamDecoder()

@@ -14,12 +14,15 @@ import json
 from rich.console import Console
 from rich.table import Table
 
+from mpeg4fa.cli._common import progress_updates
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("conformance", help="run a conformance suite (golden streams)")
     p.add_argument("directory", nargs="?", default=None,
                    help="directory with manifest.json (default: the bundled suite)")
     p.add_argument("--json", action="store_true", help="print results as JSON")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
@@ -30,12 +33,14 @@ def _mark(passed: bool | None) -> str:
 def run(args: argparse.Namespace) -> int:
     from mpeg4fa.conformance import DEFAULT_DIR, Summary, run_conformance
 
-    results = run_conformance(args.directory)
+    directory = args.directory or DEFAULT_DIR
+    with progress_updates(args.quiet, "conformance") as progress:
+        results = run_conformance(directory, progress)
     failed = [r for r in results if not r.passed]
     summary = Summary.of(results)
     if args.json:
         print(json.dumps({
-            "directory": str(args.directory or DEFAULT_DIR), "entries": len(results),
+            "directory": str(directory), "entries": len(results),
             "passed": len(results) - len(failed), "failed": len(failed),
             "checks": summary.checks, "checks_run": summary.checks_run,
             "checks_passed": summary.checks_passed, "checks_failed": summary.checks_failed,
@@ -43,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
             "results": [{"name": r.name, "kind": r.kind, "passed": r.passed,
                          "checks": [vars(c) for c in r.checks]} for r in results]}, indent=2))
     else:
-        table = Table(title=f"conformance: {args.directory or DEFAULT_DIR}")
+        table = Table(title=f"conformance: {directory}")
         for col in ("entry", "kind", "result", "checks"):
             table.add_column(col)
         for r in results:

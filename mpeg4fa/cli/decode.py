@@ -53,8 +53,8 @@ def _stream_bytes(path: Path, data: bytes) -> tuple[bytes, str]:
 def run(args: argparse.Namespace) -> int:
     from mpeg4fa.fap.codecs import decode_any, detect_fap_stream
     from mpeg4fa.fap.fapfile import write_fap
-    from mpeg4fa.fap.fba_decoder import decode_fba
-    from mpeg4fa.fap.fba_encoder import encode_fba
+    from mpeg4fa.fap.fba.decoder import decode_fba
+    from mpeg4fa.fap.fba.encoder import encode_fba
     from mpeg4fa.fap.raw import encode_raw
 
     path = Path(args.input)
@@ -75,5 +75,5 @@ def run(args: argparse.Namespace) -> int:
         Path(args.output).write_bytes(encode_fba(seq))
     else:
         Path(args.output).write_bytes(encode_raw(seq))
-    print(f"{args.output}: {len(seq)} frames from {origin}")
+    print(f"{args.output}: {len(seq)} frames decoded from {origin}")
     return 0

@@ -11,7 +11,8 @@ from mpeg4fa.errors import FileFormatError
 from mpeg4fa.fap.codecs import STREAM_DESCRIPTIONS, detect_fap_stream
 from mpeg4fa.fdp.head_model import save_head
 from mpeg4fa.speech.audio import save_wav
-from mpeg4fa.speech.codecs import decode_speech, g723_slot_stream
+from mpeg4fa.speech.codecs import decode_speech
+from mpeg4fa.speech.track import g723_slot_stream
 
 FAP_SUFFIX = {"arith": ".fba", "dct": ".fba", "raw": ".rfap"}
 

@@ -10,6 +10,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from mpeg4fa.animation.individualise import default_head
+from mpeg4fa.cli._common import drop_other_remedy
 from mpeg4fa.container.asf.mux import write_asf
 from mpeg4fa.container.payloads import (
     PACKETISED_FAP_CODECS,
@@ -22,8 +24,9 @@ from mpeg4fa.container.vrt.writer import write_vrt
 from mpeg4fa.errors import Mpeg4faError, naming_file
 from mpeg4fa.fap.codecs import decode_any, detect_fap_stream
 from mpeg4fa.fap.sequence import FapSequence
-from mpeg4fa.fdp.head_model import default_head, load_head
-from mpeg4fa.speech.codecs import SPEECH_CODECS, encode_speech_file
+from mpeg4fa.fdp.head_model import load_head
+from mpeg4fa.speech.codecs import encode_speech_file
+from mpeg4fa.speech.track import SPEECH_CODECS
 
 
 class MuxError(Mpeg4faError, ValueError):
@@ -45,6 +48,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "coded as arith")
     p.add_argument("--quant", type=int, default=None,
                    help="fap_quant to code with (arith, dct); a stream is then transcoded")
+    p.add_argument("--drop-other", action="store_true",
+                   help="raw: drop FAPs the raw stream cannot carry instead of failing")
     p.add_argument("--head", help="head model (.ply/.obj/.glb with its .json); default: "
                                   "the embedded default head")
     p.add_argument("--title", default="")
@@ -64,7 +69,8 @@ def fap_input_track(args: argparse.Namespace) -> FapTrack:
         seq: FapSequence = decode_any(data, name=args.faps)
         if args.quant is not None and not 0 <= args.quant <= 31:
             raise MuxError(f"--quant {args.quant} outside 0..31")
-        track = fap_track(seq, codec, args.quant)
+        with drop_other_remedy():
+            track = fap_track(seq, codec, args.drop_other, args.quant)
     what = "coding the .fap file" if kind == "fap" else f"transcoding the {kind} stream"
     quant = "" if args.quant is None else f" at fap_quant {args.quant}"
     print(f"mpeg4fa mux: {args.faps}: {what} as {codec}{quant}", file=sys.stderr)

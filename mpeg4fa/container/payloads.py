@@ -12,10 +12,10 @@ from PIL import Image
 from mpeg4fa.container.talk import FapTrack, FapUnit, HeadAssets
 from mpeg4fa.errors import Mpeg4faError, naming_file
 from mpeg4fa.fap.codecs import decode_any, detect_fap_stream
-from mpeg4fa.fap.dct_coder import encode_dct_fba_packets
-from mpeg4fa.fap.fba_decoder import decode_fba
-from mpeg4fa.fap.fba_encoder import encode_fba_packets
-from mpeg4fa.fap.fba_syntax import FBA_OBJECT_END_CODE, PLANE_START_CODES
+from mpeg4fa.fap.dct.coder import encode_dct_fba_packets
+from mpeg4fa.fap.fba.decoder import decode_fba
+from mpeg4fa.fap.fba.encoder import encode_fba_packets
+from mpeg4fa.fap.fba.syntax import FBA_OBJECT_END_CODE, PLANE_START_CODES
 from mpeg4fa.fap.raw import RawHeader, decode_raw, encode_raw_frames
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fdp.head_model import HeadModel
@@ -32,24 +32,26 @@ class PayloadError(Mpeg4faError, ValueError):
     """A FAP track or head asset cannot be built or rebuilt."""
 
 
-def fap_track(seq: FapSequence, codec: str = "arith", quant: int | None = None) -> FapTrack:
+def fap_track(seq: FapSequence, codec: str = "arith", drop_other: bool = False,
+              quant: int | None = None) -> FapTrack:
     """Encode ``seq`` as one access unit per frame: FBA arithmetic or DCT packets (config =
-    the 5-byte decoder configuration) or raw FAP packets (config = the 16-byte raw header).
-    ``quant`` is the FBA modes' ``fap_quant`` (None: the encoder's default)."""
+    the 5-byte decoder configuration) or raw FAP packets (config = the 16-byte raw header;
+    ``drop_other`` drops the FAPs it cannot carry instead of failing). ``quant`` is the FBA
+    modes' ``fap_quant`` (None: the encoder's default)."""
     if quant is not None and codec == "raw":
         raise PayloadError("the raw FAP stream has no quantiser")
     if codec == "arith":
-        from mpeg4fa.fap.fba_encoder import FbaEncoderOptions
+        from mpeg4fa.fap.fba.encoder import FbaEncoderOptions
 
         config, packets = encode_fba_packets(
             seq, None if quant is None else FbaEncoderOptions(quant=quant))
     elif codec == "dct":
-        from mpeg4fa.fap.dct_coder import DctEncoderOptions
+        from mpeg4fa.fap.dct.coder import DctEncoderOptions
 
         config, packets = encode_dct_fba_packets(
             seq, None if quant is None else DctEncoderOptions(quant=quant))
     elif codec == "raw":
-        config, packets = encode_raw_frames(seq)
+        config, packets = encode_raw_frames(seq, drop_other)
     else:
         raise PayloadError(f"FAP codec {codec!r} cannot be packetised per frame; use one of "
                            f"{PACKETISED_FAP_CODECS}")

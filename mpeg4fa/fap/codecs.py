@@ -10,8 +10,8 @@ from __future__ import annotations
 from mpeg4fa.errors import FileFormatError, naming_file
 from mpeg4fa.fap.bitio import BitReader, BitReadError
 from mpeg4fa.fap.fapfile import loads_fap
-from mpeg4fa.fap.fba_decoder import decode_fba
-from mpeg4fa.fap.fba_syntax import (
+from mpeg4fa.fap.fba.decoder import decode_fba
+from mpeg4fa.fap.fba.syntax import (
     DCT_CODING,
     OBJECT_START_CODES,
     FbaStreamError,
@@ -24,8 +24,8 @@ from mpeg4fa.fap.sequence import FapSequence
 STREAM_KINDS = ("arith", "raw", "dct", "fap")
 #: How messages name each kind.
 STREAM_DESCRIPTIONS: dict[str, str] = {
-    "arith": "an FBA stream (arith)", "dct": "an FBA stream (dct)", "raw": "a raw FAP stream",
-    "fap": "an ASCII FAP file"}
+    "arith": "an FBA stream (arithmetic coding)", "dct": "an FBA stream (DCT)",
+    "raw": "a raw FAP stream", "fap": "an ASCII .fap file"}
 
 
 def _looks_like_fap_text(data: bytes) -> bool:

@@ -41,7 +41,7 @@ from mpeg4fa.container.vrt.packets import (
     fap_framing,
 )
 from mpeg4fa.container.vrt.reader import parse_header_packets
-from mpeg4fa.speech.codecs import (
+from mpeg4fa.speech.track import (
     G723_FRAME,
     G723_UNTRANSMITTED,
     SpeechCodecError,

@@ -1,12 +1,12 @@
 // The DCT face coder of the FBA stream (coding_type 1, the *mpeg4fa DCT profile*): a
-// JavaScript port of mpeg4fa/fap/dct_codec.py (segment bit syntax), dct_model.py (segments →
-// frames) and dct_transform.py (the normative integer inverse). Syntax and rules:
+// JavaScript port of mpeg4fa/fap/dct/codec.py (segment bit syntax), model.py (segments →
+// frames) and transform.py (the normative integer inverse). Syntax and rules:
 // docs/formats/fap-dct.md. The browser tests check that it decodes every DCT golden stream
 // to the Python decoder's values.
 //
 // The Huffman code lengths and the inverse's integer basis are not copied here: they come
 // from the server with the FAP tables (`/api/fap-tables`, key `dct`, generated from
-// mpeg4fa/fap/dct_tables.py and dct_transform.py).
+// mpeg4fa/fap/dct/tables.py and transform.py).
 
 import { FbaError } from "./fba.js";
 
@@ -18,7 +18,7 @@ const MAX_DELTA_ZEROS = 4; // §4.1: frames are < 16, an event delta has ≤ 4 l
 const VISEME_STATE_BITS = [4, 4, 1];
 const EXPRESSION_STATE_BITS = [3, 3, 1, 1];
 // Columns of the states in a frame's viseme [select1, select2, blend, def] and expression
-// [select1, intensity1, select2, intensity2, init_face, def] arrays (dct_model.py).
+// [select1, intensity1, select2, intensity2, init_face, def] arrays (fap/dct/model.py).
 const VISEME_STATE_COLUMNS = [0, 1, 3];
 const EXPRESSION_STATE_COLUMNS = [0, 2, 4, 5];
 // §4.1 change types, numbered as the 2-bit codes 00, 01 and the 3-bit codes 100..111 read

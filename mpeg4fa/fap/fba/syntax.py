@@ -9,7 +9,7 @@ ranges). Every ``read_*`` has a ``write_*`` twin producing the same bits.
 Face-data coders. The plane header and the common intra header (``fap_quant``, masks,
 ``suggested_gender``, ``coding_type``) are parsed here; what follows ``coding_type`` in an
 intra frame, and the whole data of the P frames after it, belongs to the coder registered
-for that ``coding_type`` (0 = predictive, :mod:`mpeg4fa.fap.predictive`). A coder for
+for that ``coding_type`` (0 = predictive, :mod:`mpeg4fa.fap.fba.predictive`). A coder for
 another type (the DCT mode, ``coding_type = 1``) registers itself with
 :func:`register_face_coder` and is found by :func:`face_coder`; see ``docs/formats/fba.md``.
 """
@@ -19,6 +19,7 @@ from __future__ import annotations
 import importlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from enum import IntEnum
 from typing import Protocol
 
 import numpy as np
@@ -205,12 +206,16 @@ class IntraHeader:
     coding_type: int = PREDICTIVE_CODING
 
 
-def mask_types_for(mask: np.ndarray, explicit_type: int = 1) -> tuple[int, ...]:
-    """The cheapest mask type per group for ``mask``: 0 none, 3 all, else ``explicit_type``."""
+def mask_types_for(mask: np.ndarray, explicit_type: int | tuple[int, ...] = 1
+                   ) -> tuple[int, ...]:
+    """The cheapest mask type per group for ``mask``: 0 none, 3 all, else ``explicit_type``
+    (1 or 2; one value for every group or a tuple of 10, one per group)."""
+    explicit = (explicit_type,) * NUM_GROUPS if isinstance(explicit_type, int) \
+        else tuple(explicit_type)
     types = []
     for g in range(NUM_GROUPS):
         part = mask[GROUP_BOUNDS[g]:GROUP_BOUNDS[g + 1]]
-        types.append(0 if not part.any() else 3 if part.all() else explicit_type)
+        types.append(0 if not part.any() else 3 if part.all() else explicit[g])
     return tuple(types)
 
 
@@ -383,9 +388,26 @@ class FaceFrame:
     expression: np.ndarray
 
 
+class RunStop(IntEnum):
+    """Why a face decoder's fast run of P frames (its optional ``decode_run``) stopped, in
+    terms of the stream rather than of one coder: ``LIMIT`` (the frame limit, call again),
+    ``INTRA`` / ``PLANE`` (the next plane is an intra plane / has a header the driver reads),
+    ``END`` (an end code), ``DATA`` (the data ran out), ``PARAMSET`` (a plane header names a
+    parameter set the driver must reject)."""
+
+    LIMIT = 0
+    INTRA = 1
+    PLANE = 2
+    END = 3
+    DATA = 4
+    PARAMSET = 5
+
+
 class FaceDecoder(Protocol):
     """Decodes face data of one ``coding_type`` (everything after the common intra header
-    in intra frames, everything after the plane header in P frames)."""
+    in intra frames, everything after the plane header in P frames). A decoder may also
+    have ``decode_run(r, limit, first_frame) -> dict`` decoding many P frames at once; its
+    ``"stop"`` is a :class:`RunStop`."""
 
     def decode_intra(self, r: BitReader, header: IntraHeader, frame: int) -> FaceFrame: ...
 
@@ -414,7 +436,7 @@ class FaceCoder:
 
 _FACE_CODERS: dict[int, FaceCoder] = {}
 #: Modules imported on first lookup so that their coders register themselves.
-FACE_CODER_MODULES: list[str] = ["mpeg4fa.fap.predictive", "mpeg4fa.fap.dct_coder"]
+FACE_CODER_MODULES: list[str] = ["mpeg4fa.fap.fba.predictive", "mpeg4fa.fap.dct.coder"]
 
 
 def register_face_coder(coder: FaceCoder) -> None:
