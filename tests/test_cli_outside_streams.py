@@ -250,7 +250,7 @@ def test_wrong_kind_of_file_says_which_command_to_use(tmp_path, capsys):
     err = _error(["demux", str(REF / "synth_talk.q8.fba"), "-o", str(tmp_path / "d")], capsys)
     assert "not a container" in err and "mpeg4fa decode" in err
     err = _error(["demux", str(TALK), "-o", str(tmp_path / "d")], capsys)
-    assert "ASCII FAP file" in err and "mpeg4fa decode" in err
+    assert "ASCII .fap file" in err and "mpeg4fa decode" in err
     other = tmp_path / "notes.txt"
     other.write_text("hello\n")
     err = _error(["decode", str(other), "-o", str(tmp_path / "o.fap")], capsys)
