@@ -154,7 +154,7 @@ def viseme_vector(params: VisemeParams) -> np.ndarray:
     _check(params.select1, NUM_VISEMES - 1, 1, "viseme_select1")
     _check(params.select2, NUM_VISEMES - 1, 1, "viseme_select2")
     # a decoded blend may pass 63 (64 at fap_quant 8, §3.8): the face takes the weight
-    # clamped to 0..1, the only place the value is limited (docs/formats/fap.md)
+    # clamped to 0..1, the only place the value is limited (docs/formats/fba.md)
     a = _weight(params.blend, MAX_BLEND)
     return a * VISEME_KEYFRAMES[params.select1] + (1 - a) * VISEME_KEYFRAMES[params.select2]
 
