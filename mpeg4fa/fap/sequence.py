@@ -265,7 +265,7 @@ class FapSequence:
         within their tables, blend/intensities within 0..:data:`VE_CODABLE_MAX` and low-level
         FAPs within :data:`CODABLE_MAX`. Without it (what ``.fap`` files take): any 32-bit
         integer for the other FAP 1/2 sub-fields and any finite low-level value, because a
-        decoder outputs what the stream says (docs/formats/fba.md, "Decoded values are what the stream says").
+        decoder outputs what the stream says (docs/formats/fba.md, "Decoded values").
         """
         for col, fields in ((0, VISEME_FIELDS), (1, EXPRESSION_FIELDS)):
             data = self.viseme if col == 0 else self.expression

@@ -11,6 +11,12 @@ const NUM_FAPS = 68;
 const MAX_BLEND = 63;
 const MAX_INTENSITY = 63;
 
+/** value / top clamped to 0..1: a decoded blend or intensity may pass 63 (64 at fap_quant
+ * 8), the face takes the weight clamped, as fap/keyframes.py does. */
+function weight(value, top) {
+  return Math.min(Math.max(value / top, 0), 1);
+}
+
 /** numpy's rint (round half to even). */
 function rint(x) {
   const f = Math.floor(x);
@@ -166,7 +172,7 @@ export class FaceAnimator {
     const kf = this.rig.keyframes;
     if (frame.mask[0] && frame.viseme) {
       const [s1, s2, blend] = frame.viseme;
-      const a = blend / MAX_BLEND;
+      const a = weight(blend, MAX_BLEND);
       for (let k = 0; k < NUM_FAPS; k++) {
         v[k] = a * kf.visemes[s1][k] + (1 - a) * kf.visemes[s2][k];
       }
@@ -176,8 +182,8 @@ export class FaceAnimator {
     if (expr) {
       const [e1, i1, e2, i2] = expr;
       for (let k = 0; k < NUM_FAPS; k++) {
-        v[k] += (i1 / MAX_INTENSITY) * kf.expressions[e1][k]
-          + (i2 / MAX_INTENSITY) * kf.expressions[e2][k];
+        v[k] += weight(i1, MAX_INTENSITY) * kf.expressions[e1][k]
+          + weight(i2, MAX_INTENSITY) * kf.expressions[e2][k];
       }
     }
     for (let k = 2; k < NUM_FAPS; k++) if (frame.mask[k]) v[k] += frame.values[k];

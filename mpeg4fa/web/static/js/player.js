@@ -5,7 +5,7 @@
 
 import { AudioClock, SpeechPlayer } from "./audio.js";
 import { FaceAnimator } from "./deform.js";
-import { FBA_OBJECT_START, FBA_PLANE_START, BitReader, FbaDecoder } from "./fba.js";
+import { FBA_END, FBA_OBJECT_START, FBA_PLANE_START, BitReader, FbaDecoder } from "./fba.js";
 import { parseHeadModel } from "./headmodel.js";
 import { RawFapDecoder } from "./rawfap.js";
 import { Renderer } from "./renderer.js";
@@ -21,8 +21,49 @@ async function image(bytes, type) {
     colorSpaceConversion: "none", imageOrientation: "none" });
 }
 
+/** StreamInfo FAP flag: the units are consecutive byte ranges of one FBA stream carried as
+ * it was given, cut at frame ends (docs/formats/vrt.md, "a stream carried as given"). */
+const FAP_FLAG_BYTE_STREAM = 0x02;
+
+/** Decoder of a stream-framed FAP track: unit → the frames it completes, as [number,
+ * frame] pairs (unit `index` = number of the last frame it completes; frames ending in an
+ * earlier unit's last byte come with the next unit). The bytes are decoded as one stream. */
+function fapStreamDecoder(info, tables) {
+  const dec = new FbaDecoder(tables);
+  let buffer = Uint8Array.from(info.fapConfig || []);
+  let pos = 0; // bit position in buffer
+  let number = 0; // frame number of the next frame (frames plus skips)
+  let started = false;
+  return (unit) => {
+    const keep = pos >> 3;
+    const joined = new Uint8Array(buffer.length - keep + unit.data.length);
+    joined.set(buffer.subarray(keep));
+    joined.set(unit.data, buffer.length - keep);
+    buffer = joined;
+    const r = new BitReader(buffer);
+    r.pos = pos - 8 * keep;
+    if (!started && r.nbits >= 32) {
+      if (FBA_OBJECT_START.includes(r.peek(32))) r.pos = 32;
+      started = true;
+    }
+    const out = [];
+    while (started && number <= unit.index && r.pos < r.nbits) {
+      if (r.nextbitsBytealigned() === FBA_END) break;
+      const frame = dec.decodeFrame(r);
+      out.push([number, frame]);
+      number += 1 + frame.skip;
+    }
+    pos = r.pos;
+    return out;
+  };
+}
+
 /** Decoder of one FAP unit (VRT access unit) → frame {values, mask, viseme, expression}. */
 function fapDecoder(info, tables) {
+  if ((info.fapCodec === "arith" || info.fapCodec === "dct")
+      && info.fapFlags & FAP_FLAG_BYTE_STREAM) {
+    return fapStreamDecoder(info, tables);
+  }
   if (info.fapCodec === "arith" || info.fapCodec === "dct") {
     const dec = new FbaDecoder(tables);
     return (unit) => {
@@ -163,6 +204,7 @@ export class Player {
     if (!this.backgroundChoice) r.setBackground(this.talkBackground || [128, 128, 128]);
     else this.setBackground(this.backgroundChoice);
     this.decodeFap = this.info.fapCodec ? fapDecoder(this.info, this.tables) : null;
+    this.fapStream = Boolean(this.info.fapFlags & FAP_FLAG_BYTE_STREAM);
     if (this.info.speechCodec) {
       this.speech = new SpeechPlayer(this.ctx, this.clock, this.info);
     }
@@ -172,7 +214,11 @@ export class Player {
     if (this.speech && ev.speech.length) this.speech.push(ev.speech);
     for (const unit of ev.faps) {
       try {
-        this.frames[unit.index] = this.decodeFap(unit.data);
+        if (this.fapStream) {
+          for (const [number, frame] of this.decodeFap(unit)) this.frames[number] = frame;
+        } else {
+          this.frames[unit.index] = this.decodeFap(unit.data);
+        }
       } catch (e) {
         this.stats.errors.push(`FAP unit ${unit.index}: ${e.message}`);
       }
