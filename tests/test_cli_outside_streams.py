@@ -107,11 +107,40 @@ def test_stream_track_cuts_units_where_frames_end(streams):
         assert done >= unit.index  # at most the look-ahead of one frame behind
 
 
-def test_containers_keep_the_stream_framing(streams, tmp_path):
+def test_frames_ending_in_one_byte_share_a_unit(tmp_path):
+    """A still face: P frames of a few bits, several ending in the same byte; the unit that
+    completes them carries them, the byte layout stays exact through VRT and ASF."""
+    from mpeg4fa.fap.fba.encoder import encode_fba
+
+    seq = FapSequence.empty(60, 25.0)
+    seq.mask[:, 2] = True
+    seq.values[:, 2] = 120
+    data = encode_fba(seq, FbaEncoderOptions(start_codes=False, intra_period=0))
+    track = stream_track(data)
+    assert track.framing == "stream" and len(track.units) < len(seq)  # 46 of 60 here
+    assert fap_stream_bytes(track) == data
+    fba = tmp_path / "still.fba"
+    fba.write_bytes(data)
     for container in ("vrt", "asf"):
         out = tmp_path / f"t.{container}"
-        assert main(["mux", "--faps", str(streams["visage"]), "-o", str(out)]) == 0
-        assert read_talk(out).faps.framing == "stream"
+        assert main(["mux", "--faps", str(fba), "-o", str(out)]) == 0
+        assert fap_stream_bytes(read_talk(out).faps) == data
+        assert main(["decode", str(out), "-o", str(tmp_path / "x.fap")]) == 0
+        assert read_fap(tmp_path / "x.fap").equals(decode_fba(data).sequence)
+
+
+def test_containers_keep_the_stream_framing(streams, tmp_path, capsys):
+    for container in ("vrt", "asf"):
+        out = tmp_path / f"t.{container}"
+        assert main(["mux", "--faps", str(streams["bare"]), "-o", str(out)]) == 0
+        track = read_talk(out).faps
+        assert track.framing == "stream"
+        if container == "vrt":
+            capsys.readouterr()
+            assert main(["inspect", str(out), "--json"]) == 0
+            (data,) = json.loads(capsys.readouterr().out)["streams"]
+            assert (data["frames"], data["framing"]) == (150, "stream")
+            assert data["units"] == len(track.units)
         assert main(["mux", "--faps", str(streams["packetised"]), "-o", str(out)]) == 0
         assert read_talk(out).faps.framing == "plane"
 

@@ -120,6 +120,14 @@ def stream_track(data: bytes, name: str | None = None) -> FapTrack:
     return FapTrack(codec, result.frame_rate, units, data[:cuts[0]], framing)
 
 
+def fap_frame_count(track: FapTrack) -> int:
+    """Frames in ``track``: one per unit, except for a stream carried as given (units cut at
+    frame ends), which is decoded to count them."""
+    if track.framing == "plane":
+        return len(track.units)
+    return len(decode_fba(fap_stream_bytes(track)))
+
+
 def fap_sequence(track: FapTrack) -> FapSequence:
     """Decode ``track`` back to FAP values."""
     return decode_any(fap_stream_bytes(track))

@@ -33,13 +33,16 @@ def _probe(path: str, show_frames: bool) -> dict:
                         "bitrate": round(8 * s.payload_bytes / seconds),
                         "duration": s.duration})
     if talk.faps is not None:
+        from mpeg4fa.container.payloads import fap_frame_count
+
         f = talk.faps
         # Bytes as stored: without the implied FBA plane start codes when flagged.
         stored = f.payload_bytes
         if vrt.info.fap_flags & FAP_FLAG_NO_START_CODE:
             stored -= len(FBA_PLANE_START_CODE) * len(f.units)
         streams.append({"index": len(streams), "type": "data", "codec": f.codec,
-                        "frame_rate": f.frame_rate, "frames": len(f.units),
+                        "frame_rate": f.frame_rate, "frames": fap_frame_count(f),
+                        "framing": f.framing, "units": len(f.units),
                         "bytes": stored, "access_unit_bytes": f.payload_bytes,
                         "bitrate": round(8 * stored / seconds),
                         "duration": f.duration_ms / 1000})
