@@ -84,8 +84,8 @@ def _options(kind: type, args: argparse.Namespace, **extra):
 
 
 def run(args: argparse.Namespace) -> int:
-    from mpeg4fa.fap.epf import encode_with_epf, read_epf
-    from mpeg4fa.fap.fba_encoder import FbaEncoderOptions, encode_fba
+    from mpeg4fa.fap.fba.encoder import FbaEncoderOptions, encode_fba
+    from mpeg4fa.fap.fba.epf import encode_with_epf, read_epf
     from mpeg4fa.fap.raw import encode_raw
 
     seq = decode_any(Path(args.input).read_bytes())
@@ -101,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
     elif args.mode == "raw":
         data = encode_raw(seq, drop_other=args.drop_other)
     elif args.mode == "dct":
-        from mpeg4fa.fap.dct_coder import DctEncoderOptions, encode_dct_fba
+        from mpeg4fa.fap.dct.coder import DctEncoderOptions, encode_dct_fba
 
         data = encode_dct_fba(seq, _options(DctEncoderOptions, args))
     else:
