@@ -161,6 +161,7 @@ class HandBuilt:
     @property
     def data(self) -> bytes:
         bits = self.bits
+        assert len(bits) % 8 == 0, f"{self.name}: {len(bits)} bits"
         return bytes(int(bits[i:i + 8], 2) for i in range(0, len(bits), 8))
 
 
@@ -355,8 +356,9 @@ MASK_TYPES = HandBuilt(
 # Expression I ranges: selects 0..6 (7 symbols), intensities 0..63 (64); P: −6..6 (13),
 # −63..63 (127); symbol = value (I) or difference − minimum (P).
 #   frame 0: joy 50, surprise 13 (symbols 1, 50, 6, 13), init_face 1, expression_def 0.
-#   frame 1: intensity1 51 (d +1 → 64), others d 0 (6, 63... see list), flags 1 0.
-#   frame 2: select1 3 (d +2 → 8), intensity2 20 (d +7 → 70), flags 0 1.
+#   frame 1: intensity1 51 (d +1 → symbol 1 + 63 = 64), the other three unchanged
+#   (symbols 0 + 6 = 6, 0 + 6 = 6, 0 + 63 = 63), flags 1 0.
+#   frame 2: select1 3 (d +2 → symbol 8), intensity2 20 (d +7 → symbol 70), flags 0 1.
 # Low-level: 14: 7, 8, 5 (I 0..60 from code 1/0: symbol 7; P diffs +1, −3 → codes 1/1,
 #   −60..60: symbols 61, 57); 23: −1000, −1003, −1003 (I code 0/⌈1000/60⌉ = 17 →
 #   −1020..0, symbol −1000 + 1020 = 20; P diffs −3, 0 → codes 0/1, −60..0: symbols 57, 60).
