@@ -41,8 +41,8 @@ import pytest
 
 from mpeg4fa.cli import main
 from mpeg4fa.fap.fapfile import loads_fap, read_fap
-from mpeg4fa.fap.fba.decoder import decode_fba
-from mpeg4fa.fap.fba.encoder import FbaEncoder, FbaEncoderOptions
+from mpeg4fa.fap.fba.decoder import FbaStreamDecoder, decode_fba
+from mpeg4fa.fap.fba.encoder import FbaEncoder, FbaEncoderOptions, encode_fba_packets
 
 # -- a reference arithmetic encoder, from the facts alone ------------------------------------
 
@@ -750,6 +750,22 @@ def test_decoder_gives_the_hand_worked_values(case):
 
 
 @pytest.mark.parametrize("case", CASES, ids=IDS)
+def test_frame_at_a_time_decoder_byte_by_byte(case):
+    """The player's decoder (Python path, one byte at a time) gives the same frames."""
+    decoder = FbaStreamDecoder()
+    frames = []
+    for k in range(len(case.data)):
+        frames += decoder.feed(case.data[k:k + 1], final=k + 1 == len(case.data))
+    assert decoder.finished
+    assert [f.frame_number for f in frames] == [f.number for f in case.frames]
+    for got, want in zip(frames, case.frames, strict=True):
+        assert {int(k) + 1: int(got.values[k]) for k in np.flatnonzero(got.mask[2:]) + 2} \
+            == want.faps
+        assert (got.viseme and got.viseme.as_tuple()) == want.viseme
+        assert (got.expression and got.expression.as_tuple()) == want.expression
+
+
+@pytest.mark.parametrize("case", CASES, ids=IDS)
 def test_decode_and_inspect_commands(case, tmp_path, capsys):
     stream = tmp_path / f"{case.name}.fba"
     stream.write_bytes(case.data)
@@ -802,6 +818,20 @@ def test_encode_command_writes_the_hand_built_bits(case, tmp_path):
     out = tmp_path / "out.fba"
     assert main(["encode", str(source), "-o", str(out), *case.cli]) == 0
     assert out.read_bytes() == case.data
+
+
+def test_p_start_code_stream_is_the_packetised_layout():
+    """A start code before every plane is what a container's access units give back when
+    joined (docs/formats/fba.md, Packetisation): the packets our encoder makes for
+    P_START_CODES's source are slices of the hand-built stream, and decode one by one."""
+    config, packets = encode_fba_packets(loads_fap(P_START_CODES.source),
+                                         FbaEncoderOptions(quant=1))
+    end = bytes.fromhex("000001B1")
+    assert config + b"".join(packets) + end == P_START_CODES.data
+    decoder = FbaStreamDecoder()
+    assert decoder.decode_packet(config) is None
+    values = [decoder.decode_packet(p).values[5:7].tolist() for p in packets]
+    assert values == [[f.faps[6], f.faps[7]] for f in P_START_CODES.frames]
 
 
 @pytest.mark.parametrize("args, message", [
