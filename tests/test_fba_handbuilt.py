@@ -800,6 +800,45 @@ def test_start_code_after_a_short_frame_hides_it():
     assert list(result.start_code) == [True, True, False]
 
 
+def _replace(case: HandBuilt, old: tuple, new: tuple) -> HandBuilt:
+    """``case`` with every ``old`` field replaced by ``new`` (same length)."""
+    assert len(old[1].replace(" ", "")) == len(new[1].replace(" ", ""))
+    fields = [new if f == old else f for f in case.fields]
+    assert fields != case.fields
+    return HandBuilt(case.name, fields, case.frames, case.mask_types, case.source,
+                     case.options, case.cli, case.minmax_sent)
+
+
+def test_old_start_codes_decode_alike():
+    """Decoder only: the old object and plane start codes 0x00000101 / 0x00000103 (§1.1,
+    accepted by V-DEC; our encoder writes the current ones)."""
+    old = _replace(_replace(MASK_CHANGE, OBJECT_START, (
+        "old fba_object_start_code 0x00000101", "00000000 00000000 00000001 00000001")),
+        PLANE_START, ("old fba_object_plane_start_code 0x00000103",
+                      "00000000 00000000 00000001 00000011"))
+    assert old.data != MASK_CHANGE.data
+    result = decode_fba(old.data)
+    _check_sequence(result.sequence, MASK_CHANGE)
+    assert list(result.start_code) == [f.start_code for f in MASK_CHANGE.frames]
+
+
+@pytest.mark.parametrize("bits, fps", [
+    ("1 00011110 0000 1", 30000 / 1001),  # frame_rate 30, frequency_offset 1: ·1000/1001
+    ("1 00001100 1000 0", 12.5),  # frame_rate 12, seconds 8/16
+])
+def test_frame_rate_fields(bits, fps):
+    """The frame-rate fields the reference streams never use (they are at 25, 10 and 2 fps):
+    1/16 fps and frequency_offset (§2; 1000/1001 in floating point is our choice, V-DEC
+    computes 0). FACTS_EXAMPLE with its rate field replaced."""
+    case = _replace(FACTS_EXAMPLE, RATE_25, (f"is_frame_rate = 1, rate fields for {fps}", bits))
+    result = decode_fba(case.data)
+    assert result.frame_rate == pytest.approx(fps, abs=1e-9)
+    assert list(result.pts) == pytest.approx([0.0, 1 / fps])
+    options = {**FACTS_EXAMPLE.options, "frame_rate": fps}
+    assert FbaEncoder(FbaEncoderOptions(**options)).encode(loads_fap(FACTS_EXAMPLE.source)
+                                                           ).data == case.data
+
+
 # -- (b) our encoder writes the same bits ---------------------------------------------------
 
 @pytest.mark.parametrize("case", CASES, ids=IDS)
