@@ -12,11 +12,9 @@ import sys
 from pathlib import Path
 
 from PIL import Image
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
+from mpeg4fa.cli._common import progress_bar, writable
 from mpeg4fa.render.mesh import RenderError
-
-_MAX_SIZE = 4096
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -46,7 +44,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _head(args: argparse.Namespace, carried):
-    from mpeg4fa.fdp.head_model import default_head, load_head
+    from mpeg4fa.animation.individualise import default_head
+    from mpeg4fa.fdp.head_model import load_head
 
     head = load_head(args.head) if args.head else carried or default_head()
     if head.texture is None:
@@ -56,33 +55,28 @@ def _head(args: argparse.Namespace, carried):
 
 
 def _background(args: argparse.Namespace, carried, size: int):
-    from mpeg4fa.render.composite import fit_background, load_background, parse_colour
+    from mpeg4fa.render.composite import background_from, fit_background
 
     if args.background:
-        if Path(args.background).is_file():
-            return load_background(args.background, size, size)
-        try:
-            return parse_colour(args.background)
-        except RenderError:
-            raise RenderError(f"--background {args.background!r} is neither an image file "
-                              f"nor a colour") from None
+        return background_from(args.background, size, size)
     return None if carried is None else fit_background(carried, size, size)
 
 
 def _renderer(args: argparse.Namespace, head, background):
     from mpeg4fa.animation import default_camera
-    from mpeg4fa.render.decoder import FaceRenderer
+    from mpeg4fa.decoder.renderer import FaceRenderer
 
     return FaceRenderer(head, args.size, camera=default_camera(head, args.camera),
                         background=background)
 
 
 def _still(args: argparse.Namespace) -> int:
-    from mpeg4fa.render.still import frame_from_assignments
+    from mpeg4fa.decoder.still import frame_from_assignments
 
     out = Path(args.output)
     if out.suffix.lower() != ".png":
         raise RenderError(f"--still writes a .png file, not {out}")
+    writable(out)
     frame = frame_from_assignments(args.still)
     head = _head(args, None)
     picture = _renderer(args, head, _background(args, None, args.size)).frame(frame)
@@ -93,35 +87,35 @@ def _still(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    if not 16 <= args.size <= _MAX_SIZE:
-        raise RenderError(f"--size must lie in 16..{_MAX_SIZE}, got {args.size}")
+    from mpeg4fa.render.composite import check_frame_size
+
+    check_frame_size(args.size)
     if args.still:
         if args.input:
             raise RenderError("give either an input file or --still, not both")
         return _still(args)
     if not args.input:
         raise RenderError("an input file (or --still) is required")
-    from mpeg4fa.render.source import open_source
-    from mpeg4fa.render.video import Mp4Writer, PngWriter
+    from mpeg4fa.decoder.source import open_source
+    from mpeg4fa.decoder.video import Mp4Writer, PngWriter
 
+    out = Path(args.output)
+    if out.suffix.lower() == ".mp4":
+        writable(out)
+    elif out.suffix:
+        raise RenderError(f"output must be an .mp4 file or a directory, not {out}")
     source = open_source(args.input)
     seq = source.faps.validate()
     if not len(seq):
         raise RenderError(f"{args.input}: no FAP frames to render")
     renderer = _renderer(args, _head(args, source.head),
                          _background(args, source.background, args.size))
-    out = Path(args.output)
-    if out.suffix.lower() == ".mp4":
+    if out.suffix:
         sink = Mp4Writer(out, args.size, args.size, seq.frame_rate, source.speech)
-    elif out.suffix:
-        raise RenderError(f"output must be an .mp4 file or a directory, not {out}")
     else:
         sink = PngWriter(out)
-    columns = (TextColumn("rendering"), BarColumn(), MofNCompleteColumn(),
-               TextColumn("frames"), TimeRemainingColumn())
-    with Progress(*columns, disable=args.quiet, transient=False,
-                  console=None) as progress, sink:
-        task = progress.add_task("render", total=len(seq))
+    with progress_bar(args.quiet) as progress, sink:
+        task = progress.add_task("rendering", total=len(seq))
         slots = seq.frame_numbers - seq.frame_numbers[0]
         for i, picture in enumerate(renderer.frames(seq, lambda _: progress.advance(task))):
             sink.write(picture, int(slots[i]))

@@ -15,7 +15,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mpeg4fa.fap.bitio import BitReader, BitReadError
-from mpeg4fa.fap.fba.predictive import STOP_DATA, STOP_LIMIT, STOP_PARAMSET
 from mpeg4fa.fap.fba.syntax import (
     DEFAULT_FRAME_RATE,
     END_CODES,
@@ -27,6 +26,7 @@ from mpeg4fa.fap.fba.syntax import (
     FbaTruncatedError,
     IntraHeader,
     PlaneHeader,
+    RunStop,
     face_coder,
     frame_rate_value,
     read_intra_header,
@@ -306,11 +306,11 @@ def _decode_some(r: BitReader, state: _FaceStreamState, out: _Collector) -> None
                     state.rate)
         if res["error"] is not None:
             raise res["error"]
-        if res["stop"] == STOP_LIMIT:
+        if res["stop"] == RunStop.LIMIT:
             continue
-        if res["stop"] == STOP_PARAMSET:
+        if res["stop"] == RunStop.PARAMSET:
             read_plane_header(r)  # raises the paramset error at the right offset
-        if res["stop"] == STOP_DATA and r.nextbits_bytealigned() not in END_CODES:
+        if res["stop"] == RunStop.DATA and r.nextbits_bytealigned() not in END_CODES:
             raise FbaTruncatedError("truncated stream: data ends inside a frame",
                                  bit_offset=r.pos, frame=out.count)
         return
@@ -453,7 +453,9 @@ def describe_fba(result: FbaDecodeResult, nbytes: int, show_frames: bool) -> dic
     coding = sorted({face_coder(h.coding_type).name for h in result.intra_headers})
     info = {"format": "fba", "coding": "+".join(coding), "frame_rate": result.frame_rate,
             "frame_count": len(result), "duration": result.duration,
-            "bitrate": result.bitrate, "bytes": nbytes,
+            # bit/s, as every prober reports it (ffprobe's unit)
+            "bitrate": result.total_bits / result.duration if result.duration else 0.0,
+            "bytes": nbytes,
             "intra_frames": int(result.is_intra.sum()),
             "plane_start_codes": int(result.start_code.sum()),
             "faps": result.sequence.faps_used()}
