@@ -658,9 +658,40 @@ FACTS_EXAMPLE = HandBuilt(
     minmax_sent=[(False,) * 4],
 )
 
+# Decoder only — some tables sent, the others from the defaults (the four flags are
+# independent, §3.2 step 5; our encoder sends all four or none). FACTS_EXAMPLE's open_jaw
+# at fap_quant 1 with I max code 2 (→ 120) and P min code 1 (→ −60) sent; I min and P max
+# keep the defaults −1080 and 360 (§4.7: defaults first, then the tables overwrite).
+# Frame 0: 100 → 25 → 100; I range −1080..120 (1201 symbols), symbol 25 + 1080 = 1105.
+# Frame 1: 88: d = −12 → −((12 + 2) // 4) = −3 → 88; P range −60..360 (421), symbol 57.
+PARTIAL_TABLES = HandBuilt(
+    "partial_tables",
+    [OBJECT_START,
+     INTRA, RATE_25, NO_TIME_CODE, NO_SKIP,
+     ("fap_quant = 1", "00001"),
+     ("group 1: marker_bit 1, fap_mask_type 00", "100"),
+     ("group 2: marker_bit 1, fap_mask_type 01, mask bits FAP 3-18: 3",
+      "1 01 1000000000000000"),
+     ("groups 3-10: marker_bit 1, fap_mask_type 00", "100 100 100 100 100 100 100 100"),
+     PREDICTIVE,
+     ("is_i_new_max = 1, is_i_new_min = 0, is_p_new_max = 0, is_p_new_min = 1", "1 0 0 1"),
+     ("I max: marker, FAP 3 code 2, 17 markers", "1 00010 11111111111111111"),
+     ("P min: marker, FAP 3 code 1, 17 markers", "1 00001 11111111111111111"),
+     ("segment C: FAP 3 symbol 1105 of 1201", "00010100010", [("I", 3, 1105, 1201)]),
+     P_FRAME, NO_SKIP,
+     ("segment C: FAP 3 symbol 57 of 421", "1101110011", [("P", 3, 57, 421)]),
+     ("next_start_code stuffing: 5 bits left", "01111"), END],
+    [Frame(0, {3: 100}, intra=True), Frame(1, {3: 88})],
+    [(0, 1, 0, 0, 0, 0, 0, 0, 0, 0)],
+    "", {}, [],
+    minmax_sent=[(True, False, False, True)],
+)
+
 CASES = [TIME_CODES, SKIP_FRAMES, MASK_TYPES, FAP_QUANT_0, DEFAULT_MINMAX, MASK_CHANGE,
          P_START_CODES, SHORT_P_FRAME, FACTS_EXAMPLE]
 IDS = [c.name for c in CASES]
+DECODE_CASES = [*CASES, PARTIAL_TABLES]
+DECODE_IDS = [c.name for c in DECODE_CASES]
 
 
 # -- the streams are what they say ---------------------------------------------------------
@@ -687,7 +718,7 @@ def test_reference_coder_stuffs_after_22_zeros():
     assert "0" * 23 not in bits and bits.startswith("0" * 22 + "1")
 
 
-@pytest.mark.parametrize("case", CASES, ids=IDS)
+@pytest.mark.parametrize("case", DECODE_CASES, ids=DECODE_IDS)
 def test_segments_follow_the_reference_coder(case):
     models: dict[tuple[str, object], RefModel] = {}
     segments = 0
@@ -705,7 +736,7 @@ def test_segments_follow_the_reference_coder(case):
     assert segments >= 2
 
 
-@pytest.mark.parametrize("case", CASES, ids=IDS)
+@pytest.mark.parametrize("case", DECODE_CASES, ids=DECODE_IDS)
 def test_start_codes_are_byte_aligned(case):
     pos = 0
     for entry in case.fields:
@@ -733,7 +764,7 @@ def _check_sequence(seq, case: HandBuilt) -> None:
             assert tuple(seq.expression[i]) == want.expression, i
 
 
-@pytest.mark.parametrize("case", CASES, ids=IDS)
+@pytest.mark.parametrize("case", DECODE_CASES, ids=DECODE_IDS)
 def test_decoder_gives_the_hand_worked_values(case):
     result = decode_fba(case.data)
     _check_sequence(result.sequence, case)
@@ -749,7 +780,7 @@ def test_decoder_gives_the_hand_worked_values(case):
     assert np.allclose(result.pts, [f.number / rate for f in case.frames])
 
 
-@pytest.mark.parametrize("case", CASES, ids=IDS)
+@pytest.mark.parametrize("case", DECODE_CASES, ids=DECODE_IDS)
 def test_frame_at_a_time_decoder_byte_by_byte(case):
     """The player's decoder (Python path, one byte at a time) gives the same frames."""
     decoder = FbaStreamDecoder()
@@ -765,7 +796,7 @@ def test_frame_at_a_time_decoder_byte_by_byte(case):
         assert (got.expression and got.expression.as_tuple()) == want.expression
 
 
-@pytest.mark.parametrize("case", CASES, ids=IDS)
+@pytest.mark.parametrize("case", DECODE_CASES, ids=DECODE_IDS)
 def test_decode_and_inspect_commands(case, tmp_path, capsys):
     stream = tmp_path / f"{case.name}.fba"
     stream.write_bytes(case.data)
