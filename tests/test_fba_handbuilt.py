@@ -658,12 +658,16 @@ FACTS_EXAMPLE = HandBuilt(
     minmax_sent=[(False,) * 4],
 )
 
-# Decoder only — some tables sent, the others from the defaults (the four flags are
-# independent, §3.2 step 5; our encoder sends all four or none). FACTS_EXAMPLE's open_jaw
-# at fap_quant 1 with I max code 2 (→ 120) and P min code 1 (→ −60) sent; I min and P max
-# keep the defaults −1080 and 360 (§4.7: defaults first, then the tables overwrite).
-# Frame 0: 100 → 25 → 100; I range −1080..120 (1201 symbols), symbol 25 + 1080 = 1105.
-# Frame 1: 88: d = −12 → −((12 + 2) // 4) = −3 → 88; P range −60..360 (421), symbol 57.
+# Some tables sent, the others from the defaults: the four flags are independent (§3.2 step
+# 5); §4.7: defaults first, then the sent tables overwrite. Our encoder's minmax="needed"
+# sends a table only where the decoder's current range does not hold the data.
+# open_jaw (QP 4) at fap_quant 1, defaults I ±1080, P ±360 (FACTS_EXAMPLE):
+# Frame 0: 4400 → (4400 + 2) // 4 = 1100 → 4400: beyond I max 1080, so I max is sent with
+#   code ⌈1100/60⌉ = 19 → 1140; I min keeps −1080: model −1080..1140 (2221 symbols),
+#   symbol 1100 + 1080 = 2180.
+# Frame 1: 2800: d = −1600 → −((1600 + 2) // 4) = −400 → 2800: beyond P min −360, so P min
+#   is sent with code ⌈400/60⌉ = 7 → −420; P max keeps 360: model −420..360 (781),
+#   symbol −400 + 420 = 20.
 PARTIAL_TABLES = HandBuilt(
     "partial_tables",
     [OBJECT_START,
@@ -675,23 +679,24 @@ PARTIAL_TABLES = HandBuilt(
      ("groups 3-10: marker_bit 1, fap_mask_type 00", "100 100 100 100 100 100 100 100"),
      PREDICTIVE,
      ("is_i_new_max = 1, is_i_new_min = 0, is_p_new_max = 0, is_p_new_min = 1", "1 0 0 1"),
-     ("I max: marker, FAP 3 code 2, 17 markers", "1 00010 11111111111111111"),
-     ("P min: marker, FAP 3 code 1, 17 markers", "1 00001 11111111111111111"),
-     ("segment C: FAP 3 symbol 1105 of 1201", "00010100010", [("I", 3, 1105, 1201)]),
+     ("I max: marker, FAP 3 code 19, 17 markers", "1 10011 11111111111111111"),
+     ("P min: marker, FAP 3 code 7, 17 markers", "1 00111 11111111111111111"),
+     ("segment C: FAP 3 symbol 2180 of 2221", "000001001010", [("I", 3, 2180, 2221)]),
      P_FRAME, NO_SKIP,
-     ("segment C: FAP 3 symbol 57 of 421", "1101110011", [("P", 3, 57, 421)]),
-     ("next_start_code stuffing: 5 bits left", "01111"), END],
-    [Frame(0, {3: 100}, intra=True), Frame(1, {3: 88})],
+     ("segment C: FAP 3 symbol 20 of 781", "11111001001", [("P", 3, 20, 781)]),
+     ("next_start_code stuffing: 3 bits left", "011"), END],
+    [Frame(0, {3: 4400}, intra=True), Frame(1, {3: 2800})],
     [(0, 1, 0, 0, 0, 0, 0, 0, 0, 0)],
-    "", {}, [],
+    "2.1 partial_tables 25 2\n" + "".join(f"{_mask(3)}\n{i} {v}\n"
+                                          for i, v in enumerate((4400, 2800))),
+    {"quant": 1, "minmax": "needed", "start_codes": False},
+    ["--quant", "1", "--minmax", "needed", "--no-start-codes"],
     minmax_sent=[(True, False, False, True)],
 )
 
-CASES = [TIME_CODES, SKIP_FRAMES, MASK_TYPES, FAP_QUANT_0, DEFAULT_MINMAX, MASK_CHANGE,
-         P_START_CODES, SHORT_P_FRAME, FACTS_EXAMPLE]
+CASES = [TIME_CODES, SKIP_FRAMES, MASK_TYPES, FAP_QUANT_0, DEFAULT_MINMAX, PARTIAL_TABLES,
+         MASK_CHANGE, P_START_CODES, SHORT_P_FRAME, FACTS_EXAMPLE]
 IDS = [c.name for c in CASES]
-DECODE_CASES = [*CASES, PARTIAL_TABLES]
-DECODE_IDS = [c.name for c in DECODE_CASES]
 
 
 # -- the streams are what they say ---------------------------------------------------------
@@ -718,7 +723,7 @@ def test_reference_coder_stuffs_after_22_zeros():
     assert "0" * 23 not in bits and bits.startswith("0" * 22 + "1")
 
 
-@pytest.mark.parametrize("case", DECODE_CASES, ids=DECODE_IDS)
+@pytest.mark.parametrize("case", CASES, ids=IDS)
 def test_segments_follow_the_reference_coder(case):
     models: dict[tuple[str, object], RefModel] = {}
     segments = 0
@@ -736,7 +741,7 @@ def test_segments_follow_the_reference_coder(case):
     assert segments >= 2
 
 
-@pytest.mark.parametrize("case", DECODE_CASES, ids=DECODE_IDS)
+@pytest.mark.parametrize("case", CASES, ids=IDS)
 def test_start_codes_are_byte_aligned(case):
     pos = 0
     for entry in case.fields:
@@ -764,7 +769,7 @@ def _check_sequence(seq, case: HandBuilt) -> None:
             assert tuple(seq.expression[i]) == want.expression, i
 
 
-@pytest.mark.parametrize("case", DECODE_CASES, ids=DECODE_IDS)
+@pytest.mark.parametrize("case", CASES, ids=IDS)
 def test_decoder_gives_the_hand_worked_values(case):
     result = decode_fba(case.data)
     _check_sequence(result.sequence, case)
@@ -780,7 +785,7 @@ def test_decoder_gives_the_hand_worked_values(case):
     assert np.allclose(result.pts, [f.number / rate for f in case.frames])
 
 
-@pytest.mark.parametrize("case", DECODE_CASES, ids=DECODE_IDS)
+@pytest.mark.parametrize("case", CASES, ids=IDS)
 def test_frame_at_a_time_decoder_byte_by_byte(case):
     """The player's decoder (Python path, one byte at a time) gives the same frames."""
     decoder = FbaStreamDecoder()
@@ -796,7 +801,7 @@ def test_frame_at_a_time_decoder_byte_by_byte(case):
         assert (got.expression and got.expression.as_tuple()) == want.expression
 
 
-@pytest.mark.parametrize("case", DECODE_CASES, ids=DECODE_IDS)
+@pytest.mark.parametrize("case", CASES, ids=IDS)
 def test_decode_and_inspect_commands(case, tmp_path, capsys):
     stream = tmp_path / f"{case.name}.fba"
     stream.write_bytes(case.data)
@@ -937,3 +942,22 @@ def test_dct_mode_takes_the_same_feature_options(tmp_path):
     assert result.start_code.all()
     assert result.time_codes[0] == (1, 0, 1, 0)
     assert [h.mask_types for h in result.intra_headers] == [(0, 2, 0, 0, 0, 0, 2, 0, 0, 0)] * 2
+
+
+def test_minmax_needed_round_trips_a_longer_sequence():
+    """``minmax="needed"`` over several intra periods: what it sends table by table is what
+    the decoder uses (the decode equals the encoder's reconstruction)."""
+    from mpeg4fa.fap.sequence import FapSequence
+
+    seq = FapSequence.empty(150)
+    seq.mask[:, [2, 47]] = True  # open_jaw, head_pitch
+    t = np.arange(150) / 25
+    seq.values[:, 2] = np.rint(4400 + 300 * np.sin(2 * np.pi * t))  # beyond the I max only
+    seq.values[:, 47] = np.rint(30000 * np.sin(3 * t))  # within every default range
+    result = FbaEncoder(FbaEncoderOptions(quant=1, minmax="needed", intra_period=30)).encode(seq)
+    decoded = decode_fba(result.data)
+    assert decoded.sequence.equals(result.reconstruction)
+    sent = decoded.minmax_sent
+    assert len(sent) == 5 and sent[0] == (True, False, False, False)
+    # later periods send the I max table again only where the last one no longer holds
+    assert {s[1:] for s in sent} == {(False, False, False)}

@@ -30,8 +30,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--intra", type=int, default=None,
                    help="intra frame every N frames (0: first only; default 25; dct: 128, "
                         "rounded up to a segment boundary)")
-    p.add_argument("--minmax", choices=["always", "auto"], default="always",
-                   help="send min/max tables in every intra frame (default) or when needed")
+    p.add_argument("--minmax", choices=["always", "auto", "needed"], default="always",
+                   help="send the min/max tables in every intra frame (default), only when "
+                        "the decoder's ranges do not hold the data (auto), or table by table "
+                        "(needed)")
     p.add_argument("--frame-rate", type=float, default=None, help="fps written in the stream")
     p.add_argument("--time-codes", action="store_true", help="time codes in intra frames")
     p.add_argument("--time-code-start", type=_clock, default=None, metavar="[H:]M:S",

@@ -42,7 +42,7 @@ from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fap.tables import NUM_FAPS, NUM_GROUPS, QP
 
 QP64 = QP.astype(np.int64)
-MINMAX_MODES = ("always", "auto")
+MINMAX_MODES = ("always", "auto", "needed")
 
 
 @dataclass
@@ -54,8 +54,9 @@ class FbaEncoderOptions:
       are also sent whenever the mask changes, and where a change overflows the P range;
     * ``minmax`` — ``"always"``: send all four min/max tables in every intra frame (what
       §12 recommends; the ranges are the tightest that hold the intra period's data);
-      ``"auto"``: rely on the decoder's current ranges and send tables only when they do
-      not hold the data;
+      ``"auto"``: rely on the decoder's current ranges and send the tables only when they
+      do not hold the data; ``"needed"``: the same, table by table (the four flags are
+      independent, §3.2);
     * ``frame_rate`` — fps written in every intra frame (None: the sequence's rate);
     * ``time_codes`` — write a time code (h:m:s of the frame's time) in intra frames;
     * ``time_code_start`` — the clock time (seconds) of the first frame, which the time
@@ -311,8 +312,10 @@ class FbaEncoder:
             ranges = decoder_ranges.copy()
             ranges.install_defaults_if_unset(quant)
             flags = (True,) * 4
-            if opt.minmax == "auto" and self._covers(ranges, codes, mask, quant):
-                flags = (False,) * 4
+            if opt.minmax != "always":
+                held = self._held(ranges, codes, mask, quant)
+                flags = tuple(not h for h in held) if opt.minmax == "needed" else \
+                    (not all(held),) * 4
             ranges.apply_codes(np.where(np.array(flags)[:, None] & mask[None, :], codes, -1),
                                quant)
             ranges.set_ve_scaled(quant)
@@ -483,12 +486,13 @@ class FbaEncoder:
         return np.concatenate([seq.viseme[i, :3], seq.expression[i, :4]]).astype(np.int64)
 
     @staticmethod
-    def _covers(r: Ranges, codes: np.ndarray, mask: np.ndarray, quant: int) -> bool:
-        """Do the decoder's current ranges hold what ``codes`` describe for ``mask``?"""
+    def _held(r: Ranges, codes: np.ndarray, mask: np.ndarray, quant: int) -> tuple[bool, ...]:
+        """Per table (I max, I min, P max, P min): do the decoder's current ranges hold what
+        ``codes`` describe for ``mask``?"""
         low = np.flatnonzero(mask[2:]) + 2
         need = codes[:, low] * RANGE_DELTA // (quant or 1)
-        return bool(np.all(r.i_max[low] >= need[0]) and np.all(-r.i_min[low] >= need[1])
-                    and np.all(r.p_max[low] >= need[2]) and np.all(-r.p_min[low] >= need[3]))
+        return (bool(np.all(r.i_max[low] >= need[0])), bool(np.all(-r.i_min[low] >= need[1])),
+                bool(np.all(r.p_max[low] >= need[2])), bool(np.all(-r.p_min[low] >= need[3])))
 
 
 def encode_fba(seq: FapSequence, options: FbaEncoderOptions | None = None) -> bytes:
