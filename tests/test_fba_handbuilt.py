@@ -633,19 +633,22 @@ SHORT_P_FRAME = HandBuilt(
     ["--quant", "1", "--intra", "2"],
 )
 
+# An intra frame's fields up to coding_type: open_jaw alone at fap_quant 1, 25 fps.
+OPEN_JAW_INTRA = [
+    INTRA, RATE_25, NO_TIME_CODE, NO_SKIP,
+    ("fap_quant = 1", "00001"),
+    ("group 1: marker_bit 1, fap_mask_type 00", "100"),
+    ("group 2: marker_bit 1, fap_mask_type 01, mask bits FAP 3-18: 3", "1 01 1000000000000000"),
+    ("groups 3-10: marker_bit 1, fap_mask_type 00", "100 100 100 100 100 100 100 100"),
+    PREDICTIVE]
+
 # The facts' own worked example (§4.11: open_jaw only, fap_quant 1, default ranges I ±1080,
 # P ±360): 100 → (100 + 2) // 4 = 25, symbol 25 + 1080 = 1105 of 2161; 108: d = 8 → 2,
 # symbol 362 of 721. It checks the reference coder, and our encoder against the facts.
 FACTS_EXAMPLE = HandBuilt(
     "facts_example",
     [OBJECT_START,
-     INTRA, RATE_25, NO_TIME_CODE, NO_SKIP,
-     ("fap_quant = 1", "00001"),
-     ("group 1: marker_bit 1, fap_mask_type 00", "100"),
-     ("group 2: marker_bit 1, fap_mask_type 01, mask bits FAP 3-18: 3",
-      "1 01 1000000000000000"),
-     ("groups 3-10: marker_bit 1, fap_mask_type 00", "100 100 100 100 100 100 100 100"),
-     PREDICTIVE, ("no new min/max", "0 0 0 0"),
+     *OPEN_JAW_INTRA, ("no new min/max", "0 0 0 0"),
      ("segment C: FAP 3 symbol 1105 of 2161", "011111010000", [("I", 3, 1105, 2161)]),
      P_FRAME, NO_SKIP,
      ("segment C: FAP 3 symbol 362 of 721", "01111111001", [("P", 3, 362, 721)]),
@@ -671,13 +674,7 @@ FACTS_EXAMPLE = HandBuilt(
 PARTIAL_TABLES = HandBuilt(
     "partial_tables",
     [OBJECT_START,
-     INTRA, RATE_25, NO_TIME_CODE, NO_SKIP,
-     ("fap_quant = 1", "00001"),
-     ("group 1: marker_bit 1, fap_mask_type 00", "100"),
-     ("group 2: marker_bit 1, fap_mask_type 01, mask bits FAP 3-18: 3",
-      "1 01 1000000000000000"),
-     ("groups 3-10: marker_bit 1, fap_mask_type 00", "100 100 100 100 100 100 100 100"),
-     PREDICTIVE,
+     *OPEN_JAW_INTRA,
      ("is_i_new_max = 1, is_i_new_min = 0, is_p_new_max = 0, is_p_new_min = 1", "1 0 0 1"),
      ("I max: marker, FAP 3 code 19, 17 markers", "1 10011 11111111111111111"),
      ("P min: marker, FAP 3 code 7, 17 markers", "1 00111 11111111111111111"),
