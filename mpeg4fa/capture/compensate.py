@@ -153,7 +153,14 @@ def estimate_head_motion(points: np.ndarray, reference: list[int], rate: float,
     template = np.where(valid[opt.ref_frame][:, None], points[opt.ref_frame], np.nan)
     origin = (np.asarray(opt.pivot_guess, dtype=np.float64) if opt.pivot_guess is not None
               else template[ref].mean(axis=0))
+    if not opt.smooth >= 0:
+        raise CaptureError(f"smoothing window {opt.smooth:g} s: must be >= 0 (0 = per frame)")
     window = int(round(opt.smooth * rate)) | 1 if opt.smooth > 0 else 0
+    if window and not opt.smooth_order + 1 < window <= n:
+        # savgol_filter needs more samples than its order; a window beyond the capture
+        # would leave the motion unsmoothed without saying so.
+        raise CaptureError(f"smoothing window {opt.smooth:g} s is {window} frames at "
+                           f"{rate:g} Hz: it must span {opt.smooth_order + 2}..{n} frames")
 
     pivot = origin.copy()
     r_prev = None

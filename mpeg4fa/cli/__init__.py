@@ -74,7 +74,8 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except Mpeg4faError as exc:
         message = str(exc)
-    except (FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError) as exc:
+    except (FileNotFoundError, FileExistsError, IsADirectoryError, NotADirectoryError,
+            PermissionError) as exc:
         # Some libraries (PyAV writing a file) raise these without a file name.
         where = f": {exc.filename}" if exc.filename else ""
         message = f"{exc.strerror or exc}{where}"

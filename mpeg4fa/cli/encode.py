@@ -11,10 +11,11 @@ the EPF refers to).
 from __future__ import annotations
 
 import argparse
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
-from mpeg4fa.cli._common import drop_other_remedy
-from mpeg4fa.errors import Mpeg4faError
+from mpeg4fa.cli._common import UsageError, drop_other_remedy
 from mpeg4fa.fap.codecs import decode_any
 
 
@@ -42,15 +43,26 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+@contextmanager
+def _option_errors() -> Iterator[None]:
+    """The encoder options' ``ValueError`` as a one-line command-line error."""
+    try:
+        yield
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+
+
 def run(args: argparse.Namespace) -> int:
     from mpeg4fa.fap.epf import encode_with_epf, read_epf
     from mpeg4fa.fap.fba_encoder import FbaEncoderOptions, encode_fba
     from mpeg4fa.fap.raw import encode_raw
 
+    if args.frame_rate is not None and not args.frame_rate > 0:
+        raise UsageError(f"--frame-rate {args.frame_rate:g}: must be positive")
     seq = decode_any(Path(args.input).read_bytes())
     if args.epf:
         if args.mode != "arith":
-            raise Mpeg4faError("--epf needs --mode arith")
+            raise UsageError("--epf needs --mode arith")
         data = encode_with_epf(read_epf(args.epf), seq)
     elif args.mode == "raw":
         with drop_other_remedy():
@@ -64,17 +76,16 @@ def run(args: argparse.Namespace) -> int:
             dct.quant = args.quant
         if args.intra is not None:
             dct.intra_period = args.intra
-        dct.__post_init__()
+        with _option_errors():
+            dct.__post_init__()
         data = encode_dct_fba(seq, dct)
     else:
         chosen = {"quant": args.quant, "intra_period": args.intra}
-        try:
+        with _option_errors():
             options = FbaEncoderOptions(
                 minmax=args.minmax, frame_rate=args.frame_rate, time_codes=args.time_codes,
                 start_codes=not args.no_start_codes,
                 **{k: v for k, v in chosen.items() if v is not None})
-        except ValueError as exc:
-            raise Mpeg4faError(str(exc)) from None
         data = encode_fba(seq, options)
     Path(args.output).write_bytes(data)
     duration = seq.duration

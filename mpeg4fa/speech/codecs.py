@@ -262,10 +262,18 @@ def _decode_g723(track: SpeechTrack) -> np.ndarray:
 
 # -- Opus ---------------------------------------------------------------------------------
 
+#: The bit rates libopus accepts (bit/s; RFC 6716 §2.1.1 names 6..510 kbit/s as the useful
+#: range, the library takes 500..512000).
+OPUS_BITRATES = (500, 512000)
+
+
 def _encode_opus(x: np.ndarray, rate: int, bitrate: int, silence: bool,
                  frame_ms: int) -> SpeechTrack:
     if frame_ms not in OPUS_FRAME_MS:
         raise SpeechCodecError(f"Opus frame duration {frame_ms} ms not in {OPUS_FRAME_MS}")
+    if not OPUS_BITRATES[0] <= bitrate <= OPUS_BITRATES[1]:
+        raise SpeechCodecError(f"Opus bit rate {bitrate} bit/s outside what libopus encodes "
+                               f"({OPUS_BITRATES[0]}..{OPUS_BITRATES[1]})")
     size = rate * frame_ms // 1000
     n_slots = max(1, -(-len(x) // size))
     # One more frame of input so that the encoder's look-ahead (pre-skip) is flushed out.

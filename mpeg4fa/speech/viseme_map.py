@@ -19,6 +19,9 @@ from mpeg4fa.errors import Mpeg4faError
 class VisemeMapError(Mpeg4faError, KeyError):
     """A phoneme or language without a viseme mapping."""
 
+    def __str__(self) -> str:  # the message, not KeyError's quoted repr of it
+        return str(self.args[0]) if self.args else ""
+
 
 @dataclass(frozen=True)
 class VisemeTable:
