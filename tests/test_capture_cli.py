@@ -64,8 +64,12 @@ def test_errors_exit_2(synthetic_c3d, tmp_path, capsys, shared_data):
     rc = main(["capture", "compensate", str(path), "--reference", "ref_1,nope,ref_3",
                "-o", str(tmp_path / "x.c3d"), "--report", str(tmp_path / "x.json")])
     assert rc == 2 and "nope" in capsys.readouterr().err
+    # The synthetic capture's labels are paper23's: recognised without --markers.
     rc = main(["capture", "compensate", str(path), "-o", str(tmp_path / "x.c3d"),
                "--report", str(tmp_path / "x.json")])
+    assert rc == 0 and "built-in set 'paper23'" in capsys.readouterr().err
+    rc = main(["capture", "compensate", str(shared_data / "c3d" / "sample01_Eb015vr.c3d"),
+               "-o", str(tmp_path / "x.c3d")])
     assert rc == 2 and "--reference" in capsys.readouterr().err
     rc = main(["inspect", str(shared_data / "c3d" / "examples_simple.c3d")])
     assert rc == 2 and "processor type 0" in capsys.readouterr().err
