@@ -2,11 +2,11 @@
 
 Run ``.venv/bin/python conformance/generate.py`` from the repository root. The sources are
 deterministic synthetic sequences written here as ``sources/*.fap`` plus real third-party
-sequences copied into ``sources/third_party/`` (each folder with its SOURCE.md). Every stream is what our
-encoder makes from its source with the entry's options; every expected file is what our
-decoder must produce from the stream (the encoder's closed-loop reconstruction). Running
-this again must leave every file unchanged; ``mpeg4fa conformance`` checks that the
-installed library still agrees.
+sequences copied into ``sources/third_party/`` (each folder with its SOURCE.md). Every
+stream is what our encoder makes from its source with the entry's options; every expected
+file is what our decoder must produce from the stream (the encoder's closed-loop
+reconstruction). Running this again must leave every file unchanged; ``mpeg4fa conformance``
+checks that the installed library still agrees.
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from mpeg4fa.fap.fapfile import read_fap, write_fap
-from mpeg4fa.fap.fba_decoder import decode_fba
-from mpeg4fa.fap.fba_encoder import FbaEncoder, FbaEncoderOptions
+from mpeg4fa.fap.fba.decoder import decode_fba
+from mpeg4fa.fap.fba.encoder import FbaEncoder, FbaEncoderOptions
 from mpeg4fa.fap.raw import decode_raw, encode_raw
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fap.synthetic import full_face, talking_head

@@ -12,7 +12,7 @@ Coarticulation model (our choice; the standard only defines the FAP 1 fields, §
   and ``viseme_blend`` = 63 × weight of select1 (≥ 32 in every frame);
 * no viseme is dominant for a single frame only: a one-frame run takes its neighbour's FAP 1;
 * jaw (FAP 3) and the lip FAPs (:data:`LIP_FAPS`) blend the animation's viseme key frames
-  (:data:`mpeg4fa.animation.keyframes.VISEME_KEYFRAMES`, FAPU) with the FAP 1 weights, as
+  (:data:`mpeg4fa.fap.keyframes.VISEME_KEYFRAMES`, FAPU) with the FAP 1 weights, as
   §9.3 blends visemes; the jaw is then scaled by the audio envelope (louder → wider, between
   :data:`JAW_QUIET` and :data:`JAW_LOUD` of the key value).
 """
@@ -24,8 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mpeg4fa.animation.keyframes import VISEME_KEYFRAMES
 from mpeg4fa.errors import Mpeg4faError
+from mpeg4fa.fap.keyframes import VISEME_KEYFRAMES
 from mpeg4fa.fap.tables import (
     EXPRESSIONS,
     MAX_BLEND,

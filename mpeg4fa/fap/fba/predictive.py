@@ -3,9 +3,9 @@ arithmetic-coded segments of a frame, and a numba kernel that decodes runs of P 
 
 Facts: ``mpeg4-fba-facts.md`` §3.5 (segments), §3.8 (viseme/expression fields), §4.5
 (which models adapt), §4.6 (quantiser and prediction), §4.7 (ranges). Registered in
-:mod:`mpeg4fa.fap.fba_syntax` as the coder of ``coding_type`` 0.
+:mod:`mpeg4fa.fap.fba.syntax` as the coder of ``coding_type`` 0.
 
-Model ids in the :class:`~mpeg4fa.fap.arithmetic.ModelSet` of a :class:`PredictiveState`:
+Model ids in the :class:`~mpeg4fa.fap.fba.arithmetic.ModelSet` of a :class:`PredictiveState`:
 I models of the seven viseme/expression fields 0..6, of FAP index i ``7 + i``; P models
 ``75 + k`` and ``82 + i``.
 """
@@ -16,7 +16,8 @@ import numba
 import numpy as np
 
 from mpeg4fa.errors import FapRangeError
-from mpeg4fa.fap.arithmetic import (
+from mpeg4fa.fap.bitio import BitReader, BitWriter
+from mpeg4fa.fap.fba.arithmetic import (
     ERR_STUFFING,
     OK,
     ModelSet,
@@ -24,8 +25,7 @@ from mpeg4fa.fap.arithmetic import (
     encode_segment,
     segment_capacity,
 )
-from mpeg4fa.fap.bitio import BitReader, BitWriter
-from mpeg4fa.fap.fba_syntax import (
+from mpeg4fa.fap.fba.syntax import (
     END_CODES,
     PLANE_START_CODES,
     PREDICTIVE_CODING,
@@ -35,6 +35,7 @@ from mpeg4fa.fap.fba_syntax import (
     FbaTruncatedError,
     IntraHeader,
     Ranges,
+    RunStop,
     read_minmax,
     register_face_coder,
     write_minmax,
@@ -136,8 +137,9 @@ class PredictiveState:
 
 # -- decoding -------------------------------------------------------------------------------
 
-# Why a P-frame run stopped (returned by _decode_p_run).
-STOP_LIMIT, STOP_INTRA, STOP_PLANE, STOP_END, STOP_DATA, STOP_PARAMSET = range(6)
+# Why a P-frame run stopped (returned by _decode_p_run as the plain int numba needs).
+STOP_LIMIT, STOP_INTRA, STOP_PLANE, STOP_END, STOP_DATA, STOP_PARAMSET = (
+    int(s) for s in RunStop)
 #: Most P frames one kernel call decodes (bounds the output arrays it allocates).
 RUN_CHUNK = 4096
 
@@ -271,7 +273,7 @@ def _status_error(status: int, bit_offset: int, frame: int) -> FbaStreamError:
 
 
 class PredictiveDecoder:
-    """The :class:`~mpeg4fa.fap.fba_syntax.FaceDecoder` of ``coding_type`` 0."""
+    """The :class:`~mpeg4fa.fap.fba.syntax.FaceDecoder` of ``coding_type`` 0."""
 
     def __init__(self) -> None:
         self.state = PredictiveState()
@@ -316,7 +318,7 @@ class PredictiveDecoder:
 
     def decode_run(self, r: BitReader, limit: int, first_frame: int) -> dict:
         """Decode up to ``limit`` P frames (headers included) from ``r.pos`` in one numba
-        call; returns the per-frame arrays, why it stopped (``STOP_*``) and the error that
+        call; returns the per-frame arrays, why it stopped (a :class:`RunStop`) and the error that
         stopped it (None, or an FbaStreamError for the caller to raise after keeping the
         frames decoded before it)."""
         s = self.state
@@ -339,7 +341,7 @@ class PredictiveDecoder:
             out["skip"], out["start"], out["end"])
         res = {key: value[:n].copy() for key, value in out.items()}
         res["values"][:, ~s.mask] = 0
-        res["stop"] = stop
+        res["stop"] = RunStop(stop)
         res["error"] = None if status == OK else _status_error(status, pos, first_frame + n)
         r.pos = int(res["end"][-1]) if n and status != OK else pos
         return res
@@ -370,7 +372,7 @@ def _ve_target(target: FaceFrame) -> np.ndarray:
 
 
 class PredictiveEncoder:
-    """The :class:`~mpeg4fa.fap.fba_syntax.FaceEncoder` of ``coding_type`` 0.
+    """The :class:`~mpeg4fa.fap.fba.syntax.FaceEncoder` of ``coding_type`` 0.
 
     The caller sets ``state.ranges`` before each intra frame (the encoder drivers decide
     them: the EPF driver by the reference encoder's rules, ours by what the data needs);
