@@ -78,11 +78,11 @@ def fap_input_track(args: argparse.Namespace) -> FapTrack:
 
 
 def build_talk(args: argparse.Namespace) -> Talk:
-    track = fap_input_track(args)
-    speech = None
+    speech = None  # first: its option errors come before the FAP track's coding note
     if args.speech:
         speech = encode_speech_file(args.speech, args.speech_codec,
                                     bitrate=args.speech_bitrate, silence=not args.no_silence)
+    track = fap_input_track(args)
     head = load_head(args.head) if args.head else default_head()
     return Talk(speech, track, head_assets(head), args.title or Path(args.faps).stem)
 
