@@ -11,6 +11,8 @@ from pathlib import Path
 from mpeg4fa.container.files import container_kind, read_talk
 from mpeg4fa.container.mp4.boxes import Mp4Error
 from mpeg4fa.container.payloads import fap_stream_bytes, head_from_assets
+from mpeg4fa.errors import FileFormatError
+from mpeg4fa.fap.codecs import STREAM_DESCRIPTIONS, detect_fap_stream
 from mpeg4fa.fdp.head_model import save_head
 from mpeg4fa.speech.audio import save_wav
 from mpeg4fa.speech.codecs import decode_speech
@@ -50,10 +52,21 @@ def demux_mp4(path: str, out: Path) -> list[Path]:
 
 
 def run(args: argparse.Namespace) -> int:
-    out = Path(args.output)
     with open(args.input, "rb") as fh:
-        kind = container_kind(fh.read(16))
-    if kind == "mp4":
+        head = fh.read(4096)
+    container = container_kind(head)
+    if container is None:
+        try:
+            kind = detect_fap_stream(head)
+        except FileFormatError:
+            kind = None
+        if kind is not None:
+            raise FileFormatError(f"{STREAM_DESCRIPTIONS[kind]}, not a container: `mpeg4fa "
+                                  f"decode {args.input} -o OUT.fap` decodes it, `mpeg4fa mux "
+                                  "--faps` puts it in one",
+                                  path=args.input, offset=0)
+    out = Path(args.output)
+    if container == "mp4":
         out.mkdir(parents=True, exist_ok=True)
         for path in demux_mp4(args.input, out):
             print(path)

@@ -1,13 +1,16 @@
 """``mpeg4fa mux --faps X.fap|X.fba --speech S.wav [...] -o OUT.vrt|OUT.asf|OUT.mp4``: mux a
 talk.
 
-An MP4 carries the FBA stream as its own track (a given ``.fba`` byte for byte), the speech
-coded as Opus or AAC-LC from the audio file, and with ``--video`` the face rendered as
-H.264; it carries no head model (docs/formats/mp4.md)."""
+A ``.fba`` or raw FAP stream is carried as it is (``demux`` gives the same bytes back); it
+is transcoded only when ``--fap-codec`` names another codec or ``--quant`` is given, and a
+``.fap`` file is coded (both said on stderr). An MP4 carries the FBA stream as its own
+track, the speech coded as Opus or AAC-LC from the audio file, and with ``--video`` the
+face rendered as H.264; it carries no head model (docs/formats/mp4.md)."""
 
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from mpeg4fa.animation.individualise import default_head
@@ -19,10 +22,11 @@ from mpeg4fa.container.payloads import (
     fap_stream_bytes,
     fap_track,
     head_assets,
+    stream_track,
 )
-from mpeg4fa.container.talk import Talk
+from mpeg4fa.container.talk import FapTrack, Talk
 from mpeg4fa.container.vrt.writer import write_vrt
-from mpeg4fa.errors import Mpeg4faError
+from mpeg4fa.errors import Mpeg4faError, naming_file
 from mpeg4fa.fap.codecs import decode_any, detect_fap_stream
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fdp.head_model import load_head
@@ -45,7 +49,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--speech-bitrate", type=int, help="bit/s (G.723.1: 6300 only)")
     p.add_argument("--no-silence", action="store_true",
                    help="send every speech frame (no SID/dropped frames in pauses)")
-    p.add_argument("--fap-codec", choices=PACKETISED_FAP_CODECS, default="arith")
+    p.add_argument("--fap-codec", choices=PACKETISED_FAP_CODECS, default=None,
+                   help="code the FAPs with this codec; default: a .fba or raw FAP stream "
+                        "is carried as it is (demux gives its bytes back), a .fap file is "
+                        "coded as arith")
+    p.add_argument("--quant", type=int, default=None,
+                   help="fap_quant to code with (arith, dct); a stream is then transcoded")
     p.add_argument("--drop-other", action="store_true",
                    help="raw: drop FAPs the raw stream cannot carry instead of failing")
     p.add_argument("--head", help="head model (.ply/.obj/.glb with its .json); default: "
@@ -66,29 +75,45 @@ def _speech_codec(args: argparse.Namespace, allowed: tuple[str, ...], where: str
     return codec
 
 
+def fap_input_track(args: argparse.Namespace) -> FapTrack:
+    """The FAP track of ``--faps``: a stream as it is, unless the input is a ``.fap`` file
+    or ``--fap-codec``/``--quant`` ask for other coding (then said on stderr)."""
+    data = Path(args.faps).read_bytes()
+    with naming_file(args.faps):
+        kind = detect_fap_stream(data)
+        if kind != "fap" and args.quant is None and args.fap_codec in (None, kind):
+            return stream_track(data, args.faps)
+        codec = args.fap_codec or "arith"
+        seq: FapSequence = decode_any(data, name=args.faps)
+        if args.quant is not None and not 0 <= args.quant <= 31:
+            raise MuxError(f"--quant {args.quant} outside 0..31")
+        with drop_other_remedy():
+            track = fap_track(seq, codec, args.drop_other, args.quant)
+    what = "coding the .fap file" if kind == "fap" else f"transcoding the {kind} stream"
+    quant = "" if args.quant is None else f" at fap_quant {args.quant}"
+    print(f"mpeg4fa mux: {args.faps}: {what} as {codec}{quant}", file=sys.stderr)
+    return track
+
+
 def build_talk(args: argparse.Namespace) -> Talk:
-    seq: FapSequence = decode_any(Path(args.faps).read_bytes())
-    speech = None
+    speech = None  # first: its option errors come before the FAP track's coding note
     if args.speech:
         codec = _speech_codec(args, SPEECH_CODECS, ".vrt/.asf")
         speech = encode_speech_file(args.speech, codec,
                                     bitrate=args.speech_bitrate, silence=not args.no_silence)
+    track = fap_input_track(args)
     head = load_head(args.head) if args.head else default_head()
-    with drop_other_remedy():
-        faps = fap_track(seq, args.fap_codec, args.drop_other)
-    return Talk(speech, faps, head_assets(head),
-                args.title or Path(args.faps).stem)
+    return Talk(speech, track, head_assets(head), args.title or Path(args.faps).stem)
 
 
-def fba_input(path: str, codec: str) -> bytes:
-    """The FBA stream to carry: a ``.fba`` file's bytes unchanged, any other FAP input coded
-    as ``codec`` (arith or dct) one access unit per frame."""
-    data = Path(path).read_bytes()
-    if detect_fap_stream(data) in ("arith", "dct"):
-        return data
-    if codec not in ("arith", "dct"):
-        raise MuxError(f"an MP4 carries an FBA stream: --fap-codec arith or dct, not {codec!r}")
-    return fap_stream_bytes(fap_track(decode_any(data), codec))
+def fba_input(args: argparse.Namespace) -> bytes:
+    """The FBA stream to carry in an MP4: ``--faps`` as :func:`fap_input_track` has it (a
+    ``.fba`` byte for byte), as a stream."""
+    track = fap_input_track(args)
+    if track.codec not in ("arith", "dct"):
+        raise MuxError(f"an MP4 carries an FBA stream, not a {track.codec} FAP stream: "
+                       "--fap-codec arith or dct")
+    return fap_stream_bytes(track)
 
 
 def build_mp4(args: argparse.Namespace) -> tuple[bytes, float]:
@@ -97,10 +122,11 @@ def build_mp4(args: argparse.Namespace) -> tuple[bytes, float]:
     from mpeg4fa.decoder.video import render_video
     from mpeg4fa.speech.audio import load_audio
 
-    fba = fba_input(args.faps, args.fap_codec)
+    # the speech options first: their errors come before the FAP track's coding note
+    codec = _speech_codec(args, tuple(MP4_SPEECH_CODECS), ".mp4") if args.speech else None
+    fba = fba_input(args)
     speech = None
     if args.speech:
-        codec = _speech_codec(args, tuple(MP4_SPEECH_CODECS), ".mp4")
         speech = speech_track(load_audio(args.speech, 16000), 16000, codec,
                               args.speech_bitrate)
     seq = decode_any(fba)

@@ -29,20 +29,22 @@ from mpeg4fa.fap.fba.syntax import (
     MAX_RANGE_CODE,
     PREDICTIVE_CODING,
     RANGE_DELTA,
+    VE_SCALED,
     FaceFrame,
     IntraHeader,
     PlaneHeader,
     Ranges,
     face_coder,
     mask_types_for,
+    ve_scaled_max,
     write_intra_header,
     write_plane_header,
 )
-from mpeg4fa.fap.sequence import FapSequence
+from mpeg4fa.fap.sequence import ClampReport, FapSequence
 from mpeg4fa.fap.tables import NUM_FAPS, NUM_GROUPS, QP
 
 QP64 = QP.astype(np.int64)
-MINMAX_MODES = ("always", "auto")
+MINMAX_MODES = ("always", "auto", "needed")
 
 
 @dataclass
@@ -54,8 +56,9 @@ class FbaEncoderOptions:
       are also sent whenever the mask changes, and where a change overflows the P range;
     * ``minmax`` — ``"always"``: send all four min/max tables in every intra frame (what
       §12 recommends; the ranges are the tightest that hold the intra period's data);
-      ``"auto"``: rely on the decoder's current ranges and send tables only when they do
-      not hold the data;
+      ``"auto"``: rely on the decoder's current ranges and send the tables only when they
+      do not hold the data; ``"needed"``: the same, table by table (the four flags are
+      independent, §3.2);
     * ``frame_rate`` — fps written in every intra frame (None: the sequence's rate);
     * ``time_codes`` — write a time code (h:m:s of the frame's time) in intra frames;
     * ``time_code_start`` — the clock time (seconds) of the first frame, which the time
@@ -66,7 +69,10 @@ class FbaEncoderOptions:
       per plane, as in a packetised stream);
     * ``skip_frames`` — code gaps in the sequence's frame numbers as ``skip_frames``;
     * ``explicit_mask_type`` — 1 or 2 for groups that are partly coded (§3.3): one value
-      for all groups, or a tuple of 10, one per group.
+      for all groups, or a tuple of 10, one per group;
+    * ``clamp`` — move values no FBA stream can carry into the codable range
+      (:meth:`FapSequence.clamped`) instead of refusing them; ``FbaEncodeResult.clamped``
+      lists every value moved.
     """
 
     quant: int = 2
@@ -79,6 +85,7 @@ class FbaEncoderOptions:
     p_start_codes: bool = False
     skip_frames: bool = True
     explicit_mask_type: int | tuple[int, ...] = 1
+    clamp: bool = False
 
     def __post_init__(self) -> None:
         if not 0 <= self.quant <= 31:
@@ -259,6 +266,8 @@ class FbaEncodeResult:
     #: (frame, segment) whose last quantised level was moved one step to dodge the
     #: decoder's look-ahead hazard (segment 0 = FAP 1, 1 = FAP 2, 2 = low-level FAPs)
     adjusted: list[tuple[int, int]] = field(default_factory=list)
+    #: values moved into the codable range (``FbaEncoderOptions.clamp``)
+    clamped: ClampReport = field(default_factory=ClampReport)
 
 
 def _levels_fit(levels: np.ndarray, quant: int) -> np.ndarray:
@@ -280,6 +289,9 @@ class FbaEncoder:
 
     def encode(self, seq: FapSequence, packetised: bool = False) -> FbaEncodeResult:
         opt = self.options
+        clamped = ClampReport()
+        if opt.clamp:
+            seq, clamped = seq.clamped()
         seq.validate()
         n = len(seq)
         values = np.rint(seq.values).astype(np.int64) if seq.is_decimal else \
@@ -305,14 +317,17 @@ class FbaEncoder:
         i = 0
         while i < n:
             end = self._period_end(seq, i)
-            quant = self._intra_quant(self._values[i], seq.mask[i], opt.quant)
+            quant = self._intra_quant(self._values[i], seq.mask[i], opt.quant,
+                                      self._ve(seq, i))
             end, codes = self._plan(self._values, seq, i, end, quant)
             mask = seq.mask[i]
             ranges = decoder_ranges.copy()
             ranges.install_defaults_if_unset(quant)
             flags = (True,) * 4
-            if opt.minmax == "auto" and self._covers(ranges, codes, mask, quant):
-                flags = (False,) * 4
+            if opt.minmax != "always":
+                held = self._held(ranges, codes, mask, quant)
+                flags = tuple(not h for h in held) if opt.minmax == "needed" else \
+                    (not all(held),) * 4
             ranges.apply_codes(np.where(np.array(flags)[:, None] & mask[None, :], codes, -1),
                                quant)
             ranges.set_ve_scaled(quant)
@@ -332,7 +347,8 @@ class FbaEncoder:
         data = writer.finish()
         bits = np.array([e - b for b, e in writer.spans], dtype=np.int64)
         return FbaEncodeResult(data, recon, intra_frames, quants, bits,
-                               writer.packets(data) if packetised else [], self._adjusted)
+                               writer.packets(data) if packetised else [], self._adjusted,
+                               clamped)
 
     #: Re-encodings of one intra period allowed to dodge look-ahead hazards.
     MAX_ATTEMPTS = 64
@@ -431,10 +447,15 @@ class FbaEncoder:
         return start + 1 + int(changed[0]) if changed.size else stop
 
     @staticmethod
-    def _intra_quant(x: np.ndarray, mask: np.ndarray, quant: int) -> int:
-        """``quant``, raised until every intra level fits the widest I range."""
+    def _intra_quant(x: np.ndarray, mask: np.ndarray, quant: int, ve: np.ndarray) -> int:
+        """``quant``, raised until every intra level fits the widest I range, and every
+        blend/intensity its I range 0..(63 + q/2)/q (a decoded blend of 64 needs q ≥ 2)."""
         low = np.flatnonzero(mask[2:]) + 2
+        scaled = np.array([k in VE_SCALED for k in range(7)]) & np.concatenate(
+            [mask[0].repeat(3), mask[1].repeat(4)])
         for q in range(quant, 32):
+            if np.any(quantize(ve[scaled], q) > ve_scaled_max(q)):
+                continue
             if q == 0 and np.all(np.abs(x[low]) <= MAX_RANGE_CODE * RANGE_DELTA):
                 return 0
             if q and np.all(_levels_fit(quantize(x[low], QP64[low] * q), q)):
@@ -483,12 +504,13 @@ class FbaEncoder:
         return np.concatenate([seq.viseme[i, :3], seq.expression[i, :4]]).astype(np.int64)
 
     @staticmethod
-    def _covers(r: Ranges, codes: np.ndarray, mask: np.ndarray, quant: int) -> bool:
-        """Do the decoder's current ranges hold what ``codes`` describe for ``mask``?"""
+    def _held(r: Ranges, codes: np.ndarray, mask: np.ndarray, quant: int) -> tuple[bool, ...]:
+        """Per table (I max, I min, P max, P min): do the decoder's current ranges hold what
+        ``codes`` describe for ``mask``?"""
         low = np.flatnonzero(mask[2:]) + 2
         need = codes[:, low] * RANGE_DELTA // (quant or 1)
-        return bool(np.all(r.i_max[low] >= need[0]) and np.all(-r.i_min[low] >= need[1])
-                    and np.all(r.p_max[low] >= need[2]) and np.all(-r.p_min[low] >= need[3]))
+        return (bool(np.all(r.i_max[low] >= need[0])), bool(np.all(-r.i_min[low] >= need[1])),
+                bool(np.all(r.p_max[low] >= need[2])), bool(np.all(-r.p_min[low] >= need[3])))
 
 
 def encode_fba(seq: FapSequence, options: FbaEncoderOptions | None = None) -> bytes:
