@@ -235,5 +235,9 @@ def test_heads_that_cannot_be_animated_and_bad_values(anim):
         anim.meshes(values=np.full(68, np.nan))
     with pytest.raises(FapRangeError, match="viseme_select1"):
         anim.low_level(FapFrame.from_dict({}, viseme=VisemeParams(15, 0, 63)))
-    with pytest.raises(FapRangeError, match="expression_intensity2"):
-        anim.low_level(FapFrame.from_dict({}, expression=ExpressionParams(1, 10, 2, 64)))
+    with pytest.raises(FapRangeError, match="expression_select2"):
+        anim.low_level(FapFrame.from_dict({}, expression=ExpressionParams(1, 10, 7, 40)))
+    # a decoded intensity past 63 (64 at fap_quant 8) draws with the weight clamped to 1
+    assert np.array_equal(
+        anim.low_level(FapFrame.from_dict({}, expression=ExpressionParams(1, 10, 2, 64))),
+        anim.low_level(FapFrame.from_dict({}, expression=ExpressionParams(1, 10, 2, 63))))
