@@ -284,7 +284,7 @@ class FbaEncoder:
         i = 0
         while i < n:
             end = self._period_end(seq, i)
-            quant = self._intra_quant(self._values[i], seq.mask[i], opt.quant)
+            quant = self._period_quant(i)
             end, codes = self._plan(self._values, seq, i, end, quant)
             mask = seq.mask[i]
             ranges = decoder_ranges.copy()
@@ -408,6 +408,10 @@ class FbaEncoder:
         stop = n if not self.options.intra_period else min(n, start + self.options.intra_period)
         changed = np.flatnonzero(np.any(seq.mask[start + 1:stop] != seq.mask[start], axis=1))
         return start + 1 + int(changed[0]) if changed.size else stop
+
+    def _period_quant(self, start: int) -> int:
+        """fap_quant of the intra period that starts at frame ``start``."""
+        return self._intra_quant(self._values[start], self._seq.mask[start], self.options.quant)
 
     @staticmethod
     def _intra_quant(x: np.ndarray, mask: np.ndarray, quant: int) -> int:
