@@ -42,7 +42,7 @@ import numpy as np
 
 from mpeg4fa.errors import FapRangeError
 from mpeg4fa.fap.fba_encoder import FbaEncoder, FbaEncoderOptions
-from mpeg4fa.fap.fba_syntax import MAX_RANGE_CODE, RANGE_DELTA
+from mpeg4fa.fap.fba_syntax import MAX_RANGE_CODE, RANGE_DELTA, Ranges
 from mpeg4fa.fap.sequence import CODABLE_MAX, FapSequence
 from mpeg4fa.fap.tables import MAX_BLEND, MAX_INTENSITY, NUM_EXPRESSIONS, NUM_VISEMES, QP
 
@@ -63,9 +63,9 @@ class RateControlOptions:
 
     * ``max_error`` — the budget in quantiser steps (QP; 1 for blend/intensities);
     * ``intra_seconds`` — longest time between intra frames (random access);
-    * ``quants`` — ``fap_quant`` values to try per intra period (None: every one whose
-      lattice can hold the budget, 1..⌊2·max_error + 1⌋, at most ``max_quants`` of the
-      largest);
+    * ``quants`` — ``fap_quant`` values to try (None: ⌊2·max_error + 1⌋ down to 1); the
+      first ``max_quants`` whose lattice holds the budget are encoded, the smallest
+      stream is kept;
     * ``skip_frames`` — leave out frames where nothing moves beyond the budget;
     * ``placement`` — ``"cheapest"`` (latest frame that is coded anyway, in the last
       quarter of the window) or ``"fixed"`` (every ``intra_seconds``);
@@ -95,11 +95,12 @@ class RateControlOptions:
             raise ValueError("max_quants must be >= 1")
 
     def candidate_quants(self) -> list[int]:
-        """The fap_quant values tried, finest first."""
+        """The fap_quant values to try, coarsest first (the encoder keeps the first
+        ``max_quants`` whose lattice holds the budget)."""
         if self.quants is not None:
-            return sorted(set(self.quants))
+            return sorted(set(self.quants), reverse=True)
         top = min(31, int(math.floor(2 * self.max_error + 1)))
-        return list(range(max(1, top - self.max_quants + 1), top + 1)) if top >= 1 else [0]
+        return list(range(top, 0, -1)) if top >= 1 else [0]
 
 
 @dataclass
@@ -181,6 +182,93 @@ def _plan_tracks(x, active, budget, step, vmin, vmax, lmax, out):
                 out[u, j] = cur[j]
         t += span
     return -1
+
+
+@numba.njit(cache=True)
+def _log2_rising(m, n):
+    """log2(m · (m+1) · … · (m+n-1)): what n symbols cost from a uniform adaptive model of
+    m symbols, before the counts of the symbols actually sent are subtracted."""
+    return (math.lgamma(m + n) - math.lgamma(m)) / math.log(2.0)
+
+
+@numba.njit(cache=True)
+def _place_intra(lev, ilev, coded, active, fitted, p_size, i_size, unit_num, quant, over,
+                 intra_fixed, must, fn, window):
+    """Intra frames of least estimated cost: a shortest path over period boundaries.
+
+    A period ``[a, b)`` costs its intra frame (fixed part plus one uniform I symbol per
+    track) plus, per coded P frame, its fixed overhead ``over`` and the adaptive
+    arithmetic-coding cost of its levels: for a model of ``m`` symbols that starts
+    uniform and counts every symbol (§4.5), ``N`` symbols cost
+    ``log2(m (m+1) … (m+N-1)) - Σ log2(1 + count before)``; ``m`` is fixed for the
+    viseme/expression fields and comes from the tightest range code for the low-level
+    FAPs (``fitted``). Periods start at every ``must`` row and span at most ``window``
+    frame numbers. Returns the start rows.
+    """
+    n, k = lev.shape
+    off = unit_num * 31
+    counts = np.zeros((k, 2 * off + 1), dtype=np.int64)
+    best = np.full(n + 1, np.inf)
+    prev = np.zeros(n + 1, dtype=np.int64)
+    best[0] = 0.0
+    s2 = np.zeros(k)
+    hi = np.zeros(k, dtype=np.int64)
+    lo = np.zeros(k, dtype=np.int64)
+    for a in range(n):
+        if best[a] == np.inf:
+            continue
+        cost = best[a] + intra_fixed[a]
+        for j in range(k):
+            if active[a, j]:
+                if fitted[j]:
+                    up = -(-max(ilev[a, j], 0) * quant // 60) * 60 // quant
+                    down = -(-max(-ilev[a, j], 0) * quant // 60) * 60 // quant
+                    cost += math.log2(up + down + 1)
+                else:
+                    cost += math.log2(i_size[j])
+        s2[:] = 0.0
+        hi[:] = 0
+        lo[:] = 0
+        nsym = 0
+        p_cost = 0.0
+        b = a + 1
+        while True:
+            last = fn[b] if b < n else fn[n - 1]
+            if b == a + 1 or last - fn[a] <= window:
+                # the period [a, b) is allowed: price it
+                total = cost + p_cost
+                for j in range(k):
+                    if active[a, j] and nsym:
+                        m = p_size[j]
+                        if fitted[j]:
+                            m = (-(-hi[j] * quant // 60) * 60 // quant
+                                 + -(-lo[j] * quant // 60) * 60 // quant + 1)
+                        total += _log2_rising(m, nsym) - s2[j]
+                if total < best[b]:
+                    best[b] = total
+                    prev[b] = a
+            if b == n or must[b] or fn[b] - fn[a] > window:
+                break
+            if coded[b]:
+                p_cost += over[b]
+                for j in range(k):
+                    if active[a, j]:
+                        c = counts[j, lev[b, j] + off]
+                        s2[j] += math.log2(1 + c)
+                        counts[j, lev[b, j] + off] = c + 1
+                        hi[j] = max(hi[j], lev[b, j])
+                        lo[j] = max(lo[j], -lev[b, j])
+                nsym += 1
+            b += 1
+        for r in range(a + 1, b):
+            for j in range(k):
+                counts[j, lev[r, j] + off] = 0
+    starts = []
+    b = n
+    while b > 0:
+        b = prev[b]
+        starts.append(b)
+    return starts[::-1]
 
 
 class _Tracks:
@@ -331,73 +419,116 @@ def encode_rate_controlled(seq: FapSequence, options: RateControlOptions | None 
     n = len(seq)
     if not n:
         raise FapRangeError("nothing to encode: the sequence has no frames")
-    tracks = _Tracks(seq, opt.max_error)
-    fn = seq.frame_numbers
     window = int(math.floor(opt.intra_seconds * seq.frame_rate + 1e-9))
     if window < 1:
         raise FapRangeError(f"intra_seconds {opt.intra_seconds} is shorter than one frame")
-    mask_change = np.ones(n + 1, dtype=bool)
-    mask_change[1:n] = np.any(seq.mask[1:] != seq.mask[:-1], axis=1)
-    quants = opt.candidate_quants()
+    tracks = _Tracks(seq, opt.max_error)
+    must = np.ones(n, dtype=bool)
+    must[1:] = np.any(seq.mask[1:] != seq.mask[:-1], axis=1)
     fba_options = _writer_options(opt)
-    plans: list[tuple[int, int, np.ndarray, np.ndarray]] = []  # (start, quant, plan, coded)
-    a = 0
-    while a < n:
-        # the next intra frame may come no later than the last row within the window
-        last = int(np.searchsorted(fn, fn[a] + window, side="right"))
-        if last < n:
-            last = max(last - 1, a + 1)
-        changes = np.flatnonzero(mask_change[a + 1:last])
-        end = a + 1 + int(changes[0]) if changes.size else last  # next period's first row
-        by_mask = bool(changes.size)
-        best = None
-        for q in quants:
-            plan = tracks.plan(a, end, q)
-            if plan is None:
-                continue
-            b = end
-            if end < n and not by_mask and opt.placement == "cheapest":
-                b = _cheapest_end(tracks, a, end, plan, window, opt.skip_frames)
-            plan = plan[:b - a]
-            coded = tracks.coded(a, plan, opt.skip_frames)
-            rows = a + np.flatnonzero(coded)
-            sub = _sequence(seq, plan[coded], rows)
-            bits = len(_PlannedEncoder(fba_options, [0], [q]).encode(sub).data)
-            if best is None or bits < best[0]:
-                best = (bits, q, plan, coded, b)
-        if best is None:
-            raise FapRangeError(f"no fap_quant among {quants} holds the error budget "
-                                f"{opt.max_error} (values between the lattice points)",
-                                frame=a)
-        _, q, plan, coded, b = best
-        plans.append((a, q, plan, coded))
-        a = b
-    return _encode_plans(seq, plans, tracks, opt, fba_options, packetised)
+    best: RateControlResult | None = None
+    tried = 0
+    for q in opt.candidate_quants():
+        if tried == opt.max_quants:
+            break
+        planned = _global_plan(tracks, must, q, opt.skip_frames)
+        if planned is None:
+            continue
+        tried += 1
+        plan, coded = planned
+        if opt.placement == "fixed":
+            starts = _fixed_starts(seq.frame_numbers, must, window)
+        else:
+            starts = _cheapest_starts(tracks, seq, plan, coded, must, q, window)
+        coded[starts] = True
+        result = _encode_plan(seq, plan, coded, starts, q, tracks, opt, fba_options,
+                              packetised)
+        if best is None or len(result.data) < len(best.data):
+            best = result
+    if best is None:
+        raise FapRangeError(f"no fap_quant among {opt.candidate_quants()} holds the error "
+                            f"budget of {opt.max_error} steps (values between lattice points)")
+    return best
 
 
-def _cheapest_end(tracks: _Tracks, a: int, end: int, plan: np.ndarray, window: int,
-                  skip: bool) -> int:
-    """The next intra frame: the bound ``end`` itself if that frame has to be coded anyway
-    (something moves beyond the budget), else the latest frame in the last quarter of the
-    window that the plan codes (an intra frame there replaces a P frame instead of
-    breaking a run of skipped frames)."""
-    act = tracks.active[a]
-    held = np.all(np.abs(tracks.x[end, act] - plan[-1, act]) <= tracks.budget[act])
-    if not (skip and held and np.array_equal(tracks.flags[end], tracks.flags[end - 1])):
-        return end
-    coded = tracks.coded(a, plan, skip)
-    for r in range(end - 1, max(a + 1, end - window // 4) - 1, -1):
-        if coded[r - a]:
-            return r
-    return end
+def _global_plan(tracks: _Tracks, must: np.ndarray, quant: int, skip: bool
+                 ) -> tuple[np.ndarray, np.ndarray] | None:
+    """The plan of the whole sequence at ``quant`` (one planner run per stretch of constant
+    mask) and which rows it codes; None if the lattice cannot hold the budget."""
+    n = must.shape[0]
+    bounds = np.append(np.flatnonzero(must), n)
+    plan = np.zeros((n, NUM_TRACKS), dtype=np.int64)
+    coded = np.zeros(n, dtype=bool)
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        part = tracks.plan(int(a), int(b), quant)
+        if part is None:
+            return None
+        plan[a:b] = part
+        coded[a:b] = tracks.coded(int(a), part, skip)
+    return plan, coded
 
 
-def _encode_plans(seq: FapSequence, plans: list, tracks: _Tracks, opt: RateControlOptions,
-                  fba_options: FbaEncoderOptions, packetised: bool) -> RateControlResult:
-    rows = np.concatenate([a + np.flatnonzero(coded) for a, _, _, coded in plans])
-    planned = np.concatenate([plan[coded] for _, _, plan, coded in plans])
-    starts = np.cumsum([0] + [int(coded.sum()) for *_, coded in plans[:-1]]).tolist()
-    quants = [q for _, q, _, _ in plans]
+def _fixed_starts(fn: np.ndarray, must: np.ndarray, window: int) -> np.ndarray:
+    """An intra frame on the last row within ``window`` frame numbers of the previous one,
+    and at every mask change."""
+    n = fn.shape[0]
+    starts = [0]
+    while True:
+        a = starts[-1]
+        bound = int(np.searchsorted(fn, fn[a] + window, side="right"))  # rows within window
+        changes = np.flatnonzero(must[a + 1:bound])
+        if changes.size:
+            starts.append(a + 1 + int(changes[0]))
+        elif bound >= n:
+            return np.array(starts, dtype=np.int64)
+        else:
+            starts.append(max(bound - 1, a + 1))
+
+
+#: Estimated fixed bits of an intra frame (start code and stuffing, plane header, fap_quant,
+#: mask, min/max flags) and per masked low-level FAP (four 5-bit range codes and markers);
+#: of a coded P frame (header) and per arithmetic-coded segment (flush). Our measurement of
+#: what FbaWriter writes; only the placement search uses them.
+INTRA_BITS, INTRA_BITS_PER_FAP, P_BITS, SEGMENT_BITS = 100, 21, 4, 2
+
+
+def _cheapest_starts(tracks: _Tracks, seq: FapSequence, plan: np.ndarray, coded: np.ndarray,
+                     must: np.ndarray, quant: int, window: int) -> np.ndarray:
+    """Intra rows that minimise the estimated bits (:func:`_place_intra`)."""
+    step, _ = tracks.lattice(quant)
+    lev = np.zeros_like(plan)
+    lev[1:] = (plan[1:] - plan[:-1]) // step
+    lev[must] = 0
+    ilev = plan // step
+    act = tracks.active
+    fitted = np.zeros(NUM_TRACKS, dtype=np.bool_)
+    fitted[:NUM_LOW] = True
+    ranges = Ranges()
+    ranges.set_ve_scaled(quant)
+    p_size = np.ones(NUM_TRACKS, dtype=np.int64)
+    i_size = np.ones(NUM_TRACKS, dtype=np.int64)
+    p_size[NUM_LOW:] = ranges.ve_p_max - ranges.ve_p_min + 1
+    i_size[NUM_LOW:] = ranges.ve_i_max - ranges.ve_i_min + 1
+    nseg = 1 + seq.mask[:, 0].astype(np.int64) + seq.mask[:, 1]
+    flags = seq.mask[:, 0].astype(np.int64) + 2 * seq.mask[:, 1]
+    over = (P_BITS + SEGMENT_BITS * nseg + flags).astype(np.float64)
+    nlow = seq.mask[:, 2:].sum(axis=1)
+    intra_fixed = (INTRA_BITS + INTRA_BITS_PER_FAP * nlow + SEGMENT_BITS * nseg + flags
+                   ).astype(np.float64)
+    starts = _place_intra(lev, ilev, coded, act, fitted, p_size, i_size, RANGE_DELTA,
+                          max(quant, 1), over, intra_fixed, must, seq.frame_numbers, window)
+    return np.array(starts, dtype=np.int64)
+
+
+def _encode_plan(seq: FapSequence, plan: np.ndarray, coded: np.ndarray, starts: np.ndarray,
+                 quant: int, tracks: _Tracks, opt: RateControlOptions,
+                 fba_options: FbaEncoderOptions, packetised: bool) -> RateControlResult:
+    """Write the planned reconstruction of the coded rows; check the budget on the decoder's
+    output."""
+    rows = np.flatnonzero(coded)
+    planned = plan[rows]
+    sub_starts = np.searchsorted(rows, starts)
+    quants = [quant] * len(starts)
     sub = _sequence(seq, planned, rows)
     span = np.append(rows, len(seq))  # input rows each coded row stands for
 
@@ -406,8 +537,7 @@ def _encode_plans(seq: FapSequence, plans: list, tracks: _Tracks, opt: RateContr
         budget on every input frame that coded frame stands for?"""
         k, segment = hazard
         idx, d = tweak
-        period = int(np.searchsorted(starts, k, side="right")) - 1
-        step, _ = tracks.lattice(quants[period])
+        step, _ = tracks.lattice(quant)
         if segment == 2:
             col = int(np.flatnonzero(sub.mask[k, 2:])[idx])
         else:
@@ -417,7 +547,7 @@ def _encode_plans(seq: FapSequence, plans: list, tracks: _Tracks, opt: RateContr
         return bool(np.all(np.abs(x - r) <= tracks.budget[col])
                     and tracks.vmin[col] <= r <= tracks.vmax[col])
 
-    encoder = _PlannedEncoder(fba_options, starts, quants, allowed)
+    encoder = _PlannedEncoder(fba_options, sub_starts.tolist(), quants, allowed)
     res = encoder.encode(sub, packetised=packetised)
     from mpeg4fa.fap.fba_decoder import decode_fba
 
