@@ -15,6 +15,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from mpeg4fa.animation.idle_motion import add_idle_motion
 from mpeg4fa.container.asf.mux import mux_asf
 from mpeg4fa.container.payloads import fap_sequence, fap_track, head_assets
@@ -22,6 +24,7 @@ from mpeg4fa.container.talk import Talk
 from mpeg4fa.container.vrt.packets import FileHeader
 from mpeg4fa.container.vrt.writer import header_packets, mux_vrt
 from mpeg4fa.errors import Mpeg4faError
+from mpeg4fa.fap.rate_control import hold_skipped, rate_options
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fdp.head_model import HeadModel, default_head, load_head
 from mpeg4fa.probe import probe
@@ -85,7 +88,7 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
          emotion: str | EmotionSpan | Sequence[str | EmotionSpan] | None = None,
          background: str | Path | None = None, mode: str = "arith",
          speech_codec: str = "g723_1", fps: float = 30.0, size: int = 256,
-         faps: str = "paper",
+         faps: str = "paper", max_error: float | None = 1.0, intra_seconds: float = 2.0,
          progress: Callable[[str, int, int], None] | None = None) -> TalkResult:
     """Run the whole pipeline on the audio file ``speech`` and write every path in
     ``outputs`` (``.vrt``, ``.asf`` and/or ``.mp4``, chosen by suffix).
@@ -95,7 +98,9 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
     frame size in px; ``faps`` ``"paper"`` sends the paper's nine high-level FAPs (viseme,
     expression, eyelids with blinks, head rotation with a slow sway; the decoder derives the
     lips from the visemes), ``"all"`` also the lip sync's low-level jaw and lip FAPs.
-    ``progress(step, done, total)`` is called while rendering.
+    ``max_error`` (arith) runs the rate-controlled encoder with that error budget in
+    quantiser steps and an intra frame every ``intra_seconds`` at least (None: the plain
+    encoder, fap_quant 2). ``progress(step, done, total)`` is called while rendering.
     """
     paths = [Path(p) for p in outputs]
     for p in paths:
@@ -114,7 +119,10 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
     report["lipsync_seconds"] = time.perf_counter() - t0
     head_model = resolve_head(head=head, portrait=portrait, points=points)
     track = encode_speech(samples, LIPSYNC_RATE, speech_codec)
-    container = Talk(track, fap_track(seq, mode), head_assets(head_model),
+    control = None
+    if mode == "arith" and max_error is not None:
+        control = rate_options(max_error, intra_seconds)
+    container = Talk(track, fap_track(seq, mode, control), head_assets(head_model),
                      Path(speech).stem)
     duration = max(container.duration_ms, 1) / 1000
     head_packets = header_packets(container)
@@ -173,7 +181,8 @@ def _write_mp4(result: TalkResult, path: Path, background: str | Path | None, si
     from mpeg4fa.render.decoder import FaceRenderer
     from mpeg4fa.render.video import Mp4Writer
 
-    decoded = fap_sequence(result.container.faps)
+    # frames the stream skipped show the frame before them
+    decoded = hold_skipped(fap_sequence(result.container.faps), np.arange(len(result.sequence)))
     speech = result.container.speech
     audio = (decode_speech(speech), speech.sample_rate) if speech is not None else None
     bg = load_background(background, size, size) if background is not None else None

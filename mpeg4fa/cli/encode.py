@@ -35,6 +35,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--time-codes", action="store_true", help="time codes in intra frames")
     p.add_argument("--no-start-codes", action="store_true",
                    help="no plane start code before intra frames")
+    p.add_argument("--max-error", type=float, metavar="STEPS",
+                   help="arith: rate-controlled encoder, every value within STEPS quantiser "
+                        "steps (QP; 1 for blend/intensities) of the input, selects exact")
+    p.add_argument("--intra-seconds", type=float, default=2.0, metavar="S",
+                   help="with --max-error: an intra frame at least every S seconds (default 2)")
     p.add_argument("--epf", help="encoder parameter file (reference-encoder behaviour)")
     p.add_argument("--drop-other", action="store_true",
                    help="raw mode: drop FAPs the raw stream cannot carry instead of failing")
@@ -51,6 +56,15 @@ def run(args: argparse.Namespace) -> int:
         if args.mode != "arith":
             raise Mpeg4faError("--epf needs --mode arith")
         data = encode_with_epf(read_epf(args.epf), seq)
+    elif args.max_error is not None:
+        from mpeg4fa.fap.rate_control import encode_rate_controlled, rate_options
+
+        if args.mode != "arith":
+            raise Mpeg4faError("--max-error needs --mode arith")
+        control = rate_options(args.max_error, args.intra_seconds,
+                               frame_rate=args.frame_rate, time_codes=args.time_codes,
+                               start_codes=not args.no_start_codes)
+        data = encode_rate_controlled(seq, control).data
     elif args.mode == "raw":
         data = encode_raw(seq, drop_other=args.drop_other)
     elif args.mode == "dct":

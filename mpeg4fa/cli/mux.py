@@ -11,6 +11,7 @@ from mpeg4fa.container.talk import Talk
 from mpeg4fa.container.vrt.writer import write_vrt
 from mpeg4fa.errors import Mpeg4faError
 from mpeg4fa.fap.codecs import decode_any
+from mpeg4fa.fap.rate_control import rate_options
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fdp.head_model import default_head, load_head
 from mpeg4fa.speech.codecs import SPEECH_CODECS, encode_speech_file
@@ -30,6 +31,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-silence", action="store_true",
                    help="send every speech frame (no SID/dropped frames in pauses)")
     p.add_argument("--fap-codec", choices=PACKETISED_FAP_CODECS, default="arith")
+    p.add_argument("--max-error", type=float, metavar="STEPS",
+                   help="arith: rate-controlled encoder within STEPS quantiser steps of the "
+                        "input (default: the plain encoder)")
+    p.add_argument("--intra-seconds", type=float, default=2.0, metavar="S",
+                   help="with --max-error: an intra frame at least every S seconds")
     p.add_argument("--head", help="head model (.ply/.obj/.glb with its .json); default: "
                                   "the embedded default head")
     p.add_argument("--title", default="")
@@ -44,7 +50,12 @@ def build_talk(args: argparse.Namespace) -> Talk:
         speech = encode_speech_file(args.speech, args.speech_codec,
                                     bitrate=args.speech_bitrate, silence=not args.no_silence)
     head = load_head(args.head) if args.head else default_head()
-    return Talk(speech, fap_track(seq, args.fap_codec), head_assets(head),
+    control = None
+    if args.max_error is not None:
+        if args.fap_codec != "arith":
+            raise MuxError("--max-error needs --fap-codec arith")
+        control = rate_options(args.max_error, args.intra_seconds)
+    return Talk(speech, fap_track(seq, args.fap_codec, control), head_assets(head),
                 args.title or Path(args.faps).stem)
 
 

@@ -21,6 +21,13 @@ def add_talk_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--background", help="background image behind the head (MP4)")
     p.add_argument("--mode", choices=["arith", "dct", "raw"], default="arith",
                    help="FAP coding in the stream (default arith)")
+    p.add_argument("--max-error", type=float, default=1.0, metavar="STEPS",
+                   help="arith: rate control within STEPS quantiser steps of the lip sync's "
+                        "values (default 1, the error of fap_quant 2)")
+    p.add_argument("--intra-seconds", type=float, default=2.0, metavar="S",
+                   help="arith: an intra frame at least every S seconds (default 2)")
+    p.add_argument("--plain", action="store_true",
+                   help="arith: the plain encoder (fap_quant 2, intra every 25 frames)")
     p.add_argument("--speech-codec", choices=SPEECH_CODECS, default="g723_1")
     p.add_argument("--fps", type=float, default=30.0, help="FAP frame rate (default 30)")
     p.add_argument("--size", type=int, default=256, help="MP4 frame size in px (default 256)")
@@ -43,7 +50,9 @@ def run_talk(speech: str | Path, outputs: list[Path], args: argparse.Namespace,
 
         result = talk(speech, outputs, emotion=args.emotion, background=args.background,
                       mode=args.mode, speech_codec=args.speech_codec, fps=args.fps,
-                      size=args.size, faps=args.faps, progress=progress, **kwargs)
+                      size=args.size, faps=args.faps, progress=progress,
+                      max_error=None if args.plain else args.max_error,
+                      intra_seconds=args.intra_seconds, **kwargs)
     print_report(result.report, args.json)
     return result
 

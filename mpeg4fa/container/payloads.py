@@ -15,6 +15,7 @@ from mpeg4fa.fap.codecs import decode_any
 from mpeg4fa.fap.dct_coder import encode_dct_fba_packets
 from mpeg4fa.fap.fba_encoder import encode_fba_packets
 from mpeg4fa.fap.fba_syntax import FBA_OBJECT_END_CODE
+from mpeg4fa.fap.rate_control import RateControlOptions, encode_rate_controlled
 from mpeg4fa.fap.raw import encode_raw_frames
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fdp.head_model import HeadModel
@@ -31,9 +32,18 @@ class PayloadError(Mpeg4faError, ValueError):
     """A FAP track or head asset cannot be built or rebuilt."""
 
 
-def fap_track(seq: FapSequence, codec: str = "arith") -> FapTrack:
+def fap_track(seq: FapSequence, codec: str = "arith",
+              rate_control: RateControlOptions | None = None) -> FapTrack:
     """Encode ``seq`` as one access unit per frame: FBA arithmetic or DCT packets (config =
-    the 5-byte decoder configuration) or raw FAP packets (config = the 16-byte raw header)."""
+    the 5-byte decoder configuration) or raw FAP packets (config = the 16-byte raw header).
+    With ``rate_control`` (arith) the rate-controlled encoder codes it: frames it skips have
+    no unit (the previous unit's ``skip_frames`` counts them)."""
+    if codec == "arith" and rate_control is not None:
+        res = encode_rate_controlled(seq, rate_control, packetised=True)
+        numbers = seq.frame_numbers[res.coded] - seq.frame_numbers[0]
+        return FapTrack(codec, seq.frame_rate,
+                        [FapUnit(int(i), p) for i, p in zip(numbers, res.packets, strict=True)],
+                        res.data[:5])
     if codec == "arith":
         config, packets = encode_fba_packets(seq)
     elif codec == "dct":

@@ -40,7 +40,7 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
-from mpeg4fa.errors import FapRangeError
+from mpeg4fa.errors import FapRangeError, Mpeg4faError
 from mpeg4fa.fap.fba_encoder import FbaEncoder, FbaEncoderOptions
 from mpeg4fa.fap.fba_syntax import MAX_RANGE_CODE, RANGE_DELTA, Ranges
 from mpeg4fa.fap.sequence import CODABLE_MAX, FapSequence
@@ -101,6 +101,15 @@ class RateControlOptions:
             return sorted(set(self.quants), reverse=True)
         top = min(31, int(math.floor(2 * self.max_error + 1)))
         return list(range(top, 0, -1)) if top >= 1 else [0]
+
+
+def rate_options(max_error: float, intra_seconds: float = 2.0, **kw) -> RateControlOptions:
+    """:class:`RateControlOptions` from command-line values; a bad value raises
+    :class:`~mpeg4fa.errors.Mpeg4faError` (one line on the CLI)."""
+    try:
+        return RateControlOptions(max_error=max_error, intra_seconds=intra_seconds, **kw)
+    except ValueError as exc:
+        raise Mpeg4faError(str(exc)) from None
 
 
 @dataclass
@@ -441,14 +450,55 @@ def encode_rate_controlled(seq: FapSequence, options: RateControlOptions | None 
         else:
             starts = _cheapest_starts(tracks, seq, plan, coded, must, q, window)
         coded[starts] = True
+        # a container times each access unit by its frame: code the last frame, so that the
+        # track's duration (last unit + 1 frame) stays the input's
+        coded[-1] |= packetised
         result = _encode_plan(seq, plan, coded, starts, q, tracks, opt, fba_options,
                               packetised)
         if best is None or len(result.data) < len(best.data):
             best = result
+    plain = _plain_candidate(seq, opt, window, packetised)
+    if plain is not None and (best is None or len(plain.data) < len(best.data)):
+        best = plain
     if best is None:
         raise FapRangeError(f"no fap_quant among {opt.candidate_quants()} holds the error "
                             f"budget of {opt.max_error} steps (values between lattice points)")
     return best
+
+
+def _plain_candidate(seq: FapSequence, opt: RateControlOptions, window: int,
+                     packetised: bool) -> RateControlResult | None:
+    """The plain encoder at fap_quant ⌊2·max_error⌋ (error ≤ step/2) with an intra frame
+    every ``window`` rows, if its output keeps the budget and the intra spacing: the rate
+    controller never does worse than it."""
+    q = min(31, int(math.floor(2 * opt.max_error)))
+    if q < 1:
+        return None
+    options = _writer_options(opt)
+    options.quant, options.intra_period = q, window
+    res = FbaEncoder(options).encode(seq, packetised=packetised)
+    fn = seq.frame_numbers
+    intra = fn[res.intra_frames]
+    if np.any(np.diff(intra) > window) or fn[-1] - intra[-1] > window:
+        return None
+    worst = _checked_error(res.data, seq)
+    if worst > opt.max_error + 1e-9:
+        return None
+    return RateControlResult(res.data, hold_skipped(res.reconstruction, fn - fn[0]),
+                             np.arange(len(seq)), list(res.intra_frames), res.quants, worst,
+                             res.packets)
+
+
+def _checked_error(data: bytes, seq: FapSequence) -> float:
+    """Largest error (steps) of the decoder's output of ``data`` against ``seq``, skipped
+    frames held."""
+    from mpeg4fa.fap.fba_decoder import decode_fba
+
+    fn = seq.frame_numbers - seq.frame_numbers[0]
+    full = hold_skipped(decode_fba(data).sequence, fn)
+    ref = seq.copy()
+    ref.frame_numbers = full.frame_numbers
+    return error_steps(full, ref)
 
 
 def _global_plan(tracks: _Tracks, must: np.ndarray, quant: int, skip: bool
@@ -549,17 +599,12 @@ def _encode_plan(seq: FapSequence, plan: np.ndarray, coded: np.ndarray, starts: 
 
     encoder = _PlannedEncoder(fba_options, sub_starts.tolist(), quants, allowed)
     res = encoder.encode(sub, packetised=packetised)
-    from mpeg4fa.fap.fba_decoder import decode_fba
-
-    decoded = decode_fba(res.data).sequence
-    full = hold_skipped(decoded, seq.frame_numbers - seq.frame_numbers[0])
-    ref = seq.copy()
-    ref.frame_numbers = full.frame_numbers
-    worst = error_steps(full, ref)
+    worst = _checked_error(res.data, seq)
     limit = opt.max_error if opt.max_error > 0 else 0.0
     if worst > limit + 1e-9:
         raise FapRangeError(f"rate control broke its error budget ({worst:.3f} > {limit} "
                             "steps)")
+    full = hold_skipped(res.reconstruction, seq.frame_numbers - seq.frame_numbers[0])
     return RateControlResult(res.data, full, rows, [int(rows[s]) for s in res.intra_frames],
                              res.quants, worst,
                              res.packets if packetised else [])

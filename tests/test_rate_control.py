@@ -1,0 +1,144 @@
+"""The rate-controlled FBA encoder: the error budget against the input, intra spacing,
+strict decodability, the CLI, and rate below the plain encoder on held-out material."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mpeg4fa.cli import main
+from mpeg4fa.container.files import read_talk
+from mpeg4fa.container.payloads import fap_sequence
+from mpeg4fa.fap.fapfile import read_fap, write_fap
+from mpeg4fa.fap.fba_decoder import decode_fba
+from mpeg4fa.fap.fba_encoder import FbaEncoder, FbaEncoderOptions
+from mpeg4fa.fap.rate_control import RateControlOptions, encode_rate_controlled
+from mpeg4fa.fap.synthetic import talking_head
+from mpeg4fa.fap.tables import QP
+
+FILES = ["xface/joy.fap", "xface/anger.fap", "vreng/eyes.fap", "vreng/surp.fap",
+         "crystal/basic_emotion.fap"]
+
+
+def held(decoded, n_frames: int) -> np.ndarray:
+    """Row of ``decoded`` shown at each input frame 0..n-1 (a skipped frame shows the
+    last decoded frame before it); computed here from the decoder's frame numbers."""
+    rows = np.zeros(n_frames, dtype=np.int64)
+    k = 0
+    for t in range(n_frames):
+        while k + 1 < len(decoded) and decoded.frame_numbers[k + 1] <= t:
+            k += 1
+        rows[t] = k
+    return rows
+
+
+def check_budget(data: bytes, seq, budget: float, intra_seconds: float = 2.0) -> None:
+    """Decode ``data`` strictly and check every input frame against ``seq``."""
+    res = decode_fba(data)  # strict: raises on anything the reference decoder rejects
+    dec = res.sequence
+    fn = seq.frame_numbers - seq.frame_numbers[0]
+    assert dec.frame_numbers[0] == 0 and set(dec.frame_numbers) <= set(fn.tolist())
+    rows = held(dec, int(fn[-1]) + 1)[fn]
+    assert np.array_equal(dec.mask[rows], seq.mask)
+    low = seq.mask[:, 2:]
+    err = np.abs(dec.values[rows, 2:].astype(float) - seq.values[:, 2:]) / QP[2:]
+    assert err[low].max(initial=0) <= budget + 1e-9
+    vm, em = seq.mask[:, 0], seq.mask[:, 1]
+    for cols, exact, a, b, m in (((2,), (0, 1, 3), dec.viseme[rows], seq.viseme, vm),
+                                 ((1, 3), (0, 2, 4, 5), dec.expression[rows], seq.expression,
+                                  em)):
+        assert np.array_equal(a[m][:, list(exact)], b[m][:, list(exact)])
+        assert np.abs(a[m][:, list(cols)] - b[m][:, list(cols)]).max(initial=0) <= budget
+    intra = dec.frame_numbers[res.is_intra]
+    window = intra_seconds * seq.frame_rate
+    assert intra[0] == 0
+    assert np.all(np.diff(intra) <= window + 1e-9)
+    assert fn[-1] - intra[-1] <= window + 1e-9
+
+
+@pytest.mark.parametrize("name", FILES)
+@pytest.mark.parametrize("budget", [0.5, 1.0, 3.0])
+def test_budget_honoured_on_third_party_files(shared_data, name, budget):
+    seq = read_fap(shared_data / "fap" / name)
+    res = encode_rate_controlled(seq, RateControlOptions(max_error=budget))
+    check_budget(res.data, seq, budget)
+    assert res.max_error_steps <= budget
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_budget_and_intra_spacing_on_talk(seed):
+    seq = talking_head(400, 30.0, seed=seed)
+    for budget, seconds in ((1.0, 2.0), (2.0, 1.0), (1.0, 0.5)):
+        res = encode_rate_controlled(seq, RateControlOptions(max_error=budget,
+                                                             intra_seconds=seconds))
+        check_budget(res.data, seq, budget, seconds)
+        # frames where nothing moves beyond the budget are skipped
+        assert len(res.coded) < len(seq)
+
+
+def test_fixed_placement_and_no_skip_keep_the_budget():
+    seq = talking_head(200, 30.0, seed=5)
+    for opt in (RateControlOptions(placement="fixed"), RateControlOptions(skip_frames=False),
+                RateControlOptions(quants=(1,))):
+        res = encode_rate_controlled(seq, opt)
+        check_budget(res.data, seq, 1.0)
+    assert len(encode_rate_controlled(seq, RateControlOptions(skip_frames=False)).coded) == 200
+
+
+def test_rate_below_plain_encoder_on_held_out_files(shared_data):
+    """Tuned on the synthetic talk (seed 0); these files were not looked at. The plain
+    encoder at fap_quant 2 (error ≤ 1 step) with the same intra spacing: never smaller
+    than ours, and larger in total."""
+    ours = plain = 0
+    for sub in ("xface", "vreng"):
+        for path in sorted((shared_data / "fap" / sub).glob("*.fap")):
+            seq = read_fap(path)
+            a = len(encode_rate_controlled(seq).data)
+            b = len(FbaEncoder(FbaEncoderOptions(quant=2, intra_period=int(2 * seq.frame_rate))
+                               ).encode(seq).data)
+            assert a <= b, path.name
+            ours, plain = ours + a, plain + b
+    assert ours < 0.98 * plain
+
+
+def test_rate_below_plain_encoder_on_held_out_talk():
+    seq = talking_head(600, 30.0, seed=7)
+    ours = encode_rate_controlled(seq).data
+    plain = FbaEncoder(FbaEncoderOptions(quant=2, intra_period=60)).encode(seq).data
+    assert len(ours) < 0.97 * len(plain)
+
+
+def test_cli_encode_max_error(tmp_path, shared_data, capsys):
+    src = shared_data / "fap" / "vreng" / "joy.fap"
+    out = tmp_path / "joy.fba"
+    assert main(["encode", str(src), "-o", str(out), "--max-error", "1.5",
+                 "--intra-seconds", "1"]) == 0
+    assert "kbit/s" in capsys.readouterr().out
+    check_budget(out.read_bytes(), read_fap(src), 1.5, 1.0)
+    # decodes through the CLI as well
+    assert main(["decode", str(out), "-o", str(tmp_path / "back.fap")]) == 0
+    assert read_fap(tmp_path / "back.fap").mask.any()
+
+
+def test_cli_encode_max_error_bad_values(tmp_path, shared_data, capsys):
+    src = str(shared_data / "fap" / "vreng" / "joy.fap")
+    for extra in (["--max-error", "-1"], ["--max-error", "1", "--intra-seconds", "0"],
+                  ["--max-error", "1", "--mode", "dct"]):
+        assert main(["encode", src, "-o", str(tmp_path / "x.fba"), *extra]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("mpeg4fa encode: error:")
+
+
+def test_cli_mux_max_error(tmp_path):
+    seq = talking_head(150, 30.0, seed=8)
+    write_fap(seq, tmp_path / "talk.fap")
+    out = tmp_path / "talk.vrt"
+    assert main(["mux", "--faps", str(tmp_path / "talk.fap"), "-o", str(out),
+                 "--max-error", "1"]) == 0
+    talk = read_talk(out)
+    units = talk.faps.units
+    assert len(units) < len(seq) and units[-1].index == len(seq) - 1
+    decoded = fap_sequence(talk.faps)
+    assert decoded.frame_numbers.tolist() == [u.index for u in units]
+    stream = talk.faps.config + b"".join(u.data for u in units) + b"\x00\x00\x01\xb1"
+    check_budget(stream, seq, 1.0)
