@@ -32,6 +32,23 @@ def held(decoded, n_frames: int) -> np.ndarray:
     return rows
 
 
+def face_shows(dec):
+    """Per decoded frame, what the face shows: each FAP (FAP 1/2 fields alike) keeps its
+    last transmitted value while not transmitted, 0 before (render.decoder.held_frames)."""
+    values = np.zeros_like(dec.values, dtype=float)
+    vis = np.zeros_like(dec.viseme)
+    exp = np.zeros_like(dec.expression)
+    cur, cv, ce = np.zeros(68), np.zeros(4, dtype=int), np.zeros(6, dtype=int)
+    for i in range(len(dec)):
+        cur = np.where(dec.mask[i], dec.values[i], cur)
+        if dec.mask[i, 0]:
+            cv = dec.viseme[i]
+        if dec.mask[i, 1]:
+            ce = dec.expression[i]
+        values[i], vis[i], exp[i] = cur, cv, ce
+    return values, vis, exp
+
+
 def check_budget(data: bytes, seq, budget: float, intra_seconds: float = 2.0) -> None:
     """Decode ``data`` strictly and check every input frame against ``seq``."""
     res = decode_fba(data)  # strict: raises on anything the reference decoder rejects
@@ -39,14 +56,13 @@ def check_budget(data: bytes, seq, budget: float, intra_seconds: float = 2.0) ->
     fn = seq.frame_numbers - seq.frame_numbers[0]
     assert dec.frame_numbers[0] == 0 and set(dec.frame_numbers) <= set(fn.tolist())
     rows = held(dec, int(fn[-1]) + 1)[fn]
-    assert np.array_equal(dec.mask[rows], seq.mask)
+    values, vis, exp = face_shows(dec)
     low = seq.mask[:, 2:]
-    err = np.abs(dec.values[rows, 2:].astype(float) - seq.values[:, 2:]) / QP[2:]
+    err = np.abs(values[rows, 2:] - seq.values[:, 2:]) / QP[2:]
     assert err[low].max(initial=0) <= budget + 1e-9
     vm, em = seq.mask[:, 0], seq.mask[:, 1]
-    for cols, exact, a, b, m in (((2,), (0, 1, 3), dec.viseme[rows], seq.viseme, vm),
-                                 ((1, 3), (0, 2, 4, 5), dec.expression[rows], seq.expression,
-                                  em)):
+    for cols, exact, a, b, m in (((2,), (0, 1, 3), vis[rows], seq.viseme, vm),
+                                 ((1, 3), (0, 2, 4, 5), exp[rows], seq.expression, em)):
         assert np.array_equal(a[m][:, list(exact)], b[m][:, list(exact)])
         assert np.abs(a[m][:, list(cols)] - b[m][:, list(cols)]).max(initial=0) <= budget
     intra = dec.frame_numbers[res.is_intra]

@@ -67,6 +67,8 @@ class RateControlOptions:
       first ``max_quants`` whose lattice holds the budget are encoded, the smallest
       stream is kept;
     * ``skip_frames`` — leave out frames where nothing moves beyond the budget;
+    * ``masks`` — leave out of an intra period's mask the FAPs whose last transmitted value
+      stays within the budget for the whole period (the face holds them, :func:`shown`);
     * ``placement`` — ``"cheapest"`` (latest frame that is coded anyway, in the last
       quarter of the window) or ``"fixed"`` (every ``intra_seconds``);
     * ``frame_rate``, ``time_codes``, ``start_codes`` — as :class:`FbaEncoderOptions`.
@@ -77,6 +79,7 @@ class RateControlOptions:
     quants: tuple[int, ...] | None = None
     max_quants: int = 2
     skip_frames: bool = True
+    masks: bool = True
     placement: str = "cheapest"
     frame_rate: float | None = None
     time_codes: bool = False
@@ -117,7 +120,7 @@ class RateControlResult:
     """What :func:`encode_rate_controlled` produced."""
 
     data: bytes
-    #: the decoder's output on the input's frame grid (skipped frames held)
+    #: what the face shows (:func:`shown`) on the input's frame grid, skipped frames held
     reconstruction: FapSequence
     #: input frame indices that were coded, and which of them are intra frames
     coded: np.ndarray
@@ -313,13 +316,15 @@ class _Tracks:
         lmax[NUM_LOW:] = np.where(_VE_QUANTISED, (MAX_BLEND + q // 2) // q, NUM_VISEMES)[:, None]
         return step, lmax
 
-    def plan(self, a: int, b: int, quant: int) -> np.ndarray | None:
-        """Reconstruction of frames ``a..b-1`` (one intra period) at ``quant``; None when
-        that lattice cannot hold the budget."""
+    def plan(self, a: int, b: int, quant: int, active: np.ndarray | None = None
+             ) -> np.ndarray | None:
+        """Reconstruction of frames ``a..b-1`` (one intra period) at ``quant`` of the
+        ``active`` tracks (default: the input's mask at ``a``); None when that lattice
+        cannot hold the budget."""
         step, lmax = self.lattice(quant)
         out = np.zeros((b - a, NUM_TRACKS), dtype=np.int64)
-        fail = _plan_tracks(self.x[a:b], self.active[a], self.budget, step, self.vmin,
-                            self.vmax, lmax, out)
+        fail = _plan_tracks(self.x[a:b], self.active[a] if active is None else active,
+                            self.budget, step, self.vmin, self.vmax, lmax, out)
         return None if fail >= 0 else out
 
     def coded(self, a: int, plan: np.ndarray, skip: bool) -> np.ndarray:
@@ -359,10 +364,12 @@ class _PlannedEncoder(FbaEncoder):
                 return tweak
 
 
-def _sequence(seq: FapSequence, tracks: np.ndarray, rows: np.ndarray) -> FapSequence:
-    """The planned reconstruction of input rows ``rows`` as a FapSequence."""
+def _sequence(seq: FapSequence, tracks: np.ndarray, rows: np.ndarray,
+              mask: np.ndarray | None = None) -> FapSequence:
+    """The planned reconstruction of input rows ``rows`` (with the transmitted ``mask`` of
+    each row, default the input's) as a FapSequence."""
     out = FapSequence.empty(len(rows), seq.frame_rate, name=seq.name)
-    out.mask[:] = seq.mask[rows]
+    out.mask[:] = seq.mask[rows] if mask is None else mask
     out.values[:, 2:] = np.where(out.mask[:, 2:], tracks[:, :NUM_LOW], 0)
     out.viseme[:, :3] = tracks[:, NUM_LOW:NUM_LOW + 3]
     out.viseme[:, 3] = seq.viseme[rows, 3]
@@ -386,11 +393,31 @@ def hold_skipped(decoded: FapSequence, frame_numbers: np.ndarray) -> FapSequence
     return out
 
 
+def shown(decoded: FapSequence) -> FapSequence:
+    """What the face shows: a FAP not transmitted in a frame keeps the value it last had,
+    FAP 1/2 alike (0 before its first transmission); the mask becomes "transmitted at least
+    once". The receiver semantics of ``render.decoder.held_frames`` (our choice, after
+    fap_mask_type 01 of the facts §3.3), which per-period masks rely on."""
+    n = len(decoded)
+    rows = np.where(decoded.mask, np.arange(n)[:, None], -1)
+    np.maximum.accumulate(rows, axis=0, out=rows)
+    seen = rows >= 0
+    take = np.maximum(rows, 0)
+    cols = np.arange(decoded.mask.shape[1])
+    values = np.where(seen, decoded.values[take, cols], 0)
+    vis = np.where(seen[:, :1], decoded.viseme[take[:, 0]], 0)
+    exp = np.where(seen[:, 1:2], decoded.expression[take[:, 1]], 0)
+    return FapSequence(values, seen, vis, exp, decoded.frame_rate, decoded.frame_numbers,
+                       decoded.name)
+
+
 def error_steps(decoded: FapSequence, source: FapSequence) -> float:
-    """Largest error of ``decoded`` against ``source`` (same frames) in quantiser steps:
-    low-level FAPs in QP, blend/intensities in units; ``inf`` if a mask, a select or a flag
-    differs."""
-    if not np.array_equal(decoded.mask, source.mask):
+    """Largest error of what ``decoded`` shows (:func:`shown`) against ``source`` (same
+    frames) in quantiser steps: low-level FAPs in QP (0 before their first transmission),
+    blend/intensities in units; ``inf`` if FAP 1 or 2 is not shown where the source sends
+    it, or a select or a flag differs."""
+    decoded = shown(decoded)
+    if np.any(source.mask[:, :2] & ~decoded.mask[:, :2]):
         return math.inf
     vm, em = source.mask[:, :1], source.mask[:, 1:2]
     for cols, a, b, m in (((0, 1, 3), decoded.viseme, source.viseme, vm),
@@ -449,11 +476,14 @@ def encode_rate_controlled(seq: FapSequence, options: RateControlOptions | None 
             starts = _fixed_starts(seq.frame_numbers, must, window)
         else:
             starts = _cheapest_starts(tracks, seq, plan, coded, must, q, window)
-        coded[starts] = True
+        periods = _period_plans(tracks, seq, starts, q, opt)
+        if periods is None:
+            continue
+        plan, coded, mask = periods
         # a container times each access unit by its frame: code the last frame, so that the
         # track's duration (last unit + 1 frame) stays the input's
         coded[-1] |= packetised
-        result = _encode_plan(seq, plan, coded, starts, q, tracks, opt, fba_options,
+        result = _encode_plan(seq, plan, coded, mask, starts, q, tracks, opt, fba_options,
                               packetised)
         if best is None or len(result.data) < len(best.data):
             best = result
@@ -484,7 +514,7 @@ def _plain_candidate(seq: FapSequence, opt: RateControlOptions, window: int,
     worst = _checked_error(res.data, seq)
     if worst > opt.max_error + 1e-9:
         return None
-    return RateControlResult(res.data, hold_skipped(res.reconstruction, fn - fn[0]),
+    return RateControlResult(res.data, shown(hold_skipped(res.reconstruction, fn - fn[0])),
                              np.arange(len(seq)), list(res.intra_frames), res.quants, worst,
                              res.packets)
 
@@ -516,6 +546,51 @@ def _global_plan(tracks: _Tracks, must: np.ndarray, quant: int, skip: bool
         plan[a:b] = part
         coded[a:b] = tracks.coded(int(a), part, skip)
     return plan, coded
+
+
+_FAP1 = np.arange(NUM_LOW, NUM_LOW + 3)
+_FAP2 = np.arange(NUM_LOW + 3, NUM_TRACKS)
+
+
+def _period_plans(tracks: _Tracks, seq: FapSequence, starts: np.ndarray, quant: int,
+                  opt: RateControlOptions
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Plan every intra period from its own intra frame: (plan, coded rows, transmitted
+    mask). With ``opt.masks`` a FAP whose last transmitted value (0 if never sent; FAP 1/2
+    only once sent) stays within its budget for the whole period, flags and selects
+    unchanged, is left out of the period's mask. None if ``quant`` cannot hold the budget."""
+    n = len(seq)
+    plan = np.zeros((n, NUM_TRACKS), dtype=np.int64)
+    coded = np.zeros(n, dtype=bool)
+    mask = seq.mask.copy()
+    held = np.zeros(NUM_TRACKS)
+    held_flags = np.zeros(3, dtype=np.int64)
+    sent = np.zeros(NUM_TRACKS, dtype=bool)
+    for a, b in zip(starts, np.append(starts[1:], n), strict=True):
+        keep = tracks.active[a].copy()
+        if opt.masks:
+            stays = np.all(np.abs(tracks.x[a:b] - held) <= tracks.budget, axis=0)
+            keep[:NUM_LOW] &= ~stays[:NUM_LOW]
+            flags = tracks.flags[a:b]
+            for group, col, fl in ((_FAP1, 0, [0]), (_FAP2, 1, [1, 2])):
+                if (keep[group[0]] and sent[group[0]] and stays[group].all()
+                        and np.all(flags[:, fl] == held_flags[fl])):
+                    keep[group] = False
+        part = tracks.plan(int(a), int(b), quant, keep)
+        if part is None:
+            return None
+        plan[a:b] = part
+        coded[a:b] = tracks.coded(int(a), part, opt.skip_frames)
+        coded[a] = True
+        mask[a:b, 2:] = keep[:NUM_LOW]
+        mask[a:b, 0], mask[a:b, 1] = keep[_FAP1[0]], keep[_FAP2[0]]
+        held[keep] = part[-1, keep]
+        sent |= keep
+        if keep[_FAP1[0]]:
+            held_flags[0] = tracks.flags[b - 1, 0]
+        if keep[_FAP2[0]]:
+            held_flags[1:] = tracks.flags[b - 1, 1:]
+    return plan, coded, mask
 
 
 def _fixed_starts(fn: np.ndarray, must: np.ndarray, window: int) -> np.ndarray:
@@ -570,8 +645,8 @@ def _cheapest_starts(tracks: _Tracks, seq: FapSequence, plan: np.ndarray, coded:
     return np.array(starts, dtype=np.int64)
 
 
-def _encode_plan(seq: FapSequence, plan: np.ndarray, coded: np.ndarray, starts: np.ndarray,
-                 quant: int, tracks: _Tracks, opt: RateControlOptions,
+def _encode_plan(seq: FapSequence, plan: np.ndarray, coded: np.ndarray, mask: np.ndarray,
+                 starts: np.ndarray, quant: int, tracks: _Tracks, opt: RateControlOptions,
                  fba_options: FbaEncoderOptions, packetised: bool) -> RateControlResult:
     """Write the planned reconstruction of the coded rows; check the budget on the decoder's
     output."""
@@ -579,7 +654,7 @@ def _encode_plan(seq: FapSequence, plan: np.ndarray, coded: np.ndarray, starts: 
     planned = plan[rows]
     sub_starts = np.searchsorted(rows, starts)
     quants = [quant] * len(starts)
-    sub = _sequence(seq, planned, rows)
+    sub = _sequence(seq, planned, rows, mask[rows])
     span = np.append(rows, len(seq))  # input rows each coded row stands for
 
     def allowed(hazard: tuple[int, int], tweak: tuple[int, int]) -> bool:
@@ -604,7 +679,7 @@ def _encode_plan(seq: FapSequence, plan: np.ndarray, coded: np.ndarray, starts: 
     if worst > limit + 1e-9:
         raise FapRangeError(f"rate control broke its error budget ({worst:.3f} > {limit} "
                             "steps)")
-    full = hold_skipped(res.reconstruction, seq.frame_numbers - seq.frame_numbers[0])
+    full = shown(hold_skipped(res.reconstruction, seq.frame_numbers - seq.frame_numbers[0]))
     return RateControlResult(res.data, full, rows, [int(rows[s]) for s in res.intra_frames],
                              res.quants, worst,
                              res.packets if packetised else [])
