@@ -487,26 +487,34 @@ def encode_rate_controlled(seq: FapSequence, options: RateControlOptions | None 
                               packetised)
         if best is None or len(result.data) < len(best.data):
             best = result
-    plain = _plain_candidate(seq, opt, window, packetised)
-    if plain is not None and (best is None or len(plain.data) < len(best.data)):
-        best = plain
+    plain = _plain_candidate(seq, opt, window, packetised,
+                             None if best is None else len(best.data))
+    if plain is not None:
+        return plain
     if best is None:
         raise FapRangeError(f"no fap_quant among {opt.candidate_quants()} holds the error "
                             f"budget of {opt.max_error} steps (values between lattice points)")
+    worst = _checked_error(best.data, seq)
+    if worst > opt.max_error + 1e-9:
+        raise FapRangeError(f"rate control broke its error budget ({worst:.3f} > "
+                            f"{opt.max_error} steps)")
+    best.max_error_steps = worst
     return best
 
 
 def _plain_candidate(seq: FapSequence, opt: RateControlOptions, window: int,
-                     packetised: bool) -> RateControlResult | None:
+                     packetised: bool, beat: int | None) -> RateControlResult | None:
     """The plain encoder at fap_quant ⌊2·max_error⌋ (error ≤ step/2) with an intra frame
-    every ``window`` rows, if its output keeps the budget and the intra spacing: the rate
-    controller never does worse than it."""
+    every ``window`` rows, if its output is shorter than ``beat`` bytes and keeps the
+    budget and the intra spacing: the rate controller never does worse than it."""
     q = min(31, int(math.floor(2 * opt.max_error)))
     if q < 1:
         return None
     options = _writer_options(opt)
     options.quant, options.intra_period = q, window
     res = FbaEncoder(options).encode(seq, packetised=packetised)
+    if beat is not None and len(res.data) >= beat:
+        return None
     fn = seq.frame_numbers
     intra = fn[res.intra_frames]
     if np.any(np.diff(intra) > window) or fn[-1] - intra[-1] > window:
@@ -572,7 +580,7 @@ def _period_plans(tracks: _Tracks, seq: FapSequence, starts: np.ndarray, quant: 
             stays = np.all(np.abs(tracks.x[a:b] - held) <= tracks.budget, axis=0)
             keep[:NUM_LOW] &= ~stays[:NUM_LOW]
             flags = tracks.flags[a:b]
-            for group, col, fl in ((_FAP1, 0, [0]), (_FAP2, 1, [1, 2])):
+            for group, fl in ((_FAP1, [0]), (_FAP2, [1, 2])):
                 if (keep[group[0]] and sent[group[0]] and stays[group].all()
                         and np.all(flags[:, fl] == held_flags[fl])):
                     keep[group] = False
@@ -674,12 +682,7 @@ def _encode_plan(seq: FapSequence, plan: np.ndarray, coded: np.ndarray, mask: np
 
     encoder = _PlannedEncoder(fba_options, sub_starts.tolist(), quants, allowed)
     res = encoder.encode(sub, packetised=packetised)
-    worst = _checked_error(res.data, seq)
-    limit = opt.max_error if opt.max_error > 0 else 0.0
-    if worst > limit + 1e-9:
-        raise FapRangeError(f"rate control broke its error budget ({worst:.3f} > {limit} "
-                            "steps)")
     full = shown(hold_skipped(res.reconstruction, seq.frame_numbers - seq.frame_numbers[0]))
     return RateControlResult(res.data, full, rows, [int(rows[s]) for s in res.intra_frames],
-                             res.quants, worst,
+                             res.quants, math.nan,  # checked once chosen
                              res.packets if packetised else [])
