@@ -40,13 +40,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _report  # noqa: E402
 
 from mpeg4fa.errors import FapRangeError  # noqa: E402
-from mpeg4fa.fap.dct_coder import DctEncoderOptions, DctFbaEncoder  # noqa: E402
-from mpeg4fa.fap.dct_transform import SEGMENT_LENGTH  # noqa: E402
-from mpeg4fa.fap.epf import encode_with_epf, parse_epf  # noqa: E402
+from mpeg4fa.fap.dct.coder import DctEncoderOptions, DctFbaEncoder  # noqa: E402
+from mpeg4fa.fap.dct.transform import SEGMENT_LENGTH  # noqa: E402
 from mpeg4fa.fap.fapfile import read_fap  # noqa: E402
-from mpeg4fa.fap.fba_decoder import decode_fba  # noqa: E402
-from mpeg4fa.fap.fba_encoder import FbaEncoder, FbaEncoderOptions, frame_rate_fields  # noqa: E402
-from mpeg4fa.fap.rate_control import (  # noqa: E402
+from mpeg4fa.fap.fba.decoder import decode_fba  # noqa: E402
+from mpeg4fa.fap.fba.encoder import FbaEncoder, FbaEncoderOptions, frame_rate_fields  # noqa: E402
+from mpeg4fa.fap.fba.epf import encode_with_epf, parse_epf  # noqa: E402
+from mpeg4fa.fap.fba.rate_control import (  # noqa: E402
     RateControlOptions,
     encode_rate_controlled,
     error_steps,

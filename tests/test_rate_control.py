@@ -10,9 +10,9 @@ from mpeg4fa.cli import main
 from mpeg4fa.container.files import read_talk
 from mpeg4fa.container.payloads import fap_sequence
 from mpeg4fa.fap.fapfile import read_fap, write_fap
-from mpeg4fa.fap.fba_decoder import decode_fba
-from mpeg4fa.fap.fba_encoder import FbaEncoder, FbaEncoderOptions
-from mpeg4fa.fap.rate_control import RateControlOptions, encode_rate_controlled
+from mpeg4fa.fap.fba.decoder import decode_fba
+from mpeg4fa.fap.fba.encoder import FbaEncoder, FbaEncoderOptions
+from mpeg4fa.fap.fba.rate_control import RateControlOptions, encode_rate_controlled
 from mpeg4fa.fap.synthetic import talking_head
 from mpeg4fa.fap.tables import QP
 

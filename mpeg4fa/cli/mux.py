@@ -5,13 +5,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from mpeg4fa.cli._common import drop_other_remedy
 from mpeg4fa.container.asf.mux import write_asf
 from mpeg4fa.container.payloads import PACKETISED_FAP_CODECS, fap_track, head_assets
 from mpeg4fa.container.talk import Talk
 from mpeg4fa.container.vrt.writer import write_vrt
 from mpeg4fa.errors import Mpeg4faError
 from mpeg4fa.fap.codecs import decode_any
-from mpeg4fa.fap.rate_control import rate_options
+from mpeg4fa.fap.fba.rate_control import rate_options
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fdp.head_model import default_head, load_head
 from mpeg4fa.speech.codecs import SPEECH_CODECS, encode_speech_file
@@ -36,6 +37,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "input (default: the plain encoder)")
     p.add_argument("--intra-seconds", type=float, default=2.0, metavar="S",
                    help="with --max-error: an intra frame at least every S seconds")
+    p.add_argument("--drop-other", action="store_true",
+                   help="raw: drop FAPs the raw stream cannot carry instead of failing")
     p.add_argument("--head", help="head model (.ply/.obj/.glb with its .json); default: "
                                   "the embedded default head")
     p.add_argument("--title", default="")
@@ -55,7 +58,9 @@ def build_talk(args: argparse.Namespace) -> Talk:
         if args.fap_codec != "arith":
             raise MuxError("--max-error needs --fap-codec arith")
         control = rate_options(args.max_error, args.intra_seconds)
-    return Talk(speech, fap_track(seq, args.fap_codec, control), head_assets(head),
+    with drop_other_remedy():
+        faps = fap_track(seq, args.fap_codec, args.drop_other, control)
+    return Talk(speech, faps, head_assets(head),
                 args.title or Path(args.faps).stem)
 
 

@@ -1,6 +1,6 @@
 """The DCT face coder (``coding_type`` 1) inside the ``fba_object`` stream.
 
-Registered with :func:`mpeg4fa.fap.fba_syntax.register_face_coder`. Stream structure (our
+Registered with :func:`mpeg4fa.fap.fba.syntax.register_face_coder`. Stream structure (our
 choice, facts §5 is silent on how planes relate to segments; ``docs/formats/fap-dct.md``
 §2): every frame keeps its own ``fba_object_plane`` (so plane headers, PTS, skip counts,
 packets and plane start codes work as in the predictive mode), and
@@ -21,21 +21,22 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mpeg4fa.fap.bitio import BitReader, BitWriter
-from mpeg4fa.fap.dct_codec import SegmentBits, ac_bits, read_segment, write_segment
-from mpeg4fa.fap.dct_model import (
+from mpeg4fa.fap.dct.codec import SegmentBits, ac_bits, read_segment, write_segment
+from mpeg4fa.fap.dct.model import (
     DctSegment,
     DecodedSegment,
     SegmentContext,
     decode_values,
     plan_segments,
 )
-from mpeg4fa.fap.fba_encoder import (
+from mpeg4fa.fap.fba.encoder import (
     FbaEncodeResult,
     FbaEncoderOptions,
     FbaWriter,
     frame_rate_fields,
+    time_code_fields,
 )
-from mpeg4fa.fap.fba_syntax import (
+from mpeg4fa.fap.fba.syntax import (
     DCT_CODING,
     FaceCoder,
     FaceFrame,
@@ -106,7 +107,7 @@ class DctDecoderState:
 
 
 class DctDecoder:
-    """The :class:`~mpeg4fa.fap.fba_syntax.FaceDecoder` of ``coding_type`` 1. ``segments``
+    """The :class:`~mpeg4fa.fap.fba.syntax.FaceDecoder` of ``coding_type`` 1. ``segments``
     logs every segment decoded (for inspection)."""
 
     def __init__(self) -> None:
@@ -151,7 +152,7 @@ class DctDecoder:
 
 # -- encoding -------------------------------------------------------------------------------
 class DctEncoder:
-    """The :class:`~mpeg4fa.fap.fba_syntax.FaceEncoder` of ``coding_type`` 1.
+    """The :class:`~mpeg4fa.fap.fba.syntax.FaceEncoder` of ``coding_type`` 1.
 
     Segments are planned ahead from the whole sequence (the 16-frame look-ahead):
     :meth:`encode_intra` receives the segments of the intra period it opens and writes each
@@ -192,7 +193,7 @@ class DctEncoder:
 
 @dataclass
 class DctEncoderOptions(FbaEncoderOptions):
-    """:class:`~mpeg4fa.fap.fba_encoder.FbaEncoderOptions` for the DCT mode.
+    """:class:`~mpeg4fa.fap.fba.encoder.FbaEncoderOptions` for the DCT mode.
 
     ``quant`` is ``fap_quant`` (DC step ``QP · fap_quant``, AC step a third of it; 0 acts as
     1); intra segments start at the first segment boundary ``intra_period`` frames or more
@@ -244,10 +245,8 @@ class DctFbaEncoder:
             first = period[0].start
             stop = period[-1].start + period[-1].length
             mask = seq.mask[first]
-            tc = None
-            if opt.time_codes:
-                secs = int((fn[first] - fn[0]) / rate)
-                tc = (min(secs // 3600, 31), (secs // 60) % 60, 1, secs % 60)
+            tc = time_code_fields(opt.time_code_start + (fn[first] - fn[0]) / rate) \
+                if opt.time_codes else None
             # the plane before a start code or the end code must not fit in the byte the
             # stuffing fills, or a decoder takes it for stuffing (§1.3): see _skip_field
             before_code = packetised or p + 1 == len(periods) or opt.start_codes
@@ -257,9 +256,11 @@ class DctFbaEncoder:
                                 mask.copy(), 0, DCT_CODING)
             faces = [writer.intra(header, intra, empty, first, segments=period)]
             for k in range(first + 1, stop):
-                last = packetised or (k + 1 == stop and before_code)
+                # with p_start_codes every plane is followed by a start code, as when packetised
+                last = packetised or opt.p_start_codes or (k + 1 == stop and before_code)
                 skip = _skip_field(int(skips[k]), last)
-                header = PlaneHeader(False, 1, skip=skip)
+                header = PlaneHeader(False, 1, skip=skip,
+                                     start_code=opt.p_start_codes and not packetised)
                 faces.append(writer.predictive(header, empty, k))
             for k, face in enumerate(faces, start=first):
                 recon.values[k] = np.where(mask, face.values, 0)
@@ -296,7 +297,7 @@ def encode_dct_fba(seq: FapSequence, options: DctEncoderOptions | None = None) -
 def encode_dct_fba_packets(seq: FapSequence, options: DctEncoderOptions | None = None,
                            ) -> tuple[bytes, list[bytes]]:
     """``(config, packets)`` of ``seq`` in the DCT mode, one access unit per frame, as
-    :func:`mpeg4fa.fap.fba_encoder.encode_fba_packets` makes them for the predictive mode
+    :func:`mpeg4fa.fap.fba.encoder.encode_fba_packets` makes them for the predictive mode
     (a segment's packets after the first carry only a padded plane header)."""
     result = DctFbaEncoder(options).encode(seq, packetised=True)
     return result.data[:5], result.packets

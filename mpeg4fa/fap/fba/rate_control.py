@@ -3,7 +3,7 @@
 The arithmetic syntax is fixed, so the bit rate is decided by what the encoder chooses to
 transmit. :func:`encode_rate_controlled` plans, for every intra period, a reconstruction
 trajectory that stays inside the error *budget* around the input and then hands it to
-:class:`~mpeg4fa.fap.fba_encoder.FbaEncoder`, whose own quantiser reproduces it exactly
+:class:`~mpeg4fa.fap.fba.encoder.FbaEncoder`, whose own quantiser reproduces it exactly
 (every planned value lies on the quantiser lattice of its period):
 
 * **budget** — ``max_error`` quantiser steps: a low-level FAP within ``max_error · QP``
@@ -41,8 +41,8 @@ import numba
 import numpy as np
 
 from mpeg4fa.errors import FapRangeError, Mpeg4faError
-from mpeg4fa.fap.fba_encoder import FbaEncoder, FbaEncoderOptions
-from mpeg4fa.fap.fba_syntax import MAX_RANGE_CODE, RANGE_DELTA, Ranges
+from mpeg4fa.fap.fba.encoder import FbaEncoder, FbaEncoderOptions
+from mpeg4fa.fap.fba.syntax import MAX_RANGE_CODE, RANGE_DELTA, Ranges
 from mpeg4fa.fap.sequence import CODABLE_MAX, FapSequence
 from mpeg4fa.fap.tables import MAX_BLEND, MAX_INTENSITY, NUM_EXPRESSIONS, NUM_VISEMES, QP
 
@@ -530,7 +530,7 @@ def _plain_candidate(seq: FapSequence, opt: RateControlOptions, window: int,
 def _checked_error(data: bytes, seq: FapSequence) -> float:
     """Largest error (steps) of the decoder's output of ``data`` against ``seq``, skipped
     frames held."""
-    from mpeg4fa.fap.fba_decoder import decode_fba
+    from mpeg4fa.fap.fba.decoder import decode_fba
 
     fn = seq.frame_numbers - seq.frame_numbers[0]
     full = hold_skipped(decode_fba(data).sequence, fn)
