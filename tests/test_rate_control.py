@@ -158,3 +158,14 @@ def test_cli_mux_max_error(tmp_path):
     assert decoded.frame_numbers.tolist() == [u.index for u in units]
     stream = talk.faps.config + b"".join(u.data for u in units) + b"\x00\x00\x01\xb1"
     check_budget(stream, seq, 1.0)
+
+
+def test_budget_kept_where_look_ahead_hazards_are_dodged():
+    """Talks whose streams meet the decoder's look-ahead hazard (a segment ending in many
+    zeros): the level changes that dodge it stay within the budget, or other intra
+    boundaries are used."""
+    for seed in range(10, 20):
+        seq = talking_head(300, 30.0, seed=seed)
+        for budget in (0.5, 1.0):
+            res = encode_rate_controlled(seq, RateControlOptions(max_error=budget))
+            check_budget(res.data, seq, budget)

@@ -339,7 +339,7 @@ class _Tracks:
 
 class _PlannedEncoder(FbaEncoder):
     """:class:`FbaEncoder` with the intra frames and fap_quant per period fixed by the plan;
-    look-ahead-hazard level changes only where they keep the budget."""
+    look-ahead-hazard level changes only where they keep the budget (``allowed``)."""
 
     def __init__(self, options: FbaEncoderOptions, starts: list[int], quants: list[int],
                  allowed=None) -> None:
@@ -358,10 +358,21 @@ class _PlannedEncoder(FbaEncoder):
 
     def _next_tweak(self, hazard: tuple[int, int], tried: dict[tuple[int, int], int]
                     ) -> tuple[int, int]:
-        while True:
-            tweak = super()._next_tweak(hazard, tried)  # raises when none is left
-            if self._allowed is None or self._allowed(hazard, tweak):
-                return tweak
+        """Like FbaEncoder's, but any quantised symbol of the segment, by one or two steps,
+        where the change keeps the budget."""
+        frame, seg = hazard
+        if seg == 2:
+            symbols = list(range(int(self._seq.mask[frame, 2:].sum()) - 1, -1, -1))
+        else:
+            symbols = [2] if seg == 0 else [3, 1]
+        options = [(idx, d) for d in (-1, 1, -2, 2) for idx in symbols
+                   if self._allowed is None or self._allowed(hazard, (idx, d))]
+        k = tried.get(hazard, 0)
+        if k >= len(options):
+            raise FapRangeError("no level change within the error budget avoids the decoder "
+                                "look-ahead hazard", frame=frame)
+        tried[hazard] = k + 1
+        return options[k]
 
 
 def _sequence(seq: FapSequence, tracks: np.ndarray, rows: np.ndarray,
@@ -471,29 +482,36 @@ def encode_rate_controlled(seq: FapSequence, options: RateControlOptions | None 
         if planned is None:
             continue
         tried += 1
-        plan, coded = planned
-        if opt.placement == "fixed":
-            starts = _fixed_starts(seq.frame_numbers, must, window)
-        else:
-            starts = _cheapest_starts(tracks, seq, plan, coded, must, q, window)
-        periods = _period_plans(tracks, seq, starts, q, opt)
-        if periods is None:
-            continue
-        plan, coded, mask = periods
-        # a container times each access unit by its frame: code the last frame, so that the
-        # track's duration (last unit + 1 frame) stays the input's
-        coded[-1] |= packetised
-        result = _encode_plan(seq, plan, coded, mask, starts, q, tracks, opt, fba_options,
-                              packetised)
-        if best is None or len(result.data) < len(best.data):
-            best = result
+        for placement in dict.fromkeys((opt.placement, "fixed")):
+            if placement == "fixed":
+                starts = _fixed_starts(seq.frame_numbers, must, window)
+            else:
+                starts = _cheapest_starts(tracks, seq, *planned, must, q, window)
+            periods = _period_plans(tracks, seq, starts, q, opt)
+            if periods is None:
+                break
+            plan, coded, mask = periods
+            # a container times each access unit by its frame: code the last frame, so that
+            # the track's duration (last unit + 1 frame) stays the input's
+            coded[-1] |= packetised
+            try:
+                result = _encode_plan(seq, plan, coded, mask, starts, q, tracks, opt,
+                                      fba_options, packetised)
+            except FapRangeError:
+                # a look-ahead hazard that no in-budget level change avoids: other period
+                # boundaries give other bits
+                continue
+            if best is None or len(result.data) < len(best.data):
+                best = result
+            break
     plain = _plain_candidate(seq, opt, window, packetised,
                              None if best is None else len(best.data))
     if plain is not None:
         return plain
     if best is None:
-        raise FapRangeError(f"no fap_quant among {opt.candidate_quants()} holds the error "
-                            f"budget of {opt.max_error} steps (values between lattice points)")
+        raise FapRangeError(f"no fap_quant among {opt.candidate_quants()} keeps the error "
+                            f"budget of {opt.max_error} steps (values between lattice points, "
+                            "or look-ahead hazards no change within the budget avoids)")
     worst = _checked_error(best.data, seq)
     if worst > opt.max_error + 1e-9:
         raise FapRangeError(f"rate control broke its error budget ({worst:.3f} > "
