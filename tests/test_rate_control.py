@@ -160,12 +160,12 @@ def test_cli_mux_max_error(tmp_path):
     check_budget(stream, seq, 1.0)
 
 
-def test_budget_kept_where_look_ahead_hazards_are_dodged():
+@pytest.mark.parametrize(("seed", "budget"), [(20, 1.0), (27, 1.0), (18, 2.0), (20, 2.0)])
+def test_budget_kept_where_look_ahead_hazards_are_dodged(seed, budget):
     """Talks whose streams meet the decoder's look-ahead hazard (a segment ending in many
-    zeros): the level changes that dodge it stay within the budget, or other intra
-    boundaries are used."""
-    for seed in range(10, 20):
-        seq = talking_head(300, 30.0, seed=seed)
-        for budget in (0.5, 1.0):
-            res = encode_rate_controlled(seq, RateControlOptions(max_error=budget))
-            check_budget(res.data, seq, budget)
+    zeros; found by instrumenting the encoder): at budget 1 a level change within the
+    budget dodges it, at budget 2 no such change exists for the first intra layout and the
+    encoder falls back to other intra boundaries. The budget holds either way."""
+    seq = talking_head(300, 30.0, seed=seed)
+    res = encode_rate_controlled(seq, RateControlOptions(max_error=budget))
+    check_budget(res.data, seq, budget)
