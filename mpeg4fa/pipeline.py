@@ -147,7 +147,7 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
     control = None
     if mode == "arith" and max_error is not None:
         control = rate_options(max_error, intra_seconds)
-    container = Talk(track, fap_track(seq, mode, control), head_assets(head_model),
+    container = Talk(track, fap_track(seq, mode, rate_control=control), head_assets(head_model),
                      Path(speech).stem)
     duration = max(container.duration_ms, 1) / 1000
     head_packets = header_packets(container)

@@ -11,6 +11,8 @@ import pytest
 from mpeg4fa.cli import main
 from mpeg4fa.container.files import read_talk
 from mpeg4fa.container.payloads import fap_sequence
+from mpeg4fa.fap.fba.rate_control import hold_skipped, shown
+from mpeg4fa.fap.tables import QP
 from mpeg4fa.pipeline import TalkError, demo_speech, paper_faps, talk
 from mpeg4fa.speech.audio import load_audio, save_wav
 
@@ -48,9 +50,27 @@ def test_containers_carry_the_talk_bit_exactly(result, clip):
         assert [u.data for u in carried.faps.units] == [u.data for u in result.container.faps.units]
         assert carried.speech.frames == result.container.speech.frames
         assert carried.head.model == result.container.head.model
-    decoded = fap_sequence(result.container.faps)
-    assert np.array_equal(decoded.mask, result.sequence.mask)
-    assert np.array_equal(decoded.viseme[:, :2], result.sequence.viseme[:, :2])
+    # the rate-controlled encoder (the default) skips frames where nothing moves beyond
+    # its budget and leaves out FAPs that hold: compare what the face shows, frame by frame
+    seq = result.sequence
+    face = shown(hold_skipped(fap_sequence(result.container.faps), seq.frame_numbers))
+    # FAP 1 is shown wherever it is sent; a low-level FAP never sent shows 0 (neutral)
+    assert np.all(face.mask[:, :2] | ~seq.mask[:, :2])
+    assert np.array_equal(face.viseme[:, :2], seq.viseme[:, :2])
+    assert np.all(np.abs(face.viseme[:, 2] - seq.viseme[:, 2]) <= 1)
+    low = seq.mask[:, 2:]
+    assert np.all((np.abs(face.values[:, 2:] - seq.values[:, 2:]) <= QP[2:])[low])
+
+
+def test_talk_codes_faps_with_rate_control_by_default(result, clip):
+    """Fewer bytes than the plain encoder (``max_error=None``: fap_quant 2, an intra frame
+    every 25 frames) on the same clip; the last frame is coded so the track lasts."""
+    units = result.container.faps.units
+    assert units[-1].index == len(result.sequence) - 1
+    plain = talk(clip, [clip.parent / "plain.vrt"], text="Hello. I am a synthetic head",
+                 max_error=None)
+    assert len(plain.container.faps.units) == len(plain.sequence)
+    assert result.container.faps.payload_bytes < plain.container.faps.payload_bytes
 
 
 def test_rates_and_sizes_beat_the_paper(result):

@@ -106,3 +106,15 @@ def drop_other_remedy() -> Iterator[None]:
         yield
     except RawFapsError as exc:
         raise RawFapsError(exc.frame, exc.fap, "--drop-other drops the others") from None
+
+
+def add_rate_control_options(p: argparse.ArgumentParser, max_error: float | None) -> None:
+    """``--max-error STEPS`` and ``--intra-seconds S`` of the rate-controlled FBA encoder
+    (``max_error`` None: off unless given)."""
+    default = ("default: the plain encoder" if max_error is None
+               else f"default {max_error:g}, the error of fap_quant 2")
+    p.add_argument("--max-error", type=float, default=max_error, metavar="STEPS",
+                   help="arith: rate control, every value within STEPS quantiser steps (QP; 1 "
+                        f"for blend/intensities) of the input, selects exact ({default})")
+    p.add_argument("--intra-seconds", type=float, default=2.0, metavar="S",
+                   help="rate control: an intra frame at least every S seconds (default 2)")

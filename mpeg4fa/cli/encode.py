@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from mpeg4fa.cli._common import drop_other_remedy
+from mpeg4fa.cli._common import add_rate_control_options, drop_other_remedy
 from mpeg4fa.errors import Mpeg4faError
 from mpeg4fa.fap.codecs import decode_any
 
@@ -43,11 +43,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--mask-type", type=_mask_types, default=None, metavar="T[,T...]",
                    help="fap_mask_type (1 or 2) of partly coded groups; one value, "
                         "or 10 comma-separated values, one per group (default 1)")
-    p.add_argument("--max-error", type=float, metavar="STEPS",
-                   help="arith: rate-controlled encoder, every value within STEPS quantiser "
-                        "steps (QP; 1 for blend/intensities) of the input, selects exact")
-    p.add_argument("--intra-seconds", type=float, default=2.0, metavar="S",
-                   help="with --max-error: an intra frame at least every S seconds (default 2)")
+    add_rate_control_options(p, None)
     p.add_argument("--epf", help="encoder parameter file (reference-encoder behaviour)")
     p.add_argument("--drop-other", action="store_true",
                    help="raw mode: drop FAPs the raw stream cannot carry instead of failing")

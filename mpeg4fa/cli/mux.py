@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from mpeg4fa.cli._common import drop_other_remedy
+from mpeg4fa.cli._common import add_rate_control_options, drop_other_remedy
 from mpeg4fa.container.asf.mux import write_asf
 from mpeg4fa.container.payloads import PACKETISED_FAP_CODECS, fap_track, head_assets
 from mpeg4fa.container.talk import Talk
@@ -32,11 +32,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-silence", action="store_true",
                    help="send every speech frame (no SID/dropped frames in pauses)")
     p.add_argument("--fap-codec", choices=PACKETISED_FAP_CODECS, default="arith")
-    p.add_argument("--max-error", type=float, metavar="STEPS",
-                   help="arith: rate-controlled encoder within STEPS quantiser steps of the "
-                        "input (default: the plain encoder)")
-    p.add_argument("--intra-seconds", type=float, default=2.0, metavar="S",
-                   help="with --max-error: an intra frame at least every S seconds")
+    add_rate_control_options(p, None)
     p.add_argument("--drop-other", action="store_true",
                    help="raw: drop FAPs the raw stream cannot carry instead of failing")
     p.add_argument("--head", help="head model (.ply/.obj/.glb with its .json); default: "

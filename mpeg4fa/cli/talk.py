@@ -12,6 +12,7 @@ from rich.table import Table
 from mpeg4fa.cli._common import (
     UsageError,
     add_emotion_option,
+    add_rate_control_options,
     emotion_spans,
     progress_updates,
     read_transcript,
@@ -29,11 +30,7 @@ def add_talk_options(p: argparse.ArgumentParser) -> None:
                    help="MP4 background: an image file or a colour (name, #rrggbb, r,g,b)")
     p.add_argument("--mode", choices=["arith", "dct", "raw"], default="arith",
                    help="FAP coding in the stream (default arith)")
-    p.add_argument("--max-error", type=float, default=1.0, metavar="STEPS",
-                   help="arith: rate control within STEPS quantiser steps of the lip sync's "
-                        "values (default 1, the error of fap_quant 2)")
-    p.add_argument("--intra-seconds", type=float, default=2.0, metavar="S",
-                   help="arith: an intra frame at least every S seconds (default 2)")
+    add_rate_control_options(p, 1.0)
     p.add_argument("--plain", action="store_true",
                    help="arith: the plain encoder (fap_quant 2, intra every 25 frames)")
     p.add_argument("--speech-codec", choices=SPEECH_CODECS, default="g723_1")
