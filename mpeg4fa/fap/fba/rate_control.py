@@ -13,22 +13,25 @@ trajectory that stays inside the error *budget* around the input and then hands 
 * **residual choice (closed loop)** — a FAP keeps its last reconstruction while that lies
   in the budget (residual 0: runs of zeros that the adaptive models make nearly free);
   when it must move, it moves to the lattice point that stays inside the budget for the
-  most following frames (fewest non-zero residuals; ties: the smallest level);
-* **skip_frames** — a frame in which nothing is transmitted-worthy (every FAP holds, selects
-  and flags unchanged) is not coded; the previous coded frame's ``skip_frames`` counts it
-  and the decoder holds the face (docs/formats/fba.md);
-* **intra placement** — an intra frame at least every ``intra_seconds`` (frame numbers),
-  and at every mask change; within the last quarter of that window the intra frame goes on
-  the latest frame that has to be coded anyway (a skippable frame is not turned into one);
-* **fap_quant per intra period** — every lattice that can hold the budget is planned, the
-  cheapest (bits of the coded period) is kept;
+  most following frames; the moves of all FAPs are gathered into the same frames (events);
+* **skip_frames** — a frame in which nothing moves beyond the budget (selects and flags
+  unchanged) is not coded; the previous coded frame's ``skip_frames`` counts it and the
+  face holds (docs/formats/fba.md);
+* **intra placement** — an intra frame at least every ``intra_seconds`` (frame numbers) and
+  at every mask change, placed by a shortest path over estimated period costs (adaptive
+  model costs of the planned levels, intra and P-frame overheads);
+* **per-period masks** — a FAP whose last transmitted value stays within the budget for a
+  whole intra period is left out of that period's mask (the face keeps it, :func:`shown`);
+* **fap_quant** — every lattice that can hold the budget (coarsest first, ``max_quants``
+  of them) is planned and written, the smallest stream is kept; the plain encoder at
+  fap_quant ⌊2·max_error⌋ is a last candidate;
 * **min/max per intra period** — the tightest tables for the planned levels (what
   ``FbaEncoder`` sends with ``minmax="always"``).
 
 Everything the decoder sees is ordinary syntax: our decoder in strict mode and the
-reference decoder's rules decode it. The budget is checked against the input after
-encoding (skipped frames counted as held); :class:`~mpeg4fa.errors.FapRangeError` if it
-were ever broken. See docs/formats/fba.md (rate control) for the measurements behind
+reference decoder's rules decode it. The budget is checked against the input on the
+decoded stream (what the face shows); :class:`~mpeg4fa.errors.FapRangeError` if it were
+ever broken. See docs/formats/fba.md (rate control) for the measurements behind
 these choices.
 """
 
