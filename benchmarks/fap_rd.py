@@ -323,8 +323,8 @@ def markdown(data: dict) -> str:
     rows = [[name, p["codec"], p["setting"], _fmt(p["kbps"]), _fmt(p["max_steps"], 2),
              round(p["rms"], 1)] for name, points in data["results"].items() for p in points]
     parts.append("Curves: `docs/img/fap-rd.png`. All points (max error in quantiser "
-                 "steps against the input, on what the face shows; \"-\": a select or mask "
-                 "differs, e.g. the DCT profile):\n\n" + _report.markdown_table(cols, rows))
+                 "steps against the input, on what the face shows; \"-\": a select, a flag or "
+                 "the FAP 1/2 mask differs):\n\n" + _report.markdown_table(cols, rows))
     parts.append(f"DCT encoder latency: a {data['dct_lookahead_frames']}-frame look-ahead; the "
                  "rate-controlled arithmetic encoder plans a whole intra period (≤ 2 s) before "
                  "writing it, the plain and raw coders have none.")
