@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from mpeg4fa.animation.idle_motion import add_idle_motion
+from mpeg4fa.animation.individualise import default_head
 from mpeg4fa.container.asf.mux import mux_asf
 from mpeg4fa.container.payloads import (
     PACKETISED_FAP_CODECS,
@@ -31,7 +32,7 @@ from mpeg4fa.container.vrt.writer import header_packets, mux_vrt
 from mpeg4fa.errors import Mpeg4faError
 from mpeg4fa.fap.fba.rate_control import hold_skipped, rate_options
 from mpeg4fa.fap.sequence import FapSequence
-from mpeg4fa.fdp.head_model import HeadModel, default_head, load_head
+from mpeg4fa.fdp.head_model import HeadModel, load_head
 from mpeg4fa.probe import probe
 from mpeg4fa.speech.audio import load_audio
 from mpeg4fa.speech.coarticulation import EmotionSpan
@@ -202,8 +203,8 @@ def paper_faps(seq: FapSequence) -> FapSequence:
 
 def _write_mp4(result: TalkResult, path: Path, background, size: int,
                progress: Callable[[str, int, int], None] | None) -> None:
-    from mpeg4fa.render.decoder import FaceRenderer
-    from mpeg4fa.render.video import Mp4Writer
+    from mpeg4fa.decoder.renderer import FaceRenderer
+    from mpeg4fa.decoder.video import Mp4Writer
 
     # frames the stream skipped show the frame before them
     decoded = hold_skipped(fap_sequence(result.container.faps), np.arange(len(result.sequence)))

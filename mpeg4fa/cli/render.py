@@ -39,12 +39,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                         "r,g,b); default: the container's, else grey")
     p.add_argument("--camera", choices=("perspective", "orthographic"),
                    default="perspective", help="projection (default perspective)")
+    p.add_argument("--frames", type=int, metavar="N",
+                   help="render only the first N frames (a quick look at a long stream)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
 def _head(args: argparse.Namespace, carried):
-    from mpeg4fa.fdp.head_model import default_head, load_head
+    from mpeg4fa.animation.individualise import default_head
+    from mpeg4fa.fdp.head_model import load_head
 
     head = load_head(args.head) if args.head else carried or default_head()
     if head.texture is None:
@@ -63,14 +66,14 @@ def _background(args: argparse.Namespace, carried, size: int):
 
 def _renderer(args: argparse.Namespace, head, background):
     from mpeg4fa.animation import default_camera
-    from mpeg4fa.render.decoder import FaceRenderer
+    from mpeg4fa.decoder.renderer import FaceRenderer
 
     return FaceRenderer(head, args.size, camera=default_camera(head, args.camera),
                         background=background)
 
 
 def _still(args: argparse.Namespace) -> int:
-    from mpeg4fa.render.still import frame_from_assignments
+    from mpeg4fa.decoder.still import frame_from_assignments
 
     out = Path(args.output)
     if out.suffix.lower() != ".png":
@@ -95,8 +98,8 @@ def run(args: argparse.Namespace) -> int:
         return _still(args)
     if not args.input:
         raise RenderError("an input file (or --still) is required")
-    from mpeg4fa.render.source import open_source
-    from mpeg4fa.render.video import Mp4Writer, PngWriter
+    from mpeg4fa.decoder.source import open_source
+    from mpeg4fa.decoder.video import Mp4Writer, PngWriter
 
     out = Path(args.output)
     if out.suffix.lower() == ".mp4":
@@ -104,9 +107,14 @@ def run(args: argparse.Namespace) -> int:
     elif out.suffix:
         raise RenderError(f"output must be an .mp4 file or a directory, not {out}")
     source = open_source(args.input)
-    seq = source.faps.validate()
+    # decoded values are rendered as the stream says (the animator clamps the weights)
+    seq = source.faps.validate(codable=False)
     if not len(seq):
         raise RenderError(f"{args.input}: no FAP frames to render")
+    if args.frames is not None:
+        if args.frames < 1:
+            raise RenderError(f"--frames must be at least 1, got {args.frames}")
+        seq = seq.slice(0, args.frames)
     renderer = _renderer(args, _head(args, source.head),
                          _background(args, source.background, args.size))
     if out.suffix:

@@ -19,8 +19,8 @@ from mpeg4fa.cli._common import (
     writable,
 )
 from mpeg4fa.pipeline import TalkResult, talk
-from mpeg4fa.speech.codecs import SPEECH_CODECS
 from mpeg4fa.speech.lipsync import check_fps
+from mpeg4fa.speech.track import SPEECH_CODECS
 
 
 def add_talk_options(p: argparse.ArgumentParser) -> None:
