@@ -16,6 +16,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from mpeg4fa.animation.idle_motion import add_idle_motion
 from mpeg4fa.animation.individualise import default_head
 from mpeg4fa.container.asf.mux import mux_asf
@@ -30,6 +32,7 @@ from mpeg4fa.container.talk import Talk
 from mpeg4fa.container.vrt.packets import FileHeader
 from mpeg4fa.container.vrt.writer import header_packets, mux_vrt
 from mpeg4fa.errors import Mpeg4faError
+from mpeg4fa.fap.fba.rate_control import hold_skipped, rate_options
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fdp.head_model import HeadModel, load_head
 from mpeg4fa.probe import probe
@@ -93,7 +96,8 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
          emotion: str | EmotionSpan | Sequence[str | EmotionSpan] | None = None,
          background: str | Path | None = None, mode: str = "arith",
          speech_codec: str = "g723_1", fps: float = 30.0, size: int = 256,
-         faps: str = "paper", video: bool = True, mp4_speech: str = "opus",
+         faps: str = "paper", max_error: float | None = 1.0, intra_seconds: float = 2.0,
+         video: bool = True, mp4_speech: str = "opus",
          progress: Callable[[str, int, int], None] | None = None) -> TalkResult:
     """Run the whole pipeline on the audio file ``speech`` and write every path in
     ``outputs`` (``.vrt``, ``.asf`` and/or ``.mp4``, chosen by suffix).
@@ -104,8 +108,9 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
     ``size`` the MP4 frame size in px; ``faps`` ``"paper"`` sends the paper's nine
     high-level FAPs (viseme, expression, eyelids with blinks, head rotation with a slow sway;
     the decoder derives the lips from the visemes), ``"all"`` also the lip sync's low-level
-    jaw and lip FAPs.
-    ``progress(step, done, total)`` is called while rendering.
+    jaw and lip FAPs. ``max_error`` (arith) runs the rate-controlled encoder with that error
+    budget in quantiser steps and an intra frame every ``intra_seconds`` at least (None: the
+    plain encoder, fap_quant 2). ``progress(step, done, total)`` is called while rendering.
     """
     paths = [Path(p) for p in outputs]
     if not paths:
@@ -151,7 +156,10 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
         seq = paper_faps(seq)
     report["lipsync_seconds"] = time.perf_counter() - t0
     track = encode_speech(samples, LIPSYNC_RATE, speech_codec)
-    container = Talk(track, fap_track(seq, mode), head_assets(head_model),
+    control = None
+    if mode == "arith" and max_error is not None:
+        control = rate_options(max_error, intra_seconds)
+    container = Talk(track, fap_track(seq, mode, rate_control=control), head_assets(head_model),
                      Path(speech).stem)
     duration = max(container.duration_ms, 1) / 1000
     head_packets = header_packets(container)
@@ -219,7 +227,8 @@ def _write_mp4(result: TalkResult, path: Path, samples, background, size: int,
     speech = speech_track(samples, LIPSYNC_RATE, speech_codec)
     video = None
     if size:
-        decoded = fap_sequence(faps)
+        # frames the stream skipped show the frame before them
+        decoded = hold_skipped(fap_sequence(faps), np.arange(len(result.sequence)))
         started = [time.perf_counter()]
 
         def timed(step: str, done: int, total: int) -> None:

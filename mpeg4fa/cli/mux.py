@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 from mpeg4fa.animation.individualise import default_head
-from mpeg4fa.cli._common import drop_other_remedy
+from mpeg4fa.cli._common import add_rate_control_options, drop_other_remedy
 from mpeg4fa.container.asf.mux import write_asf
 from mpeg4fa.container.mp4.talk import MP4_SPEECH_CODECS
 from mpeg4fa.container.payloads import (
@@ -28,6 +28,7 @@ from mpeg4fa.container.talk import FapTrack, Talk
 from mpeg4fa.container.vrt.writer import write_vrt
 from mpeg4fa.errors import Mpeg4faError, naming_file
 from mpeg4fa.fap.codecs import decode_any, detect_fap_stream
+from mpeg4fa.fap.fba.rate_control import rate_options
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fdp.head_model import load_head
 from mpeg4fa.speech.codecs import encode_speech_file
@@ -55,6 +56,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "coded as arith")
     p.add_argument("--quant", type=int, default=None,
                    help="fap_quant to code with (arith, dct); a stream is then transcoded")
+    add_rate_control_options(p, None)
     p.add_argument("--drop-other", action="store_true",
                    help="raw: drop FAPs the raw stream cannot carry instead of failing")
     p.add_argument("--head", help="head model (.ply/.obj/.glb with its .json); default: "
@@ -81,14 +83,20 @@ def fap_input_track(args: argparse.Namespace) -> FapTrack:
     data = Path(args.faps).read_bytes()
     with naming_file(args.faps):
         kind = detect_fap_stream(data)
-        if kind != "fap" and args.quant is None and args.fap_codec in (None, kind):
+        if (kind != "fap" and args.quant is None and args.max_error is None
+                and args.fap_codec in (None, kind)):
             return stream_track(data, args.faps)
         codec = args.fap_codec or "arith"
         seq: FapSequence = decode_any(data, name=args.faps)
         if args.quant is not None and not 0 <= args.quant <= 31:
             raise MuxError(f"--quant {args.quant} outside 0..31")
+        control = None
+        if args.max_error is not None:
+            if codec != "arith":
+                raise MuxError("--max-error needs --fap-codec arith")
+            control = rate_options(args.max_error, args.intra_seconds)
         with drop_other_remedy():
-            track = fap_track(seq, codec, args.drop_other, args.quant)
+            track = fap_track(seq, codec, args.drop_other, args.quant, control)
     what = "coding the .fap file" if kind == "fap" else f"transcoding the {kind} stream"
     quant = "" if args.quant is None else f" at fap_quant {args.quant}"
     print(f"mpeg4fa mux: {args.faps}: {what} as {codec}{quant}", file=sys.stderr)

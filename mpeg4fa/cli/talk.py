@@ -12,6 +12,7 @@ from rich.table import Table
 from mpeg4fa.cli._common import (
     UsageError,
     add_emotion_option,
+    add_rate_control_options,
     emotion_spans,
     progress_updates,
     read_transcript,
@@ -29,6 +30,9 @@ def add_talk_options(p: argparse.ArgumentParser) -> None:
                    help="MP4 background: an image file or a colour (name, #rrggbb, r,g,b)")
     p.add_argument("--mode", choices=["arith", "dct", "raw"], default="arith",
                    help="FAP coding in the stream (default arith)")
+    add_rate_control_options(p, 1.0)
+    p.add_argument("--plain", action="store_true",
+                   help="arith: the plain encoder (fap_quant 2, intra every 25 frames)")
     p.add_argument("--speech-codec", choices=SPEECH_CODECS, default="g723_1")
     p.add_argument("--fps", type=float, default=30.0, help="FAP frame rate (default 30)")
     p.add_argument("--size", type=int, default=256, help="MP4 frame size in px (default 256)")
@@ -53,7 +57,9 @@ def run_talk(speech: str | Path, outputs: list[Path], args: argparse.Namespace,
         result = talk(speech, outputs, emotion=spans, background=args.background,
                       mode=args.mode, speech_codec=args.speech_codec, fps=args.fps,
                       size=args.size, faps=args.faps, video=args.video,
-                      mp4_speech=args.mp4_speech, progress=progress, **kwargs)
+                      mp4_speech=args.mp4_speech, progress=progress,
+                      max_error=None if args.plain else args.max_error,
+                      intra_seconds=args.intra_seconds, **kwargs)
     print_report(result.report, args.json)
     return result
 

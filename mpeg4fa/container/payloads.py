@@ -15,6 +15,7 @@ from mpeg4fa.fap.codecs import decode_any, detect_fap_stream
 from mpeg4fa.fap.dct.coder import encode_dct_fba_packets
 from mpeg4fa.fap.fba.decoder import decode_fba
 from mpeg4fa.fap.fba.encoder import encode_fba_packets
+from mpeg4fa.fap.fba.rate_control import RateControlOptions, encode_rate_controlled
 from mpeg4fa.fap.fba.syntax import FBA_OBJECT_END_CODE, PLANE_START_CODES
 from mpeg4fa.fap.raw import RawHeader, decode_raw, encode_raw_frames
 from mpeg4fa.fap.sequence import FapSequence
@@ -33,13 +34,24 @@ class PayloadError(Mpeg4faError, ValueError):
 
 
 def fap_track(seq: FapSequence, codec: str = "arith", drop_other: bool = False,
-              quant: int | None = None) -> FapTrack:
+              quant: int | None = None, rate_control: RateControlOptions | None = None
+              ) -> FapTrack:
     """Encode ``seq`` as one access unit per frame: FBA arithmetic or DCT packets (config =
     the 5-byte decoder configuration) or raw FAP packets (config = the 16-byte raw header;
     ``drop_other`` drops the FAPs it cannot carry instead of failing). ``quant`` is the FBA
-    modes' ``fap_quant`` (None: the encoder's default)."""
+    modes' ``fap_quant`` (None: the encoder's default). With ``rate_control`` (arith) the
+    rate-controlled encoder codes it: frames it skips have no unit (the previous unit's
+    ``skip_frames`` counts them)."""
     if quant is not None and codec == "raw":
         raise PayloadError("the raw FAP stream has no quantiser")
+    if codec == "arith" and rate_control is not None:
+        if quant is not None:
+            rate_control = dataclasses.replace(rate_control, quants=(quant,))
+        res = encode_rate_controlled(seq, rate_control, packetised=True)
+        numbers = seq.frame_numbers[res.coded] - seq.frame_numbers[0]
+        return FapTrack(codec, seq.frame_rate,
+                        [FapUnit(int(i), p) for i, p in zip(numbers, res.packets, strict=True)],
+                        res.data[:5])
     if codec == "arith":
         from mpeg4fa.fap.fba.encoder import FbaEncoderOptions
 
