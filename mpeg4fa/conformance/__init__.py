@@ -8,6 +8,7 @@ from mpeg4fa.conformance.runner import (
     DEFAULT_DIR,
     Check,
     EntryResult,
+    Summary,
     load_manifest,
     register_checker,
     resolve,
@@ -15,5 +16,5 @@ from mpeg4fa.conformance.runner import (
     run_entry,
 )
 
-__all__ = ["CHECKER_MODULES", "DEFAULT_DIR", "Check", "EntryResult", "load_manifest",
-           "register_checker", "resolve", "run_conformance", "run_entry"]
+__all__ = ["CHECKER_MODULES", "DEFAULT_DIR", "Check", "EntryResult", "Summary",
+           "load_manifest", "register_checker", "resolve", "run_conformance", "run_entry"]
