@@ -238,8 +238,8 @@ def test_capture_smoothing_window_out_of_range(capsys, tmp_path, shared_data):
 # -- encode, mux, decode -----------------------------------------------------------------
 
 def test_raw_mode_names_the_drop_other_flag(capsys, tmp_path, joy_fap):
-    expected = ("frame 0, FAP 31: the raw stream carries only FAPs 1, 2, 19-22 and 48-50; "
-                "--drop-other drops the others")
+    expected = (f"{joy_fap}: frame 0, FAP 31: the raw stream carries only FAPs 1, 2, 19-22 "
+                f"and 48-50; --drop-other drops the others")
     assert one_line_error(capsys, ["encode", str(joy_fap), "--mode", "raw",
                                    "-o", str(tmp_path / "j.raw")]) == expected
     assert one_line_error(capsys, ["mux", "--faps", str(joy_fap), "--fap-codec", "raw",
@@ -249,15 +249,15 @@ def test_raw_mode_names_the_drop_other_flag(capsys, tmp_path, joy_fap):
 
 
 @pytest.mark.parametrize("argv, why", [
-    (["--mode", "dct", "--quant", "99"], "fap_quant 99 outside 0..31"),
-    (["--mode", "dct", "--intra", "-1"], "intra_period must be >= 0"),
-    (["--quant", "99"], "fap_quant 99 outside 0..31"),
+    (["--mode", "dct", "--quant", "99"], "{input}: fap_quant 99 outside 0..31"),
+    (["--mode", "dct", "--intra", "-1"], "{input}: intra_period must be >= 0"),
+    (["--quant", "99"], "{input}: fap_quant 99 outside 0..31"),
     (["--frame-rate", "0"], "--frame-rate 0: must be positive"),
-    (["--epf", "x.epf", "--mode", "raw"], "--epf needs --mode arith"),
+    (["--epf", "x.epf", "--mode", "raw"], "{input}: --epf needs --mode arith"),
 ])
 def test_encode_option_errors(capsys, tmp_path, joy_fap, argv, why):
     assert one_line_error(capsys, ["encode", str(joy_fap), *argv,
-                                   "-o", str(tmp_path / "j.fba")]) == why
+                                   "-o", str(tmp_path / "j.fba")]) == why.format(input=joy_fap)
 
 
 def test_decode_summary_grammar(capsys, tmp_path, joy_fap):
@@ -285,8 +285,11 @@ def test_output_that_exists_as_a_file(capsys, tmp_path, joy_fap):
 
 
 def test_opus_bit_rate_out_of_range(capsys, tmp_path, joy_fap):
+    fba = tmp_path / "j.fba"
+    assert main(["encode", str(joy_fap), "-o", str(fba)]) == 0
+    capsys.readouterr()
     assert one_line_error(capsys, [
-        "mux", "--faps", str(joy_fap), "--speech", SPEECH, "--speech-codec", "opus",
+        "mux", "--faps", str(fba), "--speech", SPEECH, "--speech-codec", "opus",
         "--speech-bitrate", "5", "-o", str(tmp_path / "j.vrt")]) == \
         "Opus bit rate 5 bit/s outside what libopus encodes (500..512000)"
 
