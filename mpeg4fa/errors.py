@@ -12,7 +12,13 @@ from pathlib import Path
 
 
 class Mpeg4faError(Exception):
-    """Base class of every error this package raises on purpose."""
+    """Base class of every error this package raises on purpose.
+
+    ``about_input`` says whether the error is about the data being read or coded (then
+    :func:`naming_file` names the user's file in it) or about the caller's options.
+    """
+
+    about_input = True
 
 
 class FapRangeError(Mpeg4faError, ValueError):
@@ -88,7 +94,7 @@ def naming_file(path: str | Path | None) -> Iterator[None]:
         exc.name_file(str(path))
         raise
     except Mpeg4faError as exc:
-        if str(path) not in str(exc):
+        if exc.about_input and str(path) not in str(exc):
             exc.args = (f"{path}: {exc}",)
         raise
 

@@ -18,6 +18,8 @@ class UsageError(Mpeg4faError, ValueError):
     """Command-line arguments that cannot work together or name something that is not
     there."""
 
+    about_input = False
+
 
 def writable(path: str | Path, what: str = "output") -> Path:
     """``path`` as a :class:`Path` if a file can be written there: its directory exists and

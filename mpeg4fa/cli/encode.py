@@ -15,8 +15,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from mpeg4fa.cli._common import drop_other_remedy
-from mpeg4fa.errors import Mpeg4faError, naming_file
+from mpeg4fa.cli._common import UsageError, drop_other_remedy
+from mpeg4fa.errors import naming_file
 from mpeg4fa.fap.codecs import decode_any
 from mpeg4fa.fap.sequence import VE_CODABLE_MAX, ClampReport, FapSequence
 from mpeg4fa.fap.tables import MAX_BLEND
@@ -91,12 +91,10 @@ def _options(kind: type, args: argparse.Namespace, **extra):
                     start_codes=not args.no_start_codes, p_start_codes=args.p_start_codes,
                     **extra, **{k: v for k, v in chosen.items() if v is not None})
     except ValueError as exc:
-        raise Mpeg4faError(str(exc)) from None
+        raise UsageError(str(exc)) from None
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.frame_rate is not None and not args.frame_rate > 0:
-        raise Mpeg4faError(f"--frame-rate {args.frame_rate:g}: must be positive")
     with naming_file(args.input):
         data, seq = _encode(args, decode_any(Path(args.input).read_bytes(), name=args.input))
     Path(args.output).write_bytes(data)
@@ -125,14 +123,16 @@ def _encode(args: argparse.Namespace, seq: FapSequence) -> tuple[bytes, FapSeque
     from mpeg4fa.fap.fba.epf import encode_with_epf, read_epf
     from mpeg4fa.fap.raw import encode_raw
 
+    if args.frame_rate is not None and not args.frame_rate > 0:
+        raise UsageError(f"--frame-rate {args.frame_rate:g}: must be positive")
     fba_only = {"--time-code-start": args.time_code_start is not None,
                 "--p-start-codes": args.p_start_codes, "--mask-type": args.mask_type is not None}
     used = [name for name, given in fba_only.items() if given]
     if used and (args.epf or args.mode == "raw"):
-        raise Mpeg4faError(f"{', '.join(used)} needs --mode arith or dct, without --epf")
+        raise UsageError(f"{', '.join(used)} needs --mode arith or dct, without --epf")
     if args.epf:
         if args.mode != "arith":
-            raise Mpeg4faError("--epf needs --mode arith")
+            raise UsageError("--epf needs --mode arith")
         data = encode_with_epf(read_epf(args.epf), _clamp(args, seq, VE_CODABLE_MAX))
     elif args.mode == "raw":
         with drop_other_remedy():
