@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import subprocess
 
 import av
 import numpy as np
@@ -10,7 +11,7 @@ import pytest
 
 from mpeg4fa.cli import main
 from mpeg4fa.container.files import read_talk
-from mpeg4fa.container.payloads import fap_sequence
+from mpeg4fa.container.payloads import fap_sequence, fap_stream_bytes
 from mpeg4fa.pipeline import TalkError, demo_speech, paper_faps, talk
 from mpeg4fa.speech.audio import load_audio, save_wav
 
@@ -61,9 +62,22 @@ def test_rates_and_sizes_beat_the_paper(result):
 
 
 def test_mp4_plays_with_speech_and_moving_lips(result, clip):
+    from mpeg4fa.container.mp4.talk import read_talk_mp4
+
+    carried = read_talk_mp4(clip.parent / "t.mp4")  # the FBA stream as its own track
+    assert carried.fba_bytes() == fap_stream_bytes(result.container.faps)
+    # real readers: ffprobe opens it without a message, MediaInfo counts the FBA samples
+    probe = subprocess.run(["ffprobe", "-v", "error", "-show_streams", str(clip.parent /
+                                                                         "t.mp4")],
+                           capture_output=True, text=True, timeout=60)
+    assert probe.returncode == 0 and probe.stderr == ""
+    info = subprocess.run(["mediainfo", "--Inform=Other;%FrameCount%", str(clip.parent /
+                                                                           "t.mp4")],
+                          capture_output=True, text=True, timeout=60)
+    assert int(info.stdout) == len(result.sequence)
     with av.open(str(clip.parent / "t.mp4")) as container:
         video, audio = container.streams.video[0], container.streams.audio[0]
-        assert (video.codec_context.name, audio.codec_context.name) == ("h264", "aac")
+        assert (video.codec_context.name, audio.codec_context.name) == ("h264", "opus")
         audio_seconds = float(audio.duration * audio.time_base)
         frames = [f.to_ndarray(format="rgb24") for f in container.decode(video)]
     assert len(frames) == len(result.sequence)

@@ -1,8 +1,8 @@
 """``mpeg4fa decode IN -o OUT [--mode fap|arith|raw] [--resync]``.
 
 The input's format is detected from its bytes: an FBA bitstream, a raw FAP stream, an
-ASCII .fap, or a VRT/ASF container (its FAP track is decoded). The output's format is
-``--mode`` (default ``fap``, an ASCII FAP file), whatever the file names say.
+ASCII .fap, or a VRT/ASF/MP4 container (its FAP or FBA track is decoded). The output's
+format is ``--mode`` (default ``fap``, an ASCII FAP file), whatever the file names say.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("decode", help="decode a FAP stream (or a container's FAP track) to a "
                                       "FAP file")
     p.add_argument("input", help="input stream (.fba, raw FAP stream, .fap) or container "
-                                 "(.vrt, .asf)")
+                                 "(.vrt, .asf, .mp4)")
     p.add_argument("-o", "--output", required=True, help="output file")
     p.add_argument("--mode", choices=["fap", "arith", "raw"], default="fap",
                    help="output format: fap (ASCII, default), arith (FBA) or raw")
@@ -40,8 +40,12 @@ def _stream_bytes(path: Path, data: bytes) -> tuple[bytes, str]:
 
         kind = container_kind(data[:16])
         if kind is None:
-            raise FileFormatError("not a FAP stream (FBA, raw FAP or ASCII FAP) nor a VRT/ASF "
-                                  "container", path=str(path), offset=0) from None
+            raise FileFormatError("not a FAP stream (FBA, raw FAP or ASCII FAP) nor a "
+                                  "VRT/ASF/MP4 container", path=str(path), offset=0) from None
+        if kind == "mp4":
+            from mpeg4fa.container.mp4.talk import read_talk_mp4
+
+            return read_talk_mp4(path).fba_bytes(), "the FBA track of the MP4 file"
         talk = read_talk(path)
         if talk.faps is None or not talk.faps.units:
             raise FileFormatError(f"the {kind.upper()} file carries no FAP track",
