@@ -11,6 +11,10 @@ Coarticulation model (our choice; the standard only defines the FAP 1 fields, §
 * ``viseme_select1`` is always the dominant viseme, ``viseme_select2`` the one it blends with
   and ``viseme_blend`` = 63 × weight of select1 (≥ 32 in every frame);
 * no viseme is dominant for a single frame only: a one-frame run takes its neighbour's FAP 1;
+* except that every bilabial (viseme 1: p, b, m) closes the lips fully in at least one frame,
+  the one nearest the middle of its segment (:func:`close_bilabials`): the eye catches a
+  /p b m/ whose lips never meet, and at 25–30 fps a 40 ms closure otherwise blends away or
+  is a one-frame run that the flicker rule removes;
 * jaw (FAP 3) and the lip FAPs (:data:`LIP_FAPS`) blend the animation's viseme key frames
   (:data:`mpeg4fa.fap.keyframes.VISEME_KEYFRAMES`, FAPU) with the FAP 1 weights, as
   §9.3 blends visemes; the jaw is then scaled by the audio envelope (louder → wider, between
@@ -183,7 +187,30 @@ def fap1_track(segs: Sequence[VisemeSegment], times: np.ndarray, *,
         weight1[lo:hi] = np.where(nxt, w_next, 1 - w_next)
     blend = np.rint(weight1 * MAX_BLEND).astype(np.int32)
     track = np.stack([sel1, sel2, blend], axis=1).astype(np.int32)
-    return track if keep_flicker else remove_flicker(track)
+    return close_bilabials(track if keep_flicker else remove_flicker(track), segs, times)
+
+
+#: The viseme whose segments must close the lips (§9.1: viseme 1 is p, b, m).
+BILABIAL = 1
+
+
+def close_bilabials(track: np.ndarray, segs: Sequence[VisemeSegment],
+                    times: np.ndarray) -> np.ndarray:
+    """``track`` with the frame nearest the middle of every bilabial segment set to viseme 1
+    alone (blend 63, lips closed), if that frame's centre is within half a frame period of
+    the segment (frames at ``times``, s)."""
+    times = np.asarray(times, dtype=np.float64)
+    if not len(times):
+        return track
+    half = 0.5 * (times[1] - times[0]) if len(times) > 1 else 0.0
+    out = track.copy()
+    for s in segs:
+        if s.viseme != BILABIAL:
+            continue
+        i = int(np.argmin(np.abs(times - 0.5 * (s.start + s.end))))
+        if s.start - half - 1e-9 <= times[i] <= s.end + half + 1e-9:
+            out[i] = (BILABIAL, BILABIAL, MAX_BLEND)
+    return out
 
 
 def remove_flicker(track: np.ndarray) -> np.ndarray:

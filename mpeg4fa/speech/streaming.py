@@ -32,6 +32,7 @@ from mpeg4fa.speech.boundary_model import (
 from mpeg4fa.speech.coarticulation import (
     RAMP,
     EmotionSpan,
+    close_bilabials,
     envelope,
     fap1_track,
     fap2_track,
@@ -200,7 +201,7 @@ class StreamingLipSync:
             track = remove_flicker(np.vstack([self._last_fap1, track]))[1:]
         else:
             track = remove_flicker(track)
-        track = track[:last + 1 - first]
+        track = close_bilabials(track, segs, times)[:last + 1 - first]
         times = times[:last + 1 - first]
         local = times - self._audio_start / SAMPLE_RATE
         self._reference = max(self._reference, float(np.max(

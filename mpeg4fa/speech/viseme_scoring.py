@@ -102,3 +102,48 @@ def score(pred: np.ndarray, truth: np.ndarray) -> VisemeScore:
         matched_boundaries=int(errors.size),
         true_boundaries=n_true,
     )
+
+
+#: Inner-lip gap (MNS FAPU) at or below which a frame's mouth counts as closed (our choice:
+#: 1/32 of the mouth–nose separation, about 1 mm on an adult face; the scoring note only
+#: scores visemes).
+CLOSED_GAP = 32
+
+
+def lip_gap(seq: FapSequence) -> np.ndarray:
+    """Inner-lip opening of every frame (MNS FAPU) from the low-level FAPs: ``open_jaw``
+    (FAP 3, the lower lip rides with the jaw) − ``lower_t_midlip`` (FAP 4, positive down)
+    − ``raise_b_midlip`` (FAP 5, positive up); 0 is the neutral face, whose lips touch
+    (§ neutral face). FAPs not transmitted count as 0."""
+    v = np.where(seq.mask[:, 2:5], seq.values[:, 2:5], 0).astype(np.int64)
+    return v[:, 0] - v[:, 1] - v[:, 2]
+
+
+def bilabial_segments(segments: Iterable[tuple[str, float, float]],
+                      table: VisemeTable | None = None) -> list[tuple[float, float]]:
+    """``(start, end)`` of the bilabial closures (viseme 1: p, b, m) in phone segments;
+    touching bilabials (the /mp/ of "jump") are one closure."""
+    table = table or viseme_table("en")
+    out: list[tuple[float, float]] = []
+    for phone, start, end in segments:
+        if table.viseme(phone) != 1:
+            continue
+        if out and abs(out[-1][1] - start) < 1e-6:
+            out[-1] = (out[-1][0], end)
+        else:
+            out.append((start, end))
+    return out
+
+
+def closure_hits(seq: FapSequence, closures: Iterable[tuple[float, float]],
+                 closed_gap: int = CLOSED_GAP) -> np.ndarray:
+    """Per closure ``(start, end)`` (s): whether some frame of ``seq`` whose interval
+    ``[i/fps, (i+1)/fps)`` overlaps it has a :func:`lip_gap` ≤ ``closed_gap``."""
+    gap = lip_gap(seq)
+    fps = seq.frame_rate
+    hits = []
+    for start, end in closures:
+        lo = max(0, int(np.floor(start * fps)))
+        hi = min(len(gap), int(np.ceil(end * fps)))
+        hits.append(bool(hi > lo and np.any(gap[lo:hi] <= closed_gap)))
+    return np.asarray(hits, dtype=bool)
