@@ -2,7 +2,8 @@
 (``tests/data/lipsync/``, built by ``scripts/make_lipsync_testset.py``), scored as
 ``shared/spec/viseme-scoring.md`` says, with an ablation of every step of the pipeline.
 
-Run: ``.venv/bin/python benchmarks/lipsync.py [--every N] [--json] [--no-docs]``.
+Run: ``.venv/bin/python benchmarks/lipsync.py [--every N] [--json] [--no-docs]
+[--part closure]``; the bilabial-closure share (issue 17) has its own section.
 ``--fit`` instead synthesises the training set (other espeak-ng voices and sentences,
 ``scripts/make_lipsync_testset.py --set train``) and fits the boundary-shift tables the
 library ships (``mpeg4fa/data/lipsync/timing.json``), so the test set stays unseen.
@@ -53,8 +54,11 @@ from mpeg4fa.speech.phonemes import (  # noqa: E402
 from mpeg4fa.speech.streaming import StreamingLipSync  # noqa: E402
 from mpeg4fa.speech.viseme_map import viseme_table  # noqa: E402
 from mpeg4fa.speech.viseme_scoring import (  # noqa: E402
+    CLOSED_GAP,
     SCORE_RATE,
+    bilabial_segments,
     boundary_errors,
+    closure_hits,
     dominant_visemes,
     frame_labels,
     score,
@@ -350,7 +354,63 @@ def run(every: int) -> dict:
 
     results["S streaming, audio only, 20 ms chunks"] = streaming_run(utts, final)
     return {"utterances": len(utts), "audio_seconds": sum(u["duration"] for u in utts),
-            "voices": sorted({u["voice"] for u in utts}), "results": results}
+            "voices": sorted({u["voice"] for u in utts}), "results": results,
+            "closure": closure_run(utts, final)}
+
+
+def closure_run(utts: list[dict], rec: PhoneRecognizer) -> dict:
+    """Share of the true bilabial closures (p b m) during which the FAP output's inner-lip
+    gap closes (:func:`closure_hits`), per frame rate, with and without the transcript, and
+    without the guaranteed closure frame (``close_bilabials`` off)."""
+    import mpeg4fa.speech.coarticulation as coart
+
+    closures = {u["name"]: bilabial_segments([(p[0], p[2], p[3]) for p in u["phones"]])
+                for u in utts}
+    out: dict[str, dict] = {}
+
+    def share(fps: float, text: bool) -> dict:
+        hits, per_voice = [], {}
+        for u in utts:
+            seq = lipsync(u["samples"], u["text"] if text else None, fps=fps, recognizer=rec)
+            h = closure_hits(seq, closures[u["name"]])
+            hits += list(h)
+            per_voice.setdefault(u["voice"], []).extend(h)
+        return {"closures": len(hits), "closed": float(np.mean(hits)),
+                "per_voice": {v: float(np.mean(h)) for v, h in per_voice.items()}}
+
+    for fps in (25.0, 30.0, 100.0):
+        out[f"with transcript, {fps:g} fps"] = share(fps, True)
+    out["audio only, 30 fps"] = share(30.0, False)
+    keep = coart.close_bilabials
+    coart.close_bilabials = lambda track, segs, times: track
+    try:
+        for fps in (25.0, 30.0):
+            out[f"with transcript, {fps:g} fps, no closure frame"] = share(fps, True)
+    finally:
+        coart.close_bilabials = keep
+    return out
+
+
+def closure_markdown(data: dict) -> str:
+    res = data["closure"]
+    voices = sorted(next(iter(res.values()))["per_voice"])
+    table = _report.markdown_table(
+        ["configuration", "closures", "closed %", *voices],
+        [[name, r["closures"], round(100 * r["closed"], 1),
+          *(round(100 * r["per_voice"][v], 1) for v in voices)] for name, r in res.items()])
+    worst = min(r["closed"] for k, r in res.items()
+                if k.startswith("with transcript") and "no closure" not in k)
+    verdict = "met" if worst >= 0.95 else "**not met**"
+    return (
+        f"Target (issue 17, item 4): with the transcript ≥ 95 % of the true bilabial "
+        f"closures closed — lowest over 25/30/100 fps {100 * worst:.1f} %: {verdict}.\n\n"
+        f"{data['utterances']} utterances of the espeak-ng test set (espeak-ng's own phoneme "
+        "timings; touching p/b/m are one closure). A closure counts as closed when some "
+        "output frame whose interval overlaps it has an inner-lip gap — open_jaw (FAP 3) − "
+        "lower_t_midlip (FAP 4) − raise_b_midlip (FAP 5) — of at most "
+        f"{CLOSED_GAP} MNS FAPU (1/32 of the mouth–nose separation, ≈ 1 mm; our choice). "
+        "*no closure frame* switches off `close_bilabials` (the frame nearest each "
+        "bilabial's middle forced to viseme 1 alone).\n\n" + table + "\n")
 
 
 COLUMNS = ["configuration", "accuracy %", "speech frames %", "speech/silence %",
@@ -444,6 +504,9 @@ def main() -> int:
                         help="do not update docs/benchmarks.md")
     parser.add_argument("--render", type=Path, metavar="JSON",
                         help="only rewrite the docs section from a saved --json output")
+    parser.add_argument("--part", choices=("all", "closure"), default="all",
+                        help="run only one part (its own docs section): closure = bilabial "
+                             "lip closure (default: all)")
     parser.add_argument("--fit", action="store_true",
                         help="fit the boundary-shift tables and boundary models on the "
                              "training set and write them to mpeg4fa/data/lipsync/ "
@@ -459,6 +522,16 @@ def main() -> int:
         return render(args.render)
     if args.fit:
         return fit(args.out, args.train_set)
+    if args.part == "closure":
+        utts = load_set(args.every)
+        data = {"utterances": len(utts), "closure": closure_run(utts, PhoneRecognizer())}
+        if args.json:
+            _report.emit_json(data)
+        else:
+            print(closure_markdown(data))
+        if not args.no_docs and args.every == 1:
+            _report.update_section("lipsync-closure", closure_markdown(data))
+        return 0
     data = run(args.every)
     if args.json:
         _report.emit_json(json.loads(json.dumps(data, default=lambda o: asdict(o))))
@@ -469,12 +542,16 @@ def main() -> int:
               f"max {s['latency_max_ms']:.0f} ms")
     if not args.no_docs and args.every == 1:
         _report.update_section("lipsync", markdown(data))
+        _report.update_section("lipsync-closure", closure_markdown(data))
     return 0
 
 
 def render(path: Path) -> int:
     """Rewrite the docs section from a saved ``--json`` output (no re-run)."""
-    _report.update_section("lipsync", markdown(json.loads(path.read_text())))
+    data = json.loads(path.read_text())
+    _report.update_section("lipsync", markdown(data))
+    if "closure" in data:
+        _report.update_section("lipsync-closure", closure_markdown(data))
     return 0
 
 
