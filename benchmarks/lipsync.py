@@ -3,7 +3,8 @@
 ``shared/spec/viseme-scoring.md`` says, with an ablation of every step of the pipeline.
 
 Run: ``.venv/bin/python benchmarks/lipsync.py [--every N] [--json] [--no-docs]
-[--part closure]``; the bilabial-closure share (issue 17) has its own section.
+[--part closure|languages]``; the bilabial-closure share and the other-language transcripts
+(issue 17) have their own sections.
 ``--fit`` instead synthesises the training set (other espeak-ng voices and sentences,
 ``scripts/make_lipsync_testset.py --set train``) and fits the boundary-shift tables the
 library ships (``mpeg4fa/data/lipsync/timing.json``), so the test set stays unseen.
@@ -355,7 +356,7 @@ def run(every: int) -> dict:
     results["S streaming, audio only, 20 ms chunks"] = streaming_run(utts, final)
     return {"utterances": len(utts), "audio_seconds": sum(u["duration"] for u in utts),
             "voices": sorted({u["voice"] for u in utts}), "results": results,
-            "closure": closure_run(utts, final)}
+            "closure": closure_run(utts, final), "languages": languages_run(final)}
 
 
 def closure_run(utts: list[dict], rec: PhoneRecognizer) -> dict:
@@ -411,6 +412,50 @@ def closure_markdown(data: dict) -> str:
         f"{CLOSED_GAP} MNS FAPU (1/32 of the mouth–nose separation, ≈ 1 mm; our choice). "
         "*no closure frame* switches off `close_bilabials` (the frame nearest each "
         "bilabial's middle forced to viseme 1 alone).\n\n" + table + "\n")
+
+
+LANGUAGES_DATA = DATA.parent / "lipsync-languages"
+
+
+def languages_run(rec: PhoneRecognizer) -> dict:
+    """Per language of the other-language set: viseme accuracy with the transcript (espeak-ng
+    phonemiser, English model phones), audio only, and the bilabial closure share."""
+    utts = load_set(1, LANGUAGES_DATA)
+    out = {}
+    for language in sorted({u["language"] for u in utts}):
+        subset = [u for u in utts if u["language"] == language]
+        seqs = {u["name"]: lipsync(u["samples"], u["text"], fps=SCORE_RATE,
+                                   language=language, recognizer=rec) for u in subset}
+        text = evaluate(subset, lambda u, seqs=seqs: dominant_visemes(
+            seqs[u["name"]])[:len(u["labels"])])
+        audio = evaluate(subset, lambda u: dominant_visemes(
+            lipsync(u["samples"], fps=SCORE_RATE, recognizer=rec))[:len(u["labels"])])
+        hits = np.concatenate([closure_hits(seqs[u["name"]], bilabial_segments(
+            [(p[0], p[2], p[3]) for p in u["phones"]])) for u in subset])
+        out[language] = {"utterances": len(subset), "with_transcript": text,
+                         "audio_only": audio, "closures": int(hits.size),
+                         "closed": float(np.mean(hits)) if hits.size else 0.0}
+    return out
+
+
+def languages_markdown(data: dict) -> str:
+    res = data["languages"]
+    table = _report.markdown_table(
+        ["language", "utterances", "with transcript %", "verdict (≥ 80 %)",
+         "boundary err ms", "audio only %", "bilabials closed %"],
+        [[lang, r["utterances"], round(100 * r["with_transcript"]["accuracy"], 1),
+          "met" if r["with_transcript"]["accuracy"] >= 0.8 else "**not met**",
+          round(r["with_transcript"]["boundary_error_ms"], 1),
+          round(100 * r["audio_only"]["accuracy"], 1),
+          f"{100 * r['closed']:.1f} ({r['closures']})"] for lang, r in res.items()])
+    return (
+        "Transcripts in other languages (issue 17, item 3): espeak-ng's phonemiser, the "
+        "nearest en-us model phones (docs/lipsync-languages.md), forced alignment with the "
+        "English model. Data: `tests/data/lipsync-languages` (6 sentences per language, "
+        "espeak-ng's formant voice of the language at 160 wpm, its phoneme events as truth; "
+        "nothing fitted on it — the timing tables and networks are the English ones). "
+        "*Audio only* is the English recogniser unchanged (no language-independent broad-"
+        "class fallback yet). Mandarin is not supported yet.\n\n" + table + "\n")
 
 
 COLUMNS = ["configuration", "accuracy %", "speech frames %", "speech/silence %",
@@ -504,9 +549,10 @@ def main() -> int:
                         help="do not update docs/benchmarks.md")
     parser.add_argument("--render", type=Path, metavar="JSON",
                         help="only rewrite the docs section from a saved --json output")
-    parser.add_argument("--part", choices=("all", "closure"), default="all",
+    parser.add_argument("--part", choices=("all", "closure", "languages"), default="all",
                         help="run only one part (its own docs section): closure = bilabial "
-                             "lip closure (default: all)")
+                             "lip closure, languages = other-language transcripts "
+                             "(default: all)")
     parser.add_argument("--fit", action="store_true",
                         help="fit the boundary-shift tables and boundary models on the "
                              "training set and write them to mpeg4fa/data/lipsync/ "
@@ -532,6 +578,15 @@ def main() -> int:
         if not args.no_docs and args.every == 1:
             _report.update_section("lipsync-closure", closure_markdown(data))
         return 0
+    if args.part == "languages":
+        data = {"languages": languages_run(PhoneRecognizer())}
+        if args.json:
+            _report.emit_json(data)
+        else:
+            print(languages_markdown(data))
+        if not args.no_docs:
+            _report.update_section("lipsync-languages", languages_markdown(data))
+        return 0
     data = run(args.every)
     if args.json:
         _report.emit_json(json.loads(json.dumps(data, default=lambda o: asdict(o))))
@@ -543,6 +598,7 @@ def main() -> int:
     if not args.no_docs and args.every == 1:
         _report.update_section("lipsync", markdown(data))
         _report.update_section("lipsync-closure", closure_markdown(data))
+        _report.update_section("lipsync-languages", languages_markdown(data))
     return 0
 
 
@@ -552,6 +608,7 @@ def render(path: Path) -> int:
     _report.update_section("lipsync", markdown(data))
     if "closure" in data:
         _report.update_section("lipsync-closure", closure_markdown(data))
+        _report.update_section("lipsync-languages", languages_markdown(data))
     return 0
 
 

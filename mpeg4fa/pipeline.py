@@ -91,6 +91,7 @@ def _emotion_spans(emotion: str | EmotionSpan | Sequence[str | EmotionSpan] | No
 
 
 def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None = None,
+         language: str = "en",
          head: str | Path | HeadModel | None = None, portrait: str | Path | None = None,
          points: str | Path | None = None,
          emotion: str | EmotionSpan | Sequence[str | EmotionSpan] | None = None,
@@ -102,7 +103,8 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
     """Run the whole pipeline on the audio file ``speech`` and write every path in
     ``outputs`` (``.vrt``, ``.asf`` and/or ``.mp4``, chosen by suffix).
 
-    ``text`` is the transcript (sharper lip sync by forced alignment); ``emotion`` e.g.
+    ``text`` is the transcript (sharper lip sync by forced alignment) in ``language``
+    (ISO 639: en, de, fr, es; see docs/lipsync-languages.md); ``emotion`` e.g.
     ``"joy:30"``; ``background`` (MP4) an image file or a colour (``"white"``,
     ``"#rrggbb"``, ``"r,g,b"``); ``mode`` the FAP coding (``arith``, ``dct`` or ``raw``);
     ``size`` the MP4 frame size in px; ``faps`` ``"paper"`` sends the paper's nine
@@ -151,7 +153,7 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
     samples = load_audio(speech, LIPSYNC_RATE)
     if not len(samples):
         raise TalkError(f"{speech}: no audio samples")
-    seq = lipsync(samples, text, fps=fps, emotion=spans)
+    seq = lipsync(samples, text, fps=fps, emotion=spans, language=language)
     if faps == "paper":
         seq = paper_faps(seq)
     report["lipsync_seconds"] = time.perf_counter() - t0

@@ -118,6 +118,38 @@ TRAIN_SENTENCES = (
     "We thanked the driver and got off the bus.",
 )
 
+#: Sentences per language of the other-language set (``--set languages``, issue 17): the
+#: transcript is read by espeak-ng's phonemiser and aligned as English phones, scored
+#: against espeak-ng's own phoneme events; nothing is fitted on it.
+LANGUAGE_SENTENCES = {
+    "de": (
+        "Guten Morgen, wie geht es dir?",
+        "Der Hund spielt im großen Garten.",
+        "Wir fahren morgen mit dem Zug nach Berlin.",
+        "Meine Schwester trinkt gern heißen Tee.",
+        "Das Buch liegt auf dem kleinen Tisch.",
+        "Fünf Vögel sitzen über der Brücke.",
+    ),
+    "fr": (
+        "Bonjour, comment allez-vous?",
+        "Le chat dort sur le petit lit.",
+        "Nous partons demain matin pour Paris.",
+        "Ma mère boit un café chaud.",
+        "Il pleut beaucoup en automne.",
+        "Une belle fleur pousse dans le jardin.",
+    ),
+    "es": (
+        "Buenos días, ¿cómo estás?",
+        "El perro juega en el parque grande.",
+        "Mañana vamos a Madrid en tren.",
+        "Mi madre bebe un café caliente.",
+        "El libro está sobre la mesa pequeña.",
+        "Pablo compró fruta en el mercado.",
+    ),
+}
+#: Voice speed of the other-language set (words per minute).
+LANGUAGE_WPM = 160
+
 #: (name, espeak voice, words per minute) of the training set: other voice variants, accents
 #: and speeds than the test set's.
 TRAIN_VOICES = (
@@ -221,16 +253,26 @@ class Espeak:
         return samples, list(self._events)
 
 
-def segments(events: list[tuple[int, str]], n_samples: int, rate: int) -> list[list]:
+def to_arpabet(name: str, language: str = "en") -> str:
+    """The ARPAbet phone of an espeak-ng phoneme event (other languages: the first of its
+    nearest model phones, :func:`mpeg4fa.speech.languages.arpabet`)."""
+    if language != "en":
+        from mpeg4fa.speech.languages import arpabet
+        return arpabet(name, language).split()[0]
+    if name not in ESPEAK_TO_ARPABET:
+        raise SystemExit(f"no ARPAbet mapping for espeak phoneme {name!r}")
+    return ESPEAK_TO_ARPABET[name]
+
+
+def segments(events: list[tuple[int, str]], n_samples: int, rate: int,
+             language: str = "en") -> list[list]:
     """Phone segments ``[arpabet, espeak, start_s, end_s]``; pauses merged into SIL."""
     out: list[list] = []
     bounds = [s for s, _ in events[1:]] + [n_samples]
     for (start, name), end in zip(events, bounds, strict=True):
         if end <= start:
             continue
-        if name not in ESPEAK_TO_ARPABET:
-            raise SystemExit(f"no ARPAbet mapping for espeak phoneme {name!r}")
-        arpa = ESPEAK_TO_ARPABET[name]
+        arpa = to_arpabet(name, language)
         if out and arpa == "SIL" and out[-1][0] == "SIL":
             out[-1][3] = round(end / rate, 5)
             continue
@@ -258,11 +300,44 @@ def write_flac(path: Path, samples: np.ndarray, rate: int) -> None:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("-o", "--out", type=Path, default=OUT)
-    parser.add_argument("--set", choices=("test", "train"), default="test",
-                        help="the committed test set (default) or the training set")
+    parser.add_argument("--set", choices=("test", "train", "languages"), default="test",
+                        help="the committed test set (default), the training set, or the "
+                             "other-language set (default out: tests/data/lipsync-languages)")
     args = parser.parse_args()
-    build(args.out, train=args.set == "train")
+    if args.set == "languages":
+        build_languages(LANGUAGES_OUT if args.out == OUT else args.out)
+    else:
+        build(args.out, train=args.set == "train")
     return 0
+
+
+LANGUAGES_OUT = OUT.parent / "lipsync-languages"
+
+
+def build_languages(out: Path) -> list[dict]:
+    """Synthesise :data:`LANGUAGE_SENTENCES` (espeak-ng voice of each language) into
+    ``out`` with a ``truth.json`` like :func:`build`'s (plus each utterance's language)."""
+    from mpeg4fa.speech.languages import VOICES
+
+    out.mkdir(parents=True, exist_ok=True)
+    engine = Espeak()
+    utterances = []
+    for language, sentences in LANGUAGE_SENTENCES.items():
+        for k, text in enumerate(sentences):
+            samples, events = engine.synth(text, VOICES[language], LANGUAGE_WPM)
+            name = f"{language}_{k:02d}"
+            write_flac(out / f"{name}.flac", samples, engine.rate)
+            utterances.append({
+                "name": name, "file": f"{name}.flac", "text": text, "language": language,
+                "voice": VOICES[language], "wpm": LANGUAGE_WPM,
+                "duration": round(len(samples) / engine.rate, 5),
+                "phones": segments(events, len(samples), engine.rate, language)})
+    truth = {"generator": "scripts/make_lipsync_testset.py --set languages",
+             "timing_source": "libespeak-ng espeakEVENT_PHONEME sample positions",
+             "utterances": utterances}
+    (out / "truth.json").write_text(json.dumps(truth, indent=1) + "\n")
+    print(f"{len(utterances)} utterances in {out}")
+    return utterances
 
 
 def build(out: Path, *, train: bool = False) -> list[dict]:

@@ -30,7 +30,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     text.add_argument("--text-file", type=Path, help="file holding the transcript")
     p.add_argument("--fps", type=float, default=30.0, help="output frame rate (default 30)")
     add_emotion_option(p)
-    p.add_argument("--language", default="en", help="viseme table language (default en)")
+    p.add_argument("--language", default="en",
+                   help="language of the transcript: en, de, fr, es (default en; read by "
+                        "espeak-ng, docs/lipsync-languages.md)")
     p.add_argument("--phones", action="store_true",
                    help="also print the timed phones and visemes as JSON")
     p.add_argument("-o", "--output", type=Path, required=True,

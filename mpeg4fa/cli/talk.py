@@ -104,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("give either --text or --text-file, not both")
     text = read_transcript(args.text_file) if args.text_file else args.text
     run_talk(args.speech, [Path(o) for o in args.output], args, text=text, head=args.head,
-             portrait=args.portrait, points=args.points)
+             portrait=args.portrait, points=args.points, language=args.language)
     return 0
 
 
@@ -114,6 +114,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("speech", help="any audio file PyAV can open")
     p.add_argument("--text", help="transcript (forced alignment: sharper lip sync)")
     p.add_argument("--text-file", help="transcript from a file")
+    p.add_argument("--language", default="en",
+                   help="language of the transcript: en, de, fr, es (default en)")
     p.add_argument("--portrait", help="front photo to individualise the head from")
     p.add_argument("--points", help="the photo's feature points (JSON)")
     p.add_argument("--head", help="a saved head model instead of the default")

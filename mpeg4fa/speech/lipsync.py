@@ -35,6 +35,7 @@ from mpeg4fa.speech.coarticulation import (
     lip_faps,
     to_visemes,
 )
+from mpeg4fa.speech.languages import check_language, pronunciations
 from mpeg4fa.speech.phonemes import SAMPLE_RATE, PhoneRecognizer, PhoneSegment
 from mpeg4fa.speech.viseme_map import viseme_table
 
@@ -72,11 +73,18 @@ def as_samples(audio: str | Path | np.ndarray) -> np.ndarray:
 
 
 def speech_phones(audio: str | Path | np.ndarray, text: str | None = None, *,
-                  recognizer: PhoneRecognizer | None = None) -> list[PhoneSegment]:
-    """Timed phones of ``audio``: recognised, or forced-aligned when ``text`` is given."""
+                  recognizer: PhoneRecognizer | None = None,
+                  language: str = "en") -> list[PhoneSegment]:
+    """Timed phones of ``audio``: recognised, or forced-aligned when ``text`` is given
+    (in ``language``: other languages than ``en`` are read by espeak-ng and aligned as the
+    nearest English phones, :mod:`mpeg4fa.speech.languages`)."""
     rec = recognizer or default_recognizer()
     samples = as_samples(audio)
-    return rec.align(samples, text) if text else rec.recognize(samples)
+    if not text:
+        return rec.recognize(samples)
+    if check_language(language) == "en":
+        return rec.align(samples, text)
+    return rec.align(samples, text, pronunciations=pronunciations(text, language))
 
 
 def visemes_to_sequence(segs: Sequence[VisemeSegment], samples: np.ndarray, *,
@@ -104,13 +112,16 @@ def lipsync(audio: str | Path | np.ndarray, text: str | None = None, *, fps: flo
     """Speech → FAP sequence at ``fps``: FAP 1 visemes, jaw/lip FAPs, FAP 2 when ``emotion``.
 
     ``audio`` is a file path or 16 kHz mono float samples; ``text`` (optional) is the
-    transcript used for forced alignment; ``emotion`` one span or several.
+    transcript used for forced alignment, in ``language`` (ISO 639: en, de, fr, es);
+    ``emotion`` one span or several.
     """
     check_fps(fps)
+    check_language(language)
     samples = as_samples(audio)
-    phones = speech_phones(samples, text, recognizer=recognizer)
+    phones = speech_phones(samples, text, recognizer=recognizer, language=language)
     kind = "aligned" if text else "recognised"
-    segs = shift_boundaries(to_visemes(phones, viseme_table(language)), timing_table(kind))
+    # every language's phones arrive as the nearest English model phones (languages.py)
+    segs = shift_boundaries(to_visemes(phones, viseme_table("en")), timing_table(kind))
     segs = move_boundaries(segs, AudioFeatures.of(samples), boundary_model(kind))
     spans = [emotion] if isinstance(emotion, EmotionSpan) else list(emotion or ())
     seq = visemes_to_sequence(segs, samples, fps=fps, emotion=spans)

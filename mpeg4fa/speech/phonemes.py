@@ -240,19 +240,27 @@ class PhoneRecognizer:
             return segs
         return quiet_to_silence(segs, energy, self.quiet_floor_db, time_offset=self.time_offset)
 
-    def align(self, samples: np.ndarray, text: str) -> list[PhoneSegment]:
+    def align(self, samples: np.ndarray, text: str, *,
+              pronunciations: list[str] | None = None) -> list[PhoneSegment]:
         """Phones of ``samples`` forced-aligned to the words of ``text``, quiet stretches
-        made silence (:func:`quiet_to_silence`).
+        made silence (:func:`quiet_to_silence`); ``pronunciations`` (ARPAbet, one string per
+        word, e.g. from :mod:`mpeg4fa.speech.languages`) replace the dictionary's words.
 
         Falls back to :meth:`recognize` when the transcript has no words or the alignment
         fails even with wide beams (recorded nowhere else: check for a non-empty result).
         """
-        words = words_of(text)
+        if pronunciations is not None:
+            # one pseudo-word per pronunciation, named by it (same name → same phones)
+            words = ["_" + p.replace(" ", "_").lower() for p in pronunciations if p]
+            prons = dict(zip(words, (p for p in pronunciations if p), strict=True))
+        else:
+            words = words_of(text)
+            prons = {}
         if not words or len(samples) < MIN_SAMPLES:
             return self.recognize(samples)
         pcm = to_pcm16(samples)
         for dec in self._alignment_decoders():
-            segs = self._align_with(dec, pcm, words)
+            segs = self._align_with(dec, pcm, words, prons)
             if segs:
                 if self.quiet_floor_db is None:
                     return segs
@@ -260,10 +268,11 @@ class PhoneRecognizer:
                                         time_offset=self.time_offset)
         return self.recognize(samples)
 
-    def _align_with(self, dec: Decoder, pcm: bytes, words: list[str]) -> list[PhoneSegment]:
+    def _align_with(self, dec: Decoder, pcm: bytes, words: list[str],
+                    prons: dict[str, str]) -> list[PhoneSegment]:
         for w in set(words):
             if dec.lookup_word(w) is None:
-                dec.add_word(w, spell_out(w), True)
+                dec.add_word(w, prons.get(w) or spell_out(w), True)
         try:
             dec.set_align_text(" ".join(words))
             dec.start_utt()
