@@ -189,9 +189,9 @@ def _check_fba_epf(entry: dict, root: Path) -> list[Check]:
 
 
 def _check_fba_resync(entry: dict, root: Path) -> list[Check]:
+    from mpeg4fa.errors import FbaStreamError
     from mpeg4fa.fap.fapfile import read_fap
     from mpeg4fa.fap.fba_decoder import decode_fba
-    from mpeg4fa.fap.fba_syntax import FbaStreamError
 
     stream = resolve(root, entry["stream"]).read_bytes()
     checks = [Check("sha256", sha256(stream) == entry["sha256"], "stored stream bytes")]

@@ -1,14 +1,43 @@
 """The exception hierarchy: one base class, one error type per format or subsystem.
 
 Every error raised for bad input names where the problem is (file, line/column, byte or
-bit offset, frame, FAP) so that the CLI can print it as one line and exit non-zero.
+bit offset, frame, FAP) so that the CLI can print it as one line and exit non-zero. Every
+error class of the package is defined here (the modules that raise them import them), so
+this file is the whole list::
+
+    Mpeg4faError
+    ├── ParameterError (ValueError)       an argument outside what a function accepts
+    ├── UnknownNameError (KeyError)       a FAP, viseme, FAPU, feature point, marker... name
+    ├── FapRangeError (ValueError)        a FAP value outside its range
+    ├── FileFormatError (ValueError)      a file or stream that breaks its format
+    │   ├── FapFileError, EpfError, RawFapError, HeadModelError, PhotoPointsError,
+    │   │   MarkerSetError, C3DError, AudioError, VrtError, AsfError
+    │   ├── BitReadError                  a read past the end of a bit stream
+    │   └── FbaStreamError → FbaTruncatedError, DctStreamError → DctTruncatedError
+    ├── SpeechCodecError, VisemeMapError, PhoneRecognitionError, CaptureError,
+    │   AnimationError, RenderError, PayloadError, TalkError, MuxError, ServeError,
+    │   BrowserError, LipsyncArgumentError
 """
 
 from __future__ import annotations
 
+from typing import Any
+
 
 class Mpeg4faError(Exception):
     """Base class of every error this package raises on purpose."""
+
+
+class ParameterError(Mpeg4faError, ValueError):
+    """A function or option was given a value it does not accept (not a file's fault)."""
+
+
+class UnknownNameError(Mpeg4faError, KeyError):
+    """A name or number that no table holds (FAP, group, viseme, expression, FAPU, feature
+    point, marker, marker set, lip-sync table)."""
+
+    def __str__(self) -> str:  # KeyError would print the message's repr()
+        return str(self.args[0]) if self.args else ""
 
 
 class FapRangeError(Mpeg4faError, ValueError):
@@ -36,21 +65,42 @@ class FileFormatError(Mpeg4faError, ValueError):
     """A text or binary file does not follow its format.
 
     ``path`` is the file (or ``"<stream>"``), ``line``/``column`` are 1-based for text
-    formats, ``offset`` is a byte offset for binary formats.
+    formats, ``offset`` is a byte offset for binary formats; ``reason`` is the message
+    without the location. The message is built from these fields, so :meth:`located`
+    can add what a caller knows (the file name, a frame) without knowing the subclass.
     """
 
     def __init__(self, message: str, *, path: str | None = None, line: int | None = None,
                  column: int | None = None, offset: int | None = None) -> None:
-        loc = path or "<input>"
-        if line is not None:
-            loc += f":{line}"
-            if column is not None:
-                loc += f":{column}"
-        if offset is not None:
-            loc += f" at byte {offset}"
-        super().__init__(f"{loc}: {message}")
+        super().__init__(message)
         self.path, self.line, self.column, self.offset = path, line, column, offset
         self.reason = message
+
+    def location(self) -> str:
+        """``path[:line[:column]][ at byte N]``."""
+        loc = self.path or "<input>"
+        if self.line is not None:
+            loc += f":{self.line}"
+            if self.column is not None:
+                loc += f":{self.column}"
+        if self.offset is not None:
+            loc += f" at byte {self.offset}"
+        return loc
+
+    def detail(self) -> str:
+        """The message after the location (subclasses add frame or bit positions)."""
+        return self.reason
+
+    def __str__(self) -> str:
+        return f"{self.location()}: {self.detail()}"
+
+    def located(self, **fields: Any) -> FileFormatError:
+        """A copy of this error (same class) with ``fields`` (``path``, ``offset``, ``frame``,
+        ...) set; the message follows."""
+        new = type(self).__new__(type(self), *self.args)
+        new.__dict__.update(self.__dict__)
+        new.__dict__.update(fields)
+        return new
 
 
 class FapFileError(FileFormatError):
@@ -59,3 +109,142 @@ class FapFileError(FileFormatError):
 
 class EpfError(FileFormatError):
     """Malformed encoder parameter file (``.epf``)."""
+
+
+class RawFapError(FileFormatError):
+    """Malformed raw FAP stream."""
+
+
+class HeadModelError(FileFormatError):
+    """A head-model blob or file set that does not follow docs/formats/head-model.md, or a
+    head whose arrays do not fit together."""
+
+
+class PhotoPointsError(FileFormatError):
+    """A photo point file that is missing fields or holds unusable points."""
+
+
+class MarkerSetError(FileFormatError):
+    """Malformed marker-set JSON."""
+
+
+class C3DError(FileFormatError):
+    """Malformed or unsupported C3D file."""
+
+
+class AudioError(FileFormatError):
+    """An audio file could not be opened or holds no audio stream."""
+
+
+class VrtError(FileFormatError):
+    """A VRT stream does not follow docs/formats/vrt.md (names the stream and byte offset)."""
+
+
+class AsfError(FileFormatError):
+    """An ASF file does not follow the ASF specification (names the file and byte offset)."""
+
+
+class BitReadError(FileFormatError):
+    """A read past the end of the data or a violated stuffing rule, at ``bit_offset``."""
+
+    def __init__(self, message: str, *, bit_offset: int, path: str | None = None) -> None:
+        super().__init__(message, path=path, offset=bit_offset // 8)
+        self.bit_offset = bit_offset
+
+    def __str__(self) -> str:
+        text = f"bit {self.bit_offset}: {self.reason}"
+        return f"{self.path}: {text}" if self.path else text
+
+
+class FbaStreamError(FileFormatError):
+    """Malformed or unsupported FBA face bitstream.
+
+    ``bit_offset`` is the bit position in the stream (stream start = 0) and ``frame`` the
+    0-based index of the frame being decoded, when known.
+    """
+
+    def __init__(self, message: str, *, bit_offset: int | None = None,
+                 frame: int | None = None, path: str | None = None) -> None:
+        super().__init__(message, path=path or "<fba stream>",
+                         offset=None if bit_offset is None else bit_offset // 8)
+        self.bit_offset, self.frame = bit_offset, frame
+
+    def detail(self) -> str:
+        where = []
+        if self.frame is not None:
+            where.append(f"frame {self.frame}")
+        if self.bit_offset is not None:
+            where.append(f"bit {self.bit_offset}")
+        return f"{', '.join(where)}: {self.reason}" if where else self.reason
+
+    def located(self, **fields: Any) -> FileFormatError:
+        if fields.get("bit_offset") is not None:
+            fields.setdefault("offset", fields["bit_offset"] // 8)
+        return super().located(**fields)
+
+
+class FbaTruncatedError(FbaStreamError):
+    """The data ends inside a frame (more bytes may complete it)."""
+
+
+class DctStreamError(FbaStreamError):
+    """A DCT segment that breaks the syntax, at ``bit_offset`` in the stream (an
+    :class:`FbaStreamError`, so the FBA decoder's strict and resync modes handle it)."""
+
+    def __init__(self, message: str, *, bit_offset: int | None = None,
+                 frame: int | None = None, path: str | None = None) -> None:
+        if not message.startswith("DCT segment: "):
+            message = f"DCT segment: {message}"
+        super().__init__(message, bit_offset=bit_offset, frame=frame, path=path)
+
+
+class DctTruncatedError(DctStreamError, FbaTruncatedError):
+    """The data ends inside a DCT segment (a streaming decoder waits for more bytes)."""
+
+
+class SpeechCodecError(Mpeg4faError, ValueError):
+    """Speech could not be encoded or decoded (unknown codec, bad frame, bad parameters)."""
+
+
+class VisemeMapError(Mpeg4faError, KeyError):
+    """A phoneme or language without a viseme mapping."""
+
+
+class PhoneRecognitionError(Mpeg4faError):
+    """pocketsphinx could not be set up or gave no result."""
+
+
+class CaptureError(Mpeg4faError, ValueError):
+    """Capture data that cannot be processed (missing reference markers, bad options)."""
+
+
+class AnimationError(Mpeg4faError, ValueError):
+    """A head that cannot be animated, or FAP values of the wrong shape."""
+
+
+class RenderError(Mpeg4faError, ValueError):
+    """Bad input to the renderer: malformed mesh, camera, size or background."""
+
+
+class PayloadError(Mpeg4faError, ValueError):
+    """A FAP track or head asset cannot be built or rebuilt."""
+
+
+class TalkError(Mpeg4faError, ValueError):
+    """The talk pipeline was asked for something it cannot do."""
+
+
+class MuxError(Mpeg4faError, ValueError):
+    """The mux command line asks for something impossible."""
+
+
+class LipsyncArgumentError(Mpeg4faError):
+    """A bad command-line argument of ``mpeg4fa lipsync``."""
+
+
+class ServeError(Mpeg4faError):
+    """The served path is unusable (missing, not a directory or .vrt file)."""
+
+
+class BrowserError(Mpeg4faError):
+    """Chromium or its driver is missing or failed to start."""

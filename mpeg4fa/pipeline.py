@@ -21,7 +21,7 @@ from mpeg4fa.container.payloads import fap_sequence, fap_track, head_assets
 from mpeg4fa.container.talk import Talk
 from mpeg4fa.container.vrt.packets import FileHeader
 from mpeg4fa.container.vrt.writer import header_packets, mux_vrt
-from mpeg4fa.errors import Mpeg4faError
+from mpeg4fa.errors import TalkError
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fdp.head_model import HeadModel, default_head, load_head
 from mpeg4fa.probe import probe
@@ -35,10 +35,6 @@ PAPER_KBITS = 14.0
 PAPER_HEADER_KB = 120.0
 OUTPUT_SUFFIXES = (".vrt", ".asf", ".mp4")
 LIPSYNC_RATE = 16000
-
-
-class TalkError(Mpeg4faError, ValueError):
-    """The talk pipeline was asked for something it cannot do."""
 
 
 @dataclass

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mpeg4fa.animation import AnimationError, FaceAnimator, default_camera
+from mpeg4fa.animation import FaceAnimator, default_camera
 from mpeg4fa.animation.animator import rotation_matrix
 from mpeg4fa.animation.keyframes import EXPRESSION_KEYFRAMES, VISEME_KEYFRAMES, viseme_vector
-from mpeg4fa.errors import FapRangeError
+from mpeg4fa.errors import AnimationError, FapRangeError
 from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, VisemeParams
 from mpeg4fa.fdp.generic_head import generic_head
 from mpeg4fa.fdp.head_model import REGIONS, default_head

@@ -9,11 +9,11 @@ import pytest
 
 from mpeg4fa.animation.individualise import (
     DEFAULT_POINTS,
-    PhotoPointsError,
     contour_alpha,
     individualise_files,
     load_photo_points,
 )
+from mpeg4fa.errors import PhotoPointsError
 from mpeg4fa.fdp.generic_head import generic_head
 from mpeg4fa.fdp.head_model import DATA_DIR, default_head
 

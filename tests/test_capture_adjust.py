@@ -13,9 +13,10 @@ from mpeg4fa.capture.adjust import (
     resample,
     scaling,
 )
-from mpeg4fa.capture.compensate import CaptureError, compensate, estimate_head_motion
+from mpeg4fa.capture.compensate import compensate, estimate_head_motion
 from mpeg4fa.capture.markerset import default_markerset
 from mpeg4fa.capture.synthetic import NEUTRAL, generate
+from mpeg4fa.errors import CaptureError
 from mpeg4fa.fdp.fapu import Fapu
 from mpeg4fa.fdp.points import FeaturePoints
 

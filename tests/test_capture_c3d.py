@@ -12,13 +12,13 @@ from hypothesis import strategies as st
 from mpeg4fa.capture.c3d_io import (
     PROBER,
     C3DData,
-    C3DError,
     _NativeReader,
     _read_with_py_c3d,
     read_c3d,
     read_c3d_bytes,
     write_c3d,
 )
+from mpeg4fa.errors import C3DError
 
 SAMPLE01 = ["pi", "pr", "si", "sr", "vi", "vr"]
 SAMPLE02 = ["pc_int", "pc_real", "dec_int", "dec_real", "sgi_int", "sgi_real"]

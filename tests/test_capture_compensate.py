@@ -7,7 +7,6 @@ import pytest
 
 from mpeg4fa.capture.c3d_io import read_c3d
 from mpeg4fa.capture.compensate import (
-    CaptureError,
     CompensationOptions,
     compensate,
     compensate_capture,
@@ -17,6 +16,7 @@ from mpeg4fa.capture.compensate import (
 from mpeg4fa.capture.markerset import default_markerset
 from mpeg4fa.capture.rigid import rotation_angle
 from mpeg4fa.capture.synthetic import generate, residual_error
+from mpeg4fa.errors import CaptureError
 
 
 def _score(sc, motion):

@@ -10,13 +10,13 @@ import pytest
 from mpeg4fa.capture.c3d_io import read_c3d
 from mpeg4fa.capture.markerset import (
     DEFAULTS,
-    MarkerSetError,
     default_markerset,
     load_markerset,
     parse_markerset,
     save_markerset,
 )
 from mpeg4fa.capture.synthetic import NEUTRAL
+from mpeg4fa.errors import MarkerSetError
 from mpeg4fa.fdp.points import point_index
 
 

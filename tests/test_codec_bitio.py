@@ -7,7 +7,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from mpeg4fa.fap.bitio import BitReader, BitReadError, BitWriter, StuffingReader, StuffingWriter
+from mpeg4fa.errors import BitReadError
+from mpeg4fa.fap.bitio import BitReader, BitWriter, StuffingReader, StuffingWriter
 
 fields = st.lists(st.integers(1, 32).flatmap(
     lambda n: st.tuples(st.just(n), st.integers(0, (1 << n) - 1))), max_size=60)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mpeg4fa.errors import FapRangeError
+from mpeg4fa.errors import FapRangeError, FbaStreamError
 from mpeg4fa.fap.fba_decoder import FbaStreamDecoder, decode_fba
 from mpeg4fa.fap.fba_encoder import (
     FbaEncoder,
@@ -14,7 +14,7 @@ from mpeg4fa.fap.fba_encoder import (
     encode_fba_packets,
     frame_rate_fields,
 )
-from mpeg4fa.fap.fba_syntax import FbaStreamError, frame_rate_value
+from mpeg4fa.fap.fba_syntax import frame_rate_value
 from mpeg4fa.fap.predictive import quantize
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fap.synthetic import full_face, talking_head

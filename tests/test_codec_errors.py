@@ -9,12 +9,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mpeg4fa.conformance import DEFAULT_DIR
-from mpeg4fa.errors import EpfError, FapRangeError, Mpeg4faError
-from mpeg4fa.fap.bitio import BitReadError
+from mpeg4fa.errors import BitReadError, EpfError, FapRangeError, FbaStreamError, Mpeg4faError
 from mpeg4fa.fap.epf import encode_with_epf, parse_epf
 from mpeg4fa.fap.fba_decoder import FbaStreamDecoder, decode_fba
 from mpeg4fa.fap.fba_encoder import FbaEncoderOptions, encode_fba
-from mpeg4fa.fap.fba_syntax import FbaStreamError
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fap.synthetic import talking_head
 

@@ -5,14 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mpeg4fa.errors import FapRangeError, FileFormatError
+from mpeg4fa.errors import FapRangeError, FileFormatError, RawFapError
 from mpeg4fa.fap.codecs import decode_any, detect_fap_stream
 from mpeg4fa.fap.fapfile import dumps_fap
 from mpeg4fa.fap.fba_encoder import encode_fba
 from mpeg4fa.fap.raw import (
     FRAME_BYTES,
     HEADER,
-    RawFapError,
     RawHeader,
     decode_raw,
     decode_raw_frames,

@@ -19,7 +19,6 @@ from mpeg4fa.container.asf import guids
 from mpeg4fa.container.asf.demux import iter_asf, read_asf
 from mpeg4fa.container.asf.mux import mux_asf
 from mpeg4fa.container.asf.objects import (
-    AsfError,
     FileProperties,
     HeaderObject,
     StreamProperties,
@@ -29,6 +28,7 @@ from mpeg4fa.container.asf.packets import DataPacket
 from mpeg4fa.container.talk import FapTrack, FapUnit, HeadAssets, Talk
 from mpeg4fa.container.vrt.packets import FAP_FLAG_NO_START_CODE, FBA_PLANE_START_CODE
 from mpeg4fa.container.vrt.reader import parse_header_packets
+from mpeg4fa.errors import AsfError
 from mpeg4fa.speech.codecs import decode_speech, encode_speech
 from mpeg4fa.speech.silence import speech_like_signal
 

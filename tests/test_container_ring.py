@@ -5,8 +5,9 @@ from __future__ import annotations
 import pytest
 
 from mpeg4fa.container.ring import RingBuffer
-from mpeg4fa.container.vrt import VrtError, VrtStreamReader
+from mpeg4fa.container.vrt import VrtStreamReader
 from mpeg4fa.container.vrt.packets import FileHeader
+from mpeg4fa.errors import VrtError
 
 
 def test_wraps_around_and_never_exceeds_capacity():

@@ -17,7 +17,6 @@ from mpeg4fa.container.vrt import (
     DropEvent,
     HeaderEvent,
     PacketEvent,
-    VrtError,
     VrtStreamReader,
     iter_vrt,
     mux_vrt,
@@ -36,6 +35,7 @@ from mpeg4fa.container.vrt.packets import (
     read_rice_lengths,
     rice_lengths,
 )
+from mpeg4fa.errors import VrtError
 from mpeg4fa.speech.codecs import SpeechFrame, SpeechTrack
 
 

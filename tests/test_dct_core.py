@@ -8,13 +8,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from mpeg4fa.errors import DctStreamError, FbaTruncatedError
 from mpeg4fa.fap.bitio import BitReader, BitWriter
-from mpeg4fa.fap.dct_codec import (
-    DctStreamError,
-    ac_bits,
-    read_segment,
-    write_segment,
-)
+from mpeg4fa.fap.dct_codec import ac_bits, read_segment, write_segment
 from mpeg4fa.fap.dct_huffman import HuffmanCode, limited_lengths
 from mpeg4fa.fap.dct_model import (
     DctSegment,
@@ -37,7 +33,6 @@ from mpeg4fa.fap.dct_transform import (
     quantise,
     reconstruct,
 )
-from mpeg4fa.fap.fba_syntax import FbaTruncatedError
 from mpeg4fa.fap.sequence import FapSequence
 
 

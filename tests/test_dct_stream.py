@@ -8,7 +8,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from mpeg4fa.errors import Mpeg4faError
+from mpeg4fa.errors import FbaStreamError, Mpeg4faError
 from mpeg4fa.fap.dct_coder import (
     DctDecoder,
     DctEncoderOptions,
@@ -19,12 +19,7 @@ from mpeg4fa.fap.dct_coder import (
 from mpeg4fa.fap.dct_train import speech_like
 from mpeg4fa.fap.fapfile import read_fap
 from mpeg4fa.fap.fba_decoder import FbaStreamDecoder, decode_fba
-from mpeg4fa.fap.fba_syntax import (
-    DCT_CODING,
-    FBA_OBJECT_PLANE_START_CODE,
-    FBA_OBJECT_START_CODE,
-    FbaStreamError,
-)
+from mpeg4fa.fap.fba_syntax import DCT_CODING, FBA_OBJECT_PLANE_START_CODE, FBA_OBJECT_START_CODE
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fap.tables import QP
 

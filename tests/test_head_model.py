@@ -9,15 +9,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from mpeg4fa.errors import HeadModelError
 from mpeg4fa.fdp.generic_head import build_generic_head, generic_head
-from mpeg4fa.fdp.head_model import (
-    REGIONS,
-    HeadModel,
-    HeadModelError,
-    default_head,
-    load_head,
-    save_head,
-)
+from mpeg4fa.fdp.head_model import REGIONS, HeadModel, default_head, load_head, save_head
 
 
 def _signed_areas(v: np.ndarray, tri: np.ndarray) -> np.ndarray:

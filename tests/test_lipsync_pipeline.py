@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from mpeg4fa.cli import main
+from mpeg4fa.errors import AudioError
 from mpeg4fa.fap.fapfile import read_fap
 from mpeg4fa.fap.fba_decoder import decode_fba
 from mpeg4fa.fap.sequence import FapSequence
-from mpeg4fa.speech.audio import AudioError
 from mpeg4fa.speech.boundaries import shift_boundaries, timing_table
 from mpeg4fa.speech.coarticulation import RAMP, EmotionSpan, to_visemes
 from mpeg4fa.speech.lipsync import (

@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mpeg4fa.animation.keyframes import VISEME_KEYFRAMES
+from mpeg4fa.errors import VisemeMapError
 from mpeg4fa.fap.tables import expression_number
 from mpeg4fa.speech.boundaries import shift_boundaries, spectral_flux, timing_table
 from mpeg4fa.speech.coarticulation import (
@@ -25,7 +26,7 @@ from mpeg4fa.speech.coarticulation import (
     to_visemes,
 )
 from mpeg4fa.speech.phonemes import PhoneSegment, fill_inner_silence, quiet_to_silence, spell_out
-from mpeg4fa.speech.viseme_map import VisemeMapError, phone_to_viseme, viseme_table
+from mpeg4fa.speech.viseme_map import phone_to_viseme, viseme_table
 from mpeg4fa.speech.viseme_scoring import boundary_errors, frame_labels, score
 
 # viseme-scoring.md, one row per viseme

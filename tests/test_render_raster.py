@@ -9,14 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mpeg4fa.render import (
-    Camera,
-    RenderCache,
-    RenderError,
-    TexturedMesh,
-    make_background,
-    render,
-)
+from mpeg4fa.errors import RenderError
+from mpeg4fa.render import Camera, RenderCache, TexturedMesh, make_background, render
 from mpeg4fa.render.camera import _tan
 from mpeg4fa.render.composite import parse_colour
 from mpeg4fa.render.rasterizer import blend

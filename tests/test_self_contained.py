@@ -6,7 +6,6 @@ import re
 import subprocess
 
 import pytest
-
 from conftest import _SIBLING, SiblingFolderRead
 
 # built from pieces so that this file does not match itself

@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from mpeg4fa.errors import SpeechCodecError
 from mpeg4fa.speech.audio import save_wav
 from mpeg4fa.speech.codecs import (
     G723_UNTRANSMITTED,
-    SpeechCodecError,
     SpeechFrame,
     SpeechTrack,
     decode_speech,

@@ -11,7 +11,8 @@ import pytest
 from mpeg4fa.cli import main
 from mpeg4fa.container.files import read_talk
 from mpeg4fa.container.payloads import fap_sequence
-from mpeg4fa.pipeline import TalkError, demo_speech, paper_faps, talk
+from mpeg4fa.errors import TalkError
+from mpeg4fa.pipeline import demo_speech, paper_faps, talk
 from mpeg4fa.speech.audio import load_audio, save_wav
 
 SECONDS = 3.0

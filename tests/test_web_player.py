@@ -21,12 +21,11 @@ from mpeg4fa.animation.animator import FaceAnimator, default_camera
 from mpeg4fa.container.payloads import fap_track
 from mpeg4fa.container.talk import FapTrack, FapUnit, HeadAssets, Talk
 from mpeg4fa.container.vrt import mux_vrt, read_vrt
-from mpeg4fa.errors import Mpeg4faError
+from mpeg4fa.errors import FbaStreamError, Mpeg4faError
 from mpeg4fa.fap.dct_coder import DctEncoderOptions, encode_dct_fba
 from mpeg4fa.fap.fapfile import read_fap
 from mpeg4fa.fap.fba_decoder import FbaStreamDecoder, decode_fba
 from mpeg4fa.fap.fba_encoder import FbaEncoderOptions, encode_fba, encode_fba_packets
-from mpeg4fa.fap.fba_syntax import FbaStreamError
 from mpeg4fa.fap.raw import decode_raw
 from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, FapSequence, VisemeParams
 from mpeg4fa.fdp.head_model import HeadModel, default_head

@@ -17,10 +17,10 @@ import pytest
 from aiohttp.test_utils import TestClient, TestServer
 
 from mpeg4fa.cli import main
+from mpeg4fa.errors import ServeError
 from mpeg4fa.web.server import (
     STATIC_DIR,
     Limits,
-    ServeError,
     TalkLibrary,
     bound_port,
     handler_args,

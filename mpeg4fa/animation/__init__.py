@@ -5,6 +5,7 @@ draw for one :class:`mpeg4fa.fap.sequence.FapFrame`; ``default_camera(head)`` th
 view.
 """
 
-from mpeg4fa.animation.animator import AnimationError, FaceAnimator, default_camera
+from mpeg4fa.animation.animator import FaceAnimator, default_camera
+from mpeg4fa.errors import AnimationError
 
 __all__ = ["AnimationError", "FaceAnimator", "default_camera"]

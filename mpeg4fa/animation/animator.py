@@ -38,7 +38,7 @@ from scipy.interpolate import LinearNDInterpolator
 from mpeg4fa.animation.keyframes import low_level_from_high
 from mpeg4fa.animation.rbf import RbfSystem, apply
 from mpeg4fa.animation.rig import EyeRig, FieldRig, Rig
-from mpeg4fa.errors import Mpeg4faError
+from mpeg4fa.errors import AnimationError
 from mpeg4fa.fap.sequence import FapFrame
 from mpeg4fa.fap.tables import FAPS, NUM_FAPS
 from mpeg4fa.fdp.fapu import ANGLE_UNIT, Fapu
@@ -252,10 +252,6 @@ def _cavity_texture(upper_teeth: tuple[float, float], lower_teeth: tuple[float, 
         col = np.array(colour) * light[..., None]
         img = np.where(band[..., None], col, img)
     return np.clip(np.rint(img), 0, 255).astype(np.uint8)
-
-
-class AnimationError(Mpeg4faError, ValueError):
-    """A head that cannot be animated, or FAP values of the wrong shape."""
 
 
 #: Feature points the animator needs on the mask (FAPU, eyes, lips, jaw).

@@ -23,7 +23,7 @@ from PIL import Image
 from scipy import ndimage
 
 from mpeg4fa.animation.rbf import warp
-from mpeg4fa.errors import FileFormatError
+from mpeg4fa.errors import PhotoPointsError
 from mpeg4fa.fdp.generic_head import RIM_ANCHORS, generic_head
 from mpeg4fa.fdp.head_model import DATA_DIR, VERTEX_STEP, HeadModel
 from mpeg4fa.fdp.points import LABELS
@@ -42,10 +42,6 @@ MIN_FOREGROUND = 0.9
 #: The image plane lies this far behind the mask's rim (mm, before scaling).
 PLANE_OFFSET = 1.0
 DEFAULT_POINTS = DATA_DIR / "grace_hopper.json"
-
-
-class PhotoPointsError(FileFormatError):
-    """A photo point file that is missing fields or holds unusable points."""
 
 
 def load_photo_points(path: str | Path) -> dict:

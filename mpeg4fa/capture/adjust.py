@@ -24,8 +24,9 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from mpeg4fa.capture.compensate import CaptureError, HeadMotion
+from mpeg4fa.capture.compensate import HeadMotion
 from mpeg4fa.capture.markerset import MarkerSet
+from mpeg4fa.errors import CaptureError
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fap.tables import FAPS, NUM_FAPS, expression_number, viseme_number
 from mpeg4fa.fdp.fapu import Fapu
@@ -225,7 +226,7 @@ class KeyFrame:
 def load_labels(path: str | Path) -> list[dict]:
     """Labelled ranges: a JSON list of ``{"start": s, "end": s, "viseme"|"expression": name
     or number}`` (seconds from the first frame)."""
-    from mpeg4fa.capture.markerset import MarkerSetError
+    from mpeg4fa.errors import MarkerSetError
 
     try:
         items = json.loads(Path(path).read_text(encoding="utf-8"))

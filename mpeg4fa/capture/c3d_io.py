@@ -22,16 +22,12 @@ from pathlib import Path
 
 import numpy as np
 
-from mpeg4fa.errors import FileFormatError
+from mpeg4fa.errors import C3DError
 from mpeg4fa.probe import Prober
 
 #: C3D processor-type byte (byte 4 of the parameter section) → name.
 PROCESSORS = {84: "intel", 85: "dec", 86: "mips"}
 _BLOCK = 512
-
-
-class C3DError(FileFormatError):
-    """Malformed or unsupported C3D file."""
 
 
 @dataclass

@@ -36,14 +36,10 @@ from mpeg4fa.capture.rigid import (
     rotation_matrices,
     rotation_vectors,
 )
-from mpeg4fa.errors import Mpeg4faError
+from mpeg4fa.errors import CaptureError
 
 #: Smallest marker spread (mm) the quasi-rigid weighting distinguishes (noise-free data).
 SPREAD_FLOOR = 0.01
-
-
-class CaptureError(Mpeg4faError, ValueError):
-    """Capture data that cannot be processed (missing reference markers, bad options)."""
 
 
 @dataclass

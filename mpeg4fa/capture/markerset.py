@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mpeg4fa.errors import FileFormatError
+from mpeg4fa.errors import MarkerSetError
 
 #: Regions of Section 4.2 (upper face; lips and chin form the lower face).
 REGIONS = ("upper", "lips", "chin")
@@ -23,10 +23,6 @@ REGIONS = ("upper", "lips", "chin")
 LANDMARKS = ("eyelid_l", "eyelid_r", "forehead", "nose_tip", "mouth_corner_l",
              "mouth_corner_r", "chin", "cheek", "lip")
 _FP = re.compile(r"^(\d{1,2})\.(\d{1,2})$")
-
-
-class MarkerSetError(FileFormatError):
-    """Malformed marker-set JSON."""
 
 
 @dataclass

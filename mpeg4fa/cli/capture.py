@@ -12,7 +12,6 @@ import numpy as np
 from mpeg4fa.capture.adjust import capture_to_faps, extract_key_frames, load_labels, resample
 from mpeg4fa.capture.c3d_io import C3DData, read_c3d, write_c3d
 from mpeg4fa.capture.compensate import (
-    CaptureError,
     CompensationOptions,
     HeadMotion,
     compensate_capture,
@@ -20,6 +19,7 @@ from mpeg4fa.capture.compensate import (
 )
 from mpeg4fa.capture.markerset import DEFAULTS, MarkerSet, default_markerset, load_markerset
 from mpeg4fa.capture.pivot import PivotWeights
+from mpeg4fa.errors import CaptureError
 
 
 def _markers(spec: str | None) -> MarkerSet | None:

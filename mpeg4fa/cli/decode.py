@@ -24,6 +24,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from mpeg4fa.errors import FileFormatError
     from mpeg4fa.fap.codecs import decode_any, detect_fap_stream
     from mpeg4fa.fap.fapfile import write_fap
     from mpeg4fa.fap.fba_decoder import decode_fba
@@ -31,16 +32,19 @@ def run(args: argparse.Namespace) -> int:
     from mpeg4fa.fap.raw import encode_raw
 
     data = Path(args.input).read_bytes()
-    kind = detect_fap_stream(data)
+    kind = detect_fap_stream(data, args.input)
     if kind in ("arith", "dct"):
-        result = decode_fba(data, errors="resync" if args.resync else "strict")
+        try:
+            result = decode_fba(data, errors="resync" if args.resync else "strict")
+        except FileFormatError as exc:
+            raise exc.located(path=args.input) from None
         seq = result.sequence
         for lost in result.lost:
             end = "end of stream" if lost.resume_bit is None else f"bit {lost.resume_bit}"
             print(f"mpeg4fa decode: frames lost from frame {lost.frame} (bit "
                   f"{lost.bit_offset}) to {end}: {lost.reason}", file=sys.stderr)
     else:
-        seq = decode_any(data)
+        seq = decode_any(data, name=args.input)
     if args.mode == "fap":
         write_fap(seq, args.output)
     elif args.mode == "arith":

@@ -47,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
                 (out / name).write_bytes(data)
                 written.append(out / name)
         path = out / "head.ply"
-        save_head(head_from_assets(talk.head), path)
+        save_head(head_from_assets(talk.head, args.input), path)
         written.append(path)
     for path in written:
         print(path)

@@ -46,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     from mpeg4fa.fap.fba_encoder import FbaEncoderOptions, encode_fba
     from mpeg4fa.fap.raw import encode_raw
 
-    seq = decode_any(Path(args.input).read_bytes())
+    seq = decode_any(Path(args.input).read_bytes(), name=args.input)
     if args.epf:
         if args.mode != "arith":
             raise Mpeg4faError("--epf needs --mode arith")

@@ -7,12 +7,8 @@ import argparse
 import json
 from pathlib import Path
 
-from mpeg4fa.errors import Mpeg4faError
+from mpeg4fa.errors import LipsyncArgumentError
 from mpeg4fa.speech.coarticulation import EmotionSpan
-
-
-class LipsyncArgumentError(Mpeg4faError):
-    """A bad command-line argument of ``mpeg4fa lipsync``."""
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -9,15 +9,11 @@ from mpeg4fa.container.asf.mux import write_asf
 from mpeg4fa.container.payloads import PACKETISED_FAP_CODECS, fap_track, head_assets
 from mpeg4fa.container.talk import Talk
 from mpeg4fa.container.vrt.writer import write_vrt
-from mpeg4fa.errors import Mpeg4faError
+from mpeg4fa.errors import MuxError
 from mpeg4fa.fap.codecs import decode_any
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fdp.head_model import default_head, load_head
 from mpeg4fa.speech.codecs import SPEECH_CODECS, encode_speech_file
-
-
-class MuxError(Mpeg4faError, ValueError):
-    """The mux command line asks for something impossible."""
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -38,7 +34,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def build_talk(args: argparse.Namespace) -> Talk:
-    seq: FapSequence = decode_any(Path(args.faps).read_bytes())
+    seq: FapSequence = decode_any(Path(args.faps).read_bytes(), name=args.faps)
     speech = None
     if args.speech:
         speech = encode_speech_file(args.speech, args.speech_codec,

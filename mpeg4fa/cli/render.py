@@ -14,7 +14,7 @@ from pathlib import Path
 from PIL import Image
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-from mpeg4fa.render.mesh import RenderError
+from mpeg4fa.errors import RenderError
 
 _MAX_SIZE = 4096
 

@@ -10,7 +10,7 @@ import numpy as np
 from PIL import Image
 
 from mpeg4fa.container.talk import FapTrack, FapUnit, HeadAssets
-from mpeg4fa.errors import Mpeg4faError
+from mpeg4fa.errors import HeadModelError, PayloadError
 from mpeg4fa.fap.codecs import decode_any
 from mpeg4fa.fap.dct_coder import encode_dct_fba_packets
 from mpeg4fa.fap.fba_encoder import encode_fba_packets
@@ -25,10 +25,6 @@ PACKETISED_FAP_CODECS: tuple[str, ...] = ("arith", "dct", "raw")
 #: texture budget), JPEG quality 80.
 TEXTURE_SIDE = 256
 TEXTURE_QUALITY = 80
-
-
-class PayloadError(Mpeg4faError, ValueError):
-    """A FAP track or head asset cannot be built or rebuilt."""
 
 
 def fap_track(seq: FapSequence, codec: str = "arith") -> FapTrack:
@@ -87,8 +83,16 @@ def head_assets(head: HeadModel, side: int = TEXTURE_SIDE) -> HeadAssets:
     return HeadAssets(head.to_bytes(), texture, b"", alpha)
 
 
-def head_from_assets(assets: HeadAssets) -> HeadModel:
-    """Rebuild the head model (with texture and alpha if carried)."""
-    texture = HeadModel.texture_from_jpeg(assets.texture) if assets.texture else None
-    alpha = HeadModel.alpha_from_bytes(assets.alpha) if assets.alpha else None
-    return HeadModel.from_bytes(assets.model, texture, alpha)
+def head_from_assets(assets: HeadAssets, path: str | None = None) -> HeadModel:
+    """Rebuild the head model (with texture and alpha if carried); errors name ``path``,
+    the container the assets came from, when given."""
+    try:
+        texture = HeadModel.texture_from_jpeg(assets.texture) if assets.texture else None
+        alpha = HeadModel.alpha_from_bytes(assets.alpha) if assets.alpha else None
+        return HeadModel.from_bytes(assets.model, texture, alpha)
+    except HeadModelError as exc:
+        if path is None:
+            raise
+        # the blob's own offsets are kept in the message: they are not offsets in ``path``
+        raise exc.located(path=path, offset=None,
+                          reason=f"head assets: {exc.location()}: {exc.reason}") from None

@@ -16,19 +16,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from mpeg4fa.errors import Mpeg4faError
+from mpeg4fa.errors import BitReadError
 
 #: After this many entropy-coded zeros a stuffing ``1`` follows (§3.7).
 ZERO_RUN_LIMIT = 22
-
-
-class BitReadError(Mpeg4faError):
-    """A read past the end of the data or a violated stuffing rule, at ``bit_offset``."""
-
-    def __init__(self, message: str, *, bit_offset: int) -> None:
-        super().__init__(f"bit {bit_offset}: {message}")
-        self.bit_offset = bit_offset
-        self.reason = message
 
 
 class BitWriter:

@@ -7,14 +7,13 @@ intra frame decides), ``"raw"`` the raw FAP stream (``FAPR``), ``"fap"`` an ASCI
 
 from __future__ import annotations
 
-from mpeg4fa.errors import FileFormatError
-from mpeg4fa.fap.bitio import BitReader, BitReadError
+from mpeg4fa.errors import BitReadError, FbaStreamError, FileFormatError
+from mpeg4fa.fap.bitio import BitReader
 from mpeg4fa.fap.fapfile import loads_fap
 from mpeg4fa.fap.fba_decoder import decode_fba
 from mpeg4fa.fap.fba_syntax import (
     DCT_CODING,
     OBJECT_START_CODES,
-    FbaStreamError,
     read_intra_header,
     read_plane_header,
 )
@@ -36,8 +35,9 @@ def _looks_like_fap_text(data: bytes) -> bool:
     return False
 
 
-def detect_fap_stream(data: bytes) -> str:
-    """One of :data:`STREAM_KINDS` for ``data``; :class:`FileFormatError` if none."""
+def detect_fap_stream(data: bytes, name: str | None = None) -> str:
+    """One of :data:`STREAM_KINDS` for ``data``; :class:`FileFormatError` (naming ``name``)
+    if none."""
     if len(data) >= 4 and int.from_bytes(data[:4], "big") in OBJECT_START_CODES:
         r = BitReader(data, 32)
         try:
@@ -51,14 +51,21 @@ def detect_fap_stream(data: bytes) -> str:
         return "raw"
     if _looks_like_fap_text(data):
         return "fap"
-    raise FileFormatError("not a FAP stream (FBA, raw FAP or ASCII FAP)", offset=0)
+    raise FileFormatError("not a FAP stream (FBA, raw FAP or ASCII FAP)", path=name, offset=0)
 
 
-def decode_any(data: bytes, errors: str = "strict") -> FapSequence:
-    """Decode ``data`` of any kind :func:`detect_fap_stream` knows."""
-    kind = detect_fap_stream(data)
-    if kind in ("arith", "dct"):
-        return decode_fba(data, errors).sequence
-    if kind == "raw":
-        return decode_raw(data)
-    return loads_fap(data.decode("ascii"))
+def decode_any(data: bytes, errors: str = "strict", name: str | None = None) -> FapSequence:
+    """Decode ``data`` of any kind :func:`detect_fap_stream` knows; ``name`` labels errors."""
+    kind = detect_fap_stream(data, name)
+    try:
+        if kind in ("arith", "dct"):
+            return decode_fba(data, errors).sequence
+        if kind == "raw":
+            return decode_raw(data)
+        # latin-1, as FapFileReader reads files: detection saw only the first 4 KiB, and a
+        # stray byte later is a token error with its line and column, not a decoding failure
+        return loads_fap(data.decode("latin-1"), name or "<string>")
+    except FileFormatError as exc:
+        if name is None:
+            raise
+        raise exc.located(path=name) from None

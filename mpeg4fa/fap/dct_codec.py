@@ -38,15 +38,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mpeg4fa.errors import FapRangeError
-from mpeg4fa.fap.bitio import (
-    ZERO_RUN_LIMIT,
-    BitReader,
-    BitReadError,
-    BitWriter,
-    StuffingReader,
-    StuffingWriter,
-)
+from mpeg4fa.errors import BitReadError, DctStreamError, DctTruncatedError, FapRangeError
+from mpeg4fa.fap.bitio import ZERO_RUN_LIMIT, BitReader, BitWriter, StuffingReader, StuffingWriter
 from mpeg4fa.fap.dct_model import DctSegment, SegmentContext, ac_runs, from_runs, track_names
 from mpeg4fa.fap.dct_tables import (
     AC,
@@ -57,7 +50,6 @@ from mpeg4fa.fap.dct_tables import (
     INTRA_DC,
 )
 from mpeg4fa.fap.dct_transform import SEGMENT_LENGTH
-from mpeg4fa.fap.fba_syntax import FbaStreamError, FbaTruncatedError
 from mpeg4fa.fap.tables import NUM_EXPRESSIONS, NUM_VISEMES
 
 #: Bits of the categorical state fields: viseme select1, select2, viseme_def.
@@ -80,18 +72,6 @@ _EXPLICIT = 5
 #: follows adds at most 2 zeros, and 23 zeros and a 1 would look like a start code.
 CLOSING_RUN = ZERO_RUN_LIMIT - 1
 _AC_COUNT = SEGMENT_LENGTH - 1
-
-
-class DctStreamError(FbaStreamError):
-    """A DCT segment that breaks the syntax, at ``bit_offset`` in the stream (an
-    :class:`FbaStreamError`, so the FBA decoder's strict and resync modes handle it)."""
-
-    def __init__(self, message: str, *, bit_offset: int, frame: int | None = None) -> None:
-        super().__init__(f"DCT segment: {message}", bit_offset=bit_offset, frame=frame)
-
-
-class DctTruncatedError(DctStreamError, FbaTruncatedError):
-    """The data ends inside a DCT segment (a streaming decoder waits for more bytes)."""
 
 
 @dataclass

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mpeg4fa.errors import FbaStreamError
 from mpeg4fa.fap.bitio import BitReader, BitWriter
 from mpeg4fa.fap.dct_codec import SegmentBits, ac_bits, read_segment, write_segment
 from mpeg4fa.fap.dct_model import (
@@ -39,7 +40,6 @@ from mpeg4fa.fap.fba_syntax import (
     DCT_CODING,
     FaceCoder,
     FaceFrame,
-    FbaStreamError,
     IntraHeader,
     PlaneHeader,
     mask_types_for,

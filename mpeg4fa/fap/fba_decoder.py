@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mpeg4fa.fap.bitio import BitReader, BitReadError
+from mpeg4fa.errors import BitReadError, FbaStreamError, FbaTruncatedError
+from mpeg4fa.fap.bitio import BitReader
 from mpeg4fa.fap.fba_syntax import (
     DEFAULT_FRAME_RATE,
     END_CODES,
@@ -22,8 +23,6 @@ from mpeg4fa.fap.fba_syntax import (
     PLANE_START_CODES,
     FaceDecoder,
     FaceFrame,
-    FbaStreamError,
-    FbaTruncatedError,
     IntraHeader,
     PlaneHeader,
     face_coder,
@@ -192,7 +191,7 @@ class _FaceStreamState:
         except FbaStreamError as exc:
             if exc.frame is not None:
                 raise
-            raise type(exc)(exc.reason, bit_offset=exc.bit_offset, frame=index) from None
+            raise exc.located(frame=index) from None
 
     def _decode_frame(self, r: BitReader, index: int) -> tuple[PlaneHeader, FaceFrame, int]:
         start = r.pos
@@ -477,8 +476,7 @@ def _probe(path: str, show_frames: bool) -> dict:
     try:
         result = decode_fba(data)
     except FbaStreamError as exc:
-        raise type(exc)(exc.reason, bit_offset=exc.bit_offset, frame=exc.frame,
-                        path=path) from None
+        raise exc.located(path=path) from None
     return {"filename": path, **describe_fba(result, len(data), show_frames)}
 
 

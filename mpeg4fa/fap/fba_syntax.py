@@ -23,7 +23,7 @@ from typing import Protocol
 
 import numpy as np
 
-from mpeg4fa.errors import FileFormatError
+from mpeg4fa.errors import FbaStreamError
 from mpeg4fa.fap.bitio import BitReader, BitWriter
 from mpeg4fa.fap.tables import GROUP_BOUNDS, I_DEFAULT_MAX, NUM_FAPS, NUM_GROUPS, P_DEFAULT_MAX
 
@@ -50,30 +50,6 @@ DEFAULT_FRAME_RATE = 30.0
 _GROUP_STARTS = frozenset(GROUP_BOUNDS[1:-1])
 #: The four min/max tables, in bitstream order.
 MINMAX_TABLES = ("i_max", "i_min", "p_max", "p_min")
-
-
-class FbaStreamError(FileFormatError):
-    """Malformed or unsupported FBA face bitstream.
-
-    ``bit_offset`` is the bit position in the stream (stream start = 0) and ``frame`` the
-    0-based index of the frame being decoded, when known.
-    """
-
-    def __init__(self, message: str, *, bit_offset: int | None = None,
-                 frame: int | None = None, path: str | None = None) -> None:
-        where = []
-        if frame is not None:
-            where.append(f"frame {frame}")
-        if bit_offset is not None:
-            where.append(f"bit {bit_offset}")
-        text = f"{', '.join(where)}: {message}" if where else message
-        super().__init__(text, path=path or "<fba stream>",
-                         offset=None if bit_offset is None else bit_offset // 8)
-        self.bit_offset, self.frame, self.reason = bit_offset, frame, message
-
-
-class FbaTruncatedError(FbaStreamError):
-    """The data ends inside a frame (more bytes may complete it)."""
 
 
 # -- C arithmetic ---------------------------------------------------------------------------

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from mpeg4fa.errors import FapRangeError
+from mpeg4fa.errors import FapRangeError, FbaStreamError, FbaTruncatedError
 from mpeg4fa.fap.arithmetic import (
     ERR_STUFFING,
     OK,
@@ -31,8 +31,6 @@ from mpeg4fa.fap.fba_syntax import (
     PREDICTIVE_CODING,
     FaceCoder,
     FaceFrame,
-    FbaStreamError,
-    FbaTruncatedError,
     IntraHeader,
     Ranges,
     read_minmax,

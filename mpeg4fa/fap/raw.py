@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mpeg4fa.errors import FapRangeError, FileFormatError
+from mpeg4fa.errors import FapRangeError, RawFapError
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fap.tables import NUM_FAPS
 from mpeg4fa.probe import Prober
@@ -37,10 +37,6 @@ RAW_FAPS = (1, 2, 19, 20, 21, 22, 48, 49, 50)
 LOW_LEVEL = np.array(RAW_FAPS[2:], dtype=np.int64) - 1
 WORDS = len(RAW_FAPS)
 FRAME_BYTES = 4 * WORDS
-
-
-class RawFapError(FileFormatError):
-    """Malformed raw FAP stream."""
 
 
 @dataclass(frozen=True)

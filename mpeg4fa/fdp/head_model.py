@@ -24,7 +24,7 @@ import numpy as np
 import trimesh
 from PIL import Image
 
-from mpeg4fa.errors import FileFormatError
+from mpeg4fa.errors import HeadModelError
 from mpeg4fa.fdp.points import LABELS, FeaturePoints
 
 #: Region names; ``HeadModel.regions`` holds indices into this tuple.
@@ -42,8 +42,31 @@ MAX_VERTICES = 65535
 MAX_TRIANGLES = 131072
 
 
-class HeadModelError(FileFormatError):
-    """A head-model blob or file set that does not follow docs/formats/head-model.md."""
+#: Largest texture or alpha table we decode, in pixels (our choice: 4096 × 4096, 48 MiB as
+#: RGB). A few hundred bytes of JPEG may declare any size; without a bound a damaged
+#: container would make us allocate what its header claims.
+MAX_IMAGE_PIXELS = 4096 * 4096
+
+
+def _decode_image(data: bytes, mode: str, what: str) -> np.ndarray:
+    """``data`` (any format Pillow reads) as a uint8 array in ``mode``."""
+    try:
+        with Image.open(io.BytesIO(data)) as im:
+            if im.width * im.height > MAX_IMAGE_PIXELS:
+                raise HeadModelError(f"{what} declares {im.width}×{im.height} pixels, more "
+                                     f"than {MAX_IMAGE_PIXELS}", path=f"<{what}>")
+            return np.asarray(im.convert(mode))
+    except HeadModelError:
+        raise
+    except Exception as exc:  # Pillow raises many types (OSError, SyntaxError, ...)
+        raise HeadModelError(f"{what} is not a decodable image: {exc}",
+                             path=f"<{what}>") from None
+
+
+def _invalid(message: str) -> HeadModelError:
+    """A head whose arrays do not fit together (not tied to a file: callers that read one
+    relabel it with :meth:`HeadModelError.located`)."""
+    return HeadModelError(message, path="<head model>")
 
 
 @dataclass
@@ -77,34 +100,37 @@ class HeadModel:
     name: str = ""
 
     def __post_init__(self) -> None:
-        self.vertices = np.ascontiguousarray(self.vertices, dtype=np.float32).reshape(-1, 3)
-        self.triangles = np.ascontiguousarray(self.triangles, dtype=np.int32).reshape(-1, 3)
-        n = len(self.vertices)
-        self.uv = np.ascontiguousarray(self.uv, dtype=np.float32).reshape(n, 2)
-        self.regions = np.ascontiguousarray(self.regions, dtype=np.uint8).reshape(n)
-        self.static = np.ascontiguousarray(self.static, dtype=bool).reshape(n)
-        self.neck_joint = np.asarray(self.neck_joint, dtype=np.float32).reshape(3)
-        self.image_origin = np.asarray(self.image_origin, dtype=np.float32).reshape(2)
+        try:
+            self.vertices = np.ascontiguousarray(self.vertices, dtype=np.float32).reshape(-1, 3)
+            self.triangles = np.ascontiguousarray(self.triangles, dtype=np.int32).reshape(-1, 3)
+            n = len(self.vertices)
+            self.uv = np.ascontiguousarray(self.uv, dtype=np.float32).reshape(n, 2)
+            self.regions = np.ascontiguousarray(self.regions, dtype=np.uint8).reshape(n)
+            self.static = np.ascontiguousarray(self.static, dtype=bool).reshape(n)
+            self.neck_joint = np.asarray(self.neck_joint, dtype=np.float32).reshape(3)
+            self.image_origin = np.asarray(self.image_origin, dtype=np.float32).reshape(2)
+        except (TypeError, ValueError) as exc:
+            raise _invalid(f"arrays of the wrong shape or type: {exc}") from None
         self.pixel_mm = float(np.float32(self.pixel_mm))
         self.plane_z = float(np.float32(self.plane_z))
         self.feature_points = {str(k): int(v) for k, v in self.feature_points.items()}
         if self.triangles.size and (self.triangles.min() < 0 or self.triangles.max() >= n):
-            raise ValueError(f"triangle indices must lie in 0..{n - 1}")
+            raise _invalid(f"triangle indices must lie in 0..{n - 1}")
         if self.regions.size and self.regions.max() >= len(REGIONS):
-            raise ValueError(f"region indices must lie in 0..{len(REGIONS) - 1}")
+            raise _invalid(f"region indices must lie in 0..{len(REGIONS) - 1}")
         for label, v in self.feature_points.items():
             if label not in LABELS or not 0 <= v < n:
-                raise ValueError(f"feature point {label!r} → vertex {v} is not valid")
+                raise _invalid(f"feature point {label!r} → vertex {v} is not valid")
         if self.texture is not None:
             self.texture = np.ascontiguousarray(self.texture, dtype=np.uint8)
             if self.texture.ndim != 3 or self.texture.shape[2] != 3:
-                raise ValueError(f"texture must be (H, W, 3), got {self.texture.shape}")
+                raise _invalid(f"texture must be (H, W, 3), got {self.texture.shape}")
             if self.alpha is None:
                 self.alpha = np.full(self.texture.shape[:2], 255, np.uint8)
         if self.alpha is not None:
             self.alpha = np.ascontiguousarray(self.alpha, dtype=np.uint8)
             if self.texture is None or self.alpha.shape != self.texture.shape[:2]:
-                raise ValueError("alpha must have the texture's (H, W)")
+                raise _invalid("alpha must have the texture's (H, W)")
 
     # -- derived data -------------------------------------------------------------------
     def feature_point_positions(self) -> FeaturePoints:
@@ -130,7 +156,7 @@ class HeadModel:
         """(V,2) texture coordinates of the orthographic front projection onto the photo
         (on the blob's 16-bit uv grid)."""
         if self.texture is None:
-            raise ValueError("a head without texture has no photo to project onto")
+            raise _invalid("a head without texture has no photo to project onto")
         h, w = self.texture.shape[:2]
         q = _projection_q(self.vertices if vertices is None else vertices, self.pixel_mm,
                           self.image_origin, w, h)
@@ -140,7 +166,7 @@ class HeadModel:
         """(4,3) corners of the image plane in mm: top-left, top-right, bottom-right,
         bottom-left of the photo."""
         if self.texture is None:
-            raise ValueError("a head without texture has no image plane")
+            raise _invalid("a head without texture has no image plane")
         h, w = self.texture.shape[:2]
         xy = self.photo_to_model(np.array([[0, 0], [w, 0], [w, h], [0, h]], float))
         return np.column_stack([xy, np.full(4, self.plane_z)]).astype(np.float32)
@@ -149,7 +175,7 @@ class HeadModel:
     def texture_jpeg(self, quality: int = 90) -> bytes:
         """The texture as a baseline JPEG (what a container carries)."""
         if self.texture is None:
-            raise ValueError("this head has no texture")
+            raise _invalid("this head has no texture")
         buf = io.BytesIO()
         Image.fromarray(self.texture).save(buf, format="JPEG", quality=int(quality),
                                            optimize=True)
@@ -158,7 +184,7 @@ class HeadModel:
     def alpha_bytes(self) -> bytes:
         """The alpha table as PNG bytes (8-bit greyscale, lossless)."""
         if self.alpha is None:
-            raise ValueError("this head has no alpha table")
+            raise _invalid("this head has no alpha table")
         buf = io.BytesIO()
         Image.fromarray(self.alpha, mode="L").save(buf, format="PNG", optimize=True)
         return buf.getvalue()
@@ -166,20 +192,12 @@ class HeadModel:
     @staticmethod
     def texture_from_jpeg(data: bytes) -> np.ndarray:
         """Decode a texture JPEG into (H,W,3) uint8."""
-        try:
-            return np.asarray(Image.open(io.BytesIO(data)).convert("RGB"))
-        except Exception as exc:
-            raise HeadModelError(f"texture is not a decodable image: {exc}",
-                                 path="<texture>") from None
+        return _decode_image(data, "RGB", "texture")
 
     @staticmethod
     def alpha_from_bytes(data: bytes) -> np.ndarray:
         """Decode :meth:`alpha_bytes` output into (H,W) uint8."""
-        try:
-            return np.asarray(Image.open(io.BytesIO(data)).convert("L"))
-        except Exception as exc:
-            raise HeadModelError(f"alpha table is not a decodable image: {exc}",
-                                 path="<alpha>") from None
+        return _decode_image(data, "L", "alpha table")
 
     # -- compact serialisation ------------------------------------------------------------
     def to_bytes(self) -> bytes:
@@ -264,7 +282,7 @@ class _Reader:
 def _quantise_vertices(v: np.ndarray) -> np.ndarray:
     q = np.rint(v.astype(np.float64) / VERTEX_STEP)
     if np.abs(q).max(initial=0) > 2**31 - 1:
-        raise ValueError("vertex coordinates too large to serialise")
+        raise _invalid("vertex coordinates too large to serialise")
     return q.astype(np.int64)
 
 
@@ -285,7 +303,7 @@ def _projection_q(vertices: np.ndarray, pixel_mm: float, origin: np.ndarray, w: 
 def _encode(head: HeadModel) -> bytes:
     n, t = len(head.vertices), len(head.triangles)
     if n > MAX_VERTICES or t > MAX_TRIANGLES:
-        raise ValueError(f"head too large to serialise ({n} vertices, {t} triangles)")
+        raise _invalid(f"head too large to serialise ({n} vertices, {t} triangles)")
     qv = _quantise_vertices(head.vertices)
     qv_delta = np.diff(qv, axis=0, prepend=np.zeros((1, 3), np.int64))
     quv = _quantise_uv(head.uv)

@@ -5,6 +5,7 @@
 the same input gives the same bits on every machine (see :mod:`mpeg4fa.render.rasterizer`).
 """
 
+from mpeg4fa.errors import RenderError
 from mpeg4fa.render.camera import Camera
 from mpeg4fa.render.composite import (
     DEFAULT_BACKGROUND,
@@ -12,7 +13,7 @@ from mpeg4fa.render.composite import (
     load_background,
     make_background,
 )
-from mpeg4fa.render.mesh import RenderError, TexturedMesh
+from mpeg4fa.render.mesh import TexturedMesh
 from mpeg4fa.render.rasterizer import RenderCache, render
 
 __all__ = ["Camera", "DEFAULT_BACKGROUND", "RenderCache", "RenderError", "TexturedMesh",

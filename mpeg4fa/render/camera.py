@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mpeg4fa.render.mesh import RenderError
+from mpeg4fa.errors import RenderError
 
 Vec3 = tuple[float, float, float]
 

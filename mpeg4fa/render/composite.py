@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageColor, UnidentifiedImageError
 
-from mpeg4fa.render.mesh import RenderError
+from mpeg4fa.errors import RenderError
 
 #: What :func:`make_background` accepts: ``None``, an RGB triple, a colour string, an image.
 Background = None | tuple[int, int, int] | str | np.ndarray

@@ -6,11 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mpeg4fa.errors import Mpeg4faError
-
-
-class RenderError(Mpeg4faError, ValueError):
-    """Bad input to the renderer: malformed mesh, camera, size or background."""
+from mpeg4fa.errors import RenderError
 
 
 @dataclass

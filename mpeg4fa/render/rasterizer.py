@@ -23,9 +23,10 @@ from collections.abc import Sequence
 import numba
 import numpy as np
 
+from mpeg4fa.errors import RenderError
 from mpeg4fa.render.camera import Camera
 from mpeg4fa.render.composite import Background, make_background
-from mpeg4fa.render.mesh import RenderError, TexturedMesh
+from mpeg4fa.render.mesh import TexturedMesh
 
 #: Sub-pixel precision of the fixed-point screen grid (bits): positions are multiples of 1/256 px.
 SUBPIXEL_BITS = 8

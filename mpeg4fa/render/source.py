@@ -58,7 +58,7 @@ def open_source(path: str | Path) -> RenderSource:
     except FileFormatError:
         raise FileFormatError("not a FAP stream, VRT stream or ASF file",
                               path=str(path), offset=0) from None
-    seq = read_fap(path) if kind == "fap" else decode_any(data)
+    seq = read_fap(path) if kind == "fap" else decode_any(data, name=str(path))
     return RenderSource(seq, kind)
 
 
@@ -71,7 +71,7 @@ def _from_talk(talk, kind: str, path: Path) -> RenderSource:
     seq = fap_sequence(talk.faps)
     head = background = speech = None
     if talk.head is not None and talk.head.model:
-        head = head_from_assets(talk.head)
+        head = head_from_assets(talk.head, str(path))
         if talk.head.background:
             background = HeadModel.texture_from_jpeg(talk.head.background)
     if talk.speech is not None and talk.speech.frames:

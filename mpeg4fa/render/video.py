@@ -10,7 +10,7 @@ import av
 import numpy as np
 from PIL import Image
 
-from mpeg4fa.render.mesh import RenderError
+from mpeg4fa.errors import RenderError
 
 #: Constant rate factor of the H.264 encoder (our choice: visually lossless for faces).
 H264_CRF = 18

@@ -7,11 +7,7 @@ from pathlib import Path
 import av
 import numpy as np
 
-from mpeg4fa.errors import FileFormatError
-
-
-class AudioError(FileFormatError):
-    """An audio file could not be opened or holds no audio stream."""
+from mpeg4fa.errors import AudioError
 
 
 def load_audio(path: str | Path, sample_rate: int = 16000, mono: bool = True) -> np.ndarray:

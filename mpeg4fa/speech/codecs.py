@@ -25,7 +25,7 @@ import av
 import numpy as np
 from scipy.signal import resample_poly
 
-from mpeg4fa.errors import Mpeg4faError
+from mpeg4fa.errors import SpeechCodecError
 from mpeg4fa.speech.audio import load_audio
 from mpeg4fa.speech.silence import detect_voice, frame_levels
 
@@ -48,10 +48,6 @@ OPUS_DEFAULT_FRAME_MS = 40
 #: A new SID frame is sent when the comfort-noise gain index moves this far from the last
 #: one sent (our choice: Annex A's SID update rule is not available).
 SID_GAIN_STEP = 3
-
-
-class SpeechCodecError(Mpeg4faError, ValueError):
-    """Speech could not be encoded or decoded (unknown codec, bad frame, bad parameters)."""
 
 
 @dataclass(frozen=True)

@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 from pocketsphinx import Config, Decoder, get_model_path
 
-from mpeg4fa.errors import Mpeg4faError
+from mpeg4fa.errors import PhoneRecognitionError
 
 SAMPLE_RATE = 16000
 FRAME_S = 0.01
@@ -54,10 +54,6 @@ MAX_FREE_DECODERS = 4
 
 _WIDE_BEAMS = {"beam": 1e-100, "pbeam": 1e-100, "wbeam": 1e-80, "lpbeam": 1e-80,
                "lponlybeam": 1e-80, "bestpath": False}
-
-
-class PhoneRecognitionError(Mpeg4faError):
-    """pocketsphinx could not be set up or gave no result."""
 
 
 @dataclass(frozen=True)

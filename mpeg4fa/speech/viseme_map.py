@@ -13,11 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from mpeg4fa.errors import Mpeg4faError
-
-
-class VisemeMapError(Mpeg4faError, KeyError):
-    """A phoneme or language without a viseme mapping."""
+from mpeg4fa.errors import VisemeMapError
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from mpeg4fa.errors import Mpeg4faError
+from mpeg4fa.errors import BrowserError
 
 CHROMIUM = "/usr/bin/chromium"
 CHROMEDRIVER = "/usr/bin/chromedriver"
@@ -25,10 +25,6 @@ CHROMIUM_FLAGS = (
     "--mute-audio", "--disable-renderer-backgrounding", "--disable-background-timer-throttling",
     "--disable-backgrounding-occluded-windows", "--disable-gpu-vsync", "--disable-frame-rate-limit",
 )
-
-
-class BrowserError(Mpeg4faError):
-    """Chromium or its driver is missing or failed to start."""
 
 
 class Browser:

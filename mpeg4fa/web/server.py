@@ -46,7 +46,7 @@ from aiohttp import web
 
 from mpeg4fa import probe as probe_mod
 from mpeg4fa.container.vrt import HeaderEvent, iter_vrt, mux_vrt, read_vrt
-from mpeg4fa.errors import Mpeg4faError
+from mpeg4fa.errors import Mpeg4faError, ServeError
 from mpeg4fa.fdp.head_model import HeadModel
 from mpeg4fa.speech.codecs import decode_speech, encode_speech
 from mpeg4fa.web.rig import animation_rig
@@ -56,10 +56,6 @@ log = logging.getLogger("mpeg4fa.web")
 STATIC_DIR = Path(__file__).resolve().parent / "static"
 TALK_SUFFIX = ".vrt"
 VRT_MEDIA_TYPE = "application/x-mpeg4fa-vrt"
-
-
-class ServeError(Mpeg4faError):
-    """The served path is unusable (missing, not a directory or .vrt file)."""
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,6 @@ from typing import BinaryIO
 from mpeg4fa.container.asf import guids
 from mpeg4fa.container.asf.objects import (
     OBJECT_HEADER_SIZE,
-    AsfError,
     AsfObject,
     ContentDescription,
     DataObjectHeader,
@@ -37,10 +36,10 @@ from mpeg4fa.container.asf.packets import DataPacket
 from mpeg4fa.container.talk import FapTrack, FapUnit, Talk
 from mpeg4fa.container.vrt.packets import FAP_FLAG_NO_START_CODE, FBA_PLANE_START_CODE
 from mpeg4fa.container.vrt.reader import parse_header_packets
+from mpeg4fa.errors import AsfError, SpeechCodecError
 from mpeg4fa.speech.codecs import (
     G723_FRAME,
     G723_UNTRANSMITTED,
-    SpeechCodecError,
     SpeechFrame,
     SpeechTrack,
     split_g723,

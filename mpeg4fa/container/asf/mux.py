@@ -20,7 +20,6 @@ from mpeg4fa.container.asf import guids
 from mpeg4fa.container.asf.objects import (
     AUDIO_SPREAD_SPAN1,
     G723_WAVEFORMAT,
-    AsfError,
     ContentDescription,
     DataObjectHeader,
     FileProperties,
@@ -43,6 +42,7 @@ from mpeg4fa.container.asf.packets import (
 from mpeg4fa.container.talk import Talk
 from mpeg4fa.container.vrt.packets import FAP_FLAG_NO_START_CODE, FBA_PLANE_START_CODE
 from mpeg4fa.container.vrt.writer import header_packets
+from mpeg4fa.errors import AsfError
 from mpeg4fa.speech.codecs import g723_slot_stream, split_g723
 
 SPEECH_STREAM = 1

@@ -12,15 +12,11 @@ from dataclasses import dataclass, field
 from typing import ClassVar
 
 from mpeg4fa.container.asf import guids
-from mpeg4fa.errors import FileFormatError
+from mpeg4fa.errors import AsfError
 
 OBJECT_HEADER_SIZE = 24
 #: FILETIME of 1970-01-01 (what FFmpeg writes without a creation time).
 FILETIME_1970 = 116444736000000000
-
-
-class AsfError(FileFormatError):
-    """An ASF file does not follow the ASF specification (names the file and byte offset)."""
 
 
 class Reader:

@@ -13,7 +13,8 @@ import struct
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 
-from mpeg4fa.container.asf.objects import AsfError, Reader
+from mpeg4fa.container.asf.objects import Reader
+from mpeg4fa.errors import AsfError
 
 EC_BYTES = b"\x82\x00\x00"
 #: Length type flags: multiple payloads, padding length WORD, no packet length/sequence.

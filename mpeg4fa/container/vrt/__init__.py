@@ -1,6 +1,5 @@
 """The VRT stream of the paper's §5 (Fig. 7), defined in ``docs/formats/vrt.md``."""
 
-from mpeg4fa.container.vrt.packets import VrtError
 from mpeg4fa.container.vrt.reader import (
     DropEvent,
     HeaderEvent,
@@ -11,6 +10,7 @@ from mpeg4fa.container.vrt.reader import (
     read_vrt,
 )
 from mpeg4fa.container.vrt.writer import mux_vrt, write_vrt
+from mpeg4fa.errors import VrtError
 
 __all__ = ["DropEvent", "HeaderEvent", "PacketEvent", "VrtError", "VrtFile", "VrtStreamReader",
            "iter_vrt", "mux_vrt", "read_vrt", "write_vrt"]

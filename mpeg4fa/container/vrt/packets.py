@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from typing import ClassVar
 
 from mpeg4fa.container.talk import FAP_CODEC_NAMES, FAP_CODECS, FapUnit
-from mpeg4fa.errors import FileFormatError
+from mpeg4fa.errors import VrtError
 from mpeg4fa.speech.codecs import SpeechFrame, g723_frame_size
 
 MAGIC = b"VRTS"
@@ -40,10 +40,6 @@ RUN_SPEECH, RUN_FAP = 0, 1
 #: stored (a reader puts it back), like start codes in length-prefixed video samples.
 FAP_FLAG_NO_START_CODE = 0x01
 FBA_PLANE_START_CODE = b"\x00\x00\x01\xbb"
-
-
-class VrtError(FileFormatError):
-    """A VRT stream does not follow docs/formats/vrt.md (names the stream and byte offset)."""
 
 
 def crc32(data: bytes) -> int:

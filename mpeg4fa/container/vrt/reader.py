@@ -31,11 +31,11 @@ from mpeg4fa.container.vrt.packets import (
     StreamInfo,
     TexturePacket,
     UnknownPacket,
-    VrtError,
     VrtPacket,
     check_crc,
     parse_packet,
 )
+from mpeg4fa.errors import VrtError
 from mpeg4fa.speech.codecs import SpeechTrack
 
 #: Default ring-buffer capacity: room for a large head model packet.

@@ -23,9 +23,9 @@ from mpeg4fa.container.vrt.packets import (
     MediaPacket,
     StreamInfo,
     TexturePacket,
-    VrtError,
     VrtPacket,
 )
+from mpeg4fa.errors import VrtError
 
 #: Media window lengths (ms): the first ones, then WINDOW_MS repeated.
 START_WINDOWS_MS = (250, 500, 1000)
