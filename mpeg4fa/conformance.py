@@ -26,12 +26,12 @@ from __future__ import annotations
 
 import hashlib
 import importlib
-import json
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import mpeg4fa
+from mpeg4fa._bytes import read_json
 from mpeg4fa.errors import FileFormatError, Mpeg4faError
 
 #: Default suite: the repository's ``conformance/`` directory.
@@ -90,14 +90,11 @@ def entry_kind(entry: dict) -> str:
 def load_manifest(root: Path) -> dict:
     path = root / "manifest.json"
     try:
-        manifest = json.loads(path.read_text())
+        manifest = read_json(path)
     except FileNotFoundError:
         raise FileFormatError("no manifest.json in the conformance directory",
                               path=str(path)) from None
-    except json.JSONDecodeError as exc:
-        raise FileFormatError(f"invalid JSON: {exc.msg}", path=str(path), line=exc.lineno,
-                              column=exc.colno) from None
-    if not isinstance(manifest.get("entries"), list):
+    if not isinstance(manifest, dict) or not isinstance(manifest.get("entries"), list):
         raise FileFormatError("manifest has no 'entries' list", path=str(path))
     return manifest
 

@@ -14,7 +14,6 @@ or the bilinear filter when the head is composited on another background.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +21,7 @@ from matplotlib.path import Path as PolyPath
 from PIL import Image
 from scipy import ndimage
 
+from mpeg4fa._bytes import read_json
 from mpeg4fa.animation.rbf import warp
 from mpeg4fa.errors import PhotoPointsError
 from mpeg4fa.fdp.generic_head import RIM_ANCHORS, generic_head
@@ -48,9 +48,10 @@ def load_photo_points(path: str | Path) -> dict:
     """Read and check a photo point file; returns the parsed dict with numpy arrays."""
     path = Path(path)
     try:
-        data = json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
-        raise PhotoPointsError(f"cannot read point file: {exc}", path=str(path)) from None
+        data = read_json(path, PhotoPointsError)
+    except OSError as exc:
+        raise PhotoPointsError(f"cannot read point file: {exc.strerror}",
+                               path=str(path)) from None
     if not isinstance(data, dict) or data.get("format") != "mpeg4fa-photo-points":
         raise PhotoPointsError("not an mpeg4fa photo point file (format field)", path=str(path))
     out = {"path": path, "image": data.get("image")}

@@ -17,7 +17,6 @@ Section 4.2), and key-frame extraction.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -226,13 +225,10 @@ class KeyFrame:
 def load_labels(path: str | Path) -> list[dict]:
     """Labelled ranges: a JSON list of ``{"start": s, "end": s, "viseme"|"expression": name
     or number}`` (seconds from the first frame)."""
+    from mpeg4fa._bytes import read_json
     from mpeg4fa.errors import MarkerSetError
 
-    try:
-        items = json.loads(Path(path).read_text(encoding="utf-8"))
-    except json.JSONDecodeError as exc:
-        raise MarkerSetError(exc.msg, path=str(path), line=exc.lineno,
-                             column=exc.colno) from exc
+    items = read_json(path, MarkerSetError)
     if not isinstance(items, list) or not all(isinstance(i, dict) for i in items):
         raise MarkerSetError("labels must be a JSON list of objects", path=str(path))
     return items

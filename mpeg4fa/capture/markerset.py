@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mpeg4fa._bytes import read_json
 from mpeg4fa.errors import MarkerSetError
 
 #: Regions of Section 4.2 (upper face; lips and chin form the lower face).
@@ -117,11 +118,7 @@ def parse_markerset(obj: dict, path: str = "<markerset>") -> MarkerSet:
 def load_markerset(path: str | Path) -> MarkerSet:
     """Read a marker-set JSON file."""
     path = str(path)
-    try:
-        obj = json.loads(Path(path).read_text(encoding="utf-8"))
-    except json.JSONDecodeError as exc:
-        raise MarkerSetError(exc.msg, path=path, line=exc.lineno, column=exc.colno) from exc
-    return parse_markerset(obj, path)
+    return parse_markerset(read_json(path, MarkerSetError), path)
 
 
 def default_markerset(name: str) -> MarkerSet:

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mpeg4fa._bytes import read_text
 from mpeg4fa.errors import EpfError, FapRangeError
 from mpeg4fa.fap.fba_encoder import FbaWriter
 from mpeg4fa.fap.fba_syntax import (
@@ -141,7 +142,7 @@ def _check_ranges(epf: EpfFile) -> None:
 
 
 def read_epf(path: str | Path) -> EpfFile:
-    return parse_epf(Path(path).read_text(), str(path))
+    return parse_epf(read_text(path, EpfError, "latin-1"), str(path))
 
 
 class _EpfEncoderState:

@@ -24,6 +24,7 @@ import numpy as np
 import trimesh
 from PIL import Image
 
+from mpeg4fa._bytes import ByteReader, leb128_array, read_json
 from mpeg4fa.errors import HeadModelError
 from mpeg4fa.fdp.points import LABELS, FeaturePoints
 
@@ -109,7 +110,7 @@ class HeadModel:
             self.static = np.ascontiguousarray(self.static, dtype=bool).reshape(n)
             self.neck_joint = np.asarray(self.neck_joint, dtype=np.float32).reshape(3)
             self.image_origin = np.asarray(self.image_origin, dtype=np.float32).reshape(2)
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, OverflowError) as exc:
             raise _invalid(f"arrays of the wrong shape or type: {exc}") from None
         self.pixel_mm = float(np.float32(self.pixel_mm))
         self.plane_z = float(np.float32(self.plane_z))
@@ -226,59 +227,6 @@ def _unzigzag(a: np.ndarray) -> np.ndarray:
     return np.where(a & 1, -(a >> 1) - 1, a >> 1)
 
 
-def _varints(values: np.ndarray) -> bytes:
-    out = bytearray()
-    for v in values.tolist():
-        while v >= 0x80:
-            out.append((v & 0x7F) | 0x80)
-            v >>= 7
-        out.append(v)
-    return bytes(out)
-
-
-class _Reader:
-    """Bounds-checked reader over the inflated payload; offsets are payload offsets."""
-
-    def __init__(self, data: bytes, path: str, base: int) -> None:
-        self.data, self.pos, self.path, self.base = data, 0, path, base
-
-    def fail(self, message: str) -> HeadModelError:
-        return HeadModelError(f"{message} (payload offset {self.pos})", path=self.path,
-                              offset=self.base)
-
-    def take(self, n: int) -> bytes:
-        if self.pos + n > len(self.data):
-            raise self.fail(f"payload ends early: need {n} bytes")
-        chunk = self.data[self.pos:self.pos + n]
-        self.pos += n
-        return chunk
-
-    def unpack(self, fmt: str) -> tuple:
-        return struct.unpack(fmt, self.take(struct.calcsize(fmt)))
-
-    def varints(self, count: int) -> np.ndarray:
-        out = np.empty(count, dtype=np.int64)
-        data, pos = self.data, self.pos
-        for i in range(count):
-            v = shift = 0
-            while True:
-                if pos >= len(data):
-                    self.pos = pos
-                    raise self.fail("payload ends inside a varint")
-                b = data[pos]
-                pos += 1
-                v |= (b & 0x7F) << shift
-                shift += 7
-                if not b & 0x80:
-                    break
-                if shift > 35:
-                    self.pos = pos
-                    raise self.fail("varint longer than 5 bytes")
-            out[i] = v
-        self.pos = pos
-        return out
-
-
 def _quantise_vertices(v: np.ndarray) -> np.ndarray:
     q = np.rint(v.astype(np.float64) / VERTEX_STEP)
     if np.abs(q).max(initial=0) > 2**31 - 1:
@@ -325,17 +273,17 @@ def _encode(head: HeadModel) -> bytes:
                            tex_w, tex_h)
     name = head.name.encode("utf-8")[:255]
     payload += struct.pack("<B", len(name)) + name
-    payload += _varints(_zigzag(qv_delta.T.reshape(-1)))
+    payload += leb128_array(_zigzag(qv_delta.T.reshape(-1)))
     if uv_mode == 0:
         uv_delta = np.diff(quv, axis=0, prepend=np.zeros((1, 2), np.int64))
-        payload += _varints(_zigzag(uv_delta.T.reshape(-1)))
-    payload += _varints(_zigzag(tri_delta))
+        payload += leb128_array(_zigzag(uv_delta.T.reshape(-1)))
+    payload += leb128_array(_zigzag(tri_delta))
     payload += head.regions.tobytes()
     payload += np.packbits(head.static, bitorder="little").tobytes()
     for label in labels:
         g, i = (int(x) for x in label.split("."))
         payload += struct.pack("<BB", g, i)
-    payload += _varints(np.array([head.feature_points[lb] for lb in labels], np.int64))
+    payload += leb128_array(np.array([head.feature_points[lb] for lb in labels], np.int64))
     body = zlib.compress(bytes(payload), 9)
     return MAGIC + struct.pack("<BBI", VERSION, 0, len(payload)) + body
 
@@ -367,7 +315,8 @@ def _decode(data: bytes, texture: np.ndarray | None, alpha: np.ndarray | None,
     if inflater.unused_data:
         raise HeadModelError("trailing bytes after the compressed payload", path=path,
                              offset=len(data) - len(inflater.unused_data))
-    r = _Reader(payload, path, 10)
+    # offsets of payload errors count from the payload's start (it is inflated data)
+    r = ByteReader(payload, 0, path, HeadModelError, where="in the inflated payload")
     n, t, n_labels, uv_mode = r.unpack("<HIBB")
     if t > MAX_TRIANGLES or n_labels > len(LABELS) or uv_mode > 1:
         raise r.fail(f"header out of range (triangles {t}, labels {n_labels}, uv mode "
@@ -376,11 +325,11 @@ def _decode(data: bytes, texture: np.ndarray | None, alpha: np.ndarray | None,
     pixel_mm, ox, oy, plane_z, tex_w, tex_h = r.unpack("<f2ffHH")
     (name_len,) = r.unpack("<B")
     name = r.take(name_len).decode("utf-8", errors="replace")
-    qv = np.cumsum(_unzigzag(r.varints(3 * n)).reshape(3, n).T, axis=0)
+    qv = np.cumsum(_unzigzag(r.leb128_array(3 * n)).reshape(3, n).T, axis=0)
     vertices = (qv * VERTEX_STEP).astype(np.float32)
     if uv_mode == 0:
-        quv = np.cumsum(_unzigzag(r.varints(2 * n)).reshape(2, n).T, axis=0)
-    tri = np.cumsum(_unzigzag(r.varints(3 * t)))
+        quv = np.cumsum(_unzigzag(r.leb128_array(2 * n)).reshape(2, n).T, axis=0)
+    tri = np.cumsum(_unzigzag(r.leb128_array(3 * t)))
     if t and (tri.min() < 0 or tri.max() >= n):
         raise r.fail(f"triangle index outside 0..{n - 1}")
     regions = np.frombuffer(r.take(n), np.uint8).copy()
@@ -395,7 +344,7 @@ def _decode(data: bytes, texture: np.ndarray | None, alpha: np.ndarray | None,
         if label not in LABELS:
             raise r.fail(f"unknown feature point {label}")
         labels.append(label)
-    fp_vertices = r.varints(n_labels)
+    fp_vertices = r.leb128_array(n_labels)
     if n_labels and fp_vertices.max() >= n:
         raise r.fail("feature point vertex index out of range")
     if r.pos != len(payload):
@@ -403,9 +352,13 @@ def _decode(data: bytes, texture: np.ndarray | None, alpha: np.ndarray | None,
     if texture is not None and texture.shape[:2] != (tex_h, tex_w):
         raise HeadModelError(f"texture is {texture.shape[1]}×{texture.shape[0]}, the head "
                              f"expects {tex_w}×{tex_h}", path=path)
-    head = HeadModel(vertices, tri.reshape(t, 3), np.zeros((n, 2), np.float32), regions,
-                     dict(zip(labels, fp_vertices.tolist(), strict=True)), static, neck,
-                     texture, alpha, pixel_mm, np.array([ox, oy], np.float32), plane_z, name)
+    try:
+        head = HeadModel(vertices, tri.reshape(t, 3), np.zeros((n, 2), np.float32), regions,
+                         dict(zip(labels, fp_vertices.tolist(), strict=True)), static, neck,
+                         texture, alpha, pixel_mm, np.array([ox, oy], np.float32), plane_z,
+                         name)
+    except HeadModelError as exc:
+        raise exc.located(path=path) from None
     if uv_mode == 1:
         if tex_w == 0 or tex_h == 0:
             raise r.fail("uv mode 1 needs the texture size")
@@ -470,10 +423,10 @@ def load_head(path: str | Path) -> HeadModel:
     except Exception as exc:
         raise HeadModelError(f"cannot read mesh: {exc}", path=str(path)) from None
     try:
-        meta = json.loads(meta_path.read_text())
-    except (OSError, ValueError) as exc:
-        raise HeadModelError(f"cannot read labels: {exc}", path=str(meta_path)) from None
-    if meta.get("format") != "mpeg4fa-head":
+        meta = read_json(meta_path, HeadModelError)
+    except OSError as exc:
+        raise HeadModelError(f"cannot read labels: {exc.strerror}", path=str(meta_path)) from None
+    if not isinstance(meta, dict) or meta.get("format") != "mpeg4fa-head":
         raise HeadModelError("not an mpeg4fa head label file", path=str(meta_path))
     n = len(mesh.vertices)
     try:

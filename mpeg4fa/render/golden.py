@@ -16,6 +16,7 @@ import hashlib
 import json
 from pathlib import Path
 
+from mpeg4fa._bytes import read_json
 from mpeg4fa.conformance import DEFAULT_DIR, Check, load_manifest, register_checker, resolve
 from mpeg4fa.errors import FileFormatError
 from mpeg4fa.fap.codecs import decode_any
@@ -85,12 +86,9 @@ def build(root: Path = DEFAULT_DIR) -> dict:
 
 
 def load_frames(path: Path) -> dict:
-    try:
-        golden = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise FileFormatError(f"invalid JSON: {exc.msg}", path=str(path), line=exc.lineno,
-                              column=exc.colno) from None
-    if not isinstance(golden.get("streams"), list) or golden.get("size") != DEFAULT_SIZE:
+    golden = read_json(path)
+    if not isinstance(golden, dict) or not isinstance(golden.get("streams"), list) \
+            or golden.get("size") != DEFAULT_SIZE:
         raise FileFormatError(f"not a {DEFAULT_SIZE}×{DEFAULT_SIZE} golden-frame file",
                               path=str(path))
     return golden

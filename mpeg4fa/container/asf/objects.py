@@ -11,6 +11,7 @@ import struct
 from dataclasses import dataclass, field
 from typing import ClassVar
 
+from mpeg4fa._bytes import ByteReader
 from mpeg4fa.container.asf import guids
 from mpeg4fa.errors import AsfError
 
@@ -19,28 +20,14 @@ OBJECT_HEADER_SIZE = 24
 FILETIME_1970 = 116444736000000000
 
 
-class Reader:
-    """Bounds-checked little-endian reads from ``data``; errors name ``base + pos``."""
+class Reader(ByteReader):
+    """The shared bounds-checked reader, raising :class:`AsfError`; errors name
+    ``base + pos``."""
+
+    __slots__ = ()
 
     def __init__(self, data: bytes, base: int = 0, path: str | None = None) -> None:
-        self.data, self.pos, self.base, self.path = data, 0, base, path
-
-    def fail(self, message: str) -> AsfError:
-        return AsfError(message, path=self.path, offset=self.base + self.pos)
-
-    @property
-    def left(self) -> int:
-        return len(self.data) - self.pos
-
-    def take(self, n: int) -> bytes:
-        if n < 0 or n > self.left:
-            raise self.fail(f"needs {n} bytes, only {self.left} left")
-        out = self.data[self.pos:self.pos + n]
-        self.pos += n
-        return out
-
-    def unpack(self, fmt: str) -> tuple:
-        return struct.unpack("<" + fmt, self.take(struct.calcsize("<" + fmt)))
+        super().__init__(data, base, path, AsfError)
 
     def guid(self) -> bytes:
         return self.take(16)

@@ -18,6 +18,7 @@ import zlib
 from dataclasses import dataclass, field
 from typing import ClassVar
 
+from mpeg4fa._bytes import ByteReader, leb128
 from mpeg4fa.container.talk import FAP_CODEC_NAMES, FAP_CODECS, FapUnit
 from mpeg4fa.errors import VrtError
 from mpeg4fa.speech.codecs import SpeechFrame, g723_frame_size
@@ -120,40 +121,14 @@ def check_crc(packet: bytes) -> bool:
 
 # -- bounded reads ------------------------------------------------------------------------
 
-class _Cursor:
-    """Bounds-checked reads from a payload; errors name the stream offset."""
+class _Cursor(ByteReader):
+    """The shared bounds-checked reader over one packet payload, raising :class:`VrtError`
+    at the stream offset."""
+
+    __slots__ = ()
 
     def __init__(self, data: bytes, offset: int, path: str | None) -> None:
-        self.data, self.pos, self.base, self.path = data, 0, offset, path
-
-    def fail(self, message: str) -> VrtError:
-        return VrtError(message, path=self.path, offset=self.base + self.pos)
-
-    def take(self, n: int) -> bytes:
-        if n < 0 or self.pos + n > len(self.data):
-            raise self.fail(f"needs {n} bytes, {len(self.data) - self.pos} left in packet")
-        out = self.data[self.pos:self.pos + n]
-        self.pos += n
-        return out
-
-    def unpack(self, fmt: str) -> tuple:
-        return struct.unpack(fmt, self.take(struct.calcsize(fmt)))
-
-    def peek_byte(self) -> int:
-        if not self.left:
-            raise self.fail("packet ends inside a run")
-        return self.data[self.pos]
-
-    def leb128(self) -> int:
-        value = shift = 0
-        while True:
-            (byte,) = self.take(1)
-            value |= (byte & 0x7F) << shift
-            if byte < 0x80:
-                return value
-            shift += 7
-            if shift > 28:
-                raise self.fail("LEB128 number longer than 5 bytes")
+        super().__init__(data, offset, path, VrtError)
 
     def string(self) -> str:
         (n,) = self.unpack("<H")
@@ -161,23 +136,6 @@ class _Cursor:
             return self.take(n).decode("utf-8")
         except UnicodeDecodeError:
             raise self.fail("string is not UTF-8") from None
-
-    @property
-    def left(self) -> int:
-        return len(self.data) - self.pos
-
-
-def leb128(value: int) -> bytes:
-    """Unsigned LEB128: 7 bits per byte, least significant first, high bit = more."""
-    out = bytearray()
-    while True:
-        byte = value & 0x7F
-        value >>= 7
-        if value:
-            out.append(byte | 0x80)
-        else:
-            out.append(byte)
-            return bytes(out)
 
 
 # -- packet types -------------------------------------------------------------------------
