@@ -26,6 +26,8 @@ import numba
 import numpy as np
 import scipy.linalg
 
+from mpeg4fa.errors import AnimationError
+
 #: The radius of φ(r) = exp(−r / PHI_RADIUS), mm (the paper's constant).
 PHI_RADIUS = 64.0
 _B_GRID = 2.0**30
@@ -67,7 +69,7 @@ class RbfSystem:
         lu, piv = scipy.linalg.lu_factor(a, check_finite=True)
         diag = np.abs(np.diag(lu))
         if not diag.min() > 1e-10 * diag.max():
-            raise ValueError("RBF system is singular: coincident or degenerate centres")
+            raise AnimationError("RBF system is singular: coincident or degenerate centres")
         return cls(c, lu, piv)
 
     @property

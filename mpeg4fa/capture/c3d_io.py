@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mpeg4fa.errors import C3DError
+from mpeg4fa.errors import C3DError, ParameterError, UnknownNameError
 from mpeg4fa.probe import Prober
 
 #: C3D processor-type byte (byte 4 of the parameter section) → name.
@@ -58,10 +58,10 @@ class C3DData:
     def __post_init__(self) -> None:
         self.points = np.asarray(self.points, dtype=np.float64)
         if self.points.ndim != 3 or self.points.shape[2] != 3:
-            raise ValueError(f"points must be (frames, markers, 3), got {self.points.shape}")
+            raise C3DError(f"points must be (frames, markers, 3), got {self.points.shape}")
         n, m = self.points.shape[:2]
         if len(self.labels) != m:
-            raise ValueError(f"{len(self.labels)} labels for {m} markers")
+            raise C3DError(f"{len(self.labels)} labels for {m} markers")
         valid = np.isfinite(self.points).all(axis=2)
         if self.residuals is None:
             self.residuals = np.where(valid, 0.0, np.nan)
@@ -90,7 +90,7 @@ class C3DData:
         lowered = [lab.lower() for lab in self.labels]
         if label.lower() in lowered:
             return lowered.index(label.lower())
-        raise KeyError(f"no marker {label!r} (markers: {', '.join(self.labels)})")
+        raise UnknownNameError(f"no marker {label!r} (markers: {', '.join(self.labels)})")
 
     def marker(self, label: str) -> np.ndarray:
         """``(n, 3)`` trajectory of one marker."""
@@ -151,7 +151,7 @@ def _read_with_py_c3d(raw: bytes) -> C3DData:
     n = len(frames)
     if n != int(reader.last_frame) - int(reader.first_frame) + 1:
         # py-c3d stops quietly at the end of a truncated file; our reader reports it
-        raise ValueError("py-c3d read fewer frames than announced")
+        raise C3DError("py-c3d read fewer frames than announced")
     pts = np.empty((n, m, 5))
     channels, per_frame = int(reader.analog_used), int(reader.analog_per_frame)
     analog = np.zeros((n, channels, per_frame))
@@ -390,7 +390,7 @@ def write_c3d(data: C3DData, path: str | Path) -> None:
 
     n, m = data.points.shape[:2]
     if n == 0:
-        raise ValueError("cannot write a C3D file without frames")
+        raise ParameterError("cannot write a C3D file without frames")
     writer = c3d.Writer(point_rate=float(data.rate), analog_rate=0.0, point_scale=-1.0,
                         point_units=(data.units or "mm").ljust(4)[:4])
     writer.set_point_labels([lab[:32] for lab in data.labels])

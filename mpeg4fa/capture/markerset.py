@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from mpeg4fa._bytes import read_json
-from mpeg4fa.errors import MarkerSetError
+from mpeg4fa.errors import MarkerSetError, UnknownNameError
 
 #: Regions of Section 4.2 (upper face; lips and chin form the lower face).
 REGIONS = ("upper", "lips", "chin")
@@ -125,7 +125,7 @@ def default_markerset(name: str) -> MarkerSet:
     """A shipped marker set: ``paper23`` or ``facial-sing``."""
     res = resources.files("mpeg4fa") / "data" / "markersets" / f"{name}.json"
     if not res.is_file():
-        raise KeyError(f"no default marker set {name!r} (have: {', '.join(DEFAULTS)})")
+        raise UnknownNameError(f"no default marker set {name!r} (have: {', '.join(DEFAULTS)})")
     return parse_markerset(json.loads(res.read_text(encoding="utf-8")), f"{name}.json")
 
 

@@ -22,6 +22,8 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from mpeg4fa.errors import CaptureError
+
 
 @dataclass(frozen=True)
 class PivotWeights:
@@ -151,7 +153,7 @@ def estimate_pivot(q: np.ndarray, p: np.ndarray, r: np.ndarray, w: np.ndarray,
                        options={"maxiter": max_iter, "ftol": 1e-15, "gtol": 1e-12})
         return PivotResult(np.asarray(res.x), float(res.fun), int(res.nit), bool(res.success))
     if optimizer != "gd":
-        raise ValueError(f"optimizer must be 'gd' or 'scipy', not {optimizer!r}")
+        raise CaptureError(f"optimizer must be 'gd' or 'scipy', not {optimizer!r}")
     cost, g = f(c)
     step = 1.0
     for it in range(1, max_iter + 1):

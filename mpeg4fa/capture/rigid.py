@@ -14,6 +14,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from mpeg4fa.errors import CaptureError
+
 #: Frames whose configuration is flatter than this (ratio of the smallest to the largest
 #: eigenvalue of the normal matrix, or of singular values for SVD) are degenerate.
 DEGENERATE_RATIO = 1e-8
@@ -155,7 +157,7 @@ def interpolate_motion(r: np.ndarray, t: np.ndarray, ok: np.ndarray
         return r, t
     good = np.flatnonzero(ok)
     if good.size == 0:
-        raise ValueError("no frame has a usable reference configuration")
+        raise CaptureError("no frame has a usable reference configuration")
     frames = np.arange(len(ok))
     v = rotation_vectors(r[good])
     # head rotations relative to the reference pose stay well below 180°, where axis-angle

@@ -53,27 +53,18 @@ def run(args: argparse.Namespace) -> int:
         data = encode_with_epf(read_epf(args.epf), seq)
     elif args.mode == "raw":
         data = encode_raw(seq, drop_other=args.drop_other)
-    elif args.mode == "dct":
-        from mpeg4fa.fap.dct_coder import DctEncoderOptions, encode_dct_fba
-
-        dct = DctEncoderOptions(frame_rate=args.frame_rate, time_codes=args.time_codes,
-                                start_codes=not args.no_start_codes)
-        if args.quant is not None:
-            dct.quant = args.quant
-        if args.intra is not None:
-            dct.intra_period = args.intra
-        dct.__post_init__()
-        data = encode_dct_fba(seq, dct)
     else:
-        chosen = {"quant": args.quant, "intra_period": args.intra}
-        try:
-            options = FbaEncoderOptions(
-                minmax=args.minmax, frame_rate=args.frame_rate, time_codes=args.time_codes,
-                start_codes=not args.no_start_codes,
-                **{k: v for k, v in chosen.items() if v is not None})
-        except ValueError as exc:
-            raise Mpeg4faError(str(exc)) from None
-        data = encode_fba(seq, options)
+        # options the user did not give keep each mode's own defaults
+        chosen = {k: v for k, v in {"quant": args.quant, "intra_period": args.intra}.items()
+                  if v is not None}
+        common = {"frame_rate": args.frame_rate, "time_codes": args.time_codes,
+                  "start_codes": not args.no_start_codes}
+        if args.mode == "dct":
+            from mpeg4fa.fap.dct_coder import DctEncoderOptions, encode_dct_fba
+
+            data = encode_dct_fba(seq, DctEncoderOptions(**common, **chosen))
+        else:
+            data = encode_fba(seq, FbaEncoderOptions(minmax=args.minmax, **common, **chosen))
     Path(args.output).write_bytes(data)
     duration = seq.duration
     rate = 8 * len(data) / duration / 1000 if duration else 0.0

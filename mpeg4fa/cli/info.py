@@ -8,6 +8,7 @@ import json
 from rich.console import Console
 from rich.table import Table
 
+from mpeg4fa.errors import UnknownNameError
 from mpeg4fa.fap.tables import EXPRESSIONS, FAPS, VISEMES
 from mpeg4fa.fdp.points import FEATURE_POINTS
 
@@ -48,7 +49,7 @@ def table_rows(name: str) -> list[dict]:
                  f"{n}0/1024", "scale": s,
                  "faps": [f.number for f in FAPS if f.unit == n]}
                 for n, d, s in FAPU_DEFINITIONS]
-    raise KeyError(name)
+    raise UnknownNameError(name)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -3,13 +3,15 @@ packets are taken from the head, and the buffer never grows beyond its capacity.
 
 from __future__ import annotations
 
+from mpeg4fa.errors import ParameterError
+
 
 class RingBuffer:
     """At most ``capacity`` bytes; ``write`` takes what fits and says how much it took."""
 
     def __init__(self, capacity: int) -> None:
         if capacity <= 0:
-            raise ValueError("ring buffer capacity must be positive")
+            raise ParameterError("ring buffer capacity must be positive")
         self.capacity = capacity
         self._buf = bytearray(capacity)
         self._start = 0
@@ -37,7 +39,7 @@ class RingBuffer:
     def peek(self, n: int, at: int = 0) -> bytes:
         """``n`` bytes starting ``at`` bytes after the head (fewer if not buffered)."""
         if at < 0:
-            raise ValueError("peek before the head of the ring buffer")
+            raise ParameterError("peek before the head of the ring buffer")
         n = max(0, min(n, self._size - at))
         begin = (self._start + at) % self.capacity
         first = min(n, self.capacity - begin)

@@ -21,6 +21,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from mpeg4fa.errors import ParameterError
+
 TOP = 65535
 Q1 = 16384
 Q2 = 32768
@@ -61,7 +63,7 @@ class ModelSet:
     def __init__(self, sizes: np.ndarray) -> None:
         self.nsym = np.asarray(sizes, dtype=np.int64).copy()
         if np.any(self.nsym < 0):
-            raise ValueError("model sizes must be >= 0")
+            raise ParameterError("model sizes must be >= 0")
         self.off = np.zeros(self.nsym.shape[0], dtype=np.int64)
         if self.nsym.shape[0] > 1:
             np.cumsum(self.nsym[:-1] + 1, out=self.off[1:])

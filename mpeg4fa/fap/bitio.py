@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mpeg4fa.errors import BitReadError
+from mpeg4fa.errors import BitReadError, ParameterError
 
 #: After this many entropy-coded zeros a stuffing ``1`` follows (§3.7).
 ZERO_RUN_LIMIT = 22
@@ -45,7 +45,7 @@ class BitWriter:
         if nbits <= 0:
             return
         if value < 0 or value >> nbits:
-            raise ValueError(f"value {value} does not fit in {nbits} bits")
+            raise ParameterError(f"value {value} does not fit in {nbits} bits")
         self.reserve(nbits)
         shifts = np.arange(nbits - 1, -1, -1, dtype=np.int64)
         self.bits[self.pos:self.pos + nbits] = (value >> shifts) & 1

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mpeg4fa.errors import FbaStreamError
+from mpeg4fa.errors import FbaStreamError, ParameterError
 from mpeg4fa.fap.bitio import BitReader, BitWriter
 from mpeg4fa.fap.dct_codec import SegmentBits, ac_bits, read_segment, write_segment
 from mpeg4fa.fap.dct_model import (
@@ -168,7 +168,7 @@ class DctEncoder:
     def _emit(self, w: BitWriter, frame: int) -> FaceFrame:
         seg = self.queue.pop(frame, None)
         if seg is None:
-            raise ValueError(f"no DCT segment planned to start at frame {frame}")
+            raise ParameterError(f"no DCT segment planned to start at frame {frame}")
         self.segment_bits.append((frame, write_segment(w, seg, self.context)))
         decoded = decode_values(seg, self.context)
         self.context = SegmentContext.after(seg, self.context)
@@ -178,7 +178,7 @@ class DctEncoder:
     def encode_intra(self, w: BitWriter, header: IntraHeader, target: FaceFrame, frame: int,
                      *, segments: list[DctSegment]) -> FaceFrame:
         if not segments or not segments[0].intra or segments[0].start != frame:
-            raise ValueError(f"the segments of an intra period must start with an intra "
+            raise ParameterError(f"the segments of an intra period must start with an intra "
                              f"segment at frame {frame}")
         self.context = None
         self.queue = {seg.start: seg for seg in segments}

@@ -14,6 +14,8 @@ from __future__ import annotations
 from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass, field
 
+from mpeg4fa.errors import ParameterError
+
 
 def limited_lengths(weights: Sequence[float], max_length: int) -> list[int]:
     """Optimal prefix-code lengths for ``weights`` (all > 0) with no length above
@@ -24,7 +26,7 @@ def limited_lengths(weights: Sequence[float], max_length: int) -> list[int]:
     if n == 1:
         return [1]
     if (1 << max_length) < n:
-        raise ValueError(f"{n} symbols do not fit in codes of at most {max_length} bits")
+        raise ParameterError(f"{n} symbols do not fit in codes of at most {max_length} bits")
     leaves = sorted((w, (i,)) for i, w in enumerate(weights))
     packages: list[tuple[float, tuple[int, ...]]] = list(leaves)
     for _ in range(max_length - 1):
@@ -50,12 +52,12 @@ class HuffmanCode:
 
     def __post_init__(self) -> None:
         if len(self.symbols) != len(self.lengths):
-            raise ValueError(f"{self.name}: {len(self.symbols)} symbols, "
+            raise ParameterError(f"{self.name}: {len(self.symbols)} symbols, "
                              f"{len(self.lengths)} lengths")
         if any(n < 1 for n in self.lengths):
-            raise ValueError(f"{self.name}: every code length must be at least 1")
+            raise ParameterError(f"{self.name}: every code length must be at least 1")
         if sum(2.0 ** -n for n in self.lengths) > 1.0:
-            raise ValueError(f"{self.name}: lengths violate the Kraft inequality")
+            raise ParameterError(f"{self.name}: lengths violate the Kraft inequality")
         order = sorted(range(len(self.symbols)), key=lambda i: (self.lengths[i], i))
         codes: dict = {}
         ordered = tuple(self.symbols[i] for i in order)

@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from mpeg4fa.errors import ParameterError
+
 #: Frames per DCT segment (facts §5, ``SEG_LENGTH``).
 SEGMENT_LENGTH = 16
 #: Fractional bits of :data:`INT_BASIS`.
@@ -48,7 +50,7 @@ def pad_segment(values: np.ndarray) -> np.ndarray:
     values = np.asarray(values, dtype=np.float64)
     length = values.shape[-1]
     if not 1 <= length <= SEGMENT_LENGTH:
-        raise ValueError(f"segment length {length} outside 1..{SEGMENT_LENGTH}")
+        raise ParameterError(f"segment length {length} outside 1..{SEGMENT_LENGTH}")
     if length == SEGMENT_LENGTH:
         return values
     tail = np.repeat(values[..., -1:], SEGMENT_LENGTH - length, axis=-1)

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mpeg4fa.errors import BitReadError, FbaStreamError, FbaTruncatedError
+from mpeg4fa.errors import BitReadError, FbaStreamError, FbaTruncatedError, ParameterError
 from mpeg4fa.fap.bitio import BitReader
 from mpeg4fa.fap.fba_syntax import (
     DEFAULT_FRAME_RATE,
@@ -234,7 +234,7 @@ def decode_fba(data: bytes, errors: str = "strict") -> FbaDecodeResult:
     an intra frame and records a :class:`LostRegion`.
     """
     if errors not in ERROR_MODES:
-        raise ValueError(f"errors must be one of {ERROR_MODES}")
+        raise ParameterError(f"errors must be one of {ERROR_MODES}")
     r = BitReader(data)
     if r.nbits < 32 or r.peek(32) not in OBJECT_START_CODES:
         raise FbaStreamError("not an FBA stream: no fba_object_start_code", bit_offset=0)

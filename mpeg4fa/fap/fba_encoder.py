@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mpeg4fa.errors import FapRangeError
+from mpeg4fa.errors import FapRangeError, ParameterError
 from mpeg4fa.fap.arithmetic import LOOKAHEAD_BITS, ZERO_RUN_LIMIT
 from mpeg4fa.fap.bitio import BitWriter
 from mpeg4fa.fap.fba_syntax import (
@@ -75,13 +75,13 @@ class FbaEncoderOptions:
 
     def __post_init__(self) -> None:
         if not 0 <= self.quant <= 31:
-            raise ValueError(f"fap_quant {self.quant} outside 0..31")
+            raise ParameterError(f"fap_quant {self.quant} outside 0..31")
         if self.intra_period < 0:
-            raise ValueError("intra_period must be >= 0")
+            raise ParameterError("intra_period must be >= 0")
         if self.minmax not in MINMAX_MODES:
-            raise ValueError(f"minmax must be one of {MINMAX_MODES}")
+            raise ParameterError(f"minmax must be one of {MINMAX_MODES}")
         if self.explicit_mask_type not in (1, 2):
-            raise ValueError("explicit_mask_type must be 1 or 2")
+            raise ParameterError("explicit_mask_type must be 1 or 2")
 
 
 def frame_rate_fields(rate: float) -> tuple[int, int, int]:

@@ -23,7 +23,7 @@ from typing import Protocol
 
 import numpy as np
 
-from mpeg4fa.errors import FbaStreamError
+from mpeg4fa.errors import FbaStreamError, ParameterError
 from mpeg4fa.fap.bitio import BitReader, BitWriter
 from mpeg4fa.fap.tables import GROUP_BOUNDS, I_DEFAULT_MAX, NUM_FAPS, NUM_GROUPS, P_DEFAULT_MAX
 
@@ -258,7 +258,7 @@ def write_minmax(w: BitWriter, flags: tuple[bool, bool, bool, bool], codes: np.n
             continue
         values = np.asarray(codes[t], dtype=np.int64)[low]
         if np.any((values < 0) | (values > MAX_RANGE_CODE)):
-            raise ValueError(f"{MINMAX_TABLES[t]} codes must be 0..{MAX_RANGE_CODE}")
+            raise ParameterError(f"{MINMAX_TABLES[t]} codes must be 0..{MAX_RANGE_CODE}")
         bits = np.zeros(length, dtype=np.uint8)
         bits[markers] = 1
         bits[starts[:, None] + np.arange(5)] = (values[:, None] // _WEIGHTS) & 1

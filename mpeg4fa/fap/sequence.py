@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mpeg4fa.errors import FapRangeError
+from mpeg4fa.errors import FapRangeError, ParameterError, UnknownNameError
 from mpeg4fa.fap.tables import (
     MAX_BLEND,
     MAX_INTENSITY,
@@ -91,7 +91,7 @@ class FapFrame:
         self.values = np.asarray(self.values)
         self.mask = np.asarray(self.mask, dtype=bool)
         if self.values.shape != (NUM_FAPS,) or self.mask.shape != (NUM_FAPS,):
-            raise ValueError("FapFrame needs 68 values and a 68-entry mask")
+            raise ParameterError("FapFrame needs 68 values and a 68-entry mask")
         if self.mask[0] and self.viseme is None:
             self.viseme = VisemeParams()
         if self.mask[1] and self.expression is None:
@@ -107,7 +107,7 @@ class FapFrame:
         mask = np.zeros(NUM_FAPS, dtype=bool)
         for number, value in faps.items():
             if not 3 <= number <= NUM_FAPS:
-                raise KeyError(f"low-level FAP number {number} outside 3..68")
+                raise UnknownNameError(f"low-level FAP number {number} outside 3..68")
             values[number - 1] = value
             mask[number - 1] = True
         mask[0] = viseme is not None
@@ -140,7 +140,7 @@ class FapSequence:
         self.viseme = np.asarray(self.viseme, dtype=np.int32).reshape(n, 4)
         self.expression = np.asarray(self.expression, dtype=np.int32).reshape(n, 6)
         if self.values.shape != (n, NUM_FAPS):
-            raise ValueError(f"values must be (n, {NUM_FAPS}), got {self.values.shape}")
+            raise ParameterError(f"values must be (n, {NUM_FAPS}), got {self.values.shape}")
         if self.frame_numbers is None:
             self.frame_numbers = np.arange(n, dtype=np.int64)
         else:

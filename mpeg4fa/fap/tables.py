@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mpeg4fa.errors import UnknownNameError
+
 NUM_FAPS = 68
 #: 0-based boundaries of the 10 FAP groups (§3.1 ``mask_index``): group g holds FAP indices
 #: GROUP_BOUNDS[g-1] .. GROUP_BOUNDS[g]-1.
@@ -183,9 +185,9 @@ def fap_info(key: int | str) -> FapInfo:
             try:
                 return _BY_NAME[key]
             except KeyError:
-                raise KeyError(f"unknown FAP name {key!r}") from None
+                raise UnknownNameError(f"unknown FAP name {key!r}") from None
     if not 1 <= key <= NUM_FAPS:
-        raise KeyError(f"FAP number {key} outside 1..{NUM_FAPS}")
+        raise UnknownNameError(f"FAP number {key} outside 1..{NUM_FAPS}")
     return FAPS[key - 1]
 
 
@@ -197,7 +199,7 @@ def fap_group(number: int) -> int:
 def group_faps(group: int) -> range:
     """The FAP numbers of group ``group`` (1..10)."""
     if not 1 <= group <= NUM_GROUPS:
-        raise KeyError(f"FAP group {group} outside 1..{NUM_GROUPS}")
+        raise UnknownNameError(f"FAP group {group} outside 1..{NUM_GROUPS}")
     return range(GROUP_BOUNDS[group - 1] + 1, GROUP_BOUNDS[group] + 1)
 
 
@@ -265,12 +267,12 @@ def viseme_number(key: int | str) -> int:
     if isinstance(key, int) or (isinstance(key, str) and key.isdigit()):
         n = int(key)
         if not 0 <= n < NUM_VISEMES:
-            raise KeyError(f"viseme {n} outside 0..{NUM_VISEMES - 1}")
+            raise UnknownNameError(f"viseme {n} outside 0..{NUM_VISEMES - 1}")
         return n
     for v in VISEMES:
         if v.name.lower() == key.lower():
             return v.number
-    raise KeyError(f"unknown viseme {key!r}")
+    raise UnknownNameError(f"unknown viseme {key!r}")
 
 
 def expression_number(key: int | str) -> int:
@@ -278,11 +280,11 @@ def expression_number(key: int | str) -> int:
     if isinstance(key, int) or (isinstance(key, str) and key.isdigit()):
         n = int(key)
         if not 0 <= n < NUM_EXPRESSIONS:
-            raise KeyError(f"expression {n} outside 0..{NUM_EXPRESSIONS - 1}")
+            raise UnknownNameError(f"expression {n} outside 0..{NUM_EXPRESSIONS - 1}")
         return n
     aliases = {"sad": "sadness", "happy": "joy", "surprised": "surprise", "angry": "anger"}
     name = aliases.get(key.lower(), key.lower())
     for e in EXPRESSIONS:
         if e.name == name:
             return e.number
-    raise KeyError(f"unknown expression {key!r}")
+    raise UnknownNameError(f"unknown expression {key!r}")

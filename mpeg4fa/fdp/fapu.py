@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mpeg4fa.errors import ParameterError, UnknownNameError
 from mpeg4fa.fap.tables import FAPS, NUM_FAPS
 from mpeg4fa.fdp.points import FeaturePoints
 
@@ -42,7 +43,7 @@ class Fapu:
         need = ("3.1", "3.3", "3.5", "3.6", "9.15", "2.2", "8.3", "8.4")
         missing = [p for p in need if p not in fp]
         if missing:
-            raise ValueError(f"FAPU need feature points {', '.join(missing)}")
+            raise ParameterError(f"FAPU need feature points {', '.join(missing)}")
         d = {
             "irisd0": fp["3.1"][1] - fp["3.3"][1],
             "es0": fp["3.5"][0] - fp["3.6"][0],
@@ -52,7 +53,7 @@ class Fapu:
         }
         bad = [k for k, v in d.items() if not v > 0]
         if bad:
-            raise ValueError(f"non-positive neutral-face distance(s) {', '.join(bad)}: "
+            raise ParameterError(f"non-positive neutral-face distance(s) {', '.join(bad)}: "
                              "check the axes (+x = face's left, +y = up) and the points")
         return cls(**{k: float(v) for k, v in d.items()})
 
@@ -64,7 +65,7 @@ class Fapu:
         try:
             return getattr(self, name.lower() + "0") / FAPU_DIVISOR
         except AttributeError:
-            raise KeyError(f"unknown FAPU {name!r}") from None
+            raise UnknownNameError(f"unknown FAPU {name!r}") from None
 
     def as_dict(self) -> dict[str, float]:
         """Distances and unit sizes, JSON-ready."""
@@ -97,5 +98,5 @@ class Fapu:
         projection on the FAP's axis, divided by the unit size."""
         info = FAPS[fap - 1]
         if info.axis is None:
-            raise ValueError(f"FAP {fap} ({info.name}) is not a translation")
+            raise ParameterError(f"FAP {fap} ({info.name}) is not a translation")
         return float(np.dot(np.asarray(info.axis), displacement) / self.unit(info.unit))

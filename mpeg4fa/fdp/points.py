@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mpeg4fa.errors import ParameterError, UnknownNameError
+
 #: Number of points per group, groups 2..11 (§8).
 GROUP_SIZES: dict[int, int] = {2: 14, 3: 14, 4: 6, 5: 4, 6: 4, 7: 1, 8: 10, 9: 15, 10: 10, 11: 6}
 
@@ -113,7 +115,7 @@ def point_index(label: str) -> int:
     try:
         return _INDEX[label]
     except KeyError:
-        raise KeyError(f"unknown feature point {label!r}") from None
+        raise UnknownNameError(f"unknown feature point {label!r}") from None
 
 
 def feature_point(label: str) -> FeaturePointInfo:
@@ -132,7 +134,7 @@ class FeaturePoints:
         self.positions = (np.zeros((NUM_FEATURE_POINTS, 3)) if positions is None
                           else np.array(positions, dtype=np.float64).reshape(-1, 3))
         if self.positions.shape != (NUM_FEATURE_POINTS, 3):
-            raise ValueError(f"positions must be ({NUM_FEATURE_POINTS}, 3)")
+            raise ParameterError(f"positions must be ({NUM_FEATURE_POINTS}, 3)")
         self.defined = (np.zeros(NUM_FEATURE_POINTS, dtype=bool) if defined is None
                         else np.asarray(defined, dtype=bool).copy())
 
@@ -147,7 +149,7 @@ class FeaturePoints:
     def __setitem__(self, label: str, xyz: Iterable[float]) -> None:
         v = np.asarray(list(xyz), dtype=np.float64)
         if v.shape not in ((2,), (3,)):
-            raise ValueError(f"feature point {label}: need 2 or 3 coordinates")
+            raise ParameterError(f"feature point {label}: need 2 or 3 coordinates")
         i = point_index(label)
         self.positions[i] = 0.0
         self.positions[i, :v.size] = v
@@ -156,7 +158,7 @@ class FeaturePoints:
     def __getitem__(self, label: str) -> np.ndarray:
         i = point_index(label)
         if not self.defined[i]:
-            raise KeyError(f"feature point {label} has no position")
+            raise UnknownNameError(f"feature point {label} has no position")
         return self.positions[i]
 
     def __contains__(self, label: object) -> bool:

@@ -19,6 +19,7 @@ from importlib import resources
 
 import numpy as np
 
+from mpeg4fa.errors import ParameterError, UnknownNameError
 from mpeg4fa.speech.coarticulation import VisemeSegment
 
 #: The fitted shift tables (``benchmarks/lipsync.py --fit`` writes it).
@@ -39,9 +40,9 @@ def timing_table(kind: str) -> np.ndarray:
     try:
         table = np.asarray(data["shift_ms"][kind], dtype=np.float64) / 1000.0
     except KeyError:
-        raise KeyError(f"no boundary-shift table {kind!r} in {TIMING_FILE}") from None
+        raise UnknownNameError(f"no boundary-shift table {kind!r} in {TIMING_FILE}") from None
     if table.shape != (15, 15):
-        raise ValueError(f"{TIMING_FILE}: table {kind!r} has shape {table.shape}, not 15 × 15")
+        raise ParameterError(f"{TIMING_FILE}: table {kind!r} has shape {table.shape}, not 15 × 15")
     table.flags.writeable = False
     return table
 

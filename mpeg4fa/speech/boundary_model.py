@@ -26,6 +26,7 @@ from io import BytesIO
 import numpy as np
 from scipy.optimize import minimize
 
+from mpeg4fa.errors import ParameterError, UnknownNameError
 from mpeg4fa.speech.boundaries import FLUX_BANDS, FLUX_HOP, band_flux, log_bands
 from mpeg4fa.speech.coarticulation import VisemeSegment
 
@@ -85,7 +86,7 @@ class BoundaryModel:
                            for k in ("mean", "scale", "w1", "b1", "w2", "b2")})
         d = model.mean.shape[0]
         if d != N_FEATURES or model.w1.shape[1] != d:
-            raise ValueError(f"boundary model has {d} features, this version uses {N_FEATURES}")
+            raise ParameterError(f"boundary model has {d} features, this version uses {N_FEATURES}")
         return model
 
 
@@ -96,7 +97,7 @@ def boundary_model(kind: str) -> BoundaryModel:
     try:
         data = resources.files("mpeg4fa").joinpath(path).read_bytes()
     except FileNotFoundError:
-        raise KeyError(f"no boundary model {kind!r} ({path})") from None
+        raise UnknownNameError(f"no boundary model {kind!r} ({path})") from None
     return BoundaryModel.from_bytes(data)
 
 
@@ -177,7 +178,7 @@ def fit_boundary_model(features: np.ndarray, targets: np.ndarray, *, hidden: int
     x = np.asarray(features, dtype=np.float64)
     y = np.asarray(targets, dtype=np.float64) / _OUTPUT_UNIT
     if x.ndim != 2 or x.shape[1] != N_FEATURES or len(x) != len(y) or len(y) < 2:
-        raise ValueError(f"need (n, {N_FEATURES}) features and n ≥ 2 targets, "
+        raise ParameterError(f"need (n, {N_FEATURES}) features and n ≥ 2 targets, "
                          f"got {x.shape} and {y.shape}")
     mean = x.mean(axis=0)
     scale = x.std(axis=0)

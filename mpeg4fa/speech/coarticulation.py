@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mpeg4fa.animation.keyframes import VISEME_KEYFRAMES
+from mpeg4fa.errors import ParameterError
 from mpeg4fa.fap.tables import MAX_BLEND, MAX_INTENSITY, NUM_FAPS, expression_number
 from mpeg4fa.speech.phonemes import PhoneSegment
 from mpeg4fa.speech.viseme_map import VisemeTable, viseme_table
@@ -79,11 +80,12 @@ class EmotionSpan:
                 start = float(a) if a else None
                 end = float(b) if b else None
         except (KeyError, ValueError) as exc:
-            raise ValueError(f"bad emotion {spec!r} (NAME[:0..63][@START-END]): {exc}") from None
+            raise ParameterError(f"bad emotion {spec!r} (NAME[:0..63][@START-END]): "
+                                 f"{exc}") from None
         if not 0 <= intensity <= MAX_INTENSITY:
-            raise ValueError(f"bad emotion {spec!r}: intensity {intensity} outside 0..63")
+            raise ParameterError(f"bad emotion {spec!r}: intensity {intensity} outside 0..63")
         if start is not None and end is not None and end <= start:
-            raise ValueError(f"bad emotion {spec!r}: end before start")
+            raise ParameterError(f"bad emotion {spec!r}: end before start")
         return cls(expression, intensity, start, end)
 
 

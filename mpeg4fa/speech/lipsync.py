@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mpeg4fa.errors import ParameterError
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.speech.audio import load_audio
 from mpeg4fa.speech.boundaries import shift_boundaries, timing_table
@@ -50,7 +51,7 @@ def as_samples(audio: str | Path | np.ndarray) -> np.ndarray:
         return load_audio(audio, SAMPLE_RATE)
     x = np.asarray(audio, dtype=np.float32)
     if x.ndim != 1:
-        raise ValueError(f"audio samples must be mono (1-D), got shape {x.shape}")
+        raise ParameterError(f"audio samples must be mono (1-D), got shape {x.shape}")
     return x
 
 
@@ -67,7 +68,7 @@ def visemes_to_sequence(segs: Sequence[VisemeSegment], samples: np.ndarray, *,
                         n_frames: int | None = None) -> FapSequence:
     """The FAP sequence of viseme segments, with the jaw following ``samples``' envelope."""
     if not fps > 0:
-        raise ValueError(f"frame rate {fps} must be positive")
+        raise ParameterError(f"frame rate {fps} must be positive")
     if n_frames is None:
         n_frames = math.ceil(len(samples) / SAMPLE_RATE * fps - 1e-9)
     times = frame_times(n_frames, fps)

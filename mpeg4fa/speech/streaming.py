@@ -20,6 +20,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from mpeg4fa.errors import ParameterError
 from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, VisemeParams
 from mpeg4fa.speech.boundaries import shift_boundaries, timing_table
 from mpeg4fa.speech.boundary_model import (
@@ -80,7 +81,7 @@ class StreamingLipSync:
                  lookahead: float = LOOKAHEAD, language: str = "en",
                  recognizer: PhoneRecognizer | None = None) -> None:
         if not fps > 0:
-            raise ValueError(f"frame rate {fps} must be positive")
+            raise ParameterError(f"frame rate {fps} must be positive")
         self.fps = float(fps)
         self.lookahead = lookahead
         self.emotion = list(emotion)

@@ -46,7 +46,7 @@ from aiohttp import web
 
 from mpeg4fa import probe as probe_mod
 from mpeg4fa.container.vrt import HeaderEvent, iter_vrt, mux_vrt, read_vrt
-from mpeg4fa.errors import Mpeg4faError, ServeError
+from mpeg4fa.errors import Mpeg4faError, ParameterError, ServeError
 from mpeg4fa.fdp.head_model import HeadModel
 from mpeg4fa.speech.codecs import decode_speech, encode_speech
 from mpeg4fa.web.rig import animation_rig
@@ -115,12 +115,12 @@ def parse_range(header: str, size: int) -> ByteRange | None:
     if not start:  # suffix range: the last N bytes
         n = int(end)
         if n == 0 or size == 0:
-            raise ValueError("empty suffix range")
+            raise ParameterError("empty suffix range")
         return ByteRange(max(0, size - n), size - 1, size)
     first = int(start)
     last = int(end) if end else size - 1
     if first >= size:
-        raise ValueError(f"range starts at {first}, file has {size} bytes")
+        raise ParameterError(f"range starts at {first}, file has {size} bytes")
     if last < first:
         return None
     return ByteRange(first, min(last, size - 1), size)

@@ -35,7 +35,7 @@ from mpeg4fa.container.vrt.packets import (
     check_crc,
     parse_packet,
 )
-from mpeg4fa.errors import VrtError
+from mpeg4fa.errors import ParameterError, VrtError
 from mpeg4fa.speech.codecs import SpeechTrack
 
 #: Default ring-buffer capacity: room for a large head model packet.
@@ -89,7 +89,7 @@ class VrtStreamReader:
 
     def __init__(self, capacity: int = DEFAULT_CAPACITY, path: str | None = None) -> None:
         if capacity < FILE_HEADER_SIZE + 64:
-            raise ValueError("ring buffer capacity too small")
+            raise ParameterError("ring buffer capacity too small")
         self.ring = RingBuffer(capacity)
         self.path = path or "<stream>"
         self.file_header: FileHeader | None = None
