@@ -9,8 +9,10 @@ so ``--replay i`` writes and runs that one input again.
 Counted per input: an *escape* is any exception leaving ``main()`` (also what reaches its
 last-resort handler, recognised by its "please report" line), grouped by type and the
 file:line of the raising frame; a *hang* is an input that takes longer than its case's
-limit (2 s, or 4 × the unmutated seed's time for the slow commands) — a SIGALRM in the
-worker, plus a watchdog in the parent that kills a worker stuck in native code. Peak
+limit of CPU time (2 s, or 4 × the intact seed's for the slow commands; CPU time, through
+``ITIMER_PROF``, so that a loaded machine does not make slow inputs look hung), plus a
+watchdog in the parent that kills a worker making no progress for 30 s of wall time (stuck
+in native code, or blocked). Peak
 memory: every 16th input runs under ``tracemalloc`` (Python and numpy allocations), and the
 report gives the largest peak and the largest excess over ``MEMORY_FACTOR`` × input size.
 
@@ -36,8 +38,8 @@ import sys
 import tempfile
 import threading
 import time
-import tracemalloc
 import traceback
+import tracemalloc
 import zlib
 from collections import Counter
 from collections.abc import Callable
@@ -373,13 +375,18 @@ class Case:
     quick: bool
 
 
+#: Cheap cases get this many times their weight (the slow commands, render, conformance,
+#: lip sync, run 10–50 × longer per input).
+QUICK_BOOST = 3
+
+
 def cases(quick: bool = False) -> list[Case]:
     """Every (format, command), repeated by weight; ``quick``: the cheap ones only."""
     out = []
     for fmt in FORMATS:
         for command, weight, cheap in fmt.commands:
             if cheap or not quick:
-                out += [Case(fmt, command, cheap)] * weight
+                out += [Case(fmt, command, cheap)] * (weight * (QUICK_BOOST if cheap else 1))
     return out
 
 
@@ -415,7 +422,7 @@ def argv_for(command: str, path: Path, out: Path, seeds: dict[str, Path]) -> lis
 
 
 class Hang(BaseException):
-    """Raised by SIGALRM in a running command (BaseException: no reader catches it)."""
+    """Raised by SIGPROF in a running command (BaseException: no reader catches it)."""
 
 
 def _alarm(*_: object) -> None:
@@ -471,13 +478,15 @@ class Fuzzer:
         return case, name, data
 
     def limit(self, case: Case) -> float:
-        """Seconds an input of ``case`` may take: 2 s, or 4 × the intact seed's time."""
+        """CPU seconds an input of ``case`` may take: 2 s, or for the slow commands 4 × what
+        the intact seed takes (its second run: the first one imports and loads caches)."""
         key = f"{case.fmt.name}|{case.command}"
         if key not in self._limits:
             if case.fmt.slow or not case.quick:
-                t0 = time.perf_counter()
                 self._call(case, seed_bytes(case.fmt, self.seeds))
-                self._limits[key] = max(2.0, 4 * (time.perf_counter() - t0))
+                t0 = time.process_time()
+                self._call(case, seed_bytes(case.fmt, self.seeds))
+                self._limits[key] = max(2.0, 4 * (time.process_time() - t0))
             else:
                 self._limits[key] = 2.0
         return self._limits[key]
@@ -500,14 +509,14 @@ class Fuzzer:
         memory = index % MEMORY_SAMPLE == 0 if memory is None else memory
         outcome = Outcome(index, f"{case.fmt.name}: {case.command.split(' {')[0]}", mutation,
                           len(data), 0.0)
-        old = signal.signal(signal.SIGALRM, _alarm)
+        old = signal.signal(signal.SIGPROF, _alarm)
         if memory:
             tracemalloc.start()
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         try:
-            signal.setitimer(signal.ITIMER_REAL, limit)
+            signal.setitimer(signal.ITIMER_PROF, limit)
             outcome.exit_code, stderr = self._call(case, data)
-            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.setitimer(signal.ITIMER_PROF, 0)
             if "please report" in stderr:
                 outcome.escape = "last-resort handler: " + stderr.strip().splitlines()[-1]
         except Hang:
@@ -515,14 +524,14 @@ class Fuzzer:
         except SystemExit as exc:  # argparse on arguments a mutation cannot reach
             outcome.exit_code = exc.code if isinstance(exc.code, int) else 2
         except BaseException as exc:  # noqa: BLE001 — counting escapes is the point
-            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.setitimer(signal.ITIMER_PROF, 0)
             if isinstance(exc, KeyboardInterrupt):
                 raise
             outcome.escape = f"{type(exc).__name__} at {_place(exc)}"
         finally:
-            signal.setitimer(signal.ITIMER_REAL, 0)
-            signal.signal(signal.SIGALRM, old)
-            outcome.seconds = time.perf_counter() - t0
+            signal.setitimer(signal.ITIMER_PROF, 0)
+            signal.signal(signal.SIGPROF, old)
+            outcome.seconds = time.process_time() - t0
             if memory:
                 outcome.peak = tracemalloc.get_traced_memory()[1]
                 tracemalloc.stop()
@@ -589,6 +598,9 @@ class Summary:
             elif key in ("inputs", "memory_samples", "seconds"):
                 setattr(self, key, mine + value)
 
+    def as_dict(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
     @property
     def memory_ok(self) -> bool:
         return self.worst_excess <= MEMORY_ALLOWANCE
@@ -616,10 +628,44 @@ def _worker(args: argparse.Namespace) -> None:
     try:
         def beat(o: Outcome) -> None:
             print(json.dumps({"done": o.index}), flush=True)
-        print(json.dumps({"summary": dataclasses.asdict(
-            run_range(fuzzer, start, stop, step, beat))}), flush=True)
+        summary = run_range(fuzzer, start, stop, step, beat)
+        print(json.dumps({"summary": summary.as_dict()}), flush=True)
     finally:
         fuzzer.close()
+
+
+def _supervised_worker(start: int, n: int, jobs: int, seed: int, quick: bool,
+                       total: Summary, lock: threading.Lock) -> int | None:
+    """Run one worker from input ``start``; None when it finished its slice, else the
+    input it was on when the watchdog killed it (or it died)."""
+    cmd = [sys.executable, __file__, "--worker", str(start), str(n), str(jobs),
+           "--seed", str(seed)] + (["--quick"] if quick else [])
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True,  # noqa: S603
+                            preexec_fn=lambda: os.nice(10))
+    state = {"last": time.monotonic(), "current": start, "done": False}
+
+    def read() -> None:
+        for line in proc.stdout:
+            msg = json.loads(line)
+            state["last"] = time.monotonic()
+            if "done" in msg:
+                state["current"] = msg["done"] + jobs
+            else:
+                with lock:
+                    total.merge(msg["summary"])
+                state["done"] = True
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    while proc.poll() is None:
+        time.sleep(1)
+        # a worker's first input also builds the seeds and loads numba's cache
+        grace = WATCHDOG_S * (4 if state["current"] == start else 1)
+        if time.monotonic() - state["last"] > grace:
+            proc.kill()
+            break
+    proc.wait()
+    reader.join()
+    return None if state["done"] else state["current"]
 
 
 def run_parallel(n: int, jobs: int, seed: int, quick: bool) -> Summary:
@@ -631,43 +677,15 @@ def run_parallel(n: int, jobs: int, seed: int, quick: bool) -> Summary:
     def supervise(first: int) -> None:
         start = first
         while start < n:
-            cmd = [sys.executable, __file__, "--worker", str(start), str(n), str(jobs),
-                   "--seed", str(seed)] + (["--quick"] if quick else [])
-            proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True,  # noqa: S603
-                                    preexec_fn=lambda: os.nice(10))
-            last = [time.monotonic()]
-            current = [start]
-            done = [False]
-
-            def read() -> None:
-                for line in proc.stdout:
-                    msg = json.loads(line)
-                    last[0] = time.monotonic()
-                    if "done" in msg:
-                        current[0] = msg["done"] + jobs
-                    else:
-                        with lock:
-                            total.merge(msg["summary"])
-                        done[0] = True
-            reader = threading.Thread(target=read, daemon=True)
-            reader.start()
-            while proc.poll() is None:
-                time.sleep(1)
-                # the first input of a worker also builds the seeds and compiles numba
-                grace = WATCHDOG_S * (4 if current[0] == start else 1)
-                if time.monotonic() - last[0] > grace:
-                    proc.kill()
-                    break
-            proc.wait()
-            reader.join()
-            if done[0]:
+            stuck = _supervised_worker(start, n, jobs, seed, quick, total, lock)
+            if stuck is None:
                 return
-            with lock:  # killed or crashed on input current[0]
+            with lock:
                 total.inputs += 1
-                key = f"worker killed (input {current[0]})"
+                key = f"worker killed (input {stuck})"
                 total.hangs[key] += 1
-                total.hang_examples.setdefault(key, current[0])
-            start = current[0] + jobs
+                total.hang_examples.setdefault(key, stuck)
+            start = stuck + jobs
 
     threads = [threading.Thread(target=supervise, args=(j,)) for j in range(jobs)]
     for t in threads:
@@ -687,15 +705,16 @@ def report(s: Summary, n_cases: int, seed: int, write: bool) -> None:
     rows = [["inputs tried", s.inputs, "≥ 100,000"],
             ["(format, command) cases", n_cases, "every format × every command"],
             ["escapes from main()", sum(s.escapes.values()), "0"],
-            ["hangs (> 2 s, or 4 × seed time)", sum(s.hangs.values()), "0"],
-            ["slowest input, s", round(s.slowest, 2), ""],
+            ["hangs (> 2 s CPU, or 4 × seed's; 30 s wall watchdog)", sum(s.hangs.values()),
+             "0"],
+            ["slowest input, CPU s", round(s.slowest, 2), ""],
             ["peak traced memory, MiB", round(s.peak / 2**20, 1),
              f"≤ {MEMORY_ALLOWANCE // 2**20} MiB + {MEMORY_FACTOR} × input"],
             ["input size at that peak, KiB", round(s.peak_size / 1024, 1), ""],
             [f"worst peak − {MEMORY_FACTOR} × input, MiB", round(s.worst_excess / 2**20, 1),
              f"≤ {MEMORY_ALLOWANCE // 2**20}"],
             ["memory samples (every 16th input)", s.memory_samples, ""],
-            ["wall time, s (per worker, summed)", round(s.seconds), ""]]
+            ["wall time, s (summed over workers)", round(s.seconds), ""]]
     print_table("fuzz", ["figure", "value", "target"], rows)
     found = [[k, v, s.escape_examples[k]] for k, v in s.escapes.most_common()]
     found += [[f"hang: {k}", v, s.hang_examples[k]] for k, v in s.hangs.most_common()]
@@ -703,7 +722,7 @@ def report(s: Summary, n_cases: int, seed: int, write: bool) -> None:
         print_table("escapes and hangs", ["what (place)", "count", "first input"], found)
     per_case = [[k, v, round(1000 * s.case_seconds[k] / v, 1)]
                 for k, v in sorted(s.per_case.items())]
-    print_table("cases", ["case", "inputs", "ms per input"], per_case)
+    print_table("cases", ["case", "inputs", "CPU ms per input"], per_case)
     ok = not s.escapes and not s.hangs and s.inputs >= 100_000 and s.memory_ok
     verdict = ("**Verdict: meets the targets** (0 escapes, 0 hangs, ≥ 100,000 inputs, memory "
                "within the allowance)." if ok else
@@ -715,7 +734,8 @@ def report(s: Summary, n_cases: int, seed: int, write: bool) -> None:
               + ".\n\n" + markdown_table(["figure", "value", "target"], rows) + "\n\n"
               + (markdown_table(["escape or hang (place)", "count", "first input"], found)
                  + "\n\n" if found else "")
-              + "Inputs per case:\n\n" + markdown_table(["case", "inputs", "ms per input"], per_case)
+              + "Inputs per case:\n\n"
+              + markdown_table(["case", "inputs", "CPU ms per input"], per_case)
               + "\n\nExit codes: " + ", ".join(f"{k}: {v}" for k, v in
                                                sorted(s.exit_codes.items()))
               + "\n\n" + verdict)
