@@ -74,57 +74,94 @@ def _short_fap(src: Path, dst: Path, frames: int) -> Path:
     return dst
 
 
-def make_seeds(work: Path) -> dict[str, Path]:
-    """Seed files, each a real input of its format: third-party files where we have them,
-    else what our own commands write from them."""
-    work.mkdir(parents=True, exist_ok=True)
-    s: dict[str, Path] = {}
-    anger = DATA / "fap" / "vreng" / "anger.fap"
-    s["fap"] = DATA / "fap" / "crystal" / "7_basic_emotion.fap"
-    s["fap-anger"] = anger
-    s["fap-short"] = _short_fap(anger, work / "short.fap", 3)
-    s["fba"] = DATA / "fba" / "visage-ref" / "vreng_anger.q8.fba"
-    s["epf"] = DATA / "fba" / "visage-ref" / "vreng_anger.q8.epf"
-    for mode, src in (("arith", s["fap-short"]), ("dct", anger), ("raw", anger)):
-        out = work / f"seed-{mode}.{'rfap' if mode == 'raw' else 'fba'}"
+def _encoded(mode: str, src: str) -> Callable[[Seeds], Path]:
+    def make(s: Seeds) -> Path:
+        out = s.work / f"seed-{mode}.{'rfap' if mode == 'raw' else 'fba'}"
         extra = ["--drop-other"] if mode == "raw" else []
-        assert _quiet(["encode", str(src), "-o", str(out), "--mode", mode, *extra]) == 0
-        s[f"fba-{mode}" if mode != "raw" else "raw"] = out
-    s["fba-short"] = s.pop("fba-arith")
-    s["dct"] = s.pop("fba-dct")
-    # speech: the first half second of a lip-sync test clip
+        assert _quiet(["encode", str(s[src]), "-o", str(out), "--mode", mode, *extra]) == 0
+        return out
+    return make
+
+
+def _speech(s: Seeds) -> Path:
+    """The first half second of a lip-sync test clip."""
     from mpeg4fa.speech.audio import load_audio, save_wav
 
-    wav = work / "speech.wav"
+    wav = s.work / "speech.wav"
     save_wav(wav, load_audio(ROOT / "tests" / "data" / "lipsync" / "rp_m_170_00.flac")[:8000])
-    s["wav"] = wav
-    for ext in ("vrt", "asf"):
-        out = work / f"seed.{ext}"
-        assert _quiet(["mux", "--faps", str(s["fba-short"]), "--speech", str(wav),
-                       "-o", str(out)]) == 0
-        s[ext] = out
-    from mpeg4fa.container.files import read_talk
+    return wav
 
-    talk = read_talk(s["vrt"])
-    for name, data in (("head-blob", talk.head.model), ("texture", talk.head.texture),
-                       ("alpha", talk.head.alpha)):
-        (work / name).write_bytes(data)
-        s[name] = work / name
-    s["c3d"] = DATA / "c3d" / "sample16_basketball.c3d"
-    s["c3d-face"] = _face_c3d(work / "face.c3d")
-    s["markers"] = ROOT / "mpeg4fa" / "data" / "markersets" / "paper23.json"
-    head = work / "head" / "head.ply"
-    head.parent.mkdir(exist_ok=True)
-    assert _quiet(["head", "generic", "-o", str(head)]) == 0
-    s["head-ply"], s["head-json"] = head, head.with_suffix(".json")
-    obj = work / "head-obj" / "head.obj"
-    obj.parent.mkdir(exist_ok=True)
-    assert _quiet(["head", "generic", "-o", str(obj)]) == 0
-    s["head-obj"] = obj
-    s["photo"] = ROOT / "mpeg4fa" / "data" / "head" / "grace_hopper.jpg"
-    s["points"] = ROOT / "mpeg4fa" / "data" / "head" / "grace_hopper.json"
-    s["conformance"] = _mini_conformance(work / "conformance")
-    return s
+
+def _muxed(ext: str) -> Callable[[Seeds], Path]:
+    def make(s: Seeds) -> Path:
+        out = s.work / f"seed.{ext}"
+        assert _quiet(["mux", "--faps", str(s["fba-short"]), "--speech", str(s["wav"]),
+                       "-o", str(out)]) == 0
+        return out
+    return make
+
+
+def _asset(field: str) -> Callable[[Seeds], Path]:
+    def make(s: Seeds) -> Path:
+        from mpeg4fa.container.files import read_talk
+
+        out = s.work / field
+        out.write_bytes(getattr(read_talk(s["vrt"]).head, field))
+        return out
+    return make
+
+
+def _generic_head(suffix: str) -> Callable[[Seeds], Path]:
+    def make(s: Seeds) -> Path:
+        head = s.work / f"head-{suffix}" / f"head.{suffix}"
+        head.parent.mkdir(exist_ok=True)
+        assert _quiet(["head", "generic", "-o", str(head)]) == 0
+        return head
+    return make
+
+
+ANGER = DATA / "fap" / "vreng" / "anger.fap"
+#: How each seed is made (on first use): third-party files where we have them, else what
+#: our own commands write from them.
+SEED_MAKERS: dict[str, Callable[[Seeds], Path]] = {
+    "fap": lambda s: DATA / "fap" / "crystal" / "7_basic_emotion.fap",
+    "fap-anger": lambda s: ANGER,
+    "fap-short": lambda s: _short_fap(ANGER, s.work / "short.fap", 3),
+    "fba": lambda s: DATA / "fba" / "visage-ref" / "vreng_anger.q8.fba",
+    "epf": lambda s: DATA / "fba" / "visage-ref" / "vreng_anger.q8.epf",
+    "fba-short": _encoded("arith", "fap-short"),
+    "dct": _encoded("dct", "fap-anger"),
+    "raw": _encoded("raw", "fap-anger"),
+    "wav": _speech,
+    "vrt": _muxed("vrt"),
+    "asf": _muxed("asf"),
+    "head-blob": _asset("model"),
+    "texture": _asset("texture"),
+    "alpha": _asset("alpha"),
+    "c3d": lambda s: DATA / "c3d" / "sample16_basketball.c3d",
+    "c3d-face": lambda s: _face_c3d(s.work / "face.c3d"),
+    "markers": lambda s: ROOT / "mpeg4fa" / "data" / "markersets" / "paper23.json",
+    "head-ply": _generic_head("ply"),
+    "head-json": lambda s: s["head-ply"].with_suffix(".json"),
+    "head-obj": _generic_head("obj"),
+    "photo": lambda s: ROOT / "mpeg4fa" / "data" / "head" / "grace_hopper.jpg",
+    "points": lambda s: ROOT / "mpeg4fa" / "data" / "head" / "grace_hopper.json",
+    "conformance": lambda s: _mini_conformance(s.work / "conformance"),
+}
+
+
+class Seeds:
+    """Seed files by name, made in ``work`` when first asked for."""
+
+    def __init__(self, work: Path) -> None:
+        self.work = work
+        work.mkdir(parents=True, exist_ok=True)
+        self._paths: Seeds = {}
+
+    def __getitem__(self, name: str) -> Path:
+        if name not in self._paths:
+            self._paths[name] = SEED_MAKERS[name](self)
+        return self._paths[name]
 
 
 def _face_c3d(path: Path) -> Path:
@@ -248,16 +285,16 @@ class Format:
     commands: list[tuple[str, int, bool]]
     text: bool = False
     suffix: str = ""
-    place: Callable[[bytes, Path, dict[str, Path]], Path] | None = None
+    place: Callable[[bytes, Path, Seeds], Path] | None = None
     slow: bool = False
     #: structure-aware for a head blob: mutate its inflated payload (where the counts and
     #: sizes are), then deflate it again behind a header declaring the new size
     deflated: bool = False
 
 
-def _beside(name: str) -> Callable[[bytes, Path, dict[str, Path]], Path]:
+def _beside(name: str) -> Callable[[bytes, Path, Seeds], Path]:
     """Mutate one side file of a head (labels JSON, texture) next to an intact mesh."""
-    def place(data: bytes, work: Path, seeds: dict[str, Path]) -> Path:
+    def place(data: bytes, work: Path, seeds: Seeds) -> Path:
         d = work / "h"
         shutil.rmtree(d, ignore_errors=True)
         shutil.copytree(seeds["head-ply"].parent, d)
@@ -266,10 +303,10 @@ def _beside(name: str) -> Callable[[bytes, Path, dict[str, Path]], Path]:
     return place
 
 
-def _in_container(field: str) -> Callable[[bytes, Path, dict[str, Path]], Path]:
+def _in_container(field: str) -> Callable[[bytes, Path, Seeds], Path]:
     """Put the mutated bytes into a VRT stream as one head asset (blob, texture, alpha):
     the structure around it stays valid, so the asset's own parser is reached."""
-    def place(data: bytes, work: Path, seeds: dict[str, Path]) -> Path:
+    def place(data: bytes, work: Path, seeds: Seeds) -> Path:
         from mpeg4fa.container.files import read_talk
         from mpeg4fa.container.vrt import write_vrt
 
@@ -290,8 +327,8 @@ def _cached_talk(path: Path, read: Callable) -> object:
     return _TALKS[path]
 
 
-def _conformance_file(rel: str | None) -> Callable[[bytes, Path, dict[str, Path]], Path]:
-    def place(data: bytes, work: Path, seeds: dict[str, Path]) -> Path:
+def _conformance_file(rel: str | None) -> Callable[[bytes, Path, Seeds], Path]:
+    def place(data: bytes, work: Path, seeds: Seeds) -> Path:
         d = work / "conf"
         shutil.rmtree(d, ignore_errors=True)
         shutil.copytree(seeds["conformance"], d)
@@ -360,7 +397,7 @@ FORMATS: list[Format] = [
 ]
 
 
-def _write_obj(data: bytes, work: Path, seeds: dict[str, Path]) -> Path:
+def _write_obj(data: bytes, work: Path, seeds: Seeds) -> Path:
     d = work / "hobj"
     shutil.rmtree(d, ignore_errors=True)
     shutil.copytree(seeds["head-obj"].parent, d)
@@ -390,7 +427,7 @@ def cases(quick: bool = False) -> list[Case]:
     return out
 
 
-def seed_bytes(fmt: Format, seeds: dict[str, Path]) -> bytes:
+def seed_bytes(fmt: Format, seeds: Seeds) -> bytes:
     p = seeds[fmt.seed]
     if p.is_dir():
         rel = "manifest.json" if fmt.text else _first_stream(p)
@@ -399,7 +436,7 @@ def seed_bytes(fmt: Format, seeds: dict[str, Path]) -> bytes:
     return zlib.decompress(data[10:]) if fmt.deflated else data
 
 
-def materialise(fmt: Format, data: bytes, work: Path, seeds: dict[str, Path]) -> Path:
+def materialise(fmt: Format, data: bytes, work: Path, seeds: Seeds) -> Path:
     if fmt.deflated:
         header = bytearray(seeds["head-blob"].read_bytes()[:10])
         header[6:10] = len(data).to_bytes(4, "little")
@@ -411,7 +448,7 @@ def materialise(fmt: Format, data: bytes, work: Path, seeds: dict[str, Path]) ->
     return path
 
 
-def argv_for(command: str, path: Path, out: Path, seeds: dict[str, Path]) -> list[str]:
+def argv_for(command: str, path: Path, out: Path, seeds: Seeds) -> list[str]:
     def sub(tok: str) -> str:
         tok = tok.replace("{in}", str(path)).replace("{out}", str(out))
         return re.sub(r"\{s:([\w-]+)\}", lambda m: str(seeds[m.group(1)]), tok)
@@ -463,7 +500,7 @@ class Fuzzer:
                  work: Path | None = None) -> None:
         self.seed = seed
         self.work = work or Path(tempfile.mkdtemp(prefix="mpeg4fa-fuzz-"))
-        self.seeds = make_seeds(self.work / "seeds")
+        self.seeds = Seeds(self.work / "seeds")
         self.cases = cases(quick)
         self._seed_data: dict[str, bytes] = {}
         self._limits: dict[str, float] = {}

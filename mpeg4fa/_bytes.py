@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from mpeg4fa.errors import FileFormatError
+from mpeg4fa.errors import FileFormatError, ParameterError
 
 #: Longest LEB128 number, bytes: 5 × 7 bits hold any 32-bit value (docs/formats/vrt.md,
 #: docs/formats/head-model.md §1.3).
@@ -140,11 +140,11 @@ def read_json(path: str | Path, error: type[FileFormatError] = FileFormatError) 
 
 
 def _no_constant(name: str) -> float:
-    raise ValueError(f"{name} is not a JSON number")
+    raise ParameterError(f"{name} is not a JSON number")
 
 
 def _finite_float(text: str) -> float:
     value = float(text)
     if not np.isfinite(value):
-        raise ValueError(f"number {text} is out of range")
+        raise ParameterError(f"number {text} is out of range")
     return value

@@ -55,11 +55,11 @@ class AsfObject:
     NAME: ClassVar[str]
 
     def render_body(self) -> bytes:
-        raise TypeError(f"{type(self).__name__} cannot be rendered")
+        raise NotImplementedError(f"{type(self).__name__} cannot be rendered")
 
     @classmethod
     def parse_body(cls, r: Reader) -> AsfObject:
-        raise TypeError(f"{cls.__name__} cannot be parsed")
+        raise NotImplementedError(f"{cls.__name__} cannot be parsed")
 
     def render(self) -> bytes:
         body = self.render_body()

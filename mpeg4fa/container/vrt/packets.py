@@ -156,11 +156,11 @@ class VrtPacket:
     pts_ms: int = 0
 
     def render_payload(self) -> bytes:
-        raise TypeError(f"{type(self).__name__} has no payload renderer")
+        raise NotImplementedError(f"{type(self).__name__} has no payload renderer")
 
     @classmethod
     def parse_payload(cls, cursor: _Cursor, pts_ms: int) -> VrtPacket:
-        raise TypeError(f"{cls.__name__} has no payload parser")
+        raise NotImplementedError(f"{cls.__name__} has no payload parser")
 
     def render(self) -> bytes:
         return frame_packet(self.TYPE, self.pts_ms, self.render_payload())
