@@ -414,7 +414,7 @@ class Case:
 
 #: Cheap cases get this many times their weight (the slow commands, render, conformance,
 #: lip sync, run 10–50 × longer per input).
-QUICK_BOOST = 3
+QUICK_BOOST = 6
 
 
 def cases(quick: bool = False) -> list[Case]:
@@ -677,8 +677,7 @@ def _supervised_worker(start: int, n: int, jobs: int, seed: int, quick: bool,
     input it was on when the watchdog killed it (or it died)."""
     cmd = [sys.executable, __file__, "--worker", str(start), str(n), str(jobs),
            "--seed", str(seed)] + (["--quick"] if quick else [])
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True,  # noqa: S603
-                            preexec_fn=lambda: os.nice(10))
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)  # noqa: S603
     state = {"last": time.monotonic(), "current": start, "done": False}
 
     def read() -> None:
