@@ -9,6 +9,7 @@ this file is the whole list::
     ├── ParameterError (ValueError)       an argument outside what a function accepts
     ├── UnknownNameError (KeyError)       a FAP, viseme, FAPU, feature point, marker... name
     ├── FapRangeError (ValueError)        a FAP value outside its range
+    │   └── RawFapsError                  a FAP the raw stream cannot carry
     ├── FileFormatError (ValueError)      a file or stream that breaks its format
     │   ├── FapFileError, EpfError, RawFapError, HeadModelError, PhotoPointsError,
     │   │   MarkerSetError, C3DError, AudioError, VrtError, AsfError
@@ -16,7 +17,7 @@ this file is the whole list::
     │   └── FbaStreamError → FbaTruncatedError, DctStreamError → DctTruncatedError
     ├── SpeechCodecError, VisemeMapError, PhoneRecognitionError, CaptureError,
     │   AnimationError, RenderError, PayloadError, TalkError, MuxError, ServeError,
-    │   BrowserError, LipsyncArgumentError
+    │   BrowserError, LipsyncError, EmotionError, UsageError
 """
 
 from __future__ import annotations
@@ -59,6 +60,16 @@ class FapRangeError(Mpeg4faError, ValueError):
         prefix = ", ".join(where)
         super().__init__(f"{prefix}: {message}" if prefix else message)
         self.frame, self.fap, self.field, self.value = frame, fap, field, value
+
+
+class RawFapsError(FapRangeError):
+    """A sequence to encode as a raw stream animates a FAP the raw stream cannot carry;
+    ``remedy`` says how to drop them (the command line names its own option)."""
+
+    def __init__(self, frame: int, fap: int,
+                 remedy: str = "drop_other=True drops the others") -> None:
+        super().__init__(f"the raw stream carries only FAPs 1, 2, 19-22 and 48-50; {remedy}",
+                         frame=frame, fap=fap)
 
 
 class FileFormatError(Mpeg4faError, ValueError):
@@ -238,12 +249,22 @@ class MuxError(Mpeg4faError, ValueError):
     """The mux command line asks for something impossible."""
 
 
-class LipsyncArgumentError(Mpeg4faError):
-    """A bad command-line argument of ``mpeg4fa lipsync``."""
+class LipsyncError(Mpeg4faError, ValueError):
+    """Lip sync was asked for something it cannot do (a bad frame rate, stereo samples)."""
+
+
+class EmotionError(Mpeg4faError, ValueError):
+    """An emotion specification (``joy:30@1-2``) that cannot be parsed."""
+
+
+class UsageError(Mpeg4faError, ValueError):
+    """Command-line arguments that cannot work together or name something that is not
+    there."""
 
 
 class ServeError(Mpeg4faError):
-    """The served path is unusable (missing, not a directory or .vrt file)."""
+    """The served path is unusable (missing, not a directory or .vrt file), or the server
+    cannot listen where it was asked to."""
 
 
 class BrowserError(Mpeg4faError):

@@ -8,6 +8,7 @@ import importlib.util
 import inspect
 import json
 import pkgutil
+import re
 import sys
 import zlib
 from pathlib import Path
@@ -62,7 +63,8 @@ def _run(argv, capsys):
 def _one_line_error(code, err, command, *needles):
     assert code == 2
     lines = err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith(f"mpeg4fa {command}: error: "), err
+    # "mpeg4fa capture compensate: error: ...": a sub-command's action may follow
+    assert len(lines) == 1 and re.match(rf"mpeg4fa {command}( [a-z-]+)?: error: ", lines[0]), err
     for needle in needles:
         assert str(needle) in lines[0], (needle, lines[0])
 

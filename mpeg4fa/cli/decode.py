@@ -11,6 +11,10 @@ import argparse
 import sys
 from pathlib import Path
 
+#: How the summary line names what was decoded (the kinds of ``detect_fap_stream``).
+_STREAM_KINDS = {"arith": "an FBA stream (arithmetic coding)", "dct": "an FBA stream (DCT)",
+                 "raw": "a raw FAP stream", "fap": "an ASCII .fap file"}
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("decode", help="decode an FBA/raw FAP stream to a FAP file")
@@ -27,8 +31,8 @@ def run(args: argparse.Namespace) -> int:
     from mpeg4fa.errors import FileFormatError
     from mpeg4fa.fap.codecs import decode_any, detect_fap_stream
     from mpeg4fa.fap.fapfile import write_fap
-    from mpeg4fa.fap.fba_decoder import decode_fba
-    from mpeg4fa.fap.fba_encoder import encode_fba
+    from mpeg4fa.fap.fba.decoder import decode_fba
+    from mpeg4fa.fap.fba.encoder import encode_fba
     from mpeg4fa.fap.raw import encode_raw
 
     data = Path(args.input).read_bytes()
@@ -51,5 +55,5 @@ def run(args: argparse.Namespace) -> int:
         Path(args.output).write_bytes(encode_fba(seq))
     else:
         Path(args.output).write_bytes(encode_raw(seq))
-    print(f"{args.output}: {len(seq)} frames from a {kind} stream")
+    print(f"{args.output}: {len(seq)} frames decoded from {_STREAM_KINDS.get(kind, kind)}")
     return 0

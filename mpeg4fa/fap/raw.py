@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mpeg4fa.errors import FapRangeError, RawFapError
+from mpeg4fa.errors import FapRangeError, RawFapError, RawFapsError
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fap.tables import NUM_FAPS
 from mpeg4fa.probe import Prober
@@ -72,8 +72,7 @@ def _check_carried(seq: FapSequence, drop_other: bool) -> None:
     if extra.any() and not drop_other:
         frame, k = map(int, np.argwhere(extra)[0])
         fap = int(np.flatnonzero(other)[k]) + 1
-        raise FapRangeError("the raw stream carries only FAPs 1, 2, 19-22 and 48-50 "
-                            "(pass drop_other=True to drop the others)", frame=frame, fap=fap)
+        raise RawFapsError(frame, fap)
 
 
 def _frame_words(seq: FapSequence) -> np.ndarray:
@@ -180,7 +179,7 @@ def _probe(path: str, show_frames: bool) -> dict:
     duration = seq.duration
     info = {"format": "raw-fap", "filename": path, "frame_rate": seq.frame_rate,
             "frame_count": len(seq), "duration": duration,
-            "bitrate": 8 * (len(data) - HEADER.size) / duration / 1000.0 if duration else 0.0,
+            "bitrate": 8 * (len(data) - HEADER.size) / duration if duration else 0.0,  # bit/s
             "bytes": len(data), "faps": list(RAW_FAPS)}
     if show_frames:
         header = RawHeader.parse(data)

@@ -40,8 +40,8 @@ import numpy as np
 
 from mpeg4fa.errors import BitReadError, DctStreamError, DctTruncatedError, FapRangeError
 from mpeg4fa.fap.bitio import ZERO_RUN_LIMIT, BitReader, BitWriter, StuffingReader, StuffingWriter
-from mpeg4fa.fap.dct_model import DctSegment, SegmentContext, ac_runs, from_runs, track_names
-from mpeg4fa.fap.dct_tables import (
+from mpeg4fa.fap.dct.model import DctSegment, SegmentContext, ac_runs, from_runs, track_names
+from mpeg4fa.fap.dct.tables import (
     AC,
     DC_DIFF,
     END_OF_BLOCK,
@@ -49,7 +49,7 @@ from mpeg4fa.fap.dct_tables import (
     ESCAPE_RUN_BITS,
     INTRA_DC,
 )
-from mpeg4fa.fap.dct_transform import SEGMENT_LENGTH
+from mpeg4fa.fap.dct.transform import SEGMENT_LENGTH
 from mpeg4fa.fap.tables import NUM_EXPRESSIONS, NUM_VISEMES
 
 #: Bits of the categorical state fields: viseme select1, select2, viseme_def.
