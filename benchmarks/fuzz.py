@@ -516,16 +516,19 @@ class Fuzzer:
 
     def limit(self, case: Case) -> float:
         """CPU seconds an input of ``case`` may take: 2 s, or for the slow commands 4 × what
-        the intact seed takes (its second run: the first one imports and loads caches)."""
+        the intact seed takes. The first call per case runs the intact seed once as a
+        warm-up (imports, numba's cache, lazy tables: not the input's cost) and checks that
+        it passes — a case whose seed fails would test nothing."""
         key = f"{case.fmt.name}|{case.command}"
         if key not in self._limits:
+            code, err = self._call(case, seed_bytes(case.fmt, self.seeds))
+            if code != 0:
+                raise RuntimeError(f"the intact seed of {key} fails: {err.strip()}")
+            self._limits[key] = 2.0
             if case.fmt.slow or not case.quick:
-                self._call(case, seed_bytes(case.fmt, self.seeds))
                 t0 = time.process_time()
                 self._call(case, seed_bytes(case.fmt, self.seeds))
                 self._limits[key] = max(2.0, 4 * (time.process_time() - t0))
-            else:
-                self._limits[key] = 2.0
         return self._limits[key]
 
     def _call(self, case: Case, data: bytes) -> tuple[int | None, str]:
