@@ -28,7 +28,7 @@ from mpeg4fa.capture.markerset import (
 )
 from mpeg4fa.capture.pivot import PivotWeights
 from mpeg4fa.cli._common import progress_steps, writable
-from mpeg4fa.errors import CaptureError
+from mpeg4fa.errors import CaptureError, ParameterError
 
 
 def _markers(spec: str | None, data: C3DData, path: str) -> MarkerSet | None:
@@ -175,7 +175,7 @@ def run_to_fap(args: argparse.Namespace) -> int:
     points = head.feature_point_positions()
     try:
         fapu = Fapu.from_feature_points(points)
-    except ValueError as exc:
+    except ParameterError as exc:
         raise CaptureError(f"head model: {exc}") from None
     labels = load_labels(args.labels) if args.labels else None
     with progress_steps(args.quiet, 4) as step:

@@ -76,12 +76,10 @@ def _options(kind: type, args: argparse.Namespace, **extra):
     the class's defaults."""
     chosen = {"quant": args.quant, "intra_period": args.intra,
               "time_code_start": args.time_code_start, "explicit_mask_type": args.mask_type}
-    try:
-        return kind(frame_rate=args.frame_rate, time_codes=args.time_codes,
-                    start_codes=not args.no_start_codes, p_start_codes=args.p_start_codes,
-                    **extra, **{k: v for k, v in chosen.items() if v is not None})
-    except ValueError as exc:
-        raise Mpeg4faError(str(exc)) from None
+    # a bad value is a ParameterError (an Mpeg4faError): one line from main()
+    return kind(frame_rate=args.frame_rate, time_codes=args.time_codes,
+                start_codes=not args.no_start_codes, p_start_codes=args.p_start_codes,
+                **extra, **{k: v for k, v in chosen.items() if v is not None})
 
 
 def run(args: argparse.Namespace) -> int:
