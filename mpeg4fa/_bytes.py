@@ -73,9 +73,6 @@ class ByteReader:
         self.pos += n
         return out
 
-    def skip(self, n: int) -> None:
-        self.take(n)
-
     def unpack(self, fmt: str) -> tuple:
         if fmt[:1] not in "<>!=@":
             fmt = "<" + fmt
@@ -85,11 +82,6 @@ class ByteReader:
         if not self.left:
             raise self.fail("data ends here: needs 1 byte")
         return self.data[self.pos]
-
-    def sub(self, n: int, error: type[FileFormatError] | None = None) -> ByteReader:
-        """A reader over the next ``n`` bytes (consumed here), at their offset."""
-        start = self.base + self.pos
-        return ByteReader(self.take(n), start, self.path, error or self.error, self.where)
 
     def leb128(self) -> int:
         """One unsigned LEB128 number (at most :data:`LEB128_MAX_BYTES` bytes)."""
