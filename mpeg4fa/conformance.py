@@ -96,7 +96,33 @@ def load_manifest(root: Path) -> dict:
                               path=str(path)) from None
     if not isinstance(manifest, dict) or not isinstance(manifest.get("entries"), list):
         raise FileFormatError("manifest has no 'entries' list", path=str(path))
+    for i, entry in enumerate(manifest["entries"]):
+        problem = _entry_problem(entry)
+        if problem:
+            raise FileFormatError(f"entry {i}: {problem}", path=str(path))
     return manifest
+
+
+#: Entry fields that name files (relative to the manifest's directory) or are names.
+_TEXT_FIELDS = ("kind", "name", "source", "stream", "expected", "fba", "decoded", "epf",
+                "input", "sha256", "checker_module")
+
+
+def _entry_problem(entry: object) -> str | None:
+    """Why ``entry`` cannot be run, or None. Checkers then only meet fields of the right
+    type; ``checker_module`` may only name a module of this package (a manifest must not
+    make us import anything else)."""
+    if not isinstance(entry, dict):
+        return "not an object"
+    for key in _TEXT_FIELDS:
+        if key in entry and not isinstance(entry[key], str):
+            return f"'{key}' must be a string"
+    if "options" in entry and not isinstance(entry["options"], dict):
+        return "'options' must be an object"
+    module = entry.get("checker_module")
+    if module is not None and not module.startswith("mpeg4fa."):
+        return f"checker module {module!r} is not a module of mpeg4fa"
+    return None
 
 
 def run_conformance(root: str | Path | None = None,
@@ -127,7 +153,12 @@ def run_entry(entry: dict, root: Path, index: int = 0) -> EntryResult:
     kind = entry_kind(entry)
     result = EntryResult(entry_name(entry, index), kind)
     if "checker_module" in entry and kind not in _CHECKERS:
-        importlib.import_module(entry["checker_module"])
+        try:
+            importlib.import_module(entry["checker_module"])
+        except ImportError:
+            result.checks.append(Check("kind", False, "no checker module "
+                                       f"{entry['checker_module']!r}"))
+            return result
     checker = _CHECKERS.get(kind)
     if checker is None:
         result.checks.append(Check("kind", False, f"no checker for kind {kind!r}"))

@@ -262,3 +262,21 @@ def test_located_keeps_the_subclass_and_its_fields():
     assert type(e) is DctStreamError and e.frame == 3 and e.offset == 10
     assert str(e) == "a.fba at byte 10: frame 3, bit 80: DCT segment: bad run"
     assert inspect.signature(type(e)).parameters["bit_offset"].default is None
+
+
+@pytest.mark.parametrize("entries, needle", [
+    ([1], "entry 0: not an object"),
+    ([{"kind": "fba-golden", "stream": 7}], "'stream' must be a string"),
+    ([{"kind": "x", "checker_module": "antigravity"}], "not a module of mpeg4fa"),
+])
+def test_conformance_manifest_entries_of_the_wrong_shape(tmp_path, capsys, entries, needle):
+    (tmp_path / "manifest.json").write_text(json.dumps({"entries": entries}))
+    code, err = _run(["conformance", tmp_path], capsys)
+    _one_line_error(code, err, "conformance", tmp_path / "manifest.json", needle)
+
+
+def test_a_checker_module_that_does_not_exist_fails_its_entry(tmp_path, capsys):
+    entry = {"kind": "x", "name": "e", "checker_module": "mpeg4fa.nosuch"}
+    (tmp_path / "manifest.json").write_text(json.dumps({"entries": [entry]}))
+    assert main(["conformance", "--json", str(tmp_path)]) == 1
+    assert "no checker module 'mpeg4fa.nosuch'" in capsys.readouterr().out
