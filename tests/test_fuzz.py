@@ -4,10 +4,10 @@ found (each drives ``mpeg4fa.cli.main`` on a damaged file and wants one line, ex
 from __future__ import annotations
 
 import ast
+import functools
 import importlib.util
 import inspect
 import json
-import pkgutil
 import re
 import sys
 import zlib
@@ -223,11 +223,12 @@ def test_byte_reader_reports_offsets_in_the_file_and_bounds_counts():
         ByteReader(b"\x80\x80", base=7).leb128()
 
 
-def _package_modules():
-    for m in pkgutil.walk_packages(mpeg4fa.__path__, "mpeg4fa."):
-        path = Path(importlib.util.find_spec(m.name).origin)
-        if path.suffix == ".py":
-            yield m.name, path
+@functools.cache
+def _package_modules() -> tuple:
+    """(dotted name, path, syntax tree) of every module of the package, not imported."""
+    pkg = Path(mpeg4fa.__file__).parent
+    return tuple((".".join(("mpeg4fa", *path.relative_to(pkg).with_suffix("").parts)), path,
+                  ast.parse(path.read_text())) for path in sorted(pkg.rglob("*.py")))
 
 
 def test_every_error_class_is_in_errors_py_and_subclasses_mpeg4fa_error():
@@ -236,8 +237,7 @@ def test_every_error_class_is_in_errors_py_and_subclasses_mpeg4fa_error():
     assert all(issubclass(getattr(errors, n), Mpeg4faError) for n in listed)
     assert all(n in errors.__doc__ for n in listed)  # the tree in the docstring is complete
     assert issubclass(errors.BitReadError, FileFormatError)
-    for name, path in _package_modules():
-        tree = ast.parse(path.read_text())
+    for name, path, tree in _package_modules():
         for node in ast.walk(tree):
             if isinstance(node, ast.ClassDef) and name != "mpeg4fa.errors":
                 bases = {ast.unparse(b) for b in node.bases}
@@ -247,8 +247,8 @@ def test_every_error_class_is_in_errors_py_and_subclasses_mpeg4fa_error():
 
 def test_no_bare_value_or_key_errors_are_raised():
     bare = []
-    for _, path in _package_modules():
-        for node in ast.walk(ast.parse(path.read_text())):
+    for _, path, tree in _package_modules():
+        for node in ast.walk(tree):
             if isinstance(node, ast.Raise) and isinstance(node.exc, ast.Call) \
                     and ast.unparse(node.exc.func) in ("ValueError", "KeyError", "TypeError"):
                 bare.append(f"{path.relative_to(ROOT)}:{node.lineno}")
