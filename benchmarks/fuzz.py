@@ -737,6 +737,28 @@ def run_parallel(n: int, jobs: int, seed: int, quick: bool) -> Summary:
 # -- report --------------------------------------------------------------------------------
 
 
+NOTES = """How to read these figures (our choices where the issue was silent):
+
+* An *escape* is an exception leaving `mpeg4fa.cli.main()` (what a user sees as a
+  traceback), keyed by type and the file:line of the raising frame (plus the deepest frame
+  of the package when the raise is in the standard library or numpy). `main()` has no
+  catch-all handler: only `Mpeg4faError` and missing/unreadable files become one line.
+* A *hang* is an input using more than 2 s of CPU (4 × the intact seed's CPU time for the
+  slow commands: render, conformance, lipsync, demux, capture, head), measured with
+  `ITIMER_PROF` so that the shared machine's load does not count, or a worker silent for
+  30 s of wall time (killed by the parent's watchdog).
+* Memory: `tracemalloc` (Python objects and numpy arrays) on every 16th input; the target
+  is peak ≤ 64 MiB + 64 × input size (the in-memory `FapSequence` of a text frame can be
+  ~40 × its bytes).
+* Mutations: truncation, 1–8 bit flips, 1–64 inserted random bytes, runs of 0xFF, a 2- or
+  4-byte word that reads as a plausible size or count (either byte order) set to 0, ±1,
+  2 × or huge values, and in text formats a number token set to an extreme; 20 % of inputs
+  stack two mutations. Structure-aware rows: head-model blobs are mutated inflated (counts
+  and sizes inside the zlib payload) and deflated again behind a consistent header; blobs,
+  textures and alpha tables are embedded in an otherwise valid VRT stream.
+* Each (format, command) row first runs its intact seed, which must succeed."""
+
+
 def report(s: Summary, n_cases: int, seed: int, write: bool) -> None:
     sys.path.insert(0, str(ROOT / "benchmarks"))
     from _report import markdown_table, print_table, update_section
@@ -777,7 +799,7 @@ def report(s: Summary, n_cases: int, seed: int, write: bool) -> None:
               + markdown_table(["case", "inputs", "CPU ms per input"], per_case)
               + "\n\nExit codes: " + ", ".join(f"{k}: {v}" for k, v in
                                                sorted(s.exit_codes.items()))
-              + "\n\n" + verdict)
+              + "\n\n" + NOTES + "\n\n" + verdict)
         update_section("fuzz", md)
 
 
