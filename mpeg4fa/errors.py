@@ -22,6 +22,9 @@ this file is the whole list::
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
 from typing import Any
 
 
@@ -75,10 +78,11 @@ class RawFapsError(FapRangeError):
 class FileFormatError(Mpeg4faError, ValueError):
     """A text or binary file does not follow its format.
 
-    ``path`` is the file (or ``"<stream>"``), ``line``/``column`` are 1-based for text
-    formats, ``offset`` is a byte offset for binary formats; ``reason`` is the message
-    without the location. The message is built from these fields, so :meth:`located`
-    can add what a caller knows (the file name, a frame) without knowing the subclass.
+    ``path`` is the file (or a placeholder such as ``"<input>"``), ``line``/``column`` are
+    1-based for text formats, ``offset`` is a byte offset for binary formats; ``reason`` is
+    the message without the location. The message is built from these fields, so
+    :meth:`located` and :meth:`name_file` can add what a caller knows (the file name, a
+    frame) without knowing the subclass.
     """
 
     def __init__(self, message: str, *, path: str | None = None, line: int | None = None,
@@ -112,6 +116,37 @@ class FileFormatError(Mpeg4faError, ValueError):
         new.__dict__.update(self.__dict__)
         new.__dict__.update(fields)
         return new
+
+    @property
+    def names_a_file(self) -> bool:
+        """False while the error only knows a placeholder (``<input>``, ``<fba stream>``)."""
+        return bool(self.path) and not self.path.startswith("<")
+
+    def name_file(self, path: str) -> None:
+        """Label the error with the user's file ``path`` if it has only a placeholder."""
+        if not self.names_a_file:
+            self.path = str(path)
+
+
+@contextmanager
+def naming_file(path: str | Path | None) -> Iterator[None]:
+    """Errors raised inside name the user's file ``path``: a :class:`FileFormatError` with a
+    placeholder gets ``path`` as its file, any other :class:`Mpeg4faError` (e.g. a
+    :class:`FapRangeError` of an encoder) whose message does not name it gets the prefix
+    ``path: ``. For library code that parses bytes without knowing where they came from.
+    ``None`` changes nothing."""
+    if path is None:
+        yield
+        return
+    try:
+        yield
+    except FileFormatError as exc:
+        exc.name_file(str(path))
+        raise
+    except Mpeg4faError as exc:
+        if str(path) not in str(exc):
+            exc.args = (f"{path}: {exc}",)
+        raise
 
 
 class FapFileError(FileFormatError):

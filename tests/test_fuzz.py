@@ -125,7 +125,8 @@ def test_a_texture_declaring_a_huge_size_is_refused_before_decoding(tmp_path, ca
 
 
 def test_a_head_blob_payload_with_a_six_byte_varint(tmp_path, capsys):
-    from mpeg4fa.fdp.head_model import HeadModel, default_head
+    from mpeg4fa.animation.individualise import default_head
+    from mpeg4fa.fdp.head_model import HeadModel
 
     blob = default_head().to_bytes()
     payload = bytearray(zlib.decompress(blob[10:]))

@@ -30,5 +30,5 @@ def test_no_tracked_file_points_at_the_sibling_folder(project_root):
 
 
 def test_opening_a_file_there_fails():
-    with pytest.raises(SiblingFolderRead):
-        open(_SIBLING + "data/README.md", "rb")
+    with pytest.raises(SiblingFolderRead), open(_SIBLING + "data/README.md", "rb"):
+        pass
