@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 from mpeg4fa.animation import FaceAnimator, default_camera
+from mpeg4fa.errors import AnimationError
 from mpeg4fa.animation.animator import rotation_matrix
 from mpeg4fa.animation.individualise import default_head
-from mpeg4fa.errors import AnimationError, FapRangeError
+from mpeg4fa.errors import FapRangeError
 from mpeg4fa.fap.keyframes import EXPRESSION_KEYFRAMES, VISEME_KEYFRAMES, viseme_vector
 from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, VisemeParams
 from mpeg4fa.fdp.generic_head import generic_head
@@ -235,5 +236,9 @@ def test_heads_that_cannot_be_animated_and_bad_values(anim):
         anim.meshes(values=np.full(68, np.nan))
     with pytest.raises(FapRangeError, match="viseme_select1"):
         anim.low_level(FapFrame.from_dict({}, viseme=VisemeParams(15, 0, 63)))
-    with pytest.raises(FapRangeError, match="expression_intensity2"):
-        anim.low_level(FapFrame.from_dict({}, expression=ExpressionParams(1, 10, 2, 64)))
+    with pytest.raises(FapRangeError, match="expression_select2"):
+        anim.low_level(FapFrame.from_dict({}, expression=ExpressionParams(1, 10, 7, 40)))
+    # a decoded intensity past 63 (64 at fap_quant 8) draws with the weight clamped to 1
+    assert np.array_equal(
+        anim.low_level(FapFrame.from_dict({}, expression=ExpressionParams(1, 10, 2, 64))),
+        anim.low_level(FapFrame.from_dict({}, expression=ExpressionParams(1, 10, 2, 63))))
