@@ -29,11 +29,19 @@ from typing import Any
 
 
 class Mpeg4faError(Exception):
-    """Base class of every error this package raises on purpose."""
+    """Base class of every error this package raises on purpose.
+
+    ``about_input`` says whether the error is about the data being read or coded (then
+    :func:`naming_file` names the user's file in it) or about the caller's options.
+    """
+
+    about_input = True
 
 
 class ParameterError(Mpeg4faError, ValueError):
     """A function or option was given a value it does not accept (not a file's fault)."""
+
+    about_input = False
 
 
 class UnknownNameError(Mpeg4faError, KeyError):
@@ -144,7 +152,7 @@ def naming_file(path: str | Path | None) -> Iterator[None]:
         exc.name_file(str(path))
         raise
     except Mpeg4faError as exc:
-        if str(path) not in str(exc):
+        if exc.about_input and str(path) not in str(exc):
             exc.args = (f"{path}: {exc}",)
         raise
 
@@ -255,6 +263,9 @@ class SpeechCodecError(Mpeg4faError, ValueError):
 class VisemeMapError(Mpeg4faError, KeyError):
     """A phoneme or language without a viseme mapping."""
 
+    def __str__(self) -> str:  # the message, not KeyError's quoted repr of it
+        return str(self.args[0]) if self.args else ""
+
 
 class PhoneRecognitionError(Mpeg4faError):
     """pocketsphinx could not be set up or gave no result."""
@@ -295,6 +306,8 @@ class EmotionError(Mpeg4faError, ValueError):
 class UsageError(Mpeg4faError, ValueError):
     """Command-line arguments that cannot work together or name something that is not
     there."""
+
+    about_input = False
 
 
 class ServeError(Mpeg4faError):

@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 from mpeg4fa.cli._common import drop_other_remedy
-from mpeg4fa.errors import Mpeg4faError, naming_file
+from mpeg4fa.errors import UsageError, naming_file
 from mpeg4fa.fap.codecs import decode_any
 from mpeg4fa.fap.sequence import VE_CODABLE_MAX, ClampReport, FapSequence
 from mpeg4fa.fap.tables import MAX_BLEND
@@ -121,14 +121,16 @@ def _encode(args: argparse.Namespace, seq: FapSequence) -> tuple[bytes, FapSeque
     from mpeg4fa.fap.fba.epf import encode_with_epf, read_epf
     from mpeg4fa.fap.raw import encode_raw
 
+    if args.frame_rate is not None and not args.frame_rate > 0:
+        raise UsageError(f"--frame-rate {args.frame_rate:g}: must be positive")
     fba_only = {"--time-code-start": args.time_code_start is not None,
                 "--p-start-codes": args.p_start_codes, "--mask-type": args.mask_type is not None}
     used = [name for name, given in fba_only.items() if given]
     if used and (args.epf or args.mode == "raw"):
-        raise Mpeg4faError(f"{', '.join(used)} needs --mode arith or dct, without --epf")
+        raise UsageError(f"{', '.join(used)} needs --mode arith or dct, without --epf")
     if args.epf:
         if args.mode != "arith":
-            raise Mpeg4faError("--epf needs --mode arith")
+            raise UsageError("--epf needs --mode arith")
         data = encode_with_epf(read_epf(args.epf), _clamp(args, seq, VE_CODABLE_MAX))
     elif args.mode == "raw":
         with drop_other_remedy():
