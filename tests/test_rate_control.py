@@ -65,6 +65,10 @@ def check_budget(data: bytes, seq, budget: float, intra_seconds: float = 2.0) ->
                                  ((1, 3), (0, 2, 4, 5), exp[rows], seq.expression, em)):
         assert np.array_equal(a[m][:, list(exact)], b[m][:, list(exact)])
         assert np.abs(a[m][:, list(cols)] - b[m][:, list(cols)]).max(initial=0) <= budget
+    # FAP 1/2 fields stay within their bounds (blend, intensities 0..63)
+    assert dec.viseme[:, 2].min(initial=0) >= 0 and dec.viseme[:, 2].max(initial=0) <= 63
+    assert dec.expression[:, [1, 3]].min(initial=0) >= 0
+    assert dec.expression[:, [1, 3]].max(initial=0) <= 63
     intra = dec.frame_numbers[res.is_intra]
     window = intra_seconds * seq.frame_rate
     assert intra[0] == 0
