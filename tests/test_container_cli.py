@@ -58,7 +58,8 @@ def test_mux_opus_vrt_and_errors(inputs, capsys):
     assert read_talk(out).speech.codec == "opus"
     assert main(["mux", "--faps", str(fap), "--speech", str(wav), "--speech-codec", "opus",
                  "-o", str(d / "opus.asf")]) == 2
-    assert main(["mux", "--faps", str(fap), "-o", str(d / "talk.mp4")]) == 2
+    assert main(["mux", "--faps", str(fap), "--fap-codec", "raw", "-o", str(d / "talk.mp4")]) == 2
+    assert main(["mux", "--faps", str(fap), "--video", "-o", str(d / "talk.asf")]) == 2
     bad = d / "bad.vrt"
     bad.write_bytes(out.read_bytes()[:500])
     assert main(["demux", str(bad), "-o", str(d / "bad")]) == 2
