@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 import struct
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -43,17 +43,19 @@ def leb128_array(values: np.ndarray) -> bytes:
 
 
 class ByteReader:
-    """Little-endian reads from ``data`` (``struct`` formats without a byte-order prefix
-    are read little-endian); ``error`` is the format's error class, ``where`` a label
-    added to messages when ``data`` is not the file itself (an inflated payload, whose
-    offsets then count from its start)."""
+    """Reads from ``data`` (``struct`` formats without a byte-order prefix use ``order``:
+    little-endian unless a subclass sets ``ORDER``, e.g. MP4's ``">"``); ``error`` is the
+    format's error class (default: the subclass's ``ERROR``), ``where`` a label added to
+    messages when ``data`` is not the file itself (an inflated payload, whose offsets then
+    count from its start)."""
 
-    __slots__ = ("base", "data", "error", "path", "pos", "where")
+    ORDER: ClassVar[str] = "<"
+    ERROR: ClassVar[type[FileFormatError]] = FileFormatError
 
     def __init__(self, data: bytes, base: int = 0, path: str | None = None,
-                 error: type[FileFormatError] = FileFormatError, where: str = "") -> None:
+                 error: type[FileFormatError] | None = None, where: str = "") -> None:
         self.data, self.pos, self.base, self.path = data, 0, base, path
-        self.error, self.where = error, where
+        self.error, self.where = error or self.ERROR, where
 
     def fail(self, message: str, at: int | None = None) -> FileFormatError:
         """An error at ``at`` (default: the current position) of ``data``."""
@@ -75,7 +77,7 @@ class ByteReader:
 
     def unpack(self, fmt: str) -> tuple:
         if fmt[:1] not in "<>!=@":
-            fmt = "<" + fmt
+            fmt = self.ORDER + fmt
         return struct.unpack(fmt, self.take(struct.calcsize(fmt)))
 
     def peek_byte(self) -> int:

@@ -12,7 +12,7 @@ this file is the whole list::
     │   └── RawFapsError                  a FAP the raw stream cannot carry
     ├── FileFormatError (ValueError)      a file or stream that breaks its format
     │   ├── FapFileError, EpfError, RawFapError, HeadModelError, PhotoPointsError,
-    │   │   MarkerSetError, C3DError, AudioError, VrtError, AsfError
+    │   │   MarkerSetError, C3DError, AudioError, VrtError, AsfError, Mp4Error
     │   ├── BitReadError                  a read past the end of a bit stream
     │   └── FbaStreamError → FbaTruncatedError, DctStreamError → DctTruncatedError
     ├── SpeechCodecError, VisemeMapError, PhoneRecognitionError, CaptureError,
@@ -192,6 +192,10 @@ class AudioError(FileFormatError):
 
 class VrtError(FileFormatError):
     """A VRT stream does not follow docs/formats/vrt.md (names the stream and byte offset)."""
+
+
+class Mp4Error(FileFormatError):
+    """An MP4 file does not follow ISO/IEC 14496-12/-14 (names the file and byte offset)."""
 
 
 class AsfError(FileFormatError):

@@ -24,10 +24,7 @@ class Reader(ByteReader):
     """The shared bounds-checked reader, raising :class:`AsfError`; errors name
     ``base + pos``."""
 
-    __slots__ = ()
-
-    def __init__(self, data: bytes, base: int = 0, path: str | None = None) -> None:
-        super().__init__(data, base, path, AsfError)
+    ERROR = AsfError
 
     def guid(self) -> bytes:
         return self.take(16)

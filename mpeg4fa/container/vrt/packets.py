@@ -133,10 +133,10 @@ class _Cursor(ByteReader):
     """The shared bounds-checked reader over one packet payload, raising :class:`VrtError`
     at the stream offset."""
 
-    __slots__ = ()
+    ERROR = VrtError
 
     def __init__(self, data: bytes, offset: int, path: str | None) -> None:
-        super().__init__(data, offset, path, VrtError)
+        super().__init__(data, offset, path)
 
     def string(self) -> str:
         (n,) = self.unpack("<H")
