@@ -24,10 +24,11 @@ import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.ndimage import uniform_filter1d
 from scipy.signal import savgol_filter
 
 from mpeg4fa.capture.c3d_io import C3DData
-from mpeg4fa.capture.pivot import PivotWeights, estimate_pivot
+from mpeg4fa.capture.pivot import PaperWeights, PivotResult, PivotWeights, estimate_pivot
 from mpeg4fa.capture.rigid import (
     FITTERS,
     fit_svd,
@@ -52,7 +53,10 @@ class CompensationOptions:
 
     ``smooth`` is the Savitzky–Golay window in seconds (0: per-frame motion, the paper);
     ``quasi_rigid`` enables the template/weight refinement; markers whose spread exceeds
-    ``rigidity_cut`` times the reference markers' spread get weight 0.
+    ``rigidity_cut`` times the reference markers' spread get weight 0. ``pivot_weights``
+    selects the eq. 4 variant (:class:`PaperWeights`: the paper's; :class:`PivotWeights`:
+    ours); ``offset_window`` (s) is the moving average that makes the per-frame translation
+    offsets the pivot step removes (§3.3; 0: none, the pivot then minimises the raw motion).
     """
 
     method: str = "svd"
@@ -62,7 +66,8 @@ class CompensationOptions:
     quasi_rigid: bool = False
     rigidity_cut: float = 2.0
     pivot_guess: np.ndarray | None = None
-    pivot_weights: PivotWeights = field(default_factory=PivotWeights)
+    pivot_weights: PaperWeights | PivotWeights = field(default_factory=PaperWeights)
+    offset_window: float = 2.0
     optimizer: str = "gd"
     tol_mm: float = 1e-2
     tol_deg: float = 1e-3
@@ -169,8 +174,9 @@ def estimate_head_motion(points: np.ndarray, reference: list[int], rate: float,
         # eq. 4 over the reference markers (the paper's rigid triangle)
         w_frames = np.where(valid[:, ref], weights[ref], 0.0)
         w_frames[~ok] = 0.0
-        res = estimate_pivot(template[ref], points[:, ref], r, w_frames, origin,
-                             start=pivot, weights=opt.pivot_weights, optimizer=opt.optimizer)
+        res, inner = _pivot_alternation(template[ref], points[:, ref], r, t, w_frames,
+                                        origin, pivot, opt, int(round(opt.offset_window
+                                                                      * rate)))
         step_mm = float(np.linalg.norm(res.pivot - pivot))
         pivot = res.pivot
         big_t = t + np.einsum("nij,j->ni", r, pivot) - pivot          # eq. 3
@@ -196,6 +202,7 @@ def estimate_head_motion(points: np.ndarray, reference: list[int], rate: float,
                         "pivot_cost": res.cost, "pivot_step_mm": step_mm,
                         "rotation_step_deg": None if r_prev is None else step_deg,
                         "descent_iterations": res.iterations,
+                        "pivot_alternations": inner,
                         "markers_used": int((weights > 0).sum())})
         r_prev = r
         if it > 1 and step_mm < opt.tol_mm and step_deg < opt.tol_deg and w_step < 1e-3:
@@ -210,6 +217,35 @@ def estimate_head_motion(points: np.ndarray, reference: list[int], rate: float,
     big_t = trans + np.einsum("nij,j->ni", rot, pivot) - pivot
     return HeadMotion(rot, trans, pivot, big_t, ~ok, weights, template, it, converged,
                       history, opt.method, opt.ref_frame)
+
+
+def _pivot_alternation(q: np.ndarray, p: np.ndarray, r: np.ndarray, t: np.ndarray,
+                       w: np.ndarray, origin: np.ndarray, start: np.ndarray,
+                       opt: CompensationOptions, window: int, max_iter: int = 200
+                       ) -> tuple[PivotResult, int]:
+    """§3.3's alternation for the pivot: the translation about the current pivot (eq. 3),
+    ``T_k = t_k + (R_k − I) c``, its moving average over ``window`` frames as each frame's
+    translation offset, eq. 4 on the rigid points with those offsets removed, until the pivot
+    moves less than ``opt.tol_mm / 10``. A free per-frame fit lets ``T_k`` absorb any pivot,
+    so only the slow part is removed (our choice: the head's translation — posture, trunk
+    sway — is slower than its rotation); the fixed point is the pivot about which what is
+    left of the translation is smallest. Returns the last pivot search and the number of
+    alternations."""
+    pivot = np.asarray(start, dtype=np.float64)
+    res = None
+    for it in range(1, max_iter + 1):
+        if window > 1:
+            big_t = t + np.einsum("nij,j->ni", r, pivot) - pivot            # eq. 3
+            offsets = uniform_filter1d(big_t, min(window, len(t)), axis=0, mode="nearest")
+        else:
+            offsets = np.zeros_like(t)
+        res = estimate_pivot(q, p - offsets[:, None, :], r, w, origin, start=pivot,
+                             weights=opt.pivot_weights, optimizer=opt.optimizer)
+        moved = float(np.linalg.norm(res.pivot - pivot))
+        pivot = res.pivot
+        if window <= 1 or moved < opt.tol_mm / 10:
+            return res, it
+    return res, max_iter
 
 
 def _rigidity_weights(comp: np.ndarray, ref: np.ndarray, cut: float

@@ -1,7 +1,18 @@
-"""The rotation pivot of the head (the paper's eq. 4, our reconstruction; see
-``docs/capture.md``).
+"""The rotation pivot of the head: the paper's eq. 4 as written (:class:`PaperWeights`,
+the default) and our earlier variant (:class:`PivotWeights`); see ``docs/capture.md``.
 
-Model: a reference marker with head-frame position ``q_i`` (the reference frame's pose)
+Paper (eq. 4), for a candidate pivot ``O`` and rigid points ``P_1 … P_m`` (taken cyclically)::
+
+    E(O) = w1 · l · mean_ij |θ_j⁰ − θ_jⁱ| + w2 · mean_ij |l_j⁰ − l_jⁱ| + w3 · |O − o| / C
+
+``θ_jⁱ`` is the angle between ``OP_j`` and ``OP_{j+1}`` in frame ``i``, ``l_jⁱ = |OP_j|``,
+frame 0 the reference frame; ``l`` is a constant length (the paper's second data-dependent
+parameter; default: the mean ``|oP_j|`` of the reference frame) that turns the angle change
+into an arc length in mm. Our readings: means instead of sums (so that ``C`` does not
+depend on the recording's length), ``o`` the pivot guess (the paper's origin), and every
+``|x|`` differentiated as ``sqrt(x² + ε²)`` (ε = 1e-3 mm, or 1e-3 mm / l for angles).
+
+Ours: a reference marker with head-frame position ``q_i`` (the reference frame's pose)
 appears in frame ``k`` at ``p_ki = R_k (q_i - c) + c + T_k``: a rotation about the pivot
 ``c`` plus a small translation ``T_k``. Given the per-frame rotations, the pivot minimises
 
@@ -32,6 +43,25 @@ class PivotWeights:
     w2: float = 1.0
     w3: float = 1.0
     C: float = 1e-6
+
+
+@dataclass(frozen=True)
+class PaperWeights:
+    """Weights of the paper's eq. 4: ``w1`` angle term, ``w2`` edge-length term, ``w3``
+    pull ``|O − o| / C`` (``C`` dimensionless: the pull costs ``w3/C`` mm per mm of
+    offset); ``l`` the angle term's length in mm (None: the mean reference edge from the
+    pivot guess); ``eps`` (mm) smooths ``|·|`` for the gradient."""
+
+    w1: float = 1.0
+    w2: float = 1.0
+    w3: float = 1.0
+    C: float = 1000.0
+    l: float | None = None
+    eps: float = 1e-3
+
+
+#: The eq. 4 variants by name (``--pivot-cost``).
+COSTS = {"paper": PaperWeights, "ours": PivotWeights}
 
 
 @dataclass
@@ -107,24 +137,131 @@ def _cost_grad(c, q, p, r, w, w1, w2, pull, origin):  # pragma: no cover - compi
     return total, g
 
 
-def pivot_cost(c: np.ndarray, q: np.ndarray, p: np.ndarray, r: np.ndarray, w: np.ndarray,
-               origin: np.ndarray, weights: PivotWeights = PivotWeights()
+@numba.njit(cache=True, inline="always")
+def _angle_grad(a0, a1, a2, b0, b1, b2):  # pragma: no cover - compiled
+    """Angle between ``a`` and ``b`` and the sum of its gradients with respect to ``a`` and
+    ``b`` (scalars: no allocation in the kernel's inner loop)."""
+    la = np.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    lb = np.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
+    ah0, ah1, ah2 = a0 / la, a1 / la, a2 / la
+    bh0, bh1, bh2 = b0 / lb, b1 / lb, b2 / lb
+    cos_t = ah0 * bh0 + ah1 * bh1 + ah2 * bh2
+    x0 = ah1 * bh2 - ah2 * bh1
+    x1 = ah2 * bh0 - ah0 * bh2
+    x2 = ah0 * bh1 - ah1 * bh0
+    sin_t = np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+    theta = np.arctan2(sin_t, cos_t)
+    s = 1.0 / max(sin_t, 1e-12)
+    # dθ/da = −(b̂ − cosθ â) / (|a| sinθ), dθ/db = −(â − cosθ b̂) / (|b| sinθ)
+    g0 = -s * ((bh0 - cos_t * ah0) / la + (ah0 - cos_t * bh0) / lb)
+    g1 = -s * ((bh1 - cos_t * ah1) / la + (ah1 - cos_t * bh1) / lb)
+    g2 = -s * ((bh2 - cos_t * ah2) / la + (ah2 - cos_t * bh2) / lb)
+    return theta, g0, g1, g2
+
+
+@numba.njit(cache=True)
+def _paper(c, q, p, w, w1l, w2, pull, eps_a, eps_l, origin):  # pragma: no cover - compiled
+    n, m = w.shape
+    g_a = np.zeros(3)
+    g_l = np.zeros(3)
+    ang = 0.0
+    lng = 0.0
+    s_a = 0.0
+    s_l = 0.0
+    for j in range(m):
+        j2 = (j + 1) % m
+        a0, a1, a2 = q[j, 0] - c[0], q[j, 1] - c[1], q[j, 2] - c[2]
+        l0 = np.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+        th0, h0, h1, h2 = _angle_grad(a0, a1, a2, q[j2, 0] - c[0], q[j2, 1] - c[1],
+                                      q[j2, 2] - c[2])
+        for i in range(n):
+            if w[i, j] <= 0.0:
+                continue
+            b0, b1, b2 = p[i, j, 0] - c[0], p[i, j, 1] - c[1], p[i, j, 2] - c[2]
+            lb = np.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
+            # edge-length term |l_j⁰ − l_jⁱ|; d|P − c|/dc = −(P − c)/|P − c|
+            d = l0 - lb
+            dd = w[i, j] * d / np.sqrt(d * d + eps_l * eps_l)
+            lng += w[i, j] * np.sqrt(d * d + eps_l * eps_l)
+            s_l += w[i, j]
+            g_l[0] += dd * (b0 / lb - a0 / l0)
+            g_l[1] += dd * (b1 / lb - a1 / l0)
+            g_l[2] += dd * (b2 / lb - a2 / l0)
+            if m < 3 or w[i, j2] <= 0.0:
+                continue
+            th, k0, k1, k2 = _angle_grad(b0, b1, b2, p[i, j2, 0] - c[0], p[i, j2, 1] - c[1],
+                                         p[i, j2, 2] - c[2])
+            d = th0 - th
+            ww = np.sqrt(w[i, j] * w[i, j2])
+            rd = np.sqrt(d * d + eps_a * eps_a)
+            ang += ww * rd
+            s_a += ww
+            # every vector OP depends on c with d(P − c)/dc = −I
+            dd = ww * d / rd
+            g_a[0] += dd * (k0 - h0)
+            g_a[1] += dd * (k1 - h1)
+            g_a[2] += dd * (k2 - h2)
+    total = 0.0
+    g = np.zeros(3)
+    if s_l > 0.0:
+        total += w2 * lng / s_l
+        g += w2 * g_l / s_l
+    if s_a > 0.0:
+        total += w1l * ang / s_a
+        g += w1l * g_a / s_a
+    d0, d1, d2 = c[0] - origin[0], c[1] - origin[1], c[2] - origin[2]
+    dn = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2 + eps_l * eps_l)
+    total += pull * dn
+    g[0] += pull * d0 / dn
+    g[1] += pull * d1 / dn
+    g[2] += pull * d2 / dn
+    return total, g
+
+
+def _objective(q: np.ndarray, p: np.ndarray, r: np.ndarray | None, w: np.ndarray,
+               origin: np.ndarray, weights: PivotWeights | PaperWeights):
+    """``c ↦ (E(c), ∇E(c))`` of the chosen eq. 4 variant (contiguous float64 inputs)."""
+    if isinstance(weights, PaperWeights):
+        length = weights.l
+        if length is None:      # mean reference edge from the guess: fixed during the search
+            length = float(np.linalg.norm(q - origin, axis=1).mean())
+        w1l = weights.w1 * length
+        pull = weights.w3 / weights.C
+        eps = weights.eps
+
+        def f(c: np.ndarray) -> tuple[float, np.ndarray]:
+            return _paper(c, q, p, w, w1l, weights.w2, pull, eps / length, eps, origin)
+        return f
+    if r is None:
+        raise ValueError("our eq. 4 variant needs the per-frame rotations")
+    r = np.ascontiguousarray(r, dtype=np.float64)
+    pull = weights.w3 * weights.C
+
+    def g(c: np.ndarray) -> tuple[float, np.ndarray]:
+        return _cost_grad(c, q, p, r, w, weights.w1, weights.w2, pull, origin)
+    return g
+
+
+def pivot_cost(c: np.ndarray, q: np.ndarray, p: np.ndarray, r: np.ndarray | None,
+               w: np.ndarray, origin: np.ndarray,
+               weights: PivotWeights | PaperWeights = PaperWeights()
                ) -> tuple[float, np.ndarray]:
     """Eq. 4 and its gradient at ``c``: ``q`` ``(m, 3)`` reference-pose markers, ``p``
-    ``(n, m, 3)`` observed (NaN allowed where ``w`` is 0), ``r`` ``(n, 3, 3)``, ``w``
-    ``(n, m)``."""
-    p = np.nan_to_num(np.ascontiguousarray(p, dtype=np.float64))
-    cost, grad = _cost_grad(np.asarray(c, dtype=np.float64), np.ascontiguousarray(q, float),
-                            p, np.ascontiguousarray(r, float),
-                            np.ascontiguousarray(w, float), weights.w1, weights.w2,
-                            weights.w3 * weights.C, np.asarray(origin, dtype=np.float64))
+    ``(n, m, 3)`` observed (NaN allowed where ``w`` is 0), ``r`` ``(n, 3, 3)`` (only our
+    variant uses it), ``w`` ``(n, m)``."""
+    f = _objective(np.ascontiguousarray(q, dtype=np.float64),
+                   np.nan_to_num(np.ascontiguousarray(p, dtype=np.float64)), r,
+                   np.ascontiguousarray(w, dtype=np.float64),
+                   np.asarray(origin, dtype=np.float64), weights)
+    cost, grad = f(np.asarray(c, dtype=np.float64))
     return float(cost), grad
 
 
-def estimate_pivot(q: np.ndarray, p: np.ndarray, r: np.ndarray, w: np.ndarray,
+def estimate_pivot(q: np.ndarray, p: np.ndarray, r: np.ndarray | None, w: np.ndarray,
                    origin: np.ndarray, start: np.ndarray | None = None,
-                   weights: PivotWeights = PivotWeights(), *, optimizer: str = "gd",
-                   tol: float = 1e-6, gtol: float = 1e-6, max_iter: int = 5000) -> PivotResult:
+                   weights: PivotWeights | PaperWeights = PaperWeights(), *,
+                   optimizer: str = "gd", tol: float = 1e-6, gtol: float = 1e-6,
+                   max_iter: int = 5000) -> PivotResult:
     """Minimise eq. 4 from ``start`` (default ``origin``).
 
     ``optimizer="gd"``: gradient descent with Barzilai–Borwein steps and Armijo
@@ -133,16 +270,10 @@ def estimate_pivot(q: np.ndarray, p: np.ndarray, r: np.ndarray, w: np.ndarray,
     along the flat directions of eq. 4;
     ``"scipy"``: ``scipy.optimize.minimize`` (L-BFGS-B) with the same cost and gradient.
     """
-    p = np.nan_to_num(np.ascontiguousarray(p, dtype=np.float64))
-    q = np.ascontiguousarray(q, dtype=np.float64)
-    r = np.ascontiguousarray(r, dtype=np.float64)
-    w = np.ascontiguousarray(w, dtype=np.float64)
     origin = np.asarray(origin, dtype=np.float64)
-    pull = weights.w3 * weights.C
-
-    def f(c: np.ndarray) -> tuple[float, np.ndarray]:
-        return _cost_grad(c, q, p, r, w, weights.w1, weights.w2, pull, origin)
-
+    f = _objective(np.ascontiguousarray(q, dtype=np.float64),
+                   np.nan_to_num(np.ascontiguousarray(p, dtype=np.float64)), r,
+                   np.ascontiguousarray(w, dtype=np.float64), origin, weights)
     c = np.array(origin if start is None else start, dtype=np.float64)
     if optimizer == "scipy":
         from scipy.optimize import minimize

@@ -132,10 +132,10 @@ def generate(duration: float = 10.0, rate: float = 60.0, noise: float = 0.0, *,
     # truth relative to frame 0: p_k = rel_k p_0 + t_k for any point fixed on the head
     w_rot = np.einsum("ij,njk,lk->nil", g, r_head, g)
     rel = np.einsum("nij,kj->nik", w_rot, w_rot[0])
-    c_world = g @ c + offset
     c_moved = (c + trans) @ g.T + offset                 # where the pivot is in frame k
     w_t = c_moved - np.einsum("nij,j->ni", rel, c_moved[0])
-    return SyntheticCapture(world, nonrigid, rel, w_t, c_world, labels, rate,
+    # the pivot where it is in the reference frame 0 (it moves with the translation)
+    return SyntheticCapture(world, nonrigid, rel, w_t, c_moved[0], labels, rate,
                             list(REFERENCE))
 
 
