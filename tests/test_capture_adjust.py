@@ -13,7 +13,12 @@ from mpeg4fa.capture.adjust import (
     resample,
     scaling,
 )
-from mpeg4fa.capture.compensate import CaptureError, compensate, estimate_head_motion
+from mpeg4fa.capture.compensate import (
+    CaptureError,
+    CompensationOptions,
+    compensate,
+    estimate_head_motion,
+)
 from mpeg4fa.capture.markerset import default_markerset
 from mpeg4fa.capture.synthetic import NEUTRAL, generate
 from mpeg4fa.fdp.fapu import Fapu
@@ -31,7 +36,10 @@ def _head(scale=1.0):
 @pytest.fixture(scope="module")
 def capture():
     sc = generate(5.0, 60.0, 0.0, translation_mm=0.0, seed=3, neutral_start=0.5)
-    motion = estimate_head_motion(sc.points, sc.reference_indices(), sc.rate)
+    # per-frame fits: the conversion is checked to the AU on noise-free data (the default
+    # temporal filter smooths the rotation by up to ~2 AU here)
+    motion = estimate_head_motion(sc.points, sc.reference_indices(), sc.rate,
+                                  CompensationOptions(smooth=0.0, quasi_rigid=False))
     return sc, motion, compensate(sc.points, motion)
 
 

@@ -18,6 +18,9 @@ from mpeg4fa.capture.markerset import default_markerset
 from mpeg4fa.capture.rigid import rotation_angle
 from mpeg4fa.capture.synthetic import generate, residual_error
 
+#: the paper's per-frame setting (the default adds the temporal filter and quasi-rigid weights)
+PER_FRAME = {"smooth": 0.0, "quasi_rigid": False}
+
 
 def _score(sc, motion):
     ref = sc.reference_indices()
@@ -32,21 +35,22 @@ def _score(sc, motion):
 def test_noise_free_pure_rotation_is_exact(method):
     sc = generate(8.0, 60.0, 0.0, translation_mm=0.0, seed=1)
     motion = estimate_head_motion(sc.points, sc.reference_indices(), sc.rate,
-                                  CompensationOptions(method=method))
+                                  CompensationOptions(method=method, **PER_FRAME))
     resid, rot, pivot_err = _score(sc, motion)
     assert resid <= 0.05 and rot < 1e-6 and pivot_err <= 1.0
     assert motion.converged and motion.iterations == 2
     assert np.allclose(motion.rotations[0], np.eye(3)) and np.allclose(motion.translations[0], 0)
-    # the eq. 3 translation about the pivot vanishes for a pure rotation
-    assert np.abs(motion.pivot_translations).max() < 1e-2
+    # the eq. 3 translation about the pivot vanishes for a pure rotation (up to the pivot
+    # error times the rotation: 0.05 mm × 0.25 rad)
+    assert np.abs(motion.pivot_translations).max() < 2e-2
 
 
-def test_smoothing_and_quasi_rigid_beat_per_frame_svd():
+def test_default_smoothing_and_quasi_rigid_beat_per_frame_svd():
     sc = generate(20.0, 60.0, 0.5, seed=2)
     ref = sc.reference_indices()
-    plain = estimate_head_motion(sc.points, ref, sc.rate, CompensationOptions(method="svd"))
-    ours = estimate_head_motion(sc.points, ref, sc.rate, CompensationOptions(
-        method="svd", smooth=0.3, quasi_rigid=True))
+    plain = estimate_head_motion(sc.points, ref, sc.rate, CompensationOptions(method="svd",
+                                                                             **PER_FRAME))
+    ours = estimate_head_motion(sc.points, ref, sc.rate)
     r_plain, _, _ = _score(sc, plain)
     r_ours, _, _ = _score(sc, ours)
     assert r_ours <= 0.7 < r_plain
@@ -59,7 +63,8 @@ def test_missing_reference_markers_are_interpolated():
     sc = generate(4.0, 60.0, 0.0, translation_mm=0.0, seed=4)
     pts = sc.points.copy()
     pts[50:60, 1] = np.nan                       # a reference marker occluded
-    motion = estimate_head_motion(pts, sc.reference_indices(), sc.rate)
+    motion = estimate_head_motion(pts, sc.reference_indices(), sc.rate,
+                                  CompensationOptions(**PER_FRAME))
     assert motion.interpolated[50:60].all() and motion.interpolated.sum() == 10
     assert np.isfinite(motion.rotations).all() and np.isfinite(motion.translations).all()
     err = np.degrees(rotation_angle(np.einsum("nij,nkj->nik", motion.rotations,
@@ -88,11 +93,14 @@ def test_bad_input_is_reported():
 def test_facial_sing_root_markers_become_still(shared_data):
     data = read_c3d(shared_data / "c3d" / "Facial-Sing.c3d")
     ms = default_markerset("facial-sing")
-    out, motion = compensate_capture(data, ms.reference)
+    out, motion = compensate_capture(data, ms.reference, CompensationOptions(**PER_FRAME))
     ref = [data.index(r) for r in ms.reference]
     raw_spread = np.nanstd(data.points[:, ref], axis=0).mean()
     comp_spread = np.nanstd(out.points[:, ref], axis=0).mean()
     assert raw_spread > 15.0 and comp_spread < 0.6
+    # the default filter lags the singer's fast head a little (docs/capture.md)
+    smoothed, _ = compensate_capture(data, ms.reference)
+    assert np.nanstd(smoothed.points[:, ref], axis=0).mean() < 0.9
     # pairwise distances are invariant under the per-frame rigid transforms
     assert rigidity(out.points, ref)["mean_std_mm"] == pytest.approx(
         rigidity(data.points, ref)["mean_std_mm"], abs=1e-6)

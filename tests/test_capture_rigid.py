@@ -34,18 +34,21 @@ def test_exact_recovery(motion, fit, m):
     assert np.allclose(r_est, r, atol=1e-9) and np.allclose(t_est, t, atol=1e-7)
 
 
-def test_linear_is_papers_equation_for_three_markers(motion):
+@pytest.mark.parametrize("basis", ["consecutive", "anchor"])
+def test_linear_is_papers_equation_for_three_markers(motion, basis):
     ref, cur, _, _ = motion
     noisy = cur[:, :3] + np.random.default_rng(1).normal(0, 0.5, cur[:, :3].shape)
 
-    def basis(p):
+    def vectors(p):
         u1 = (p[1] - p[0]) / np.linalg.norm(p[1] - p[0])
-        u2 = (p[2] - p[0]) / np.linalg.norm(p[2] - p[0])
+        # eq. 2: consecutive differences p_{i+1} − p_i (the paper) or both from p_1 (ours)
+        second = p[2] - (p[1] if basis == "consecutive" else p[0])
+        u2 = second / np.linalg.norm(second)
         return np.column_stack([u1, u2, np.cross(u1, u2)])
 
-    r_est, t_est, _ = fit_linear(ref[:3], noisy)
+    r_est, t_est, _ = fit_linear(ref[:3], noisy, basis=basis)
     for k in range(len(noisy)):
-        r_lin = basis(noisy[k]) @ np.linalg.inv(basis(ref[:3]))        # eq. 1
+        r_lin = vectors(noisy[k]) @ np.linalg.inv(vectors(ref[:3]))      # eq. 1
         r_orth = nearest_rotation(r_lin)
         assert np.allclose(r_est[k], r_orth, atol=1e-9)
         assert np.allclose(t_est[k], (noisy[k] - ref[:3] @ r_orth.T).mean(axis=0))  # eq. 2

@@ -20,6 +20,7 @@ coordinates of the reference frame's head pose.
 
 from __future__ import annotations
 
+import functools
 import warnings
 from dataclasses import dataclass, field
 
@@ -30,7 +31,9 @@ from scipy.signal import savgol_filter
 from mpeg4fa.capture.c3d_io import C3DData
 from mpeg4fa.capture.pivot import PaperWeights, PivotResult, PivotWeights, estimate_pivot
 from mpeg4fa.capture.rigid import (
+    BASES,
     FITTERS,
+    fit_linear,
     fit_svd,
     interpolate_motion,
     rotation_angle,
@@ -49,8 +52,11 @@ class CaptureError(Mpeg4faError, ValueError):
 
 @dataclass
 class CompensationOptions:
-    """How :func:`estimate_head_motion` works.
+    """How :func:`estimate_head_motion` works. The defaults are the best measured setting
+    (``docs/benchmarks.md``, section ``capture``); the paper's is ``method="linear",
+    smooth=0, quasi_rigid=False, pivot_weights=PaperWeights()``.
 
+    ``basis`` is the linear method's (:data:`mpeg4fa.capture.rigid.BASES`);
     ``smooth`` is the Savitzky–Golay window in seconds (0: per-frame motion, the paper);
     ``quasi_rigid`` enables the template/weight refinement; markers whose spread exceeds
     ``rigidity_cut`` times the reference markers' spread get weight 0. ``pivot_weights``
@@ -60,13 +66,14 @@ class CompensationOptions:
     """
 
     method: str = "svd"
+    basis: str = "consecutive"
     ref_frame: int = 0
-    smooth: float = 0.0
+    smooth: float = 0.3
     smooth_order: int = 3
-    quasi_rigid: bool = False
+    quasi_rigid: bool = True
     rigidity_cut: float = 2.0
     pivot_guess: np.ndarray | None = None
-    pivot_weights: PaperWeights | PivotWeights = field(default_factory=PaperWeights)
+    pivot_weights: PaperWeights | PivotWeights = field(default_factory=PivotWeights)
     offset_window: float = 2.0
     optimizer: str = "gd"
     tol_mm: float = 1e-2
@@ -152,7 +159,10 @@ def estimate_head_motion(points: np.ndarray, reference: list[int], rate: float,
         raise CaptureError(f"reference frame {opt.ref_frame}: reference marker(s) "
                            f"{', '.join(missing)} missing; choose another reference "
                            f"frame{hint}")
-    fit = FITTERS[opt.method]
+    if opt.basis not in BASES:
+        raise CaptureError(f"basis must be one of {', '.join(BASES)}, not {opt.basis!r}")
+    fit = (functools.partial(fit_linear, basis=opt.basis) if opt.method == "linear"
+           else FITTERS[opt.method])
     weights = np.zeros(m)
     weights[ref] = 1.0
     template = np.where(valid[opt.ref_frame][:, None], points[opt.ref_frame], np.nan)

@@ -1,5 +1,6 @@
 """The rotation pivot of the head: the paper's eq. 4 as written (:class:`PaperWeights`,
-the default) and our earlier variant (:class:`PivotWeights`); see ``docs/capture.md``.
+selectable) and ours (:class:`PivotWeights`, the default: it measures better, see
+``docs/capture.md`` and ``docs/benchmarks.md``).
 
 Paper (eq. 4), for a candidate pivot ``O`` and rigid points ``P_1 … P_m`` (taken cyclically)::
 
@@ -244,7 +245,7 @@ def _objective(q: np.ndarray, p: np.ndarray, r: np.ndarray | None, w: np.ndarray
 
 def pivot_cost(c: np.ndarray, q: np.ndarray, p: np.ndarray, r: np.ndarray | None,
                w: np.ndarray, origin: np.ndarray,
-               weights: PivotWeights | PaperWeights = PaperWeights()
+               weights: PivotWeights | PaperWeights = PivotWeights()
                ) -> tuple[float, np.ndarray]:
     """Eq. 4 and its gradient at ``c``: ``q`` ``(m, 3)`` reference-pose markers, ``p``
     ``(n, m, 3)`` observed (NaN allowed where ``w`` is 0), ``r`` ``(n, 3, 3)`` (only our
@@ -259,7 +260,7 @@ def pivot_cost(c: np.ndarray, q: np.ndarray, p: np.ndarray, r: np.ndarray | None
 
 def estimate_pivot(q: np.ndarray, p: np.ndarray, r: np.ndarray | None, w: np.ndarray,
                    origin: np.ndarray, start: np.ndarray | None = None,
-                   weights: PivotWeights | PaperWeights = PaperWeights(), *,
+                   weights: PivotWeights | PaperWeights = PivotWeights(), *,
                    optimizer: str = "gd", tol: float = 1e-6, gtol: float = 1e-6,
                    max_iter: int = 5000) -> PivotResult:
     """Minimise eq. 4 from ``start`` (default ``origin``).

@@ -45,46 +45,68 @@ def _translation(ref: np.ndarray, cur: np.ndarray, w: np.ndarray, r: np.ndarray)
     return (w[:, :, None] * resid).sum(axis=1) / np.where(total > 0, total, 1.0)[:, None]
 
 
-def fit_linear(ref: np.ndarray, cur: np.ndarray, weights: np.ndarray | float = 1.0
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The paper's translation-invariant linear method (eq. 1–2, our reconstruction).
+def _unit(d: np.ndarray) -> np.ndarray:
+    norm = np.linalg.norm(d, axis=-1, keepdims=True)
+    return np.divide(d, norm, out=np.zeros_like(d), where=norm > 1e-12)
 
-    With three markers: ``u1 = unit(p2 - p1)``, ``u2 = unit(p3 - p1)``, ``u3 = u1 × u2``
-    (the cross product is the pseudo-correspondence: ``R(u1 × u2) = Ru1 × Ru2``) in both
-    frames; ``[u1' u2' u3'] = R [u1 u2 u3]`` is a 3×3 linear system for ``R`` (eq. 1). With
-    more markers, the anchor ``p1`` is the heaviest valid marker of the frame, ``p2`` the next
-    heaviest; the columns are every ``unit(pj - p1)`` and the cross product of each with
-    ``unit(p2 - p1)``, and ``R`` is their weighted least-squares solution. ``R`` is then
-    re-orthonormalised to the nearest rotation (:func:`nearest_rotation`) and ``t`` follows
-    by substitution (eq. 2).
-    """
-    ref = np.asarray(ref, dtype=np.float64)
-    cur = np.asarray(cur, dtype=np.float64)
+
+def _anchor_basis(ref: np.ndarray, cur: np.ndarray, w: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Unit vectors from the heaviest valid marker to every other, and their cross products
+    with the one to the second heaviest (ours)."""
     n, m = cur.shape[:2]
-    w = _weights(cur, weights)
-    anchor = np.argmax(w, axis=1)
     rows = np.arange(n)
-    cur0 = np.nan_to_num(cur)
-
-    def units(points: np.ndarray, origin: np.ndarray) -> np.ndarray:
-        d = points - origin[:, None, :]
-        norm = np.linalg.norm(d, axis=2, keepdims=True)
-        return np.divide(d, norm, out=np.zeros_like(d), where=norm > 1e-12)
-
-    ua = units(np.broadcast_to(ref, (n, m, 3)), ref[anchor])
-    ub = units(cur0, cur0[rows, anchor])
+    anchor = np.argmax(w, axis=1)
+    ua = _unit(np.broadcast_to(ref, (n, m, 3)) - ref[anchor][:, None, :])
+    ub = _unit(cur - cur[rows, anchor][:, None, :])
     wu = w.copy()
     wu[rows, anchor] = 0.0
-    # second anchor: every other unit vector is crossed with its unit vector (for three
-    # markers this is the paper's u1 × u2, up to a sign shared by both frames)
     second = np.argmax(wu, axis=1)
     ca = np.cross(ua, ua[rows, second][:, None, :])
     cb = np.cross(ub, ub[rows, second][:, None, :])
     wc = np.sqrt(wu * wu[rows, second][:, None])
     wc[rows, second] = 0.0
-    a = np.concatenate([ua, ca], axis=1)
-    b = np.concatenate([ub, cb], axis=1)
-    wa = np.concatenate([wu, wc], axis=1)[:, :, None]
+    return (np.concatenate([ua, ca], axis=1), np.concatenate([ub, cb], axis=1),
+            np.concatenate([wu, wc], axis=1))
+
+
+def _consecutive_basis(ref: np.ndarray, cur: np.ndarray, w: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The paper's eq. 2 vectors ``m̂_i = unit(p_{i+1} − p_i)`` of consecutive markers and
+    the pseudo-correspondences ``m̂_i × m̂_{i+1}``."""
+    ua = _unit(np.broadcast_to(ref[1:] - ref[:-1], cur[:, 1:].shape))
+    ub = _unit(cur[:, 1:] - cur[:, :-1])
+    wu = np.sqrt(w[:, 1:] * w[:, :-1])
+    ca = np.cross(ua[:, :-1], ua[:, 1:])
+    cb = np.cross(ub[:, :-1], ub[:, 1:])
+    wc = np.sqrt(wu[:, :-1] * wu[:, 1:])
+    return (np.concatenate([ua, ca], axis=1), np.concatenate([ub, cb], axis=1),
+            np.concatenate([wu, wc], axis=1))
+
+
+#: Bases of the linear method: the paper's consecutive differences, or ours from an anchor.
+BASES = {"consecutive": _consecutive_basis, "anchor": _anchor_basis}
+
+
+def fit_linear(ref: np.ndarray, cur: np.ndarray, weights: np.ndarray | float = 1.0,
+               basis: str = "consecutive") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The paper's translation-invariant linear method (eq. 1–2).
+
+    ``basis="consecutive"`` (the paper): ``m̂_i = unit(p_{i+1} − p_i)`` for consecutive
+    markers in both frames, and the pseudo-correspondence ``m̂_i × m̂_{i+1}``
+    (``R(a × b) = Ra × Rb``); for three markers exactly ``m̂_1, m̂_2, m̂_3 = m̂_1 × m̂_2``.
+    ``basis="anchor"`` (ours): unit vectors from the heaviest valid marker of the frame to
+    every other, crossed with the one to the second heaviest. ``R`` solves
+    ``R Σ w m̂ m̂ᵀ = Σ w m̂' m̂ᵀ`` (for three markers the 3×3 system of eq. 1), is
+    re-orthonormalised to the nearest rotation (:func:`nearest_rotation`), and ``t``
+    follows by substitution (eq. 2).
+    """
+    ref = np.asarray(ref, dtype=np.float64)
+    cur = np.asarray(cur, dtype=np.float64)
+    n = cur.shape[0]
+    w = _weights(cur, weights)
+    a, b, wa = BASES[basis](ref, np.nan_to_num(cur), w)
+    wa = wa[:, :, None]
     g = np.matmul(np.transpose(wa * a, (0, 2, 1)), a)      # Σ w a aᵀ
     h = np.matmul(np.transpose(wa * b, (0, 2, 1)), a)      # Σ w b aᵀ
     eig = np.linalg.eigvalsh(g)

@@ -19,7 +19,7 @@ from mpeg4fa.capture.compensate import (
     rigidity,
 )
 from mpeg4fa.capture.markerset import DEFAULTS, MarkerSet, default_markerset, load_markerset
-from mpeg4fa.capture.pivot import PivotWeights
+from mpeg4fa.capture.pivot import COSTS
 
 
 def _markers(spec: str | None) -> MarkerSet | None:
@@ -43,10 +43,13 @@ def _vector(text: str, what: str) -> np.ndarray:
 def _options(args: argparse.Namespace, markers: MarkerSet | None) -> CompensationOptions:
     guess = (_vector(args.pivot_guess, "--pivot-guess") if args.pivot_guess
              else (markers.pivot_guess if markers is not None else None))
+    cost = COSTS[args.pivot_cost]
+    given = {k: v for k, v in (("w1", args.w1), ("w2", args.w2), ("w3", args.w3),
+                               ("C", args.pull)) if v is not None}
     return CompensationOptions(
-        method=args.method, ref_frame=args.ref_frame, smooth=args.smooth,
+        method=args.method, basis=args.basis, ref_frame=args.ref_frame, smooth=args.smooth,
         quasi_rigid=args.quasi_rigid, pivot_guess=guess, optimizer=args.optimizer,
-        pivot_weights=PivotWeights(args.w1, args.w2, args.w3, args.pull))
+        pivot_weights=cost(**given), offset_window=args.offset_window)
 
 
 def _reference(args: argparse.Namespace, markers: MarkerSet | None) -> list[str]:
@@ -158,21 +161,35 @@ def _common(p: argparse.ArgumentParser) -> None:
                    help="rigid reference markers (default: the marker set's)")
     p.add_argument("--markers", metavar="SET.json",
                    help=f"marker-set JSON, or a default name ({', '.join(DEFAULTS)})")
-    p.add_argument("--method", choices=("linear", "svd"), default="svd",
+    d = CompensationOptions()
+    p.add_argument("--method", choices=("linear", "svd"), default=d.method,
                    help="per-frame rigid fit: the paper's linear method or SVD (default)")
+    p.add_argument("--basis", choices=("consecutive", "anchor"), default=d.basis,
+                   help="linear method's vectors: the paper's consecutive differences "
+                        "(default) or from one anchor marker")
     p.add_argument("--ref-frame", type=int, default=0, help="reference frame (0-based)")
-    p.add_argument("--smooth", type=float, default=0.0, metavar="SECONDS",
-                   help="Savitzky-Golay window for the head motion (0 = per frame)")
-    p.add_argument("--quasi-rigid", action="store_true",
-                   help="also use markers that prove rigid, weighted by their rigidity")
+    p.add_argument("--smooth", type=float, default=d.smooth, metavar="SECONDS",
+                   help=f"Savitzky-Golay window for the head motion (default {d.smooth}; "
+                        "0 = per frame, the paper)")
+    p.add_argument("--quasi-rigid", action=argparse.BooleanOptionalAction,
+                   default=d.quasi_rigid,
+                   help="also use markers that prove rigid, weighted by their rigidity "
+                        "(default on; --no-quasi-rigid: the reference markers only)")
     p.add_argument("--pivot-guess", metavar="X,Y,Z", help="origin of eq. 4's pull")
+    p.add_argument("--pivot-cost", choices=tuple(COSTS), default="ours",
+                   help="eq. 4 variant: the paper's as written, or ours (default, measured "
+                        "better; docs/capture.md)")
+    p.add_argument("--offset-window", type=float, default=d.offset_window, metavar="SECONDS",
+                   help="moving average giving the translation offsets the pivot step "
+                        f"removes (default {d.offset_window} s; 0 = none)")
     p.add_argument("--optimizer", choices=("gd", "scipy"), default="gd",
                    help="pivot search: gradient descent (default) or scipy L-BFGS-B")
-    pw = PivotWeights()
-    p.add_argument("--w1", type=float, default=pw.w1, help="eq. 4 angle-term weight")
-    p.add_argument("--w2", type=float, default=pw.w2, help="eq. 4 edge-length weight")
-    p.add_argument("--w3", type=float, default=pw.w3, help="eq. 4 pull weight")
-    p.add_argument("--pull", type=float, default=pw.C, help="eq. 4 pull scale C (1/mm²)")
+    p.add_argument("--w1", type=float, help="eq. 4 angle-term weight (default 1)")
+    p.add_argument("--w2", type=float, help="eq. 4 edge-length weight (default 1)")
+    p.add_argument("--w3", type=float, help="eq. 4 pull weight (default 1)")
+    p.add_argument("--pull", type=float,
+                   help="eq. 4 pull scale C (ours: 1e-6 /mm², multiplies; paper: 1000, "
+                        "divides)")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
