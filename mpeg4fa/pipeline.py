@@ -22,6 +22,7 @@ from mpeg4fa.container.talk import Talk
 from mpeg4fa.container.vrt.packets import FileHeader
 from mpeg4fa.container.vrt.writer import header_packets, mux_vrt
 from mpeg4fa.errors import Mpeg4faError
+from mpeg4fa.fap.keyframe_file import KeyFrameFile, read_keyframes
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fdp.head_model import HeadModel, default_head, load_head
 from mpeg4fa.probe import probe
@@ -51,6 +52,7 @@ class TalkResult:
     head: HeadModel
     outputs: dict[str, int] = field(default_factory=dict)
     report: dict = field(default_factory=dict)
+    keyframes: KeyFrameFile | None = None
 
 
 def resolve_head(*, head: str | Path | HeadModel | None = None,
@@ -85,7 +87,7 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
          emotion: str | EmotionSpan | Sequence[str | EmotionSpan] | None = None,
          background: str | Path | None = None, mode: str = "arith",
          speech_codec: str = "g723_1", fps: float = 30.0, size: int = 256,
-         faps: str = "paper",
+         faps: str = "paper", keyframes: str | Path | None = None,
          progress: Callable[[str, int, int], None] | None = None) -> TalkResult:
     """Run the whole pipeline on the audio file ``speech`` and write every path in
     ``outputs`` (``.vrt``, ``.asf`` and/or ``.mp4``, chosen by suffix).
@@ -95,6 +97,8 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
     frame size in px; ``faps`` ``"paper"`` sends the paper's nine high-level FAPs (viseme,
     expression, eyelids with blinks, head rotation with a slow sway; the decoder derives the
     lips from the visemes), ``"all"`` also the lip sync's low-level jaw and lip FAPs.
+    ``keyframes`` a key-frame file (``docs/formats/keyframes.md``) whose visemes and
+    expressions replace the built-in ones in the lip sync and the rendering.
     ``progress(step, done, total)`` is called while rendering.
     """
     paths = [Path(p) for p in outputs]
@@ -106,7 +110,8 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
     samples = load_audio(speech, LIPSYNC_RATE)
     if not len(samples):
         raise TalkError(f"{speech}: no audio samples")
-    seq = lipsync(samples, text, fps=fps, emotion=_emotion_spans(emotion))
+    keys = read_keyframes(keyframes) if keyframes is not None else None
+    seq = lipsync(samples, text, fps=fps, emotion=_emotion_spans(emotion), keyframes=keys)
     if faps == "paper":
         seq = paper_faps(seq)
     elif faps != "all":
@@ -131,7 +136,7 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
         "paper": {"total_kbits": PAPER_KBITS, "header_kb": PAPER_HEADER_KB},
         "files": {},
     })
-    result = TalkResult(seq, container, head_model, report=report)
+    result = TalkResult(seq, container, head_model, report=report, keyframes=keys)
     for p in paths:
         if p.suffix.lower() == ".mp4":
             _write_mp4(result, p, background, size, progress)
@@ -177,7 +182,7 @@ def _write_mp4(result: TalkResult, path: Path, background: str | Path | None, si
     speech = result.container.speech
     audio = (decode_speech(speech), speech.sample_rate) if speech is not None else None
     bg = load_background(background, size, size) if background is not None else None
-    renderer = FaceRenderer(result.head, size, background=bg)
+    renderer = FaceRenderer(result.head, size, background=bg, keyframes=result.keyframes)
     t0 = time.perf_counter()
     with Mp4Writer(path, size, size, decoded.frame_rate, audio) as sink:
         for i, picture in enumerate(renderer.frames(decoded)):

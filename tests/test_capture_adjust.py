@@ -107,7 +107,7 @@ def test_key_frames_pick_the_apex(capture):
     t = seq.timestamps
     inside = np.flatnonzero((t >= 1.0) & (t <= 2.0))
     assert keys[0].frame in inside and keys[0].faps[3] == seq.values[keys[0].frame, 2]
-    assert keys[1].number == 0 and keys[1].faps[3] == 0        # neutral start
+    assert keys[1].number == 0 and keys[1].faps == {}       # neutral start: no offsets
     with pytest.raises(CaptureError, match="no frame"):
         extract_key_frames(seq, [{"start": 50.0, "end": 51.0, "viseme": 1}])
     with pytest.raises(CaptureError, match="viseme"):

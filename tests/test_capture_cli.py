@@ -12,6 +12,7 @@ from mpeg4fa.capture.rigid import rotation_angle
 from mpeg4fa.capture.synthetic import generate
 from mpeg4fa.cli import main
 from mpeg4fa.fap.fapfile import read_fap
+from mpeg4fa.fap.keyframe_file import read_keyframes
 
 
 @pytest.fixture(scope="module")
@@ -55,8 +56,8 @@ def test_to_fap_with_markers_and_labels(synthetic_c3d, tmp_path):
     assert len(seq) == 75 and seq.frame_rate == 25.0
     assert {3, 48, 49, 50, 53, 54} <= set(seq.faps_used())
     assert np.abs(seq.values[:, 2]).max() > 50          # the jaw opens on the default head
-    keys = json.loads((tmp_path / "o.keys.json").read_text())
-    assert keys[0]["number"] == 10 and 25 <= keys[0]["frame"] <= 50
+    keys = read_keyframes(tmp_path / "o.keys.json").keyframes
+    assert keys[0].number == 10 and 25 <= keys[0].frame <= 50
 
 
 def test_errors_exit_2(synthetic_c3d, tmp_path, capsys, shared_data):

@@ -35,10 +35,11 @@ import numba
 import numpy as np
 from scipy.interpolate import LinearNDInterpolator
 
-from mpeg4fa.animation.keyframes import low_level_from_high
+from mpeg4fa.animation.keyframes import key_tables, low_level_from_high
 from mpeg4fa.animation.rbf import RbfSystem, apply
 from mpeg4fa.animation.rig import EyeRig, FieldRig, Rig
 from mpeg4fa.errors import Mpeg4faError
+from mpeg4fa.fap.keyframe_file import KeyFrameFile
 from mpeg4fa.fap.sequence import FapFrame
 from mpeg4fa.fap.tables import FAPS, NUM_FAPS
 from mpeg4fa.fdp.fapu import ANGLE_UNIT, Fapu
@@ -266,13 +267,16 @@ REQUIRED_POINTS = ("2.1", "2.2", "2.3", "2.4", "2.5", "3.1", "3.2", "3.3", "3.4"
 class FaceAnimator:
     """Animates one :class:`HeadModel`; the RBF systems are factorised once, here."""
 
-    def __init__(self, head: HeadModel) -> None:
+    def __init__(self, head: HeadModel, keyframes: KeyFrameFile | None = None) -> None:
+        """``keyframes`` (e.g. measured by ``mpeg4fa capture keyframes``) replace the
+        built-in viseme/expression key frames FAP 1 and FAP 2 select."""
         missing = [p for p in REQUIRED_POINTS if p not in head.feature_points]
         if missing:
             raise AnimationError(f"head {head.name!r} lacks feature points {', '.join(missing)}")
         if head.texture is None:
             raise AnimationError(f"head {head.name!r} has no texture: individualise it first")
         self.head = head
+        self.key_tables = key_tables(keyframes)
         self.neutral = head.vertices.astype(np.float64)
         self.fapu = Fapu.from_feature_points(head.feature_point_positions())
         fp = head.feature_points
@@ -471,7 +475,8 @@ class FaceAnimator:
         if frame is None:
             return np.zeros(NUM_FAPS)
         v = low_level_from_high(frame.viseme if frame.mask[0] else None,
-                                frame.expression if frame.mask[1] else None)
+                                frame.expression if frame.mask[1] else None,
+                                self.key_tables)
         low = np.where(frame.mask, np.asarray(frame.values, dtype=np.float64), 0.0)
         low[:2] = 0.0
         return v + low

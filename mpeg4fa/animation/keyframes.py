@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from mpeg4fa.errors import FapRangeError
+from mpeg4fa.fap.keyframe_file import KeyFrameFile
 from mpeg4fa.fap.sequence import ExpressionParams, VisemeParams
 from mpeg4fa.fap.tables import MAX_BLEND, MAX_INTENSITY, NUM_EXPRESSIONS, NUM_FAPS, NUM_VISEMES
 
@@ -138,37 +139,60 @@ EXPRESSION_KEYFRAMES: np.ndarray = np.stack([_expression(n) for n in range(NUM_E
 EXPRESSION_KEYFRAMES.setflags(write=False)
 
 
+#: The built-in (viseme, expression) tables.
+KeyTables = tuple[np.ndarray, np.ndarray]
+
+
+def key_tables(keys: KeyFrameFile | None = None) -> KeyTables:
+    """The viseme (15, 68) and expression (7, 68) key frames: the built-in tables with the
+    rows a key-frame file gives replaced (rows it lacks stay built-in)."""
+    if keys is None:
+        return VISEME_KEYFRAMES, EXPRESSION_KEYFRAMES
+    vis, expr = VISEME_KEYFRAMES.copy(), EXPRESSION_KEYFRAMES.copy()
+    for n, row in keys.rows("viseme").items():
+        vis[n] = row
+    for n, row in keys.rows("expression").items():
+        expr[n] = row
+    vis.setflags(write=False)
+    expr.setflags(write=False)
+    return vis, expr
+
+
 def _check(value: int, top: int, fap: int, name: str) -> None:
     if not 0 <= value <= top:
         raise FapRangeError(f"value {value} outside 0..{top}", fap=fap, field=name,
                             value=float(value))
 
 
-def viseme_vector(params: VisemeParams) -> np.ndarray:
+def viseme_vector(params: VisemeParams, table: np.ndarray = VISEME_KEYFRAMES) -> np.ndarray:
     """FAP 1 → 68 low-level values: blend/63 · V(select1) + (1 − blend/63) · V(select2)."""
     _check(params.select1, NUM_VISEMES - 1, 1, "viseme_select1")
     _check(params.select2, NUM_VISEMES - 1, 1, "viseme_select2")
     _check(params.blend, MAX_BLEND, 1, "viseme_blend")
     a = params.blend / MAX_BLEND
-    return a * VISEME_KEYFRAMES[params.select1] + (1 - a) * VISEME_KEYFRAMES[params.select2]
+    return a * table[params.select1] + (1 - a) * table[params.select2]
 
 
-def expression_vector(params: ExpressionParams) -> np.ndarray:
+def expression_vector(params: ExpressionParams,
+                      table: np.ndarray = EXPRESSION_KEYFRAMES) -> np.ndarray:
     """FAP 2 → 68 low-level values: Σ intensity_k/63 · E(select_k) (our rule, §9.3)."""
     _check(params.select1, NUM_EXPRESSIONS - 1, 2, "expression_select1")
     _check(params.intensity1, MAX_INTENSITY, 2, "expression_intensity1")
     _check(params.select2, NUM_EXPRESSIONS - 1, 2, "expression_select2")
     _check(params.intensity2, MAX_INTENSITY, 2, "expression_intensity2")
-    return (params.intensity1 / MAX_INTENSITY * EXPRESSION_KEYFRAMES[params.select1]
-            + params.intensity2 / MAX_INTENSITY * EXPRESSION_KEYFRAMES[params.select2])
+    return (params.intensity1 / MAX_INTENSITY * table[params.select1]
+            + params.intensity2 / MAX_INTENSITY * table[params.select2])
 
 
 def low_level_from_high(viseme: VisemeParams | None,
-                        expression: ExpressionParams | None) -> np.ndarray:
-    """The 68-vector contributed by FAP 1 and FAP 2 (zeros where absent)."""
+                        expression: ExpressionParams | None,
+                        tables: KeyTables | None = None) -> np.ndarray:
+    """The 68-vector contributed by FAP 1 and FAP 2 (zeros where absent); ``tables`` from
+    :func:`key_tables` (default: the built-in ones)."""
+    vis, expr = tables or (VISEME_KEYFRAMES, EXPRESSION_KEYFRAMES)
     v = np.zeros(NUM_FAPS)
     if viseme is not None:
-        v += viseme_vector(viseme)
+        v += viseme_vector(viseme, vis)
     if expression is not None:
-        v += expression_vector(expression)
+        v += expression_vector(expression, expr)
     return v

@@ -26,6 +26,7 @@ from scipy.spatial.transform import Rotation
 
 from mpeg4fa.capture.compensate import CaptureError, HeadMotion
 from mpeg4fa.capture.markerset import MarkerSet
+from mpeg4fa.fap.keyframe_file import KeyFrame
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fap.tables import FAPS, NUM_FAPS, expression_number, viseme_number
 from mpeg4fa.fdp.fapu import Fapu
@@ -203,25 +204,6 @@ def resample(seq: FapSequence, fps: float) -> FapSequence:
                        fps, np.arange(n_out), seq.name, dict(seq.meta))
 
 
-@dataclass
-class KeyFrame:
-    """The apex of one labelled time range: ``kind`` is ``"viseme"`` or ``"expression"``,
-    ``number`` its MPEG-4 number, ``frame`` the chosen frame, ``faps`` ``{fap: value}``."""
-
-    kind: str
-    number: int
-    name: str
-    start: float
-    end: float
-    frame: int
-    faps: dict[int, int]
-
-    def as_dict(self) -> dict:
-        return {"kind": self.kind, "number": self.number, "name": self.name,
-                "start": self.start, "end": self.end, "frame": self.frame,
-                "faps": {str(k): v for k, v in self.faps.items()}}
-
-
 def load_labels(path: str | Path) -> list[dict]:
     """Labelled ranges: a JSON list of ``{"start": s, "end": s, "viseme"|"expression": name
     or number}`` (seconds from the first frame)."""
@@ -237,30 +219,64 @@ def load_labels(path: str | Path) -> list[dict]:
     return items
 
 
+def _activity(seq: FapSequence) -> np.ndarray:
+    """Per-frame FAP activity: sum of |value| over the masked low-level FAPs, head rotation
+    excluded."""
+    active = np.where(seq.mask, np.abs(seq.values.astype(np.float64)), 0.0)
+    active[:, :2] = 0.0
+    active[:, [f - 1 for f in HEAD_ROTATION_FAPS]] = 0.0
+    return active.sum(axis=1)
+
+
+def key_frame(seq: FapSequence, kind: str, ident: int | str, start: float, end: float,
+              score: np.ndarray | None = None) -> KeyFrame:
+    """The key frame of viseme/expression ``ident`` between ``start`` and ``end`` s: the
+    nearest frame when ``start == end``, else the frame of largest activity in the range;
+    its low-level FAP values except head rotation (zeros omitted)."""
+    lookup = viseme_number if kind == "viseme" else expression_number
+    number = lookup(ident)
+    t = seq.timestamps
+    if end < start:
+        raise CaptureError(f"{ident}: time range {start}:{end} s ends before it starts")
+    if start == end:
+        k = int(np.argmin(np.abs(t - start)))
+        if abs(t[k] - start) > 1.0 / seq.frame_rate:
+            raise CaptureError(f"{ident}: {start} s is outside the capture (0..{t[-1]:.2f} s)")
+    else:
+        inside = np.flatnonzero((t >= start) & (t <= end))
+        if inside.size == 0:
+            raise CaptureError(f"{ident}: no frame between {start} s and {end} s")
+        score = _activity(seq) if score is None else score
+        k = int(inside[np.argmax(score[inside])])
+    skip = {1, 2, *HEAD_ROTATION_FAPS}
+    faps = {int(f) + 1: int(seq.values[k, f]) for f in np.flatnonzero(seq.mask[k])
+            if int(f) + 1 not in skip and seq.values[k, f] != 0}
+    return KeyFrame(kind, number, str(ident), start, end, k, faps)
+
+
+def kind_of(name: str) -> str:
+    """``"viseme"`` or ``"expression"`` for a viseme or expression name."""
+    for kind, lookup in (("viseme", viseme_number), ("expression", expression_number)):
+        try:
+            lookup(name)
+        except KeyError:
+            continue
+        return kind
+    raise CaptureError(f"{name!r} is neither a viseme nor an expression name")
+
+
 def extract_key_frames(seq: FapSequence, labels: list[dict]) -> list[KeyFrame]:
     """For every labelled range, the frame of largest FAP activity (sum of |value| over the
     masked low-level FAPs 3..47, head rotation excluded) and its FAP values."""
     out = []
-    t = seq.timestamps
-    active = np.where(seq.mask, np.abs(seq.values.astype(np.float64)), 0.0)
-    active[:, [f - 1 for f in HEAD_ROTATION_FAPS]] = 0.0
-    score = active.sum(axis=1)
+    score = _activity(seq)
     for i, item in enumerate(labels):
         kinds = [k for k in ("viseme", "expression") if k in item]
         if len(kinds) != 1 or "start" not in item or "end" not in item:
             raise CaptureError(f"label {i}: needs start, end and one of viseme/expression")
-        kind = kinds[0]
-        ident = item[kind]
-        lookup = viseme_number if kind == "viseme" else expression_number
         try:
-            number = lookup(ident)
+            out.append(key_frame(seq, kinds[0], item[kinds[0]], float(item["start"]),
+                                 float(item["end"]), score))
         except KeyError as exc:
             raise CaptureError(f"label {i}: {exc.args[0]}") from None
-        start, end = float(item["start"]), float(item["end"])
-        inside = np.flatnonzero((t >= start) & (t <= end))
-        if inside.size == 0:
-            raise CaptureError(f"label {i}: no frame between {start} s and {end} s")
-        k = int(inside[np.argmax(score[inside])])
-        faps = {int(f) + 1: int(seq.values[k, f]) for f in np.flatnonzero(seq.mask[k])}
-        out.append(KeyFrame(kind, number, str(ident), start, end, k, faps))
     return out

@@ -9,7 +9,14 @@ from pathlib import Path
 
 import numpy as np
 
-from mpeg4fa.capture.adjust import capture_to_faps, extract_key_frames, load_labels, resample
+from mpeg4fa.capture.adjust import (
+    capture_to_faps,
+    extract_key_frames,
+    key_frame,
+    kind_of,
+    load_labels,
+    resample,
+)
 from mpeg4fa.capture.c3d_io import C3DData, read_c3d, write_c3d
 from mpeg4fa.capture.compensate import (
     CaptureError,
@@ -20,6 +27,7 @@ from mpeg4fa.capture.compensate import (
 )
 from mpeg4fa.capture.markerset import DEFAULTS, MarkerSet, default_markerset, load_markerset
 from mpeg4fa.capture.pivot import COSTS
+from mpeg4fa.fap.keyframe_file import KeyFrameFile, write_keyframes
 
 
 def _markers(spec: str | None) -> MarkerSet | None:
@@ -127,31 +135,67 @@ def plot_trajectories(raw: C3DData, comp: C3DData, reference: list[str], path: s
 
 def run_to_fap(args: argparse.Namespace) -> int:
     from mpeg4fa.fap.fapfile import write_fap
+
+    conv = _convert(args)
+    seq = resample(conv.sequence, args.fps) if args.fps else conv.sequence
+    write_fap(seq, args.output)
+    if args.labels:
+        keys = extract_key_frames(seq, load_labels(args.labels))
+        target = args.keyframes or str(Path(args.output).with_suffix(".keys.json"))
+        write_keyframes(KeyFrameFile(keys, Path(args.input).name), target)
+    print(f"{args.output}: {len(seq)} frames at {seq.frame_rate:g} fps, "
+          f"{len(seq.faps_used())} FAPs")
+    return 0
+
+
+def _convert(args: argparse.Namespace):
+    """Compensate ``args.input`` and convert it to FAPs for ``args.head`` (Section 4.2)."""
     from mpeg4fa.fdp.fapu import Fapu
     from mpeg4fa.fdp.head_model import default_head, load_head
 
     data, out, motion, _, markers = _compensate(args)
     if markers is None:
-        raise CaptureError("to-fap needs --markers (feature-point mapping and regions)")
+        raise CaptureError(f"{args.capture_command} needs --markers (feature-point mapping "
+                           "and regions)")
     head = load_head(args.head) if args.head else default_head()
     points = head.feature_point_positions()
     try:
         fapu = Fapu.from_feature_points(points)
     except ValueError as exc:
         raise CaptureError(f"head model: {exc}") from None
-    conv = capture_to_faps(out.points, out.labels, out.rate, markers, points, fapu,
+    return capture_to_faps(out.points, out.labels, out.rate, markers, points, fapu,
                            neutral_frame=args.neutral_frame,
-                           motion=motion if args.head_rotation else None,
+                           motion=motion if getattr(args, "head_rotation", False) else None,
                            name=Path(args.input).stem)
-    seq = resample(conv.sequence, args.fps) if args.fps else conv.sequence
-    write_fap(seq, args.output)
-    if args.labels:
-        keys = extract_key_frames(seq, load_labels(args.labels))
-        target = args.keyframes or str(Path(args.output).with_suffix(".keys.json"))
-        Path(target).write_text(json.dumps([k.as_dict() for k in keys], indent=1) + "\n",
-                                encoding="utf-8")
-    print(f"{args.output}: {len(seq)} frames at {seq.frame_rate:g} fps, "
-          f"{len(seq.faps_used())} FAPs")
+
+
+def _at(spec: str) -> tuple[str, str, float, float]:
+    """``NAME=T`` or ``NAME=T0:T1`` → (kind, name, start, end)."""
+    name, sep, times = spec.partition("=")
+    try:
+        parts = [float(x) for x in times.split(":")] if sep else []
+    except ValueError:
+        parts = []
+    if len(parts) not in (1, 2):
+        raise CaptureError(f"--at {spec!r}: expected NAME=SECONDS or NAME=START:END")
+    kind = kind_of(name)
+    if name.lower() in ("sil", "neutral", "0"):
+        raise CaptureError(f"--at {spec!r}: {name} is the neutral face, not a key frame")
+    return kind, name, parts[0], parts[-1]
+
+
+def run_keyframes(args: argparse.Namespace) -> int:
+    specs = [_at(s) for s in args.at]
+    seq = _convert(args).sequence
+    keys = []
+    for kind, name, start, end in specs:
+        try:
+            keys.append(key_frame(seq, kind, name, start, end))
+        except KeyError as exc:
+            raise CaptureError(f"--at {name}: {exc.args[0]}") from None
+    write_keyframes(KeyFrameFile(keys, Path(args.input).name), args.output)
+    print(f"{args.output}: {len(keys)} key frames "
+          f"({', '.join(f'{k.name}@{seq.timestamps[k.frame]:.2f}s' for k in keys)})")
     return 0
 
 
@@ -217,3 +261,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     f.add_argument("--keyframes", metavar="OUT.json",
                    help="key-frame output (default: OUT.keys.json next to the FAP file)")
     f.set_defaults(func=run_to_fap)
+
+    k = cmds.add_parser("keyframes", help="viseme/expression key frames from a capture "
+                                          "(for --keyframes of talk, render, lipsync)")
+    _common(k)
+    k.add_argument("--at", action="append", required=True, metavar="NAME=T[:T2]",
+                   help="a viseme (aa, oh, ...) or expression (joy, ...) at T s, or the "
+                        "frame of largest motion between T and T2 s; repeat")
+    k.add_argument("--head", metavar="HEAD", help="head model file (default: built-in head)")
+    k.add_argument("--neutral-frame", type=int, default=0, help="frame of the neutral face")
+    k.add_argument("-o", "--output", required=True, metavar="KEYS.json")
+    k.set_defaults(func=run_keyframes)

@@ -31,6 +31,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="expression (joy, sadness, anger, fear, disgust, surprise) with "
                         "intensity 0..63, optionally for seconds S to E; repeatable")
     p.add_argument("--language", default="en", help="viseme table language (default en)")
+    p.add_argument("--keyframes", type=Path, metavar="KEYS.json",
+                   help="viseme key frames (mpeg4fa capture keyframes) for the jaw and lip "
+                        "FAPs instead of the built-in ones")
     p.add_argument("--phones", action="store_true",
                    help="also print the timed phones and visemes as JSON")
     p.add_argument("-o", "--output", type=Path, required=True,
@@ -53,7 +56,12 @@ def run(args: argparse.Namespace) -> int:
     text = args.text
     if args.text_file is not None:
         text = args.text_file.read_text(encoding="utf-8")
-    seq = lipsync(args.speech, text, fps=args.fps, emotion=spans, language=args.language)
+    keys = None
+    if args.keyframes is not None:
+        from mpeg4fa.fap.keyframe_file import read_keyframes
+        keys = read_keyframes(args.keyframes)
+    seq = lipsync(args.speech, text, fps=args.fps, emotion=spans, language=args.language,
+                  keyframes=keys)
     seq.name = args.speech.stem
     if suffix == ".fap":
         from mpeg4fa.fap.fapfile import write_fap

@@ -42,6 +42,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--camera", choices=("perspective", "orthographic"),
                    default="perspective", help="projection (default perspective)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--keyframes", metavar="KEYS.json",
+                   help="viseme/expression key frames (mpeg4fa capture keyframes) that FAP 1 "
+                        "and FAP 2 select instead of the built-in ones")
     p.set_defaults(func=run)
 
 
@@ -71,10 +74,12 @@ def _background(args: argparse.Namespace, carried, size: int):
 
 def _renderer(args: argparse.Namespace, head, background):
     from mpeg4fa.animation import default_camera
+    from mpeg4fa.fap.keyframe_file import read_keyframes
     from mpeg4fa.render.decoder import FaceRenderer
 
+    keys = read_keyframes(args.keyframes) if args.keyframes else None
     return FaceRenderer(head, args.size, camera=default_camera(head, args.camera),
-                        background=background)
+                        background=background, keyframes=keys)
 
 
 def _still(args: argparse.Namespace) -> int:

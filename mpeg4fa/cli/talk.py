@@ -28,6 +28,9 @@ def add_talk_options(p: argparse.ArgumentParser) -> None:
                    help="paper: the nine high-level FAPs (default); all: also lip FAPs")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--keyframes", metavar="KEYS.json",
+                   help="viseme/expression key frames (mpeg4fa capture keyframes) instead of "
+                        "the built-in ones")
 
 
 def run_talk(speech: str | Path, outputs: list[Path], args: argparse.Namespace,
@@ -43,7 +46,8 @@ def run_talk(speech: str | Path, outputs: list[Path], args: argparse.Namespace,
 
         result = talk(speech, outputs, emotion=args.emotion, background=args.background,
                       mode=args.mode, speech_codec=args.speech_codec, fps=args.fps,
-                      size=args.size, faps=args.faps, progress=progress, **kwargs)
+                      size=args.size, faps=args.faps, keyframes=args.keyframes,
+                      progress=progress, **kwargs)
     print_report(result.report, args.json)
     return result
 

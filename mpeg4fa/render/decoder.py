@@ -7,6 +7,7 @@ from collections.abc import Callable, Iterable, Iterator
 
 import numpy as np
 
+from mpeg4fa.fap.keyframe_file import KeyFrameFile
 from mpeg4fa.fap.sequence import FapFrame, FapSequence
 from mpeg4fa.fap.tables import NUM_FAPS
 from mpeg4fa.fdp.head_model import HeadModel
@@ -28,13 +29,14 @@ class FaceRenderer:
 
     def __init__(self, head: HeadModel, size: int = DEFAULT_SIZE, *,
                  width: int | None = None, height: int | None = None,
-                 camera: Camera | None = None, background: Background = None) -> None:
+                 camera: Camera | None = None, background: Background = None,
+                 keyframes: KeyFrameFile | None = None) -> None:
         from mpeg4fa.animation import FaceAnimator, default_camera
 
         self.head = head
         self.width = int(width or size)
         self.height = int(height or size)
-        self.animator = FaceAnimator(head)
+        self.animator = FaceAnimator(head, keyframes)
         self.camera = camera if camera is not None else default_camera(head)
         self.background = make_background(background, self.width, self.height)
         # the image plane (with split_plane: its unmoving part even while the head turns) is

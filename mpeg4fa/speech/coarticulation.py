@@ -168,10 +168,14 @@ def remove_flicker(track: np.ndarray) -> np.ndarray:
     return out
 
 
-def lip_faps(track: np.ndarray, envelope: np.ndarray) -> np.ndarray:
-    """``(n, len(LIP_FAPS))`` FAPU values from a FAP 1 track and an envelope in [0, 1]."""
+def lip_faps(track: np.ndarray, envelope: np.ndarray,
+             visemes: np.ndarray | None = None) -> np.ndarray:
+    """``(n, len(LIP_FAPS))`` FAPU values from a FAP 1 track and an envelope in [0, 1];
+    ``visemes`` a (15, 68) key-frame table instead of the built-in one (its
+    :data:`LIP_FAPS` columns are used)."""
+    keys = _KEYS if visemes is None else visemes[:, [f - 1 for f in LIP_FAPS]]
     w1 = track[:, 2:3] / MAX_BLEND
-    values = w1 * _KEYS[track[:, 0]] + (1 - w1) * _KEYS[track[:, 1]]
+    values = w1 * keys[track[:, 0]] + (1 - w1) * keys[track[:, 1]]
     env = np.clip(np.asarray(envelope, dtype=np.float64), 0.0, 1.0)
     values[:, _JAW] *= JAW_QUIET + (JAW_LOUD - JAW_QUIET) * env
     return np.rint(values).astype(np.int32)

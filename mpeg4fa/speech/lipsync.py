@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mpeg4fa.animation.keyframes import key_tables
+from mpeg4fa.fap.keyframe_file import KeyFrameFile
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.speech.audio import load_audio
 from mpeg4fa.speech.boundaries import shift_boundaries, timing_table
@@ -64,15 +66,18 @@ def speech_phones(audio: str | Path | np.ndarray, text: str | None = None, *,
 
 def visemes_to_sequence(segs: Sequence[VisemeSegment], samples: np.ndarray, *,
                         fps: float = 30.0, emotion: Sequence[EmotionSpan] = (),
-                        n_frames: int | None = None) -> FapSequence:
-    """The FAP sequence of viseme segments, with the jaw following ``samples``' envelope."""
+                        n_frames: int | None = None,
+                        keyframes: KeyFrameFile | None = None) -> FapSequence:
+    """The FAP sequence of viseme segments, with the jaw following ``samples``' envelope;
+    ``keyframes`` replace the built-in viseme key frames of the jaw and lip FAPs."""
     if not fps > 0:
         raise ValueError(f"frame rate {fps} must be positive")
     if n_frames is None:
         n_frames = math.ceil(len(samples) / SAMPLE_RATE * fps - 1e-9)
     times = frame_times(n_frames, fps)
     track = fap1_track(segs, times)
-    lips = lip_faps(track, envelope(samples, times, SAMPLE_RATE))
+    lips = lip_faps(track, envelope(samples, times, SAMPLE_RATE),
+                    key_tables(keyframes)[0] if keyframes is not None else None)
     expression = fap2_track(list(emotion), times) if emotion else None
     values, mask, viseme = frame_arrays(track, lips, expression)
     seq = FapSequence(values, mask, viseme,
@@ -84,11 +89,13 @@ def visemes_to_sequence(segs: Sequence[VisemeSegment], samples: np.ndarray, *,
 
 def lipsync(audio: str | Path | np.ndarray, text: str | None = None, *, fps: float = 30.0,
             emotion: Sequence[EmotionSpan] | EmotionSpan | None = None, language: str = "en",
-            recognizer: PhoneRecognizer | None = None) -> FapSequence:
+            recognizer: PhoneRecognizer | None = None,
+            keyframes: KeyFrameFile | None = None) -> FapSequence:
     """Speech → FAP sequence at ``fps``: FAP 1 visemes, jaw/lip FAPs, FAP 2 when ``emotion``.
 
     ``audio`` is a file path or 16 kHz mono float samples; ``text`` (optional) is the
-    transcript used for forced alignment; ``emotion`` one span or several.
+    transcript used for forced alignment; ``emotion`` one span or several; ``keyframes``
+    replace the built-in viseme key frames the jaw and lip FAPs follow.
     """
     samples = as_samples(audio)
     phones = speech_phones(samples, text, recognizer=recognizer)
@@ -96,6 +103,6 @@ def lipsync(audio: str | Path | np.ndarray, text: str | None = None, *, fps: flo
     segs = shift_boundaries(to_visemes(phones, viseme_table(language)), timing_table(kind))
     segs = move_boundaries(segs, AudioFeatures.of(samples), boundary_model(kind))
     spans = [emotion] if isinstance(emotion, EmotionSpan) else list(emotion or ())
-    seq = visemes_to_sequence(segs, samples, fps=fps, emotion=spans)
+    seq = visemes_to_sequence(segs, samples, fps=fps, emotion=spans, keyframes=keyframes)
     seq.meta["phones"] = [(p.phone, p.start, p.end) for p in phones]
     return seq
