@@ -44,6 +44,65 @@ HEAD_LANDMARKS: dict[str, tuple[str, ...]] = {
 HEAD_ROTATION_FAPS = (48, 49, 50)
 
 
+def _ranges() -> dict[int, tuple[int, int]]:
+    """The range a face can do, per FAP (FAPU; our choice, docs/capture.md): the jaw opens
+    by at most one mouth–nose separation, lips move by at most ~400/1024 of it (≈ 12 mm on
+    the default head), corners move in by at most 200/1024 of the mouth width, eyelids close
+    by at most one iris diameter (1024 IRISD: closed), the head turns by at most 30° (the
+    paper's 2½D limit)."""
+    r: dict[int, tuple[int, int]] = {}
+    groups = (((3,), (0, 1024)), ((4, 5, 8, 9, 10, 11, 16, 17, 51, 52, 55, 56, 57, 58),
+                                  (-400, 400)),
+              ((6, 7, 53, 54), (-200, 400)), ((12, 13, 59, 60), (-400, 400)),
+              ((14,), (0, 300)), ((15,), (-200, 200)), ((18,), (0, 300)),
+              ((19, 20, 21, 22), (-300, 1024)), (tuple(range(31, 39)), (-400, 400)),
+              ((39, 40, 41, 42), (-400, 400)), ((48, 49, 50), (-52360, 52360)),
+              (tuple(range(61, 69)), (-300, 300)))
+    for faps, lim in groups:
+        for f in faps:
+            r[f] = lim
+    return r
+
+
+#: Plausible range of every FAP a capture may drive (FAPU); others: ±1024.
+FACE_RANGES: dict[int, tuple[int, int]] = _ranges()
+#: Inner-lip FAPs that follow the outer contour's when the capture marks only the outer lip
+#: (our choice: the lips move as one body, mouth_shape's inner/outer ratio is ~1).
+INNER_FROM_OUTER = {4: 51, 5: 52, 6: 53, 7: 54, 8: 55, 9: 56, 10: 57, 11: 58, 12: 59, 13: 60}
+#: (upper FAP, lower FAP, upper point, lower point): the lower lip may rise and the upper
+#: lip fall only until they meet (no crossing).
+LIP_PAIRS = ((4, 5, "2.2", "2.3"), (8, 10, "2.6", "2.8"), (9, 11, "2.7", "2.9"),
+             (51, 52, "8.1", "8.2"), (55, 57, "8.5", "8.7"), (56, 58, "8.6", "8.8"))
+
+
+def plausible(values: np.ndarray, mask: np.ndarray, head_points: FeaturePoints | dict,
+              fapu: Fapu) -> dict[int, int]:
+    """Make captured FAP values ``(n, 68)`` (in place) something the head can do: inner lips
+    follow the outer lips where only those are measured, every FAP is clipped to
+    :data:`FACE_RANGES`, and each upper/lower lip pair is pulled back where the lips would
+    cross. Returns ``{fap: frames changed}``."""
+    for inner, outer in INNER_FROM_OUTER.items():
+        take = ~mask[:, inner - 1] & mask[:, outer - 1]
+        values[take, inner - 1] = values[take, outer - 1]
+        mask[:, inner - 1] |= take
+    before = values.copy()
+    for f in range(1, NUM_FAPS + 1):
+        lo, hi = FACE_RANGES.get(f, (-1024, 1024))
+        np.clip(values[:, f - 1], lo, hi, out=values[:, f - 1])
+    mns = fapu.unit("MNS")
+    for up, low, p_up, p_low in LIP_PAIRS:
+        if p_up not in head_points or p_low not in head_points:
+            continue
+        gap = (float(head_points[p_up][1]) - float(head_points[p_low][1])) / mns
+        excess = np.maximum(values[:, up - 1] + values[:, low - 1] - gap, 0.0)
+        # split between the two lips where both are driven, else all on the driven one
+        share = np.where(mask[:, low - 1], np.where(mask[:, up - 1], 0.5, 0.0), 1.0)
+        values[:, up - 1] -= share * excess
+        values[:, low - 1] -= (1.0 - share) * excess
+    changed = np.abs(values - before) > 0.5
+    return {f + 1: int(c) for f, c in enumerate(changed.sum(axis=0)) if c}
+
+
 @dataclass(frozen=True)
 class Scaling:
     """Per-region (x, y, z) scale factors head / subject (Section 4.2)."""
@@ -136,6 +195,7 @@ class FapConversion:
     scaling: Scaling
     axes: np.ndarray
     displacements: np.ndarray      # (n, m, 3) scaled displacements in face axes, mm
+    limited: dict[int, int]        # {fap: frames :func:`plausible` changed}
 
 
 def capture_to_faps(compensated: np.ndarray, labels: list[str], rate: float,
@@ -188,9 +248,10 @@ def capture_to_faps(compensated: np.ndarray, labels: list[str], rate: float,
         for fap, angle in zip(HEAD_ROTATION_FAPS, (pitch, yaw, roll), strict=True):
             values[:, fap - 1] = angle / fapu.unit("AU")
             mask[:, fap - 1] = True
+    limited = plausible(values, mask, head_points, fapu)
     seq = FapSequence(np.rint(values).astype(np.int32), mask, np.zeros((n, 4)),
                       np.zeros((n, 6)), rate, np.arange(n), name)
-    return FapConversion(seq, scale, axes, disp)
+    return FapConversion(seq, scale, axes, disp, limited)
 
 
 def resample(seq: FapSequence, fps: float) -> FapSequence:

@@ -97,7 +97,8 @@ def generate(duration: float = 10.0, rate: float = 60.0, noise: float = 0.0, *,
              rotation_deg: tuple[float, float, float] = (8.0, 12.0, 4.0),
              translation_mm: float = 2.0, speech: bool = True, seed: int = 0,
              pivot: tuple[float, float, float] = PIVOT,
-             neutral_start: float = 0.0) -> SyntheticCapture:
+             neutral_start: float = 0.0,
+             displacements: np.ndarray | None = None) -> SyntheticCapture:
     """Generate ``duration`` s at ``rate`` Hz.
 
     The head rotates about ``pivot`` with pitch/yaw/roll amplitudes ``rotation_deg``
@@ -105,6 +106,8 @@ def generate(duration: float = 10.0, rate: float = 60.0, noise: float = 0.0, *,
     mean, 0.1–0.3 Hz), moves non-rigidly like speech (``speech``), and every coordinate
     gets Gaussian noise of standard deviation ``noise`` mm. The face stays neutral for the
     first ``neutral_start`` s, then the non-rigid motion fades in over 0.2 s.
+    ``displacements`` ``(n, 23, 3)`` (mm, head coordinates) replace the speech motion (e.g.
+    key shapes of known FAP values).
     """
     rng = np.random.default_rng(seed)
     n = int(round(duration * rate))
@@ -113,6 +116,8 @@ def generate(duration: float = 10.0, rate: float = 60.0, noise: float = 0.0, *,
     neutral = np.array([NEUTRAL[k] for k in labels])
     fade = np.clip((t - neutral_start) / 0.2, 0.0, 1.0) if neutral_start > 0 else 1.0
     motion = speech_motion(t, rng) * np.reshape(fade, (-1, 1, 1)) if speech else 0.0
+    if displacements is not None:
+        motion = np.asarray(displacements, dtype=np.float64)
     nonrigid = neutral[None] + motion
     amp = np.radians(rotation_deg)
     rv = np.stack([amp[0] * _wave(t, rng, (0.13, 0.47)), amp[1] * _wave(t, rng, (0.09, 0.31)),
