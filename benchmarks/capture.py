@@ -138,11 +138,46 @@ def facial_sing(repeats: int) -> list[dict]:
     return rows
 
 
+SHEET = ROOT / "docs" / "img" / "capture-facial-sing-frames.png"
+
+
+def facial_sing_sheet(times: tuple[float, ...] = (0.5, 2.5, 4.5, 6.5, 8.5, 10.5, 12.5, 14.5,
+                                                  16.5, 17.7, 20.5, 22.5, 24.5, 26.5, 28.5,
+                                                  29.9)) -> Path | None:
+    """`capture to-fap --head-rotation` of Facial-Sing.c3d rendered on the default head at a
+    few times: a contact sheet to judge the retargeted motion by eye."""
+    if not FACIAL_SING.exists():
+        return None
+    import tempfile
+
+    from mpeg4fa.cli import main as cli
+    from mpeg4fa.fap.fapfile import read_fap
+    from mpeg4fa.fdp.head_model import default_head
+    from mpeg4fa.render.contact_sheet import sheet
+    from mpeg4fa.render.decoder import FaceRenderer
+
+    with tempfile.TemporaryDirectory() as tmp:
+        fap = Path(tmp) / "sing.fap"
+        cli(["capture", "to-fap", str(FACIAL_SING), "--markers", "facial-sing",
+             "--head-rotation", "--fps", "25", "-o", str(fap)])
+        seq = read_fap(fap)
+    renderer = FaceRenderer(default_head(), 160)
+    frames = [min(int(round(t * seq.frame_rate)), len(seq) - 1) for t in times]
+    pictures = [renderer.frame(seq[k]) for k in frames]
+    sheet(pictures, [f"{seq.timestamps[k]:.1f} s" for k in frames], 8).save(SHEET)
+    return SHEET
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print JSON instead of tables")
     parser.add_argument("--repeats", type=int, default=1, help="timing repeats (best of)")
+    parser.add_argument("--sheet-only", action="store_true",
+                        help="only draw docs/img/capture-facial-sing-frames.png")
     args = parser.parse_args()
+    facial_sing_sheet()
+    if args.sheet_only:
+        return 0
     syn = synthetic_rows(args.repeats)
     real = facial_sing(args.repeats)
     result = {"machine": _report.machine(), "synthetic": syn, "facial_sing": real,

@@ -102,3 +102,39 @@ def test_default_command_meets_residual_targets(tmp_path, noise, target):
                  "--report", str(report), "--method", "linear", "--smooth", "0",
                  "--no-quasi-rigid", "--pivot-cost", "paper"]) == 0
     assert residual_error(read_c3d(out).points, sc.nonrigid, face) > target
+
+
+def test_facial_sing_retargeted_lips_never_cross_or_fold(shared_data, tmp_path):
+    """`capture to-fap` on a real capture: every FAP within the face ranges, and in every
+    frame the deformed lips keep their orientation (no folded triangle in the lips or the
+    rest of the face) and the upper lip contour stays above the lower one."""
+    from mpeg4fa.animation import FaceAnimator
+    from mpeg4fa.capture.adjust import FACE_RANGES
+    from mpeg4fa.fap.fapfile import read_fap
+    from mpeg4fa.fdp.head_model import FACE, LOWER_LIP, UPPER_LIP, default_head
+
+    out = tmp_path / "sing.fap"
+    assert main(["capture", "to-fap", str(shared_data / "c3d" / "Facial-Sing.c3d"),
+                 "--markers", "facial-sing", "--head-rotation", "--fps", "25",
+                 "-o", str(out)]) == 0
+    seq = read_fap(out)
+    assert len(seq) == 750
+    for f in seq.faps_used():
+        lo, hi = FACE_RANGES.get(f, (-300, 300))
+        vals = seq.values[seq.mask[:, f - 1], f - 1]
+        assert lo <= vals.min() and vals.max() <= hi, f
+    assert seq.values[:, 2].max() > 100            # the singer does open the mouth
+    head = default_head()
+    anim = FaceAnimator(head)
+    reg = head.regions[head.triangles]
+    tri = head.triangles[np.isin(reg, [UPPER_LIP, LOWER_LIP, FACE]).all(axis=1)]
+    fp = head.feature_points
+    pairs = [(fp[u], fp[lo]) for u, lo in (("2.2", "2.3"), ("2.6", "2.8"), ("2.7", "2.9"),
+                                           ("8.1", "8.2"), ("8.5", "8.7"), ("8.6", "8.8"))]
+    for k, frame in enumerate(seq):
+        v, _ = anim.deform(anim.low_level(frame))
+        a, b, c = v[tri[:, 0], :2], v[tri[:, 1], :2], v[tri[:, 2], :2]
+        area = 0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1])
+                      - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+        assert area.min() > 0.0, f"frame {k}: a lip/face triangle folds"
+        assert all(v[u, 1] >= v[lo, 1] - 1e-6 for u, lo in pairs), f"frame {k}: lips cross"

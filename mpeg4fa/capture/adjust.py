@@ -45,27 +45,32 @@ HEAD_ROTATION_FAPS = (48, 49, 50)
 
 
 def _ranges() -> dict[int, tuple[int, int]]:
-    """The range a face can do, per FAP (FAPU; our choice, docs/capture.md): the jaw opens
-    by at most one mouth–nose separation, lips move by at most ~400/1024 of it (≈ 12 mm on
-    the default head), corners move in by at most 200/1024 of the mouth width, eyelids close
-    by at most one iris diameter (1024 IRISD: closed), the head turns by at most 30° (the
-    paper's 2½D limit)."""
+    """The range a face can do, per FAP (FAPU; our choice, docs/capture.md): for every FAP
+    the head's own key frames use, the span of those key frames (each viseme and expression
+    alone, and the widest viseme "aa" with each expression — the tables are sized as the
+    largest that leave every triangle of the default head unfolded); for the others the jaw
+    moves by at most 300/1024 MNS forward and 200/1024 MW sideways, cheeks and nose by
+    300/1024 of their unit, and the head turns by at most 30° (the paper's 2½D limit)."""
+    from mpeg4fa.animation.keyframes import EXPRESSION_KEYFRAMES, VISEME_KEYFRAMES
+
     r: dict[int, tuple[int, int]] = {}
-    groups = (((3,), (0, 1024)), ((4, 5, 8, 9, 10, 11, 16, 17, 51, 52, 55, 56, 57, 58),
-                                  (-400, 400)),
-              ((6, 7, 53, 54), (-200, 400)), ((12, 13, 59, 60), (-400, 400)),
-              ((14,), (0, 300)), ((15,), (-200, 200)), ((18,), (0, 300)),
-              ((19, 20, 21, 22), (-300, 1024)), (tuple(range(31, 39)), (-400, 400)),
-              ((39, 40, 41, 42), (-400, 400)), ((48, 49, 50), (-52360, 52360)),
-              (tuple(range(61, 69)), (-300, 300)))
-    for faps, lim in groups:
+    for faps, lim in (((14,), (0, 300)), ((15,), (-200, 200)),
+                      ((39, 40, 64, 65, 66, 67, 68), (-300, 300)),
+                      ((48, 49, 50), (-52360, 52360))):
         for f in faps:
             r[f] = lim
+    keys = np.vstack([VISEME_KEYFRAMES, EXPRESSION_KEYFRAMES,
+                      VISEME_KEYFRAMES[10] + EXPRESSION_KEYFRAMES])
+    for k in np.flatnonzero(np.any(keys != 0, axis=0)):
+        r[int(k) + 1] = (int(min(keys[:, k].min(), 0)), int(max(keys[:, k].max(), 0)))
     return r
 
 
-#: Plausible range of every FAP a capture may drive (FAPU); others: ±1024.
+#: Plausible range of every FAP a capture may drive (FAPU); others: ±300.
 FACE_RANGES: dict[int, tuple[int, int]] = _ranges()
+#: FAPs scaled together into :data:`FACE_RANGES` (mouth and jaw; eyes, brows, cheeks, nose).
+RANGE_GROUPS = (tuple(range(3, 19)) + tuple(range(51, 61)),
+                (19, 20, 21, 22, *range(31, 43), *range(61, 65)))
 #: Inner-lip FAPs that follow the outer contour's when the capture marks only the outer lip
 #: (our choice: the lips move as one body, mouth_shape's inner/outer ratio is ~1).
 INNER_FROM_OUTER = {4: 51, 5: 52, 6: 53, 7: 54, 8: 55, 9: 56, 10: 57, 11: 58, 12: 59, 13: 60}
@@ -79,16 +84,26 @@ def plausible(values: np.ndarray, mask: np.ndarray, head_points: FeaturePoints |
               fapu: Fapu) -> dict[int, int]:
     """Make captured FAP values ``(n, 68)`` (in place) something the head can do: inner lips
     follow the outer lips where only those are measured, every FAP is clipped to
-    :data:`FACE_RANGES`, and each upper/lower lip pair is pulled back where the lips would
-    cross. Returns ``{fap: frames changed}``."""
+    :data:`FACE_RANGES` (scaled by one factor per frame and :data:`RANGE_GROUPS` group, then
+    clipped), and each upper/lower lip pair is pulled back where the lips would cross.
+    Returns ``{fap: frames changed}``."""
     for inner, outer in INNER_FROM_OUTER.items():
         take = ~mask[:, inner - 1] & mask[:, outer - 1]
         values[take, inner - 1] = values[take, outer - 1]
         mask[:, inner - 1] |= take
     before = values.copy()
-    for f in range(1, NUM_FAPS + 1):
-        lo, hi = FACE_RANGES.get(f, (-1024, 1024))
-        np.clip(values[:, f - 1], lo, hi, out=values[:, f - 1])
+    lo, hi = (np.array([FACE_RANGES.get(f, (-300, 300))[i] for f in range(1, NUM_FAPS + 1)],
+                       dtype=np.float64) for i in (0, 1))
+    for group in RANGE_GROUPS:
+        # one factor per frame and group keeps the shape (clipping each FAP alone would
+        # flatten a wide smile into a different one)
+        cols = [f - 1 for f in group]
+        v = values[:, cols]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            room = np.where(v > hi[cols], hi[cols] / v, np.where(v < lo[cols], lo[cols] / v,
+                                                                 1.0))
+        values[:, cols] = v * room.min(axis=1, keepdims=True)
+    np.clip(values, lo, hi, out=values)
     mns = fapu.unit("MNS")
     for up, low, p_up, p_low in LIP_PAIRS:
         if p_up not in head_points or p_low not in head_points:
