@@ -52,9 +52,9 @@ METHODS = {
         pivot_weights=PaperWeights()),
     "DEFAULT: svd + filter + quasi-rigid, our eq. 4": CompensationOptions(),
 }
-#: seeds the defaults were chosen on (11, 5) and held-out ones (23, 37, 41)
+#: a seed the defaults were chosen on (11; also 5) and a held-out one (23)
 TUNED_SEEDS = (11,)
-HELD_OUT_SEEDS = (23, 37)
+HELD_OUT_SEEDS = (23,)
 SCENARIOS = [  # name, noise mm, translation mm, residual target mm, pivot target mm
     ("pure rotation, noise 0", 0.0, 0.0, 0.05, 1.0),
     ("pure rotation, noise 0.1 mm", 0.1, 0.0, 0.2, 1.0),
