@@ -150,11 +150,11 @@ def facial_sing_sheet(times: tuple[float, ...] = (0.5, 2.5, 4.5, 6.5, 8.5, 10.5,
         return None
     import tempfile
 
+    from mpeg4fa._tools.contact_sheet import sheet
+    from mpeg4fa.animation.individualise import default_head
     from mpeg4fa.cli import main as cli
+    from mpeg4fa.decoder.renderer import FaceRenderer
     from mpeg4fa.fap.fapfile import read_fap
-    from mpeg4fa.fdp.head_model import default_head
-    from mpeg4fa.render.contact_sheet import sheet
-    from mpeg4fa.render.decoder import FaceRenderer
 
     with tempfile.TemporaryDirectory() as tmp:
         fap = Path(tmp) / "sing.fap"

@@ -11,7 +11,7 @@ import pytest
 from PIL import Image
 
 from mpeg4fa.animation import FaceAnimator
-from mpeg4fa.animation.keyframes import VISEME_KEYFRAMES, key_tables
+from mpeg4fa.animation.individualise import default_head
 from mpeg4fa.capture.adjust import (
     FACE_RANGES,
     INNER_FROM_OUTER,
@@ -26,10 +26,10 @@ from mpeg4fa.capture.markerset import default_markerset
 from mpeg4fa.capture.synthetic import NEUTRAL, generate
 from mpeg4fa.cli import main
 from mpeg4fa.fap.keyframe_file import KeyFrameFileError, read_keyframes
+from mpeg4fa.fap.keyframes import VISEME_KEYFRAMES, key_tables
 from mpeg4fa.fap.sequence import FapFrame, VisemeParams
 from mpeg4fa.fap.tables import FAPS, NUM_FAPS
 from mpeg4fa.fdp.fapu import Fapu
-from mpeg4fa.fdp.head_model import default_head
 from mpeg4fa.speech.coarticulation import JAW_LOUD, JAW_QUIET, LIP_FAPS, VisemeSegment
 from mpeg4fa.speech.lipsync import visemes_to_sequence
 

@@ -109,9 +109,10 @@ def test_facial_sing_retargeted_lips_never_cross_or_fold(shared_data, tmp_path):
     frame the deformed lips keep their orientation (no folded triangle in the lips or the
     rest of the face) and the upper lip contour stays above the lower one."""
     from mpeg4fa.animation import FaceAnimator
+    from mpeg4fa.animation.individualise import default_head
     from mpeg4fa.capture.adjust import FACE_RANGES
     from mpeg4fa.fap.fapfile import read_fap
-    from mpeg4fa.fdp.head_model import FACE, LOWER_LIP, UPPER_LIP, default_head
+    from mpeg4fa.fdp.head_model import FACE, LOWER_LIP, UPPER_LIP
 
     out = tmp_path / "sing.fap"
     assert main(["capture", "to-fap", str(shared_data / "c3d" / "Facial-Sing.c3d"),

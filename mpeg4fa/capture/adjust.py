@@ -51,7 +51,7 @@ def _ranges() -> dict[int, tuple[int, int]]:
     largest that leave every triangle of the default head unfolded); for the others the jaw
     moves by at most 300/1024 MNS forward and 200/1024 MW sideways, cheeks and nose by
     300/1024 of their unit, and the head turns by at most 30° (the paper's 2½D limit)."""
-    from mpeg4fa.animation.keyframes import EXPRESSION_KEYFRAMES, VISEME_KEYFRAMES
+    from mpeg4fa.fap.keyframes import EXPRESSION_KEYFRAMES, VISEME_KEYFRAMES
 
     r: dict[int, tuple[int, int]] = {}
     for faps, lim in (((14,), (0, 300)), ((15,), (-200, 200)),

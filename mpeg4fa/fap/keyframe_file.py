@@ -5,7 +5,7 @@ facial expressions are calculated from motion-captured data"). Format:
 
 A viseme key frame is the low-level shape of FAP 1's viseme at full blend, an expression key
 frame the offset of FAP 2's expression at intensity 63; both replace the animation's
-built-in tables (:func:`mpeg4fa.animation.keyframes.key_tables`) where given.
+built-in tables (:func:`mpeg4fa.fap.keyframes.key_tables`) where given.
 """
 
 from __future__ import annotations

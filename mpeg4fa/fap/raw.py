@@ -24,8 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from mpeg4fa.errors import FapRangeError, FileFormatError
-from mpeg4fa.fap.sequence import FapSequence
-from mpeg4fa.fap.tables import NUM_FAPS
+from mpeg4fa.fap.sequence import EXPRESSION_FIELDS, VISEME_FIELDS, FapSequence
+from mpeg4fa.fap.tables import MAX_BLEND, NUM_FAPS
 from mpeg4fa.probe import Prober
 
 MAGIC = b"FAPR"
@@ -69,6 +69,16 @@ class RawHeader:
         return cls(rate / 1000.0, count, bool(flags & FLAG_FRAME_NUMBERS))
 
 
+class RawFapsError(FapRangeError):
+    """A sequence to encode as a raw stream animates a FAP the raw stream cannot carry;
+    ``remedy`` says how to drop them (the command line names its own option)."""
+
+    def __init__(self, frame: int, fap: int,
+                 remedy: str = "drop_other=True drops the others") -> None:
+        super().__init__(f"the raw stream carries only FAPs 1, 2, 19-22 and 48-50; {remedy}",
+                         frame=frame, fap=fap)
+
+
 def _check_carried(seq: FapSequence, drop_other: bool) -> None:
     other = np.ones(NUM_FAPS, dtype=bool)
     other[np.array(RAW_FAPS) - 1] = False
@@ -76,8 +86,21 @@ def _check_carried(seq: FapSequence, drop_other: bool) -> None:
     if extra.any() and not drop_other:
         frame, k = map(int, np.argwhere(extra)[0])
         fap = int(np.flatnonzero(other)[k]) + 1
-        raise FapRangeError("the raw stream carries only FAPs 1, 2, 19-22 and 48-50 "
-                            "(pass drop_other=True to drop the others)", frame=frame, fap=fap)
+        raise RawFapsError(frame, fap)
+
+
+def _check_widths(seq: FapSequence) -> None:
+    """The raw words hold blend/intensities in 6 bits: 0..63, not the 64 or more an FBA
+    decoder may output (sequence.VE_CODABLE_MAX)."""
+    for col, data, fields in ((0, seq.viseme, (2,)), (1, seq.expression, (1, 3))):
+        for k in fields:
+            bad = seq.mask[:, col] & (data[:, k] > MAX_BLEND)
+            if bad.any():
+                frame = int(np.flatnonzero(bad)[0])
+                name = (VISEME_FIELDS if col == 0 else EXPRESSION_FIELDS)[k]
+                raise FapRangeError(f"value {int(data[frame, k])} outside 0..{MAX_BLEND} (6 bits "
+                                    "in the raw stream)", frame=frame,
+                                    fap=col + 1, field=name, value=float(data[frame, k]))
 
 
 def _frame_words(seq: FapSequence) -> np.ndarray:
@@ -105,6 +128,7 @@ def encode_raw_frames(seq: FapSequence, drop_other: bool = False) -> tuple[bytes
     """``(header, packets)``: the 16-byte stream header and one 36-byte packet per frame
     (40 with frame numbers) — what a container carries per access unit."""
     seq.validate()
+    _check_widths(seq)
     _check_carried(seq, drop_other)
     fn = seq.frame_numbers
     numbered = bool(len(seq)) and not np.array_equal(fn, np.arange(len(seq)))
@@ -184,7 +208,7 @@ def _probe(path: str, show_frames: bool) -> dict:
     duration = seq.duration
     info = {"format": "raw-fap", "filename": path, "frame_rate": seq.frame_rate,
             "frame_count": len(seq), "duration": duration,
-            "bitrate": 8 * (len(data) - HEADER.size) / duration / 1000.0 if duration else 0.0,
+            "bitrate": 8 * (len(data) - HEADER.size) / duration if duration else 0.0,  # bit/s
             "bytes": len(data), "faps": list(RAW_FAPS)}
     if show_frames:
         header = RawHeader.parse(data)

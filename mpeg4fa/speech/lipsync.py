@@ -19,8 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from mpeg4fa.animation.keyframes import key_tables
+from mpeg4fa.errors import Mpeg4faError
 from mpeg4fa.fap.keyframe_file import KeyFrameFile
+from mpeg4fa.fap.keyframes import key_tables
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.speech.audio import load_audio
 from mpeg4fa.speech.boundaries import shift_boundaries, timing_table
@@ -39,6 +40,22 @@ from mpeg4fa.speech.coarticulation import (
 from mpeg4fa.speech.phonemes import SAMPLE_RATE, PhoneRecognizer, PhoneSegment
 from mpeg4fa.speech.viseme_map import viseme_table
 
+#: Highest frame rate lip sync produces (our choice: ten times the 100 fps of the finest
+#: phone timing; beyond it the frames only repeat and a typo like 30000 would fill memory).
+MAX_FPS = 1000.0
+
+
+class LipsyncError(Mpeg4faError, ValueError):
+    """Lip sync was asked for something it cannot do (a bad frame rate, stereo samples)."""
+
+
+def check_fps(fps: float, what: str = "frame rate") -> float:
+    """``fps`` if it is a frame rate lip sync can produce (0 < fps ≤ :data:`MAX_FPS`);
+    ``what`` names it in the error (e.g. the option ``--fps``)."""
+    if not 0 < fps <= MAX_FPS:
+        raise LipsyncError(f"{what} {fps:g}: frames per second must lie in (0, {MAX_FPS:g}]")
+    return fps
+
 
 @cache
 def default_recognizer() -> PhoneRecognizer:
@@ -52,7 +69,7 @@ def as_samples(audio: str | Path | np.ndarray) -> np.ndarray:
         return load_audio(audio, SAMPLE_RATE)
     x = np.asarray(audio, dtype=np.float32)
     if x.ndim != 1:
-        raise ValueError(f"audio samples must be mono (1-D), got shape {x.shape}")
+        raise LipsyncError(f"audio samples must be mono (1-D), got shape {x.shape}")
     return x
 
 
@@ -70,8 +87,7 @@ def visemes_to_sequence(segs: Sequence[VisemeSegment], samples: np.ndarray, *,
                         keyframes: KeyFrameFile | None = None) -> FapSequence:
     """The FAP sequence of viseme segments, with the jaw following ``samples``' envelope;
     ``keyframes`` replace the built-in viseme key frames of the jaw and lip FAPs."""
-    if not fps > 0:
-        raise ValueError(f"frame rate {fps} must be positive")
+    check_fps(fps)
     if n_frames is None:
         n_frames = math.ceil(len(samples) / SAMPLE_RATE * fps - 1e-9)
     times = frame_times(n_frames, fps)
@@ -97,6 +113,7 @@ def lipsync(audio: str | Path | np.ndarray, text: str | None = None, *, fps: flo
     transcript used for forced alignment; ``emotion`` one span or several; ``keyframes``
     replace the built-in viseme key frames the jaw and lip FAPs follow.
     """
+    check_fps(fps)
     samples = as_samples(audio)
     phones = speech_phones(samples, text, recognizer=recognizer)
     kind = "aligned" if text else "recognised"
