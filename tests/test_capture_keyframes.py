@@ -122,7 +122,7 @@ def test_bad_at_and_bad_files(known_capture, tmp_path, capsys):
         assert main(["capture", "keyframes", str(path), "--markers", "paper23",
                      "--at", at, "-o", str(out)]) == 2
         err = capsys.readouterr().err
-        assert "mpeg4fa capture: error:" in err and msg in err, (at, err)
+        assert "mpeg4fa capture keyframes: error:" in err and msg in err, (at, err)
     bad = tmp_path / "bad.json"
     for obj, msg in (({"format": "x"}, "not a key-frame file"),
                      ({"format": "mpeg4fa-keyframes", "version": 1, "keyframes": [
