@@ -73,6 +73,17 @@ class PivotResult:
     converged: bool
 
 
+@numba.njit(cache=True, inline="always")
+def _unit_angle(a0, a1, a2, b0, b1, b2):  # pragma: no cover - compiled
+    """cos, sin and angle between two unit vectors (atan2 form: accurate near 0 and π)."""
+    cos_t = a0 * b0 + a1 * b1 + a2 * b2
+    x0 = a1 * b2 - a2 * b1
+    x1 = a2 * b0 - a0 * b2
+    x2 = a0 * b1 - a1 * b0
+    sin_t = np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+    return cos_t, sin_t, np.arctan2(sin_t, cos_t)
+
+
 @numba.njit(cache=True)
 def _cost_grad(c, q, p, r, w, w1, w2, pull, origin):  # pragma: no cover - compiled
     n, m = w.shape
@@ -104,12 +115,7 @@ def _cost_grad(c, q, p, r, w, w1, w2, pull, origin):  # pragma: no cover - compi
             r2 = rr[2, 0] * a0 + rr[2, 1] * a1 + rr[2, 2] * a2
             bh0, bh1, bh2 = b0 / bl, b1 / bl, b2 / bl
             rh0, rh1, rh2 = r0 / li, r1 / li, r2 / li
-            cos_t = bh0 * rh0 + bh1 * rh1 + bh2 * rh2
-            x0 = bh1 * rh2 - bh2 * rh1
-            x1 = bh2 * rh0 - bh0 * rh2
-            x2 = bh0 * rh1 - bh1 * rh0
-            sin_t = np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
-            theta = np.arctan2(sin_t, cos_t)
+            cos_t, sin_t, theta = _unit_angle(bh0, bh1, bh2, rh0, rh1, rh2)
             s = theta / sin_t if sin_t > 1e-12 else 1.0
             e = bl - li
             total += wk * (w1 * l2 * theta * theta + w2 * e * e)
@@ -146,12 +152,7 @@ def _angle_grad(a0, a1, a2, b0, b1, b2):  # pragma: no cover - compiled
     lb = np.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
     ah0, ah1, ah2 = a0 / la, a1 / la, a2 / la
     bh0, bh1, bh2 = b0 / lb, b1 / lb, b2 / lb
-    cos_t = ah0 * bh0 + ah1 * bh1 + ah2 * bh2
-    x0 = ah1 * bh2 - ah2 * bh1
-    x1 = ah2 * bh0 - ah0 * bh2
-    x2 = ah0 * bh1 - ah1 * bh0
-    sin_t = np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
-    theta = np.arctan2(sin_t, cos_t)
+    cos_t, sin_t, theta = _unit_angle(ah0, ah1, ah2, bh0, bh1, bh2)
     s = 1.0 / max(sin_t, 1e-12)
     # dθ/da = −(b̂ − cosθ â) / (|a| sinθ), dθ/db = −(â − cosθ b̂) / (|b| sinθ)
     g0 = -s * ((bh0 - cos_t * ah0) / la + (ah0 - cos_t * bh0) / lb)
