@@ -26,6 +26,7 @@ from scipy.spatial.transform import Rotation
 from mpeg4fa.capture.compensate import HeadMotion
 from mpeg4fa.capture.markerset import MarkerSet
 from mpeg4fa.errors import CaptureError
+from mpeg4fa.fap.keyframe_file import KeyFrame
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fap.tables import FAPS, NUM_FAPS, expression_number, viseme_number
 from mpeg4fa.fdp.fapu import Fapu
@@ -41,6 +42,80 @@ HEAD_LANDMARKS: dict[str, tuple[str, ...]] = {
 #: FAPs 48, 49, 50: head pitch (about +x, positive = down), yaw (about +y, positive =
 #: left), roll (about +z, positive = right), facts §6.2 axis convention.
 HEAD_ROTATION_FAPS = (48, 49, 50)
+
+
+def _ranges() -> dict[int, tuple[int, int]]:
+    """The range a face can do, per FAP (FAPU; our choice, docs/capture.md): for every FAP
+    the head's own key frames use, the span of those key frames (each viseme and expression
+    alone, and the widest viseme "aa" with each expression — the tables are sized as the
+    largest that leave every triangle of the default head unfolded); for the others the jaw
+    moves by at most 300/1024 MNS forward and 200/1024 MW sideways, cheeks and nose by
+    300/1024 of their unit, and the head turns by at most 30° (the paper's 2½D limit)."""
+    from mpeg4fa.fap.keyframes import EXPRESSION_KEYFRAMES, VISEME_KEYFRAMES
+
+    r: dict[int, tuple[int, int]] = {}
+    for faps, lim in (((14,), (0, 300)), ((15,), (-200, 200)),
+                      ((39, 40, 64, 65, 66, 67, 68), (-300, 300)),
+                      ((48, 49, 50), (-52360, 52360))):
+        for f in faps:
+            r[f] = lim
+    keys = np.vstack([VISEME_KEYFRAMES, EXPRESSION_KEYFRAMES,
+                      VISEME_KEYFRAMES[10] + EXPRESSION_KEYFRAMES])
+    for k in np.flatnonzero(np.any(keys != 0, axis=0)):
+        r[int(k) + 1] = (int(min(keys[:, k].min(), 0)), int(max(keys[:, k].max(), 0)))
+    return r
+
+
+#: Plausible range of every FAP a capture may drive (FAPU); others: ±300.
+FACE_RANGES: dict[int, tuple[int, int]] = _ranges()
+#: FAPs scaled together into :data:`FACE_RANGES` (mouth and jaw; eyes, brows, cheeks, nose).
+RANGE_GROUPS = (tuple(range(3, 19)) + tuple(range(51, 61)),
+                (19, 20, 21, 22, *range(31, 43), *range(61, 65)))
+#: Inner-lip FAPs that follow the outer contour's when the capture marks only the outer lip
+#: (our choice: the lips move as one body, mouth_shape's inner/outer ratio is ~1).
+INNER_FROM_OUTER = {4: 51, 5: 52, 6: 53, 7: 54, 8: 55, 9: 56, 10: 57, 11: 58, 12: 59, 13: 60}
+#: (upper FAP, lower FAP, upper point, lower point): the lower lip may rise and the upper
+#: lip fall only until they meet (no crossing).
+LIP_PAIRS = ((4, 5, "2.2", "2.3"), (8, 10, "2.6", "2.8"), (9, 11, "2.7", "2.9"),
+             (51, 52, "8.1", "8.2"), (55, 57, "8.5", "8.7"), (56, 58, "8.6", "8.8"))
+
+
+def plausible(values: np.ndarray, mask: np.ndarray, head_points: FeaturePoints | dict,
+              fapu: Fapu) -> dict[int, int]:
+    """Make captured FAP values ``(n, 68)`` (in place) something the head can do: inner lips
+    follow the outer lips where only those are measured, every FAP is clipped to
+    :data:`FACE_RANGES` (scaled by one factor per frame and :data:`RANGE_GROUPS` group, then
+    clipped), and each upper/lower lip pair is pulled back where the lips would cross.
+    Returns ``{fap: frames changed}``."""
+    for inner, outer in INNER_FROM_OUTER.items():
+        take = ~mask[:, inner - 1] & mask[:, outer - 1]
+        values[take, inner - 1] = values[take, outer - 1]
+        mask[:, inner - 1] |= take
+    before = values.copy()
+    lo, hi = (np.array([FACE_RANGES.get(f, (-300, 300))[i] for f in range(1, NUM_FAPS + 1)],
+                       dtype=np.float64) for i in (0, 1))
+    for group in RANGE_GROUPS:
+        # one factor per frame and group keeps the shape (clipping each FAP alone would
+        # flatten a wide smile into a different one)
+        cols = [f - 1 for f in group]
+        v = values[:, cols]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            room = np.where(v > hi[cols], hi[cols] / v, np.where(v < lo[cols], lo[cols] / v,
+                                                                 1.0))
+        values[:, cols] = v * room.min(axis=1, keepdims=True)
+    np.clip(values, lo, hi, out=values)
+    mns = fapu.unit("MNS")
+    for up, low, p_up, p_low in LIP_PAIRS:
+        if p_up not in head_points or p_low not in head_points:
+            continue
+        gap = (float(head_points[p_up][1]) - float(head_points[p_low][1])) / mns
+        excess = np.maximum(values[:, up - 1] + values[:, low - 1] - gap, 0.0)
+        # split between the two lips where both are driven, else all on the driven one
+        share = np.where(mask[:, low - 1], np.where(mask[:, up - 1], 0.5, 0.0), 1.0)
+        values[:, up - 1] -= share * excess
+        values[:, low - 1] -= (1.0 - share) * excess
+    changed = np.abs(values - before) > 0.5
+    return {f + 1: int(c) for f, c in enumerate(changed.sum(axis=0)) if c}
 
 
 @dataclass(frozen=True)
@@ -135,6 +210,7 @@ class FapConversion:
     scaling: Scaling
     axes: np.ndarray
     displacements: np.ndarray      # (n, m, 3) scaled displacements in face axes, mm
+    limited: dict[int, int]        # {fap: frames :func:`plausible` changed}
 
 
 def capture_to_faps(compensated: np.ndarray, labels: list[str], rate: float,
@@ -187,9 +263,10 @@ def capture_to_faps(compensated: np.ndarray, labels: list[str], rate: float,
         for fap, angle in zip(HEAD_ROTATION_FAPS, (pitch, yaw, roll), strict=True):
             values[:, fap - 1] = angle / fapu.unit("AU")
             mask[:, fap - 1] = True
+    limited = plausible(values, mask, head_points, fapu)
     seq = FapSequence(np.rint(values).astype(np.int32), mask, np.zeros((n, 4)),
                       np.zeros((n, 6)), rate, np.arange(n), name)
-    return FapConversion(seq, scale, axes, disp)
+    return FapConversion(seq, scale, axes, disp, limited)
 
 
 def resample(seq: FapSequence, fps: float) -> FapSequence:
@@ -201,25 +278,6 @@ def resample(seq: FapSequence, fps: float) -> FapSequence:
                      len(seq) - 1)
     return FapSequence(seq.values[src], seq.mask[src], seq.viseme[src], seq.expression[src],
                        fps, np.arange(n_out), seq.name, dict(seq.meta))
-
-
-@dataclass
-class KeyFrame:
-    """The apex of one labelled time range: ``kind`` is ``"viseme"`` or ``"expression"``,
-    ``number`` its MPEG-4 number, ``frame`` the chosen frame, ``faps`` ``{fap: value}``."""
-
-    kind: str
-    number: int
-    name: str
-    start: float
-    end: float
-    frame: int
-    faps: dict[int, int]
-
-    def as_dict(self) -> dict:
-        return {"kind": self.kind, "number": self.number, "name": self.name,
-                "start": self.start, "end": self.end, "frame": self.frame,
-                "faps": {str(k): v for k, v in self.faps.items()}}
 
 
 def load_labels(path: str | Path) -> list[dict]:
@@ -234,30 +292,64 @@ def load_labels(path: str | Path) -> list[dict]:
     return items
 
 
+def _activity(seq: FapSequence) -> np.ndarray:
+    """Per-frame FAP activity: sum of |value| over the masked low-level FAPs, head rotation
+    excluded."""
+    active = np.where(seq.mask, np.abs(seq.values.astype(np.float64)), 0.0)
+    active[:, :2] = 0.0
+    active[:, [f - 1 for f in HEAD_ROTATION_FAPS]] = 0.0
+    return active.sum(axis=1)
+
+
+def key_frame(seq: FapSequence, kind: str, ident: int | str, start: float, end: float,
+              score: np.ndarray | None = None) -> KeyFrame:
+    """The key frame of viseme/expression ``ident`` between ``start`` and ``end`` s: the
+    nearest frame when ``start == end``, else the frame of largest activity in the range;
+    its low-level FAP values except head rotation (zeros omitted)."""
+    lookup = viseme_number if kind == "viseme" else expression_number
+    number = lookup(ident)
+    t = seq.timestamps
+    if end < start:
+        raise CaptureError(f"{ident}: time range {start}:{end} s ends before it starts")
+    if start == end:
+        k = int(np.argmin(np.abs(t - start)))
+        if abs(t[k] - start) > 1.0 / seq.frame_rate:
+            raise CaptureError(f"{ident}: {start} s is outside the capture (0..{t[-1]:.2f} s)")
+    else:
+        inside = np.flatnonzero((t >= start) & (t <= end))
+        if inside.size == 0:
+            raise CaptureError(f"{ident}: no frame between {start} s and {end} s")
+        score = _activity(seq) if score is None else score
+        k = int(inside[np.argmax(score[inside])])
+    skip = {1, 2, *HEAD_ROTATION_FAPS}
+    faps = {int(f) + 1: int(seq.values[k, f]) for f in np.flatnonzero(seq.mask[k])
+            if int(f) + 1 not in skip and seq.values[k, f] != 0}
+    return KeyFrame(kind, number, str(ident), start, end, k, faps)
+
+
+def kind_of(name: str) -> str:
+    """``"viseme"`` or ``"expression"`` for a viseme or expression name."""
+    for kind, lookup in (("viseme", viseme_number), ("expression", expression_number)):
+        try:
+            lookup(name)
+        except KeyError:
+            continue
+        return kind
+    raise CaptureError(f"{name!r} is neither a viseme nor an expression name")
+
+
 def extract_key_frames(seq: FapSequence, labels: list[dict]) -> list[KeyFrame]:
     """For every labelled range, the frame of largest FAP activity (sum of |value| over the
     masked low-level FAPs 3..47, head rotation excluded) and its FAP values."""
     out = []
-    t = seq.timestamps
-    active = np.where(seq.mask, np.abs(seq.values.astype(np.float64)), 0.0)
-    active[:, [f - 1 for f in HEAD_ROTATION_FAPS]] = 0.0
-    score = active.sum(axis=1)
+    score = _activity(seq)
     for i, item in enumerate(labels):
         kinds = [k for k in ("viseme", "expression") if k in item]
         if len(kinds) != 1 or "start" not in item or "end" not in item:
             raise CaptureError(f"label {i}: needs start, end and one of viseme/expression")
-        kind = kinds[0]
-        ident = item[kind]
-        lookup = viseme_number if kind == "viseme" else expression_number
         try:
-            number = lookup(ident)
+            out.append(key_frame(seq, kinds[0], item[kinds[0]], float(item["start"]),
+                                 float(item["end"]), score))
         except KeyError as exc:
             raise CaptureError(f"label {i}: {exc.args[0]}") from None
-        start, end = float(item["start"]), float(item["end"])
-        inside = np.flatnonzero((t >= start) & (t <= end))
-        if inside.size == 0:
-            raise CaptureError(f"label {i}: no frame between {start} s and {end} s")
-        k = int(inside[np.argmax(score[inside])])
-        faps = {int(f) + 1: int(seq.values[k, f]) for f in np.flatnonzero(seq.mask[k])}
-        out.append(KeyFrame(kind, number, str(ident), start, end, k, faps))
     return out

@@ -44,6 +44,9 @@ def add_talk_options(p: argparse.ArgumentParser) -> None:
                    help="speech codec of the .mp4 (default opus)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--keyframes", metavar="KEYS.json",
+                   help="viseme/expression key frames (mpeg4fa capture keyframes) instead of "
+                        "the built-in ones")
 
 
 def run_talk(speech: str | Path, outputs: list[Path], args: argparse.Namespace,
@@ -59,7 +62,7 @@ def run_talk(speech: str | Path, outputs: list[Path], args: argparse.Namespace,
                       size=args.size, faps=args.faps, video=args.video,
                       mp4_speech=args.mp4_speech, progress=progress,
                       max_error=None if args.plain else args.max_error,
-                      intra_seconds=args.intra_seconds, **kwargs)
+                      intra_seconds=args.intra_seconds, keyframes=args.keyframes, **kwargs)
     print_report(result.report, args.json)
     return result
 
