@@ -9,11 +9,13 @@ import pytest
 
 from mpeg4fa.animation.individualise import (
     DEFAULT_POINTS,
+    RIM_SLOPE,
     PhotoPointsError,
     contour_alpha,
     default_head,
     individualise_files,
     load_photo_points,
+    rim_distance,
 )
 from mpeg4fa.fdp.generic_head import generic_head
 from mpeg4fa.fdp.head_model import DATA_DIR
@@ -35,10 +37,18 @@ def test_default_head_is_the_photo_with_a_scaled_generic_depth():
     g_depth = np.ptp(gen.vertices[:, 2])
     ratio = np.ptp(head.vertices[:, 2]) / g_depth
     assert 0.8 < ratio < 1.3
-    # depth is a uniform scaling of the generic depth
+    # depth is the generic depth scaled uniformly, then flattened towards the rim: never
+    # deeper than the scaling, within 1.5 % of it where RIM_SLOPE·d ≥ 1.3·depth, 0 on the rim
     nz = gen.vertices[:, 2] > 1
     r = head.vertices[nz, 2] / gen.vertices[nz, 2]
-    assert np.ptp(r) < 0.02
+    scale = r.max()
+    assert 0.8 < scale < 1.3 and (r > 0.3 * scale).all()
+    d = rim_distance(np.column_stack([head.vertices[:, :2], gen.vertices[:, 2]]),
+                     head.triangles)[nz]
+    far = RIM_SLOPE * d >= 1.3 * scale * gen.vertices[nz, 2]
+    assert far.sum() > 50 and (r[far] > 0.985 * scale).all()
+    assert (r[~far] < 0.985 * scale).any()  # the flattening is there
+    assert (head.vertices[~nz, 2] <= gen.vertices[~nz, 2] * scale + 0.02).all()
     assert head.plane_z < head.vertices[:, 2].min()
 
 

@@ -1,5 +1,6 @@
 """Contact sheets of the reference decoder: every viseme, every expression and head turns of
-the default head at 256², labelled — ``docs/img/visemes.png`` and ``docs/img/expressions.png``.
+the default head at 256², labelled — ``docs/img/visemes.png``, ``docs/img/expressions.png``
+and ``docs/img/head-turns.png``.
 
     python -m mpeg4fa._tools.contact_sheet [OUT_DIR]
 """
@@ -54,15 +55,35 @@ def expression_sheet(renderer: FaceRenderer) -> Image.Image:
         frame = FapFrame.from_dict({}, expression=ExpressionParams(e.number, MAX_INTENSITY))
         pics.append(renderer.frame(frame))
         labels.append(f"{e.number} {e.name} (intensity {MAX_INTENSITY})")
-    joy = ExpressionParams(1, MAX_INTENSITY)
-    for fap, deg, name in ((49, -30, "yaw -30"), (49, 30, "yaw +30"), (48, 15, "pitch +15"),
-                           (48, -15, "pitch -15"), (50, 15, "roll +15"),
-                           (49, 30, "joy, viseme aa, yaw +30")):
-        extra = {"viseme": VisemeParams(10, 10, MAX_BLEND), "expression": joy} \
-            if name.startswith("joy") else {}
-        pics.append(renderer.frame(FapFrame.from_dict({fap: _degrees_au(deg)}, **extra)))
-        labels.append(f"{name} deg (FAP {fap})" if not extra else name + " deg")
-    return sheet(pics, labels, 7)
+    return sheet(pics, labels, 4)
+
+
+#: The head turns of the head-turn sheet: the limits a talk uses (issue 22: yaw ±20°,
+#: pitch ±15°, roll ±10°), one axis at a time, then two corners with all three at once.
+HEAD_TURNS: tuple[tuple[str, dict[int, float]], ...] = (
+    ("yaw -20", {49: -20.0}), ("yaw +20", {49: 20.0}),
+    ("pitch -15", {48: -15.0}), ("pitch +15", {48: 15.0}),
+    ("roll -10", {50: -10.0}), ("roll +10", {50: 10.0}),
+    ("yaw -20 pitch -15 roll -10", {49: -20.0, 48: -15.0, 50: -10.0}),
+    ("yaw +20 pitch +15 roll +10", {49: 20.0, 48: 15.0, 50: 10.0}),
+)
+
+
+def head_turn_frame(degrees: dict[int, float], **high: object) -> FapFrame:
+    """A frame turning the head by ``degrees`` (FAP number 48..50 → degrees)."""
+    return FapFrame.from_dict({fap: _degrees_au(deg) for fap, deg in degrees.items()}, **high)
+
+
+def head_turn_sheet(renderer: FaceRenderer) -> Image.Image:
+    pics, labels = [renderer.frame(None)], ["neutral"]
+    for name, degrees in HEAD_TURNS:
+        pics.append(renderer.frame(head_turn_frame(degrees)))
+        labels.append(name + " deg")
+    talk = {"viseme": VisemeParams(10, 10, MAX_BLEND),
+            "expression": ExpressionParams(1, MAX_INTENSITY)}
+    pics.append(renderer.frame(head_turn_frame({49: 20.0, 48: -10.0}, **talk)))
+    labels.append("joy, aa, yaw +20 pitch -10")
+    return sheet(pics, labels, 5)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -74,7 +95,9 @@ def main(argv: list[str] | None = None) -> int:
     renderer = FaceRenderer(default_head(), DEFAULT_SIZE)
     viseme_sheet(renderer).save(out / "visemes.png", optimize=True)
     expression_sheet(renderer).save(out / "expressions.png", optimize=True)
-    print(f"wrote {out / 'visemes.png'} and {out / 'expressions.png'}")
+    head_turn_sheet(renderer).save(out / "head-turns.png", optimize=True)
+    print(f"wrote {out / 'visemes.png'}, {out / 'expressions.png'} and "
+          f"{out / 'head-turns.png'}")
     return 0
 
 

@@ -611,13 +611,26 @@ class FaceAnimator:
         ]
 
 
-def default_camera(head: HeadModel, kind: str = "perspective") -> Camera:
-    """The suggested front view of ``head``: the face with hair line and neck, centred a
-    little above the middle of the mask (eye at 1.2 m for the perspective view)."""
+def head_box_y(head: HeadModel) -> tuple[float, float]:
+    """Lowest and highest y (mm) of the head as drawn: the mask and the photo's own
+    silhouette on the image plane (rows with alpha > 0 above the mask: cap, hair)."""
     v = head.vertices.astype(np.float64)
     top, bottom = float(v[:, 1].max()), float(v[:, 1].min())
-    height = 1.2 * (top - bottom)
-    cy = 0.5 * (top + bottom) + 0.08 * height
+    if head.alpha is not None:
+        rows = np.flatnonzero((head.alpha > 0).any(axis=1))
+        if rows.size:
+            top = max(top, float(head.photo_to_model(np.array([[0.0, rows[0]]]))[0, 1]))
+    return bottom, top
+
+
+def default_camera(head: HeadModel, kind: str = "perspective") -> Camera:
+    """The suggested front view of ``head``: framed on the head's bounding box
+    (:func:`head_box_y`, the cap or hair included) from the bottom of the neck, with room
+    above for the head turns of a talk (our choice, issue 22: roll 10° lifts the corners of
+    a cap by ~4 % of the box); eye at 1.2 m for the perspective view."""
+    bottom, top = head_box_y(head)
+    height = 1.08 * (top - bottom)
+    cy = 0.5 * (top + bottom) + 0.035 * height
     if kind == "orthographic":
         return Camera.orthographic((0.0, cy, 1000.0), (0.0, cy, 0.0), height=height)
     distance = 1200.0

@@ -4,7 +4,8 @@ Input: the photo and a point file (JSON, ``docs/formats/head-model.md`` §"Photo
 with the 2-D pixel positions of the feature points, a few rim anchors of the mask and the
 person's contour. The generic mask's x, y are warped onto the photo by an RBF interpolant
 (φ(r) = e^(−r/64), affine term; :mod:`mpeg4fa.animation.rbf`) through the feature points and
-anchors; depth is the generic depth scaled by the warp's overall scale. The photo becomes the
+anchors; depth is the generic depth scaled by the warp's overall scale and flattened towards
+the rim (:func:`flatten_rim`, so a turned head keeps its rim as silhouette). The photo becomes the
 texture (uv = the orthographic front projection, so the neutral model reproduces the photo) and
 the image plane behind the mask; the alpha table is 0 outside the contour and rises linearly
 to 255 over :data:`RAMP_PX` pixels inside it. Near the contour the texture is decontaminated
@@ -42,6 +43,15 @@ BACKGROUND_PX = 2.0
 MIN_FOREGROUND = 0.9
 #: The image plane lies this far behind the mask's rim (mm, before scaling).
 PLANE_OFFSET = 1.0
+#: Steepest the mask may rise from its rim: depth ≤ RIM_SLOPE × (distance to the rim), as a
+#: smooth minimum of power RIM_SOFTNESS (our choice, issue 22). The generic relief rises
+#: vertically at its rim, so a turned head showed a stretched wall and a silhouette that was
+#: not the rim; with slope 2.75 no part of the mask folds over its rim for turns up to
+#: atan(1/2.75) = 20.0°, the yaw limit of a talk (pitch ±15° and roll ±10° stay below).
+#: Slopes of 2 and 2.5 fold mouth-corner triangles for visemes 13/14 (the RBF fields use
+#: 3-D distances), measured on the default head.
+RIM_SLOPE = 2.75
+RIM_SOFTNESS = 8.0
 DEFAULT_POINTS = DATA_DIR / "grace_hopper.json"
 
 
@@ -142,6 +152,34 @@ def decontaminate(photo: np.ndarray, signed: np.ndarray, ramp: float = RAMP_PX
     return out
 
 
+def rim_distance(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """(V,) mm: front-projection distance of every vertex to the mask's rim (the boundary
+    edges lying on z = 0; the lip opening is a boundary too, but not on z = 0)."""
+    edges = np.sort(np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]],
+                                    triangles[:, [2, 0]]]), axis=1)
+    uniq, count = np.unique(edges, axis=0, return_counts=True)
+    rim = uniq[count == 1]
+    rim = rim[(vertices[rim[:, 0], 2] == 0) & (vertices[rim[:, 1], 2] == 0)]
+    a, b = vertices[rim[:, 0], :2], vertices[rim[:, 1], :2]
+    ab = b - a
+    p = vertices[:, None, :2]
+    t = np.clip(((p - a) * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-12), 0.0, 1.0)
+    return np.sqrt(((p - (a + t[..., None] * ab)) ** 2).sum(-1)).min(axis=1)
+
+
+def flatten_rim(z: np.ndarray, rim_mm: np.ndarray, slope: float = RIM_SLOPE,
+                softness: float = RIM_SOFTNESS) -> np.ndarray:
+    """Depth ``z`` (mm) limited to ``slope × rim_mm`` by a smooth minimum
+    ``(z^−p + (slope·d)^−p)^(−1/p)``: 0 on the rim; for p = 8 within 0.2 % of ``z`` where
+    ``slope·d ≥ 1.7 z``."""
+    z = np.asarray(z, np.float64)
+    cap = slope * np.asarray(rim_mm, np.float64)
+    out = np.zeros_like(z)
+    ok = (z > 0) & (cap > 0)
+    out[ok] = (z[ok] ** -softness + cap[ok] ** -softness) ** (-1.0 / softness)
+    return out
+
+
 def individualise(generic: HeadModel, photo: np.ndarray, points: dict,
                   name: str = "") -> HeadModel:
     """Fit ``generic`` to ``photo`` (H,W,3 uint8) with the parsed ``points`` file.
@@ -195,7 +233,10 @@ def individualise(generic: HeadModel, photo: np.ndarray, points: dict,
     # overall scale of the fit: least-squares affine map src → dst
     aff, *_ = np.linalg.lstsq(np.column_stack([src_a, np.ones(len(src_a))]), dst_a, rcond=None)
     scale = float(np.sqrt(abs(np.linalg.det(aff[:2, :2]))))
-    z = gv[:, 2] * scale
+    # the generic relief rises like an ellipsoid, vertically from its rim: flattened there so
+    # that a turned head shows no fold-over or stretched wall at the rim (RIM_SLOPE)
+    z = flatten_rim(gv[:, 2] * scale,
+                    rim_distance(np.column_stack([xy, gv[:, 2]]), generic.triangles))
     # on the blob's 1/64 mm grid, so that file, blob and memory agree exactly
     vertices = np.rint(np.column_stack([xy, z]) / VERTEX_STEP) * VERTEX_STEP
     neck = generic.neck_joint.astype(np.float64)

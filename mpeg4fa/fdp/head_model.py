@@ -430,7 +430,9 @@ def save_head(head: HeadModel, path: str | Path) -> None:
         "feature_points": dict(sorted(head.feature_points.items(),
                                       key=lambda kv: LABELS.index(kv[0]))),
         "neck_joint": head.neck_joint.tolist(),
-        "uv": np.round(head.uv.astype(np.float64), 7).tolist(),
+        # float32 uv exactly (repr of the float64 value round-trips): rounded to 7 decimals
+        # a uv could move by an ulp and flip a texel's 1/256 rounding in the rasteriser
+        "uv": head.uv.astype(np.float64).tolist(),
         "pixel_mm": head.pixel_mm, "image_origin": head.image_origin.tolist(),
         "plane_z": head.plane_z,
         "texture": tex_path.name if head.texture is not None else None,
