@@ -2,10 +2,11 @@
 
 speech audio → lip sync (FAP 1 visemes, jaw/lip FAPs, FAP 2 emotion) → FAP stream
 (raw, arithmetic or DCT) → individualised 2½-D head → VRT stream and/or ASF file with the
-speech (G.723.1 or Opus) → for ``.mp4`` the reference decoder's frames with the speech.
+speech (G.723.1 or Opus) → for ``.mp4`` the FBA stream as its own track, the speech coded as
+Opus (or AAC-LC) from the source audio, and the reference decoder's frames as H.264.
 
-The MP4 shows what a receiver of the VRT/ASF stream shows: it is rendered from the *decoded*
-FAP stream and carries the *decoded* speech.
+The MP4's video shows what a receiver of the stream shows: it is rendered from the
+*decoded* FAP stream.
 """
 
 from __future__ import annotations
@@ -15,12 +16,15 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from mpeg4fa.animation.idle_motion import add_idle_motion
 from mpeg4fa.animation.individualise import default_head
 from mpeg4fa.container.asf.mux import mux_asf
 from mpeg4fa.container.payloads import (
     PACKETISED_FAP_CODECS,
     fap_sequence,
+    fap_stream_bytes,
     fap_track,
     head_assets,
 )
@@ -28,12 +32,13 @@ from mpeg4fa.container.talk import Talk
 from mpeg4fa.container.vrt.packets import FileHeader
 from mpeg4fa.container.vrt.writer import header_packets, mux_vrt
 from mpeg4fa.errors import Mpeg4faError
+from mpeg4fa.fap.fba.rate_control import hold_skipped, rate_options
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fdp.head_model import HeadModel, load_head
 from mpeg4fa.probe import probe
 from mpeg4fa.speech.audio import load_audio
 from mpeg4fa.speech.coarticulation import EmotionSpan
-from mpeg4fa.speech.codecs import SPEECH_CODECS, decode_speech, encode_speech
+from mpeg4fa.speech.codecs import SPEECH_CODECS, encode_speech
 from mpeg4fa.speech.lipsync import check_fps, lipsync
 
 #: Bit rate and header size of the paper's system (Section 5), for the report.
@@ -91,7 +96,8 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
          emotion: str | EmotionSpan | Sequence[str | EmotionSpan] | None = None,
          background: str | Path | None = None, mode: str = "arith",
          speech_codec: str = "g723_1", fps: float = 30.0, size: int = 256,
-         faps: str = "paper",
+         faps: str = "paper", max_error: float | None = 1.0, intra_seconds: float = 2.0,
+         video: bool = True, mp4_speech: str = "opus",
          progress: Callable[[str, int, int], None] | None = None) -> TalkResult:
     """Run the whole pipeline on the audio file ``speech`` and write every path in
     ``outputs`` (``.vrt``, ``.asf`` and/or ``.mp4``, chosen by suffix).
@@ -102,8 +108,9 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
     ``size`` the MP4 frame size in px; ``faps`` ``"paper"`` sends the paper's nine
     high-level FAPs (viseme, expression, eyelids with blinks, head rotation with a slow sway;
     the decoder derives the lips from the visemes), ``"all"`` also the lip sync's low-level
-    jaw and lip FAPs.
-    ``progress(step, done, total)`` is called while rendering.
+    jaw and lip FAPs. ``max_error`` (arith) runs the rate-controlled encoder with that error
+    budget in quantiser steps and an intra frame every ``intra_seconds`` at least (None: the
+    plain encoder, fap_quant 2). ``progress(step, done, total)`` is called while rendering.
     """
     paths = [Path(p) for p in outputs]
     if not paths:
@@ -121,6 +128,14 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
     if speech_codec not in SPEECH_CODECS:
         raise TalkError(f"speech codec must be one of {', '.join(SPEECH_CODECS)}, not "
                         f"{speech_codec!r}")
+    if any(p.suffix.lower() == ".mp4" for p in paths):
+        from mpeg4fa.container.mp4.talk import MP4_SPEECH_CODECS
+
+        if mode not in ("arith", "dct"):
+            raise TalkError(f"an MP4 carries an FBA stream: mode arith or dct, not {mode!r}")
+        if mp4_speech not in MP4_SPEECH_CODECS:
+            raise TalkError(f"MP4 speech codec must be one of {', '.join(MP4_SPEECH_CODECS)}, "
+                            f"not {mp4_speech!r}")
     # Every argument is checked before the (seconds-long) lip sync starts.
     check_fps(fps)
     spans = _emotion_spans(emotion)
@@ -141,7 +156,10 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
         seq = paper_faps(seq)
     report["lipsync_seconds"] = time.perf_counter() - t0
     track = encode_speech(samples, LIPSYNC_RATE, speech_codec)
-    container = Talk(track, fap_track(seq, mode), head_assets(head_model),
+    control = None
+    if mode == "arith" and max_error is not None:
+        control = rate_options(max_error, intra_seconds)
+    container = Talk(track, fap_track(seq, mode, rate_control=control), head_assets(head_model),
                      Path(speech).stem)
     duration = max(container.duration_ms, 1) / 1000
     head_packets = header_packets(container)
@@ -161,7 +179,7 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
     result = TalkResult(seq, container, head_model, report=report)
     for p in paths:
         if p.suffix.lower() == ".mp4":
-            _write_mp4(result, p, bg, size, progress)
+            _write_mp4(result, p, samples, bg, size if video else 0, mp4_speech, progress)
             continue
         data = mux_vrt(container) if p.suffix.lower() == ".vrt" else mux_asf(container)
         p.write_bytes(data)
@@ -194,29 +212,48 @@ def paper_faps(seq: FapSequence) -> FapSequence:
     return add_idle_motion(high)
 
 
-def _write_mp4(result: TalkResult, path: Path, background, size: int,
+def _write_mp4(result: TalkResult, path: Path, samples, background, size: int,
+               speech_codec: str,
                progress: Callable[[str, int, int], None] | None) -> None:
-    from mpeg4fa.decoder.renderer import FaceRenderer
-    from mpeg4fa.decoder.video import Mp4Writer
+    """The MP4: FBA track, speech coded from the source ``samples`` (16 kHz), and when
+    ``size`` > 0 the face rendered from the decoded FAPs on ``background`` (an image array
+    or None)."""
+    from mpeg4fa.container.mp4.probe import PROBER
+    from mpeg4fa.container.mp4.talk import mux_talk, speech_track
+    from mpeg4fa.decoder.video import render_video
 
-    decoded = fap_sequence(result.container.faps)
-    speech = result.container.speech
-    audio = (decode_speech(speech), speech.sample_rate) if speech is not None else None
-    renderer = FaceRenderer(result.head, size, background=background)
-    t0 = time.perf_counter()
-    with Mp4Writer(path, size, size, decoded.frame_rate, audio) as sink:
-        for i, picture in enumerate(renderer.frames(decoded)):
-            if i == 1:  # time from the second frame: the first one compiles the kernels
-                t0 = time.perf_counter()
-            sink.write(picture)
+    faps = result.container.faps
+    fba = fap_stream_bytes(faps)
+    speech = speech_track(samples, LIPSYNC_RATE, speech_codec)
+    video = None
+    if size:
+        # frames the stream skipped show the frame before them
+        decoded = hold_skipped(fap_sequence(faps), np.arange(len(result.sequence)))
+        started = [time.perf_counter()]
+
+        def timed(step: str, done: int, total: int) -> None:
+            if done == 1:  # time from the second frame: the first one compiles the kernels
+                started[0] = time.perf_counter()
             if progress is not None:
-                progress("render", i + 1, len(decoded))
-    seconds = time.perf_counter() - t0
-    result.outputs[str(path)] = path.stat().st_size
-    # Frames per second of rendering plus H.264 encoding, wall clock.
-    result.report["render_fps"] = (len(decoded) - 1) / seconds if seconds > 0 else 0.0
-    result.report["files"][str(path)] = {"bytes": path.stat().st_size, "frames": len(decoded),
-                                         "size": size}
+                progress(step, done, total)
+
+        video = render_video(decoded, result.head, size, background, timed)
+        seconds = time.perf_counter() - started[0]
+        # Frames per second of rendering plus H.264 encoding, wall clock.
+        result.report["render_fps"] = (len(decoded) - 1) / seconds if seconds > 0 else 0.0
+    data = mux_talk(fba, speech, video)
+    path.write_bytes(data)
+    result.outputs[str(path)] = len(data)
+    info = PROBER.probe(str(path), False)
+    tracks = {t["type"]: t for t in info["tracks"]}
+    duration = max(info["duration"], 1e-3)
+    result.report["files"][str(path)] = {
+        "bytes": len(data), "frames": tracks["fba"]["samples"], "size": size,
+        "speech_kbits": tracks["audio"]["bitrate"] / 1000,
+        "fap_kbits": tracks["fba"]["bitrate"] / 1000,
+        "video_kbits": tracks["video"]["bitrate"] / 1000 if "video" in tracks else 0.0,
+        "overhead_bytes": info["overhead_bytes"],
+        "total_kbits": 8 * len(data) / duration / 1000}
 
 
 def demo_speech() -> tuple[Path, str]:

@@ -15,7 +15,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from mpeg4fa.cli._common import UsageError, drop_other_remedy
+from mpeg4fa.cli._common import UsageError, add_rate_control_options, drop_other_remedy
 from mpeg4fa.errors import naming_file
 from mpeg4fa.fap.codecs import decode_any
 from mpeg4fa.fap.sequence import VE_CODABLE_MAX, ClampReport, FapSequence
@@ -49,6 +49,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--mask-type", type=_mask_types, default=None, metavar="T[,T...]",
                    help="fap_mask_type (1 or 2) of partly coded groups; one value, "
                         "or 10 comma-separated values, one per group (default 1)")
+    add_rate_control_options(p, None)
     p.add_argument("--epf", help="encoder parameter file (reference-encoder behaviour)")
     p.add_argument("--drop-other", action="store_true",
                    help="raw mode: drop FAPs the raw stream cannot carry instead of failing")
@@ -134,6 +135,15 @@ def _encode(args: argparse.Namespace, seq: FapSequence) -> tuple[bytes, FapSeque
         if args.mode != "arith":
             raise UsageError("--epf needs --mode arith")
         data = encode_with_epf(read_epf(args.epf), _clamp(args, seq, VE_CODABLE_MAX))
+    elif args.max_error is not None:
+        from mpeg4fa.fap.fba.rate_control import encode_rate_controlled, rate_options
+
+        if args.mode != "arith":
+            raise UsageError("--max-error needs --mode arith")
+        control = rate_options(args.max_error, args.intra_seconds,
+                               frame_rate=args.frame_rate, time_codes=args.time_codes,
+                               start_codes=not args.no_start_codes)
+        data = encode_rate_controlled(_clamp(args, seq, VE_CODABLE_MAX), control).data
     elif args.mode == "raw":
         with drop_other_remedy():
             data = encode_raw(_clamp(args, seq, MAX_BLEND), drop_other=args.drop_other)
