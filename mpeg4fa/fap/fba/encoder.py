@@ -39,7 +39,7 @@ from mpeg4fa.fap.fba.syntax import (
     write_plane_header,
 )
 from mpeg4fa.fap.sequence import FapSequence
-from mpeg4fa.fap.tables import NUM_FAPS, QP
+from mpeg4fa.fap.tables import NUM_FAPS, NUM_GROUPS, QP
 
 QP64 = QP.astype(np.int64)
 MINMAX_MODES = ("always", "auto")
@@ -58,10 +58,15 @@ class FbaEncoderOptions:
       not hold the data;
     * ``frame_rate`` — fps written in every intra frame (None: the sequence's rate);
     * ``time_codes`` — write a time code (h:m:s of the frame's time) in intra frames;
+    * ``time_code_start`` — the clock time (seconds) of the first frame, which the time
+      codes count from;
     * ``start_codes`` — plane start code (after ``next_start_code`` stuffing) before every
       intra frame, the resynchronisation points;
+    * ``p_start_codes`` — a plane start code before every P frame as well (one access unit
+      per plane, as in a packetised stream);
     * ``skip_frames`` — code gaps in the sequence's frame numbers as ``skip_frames``;
-    * ``explicit_mask_type`` — 1 or 2 for groups that are partly coded (§3.3).
+    * ``explicit_mask_type`` — 1 or 2 for groups that are partly coded (§3.3): one value
+      for all groups, or a tuple of 10, one per group.
     """
 
     quant: int = 2
@@ -69,9 +74,11 @@ class FbaEncoderOptions:
     minmax: str = "always"
     frame_rate: float | None = None
     time_codes: bool = False
+    time_code_start: float = 0.0
     start_codes: bool = True
+    p_start_codes: bool = False
     skip_frames: bool = True
-    explicit_mask_type: int = 1
+    explicit_mask_type: int | tuple[int, ...] = 1
 
     def __post_init__(self) -> None:
         if not 0 <= self.quant <= 31:
@@ -80,8 +87,15 @@ class FbaEncoderOptions:
             raise ValueError("intra_period must be >= 0")
         if self.minmax not in MINMAX_MODES:
             raise ValueError(f"minmax must be one of {MINMAX_MODES}")
-        if self.explicit_mask_type not in (1, 2):
+        types = self.explicit_mask_type
+        if isinstance(types, int):
+            types = (types,)
+        elif len(types) != NUM_GROUPS:
+            raise ValueError(f"explicit_mask_type needs one type per group ({NUM_GROUPS})")
+        if any(t not in (1, 2) for t in types):
             raise ValueError("explicit_mask_type must be 1 or 2")
+        if not 0 <= self.time_code_start < 32 * 3600:
+            raise ValueError("time_code_start must be 0 s up to 32 h (5-bit hours)")
 
 
 def frame_rate_fields(rate: float) -> tuple[int, int, int]:
@@ -99,6 +113,13 @@ def frame_rate_fields(rate: float) -> tuple[int, int, int]:
             return whole, sixteenths, offset
     whole = int(rate)
     return whole, min(15, round((rate - whole) * 16)), 0
+
+
+def time_code_fields(seconds: float) -> tuple[int, int, int, int]:
+    """(hours, minutes, marker_bit, seconds) of the time code for a clock time (§2); hours
+    are 5 bits (at most 31)."""
+    secs = int(seconds)
+    return min(secs // 3600, 31), (secs // 60) % 60, 1, secs % 60
 
 
 def _target(seq_values: np.ndarray, viseme: np.ndarray, expression: np.ndarray,
@@ -295,11 +316,8 @@ class FbaEncoder:
             ranges.apply_codes(np.where(np.array(flags)[:, None] & mask[None, :], codes, -1),
                                quant)
             ranges.set_ve_scaled(quant)
-            t = (fn[i] - fn[0]) / rate
-            tc = None
-            if opt.time_codes:
-                secs = int(t)
-                tc = (min(secs // 3600, 31), (secs // 60) % 60, 1, secs % 60)
+            tc = time_code_fields(opt.time_code_start + (fn[i] - fn[0]) / rate) \
+                if opt.time_codes else None
             faces = self._write_period(writer, i, end, quant, ranges, flags, codes, tc)
             if faces is None:
                 # the last frame must become an intra frame of its own (see _write_period)
@@ -348,7 +366,9 @@ class FbaEncoder:
                 faces = [writer.intra(header, intra, self._frame(start), start,
                                       ranges=ranges.copy(), flags=flags, codes=codes)]
                 for k in range(start + 1, end):
-                    header = PlaneHeader(False, 1, skip=int(skips[k]) if skips[k] else None)
+                    # a P frame with a start code of its own is never short (below)
+                    header = PlaneHeader(False, 1, skip=int(skips[k]) if skips[k] else None,
+                                         start_code=opt.p_start_codes and not writer.packetised)
                     faces.append(writer.predictive(header, self._frame(k), k))
             except FapRangeError:
                 if hazard is None:
@@ -358,6 +378,7 @@ class FbaEncoder:
                 first, last = writer.spans[-1]
                 # A start code right after a frame that ends in its first byte would be seen
                 # by the decoder's look-ahead from that frame's start, which then skips it.
+                # (A frame with a start code of its own starts before that code: never short.)
                 short = first >> 3 == last >> 3 and not writer.packetised
                 if short and end == n:
                     writer.rewind(mark)
