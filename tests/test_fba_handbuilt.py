@@ -13,7 +13,7 @@ How each stream was made (nothing here comes from mpeg4fa's encoder):
   the comments (quantiser and prediction §4.6, ranges §3.4/§4.7/§3.8, symbol = level −
   range minimum); its bits were produced by :class:`RefArithEncoder`, a plain-integer
   re-statement of §4.2–§4.5 and §3.7 written for this module (it shares no code with
-  ``mpeg4fa/fap/arithmetic.py``), and pasted as literals. Each segment entry lists its
+  ``mpeg4fa/fap/fba/arithmetic.py``), and pasted as literals. Each segment entry lists its
   symbols and model sizes; ``test_segments_follow_the_reference_coder`` re-derives every
   literal, and the coder itself reproduces the facts' own worked example (§4.11).
 * **Expected decoded values** are worked out by hand in the comments (dequantisation
@@ -41,8 +41,8 @@ import pytest
 
 from mpeg4fa.cli import main
 from mpeg4fa.fap.fapfile import loads_fap, read_fap
-from mpeg4fa.fap.fba_decoder import decode_fba
-from mpeg4fa.fap.fba_encoder import FbaEncoder, FbaEncoderOptions
+from mpeg4fa.fap.fba.decoder import decode_fba
+from mpeg4fa.fap.fba.encoder import FbaEncoder, FbaEncoderOptions
 
 # -- a reference arithmetic encoder, from the facts alone ------------------------------------
 
