@@ -20,6 +20,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks._report import emit_json, markdown_table, print_table, update_section  # noqa: E402
+from mpeg4fa._tools.dct_train import speech_like  # noqa: E402
 from mpeg4fa.animation.individualise import default_head  # noqa: E402
 from mpeg4fa.container.asf.demux import iter_asf, read_asf  # noqa: E402
 from mpeg4fa.container.asf.mux import mux_asf  # noqa: E402
@@ -32,7 +33,6 @@ from mpeg4fa.container.vrt.packets import (  # noqa: E402
     FBA_PLANE_START_CODE,
     MediaPacket,
 )
-from mpeg4fa.fap.dct.train import speech_like  # noqa: E402
 from mpeg4fa.fap.sequence import FapSequence  # noqa: E402
 from mpeg4fa.speech.codecs import encode_speech  # noqa: E402
 from mpeg4fa.speech.silence import speech_like_signal  # noqa: E402

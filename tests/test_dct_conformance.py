@@ -1,4 +1,4 @@
-"""The DCT golden streams of conformance/: every entry re-encodes to the stored bytes and
+"""The DCT golden streams of the conformance suite: every entry re-encodes to the stored bytes and
 decodes to the stored values; the damaged one fails strictly and resynchronises."""
 
 from __future__ import annotations
@@ -7,29 +7,30 @@ import json
 
 import pytest
 
+from mpeg4fa._tools import dct_golden
+from mpeg4fa.conformance import DEFAULT_DIR, run_conformance
 from mpeg4fa.conformance import dct as dct_conformance
-from mpeg4fa.conformance import run_conformance
 
 
 def _entries(project_root) -> list[dict]:
-    manifest = json.loads((project_root / "conformance" / "manifest.json").read_text())
+    manifest = json.loads((DEFAULT_DIR / "manifest.json").read_text())
     return [e for e in manifest["entries"]
             if e.get("kind") in (dct_conformance.KIND, dct_conformance.RESYNC_KIND)]
 
 
 def test_manifest_lists_every_dct_case(project_root):
     names = {e["name"] for e in _entries(project_root)}
-    assert {c.name for c in dct_conformance.CASES} <= names
+    assert {c.name for c in dct_golden.CASES} <= names
     assert "dct_talk_q4_damaged" in names
     for entry in _entries(project_root):
         assert entry["checker_module"] == dct_conformance.CHECKER_MODULE
-        assert (project_root / "conformance" / entry["stream"]).exists()
+        assert (DEFAULT_DIR / entry["stream"]).exists()
 
 
-@pytest.mark.parametrize("case", [c.name for c in dct_conformance.CASES] +
+@pytest.mark.parametrize("case", [c.name for c in dct_golden.CASES] +
                          ["dct_talk_q4_damaged"])
 def test_golden_entry_passes(project_root, case):
-    root = project_root / "conformance"
+    root = DEFAULT_DIR
     entry = next(e for e in _entries(project_root) if e["name"] == case)
     checker = (dct_conformance._check_dct_golden if entry["kind"] == dct_conformance.KIND
                else dct_conformance.check_fba_resync)
@@ -39,7 +40,7 @@ def test_golden_entry_passes(project_root, case):
 
 def test_runner_reports_a_broken_dct_entry(tmp_path, project_root):
     entry = dict(_entries(project_root)[0])
-    src = project_root / "conformance"
+    src = DEFAULT_DIR
     for key in ("source", "stream", "expected"):
         target = tmp_path / entry[key]
         target.parent.mkdir(parents=True, exist_ok=True)

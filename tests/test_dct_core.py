@@ -8,6 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from mpeg4fa._tools.dct_train import speech_like
 from mpeg4fa.fap.bitio import BitReader, BitWriter
 from mpeg4fa.fap.dct.codec import (
     DctStreamError,
@@ -27,7 +28,6 @@ from mpeg4fa.fap.dct.model import (
     track_names,
 )
 from mpeg4fa.fap.dct.tables import AC, DC_DIFF, END_OF_BLOCK, ESCAPE, INTRA_DC
-from mpeg4fa.fap.dct.train import speech_like
 from mpeg4fa.fap.dct.transform import (
     FLOAT_BASIS,
     INT_BASIS,

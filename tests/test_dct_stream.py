@@ -8,6 +8,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from mpeg4fa._tools.dct_train import speech_like
 from mpeg4fa.errors import Mpeg4faError
 from mpeg4fa.fap.dct.coder import (
     DctDecoder,
@@ -16,7 +17,6 @@ from mpeg4fa.fap.dct.coder import (
     encode_dct_fba,
     encode_dct_fba_packets,
 )
-from mpeg4fa.fap.dct.train import speech_like
 from mpeg4fa.fap.fapfile import read_fap
 from mpeg4fa.fap.fba.decoder import FbaStreamDecoder, decode_fba
 from mpeg4fa.fap.fba.syntax import (

@@ -3,7 +3,7 @@ shows exactly them."""
 
 from __future__ import annotations
 
-from mpeg4fa.fap.dct import train as dct_train
+from mpeg4fa._tools import dct_train
 
 
 def test_training_reproduces_the_published_tables(shared_data):

@@ -9,8 +9,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from mpeg4fa._tools.generic_head import build_generic_head
 from mpeg4fa.animation.individualise import default_head
-from mpeg4fa.fdp.generic_head import build_generic_head, generic_head
+from mpeg4fa.fdp.generic_head import generic_head
 from mpeg4fa.fdp.head_model import REGIONS, HeadModel, HeadModelError, load_head, save_head
 
 

@@ -10,6 +10,7 @@ import pytest
 from PIL import Image
 
 from mpeg4fa.cli import main
+from mpeg4fa.conformance import DEFAULT_DIR
 from mpeg4fa.decoder.renderer import held_frames
 from mpeg4fa.decoder.still import frame_from_assignments
 from mpeg4fa.decoder.video import frame_rate_fraction
@@ -39,7 +40,7 @@ def test_bad_still_assignments(item, message):
 
 
 def test_held_frames_keep_the_last_transmitted_value(project_root):
-    seq = decode_any((project_root / "conformance" / "streams" / "mask_change.fba")
+    seq = decode_any((DEFAULT_DIR / "streams" / "mask_change.fba")
                      .read_bytes())
     held = list(held_frames(seq))
     last = np.zeros(68)
@@ -62,7 +63,7 @@ def test_still_picture(tmp_path, capsys):
 
 def test_png_frames_of_a_stream(tmp_path, project_root):
     out = tmp_path / "frames"
-    assert main(["render", str(project_root / "conformance" / SHORT), "-o", str(out),
+    assert main(["render", str(DEFAULT_DIR / SHORT), "-o", str(out),
                  "--size", "32", "--camera", "orthographic", "-q"]) == 0
     files = sorted(out.glob("frame_*.png"))
     assert [f.name for f in files] == [f"frame_{i:06d}.png" for i in range(5)]
@@ -119,7 +120,7 @@ def test_bad_invocations_exit_2(tmp_path, project_root, capsys, args, message):
     junk = tmp_path / "junk.bin"
     junk.write_bytes(b"\x00\x01garbage" * 10)
     subst = {"{missing}": str(tmp_path / "missing.fap"), "{junk}": str(junk),
-             "{short}": str(project_root / "conformance" / SHORT)}
+             "{short}": str(DEFAULT_DIR / SHORT)}
     args = [subst.get(a, a) for a in args]
     args = [str(tmp_path / a) if a.startswith("x.") else a for a in args]
     assert main(args) == 2
@@ -139,7 +140,7 @@ def test_still_with_a_head_file(tmp_path):
 
 
 def test_mp4_keeps_skipped_frames_in_time(tmp_path, project_root):
-    stream = project_root / "conformance" / "streams" / "skip_frames.fba"
+    stream = DEFAULT_DIR / "streams" / "skip_frames.fba"
     seq = decode_any(stream.read_bytes())
     out = tmp_path / "skips.mp4"
     assert main(["render", str(stream), "-o", str(out), "--size", "32", "-q"]) == 0

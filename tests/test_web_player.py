@@ -19,6 +19,7 @@ import pytest
 
 from mpeg4fa.animation.animator import FaceAnimator, default_camera
 from mpeg4fa.animation.individualise import default_head
+from mpeg4fa.conformance import DEFAULT_DIR
 from mpeg4fa.container.payloads import fap_track
 from mpeg4fa.container.talk import FapTrack, FapUnit, HeadAssets, Talk
 from mpeg4fa.container.vrt import mux_vrt, read_vrt
@@ -168,7 +169,7 @@ def test_js_decoders_equal_python_on_every_golden_stream(page, project_root: Pat
     """Every stream of conformance/manifest.json: the JS FBA and raw decoders give what the
     Python decoders give (and what the manifest expects), DCT streams included; the damaged
     streams are refused."""
-    root = project_root / "conformance"
+    root = DEFAULT_DIR
     # Every entry that carries a FAP stream (the golden-frame entry carries pictures).
     entries = [e for e in json.loads((root / "manifest.json").read_text())["entries"]
                if "stream" in e]
@@ -253,7 +254,7 @@ def test_js_dct_decoder_equals_python_decoder(page, project_root: Path):
     frame types, bits per frame — and the manifest's expected values. The damaged stream
     (the JS decoder has no resync, like its arithmetic path) is refused with an FbaError at
     the Python decoder's frame and bit, after the same frames."""
-    paths = sorted((project_root / "conformance" / "dct").glob("*.fba"))
+    paths = sorted((DEFAULT_DIR / "dct").glob("*.fba"))
     assert len(paths) == 11
     results = page.run_async(JS_DECODE_UNTIL_ERROR, [b64(p.read_bytes()) for p in paths])
     for path, js in zip(paths, results, strict=True):

@@ -1,8 +1,8 @@
 """Golden frames: SHA-256 of selected frames of every golden FAP stream of the conformance
 suite, decoded by the reference decoder at 256×256 with the default head.
 
-``conformance/frames.json`` (written by ``python -m mpeg4fa.conformance.render --write``) lists,
-for each FAP stream named by an entry of ``conformance/manifest.json``, the stream's own
+``frames.json`` of the suite (written by ``python -m mpeg4fa._tools.render_golden --write``) lists,
+for each FAP stream named by an entry of the suite's ``manifest.json``, the stream's own
 SHA-256 and the SHA-256 of the RGB bytes (row-major, ``(256, 256, 3)`` uint8) of frames
 0, n/4, n/2, 3n/4 and n − 1. :func:`check` is the conformance checker of kind
 ``render-golden`` (one manifest entry ``{"kind": "render-golden", "frames": "frames.json",
@@ -11,12 +11,11 @@ SHA-256 and the SHA-256 of the RGB bytes (row-major, ``(256, 256, 3)`` uint8) of
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import json
 from pathlib import Path
 
-from mpeg4fa.conformance.runner import DEFAULT_DIR, Check, load_manifest, register_checker, resolve
+from mpeg4fa.conformance.runner import Check, load_manifest, register_checker, resolve
 from mpeg4fa.decoder.renderer import DEFAULT_SIZE, FaceRenderer, held_frames
 from mpeg4fa.errors import FileFormatError
 from mpeg4fa.fap.codecs import decode_any
@@ -68,22 +67,6 @@ def default_renderer() -> FaceRenderer:
     return FaceRenderer(default_head(), DEFAULT_SIZE, background=DEFAULT_BACKGROUND)
 
 
-def build(root: Path = DEFAULT_DIR) -> dict:
-    """The content of ``frames.json`` for the suite at ``root``."""
-    renderer = default_renderer()
-    streams = []
-    for name, rel, errors in golden_streams(root):
-        data = resolve(root, rel).read_bytes()
-        n, digests = stream_digests(renderer, data, errors)
-        streams.append({"name": name, "stream": rel, "errors": errors,
-                        "stream_sha256": hashlib.sha256(data).hexdigest(), "frames": n,
-                        "selected": digests})
-    return {"suite": "mpeg4fa reference-decoder golden frames", "version": 1,
-            "generator": "python -m mpeg4fa.conformance.render --write",
-            "size": DEFAULT_SIZE, "head": "default", "camera": "default perspective",
-            "background": list(DEFAULT_BACKGROUND), "streams": streams}
-
-
 def load_frames(path: Path) -> dict:
     try:
         golden = json.loads(path.read_text())
@@ -121,24 +104,3 @@ def check(entry: dict, root: Path) -> list[Check]:
 
 
 register_checker("render-golden", check)
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description="Write or verify conformance/frames.json.")
-    parser.add_argument("directory", nargs="?", default=str(DEFAULT_DIR))
-    parser.add_argument("--write", action="store_true", help="regenerate the file")
-    args = parser.parse_args(argv)
-    root = Path(args.directory)
-    if args.write:
-        (root / FRAMES_FILE).write_text(json.dumps(build(root), indent=1) + "\n")
-        print(f"wrote {root / FRAMES_FILE}")
-        return 0
-    results = check({"frames": FRAMES_FILE}, root)
-    for c in results:
-        print(f"{'pass' if c.passed else 'n/a' if c.passed is None else 'FAIL'}  {c.label}: "
-              f"{c.detail}")
-    return 0 if all(c.passed is not False for c in results) else 1
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -35,11 +35,11 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import mpeg4fa
 from mpeg4fa.errors import FileFormatError, Mpeg4faError
 
-#: Default suite: the repository's ``conformance/`` directory.
-DEFAULT_DIR = Path(mpeg4fa.__file__).resolve().parents[1] / "conformance"
+#: Default suite: ``suite/`` next to this module, shipped as package data (so that
+#: ``mpeg4fa conformance`` runs from an installed wheel).
+DEFAULT_DIR = Path(__file__).resolve().parent / "suite"
 
 
 @dataclass

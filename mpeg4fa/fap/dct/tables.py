@@ -1,7 +1,7 @@
 """Huffman tables of the *mpeg4fa DCT profile* (FAP DCT mode, coding_type 1).
 
 OUR DESIGN, NOT THE STANDARD'S: the MPEG-4 DCT-mode tables are NOT FOUND (facts §5). These
-were trained by ``python -m mpeg4fa.fap.dct.train`` on 24 sequences (the third-party
+were trained by ``python -m mpeg4fa._tools.dct_train`` on 24 sequences (the third-party
 ``.fap`` files and synthetic speech-like motion) at fap_quant (2, 4, 8, 16, 31). Generated file:
 edit the trainer, not this file. Replacing this one module with the standard's tables (same
 names) switches the codec to them; the syntax is in ``docs/formats/fap-dct.md``.

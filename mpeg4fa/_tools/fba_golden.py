@@ -1,9 +1,11 @@
-"""Regenerate the golden conformance suite (sources, streams, expected outputs, manifest).
+"""Regenerate the codec's golden conformance suite (sources, streams, expected outputs,
+manifest) in ``mpeg4fa/conformance/suite/``, the package data ``mpeg4fa conformance`` runs.
 
-Run ``.venv/bin/python conformance/generate.py`` from the repository root. The sources are
-deterministic synthetic sequences written here as ``sources/*.fap`` plus real third-party
-sequences copied into ``sources/third_party/`` (each folder with its SOURCE.md). Every stream is what our
-encoder makes from its source with the entry's options; every expected file is what our
+Run ``.venv/bin/python -m mpeg4fa._tools.fba_golden`` in a checkout. The sources are
+deterministic synthetic sequences written there as ``sources/*.fap`` plus real
+third-party sequences copied into ``sources/third_party/`` (each folder with its SOURCE.md).
+Every stream is what our encoder makes from its source with the entry's options; every
+expected file is what our
 decoder must produce from the stream (the encoder's closed-loop reconstruction). Running
 this again must leave every file unchanged; ``mpeg4fa conformance`` checks that the
 installed library still agrees.
@@ -14,10 +16,10 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import asdict
-from pathlib import Path
 
 import numpy as np
 
+from mpeg4fa.conformance.runner import DEFAULT_DIR
 from mpeg4fa.fap.fapfile import read_fap, write_fap
 from mpeg4fa.fap.fba.decoder import decode_fba
 from mpeg4fa.fap.fba.encoder import FbaEncoder, FbaEncoderOptions
@@ -26,8 +28,8 @@ from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fap.synthetic import full_face, talking_head
 from mpeg4fa.fap.tables import QP
 
-ROOT = Path(__file__).resolve().parent
-THIRD_PARTY = "sources/third_party"  # relative to this directory; copies with their SOURCE.md
+ROOT = DEFAULT_DIR
+THIRD_PARTY = "sources/third_party"  # relative to the suite; copies with their SOURCE.md
 
 
 def _masked(n: int, faps: list[int], rate: float = 25.0, seed: int = 0,
@@ -156,7 +158,7 @@ def main() -> None:
         entries += [e for e in json.loads(path.read_text())["entries"]
                     if e.get("kind") not in mine]
     manifest = {"suite": "mpeg4fa FBA face bitstream conformance", "version": 1,
-                "generator": "conformance/generate.py", "entries": entries}
+                "generator": "python -m mpeg4fa._tools.fba_golden", "entries": entries}
     (ROOT / "manifest.json").write_text(json.dumps(manifest, indent=1) + "\n")
     print(f"{len(entries)} entries")
 

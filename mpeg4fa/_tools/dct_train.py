@@ -6,7 +6,7 @@ synthetic speech-like motion (:func:`speech_like`), each planned into segments a
 (:func:`mpeg4fa.fap.dct.huffman.limited_lengths`); symbols seen fewer than
 :data:`MIN_COUNT` times stay out of the tables and are sent through the escape code.
 
-Run ``python -m mpeg4fa.fap.dct.train [DATA_DIR]`` to rewrite ``mpeg4fa/fap/dct/tables.py``
+Run ``python -m mpeg4fa._tools.dct_train [DATA_DIR]`` to rewrite ``mpeg4fa/fap/dct/tables.py``
 (``--check`` only compares). The output is deterministic.
 """
 
@@ -43,8 +43,8 @@ _LIP_FAPS = (3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 51, 52, 53, 54, 55, 56, 57, 58
 _EYELIDS = (19, 20, 21, 22)
 _HEAD = (48, 49, 50)
 
-TABLES_PY = Path(__file__).with_name("tables.py")
-DEFAULT_DATA = Path(__file__).resolve().parents[3] / "tests" / "data" / "third_party" / "fap"
+TABLES_PY = Path(__file__).resolve().parents[1] / "fap" / "dct" / "tables.py"
+DEFAULT_DATA = Path(__file__).resolve().parents[2] / "tests" / "data" / "third_party" / "fap"
 
 
 def _smooth(targets: np.ndarray, alpha: float) -> np.ndarray:
@@ -200,7 +200,7 @@ def render_module(tables: dict[str, tuple[list, list[int]]], n_sequences: int) -
     parts = [f'''"""Huffman tables of the *mpeg4fa DCT profile* (FAP DCT mode, coding_type 1).
 
 OUR DESIGN, NOT THE STANDARD'S: the MPEG-4 DCT-mode tables are NOT FOUND (facts §5). These
-were trained by ``python -m mpeg4fa.fap.dct.train`` on {n_sequences} sequences (the third-party
+were trained by ``python -m mpeg4fa._tools.dct_train`` on {n_sequences} sequences (the third-party
 ``.fap`` files and synthetic speech-like motion) at fap_quant {TRAIN_QUANTS}. Generated file:
 edit the trainer, not this file. Replacing this one module with the standard's tables (same
 names) switches the codec to them; the syntax is in ``docs/formats/fap-dct.md``.
