@@ -5,8 +5,21 @@ The public entry points live in the subpackages (``mpeg4fa.fap``, ``mpeg4fa.fdp`
 this module re-exports the records most users need.
 """
 
+from pathlib import Path
+
 from mpeg4fa.errors import FapFileError, FapRangeError, FileFormatError, Mpeg4faError
 from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, FapSequence, VisemeParams
+
+
+def open(path: str | Path) -> object:  # noqa: A001 - mpeg4fa.open, as av.open / mutagen.File
+    """Read any file mpeg4fa knows, told apart by its first bytes (never its name): a
+    ``.vrt``/``.asf`` talk → :class:`~mpeg4fa.container.talk.Talk`; a FAP stream (``.fap``,
+    FBA, raw) → :class:`FapSequence`; a ``.c3d`` capture →
+    :class:`~mpeg4fa.capture.c3d_io.C3DData`. :class:`FileFormatError` (or the format's
+    subclass) for anything else or a damaged file."""
+    from mpeg4fa.probe import open_file
+
+    return open_file(path)
 
 
 def __getattr__(name: str):
@@ -31,5 +44,6 @@ __all__ = [
     "Mpeg4faError",
     "VisemeParams",
     "__version__",
+    "open",
     "talk",
 ]

@@ -12,9 +12,15 @@ import zipfile
 
 
 def test_conformance_runs_from_the_installed_wheel(tmp_path, project_root):
+    # build from a copy of what the wheel is made of (setuptools leaves build/ behind)
+    src = tmp_path / "src"
+    shutil.copytree(project_root / "mpeg4fa", src / "mpeg4fa",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy2(project_root / name, src / name)
     dist = tmp_path / "dist"
-    subprocess.run([sys.executable, "-m", "pip", "wheel", str(project_root), "--no-deps",
-                    "-q", "-w", str(dist)], check=True, capture_output=True)
+    subprocess.run([sys.executable, "-m", "pip", "wheel", str(src), "--no-deps", "-q",
+                    "-w", str(dist)], check=True, capture_output=True)
     [wheel] = dist.glob("mpeg4fa-*.whl")
     site = tmp_path / "site"
     with zipfile.ZipFile(wheel) as zf:  # a pure-Python wheel installs by unpacking

@@ -457,4 +457,4 @@ def _probe(path: str, show_frames: bool) -> dict:
     return out
 
 
-PROBER = Prober("c3d", _detect, _probe)
+PROBER = Prober("c3d", _detect, _probe, read_c3d)

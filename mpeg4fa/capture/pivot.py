@@ -17,9 +17,9 @@ direction the data leave free (rotation about a single axis).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
 
@@ -42,8 +42,7 @@ class PivotResult:
     converged: bool
 
 
-@numba.njit(cache=True)
-def _cost_grad(c, q, p, r, w, w1, w2, pull, origin):  # pragma: no cover - compiled
+def _cost_grad_py(c, q, p, r, w, w1, w2, pull, origin):  # pragma: no cover - compiled
     n, m = w.shape
     total = 0.0
     g = np.zeros(3)
@@ -105,6 +104,19 @@ def _cost_grad(c, q, p, r, w, w1, w2, pull, origin):  # pragma: no cover - compi
     g[1] += 2.0 * pull * d1
     g[2] += 2.0 * pull * d2
     return total, g
+
+
+@functools.cache
+def _kernel():
+    """eq. 4's cost and gradient compiled by numba (imported here, not at module top, so
+    that the CLI starts without it)."""
+    import numba
+
+    return numba.njit(cache=True)(_cost_grad_py)
+
+
+def _cost_grad(c, q, p, r, w, w1, w2, pull, origin):
+    return _kernel()(c, q, p, r, w, w1, w2, pull, origin)
 
 
 def pivot_cost(c: np.ndarray, q: np.ndarray, p: np.ndarray, r: np.ndarray, w: np.ndarray,

@@ -6,23 +6,20 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
+if TYPE_CHECKING:
+    import numpy as np
 
-from mpeg4fa.capture.adjust import capture_to_faps, extract_key_frames, load_labels, resample
-from mpeg4fa.capture.c3d_io import C3DData, read_c3d, write_c3d
-from mpeg4fa.capture.compensate import (
-    CaptureError,
-    CompensationOptions,
-    HeadMotion,
-    compensate_capture,
-    rigidity,
-)
-from mpeg4fa.capture.markerset import DEFAULTS, MarkerSet, default_markerset, load_markerset
-from mpeg4fa.capture.pivot import PivotWeights
+    from mpeg4fa.capture.c3d_io import C3DData
+    from mpeg4fa.capture.compensate import CompensationOptions, HeadMotion
+    from mpeg4fa.capture.markerset import MarkerSet
+
 
 
 def _markers(spec: str | None) -> MarkerSet | None:
+    from mpeg4fa.capture.markerset import DEFAULTS, default_markerset, load_markerset
+
     if spec is None:
         return None
     if not Path(spec).exists() and spec in DEFAULTS:
@@ -31,6 +28,10 @@ def _markers(spec: str | None) -> MarkerSet | None:
 
 
 def _vector(text: str, what: str) -> np.ndarray:
+    import numpy as np
+
+    from mpeg4fa.capture.compensate import CaptureError
+
     try:
         v = np.array([float(x) for x in text.split(",")])
     except ValueError:
@@ -41,6 +42,9 @@ def _vector(text: str, what: str) -> np.ndarray:
 
 
 def _options(args: argparse.Namespace, markers: MarkerSet | None) -> CompensationOptions:
+    from mpeg4fa.capture.compensate import CompensationOptions
+    from mpeg4fa.capture.pivot import PivotWeights
+
     guess = (_vector(args.pivot_guess, "--pivot-guess") if args.pivot_guess
              else (markers.pivot_guess if markers is not None else None))
     return CompensationOptions(
@@ -50,6 +54,8 @@ def _options(args: argparse.Namespace, markers: MarkerSet | None) -> Compensatio
 
 
 def _reference(args: argparse.Namespace, markers: MarkerSet | None) -> list[str]:
+    from mpeg4fa.capture.compensate import CaptureError
+
     if args.reference:
         return [s.strip() for s in args.reference.split(",") if s.strip()]
     if markers is not None:
@@ -59,6 +65,9 @@ def _reference(args: argparse.Namespace, markers: MarkerSet | None) -> list[str]
 
 def _compensate(args: argparse.Namespace) -> tuple[C3DData, C3DData, HeadMotion, list[str],
                                                     MarkerSet | None]:
+    from mpeg4fa.capture.c3d_io import read_c3d
+    from mpeg4fa.capture.compensate import compensate_capture
+
     markers = _markers(args.markers)
     data = read_c3d(args.input)
     reference = _reference(args, markers)
@@ -67,6 +76,11 @@ def _compensate(args: argparse.Namespace) -> tuple[C3DData, C3DData, HeadMotion,
 
 
 def run_compensate(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from mpeg4fa.capture.c3d_io import write_c3d
+    from mpeg4fa.capture.compensate import rigidity
+
     data, out, motion, reference, _ = _compensate(args)
     write_c3d(out, args.output)
     report = motion.report(data.labels)
@@ -93,6 +107,7 @@ def plot_trajectories(raw: C3DData, comp: C3DData, reference: list[str], path: s
                       labels: list[str] | None = None) -> None:
     """Raw vs compensated x/y/z of a reference marker and two face markers (PNG)."""
     import matplotlib
+    import numpy as np
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -124,6 +139,8 @@ def plot_trajectories(raw: C3DData, comp: C3DData, reference: list[str], path: s
 
 def run_to_fap(args: argparse.Namespace) -> int:
     from mpeg4fa.animation.individualise import default_head
+    from mpeg4fa.capture.adjust import capture_to_faps, extract_key_frames, load_labels, resample
+    from mpeg4fa.capture.compensate import CaptureError
     from mpeg4fa.fap.fapfile import write_fap
     from mpeg4fa.fdp.fapu import Fapu
     from mpeg4fa.fdp.head_model import load_head
@@ -154,6 +171,9 @@ def run_to_fap(args: argparse.Namespace) -> int:
 
 
 def _common(p: argparse.ArgumentParser) -> None:
+    from mpeg4fa.capture.markerset import DEFAULTS
+    from mpeg4fa.capture.pivot import PivotWeights
+
     p.add_argument("input", metavar="IN.c3d")
     p.add_argument("--reference", metavar="A,B,C[,...]",
                    help="rigid reference markers (default: the marker set's)")

@@ -10,10 +10,11 @@ import argparse
 from pathlib import Path
 
 from mpeg4fa.cli.talk import add_talk_options, run_talk
-from mpeg4fa.pipeline import demo_speech
 
 
 def run(args: argparse.Namespace) -> int:
+    from mpeg4fa.pipeline import demo_speech
+
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
     speech, text = demo_speech()

@@ -5,15 +5,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from mpeg4fa.container.files import read_talk
-from mpeg4fa.container.payloads import fap_stream_bytes, head_from_assets
-from mpeg4fa.fdp.head_model import save_head
-from mpeg4fa.speech.audio import save_wav
-from mpeg4fa.speech.codecs import decode_speech
-from mpeg4fa.speech.track import g723_slot_stream
-
-FAP_SUFFIX = {"arith": ".fba", "dct": ".fba", "raw": ".rfap"}
-
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("demux", help="split a .vrt or .asf into its streams",
@@ -24,12 +15,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from mpeg4fa.container.files import read_talk
+    from mpeg4fa.container.payloads import fap_stream_bytes, head_from_assets
+    from mpeg4fa.fap.codecs import fap_codec
+    from mpeg4fa.fdp.head_model import save_head
+    from mpeg4fa.speech.audio import save_wav
+    from mpeg4fa.speech.codecs import decode_speech
+    from mpeg4fa.speech.track import g723_slot_stream
+
     talk = read_talk(args.input)
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
     written = []
     if talk.faps is not None:
-        path = out / f"faps{FAP_SUFFIX.get(talk.faps.codec, '.bin')}"
+        path = out / f"faps{fap_codec(talk.faps.codec).suffix}"
         path.write_bytes(fap_stream_bytes(talk.faps))
         written.append(path)
     if talk.speech is not None:

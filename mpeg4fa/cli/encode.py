@@ -14,14 +14,14 @@ import argparse
 from pathlib import Path
 
 from mpeg4fa.errors import Mpeg4faError
-from mpeg4fa.fap.codecs import decode_any
+from mpeg4fa.fap.codecs import DEFAULT_CODEC, decode_any, fap_codecs
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("encode", help="encode FAPs as an FBA bitstream or a raw FAP stream")
     p.add_argument("input", help="input FAP data (.fap, .fba, raw stream)")
     p.add_argument("-o", "--output", required=True, help="output file")
-    p.add_argument("--mode", choices=["arith", "raw", "dct"], default="arith",
+    p.add_argument("--mode", choices=list(fap_codecs()), default=DEFAULT_CODEC,
                    help="arith: FBA predictive arithmetic coding (default); raw: raw FAP stream;"
                         " dct: FBA DCT mode (mpeg4fa DCT profile)")
     p.add_argument("--quant", type=int, default=None,

@@ -14,8 +14,11 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from mpeg4fa.fdp.head_model import REGIONS, HeadModel, load_head, save_head
+if TYPE_CHECKING:
+    from mpeg4fa.fdp.head_model import HeadModel
+
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -40,6 +43,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def describe(head: HeadModel) -> dict:
     """Sizes, labels, regions, FAPU (mm) and blob size of ``head``."""
     from mpeg4fa.fdp.fapu import Fapu
+    from mpeg4fa.fdp.head_model import REGIONS
     fapu = Fapu.from_feature_points(head.feature_point_positions())
     counts = {name: int((head.regions == i).sum()) for i, name in enumerate(REGIONS)}
     return {
@@ -56,6 +60,8 @@ def describe(head: HeadModel) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
+    from mpeg4fa.fdp.head_model import load_head, save_head
+
     if args.head_command == "show":
         info = describe(load_head(args.head))
         if args.json:

@@ -8,7 +8,6 @@ import json
 from pathlib import Path
 
 from mpeg4fa.errors import Mpeg4faError
-from mpeg4fa.speech.coarticulation import EmotionSpan
 
 
 class LipsyncArgumentError(Mpeg4faError):
@@ -39,6 +38,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from mpeg4fa.speech.coarticulation import EmotionSpan
     from mpeg4fa.speech.lipsync import lipsync
 
     suffix = args.output.suffix.lower()

@@ -4,18 +4,14 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from mpeg4fa.animation.individualise import default_head
-from mpeg4fa.container.asf.mux import write_asf
-from mpeg4fa.container.payloads import PACKETISED_FAP_CODECS, fap_track, head_assets
-from mpeg4fa.container.talk import Talk
-from mpeg4fa.container.vrt.writer import write_vrt
 from mpeg4fa.errors import Mpeg4faError
-from mpeg4fa.fap.codecs import decode_any
-from mpeg4fa.fap.sequence import FapSequence
-from mpeg4fa.fdp.head_model import load_head
-from mpeg4fa.speech.codecs import encode_speech_file
+from mpeg4fa.fap.codecs import DEFAULT_CODEC, fap_codecs
 from mpeg4fa.speech.track import SPEECH_CODECS
+
+if TYPE_CHECKING:
+    from mpeg4fa.container.talk import Talk
 
 
 class MuxError(Mpeg4faError, ValueError):
@@ -31,7 +27,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--speech-bitrate", type=int, help="bit/s (G.723.1: 6300 only)")
     p.add_argument("--no-silence", action="store_true",
                    help="send every speech frame (no SID/dropped frames in pauses)")
-    p.add_argument("--fap-codec", choices=PACKETISED_FAP_CODECS, default="arith")
+    p.add_argument("--fap-codec", choices=list(fap_codecs()), default=DEFAULT_CODEC)
     p.add_argument("--head", help="head model (.ply/.obj/.glb with its .json); default: "
                                   "the embedded default head")
     p.add_argument("--title", default="")
@@ -40,7 +36,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def build_talk(args: argparse.Namespace) -> Talk:
-    seq: FapSequence = decode_any(Path(args.faps).read_bytes())
+    from mpeg4fa.animation.individualise import default_head
+    from mpeg4fa.container.payloads import fap_track, head_assets
+    from mpeg4fa.container.talk import Talk
+    from mpeg4fa.fap.codecs import decode_any
+    from mpeg4fa.fdp.head_model import load_head
+    from mpeg4fa.speech.codecs import encode_speech_file
+
+    seq = decode_any(Path(args.faps).read_bytes())
     speech = None
     if args.speech:
         speech = encode_speech_file(args.speech, args.speech_codec,
@@ -51,6 +54,9 @@ def build_talk(args: argparse.Namespace) -> Talk:
 
 
 def run(args: argparse.Namespace) -> int:
+    from mpeg4fa.container.asf.mux import write_asf
+    from mpeg4fa.container.vrt.writer import write_vrt
+
     out = Path(args.output)
     suffix = out.suffix.lower()
     if suffix not in (".vrt", ".asf"):

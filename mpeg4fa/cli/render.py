@@ -11,11 +11,6 @@ import argparse
 import sys
 from pathlib import Path
 
-from PIL import Image
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-from mpeg4fa.render.mesh import RenderError
-
 _MAX_SIZE = 4096
 
 
@@ -48,6 +43,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _head(args: argparse.Namespace, carried):
     from mpeg4fa.animation.individualise import default_head
     from mpeg4fa.fdp.head_model import load_head
+    from mpeg4fa.render.mesh import RenderError
 
     head = load_head(args.head) if args.head else carried or default_head()
     if head.texture is None:
@@ -58,6 +54,7 @@ def _head(args: argparse.Namespace, carried):
 
 def _background(args: argparse.Namespace, carried, size: int):
     from mpeg4fa.render.composite import fit_background, load_background, parse_colour
+    from mpeg4fa.render.mesh import RenderError
 
     if args.background:
         if Path(args.background).is_file():
@@ -79,7 +76,10 @@ def _renderer(args: argparse.Namespace, head, background):
 
 
 def _still(args: argparse.Namespace) -> int:
+    from PIL import Image
+
     from mpeg4fa.decoder.still import frame_from_assignments
+    from mpeg4fa.render.mesh import RenderError
 
     out = Path(args.output)
     if out.suffix.lower() != ".png":
@@ -94,6 +94,16 @@ def _still(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeRemainingColumn,
+    )
+
+    from mpeg4fa.render.mesh import RenderError
+
     if not 16 <= args.size <= _MAX_SIZE:
         raise RenderError(f"--size must lie in 16..{_MAX_SIZE}, got {args.size}")
     if args.still:

@@ -5,13 +5,13 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-from rich.table import Table
-
-from mpeg4fa.pipeline import TalkResult, talk
+from mpeg4fa.fap.codecs import DEFAULT_CODEC, fap_codecs
 from mpeg4fa.speech.track import SPEECH_CODECS
+
+if TYPE_CHECKING:
+    from mpeg4fa.pipeline import TalkResult
 
 
 def add_talk_options(p: argparse.ArgumentParser) -> None:
@@ -19,8 +19,8 @@ def add_talk_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--emotion", action="append", metavar="NAME:INTENSITY[@START-END]",
                    help="expression for the clip or a time range, e.g. joy:30 (repeatable)")
     p.add_argument("--background", help="background image behind the head (MP4)")
-    p.add_argument("--mode", choices=["arith", "dct", "raw"], default="arith",
-                   help="FAP coding in the stream (default arith)")
+    p.add_argument("--mode", choices=list(fap_codecs()), default=DEFAULT_CODEC,
+                   help=f"FAP coding in the stream (default {DEFAULT_CODEC})")
     p.add_argument("--speech-codec", choices=SPEECH_CODECS, default="g723_1")
     p.add_argument("--fps", type=float, default=30.0, help="FAP frame rate (default 30)")
     p.add_argument("--size", type=int, default=256, help="MP4 frame size in px (default 256)")
@@ -33,6 +33,16 @@ def add_talk_options(p: argparse.ArgumentParser) -> None:
 def run_talk(speech: str | Path, outputs: list[Path], args: argparse.Namespace,
              **kwargs) -> TalkResult:
     """Run :func:`mpeg4fa.pipeline.talk` with a progress bar and print its report."""
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeRemainingColumn,
+    )
+
+    from mpeg4fa.pipeline import talk
+
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                TimeRemainingColumn())
     with Progress(*columns, disable=args.quiet or args.json, transient=True) as bar:
@@ -50,6 +60,9 @@ def run_talk(speech: str | Path, outputs: list[Path], args: argparse.Namespace,
 
 def print_report(report: dict, as_json: bool) -> None:
     """The talk report: duration, bit rate per stream against the paper, header, speed."""
+    from rich.console import Console
+    from rich.table import Table
+
     if as_json:
         print(json.dumps(report, indent=2))
         return

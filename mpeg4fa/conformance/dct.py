@@ -20,6 +20,8 @@ from mpeg4fa.conformance.runner import Check, register_checker
 from mpeg4fa.fap.dct.coder import DctEncoderOptions, encode_dct_fba
 from mpeg4fa.fap.fba.decoder import decode_fba
 
+__all__ = ["CHECKER_MODULE", "KIND", "RESYNC_KIND"]
+
 KIND = "dct-golden"
 RESYNC_KIND = "dct-resync"
 #: Manifest field that makes the runner import this module for the kinds above.

@@ -7,6 +7,8 @@ from pathlib import Path
 
 from mpeg4fa.conformance.runner import Check, register_checker, resolve, sha256
 
+__all__ = ["check_fba_resync", "stream_checks"]
+
 
 def _same(decoded, expected, frame_numbers: bool = True) -> Check:
     """Decoded and expected FapSequences agree in frame count, values, masks (and frame

@@ -21,6 +21,9 @@ from mpeg4fa.errors import FileFormatError
 from mpeg4fa.fap.codecs import decode_any
 from mpeg4fa.render.composite import DEFAULT_BACKGROUND
 
+__all__ = ["FRAMES_FILE", "STREAM_KINDS", "check", "default_renderer", "frame_digest",
+           "golden_streams", "load_frames", "selected_frames", "stream_digests"]
+
 FRAMES_FILE = "frames.json"
 #: Manifest kinds whose entries carry a FAP stream, and how to decode it.
 STREAM_KINDS: dict[str, str] = {

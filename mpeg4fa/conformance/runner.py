@@ -37,6 +37,10 @@ from pathlib import Path
 
 from mpeg4fa.errors import FileFormatError, Mpeg4faError
 
+__all__ = ["CHECKER_MODULES", "DEFAULT_DIR", "Check", "Checker", "EntryResult", "entry_kind",
+           "load_manifest", "register_checker", "resolve", "run_conformance", "run_entry",
+           "sha256"]
+
 #: Default suite: ``suite/`` next to this module, shipped as package data (so that
 #: ``mpeg4fa conformance`` runs from an installed wheel).
 DEFAULT_DIR = Path(__file__).resolve().parent / "suite"

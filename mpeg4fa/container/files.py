@@ -4,29 +4,28 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from mpeg4fa.container.asf import guids
-from mpeg4fa.container.asf.demux import read_asf
 from mpeg4fa.container.talk import Talk
-from mpeg4fa.container.vrt.packets import MAGIC
-from mpeg4fa.container.vrt.reader import read_vrt
 from mpeg4fa.errors import FileFormatError
+from mpeg4fa.probe import HEAD_BYTES, detect_bytes
+
+__all__ = ["CONTAINERS", "container_kind", "read_talk"]
+
+#: The formats (probe names) that carry a :class:`Talk`.
+CONTAINERS = ("vrt", "asf")
 
 
 def container_kind(head: bytes) -> str | None:
     """``"vrt"``, ``"asf"`` or None from a file's first bytes."""
-    if head[:4] == MAGIC:
-        return "vrt"
-    if head[:16] == guids.HEADER:
-        return "asf"
-    return None
+    prober = detect_bytes(head)
+    return prober.name if prober is not None and prober.name in CONTAINERS else None
 
 
 def read_talk(path: str | Path) -> Talk:
     """The talk in a VRT or ASF file."""
     with open(path, "rb") as fh:
-        kind = container_kind(fh.read(16))
-    if kind == "vrt":
-        return read_vrt(path).talk
-    if kind == "asf":
-        return read_asf(path).talk
-    raise FileFormatError("neither a VRT stream nor an ASF file", path=str(path), offset=0)
+        prober = detect_bytes(fh.read(HEAD_BYTES), str(path))
+    if prober is None or prober.name not in CONTAINERS:
+        raise FileFormatError("neither a VRT stream nor an ASF file", path=str(path), offset=0)
+    talk = prober.open(str(path))
+    assert isinstance(talk, Talk)
+    return talk

@@ -4,45 +4,27 @@
 from __future__ import annotations
 
 import dataclasses
-import struct
 
 import numpy as np
 from PIL import Image
 
 from mpeg4fa.container.talk import FapTrack, FapUnit, HeadAssets
-from mpeg4fa.errors import Mpeg4faError
-from mpeg4fa.fap.codecs import decode_any
-from mpeg4fa.fap.dct.coder import encode_dct_fba_packets
-from mpeg4fa.fap.fba.encoder import encode_fba_packets
-from mpeg4fa.fap.fba.syntax import FBA_OBJECT_END_CODE
-from mpeg4fa.fap.raw import encode_raw_frames
+from mpeg4fa.fap.codecs import DEFAULT_CODEC, decode_any, fap_codec
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fdp.head_model import HeadModel
 
-#: FAP codecs the muxers can packetise one access unit per frame.
-PACKETISED_FAP_CODECS: tuple[str, ...] = ("arith", "dct", "raw")
 #: Our choice for the carried texture: longest side 256 pixels (the paper's 256×256
 #: texture budget), JPEG quality 80.
 TEXTURE_SIDE = 256
 TEXTURE_QUALITY = 80
 
 
-class PayloadError(Mpeg4faError, ValueError):
-    """A FAP track or head asset cannot be built or rebuilt."""
-
-
-def fap_track(seq: FapSequence, codec: str = "arith") -> FapTrack:
-    """Encode ``seq`` as one access unit per frame: FBA arithmetic or DCT packets (config =
-    the 5-byte decoder configuration) or raw FAP packets (config = the 16-byte raw header)."""
-    if codec == "arith":
-        config, packets = encode_fba_packets(seq)
-    elif codec == "dct":
-        config, packets = encode_dct_fba_packets(seq)
-    elif codec == "raw":
-        config, packets = encode_raw_frames(seq)
-    else:
-        raise PayloadError(f"FAP codec {codec!r} cannot be packetised per frame; use one of "
-                           f"{PACKETISED_FAP_CODECS}")
+def fap_track(seq: FapSequence, codec: str = DEFAULT_CODEC) -> FapTrack:
+    """Encode ``seq`` as one access unit per frame with the codec's packetiser: FBA
+    arithmetic or DCT packets (config = the 5-byte decoder configuration) or raw FAP packets
+    (config = the 16-byte raw header). :class:`~mpeg4fa.fap.codecs.FapCodecError` for an
+    unknown codec."""
+    config, packets = fap_codec(codec).encode_packets(seq)
     return FapTrack(codec, seq.frame_rate, [FapUnit(i, p) for i, p in enumerate(packets)],
                     config)
 
@@ -50,10 +32,7 @@ def fap_track(seq: FapSequence, codec: str = "arith") -> FapTrack:
 def fap_stream_bytes(track: FapTrack) -> bytes:
     """The stand-alone FAP stream of ``track``: a ``.fba`` file (arith, dct) or a raw FAP
     file — configuration, the access units in order, and the FBA end code."""
-    body = track.config + b"".join(u.data for u in track.units)
-    if track.codec in ("arith", "dct"):
-        return body + struct.pack(">I", FBA_OBJECT_END_CODE)
-    return body
+    return fap_codec(track.codec).stream_bytes(track.config, [u.data for u in track.units])
 
 
 def fap_sequence(track: FapTrack) -> FapSequence:

@@ -12,9 +12,7 @@ from fractions import Fraction
 
 from mpeg4fa.speech.track import SpeechTrack
 
-#: FAP payload codecs carried by the containers and their 1-byte ids (VRT and ASF).
-FAP_CODECS: dict[str, int] = {"raw": 1, "arith": 2, "dct": 3}
-FAP_CODEC_NAMES: dict[int, str] = {v: k for k, v in FAP_CODECS.items()}
+__all__ = ["FapTrack", "FapUnit", "HeadAssets", "Talk"]
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,8 @@ from mpeg4fa.render.camera import Camera
 from mpeg4fa.render.composite import Background, make_background
 from mpeg4fa.render.rasterizer import RenderCache, render
 
+__all__ = ["DEFAULT_SIZE", "FaceRenderer", "held_frames"]
+
 #: Frame size of the conformance golden frames and the CLI default, px.
 DEFAULT_SIZE = 256
 

@@ -1,7 +1,7 @@
 """What to render: FAPs, and the head, speech and background a container may carry.
 
-Inputs are told apart by their first bytes: a VRT stream (``VRTS``), an ASF file (the ASF
-Header Object GUID), else any FAP stream :func:`mpeg4fa.fap.codecs.decode_any` knows (FBA
+Inputs are told apart by their first bytes (:func:`mpeg4fa.probe.detect_bytes`): a VRT
+stream or an ASF file, else any FAP stream :func:`mpeg4fa.fap.codecs.decode_any` knows (FBA
 bitstream, raw FAP stream, ASCII ``.fap``).
 """
 
@@ -12,13 +12,13 @@ from pathlib import Path
 
 import numpy as np
 
+from mpeg4fa.container.files import CONTAINERS
 from mpeg4fa.errors import FileFormatError
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fdp.head_model import HeadModel
+from mpeg4fa.probe import HEAD_BYTES, detect_bytes
 
-#: First bytes of an ASF file: the Header Object GUID 75B22630-668E-11CF-A6D9-00AA0062CE6C.
-ASF_HEADER_GUID = bytes.fromhex("3026b2758e66cf11a6d900aa0062ce6c")
-VRT_MAGIC = b"VRTS"
+__all__ = ["RenderSource", "open_source"]
 
 
 @dataclass
@@ -40,15 +40,9 @@ def open_source(path: str | Path) -> RenderSource:
     """Read and decode ``path``; :class:`FileFormatError` (or a subclass) for bad input."""
     path = Path(path)
     with path.open("rb") as fh:
-        first = fh.read(16)
-    if first[:4] == VRT_MAGIC:
-        from mpeg4fa.container.vrt import read_vrt
-
-        return _from_talk(read_vrt(path).talk, "vrt", path)
-    if first == ASF_HEADER_GUID:
-        from mpeg4fa.container.asf.demux import read_asf
-
-        return _from_talk(read_asf(path).talk, "asf", path)
+        prober = detect_bytes(fh.read(HEAD_BYTES), str(path))
+    if prober is not None and prober.name in CONTAINERS:
+        return _from_talk(prober.open(str(path)), prober.name, path)
     from mpeg4fa.fap.codecs import decode_any, detect_fap_stream
     from mpeg4fa.fap.fapfile import read_fap
 

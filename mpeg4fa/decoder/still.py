@@ -17,6 +17,8 @@ from mpeg4fa.errors import FapRangeError
 from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, FapSequence, VisemeParams
 from mpeg4fa.fap.tables import MAX_BLEND, MAX_INTENSITY, expression_number, fap_info, viseme_number
 
+__all__ = ["frame_from_assignments"]
+
 
 def _int(text: str, what: str, item: str) -> int:
     try:

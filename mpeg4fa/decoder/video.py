@@ -12,6 +12,8 @@ from PIL import Image
 
 from mpeg4fa.render.mesh import RenderError
 
+__all__ = ["AAC_BITRATE", "H264_CRF", "Mp4Writer", "PngWriter", "frame_rate_fraction"]
+
 #: Constant rate factor of the H.264 encoder (our choice: visually lossless for faces).
 H264_CRF = 18
 #: AAC bit rate of the speech track, bit/s.

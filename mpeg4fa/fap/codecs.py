@@ -1,27 +1,88 @@
-"""Which FAP stream is this, and decode it whatever it is.
+"""The FAP codec table, and decoding a FAP stream whatever it is.
 
-Formats, told apart by their first bytes (never by file name): ``"arith"`` and ``"dct"``
+Each codec module declares its entry, a :class:`FapCodec` named ``CODEC`` (the FBA
+predictive/arithmetic mode in :mod:`mpeg4fa.fap.fba.decoder`, the DCT mode in
+:mod:`mpeg4fa.fap.dct.codec`, the raw stream in :mod:`mpeg4fa.fap.raw`), and is listed in
+:data:`CODEC_MODULES`; containers (their 1-byte codec ids), the muxers' packetisers, the CLI
+and :func:`decode_any` all go through :func:`fap_codecs`. The entry modules are light
+(no numba): an entry's encoders import the encoder modules when called.
+
+Streams are told apart by their first bytes, never by file name: ``"arith"`` and ``"dct"``
 are FBA face bitstreams (``fba_object_start_code``; the ``coding_type`` bit of the first
-intra frame decides), ``"raw"`` the raw FAP stream (``FAPR``), ``"fap"`` an ASCII FAP file.
+intra frame decides), ``"raw"`` the raw FAP stream (``FAPR``), ``"fap"`` an ASCII FAP file
+(a file format, not a codec).
 """
 
 from __future__ import annotations
 
-from mpeg4fa.errors import FileFormatError
-from mpeg4fa.fap.bitio import BitReader, BitReadError
-from mpeg4fa.fap.fapfile import loads_fap
-from mpeg4fa.fap.fba.decoder import decode_fba
-from mpeg4fa.fap.fba.syntax import (
-    DCT_CODING,
-    OBJECT_START_CODES,
-    FbaStreamError,
-    read_intra_header,
-    read_plane_header,
-)
-from mpeg4fa.fap.raw import MAGIC, decode_raw
+import functools
+import importlib
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from mpeg4fa.errors import FileFormatError, Mpeg4faError
 from mpeg4fa.fap.sequence import FapSequence
 
-STREAM_KINDS = ("arith", "raw", "dct", "fap")
+__all__ = ["CODEC_MODULES", "DEFAULT_CODEC", "FAP_TEXT", "FapCodec", "FapCodecError",
+           "decode_any", "detect_fap_stream", "fap_codec", "fap_codec_by_id", "fap_codecs"]
+
+#: Modules that declare a ``CODEC``, in detection order.
+CODEC_MODULES: tuple[str, ...] = ("mpeg4fa.fap.fba.decoder", "mpeg4fa.fap.dct.codec",
+                                  "mpeg4fa.fap.raw")
+#: The codec a stream is coded with when nobody says otherwise (the paper's).
+DEFAULT_CODEC = "arith"
+#: The ASCII ``.fap`` file, the one FAP format that is not a codec.
+FAP_TEXT = "fap"
+
+
+class FapCodecError(Mpeg4faError, ValueError):
+    """An unknown FAP codec name or container codec id."""
+
+
+@dataclass(frozen=True)
+class FapCodec:
+    """One FAP codec: ``name`` (CLI, containers' stream info), ``id`` (the 1-byte codec id
+    of VRT and ASF), ``suffix`` of a stand-alone stream file, ``detect(head)`` from a
+    stream's first bytes, ``decode(data, errors)`` of a whole stream (``errors``:
+    ``"strict"`` or ``"resync"``), ``encode(seq)`` to a whole stream, ``encode_packets(seq)``
+    to ``(config, access units)`` one per frame, ``end_code``: the bytes that follow the
+    access units in a stand-alone stream, and ``unit_start_code``: the start code an access
+    unit begins with when the encoder writes one (containers may leave it out)."""
+
+    name: str
+    id: int
+    suffix: str
+    detect: Callable[[bytes], bool]
+    decode: Callable[[bytes, str], FapSequence]
+    encode: Callable[[FapSequence], bytes]
+    encode_packets: Callable[[FapSequence], tuple[bytes, list[bytes]]]
+    end_code: bytes = b""
+    unit_start_code: bytes = b""
+
+    def stream_bytes(self, config: bytes, units: list[bytes]) -> bytes:
+        """The stand-alone stream of a configuration and its access units."""
+        return config + b"".join(units) + self.end_code
+
+
+@functools.cache
+def fap_codecs() -> dict[str, FapCodec]:
+    """Every codec by name, in detection order."""
+    entries = [importlib.import_module(m).CODEC for m in CODEC_MODULES]
+    return {c.name: c for c in entries}
+
+
+def fap_codec(name: str) -> FapCodec:
+    """The codec called ``name``; :class:`FapCodecError` if there is none."""
+    try:
+        return fap_codecs()[name]
+    except KeyError:
+        raise FapCodecError(f"unknown FAP codec {name!r}; use one of "
+                            f"{', '.join(fap_codecs())}") from None
+
+
+def fap_codec_by_id(codec_id: int) -> FapCodec | None:
+    """The codec with container id ``codec_id``, None if there is none."""
+    return next((c for c in fap_codecs().values() if c.id == codec_id), None)
 
 
 def _looks_like_fap_text(data: bytes) -> bool:
@@ -37,28 +98,21 @@ def _looks_like_fap_text(data: bytes) -> bool:
 
 
 def detect_fap_stream(data: bytes) -> str:
-    """One of :data:`STREAM_KINDS` for ``data``; :class:`FileFormatError` if none."""
-    if len(data) >= 4 and int.from_bytes(data[:4], "big") in OBJECT_START_CODES:
-        r = BitReader(data, 32)
-        try:
-            header = read_plane_header(r)
-            if header.is_intra and read_intra_header(r).coding_type == DCT_CODING:
-                return "dct"
-        except (FbaStreamError, BitReadError):
-            pass  # a damaged first frame: still an FBA stream, assume the common mode
-        return "arith"
-    if data[:4] == MAGIC:
-        return "raw"
+    """The codec name of ``data``, or ``"fap"`` for ASCII FAP text; :class:`FileFormatError`
+    if it is none of them."""
+    for codec in fap_codecs().values():
+        if codec.detect(data):
+            return codec.name
     if _looks_like_fap_text(data):
-        return "fap"
+        return FAP_TEXT
     raise FileFormatError("not a FAP stream (FBA, raw FAP or ASCII FAP)", offset=0)
 
 
 def decode_any(data: bytes, errors: str = "strict") -> FapSequence:
     """Decode ``data`` of any kind :func:`detect_fap_stream` knows."""
     kind = detect_fap_stream(data)
-    if kind in ("arith", "dct"):
-        return decode_fba(data, errors).sequence
-    if kind == "raw":
-        return decode_raw(data)
-    return loads_fap(data.decode("ascii"))
+    if kind == FAP_TEXT:
+        from mpeg4fa.fap.fapfile import loads_fap
+
+        return loads_fap(data.decode("ascii"))
+    return fap_codec(kind).decode(data, errors)

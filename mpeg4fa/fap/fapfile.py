@@ -37,6 +37,10 @@ from mpeg4fa.fap.sequence import (
 )
 from mpeg4fa.fap.tables import FAPS, NUM_FAPS
 
+__all__ = ["PROBER", "SUPPORTED_VERSIONS", "VALUES_PER_FAP", "WRITE_VERSION", "FapFileHeader",
+           "FapFileReader", "describe_sequence", "dumps_fap", "format_number", "frame_record",
+           "iter_fap", "loads_fap", "read_fap", "write_fap"]
+
 SUPPORTED_VERSIONS = ("2.0", "2.1", "2.2")
 WRITE_VERSION = "2.1"
 #: Numbers a masked FAP contributes to a data line (FAP 1: 4, FAP 2: 6, others: 1).
@@ -345,7 +349,7 @@ def _probe(path: str, show_frames: bool) -> dict:
 def _make_prober():
     from mpeg4fa.probe import Prober
 
-    return Prober("fap", _detect, _probe)
+    return Prober("fap", _detect, _probe, read_fap)
 
 
 PROBER = _make_prober()

@@ -21,6 +21,9 @@ from mpeg4fa.errors import FapRangeError
 from mpeg4fa.fap.sequence import ExpressionParams, VisemeParams
 from mpeg4fa.fap.tables import MAX_BLEND, MAX_INTENSITY, NUM_EXPRESSIONS, NUM_FAPS, NUM_VISEMES
 
+__all__ = ["EXPRESSION_KEYFRAMES", "VISEME_KEYFRAMES", "expression_vector", "low_level_from_high",
+           "mouth_shape", "viseme_vector"]
+
 
 def _vector(values: dict[int, float]) -> np.ndarray:
     v = np.zeros(NUM_FAPS)

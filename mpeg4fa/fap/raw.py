@@ -20,13 +20,19 @@ from __future__ import annotations
 
 import struct
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from mpeg4fa.errors import FapRangeError, FileFormatError
+from mpeg4fa.fap.codecs import FapCodec
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fap.tables import NUM_FAPS
 from mpeg4fa.probe import Prober
+
+__all__ = ["CODEC", "FLAG_FRAME_NUMBERS", "FRAME_BYTES", "HEADER", "LOW_LEVEL", "MAGIC", "PROBER",
+           "RAW_FAPS", "VERSION", "WORDS", "RawFapError", "RawHeader", "decode_raw",
+           "decode_raw_frames", "encode_raw", "encode_raw_frames", "is_raw"]
 
 MAGIC = b"FAPR"
 VERSION = 1
@@ -170,8 +176,13 @@ def decode_raw(data: bytes) -> FapSequence:
     return seq
 
 
-def _detect(head: bytes, path: str) -> bool:
+def is_raw(head: bytes) -> bool:
+    """Does ``head`` start a raw FAP stream?"""
     return head[:4] == MAGIC
+
+
+def _detect(head: bytes, path: str) -> bool:
+    return is_raw(head)
 
 
 def _probe(path: str, show_frames: bool) -> dict:
@@ -196,4 +207,12 @@ def _probe(path: str, show_frames: bool) -> dict:
     return info
 
 
-PROBER = Prober("raw-fap", _detect, _probe)
+PROBER = Prober("raw-fap", _detect, _probe, lambda path: decode_raw(Path(path).read_bytes()))
+
+
+def _decode(data: bytes, errors: str) -> FapSequence:
+    return decode_raw(data)  # no resynchronisation: frames have no start codes
+
+
+#: The raw FAP stream; container codec id 1.
+CODEC = FapCodec("raw", 1, ".rfap", is_raw, _decode, encode_raw, encode_raw_frames)

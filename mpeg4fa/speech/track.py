@@ -14,6 +14,10 @@ from dataclasses import dataclass, field
 
 from mpeg4fa.errors import Mpeg4faError
 
+__all__ = ["G723_FRAME", "G723_RATE", "G723_SIZES", "G723_UNTRANSMITTED", "SPEECH_CODECS",
+           "SpeechCodecError", "SpeechFrame", "SpeechTrack", "g723_frame_size",
+           "g723_slot_stream", "split_g723"]
+
 SPEECH_CODECS: tuple[str, ...] = ("g723_1", "opus")
 
 #: G.723.1: 8 kHz, 240 samples = 30 ms per frame; bytes per frame by the 2 type bits (§5).

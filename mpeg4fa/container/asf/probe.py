@@ -62,4 +62,4 @@ def _probe(path: str, show_frames: bool) -> dict:
     return result
 
 
-PROBER = Prober("asf", _detect, _probe)
+PROBER = Prober("asf", _detect, _probe, lambda path: read_asf(path).talk)

@@ -18,8 +18,9 @@ import zlib
 from dataclasses import dataclass, field
 from typing import ClassVar
 
-from mpeg4fa.container.talk import FAP_CODEC_NAMES, FAP_CODECS, FapUnit
+from mpeg4fa.container.talk import FapUnit
 from mpeg4fa.errors import FileFormatError
+from mpeg4fa.fap.codecs import fap_codec, fap_codec_by_id
 from mpeg4fa.speech.track import SpeechFrame, g723_frame_size
 
 MAGIC = b"VRTS"
@@ -280,7 +281,8 @@ class StreamInfo(VrtPacket):
             struct.pack("<BIHII", SPEECH_CODECS.get(self.speech_codec, 0), self.speech_rate,
                         self.speech_frame_ms, self.speech_bitrate, self.speech_samples),
             struct.pack("<H", len(self.speech_config)), self.speech_config,
-            struct.pack("<BBHHI", FAP_CODECS.get(self.fap_codec, 0), self.fap_flags,
+            struct.pack("<BBHHI", fap_codec(self.fap_codec).id if self.fap_codec else 0,
+                        self.fap_flags,
                         self.fap_rate_num, self.fap_rate_den, self.fap_frames),
             struct.pack("<I", len(self.fap_config)), self.fap_config,
             struct.pack("<H", len(title)), title,
@@ -295,7 +297,8 @@ class StreamInfo(VrtPacket):
         (n,) = cursor.unpack("<H")
         speech_config = cursor.take(n)
         fc, fap_flags, num, den, frames = cursor.unpack("<BBHHI")
-        if fc and fc not in FAP_CODEC_NAMES:
+        codec = fap_codec_by_id(fc)
+        if fc and codec is None:
             raise cursor.fail(f"unknown FAP codec id {fc}")
         if fc and (num == 0 or den == 0):
             raise cursor.fail(f"FAP frame rate {num}/{den} is not positive")
@@ -305,7 +308,7 @@ class StreamInfo(VrtPacket):
         fap_config = cursor.take(n)
         title = cursor.string()
         return cls(duration, SPEECH_CODEC_NAMES.get(sc, ""), rate, frame_ms, bitrate, samples,
-                   speech_config, FAP_CODEC_NAMES.get(fc, ""), fap_flags, num, den, frames,
+                   speech_config, codec.name if codec else "", fap_flags, num, den, frames,
                    fap_config, title, pts_ms)
 
 

@@ -72,4 +72,4 @@ def _probe(path: str, show_frames: bool) -> dict:
     return result
 
 
-PROBER = Prober("vrt", _detect, _probe)
+PROBER = Prober("vrt", _detect, _probe, lambda path: read_vrt(path).talk)

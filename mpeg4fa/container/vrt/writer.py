@@ -14,7 +14,6 @@ from pathlib import Path
 from mpeg4fa.container.talk import Talk
 from mpeg4fa.container.vrt.packets import (
     FAP_FLAG_NO_START_CODE,
-    FBA_PLANE_START_CODE,
     AlphaPacket,
     BackgroundPacket,
     EndPacket,
@@ -26,6 +25,7 @@ from mpeg4fa.container.vrt.packets import (
     VrtError,
     VrtPacket,
 )
+from mpeg4fa.fap.codecs import fap_codec
 
 #: Media window lengths (ms): the first ones, then WINDOW_MS repeated.
 START_WINDOWS_MS = (250, 500, 1000)
@@ -51,8 +51,8 @@ def stream_info(talk: Talk) -> StreamInfo:
             rate.denominator
         info.fap_frames = len(f.units)
         info.fap_config = f.config
-        if f.codec in ("arith", "dct") and f.units and all(
-                u.data.startswith(FBA_PLANE_START_CODE) for u in f.units):
+        code = fap_codec(f.codec).unit_start_code
+        if code and f.units and all(u.data.startswith(code) for u in f.units):
             info.fap_flags |= FAP_FLAG_NO_START_CODE
     return info
 

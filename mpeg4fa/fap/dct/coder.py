@@ -48,6 +48,9 @@ from mpeg4fa.fap.fba.syntax import (
 )
 from mpeg4fa.fap.sequence import FapSequence
 
+__all__ = ["DctDecoder", "DctDecoderState", "DctEncoder", "DctEncoderOptions", "DctFbaEncoder",
+           "SegmentRecord", "encode_dct_fba", "encode_dct_fba_packets"]
+
 
 @dataclass(frozen=True)
 class SegmentRecord:

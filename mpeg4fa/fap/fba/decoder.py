@@ -10,16 +10,22 @@ Facts: ``mpeg4-fba-facts.md`` §1.2 (layout, optional plane start codes, end det
 
 from __future__ import annotations
 
+import struct
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from mpeg4fa.fap.bitio import BitReader, BitReadError
+from mpeg4fa.fap.codecs import FapCodec
 from mpeg4fa.fap.fba.syntax import (
     DEFAULT_FRAME_RATE,
     END_CODES,
+    FBA_OBJECT_END_CODE,
+    FBA_OBJECT_PLANE_START_CODE,
     OBJECT_START_CODES,
     PLANE_START_CODES,
+    PREDICTIVE_CODING,
     FaceDecoder,
     FaceFrame,
     FbaStreamError,
@@ -31,10 +37,14 @@ from mpeg4fa.fap.fba.syntax import (
     frame_rate_value,
     read_intra_header,
     read_plane_header,
+    stream_coding_type,
 )
 from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, FapSequence, VisemeParams
 from mpeg4fa.fap.tables import NUM_FAPS
 from mpeg4fa.probe import Prober
+
+__all__ = ["CODEC", "ERROR_MODES", "PROBER", "FbaDecodeResult", "FbaFrameInfo",
+           "FbaStreamDecoder", "LostRegion", "decode_fba", "describe_fba"]
 
 ERROR_MODES = ("strict", "resync")
 
@@ -445,7 +455,7 @@ class FbaStreamDecoder:
 
 
 def _detect(head: bytes, path: str) -> bool:
-    return len(head) >= 4 and int.from_bytes(head[:4], "big") in OBJECT_START_CODES
+    return stream_coding_type(head) is not None
 
 
 def describe_fba(result: FbaDecodeResult, nbytes: int, show_frames: bool) -> dict:
@@ -482,4 +492,31 @@ def _probe(path: str, show_frames: bool) -> dict:
     return {"filename": path, **describe_fba(result, len(data), show_frames)}
 
 
-PROBER = Prober("fba", _detect, _probe)
+PROBER = Prober("fba", _detect, _probe, lambda path: decode_fba(Path(path).read_bytes()).sequence)
+
+
+# -- the codec entry of the predictive (arithmetic) mode ----------------------------------
+def _is_predictive(head: bytes) -> bool:
+    return stream_coding_type(head) == PREDICTIVE_CODING
+
+
+def _decode(data: bytes, errors: str) -> FapSequence:
+    return decode_fba(data, errors).sequence
+
+
+def _encode(seq: FapSequence) -> bytes:
+    from mpeg4fa.fap.fba.encoder import encode_fba  # numba: only when encoding
+
+    return encode_fba(seq)
+
+
+def _encode_packets(seq: FapSequence) -> tuple[bytes, list[bytes]]:
+    from mpeg4fa.fap.fba.encoder import encode_fba_packets
+
+    return encode_fba_packets(seq)
+
+
+#: FBA stream, ``coding_type`` 0; container codec id 2.
+CODEC = FapCodec("arith", 2, ".fba", _is_predictive, _decode, _encode, _encode_packets,
+                 struct.pack(">I", FBA_OBJECT_END_CODE),
+                 struct.pack(">I", FBA_OBJECT_PLANE_START_CODE))

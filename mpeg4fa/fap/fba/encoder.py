@@ -41,6 +41,10 @@ from mpeg4fa.fap.fba.syntax import (
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fap.tables import NUM_FAPS, NUM_GROUPS, QP
 
+__all__ = ["MINMAX_MODES", "QP64", "FbaEncodeResult", "FbaEncoder", "FbaEncoderOptions",
+           "FbaWriter", "encode_fba", "encode_fba_packets", "frame_rate_fields",
+           "time_code_fields"]
+
 QP64 = QP.astype(np.int64)
 MINMAX_MODES = ("always", "auto")
 

@@ -25,8 +25,20 @@ from typing import Protocol
 import numpy as np
 
 from mpeg4fa.errors import FileFormatError
-from mpeg4fa.fap.bitio import BitReader, BitWriter
+from mpeg4fa.fap.bitio import BitReader, BitReadError, BitWriter
 from mpeg4fa.fap.tables import GROUP_BOUNDS, I_DEFAULT_MAX, NUM_FAPS, NUM_GROUPS, P_DEFAULT_MAX
+
+__all__ = ["BAP_PARAMSET", "DCT_CODING", "DEFAULT_FRAME_RATE", "END_CODES", "FACE_CODER_MODULES",
+           "FAP_PARAMSET", "FBA_OBJECT_END_CODE", "FBA_OBJECT_PLANE_START_CODE",
+           "FBA_OBJECT_PLANE_START_CODE_OLD", "FBA_OBJECT_START_CODE",
+           "FBA_OBJECT_START_CODE_OLD", "MAX_RANGE_CODE", "MINMAX_TABLES", "OBJECT_START_CODES",
+           "PLANE_START_CODES", "PREDICTIVE_CODING", "RANGE_DELTA", "VE_I_MAX", "VE_SCALED",
+           "FaceCoder", "FaceDecoder", "FaceEncoder", "FaceFrame", "FbaStreamError",
+           "FbaTruncatedError", "IntraHeader", "PlaneHeader", "Ranges", "RunStop", "cdiv",
+           "face_coder", "frame_rate_value", "mask_types_for", "read_intra_header", "read_minmax",
+           "read_plane_header", "read_skip_frames", "register_face_coder", "stream_coding_type",
+           "ve_scaled_max", "write_intra_header", "write_minmax", "write_plane_header",
+           "write_skip_frames"]
 
 FBA_OBJECT_START_CODE = 0x000001BA
 FBA_OBJECT_START_CODE_OLD = 0x00000101
@@ -454,3 +466,19 @@ def face_coder(coding_type: int) -> FaceCoder:
         return _FACE_CODERS[coding_type]
     except KeyError:
         raise FbaStreamError(f"coding_type {coding_type}: no face coder registered") from None
+
+
+def stream_coding_type(data: bytes) -> int | None:
+    """None if ``data`` does not start with an ``fba_object_start_code``; else the
+    ``coding_type`` of its first intra frame (:data:`PREDICTIVE_CODING` when the first frame
+    is not intra or cannot be read: still an FBA stream, assume the common mode)."""
+    if len(data) < 4 or int.from_bytes(data[:4], "big") not in OBJECT_START_CODES:
+        return None
+    r = BitReader(data, 32)
+    try:
+        header = read_plane_header(r)
+        if header.is_intra:
+            return read_intra_header(r).coding_type
+    except (FbaStreamError, BitReadError):
+        pass
+    return PREDICTIVE_CODING

@@ -1,0 +1,90 @@
+"""One codec table and one format detector (issue #20 item 2): the FAP codec entries,
+``mpeg4fa.open`` on every kind of file, told apart by bytes only."""
+
+from __future__ import annotations
+
+import pytest
+
+import mpeg4fa
+from mpeg4fa.capture.c3d_io import C3DData, read_c3d
+from mpeg4fa.conformance import DEFAULT_DIR
+from mpeg4fa.container.asf import read_asf, write_asf
+from mpeg4fa.container.payloads import fap_track
+from mpeg4fa.container.talk import Talk
+from mpeg4fa.container.vrt import read_vrt, write_vrt
+from mpeg4fa.fap.codecs import (
+    FapCodecError,
+    decode_any,
+    detect_fap_stream,
+    fap_codec,
+    fap_codec_by_id,
+    fap_codecs,
+)
+from mpeg4fa.fap.fapfile import read_fap
+from mpeg4fa.fap.fba.decoder import decode_fba
+from mpeg4fa.fap.synthetic import talking_head
+from mpeg4fa.probe import probe
+
+
+@pytest.fixture(scope="module")
+def crystal():
+    """The paper's nine high-level FAPs (what every codec, raw included, carries)."""
+    return talking_head(40, 25.0, seed=3)
+
+
+def test_the_table_names_every_codec_once():
+    codecs = fap_codecs()
+    assert list(codecs) == ["arith", "dct", "raw"]
+    assert sorted(c.id for c in codecs.values()) == [1, 2, 3]
+    for codec in codecs.values():
+        assert fap_codec_by_id(codec.id) is codec
+    assert fap_codec_by_id(9) is None
+    with pytest.raises(FapCodecError, match="unknown FAP codec 'zip'"):
+        fap_codec("zip")
+
+
+@pytest.mark.parametrize("name", ["arith", "dct", "raw"])
+def test_each_entry_encodes_detects_and_decodes(name, crystal):
+    codec = fap_codec(name)
+    data = codec.encode(crystal)
+    assert codec.detect(data) and detect_fap_stream(data) == name
+    assert [c.name for c in fap_codecs().values() if c.detect(data)] == [name]
+    decoded = codec.decode(data, "strict")
+    assert decoded.equals(decode_any(data))
+    config, units = codec.encode_packets(crystal)
+    assert len(units) == len(crystal)
+    assert codec.decode(codec.stream_bytes(config, units), "strict").equals(decoded,
+                                                                             frame_numbers=False)
+
+
+def test_open_reads_every_format_by_its_bytes(tmp_path, shared_data, crystal):
+    fap = shared_data / "fap" / "crystal" / "basic_emotion.fap"
+    assert mpeg4fa.open(fap).equals(read_fap(fap))
+    fba = DEFAULT_DIR / "streams" / "crystal_emotion.fba"
+    renamed = tmp_path / "stream.txt"  # the name says nothing
+    renamed.write_bytes(fba.read_bytes())
+    assert mpeg4fa.open(renamed).equals(decode_fba(fba.read_bytes()).sequence)
+    raw = tmp_path / "x.bin"
+    raw.write_bytes(fap_codec("raw").encode(crystal))
+    assert mpeg4fa.open(raw).equals(decode_any(raw.read_bytes()))
+    talk = Talk(faps=fap_track(crystal, "dct"), title="t")
+    write_vrt(talk, tmp_path / "a.vrt")
+    write_asf(talk, tmp_path / "a.asf")
+    for path, reader in ((tmp_path / "a.vrt", read_vrt), (tmp_path / "a.asf", read_asf)):
+        opened = mpeg4fa.open(path)
+        assert isinstance(opened, Talk)
+        assert opened.faps.codec == "dct"
+        assert [u.data for u in opened.faps.units] == [u.data for u in reader(path).talk.faps.units]
+    c3d = shared_data / "c3d" / "sample16_basketball.c3d"
+    opened = mpeg4fa.open(c3d)
+    assert isinstance(opened, C3DData)
+    assert opened.labels == read_c3d(c3d).labels
+    assert probe(c3d)["format"] == "c3d"
+
+
+def test_open_names_the_file_it_cannot_read(tmp_path):
+    junk = tmp_path / "junk.fba"
+    junk.write_bytes(b"GIF89a" + bytes(100))
+    with pytest.raises(mpeg4fa.FileFormatError, match="unrecognised file format") as info:
+        mpeg4fa.open(junk)
+    assert str(junk) in str(info.value)
