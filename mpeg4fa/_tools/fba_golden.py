@@ -2,13 +2,12 @@
 manifest) in ``mpeg4fa/conformance/suite/``, the package data ``mpeg4fa conformance`` runs.
 
 Run ``.venv/bin/python -m mpeg4fa._tools.fba_golden`` in a checkout. The sources are
-deterministic synthetic sequences written there as ``sources/*.fap`` plus real
-third-party sequences copied into ``sources/third_party/`` (each folder with its SOURCE.md).
-Every stream is what our encoder makes from its source with the entry's options; every
-expected file is what our
-decoder must produce from the stream (the encoder's closed-loop reconstruction). Running
-this again must leave every file unchanged; ``mpeg4fa conformance`` checks that the
-installed library still agrees.
+deterministic synthetic sequences written there as ``sources/*.fap`` plus real third-party
+sequences copied into ``sources/third_party/`` (each folder with its SOURCE.md). Every
+stream is what our encoder makes from its source with the entry's options; every expected
+file is what our decoder must produce from the stream (the encoder's closed-loop
+reconstruction). Running this again must leave every file unchanged; ``mpeg4fa conformance``
+checks that the installed library still agrees.
 """
 
 from __future__ import annotations

@@ -13,12 +13,15 @@ import json
 from rich.console import Console
 from rich.table import Table
 
+from mpeg4fa.cli._common import progress_updates
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("conformance", help="run a conformance suite (golden streams)")
     p.add_argument("directory", nargs="?", default=None,
                    help="directory with manifest.json (default: the bundled suite)")
     p.add_argument("--json", action="store_true", help="print results as JSON")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
@@ -30,7 +33,8 @@ def run(args: argparse.Namespace) -> int:
     from mpeg4fa.conformance import DEFAULT_DIR, run_conformance
 
     directory = args.directory or DEFAULT_DIR
-    results = run_conformance(directory)
+    with progress_updates(args.quiet, "conformance") as progress:
+        results = run_conformance(directory, progress)
     failed = [r for r in results if not r.passed]
     if args.json:
         print(json.dumps({

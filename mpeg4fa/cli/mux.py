@@ -6,12 +6,14 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+if TYPE_CHECKING:
+    from mpeg4fa.container.talk import Talk
+    from mpeg4fa.fap.sequence import FapSequence
+
+from mpeg4fa.cli._common import drop_other_remedy
 from mpeg4fa.errors import Mpeg4faError
 from mpeg4fa.fap.codecs import DEFAULT_CODEC, fap_codecs
 from mpeg4fa.speech.track import SPEECH_CODECS
-
-if TYPE_CHECKING:
-    from mpeg4fa.container.talk import Talk
 
 
 class MuxError(Mpeg4faError, ValueError):
@@ -19,6 +21,7 @@ class MuxError(Mpeg4faError, ValueError):
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+
     p = subparsers.add_parser("mux", help="mux FAPs, speech and a head into .vrt or .asf",
                               description=__doc__)
     p.add_argument("--faps", required=True, help="FAP input: .fap text, .fba or raw FAP")
@@ -28,6 +31,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-silence", action="store_true",
                    help="send every speech frame (no SID/dropped frames in pauses)")
     p.add_argument("--fap-codec", choices=list(fap_codecs()), default=DEFAULT_CODEC)
+    p.add_argument("--drop-other", action="store_true",
+                   help="raw: drop FAPs the raw stream cannot carry instead of failing")
     p.add_argument("--head", help="head model (.ply/.obj/.glb with its .json); default: "
                                   "the embedded default head")
     p.add_argument("--title", default="")
@@ -43,13 +48,15 @@ def build_talk(args: argparse.Namespace) -> Talk:
     from mpeg4fa.fdp.head_model import load_head
     from mpeg4fa.speech.codecs import encode_speech_file
 
-    seq = decode_any(Path(args.faps).read_bytes())
+    seq: FapSequence = decode_any(Path(args.faps).read_bytes())
     speech = None
     if args.speech:
         speech = encode_speech_file(args.speech, args.speech_codec,
                                     bitrate=args.speech_bitrate, silence=not args.no_silence)
     head = load_head(args.head) if args.head else default_head()
-    return Talk(speech, fap_track(seq, args.fap_codec), head_assets(head),
+    with drop_other_remedy():
+        faps = fap_track(seq, args.fap_codec, args.drop_other)
+    return Talk(speech, faps, head_assets(head),
                 args.title or Path(args.faps).stem)
 
 

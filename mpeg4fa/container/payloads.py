@@ -19,12 +19,13 @@ TEXTURE_SIDE = 256
 TEXTURE_QUALITY = 80
 
 
-def fap_track(seq: FapSequence, codec: str = DEFAULT_CODEC) -> FapTrack:
+def fap_track(seq: FapSequence, codec: str = DEFAULT_CODEC,
+              drop_other: bool = False) -> FapTrack:
     """Encode ``seq`` as one access unit per frame with the codec's packetiser: FBA
     arithmetic or DCT packets (config = the 5-byte decoder configuration) or raw FAP packets
-    (config = the 16-byte raw header). :class:`~mpeg4fa.fap.codecs.FapCodecError` for an
-    unknown codec."""
-    config, packets = fap_codec(codec).encode_packets(seq)
+    (config = the 16-byte raw header; ``drop_other`` drops the FAPs it cannot carry instead
+    of failing). :class:`~mpeg4fa.fap.codecs.FapCodecError` for an unknown codec."""
+    config, packets = fap_codec(codec).encode_packets(seq, drop_other)
     return FapTrack(codec, seq.frame_rate, [FapUnit(i, p) for i, p in enumerate(packets)],
                     config)
 

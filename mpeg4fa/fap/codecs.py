@@ -44,9 +44,11 @@ class FapCodec:
     """One FAP codec: ``name`` (CLI, containers' stream info), ``id`` (the 1-byte codec id
     of VRT and ASF), ``suffix`` of a stand-alone stream file, ``detect(head)`` from a
     stream's first bytes, ``decode(data, errors)`` of a whole stream (``errors``:
-    ``"strict"`` or ``"resync"``), ``encode(seq)`` to a whole stream, ``encode_packets(seq)``
-    to ``(config, access units)`` one per frame, ``end_code``: the bytes that follow the
-    access units in a stand-alone stream, and ``unit_start_code``: the start code an access
+    ``"strict"`` or ``"resync"``), ``encode(seq)`` to a whole stream,
+    ``encode_packets(seq, drop_other)`` to ``(config, access units)`` one per frame
+    (``drop_other``: drop the FAPs the codec cannot carry instead of failing; the FBA modes
+    carry all), ``end_code``: the bytes that follow the access units in a stand-alone
+    stream, and ``unit_start_code``: the start code an access
     unit begins with when the encoder writes one (containers may leave it out)."""
 
     name: str
@@ -55,7 +57,7 @@ class FapCodec:
     detect: Callable[[bytes], bool]
     decode: Callable[[bytes, str], FapSequence]
     encode: Callable[[FapSequence], bytes]
-    encode_packets: Callable[[FapSequence], tuple[bytes, list[bytes]]]
+    encode_packets: Callable[[FapSequence, bool], tuple[bytes, list[bytes]]]
     end_code: bytes = b""
     unit_start_code: bytes = b""
 

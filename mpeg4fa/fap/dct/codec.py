@@ -488,7 +488,7 @@ def _encode(seq: FapSequence) -> bytes:
     return encode_dct_fba(seq)
 
 
-def _encode_packets(seq: FapSequence) -> tuple[bytes, list[bytes]]:
+def _encode_packets(seq: FapSequence, drop_other: bool = False) -> tuple[bytes, list[bytes]]:
     from mpeg4fa.fap.dct.coder import encode_dct_fba_packets
 
     return encode_dct_fba_packets(seq)

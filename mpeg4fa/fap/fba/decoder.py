@@ -463,7 +463,9 @@ def describe_fba(result: FbaDecodeResult, nbytes: int, show_frames: bool) -> dic
     coding = sorted({face_coder(h.coding_type).name for h in result.intra_headers})
     info = {"format": "fba", "coding": "+".join(coding), "frame_rate": result.frame_rate,
             "frame_count": len(result), "duration": result.duration,
-            "bitrate": result.bitrate, "bytes": nbytes,
+            # bit/s, as every prober reports it (ffprobe's unit)
+            "bitrate": result.total_bits / result.duration if result.duration else 0.0,
+            "bytes": nbytes,
             "intra_frames": int(result.is_intra.sum()),
             "plane_start_codes": int(result.start_code.sum()),
             "faps": result.sequence.faps_used()}
@@ -510,7 +512,7 @@ def _encode(seq: FapSequence) -> bytes:
     return encode_fba(seq)
 
 
-def _encode_packets(seq: FapSequence) -> tuple[bytes, list[bytes]]:
+def _encode_packets(seq: FapSequence, drop_other: bool = False) -> tuple[bytes, list[bytes]]:
     from mpeg4fa.fap.fba.encoder import encode_fba_packets
 
     return encode_fba_packets(seq)
