@@ -26,9 +26,10 @@ from mpeg4fa.container.asf.objects import (
     TalkObject,
 )
 from mpeg4fa.container.asf.packets import DataPacket
-from mpeg4fa.container.talk import FapTrack, FapUnit, HeadAssets, Talk
+from mpeg4fa.container.talk import FapTrack, HeadAssets, Talk
 from mpeg4fa.container.vrt.packets import FAP_FLAG_NO_START_CODE, FBA_PLANE_START_CODE
 from mpeg4fa.container.vrt.reader import parse_header_packets
+from mpeg4fa.packet import Packet
 from mpeg4fa.speech.codecs import decode_speech, encode_speech
 from mpeg4fa.speech.silence import speech_like_signal
 
@@ -41,9 +42,9 @@ def speech_signal(seconds: float, rate: int = 16000, pause=(0.8, 1.4)) -> np.nda
 def talk() -> Talk:
     speech = encode_speech(speech_signal(seconds=4.0, pause=(1.5, 2.6)), 16000, "g723_1")
     rng = np.random.default_rng(3)
-    units = [FapUnit(i, rng.bytes(int(rng.integers(2, 60)))) for i in range(100)
+    units = [Packet(i, rng.bytes(int(rng.integers(2, 60)))) for i in range(100)
              if i % 9 != 4]
-    units[10] = FapUnit(units[10].index, rng.bytes(2500))  # fragmented across packets
+    units[10] = Packet(units[10].index, rng.bytes(2500))  # fragmented across packets
     faps = FapTrack("arith", 25.0, units, b"\x00\x00\x01\xba\x00")
     head = HeadAssets(rng.bytes(4000), b"\xff\xd8" + rng.bytes(1500), b"", b"\x89PNG")
     return Talk(speech, faps, head, "ASF talk")
@@ -60,7 +61,7 @@ def fba_talk(talk) -> Talk:
     """The talk with FBA-like units (each begins with the plane start code), some of
     them shorter than the 6 bytes FFmpeg needs at a packet's end once stripped."""
     rng = np.random.default_rng(5)
-    units = [FapUnit(i, FBA_PLANE_START_CODE + rng.bytes(int(rng.integers(1, 9))))
+    units = [Packet(i, FBA_PLANE_START_CODE + rng.bytes(int(rng.integers(1, 9))))
              for i in range(0, 450)]
     speech = encode_speech(speech_signal(seconds=18.0, pause=(6.0, 7.5)), 16000, "g723_1")
     return Talk(speech, FapTrack("arith", 25.0, units, talk.faps.config), talk.head)

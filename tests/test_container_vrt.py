@@ -12,7 +12,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from mpeg4fa.container.talk import FapTrack, FapUnit, HeadAssets, Talk
+from mpeg4fa.container.talk import FapTrack, HeadAssets, Talk
 from mpeg4fa.container.vrt import (
     DropEvent,
     HeaderEvent,
@@ -36,7 +36,8 @@ from mpeg4fa.container.vrt.packets import (
     read_rice_lengths,
     rice_lengths,
 )
-from mpeg4fa.speech.track import SpeechFrame, SpeechTrack
+from mpeg4fa.packet import Packet
+from mpeg4fa.speech.track import SpeechTrack
 
 
 def synthetic_talk(seconds: int = 6, codec: str = "g723_1", seed: int = 0) -> Talk:
@@ -48,17 +49,17 @@ def synthetic_talk(seconds: int = 6, codec: str = "g723_1", seed: int = 0) -> Ta
         slots = seconds * 1000 // 30
         for k in range(slots):
             if k % 40 < 30:
-                frames.append(SpeechFrame(k, bytes([0]) + rng.bytes(23)))
+                frames.append(Packet(k, bytes([0]) + rng.bytes(23)))
             elif k % 40 == 30:
-                frames.append(SpeechFrame(k, bytes([2]) + rng.bytes(3)))
+                frames.append(Packet(k, bytes([2]) + rng.bytes(3)))
         speech = SpeechTrack("g723_1", 8000, 30, seconds * 8000, 6300, frames)
     else:
         slots = seconds * 1000 // 20
-        frames = [SpeechFrame(k, rng.bytes(int(rng.integers(5, 30))))
+        frames = [Packet(k, rng.bytes(int(rng.integers(5, 30))))
                   for k in range(slots) if k % 10 != 9]
         speech = SpeechTrack("opus", 8000, 20, seconds * 8000, 6000, frames,
                              b"OpusHead" + bytes(11))
-    units = [FapUnit(i, rng.bytes(int(rng.integers(2, 40)))) for i in range(seconds * 25)
+    units = [Packet(i, rng.bytes(int(rng.integers(2, 40)))) for i in range(seconds * 25)
              if i % 17 != 5]
     faps = FapTrack("arith", 25.0, units, b"\x01\x02config")
     head = HeadAssets(rng.bytes(3000), b"\xff\xd8" + rng.bytes(2000), b"",
@@ -238,7 +239,7 @@ def test_fba_plane_start_codes_are_not_stored():
     talk = synthetic_talk(seconds=2)
     plain = mux_vrt(talk)
     code = b"\x00\x00\x01\xbb"
-    talk.faps.units = [FapUnit(u.index, code + u.data) for u in talk.faps.units]
+    talk.faps.units = [Packet(u.index, code + u.data) for u in talk.faps.units]
     stripped = mux_vrt(talk)
     assert len(stripped) == len(plain)  # the 4 bytes per unit are not stored
     vrt = read_vrt(stripped)

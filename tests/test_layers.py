@@ -19,7 +19,7 @@ PACKAGE = Path(mpeg4fa.__file__).resolve().parent
 
 #: Bottom to top; packages on one line are peers and do not import each other.
 LAYERS: list[tuple[str, ...]] = [
-    ("errors",),
+    ("errors", "packet"),
     ("probe",),           # format detection and the ``inspect`` registry
     ("fap",),
     ("fdp",),

@@ -88,3 +88,24 @@ def test_open_names_the_file_it_cannot_read(tmp_path):
     with pytest.raises(mpeg4fa.FileFormatError, match="unrecognised file format") as info:
         mpeg4fa.open(junk)
     assert str(junk) in str(info.value)
+
+
+def test_one_packet_record_with_exact_time_bases(tmp_path):
+    """Speech frames and FAP access units are the same :class:`Packet`; each track has an
+    exact ``time_base`` and a packet's time is ``index * time_base`` seconds."""
+    from fractions import Fraction
+
+    from mpeg4fa.packet import Packet
+    from mpeg4fa.speech.track import SpeechTrack
+
+    faps = fap_track(talking_head(30, 30000 / 1001), "raw")  # the NTSC rate, stored exactly
+    speech = SpeechTrack("g723_1", 8000, 30, 8000, 6300,
+                         [Packet(0, bytes(24)), Packet(7, b"\x02" + bytes(3))])  # active, SID
+    assert faps.time_base == Fraction(1001, 30000) and speech.time_base == Fraction(3, 100)
+    assert faps.time(faps.units[10]) == Fraction(10 * 1001, 30000)
+    assert speech.time(speech.frames[1]) == Fraction(21, 100)
+    write_vrt(Talk(speech, faps), tmp_path / "t.vrt")
+    back = mpeg4fa.open(tmp_path / "t.vrt")
+    assert type(back.speech.frames[0]) is type(back.faps.units[0]) is Packet
+    assert back.speech.frames == speech.frames
+    assert [back.faps.time(u) for u in back.faps.units] == [faps.time(u) for u in faps.units]

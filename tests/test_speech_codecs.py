@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from mpeg4fa.packet import Packet
 from mpeg4fa.speech.audio import save_wav
 from mpeg4fa.speech.codecs import (
     decode_speech,
@@ -19,7 +20,6 @@ from mpeg4fa.speech.silence import detect_voice, speech_like_signal
 from mpeg4fa.speech.track import (
     G723_UNTRANSMITTED,
     SpeechCodecError,
-    SpeechFrame,
     SpeechTrack,
     g723_frame_size,
     g723_slot_stream,
@@ -70,7 +70,7 @@ def test_g723_without_silence_detection_is_continuous_6k4():
 
 def test_slot_stream_fills_gaps_with_untransmitted_frames():
     track = SpeechTrack("g723_1", 8000, 30, 240 * 4, 6300,
-                        [SpeechFrame(0, bytes(24)), SpeechFrame(2, make_sid(bytes(24), 5))])
+                        [Packet(0, bytes(24)), Packet(2, make_sid(bytes(24), 5))])
     slots = g723_slot_stream(track)
     assert slots[1] == slots[3] == G723_UNTRANSMITTED and len(slots[2]) == 4
     assert split_g723(b"".join(slots)) == slots
@@ -127,10 +127,10 @@ def test_bad_codec_and_bad_frames():
         encode_speech(talk(), 16000, "g723_1", bitrate=5300)
     with pytest.raises(SpeechCodecError):
         split_g723(bytes(10))
-    bad = SpeechTrack("g723_1", 8000, 30, 480, 6300, [SpeechFrame(0, bytes(20))])
+    bad = SpeechTrack("g723_1", 8000, 30, 480, 6300, [Packet(0, bytes(20))])
     with pytest.raises(SpeechCodecError, match="slot 0"):
         decode_speech(bad)
-    beyond = SpeechTrack("g723_1", 8000, 30, 480, 6300, [SpeechFrame(5, bytes(24))])
+    beyond = SpeechTrack("g723_1", 8000, 30, 480, 6300, [Packet(5, bytes(24))])
     with pytest.raises(SpeechCodecError, match="beyond"):
         decode_speech(beyond)
 

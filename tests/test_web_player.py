@@ -21,7 +21,7 @@ from mpeg4fa.animation.animator import FaceAnimator, default_camera
 from mpeg4fa.animation.individualise import default_head
 from mpeg4fa.conformance import DEFAULT_DIR
 from mpeg4fa.container.payloads import fap_track
-from mpeg4fa.container.talk import FapTrack, FapUnit, HeadAssets, Talk
+from mpeg4fa.container.talk import FapTrack, HeadAssets, Talk
 from mpeg4fa.container.vrt import mux_vrt, read_vrt
 from mpeg4fa.errors import Mpeg4faError
 from mpeg4fa.fap.dct.coder import DctEncoderOptions, encode_dct_fba
@@ -32,6 +32,7 @@ from mpeg4fa.fap.fba.syntax import FbaStreamError
 from mpeg4fa.fap.raw import decode_raw
 from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, FapSequence, VisemeParams
 from mpeg4fa.fdp.head_model import HeadModel
+from mpeg4fa.packet import Packet
 from mpeg4fa.render import render
 from mpeg4fa.speech.audio import load_audio
 from mpeg4fa.speech.codecs import decode_speech, encode_speech
@@ -80,7 +81,7 @@ def talks(tmp_path_factory, head: HeadModel) -> dict:
     pcm = load_audio(DEMO, sample_rate=8000)[:8000 * 4]
     seq = talking_sequence(100)
     config, packets = encode_fba_packets(seq, FbaEncoderOptions(quant=1, intra_period=25))
-    faps = FapTrack("arith", FPS, [FapUnit(i, p) for i, p in enumerate(packets)], config)
+    faps = FapTrack("arith", FPS, [Packet(i, p) for i, p in enumerate(packets)], config)
     assets = HeadAssets(head.to_bytes(), head.texture_jpeg(), b"", head.alpha_bytes())
     out = {"root": root, "seq": seq, "head_blob": assets.model}
     for name, codec in (("opus", "opus"), ("g723", "g723_1")):

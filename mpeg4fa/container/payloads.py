@@ -8,10 +8,11 @@ import dataclasses
 import numpy as np
 from PIL import Image
 
-from mpeg4fa.container.talk import FapTrack, FapUnit, HeadAssets
+from mpeg4fa.container.talk import FapTrack, HeadAssets
 from mpeg4fa.fap.codecs import DEFAULT_CODEC, decode_any, fap_codec
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fdp.head_model import HeadModel
+from mpeg4fa.packet import Packet
 
 #: Our choice for the carried texture: longest side 256 pixels (the paper's 256×256
 #: texture budget), JPEG quality 80.
@@ -26,7 +27,7 @@ def fap_track(seq: FapSequence, codec: str = DEFAULT_CODEC,
     (config = the 16-byte raw header; ``drop_other`` drops the FAPs it cannot carry instead
     of failing). :class:`~mpeg4fa.fap.codecs.FapCodecError` for an unknown codec."""
     config, packets = fap_codec(codec).encode_packets(seq, drop_other)
-    return FapTrack(codec, seq.frame_rate, [FapUnit(i, p) for i, p in enumerate(packets)],
+    return FapTrack(codec, seq.frame_rate, [Packet(i, p) for i, p in enumerate(packets)],
                     config)
 
 

@@ -10,17 +10,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from fractions import Fraction
 
+from mpeg4fa.packet import Packet
 from mpeg4fa.speech.track import SpeechTrack
 
-__all__ = ["FapTrack", "FapUnit", "HeadAssets", "Talk"]
-
-
-@dataclass(frozen=True)
-class FapUnit:
-    """One FAP access unit: the coded bytes of FAP frame ``index`` (0-based)."""
-
-    index: int
-    data: bytes
+__all__ = ["FapTrack", "HeadAssets", "Talk"]
 
 
 @dataclass
@@ -33,12 +26,22 @@ class FapTrack:
 
     codec: str
     frame_rate: float
-    units: list[FapUnit] = field(default_factory=list)
+    units: list[Packet] = field(default_factory=list)
     config: bytes = b""
 
-    def pts_ms(self, unit: FapUnit) -> int:
+    def pts_ms(self, unit: Packet) -> int:
         """Presentation time of ``unit`` in whole milliseconds."""
         return round(unit.index * 1000 / self.frame_rate)
+
+    @property
+    def time_base(self) -> Fraction:
+        """Seconds per frame, exactly: one over the frame rate the containers store
+        (:attr:`rate_fraction`); access unit ``index`` is at ``index * time_base``."""
+        return 1 / self.rate_fraction
+
+    def time(self, unit: Packet) -> Fraction:
+        """Presentation time of ``unit`` in seconds, exactly."""
+        return unit.index * self.time_base
 
     @property
     def rate_fraction(self) -> Fraction:

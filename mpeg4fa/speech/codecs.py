@@ -3,7 +3,7 @@ untransmitted frames) and Opus (libopus, VBR, pauses dropped as timestamp gaps).
 
 A coded talk is a :class:`SpeechTrack`: codec frames on a fixed slot grid (30 ms for G.723.1,
 ``frame_ms`` for Opus). Frame ``k`` of the grid starts at ``k * frame_ms`` milliseconds; a slot
-with no :class:`SpeechFrame` was not transmitted. For G.723.1 this is the "untransmitted"
+with no :class:`Packet` was not transmitted. For G.723.1 this is the "untransmitted"
 frame type (bits 11), which a container may either drop (VRT does) or store as the 1-byte
 frame ``0x03`` (ASF does, so that FFmpeg's decoder produces comfort noise for the slot and
 the decoded duration stays right); for Opus it is a gap that the decoder fills with silence.
@@ -24,6 +24,7 @@ import av
 import numpy as np
 from scipy.signal import resample_poly
 
+from mpeg4fa.packet import Packet
 from mpeg4fa.speech.audio import load_audio
 from mpeg4fa.speech.silence import detect_voice, frame_levels
 from mpeg4fa.speech.track import (
@@ -32,7 +33,6 @@ from mpeg4fa.speech.track import (
     G723_UNTRANSMITTED,
     SPEECH_CODECS,
     SpeechCodecError,
-    SpeechFrame,
     SpeechTrack,
     g723_frame_size,
     g723_slot_stream,
@@ -141,16 +141,16 @@ def _encode_g723(x: np.ndarray, bitrate: int, silence: bool) -> SpeechTrack:
         raise SpeechCodecError(f"G.723.1 encoder returned {len(active)} of {n_slots} frames")
     voiced = detect_voice(x, G723_RATE, 30) if silence else np.ones(n_slots, dtype=bool)
     levels = frame_levels(x, G723_FRAME)
-    frames: list[SpeechFrame] = []
+    frames: list[Packet] = []
     last_gain: int | None = None
     for k in range(n_slots):
         if voiced[k]:
-            frames.append(SpeechFrame(k, active[k]))
+            frames.append(Packet(k, active[k]))
             last_gain = None
             continue
         gain = sid_gain_for_level(float(levels[k]))
         if last_gain is None or abs(gain - last_gain) >= SID_GAIN_STEP:
-            frames.append(SpeechFrame(k, make_sid(active[k], gain)))
+            frames.append(Packet(k, make_sid(active[k], gain)))
             last_gain = gain
     return SpeechTrack("g723_1", G723_RATE, 30, len(x), bitrate, frames)
 
@@ -195,7 +195,7 @@ def _encode_opus(x: np.ndarray, rate: int, bitrate: int, silence: bool,
     config = bytes(ctx.extradata or b"")
     packets = _encode_all(ctx, pcm)
     voiced = detect_voice(x, rate, frame_ms) if silence else np.ones(n_slots, dtype=bool)
-    frames: list[SpeechFrame] = []
+    frames: list[Packet] = []
     for packet in packets:
         # Packet pts are shifted back by the pre-skip: packet k starts at k*size - pre-skip.
         index = -(-int(packet.pts) // size) if packet.pts is not None else len(frames)
@@ -205,7 +205,7 @@ def _encode_opus(x: np.ndarray, rate: int, bitrate: int, silence: bool,
         # slot holds speech.
         near = voiced[max(0, index - 1):min(n_slots, index + 1)]
         if near.any():
-            frames.append(SpeechFrame(index, bytes(packet)))
+            frames.append(Packet(index, bytes(packet)))
     return SpeechTrack("opus", rate, frame_ms, len(x), bitrate, frames, config)
 
 

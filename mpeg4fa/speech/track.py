@@ -1,9 +1,9 @@
 """Coded speech as a container carries it, without the codecs (no PyAV, no scipy): a
-:class:`SpeechTrack` of :class:`SpeechFrame` on a fixed slot grid (30 ms for G.723.1,
+:class:`SpeechTrack` of :class:`Packet` on a fixed slot grid (30 ms for G.723.1,
 ``frame_ms`` for Opus) and the G.723.1 frame-size rule the containers split frames by.
 
 Frame ``k`` of the grid starts at ``k * frame_ms`` milliseconds; a slot with no
-:class:`SpeechFrame` was not transmitted (see :mod:`mpeg4fa.speech.codecs` for how each
+:class:`Packet` was not transmitted (see :mod:`mpeg4fa.speech.codecs` for how each
 codec and container treats such slots). The codecs themselves are in
 :mod:`mpeg4fa.speech.codecs`.
 """
@@ -11,11 +11,13 @@ codec and container treats such slots). The codecs themselves are in
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from fractions import Fraction
 
 from mpeg4fa.errors import Mpeg4faError
+from mpeg4fa.packet import Packet
 
 __all__ = ["G723_FRAME", "G723_RATE", "G723_SIZES", "G723_UNTRANSMITTED", "SPEECH_CODECS",
-           "SpeechCodecError", "SpeechFrame", "SpeechTrack", "g723_frame_size",
+           "SpeechCodecError", "SpeechTrack", "g723_frame_size",
            "g723_slot_stream", "split_g723"]
 
 SPEECH_CODECS: tuple[str, ...] = ("g723_1", "opus")
@@ -29,14 +31,6 @@ G723_UNTRANSMITTED = b"\x03"
 
 class SpeechCodecError(Mpeg4faError, ValueError):
     """Speech could not be encoded or decoded (unknown codec, bad frame, bad parameters)."""
-
-
-@dataclass(frozen=True)
-class SpeechFrame:
-    """One transmitted codec frame: ``index`` on the slot grid, ``data`` its bytes."""
-
-    index: int
-    data: bytes
 
 
 @dataclass
@@ -54,7 +48,7 @@ class SpeechTrack:
     frame_ms: int
     num_samples: int
     bitrate: int
-    frames: list[SpeechFrame] = field(default_factory=list)
+    frames: list[Packet] = field(default_factory=list)
     config: bytes = b""
 
     @property
@@ -76,9 +70,19 @@ class SpeechTrack:
         """Bits per second of transmitted frame bytes over the duration."""
         return 8.0 * self.payload_bytes / self.duration if self.num_samples else 0.0
 
-    def pts_ms(self, frame: SpeechFrame) -> int:
+    def pts_ms(self, frame: Packet) -> int:
         """Presentation time of ``frame`` in milliseconds."""
         return frame.index * self.frame_ms
+
+    @property
+    def time_base(self) -> Fraction:
+        """Seconds per slot, exactly (``frame_ms`` / 1000); frame ``index`` is at
+        ``index * time_base``."""
+        return Fraction(self.frame_ms, 1000)
+
+    def time(self, frame: Packet) -> Fraction:
+        """Presentation time of ``frame`` in seconds, exactly."""
+        return frame.index * self.time_base
 
 
 def g723_frame_size(first_byte: int) -> int:

@@ -34,14 +34,14 @@ from mpeg4fa.container.asf.objects import (
     read_object_header,
 )
 from mpeg4fa.container.asf.packets import DataPacket
-from mpeg4fa.container.talk import FapTrack, FapUnit, Talk
+from mpeg4fa.container.talk import FapTrack, Talk
 from mpeg4fa.container.vrt.packets import FAP_FLAG_NO_START_CODE, FBA_PLANE_START_CODE
 from mpeg4fa.container.vrt.reader import parse_header_packets
+from mpeg4fa.packet import Packet
 from mpeg4fa.speech.track import (
     G723_FRAME,
     G723_UNTRANSMITTED,
     SpeechCodecError,
-    SpeechFrame,
     SpeechTrack,
     split_g723,
 )
@@ -275,13 +275,13 @@ def _talk(asf: AsfFile, path: str) -> Talk:
             # Stream info FAP flags bit 0: the objects leave out the FBA plane start code.
             start = FBA_PLANE_START_CODE if info and info.fap_flags & FAP_FLAG_NO_START_CODE \
                 else b""
-            units = [FapUnit(round(o.pts_ms * rate / 1000), start + o.data) for o in objects]
+            units = [Packet(round(o.pts_ms * rate / 1000), start + o.data) for o in objects]
             talk.faps = FapTrack(codec, rate, units, info.fap_config if info else b"")
     return talk
 
 
 def _speech(objects: list[MediaObject], info, fmt: WaveFormat, path: str) -> SpeechTrack:
-    frames: list[SpeechFrame] = []
+    frames: list[Packet] = []
     slots = 0
     for obj in objects:
         try:
@@ -291,7 +291,7 @@ def _speech(objects: list[MediaObject], info, fmt: WaveFormat, path: str) -> Spe
                            offset=obj.offset) from None
         # An object may hold several frames on consecutive slots (ours hold 8).
         first = round(obj.pts_ms / 30)
-        frames += [SpeechFrame(first + k, f) for k, f in enumerate(parts)
+        frames += [Packet(first + k, f) for k, f in enumerate(parts)
                    if f != G723_UNTRANSMITTED]
         slots = max(slots, first + len(parts))
     if info is not None and info.speech_codec == "g723_1":

@@ -18,10 +18,10 @@ import zlib
 from dataclasses import dataclass, field
 from typing import ClassVar
 
-from mpeg4fa.container.talk import FapUnit
 from mpeg4fa.errors import FileFormatError
 from mpeg4fa.fap.codecs import fap_codec, fap_codec_by_id
-from mpeg4fa.speech.track import SpeechFrame, g723_frame_size
+from mpeg4fa.packet import Packet
+from mpeg4fa.speech.track import g723_frame_size
 
 MAGIC = b"VRTS"
 VERSION = 2
@@ -371,8 +371,8 @@ class MediaPacket(VrtPacket):
     TYPE: ClassVar[int] = 0x10
     HEADER: ClassVar[bool] = False
     pts_ms: int = 0
-    speech: list[SpeechFrame] = field(default_factory=list)
-    faps: list[FapUnit] = field(default_factory=list)
+    speech: list[Packet] = field(default_factory=list)
+    faps: list[Packet] = field(default_factory=list)
     speech_codec: str = "g723_1"
     fap_flags: int = 0
 
@@ -417,9 +417,9 @@ class MediaPacket(VrtPacket):
                 size = g723_frame_size(cursor.peek_byte()) if sizes is None else sizes[k]
                 data = cursor.take(size)
                 if stream == RUN_SPEECH:
-                    packet.speech.append(SpeechFrame(first + k, data))
+                    packet.speech.append(Packet(first + k, data))
                 else:
-                    packet.faps.append(FapUnit(first + k, prefix + data))
+                    packet.faps.append(Packet(first + k, prefix + data))
         return packet
 
 
