@@ -4,7 +4,8 @@
 
 Inputs: the conformance suite's ``crystal_emotion.fba`` (a third-party sequence coded by us)
 and the third-party ``crystal/basic_emotion.fap``. Reported: the median of ``--repeat`` runs,
-and the same for a bare ``python -c pass`` (the interpreter's own floor on this machine).
+wall and CPU (user + system) time, and the same for a bare ``python -c pass`` (the
+interpreter's own floor on this machine at the time).
 
 Run: ``.venv/bin/python benchmarks/startup.py [--repeat N] [--json]``.
 """
@@ -12,6 +13,7 @@ Run: ``.venv/bin/python benchmarks/startup.py [--repeat N] [--json]``.
 from __future__ import annotations
 
 import argparse
+import resource
 import shutil
 import statistics
 import subprocess
@@ -31,10 +33,15 @@ FAP = ROOT / "tests" / "data" / "third_party" / "fap" / "crystal" / "basic_emoti
 TARGET_S = 0.3
 
 
-def _wall(cmd: list[str]) -> float:
+def _run(cmd: list[str]) -> tuple[float, float]:
+    """Wall and CPU (user + system) seconds of one run of ``cmd``; CPU time says what the
+    process itself costs when the machine is shared."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    return time.perf_counter() - start
+    wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
 def commands(out: Path) -> dict[str, list[str]]:
@@ -57,14 +64,17 @@ def main() -> int:
     rows, data = [], {}
     with tempfile.TemporaryDirectory() as tmp:
         for label, cmd in commands(Path(tmp)).items():
-            _wall(cmd)  # warm: numba's cache, the OS file cache
-            times = [_wall(cmd) for _ in range(args.repeat)]
-            median = statistics.median(times)
+            _run(cmd)  # warm: numba's cache, the OS file cache
+            runs = [_run(cmd) for _ in range(args.repeat)]
+            wall = statistics.median(w for w, _ in runs)
+            cpu = statistics.median(c for _, c in runs)
             floor = label.endswith("(floor)")
-            verdict = "" if floor else ("meets" if median <= TARGET_S else "misses")
-            rows.append([label, round(median, 3), round(min(times), 3), verdict])
-            data[label] = {"median_s": median, "min_s": min(times)}
-    columns = ["command", "median s", "min s", f"target ≤ {TARGET_S} s"]
+            verdict = "" if floor else ("meets" if wall <= TARGET_S else "misses")
+            rows.append([label, round(wall, 3), round(min(w for w, _ in runs), 3),
+                         round(cpu, 3), verdict])
+            data[label] = {"median_wall_s": wall, "median_cpu_s": cpu}
+    columns = ["command", "median wall s", "min wall s", "median CPU s",
+               f"wall target ≤ {TARGET_S} s"]
     if args.json:
         _report.emit_json(data)
     else:

@@ -1,7 +1,8 @@
 """Face animation parameters: tables, frames and sequences, ``.fap`` files and codecs.
 
-The codecs' entry points are re-exported here; those that need numba (the encoders) are
-imported on first use (PEP 562), so that ``import mpeg4fa.fap`` stays light.
+The files' and codecs' entry points are re-exported here and imported on first use
+(PEP 562), so that importing any ``mpeg4fa.fap`` module (and ``mpeg4fa`` itself) stays
+light: the encoders need numba.
 """
 
 from __future__ import annotations
@@ -9,18 +10,26 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING
 
-from mpeg4fa.fap.codecs import decode_any
-from mpeg4fa.fap.fapfile import read_fap, write_fap
-from mpeg4fa.fap.fba.decoder import decode_fba
-from mpeg4fa.fap.raw import decode_raw, encode_raw
 from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, FapSequence, VisemeParams
 from mpeg4fa.fap.tables import EXPRESSIONS, FAPS, QP, VISEMES, FapInfo, fap_info
 
 if TYPE_CHECKING:
+    from mpeg4fa.fap.codecs import decode_any
+    from mpeg4fa.fap.fapfile import read_fap, write_fap
+    from mpeg4fa.fap.fba.decoder import decode_fba
     from mpeg4fa.fap.fba.encoder import encode_fba
+    from mpeg4fa.fap.raw import decode_raw, encode_raw
 
-#: Re-exported names whose modules are imported on first use.
-_LAZY = {"encode_fba": "mpeg4fa.fap.fba.encoder"}
+#: Re-exported names and their modules, imported on first use.
+_LAZY = {
+    "decode_any": "mpeg4fa.fap.codecs",
+    "read_fap": "mpeg4fa.fap.fapfile",
+    "write_fap": "mpeg4fa.fap.fapfile",
+    "decode_fba": "mpeg4fa.fap.fba.decoder",
+    "encode_fba": "mpeg4fa.fap.fba.encoder",
+    "decode_raw": "mpeg4fa.fap.raw",
+    "encode_raw": "mpeg4fa.fap.raw",
+}
 
 __all__ = [
     "EXPRESSIONS",
