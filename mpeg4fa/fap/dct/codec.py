@@ -34,7 +34,6 @@ what surrounds it, can emulate a start code, and resync at plane start codes sta
 
 from __future__ import annotations
 
-import struct
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -48,7 +47,6 @@ from mpeg4fa.fap.bitio import (
     StuffingReader,
     StuffingWriter,
 )
-from mpeg4fa.fap.codecs import FapCodec
 from mpeg4fa.fap.dct.model import DctSegment, SegmentContext, ac_runs, from_runs, track_names
 from mpeg4fa.fap.dct.tables import (
     AC,
@@ -59,15 +57,12 @@ from mpeg4fa.fap.dct.tables import (
     INTRA_DC,
 )
 from mpeg4fa.fap.dct.transform import SEGMENT_LENGTH
+from mpeg4fa.fap.fba.decoder import fba_codec
 from mpeg4fa.fap.fba.syntax import (
     DCT_CODING,
-    FBA_OBJECT_END_CODE,
-    FBA_OBJECT_PLANE_START_CODE,
     FbaStreamError,
     FbaTruncatedError,
-    stream_coding_type,
 )
-from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fap.tables import NUM_EXPRESSIONS, NUM_VISEMES
 
 #: Bits of the categorical state fields: viseme select1, select2, viseme_def.
@@ -472,29 +467,6 @@ def read_segment(reader: BitReader, *, intra: bool, mask: np.ndarray, fap_quant:
 
 
 # -- the codec entry of the DCT mode --------------------------------------------------------
-def _is_dct(head: bytes) -> bool:
-    return stream_coding_type(head) == DCT_CODING
-
-
-def _decode(data: bytes, errors: str) -> FapSequence:
-    from mpeg4fa.fap.fba.decoder import decode_fba  # the FBA stream decoder, both modes
-
-    return decode_fba(data, errors).sequence
-
-
-def _encode(seq: FapSequence) -> bytes:
-    from mpeg4fa.fap.dct.coder import encode_dct_fba  # numba: only when encoding
-
-    return encode_dct_fba(seq)
-
-
-def _encode_packets(seq: FapSequence, drop_other: bool = False) -> tuple[bytes, list[bytes]]:
-    from mpeg4fa.fap.dct.coder import encode_dct_fba_packets
-
-    return encode_dct_fba_packets(seq)
-
-
 #: FBA stream, ``coding_type`` 1; container codec id 3.
-CODEC = FapCodec("dct", 3, ".fba", _is_dct, _decode, _encode, _encode_packets,
-                 struct.pack(">I", FBA_OBJECT_END_CODE),
-                 struct.pack(">I", FBA_OBJECT_PLANE_START_CODE))
+CODEC = fba_codec("dct", 3, DCT_CODING, "mpeg4fa.fap.dct.coder", "encode_dct_fba",
+                  "encode_dct_fba_packets")

@@ -10,7 +10,9 @@ Facts: ``mpeg4-fba-facts.md`` §1.2 (layout, optional plane start codes, end det
 
 from __future__ import annotations
 
+import importlib
 import struct
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -44,7 +46,7 @@ from mpeg4fa.fap.tables import NUM_FAPS
 from mpeg4fa.probe import Prober
 
 __all__ = ["CODEC", "ERROR_MODES", "PROBER", "FbaDecodeResult", "FbaFrameInfo",
-           "FbaStreamDecoder", "LostRegion", "decode_fba", "describe_fba"]
+           "FbaStreamDecoder", "LostRegion", "decode_fba", "describe_fba", "fba_codec"]
 
 ERROR_MODES = ("strict", "resync")
 
@@ -497,28 +499,30 @@ def _probe(path: str, show_frames: bool) -> dict:
 PROBER = Prober("fba", _detect, _probe, lambda path: decode_fba(Path(path).read_bytes()).sequence)
 
 
-# -- the codec entry of the predictive (arithmetic) mode ----------------------------------
-def _is_predictive(head: bytes) -> bool:
-    return stream_coding_type(head) == PREDICTIVE_CODING
+# -- the codec entries of the FBA stream's modes ----------------------------------------
+def fba_codec(name: str, codec_id: int, coding_type: int, encoder_module: str,
+              encode: str, encode_packets: str) -> FapCodec:
+    """The codec entry of the FBA stream in one ``coding_type``: detected by the first
+    intra frame's coding type, decoded by :func:`decode_fba` (both modes), encoded by
+    ``encoder_module``'s ``encode(seq)`` and ``encode_packets(seq)``, imported when first
+    called (the encoders need numba). The FBA modes carry every FAP (``drop_other`` is
+    moot)."""
+    def detect(head: bytes) -> bool:
+        return stream_coding_type(head) == coding_type
+
+    def decode(data: bytes, errors: str) -> FapSequence:
+        return decode_fba(data, errors).sequence
+
+    def encoder(function: str) -> Callable:
+        return getattr(importlib.import_module(encoder_module), function)
+
+    return FapCodec(name, codec_id, ".fba", detect, decode,
+                    lambda seq: encoder(encode)(seq),
+                    lambda seq, drop_other=False: encoder(encode_packets)(seq),
+                    struct.pack(">I", FBA_OBJECT_END_CODE),
+                    struct.pack(">I", FBA_OBJECT_PLANE_START_CODE))
 
 
-def _decode(data: bytes, errors: str) -> FapSequence:
-    return decode_fba(data, errors).sequence
-
-
-def _encode(seq: FapSequence) -> bytes:
-    from mpeg4fa.fap.fba.encoder import encode_fba  # numba: only when encoding
-
-    return encode_fba(seq)
-
-
-def _encode_packets(seq: FapSequence, drop_other: bool = False) -> tuple[bytes, list[bytes]]:
-    from mpeg4fa.fap.fba.encoder import encode_fba_packets
-
-    return encode_fba_packets(seq)
-
-
-#: FBA stream, ``coding_type`` 0; container codec id 2.
-CODEC = FapCodec("arith", 2, ".fba", _is_predictive, _decode, _encode, _encode_packets,
-                 struct.pack(">I", FBA_OBJECT_END_CODE),
-                 struct.pack(">I", FBA_OBJECT_PLANE_START_CODE))
+#: FBA stream, ``coding_type`` 0 (predictive, arithmetic coded); container codec id 2.
+CODEC = fba_codec("arith", 2, PREDICTIVE_CODING, "mpeg4fa.fap.fba.encoder", "encode_fba",
+                  "encode_fba_packets")
