@@ -41,8 +41,8 @@ import pytest
 
 from mpeg4fa.cli import main
 from mpeg4fa.fap.fapfile import loads_fap, read_fap
-from mpeg4fa.fap.fba.decoder import decode_fba
-from mpeg4fa.fap.fba.encoder import FbaEncoder, FbaEncoderOptions
+from mpeg4fa.fap.fba.decoder import FbaStreamDecoder, decode_fba
+from mpeg4fa.fap.fba.encoder import FbaEncoder, FbaEncoderOptions, encode_fba_packets
 
 # -- a reference arithmetic encoder, from the facts alone ------------------------------------
 
@@ -161,6 +161,7 @@ class HandBuilt:
     @property
     def data(self) -> bytes:
         bits = self.bits
+        assert len(bits) % 8 == 0, f"{self.name}: {len(bits)} bits"
         return bytes(int(bits[i:i + 8], 2) for i in range(0, len(bits), 8))
 
 
@@ -355,8 +356,9 @@ MASK_TYPES = HandBuilt(
 # Expression I ranges: selects 0..6 (7 symbols), intensities 0..63 (64); P: −6..6 (13),
 # −63..63 (127); symbol = value (I) or difference − minimum (P).
 #   frame 0: joy 50, surprise 13 (symbols 1, 50, 6, 13), init_face 1, expression_def 0.
-#   frame 1: intensity1 51 (d +1 → 64), others d 0 (6, 63... see list), flags 1 0.
-#   frame 2: select1 3 (d +2 → 8), intensity2 20 (d +7 → 70), flags 0 1.
+#   frame 1: intensity1 51 (d +1 → symbol 1 + 63 = 64), the other three unchanged
+#   (symbols 0 + 6 = 6, 0 + 6 = 6, 0 + 63 = 63), flags 1 0.
+#   frame 2: select1 3 (d +2 → symbol 8), intensity2 20 (d +7 → symbol 70), flags 0 1.
 # Low-level: 14: 7, 8, 5 (I 0..60 from code 1/0: symbol 7; P diffs +1, −3 → codes 1/1,
 #   −60..60: symbols 61, 57); 23: −1000, −1003, −1003 (I code 0/⌈1000/60⌉ = 17 →
 #   −1020..0, symbol −1000 + 1020 = 20; P diffs −3, 0 → codes 0/1, −60..0: symbols 57, 60).
@@ -631,19 +633,22 @@ SHORT_P_FRAME = HandBuilt(
     ["--quant", "1", "--intra", "2"],
 )
 
+# An intra frame's fields up to coding_type: open_jaw alone at fap_quant 1, 25 fps.
+OPEN_JAW_INTRA = [
+    INTRA, RATE_25, NO_TIME_CODE, NO_SKIP,
+    ("fap_quant = 1", "00001"),
+    ("group 1: marker_bit 1, fap_mask_type 00", "100"),
+    ("group 2: marker_bit 1, fap_mask_type 01, mask bits FAP 3-18: 3", "1 01 1000000000000000"),
+    ("groups 3-10: marker_bit 1, fap_mask_type 00", "100 100 100 100 100 100 100 100"),
+    PREDICTIVE]
+
 # The facts' own worked example (§4.11: open_jaw only, fap_quant 1, default ranges I ±1080,
 # P ±360): 100 → (100 + 2) // 4 = 25, symbol 25 + 1080 = 1105 of 2161; 108: d = 8 → 2,
 # symbol 362 of 721. It checks the reference coder, and our encoder against the facts.
 FACTS_EXAMPLE = HandBuilt(
     "facts_example",
     [OBJECT_START,
-     INTRA, RATE_25, NO_TIME_CODE, NO_SKIP,
-     ("fap_quant = 1", "00001"),
-     ("group 1: marker_bit 1, fap_mask_type 00", "100"),
-     ("group 2: marker_bit 1, fap_mask_type 01, mask bits FAP 3-18: 3",
-      "1 01 1000000000000000"),
-     ("groups 3-10: marker_bit 1, fap_mask_type 00", "100 100 100 100 100 100 100 100"),
-     PREDICTIVE, ("no new min/max", "0 0 0 0"),
+     *OPEN_JAW_INTRA, ("no new min/max", "0 0 0 0"),
      ("segment C: FAP 3 symbol 1105 of 2161", "011111010000", [("I", 3, 1105, 2161)]),
      P_FRAME, NO_SKIP,
      ("segment C: FAP 3 symbol 362 of 721", "01111111001", [("P", 3, 362, 721)]),
@@ -656,8 +661,38 @@ FACTS_EXAMPLE = HandBuilt(
     minmax_sent=[(False,) * 4],
 )
 
-CASES = [TIME_CODES, SKIP_FRAMES, MASK_TYPES, FAP_QUANT_0, DEFAULT_MINMAX, MASK_CHANGE,
-         P_START_CODES, SHORT_P_FRAME, FACTS_EXAMPLE]
+# Some tables sent, the others from the defaults: the four flags are independent (§3.2 step
+# 5); §4.7: defaults first, then the sent tables overwrite. Our encoder's minmax="needed"
+# sends a table only where the decoder's current range does not hold the data.
+# open_jaw (QP 4) at fap_quant 1, defaults I ±1080, P ±360 (FACTS_EXAMPLE):
+# Frame 0: 4400 → (4400 + 2) // 4 = 1100 → 4400: beyond I max 1080, so I max is sent with
+#   code ⌈1100/60⌉ = 19 → 1140; I min keeps −1080: model −1080..1140 (2221 symbols),
+#   symbol 1100 + 1080 = 2180.
+# Frame 1: 2800: d = −1600 → −((1600 + 2) // 4) = −400 → 2800: beyond P min −360, so P min
+#   is sent with code ⌈400/60⌉ = 7 → −420; P max keeps 360: model −420..360 (781),
+#   symbol −400 + 420 = 20.
+PARTIAL_TABLES = HandBuilt(
+    "partial_tables",
+    [OBJECT_START,
+     *OPEN_JAW_INTRA,
+     ("is_i_new_max = 1, is_i_new_min = 0, is_p_new_max = 0, is_p_new_min = 1", "1 0 0 1"),
+     ("I max: marker, FAP 3 code 19, 17 markers", "1 10011 11111111111111111"),
+     ("P min: marker, FAP 3 code 7, 17 markers", "1 00111 11111111111111111"),
+     ("segment C: FAP 3 symbol 2180 of 2221", "000001001010", [("I", 3, 2180, 2221)]),
+     P_FRAME, NO_SKIP,
+     ("segment C: FAP 3 symbol 20 of 781", "11111001001", [("P", 3, 20, 781)]),
+     ("next_start_code stuffing: 3 bits left", "011"), END],
+    [Frame(0, {3: 4400}, intra=True), Frame(1, {3: 2800})],
+    [(0, 1, 0, 0, 0, 0, 0, 0, 0, 0)],
+    "2.1 partial_tables 25 2\n" + "".join(f"{_mask(3)}\n{i} {v}\n"
+                                          for i, v in enumerate((4400, 2800))),
+    {"quant": 1, "minmax": "needed", "start_codes": False},
+    ["--quant", "1", "--minmax", "needed", "--no-start-codes"],
+    minmax_sent=[(True, False, False, True)],
+)
+
+CASES = [TIME_CODES, SKIP_FRAMES, MASK_TYPES, FAP_QUANT_0, DEFAULT_MINMAX, PARTIAL_TABLES,
+         MASK_CHANGE, P_START_CODES, SHORT_P_FRAME, FACTS_EXAMPLE]
 IDS = [c.name for c in CASES]
 
 
@@ -748,6 +783,22 @@ def test_decoder_gives_the_hand_worked_values(case):
 
 
 @pytest.mark.parametrize("case", CASES, ids=IDS)
+def test_frame_at_a_time_decoder_byte_by_byte(case):
+    """The player's decoder (Python path, one byte at a time) gives the same frames."""
+    decoder = FbaStreamDecoder()
+    frames = []
+    for k in range(len(case.data)):
+        frames += decoder.feed(case.data[k:k + 1], final=k + 1 == len(case.data))
+    assert decoder.finished
+    assert [f.frame_number for f in frames] == [f.number for f in case.frames]
+    for got, want in zip(frames, case.frames, strict=True):
+        assert {int(k) + 1: int(got.values[k]) for k in np.flatnonzero(got.mask[2:]) + 2} \
+            == want.faps
+        assert (got.viseme and got.viseme.as_tuple()) == want.viseme
+        assert (got.expression and got.expression.as_tuple()) == want.expression
+
+
+@pytest.mark.parametrize("case", CASES, ids=IDS)
 def test_decode_and_inspect_commands(case, tmp_path, capsys):
     stream = tmp_path / f"{case.name}.fba"
     stream.write_bytes(case.data)
@@ -782,6 +833,45 @@ def test_start_code_after_a_short_frame_hides_it():
     assert list(result.start_code) == [True, True, False]
 
 
+def _replace(case: HandBuilt, old: tuple, new: tuple) -> HandBuilt:
+    """``case`` with every ``old`` field replaced by ``new`` (same length)."""
+    assert len(old[1].replace(" ", "")) == len(new[1].replace(" ", ""))
+    fields = [new if f == old else f for f in case.fields]
+    assert fields != case.fields
+    return HandBuilt(case.name, fields, case.frames, case.mask_types, case.source,
+                     case.options, case.cli, case.minmax_sent)
+
+
+def test_old_start_codes_decode_alike():
+    """Decoder only: the old object and plane start codes 0x00000101 / 0x00000103 (§1.1,
+    accepted by V-DEC; our encoder writes the current ones)."""
+    old = _replace(_replace(MASK_CHANGE, OBJECT_START, (
+        "old fba_object_start_code 0x00000101", "00000000 00000000 00000001 00000001")),
+        PLANE_START, ("old fba_object_plane_start_code 0x00000103",
+                      "00000000 00000000 00000001 00000011"))
+    assert old.data != MASK_CHANGE.data
+    result = decode_fba(old.data)
+    _check_sequence(result.sequence, MASK_CHANGE)
+    assert list(result.start_code) == [f.start_code for f in MASK_CHANGE.frames]
+
+
+@pytest.mark.parametrize("bits, fps", [
+    ("1 00011110 0000 1", 30000 / 1001),  # frame_rate 30, frequency_offset 1: ·1000/1001
+    ("1 00001100 1000 0", 12.5),  # frame_rate 12, seconds 8/16
+])
+def test_frame_rate_fields(bits, fps):
+    """The frame-rate fields the reference streams never use (they are at 25, 10 and 2 fps):
+    1/16 fps and frequency_offset (§2; 1000/1001 in floating point is our choice, V-DEC
+    computes 0). FACTS_EXAMPLE with its rate field replaced."""
+    case = _replace(FACTS_EXAMPLE, RATE_25, (f"is_frame_rate = 1, rate fields for {fps}", bits))
+    result = decode_fba(case.data)
+    assert result.frame_rate == pytest.approx(fps, abs=1e-9)
+    assert list(result.pts) == pytest.approx([0.0, 1 / fps])
+    options = {**FACTS_EXAMPLE.options, "frame_rate": fps}
+    assert FbaEncoder(FbaEncoderOptions(**options)).encode(loads_fap(FACTS_EXAMPLE.source)
+                                                           ).data == case.data
+
+
 # -- (b) our encoder writes the same bits ---------------------------------------------------
 
 @pytest.mark.parametrize("case", CASES, ids=IDS)
@@ -800,6 +890,20 @@ def test_encode_command_writes_the_hand_built_bits(case, tmp_path):
     out = tmp_path / "out.fba"
     assert main(["encode", str(source), "-o", str(out), *case.cli]) == 0
     assert out.read_bytes() == case.data
+
+
+def test_p_start_code_stream_is_the_packetised_layout():
+    """A start code before every plane is what a container's access units give back when
+    joined (docs/formats/fba.md, Packetisation): the packets our encoder makes for
+    P_START_CODES's source are slices of the hand-built stream, and decode one by one."""
+    config, packets = encode_fba_packets(loads_fap(P_START_CODES.source),
+                                         FbaEncoderOptions(quant=1))
+    end = bytes.fromhex("000001B1")
+    assert config + b"".join(packets) + end == P_START_CODES.data
+    decoder = FbaStreamDecoder()
+    assert decoder.decode_packet(config) is None
+    values = [decoder.decode_packet(p).values[5:7].tolist() for p in packets]
+    assert values == [[f.faps[6], f.faps[7]] for f in P_START_CODES.frames]
 
 
 @pytest.mark.parametrize("args, message", [
@@ -835,3 +939,22 @@ def test_dct_mode_takes_the_same_feature_options(tmp_path):
     assert result.start_code.all()
     assert result.time_codes[0] == (1, 0, 1, 0)
     assert [h.mask_types for h in result.intra_headers] == [(0, 2, 0, 0, 0, 0, 2, 0, 0, 0)] * 2
+
+
+def test_minmax_needed_round_trips_a_longer_sequence():
+    """``minmax="needed"`` over several intra periods: what it sends table by table is what
+    the decoder uses (the decode equals the encoder's reconstruction)."""
+    from mpeg4fa.fap.sequence import FapSequence
+
+    seq = FapSequence.empty(150)
+    seq.mask[:, [2, 47]] = True  # open_jaw, head_pitch
+    t = np.arange(150) / 25
+    seq.values[:, 2] = np.rint(4400 + 300 * np.sin(2 * np.pi * t))  # beyond the I max only
+    seq.values[:, 47] = np.rint(30000 * np.sin(3 * t))  # within every default range
+    result = FbaEncoder(FbaEncoderOptions(quant=1, minmax="needed", intra_period=30)).encode(seq)
+    decoded = decode_fba(result.data)
+    assert decoded.sequence.equals(result.reconstruction)
+    sent = decoded.minmax_sent
+    assert len(sent) == 5 and sent[0] == (True, False, False, False)
+    # later periods send the I max table again only where the last one no longer holds
+    assert {s[1:] for s in sent} == {(False, False, False)}

@@ -10,15 +10,14 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from mpeg4fa.cli._common import progress_steps, writable
+
 if TYPE_CHECKING:
     import numpy as np
 
     from mpeg4fa.capture.c3d_io import C3DData
     from mpeg4fa.capture.compensate import CompensationOptions, HeadMotion
     from mpeg4fa.capture.markerset import MarkerSet
-
-
-from mpeg4fa.cli._common import progress_steps, writable
 
 
 def _markers(spec: str | None, data: C3DData, path: str) -> MarkerSet | None:

@@ -1,4 +1,5 @@
-"""``mpeg4fa encode IN -o OUT [--mode arith|raw|dct] [--quant Q] [--intra N] [--epf PARAMS.epf]``.
+"""``mpeg4fa encode IN -o OUT [--mode arith|raw|dct] [--quant Q] [--intra N] [--epf PARAMS.epf]
+[--clamp]``.
 
 The input may be any FAP stream (format detected from its bytes, usually an ASCII .fap);
 the output is an FBA face bitstream (``arith``, predictive arithmetic coding) or the raw
@@ -11,18 +12,21 @@ the EPF refers to).
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
-from mpeg4fa.cli._common import drop_other_remedy
-from mpeg4fa.errors import Mpeg4faError
-from mpeg4fa.fap.codecs import DEFAULT_CODEC, decode_any, fap_codecs
+from mpeg4fa.cli._common import UsageError, drop_other_remedy
+from mpeg4fa.errors import naming_file
+from mpeg4fa.fap.codecs import decode_any
+from mpeg4fa.fap.sequence import VE_CODABLE_MAX, ClampReport, FapSequence
+from mpeg4fa.fap.tables import MAX_BLEND
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("encode", help="encode FAPs as an FBA bitstream or a raw FAP stream")
     p.add_argument("input", help="input FAP data (.fap, .fba, raw stream)")
     p.add_argument("-o", "--output", required=True, help="output file")
-    p.add_argument("--mode", choices=list(fap_codecs()), default=DEFAULT_CODEC,
+    p.add_argument("--mode", choices=["arith", "raw", "dct"], default="arith",
                    help="arith: FBA predictive arithmetic coding (default); raw: raw FAP stream;"
                         " dct: FBA DCT mode (mpeg4fa DCT profile)")
     p.add_argument("--quant", type=int, default=None,
@@ -30,8 +34,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--intra", type=int, default=None,
                    help="intra frame every N frames (0: first only; default 25; dct: 128, "
                         "rounded up to a segment boundary)")
-    p.add_argument("--minmax", choices=["always", "auto"], default="always",
-                   help="send min/max tables in every intra frame (default) or when needed")
+    p.add_argument("--minmax", choices=["always", "auto", "needed"], default="always",
+                   help="send the min/max tables in every intra frame (default), only when "
+                        "the decoder's ranges do not hold the data (auto), or table by table "
+                        "(needed)")
     p.add_argument("--frame-rate", type=float, default=None, help="fps written in the stream")
     p.add_argument("--time-codes", action="store_true", help="time codes in intra frames")
     p.add_argument("--time-code-start", type=_clock, default=None, metavar="[H:]M:S",
@@ -46,6 +52,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--epf", help="encoder parameter file (reference-encoder behaviour)")
     p.add_argument("--drop-other", action="store_true",
                    help="raw mode: drop FAPs the raw stream cannot carry instead of failing")
+    p.add_argument("--clamp", action="store_true",
+                   help="clamp values beyond what the stream can carry (low-level FAPs to "
+                        "±1860·QP, blend/intensities to 0..75, raw: 0..63) and report them, "
+                        "instead of failing")
     p.set_defaults(func=run)
 
 
@@ -81,35 +91,68 @@ def _options(kind: type, args: argparse.Namespace, **extra):
                     start_codes=not args.no_start_codes, p_start_codes=args.p_start_codes,
                     **extra, **{k: v for k, v in chosen.items() if v is not None})
     except ValueError as exc:
-        raise Mpeg4faError(str(exc)) from None
+        raise UsageError(str(exc)) from None
 
 
 def run(args: argparse.Namespace) -> int:
-    from mpeg4fa.fap.fba.encoder import FbaEncoderOptions, encode_fba
-    from mpeg4fa.fap.fba.epf import encode_with_epf, read_epf
-    from mpeg4fa.fap.raw import encode_raw
-
-    seq = decode_any(Path(args.input).read_bytes())
-    fba_only = {"--time-code-start": args.time_code_start is not None,
-                "--p-start-codes": args.p_start_codes, "--mask-type": args.mask_type is not None}
-    used = [name for name, given in fba_only.items() if given]
-    if used and (args.epf or args.mode == "raw"):
-        raise Mpeg4faError(f"{', '.join(used)} needs --mode arith or dct, without --epf")
-    if args.epf:
-        if args.mode != "arith":
-            raise Mpeg4faError("--epf needs --mode arith")
-        data = encode_with_epf(read_epf(args.epf), seq)
-    elif args.mode == "raw":
-        with drop_other_remedy():
-            data = encode_raw(seq, drop_other=args.drop_other)
-    elif args.mode == "dct":
-        from mpeg4fa.fap.dct.coder import DctEncoderOptions, encode_dct_fba
-
-        data = encode_dct_fba(seq, _options(DctEncoderOptions, args))
-    else:
-        data = encode_fba(seq, _options(FbaEncoderOptions, args, minmax=args.minmax))
+    with naming_file(args.input):
+        data, seq = _encode(args, decode_any(Path(args.input).read_bytes(), name=args.input))
     Path(args.output).write_bytes(data)
     duration = seq.duration
     rate = 8 * len(data) / duration / 1000 if duration else 0.0
     print(f"{args.output}: {len(seq)} frames, {len(data)} bytes, {rate:.3f} kbit/s")
     return 0
+
+
+def _clamp(args: argparse.Namespace, seq: FapSequence, scaled_max: int) -> FapSequence:
+    """``seq`` clamped (``--clamp``), the report on stderr."""
+    if not args.clamp:
+        return seq
+    seq, report = seq.clamped(scaled_max=scaled_max)
+    _report(args, report)
+    return seq
+
+
+def _report(args: argparse.Namespace, report: ClampReport) -> None:
+    if args.clamp:
+        print(f"mpeg4fa encode: {args.input}: {report.summary()}", file=sys.stderr)
+
+
+def _encode(args: argparse.Namespace, seq: FapSequence) -> tuple[bytes, FapSequence]:
+    from mpeg4fa.fap.fba.encoder import FbaEncoder, FbaEncoderOptions
+    from mpeg4fa.fap.fba.epf import encode_with_epf, read_epf
+    from mpeg4fa.fap.raw import encode_raw
+
+    if args.frame_rate is not None and not args.frame_rate > 0:
+        raise UsageError(f"--frame-rate {args.frame_rate:g}: must be positive")
+    fba_only = {"--time-code-start": args.time_code_start is not None,
+                "--p-start-codes": args.p_start_codes, "--mask-type": args.mask_type is not None}
+    used = [name for name, given in fba_only.items() if given]
+    if used and (args.epf or args.mode == "raw"):
+        raise UsageError(f"{', '.join(used)} needs --mode arith or dct, without --epf")
+    if args.epf:
+        if args.mode != "arith":
+            raise UsageError("--epf needs --mode arith")
+        data = encode_with_epf(read_epf(args.epf), _clamp(args, seq, VE_CODABLE_MAX))
+    elif args.mode == "raw":
+        with drop_other_remedy():
+            data = encode_raw(_clamp(args, seq, MAX_BLEND), drop_other=args.drop_other)
+    elif args.mode == "dct":
+        from mpeg4fa.fap.dct.coder import DctEncoderOptions, encode_dct_fba
+
+        data = encode_dct_fba(_clamp(args, seq, VE_CODABLE_MAX),
+                              _options(DctEncoderOptions, args))
+    else:
+        options = _options(FbaEncoderOptions, args, minmax=args.minmax, clamp=args.clamp)
+        result = FbaEncoder(options).encode(seq)
+        _report(args, result.clamped)
+        raised = [(f, q) for f, q in zip(result.intra_frames, result.quants, strict=True)
+                  if q != options.quant]
+        if raised:
+            where = ", ".join(f"frame {f}: {q}" for f, q in raised[:5])
+            more = f", ... ({len(raised) - 5} more)" if len(raised) > 5 else ""
+            print(f"mpeg4fa encode: {args.input}: fap_quant raised from {options.quant} in "
+                  f"{len(raised)} intra period(s) whose values it cannot code ({where}{more})",
+                  file=sys.stderr)
+        data = result.data
+    return data, seq

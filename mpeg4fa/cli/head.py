@@ -20,7 +20,6 @@ if TYPE_CHECKING:
     from mpeg4fa.fdp.head_model import HeadModel
 
 
-
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("head", help="build, export and describe head models",
                               description=__doc__,

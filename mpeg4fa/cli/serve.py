@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import asyncio
 import ipaddress
 import logging
 import sys
@@ -27,6 +26,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 async def _serve(args: argparse.Namespace) -> None:
+    import asyncio
+
     from mpeg4fa.web.server import Limits, bound_port, start
 
     limits = Limits(max_requests=args.max_requests, idle_timeout=args.idle_timeout)
@@ -42,6 +43,8 @@ async def _serve(args: argparse.Namespace) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import asyncio
+
     from mpeg4fa.web.server import ServeError
 
     if args.max_requests < 1:

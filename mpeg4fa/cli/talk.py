@@ -7,10 +7,6 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:
-    from mpeg4fa.pipeline import TalkResult
-
-
 from mpeg4fa.cli._common import (
     UsageError,
     add_emotion_option,
@@ -21,6 +17,9 @@ from mpeg4fa.cli._common import (
 )
 from mpeg4fa.fap.codecs import DEFAULT_CODEC, fap_codecs
 from mpeg4fa.speech.track import SPEECH_CODECS
+
+if TYPE_CHECKING:
+    from mpeg4fa.pipeline import TalkResult
 
 
 def add_talk_options(p: argparse.ArgumentParser) -> None:

@@ -13,7 +13,10 @@ from fractions import Fraction
 from mpeg4fa.packet import Packet
 from mpeg4fa.speech.track import SpeechTrack
 
-__all__ = ["FapTrack", "HeadAssets", "Talk"]
+__all__ = ["FAP_FRAMINGS", "FapTrack", "HeadAssets", "Talk"]
+
+#: What a FAP unit holds (FapTrack.framing).
+FAP_FRAMINGS: tuple[str, ...] = ("plane", "stream")
 
 
 @dataclass
@@ -21,13 +24,19 @@ class FapTrack:
     """Time-stamped FAP access units of one codec at ``frame_rate`` frames per second.
 
     ``config`` is what the FAP decoder needs before the first unit (the codec's stream
-    header); ``units`` are in increasing frame order.
+    header); ``units`` are in increasing frame order. ``framing`` says what a unit is:
+    ``"plane"`` — one coded frame a decoder can take on its own (one FBA plane with its
+    start code, or one raw frame); ``"stream"`` — consecutive byte ranges of one FBA
+    stream carried as it was given, cut after the byte where frame ``index`` ends (its
+    frames are not byte aligned, docs/formats/vrt.md): feed them to a stream decoder.
+    Either way ``config`` + the units (+ the end code if they lack it) is the stream.
     """
 
     codec: str
     frame_rate: float
     units: list[Packet] = field(default_factory=list)
     config: bytes = b""
+    framing: str = "plane"
 
     def pts_ms(self, unit: Packet) -> int:
         """Presentation time of ``unit`` in whole milliseconds."""

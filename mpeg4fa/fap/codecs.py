@@ -20,11 +20,12 @@ import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from mpeg4fa.errors import FileFormatError, Mpeg4faError
+from mpeg4fa.errors import FileFormatError, Mpeg4faError, naming_file
 from mpeg4fa.fap.sequence import FapSequence
 
-__all__ = ["CODEC_MODULES", "DEFAULT_CODEC", "FAP_TEXT", "FapCodec", "FapCodecError",
-           "decode_any", "detect_fap_stream", "fap_codec", "fap_codec_by_id", "fap_codecs"]
+__all__ = ["CODEC_MODULES", "DEFAULT_CODEC", "FAP_TEXT", "STREAM_DESCRIPTIONS", "FapCodec",
+           "FapCodecError", "decode_any", "detect_fap_stream", "fap_codec", "fap_codec_by_id",
+           "fap_codecs"]
 
 #: Modules that declare a ``CODEC``, in detection order.
 CODEC_MODULES: tuple[str, ...] = ("mpeg4fa.fap.fba.decoder", "mpeg4fa.fap.dct.codec",
@@ -33,6 +34,10 @@ CODEC_MODULES: tuple[str, ...] = ("mpeg4fa.fap.fba.decoder", "mpeg4fa.fap.dct.co
 DEFAULT_CODEC = "arith"
 #: The ASCII ``.fap`` file, the one FAP format that is not a codec.
 FAP_TEXT = "fap"
+#: How messages name each kind :func:`detect_fap_stream` returns.
+STREAM_DESCRIPTIONS: dict[str, str] = {
+    "arith": "an FBA stream (arithmetic coding)", "dct": "an FBA stream (DCT)",
+    "raw": "a raw FAP stream", FAP_TEXT: "an ASCII .fap file"}
 
 
 class FapCodecError(Mpeg4faError, ValueError):
@@ -110,11 +115,14 @@ def detect_fap_stream(data: bytes) -> str:
     raise FileFormatError("not a FAP stream (FBA, raw FAP or ASCII FAP)", offset=0)
 
 
-def decode_any(data: bytes, errors: str = "strict") -> FapSequence:
-    """Decode ``data`` of any kind :func:`detect_fap_stream` knows."""
-    kind = detect_fap_stream(data)
-    if kind == FAP_TEXT:
+def decode_any(data: bytes, errors: str = "strict", *, name: str | None = None) -> FapSequence:
+    """Decode ``data`` of any kind :func:`detect_fap_stream` knows; ``name`` (the file the
+    bytes came from) labels errors."""
+    with naming_file(name):
+        kind = detect_fap_stream(data)
+        if kind != FAP_TEXT:
+            return fap_codec(kind).decode(data, errors)
         from mpeg4fa.fap.fapfile import loads_fap
 
-        return loads_fap(data.decode("ascii"))
-    return fap_codec(kind).decode(data, errors)
+        # latin-1 as read_fap: comments may hold any byte
+        return loads_fap(data.decode("latin-1"), name or "<input>")
