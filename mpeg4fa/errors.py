@@ -128,7 +128,7 @@ class FileFormatError(Mpeg4faError, ValueError):
     @property
     def names_a_file(self) -> bool:
         """False while the error only knows a placeholder (``<input>``, ``<fba stream>``)."""
-        return bool(self.path) and not self.path.startswith("<")
+        return bool(self.path and not self.path.startswith("<"))
 
     def name_file(self, path: str) -> None:
         """Label the error with the user's file ``path`` if it has only a placeholder."""

@@ -22,7 +22,6 @@ from mpeg4fa.animation.idle_motion import add_idle_motion
 from mpeg4fa.animation.individualise import default_head
 from mpeg4fa.container.asf.mux import mux_asf
 from mpeg4fa.container.payloads import (
-    PACKETISED_FAP_CODECS,
     fap_sequence,
     fap_stream_bytes,
     fap_track,
@@ -32,6 +31,7 @@ from mpeg4fa.container.talk import Talk
 from mpeg4fa.container.vrt.packets import FileHeader
 from mpeg4fa.container.vrt.writer import header_packets, mux_vrt
 from mpeg4fa.errors import TalkError
+from mpeg4fa.fap.codecs import DEFAULT_CODEC, fap_codecs
 from mpeg4fa.fap.fba.rate_control import hold_skipped, rate_options
 from mpeg4fa.fap.keyframe_file import KeyFrameFile, read_keyframes
 from mpeg4fa.fap.sequence import FapSequence
@@ -39,8 +39,9 @@ from mpeg4fa.fdp.head_model import HeadModel, load_head
 from mpeg4fa.probe import probe
 from mpeg4fa.speech.audio import load_audio
 from mpeg4fa.speech.coarticulation import EmotionSpan
-from mpeg4fa.speech.codecs import SPEECH_CODECS, encode_speech
+from mpeg4fa.speech.codecs import encode_speech
 from mpeg4fa.speech.lipsync import check_fps, lipsync
+from mpeg4fa.speech.track import SPEECH_CODECS
 
 #: Bit rate and header size of the paper's system (Section 5), for the report.
 PAPER_KBITS = 14.0
@@ -92,7 +93,7 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
          head: str | Path | HeadModel | None = None, portrait: str | Path | None = None,
          points: str | Path | None = None,
          emotion: str | EmotionSpan | Sequence[str | EmotionSpan] | None = None,
-         background: str | Path | None = None, mode: str = "arith",
+         background: str | Path | None = None, mode: str = DEFAULT_CODEC,
          speech_codec: str = "g723_1", fps: float = 30.0, size: int = 256,
          faps: str = "paper", max_error: float | None = 1.0, intra_seconds: float = 2.0,
          video: bool = True, mp4_speech: str = "opus", keyframes: str | Path | None = None,
@@ -120,8 +121,8 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
             raise TalkError(f"output {p.name!r} must end in .vrt, .asf or .mp4")
     if faps not in ("paper", "all"):
         raise TalkError(f"faps must be 'paper' or 'all', not {faps!r}")
-    if mode not in PACKETISED_FAP_CODECS:
-        raise TalkError(f"mode must be one of {', '.join(PACKETISED_FAP_CODECS)}, not {mode!r}")
+    if mode not in fap_codecs():
+        raise TalkError(f"mode must be one of {', '.join(fap_codecs())}, not {mode!r}")
     if mode == "raw" and faps == "all":
         raise TalkError("mode 'raw' carries only FAPs 1, 2, 19-22 and 48-50, not the lip FAPs "
                         "that faps 'all' adds: use faps 'paper', or mode 'arith' or 'dct'")

@@ -8,16 +8,8 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-from mpeg4fa.container.files import container_kind, read_talk
-from mpeg4fa.container.payloads import fap_stream_bytes, head_from_assets
 from mpeg4fa.errors import FileFormatError, Mp4Error
-from mpeg4fa.fap.codecs import STREAM_DESCRIPTIONS, detect_fap_stream
-from mpeg4fa.fdp.head_model import save_head
-from mpeg4fa.speech.audio import save_wav
-from mpeg4fa.speech.codecs import decode_speech
-from mpeg4fa.speech.track import g723_slot_stream
-
-FAP_SUFFIX = {"arith": ".fba", "dct": ".fba", "raw": ".rfap"}
+from mpeg4fa.fap.codecs import STREAM_DESCRIPTIONS, detect_fap_stream, fap_codec
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -32,6 +24,7 @@ def demux_mp4(path: str, out: Path) -> list[Path]:
     """The streams of the MP4 talk at ``path`` written into ``out``."""
     from mpeg4fa.container.mp4.file import write_mp4
     from mpeg4fa.container.mp4.talk import read_talk_mp4
+    from mpeg4fa.speech.audio import save_wav
 
     talk = read_talk_mp4(path)
     if talk.fba is None:
@@ -51,6 +44,13 @@ def demux_mp4(path: str, out: Path) -> list[Path]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from mpeg4fa.container.files import container_kind, read_talk
+    from mpeg4fa.container.payloads import fap_stream_bytes, head_from_assets
+    from mpeg4fa.fdp.head_model import save_head
+    from mpeg4fa.speech.audio import save_wav
+    from mpeg4fa.speech.codecs import decode_speech
+    from mpeg4fa.speech.track import g723_slot_stream
+
     with open(args.input, "rb") as fh:
         head = fh.read(4096)
     container = container_kind(head)
@@ -74,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     written = []
     if talk.faps is not None:
-        path = out / f"faps{FAP_SUFFIX.get(talk.faps.codec, '.bin')}"
+        path = out / f"faps{fap_codec(talk.faps.codec).suffix}"
         path.write_bytes(fap_stream_bytes(talk.faps))
         written.append(path)
     if talk.speech is not None:

@@ -12,30 +12,21 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from mpeg4fa.animation.individualise import default_head
+if TYPE_CHECKING:
+    from mpeg4fa.container.talk import FapTrack, Talk
+    from mpeg4fa.fap.sequence import FapSequence
+
 from mpeg4fa.cli._common import add_rate_control_options, drop_other_remedy
-from mpeg4fa.container.asf.mux import write_asf
 from mpeg4fa.container.mp4.talk import MP4_SPEECH_CODECS
-from mpeg4fa.container.payloads import (
-    PACKETISED_FAP_CODECS,
-    fap_stream_bytes,
-    fap_track,
-    head_assets,
-    stream_track,
-)
-from mpeg4fa.container.talk import FapTrack, Talk
-from mpeg4fa.container.vrt.writer import write_vrt
 from mpeg4fa.errors import MuxError, naming_file
-from mpeg4fa.fap.codecs import decode_any, detect_fap_stream
-from mpeg4fa.fap.fba.rate_control import rate_options
-from mpeg4fa.fap.sequence import FapSequence
-from mpeg4fa.fdp.head_model import load_head
-from mpeg4fa.speech.codecs import encode_speech_file
+from mpeg4fa.fap.codecs import decode_any, detect_fap_stream, fap_codecs
 from mpeg4fa.speech.track import SPEECH_CODECS
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+
     p = subparsers.add_parser("mux", help="mux FAPs, speech and a head into .vrt, .asf or .mp4",
                               description=__doc__)
     p.add_argument("--faps", required=True, help="FAP input: .fap text, .fba or raw FAP")
@@ -46,7 +37,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--speech-bitrate", type=int, help="bit/s (G.723.1: 6300 only)")
     p.add_argument("--no-silence", action="store_true",
                    help="send every speech frame (no SID/dropped frames in pauses)")
-    p.add_argument("--fap-codec", choices=PACKETISED_FAP_CODECS, default=None,
+    p.add_argument("--fap-codec", choices=list(fap_codecs()), default=None,
                    help="code the FAPs with this codec; default: a .fba or raw FAP stream "
                         "is carried as it is (demux gives its bytes back), a .fap file is "
                         "coded as arith")
@@ -76,6 +67,9 @@ def _speech_codec(args: argparse.Namespace, allowed: tuple[str, ...], where: str
 def fap_input_track(args: argparse.Namespace) -> FapTrack:
     """The FAP track of ``--faps``: a stream as it is, unless the input is a ``.fap`` file
     or ``--fap-codec``/``--quant`` ask for other coding (then said on stderr)."""
+    from mpeg4fa.container.payloads import fap_track, stream_track
+    from mpeg4fa.fap.fba.rate_control import rate_options
+
     data = Path(args.faps).read_bytes()
     with naming_file(args.faps):
         kind = detect_fap_stream(data)
@@ -100,6 +94,12 @@ def fap_input_track(args: argparse.Namespace) -> FapTrack:
 
 
 def build_talk(args: argparse.Namespace) -> Talk:
+    from mpeg4fa.animation.individualise import default_head
+    from mpeg4fa.container.payloads import head_assets
+    from mpeg4fa.container.talk import Talk
+    from mpeg4fa.fdp.head_model import load_head
+    from mpeg4fa.speech.codecs import encode_speech_file
+
     speech = None  # first: its option errors come before the FAP track's coding note
     if args.speech:
         codec = _speech_codec(args, SPEECH_CODECS, ".vrt/.asf")
@@ -113,6 +113,8 @@ def build_talk(args: argparse.Namespace) -> Talk:
 def fba_input(args: argparse.Namespace) -> bytes:
     """The FBA stream to carry in an MP4: ``--faps`` as :func:`fap_input_track` has it (a
     ``.fba`` byte for byte), as a stream."""
+    from mpeg4fa.container.payloads import fap_stream_bytes
+
     track = fap_input_track(args)
     if track.codec not in ("arith", "dct"):
         raise MuxError(f"an MP4 carries an FBA stream, not a {track.codec} FAP stream: "
@@ -122,8 +124,10 @@ def fba_input(args: argparse.Namespace) -> bytes:
 
 def build_mp4(args: argparse.Namespace) -> tuple[bytes, float]:
     """The MP4 file's bytes and its duration in seconds."""
+    from mpeg4fa.animation.individualise import default_head
     from mpeg4fa.container.mp4.talk import mux_talk, speech_track
     from mpeg4fa.decoder.video import render_video
+    from mpeg4fa.fdp.head_model import load_head
     from mpeg4fa.speech.audio import load_audio
 
     # the speech options first: their errors come before the FAP track's coding note
@@ -147,6 +151,9 @@ def build_mp4(args: argparse.Namespace) -> tuple[bytes, float]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from mpeg4fa.container.asf.mux import write_asf
+    from mpeg4fa.container.vrt.writer import write_vrt
+
     out = Path(args.output)
     suffix = out.suffix.lower()
     if suffix not in (".vrt", ".asf", ".mp4"):

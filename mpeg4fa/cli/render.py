@@ -11,10 +11,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from PIL import Image
-
 from mpeg4fa.cli._common import progress_bar, writable
-from mpeg4fa.errors import RenderError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -50,6 +47,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _head(args: argparse.Namespace, carried):
     from mpeg4fa.animation.individualise import default_head
+    from mpeg4fa.errors import RenderError
     from mpeg4fa.fdp.head_model import load_head
 
     head = load_head(args.head) if args.head else carried or default_head()
@@ -78,7 +76,10 @@ def _renderer(args: argparse.Namespace, head, background):
 
 
 def _still(args: argparse.Namespace) -> int:
+    from PIL import Image
+
     from mpeg4fa.decoder.still import frame_from_assignments
+    from mpeg4fa.errors import RenderError
 
     out = Path(args.output)
     if out.suffix.lower() != ".png":
@@ -94,6 +95,7 @@ def _still(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
+    from mpeg4fa.errors import RenderError
     from mpeg4fa.render.composite import check_frame_size
 
     check_frame_size(args.size)

@@ -5,9 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-
-from rich.console import Console
-from rich.table import Table
+from typing import TYPE_CHECKING
 
 from mpeg4fa.cli._common import (
     add_emotion_option,
@@ -18,9 +16,11 @@ from mpeg4fa.cli._common import (
     writable,
 )
 from mpeg4fa.errors import UsageError
-from mpeg4fa.pipeline import TalkResult, talk
-from mpeg4fa.speech.lipsync import check_fps
+from mpeg4fa.fap.codecs import DEFAULT_CODEC, fap_codecs
 from mpeg4fa.speech.track import SPEECH_CODECS
+
+if TYPE_CHECKING:
+    from mpeg4fa.pipeline import TalkResult
 
 
 def add_talk_options(p: argparse.ArgumentParser) -> None:
@@ -28,7 +28,7 @@ def add_talk_options(p: argparse.ArgumentParser) -> None:
     add_emotion_option(p)
     p.add_argument("--background", metavar="IMG|COLOUR",
                    help="MP4 background: an image file or a colour (name, #rrggbb, r,g,b)")
-    p.add_argument("--mode", choices=["arith", "dct", "raw"], default="arith",
+    p.add_argument("--mode", choices=list(fap_codecs()), default=DEFAULT_CODEC,
                    help="FAP coding in the stream (default arith)")
     add_rate_control_options(p, 1.0)
     p.add_argument("--plain", action="store_true",
@@ -52,6 +52,9 @@ def add_talk_options(p: argparse.ArgumentParser) -> None:
 def run_talk(speech: str | Path, outputs: list[Path], args: argparse.Namespace,
              **kwargs) -> TalkResult:
     """Run :func:`mpeg4fa.pipeline.talk` with a progress bar and print its report."""
+    from mpeg4fa.pipeline import talk
+    from mpeg4fa.speech.lipsync import check_fps
+
     for out in outputs:
         writable(out)
     check_fps(args.fps, "--fps")
@@ -69,6 +72,9 @@ def run_talk(speech: str | Path, outputs: list[Path], args: argparse.Namespace,
 
 def print_report(report: dict, as_json: bool) -> None:
     """The talk report: duration, bit rate per stream against the paper, header, speed."""
+    from rich.console import Console
+    from rich.table import Table
+
     if as_json:
         print(json.dumps(report, indent=2))
         return

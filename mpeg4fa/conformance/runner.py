@@ -34,12 +34,16 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import mpeg4fa
 from mpeg4fa._bytes import read_json
 from mpeg4fa.errors import FileFormatError, Mpeg4faError
 
-#: Default suite: the repository's ``conformance/`` directory.
-DEFAULT_DIR = Path(mpeg4fa.__file__).resolve().parents[1] / "conformance"
+__all__ = ["CHECKER_MODULES", "DEFAULT_DIR", "Check", "Checker", "EntryResult", "entry_kind",
+           "load_manifest", "register_checker", "resolve", "run_conformance", "run_entry",
+           "sha256"]
+
+#: Default suite: ``suite/`` next to this module, shipped as package data (so that
+#: ``mpeg4fa conformance`` runs from an installed wheel).
+DEFAULT_DIR = Path(__file__).resolve().parent / "suite"
 
 
 @dataclass

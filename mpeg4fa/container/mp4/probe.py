@@ -56,4 +56,4 @@ def _probe(path: str, show_frames: bool) -> dict:
     return info
 
 
-PROBER = Prober("mp4", _detect, _probe)
+PROBER = Prober("mp4", _detect, _probe, read_mp4)

@@ -25,8 +25,9 @@ from mpeg4fa.container.mp4.fba import (
 )
 from mpeg4fa.container.mp4.file import Mp4File, parse_mp4, write_mp4
 from mpeg4fa.container.mp4.tracks import Mp4Track
-from mpeg4fa.container.talk import FapTrack, FapUnit, Talk
+from mpeg4fa.container.talk import FapTrack, Talk
 from mpeg4fa.errors import Mp4Error
+from mpeg4fa.packet import Packet
 
 #: Speech codecs of the MP4 speech track, with PyAV's encoder names.
 MP4_SPEECH_CODECS: dict[str, str] = {"opus": "libopus", "aac": "aac"}
@@ -161,10 +162,10 @@ def as_talk(path: str | Path) -> Talk:
     seq = decode_any(data)
     codec = detect_fap_stream(data)
     if len(cuts) == len(seq):  # one sample per frame: carried as they are
-        units = [FapUnit(c.frame, data[c.start:c.end]) for c in cuts]
+        units = [Packet(c.frame, data[c.start:c.end]) for c in cuts]
         end = units[-1].data
         if end.endswith(END_CODE):
-            units[-1] = FapUnit(units[-1].index, end[:-len(END_CODE)])
+            units[-1] = Packet(units[-1].index, end[:-len(END_CODE)])
         faps = FapTrack(codec, rate, units, config)
     else:  # planes without start codes between them: one unit per frame needs re-coding
         faps = fap_track(seq, codec)

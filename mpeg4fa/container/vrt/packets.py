@@ -19,9 +19,10 @@ from dataclasses import dataclass, field
 from typing import ClassVar
 
 from mpeg4fa._bytes import ByteReader, leb128
-from mpeg4fa.container.talk import FAP_CODEC_NAMES, FAP_CODECS, FapUnit
 from mpeg4fa.errors import VrtError
-from mpeg4fa.speech.track import SpeechFrame, g723_frame_size
+from mpeg4fa.fap.codecs import fap_codec, fap_codec_by_id
+from mpeg4fa.packet import Packet
+from mpeg4fa.speech.track import g723_frame_size
 
 MAGIC = b"VRTS"
 VERSION = 2
@@ -242,7 +243,8 @@ class StreamInfo(VrtPacket):
             struct.pack("<BIHII", SPEECH_CODECS.get(self.speech_codec, 0), self.speech_rate,
                         self.speech_frame_ms, self.speech_bitrate, self.speech_samples),
             struct.pack("<H", len(self.speech_config)), self.speech_config,
-            struct.pack("<BBHHI", FAP_CODECS.get(self.fap_codec, 0), self.fap_flags,
+            struct.pack("<BBHHI", fap_codec(self.fap_codec).id if self.fap_codec else 0,
+                        self.fap_flags,
                         self.fap_rate_num, self.fap_rate_den, self.fap_frames),
             struct.pack("<I", len(self.fap_config)), self.fap_config,
             struct.pack("<H", len(title)), title,
@@ -257,7 +259,8 @@ class StreamInfo(VrtPacket):
         (n,) = cursor.unpack("<H")
         speech_config = cursor.take(n)
         fc, fap_flags, num, den, frames = cursor.unpack("<BBHHI")
-        if fc and fc not in FAP_CODEC_NAMES:
+        codec = fap_codec_by_id(fc)
+        if fc and codec is None:
             raise cursor.fail(f"unknown FAP codec id {fc}")
         if fc and (num == 0 or den == 0):
             raise cursor.fail(f"FAP frame rate {num}/{den} is not positive")
@@ -267,7 +270,7 @@ class StreamInfo(VrtPacket):
         fap_config = cursor.take(n)
         title = cursor.string()
         return cls(duration, SPEECH_CODEC_NAMES.get(sc, ""), rate, frame_ms, bitrate, samples,
-                   speech_config, FAP_CODEC_NAMES.get(fc, ""), fap_flags, num, den, frames,
+                   speech_config, codec.name if codec else "", fap_flags, num, den, frames,
                    fap_config, title, pts_ms)
 
 
@@ -330,8 +333,8 @@ class MediaPacket(VrtPacket):
     TYPE: ClassVar[int] = 0x10
     HEADER: ClassVar[bool] = False
     pts_ms: int = 0
-    speech: list[SpeechFrame] = field(default_factory=list)
-    faps: list[FapUnit] = field(default_factory=list)
+    speech: list[Packet] = field(default_factory=list)
+    faps: list[Packet] = field(default_factory=list)
     speech_codec: str = "g723_1"
     fap_flags: int = 0
 
@@ -376,9 +379,9 @@ class MediaPacket(VrtPacket):
                 size = g723_frame_size(cursor.peek_byte()) if sizes is None else sizes[k]
                 data = cursor.take(size)
                 if stream == RUN_SPEECH:
-                    packet.speech.append(SpeechFrame(first + k, data))
+                    packet.speech.append(Packet(first + k, data))
                 else:
-                    packet.faps.append(FapUnit(first + k, prefix + data))
+                    packet.faps.append(Packet(first + k, prefix + data))
         return packet
 
 

@@ -50,6 +50,10 @@ from mpeg4fa.fap.dct.tables import (
     INTRA_DC,
 )
 from mpeg4fa.fap.dct.transform import SEGMENT_LENGTH
+from mpeg4fa.fap.fba.decoder import fba_codec
+from mpeg4fa.fap.fba.syntax import (
+    DCT_CODING,
+)
 from mpeg4fa.fap.tables import NUM_EXPRESSIONS, NUM_VISEMES
 
 #: Bits of the categorical state fields: viseme select1, select2, viseme_def.
@@ -439,3 +443,9 @@ def read_segment(reader: BitReader, *, intra: bool, mask: np.ndarray, fap_quant:
             raise inp.fail("closing bit after a long zero run is 0", at)
         bits.header_bits += 1
     return seg, bits
+
+
+# -- the codec entry of the DCT mode --------------------------------------------------------
+#: FBA stream, ``coding_type`` 1; container codec id 3.
+CODEC = fba_codec("dct", 3, DCT_CODING, "mpeg4fa.fap.dct.coder", "encode_dct_fba",
+                  "encode_dct_fba_packets")
