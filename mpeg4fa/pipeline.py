@@ -22,7 +22,6 @@ from mpeg4fa.animation.idle_motion import add_idle_motion
 from mpeg4fa.animation.individualise import default_head
 from mpeg4fa.container.asf.mux import mux_asf
 from mpeg4fa.container.payloads import (
-    PACKETISED_FAP_CODECS,
     fap_sequence,
     fap_stream_bytes,
     fap_track,
@@ -31,25 +30,24 @@ from mpeg4fa.container.payloads import (
 from mpeg4fa.container.talk import Talk
 from mpeg4fa.container.vrt.packets import FileHeader
 from mpeg4fa.container.vrt.writer import header_packets, mux_vrt
-from mpeg4fa.errors import Mpeg4faError
+from mpeg4fa.errors import TalkError
+from mpeg4fa.fap.codecs import DEFAULT_CODEC, fap_codecs
 from mpeg4fa.fap.fba.rate_control import hold_skipped, rate_options
+from mpeg4fa.fap.keyframe_file import KeyFrameFile, read_keyframes
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fdp.head_model import HeadModel, load_head
 from mpeg4fa.probe import probe
 from mpeg4fa.speech.audio import load_audio
 from mpeg4fa.speech.coarticulation import EmotionSpan
-from mpeg4fa.speech.codecs import SPEECH_CODECS, encode_speech
+from mpeg4fa.speech.codecs import encode_speech
 from mpeg4fa.speech.lipsync import check_fps, lipsync
+from mpeg4fa.speech.track import SPEECH_CODECS
 
 #: Bit rate and header size of the paper's system (Section 5), for the report.
 PAPER_KBITS = 14.0
 PAPER_HEADER_KB = 120.0
 OUTPUT_SUFFIXES = (".vrt", ".asf", ".mp4")
 LIPSYNC_RATE = 16000
-
-
-class TalkError(Mpeg4faError, ValueError):
-    """The talk pipeline was asked for something it cannot do."""
 
 
 @dataclass
@@ -62,6 +60,7 @@ class TalkResult:
     head: HeadModel
     outputs: dict[str, int] = field(default_factory=dict)
     report: dict = field(default_factory=dict)
+    keyframes: KeyFrameFile | None = None
 
 
 def resolve_head(*, head: str | Path | HeadModel | None = None,
@@ -95,10 +94,10 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
          head: str | Path | HeadModel | None = None, portrait: str | Path | None = None,
          points: str | Path | None = None,
          emotion: str | EmotionSpan | Sequence[str | EmotionSpan] | None = None,
-         background: str | Path | None = None, mode: str = "arith",
+         background: str | Path | None = None, mode: str = DEFAULT_CODEC,
          speech_codec: str = "g723_1", fps: float = 30.0, size: int = 256,
          faps: str = "paper", max_error: float | None = 1.0, intra_seconds: float = 2.0,
-         video: bool = True, mp4_speech: str = "opus",
+         video: bool = True, mp4_speech: str = "opus", keyframes: str | Path | None = None,
          progress: Callable[[str, int, int], None] | None = None) -> TalkResult:
     """Run the whole pipeline on the audio file ``speech`` and write every path in
     ``outputs`` (``.vrt``, ``.asf`` and/or ``.mp4``, chosen by suffix).
@@ -113,6 +112,8 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
     jaw and lip FAPs. ``max_error`` (arith) runs the rate-controlled encoder with that error
     budget in quantiser steps and an intra frame every ``intra_seconds`` at least (None: the
     plain encoder, fap_quant 2). ``progress(step, done, total)`` is called while rendering.
+    ``keyframes`` a key-frame file (``docs/formats/keyframes.md``) whose visemes and
+    expressions replace the built-in ones in the lip sync and the rendering.
     """
     paths = [Path(p) for p in outputs]
     if not paths:
@@ -122,8 +123,8 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
             raise TalkError(f"output {p.name!r} must end in .vrt, .asf or .mp4")
     if faps not in ("paper", "all"):
         raise TalkError(f"faps must be 'paper' or 'all', not {faps!r}")
-    if mode not in PACKETISED_FAP_CODECS:
-        raise TalkError(f"mode must be one of {', '.join(PACKETISED_FAP_CODECS)}, not {mode!r}")
+    if mode not in fap_codecs():
+        raise TalkError(f"mode must be one of {', '.join(fap_codecs())}, not {mode!r}")
     if mode == "raw" and faps == "all":
         raise TalkError("mode 'raw' carries only FAPs 1, 2, 19-22 and 48-50, not the lip FAPs "
                         "that faps 'all' adds: use faps 'paper', or mode 'arith' or 'dct'")
@@ -153,7 +154,8 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
     samples = load_audio(speech, LIPSYNC_RATE)
     if not len(samples):
         raise TalkError(f"{speech}: no audio samples")
-    seq = lipsync(samples, text, fps=fps, emotion=spans, language=language)
+    keys = read_keyframes(keyframes) if keyframes is not None else None
+    seq = lipsync(samples, text, fps=fps, emotion=spans, keyframes=keys, language=language)
     if faps == "paper":
         seq = paper_faps(seq)
     report["lipsync_seconds"] = time.perf_counter() - t0
@@ -178,7 +180,7 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
         "paper": {"total_kbits": PAPER_KBITS, "header_kb": PAPER_HEADER_KB},
         "files": {},
     })
-    result = TalkResult(seq, container, head_model, report=report)
+    result = TalkResult(seq, container, head_model, report=report, keyframes=keys)
     for p in paths:
         if p.suffix.lower() == ".mp4":
             _write_mp4(result, p, samples, bg, size if video else 0, mp4_speech, progress)
@@ -239,7 +241,8 @@ def _write_mp4(result: TalkResult, path: Path, samples, background, size: int,
             if progress is not None:
                 progress(step, done, total)
 
-        video = render_video(decoded, result.head, size, background, timed)
+        video = render_video(decoded, result.head, size, background, timed,
+                             keyframes=result.keyframes)
         seconds = time.perf_counter() - started[0]
         # Frames per second of rendering plus H.264 encoding, wall clock.
         result.report["render_fps"] = (len(decoded) - 1) / seconds if seconds > 0 else 0.0

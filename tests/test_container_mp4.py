@@ -15,11 +15,11 @@ import pytest
 from mpeg4fa.cli import main
 from mpeg4fa.container.mp4 import boxes as b
 from mpeg4fa.container.mp4 import descriptors as d
-from mpeg4fa.container.mp4.boxes import Mp4Error
 from mpeg4fa.container.mp4.fba import cut_fba, fba_track
 from mpeg4fa.container.mp4.file import parse_mp4, read_mp4, write_mp4
 from mpeg4fa.container.mp4.talk import read_talk_mp4
 from mpeg4fa.container.payloads import fap_stream_bytes, fap_track
+from mpeg4fa.errors import Mp4Error
 from mpeg4fa.fap.fapfile import read_fap
 from mpeg4fa.fap.fba.decoder import decode_fba
 from mpeg4fa.speech.audio import save_wav

@@ -8,7 +8,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from mpeg4fa.errors import Mpeg4faError
+from mpeg4fa._tools.dct_train import speech_like
+from mpeg4fa.errors import FbaStreamError, Mpeg4faError
 from mpeg4fa.fap.dct.coder import (
     DctDecoder,
     DctEncoderOptions,
@@ -16,15 +17,9 @@ from mpeg4fa.fap.dct.coder import (
     encode_dct_fba,
     encode_dct_fba_packets,
 )
-from mpeg4fa.fap.dct.train import speech_like
 from mpeg4fa.fap.fapfile import read_fap
 from mpeg4fa.fap.fba.decoder import FbaStreamDecoder, decode_fba
-from mpeg4fa.fap.fba.syntax import (
-    DCT_CODING,
-    FBA_OBJECT_PLANE_START_CODE,
-    FBA_OBJECT_START_CODE,
-    FbaStreamError,
-)
+from mpeg4fa.fap.fba.syntax import DCT_CODING, FBA_OBJECT_PLANE_START_CODE, FBA_OBJECT_START_CODE
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fap.tables import QP
 

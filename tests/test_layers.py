@@ -19,7 +19,8 @@ PACKAGE = Path(mpeg4fa.__file__).resolve().parent
 
 #: Bottom to top; packages on one line are peers and do not import each other.
 LAYERS: list[tuple[str, ...]] = [
-    ("errors",),
+    ("errors", "packet"),
+    ("_bytes",),          # the bounds-checked byte reader, LEB128, text/JSON side files
     ("probe",),           # format detection and the ``inspect`` registry
     ("fap",),
     ("fdp",),
@@ -110,4 +111,5 @@ def test_the_checker_sees_lazy_and_relative_imports(tmp_path, monkeypatch):
     assert imported_modules(fake / "fap" / "bad.py") == [
         (2, "mpeg4fa.decoder"), (3, "mpeg4fa.cli"), (4, "mpeg4fa.fap")]
     assert [e.split(": ", 1)[1] for e in upward_edges()] == [
-        "fap imports mpeg4fa.decoder (layer 7 ≥ 2)", "fap imports mpeg4fa.cli (layer 10 ≥ 2)"]
+        f"fap imports mpeg4fa.decoder (layer {RANK['decoder']} ≥ {RANK['fap']})",
+        f"fap imports mpeg4fa.cli (layer {RANK['cli']} ≥ {RANK['fap']})"]

@@ -12,10 +12,11 @@ import pytest
 from mpeg4fa.cli import main
 from mpeg4fa.container.files import read_talk
 from mpeg4fa.container.payloads import fap_sequence, fap_stream_bytes
+from mpeg4fa.errors import TalkError
 from mpeg4fa.fap.codecs import decode_any
 from mpeg4fa.fap.fba.rate_control import hold_skipped, shown
 from mpeg4fa.fap.tables import QP
-from mpeg4fa.pipeline import TalkError, demo_speech, paper_faps, talk
+from mpeg4fa.pipeline import demo_speech, paper_faps, talk
 from mpeg4fa.speech.audio import load_audio, save_wav
 
 SECONDS = 3.0

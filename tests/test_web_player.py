@@ -19,18 +19,19 @@ import pytest
 
 from mpeg4fa.animation.animator import FaceAnimator, default_camera
 from mpeg4fa.animation.individualise import default_head
+from mpeg4fa.conformance import DEFAULT_DIR
 from mpeg4fa.container.payloads import fap_track
-from mpeg4fa.container.talk import FapTrack, FapUnit, HeadAssets, Talk
+from mpeg4fa.container.talk import FapTrack, HeadAssets, Talk
 from mpeg4fa.container.vrt import mux_vrt, read_vrt
-from mpeg4fa.errors import Mpeg4faError
+from mpeg4fa.errors import FbaStreamError, Mpeg4faError
 from mpeg4fa.fap.dct.coder import DctEncoderOptions, encode_dct_fba
 from mpeg4fa.fap.fapfile import read_fap
 from mpeg4fa.fap.fba.decoder import FbaStreamDecoder, decode_fba
 from mpeg4fa.fap.fba.encoder import FbaEncoderOptions, encode_fba, encode_fba_packets
-from mpeg4fa.fap.fba.syntax import FbaStreamError
 from mpeg4fa.fap.raw import decode_raw
 from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, FapSequence, VisemeParams
 from mpeg4fa.fdp.head_model import HeadModel
+from mpeg4fa.packet import Packet
 from mpeg4fa.render import render
 from mpeg4fa.speech.audio import load_audio
 from mpeg4fa.speech.codecs import decode_speech, encode_speech
@@ -79,7 +80,7 @@ def talks(tmp_path_factory, head: HeadModel) -> dict:
     pcm = load_audio(DEMO, sample_rate=8000)[:8000 * 4]
     seq = talking_sequence(100)
     config, packets = encode_fba_packets(seq, FbaEncoderOptions(quant=1, intra_period=25))
-    faps = FapTrack("arith", FPS, [FapUnit(i, p) for i, p in enumerate(packets)], config)
+    faps = FapTrack("arith", FPS, [Packet(i, p) for i, p in enumerate(packets)], config)
     assets = HeadAssets(head.to_bytes(), head.texture_jpeg(), b"", head.alpha_bytes())
     out = {"root": root, "seq": seq, "head_blob": assets.model}
     for name, codec in (("opus", "opus"), ("g723", "g723_1")):
@@ -168,7 +169,7 @@ def test_js_decoders_equal_python_on_every_golden_stream(page, project_root: Pat
     """Every stream of conformance/manifest.json: the JS FBA and raw decoders give what the
     Python decoders give (and what the manifest expects), DCT streams included; the damaged
     streams are refused."""
-    root = project_root / "conformance"
+    root = DEFAULT_DIR
     # Every entry that carries a FAP stream (the golden-frame entry carries pictures).
     entries = [e for e in json.loads((root / "manifest.json").read_text())["entries"]
                if "stream" in e]
@@ -253,7 +254,7 @@ def test_js_dct_decoder_equals_python_decoder(page, project_root: Path):
     frame types, bits per frame — and the manifest's expected values. The damaged stream
     (the JS decoder has no resync, like its arithmetic path) is refused with an FbaError at
     the Python decoder's frame and bit, after the same frames."""
-    paths = sorted((project_root / "conformance" / "dct").glob("*.fba"))
+    paths = sorted((DEFAULT_DIR / "dct").glob("*.fba"))
     assert len(paths) == 11
     results = page.run_async(JS_DECODE_UNTIL_ERROR, [b64(p.read_bytes()) for p in paths])
     for path, js in zip(paths, results, strict=True):

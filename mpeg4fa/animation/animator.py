@@ -37,8 +37,9 @@ from scipy.interpolate import LinearNDInterpolator
 
 from mpeg4fa.animation.rbf import RbfSystem, apply
 from mpeg4fa.animation.rig import EyeRig, FieldRig, Rig
-from mpeg4fa.errors import Mpeg4faError
-from mpeg4fa.fap.keyframes import low_level_from_high
+from mpeg4fa.errors import AnimationError
+from mpeg4fa.fap.keyframe_file import KeyFrameFile
+from mpeg4fa.fap.keyframes import key_tables, low_level_from_high
 from mpeg4fa.fap.sequence import FapFrame
 from mpeg4fa.fap.tables import FAPS, NUM_FAPS
 from mpeg4fa.fdp.fapu import ANGLE_UNIT, Fapu
@@ -254,10 +255,6 @@ def _cavity_texture(upper_teeth: tuple[float, float], lower_teeth: tuple[float, 
     return np.clip(np.rint(img), 0, 255).astype(np.uint8)
 
 
-class AnimationError(Mpeg4faError, ValueError):
-    """A head that cannot be animated, or FAP values of the wrong shape."""
-
-
 #: Feature points the animator needs on the mask (FAPU, eyes, lips, jaw).
 REQUIRED_POINTS = ("2.1", "2.2", "2.3", "2.4", "2.5", "3.1", "3.2", "3.3", "3.4", "3.5", "3.6",
                    "3.7", "3.8", "3.11", "3.12", "8.1", "8.2", "8.3", "8.4", "9.15")
@@ -266,13 +263,16 @@ REQUIRED_POINTS = ("2.1", "2.2", "2.3", "2.4", "2.5", "3.1", "3.2", "3.3", "3.4"
 class FaceAnimator:
     """Animates one :class:`HeadModel`; the RBF systems are factorised once, here."""
 
-    def __init__(self, head: HeadModel) -> None:
+    def __init__(self, head: HeadModel, keyframes: KeyFrameFile | None = None) -> None:
+        """``keyframes`` (e.g. measured by ``mpeg4fa capture keyframes``) replace the
+        built-in viseme/expression key frames FAP 1 and FAP 2 select."""
         missing = [p for p in REQUIRED_POINTS if p not in head.feature_points]
         if missing:
             raise AnimationError(f"head {head.name!r} lacks feature points {', '.join(missing)}")
         if head.texture is None:
             raise AnimationError(f"head {head.name!r} has no texture: individualise it first")
         self.head = head
+        self.key_tables = key_tables(keyframes)
         self.neutral = head.vertices.astype(np.float64)
         self.fapu = Fapu.from_feature_points(head.feature_point_positions())
         fp = head.feature_points
@@ -471,7 +471,8 @@ class FaceAnimator:
         if frame is None:
             return np.zeros(NUM_FAPS)
         v = low_level_from_high(frame.viseme if frame.mask[0] else None,
-                                frame.expression if frame.mask[1] else None)
+                                frame.expression if frame.mask[1] else None,
+                                self.key_tables)
         low = np.where(frame.mask, np.asarray(frame.values, dtype=np.float64), 0.0)
         low[:2] = 0.0
         return v + low
@@ -611,13 +612,26 @@ class FaceAnimator:
         ]
 
 
-def default_camera(head: HeadModel, kind: str = "perspective") -> Camera:
-    """The suggested front view of ``head``: the face with hair line and neck, centred a
-    little above the middle of the mask (eye at 1.2 m for the perspective view)."""
+def head_box_y(head: HeadModel) -> tuple[float, float]:
+    """Lowest and highest y (mm) of the head as drawn: the mask and the photo's own
+    silhouette on the image plane (rows with alpha > 0 above the mask: cap, hair)."""
     v = head.vertices.astype(np.float64)
     top, bottom = float(v[:, 1].max()), float(v[:, 1].min())
-    height = 1.2 * (top - bottom)
-    cy = 0.5 * (top + bottom) + 0.08 * height
+    if head.alpha is not None:
+        rows = np.flatnonzero((head.alpha > 0).any(axis=1))
+        if rows.size:
+            top = max(top, float(head.photo_to_model(np.array([[0.0, rows[0]]]))[0, 1]))
+    return bottom, top
+
+
+def default_camera(head: HeadModel, kind: str = "perspective") -> Camera:
+    """The suggested front view of ``head``: framed on the head's bounding box
+    (:func:`head_box_y`, the cap or hair included) from the bottom of the neck, with room
+    above for the head turns of a talk (our choice, issue 22: roll 10° lifts the corners of
+    a cap by ~4 % of the box); eye at 1.2 m for the perspective view."""
+    bottom, top = head_box_y(head)
+    height = 1.08 * (top - bottom)
+    cy = 0.5 * (top + bottom) + 0.035 * height
     if kind == "orthographic":
         return Camera.orthographic((0.0, cy, 1000.0), (0.0, cy, 0.0), height=height)
     distance = 1200.0

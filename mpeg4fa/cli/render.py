@@ -11,10 +11,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from PIL import Image
-
 from mpeg4fa.cli._common import progress_bar, writable
-from mpeg4fa.render.mesh import RenderError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -42,11 +39,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--frames", type=int, metavar="N",
                    help="render only the first N frames (a quick look at a long stream)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--keyframes", metavar="KEYS.json",
+                   help="viseme/expression key frames (mpeg4fa capture keyframes) that FAP 1 "
+                        "and FAP 2 select instead of the built-in ones")
     p.set_defaults(func=run)
 
 
 def _head(args: argparse.Namespace, carried):
     from mpeg4fa.animation.individualise import default_head
+    from mpeg4fa.errors import RenderError
     from mpeg4fa.fdp.head_model import load_head
 
     head = load_head(args.head) if args.head else carried or default_head()
@@ -67,13 +68,18 @@ def _background(args: argparse.Namespace, carried, size: int):
 def _renderer(args: argparse.Namespace, head, background):
     from mpeg4fa.animation import default_camera
     from mpeg4fa.decoder.renderer import FaceRenderer
+    from mpeg4fa.fap.keyframe_file import read_keyframes
 
+    keys = read_keyframes(args.keyframes) if args.keyframes else None
     return FaceRenderer(head, args.size, camera=default_camera(head, args.camera),
-                        background=background)
+                        background=background, keyframes=keys)
 
 
 def _still(args: argparse.Namespace) -> int:
+    from PIL import Image
+
     from mpeg4fa.decoder.still import frame_from_assignments
+    from mpeg4fa.errors import RenderError
 
     out = Path(args.output)
     if out.suffix.lower() != ".png":
@@ -89,6 +95,7 @@ def _still(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
+    from mpeg4fa.errors import RenderError
     from mpeg4fa.render.composite import check_frame_size
 
     check_frame_size(args.size)

@@ -9,28 +9,25 @@ import struct
 import numpy as np
 from PIL import Image
 
-from mpeg4fa.container.talk import FapTrack, FapUnit, HeadAssets
-from mpeg4fa.errors import Mpeg4faError, naming_file
-from mpeg4fa.fap.codecs import decode_any, detect_fap_stream
+from mpeg4fa.container.talk import FapTrack, HeadAssets
+from mpeg4fa.errors import HeadModelError, PayloadError, naming_file
+from mpeg4fa.fap.codecs import decode_any, detect_fap_stream, fap_codec, fap_codecs
 from mpeg4fa.fap.dct.coder import encode_dct_fba_packets
 from mpeg4fa.fap.fba.decoder import decode_fba
 from mpeg4fa.fap.fba.encoder import encode_fba_packets
 from mpeg4fa.fap.fba.rate_control import RateControlOptions, encode_rate_controlled
-from mpeg4fa.fap.fba.syntax import FBA_OBJECT_END_CODE, PLANE_START_CODES
+from mpeg4fa.fap.fba.syntax import PLANE_START_CODES
 from mpeg4fa.fap.raw import RawHeader, decode_raw, encode_raw_frames
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fdp.head_model import HeadModel
+from mpeg4fa.packet import Packet
 
-#: FAP codecs the muxers can packetise one access unit per frame.
-PACKETISED_FAP_CODECS: tuple[str, ...] = ("arith", "dct", "raw")
+#: FAP codecs the muxers can packetise one access unit per frame: every codec of the table.
+PACKETISED_FAP_CODECS: tuple[str, ...] = tuple(fap_codecs())
 #: Our choice for the carried texture: longest side 256 pixels (the paper's 256×256
 #: texture budget), JPEG quality 80.
 TEXTURE_SIDE = 256
 TEXTURE_QUALITY = 80
-
-
-class PayloadError(Mpeg4faError, ValueError):
-    """A FAP track or head asset cannot be built or rebuilt."""
 
 
 def fap_track(seq: FapSequence, codec: str = "arith", drop_other: bool = False,
@@ -50,7 +47,7 @@ def fap_track(seq: FapSequence, codec: str = "arith", drop_other: bool = False,
         res = encode_rate_controlled(seq, rate_control, packetised=True)
         numbers = seq.frame_numbers[res.coded] - seq.frame_numbers[0]
         return FapTrack(codec, seq.frame_rate,
-                        [FapUnit(int(i), p) for i, p in zip(numbers, res.packets, strict=True)],
+                        [Packet(int(i), p) for i, p in zip(numbers, res.packets, strict=True)],
                         res.data[:5])
     if codec == "arith":
         from mpeg4fa.fap.fba.encoder import FbaEncoderOptions
@@ -67,7 +64,7 @@ def fap_track(seq: FapSequence, codec: str = "arith", drop_other: bool = False,
     else:
         raise PayloadError(f"FAP codec {codec!r} cannot be packetised per frame; use one of "
                            f"{PACKETISED_FAP_CODECS}")
-    return FapTrack(codec, seq.frame_rate, [FapUnit(i, p) for i, p in enumerate(packets)],
+    return FapTrack(codec, seq.frame_rate, [Packet(i, p) for i, p in enumerate(packets)],
                     config)
 
 
@@ -77,10 +74,8 @@ def fap_stream_bytes(track: FapTrack) -> bytes:
     unit already ends with it (a stream carried as given, :func:`stream_track`; the FBA
     stuffing rule keeps ``00 00 01`` out of coded data, so the test is exact)."""
     body = track.config + b"".join(u.data for u in track.units)
-    end = struct.pack(">I", FBA_OBJECT_END_CODE)
-    if track.codec in ("arith", "dct") and not body.endswith(end):
-        return body + end
-    return body
+    end = fap_codec(track.codec).end_code
+    return body if body.endswith(end) else body + end
 
 
 def stream_track(data: bytes, name: str | None = None) -> FapTrack:
@@ -104,7 +99,7 @@ def stream_track(data: bytes, name: str | None = None) -> FapTrack:
             header = RawHeader.parse(data)
             seq = decode_raw(data)
             size, base = header.frame_bytes, len(data) - len(seq) * header.frame_bytes
-            units = [FapUnit(int(n), data[base + i * size:base + (i + 1) * size])
+            units = [Packet(int(n), data[base + i * size:base + (i + 1) * size])
                      for i, n in enumerate(seq.frame_numbers - seq.frame_numbers[:1])]
             return FapTrack("raw", header.frame_rate, units, data[:base])
         result = decode_fba(data)
@@ -125,7 +120,7 @@ def stream_track(data: bytes, name: str | None = None) -> FapTrack:
              for i in range(1, n)]
     cuts.append(len(data))
     numbers = result.sequence.frame_numbers
-    units = [FapUnit(int(numbers[i]), data[cuts[i]:cuts[i + 1]]) for i in range(n)
+    units = [Packet(int(numbers[i]), data[cuts[i]:cuts[i + 1]]) for i in range(n)
              if cuts[i + 1] > cuts[i]]
     codec = "dct" if detect_fap_stream(data) == "dct" else "arith"
     framing = "plane" if bool(result.start_code[1:].all()) else "stream"
@@ -171,8 +166,16 @@ def head_assets(head: HeadModel, side: int = TEXTURE_SIDE) -> HeadAssets:
     return HeadAssets(head.to_bytes(), texture, b"", alpha)
 
 
-def head_from_assets(assets: HeadAssets) -> HeadModel:
-    """Rebuild the head model (with texture and alpha if carried)."""
-    texture = HeadModel.texture_from_jpeg(assets.texture) if assets.texture else None
-    alpha = HeadModel.alpha_from_bytes(assets.alpha) if assets.alpha else None
-    return HeadModel.from_bytes(assets.model, texture, alpha)
+def head_from_assets(assets: HeadAssets, path: str | None = None) -> HeadModel:
+    """Rebuild the head model (with texture and alpha if carried); errors name ``path``,
+    the container the assets came from, when given."""
+    try:
+        texture = HeadModel.texture_from_jpeg(assets.texture) if assets.texture else None
+        alpha = HeadModel.alpha_from_bytes(assets.alpha) if assets.alpha else None
+        return HeadModel.from_bytes(assets.model, texture, alpha)
+    except HeadModelError as exc:
+        if path is None:
+            raise
+        # the blob's own offsets are kept in the message: they are not offsets in ``path``
+        raise exc.located(path=path, offset=None,
+                          reason=f"head assets: {exc.location()}: {exc.reason}") from None

@@ -11,7 +11,9 @@ import av
 import numpy as np
 from PIL import Image
 
-from mpeg4fa.render.mesh import RenderError
+from mpeg4fa.errors import RenderError
+
+__all__ = ["AAC_BITRATE", "H264_CRF", "Mp4Writer", "PngWriter", "frame_rate_fraction"]
 
 #: Constant rate factor of the H.264 encoder (our choice: visually lossless for faces).
 H264_CRF = 18
@@ -100,17 +102,20 @@ class Mp4Writer:
         self._container.close()
 
 
-def render_video(seq, head, size: int, background=None, progress=None) -> list:
+def render_video(seq, head, size: int, background=None, progress=None, *,
+                 keyframes=None) -> list:
     """The face of ``seq`` (a :class:`~mpeg4fa.fap.sequence.FapSequence`, as decoded)
     rendered by the reference decoder on ``head`` at ``size``² pixels over ``background``
     and coded as H.264: the video track(s) (:class:`mpeg4fa.container.mp4.tracks.Mp4Track`)
-    of the MP4 :class:`Mp4Writer` writes. ``progress(step, done, total)`` per frame."""
+    of the MP4 :class:`Mp4Writer` writes. ``progress(step, done, total)`` per frame;
+    ``keyframes`` (:class:`mpeg4fa.fap.keyframe_file.KeyFrameFile`) replace the built-in
+    viseme/expression key frames."""
     import tempfile
 
     from mpeg4fa.container.mp4.talk import video_tracks
     from mpeg4fa.decoder.renderer import FaceRenderer
 
-    renderer = FaceRenderer(head, size, background=background)
+    renderer = FaceRenderer(head, size, background=background, keyframes=keyframes)
     with tempfile.TemporaryDirectory(prefix="mpeg4fa-mp4-") as tmp:
         path = Path(tmp) / "video.mp4"
         with Mp4Writer(path, size, size, seq.frame_rate) as sink:

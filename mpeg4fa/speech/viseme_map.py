@@ -13,14 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from mpeg4fa.errors import Mpeg4faError
-
-
-class VisemeMapError(Mpeg4faError, KeyError):
-    """A phoneme or language without a viseme mapping."""
-
-    def __str__(self) -> str:  # the message, not KeyError's quoted repr of it
-        return str(self.args[0]) if self.args else ""
+from mpeg4fa.errors import VisemeMapError
 
 
 @dataclass(frozen=True)

@@ -11,23 +11,19 @@ import struct
 from dataclasses import dataclass, field
 from typing import ClassVar
 
+from mpeg4fa._bytes import ByteReader
 from mpeg4fa.container.asf import guids
-from mpeg4fa.container.reader import ByteReader
-from mpeg4fa.errors import FileFormatError
+from mpeg4fa.errors import AsfError
 
 OBJECT_HEADER_SIZE = 24
 #: FILETIME of 1970-01-01 (what FFmpeg writes without a creation time).
 FILETIME_1970 = 116444736000000000
 
 
-class AsfError(FileFormatError):
-    """An ASF file does not follow the ASF specification (names the file and byte offset)."""
-
-
 class Reader(ByteReader):
-    """Bounds-checked little-endian reads from ``data``; errors name ``base + pos``."""
+    """The shared bounds-checked reader, raising :class:`AsfError`; errors name
+    ``base + pos``."""
 
-    ORDER = "<"
     ERROR = AsfError
 
     def guid(self) -> bytes:
@@ -56,11 +52,11 @@ class AsfObject:
     NAME: ClassVar[str]
 
     def render_body(self) -> bytes:
-        raise TypeError(f"{type(self).__name__} cannot be rendered")
+        raise NotImplementedError(f"{type(self).__name__} cannot be rendered")
 
     @classmethod
     def parse_body(cls, r: Reader) -> AsfObject:
-        raise TypeError(f"{cls.__name__} cannot be parsed")
+        raise NotImplementedError(f"{cls.__name__} cannot be parsed")
 
     def render(self) -> bytes:
         body = self.render_body()

@@ -11,6 +11,7 @@ import struct
 from dataclasses import dataclass, field
 
 from mpeg4fa.container.mp4.boxes import Reader
+from mpeg4fa.errors import ParameterError
 
 ES_DESCRIPTOR_TAG = 0x03
 DECODER_CONFIG_TAG = 0x04
@@ -47,7 +48,7 @@ def render_descriptor(tag: int, body: bytes) -> bytes:
     """Tag, the shortest size field, body."""
     n = len(body)
     if n >= 1 << 28:
-        raise ValueError(f"descriptor body of {n} bytes is too long")
+        raise ParameterError(f"descriptor body of {n} bytes is too long")
     size = [n & 0x7F]
     n >>= 7
     while n:

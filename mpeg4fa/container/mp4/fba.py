@@ -29,9 +29,9 @@ from fractions import Fraction
 
 from mpeg4fa.container.mp4 import boxes as b
 from mpeg4fa.container.mp4 import descriptors as d
-from mpeg4fa.container.mp4.boxes import Mp4Error
 from mpeg4fa.container.mp4.file import MOVIE_TIMESCALE
 from mpeg4fa.container.mp4.tracks import Mp4Track, Sample
+from mpeg4fa.errors import Mp4Error
 from mpeg4fa.fap.fba.syntax import (
     FBA_OBJECT_END_CODE,
     FBA_OBJECT_PLANE_START_CODE,
@@ -100,8 +100,8 @@ class FbaCut:
 
 def cut_fba(data: bytes, path: str | None = None) -> tuple[bytes, list[FbaCut], float]:
     """Configuration, samples and frame rate of the ``.fba`` stream ``data``."""
+    from mpeg4fa.errors import FbaStreamError
     from mpeg4fa.fap.fba.decoder import decode_fba
-    from mpeg4fa.fap.fba.syntax import FbaStreamError
 
     try:
         result = decode_fba(data)

@@ -18,9 +18,11 @@ import zlib
 from dataclasses import dataclass, field
 from typing import ClassVar
 
-from mpeg4fa.container.talk import FAP_CODEC_NAMES, FAP_CODECS, FapUnit
-from mpeg4fa.errors import FileFormatError
-from mpeg4fa.speech.track import SpeechFrame, g723_frame_size
+from mpeg4fa._bytes import ByteReader, leb128
+from mpeg4fa.errors import VrtError
+from mpeg4fa.fap.codecs import fap_codec, fap_codec_by_id
+from mpeg4fa.packet import Packet
+from mpeg4fa.speech.track import g723_frame_size
 
 MAGIC = b"VRTS"
 VERSION = 2
@@ -48,10 +50,6 @@ FBA_PLANE_START_CODE = b"\x00\x00\x01\xbb"
 def fap_framing(fap_flags: int) -> str:
     """FapTrack.framing from the StreamInfo FAP flags."""
     return "stream" if fap_flags & FAP_FLAG_BYTE_STREAM else "plane"
-
-
-class VrtError(FileFormatError):
-    """A VRT stream does not follow docs/formats/vrt.md (names the stream and byte offset)."""
 
 
 def crc32(data: bytes) -> int:
@@ -132,40 +130,14 @@ def check_crc(packet: bytes) -> bool:
 
 # -- bounded reads ------------------------------------------------------------------------
 
-class _Cursor:
-    """Bounds-checked reads from a payload; errors name the stream offset."""
+class _Cursor(ByteReader):
+    """The shared bounds-checked reader over one packet payload, raising :class:`VrtError`
+    at the stream offset."""
+
+    ERROR = VrtError
 
     def __init__(self, data: bytes, offset: int, path: str | None) -> None:
-        self.data, self.pos, self.base, self.path = data, 0, offset, path
-
-    def fail(self, message: str) -> VrtError:
-        return VrtError(message, path=self.path, offset=self.base + self.pos)
-
-    def take(self, n: int) -> bytes:
-        if n < 0 or self.pos + n > len(self.data):
-            raise self.fail(f"needs {n} bytes, {len(self.data) - self.pos} left in packet")
-        out = self.data[self.pos:self.pos + n]
-        self.pos += n
-        return out
-
-    def unpack(self, fmt: str) -> tuple:
-        return struct.unpack(fmt, self.take(struct.calcsize(fmt)))
-
-    def peek_byte(self) -> int:
-        if not self.left:
-            raise self.fail("packet ends inside a run")
-        return self.data[self.pos]
-
-    def leb128(self) -> int:
-        value = shift = 0
-        while True:
-            (byte,) = self.take(1)
-            value |= (byte & 0x7F) << shift
-            if byte < 0x80:
-                return value
-            shift += 7
-            if shift > 28:
-                raise self.fail("LEB128 number longer than 5 bytes")
+        super().__init__(data, offset, path)
 
     def string(self) -> str:
         (n,) = self.unpack("<H")
@@ -173,23 +145,6 @@ class _Cursor:
             return self.take(n).decode("utf-8")
         except UnicodeDecodeError:
             raise self.fail("string is not UTF-8") from None
-
-    @property
-    def left(self) -> int:
-        return len(self.data) - self.pos
-
-
-def leb128(value: int) -> bytes:
-    """Unsigned LEB128: 7 bits per byte, least significant first, high bit = more."""
-    out = bytearray()
-    while True:
-        byte = value & 0x7F
-        value >>= 7
-        if value:
-            out.append(byte | 0x80)
-        else:
-            out.append(byte)
-            return bytes(out)
 
 
 # -- packet types -------------------------------------------------------------------------
@@ -210,11 +165,11 @@ class VrtPacket:
     pts_ms: int = 0
 
     def render_payload(self) -> bytes:
-        raise TypeError(f"{type(self).__name__} has no payload renderer")
+        raise NotImplementedError(f"{type(self).__name__} has no payload renderer")
 
     @classmethod
     def parse_payload(cls, cursor: _Cursor, pts_ms: int) -> VrtPacket:
-        raise TypeError(f"{cls.__name__} has no payload parser")
+        raise NotImplementedError(f"{cls.__name__} has no payload parser")
 
     def render(self) -> bytes:
         return frame_packet(self.TYPE, self.pts_ms, self.render_payload())
@@ -288,7 +243,8 @@ class StreamInfo(VrtPacket):
             struct.pack("<BIHII", SPEECH_CODECS.get(self.speech_codec, 0), self.speech_rate,
                         self.speech_frame_ms, self.speech_bitrate, self.speech_samples),
             struct.pack("<H", len(self.speech_config)), self.speech_config,
-            struct.pack("<BBHHI", FAP_CODECS.get(self.fap_codec, 0), self.fap_flags,
+            struct.pack("<BBHHI", fap_codec(self.fap_codec).id if self.fap_codec else 0,
+                        self.fap_flags,
                         self.fap_rate_num, self.fap_rate_den, self.fap_frames),
             struct.pack("<I", len(self.fap_config)), self.fap_config,
             struct.pack("<H", len(title)), title,
@@ -303,7 +259,8 @@ class StreamInfo(VrtPacket):
         (n,) = cursor.unpack("<H")
         speech_config = cursor.take(n)
         fc, fap_flags, num, den, frames = cursor.unpack("<BBHHI")
-        if fc and fc not in FAP_CODEC_NAMES:
+        codec = fap_codec_by_id(fc)
+        if fc and codec is None:
             raise cursor.fail(f"unknown FAP codec id {fc}")
         if fc and (num == 0 or den == 0):
             raise cursor.fail(f"FAP frame rate {num}/{den} is not positive")
@@ -313,7 +270,7 @@ class StreamInfo(VrtPacket):
         fap_config = cursor.take(n)
         title = cursor.string()
         return cls(duration, SPEECH_CODEC_NAMES.get(sc, ""), rate, frame_ms, bitrate, samples,
-                   speech_config, FAP_CODEC_NAMES.get(fc, ""), fap_flags, num, den, frames,
+                   speech_config, codec.name if codec else "", fap_flags, num, den, frames,
                    fap_config, title, pts_ms)
 
 
@@ -376,8 +333,8 @@ class MediaPacket(VrtPacket):
     TYPE: ClassVar[int] = 0x10
     HEADER: ClassVar[bool] = False
     pts_ms: int = 0
-    speech: list[SpeechFrame] = field(default_factory=list)
-    faps: list[FapUnit] = field(default_factory=list)
+    speech: list[Packet] = field(default_factory=list)
+    faps: list[Packet] = field(default_factory=list)
     speech_codec: str = "g723_1"
     fap_flags: int = 0
 
@@ -422,9 +379,9 @@ class MediaPacket(VrtPacket):
                 size = g723_frame_size(cursor.peek_byte()) if sizes is None else sizes[k]
                 data = cursor.take(size)
                 if stream == RUN_SPEECH:
-                    packet.speech.append(SpeechFrame(first + k, data))
+                    packet.speech.append(Packet(first + k, data))
                 else:
-                    packet.faps.append(FapUnit(first + k, prefix + data))
+                    packet.faps.append(Packet(first + k, prefix + data))
         return packet
 
 

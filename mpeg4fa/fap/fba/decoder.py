@@ -10,20 +10,27 @@ Facts: ``mpeg4-fba-facts.md`` §1.2 (layout, optional plane start codes, end det
 
 from __future__ import annotations
 
+import importlib
+import struct
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
-from mpeg4fa.fap.bitio import BitReader, BitReadError
+from mpeg4fa.errors import BitReadError, FbaStreamError, FbaTruncatedError, ParameterError
+from mpeg4fa.fap.bitio import BitReader
+from mpeg4fa.fap.codecs import FapCodec
 from mpeg4fa.fap.fba.syntax import (
     DEFAULT_FRAME_RATE,
     END_CODES,
+    FBA_OBJECT_END_CODE,
+    FBA_OBJECT_PLANE_START_CODE,
     OBJECT_START_CODES,
     PLANE_START_CODES,
+    PREDICTIVE_CODING,
     FaceDecoder,
     FaceFrame,
-    FbaStreamError,
-    FbaTruncatedError,
     IntraHeader,
     PlaneHeader,
     RunStop,
@@ -31,10 +38,14 @@ from mpeg4fa.fap.fba.syntax import (
     frame_rate_value,
     read_intra_header,
     read_plane_header,
+    stream_coding_type,
 )
 from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, FapSequence, VisemeParams
 from mpeg4fa.fap.tables import NUM_FAPS
 from mpeg4fa.probe import Prober
+
+__all__ = ["CODEC", "ERROR_MODES", "PROBER", "FbaDecodeResult", "FbaFrameInfo",
+           "FbaStreamDecoder", "LostRegion", "decode_fba", "describe_fba", "fba_codec"]
 
 ERROR_MODES = ("strict", "resync")
 
@@ -192,7 +203,7 @@ class _FaceStreamState:
         except FbaStreamError as exc:
             if exc.frame is not None:
                 raise
-            raise type(exc)(exc.reason, bit_offset=exc.bit_offset, frame=index) from None
+            raise exc.located(frame=index) from None
 
     def _decode_frame(self, r: BitReader, index: int) -> tuple[PlaneHeader, FaceFrame, int]:
         start = r.pos
@@ -235,7 +246,7 @@ def decode_fba(data: bytes, errors: str = "strict") -> FbaDecodeResult:
     an intra frame and records a :class:`LostRegion`.
     """
     if errors not in ERROR_MODES:
-        raise ValueError(f"errors must be one of {ERROR_MODES}")
+        raise ParameterError(f"errors must be one of {ERROR_MODES}")
     r = BitReader(data)
     if r.nbits < 32 or r.peek(32) not in OBJECT_START_CODES:
         raise FbaStreamError("not an FBA stream: no fba_object_start_code", bit_offset=0)
@@ -445,7 +456,7 @@ class FbaStreamDecoder:
 
 
 def _detect(head: bytes, path: str) -> bool:
-    return len(head) >= 4 and int.from_bytes(head[:4], "big") in OBJECT_START_CODES
+    return stream_coding_type(head) is not None
 
 
 def describe_fba(result: FbaDecodeResult, nbytes: int, show_frames: bool) -> dict:
@@ -479,9 +490,37 @@ def _probe(path: str, show_frames: bool) -> dict:
     try:
         result = decode_fba(data)
     except FbaStreamError as exc:
-        raise type(exc)(exc.reason, bit_offset=exc.bit_offset, frame=exc.frame,
-                        path=path) from None
+        raise exc.located(path=path) from None
     return {"filename": path, **describe_fba(result, len(data), show_frames)}
 
 
-PROBER = Prober("fba", _detect, _probe)
+PROBER = Prober("fba", _detect, _probe, lambda path: decode_fba(Path(path).read_bytes()).sequence)
+
+
+# -- the codec entries of the FBA stream's modes ----------------------------------------
+def fba_codec(name: str, codec_id: int, coding_type: int, encoder_module: str,
+              encode: str, encode_packets: str) -> FapCodec:
+    """The codec entry of the FBA stream in one ``coding_type``: detected by the first
+    intra frame's coding type, decoded by :func:`decode_fba` (both modes), encoded by
+    ``encoder_module``'s ``encode(seq)`` and ``encode_packets(seq)``, imported when first
+    called (the encoders need numba). The FBA modes carry every FAP (``drop_other`` is
+    moot)."""
+    def detect(head: bytes) -> bool:
+        return stream_coding_type(head) == coding_type
+
+    def decode(data: bytes, errors: str) -> FapSequence:
+        return decode_fba(data, errors).sequence
+
+    def encoder(function: str) -> Callable:
+        return getattr(importlib.import_module(encoder_module), function)
+
+    return FapCodec(name, codec_id, ".fba", detect, decode,
+                    lambda seq: encoder(encode)(seq),
+                    lambda seq, drop_other=False: encoder(encode_packets)(seq),
+                    struct.pack(">I", FBA_OBJECT_END_CODE),
+                    struct.pack(">I", FBA_OBJECT_PLANE_START_CODE))
+
+
+#: FBA stream, ``coding_type`` 0 (predictive, arithmetic coded); container codec id 2.
+CODEC = fba_codec("arith", 2, PREDICTIVE_CODING, "mpeg4fa.fap.fba.encoder", "encode_fba",
+                  "encode_fba_packets")
