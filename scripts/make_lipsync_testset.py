@@ -317,45 +317,38 @@ LANGUAGES_OUT = OUT.parent / "lipsync-languages"
 def build_languages(out: Path) -> list[dict]:
     """Synthesise :data:`LANGUAGE_SENTENCES` (espeak-ng voice of each language) into
     ``out`` with a ``truth.json`` like :func:`build`'s (plus each utterance's language)."""
-    from mpeg4fa.speech.languages import VOICES
+    from mpeg4fa.speech.languages import VOICES as LANGUAGE_VOICES
 
-    out.mkdir(parents=True, exist_ok=True)
-    engine = Espeak()
-    utterances = []
-    for language, sentences in LANGUAGE_SENTENCES.items():
-        for k, text in enumerate(sentences):
-            samples, events = engine.synth(text, VOICES[language], LANGUAGE_WPM)
-            name = f"{language}_{k:02d}"
-            write_flac(out / f"{name}.flac", samples, engine.rate)
-            utterances.append({
-                "name": name, "file": f"{name}.flac", "text": text, "language": language,
-                "voice": VOICES[language], "wpm": LANGUAGE_WPM,
-                "duration": round(len(samples) / engine.rate, 5),
-                "phones": segments(events, len(samples), engine.rate, language)})
-    truth = {"generator": "scripts/make_lipsync_testset.py --set languages",
-             "timing_source": "libespeak-ng espeakEVENT_PHONEME sample positions",
-             "utterances": utterances}
-    (out / "truth.json").write_text(json.dumps(truth, indent=1) + "\n")
-    print(f"{len(utterances)} utterances in {out}")
-    return utterances
+    jobs = [(f"{language}_{k:02d}", LANGUAGE_VOICES[language], LANGUAGE_WPM, text, language)
+            for language, sentences in LANGUAGE_SENTENCES.items()
+            for k, text in enumerate(sentences)]
+    return synthesise(out, jobs, "scripts/make_lipsync_testset.py --set languages")
 
 
 def build(out: Path, *, train: bool = False) -> list[dict]:
     """Synthesise the test (or training) set into ``out``; returns its utterances."""
-    out.mkdir(parents=True, exist_ok=True)
     voices, sentences = (TRAIN_VOICES, TRAIN_SENTENCES) if train else (VOICES, SENTENCES)
+    jobs = [(f"{voice_name}_{k:02d}", voice, wpm, text, "en")
+            for voice_name, voice, wpm in voices for k, text in enumerate(sentences)]
+    return synthesise(out, jobs, "scripts/make_lipsync_testset.py")
+
+
+def synthesise(out: Path, jobs: list[tuple[str, str, int, str, str]],
+               generator: str) -> list[dict]:
+    """Speak every ``(name, voice, wpm, text, language)`` into ``out/NAME.flac`` and write
+    ``out/truth.json``; utterances in another language than English record it."""
+    out.mkdir(parents=True, exist_ok=True)
     engine = Espeak()
     utterances = []
-    for voice_name, voice, wpm in voices:
-        for k, text in enumerate(sentences):
-            samples, events = engine.synth(text, voice, wpm)
-            name = f"{voice_name}_{k:02d}"
-            write_flac(out / f"{name}.flac", samples, engine.rate)
-            utterances.append({
-                "name": name, "file": f"{name}.flac", "text": text, "voice": voice,
-                "wpm": wpm, "duration": round(len(samples) / engine.rate, 5),
-                "phones": segments(events, len(samples), engine.rate)})
-    truth = {"generator": "scripts/make_lipsync_testset.py",
+    for name, voice, wpm, text, language in jobs:
+        samples, events = engine.synth(text, voice, wpm)
+        write_flac(out / f"{name}.flac", samples, engine.rate)
+        utterances.append({
+            "name": name, "file": f"{name}.flac", "text": text,
+            **({"language": language} if language != "en" else {}), "voice": voice,
+            "wpm": wpm, "duration": round(len(samples) / engine.rate, 5),
+            "phones": segments(events, len(samples), engine.rate, language)})
+    truth = {"generator": generator,
              "timing_source": "libespeak-ng espeakEVENT_PHONEME sample positions",
              "utterances": utterances}
     (out / "truth.json").write_text(json.dumps(truth, indent=1) + "\n")
