@@ -117,7 +117,7 @@ def test_lipsync_reports_what_it_wrote(capsys, tmp_path):
 def test_lipsync_language_error_is_not_quoted(capsys, tmp_path):
     assert one_line_error(capsys, ["lipsync", SPEECH, "--language", "xx",
                                    "-o", str(tmp_path / "a.fap")]) == \
-        "no viseme table for language 'xx' (have en)"
+        "language 'xx': transcripts can be in de, en, es, fr"
 
 
 # -- speech that is not audio -------------------------------------------------------------
