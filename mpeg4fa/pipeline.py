@@ -33,6 +33,7 @@ from mpeg4fa.container.vrt.packets import FileHeader
 from mpeg4fa.container.vrt.writer import header_packets, mux_vrt
 from mpeg4fa.errors import TalkError
 from mpeg4fa.fap.fba.rate_control import hold_skipped, rate_options
+from mpeg4fa.fap.keyframe_file import KeyFrameFile, read_keyframes
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fdp.head_model import HeadModel, load_head
 from mpeg4fa.probe import probe
@@ -58,6 +59,7 @@ class TalkResult:
     head: HeadModel
     outputs: dict[str, int] = field(default_factory=dict)
     report: dict = field(default_factory=dict)
+    keyframes: KeyFrameFile | None = None
 
 
 def resolve_head(*, head: str | Path | HeadModel | None = None,
@@ -93,7 +95,7 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
          background: str | Path | None = None, mode: str = "arith",
          speech_codec: str = "g723_1", fps: float = 30.0, size: int = 256,
          faps: str = "paper", max_error: float | None = 1.0, intra_seconds: float = 2.0,
-         video: bool = True, mp4_speech: str = "opus",
+         video: bool = True, mp4_speech: str = "opus", keyframes: str | Path | None = None,
          progress: Callable[[str, int, int], None] | None = None) -> TalkResult:
     """Run the whole pipeline on the audio file ``speech`` and write every path in
     ``outputs`` (``.vrt``, ``.asf`` and/or ``.mp4``, chosen by suffix).
@@ -107,6 +109,8 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
     jaw and lip FAPs. ``max_error`` (arith) runs the rate-controlled encoder with that error
     budget in quantiser steps and an intra frame every ``intra_seconds`` at least (None: the
     plain encoder, fap_quant 2). ``progress(step, done, total)`` is called while rendering.
+    ``keyframes`` a key-frame file (``docs/formats/keyframes.md``) whose visemes and
+    expressions replace the built-in ones in the lip sync and the rendering.
     """
     paths = [Path(p) for p in outputs]
     if not paths:
@@ -147,7 +151,8 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
     samples = load_audio(speech, LIPSYNC_RATE)
     if not len(samples):
         raise TalkError(f"{speech}: no audio samples")
-    seq = lipsync(samples, text, fps=fps, emotion=spans)
+    keys = read_keyframes(keyframes) if keyframes is not None else None
+    seq = lipsync(samples, text, fps=fps, emotion=spans, keyframes=keys)
     if faps == "paper":
         seq = paper_faps(seq)
     report["lipsync_seconds"] = time.perf_counter() - t0
@@ -172,7 +177,7 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
         "paper": {"total_kbits": PAPER_KBITS, "header_kb": PAPER_HEADER_KB},
         "files": {},
     })
-    result = TalkResult(seq, container, head_model, report=report)
+    result = TalkResult(seq, container, head_model, report=report, keyframes=keys)
     for p in paths:
         if p.suffix.lower() == ".mp4":
             _write_mp4(result, p, samples, bg, size if video else 0, mp4_speech, progress)
@@ -233,7 +238,8 @@ def _write_mp4(result: TalkResult, path: Path, samples, background, size: int,
             if progress is not None:
                 progress(step, done, total)
 
-        video = render_video(decoded, result.head, size, background, timed)
+        video = render_video(decoded, result.head, size, background, timed,
+                             keyframes=result.keyframes)
         seconds = time.perf_counter() - started[0]
         # Frames per second of rendering plus H.264 encoding, wall clock.
         result.report["render_fps"] = (len(decoded) - 1) / seconds if seconds > 0 else 0.0

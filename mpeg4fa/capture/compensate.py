@@ -20,16 +20,20 @@ coordinates of the reference frame's head pose.
 
 from __future__ import annotations
 
+import functools
 import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.ndimage import uniform_filter1d
 from scipy.signal import savgol_filter
 
 from mpeg4fa.capture.c3d_io import C3DData
-from mpeg4fa.capture.pivot import PivotWeights, estimate_pivot
+from mpeg4fa.capture.pivot import PaperWeights, PivotResult, PivotWeights, estimate_pivot
 from mpeg4fa.capture.rigid import (
+    BASES,
     FITTERS,
+    fit_linear,
     fit_svd,
     interpolate_motion,
     rotation_angle,
@@ -44,21 +48,29 @@ SPREAD_FLOOR = 0.01
 
 @dataclass
 class CompensationOptions:
-    """How :func:`estimate_head_motion` works.
+    """How :func:`estimate_head_motion` works. The defaults are the best measured setting
+    (``docs/benchmarks.md``, section ``capture``); the paper's is ``method="linear",
+    smooth=0, quasi_rigid=False, pivot_weights=PaperWeights()``.
 
+    ``basis`` is the linear method's (:data:`mpeg4fa.capture.rigid.BASES`);
     ``smooth`` is the Savitzky–Golay window in seconds (0: per-frame motion, the paper);
     ``quasi_rigid`` enables the template/weight refinement; markers whose spread exceeds
-    ``rigidity_cut`` times the reference markers' spread get weight 0.
+    ``rigidity_cut`` times the reference markers' spread get weight 0. ``pivot_weights``
+    selects the eq. 4 variant (:class:`PaperWeights`: the paper's; :class:`PivotWeights`:
+    ours); ``offset_window`` (s) is the moving average that makes the per-frame translation
+    offsets the pivot step removes (§3.3; 0: none, the pivot then minimises the raw motion).
     """
 
     method: str = "svd"
+    basis: str = "consecutive"
     ref_frame: int = 0
-    smooth: float = 0.0
+    smooth: float = 0.3
     smooth_order: int = 3
-    quasi_rigid: bool = False
+    quasi_rigid: bool = True
     rigidity_cut: float = 2.0
     pivot_guess: np.ndarray | None = None
-    pivot_weights: PivotWeights = field(default_factory=PivotWeights)
+    pivot_weights: PaperWeights | PivotWeights = field(default_factory=PivotWeights)
+    offset_window: float = 2.0
     optimizer: str = "gd"
     tol_mm: float = 1e-2
     tol_deg: float = 1e-3
@@ -143,7 +155,10 @@ def estimate_head_motion(points: np.ndarray, reference: list[int], rate: float,
         raise CaptureError(f"reference frame {opt.ref_frame}: reference marker(s) "
                            f"{', '.join(missing)} missing; choose another reference "
                            f"frame{hint}")
-    fit = FITTERS[opt.method]
+    if opt.basis not in BASES:
+        raise CaptureError(f"basis must be one of {', '.join(BASES)}, not {opt.basis!r}")
+    fit = (functools.partial(fit_linear, basis=opt.basis) if opt.method == "linear"
+           else FITTERS[opt.method])
     weights = np.zeros(m)
     weights[ref] = 1.0
     template = np.where(valid[opt.ref_frame][:, None], points[opt.ref_frame], np.nan)
@@ -172,8 +187,9 @@ def estimate_head_motion(points: np.ndarray, reference: list[int], rate: float,
         # eq. 4 over the reference markers (the paper's rigid triangle)
         w_frames = np.where(valid[:, ref], weights[ref], 0.0)
         w_frames[~ok] = 0.0
-        res = estimate_pivot(template[ref], points[:, ref], r, w_frames, origin,
-                             start=pivot, weights=opt.pivot_weights, optimizer=opt.optimizer)
+        res, inner = _pivot_alternation(template[ref], points[:, ref], r, t, w_frames,
+                                        origin, pivot, opt, int(round(opt.offset_window
+                                                                      * rate)))
         step_mm = float(np.linalg.norm(res.pivot - pivot))
         pivot = res.pivot
         big_t = t + np.einsum("nij,j->ni", r, pivot) - pivot          # eq. 3
@@ -199,6 +215,7 @@ def estimate_head_motion(points: np.ndarray, reference: list[int], rate: float,
                         "pivot_cost": res.cost, "pivot_step_mm": step_mm,
                         "rotation_step_deg": None if r_prev is None else step_deg,
                         "descent_iterations": res.iterations,
+                        "pivot_alternations": inner,
                         "markers_used": int((weights > 0).sum())})
         r_prev = r
         if it > 1 and step_mm < opt.tol_mm and step_deg < opt.tol_deg and w_step < 1e-3:
@@ -213,6 +230,35 @@ def estimate_head_motion(points: np.ndarray, reference: list[int], rate: float,
     big_t = trans + np.einsum("nij,j->ni", rot, pivot) - pivot
     return HeadMotion(rot, trans, pivot, big_t, ~ok, weights, template, it, converged,
                       history, opt.method, opt.ref_frame)
+
+
+def _pivot_alternation(q: np.ndarray, p: np.ndarray, r: np.ndarray, t: np.ndarray,
+                       w: np.ndarray, origin: np.ndarray, start: np.ndarray,
+                       opt: CompensationOptions, window: int, max_iter: int = 200
+                       ) -> tuple[PivotResult, int]:
+    """§3.3's alternation for the pivot: the translation about the current pivot (eq. 3),
+    ``T_k = t_k + (R_k − I) c``, its moving average over ``window`` frames as each frame's
+    translation offset, eq. 4 on the rigid points with those offsets removed, until the pivot
+    moves less than ``opt.tol_mm / 10``. A free per-frame fit lets ``T_k`` absorb any pivot,
+    so only the slow part is removed (our choice: the head's translation — posture, trunk
+    sway — is slower than its rotation); the fixed point is the pivot about which what is
+    left of the translation is smallest. Returns the last pivot search and the number of
+    alternations."""
+    pivot = np.asarray(start, dtype=np.float64)
+    res = None
+    for it in range(1, max_iter + 1):
+        if window > 1:
+            big_t = t + np.einsum("nij,j->ni", r, pivot) - pivot            # eq. 3
+            offsets = uniform_filter1d(big_t, min(window, len(t)), axis=0, mode="nearest")
+        else:
+            offsets = np.zeros_like(t)
+        res = estimate_pivot(q, p - offsets[:, None, :], r, w, origin, start=pivot,
+                             weights=opt.pivot_weights, optimizer=opt.optimizer)
+        moved = float(np.linalg.norm(res.pivot - pivot))
+        pivot = res.pivot
+        if window <= 1 or moved < opt.tol_mm / 10:
+            return res, it
+    return res, max_iter
 
 
 def _rigidity_weights(comp: np.ndarray, ref: np.ndarray, cut: float

@@ -26,6 +26,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--fps", type=float, default=30.0, help="output frame rate (default 30)")
     add_emotion_option(p)
     p.add_argument("--language", default="en", help="viseme table language (default en)")
+    p.add_argument("--keyframes", type=Path, metavar="KEYS.json",
+                   help="viseme key frames (mpeg4fa capture keyframes) for the jaw and lip "
+                        "FAPs instead of the built-in ones")
     p.add_argument("--phones", action="store_true",
                    help="also print the timed phones and visemes as JSON")
     p.add_argument("-o", "--output", type=Path, required=True,
@@ -45,7 +48,12 @@ def run(args: argparse.Namespace) -> int:
     text = args.text
     if args.text_file is not None:
         text = read_transcript(args.text_file)
-    seq = lipsync(args.speech, text, fps=args.fps, emotion=spans, language=args.language)
+    keys = None
+    if args.keyframes is not None:
+        from mpeg4fa.fap.keyframe_file import read_keyframes
+        keys = read_keyframes(args.keyframes)
+    seq = lipsync(args.speech, text, fps=args.fps, emotion=spans, language=args.language,
+                  keyframes=keys)
     seq.name = args.speech.stem
     if suffix == ".fap":
         from mpeg4fa.fap.fapfile import write_fap

@@ -42,6 +42,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--frames", type=int, metavar="N",
                    help="render only the first N frames (a quick look at a long stream)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--keyframes", metavar="KEYS.json",
+                   help="viseme/expression key frames (mpeg4fa capture keyframes) that FAP 1 "
+                        "and FAP 2 select instead of the built-in ones")
     p.set_defaults(func=run)
 
 
@@ -67,9 +70,11 @@ def _background(args: argparse.Namespace, carried, size: int):
 def _renderer(args: argparse.Namespace, head, background):
     from mpeg4fa.animation import default_camera
     from mpeg4fa.decoder.renderer import FaceRenderer
+    from mpeg4fa.fap.keyframe_file import read_keyframes
 
+    keys = read_keyframes(args.keyframes) if args.keyframes else None
     return FaceRenderer(head, args.size, camera=default_camera(head, args.camera),
-                        background=background)
+                        background=background, keyframes=keys)
 
 
 def _still(args: argparse.Namespace) -> int:
