@@ -11,8 +11,8 @@ this file is the whole list::
     ├── FapRangeError (ValueError)        a FAP value outside its range
     │   └── RawFapsError                  a FAP the raw stream cannot carry
     ├── FileFormatError (ValueError)      a file or stream that breaks its format
-    │   ├── FapFileError, EpfError, RawFapError, HeadModelError, PhotoPointsError,
-    │   │   MarkerSetError, C3DError, AudioError, VrtError, AsfError, Mp4Error
+    │   ├── FapFileError, KeyFrameFileError, EpfError, RawFapError, HeadModelError,
+    │   │   PhotoPointsError, MarkerSetError, C3DError, AudioError, VrtError, AsfError, Mp4Error
     │   ├── BitReadError                  a read past the end of a bit stream
     │   └── FbaStreamError → FbaTruncatedError, DctStreamError → DctTruncatedError
     ├── SpeechCodecError, VisemeMapError, PhoneRecognitionError, CaptureError,
@@ -159,6 +159,10 @@ def naming_file(path: str | Path | None) -> Iterator[None]:
 
 class FapFileError(FileFormatError):
     """Malformed ASCII ``.fap`` file."""
+
+
+class KeyFrameFileError(FileFormatError):
+    """Malformed key-frame JSON."""
 
 
 class EpfError(FileFormatError):

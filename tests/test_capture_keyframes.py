@@ -25,7 +25,8 @@ from mpeg4fa.capture.c3d_io import C3DData, write_c3d
 from mpeg4fa.capture.markerset import default_markerset
 from mpeg4fa.capture.synthetic import NEUTRAL, generate
 from mpeg4fa.cli import main
-from mpeg4fa.fap.keyframe_file import KeyFrameFileError, read_keyframes
+from mpeg4fa.errors import KeyFrameFileError
+from mpeg4fa.fap.keyframe_file import read_keyframes
 from mpeg4fa.fap.keyframes import VISEME_KEYFRAMES, key_tables
 from mpeg4fa.fap.sequence import FapFrame, VisemeParams
 from mpeg4fa.fap.tables import FAPS, NUM_FAPS

@@ -237,7 +237,7 @@ def _objective(q: np.ndarray, p: np.ndarray, r: np.ndarray | None, w: np.ndarray
             return _paper(c, q, p, w, w1l, weights.w2, pull, eps / length, eps, origin)
         return f
     if r is None:
-        raise ValueError("our eq. 4 variant needs the per-frame rotations")
+        raise CaptureError("our eq. 4 variant needs the per-frame rotations")
     r = np.ascontiguousarray(r, dtype=np.float64)
     pull = weights.w3 * weights.C
 

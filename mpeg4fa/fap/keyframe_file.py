@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mpeg4fa.errors import FileFormatError
+from mpeg4fa.errors import KeyFrameFileError
 from mpeg4fa.fap.tables import NUM_EXPRESSIONS, NUM_FAPS, NUM_VISEMES
 
 FORMAT = "mpeg4fa-keyframes"
@@ -24,10 +24,6 @@ VERSION = 1
 #: Largest |value| a key frame may hold (FAPU): far beyond any face, so only garbage fails.
 MAX_VALUE = 4096
 KINDS = {"viseme": NUM_VISEMES, "expression": NUM_EXPRESSIONS}
-
-
-class KeyFrameFileError(FileFormatError):
-    """Malformed key-frame JSON."""
 
 
 @dataclass
