@@ -133,7 +133,11 @@ def decode_audio(f: Mp4File, track: Mp4Track) -> tuple[np.ndarray, int]:
     rate = 0
     try:
         with av.open(io.BytesIO(data), "r") as container:
-            stream = container.streams.audio[0]
+            stream = next(iter(container.streams.audio), None)
+            # a damaged sample description can leave FFmpeg with no audio stream or no codec
+            if stream is None or stream.codec_context is None:
+                raise Mp4Error(f"speech track {track.track_id}: FFmpeg finds no audio codec "
+                               "in its sample description", path=f.path)
             rate = stream.codec_context.sample_rate
             resampler = av.AudioResampler(format="flt", layout="mono", rate=rate)
             for frame in container.decode(stream):
