@@ -10,13 +10,13 @@ import pytest
 from mpeg4fa.animation.individualise import (
     DEFAULT_POINTS,
     RIM_SLOPE,
-    PhotoPointsError,
     contour_alpha,
     default_head,
     individualise_files,
     load_photo_points,
     rim_distance,
 )
+from mpeg4fa.errors import PhotoPointsError
 from mpeg4fa.fdp.generic_head import generic_head
 from mpeg4fa.fdp.head_model import DATA_DIR
 

@@ -13,9 +13,14 @@ from mpeg4fa.capture.adjust import (
     resample,
     scaling,
 )
-from mpeg4fa.capture.compensate import CaptureError, compensate, estimate_head_motion
+from mpeg4fa.capture.compensate import (
+    CompensationOptions,
+    compensate,
+    estimate_head_motion,
+)
 from mpeg4fa.capture.markerset import default_markerset
 from mpeg4fa.capture.synthetic import NEUTRAL, generate
+from mpeg4fa.errors import CaptureError
 from mpeg4fa.fdp.fapu import Fapu
 from mpeg4fa.fdp.points import FeaturePoints
 
@@ -31,7 +36,10 @@ def _head(scale=1.0):
 @pytest.fixture(scope="module")
 def capture():
     sc = generate(5.0, 60.0, 0.0, translation_mm=0.0, seed=3, neutral_start=0.5)
-    motion = estimate_head_motion(sc.points, sc.reference_indices(), sc.rate)
+    # per-frame fits: the conversion is checked to the AU on noise-free data (the default
+    # temporal filter smooths the rotation by up to ~2 AU here)
+    motion = estimate_head_motion(sc.points, sc.reference_indices(), sc.rate,
+                                  CompensationOptions(smooth=0.0, quasi_rigid=False))
     return sc, motion, compensate(sc.points, motion)
 
 
@@ -99,7 +107,7 @@ def test_key_frames_pick_the_apex(capture):
     t = seq.timestamps
     inside = np.flatnonzero((t >= 1.0) & (t <= 2.0))
     assert keys[0].frame in inside and keys[0].faps[3] == seq.values[keys[0].frame, 2]
-    assert keys[1].number == 0 and keys[1].faps[3] == 0        # neutral start
+    assert keys[1].number == 0 and keys[1].faps == {}       # neutral start: no offsets
     with pytest.raises(CaptureError, match="no frame"):
         extract_key_frames(seq, [{"start": 50.0, "end": 51.0, "viseme": 1}])
     with pytest.raises(CaptureError, match="viseme"):

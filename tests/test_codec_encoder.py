@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mpeg4fa.errors import FapRangeError
+from mpeg4fa.errors import FapRangeError, FbaStreamError
 from mpeg4fa.fap.fba.decoder import FbaStreamDecoder, decode_fba
 from mpeg4fa.fap.fba.encoder import (
     FbaEncoder,
@@ -15,7 +15,7 @@ from mpeg4fa.fap.fba.encoder import (
     frame_rate_fields,
 )
 from mpeg4fa.fap.fba.predictive import quantize
-from mpeg4fa.fap.fba.syntax import FbaStreamError, frame_rate_value
+from mpeg4fa.fap.fba.syntax import frame_rate_value
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fap.synthetic import full_face, talking_head
 from mpeg4fa.fap.tables import QP

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from mpeg4fa.errors import SpeechCodecError
 from mpeg4fa.speech.audio import save_wav
 from mpeg4fa.speech.codecs import (
     decode_speech,
@@ -18,7 +19,6 @@ from mpeg4fa.speech.codecs import (
 from mpeg4fa.speech.silence import detect_voice, speech_like_signal
 from mpeg4fa.speech.track import (
     G723_UNTRANSMITTED,
-    SpeechCodecError,
     SpeechFrame,
     SpeechTrack,
     g723_frame_size,

@@ -15,7 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mpeg4fa.errors import FileFormatError
+from mpeg4fa._bytes import read_json
+from mpeg4fa.errors import MarkerSetError
 
 #: Regions of Section 4.2 (upper face; lips and chin form the lower face).
 REGIONS = ("upper", "lips", "chin")
@@ -23,10 +24,6 @@ REGIONS = ("upper", "lips", "chin")
 LANDMARKS = ("eyelid_l", "eyelid_r", "forehead", "nose_tip", "mouth_corner_l",
              "mouth_corner_r", "chin", "cheek", "lip")
 _FP = re.compile(r"^(\d{1,2})\.(\d{1,2})$")
-
-
-class MarkerSetError(FileFormatError):
-    """Malformed marker-set JSON."""
 
 
 @dataclass
@@ -129,11 +126,7 @@ def parse_markerset(obj: dict, path: str = "<markerset>") -> MarkerSet:
 def load_markerset(path: str | Path) -> MarkerSet:
     """Read a marker-set JSON file."""
     path = str(path)
-    try:
-        obj = json.loads(Path(path).read_text(encoding="utf-8"))
-    except json.JSONDecodeError as exc:
-        raise MarkerSetError(exc.msg, path=path, line=exc.lineno, column=exc.colno) from exc
-    return parse_markerset(obj, path)
+    return parse_markerset(read_json(path, MarkerSetError), path)
 
 
 def default_markerset(name: str) -> MarkerSet:

@@ -11,14 +11,7 @@ from pathlib import Path
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-from mpeg4fa.errors import Mpeg4faError
-
-
-class UsageError(Mpeg4faError, ValueError):
-    """Command-line arguments that cannot work together or name something that is not
-    there."""
-
-    about_input = False
+from mpeg4fa.errors import UsageError
 
 
 def writable(path: str | Path, what: str = "output") -> Path:
@@ -102,7 +95,7 @@ def progress_steps(quiet: bool, total: int) -> Iterator[Callable[[str], None]]:
 @contextmanager
 def drop_other_remedy() -> Iterator[None]:
     """Name the ``--drop-other`` option when a raw FAP stream cannot carry a FAP."""
-    from mpeg4fa.fap.raw import RawFapsError
+    from mpeg4fa.errors import RawFapsError
 
     try:
         yield

@@ -9,9 +9,8 @@ import dataclasses
 from pathlib import Path
 
 from mpeg4fa.container.files import container_kind, read_talk
-from mpeg4fa.container.mp4.boxes import Mp4Error
 from mpeg4fa.container.payloads import fap_stream_bytes, head_from_assets
-from mpeg4fa.errors import FileFormatError
+from mpeg4fa.errors import FileFormatError, Mp4Error
 from mpeg4fa.fap.codecs import STREAM_DESCRIPTIONS, detect_fap_stream
 from mpeg4fa.fdp.head_model import save_head
 from mpeg4fa.speech.audio import save_wav
@@ -94,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
                 (out / name).write_bytes(data)
                 written.append(out / name)
         path = out / "head.ply"
-        save_head(head_from_assets(talk.head), path)
+        save_head(head_from_assets(talk.head, args.input), path)
         written.append(path)
     for path in written:
         print(path)

@@ -26,17 +26,13 @@ from mpeg4fa.container.payloads import (
 )
 from mpeg4fa.container.talk import FapTrack, Talk
 from mpeg4fa.container.vrt.writer import write_vrt
-from mpeg4fa.errors import Mpeg4faError, naming_file
+from mpeg4fa.errors import MuxError, naming_file
 from mpeg4fa.fap.codecs import decode_any, detect_fap_stream
 from mpeg4fa.fap.fba.rate_control import rate_options
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fdp.head_model import load_head
 from mpeg4fa.speech.codecs import encode_speech_file
 from mpeg4fa.speech.track import SPEECH_CODECS
-
-
-class MuxError(Mpeg4faError, ValueError):
-    """The mux command line asks for something impossible."""
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -42,7 +42,7 @@ async def _serve(args: argparse.Namespace) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mpeg4fa.web.server import ServeError
+    from mpeg4fa.errors import ServeError
 
     if args.max_requests < 1:
         raise ServeError(f"--max-requests {args.max_requests}: must be at least 1")

@@ -78,7 +78,7 @@ def _from_talk(talk, kind: str, path: Path) -> RenderSource:
         seq = fap_sequence(talk.faps)
     head = background = speech = None
     if talk.head is not None and talk.head.model:
-        head = head_from_assets(talk.head)
+        head = head_from_assets(talk.head, str(path))
         if talk.head.background:
             background = HeadModel.texture_from_jpeg(talk.head.background)
     if talk.speech is not None and talk.speech.frames:

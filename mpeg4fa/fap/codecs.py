@@ -7,14 +7,13 @@ intra frame decides), ``"raw"`` the raw FAP stream (``FAPR``), ``"fap"`` an ASCI
 
 from __future__ import annotations
 
-from mpeg4fa.errors import FileFormatError, naming_file
-from mpeg4fa.fap.bitio import BitReader, BitReadError
+from mpeg4fa.errors import BitReadError, FbaStreamError, FileFormatError, naming_file
+from mpeg4fa.fap.bitio import BitReader
 from mpeg4fa.fap.fapfile import loads_fap
 from mpeg4fa.fap.fba.decoder import decode_fba
 from mpeg4fa.fap.fba.syntax import (
     DCT_CODING,
     OBJECT_START_CODES,
-    FbaStreamError,
     read_intra_header,
     read_plane_header,
 )
@@ -40,8 +39,9 @@ def _looks_like_fap_text(data: bytes) -> bool:
     return False
 
 
-def detect_fap_stream(data: bytes) -> str:
-    """One of :data:`STREAM_KINDS` for ``data``; :class:`FileFormatError` if none."""
+def detect_fap_stream(data: bytes, name: str | None = None) -> str:
+    """One of :data:`STREAM_KINDS` for ``data``; :class:`FileFormatError` (naming ``name``)
+    if none."""
     if len(data) >= 4 and int.from_bytes(data[:4], "big") in OBJECT_START_CODES:
         r = BitReader(data, 32)
         try:
@@ -55,7 +55,7 @@ def detect_fap_stream(data: bytes) -> str:
         return "raw"
     if _looks_like_fap_text(data):
         return "fap"
-    raise FileFormatError("not a FAP stream (FBA, raw FAP or ASCII FAP)", offset=0)
+    raise FileFormatError("not a FAP stream (FBA, raw FAP or ASCII FAP)", path=name, offset=0)
 
 
 def decode_any(data: bytes, errors: str = "strict", *, name: str | None = None) -> FapSequence:

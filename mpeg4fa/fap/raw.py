@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mpeg4fa.errors import FapRangeError, FileFormatError
+from mpeg4fa.errors import FapRangeError, RawFapError, RawFapsError
 from mpeg4fa.fap.sequence import EXPRESSION_FIELDS, VISEME_FIELDS, FapSequence
 from mpeg4fa.fap.tables import MAX_BLEND, NUM_FAPS
 from mpeg4fa.probe import Prober
@@ -37,10 +37,6 @@ RAW_FAPS = (1, 2, 19, 20, 21, 22, 48, 49, 50)
 LOW_LEVEL = np.array(RAW_FAPS[2:], dtype=np.int64) - 1
 WORDS = len(RAW_FAPS)
 FRAME_BYTES = 4 * WORDS
-
-
-class RawFapError(FileFormatError):
-    """Malformed raw FAP stream."""
 
 
 @dataclass(frozen=True)
@@ -67,16 +63,6 @@ class RawHeader:
         if rate == 0:
             raise RawFapError("frame rate 0", offset=8)
         return cls(rate / 1000.0, count, bool(flags & FLAG_FRAME_NUMBERS))
-
-
-class RawFapsError(FapRangeError):
-    """A sequence to encode as a raw stream animates a FAP the raw stream cannot carry;
-    ``remedy`` says how to drop them (the command line names its own option)."""
-
-    def __init__(self, frame: int, fap: int,
-                 remedy: str = "drop_other=True drops the others") -> None:
-        super().__init__(f"the raw stream carries only FAPs 1, 2, 19-22 and 48-50; {remedy}",
-                         frame=frame, fap=fap)
 
 
 def _check_carried(seq: FapSequence, drop_other: bool) -> None:

@@ -23,7 +23,8 @@ import numpy as np
 import trimesh
 from PIL import Image
 
-from mpeg4fa.errors import FileFormatError
+from mpeg4fa._bytes import ByteReader, leb128_array, read_json
+from mpeg4fa.errors import HeadModelError
 from mpeg4fa.fdp.points import LABELS, FeaturePoints
 
 #: Region names; ``HeadModel.regions`` holds indices into this tuple.
@@ -41,8 +42,31 @@ MAX_VERTICES = 65535
 MAX_TRIANGLES = 131072
 
 
-class HeadModelError(FileFormatError):
-    """A head-model blob or file set that does not follow docs/formats/head-model.md."""
+#: Largest texture or alpha table we decode, in pixels (our choice: 4096 × 4096, 48 MiB as
+#: RGB). A few hundred bytes of JPEG may declare any size; without a bound a damaged
+#: container would make us allocate what its header claims.
+MAX_IMAGE_PIXELS = 4096 * 4096
+
+
+def _decode_image(data: bytes, mode: str, what: str) -> np.ndarray:
+    """``data`` (any format Pillow reads) as a uint8 array in ``mode``."""
+    try:
+        with Image.open(io.BytesIO(data)) as im:
+            if im.width * im.height > MAX_IMAGE_PIXELS:
+                raise HeadModelError(f"{what} declares {im.width}×{im.height} pixels, more "
+                                     f"than {MAX_IMAGE_PIXELS}", path=f"<{what}>")
+            return np.asarray(im.convert(mode))
+    except HeadModelError:
+        raise
+    except Exception as exc:  # Pillow raises many types (OSError, SyntaxError, ...)
+        raise HeadModelError(f"{what} is not a decodable image: {exc}",
+                             path=f"<{what}>") from None
+
+
+def _invalid(message: str) -> HeadModelError:
+    """A head whose arrays do not fit together (not tied to a file: callers that read one
+    relabel it with :meth:`HeadModelError.located`)."""
+    return HeadModelError(message, path="<head model>")
 
 
 @dataclass
@@ -76,34 +100,37 @@ class HeadModel:
     name: str = ""
 
     def __post_init__(self) -> None:
-        self.vertices = np.ascontiguousarray(self.vertices, dtype=np.float32).reshape(-1, 3)
-        self.triangles = np.ascontiguousarray(self.triangles, dtype=np.int32).reshape(-1, 3)
-        n = len(self.vertices)
-        self.uv = np.ascontiguousarray(self.uv, dtype=np.float32).reshape(n, 2)
-        self.regions = np.ascontiguousarray(self.regions, dtype=np.uint8).reshape(n)
-        self.static = np.ascontiguousarray(self.static, dtype=bool).reshape(n)
-        self.neck_joint = np.asarray(self.neck_joint, dtype=np.float32).reshape(3)
-        self.image_origin = np.asarray(self.image_origin, dtype=np.float32).reshape(2)
+        try:
+            self.vertices = np.ascontiguousarray(self.vertices, dtype=np.float32).reshape(-1, 3)
+            self.triangles = np.ascontiguousarray(self.triangles, dtype=np.int32).reshape(-1, 3)
+            n = len(self.vertices)
+            self.uv = np.ascontiguousarray(self.uv, dtype=np.float32).reshape(n, 2)
+            self.regions = np.ascontiguousarray(self.regions, dtype=np.uint8).reshape(n)
+            self.static = np.ascontiguousarray(self.static, dtype=bool).reshape(n)
+            self.neck_joint = np.asarray(self.neck_joint, dtype=np.float32).reshape(3)
+            self.image_origin = np.asarray(self.image_origin, dtype=np.float32).reshape(2)
+        except (TypeError, ValueError, OverflowError) as exc:
+            raise _invalid(f"arrays of the wrong shape or type: {exc}") from None
         self.pixel_mm = float(np.float32(self.pixel_mm))
         self.plane_z = float(np.float32(self.plane_z))
         self.feature_points = {str(k): int(v) for k, v in self.feature_points.items()}
         if self.triangles.size and (self.triangles.min() < 0 or self.triangles.max() >= n):
-            raise ValueError(f"triangle indices must lie in 0..{n - 1}")
+            raise _invalid(f"triangle indices must lie in 0..{n - 1}")
         if self.regions.size and self.regions.max() >= len(REGIONS):
-            raise ValueError(f"region indices must lie in 0..{len(REGIONS) - 1}")
+            raise _invalid(f"region indices must lie in 0..{len(REGIONS) - 1}")
         for label, v in self.feature_points.items():
             if label not in LABELS or not 0 <= v < n:
-                raise ValueError(f"feature point {label!r} → vertex {v} is not valid")
+                raise _invalid(f"feature point {label!r} → vertex {v} is not valid")
         if self.texture is not None:
             self.texture = np.ascontiguousarray(self.texture, dtype=np.uint8)
             if self.texture.ndim != 3 or self.texture.shape[2] != 3:
-                raise ValueError(f"texture must be (H, W, 3), got {self.texture.shape}")
+                raise _invalid(f"texture must be (H, W, 3), got {self.texture.shape}")
             if self.alpha is None:
                 self.alpha = np.full(self.texture.shape[:2], 255, np.uint8)
         if self.alpha is not None:
             self.alpha = np.ascontiguousarray(self.alpha, dtype=np.uint8)
             if self.texture is None or self.alpha.shape != self.texture.shape[:2]:
-                raise ValueError("alpha must have the texture's (H, W)")
+                raise _invalid("alpha must have the texture's (H, W)")
 
     # -- derived data -------------------------------------------------------------------
     def feature_point_positions(self) -> FeaturePoints:
@@ -129,7 +156,7 @@ class HeadModel:
         """(V,2) texture coordinates of the orthographic front projection onto the photo
         (on the blob's 16-bit uv grid)."""
         if self.texture is None:
-            raise ValueError("a head without texture has no photo to project onto")
+            raise _invalid("a head without texture has no photo to project onto")
         h, w = self.texture.shape[:2]
         q = _projection_q(self.vertices if vertices is None else vertices, self.pixel_mm,
                           self.image_origin, w, h)
@@ -139,7 +166,7 @@ class HeadModel:
         """(4,3) corners of the image plane in mm: top-left, top-right, bottom-right,
         bottom-left of the photo."""
         if self.texture is None:
-            raise ValueError("a head without texture has no image plane")
+            raise _invalid("a head without texture has no image plane")
         h, w = self.texture.shape[:2]
         xy = self.photo_to_model(np.array([[0, 0], [w, 0], [w, h], [0, h]], float))
         return np.column_stack([xy, np.full(4, self.plane_z)]).astype(np.float32)
@@ -148,7 +175,7 @@ class HeadModel:
     def texture_jpeg(self, quality: int = 90) -> bytes:
         """The texture as a baseline JPEG (what a container carries)."""
         if self.texture is None:
-            raise ValueError("this head has no texture")
+            raise _invalid("this head has no texture")
         buf = io.BytesIO()
         Image.fromarray(self.texture).save(buf, format="JPEG", quality=int(quality),
                                            optimize=True)
@@ -157,7 +184,7 @@ class HeadModel:
     def alpha_bytes(self) -> bytes:
         """The alpha table as PNG bytes (8-bit greyscale, lossless)."""
         if self.alpha is None:
-            raise ValueError("this head has no alpha table")
+            raise _invalid("this head has no alpha table")
         buf = io.BytesIO()
         Image.fromarray(self.alpha, mode="L").save(buf, format="PNG", optimize=True)
         return buf.getvalue()
@@ -165,20 +192,12 @@ class HeadModel:
     @staticmethod
     def texture_from_jpeg(data: bytes) -> np.ndarray:
         """Decode a texture JPEG into (H,W,3) uint8."""
-        try:
-            return np.asarray(Image.open(io.BytesIO(data)).convert("RGB"))
-        except Exception as exc:
-            raise HeadModelError(f"texture is not a decodable image: {exc}",
-                                 path="<texture>") from None
+        return _decode_image(data, "RGB", "texture")
 
     @staticmethod
     def alpha_from_bytes(data: bytes) -> np.ndarray:
         """Decode :meth:`alpha_bytes` output into (H,W) uint8."""
-        try:
-            return np.asarray(Image.open(io.BytesIO(data)).convert("L"))
-        except Exception as exc:
-            raise HeadModelError(f"alpha table is not a decodable image: {exc}",
-                                 path="<alpha>") from None
+        return _decode_image(data, "L", "alpha table")
 
     # -- compact serialisation ------------------------------------------------------------
     def to_bytes(self) -> bytes:
@@ -207,63 +226,10 @@ def _unzigzag(a: np.ndarray) -> np.ndarray:
     return np.where(a & 1, -(a >> 1) - 1, a >> 1)
 
 
-def _varints(values: np.ndarray) -> bytes:
-    out = bytearray()
-    for v in values.tolist():
-        while v >= 0x80:
-            out.append((v & 0x7F) | 0x80)
-            v >>= 7
-        out.append(v)
-    return bytes(out)
-
-
-class _Reader:
-    """Bounds-checked reader over the inflated payload; offsets are payload offsets."""
-
-    def __init__(self, data: bytes, path: str, base: int) -> None:
-        self.data, self.pos, self.path, self.base = data, 0, path, base
-
-    def fail(self, message: str) -> HeadModelError:
-        return HeadModelError(f"{message} (payload offset {self.pos})", path=self.path,
-                              offset=self.base)
-
-    def take(self, n: int) -> bytes:
-        if self.pos + n > len(self.data):
-            raise self.fail(f"payload ends early: need {n} bytes")
-        chunk = self.data[self.pos:self.pos + n]
-        self.pos += n
-        return chunk
-
-    def unpack(self, fmt: str) -> tuple:
-        return struct.unpack(fmt, self.take(struct.calcsize(fmt)))
-
-    def varints(self, count: int) -> np.ndarray:
-        out = np.empty(count, dtype=np.int64)
-        data, pos = self.data, self.pos
-        for i in range(count):
-            v = shift = 0
-            while True:
-                if pos >= len(data):
-                    self.pos = pos
-                    raise self.fail("payload ends inside a varint")
-                b = data[pos]
-                pos += 1
-                v |= (b & 0x7F) << shift
-                shift += 7
-                if not b & 0x80:
-                    break
-                if shift > 35:
-                    self.pos = pos
-                    raise self.fail("varint longer than 5 bytes")
-            out[i] = v
-        self.pos = pos
-        return out
-
-
 def _quantise_vertices(v: np.ndarray) -> np.ndarray:
     q = np.rint(v.astype(np.float64) / VERTEX_STEP)
     if np.abs(q).max(initial=0) > 2**31 - 1:
-        raise ValueError("vertex coordinates too large to serialise")
+        raise _invalid("vertex coordinates too large to serialise")
     return q.astype(np.int64)
 
 
@@ -284,7 +250,7 @@ def _projection_q(vertices: np.ndarray, pixel_mm: float, origin: np.ndarray, w: 
 def _encode(head: HeadModel) -> bytes:
     n, t = len(head.vertices), len(head.triangles)
     if n > MAX_VERTICES or t > MAX_TRIANGLES:
-        raise ValueError(f"head too large to serialise ({n} vertices, {t} triangles)")
+        raise _invalid(f"head too large to serialise ({n} vertices, {t} triangles)")
     qv = _quantise_vertices(head.vertices)
     qv_delta = np.diff(qv, axis=0, prepend=np.zeros((1, 3), np.int64))
     quv = _quantise_uv(head.uv)
@@ -306,17 +272,17 @@ def _encode(head: HeadModel) -> bytes:
                            tex_w, tex_h)
     name = head.name.encode("utf-8")[:255]
     payload += struct.pack("<B", len(name)) + name
-    payload += _varints(_zigzag(qv_delta.T.reshape(-1)))
+    payload += leb128_array(_zigzag(qv_delta.T.reshape(-1)))
     if uv_mode == 0:
         uv_delta = np.diff(quv, axis=0, prepend=np.zeros((1, 2), np.int64))
-        payload += _varints(_zigzag(uv_delta.T.reshape(-1)))
-    payload += _varints(_zigzag(tri_delta))
+        payload += leb128_array(_zigzag(uv_delta.T.reshape(-1)))
+    payload += leb128_array(_zigzag(tri_delta))
     payload += head.regions.tobytes()
     payload += np.packbits(head.static, bitorder="little").tobytes()
     for label in labels:
         g, i = (int(x) for x in label.split("."))
         payload += struct.pack("<BB", g, i)
-    payload += _varints(np.array([head.feature_points[lb] for lb in labels], np.int64))
+    payload += leb128_array(np.array([head.feature_points[lb] for lb in labels], np.int64))
     body = zlib.compress(bytes(payload), 9)
     return MAGIC + struct.pack("<BBI", VERSION, 0, len(payload)) + body
 
@@ -348,7 +314,8 @@ def _decode(data: bytes, texture: np.ndarray | None, alpha: np.ndarray | None,
     if inflater.unused_data:
         raise HeadModelError("trailing bytes after the compressed payload", path=path,
                              offset=len(data) - len(inflater.unused_data))
-    r = _Reader(payload, path, 10)
+    # offsets of payload errors count from the payload's start (it is inflated data)
+    r = ByteReader(payload, 0, path, HeadModelError, where="in the inflated payload")
     n, t, n_labels, uv_mode = r.unpack("<HIBB")
     if t > MAX_TRIANGLES or n_labels > len(LABELS) or uv_mode > 1:
         raise r.fail(f"header out of range (triangles {t}, labels {n_labels}, uv mode "
@@ -357,11 +324,11 @@ def _decode(data: bytes, texture: np.ndarray | None, alpha: np.ndarray | None,
     pixel_mm, ox, oy, plane_z, tex_w, tex_h = r.unpack("<f2ffHH")
     (name_len,) = r.unpack("<B")
     name = r.take(name_len).decode("utf-8", errors="replace")
-    qv = np.cumsum(_unzigzag(r.varints(3 * n)).reshape(3, n).T, axis=0)
+    qv = np.cumsum(_unzigzag(r.leb128_array(3 * n)).reshape(3, n).T, axis=0)
     vertices = (qv * VERTEX_STEP).astype(np.float32)
     if uv_mode == 0:
-        quv = np.cumsum(_unzigzag(r.varints(2 * n)).reshape(2, n).T, axis=0)
-    tri = np.cumsum(_unzigzag(r.varints(3 * t)))
+        quv = np.cumsum(_unzigzag(r.leb128_array(2 * n)).reshape(2, n).T, axis=0)
+    tri = np.cumsum(_unzigzag(r.leb128_array(3 * t)))
     if t and (tri.min() < 0 or tri.max() >= n):
         raise r.fail(f"triangle index outside 0..{n - 1}")
     regions = np.frombuffer(r.take(n), np.uint8).copy()
@@ -376,7 +343,7 @@ def _decode(data: bytes, texture: np.ndarray | None, alpha: np.ndarray | None,
         if label not in LABELS:
             raise r.fail(f"unknown feature point {label}")
         labels.append(label)
-    fp_vertices = r.varints(n_labels)
+    fp_vertices = r.leb128_array(n_labels)
     if n_labels and fp_vertices.max() >= n:
         raise r.fail("feature point vertex index out of range")
     if r.pos != len(payload):
@@ -384,9 +351,13 @@ def _decode(data: bytes, texture: np.ndarray | None, alpha: np.ndarray | None,
     if texture is not None and texture.shape[:2] != (tex_h, tex_w):
         raise HeadModelError(f"texture is {texture.shape[1]}×{texture.shape[0]}, the head "
                              f"expects {tex_w}×{tex_h}", path=path)
-    head = HeadModel(vertices, tri.reshape(t, 3), np.zeros((n, 2), np.float32), regions,
-                     dict(zip(labels, fp_vertices.tolist(), strict=True)), static, neck,
-                     texture, alpha, pixel_mm, np.array([ox, oy], np.float32), plane_z, name)
+    try:
+        head = HeadModel(vertices, tri.reshape(t, 3), np.zeros((n, 2), np.float32), regions,
+                         dict(zip(labels, fp_vertices.tolist(), strict=True)), static, neck,
+                         texture, alpha, pixel_mm, np.array([ox, oy], np.float32), plane_z,
+                         name)
+    except HeadModelError as exc:
+        raise exc.located(path=path) from None
     if uv_mode == 1:
         if tex_w == 0 or tex_h == 0:
             raise r.fail("uv mode 1 needs the texture size")
@@ -453,10 +424,10 @@ def load_head(path: str | Path) -> HeadModel:
     except Exception as exc:
         raise HeadModelError(f"cannot read mesh: {exc}", path=str(path)) from None
     try:
-        meta = json.loads(meta_path.read_text())
-    except (OSError, ValueError) as exc:
-        raise HeadModelError(f"cannot read labels: {exc}", path=str(meta_path)) from None
-    if meta.get("format") != "mpeg4fa-head":
+        meta = read_json(meta_path, HeadModelError)
+    except OSError as exc:
+        raise HeadModelError(f"cannot read labels: {exc.strerror}", path=str(meta_path)) from None
+    if not isinstance(meta, dict) or meta.get("format") != "mpeg4fa-head":
         raise HeadModelError("not an mpeg4fa head label file", path=str(meta_path))
     n = len(mesh.vertices)
     try:

@@ -24,6 +24,7 @@ import av
 import numpy as np
 from scipy.signal import resample_poly
 
+from mpeg4fa.errors import SpeechCodecError
 from mpeg4fa.speech.audio import load_audio
 from mpeg4fa.speech.silence import detect_voice, frame_levels
 from mpeg4fa.speech.track import (
@@ -31,7 +32,6 @@ from mpeg4fa.speech.track import (
     G723_RATE,
     G723_UNTRANSMITTED,
     SPEECH_CODECS,
-    SpeechCodecError,
     SpeechFrame,
     SpeechTrack,
     g723_frame_size,

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from mpeg4fa.errors import Mpeg4faError
+from mpeg4fa.errors import SpeechCodecError
 
 SPEECH_CODECS: tuple[str, ...] = ("g723_1", "opus")
 
@@ -21,10 +21,6 @@ G723_RATE = 8000
 G723_FRAME = 240
 G723_SIZES = (24, 20, 4, 1)
 G723_UNTRANSMITTED = b"\x03"
-
-
-class SpeechCodecError(Mpeg4faError, ValueError):
-    """Speech could not be encoded or decoded (unknown codec, bad frame, bad parameters)."""
 
 
 @dataclass(frozen=True)

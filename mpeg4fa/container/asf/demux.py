@@ -19,7 +19,6 @@ from typing import BinaryIO
 from mpeg4fa.container.asf import guids
 from mpeg4fa.container.asf.objects import (
     OBJECT_HEADER_SIZE,
-    AsfError,
     AsfObject,
     ContentDescription,
     DataObjectHeader,
@@ -41,10 +40,10 @@ from mpeg4fa.container.vrt.packets import (
     fap_framing,
 )
 from mpeg4fa.container.vrt.reader import parse_header_packets
+from mpeg4fa.errors import AsfError, SpeechCodecError
 from mpeg4fa.speech.track import (
     G723_FRAME,
     G723_UNTRANSMITTED,
-    SpeechCodecError,
     SpeechFrame,
     SpeechTrack,
     split_g723,

@@ -14,16 +14,12 @@ import struct
 from dataclasses import dataclass, field
 from typing import ClassVar
 
-from mpeg4fa.container.reader import ByteReader
-from mpeg4fa.errors import FileFormatError
+from mpeg4fa._bytes import ByteReader
+from mpeg4fa.errors import Mp4Error
 
 HEADER_SIZE = 8
 #: Our choice: boxes nest at most this deep (a damaged file cannot recurse without end).
 MAX_DEPTH = 16
-
-
-class Mp4Error(FileFormatError):
-    """An MP4 file does not follow ISO/IEC 14496-12/-14 (names the file and byte offset)."""
 
 
 class Reader(ByteReader):

@@ -9,7 +9,6 @@ from pathlib import Path
 
 from mpeg4fa.container.mp4 import boxes as b
 from mpeg4fa.container.mp4 import descriptors as d
-from mpeg4fa.container.mp4.boxes import Mp4Error
 from mpeg4fa.container.mp4.tracks import (
     Mp4Track,
     build_trak,
@@ -17,6 +16,7 @@ from mpeg4fa.container.mp4.tracks import (
     movie_duration,
     read_track,
 )
+from mpeg4fa.errors import Mp4Error
 
 #: Movie timescale (our choice: milliseconds, as FFmpeg writes).
 MOVIE_TIMESCALE = 1000

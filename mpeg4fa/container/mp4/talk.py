@@ -16,7 +16,6 @@ from pathlib import Path
 
 import numpy as np
 
-from mpeg4fa.container.mp4.boxes import Mp4Error
 from mpeg4fa.container.mp4.fba import (
     END_CODE,
     SIMPLE_FACE_ANIMATION_L1,
@@ -27,6 +26,7 @@ from mpeg4fa.container.mp4.fba import (
 from mpeg4fa.container.mp4.file import Mp4File, parse_mp4, write_mp4
 from mpeg4fa.container.mp4.tracks import Mp4Track
 from mpeg4fa.container.talk import FapTrack, FapUnit, Talk
+from mpeg4fa.errors import Mp4Error
 
 #: Speech codecs of the MP4 speech track, with PyAV's encoder names.
 MP4_SPEECH_CODECS: dict[str, str] = {"opus": "libopus", "aac": "aac"}

@@ -8,7 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from mpeg4fa.container.mp4 import boxes as b
-from mpeg4fa.container.mp4.boxes import Mp4Error
+from mpeg4fa.errors import Mp4Error
 
 
 @dataclass

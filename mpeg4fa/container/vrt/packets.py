@@ -18,8 +18,9 @@ import zlib
 from dataclasses import dataclass, field
 from typing import ClassVar
 
+from mpeg4fa._bytes import ByteReader, leb128
 from mpeg4fa.container.talk import FAP_CODEC_NAMES, FAP_CODECS, FapUnit
-from mpeg4fa.errors import FileFormatError
+from mpeg4fa.errors import VrtError
 from mpeg4fa.speech.track import SpeechFrame, g723_frame_size
 
 MAGIC = b"VRTS"
@@ -48,10 +49,6 @@ FBA_PLANE_START_CODE = b"\x00\x00\x01\xbb"
 def fap_framing(fap_flags: int) -> str:
     """FapTrack.framing from the StreamInfo FAP flags."""
     return "stream" if fap_flags & FAP_FLAG_BYTE_STREAM else "plane"
-
-
-class VrtError(FileFormatError):
-    """A VRT stream does not follow docs/formats/vrt.md (names the stream and byte offset)."""
 
 
 def crc32(data: bytes) -> int:
@@ -132,40 +129,14 @@ def check_crc(packet: bytes) -> bool:
 
 # -- bounded reads ------------------------------------------------------------------------
 
-class _Cursor:
-    """Bounds-checked reads from a payload; errors name the stream offset."""
+class _Cursor(ByteReader):
+    """The shared bounds-checked reader over one packet payload, raising :class:`VrtError`
+    at the stream offset."""
+
+    ERROR = VrtError
 
     def __init__(self, data: bytes, offset: int, path: str | None) -> None:
-        self.data, self.pos, self.base, self.path = data, 0, offset, path
-
-    def fail(self, message: str) -> VrtError:
-        return VrtError(message, path=self.path, offset=self.base + self.pos)
-
-    def take(self, n: int) -> bytes:
-        if n < 0 or self.pos + n > len(self.data):
-            raise self.fail(f"needs {n} bytes, {len(self.data) - self.pos} left in packet")
-        out = self.data[self.pos:self.pos + n]
-        self.pos += n
-        return out
-
-    def unpack(self, fmt: str) -> tuple:
-        return struct.unpack(fmt, self.take(struct.calcsize(fmt)))
-
-    def peek_byte(self) -> int:
-        if not self.left:
-            raise self.fail("packet ends inside a run")
-        return self.data[self.pos]
-
-    def leb128(self) -> int:
-        value = shift = 0
-        while True:
-            (byte,) = self.take(1)
-            value |= (byte & 0x7F) << shift
-            if byte < 0x80:
-                return value
-            shift += 7
-            if shift > 28:
-                raise self.fail("LEB128 number longer than 5 bytes")
+        super().__init__(data, offset, path)
 
     def string(self) -> str:
         (n,) = self.unpack("<H")
@@ -173,23 +144,6 @@ class _Cursor:
             return self.take(n).decode("utf-8")
         except UnicodeDecodeError:
             raise self.fail("string is not UTF-8") from None
-
-    @property
-    def left(self) -> int:
-        return len(self.data) - self.pos
-
-
-def leb128(value: int) -> bytes:
-    """Unsigned LEB128: 7 bits per byte, least significant first, high bit = more."""
-    out = bytearray()
-    while True:
-        byte = value & 0x7F
-        value >>= 7
-        if value:
-            out.append(byte | 0x80)
-        else:
-            out.append(byte)
-            return bytes(out)
 
 
 # -- packet types -------------------------------------------------------------------------
@@ -210,11 +164,11 @@ class VrtPacket:
     pts_ms: int = 0
 
     def render_payload(self) -> bytes:
-        raise TypeError(f"{type(self).__name__} has no payload renderer")
+        raise NotImplementedError(f"{type(self).__name__} has no payload renderer")
 
     @classmethod
     def parse_payload(cls, cursor: _Cursor, pts_ms: int) -> VrtPacket:
-        raise TypeError(f"{cls.__name__} has no payload parser")
+        raise NotImplementedError(f"{cls.__name__} has no payload parser")
 
     def render(self) -> bytes:
         return frame_packet(self.TYPE, self.pts_ms, self.render_payload())

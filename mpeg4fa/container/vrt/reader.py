@@ -31,12 +31,12 @@ from mpeg4fa.container.vrt.packets import (
     StreamInfo,
     TexturePacket,
     UnknownPacket,
-    VrtError,
     VrtPacket,
     check_crc,
     fap_framing,
     parse_packet,
 )
+from mpeg4fa.errors import ParameterError, VrtError
 from mpeg4fa.speech.track import SpeechTrack
 
 #: Default ring-buffer capacity: room for a large head model packet.
@@ -90,7 +90,7 @@ class VrtStreamReader:
 
     def __init__(self, capacity: int = DEFAULT_CAPACITY, path: str | None = None) -> None:
         if capacity < FILE_HEADER_SIZE + 64:
-            raise ValueError("ring buffer capacity too small")
+            raise ParameterError("ring buffer capacity too small")
         self.ring = RingBuffer(capacity)
         self.path = path or "<stream>"
         self.file_header: FileHeader | None = None

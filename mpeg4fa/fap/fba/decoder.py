@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mpeg4fa.fap.bitio import BitReader, BitReadError
+from mpeg4fa.errors import BitReadError, FbaStreamError, FbaTruncatedError, ParameterError
+from mpeg4fa.fap.bitio import BitReader
 from mpeg4fa.fap.fba.syntax import (
     DEFAULT_FRAME_RATE,
     END_CODES,
@@ -22,8 +23,6 @@ from mpeg4fa.fap.fba.syntax import (
     PLANE_START_CODES,
     FaceDecoder,
     FaceFrame,
-    FbaStreamError,
-    FbaTruncatedError,
     IntraHeader,
     PlaneHeader,
     RunStop,
@@ -192,7 +191,7 @@ class _FaceStreamState:
         except FbaStreamError as exc:
             if exc.frame is not None:
                 raise
-            raise type(exc)(exc.reason, bit_offset=exc.bit_offset, frame=index) from None
+            raise exc.located(frame=index) from None
 
     def _decode_frame(self, r: BitReader, index: int) -> tuple[PlaneHeader, FaceFrame, int]:
         start = r.pos
@@ -235,7 +234,7 @@ def decode_fba(data: bytes, errors: str = "strict") -> FbaDecodeResult:
     an intra frame and records a :class:`LostRegion`.
     """
     if errors not in ERROR_MODES:
-        raise ValueError(f"errors must be one of {ERROR_MODES}")
+        raise ParameterError(f"errors must be one of {ERROR_MODES}")
     r = BitReader(data)
     if r.nbits < 32 or r.peek(32) not in OBJECT_START_CODES:
         raise FbaStreamError("not an FBA stream: no fba_object_start_code", bit_offset=0)
@@ -479,8 +478,7 @@ def _probe(path: str, show_frames: bool) -> dict:
     try:
         result = decode_fba(data)
     except FbaStreamError as exc:
-        raise type(exc)(exc.reason, bit_offset=exc.bit_offset, frame=exc.frame,
-                        path=path) from None
+        raise exc.located(path=path) from None
     return {"filename": path, **describe_fba(result, len(data), show_frames)}
 
 

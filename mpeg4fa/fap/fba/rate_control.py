@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
-from mpeg4fa.errors import FapRangeError, Mpeg4faError
+from mpeg4fa.errors import FapRangeError, Mpeg4faError, ParameterError
 from mpeg4fa.fap.fba.encoder import FbaEncoder, FbaEncoderOptions
 from mpeg4fa.fap.fba.syntax import MAX_RANGE_CODE, RANGE_DELTA, Ranges
 from mpeg4fa.fap.sequence import CODABLE_MAX, FapSequence
@@ -90,15 +90,15 @@ class RateControlOptions:
 
     def __post_init__(self) -> None:
         if not (self.max_error >= 0 and math.isfinite(self.max_error)):
-            raise ValueError(f"max_error {self.max_error} must be a finite number >= 0")
+            raise ParameterError(f"max_error {self.max_error} must be a finite number >= 0")
         if not self.intra_seconds > 0:
-            raise ValueError("intra_seconds must be > 0")
+            raise ParameterError("intra_seconds must be > 0")
         if self.quants is not None and not all(0 <= q <= 31 for q in self.quants):
-            raise ValueError("fap_quant values must lie in 0..31")
+            raise ParameterError("fap_quant values must lie in 0..31")
         if self.placement not in PLACEMENTS:
-            raise ValueError(f"placement must be one of {PLACEMENTS}")
+            raise ParameterError(f"placement must be one of {PLACEMENTS}")
         if self.max_quants < 1:
-            raise ValueError("max_quants must be >= 1")
+            raise ParameterError("max_quants must be >= 1")
 
     def candidate_quants(self) -> list[int]:
         """The fap_quant values to try, coarsest first (the encoder keeps the first
