@@ -3,9 +3,9 @@
 Checks the JavaScript ports against the Python code they mirror — FBA decoder (arithmetic
 and DCT face coding), VRT parser, head-model parser, deformation — and the player itself:
 frames drawn on the canvas change with the FAPs and resemble the Python rasteriser's
-picture, G.723.1 talks arrive as Opus, DCT talks play, the audio the page plays is where the
-animation says it is (within 40 ms), also after a pause and seeks, which the page's controls
-drive.
+picture, G.723.1 talks arrive as Opus, DCT talks play, the audio the page plays is heard at
+the Python decoder's times (within 40 ms), also after a pause and seeks, which the page's
+controls drive. That the picture goes with the sound is measured in test_web_sync.py.
 """
 
 from __future__ import annotations
@@ -36,6 +36,7 @@ from mpeg4fa.speech.audio import load_audio
 from mpeg4fa.speech.codecs import decode_speech, encode_speech
 from mpeg4fa.web.browser import Browser
 from mpeg4fa.web.server import ServerThread
+from mpeg4fa.web.sync import RECORD_JS
 
 DEMO = Path(__file__).resolve().parents[1] / "mpeg4fa" / "data" / "demo" / "demo.flac"
 FPS = 25.0
@@ -501,7 +502,7 @@ def test_player_plays_a_dct_talk(page, talks, head):
     """A talk with DCT-coded FAPs plays: every access unit gives its frame, equal to the
     Python packet decoder's (values, mask, FAP 1/2 fields, presentation time), the meshes
     drawn for them equal FaceAnimator.meshes of the Python frames, the pictures change with
-    the FAPs, and played, the drawn frames follow the audio clock."""
+    the FAPs, and played, its frames are drawn in order through the talk."""
     track = talks["dct_track"]
     py_dec = FbaStreamDecoder()
     assert py_dec.decode_packet(track.config) is None
@@ -560,46 +561,8 @@ def test_player_plays_a_dct_talk(page, talks, head):
       p.playing = false;
       return { log: p.stats.avLog, drawn: p.stats.framesDrawn, errors: p.stats.errors };""")
     assert played["errors"] == [] and played["drawn"] > 10
-    log = np.array(played["log"])
-    assert np.abs(log[:, 0] - log[:, 1]).max() <= 0.040
-
-
-RECORD = """
-  const p = window.mpeg4fa.player;
-  // the recorder's module is added once to the page's AudioContext, which tests share
-  window.recorderModule = window.recorderModule || p.ctx.audioWorklet.addModule(
-    URL.createObjectURL(new Blob([`class Rec extends AudioWorkletProcessor {
-      process(inputs) {
-        // no input channel when nothing plays (paused): a silent block keeps the timeline
-        const ch = inputs[0][0] || new Float32Array(128);
-        this.port.postMessage([currentTime, ch.slice(0)]); return true; } }
-      registerProcessor('rec', Rec);`], { type: 'text/javascript' })));
-  await window.recorderModule;
-  const blocks = [];
-  // record what the talk's speech output plays, with the context time of each block
-  const record = () => {
-    const rec = new AudioWorkletNode(p.ctx, 'rec');
-    rec.port.onmessage = (e) => blocks.push(e.data);
-    p.speech.output.connect(rec);
-    const sink = new GainNode(p.ctx, { gain: 0 });  // keeps the recorder pulled
-    rec.connect(sink).connect(p.ctx.destination);
-  };
-  // the blocks are contiguous from the first: sample n was played at start + n / rate
-  const recording = () => {
-    const pcm = new Float32Array(blocks.reduce((n, b) => n + b[1].length, 0));
-    let at = 0;
-    for (const b of blocks) { pcm.set(b[1], at); at += b[1].length; }
-    let s = ''; const u8 = new Uint8Array(pcm.buffer);
-    for (let i = 0; i < u8.length; i += 8192) {
-      s += String.fromCharCode(...u8.subarray(i, i + 8192));
-    }
-    return { start: blocks.length ? blocks[0][0] : null, rate: p.ctx.sampleRate,
-             pcm: btoa(s) };
-  };
-  const until = async (cond) => {
-    while (!cond()) await new Promise((r) => setTimeout(r, 20));
-  };
-"""
+    shown = np.array(played["log"])[:, 1]  # talk time of each drawn frame
+    assert (np.diff(shown) >= 0).all() and shown.max() >= 1.4
 
 
 def envelope(x: np.ndarray, sr: float) -> np.ndarray:
@@ -611,7 +574,7 @@ def envelope(x: np.ndarray, sr: float) -> np.ndarray:
 
 def heard_lag(rec: dict, ref: np.ndarray, t0: float, t_from: float, t_until: float
               ) -> tuple[int, float]:
-    """Where the recording ``rec`` (of RECORD) of a run whose talk time 0 is context time
+    """Where the recording ``rec`` (of RECORD_JS) of a run whose talk time 0 is context time
     ``t0`` lines up with the Python decoder's speech ``ref`` (8 kHz) from talk time
     ``t_from`` to ``t_until``: the best lag in ms (10 ms steps, ±100 ms) and its
     correlation of 10 ms envelopes."""
@@ -630,27 +593,21 @@ def heard_lag(rec: dict, ref: np.ndarray, t0: float, t_from: float, t_until: flo
     return best * 10, score(best)
 
 
-def test_audio_and_animation_stay_within_40ms(page, talks):
+def test_speech_is_heard_at_the_decoders_times(page, talks):
     """Play a talk while recording what Web Audio plays (with its context time): the speech
-    is heard at the talk times the Python decoder gives it, and every drawn frame is the
-    one for the audio clock's time, both within 40 ms."""
-    result = page.run_async(RECORD + """
+    is heard at the talk times the Python decoder gives it, within 40 ms, none of it late.
+    (That the picture goes with it is measured from the drawn canvas in test_web_sync.py.)"""
+    result = page.run_async(RECORD_JS + """
       await p.load('/talks/opus.vrt', { autoplay: false });
       record();
       p.resume();
       while (p.clock.now() < 4.1) await new Promise((r) => setTimeout(r, 100));
       p.playing = false;
-      return { rec: recording(), t0: p.clock.t0, avLog: p.stats.avLog,
-               drawn: p.stats.framesDrawn, late: p.speech.late,
+      return { rec: recording(), t0: p.clock.t0, late: p.speech.late,
                scheduled: p.speech.scheduled, errors: p.stats.errors.concat(p.speech.errors) };
     """)
     assert not result["errors"]
     assert result["scheduled"] > 50 and result["late"] == 0
-    # animation: every drawn frame is the frame of the audio clock's time
-    log = np.array(result["avLog"])
-    log = log[log[:, 0] < len(talks["seq"]) / FPS]  # while there are FAP frames
-    assert len(log) > 20
-    assert np.abs(log[:, 0] - log[:, 1]).max() <= 0.040
     # audio: the recorded output lines up with the Python decoder's speech
     lag, corr = heard_lag(result["rec"], decode_speech(talks["opus_speech"]), result["t0"],
                           0.0, 3.0)
@@ -658,19 +615,11 @@ def test_audio_and_animation_stay_within_40ms(page, talks):
     assert abs(lag) <= 40, lag
 
 
-def assert_locked(log: list, end_s: float) -> None:
-    """Every drawn frame (avLog) is the frame of the audio clock's time, within 40 ms."""
-    log = np.array(log)
-    log = log[log[:, 0] < end_s]
-    assert len(log) > 20
-    assert np.abs(log[:, 0] - log[:, 1]).max() <= 0.040
-
-
 def test_pause_stops_and_resume_continues(page, talks):
     """Paused, the clock, the drawn frame, the slider and the sound stand still; resumed
     (with the page's button), the talk goes on from the paused time, its speech heard at the
-    Python decoder's times and the drawn frames following the audio clock, within 40 ms."""
-    r = page.run_async(RECORD + """
+    Python decoder's times, within 40 ms."""
+    r = page.run_async(RECORD_JS + """
       await p.load('/talks/opus.vrt', { autoplay: false });
       record();
       p.resume();
@@ -690,7 +639,7 @@ def test_pause_stops_and_resume_continues(page, talks):
       const resumed = { t: p.currentTime, t0: p.clock.t0, index: p.stats.lastIndex };
       await until(() => p.currentTime >= paused.t + 1.2);
       p.pause();
-      return { paused, still, resumed, resumedAt, rec: recording(), avLog: p.stats.avLog,
+      return { paused, still, resumed, resumedAt, rec: recording(),
                late: p.speech.late, errors: p.stats.errors.concat(p.speech.errors) };
     """)
     assert not r["errors"] and r["late"] == 0
@@ -712,15 +661,14 @@ def test_pause_stops_and_resume_continues(page, talks):
     lag, corr = heard_lag(rec, decode_speech(talks["opus_speech"]), r["resumed"]["t0"],
                           paused["t"], paused["t"] + 1.1)
     assert corr > 0.8 and abs(lag) <= 40, (corr, lag)
-    assert_locked(r["avLog"], len(talks["seq"]) / FPS)
 
 
 def test_seek_keeps_speech_and_animation_locked(page, talks):
     """Seeks while playing — forward, backward, to 0, past the received end (clamped to it)
     — show the frame of the new time at once and on the slider; then the speech is heard
-    from that time at the Python decoder's times and every drawn frame follows the audio
-    clock, within 40 ms. Once over, the talk stays at its end."""
-    r = page.run_async(RECORD + """
+    from that time at the Python decoder's times, within 40 ms. Once over, the talk stays at
+    its end."""
+    r = page.run_async(RECORD_JS + """
       await p.load('/talks/opus.vrt', { autoplay: false });
       record();
       p.resume();
@@ -738,7 +686,7 @@ def test_seek_keeps_speech_and_animation_locked(page, talks):
       }
       await until(() => p.stats.finished);
       seeks.push({ issued: p.ctx.currentTime });
-      return { seeks, rec: recording(), avLog: p.stats.avLog, end: p.currentTime,
+      return { seeks, rec: recording(), end: p.currentTime,
                index: p.stats.lastIndex, playing: p.playing, late: p.speech.late,
                errors: p.stats.errors.concat(p.speech.errors) };
     """, [[0.5, 2.0, 3.2], [0, 0.6, 1.8], [0, 0.0, 1.2], [0, 99, None]])
@@ -753,7 +701,6 @@ def test_seek_keeps_speech_and_animation_locked(page, talks):
             until_s = r["seeks"][k + 1]["issued"] - seek["t0"] - 0.02
             lag, corr = heard_lag(r["rec"], ref, seek["t0"], to, until_s)
             assert corr > 0.8 and abs(lag) <= 40, (k, corr, lag)
-    assert_locked(r["avLog"], end_s)
     assert r["end"] == end_s and r["index"] == len(talks["seq"]) - 1 and not r["playing"]
 
 
