@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import base64
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -28,8 +29,17 @@ from mpeg4fa.container.talk import Talk
 from mpeg4fa.container.vrt import mux_vrt
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.speech.codecs import encode_speech
+from mpeg4fa.web.browser import BrowserError
+
+if TYPE_CHECKING:
+    from mpeg4fa.web.browser import Browser
 
 FPS = 25.0
+#: The sync talk of the test and the benchmark: a burst every 0.4 s, 4.4 s long; frame 10
+#: (0.4 s) has the mouth open.
+SYNC_BURSTS = [0.4 * k for k in range(1, 11)]
+SYNC_SECONDS = 4.4
+OPEN_FRAME = 10
 #: Sample rate of the sync talk's speech before Opus coding (Hz).
 SPEECH_RATE = 8000
 #: Tone bursts: 1 kHz, amplitude 0.5, three FAP frames (120 ms) long.
@@ -276,3 +286,48 @@ def sync_offsets(rec: dict, seen: dict) -> SyncResult:
                        bool)
     return SyncResult(paired - heard, heard, paired, float(seen["frameMs"] or 0), stalled,
                       opened[free])
+
+
+#: Page script: play the sync talk ``arguments[1]`` from 0, pause at 1.75 s for 0.4 s,
+#: resume to 2.96 s, seek to 0.2 s, play to 1.4 s.
+PLAY_JS = RECORD_JS + """
+  p.canvas.width = 256; p.canvas.height = 256;
+  await p.load(arguments[1], { autoplay: false });
+  await p.speech.flush();
+""" + WATCH_JS + """
+  record();
+  watch();
+  const marks = {};
+  p.resume();
+  await until(() => p.currentTime >= 1.75);
+  p.pause();
+  marks.paused = p.ctx.currentTime;
+  await new Promise((r) => setTimeout(r, 400));
+  p.resume();
+  marks.resumed = p.ctx.currentTime;
+  await until(() => p.currentTime >= 2.96);
+  p.seek(0.2);
+  marks.sought = p.ctx.currentTime;
+  await until(() => p.currentTime >= 1.4);
+  p.pause();
+  return { rec: recording(), seen: seen(), marks,
+           errors: p.stats.errors.concat(p.speech.errors) };
+"""
+
+
+def play_sync_talk(page: Browser, url: str) -> tuple[SyncResult, np.ndarray, dict]:
+    """Play the sync talk at ``url`` (:func:`sync_talk` of SYNC_BURSTS) in ``page`` from 0,
+    pause at 1.75 s for 0.4 s, resume to 2.96 s, seek to 0.2 s, play to 1.4 s; return the
+    sync result, each event's phase (start, resume, seek) and the context times of the
+    pause, the resume and the seek."""
+    r = page.run_async(PLAY_JS, OPEN_FRAME, url)
+    if r["errors"] or not r["seen"]["open"] > 20:  # the open mouth must be a visible change
+        raise BrowserError(f"sync run failed: {r['errors']}, open level {r['seen']['open']}")
+    seen = r["seen"]
+    result = sync_offsets(r["rec"], seen)
+    marks = r["marks"]
+    phase = np.select([result.heard < marks["paused"], result.heard < marks["sought"]],
+                      ["start", "resume"], "seek")
+    if (result.heard < marks["resumed"]).sum() != (phase == "start").sum():
+        raise BrowserError("sync run: a sound was heard while paused")
+    return result, phase, marks
