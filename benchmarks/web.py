@@ -30,6 +30,12 @@ from mpeg4fa.speech.audio import load_audio  # noqa: E402
 from mpeg4fa.speech.codecs import encode_speech  # noqa: E402
 from mpeg4fa.web.browser import Browser  # noqa: E402
 from mpeg4fa.web.server import Limits, ServerThread  # noqa: E402
+from mpeg4fa.web.sync import (  # noqa: E402
+    SYNC_BURSTS,
+    SYNC_SECONDS,
+    play_sync_talk,
+    sync_talk,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 DEMO = ROOT / "mpeg4fa" / "data" / "demo" / "demo.flac"
@@ -39,6 +45,7 @@ LINKS_KBIT = (56, 14)
 LINK_LATENCY_MS = 100
 CLIENTS = 100
 CANVAS_SIZES = (256, 512)
+SYNC_RUNS = 3
 
 
 def make_talk(seconds: float) -> bytes:
@@ -110,11 +117,7 @@ PLAY_FOR = """
   t = performance.now();
   for (let i = 0; i < 50; i++) { p.renderer.draw(p.meshes); p.renderer.gl.finish(); }
   const drawMs = (performance.now() - t) / 50;
-  const log = p.stats.avLog;
-  let worst = 0;
-  for (const [audio, pts] of log) worst = Math.max(worst, Math.abs(audio - pts));
-  return { fps: frames / wall, tickRate: ticks / wall, meshMs, drawMs,
-           worstAvMs: worst * 1000, errors: p.stats.errors,
+  return { fps: frames / wall, tickRate: ticks / wall, meshMs, drawMs, errors: p.stats.errors,
            capacityFps: 1000 / (meshMs + drawMs) };
 """
 
@@ -143,6 +146,29 @@ def browser_frame_rate(url: str, seconds: float) -> dict[int, dict]:
         SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
         b.driver.save_screenshot(str(SCREENSHOT))
     return results
+
+
+def measured_sync(url: str) -> dict:
+    """Offsets between each tone burst heard and the mouth opening seen (mpeg4fa/web/sync.py)
+    over SYNC_RUNS runs of the sync scenario (start, pause/resume, seek), in ms."""
+    offsets, stalled, frame_ms = [], [], []
+    with Browser(400, 400) as b:
+        b.driver.get(url + "/")
+        b.run_async("while (!window.mpeg4fa) await new Promise(r => setTimeout(r, 50));"
+                    "return true;")
+        for _ in range(SYNC_RUNS):
+            result, _, _ = play_sync_talk(b, "/talks/sync.vrt")
+            offsets += (result.offsets * 1000).tolist()
+            stalled += result.stalled.tolist()
+            frame_ms.append(result.frame_ms)
+    ms, stalled = np.array(offsets), np.array(stalled)
+    kept = ms[~stalled & np.isfinite(ms)]
+    return {"events": len(ms), "stalled": int(stalled.sum()),
+            "missed": int((~stalled & ~np.isfinite(ms)).sum()),
+            "mean_ms": float(kept.mean()) if len(kept) else None,
+            "worst_ms": float(kept[np.abs(kept).argmax()]) if len(kept) else None,
+            "all_finite_worst_ms": float(np.nanmax(np.abs(ms))),
+            "frame_ms": float(np.mean(frame_ms))}
 
 
 async def _concurrent(url: str, expected: bytes, clients: int) -> dict:
@@ -178,6 +204,7 @@ def main() -> int:
     data = make_talk(args.seconds)
     with tempfile.TemporaryDirectory() as tmp:
         (Path(tmp) / "bench.vrt").write_bytes(data)
+        (Path(tmp) / "sync.vrt").write_bytes(sync_talk(SYNC_BURSTS, SYNC_SECONDS))
         with ServerThread(tmp, Limits(max_requests=2 * CLIENTS)) as server:
             ttff = {}
             for kbit in LINKS_KBIT:
@@ -185,6 +212,7 @@ def main() -> int:
                 ttff[kbit] = time_to_first_frame(server.url, kbit,
                                                  8 * len(data) / (kbit * 1000) + 30)
             rates = browser_frame_rate(server.url, min(4.0, args.seconds - 1))
+            sync = measured_sync(server.url)
             conc = asyncio.run(_concurrent(server.url, data, CLIENTS))
     header_bytes = ttff[LINKS_KBIT[0]]["headerBytes"]
     fps = rates[CANVAS_SIZES[-1]]
@@ -196,7 +224,7 @@ def main() -> int:
         "animation_ticks_per_s": {str(k): v["tickRate"] for k, v in rates.items()},
         "mesh_ms_per_frame": fps["meshMs"],
         "draw_ms_per_frame": fps["drawMs"], "capacity_fps": fps["capacityFps"],
-        "worst_av_offset_ms": fps["worstAvMs"],
+        "sync": sync,
         "concurrent": conc,
         "errors": [e for v in (*ttff.values(), *rates.values()) for e in v["errors"]],
     }
@@ -210,7 +238,12 @@ def main() -> int:
         ["frame rate the per-frame work allows", f"{fps['capacityFps']:.0f} fps"],
         ["deformation per frame (JS)", f"{fps['meshMs']:.2f} ms"],
         ["WebGL draw per frame", f"{fps['drawMs']:.2f} ms"],
-        ["worst audio/animation offset", f"{fps['worstAvMs']:.1f} ms"],
+        ["tone burst heard → mouth opening seen: mean / worst (target |worst| ≤ 40 ms)",
+         f"{sync['mean_ms']:+.1f} / {sync['worst_ms']:+.1f} ms "
+         f"({'met' if abs(sync['worst_ms']) <= 40 else 'NOT met'})"],
+        ["sync events: measured / stalled browser / picture missed",
+         f"{sync['events'] - sync['stalled'] - sync['missed']} / {sync['stalled']} / "
+         f"{sync['missed']} (worst incl. stalled: {sync['all_finite_worst_ms']:.1f} ms)"],
         [f"{CLIENTS} concurrent loopback clients", f"{conc['errors']} errors, "
          f"{conc['seconds']:.2f} s, {conc['mbyte_per_s']:.1f} MB/s"],
     ]
@@ -226,7 +259,18 @@ def main() -> int:
                            "per second are bound by software compositing of the canvas; the "
                            "per-frame work itself (deformation + draw calls) allows the rate "
                            "in the table. Time to first frame is dominated by the VRT header "
-                           "(head model, texture JPEG, alpha PNG) at the link's rate.")
+                           "(head model, texture JPEG, alpha PNG) at the link's rate.\n\n"
+                           "Sync is measured from what is seen and heard "
+                           "(`mpeg4fa/web/sync.py`): a talk with a 1 kHz tone burst every "
+                           "0.4 s and the jaw (FAP 3) open on exactly those frames, played "
+                           f"{SYNC_RUNS} times from the start, after a pause/resume and after "
+                           "a backward seek; the page's audio output is recorded and every "
+                           "picture drawn is read back from the canvas and stamped with the "
+                           "animation frame by which it is presented, both on the "
+                           "AudioContext's time line. Offset = seen − heard (positive: the "
+                           "picture lags). Events in which the browser got no animation "
+                           "frame for over 30 ms (the shared machine did not run it) are "
+                           "counted apart.")
     return 0 if not out["errors"] and conc["errors"] == 0 else 1
 
 
