@@ -331,6 +331,56 @@ def test_js_dct_decoder_errors_equal_python(page):
     assert {"data", "categorical", "event", "AC", "escaped", "marker-bit"} <= reasons, reasons
 
 
+JS_DECODE_RESYNC = B64 + """
+  const { FbaDecoder } = await import('/static/js/fba.js');
+  const tables = await (await fetch('/api/fap-tables')).json();
+  return arguments[0].map((s) => {
+    const dec = new FbaDecoder(tables);
+    const frames = dec.decodeStream(bytes(s), { errors: 'resync' });
+    return { values: frames.map((f) => Array.from(f.values)),
+             mask: frames.map((f) => Array.from(f.mask)),
+             viseme: frames.map((f) => f.viseme), expression: frames.map((f) => f.expression),
+             skip: frames.map((f) => f.skip), intra: frames.map((f) => f.intra),
+             bits: frames.map((f) => f.bits), pts: frames.map((f) => f.pts),
+             lost: dec.lost.map((l) => [l.frame, l.resumeBit]) };
+  });"""
+
+
+def assert_same_resync(js: dict, data: bytes, name: str) -> None:
+    """The JS decoder's resync mode gives decode_fba(errors="resync")'s frames, and loses
+    the same frames resuming at the same start codes (a cut inside the last frame, which the
+    Python decoder also reports as a lost end, aside)."""
+    py = decode_fba(data, errors="resync")
+    # a cut between frames: the JS decoder takes a 4-bit plane header in the last byte for a
+    # frame (Python: for stuffing), as in strict mode
+    cut = [lost for lost in py.lost if "stream ends without the end code" in lost.reason]
+    assert_same_frames(js, py, len(py), name, extra=bool(cut))
+    want = [[lost.frame, lost.resume_bit] for lost in py.lost if lost not in cut]
+    assert js["lost"] == want, (name, js["lost"], [str(x) for x in py.lost])
+
+
+def test_js_resync_equals_python(page, project_root: Path):
+    """Damaged streams in the browser: on the damaged conformance streams (arithmetic and
+    DCT, `-resync` entries) and on the damaged and cut DCT streams above, the JS decoder's
+    resync mode drops what the Python decoder drops and resumes at the same intra plane,
+    with the same frames before and after."""
+    root = project_root / "conformance"
+    entries = [e for e in json.loads((root / "manifest.json").read_text())["entries"]
+               if e["kind"].endswith("-resync")]
+    assert {e["kind"] for e in entries} == {"fba-resync", "dct-resync"}
+    streams = [(root / e["stream"]).read_bytes() for e in entries]
+    names = [e["name"] for e in entries]
+    damaged = damaged_dct_streams()
+    streams += damaged
+    names += [f"damaged {k}" for k in range(len(damaged))]
+    results = page.run_async(JS_DECODE_RESYNC, [b64(s) for s in streams])
+    resumed = 0
+    for name, data, js in zip(names, streams, results, strict=True):
+        assert_same_resync(js, data, name)
+        resumed += any(r is not None for _, r in js["lost"])
+    assert resumed > 10  # the damage is followed by decoded intra planes
+
+
 def test_js_vrt_parser_equals_python_reader(page, talks):
     """Fed in awkward chunk sizes, with one packet damaged, the JS parser yields what the
     Python reader yields: header size, every speech frame and FAP unit, the same drop."""

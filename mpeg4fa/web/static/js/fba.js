@@ -75,6 +75,20 @@ export class BitReader {
     return (this.pos | 7) + 1;
   }
 
+  /** Bit position of the first byte-aligned 32-bit value in `codes` at or after bit
+   * `start`, or null (resynchronisation; bitio.BitReader.find_start_code). */
+  findStartCode(codes, start) {
+    const b = this.bytes;
+    for (let byte = (start + 7) >> 3; byte + 4 <= b.length; byte++) {
+      if (b[byte] === 0 && b[byte + 1] === 0 && b[byte + 2] === 1
+          && codes.includes(((b[byte] << 24) | (b[byte + 1] << 16) | (b[byte + 2] << 8)
+            | b[byte + 3]) >>> 0)) {
+        return 8 * byte;
+      }
+    }
+    return null;
+  }
+
   /** The 32 bits after the stuffing, or null if the data ends first (§1.3). */
   nextbitsBytealigned() {
     const at = this.alignedPosition();
@@ -225,16 +239,44 @@ export class FbaDecoder {
     this.dct = new DctDecoder(tables.dct, this.qp);
   }
 
-  decodeStream(bytes) {
+  /** Decode a whole stream. `errors: "strict"` throws the first FbaError; `"resync"` (as
+   * mpeg4fa.fap.fba.decoder.decode_fba) drops the damaged frame, goes on at the next plane
+   * start code that begins an intra frame and records the skipped bits in `this.lost`
+   * ({frame, bitOffset, resumeBit (null: to the end), reason}). */
+  decodeStream(bytes, { errors = "strict" } = {}) {
     const reader = new BitReader(bytes);
     if (reader.nbits >= 32 && FBA_OBJECT_START.includes(reader.peek(32))) reader.read(32);
     const frames = [];
+    this.lost = [];
     while (reader.pos < reader.nbits) {
       if (reader.nextbitsBytealigned() === FBA_END) break;
       if (reader.nbits - reader.pos < 8 && this._onlyStuffingLeft(reader)) break;
-      frames.push(this.decodeFrame(reader));
+      const start = reader.pos;
+      try {
+        frames.push(this.decodeFrame(reader));
+      } catch (e) {
+        if (errors !== "resync" || !(e instanceof FbaError)) throw e;
+        const resume = this._resync(reader, Math.max(start, e.bitOffset || 0));
+        this.lost.push({ frame: this.frameIndex, bitOffset: start, resumeBit: resume,
+          reason: e.reason });
+        if (resume === null) break;
+      }
     }
     return frames;
+  }
+
+  /** Move `reader` before the next plane start code (after bit `after`) whose plane is
+   * intra; null when there is none (decoder._resync). */
+  _resync(reader, after) {
+    for (let search = after + 1; ;) {
+      const at = reader.findStartCode(FBA_PLANE_START, search);
+      if (at === null) return null;
+      if (at + 33 <= reader.nbits && reader.bit(at + 32)) {
+        reader.pos = at - 8; // the plane header finds the code after a (virtual) stuffing byte
+        return at;
+      }
+      search = at + 8;
+    }
   }
 
   _onlyStuffingLeft(reader) {
