@@ -615,6 +615,39 @@ def test_player_plays_a_dct_talk(page, talks, head):
     assert (np.diff(shown) >= 0).all() and shown.max() >= 1.4
 
 
+def test_player_dct_talk_with_lost_units(page, talks, head):
+    """A DCT talk whose units 5–8 (inside the first 16-frame segment) and 20 (after the
+    second segment's first unit) were lost: every frame the player keeps is the Python
+    packet decoder's frame of that unit on the whole track — the units after a gap get their
+    own frames, not shifted by it."""
+    track = talks["dct_track"]
+    starts = {u.index for u in track.units if len(u.data) > 8}  # units carrying a segment
+    assert {0, 16, 32} <= starts
+    lost = [5, 6, 7, 8, 20]
+    assert not set(lost) & starts
+    kept = FapTrack("dct", FPS, [u for u in track.units if u.index not in lost], track.config)
+    assets = HeadAssets(head.to_bytes(), head.texture_jpeg(), b"", head.alpha_bytes())
+    (talks["root"] / "dct-lost.vrt").write_bytes(
+        mux_vrt(Talk(talks["opus_speech"], kept, assets, "test talk (dct, units lost)")))
+    try:
+        got = page.run_async("""
+          const p = window.mpeg4fa.player;
+          await p.load('/talks/dct-lost.vrt', { autoplay: false });
+          return Array.from({ length: 100 }, (_, i) => p.frames[i]
+            ? { values: Array.from(p.frames[i].values), mask: Array.from(p.frames[i].mask) }
+            : null);""")
+    finally:
+        (talks["root"] / "dct-lost.vrt").unlink()
+    dec = FbaStreamDecoder()
+    dec.decode_packet(track.config)
+    py = [dec.decode_packet(u.data) for u in track.units]
+    shown = [i for i in range(100) if got[i] is not None]
+    assert shown == sorted(set(range(100)) - set(lost))
+    for i in shown:
+        assert got[i]["values"] == py[i].values.tolist(), i
+        assert got[i]["mask"] == py[i].mask.astype(int).tolist(), i
+
+
 def envelope(x: np.ndarray, sr: float) -> np.ndarray:
     """RMS in 10 ms windows."""
     w = int(round(sr / 100))

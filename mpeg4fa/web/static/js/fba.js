@@ -430,6 +430,23 @@ export class FbaDecoder {
 
   /** DCT face data (docs/formats/fap-dct.md §2): an intra plane decodes a whole segment,
    * later planes take its frames one by one or carry the next segment. */
+  /** `n` access units were lost (a dropped VRT packet): their frames of the DCT segment
+   * under way are dropped too, so that the next unit gets its own frame rather than the
+   * first lost one's (fap-dct.md §2: one frame per plane); inter segments after a lost
+   * segment are refused until the next intra plane. Arithmetic-coded P frames
+   * depend on the frames before, which are wrong until the next intra plane either way. */
+  skipFrames(n) {
+    if (this.codingType === DCT_CODING) {
+      // more lost than the segment had left: a later segment's first unit was lost too, so
+      // the context of the inter segments after it is unknown until the next intra plane
+      if (n > this.dct.pending.length) this.dct.context = null;
+      this.dct.pending.splice(0, n);
+    }
+    const rate = this.frameRate > 0 ? this.frameRate : DEFAULT_FRAME_RATE;
+    this.frameIndex += n;
+    this.nextPts += (n * 1000) / rate;
+  }
+
   _dctFace(reader, intra, frame, out) {
     const face = intra ? this.dct.intra(reader, this.mask, this.fapQuant, frame)
       : this.dct.predictive(reader, frame);

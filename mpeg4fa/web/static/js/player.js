@@ -58,7 +58,8 @@ function fapStreamDecoder(info, tables) {
   };
 }
 
-/** Decoder of one FAP unit (VRT access unit) → frame {values, mask, viseme, expression}. */
+/** Decoder of FAP units (VRT access units {index, data}, in order) → frame {values, mask,
+ * viseme, expression}. */
 function fapDecoder(info, tables) {
   if ((info.fapCodec === "arith" || info.fapCodec === "dct")
       && info.fapFlags & FAP_FLAG_BYTE_STREAM) {
@@ -66,11 +67,15 @@ function fapDecoder(info, tables) {
   }
   if (info.fapCodec === "arith" || info.fapCodec === "dct") {
     const dec = new FbaDecoder(tables);
+    let next = 0; // index of the unit expected next
     return (unit) => {
       // An access unit: plane start code, one fba_object_plane, stuffing (docs/formats/fba.md).
       // DCT units too are one plane, one frame: a segment's first plane carries the whole
-      // segment, the decoder hands its frames out one per plane (docs/formats/fap-dct.md §2).
-      const r = new BitReader(unit);
+      // segment, the decoder hands its frames out one per plane (docs/formats/fap-dct.md §2);
+      // units lost before this one take their frames with them.
+      if (unit.index > next) dec.skipFrames(unit.index - next);
+      next = unit.index + 1;
+      const r = new BitReader(unit.data);
       if (r.nbits >= 32 && FBA_OBJECT_START.includes(r.peek(32))) r.pos = 32;
       if (r.nbits - r.pos >= 32 && FBA_PLANE_START.includes(r.peek(32))) r.pos += 32;
       return dec.decodeFrame(r);
@@ -78,7 +83,7 @@ function fapDecoder(info, tables) {
   }
   if (info.fapCodec === "raw") {
     const dec = new RawFapDecoder(info.fapConfig);
-    return (unit) => dec.decode(unit);
+    return (unit) => dec.decode(unit.data);
   }
   throw new Error(`FAP codec ${info.fapCodec || "(none)"} is not playable in the browser`);
 }
@@ -217,7 +222,7 @@ export class Player {
         if (this.fapStream) {
           for (const [number, frame] of this.decodeFap(unit)) this.frames[number] = frame;
         } else {
-          this.frames[unit.index] = this.decodeFap(unit.data);
+          this.frames[unit.index] = this.decodeFap(unit);
         }
       } catch (e) {
         this.stats.errors.push(`FAP unit ${unit.index}: ${e.message}`);
