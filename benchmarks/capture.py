@@ -32,6 +32,7 @@ from mpeg4fa.capture.compensate import (  # noqa: E402
     rigidity,
 )
 from mpeg4fa.capture.markerset import default_markerset  # noqa: E402
+from mpeg4fa.capture.pivot import PaperWeights  # noqa: E402
 from mpeg4fa.capture.rigid import rotation_angle  # noqa: E402
 from mpeg4fa.capture.synthetic import generate, residual_error  # noqa: E402
 
@@ -39,19 +40,28 @@ ROOT = Path(__file__).resolve().parents[1]
 FACIAL_SING = ROOT / "tests" / "data" / "third_party" / "c3d" / "Facial-Sing.c3d"
 PLOT = ROOT / "docs" / "img" / "capture-facial-sing.png"
 
+_PAPER = {"smooth": 0.0, "quasi_rigid": False}
 METHODS = {
-    "linear (paper, per frame)": CompensationOptions(method="linear"),
-    "svd (per frame)": CompensationOptions(method="svd"),
-    "linear + filter + quasi-rigid": CompensationOptions(method="linear", smooth=0.3,
-                                                         quasi_rigid=True),
-    "svd + filter + quasi-rigid": CompensationOptions(method="svd", smooth=0.3,
-                                                      quasi_rigid=True),
+    "paper: linear (consecutive), per frame, paper eq. 4": CompensationOptions(
+        method="linear", pivot_weights=PaperWeights(), **_PAPER),
+    "linear (anchor basis), per frame, our eq. 4": CompensationOptions(
+        method="linear", basis="anchor", **_PAPER),
+    "svd, per frame, our eq. 4": CompensationOptions(method="svd", **_PAPER),
+    "linear + filter + quasi-rigid, our eq. 4": CompensationOptions(method="linear"),
+    "svd + filter + quasi-rigid, paper eq. 4": CompensationOptions(
+        pivot_weights=PaperWeights()),
+    "DEFAULT: svd + filter + quasi-rigid, our eq. 4": CompensationOptions(),
 }
+#: a seed the defaults were chosen on (11; also 5) and a held-out one (23)
+TUNED_SEEDS = (11,)
+HELD_OUT_SEEDS = (23,)
 SCENARIOS = [  # name, noise mm, translation mm, residual target mm, pivot target mm
     ("pure rotation, noise 0", 0.0, 0.0, 0.05, 1.0),
-    ("noise 0", 0.0, 2.0, None, None),
-    ("noise 0.1 mm", 0.1, 2.0, 0.2, None),
-    ("noise 0.5 mm", 0.5, 2.0, 0.7, None),
+    ("pure rotation, noise 0.1 mm", 0.1, 0.0, 0.2, 1.0),
+    ("pure rotation, noise 0.5 mm", 0.5, 0.0, 0.7, None),
+    ("2 mm translation, noise 0", 0.0, 2.0, None, None),
+    ("2 mm translation, noise 0.1 mm", 0.1, 2.0, 0.2, 2.0),
+    ("2 mm translation, noise 0.5 mm", 0.5, 2.0, 0.7, None),
 ]
 SPEED_TARGET_S = 1.0
 
@@ -70,8 +80,10 @@ def _timed(fn, repeats: int):
 
 def synthetic_rows(repeats: int) -> list[dict]:
     rows = []
-    for scen, noise, trans, r_target, p_target in SCENARIOS:
-        sc = generate(60.0, 60.0, noise, translation_mm=trans, seed=11)
+    for seed, (scen, noise, trans, r_target, p_target) in [
+            (seed, s) for seed in TUNED_SEEDS + HELD_OUT_SEEDS for s in SCENARIOS]:
+        sc = generate(60.0, 60.0, noise, translation_mm=trans, seed=seed)
+        scen = f"seed {seed}{'' if seed in HELD_OUT_SEEDS else ' (tuned)'}: {scen}"
         ref = sc.reference_indices()
         face = [j for j in range(len(sc.labels)) if j not in ref]
         for name, opt in METHODS.items():
@@ -117,7 +129,7 @@ def facial_sing(repeats: int) -> list[dict]:
                          out.points[:, face], axis=0))),
                      "pivot": [round(float(v), 1) for v in motion.pivot],
                      "seconds": secs, "wall_seconds": wall, "frames": data.n_frames})
-        if name == "svd (per frame)":
+        if name == "svd, per frame, our eq. 4":
             from mpeg4fa.cli.capture import plot_trajectories
 
             PLOT.parent.mkdir(parents=True, exist_ok=True)
@@ -126,11 +138,46 @@ def facial_sing(repeats: int) -> list[dict]:
     return rows
 
 
+SHEET = ROOT / "docs" / "img" / "capture-facial-sing-frames.png"
+
+
+def facial_sing_sheet(times: tuple[float, ...] = (0.5, 2.5, 4.5, 6.5, 8.5, 10.5, 12.5, 14.5,
+                                                  16.5, 17.7, 20.5, 22.5, 24.5, 26.5, 28.5,
+                                                  29.9)) -> Path | None:
+    """`capture to-fap --head-rotation` of Facial-Sing.c3d rendered on the default head at a
+    few times: a contact sheet to judge the retargeted motion by eye."""
+    if not FACIAL_SING.exists():
+        return None
+    import tempfile
+
+    from mpeg4fa._tools.contact_sheet import sheet
+    from mpeg4fa.animation.individualise import default_head
+    from mpeg4fa.cli import main as cli
+    from mpeg4fa.decoder.renderer import FaceRenderer
+    from mpeg4fa.fap.fapfile import read_fap
+
+    with tempfile.TemporaryDirectory() as tmp:
+        fap = Path(tmp) / "sing.fap"
+        cli(["capture", "to-fap", str(FACIAL_SING), "--markers", "facial-sing",
+             "--head-rotation", "--fps", "25", "-o", str(fap)])
+        seq = read_fap(fap)
+    renderer = FaceRenderer(default_head(), 160)
+    frames = [min(int(round(t * seq.frame_rate)), len(seq) - 1) for t in times]
+    pictures = [renderer.frame(seq[k]) for k in frames]
+    sheet(pictures, [f"{seq.timestamps[k]:.1f} s" for k in frames], 8).save(SHEET)
+    return SHEET
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print JSON instead of tables")
-    parser.add_argument("--repeats", type=int, default=3, help="timing repeats (best of)")
+    parser.add_argument("--repeats", type=int, default=1, help="timing repeats (best of)")
+    parser.add_argument("--sheet-only", action="store_true",
+                        help="only draw docs/img/capture-facial-sing-frames.png")
     args = parser.parse_args()
+    facial_sing_sheet()
+    if args.sheet_only:
+        return 0
     syn = synthetic_rows(args.repeats)
     real = facial_sing(args.repeats)
     result = {"machine": _report.machine(), "synthetic": syn, "facial_sing": real,

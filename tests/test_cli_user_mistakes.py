@@ -22,6 +22,7 @@ import pytest
 from mpeg4fa.capture.c3d_io import read_c3d
 from mpeg4fa.capture.markerset import DEFAULTS
 from mpeg4fa.cli import command_names, main
+from mpeg4fa.conformance import DEFAULT_DIR
 from mpeg4fa.fap.fapfile import read_fap
 from mpeg4fa.pipeline import demo_speech
 
@@ -414,11 +415,11 @@ def test_capture_shows_progress_on_a_terminal_only(tmp_path, shared_data):
 
 
 def test_conformance_shows_progress_per_entry(tmp_path):
-    manifest = json.loads((ROOT / "conformance" / "manifest.json").read_text())
+    manifest = json.loads((DEFAULT_DIR / "manifest.json").read_text())
     entries = [e for e in manifest["entries"] if e.get("kind") == "fba-golden"][:2]
     for e in entries:                        # absolute paths: the copy lives elsewhere
         for key in ("source", "stream", "expected"):
-            e[key] = str(ROOT / "conformance" / e[key])
+            e[key] = str(DEFAULT_DIR / e[key])
     (tmp_path / "manifest.json").write_text(json.dumps({**manifest, "entries": entries}))
     rc, out, shown = _with_tty_stderr(["conformance", str(tmp_path)])
     assert rc == 0 and "2/2 entries passed" in out

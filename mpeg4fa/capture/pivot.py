@@ -1,7 +1,19 @@
-"""The rotation pivot of the head (the paper's eq. 4, our reconstruction; see
-``docs/capture.md``).
+"""The rotation pivot of the head: the paper's eq. 4 as written (:class:`PaperWeights`,
+selectable) and ours (:class:`PivotWeights`, the default: it measures better, see
+``docs/capture.md`` and ``docs/benchmarks.md``).
 
-Model: a reference marker with head-frame position ``q_i`` (the reference frame's pose)
+Paper (eq. 4), for a candidate pivot ``O`` and rigid points ``P_1 … P_m`` (taken cyclically)::
+
+    E(O) = w1 · l · mean_ij |θ_j⁰ − θ_jⁱ| + w2 · mean_ij |l_j⁰ − l_jⁱ| + w3 · |O − o| / C
+
+``θ_jⁱ`` is the angle between ``OP_j`` and ``OP_{j+1}`` in frame ``i``, ``l_jⁱ = |OP_j|``,
+frame 0 the reference frame; ``l`` is a constant length (the paper's second data-dependent
+parameter; default: the mean ``|oP_j|`` of the reference frame) that turns the angle change
+into an arc length in mm. Our readings: means instead of sums (so that ``C`` does not
+depend on the recording's length), ``o`` the pivot guess (the paper's origin), and every
+``|x|`` differentiated as ``sqrt(x² + ε²)`` (ε = 1e-3 mm, or 1e-3 mm / l for angles).
+
+Ours: a reference marker with head-frame position ``q_i`` (the reference frame's pose)
 appears in frame ``k`` at ``p_ki = R_k (q_i - c) + c + T_k``: a rotation about the pivot
 ``c`` plus a small translation ``T_k``. Given the per-frame rotations, the pivot minimises
 
@@ -19,8 +31,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numba
 import numpy as np
+
+from mpeg4fa.errors import CaptureError
 
 
 @dataclass(frozen=True)
@@ -34,6 +47,25 @@ class PivotWeights:
     C: float = 1e-6
 
 
+@dataclass(frozen=True)
+class PaperWeights:
+    """Weights of the paper's eq. 4: ``w1`` angle term, ``w2`` edge-length term, ``w3``
+    pull ``|O − o| / C`` (``C`` dimensionless: the pull costs ``w3/C`` mm per mm of
+    offset); ``l`` the angle term's length in mm (None: the mean reference edge from the
+    pivot guess); ``eps`` (mm) smooths ``|·|`` for the gradient."""
+
+    w1: float = 1.0
+    w2: float = 1.0
+    w3: float = 1.0
+    C: float = 1000.0
+    l: float | None = None
+    eps: float = 1e-3
+
+
+#: The eq. 4 variants by name (``--pivot-cost``).
+COSTS = {"paper": PaperWeights, "ours": PivotWeights}
+
+
 @dataclass
 class PivotResult:
     pivot: np.ndarray          # (3,) mm, capture coordinates
@@ -42,89 +74,52 @@ class PivotResult:
     converged: bool
 
 
-@numba.njit(cache=True)
-def _cost_grad(c, q, p, r, w, w1, w2, pull, origin):  # pragma: no cover - compiled
-    n, m = w.shape
-    total = 0.0
-    g = np.zeros(3)
-    s_w = 0.0
-    for i in range(m):
-        a0 = q[i, 0] - c[0]
-        a1 = q[i, 1] - c[1]
-        a2 = q[i, 2] - c[2]
-        l2 = a0 * a0 + a1 * a1 + a2 * a2
-        li = np.sqrt(l2)
-        if li < 1e-12:
-            continue
-        for k in range(n):
-            wk = w[k, i]
-            if wk <= 0.0:
-                continue
-            s_w += wk
-            b0 = p[k, i, 0] - c[0]
-            b1 = p[k, i, 1] - c[1]
-            b2 = p[k, i, 2] - c[2]
-            bl = np.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
-            if bl < 1e-12:
-                continue
-            rr = r[k]
-            r0 = rr[0, 0] * a0 + rr[0, 1] * a1 + rr[0, 2] * a2
-            r1 = rr[1, 0] * a0 + rr[1, 1] * a1 + rr[1, 2] * a2
-            r2 = rr[2, 0] * a0 + rr[2, 1] * a1 + rr[2, 2] * a2
-            bh0, bh1, bh2 = b0 / bl, b1 / bl, b2 / bl
-            rh0, rh1, rh2 = r0 / li, r1 / li, r2 / li
-            cos_t = bh0 * rh0 + bh1 * rh1 + bh2 * rh2
-            x0 = bh1 * rh2 - bh2 * rh1
-            x1 = bh2 * rh0 - bh0 * rh2
-            x2 = bh0 * rh1 - bh1 * rh0
-            sin_t = np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
-            theta = np.arctan2(sin_t, cos_t)
-            s = theta / sin_t if sin_t > 1e-12 else 1.0
-            e = bl - li
-            total += wk * (w1 * l2 * theta * theta + w2 * e * e)
-            # θ∇θ = s [(r̂ - cosθ b̂)/|b| + Rᵀ (b̂ - cosθ r̂)/|r|]
-            u0 = (rh0 - cos_t * bh0) / bl
-            u1 = (rh1 - cos_t * bh1) / bl
-            u2 = (rh2 - cos_t * bh2) / bl
-            v0 = (bh0 - cos_t * rh0) / li
-            v1 = (bh1 - cos_t * rh1) / li
-            v2 = (bh2 - cos_t * rh2) / li
-            tg0 = s * (u0 + rr[0, 0] * v0 + rr[1, 0] * v1 + rr[2, 0] * v2)
-            tg1 = s * (u1 + rr[0, 1] * v0 + rr[1, 1] * v1 + rr[2, 1] * v2)
-            tg2 = s * (u2 + rr[0, 2] * v0 + rr[1, 2] * v1 + rr[2, 2] * v2)
-            th2 = theta * theta
-            g[0] += wk * (w1 * (-2.0 * th2 * a0 + 2.0 * l2 * tg0) + w2 * 2.0 * e * (a0 / li - bh0))
-            g[1] += wk * (w1 * (-2.0 * th2 * a1 + 2.0 * l2 * tg1) + w2 * 2.0 * e * (a1 / li - bh1))
-            g[2] += wk * (w1 * (-2.0 * th2 * a2 + 2.0 * l2 * tg2) + w2 * 2.0 * e * (a2 / li - bh2))
-    if s_w > 0.0:
-        total /= s_w
-        g /= s_w
-    d0, d1, d2 = c[0] - origin[0], c[1] - origin[1], c[2] - origin[2]
-    total += pull * (d0 * d0 + d1 * d1 + d2 * d2)
-    g[0] += 2.0 * pull * d0
-    g[1] += 2.0 * pull * d1
-    g[2] += 2.0 * pull * d2
-    return total, g
+def _objective(q: np.ndarray, p: np.ndarray, r: np.ndarray | None, w: np.ndarray,
+               origin: np.ndarray, weights: PivotWeights | PaperWeights):
+    """``c ↦ (E(c), ∇E(c))`` of the chosen eq. 4 variant (contiguous float64 inputs)."""
+    from mpeg4fa.capture._pivot_kernels import _cost_grad, _paper
+
+    if isinstance(weights, PaperWeights):
+        length = weights.l
+        if length is None:      # mean reference edge from the guess: fixed during the search
+            length = float(np.linalg.norm(q - origin, axis=1).mean())
+        w1l = weights.w1 * length
+        pull = weights.w3 / weights.C
+        eps = weights.eps
+
+        def f(c: np.ndarray) -> tuple[float, np.ndarray]:
+            return _paper(c, q, p, w, w1l, weights.w2, pull, eps / length, eps, origin)
+        return f
+    if r is None:
+        raise CaptureError("our eq. 4 variant needs the per-frame rotations")
+    r = np.ascontiguousarray(r, dtype=np.float64)
+    pull = weights.w3 * weights.C
+
+    def g(c: np.ndarray) -> tuple[float, np.ndarray]:
+        return _cost_grad(c, q, p, r, w, weights.w1, weights.w2, pull, origin)
+    return g
 
 
-def pivot_cost(c: np.ndarray, q: np.ndarray, p: np.ndarray, r: np.ndarray, w: np.ndarray,
-               origin: np.ndarray, weights: PivotWeights = PivotWeights()
+def pivot_cost(c: np.ndarray, q: np.ndarray, p: np.ndarray, r: np.ndarray | None,
+               w: np.ndarray, origin: np.ndarray,
+               weights: PivotWeights | PaperWeights = PivotWeights()
                ) -> tuple[float, np.ndarray]:
     """Eq. 4 and its gradient at ``c``: ``q`` ``(m, 3)`` reference-pose markers, ``p``
-    ``(n, m, 3)`` observed (NaN allowed where ``w`` is 0), ``r`` ``(n, 3, 3)``, ``w``
-    ``(n, m)``."""
-    p = np.nan_to_num(np.ascontiguousarray(p, dtype=np.float64))
-    cost, grad = _cost_grad(np.asarray(c, dtype=np.float64), np.ascontiguousarray(q, float),
-                            p, np.ascontiguousarray(r, float),
-                            np.ascontiguousarray(w, float), weights.w1, weights.w2,
-                            weights.w3 * weights.C, np.asarray(origin, dtype=np.float64))
+    ``(n, m, 3)`` observed (NaN allowed where ``w`` is 0), ``r`` ``(n, 3, 3)`` (only our
+    variant uses it), ``w`` ``(n, m)``."""
+    f = _objective(np.ascontiguousarray(q, dtype=np.float64),
+                   np.nan_to_num(np.ascontiguousarray(p, dtype=np.float64)), r,
+                   np.ascontiguousarray(w, dtype=np.float64),
+                   np.asarray(origin, dtype=np.float64), weights)
+    cost, grad = f(np.asarray(c, dtype=np.float64))
     return float(cost), grad
 
 
-def estimate_pivot(q: np.ndarray, p: np.ndarray, r: np.ndarray, w: np.ndarray,
+def estimate_pivot(q: np.ndarray, p: np.ndarray, r: np.ndarray | None, w: np.ndarray,
                    origin: np.ndarray, start: np.ndarray | None = None,
-                   weights: PivotWeights = PivotWeights(), *, optimizer: str = "gd",
-                   tol: float = 1e-6, gtol: float = 1e-6, max_iter: int = 5000) -> PivotResult:
+                   weights: PivotWeights | PaperWeights = PivotWeights(), *,
+                   optimizer: str = "gd", tol: float = 1e-6, gtol: float = 1e-6,
+                   max_iter: int = 5000) -> PivotResult:
     """Minimise eq. 4 from ``start`` (default ``origin``).
 
     ``optimizer="gd"``: gradient descent with Barzilai–Borwein steps and Armijo
@@ -133,16 +128,10 @@ def estimate_pivot(q: np.ndarray, p: np.ndarray, r: np.ndarray, w: np.ndarray,
     along the flat directions of eq. 4;
     ``"scipy"``: ``scipy.optimize.minimize`` (L-BFGS-B) with the same cost and gradient.
     """
-    p = np.nan_to_num(np.ascontiguousarray(p, dtype=np.float64))
-    q = np.ascontiguousarray(q, dtype=np.float64)
-    r = np.ascontiguousarray(r, dtype=np.float64)
-    w = np.ascontiguousarray(w, dtype=np.float64)
     origin = np.asarray(origin, dtype=np.float64)
-    pull = weights.w3 * weights.C
-
-    def f(c: np.ndarray) -> tuple[float, np.ndarray]:
-        return _cost_grad(c, q, p, r, w, weights.w1, weights.w2, pull, origin)
-
+    f = _objective(np.ascontiguousarray(q, dtype=np.float64),
+                   np.nan_to_num(np.ascontiguousarray(p, dtype=np.float64)), r,
+                   np.ascontiguousarray(w, dtype=np.float64), origin, weights)
     c = np.array(origin if start is None else start, dtype=np.float64)
     if optimizer == "scipy":
         from scipy.optimize import minimize
@@ -151,7 +140,7 @@ def estimate_pivot(q: np.ndarray, p: np.ndarray, r: np.ndarray, w: np.ndarray,
                        options={"maxiter": max_iter, "ftol": 1e-15, "gtol": 1e-12})
         return PivotResult(np.asarray(res.x), float(res.fun), int(res.nit), bool(res.success))
     if optimizer != "gd":
-        raise ValueError(f"optimizer must be 'gd' or 'scipy', not {optimizer!r}")
+        raise CaptureError(f"optimizer must be 'gd' or 'scipy', not {optimizer!r}")
     cost, g = f(c)
     step = 1.0
     for it in range(1, max_iter + 1):

@@ -11,14 +11,7 @@ from pathlib import Path
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-from mpeg4fa.errors import Mpeg4faError
-
-
-class UsageError(Mpeg4faError, ValueError):
-    """Command-line arguments that cannot work together or name something that is not
-    there."""
-
-    about_input = False
+from mpeg4fa.errors import UsageError
 
 
 def writable(path: str | Path, what: str = "output") -> Path:
@@ -102,9 +95,21 @@ def progress_steps(quiet: bool, total: int) -> Iterator[Callable[[str], None]]:
 @contextmanager
 def drop_other_remedy() -> Iterator[None]:
     """Name the ``--drop-other`` option when a raw FAP stream cannot carry a FAP."""
-    from mpeg4fa.fap.raw import RawFapsError
+    from mpeg4fa.errors import RawFapsError
 
     try:
         yield
     except RawFapsError as exc:
         raise RawFapsError(exc.frame, exc.fap, "--drop-other drops the others") from None
+
+
+def add_rate_control_options(p: argparse.ArgumentParser, max_error: float | None) -> None:
+    """``--max-error STEPS`` and ``--intra-seconds S`` of the rate-controlled FBA encoder
+    (``max_error`` None: off unless given)."""
+    default = ("default: the plain encoder" if max_error is None
+               else f"default {max_error:g}, the error of fap_quant 2")
+    p.add_argument("--max-error", type=float, default=max_error, metavar="STEPS",
+                   help="arith: rate control, every value within STEPS quantiser steps (QP; 1 "
+                        f"for blend/intensities) of the input, selects exact ({default})")
+    p.add_argument("--intra-seconds", type=float, default=2.0, metavar="S",
+                   help="rate control: an intra frame at least every S seconds (default 2)")

@@ -1,5 +1,5 @@
-"""``mpeg4fa capture compensate|to-fap``: head-motion compensation of C3D captures and
-conversion of captures to FAP files (paper Sections 3 and 4.2)."""
+"""``mpeg4fa capture compensate|to-fap|keyframes``: head-motion compensation of C3D captures,
+conversion of captures to FAP files and key frames (paper Sections 3 and 4.2)."""
 
 from __future__ import annotations
 
@@ -11,10 +11,17 @@ from pathlib import Path
 
 import numpy as np
 
-from mpeg4fa.capture.adjust import capture_to_faps, extract_key_frames, load_labels, resample
+from mpeg4fa.capture.adjust import (
+    FapConversion,
+    capture_to_faps,
+    extract_key_frames,
+    key_frame,
+    kind_of,
+    load_labels,
+    resample,
+)
 from mpeg4fa.capture.c3d_io import C3DData, read_c3d, write_c3d
 from mpeg4fa.capture.compensate import (
-    CaptureError,
     CompensationOptions,
     HeadMotion,
     compensate_capture,
@@ -27,8 +34,10 @@ from mpeg4fa.capture.markerset import (
     load_markerset,
     recognise_markerset,
 )
-from mpeg4fa.capture.pivot import PivotWeights
+from mpeg4fa.capture.pivot import COSTS
 from mpeg4fa.cli._common import progress_steps, writable
+from mpeg4fa.errors import CaptureError, ParameterError
+from mpeg4fa.fap.keyframe_file import KeyFrameFile, write_keyframes
 
 
 def _markers(spec: str | None, data: C3DData, path: str) -> MarkerSet | None:
@@ -58,10 +67,13 @@ def _vector(text: str, what: str) -> np.ndarray:
 def _options(args: argparse.Namespace, markers: MarkerSet | None) -> CompensationOptions:
     guess = (_vector(args.pivot_guess, "--pivot-guess") if args.pivot_guess
              else (markers.pivot_guess if markers is not None else None))
+    cost = COSTS[args.pivot_cost]
+    given = {k: v for k, v in (("w1", args.w1), ("w2", args.w2), ("w3", args.w3),
+                               ("C", args.pull)) if v is not None}
     return CompensationOptions(
-        method=args.method, ref_frame=args.ref_frame, smooth=args.smooth,
+        method=args.method, basis=args.basis, ref_frame=args.ref_frame, smooth=args.smooth,
         quasi_rigid=args.quasi_rigid, pivot_guess=guess, optimizer=args.optimizer,
-        pivot_weights=PivotWeights(args.w1, args.w2, args.w3, args.pull))
+        pivot_weights=cost(**given), offset_window=args.offset_window)
 
 
 def _reference(args: argparse.Namespace, markers: MarkerSet | None) -> list[str]:
@@ -160,11 +172,33 @@ def plot_trajectories(raw: C3DData, comp: C3DData, reference: list[str], path: s
     plt.close(fig)
 
 
-def run_to_fap(args: argparse.Namespace) -> int:
+def _head_units(args: argparse.Namespace):
+    """The head's feature points and FAPU (``--head``, default the built-in head)."""
     from mpeg4fa.animation.individualise import default_head
-    from mpeg4fa.fap.fapfile import write_fap
     from mpeg4fa.fdp.fapu import Fapu
     from mpeg4fa.fdp.head_model import load_head
+
+    head = load_head(args.head) if args.head else default_head()
+    points = head.feature_point_positions()
+    try:
+        return points, Fapu.from_feature_points(points)
+    except ParameterError as exc:
+        raise CaptureError(f"head model: {exc}") from None
+
+
+def _convert(args: argparse.Namespace, step: Callable[[str], None], points, fapu,
+             head_rotation: bool = False) -> FapConversion:
+    """Compensate ``args.input`` and convert it to FAPs for the head (Section 4.2)."""
+    _, out, motion, _, markers = _compensate(args, step, need_markers=True)
+    step("converting to FAPs")
+    return capture_to_faps(out.points, out.labels, out.rate, markers, points, fapu,
+                           neutral_frame=args.neutral_frame,
+                           motion=motion if head_rotation else None,
+                           name=Path(args.input).stem)
+
+
+def run_to_fap(args: argparse.Namespace) -> int:
+    from mpeg4fa.fap.fapfile import write_fap
 
     writable(args.output)
     keyframes = None
@@ -172,29 +206,52 @@ def run_to_fap(args: argparse.Namespace) -> int:
         keyframes = writable(args.keyframes or Path(args.output).with_suffix(".keys.json"))
     if args.fps is not None and not args.fps > 0:
         raise CaptureError(f"--fps {args.fps:g}: must be positive")
-    head = load_head(args.head) if args.head else default_head()
-    points = head.feature_point_positions()
-    try:
-        fapu = Fapu.from_feature_points(points)
-    except ValueError as exc:
-        raise CaptureError(f"head model: {exc}") from None
+    points, fapu = _head_units(args)
     labels = load_labels(args.labels) if args.labels else None
     with progress_steps(args.quiet, 4) as step:
-        data, out, motion, _, markers = _compensate(args, step, need_markers=True)
-        step("converting to FAPs")
-        conv = capture_to_faps(out.points, out.labels, out.rate, markers, points, fapu,
-                               neutral_frame=args.neutral_frame,
-                               motion=motion if args.head_rotation else None,
-                               name=Path(args.input).stem)
+        conv = _convert(args, step, points, fapu, args.head_rotation)
         seq = resample(conv.sequence, args.fps) if args.fps else conv.sequence
         step("writing the FAP file")
         write_fap(seq, args.output)
         if keyframes is not None:
-            keys = extract_key_frames(seq, labels)
-            keyframes.write_text(json.dumps([k.as_dict() for k in keys], indent=1) + "\n",
-                                 encoding="utf-8")
+            write_keyframes(KeyFrameFile(extract_key_frames(seq, labels),
+                                         Path(args.input).name), keyframes)
     print(f"{args.output}: {len(seq)} frames at {seq.frame_rate:g} fps, "
           f"{len(seq.faps_used())} FAPs")
+    return 0
+
+
+def _at(spec: str) -> tuple[str, str, float, float]:
+    """``NAME=T`` or ``NAME=T0:T1`` → (kind, name, start, end)."""
+    name, sep, times = spec.partition("=")
+    try:
+        parts = [float(x) for x in times.split(":")] if sep else []
+    except ValueError:
+        parts = []
+    if len(parts) not in (1, 2):
+        raise CaptureError(f"--at {spec!r}: expected NAME=SECONDS or NAME=START:END")
+    kind = kind_of(name)
+    if name.lower() in ("sil", "neutral", "0"):
+        raise CaptureError(f"--at {spec!r}: {name} is the neutral face, not a key frame")
+    return kind, name, parts[0], parts[-1]
+
+
+def run_keyframes(args: argparse.Namespace) -> int:
+    writable(args.output)
+    specs = [_at(s) for s in args.at]
+    points, fapu = _head_units(args)
+    with progress_steps(args.quiet, 4) as step:
+        seq = _convert(args, step, points, fapu).sequence
+        step("picking the key frames")
+        keys = []
+        for kind, name, start, end in specs:
+            try:
+                keys.append(key_frame(seq, kind, name, start, end))
+            except KeyError as exc:
+                raise CaptureError(f"--at {name}: {exc.args[0]}") from None
+        write_keyframes(KeyFrameFile(keys, Path(args.input).name), args.output)
+    print(f"{args.output}: {len(keys)} key frames "
+          f"({', '.join(f'{k.name}@{seq.timestamps[k.frame]:.2f}s' for k in keys)})")
     return 0
 
 
@@ -205,21 +262,35 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--markers", metavar="SET.json",
                    help=f"marker-set JSON, or a built-in set ({', '.join(DEFAULTS)}); "
                         f"default: the built-in set the capture's labels match")
-    p.add_argument("--method", choices=("linear", "svd"), default="svd",
+    d = CompensationOptions()
+    p.add_argument("--method", choices=("linear", "svd"), default=d.method,
                    help="per-frame rigid fit: the paper's linear method or SVD (default)")
+    p.add_argument("--basis", choices=("consecutive", "anchor"), default=d.basis,
+                   help="linear method's vectors: the paper's consecutive differences "
+                        "(default) or from one anchor marker")
     p.add_argument("--ref-frame", type=int, default=0, help="reference frame (0-based)")
-    p.add_argument("--smooth", type=float, default=0.0, metavar="SECONDS",
-                   help="Savitzky-Golay window for the head motion (0 = per frame)")
-    p.add_argument("--quasi-rigid", action="store_true",
-                   help="also use markers that prove rigid, weighted by their rigidity")
+    p.add_argument("--smooth", type=float, default=d.smooth, metavar="SECONDS",
+                   help=f"Savitzky-Golay window for the head motion (default {d.smooth}; "
+                        "0 = per frame, the paper)")
+    p.add_argument("--quasi-rigid", action=argparse.BooleanOptionalAction,
+                   default=d.quasi_rigid,
+                   help="also use markers that prove rigid, weighted by their rigidity "
+                        "(default on; --no-quasi-rigid: the reference markers only)")
     p.add_argument("--pivot-guess", metavar="X,Y,Z", help="origin of eq. 4's pull")
+    p.add_argument("--pivot-cost", choices=tuple(COSTS), default="ours",
+                   help="eq. 4 variant: the paper's as written, or ours (default, measured "
+                        "better; docs/capture.md)")
+    p.add_argument("--offset-window", type=float, default=d.offset_window, metavar="SECONDS",
+                   help="moving average giving the translation offsets the pivot step "
+                        f"removes (default {d.offset_window} s; 0 = none)")
     p.add_argument("--optimizer", choices=("gd", "scipy"), default="gd",
                    help="pivot search: gradient descent (default) or scipy L-BFGS-B")
-    pw = PivotWeights()
-    p.add_argument("--w1", type=float, default=pw.w1, help="eq. 4 angle-term weight")
-    p.add_argument("--w2", type=float, default=pw.w2, help="eq. 4 edge-length weight")
-    p.add_argument("--w3", type=float, default=pw.w3, help="eq. 4 pull weight")
-    p.add_argument("--pull", type=float, default=pw.C, help="eq. 4 pull scale C (1/mm²)")
+    p.add_argument("--w1", type=float, help="eq. 4 angle-term weight (default 1)")
+    p.add_argument("--w2", type=float, help="eq. 4 edge-length weight (default 1)")
+    p.add_argument("--w3", type=float, help="eq. 4 pull weight (default 1)")
+    p.add_argument("--pull", type=float,
+                   help="eq. 4 pull scale C (ours: 1e-6 /mm², multiplies; paper: 1000, "
+                        "divides)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
 
 
@@ -248,3 +319,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     f.add_argument("--keyframes", metavar="OUT.json",
                    help="key-frame output (default: OUT.keys.json next to the FAP file)")
     f.set_defaults(func=run_to_fap)
+
+    k = cmds.add_parser("keyframes", help="viseme/expression key frames from a capture "
+                                          "(for --keyframes of talk, render, lipsync)")
+    _common(k)
+    k.add_argument("--at", action="append", required=True, metavar="NAME=T[:T2]",
+                   help="a viseme (aa, oh, ...) or expression (joy, ...) at T s, or the "
+                        "frame of largest motion between T and T2 s; repeat")
+    k.add_argument("--head", metavar="HEAD", help="head model file (default: built-in head)")
+    k.add_argument("--neutral-frame", type=int, default=0, help="frame of the neutral face")
+    k.add_argument("-o", "--output", required=True, metavar="KEYS.json")
+    k.set_defaults(func=run_keyframes)

@@ -15,8 +15,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from mpeg4fa.cli._common import UsageError, drop_other_remedy
-from mpeg4fa.errors import naming_file
+from mpeg4fa.cli._common import add_rate_control_options, drop_other_remedy
+from mpeg4fa.errors import UsageError, naming_file
 from mpeg4fa.fap.codecs import decode_any
 from mpeg4fa.fap.sequence import VE_CODABLE_MAX, ClampReport, FapSequence
 from mpeg4fa.fap.tables import MAX_BLEND
@@ -49,6 +49,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--mask-type", type=_mask_types, default=None, metavar="T[,T...]",
                    help="fap_mask_type (1 or 2) of partly coded groups; one value, "
                         "or 10 comma-separated values, one per group (default 1)")
+    add_rate_control_options(p, None)
     p.add_argument("--epf", help="encoder parameter file (reference-encoder behaviour)")
     p.add_argument("--drop-other", action="store_true",
                    help="raw mode: drop FAPs the raw stream cannot carry instead of failing")
@@ -86,12 +87,10 @@ def _options(kind: type, args: argparse.Namespace, **extra):
     the class's defaults."""
     chosen = {"quant": args.quant, "intra_period": args.intra,
               "time_code_start": args.time_code_start, "explicit_mask_type": args.mask_type}
-    try:
-        return kind(frame_rate=args.frame_rate, time_codes=args.time_codes,
-                    start_codes=not args.no_start_codes, p_start_codes=args.p_start_codes,
-                    **extra, **{k: v for k, v in chosen.items() if v is not None})
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
+    # a bad value is a ParameterError (an Mpeg4faError): one line from main()
+    return kind(frame_rate=args.frame_rate, time_codes=args.time_codes,
+                start_codes=not args.no_start_codes, p_start_codes=args.p_start_codes,
+                **extra, **{k: v for k, v in chosen.items() if v is not None})
 
 
 def run(args: argparse.Namespace) -> int:
@@ -134,6 +133,15 @@ def _encode(args: argparse.Namespace, seq: FapSequence) -> tuple[bytes, FapSeque
         if args.mode != "arith":
             raise UsageError("--epf needs --mode arith")
         data = encode_with_epf(read_epf(args.epf), _clamp(args, seq, VE_CODABLE_MAX))
+    elif args.max_error is not None:
+        from mpeg4fa.fap.fba.rate_control import encode_rate_controlled, rate_options
+
+        if args.mode != "arith":
+            raise UsageError("--max-error needs --mode arith")
+        control = rate_options(args.max_error, args.intra_seconds,
+                               frame_rate=args.frame_rate, time_codes=args.time_codes,
+                               start_codes=not args.no_start_codes)
+        data = encode_rate_controlled(_clamp(args, seq, VE_CODABLE_MAX), control).data
     elif args.mode == "raw":
         with drop_other_remedy():
             data = encode_raw(_clamp(args, seq, MAX_BLEND), drop_other=args.drop_other)

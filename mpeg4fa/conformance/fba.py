@@ -7,6 +7,8 @@ from pathlib import Path
 
 from mpeg4fa.conformance.runner import Check, register_checker, resolve, sha256
 
+__all__ = ["check_fba_resync", "stream_checks"]
+
 
 def _same(decoded, expected, frame_numbers: bool = True) -> Check:
     """Decoded and expected FapSequences agree in frame count, values, masks (and frame
@@ -66,9 +68,9 @@ def _check_fba_epf(entry: dict, root: Path) -> list[Check]:
 
 
 def check_fba_resync(entry: dict, root: Path) -> list[Check]:
+    from mpeg4fa.errors import FbaStreamError
     from mpeg4fa.fap.fapfile import read_fap
     from mpeg4fa.fap.fba.decoder import decode_fba
-    from mpeg4fa.fap.fba.syntax import FbaStreamError
 
     stream = resolve(root, entry["stream"]).read_bytes()
     checks = [Check("sha256", sha256(stream) == entry["sha256"], "stored stream bytes")]

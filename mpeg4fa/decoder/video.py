@@ -1,5 +1,6 @@
 """Frame sinks: an MP4 file (H.264 video via PyAV/libx264, AAC speech track when there is
-speech) or a directory of numbered PNG frames."""
+speech) or a directory of numbered PNG frames; :func:`render_video`, the face as the H.264
+track of an MP4 talk."""
 
 from __future__ import annotations
 
@@ -10,7 +11,9 @@ import av
 import numpy as np
 from PIL import Image
 
-from mpeg4fa.render.mesh import RenderError
+from mpeg4fa.errors import RenderError
+
+__all__ = ["AAC_BITRATE", "H264_CRF", "Mp4Writer", "PngWriter", "frame_rate_fraction"]
 
 #: Constant rate factor of the H.264 encoder (our choice: visually lossless for faces).
 H264_CRF = 18
@@ -97,6 +100,30 @@ class Mp4Writer:
         if self._audio is not None:
             self._write_speech()
         self._container.close()
+
+
+def render_video(seq, head, size: int, background=None, progress=None, *,
+                 keyframes=None) -> list:
+    """The face of ``seq`` (a :class:`~mpeg4fa.fap.sequence.FapSequence`, as decoded)
+    rendered by the reference decoder on ``head`` at ``size``² pixels over ``background``
+    and coded as H.264: the video track(s) (:class:`mpeg4fa.container.mp4.tracks.Mp4Track`)
+    of the MP4 :class:`Mp4Writer` writes. ``progress(step, done, total)`` per frame;
+    ``keyframes`` (:class:`mpeg4fa.fap.keyframe_file.KeyFrameFile`) replace the built-in
+    viseme/expression key frames."""
+    import tempfile
+
+    from mpeg4fa.container.mp4.talk import video_tracks
+    from mpeg4fa.decoder.renderer import FaceRenderer
+
+    renderer = FaceRenderer(head, size, background=background, keyframes=keyframes)
+    with tempfile.TemporaryDirectory(prefix="mpeg4fa-mp4-") as tmp:
+        path = Path(tmp) / "video.mp4"
+        with Mp4Writer(path, size, size, seq.frame_rate) as sink:
+            for i, picture in enumerate(renderer.frames(seq)):
+                sink.write(picture)
+                if progress is not None:
+                    progress("render", i + 1, len(seq))
+        return video_tracks(path)
 
 
 class PngWriter:

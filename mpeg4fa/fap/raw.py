@@ -20,13 +20,19 @@ from __future__ import annotations
 
 import struct
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
-from mpeg4fa.errors import FapRangeError, FileFormatError
+from mpeg4fa.errors import FapRangeError, RawFapError, RawFapsError
+from mpeg4fa.fap.codecs import FapCodec
 from mpeg4fa.fap.sequence import EXPRESSION_FIELDS, VISEME_FIELDS, FapSequence
 from mpeg4fa.fap.tables import MAX_BLEND, NUM_FAPS
 from mpeg4fa.probe import Prober
+
+__all__ = ["CODEC", "FLAG_FRAME_NUMBERS", "FRAME_BYTES", "HEADER", "LOW_LEVEL", "MAGIC", "PROBER",
+           "RAW_FAPS", "VERSION", "WORDS", "RawFapError", "RawHeader", "decode_raw",
+           "decode_raw_frames", "encode_raw", "encode_raw_frames", "is_raw"]
 
 MAGIC = b"FAPR"
 VERSION = 1
@@ -37,10 +43,6 @@ RAW_FAPS = (1, 2, 19, 20, 21, 22, 48, 49, 50)
 LOW_LEVEL = np.array(RAW_FAPS[2:], dtype=np.int64) - 1
 WORDS = len(RAW_FAPS)
 FRAME_BYTES = 4 * WORDS
-
-
-class RawFapError(FileFormatError):
-    """Malformed raw FAP stream."""
 
 
 @dataclass(frozen=True)
@@ -67,16 +69,6 @@ class RawHeader:
         if rate == 0:
             raise RawFapError("frame rate 0", offset=8)
         return cls(rate / 1000.0, count, bool(flags & FLAG_FRAME_NUMBERS))
-
-
-class RawFapsError(FapRangeError):
-    """A sequence to encode as a raw stream animates a FAP the raw stream cannot carry;
-    ``remedy`` says how to drop them (the command line names its own option)."""
-
-    def __init__(self, frame: int, fap: int,
-                 remedy: str = "drop_other=True drops the others") -> None:
-        super().__init__(f"the raw stream carries only FAPs 1, 2, 19-22 and 48-50; {remedy}",
-                         frame=frame, fap=fap)
 
 
 def _check_carried(seq: FapSequence, drop_other: bool) -> None:
@@ -194,8 +186,13 @@ def decode_raw(data: bytes) -> FapSequence:
     return seq
 
 
-def _detect(head: bytes, path: str) -> bool:
+def is_raw(head: bytes) -> bool:
+    """Does ``head`` start a raw FAP stream?"""
     return head[:4] == MAGIC
+
+
+def _detect(head: bytes, path: str) -> bool:
+    return is_raw(head)
 
 
 def _probe(path: str, show_frames: bool) -> dict:
@@ -220,4 +217,12 @@ def _probe(path: str, show_frames: bool) -> dict:
     return info
 
 
-PROBER = Prober("raw-fap", _detect, _probe)
+PROBER = Prober("raw-fap", _detect, _probe, lambda path: decode_raw(Path(path).read_bytes()))
+
+
+def _decode(data: bytes, errors: str) -> FapSequence:
+    return decode_raw(data)  # no resynchronisation: frames have no start codes
+
+
+#: The raw FAP stream; container codec id 1.
+CODEC = FapCodec("raw", 1, ".rfap", is_raw, _decode, encode_raw, encode_raw_frames)

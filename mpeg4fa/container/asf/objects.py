@@ -11,40 +11,20 @@ import struct
 from dataclasses import dataclass, field
 from typing import ClassVar
 
+from mpeg4fa._bytes import ByteReader
 from mpeg4fa.container.asf import guids
-from mpeg4fa.errors import FileFormatError
+from mpeg4fa.errors import AsfError
 
 OBJECT_HEADER_SIZE = 24
 #: FILETIME of 1970-01-01 (what FFmpeg writes without a creation time).
 FILETIME_1970 = 116444736000000000
 
 
-class AsfError(FileFormatError):
-    """An ASF file does not follow the ASF specification (names the file and byte offset)."""
+class Reader(ByteReader):
+    """The shared bounds-checked reader, raising :class:`AsfError`; errors name
+    ``base + pos``."""
 
-
-class Reader:
-    """Bounds-checked little-endian reads from ``data``; errors name ``base + pos``."""
-
-    def __init__(self, data: bytes, base: int = 0, path: str | None = None) -> None:
-        self.data, self.pos, self.base, self.path = data, 0, base, path
-
-    def fail(self, message: str) -> AsfError:
-        return AsfError(message, path=self.path, offset=self.base + self.pos)
-
-    @property
-    def left(self) -> int:
-        return len(self.data) - self.pos
-
-    def take(self, n: int) -> bytes:
-        if n < 0 or n > self.left:
-            raise self.fail(f"needs {n} bytes, only {self.left} left")
-        out = self.data[self.pos:self.pos + n]
-        self.pos += n
-        return out
-
-    def unpack(self, fmt: str) -> tuple:
-        return struct.unpack("<" + fmt, self.take(struct.calcsize("<" + fmt)))
+    ERROR = AsfError
 
     def guid(self) -> bytes:
         return self.take(16)
@@ -72,11 +52,11 @@ class AsfObject:
     NAME: ClassVar[str]
 
     def render_body(self) -> bytes:
-        raise TypeError(f"{type(self).__name__} cannot be rendered")
+        raise NotImplementedError(f"{type(self).__name__} cannot be rendered")
 
     @classmethod
     def parse_body(cls, r: Reader) -> AsfObject:
-        raise TypeError(f"{cls.__name__} cannot be parsed")
+        raise NotImplementedError(f"{cls.__name__} cannot be parsed")
 
     def render(self) -> bytes:
         body = self.render_body()

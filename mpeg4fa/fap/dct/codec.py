@@ -38,15 +38,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mpeg4fa.errors import FapRangeError
-from mpeg4fa.fap.bitio import (
-    ZERO_RUN_LIMIT,
-    BitReader,
-    BitReadError,
-    BitWriter,
-    StuffingReader,
-    StuffingWriter,
-)
+from mpeg4fa.errors import BitReadError, DctStreamError, DctTruncatedError, FapRangeError
+from mpeg4fa.fap.bitio import ZERO_RUN_LIMIT, BitReader, BitWriter, StuffingReader, StuffingWriter
 from mpeg4fa.fap.dct.model import DctSegment, SegmentContext, ac_runs, from_runs, track_names
 from mpeg4fa.fap.dct.tables import (
     AC,
@@ -57,7 +50,10 @@ from mpeg4fa.fap.dct.tables import (
     INTRA_DC,
 )
 from mpeg4fa.fap.dct.transform import SEGMENT_LENGTH
-from mpeg4fa.fap.fba.syntax import FbaStreamError, FbaTruncatedError
+from mpeg4fa.fap.fba.decoder import fba_codec
+from mpeg4fa.fap.fba.syntax import (
+    DCT_CODING,
+)
 from mpeg4fa.fap.tables import NUM_EXPRESSIONS, NUM_VISEMES
 
 #: Bits of the categorical state fields: viseme select1, select2, viseme_def.
@@ -80,18 +76,6 @@ _EXPLICIT = 5
 #: follows adds at most 2 zeros, and 23 zeros and a 1 would look like a start code.
 CLOSING_RUN = ZERO_RUN_LIMIT - 1
 _AC_COUNT = SEGMENT_LENGTH - 1
-
-
-class DctStreamError(FbaStreamError):
-    """A DCT segment that breaks the syntax, at ``bit_offset`` in the stream (an
-    :class:`FbaStreamError`, so the FBA decoder's strict and resync modes handle it)."""
-
-    def __init__(self, message: str, *, bit_offset: int, frame: int | None = None) -> None:
-        super().__init__(f"DCT segment: {message}", bit_offset=bit_offset, frame=frame)
-
-
-class DctTruncatedError(DctStreamError, FbaTruncatedError):
-    """The data ends inside a DCT segment (a streaming decoder waits for more bytes)."""
 
 
 @dataclass
@@ -459,3 +443,9 @@ def read_segment(reader: BitReader, *, intra: bool, mask: np.ndarray, fap_quant:
             raise inp.fail("closing bit after a long zero run is 0", at)
         bits.header_bits += 1
     return seg, bits
+
+
+# -- the codec entry of the DCT mode --------------------------------------------------------
+#: FBA stream, ``coding_type`` 1; container codec id 3.
+CODEC = fba_codec("dct", 3, DCT_CODING, "mpeg4fa.fap.dct.coder", "encode_dct_fba",
+                  "encode_dct_fba_packets")

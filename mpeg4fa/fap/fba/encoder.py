@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mpeg4fa.errors import FapRangeError
+from mpeg4fa.errors import FapRangeError, ParameterError
 from mpeg4fa.fap.bitio import BitWriter
 from mpeg4fa.fap.fba.arithmetic import LOOKAHEAD_BITS, ZERO_RUN_LIMIT
 from mpeg4fa.fap.fba.predictive import VE_QUANTISED, dequantize, quantize
@@ -42,6 +42,10 @@ from mpeg4fa.fap.fba.syntax import (
 )
 from mpeg4fa.fap.sequence import ClampReport, FapSequence
 from mpeg4fa.fap.tables import NUM_FAPS, NUM_GROUPS, QP
+
+__all__ = ["MINMAX_MODES", "QP64", "FbaEncodeResult", "FbaEncoder", "FbaEncoderOptions",
+           "FbaWriter", "encode_fba", "encode_fba_packets", "frame_rate_fields",
+           "time_code_fields"]
 
 QP64 = QP.astype(np.int64)
 MINMAX_MODES = ("always", "auto", "needed")
@@ -89,20 +93,20 @@ class FbaEncoderOptions:
 
     def __post_init__(self) -> None:
         if not 0 <= self.quant <= 31:
-            raise ValueError(f"fap_quant {self.quant} outside 0..31")
+            raise ParameterError(f"fap_quant {self.quant} outside 0..31")
         if self.intra_period < 0:
-            raise ValueError("intra_period must be >= 0")
+            raise ParameterError("intra_period must be >= 0")
         if self.minmax not in MINMAX_MODES:
-            raise ValueError(f"minmax must be one of {MINMAX_MODES}")
+            raise ParameterError(f"minmax must be one of {MINMAX_MODES}")
         types = self.explicit_mask_type
         if isinstance(types, int):
             types = (types,)
         elif len(types) != NUM_GROUPS:
-            raise ValueError(f"explicit_mask_type needs one type per group ({NUM_GROUPS})")
+            raise ParameterError(f"explicit_mask_type needs one type per group ({NUM_GROUPS})")
         if any(t not in (1, 2) for t in types):
-            raise ValueError("explicit_mask_type must be 1 or 2")
+            raise ParameterError("explicit_mask_type must be 1 or 2")
         if not 0 <= self.time_code_start < 32 * 3600:
-            raise ValueError("time_code_start must be 0 s up to 32 h (5-bit hours)")
+            raise ParameterError("time_code_start must be 0 s up to 32 h (5-bit hours)")
 
 
 def frame_rate_fields(rate: float) -> tuple[int, int, int]:
@@ -317,8 +321,7 @@ class FbaEncoder:
         i = 0
         while i < n:
             end = self._period_end(seq, i)
-            quant = self._intra_quant(self._values[i], seq.mask[i], opt.quant,
-                                      self._ve(seq, i))
+            quant = self._period_quant(i)
             end, codes = self._plan(self._values, seq, i, end, quant)
             mask = seq.mask[i]
             ranges = decoder_ranges.copy()
@@ -445,6 +448,11 @@ class FbaEncoder:
         stop = n if not self.options.intra_period else min(n, start + self.options.intra_period)
         changed = np.flatnonzero(np.any(seq.mask[start + 1:stop] != seq.mask[start], axis=1))
         return start + 1 + int(changed[0]) if changed.size else stop
+
+    def _period_quant(self, start: int) -> int:
+        """fap_quant of the intra period that starts at frame ``start``."""
+        return self._intra_quant(self._values[start], self._seq.mask[start], self.options.quant,
+                                 self._ve(self._seq, start))
 
     @staticmethod
     def _intra_quant(x: np.ndarray, mask: np.ndarray, quant: int, ve: np.ndarray) -> int:

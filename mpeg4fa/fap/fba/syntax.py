@@ -24,9 +24,21 @@ from typing import Protocol
 
 import numpy as np
 
-from mpeg4fa.errors import FileFormatError
+from mpeg4fa.errors import BitReadError, FbaStreamError, FbaTruncatedError, ParameterError
 from mpeg4fa.fap.bitio import BitReader, BitWriter
 from mpeg4fa.fap.tables import GROUP_BOUNDS, I_DEFAULT_MAX, NUM_FAPS, NUM_GROUPS, P_DEFAULT_MAX
+
+__all__ = ["BAP_PARAMSET", "DCT_CODING", "DEFAULT_FRAME_RATE", "END_CODES", "FACE_CODER_MODULES",
+           "FAP_PARAMSET", "FBA_OBJECT_END_CODE", "FBA_OBJECT_PLANE_START_CODE",
+           "FBA_OBJECT_PLANE_START_CODE_OLD", "FBA_OBJECT_START_CODE",
+           "FBA_OBJECT_START_CODE_OLD", "MAX_RANGE_CODE", "MINMAX_TABLES", "OBJECT_START_CODES",
+           "PLANE_START_CODES", "PREDICTIVE_CODING", "RANGE_DELTA", "VE_I_MAX", "VE_SCALED",
+           "FaceCoder", "FaceDecoder", "FaceEncoder", "FaceFrame", "FbaStreamError",
+           "FbaTruncatedError", "IntraHeader", "PlaneHeader", "Ranges", "RunStop", "cdiv",
+           "face_coder", "frame_rate_value", "mask_types_for", "read_intra_header", "read_minmax",
+           "read_plane_header", "read_skip_frames", "register_face_coder", "stream_coding_type",
+           "ve_scaled_max", "write_intra_header", "write_minmax", "write_plane_header",
+           "write_skip_frames"]
 
 FBA_OBJECT_START_CODE = 0x000001BA
 FBA_OBJECT_START_CODE_OLD = 0x00000101
@@ -51,30 +63,6 @@ DEFAULT_FRAME_RATE = 30.0
 _GROUP_STARTS = frozenset(GROUP_BOUNDS[1:-1])
 #: The four min/max tables, in bitstream order.
 MINMAX_TABLES = ("i_max", "i_min", "p_max", "p_min")
-
-
-class FbaStreamError(FileFormatError):
-    """Malformed or unsupported FBA face bitstream.
-
-    ``bit_offset`` is the bit position in the stream (stream start = 0) and ``frame`` the
-    0-based index of the frame being decoded, when known.
-    """
-
-    def __init__(self, message: str, *, bit_offset: int | None = None,
-                 frame: int | None = None, path: str | None = None) -> None:
-        where = []
-        if frame is not None:
-            where.append(f"frame {frame}")
-        if bit_offset is not None:
-            where.append(f"bit {bit_offset}")
-        text = f"{', '.join(where)}: {message}" if where else message
-        super().__init__(text, path=path or "<fba stream>",
-                         offset=None if bit_offset is None else bit_offset // 8)
-        self.bit_offset, self.frame, self.reason = bit_offset, frame, message
-
-
-class FbaTruncatedError(FbaStreamError):
-    """The data ends inside a frame (more bytes may complete it)."""
 
 
 # -- C arithmetic ---------------------------------------------------------------------------
@@ -287,7 +275,7 @@ def write_minmax(w: BitWriter, flags: tuple[bool, bool, bool, bool], codes: np.n
             continue
         values = np.asarray(codes[t], dtype=np.int64)[low]
         if np.any((values < 0) | (values > MAX_RANGE_CODE)):
-            raise ValueError(f"{MINMAX_TABLES[t]} codes must be 0..{MAX_RANGE_CODE}")
+            raise ParameterError(f"{MINMAX_TABLES[t]} codes must be 0..{MAX_RANGE_CODE}")
         bits = np.zeros(length, dtype=np.uint8)
         bits[markers] = 1
         bits[starts[:, None] + np.arange(5)] = (values[:, None] // _WEIGHTS) & 1
@@ -454,3 +442,19 @@ def face_coder(coding_type: int) -> FaceCoder:
         return _FACE_CODERS[coding_type]
     except KeyError:
         raise FbaStreamError(f"coding_type {coding_type}: no face coder registered") from None
+
+
+def stream_coding_type(data: bytes) -> int | None:
+    """None if ``data`` does not start with an ``fba_object_start_code``; else the
+    ``coding_type`` of its first intra frame (:data:`PREDICTIVE_CODING` when the first frame
+    is not intra or cannot be read: still an FBA stream, assume the common mode)."""
+    if len(data) < 4 or int.from_bytes(data[:4], "big") not in OBJECT_START_CODES:
+        return None
+    r = BitReader(data, 32)
+    try:
+        header = read_plane_header(r)
+        if header.is_intra:
+            return read_intra_header(r).coding_type
+    except (FbaStreamError, BitReadError):
+        pass
+    return PREDICTIVE_CODING
