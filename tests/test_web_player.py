@@ -360,12 +360,12 @@ def assert_same_resync(js: dict, data: bytes, name: str) -> None:
     assert js["lost"] == want, (name, js["lost"], [str(x) for x in py.lost])
 
 
-def test_js_resync_equals_python(page, project_root: Path):
+def test_js_resync_equals_python(page):
     """Damaged streams in the browser: on the damaged conformance streams (arithmetic and
     DCT, `-resync` entries) and on the damaged and cut DCT streams above, the JS decoder's
     resync mode drops what the Python decoder drops and resumes at the same intra plane,
     with the same frames before and after."""
-    root = project_root / "conformance"
+    root = DEFAULT_DIR
     entries = [e for e in json.loads((root / "manifest.json").read_text())["entries"]
                if e["kind"].endswith("-resync")]
     assert {e["kind"] for e in entries} == {"fba-resync", "dct-resync"}
