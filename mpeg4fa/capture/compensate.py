@@ -26,7 +26,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.ndimage import uniform_filter1d
-from scipy.signal import savgol_filter
 
 from mpeg4fa.capture.c3d_io import C3DData
 from mpeg4fa.capture.pivot import PaperWeights, PivotResult, PivotWeights, estimate_pivot
@@ -124,6 +123,9 @@ def compensate(points: np.ndarray, motion: HeadMotion) -> np.ndarray:
 
 
 def _smooth(x: np.ndarray, window: int, order: int) -> np.ndarray:
+    # imported here: scipy.signal takes seconds to import, and `mpeg4fa --help` imports this
+    from scipy.signal import savgol_filter
+
     if window <= order + 1 or len(x) < window:
         return x
     return savgol_filter(x, window, order, axis=0, mode="interp")
