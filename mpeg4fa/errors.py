@@ -8,6 +8,7 @@ this file is the whole list::
     Mpeg4faError
     ├── ParameterError (ValueError)       an argument outside what a function accepts
     ├── UnknownNameError (KeyError)       a FAP, viseme, FAPU, feature point, marker... name
+    │   └── FapCodecError                 an unknown FAP codec name or container codec id
     ├── FapRangeError (ValueError)        a FAP value outside its range
     │   └── RawFapsError                  a FAP the raw stream cannot carry
     ├── FileFormatError (ValueError)      a file or stream that breaks its format
@@ -50,6 +51,10 @@ class UnknownNameError(Mpeg4faError, KeyError):
 
     def __str__(self) -> str:  # KeyError would print the message's repr()
         return str(self.args[0]) if self.args else ""
+
+
+class FapCodecError(UnknownNameError):
+    """An unknown FAP codec name or container codec id (``mpeg4fa.fap.codecs``)."""
 
 
 class FapRangeError(Mpeg4faError, ValueError):

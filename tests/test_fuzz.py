@@ -73,7 +73,7 @@ def _one_line_error(code, err, command, *needles):
 
 
 def test_inspect_of_a_dct_fba_cut_in_half(tmp_path, capsys):
-    data = (ROOT / "conformance" / "dct" / "dct_extremes.fba").read_bytes()
+    data = (ROOT / "mpeg4fa" / "conformance" / "suite" / "dct" / "dct_extremes.fba").read_bytes()
     cut = tmp_path / "half.fba"
     cut.write_bytes(data[:len(data) // 2])
     code, err = _run(["inspect", cut], capsys)

@@ -20,7 +20,7 @@ import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from mpeg4fa.errors import FileFormatError, Mpeg4faError, naming_file
+from mpeg4fa.errors import FapCodecError, FileFormatError, naming_file
 from mpeg4fa.fap.sequence import FapSequence
 
 __all__ = ["CODEC_MODULES", "DEFAULT_CODEC", "FAP_TEXT", "STREAM_DESCRIPTIONS", "FapCodec",
@@ -38,10 +38,6 @@ FAP_TEXT = "fap"
 STREAM_DESCRIPTIONS: dict[str, str] = {
     "arith": "an FBA stream (arithmetic coding)", "dct": "an FBA stream (DCT)",
     "raw": "a raw FAP stream", FAP_TEXT: "an ASCII .fap file"}
-
-
-class FapCodecError(Mpeg4faError, ValueError):
-    """An unknown FAP codec name or container codec id."""
 
 
 @dataclass(frozen=True)

@@ -27,6 +27,7 @@ import numpy as np
 from mpeg4fa.container.payloads import fap_track, head_assets
 from mpeg4fa.container.talk import Talk
 from mpeg4fa.container.vrt import mux_vrt
+from mpeg4fa.errors import ParameterError
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.speech.codecs import encode_speech
 from mpeg4fa.web.browser import BrowserError
@@ -75,7 +76,7 @@ def sync_talk(bursts_s: list[float], seconds: float, shift_s: float = 0.0,
     for t in bursts_s:
         frame = int(round(t * FPS))
         if abs(frame / FPS - t) > 1e-9:
-            raise ValueError(f"burst at {t} s is not on a frame boundary")
+            raise ParameterError(f"burst at {t} s is not on a frame boundary")
         seq.values[frame:frame + BURST_FRAMES, 2] = OPEN_JAW
         at = int(round((t - shift_s) * SPEECH_RATE))
         pcm[at:at + burst] = tone
