@@ -18,7 +18,7 @@ this file is the whole list::
     │   └── FbaStreamError → FbaTruncatedError, DctStreamError → DctTruncatedError
     ├── SpeechCodecError, VisemeMapError, PhoneRecognitionError, CaptureError,
     │   AnimationError, RenderError, PayloadError, TalkError, MuxError, ServeError,
-    │   BrowserError, LipsyncError, EmotionError, UsageError
+    │   BrowserError, LipsyncError, LanguageError, EmotionError, UsageError
 """
 
 from __future__ import annotations
@@ -310,6 +310,10 @@ class MuxError(Mpeg4faError, ValueError):
 
 class LipsyncError(Mpeg4faError, ValueError):
     """Lip sync was asked for something it cannot do (a bad frame rate, stereo samples)."""
+
+
+class LanguageError(Mpeg4faError, ValueError):
+    """A transcript language we have no phonemiser for, or espeak-ng missing or failing."""
 
 
 class EmotionError(Mpeg4faError, ValueError):

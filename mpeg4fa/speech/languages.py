@@ -17,12 +17,7 @@ import re
 import shutil
 import subprocess
 
-from mpeg4fa.errors import Mpeg4faError
-
-
-class LanguageError(Mpeg4faError, ValueError):
-    """A language we have no phonemiser for, or espeak-ng missing or failing."""
-
+from mpeg4fa.errors import LanguageError
 
 #: ISO 639 code → espeak-ng voice.
 VOICES = {"en": "en-us", "de": "de", "fr": "fr", "es": "es"}
