@@ -14,7 +14,9 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 THIRD_PARTY = ROOT / "tests" / "data" / "third_party"
-_SIBLING = str(ROOT.parent / "shared") + os.sep
+#: the steering side's folder beside a checkout of ours (a user's clone has none)
+SIBLING_NAME = "shared"
+_SIBLING = str(ROOT.parent / SIBLING_NAME) + os.sep
 
 
 class SiblingFolderRead(RuntimeError):
