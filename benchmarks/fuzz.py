@@ -170,14 +170,14 @@ def _face_c3d(path: Path) -> Path:
     from mpeg4fa.capture.c3d_io import C3DData, write_c3d
     from mpeg4fa.capture.synthetic import generate
 
-    cap = generate(duration=0.2, rate=60.0)
+    cap = generate(duration=0.5, rate=60.0)  # longer than the default 0.3 s smoothing window
     write_c3d(C3DData(cap.points, cap.labels, cap.rate), path)
     return path
 
 
 def _mini_conformance(path: Path) -> Path:
     """A copy of the bundled suite reduced to the smallest entry of each checker kind."""
-    src = ROOT / "conformance"
+    src = ROOT / "mpeg4fa" / "conformance" / "suite"
     manifest = json.loads((src / "manifest.json").read_text())
     keep, kinds = [], {"render-golden"}  # (renders 256² frames: too slow for a fuzz case)
     for entry in sorted(manifest["entries"], key=lambda e: (src / e["stream"]).stat().st_size
