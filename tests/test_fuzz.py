@@ -281,3 +281,16 @@ def test_a_checker_module_that_does_not_exist_fails_its_entry(tmp_path, capsys):
     (tmp_path / "manifest.json").write_text(json.dumps({"entries": [entry]}))
     assert main(["conformance", "--json", str(tmp_path)]) == 1
     assert "no checker module 'mpeg4fa.nosuch'" in capsys.readouterr().out
+
+
+def test_demux_of_an_mp4_whose_speech_samples_do_not_decode(tmp_path):
+    # input 62530 of the 100,000-input run: FFmpeg skips every damaged speech sample, which
+    # used to reach the WAV writer as an empty frame (av.ArgumentError out of main())
+    full = fuzz.Fuzzer(seed=20261219, quick=False, work=tmp_path)
+    try:
+        case, _, data = full.input(62530)
+        assert case.fmt.name == "mp4" and case.command.startswith("demux")
+        code, err = full._call(case, data)
+    finally:
+        full.close()
+    _one_line_error(code, err, "demux", "speech track 1: none of its", "samples decodes")

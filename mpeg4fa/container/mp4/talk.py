@@ -146,6 +146,9 @@ def decode_audio(f: Mp4File, track: Mp4Track) -> tuple[np.ndarray, int]:
     except av.FFmpegError as exc:
         raise Mp4Error(f"speech track {track.track_id} does not decode: {exc}",
                        path=f.path) from None
+    if not out and track.samples:  # damaged samples FFmpeg skips: say so, no empty speech
+        raise Mp4Error(f"speech track {track.track_id}: none of its {len(track.samples)} "
+                       "samples decodes", path=f.path)
     return (np.concatenate(out) if out else np.zeros(0, np.float32)), rate
 
 
