@@ -85,6 +85,13 @@ def test_bad_fps(capsys, tmp_path, fps):
     assert talk.startswith(f"--fps {float(fps):g}: frames per second must lie in (0, 1000]")
 
 
+def test_talk_fps_beyond_what_the_fba_header_codes_names_the_option(capsys, tmp_path):
+    # lip sync itself goes to 1000 fps, but the FBA header's frame_rate is 8 bits (§2)
+    line = one_line_error(capsys, ["talk", SPEECH, "--fps", "300", "-o", str(tmp_path / "a.vrt")])
+    assert line == "--fps 300 outside what the FBA header codes (0 < fps < 256)"
+    assert not (tmp_path / "a.vrt").exists()
+
+
 def test_talk_error_through_the_console_script_has_no_blank_line_or_traceback(tmp_path):
     r = run_script("talk", SPEECH, "--emotion", "grumpy:30", "-o", str(tmp_path / "a.mp4"))
     assert r.returncode == 2 and r.stdout == ""
@@ -282,7 +289,17 @@ def test_output_that_exists_as_a_file(capsys, tmp_path, joy_fap):
     assert main(["mux", "--faps", str(joy_fap), "-o", str(vrt)]) == 0
     capsys.readouterr()
     assert one_line_error(capsys, ["demux", str(vrt), "-o", str(taken)]) == \
-        f"File exists: {taken}"
+        f"-o {taken}: a file is there; demux writes a directory of streams"
+    assert taken.read_text() == "x"
+
+
+def test_missing_head_mesh_is_no_such_file(capsys, tmp_path, joy_fap):
+    missing = tmp_path / "nosuch.ply"
+    assert one_line_error(capsys, ["head", "show", str(missing)]) == \
+        f"No such file or directory: {missing}"
+    assert one_line_error(capsys, ["render", str(joy_fap), "--head", str(missing),
+                                   "--frames", "1", "-o", str(tmp_path / "out")]) == \
+        f"No such file or directory: {missing}"
 
 
 def test_opus_bit_rate_out_of_range(capsys, tmp_path, joy_fap):

@@ -8,7 +8,7 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-from mpeg4fa.errors import FileFormatError, Mp4Error
+from mpeg4fa.errors import FileFormatError, Mp4Error, UsageError
 from mpeg4fa.fap.codecs import STREAM_DESCRIPTIONS, detect_fap_stream, fap_codec
 
 
@@ -51,6 +51,9 @@ def run(args: argparse.Namespace) -> int:
     from mpeg4fa.speech.codecs import decode_speech
     from mpeg4fa.speech.track import g723_slot_stream
 
+    out = Path(args.output)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"-o {out}: a file is there; demux writes a directory of streams")
     with open(args.input, "rb") as fh:
         head = fh.read(4096)
     container = container_kind(head)
@@ -64,7 +67,6 @@ def run(args: argparse.Namespace) -> int:
                                   f"decode {args.input} -o OUT.fap` decodes it, `mpeg4fa mux "
                                   "--faps` puts it in one",
                                   path=args.input, offset=0)
-    out = Path(args.output)
     if container == "mp4":
         out.mkdir(parents=True, exist_ok=True)
         for path in demux_mp4(args.input, out):

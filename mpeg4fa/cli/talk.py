@@ -58,6 +58,10 @@ def run_talk(speech: str | Path, outputs: list[Path], args: argparse.Namespace,
     for out in outputs:
         writable(out)
     check_fps(args.fps, "--fps")
+    if args.mode != "raw":
+        from mpeg4fa.fap.fba.encoder import check_frame_rate
+
+        check_frame_rate(args.fps, "--fps")
     spans = emotion_spans(args)
     with progress_updates(args.quiet or args.json, "lip sync, coding, muxing") as progress:
         result = talk(speech, outputs, emotion=spans, background=args.background,

@@ -12,8 +12,10 @@ Units: millimetres; axes +x towards the face's own left, +y up, +z out of the fa
 
 from __future__ import annotations
 
+import errno
 import io
 import json
+import os
 import struct
 import zlib
 from dataclasses import dataclass, field
@@ -419,6 +421,8 @@ def load_head(path: str | Path) -> HeadModel:
     """Read what :func:`save_head` wrote; :class:`HeadModelError` names the file at fault."""
     path = Path(path)
     meta_path, _, _ = _side_paths(path)
+    if not path.is_file():  # trimesh would take the name for mesh text ("string is not a file")
+        raise FileNotFoundError(errno.ENOENT, os.strerror(errno.ENOENT), str(path))
     try:
         mesh = trimesh.load(path, force="mesh", process=False, maintain_order=True)
     except Exception as exc:

@@ -44,8 +44,8 @@ from mpeg4fa.fap.sequence import ClampReport, FapSequence
 from mpeg4fa.fap.tables import NUM_FAPS, NUM_GROUPS, QP
 
 __all__ = ["MINMAX_MODES", "QP64", "FbaEncodeResult", "FbaEncoder", "FbaEncoderOptions",
-           "FbaWriter", "encode_fba", "encode_fba_packets", "frame_rate_fields",
-           "time_code_fields"]
+           "FbaWriter", "check_frame_rate", "encode_fba", "encode_fba_packets",
+           "frame_rate_fields", "time_code_fields"]
 
 QP64 = QP.astype(np.int64)
 MINMAX_MODES = ("always", "auto", "needed")
@@ -109,11 +109,18 @@ class FbaEncoderOptions:
             raise ParameterError("time_code_start must be 0 s up to 32 h (5-bit hours)")
 
 
+def check_frame_rate(rate: float, what: str = "frame rate") -> float:
+    """``rate`` (fps) if the FBA header can code it: an 8-bit whole part (§2), so
+    0 < rate < 256; ``what`` names it in the error (e.g. the option ``--fps``)."""
+    if not 0 < rate < 256:
+        raise FapRangeError(f"{what} {rate:g} outside what the FBA header codes (0 < fps < 256)")
+    return rate
+
+
 def frame_rate_fields(rate: float) -> tuple[int, int, int]:
     """(frame_rate, seconds, frequency_offset) coding ``rate`` fps exactly if possible,
     else the nearest 1/16 fps (§2)."""
-    if not 0 < rate < 256:
-        raise FapRangeError(f"frame rate {rate} outside what the header codes (0 < r < 256)")
+    check_frame_rate(rate)
     for offset, value in ((0, rate), (1, rate * 1001.0 / 1000.0)):
         whole = int(value)
         sixteenths = round((value - whole) * 16)
