@@ -31,7 +31,7 @@ from mpeg4fa.container.talk import Talk
 from mpeg4fa.container.vrt.packets import FileHeader
 from mpeg4fa.container.vrt.writer import header_packets, mux_vrt
 from mpeg4fa.errors import TalkError
-from mpeg4fa.fap.codecs import DEFAULT_CODEC, fap_codecs
+from mpeg4fa.fap.codecs import ARITH, DEFAULT_CODEC, fap_codec, fap_codecs
 from mpeg4fa.fap.fba.rate_control import hold_skipped, rate_options
 from mpeg4fa.fap.keyframe_file import KeyFrameFile, read_keyframes
 from mpeg4fa.fap.sequence import FapSequence
@@ -125,17 +125,18 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
         raise TalkError(f"faps must be 'paper' or 'all', not {faps!r}")
     if mode not in fap_codecs():
         raise TalkError(f"mode must be one of {', '.join(fap_codecs())}, not {mode!r}")
-    if mode == "raw" and faps == "all":
-        raise TalkError("mode 'raw' carries only FAPs 1, 2, 19-22 and 48-50, not the lip FAPs "
-                        "that faps 'all' adds: use faps 'paper', or mode 'arith' or 'dct'")
+    fba = " or ".join(repr(c.name) for c in fap_codecs().values() if c.carries_all)
+    if not fap_codec(mode).carries_all and faps == "all":
+        raise TalkError(f"mode {mode!r} carries only FAPs 1, 2, 19-22 and 48-50, not the lip "
+                        f"FAPs that faps 'all' adds: use faps 'paper', or mode {fba}")
     if speech_codec not in SPEECH_CODECS:
         raise TalkError(f"speech codec must be one of {', '.join(SPEECH_CODECS)}, not "
                         f"{speech_codec!r}")
     if any(p.suffix.lower() == ".mp4" for p in paths):
         from mpeg4fa.container.mp4.talk import MP4_SPEECH_CODECS
 
-        if mode not in ("arith", "dct"):
-            raise TalkError(f"an MP4 carries an FBA stream: mode arith or dct, not {mode!r}")
+        if not fap_codec(mode).carries_all:
+            raise TalkError(f"an MP4 carries an FBA stream: mode {fba}, not {mode!r}")
         if mp4_speech not in MP4_SPEECH_CODECS:
             raise TalkError(f"MP4 speech codec must be one of {', '.join(MP4_SPEECH_CODECS)}, "
                             f"not {mp4_speech!r}")
@@ -161,7 +162,7 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
     report["lipsync_seconds"] = time.perf_counter() - t0
     track = encode_speech(samples, LIPSYNC_RATE, speech_codec)
     control = None
-    if mode == "arith" and max_error is not None:
+    if mode == ARITH and max_error is not None:
         control = rate_options(max_error, intra_seconds)
     container = Talk(track, fap_track(seq, mode, rate_control=control), head_assets(head_model),
                      Path(speech).stem)

@@ -19,6 +19,7 @@ from mpeg4fa.capture.c3d_io import (
     write_c3d,
 )
 from mpeg4fa.errors import C3DError
+from mpeg4fa.probe import sniff
 
 SAMPLE01 = ["pi", "pr", "si", "sr", "vi", "vr"]
 SAMPLE02 = ["pc_int", "pc_real", "dec_int", "dec_real", "sgi_int", "sgi_real"]
@@ -135,11 +136,11 @@ def test_write_round_trip_keeps_gaps(c3d_dir, tmp_path):
 
 def test_prober(c3d_dir):
     head = (c3d_dir / "Facial-Sing.c3d").read_bytes()[:4096]
-    assert PROBER.detect(head, "x.bin")
+    assert sniff(head, "x.bin") == "c3d"
     info = PROBER.probe(str(c3d_dir / "Facial-Sing.c3d"), False)
     assert info["format"] == "c3d" and info["frames"] == 3000 and info["rate"] == 100.0
     assert info["gaps"]["section5-1"] == 254 and info["gaps"]["root-1"] == 0
-    assert not PROBER.detect(b"2.1 name 25 10\n", "a.fap")
+    assert sniff(b"2.1 name 25 10\n", "a.fap") == "fap"
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])

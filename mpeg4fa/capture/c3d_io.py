@@ -23,11 +23,11 @@ from pathlib import Path
 import numpy as np
 
 from mpeg4fa.errors import C3DError, ParameterError, UnknownNameError
-from mpeg4fa.probe import Prober
+from mpeg4fa.probe import C3D_BLOCK, C3D_KEY, C3D_PROCESSORS, Prober
 
 #: C3D processor-type byte (byte 4 of the parameter section) → name.
-PROCESSORS = {84: "intel", 85: "dec", 86: "mips"}
-_BLOCK = 512
+PROCESSORS = C3D_PROCESSORS
+_BLOCK = C3D_BLOCK
 
 
 @dataclass
@@ -128,8 +128,9 @@ def _check_header(raw: bytes, path: str) -> None:
     if len(raw) < 2 * _BLOCK:
         raise C3DError(f"file of {len(raw)} bytes is shorter than a C3D header and parameter "
                        "block (1024 bytes)", path=path, offset=0)
-    if raw[1] != 0x50:
-        raise C3DError(f"byte 1 is 0x{raw[1]:02x}, not the C3D key 0x50", path=path, offset=1)
+    if raw[1] != C3D_KEY:
+        raise C3DError(f"byte 1 is 0x{raw[1]:02x}, not the C3D key 0x{C3D_KEY:02x}", path=path,
+                       offset=1)
     start = (raw[0] - 1) * _BLOCK
     if raw[0] < 2 or start + 4 > len(raw):
         raise C3DError(f"parameter section block {raw[0]} lies outside the file",
@@ -410,17 +411,6 @@ def write_c3d(data: C3DData, path: str | Path) -> None:
 
 
 # -- inspect -------------------------------------------------------------------------------
-def _detect(head: bytes, path: str) -> bool:
-    """The C3D key (byte 1 = 0x50, parameter block ≥ 2) and a valid processor byte; a file
-    with the key but a bad processor byte is still ours when named ``.c3d``, so that it gets
-    a C3D error rather than "unrecognised format"."""
-    if len(head) < 2 or head[1] != 0x50 or head[0] < 2:
-        return False
-    start = (head[0] - 1) * _BLOCK
-    return (start + 4 > len(head) or head[start + 3] in PROCESSORS
-            or path.lower().endswith(".c3d"))
-
-
 def _probe(path: str, show_frames: bool) -> dict:
     data = read_c3d(path)
     gaps = data.gaps()
@@ -453,4 +443,4 @@ def _probe(path: str, show_frames: bool) -> dict:
     return out
 
 
-PROBER = Prober("c3d", _detect, _probe, read_c3d)
+PROBER = Prober("c3d", _probe, read_c3d)

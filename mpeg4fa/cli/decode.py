@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 from mpeg4fa.errors import FileFormatError, naming_file
+from mpeg4fa.fap.codecs import ARITH, FAP_TEXT, RAW
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -20,7 +21,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("input", help="input stream (.fba, raw FAP stream, .fap) or container "
                                  "(.vrt, .asf, .mp4)")
     p.add_argument("-o", "--output", required=True, help="output file")
-    p.add_argument("--mode", choices=["fap", "arith", "raw"], default="fap",
+    p.add_argument("--mode", choices=[FAP_TEXT, ARITH, RAW], default=FAP_TEXT,
                    help="output format: fap (ASCII, default), arith (FBA) or raw")
     p.add_argument("--resync", action="store_true",
                    help="skip damaged frames to the next plane start code instead of failing")
@@ -30,18 +31,16 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _stream_bytes(path: Path, data: bytes) -> tuple[bytes, str]:
     """The FAP stream in ``data`` and what it came from: the bytes themselves, or the FAP
     track of a VRT/ASF container."""
-    from mpeg4fa.fap.codecs import STREAM_DESCRIPTIONS, detect_fap_stream
+    from mpeg4fa.fap.codecs import fap_codecs
+    from mpeg4fa.probe import describe, sniff
 
-    try:
-        return data, STREAM_DESCRIPTIONS[detect_fap_stream(data)]
-    except FileFormatError:
-        from mpeg4fa.container.files import container_kind, read_talk
+    kind = sniff(data, str(path))
+    if kind == FAP_TEXT or kind in fap_codecs():
+        return data, describe(kind)
+    if kind in ("vrt", "asf", "mp4"):
+        from mpeg4fa.container.files import read_talk
         from mpeg4fa.container.payloads import fap_stream_bytes
 
-        kind = container_kind(data[:16])
-        if kind is None:
-            raise FileFormatError("not a FAP stream (FBA, raw FAP or ASCII FAP) nor a "
-                                  "VRT/ASF/MP4 container", path=str(path), offset=0) from None
         if kind == "mp4":
             from mpeg4fa.container.mp4.talk import read_talk_mp4
 
@@ -49,13 +48,16 @@ def _stream_bytes(path: Path, data: bytes) -> tuple[bytes, str]:
         talk = read_talk(path)
         if talk.faps is None or not talk.faps.units:
             raise FileFormatError(f"the {kind.upper()} file carries no FAP track",
-                                  path=str(path)) from None
+                                  path=str(path))
         return fap_stream_bytes(talk.faps), f"the {talk.faps.codec} FAP track of the " \
                                              f"{kind.upper()} file"
+    what = "" if kind is None else f"{describe(kind)}: "
+    raise FileFormatError(f"{what}not a FAP stream (FBA, raw FAP or ASCII FAP) nor a "
+                          "VRT/ASF/MP4 container", path=str(path), offset=0)
 
 
 def run(args: argparse.Namespace) -> int:
-    from mpeg4fa.fap.codecs import decode_any, detect_fap_stream
+    from mpeg4fa.fap.codecs import decode_any, detect_fap_stream, fap_codec
     from mpeg4fa.fap.fapfile import write_fap
     from mpeg4fa.fap.fba.decoder import decode_fba
     from mpeg4fa.fap.fba.encoder import encode_fba
@@ -64,7 +66,8 @@ def run(args: argparse.Namespace) -> int:
     path = Path(args.input)
     with naming_file(args.input):
         data, origin = _stream_bytes(path, path.read_bytes())
-        if detect_fap_stream(data) in ("arith", "dct"):
+        kind = detect_fap_stream(data, args.input)
+        if kind != FAP_TEXT and fap_codec(kind).carries_all:  # an FBA stream: report losses
             result = decode_fba(data, errors="resync" if args.resync else "strict")
             seq = result.sequence
             for lost in result.lost:
@@ -75,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
             seq = decode_any(data, name=args.input)
     if args.mode == "fap":
         write_fap(seq, args.output)
-    elif args.mode == "arith":
+    elif args.mode == ARITH:
         Path(args.output).write_bytes(encode_fba(seq))
     else:
         Path(args.output).write_bytes(encode_raw(seq))

@@ -9,7 +9,8 @@ import dataclasses
 from pathlib import Path
 
 from mpeg4fa.errors import FileFormatError, Mp4Error, UsageError
-from mpeg4fa.fap.codecs import STREAM_DESCRIPTIONS, detect_fap_stream, fap_codec
+from mpeg4fa.fap.codecs import FAP_TEXT, fap_codec, fap_codecs
+from mpeg4fa.probe import HEAD_BYTES, describe, sniff
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -44,7 +45,7 @@ def demux_mp4(path: str, out: Path) -> list[Path]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mpeg4fa.container.files import container_kind, read_talk
+    from mpeg4fa.container.files import read_talk
     from mpeg4fa.container.payloads import fap_stream_bytes, head_from_assets
     from mpeg4fa.fdp.head_model import save_head
     from mpeg4fa.speech.audio import save_wav
@@ -55,19 +56,13 @@ def run(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         raise UsageError(f"-o {out}: a file is there; demux writes a directory of streams")
     with open(args.input, "rb") as fh:
-        head = fh.read(4096)
-    container = container_kind(head)
-    if container is None:
-        try:
-            kind = detect_fap_stream(head)
-        except FileFormatError:
-            kind = None
-        if kind is not None:
-            raise FileFormatError(f"{STREAM_DESCRIPTIONS[kind]}, not a container: `mpeg4fa "
-                                  f"decode {args.input} -o OUT.fap` decodes it, `mpeg4fa mux "
-                                  "--faps` puts it in one",
-                                  path=args.input, offset=0)
-    if container == "mp4":
+        kind = sniff(fh.read(HEAD_BYTES), args.input)
+    if kind == FAP_TEXT or kind in fap_codecs():
+        raise FileFormatError(f"{describe(kind)}, not a container: `mpeg4fa "
+                              f"decode {args.input} -o OUT.fap` decodes it, `mpeg4fa mux "
+                              "--faps` puts it in one",
+                              path=args.input, offset=0)
+    if kind == "mp4":
         out.mkdir(parents=True, exist_ok=True)
         for path in demux_mp4(args.input, out):
             print(path)

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from mpeg4fa.cli._common import add_rate_control_options, drop_other_remedy
 from mpeg4fa.errors import UsageError, naming_file
-from mpeg4fa.fap.codecs import decode_any
+from mpeg4fa.fap.codecs import ARITH, DCT, DEFAULT_CODEC, RAW, decode_any, fap_codecs
 from mpeg4fa.fap.sequence import VE_CODABLE_MAX, ClampReport, FapSequence
 from mpeg4fa.fap.tables import MAX_BLEND
 
@@ -26,7 +26,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("encode", help="encode FAPs as an FBA bitstream or a raw FAP stream")
     p.add_argument("input", help="input FAP data (.fap, .fba, raw stream)")
     p.add_argument("-o", "--output", required=True, help="output file")
-    p.add_argument("--mode", choices=["arith", "raw", "dct"], default="arith",
+    p.add_argument("--mode", choices=list(fap_codecs()), default=DEFAULT_CODEC,
                    help="arith: FBA predictive arithmetic coding (default); raw: raw FAP stream;"
                         " dct: FBA DCT mode (mpeg4fa DCT profile)")
     p.add_argument("--quant", type=int, default=None,
@@ -127,25 +127,25 @@ def _encode(args: argparse.Namespace, seq: FapSequence) -> tuple[bytes, FapSeque
     fba_only = {"--time-code-start": args.time_code_start is not None,
                 "--p-start-codes": args.p_start_codes, "--mask-type": args.mask_type is not None}
     used = [name for name, given in fba_only.items() if given]
-    if used and (args.epf or args.mode == "raw"):
+    if used and (args.epf or args.mode == RAW):
         raise UsageError(f"{', '.join(used)} needs --mode arith or dct, without --epf")
     if args.epf:
-        if args.mode != "arith":
-            raise UsageError("--epf needs --mode arith")
+        if args.mode != ARITH:
+            raise UsageError(f"--epf needs --mode {ARITH}")
         data = encode_with_epf(read_epf(args.epf), _clamp(args, seq, VE_CODABLE_MAX))
     elif args.max_error is not None:
         from mpeg4fa.fap.fba.rate_control import encode_rate_controlled, rate_options
 
-        if args.mode != "arith":
-            raise UsageError("--max-error needs --mode arith")
+        if args.mode != ARITH:
+            raise UsageError(f"--max-error needs --mode {ARITH}")
         control = rate_options(args.max_error, args.intra_seconds,
                                frame_rate=args.frame_rate, time_codes=args.time_codes,
                                start_codes=not args.no_start_codes)
         data = encode_rate_controlled(_clamp(args, seq, VE_CODABLE_MAX), control).data
-    elif args.mode == "raw":
+    elif args.mode == RAW:
         with drop_other_remedy():
             data = encode_raw(_clamp(args, seq, MAX_BLEND), drop_other=args.drop_other)
-    elif args.mode == "dct":
+    elif args.mode == DCT:
         from mpeg4fa.fap.dct.coder import DctEncoderOptions, encode_dct_fba
 
         data = encode_dct_fba(_clamp(args, seq, VE_CODABLE_MAX),

@@ -21,7 +21,15 @@ if TYPE_CHECKING:
 from mpeg4fa.cli._common import add_rate_control_options, drop_other_remedy
 from mpeg4fa.container.mp4.talk import MP4_SPEECH_CODECS
 from mpeg4fa.errors import MuxError, naming_file
-from mpeg4fa.fap.codecs import decode_any, detect_fap_stream, fap_codecs
+from mpeg4fa.fap.codecs import (
+    ARITH,
+    DEFAULT_CODEC,
+    FAP_TEXT,
+    decode_any,
+    detect_fap_stream,
+    fap_codec,
+    fap_codecs,
+)
 from mpeg4fa.speech.track import SPEECH_CODECS
 
 
@@ -73,21 +81,21 @@ def fap_input_track(args: argparse.Namespace) -> FapTrack:
     data = Path(args.faps).read_bytes()
     with naming_file(args.faps):
         kind = detect_fap_stream(data)
-        if (kind != "fap" and args.quant is None and args.max_error is None
+        if (kind != FAP_TEXT and args.quant is None and args.max_error is None
                 and args.fap_codec in (None, kind)):
             return stream_track(data, args.faps)
-        codec = args.fap_codec or "arith"
+        codec = args.fap_codec or DEFAULT_CODEC
         seq: FapSequence = decode_any(data, name=args.faps)
         if args.quant is not None and not 0 <= args.quant <= 31:
             raise MuxError(f"--quant {args.quant} outside 0..31")
         control = None
         if args.max_error is not None:
-            if codec != "arith":
-                raise MuxError("--max-error needs --fap-codec arith")
+            if codec != ARITH:
+                raise MuxError(f"--max-error needs --fap-codec {ARITH}")
             control = rate_options(args.max_error, args.intra_seconds)
         with drop_other_remedy():
             track = fap_track(seq, codec, args.drop_other, args.quant, control)
-    what = "coding the .fap file" if kind == "fap" else f"transcoding the {kind} stream"
+    what = "coding the .fap file" if kind == FAP_TEXT else f"transcoding the {kind} stream"
     quant = "" if args.quant is None else f" at fap_quant {args.quant}"
     print(f"mpeg4fa mux: {args.faps}: {what} as {codec}{quant}", file=sys.stderr)
     return track
@@ -116,9 +124,10 @@ def fba_input(args: argparse.Namespace) -> bytes:
     from mpeg4fa.container.payloads import fap_stream_bytes
 
     track = fap_input_track(args)
-    if track.codec not in ("arith", "dct"):
+    if not fap_codec(track.codec).carries_all:
+        fba = " or ".join(c.name for c in fap_codecs().values() if c.carries_all)
         raise MuxError(f"an MP4 carries an FBA stream, not a {track.codec} FAP stream: "
-                       "--fap-codec arith or dct")
+                       f"--fap-codec {fba}")
     return fap_stream_bytes(track)
 
 

@@ -16,7 +16,7 @@ from mpeg4fa.cli._common import (
     writable,
 )
 from mpeg4fa.errors import UsageError
-from mpeg4fa.fap.codecs import DEFAULT_CODEC, fap_codecs
+from mpeg4fa.fap.codecs import DEFAULT_CODEC, fap_codec, fap_codecs
 from mpeg4fa.speech.track import SPEECH_CODECS
 
 if TYPE_CHECKING:
@@ -58,7 +58,7 @@ def run_talk(speech: str | Path, outputs: list[Path], args: argparse.Namespace,
     for out in outputs:
         writable(out)
     check_fps(args.fps, "--fps")
-    if args.mode != "raw":
+    if fap_codec(args.mode).carries_all:  # an FBA stream: its 8-bit frame rate
         from mpeg4fa.fap.fba.encoder import check_frame_rate
 
         check_frame_rate(args.fps, "--fps")

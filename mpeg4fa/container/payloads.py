@@ -11,7 +11,17 @@ from PIL import Image
 
 from mpeg4fa.container.talk import FapTrack, HeadAssets
 from mpeg4fa.errors import HeadModelError, PayloadError, naming_file
-from mpeg4fa.fap.codecs import decode_any, detect_fap_stream, fap_codec, fap_codecs
+from mpeg4fa.fap.codecs import (
+    ARITH,
+    DCT,
+    DEFAULT_CODEC,
+    FAP_TEXT,
+    RAW,
+    decode_any,
+    detect_fap_stream,
+    fap_codec,
+    fap_codecs,
+)
 from mpeg4fa.fap.dct.coder import encode_dct_fba_packets
 from mpeg4fa.fap.fba.decoder import decode_fba
 from mpeg4fa.fap.fba.encoder import encode_fba_packets
@@ -30,7 +40,7 @@ TEXTURE_SIDE = 256
 TEXTURE_QUALITY = 80
 
 
-def fap_track(seq: FapSequence, codec: str = "arith", drop_other: bool = False,
+def fap_track(seq: FapSequence, codec: str = DEFAULT_CODEC, drop_other: bool = False,
               quant: int | None = None, rate_control: RateControlOptions | None = None
               ) -> FapTrack:
     """Encode ``seq`` as one access unit per frame: FBA arithmetic or DCT packets (config =
@@ -39,9 +49,9 @@ def fap_track(seq: FapSequence, codec: str = "arith", drop_other: bool = False,
     modes' ``fap_quant`` (None: the encoder's default). With ``rate_control`` (arith) the
     rate-controlled encoder codes it: frames it skips have no unit (the previous unit's
     ``skip_frames`` counts them)."""
-    if quant is not None and codec == "raw":
+    if quant is not None and codec == RAW:
         raise PayloadError("the raw FAP stream has no quantiser")
-    if codec == "arith" and rate_control is not None:
+    if codec == ARITH and rate_control is not None:
         if quant is not None:
             rate_control = dataclasses.replace(rate_control, quants=(quant,))
         res = encode_rate_controlled(seq, rate_control, packetised=True)
@@ -49,17 +59,17 @@ def fap_track(seq: FapSequence, codec: str = "arith", drop_other: bool = False,
         return FapTrack(codec, seq.frame_rate,
                         [Packet(int(i), p) for i, p in zip(numbers, res.packets, strict=True)],
                         res.data[:5])
-    if codec == "arith":
+    if codec == ARITH:
         from mpeg4fa.fap.fba.encoder import FbaEncoderOptions
 
         config, packets = encode_fba_packets(
             seq, None if quant is None else FbaEncoderOptions(quant=quant))
-    elif codec == "dct":
+    elif codec == DCT:
         from mpeg4fa.fap.dct.coder import DctEncoderOptions
 
         config, packets = encode_dct_fba_packets(
             seq, None if quant is None else DctEncoderOptions(quant=quant))
-    elif codec == "raw":
+    elif codec == RAW:
         config, packets = encode_raw_frames(seq, drop_other)
     else:
         raise PayloadError(f"FAP codec {codec!r} cannot be packetised per frame; use one of "
@@ -92,16 +102,16 @@ def stream_track(data: bytes, name: str | None = None) -> FapTrack:
     """
     with naming_file(name):
         kind = detect_fap_stream(data)
-        if kind == "fap":
+        if kind == FAP_TEXT:
             raise PayloadError("an ASCII .fap file is not a FAP stream: code it with "
                                "fap_track")
-        if kind == "raw":
+        if kind == RAW:
             header = RawHeader.parse(data)
             seq = decode_raw(data)
             size, base = header.frame_bytes, len(data) - len(seq) * header.frame_bytes
             units = [Packet(int(n), data[base + i * size:base + (i + 1) * size])
                      for i, n in enumerate(seq.frame_numbers - seq.frame_numbers[:1])]
-            return FapTrack("raw", header.frame_rate, units, data[:base])
+            return FapTrack(RAW, header.frame_rate, units, data[:base])
         result = decode_fba(data)
     n = len(result)
     if not n:
@@ -122,7 +132,7 @@ def stream_track(data: bytes, name: str | None = None) -> FapTrack:
     numbers = result.sequence.frame_numbers
     units = [Packet(int(numbers[i]), data[cuts[i]:cuts[i + 1]]) for i in range(n)
              if cuts[i + 1] > cuts[i]]
-    codec = "dct" if detect_fap_stream(data) == "dct" else "arith"
+    codec = detect_fap_stream(data)
     framing = "plane" if bool(result.start_code[1:].all()) else "stream"
     return FapTrack(codec, result.frame_rate, units, data[:cuts[0]], framing)
 

@@ -1,9 +1,8 @@
 """What to render: FAPs, and the head, speech and background a container may carry.
 
-Inputs are told apart by their first bytes: a VRT stream (``VRTS``), an ASF file (the ASF
-Header Object GUID), an MP4 file (``ftyp`` box; its FBA track and speech, no head), else
-any FAP stream :func:`mpeg4fa.fap.codecs.decode_any` knows (FBA bitstream, raw FAP stream,
-ASCII ``.fap``).
+Inputs are told apart by their first bytes (:func:`mpeg4fa.probe.sniff`): a VRT stream, an
+ASF file, an MP4 file (its FBA track and speech, no head), or any FAP stream
+:func:`mpeg4fa.fap.codecs.decode_any` knows (FBA bitstream, raw FAP stream, ASCII ``.fap``).
 """
 
 from __future__ import annotations
@@ -16,10 +15,9 @@ import numpy as np
 from mpeg4fa.errors import FileFormatError, naming_file
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fdp.head_model import HeadModel
+from mpeg4fa.probe import FAP_TEXT, HEAD_BYTES, describe, sniff
 
-#: First bytes of an ASF file: the Header Object GUID 75B22630-668E-11CF-A6D9-00AA0062CE6C.
-ASF_HEADER_GUID = bytes.fromhex("3026b2758e66cf11a6d900aa0062ce6c")
-VRT_MAGIC = b"VRTS"
+__all__ = ["RenderSource", "open_source"]
 
 
 @dataclass
@@ -41,31 +39,30 @@ def open_source(path: str | Path) -> RenderSource:
     """Read and decode ``path``; :class:`FileFormatError` (or a subclass) for bad input."""
     path = Path(path)
     with path.open("rb") as fh:
-        first = fh.read(16)
-    if first[:4] == VRT_MAGIC:
+        kind = sniff(fh.read(HEAD_BYTES), str(path))
+    if kind == "vrt":
         from mpeg4fa.container.vrt import read_vrt
 
-        return _from_talk(read_vrt(path).talk, "vrt", path)
-    if first == ASF_HEADER_GUID:
+        return _from_talk(read_vrt(path).talk, kind, path)
+    if kind == "asf":
         from mpeg4fa.container.asf.demux import read_asf
 
-        return _from_talk(read_asf(path).talk, "asf", path)
-    if first[4:8] == b"ftyp":
+        return _from_talk(read_asf(path).talk, kind, path)
+    if kind == "mp4":
         from mpeg4fa.container.mp4.talk import read_talk_mp4
 
         talk = read_talk_mp4(path)
-        return RenderSource(talk.fap_sequence(), "mp4", speech=talk.speech_samples())
-    from mpeg4fa.fap.codecs import decode_any, detect_fap_stream
+        return RenderSource(talk.fap_sequence(), kind, speech=talk.speech_samples())
+    from mpeg4fa.fap.codecs import decode_any, fap_codecs
     from mpeg4fa.fap.fapfile import read_fap
 
-    data = path.read_bytes()
-    try:
-        kind = detect_fap_stream(data)
-    except FileFormatError:
-        raise FileFormatError("not a FAP stream, VRT stream or ASF file",
-                              path=str(path), offset=0) from None
-    seq = read_fap(path) if kind == "fap" else decode_any(data, name=str(path))
-    return RenderSource(seq, kind)
+    if kind == FAP_TEXT:
+        return RenderSource(read_fap(path), kind)
+    if kind not in fap_codecs():
+        what = "" if kind is None else f"{describe(kind)}: "
+        raise FileFormatError(f"{what}not a FAP stream, VRT stream or ASF file",
+                              path=str(path), offset=0)
+    return RenderSource(decode_any(path.read_bytes(), name=str(path)), kind)
 
 
 def _from_talk(talk, kind: str, path: Path) -> RenderSource:

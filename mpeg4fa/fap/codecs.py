@@ -7,10 +7,11 @@ predictive/arithmetic mode in :mod:`mpeg4fa.fap.fba.decoder`, the DCT mode in
 and :func:`decode_any` all go through :func:`fap_codecs`. The entry modules are light
 (no numba): an entry's encoders import the encoder modules when called.
 
-Streams are told apart by their first bytes, never by file name: ``"arith"`` and ``"dct"``
-are FBA face bitstreams (``fba_object_start_code``; the ``coding_type`` bit of the first
-intra frame decides), ``"raw"`` the raw FAP stream (``FAPR``), ``"fap"`` an ASCII FAP file
-(a file format, not a codec).
+Streams are told apart by their first bytes, never by file name, by the one format
+detector :func:`mpeg4fa.probe.sniff`: :data:`ARITH` and :data:`DCT` are FBA face bitstreams
+(``fba_object_start_code``; each entry's ``detect`` reads the ``coding_type`` bit of the
+first intra frame), :data:`RAW` the raw FAP stream, :data:`FAP_TEXT` an ASCII FAP file (a
+file format, not a codec). The codec names are written here once.
 """
 
 from __future__ import annotations
@@ -22,39 +23,43 @@ from dataclasses import dataclass
 
 from mpeg4fa.errors import FapCodecError, FileFormatError, naming_file
 from mpeg4fa.fap.sequence import FapSequence
+from mpeg4fa.probe import FAP_TEXT, RAW, sniff
 
-__all__ = ["CODEC_MODULES", "DEFAULT_CODEC", "FAP_TEXT", "STREAM_DESCRIPTIONS", "FapCodec",
+__all__ = ["ARITH", "CODEC_MODULES", "DCT", "DEFAULT_CODEC", "FAP_TEXT", "RAW", "FapCodec",
            "FapCodecError", "decode_any", "detect_fap_stream", "fap_codec", "fap_codec_by_id",
            "fap_codecs"]
+
+#: The codec names (CLI ``--mode``/``--fap-codec``, containers' stream info); :data:`RAW`
+#: is also the raw stream's file kind in :mod:`mpeg4fa.probe`.
+ARITH, DCT = "arith", "dct"
 
 #: Modules that declare a ``CODEC``, in detection order.
 CODEC_MODULES: tuple[str, ...] = ("mpeg4fa.fap.fba.decoder", "mpeg4fa.fap.dct.codec",
                                   "mpeg4fa.fap.raw")
 #: The codec a stream is coded with when nobody says otherwise (the paper's).
-DEFAULT_CODEC = "arith"
-#: The ASCII ``.fap`` file, the one FAP format that is not a codec.
-FAP_TEXT = "fap"
-#: How messages name each kind :func:`detect_fap_stream` returns.
-STREAM_DESCRIPTIONS: dict[str, str] = {
-    "arith": "an FBA stream (arithmetic coding)", "dct": "an FBA stream (DCT)",
-    "raw": "a raw FAP stream", FAP_TEXT: "an ASCII .fap file"}
+DEFAULT_CODEC = ARITH
 
 
 @dataclass(frozen=True)
 class FapCodec:
     """One FAP codec: ``name`` (CLI, containers' stream info), ``id`` (the 1-byte codec id
-    of VRT and ASF), ``suffix`` of a stand-alone stream file, ``detect(head)`` from a
-    stream's first bytes, ``decode(data, errors)`` of a whole stream (``errors``:
-    ``"strict"`` or ``"resync"``), ``encode(seq)`` to a whole stream,
-    ``encode_packets(seq, drop_other)`` to ``(config, access units)`` one per frame
-    (``drop_other``: drop the FAPs the codec cannot carry instead of failing; the FBA modes
-    carry all), ``end_code``: the bytes that follow the access units in a stand-alone
-    stream, and ``unit_start_code``: the start code an access
-    unit begins with when the encoder writes one (containers may leave it out)."""
+    of VRT and ASF), ``suffix`` of a stand-alone stream file, ``description`` (what
+    messages call a stream), ``prober`` (the module whose ``PROBER`` inspects a stream
+    file), ``carries_all`` (every FAP, as the FBA modes; else only some, as the raw
+    stream), ``detect(head)`` from a stream's first bytes, ``decode(data, errors)`` of a
+    whole stream (``errors``: ``"strict"`` or ``"resync"``), ``encode(seq)`` to a whole
+    stream, ``encode_packets(seq, drop_other)`` to ``(config, access units)`` one per
+    frame (``drop_other``: drop the FAPs the codec cannot carry instead of failing),
+    ``end_code``: the bytes that follow the access units in a stand-alone stream, and
+    ``unit_start_code``: the start code an access unit begins with when the encoder writes
+    one (containers may leave it out)."""
 
     name: str
     id: int
     suffix: str
+    description: str
+    prober: str
+    carries_all: bool
     detect: Callable[[bytes], bool]
     decode: Callable[[bytes, str], FapSequence]
     encode: Callable[[FapSequence], bytes]
@@ -88,26 +93,13 @@ def fap_codec_by_id(codec_id: int) -> FapCodec | None:
     return next((c for c in fap_codecs().values() if c.id == codec_id), None)
 
 
-def _looks_like_fap_text(data: bytes) -> bool:
-    try:
-        text = data[:4096].decode("ascii")
-    except UnicodeDecodeError:
-        return False
-    for line in text.splitlines():
-        stripped = line.strip()
-        if stripped and not stripped.startswith("#"):
-            return stripped.startswith("2.")
-    return False
-
-
 def detect_fap_stream(data: bytes, name: str | None = None) -> str:
-    """The codec name of ``data``, or ``"fap"`` for ASCII FAP text; :class:`FileFormatError`
-    (naming ``name``) if it is none of them."""
-    for codec in fap_codecs().values():
-        if codec.detect(data):
-            return codec.name
-    if _looks_like_fap_text(data):
-        return FAP_TEXT
+    """The codec name of ``data``, or :data:`FAP_TEXT` for ASCII FAP text (by
+    :func:`mpeg4fa.probe.sniff`); :class:`FileFormatError` (naming ``name``) if it is none of
+    them."""
+    kind = sniff(data, name or "")
+    if kind == FAP_TEXT or kind in fap_codecs():
+        return str(kind)
     raise FileFormatError("not a FAP stream (FBA, raw FAP or ASCII FAP)", path=name, offset=0)
 
 
@@ -115,7 +107,7 @@ def decode_any(data: bytes, errors: str = "strict", *, name: str | None = None) 
     """Decode ``data`` of any kind :func:`detect_fap_stream` knows; ``name`` (the file the
     bytes came from) labels errors."""
     with naming_file(name):
-        kind = detect_fap_stream(data)
+        kind = detect_fap_stream(data, name)
         if kind != FAP_TEXT:
             return fap_codec(kind).decode(data, errors)
         from mpeg4fa.fap.fapfile import loads_fap

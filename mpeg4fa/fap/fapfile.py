@@ -45,7 +45,6 @@ SUPPORTED_VERSIONS = ("2.0", "2.1", "2.2")
 WRITE_VERSION = "2.1"
 #: Numbers a masked FAP contributes to a data line (FAP 1: 4, FAP 2: 6, others: 1).
 VALUES_PER_FAP = np.array([4, 6] + [1] * (NUM_FAPS - 2), dtype=np.int64)
-_HEADER_RE = re.compile(r"^\s*2\.[0-9]\b")
 _INT_RE = re.compile(r"^[+-]?\d+$")
 _FLOAT_RE = re.compile(r"^[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$")
 
@@ -290,20 +289,6 @@ def write_fap(seq: FapSequence, target: str | Path | IO[str], name: str | None =
 
 
 # -- inspect ------------------------------------------------------------------------------
-def _detect(head: bytes, path: str) -> bool:
-    try:
-        text = head.decode("latin-1")
-    except UnicodeDecodeError:
-        return False
-    if "\x00" in text:
-        return False
-    for line in text.splitlines():
-        s = line.strip()
-        if s and not s.startswith("#"):
-            return bool(_HEADER_RE.match(s)) and len(s.split()) >= 4
-    return False
-
-
 def frame_record(frame: FapFrame, index: int) -> dict:
     """One frame as JSON-ready data: index, frame number and FAP number → value."""
     values: dict[str, object] = {}
@@ -352,7 +337,7 @@ def _probe(path: str, show_frames: bool) -> dict:
 def _make_prober():
     from mpeg4fa.probe import Prober
 
-    return Prober("fap", _detect, _probe, read_fap)
+    return Prober("fap", _probe, read_fap)
 
 
 PROBER = _make_prober()

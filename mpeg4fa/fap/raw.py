@@ -25,16 +25,16 @@ from pathlib import Path
 import numpy as np
 
 from mpeg4fa.errors import FapRangeError, RawFapError, RawFapsError
-from mpeg4fa.fap.codecs import FapCodec
+from mpeg4fa.fap.codecs import RAW, FapCodec
 from mpeg4fa.fap.sequence import EXPRESSION_FIELDS, VISEME_FIELDS, FapSequence
 from mpeg4fa.fap.tables import MAX_BLEND, NUM_FAPS
-from mpeg4fa.probe import Prober
+from mpeg4fa.probe import Prober, matches, signature
 
 __all__ = ["CODEC", "FLAG_FRAME_NUMBERS", "FRAME_BYTES", "HEADER", "LOW_LEVEL", "MAGIC", "PROBER",
            "RAW_FAPS", "VERSION", "WORDS", "RawFapError", "RawHeader", "decode_raw",
            "decode_raw_frames", "encode_raw", "encode_raw_frames", "is_raw"]
 
-MAGIC = b"FAPR"
+MAGIC = signature(RAW)
 VERSION = 1
 FLAG_FRAME_NUMBERS = 1
 HEADER = struct.Struct(">4sBBHII")
@@ -61,7 +61,7 @@ class RawHeader:
 
     @classmethod
     def parse(cls, data: bytes) -> RawHeader:
-        if len(data) < HEADER.size or data[:4] != MAGIC:
+        if len(data) < HEADER.size or not is_raw(data):
             raise RawFapError("not a raw FAP stream (no FAPR header)", offset=0)
         _, version, flags, _, rate, count = HEADER.unpack_from(data)
         if version != VERSION:
@@ -188,11 +188,7 @@ def decode_raw(data: bytes) -> FapSequence:
 
 def is_raw(head: bytes) -> bool:
     """Does ``head`` start a raw FAP stream?"""
-    return head[:4] == MAGIC
-
-
-def _detect(head: bytes, path: str) -> bool:
-    return is_raw(head)
+    return matches(head, RAW)
 
 
 def _probe(path: str, show_frames: bool) -> dict:
@@ -217,7 +213,7 @@ def _probe(path: str, show_frames: bool) -> dict:
     return info
 
 
-PROBER = Prober("raw-fap", _detect, _probe, lambda path: decode_raw(Path(path).read_bytes()))
+PROBER = Prober("raw-fap", _probe, lambda path: decode_raw(Path(path).read_bytes()))
 
 
 def _decode(data: bytes, errors: str) -> FapSequence:
@@ -225,4 +221,5 @@ def _decode(data: bytes, errors: str) -> FapSequence:
 
 
 #: The raw FAP stream; container codec id 1.
-CODEC = FapCodec("raw", 1, ".rfap", is_raw, _decode, encode_raw, encode_raw_frames)
+CODEC = FapCodec(RAW, 1, ".rfap", "a raw FAP stream", __name__, False, is_raw, _decode,
+                 encode_raw, encode_raw_frames)

@@ -28,6 +28,7 @@ from PIL import Image
 from mpeg4fa._bytes import ByteReader, leb128_array, read_json
 from mpeg4fa.errors import HeadModelError
 from mpeg4fa.fdp.points import LABELS, FeaturePoints
+from mpeg4fa.probe import matches, signature
 
 #: Region names; ``HeadModel.regions`` holds indices into this tuple.
 REGIONS: tuple[str, ...] = ("hindbrain", "upper_lip", "lower_lip", "face", "neck")
@@ -37,7 +38,7 @@ HINDBRAIN, UPPER_LIP, LOWER_LIP, FACE, NECK = range(len(REGIONS))
 VERTEX_STEP = 1.0 / 64.0
 #: Texture coordinates are stored as 16-bit fractions of 65535.
 UV_SCALE = 65535.0
-MAGIC = b"M4HM"
+MAGIC = signature("head")
 VERSION = 1
 #: Upper bounds a blob may claim (a 16-bit index space).
 MAX_VERTICES = 65535
@@ -291,7 +292,7 @@ def _encode(head: HeadModel) -> bytes:
 
 def _decode(data: bytes, texture: np.ndarray | None, alpha: np.ndarray | None,
             path: str) -> HeadModel:
-    if len(data) < 10 or data[:4] != MAGIC:
+    if len(data) < 10 or not matches(data, "head"):
         raise HeadModelError("not a head-model blob (magic 'M4HM' missing)", path=path, offset=0)
     version, flags, size = struct.unpack_from("<BBI", data, 4)
     if version != VERSION:

@@ -1,4 +1,5 @@
-"""Read any audio file PyAV opens, as mono float32 samples at a chosen rate."""
+"""Read any audio file PyAV opens, as mono float32 samples at a chosen rate; the prober of
+the audio kinds :func:`mpeg4fa.probe.sniff` recognises (WAV, FLAC, Ogg, AIFF, MP3)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,28 @@ import av
 import numpy as np
 
 from mpeg4fa.errors import AudioError
+from mpeg4fa.probe import Prober
+
+__all__ = ["PROBER", "load_audio", "save_wav"]
+
+
+def _open(path: str) -> av.container.InputContainer:
+    try:
+        return av.open(path)
+    except av.error.InvalidDataError:
+        raise AudioError("not an audio file (FFmpeg recognises no audio or video format "
+                         "in it)", path=path) from None
+    except (av.error.FFmpegError, UnicodeDecodeError) as exc:
+        raise AudioError(f"cannot open audio: {getattr(exc, 'strerror', None) or exc}",
+                         path=path) from None
+
+
+def _audio_stream(container: av.container.InputContainer, path: str) -> av.AudioStream:
+    streams = container.streams.audio
+    if not streams:
+        raise AudioError(f"not an audio file: it holds no audio stream (format "
+                         f"{container.format.name})", path=path)
+    return streams[0]
 
 
 def load_audio(path: str | Path, sample_rate: int = 16000, mono: bool = True) -> np.ndarray:
@@ -17,20 +40,8 @@ def load_audio(path: str | Path, sample_rate: int = 16000, mono: bool = True) ->
     """
     path = str(path)
     layout = "mono" if mono else None
-    try:
-        container = av.open(path)
-    except av.error.InvalidDataError:
-        raise AudioError("not an audio file (FFmpeg recognises no audio or video format "
-                         "in it)", path=path) from None
-    except (av.error.FFmpegError, UnicodeDecodeError) as exc:
-        raise AudioError(f"cannot open audio: {getattr(exc, 'strerror', None) or exc}",
-                         path=path) from None
-    with container:
-        streams = container.streams.audio
-        if not streams:
-            raise AudioError(f"not an audio file: it holds no audio stream (format "
-                             f"{container.format.name})", path=path)
-        stream = streams[0]
+    with _open(path) as container:
+        stream = _audio_stream(container, path)
         resampler = av.AudioResampler(format="flt", layout=layout or stream.layout.name,
                                       rate=sample_rate)
         chunks: list[np.ndarray] = []
@@ -63,3 +74,19 @@ def save_wav(path: str | Path, samples: np.ndarray, sample_rate: int = 16000) ->
             out.mux(packet)
         for packet in stream.encode(None):
             out.mux(packet)
+
+
+def _probe(path: str, show_frames: bool) -> dict:
+    """Container format, codec, rate (Hz), channels and duration (s) of the first audio
+    stream, as FFmpeg reads them (``show_frames`` adds nothing: no frames of ours)."""
+    with _open(path) as container:
+        stream = _audio_stream(container, path)
+        seconds = (float(stream.duration * stream.time_base) if stream.duration is not None
+                   else container.duration / av.time_base if container.duration else 0.0)
+        return {"format": "audio", "filename": path, "container": container.format.name,
+                "codec": stream.codec_context.name, "sample_rate": stream.codec_context.rate,
+                "channels": stream.codec_context.channels, "duration": seconds}
+
+
+#: Audio files: ``inspect`` describes them, ``mpeg4fa.open`` returns 16 kHz mono samples.
+PROBER = Prober("audio", _probe, lambda path: load_audio(path))

@@ -81,7 +81,7 @@ def sync_talk(bursts_s: list[float], seconds: float, shift_s: float = 0.0,
         at = int(round((t - shift_s) * SPEECH_RATE))
         pcm[at:at + burst] = tone
     speech = encode_speech(pcm, SPEECH_RATE, "opus")
-    return mux_vrt(Talk(speech, fap_track(seq, "arith"), head_assets(default_head()), title))
+    return mux_vrt(Talk(speech, fap_track(seq), head_assets(default_head()), title))
 
 
 #: Page script: ``record()`` taps the speech output, ``recording()`` returns what it played

@@ -41,7 +41,9 @@ from mpeg4fa.container.vrt.packets import (
 )
 from mpeg4fa.container.vrt.reader import parse_header_packets
 from mpeg4fa.errors import AsfError, SpeechCodecError
+from mpeg4fa.fap.codecs import RAW
 from mpeg4fa.packet import Packet
+from mpeg4fa.probe import matches
 from mpeg4fa.speech.track import (
     G723_FRAME,
     G723_UNTRANSMITTED,
@@ -113,7 +115,7 @@ def iter_asf(source: str | Path | BinaryIO | bytes) -> Iterator[HeaderObject | P
 
 def _iter(src: _Source) -> Iterator[HeaderObject | PacketRecord | AsfObject]:
     start = src.read(30, "the Header Object")
-    if start[:16] != guids.HEADER:
+    if not matches(start, "asf"):
         raise AsfError("not an ASF file: no Header Object GUID", path=src.path, offset=0)
     _, size = read_object_header(Reader(start, 0, src.path))
     limit = MAX_HEADER_SIZE if src.size is None else min(MAX_HEADER_SIZE, src.size)
@@ -273,7 +275,7 @@ def _talk(asf: AsfFile, path: str) -> Talk:
             if fmt.format_tag == G723_TAG:
                 talk.speech = _speech(objects, info, fmt, path)
         elif stream.stream_type == guids.COMMAND_MEDIA and talk.faps is None:
-            codec = info.fap_codec if info and info.fap_codec else "raw"
+            codec = info.fap_codec if info and info.fap_codec else RAW
             rate = info.fap_rate_num / info.fap_rate_den if info and info.fap_codec else 25.0
             # Stream info FAP flags bit 0: the objects leave out the FBA plane start code.
             start = FBA_PLANE_START_CODE if info and info.fap_flags & FAP_FLAG_NO_START_CODE \

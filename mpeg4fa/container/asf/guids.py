@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import uuid
 
+from mpeg4fa.probe import signature
+
 
 def guid(text: str) -> bytes:
     """The 16 on-disk bytes of the GUID written as ``text``."""
@@ -16,7 +18,9 @@ def guid_text(raw: bytes) -> str:
     return str(uuid.UUID(bytes_le=bytes(raw))).upper()
 
 
-HEADER = guid("75B22630-668E-11CF-A6D9-00AA0062CE6C")
+#: The Header Object, 75B22630-668E-11CF-A6D9-00AA0062CE6C: the file's signature, written in
+#: mpeg4fa.probe (the one format detector).
+HEADER = signature("asf")
 DATA = guid("75B22636-668E-11CF-A6D9-00AA0062CE6C")
 SIMPLE_INDEX = guid("33000890-E5B1-11CF-89F4-00A0C90349CB")
 FILE_PROPERTIES = guid("8CABDCA1-A947-11CF-8EE4-00C00C205365")

@@ -8,6 +8,7 @@ and every count is checked against the bytes present before anything is built.
 from __future__ import annotations
 
 import struct
+from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import ClassVar
 
@@ -37,26 +38,24 @@ class Reader(ByteReader):
         return self.unpack({1: "B", 2: "H", 3: "I"}[code])[0]
 
 
-OBJECTS: dict[bytes, type[AsfObject]] = {}
+OBJECTS: dict[bytes, type[KnownObject]] = {}
 
 
-def register(cls: type[AsfObject]) -> type[AsfObject]:
+def register(cls: type[KnownObject]) -> type[KnownObject]:
     OBJECTS[cls.GUID] = cls
     return cls
 
 
-class AsfObject:
-    """Base of all objects."""
+class AsfObject(ABC):
+    """Base of all objects: each renders its body (the objects this reader interprets also
+    parse it: :class:`KnownObject`)."""
 
     GUID: ClassVar[bytes]
     NAME: ClassVar[str]
 
+    @abstractmethod
     def render_body(self) -> bytes:
-        raise NotImplementedError(f"{type(self).__name__} cannot be rendered")
-
-    @classmethod
-    def parse_body(cls, r: Reader) -> AsfObject:
-        raise NotImplementedError(f"{cls.__name__} cannot be parsed")
+        """The bytes after the 24-byte object header."""
 
     def render(self) -> bytes:
         body = self.render_body()
@@ -65,6 +64,16 @@ class AsfObject:
     @property
     def guid_bytes(self) -> bytes:
         return self.GUID
+
+
+class KnownObject(AsfObject):
+    """An object this reader interprets (registered by ``GUID``): parsed from its body."""
+
+    @classmethod
+    @abstractmethod
+    def parse_body(cls, r: Reader) -> AsfObject:
+        """The object whose body ``r`` holds (positioned after the object header)."""
+
 
 
 @dataclass
@@ -129,7 +138,7 @@ def _from_utf16z(raw: bytes, r: Reader) -> str:
 
 @register
 @dataclass
-class FileProperties(AsfObject):
+class FileProperties(KnownObject):
     """File Properties Object (104 bytes; facts §1.4). Times in 100 ns except ``preroll``
     (ms)."""
 
@@ -166,7 +175,7 @@ class FileProperties(AsfObject):
 
 @register
 @dataclass
-class StreamProperties(AsfObject):
+class StreamProperties(KnownObject):
     """Stream Properties Object (78 bytes + type-specific + error-correction data; §1.5)."""
 
     GUID: ClassVar[bytes] = guids.STREAM_PROPERTIES
@@ -235,7 +244,7 @@ AUDIO_SPREAD_SPAN1 = bytes.fromhex("0190019001010000")
 
 @register
 @dataclass
-class HeaderExtension(AsfObject):
+class HeaderExtension(KnownObject):
     """Header Extension Object (46 bytes + embedded objects; §1.6). Embedded objects are
     kept as bytes."""
 
@@ -255,7 +264,7 @@ class HeaderExtension(AsfObject):
 
 @register
 @dataclass
-class ContentDescription(AsfObject):
+class ContentDescription(KnownObject):
     """Content Description Object (§1.8): five UTF-16LE strings with byte lengths."""
 
     GUID: ClassVar[bytes] = guids.CONTENT_DESCRIPTION
@@ -279,7 +288,7 @@ class ContentDescription(AsfObject):
 
 @register
 @dataclass
-class StreamBitrateProperties(AsfObject):
+class StreamBitrateProperties(KnownObject):
     """Stream Bitrate Properties Object (§1.8): average bit rate per stream number."""
 
     GUID: ClassVar[bytes] = guids.STREAM_BITRATE_PROPERTIES
@@ -301,7 +310,7 @@ class StreamBitrateProperties(AsfObject):
 
 @register
 @dataclass
-class TalkObject(AsfObject):
+class TalkObject(KnownObject):
     """Our header object (docs/formats/asf.md): the talk's VRT header packets (stream info,
     head model, texture, background, alpha table) back to back, each with its CRC."""
 
@@ -319,7 +328,7 @@ class TalkObject(AsfObject):
 
 @register
 @dataclass
-class HeaderObject(AsfObject):
+class HeaderObject(KnownObject):
     """Header Object (§1.3): child count, reserved bytes 1 and 2, children."""
 
     GUID: ClassVar[bytes] = guids.HEADER
@@ -370,7 +379,7 @@ class DataObjectHeader:
 
 @register
 @dataclass
-class SimpleIndex(AsfObject):
+class SimpleIndex(KnownObject):
     """Simple Index Object (§1.11): one (packet number, packet count) entry per interval."""
 
     GUID: ClassVar[bytes] = guids.SIMPLE_INDEX

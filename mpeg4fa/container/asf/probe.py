@@ -9,10 +9,6 @@ from mpeg4fa.container.asf.objects import StreamProperties, TalkObject, WaveForm
 from mpeg4fa.probe import Prober
 
 
-def _detect(head: bytes, path: str) -> bool:
-    return head[:16] == guids.HEADER
-
-
 def _probe(path: str, show_frames: bool) -> dict:
     asf = read_asf(path)
     fp = asf.file_properties
@@ -62,4 +58,4 @@ def _probe(path: str, show_frames: bool) -> dict:
     return result
 
 
-PROBER = Prober("asf", _detect, _probe, lambda path: read_asf(path).talk)
+PROBER = Prober("asf", _probe, lambda path: read_asf(path).talk)

@@ -11,11 +11,13 @@ the parser read or allocate beyond the bytes present.
 from __future__ import annotations
 
 import struct
+from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import ClassVar
 
 from mpeg4fa._bytes import ByteReader
 from mpeg4fa.errors import Mp4Error
+from mpeg4fa.probe import signature
 
 HEADER_SIZE = 8
 #: Our choice: boxes nest at most this deep (a damaged file cannot recurse without end).
@@ -67,16 +69,17 @@ class Reader(ByteReader):
         return Reader(data, self.base + start, self.path, self.depth + 1, self.file_size)
 
 
-BOXES: dict[bytes, type[Box]] = {}
+BOXES: dict[bytes, type[KnownBox]] = {}
 
 
-def register(cls: type[Box]) -> type[Box]:
+def register(cls: type[KnownBox]) -> type[KnownBox]:
     BOXES[cls.TYPE] = cls
     return cls
 
 
-class Box:
-    """Base of all boxes: ``TYPE`` is the four-character code."""
+class Box(ABC):
+    """Base of all boxes: ``TYPE`` is the four-character code; each box renders its body
+    (the types this reader interprets also parse it: :class:`KnownBox`)."""
 
     TYPE: ClassVar[bytes]
 
@@ -84,12 +87,9 @@ class Box:
     def type(self) -> bytes:
         return self.TYPE
 
+    @abstractmethod
     def render_body(self) -> bytes:
-        raise NotImplementedError
-
-    @classmethod
-    def parse_body(cls, r: Reader) -> Box:
-        raise NotImplementedError
+        """The bytes after the box header."""
 
     def render(self) -> bytes:
         body = self.render_body()
@@ -98,12 +98,22 @@ class Box:
             return struct.pack(">I4sQ", 1, self.type, size + 8) + body
         return struct.pack(">I4s", size, self.type) + body
 
-    def children_of(self, kind: type[Box]) -> list[Box]:
+    def children_of(self, kind: type[KnownBox]) -> list[Box]:
         return [b for b in getattr(self, "children", ()) if isinstance(b, kind)]
 
-    def child(self, kind: type[Box]) -> Box | None:
+    def child(self, kind: type[KnownBox]) -> Box | None:
         found = self.children_of(kind)
         return found[0] if found else None
+
+
+class KnownBox(Box):
+    """A box of a type this reader interprets (registered by ``TYPE``): parsed from its body."""
+
+    @classmethod
+    @abstractmethod
+    def parse_body(cls, r: Reader) -> Box:
+        """The box whose body ``r`` holds."""
+
 
 
 @dataclass
@@ -160,7 +170,7 @@ def render_boxes(boxes: list[Box]) -> bytes:
 # -- containers --------------------------------------------------------------------------
 
 @dataclass
-class ContainerBox(Box):
+class ContainerBox(KnownBox):
     """A box that holds only boxes."""
 
     children: list[Box] = field(default_factory=list)
@@ -188,7 +198,7 @@ SampleTable = _container(b"stbl", "SampleTable", "``stbl``: the sample tables (�
 
 
 @dataclass
-class FullBox(Box):
+class FullBox(KnownBox):
     """A box with a version (8 bits) and flags (24 bits) before its fields."""
 
     version: int = 0
@@ -207,13 +217,13 @@ class FullBox(Box):
 
 @register
 @dataclass
-class FileType(Box):
+class FileType(KnownBox):
     """``ftyp`` (§4.3): major brand, minor version, compatible brands."""
 
     major: bytes = b"isom"
     minor: int = 0
     compatible: list[bytes] = field(default_factory=list)
-    TYPE: ClassVar[bytes] = b"ftyp"
+    TYPE: ClassVar[bytes] = signature("mp4")  # the box every MP4 file starts with
 
     def render_body(self) -> bytes:
         return self.major + struct.pack(">I", self.minor) + b"".join(self.compatible)
@@ -228,7 +238,7 @@ class FileType(Box):
 
 @register
 @dataclass
-class MediaData(Box):
+class MediaData(KnownBox):
     """``mdat`` (§8.1.1): the samples; ``offset`` is where the payload starts in the file
     when parsed."""
 
@@ -709,7 +719,7 @@ class ChunkOffset64(ChunkOffset):
 # -- sample entries ----------------------------------------------------------------------
 
 @dataclass
-class SampleEntry(Box):
+class SampleEntry(KnownBox):
     """Base of the sample entries (§8.5.2.2): 6 reserved bytes, data reference index, then
     the entry's fields and child boxes."""
 

@@ -8,14 +8,6 @@ from mpeg4fa.container.mp4.file import read_mp4
 from mpeg4fa.container.mp4.tracks import Mp4Track
 from mpeg4fa.probe import Prober
 
-#: Box types an MP4 file may start with (ftyp first by 14496-12 §4.3; some writers put
-#: free/skip or a wide box before it).
-_FIRST = (b"ftyp",)
-
-
-def _detect(head: bytes, path: str) -> bool:
-    return len(head) >= 8 and head[4:8] in _FIRST
-
 
 def describe_track(track: Mp4Track, path: str | None, show_frames: bool) -> dict:
     """One track's summary (duration in seconds, bit rate in bit/s)."""
@@ -56,4 +48,4 @@ def _probe(path: str, show_frames: bool) -> dict:
     return info
 
 
-PROBER = Prober("mp4", _detect, _probe, read_mp4)
+PROBER = Prober("mp4", _probe, read_mp4)

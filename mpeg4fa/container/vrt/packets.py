@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import struct
 import zlib
+from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import ClassVar
 
@@ -22,9 +23,10 @@ from mpeg4fa._bytes import ByteReader, leb128
 from mpeg4fa.errors import VrtError
 from mpeg4fa.fap.codecs import fap_codec, fap_codec_by_id
 from mpeg4fa.packet import Packet
+from mpeg4fa.probe import matches, signature
 from mpeg4fa.speech.track import g723_frame_size
 
-MAGIC = b"VRTS"
+MAGIC = signature("vrt")
 VERSION = 2
 FILE_HEADER_SIZE = 12
 SYNC = b"VP"
@@ -75,7 +77,7 @@ class FileHeader:
         if len(data) < FILE_HEADER_SIZE:
             raise VrtError(f"file header needs {FILE_HEADER_SIZE} bytes, got {len(data)}",
                            path=path, offset=0)
-        if data[:4] != MAGIC:
+        if not matches(data, "vrt"):
             raise VrtError(f"bad magic {data[:4]!r}, expected {MAGIC!r}", path=path, offset=0)
         version, flags, count = struct.unpack_from("<BBH", data, 4)
         if version != VERSION:
@@ -149,30 +151,40 @@ class _Cursor(ByteReader):
 
 # -- packet types -------------------------------------------------------------------------
 
-PACKET_TYPES: dict[int, type[VrtPacket]] = {}
+PACKET_TYPES: dict[int, type[KnownPacket]] = {}
 
 
-def _register(cls: type[VrtPacket]) -> type[VrtPacket]:
+def _register(cls: type[KnownPacket]) -> type[KnownPacket]:
     PACKET_TYPES[cls.TYPE] = cls
     return cls
 
 
-class VrtPacket:
-    """Base of all packet types: ``TYPE`` code, ``HEADER`` (part of the stream header)."""
+class VrtPacket(ABC):
+    """Base of all packets: ``TYPE`` code, ``HEADER`` (part of the stream header); each
+    renders its payload (the types this reader interprets also parse it:
+    :class:`KnownPacket`)."""
 
     TYPE: ClassVar[int]
     HEADER: ClassVar[bool] = True
     pts_ms: int = 0
 
+    @abstractmethod
     def render_payload(self) -> bytes:
-        raise NotImplementedError(f"{type(self).__name__} has no payload renderer")
-
-    @classmethod
-    def parse_payload(cls, cursor: _Cursor, pts_ms: int) -> VrtPacket:
-        raise NotImplementedError(f"{cls.__name__} has no payload parser")
+        """The packet's payload bytes (after type and length)."""
 
     def render(self) -> bytes:
         return frame_packet(self.TYPE, self.pts_ms, self.render_payload())
+
+
+class KnownPacket(VrtPacket):
+    """A packet of a type this reader interprets (registered by ``TYPE``): parsed from its
+    payload."""
+
+    @classmethod
+    @abstractmethod
+    def parse_payload(cls, cursor: _Cursor, pts_ms: int) -> VrtPacket:
+        """The packet whose payload ``cursor`` holds."""
+
 
 
 def parse_packet(packet: bytes, offset: int = 0, path: str | None = None,
@@ -207,13 +219,16 @@ class UnknownPacket(VrtPacket):
     payload: bytes
     pts_ms: int = 0
 
+    def render_payload(self) -> bytes:
+        return self.payload
+
     def render(self) -> bytes:
         return frame_packet(self.ptype, self.pts_ms, self.payload)
 
 
 @_register
 @dataclass
-class StreamInfo(VrtPacket):
+class StreamInfo(KnownPacket):
     """Type 0x01, the first header packet: what the streams are.
 
     ``speech_codec`` is "" when there is no speech; ``fap_codec`` "" when no FAPs.
@@ -275,7 +290,7 @@ class StreamInfo(VrtPacket):
 
 
 @dataclass
-class _BlobPacket(VrtPacket):
+class _BlobPacket(KnownPacket):
     """A header packet whose payload is one opaque blob."""
 
     data: bytes = b""
@@ -319,7 +334,7 @@ class AlphaPacket(_BlobPacket):
 
 @_register
 @dataclass
-class MediaPacket(VrtPacket):
+class MediaPacket(KnownPacket):
     """Type 0x10: speech frames and FAP access units of one time window, as runs.
 
     Run: stream (BYTE, 0 speech / 1 FAP), first slot or frame index (LEB128), count
@@ -458,7 +473,7 @@ def _runs(units: list) -> list[list]:
 
 @_register
 @dataclass
-class EndPacket(VrtPacket):
+class EndPacket(KnownPacket):
     """Type 0x7F, the last packet: how many packets came before it (file header excluded).
 
     Its pts is the duration in ms. A stream without it was cut short.

@@ -6,17 +6,12 @@ from __future__ import annotations
 from mpeg4fa.container.vrt.packets import (
     FAP_FLAG_NO_START_CODE,
     FBA_PLANE_START_CODE,
-    MAGIC,
     PACKET_OVERHEAD,
     MediaPacket,
     UnknownPacket,
 )
 from mpeg4fa.container.vrt.reader import read_vrt
 from mpeg4fa.probe import Prober
-
-
-def _detect(head: bytes, path: str) -> bool:
-    return head[:4] == MAGIC
 
 
 def _probe(path: str, show_frames: bool) -> dict:
@@ -75,4 +70,4 @@ def _probe(path: str, show_frames: bool) -> dict:
     return result
 
 
-PROBER = Prober("vrt", _detect, _probe, lambda path: read_vrt(path).talk)
+PROBER = Prober("vrt", _probe, lambda path: read_vrt(path).talk)

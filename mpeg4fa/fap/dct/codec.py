@@ -40,6 +40,7 @@ import numpy as np
 
 from mpeg4fa.errors import BitReadError, DctStreamError, DctTruncatedError, FapRangeError
 from mpeg4fa.fap.bitio import ZERO_RUN_LIMIT, BitReader, BitWriter, StuffingReader, StuffingWriter
+from mpeg4fa.fap.codecs import DCT
 from mpeg4fa.fap.dct.model import DctSegment, SegmentContext, ac_runs, from_runs, track_names
 from mpeg4fa.fap.dct.tables import (
     AC,
@@ -447,5 +448,5 @@ def read_segment(reader: BitReader, *, intra: bool, mask: np.ndarray, fap_quant:
 
 # -- the codec entry of the DCT mode --------------------------------------------------------
 #: FBA stream, ``coding_type`` 1; container codec id 3.
-CODEC = fba_codec("dct", 3, DCT_CODING, "mpeg4fa.fap.dct.coder", "encode_dct_fba",
-                  "encode_dct_fba_packets")
+CODEC = fba_codec(DCT, 3, DCT_CODING, "an FBA stream (DCT)", "mpeg4fa.fap.dct.coder",
+                  "encode_dct_fba", "encode_dct_fba_packets")

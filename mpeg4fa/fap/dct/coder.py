@@ -22,6 +22,7 @@ import numpy as np
 
 from mpeg4fa.errors import FbaStreamError, ParameterError
 from mpeg4fa.fap.bitio import BitReader, BitWriter
+from mpeg4fa.fap.codecs import DCT
 from mpeg4fa.fap.dct.codec import SegmentBits, ac_bits, read_segment, write_segment
 from mpeg4fa.fap.dct.model import (
     DctSegment,
@@ -306,4 +307,4 @@ def encode_dct_fba_packets(seq: FapSequence, options: DctEncoderOptions | None =
     return result.data[:5], result.packets
 
 
-register_face_coder(FaceCoder(DCT_CODING, "dct", DctDecoder, DctEncoder))
+register_face_coder(FaceCoder(DCT_CODING, DCT, DctDecoder, DctEncoder))

@@ -20,7 +20,7 @@ import numpy as np
 
 from mpeg4fa.errors import BitReadError, FbaStreamError, FbaTruncatedError, ParameterError
 from mpeg4fa.fap.bitio import BitReader
-from mpeg4fa.fap.codecs import FapCodec
+from mpeg4fa.fap.codecs import ARITH, FapCodec
 from mpeg4fa.fap.fba.syntax import (
     DEFAULT_FRAME_RATE,
     END_CODES,
@@ -455,10 +455,6 @@ class FbaStreamDecoder:
             coder.state = inner
 
 
-def _detect(head: bytes, path: str) -> bool:
-    return stream_coding_type(head) is not None
-
-
 def describe_fba(result: FbaDecodeResult, nbytes: int, show_frames: bool) -> dict:
     """The ffprobe-like summary of a decoded stream (what ``mpeg4fa inspect`` prints)."""
     coding = sorted({face_coder(h.coding_type).name for h in result.intra_headers})
@@ -494,12 +490,12 @@ def _probe(path: str, show_frames: bool) -> dict:
     return {"filename": path, **describe_fba(result, len(data), show_frames)}
 
 
-PROBER = Prober("fba", _detect, _probe, lambda path: decode_fba(Path(path).read_bytes()).sequence)
+PROBER = Prober("fba", _probe, lambda path: decode_fba(Path(path).read_bytes()).sequence)
 
 
 # -- the codec entries of the FBA stream's modes ----------------------------------------
-def fba_codec(name: str, codec_id: int, coding_type: int, encoder_module: str,
-              encode: str, encode_packets: str) -> FapCodec:
+def fba_codec(name: str, codec_id: int, coding_type: int, description: str,
+              encoder_module: str, encode: str, encode_packets: str) -> FapCodec:
     """The codec entry of the FBA stream in one ``coding_type``: detected by the first
     intra frame's coding type, decoded by :func:`decode_fba` (both modes), encoded by
     ``encoder_module``'s ``encode(seq)`` and ``encode_packets(seq)``, imported when first
@@ -514,7 +510,7 @@ def fba_codec(name: str, codec_id: int, coding_type: int, encoder_module: str,
     def encoder(function: str) -> Callable:
         return getattr(importlib.import_module(encoder_module), function)
 
-    return FapCodec(name, codec_id, ".fba", detect, decode,
+    return FapCodec(name, codec_id, ".fba", description, __name__, True, detect, decode,
                     lambda seq: encoder(encode)(seq),
                     lambda seq, drop_other=False: encoder(encode_packets)(seq),
                     struct.pack(">I", FBA_OBJECT_END_CODE),
@@ -522,5 +518,5 @@ def fba_codec(name: str, codec_id: int, coding_type: int, encoder_module: str,
 
 
 #: FBA stream, ``coding_type`` 0 (predictive, arithmetic coded); container codec id 2.
-CODEC = fba_codec("arith", 2, PREDICTIVE_CODING, "mpeg4fa.fap.fba.encoder", "encode_fba",
-                  "encode_fba_packets")
+CODEC = fba_codec(ARITH, 2, PREDICTIVE_CODING, "an FBA stream (arithmetic coding)",
+                  "mpeg4fa.fap.fba.encoder", "encode_fba", "encode_fba_packets")
