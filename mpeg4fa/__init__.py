@@ -34,16 +34,5 @@ def __getattr__(name: str):
 
 __version__ = "0.1.0"
 
-__all__ = [
-    "ExpressionParams",
-    "FapFileError",
-    "FapFrame",
-    "FapRangeError",
-    "FapSequence",
-    "FileFormatError",
-    "Mpeg4faError",
-    "VisemeParams",
-    "__version__",
-    "open",
-    "talk",
-]
+__all__ = ["ExpressionParams", "FapFileError", "FapFrame", "FapRangeError", "FapSequence",
+           "FileFormatError", "Mpeg4faError", "VisemeParams", "__version__", "open", "talk"]

@@ -28,6 +28,16 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+__all__ = ["AnimationError", "AsfError", "AudioError", "BitReadError", "BrowserError", "C3DError",
+           "CaptureError", "DctStreamError", "DctTruncatedError", "EmotionError", "EpfError",
+           "FapCodecError", "FapFileError", "FapRangeError", "FbaStreamError", "FbaTruncatedError",
+           "FileFormatError", "HeadModelError", "KeyFrameFileError", "LanguageError",
+           "LipsyncError", "MarkerSetError", "Mp4Error", "Mpeg4faError", "MuxError",
+           "ParameterError", "PayloadError", "PhoneRecognitionError", "PhotoPointsError",
+           "RawFapError", "RawFapsError", "RenderError", "ServeError", "SpeechCodecError",
+           "TalkError", "UnknownNameError", "UsageError", "VisemeMapError", "VrtError",
+           "naming_file"]
+
 
 class Mpeg4faError(Exception):
     """Base class of every error this package raises on purpose.

@@ -43,6 +43,9 @@ from mpeg4fa.speech.codecs import encode_speech
 from mpeg4fa.speech.lipsync import check_fps, lipsync
 from mpeg4fa.speech.track import SPEECH_CODECS
 
+__all__ = ["LIPSYNC_RATE", "OUTPUT_SUFFIXES", "PAPER_HEADER_KB", "PAPER_KBITS", "TalkResult",
+           "demo_speech", "paper_faps", "resolve_head", "talk"]
+
 #: Bit rate and header size of the paper's system (Section 5), for the report.
 PAPER_KBITS = 14.0
 PAPER_HEADER_KB = 120.0

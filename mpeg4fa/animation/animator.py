@@ -46,6 +46,12 @@ from mpeg4fa.fdp.fapu import ANGLE_UNIT, Fapu
 from mpeg4fa.fdp.head_model import LOWER_LIP, NECK, UPPER_LIP, HeadModel
 from mpeg4fa.render import Camera, TexturedMesh
 
+__all__ = ["CAVITY_LOWER_FOLLOW", "DERIVED", "EYEBALL_PITCH_FAPS", "EYEBALL_RADIUS_ES",
+           "EYEBALL_YAW_FAPS", "INNER_LOWER", "INNER_UPPER", "JAW_RIDE", "LOWER_FIELD",
+           "PLANE_STEP_PX", "PUPIL_LIMIT_X", "PUPIL_LIMIT_Y", "REQUIRED_POINTS", "UPPER_FIELD",
+           "WEIGHT_STEPS", "FaceAnimator", "default_camera", "head_box_y", "rotation_matrices",
+           "rotation_matrix"]
+
 #: Feature points whose displacement follows the jaw, with the fraction (our choice).
 JAW_RIDE: dict[str, float] = {
     "2.3": 1.0, "8.2": 1.0, "2.8": 0.85, "2.9": 0.85, "8.7": 0.9, "8.8": 0.9,

@@ -13,6 +13,9 @@ import numpy as np
 
 from mpeg4fa.fap.sequence import FapSequence
 
+__all__ = ["BLINK_INTERVAL", "BLINK_SECONDS", "CLOSED_LOWER", "CLOSED_UPPER", "EYELID_FAPS",
+           "HEAD_FAPS", "SWAY_AU", "SWAY_PERIODS", "add_idle_motion", "blink_track"]
+
 #: Eyelid FAPs: close_t_l/r_eyelid, close_b_l/r_eyelid; head_pitch, head_yaw, head_roll.
 EYELID_FAPS = (19, 20, 21, 22)
 HEAD_FAPS = (48, 49, 50)

@@ -30,6 +30,11 @@ from mpeg4fa.fdp.generic_head import RIM_ANCHORS, generic_head
 from mpeg4fa.fdp.head_model import DATA_DIR, VERTEX_STEP, HeadModel
 from mpeg4fa.fdp.points import LABELS
 
+__all__ = ["BACKGROUND_PX", "DEFAULT_POINTS", "FILL_OUT_PX", "GUARD_PX", "MIN_FOREGROUND",
+           "PLANE_OFFSET", "RAMP_PX", "RIM_SLOPE", "RIM_SOFTNESS", "contour_alpha",
+           "contour_distance", "decontaminate", "default_head", "flatten_rim", "individualise",
+           "individualise_files", "load_photo_points", "ramp_alpha", "rim_distance"]
+
 #: Width (photo pixels) of the alpha ramp inside the contour.
 RAMP_PX = 3.0
 #: Decontamination band (photo pixels): texels this far inside the ramp are checked for

@@ -28,6 +28,8 @@ import scipy.linalg
 
 from mpeg4fa.errors import AnimationError
 
+__all__ = ["PHI_RADIUS", "RbfSystem", "apply", "phi", "warp"]
+
 #: The radius of φ(r) = exp(−r / PHI_RADIUS), mm (the paper's constant).
 PHI_RADIUS = 64.0
 _B_GRID = 2.0**30

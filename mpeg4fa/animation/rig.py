@@ -29,6 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+__all__ = ["EyeRig", "FieldRig", "Rig"]
+
 
 @dataclass(frozen=True)
 class EyeRig:

@@ -32,6 +32,11 @@ from mpeg4fa.fap.tables import FAPS, NUM_FAPS, expression_number, viseme_number
 from mpeg4fa.fdp.fapu import Fapu
 from mpeg4fa.fdp.points import FeaturePoints
 
+__all__ = ["FACE_RANGES", "HEAD_LANDMARKS", "HEAD_ROTATION_FAPS", "INNER_FROM_OUTER", "LIP_PAIRS",
+           "RANGE_GROUPS", "FapConversion", "Scaling", "capture_to_faps", "extract_key_frames",
+           "face_axes", "head_distances", "key_frame", "kind_of", "load_labels", "plausible",
+           "resample", "scaling", "subject_distances"]
+
 #: The landmarks measured on the head model, as feature points (mean of the list). The FDP
 #: has no sourced forehead point: our choice is the midpoint of the inner eyebrows 4.1/4.2.
 HEAD_LANDMARKS: dict[str, tuple[str, ...]] = {

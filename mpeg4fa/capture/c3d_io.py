@@ -25,6 +25,8 @@ import numpy as np
 from mpeg4fa.errors import C3DError, ParameterError, UnknownNameError
 from mpeg4fa.probe import C3D_BLOCK, C3D_KEY, C3D_PROCESSORS, Prober
 
+__all__ = ["PROBER", "PROCESSORS", "C3DData", "read_c3d", "read_c3d_bytes", "write_c3d"]
+
 #: C3D processor-type byte (byte 4 of the parameter section) → name.
 PROCESSORS = C3D_PROCESSORS
 _BLOCK = C3D_BLOCK

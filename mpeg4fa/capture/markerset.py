@@ -18,6 +18,9 @@ import numpy as np
 from mpeg4fa._bytes import read_json
 from mpeg4fa.errors import MarkerSetError
 
+__all__ = ["DEFAULTS", "LANDMARKS", "REGIONS", "MarkerSet", "default_markerset", "load_markerset",
+           "parse_markerset", "recognise_markerset", "save_markerset"]
+
 #: Regions of Section 4.2 (upper face; lips and chin form the lower face).
 REGIONS = ("upper", "lips", "chin")
 #: Landmarks the Section 4.2 scaling measures (each: one marker or the mean of several).

@@ -35,6 +35,8 @@ import numpy as np
 
 from mpeg4fa.errors import CaptureError
 
+__all__ = ["COSTS", "PaperWeights", "PivotResult", "PivotWeights", "estimate_pivot", "pivot_cost"]
+
 
 @dataclass(frozen=True)
 class PivotWeights:

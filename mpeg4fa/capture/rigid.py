@@ -16,6 +16,9 @@ from scipy.spatial.transform import Rotation
 
 from mpeg4fa.errors import CaptureError
 
+__all__ = ["BASES", "DEGENERATE_RATIO", "FITTERS", "fit_linear", "fit_svd", "interpolate_motion",
+           "nearest_rotation", "rotation_angle", "rotation_matrices", "rotation_vectors"]
+
 #: Frames whose configuration is flatter than this (ratio of the smallest to the largest
 #: eigenvalue of the normal matrix, or of singular values for SVD) are degenerate.
 DEGENERATE_RATIO = 1e-8

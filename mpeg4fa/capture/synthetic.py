@@ -14,6 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+__all__ = ["NEUTRAL", "PIVOT", "REFERENCE", "SyntheticCapture", "generate", "residual_error",
+           "speech_motion"]
+
 #: Neutral positions of the 23 markers of ``paper23`` (head coordinates, mm).
 NEUTRAL: dict[str, tuple[float, float, float]] = {
     "ref_1": (-50.0, 75.0, 55.0), "ref_2": (50.0, 75.0, 55.0), "ref_3": (0.0, 95.0, 70.0),

@@ -20,6 +20,8 @@ from typing import NoReturn
 
 from mpeg4fa.errors import Mpeg4faError
 
+__all__ = ["CliParser", "build_parser", "command_names", "main"]
+
 
 class CliParser(argparse.ArgumentParser):
     """An argument parser whose help shows plain text (the docstrings it reuses are RST:

@@ -39,6 +39,8 @@ from mpeg4fa.cli._common import progress_steps, writable
 from mpeg4fa.errors import CaptureError, ParameterError
 from mpeg4fa.fap.keyframe_file import KeyFrameFile, write_keyframes
 
+__all__ = ["plot_trajectories", "register", "run_compensate", "run_keyframes", "run_to_fap"]
+
 
 def _markers(spec: str | None, data: C3DData, path: str) -> MarkerSet | None:
     """The ``--markers`` file or built-in set; without it, the built-in set the capture's

@@ -16,6 +16,8 @@ from rich.table import Table
 
 from mpeg4fa.cli._common import progress_updates
 
+__all__ = ["register", "run"]
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("conformance", help="run a conformance suite (golden streams)")

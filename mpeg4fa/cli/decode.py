@@ -14,6 +14,8 @@ from pathlib import Path
 from mpeg4fa.errors import FileFormatError, naming_file
 from mpeg4fa.fap.codecs import ARITH, FAP_TEXT, RAW
 
+__all__ = ["register", "run"]
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("decode", help="decode a FAP stream (or a container's FAP track) to a "

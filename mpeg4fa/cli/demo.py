@@ -11,6 +11,8 @@ from pathlib import Path
 
 from mpeg4fa.cli.talk import add_talk_options, run_talk
 
+__all__ = ["register", "run"]
+
 
 def run(args: argparse.Namespace) -> int:
     from mpeg4fa.pipeline import demo_speech

@@ -12,6 +12,8 @@ from mpeg4fa.errors import FileFormatError, Mp4Error, UsageError
 from mpeg4fa.fap.codecs import FAP_TEXT, fap_codec, fap_codecs
 from mpeg4fa.probe import HEAD_BYTES, describe, sniff
 
+__all__ = ["demux_mp4", "register", "run"]
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("demux", help="split a .vrt, .asf or .mp4 into its streams",

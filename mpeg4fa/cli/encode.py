@@ -21,6 +21,8 @@ from mpeg4fa.fap.codecs import ARITH, DCT, DEFAULT_CODEC, RAW, decode_any, fap_c
 from mpeg4fa.fap.sequence import VE_CODABLE_MAX, ClampReport, FapSequence
 from mpeg4fa.fap.tables import MAX_BLEND
 
+__all__ = ["register", "run"]
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("encode", help="encode FAPs as an FBA bitstream or a raw FAP stream")

@@ -16,6 +16,8 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+__all__ = ["describe", "register", "run"]
+
 if TYPE_CHECKING:
     from mpeg4fa.fdp.head_model import HeadModel
 

@@ -12,6 +12,8 @@ from mpeg4fa.errors import UnknownNameError
 from mpeg4fa.fap.tables import EXPRESSIONS, FAPS, VISEMES
 from mpeg4fa.fdp.points import FEATURE_POINTS
 
+__all__ = ["FAPU_DEFINITIONS", "register", "run", "table_rows"]
+
 # Definitions of §7 (facts): what each distance FAPU measures on the neutral face.
 FAPU_DEFINITIONS = (
     ("IRISD", "IRISD0 = 3.1.y - 3.3.y (iris diameter: upper to lower eyelid)", 1 / 1024),

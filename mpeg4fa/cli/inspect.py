@@ -19,6 +19,8 @@ from rich.table import Table
 
 from mpeg4fa.probe import probe
 
+__all__ = ["UNITS", "register", "run", "text"]
+
 
 def _seconds(v: float) -> str:
     return f"{v:.3f} s"

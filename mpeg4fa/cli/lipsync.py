@@ -11,6 +11,8 @@ from pathlib import Path
 from mpeg4fa.cli._common import add_emotion_option, emotion_spans, read_transcript, writable
 from mpeg4fa.errors import UsageError
 
+__all__ = ["register", "run"]
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(

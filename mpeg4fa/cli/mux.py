@@ -14,6 +14,8 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+__all__ = ["build_mp4", "build_talk", "fap_input_track", "fba_input", "register", "run"]
+
 if TYPE_CHECKING:
     from mpeg4fa.container.talk import FapTrack, Talk
     from mpeg4fa.fap.sequence import FapSequence

@@ -13,6 +13,8 @@ from pathlib import Path
 
 from mpeg4fa.cli._common import progress_bar, writable
 
+__all__ = ["register", "run"]
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(

@@ -7,6 +7,8 @@ import ipaddress
 import logging
 import sys
 
+__all__ = ["register", "run"]
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(

@@ -19,6 +19,8 @@ from mpeg4fa.errors import UsageError
 from mpeg4fa.fap.codecs import DEFAULT_CODEC, fap_codec, fap_codecs
 from mpeg4fa.speech.track import SPEECH_CODECS
 
+__all__ = ["add_talk_options", "print_report", "register", "run", "run_talk"]
+
 if TYPE_CHECKING:
     from mpeg4fa.pipeline import TalkResult
 

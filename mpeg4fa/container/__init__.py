@@ -4,3 +4,5 @@
 The container-neutral record is :class:`mpeg4fa.container.talk.Talk`; ``vrt`` and ``asf``
 mux it to bytes and demux it back.
 """
+
+__all__: list[str] = []

@@ -32,6 +32,10 @@ from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fdp.head_model import HeadModel
 from mpeg4fa.packet import Packet
 
+__all__ = ["PACKETISED_FAP_CODECS", "TEXTURE_QUALITY", "TEXTURE_SIDE", "fap_frame_count",
+           "fap_sequence", "fap_stream_bytes", "fap_track", "head_assets", "head_from_assets",
+           "scaled_head", "stream_track"]
+
 #: FAP codecs the muxers can packetise one access unit per frame: every codec of the table.
 PACKETISED_FAP_CODECS: tuple[str, ...] = tuple(fap_codecs())
 #: Our choice for the carried texture: longest side 256 pixels (the paper's 256×256

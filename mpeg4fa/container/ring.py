@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from mpeg4fa.errors import ParameterError
 
+__all__ = ["RingBuffer"]
+
 
 class RingBuffer:
     """At most ``capacity`` bytes; ``write`` takes what fits and says how much it took."""

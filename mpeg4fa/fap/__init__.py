@@ -31,25 +31,9 @@ _LAZY = {
     "encode_raw": "mpeg4fa.fap.raw",
 }
 
-__all__ = [
-    "EXPRESSIONS",
-    "FAPS",
-    "QP",
-    "VISEMES",
-    "ExpressionParams",
-    "FapFrame",
-    "FapInfo",
-    "FapSequence",
-    "VisemeParams",
-    "decode_any",
-    "decode_fba",
-    "decode_raw",
-    "encode_fba",
-    "encode_raw",
-    "fap_info",
-    "read_fap",
-    "write_fap",
-]
+__all__ = ["EXPRESSIONS", "FAPS", "QP", "VISEMES", "ExpressionParams", "FapFrame", "FapInfo",
+           "FapSequence", "VisemeParams", "decode_any", "decode_fba", "decode_raw", "encode_fba",
+           "encode_raw", "fap_info", "read_fap", "write_fap"]
 
 
 def __getattr__(name: str):

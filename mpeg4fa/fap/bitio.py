@@ -18,6 +18,8 @@ import numpy as np
 
 from mpeg4fa.errors import BitReadError, ParameterError
 
+__all__ = ["ZERO_RUN_LIMIT", "BitReader", "BitWriter", "StuffingReader", "StuffingWriter"]
+
 #: After this many entropy-coded zeros a stuffing ``1`` follows (§3.7).
 ZERO_RUN_LIMIT = 22
 

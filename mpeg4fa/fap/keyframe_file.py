@@ -19,6 +19,9 @@ import numpy as np
 from mpeg4fa.errors import KeyFrameFileError
 from mpeg4fa.fap.tables import NUM_EXPRESSIONS, NUM_FAPS, NUM_VISEMES
 
+__all__ = ["FORMAT", "KINDS", "MAX_VALUE", "VERSION", "KeyFrame", "KeyFrameFile",
+           "parse_keyframes", "read_keyframes", "write_keyframes"]
+
 FORMAT = "mpeg4fa-keyframes"
 VERSION = 1
 #: Largest |value| a key frame may hold (FAPU): far beyond any face, so only garbage fails.

@@ -31,6 +31,9 @@ from mpeg4fa.fap.tables import (
     QP,
 )
 
+__all__ = ["CODABLE_MAX", "EXPRESSION_FIELDS", "VE_CODABLE_MAX", "VISEME_FIELDS", "ClampReport",
+           "ClampedValue", "ExpressionParams", "FapFrame", "FapSequence", "VisemeParams"]
+
 VISEME_FIELDS: tuple[str, ...] = ("viseme_select1", "viseme_select2", "viseme_blend",
                                   "viseme_def")
 EXPRESSION_FIELDS: tuple[str, ...] = ("expression_select1", "expression_intensity1",

@@ -14,6 +14,8 @@ import numpy as np
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fap.tables import NUM_EXPRESSIONS, NUM_FAPS, NUM_VISEMES, QP
 
+__all__ = ["TALK_FAPS", "full_face", "talking_head"]
+
 TALK_FAPS = (1, 2, 19, 20, 21, 22, 48, 49, 50)
 
 

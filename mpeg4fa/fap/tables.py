@@ -18,6 +18,12 @@ import numpy as np
 
 from mpeg4fa.errors import UnknownNameError
 
+__all__ = ["DIRECTION_VECTORS", "EXPRESSIONS", "FAPS", "FAPU_NAMES", "GROUP_BOUNDS",
+           "I_DEFAULT_MAX", "MAX_BLEND", "MAX_INTENSITY", "NUM_EXPRESSIONS", "NUM_FAPS",
+           "NUM_GROUPS", "NUM_VISEMES", "P_DEFAULT_MAX", "QP", "VISEMES", "ExpressionInfo",
+           "FapInfo", "VisemeInfo", "expression_number", "fap_group", "fap_info", "group_faps",
+           "viseme_number"]
+
 NUM_FAPS = 68
 #: 0-based boundaries of the 10 FAP groups (§3.1 ``mask_index``): group g holds FAP indices
 #: GROUP_BOUNDS[g-1] .. GROUP_BOUNDS[g]-1.

@@ -1,1 +1,3 @@
 """Face definition: the 84 feature points, FAPU, and the head model."""
+
+__all__: list[str] = []

@@ -15,6 +15,8 @@ from mpeg4fa.errors import ParameterError, UnknownNameError
 from mpeg4fa.fap.tables import FAPS, NUM_FAPS
 from mpeg4fa.fdp.points import FeaturePoints
 
+__all__ = ["ANGLE_UNIT", "FAPU_DIVISOR", "Fapu"]
+
 #: One angle unit in radians (§7).
 ANGLE_UNIT = 1e-5
 #: A distance FAPU is the neutral-face distance divided by this (§7).

@@ -9,6 +9,8 @@ import functools
 
 from mpeg4fa.fdp.head_model import DATA_DIR, HeadModel, load_head
 
+__all__ = ["GENERIC_PATH", "RIM_ANCHORS", "generic_head"]
+
 GENERIC_PATH = DATA_DIR / "generic.ply"
 
 #: Points of the rim that a photo's point file places (individualisation anchors), mm.

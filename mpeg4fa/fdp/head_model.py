@@ -30,6 +30,10 @@ from mpeg4fa.errors import HeadModelError
 from mpeg4fa.fdp.points import LABELS, FeaturePoints
 from mpeg4fa.probe import matches, signature
 
+__all__ = ["DATA_DIR", "FACE", "HINDBRAIN", "LOWER_LIP", "MAGIC", "MAX_IMAGE_PIXELS",
+           "MAX_TRIANGLES", "MAX_VERTICES", "NECK", "REGIONS", "UPPER_LIP", "UV_SCALE", "VERSION",
+           "VERTEX_STEP", "HeadModel", "load_head", "save_head"]
+
 #: Region names; ``HeadModel.regions`` holds indices into this tuple.
 REGIONS: tuple[str, ...] = ("hindbrain", "upper_lip", "lower_lip", "face", "neck")
 HINDBRAIN, UPPER_LIP, LOWER_LIP, FACE, NECK = range(len(REGIONS))

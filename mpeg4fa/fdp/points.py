@@ -14,6 +14,9 @@ import numpy as np
 
 from mpeg4fa.errors import ParameterError, UnknownNameError
 
+__all__ = ["FEATURE_POINTS", "GROUP_REGIONS", "GROUP_SIZES", "LABELS", "NUM_FEATURE_POINTS",
+           "FeaturePointInfo", "FeaturePoints", "feature_point", "point_index"]
+
 #: Number of points per group, groups 2..11 (§8).
 GROUP_SIZES: dict[int, int] = {2: 14, 3: 14, 4: 6, 5: 4, 6: 4, 7: 1, 8: 10, 9: 15, 10: 10, 11: 6}
 

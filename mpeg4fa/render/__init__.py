@@ -16,5 +16,5 @@ from mpeg4fa.render.composite import (
 from mpeg4fa.render.mesh import TexturedMesh
 from mpeg4fa.render.rasterizer import RenderCache, render
 
-__all__ = ["Camera", "DEFAULT_BACKGROUND", "RenderCache", "RenderError", "TexturedMesh",
+__all__ = ["DEFAULT_BACKGROUND", "Camera", "RenderCache", "RenderError", "TexturedMesh",
            "fit_background", "load_background", "make_background", "render"]

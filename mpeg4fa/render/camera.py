@@ -23,6 +23,8 @@ import numpy as np
 
 from mpeg4fa.errors import RenderError
 
+__all__ = ["Camera", "Vec3"]
+
 Vec3 = tuple[float, float, float]
 
 

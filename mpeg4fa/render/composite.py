@@ -14,6 +14,10 @@ from PIL import Image, ImageColor, UnidentifiedImageError
 
 from mpeg4fa.errors import RenderError
 
+__all__ = ["DEFAULT_BACKGROUND", "MAX_FRAME_SIZE", "MIN_FRAME_SIZE", "Background",
+           "background_from", "check_frame_size", "fit_background", "load_background",
+           "make_background", "parse_colour"]
+
 #: What :func:`make_background` accepts: ``None``, an RGB triple, a colour string, an image.
 Background = None | tuple[int, int, int] | str | np.ndarray
 

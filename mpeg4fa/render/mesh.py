@@ -8,6 +8,8 @@ import numpy as np
 
 from mpeg4fa.errors import RenderError
 
+__all__ = ["TexturedMesh"]
+
 
 @dataclass
 class TexturedMesh:

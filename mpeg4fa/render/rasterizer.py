@@ -28,6 +28,9 @@ from mpeg4fa.render.camera import Camera
 from mpeg4fa.render.composite import Background, make_background
 from mpeg4fa.render.mesh import TexturedMesh
 
+__all__ = ["GUARD_PX", "MAX_SIZE", "SUBPIXEL_BITS", "RenderCache", "blend", "project_points",
+           "render"]
+
 #: Sub-pixel precision of the fixed-point screen grid (bits): positions are multiples of 1/256 px.
 SUBPIXEL_BITS = 8
 #: Guard band (px from the viewport centre): geometry beyond it is clipped away, which bounds

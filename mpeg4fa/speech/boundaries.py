@@ -22,6 +22,9 @@ import numpy as np
 from mpeg4fa.errors import ParameterError, UnknownNameError
 from mpeg4fa.speech.coarticulation import VisemeSegment
 
+__all__ = ["FLUX_BANDS", "FLUX_FLOOR", "FLUX_HOP", "FLUX_WINDOW", "TIMING_FILE", "band_flux",
+           "log_bands", "shift_boundaries", "spectral_flux", "timing_table"]
+
 #: The fitted shift tables (``benchmarks/lipsync.py --fit`` writes it).
 TIMING_FILE = "data/lipsync/timing.json"
 

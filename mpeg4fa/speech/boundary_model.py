@@ -30,6 +30,11 @@ from mpeg4fa.errors import ParameterError, UnknownNameError
 from mpeg4fa.speech.boundaries import FLUX_BANDS, FLUX_HOP, band_flux, log_bands
 from mpeg4fa.speech.coarticulation import VisemeSegment
 
+__all__ = ["BAND_STEPS", "CONTEXT", "FLUX_STEPS", "MAX_DURATION", "MAX_MOVE", "MIN_SEGMENT",
+           "MODEL_FILE", "NORM_RADIUS", "N_FEATURES", "SAMPLE_RATE", "STEP", "AudioFeatures",
+           "BoundaryModel", "boundary_features", "boundary_model", "fit_boundary_model",
+           "move_boundaries"]
+
 SAMPLE_RATE = 16000
 #: Grid of the features (s): one spectral-flux and log-band frame every 5 ms.
 STEP = FLUX_HOP / SAMPLE_RATE

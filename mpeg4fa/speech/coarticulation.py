@@ -40,6 +40,11 @@ from mpeg4fa.fap.tables import (
 from mpeg4fa.speech.phonemes import PhoneSegment
 from mpeg4fa.speech.viseme_map import VisemeTable, viseme_table
 
+__all__ = ["ANTICIPATION", "BILABIAL", "EMOTION_NAMES", "EMOTION_RAMP", "JAW_LOUD", "JAW_QUIET",
+           "LIP_FAPS", "RAMP", "EmotionSpan", "VisemeSegment", "close_bilabials", "envelope",
+           "fap1_track", "fap2_track", "frame_arrays", "frame_times", "lip_faps", "remove_flicker",
+           "to_visemes"]
+
 #: Seconds the mouth's switch to the next viseme leads the acoustic boundary. 0: the
 #: cross-fade already starts :data:`RAMP` before the boundary, and moving the switch itself
 #: ±10 ms cost 2 % frame accuracy on the espeak-ng set (benchmarks/lipsync.py).

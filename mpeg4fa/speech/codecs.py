@@ -38,6 +38,10 @@ from mpeg4fa.speech.track import (
     g723_slot_stream,
 )
 
+__all__ = ["OPUS_BITRATES", "OPUS_DECODE_RATE", "OPUS_DEFAULT_FRAME_MS", "OPUS_FRAME_MS",
+           "OPUS_RATE", "SID_GAIN_STEP", "codec_sample_rate", "decode_speech", "default_bitrate",
+           "encode_speech", "encode_speech_file", "make_sid", "opus_preskip", "sid_gain_for_level"]
+
 #: Opus works at 48 kHz internally; the native FFmpeg decoder always outputs 48 kHz.
 OPUS_RATE = 8000
 OPUS_DECODE_RATE = 48000

@@ -19,6 +19,8 @@ import subprocess
 
 from mpeg4fa.errors import LanguageError
 
+__all__ = ["TO_ARPABET", "VOICES", "arpabet", "check_language", "pronunciations"]
+
 #: ISO 639 code → espeak-ng voice.
 VOICES = {"en": "en-us", "de": "de", "fr": "fr", "es": "es"}
 

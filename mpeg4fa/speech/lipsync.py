@@ -41,6 +41,9 @@ from mpeg4fa.speech.languages import check_language, pronunciations
 from mpeg4fa.speech.phonemes import SAMPLE_RATE, PhoneRecognizer, PhoneSegment
 from mpeg4fa.speech.viseme_map import viseme_table
 
+__all__ = ["MAX_FPS", "as_samples", "check_fps", "default_recognizer", "lipsync", "speech_phones",
+           "visemes_to_sequence"]
+
 #: Highest frame rate lip sync produces (our choice: ten times the 100 fps of the finest
 #: phone timing; beyond it the frames only repeat and a typo like 30000 would fill memory).
 MAX_FPS = 1000.0

@@ -39,6 +39,10 @@ from pocketsphinx import Config, Decoder, get_model_path
 
 from mpeg4fa.errors import PhoneRecognitionError
 
+__all__ = ["FRAME_S", "MAX_FREE_DECODERS", "MIN_SAMPLES", "SAMPLE_RATE", "SILENCE_DBFS",
+           "TIME_OFFSET", "PhoneRecognizer", "PhoneSegment", "fill_inner_silence",
+           "frame_energy_db", "model_dir", "quiet_to_silence", "spell_out", "to_pcm16", "words_of"]
+
 SAMPLE_RATE = 16000
 FRAME_S = 0.01
 #: Shortest input decoded (one 25.6 ms analysis window); shorter audio has no phones.

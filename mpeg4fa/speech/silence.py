@@ -13,6 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 
+__all__ = ["ABSOLUTE_FLOOR_DB", "FLOOR_PERCENTILE", "HANGOVER_MS", "MARGIN_DB", "MIN_SILENCE_MS",
+           "ONSET_MS", "detect_voice", "frame_levels", "speech_like_signal"]
+
 #: Level (dBFS, full scale 1.0) below which a frame is silent whatever the noise floor.
 ABSOLUTE_FLOOR_DB = -55.0
 #: How far above the noise floor (dB) a frame must be to count as speech.

@@ -55,6 +55,9 @@ from mpeg4fa.speech.phonemes import (
 )
 from mpeg4fa.speech.viseme_map import viseme_table
 
+__all__ = ["HOP", "KEEP", "LOOKAHEAD", "MAX_UTTERANCE", "MIN_REFERENCE", "MIN_UTTERANCE", "PAUSE",
+           "StreamingLipSync"]
+
 #: Default seconds of audio kept unsettled at the end of the stream.
 LOOKAHEAD = 0.12
 #: Smallest envelope reference RMS (about −34 dBFS), so the first quiet frames stay quiet.

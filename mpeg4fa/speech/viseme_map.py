@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 from mpeg4fa.errors import VisemeMapError
 
+__all__ = ["ENGLISH_ARPABET", "TABLES", "VisemeTable", "phone_to_viseme", "viseme_table"]
+
 
 @dataclass(frozen=True)
 class VisemeTable:

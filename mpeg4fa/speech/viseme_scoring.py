@@ -17,6 +17,10 @@ import numpy as np
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.speech.viseme_map import VisemeTable, viseme_table
 
+__all__ = ["CLOSED_GAP", "MATCH_WINDOW", "SCORE_RATE", "VisemeScore", "bilabial_segments",
+           "boundary_errors", "closure_hits", "dominant_visemes", "frame_labels", "lip_gap",
+           "score"]
+
 SCORE_RATE = 100.0
 #: Largest distance (s) at which a predicted viseme change matches a true one (our choice;
 #: the scoring note does not fix it).

@@ -14,6 +14,8 @@ from pathlib import Path
 
 from mpeg4fa.errors import BrowserError
 
+__all__ = ["CHROMEDRIVER", "CHROMIUM", "CHROMIUM_FLAGS", "Browser"]
+
 CHROMIUM = "/usr/bin/chromium"
 CHROMEDRIVER = "/usr/bin/chromedriver"
 

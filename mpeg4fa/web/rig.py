@@ -33,6 +33,8 @@ from mpeg4fa.fap.keyframes import EXPRESSION_KEYFRAMES, VISEME_KEYFRAMES
 from mpeg4fa.fdp.fapu import ANGLE_UNIT
 from mpeg4fa.fdp.head_model import HeadModel
 
+__all__ = ["RIG_VERSION", "animation_rig"]
+
 #: Version of the rig JSON (2: eyes carry the lid-closure clamp data).
 RIG_VERSION = 2
 

@@ -32,6 +32,11 @@ from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.speech.codecs import encode_speech
 from mpeg4fa.web.browser import BrowserError
 
+__all__ = ["BURST_FRAMES", "BURST_HZ", "FPS", "ONSET_LEVEL", "OPEN_FRAME", "OPEN_JAW",
+           "PAIR_WINDOW_S", "PLAY_JS", "QUIET_S", "RECORD_JS", "SPEECH_RATE", "STALL_LOOKBACK_S",
+           "SYNC_BURSTS", "SYNC_SECONDS", "WATCH_JS", "SyncResult", "mouth_openings",
+           "play_sync_talk", "sound_onsets", "sync_offsets", "sync_talk"]
+
 if TYPE_CHECKING:
     from mpeg4fa.web.browser import Browser
 

@@ -51,6 +51,9 @@ from mpeg4fa.speech.track import (
     split_g723,
 )
 
+__all__ = ["G723_TAG", "MAX_HEADER_SIZE", "MAX_OBJECT_SIZE", "AsfFile", "MediaObject",
+           "PacketRecord", "iter_asf", "read_asf"]
+
 #: Largest Header Object we read (our own headers hold the head model: tens of KB).
 MAX_HEADER_SIZE = 64 << 20
 #: FFmpeg rejects media objects of 16 MiB or more; so do we.

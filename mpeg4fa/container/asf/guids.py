@@ -7,6 +7,12 @@ import uuid
 
 from mpeg4fa.probe import signature
 
+__all__ = ["AUDIO_MEDIA", "AUDIO_SPREAD", "BINARY_MEDIA", "COMMAND_MEDIA", "CONTENT_DESCRIPTION",
+           "DATA", "FILE_PROPERTIES", "HEADER", "HEADER_EXTENSION", "MPEG4FA_TALK",
+           "NO_ERROR_CORRECTION", "PADDING", "RESERVED_1", "SIMPLE_INDEX",
+           "STREAM_BITRATE_PROPERTIES", "STREAM_PROPERTIES", "STREAM_TYPE_NAMES", "VIDEO_MEDIA",
+           "guid", "guid_text"]
+
 
 def guid(text: str) -> bytes:
     """The 16 on-disk bytes of the GUID written as ``text``."""

@@ -45,6 +45,10 @@ from mpeg4fa.container.vrt.writer import header_packets
 from mpeg4fa.errors import AsfError
 from mpeg4fa.speech.track import g723_slot_stream, split_g723
 
+__all__ = ["FAP_STREAM", "G723_SLOT_MS", "MAX_COMPRESSED_OBJECT", "MAX_PACKET_SIZE",
+           "MIN_PACKET_SIZE", "PACKET_MS", "PREROLL_MS", "SAFE_TAIL", "SPEECH_GROUP_SLOTS",
+           "SPEECH_STREAM", "media_objects", "mux_asf", "packet_size_for", "write_asf"]
+
 SPEECH_STREAM = 1
 FAP_STREAM = 2
 #: Our choice: a computed packet size holds about this much of the talk, so that the fixed

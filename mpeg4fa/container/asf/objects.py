@@ -16,6 +16,12 @@ from mpeg4fa._bytes import ByteReader
 from mpeg4fa.container.asf import guids
 from mpeg4fa.errors import AsfError
 
+__all__ = ["AUDIO_SPREAD_SPAN1", "FILETIME_1970", "G723_WAVEFORMAT", "OBJECTS",
+           "OBJECT_HEADER_SIZE", "AsfObject", "ContentDescription", "DataObjectHeader",
+           "FileProperties", "HeaderExtension", "HeaderObject", "KnownObject", "Reader",
+           "SimpleIndex", "StreamBitrateProperties", "StreamProperties", "TalkObject",
+           "UnknownObject", "WaveFormat", "parse_objects", "read_object_header", "register"]
+
 OBJECT_HEADER_SIZE = 24
 #: FILETIME of 1970-01-01 (what FFmpeg writes without a creation time).
 FILETIME_1970 = 116444736000000000

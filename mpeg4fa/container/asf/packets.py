@@ -16,6 +16,10 @@ from dataclasses import dataclass, field
 from mpeg4fa.container.asf.objects import Reader
 from mpeg4fa.errors import AsfError
 
+__all__ = ["EC_BYTES", "LENGTH_FLAGS", "MAX_PAYLOADS", "PACKET_HEADER_BYTES",
+           "PAYLOAD_HEADER_BYTES", "PAYLOAD_LENGTH_WORD", "PROPERTY_FLAGS", "DataPacket",
+           "Payload", "compressed_payload", "normal_payload"]
+
 EC_BYTES = b"\x82\x00\x00"
 #: Length type flags: multiple payloads, padding length WORD, no packet length/sequence.
 LENGTH_FLAGS = 0x01 | (2 << 3)

@@ -8,6 +8,8 @@ from mpeg4fa.container.asf.demux import read_asf
 from mpeg4fa.container.asf.objects import StreamProperties, TalkObject, WaveFormat
 from mpeg4fa.probe import Prober
 
+__all__ = ["PROBER"]
+
 
 def _probe(path: str, show_frames: bool) -> dict:
     asf = read_asf(path)

@@ -19,6 +19,18 @@ from mpeg4fa._bytes import ByteReader
 from mpeg4fa.errors import Mp4Error
 from mpeg4fa.probe import signature
 
+__all__ = ["BOXES", "HEADER_SIZE", "MAX_DEPTH", "TRACK_ENABLED", "UNITY_MATRIX",
+           "AudioSampleEntry", "AvcEntry", "Box", "ChunkOffset", "ChunkOffset64",
+           "CompactSampleSize", "CompositionOffset", "ContainerBox", "DataEntryUrl",
+           "DataInformation", "DataReference", "EditList", "Edits", "ElementaryStreamDescriptor",
+           "FileType", "FullBox", "Handler", "KnownBox", "Media", "MediaData", "MediaHeader",
+           "MediaInformation", "Movie", "MovieHeader", "Mp4AudioEntry", "Mp4SystemsEntry",
+           "Mp4VisualEntry", "NullMediaHeader", "ObjectDescriptorBox", "OpusEntry", "RawBox",
+           "Reader", "SampleDescription", "SampleEntry", "SampleSize", "SampleTable",
+           "SampleToChunk", "SoundMediaHeader", "SyncSample", "TimeToSample", "Track",
+           "TrackHeader", "VideoMediaHeader", "VisualSampleEntry", "parse_box", "parse_boxes",
+           "parse_file", "register", "render_boxes"]
+
 HEADER_SIZE = 8
 #: Our choice: boxes nest at most this deep (a damaged file cannot recurse without end).
 MAX_DEPTH = 16

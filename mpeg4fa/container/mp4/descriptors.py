@@ -13,6 +13,11 @@ from dataclasses import dataclass, field
 from mpeg4fa.container.mp4.boxes import Reader
 from mpeg4fa.errors import ParameterError
 
+__all__ = ["DECODER_CONFIG_TAG", "DECODER_SPECIFIC_INFO_TAG", "ES_DESCRIPTOR_TAG", "ES_ID_INC_TAG",
+           "MP4_IOD_TAG", "OTI_MPEG4_VISUAL", "SL_CONFIG_TAG", "SL_PREDEFINED_MP4",
+           "STREAM_TYPE_VISUAL", "DecoderConfig", "EsDescriptor", "InitialObjectDescriptor",
+           "read_header", "render_descriptor"]
+
 ES_DESCRIPTOR_TAG = 0x03
 DECODER_CONFIG_TAG = 0x04
 DECODER_SPECIFIC_INFO_TAG = 0x05

@@ -39,6 +39,12 @@ from mpeg4fa.fap.fba.syntax import (
     OBJECT_START_CODES,
 )
 
+__all__ = ["END_CODE", "FBA_HANDLER", "HANDLER_NAME", "SIMPLE_FACE_ANIMATION_L1",
+           "VISUAL_OBJECT_HEADER", "VISUAL_OBJECT_SEQUENCE_START_CODE", "VISUAL_OBJECT_START_CODE",
+           "VISUAL_OBJECT_TYPE_FBA", "FbaCut", "cut_fba", "decoder_config",
+           "decoder_specific_info", "fba_es_descriptor", "fba_stream", "fba_track",
+           "profile_level", "stream_config"]
+
 VISUAL_OBJECT_SEQUENCE_START_CODE = 0x000001B0
 VISUAL_OBJECT_START_CODE = 0x000001B5
 #: profile_and_level_indication (14496-2:2001 Table G-1): Simple Face Animation

@@ -18,6 +18,8 @@ from mpeg4fa.container.mp4.tracks import (
 )
 from mpeg4fa.errors import Mp4Error
 
+__all__ = ["CHUNK_SECONDS", "MOVIE_TIMESCALE", "Mp4File", "parse_mp4", "read_mp4", "write_mp4"]
+
 #: Movie timescale (our choice: milliseconds, as FFmpeg writes).
 MOVIE_TIMESCALE = 1000
 #: Our choice: one chunk per track per second of media (the interleaving step; fewer

@@ -8,6 +8,8 @@ from mpeg4fa.container.mp4.file import read_mp4
 from mpeg4fa.container.mp4.tracks import Mp4Track
 from mpeg4fa.probe import Prober
 
+__all__ = ["PROBER", "describe_track"]
+
 
 def describe_track(track: Mp4Track, path: str | None, show_frames: bool) -> dict:
     """One track's summary (duration in seconds, bit rate in bit/s)."""

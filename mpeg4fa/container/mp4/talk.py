@@ -29,6 +29,9 @@ from mpeg4fa.container.talk import FapTrack, Talk
 from mpeg4fa.errors import Mp4Error
 from mpeg4fa.packet import Packet
 
+__all__ = ["MP4_SPEECH_BITRATE", "MP4_SPEECH_CODECS", "OPUS_FRAME_MS", "Mp4Talk", "as_talk",
+           "decode_audio", "mux_talk", "read_talk_mp4", "speech_track", "video_tracks"]
+
 #: Speech codecs of the MP4 speech track, with PyAV's encoder names.
 MP4_SPEECH_CODECS: dict[str, str] = {"opus": "libopus", "aac": "aac"}
 #: Default speech bit rates (bit/s). Opus: the talk's 6 kbit/s (speech.codecs); AAC-LC: our

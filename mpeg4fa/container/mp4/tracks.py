@@ -10,6 +10,9 @@ from dataclasses import dataclass, field
 from mpeg4fa.container.mp4 import boxes as b
 from mpeg4fa.errors import Mp4Error
 
+__all__ = ["Mp4Track", "Sample", "build_trak", "chunk_plan", "movie_duration", "read_track",
+           "sample_sizes_box"]
+
 
 @dataclass
 class Sample:

@@ -26,6 +26,14 @@ from mpeg4fa.packet import Packet
 from mpeg4fa.probe import matches, signature
 from mpeg4fa.speech.track import g723_frame_size
 
+__all__ = ["CRC_SIZE", "FAP_FLAG_BYTE_STREAM", "FAP_FLAG_NO_START_CODE", "FBA_PLANE_START_CODE",
+           "FILE_HEADER_SIZE", "MAGIC", "MAX_PAYLOAD", "MAX_RICE_K", "PACKET_HEADER_SIZE",
+           "PACKET_OVERHEAD", "PACKET_TYPES", "RUN_FAP", "RUN_SPEECH", "SPEECH_CODECS",
+           "SPEECH_CODEC_NAMES", "SYNC", "VERSION", "AlphaPacket", "BackgroundPacket", "EndPacket",
+           "FileHeader", "HeadModelPacket", "KnownPacket", "MediaPacket", "PacketHeader",
+           "StreamInfo", "TexturePacket", "UnknownPacket", "VrtPacket", "check_crc", "crc32",
+           "fap_framing", "frame_packet", "parse_packet", "read_rice_lengths", "rice_lengths"]
+
 MAGIC = signature("vrt")
 VERSION = 2
 FILE_HEADER_SIZE = 12

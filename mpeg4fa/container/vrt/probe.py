@@ -13,6 +13,8 @@ from mpeg4fa.container.vrt.packets import (
 from mpeg4fa.container.vrt.reader import read_vrt
 from mpeg4fa.probe import Prober
 
+__all__ = ["PROBER"]
+
 
 def _probe(path: str, show_frames: bool) -> dict:
     vrt = read_vrt(path)

@@ -39,6 +39,10 @@ from mpeg4fa.container.vrt.packets import (
 from mpeg4fa.errors import ParameterError, VrtError
 from mpeg4fa.speech.track import SpeechTrack
 
+__all__ = ["DEFAULT_CAPACITY", "FIRST_TIMED_TYPE", "DropEvent", "Event", "HeaderEvent",
+           "PacketEvent", "VrtFile", "VrtStreamReader", "assemble", "iter_vrt",
+           "parse_header_packets", "read_vrt"]
+
 #: Default ring-buffer capacity: room for a large head model packet.
 DEFAULT_CAPACITY = 1 << 20
 #: Packet types below this value belong to the stream header.

@@ -28,6 +28,9 @@ from mpeg4fa.container.vrt.packets import (
 from mpeg4fa.errors import VrtError
 from mpeg4fa.fap.codecs import fap_codec
 
+__all__ = ["START_WINDOWS_MS", "WINDOW_MS", "header_packets", "media_packets", "mux_vrt",
+           "stream_info", "write_vrt"]
+
 #: Media window lengths (ms): the first ones, then WINDOW_MS repeated.
 START_WINDOWS_MS = (250, 500, 1000)
 WINDOW_MS = 2000

@@ -57,6 +57,10 @@ from mpeg4fa.fap.fba.syntax import (
 )
 from mpeg4fa.fap.tables import NUM_EXPRESSIONS, NUM_VISEMES
 
+__all__ = ["CHANGE_CODES", "CLOSING_RUN", "CODEC", "EXPRESSION_STATE_BITS", "MAX_LEVEL",
+           "VISEME_STATE_BITS", "SegmentBits", "TrackBits", "ac_bits", "read_segment",
+           "sized_bits", "write_segment"]
+
 #: Bits of the categorical state fields: viseme select1, select2, viseme_def.
 VISEME_STATE_BITS: tuple[int, ...] = (4, 4, 1)
 #: expression select1, select2, init_face, expression_def.

@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 
 from mpeg4fa.errors import ParameterError
 
+__all__ = ["HuffmanCode", "limited_lengths"]
+
 
 def limited_lengths(weights: Sequence[float], max_length: int) -> list[int]:
     """Optimal prefix-code lengths for ``weights`` (all > 0) with no length above

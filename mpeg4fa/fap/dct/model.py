@@ -36,6 +36,11 @@ from mpeg4fa.fap.dct.transform import (
 from mpeg4fa.fap.sequence import CODABLE_MAX
 from mpeg4fa.fap.tables import MAX_BLEND, MAX_INTENSITY, QP
 
+__all__ = ["EXPRESSION_STATE_COLUMNS", "EXPRESSION_TRACKS", "VISEME_STATE_COLUMNS",
+           "VISEME_TRACKS", "DctSegment", "DecodedSegment", "SegmentContext", "ac_runs",
+           "decode_values", "from_runs", "make_segment", "plan_segments", "quant_scale",
+           "rd_optimise", "segment_bounds", "track_names", "track_steps", "track_values"]
+
 #: Names of the DCT-coded FAP 1/2 sub-fields, in track order.
 VISEME_TRACKS: tuple[str, ...] = ("viseme_blend",)
 EXPRESSION_TRACKS: tuple[str, ...] = ("expression_intensity1", "expression_intensity2")

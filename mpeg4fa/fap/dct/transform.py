@@ -19,6 +19,9 @@ import numpy as np
 
 from mpeg4fa.errors import ParameterError
 
+__all__ = ["AC_DIVISOR", "BASIS_BITS", "FLOAT_BASIS", "INT_BASIS", "SEGMENT_LENGTH", "forward",
+           "pad_segment", "quantise", "reconstruct"]
+
 #: Frames per DCT segment (facts §5, ``SEG_LENGTH``).
 SEGMENT_LENGTH = 16
 #: Fractional bits of :data:`INT_BASIS`.

@@ -36,6 +36,9 @@ from mpeg4fa.fap.fba.syntax import (
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fap.tables import GROUP_BOUNDS, NUM_FAPS, NUM_GROUPS
 
+__all__ = ["BODY_TAGS", "ENCODER_DEFAULT", "FACE_TAGS", "EpfEntry", "EpfFile", "encode_with_epf",
+           "parse_epf", "read_epf"]
+
 #: Face tags and their fixed argument counts (FMT is variable).
 FACE_TAGS = {"FBM": 1, "FFR": 1, "ISI": 1, "FRR": 3, "TC": 4, "SKN": 1, "FMT": None,
              "FQU": 1, "FIX": 66, "FIN": 66, "FPX": 66, "FPN": 66}

@@ -48,6 +48,11 @@ from mpeg4fa.fap.tables import (
     QP,
 )
 
+__all__ = ["I_FAP", "I_VE", "NUM_MODELS", "P_FAP", "P_VE", "QP64", "RUN_CHUNK", "STOP_DATA",
+           "STOP_END", "STOP_INTRA", "STOP_LIMIT", "STOP_PARAMSET", "STOP_PLANE", "VE_FIELDS",
+           "VE_QUANTISED", "PredictiveDecoder", "PredictiveEncoder", "PredictiveState",
+           "dequantize", "quantize"]
+
 I_VE, I_FAP, P_VE, P_FAP = 0, 7, 75, 82
 NUM_MODELS = 150
 QP64 = QP.astype(np.int64)

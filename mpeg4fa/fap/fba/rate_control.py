@@ -49,6 +49,10 @@ from mpeg4fa.fap.fba.syntax import MAX_RANGE_CODE, RANGE_DELTA, Ranges
 from mpeg4fa.fap.sequence import CODABLE_MAX, FapSequence
 from mpeg4fa.fap.tables import MAX_BLEND, MAX_INTENSITY, NUM_EXPRESSIONS, NUM_VISEMES, QP
 
+__all__ = ["INTRA_BITS", "INTRA_BITS_PER_FAP", "NUM_LOW", "NUM_TRACKS", "PLACEMENTS", "P_BITS",
+           "SEGMENT_BITS", "RateControlOptions", "RateControlResult", "encode_rate_controlled",
+           "error_steps", "hold_skipped", "rate_options", "shown"]
+
 #: Tracks the planner works on: the 66 low-level FAPs (3..68), then the seven coded
 #: viseme/expression fields (select1, select2, blend, expression select1, intensity1,
 #: select2, intensity2).
