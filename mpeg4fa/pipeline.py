@@ -27,9 +27,9 @@ from mpeg4fa.container.payloads import (
     fap_track,
     head_assets,
 )
-from mpeg4fa.container.talk import Talk
+from mpeg4fa.container.talk import FapTrack, Talk
 from mpeg4fa.container.vrt.packets import FileHeader
-from mpeg4fa.container.vrt.writer import header_packets, mux_vrt
+from mpeg4fa.container.vrt.writer import header_packets, mux_vrt, stream_info
 from mpeg4fa.errors import TalkError
 from mpeg4fa.fap.codecs import ARITH, DEFAULT_CODEC, fap_codec, fap_codecs
 from mpeg4fa.fap.fba.rate_control import hold_skipped, rate_options
@@ -167,10 +167,10 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
     control = None
     if mode == ARITH and max_error is not None:
         control = rate_options(max_error, intra_seconds)
-    container = Talk(track, fap_track(seq, mode, rate_control=control), head_assets(head_model),
-                     Path(speech).stem)
+    faps_track = fap_track(seq, mode, rate_control=control)
+    container = Talk(track, faps_track, head_assets(head_model), Path(speech).stem)
     duration = max(container.duration_ms, 1) / 1000
-    head_packets = header_packets(container)
+    head_packets = header_packets(container, stream_info(container))
     header = len(FileHeader(len(head_packets)).render()) + sum(
         len(p.render()) for p in head_packets)
     report.update({
@@ -179,7 +179,7 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
         "speech_kbits": 8 * track.payload_bytes / duration / 1000,
         # FAP units as coded; the containers carry them without their plane start codes
         # where the format signals packet boundaries (see the per-file figures).
-        "fap_kbits": 8 * container.faps.payload_bytes / duration / 1000,
+        "fap_kbits": 8 * faps_track.payload_bytes / duration / 1000,
         "header_bytes": header,
         "paper": {"total_kbits": PAPER_KBITS, "header_kb": PAPER_HEADER_KB},
         "files": {},
@@ -187,7 +187,8 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
     result = TalkResult(seq, container, head_model, report=report, keyframes=keys)
     for p in paths:
         if p.suffix.lower() == ".mp4":
-            _write_mp4(result, p, samples, bg, size if video else 0, mp4_speech, progress)
+            _write_mp4(result, faps_track, p, samples, bg, size if video else 0, mp4_speech,
+                       progress)
             continue
         data = mux_vrt(container) if p.suffix.lower() == ".vrt" else mux_asf(container)
         p.write_bytes(data)
@@ -220,8 +221,8 @@ def paper_faps(seq: FapSequence) -> FapSequence:
     return add_idle_motion(high)
 
 
-def _write_mp4(result: TalkResult, path: Path, samples, background, size: int,
-               speech_codec: str,
+def _write_mp4(result: TalkResult, faps: FapTrack, path: Path, samples, background,
+               size: int, speech_codec: str,
                progress: Callable[[str, int, int], None] | None) -> None:
     """The MP4: FBA track, speech coded from the source ``samples`` (16 kHz), and when
     ``size`` > 0 the face rendered from the decoded FAPs on ``background`` (an image array
@@ -230,7 +231,6 @@ def _write_mp4(result: TalkResult, path: Path, samples, background, size: int,
     from mpeg4fa.container.mp4.talk import mux_talk, speech_track
     from mpeg4fa.decoder.video import render_video
 
-    faps = result.container.faps
     fba = fap_stream_bytes(faps)
     speech = speech_track(samples, LIPSYNC_RATE, speech_codec)
     video = None

@@ -34,12 +34,12 @@ def demux_mp4(path: str, out: Path) -> list[Path]:
         raise Mp4Error("no FBA track (an MP4 without face animation)", path=path)
     written = [out / "faps.fba"]
     written[0].write_bytes(talk.fba_bytes())
-    if talk.speech is not None:
+    decoded = talk.speech_samples()  # None without a speech track
+    if talk.speech is not None and decoded is not None:
         written.append(out / "speech.mp4")
         written[-1].write_bytes(write_mp4([dataclasses.replace(talk.speech)]))
-        samples, rate = talk.speech_samples()
         written.append(out / "speech.wav")
-        save_wav(written[-1], samples, rate)
+        save_wav(written[-1], *decoded)
     if talk.video is not None:
         written.append(out / "video.mp4")
         written[-1].write_bytes(write_mp4([dataclasses.replace(talk.video)]))

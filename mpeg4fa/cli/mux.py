@@ -145,7 +145,7 @@ def build_mp4(args: argparse.Namespace) -> tuple[bytes, float]:
     codec = _speech_codec(args, tuple(MP4_SPEECH_CODECS), ".mp4") if args.speech else None
     fba = fba_input(args)
     speech = None
-    if args.speech:
+    if codec is not None:
         speech = speech_track(load_audio(args.speech, 16000), 16000, codec,
                               args.speech_bitrate)
     seq = decode_any(fba)

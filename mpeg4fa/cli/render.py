@@ -126,6 +126,7 @@ def run(args: argparse.Namespace) -> int:
         seq = seq.slice(0, args.frames)
     renderer = _renderer(args, _head(args, source.head),
                          _background(args, source.background, args.size))
+    sink: Mp4Writer | PngWriter
     if out.suffix:
         sink = Mp4Writer(out, args.size, args.size, seq.frame_rate, source.speech)
     else:

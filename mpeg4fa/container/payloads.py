@@ -158,13 +158,14 @@ def scaled_head(head: HeadModel, side: int = TEXTURE_SIDE) -> HeadModel:
     """``head`` with its texture and alpha table scaled down (aspect kept) so that the
     longer side is at most ``side`` pixels; the image plane is rescaled to match, and the
     uv coordinates, being normalised, stay valid."""
-    if head.texture is None or max(head.texture.shape[:2]) <= side:
+    # a head has both texture and alpha table or neither (HeadModel checks)
+    if head.texture is None or head.alpha is None or max(head.texture.shape[:2]) <= side:
         return head
     h, w = head.texture.shape[:2]
     scale = side / max(h, w)
     size = (max(1, round(w * scale)), max(1, round(h * scale)))
-    texture = np.asarray(Image.fromarray(head.texture).resize(size, Image.LANCZOS))
-    alpha = np.asarray(Image.fromarray(head.alpha).resize(size, Image.BILINEAR))
+    texture = np.asarray(Image.fromarray(head.texture).resize(size, Image.Resampling.LANCZOS))
+    alpha = np.asarray(Image.fromarray(head.alpha).resize(size, Image.Resampling.BILINEAR))
     sx, sy = size[0] / w, size[1] / h
     return dataclasses.replace(head, texture=texture, alpha=alpha,
                                pixel_mm=head.pixel_mm / sx,

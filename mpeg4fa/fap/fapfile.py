@@ -153,13 +153,17 @@ class FapFileReader:
             mask[k] = tok == "1"
         return mask
 
-    def _number(self, tok: str, col: int, what: str, integer: bool = False) -> int | float:
+    def _integer(self, tok: str, col: int, what: str) -> int:
         if _INT_RE.match(tok):
             return int(tok)
-        if not integer and _FLOAT_RE.match(tok):
+        raise self._error(f"{what}: {tok!r} is not an integer", column=col)
+
+    def _number(self, tok: str, col: int, what: str) -> int | float:
+        if _INT_RE.match(tok):
+            return int(tok)
+        if _FLOAT_RE.match(tok):
             return float(tok)
-        kind = "an integer" if integer else "a number"
-        raise self._error(f"{what}: {tok!r} is not {kind}", column=col)
+        raise self._error(f"{what}: {tok!r} is not a number", column=col)
 
     def _parse_data(self, line: str, mask: np.ndarray, mask_line: int) -> FapFrame:
         toks = _tokens(line)
@@ -169,7 +173,7 @@ class FapFileReader:
             raise self._error(
                 f"data line has {len(toks) - 1} values after the frame number, the mask of "
                 f"line {mask_line} needs {expected - 1}", column=col)
-        number = self._number(*toks[0], "frame number", integer=True)
+        number = self._integer(*toks[0], "frame number")
         if number < 0:
             raise self._error(f"frame number {number} is negative", column=toks[0][1])
         if self._last_number is not None and number <= self._last_number:
@@ -178,13 +182,13 @@ class FapFileReader:
         pos = 1
         viseme = expression = None
         if mask[0]:
-            viseme = VisemeParams(*(self._number(t, c, f"FAP 1 {f}", integer=True)
+            viseme = VisemeParams(*(self._integer(t, c, f"FAP 1 {f}")
                                     for (t, c), f in zip(toks[1:5], VISEME_FIELDS,
                                                          strict=True)))
             pos = 5
         if mask[1]:
             expression = ExpressionParams(*(
-                self._number(t, c, f"FAP 2 {f}", integer=True)
+                self._integer(t, c, f"FAP 2 {f}")
                 for (t, c), f in zip(toks[pos:pos + 6], EXPRESSION_FIELDS, strict=True)))
             pos += 6
         for (tok, col) in toks[1:pos]:

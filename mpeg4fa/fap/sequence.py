@@ -20,6 +20,7 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mpeg4fa.errors import FapRangeError, ParameterError, UnknownNameError
 from mpeg4fa.fap.tables import (
@@ -133,37 +134,45 @@ class FapFrame:
         return cls(values, mask, viseme, expression, frame_number)
 
 
-@dataclass
+@dataclass(init=False)
 class FapSequence:
-    """``n`` FAP frames at ``frame_rate`` fps, stored column-wise in numpy arrays."""
+    """``n`` FAP frames at ``frame_rate`` fps, stored column-wise in numpy arrays:
+    ``values`` (n, 68) int32 or float64 (FAPU), ``mask`` (n, 68) bool, ``viseme`` (n, 4)
+    and ``expression`` (n, 6) int32 (the FAP 1 and 2 fields), ``frame_numbers`` (n,) int64
+    (0, 1, … when not given)."""
 
     values: np.ndarray
     mask: np.ndarray
     viseme: np.ndarray
     expression: np.ndarray
-    frame_rate: float = 25.0
-    frame_numbers: np.ndarray | None = None
-    name: str = ""
-    meta: dict = field(default_factory=dict)
+    frame_rate: float
+    frame_numbers: np.ndarray
+    name: str
+    meta: dict
 
-    def __post_init__(self) -> None:
-        values = np.asarray(self.values)
-        if values.dtype.kind in "iub":
-            values = values.astype(np.int32, copy=False)
+    def __init__(self, values: ArrayLike, mask: ArrayLike, viseme: ArrayLike,
+                 expression: ArrayLike, frame_rate: float = 25.0,
+                 frame_numbers: ArrayLike | None = None, name: str = "",
+                 meta: dict | None = None) -> None:
+        # our own __init__ (not the dataclass's) so that the attribute is always an array
+        # while the argument may be left out
+        array = np.asarray(values)
+        if array.dtype.kind in "iub":
+            array = array.astype(np.int32, copy=False)
         else:
-            values = values.astype(np.float64, copy=False)
-        self.values = np.atleast_2d(values) if values.size else values.reshape(0, NUM_FAPS)
+            array = array.astype(np.float64, copy=False)
+        self.values = np.atleast_2d(array) if array.size else array.reshape(0, NUM_FAPS)
         n = self.values.shape[0]
-        self.mask = np.asarray(self.mask, dtype=bool).reshape(n, NUM_FAPS)
-        self.viseme = np.asarray(self.viseme, dtype=np.int32).reshape(n, 4)
-        self.expression = np.asarray(self.expression, dtype=np.int32).reshape(n, 6)
+        self.mask = np.asarray(mask, dtype=bool).reshape(n, NUM_FAPS)
+        self.viseme = np.asarray(viseme, dtype=np.int32).reshape(n, 4)
+        self.expression = np.asarray(expression, dtype=np.int32).reshape(n, 6)
         if self.values.shape != (n, NUM_FAPS):
             raise ParameterError(f"values must be (n, {NUM_FAPS}), got {self.values.shape}")
-        if self.frame_numbers is None:
-            self.frame_numbers = np.arange(n, dtype=np.int64)
-        else:
-            self.frame_numbers = np.asarray(self.frame_numbers, dtype=np.int64).reshape(n)
-        self.frame_rate = float(self.frame_rate)
+        self.frame_numbers = (np.arange(n, dtype=np.int64) if frame_numbers is None else
+                              np.asarray(frame_numbers, dtype=np.int64).reshape(n))
+        self.frame_rate = float(frame_rate)
+        self.name = name
+        self.meta = {} if meta is None else meta
 
     # -- construction -------------------------------------------------------------------
     @classmethod
@@ -308,11 +317,11 @@ class FapSequence:
         else flags 0..1 and every other sub-field any 32-bit integer."""
         maxima, flags, scaled = ((_VISEME_MAX, _VISEME_FLAGS, _VISEME_SCALED) if col == 0 else
                                  (_EXPRESSION_MAX, _EXPRESSION_FLAGS, _EXPRESSION_SCALED))
-        flags, scaled = np.array(flags), np.array(scaled)
+        is_flag, is_scaled = np.array(flags), np.array(scaled)
         if codable:
             return (np.zeros(len(maxima), np.int64),
-                    np.where(scaled, scaled_max, np.array(maxima, np.int64)))
-        return (np.where(flags, 0, -2**31), np.where(flags, 1, 2**31 - 1))
+                    np.where(is_scaled, scaled_max, np.array(maxima, np.int64)))
+        return (np.where(is_flag, 0, -2**31), np.where(is_flag, 1, 2**31 - 1))
 
     def clamped(self, *, scaled_max: int = VE_CODABLE_MAX) -> tuple[FapSequence, ClampReport]:
         """A copy with every masked value moved into the codable range (see :meth:`validate`;
@@ -386,7 +395,7 @@ class ClampReport:
 
 def _ranges(numbers: list[int]) -> str:
     """``[1, 2, 3, 7]`` → ``"1-3, 7"``."""
-    parts: list[str] = []
+    parts: list[tuple[int, int]] = []
     for n in numbers:
         if parts and parts[-1][1] == n - 1:
             parts[-1] = (parts[-1][0], n)

@@ -87,7 +87,7 @@ class Fapu:
         """
         m = np.zeros((NUM_FAPS, 3))
         for k, f in enumerate(FAPS):
-            if f.axis is not None:
+            if f.axis is not None and f.unit is not None:
                 m[k] = np.asarray(f.axis) * self.unit(f.unit)
         return m
 
@@ -99,6 +99,6 @@ class Fapu:
         """The FAP value (FAPU) whose displacement best matches ``displacement``: its
         projection on the FAP's axis, divided by the unit size."""
         info = FAPS[fap - 1]
-        if info.axis is None:
+        if info.axis is None or info.unit is None:
             raise ParameterError(f"FAP {fap} ({info.name}) is not a translation")
         return float(np.dot(np.asarray(info.axis), displacement) / self.unit(info.unit))

@@ -419,6 +419,7 @@ def save_head(head: HeadModel, path: str | Path) -> None:
     meta_path.write_text(json.dumps(meta, separators=(",", ":")) + "\n")
     if head.texture is not None:
         Image.fromarray(head.texture).save(tex_path)
+    if head.alpha is not None:
         Image.fromarray(head.alpha, mode="L").save(alpha_path)
 
 
@@ -432,6 +433,8 @@ def load_head(path: str | Path) -> HeadModel:
         mesh = trimesh.load(path, force="mesh", process=False, maintain_order=True)
     except Exception as exc:
         raise HeadModelError(f"cannot read mesh: {exc}", path=str(path)) from None
+    if not isinstance(mesh, trimesh.Trimesh):  # force="mesh" concatenates a scene's meshes
+        raise HeadModelError("not a triangle mesh", path=str(path))
     try:
         meta = read_json(meta_path, HeadModelError)
     except OSError as exc:

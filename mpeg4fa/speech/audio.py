@@ -81,8 +81,10 @@ def _probe(path: str, show_frames: bool) -> dict:
     stream, as FFmpeg reads them (``show_frames`` adds nothing: no frames of ours)."""
     with _open(path) as container:
         stream = _audio_stream(container, path)
-        seconds = (float(stream.duration * stream.time_base) if stream.duration is not None
-                   else container.duration / av.time_base if container.duration else 0.0)
+        if stream.duration is not None and stream.time_base is not None:
+            seconds = float(stream.duration * stream.time_base)
+        else:  # the container's duration, in AV_TIME_BASE units (µs)
+            seconds = container.duration / av.time_base if container.duration else 0.0
         return {"format": "audio", "filename": path, "container": container.format.name,
                 "codec": stream.codec_context.name, "sample_rate": stream.codec_context.rate,
                 "channels": stream.codec_context.channels, "duration": seconds}

@@ -50,8 +50,8 @@ def detect_voice(samples: np.ndarray, sample_rate: int, frame_ms: float) -> np.n
     hangover, onset = round(HANGOVER_MS / frame_ms), round(ONSET_MS / frame_ms)
     min_silence = round(MIN_SILENCE_MS / frame_ms)
     # Hangover after and onset before every voiced frame.
-    for k in np.flatnonzero(raw):
-        voiced[max(0, k - onset):k + hangover + 1] = True
+    for v in np.flatnonzero(raw):
+        voiced[max(0, v - onset):v + hangover + 1] = True
     # Fill silent runs too short to be worth switching to comfort noise.
     k = 0
     n = len(voiced)

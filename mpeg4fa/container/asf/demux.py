@@ -85,6 +85,7 @@ class _Source:
 
     def __init__(self, fh: BinaryIO, path: str) -> None:
         self.fh, self.path, self.pos = fh, path, 0
+        self.size: int | None
         try:
             self.size = os.fstat(fh.fileno()).st_size
         except (AttributeError, OSError, ValueError):
@@ -247,6 +248,8 @@ def read_asf(source: str | Path | BinaryIO | bytes) -> AsfFile:
     path = str(source) if isinstance(source, str | Path) else "<bytes>"
     events = iter_asf(source)
     header = next(events)
+    if not isinstance(header, HeaderObject):  # iter_asf yields the Header Object first
+        raise AsfError("no Header Object first", path=path, offset=0)
     result = AsfFile(header, path=path)
     asm = _Assembler(result.file_properties.preroll, path)
     for event in events:

@@ -20,6 +20,7 @@ from mpeg4fa.container.asf import guids
 from mpeg4fa.container.asf.objects import (
     AUDIO_SPREAD_SPAN1,
     G723_WAVEFORMAT,
+    AsfObject,
     ContentDescription,
     DataObjectHeader,
     FileProperties,
@@ -41,7 +42,7 @@ from mpeg4fa.container.asf.packets import (
 )
 from mpeg4fa.container.talk import Talk
 from mpeg4fa.container.vrt.packets import FAP_FLAG_NO_START_CODE, FBA_PLANE_START_CODE
-from mpeg4fa.container.vrt.writer import header_packets
+from mpeg4fa.container.vrt.writer import header_packets, stream_info
 from mpeg4fa.errors import AsfError
 from mpeg4fa.speech.track import g723_slot_stream, split_g723
 
@@ -112,7 +113,7 @@ class _Packer:
         return self.packet
 
     def flush(self) -> None:
-        deferred = self._safe_tail() if self.packet is not None else []
+        deferred = self._safe_tail(self.packet) if self.packet is not None else []
         if self.packet is not None:
             first = min(p.presentation_time - self.preroll for p in self.packet.payloads)
             last = max(p.presentation_time - self.preroll for p in self.packet.payloads)
@@ -122,14 +123,14 @@ class _Packer:
         for pts, stream, data, number in deferred:
             self._add_small(pts, stream, data, number)
 
-    def _safe_tail(self) -> list[tuple[int, int, bytes, int]]:
+    def _safe_tail(self, packet: DataPacket) -> list[tuple[int, int, bytes, int]]:
         """Make the packet end in a sub-payload of ≥ SAFE_TAIL bytes, or in a normal payload:
         FFmpeg's asf demuxer stops reading a packet once fewer than 6 bytes of payload data
         are left, and so loses a short last sub-payload. Moves another stream's last payload
         to the end if that helps (each stream keeps its order), else turns the short last
         object into a normal payload if there is room (or nothing else in the packet), else
         returns it (and any short ones before it) to go into the next packet."""
-        payloads = self.packet.payloads
+        payloads = packet.payloads
 
         def short(p: Payload) -> bool:
             return p.compressed and len(list(p.sub_payloads())[-1][1]) + 1 < SAFE_TAIL
@@ -198,7 +199,7 @@ class _Packer:
                     self._add_small(pts + k * frame_ms, stream, b"".join(frames[k:]))
                     return
             if continues and self._room() >= 1 + len(data):
-                payload = self.packet.payloads[index]
+                payload = self._current(pts).payloads[index]  # the group's packet
                 payload.replicated = bytes([step])
                 payload.data += bytes([len(data)]) + data
                 self.groups[stream] = (index, pts, step, n + 1)
@@ -276,8 +277,9 @@ def mux_asf(talk: Talk, *, packet_size: int | None = None,
             preroll_ms: int = PREROLL_MS) -> bytes:
     """The whole ASF file of ``talk``; ``packet_size`` None = computed
     (:func:`packet_size_for`)."""
-    info_packets = header_packets(talk)
-    strip = bool(info_packets[0].fap_flags & FAP_FLAG_NO_START_CODE)
+    info = stream_info(talk)
+    info_packets = header_packets(talk, info)
+    strip = bool(info.fap_flags & FAP_FLAG_NO_START_CODE)
     objects = media_objects(talk, strip)
     duration = talk.duration_ms
     if packet_size is None:
@@ -302,7 +304,7 @@ def mux_asf(talk: Talk, *, packet_size: int | None = None,
                            * 10_000, send_duration=duration * 10_000, preroll=preroll_ms,
                            min_packet_size=packet_size, max_packet_size=packet_size,
                            max_bitrate=sum(bitrates.values()))
-    children = [props, HeaderExtension()]
+    children: list[AsfObject] = [props, HeaderExtension()]
     if talk.title:
         children.append(ContentDescription(title=talk.title))
     children += streams

@@ -236,8 +236,8 @@ class WaveFormat:
     @classmethod
     def parse(cls, data: bytes, base: int = 0, path: str | None = None) -> WaveFormat:
         r = Reader(data, base, path)
-        values = r.unpack("HHIIHHH")
-        return cls(*values[:6], r.take(min(values[6], r.left)))
+        tag, channels, rate, per_second, align, bits, extra = r.unpack("HHIIHHH")
+        return cls(tag, channels, rate, per_second, align, bits, r.take(min(extra, r.left)))
 
 
 #: G.723.1 as FFmpeg's RIFF writer describes it (facts §1.5, §2.7): tag 0x0042, 8 kHz mono,

@@ -16,7 +16,7 @@ def _probe(path: str, show_frames: bool) -> dict:
     fp = asf.file_properties
     duration = fp.send_duration / 1e7 if fp.send_duration else asf.talk.duration_ms / 1000
     seconds = max(duration, 1e-3)
-    streams = []
+    streams: list[dict] = []
     for number, sp in sorted(asf.streams.items()):
         objects = [o for o in asf.objects if o.stream == number]
         nbytes = sum(len(o.data) for o in objects)
@@ -33,12 +33,12 @@ def _probe(path: str, show_frames: bool) -> dict:
             faps = asf.talk.faps
             entry["codec"] = faps.codec if faps is not None else "unknown"
         streams.append(entry)
-    objects = []
+    header_objects: list[dict] = []
     for child in asf.header.children:
         item = {"object": getattr(child, "NAME", "unknown"), "size": len(child.render())}
         if isinstance(child, StreamProperties):
             item["stream_number"] = child.stream_number
-        objects.append(item)
+        header_objects.append(item)
     talk_objects = asf.header.find(TalkObject)
     result = {
         "format": "asf", "path": path, "size": asf.size, "duration": duration,
@@ -46,7 +46,7 @@ def _probe(path: str, show_frames: bool) -> dict:
         "talk_object_bytes": len(talk_objects[0].render()) if talk_objects else 0,
         "packet_size": fp.min_packet_size, "packets": len(asf.packets),
         "preroll_ms": fp.preroll, "title": asf.talk.title, "streams": streams,
-        "header_objects": objects,
+        "header_objects": header_objects,
         "simple_index_entries": len(asf.index.entries) if asf.index else 0,
     }
     if show_frames:

@@ -10,10 +10,11 @@ the parser read or allocate beyond the bytes present.
 
 from __future__ import annotations
 
+import builtins
 import struct
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import ClassVar, TypeVar
 
 from mpeg4fa._bytes import ByteReader
 from mpeg4fa.errors import Mp4Error
@@ -82,9 +83,10 @@ class Reader(ByteReader):
 
 
 BOXES: dict[bytes, type[KnownBox]] = {}
+_K = TypeVar("_K", bound="KnownBox")
 
 
-def register(cls: type[KnownBox]) -> type[KnownBox]:
+def register(cls: type[_K]) -> type[_K]:
     BOXES[cls.TYPE] = cls
     return cls
 
@@ -110,10 +112,10 @@ class Box(ABC):
             return struct.pack(">I4sQ", 1, self.type, size + 8) + body
         return struct.pack(">I4s", size, self.type) + body
 
-    def children_of(self, kind: type[KnownBox]) -> list[Box]:
+    def children_of(self, kind: builtins.type[_K]) -> list[_K]:
         return [b for b in getattr(self, "children", ()) if isinstance(b, kind)]
 
-    def child(self, kind: type[KnownBox]) -> Box | None:
+    def child(self, kind: builtins.type[_K]) -> _K | None:
         found = self.children_of(kind)
         return found[0] if found else None
 
@@ -196,7 +198,7 @@ class ContainerBox(KnownBox):
 
 
 def _container(fourcc: bytes, name: str, doc: str) -> type[ContainerBox]:
-    cls = type(name, (ContainerBox,), {"TYPE": fourcc, "__doc__": doc})
+    cls: type[ContainerBox] = type(name, (ContainerBox,), {"TYPE": fourcc, "__doc__": doc})
     return register(dataclass(cls))
 
 
@@ -748,7 +750,7 @@ class SampleEntry(KnownBox):
                 + render_boxes(self.children))
 
     @classmethod
-    def parse_body(cls, r: Reader) -> SampleEntry:
+    def parse_body(cls, r: Reader) -> SampleEntry | RawBox:
         r.take(6)
         dri = r.u16()
         entry = cls(dri)
@@ -812,7 +814,8 @@ class AudioSampleEntry(SampleEntry):
 
 
 def _entry(fourcc: bytes, base: type[SampleEntry], name: str, doc: str) -> type[SampleEntry]:
-    return register(dataclass(type(name, (base,), {"TYPE": fourcc, "__doc__": doc})))
+    cls: type[SampleEntry] = type(name, (base,), {"TYPE": fourcc, "__doc__": doc})
+    return register(dataclass(cls))
 
 
 Mp4VisualEntry = _entry(b"mp4v", VisualSampleEntry, "Mp4VisualEntry",

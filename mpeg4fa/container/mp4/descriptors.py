@@ -183,11 +183,11 @@ class InitialObjectDescriptor:
         if word & 0x20:  # URL_Flag: the descriptor is elsewhere, no profiles here
             body.take(body.left)
             return cls(od_id=word >> 6)
-        profiles = body.unpack("5B")
+        od, scene, audio, visual, graphics = body.unpack("5B")
         tracks = []
         while body.left:
             sub_tag, sub_size = read_header(body)
             sub = body.sub(sub_size)
             if sub_tag == ES_ID_INC_TAG:
                 tracks.append(sub.u32())
-        return cls(*profiles, tracks, word >> 6)
+        return cls(od, scene, audio, visual, graphics, tracks, word >> 6)

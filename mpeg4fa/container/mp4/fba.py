@@ -154,13 +154,13 @@ def fba_track(data: bytes, path: str | None = None) -> Mp4Track:
         pieces = [p[4:] for p in pieces]
     samples = [Sample(p, c.frame * tick, c.frames * tick, c.intra)
                for p, c in zip(pieces, cuts, strict=True)]
-    track = Mp4Track(FBA_HANDLER, timescale, b.Mp4SystemsEntry(), samples,
-                     b.NullMediaHeader(), HANDLER_NAME)
+    entry = b.Mp4SystemsEntry()
+    track = Mp4Track(FBA_HANDLER, timescale, entry, samples, b.NullMediaHeader(), HANDLER_NAME)
     # An explicit edit list (the whole media from time 0): without one FFmpeg reports the
     # track one frame longer when an audio track with an edit list is beside it.
     track.edits = b.Edits([b.EditList(entries=[(
         -(-track.duration * MOVIE_TIMESCALE // timescale), 0, 0x10000)])])
-    track.entry.children = [b.ElementaryStreamDescriptor(
+    entry.children = [b.ElementaryStreamDescriptor(
         descriptor=d.EsDescriptor(decoder_config(track, decoder_specific_info(config))).render())]
     return track
 

@@ -210,7 +210,7 @@ def parse_packet(packet: bytes, offset: int = 0, path: str | None = None,
         return UnknownPacket(header.ptype, packet[PACKET_HEADER_SIZE:-CRC_SIZE], header.pts_ms)
     cursor = _Cursor(packet[PACKET_HEADER_SIZE:-CRC_SIZE], offset + PACKET_HEADER_SIZE, path)
     if cls is MediaPacket:
-        result = MediaPacket.parse_payload(cursor, header.pts_ms, info)
+        result: VrtPacket = MediaPacket.parse_payload(cursor, header.pts_ms, info)
     else:
         result = cls.parse_payload(cursor, header.pts_ms)
     if cursor.left:

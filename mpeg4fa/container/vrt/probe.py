@@ -21,7 +21,7 @@ def _probe(path: str, show_frames: bool) -> dict:
     talk = vrt.talk
     seconds = max(talk.duration_ms, 1) / 1000
     media = [e for e in vrt.packets if isinstance(e.packet, MediaPacket)]
-    streams = []
+    streams: list[dict] = []
     if talk.speech is not None:
         s = talk.speech
         streams.append({"index": 0, "type": "audio", "codec": s.codec,
@@ -35,7 +35,7 @@ def _probe(path: str, show_frames: bool) -> dict:
         f = talk.faps
         # Bytes as stored: without the implied FBA plane start codes when flagged.
         stored = f.payload_bytes
-        if vrt.info.fap_flags & FAP_FLAG_NO_START_CODE:
+        if vrt.info is not None and vrt.info.fap_flags & FAP_FLAG_NO_START_CODE:
             stored -= len(FBA_PLANE_START_CODE) * len(f.units)
         streams.append({"index": len(streams), "type": "data", "codec": f.codec,
                         "frame_rate": f.frame_rate, "frames": fap_frame_count(f),

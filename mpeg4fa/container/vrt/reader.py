@@ -253,8 +253,9 @@ class VrtStreamReader:
         missing = []
         if self.info is None:
             missing.append("stream info")
-        if self._header_seen < (self._header_count or 0):
-            missing.append(f"{self._header_count - self._header_seen} header packet(s)")
+        announced = self._header_count or 0
+        if self._header_seen < announced:
+            missing.append(f"{announced - self._header_seen} header packet(s)")
         head = None
         if HeadModelPacket.TYPE in self._assets:
             a = self._assets

@@ -27,6 +27,7 @@ from mpeg4fa.container.vrt.packets import (
 )
 from mpeg4fa.errors import VrtError
 from mpeg4fa.fap.codecs import fap_codec
+from mpeg4fa.packet import Packet
 
 __all__ = ["START_WINDOWS_MS", "WINDOW_MS", "header_packets", "media_packets", "mux_vrt",
            "stream_info", "write_vrt"]
@@ -63,9 +64,9 @@ def stream_info(talk: Talk) -> StreamInfo:
     return info
 
 
-def header_packets(talk: Talk) -> list[VrtPacket]:
-    """Stream info then one packet per head asset present."""
-    packets: list[VrtPacket] = [stream_info(talk)]
+def header_packets(talk: Talk, info: StreamInfo) -> list[VrtPacket]:
+    """``info`` (:func:`stream_info` of ``talk``) then one packet per head asset present."""
+    packets: list[VrtPacket] = [info]
     if talk.head is not None:
         packets.append(HeadModelPacket(talk.head.model))
         for cls, data in ((TexturePacket, talk.head.texture),
@@ -89,7 +90,7 @@ def _window_starts(duration_ms: int) -> list[int]:
 
 def media_packets(talk: Talk, info: StreamInfo) -> list[MediaPacket]:
     """The Media packets of ``talk`` (stored as ``info`` says): one per non-empty window."""
-    units: list[tuple[int, int, object]] = []
+    units: list[tuple[int, int, Packet]] = []
     if talk.speech is not None:
         units += [(talk.speech.pts_ms(f), 0, f) for f in talk.speech.frames]
     if talk.faps is not None:
@@ -112,8 +113,9 @@ def media_packets(talk: Talk, info: StreamInfo) -> list[MediaPacket]:
 
 def mux_vrt(talk: Talk) -> bytes:
     """The whole VRT stream of ``talk``."""
-    head = header_packets(talk)
-    body = head + media_packets(talk, head[0])
+    info = stream_info(talk)
+    head = header_packets(talk, info)
+    body: list[VrtPacket] = [*head, *media_packets(talk, info)]
     parts = [FileHeader(len(head)).render()] + [p.render() for p in body]
     parts.append(EndPacket(len(body), talk.duration_ms).render())
     return b"".join(parts)

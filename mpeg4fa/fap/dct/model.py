@@ -113,9 +113,10 @@ class SegmentContext:
     def after(cls, seg: DctSegment, before: SegmentContext | None) -> SegmentContext:
         """The context following ``seg`` (``before``: the one ``seg`` was coded with)."""
         ctx = None if seg.intra else before
-        viseme = seg.viseme_events[-1][1] if seg.viseme_events else ctx and ctx.viseme
+        viseme = (seg.viseme_events[-1][1] if seg.viseme_events
+                  else None if ctx is None else ctx.viseme)
         expression = (seg.expression_events[-1][1] if seg.expression_events
-                      else ctx and ctx.expression)
+                      else None if ctx is None else ctx.expression)
         return cls(seg.levels[:, 0].copy(), viseme, expression)
 
 
@@ -199,10 +200,10 @@ def make_segment(seq, start: int, length: int, *, intra: bool, fap_quant: int,
     ctx = None if intra else previous
     if mask[0]:
         seg.viseme_events = _events(seq.viseme[frames][:, VISEME_STATE_COLUMNS],
-                                    ctx and ctx.viseme)
+                                    None if ctx is None else ctx.viseme)
     if mask[1]:
         seg.expression_events = _events(seq.expression[frames][:, EXPRESSION_STATE_COLUMNS],
-                                        ctx and ctx.expression)
+                                        None if ctx is None else ctx.expression)
     return seg
 
 

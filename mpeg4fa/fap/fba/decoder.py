@@ -510,9 +510,14 @@ def fba_codec(name: str, codec_id: int, coding_type: int, description: str,
     def encoder(function: str) -> Callable:
         return getattr(importlib.import_module(encoder_module), function)
 
+    def encode_stream(seq: FapSequence) -> bytes:
+        return encoder(encode)(seq)
+
+    def encode_units(seq: FapSequence, drop_other: bool = False) -> tuple[bytes, list[bytes]]:
+        return encoder(encode_packets)(seq)
+
     return FapCodec(name, codec_id, ".fba", description, __name__, True, detect, decode,
-                    lambda seq: encoder(encode)(seq),
-                    lambda seq, drop_other=False: encoder(encode_packets)(seq),
+                    encode_stream, encode_units,
                     struct.pack(">I", FBA_OBJECT_END_CODE),
                     struct.pack(">I", FBA_OBJECT_PLANE_START_CODE))
 
