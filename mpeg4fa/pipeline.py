@@ -227,7 +227,6 @@ def _write_mp4(result: TalkResult, faps: FapTrack, path: Path, samples, backgrou
     """The MP4: FBA track, speech coded from the source ``samples`` (16 kHz), and when
     ``size`` > 0 the face rendered from the decoded FAPs on ``background`` (an image array
     or None)."""
-    from mpeg4fa.container.mp4.probe import PROBER
     from mpeg4fa.container.mp4.talk import mux_talk, speech_track
     from mpeg4fa.decoder.video import render_video
 
@@ -253,7 +252,7 @@ def _write_mp4(result: TalkResult, faps: FapTrack, path: Path, samples, backgrou
     data = mux_talk(fba, speech, video)
     path.write_bytes(data)
     result.outputs[str(path)] = len(data)
-    info = PROBER.probe(str(path), False)
+    info = probe(path)  # the mp4 prober, as `mpeg4fa inspect` prints it
     tracks = {t["type"]: t for t in info["tracks"]}
     duration = max(info["duration"], 1e-3)
     result.report["files"][str(path)] = {

@@ -81,9 +81,9 @@ class FileKind:
 #: The kinds :func:`sniff` returns besides the FAP codecs (whose entries,
 #: :class:`mpeg4fa.fap.codecs.FapCodec`, hold their description and prober).
 FILE_KINDS: dict[str, FileKind] = {
-    "vrt": FileKind("a VRT stream", "mpeg4fa.container.vrt.probe"),
-    "asf": FileKind("an ASF file", "mpeg4fa.container.asf.probe"),
-    "mp4": FileKind("an MP4 file", "mpeg4fa.container.mp4.probe"),
+    "vrt": FileKind("a VRT stream", "mpeg4fa.container.vrt._probe"),
+    "asf": FileKind("an ASF file", "mpeg4fa.container.asf._probe"),
+    "mp4": FileKind("an MP4 file", "mpeg4fa.container.mp4._probe"),
     FAP_TEXT: FileKind("an ASCII .fap file", "mpeg4fa.fap.fapfile"),
     "c3d": FileKind("a C3D capture", "mpeg4fa.capture.c3d_io"),
     "head": FileKind("a head-model blob (a VRT/ASF header packet)", None),
