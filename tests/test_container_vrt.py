@@ -35,7 +35,7 @@ from mpeg4fa.container.vrt.packets import (
     read_rice_lengths,
     rice_lengths,
 )
-from mpeg4fa.errors import VrtError
+from mpeg4fa.errors import SpeechCodecError, VrtError
 from mpeg4fa.packet import Packet
 from mpeg4fa.speech.track import SpeechTrack
 
@@ -87,6 +87,15 @@ def test_round_trip_bit_exact(codec):
     info_size = vrt.packets[0].size
     assert vrt.header_bytes == FILE_HEADER_SIZE + info_size + 3 * PACKET_OVERHEAD + \
         len(talk.head.model) + len(talk.head.texture) + len(talk.head.alpha)
+
+
+def test_g723_frame_whose_size_disagrees_with_its_type_bits_is_refused():
+    # a 20-byte frame whose type bits say 6.3 kbit/s (24 bytes) would shift every later
+    # frame of the packet on reading: refuse it when writing
+    talk = synthetic_talk(codec="g723_1")
+    talk.speech.frames[7] = Packet(7, bytes([0]) + bytes(19))
+    with pytest.raises(SpeechCodecError, match="G.723.1 frame 7: 20 bytes, its type bits say 24"):
+        mux_vrt(talk)
 
 
 def test_layout_matches_the_spec_page():

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from typing import ClassVar
 
 from mpeg4fa._bytes import ByteReader, leb128
-from mpeg4fa.errors import VrtError
+from mpeg4fa.errors import SpeechCodecError, VrtError
 from mpeg4fa.fap.codecs import fap_codec, fap_codec_by_id
 from mpeg4fa.packet import Packet
 from mpeg4fa.speech.track import g723_frame_size
@@ -346,7 +346,15 @@ class MediaPacket(VrtPacket):
             for run in _runs(units):
                 out += bytes([stream]) + leb128(run[0].index) + leb128(len(run))
                 datas = [u.data[strip:] if stream == RUN_FAP else u.data for u in run]
-                if not self_delimiting:
+                if self_delimiting:
+                    # the reader finds each frame's end from its type bits alone (§5)
+                    for u in run:
+                        if not u.data or len(u.data) != g723_frame_size(u.data[0]):
+                            need = g723_frame_size(u.data[0]) if u.data else 1
+                            raise SpeechCodecError(
+                                f"G.723.1 frame {u.index}: {len(u.data)} bytes, its type bits "
+                                f"say {need}")
+                else:
                     out += rice_lengths([len(d) for d in datas])
                 out += b"".join(datas)
         return bytes(out)
