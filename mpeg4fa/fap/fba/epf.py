@@ -36,12 +36,14 @@ from mpeg4fa.fap.fba.syntax import (
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fap.tables import GROUP_BOUNDS, NUM_FAPS, NUM_GROUPS
 
-__all__ = ["BODY_TAGS", "ENCODER_DEFAULT", "FACE_TAGS", "EpfEntry", "EpfFile", "encode_with_epf",
+__all__ = ["BODY_TAGS", "ENCODER_DEFAULT", "FACE_TAGS", "FIXED_TAGS", "EpfEntry", "EpfFile", "encode_with_epf",
            "parse_epf", "read_epf"]
 
-#: Face tags and their fixed argument counts (FMT is variable).
-FACE_TAGS = {"FBM": 1, "FFR": 1, "ISI": 1, "FRR": 3, "TC": 4, "SKN": 1, "FMT": None,
-             "FQU": 1, "FIX": 66, "FIN": 66, "FPX": 66, "FPN": 66}
+#: The face tags of fixed argument count, and their counts.
+FIXED_TAGS: dict[str, int] = {"FBM": 1, "FFR": 1, "ISI": 1, "FRR": 3, "TC": 4, "SKN": 1,
+                              "FQU": 1, "FIX": 66, "FIN": 66, "FPX": 66, "FPN": 66}
+#: Every face tag: the fixed ones and FMT (mask types, then mask bits for types 1 and 2).
+FACE_TAGS = (*FIXED_TAGS, "FMT")
 BODY_TAGS = ("BFR", "BRR", "BTC", "BSK", "BMT", "BQU", "BIX", "BIN", "BPX", "BPN")
 #: The reference encoder's untransmitted default range (±1000 → code 17).
 ENCODER_DEFAULT = 1000
@@ -69,8 +71,8 @@ class EpfFile:
 def parse_epf(text: str, path: str = "<epf>") -> EpfFile:
     """Parse EPF text: ``#`` comment lines, then tags each followed by integers."""
     tokens: list[tuple[str, int]] = []
-    for lineno, line in enumerate(text.splitlines(), 1):
-        stripped = line.strip()
+    for lineno, text_line in enumerate(text.splitlines(), 1):
+        stripped = text_line.strip()
         if not stripped or stripped.startswith("#"):
             continue
         tokens.extend((tok, lineno) for tok in stripped.split())
@@ -117,7 +119,7 @@ def parse_epf(text: str, path: str = "<epf>") -> EpfFile:
                     args.extend(bits)
             epf.entries.append(EpfEntry(tag, tuple(args), line))
         else:
-            epf.entries.append(EpfEntry(tag, ints(FACE_TAGS[tag], tag, line), line))
+            epf.entries.append(EpfEntry(tag, ints(FIXED_TAGS[tag], tag, line), line))
     _check_ranges(epf)
     return epf
 
@@ -156,7 +158,7 @@ class _EpfEncoderState:
         self.is_intra = True
         self.marker_bit = 1
         self.time_code: tuple[int, int, int] | None = None  # hours, minutes, seconds
-        self.frame_rate = (0, 0, 0)
+        self.frame_rate = (0, 0, 0)  # FRR: the plane header's three rate fields
         self.skip = 0
         self.frame_num = 0
         self.mask_types = [0] * NUM_GROUPS
@@ -227,7 +229,7 @@ def encode_with_epf(epf: EpfFile, seq: FapSequence) -> bytes:
         elif e.tag == "ISI":
             st.is_intra = bool(a[0])
         elif e.tag == "FRR":
-            st.send_rate, st.frame_rate = True, a
+            st.send_rate, st.frame_rate = True, (a[0], a[1], a[2])
         elif e.tag == "TC":
             st.time_code, st.marker_bit = (a[0], a[1], a[3]), a[2]
         elif e.tag == "SKN":
