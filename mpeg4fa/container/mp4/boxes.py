@@ -197,18 +197,60 @@ class ContainerBox(KnownBox):
         return cls(parse_boxes(r))
 
 
-def _container(fourcc: bytes, name: str, doc: str) -> type[ContainerBox]:
-    cls: type[ContainerBox] = type(name, (ContainerBox,), {"TYPE": fourcc, "__doc__": doc})
-    return register(dataclass(cls))
+@register
+@dataclass
+class Movie(ContainerBox):
+    """``moov``: the movie's metadata (14496-12 §8.2.1)."""
+
+    TYPE: ClassVar[bytes] = b"moov"
 
 
-Movie = _container(b"moov", "Movie", "``moov``: the movie's metadata (14496-12 §8.2.1).")
-Track = _container(b"trak", "Track", "``trak``: one track (§8.3.1).")
-Edits = _container(b"edts", "Edits", "``edts``: the edit list's container (§8.6.5).")
-Media = _container(b"mdia", "Media", "``mdia``: the track's media (§8.4.1).")
-MediaInformation = _container(b"minf", "MediaInformation", "``minf`` (§8.4.4).")
-DataInformation = _container(b"dinf", "DataInformation", "``dinf`` (§8.7.1).")
-SampleTable = _container(b"stbl", "SampleTable", "``stbl``: the sample tables (§8.5.1).")
+@register
+@dataclass
+class Track(ContainerBox):
+    """``trak``: one track (§8.3.1)."""
+
+    TYPE: ClassVar[bytes] = b"trak"
+
+
+@register
+@dataclass
+class Edits(ContainerBox):
+    """``edts``: the edit list's container (§8.6.5)."""
+
+    TYPE: ClassVar[bytes] = b"edts"
+
+
+@register
+@dataclass
+class Media(ContainerBox):
+    """``mdia``: the track's media (§8.4.1)."""
+
+    TYPE: ClassVar[bytes] = b"mdia"
+
+
+@register
+@dataclass
+class MediaInformation(ContainerBox):
+    """``minf`` (§8.4.4)."""
+
+    TYPE: ClassVar[bytes] = b"minf"
+
+
+@register
+@dataclass
+class DataInformation(ContainerBox):
+    """``dinf`` (§8.7.1)."""
+
+    TYPE: ClassVar[bytes] = b"dinf"
+
+
+@register
+@dataclass
+class SampleTable(ContainerBox):
+    """``stbl``: the sample tables (§8.5.1)."""
+
+    TYPE: ClassVar[bytes] = b"stbl"
 
 
 @dataclass
@@ -813,21 +855,44 @@ class AudioSampleEntry(SampleEntry):
         self.sample_rate = rate >> 16
 
 
-def _entry(fourcc: bytes, base: type[SampleEntry], name: str, doc: str) -> type[SampleEntry]:
-    cls: type[SampleEntry] = type(name, (base,), {"TYPE": fourcc, "__doc__": doc})
-    return register(dataclass(cls))
+@register
+@dataclass
+class Mp4VisualEntry(VisualSampleEntry):
+    """``mp4v`` (14496-14 §6.7.2): an MPEG-4 visual stream, with ``esds``."""
+
+    TYPE: ClassVar[bytes] = b"mp4v"
 
 
-Mp4VisualEntry = _entry(b"mp4v", VisualSampleEntry, "Mp4VisualEntry",
-                        "``mp4v`` (14496-14 §6.7.2): an MPEG-4 visual stream, with ``esds``.")
-Mp4SystemsEntry = _entry(b"mp4s", SampleEntry, "Mp4SystemsEntry",
-                         "``mp4s`` (14496-14 §6.7.2): other MPEG-4 streams, with ``esds``.")
-Mp4AudioEntry = _entry(b"mp4a", AudioSampleEntry, "Mp4AudioEntry",
-                       "``mp4a`` (14496-14 §6.7.2): MPEG-4 audio (AAC), with ``esds``.")
-AvcEntry = _entry(b"avc1", VisualSampleEntry, "AvcEntry",
-                  "``avc1`` (14496-15): H.264, with ``avcC``.")
-OpusEntry = _entry(b"Opus", AudioSampleEntry, "OpusEntry",
-                   "``Opus`` (Opus in ISOBMFF, §4.3): with ``dOps``.")
+@register
+@dataclass
+class Mp4SystemsEntry(SampleEntry):
+    """``mp4s`` (14496-14 §6.7.2): other MPEG-4 streams, with ``esds``."""
+
+    TYPE: ClassVar[bytes] = b"mp4s"
+
+
+@register
+@dataclass
+class Mp4AudioEntry(AudioSampleEntry):
+    """``mp4a`` (14496-14 §6.7.2): MPEG-4 audio (AAC), with ``esds``."""
+
+    TYPE: ClassVar[bytes] = b"mp4a"
+
+
+@register
+@dataclass
+class AvcEntry(VisualSampleEntry):
+    """``avc1`` (14496-15): H.264, with ``avcC``."""
+
+    TYPE: ClassVar[bytes] = b"avc1"
+
+
+@register
+@dataclass
+class OpusEntry(AudioSampleEntry):
+    """``Opus`` (Opus in ISOBMFF, §4.3): with ``dOps``."""
+
+    TYPE: ClassVar[bytes] = b"Opus"
 
 
 @register

@@ -180,7 +180,7 @@ def as_talk(path: str | Path) -> Talk:
     else:  # planes without start codes between them: one unit per frame needs re-coding
         faps = fap_track(seq, codec)
     speech = None
-    if mp4.speech is not None:
-        samples, sr = mp4.speech_samples()
-        speech = encode_speech(samples, sr, "opus") if len(samples) else None
+    decoded = mp4.speech_samples()  # None without a speech track
+    if decoded is not None and len(decoded[0]):
+        speech = encode_speech(*decoded, "opus")
     return Talk(speech, faps, head_assets(default_head()), Path(path).stem)

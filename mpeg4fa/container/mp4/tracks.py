@@ -6,9 +6,12 @@ writer)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 from mpeg4fa.container.mp4 import boxes as b
 from mpeg4fa.errors import Mp4Error
+
+_K = TypeVar("_K", bound=b.KnownBox)
 
 __all__ = ["Mp4Track", "Sample", "build_trak", "chunk_plan", "movie_duration", "read_track",
            "sample_sizes_box"]
@@ -74,7 +77,7 @@ class Mp4Track:
 
 # -- reading -----------------------------------------------------------------------------
 
-def _need(box: b.Box, kind: type[b.Box], where: str, path: str | None) -> b.Box:
+def _need(box: b.Box, kind: type[_K], where: str, path: str | None) -> _K:
     found = box.child(kind)
     if found is None:
         raise Mp4Error(f"{where} has no {kind.TYPE.decode()!r} box", path=path)
@@ -107,7 +110,7 @@ def _chunk_counts(stsc: b.SampleToChunk, chunks: int, path: str | None) -> list[
     return counts
 
 
-def read_track(trak: b.Box, data: bytes, path: str | None = None) -> Mp4Track:
+def read_track(trak: b.Track, data: bytes, path: str | None = None) -> Mp4Track:
     """The samples of ``trak`` taken from the file bytes ``data`` (offsets checked)."""
     tkhd = _need(trak, b.TrackHeader, "trak", path)
     mdia = _need(trak, b.Media, "trak", path)
@@ -119,6 +122,10 @@ def read_track(trak: b.Box, data: bytes, path: str | None = None) -> Mp4Track:
     if len(stsd.children) != 1:
         raise Mp4Error(f"track {tkhd.track_id} has {len(stsd.children)} sample entries; "
                        "we read tracks with one", path=path)
+    entry = stsd.children[0]
+    if not isinstance(entry, b.SampleEntry | b.RawBox):  # a known box of another kind
+        raise Mp4Error(f"track {tkhd.track_id}: its sample entry is a {entry.type.decode()!r} "
+                       "box", path=path)
     if mdhd.timescale == 0:
         raise Mp4Error(f"track {tkhd.track_id} has media timescale 0", path=path)
     sizes_box = stbl.child(b.SampleSize) or stbl.child(b.CompactSampleSize)
@@ -163,7 +170,7 @@ def read_track(trak: b.Box, data: bytes, path: str | None = None) -> Mp4Track:
                                                                  b"sthd", b"hmhd")), None)
     known = (b.SampleDescription, b.TimeToSample, b.CompositionOffset, b.SyncSample,
              b.SampleToChunk, b.SampleSize, b.CompactSampleSize, b.ChunkOffset)
-    return Mp4Track(hdlr.handler, mdhd.timescale, stsd.children[0], samples, media_header,
+    return Mp4Track(hdlr.handler, mdhd.timescale, entry, samples, media_header,
                     hdlr.name, tkhd.track_id, tkhd.width, tkhd.height, tkhd.middle,
                     mdhd.language, trak.child(b.Edits),
                     [c for c in stbl.children if not isinstance(c, known)])
@@ -216,7 +223,7 @@ def build_trak(track: Mp4Track, chunk_starts: list[int], offsets: list[int],
         stbl.append(b.SyncSample(numbers=[i + 1 for i, s in enumerate(samples) if s.sync]))
     per_chunk = [e - s for s, e in zip(chunk_starts, chunk_starts[1:] + [len(samples)],
                                        strict=True)]
-    stsc = []
+    stsc: list[tuple[int, int, int]] = []
     for i, count in enumerate(per_chunk):
         if not stsc or stsc[-1][1] != count:
             stsc.append((i + 1, count, 1))

@@ -36,8 +36,8 @@ from mpeg4fa.fap.fba.syntax import (
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fap.tables import GROUP_BOUNDS, NUM_FAPS, NUM_GROUPS
 
-__all__ = ["BODY_TAGS", "ENCODER_DEFAULT", "FACE_TAGS", "FIXED_TAGS", "EpfEntry", "EpfFile", "encode_with_epf",
-           "parse_epf", "read_epf"]
+__all__ = ["BODY_TAGS", "ENCODER_DEFAULT", "FACE_TAGS", "FIXED_TAGS", "EpfEntry", "EpfFile",
+           "encode_with_epf", "parse_epf", "read_epf"]
 
 #: The face tags of fixed argument count, and their counts.
 FIXED_TAGS: dict[str, int] = {"FBM": 1, "FFR": 1, "ISI": 1, "FRR": 3, "TC": 4, "SKN": 1,
