@@ -210,6 +210,8 @@ Codewords are canonical (see ``dct.huffman``): each table is its symbols and cod
 
 from mpeg4fa.fap.dct.huffman import HuffmanCode
 
+__all__ = ["AC", "DC_DIFF", "END_OF_BLOCK", "ESCAPE", "ESCAPE_RUN_BITS", "INTRA_DC"]
+
 #: AC symbol ending a track's coefficients.
 END_OF_BLOCK = "EOB"
 #: Escape symbol: a DC difference or AC (run, level) outside the table follows, its value
