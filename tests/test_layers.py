@@ -20,7 +20,8 @@ PACKAGE = Path(mpeg4fa.__file__).resolve().parent
 #: Bottom to top; packages on one line are peers and do not import each other.
 LAYERS: list[tuple[str, ...]] = [
     ("errors", "packet"),
-    ("_bytes",),          # the bounds-checked byte reader, LEB128, text/JSON side files
+    ("_bytes", "_kernels"),  # the bounds-checked byte reader, LEB128, text/JSON files │
+    #                         kernels run as plain Python or numba
     ("probe",),           # format detection and the ``inspect`` registry
     ("fap",),
     ("fdp",),

@@ -1,9 +1,9 @@
 """The FBA adaptive arithmetic coder: 16-bit registers, descending cumulative tables.
 
 Facts: ``mpeg4-fba-facts.md`` §4.1–§4.5 (coder and model update), §3.7 (the 22-zero marker
-stuffing) and §3.6 (the decoder's 14-bit look-ahead). Everything here is numba-compiled;
-Python code drives it through :class:`ModelSet` and the ``encode_segment`` /
-``decode_segment`` kernels.
+stuffing) and §3.6 (the decoder's 14-bit look-ahead). Python code drives it through :class:`ModelSet`
+and the ``encode_segment`` / ``decode_segment`` kernels, which run as plain Python on short
+streams and compiled by numba past :data:`SWITCH`'s threshold (:mod:`mpeg4fa._kernels`).
 
 Models. A model with ``n`` symbols is the slice ``cum[off : off + n + 1]`` of one flat
 ``int32`` array: ``cum[off + n] = 0`` and ``cum[off + k]`` is the sum of the frequencies of
@@ -18,9 +18,9 @@ positions in raw bits, stuffing bits included, so the decoder's 14-bit rewind is
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
+from mpeg4fa._kernels import COMPILED, KernelSwitch, kernel
 from mpeg4fa.errors import ParameterError
 
 TOP = 65535
@@ -39,17 +39,13 @@ OK = 0
 ERR_STUFFING = 1  # a 0 where the 22-zero rule demands a stuffing 1 (V-DEC aborts here)
 ERR_SYMBOL = 2  # the code value points outside the model (corrupt data)
 
+#: Plain Python codes the first symbols of a process, numba the rest (decoding and coding
+#: share the count). Chosen by measurement: ``benchmarks/startup.py --kernels`` (the
+#: break-even of numba's import against plain Python's cost per symbol).
+SWITCH = KernelSwitch("arithmetic coder", "symbols", threshold=20_000)
+
 
 # -- models -----------------------------------------------------------------------------
-
-@numba.njit(cache=True)
-def _init_models(cum: np.ndarray, off: np.ndarray, nsym: np.ndarray) -> None:
-    for m in range(nsym.shape[0]):
-        n = nsym[m]
-        base = off[m]
-        for k in range(n + 1):
-            cum[base + k] = n - k
-
 
 class ModelSet:
     """A set of uniform adaptive models, one per id, built from symbol counts (§4.5).
@@ -67,8 +63,10 @@ class ModelSet:
         self.off = np.zeros(self.nsym.shape[0], dtype=np.int64)
         if self.nsym.shape[0] > 1:
             np.cumsum(self.nsym[:-1] + 1, out=self.off[1:])
-        self.cum = np.zeros(int((self.nsym + 1).sum()), dtype=np.int32)
-        _init_models(self.cum, self.off, self.nsym)
+        # uniform: cum[off + k] = n - k (every frequency 1)
+        starts = np.repeat(self.off, self.nsym + 1)
+        sizes = np.repeat(self.nsym, self.nsym + 1)
+        self.cum = (sizes - (np.arange(starts.shape[0]) - starts)).astype(np.int32)
 
     def copy(self) -> ModelSet:
         other = ModelSet.__new__(ModelSet)
@@ -81,25 +79,28 @@ class ModelSet:
         return self.cum[base:base + self.nsym[model] + 1]
 
 
-@numba.njit(cache=True)
+@kernel
 def _update(cum: np.ndarray, base: int, n: int, s: int) -> None:
     """Adaptive update after coding symbol ``s`` (§4.5): halve at the limit, then count."""
     if cum[base] == MAX_FREQUENCY:
         total = 0
         old_next = 0  # the old cum[k + 1] (cum[k + 1] itself is already rewritten)
         for k in range(n - 1, -1, -1):
-            old = cum[base + k]
+            old = int(cum[base + k])
             total += (old - old_next + 1) // 2
             old_next = old
             cum[base + k] = total
         cum[base + n] = 0
-    for k in range(s + 1):
-        cum[base + k] += 1
+    if COMPILED:
+        for k in range(s + 1):
+            cum[base + k] += 1
+    else:  # one vectorised add: 2-3 times faster in plain Python, a view too many in numba
+        cum[base:base + s + 1] += 1
 
 
 # -- encoder ----------------------------------------------------------------------------
 
-@numba.njit(cache=True, inline="always")
+@kernel(inline=True)
 def _put_coder_bit(bits: np.ndarray, pos: int, zerorun: int, bit: int):
     """Append one coder bit through the 22-zero stuffing filter (§3.7); (pos, zerorun)."""
     if zerorun == ZERO_RUN_LIMIT:
@@ -111,7 +112,7 @@ def _put_coder_bit(bits: np.ndarray, pos: int, zerorun: int, bit: int):
     return pos, (0 if bit else zerorun + 1)
 
 
-@numba.njit(cache=True, inline="always")
+@kernel(inline=True)
 def _put_with_pending(bits: np.ndarray, pos: int, zerorun: int, pending: int, bit: int):
     """A bit followed by the deferred opposite bits (V-ENC ``bit_opp_bits``)."""
     pos, zerorun = _put_coder_bit(bits, pos, zerorun, bit)
@@ -120,7 +121,7 @@ def _put_with_pending(bits: np.ndarray, pos: int, zerorun: int, pending: int, bi
     return pos, zerorun
 
 
-@numba.njit(cache=True)
+@kernel
 def encode_segment(bits: np.ndarray, pos: int, cum: np.ndarray, off: np.ndarray,
                    nsym: np.ndarray, models: np.ndarray, symbols: np.ndarray,
                    adapt: bool) -> int:
@@ -136,16 +137,16 @@ def encode_segment(bits: np.ndarray, pos: int, cum: np.ndarray, off: np.ndarray,
     pending = 0
     zerorun = 0
     for i in range(symbols.shape[0]):
-        m = models[i]
-        s = symbols[i]
-        n = nsym[m]
+        m = int(models[i])
+        s = int(symbols[i])
+        n = int(nsym[m])
         if s < 0 or s >= n:
             return -1 - i
-        base = off[m]
+        base = int(off[m])
         length = high - low + 1
-        total = np.int64(cum[base])
-        high = low - 1 + (length * cum[base + s]) // total
-        low = low + (length * cum[base + s + 1]) // total
+        total = int(cum[base])
+        high = low - 1 + (length * int(cum[base + s])) // total
+        low = low + (length * int(cum[base + s + 1])) // total
         while True:
             if high < Q2:
                 pos, zerorun = _put_with_pending(bits, pos, zerorun, pending, 0)
@@ -183,7 +184,7 @@ def segment_capacity(n_symbols: int) -> int:
 # The decoder keeps its registers in locals (a state array would cost a memory round trip
 # per bit); helpers return updated tuples and are inlined.
 
-@numba.njit(cache=True, inline="always")
+@kernel(inline=True)
 def _get_coder_bit(buf: np.ndarray, nbits: int, pos: int, zerorun: int):
     """One bit through the stuffing filter (§3.7, V-DEC ``bit_out_psc_layer``).
 
@@ -193,14 +194,14 @@ def _get_coder_bit(buf: np.ndarray, nbits: int, pos: int, zerorun: int):
     """
     bit = 0
     if pos < nbits:
-        bit = (buf[pos >> 3] >> (7 - (pos & 7))) & 1
+        bit = (int(buf[pos >> 3]) >> (7 - (pos & 7))) & 1
     pos += 1
     bad = False
     if zerorun == ZERO_RUN_LIMIT:
         bad = bit == 0 and pos <= nbits
         bit = 0
         if pos < nbits:
-            bit = (buf[pos >> 3] >> (7 - (pos & 7))) & 1
+            bit = (int(buf[pos >> 3]) >> (7 - (pos & 7))) & 1
         pos += 1
         zerorun = 1 if bit == 0 else 0
     elif bit == 0:
@@ -210,7 +211,7 @@ def _get_coder_bit(buf: np.ndarray, nbits: int, pos: int, zerorun: int):
     return bit, pos, zerorun, bad
 
 
-@numba.njit(cache=True)
+@kernel
 def decode_segment(buf: np.ndarray, nbits: int, pos: int, cum: np.ndarray, off: np.ndarray,
                    nsym: np.ndarray, models: np.ndarray, adapt: bool,
                    out: np.ndarray) -> tuple[int, int]:
@@ -230,11 +231,11 @@ def decode_segment(buf: np.ndarray, nbits: int, pos: int, cum: np.ndarray, off: 
             return pos, ERR_STUFFING
         code = 2 * code + bit
     for i in range(models.shape[0]):
-        m = models[i]
-        base = off[m]
-        n = nsym[m]
+        m = int(models[i])
+        base = int(off[m])
+        n = int(nsym[m])
         length = high - low + 1
-        total = np.int64(cum[base])
+        total = int(cum[base])
         t = ((code - low + 1) * total - 1) // length
         if t < 0 or t >= total:
             # the code value left [low, high]: only corrupt data gets here
@@ -249,8 +250,8 @@ def decode_segment(buf: np.ndarray, nbits: int, pos: int, cum: np.ndarray, off: 
             else:
                 lo = mid + 1
         s = lo - 1
-        high = low - 1 + (length * cum[base + s]) // total
-        low = low + (length * cum[base + s + 1]) // total
+        high = low - 1 + (length * int(cum[base + s])) // total
+        low = low + (length * int(cum[base + s + 1])) // total
         while True:
             if high < Q2:
                 pass

@@ -1,5 +1,6 @@
 """Predictive face coding (``coding_type = 0``): quantiser, closed-loop DPCM, the three
-arithmetic-coded segments of a frame, and a numba kernel that decodes runs of P frames.
+arithmetic-coded segments of a frame, and a kernel that decodes runs of P frames (plain
+Python or numba, as :data:`mpeg4fa.fap.fba.arithmetic.SWITCH` decides).
 
 Facts: ``mpeg4-fba-facts.md`` §3.5 (segments), §3.8 (viseme/expression fields), §4.5
 (which models adapt), §4.6 (quantiser and prediction), §4.7 (ranges). Registered in
@@ -12,14 +13,15 @@ I models of the seven viseme/expression fields 0..6, of FAP index i ``7 + i``; P
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
+from mpeg4fa._kernels import kernel
 from mpeg4fa.errors import FapRangeError, FbaStreamError, FbaTruncatedError
 from mpeg4fa.fap.bitio import BitReader, BitWriter
 from mpeg4fa.fap.fba.arithmetic import (
     ERR_STUFFING,
     OK,
+    SWITCH,
     ModelSet,
     decode_segment,
     encode_segment,
@@ -142,19 +144,19 @@ STOP_LIMIT, STOP_INTRA, STOP_PLANE, STOP_END, STOP_DATA, STOP_PARAMSET = (
 RUN_CHUNK = 4096
 
 
-@numba.njit(cache=True)
+@kernel
 def _bits(buf: np.ndarray, nbits: int, pos: int, n: int) -> int:
     v = 0
     for k in range(n):
         p = pos + k
         b = 0
         if p < nbits:
-            b = (buf[p >> 3] >> (7 - (p & 7))) & 1
+            b = (int(buf[p >> 3]) >> (7 - (p & 7))) & 1
         v = (v << 1) | b
     return v
 
 
-@numba.njit(cache=True)
+@kernel
 def _decode_p_data(buf, nbits, pos, cum, off, nsym, low, steps, p_min, ve_p_min, quant,
                    has_vis, has_exp, fap_prev, ve_prev, flags, sym):
     """Face data of one P frame from bit ``pos``; returns (end position, status).
@@ -189,7 +191,7 @@ def _decode_p_data(buf, nbits, pos, cum, off, nsym, low, steps, p_min, ve_p_min,
     return pos, OK
 
 
-@numba.njit(cache=True)
+@kernel
 def _decode_p_run(buf, nbits, pos, limit, cum, off, nsym, low, steps, p_min, ve_p_min, quant,
                   has_vis, has_exp, fap_prev, ve_prev, flags, end_codes, plane_codes,
                   out_values, out_vis, out_exp, out_skip, out_start, out_end):
@@ -282,8 +284,8 @@ class PredictiveDecoder:
         m = self.state.models
         out = np.zeros(models.shape[0], dtype=np.int64)
         start = r.pos
-        pos, status = decode_segment(r.buf, r.nbits, r.pos, m.cum, m.off, m.nsym, models,
-                                     adapt, out)
+        decode = SWITCH.pick(decode_segment, models.shape[0])
+        pos, status = decode(r.buf, r.nbits, r.pos, m.cum, m.off, m.nsym, models, adapt, out)
         if status != OK:
             raise _status_error(status, pos, frame)
         if pos > r.nbits:
@@ -315,13 +317,19 @@ class PredictiveDecoder:
         return s.frame()
 
     def decode_run(self, r: BitReader, limit: int, first_frame: int) -> dict:
-        """Decode up to ``limit`` P frames (headers included) from ``r.pos`` in one numba
+        """Decode up to ``limit`` P frames (headers included) from ``r.pos`` in one kernel
         call; returns the per-frame arrays, why it stopped (a :class:`RunStop`) and the error that
         stopped it (None, or an FbaStreamError for the caller to raise after keeping the
-        frames decoded before it)."""
+        frames decoded before it). Plain Python decodes no more frames than the switch's
+        threshold has room for (then it stops at the limit and numba takes the rest)."""
         s = self.state
         m = s.models
         cap = max(0, min(limit, RUN_CHUNK, (r.nbits - r.pos) // 4 + 1))
+        per_frame = s.low.shape[0] + 7  # most symbols one P frame codes
+        left = SWITCH.left()
+        if left:
+            cap = min(cap, -(-left // per_frame))
+        run = SWITCH.pick(_decode_p_run)
         if self._run is None:
             self._run = {
                 "values": np.zeros((RUN_CHUNK, NUM_FAPS), dtype=np.int64),
@@ -332,11 +340,13 @@ class PredictiveDecoder:
                 "end": np.zeros(RUN_CHUNK, dtype=np.int64),
             }
         out = self._run
-        n, pos, stop, status = _decode_p_run(
+        n, pos, stop, status = run(
             r.buf, r.nbits, r.pos, cap, m.cum, m.off, m.nsym, s.low, s.steps, s.ranges.p_min,
             s.ranges.ve_p_min, s.quant, bool(s.mask[0]), bool(s.mask[1]), s.fap_prev,
             s.ve_prev, s.flags, _END, _PLANE, out["values"], out["viseme"], out["expression"],
             out["skip"], out["start"], out["end"])
+        if run is _decode_p_run:
+            SWITCH.charge(n * per_frame)
         res = {key: value[:n].copy() for key, value in out.items()}
         res["values"][:, ~s.mask] = 0
         res["stop"] = RunStop(stop)
@@ -348,10 +358,10 @@ class PredictiveDecoder:
         s = self.state
         m = s.models
         sym = np.zeros(max(7, s.low.shape[0]), dtype=np.int64)
-        pos, status = _decode_p_data(r.buf, r.nbits, r.pos, m.cum, m.off, m.nsym, s.low, s.steps,
-                                     s.ranges.p_min, s.ranges.ve_p_min, s.quant,
-                                     bool(s.mask[0]), bool(s.mask[1]), s.fap_prev, s.ve_prev,
-                                     s.flags, sym)
+        decode = SWITCH.pick(_decode_p_data, s.low.shape[0] + 7)
+        pos, status = decode(r.buf, r.nbits, r.pos, m.cum, m.off, m.nsym, s.low, s.steps,
+                             s.ranges.p_min, s.ranges.ve_p_min, s.quant, bool(s.mask[0]),
+                             bool(s.mask[1]), s.fap_prev, s.ve_prev, s.flags, sym)
         if status != OK:
             raise _status_error(int(status), int(pos), frame)
         if pos > r.nbits:
@@ -423,7 +433,8 @@ class PredictiveEncoder:
         m = self.state.models
         start = w.pos
         bits = w.reserve(segment_capacity(symbols.shape[0]))
-        pos = encode_segment(bits, w.pos, m.cum, m.off, m.nsym, models, symbols.astype(np.int64),
+        encode = SWITCH.pick(encode_segment, symbols.shape[0])
+        pos = encode(bits, w.pos, m.cum, m.off, m.nsym, models, symbols.astype(np.int64),
                              adapt)
         if pos < 0:
             k = -1 - pos
