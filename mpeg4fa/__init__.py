@@ -5,10 +5,17 @@ The public entry points live in the subpackages (``mpeg4fa.fap``, ``mpeg4fa.fdp`
 this module re-exports the records most users need.
 """
 
+from __future__ import annotations
+
+import importlib
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from mpeg4fa.errors import FapFileError, FapRangeError, FileFormatError, Mpeg4faError
-from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, FapSequence, VisemeParams
+
+if TYPE_CHECKING:
+    from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, FapSequence, VisemeParams
+    from mpeg4fa.pipeline import talk
 
 
 def open(path: str | Path) -> object:  # noqa: A001 - mpeg4fa.open, as av.open / mutagen.File
@@ -22,13 +29,21 @@ def open(path: str | Path) -> object:  # noqa: A001 - mpeg4fa.open, as av.open /
     return open_file(path)
 
 
-def __getattr__(name: str):
-    # ``mpeg4fa.talk`` (the main job, mpeg4fa.pipeline.talk) is imported on first use so that
-    # ``import mpeg4fa`` stays light (PEP 562).
-    if name == "talk":
-        from mpeg4fa.pipeline import talk
+#: Re-exported names and their modules, imported on first use (PEP 562) so that
+#: ``import mpeg4fa`` stays light: the FAP records need numpy (``mpeg4fa --help`` does not),
+#: ``mpeg4fa.talk`` (the main job) the whole pipeline.
+_LAZY = {
+    "ExpressionParams": "mpeg4fa.fap.sequence",
+    "FapFrame": "mpeg4fa.fap.sequence",
+    "FapSequence": "mpeg4fa.fap.sequence",
+    "VisemeParams": "mpeg4fa.fap.sequence",
+    "talk": "mpeg4fa.pipeline",
+}
 
-        return talk
+
+def __getattr__(name: str) -> object:
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
     raise AttributeError(f"module 'mpeg4fa' has no attribute {name!r}")
 
 

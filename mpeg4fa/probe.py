@@ -57,8 +57,11 @@ def probers() -> list[Prober]:
 
 def detect_bytes(head: bytes, path: str = "") -> Prober | None:
     """The prober of a file whose first :data:`HEAD_BYTES` bytes are ``head`` (``path``
-    only breaks ties between text formats); None if no format recognises it."""
-    return next((p for p in probers() if p.detect(head, path)), None)
+    only breaks ties between text formats); None if no format recognises it. The modules
+    are imported in turn up to the one that recognises the file (a ``.fap`` or ``.fba``
+    never imports the containers)."""
+    probers = (importlib.import_module(m).PROBER for m in PROBER_MODULES)
+    return next((p for p in probers if p.detect(head, path)), None)
 
 
 def detect(path: str | Path) -> Prober:

@@ -2,8 +2,10 @@
 
 Each sub-command lives in its own module of this package and exposes
 ``register(subparsers)``, which adds its parser and sets ``func`` to a callable taking the
-parsed ``argparse.Namespace`` and returning an exit code. Modules are discovered, so adding
-a command never touches this file (modules whose name starts with ``_`` are helpers).
+parsed ``argparse.Namespace`` and returning an exit code (modules whose name starts with
+``_`` are helpers). :data:`COMMANDS` lists them with their one-line summaries, so that
+``mpeg4fa --help`` imports no command module and a command imports only its own (the
+modules pull in numpy, numba, PyAV, scipy, ...: issue #15, an instant start).
 
 Every user mistake ends as one line on stderr, ``mpeg4fa CMD: error: ...``, and exit code 2:
 argument errors (:class:`CliParser`), typed errors of the package and file-system errors.
@@ -14,9 +16,8 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
-import pkgutil
 import sys
-from typing import NoReturn
+from typing import Any, NoReturn
 
 from mpeg4fa.errors import Mpeg4faError
 
@@ -35,24 +36,51 @@ class CliParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
+#: Every sub-command (module ``mpeg4fa.cli.NAME``) and its summary in ``mpeg4fa --help``.
+COMMANDS: dict[str, str] = {
+    "capture": "motion capture: head-motion compensation, C3D → FAP",
+    "conformance": "run a conformance suite (golden streams)",
+    "decode": "decode a FAP stream (or a container's FAP track) to a FAP file",
+    "demo": "run the main job on the embedded speech and portrait",
+    "demux": "split a .vrt, .asf or .mp4 into its streams",
+    "encode": "encode FAPs as an FBA bitstream or a raw FAP stream",
+    "head": "build, export and describe head models",
+    "info": "print a reference table (FAPs, visemes, ...)",
+    "inspect": "describe a .fap/.fba/.vrt/.asf/.mp4/.c3d file (like ffprobe)",
+    "lipsync": "speech (+ optional transcript) → FAP stream (.fap or .fba)",
+    "mux": "mux FAPs, speech and a head into .vrt, .asf or .mp4",
+    "render": "render FAPs to video, PNG frames or a still picture",
+    "serve": "serve .vrt talks and the browser player over HTTP",
+    "talk": "speech in, talking head out (.vrt, .asf, .mp4)",
+}
+
+
 def command_names() -> list[str]:
-    """The discovered sub-command modules (a module ``x.py`` registers command ``x``)."""
-    return sorted(m.name for m in pkgutil.iter_modules(__path__) if not m.name.startswith("_"))
+    """The sub-commands (a module ``x.py`` registers command ``x``)."""
+    return sorted(COMMANDS)
+
+
+class _Commands(argparse._SubParsersAction):
+    """The sub-command action: every command's summary comes from :data:`COMMANDS`."""
+
+    def add_parser(self, name: str, **kwargs: Any) -> argparse.ArgumentParser:
+        return super().add_parser(name, help=COMMANDS[name], **kwargs)
 
 
 def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
-    """The top-level parser. When ``argv`` names a command, only that command's module is
-    imported (the modules pull in numba, PyAV, scipy, ...: a command starts faster);
-    otherwise every discovered sub-command is registered (for ``--help``)."""
+    """The top-level parser. Only the module of the command ``argv`` names is imported;
+    the others are listed by name and summary (what ``mpeg4fa --help`` shows)."""
     from mpeg4fa import __version__
 
     parser = CliParser(prog="mpeg4fa", description="MPEG-4 facial animation toolkit")
     parser.add_argument("--version", action="version", version=f"mpeg4fa {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    names = command_names()
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", action=_Commands)
     first = next((a for a in argv or () if not a.startswith("-")), None)
-    for name in [first] if first in names else names:
-        importlib.import_module(f"{__name__}.{name}").register(sub)
+    for name in COMMANDS:
+        if name == first:
+            importlib.import_module(f"{__name__}.{name}").register(sub)
+        else:
+            sub.add_parser(name, add_help=False)
     return parser
 
 

@@ -295,7 +295,7 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("capture", help="motion capture: head-motion compensation, C3D → FAP")
+    p = sub.add_parser("capture")
     cmds = p.add_subparsers(dest="capture_command", metavar="ACTION", required=True)
 
     c = cmds.add_parser("compensate", help="remove global head motion from a C3D capture")

@@ -18,7 +18,7 @@ from mpeg4fa.cli._common import progress_updates
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("conformance", help="run a conformance suite (golden streams)")
+    p = sub.add_parser("conformance")
     p.add_argument("directory", nargs="?", default=None,
                    help="directory with manifest.json (default: the bundled suite)")
     p.add_argument("--json", action="store_true", help="print results as JSON")

@@ -15,8 +15,7 @@ from mpeg4fa.errors import FileFormatError, naming_file
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("decode", help="decode a FAP stream (or a container's FAP track) to a "
-                                      "FAP file")
+    p = sub.add_parser("decode")
     p.add_argument("input", help="input stream (.fba, raw FAP stream, .fap) or container "
                                  "(.vrt, .asf, .mp4)")
     p.add_argument("-o", "--output", required=True, help="output file")

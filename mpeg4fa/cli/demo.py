@@ -24,8 +24,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("demo", help="run the main job on the embedded speech and portrait",
-                       description=__doc__)
+    p = sub.add_parser("demo", description=__doc__)
     p.add_argument("-o", "--output", default="demo-out", help="output directory")
     p.add_argument("--no-text", action="store_true",
                    help="lip sync from the audio alone (no transcript)")

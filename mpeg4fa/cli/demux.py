@@ -13,8 +13,7 @@ from mpeg4fa.fap.codecs import STREAM_DESCRIPTIONS, detect_fap_stream, fap_codec
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser("demux", help="split a .vrt, .asf or .mp4 into its streams",
-                              description=__doc__)
+    p = subparsers.add_parser("demux", description=__doc__)
     p.add_argument("input")
     p.add_argument("-o", "--output", required=True, help="directory to write into")
     p.set_defaults(func=run)

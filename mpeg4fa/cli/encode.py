@@ -23,7 +23,7 @@ from mpeg4fa.fap.tables import MAX_BLEND
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("encode", help="encode FAPs as an FBA bitstream or a raw FAP stream")
+    p = sub.add_parser("encode")
     p.add_argument("input", help="input FAP data (.fap, .fba, raw stream)")
     p.add_argument("-o", "--output", required=True, help="output file")
     p.add_argument("--mode", choices=["arith", "raw", "dct"], default="arith",

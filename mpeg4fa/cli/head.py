@@ -21,8 +21,7 @@ if TYPE_CHECKING:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser("head", help="build, export and describe head models",
-                              description=__doc__,
+    p = subparsers.add_parser("head", description=__doc__,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="head_command", metavar="ACTION", required=True)
     b = sub.add_parser("build", help="individualise the generic mask to a front photo")

@@ -68,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("info", help="print a reference table (FAPs, visemes, ...)")
+    p = sub.add_parser("info")
     p.add_argument("table", choices=["faps", "visemes", "expressions", "fdps", "fapus"])
     p.add_argument("--json", action="store_true", help="JSON instead of a table")
     p.set_defaults(func=run)

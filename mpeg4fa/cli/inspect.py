@@ -110,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("inspect", help="describe a .fap/.fba/.vrt/.asf/.c3d file (like ffprobe)")
+    p = sub.add_parser("inspect")
     p.add_argument("file")
     p.add_argument("--show-frames", action="store_true", help="list every frame / packet")
     p.add_argument("--json", action="store_true",

@@ -14,7 +14,7 @@ from mpeg4fa.errors import UsageError
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
-        "lipsync", help="speech (+ optional transcript) → FAP stream (.fap or .fba)",
+        "lipsync",
         description="Recognise (or, with a transcript, force-align) the phones of SPEECH with "
                     "pocketsphinx, map them to the MPEG-4 visemes and write a coarticulated "
                     "FAP 1 track with jaw/lip FAPs (and FAP 2 emotion). At --fps 100 frame i "

@@ -27,8 +27,7 @@ from mpeg4fa.speech.track import SPEECH_CODECS
 
 def register(subparsers: argparse._SubParsersAction) -> None:
 
-    p = subparsers.add_parser("mux", help="mux FAPs, speech and a head into .vrt, .asf or .mp4",
-                              description=__doc__)
+    p = subparsers.add_parser("mux", description=__doc__)
     p.add_argument("--faps", required=True, help="FAP input: .fap text, .fba or raw FAP")
     p.add_argument("--speech", help="any audio file PyAV can open")
     p.add_argument("--speech-codec",

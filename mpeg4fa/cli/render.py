@@ -16,7 +16,7 @@ from mpeg4fa.cli._common import progress_bar, writable
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
-        "render", help="render FAPs to video, PNG frames or a still picture",
+        "render",
         description="Decode a FAP stream (ASCII .fap, FBA bitstream, raw FAP) or a VRT/ASF "
                     "container and render the head: an .mp4 (H.264, with the speech track "
                     "when the input carries one) or a directory of PNG frames. With --still, "

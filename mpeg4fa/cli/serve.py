@@ -10,7 +10,7 @@ import sys
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
-        "serve", help="serve .vrt talks and the browser player over HTTP",
+        "serve",
         description="Serve the .vrt talks of DIR (or the one talk FILE) progressively and "
                     "with HTTP Range, their index at /api/talks, and the player at /.")
     p.add_argument("path", metavar="DIR|FILE", help="directory of .vrt talks, or one .vrt")

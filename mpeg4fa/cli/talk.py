@@ -118,8 +118,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("talk", help="speech in, talking head out (.vrt, .asf, .mp4)",
-                       description=__doc__)
+    p = sub.add_parser("talk", description=__doc__)
     p.add_argument("speech", help="any audio file PyAV can open")
     p.add_argument("--text", help="transcript (forced alignment: sharper lip sync)")
     p.add_argument("--text-file", help="transcript from a file")

@@ -1,9 +1,10 @@
 """The FBA adaptive arithmetic coder: 16-bit registers, descending cumulative tables.
 
 Facts: ``mpeg4-fba-facts.md`` §4.1–§4.5 (coder and model update), §3.7 (the 22-zero marker
-stuffing) and §3.6 (the decoder's 14-bit look-ahead). Python code drives it through :class:`ModelSet`
-and the ``encode_segment`` / ``decode_segment`` kernels, which run as plain Python on short
-streams and compiled by numba past :data:`SWITCH`'s threshold (:mod:`mpeg4fa._kernels`).
+stuffing) and §3.6 (the decoder's 14-bit look-ahead). Python code drives it through
+:class:`ModelSet` and the ``encode_segment`` / ``decode_segment`` kernels, which run as
+plain Python on short streams and compiled by numba past :data:`SWITCH`'s threshold
+(:mod:`mpeg4fa._kernels`).
 
 Models. A model with ``n`` symbols is the slice ``cum[off : off + n + 1]`` of one flat
 ``int32`` array: ``cum[off + n] = 0`` and ``cum[off + k]`` is the sum of the frequencies of
