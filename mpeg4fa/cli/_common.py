@@ -7,11 +7,12 @@ import argparse
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-
-from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+from typing import TYPE_CHECKING
 
 from mpeg4fa.errors import UsageError
+
+if TYPE_CHECKING:
+    from rich.progress import Progress
 
 
 def writable(path: str | Path, what: str = "output") -> Path:
@@ -48,7 +49,17 @@ def emotion_spans(args: argparse.Namespace) -> list:
 
 def progress_bar(quiet: bool = False) -> Progress:
     """A progress bar on stderr (stdout stays clean for reports and JSON); off when
-    ``quiet`` or when stderr is not a terminal (a log file gets no bar)."""
+    ``quiet`` or when stderr is not a terminal (a log file gets no bar). rich is imported
+    here: ``encode`` and ``lipsync`` use this module but show no bar."""
+    from rich.console import Console
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeRemainingColumn,
+    )
+
     console = Console(stderr=True)
     return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                     TimeRemainingColumn(), console=console, transient=True,
