@@ -8,12 +8,19 @@ and every count is checked against the bytes present before anything is built.
 from __future__ import annotations
 
 import struct
+from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import ClassVar
 
 from mpeg4fa._bytes import ByteReader
 from mpeg4fa.container.asf import guids
 from mpeg4fa.errors import AsfError
+
+__all__ = ["AUDIO_SPREAD_SPAN1", "FILETIME_1970", "G723_WAVEFORMAT", "OBJECTS",
+           "OBJECT_HEADER_SIZE", "AsfObject", "ContentDescription", "DataObjectHeader",
+           "FileProperties", "HeaderExtension", "HeaderObject", "KnownObject", "Reader",
+           "SimpleIndex", "StreamBitrateProperties", "StreamProperties", "TalkObject",
+           "UnknownObject", "WaveFormat", "parse_objects", "read_object_header", "register"]
 
 OBJECT_HEADER_SIZE = 24
 #: FILETIME of 1970-01-01 (what FFmpeg writes without a creation time).
@@ -37,26 +44,24 @@ class Reader(ByteReader):
         return self.unpack({1: "B", 2: "H", 3: "I"}[code])[0]
 
 
-OBJECTS: dict[bytes, type[AsfObject]] = {}
+OBJECTS: dict[bytes, type[KnownObject]] = {}
 
 
-def register(cls: type[AsfObject]) -> type[AsfObject]:
+def register(cls: type[KnownObject]) -> type[KnownObject]:
     OBJECTS[cls.GUID] = cls
     return cls
 
 
-class AsfObject:
-    """Base of all objects."""
+class AsfObject(ABC):
+    """Base of all objects: each renders its body (the objects this reader interprets also
+    parse it: :class:`KnownObject`)."""
 
     GUID: ClassVar[bytes]
     NAME: ClassVar[str]
 
+    @abstractmethod
     def render_body(self) -> bytes:
-        raise NotImplementedError(f"{type(self).__name__} cannot be rendered")
-
-    @classmethod
-    def parse_body(cls, r: Reader) -> AsfObject:
-        raise NotImplementedError(f"{cls.__name__} cannot be parsed")
+        """The bytes after the 24-byte object header."""
 
     def render(self) -> bytes:
         body = self.render_body()
@@ -65,6 +70,16 @@ class AsfObject:
     @property
     def guid_bytes(self) -> bytes:
         return self.GUID
+
+
+class KnownObject(AsfObject):
+    """An object this reader interprets (registered by ``GUID``): parsed from its body."""
+
+    @classmethod
+    @abstractmethod
+    def parse_body(cls, r: Reader) -> AsfObject:
+        """The object whose body ``r`` holds (positioned after the object header)."""
+
 
 
 @dataclass
@@ -129,7 +144,7 @@ def _from_utf16z(raw: bytes, r: Reader) -> str:
 
 @register
 @dataclass
-class FileProperties(AsfObject):
+class FileProperties(KnownObject):
     """File Properties Object (104 bytes; facts §1.4). Times in 100 ns except ``preroll``
     (ms)."""
 
@@ -166,7 +181,7 @@ class FileProperties(AsfObject):
 
 @register
 @dataclass
-class StreamProperties(AsfObject):
+class StreamProperties(KnownObject):
     """Stream Properties Object (78 bytes + type-specific + error-correction data; §1.5)."""
 
     GUID: ClassVar[bytes] = guids.STREAM_PROPERTIES
@@ -235,7 +250,7 @@ AUDIO_SPREAD_SPAN1 = bytes.fromhex("0190019001010000")
 
 @register
 @dataclass
-class HeaderExtension(AsfObject):
+class HeaderExtension(KnownObject):
     """Header Extension Object (46 bytes + embedded objects; §1.6). Embedded objects are
     kept as bytes."""
 
@@ -255,7 +270,7 @@ class HeaderExtension(AsfObject):
 
 @register
 @dataclass
-class ContentDescription(AsfObject):
+class ContentDescription(KnownObject):
     """Content Description Object (§1.8): five UTF-16LE strings with byte lengths."""
 
     GUID: ClassVar[bytes] = guids.CONTENT_DESCRIPTION
@@ -279,7 +294,7 @@ class ContentDescription(AsfObject):
 
 @register
 @dataclass
-class StreamBitrateProperties(AsfObject):
+class StreamBitrateProperties(KnownObject):
     """Stream Bitrate Properties Object (§1.8): average bit rate per stream number."""
 
     GUID: ClassVar[bytes] = guids.STREAM_BITRATE_PROPERTIES
@@ -301,7 +316,7 @@ class StreamBitrateProperties(AsfObject):
 
 @register
 @dataclass
-class TalkObject(AsfObject):
+class TalkObject(KnownObject):
     """Our header object (docs/formats/asf.md): the talk's VRT header packets (stream info,
     head model, texture, background, alpha table) back to back, each with its CRC."""
 
@@ -319,7 +334,7 @@ class TalkObject(AsfObject):
 
 @register
 @dataclass
-class HeaderObject(AsfObject):
+class HeaderObject(KnownObject):
     """Header Object (§1.3): child count, reserved bytes 1 and 2, children."""
 
     GUID: ClassVar[bytes] = guids.HEADER
@@ -370,7 +385,7 @@ class DataObjectHeader:
 
 @register
 @dataclass
-class SimpleIndex(AsfObject):
+class SimpleIndex(KnownObject):
     """Simple Index Object (§1.11): one (packet number, packet count) entry per interval."""
 
     GUID: ClassVar[bytes] = guids.SIMPLE_INDEX
