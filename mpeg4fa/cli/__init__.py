@@ -21,7 +21,7 @@ from typing import Any, NoReturn
 
 from mpeg4fa.errors import Mpeg4faError
 
-__all__ = ["CliParser", "build_parser", "command_names", "main"]
+__all__ = ["COMMANDS", "CliParser", "build_parser", "command_names", "main"]
 
 
 class CliParser(argparse.ArgumentParser):

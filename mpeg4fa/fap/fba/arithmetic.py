@@ -25,7 +25,7 @@ from mpeg4fa._kernels import COMPILED, KernelSwitch, kernel
 from mpeg4fa.errors import ParameterError
 
 __all__ = ["ERR_STUFFING", "ERR_SYMBOL", "LOOKAHEAD_BITS", "MAX_FREQUENCY", "OK", "Q1", "Q2", "Q3",
-           "TOP", "ZERO_RUN_LIMIT", "ModelSet", "decode_segment", "encode_segment",
+           "SWITCH", "TOP", "ZERO_RUN_LIMIT", "ModelSet", "decode_segment", "encode_segment",
            "segment_capacity"]
 
 TOP = 65535
