@@ -47,7 +47,7 @@ ERR_SYMBOL = 2  # the code value points outside the model (corrupt data)
 #: Plain Python codes the first symbols of a process, numba the rest (decoding and coding
 #: share the count). Chosen by measurement: ``benchmarks/startup.py --kernels`` (the
 #: break-even of numba's import against plain Python's cost per symbol).
-SWITCH = KernelSwitch("arithmetic coder", "symbols", threshold=20_000)
+SWITCH = KernelSwitch("arithmetic coder", "symbols", threshold=120_000)
 
 
 # -- models -----------------------------------------------------------------------------
