@@ -521,9 +521,16 @@ class Fuzzer:
         """CPU seconds an input of ``case`` may take: 2 s, or for the slow commands 4 × what
         the intact seed takes. The first call per case runs the intact seed once as a
         warm-up (imports, numba's cache, lazy tables: not the input's cost) and checks that
-        it passes — a case whose seed fails would test nothing."""
+        it passes — a case whose seed fails would test nothing. The warm-up also runs the
+        seed with the numba-compiled kernels, so that the input at which the process's
+        kernel switch hands over to numba (``mpeg4fa._kernels``) does not pay for loading
+        them."""
+        from mpeg4fa import _kernels
+
         key = f"{case.fmt.name}|{case.command}"
         if key not in self._limits:
+            with _kernels.forced("numba"):
+                self._call(case, seed_bytes(case.fmt, self.seeds))
             code, err = self._call(case, seed_bytes(case.fmt, self.seeds))
             if code != 0:
                 raise RuntimeError(f"the intact seed of {key} fails: {err.strip()}")

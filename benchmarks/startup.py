@@ -199,6 +199,18 @@ def _entries() -> list[dict]:
     return json.loads((VISAGE / "manifest.json").read_text())["entries"]
 
 
+def verdict(rows: list[list]) -> str:
+    """The verdict line: the targeted commands by median wall time, and by least CPU time
+    (what a command costs when it has a core to itself)."""
+    targeted = [r for r in rows if r[-1]]
+    wall = sum(r[-1] == "meets" for r in targeted)
+    cpu = sum(r[4] <= TARGET_S for r in targeted)
+    return (f"Verdict: {wall} of {len(targeted)} targeted commands meet ≤ {TARGET_S} s by "
+            f"median wall time on this run; {cpu} of {len(targeted)} need ≤ {TARGET_S} s of "
+            f"CPU (least of the runs). None of them imports numba, scipy.signal or PyAV "
+            f"(tests/test_startup.py); `mpeg4fa --help` imports no numpy either.")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=7)
@@ -238,7 +250,7 @@ def main() -> int:
                            f"run: {load} (1, 5, 15 min) on {os.cpu_count()} cores: on a "
                            "shared machine wall time is mostly waiting for a core, CPU time "
                            "is what the command itself costs.\n\n"
-                           + _report.markdown_table(columns, rows))
+                           + _report.markdown_table(columns, rows) + "\n\n" + verdict(rows))
     return 0
 
 
