@@ -7,6 +7,8 @@ import json
 import platform
 import re
 import sys
+import time
+from collections.abc import Callable
 from datetime import date
 from pathlib import Path
 
@@ -14,6 +16,17 @@ from rich.console import Console
 from rich.table import Table
 
 BENCHMARKS_MD = Path(__file__).resolve().parents[1] / "docs" / "benchmarks.md"
+
+
+def best_cpu(fn: Callable[[], object], repeat: int = 3) -> float:
+    """Least CPU seconds of ``repeat`` calls of ``fn``: the code is single-threaded, and CPU
+    time is what one core spends even when other processes share the machine."""
+    best = float("inf")
+    for _ in range(repeat):
+        start = time.process_time()
+        fn()
+        best = min(best, time.process_time() - start)
+    return best
 
 
 def machine() -> str:

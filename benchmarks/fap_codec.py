@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +18,13 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import fap_rd  # noqa: E402
-from _report import emit_json, markdown_table, print_table, update_section  # noqa: E402
+from _report import (  # noqa: E402
+    best_cpu,
+    emit_json,
+    markdown_table,
+    print_table,
+    update_section,
+)
 
 from mpeg4fa.fap.bitio import BitReader  # noqa: E402
 from mpeg4fa.fap.fapfile import read_fap  # noqa: E402
@@ -43,17 +48,6 @@ def _errors(seq, recon, quant):
     return float(diff.max()), float(np.sqrt((diff ** 2).mean())), float(steps.max())
 
 
-def _best(fn, repeat: int = 3) -> float:
-    """Best CPU time (seconds) of ``repeat`` runs: the code is single-threaded, and CPU time
-    is what one core spends even when other processes share the machine."""
-    best = float("inf")
-    for _ in range(repeat):
-        t = time.process_time()
-        fn()
-        best = min(best, time.process_time() - t)
-    return best
-
-
 def rate_rows(sequences: dict, intra: int) -> list[list[object]]:
     rows = []
     for name, seq in sequences.items():
@@ -72,8 +66,8 @@ def speed(seq, quant: int, intra: int, repeat: int) -> tuple[float, float, float
     encoder = FbaEncoder(options)
     data = encoder.encode(seq).data
     decode_fba(data)  # compile
-    enc = _best(lambda: encoder.encode(seq), 1)
-    dec = _best(lambda: decode_fba(data), repeat)
+    enc = best_cpu(lambda: encoder.encode(seq), 1)
+    dec = best_cpu(lambda: decode_fba(data), repeat)
     return len(seq) / enc, len(seq) / dec, 8 * len(data) / seq.duration / 1e3
 
 
@@ -97,7 +91,7 @@ def bitio_speed(n: int = 100000) -> tuple[float, float]:
             pos += int(w)
         return total
 
-    return n / _best(ours, 2), n / _best(theirs, 2)
+    return n / best_cpu(ours, 2), n / best_cpu(theirs, 2)
 
 
 def main() -> None:

@@ -78,16 +78,6 @@ def commands(out: Path) -> dict[str, list[str]]:
     }
 
 
-def _cpu(fn, repeat: int = 3) -> float:
-    """Least CPU seconds of ``repeat`` calls of ``fn``."""
-    best = float("inf")
-    for _ in range(repeat):
-        start = time.process_time()
-        fn()
-        best = min(best, time.process_time() - start)
-    return best
-
-
 def _symbols(fn) -> int:
     """Arithmetic-coded symbols ``fn`` codes (counted by the switch in plain Python)."""
     with _kernels.forced("python"):
@@ -100,10 +90,10 @@ def _costs(fn) -> tuple[int, float, float]:
     """(symbols, plain-Python CPU s, numba CPU s warm) of ``fn``."""
     n = _symbols(fn)
     with _kernels.forced("python"):
-        py = _cpu(fn)
+        py = _report.best_cpu(fn)
     with _kernels.forced("numba"):
         fn()  # compile or load the kernels
-        nb = _cpu(fn)
+        nb = _report.best_cpu(fn)
     return n, py, nb
 
 
