@@ -2,7 +2,7 @@
 
 The files' and codecs' entry points are re-exported here and imported on first use
 (PEP 562), so that importing any ``mpeg4fa.fap`` module (and ``mpeg4fa`` itself) stays
-light: the encoders need numba.
+light: a command loads only the coder it uses.
 """
 
 from __future__ import annotations

@@ -4,11 +4,11 @@ and the 22-zero marker-stuffing filter as reusable classes.
 Facts: ``mpeg4-fba-facts.md`` §1.3 (``next_start_code`` stuffing, ``nextbits_bytealigned``)
 and §3.7 (stuffing). Fixed-length fields go through :class:`BitWriter` / :class:`BitReader`
 directly; bits produced by an entropy coder go through :class:`StuffingWriter` /
-:class:`StuffingReader` (the arithmetic coder has its own numba copy of the same rule in
+:class:`StuffingReader` (the arithmetic coder has its own kernel copy of the same rule in
 :mod:`mpeg4fa.fap.fba.arithmetic`).
 
 The reader is ours rather than ``bitstring``: the decoder reads a handful of fields per
-frame from Python and hands the byte buffer to numba kernels for the coded segments, so it
+frame from Python and hands the byte buffer to kernels for the coded segments, so it
 needs a plain ``uint8`` array and an integer bit position (numbers in ``docs/benchmarks.md``).
 """
 

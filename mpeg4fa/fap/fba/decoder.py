@@ -499,8 +499,8 @@ def fba_codec(name: str, codec_id: int, coding_type: int, description: str,
     """The codec entry of the FBA stream in one ``coding_type``: detected by the first
     intra frame's coding type, decoded by :func:`decode_fba` (both modes), encoded by
     ``encoder_module``'s ``encode(seq)`` and ``encode_packets(seq)``, imported when first
-    called (the encoders need numba). The FBA modes carry every FAP (``drop_other`` is
-    moot)."""
+    called (a decoding command never loads an encoder). The FBA modes carry every FAP
+    (``drop_other`` is moot)."""
     def detect(head: bytes) -> bool:
         return stream_coding_type(head) == coding_type
 
