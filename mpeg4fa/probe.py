@@ -153,11 +153,11 @@ def sniff(head: bytes, path: str = "") -> str | None:
     for kind in SIGNATURES:
         if matches(head, kind):
             return kind
+    if _is_fap_text(head):  # before the FBA modes: an FBA stream starts with zero bytes,
+        return FAP_TEXT     # and a .fap file need not load the codecs
     for codec in _fap_codecs().values():  # the FBA modes, by their first intra frame
         if codec.detect(head):
             return str(codec.name)
-    if _is_fap_text(head):
-        return FAP_TEXT
     if _is_c3d(head, path):
         return "c3d"
     return None
@@ -172,8 +172,7 @@ def describe(kind: str) -> str:
 
 def prober(kind: str) -> Prober | None:
     """The prober of ``kind``; None for a kind mpeg4fa does not read as a file."""
-    codec = _fap_codecs().get(kind)
-    module = codec.prober if codec is not None else FILE_KINDS[kind].prober
+    module = FILE_KINDS[kind].prober if kind in FILE_KINDS else _fap_codecs()[kind].prober
     return None if module is None else importlib.import_module(module).PROBER
 
 
