@@ -198,7 +198,13 @@ def verdict(rows: list[list]) -> str:
     return (f"Verdict: {wall} of {len(targeted)} targeted commands meet ≤ {TARGET_S} s by "
             f"median wall time on this run; {cpu} of {len(targeted)} need ≤ {TARGET_S} s of "
             f"CPU (least of the runs). None of them imports numba, scipy.signal or PyAV "
-            f"(tests/test_startup.py); `mpeg4fa --help` imports no numpy either.")
+            f"(tests/test_startup.py); `mpeg4fa --help` imports no numpy either. What the "
+            f"CPU time of the file commands goes to (cProfile, `python -X importtime`): "
+            f"about half is numpy's import (the FAP records are numpy arrays), then rich "
+            f"(`inspect`'s output), the modules' dataclasses and the interpreter itself; "
+            f"coding a short stream in plain Python is a few tens of ms (the kernel-switch "
+            f"section). The long stream is past the switch's threshold, so it pays for "
+            f"numba's import and decodes the rest compiled.")
 
 
 def main() -> int:
