@@ -90,6 +90,24 @@ def test_bad_input_is_reported():
         estimate_head_motion(pts, [0, 1, 2], sc.rate)
 
 
+def test_coordinates_beyond_a_kilometre_are_damage_not_motion():
+    sc = generate(0.5, 60.0, 0.0, seed=0)
+    pts = sc.points.copy()
+    pts[10, 5, 2] = 2.6e38          # a float32 whose exponent bits were flipped
+    with pytest.raises(CaptureError, match=f"frame 10, marker {sc.labels[5]}: .*damaged"):
+        estimate_head_motion(pts, sc.reference_indices(), sc.rate, labels=sc.labels)
+
+
+def test_the_pivot_search_is_bounded_by_its_evaluation_budget():
+    sc = generate(1.0, 60.0, 0.1, seed=0, translation_mm=2.0)
+    motion = estimate_head_motion(sc.points, sc.reference_indices(), sc.rate)
+    used = sum(h["pivot_evaluations"] for h in motion.history)
+    assert motion.converged and used <= CompensationOptions().max_evals
+    with pytest.raises(CaptureError, match="did not settle within"):
+        estimate_head_motion(sc.points, sc.reference_indices(), sc.rate,
+                             CompensationOptions(max_evals=used // 2))
+
+
 def test_facial_sing_root_markers_become_still(shared_data):
     data = read_c3d(shared_data / "c3d" / "Facial-Sing.c3d")
     ms = default_markerset("facial-sing")

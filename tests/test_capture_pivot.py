@@ -7,6 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from mpeg4fa.capture.pivot import PivotWeights, estimate_pivot, pivot_cost
+from mpeg4fa.errors import CaptureError
 
 Q = np.array([[-50.0, 75, 55], [50, 75, 55], [0, 95, 70], [0, 10, 95]])
 C_TRUE = np.array([3.0, -75.0, -30.0])
@@ -72,3 +73,20 @@ def test_unknown_optimizer():
     r = rotations(10)
     with pytest.raises(ValueError):
         estimate_pivot(Q, observe(r), r, np.ones((10, 4)), np.zeros(3), optimizer="newton")
+
+
+def test_descent_is_bounded_by_its_evaluation_budget():
+    r = rotations(100)
+    res = estimate_pivot(Q, observe(r), r, np.ones((100, 4)), Q.mean(axis=0) + 40.0,
+                         max_evals=5)
+    assert res.evaluations <= 5 and not res.converged
+    full = estimate_pivot(Q, observe(r), r, np.ones((100, 4)), Q.mean(axis=0) + 40.0)
+    assert full.converged and full.evaluations > 5
+
+
+def test_a_cost_that_is_not_finite_at_the_start_is_a_capture_error():
+    r = rotations(10)
+    p = observe(r)
+    p[3, 1] = 1e300          # its square overflows eq. 4's sums
+    with pytest.raises(CaptureError, match="not finite"):
+        estimate_pivot(Q, p, r, np.ones((10, 4)), Q.mean(axis=0))

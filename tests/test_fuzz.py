@@ -294,3 +294,34 @@ def test_demux_of_an_mp4_whose_speech_samples_do_not_decode(tmp_path):
     finally:
         full.close()
     _one_line_error(code, err, "demux", "speech track 1: none of its", "samples decodes")
+
+
+# inputs of the 100,000-input run (seed 20261219) that hung or raised SystemError in
+# `capture compensate` (the CPU limit firing inside the eq. 4 kernel): coordinates near
+# float32's maximum (459, 6817) and garbage that made the descent run to its 5000-step cap
+# in every round of the alternation (87990)
+@pytest.mark.parametrize(("index", "code", "needle"),
+                         [(459, 2, "frame 10, marker cheek_r"), (6817, 2, "frame 25, marker ref_1"),
+                          (87990, 0, None)])
+def test_damaged_c3d_fuzz_inputs_compensate_in_bounded_work(tmp_path, capsys, index, code,
+                                                            needle):
+    from mpeg4fa.capture.compensate import CompensationOptions
+
+    full = fuzz.Fuzzer(seed=20261219, work=tmp_path / "fuzz")
+    try:
+        case, _, data = full.input(index)
+        assert case.fmt.name == "c3d (compensate)"
+        path = tmp_path / "damaged.c3d"
+        path.write_bytes(data)
+        report = tmp_path / "r.json"
+        got, err = _run(["capture", "compensate", path, "--markers", "paper23", "-q",
+                         "-o", tmp_path / "o.c3d", "--report", report], capsys)
+    finally:
+        full.close()
+    if needle:
+        _one_line_error(got, err, "capture compensate", path, needle, "damaged")
+        return
+    assert got == code, err
+    history = json.loads(report.read_text())["history"]
+    assert sum(h["pivot_evaluations"] for h in history) <= CompensationOptions().max_evals
+    assert max(h["descent_iterations"] for h in history) < 500

@@ -44,6 +44,10 @@ from mpeg4fa.errors import CaptureError
 #: Smallest marker spread (mm) the quasi-rigid weighting distinguishes (noise-free data).
 SPREAD_FLOOR = 0.01
 
+#: Largest coordinate magnitude a capture can hold (the file's units: a kilometre in mm). A
+#: value beyond it is damage, not motion (our choice), and its square would swamp eq. 4.
+MAX_COORD = 1e6
+
 
 @dataclass
 class CompensationOptions:
@@ -58,6 +62,9 @@ class CompensationOptions:
     selects the eq. 4 variant (:class:`PaperWeights`: the paper's; :class:`PivotWeights`:
     ours); ``offset_window`` (s) is the moving average that makes the per-frame translation
     offsets the pivot step removes (§3.3; 0: none, the pivot then minimises the raw motion).
+    ``max_iter`` bounds the outer iterations and ``max_evals`` the evaluations of eq. 4 over
+    the whole estimate (each costs frames × reference markers; a clean capture needs a few
+    hundred): data that would need more are a :class:`CaptureError`, not a hang.
     """
 
     method: str = "svd"
@@ -74,6 +81,7 @@ class CompensationOptions:
     tol_mm: float = 1e-2
     tol_deg: float = 1e-3
     max_iter: int = 30
+    max_evals: int = 20000
 
 
 @dataclass
@@ -150,6 +158,12 @@ def estimate_head_motion(points: np.ndarray, reference: list[int], rate: float,
         raise CaptureError(f"reference frame {opt.ref_frame} outside 0..{n - 1}")
     ref = np.asarray(reference)
     valid = np.isfinite(points).all(axis=2)
+    far = valid & (np.abs(points) > MAX_COORD).any(axis=2)
+    if far.any():
+        k, j = np.argwhere(far)[0]
+        raise CaptureError(f"frame {k}, marker {labels[j] if labels else j}: coordinate "
+                           f"{np.abs(points[k, j]).max():.3g} lies beyond ±{MAX_COORD:g} "
+                           f"(a kilometre in mm): the capture is damaged")
     missing = [labels[j] if labels else str(j) for j in ref if not valid[opt.ref_frame, j]]
     if missing:
         good = np.flatnonzero(valid[:, ref].all(axis=1))
@@ -176,6 +190,7 @@ def estimate_head_motion(points: np.ndarray, reference: list[int], rate: float,
                            f"{rate:g} Hz: it must span {opt.smooth_order + 2}..{n} frames")
 
     pivot = origin.copy()
+    evals = 0           # of eq. 4 over all iterations: bounded by opt.max_evals
     r_prev = None
     history: list[dict] = []
     converged = False
@@ -189,9 +204,10 @@ def estimate_head_motion(points: np.ndarray, reference: list[int], rate: float,
         # eq. 4 over the reference markers (the paper's rigid triangle)
         w_frames = np.where(valid[:, ref], weights[ref], 0.0)
         w_frames[~ok] = 0.0
-        res, inner = _pivot_alternation(template[ref], points[:, ref], r, t, w_frames,
-                                        origin, pivot, opt, int(round(opt.offset_window
-                                                                      * rate)))
+        res, inner, used_evals = _pivot_alternation(
+            template[ref], points[:, ref], r, t, w_frames, origin, pivot, opt,
+            int(round(opt.offset_window * rate)), opt.max_evals - evals)
+        evals += used_evals
         step_mm = float(np.linalg.norm(res.pivot - pivot))
         pivot = res.pivot
         big_t = t + np.einsum("nij,j->ni", r, pivot) - pivot          # eq. 3
@@ -217,7 +233,7 @@ def estimate_head_motion(points: np.ndarray, reference: list[int], rate: float,
                         "pivot_cost": res.cost, "pivot_step_mm": step_mm,
                         "rotation_step_deg": None if r_prev is None else step_deg,
                         "descent_iterations": res.iterations,
-                        "pivot_alternations": inner,
+                        "pivot_alternations": inner, "pivot_evaluations": used_evals,
                         "markers_used": int((weights > 0).sum())})
         r_prev = r
         if it > 1 and step_mm < opt.tol_mm and step_deg < opt.tol_deg and w_step < 1e-3:
@@ -236,17 +252,23 @@ def estimate_head_motion(points: np.ndarray, reference: list[int], rate: float,
 
 def _pivot_alternation(q: np.ndarray, p: np.ndarray, r: np.ndarray, t: np.ndarray,
                        w: np.ndarray, origin: np.ndarray, start: np.ndarray,
-                       opt: CompensationOptions, window: int, max_iter: int = 200
-                       ) -> tuple[PivotResult, int]:
+                       opt: CompensationOptions, window: int, budget: int, max_iter: int = 50
+                       ) -> tuple[PivotResult, int, int]:
     """§3.3's alternation for the pivot: the translation about the current pivot (eq. 3),
     ``T_k = t_k + (R_k − I) c``, its moving average over ``window`` frames as each frame's
     translation offset, eq. 4 on the rigid points with those offsets removed, until the pivot
     moves less than ``opt.tol_mm / 10``. A free per-frame fit lets ``T_k`` absorb any pivot,
     so only the slow part is removed (our choice: the head's translation — posture, trunk
     sway — is slower than its rotation); the fixed point is the pivot about which what is
-    left of the translation is smallest. Returns the last pivot search and the number of
-    alternations."""
+    left of the translation is smallest. The plain alternation converges linearly (40–60
+    rounds); Anderson acceleration of the fixed point (depth 2, reset when the move grows)
+    reaches the same fixed point in a few. Returns the last pivot search, the number of
+    alternations and the evaluations of eq. 4 it used (at most ``budget``: a
+    :class:`CaptureError` beyond)."""
     pivot = np.asarray(start, dtype=np.float64)
+    xs: list[np.ndarray] = []     # iterates c_i and their images F(c_i) = the pivot search's
+    fs: list[np.ndarray] = []
+    evals = 0
     res = None
     for it in range(1, max_iter + 1):
         if window > 1:
@@ -255,12 +277,37 @@ def _pivot_alternation(q: np.ndarray, p: np.ndarray, r: np.ndarray, t: np.ndarra
         else:
             offsets = np.zeros_like(t)
         res = estimate_pivot(q, p - offsets[:, None, :], r, w, origin, start=pivot,
-                             weights=opt.pivot_weights, optimizer=opt.optimizer)
+                             weights=opt.pivot_weights, optimizer=opt.optimizer,
+                             max_evals=max(1, budget - evals))
+        evals += res.evaluations
         moved = float(np.linalg.norm(res.pivot - pivot))
-        pivot = res.pivot
         if window <= 1 or moved < opt.tol_mm / 10:
-            return res, it
-    return res, max_iter
+            return res, it, evals
+        if evals >= budget:
+            break
+        if xs and moved > float(np.linalg.norm(fs[-1] - xs[-1])):
+            xs, fs = [], []           # the accelerated point did worse: restart plainly
+        xs.append(pivot)
+        fs.append(res.pivot)
+        pivot = _anderson(xs[-3:], fs[-3:])
+    raise CaptureError(f"the pivot search did not settle within {evals} evaluations of eq. 4 "
+                       f"({it} alternations; last move {moved:.3g} mm): the marker data "
+                       f"cannot be compensated")
+
+
+def _anderson(xs: list[np.ndarray], fs: list[np.ndarray]) -> np.ndarray:
+    """The next iterate of Anderson acceleration (type II) of ``c = F(c)`` from the last
+    iterates ``xs`` and their images ``fs``: ``F(c_k) − ΔF γ`` with ``γ`` the least-squares
+    combination of the residual differences that cancels the residual ``F(c_k) − c_k``."""
+    f = np.asarray(fs)
+    g = f - np.asarray(xs)
+    if len(xs) < 2:
+        return f[-1]
+    dg = np.diff(g, axis=0).T          # (3, depth)
+    df = np.diff(f, axis=0).T
+    gamma = np.linalg.lstsq(dg, g[-1], rcond=None)[0]
+    out = f[-1] - df @ gamma
+    return out if np.isfinite(out).all() else f[-1]
 
 
 def _rigidity_weights(comp: np.ndarray, ref: np.ndarray, cut: float

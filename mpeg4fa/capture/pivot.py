@@ -72,6 +72,7 @@ class PivotResult:
     cost: float                # E at the pivot, mm²
     iterations: int
     converged: bool
+    evaluations: int = 0       # of eq. 4 (cost and gradient)
 
 
 def _objective(q: np.ndarray, p: np.ndarray, r: np.ndarray | None, w: np.ndarray,
@@ -115,18 +116,29 @@ def pivot_cost(c: np.ndarray, q: np.ndarray, p: np.ndarray, r: np.ndarray | None
     return float(cost), grad
 
 
+#: Longest trial move of the pivot in one descent step (mm, our choice): a head is ~250 mm,
+#: so a Barzilai–Borwein step beyond this is a flat direction, not the way to the minimum.
+MAX_MOVE_MM = 100.0
+#: A trial move shorter than this (mm) is no move: backtracking stops, the pivot is stationary.
+MIN_MOVE_MM = 1e-9
+
+
 def estimate_pivot(q: np.ndarray, p: np.ndarray, r: np.ndarray | None, w: np.ndarray,
                    origin: np.ndarray, start: np.ndarray | None = None,
                    weights: PivotWeights | PaperWeights = PivotWeights(), *,
                    optimizer: str = "gd", tol: float = 1e-6, gtol: float = 1e-6,
-                   max_iter: int = 5000) -> PivotResult:
+                   max_iter: int = 500, max_evals: int = 2000) -> PivotResult:
     """Minimise eq. 4 from ``start`` (default ``origin``).
 
-    ``optimizer="gd"``: gradient descent with Barzilai–Borwein steps and Armijo
-    backtracking, stopping when a step moves the pivot by less than ``tol`` mm and the
-    gradient norm is below ``gtol`` (mm); a small step alone is no proof of convergence
-    along the flat directions of eq. 4;
+    ``optimizer="gd"``: gradient descent with Barzilai–Borwein steps (each trial move at most
+    :data:`MAX_MOVE_MM`) and Armijo backtracking, stopping when a step moves the pivot by
+    less than ``tol`` mm and the gradient norm is below ``gtol`` × max(1, E) (a small step
+    alone is no proof of convergence along the flat directions of eq. 4; the gradient of a
+    large cost cannot get below its rounding), or when no trial move longer than
+    :data:`MIN_MOVE_MM` descends; at most ``max_iter`` steps and ``max_evals`` evaluations
+    of eq. 4 (each costs frames × markers), so damaged data cannot make it run long;
     ``"scipy"``: ``scipy.optimize.minimize`` (L-BFGS-B) with the same cost and gradient.
+    A cost that is not finite at the start is a :class:`CaptureError`.
     """
     origin = np.asarray(origin, dtype=np.float64)
     f = _objective(np.ascontiguousarray(q, dtype=np.float64),
@@ -137,29 +149,41 @@ def estimate_pivot(q: np.ndarray, p: np.ndarray, r: np.ndarray | None, w: np.nda
         from scipy.optimize import minimize
 
         res = minimize(f, c, jac=True, method="L-BFGS-B",
-                       options={"maxiter": max_iter, "ftol": 1e-15, "gtol": 1e-12})
-        return PivotResult(np.asarray(res.x), float(res.fun), int(res.nit), bool(res.success))
+                       options={"maxiter": max_iter, "maxfun": max_evals, "ftol": 1e-15,
+                                "gtol": 1e-12})
+        return PivotResult(np.asarray(res.x), float(res.fun), int(res.nit), bool(res.success),
+                           int(res.nfev))
     if optimizer != "gd":
         raise CaptureError(f"optimizer must be 'gd' or 'scipy', not {optimizer!r}")
     cost, g = f(c)
+    evals = 1
+    if not (np.isfinite(cost) and np.isfinite(g).all()):
+        raise CaptureError(f"eq. 4 is not finite at the pivot "
+                           f"{', '.join(f'{v:.1f}' for v in c)} mm: damaged marker data")
     step = 1.0
     for it in range(1, max_iter + 1):
-        gg = float(g @ g)
-        if gg == 0.0:
-            return PivotResult(c, cost, it - 1, True)
-        while True:   # Armijo backtracking on the BB step
+        gn = float(np.sqrt(g @ g))
+        if gn == 0.0:
+            return PivotResult(c, float(cost), it - 1, True, evals)
+        step = min(step, MAX_MOVE_MM / gn)
+        while True:   # Armijo backtracking on the BB step (NaN/inf trials fail the test)
             c_new = c - step * g
             cost_new, g_new = f(c_new)
-            if cost_new <= cost - 1e-4 * step * gg:
+            evals += 1
+            if cost_new <= cost - 1e-4 * step * gn * gn and np.isfinite(g_new).all():
                 break
             step *= 0.5
-            if step < 1e-14:    # no descent left at floating-point precision: stationary
-                return PivotResult(c, float(cost), it, True)
+            if step * gn < MIN_MOVE_MM:    # no descent left at this precision: stationary
+                return PivotResult(c, float(cost), it, True, evals)
+            if evals >= max_evals:
+                return PivotResult(c, float(cost), it, False, evals)
         dc, dg = c_new - c, g_new - g
         moved = float(np.sqrt(dc @ dc))
         c, cost, g = c_new, cost_new, g_new
-        if moved < tol and float(np.sqrt(g @ g)) < gtol:
-            return PivotResult(c, float(cost), it, True)
+        if moved < tol and float(np.sqrt(g @ g)) < gtol * max(1.0, cost):
+            return PivotResult(c, float(cost), it, True, evals)
+        if evals >= max_evals:
+            break
         curv = float(dc @ dg)
         step = float(dc @ dc) / curv if curv > 0 else step * 2.0
-    return PivotResult(c, float(cost), max_iter, False)
+    return PivotResult(c, float(cost), it, False, evals)

@@ -36,7 +36,7 @@ from mpeg4fa.capture.markerset import (
 )
 from mpeg4fa.capture.pivot import COSTS
 from mpeg4fa.cli._common import progress_steps, writable
-from mpeg4fa.errors import CaptureError, ParameterError
+from mpeg4fa.errors import CaptureError, ParameterError, naming_file
 from mpeg4fa.fap.keyframe_file import KeyFrameFile, write_keyframes
 
 
@@ -98,7 +98,8 @@ def _compensate(args: argparse.Namespace, step: Callable[[str], None],
     reference = _reference(args, markers)
     options = _options(args, markers)
     step("fitting the head motion")
-    out, motion = compensate_capture(data, reference, options)
+    with naming_file(args.input):
+        out, motion = compensate_capture(data, reference, options)
     return data, out, motion, reference, markers
 
 
