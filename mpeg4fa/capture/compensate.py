@@ -252,7 +252,7 @@ def estimate_head_motion(points: np.ndarray, reference: list[int], rate: float,
 
 def _pivot_alternation(q: np.ndarray, p: np.ndarray, r: np.ndarray, t: np.ndarray,
                        w: np.ndarray, origin: np.ndarray, start: np.ndarray,
-                       opt: CompensationOptions, window: int, budget: int, max_iter: int = 50
+                       opt: CompensationOptions, window: int, budget: int, max_iter: int = 200
                        ) -> tuple[PivotResult, int, int]:
     """§3.3's alternation for the pivot: the translation about the current pivot (eq. 3),
     ``T_k = t_k + (R_k − I) c``, its moving average over ``window`` frames as each frame's
@@ -263,8 +263,8 @@ def _pivot_alternation(q: np.ndarray, p: np.ndarray, r: np.ndarray, t: np.ndarra
     left of the translation is smallest. The plain alternation converges linearly (40–60
     rounds); Anderson acceleration of the fixed point (depth 2, reset when the move grows)
     reaches the same fixed point in a few. Returns the last pivot search, the number of
-    alternations and the evaluations of eq. 4 it used (at most ``budget``: a
-    :class:`CaptureError` beyond)."""
+    alternations (at most ``max_iter``) and the evaluations of eq. 4 it used (at most
+    ``budget``: a :class:`CaptureError` beyond)."""
     pivot = np.asarray(start, dtype=np.float64)
     xs: list[np.ndarray] = []     # iterates c_i and their images F(c_i) = the pivot search's
     fs: list[np.ndarray] = []
@@ -284,15 +284,15 @@ def _pivot_alternation(q: np.ndarray, p: np.ndarray, r: np.ndarray, t: np.ndarra
         if window <= 1 or moved < opt.tol_mm / 10:
             return res, it, evals
         if evals >= budget:
-            break
+            raise CaptureError(f"the pivot search did not settle within {evals} evaluations "
+                               f"of eq. 4 ({it} alternations; last move {moved:.3g} mm): the "
+                               f"marker data cannot be compensated")
         if xs and moved > float(np.linalg.norm(fs[-1] - xs[-1])):
             xs, fs = [], []           # the accelerated point did worse: restart plainly
         xs.append(pivot)
         fs.append(res.pivot)
         pivot = _anderson(xs[-3:], fs[-3:])
-    raise CaptureError(f"the pivot search did not settle within {evals} evaluations of eq. 4 "
-                       f"({it} alternations; last move {moved:.3g} mm): the marker data "
-                       f"cannot be compensated")
+    return res, max_iter, evals
 
 
 def _anderson(xs: list[np.ndarray], fs: list[np.ndarray]) -> np.ndarray:
