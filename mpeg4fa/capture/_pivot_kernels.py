@@ -79,13 +79,9 @@ def _cost_grad(c, q, p, r, w, w1, w2, pull, origin):  # pragma: no cover - compi
 
 
 @numba.njit(cache=True, inline="always")
-def _angle_grad(a0, a1, a2, b0, b1, b2):  # pragma: no cover - compiled
-    """Angle between ``a`` and ``b`` and the sum of its gradients with respect to ``a`` and
-    ``b`` (scalars: no allocation in the kernel's inner loop)."""
-    la = np.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
-    lb = np.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
-    ah0, ah1, ah2 = a0 / la, a1 / la, a2 / la
-    bh0, bh1, bh2 = b0 / lb, b1 / lb, b2 / lb
+def _angle_grad(ah0, ah1, ah2, la, bh0, bh1, bh2, lb):  # pragma: no cover - compiled
+    """Angle between ``a`` and ``b`` (given as unit vectors and lengths) and the sum of its
+    gradients with respect to ``a`` and ``b`` (scalars: no allocation in the inner loop)."""
     cos_t, sin_t, theta = _unit_angle(ah0, ah1, ah2, bh0, bh1, bh2)
     s = 1.0 / max(sin_t, 1e-12)
     # dθ/da = −(b̂ − cosθ â) / (|a| sinθ), dθ/db = −(â − cosθ b̂) / (|b| sinθ)
@@ -96,47 +92,67 @@ def _angle_grad(a0, a1, a2, b0, b1, b2):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
+def _edges(x, c, unit, length):  # pragma: no cover - compiled
+    """Unit vectors ``(x_j − c)/|x_j − c|`` and lengths of the edges from the pivot, once per
+    frame: each serves the length term and two angles."""
+    for j in range(x.shape[0]):
+        e0, e1, e2 = x[j, 0] - c[0], x[j, 1] - c[1], x[j, 2] - c[2]
+        lj = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+        length[j] = lj
+        unit[j, 0], unit[j, 1], unit[j, 2] = e0 / lj, e1 / lj, e2 / lj
+
+
+@numba.njit(cache=True)
 def _paper(c, q, p, w, w1l, w2, pull, eps_a, eps_l, origin):  # pragma: no cover - compiled
     n, m = w.shape
+    # the reference frame's edges, angles and angle gradients (fixed for this c)
+    ua = np.empty((m, 3))
+    l0 = np.empty(m)
+    _edges(q, c, ua, l0)
+    th0 = np.empty(m)
+    h = np.empty((m, 3))
+    for j in range(m):
+        j2 = (j + 1) % m
+        th0[j], h[j, 0], h[j, 1], h[j, 2] = _angle_grad(
+            ua[j, 0], ua[j, 1], ua[j, 2], l0[j], ua[j2, 0], ua[j2, 1], ua[j2, 2], l0[j2])
+    ub = np.empty((m, 3))
+    lb = np.empty(m)
     g_a = np.zeros(3)
     g_l = np.zeros(3)
     ang = 0.0
     lng = 0.0
     s_a = 0.0
     s_l = 0.0
-    for j in range(m):
-        j2 = (j + 1) % m
-        a0, a1, a2 = q[j, 0] - c[0], q[j, 1] - c[1], q[j, 2] - c[2]
-        l0 = np.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
-        th0, h0, h1, h2 = _angle_grad(a0, a1, a2, q[j2, 0] - c[0], q[j2, 1] - c[1],
-                                      q[j2, 2] - c[2])
-        for i in range(n):
-            if w[i, j] <= 0.0:
+    for i in range(n):      # frame by frame: p[i] is contiguous
+        _edges(p[i], c, ub, lb)
+        for j in range(m):
+            wj = w[i, j]
+            if wj <= 0.0:
                 continue
-            b0, b1, b2 = p[i, j, 0] - c[0], p[i, j, 1] - c[1], p[i, j, 2] - c[2]
-            lb = np.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
             # edge-length term |l_j⁰ − l_jⁱ|; d|P − c|/dc = −(P − c)/|P − c|
-            d = l0 - lb
-            dd = w[i, j] * d / np.sqrt(d * d + eps_l * eps_l)
-            lng += w[i, j] * np.sqrt(d * d + eps_l * eps_l)
-            s_l += w[i, j]
-            g_l[0] += dd * (b0 / lb - a0 / l0)
-            g_l[1] += dd * (b1 / lb - a1 / l0)
-            g_l[2] += dd * (b2 / lb - a2 / l0)
+            d = l0[j] - lb[j]
+            rd = np.sqrt(d * d + eps_l * eps_l)
+            dd = wj * d / rd
+            lng += wj * rd
+            s_l += wj
+            g_l[0] += dd * (ub[j, 0] - ua[j, 0])
+            g_l[1] += dd * (ub[j, 1] - ua[j, 1])
+            g_l[2] += dd * (ub[j, 2] - ua[j, 2])
+            j2 = (j + 1) % m
             if m < 3 or w[i, j2] <= 0.0:
                 continue
-            th, k0, k1, k2 = _angle_grad(b0, b1, b2, p[i, j2, 0] - c[0], p[i, j2, 1] - c[1],
-                                         p[i, j2, 2] - c[2])
-            d = th0 - th
-            ww = np.sqrt(w[i, j] * w[i, j2])
+            th, k0, k1, k2 = _angle_grad(ub[j, 0], ub[j, 1], ub[j, 2], lb[j],
+                                         ub[j2, 0], ub[j2, 1], ub[j2, 2], lb[j2])
+            d = th0[j] - th
+            ww = np.sqrt(wj * w[i, j2])
             rd = np.sqrt(d * d + eps_a * eps_a)
             ang += ww * rd
             s_a += ww
             # every vector OP depends on c with d(P − c)/dc = −I
             dd = ww * d / rd
-            g_a[0] += dd * (k0 - h0)
-            g_a[1] += dd * (k1 - h1)
-            g_a[2] += dd * (k2 - h2)
+            g_a[0] += dd * (k0 - h[j, 0])
+            g_a[1] += dd * (k1 - h[j, 1])
+            g_a[2] += dd * (k2 - h[j, 2])
     total = 0.0
     g = np.zeros(3)
     if s_l > 0.0:

@@ -270,7 +270,11 @@ def _pivot_alternation(q: np.ndarray, p: np.ndarray, r: np.ndarray, t: np.ndarra
     fs: list[np.ndarray] = []
     evals = 0
     res = None
+    moved = np.inf
     for it in range(1, max_iter + 1):
+        # inexact fixed-point iteration: the search needs to be only a little more precise
+        # than the pivot's last move (never less than the default 1e-6 mm, 1e-6)
+        tol = max(1e-6, 1e-3 * moved) if np.isfinite(moved) else 1e-6
         if window > 1:
             big_t = t + np.einsum("nij,j->ni", r, pivot) - pivot            # eq. 3
             offsets = uniform_filter1d(big_t, min(window, len(t)), axis=0, mode="nearest")
@@ -278,7 +282,7 @@ def _pivot_alternation(q: np.ndarray, p: np.ndarray, r: np.ndarray, t: np.ndarra
             offsets = np.zeros_like(t)
         res = estimate_pivot(q, p - offsets[:, None, :], r, w, origin, start=pivot,
                              weights=opt.pivot_weights, optimizer=opt.optimizer,
-                             max_evals=max(1, budget - evals))
+                             tol=tol, gtol=tol, max_evals=max(1, budget - evals))
         evals += res.evaluations
         moved = float(np.linalg.norm(res.pivot - pivot))
         if window <= 1 or moved < opt.tol_mm / 10:
@@ -298,7 +302,8 @@ def _pivot_alternation(q: np.ndarray, p: np.ndarray, r: np.ndarray, t: np.ndarra
 def _anderson(xs: list[np.ndarray], fs: list[np.ndarray]) -> np.ndarray:
     """The next iterate of Anderson acceleration (type II) of ``c = F(c)`` from the last
     iterates ``xs`` and their images ``fs``: ``F(c_k) − ΔF γ`` with ``γ`` the least-squares
-    combination of the residual differences that cancels the residual ``F(c_k) − c_k``."""
+    combination of the residual differences that cancels the residual ``F(c_k) − c_k``; the
+    plain ``F(c_k)`` when that would move more than 10 residuals beyond it."""
     f = np.asarray(fs)
     g = f - np.asarray(xs)
     if len(xs) < 2:
@@ -307,7 +312,9 @@ def _anderson(xs: list[np.ndarray], fs: list[np.ndarray]) -> np.ndarray:
     df = np.diff(f, axis=0).T
     gamma = np.linalg.lstsq(dg, g[-1], rcond=None)[0]
     out = f[-1] - df @ gamma
-    return out if np.isfinite(out).all() else f[-1]
+    # an extrapolation far beyond the plain step is an ill-conditioned fit, not a shortcut
+    ok = np.isfinite(out).all() and np.linalg.norm(out - f[-1]) <= 10 * np.linalg.norm(g[-1])
+    return out if ok else f[-1]
 
 
 def _rigidity_weights(comp: np.ndarray, ref: np.ndarray, cut: float
