@@ -11,8 +11,8 @@ last-resort handler, recognised by its "please report" line), grouped by type an
 file:line of the raising frame; a *hang* is an input that takes longer than its case's
 limit of CPU time (2 s, or 4 × the intact seed's for the slow commands; CPU time, through
 ``ITIMER_PROF``, so that a loaded machine does not make slow inputs look hung), plus a
-watchdog in the parent that kills a worker making no progress for 30 s of wall time (stuck
-in native code, or blocked). Peak
+watchdog in the parent that kills a worker making no progress for 30 s of its CPU time
+(stuck in native code, where the signal cannot interrupt it) or 600 s of wall time (blocked). Peak
 memory: every 16th input runs under ``tracemalloc`` (Python and numpy allocations), and the
 report gives the largest peak and the largest excess over ``MEMORY_FACTOR`` × input size.
 
@@ -53,8 +53,10 @@ MEMORY_ALLOWANCE = 64 * 2**20
 MEMORY_FACTOR = 64
 #: Every n-th input runs under tracemalloc (it slows Python down ~2×).
 MEMORY_SAMPLE = 16
-#: A worker making no progress for this long is killed (a hang in native code).
+#: A worker making no progress for this many CPU seconds is killed (a hang in native code).
 WATCHDOG_S = 30.0
+#: ... or silent this many times longer in wall-clock time without using the CPU.
+WALL_BACKSTOP = 20
 
 # -- seeds ---------------------------------------------------------------------------------
 
@@ -677,6 +679,16 @@ def _worker(args: argparse.Namespace) -> None:
         fuzzer.close()
 
 
+def _cpu_seconds(pid: int) -> float:
+    """User + system CPU seconds of process ``pid`` (Linux ``/proc``; 0 elsewhere or once it
+    has gone)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def _supervised_worker(start: int, n: int, jobs: int, seed: int, quick: bool,
                        total: Summary, lock: threading.Lock) -> int | None:
     """Run one worker from input ``start``; None when it finished its slice, else the
@@ -698,11 +710,17 @@ def _supervised_worker(start: int, n: int, jobs: int, seed: int, quick: bool,
                 state["done"] = True
     reader = threading.Thread(target=read, daemon=True)
     reader.start()
+    beat = (state["last"], _cpu_seconds(proc.pid))
     while proc.poll() is None:
         time.sleep(1)
+        if beat[0] != state["last"]:
+            beat = (state["last"], _cpu_seconds(proc.pid))
         # a worker's first input also builds the seeds and loads numba's cache
         grace = WATCHDOG_S * (4 if state["current"] == start else 1)
-        if time.monotonic() - state["last"] > grace:
+        # CPU time, so that a loaded machine does not count as a hang; wall time only as a
+        # backstop for a worker that waits on nothing without using the CPU
+        if (_cpu_seconds(proc.pid) - beat[1] > grace
+                or time.monotonic() - state["last"] > WALL_BACKSTOP * grace):
             proc.kill()
             break
     proc.wait()
@@ -749,7 +767,8 @@ NOTES = """How to read these figures (our choices where the issue was silent):
 * A *hang* is an input using more than 2 s of CPU (4 × the intact seed's CPU time for the
   slow commands: render, conformance, lipsync, demux, capture, head), measured with
   `ITIMER_PROF` so that the shared machine's load does not count, or a worker silent for
-  30 s of wall time (killed by the parent's watchdog).
+  30 s of its CPU time or 600 s of wall time (killed by the parent's watchdog; CPU time too,
+  so that a loaded machine cannot stall a slow input past it).
 * Memory: `tracemalloc` (Python objects and numpy arrays) on every 16th input; the target
   is peak ≤ 64 MiB + 64 × input size (the in-memory `FapSequence` of a text frame can be
   ~40 × its bytes).
@@ -769,7 +788,8 @@ def report(s: Summary, n_cases: int, seed: int, write: bool) -> None:
     rows = [["inputs tried", s.inputs, "≥ 100,000"],
             ["(format, command) cases", n_cases, "every format × every command"],
             ["escapes from main()", sum(s.escapes.values()), "0"],
-            ["hangs (> 2 s CPU, or 4 × seed's; 30 s wall watchdog)", sum(s.hangs.values()),
+            ["hangs (> 2 s CPU, or 4 × seed's; watchdog: 30 s CPU / 600 s wall)",
+             sum(s.hangs.values()),
              "0"],
             ["slowest input, CPU s", round(s.slowest, 2), ""],
             ["peak traced memory, MiB", round(s.peak / 2**20, 1),
