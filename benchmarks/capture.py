@@ -41,8 +41,10 @@ FACIAL_SING = ROOT / "tests" / "data" / "third_party" / "c3d" / "Facial-Sing.c3d
 PLOT = ROOT / "docs" / "img" / "capture-facial-sing.png"
 
 _PAPER = {"smooth": 0.0, "quasi_rigid": False}
+PAPER = "paper: linear (consecutive), per frame, paper eq. 4"
+DEFAULT = "DEFAULT: svd + filter + quasi-rigid, our eq. 4"
 METHODS = {
-    "paper: linear (consecutive), per frame, paper eq. 4": CompensationOptions(
+    PAPER: CompensationOptions(
         method="linear", pivot_weights=PaperWeights(), **_PAPER),
     "linear (anchor basis), per frame, our eq. 4": CompensationOptions(
         method="linear", basis="anchor", **_PAPER),
@@ -50,7 +52,7 @@ METHODS = {
     "linear + filter + quasi-rigid, our eq. 4": CompensationOptions(method="linear"),
     "svd + filter + quasi-rigid, paper eq. 4": CompensationOptions(
         pivot_weights=PaperWeights()),
-    "DEFAULT: svd + filter + quasi-rigid, our eq. 4": CompensationOptions(),
+    DEFAULT: CompensationOptions(),
 }
 #: a seed the defaults were chosen on (11; also 5) and a held-out one (23)
 TUNED_SEEDS = (11,)
@@ -104,6 +106,29 @@ def synthetic_rows(repeats: int) -> list[dict]:
                          "seconds_per_minute_60fps": secs, "wall_seconds": wall,
                          "iterations": motion.iterations})
     return rows
+
+
+def verdicts(rows: list[dict]) -> str:
+    """One line per target of issue #16: the default's accuracy, both methods' speed."""
+    out = []
+    default = [r for r in rows if r["method"] == DEFAULT]
+    for what, key, target in (("residual", "residual_mm", "residual_target_mm"),
+                              ("pivot error", "pivot_error_mm", "pivot_target_mm")):
+        judged = [r for r in default if r[target] is not None]
+        missed = [r for r in judged if r[key] > r[target]]
+        worst = max(judged, key=lambda r: r[key] / r[target])
+        out.append(f"* default, {what}: **{'met' if not missed else 'MISSED'}** in "
+                   f"{len(judged) - len(missed)} of {len(judged)} scenarios with a target "
+                   f"(closest: {worst['scenario']}, {worst[key]:.3g} mm vs ≤ "
+                   f"{worst[target]:g} mm)"
+                   + ("" if not missed else "; missed: " + "; ".join(
+                       f"{r['scenario']} {r[key]:.3g} mm" for r in missed)))
+    for name, label in ((PAPER, "the paper's method"), (DEFAULT, "the default (ours)")):
+        secs = [r["seconds_per_minute_60fps"] for r in rows if r["method"] == name]
+        out.append(f"* speed, {label}: **{'met' if max(secs) <= SPEED_TARGET_S else 'MISSED'}"
+                   f"** ({min(secs):.2f}–{max(secs):.2f} s CPU per minute at 60 fps, target "
+                   f"≤ {SPEED_TARGET_S:g} s)")
+    return "Verdicts against issue #16's targets:\n\n" + "\n".join(out)
 
 
 def facial_sing(repeats: int) -> list[dict]:
@@ -215,7 +240,9 @@ def main() -> int:
           "sequence; it includes the markers' own noise. Times are the best of "
           f"{args.repeats} runs, CPU time of the process (target ≤ {SPEED_TARGET_S} s) and "
           "wall-clock time, on a 2-core machine shared with other jobs.\n\n"
-          + _report.markdown_table(cols, rows))
+          + _report.markdown_table(cols, rows) + "\n\n" + verdicts(syn))
+    if not args.json:
+        print(verdicts(syn))
     if real:
         md += ("\n\nFacial-Sing.c3d: spread = mean standard deviation of the six root "
                "markers' positions over the 3000 frames (raw: head motion; compensated: what "

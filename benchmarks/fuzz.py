@@ -728,9 +728,10 @@ def _supervised_worker(start: int, n: int, jobs: int, seed: int, quick: bool,
     return None if state["done"] else state["current"]
 
 
-def run_parallel(n: int, jobs: int, seed: int, quick: bool) -> Summary:
-    """``n`` inputs over ``jobs`` worker processes; a worker silent for :data:`WATCHDOG_S`
-    is killed, its current input counted as a hang, and a new worker resumes after it."""
+def run_parallel(n: int, jobs: int, seed: int, quick: bool, first: int = 0) -> Summary:
+    """Inputs ``first`` to ``n − 1`` over ``jobs`` worker processes; a worker silent for
+    :data:`WATCHDOG_S` is killed, its current input counted as a hang, and a new worker
+    resumes after it."""
     total = Summary()
     lock = threading.Lock()
 
@@ -747,7 +748,7 @@ def run_parallel(n: int, jobs: int, seed: int, quick: bool) -> Summary:
                 total.hang_examples.setdefault(key, stuck)
             start = stuck + jobs
 
-    threads = [threading.Thread(target=supervise, args=(j,)) for j in range(jobs)]
+    threads = [threading.Thread(target=supervise, args=(first + j,)) for j in range(jobs)]
     for t in threads:
         t.start()
     for t in threads:
@@ -833,6 +834,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=20261219)
     ap.add_argument("--quick", action="store_true", help="only the cheap cases")
     ap.add_argument("--no-write", action="store_true", help="do not update docs/benchmarks.md")
+    ap.add_argument("--chunk", type=int, default=0,
+                    help="with -j: run and report in chunks of this many inputs (the figures "
+                         "so far survive an interrupted run)")
     ap.add_argument("--replay", type=int, help="run one input with its traceback")
     ap.add_argument("-o", "--keep", type=Path, help="with --replay: keep the input here")
     ap.add_argument("--worker", type=int, nargs=3, help=argparse.SUPPRESS)
@@ -860,7 +864,13 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     n_cases = len({(c.fmt.name, c.command) for c in cases(args.quick)})
     if args.jobs > 1:
-        summary = run_parallel(args.n, args.jobs, args.seed, args.quick)
+        summary = Summary()
+        chunk = args.chunk or args.n
+        for lo in range(0, args.n, chunk):
+            part = run_parallel(min(args.n, lo + chunk), args.jobs, args.seed, args.quick, lo)
+            summary.merge(part.as_dict())
+            if lo + chunk < args.n:
+                report(summary, n_cases, args.seed, write=not args.no_write)
     else:
         fuzzer = Fuzzer(args.seed, args.quick)
         try:
