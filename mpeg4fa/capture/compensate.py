@@ -41,8 +41,8 @@ from mpeg4fa.capture.rigid import (
 )
 from mpeg4fa.errors import CaptureError
 
-__all__ = ["SPREAD_FLOOR", "CompensationOptions", "HeadMotion", "compensate", "compensate_capture",
-           "estimate_head_motion", "rigidity"]
+__all__ = ["MAX_COORD", "SPREAD_FLOOR", "CompensationOptions", "HeadMotion", "compensate",
+           "compensate_capture", "estimate_head_motion", "rigidity"]
 
 #: Smallest marker spread (mm) the quasi-rigid weighting distinguishes (noise-free data).
 SPREAD_FLOOR = 0.01

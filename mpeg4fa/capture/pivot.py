@@ -35,7 +35,8 @@ import numpy as np
 
 from mpeg4fa.errors import CaptureError
 
-__all__ = ["COSTS", "PaperWeights", "PivotResult", "PivotWeights", "estimate_pivot", "pivot_cost"]
+__all__ = ["COSTS", "MAX_MOVE_MM", "MIN_MOVE_MM", "PaperWeights", "PivotResult", "PivotWeights",
+           "estimate_pivot", "pivot_cost"]
 
 
 @dataclass(frozen=True)
