@@ -11,8 +11,8 @@ last-resort handler, recognised by its "please report" line), grouped by type an
 file:line of the raising frame; a *hang* is an input that takes longer than its case's
 limit of CPU time (2 s, or 4 × the intact seed's for the slow commands; CPU time, through
 ``ITIMER_PROF``, so that a loaded machine does not make slow inputs look hung), plus a
-watchdog in the parent that kills a worker making no progress for 30 s of wall time (stuck
-in native code, or blocked). Peak
+watchdog in the parent that kills a worker making no progress for 30 s of its CPU time
+(stuck in native code, where the signal cannot interrupt it) or 600 s of wall time (blocked). Peak
 memory: every 16th input runs under ``tracemalloc`` (Python and numpy allocations), and the
 report gives the largest peak and the largest excess over ``MEMORY_FACTOR`` × input size.
 
@@ -53,8 +53,10 @@ MEMORY_ALLOWANCE = 64 * 2**20
 MEMORY_FACTOR = 64
 #: Every n-th input runs under tracemalloc (it slows Python down ~2×).
 MEMORY_SAMPLE = 16
-#: A worker making no progress for this long is killed (a hang in native code).
+#: A worker making no progress for this many CPU seconds is killed (a hang in native code).
 WATCHDOG_S = 30.0
+#: ... or silent this many times longer in wall-clock time without using the CPU.
+WALL_BACKSTOP = 20
 
 # -- seeds ---------------------------------------------------------------------------------
 
@@ -684,6 +686,16 @@ def _worker(args: argparse.Namespace) -> None:
         fuzzer.close()
 
 
+def _cpu_seconds(pid: int) -> float:
+    """User + system CPU seconds of process ``pid`` (Linux ``/proc``; 0 elsewhere or once it
+    has gone)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def _supervised_worker(start: int, n: int, jobs: int, seed: int, quick: bool,
                        total: Summary, lock: threading.Lock) -> int | None:
     """Run one worker from input ``start``; None when it finished its slice, else the
@@ -705,11 +717,17 @@ def _supervised_worker(start: int, n: int, jobs: int, seed: int, quick: bool,
                 state["done"] = True
     reader = threading.Thread(target=read, daemon=True)
     reader.start()
+    beat = (state["last"], _cpu_seconds(proc.pid))
     while proc.poll() is None:
         time.sleep(1)
+        if beat[0] != state["last"]:
+            beat = (state["last"], _cpu_seconds(proc.pid))
         # a worker's first input also builds the seeds and loads numba's cache
         grace = WATCHDOG_S * (4 if state["current"] == start else 1)
-        if time.monotonic() - state["last"] > grace:
+        # CPU time, so that a loaded machine does not count as a hang; wall time only as a
+        # backstop for a worker that waits on nothing without using the CPU
+        if (_cpu_seconds(proc.pid) - beat[1] > grace
+                or time.monotonic() - state["last"] > WALL_BACKSTOP * grace):
             proc.kill()
             break
     proc.wait()
@@ -717,9 +735,10 @@ def _supervised_worker(start: int, n: int, jobs: int, seed: int, quick: bool,
     return None if state["done"] else state["current"]
 
 
-def run_parallel(n: int, jobs: int, seed: int, quick: bool) -> Summary:
-    """``n`` inputs over ``jobs`` worker processes; a worker silent for :data:`WATCHDOG_S`
-    is killed, its current input counted as a hang, and a new worker resumes after it."""
+def run_parallel(n: int, jobs: int, seed: int, quick: bool, first: int = 0) -> Summary:
+    """Inputs ``first`` to ``n − 1`` over ``jobs`` worker processes; a worker silent for
+    :data:`WATCHDOG_S` is killed, its current input counted as a hang, and a new worker
+    resumes after it."""
     total = Summary()
     lock = threading.Lock()
 
@@ -736,7 +755,7 @@ def run_parallel(n: int, jobs: int, seed: int, quick: bool) -> Summary:
                 total.hang_examples.setdefault(key, stuck)
             start = stuck + jobs
 
-    threads = [threading.Thread(target=supervise, args=(j,)) for j in range(jobs)]
+    threads = [threading.Thread(target=supervise, args=(first + j,)) for j in range(jobs)]
     for t in threads:
         t.start()
     for t in threads:
@@ -756,7 +775,8 @@ NOTES = """How to read these figures (our choices where the issue was silent):
 * A *hang* is an input using more than 2 s of CPU (4 × the intact seed's CPU time for the
   slow commands: render, conformance, lipsync, demux, capture, head), measured with
   `ITIMER_PROF` so that the shared machine's load does not count, or a worker silent for
-  30 s of wall time (killed by the parent's watchdog).
+  30 s of its CPU time or 600 s of wall time (killed by the parent's watchdog; CPU time too,
+  so that a loaded machine cannot stall a slow input past it).
 * Memory: `tracemalloc` (Python objects and numpy arrays) on every 16th input; the target
   is peak ≤ 64 MiB + 64 × input size (the in-memory `FapSequence` of a text frame can be
   ~40 × its bytes).
@@ -776,7 +796,8 @@ def report(s: Summary, n_cases: int, seed: int, write: bool) -> None:
     rows = [["inputs tried", s.inputs, "≥ 100,000"],
             ["(format, command) cases", n_cases, "every format × every command"],
             ["escapes from main()", sum(s.escapes.values()), "0"],
-            ["hangs (> 2 s CPU, or 4 × seed's; 30 s wall watchdog)", sum(s.hangs.values()),
+            ["hangs (> 2 s CPU, or 4 × seed's; watchdog: 30 s CPU / 600 s wall)",
+             sum(s.hangs.values()),
              "0"],
             ["slowest input, CPU s", round(s.slowest, 2), ""],
             ["peak traced memory, MiB", round(s.peak / 2**20, 1),
@@ -820,6 +841,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=20261219)
     ap.add_argument("--quick", action="store_true", help="only the cheap cases")
     ap.add_argument("--no-write", action="store_true", help="do not update docs/benchmarks.md")
+    ap.add_argument("--chunk", type=int, default=0,
+                    help="with -j: run and report in chunks of this many inputs (the figures "
+                         "so far survive an interrupted run)")
     ap.add_argument("--replay", type=int, help="run one input with its traceback")
     ap.add_argument("-o", "--keep", type=Path, help="with --replay: keep the input here")
     ap.add_argument("--worker", type=int, nargs=3, help=argparse.SUPPRESS)
@@ -847,7 +871,13 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     n_cases = len({(c.fmt.name, c.command) for c in cases(args.quick)})
     if args.jobs > 1:
-        summary = run_parallel(args.n, args.jobs, args.seed, args.quick)
+        summary = Summary()
+        chunk = args.chunk or args.n
+        for lo in range(0, args.n, chunk):
+            part = run_parallel(min(args.n, lo + chunk), args.jobs, args.seed, args.quick, lo)
+            summary.merge(part.as_dict())
+            if lo + chunk < args.n:
+                report(summary, n_cases, args.seed, write=not args.no_write)
     else:
         fuzzer = Fuzzer(args.seed, args.quick)
         try:
