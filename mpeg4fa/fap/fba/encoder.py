@@ -23,6 +23,7 @@ from mpeg4fa.fap.bitio import BitWriter
 from mpeg4fa.fap.fba.arithmetic import LOOKAHEAD_BITS, ZERO_RUN_LIMIT
 from mpeg4fa.fap.fba.predictive import VE_QUANTISED, dequantize, quantize
 from mpeg4fa.fap.fba.syntax import (
+    DEFAULT_FRAME_RATE,
     FBA_OBJECT_END_CODE,
     FBA_OBJECT_PLANE_START_CODE,
     FBA_OBJECT_START_CODE,
@@ -35,6 +36,7 @@ from mpeg4fa.fap.fba.syntax import (
     PlaneHeader,
     Ranges,
     face_coder,
+    frame_rate_value,
     mask_types_for,
     ve_scaled_max,
     write_intra_header,
@@ -63,7 +65,10 @@ class FbaEncoderOptions:
       ``"auto"``: rely on the decoder's current ranges and send the tables only when they
       do not hold the data; ``"needed"``: the same, table by table (the four flags are
       independent, §3.2);
-    * ``frame_rate`` — fps written in every intra frame (None: the sequence's rate);
+    * ``frame_rate`` — fps written in the intra frames (None: the sequence's rate);
+    * ``repeat_frame_rate`` — write it in every intra frame; False: in the first one, and in
+      every one only when it is not the decoder's default of 30 fps (a decoder that starts
+      at a later intra frame assumes 30 fps, §2; our choice);
     * ``time_codes`` — write a time code (h:m:s of the frame's time) in intra frames;
     * ``time_code_start`` — the clock time (seconds) of the first frame, which the time
       codes count from;
@@ -83,6 +88,7 @@ class FbaEncoderOptions:
     intra_period: int = 25
     minmax: str = "always"
     frame_rate: float | None = None
+    repeat_frame_rate: bool = True
     time_codes: bool = False
     time_code_start: float = 0.0
     start_codes: bool = True
@@ -326,11 +332,7 @@ class FbaEncoder:
             mask = seq.mask[i]
             ranges = decoder_ranges.copy()
             ranges.install_defaults_if_unset(quant)
-            flags = (True,) * 4
-            if opt.minmax != "always":
-                held = self._held(ranges, codes, mask, quant)
-                flags = tuple(not h for h in held) if opt.minmax == "needed" else \
-                    (not all(held),) * 4
+            flags = self._minmax_flags(ranges, codes, i, end, quant)
             ranges.apply_codes(np.where(np.array(flags)[:, None] & mask[None, :], codes, -1),
                                quant)
             ranges.set_ve_scaled(quant)
@@ -379,7 +381,7 @@ class FbaEncoder:
         for _ in range(self.MAX_ATTEMPTS):
             writer.tweaks = tweaks
             try:
-                header = PlaneHeader(True, 1, self._rate_fields, tc,
+                header = PlaneHeader(True, 1, self._intra_rate(start), tc,
                                      int(skips[start]) if skips[start] else None,
                                      start_code=self._start_code and not writer.packetised)
                 faces = [writer.intra(header, intra, self._frame(start), start,
@@ -412,6 +414,13 @@ class FbaEncoder:
             writer.rewind(mark)
             tweaks[hazard] = self._next_tweak(hazard, tried)
         raise FapRangeError("could not avoid the decoder look-ahead hazard", frame=start)
+
+    def _intra_rate(self, start: int) -> tuple[int, int, int] | None:
+        """The frame-rate fields of the intra frame at ``start`` (None: not sent)."""
+        if (self.options.repeat_frame_rate or start == 0
+                or frame_rate_value(self._rate_fields) != DEFAULT_FRAME_RATE):
+            return self._rate_fields
+        return None
 
     def _frame(self, i: int) -> FaceFrame:
         return _target(self._values, self._seq.viseme, self._seq.expression, i)
@@ -506,6 +515,18 @@ class FbaEncoder:
         codes[2, low] = _codes_for(pmax, quant)
         codes[3, low] = _codes_for(-pmin, quant)
         return end, codes
+
+    def _minmax_flags(self, ranges: Ranges, codes: np.ndarray, start: int, end: int,
+                      quant: int) -> tuple[bool, ...]:
+        """Which of the four min/max tables (I max, I min, P max, P min) the intra frame
+        at ``start`` sends (``options.minmax``), given the decoder's current ``ranges`` and
+        the tightest ``codes`` for frames ``start..end-1``."""
+        if self.options.minmax == "always":
+            return (True,) * 4
+        held = self._held(ranges, codes, self._seq.mask[start], quant)
+        if self.options.minmax == "needed":
+            return tuple(not h for h in held)
+        return (not all(held),) * 4
 
     @staticmethod
     def _ve(seq: FapSequence, i: int) -> np.ndarray:

@@ -45,7 +45,7 @@ import numpy as np
 
 from mpeg4fa.errors import FapRangeError, Mpeg4faError, ParameterError
 from mpeg4fa.fap.fba.encoder import FbaEncoder, FbaEncoderOptions
-from mpeg4fa.fap.fba.syntax import MAX_RANGE_CODE, RANGE_DELTA, Ranges
+from mpeg4fa.fap.fba.syntax import MAX_RANGE_CODE, RANGE_DELTA, Ranges, _minmax_layout
 from mpeg4fa.fap.sequence import CODABLE_MAX, FapSequence
 from mpeg4fa.fap.tables import MAX_BLEND, MAX_INTENSITY, NUM_EXPRESSIONS, NUM_VISEMES, QP
 
@@ -207,18 +207,22 @@ def _log2_rising(m, n):
 
 
 @numba.njit(cache=True)
-def _place_intra(lev, ilev, coded, active, fitted, p_size, i_size, unit_num, quant, over,
-                 intra_fixed, must, fn, window):
+def _place_intra(lev, ilev, coded, active, fitted, p_size, i_size, unit_num, quant, x, budget,
+                 group, flags, intra_bits, fap_bits, must, fn, window):
     """Intra frames of least estimated cost: a shortest path over period boundaries.
 
-    A period ``[a, b)`` costs its intra frame (fixed part plus one uniform I symbol per
-    track) plus, per coded P frame, its fixed overhead ``over`` and the adaptive
-    arithmetic-coding cost of its levels: for a model of ``m`` symbols that starts
+    A period ``[a, b)`` costs its intra frame (``intra_bits``, plus ``fap_bits`` and one
+    uniform I symbol per low-level FAP in its mask) plus, per coded P frame, the plane
+    header, one segment flush per coded group and the flag bits of FAP 1/2, and the
+    adaptive arithmetic-coding cost of its levels: for a model of ``m`` symbols that starts
     uniform and counts every symbol (§4.5), ``N`` symbols cost
     ``log2(m (m+1) … (m+N-1)) - Σ log2(1 + count before)``; ``m`` is fixed for the
     viseme/expression fields and comes from the tightest range code for the low-level
-    FAPs (``fitted``). Periods start at every ``must`` row and span at most ``window``
-    frame numbers. Returns the start rows.
+    FAPs (``fitted``). A track (``group`` 0: a low-level FAP; 1, 2: all fields of FAP 1 /
+    FAP 2 and their flags) whose input stays within its budget of its value at ``a - 1``
+    (0 at the start) over the whole period is priced as left out of the period's mask (the per-period masks of
+    :func:`_period_plans`), FAP 1/2 only after the first period. Periods start at every
+    ``must`` row and span at most ``window`` frame numbers. Returns the start rows.
     """
     n, k = lev.shape
     off = unit_num * 31
@@ -229,43 +233,68 @@ def _place_intra(lev, ilev, coded, active, fitted, p_size, i_size, unit_num, qua
     s2 = np.zeros(k)
     hi = np.zeros(k, dtype=np.int64)
     lo = np.zeros(k, dtype=np.int64)
+    still = np.zeros(k, dtype=np.bool_)
+    still_flags = np.zeros(3, dtype=np.bool_)
+    icost = np.zeros(k)
+    ref = np.zeros(k)
     for a in range(n):
         if best[a] == np.inf:
             continue
-        cost = best[a] + intra_fixed[a]
         for j in range(k):
-            if active[a, j]:
+            # left out of the mask, a track shows what it showed at a - 1 (0 if never sent)
+            ref[j] = x[a - 1, j] if a > 0 else 0.0
+            still[j] = (group[j] == 0 or a > 0) and abs(x[a, j] - ref[j]) <= budget[j]
+            icost[j] = 0.0
+            if active[a, j] and group[j] == 0:
                 if fitted[j]:
                     up = -(-max(ilev[a, j], 0) * quant // 60) * 60 // quant
                     down = -(-max(-ilev[a, j], 0) * quant // 60) * 60 // quant
-                    cost += math.log2(up + down + 1)
+                    icost[j] = fap_bits + math.log2(up + down + 1)
                 else:
-                    cost += math.log2(i_size[j])
+                    icost[j] = fap_bits + math.log2(i_size[j])
+            elif active[a, j]:
+                icost[j] = math.log2(i_size[j])
+        still_flags[:] = a > 0
+        for f in range(3):
+            if a > 0 and flags[a, f] != flags[a - 1, f]:
+                still_flags[1 if f == 0 else 2] = False
         s2[:] = 0.0
         hi[:] = 0
         lo[:] = 0
         nsym = 0
-        p_cost = 0.0
         b = a + 1
         while True:
             last = fn[b] if b < n else fn[n - 1]
             if b == a + 1 or last - fn[a] <= window:
                 # the period [a, b) is allowed: price it
-                total = cost + p_cost
+                on = np.zeros(3, dtype=np.bool_)
                 for j in range(k):
-                    if active[a, j] and nsym:
+                    if active[a, j] and group[j] > 0 and not (still[j] and still_flags[group[j]]):
+                        on[group[j]] = True
+                total = best[a] + intra_bits
+                for j in range(k):
+                    if not active[a, j] or (still[j] if group[j] == 0 else not on[group[j]]):
+                        continue
+                    total += icost[j]
+                    if nsym:
                         m = p_size[j]
                         if fitted[j]:
                             m = (-(-hi[j] * quant // 60) * 60 // quant
                                  + -(-lo[j] * quant // 60) * 60 // quant + 1)
                         total += _log2_rising(m, nsym) - s2[j]
+                total += nsym * (P_BITS + SEGMENT_BITS * (1 + on[1] + on[2]) + on[1] + 2 * on[2])
                 if total < best[b]:
                     best[b] = total
                     prev[b] = a
             if b == n or must[b] or fn[b] - fn[a] > window:
                 break
+            for j in range(k):
+                if still[j] and abs(x[b, j] - ref[j]) > budget[j]:
+                    still[j] = False
+            for f in range(3):
+                if flags[b, f] != flags[max(a - 1, 0), f]:
+                    still_flags[1 if f == 0 else 2] = False
             if coded[b]:
-                p_cost += over[b]
                 for j in range(k):
                     if active[a, j]:
                         c = counts[j, lev[b, j] + off]
@@ -358,6 +387,46 @@ class _PlannedEncoder(FbaEncoder):
     def _period_quant(self, start: int) -> int:
         k = int(np.searchsorted(self._starts, start, side="right")) - 1
         return self._quants[k]
+
+    def _minmax_flags(self, ranges: Ranges, codes: np.ndarray, start: int, end: int,
+                      quant: int) -> tuple[bool, ...]:
+        """Send a min/max table only where it pays: for the I tables (uniform intra
+        symbols, log2 of the range each) and for the P tables (adaptive models, whose cost
+        grows with the range: :func:`_log2_rising`) the cheaper of the tightest tables
+        (``codes``, plus the table's bits) and the decoder's current ranges, when those
+        hold the period's levels."""
+        mask = self._seq.mask[start]
+        low = np.flatnonzero(mask[2:]) + 2
+        if not low.size:
+            return (False,) * 4  # no low-level FAP: the tables would be markers only
+        step = np.maximum(QP[low].astype(np.int64) * quant, 1)
+        values = self._values[start:end, low]
+        ilev = values[0] // step
+        plev = np.diff(values, axis=0) // step
+        need = np.array([np.maximum(ilev, 0), np.maximum(-ilev, 0),
+                         plev.max(axis=0, initial=0), -plev.min(axis=0, initial=0)])
+        tight = codes[:, low] * RANGE_DELTA // (quant or 1)
+        held = np.array([ranges.i_max[low], -ranges.i_min[low], ranges.p_max[low],
+                         -ranges.p_min[low]])
+        table_bits = _minmax_layout(mask)[2]
+        nsym = plev.shape[0]
+        flags = []
+        for hi, lo in ((0, 1), (2, 3)):
+            best, pick = math.inf, (True, True)
+            for send_hi in (True, False):
+                for send_lo in (True, False):
+                    up = tight[hi] if send_hi else held[hi]
+                    down = tight[lo] if send_lo else held[lo]
+                    if np.any(up < need[hi]) or np.any(down < need[lo]):
+                        continue
+                    size = up + down + 1
+                    cost = table_bits * (send_hi + send_lo) + (
+                        float(np.log2(size).sum()) if hi == 0 else
+                        sum(_log2_rising(int(m), nsym) for m in size))
+                    if cost < best:
+                        best, pick = cost, (send_hi, send_lo)
+            flags += pick
+        return tuple(flags)
 
     def _next_tweak(self, hazard: tuple[int, int], tried: dict[tuple[int, int], int]
                     ) -> tuple[int, int]:
@@ -455,7 +524,7 @@ def error_steps(decoded: FapSequence, source: FapSequence) -> float:
 # -- the encoder ---------------------------------------------------------------------------
 
 def _writer_options(opt: RateControlOptions) -> FbaEncoderOptions:
-    return FbaEncoderOptions(quant=2, intra_period=0, minmax="always",
+    return FbaEncoderOptions(quant=2, intra_period=0, minmax="always", repeat_frame_rate=False,
                              frame_rate=opt.frame_rate, time_codes=opt.time_codes,
                              start_codes=opt.start_codes, skip_frames=True)
 
@@ -486,23 +555,9 @@ def encode_rate_controlled(seq: FapSequence, options: RateControlOptions | None 
             continue
         tried += 1
         for placement in dict.fromkeys((opt.placement, "fixed")):
-            if placement == "fixed":
-                starts = _fixed_starts(seq.frame_numbers, must, window)
-            else:
-                starts = _cheapest_starts(tracks, seq, *planned, must, q, window)
-            periods = _period_plans(tracks, seq, starts, q, opt)
-            if periods is None:
-                break
-            plan, coded, mask = periods
-            # a container times each access unit by its frame: code the last frame, so that
-            # the track's duration (last unit + 1 frame) stays the input's
-            coded[-1] |= packetised
-            try:
-                result = _encode_plan(seq, plan, coded, mask, starts, q, tracks, opt,
-                                      fba_options, packetised)
-            except FapRangeError:
-                # a look-ahead hazard that no in-budget level change avoids: other period
-                # boundaries give other bits
+            result = _encode_placed(seq, tracks, planned, must, q, window, placement, opt,
+                                    fba_options, packetised)
+            if result is None:
                 continue
             if best is None or len(result.data) < len(best.data):
                 best = result
@@ -521,6 +576,45 @@ def encode_rate_controlled(seq: FapSequence, options: RateControlOptions | None 
                             f"{opt.max_error} steps)")
     best.max_error_steps = worst
     return best
+
+
+#: Times the placement search is re-run with an intra frame at a look-ahead hazard that no
+#: in-budget level change avoids, before the fixed placement is used.
+HAZARD_RETRIES = 8
+
+
+def _encode_placed(seq: FapSequence, tracks: _Tracks, planned: tuple[np.ndarray, np.ndarray],
+                   must: np.ndarray, quant: int, window: int, placement: str,
+                   opt: RateControlOptions, fba_options: FbaEncoderOptions, packetised: bool
+                   ) -> RateControlResult | None:
+    """Place the intra frames, plan the periods and write them at ``quant``; None if the
+    lattice cannot hold the budget or a look-ahead hazard cannot be avoided. A hazard that
+    no in-budget level change avoids (at fap_quant 2 the lattice leaves no choice) makes its
+    frame an intra frame, and the cheapest placement is searched again."""
+    forced = must.copy()
+    for _ in range(HAZARD_RETRIES + 1):
+        if placement == "fixed":
+            starts = _fixed_starts(seq.frame_numbers, must, window)
+        else:
+            starts = _cheapest_starts(tracks, seq, *planned, forced, quant, window)
+        periods = _period_plans(tracks, seq, starts, quant, opt)
+        if periods is None:
+            return None
+        plan, coded, mask = periods
+        # a container times each access unit by its frame: code the last frame, so that
+        # the track's duration (last unit + 1 frame) stays the input's
+        coded[-1] |= packetised
+        try:
+            return _encode_plan(seq, plan, coded, mask, starts, quant, tracks, opt,
+                                fba_options, packetised)
+        except FapRangeError as exc:
+            if placement == "fixed" or exc.frame is None:
+                return None
+            row = int(np.flatnonzero(coded)[exc.frame])
+            if forced[row]:
+                return None
+            forced[row] = True
+    return None
 
 
 def _plain_candidate(seq: FapSequence, opt: RateControlOptions, window: int,
@@ -639,11 +733,11 @@ def _fixed_starts(fn: np.ndarray, must: np.ndarray, window: int) -> np.ndarray:
             starts.append(max(bound - 1, a + 1))
 
 
-#: Estimated fixed bits of an intra frame (start code and stuffing, plane header, fap_quant,
-#: mask, min/max flags) and per masked low-level FAP (four 5-bit range codes and markers);
-#: of a coded P frame (header) and per arithmetic-coded segment (flush). Our measurement of
-#: what FbaWriter writes; only the placement search uses them.
-INTRA_BITS, INTRA_BITS_PER_FAP, P_BITS, SEGMENT_BITS = 100, 21, 4, 2
+#: Estimated bits of an intra frame (start code and stuffing, plane header, fap_quant,
+#: mask, min/max flags), per low-level FAP of its mask (its share of the min/max tables
+#: sent), of a coded P frame's header and of an arithmetic-coded segment's flush. Our
+#: measurement of what FbaWriter writes; only the placement search uses them.
+INTRA_BITS, INTRA_BITS_PER_FAP, P_BITS, SEGMENT_BITS = 100, 10, 4, 2
 
 
 def _cheapest_starts(tracks: _Tracks, seq: FapSequence, plan: np.ndarray, coded: np.ndarray,
@@ -654,7 +748,6 @@ def _cheapest_starts(tracks: _Tracks, seq: FapSequence, plan: np.ndarray, coded:
     lev[1:] = (plan[1:] - plan[:-1]) // step
     lev[must] = 0
     ilev = plan // step
-    act = tracks.active
     fitted = np.zeros(NUM_TRACKS, dtype=np.bool_)
     fitted[:NUM_LOW] = True
     ranges = Ranges()
@@ -663,14 +756,12 @@ def _cheapest_starts(tracks: _Tracks, seq: FapSequence, plan: np.ndarray, coded:
     i_size = np.ones(NUM_TRACKS, dtype=np.int64)
     p_size[NUM_LOW:] = ranges.ve_p_max - ranges.ve_p_min + 1
     i_size[NUM_LOW:] = ranges.ve_i_max - ranges.ve_i_min + 1
-    nseg = 1 + seq.mask[:, 0].astype(np.int64) + seq.mask[:, 1]
-    flags = seq.mask[:, 0].astype(np.int64) + 2 * seq.mask[:, 1]
-    over = (P_BITS + SEGMENT_BITS * nseg + flags).astype(np.float64)
-    nlow = seq.mask[:, 2:].sum(axis=1)
-    intra_fixed = (INTRA_BITS + INTRA_BITS_PER_FAP * nlow + SEGMENT_BITS * nseg + flags
-                   ).astype(np.float64)
-    starts = _place_intra(lev, ilev, coded, act, fitted, p_size, i_size, RANGE_DELTA,
-                          max(quant, 1), over, intra_fixed, must, seq.frame_numbers, window)
+    group = np.zeros(NUM_TRACKS, dtype=np.int64)
+    group[_FAP1], group[_FAP2] = 1, 2
+    starts = _place_intra(lev, ilev, coded, tracks.active, fitted, p_size, i_size,
+                          RANGE_DELTA, max(quant, 1), tracks.x, tracks.budget, group,
+                          tracks.flags, float(INTRA_BITS), float(INTRA_BITS_PER_FAP), must,
+                          seq.frame_numbers, window)
     return np.array(starts, dtype=np.int64)
 
 
