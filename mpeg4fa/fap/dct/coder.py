@@ -39,6 +39,7 @@ from mpeg4fa.fap.fba.encoder import (
 )
 from mpeg4fa.fap.fba.syntax import (
     DCT_CODING,
+    DEFAULT_FRAME_RATE,
     FaceCoder,
     FaceFrame,
     IntraHeader,
@@ -253,7 +254,9 @@ class DctFbaEncoder:
             # the plane before a start code or the end code must not fit in the byte the
             # stuffing fills, or a decoder takes it for stuffing (§1.3): see _skip_field
             before_code = packetised or p + 1 == len(periods) or opt.start_codes
-            header = PlaneHeader(True, 1, rate_fields, tc, int(skips[first]) or None,
+            send_rate = opt.repeat_frame_rate or p == 0 or rate != DEFAULT_FRAME_RATE
+            header = PlaneHeader(True, 1, rate_fields if send_rate else None, tc,
+                                 int(skips[first]) or None,
                                  start_code=opt.start_codes and not packetised)
             intra = IntraHeader(opt.quant, mask_types_for(mask, opt.explicit_mask_type),
                                 mask.copy(), 0, DCT_CODING)

@@ -332,7 +332,7 @@ class FbaEncoder:
             mask = seq.mask[i]
             ranges = decoder_ranges.copy()
             ranges.install_defaults_if_unset(quant)
-            flags = self._minmax_flags(ranges, codes, i, end, quant)
+            flags, codes = self._minmax(ranges, codes, i, end, quant)
             ranges.apply_codes(np.where(np.array(flags)[:, None] & mask[None, :], codes, -1),
                                quant)
             ranges.set_ve_scaled(quant)
@@ -516,17 +516,17 @@ class FbaEncoder:
         codes[3, low] = _codes_for(-pmin, quant)
         return end, codes
 
-    def _minmax_flags(self, ranges: Ranges, codes: np.ndarray, start: int, end: int,
-                      quant: int) -> tuple[bool, ...]:
+    def _minmax(self, ranges: Ranges, codes: np.ndarray, start: int, end: int,
+                quant: int) -> tuple[tuple[bool, ...], np.ndarray]:
         """Which of the four min/max tables (I max, I min, P max, P min) the intra frame
-        at ``start`` sends (``options.minmax``), given the decoder's current ``ranges`` and
-        the tightest ``codes`` for frames ``start..end-1``."""
+        at ``start`` sends (``options.minmax``) and their codes, given the decoder's current
+        ``ranges`` and the tightest ``codes`` for frames ``start..end-1``."""
         if self.options.minmax == "always":
-            return (True,) * 4
+            return (True,) * 4, codes
         held = self._held(ranges, codes, self._seq.mask[start], quant)
         if self.options.minmax == "needed":
-            return tuple(not h for h in held)
-        return (not all(held),) * 4
+            return tuple(not h for h in held), codes
+        return (not all(held),) * 4, codes
 
     @staticmethod
     def _ve(seq: FapSequence, i: int) -> np.ndarray:

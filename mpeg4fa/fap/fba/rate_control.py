@@ -388,45 +388,93 @@ class _PlannedEncoder(FbaEncoder):
         k = int(np.searchsorted(self._starts, start, side="right")) - 1
         return self._quants[k]
 
-    def _minmax_flags(self, ranges: Ranges, codes: np.ndarray, start: int, end: int,
-                      quant: int) -> tuple[bool, ...]:
-        """Send a min/max table only where it pays: for the I tables (uniform intra
-        symbols, log2 of the range each) and for the P tables (adaptive models, whose cost
-        grows with the range: :func:`_log2_rising`) the cheaper of the tightest tables
-        (``codes``, plus the table's bits) and the decoder's current ranges, when those
-        hold the period's levels."""
-        mask = self._seq.mask[start]
-        low = np.flatnonzero(mask[2:]) + 2
-        if not low.size:
-            return (False,) * 4  # no low-level FAP: the tables would be markers only
+    def _needs(self, start: int, end: int, quant: int) -> tuple[np.ndarray, np.ndarray, int]:
+        """Range needs of frames ``start..end-1`` (one period): the masked low-level FAPs,
+        their (4, 68) level extents (I max, I min, P max, P min; 0 elsewhere) and the number
+        of P symbols per model."""
+        low = np.flatnonzero(self._seq.mask[start, 2:]) + 2
         step = np.maximum(QP[low].astype(np.int64) * quant, 1)
         values = self._values[start:end, low]
         ilev = values[0] // step
         plev = np.diff(values, axis=0) // step
-        need = np.array([np.maximum(ilev, 0), np.maximum(-ilev, 0),
-                         plev.max(axis=0, initial=0), -plev.min(axis=0, initial=0)])
-        tight = codes[:, low] * RANGE_DELTA // (quant or 1)
-        held = np.array([ranges.i_max[low], -ranges.i_min[low], ranges.p_max[low],
-                         -ranges.p_min[low]])
-        table_bits = _minmax_layout(mask)[2]
-        nsym = plev.shape[0]
-        flags = []
-        for hi, lo in ((0, 1), (2, 3)):
-            best, pick = math.inf, (True, True)
-            for send_hi in (True, False):
-                for send_lo in (True, False):
-                    up = tight[hi] if send_hi else held[hi]
-                    down = tight[lo] if send_lo else held[lo]
-                    if np.any(up < need[hi]) or np.any(down < need[lo]):
-                        continue
-                    size = up + down + 1
-                    cost = table_bits * (send_hi + send_lo) + (
-                        float(np.log2(size).sum()) if hi == 0 else
-                        sum(_log2_rising(int(m), nsym) for m in size))
-                    if cost < best:
-                        best, pick = cost, (send_hi, send_lo)
-            flags += pick
-        return tuple(flags)
+        need = np.zeros((4, self._values.shape[1]), dtype=np.int64)
+        need[:, low] = [np.maximum(ilev, 0), np.maximum(-ilev, 0),
+                        plev.max(axis=0, initial=0), -plev.min(axis=0, initial=0)]
+        return low, need, plev.shape[0]
+
+    def _minmax(self, ranges: Ranges, codes: np.ndarray, start: int, end: int,
+                quant: int) -> tuple[tuple[bool, ...], np.ndarray]:
+        """Send a min/max table only where it pays, estimated from the adaptive models'
+        cost (:func:`_log2_rising`, which grows with the range) and the uniform cost of the
+        intra symbols (log2 of the range): each table is either held (the decoder's current
+        ranges, when they hold the period's levels) or sent, for an I table with the
+        tightest codes, for a P table with the tightest codes of this period or of up to
+        ``MINMAX_LOOKAHEAD`` following ones, so that those can hold it (priced by rolling
+        the choice forward over them, each holding or sending its tightest tables)."""
+        low, need, nsym = self._needs(start, end, quant)
+        if not low.size:
+            return (False,) * 4, codes  # no low-level FAP: the tables would be markers only
+        q = quant or 1
+        held = np.array([ranges.i_max, -ranges.i_min, ranges.p_max, -ranges.p_min])
+        table_bits = _minmax_layout(self._seq.mask[start])[2]
+        flags = [False] * 4
+        codes = codes.copy()
+        # I tables: this period only (one uniform symbol per FAP)
+        tight = _ranges_of(need[:2], q)
+        best = math.inf
+        for send_hi in (True, False):
+            for send_lo in (True, False):
+                up = (tight[0] if send_hi else held[0])[low]
+                down = (tight[1] if send_lo else held[1])[low]
+                if np.any(up < need[0, low]) or np.any(down < need[1, low]):
+                    continue
+                cost = table_bits * (send_hi + send_lo) + float(np.log2(up + down + 1).sum())
+                if cost < best:
+                    best, flags[0], flags[1] = cost, send_hi, send_lo
+        # P tables: candidates rolled forward over the following periods
+        future = []
+        a = end
+        while a < len(self._seq) and len(future) < MINMAX_LOOKAHEAD:
+            b = self._period_end(self._seq, a)
+            f_low, f_need, f_nsym = self._needs(a, b, self._period_quant(a))
+            future.append((f_low, f_need[2:], f_nsym, _minmax_layout(self._seq.mask[a])[2]))
+            a = b
+        covers = [np.maximum.accumulate([need[2:]] + [f[1] for f in future])[j]
+                  for j in range(len(future) + 1)]
+        covers = [_ranges_of(c, q) for c in covers]
+        options = [None] + covers  # None: hold
+        best = math.inf
+        for hi in options:
+            for lo in options:
+                r = held[2:].copy()
+                cost = 0.0
+                for side, cand in enumerate((hi, lo)):
+                    if cand is not None:
+                        r[side, low] = cand[side, low]
+                        cost += table_bits
+                total = cost + _p_cost(r, low, need[2:], nsym)
+                for f_low, f_need, f_nsym, f_bits in future:
+                    if total == math.inf:
+                        break
+                    tight = _ranges_of(f_need, q)
+                    step_best, step_r = math.inf, r
+                    for s_hi in (False, True):
+                        for s_lo in (False, True):
+                            rr = r.copy()
+                            rr[0, f_low] = np.where(s_hi, tight[0, f_low], r[0, f_low])
+                            rr[1, f_low] = np.where(s_lo, tight[1, f_low], r[1, f_low])
+                            c = f_bits * (s_hi + s_lo) + _p_cost(rr, f_low, f_need, f_nsym)
+                            if c < step_best:
+                                step_best, step_r = c, rr
+                    total += step_best
+                    r = step_r
+                if total < best:
+                    best = total
+                    flags[2], flags[3] = hi is not None, lo is not None
+                    for side, cand in enumerate((hi, lo)):
+                        if cand is not None:
+                            codes[2 + side, low] = -(-cand[side, low] * q // RANGE_DELTA)
+        return tuple(flags), codes
 
     def _next_tweak(self, hazard: tuple[int, int], tried: dict[tuple[int, int], int]
                     ) -> tuple[int, int]:
@@ -445,6 +493,24 @@ class _PlannedEncoder(FbaEncoder):
                                 "look-ahead hazard", frame=frame)
         tried[hazard] = k + 1
         return options[k]
+
+
+#: Intra periods after the current one over which a P min/max table choice is priced.
+MINMAX_LOOKAHEAD = 3
+
+
+def _ranges_of(need: np.ndarray, quant: int) -> np.ndarray:
+    """The ranges (levels) the tightest codes give for level extents ``need``."""
+    return -(-need * quant // RANGE_DELTA) * RANGE_DELTA // quant
+
+
+def _p_cost(ranges: np.ndarray, low: np.ndarray, need: np.ndarray, nsym: int) -> float:
+    """Estimated bits of ``nsym`` symbols per P model of FAPs ``low`` under the P ranges
+    ``ranges`` ((2, 68) max, -min), beyond what the symbol counts save; inf if a range
+    does not hold ``need``."""
+    if np.any(ranges[:, low] < need[:, low]):
+        return math.inf
+    return sum(_log2_rising(int(m), nsym) for m in ranges[0, low] + ranges[1, low] + 1)
 
 
 def _sequence(seq: FapSequence, tracks: np.ndarray, rows: np.ndarray,
@@ -737,7 +803,7 @@ def _fixed_starts(fn: np.ndarray, must: np.ndarray, window: int) -> np.ndarray:
 #: mask, min/max flags), per low-level FAP of its mask (its share of the min/max tables
 #: sent), of a coded P frame's header and of an arithmetic-coded segment's flush. Our
 #: measurement of what FbaWriter writes; only the placement search uses them.
-INTRA_BITS, INTRA_BITS_PER_FAP, P_BITS, SEGMENT_BITS = 100, 10, 4, 2
+INTRA_BITS, INTRA_BITS_PER_FAP, P_BITS, SEGMENT_BITS = 150, 10, 4, 2
 
 
 def _cheapest_starts(tracks: _Tracks, seq: FapSequence, plan: np.ndarray, coded: np.ndarray,
