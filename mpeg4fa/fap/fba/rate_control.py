@@ -199,6 +199,108 @@ def _plan_tracks(x, active, budget, step, vmin, vmax, lmax, out):
     return -1
 
 
+#: Candidate lattice points per coded frame in the trellis of :func:`_trellis`, and the
+#: passes of cost estimation and trellis search per intra period.
+TRELLIS_STATES, TRELLIS_PASSES = 4, 2
+
+
+@numba.njit(cache=True)
+def _trellis(x, rows, b, step, vmin, vmax, lmax, cost, off, out):
+    """The cheapest in-budget reconstruction of one track over one intra period.
+
+    ``rows`` are the coded frames (the first one intra); the value chosen at ``rows[i]`` is
+    held up to ``rows[i + 1]``, so it must lie within ``b`` of ``x`` over that whole span,
+    on the lattice (multiples of ``step``) and in ``[vmin, vmax]``. A P frame costs
+    ``cost[level + off]`` bits (level = change / step, ``|level| <= lmax``), the intra
+    value nothing. Viterbi over at most ``TRELLIS_STATES`` candidates per frame (those
+    nearest the middle of the span's budget window); ``out[rows[i]]`` gets the choice.
+    Returns False (``out`` untouched) if a frame has no candidate."""
+    k = rows.shape[0]
+    n = x.shape[0]
+    cand = np.zeros((k, TRELLIS_STATES))
+    ncand = np.zeros(k, dtype=np.int64)
+    for i in range(k):
+        end = rows[i + 1] if i + 1 < k else n
+        lo = vmin
+        hi = vmax
+        for u in range(rows[i], end):
+            lo = max(lo, x[u] - b)
+            hi = min(hi, x[u] + b)
+        first = math.ceil(lo / step)
+        last = math.floor(hi / step)
+        if first > last:
+            return False
+        mid = (first + last) / 2.0
+        count = min(last - first + 1, TRELLIS_STATES)
+        start = max(first, min(int(math.floor(mid - (count - 1) / 2.0 + 0.5)), last - count + 1))
+        for c in range(count):
+            cand[i, c] = (start + c) * step
+        ncand[i] = count
+    best = np.full((k, TRELLIS_STATES), np.inf)
+    back = np.zeros((k, TRELLIS_STATES), dtype=np.int64)
+    for c in range(ncand[0]):
+        best[0, c] = 0.0
+    for i in range(1, k):
+        for c in range(ncand[i]):
+            for p in range(ncand[i - 1]):
+                lev = int(round((cand[i, c] - cand[i - 1, p]) / step))
+                if abs(lev) > lmax or best[i - 1, p] == np.inf:
+                    continue
+                total = best[i - 1, p] + cost[lev + off]
+                if total < best[i, c]:
+                    best[i, c] = total
+                    back[i, c] = p
+    c = 0
+    for d in range(1, ncand[k - 1]):
+        if best[k - 1, d] < best[k - 1, c]:
+            c = d
+    if best[k - 1, c] == np.inf:
+        return False
+    for i in range(k - 1, -1, -1):
+        out[rows[i]] = cand[i, c]
+        c = back[i, c]
+    return True
+
+
+@numba.njit(cache=True)
+def _refine(x, rows, active, budget, step, vmin, vmax, lmax, plan):
+    """Every ``active`` track of one period's ``plan`` (changed in place) takes, on the
+    coded ``rows``, the in-budget lattice sequence that its adaptive model codes cheapest
+    (:func:`_trellis`), holding between them. Symbol costs are estimated from the levels of
+    the plan before, ``log2((N + m) / (count + 1))`` for ``N`` symbols over ``m`` levels
+    (frequent levels cheap, new ones dear; one bit more outside those levels), in
+    ``TRELLIS_PASSES`` passes."""
+    k = rows.shape[0]
+    n = plan.shape[0]
+    col = np.zeros(n)
+    for j in range(plan.shape[1]):
+        if not active[j]:
+            continue
+        for u in range(n):
+            col[u] = plan[u, j]
+        limit = lmax[j]
+        for _ in range(TRELLIS_PASSES):
+            lev = np.zeros(k - 1, dtype=np.int64)
+            for i in range(1, k):
+                lev[i - 1] = int(round((col[rows[i]] - col[rows[i - 1]]) / step[j]))
+            low = lev.min()
+            span = lev.max() - low + 1
+            counts = np.zeros(span)
+            for v in lev:
+                counts[v - low] += 1
+            total = (k - 1) + span
+            cost = np.full(2 * limit + 1, math.log2(total) + 1.0)
+            for v in range(span):
+                cost[v + low + limit] = math.log2(total / (counts[v] + 1.0))
+            if not _trellis(x[:, j], rows, budget[j], float(step[j]), vmin[j], vmax[j], limit,
+                            cost, limit, col):
+                break
+        for i in range(k):
+            end = rows[i + 1] if i + 1 < k else n
+            for u in range(rows[i], end):
+                plan[u, j] = int(round(col[rows[i]]))
+
+
 @numba.njit(cache=True)
 def _log2_rising(m, n):
     """log2(m · (m+1) · … · (m+n-1)): what n symbols cost from a uniform adaptive model of
@@ -315,6 +417,15 @@ def _place_intra(lev, ilev, coded, active, fitted, p_size, i_size, unit_num, qua
     return starts[::-1]
 
 
+@numba.njit(cache=True)
+def _rising_sum(sizes, n):
+    """Σ :func:`_log2_rising` (m, n) over the model sizes ``sizes``."""
+    total = 0.0
+    for m in sizes:
+        total += _log2_rising(m, n)
+    return total
+
+
 class _Tracks:
     """The input as planner tracks: values (n × 73, float), per-frame activity, budgets and
     the valid range of every track."""
@@ -358,6 +469,19 @@ class _Tracks:
         fail = _plan_tracks(self.x[a:b], self.active[a] if active is None else active,
                             self.budget, step, self.vmin, self.vmax, lmax, out)
         return None if fail >= 0 else out
+
+    def refine(self, a: int, plan: np.ndarray, quant: int, active: np.ndarray, skip: bool
+               ) -> np.ndarray:
+        """Closed-loop choice of the transmitted levels of a period planned from ``a``
+        (:func:`_refine`); frames skipped stay skipped (they hold)."""
+        rows = np.flatnonzero(self.coded(a, plan, skip))
+        if rows.shape[0] < 3:
+            return plan
+        step, lmax = self.lattice(quant)
+        plan = plan.copy()
+        _refine(self.x[a:a + plan.shape[0]], rows, active & (2 * self.budget >= step),
+                self.budget, step, self.vmin, self.vmax, lmax[:, 1].copy(), plan)
+        return plan
 
     def coded(self, a: int, plan: np.ndarray, skip: bool) -> np.ndarray:
         """Which frames of a period planned from ``a`` must be coded (relative indices)."""
@@ -496,7 +620,7 @@ class _PlannedEncoder(FbaEncoder):
 
 
 #: Intra periods after the current one over which a P min/max table choice is priced.
-MINMAX_LOOKAHEAD = 3
+MINMAX_LOOKAHEAD = 2
 
 
 def _ranges_of(need: np.ndarray, quant: int) -> np.ndarray:
@@ -510,7 +634,7 @@ def _p_cost(ranges: np.ndarray, low: np.ndarray, need: np.ndarray, nsym: int) ->
     does not hold ``need``."""
     if np.any(ranges[:, low] < need[:, low]):
         return math.inf
-    return sum(_log2_rising(int(m), nsym) for m in ranges[0, low] + ranges[1, low] + 1)
+    return _rising_sum(ranges[0, low] + ranges[1, low] + 1, nsym)
 
 
 def _sequence(seq: FapSequence, tracks: np.ndarray, rows: np.ndarray,
@@ -768,6 +892,7 @@ def _period_plans(tracks: _Tracks, seq: FapSequence, starts: np.ndarray, quant: 
         part = tracks.plan(int(a), int(b), quant, keep)
         if part is None:
             return None
+        part = tracks.refine(int(a), part, quant, keep, opt.skip_frames)
         plan[a:b] = part
         coded[a:b] = tracks.coded(int(a), part, opt.skip_frames)
         coded[a] = True
