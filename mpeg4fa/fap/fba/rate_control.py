@@ -322,9 +322,10 @@ def _place_intra(lev, ilev, coded, active, fitted, p_size, i_size, unit_num, qua
     viseme/expression fields and comes from the tightest range code for the low-level
     FAPs (``fitted``). A track (``group`` 0: a low-level FAP; 1, 2: all fields of FAP 1 /
     FAP 2 and their flags) whose input stays within its budget of its value at ``a - 1``
-    (0 at the start) over the whole period is priced as left out of the period's mask (the per-period masks of
-    :func:`_period_plans`), FAP 1/2 only after the first period. Periods start at every
-    ``must`` row and span at most ``window`` frame numbers. Returns the start rows.
+    (0 at the start) over the whole period is priced as left out of the period's mask (the
+    per-period masks of :func:`_period_plans`), FAP 1/2 only after the first period.
+    Periods start at every ``must`` row and span at most ``window`` frame numbers. Returns
+    the start rows.
     """
     n, k = lev.shape
     off = unit_num * 31
