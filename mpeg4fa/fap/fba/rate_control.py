@@ -53,7 +53,8 @@ from mpeg4fa.fap.tables import MAX_BLEND, MAX_INTENSITY, NUM_EXPRESSIONS, NUM_VI
 #: viseme/expression fields (select1, select2, blend, expression select1, intensity1,
 #: select2, intensity2).
 NUM_LOW = 66
-NUM_TRACKS = NUM_LOW + 7
+NUM_VE = 7
+NUM_TRACKS = NUM_LOW + NUM_VE
 _VE_QUANTISED = np.array([False, False, True, False, True, False, True])
 _VE_MAX = np.array([NUM_VISEMES - 1, NUM_VISEMES - 1, MAX_BLEND, NUM_EXPRESSIONS - 1,
                     MAX_INTENSITY, NUM_EXPRESSIONS - 1, MAX_INTENSITY], dtype=np.int64)
@@ -340,6 +341,7 @@ def _place_intra(lev, ilev, coded, active, fitted, p_size, i_size, unit_num, qua
     still_flags = np.zeros(3, dtype=np.bool_)
     icost = np.zeros(k)
     ref = np.zeros(k)
+    on = np.zeros(3, dtype=np.bool_)
     for a in range(n):
         if best[a] == np.inf:
             continue
@@ -370,9 +372,9 @@ def _place_intra(lev, ilev, coded, active, fitted, p_size, i_size, unit_num, qua
             last = fn[b] if b < n else fn[n - 1]
             if b == a + 1 or last - fn[a] <= window:
                 # the period [a, b) is allowed: price it
-                on = np.zeros(3, dtype=np.bool_)
-                for j in range(k):
-                    if active[a, j] and group[j] > 0 and not (still[j] and still_flags[group[j]]):
+                on[:] = False
+                for j in range(k - NUM_VE, k):
+                    if active[a, j] and not (still[j] and still_flags[group[j]]):
                         on[group[j]] = True
                 total = best[a] + intra_bits
                 for j in range(k):
@@ -416,15 +418,6 @@ def _place_intra(lev, ilev, coded, active, fitted, p_size, i_size, unit_num, qua
         b = prev[b]
         starts.append(b)
     return starts[::-1]
-
-
-@numba.njit(cache=True)
-def _rising_sum(sizes, n):
-    """Σ :func:`_log2_rising` (m, n) over the model sizes ``sizes``."""
-    total = 0.0
-    for m in sizes:
-        total += _log2_rising(m, n)
-    return total
 
 
 class _Tracks:
@@ -529,76 +522,33 @@ class _PlannedEncoder(FbaEncoder):
 
     def _minmax(self, ranges: Ranges, codes: np.ndarray, start: int, end: int,
                 quant: int) -> tuple[tuple[bool, ...], np.ndarray]:
-        """Send a min/max table only where it pays, estimated from the adaptive models'
-        cost (:func:`_log2_rising`, which grows with the range) and the uniform cost of the
-        intra symbols (log2 of the range): each table is either held (the decoder's current
-        ranges, when they hold the period's levels) or sent, for an I table with the
-        tightest codes, for a P table with the tightest codes of this period or of up to
-        ``MINMAX_LOOKAHEAD`` following ones, so that those can hold it (priced by rolling
-        the choice forward over them, each holding or sending its tightest tables)."""
+        """Send a min/max table only where it pays, by the estimated bits of this and the
+        following intra periods (:func:`_choose_tables`): the I tables price the intra
+        symbols (uniform: log2 of the range each), the P tables the adaptive models (whose
+        cost grows with the range, :func:`_table_cost`)."""
         low, need, nsym = self._needs(start, end, quant)
         if not low.size:
             return (False,) * 4, codes  # no low-level FAP: the tables would be markers only
         q = quant or 1
         held = np.array([ranges.i_max, -ranges.i_min, ranges.p_max, -ranges.p_min])
-        table_bits = _minmax_layout(self._seq.mask[start])[2]
-        flags = [False] * 4
-        codes = codes.copy()
-        # I tables: this period only (one uniform symbol per FAP)
-        tight = _ranges_of(need[:2], q)
-        best = math.inf
-        for send_hi in (True, False):
-            for send_lo in (True, False):
-                up = (tight[0] if send_hi else held[0])[low]
-                down = (tight[1] if send_lo else held[1])[low]
-                if np.any(up < need[0, low]) or np.any(down < need[1, low]):
-                    continue
-                cost = table_bits * (send_hi + send_lo) + float(np.log2(up + down + 1).sum())
-                if cost < best:
-                    best, flags[0], flags[1] = cost, send_hi, send_lo
-        # P tables: candidates rolled forward over the following periods
         future = []
         a = end
-        while a < len(self._seq) and len(future) < MINMAX_LOOKAHEAD:
+        while a < len(self._seq) and len(future) < max(MINMAX_LOOKAHEAD):
             b = self._period_end(self._seq, a)
-            f_low, f_need, f_nsym = self._needs(a, b, self._period_quant(a))
-            future.append((f_low, f_need[2:], f_nsym, _minmax_layout(self._seq.mask[a])[2]))
+            future.append((*self._needs(a, b, q), _minmax_layout(self._seq.mask[a])[2]))
             a = b
-        covers = [np.maximum.accumulate([need[2:]] + [f[1] for f in future])[j]
-                  for j in range(len(future) + 1)]
-        covers = [_ranges_of(c, q) for c in covers]
-        options = [None] + covers  # None: hold
-        best = math.inf
-        for hi in options:
-            for lo in options:
-                r = held[2:].copy()
-                cost = 0.0
-                for side, cand in enumerate((hi, lo)):
-                    if cand is not None:
-                        r[side, low] = cand[side, low]
-                        cost += table_bits
-                total = cost + _p_cost(r, low, need[2:], nsym)
-                for f_low, f_need, f_nsym, f_bits in future:
-                    if total == math.inf:
-                        break
-                    tight = _ranges_of(f_need, q)
-                    step_best, step_r = math.inf, r
-                    for s_hi in (False, True):
-                        for s_lo in (False, True):
-                            rr = r.copy()
-                            rr[0, f_low] = np.where(s_hi, tight[0, f_low], r[0, f_low])
-                            rr[1, f_low] = np.where(s_lo, tight[1, f_low], r[1, f_low])
-                            c = f_bits * (s_hi + s_lo) + _p_cost(rr, f_low, f_need, f_nsym)
-                            if c < step_best:
-                                step_best, step_r = c, rr
-                    total += step_best
-                    r = step_r
-                if total < best:
-                    best = total
-                    flags[2], flags[3] = hi is not None, lo is not None
-                    for side, cand in enumerate((hi, lo)):
-                        if cand is not None:
-                            codes[2 + side, low] = -(-cand[side, low] * q // RANGE_DELTA)
+        flags = []
+        codes = codes.copy()
+        table_bits = _minmax_layout(self._seq.mask[start])[2]
+        for t in (0, 2):
+            ahead = [(f_low, f_need[t:t + 2], f_nsym, f_bits)
+                     for f_low, f_need, f_nsym, f_bits in future[:MINMAX_LOOKAHEAD[t // 2]]]
+            sent = _choose_tables(held[t:t + 2], need[t:t + 2], low, nsym, ahead, table_bits,
+                                  q, t == 2)
+            for side, r in enumerate(sent):
+                flags.append(r is not None)
+                if r is not None:
+                    codes[t + side, low] = -(-r[side, low] * q // RANGE_DELTA)
         return tuple(flags), codes
 
     def _next_tweak(self, hazard: tuple[int, int], tried: dict[tuple[int, int], int]
@@ -620,22 +570,104 @@ class _PlannedEncoder(FbaEncoder):
         return options[k]
 
 
-#: Intra periods after the current one over which a P min/max table choice is priced.
-MINMAX_LOOKAHEAD = 2
+#: Intra periods after the current one over which the I and the P min/max table choices
+#: are priced.
+MINMAX_LOOKAHEAD = (16, 2)
+
+
+def _choose_tables(held: np.ndarray, need: np.ndarray, low: np.ndarray, nsym: int,
+                   future: list, table_bits: int, quant: int, adaptive: bool
+                   ) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The max and the min table of an intra frame (I or P pair): for each, None (hold the
+    decoder's current ranges ``held``, (2, 68) max and -min, levels) or the ranges to send
+    — the tightest codes for ``need`` of this period or of this and the following periods
+    of ``future`` ((FAPs, need, symbols, table bits) each), so that those can hold them.
+    Each choice is priced over this period and the ``future`` ones, each of which holds or
+    sends its own tightest tables, whichever is cheaper (:func:`_table_rollout`)."""
+    covers = np.array([_ranges_of(c, quant) for c in np.maximum.accumulate(
+        [need] + [f[1] for f in future])])
+    width = held.shape[1]
+    f_mask = np.zeros((len(future), width), dtype=np.bool_)
+    f_need = np.zeros((len(future), 2, width), dtype=np.int64)
+    for i, (f_low, f_nd, _, _) in enumerate(future):
+        f_mask[i, f_low] = True
+        f_need[i] = f_nd
+    mask = np.zeros(width, dtype=np.bool_)
+    mask[low] = True
+    combo = _table_rollout(held, covers, mask, need, nsym, f_mask, f_need,
+                           _ranges_of(f_need, quant),
+                           np.array([f[2] for f in future], dtype=np.int64),
+                           np.array([f[3] for f in future], dtype=np.int64), table_bits,
+                           adaptive)
+    if combo == 0:
+        return None, None
+    c, kind = divmod(combo - 1, 3)
+    return (None if kind == 1 else covers[c]), (None if kind == 2 else covers[c])
+
+
+@numba.njit(cache=True)
+def _table_cost(r, mask, need, nsym, adaptive):
+    """Bits of one period's symbols of the ``mask`` FAPs under ranges ``r`` ((2, 68) max and
+    -min): uniform intra symbols (log2 of the range) or ``nsym`` symbols per adaptive P
+    model (:func:`_log2_rising`); inf if a range does not hold ``need``."""
+    total = 0.0
+    for j in range(mask.shape[0]):
+        if mask[j]:
+            if r[0, j] < need[0, j] or r[1, j] < need[1, j]:
+                return np.inf
+            m = r[0, j] + r[1, j] + 1
+            total += _log2_rising(m, nsym) if adaptive else math.log2(m)
+    return total
+
+
+@numba.njit(cache=True)
+def _table_rollout(held, covers, mask, need, nsym, f_mask, f_need, f_tight, f_nsym, f_bits,
+                   table_bits, adaptive):
+    """The cheapest table choice of :func:`_choose_tables`: 0 = hold both, else
+    ``1 + 3·c + kind`` with cover ``c`` sent for both (kind 0), the min only (1) or the
+    max only (2), each rolled forward over the future periods."""
+    best = np.inf
+    pick = 0
+    for combo in range(1 + 3 * covers.shape[0]):
+        r = held.copy()
+        total = 0.0
+        if combo:
+            c, kind = divmod(combo - 1, 3)
+            for side in range(2):
+                if kind == 0 or kind == 2 - side:
+                    total += table_bits
+                    for j in range(mask.shape[0]):
+                        if mask[j]:
+                            r[side, j] = covers[c, side, j]
+        total += _table_cost(r, mask, need, nsym, adaptive)
+        for f in range(f_mask.shape[0]):
+            if total >= best:
+                break
+            step_best = np.inf
+            step_r = r
+            for choice in range(4):
+                rr = r.copy()
+                for side in range(2):
+                    if (choice >> side) & 1:
+                        for j in range(rr.shape[1]):
+                            if f_mask[f, j]:
+                                rr[side, j] = f_tight[f, side, j]
+                cost = (f_bits[f] * ((choice & 1) + (choice >> 1))
+                        + _table_cost(rr, f_mask[f], f_need[f], f_nsym[f], adaptive))
+                if cost < step_best:
+                    step_best = cost
+                    step_r = rr
+            total += step_best
+            r = step_r
+        if total < best:
+            best = total
+            pick = combo
+    return pick
 
 
 def _ranges_of(need: np.ndarray, quant: int) -> np.ndarray:
     """The ranges (levels) the tightest codes give for level extents ``need``."""
     return -(-need * quant // RANGE_DELTA) * RANGE_DELTA // quant
-
-
-def _p_cost(ranges: np.ndarray, low: np.ndarray, need: np.ndarray, nsym: int) -> float:
-    """Estimated bits of ``nsym`` symbols per P model of FAPs ``low`` under the P ranges
-    ``ranges`` ((2, 68) max, -min), beyond what the symbol counts save; inf if a range
-    does not hold ``need``."""
-    if np.any(ranges[:, low] < need[:, low]):
-        return math.inf
-    return _rising_sum(ranges[0, low] + ranges[1, low] + 1, nsym)
 
 
 def _sequence(seq: FapSequence, tracks: np.ndarray, rows: np.ndarray,
