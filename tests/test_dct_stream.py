@@ -273,3 +273,16 @@ def test_any_valid_sequence_encodes_and_decodes(seq, quant, period):
     assert np.array_equal(dec.viseme[vm][:, [0, 1, 3]], seq.viseme[vm][:, [0, 1, 3]])
     assert np.array_equal(dec.expression[em][:, [0, 2, 4, 5]],
                           seq.expression[em][:, [0, 2, 4, 5]])
+
+
+def test_frame_rate_only_in_the_first_intra_plane_at_30_fps():
+    """repeat_frame_rate=False: the later intra planes of a 30 fps stream leave the rate
+    out (13 bits each, less what the stuffing before their start codes takes back), the
+    decoded frames and their rate are the same."""
+    seq = _talk(150)
+    every = _encode(seq, quant=4, intra_period=48)
+    once = _encode(seq, quant=4, intra_period=48, repeat_frame_rate=False)
+    a, b = decode_fba(every.data), decode_fba(once.data)
+    assert b.sequence.equals(a.sequence) and b.sequence.equals(once.reconstruction)
+    assert set(b.frame_rates.tolist()) == {30.0}
+    assert int(a.is_intra.sum()) == 4 and len(once.data) < len(every.data)

@@ -173,3 +173,57 @@ def test_budget_kept_where_look_ahead_hazards_are_dodged(seed, budget):
     seq = talking_head(300, 30.0, seed=seed)
     res = encode_rate_controlled(seq, RateControlOptions(max_error=budget))
     check_budget(res.data, seq, budget)
+
+
+def _intra_headers(data: bytes):
+    """The plane header of every intra frame of ``data``, parsed at the decoder's offsets."""
+    from mpeg4fa.fap.bitio import BitReader
+    from mpeg4fa.fap.fba.syntax import read_plane_header
+
+    res = decode_fba(data)
+    headers = []
+    for i in np.flatnonzero(res.is_intra):
+        r = BitReader(data)
+        r.pos = int(res.bit_offset[i])
+        headers.append(read_plane_header(r))
+    return res, headers
+
+
+@pytest.mark.parametrize("rate", [30.0, 25.0])
+def test_frame_rate_sent_once_at_the_default_rate(rate):
+    """repeat_frame_rate=False: at the decoder's default of 30 fps only the first intra
+    frame carries the rate (a decoder starting later assumes 30); at 25 fps every one."""
+    seq = talking_head(90, rate, seed=1)
+    every = FbaEncoder(FbaEncoderOptions(intra_period=30)).encode(seq).data
+    once = FbaEncoder(FbaEncoderOptions(intra_period=30, repeat_frame_rate=False)
+                      ).encode(seq).data
+    res, headers = _intra_headers(once)
+    sent = [h.frame_rate is not None for h in headers]
+    assert len(sent) == 3 and sent == ([True, False, False] if rate == 30 else [True] * 3)
+    assert set(res.frame_rates.tolist()) == {rate}
+    assert np.array_equal(res.sequence.values, decode_fba(every).sequence.values)
+    assert (len(once) < len(every)) == (rate == 30)
+
+
+def test_min_max_tables_sent_only_where_they_pay(monkeypatch):
+    """Some intra frames hold the decoder's ranges (min/max flags 0), the stream stays
+    within the budget, and it is smaller than with all four tables in every intra frame."""
+    from mpeg4fa.fap.fba import rate_control
+
+    seq = talking_head(600, 30.0, seed=3)
+    res = encode_rate_controlled(seq)
+    check_budget(res.data, seq, 1.0)
+    sent = decode_fba(res.data).minmax_sent
+    flat = [f for flags in sent for f in flags]
+    assert len(sent) >= 10 and any(flat) and not all(flat)
+    assert any(not any(flags) for flags in sent[1:])  # an intra frame with no table at all
+
+    def always(self, ranges, codes, start, end, quant):
+        return (True,) * 4, codes
+
+    monkeypatch.setattr(rate_control._PlannedEncoder, "_minmax", always)
+    monkeypatch.setattr(rate_control, "_plain_candidate", lambda *a: None)
+    tables = encode_rate_controlled(seq)
+    check_budget(tables.data, seq, 1.0)
+    assert all(all(flags) for flags in decode_fba(tables.data).minmax_sent)
+    assert len(res.data) < 0.97 * len(tables.data)
