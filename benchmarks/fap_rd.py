@@ -14,12 +14,16 @@ error of fap_quant 2), *RMS* over every masked low-level value in FAPU (rotation
   streams in ``tests/data/third_party/fba/visage-ref``; on the talks our EPF path, which
   writes its streams byte for byte (tests/test_codec_visage.py), driven by an EPF with one
   intra frame and its default ranges;
-* DCT — the mpeg4fa DCT profile with an intra segment every 48 frames (≤ 2 s at 25–30 fps).
+* DCT — the mpeg4fa DCT profile with an intra segment every 48 frames (≤ 2 s at 25–30 fps;
+  at 60 frames, 16 + 16 + 16 + 12, the extra segment costs more than the intra segments
+  saved), the frame rate only in the first intra plane at 30 fps.
 
 Targets (issue 19), on the 20 s 9-FAP talk and the lip sync of the demo speech at max error
 1 with an intra frame every ≤ 2 s: arithmetic ≤ 1.0 kbit/s; DCT ≤ 0.6 kbit/s at an RMS no
 worse than the arithmetic mode's. Curves: ``docs/img/fap-rd.png``; tables: the ``fap_rd``
-section of ``docs/benchmarks.md``. Tuning was done on the synthetic talk only.
+section of ``docs/benchmarks.md``. The rate controller's constants (placement estimate,
+table look-ahead) were chosen on the synthetic talk; the demo lip sync, the Xface files and
+the tests' other talks were not used to choose them (docs/formats/fba.md).
 
 Run: ``.venv/bin/python benchmarks/fap_rd.py [--json] [--no-docs]``; ``fap_codec.py`` runs
 it too.
@@ -64,7 +68,7 @@ PLOT = ROOT / "docs" / "img" / "fap-rd.png"
 BUDGETS = (0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 8.0)
 PLAIN_QUANTS = (1, 2, 3, 4, 6, 8, 16)
 REF_QUANTS = (1, 2, 4, 8, 16, 31)
-DCT_QUANTS = (1, 2, 4, 8, 12, 16, 24, 31)
+DCT_QUANTS = (1, 2, 4, 5, 6, 8, 12, 16, 24, 31)
 DCT_PERIOD = 48  # the largest multiple of the 16-frame segment within 2 s at 25 fps
 TALK = "talk (20 s, 9 FAPs, 30 fps)"
 DEMO = "demo lip sync (9 FAPs, 30 fps)"
@@ -184,8 +188,8 @@ def measure(name: str, seq: FapSequence) -> list[dict]:
         points.append(_point("plain", f"q={q}", data, decode_fba(data).sequence, seq))
     points += reference_points(name, seq)
     for q in DCT_QUANTS:
-        data = DctFbaEncoder(DctEncoderOptions(quant=q, intra_period=DCT_PERIOD)
-                             ).encode(seq).data
+        data = DctFbaEncoder(DctEncoderOptions(quant=q, intra_period=DCT_PERIOD,
+                                               repeat_frame_rate=False)).encode(seq).data
         points.append(_point("dct", f"q={q}", data, decode_fba(data).sequence, seq))
     return points
 
@@ -194,6 +198,8 @@ def measure(name: str, seq: FapSequence) -> list[dict]:
 ABLATIONS = {"all (default)": {}, "no skip_frames": {"skip_frames": False},
              "no per-period masks": {"masks": False},
              "intra every 2 s (no placement search)": {"placement": "fixed"},
+             "all min/max tables in every intra frame": {"tables": False},
+             "no trellis": {"trellis": False},
              "fap_quant 1 only": {"quants": (1,)}, "fap_quant 2 only": {"quants": (2,)}}
 
 
@@ -314,8 +320,7 @@ def markdown(data: dict) -> str:
     parts.append(f"Rate-controlled encoding of 68 FAPs at 30 fps ({s['frames']} frames): "
                  f"{s['encode_fps']:.0f} frames per CPU second = {s['realtime']:.0f}× real "
                  f"time (goal ≥ 30×: {'met' if s['realtime'] >= 30 else 'NOT met'}).")
-    parts.append("Each way of issue 19 switched off alone (max error 1, intra ≤ 2 s); "
-                 "min/max tables are fitted per intra period in every row:\n\n"
+    parts.append("Each way of issue 19 switched off alone (max error 1, intra ≤ 2 s):\n\n"
                  + _report.markdown_table(["sequence", "rate control", "kbit/s",
                                            "coded frames", "intra frames"],
                                           data["ablations"]))

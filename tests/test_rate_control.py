@@ -205,11 +205,9 @@ def test_frame_rate_sent_once_at_the_default_rate(rate):
     assert (len(once) < len(every)) == (rate == 30)
 
 
-def test_min_max_tables_sent_only_where_they_pay(monkeypatch):
+def test_min_max_tables_sent_only_where_they_pay():
     """Some intra frames hold the decoder's ranges (min/max flags 0), the stream stays
     within the budget, and it is smaller than with all four tables in every intra frame."""
-    from mpeg4fa.fap.fba import rate_control
-
     seq = talking_head(600, 30.0, seed=3)
     res = encode_rate_controlled(seq)
     check_budget(res.data, seq, 1.0)
@@ -217,13 +215,20 @@ def test_min_max_tables_sent_only_where_they_pay(monkeypatch):
     flat = [f for flags in sent for f in flags]
     assert len(sent) >= 10 and any(flat) and not all(flat)
     assert any(not any(flags) for flags in sent[1:])  # an intra frame with no table at all
-
-    def always(self, ranges, codes, start, end, quant):
-        return (True,) * 4, codes
-
-    monkeypatch.setattr(rate_control._PlannedEncoder, "_minmax", always)
-    monkeypatch.setattr(rate_control, "_plain_candidate", lambda *a: None)
-    tables = encode_rate_controlled(seq)
+    tables = encode_rate_controlled(seq, RateControlOptions(tables=False))
     check_budget(tables.data, seq, 1.0)
     assert all(all(flags) for flags in decode_fba(tables.data).minmax_sent)
     assert len(res.data) < 0.97 * len(tables.data)
+
+
+def test_trellis_keeps_the_budget_and_pays():
+    """The closed-loop choice among in-budget lattice points (blend, eyelids at ties) keeps
+    the budget and does not cost bits on held-out talks."""
+    total = {True: 0, False: 0}
+    for seed in (3, 7):
+        seq = talking_head(300, 30.0, seed=seed)
+        for trellis in (True, False):
+            res = encode_rate_controlled(seq, RateControlOptions(trellis=trellis))
+            check_budget(res.data, seq, 1.0)
+            total[trellis] += len(res.data)
+    assert total[True] <= total[False]

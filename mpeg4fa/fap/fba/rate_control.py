@@ -73,8 +73,11 @@ class RateControlOptions:
     * ``skip_frames`` — leave out frames where nothing moves beyond the budget;
     * ``masks`` — leave out of an intra period's mask the FAPs whose last transmitted value
       stays within the budget for the whole period (the face holds them, :func:`shown`);
-    * ``placement`` — ``"cheapest"`` (latest frame that is coded anyway, in the last
-      quarter of the window) or ``"fixed"`` (every ``intra_seconds``);
+    * ``placement`` — ``"cheapest"`` (shortest path over estimated period costs) or
+      ``"fixed"`` (every ``intra_seconds``);
+    * ``tables`` — send a min/max table only where it pays (else all four in every intra
+      frame);
+    * ``trellis`` — choose among in-budget lattice points by the adaptive models' costs;
     * ``frame_rate``, ``time_codes``, ``start_codes`` — as :class:`FbaEncoderOptions`.
     """
 
@@ -85,6 +88,8 @@ class RateControlOptions:
     skip_frames: bool = True
     masks: bool = True
     placement: str = "cheapest"
+    tables: bool = True
+    trellis: bool = True
     frame_rate: float | None = None
     time_codes: bool = False
     start_codes: bool = True
@@ -492,8 +497,9 @@ class _PlannedEncoder(FbaEncoder):
     look-ahead-hazard level changes only where they keep the budget (``allowed``)."""
 
     def __init__(self, options: FbaEncoderOptions, starts: list[int], quants: list[int],
-                 allowed=None) -> None:
+                 allowed=None, tables: bool = True) -> None:
         super().__init__(options)
+        self._tables = tables
         self._starts = np.asarray(starts, dtype=np.int64)
         self._quants = list(quants)
         self._allowed = allowed
@@ -526,6 +532,8 @@ class _PlannedEncoder(FbaEncoder):
         following intra periods (:func:`_choose_tables`): the I tables price the intra
         symbols (uniform: log2 of the range each), the P tables the adaptive models (whose
         cost grows with the range, :func:`_table_cost`)."""
+        if not self._tables:
+            return (True,) * 4, codes
         low, need, nsym = self._needs(start, end, quant)
         if not low.size:
             return (False,) * 4, codes  # no low-level FAP: the tables would be markers only
@@ -925,7 +933,8 @@ def _period_plans(tracks: _Tracks, seq: FapSequence, starts: np.ndarray, quant: 
         part = tracks.plan(int(a), int(b), quant, keep)
         if part is None:
             return None
-        part = tracks.refine(int(a), part, quant, keep, opt.skip_frames)
+        if opt.trellis:
+            part = tracks.refine(int(a), part, quant, keep, opt.skip_frames)
         plan[a:b] = part
         coded[a:b] = tracks.coded(int(a), part, opt.skip_frames)
         coded[a] = True
@@ -1016,7 +1025,7 @@ def _encode_plan(seq: FapSequence, plan: np.ndarray, coded: np.ndarray, mask: np
         return bool(np.all(np.abs(x - r) <= tracks.budget[col])
                     and tracks.vmin[col] <= r <= tracks.vmax[col])
 
-    encoder = _PlannedEncoder(fba_options, sub_starts.tolist(), quants, allowed)
+    encoder = _PlannedEncoder(fba_options, sub_starts.tolist(), quants, allowed, opt.tables)
     res = encoder.encode(sub, packetised=packetised)
     full = shown(hold_skipped(res.reconstruction, seq.frame_numbers - seq.frame_numbers[0]))
     return RateControlResult(res.data, full, rows, [int(rows[s]) for s in res.intra_frames],
