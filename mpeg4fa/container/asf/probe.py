@@ -8,9 +8,7 @@ from mpeg4fa.container.asf.demux import read_asf
 from mpeg4fa.container.asf.objects import StreamProperties, TalkObject, WaveFormat
 from mpeg4fa.probe import Prober
 
-
-def _detect(head: bytes, path: str) -> bool:
-    return head[:16] == guids.HEADER
+__all__ = ["PROBER"]
 
 
 def _probe(path: str, show_frames: bool) -> dict:
@@ -62,4 +60,4 @@ def _probe(path: str, show_frames: bool) -> dict:
     return result
 
 
-PROBER = Prober("asf", _detect, _probe, lambda path: read_asf(path).talk)
+PROBER = Prober("asf", _probe, lambda path: read_asf(path).talk)
