@@ -28,8 +28,10 @@ from mpeg4fa.fap.dct.coder import DctEncoderOptions, encode_dct_fba
 from mpeg4fa.fap.fapfile import read_fap
 from mpeg4fa.fap.fba.decoder import FbaStreamDecoder, decode_fba
 from mpeg4fa.fap.fba.encoder import FbaEncoderOptions, encode_fba, encode_fba_packets
+from mpeg4fa.fap.fba.rate_control import encode_rate_controlled
 from mpeg4fa.fap.raw import decode_raw
 from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, FapSequence, VisemeParams
+from mpeg4fa.fap.synthetic import talking_head
 from mpeg4fa.fdp.head_model import HeadModel
 from mpeg4fa.packet import Packet
 from mpeg4fa.render import render
@@ -158,6 +160,9 @@ def test_js_fba_decoder_equals_python_decoder(page, shared_data: Path):
         streams.append(encode_fba(seq, opts))
     for path in sorted((shared_data / "fap" / "xface").glob("*.fap"))[:3]:
         streams.append(encode_fba(read_fap(path), FbaEncoderOptions(quant=4)))
+    # rate control (talk's default): min/max tables held table by table, the frame rate
+    # only in the first intra frame, skipped frames
+    streams.append(encode_rate_controlled(talking_head(300, 30.0, seed=3)).data)
     results = js_decode(page, streams)
     for k, (data, js) in enumerate(zip(streams, results, strict=True)):
         py = decode_fba(data)
