@@ -9,14 +9,16 @@ Routes (the HTTP API is described in ``docs/web.md``):
   basis), so they exist once, in :mod:`mpeg4fa.fap.tables` and :mod:`mpeg4fa.fap.dct.tables`;
 * ``GET /api/talks`` — JSON index of the talks (name, URL, size, and what
   ``mpeg4fa inspect`` knows about each: duration, streams, header size);
-* ``GET /api/rig/NAME.vrt`` — the animation rig of the talk's head (:mod:`mpeg4fa.web.rig`),
+* ``GET /api/rig/NAME`` — the animation rig of the talk's head (:mod:`mpeg4fa.web.rig`),
   what the player needs to deform the mesh as the Python decoder does;
-* ``GET /talks/NAME.vrt`` — the talk's bytes (``?speech=opus``: with G.723.1 speech
-  transcoded to Opus, which browsers can decode): without ``Range`` as a chunked stream written
-  as it is read (a browser starts playing after the header packets), with a single
-  ``Range: bytes=...`` as ``206 Partial Content``. An ``.mp4`` talk is served as the VRT
-  stream of its FBA track and speech (:func:`mpeg4fa.container.mp4.talk.as_talk`: Opus
-  speech, the default head), built once and kept in memory like the Opus versions.
+* ``GET /api/head/NAME`` — the head the talk is played with, as a VRT stream of header
+  packets only (head model, texture, alpha): a VRT talk's own, for an MP4 talk (which
+  carries none) the default head, as ``mpeg4fa render`` uses;
+* ``GET /talks/NAME`` — the talk's bytes (``?speech=opus``: a VRT talk with G.723.1 speech
+  transcoded to Opus, which browsers can decode; MP4 talks have Opus or AAC speech and are
+  sent as stored): without ``Range`` as a chunked stream written as it is read (a browser
+  starts playing after the header packets, or the ``moov`` box of an MP4), with a single
+  ``Range: bytes=...`` as ``206 Partial Content``.
 
 Why aiohttp: it is one well-kept library that gives both the asyncio HTTP/1.1 server
 (chunked transfer, keep-alive with an idle timeout, header-size limits) and the client the
@@ -36,6 +38,7 @@ from __future__ import annotations
 
 import asyncio
 import errno
+import functools
 import io
 import logging
 import os
@@ -50,6 +53,7 @@ from pathlib import Path
 from aiohttp import web
 
 from mpeg4fa import probe as probe_mod
+from mpeg4fa.container.talk import HeadAssets, Talk
 from mpeg4fa.container.vrt import HeaderEvent, iter_vrt, mux_vrt, read_vrt
 from mpeg4fa.errors import Mpeg4faError, ParameterError, ServeError
 from mpeg4fa.fdp.head_model import HeadModel
@@ -60,9 +64,11 @@ log = logging.getLogger("mpeg4fa.web")
 
 STATIC_DIR = Path(__file__).resolve().parent / "static"
 TALK_SUFFIX = ".vrt"
-#: Talk files served: VRT as they are, MP4 muxed into VRT (see the module docstring).
-TALK_SUFFIXES = (TALK_SUFFIX, ".mp4")
+MP4_SUFFIX = ".mp4"
+#: Talk files served (the player reads both; which parser, it tells by the name).
+TALK_SUFFIXES = (TALK_SUFFIX, MP4_SUFFIX)
 VRT_MEDIA_TYPE = "application/x-mpeg4fa-vrt"
+MP4_MEDIA_TYPE = "video/mp4"
 
 
 @dataclass(frozen=True)
@@ -225,31 +231,33 @@ class TalkLibrary:
         key = self._key(name)
         cached = self._rig_cache.get(name)
         if cached is None or cached[0] != key:
-            vrt = self.vrt_version(name) if name.endswith(".mp4") else None
-            cached = (key, animation_rig(talk_head(self.root / name, vrt)))
+            path = self.root / name
+            head = mp4_head() if name.endswith(MP4_SUFFIX) else talk_head(path)
+            cached = (key, animation_rig(head))
             self._rig_cache[name] = cached
         return cached[1]
 
+    def head_stream(self, name: str) -> bytes:
+        """The head talk ``name`` is played with, as a VRT stream of header packets only:
+        the talk's own (VRT), the default head (MP4, which carries none)."""
+        path = self.root / name
+        assets = mp4_head_assets() if name.endswith(MP4_SUFFIX) else talk_assets(path)
+        return mux_vrt(Talk(head=assets, title=f"head of {name}"))
+
     def opus_version(self, name: str) -> bytes | None:
         """The talk with its G.723.1 speech transcoded to Opus (None if it has no G.723.1
-        speech; an MP4 talk: its VRT version). The last :data:`OPUS_CACHE_TALKS` results
-        are kept in memory."""
-        if name.endswith(".mp4"):
-            return self.vrt_version(name)
-        return self._cached(name, transcode_to_opus, "G.723.1 speech transcoded to Opus")
-
-    def vrt_version(self, name: str) -> bytes:
-        """The VRT stream of the MP4 talk ``name`` (kept like the Opus versions)."""
-        return self._cached(name, mp4_to_vrt, "MP4 muxed into VRT (speech coded as Opus)")
-
-    def _cached(self, name: str, make, what: str) -> bytes | None:
+        speech, and for MP4 talks: their speech is Opus or AAC). The last
+        :data:`OPUS_CACHE_TALKS` results are kept in memory."""
+        if name.endswith(MP4_SUFFIX):
+            return None
         key = self._key(name)
         cached = self._opus_cache.get(name)
         if cached is None or cached[0] != key:
             started = time.monotonic()
-            cached = (key, make(self.root / name))
+            cached = (key, transcode_to_opus(self.root / name))
             if cached[1] is not None:
-                log.info("%s: %s in %.2f s", name, what, time.monotonic() - started)
+                log.info("%s: G.723.1 speech transcoded to Opus in %.2f s", name,
+                         time.monotonic() - started)
             self._opus_cache[name] = cached
             while len(self._opus_cache) > OPUS_CACHE_TALKS:
                 self._opus_cache.popitem(last=False)
@@ -261,18 +269,40 @@ class TalkLibrary:
 OPUS_CACHE_TALKS = 8
 
 
-def talk_head(path: Path, data: bytes | None = None) -> HeadModel:
-    """The head model carried in the header of the VRT talk at ``path`` (texture, alpha),
-    or in the VRT stream ``data`` made from it."""
-    for event in iter_vrt(path if data is None else io.BytesIO(data)):
+def talk_assets(path: Path) -> HeadAssets:
+    """The head assets carried in the header of the VRT talk at ``path``."""
+    for event in iter_vrt(path):
         if isinstance(event, HeaderEvent):
-            assets = event.head
-            if assets is None:
+            if event.head is None:
                 raise ServeError(f"{path.name}: the talk carries no head model")
-            texture = HeadModel.texture_from_jpeg(assets.texture) if assets.texture else None
-            alpha = HeadModel.alpha_from_bytes(assets.alpha) if assets.alpha else None
-            return HeadModel.from_bytes(assets.model, texture, alpha, path=str(path))
+            return event.head
     raise ServeError(f"{path.name}: no VRT header")
+
+
+def talk_head(path: Path) -> HeadModel:
+    """The head model carried in the header of the VRT talk at ``path`` (texture, alpha)."""
+    from mpeg4fa.container.payloads import head_from_assets
+
+    return head_from_assets(talk_assets(path), str(path))
+
+
+@functools.cache
+def mp4_head_assets() -> HeadAssets:
+    """The head MP4 talks are played with (they carry none): the default head, as
+    ``mpeg4fa render`` and ``mpeg4fa talk`` use, in the container form a VRT talk carries it
+    in (texture scaled to the containers' size)."""
+    from mpeg4fa.animation.individualise import default_head
+    from mpeg4fa.container.payloads import head_assets
+
+    return head_assets(default_head())
+
+
+@functools.cache
+def mp4_head() -> HeadModel:
+    """:func:`mp4_head_assets` as a head model: what the rig of an MP4 talk is made from."""
+    from mpeg4fa.container.payloads import head_from_assets
+
+    return head_from_assets(mp4_head_assets())
 
 
 def transcode_to_opus(path: Path) -> bytes | None:
@@ -284,13 +314,6 @@ def transcode_to_opus(path: Path) -> bytes | None:
     pcm = decode_speech(talk.speech)
     talk.speech = encode_speech(pcm, talk.speech.sample_rate, "opus")
     return mux_vrt(talk)
-
-
-def mp4_to_vrt(path: Path) -> bytes:
-    """The MP4 talk at ``path`` as a VRT stream for the player."""
-    from mpeg4fa.container.mp4.talk import as_talk
-
-    return mux_vrt(as_talk(path))
 
 
 LIBRARY = web.AppKey("library", TalkLibrary)
@@ -395,6 +418,21 @@ async def _rig(request: web.Request) -> web.Response:
     return resp
 
 
+async def _head(request: web.Request) -> web.Response:
+    library = request.app[LIBRARY]
+    name = request.match_info["name"]
+    if library.resolve(name) is None:
+        raise _not_found(request, name)
+    loop = asyncio.get_running_loop()
+    try:
+        body = await loop.run_in_executor(None, library.head_stream, name)
+    except Mpeg4faError as exc:
+        log.warning("%s: no head: %s", name, exc)
+        raise web.HTTPUnprocessableEntity(text=f"{exc}\n") from None
+    return web.Response(body=body, content_type=VRT_MEDIA_TYPE,
+                        headers={"Cache-Control": "no-cache"})
+
+
 async def _talk(request: web.Request) -> web.StreamResponse:
     library = request.app[LIBRARY]
     limits = request.app[LIMITS]
@@ -403,7 +441,7 @@ async def _talk(request: web.Request) -> web.StreamResponse:
     if path is None:
         raise _not_found(request, name)
     body: bytes | None = None
-    if request.query.get("speech") == "opus" or name.endswith(".mp4"):
+    if request.query.get("speech") == "opus":
         loop = asyncio.get_running_loop()
         try:
             body = await loop.run_in_executor(None, library.opus_version, name)
@@ -412,7 +450,8 @@ async def _talk(request: web.Request) -> web.StreamResponse:
             raise web.HTTPUnprocessableEntity(text=f"{exc}\n") from None
     with (open(path, "rb") if body is None else io.BytesIO(body)) as fh:
         size = len(body) if body is not None else os.fstat(fh.fileno()).st_size
-        headers = {"Accept-Ranges": "bytes", "Content-Type": VRT_MEDIA_TYPE,
+        kind = MP4_MEDIA_TYPE if name.endswith(MP4_SUFFIX) else VRT_MEDIA_TYPE
+        headers = {"Accept-Ranges": "bytes", "Content-Type": kind,
                    "Cache-Control": "no-cache"}
         rng = None
         if "Range" in request.headers:
@@ -478,6 +517,7 @@ def make_app(path: str | Path, limits: Limits | None = None) -> web.Application:
     app.router.add_get("/api/fap-tables", _fap_tables)
     app.router.add_get("/talks/{name:.+}", _talk)
     app.router.add_get("/api/rig/{name:.+}", _rig)
+    app.router.add_get("/api/head/{name:.+}", _head)
     app.router.add_static("/static/", STATIC_DIR, follow_symlinks=False)
     return app
 

@@ -7,6 +7,10 @@
 // (silence dropped by the encoder) are silent. G.723.1 talks are asked from the server as Opus
 // (`?speech=opus`): browsers have no G.723.1 decoder.
 //
+// MP4 talks (mp4.js) give each frame its own presentation time and duration (the edit
+// list's, in seconds) and the decoder configuration (`info.speechDecoder`: Opus, or AAC with
+// its AudioSpecificConfig); frames are then placed at those times instead of their slots.
+//
 // Every decoded frame is kept for the talk (48 kHz float samples, ~11.5 MB a minute), so
 // that playback can start again at any talk time after a pause or a seek without decoding
 // anew; the sources scheduled for the current run are kept too, to silence them.
@@ -53,9 +57,10 @@ export class AudioClock {
 }
 
 export class SpeechPlayer {
-  /** `info`: the VRT StreamInfo (speechCodec, speechFrameMs, speechConfig). */
+  /** `info`: the VRT StreamInfo (speechCodec, speechFrameMs, speechConfig), or an MP4
+   * talk's (with speechDecoder). */
   constructor(ctx, clock, info) {
-    if (info.speechCodec !== "opus") {
+    if (info.speechCodec !== "opus" && !info.speechDecoder) {
       throw new Error(`speech codec ${info.speechCodec} cannot be played; ask for ?speech=opus`);
     }
     this.ctx = ctx;
@@ -65,11 +70,11 @@ export class SpeechPlayer {
     this.chunks = [];
     this.sources = new Set();
     this.running = false;
-    // Slot indices of the frames handed to the decoder, in order: Opus gives one output per
-    // packet, and Chromium stamps outputs by its own sample count, which ignores the gaps
-    // of dropped silent frames, so outputs are matched to inputs by order instead.
+    // Talk times and lengths (s) of the frames handed to the decoder, in order: Opus (and
+    // AAC) give one output per packet, and Chromium stamps outputs by its own sample count,
+    // which ignores the gaps of dropped silent frames, so outputs are matched to inputs by
+    // order instead.
     this.slots = [];
-    this.slotSamples = Math.round((OPUS_RATE * info.speechFrameMs) / 1000);
     this.decoded = 0;
     this.scheduled = 0;
     this.late = 0;
@@ -81,7 +86,8 @@ export class SpeechPlayer {
       output: (data) => this._output(data),
       error: (e) => this.errors.push(String(e)),
     });
-    this.decoder.configure({ codec: "opus", sampleRate: OPUS_RATE, numberOfChannels: 1 });
+    this.decoder.configure(info.speechDecoder
+      || { codec: "opus", sampleRate: OPUS_RATE, numberOfChannels: 1 });
   }
 
   static async supported() {
@@ -91,11 +97,13 @@ export class SpeechPlayer {
     return r.supported;
   }
 
+  /** Frames {index, data} (slot `index`), or {index, data, time, duration} (seconds). */
   push(frames) {
     for (const f of frames) {
-      this.slots.push(f.index);
+      const when = f.time === undefined ? f.index * this.frameS + this.offsetS : f.time;
+      this.slots.push({ when, length: f.duration === undefined ? this.frameS : f.duration });
       this.decoder.decode(new EncodedAudioChunk({ type: "key",
-        timestamp: Math.round(f.index * this.frameS * 1e6), data: f.data }));
+        timestamp: Math.round(when * 1e6), data: f.data }));
     }
   }
 
@@ -105,15 +113,17 @@ export class SpeechPlayer {
 
   _output(data) {
     const slot = this.slots.shift();
+    const rate = data.sampleRate;
     const pcm = new Float32Array(data.numberOfFrames);
     data.copyTo(pcm, { planeIndex: 0, format: "f32-planar" });
     data.close();
+    if (slot === undefined) return;
     // like mpeg4fa.speech.codecs: a frame's samples fill its own slot and no more
-    const n = Math.min(pcm.length, this.slotSamples);
-    if (slot === undefined || n === 0) return;
-    const when = slot * this.frameS + this.offsetS;
+    const n = Math.min(pcm.length, Math.round(rate * slot.length));
+    if (n === 0) return;
+    const when = slot.when;
     this.decoded++;
-    const buffer = new AudioBuffer({ length: n, numberOfChannels: 1, sampleRate: OPUS_RATE });
+    const buffer = new AudioBuffer({ length: n, numberOfChannels: 1, sampleRate: rate });
     buffer.copyToChannel(pcm.subarray(0, n), 0);
     const chunk = { when, buffer };
     this.chunks.push(chunk);

@@ -1,4 +1,4 @@
-// The talking-head player: fetch a VRT talk progressively (through the parser's bounded
+// The talking-head player: fetch a VRT or MP4 talk progressively (through the parser's bounded
 // ring buffer), decode its FAP units and speech as they arrive, and draw the deformed head
 // at the frame the audio clock says is audible now. Playback pauses, resumes and seeks within
 // what has been received: the decoded FAP frames and speech are kept for the talk.
@@ -9,7 +9,7 @@ import { FBA_END, FBA_OBJECT_START, FBA_PLANE_START, BitReader, FbaDecoder } fro
 import { parseHeadModel } from "./headmodel.js";
 import { RawFapDecoder } from "./rawfap.js";
 import { Renderer } from "./renderer.js";
-import { VrtParser } from "./vrt.js";
+import { talkSource } from "./source.js";
 
 /** Seconds of FAP frames buffered ahead before playback starts (or the stream's end). */
 const START_AHEAD_S = 0.25;
@@ -128,8 +128,8 @@ export class Player {
     const generation = (this.generation = (this.generation || 0) + 1);
     this.stats.loadStart = performance.now();
     this.abort = new AbortController();
-    const sep = url.includes("?") ? "&" : "?";
-    // Browsers have no G.723.1 decoder: ask the server for the talk with Opus speech.
+    // VRT or MP4, by the talk's kind (source.js): what to fetch and which parser reads it.
+    const source = talkSource(url, this.tables, this.abort.signal);
     // The animation rig of the talk's head (mpeg4fa/web/rig.py), fetched alongside.
     this.rig = fetch(url.replace(/^\/talks\//, "/api/rig/"), { signal: this.abort.signal })
       .then((r) => {
@@ -137,9 +137,9 @@ export class Player {
         return r.json();
       });
     this.rig.catch(() => {}); // a failure is reported where the header awaits it
-    const resp = await fetch(`${url}${sep}speech=opus`, { signal: this.abort.signal });
+    const resp = await fetch(source.url, { signal: this.abort.signal });
     if (!resp.ok) throw new Error(`${url}: HTTP ${resp.status}`);
-    const parser = new VrtParser();
+    const parser = await source.parser;
     this.parser = parser;
     const reader = resp.body.getReader();
     this.autoplay = autoplay;
