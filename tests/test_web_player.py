@@ -656,14 +656,14 @@ def envelope(x: np.ndarray, sr: float) -> np.ndarray:
     return np.sqrt((x[:n * w].astype(np.float64) ** 2).reshape(n, w).mean(axis=1))
 
 
-def heard_lag(rec: dict, ref: np.ndarray, t0: float, t_from: float, t_until: float
-              ) -> tuple[int, float]:
+def heard_lag(rec: dict, ref: np.ndarray, t0: float, t_from: float, t_until: float,
+              ref_rate: float = 8000) -> tuple[int, float]:
     """Where the recording ``rec`` (of RECORD_JS) of a run whose talk time 0 is context time
-    ``t0`` lines up with the Python decoder's speech ``ref`` (8 kHz) from talk time
+    ``t0`` lines up with the Python decoder's speech ``ref`` (``ref_rate`` Hz) from talk time
     ``t_from`` to ``t_until``: the best lag in ms (10 ms steps, ±100 ms) and its
     correlation of 10 ms envelopes."""
     heard = np.frombuffer(base64.b64decode(rec["pcm"]), np.float32)
-    e_ref, e_heard = envelope(ref, 8000), envelope(heard, rec["rate"])
+    e_ref, e_heard = envelope(ref, ref_rate), envelope(heard, rec["rate"])
     # window w of the recording starts at context time start + w·10 ms
     shift = int(round((t0 + t_from - rec["start"]) * 100))
     assert shift >= 0  # the recorder ran before the run's start

@@ -60,11 +60,12 @@ STALL_LOOKBACK_S = 0.040
 
 
 def sync_talk(bursts_s: list[float], seconds: float, shift_s: float = 0.0,
-              title: str = "sync talk") -> bytes:
+              title: str = "sync talk", container: str = "vrt") -> bytes:
     """A VRT talk (Opus speech, arithmetic-coded FAPs, the default head) of ``seconds``
     whose jaw opens for 120 ms at each of ``bursts_s`` (talk times, multiples of the 40 ms
     frame period) and whose speech has a 120 ms tone burst at each time − ``shift_s`` (a
-    nonzero ``shift_s`` builds a talk that is out of sync on purpose)."""
+    nonzero ``shift_s`` builds a talk that is out of sync on purpose). ``container="mp4"``:
+    the same FAPs and speech as an MP4 talk (FBA track, Opus track; no head, no video)."""
     from mpeg4fa.animation.individualise import default_head
 
     n = int(round(seconds * FPS))
@@ -80,6 +81,14 @@ def sync_talk(bursts_s: list[float], seconds: float, shift_s: float = 0.0,
         seq.values[frame:frame + BURST_FRAMES, 2] = OPEN_JAW
         at = int(round((t - shift_s) * SPEECH_RATE))
         pcm[at:at + burst] = tone
+    if container == "mp4":
+        from mpeg4fa.container.mp4.talk import mux_talk, speech_track
+        from mpeg4fa.container.payloads import fap_stream_bytes
+
+        return mux_talk(fap_stream_bytes(fap_track(seq, "arith")),
+                        speech_track(pcm, SPEECH_RATE, "opus"))
+    if container != "vrt":
+        raise ParameterError(f"sync talk container must be vrt or mp4, not {container!r}")
     speech = encode_speech(pcm, SPEECH_RATE, "opus")
     return mux_vrt(Talk(speech, fap_track(seq, "arith"), head_assets(default_head()), title))
 

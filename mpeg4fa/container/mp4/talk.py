@@ -17,7 +17,6 @@ from pathlib import Path
 import numpy as np
 
 from mpeg4fa.container.mp4.fba import (
-    END_CODE,
     SIMPLE_FACE_ANIMATION_L1,
     fba_es_descriptor,
     fba_stream,
@@ -25,9 +24,7 @@ from mpeg4fa.container.mp4.fba import (
 )
 from mpeg4fa.container.mp4.file import Mp4File, parse_mp4, write_mp4
 from mpeg4fa.container.mp4.tracks import Mp4Track
-from mpeg4fa.container.talk import FapTrack, Talk
 from mpeg4fa.errors import Mp4Error
-from mpeg4fa.packet import Packet
 
 #: Speech codecs of the MP4 speech track, with PyAV's encoder names.
 MP4_SPEECH_CODECS: dict[str, str] = {"opus": "libopus", "aac": "aac"}
@@ -150,34 +147,3 @@ def decode_audio(f: Mp4File, track: Mp4Track) -> tuple[np.ndarray, int]:
         raise Mp4Error(f"speech track {track.track_id}: none of its {len(track.samples)} "
                        "samples decodes", path=f.path)
     return (np.concatenate(out) if out else np.zeros(0, np.float32)), rate
-
-
-def as_talk(path: str | Path) -> Talk:
-    """The MP4 talk at ``path`` as the containers' :class:`~mpeg4fa.container.talk.Talk`
-    (what ``mpeg4fa serve`` muxes into VRT for the browser player): the FBA samples as FAP
-    units, the speech decoded and coded as Opus (the player's speech codec), and the
-    default head (an MP4 carries none)."""
-    from mpeg4fa.animation.individualise import default_head
-    from mpeg4fa.container.mp4.fba import cut_fba
-    from mpeg4fa.container.payloads import fap_track, head_assets
-    from mpeg4fa.fap.codecs import decode_any, detect_fap_stream
-    from mpeg4fa.speech.codecs import encode_speech
-
-    mp4 = read_talk_mp4(path)
-    data = mp4.fba_bytes()
-    config, cuts, rate = cut_fba(data, str(path))
-    seq = decode_any(data)
-    codec = detect_fap_stream(data)
-    if len(cuts) == len(seq):  # one sample per frame: carried as they are
-        units = [Packet(c.frame, data[c.start:c.end]) for c in cuts]
-        end = units[-1].data
-        if end.endswith(END_CODE):
-            units[-1] = Packet(units[-1].index, end[:-len(END_CODE)])
-        faps = FapTrack(codec, rate, units, config)
-    else:  # planes without start codes between them: one unit per frame needs re-coding
-        faps = fap_track(seq, codec)
-    speech = None
-    if mp4.speech is not None:
-        samples, sr = mp4.speech_samples()
-        speech = encode_speech(samples, sr, "opus") if len(samples) else None
-    return Talk(speech, faps, head_assets(default_head()), Path(path).stem)

@@ -14,7 +14,7 @@
 // start codes the muxer leaves out put back), handed to the player's stream-framed FAP
 // decoder; the speech samples carry their presentation times from the edit list.
 
-import { BitReader, FBA_OBJECT_START, FBA_PLANE_START, FbaDecoder } from "./fba.js";
+import { BitReader, FBA_OBJECT_START, FBA_PLANE_START, FbaDecoder, FbaError } from "./fba.js";
 
 export class Mp4Error extends Error {
   constructor(message, offset = null) {
@@ -658,7 +658,7 @@ export class Mp4TalkParser {
     } catch (e) {
       // a damaged first plane: the decoder reports it when it gets there; the rate then
       // comes from the track's timing (one tick per frame in our files)
-      if (!(e instanceof Error)) throw e;
+      if (!(e instanceof FbaError)) throw e;
     }
     const fba = this.fba;
     if (!(rate > 0)) {
