@@ -263,3 +263,49 @@ def test_server_over_tcp_with_aiohttp_client(talks: Path):
         finally:
             await runner.cleanup()
     asyncio.run(go())
+
+
+def test_mp4_talks_are_sent_as_stored_with_the_head_apart(tmp_path: Path, shared_data: Path):
+    """An MP4 talk (written by ``mpeg4fa mux`` from a third-party .fap) goes out byte for
+    byte (``?speech=opus`` changes nothing: its speech is Opus), ranges included;
+    /api/head/NAME gives the head it is played with as a VRT stream of header packets only
+    — the default head for MP4, a VRT talk's own head for a VRT talk — and /api/rig/NAME
+    its rig."""
+    from mpeg4fa.container.vrt import read_vrt
+    from mpeg4fa.speech.audio import save_wav
+    from mpeg4fa.speech.silence import speech_like_signal
+    from mpeg4fa.web.server import mp4_head_assets
+
+    root = tmp_path / "talks"
+    root.mkdir()
+    save_wav(tmp_path / "s.wav", speech_like_signal(2.0, 16000, ((0.5, 1.0),)), 16000)
+    fap = shared_data / "fap" / "xface" / "anger.fap"
+    for name in ("t.mp4", "t.vrt"):
+        assert main(["mux", "--faps", str(fap), "--speech", str(tmp_path / "s.wav"),
+                     "-o", str(root / name)]) == 0
+    data = (root / "t.mp4").read_bytes()
+    vrt_head = read_vrt(root / "t.vrt").talk.head
+
+    async def go(client: TestClient):
+        index = await (await client.get("/api/talks")).json()
+        assert [(t["name"], t["format"]) for t in index["talks"]] == [("t.mp4", "mp4"),
+                                                                      ("t.vrt", "vrt")]
+        for url in ("/talks/t.mp4", "/talks/t.mp4?speech=opus"):
+            r = await client.get(url)
+            assert r.status == 200 and r.content_type == "video/mp4"
+            assert await r.read() == data
+        r = await client.get("/talks/t.mp4", headers={"Range": "bytes=100-199"})
+        assert r.status == 206 and await r.read() == data[100:200]
+        heads = {}
+        for name in ("t.mp4", "t.vrt"):
+            r = await client.get(f"/api/head/{name}")
+            assert r.status == 200 and r.content_type == "application/x-mpeg4fa-vrt"
+            heads[name] = read_vrt(await r.read())
+            rig = await client.get(f"/api/rig/{name}")
+            assert rig.status == 200 and (await rig.json())["version"] == 2
+        for name, want in (("t.mp4", mp4_head_assets()), ("t.vrt", vrt_head)):
+            got = heads[name].talk
+            assert got.head == want and got.speech is None and got.faps is None
+        assert (await client.get("/api/head/../t.mp4")).status == 404
+        assert (await client.get("/api/head/missing.mp4")).status == 404
+    run_client(make_app(root), go)
