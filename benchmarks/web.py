@@ -75,7 +75,7 @@ def make_talk(seconds: float) -> bytes:
 WAIT_FIRST_FRAME = """
   const p = window.mpeg4fa.player;
   const started = performance.now();
-  p.load('/talks/bench.vrt').catch((e) => p.stats.errors.push(String(e)));
+  p.load(arguments[1]).catch((e) => p.stats.errors.push(String(e)));
   while (p.stats.firstFrameAt === null && performance.now() - started < arguments[0] * 1000) {
     await new Promise((r) => setTimeout(r, 50));
   }
@@ -86,8 +86,10 @@ WAIT_FIRST_FRAME = """
 """
 
 
-def time_to_first_frame(url: str, kbit: int, timeout_s: float) -> dict:
-    """Open the player over a link of ``kbit`` kbit/s and time the first drawn frame."""
+def time_to_first_frame(url: str, kbit: int, timeout_s: float,
+                        talk: str = "/talks/bench.vrt") -> dict:
+    """Open the player over a link of ``kbit`` kbit/s and time the first drawn frame of
+    ``talk``."""
     with Browser(640, 640) as b:
         b.driver.get(url + "/")
         b.run_async("while (!window.mpeg4fa) await new Promise(r => setTimeout(r, 50));"
@@ -95,7 +97,7 @@ def time_to_first_frame(url: str, kbit: int, timeout_s: float) -> dict:
         b.driver.set_network_conditions(offline=False, latency=LINK_LATENCY_MS,
                                         download_throughput=kbit * 1000 // 8,
                                         upload_throughput=kbit * 1000 // 8)
-        return b.run_async(WAIT_FIRST_FRAME, timeout_s)
+        return b.run_async(WAIT_FIRST_FRAME, timeout_s, talk)
 
 
 PLAY_FOR = """
@@ -148,16 +150,16 @@ def browser_frame_rate(url: str, seconds: float) -> dict[int, dict]:
     return results
 
 
-def measured_sync(url: str) -> dict:
+def measured_sync(url: str, talk: str = "/talks/sync.vrt") -> dict:
     """Offsets between each tone burst heard and the mouth opening seen (mpeg4fa/web/sync.py)
-    over SYNC_RUNS runs of the sync scenario (start, pause/resume, seek), in ms."""
+    over SYNC_RUNS runs of the sync scenario (start, pause/resume, seek) on ``talk``, in ms."""
     offsets, stalled, frame_ms = [], [], []
     with Browser(400, 400) as b:
         b.driver.get(url + "/")
         b.run_async("while (!window.mpeg4fa) await new Promise(r => setTimeout(r, 50));"
                     "return true;")
         for _ in range(SYNC_RUNS):
-            result, _, _ = play_sync_talk(b, "/talks/sync.vrt")
+            result, _, _ = play_sync_talk(b, talk)
             offsets += (result.offsets * 1000).tolist()
             stalled += result.stalled.tolist()
             frame_ms.append(result.frame_ms)

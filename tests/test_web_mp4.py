@@ -368,3 +368,62 @@ def test_js_demuxer_on_damaged_movie_boxes(page, talks):
         assert js == want, (at, value, js[:200])
         agreed += 1
     assert agreed > 100  # many changes (sizes, times, flags) leave a readable file
+
+
+def sample_offsets(trak: b.Box) -> list[int]:
+    """File offset of every sample of ``trak`` (from its stco, stsc and sample sizes)."""
+    stbl = trak.child(b.Media).child(b.MediaInformation).child(b.SampleTable)
+    sizes = (stbl.child(b.SampleSize) or stbl.child(b.CompactSampleSize)).sizes
+    chunks = stbl.child(b.ChunkOffset).offsets
+    runs = stbl.child(b.SampleToChunk).entries
+    out = []
+    for i, (first, per, _) in enumerate(runs):
+        last = runs[i + 1][0] - 1 if i + 1 < len(runs) else len(chunks)
+        for c in range(first - 1, last):
+            at = chunks[c]
+            for _ in range(per):
+                out.append(at)
+                at += sizes[len(out) - 1]
+    return out
+
+
+def test_damaged_fba_sample_is_reported_and_decoding_goes_on(page, talks):
+    """One predictive FBA sample of the demo talk zeroed: the player reports that unit's
+    error (and those of the predictive planes after it, which depend on it), keeps every
+    frame before it, and from the next intra plane on decodes the frames the Python decoder
+    decodes from the undamaged file."""
+    data = bytearray((talks / "demo.mp4").read_bytes())
+    mp4 = read_talk_mp4(talks / "demo.mp4")
+    samples = mp4.fba.samples
+    k = next(i for i in range(10, len(samples)) if not samples[i].sync
+             and any(s.sync for s in samples[i + 1:]))
+    resume = next(i for i in range(k + 1, len(samples)) if samples[i].sync)
+    moov = next(x for x in b.parse_file(bytes(data)) if isinstance(x, b.Movie))
+    trak = moov.children_of(b.Track)[[t.track_id for t in mp4.file.tracks].index(
+        mp4.fba.track_id)]
+    at = sample_offsets(trak)[k]
+    data[at:at + len(samples[k].data)] = bytes(len(samples[k].data))
+    (talks / "bad" / "fba-sample.mp4").write_bytes(bytes(data))
+    py = decode_fba(mp4.fba_bytes())
+    rate = float(py.frame_rates[0])
+    numbers = [round(float(t) * rate) for t in py.pts]
+    js = page.run_async(LOAD_JS, "/talks/bad/fba-sample.mp4")
+    unit = round((samples[k].dts + samples[k].duration) * rate / mp4.fba.timescale) - 1
+    first_bad, first_good = samples[k].dts, samples[resume].dts
+    # the lost plane's frame is missing from the adaptive models' state too, so the planes
+    # after it may fail as well, up to the next intra plane (not beyond)
+    units = [int(e.split(":")[0].split()[-1]) for e in js["errors"]]
+    assert units[0] == unit and all(unit <= u < first_good for u in units), js["errors"][:3]
+    assert all(e.split(": ", 1)[1].startswith("frame ") for e in js["errors"])  # FbaErrors
+    got = {f[0]: f for f in js["frames"]}
+    checked = 0
+    for i, n in enumerate(numbers):
+        if first_bad <= n < first_good:
+            continue
+        f = got[n]
+        mask = py.sequence.mask[i]
+        assert f[2] == mask.astype(int).tolist(), n
+        assert (np.where(mask, f[1], 0) == np.where(mask, py.sequence.values[i], 0)).all(), n
+        checked += 1
+    assert checked > len(numbers) // 2
+    assert first_bad not in got  # the damaged unit's frame is not shown

@@ -584,6 +584,9 @@ export class Mp4TalkParser {
   close() {
     const events = this._events(this.demuxer.close());
     this.error = this.demuxer.error || null;
+    if (!this.info) {
+      throw this.error || new Mp4Error(`no sample of FBA track ${this.fba.id} arrived`);
+    }
     if (!this.error) events.push({ type: "end", packetCount: 0, pts: 0 });
     return events;
   }

@@ -5,7 +5,9 @@
 
 import { AudioClock, SpeechPlayer } from "./audio.js";
 import { FaceAnimator } from "./deform.js";
-import { FBA_END, FBA_OBJECT_START, FBA_PLANE_START, BitReader, FbaDecoder } from "./fba.js";
+import {
+  FBA_END, FBA_OBJECT_START, FBA_PLANE_START, BitReader, FbaDecoder, FbaError,
+} from "./fba.js";
 import { parseHeadModel } from "./headmodel.js";
 import { RawFapDecoder } from "./rawfap.js";
 import { Renderer } from "./renderer.js";
@@ -27,7 +29,10 @@ const FAP_FLAG_BYTE_STREAM = 0x02;
 
 /** Decoder of a stream-framed FAP track: unit → the frames it completes, as [number,
  * frame] pairs (unit `index` = number of the last frame it completes; frames ending in an
- * earlier unit's last byte come with the next unit). The bytes are decoded as one stream. */
+ * earlier unit's last byte come with the next unit). The bytes are decoded as one stream.
+ * A unit that fails to decode is reported (thrown) and decoding goes on with the next unit
+ * (an MP4 sample holds whole planes; predictive frames after it are wrong until the next
+ * intra plane, as with one unit per frame). */
 function fapStreamDecoder(info, tables) {
   const dec = new FbaDecoder(tables);
   let buffer = Uint8Array.from(info.fapConfig || []);
@@ -49,7 +54,21 @@ function fapStreamDecoder(info, tables) {
     const out = [];
     while (started && number <= unit.index && r.pos < r.nbits) {
       if (r.nextbitsBytealigned() === FBA_END) break;
-      const frame = dec.decodeFrame(r);
+      let frame;
+      try {
+        frame = dec.decodeFrame(r);
+        // (the arithmetic decoder reads past the data as zeros: only damage gets that far)
+        if (r.pos > r.nbits) {
+          throw new FbaError("plane runs past the end of the data", { bitOffset: r.nbits,
+            frame: frame.index });
+        }
+      } catch (e) {
+        if (unit.index + 1 > number) dec.skipFrames(unit.index + 1 - number);
+        number = unit.index + 1;
+        // the next unit's plane header finds its start code after a (virtual) stuffing byte
+        pos = 8 * buffer.length - 8;
+        throw e;
+      }
       out.push([number, frame]);
       number += 1 + frame.skip;
     }
