@@ -121,8 +121,14 @@ DEMUX_JS = """
   const data = new Uint8Array(await (await fetch(arguments[0])).arrayBuffer());
   const d = new Mp4Demuxer();
   const events = [];
+  // a sample is late if it comes out after the push following the one completing it
+  let late = 0;
   for (let i = 0; i < data.length; i += arguments[1]) {
-    events.push(...d.push(data.subarray(i, i + arguments[1])));
+    const got = d.push(data.subarray(i, i + arguments[1]));
+    for (const e of got) {
+      if (e.type === 'sample' && e.sample.offset + e.sample.size <= i) late++;
+    }
+    events.push(...got);
   }
   events.push(...d.close());
   const hex = (u) => Array.from(u, (x) => x.toString(16).padStart(2, '0')).join('');
@@ -132,7 +138,7 @@ DEMUX_JS = """
                                                   t.mediaTime]),
            samples: events.filter((e) => e.type === 'sample').map((e) => [e.track.id,
              e.number, e.sample.dts, e.sample.duration, e.sample.sync, hex(e.data)]),
-           error: d.error ? String(d.error) : null };
+           error: d.error ? String(d.error) : null, late };
 """
 
 
@@ -146,7 +152,8 @@ def test_js_mp4_demuxer_equals_python_reader(page, talks, name):
     """Fed in awkward chunk sizes, the JS demuxer yields every track's samples (bytes,
     decoding time, duration, sync flag) as our Python reader does, the H.264 track of the
     demo talk too, and the movie's duration; with the movie box first, it is complete where
-    the media begins."""
+    the media begins and every sample comes out with the bytes that complete it
+    (progressive); with the movie box last, the samples come out once it has arrived."""
     py = read_mp4(talks / name)
     want = sorted([t.track_id, k, s.dts, s.duration, s.sync, s.data.hex()]
                   for t in py.tracks for k, s in enumerate(t.samples))
@@ -160,6 +167,10 @@ def test_js_mp4_demuxer_equals_python_reader(page, talks, name):
         if name != "moov-last.mp4":
             moov = next(x for x in py.boxes if isinstance(x, b.Movie))
             assert js["moovEnd"] == len(py.boxes[0].render()) + len(moov.render())
+            assert js["late"] == 0
+        else:
+            assert js["moovEnd"] == (talks / name).stat().st_size
+            assert js["late"] > 0
     if name == "demo.mp4":
         assert [t.handler for t in py.tracks] == [b"vide", b"soun", b"gesm"]
 

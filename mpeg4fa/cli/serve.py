@@ -10,10 +10,11 @@ import sys
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
-        "serve", help="serve .vrt talks and the browser player over HTTP",
-        description="Serve the .vrt talks of DIR (or the one talk FILE) progressively and "
+        "serve", help="serve .vrt and .mp4 talks and the browser player over HTTP",
+        description="Serve the .vrt and .mp4 talks of DIR (or the one talk FILE) "
+                    "progressively and "
                     "with HTTP Range, their index at /api/talks, and the player at /.")
-    p.add_argument("path", metavar="DIR|FILE", help="directory of .vrt talks, or one .vrt")
+    p.add_argument("path", metavar="DIR|FILE", help="directory of .vrt/.mp4 talks, or one")
     p.add_argument("--host", default="127.0.0.1",
                    help="address to listen on (default: loopback only, 127.0.0.1)")
     p.add_argument("--port", type=int, default=8000, help="TCP port (default 8000; 0 = any)")

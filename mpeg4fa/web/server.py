@@ -402,33 +402,30 @@ def _not_found(request: web.Request, name: str) -> web.HTTPNotFound:
     return web.HTTPNotFound(text="no such talk\n")
 
 
-async def _rig(request: web.Request) -> web.Response:
+async def _of_talk(request: web.Request, make, what: str):
+    """``make(name)`` (a TalkLibrary method) for the talk the request names, off the event
+    loop; 404 for a name that is not a talk, 422 when the talk has no such thing."""
     library = request.app[LIBRARY]
     name = request.match_info["name"]
     if library.resolve(name) is None:
         raise _not_found(request, name)
     loop = asyncio.get_running_loop()
     try:
-        rig = await loop.run_in_executor(None, library.rig, name)
+        return await loop.run_in_executor(None, make, name)
     except Mpeg4faError as exc:
-        log.warning("%s: no animation rig: %s", name, exc)
+        log.warning("%s: no %s: %s", name, what, exc)
         raise web.HTTPUnprocessableEntity(text=f"{exc}\n") from None
+
+
+async def _rig(request: web.Request) -> web.Response:
+    rig = await _of_talk(request, request.app[LIBRARY].rig, "animation rig")
     resp = web.json_response(rig, headers={"Cache-Control": "no-cache"})
     resp.enable_compression()
     return resp
 
 
 async def _head(request: web.Request) -> web.Response:
-    library = request.app[LIBRARY]
-    name = request.match_info["name"]
-    if library.resolve(name) is None:
-        raise _not_found(request, name)
-    loop = asyncio.get_running_loop()
-    try:
-        body = await loop.run_in_executor(None, library.head_stream, name)
-    except Mpeg4faError as exc:
-        log.warning("%s: no head: %s", name, exc)
-        raise web.HTTPUnprocessableEntity(text=f"{exc}\n") from None
+    body = await _of_talk(request, request.app[LIBRARY].head_stream, "head")
     return web.Response(body=body, content_type=VRT_MEDIA_TYPE,
                         headers={"Cache-Control": "no-cache"})
 

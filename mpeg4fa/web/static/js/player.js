@@ -156,9 +156,11 @@ export class Player {
         return r.json();
       });
     this.rig.catch(() => {}); // a failure is reported where the header awaits it
+    // the parser first: an MP4 talk's head is fetched before the talk, which would
+    // otherwise share the link with it (the head is needed for the first frame)
+    const parser = await source.parser;
     const resp = await fetch(source.url, { signal: this.abort.signal });
     if (!resp.ok) throw new Error(`${url}: HTTP ${resp.status}`);
-    const parser = await source.parser;
     this.parser = parser;
     const reader = resp.body.getReader();
     this.autoplay = autoplay;

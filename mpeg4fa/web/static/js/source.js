@@ -33,7 +33,8 @@ export async function fetchHeadAssets(url, signal) {
 }
 
 /** How to load talk `url`: the URL to fetch and a promise of its parser (`tables`: the
- * FAP tables; `signal` aborts the head's request). */
+ * FAP tables; `signal` aborts the head's request). An MP4 talk's parser comes once its head
+ * has arrived. */
 export function talkSource(url, tables, signal) {
   if (talkKind(url) === "mp4") {
     const head = fetchHeadAssets(url, signal);
