@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from test_web_player import heard_lag
+from test_web_sync import measured_run
 
 from mpeg4fa.cli import main
 from mpeg4fa.container.mp4 import boxes as b
@@ -29,7 +30,7 @@ from mpeg4fa.speech.audio import save_wav
 from mpeg4fa.speech.silence import speech_like_signal
 from mpeg4fa.web.browser import Browser
 from mpeg4fa.web.server import ServerThread, mp4_head
-from mpeg4fa.web.sync import RECORD_JS, SYNC_BURSTS, SYNC_SECONDS, play_sync_talk, sync_talk
+from mpeg4fa.web.sync import RECORD_JS, SYNC_BURSTS, SYNC_SECONDS, sync_talk
 
 #: The MP4 talks every equality test runs on.
 GOOD = ("demo.mp4", "dct.mp4", "aac.mp4", "visage.mp4", "moov-last.mp4")
@@ -266,12 +267,8 @@ def test_mp4_sync_talk_is_seen_with_the_sound(page):
     """The sync talk of mpeg4fa/web/sync.py as an MP4 (FBA and Opus tracks): from the start,
     after a pause/resume and after a seek, every tone burst heard is seen as a mouth
     opening within 40 ms (stalled events left out, as for VRT in test_web_sync.py)."""
-    for _ in range(3):
-        result, phase, _ = play_sync_talk(page, "/talks/sync.mp4")
-        if (~result.stalled).sum() >= 4:
-            break
+    result, phase, _ = measured_run(page, "/talks/sync.mp4")
     kept = ~result.stalled
-    assert kept.sum() >= 4, result
     assert phase.tolist() == ["start"] * 4 + ["resume"] * 3 + ["seek"] * 3, result
     assert not len(result.unheard), result
     for name in ("start", "resume", "seek"):
