@@ -5,6 +5,14 @@ from __future__ import annotations
 
 import uuid
 
+from mpeg4fa.probe import signature
+
+__all__ = ["AUDIO_MEDIA", "AUDIO_SPREAD", "BINARY_MEDIA", "COMMAND_MEDIA", "CONTENT_DESCRIPTION",
+           "DATA", "FILE_PROPERTIES", "HEADER", "HEADER_EXTENSION", "MPEG4FA_TALK",
+           "NO_ERROR_CORRECTION", "PADDING", "RESERVED_1", "SIMPLE_INDEX",
+           "STREAM_BITRATE_PROPERTIES", "STREAM_PROPERTIES", "STREAM_TYPE_NAMES", "VIDEO_MEDIA",
+           "guid", "guid_text"]
+
 
 def guid(text: str) -> bytes:
     """The 16 on-disk bytes of the GUID written as ``text``."""
@@ -16,7 +24,9 @@ def guid_text(raw: bytes) -> str:
     return str(uuid.UUID(bytes_le=bytes(raw))).upper()
 
 
-HEADER = guid("75B22630-668E-11CF-A6D9-00AA0062CE6C")
+#: The Header Object, 75B22630-668E-11CF-A6D9-00AA0062CE6C: the file's signature, written in
+#: mpeg4fa.probe (the one format detector).
+HEADER = signature("asf")
 DATA = guid("75B22636-668E-11CF-A6D9-00AA0062CE6C")
 SIMPLE_INDEX = guid("33000890-E5B1-11CF-89F4-00A0C90349CB")
 FILE_PROPERTIES = guid("8CABDCA1-A947-11CF-8EE4-00C00C205365")

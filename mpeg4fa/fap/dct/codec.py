@@ -40,6 +40,7 @@ import numpy as np
 
 from mpeg4fa.errors import BitReadError, DctStreamError, DctTruncatedError, FapRangeError
 from mpeg4fa.fap.bitio import ZERO_RUN_LIMIT, BitReader, BitWriter, StuffingReader, StuffingWriter
+from mpeg4fa.fap.codecs import DCT
 from mpeg4fa.fap.dct.model import DctSegment, SegmentContext, ac_runs, from_runs, track_names
 from mpeg4fa.fap.dct.tables import (
     AC,
@@ -55,6 +56,10 @@ from mpeg4fa.fap.fba.syntax import (
     DCT_CODING,
 )
 from mpeg4fa.fap.tables import NUM_EXPRESSIONS, NUM_VISEMES
+
+__all__ = ["CHANGE_CODES", "CLOSING_RUN", "CODEC", "EXPRESSION_STATE_BITS", "MAX_LEVEL",
+           "VISEME_STATE_BITS", "SegmentBits", "TrackBits", "ac_bits", "read_segment",
+           "sized_bits", "write_segment"]
 
 #: Bits of the categorical state fields: viseme select1, select2, viseme_def.
 VISEME_STATE_BITS: tuple[int, ...] = (4, 4, 1)
@@ -447,5 +452,5 @@ def read_segment(reader: BitReader, *, intra: bool, mask: np.ndarray, fap_quant:
 
 # -- the codec entry of the DCT mode --------------------------------------------------------
 #: FBA stream, ``coding_type`` 1; container codec id 3.
-CODEC = fba_codec("dct", 3, DCT_CODING, "mpeg4fa.fap.dct.coder", "encode_dct_fba",
-                  "encode_dct_fba_packets")
+CODEC = fba_codec(DCT, 3, DCT_CODING, "an FBA stream (DCT)", "mpeg4fa.fap.dct.coder",
+                  "encode_dct_fba", "encode_dct_fba_packets")
