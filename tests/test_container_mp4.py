@@ -299,8 +299,9 @@ def test_video_track_is_the_rendered_face(muxed, inputs):
 
 
 def test_serve_plays_an_mp4_talk(muxed, tmp_path):
-    """``mpeg4fa serve`` lists an MP4 talk and sends the player its FBA track and speech as
-    a VRT stream (with the default head's rig)."""
+    """``mpeg4fa serve`` lists an MP4 talk, sends it as stored (the browser player demuxes
+    it: tests/test_web_mp4.py) and gives the head it is played with (the default head, an
+    MP4 carrying none) and that head's rig."""
     import asyncio
 
     from aiohttp.test_utils import TestClient, TestServer
@@ -308,7 +309,7 @@ def test_serve_plays_an_mp4_talk(muxed, tmp_path):
     from mpeg4fa.container.vrt import read_vrt
     from mpeg4fa.web.server import make_app
 
-    path, fba = muxed["ours_opus"]
+    path, _ = muxed["ours_opus"]
     root = tmp_path / "talks"
     root.mkdir()
     (root / "t.mp4").write_bytes(path.read_bytes())
@@ -319,18 +320,14 @@ def test_serve_plays_an_mp4_talk(muxed, tmp_path):
             assert [t["name"] for t in index["talks"]] == ["t.mp4"]
             assert {s["type"] for s in index["talks"][0]["streams"]} == {"audio", "fba"}
             r = await client.get("/talks/t.mp4")
-            assert r.status == 200
-            body = await r.read()
+            assert r.status == 200 and r.content_type == "video/mp4"
+            assert await r.read() == path.read_bytes()
             rig = await client.get("/api/rig/t.mp4")
             assert rig.status == 200 and "controls" in await rig.json()
-            return body
+            return await (await client.get("/api/head/t.mp4")).read()
 
-    talk = read_vrt(asyncio.run(go())).talk
-    samples = read_talk_mp4(path).fba.samples
-    assert [u.data for u in talk.faps.units[:-1]] == [b"\0\0\x01\xbb" + s.data
-                                                      for s in samples[:-1]]
-    assert talk.speech.codec == "opus" and abs(talk.speech.duration - SPEECH_SECONDS) < 0.15
-    assert talk.head is not None and talk.head.texture
+    head = read_vrt(asyncio.run(go())).talk
+    assert head.head is not None and head.head.texture and head.faps is None
 
 
 def _mutations(data: bytes, seed: int, count: int):

@@ -60,10 +60,11 @@ from mpeg4fa.fdp.head_model import HeadModel
 from mpeg4fa.speech.codecs import decode_speech, encode_speech
 from mpeg4fa.web.rig import animation_rig
 
-__all__ = ["LIBRARY", "LIMITS", "OPUS_CACHE_TALKS", "STATE", "STATIC_DIR", "TALK_SUFFIX",
-           "TALK_SUFFIXES", "VRT_MEDIA_TYPE", "ByteRange", "Limits", "ServerThread", "TalkLibrary",
-           "bound_port", "dct_tables", "handler_args", "log", "make_app", "mp4_to_vrt",
-           "parse_range", "start", "talk_head", "transcode_to_opus"]
+__all__ = ["LIBRARY", "LIMITS", "MP4_MEDIA_TYPE", "MP4_SUFFIX", "OPUS_CACHE_TALKS", "STATE",
+           "STATIC_DIR", "TALK_SUFFIX", "TALK_SUFFIXES", "VRT_MEDIA_TYPE", "ByteRange", "Limits",
+           "ServerThread", "TalkLibrary", "bound_port", "dct_tables", "handler_args", "log",
+           "make_app", "mp4_head", "mp4_head_assets", "parse_range", "start", "talk_assets",
+           "talk_head", "transcode_to_opus"]
 
 log = logging.getLogger("mpeg4fa.web")
 

@@ -90,8 +90,7 @@ def sync_talk(bursts_s: list[float], seconds: float, shift_s: float = 0.0,
         from mpeg4fa.container.mp4.talk import mux_talk, speech_track
         from mpeg4fa.container.payloads import fap_stream_bytes
 
-        return mux_talk(fap_stream_bytes(fap_track(seq, "arith")),
-                        speech_track(pcm, SPEECH_RATE, "opus"))
+        return mux_talk(fap_stream_bytes(fap_track(seq)), speech_track(pcm, SPEECH_RATE, "opus"))
     if container != "vrt":
         raise ParameterError(f"sync talk container must be vrt or mp4, not {container!r}")
     speech = encode_speech(pcm, SPEECH_RATE, "opus")

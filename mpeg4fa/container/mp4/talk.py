@@ -26,8 +26,8 @@ from mpeg4fa.container.mp4.file import Mp4File, parse_mp4, write_mp4
 from mpeg4fa.container.mp4.tracks import Mp4Track
 from mpeg4fa.errors import Mp4Error
 
-__all__ = ["MP4_SPEECH_BITRATE", "MP4_SPEECH_CODECS", "OPUS_FRAME_MS", "Mp4Talk", "as_talk",
-           "decode_audio", "mux_talk", "read_talk_mp4", "speech_track", "video_tracks"]
+__all__ = ["MP4_SPEECH_BITRATE", "MP4_SPEECH_CODECS", "OPUS_FRAME_MS", "Mp4Talk", "decode_audio",
+           "mux_talk", "read_talk_mp4", "speech_track", "video_tracks"]
 
 #: Speech codecs of the MP4 speech track, with PyAV's encoder names.
 MP4_SPEECH_CODECS: dict[str, str] = {"opus": "libopus", "aac": "aac"}
