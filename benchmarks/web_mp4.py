@@ -93,8 +93,9 @@ def main() -> int:
                            "Opus tracks, no video). Its container header (ftyp + moov) is "
                            "small, but an MP4 carries no head model: the player fetches the "
                            "server's head (`/api/head/NAME`, the same ~22 KB a VRT header "
-                           "holds) alongside the talk, so the first frame waits for about the "
-                           "same bytes. Sync: the scenario of `mpeg4fa/web/sync.py` "
+                           "holds) before the talk, so the first frame waits for the same bytes "
+                           "and the moov (and one more request). Sync: the scenario of "
+                           "`mpeg4fa/web/sync.py` "
                            f"({web.SYNC_RUNS} runs each; stalled events counted apart).")
     return 0 if not out.get("errors") else 1
 

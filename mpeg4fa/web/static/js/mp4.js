@@ -665,11 +665,13 @@ export class Mp4TalkParser {
     }
     const fba = this.fba;
     if (!(rate > 0)) {
-      rate = fba.timescale / Math.max(1, Math.min(...fba.samples.map((s) => s.duration)));
+      const tick = fba.samples.reduce((m, s) => Math.min(m, s.duration), Infinity);
+      rate = fba.timescale / Math.max(1, tick);
     }
     const last = fba.samples[fba.samples.length - 1];
     const info = {
       durationMs: Math.round(this.movie.durationS * 1000),
+      // FAP flag 0x02: units are consecutive byte ranges of one stream (docs/formats/vrt.md)
       fapCodec: codec, fapFlags: 0x02, fapRate: rate, fapConfig: this.config,
       fapFrames: Math.round(((last.dts + last.duration) * rate) / fba.timescale),
       speechCodec: "", speechFrameMs: 0, speechConfig: new Uint8Array(0),
