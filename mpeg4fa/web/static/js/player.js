@@ -1,15 +1,17 @@
-// The talking-head player: fetch a VRT talk progressively (through the parser's bounded
+// The talking-head player: fetch a VRT or MP4 talk progressively (through the parser's bounded
 // ring buffer), decode its FAP units and speech as they arrive, and draw the deformed head
 // at the frame the audio clock says is audible now. Playback pauses, resumes and seeks within
 // what has been received: the decoded FAP frames and speech are kept for the talk.
 
 import { AudioClock, SpeechPlayer } from "./audio.js";
 import { FaceAnimator } from "./deform.js";
-import { FBA_END, FBA_OBJECT_START, FBA_PLANE_START, BitReader, FbaDecoder } from "./fba.js";
+import {
+  FBA_END, FBA_OBJECT_START, FBA_PLANE_START, BitReader, FbaDecoder, FbaError,
+} from "./fba.js";
 import { parseHeadModel } from "./headmodel.js";
 import { RawFapDecoder } from "./rawfap.js";
 import { Renderer } from "./renderer.js";
-import { VrtParser } from "./vrt.js";
+import { talkSource } from "./source.js";
 
 /** Seconds of FAP frames buffered ahead before playback starts (or the stream's end). */
 const START_AHEAD_S = 0.25;
@@ -27,7 +29,10 @@ const FAP_FLAG_BYTE_STREAM = 0x02;
 
 /** Decoder of a stream-framed FAP track: unit → the frames it completes, as [number,
  * frame] pairs (unit `index` = number of the last frame it completes; frames ending in an
- * earlier unit's last byte come with the next unit). The bytes are decoded as one stream. */
+ * earlier unit's last byte come with the next unit). The bytes are decoded as one stream.
+ * A unit that fails to decode is reported (thrown) and decoding goes on with the next unit
+ * (an MP4 sample holds whole planes; predictive frames after it are wrong until the next
+ * intra plane, as with one unit per frame). */
 function fapStreamDecoder(info, tables) {
   const dec = new FbaDecoder(tables);
   let buffer = Uint8Array.from(info.fapConfig || []);
@@ -49,7 +54,21 @@ function fapStreamDecoder(info, tables) {
     const out = [];
     while (started && number <= unit.index && r.pos < r.nbits) {
       if (r.nextbitsBytealigned() === FBA_END) break;
-      const frame = dec.decodeFrame(r);
+      let frame;
+      try {
+        frame = dec.decodeFrame(r);
+        // (the arithmetic decoder reads past the data as zeros: only damage gets that far)
+        if (r.pos > r.nbits) {
+          throw new FbaError("plane runs past the end of the data", { bitOffset: r.nbits,
+            frame: frame.index });
+        }
+      } catch (e) {
+        if (unit.index + 1 > number) dec.skipFrames(unit.index + 1 - number);
+        number = unit.index + 1;
+        // the next unit's plane header finds its start code after a (virtual) stuffing byte
+        pos = 8 * buffer.length - 8;
+        throw e;
+      }
       out.push([number, frame]);
       number += 1 + frame.skip;
     }
@@ -128,8 +147,8 @@ export class Player {
     const generation = (this.generation = (this.generation || 0) + 1);
     this.stats.loadStart = performance.now();
     this.abort = new AbortController();
-    const sep = url.includes("?") ? "&" : "?";
-    // Browsers have no G.723.1 decoder: ask the server for the talk with Opus speech.
+    // VRT or MP4, by the talk's kind (source.js): what to fetch and which parser reads it.
+    const source = talkSource(url, this.tables, this.abort.signal);
     // The animation rig of the talk's head (mpeg4fa/web/rig.py), fetched alongside.
     this.rig = fetch(url.replace(/^\/talks\//, "/api/rig/"), { signal: this.abort.signal })
       .then((r) => {
@@ -137,9 +156,11 @@ export class Player {
         return r.json();
       });
     this.rig.catch(() => {}); // a failure is reported where the header awaits it
-    const resp = await fetch(`${url}${sep}speech=opus`, { signal: this.abort.signal });
+    // the parser first: an MP4 talk's head is fetched before the talk, which would
+    // otherwise share the link with it (the head is needed for the first frame)
+    const parser = await source.parser;
+    const resp = await fetch(source.url, { signal: this.abort.signal });
     if (!resp.ok) throw new Error(`${url}: HTTP ${resp.status}`);
-    const parser = new VrtParser();
     this.parser = parser;
     const reader = resp.body.getReader();
     this.autoplay = autoplay;
