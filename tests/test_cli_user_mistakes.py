@@ -240,7 +240,7 @@ def test_capture_smoothing_window_out_of_range(capsys, tmp_path, shared_data):
         "smoothing window -1 s: must be >= 0 (0 = per frame)"
     assert one_line_error(capsys, ["capture", "compensate", src, "--markers", "facial-sing",
                                    "--smooth", "1000", "-o", out]) == \
-        "smoothing window 1000 s is 100001 frames at 100 Hz: it must span 5..3000 frames"
+        f"{src}: smoothing window 1000 s is 100001 frames at 100 Hz: it must span 5..3000 frames"
 
 
 # -- encode, mux, decode -----------------------------------------------------------------

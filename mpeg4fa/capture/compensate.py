@@ -39,7 +39,7 @@ from mpeg4fa.capture.rigid import (
     rotation_matrices,
     rotation_vectors,
 )
-from mpeg4fa.errors import CaptureError
+from mpeg4fa.errors import CaptureError, ParameterError
 
 __all__ = ["MAX_COORD", "SPREAD_FLOOR", "CompensationOptions", "HeadMotion", "compensate",
            "compensate_capture", "estimate_head_motion", "rigidity"]
@@ -184,7 +184,7 @@ def estimate_head_motion(points: np.ndarray, reference: list[int], rate: float,
     origin = (np.asarray(opt.pivot_guess, dtype=np.float64) if opt.pivot_guess is not None
               else template[ref].mean(axis=0))
     if not opt.smooth >= 0:
-        raise CaptureError(f"smoothing window {opt.smooth:g} s: must be >= 0 (0 = per frame)")
+        raise ParameterError(f"smoothing window {opt.smooth:g} s: must be >= 0 (0 = per frame)")
     window = int(round(opt.smooth * rate)) | 1 if opt.smooth > 0 else 0
     if window and not opt.smooth_order + 1 < window <= n:
         # savgol_filter needs more samples than its order; a window beyond the capture
