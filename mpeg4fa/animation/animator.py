@@ -607,8 +607,10 @@ class FaceAnimator:
             planes = [TexturedMesh(plane_v, self._plane_tris, self._plane_uv, head.texture,
                                    head.alpha)]
         return planes + [
-            TexturedMesh(cav_v, self._cavity_tris, self._cavity_uv, self._cavity_texture),
-            TexturedMesh(mask_v, head.triangles, head.uv, head.texture),
+            # anti-aliased contours: the mask's outline and lip opening, the cavity's outline
+            TexturedMesh(cav_v, self._cavity_tris, self._cavity_uv, self._cavity_texture,
+                         smooth_edges=True),
+            TexturedMesh(mask_v, head.triangles, head.uv, head.texture, smooth_edges=True),
         ]
 
 

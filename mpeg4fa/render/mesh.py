@@ -19,7 +19,10 @@ class TexturedMesh:
       of ``texture`` (image convention, not OpenGL's);
     * ``texture`` — ``(H, W, 3)`` uint8 RGB;
     * ``alpha`` — ``(H, W)`` uint8 or ``None`` (opaque); it multiplies the pixel coverage when
-      the mesh is composited over what lies behind it.
+      the mesh is composited over what lies behind it;
+    * ``smooth_edges`` — anti-alias the mesh's boundary edges (edges of one triangle only:
+      its contour and holes): the pixels they cross are sampled at 16 points with exact
+      coverage and depth, and get the mean of the samples (:mod:`mpeg4fa.render.rasterizer`).
 
     Arrays are converted to these dtypes (C-contiguous) on construction; shapes and index
     ranges are checked and a :class:`RenderError` names what is wrong.
@@ -30,12 +33,14 @@ class TexturedMesh:
     uv: np.ndarray
     texture: np.ndarray
     alpha: np.ndarray | None = None
+    smooth_edges: bool = False
 
     def __post_init__(self) -> None:
         self.vertices = np.ascontiguousarray(self.vertices, dtype=np.float32)
         self.triangles = np.ascontiguousarray(self.triangles, dtype=np.int32)
         self.uv = np.ascontiguousarray(self.uv, dtype=np.float32)
         self.texture = np.ascontiguousarray(self.texture)
+        self.smooth_edges = bool(self.smooth_edges)
         if self.vertices.ndim != 2 or self.vertices.shape[1] != 3:
             raise RenderError(f"vertices must be (V, 3), got {self.vertices.shape}")
         n = self.vertices.shape[0]

@@ -39,6 +39,18 @@ MAX_SIZE = 16384
 _ONE = 1 << SUBPIXEL_BITS
 _HALF = _ONE >> 1
 
+#: Sample positions of an edge pixel, 1/16 px from its centre: an N-rooks pattern (every
+#: sixteenth of a row and of a column holds one sample), so a straight edge at any angle
+#: splits the samples in proportion to the area it cuts off (± 1/16).
+SAMPLES_X = np.array([1, -1, -3, 4, -5, 2, 5, 3, -2, 0, -4, -6, -8, 7, 6, -7], np.int64)
+SAMPLES_Y = np.array([1, -3, 2, -1, -2, 5, 3, -5, 6, -7, -6, 4, 0, -4, 7, -8], np.int64)
+N_SAMPLES = 16
+#: A pixel is an edge pixel when its centre lies within this distance (px) of a boundary
+#: edge: every point of its square does within √2/2; the rest is margin for the 1/256 px
+#: snapping.
+EDGE_REACH_PX = 0.75
+_SAMPLE_SCALE = _ONE // 16
+
 
 @numba.njit(cache=True)
 def _transform(points, vp):
@@ -164,16 +176,106 @@ def _span(r, step, lo, hi):
 
 
 @numba.njit(cache=True)
-def _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth, record, lalpha):
+def _shade(s_den, u_num, v_num, tex, alpha, has_alpha, out):
+    """Texel (into ``out[0:3]``) and alpha (returned) at the perspective numerators."""
+    s = 1.0 / s_den
+    tx0, tx1, ty0, ty1, wx, wy = _texel_grid(tex.shape[0], tex.shape[1], u_num * s, v_num * s)
+    op = _bilerp(alpha, 0, tx0, tx1, ty0, ty1, wx, wy) if has_alpha else 255
+    for ch in range(3):
+        out[ch] = _bilerp(tex, ch, tx0, tx1, ty0, ty1, wx, wy)
+    return op
+
+
+@numba.njit(cache=True)
+def _whole_pixel(n, key, s_den, u_num, v_num, tex, alpha, has_alpha, scol, sdep):
+    """A pixel-centre fragment given to every sample of edge pixel ``n`` it is nearer than
+    (what a mesh without smooth edges does there; a fragment layer does the same)."""
+    texel = np.empty(3, np.int64)
+    op = _shade(s_den, u_num, v_num, tex, alpha, has_alpha, texel)
+    if op > 0:
+        for q in range(N_SAMPLES):
+            if key > sdep[n, q]:
+                sdep[n, q] = key
+                for ch in range(3):
+                    scol[n, q, ch] = blend(op, texel[ch], np.int64(scol[n, q, ch]))
+
+
+@numba.njit(cache=True)
+def _sample_triangle(x0, y0, x1, y1, x2, y2, b0, b1, b2, inv_area, k0, k1, k2, w0, w1, w2,
+                     u0, u1, u2, v0, v1, v2, tex, alpha, has_alpha, emap, scol, sdep, sat):
+    """Cover the samples of the edge pixels the triangle reaches (exact integer edge
+    functions with the top-left rule at every sample, so neighbouring triangles share the
+    samples on their common edge without gap or overlap); each covered sample nearer than
+    what it holds gets the triangle's texel, shaded once per pixel at the first such sample."""
+    h = emap.shape[0]
+    w = emap.shape[1]
+    # pixels whose square [i, i+1) x [j, j+1) meets the triangle's bounding box
+    i_lo = max(min(x0, x1, x2) >> SUBPIXEL_BITS, 0)
+    i_hi = min(max(x0, x1, x2) >> SUBPIXEL_BITS, w - 1)
+    j_lo = max(min(y0, y1, y2) >> SUBPIXEL_BITS, 0)
+    j_hi = min(max(y0, y1, y2) >> SUBPIXEL_BITS, h - 1)
+    if i_lo > i_hi or j_lo > j_hi:
+        return
+    # most triangles reach no edge pixel: the summed-area table of the edge map says so at once
+    if (sat[j_hi + 1, i_hi + 1] - sat[j_lo, i_hi + 1] - sat[j_hi + 1, i_lo]
+            + sat[j_lo, i_lo]) == 0:
+        return
+    texel = np.empty(3, np.int64)
+    for j in range(j_lo, j_hi + 1):
+        for i in range(i_lo, i_hi + 1):
+            n = emap[j, i]
+            if n < 0:
+                continue
+            px = i * _ONE + _HALF
+            py = j * _ONE + _HALF
+            c0 = (x2 - x1) * (py - y1) - (y2 - y1) * (px - x1) + b0
+            c1 = (x0 - x2) * (py - y2) - (y0 - y2) * (px - x2) + b1
+            c2 = (x1 - x0) * (py - y0) - (y1 - y0) * (px - x0) + b2
+            op = -1
+            for q in range(N_SAMPLES):
+                ox = SAMPLES_X[q] * _SAMPLE_SCALE
+                oy = SAMPLES_Y[q] * _SAMPLE_SCALE
+                e0 = c0 - (y2 - y1) * ox + (x2 - x1) * oy
+                e1 = c1 - (y0 - y2) * ox + (x0 - x2) * oy
+                e2 = c2 - (y1 - y0) * ox + (x1 - x0) * oy
+                if e0 < 0 or e1 < 0 or e2 < 0:
+                    continue
+                f0 = np.float64(e0 - b0)
+                f1 = np.float64(e1 - b1)
+                f2 = np.float64(e2 - b2)
+                key = (f0 * k0 + f1 * k1 + f2 * k2) * inv_area
+                if key <= sdep[n, q]:
+                    continue
+                if op < 0:
+                    op = _shade(f0 * w0 + f1 * w1 + f2 * w2,
+                                f0 * (w0 * u0) + f1 * (w1 * u1) + f2 * (w2 * u2),
+                                f0 * (w0 * v0) + f1 * (w1 * v1) + f2 * (w2 * v2),
+                                tex, alpha, has_alpha, texel)
+                if op > 0:
+                    sdep[n, q] = key
+                    for ch in range(3):
+                        scol[n, q, ch] = blend(op, texel[ch], np.int64(scol[n, q, ch]))
+
+
+@numba.njit(cache=True)
+def _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth, record, lalpha,
+                     edges, smooth):
     """Fill one triangle given by rows a, b, c of the screen-vertex table ``sv``.
 
     With ``record`` the fragments are not blended but stored — texel in ``colour``, depth key
     in ``depth``, alpha in ``lalpha`` — and the return value counts pixels that received a
-    second fragment (then the layer is not a faithful substitute for drawing the mesh)."""
+    second fragment (then the layer is not a faithful substitute for drawing the mesh).
+
+    ``edges`` (an :class:`_EdgeSamples`-like tuple, or None) holds the samples of the edge
+    pixels: there a triangle of a ``smooth`` mesh covers the samples inside it (each with its
+    own depth key, shaded once per pixel at its first covered sample), any other triangle
+    gives its pixel-centre fragment to every sample it is nearer than."""
     h = colour.shape[0]
     w = colour.shape[1]
     th = tex.shape[0]
     tw = tex.shape[1]
+    emap, scol, sdep, sat = edges
+    sampled = scol.shape[0] > 0 and not record
     x0 = np.int64(sv[a, 0])
     y0 = np.int64(sv[a, 1])
     x1 = np.int64(sv[b, 0])
@@ -194,6 +296,12 @@ def _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth, record, 
     j_lo = max(-((_HALF - min(y0, y1, y2)) // _ONE), 0)
     j_hi = min((max(y0, y1, y2) - _HALF) // _ONE, h - 1)
     if i_lo > i_hi or j_lo > j_hi:
+        if smooth and scol.shape[0] > 0 and not record:
+            _sample_triangle(x0, y0, x1, y1, x2, y2, _edge_bias(x1, y1, x2, y2),
+                             _edge_bias(x2, y2, x0, y0), _edge_bias(x0, y0, x1, y1),
+                             1.0 / np.float64(area), sv[a, 3], sv[b, 3], sv[c, 3], sv[a, 2],
+                             sv[b, 2], sv[c, 2], sv[a, 4], sv[b, 4], sv[c, 4], sv[a, 5],
+                             sv[b, 5], sv[c, 5], tex, alpha, has_alpha, emap, scol, sdep, sat)
         return 0
     px = i_lo * _ONE + _HALF
     py = j_lo * _ONE + _HALF
@@ -260,6 +368,11 @@ def _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth, record, 
             i = i_lo + k
             fk = np.float64(k)
             key = key_r + fk * key_k
+            if sampled and emap[j, i] >= 0:
+                if not smooth:
+                    _whole_pixel(emap[j, i], key, s_r + fk * s_k, u_r + fk * u_k,
+                                 v_r + fk * v_k, tex, alpha, has_alpha, scol, sdep)
+                continue
             if record or key > drow[i]:
                 s = 1.0 / (s_r + fk * s_k)
                 u = (u_r + fk * u_k) * s
@@ -281,6 +394,9 @@ def _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth, record, 
         e0 += dy0
         e1 += dy1
         e2 += dy2
+    if sampled and smooth:
+        _sample_triangle(x0, y0, x1, y1, x2, y2, b0, b1, b2, inv_area, k0, k1, k2, w0, w1, w2,
+                         u0, u1, u2, v0, v1, v2, tex, alpha, has_alpha, emap, scol, sdep, sat)
     return overlaps
 
 
@@ -333,9 +449,10 @@ def _clip_polygon(poly, n, scratch, near, guard):
 
 @numba.njit(cache=True)
 def _draw_mesh(points, triangles, uv, tex, alpha, has_alpha, vp, near, colour, depth, record,
-               lalpha):
+               lalpha, edges, smooth):
     """Draw one mesh into ``colour`` / ``depth`` (modified in place), or with ``record``
-    store its fragments (see :func:`_raster_triangle`); returns the overlap count."""
+    store its fragments (see :func:`_raster_triangle`; ``edges``, ``smooth``: the edge
+    samples); returns the overlap count."""
     h = colour.shape[0]
     w = colour.shape[1]
     cx = w * 0.5
@@ -368,7 +485,7 @@ def _draw_mesh(points, triangles, uv, tex, alpha, has_alpha, vp, near, colour, d
         c = triangles[t, 2]
         if inside[a] and inside[b] and inside[c]:
             overlaps += _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth,
-                                         record, lalpha)
+                                         record, lalpha, edges, smooth)
             continue
         poly[0, :] = clip[a, :]
         poly[1, :] = clip[b, :]
@@ -378,16 +495,29 @@ def _draw_mesh(points, triangles, uv, tex, alpha, has_alpha, vp, near, colour, d
             _screen_vertex(poly, k, psv, k, cx, cy, persp)
         for k in range(1, m - 1):
             overlaps += _raster_triangle(psv, 0, k, k + 1, tex, alpha, has_alpha, colour,
-                                         depth, record, lalpha)
+                                         depth, record, lalpha, edges, smooth)
     return overlaps
 
 
 @numba.njit(cache=True)
-def _apply_layer(lkey, lrgb, lalpha, colour, depth):
-    """Composite recorded fragments exactly as drawing their mesh would."""
+def _apply_layer(lkey, lrgb, lalpha, colour, depth, edges):
+    """Composite recorded fragments exactly as drawing their mesh would (at edge pixels: to
+    every sample the fragment is nearer than)."""
+    emap, scol, sdep, _ = edges
+    sampled = scol.shape[0] > 0
     for j in range(colour.shape[0]):
         for i in range(colour.shape[1]):
             op = np.int64(lalpha[j, i])
+            if sampled and emap[j, i] >= 0:
+                n = emap[j, i]
+                if op > 0:
+                    for q in range(N_SAMPLES):
+                        if lkey[j, i] > sdep[n, q]:
+                            sdep[n, q] = lkey[j, i]
+                            for ch in range(3):
+                                scol[n, q, ch] = blend(op, np.int64(lrgb[j, i, ch]),
+                                                       np.int64(scol[n, q, ch]))
+                continue
             if op > 0 and lkey[j, i] > depth[j, i]:
                 depth[j, i] = lkey[j, i]
                 for ch in range(3):
@@ -436,19 +566,23 @@ _SEEN, _OVERLAPS = "seen", "overlaps"
 
 
 def _draw(mesh: TexturedMesh, vp: np.ndarray, near: float, colour: np.ndarray,
-          depth: np.ndarray, record: bool, lalpha: np.ndarray) -> int:
+          depth: np.ndarray, record: bool, lalpha: np.ndarray, edges: tuple) -> int:
     alpha = _NO_ALPHA if mesh.alpha is None else mesh.alpha[:, :, None]
     return _draw_mesh(mesh.vertices.astype(np.float64), mesh.triangles, mesh.uv, mesh.texture,
-                      alpha, mesh.alpha is not None, vp, near, colour, depth, record, lalpha)
+                      alpha, mesh.alpha is not None, vp, near, colour, depth, record, lalpha,
+                      edges, mesh.smooth_edges)
 
 
 def _draw_cached(mesh: TexturedMesh, camera: Camera, vp: np.ndarray, colour: np.ndarray,
-                 depth: np.ndarray, cache: RenderCache) -> None:
+                 depth: np.ndarray, cache: RenderCache, edges: tuple) -> None:
     h, w = depth.shape
+    if mesh.smooth_edges:  # its samples are not a per-pixel layer: always drawn
+        _draw(mesh, vp, camera.near, colour, depth, False, _NO_LAYER, edges)
+        return
     key = cache.key(mesh, camera, w, h)
     entry = cache.get(key)
     if entry is None or entry == _OVERLAPS:
-        _draw(mesh, vp, camera.near, colour, depth, False, _NO_LAYER)
+        _draw(mesh, vp, camera.near, colour, depth, False, _NO_LAYER, edges)
         if entry is None:
             cache.put(key, _SEEN)
         return
@@ -456,20 +590,146 @@ def _draw_cached(mesh: TexturedMesh, camera: Camera, vp: np.ndarray, colour: np.
         lkey = np.full((h, w), -np.inf)
         lrgb = np.zeros((h, w, 3), np.uint8)
         lalpha = np.zeros((h, w), np.uint8)
-        if _draw(mesh, vp, camera.near, lrgb, lkey, True, lalpha):
+        if _draw(mesh, vp, camera.near, lrgb, lkey, True, lalpha, _NO_EDGES):
             cache.put(key, _OVERLAPS)
-            _draw(mesh, vp, camera.near, colour, depth, False, _NO_LAYER)
+            _draw(mesh, vp, camera.near, colour, depth, False, _NO_LAYER, edges)
             return
         # the arrays are kept alive in the entry, so their ids in the key stay unique
         entry = (lkey, lrgb, lalpha, mesh.texture, mesh.alpha)
         cache.put(key, entry)
     else:
         cache.hits += 1
-    _apply_layer(entry[0], entry[1], entry[2], colour, depth)
+    _apply_layer(entry[0], entry[1], entry[2], colour, depth, edges)
+
+
+@numba.njit(cache=True)
+def _boundary_edges(triangles, n_vertices):
+    """(E, 2) vertex pairs of the edges that belong to one triangle only (the mesh's
+    contour and holes), in a fixed order."""
+    t = triangles.shape[0]
+    keys = np.empty(3 * t, np.int64)
+    for k in range(t):
+        for e in range(3):
+            a = np.int64(triangles[k, e])
+            b = np.int64(triangles[k, (e + 1) % 3])
+            keys[3 * k + e] = min(a, b) * n_vertices + max(a, b)
+    keys.sort()
+    out = np.empty((3 * t, 2), np.int64)
+    m = 0
+    i = 0
+    while i < keys.size:
+        j = i + 1
+        while j < keys.size and keys[j] == keys[i]:
+            j += 1
+        if j == i + 1:
+            out[m, 0] = keys[i] // n_vertices
+            out[m, 1] = keys[i] % n_vertices
+            m += 1
+        i = j
+    return out[:m]
+
+
+@numba.njit(cache=True)
+def _mark_edge_pixels(points, edges, vp, near, emap):
+    """Set ``emap`` to 1 at every pixel whose centre lies within EDGE_REACH_PX of one of the
+    ``edges`` (vertex pairs of ``points``) on screen; edges reaching behind the near plane
+    are left hard."""
+    h = emap.shape[0]
+    w = emap.shape[1]
+    clip = _transform(points, vp)
+    reach2 = EDGE_REACH_PX * EDGE_REACH_PX
+    for k in range(edges.shape[0]):
+        a = edges[k, 0]
+        b = edges[k, 1]
+        if clip[a, 3] < near or clip[b, 3] < near:
+            continue
+        ax = w * 0.5 + clip[a, 0] / clip[a, 2]
+        ay = h * 0.5 + clip[a, 1] / clip[a, 2]
+        bx = w * 0.5 + clip[b, 0] / clip[b, 2]
+        by = h * 0.5 + clip[b, 1] / clip[b, 2]
+        lo_x = max(min(ax, bx) - 1.0, -1.0)
+        hi_x = min(max(ax, bx) + 1.0, w + 1.0)
+        lo_y = max(min(ay, by) - 1.0, -1.0)
+        hi_y = min(max(ay, by) + 1.0, h + 1.0)
+        if not (lo_x < hi_x and lo_y < hi_y):
+            continue
+        dx = bx - ax
+        dy = by - ay
+        len2 = dx * dx + dy * dy
+        for j in range(max(np.int64(np.floor(lo_y)), 0), min(np.int64(np.floor(hi_y)), h - 1) + 1):
+            for i in range(max(np.int64(np.floor(lo_x)), 0),
+                           min(np.int64(np.floor(hi_x)), w - 1) + 1):
+                qx = i + 0.5 - ax
+                qy = j + 0.5 - ay
+                t = 0.0 if len2 == 0.0 else min(max((qx * dx + qy * dy) / len2, 0.0), 1.0)
+                rx = qx - t * dx
+                ry = qy - t * dy
+                if rx * rx + ry * ry <= reach2:
+                    emap[j, i] = 1
+
+
+@numba.njit(cache=True)
+def _resolve(emap, scol, colour):
+    """Each edge pixel's colour: the rounded mean of its samples."""
+    n = 0
+    for j in range(emap.shape[0]):
+        for i in range(emap.shape[1]):
+            if emap[j, i] >= 0:
+                for ch in range(3):
+                    total = np.int64(0)
+                    for q in range(N_SAMPLES):
+                        total += np.int64(scol[n, q, ch])
+                    colour[j, i, ch] = (total + N_SAMPLES // 2) // N_SAMPLES
+                n += 1
+
+
+@numba.njit(cache=True)
+def _sample_buffers(marks, colour, n):
+    """The edge map (row-major numbering of the marked pixels), the ``n`` pixels' samples
+    (colour of the background, depth key −∞) and the summed-area table of the marks."""
+    h = marks.shape[0]
+    w = marks.shape[1]
+    emap = np.full((h, w), -1, np.int32)
+    scol = np.empty((n, N_SAMPLES, 3), np.uint8)
+    sdep = np.full((n, N_SAMPLES), -np.inf)
+    sat = np.zeros((h + 1, w + 1), np.int32)
+    k = 0
+    for j in range(h):
+        row = 0
+        for i in range(w):
+            if marks[j, i]:
+                emap[j, i] = k
+                for q in range(N_SAMPLES):
+                    for ch in range(3):
+                        scol[k, q, ch] = colour[j, i, ch]
+                k += 1
+                row += 1
+            sat[j + 1, i + 1] = sat[j, i + 1] + row
+    return emap, scol, sdep, sat
+
+
+def _edge_samples(meshes: list[TexturedMesh], vp: np.ndarray, near: float,
+                  colour: np.ndarray) -> tuple:
+    """(emap, samples colour, samples depth key, summed-area table of the edge pixels) for
+    the boundary edges of the meshes with smooth edges: ``emap`` is −1 or the edge pixel's
+    row (row-major order) in the sample arrays, whose colours start as the background."""
+    h, w = colour.shape[:2]
+    marks = np.zeros((h, w), np.int32)
+    for mesh in meshes:
+        if mesh.smooth_edges and len(mesh.triangles):
+            edges = _boundary_edges(mesh.triangles, len(mesh.vertices))
+            _mark_edge_pixels(mesh.vertices.astype(np.float64), edges, vp, near, marks)
+    n = int(marks.sum())
+    if not n:
+        return _NO_EDGES
+    return _sample_buffers(marks, colour, n)
 
 
 _NO_ALPHA = np.zeros((1, 1, 1), dtype=np.uint8)
 _NO_LAYER = np.zeros((1, 1), dtype=np.uint8)
+#: No edge samples (no sample rows: the edge map is never read).
+_NO_EDGES = (np.full((1, 1), -1, np.int32), np.zeros((0, N_SAMPLES, 3), np.uint8),
+             np.zeros((0, N_SAMPLES)), np.zeros((1, 1), np.int32))
 
 
 def render(meshes: Sequence[TexturedMesh], camera: Camera, width: int, height: int,
@@ -499,11 +759,14 @@ def render(meshes: Sequence[TexturedMesh], camera: Camera, width: int, height: i
         if not isinstance(mesh, TexturedMesh):
             raise RenderError(f"meshes must be TexturedMesh, got {type(mesh).__name__}")
     ordered = [m for m in meshes if m.alpha is None] + [m for m in meshes if m.alpha is not None]
+    edges = _edge_samples(ordered, vp, camera.near, colour)
     for mesh in ordered:
         if not len(mesh.triangles):
             continue
         if cache is None:
-            _draw(mesh, vp, camera.near, colour, depth, False, _NO_LAYER)
+            _draw(mesh, vp, camera.near, colour, depth, False, _NO_LAYER, edges)
         else:
-            _draw_cached(mesh, camera, vp, colour, depth, cache)
+            _draw_cached(mesh, camera, vp, colour, depth, cache, edges)
+    if edges is not _NO_EDGES:
+        _resolve(edges[0], edges[1], colour)
     return colour
