@@ -18,12 +18,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _report  # noqa: E402
 
-from mpeg4fa._tools.render_quality import FRAMES, measure  # noqa: E402
+from mpeg4fa._tools.render_quality import BOUNDS, FRAMES, measure  # noqa: E402
 from mpeg4fa.animation.individualise import default_head  # noqa: E402
 from mpeg4fa.decoder.renderer import FaceRenderer  # noqa: E402
-
-#: The bounds the tests hold (tests/test_render_quality.py), 0..255 and px.
-BOUNDS = {"seam": 24, "mouth_error_max": 48}
 
 COLUMNS = ["frame", "size", "contour step", "seam", "mouth step", "interior step",
            "(photo)", "outer err mean/max", "mouth err mean/max"]
@@ -69,12 +66,10 @@ def main() -> None:
         _report.print_table("edge quality of the reference decoder", COLUMNS, rows)
     verdicts = []
     for size, data in result["sizes"].items():
-        w = data["largest"]
-        verdicts.append(
-            f"{size}²: seam {w['seam']} (bound {BOUNDS['seam']}: "
-            f"{'met' if w['seam'] <= BOUNDS['seam'] else 'NOT met'}), largest mouth-contour "
-            f"error {w['mouth_error_max']} (bound {BOUNDS['mouth_error_max']}: "
-            f"{'met' if w['mouth_error_max'] <= BOUNDS['mouth_error_max'] else 'NOT met'})")
+        for name, bound in BOUNDS.get(int(size), {}).items():
+            got = max(q[name] for k, q in data.items() if k != "largest")
+            verdicts.append(f"{size}² {name.replace('_', ' ')} ≤ {bound}: {got:.4g} "
+                            f"({'met' if got <= bound else 'NOT met'})")
     notes = (f"Commit {result['commit']}; default head, default camera, grey background; "
              "visemes at full blend, expressions at intensity 38 (60 % of 63). Steps and "
              "errors are max-over-RGB differences (0..255); bands and interior as defined in "

@@ -37,7 +37,15 @@ from mpeg4fa.decoder.still import frame_from_assignments
 from mpeg4fa.fap.sequence import FapFrame
 from mpeg4fa.render import TexturedMesh, render
 
-__all__ = ["EdgeQuality", "FRAMES", "edge_quality", "frame_specs"]
+__all__ = ["BOUNDS", "EdgeQuality", "FRAMES", "edge_quality", "frame_specs", "measure"]
+
+#: The bounds the reference decoder holds at every frame of :data:`FRAMES`, per frame size
+#: (tests/test_render_quality.py; measured in docs/benchmarks.md, render-quality). Mouth
+#: contour error: mean and largest over the band; seam: 0..255 over the photo's own step.
+BOUNDS: dict[int, dict[str, float]] = {
+    256: {"mouth_error_mean": 8.0, "mouth_error_max": 90, "seam": 110},
+    512: {"mouth_error_mean": 5.0, "mouth_error_max": 72, "seam": 80},
+}
 
 #: Feature-point groups whose neighbourhood is not "face interior".
 FEATURE_GROUPS = ("2", "3", "4", "8", "9")
