@@ -77,8 +77,10 @@ def test_kernels_compile_without_fused_multiply_add(tmp_path):
         r.render([m], cam, 8, 8)
         r.render([TexturedMesh(m.vertices, m.triangles, m.uv, m.texture,
                                np.zeros((2, 2), np.uint8))], cam, 8, 8)
+        r.render([TexturedMesh(m.vertices, m.triangles, m.uv, m.texture, smooth_edges=True)],
+                 cam, 8, 8)
         cam.project(np.zeros((1, 3)), 8, 8)
-        for f in (r._draw_mesh, r.project_points):
+        for f in (r._draw_mesh, r.project_points, r._mark_edge_pixels):
             for sig in f.signatures:
                 print(f.inspect_asm(sig))
     """)

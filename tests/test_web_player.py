@@ -506,6 +506,18 @@ def canvas_pixels(page: Browser, script: str) -> np.ndarray:
     return raw.reshape(out[2], out[1], 4)[..., :3]
 
 
+def assert_same_face(webgl: np.ndarray, ref: np.ndarray) -> None:
+    """The stated tolerance between the browser's picture and the reference decoder's
+    (docs/conformance.md, web section): correlation above 0.99, per-pixel difference
+    (max over R, G, B) below 1.5 on average and at most 10 at the 99th percentile. Measured
+    with WebGL antialiasing on (SwiftShader): 0.9997, 0.74, 6."""
+    corr = np.corrcoef(ref.reshape(-1).astype(float), webgl.reshape(-1).astype(float))[0, 1]
+    diff = np.abs(ref.astype(int) - webgl.astype(int)).max(axis=2)
+    assert corr > 0.99, corr
+    assert diff.mean() < 1.5 and np.percentile(diff, 99) <= 10, (diff.mean(),
+                                                                 np.percentile(diff, 99))
+
+
 SHOW = """
   const m = p.animator.meshes(p.frames[arguments[0]], p.expressionOverride);
   p.renderer.updateVertices(p.planeMesh, m.plane);
@@ -545,8 +557,7 @@ def test_player_draws_frames_that_follow_the_faps(page, talks, head):
     anim = FaceAnimator(head)
     ref = render(anim.meshes(talks["seq"][0]), default_camera(head), 256, 256,
                  background=(128, 128, 128))
-    corr = np.corrcoef(ref.reshape(-1).astype(float), frame0.reshape(-1).astype(float))[0, 1]
-    assert corr > 0.9, corr
+    assert_same_face(frame0, ref)
 
 
 def test_player_plays_a_dct_talk(page, talks, head):
@@ -601,8 +612,7 @@ def test_player_plays_a_dct_talk(page, talks, head):
         assert (np.abs(pixels(i).astype(int) - frame0).max(axis=2) > 40).mean() > 0.002, i
     ref = render(anim.meshes(py[0]), default_camera(head), 256, 256,
                  background=(128, 128, 128))
-    assert np.corrcoef(ref.reshape(-1).astype(float),
-                       frame0.reshape(-1).astype(float))[0, 1] > 0.9
+    assert_same_face(frame0, ref)
     played = page.run_async("""
       const p = window.mpeg4fa.player;
       p.resume();

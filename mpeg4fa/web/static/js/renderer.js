@@ -113,7 +113,7 @@ export function cameraMatrix(cam, aspect) {
 
 export class Renderer {
   constructor(canvas) {
-    const gl = canvas.getContext("webgl2", { antialias: false, preserveDrawingBuffer: false,
+    const gl = canvas.getContext("webgl2", { antialias: true, preserveDrawingBuffer: false,
       premultipliedAlpha: false, alpha: false });
     if (!gl) throw new Error("WebGL 2 is not available in this browser");
     this.gl = gl;
