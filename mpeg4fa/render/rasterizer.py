@@ -45,10 +45,10 @@ _HALF = _ONE >> 1
 SAMPLES_X = np.array([1, -1, -3, 4, -5, 2, 5, 3, -2, 0, -4, -6, -8, 7, 6, -7], np.int64)
 SAMPLES_Y = np.array([1, -3, 2, -1, -2, 5, 3, -5, 6, -7, -6, 4, 0, -4, 7, -8], np.int64)
 N_SAMPLES = 16
-#: A pixel is an edge pixel when its centre lies within this distance (px) of a boundary
-#: edge: every point of its square does within √2/2; the rest is margin for the 1/256 px
-#: snapping.
-EDGE_REACH_PX = 0.75
+#: A pixel is an edge pixel when a boundary edge passes within this margin (px) of its
+#: square [i, i+1) × [j, j+1), where the samples lie (the margin covers the 1/256 px
+#: snapping of the vertices).
+EDGE_MARGIN_PX = 1.0 / 64.0
 _SAMPLE_SCALE = _ONE // 16
 
 
@@ -176,33 +176,50 @@ def _span(r, step, lo, hi):
 
 
 @numba.njit(cache=True)
-def _shade(s_den, u_num, v_num, tex, alpha, has_alpha, out):
-    """Texel (into ``out[0:3]``) and alpha (returned) at the perspective numerators."""
+def _shade(s_den, u_num, v_num, tex, alpha, has_alpha):
+    """(alpha, R, G, B) of the bilinear texel at the perspective numerators."""
     s = 1.0 / s_den
     tx0, tx1, ty0, ty1, wx, wy = _texel_grid(tex.shape[0], tex.shape[1], u_num * s, v_num * s)
     op = _bilerp(alpha, 0, tx0, tx1, ty0, ty1, wx, wy) if has_alpha else 255
-    for ch in range(3):
-        out[ch] = _bilerp(tex, ch, tx0, tx1, ty0, ty1, wx, wy)
-    return op
+    return (op, _bilerp(tex, 0, tx0, tx1, ty0, ty1, wx, wy),
+            _bilerp(tex, 1, tx0, tx1, ty0, ty1, wx, wy),
+            _bilerp(tex, 2, tx0, tx1, ty0, ty1, wx, wy))
+
+
+@numba.njit(cache=True)
+def _blend_sample(scol, n, q, op, r, g, b):
+    if op == 255:  # blend(255, src, dst) = src
+        scol[n, q, 0] = r
+        scol[n, q, 1] = g
+        scol[n, q, 2] = b
+        return
+    scol[n, q, 0] = blend(op, r, np.int64(scol[n, q, 0]))
+    scol[n, q, 1] = blend(op, g, np.int64(scol[n, q, 1]))
+    scol[n, q, 2] = blend(op, b, np.int64(scol[n, q, 2]))
 
 
 @numba.njit(cache=True)
 def _whole_pixel(n, key, s_den, u_num, v_num, tex, alpha, has_alpha, scol, sdep):
     """A pixel-centre fragment given to every sample of edge pixel ``n`` it is nearer than
     (what a mesh without smooth edges does there; a fragment layer does the same)."""
-    texel = np.empty(3, np.int64)
-    op = _shade(s_den, u_num, v_num, tex, alpha, has_alpha, texel)
+    nearer = False
+    for q in range(N_SAMPLES):
+        if key > sdep[n, q]:
+            nearer = True
+            break
+    if not nearer:  # hidden at every sample (e.g. the plane behind the lips): not textured
+        return
+    op, r, g, b = _shade(s_den, u_num, v_num, tex, alpha, has_alpha)
     if op > 0:
         for q in range(N_SAMPLES):
             if key > sdep[n, q]:
                 sdep[n, q] = key
-                for ch in range(3):
-                    scol[n, q, ch] = blend(op, texel[ch], np.int64(scol[n, q, ch]))
+                _blend_sample(scol, n, q, op, r, g, b)
 
 
 @numba.njit(cache=True)
 def _sample_triangle(x0, y0, x1, y1, x2, y2, b0, b1, b2, inv_area, k0, k1, k2, w0, w1, w2,
-                     u0, u1, u2, v0, v1, v2, tex, alpha, has_alpha, emap, scol, sdep, sat):
+                     u0, u1, u2, v0, v1, v2, tex, alpha, has_alpha, emap, scol, sdep, rows):
     """Cover the samples of the edge pixels the triangle reaches (exact integer edge
     functions with the top-left rule at every sample, so neighbouring triangles share the
     samples on their common edge without gap or overlap); each covered sample nearer than
@@ -216,22 +233,42 @@ def _sample_triangle(x0, y0, x1, y1, x2, y2, b0, b1, b2, inv_area, k0, k1, k2, w
     j_hi = min(max(y0, y1, y2) >> SUBPIXEL_BITS, h - 1)
     if i_lo > i_hi or j_lo > j_hi:
         return
-    # most triangles reach no edge pixel: the summed-area table of the edge map says so at once
-    if (sat[j_hi + 1, i_hi + 1] - sat[j_lo, i_hi + 1] - sat[j_hi + 1, i_lo]
-            + sat[j_lo, i_lo]) == 0:
-        return
-    texel = np.empty(3, np.int64)
+    # most triangles reach no edge pixel: the rows' column ranges of edge pixels say so
+    reach = False
     for j in range(j_lo, j_hi + 1):
-        for i in range(i_lo, i_hi + 1):
-            n = emap[j, i]
+        if rows[j, 0] <= i_hi and rows[j, 1] >= i_lo:
+            reach = True
+            break
+    if not reach:
+        return
+    # how far an edge function can rise from the pixel centre to a sample (offsets ≤ 1/2 px)
+    r0 = (abs(y2 - y1) + abs(x2 - x1)) * _HALF
+    r1 = (abs(y0 - y2) + abs(x0 - x2)) * _HALF
+    r2 = (abs(y1 - y0) + abs(x1 - x0)) * _HALF
+    op = r = g = b = 0
+    px = i_lo * _ONE + _HALF
+    py = j_lo * _ONE + _HALF
+    e0_r = (x2 - x1) * (py - y1) - (y2 - y1) * (px - x1) + b0
+    e1_r = (x0 - x2) * (py - y2) - (y0 - y2) * (px - x2) + b1
+    e2_r = (x1 - x0) * (py - y0) - (y1 - y0) * (px - x0) + b2
+    dx0 = -(y2 - y1) * _ONE
+    dx1 = -(y0 - y2) * _ONE
+    dx2 = -(y1 - y0) * _ONE
+    n_cols = i_hi - i_lo
+    for j in range(j_lo, j_hi + 1):
+        # the pixels of the row some sample of which may lie inside (exact: each edge bound
+        # is linear along the row)
+        lo, hi = _span(e0_r + r0, dx0, 0, n_cols)
+        lo, hi = _span(e1_r + r1, dx1, lo, hi)
+        lo, hi = _span(e2_r + r2, dx2, lo, hi)
+        for k in range(lo, hi + 1):
+            n = emap[j, i_lo + k]
             if n < 0:
                 continue
-            px = i * _ONE + _HALF
-            py = j * _ONE + _HALF
-            c0 = (x2 - x1) * (py - y1) - (y2 - y1) * (px - x1) + b0
-            c1 = (x0 - x2) * (py - y2) - (y0 - y2) * (px - x2) + b1
-            c2 = (x1 - x0) * (py - y0) - (y1 - y0) * (px - x0) + b2
-            op = -1
+            c0 = e0_r + k * dx0
+            c1 = e1_r + k * dx1
+            c2 = e2_r + k * dx2
+            shaded = False
             for q in range(N_SAMPLES):
                 ox = SAMPLES_X[q] * _SAMPLE_SCALE
                 oy = SAMPLES_Y[q] * _SAMPLE_SCALE
@@ -246,15 +283,18 @@ def _sample_triangle(x0, y0, x1, y1, x2, y2, b0, b1, b2, inv_area, k0, k1, k2, w
                 key = (f0 * k0 + f1 * k1 + f2 * k2) * inv_area
                 if key <= sdep[n, q]:
                     continue
-                if op < 0:
-                    op = _shade(f0 * w0 + f1 * w1 + f2 * w2,
-                                f0 * (w0 * u0) + f1 * (w1 * u1) + f2 * (w2 * u2),
-                                f0 * (w0 * v0) + f1 * (w1 * v1) + f2 * (w2 * v2),
-                                tex, alpha, has_alpha, texel)
+                if not shaded:
+                    op, r, g, b = _shade(f0 * w0 + f1 * w1 + f2 * w2,
+                                         f0 * (w0 * u0) + f1 * (w1 * u1) + f2 * (w2 * u2),
+                                         f0 * (w0 * v0) + f1 * (w1 * v1) + f2 * (w2 * v2),
+                                         tex, alpha, has_alpha)
+                    shaded = True
                 if op > 0:
                     sdep[n, q] = key
-                    for ch in range(3):
-                        scol[n, q, ch] = blend(op, texel[ch], np.int64(scol[n, q, ch]))
+                    _blend_sample(scol, n, q, op, r, g, b)
+        e0_r += (x2 - x1) * _ONE
+        e1_r += (x0 - x2) * _ONE
+        e2_r += (x1 - x0) * _ONE
 
 
 @numba.njit(cache=True)
@@ -274,7 +314,7 @@ def _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth, record, 
     w = colour.shape[1]
     th = tex.shape[0]
     tw = tex.shape[1]
-    emap, scol, sdep, sat = edges
+    emap, scol, sdep, rows = edges
     sampled = scol.shape[0] > 0 and not record
     x0 = np.int64(sv[a, 0])
     y0 = np.int64(sv[a, 1])
@@ -301,7 +341,7 @@ def _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth, record, 
                              _edge_bias(x2, y2, x0, y0), _edge_bias(x0, y0, x1, y1),
                              1.0 / np.float64(area), sv[a, 3], sv[b, 3], sv[c, 3], sv[a, 2],
                              sv[b, 2], sv[c, 2], sv[a, 4], sv[b, 4], sv[c, 4], sv[a, 5],
-                             sv[b, 5], sv[c, 5], tex, alpha, has_alpha, emap, scol, sdep, sat)
+                             sv[b, 5], sv[c, 5], tex, alpha, has_alpha, emap, scol, sdep, rows)
         return 0
     px = i_lo * _ONE + _HALF
     py = j_lo * _ONE + _HALF
@@ -396,7 +436,7 @@ def _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth, record, 
         e2 += dy2
     if sampled and smooth:
         _sample_triangle(x0, y0, x1, y1, x2, y2, b0, b1, b2, inv_area, k0, k1, k2, w0, w1, w2,
-                         u0, u1, u2, v0, v1, v2, tex, alpha, has_alpha, emap, scol, sdep, sat)
+                         u0, u1, u2, v0, v1, v2, tex, alpha, has_alpha, emap, scol, sdep, rows)
     return overlaps
 
 
@@ -631,13 +671,12 @@ def _boundary_edges(triangles, n_vertices):
 
 @numba.njit(cache=True)
 def _mark_edge_pixels(points, edges, vp, near, emap):
-    """Set ``emap`` to 1 at every pixel whose centre lies within EDGE_REACH_PX of one of the
-    ``edges`` (vertex pairs of ``points``) on screen; edges reaching behind the near plane
-    are left hard."""
+    """Set ``emap`` to 1 at every pixel whose square one of the ``edges`` (vertex pairs of
+    ``points``) passes through on screen, within EDGE_MARGIN_PX; edges reaching behind the
+    near plane are left hard."""
     h = emap.shape[0]
     w = emap.shape[1]
     clip = _transform(points, vp)
-    reach2 = EDGE_REACH_PX * EDGE_REACH_PX
     for k in range(edges.shape[0]):
         a = edges[k, 0]
         b = edges[k, 1]
@@ -655,47 +694,56 @@ def _mark_edge_pixels(points, edges, vp, near, emap):
             continue
         dx = bx - ax
         dy = by - ay
-        len2 = dx * dx + dy * dy
+        # the line meets the square (grown by the margin) iff the centre's distance to it,
+        # times the length, is at most (|dx| + |dy|)·(1/2 + margin)
+        reach = (abs(dx) + abs(dy)) * (0.5 + EDGE_MARGIN_PX)
+        m = EDGE_MARGIN_PX
         for j in range(max(np.int64(np.floor(lo_y)), 0), min(np.int64(np.floor(hi_y)), h - 1) + 1):
+            if j + 1.0 + m < min(ay, by) or j - m > max(ay, by):
+                continue
             for i in range(max(np.int64(np.floor(lo_x)), 0),
                            min(np.int64(np.floor(hi_x)), w - 1) + 1):
+                if i + 1.0 + m < min(ax, bx) or i - m > max(ax, bx):
+                    continue  # the segment's box misses the square
                 qx = i + 0.5 - ax
                 qy = j + 0.5 - ay
-                t = 0.0 if len2 == 0.0 else min(max((qx * dx + qy * dy) / len2, 0.0), 1.0)
-                rx = qx - t * dx
-                ry = qy - t * dy
-                if rx * rx + ry * ry <= reach2:
+                if abs(qx * dy - qy * dx) <= reach:
                     emap[j, i] = 1
 
 
 @numba.njit(cache=True)
-def _resolve(emap, scol, colour):
+def _resolve(emap, scol, rows, colour):
     """Each edge pixel's colour: the rounded mean of its samples."""
-    n = 0
     for j in range(emap.shape[0]):
-        for i in range(emap.shape[1]):
-            if emap[j, i] >= 0:
+        for i in range(rows[j, 0], rows[j, 1] + 1):
+            n = emap[j, i]
+            if n >= 0:
                 for ch in range(3):
                     total = np.int64(0)
                     for q in range(N_SAMPLES):
                         total += np.int64(scol[n, q, ch])
                     colour[j, i, ch] = (total + N_SAMPLES // 2) // N_SAMPLES
-                n += 1
 
 
 @numba.njit(cache=True)
-def _sample_buffers(marks, colour, n):
+def _sample_buffers(marks, colour):
     """The edge map (row-major numbering of the marked pixels), the ``n`` pixels' samples
-    (colour of the background, depth key −∞) and the summed-area table of the marks."""
+    (colour of the background, depth key −∞) and each row's first and last marked column
+    (w, −1 for none)."""
     h = marks.shape[0]
     w = marks.shape[1]
+    n = 0
+    for j in range(h):
+        for i in range(w):
+            n += marks[j, i]
     emap = np.full((h, w), -1, np.int32)
     scol = np.empty((n, N_SAMPLES, 3), np.uint8)
     sdep = np.full((n, N_SAMPLES), -np.inf)
-    sat = np.zeros((h + 1, w + 1), np.int32)
+    rows = np.empty((h, 2), np.int32)
     k = 0
     for j in range(h):
-        row = 0
+        rows[j, 0] = w
+        rows[j, 1] = -1
         for i in range(w):
             if marks[j, i]:
                 emap[j, i] = k
@@ -703,33 +751,49 @@ def _sample_buffers(marks, colour, n):
                     for ch in range(3):
                         scol[k, q, ch] = colour[j, i, ch]
                 k += 1
-                row += 1
-            sat[j + 1, i + 1] = sat[j, i + 1] + row
-    return emap, scol, sdep, sat
+                rows[j, 0] = min(rows[j, 0], i)
+                rows[j, 1] = i
+    return emap, scol, sdep, rows
+
+
+#: Boundary edges of recently drawn triangle arrays (a face's mask keeps its triangles from
+#: frame to frame): id → (the array, kept alive so that the id stays its own; its edges).
+_CONTOURS: OrderedDict[int, tuple[np.ndarray, np.ndarray]] = OrderedDict()
+
+
+def _contour_of(mesh: TexturedMesh) -> np.ndarray:
+    """:func:`_boundary_edges` of ``mesh``, remembered for its triangle array (like the
+    fragment layers, the arrays must not be modified in place)."""
+    tri = mesh.triangles
+    entry = _CONTOURS.get(id(tri))
+    if entry is None or entry[0] is not tri or entry[1].size and entry[1].max() >= len(mesh.vertices):
+        entry = (tri, _boundary_edges(tri, len(mesh.vertices)))
+        _CONTOURS[id(tri)] = entry
+        while len(_CONTOURS) > 8:
+            _CONTOURS.popitem(last=False)
+    return entry[1]
 
 
 def _edge_samples(meshes: list[TexturedMesh], vp: np.ndarray, near: float,
                   colour: np.ndarray) -> tuple:
-    """(emap, samples colour, samples depth key, summed-area table of the edge pixels) for
+    """(emap, samples colour, samples depth key, column range of edge pixels per row) for
     the boundary edges of the meshes with smooth edges: ``emap`` is −1 or the edge pixel's
     row (row-major order) in the sample arrays, whose colours start as the background."""
     h, w = colour.shape[:2]
-    marks = np.zeros((h, w), np.int32)
+    marks = np.zeros((h, w), np.uint8)
     for mesh in meshes:
         if mesh.smooth_edges and len(mesh.triangles):
-            edges = _boundary_edges(mesh.triangles, len(mesh.vertices))
+            edges = _contour_of(mesh)
             _mark_edge_pixels(mesh.vertices.astype(np.float64), edges, vp, near, marks)
-    n = int(marks.sum())
-    if not n:
-        return _NO_EDGES
-    return _sample_buffers(marks, colour, n)
+    edges = _sample_buffers(marks, colour)
+    return edges if edges[1].shape[0] else _NO_EDGES
 
 
 _NO_ALPHA = np.zeros((1, 1, 1), dtype=np.uint8)
 _NO_LAYER = np.zeros((1, 1), dtype=np.uint8)
 #: No edge samples (no sample rows: the edge map is never read).
 _NO_EDGES = (np.full((1, 1), -1, np.int32), np.zeros((0, N_SAMPLES, 3), np.uint8),
-             np.zeros((0, N_SAMPLES)), np.zeros((1, 1), np.int32))
+             np.zeros((0, N_SAMPLES)), np.zeros((1, 2), np.int32))
 
 
 def render(meshes: Sequence[TexturedMesh], camera: Camera, width: int, height: int,
@@ -768,5 +832,5 @@ def render(meshes: Sequence[TexturedMesh], camera: Camera, width: int, height: i
         else:
             _draw_cached(mesh, camera, vp, colour, depth, cache, edges)
     if edges is not _NO_EDGES:
-        _resolve(edges[0], edges[1], colour)
+        _resolve(edges[0], edges[1], edges[3], colour)
     return colour
