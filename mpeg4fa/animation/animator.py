@@ -607,9 +607,10 @@ class FaceAnimator:
             planes = [TexturedMesh(plane_v, self._plane_tris, self._plane_uv, head.texture,
                                    head.alpha)]
         return planes + [
-            TexturedMesh(cav_v, self._cavity_tris, self._cavity_uv, self._cavity_texture),
-            # anti-aliased contours: the mask's outline and its lip opening over the cavity
-            # (the cavity's own outline lies hidden behind the mask)
+            # anti-aliased contours: the mask's outline and lip opening, and the cavity's
+            # outline (seen at the mouth corners of the widest visemes)
+            TexturedMesh(cav_v, self._cavity_tris, self._cavity_uv, self._cavity_texture,
+                         smooth_edges=True),
             TexturedMesh(mask_v, head.triangles, head.uv, head.texture, smooth_edges=True),
         ]
 
