@@ -163,7 +163,8 @@ def _interior(ids: np.ndarray, renderer: FaceRenderer, meshes: list[TexturedMesh
 
 
 def _downsampled(renderer: FaceRenderer, meshes: list[TexturedMesh], size: int) -> np.ndarray:
-    big = render(meshes, renderer.camera, 4 * size, 4 * size, tuple(int(c) for c in renderer.background[0, 0]))
+    fill = tuple(int(c) for c in renderer.background[0, 0])
+    big = render(meshes, renderer.camera, 4 * size, 4 * size, fill)
     return big.reshape(size, 4, size, 4, 3).astype(np.int64).sum(axis=(1, 3)) // 16
 
 

@@ -769,7 +769,8 @@ def _contour_of(mesh: TexturedMesh) -> np.ndarray:
     fragment layers, the arrays must not be modified in place)."""
     tri = mesh.triangles
     entry = _CONTOURS.get(id(tri))
-    if entry is None or entry[0] is not tri or entry[1].size and entry[1].max() >= len(mesh.vertices):
+    if entry is None or entry[0] is not tri or (entry[1].size
+                                                and entry[1].max() >= len(mesh.vertices)):
         entry = (tri, _boundary_edges(tri, len(mesh.vertices)))
         _CONTOURS[id(tri)] = entry
         while len(_CONTOURS) > 8:
