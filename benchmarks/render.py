@@ -14,6 +14,7 @@ still-head case; ``still_head`` and ``turning_head`` hold both).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -130,9 +131,15 @@ def main() -> None:
         "*turning head*: a ±17° yaw every frame (the plane's unmoving part comes from its "
         "layer, the rest is rasterised every frame). CPU time of one process (one core) on a "
         f"shared 2-core machine, best of {result['repeat']} passes. *deform* = FAPs → meshes "
-        "(mpeg4fa.animation), *raster* = meshes → pixels (mpeg4fa.render). Targets: ≥ 300 "
+        "(mpeg4fa.animation), *raster* = meshes → pixels (mpeg4fa.render); the mask's and "
+        "the mouth cavity's contours are anti-aliased (16 samples in the pixels their "
+        "boundary edges cross, issue 22). Targets: ≥ 300 "
         "fps at 256², ≥ 30 fps at 1024² (the paper: 300 fps with OpenGL hardware, 20 fps in "
-        "software).")
+        "software). Verdicts at 256²: "
+        + "; ".join(f"{name.replace('_', ' ')} {result[name]['fps']['256']:.0f} fps "
+                    f"({'met' if result[name]['fps']['256'] >= TARGET_FPS[256] else 'NOT met'})"
+                    for name in ("still_head", "turning_head"))
+        + f" (load average during the run {os.getloadavg()[0]:.1f} on 2 cores).")
     _report.update_section("render", _report.markdown_table(columns, rows) + "\n\n" + notes)
 
 

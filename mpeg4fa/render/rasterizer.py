@@ -179,6 +179,16 @@ def _span(r, step, lo, hi):
 
 
 @numba.njit(cache=True)
+def _edge_setup(x0, y0, x1, y1, x2, y2, b0, b1, b2, px, py):
+    """Biased edge functions E0 (edge b→c), E1 (c→a), E2 (a→b) at the point (px, py) and
+    their steps per pixel along a row (exact int64)."""
+    return ((x2 - x1) * (py - y1) - (y2 - y1) * (px - x1) + b0,
+            (x0 - x2) * (py - y2) - (y0 - y2) * (px - x2) + b1,
+            (x1 - x0) * (py - y0) - (y1 - y0) * (px - x0) + b2,
+            -(y2 - y1) * _ONE, -(y0 - y2) * _ONE, -(y1 - y0) * _ONE)
+
+
+@numba.njit(cache=True)
 def _shade(s_den, u_num, v_num, tex, alpha, has_alpha):
     """(alpha, R, G, B) of the bilinear texel at the perspective numerators."""
     s = 1.0 / s_den
@@ -251,12 +261,7 @@ def _sample_triangle(x0, y0, x1, y1, x2, y2, b0, b1, b2, inv_area, k0, k1, k2, w
     op = r = g = b = 0
     px = i_lo * _ONE + _HALF
     py = j_lo * _ONE + _HALF
-    e0_r = (x2 - x1) * (py - y1) - (y2 - y1) * (px - x1) + b0
-    e1_r = (x0 - x2) * (py - y2) - (y0 - y2) * (px - x2) + b1
-    e2_r = (x1 - x0) * (py - y0) - (y1 - y0) * (px - x0) + b2
-    dx0 = -(y2 - y1) * _ONE
-    dx1 = -(y0 - y2) * _ONE
-    dx2 = -(y1 - y0) * _ONE
+    e0_r, e1_r, e2_r, dx0, dx1, dx2 = _edge_setup(x0, y0, x1, y1, x2, y2, b0, b1, b2, px, py)
     n_cols = i_hi - i_lo
     for j in range(j_lo, j_hi + 1):
         # the pixels of the row some sample of which may lie inside (exact: each edge bound
@@ -353,12 +358,7 @@ def _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth, record, 
     b0 = _edge_bias(x1, y1, x2, y2)
     b1 = _edge_bias(x2, y2, x0, y0)
     b2 = _edge_bias(x0, y0, x1, y1)
-    e0 = (x2 - x1) * (py - y1) - (y2 - y1) * (px - x1) + b0
-    e1 = (x0 - x2) * (py - y2) - (y0 - y2) * (px - x2) + b1
-    e2 = (x1 - x0) * (py - y0) - (y1 - y0) * (px - x0) + b2
-    dx0 = -(y2 - y1) * _ONE
-    dx1 = -(y0 - y2) * _ONE
-    dx2 = -(y1 - y0) * _ONE
+    e0, e1, e2, dx0, dx1, dx2 = _edge_setup(x0, y0, x1, y1, x2, y2, b0, b1, b2, px, py)
     dy0 = (x2 - x1) * _ONE
     dy1 = (x0 - x2) * _ONE
     dy2 = (x1 - x0) * _ONE
