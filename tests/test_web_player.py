@@ -28,8 +28,10 @@ from mpeg4fa.fap.dct.coder import DctEncoderOptions, encode_dct_fba
 from mpeg4fa.fap.fapfile import read_fap
 from mpeg4fa.fap.fba.decoder import FbaStreamDecoder, decode_fba
 from mpeg4fa.fap.fba.encoder import FbaEncoderOptions, encode_fba, encode_fba_packets
+from mpeg4fa.fap.fba.rate_control import encode_rate_controlled
 from mpeg4fa.fap.raw import decode_raw
 from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, FapSequence, VisemeParams
+from mpeg4fa.fap.synthetic import talking_head
 from mpeg4fa.fdp.head_model import HeadModel
 from mpeg4fa.packet import Packet
 from mpeg4fa.render import render
@@ -158,6 +160,9 @@ def test_js_fba_decoder_equals_python_decoder(page, shared_data: Path):
         streams.append(encode_fba(seq, opts))
     for path in sorted((shared_data / "fap" / "xface").glob("*.fap"))[:3]:
         streams.append(encode_fba(read_fap(path), FbaEncoderOptions(quant=4)))
+    # rate control (talk's default): min/max tables held table by table, the frame rate
+    # only in the first intra frame, skipped frames
+    streams.append(encode_rate_controlled(talking_head(300, 30.0, seed=3)).data)
     results = js_decode(page, streams)
     for k, (data, js) in enumerate(zip(streams, results, strict=True)):
         py = decode_fba(data)
@@ -666,14 +671,14 @@ def envelope(x: np.ndarray, sr: float) -> np.ndarray:
     return np.sqrt((x[:n * w].astype(np.float64) ** 2).reshape(n, w).mean(axis=1))
 
 
-def heard_lag(rec: dict, ref: np.ndarray, t0: float, t_from: float, t_until: float
-              ) -> tuple[int, float]:
+def heard_lag(rec: dict, ref: np.ndarray, t0: float, t_from: float, t_until: float,
+              ref_rate: float = 8000) -> tuple[int, float]:
     """Where the recording ``rec`` (of RECORD_JS) of a run whose talk time 0 is context time
-    ``t0`` lines up with the Python decoder's speech ``ref`` (8 kHz) from talk time
+    ``t0`` lines up with the Python decoder's speech ``ref`` (``ref_rate`` Hz) from talk time
     ``t_from`` to ``t_until``: the best lag in ms (10 ms steps, ±100 ms) and its
     correlation of 10 ms envelopes."""
     heard = np.frombuffer(base64.b64decode(rec["pcm"]), np.float32)
-    e_ref, e_heard = envelope(ref, 8000), envelope(heard, rec["rate"])
+    e_ref, e_heard = envelope(ref, ref_rate), envelope(heard, rec["rate"])
     # window w of the recording starts at context time start + w·10 ms
     shift = int(round((t0 + t_from - rec["start"]) * 100))
     assert shift >= 0  # the recorder ran before the run's start
