@@ -15,21 +15,16 @@ def anim() -> FaceAnimator:
     return FaceAnimator(default_head())
 
 
-def test_fields_and_controls_cover_every_vertex_and_cavity_point_once(anim):
+def test_fields_and_controls_cover_every_vertex_once(anim):
     rig = anim.rig()
     n = len(anim.neutral)
     assert np.array_equal(rig.controls, np.unique(rig.controls))
     count = np.zeros(n, int)
     count[rig.controls] += 1
-    cavity = np.zeros(len(rig.cavity_points), int)
     for f in rig.fields:
         count[f.targets] += 1
         assert f.controls.max() < len(rig.controls)
-        if f.cavity is not None:
-            cavity += f.cavity
-            assert 0.0 < f.follow <= 1.0
     assert (count == 1).all()
-    assert (cavity == 1).all()
     np.testing.assert_allclose(rig.cavity_points, anim.deform(np.zeros(68))[1], atol=1e-12)
     # a copy: changing it leaves the animator alone
     rig.controls[:] = 0
@@ -78,3 +73,26 @@ def test_displacements_are_linear_until_the_lids_overlap_then_clamped(anim):
         np.testing.assert_allclose(d, want, rtol=0, atol=1e-9)
     past = anim.control_displacements(2.0 * closed)
     assert np.abs(past - 2.0 * at_closure).max() > 0.1  # the clamp is not a no-op
+
+
+def test_interior_moves_by_its_linear_map_and_the_pupils(anim):
+    """The rig's interior model: cavity_linear · values, plus each eyeball's pupil
+    displacement; the upper teeth (points no FAP moves) stay with the head."""
+    rig = anim.rig()
+    rng = np.random.default_rng(7)
+    v = np.zeros(68)
+    v[[2, 13, 14, 42, 43, 44, 45]] = rng.uniform(-300, 300, 7)
+    v[[22, 23, 24, 25]] = rng.uniform(-20000, 20000, 4)
+    want = rig.cavity_points + (rig.cavity_linear @ v).reshape(-1, 3)
+    ctrl = anim.control_displacements(v)
+    for eye, ball in zip(rig.eyes, rig.eyeballs, strict=True):
+        want[ball] += ctrl[eye.pupil]
+    np.testing.assert_allclose(anim.deform(v)[1], want, rtol=0, atol=1e-9)
+    still = ~np.any(rig.cavity_linear.reshape(-1, 3, 68) != 0, axis=(1, 2))
+    still[np.concatenate(rig.eyeballs)] = False
+    assert still.sum() >= 39  # the upper teeth (13 × 3) at least
+    # the mask leaves out exactly the eye openings' triangles
+    middle = np.concatenate([rig.controls[e.middle] for e in rig.eyes])
+    drawn = ~np.isin(anim.head.triangles, middle).any(axis=1)
+    assert np.array_equal(rig.mask_triangles, anim.head.triangles[drawn])
+    assert 0 < (~drawn).sum() <= 48

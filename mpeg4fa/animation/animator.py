@@ -14,11 +14,14 @@ Pipeline for one frame:
    all face points, so there are no seams. Static vertices (hindbrain rim, bottom of the neck)
    are zero-displacement controls in every field.
 4. Head rotation (FAPs 48–50, about the neck joint) with a weight that is 1 on the head and
-   falls to 0 down the neck, applied alike to the mask, the mouth cavity and the image plane.
+   falls to 0 down the neck, applied alike to the mask, the interior and the image plane.
+   The interior moves linearly with the jaw and tongue FAPs (upper teeth with the head only);
+   each eyeball takes its pupil's displacement.
 
 :meth:`FaceAnimator.meshes` returns, in draw order, the image plane (a 16-pixel grid carrying
-the photo and its alpha table), the mouth cavity (a grid behind the lips with a procedural
-teeth texture, seen only when the lips part) and the mask. With ``split_plane`` the image plane
+the photo and its alpha table), the interior (:mod:`.interior`: the mouth — back wall, teeth,
+tongue — and the eyeballs, behind the mask and seen only through its openings: the parted
+lips and the eye openings, whose triangles the mask leaves out) and the mask. With ``split_plane`` the image plane
 comes as two meshes: its unmoving part (triangles whose three vertices have rotation weight 0:
 the body and the sides of the neck), one and the same :class:`TexturedMesh` every frame, and
 the rest; a :class:`mpeg4fa.render.RenderCache` then composites the unmoving part from its
@@ -35,6 +38,7 @@ import numba
 import numpy as np
 from scipy.interpolate import LinearNDInterpolator
 
+from mpeg4fa.animation.interior import build_interior
 from mpeg4fa.animation.rbf import RbfSystem, apply
 from mpeg4fa.animation.rig import EyeRig, FieldRig, Rig
 from mpeg4fa.errors import AnimationError
@@ -71,8 +75,6 @@ PUPIL_LIMIT_Y = 0.3
 #: 0-based FAP indices turning (FAPs 23, 24) and tilting (FAPs 25, 26) the left, right eyeball.
 EYEBALL_YAW_FAPS = (22, 23)
 EYEBALL_PITCH_FAPS = (24, 25)
-#: Fraction of the lower-lip field the lower part of the mouth cavity follows (our choice).
-CAVITY_LOWER_FOLLOW = 0.75
 #: Rotation weights are quantised to this many steps (a few distinct rotations per frame).
 WEIGHT_STEPS = 64
 #: Image-plane grid spacing, photo pixels.
@@ -231,30 +233,6 @@ def _one_ring(triangles: np.ndarray, v: int) -> np.ndarray:
     return np.setdiff1d(np.unique(triangles[(triangles == v).any(axis=1)]), [v])
 
 
-def _cavity_texture(upper_teeth: tuple[float, float], lower_teeth: tuple[float, float]
-                    ) -> np.ndarray:
-    """A small procedural mouth interior: dark mouth with an upper and a lower row of teeth
-    between the given texture v ranges (0 = top of the cavity grid)."""
-    h, w = 128, 128
-    y = (np.arange(h)[:, None] + 0.5) / h
-    x = (np.arange(w)[None, :] + 0.5) / w
-    # darker towards the corners of the mouth
-    shade = (0.35 + 0.65 * np.sin(np.pi * x)) * np.ones_like(y)
-    img = np.array([70.0, 24.0, 28.0]) * shade[..., None]
-    # teeth: soft gaps between them, shaded towards the gums and the mouth corners
-    tooth_x = np.abs(((x * 12) % 1.0) - 0.5) * 2.0
-    gap = 1.0 - 0.22 * np.clip((tooth_x - 0.75) / 0.25, 0.0, 1.0)
-    for (top, bottom), colour, gum_at_top in ((upper_teeth, (230.0, 222.0, 204.0), True),
-                                              (lower_teeth, (205.0, 196.0, 178.0), False)):
-        t = np.clip((y - top) / max(bottom - top, 1e-6), 0.0, 1.0)
-        band = (y >= top) & (y < bottom)
-        gum = (1 - t) if gum_at_top else t
-        light = (0.6 + 0.4 * np.sin(np.pi * x)) * gap * (1.0 - 0.25 * gum**3)
-        col = np.array(colour) * light[..., None]
-        img = np.where(band[..., None], col, img)
-    return np.clip(np.rint(img), 0, 255).astype(np.uint8)
-
-
 #: Feature points the animator needs on the mask (FAPU, eyes, lips, jaw).
 REQUIRED_POINTS = ("2.1", "2.2", "2.3", "2.4", "2.5", "3.1", "3.2", "3.3", "3.4", "3.5", "3.6",
                    "3.7", "3.8", "3.11", "3.12", "8.1", "8.2", "8.3", "8.4", "9.15")
@@ -345,40 +323,24 @@ class FaceAnimator:
         self._setup_linear_map()
 
     def _setup_cavity(self) -> None:
-        """A grid behind the mouth, set back from the neutral mask surface (hidden when the
-        lips are closed); its upper rows move with the upper lip, the rest with the lower."""
-        v, fp = self.neutral, self.head.feature_points
-        scale = self.fapu.es0 / 64.0
-        x0, x1 = v[fp["8.4"], 0] - 1.5 * scale, v[fp["8.3"], 0] + 1.5 * scale
-        y_top, y_bot = v[fp["8.1"], 1] + 1.0 * scale, v[fp["8.2"], 1] - 8.0 * scale
-        slit = v[fp["2.2"], 1]
-        split = slit - 2.5 * scale  # upper teeth hang this far below the lip line
-        xs = np.linspace(x0, x1, 11)
-        lower_top = split - 0.6 * scale  # the strip above it stretches as the mouth opens
-        ys = np.concatenate([np.linspace(y_top, split, 5), np.linspace(lower_top, y_bot, 6)])
-        gx, gy = np.meshgrid(xs, ys)
-        xy = np.column_stack([gx.ravel(), gy.ravel()])
+        """The interior behind the mask's openings (:mod:`.interior`): mouth and eyeballs.
+        The mask loses the triangles of the eye openings (those with a middle-row vertex),
+        so that the eyeball behind shows through them."""
+        v = self.neutral
         pts, keep = np.unique(np.round(v[:, :2], 4), axis=0, return_index=True)
-        surface = LinearNDInterpolator(pts, v[keep, 2])(xy)
-        z = np.nan_to_num(surface, nan=np.nanmin(surface)) - 6.0 * scale
-        self._cavity_neutral = np.column_stack([xy, z])
-        nx, ny = len(xs), len(ys)
-        idx = np.arange(nx * ny).reshape(ny, nx)
-        a, b, c, d = idx[:-1, :-1], idx[:-1, 1:], idx[1:, :-1], idx[1:, 1:]
-        # counter-clockwise seen from +z (rows go down in y)
-        self._cavity_tris = np.concatenate([np.stack([a, c, b], -1).reshape(-1, 3),
-                                            np.stack([b, c, d], -1).reshape(-1, 3)])
-        span = y_top - y_bot
-        self._cavity_uv = np.column_stack([(gx.ravel() - x0) / (x1 - x0),
-                                           (y_top - gy.ravel()) / span])
-        self._cavity_upper = gy.ravel() > split - 1e-9
+        depth = LinearNDInterpolator(pts, v[keep, 2])
+        floor = float(v[:, 2].min())
 
-        def frac(y: float) -> float:
-            return float((y_top - y) / span)
+        def surface(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+            return np.nan_to_num(depth(np.column_stack([np.ravel(x), np.ravel(y)])),
+                                 nan=floor).reshape(np.shape(x))
 
-        self._cavity_texture = _cavity_texture(
-            (frac(slit + 2.0 * scale), frac(split)),
-            (frac(lower_top - 0.2 * scale), frac(lower_top - 3.0 * scale)))
+        self._interior = build_interior(self.head, surface, self._fap_matrix,
+                                        [(e.upper, e.lower, e.gap) for e in self._eyes],
+                                        self.fapu.es0)
+        self._cavity_neutral = self._interior.points
+        middle = np.concatenate([e.middle for e in self._eyes])
+        self._mask_tris = self.head.triangles[~np.isin(self.head.triangles, middle).any(axis=1)]
 
     def _setup_fields(self) -> None:
         head, fp, v = self.head, self.head.feature_points, self.neutral
@@ -397,18 +359,13 @@ class FaceAnimator:
         upper_t = np.flatnonzero((regions == UPPER_LIP) & ~explicit)
         lower_t = np.flatnonzero((regions == LOWER_LIP) & ~explicit)
         face_t = np.flatnonzero((regions != UPPER_LIP) & (regions != LOWER_LIP) & ~explicit)
-        cav = self._cavity_neutral
         self._fields = []
-        for ctrl, targets, cav_sel, follow in (
-                (face_ctrl, face_t, None, 0.0),
-                (upper_ctrl, upper_t, self._cavity_upper, 1.0),
-                # the lower teeth lag behind the lower lip so that they show when it drops
-                (lower_ctrl, lower_t, ~self._cavity_upper, CAVITY_LOWER_FOLLOW)):
+        for ctrl, targets in ((face_ctrl, face_t), (upper_ctrl, upper_t),
+                              (lower_ctrl, lower_t)):
             c = np.array(sorted(ctrl))
             system = RbfSystem.fit(v[c])
-            pts = v[targets] if cav_sel is None else np.vstack([v[targets], cav[cav_sel]])
-            self._fields.append((_Field(np.array([self._ctrl_pos[int(i)] for i in c]),
-                                        targets, system.influence(pts)), cav_sel, follow))
+            self._fields.append(_Field(np.array([self._ctrl_pos[int(i)] for i in c]),
+                                       targets, system.influence(v[targets])))
 
     def _weights(self, xy: np.ndarray) -> np.ndarray:
         """Rotation weight at neutral positions: 1 on the head, 0 on the body (quantised)."""
@@ -542,12 +499,14 @@ class FaceAnimator:
                    half_width=float(eye.half_width), yaw_fap=EYEBALL_YAW_FAPS[side],
                    pitch_fap=EYEBALL_PITCH_FAPS[side])
             for side, eye in enumerate(self._eyes))
-        fields = tuple(
-            FieldRig(controls=field.controls.copy(), targets=field.targets.copy(),
-                     cavity=None if cav_sel is None else cav_sel.copy(), follow=float(follow))
-            for field, cav_sel, follow in self._fields)
+        fields = tuple(FieldRig(controls=field.controls.copy(), targets=field.targets.copy())
+                       for field in self._fields)
+        interior = self._interior
         return Rig(controls=self._ctrl.copy(), fields=fields, eyes=eyes,
                    cavity_points=self._cavity_neutral.copy(),
+                   cavity_linear=interior.linear.copy(),
+                   eyeballs=tuple(e.copy() for e in interior.eyeballs),
+                   mask_triangles=self._mask_tris.copy(),
                    eyeball_radius=EYEBALL_RADIUS_ES * self.fapu.es0,
                    pupil_limit_x=PUPIL_LIMIT_X, pupil_limit_y=PUPIL_LIMIT_Y,
                    chin_y=self._chin_y, neck_bottom_y=self._neck_bottom_y,
@@ -559,13 +518,13 @@ class FaceAnimator:
         ctrl_d = self.control_displacements(np.asarray(values, dtype=np.float64))
         disp = np.zeros_like(self.neutral)
         disp[self._ctrl] = ctrl_d
-        cav_disp = np.zeros_like(self._cavity_neutral)
-        for field, cav_sel, follow in self._fields:
-            res = apply(field.influence, np.ascontiguousarray(ctrl_d[field.controls]))
-            nt = len(field.targets)
-            disp[field.targets] = res[:nt]
-            if cav_sel is not None:
-                cav_disp[cav_sel] = follow * res[nt:]
+        for field in self._fields:
+            disp[field.targets] = apply(field.influence,
+                                        np.ascontiguousarray(ctrl_d[field.controls]))
+        cav_disp = apply(self._interior.linear,
+                         np.asarray(values, dtype=np.float64).reshape(-1, 1)).reshape(-1, 3)
+        for eye, ball in zip(self._eyes, self._interior.eyeballs, strict=True):
+            cav_disp[ball] += ctrl_d[self._ctrl_pos[eye.pupil]]
         return self.neutral + disp, self._cavity_neutral + cav_disp
 
     def _rotations(self, values: np.ndarray) -> np.ndarray | None:
@@ -607,8 +566,9 @@ class FaceAnimator:
             planes = [TexturedMesh(plane_v, self._plane_tris, self._plane_uv, head.texture,
                                    head.alpha)]
         return planes + [
-            TexturedMesh(cav_v, self._cavity_tris, self._cavity_uv, self._cavity_texture),
-            TexturedMesh(mask_v, head.triangles, head.uv, head.texture),
+            TexturedMesh(cav_v, self._interior.triangles, self._interior.uv,
+                         self._interior.texture),
+            TexturedMesh(mask_v, self._mask_tris, head.uv, head.texture),
         ]
 
 

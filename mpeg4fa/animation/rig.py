@@ -3,7 +3,7 @@
 A :class:`Rig` holds what another implementation of the animator (the browser player,
 ``mpeg4fa/web/static/js/deform.js``) needs besides the head model to deform the head exactly
 as the Python decoder does (paper Section 4.2): the control table, the three RBF fields, the
-eye data of the two non-linear control terms, the mouth cavity points and the numbers the
+eye data of the two non-linear control terms, the interior points and their motion and the numbers the
 rotation weights are made from. ``FaceAnimator.rig()`` builds it; arrays are copies.
 
 Control displacements (:meth:`FaceAnimator.control_displacements`) are linear in the 68 FAP
@@ -19,8 +19,10 @@ values except for two terms, per eye (all rows below are rows of :attr:`Rig.cont
   ``g = max(gap + d[top].y − d[bottom].y, 0)`` the lid opening after the lid FAPs.
 
 RBF field ``f`` moves its ``targets`` by ``B·D`` with ``D`` the displacements of its
-``controls`` and ``B`` the eq. 7 influence matrix at the targets' (then the selected cavity
-points') neutral positions; the selected cavity points take ``follow`` of it.
+``controls`` and ``B`` the eq. 7 influence matrix at the targets' neutral positions. The
+interior (mouth and eyeballs, :mod:`mpeg4fa.animation.interior`) moves by
+``cavity_linear · values``, plus, for the points of ``eyeballs[i]``, the displacement of eye
+``i``'s pupil row.
 """
 
 from __future__ import annotations
@@ -48,14 +50,10 @@ class EyeRig:
 
 @dataclass(frozen=True)
 class FieldRig:
-    """One RBF field: its control-table rows, the mask vertices it moves and the cavity
-    points it moves (boolean selection over :attr:`Rig.cavity_points`, None: none) by
-    ``follow`` (0..1) of its displacement."""
+    """One RBF field: its control-table rows and the mask vertices it moves."""
 
     controls: np.ndarray  # (n,) int, rows of Rig.controls
     targets: np.ndarray  # (m,) int, mask vertex indices
-    cavity: np.ndarray | None  # (K,) bool
-    follow: float
 
 
 @dataclass(frozen=True)
@@ -65,7 +63,10 @@ class Rig:
     controls: np.ndarray  # (C,) int: the mask vertex of each control-table row
     fields: tuple[FieldRig, ...]  # in the order the animator applies them
     eyes: tuple[EyeRig, ...]  # left, right
-    cavity_points: np.ndarray  # (K, 3) float64: neutral mouth-cavity grid
+    cavity_points: np.ndarray  # (K, 3) float64: the neutral interior (mouth, eyeballs)
+    cavity_linear: np.ndarray  # (3K, 68) float64: interior displacement, mm per FAPU
+    eyeballs: tuple[np.ndarray, ...]  # per eye: interior points that take its pupil's motion
+    mask_triangles: np.ndarray  # (T', 3) int: the mask's triangles drawn (eye openings left out)
     eyeball_radius: float  # r of the pupil term, mm
     pupil_limit_x: float  # horizontal pupil limit, fraction of the eye half-width
     pupil_limit_y: float  # vertical pupil limit, fraction of the current lid opening

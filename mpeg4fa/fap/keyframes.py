@@ -35,7 +35,8 @@ def _vector(values: dict[int, float]) -> np.ndarray:
 
 def mouth_shape(jaw: float = 0, upper: float = 0, lower: float = 0, width: float = 0,
                 protrude: float = 0, corners_up: float = 0, lower_back: float = 0,
-                rounding: float = 0) -> np.ndarray:
+                rounding: float = 0, tongue_up: float = 0, tongue_out: float = 0
+                ) -> np.ndarray:
     """A 68-vector of lip and jaw FAPs from mouth parameters (FAPU).
 
     ``jaw`` opens the jaw (FAP 3; the lower lip rides with it), ``upper`` lifts the upper lip,
@@ -44,7 +45,8 @@ def mouth_shape(jaw: float = 0, upper: float = 0, lower: float = 0, width: float
     forward, ``corners_up`` raises the corners, ``lower_back`` pulls the lower lip back (FF).
     ``rounding`` (0..1) opens the midway points nearly as far as the middle, so that the
     opening is an oval rather than a slit (rounded vowels; a circle is 0.87 high at half
-    its half-width).
+    its half-width). ``tongue_up`` raises the tongue tip (FAP 44, MNS: the jaw value brings
+    it back to the upper teeth), ``tongue_out`` pushes it forward (FAP 45, MW).
     """
     inner = 0.7 + 0.2 * rounding
     outer = 0.75 + 0.15 * rounding
@@ -57,6 +59,7 @@ def mouth_shape(jaw: float = 0, upper: float = 0, lower: float = 0, width: float
         6: width, 7: width, 53: width, 54: width,
         12: corners_up, 13: corners_up, 59: corners_up, 60: corners_up,
         16: protrude - lower_back, 17: protrude,
+        44: tongue_up, 45: tongue_out,
     })
 
 
@@ -65,13 +68,14 @@ _VISEME_PARAMS: dict[int, dict[str, float]] = {
     0: {},
     1: dict(width=-30, protrude=80),                                         # PP: lips pressed
     2: dict(jaw=120, upper=210, lower=-90, width=-20, lower_back=220),      # FF: lip to teeth
-    3: dict(jaw=170, upper=50, lower=30, width=15),                          # TH
-    4: dict(jaw=200, upper=45, lower=35, width=35),                          # DD
+    3: dict(jaw=170, upper=50, lower=30, width=15, tongue_up=170,            # TH: tip
+            tongue_out=110),                                                 # between teeth
+    4: dict(jaw=200, upper=45, lower=35, width=35, tongue_up=200),           # DD: tip up
     5: dict(jaw=270, upper=55, lower=35, width=25),                          # kk
     6: dict(jaw=100, upper=160, lower=130, width=-120, protrude=280,        # CH: protruded,
             rounding=0.6),                                                   # teeth close
     7: dict(jaw=50, upper=110, lower=90, width=100, corners_up=20),          # SS: spread
-    8: dict(jaw=210, upper=35, lower=25, width=25),                          # nn
+    8: dict(jaw=210, upper=35, lower=25, width=25, tongue_up=210),           # nn: tip up
     9: dict(jaw=180, upper=70, lower=45, width=-90, protrude=160, rounding=0.5),  # RR
     10: dict(jaw=680, upper=90, lower=70, width=30),                         # aa: wide open
     11: dict(jaw=400, upper=90, lower=55, width=100),                        # E: spread

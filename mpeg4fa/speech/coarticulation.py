@@ -50,9 +50,10 @@ JAW_QUIET, JAW_LOUD = 0.6, 1.15
 #: Seconds over which an emotion of a time range fades in and out.
 EMOTION_RAMP = 0.25
 
-#: Low-level FAPs driven by the viseme track: those the animation key frames use.
+#: Low-level FAPs driven by the viseme track: the jaw and lip FAPs the animation key frames
+#: use (the tongue, FAPs 43-47, is left to FAP 1: our choice, it is seen only inside the mouth).
 LIP_FAPS: tuple[int, ...] = tuple(int(k) + 1 for k in np.flatnonzero(
-    np.any(VISEME_KEYFRAMES != 0, axis=0)))
+    np.any(VISEME_KEYFRAMES != 0, axis=0)) if not 42 <= k <= 46)
 _KEYS = VISEME_KEYFRAMES[:, [f - 1 for f in LIP_FAPS]]
 _JAW = LIP_FAPS.index(3)
 

@@ -8,7 +8,8 @@ What is carried and what is recomputed (our choice):
   ride, derived points and the eyelid lens profiles); per eye the data of the two non-linear
   control terms (the lid closure clamp of the middle row and the clipped pupil
   ``radius·sin(angle)``, :mod:`mpeg4fa.animation.rig`); per RBF field its control and target
-  vertices; the mouth cavity (neutral points, triangles, uv, texture); the numbers the
+  vertices; the interior (mouth and eyeballs: neutral points, triangles, uv, texture atlas,
+  sparse linear map, the eyeball points of each pupil); the mask's triangles; the numbers the
   rotation weights are made from; the camera;
 * recomputed in the browser: the RBF influence matrices (eq. 7, same φ, same 2⁻³⁰ rounding),
   the image-plane grid and the rotation weights — each is a few lines of arithmetic on the
@@ -33,8 +34,10 @@ from mpeg4fa.fap.keyframes import EXPRESSION_KEYFRAMES, VISEME_KEYFRAMES
 from mpeg4fa.fdp.fapu import ANGLE_UNIT
 from mpeg4fa.fdp.head_model import HeadModel
 
-#: Version of the rig JSON (2: eyes carry the lid-closure clamp data).
-RIG_VERSION = 2
+#: Version of the rig JSON (2: eyes carry the lid-closure clamp data; 3: the interior —
+#: mouth and eyeballs — moves by its own linear map and the pupils, the mask's triangles
+#: without the eye openings).
+RIG_VERSION = 3
 
 
 def _linear_map(anim: FaceAnimator, rig: Rig) -> list[list[float]]:
@@ -71,10 +74,13 @@ def animation_rig(head: HeadModel) -> dict:
              "radius": rig.eyeball_radius, "limitX": rig.pupil_limit_x * eye.half_width,
              "gapFraction": rig.pupil_limit_y, "yawFap": eye.yaw_fap, "pitchFap": eye.pitch_fap}
             for eye in rig.eyes]
-    fields = [{"controls": f.controls.tolist(), "targets": f.targets.tolist(),
-               "cavity": None if f.cavity is None else np.flatnonzero(f.cavity).tolist(),
-               "follow": f.follow}  # how much of the field's displacement the cavity takes
+    fields = [{"controls": f.controls.tolist(), "targets": f.targets.tolist()}
               for f in rig.fields]
+    lin = rig.cavity_linear.reshape(-1, 3, 68)
+    points, faps = np.nonzero(np.any(lin != 0.0, axis=1))
+    cavity_linear = [[int(k), int(p), *lin[p, :, k].tolist()]
+                     for p, k in sorted(zip(points.tolist(), faps.tolist(), strict=True),
+                                        key=lambda pk: (pk[1], pk[0]))]
     cam = default_camera(head)
     _, cavity, _ = anim.meshes(None)
     cav_tex = cavity.texture
@@ -84,10 +90,13 @@ def animation_rig(head: HeadModel) -> dict:
         "linear": _linear_map(anim, rig),
         "eyes": eyes,
         "fields": fields,
+        "maskTriangles": rig.mask_triangles.reshape(-1).tolist(),
         "cavity": {
             "vertices": rig.cavity_points.reshape(-1).tolist(),
             "triangles": cavity.triangles.reshape(-1).tolist(),
             "uv": cavity.uv.reshape(-1).tolist(),
+            "linear": cavity_linear,
+            "eyeballs": [e.tolist() for e in rig.eyeballs],
             "texture": {"width": int(cav_tex.shape[1]), "height": int(cav_tex.shape[0]),
                         "rgb": base64.b64encode(cav_tex.tobytes()).decode("ascii")},
         },

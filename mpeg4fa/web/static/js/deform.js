@@ -1,9 +1,9 @@
 // FAP frame → deformed and rotated meshes of the 2½-D head, the browser side of
 // mpeg4fa/animation/animator.py (FaceAnimator.meshes). The server sends the head's animation
 // rig (mpeg4fa/web/rig.py: control vertices, the linear FAP → control map, lid closure and
-// pupils, RBF field memberships, mouth cavity, camera); the RBF influence matrices, the
-// image-plane grid and the rotation weights are recomputed here with the Python decoder's
-// arithmetic.
+// pupils, RBF field memberships, the interior — mouth and eyeballs — and its motion, camera);
+// the RBF influence matrices, the image-plane grid and the rotation weights are recomputed
+// here with the Python decoder's arithmetic.
 
 import { apply, influence } from "./rbf.js";
 
@@ -94,26 +94,23 @@ export class FaceAnimator {
     this.cavityNeutral = Float64Array.from(cav.vertices);
     this.cavityTriangles = Uint32Array.from(cav.triangles);
     this.cavityUv = Float32Array.from(cav.uv);
+    // the interior (mouth, eyeballs): sparse rows [fap, point, dx, dy, dz] (mm per FAPU),
+    // and per eye the points that take its pupil's displacement
+    this.cavityLinear = cav.linear;
+    this.eyeballs = cav.eyeballs.map((e) => Int32Array.from(e));
+    this.maskTriangles = Uint32Array.from(rig.maskTriangles);
     this.fields = rig.fields.map((f) => {
       const centres = new Float64Array(3 * f.controls.length);
       f.controls.forEach((ci, j) => {
         const v = this.controls[ci];
         for (let a = 0; a < 3; a++) centres[3 * j + a] = this.neutral[3 * v + a];
       });
-      const cavity = f.cavity || [];
-      const points = new Float64Array(3 * (f.targets.length + cavity.length));
+      const points = new Float64Array(3 * f.targets.length);
       f.targets.forEach((v, i) => {
         for (let a = 0; a < 3; a++) points[3 * i + a] = this.neutral[3 * v + a];
       });
-      cavity.forEach((k, i) => {
-        for (let a = 0; a < 3; a++) {
-          points[3 * (f.targets.length + i) + a] = this.cavityNeutral[3 * k + a];
-        }
-      });
       return { controls: Int32Array.from(f.controls), targets: Int32Array.from(f.targets),
-        cavity: Int32Array.from(cavity), follow: f.follow, m: points.length / 3,
-        n: f.controls.length,
-        b: influence(centres, points) };
+        m: f.targets.length, n: f.controls.length, b: influence(centres, points) };
     });
     this._setupPlane();
     const w = (xyz) => {
@@ -258,21 +255,30 @@ export class FaceAnimator {
     this.controls.forEach((v, c) => {
       for (let a = 0; a < 3; a++) disp[3 * v + a] = ctrl[3 * c + a];
     });
-    const cavDisp = new Float64Array(this.cavityNeutral.length);
     for (const f of this.fields) {
       const d = new Float64Array(3 * f.n);
       f.controls.forEach((c, j) => {
         for (let a = 0; a < 3; a++) d[3 * j + a] = ctrl[3 * c + a];
       });
       const res = apply(f.b, f.m, f.n, d, new Float64Array(3 * f.m));
-      const nt = f.targets.length;
       f.targets.forEach((v, i) => {
         for (let a = 0; a < 3; a++) disp[3 * v + a] = res[3 * i + a];
       });
-      f.cavity.forEach((k, i) => {
-        for (let a = 0; a < 3; a++) cavDisp[3 * k + a] = f.follow * res[3 * (nt + i) + a];
-      });
     }
+    const cavDisp = new Float64Array(this.cavityNeutral.length);
+    for (const [k, p, dx, dy, dz] of this.cavityLinear) {
+      const x = values[k];
+      if (x !== 0) {
+        cavDisp[3 * p] += x * dx;
+        cavDisp[3 * p + 1] += x * dy;
+        cavDisp[3 * p + 2] += x * dz;
+      }
+    }
+    this.rig.eyes.forEach((eye, i) => {
+      for (const p of this.eyeballs[i]) {
+        for (let a = 0; a < 3; a++) cavDisp[3 * p + a] += ctrl[3 * eye.pupil + a];
+      }
+    });
     const mask = new Float64Array(3 * this.nv);
     for (let i = 0; i < mask.length; i++) mask[i] = this.neutral[i] + disp[i];
     const cav = new Float64Array(this.cavityNeutral.length);
@@ -284,7 +290,7 @@ export class FaceAnimator {
     };
   }
 
-  /** The cavity texture as ImageData (RGB from the rig, opaque). */
+  /** The interior's texture atlas as ImageData (RGB from the rig, opaque). */
   cavityImage() {
     const t = this.rig.cavity.texture;
     const rgb = Uint8Array.from(atob(t.rgb), (ch) => ch.charCodeAt(0));

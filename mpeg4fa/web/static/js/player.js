@@ -195,13 +195,13 @@ export class Player {
     this.animator = new FaceAnimator(head, await this.rig);
     const anim = this.animator;
     const neutral = anim.meshes(null);
-    // Draw order of FaceAnimator.meshes: image plane (with the alpha table), mouth cavity,
-    // face mask (opaque, photo texture).
+    // Draw order of FaceAnimator.meshes: image plane (with the alpha table), interior (mouth
+    // and eyeballs), face mask (opaque, photo texture, without the eye openings).
     this.planeMesh = r.mesh({ vertices: neutral.plane, triangles: anim.planeTriangles,
       uv: anim.planeUv, colour, alpha: alphaTex, dynamic: true });
     this.cavityMesh = r.mesh({ vertices: neutral.cavity, triangles: anim.cavityTriangles,
       uv: anim.cavityUv, colour: r.texture(anim.cavityImage()), dynamic: true });
-    this.maskMesh = r.mesh({ vertices: neutral.mask, triangles: head.triangles, uv: head.uv,
+    this.maskMesh = r.mesh({ vertices: neutral.mask, triangles: anim.maskTriangles, uv: head.uv,
       colour, dynamic: true });
     this.meshes = [this.planeMesh, this.cavityMesh, this.maskMesh];
     const cam = this.animator.rig.camera;

@@ -1,0 +1,341 @@
+"""What the mask's openings show (issue 22): the mouth interior and the eyeballs.
+
+One opaque :class:`mpeg4fa.render.TexturedMesh` behind the mask, drawn with the z-buffer, so
+only what the parted lips and the open lids uncover is seen. Its parts, each a small grid
+with its own band of one texture atlas:
+
+* the back wall of the mouth: its upper rows on the skull, its lower rows on the jaw, so
+  that the strip between them stretches as the mouth opens; it darkens from the lit inside
+  of the cheeks to the throat in the middle of that strip;
+* the upper teeth, on the skull (they move with the head only), arched back towards the
+  mouth corners;
+* the lower teeth, on the jaw (FAPs 3, 14, 15), behind the upper ones;
+* the tongue, on the jaw, behind the lower teeth: its top shows above the lower teeth when
+  the mouth opens; the tongue FAPs raise and push its tip (43–45, feature point 6.1) and
+  raise its body (46);
+* two eyeballs behind the lids, carrying the photo's own eye inside the neutral opening and
+  a sclera and iris made from the portrait outside it (what widened lids uncover); each
+  follows its pupil control (the eyeball FAPs 23–26).
+
+Colours come from the portrait (:func:`palette`): lip colour (gums, tongue, the inside of the
+mouth), skin, and the photo's white (teeth, sclera). Sizes are in units of ES0/64 (≈ 1 mm),
+all our choice. The motion is linear in the FAP values (:attr:`Interior.linear`) except for
+the eyeballs, which take their pupil control's displacement.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from mpeg4fa.fdp.head_model import HeadModel
+
+#: Rows of texels per part in the atlas, and its width.
+BAND, ATLAS_W = 64, 128
+#: 0-based FAP indices: jaw (3, 14, 15), tongue tip (43, 44, 45), tongue body (46).
+JAW_FAPS = (2, 13, 14)
+TIP_FAPS = (42, 43, 44)
+BODY_FAPS = (45,)
+#: Tooth boundaries from the middle (0) to the last tooth seen (1): incisors widest.
+UPPER_TEETH = (0.0, 0.17, 0.31, 0.43, 0.55, 0.66, 0.77, 0.87, 1.0)
+LOWER_TEETH = (0.0, 0.12, 0.24, 0.37, 0.50, 0.63, 0.76, 0.88, 1.0)
+#: Teeth: the photo's white times this ivory tint (our choice).
+IVORY = np.array([0.95, 0.91, 0.80])
+
+
+@dataclass(frozen=True)
+class Palette:
+    """Colours sampled from the portrait, RGB 0..255 float."""
+
+    lip: np.ndarray
+    skin: np.ndarray
+    white: np.ndarray
+
+
+@dataclass(frozen=True)
+class Interior:
+    """The interior mesh in model mm (neutral) with its motion."""
+
+    points: np.ndarray  # (K, 3) float64
+    triangles: np.ndarray  # (T, 3) int64, counter-clockwise seen from +z
+    uv: np.ndarray  # (K, 2) float32 into texture
+    texture: np.ndarray  # (H, W, 3) uint8 atlas
+    linear: np.ndarray  # (3K, 68) float64: displacement (mm) per FAPU, rows x, y, z per point
+    eyeballs: tuple[np.ndarray, ...]  # per eye (left, right): the points that follow its pupil
+
+
+def _texel(head: HeadModel, xy_px: np.ndarray) -> np.ndarray:
+    """Bilinear photo colour (float RGB) at photo pixel positions (N, 2), pixel centres +0.5."""
+    tex = head.texture.astype(np.float64)
+    h, w = tex.shape[:2]
+    x = np.clip(xy_px[:, 0] - 0.5, 0, w - 1.001)
+    y = np.clip(xy_px[:, 1] - 0.5, 0, h - 1.001)
+    x0, y0 = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
+    fx, fy = (x - x0)[:, None], (y - y0)[:, None]
+    return ((1 - fy) * ((1 - fx) * tex[y0, x0] + fx * tex[y0, x0 + 1])
+            + fy * ((1 - fx) * tex[y0 + 1, x0] + fx * tex[y0 + 1, x0 + 1]))
+
+
+def _model_to_px(head: HeadModel, xy: np.ndarray) -> np.ndarray:
+    o = head.image_origin.astype(np.float64)
+    return np.column_stack([xy[:, 0] / head.pixel_mm + o[0], o[1] - xy[:, 1] / head.pixel_mm])
+
+
+def palette(head: HeadModel) -> Palette:
+    """Lip colour (median between the outer and inner lip contours), skin (cheeks and chin)
+    and white (the brightest unsaturated tenth of a percent of the person's pixels; a mix of
+    skin and white when the photo has none) of ``head``'s portrait."""
+    fp, v = head.feature_points, head.vertices.astype(np.float64)
+
+    def around(points: list[np.ndarray]) -> np.ndarray:
+        offsets = np.array([(dx, dy) for dx in (-1, 0, 1) for dy in (-1, 0, 1)], float)
+        px = np.concatenate([_model_to_px(head, p[None, :2]) + offsets for p in points])
+        return np.median(_texel(head, px), axis=0)
+
+    pairs = [(o, i) for o, i in (("8.1", "2.2"), ("8.2", "2.3"), ("8.5", "2.6"), ("8.6", "2.7"),
+                                 ("8.7", "2.8"), ("8.8", "2.9")) if o in fp and i in fp]
+    lip = around([(v[fp[o]] + v[fp[i]]) / 2 for o, i in pairs])
+    skin = around([v[fp[p]] for p in ("5.1", "5.2", "2.10") if p in fp] or [v[fp["2.1"]]])
+    tex = head.texture.reshape(-1, 3).astype(np.float64)
+    person = tex if head.alpha is None else tex[head.alpha.reshape(-1) == 255]
+    hi, lo = person.max(axis=1), person.min(axis=1)
+    grey = person[(hi - lo) < 0.2 * np.maximum(hi, 1.0)]
+    if len(grey) >= 50:
+        luma = grey @ np.array([0.299, 0.587, 0.114])
+        white = np.median(grey[luma >= np.percentile(luma, 99.9)], axis=0)
+    else:  # our choice: no white in the photo, a light version of the skin
+        white = 0.4 * skin + 0.6 * 255.0
+    return Palette(lip, skin, white)
+
+
+def _smooth(t: np.ndarray) -> np.ndarray:
+    t = np.clip(t, 0.0, 1.0)
+    return t * t * (3 - 2 * t)
+
+
+def _mix(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """a + t (b − a) per texel, ``t`` (H, W)."""
+    return a + t[..., None] * (b - a)
+
+
+def _teeth_band(bounds: tuple[float, ...], tooth: np.ndarray, gum: np.ndarray,
+                dark: np.ndarray, gum_at_top: bool, span: float) -> np.ndarray:
+    """Texels of a row of teeth: u across the mouth (tooth ``bounds`` from the middle out,
+    ``span`` of the mouth half-width covered), v from the gum side to the biting edge."""
+    u = ((np.arange(ATLAS_W) + 0.5) / ATLAS_W * 2 - 1)[None, :] * np.ones((BAND, 1))
+    t = ((np.arange(BAND) + 0.5) / BAND)[:, None] * np.ones((1, ATLAS_W))
+    if not gum_at_top:
+        t = 1.0 - t
+    a = np.abs(u)
+    b = np.asarray(bounds)
+    k = np.clip(np.searchsorted(b, a, side="right") - 1, 0, len(b) - 2)
+    p = (a - b[k]) / (b[k + 1] - b[k])  # 0..1 across one tooth
+    edge = np.abs(2 * p - 1)
+    # rounded tooth: darker towards its sides (a soft gap, no line), gum scalloped between
+    col = _mix(tooth, dark, 0.35 * edge ** 6)
+    gum_line = 0.2 + 0.12 * edge ** 2
+    col = _mix(col, gum, _smooth((gum_line - t) / 0.06))
+    col = _mix(col, col * 0.9, _smooth((t - 0.85) / 0.15))  # thinner, darker biting edge
+    # the arch turns away from the light towards the mouth corners: towards the dark inside
+    return _mix(col, dark, 0.75 * _smooth((a * span - 0.35) / 0.65))
+
+
+def _tongue_band(lip: np.ndarray, dark: np.ndarray) -> np.ndarray:
+    u = ((np.arange(ATLAS_W) + 0.5) / ATLAS_W * 2 - 1)[None, :] * np.ones((BAND, 1))
+    t = ((np.arange(BAND) + 0.5) / BAND)[:, None] * np.ones((1, ATLAS_W))
+    tongue = np.clip(lip * 1.08 + np.array([12.0, 4.0, 8.0]), 0, 255)
+    col = _mix(tongue, tongue * 0.82, np.exp(-(u / 0.05) ** 2) * 0.6)  # the midline groove
+    lit = np.exp(-(u / 0.4) ** 2 - ((t - 0.1) / 0.12) ** 2)
+    col = _mix(col, np.minimum(tongue * 1.12, 255), lit)
+    return _mix(col, dark, _smooth((np.abs(u) - 0.3) / 0.7) * 0.8 + 0.2 * _smooth(t))
+
+
+def _wall_band(wall: np.ndarray, throat: np.ndarray, split: tuple[float, float]) -> np.ndarray:
+    """The back wall: lit inside the cheeks, the throat in the middle of the stretch strip
+    (texture rows ``split``)."""
+    u = ((np.arange(ATLAS_W) + 0.5) / ATLAS_W * 2 - 1)[None, :] * np.ones((BAND, 1))
+    t = ((np.arange(BAND) + 0.5) / BAND)[:, None] * np.ones((1, ATLAS_W))
+    mid = 0.5 * (split[0] + split[1])
+    r = np.hypot(u / 0.8, (t - mid) / 0.45)
+    return _mix(throat, wall, _smooth(r))
+
+
+def _eye_band(head: HeadModel, box: tuple[float, float, float, float],
+              upper: np.ndarray, lower: np.ndarray, pupil: np.ndarray, gap: float,
+              colours: Palette) -> np.ndarray:
+    """Texels of one eyeball over the model box (x0, x1, y0 bottom, y1 top): the photo
+    inside the neutral opening (between the lid polylines ``upper``/``lower``, (n, 2) mm),
+    outside it an iris disc around ``pupil`` and the sclera."""
+    x0, x1, y0, y1 = box
+    x = x0 + (np.arange(ATLAS_W) + 0.5) / ATLAS_W * (x1 - x0)
+    y = y1 - (np.arange(BAND) + 0.5) / BAND * (y1 - y0)
+    gx, gy = np.meshgrid(x, y)
+    xy = np.column_stack([gx.ravel(), gy.ravel()])
+    photo = _texel(head, _model_to_px(head, xy)).reshape(BAND, ATLAS_W, 3)
+    up = np.interp(gx, *upper[np.argsort(upper[:, 0])].T)
+    lo = np.interp(gx, *lower[np.argsort(lower[:, 0])].T)
+    px = head.pixel_mm
+    inside = _smooth((np.minimum(up - gy, gy - lo) + 0.5 * px) / px)
+    inside *= (gx > upper[:, 0].min()) & (gx < upper[:, 0].max())
+    r_iris = 0.65 * gap
+    r = np.hypot(gx - pupil[0], gy - pupil[1])
+    in_opening = (r < 0.5 * r_iris) & (gy < up) & (gy > lo)
+    iris = (np.median(photo[in_opening], axis=0) if in_opening.any()
+            else colours.lip * 0.3)
+    sclera = 0.88 * (0.75 * colours.white + 0.25 * colours.skin)
+    half = 0.5 * (x1 - x0)
+    # the eyeball turns away from the light towards the corners; the upper lid shades it
+    shade = 1.0 - 0.35 * ((gx - 0.5 * (x0 + x1)) / half) ** 2
+    shade -= 0.25 * _smooth((gy - (pupil[1] + 0.5 * gap)) / (0.6 * gap))
+    col = sclera * shade[..., None]
+    col = _mix(col, iris, _smooth((r_iris - r) / (0.15 * r_iris)))
+    col = _mix(col, iris * 0.45, _smooth((0.4 * r_iris - r) / (0.1 * r_iris)))
+    return _mix(col, photo, inside)
+
+
+@dataclass
+class _Part:
+    """One grid of the interior: neutral points, motion weights and its texture band."""
+
+    points: np.ndarray  # (ny, nx, 3)
+    jaw: np.ndarray  # (ny, nx) weight of the jaw motion
+    tip: np.ndarray  # (ny, nx) weight of the tongue-tip FAPs
+    body: np.ndarray  # (ny, nx) weight of the tongue-body FAP
+    band: np.ndarray  # (BAND, ATLAS_W, 3) float
+
+
+def _grid(xs: np.ndarray, ys: Callable[[np.ndarray], np.ndarray] | np.ndarray,
+          z: Callable[[np.ndarray, np.ndarray], np.ndarray]) -> np.ndarray:
+    """(ny, nx, 3) points: columns at ``xs``; rows at ``ys`` (an (ny,) array, or a function
+    of x giving (ny, nx))."""
+    gy = ys(xs) if callable(ys) else np.repeat(np.asarray(ys, float)[:, None], len(xs), 1)
+    gx = np.broadcast_to(xs[None, :], gy.shape)
+    return np.stack([gx, gy, z(gx, gy)], axis=-1)
+
+
+def build_interior(head: HeadModel, surface: Callable[[np.ndarray, np.ndarray], np.ndarray],
+                   fap_matrix: np.ndarray, eyes: list[tuple[np.ndarray, np.ndarray, float]],
+                   es0: float) -> Interior:
+    """The interior of ``head``: ``surface(x, y)`` the neutral mask depth (mm), ``fap_matrix``
+    (68, 3) mm per FAPU, ``eyes`` per eye (left, right) its upper- and lower-lid vertex
+    indices and its lid gap (mm)."""
+    v, fp = head.vertices.astype(np.float64), head.feature_points
+    s = es0 / 64.0
+    colours = palette(head)
+    dark = colours.lip * 0.35  # the lit inside of the mouth
+    throat = colours.lip * 0.06
+    right, left = v[fp["8.4"], 0], v[fp["8.3"], 0]
+    cx, hw = 0.5 * (left + right), 0.5 * (left - right)
+    slit = v[fp["2.2"], 1]
+
+    def behind(depth: float, recede: float = 0.0) -> Callable[[np.ndarray, np.ndarray],
+                                                              np.ndarray]:
+        def z(gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
+            # behind the lips and behind the skin in front of the point (the chin recedes)
+            u = (gx - cx) / hw
+            front = np.minimum(surface(gx, np.full_like(gx, slit)), surface(gx, gy))
+            return front - depth * s - recede * s * u * u
+        return z
+
+    def across(span: float, n: int) -> np.ndarray:
+        return cx + np.linspace(-span, span, n) * hw
+
+    parts: list[_Part] = []
+    zero = np.zeros
+    # the back wall: three rows on the skull, four on the jaw, both ends at the slit
+    xs = cx + np.linspace(-1.0, 1.0, 9) * (hw + 9.0 * s)
+    rows = slit + s * np.array([7.0, 3.5, 0.0, 0.0, -4.0, -9.0, -15.0])
+    wall = _grid(xs, rows, behind(11.0))
+    on_jaw = np.repeat((np.arange(7) >= 3).astype(float)[:, None], 9, 1)
+    split_t = (3.0 / 6.0 - 0.08, 3.0 / 6.0 + 0.08)
+    parts.append(_Part(wall, on_jaw, zero(on_jaw.shape), zero(on_jaw.shape),
+                       _wall_band(colours.lip * 0.42, throat, split_t)))
+    tooth = (0.88 * colours.white * IVORY) * 0.9 + 0.1 * colours.skin
+    gum = colours.lip * 0.85
+    # upper teeth: gums hidden under the upper lip, biting edge 1.6 below the lip line,
+    # curving up towards the corners (the smile line)
+    xs = across(0.92, 13)
+    upper = _grid(xs, lambda x: np.stack([
+        np.full_like(x, slit + 3.0 * s),
+        slit - 0.6 * s + 0.5 * s * ((x - cx) / hw) ** 2,
+        slit - 1.6 * s + 0.9 * s * ((x - cx) / hw) ** 2]), behind(2.2, 2.5))
+    parts.append(_Part(upper, zero(upper.shape[:2]), zero(upper.shape[:2]),
+                       zero(upper.shape[:2]),
+                       _teeth_band(UPPER_TEETH, tooth, gum, dark, True, 0.92)))
+    # lower teeth: tips 2.6 above the upper biting edge, behind it (the overbite)
+    xs = across(0.85, 13)
+    lower = _grid(xs, lambda x: np.stack([
+        slit + 1.0 * s + 0.4 * s * ((x - cx) / hw) ** 2,
+        slit - 2.0 * s + 0.4 * s * ((x - cx) / hw) ** 2,
+        np.full_like(x, slit - 9.0 * s)]), behind(3.4, 2.5))
+    ones = np.ones(lower.shape[:2])
+    parts.append(_Part(lower, ones, zero(ones.shape), zero(ones.shape),
+                       _teeth_band(LOWER_TEETH, tooth * 0.9, gum, dark, False, 0.85)))
+    # tongue: on the jaw behind the lower teeth, its top arching 1.2 above their tips
+    xs = across(0.8, 11)
+    u = (xs - cx) / (0.8 * hw)
+    top = slit + 1.0 * s + s * (1.2 * (1 - u * u) - 1.0 * u * u)
+    fractions = np.array([0.0, 0.25, 0.55, 1.0])
+    bottom = slit - 9.0 * s
+    tongue = _grid(xs, lambda x: top[None, :] - fractions[:, None] * (top[None, :] - bottom),
+                   behind(5.0, 2.0))
+    tip = np.exp(-(u / 0.5) ** 2)[None, :] * (1.0 - fractions[:, None]) ** 1.5
+    body = np.repeat((1.0 - fractions)[:, None], len(xs), 1)
+    parts.append(_Part(tongue, np.ones(tip.shape), tip, body, _tongue_band(colours.lip, dark)))
+    # eyeballs: from corner to corner, from below the lower lid to well above the upper one
+    eye_points = []
+    for upper_ids, lower_ids, gap in eyes:
+        up, lo = v[upper_ids, :2], v[lower_ids, :2]
+        x0 = min(up[:, 0].min(), lo[:, 0].min()) - 0.25 * gap
+        x1 = max(up[:, 0].max(), lo[:, 0].max()) + 0.25 * gap
+        y0, y1 = lo[:, 1].min() - 0.6 * gap, up[:, 1].max() + 1.0 * gap
+        pupil = 0.5 * (up[len(up) // 2] + lo[len(lo) // 2])
+        ball = _grid(np.linspace(x0, x1, 9), np.linspace(y1, y0, 7),
+                     lambda gx, gy: surface(gx, gy) - 1.5 * s)
+        eye_points.append(ball)
+        parts.append(_Part(ball, zero(ball.shape[:2]), zero(ball.shape[:2]),
+                           zero(ball.shape[:2]),
+                           _eye_band(head, (x0, x1, y0, y1), up, lo, pupil, gap, colours)))
+    return _assemble(parts, fap_matrix, len(eye_points))
+
+
+def _assemble(parts: list[_Part], fap_matrix: np.ndarray, n_eyes: int) -> Interior:
+    """One mesh of the parts (the last ``n_eyes`` are the eyeballs), one atlas of their
+    bands, the linear motion of every point."""
+    points, tris, uv, rows, eyeballs = [], [], [], [], []
+    jaw = np.zeros((3, 68))
+    tip = np.zeros((3, 68))
+    body = np.zeros((3, 68))
+    for k in JAW_FAPS:
+        jaw[:, k] = fap_matrix[k]
+    for k in TIP_FAPS:
+        tip[:, k] = fap_matrix[k]
+    for k in BODY_FAPS:
+        body[:, k] = fap_matrix[k]
+    height = BAND * len(parts)
+    start = 0
+    for b, part in enumerate(parts):
+        ny, nx = part.points.shape[:2]
+        idx = start + np.arange(ny * nx).reshape(ny, nx)
+        a, bb, c, d = idx[:-1, :-1], idx[:-1, 1:], idx[1:, :-1], idx[1:, 1:]
+        # rows go down in y: counter-clockwise seen from +z
+        tris.append(np.concatenate([np.stack([a, c, bb], -1).reshape(-1, 3),
+                                    np.stack([bb, c, d], -1).reshape(-1, 3)]))
+        points.append(part.points.reshape(-1, 3))
+        gu, gv = np.meshgrid(np.linspace(0, 1, nx), np.linspace(0, 1, ny))
+        # inset by a texel so that bilinear filtering stays inside the band
+        uv.append(np.column_stack([(1 + gu.ravel() * (ATLAS_W - 2)) / ATLAS_W,
+                                   (b * BAND + 1 + gv.ravel() * (BAND - 2)) / height]))
+        w = np.stack([part.jaw.ravel(), part.tip.ravel(), part.body.ravel()], axis=1)
+        rows.append(w[:, 0, None, None] * jaw + w[:, 1, None, None] * tip
+                    + w[:, 2, None, None] * body)
+        if b >= len(parts) - n_eyes:
+            eyeballs.append(idx.ravel())
+        start += ny * nx
+    texture = np.clip(np.rint(np.concatenate([p.band for p in parts])), 0, 255).astype(np.uint8)
+    return Interior(np.concatenate(points), np.concatenate(tris).astype(np.int64),
+                    np.concatenate(uv).astype(np.float32), texture,
+                    np.ascontiguousarray(np.concatenate(rows).reshape(-1, 68)),
+                    tuple(eyeballs))
