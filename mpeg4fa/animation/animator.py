@@ -21,13 +21,14 @@ Pipeline for one frame:
 :meth:`FaceAnimator.meshes` returns, in draw order, the image plane (a 16-pixel grid carrying
 the photo and its alpha table), the interior (:mod:`.interior`: the mouth — back wall, teeth,
 tongue — and the eyeballs, behind the mask and seen only through its openings: the parted
-lips and the eye openings, whose triangles the mask leaves out) and the mask. With ``split_plane`` the image plane
-comes as two meshes: its unmoving part (triangles whose three vertices have rotation weight 0:
-the body and the sides of the neck), one and the same :class:`TexturedMesh` every frame, and
-the rest; a :class:`mpeg4fa.render.RenderCache` then composites the unmoving part from its
-recorded fragments while the head turns. The pictures are the same either way
-(tests/test_animation_animator.py). Grid cells over the photo's background (alpha 0 wherever
-their fragments can sample) are left out of the plane: they would draw nothing.
+lips and the eye openings, whose triangles the mask leaves out) and the mask. With
+``split_plane`` the image plane comes as two meshes: its unmoving part (triangles whose three
+vertices have rotation weight 0: the body and the sides of the neck), one and the same
+:class:`TexturedMesh` every frame, and the rest; a :class:`mpeg4fa.render.RenderCache` then
+composites the unmoving part from its recorded fragments while the head turns. The pictures
+are the same either way (tests/test_animation_animator.py). Grid cells over the photo's
+background (alpha 0 wherever their fragments can sample) are left out of the plane: they
+would draw nothing.
 """
 
 from __future__ import annotations

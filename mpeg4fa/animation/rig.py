@@ -3,8 +3,8 @@
 A :class:`Rig` holds what another implementation of the animator (the browser player,
 ``mpeg4fa/web/static/js/deform.js``) needs besides the head model to deform the head exactly
 as the Python decoder does (paper Section 4.2): the control table, the three RBF fields, the
-eye data of the two non-linear control terms, the interior points and their motion and the numbers the
-rotation weights are made from. ``FaceAnimator.rig()`` builds it; arrays are copies.
+eye data of the two non-linear control terms, the interior points and their motion, and the
+numbers the rotation weights are made from. ``FaceAnimator.rig()`` builds it; arrays are copies.
 
 Control displacements (:meth:`FaceAnimator.control_displacements`) are linear in the 68 FAP
 values except for two terms, per eye (all rows below are rows of :attr:`Rig.controls`):
