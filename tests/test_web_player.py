@@ -449,8 +449,9 @@ def frame_json(frame: FapFrame) -> dict:
 
 def assert_js_meshes_equal_python(page: Browser, head: HeadModel, frames: list[FapFrame]
                                   ) -> None:
-    """The browser's plane, cavity and mask vertices for ``frames`` (on the opus talk's head
-    and rig) equal FaceAnimator.meshes within 1e-4 mm (identical in practice)."""
+    """The browser's plane, interior, mask and rigid-overlay vertices for ``frames`` (on the
+    opus talk's head and rig) equal FaceAnimator.meshes within 1e-4 mm (identical in
+    practice)."""
     js = page.run_async("""
       const { FaceAnimator } = await import('/static/js/deform.js');
       const { parseHeadModel } = await import('/static/js/headmodel.js');
@@ -462,7 +463,8 @@ def assert_js_meshes_equal_python(page: Browser, head: HeadModel, frames: list[F
       const anim = new FaceAnimator(head, rig);
       return arguments[0].map((f) => {
         const m = anim.meshes(f);
-        return [Array.from(m.plane), Array.from(m.cavity), Array.from(m.mask)];
+        return [Array.from(m.plane), Array.from(m.cavity), Array.from(m.mask),
+          ...(m.rigid ? [Array.from(m.rigid)] : [])];
       });
     """, [frame_json(f) for f in frames])
     anim = FaceAnimator(head)
@@ -511,6 +513,7 @@ SHOW = """
   p.renderer.updateVertices(p.planeMesh, m.plane);
   p.renderer.updateVertices(p.cavityMesh, m.cavity);
   p.renderer.updateVertices(p.maskMesh, m.mask);
+  if (p.rigidMesh) p.renderer.updateVertices(p.rigidMesh, m.rigid);
   p.renderer.draw(p.meshes);
 """
 
@@ -569,7 +572,8 @@ def test_player_plays_a_dct_talk(page, talks, head):
         index: f.index }));
       const meshes = arguments[0].map((i) => {
         const m = p.animator.meshes(p.frames[i]);
-        return [Array.from(m.plane), Array.from(m.cavity), Array.from(m.mask)];
+        return [Array.from(m.plane), Array.from(m.cavity), Array.from(m.mask),
+          ...(m.rigid ? [Array.from(m.rigid)] : [])];
       });
       return { errors: stats.errors, codec: p.info.fapCodec, frames, meshes,
                count: p.frames.length };""", picked)

@@ -33,7 +33,7 @@ would draw nothing.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numba
 import numpy as np
@@ -42,6 +42,7 @@ from scipy.interpolate import LinearNDInterpolator
 from mpeg4fa.animation.interior import build_interior
 from mpeg4fa.animation.rbf import RbfSystem, apply
 from mpeg4fa.animation.rig import EyeRig, FieldRig, Rig
+from mpeg4fa.animation.rigid import rigid_layer
 from mpeg4fa.errors import AnimationError
 from mpeg4fa.fap.keyframe_file import KeyFrameFile
 from mpeg4fa.fap.keyframes import key_tables, low_level_from_high
@@ -339,6 +340,11 @@ class FaceAnimator:
         self._interior = build_interior(self.head, surface, self._fap_matrix,
                                         [(e.upper, e.lower, e.gap) for e in self._eyes],
                                         self.fapu.es0)
+        self._rigid = rigid_layer(self.head, surface, self.fapu.es0)
+        if self._rigid is not None:
+            layer = self._rigid
+            drawn = layer.triangles[~_transparent(layer.triangles, layer.uv, layer.alpha)]
+            self._rigid = replace(layer, triangles=drawn)
         self._cavity_neutral = self._interior.points
         middle = np.concatenate([e.middle for e in self._eyes])
         self._mask_tris = self.head.triangles[~np.isin(self.head.triangles, middle).any(axis=1)]
@@ -390,6 +396,14 @@ class FaceAnimator:
         self._neck_half = float(np.abs(v[neck, 0]).max()) if neck.any() else 40.0
         self._w_mask = _Weights.of(self._weights(v[:, :2]))
         self._w_cavity = _Weights.of(self._weights(self._cavity_neutral[:, :2]))
+        if self._rigid is not None:
+            self._w_rigid = _Weights.of(self._weights(self._rigid.points[:, :2]))
+            self._rigid_still = self._rigid_mesh(self._rigid.points)
+
+    def _rigid_mesh(self, points: np.ndarray) -> TexturedMesh:
+        layer = self._rigid
+        assert layer is not None
+        return TexturedMesh(points, layer.triangles, layer.uv, self.head.texture, layer.alpha)
 
     def _setup_plane(self) -> None:
         head = self.head
@@ -508,6 +522,7 @@ class FaceAnimator:
                    cavity_linear=interior.linear.copy(),
                    eyeballs=tuple(e.copy() for e in interior.eyeballs),
                    mask_triangles=self._mask_tris.copy(),
+                   rigid_points=None if self._rigid is None else self._rigid.points.copy(),
                    eyeball_radius=EYEBALL_RADIUS_ES * self.fapu.es0,
                    pupil_limit_x=PUPIL_LIMIT_X, pupil_limit_y=PUPIL_LIMIT_Y,
                    chin_y=self._chin_y, neck_bottom_y=self._neck_bottom_y,
@@ -547,8 +562,9 @@ class FaceAnimator:
 
     def meshes(self, frame: FapFrame | None = None, values: np.ndarray | None = None, *,
                split_plane: bool = False) -> list[TexturedMesh]:
-        """Image plane, mouth cavity and mask for one frame (or 68 ``values``), in draw order;
-        with ``split_plane`` the plane is two meshes, its unmoving part first (module doc)."""
+        """Image plane, interior and mask for one frame (or 68 ``values``), in draw order,
+        then, for a head with rigid accessories, their overlay (:mod:`.rigid`); with
+        ``split_plane`` the plane is two meshes, its unmoving part first (module doc)."""
         vals = self.low_level(frame) if values is None else np.asarray(values, np.float64)
         if vals.shape != (NUM_FAPS,) or not np.isfinite(vals).all():
             raise AnimationError(f"need 68 finite FAP values, got shape {vals.shape}")
@@ -566,11 +582,17 @@ class FaceAnimator:
             plane_v = self._rotate(self._plane_neutral, self._w_plane, rot)
             planes = [TexturedMesh(plane_v, self._plane_tris, self._plane_uv, head.texture,
                                    head.alpha)]
-        return planes + [
+        layer = self._rigid
+        out = planes + [
             TexturedMesh(cav_v, self._interior.triangles, self._interior.uv,
                          self._interior.texture),
-            TexturedMesh(mask_v, self._mask_tris, head.uv, head.texture),
+            TexturedMesh(mask_v, self._mask_tris, head.uv,
+                         head.texture if layer is None else layer.mask_texture),
         ]
+        if layer is not None:  # the accessories: the head's rotation only
+            out.append(self._rigid_still if rot is None else
+                       self._rigid_mesh(self._rotate(layer.points, self._w_rigid, rot)))
+        return out
 
 
 def head_box_y(head: HeadModel) -> tuple[float, float]:

@@ -84,6 +84,17 @@ def load_photo_points(path: str | Path) -> dict:
         raise PhotoPointsError("'contour' must be a list of at least 3 [x, y] points",
                                path=str(path))
     out["contour"] = contour
+    rigid = data.get("rigid", {})
+    if not isinstance(rigid, dict):
+        raise PhotoPointsError("'rigid' must be an object {name: polygon}", path=str(path))
+    out["rigid"] = {}
+    for name, polygon in rigid.items():
+        p = np.asarray(polygon if isinstance(polygon, list) else [], dtype=object)
+        if (p.ndim != 2 or p.shape[1] != 2 or len(p) < 3
+                or not all(isinstance(c, int | float) for c in p.ravel())):
+            raise PhotoPointsError(f"rigid {name!r}: need a list of at least 3 [x, y] pixels",
+                                   path=str(path))
+        out["rigid"][name] = p.astype(np.float64)
     return out
 
 
@@ -244,7 +255,9 @@ def individualise(generic: HeadModel, photo: np.ndarray, points: dict,
     texture = decontaminate(photo, signed)
     head = HeadModel(vertices, generic.triangles, np.zeros((len(vertices), 2)), generic.regions,
                      generic.feature_points, generic.static, neck_joint, texture, alpha,
-                     pixel_mm, origin, -PLANE_OFFSET * scale, name)
+                     pixel_mm, origin, -PLANE_OFFSET * scale, name,
+                     {k: np.array([to_mm(p) for p in poly])
+                      for k, poly in points.get("rigid", {}).items()})
     head.uv = head.projected_uv()
     return head
 

@@ -133,8 +133,10 @@ def _teeth_band(bounds: tuple[float, ...], tooth: np.ndarray, gum: np.ndarray,
     k = np.clip(np.searchsorted(b, a, side="right") - 1, 0, len(b) - 2)
     p = (a - b[k]) / (b[k + 1] - b[k])  # 0..1 across one tooth
     edge = np.abs(2 * p - 1)
-    # rounded tooth: darker towards its sides (a soft gap, no line), gum scalloped between
-    col = _mix(tooth, dark, 0.35 * edge ** 6)
+    # rounded tooth: a little darker towards its sides (a soft gap, no line), each tooth a
+    # shade of its own, gum scalloped between
+    shade = 1.0 - 0.04 * ((k * 7) % 3)
+    col = _mix(tooth * shade[..., None], dark, 0.16 * edge ** 3)
     gum_line = 0.2 + 0.12 * edge ** 2
     col = _mix(col, gum, _smooth((gum_line - t) / 0.06))
     col = _mix(col, col * 0.9, _smooth((t - 0.85) / 0.15))  # thinner, darker biting edge
@@ -184,11 +186,16 @@ def _eye_band(head: HeadModel, box: tuple[float, float, float, float],
     in_opening = (r < 0.5 * r_iris) & (gy < up) & (gy > lo)
     iris = (np.median(photo[in_opening], axis=0) if in_opening.any()
             else colours.lip * 0.3)
-    sclera = 0.88 * (0.75 * colours.white + 0.25 * colours.skin)
+    # sclera: between the photo's white and the skin around the eye (its light)
+    around = photo[(inside == 0) & (r > r_iris)]
+    luma = around @ np.array([0.299, 0.587, 0.114])
+    skin = (np.median(around[luma >= np.median(luma)], axis=0) if len(around)
+            else colours.skin)
+    sclera = 0.5 * skin + 0.46 * colours.white
     half = 0.5 * (x1 - x0)
     # the eyeball turns away from the light towards the corners; the upper lid shades it
-    shade = 1.0 - 0.35 * ((gx - 0.5 * (x0 + x1)) / half) ** 2
-    shade -= 0.25 * _smooth((gy - (pupil[1] + 0.5 * gap)) / (0.6 * gap))
+    shade = 1.0 - 0.2 * ((gx - 0.5 * (x0 + x1)) / half) ** 2
+    shade -= 0.15 * _smooth((gy - (pupil[1] + 0.5 * gap)) / (0.6 * gap))
     col = sclera * shade[..., None]
     col = _mix(col, iris, _smooth((r_iris - r) / (0.15 * r_iris)))
     col = _mix(col, iris * 0.45, _smooth((0.4 * r_iris - r) / (0.1 * r_iris)))
@@ -288,12 +295,12 @@ def build_interior(head: HeadModel, surface: Callable[[np.ndarray, np.ndarray], 
     eye_points = []
     for upper_ids, lower_ids, gap in eyes:
         up, lo = v[upper_ids, :2], v[lower_ids, :2]
-        x0 = min(up[:, 0].min(), lo[:, 0].min()) - 0.25 * gap
-        x1 = max(up[:, 0].max(), lo[:, 0].max()) + 0.25 * gap
+        x0 = min(up[:, 0].min(), lo[:, 0].min()) - 0.1 * gap
+        x1 = max(up[:, 0].max(), lo[:, 0].max()) + 0.1 * gap
         y0, y1 = lo[:, 1].min() - 0.6 * gap, up[:, 1].max() + 1.0 * gap
         pupil = 0.5 * (up[len(up) // 2] + lo[len(lo) // 2])
         ball = _grid(np.linspace(x0, x1, 9), np.linspace(y1, y0, 7),
-                     lambda gx, gy: surface(gx, gy) - 1.5 * s)
+                     lambda gx, gy: surface(gx, gy) - 2.5 * s)
         eye_points.append(ball)
         parts.append(_Part(ball, zero(ball.shape[:2]), zero(ball.shape[:2]),
                            zero(ball.shape[:2]),

@@ -22,7 +22,8 @@ RBF field ``f`` moves its ``targets`` by ``B·D`` with ``D`` the displacements o
 ``controls`` and ``B`` the eq. 7 influence matrix at the targets' neutral positions. The
 interior (mouth and eyeballs, :mod:`mpeg4fa.animation.interior`) moves by
 ``cavity_linear · values``, plus, for the points of ``eyeballs[i]``, the displacement of eye
-``i``'s pupil row.
+``i``'s pupil row. The rigid accessories' overlay (``rigid_points``, :mod:`.rigid`) only
+turns with the head.
 """
 
 from __future__ import annotations
@@ -67,6 +68,7 @@ class Rig:
     cavity_linear: np.ndarray  # (3K, 68) float64: interior displacement, mm per FAPU
     eyeballs: tuple[np.ndarray, ...]  # per eye: interior points that take its pupil's motion
     mask_triangles: np.ndarray  # (T', 3) int: the mask's triangles drawn (eye openings left out)
+    rigid_points: np.ndarray | None  # (R, 3): the rigid accessories' overlay (head rotation only)
     eyeball_radius: float  # r of the pupil term, mm
     pupil_limit_x: float  # horizontal pupil limit, fraction of the eye half-width
     pupil_limit_y: float  # vertical pupil limit, fraction of the current lid opening

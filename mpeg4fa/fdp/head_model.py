@@ -36,10 +36,15 @@ VERTEX_STEP = 1.0 / 64.0
 #: Texture coordinates are stored as 16-bit fractions of 65535.
 UV_SCALE = 65535.0
 MAGIC = b"M4HM"
+#: Blob version 1; version 2 adds the rigid accessories (written only for a head with some).
 VERSION = 1
+VERSION_RIGID = 2
 #: Upper bounds a blob may claim (a 16-bit index space).
 MAX_VERTICES = 65535
 MAX_TRIANGLES = 131072
+#: At most this many rigid accessories, each a polygon of at most MAX_RIGID_POINTS points.
+MAX_RIGID = 16
+MAX_RIGID_POINTS = 1024
 
 
 #: Largest texture or alpha table we decode, in pixels (our choice: 4096 × 4096, 48 MiB as
@@ -82,7 +87,9 @@ class HeadModel:
     * ``texture`` (H,W,3) uint8 photo, ``alpha`` (H,W) uint8 (255 = person, 0 = background,
       a linear ramp across the contour), both in texture space, or None for a generic head;
     * the image plane: photo pixel ``(px, py)`` lies at ``x = (px − image_origin[0])·pixel_mm``,
-      ``y = (image_origin[1] − py)·pixel_mm``, ``z = plane_z`` (pixel centres at +0.5).
+      ``y = (image_origin[1] − py)·pixel_mm``, ``z = plane_z`` (pixel centres at +0.5);
+    * ``rigid`` ``{name: (P,2) float32}``: accessories of the photo that move with the head
+      only (glasses), each a polygon of model x, y (mm, on the image plane).
     """
 
     vertices: np.ndarray
@@ -98,6 +105,7 @@ class HeadModel:
     image_origin: np.ndarray = field(default_factory=lambda: np.zeros(2, np.float32))
     plane_z: float = 0.0
     name: str = ""
+    rigid: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         try:
@@ -114,6 +122,16 @@ class HeadModel:
         self.pixel_mm = float(np.float32(self.pixel_mm))
         self.plane_z = float(np.float32(self.plane_z))
         self.feature_points = {str(k): int(v) for k, v in self.feature_points.items()}
+        try:
+            self.rigid = {str(k): np.ascontiguousarray(p, dtype=np.float32).reshape(-1, 2)
+                          for k, p in self.rigid.items()}
+        except (TypeError, ValueError, OverflowError) as exc:
+            raise _invalid(f"rigid accessories must be (P, 2) polygons: {exc}") from None
+        if len(self.rigid) > MAX_RIGID or any(
+                not 3 <= len(p) <= MAX_RIGID_POINTS or not np.isfinite(p).all()
+                or len(k.encode("utf-8")) > 255 for k, p in self.rigid.items()):
+            raise _invalid(f"at most {MAX_RIGID} rigid accessories, each named in at most 255 "
+                           f"bytes with 3..{MAX_RIGID_POINTS} finite points")
         if self.triangles.size and (self.triangles.min() < 0 or self.triangles.max() >= n):
             raise _invalid(f"triangle indices must lie in 0..{n - 1}")
         if self.regions.size and self.regions.max() >= len(REGIONS):
@@ -283,8 +301,15 @@ def _encode(head: HeadModel) -> bytes:
         g, i = (int(x) for x in label.split("."))
         payload += struct.pack("<BB", g, i)
     payload += leb128_array(np.array([head.feature_points[lb] for lb in labels], np.int64))
+    if head.rigid:
+        payload += struct.pack("<B", len(head.rigid))
+        for key, polygon in head.rigid.items():
+            name = key.encode("utf-8")
+            payload += struct.pack("<BH", len(name), len(polygon)) + name
+            payload += polygon.astype("<f4").tobytes()
     body = zlib.compress(bytes(payload), 9)
-    return MAGIC + struct.pack("<BBI", VERSION, 0, len(payload)) + body
+    version = VERSION_RIGID if head.rigid else VERSION
+    return MAGIC + struct.pack("<BBI", version, 0, len(payload)) + body
 
 
 def _decode(data: bytes, texture: np.ndarray | None, alpha: np.ndarray | None,
@@ -292,12 +317,14 @@ def _decode(data: bytes, texture: np.ndarray | None, alpha: np.ndarray | None,
     if len(data) < 10 or data[:4] != MAGIC:
         raise HeadModelError("not a head-model blob (magic 'M4HM' missing)", path=path, offset=0)
     version, flags, size = struct.unpack_from("<BBI", data, 4)
-    if version != VERSION:
+    if version not in (VERSION, VERSION_RIGID):
         raise HeadModelError(f"unsupported head-model version {version}", path=path, offset=4)
     if flags != 0:
         raise HeadModelError(f"reserved flags {flags:#x} must be 0", path=path, offset=5)
     # the payload size is bounded by what the largest legal model needs
     limit = 64 + MAX_VERTICES * 32 + MAX_TRIANGLES * 15 + 84 * 7 + 255
+    if version == VERSION_RIGID:
+        limit += 1 + MAX_RIGID * (3 + 255 + 8 * MAX_RIGID_POINTS)
     if size > limit:
         raise HeadModelError(f"declared payload size {size} exceeds the limit {limit}",
                              path=path, offset=6)
@@ -346,6 +373,21 @@ def _decode(data: bytes, texture: np.ndarray | None, alpha: np.ndarray | None,
     fp_vertices = r.leb128_array(n_labels)
     if n_labels and fp_vertices.max() >= n:
         raise r.fail("feature point vertex index out of range")
+    rigid: dict[str, np.ndarray] = {}
+    if version == VERSION_RIGID:
+        (count,) = r.unpack("<B")
+        if not 1 <= count <= MAX_RIGID:
+            raise r.fail(f"{count} rigid accessories, not 1..{MAX_RIGID}")
+        for _ in range(count):
+            name_len, points = r.unpack("<BH")
+            key = r.take(name_len).decode("utf-8", errors="replace")
+            if not 3 <= points <= MAX_RIGID_POINTS or key in rigid:
+                raise r.fail(f"rigid accessory {key!r}: {points} points (3..{MAX_RIGID_POINTS}"
+                             ", names unique)")
+            polygon = np.frombuffer(r.take(8 * points), "<f4").reshape(points, 2)
+            if not np.isfinite(polygon).all():
+                raise r.fail(f"rigid accessory {key!r} has a non-finite point")
+            rigid[key] = polygon.astype(np.float32)
     if r.pos != len(payload):
         raise r.fail(f"{len(payload) - r.pos} unparsed payload bytes")
     if texture is not None and texture.shape[:2] != (tex_h, tex_w):
@@ -355,7 +397,7 @@ def _decode(data: bytes, texture: np.ndarray | None, alpha: np.ndarray | None,
         head = HeadModel(vertices, tri.reshape(t, 3), np.zeros((n, 2), np.float32), regions,
                          dict(zip(labels, fp_vertices.tolist(), strict=True)), static, neck,
                          texture, alpha, pixel_mm, np.array([ox, oy], np.float32), plane_z,
-                         name)
+                         name, rigid)
     except HeadModelError as exc:
         raise exc.located(path=path) from None
     if uv_mode == 1:
@@ -408,6 +450,7 @@ def save_head(head: HeadModel, path: str | Path) -> None:
         "plane_z": head.plane_z,
         "texture": tex_path.name if head.texture is not None else None,
         "alpha": alpha_path.name if head.alpha is not None else None,
+        "rigid": {k: p.astype(np.float64).tolist() for k, p in head.rigid.items()},
     }
     meta_path.write_text(json.dumps(meta, separators=(",", ":")) + "\n")
     if head.texture is not None:
@@ -440,7 +483,7 @@ def load_head(path: str | Path) -> HeadModel:
         return HeadModel(np.asarray(mesh.vertices), np.asarray(mesh.faces), meta["uv"],
                          meta["regions"], meta["feature_points"], static, meta["neck_joint"],
                          texture, alpha, meta["pixel_mm"], meta["image_origin"],
-                         meta["plane_z"], meta.get("name", ""))
+                         meta["plane_z"], meta.get("name", ""), meta.get("rigid", {}))
     except (KeyError, IndexError, TypeError, ValueError, OSError) as exc:
         raise HeadModelError(f"inconsistent head files: {exc}", path=str(meta_path)) from None
 

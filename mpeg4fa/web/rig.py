@@ -9,7 +9,8 @@ What is carried and what is recomputed (our choice):
   control terms (the lid closure clamp of the middle row and the clipped pupil
   ``radius·sin(angle)``, :mod:`mpeg4fa.animation.rig`); per RBF field its control and target
   vertices; the interior (mouth and eyeballs: neutral points, triangles, uv, texture atlas,
-  sparse linear map, the eyeball points of each pupil); the mask's triangles; the numbers the
+  sparse linear map, the eyeball points of each pupil); the mask's triangles; the rigid
+  accessories' overlay with its alpha and the mask photo's texels filled under it; the numbers the
   rotation weights are made from; the camera;
 * recomputed in the browser: the RBF influence matrices (eq. 7, same φ, same 2⁻³⁰ rounding),
   the image-plane grid and the rotation weights — each is a few lines of arithmetic on the
@@ -33,6 +34,7 @@ from mpeg4fa.animation.rig import Rig
 from mpeg4fa.fap.keyframes import EXPRESSION_KEYFRAMES, VISEME_KEYFRAMES
 from mpeg4fa.fdp.fapu import ANGLE_UNIT
 from mpeg4fa.fdp.head_model import HeadModel
+from mpeg4fa.render import TexturedMesh
 
 #: Version of the rig JSON (2: eyes carry the lid-closure clamp data; 3: the interior —
 #: mouth and eyeballs — moves by its own linear map and the pupils, the mask's triangles
@@ -59,6 +61,28 @@ def _linear_map(anim: FaceAnimator, rig: Rig) -> list[list[float]]:
     return rows
 
 
+def _patch(image: np.ndarray, changed: np.ndarray) -> dict:
+    """The bounding box of the ``changed`` texels of ``image`` ((H, W) or (H, W, 3)) and its
+    bytes, base64."""
+    rows, cols = np.flatnonzero(changed.any(axis=1)), np.flatnonzero(changed.any(axis=0))
+    y0, y1, x0, x1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+    part = np.ascontiguousarray(image[y0:y1, x0:x1])
+    return {"x": int(x0), "y": int(y0), "width": int(x1 - x0), "height": int(y1 - y0),
+            "data": base64.b64encode(part.tobytes()).decode("ascii")}
+
+
+def _rigid(rig: Rig, overlay: TexturedMesh, mask: TexturedMesh, head: HeadModel) -> dict:
+    """The accessories' overlay (neutral points, triangles, uv), its alpha table and the
+    texels of the mask's photo filled under it, each as a patch of the texture."""
+    assert rig.rigid_points is not None and overlay.alpha is not None
+    filled = np.any(mask.texture != head.texture, axis=2)
+    return {"vertices": rig.rigid_points.reshape(-1).tolist(),
+            "triangles": overlay.triangles.reshape(-1).tolist(),
+            "uv": overlay.uv.reshape(-1).tolist(),
+            "alpha": _patch(overlay.alpha, overlay.alpha > 0),
+            "maskPatch": _patch(mask.texture, filled)}
+
+
 def animation_rig(head: HeadModel) -> dict:
     """The JSON-able rig of ``head`` (see the module docstring)."""
     anim = FaceAnimator(head)
@@ -82,7 +106,7 @@ def animation_rig(head: HeadModel) -> dict:
                      for p, k in sorted(zip(points.tolist(), faps.tolist(), strict=True),
                                         key=lambda pk: (pk[1], pk[0]))]
     cam = default_camera(head)
-    _, cavity, _ = anim.meshes(None)
+    _, cavity, mask, *overlay = anim.meshes(None)
     cav_tex = cavity.texture
     return {
         "version": RIG_VERSION,
@@ -100,6 +124,7 @@ def animation_rig(head: HeadModel) -> dict:
             "texture": {"width": int(cav_tex.shape[1]), "height": int(cav_tex.shape[0]),
                         "rgb": base64.b64encode(cav_tex.tobytes()).decode("ascii")},
         },
+        "rigid": None if rig.rigid_points is None else _rigid(rig, overlay[0], mask, head),
         "plane": {"stepPx": rig.plane_step_px},
         "weights": {"steps": rig.weight_steps, "chinY": rig.chin_y,
                     "neckBottomY": rig.neck_bottom_y, "neckHalf": rig.neck_half},

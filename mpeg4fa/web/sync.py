@@ -140,6 +140,7 @@ WATCH_JS = """
     p.renderer.updateVertices(p.planeMesh, m.plane);
     p.renderer.updateVertices(p.cavityMesh, m.cavity);
     p.renderer.updateVertices(p.maskMesh, m.mask);
+    if (p.rigidMesh) p.renderer.updateVertices(p.rigidMesh, m.rigid);
     p.renderer.draw(p.meshes);
     return p.renderer.pixels();
   };

@@ -99,6 +99,11 @@ export class FaceAnimator {
     this.cavityLinear = cav.linear;
     this.eyeballs = cav.eyeballs.map((e) => Int32Array.from(e));
     this.maskTriangles = Uint32Array.from(rig.maskTriangles);
+    // rigid accessories (glasses): an overlay that only turns with the head
+    const rigid = rig.rigid;
+    this.rigidNeutral = rigid ? Float64Array.from(rigid.vertices) : null;
+    this.rigidTriangles = rigid ? Uint32Array.from(rigid.triangles) : null;
+    this.rigidUv = rigid ? Float32Array.from(rigid.uv) : null;
     this.fields = rig.fields.map((f) => {
       const centres = new Float64Array(3 * f.controls.length);
       f.controls.forEach((ci, j) => {
@@ -122,6 +127,7 @@ export class FaceAnimator {
     this.wMask = w(this.neutral);
     this.wCavity = w(this.cavityNeutral);
     this.wPlane = w(this.planeNeutral);
+    this.wRigid = rigid ? w(this.rigidNeutral) : null;
   }
 
   _setupPlane() {
@@ -247,7 +253,8 @@ export class FaceAnimator {
     return out;
   }
 
-  /** {plane, cavity, mask}: Float32Array vertex positions (mm) for one frame. */
+  /** {plane, cavity, mask, rigid}: Float32Array vertex positions (mm) for one frame (rigid:
+   * null for a head without accessories). */
   meshes(frame, override = null) {
     const values = this.lowLevel(frame, override);
     const ctrl = this.controlDisplacements(values);
@@ -287,7 +294,46 @@ export class FaceAnimator {
       plane: Float32Array.from(this._rotate(this.planeNeutral, this.wPlane, values)),
       cavity: Float32Array.from(this._rotate(cav, this.wCavity, values)),
       mask: Float32Array.from(this._rotate(mask, this.wMask, values)),
+      rigid: this.rigidNeutral
+        ? Float32Array.from(this._rotate(this.rigidNeutral, this.wRigid, values)) : null,
     };
+  }
+
+  /** The photo for the mask: `photo` (an image of the texture's size) with the texels
+   * filled under the rigid accessories; the photo itself for a head without them. */
+  maskPhoto(photo) {
+    const rigid = this.rig.rigid;
+    if (!rigid) return photo;
+    const canvas = new OffscreenCanvas(photo.width, photo.height);
+    const ctx = canvas.getContext("2d");
+    ctx.drawImage(photo, 0, 0);
+    const p = rigid.maskPatch;
+    const rgb = Uint8Array.from(atob(p.data), (ch) => ch.charCodeAt(0));
+    // the bounding box of the filled texels, as the Python decoder's mask photo has it
+    const img = ctx.createImageData(p.width, p.height);
+    for (let i = 0; i < p.width * p.height; i++) {
+      for (let a = 0; a < 3; a++) img.data[4 * i + a] = rgb[3 * i + a];
+      img.data[4 * i + 3] = 255;
+    }
+    ctx.putImageData(img, p.x, p.y);
+    return canvas;
+  }
+
+  /** The rigid accessories' alpha table as ImageData of the texture's size (null: none). */
+  rigidAlpha(width, height) {
+    const rigid = this.rig.rigid;
+    if (!rigid) return null;
+    const p = rigid.alpha;
+    const a = Uint8Array.from(atob(p.data), (ch) => ch.charCodeAt(0));
+    const rgba = new Uint8ClampedArray(width * height * 4);
+    for (let y = 0; y < p.height; y++) {
+      for (let x = 0; x < p.width; x++) {
+        const o = 4 * ((p.y + y) * width + p.x + x);
+        const v = a[y * p.width + x];
+        rgba[o] = v; rgba[o + 1] = v; rgba[o + 2] = v; rgba[o + 3] = 255;
+      }
+    }
+    return new ImageData(rgba, width, height);
   }
 
   /** The interior's texture atlas as ImageData (RGB from the rig, opaque). */

@@ -201,9 +201,18 @@ export class Player {
       uv: anim.planeUv, colour, alpha: alphaTex, dynamic: true });
     this.cavityMesh = r.mesh({ vertices: neutral.cavity, triangles: anim.cavityTriangles,
       uv: anim.cavityUv, colour: r.texture(anim.cavityImage()), dynamic: true });
+    const maskPhoto = anim.maskPhoto(photo);
     this.maskMesh = r.mesh({ vertices: neutral.mask, triangles: anim.maskTriangles, uv: head.uv,
-      colour, dynamic: true });
+      colour: maskPhoto === photo ? colour : r.texture(maskPhoto), dynamic: true });
     this.meshes = [this.planeMesh, this.cavityMesh, this.maskMesh];
+    // the rigid accessories' overlay (glasses), drawn last: it blends over the mask
+    this.rigidMesh = null;
+    if (neutral.rigid) {
+      this.rigidMesh = r.mesh({ vertices: neutral.rigid, triangles: anim.rigidTriangles,
+        uv: anim.rigidUv, colour, alpha: r.texture(anim.rigidAlpha(photo.width, photo.height)),
+        dynamic: true });
+      this.meshes.push(this.rigidMesh);
+    }
     const cam = this.animator.rig.camera;
     r.setCamera({ ...cam, near: 1 });
     if (!this.backgroundChoice) r.setBackground(this.talkBackground || [128, 128, 128]);
@@ -345,6 +354,7 @@ export class Player {
       this.renderer.updateVertices(this.planeMesh, m.plane);
       this.renderer.updateVertices(this.cavityMesh, m.cavity);
       this.renderer.updateVertices(this.maskMesh, m.mask);
+      if (this.rigidMesh) this.renderer.updateVertices(this.rigidMesh, m.rigid);
       this._dirty = false;
       this.renderer.draw(this.meshes);
       this.stats.drawMs += performance.now() - t1;
