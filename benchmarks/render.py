@@ -71,7 +71,7 @@ def _timed(n_frames: int, turning: bool, repeat: int) -> tuple[float, dict[int, 
     deform_ms = _best_ms(deform, n_frames, repeat)
     raster_ms = {}
     for size in SIZES:
-        cache = RenderCache()
+        cache = RenderCache(capacity=8)  # as FaceRenderer: every mesh of a frame
         for k in range(2):
             render(meshes[k], renderer.camera, size, size, cache=cache)
         reps = max(8, round(n_frames * (256 / size) ** 2))

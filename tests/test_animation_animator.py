@@ -35,7 +35,7 @@ def _areas(v, tri):
 
 
 def test_neutral_frame_is_the_head(anim):
-    plane, cavity, mask = anim.meshes(None)
+    plane, cavity, mask, glasses = anim.meshes(None)
     np.testing.assert_array_equal(mask.vertices, anim.head.vertices)
     np.testing.assert_array_equal(mask.uv, anim.head.uv)
     assert plane.alpha is anim.head.alpha
@@ -43,8 +43,10 @@ def test_neutral_frame_is_the_head(anim):
     lo, hi = plane.bounds()
     np.testing.assert_allclose(lo[:2], corners[:, :2].min(axis=0), atol=1e-4)
     np.testing.assert_allclose(hi[:2], corners[:, :2].max(axis=0), atol=1e-4)
-    # the mouth cavity hides behind the closed lips
+    # the interior hides behind the closed lips and the lids
     assert len(cavity.triangles) > 0
+    # the glasses' overlay: the photo under the accessory's alpha, in front of the mask
+    assert glasses.texture is anim.head.texture and glasses.alpha.max() == 255
 
 
 def test_fap_moves_its_feature_point_by_value_times_fapu(anim):
@@ -133,7 +135,7 @@ def test_head_rotation_about_the_neck_joint(anim):
     head = anim.head
     yaw = np.radians(30)
     vals = _vals(f49=yaw / 1e-5)
-    _, _, mask = anim.meshes(values=vals)
+    mask = anim.meshes(values=vals)[2]
     v0 = anim.neutral
     j = head.neck_joint.astype(np.float64)
     nose = head.feature_points["9.3"]
@@ -154,14 +156,14 @@ def test_split_plane_gives_the_same_pictures_and_keeps_its_unmoving_part(anim):
     RenderCache composites it while the head turns) and the rest; pixels equal the whole
     plane drawn as one mesh, folds of the turned plane over its still part included."""
     cam = default_camera(anim.head)
-    caches = {256: RenderCache(), 512: RenderCache()}
+    caches = {256: RenderCache(capacity=8), 512: RenderCache(capacity=8)}
     still = None
     for pitch, yaw, roll in ((0, 0, 0), (-8000, 30000, 4000), (42000, 43000, 45000),
                              (-58000, 0, 56000), (0, -30000, 0)):
         vals = _vals(f3=300, f19=400, f48=pitch, f49=yaw, f50=roll)
         whole = anim.meshes(values=vals)
         split = anim.meshes(values=vals, split_plane=True)
-        assert len(split) == 4
+        assert len(split) == len(whole) + 1 == 5  # the glasses last
         for a, b in zip(split[2:], whole[1:], strict=True):
             assert a.vertices.tobytes() == b.vertices.tobytes()
         assert still is None or split[0] is still

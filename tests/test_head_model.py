@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
+import zlib
 
 import numpy as np
 import pytest
@@ -115,10 +117,40 @@ def test_blob_round_trip_is_exact_and_small():
     assert back.feature_points == h.feature_points
     assert (back.pixel_mm, back.plane_z, back.name) == (h.pixel_mm, h.plane_z, h.name)
     assert back.to_bytes() == blob
+    # the glasses of the point file travel in a version-2 blob, exactly
+    assert blob[4] == 2 and list(back.rigid) == ["glasses"]
+    np.testing.assert_array_equal(back.rigid["glasses"], h.rigid["glasses"])
     # without its texture the blob still carries the geometry (uv from the projection)
     bare = HeadModel.from_bytes(blob)
     np.testing.assert_array_equal(bare.uv, h.uv)
     assert bare.texture is None
+
+
+def test_rigid_accessories_bad_sections_are_head_model_errors():
+    """A head without accessories stays a version-1 blob; a version-2 blob whose accessory
+    section is damaged is a HeadModelError at the section (never a crash)."""
+    h = default_head()
+    plain = dataclasses.replace(h, rigid={})
+    assert plain.to_bytes()[4] == 1
+    v2 = h.to_bytes()
+    payload = bytearray(zlib.decompress(v2[10:]))
+    tail = payload.rindex(b"glasses") - 4  # count, name length, point count (u16)
+
+    def blob(p: bytes) -> bytes:
+        return v2[:6] + len(p).to_bytes(4, "little") + zlib.compress(bytes(p))
+
+    for pos, value, what in ((tail, 0, "rigid accessories"), (tail + 2, 2, "points"),
+                             (tail + 2, 0xFF, "only 336 left")):
+        bad = bytearray(payload)
+        bad[pos] = value
+        with pytest.raises(HeadModelError, match=what):
+            HeadModel.from_bytes(blob(bytes(bad)))
+    nan = bytearray(payload)
+    nan[-4:] = np.array([np.nan], "<f4").tobytes()
+    with pytest.raises(HeadModelError, match="non-finite"):
+        HeadModel.from_bytes(blob(bytes(nan)))
+    with pytest.raises(HeadModelError, match="rigid"):
+        dataclasses.replace(h, rigid={"glasses": [[0.0, 0.0], [1.0, 1.0]]})
 
 
 def test_blob_of_a_generic_head_keeps_explicit_uv():
@@ -130,7 +162,7 @@ def test_blob_of_a_generic_head_keeps_explicit_uv():
 
 @pytest.mark.parametrize("bad, what", [
     (b"XXXX" + bytes(20), "magic"),
-    (b"M4HM\x02\x00" + bytes(10), "version"),
+    (b"M4HM\x03\x00" + bytes(10), "version"),
     (b"M4HM\x01\x00\xff\xff\xff\x7f" + bytes(10), "exceeds"),
 ])
 def test_blob_header_errors(bad, what):
@@ -172,6 +204,7 @@ def test_save_and_load_round_trip(tmp_path, ext):
     np.testing.assert_array_equal(back.alpha, h.alpha)
     assert back.feature_points == h.feature_points
     assert back.to_bytes() == h.to_bytes()
+    assert list(back.rigid) == ["glasses"]
 
 
 def test_load_errors_name_the_file(tmp_path):

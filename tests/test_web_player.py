@@ -429,8 +429,12 @@ def test_js_head_model_parser_equals_python(page, talks):
                uv: Array.from(h.uv), regions: Array.from(h.regions),
                static: Array.from(h.static), fp: Object.fromEntries(h.featurePoints),
                neck: h.neckJoint, pixelMm: h.pixelMm, origin: h.imageOrigin,
-               planeZ: h.planeZ, size: h.textureSize };
+               planeZ: h.planeZ, size: h.textureSize,
+               rigid: Object.fromEntries([...h.rigid].map(([k, p]) => [k, Array.from(p)])) };
     """, b64(blob))
+    assert py.rigid  # the default head's glasses: a version-2 blob
+    assert {k: np.array(p, np.float32).reshape(-1, 2).tolist() for k, p in js["rigid"].items()} \
+        == {k: p.tolist() for k, p in py.rigid.items()}
     assert np.array_equal(np.array(js["vertices"], np.float32).reshape(-1, 3), py.vertices)
     assert np.array_equal(np.array(js["triangles"]).reshape(-1, 3), py.triangles)
     assert np.array_equal(np.array(js["uv"], np.float32).reshape(-1, 2), py.uv)

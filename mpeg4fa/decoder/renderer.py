@@ -42,8 +42,9 @@ class FaceRenderer:
         self.camera = camera if camera is not None else default_camera(head)
         self.background = make_background(background, self.width, self.height)
         # the image plane (with split_plane: its unmoving part even while the head turns) is
-        # the same frame after frame, so it is composited from recorded fragments
-        self.cache = RenderCache()
+        # the same frame after frame, so it is composited from recorded fragments; room for
+        # every mesh of a frame (plane parts, interior, mask, accessories) and the next ones
+        self.cache = RenderCache(capacity=8)
 
     def frame(self, frame: FapFrame | None = None, values: np.ndarray | None = None
               ) -> np.ndarray:

@@ -85,14 +85,16 @@ class Reader {
  * Parse a head-model blob. Returns {vertices: Float32Array(3V) mm, triangles: Uint32Array(3T),
  * uv: Float32Array(2V) (v = 0 at the top row of the texture), regions: Uint8Array(V),
  * static: Uint8Array(V), featurePoints: Map("g.i" → vertex), neckJoint: [x, y, z] mm,
- * pixelMm, imageOrigin: [px, py], planeZ, textureSize: [w, h], name}.
+ * pixelMm, imageOrigin: [px, py], planeZ, textureSize: [w, h], name, rigid: Map(name →
+ * Float32Array(2P) polygon, model mm)}.
  */
 export async function parseHeadModel(blob) {
   if (blob.length < 10 || String.fromCharCode(...blob.subarray(0, 4)) !== "M4HM") {
     throw new HeadModelError("not a head-model blob (magic 'M4HM' missing)");
   }
   const header = new DataView(blob.buffer, blob.byteOffset, 10);
-  if (blob[4] !== 1) throw new HeadModelError(`unsupported version ${blob[4]}`);
+  const version = blob[4];
+  if (version !== 1 && version !== 2) throw new HeadModelError(`unsupported version ${version}`);
   if (blob[5] !== 0) throw new HeadModelError("reserved flags must be 0");
   const size = header.getUint32(6, true);
   const payload = await inflate(blob.subarray(10));
@@ -154,6 +156,23 @@ export async function parseHeadModel(blob) {
     if (fpVertices[k] >= n) throw new HeadModelError("feature point vertex out of range");
     featurePoints.set(label, fpVertices[k]);
   });
+  // version 2: the rigid accessories, name → polygon of model x, y (mm)
+  const rigid = new Map();
+  if (version === 2) {
+    const count = r.u8();
+    if (count < 1 || count > 16) throw new HeadModelError(`${count} rigid accessories`);
+    for (let k = 0; k < count; k++) {
+      const nameLen = r.u8();
+      const points = r.u16();
+      const key = new TextDecoder().decode(r.take(nameLen));
+      if (points < 3 || points > 1024 || rigid.has(key)) {
+        throw new HeadModelError(`rigid accessory ${key}: ${points} points`);
+      }
+      const polygon = new Float32Array(2 * points);
+      for (let i = 0; i < 2 * points; i++) polygon[i] = r.f32();
+      rigid.set(key, polygon);
+    }
+  }
   if (r.pos !== payload.length) {
     throw new HeadModelError(`${payload.length - r.pos} unparsed payload bytes`);
   }
@@ -170,7 +189,7 @@ export async function parseHeadModel(blob) {
     }
   }
   return { vertices, triangles, uv, regions, static: isStatic, featurePoints, neckJoint,
-    pixelMm, imageOrigin, planeZ, textureSize, name };
+    pixelMm, imageOrigin, planeZ, textureSize, name, rigid };
 }
 
 /** (4 corners × xyz) of the image plane: top-left, top-right, bottom-right, bottom-left of
