@@ -2,13 +2,15 @@
 the default head at 256², labelled — ``docs/img/visemes.png``, ``docs/img/expressions.png``
 and ``docs/img/head-turns.png``.
 
-    python -m mpeg4fa._tools.contact_sheet [OUT_DIR]
+    python -m mpeg4fa._tools.contact_sheet [OUT_DIR] [--size 512]
+
+(``--size``: pictures of that many pixels a side instead, to look at the details.)
 """
 
 from __future__ import annotations
 
+import argparse
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -89,10 +91,13 @@ def head_turn_sheet(renderer: FaceRenderer) -> Image.Image:
 def main(argv: list[str] | None = None) -> int:
     from mpeg4fa.animation.individualise import default_head
 
-    args = sys.argv[1:] if argv is None else argv
-    out = Path(args[0]) if args else DOCS_IMG
+    parser = argparse.ArgumentParser(description="Write the decoder's contact sheets.")
+    parser.add_argument("directory", nargs="?", default=str(DOCS_IMG))
+    parser.add_argument("--size", type=int, default=DEFAULT_SIZE, help="picture side, px")
+    args = parser.parse_args(argv)
+    out = Path(args.directory)
     out.mkdir(parents=True, exist_ok=True)
-    renderer = FaceRenderer(default_head(), DEFAULT_SIZE)
+    renderer = FaceRenderer(default_head(), args.size)
     viseme_sheet(renderer).save(out / "visemes.png", optimize=True)
     expression_sheet(renderer).save(out / "expressions.png", optimize=True)
     head_turn_sheet(renderer).save(out / "head-turns.png", optimize=True)

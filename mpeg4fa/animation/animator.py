@@ -37,7 +37,6 @@ from dataclasses import dataclass, replace
 
 import numba
 import numpy as np
-from scipy.interpolate import LinearNDInterpolator
 
 from mpeg4fa.animation.interior import build_interior
 from mpeg4fa.animation.rbf import RbfSystem, apply
@@ -175,6 +174,7 @@ class _Eye:
     opening: np.ndarray  # lid gap at each column / gap at the middle
     middle_at: np.ndarray  # where the middle row sits between the lids (0 lower, 1 upper)
     half_width: float
+    corners: np.ndarray  # the two corner vertices
     gap: float = 0.0  # lid gap at the middle, mm
     blend: np.ndarray | None = None  # e of the lid rule, 0 in the middle, 1 at the corners
     span: np.ndarray | None = None  # upper-lid vertex → its lower-lid partner, mm
@@ -301,7 +301,8 @@ class FaceAnimator:
             s_mid = (v[mids, 1] - v[los_a, 1]) / gaps
             self._eyes.append(_Eye(fp[pupil], fp[top], fp[bottom], mids, ups_a, los_a,
                                    gaps / gap_mid, s_mid,
-                                   abs(v[fp[corners[0]], 0] - v[fp[corners[1]], 0]) / 2))
+                                   abs(v[fp[corners[0]], 0] - v[fp[corners[1]], 0]) / 2,
+                                   np.array([fp[c] for c in corners])))
 
     def _setup_controls(self) -> None:
         """The control table: every vertex whose displacement is set explicitly."""
@@ -328,17 +329,31 @@ class FaceAnimator:
         """The interior behind the mask's openings (:mod:`.interior`): mouth and eyeballs.
         The mask loses the triangles of the eye openings (those with a middle-row vertex),
         so that the eyeball behind shows through them."""
-        v = self.neutral
-        pts, keep = np.unique(np.round(v[:, :2], 4), axis=0, return_index=True)
-        depth = LinearNDInterpolator(pts, v[keep, 2])
+        v, tris = self.neutral, self.head.triangles
+        a, b, c = v[tris[:, 0]], v[tris[:, 1]], v[tris[:, 2]]
+        det = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (c[:, 0] - a[:, 0]) * (b[:, 1] - a[:, 1])
         floor = float(v[:, 2].min())
 
         def surface(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-            return np.nan_to_num(depth(np.column_stack([np.ravel(x), np.ravel(y)])),
-                                 nan=floor).reshape(np.shape(x))
+            """The neutral mask's depth at x, y (mm): on the mask's own triangles (the lowest
+            mask depth outside it)."""
+            dx, dy = np.ravel(x)[:, None] - a[:, 0], np.ravel(y)[:, None] - a[:, 1]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                l1 = (dx * (c[:, 1] - a[:, 1]) - (c[:, 0] - a[:, 0]) * dy) / det
+                l2 = ((b[:, 0] - a[:, 0]) * dy - dx * (b[:, 1] - a[:, 1])) / det
+            inside = (l1 >= -1e-9) & (l2 >= -1e-9) & (l1 + l2 <= 1 + 1e-9) & (det != 0)
+            hit = inside.any(axis=1)
+            k = np.argmax(inside, axis=1)
+            rows = np.arange(len(k))
+            z = (a[k, 2] + l1[rows, k] * (b[k, 2] - a[k, 2]) + l2[rows, k] * (c[k, 2] - a[k, 2]))
+            return np.where(hit, z, floor).reshape(np.shape(x))
 
-        self._interior = build_interior(self.head, surface, self._fap_matrix,
-                                        [(e.upper, e.lower, e.gap) for e in self._eyes],
+        fp, pos = self.head.feature_points, self._ctrl_pos
+        lin = self._linear.reshape(-1, 3, NUM_FAPS)
+        corners = np.stack([lin[pos[fp[p]], 0] for p in ("2.4", "2.5")])
+        self._interior = build_interior(self.head, surface, self._fap_matrix, corners,
+                                        [(e.upper, e.lower, e.corners, e.gap)
+                                         for e in self._eyes],
                                         self.fapu.es0)
         self._rigid = rigid_layer(self.head, surface, self.fapu.es0)
         if self._rigid is not None:

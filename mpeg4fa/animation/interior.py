@@ -211,6 +211,7 @@ class _Part:
     tip: np.ndarray  # (ny, nx) weight of the tongue-tip FAPs
     body: np.ndarray  # (ny, nx) weight of the tongue-body FAP
     band: np.ndarray  # (BAND, ATLAS_W, 3) float
+    across: np.ndarray | None = None  # (ny, nx) (x − mouth centre) / half-width, mouth parts
 
 
 def _grid(xs: np.ndarray, ys: Callable[[np.ndarray], np.ndarray] | np.ndarray,
@@ -223,11 +224,17 @@ def _grid(xs: np.ndarray, ys: Callable[[np.ndarray], np.ndarray] | np.ndarray,
 
 
 def build_interior(head: HeadModel, surface: Callable[[np.ndarray, np.ndarray], np.ndarray],
-                   fap_matrix: np.ndarray, eyes: list[tuple[np.ndarray, np.ndarray, float]],
-                   es0: float) -> Interior:
+                   fap_matrix: np.ndarray, corners: np.ndarray,
+                   eyes: list[tuple[np.ndarray, np.ndarray, np.ndarray, float]], es0: float
+                   ) -> Interior:
     """The interior of ``head``: ``surface(x, y)`` the neutral mask depth (mm), ``fap_matrix``
-    (68, 3) mm per FAPU, ``eyes`` per eye (left, right) its upper- and lower-lid vertex
-    indices and its lid gap (mm)."""
+    (68, 3) mm per FAPU, ``corners`` (2, 68) the x displacement (mm per FAPU) of the inner
+    lip corners 2.4 (left) and 2.5 (right), ``eyes`` per eye (left, right) its upper- and
+    lower-lid vertex indices, its two corner vertices and its lid gap (mm).
+
+    The mouth parts narrow and widen with the lip corners (each point by its fraction of the
+    half-width on its side, our choice): a rounded mouth would otherwise leave the teeth
+    and the back wall beside its corners, where the stretched skin lies behind them."""
     v, fp = head.vertices.astype(np.float64), head.feature_points
     s = es0 / 64.0
     colours = palette(head)
@@ -293,22 +300,28 @@ def build_interior(head: HeadModel, surface: Callable[[np.ndarray, np.ndarray], 
     parts.append(_Part(tongue, np.ones(tip.shape), tip, body, _tongue_band(colours.lip, dark)))
     # eyeballs: from corner to corner, from below the lower lid to well above the upper one
     eye_points = []
-    for upper_ids, lower_ids, gap in eyes:
-        up, lo = v[upper_ids, :2], v[lower_ids, :2]
+    for upper_ids, lower_ids, corner_ids, gap in eyes:
+        # the opening's outline: each lid from corner to corner
+        up = np.vstack([v[upper_ids, :2], v[corner_ids, :2]])
+        lo = np.vstack([v[lower_ids, :2], v[corner_ids, :2]])
         x0 = min(up[:, 0].min(), lo[:, 0].min()) - 0.1 * gap
         x1 = max(up[:, 0].max(), lo[:, 0].max()) + 0.1 * gap
         y0, y1 = lo[:, 1].min() - 0.6 * gap, up[:, 1].max() + 1.0 * gap
-        pupil = 0.5 * (up[len(up) // 2] + lo[len(lo) // 2])
+        mid = len(upper_ids) // 2
+        pupil = 0.5 * (v[upper_ids[mid], :2] + v[lower_ids[mid], :2])
         ball = _grid(np.linspace(x0, x1, 9), np.linspace(y1, y0, 7),
                      lambda gx, gy: surface(gx, gy) - 2.5 * s)
         eye_points.append(ball)
         parts.append(_Part(ball, zero(ball.shape[:2]), zero(ball.shape[:2]),
                            zero(ball.shape[:2]),
                            _eye_band(head, (x0, x1, y0, y1), up, lo, pupil, gap, colours)))
-    return _assemble(parts, fap_matrix, len(eye_points))
+    for part in parts[:4]:
+        part.across = (part.points[..., 0] - cx) / hw
+    return _assemble(parts, fap_matrix, corners, len(eye_points))
 
 
-def _assemble(parts: list[_Part], fap_matrix: np.ndarray, n_eyes: int) -> Interior:
+def _assemble(parts: list[_Part], fap_matrix: np.ndarray, corners: np.ndarray, n_eyes: int
+              ) -> Interior:
     """One mesh of the parts (the last ``n_eyes`` are the eyeballs), one atlas of their
     bands, the linear motion of every point."""
     points, tris, uv, rows, eyeballs = [], [], [], [], []
@@ -336,8 +349,12 @@ def _assemble(parts: list[_Part], fap_matrix: np.ndarray, n_eyes: int) -> Interi
         uv.append(np.column_stack([(1 + gu.ravel() * (ATLAS_W - 2)) / ATLAS_W,
                                    (b * BAND + 1 + gv.ravel() * (BAND - 2)) / height]))
         w = np.stack([part.jaw.ravel(), part.tip.ravel(), part.body.ravel()], axis=1)
-        rows.append(w[:, 0, None, None] * jaw + w[:, 1, None, None] * tip
-                    + w[:, 2, None, None] * body)
+        row = (w[:, 0, None, None] * jaw + w[:, 1, None, None] * tip
+               + w[:, 2, None, None] * body)
+        if part.across is not None:
+            u = part.across.ravel()[:, None]
+            row[:, 0, :] += np.maximum(u, 0.0) * corners[0] + np.maximum(-u, 0.0) * corners[1]
+        rows.append(row)
         if b >= len(parts) - n_eyes:
             eyeballs.append(idx.ravel())
         start += ny * nx

@@ -10,7 +10,8 @@ become:
 * an overlay mesh, a grid over the polygons' bounding box a little in front of the neutral
   mask, carrying the photo with that alpha; it rotates with the head and nothing else moves
   it;
-* a copy of the photo for the mask in which the texels the polygons cover fully are filled
+* a copy of the photo for the mask in which the texels the polygons cover fully (and their
+  neighbours too) are filled
   from the skin above them, so that what the lids and brows drag under the accessory is
   skin, not a second, bent copy of it (mirrored from above the accessory, keeping its
   grain). Where the coverage is partial the copy keeps the photo, so the neutral face is
@@ -118,7 +119,14 @@ def rigid_layer(head: HeadModel, surface: Callable[[np.ndarray, np.ndarray], np.
     cover = coverage(polygons, box)
     alpha = np.zeros((th, tw), np.uint8)
     alpha[y0:y1, x0:x1] = np.rint(cover * 255).astype(np.uint8)
-    mask_texture = _fill_from_above(head.texture, cover == 1.0, box)
+    # filled: fully covered texels whose neighbours are too, so that wherever the overlay's
+    # bilinear alpha is below 255 the mask samples only the photo's own texels
+    full = np.pad(cover == 1.0, 1)
+    inner = np.ones_like(cover, dtype=bool)
+    for dy in range(3):
+        for dx in range(3):
+            inner &= full[dy:dy + cover.shape[0], dx:dx + cover.shape[1]]
+    mask_texture = _fill_from_above(head.texture, inner, box)
     gx = np.unique(np.append(np.arange(x0, x1, STEP_PX), x1)).astype(np.float64)
     gy = np.unique(np.append(np.arange(y0, y1, STEP_PX), y1)).astype(np.float64)
     mx, my = np.meshgrid(gx, gy)
