@@ -76,6 +76,10 @@ PUPIL_LIMIT_Y = 0.3
 #: 0-based FAP indices turning (FAPs 23, 24) and tilting (FAPs 25, 26) the left, right eyeball.
 EYEBALL_YAW_FAPS = (22, 23)
 EYEBALL_PITCH_FAPS = (24, 25)
+#: Lip pairs (the upper and lower lip's vertices at one place on the closed mouth line) whose
+#: upper vertex is less than this far above the lower (mm) are closed: both take their mean,
+#: so that no hairline crack shows the teeth (the two lip fields differ by ~0.03 mm).
+LIP_SEAL_MM = 0.01
 #: Rotation weights are quantised to this many steps (a few distinct rotations per frame).
 WEIGHT_STEPS = 64
 #: Image-plane grid spacing, photo pixels.
@@ -363,6 +367,10 @@ class FaceAnimator:
         self._cavity_neutral = self._interior.points
         middle = np.concatenate([e.middle for e in self._eyes])
         self._mask_tris = self.head.triangles[~np.isin(self.head.triangles, middle).any(axis=1)]
+        up = np.flatnonzero(self.head.regions == UPPER_LIP)
+        lo = np.flatnonzero(self.head.regions == LOWER_LIP)
+        same = np.all(v[up][:, None, :] == v[lo][None, :, :], axis=2)
+        self._lip_pairs = np.column_stack([up[np.nonzero(same)[0]], lo[np.nonzero(same)[1]]])
 
     def _setup_fields(self) -> None:
         head, fp, v = self.head, self.head.feature_points, self.neutral
@@ -538,6 +546,7 @@ class FaceAnimator:
                    eyeballs=tuple(e.copy() for e in interior.eyeballs),
                    mask_triangles=self._mask_tris.copy(),
                    rigid_points=None if self._rigid is None else self._rigid.points.copy(),
+                   lip_pairs=self._lip_pairs.copy(), lip_seal=LIP_SEAL_MM,
                    eyeball_radius=EYEBALL_RADIUS_ES * self.fapu.es0,
                    pupil_limit_x=PUPIL_LIMIT_X, pupil_limit_y=PUPIL_LIMIT_Y,
                    chin_y=self._chin_y, neck_bottom_y=self._neck_bottom_y,
@@ -552,11 +561,18 @@ class FaceAnimator:
         for field in self._fields:
             disp[field.targets] = apply(field.influence,
                                         np.ascontiguousarray(ctrl_d[field.controls]))
+        mask = self.neutral + disp
+        # the closed lip line: pairs that meet (or press) are one point (LIP_SEAL_MM)
+        top, bottom = mask[self._lip_pairs[:, 0]], mask[self._lip_pairs[:, 1]]
+        closed = top[:, 1] - bottom[:, 1] < LIP_SEAL_MM
+        mean = 0.5 * (top[closed] + bottom[closed])
+        mask[self._lip_pairs[closed, 0]] = mean
+        mask[self._lip_pairs[closed, 1]] = mean
         cav_disp = apply(self._interior.linear,
                          np.asarray(values, dtype=np.float64).reshape(-1, 1)).reshape(-1, 3)
         for eye, ball in zip(self._eyes, self._interior.eyeballs, strict=True):
             cav_disp[ball] += ctrl_d[self._ctrl_pos[eye.pupil]]
-        return self.neutral + disp, self._cavity_neutral + cav_disp
+        return mask, self._cavity_neutral + cav_disp
 
     def _rotations(self, values: np.ndarray) -> np.ndarray | None:
         """(65,3,3) rotations for the weights k/64 of the head angles, None if there are none."""

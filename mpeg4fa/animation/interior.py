@@ -191,7 +191,7 @@ def _eye_band(head: HeadModel, box: tuple[float, float, float, float],
     luma = around @ np.array([0.299, 0.587, 0.114])
     skin = (np.median(around[luma >= np.median(luma)], axis=0) if len(around)
             else colours.skin)
-    sclera = 0.5 * skin + 0.46 * colours.white
+    sclera = 0.3 * skin + 0.65 * colours.white
     half = 0.5 * (x1 - x0)
     # the eyeball turns away from the light towards the corners; the upper lid shades it
     shade = 1.0 - 0.2 * ((gx - 0.5 * (x0 + x1)) / half) ** 2
@@ -261,7 +261,7 @@ def build_interior(head: HeadModel, surface: Callable[[np.ndarray, np.ndarray], 
     # the back wall: three rows on the skull, four on the jaw, both ends at the slit
     xs = cx + np.linspace(-1.0, 1.0, 9) * (hw + 9.0 * s)
     rows = slit + s * np.array([7.0, 3.5, 0.0, 0.0, -4.0, -9.0, -15.0])
-    wall = _grid(xs, rows, behind(11.0))
+    wall = _grid(xs, rows, behind(11.0, 6.0))
     on_jaw = np.repeat((np.arange(7) >= 3).astype(float)[:, None], 9, 1)
     split_t = (3.0 / 6.0 - 0.08, 3.0 / 6.0 + 0.08)
     parts.append(_Part(wall, on_jaw, zero(on_jaw.shape), zero(on_jaw.shape),
@@ -306,17 +306,28 @@ def build_interior(head: HeadModel, surface: Callable[[np.ndarray, np.ndarray], 
         lo = np.vstack([v[lower_ids, :2], v[corner_ids, :2]])
         x0 = min(up[:, 0].min(), lo[:, 0].min()) - 0.1 * gap
         x1 = max(up[:, 0].max(), lo[:, 0].max()) + 0.1 * gap
-        y0, y1 = lo[:, 1].min() - 0.6 * gap, up[:, 1].max() + 1.0 * gap
+        y0, y1 = lo[:, 1].min() - 0.5 * gap, up[:, 1].max() + 0.7 * gap
         mid = len(upper_ids) // 2
         pupil = 0.5 * (v[upper_ids[mid], :2] + v[lower_ids[mid], :2])
-        ball = _grid(np.linspace(x0, x1, 9), np.linspace(y1, y0, 7),
-                     lambda gx, gy: surface(gx, gy) - 2.5 * s)
+        ex, ey, hx, hy = 0.5 * (x0 + x1), 0.5 * (y0 + y1), 0.5 * (x1 - x0), 0.5 * (y1 - y0)
+
+        def ball_z(gx: np.ndarray, gy: np.ndarray, ex: float = ex, ey: float = ey,
+                   hx: float = hx, hy: float = hy) -> np.ndarray:
+            # a ball: 4 behind the skin at the opening, further back towards the box's edge,
+            # so that it stays behind the eye socket's skin where that curves in
+            r2 = ((gx - ex) / hx) ** 2 + ((gy - ey) / hy) ** 2
+            return surface(gx, gy) - 4.0 * s - 4.0 * s * r2
+
+        ball = _grid(np.linspace(x0, x1, 11), np.linspace(y1, y0, 9), ball_z)
         eye_points.append(ball)
         parts.append(_Part(ball, zero(ball.shape[:2]), zero(ball.shape[:2]),
                            zero(ball.shape[:2]),
                            _eye_band(head, (x0, x1, y0, y1), up, lo, pupil, gap, colours)))
     for part in parts[:4]:
-        part.across = (part.points[..., 0] - cx) / hw
+        # beyond the corners (the back wall's sides) the follow fades out towards its edge
+        u = (part.points[..., 0] - cx) / hw
+        edge = 1.0 + 9.0 * s / hw
+        part.across = np.clip(u, -1, 1) * np.clip((edge - np.abs(u)) / (edge - 1.0), 0, 1)
     return _assemble(parts, fap_matrix, corners, len(eye_points))
 
 

@@ -115,6 +115,7 @@ def animation_rig(head: HeadModel) -> dict:
         "eyes": eyes,
         "fields": fields,
         "maskTriangles": rig.mask_triangles.reshape(-1).tolist(),
+        "lipPairs": rig.lip_pairs.tolist(), "lipSeal": rig.lip_seal,
         "cavity": {
             "vertices": rig.cavity_points.reshape(-1).tolist(),
             "triangles": cavity.triangles.reshape(-1).tolist(),

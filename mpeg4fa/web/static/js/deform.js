@@ -288,6 +288,16 @@ export class FaceAnimator {
     });
     const mask = new Float64Array(3 * this.nv);
     for (let i = 0; i < mask.length; i++) mask[i] = this.neutral[i] + disp[i];
+    // the closed lip line: pairs that meet (or press) are one point (FaceAnimator.deform)
+    for (const [u, l] of this.rig.lipPairs) {
+      if (mask[3 * u + 1] - mask[3 * l + 1] < this.rig.lipSeal) {
+        for (let a = 0; a < 3; a++) {
+          const m = 0.5 * (mask[3 * u + a] + mask[3 * l + a]);
+          mask[3 * u + a] = m;
+          mask[3 * l + a] = m;
+        }
+      }
+    }
     const cav = new Float64Array(this.cavityNeutral.length);
     for (let i = 0; i < cav.length; i++) cav[i] = this.cavityNeutral[i] + cavDisp[i];
     return {
