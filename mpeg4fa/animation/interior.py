@@ -313,10 +313,11 @@ def build_interior(head: HeadModel, surface: Callable[[np.ndarray, np.ndarray], 
 
         def ball_z(gx: np.ndarray, gy: np.ndarray, ex: float = ex, ey: float = ey,
                    hx: float = hx, hy: float = hy) -> np.ndarray:
-            # a ball: 4 behind the skin at the opening, further back towards the box's edge,
-            # so that it stays behind the eye socket's skin where that curves in
-            r2 = ((gx - ex) / hx) ** 2 + ((gy - ey) / hy) ** 2
-            return surface(gx, gy) - 4.0 * s - 4.0 * s * r2
+            # a ball: close behind the lids across the opening (so that a turned head moves
+            # the iris with them), further back above, below and at the corners, so that it
+            # stays behind the eye socket's skin where that curves in
+            rx, ry = (gx - ex) / hx, (gy - ey) / hy
+            return surface(gx, gy) - s * (1.2 + 5.0 * ry ** 2 + 3.0 * rx ** 8)
 
         ball = _grid(np.linspace(x0, x1, 11), np.linspace(y1, y0, 9), ball_z)
         eye_points.append(ball)
