@@ -88,9 +88,12 @@ def test_interior_moves_by_its_linear_map_and_the_pupils(anim):
     for eye, ball in zip(rig.eyes, rig.eyeballs, strict=True):
         want[ball] += ctrl[eye.pupil]
     np.testing.assert_allclose(anim.deform(v)[1], want, rtol=0, atol=1e-9)
-    still = ~np.any(rig.cavity_linear.reshape(-1, 3, 68) != 0, axis=(1, 2))
+    # the upper teeth (13 × 3 points) and the back wall's upper rows stay with the skull,
+    # only following the lip corners sideways
+    lin = rig.cavity_linear.reshape(-1, 3, 68)
+    still = ~np.any(lin[:, 1:] != 0, axis=(1, 2))
     still[np.concatenate(rig.eyeballs)] = False
-    assert still.sum() >= 39  # the upper teeth (13 × 3) at least
+    assert still.sum() >= 39 + 27
     # the mask leaves out exactly the eye openings' triangles
     middle = np.concatenate([rig.controls[e.middle] for e in rig.eyes])
     drawn = ~np.isin(anim.head.triangles, middle).any(axis=1)

@@ -77,8 +77,8 @@ PUPIL_LIMIT_Y = 0.3
 EYEBALL_YAW_FAPS = (22, 23)
 EYEBALL_PITCH_FAPS = (24, 25)
 #: Lip pairs (the upper and lower lip's vertices at one place on the closed mouth line) whose
-#: upper vertex is less than this far above the lower (mm) are closed: both take their mean,
-#: so that no hairline crack shows the teeth (the two lip fields differ by ~0.03 mm).
+#: heights differ by less than this (mm) are closed: both take their mean, so that no
+#: hairline crack shows the teeth (the two lip fields differ by ~0.03 mm there).
 LIP_SEAL_MM = 0.01
 #: Rotation weights are quantised to this many steps (a few distinct rotations per frame).
 WEIGHT_STEPS = 64
@@ -562,9 +562,9 @@ class FaceAnimator:
             disp[field.targets] = apply(field.influence,
                                         np.ascontiguousarray(ctrl_d[field.controls]))
         mask = self.neutral + disp
-        # the closed lip line: pairs that meet (or press) are one point (LIP_SEAL_MM)
+        # the closed lip line: pairs that meet are one point (LIP_SEAL_MM)
         top, bottom = mask[self._lip_pairs[:, 0]], mask[self._lip_pairs[:, 1]]
-        closed = top[:, 1] - bottom[:, 1] < LIP_SEAL_MM
+        closed = np.abs(top[:, 1] - bottom[:, 1]) < LIP_SEAL_MM
         mean = 0.5 * (top[closed] + bottom[closed])
         mask[self._lip_pairs[closed, 0]] = mean
         mask[self._lip_pairs[closed, 1]] = mean

@@ -33,7 +33,7 @@ import numpy as np
 from mpeg4fa.fdp.head_model import HeadModel
 
 #: Rows of texels per part in the atlas, and its width.
-BAND, ATLAS_W = 64, 128
+BAND, ATLAS_W = 32, 128
 #: 0-based FAP indices: jaw (3, 14, 15), tongue tip (43, 44, 45), tongue body (46).
 JAW_FAPS = (2, 13, 14)
 TIP_FAPS = (42, 43, 44)

@@ -23,8 +23,8 @@ RBF field ``f`` moves its ``targets`` by ``B·D`` with ``D`` the displacements o
 interior (mouth and eyeballs, :mod:`mpeg4fa.animation.interior`) moves by
 ``cavity_linear · values``, plus, for the points of ``eyeballs[i]``, the displacement of eye
 ``i``'s pupil row. The rigid accessories' overlay (``rigid_points``, :mod:`.rigid`) only
-turns with the head. Last, before the rotation, a lip pair whose upper vertex lies less than
-``lip_seal`` above its lower one (the closed mouth) moves both to their mean position.
+turns with the head. Last, before the rotation, a lip pair whose heights differ by less than
+``lip_seal`` (the closed mouth) moves both to their mean position.
 """
 
 from __future__ import annotations
@@ -71,7 +71,7 @@ class Rig:
     mask_triangles: np.ndarray  # (T', 3) int: the mask's triangles drawn (eye openings left out)
     rigid_points: np.ndarray | None  # (R, 3): the rigid accessories' overlay (head rotation only)
     lip_pairs: np.ndarray  # (n, 2) int: upper- and lower-lip vertex at one place of the lip line
-    lip_seal: float  # mm: a pair whose upper vertex is less than this above the lower is closed
+    lip_seal: float  # mm: a pair whose heights differ by less than this is closed
     eyeball_radius: float  # r of the pupil term, mm
     pupil_limit_x: float  # horizontal pupil limit, fraction of the eye half-width
     pupil_limit_y: float  # vertical pupil limit, fraction of the current lid opening

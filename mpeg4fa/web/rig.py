@@ -61,6 +61,12 @@ def _linear_map(anim: FaceAnimator, rig: Rig) -> list[list[float]]:
     return rows
 
 
+def _dropped(triangles: np.ndarray, drawn: np.ndarray) -> list[int]:
+    """Indices of the rows of ``triangles`` that ``drawn`` (a subset in order) lacks."""
+    kept = {tuple(t) for t in drawn.tolist()}
+    return [i for i, t in enumerate(triangles.tolist()) if tuple(t) not in kept]
+
+
 def _patch(image: np.ndarray, changed: np.ndarray) -> dict:
     """The bounding box of the ``changed`` texels of ``image`` ((H, W) or (H, W, 3)) and its
     bytes, base64."""
@@ -114,7 +120,8 @@ def animation_rig(head: HeadModel) -> dict:
         "linear": _linear_map(anim, rig),
         "eyes": eyes,
         "fields": fields,
-        "maskTriangles": rig.mask_triangles.reshape(-1).tolist(),
+        # the mask's triangles the animator leaves out (the eye openings), by index
+        "maskDropped": _dropped(head.triangles, rig.mask_triangles),
         "lipPairs": rig.lip_pairs.tolist(), "lipSeal": rig.lip_seal,
         "cavity": {
             "vertices": rig.cavity_points.reshape(-1).tolist(),

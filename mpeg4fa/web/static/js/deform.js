@@ -98,7 +98,12 @@ export class FaceAnimator {
     // and per eye the points that take its pupil's displacement
     this.cavityLinear = cav.linear;
     this.eyeballs = cav.eyeballs.map((e) => Int32Array.from(e));
-    this.maskTriangles = Uint32Array.from(rig.maskTriangles);
+    const dropped = new Set(rig.maskDropped);  // the eye openings: the eyeballs show there
+    const kept = [];
+    for (let t = 0; t < head.triangles.length / 3; t++) {
+      if (!dropped.has(t)) kept.push(...head.triangles.subarray(3 * t, 3 * t + 3));
+    }
+    this.maskTriangles = Uint32Array.from(kept);
     // rigid accessories (glasses): an overlay that only turns with the head
     const rigid = rig.rigid;
     this.rigidNeutral = rigid ? Float64Array.from(rigid.vertices) : null;
@@ -288,9 +293,9 @@ export class FaceAnimator {
     });
     const mask = new Float64Array(3 * this.nv);
     for (let i = 0; i < mask.length; i++) mask[i] = this.neutral[i] + disp[i];
-    // the closed lip line: pairs that meet (or press) are one point (FaceAnimator.deform)
+    // the closed lip line: pairs that meet are one point (FaceAnimator.deform)
     for (const [u, l] of this.rig.lipPairs) {
-      if (mask[3 * u + 1] - mask[3 * l + 1] < this.rig.lipSeal) {
+      if (Math.abs(mask[3 * u + 1] - mask[3 * l + 1]) < this.rig.lipSeal) {
         for (let a = 0; a < 3; a++) {
           const m = 0.5 * (mask[3 * u + a] + mask[3 * l + a]);
           mask[3 * u + a] = m;
