@@ -32,6 +32,9 @@ import numpy as np
 
 from mpeg4fa.fdp.head_model import HeadModel
 
+__all__ = ["ATLAS_W", "BAND", "BODY_FAPS", "IVORY", "JAW_FAPS", "LOWER_TEETH", "TIP_FAPS",
+           "UPPER_TEETH", "Interior", "Palette", "build_interior", "palette"]
+
 #: Rows of texels per part in the atlas, and its width.
 BAND, ATLAS_W = 32, 128
 #: 0-based FAP indices: jaw (3, 14, 15), tongue tip (43, 44, 45), tongue body (46).

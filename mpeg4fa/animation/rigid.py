@@ -29,6 +29,8 @@ import numpy as np
 
 from mpeg4fa.fdp.head_model import HeadModel
 
+__all__ = ["OFFSET", "SAMPLES", "STEP_PX", "RigidLayer", "coverage", "rigid_layer"]
+
 #: Overlay grid spacing, photo pixels.
 STEP_PX = 4
 #: The overlay lies this far (ES0/64 units, ≈ mm) in front of the neutral mask.

@@ -36,9 +36,11 @@ from mpeg4fa.fdp.fapu import ANGLE_UNIT
 from mpeg4fa.fdp.head_model import HeadModel
 from mpeg4fa.render import TexturedMesh
 
+__all__ = ["RIG_VERSION", "animation_rig"]
+
 #: Version of the rig JSON (2: eyes carry the lid-closure clamp data; 3: the interior —
-#: mouth and eyeballs — moves by its own linear map and the pupils, the mask's triangles
-#: without the eye openings).
+#: mouth and eyeballs — moves by its own linear map and the pupils, the mask leaves out the
+#: eye openings, the closed lip line is sealed, rigid accessories).
 RIG_VERSION = 3
 
 
