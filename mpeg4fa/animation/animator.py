@@ -51,9 +51,9 @@ from mpeg4fa.fdp.fapu import ANGLE_UNIT, Fapu
 from mpeg4fa.fdp.head_model import LOWER_LIP, NECK, UPPER_LIP, HeadModel
 from mpeg4fa.render import Camera, TexturedMesh
 
-__all__ = ["DERIVED", "EYEBALL_PITCH_FAPS", "EYEBALL_RADIUS_ES",
-           "EYEBALL_YAW_FAPS", "INNER_LOWER", "INNER_UPPER", "JAW_RIDE", "LIP_SEAL_MM",
-           "LOWER_FIELD", "PLANE_STEP_PX", "PUPIL_LIMIT_X", "PUPIL_LIMIT_Y", "REQUIRED_POINTS", "UPPER_FIELD",
+__all__ = ["DERIVED", "EYEBALL_PITCH_FAPS", "EYEBALL_RADIUS_ES", "EYEBALL_YAW_FAPS",
+           "INNER_LOWER", "INNER_UPPER", "JAW_RIDE", "LIP_SEAL_MM", "LOWER_FIELD",
+           "PLANE_STEP_PX", "PUPIL_LIMIT_X", "PUPIL_LIMIT_Y", "REQUIRED_POINTS", "UPPER_FIELD",
            "WEIGHT_STEPS", "FaceAnimator", "default_camera", "head_box_y", "rotation_matrices",
            "rotation_matrix"]
 
