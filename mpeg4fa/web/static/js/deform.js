@@ -59,6 +59,20 @@ function rotationMatrix(pitch, yaw, roll) {
 }
 
 const smooth = (t) => t * t * (3 - 2 * t);
+
+/** out (3N) += the sparse linear map `rows` ([fap, point, dx, dy, dz], mm per FAPU) of the
+ * 68 FAP `values`; returns out. */
+function addSparse(rows, values, out) {
+  for (const [k, p, dx, dy, dz] of rows) {
+    const x = values[k];
+    if (x !== 0) {
+      out[3 * p] += x * dx;
+      out[3 * p + 1] += x * dy;
+      out[3 * p + 2] += x * dz;
+    }
+  }
+  return out;
+}
 const clip = (x, lo, hi) => Math.min(hi, Math.max(lo, x));
 
 /** Grid of quads (a c b, then b c d per cell, like the animator) over nx × ny points. */
@@ -200,15 +214,7 @@ export class FaceAnimator {
 
   /** (C×3) control displacements, mm. */
   controlDisplacements(values) {
-    const out = new Float64Array(3 * this.controls.length);
-    for (const [k, c, dx, dy, dz] of this.linear) {
-      const x = values[k];
-      if (x !== 0) {
-        out[3 * c] += x * dx;
-        out[3 * c + 1] += x * dy;
-        out[3 * c + 2] += x * dz;
-      }
-    }
+    const out = addSparse(this.linear, values, new Float64Array(3 * this.controls.length));
     // the two non-linear terms of FaceAnimator.control_displacements (mpeg4fa/animation/rig.py)
     for (const eye of this.rig.eyes) {
       // lid closure: past closure (s > 1, the lids overlap) the middle row stays on the
@@ -277,15 +283,8 @@ export class FaceAnimator {
         for (let a = 0; a < 3; a++) disp[3 * v + a] = res[3 * i + a];
       });
     }
-    const cavDisp = new Float64Array(this.cavityNeutral.length);
-    for (const [k, p, dx, dy, dz] of this.cavityLinear) {
-      const x = values[k];
-      if (x !== 0) {
-        cavDisp[3 * p] += x * dx;
-        cavDisp[3 * p + 1] += x * dy;
-        cavDisp[3 * p + 2] += x * dz;
-      }
-    }
+    const cavDisp = addSparse(this.cavityLinear, values,
+      new Float64Array(this.cavityNeutral.length));
     this.rig.eyes.forEach((eye, i) => {
       for (const p of this.eyeballs[i]) {
         for (let a = 0; a < 3; a++) cavDisp[3 * p + a] += ctrl[3 * eye.pupil + a];
