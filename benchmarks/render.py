@@ -122,7 +122,7 @@ def main() -> None:
                             rows)
     notes = (
         f"Default head ({result['triangles']} triangles: image plane without its fully "
-        "transparent cells, mouth cavity, mask), "
+        "transparent cells, mask, interior — mouth and eyeballs —, glasses overlay), "
         f"perspective camera, {result['frames']} frames cycling visemes, expressions, jaw "
         "and eyelids, decoded as `FaceRenderer` does (image plane split into its unmoving "
         "part and the rest). *still head*: no head rotation (the whole image plane is "

@@ -35,7 +35,7 @@ def _areas(v, tri):
 
 
 def test_neutral_frame_is_the_head(anim):
-    plane, cavity, mask, glasses = anim.meshes(None)
+    plane, mask, cavity, glasses = anim.meshes(None)
     np.testing.assert_array_equal(mask.vertices, anim.head.vertices)
     np.testing.assert_array_equal(mask.uv, anim.head.uv)
     assert plane.alpha is anim.head.alpha
@@ -135,7 +135,7 @@ def test_head_rotation_about_the_neck_joint(anim):
     head = anim.head
     yaw = np.radians(30)
     vals = _vals(f49=yaw / 1e-5)
-    mask = anim.meshes(values=vals)[2]
+    mask = anim.meshes(values=vals)[1]
     v0 = anim.neutral
     j = head.neck_joint.astype(np.float64)
     nose = head.feature_points["9.3"]

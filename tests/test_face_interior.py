@@ -34,11 +34,11 @@ def part_pixels(anim: FaceAnimator, spec: str, size: int = 256) -> dict[str, np.
     """Where each part of the interior is seen for the FAP assignments ``spec``: the picture
     drawn with the interior's atlas replaced by one pure colour per part."""
     meshes = _meshes(anim, spec)
-    interior = meshes[1]
+    interior = meshes[2]
     labels = np.zeros_like(interior.texture)
     for k in range(len(PARTS)):
         labels[k * BAND:(k + 1) * BAND] = (20 + 40 * k, 255, 0)
-    meshes[1] = dataclasses.replace(interior, texture=labels)
+    meshes[2] = dataclasses.replace(interior, texture=labels)
     img = render(meshes, default_camera(anim.head), size, size).astype(int)
     return {name: (img[..., 0] == 20 + 40 * k) & (img[..., 1] == 255) & (img[..., 2] == 0)
             for k, name in enumerate(PARTS)}
@@ -181,8 +181,8 @@ def test_interior_colours_come_from_the_portrait(anim):
     bluer = dataclasses.replace(head, texture=head.texture[..., ::-1].copy())
     swapped = palette(bluer)
     np.testing.assert_allclose(swapped.lip, base.lip[::-1], atol=1.0)
-    tex = FaceAnimator(bluer).meshes(None)[1].texture.astype(float)
-    mouth = anim.meshes(None)[1].texture.astype(float)
+    tex = FaceAnimator(bluer).meshes(None)[2].texture.astype(float)
+    mouth = anim.meshes(None)[2].texture.astype(float)
     # gums, tongue and back wall (the mouth bands) swap their red and blue with the photo
     band = slice(0, 4 * BAND)
     assert mouth[band, :, 0].mean() > mouth[band, :, 2].mean() + 20

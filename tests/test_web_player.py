@@ -467,7 +467,7 @@ def assert_js_meshes_equal_python(page: Browser, head: HeadModel, frames: list[F
       const anim = new FaceAnimator(head, rig);
       return arguments[0].map((f) => {
         const m = anim.meshes(f);
-        return [Array.from(m.plane), Array.from(m.cavity), Array.from(m.mask),
+        return [Array.from(m.plane), Array.from(m.mask), Array.from(m.cavity),
           ...(m.rigid ? [Array.from(m.rigid)] : [])];
       });
     """, [frame_json(f) for f in frames])
@@ -576,7 +576,7 @@ def test_player_plays_a_dct_talk(page, talks, head):
         index: f.index }));
       const meshes = arguments[0].map((i) => {
         const m = p.animator.meshes(p.frames[i]);
-        return [Array.from(m.plane), Array.from(m.cavity), Array.from(m.mask),
+        return [Array.from(m.plane), Array.from(m.mask), Array.from(m.cavity),
           ...(m.rigid ? [Array.from(m.rigid)] : [])];
       });
       return { errors: stats.errors, codec: p.info.fapCodec, frames, meshes,

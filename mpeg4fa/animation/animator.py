@@ -18,10 +18,11 @@ Pipeline for one frame:
    The interior moves linearly with the jaw and tongue FAPs (upper teeth with the head only);
    each eyeball takes its pupil's displacement.
 
-:meth:`FaceAnimator.meshes` returns, in draw order, the image plane (a 16-pixel grid carrying
-the photo and its alpha table), the interior (:mod:`.interior`: the mouth — back wall, teeth,
-tongue — and the eyeballs, behind the mask and seen only through its openings: the parted
-lips and the eye openings, whose triangles the mask leaves out) and the mask. With
+:meth:`FaceAnimator.meshes` returns, in draw order, the image plane (a 16-pixel grid
+carrying the photo and its alpha table), the mask, the interior (:mod:`.interior`: the mouth
+— back wall, teeth, tongue — and the eyeballs, behind the mask and seen only through its
+openings: the parted lips and the eye openings, whose triangles the mask leaves out), then
+the rigid accessories' overlay (:mod:`.rigid`) if the head has some. With
 ``split_plane`` the image plane comes as two meshes: its unmoving part (triangles whose three
 vertices have rotation weight 0: the body and the sides of the neck), one and the same
 :class:`TexturedMesh` every frame, and the rest; a :class:`mpeg4fa.render.RenderCache` then
@@ -599,7 +600,7 @@ class FaceAnimator:
 
     def meshes(self, frame: FapFrame | None = None, values: np.ndarray | None = None, *,
                split_plane: bool = False) -> list[TexturedMesh]:
-        """Image plane, interior and mask for one frame (or 68 ``values``), in draw order,
+        """Image plane, mask and interior for one frame (or 68 ``values``), in draw order,
         then, for a head with rigid accessories, their overlay (:mod:`.rigid`); with
         ``split_plane`` the plane is two meshes, its unmoving part first (module doc)."""
         vals = self.low_level(frame) if values is None else np.asarray(values, np.float64)
@@ -620,11 +621,13 @@ class FaceAnimator:
             planes = [TexturedMesh(plane_v, self._plane_tris, self._plane_uv, head.texture,
                                    head.alpha)]
         layer = self._rigid
+        # the mask before the interior: the z-buffer then drops the interior's hidden
+        # fragments before texturing them (the same picture either way: it lies behind)
         out = planes + [
-            TexturedMesh(cav_v, self._interior.triangles, self._interior.uv,
-                         self._interior.texture),
             TexturedMesh(mask_v, self._mask_tris, head.uv,
                          head.texture if layer is None else layer.mask_texture),
+            TexturedMesh(cav_v, self._interior.triangles, self._interior.uv,
+                         self._interior.texture),
         ]
         if layer is not None:  # the accessories: the head's rotation only
             out.append(self._rigid_still if rot is None else

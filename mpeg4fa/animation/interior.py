@@ -182,7 +182,8 @@ def _eye_band(head: HeadModel, box: tuple[float, float, float, float],
     up = np.interp(gx, *upper[np.argsort(upper[:, 0])].T)
     lo = np.interp(gx, *lower[np.argsort(lower[:, 0])].T)
     px = head.pixel_mm
-    inside = _smooth((np.minimum(up - gy, gy - lo) + 0.5 * px) / px)
+    # the photo up to a pixel and a half beyond the outline: the neutral opening shows it alone
+    inside = _smooth((np.minimum(up - gy, gy - lo) + 1.5 * px) / px)
     inside *= (gx > upper[:, 0].min()) & (gx < upper[:, 0].max())
     r_iris = 0.65 * gap
     r = np.hypot(gx - pupil[0], gy - pupil[1])
@@ -322,7 +323,7 @@ def build_interior(head: HeadModel, surface: Callable[[np.ndarray, np.ndarray], 
             rx, ry = (gx - ex) / hx, (gy - ey) / hy
             return surface(gx, gy) - s * (1.2 + 5.0 * ry ** 2 + 3.0 * rx ** 8)
 
-        ball = _grid(np.linspace(x0, x1, 11), np.linspace(y1, y0, 9), ball_z)
+        ball = _grid(np.linspace(x0, x1, 7), np.linspace(y1, y0, 6), ball_z)
         eye_points.append(ball)
         parts.append(_Part(ball, zero(ball.shape[:2]), zero(ball.shape[:2]),
                            zero(ball.shape[:2]),

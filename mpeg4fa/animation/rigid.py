@@ -17,7 +17,7 @@ become:
   grain). Where the coverage is partial the copy keeps the photo, so the neutral face is
   drawn as before.
 
-Our choice (the standard has no accessories): the grid step, the 2 mm offset, the fill.
+Our choice (the standard has no accessories): the grid step, the 3 mm offset, the fill.
 """
 
 from __future__ import annotations
@@ -32,9 +32,9 @@ from mpeg4fa.fdp.head_model import HeadModel
 __all__ = ["OFFSET", "SAMPLES", "STEP_PX", "RigidLayer", "coverage", "rigid_layer"]
 
 #: Overlay grid spacing, photo pixels.
-STEP_PX = 4
+STEP_PX = 6
 #: The overlay lies this far (ES0/64 units, ≈ mm) in front of the neutral mask.
-OFFSET = 2.0
+OFFSET = 3.0
 #: Samples per texel side for the coverage.
 SAMPLES = 4
 

@@ -114,7 +114,7 @@ def animation_rig(head: HeadModel) -> dict:
                      for p, k in sorted(zip(points.tolist(), faps.tolist(), strict=True),
                                         key=lambda pk: (pk[1], pk[0]))]
     cam = default_camera(head)
-    _, cavity, mask, *overlay = anim.meshes(None)
+    _, mask, cavity, *overlay = anim.meshes(None)
     cav_tex = cavity.texture
     return {
         "version": RIG_VERSION,

@@ -195,8 +195,8 @@ export class Player {
     this.animator = new FaceAnimator(head, await this.rig);
     const anim = this.animator;
     const neutral = anim.meshes(null);
-    // Draw order of FaceAnimator.meshes: image plane (with the alpha table), interior (mouth
-    // and eyeballs), face mask (opaque, photo texture, without the eye openings).
+    // Draw order of FaceAnimator.meshes: image plane (with the alpha table), face mask
+    // (opaque, photo texture, without the eye openings), interior (mouth and eyeballs).
     this.planeMesh = r.mesh({ vertices: neutral.plane, triangles: anim.planeTriangles,
       uv: anim.planeUv, colour, alpha: alphaTex, dynamic: true });
     this.cavityMesh = r.mesh({ vertices: neutral.cavity, triangles: anim.cavityTriangles,
@@ -204,7 +204,7 @@ export class Player {
     const maskPhoto = anim.maskPhoto(photo);
     this.maskMesh = r.mesh({ vertices: neutral.mask, triangles: anim.maskTriangles, uv: head.uv,
       colour: maskPhoto === photo ? colour : r.texture(maskPhoto), dynamic: true });
-    this.meshes = [this.planeMesh, this.cavityMesh, this.maskMesh];
+    this.meshes = [this.planeMesh, this.maskMesh, this.cavityMesh];
     // the rigid accessories' overlay (glasses), drawn last: it blends over the mask
     this.rigidMesh = null;
     if (neutral.rigid) {
