@@ -366,7 +366,7 @@ class FaceAnimator:
                                         [(e.upper, e.lower, e.corners, e.gap)
                                          for e in self._eyes],
                                         self.fapu.es0)
-        self._rigid = rigid_layer(self.head, surface, self.fapu.es0)
+        self._rigid = rigid_layer(self.head, self.fapu.es0)
         if self._rigid is not None:
             layer = self._rigid
             drawn = layer.triangles[~_transparent(layer.triangles, layer.uv, layer.alpha)]

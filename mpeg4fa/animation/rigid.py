@@ -7,9 +7,9 @@ filled by the even-odd rule so that a polygon inside another cuts a hole, e.g. a
 become:
 
 * an alpha table over the texture, the polygons' coverage (4 × 4 samples per texel);
-* an overlay mesh, a grid over the polygons' bounding box a little in front of the neutral
-  mask, carrying the photo with that alpha; it rotates with the head and nothing else moves
-  it;
+* an overlay mesh, the neutral mask's triangles over the polygons' bounding box moved a
+  little towards the viewer, carrying the photo with that alpha; it rotates with the head and
+  nothing else moves it;
 * a copy of the photo for the mask in which the texels the polygons cover fully (and their
   neighbours too) are filled
   from the skin above them, so that what the lids and brows drag under the accessory is
@@ -17,24 +17,21 @@ become:
   grain). Where the coverage is partial the copy keeps the photo, so the neutral face is
   drawn as before.
 
-Our choice (the standard has no accessories): the grid step, the 3 mm offset, the fill.
+Our choice (the standard has no accessories): the 2 mm offset, the fill.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from mpeg4fa.fdp.head_model import HeadModel
 
-__all__ = ["OFFSET", "SAMPLES", "STEP_PX", "RigidLayer", "coverage", "rigid_layer"]
+__all__ = ["OFFSET", "SAMPLES", "RigidLayer", "coverage", "rigid_layer"]
 
-#: Overlay grid spacing, photo pixels.
-STEP_PX = 6
 #: The overlay lies this far (ES0/64 units, ≈ mm) in front of the neutral mask.
-OFFSET = 3.0
+OFFSET = 2.0
 #: Samples per texel side for the coverage.
 SAMPLES = 4
 
@@ -102,10 +99,8 @@ def _fill_from_above(texture: np.ndarray, full: np.ndarray, box: tuple[int, int,
     return out
 
 
-def rigid_layer(head: HeadModel, surface: Callable[[np.ndarray, np.ndarray], np.ndarray],
-                es0: float) -> RigidLayer | None:
-    """The layer of ``head.rigid`` (None for a head without accessories); ``surface(x, y)``
-    the neutral mask depth, mm."""
+def rigid_layer(head: HeadModel, es0: float) -> RigidLayer | None:
+    """The layer of ``head.rigid`` (None for a head without accessories)."""
     if not head.rigid or head.texture is None:
         return None
     th, tw = head.texture.shape[:2]
@@ -129,16 +124,15 @@ def rigid_layer(head: HeadModel, surface: Callable[[np.ndarray, np.ndarray], np.
         for dx in range(3):
             inner &= full[dy:dy + cover.shape[0], dx:dx + cover.shape[1]]
     mask_texture = _fill_from_above(head.texture, inner, box)
-    gx = np.unique(np.append(np.arange(x0, x1, STEP_PX), x1)).astype(np.float64)
-    gy = np.unique(np.append(np.arange(y0, y1, STEP_PX), y1)).astype(np.float64)
-    mx, my = np.meshgrid(gx, gy)
-    px = np.column_stack([mx.ravel(), my.ravel()])
-    xy = head.photo_to_model(px)
-    z = surface(xy[:, 0], xy[:, 1]) + OFFSET * es0 / 64.0
-    nx, ny = len(gx), len(gy)
-    idx = np.arange(nx * ny).reshape(ny, nx)
-    a, b, c, d = idx[:-1, :-1], idx[:-1, 1:], idx[1:, :-1], idx[1:, 1:]
-    tris = np.concatenate([np.stack([a, c, b], -1).reshape(-1, 3),
-                           np.stack([b, c, d], -1).reshape(-1, 3)])
-    uv = np.column_stack([px[:, 0] / tw, px[:, 1] / th]).astype(np.float32)
-    return RigidLayer(np.column_stack([xy, z]), tris, uv, alpha, mask_texture, box)
+    # the overlay: the neutral mask's own triangles over the box, moved towards the viewer
+    # (so it lies on the mask's surface exactly, whatever the lids do to the mask)
+    tris = head.triangles.astype(np.int64)
+    tu, tv = head.uv[tris, 0] * tw, head.uv[tris, 1] * th
+    over = ((tu.max(axis=1) >= x0) & (tu.min(axis=1) <= x1)
+            & (tv.max(axis=1) >= y0) & (tv.min(axis=1) <= y1))
+    used = np.unique(tris[over])
+    renumber = np.zeros(len(head.vertices), np.int64)
+    renumber[used] = np.arange(len(used))
+    points = head.vertices[used].astype(np.float64) + np.array([0.0, 0.0, OFFSET * es0 / 64.0])
+    return RigidLayer(points, renumber[tris[over]], head.uv[used].copy(), alpha, mask_texture,
+                      box)
