@@ -36,7 +36,7 @@ from mpeg4fa.capture.markerset import (
 )
 from mpeg4fa.capture.pivot import COSTS
 from mpeg4fa.cli._common import progress_steps, writable
-from mpeg4fa.errors import CaptureError, ParameterError
+from mpeg4fa.errors import CaptureError, ParameterError, naming_file
 from mpeg4fa.fap.keyframe_file import KeyFrameFile, write_keyframes
 
 __all__ = ["plot_trajectories", "register", "run_compensate", "run_keyframes", "run_to_fap"]
@@ -100,7 +100,8 @@ def _compensate(args: argparse.Namespace, step: Callable[[str], None],
     reference = _reference(args, markers)
     options = _options(args, markers)
     step("fitting the head motion")
-    out, motion = compensate_capture(data, reference, options)
+    with naming_file(args.input):
+        out, motion = compensate_capture(data, reference, options)
     return data, out, motion, reference, markers
 
 
@@ -297,7 +298,7 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("capture", help="motion capture: head-motion compensation, C3D → FAP")
+    p = sub.add_parser("capture")
     cmds = p.add_subparsers(dest="capture_command", metavar="ACTION", required=True)
 
     c = cmds.add_parser("compensate", help="remove global head motion from a C3D capture")

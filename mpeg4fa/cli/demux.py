@@ -16,8 +16,7 @@ __all__ = ["demux_mp4", "register", "run"]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser("demux", help="split a .vrt, .asf or .mp4 into its streams",
-                              description=__doc__)
+    p = subparsers.add_parser("demux", description=__doc__)
     p.add_argument("input")
     p.add_argument("-o", "--output", required=True, help="directory to write into")
     p.set_defaults(func=run)
@@ -34,12 +33,12 @@ def demux_mp4(path: str, out: Path) -> list[Path]:
         raise Mp4Error("no FBA track (an MP4 without face animation)", path=path)
     written = [out / "faps.fba"]
     written[0].write_bytes(talk.fba_bytes())
-    if talk.speech is not None:
+    decoded = talk.speech_samples()  # None without a speech track
+    if talk.speech is not None and decoded is not None:
         written.append(out / "speech.mp4")
         written[-1].write_bytes(write_mp4([dataclasses.replace(talk.speech)]))
-        samples, rate = talk.speech_samples()
         written.append(out / "speech.wav")
-        save_wav(written[-1], samples, rate)
+        save_wav(written[-1], *decoded)
     if talk.video is not None:
         written.append(out / "video.mp4")
         written[-1].write_bytes(write_mp4([dataclasses.replace(talk.video)]))

@@ -45,7 +45,7 @@ import numpy as np
 
 from mpeg4fa.errors import FapRangeError, Mpeg4faError, ParameterError
 from mpeg4fa.fap.fba.encoder import FbaEncoder, FbaEncoderOptions
-from mpeg4fa.fap.fba.syntax import MAX_RANGE_CODE, RANGE_DELTA, Ranges
+from mpeg4fa.fap.fba.syntax import MAX_RANGE_CODE, RANGE_DELTA, Ranges, _minmax_layout
 from mpeg4fa.fap.sequence import CODABLE_MAX, FapSequence
 from mpeg4fa.fap.tables import MAX_BLEND, MAX_INTENSITY, NUM_EXPRESSIONS, NUM_VISEMES, QP
 
@@ -57,7 +57,8 @@ __all__ = ["INTRA_BITS", "INTRA_BITS_PER_FAP", "NUM_LOW", "NUM_TRACKS", "PLACEME
 #: viseme/expression fields (select1, select2, blend, expression select1, intensity1,
 #: select2, intensity2).
 NUM_LOW = 66
-NUM_TRACKS = NUM_LOW + 7
+NUM_VE = 7
+NUM_TRACKS = NUM_LOW + NUM_VE
 _VE_QUANTISED = np.array([False, False, True, False, True, False, True])
 _VE_MAX = np.array([NUM_VISEMES - 1, NUM_VISEMES - 1, MAX_BLEND, NUM_EXPRESSIONS - 1,
                     MAX_INTENSITY, NUM_EXPRESSIONS - 1, MAX_INTENSITY], dtype=np.int64)
@@ -76,8 +77,11 @@ class RateControlOptions:
     * ``skip_frames`` — leave out frames where nothing moves beyond the budget;
     * ``masks`` — leave out of an intra period's mask the FAPs whose last transmitted value
       stays within the budget for the whole period (the face holds them, :func:`shown`);
-    * ``placement`` — ``"cheapest"`` (latest frame that is coded anyway, in the last
-      quarter of the window) or ``"fixed"`` (every ``intra_seconds``);
+    * ``placement`` — ``"cheapest"`` (shortest path over estimated period costs) or
+      ``"fixed"`` (every ``intra_seconds``);
+    * ``tables`` — send a min/max table only where it pays (else all four in every intra
+      frame);
+    * ``trellis`` — choose among in-budget lattice points by the adaptive models' costs;
     * ``frame_rate``, ``time_codes``, ``start_codes`` — as :class:`FbaEncoderOptions`.
     """
 
@@ -88,6 +92,8 @@ class RateControlOptions:
     skip_frames: bool = True
     masks: bool = True
     placement: str = "cheapest"
+    tables: bool = True
+    trellis: bool = True
     frame_rate: float | None = None
     time_codes: bool = False
     start_codes: bool = True
@@ -203,6 +209,108 @@ def _plan_tracks(x, active, budget, step, vmin, vmax, lmax, out):
     return -1
 
 
+#: Candidate lattice points per coded frame in the trellis of :func:`_trellis`, and the
+#: passes of cost estimation and trellis search per intra period.
+TRELLIS_STATES, TRELLIS_PASSES = 4, 2
+
+
+@numba.njit(cache=True)
+def _trellis(x, rows, b, step, vmin, vmax, lmax, cost, off, out):
+    """The cheapest in-budget reconstruction of one track over one intra period.
+
+    ``rows`` are the coded frames (the first one intra); the value chosen at ``rows[i]`` is
+    held up to ``rows[i + 1]``, so it must lie within ``b`` of ``x`` over that whole span,
+    on the lattice (multiples of ``step``) and in ``[vmin, vmax]``. A P frame costs
+    ``cost[level + off]`` bits (level = change / step, ``|level| <= lmax``), the intra
+    value nothing. Viterbi over at most ``TRELLIS_STATES`` candidates per frame (those
+    nearest the middle of the span's budget window); ``out[rows[i]]`` gets the choice.
+    Returns False (``out`` untouched) if a frame has no candidate."""
+    k = rows.shape[0]
+    n = x.shape[0]
+    cand = np.zeros((k, TRELLIS_STATES))
+    ncand = np.zeros(k, dtype=np.int64)
+    for i in range(k):
+        end = rows[i + 1] if i + 1 < k else n
+        lo = vmin
+        hi = vmax
+        for u in range(rows[i], end):
+            lo = max(lo, x[u] - b)
+            hi = min(hi, x[u] + b)
+        first = math.ceil(lo / step)
+        last = math.floor(hi / step)
+        if first > last:
+            return False
+        mid = (first + last) / 2.0
+        count = min(last - first + 1, TRELLIS_STATES)
+        start = max(first, min(int(math.floor(mid - (count - 1) / 2.0 + 0.5)), last - count + 1))
+        for c in range(count):
+            cand[i, c] = (start + c) * step
+        ncand[i] = count
+    best = np.full((k, TRELLIS_STATES), np.inf)
+    back = np.zeros((k, TRELLIS_STATES), dtype=np.int64)
+    for c in range(ncand[0]):
+        best[0, c] = 0.0
+    for i in range(1, k):
+        for c in range(ncand[i]):
+            for p in range(ncand[i - 1]):
+                lev = int(round((cand[i, c] - cand[i - 1, p]) / step))
+                if abs(lev) > lmax or best[i - 1, p] == np.inf:
+                    continue
+                total = best[i - 1, p] + cost[lev + off]
+                if total < best[i, c]:
+                    best[i, c] = total
+                    back[i, c] = p
+    c = 0
+    for d in range(1, ncand[k - 1]):
+        if best[k - 1, d] < best[k - 1, c]:
+            c = d
+    if best[k - 1, c] == np.inf:
+        return False
+    for i in range(k - 1, -1, -1):
+        out[rows[i]] = cand[i, c]
+        c = back[i, c]
+    return True
+
+
+@numba.njit(cache=True)
+def _refine(x, rows, active, budget, step, vmin, vmax, lmax, plan):
+    """Every ``active`` track of one period's ``plan`` (changed in place) takes, on the
+    coded ``rows``, the in-budget lattice sequence that its adaptive model codes cheapest
+    (:func:`_trellis`), holding between them. Symbol costs are estimated from the levels of
+    the plan before, ``log2((N + m) / (count + 1))`` for ``N`` symbols over ``m`` levels
+    (frequent levels cheap, new ones dear; one bit more outside those levels), in
+    ``TRELLIS_PASSES`` passes."""
+    k = rows.shape[0]
+    n = plan.shape[0]
+    col = np.zeros(n)
+    for j in range(plan.shape[1]):
+        if not active[j]:
+            continue
+        for u in range(n):
+            col[u] = plan[u, j]
+        limit = lmax[j]
+        for _ in range(TRELLIS_PASSES):
+            lev = np.zeros(k - 1, dtype=np.int64)
+            for i in range(1, k):
+                lev[i - 1] = int(round((col[rows[i]] - col[rows[i - 1]]) / step[j]))
+            low = lev.min()
+            span = lev.max() - low + 1
+            counts = np.zeros(span)
+            for v in lev:
+                counts[v - low] += 1
+            total = (k - 1) + span
+            cost = np.full(2 * limit + 1, math.log2(total) + 1.0)
+            for v in range(span):
+                cost[v + low + limit] = math.log2(total / (counts[v] + 1.0))
+            if not _trellis(x[:, j], rows, budget[j], float(step[j]), vmin[j], vmax[j], limit,
+                            cost, limit, col):
+                break
+        for i in range(k):
+            end = rows[i + 1] if i + 1 < k else n
+            for u in range(rows[i], end):
+                plan[u, j] = int(round(col[rows[i]]))
+
+
 @numba.njit(cache=True)
 def _log2_rising(m, n):
     """log2(m · (m+1) · … · (m+n-1)): what n symbols cost from a uniform adaptive model of
@@ -211,18 +319,23 @@ def _log2_rising(m, n):
 
 
 @numba.njit(cache=True)
-def _place_intra(lev, ilev, coded, active, fitted, p_size, i_size, unit_num, quant, over,
-                 intra_fixed, must, fn, window):
+def _place_intra(lev, ilev, coded, active, fitted, p_size, i_size, unit_num, quant, x, budget,
+                 group, flags, intra_bits, fap_bits, must, fn, window):
     """Intra frames of least estimated cost: a shortest path over period boundaries.
 
-    A period ``[a, b)`` costs its intra frame (fixed part plus one uniform I symbol per
-    track) plus, per coded P frame, its fixed overhead ``over`` and the adaptive
-    arithmetic-coding cost of its levels: for a model of ``m`` symbols that starts
+    A period ``[a, b)`` costs its intra frame (``intra_bits``, plus ``fap_bits`` and one
+    uniform I symbol per low-level FAP in its mask) plus, per coded P frame, the plane
+    header, one segment flush per coded group and the flag bits of FAP 1/2, and the
+    adaptive arithmetic-coding cost of its levels: for a model of ``m`` symbols that starts
     uniform and counts every symbol (§4.5), ``N`` symbols cost
     ``log2(m (m+1) … (m+N-1)) - Σ log2(1 + count before)``; ``m`` is fixed for the
     viseme/expression fields and comes from the tightest range code for the low-level
-    FAPs (``fitted``). Periods start at every ``must`` row and span at most ``window``
-    frame numbers. Returns the start rows.
+    FAPs (``fitted``). A track (``group`` 0: a low-level FAP; 1, 2: all fields of FAP 1 /
+    FAP 2 and their flags) whose input stays within its budget of its value at ``a - 1``
+    (0 at the start) over the whole period is priced as left out of the period's mask (the
+    per-period masks of :func:`_period_plans`), FAP 1/2 only after the first period.
+    Periods start at every ``must`` row and span at most ``window`` frame numbers. Returns
+    the start rows.
     """
     n, k = lev.shape
     off = unit_num * 31
@@ -233,43 +346,69 @@ def _place_intra(lev, ilev, coded, active, fitted, p_size, i_size, unit_num, qua
     s2 = np.zeros(k)
     hi = np.zeros(k, dtype=np.int64)
     lo = np.zeros(k, dtype=np.int64)
+    still = np.zeros(k, dtype=np.bool_)
+    still_flags = np.zeros(3, dtype=np.bool_)
+    icost = np.zeros(k)
+    ref = np.zeros(k)
+    on = np.zeros(3, dtype=np.bool_)
     for a in range(n):
         if best[a] == np.inf:
             continue
-        cost = best[a] + intra_fixed[a]
         for j in range(k):
-            if active[a, j]:
+            # left out of the mask, a track shows what it showed at a - 1 (0 if never sent)
+            ref[j] = x[a - 1, j] if a > 0 else 0.0
+            still[j] = (group[j] == 0 or a > 0) and abs(x[a, j] - ref[j]) <= budget[j]
+            icost[j] = 0.0
+            if active[a, j] and group[j] == 0:
                 if fitted[j]:
                     up = -(-max(ilev[a, j], 0) * quant // 60) * 60 // quant
                     down = -(-max(-ilev[a, j], 0) * quant // 60) * 60 // quant
-                    cost += math.log2(up + down + 1)
+                    icost[j] = fap_bits + math.log2(up + down + 1)
                 else:
-                    cost += math.log2(i_size[j])
+                    icost[j] = fap_bits + math.log2(i_size[j])
+            elif active[a, j]:
+                icost[j] = math.log2(i_size[j])
+        still_flags[:] = a > 0
+        for f in range(3):
+            if a > 0 and flags[a, f] != flags[a - 1, f]:
+                still_flags[1 if f == 0 else 2] = False
         s2[:] = 0.0
         hi[:] = 0
         lo[:] = 0
         nsym = 0
-        p_cost = 0.0
         b = a + 1
         while True:
             last = fn[b] if b < n else fn[n - 1]
             if b == a + 1 or last - fn[a] <= window:
                 # the period [a, b) is allowed: price it
-                total = cost + p_cost
+                on[:] = False
+                for j in range(k - NUM_VE, k):
+                    if active[a, j] and not (still[j] and still_flags[group[j]]):
+                        on[group[j]] = True
+                total = best[a] + intra_bits
                 for j in range(k):
-                    if active[a, j] and nsym:
+                    if not active[a, j] or (still[j] if group[j] == 0 else not on[group[j]]):
+                        continue
+                    total += icost[j]
+                    if nsym:
                         m = p_size[j]
                         if fitted[j]:
                             m = (-(-hi[j] * quant // 60) * 60 // quant
                                  + -(-lo[j] * quant // 60) * 60 // quant + 1)
                         total += _log2_rising(m, nsym) - s2[j]
+                total += nsym * (P_BITS + SEGMENT_BITS * (1 + on[1] + on[2]) + on[1] + 2 * on[2])
                 if total < best[b]:
                     best[b] = total
                     prev[b] = a
             if b == n or must[b] or fn[b] - fn[a] > window:
                 break
+            for j in range(k):
+                if still[j] and abs(x[b, j] - ref[j]) > budget[j]:
+                    still[j] = False
+            for f in range(3):
+                if flags[b, f] != flags[max(a - 1, 0), f]:
+                    still_flags[1 if f == 0 else 2] = False
             if coded[b]:
-                p_cost += over[b]
                 for j in range(k):
                     if active[a, j]:
                         c = counts[j, lev[b, j] + off]
@@ -334,6 +473,19 @@ class _Tracks:
                             self.budget, step, self.vmin, self.vmax, lmax, out)
         return None if fail >= 0 else out
 
+    def refine(self, a: int, plan: np.ndarray, quant: int, active: np.ndarray, skip: bool
+               ) -> np.ndarray:
+        """Closed-loop choice of the transmitted levels of a period planned from ``a``
+        (:func:`_refine`); frames skipped stay skipped (they hold)."""
+        rows = np.flatnonzero(self.coded(a, plan, skip))
+        if rows.shape[0] < 3:
+            return plan
+        step, lmax = self.lattice(quant)
+        plan = plan.copy()
+        _refine(self.x[a:a + plan.shape[0]], rows, active & (2 * self.budget >= step),
+                self.budget, step, self.vmin, self.vmax, lmax[:, 1].copy(), plan)
+        return plan
+
     def coded(self, a: int, plan: np.ndarray, skip: bool) -> np.ndarray:
         """Which frames of a period planned from ``a`` must be coded (relative indices)."""
         need = np.ones(plan.shape[0], dtype=bool)
@@ -349,8 +501,9 @@ class _PlannedEncoder(FbaEncoder):
     look-ahead-hazard level changes only where they keep the budget (``allowed``)."""
 
     def __init__(self, options: FbaEncoderOptions, starts: list[int], quants: list[int],
-                 allowed=None) -> None:
+                 allowed=None, tables: bool = True) -> None:
         super().__init__(options)
+        self._tables = tables
         self._starts = np.asarray(starts, dtype=np.int64)
         self._quants = list(quants)
         self._allowed = allowed
@@ -362,6 +515,53 @@ class _PlannedEncoder(FbaEncoder):
     def _period_quant(self, start: int) -> int:
         k = int(np.searchsorted(self._starts, start, side="right")) - 1
         return self._quants[k]
+
+    def _needs(self, start: int, end: int, quant: int) -> tuple[np.ndarray, np.ndarray, int]:
+        """Range needs of frames ``start..end-1`` (one period): the masked low-level FAPs,
+        their (4, 68) level extents (I max, I min, P max, P min; 0 elsewhere) and the number
+        of P symbols per model."""
+        low = np.flatnonzero(self._seq.mask[start, 2:]) + 2
+        step = np.maximum(QP[low].astype(np.int64) * quant, 1)
+        values = self._values[start:end, low]
+        ilev = values[0] // step
+        plev = np.diff(values, axis=0) // step
+        need = np.zeros((4, self._values.shape[1]), dtype=np.int64)
+        need[:, low] = [np.maximum(ilev, 0), np.maximum(-ilev, 0),
+                        plev.max(axis=0, initial=0), -plev.min(axis=0, initial=0)]
+        return low, need, plev.shape[0]
+
+    def _minmax(self, ranges: Ranges, codes: np.ndarray, start: int, end: int,
+                quant: int) -> tuple[tuple[bool, ...], np.ndarray]:
+        """Send a min/max table only where it pays, by the estimated bits of this and the
+        following intra periods (:func:`_choose_tables`): the I tables price the intra
+        symbols (uniform: log2 of the range each), the P tables the adaptive models (whose
+        cost grows with the range, :func:`_table_cost`)."""
+        if not self._tables:
+            return (True,) * 4, codes
+        low, need, nsym = self._needs(start, end, quant)
+        if not low.size:
+            return (False,) * 4, codes  # no low-level FAP: the tables would be markers only
+        q = quant or 1
+        held = np.array([ranges.i_max, -ranges.i_min, ranges.p_max, -ranges.p_min])
+        future = []
+        a = end
+        while a < len(self._seq) and len(future) < max(MINMAX_LOOKAHEAD):
+            b = self._period_end(self._seq, a)
+            future.append((*self._needs(a, b, q), _minmax_layout(self._seq.mask[a])[2]))
+            a = b
+        flags = []
+        codes = codes.copy()
+        table_bits = _minmax_layout(self._seq.mask[start])[2]
+        for t in (0, 2):
+            ahead = [(f_low, f_need[t:t + 2], f_nsym, f_bits)
+                     for f_low, f_need, f_nsym, f_bits in future[:MINMAX_LOOKAHEAD[t // 2]]]
+            sent = _choose_tables(held[t:t + 2], need[t:t + 2], low, nsym, ahead, table_bits,
+                                  q, t == 2)
+            for side, r in enumerate(sent):
+                flags.append(r is not None)
+                if r is not None:
+                    codes[t + side, low] = -(-r[side, low] * q // RANGE_DELTA)
+        return tuple(flags), codes
 
     def _next_tweak(self, hazard: tuple[int, int], tried: dict[tuple[int, int], int]
                     ) -> tuple[int, int]:
@@ -380,6 +580,106 @@ class _PlannedEncoder(FbaEncoder):
                                 "look-ahead hazard", frame=frame)
         tried[hazard] = k + 1
         return options[k]
+
+
+#: Intra periods after the current one over which the I and the P min/max table choices
+#: are priced.
+MINMAX_LOOKAHEAD = (16, 2)
+
+
+def _choose_tables(held: np.ndarray, need: np.ndarray, low: np.ndarray, nsym: int,
+                   future: list, table_bits: int, quant: int, adaptive: bool
+                   ) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The max and the min table of an intra frame (I or P pair): for each, None (hold the
+    decoder's current ranges ``held``, (2, 68) max and -min, levels) or the ranges to send
+    — the tightest codes for ``need`` of this period or of this and the following periods
+    of ``future`` ((FAPs, need, symbols, table bits) each), so that those can hold them.
+    Each choice is priced over this period and the ``future`` ones, each of which holds or
+    sends its own tightest tables, whichever is cheaper (:func:`_table_rollout`)."""
+    covers = np.array([_ranges_of(c, quant) for c in np.maximum.accumulate(
+        [need] + [f[1] for f in future])])
+    width = held.shape[1]
+    f_mask = np.zeros((len(future), width), dtype=np.bool_)
+    f_need = np.zeros((len(future), 2, width), dtype=np.int64)
+    for i, (f_low, f_nd, _, _) in enumerate(future):
+        f_mask[i, f_low] = True
+        f_need[i] = f_nd
+    mask = np.zeros(width, dtype=np.bool_)
+    mask[low] = True
+    combo = _table_rollout(held, covers, mask, need, nsym, f_mask, f_need,
+                           _ranges_of(f_need, quant),
+                           np.array([f[2] for f in future], dtype=np.int64),
+                           np.array([f[3] for f in future], dtype=np.int64), table_bits,
+                           adaptive)
+    if combo == 0:
+        return None, None
+    c, kind = divmod(combo - 1, 3)
+    return (None if kind == 1 else covers[c]), (None if kind == 2 else covers[c])
+
+
+@numba.njit(cache=True)
+def _table_cost(r, mask, need, nsym, adaptive):
+    """Bits of one period's symbols of the ``mask`` FAPs under ranges ``r`` ((2, 68) max and
+    -min): uniform intra symbols (log2 of the range) or ``nsym`` symbols per adaptive P
+    model (:func:`_log2_rising`); inf if a range does not hold ``need``."""
+    total = 0.0
+    for j in range(mask.shape[0]):
+        if mask[j]:
+            if r[0, j] < need[0, j] or r[1, j] < need[1, j]:
+                return np.inf
+            m = r[0, j] + r[1, j] + 1
+            total += _log2_rising(m, nsym) if adaptive else math.log2(m)
+    return total
+
+
+@numba.njit(cache=True)
+def _table_rollout(held, covers, mask, need, nsym, f_mask, f_need, f_tight, f_nsym, f_bits,
+                   table_bits, adaptive):
+    """The cheapest table choice of :func:`_choose_tables`: 0 = hold both, else
+    ``1 + 3·c + kind`` with cover ``c`` sent for both (kind 0), the min only (1) or the
+    max only (2), each rolled forward over the future periods."""
+    best = np.inf
+    pick = 0
+    for combo in range(1 + 3 * covers.shape[0]):
+        r = held.copy()
+        total = 0.0
+        if combo:
+            c, kind = divmod(combo - 1, 3)
+            for side in range(2):
+                if kind == 0 or kind == 2 - side:
+                    total += table_bits
+                    for j in range(mask.shape[0]):
+                        if mask[j]:
+                            r[side, j] = covers[c, side, j]
+        total += _table_cost(r, mask, need, nsym, adaptive)
+        for f in range(f_mask.shape[0]):
+            if total >= best:
+                break
+            step_best = np.inf
+            step_r = r
+            for choice in range(4):
+                rr = r.copy()
+                for side in range(2):
+                    if (choice >> side) & 1:
+                        for j in range(rr.shape[1]):
+                            if f_mask[f, j]:
+                                rr[side, j] = f_tight[f, side, j]
+                cost = (f_bits[f] * ((choice & 1) + (choice >> 1))
+                        + _table_cost(rr, f_mask[f], f_need[f], f_nsym[f], adaptive))
+                if cost < step_best:
+                    step_best = cost
+                    step_r = rr
+            total += step_best
+            r = step_r
+        if total < best:
+            best = total
+            pick = combo
+    return pick
+
+
+def _ranges_of(need: np.ndarray, quant: int) -> np.ndarray:
+    """The ranges (levels) the tightest codes give for level extents ``need``."""
+    return -(-need * quant // RANGE_DELTA) * RANGE_DELTA // quant
 
 
 def _sequence(seq: FapSequence, tracks: np.ndarray, rows: np.ndarray,
@@ -459,7 +759,7 @@ def error_steps(decoded: FapSequence, source: FapSequence) -> float:
 # -- the encoder ---------------------------------------------------------------------------
 
 def _writer_options(opt: RateControlOptions) -> FbaEncoderOptions:
-    return FbaEncoderOptions(quant=2, intra_period=0, minmax="always",
+    return FbaEncoderOptions(quant=2, intra_period=0, minmax="always", repeat_frame_rate=False,
                              frame_rate=opt.frame_rate, time_codes=opt.time_codes,
                              start_codes=opt.start_codes, skip_frames=True)
 
@@ -490,23 +790,9 @@ def encode_rate_controlled(seq: FapSequence, options: RateControlOptions | None 
             continue
         tried += 1
         for placement in dict.fromkeys((opt.placement, "fixed")):
-            if placement == "fixed":
-                starts = _fixed_starts(seq.frame_numbers, must, window)
-            else:
-                starts = _cheapest_starts(tracks, seq, *planned, must, q, window)
-            periods = _period_plans(tracks, seq, starts, q, opt)
-            if periods is None:
-                break
-            plan, coded, mask = periods
-            # a container times each access unit by its frame: code the last frame, so that
-            # the track's duration (last unit + 1 frame) stays the input's
-            coded[-1] |= packetised
-            try:
-                result = _encode_plan(seq, plan, coded, mask, starts, q, tracks, opt,
-                                      fba_options, packetised)
-            except FapRangeError:
-                # a look-ahead hazard that no in-budget level change avoids: other period
-                # boundaries give other bits
+            result = _encode_placed(seq, tracks, planned, must, q, window, placement, opt,
+                                    fba_options, packetised)
+            if result is None:
                 continue
             if best is None or len(result.data) < len(best.data):
                 best = result
@@ -525,6 +811,45 @@ def encode_rate_controlled(seq: FapSequence, options: RateControlOptions | None 
                             f"{opt.max_error} steps)")
     best.max_error_steps = worst
     return best
+
+
+#: Times the placement search is re-run with an intra frame at a look-ahead hazard that no
+#: in-budget level change avoids, before the fixed placement is used.
+HAZARD_RETRIES = 8
+
+
+def _encode_placed(seq: FapSequence, tracks: _Tracks, planned: tuple[np.ndarray, np.ndarray],
+                   must: np.ndarray, quant: int, window: int, placement: str,
+                   opt: RateControlOptions, fba_options: FbaEncoderOptions, packetised: bool
+                   ) -> RateControlResult | None:
+    """Place the intra frames, plan the periods and write them at ``quant``; None if the
+    lattice cannot hold the budget or a look-ahead hazard cannot be avoided. A hazard that
+    no in-budget level change avoids (at fap_quant 2 the lattice leaves no choice) makes its
+    frame an intra frame, and the cheapest placement is searched again."""
+    forced = must.copy()
+    for _ in range(HAZARD_RETRIES + 1):
+        if placement == "fixed":
+            starts = _fixed_starts(seq.frame_numbers, must, window)
+        else:
+            starts = _cheapest_starts(tracks, seq, *planned, forced, quant, window)
+        periods = _period_plans(tracks, seq, starts, quant, opt)
+        if periods is None:
+            return None
+        plan, coded, mask = periods
+        # a container times each access unit by its frame: code the last frame, so that
+        # the track's duration (last unit + 1 frame) stays the input's
+        coded[-1] |= packetised
+        try:
+            return _encode_plan(seq, plan, coded, mask, starts, quant, tracks, opt,
+                                fba_options, packetised)
+        except FapRangeError as exc:
+            if placement == "fixed" or exc.frame is None:
+                return None
+            row = int(np.flatnonzero(coded)[exc.frame])
+            if forced[row]:
+                return None
+            forced[row] = True
+    return None
 
 
 def _plain_candidate(seq: FapSequence, opt: RateControlOptions, window: int,
@@ -612,6 +937,8 @@ def _period_plans(tracks: _Tracks, seq: FapSequence, starts: np.ndarray, quant: 
         part = tracks.plan(int(a), int(b), quant, keep)
         if part is None:
             return None
+        if opt.trellis:
+            part = tracks.refine(int(a), part, quant, keep, opt.skip_frames)
         plan[a:b] = part
         coded[a:b] = tracks.coded(int(a), part, opt.skip_frames)
         coded[a] = True
@@ -643,11 +970,11 @@ def _fixed_starts(fn: np.ndarray, must: np.ndarray, window: int) -> np.ndarray:
             starts.append(max(bound - 1, a + 1))
 
 
-#: Estimated fixed bits of an intra frame (start code and stuffing, plane header, fap_quant,
-#: mask, min/max flags) and per masked low-level FAP (four 5-bit range codes and markers);
-#: of a coded P frame (header) and per arithmetic-coded segment (flush). Our measurement of
-#: what FbaWriter writes; only the placement search uses them.
-INTRA_BITS, INTRA_BITS_PER_FAP, P_BITS, SEGMENT_BITS = 100, 21, 4, 2
+#: Estimated bits of an intra frame (start code and stuffing, plane header, fap_quant,
+#: mask, min/max flags), per low-level FAP of its mask (its share of the min/max tables
+#: sent), of a coded P frame's header and of an arithmetic-coded segment's flush. Our
+#: measurement of what FbaWriter writes; only the placement search uses them.
+INTRA_BITS, INTRA_BITS_PER_FAP, P_BITS, SEGMENT_BITS = 150, 10, 4, 2
 
 
 def _cheapest_starts(tracks: _Tracks, seq: FapSequence, plan: np.ndarray, coded: np.ndarray,
@@ -658,7 +985,6 @@ def _cheapest_starts(tracks: _Tracks, seq: FapSequence, plan: np.ndarray, coded:
     lev[1:] = (plan[1:] - plan[:-1]) // step
     lev[must] = 0
     ilev = plan // step
-    act = tracks.active
     fitted = np.zeros(NUM_TRACKS, dtype=np.bool_)
     fitted[:NUM_LOW] = True
     ranges = Ranges()
@@ -667,14 +993,12 @@ def _cheapest_starts(tracks: _Tracks, seq: FapSequence, plan: np.ndarray, coded:
     i_size = np.ones(NUM_TRACKS, dtype=np.int64)
     p_size[NUM_LOW:] = ranges.ve_p_max - ranges.ve_p_min + 1
     i_size[NUM_LOW:] = ranges.ve_i_max - ranges.ve_i_min + 1
-    nseg = 1 + seq.mask[:, 0].astype(np.int64) + seq.mask[:, 1]
-    flags = seq.mask[:, 0].astype(np.int64) + 2 * seq.mask[:, 1]
-    over = (P_BITS + SEGMENT_BITS * nseg + flags).astype(np.float64)
-    nlow = seq.mask[:, 2:].sum(axis=1)
-    intra_fixed = (INTRA_BITS + INTRA_BITS_PER_FAP * nlow + SEGMENT_BITS * nseg + flags
-                   ).astype(np.float64)
-    starts = _place_intra(lev, ilev, coded, act, fitted, p_size, i_size, RANGE_DELTA,
-                          max(quant, 1), over, intra_fixed, must, seq.frame_numbers, window)
+    group = np.zeros(NUM_TRACKS, dtype=np.int64)
+    group[_FAP1], group[_FAP2] = 1, 2
+    starts = _place_intra(lev, ilev, coded, tracks.active, fitted, p_size, i_size,
+                          RANGE_DELTA, max(quant, 1), tracks.x, tracks.budget, group,
+                          tracks.flags, float(INTRA_BITS), float(INTRA_BITS_PER_FAP), must,
+                          seq.frame_numbers, window)
     return np.array(starts, dtype=np.int64)
 
 
@@ -705,7 +1029,7 @@ def _encode_plan(seq: FapSequence, plan: np.ndarray, coded: np.ndarray, mask: np
         return bool(np.all(np.abs(x - r) <= tracks.budget[col])
                     and tracks.vmin[col] <= r <= tracks.vmax[col])
 
-    encoder = _PlannedEncoder(fba_options, sub_starts.tolist(), quants, allowed)
+    encoder = _PlannedEncoder(fba_options, sub_starts.tolist(), quants, allowed, opt.tables)
     res = encoder.encode(sub, packetised=packetised)
     full = shown(hold_skipped(res.reconstruction, seq.frame_numbers - seq.frame_numbers[0]))
     return RateControlResult(res.data, full, rows, [int(rows[s]) for s in res.intra_frames],
