@@ -72,7 +72,7 @@ def _timed(n_frames: int, turning: bool, repeat: int) -> tuple[float, dict[int, 
     deform_ms = _best_ms(deform, n_frames, repeat)
     raster_ms = {}
     for size in SIZES:
-        cache = RenderCache()
+        cache = RenderCache(capacity=8)  # as FaceRenderer: every mesh of a frame
         for k in range(2):
             render(meshes[k], renderer.camera, size, size, cache=cache)
         reps = max(8, round(n_frames * (256 / size) ** 2))
@@ -123,7 +123,7 @@ def main() -> None:
                             rows)
     notes = (
         f"Default head ({result['triangles']} triangles: image plane without its fully "
-        "transparent cells, mouth cavity, mask), "
+        "transparent cells, mask, interior — mouth and eyeballs —, glasses overlay), "
         f"perspective camera, {result['frames']} frames cycling visemes, expressions, jaw "
         "and eyelids, decoded as `FaceRenderer` does (image plane split into its unmoving "
         "part and the rest). *still head*: no head rotation (the whole image plane is "

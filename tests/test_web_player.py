@@ -434,8 +434,12 @@ def test_js_head_model_parser_equals_python(page, talks):
                uv: Array.from(h.uv), regions: Array.from(h.regions),
                static: Array.from(h.static), fp: Object.fromEntries(h.featurePoints),
                neck: h.neckJoint, pixelMm: h.pixelMm, origin: h.imageOrigin,
-               planeZ: h.planeZ, size: h.textureSize };
+               planeZ: h.planeZ, size: h.textureSize,
+               rigid: Object.fromEntries([...h.rigid].map(([k, p]) => [k, Array.from(p)])) };
     """, b64(blob))
+    assert py.rigid  # the default head's glasses: a version-2 blob
+    assert {k: np.array(p, np.float32).reshape(-1, 2).tolist() for k, p in js["rigid"].items()} \
+        == {k: p.tolist() for k, p in py.rigid.items()}
     assert np.array_equal(np.array(js["vertices"], np.float32).reshape(-1, 3), py.vertices)
     assert np.array_equal(np.array(js["triangles"]).reshape(-1, 3), py.triangles)
     assert np.array_equal(np.array(js["uv"], np.float32).reshape(-1, 2), py.uv)
@@ -454,8 +458,9 @@ def frame_json(frame: FapFrame) -> dict:
 
 def assert_js_meshes_equal_python(page: Browser, head: HeadModel, frames: list[FapFrame]
                                   ) -> None:
-    """The browser's plane, cavity and mask vertices for ``frames`` (on the opus talk's head
-    and rig) equal FaceAnimator.meshes within 1e-4 mm (identical in practice)."""
+    """The browser's plane, interior, mask and rigid-overlay vertices for ``frames`` (on the
+    opus talk's head and rig) equal FaceAnimator.meshes within 1e-4 mm (identical in
+    practice)."""
     js = page.run_async("""
       const { FaceAnimator } = await import('/static/js/deform.js');
       const { parseHeadModel } = await import('/static/js/headmodel.js');
@@ -467,7 +472,8 @@ def assert_js_meshes_equal_python(page: Browser, head: HeadModel, frames: list[F
       const anim = new FaceAnimator(head, rig);
       return arguments[0].map((f) => {
         const m = anim.meshes(f);
-        return [Array.from(m.plane), Array.from(m.cavity), Array.from(m.mask)];
+        return [Array.from(m.plane), Array.from(m.mask), Array.from(m.cavity),
+          ...(m.rigid ? [Array.from(m.rigid)] : [])];
       });
     """, [frame_json(f) for f in frames])
     anim = FaceAnimator(head)
@@ -528,6 +534,7 @@ SHOW = """
   p.renderer.updateVertices(p.planeMesh, m.plane);
   p.renderer.updateVertices(p.cavityMesh, m.cavity);
   p.renderer.updateVertices(p.maskMesh, m.mask);
+  if (p.rigidMesh) p.renderer.updateVertices(p.rigidMesh, m.rigid);
   p.renderer.draw(p.meshes);
 """
 
@@ -585,7 +592,8 @@ def test_player_plays_a_dct_talk(page, talks, head):
         index: f.index }));
       const meshes = arguments[0].map((i) => {
         const m = p.animator.meshes(p.frames[i]);
-        return [Array.from(m.plane), Array.from(m.cavity), Array.from(m.mask)];
+        return [Array.from(m.plane), Array.from(m.mask), Array.from(m.cavity),
+          ...(m.rigid ? [Array.from(m.rigid)] : [])];
       });
       return { errors: stats.errors, codec: p.info.fapCodec, frames, meshes,
                count: p.frames.length };""", picked)

@@ -1,9 +1,9 @@
 // FAP frame → deformed and rotated meshes of the 2½-D head, the browser side of
 // mpeg4fa/animation/animator.py (FaceAnimator.meshes). The server sends the head's animation
 // rig (mpeg4fa/web/rig.py: control vertices, the linear FAP → control map, lid closure and
-// pupils, RBF field memberships, mouth cavity, camera); the RBF influence matrices, the
-// image-plane grid and the rotation weights are recomputed here with the Python decoder's
-// arithmetic.
+// pupils, RBF field memberships, the interior — mouth and eyeballs — and its motion, camera);
+// the RBF influence matrices, the image-plane grid and the rotation weights are recomputed
+// here with the Python decoder's arithmetic.
 
 import { apply, influence } from "./rbf.js";
 
@@ -59,6 +59,20 @@ function rotationMatrix(pitch, yaw, roll) {
 }
 
 const smooth = (t) => t * t * (3 - 2 * t);
+
+/** out (3N) += the sparse linear map `rows` ([fap, point, dx, dy, dz], mm per FAPU) of the
+ * 68 FAP `values`; returns out. */
+function addSparse(rows, values, out) {
+  for (const [k, p, dx, dy, dz] of rows) {
+    const x = values[k];
+    if (x !== 0) {
+      out[3 * p] += x * dx;
+      out[3 * p + 1] += x * dy;
+      out[3 * p + 2] += x * dz;
+    }
+  }
+  return out;
+}
 const clip = (x, lo, hi) => Math.min(hi, Math.max(lo, x));
 
 /** Grid of quads (a c b, then b c d per cell, like the animator) over nx × ny points. */
@@ -94,26 +108,33 @@ export class FaceAnimator {
     this.cavityNeutral = Float64Array.from(cav.vertices);
     this.cavityTriangles = Uint32Array.from(cav.triangles);
     this.cavityUv = Float32Array.from(cav.uv);
+    // the interior (mouth, eyeballs): sparse rows [fap, point, dx, dy, dz] (mm per FAPU),
+    // and per eye the points that take its pupil's displacement
+    this.cavityLinear = cav.linear;
+    this.eyeballs = cav.eyeballs.map((e) => Int32Array.from(e));
+    const dropped = new Set(rig.maskDropped);  // the eye openings: the eyeballs show there
+    const kept = [];
+    for (let t = 0; t < head.triangles.length / 3; t++) {
+      if (!dropped.has(t)) kept.push(...head.triangles.subarray(3 * t, 3 * t + 3));
+    }
+    this.maskTriangles = Uint32Array.from(kept);
+    // rigid accessories (glasses): an overlay that only turns with the head
+    const rigid = rig.rigid;
+    this.rigidNeutral = rigid ? Float64Array.from(rigid.vertices) : null;
+    this.rigidTriangles = rigid ? Uint32Array.from(rigid.triangles) : null;
+    this.rigidUv = rigid ? Float32Array.from(rigid.uv) : null;
     this.fields = rig.fields.map((f) => {
       const centres = new Float64Array(3 * f.controls.length);
       f.controls.forEach((ci, j) => {
         const v = this.controls[ci];
         for (let a = 0; a < 3; a++) centres[3 * j + a] = this.neutral[3 * v + a];
       });
-      const cavity = f.cavity || [];
-      const points = new Float64Array(3 * (f.targets.length + cavity.length));
+      const points = new Float64Array(3 * f.targets.length);
       f.targets.forEach((v, i) => {
         for (let a = 0; a < 3; a++) points[3 * i + a] = this.neutral[3 * v + a];
       });
-      cavity.forEach((k, i) => {
-        for (let a = 0; a < 3; a++) {
-          points[3 * (f.targets.length + i) + a] = this.cavityNeutral[3 * k + a];
-        }
-      });
       return { controls: Int32Array.from(f.controls), targets: Int32Array.from(f.targets),
-        cavity: Int32Array.from(cavity), follow: f.follow, m: points.length / 3,
-        n: f.controls.length,
-        b: influence(centres, points) };
+        m: f.targets.length, n: f.controls.length, b: influence(centres, points) };
     });
     this._setupPlane();
     const w = (xyz) => {
@@ -125,6 +146,7 @@ export class FaceAnimator {
     this.wMask = w(this.neutral);
     this.wCavity = w(this.cavityNeutral);
     this.wPlane = w(this.planeNeutral);
+    this.wRigid = rigid ? w(this.rigidNeutral) : null;
   }
 
   _setupPlane() {
@@ -192,15 +214,7 @@ export class FaceAnimator {
 
   /** (C×3) control displacements, mm. */
   controlDisplacements(values) {
-    const out = new Float64Array(3 * this.controls.length);
-    for (const [k, c, dx, dy, dz] of this.linear) {
-      const x = values[k];
-      if (x !== 0) {
-        out[3 * c] += x * dx;
-        out[3 * c + 1] += x * dy;
-        out[3 * c + 2] += x * dz;
-      }
-    }
+    const out = addSparse(this.linear, values, new Float64Array(3 * this.controls.length));
     // the two non-linear terms of FaceAnimator.control_displacements (mpeg4fa/animation/rig.py)
     for (const eye of this.rig.eyes) {
       // lid closure: past closure (s > 1, the lids overlap) the middle row stays on the
@@ -250,7 +264,8 @@ export class FaceAnimator {
     return out;
   }
 
-  /** {plane, cavity, mask}: Float32Array vertex positions (mm) for one frame. */
+  /** {plane, cavity, mask, rigid}: Float32Array vertex positions (mm) for one frame (rigid:
+   * null for a head without accessories). */
   meshes(frame, override = null) {
     const values = this.lowLevel(frame, override);
     const ctrl = this.controlDisplacements(values);
@@ -258,33 +273,84 @@ export class FaceAnimator {
     this.controls.forEach((v, c) => {
       for (let a = 0; a < 3; a++) disp[3 * v + a] = ctrl[3 * c + a];
     });
-    const cavDisp = new Float64Array(this.cavityNeutral.length);
     for (const f of this.fields) {
       const d = new Float64Array(3 * f.n);
       f.controls.forEach((c, j) => {
         for (let a = 0; a < 3; a++) d[3 * j + a] = ctrl[3 * c + a];
       });
       const res = apply(f.b, f.m, f.n, d, new Float64Array(3 * f.m));
-      const nt = f.targets.length;
       f.targets.forEach((v, i) => {
         for (let a = 0; a < 3; a++) disp[3 * v + a] = res[3 * i + a];
       });
-      f.cavity.forEach((k, i) => {
-        for (let a = 0; a < 3; a++) cavDisp[3 * k + a] = f.follow * res[3 * (nt + i) + a];
-      });
     }
+    const cavDisp = addSparse(this.cavityLinear, values,
+      new Float64Array(this.cavityNeutral.length));
+    this.rig.eyes.forEach((eye, i) => {
+      for (const p of this.eyeballs[i]) {
+        for (let a = 0; a < 3; a++) cavDisp[3 * p + a] += ctrl[3 * eye.pupil + a];
+      }
+    });
     const mask = new Float64Array(3 * this.nv);
     for (let i = 0; i < mask.length; i++) mask[i] = this.neutral[i] + disp[i];
+    // the closed lip line: pairs that meet are one point (FaceAnimator.deform)
+    for (const [u, l] of this.rig.lipPairs) {
+      if (Math.abs(mask[3 * u + 1] - mask[3 * l + 1]) < this.rig.lipSeal) {
+        for (let a = 0; a < 3; a++) {
+          const m = 0.5 * (mask[3 * u + a] + mask[3 * l + a]);
+          mask[3 * u + a] = m;
+          mask[3 * l + a] = m;
+        }
+      }
+    }
     const cav = new Float64Array(this.cavityNeutral.length);
     for (let i = 0; i < cav.length; i++) cav[i] = this.cavityNeutral[i] + cavDisp[i];
     return {
       plane: Float32Array.from(this._rotate(this.planeNeutral, this.wPlane, values)),
       cavity: Float32Array.from(this._rotate(cav, this.wCavity, values)),
       mask: Float32Array.from(this._rotate(mask, this.wMask, values)),
+      rigid: this.rigidNeutral
+        ? Float32Array.from(this._rotate(this.rigidNeutral, this.wRigid, values)) : null,
     };
   }
 
-  /** The cavity texture as ImageData (RGB from the rig, opaque). */
+  /** The photo for the mask: `photo` (an image of the texture's size) with the texels
+   * filled under the rigid accessories; the photo itself for a head without them. */
+  maskPhoto(photo) {
+    const rigid = this.rig.rigid;
+    if (!rigid) return photo;
+    const canvas = new OffscreenCanvas(photo.width, photo.height);
+    const ctx = canvas.getContext("2d");
+    ctx.drawImage(photo, 0, 0);
+    const p = rigid.maskPatch;
+    const rgb = Uint8Array.from(atob(p.data), (ch) => ch.charCodeAt(0));
+    // the bounding box of the filled texels, as the Python decoder's mask photo has it
+    const img = ctx.createImageData(p.width, p.height);
+    for (let i = 0; i < p.width * p.height; i++) {
+      for (let a = 0; a < 3; a++) img.data[4 * i + a] = rgb[3 * i + a];
+      img.data[4 * i + 3] = 255;
+    }
+    ctx.putImageData(img, p.x, p.y);
+    return canvas;
+  }
+
+  /** The rigid accessories' alpha table as ImageData of the texture's size (null: none). */
+  rigidAlpha(width, height) {
+    const rigid = this.rig.rigid;
+    if (!rigid) return null;
+    const p = rigid.alpha;
+    const a = Uint8Array.from(atob(p.data), (ch) => ch.charCodeAt(0));
+    const rgba = new Uint8ClampedArray(width * height * 4);
+    for (let y = 0; y < p.height; y++) {
+      for (let x = 0; x < p.width; x++) {
+        const o = 4 * ((p.y + y) * width + p.x + x);
+        const v = a[y * p.width + x];
+        rgba[o] = v; rgba[o + 1] = v; rgba[o + 2] = v; rgba[o + 3] = 255;
+      }
+    }
+    return new ImageData(rgba, width, height);
+  }
+
+  /** The interior's texture atlas as ImageData (RGB from the rig, opaque). */
   cavityImage() {
     const t = this.rig.cavity.texture;
     const rgb = Uint8Array.from(atob(t.rgb), (ch) => ch.charCodeAt(0));
