@@ -189,7 +189,7 @@ def _entries() -> list[dict]:
     return json.loads((VISAGE / "manifest.json").read_text())["entries"]
 
 
-def verdict(rows: list[list]) -> str:
+def verdict_line(rows: list[list]) -> str:
     """The verdict line: the targeted commands by median wall time, and by least CPU time
     (what a command costs when it has a core to itself)."""
     targeted = [r for r in rows if r[-1]]
@@ -246,7 +246,7 @@ def main() -> int:
                            f"run: {load} (1, 5, 15 min) on {os.cpu_count()} cores: on a "
                            "shared machine wall time is mostly waiting for a core, CPU time "
                            "is what the command itself costs.\n\n"
-                           + _report.markdown_table(columns, rows) + "\n\n" + verdict(rows))
+                           + _report.markdown_table(columns, rows) + "\n\n" + verdict_line(rows))
     return 0
 
 
