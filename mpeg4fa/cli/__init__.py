@@ -52,7 +52,7 @@ COMMANDS: dict[str, str] = {
     "lipsync": "speech (+ optional transcript) → FAP stream (.fap or .fba)",
     "mux": "mux FAPs, speech and a head into .vrt, .asf or .mp4",
     "render": "render FAPs to video, PNG frames or a still picture",
-    "serve": "serve .vrt talks and the browser player over HTTP",
+    "serve": "serve .vrt and .mp4 talks and the browser player over HTTP",
     "talk": "speech in, talking head out (.vrt, .asf, .mp4)",
 }
 
