@@ -32,8 +32,9 @@ def _meshes(anim: FaceAnimator, spec: str) -> list[TexturedMesh]:
 
 def part_pixels(anim: FaceAnimator, spec: str, size: int = 256) -> dict[str, np.ndarray]:
     """Where each part of the interior is seen for the FAP assignments ``spec``: the picture
-    drawn with the interior's atlas replaced by one pure colour per part."""
-    meshes = _meshes(anim, spec)
+    drawn with the interior's atlas replaced by one pure colour per part, with hard edges
+    (anti-aliased contours would blend the label colours; what is seen is the question)."""
+    meshes = [dataclasses.replace(m, smooth_edges=False) for m in _meshes(anim, spec)]
     interior = meshes[2]
     labels = np.zeros_like(interior.texture)
     for k in range(len(PARTS)):

@@ -89,8 +89,8 @@ def test_face_contours_are_anti_aliased(head):
     along the contour only (within one pixel of where the hard render changes)."""
     renderer = FaceRenderer(head, 256)
     meshes = renderer.animator.meshes(frame_from_assignments(["viseme=10"]))
-    mask = meshes[-1]
-    assert mask.smooth_edges and meshes[-2].smooth_edges
+    mask = meshes[1]  # plane, mask, interior (FaceAnimator.meshes' draw order)
+    assert mask.smooth_edges and meshes[2].smooth_edges
     white = dataclasses.replace(mask, texture=np.full((1, 1, 3), 255, np.uint8))
     img = render([white], renderer.camera, 256, 256, (0, 0, 0))[..., 0]
     grey = (img > 0) & (img < 255)

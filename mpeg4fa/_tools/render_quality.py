@@ -91,10 +91,12 @@ def _flat(mesh: TexturedMesh, ident: int, keep_alpha: bool) -> TexturedMesh:
 
 
 def _regions(meshes: list[TexturedMesh], renderer: FaceRenderer, size: int) -> np.ndarray:
-    """(size, size) ID map: 0 background, 1 plane, 2 cavity, 3 mask."""
-    *planes, cavity, mask = meshes
-    flat = [_flat(m, _ID_PLANE, True) for m in planes]
-    flat += [_flat(cavity, _ID_CAVITY, False), _flat(mask, _ID_MASK, False)]
+    """(size, size) ID map: 0 background, 1 plane, 2 cavity (the interior seen through the
+    lips and lids), 3 mask (with the rigid accessories drawn over it)."""
+    plane, mask, cavity, *accessories = meshes  # FaceAnimator.meshes' draw order
+    flat = [_flat(plane, _ID_PLANE, True), _flat(mask, _ID_MASK, False),
+            _flat(cavity, _ID_CAVITY, False)]
+    flat += [_flat(m, _ID_MASK, True) for m in accessories]
     return render(flat, renderer.camera, size, size, (0, 0, 0))[..., 0]
 
 
@@ -148,7 +150,7 @@ def _interior(ids: np.ndarray, renderer: FaceRenderer, meshes: list[TexturedMesh
     rim = _dilate(~mask, 3)
     fp = renderer.head.feature_points
     labels = [k for k in fp if k.split(".")[0] in FEATURE_GROUPS]
-    verts = meshes[-1].vertices.astype(np.float64)
+    verts = meshes[1].vertices.astype(np.float64)  # the mask
     scr = renderer.camera.project(verts[[fp[k] for k in labels]], size, size)
     by = dict(zip(labels, scr[:, :2], strict=True))
     es = abs(by["3.5"][0] - by["3.6"][0])
