@@ -20,7 +20,7 @@ __all__ = ["register", "run"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("conformance", help="run a conformance suite (golden streams)")
+    p = sub.add_parser("conformance")
     p.add_argument("directory", nargs="?", default=None,
                    help="directory with manifest.json (default: the bundled suite)")
     p.add_argument("--json", action="store_true", help="print results as JSON")

@@ -25,7 +25,7 @@ __all__ = ["register", "run"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("encode", help="encode FAPs as an FBA bitstream or a raw FAP stream")
+    p = sub.add_parser("encode")
     p.add_argument("input", help="input FAP data (.fap, .fba, raw stream)")
     p.add_argument("-o", "--output", required=True, help="output file")
     p.add_argument("--mode", choices=list(fap_codecs()), default=DEFAULT_CODEC,
