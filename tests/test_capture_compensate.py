@@ -103,9 +103,10 @@ def test_the_pivot_search_is_bounded_by_its_evaluation_budget():
     motion = estimate_head_motion(sc.points, sc.reference_indices(), sc.rate)
     used = sum(h["pivot_evaluations"] for h in motion.history)
     assert motion.converged and used <= CompensationOptions().max_evals
-    with pytest.raises(CaptureError, match="did not settle within"):
-        estimate_head_motion(sc.points, sc.reference_indices(), sc.rate,
-                             CompensationOptions(max_evals=used // 2))
+    short = estimate_head_motion(sc.points, sc.reference_indices(), sc.rate,
+                                 CompensationOptions(max_evals=used // 2))
+    assert not short.converged
+    assert sum(h["pivot_evaluations"] for h in short.history) <= used // 2 + 1
 
 
 def test_facial_sing_root_markers_become_still(shared_data):

@@ -67,7 +67,7 @@ class CompensationOptions:
     offsets the pivot step removes (§3.3; 0: none, the pivot then minimises the raw motion).
     ``max_iter`` bounds the outer iterations and ``max_evals`` the evaluations of eq. 4 over
     the whole estimate (each costs frames × reference markers; a clean capture needs a few
-    hundred): data that would need more are a :class:`CaptureError`, not a hang.
+    hundred to a few thousand): the estimate then stops, ``converged`` False, not a hang.
     """
 
     method: str = "svd"
@@ -211,6 +211,7 @@ def estimate_head_motion(points: np.ndarray, reference: list[int], rate: float,
             template[ref], points[:, ref], r, t, w_frames, origin, pivot, opt,
             int(round(opt.offset_window * rate)), opt.max_evals - evals)
         evals += used_evals
+        out_of_budget = evals >= opt.max_evals
         step_mm = float(np.linalg.norm(res.pivot - pivot))
         pivot = res.pivot
         big_t = t + np.einsum("nij,j->ni", r, pivot) - pivot          # eq. 3
@@ -239,6 +240,8 @@ def estimate_head_motion(points: np.ndarray, reference: list[int], rate: float,
                         "pivot_alternations": inner, "pivot_evaluations": used_evals,
                         "markers_used": int((weights > 0).sum())})
         r_prev = r
+        if out_of_budget:
+            break
         if it > 1 and step_mm < opt.tol_mm and step_deg < opt.tol_deg and w_step < 1e-3:
             converged = True
             break
@@ -266,8 +269,8 @@ def _pivot_alternation(q: np.ndarray, p: np.ndarray, r: np.ndarray, t: np.ndarra
     left of the translation is smallest. The plain alternation converges linearly (40–60
     rounds); Anderson acceleration of the fixed point (depth 2, reset when the move grows)
     reaches the same fixed point in a few. Returns the last pivot search, the number of
-    alternations (at most ``max_iter``) and the evaluations of eq. 4 it used (at most
-    ``budget``: a :class:`CaptureError` beyond)."""
+    alternations (at most ``max_iter``) and the evaluations of eq. 4 it used (it stops
+    once ``budget`` is spent)."""
     pivot = np.asarray(start, dtype=np.float64)
     xs: list[np.ndarray] = []     # iterates c_i and their images F(c_i) = the pivot search's
     fs: list[np.ndarray] = []
@@ -290,10 +293,8 @@ def _pivot_alternation(q: np.ndarray, p: np.ndarray, r: np.ndarray, t: np.ndarra
         moved = float(np.linalg.norm(res.pivot - pivot))
         if window <= 1 or moved < opt.tol_mm / 10:
             return res, it, evals
-        if evals >= budget:
-            raise CaptureError(f"the pivot search did not settle within {evals} evaluations "
-                               f"of eq. 4 ({it} alternations; last move {moved:.3g} mm): the "
-                               f"marker data cannot be compensated")
+        if evals >= budget:       # bounded work: the caller reports "not converged"
+            return res, it, evals
         if xs and moved > float(np.linalg.norm(fs[-1] - xs[-1])):
             xs, fs = [], []           # the accelerated point did worse: restart plainly
         xs.append(pivot)
