@@ -434,8 +434,12 @@ def test_js_head_model_parser_equals_python(page, talks):
                uv: Array.from(h.uv), regions: Array.from(h.regions),
                static: Array.from(h.static), fp: Object.fromEntries(h.featurePoints),
                neck: h.neckJoint, pixelMm: h.pixelMm, origin: h.imageOrigin,
-               planeZ: h.planeZ, size: h.textureSize };
+               planeZ: h.planeZ, size: h.textureSize,
+               rigid: Object.fromEntries([...h.rigid].map(([k, p]) => [k, Array.from(p)])) };
     """, b64(blob))
+    assert py.rigid  # the default head's glasses: a version-2 blob
+    assert {k: np.array(p, np.float32).reshape(-1, 2).tolist() for k, p in js["rigid"].items()} \
+        == {k: p.tolist() for k, p in py.rigid.items()}
     assert np.array_equal(np.array(js["vertices"], np.float32).reshape(-1, 3), py.vertices)
     assert np.array_equal(np.array(js["triangles"]).reshape(-1, 3), py.triangles)
     assert np.array_equal(np.array(js["uv"], np.float32).reshape(-1, 2), py.uv)
@@ -454,8 +458,9 @@ def frame_json(frame: FapFrame) -> dict:
 
 def assert_js_meshes_equal_python(page: Browser, head: HeadModel, frames: list[FapFrame]
                                   ) -> None:
-    """The browser's plane, cavity and mask vertices for ``frames`` (on the opus talk's head
-    and rig) equal FaceAnimator.meshes within 1e-4 mm (identical in practice)."""
+    """The browser's plane, interior, mask and rigid-overlay vertices for ``frames`` (on the
+    opus talk's head and rig) equal FaceAnimator.meshes within 1e-4 mm (identical in
+    practice)."""
     js = page.run_async("""
       const { FaceAnimator } = await import('/static/js/deform.js');
       const { parseHeadModel } = await import('/static/js/headmodel.js');
@@ -467,7 +472,8 @@ def assert_js_meshes_equal_python(page: Browser, head: HeadModel, frames: list[F
       const anim = new FaceAnimator(head, rig);
       return arguments[0].map((f) => {
         const m = anim.meshes(f);
-        return [Array.from(m.plane), Array.from(m.cavity), Array.from(m.mask)];
+        return [Array.from(m.plane), Array.from(m.mask), Array.from(m.cavity),
+          ...(m.rigid ? [Array.from(m.rigid)] : [])];
       });
     """, [frame_json(f) for f in frames])
     anim = FaceAnimator(head)
@@ -511,11 +517,24 @@ def canvas_pixels(page: Browser, script: str) -> np.ndarray:
     return raw.reshape(out[2], out[1], 4)[..., :3]
 
 
+def assert_same_face(webgl: np.ndarray, ref: np.ndarray) -> None:
+    """The stated tolerance between the browser's picture and the reference decoder's
+    (docs/conformance.md, web section): correlation above 0.99, per-pixel difference
+    (max over R, G, B) below 1.5 on average and at most 10 at the 99th percentile. Measured
+    with WebGL antialiasing on (SwiftShader): 0.9997, 0.74, 6."""
+    corr = np.corrcoef(ref.reshape(-1).astype(float), webgl.reshape(-1).astype(float))[0, 1]
+    diff = np.abs(ref.astype(int) - webgl.astype(int)).max(axis=2)
+    assert corr > 0.99, corr
+    assert diff.mean() < 1.5 and np.percentile(diff, 99) <= 10, (diff.mean(),
+                                                                 np.percentile(diff, 99))
+
+
 SHOW = """
   const m = p.animator.meshes(p.frames[arguments[0]], p.expressionOverride);
   p.renderer.updateVertices(p.planeMesh, m.plane);
   p.renderer.updateVertices(p.cavityMesh, m.cavity);
   p.renderer.updateVertices(p.maskMesh, m.mask);
+  if (p.rigidMesh) p.renderer.updateVertices(p.rigidMesh, m.rigid);
   p.renderer.draw(p.meshes);
 """
 
@@ -550,8 +569,7 @@ def test_player_draws_frames_that_follow_the_faps(page, talks, head):
     anim = FaceAnimator(head)
     ref = render(anim.meshes(talks["seq"][0]), default_camera(head), 256, 256,
                  background=(128, 128, 128))
-    corr = np.corrcoef(ref.reshape(-1).astype(float), frame0.reshape(-1).astype(float))[0, 1]
-    assert corr > 0.9, corr
+    assert_same_face(frame0, ref)
 
 
 def test_player_plays_a_dct_talk(page, talks, head):
@@ -574,7 +592,8 @@ def test_player_plays_a_dct_talk(page, talks, head):
         index: f.index }));
       const meshes = arguments[0].map((i) => {
         const m = p.animator.meshes(p.frames[i]);
-        return [Array.from(m.plane), Array.from(m.cavity), Array.from(m.mask)];
+        return [Array.from(m.plane), Array.from(m.mask), Array.from(m.cavity),
+          ...(m.rigid ? [Array.from(m.rigid)] : [])];
       });
       return { errors: stats.errors, codec: p.info.fapCodec, frames, meshes,
                count: p.frames.length };""", picked)
@@ -606,8 +625,7 @@ def test_player_plays_a_dct_talk(page, talks, head):
         assert (np.abs(pixels(i).astype(int) - frame0).max(axis=2) > 40).mean() > 0.002, i
     ref = render(anim.meshes(py[0]), default_camera(head), 256, 256,
                  background=(128, 128, 128))
-    assert np.corrcoef(ref.reshape(-1).astype(float),
-                       frame0.reshape(-1).astype(float))[0, 1] > 0.9
+    assert_same_face(frame0, ref)
     played = page.run_async("""
       const p = window.mpeg4fa.player;
       p.resume();
