@@ -832,7 +832,9 @@ def test_seek_while_paused_updates_picture(page, talks):
               Number(document.getElementById('seek').value),
               document.getElementById('time').textContent];""")
     assert state == [False, 2.0, 50, 2.0, "2.00 s of 4.00 s"]
-    assert (np.abs(sought.astype(int) - before).max(axis=2) > 40).mean() > 0.002
+    # the frames differ around the mouth; with anti-aliased edges (WebGL multisampling)
+    # many of those pixels change by less than 40, hence 20
+    assert (np.abs(sought.astype(int) - before).max(axis=2) > 20).mean() > 0.002
     assert np.array_equal(canvas_pixels(page, SHOW.replace("arguments[0]", "50")), sought)
     # the page's slider seeks the paused talk
     slid = canvas_pixels(page, """
@@ -845,7 +847,7 @@ def test_seek_while_paused_updates_picture(page, talks):
     joy = canvas_pixels(page, """
       const ex = document.getElementById('expression');
       ex.value = '1'; ex.dispatchEvent(new Event('change'));""")
-    assert (np.abs(joy.astype(int) - slid).max(axis=2) > 40).mean() > 0.002
+    assert (np.abs(joy.astype(int) - slid).max(axis=2) > 20).mean() > 0.002
     page.run_async("""
       const ex = document.getElementById('expression');
       ex.value = ''; ex.dispatchEvent(new Event('change')); return true;""")
