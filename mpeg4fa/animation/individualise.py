@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import functools
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from matplotlib.path import Path as PolyPath
@@ -70,7 +71,7 @@ def load_photo_points(path: str | Path) -> dict:
                                path=str(path)) from None
     if not isinstance(data, dict) or data.get("format") != "mpeg4fa-photo-points":
         raise PhotoPointsError("not an mpeg4fa photo point file (format field)", path=str(path))
-    out = {"path": path, "image": data.get("image")}
+    out: dict[str, Any] = {"path": path, "image": data.get("image")}
     for key in ("feature_points", "rim"):
         table = data.get(key)
         if not isinstance(table, dict):

@@ -543,7 +543,7 @@ class _PlannedEncoder(FbaEncoder):
             return (False,) * 4, codes  # no low-level FAP: the tables would be markers only
         q = quant or 1
         held = np.array([ranges.i_max, -ranges.i_min, ranges.p_max, -ranges.p_min])
-        future = []
+        future: list[tuple[np.ndarray, np.ndarray, int, int]] = []
         a = end
         while a < len(self._seq) and len(future) < max(MINMAX_LOOKAHEAD):
             b = self._period_end(self._seq, a)
