@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mpeg4fa.errors import FapFileError
+from mpeg4fa.errors import FapFileError, ParameterError
 from mpeg4fa.fap.fapfile import (
     FapFileReader,
     dumps_fap,
@@ -170,3 +170,21 @@ def test_write_read_round_trip(seq):
 def test_garbage_never_raises_anything_but_fap_file_error(text):
     with contextlib.suppress(FapFileError):
         loads_fap("2.1 x 25 2\n" + text)
+
+
+def test_an_8_bit_sequence_name_survives_decode(shared_data, tmp_path, capsys):
+    # the reader takes the file as Latin-1; `mpeg4fa decode` writes the name back byte for
+    # byte (fuzz input 39179 of the 100k run: a UnicodeEncodeError escaped main())
+    from mpeg4fa.cli import main
+
+    seq = read_fap(shared_data / "fap" / "vreng" / "sad.fap")
+    lines = dumps_fap(seq).encode("ascii").splitlines()
+    k = next(i for i, ln in enumerate(lines) if not ln.startswith(b"#"))
+    lines[k] = f"2.1 caf\xe9\xff {seq.frame_rate:g} {len(seq)}".encode("latin-1")
+    named = tmp_path / "named.fap"
+    named.write_bytes(b"\n".join(lines) + b"\n")
+    out = tmp_path / "out.fap"
+    assert main(["decode", str(named), "-o", str(out)]) == 0
+    assert read_fap(out).name == "caf\xe9\xff" and b"caf\xe9\xff" in out.read_bytes()
+    with pytest.raises(ParameterError, match="8-bit text"):
+        write_fap(seq, tmp_path / "x.fap", name="\u540d")

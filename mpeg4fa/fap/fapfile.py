@@ -26,7 +26,7 @@ from typing import IO
 
 import numpy as np
 
-from mpeg4fa.errors import FapFileError
+from mpeg4fa.errors import FapFileError, ParameterError
 from mpeg4fa.fap.sequence import (
     EXPRESSION_FIELDS,
     VISEME_FIELDS,
@@ -286,8 +286,14 @@ def write_fap(seq: FapSequence, target: str | Path | IO[str], name: str | None =
     """Write ``seq`` as a canonical version-2.1 ``.fap`` file (path or text stream)."""
     text = dumps_fap(seq, name)
     if isinstance(target, (str, Path)):
-        with open(target, "w", encoding="ascii", newline="\n") as fh:
-            fh.write(text)
+        # Latin-1 like the reader: a name with 8-bit bytes read from a file is written back
+        # byte for byte (everything else in the file is ASCII)
+        try:
+            data = text.encode("latin-1")
+        except UnicodeEncodeError as exc:
+            raise ParameterError(f"sequence name {name or seq.name!r}: a .fap file is 8-bit "
+                                 f"text (Latin-1), not {exc.object[exc.start]!r}") from None
+        Path(target).write_bytes(data)
     else:
         target.write(text)
 
