@@ -1,6 +1,7 @@
 """Start-up wall time of the command line (issue #15 item 3): ``mpeg4fa --help`` and
 ``inspect``/``decode``/``encode`` of a small ``.fba`` and ``.fap``, each as a fresh process
-(the console script), numba's cache warm (one untimed run of each first). Target: ≤ 0.3 s.
+(the console script), numba's cache and the bytecode cache warm (one untimed run of each
+first). Target: ≤ 0.3 s.
 
 Inputs: the conformance suite's ``crystal_emotion.fba`` (a third-party sequence coded by us)
 and the third-party ``crystal/basic_emotion.fap``. Reported: the median of ``--repeat`` runs,
@@ -53,12 +54,21 @@ FAP = ROOT / "tests" / "data" / "third_party" / "fap" / "crystal" / "basic_emoti
 TARGET_S = 0.3
 
 
+#: The children run as an installed package does: with its bytecode cached. ``pip install``
+#: compiles ``.pyc`` files at install time and an editable checkout writes them on first
+#: import, unless ``PYTHONDONTWRITEBYTECODE`` is set (as it is in some CI and sandbox
+#: shells: then every run recompiles our modules, about 0.07 s). The cache goes to a
+#: temporary ``PYTHONPYCACHEPREFIX`` so the checkout is not touched.
+CHILD_ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+
+
 def _run(cmd: list[str]) -> tuple[float, float]:
     """Wall and CPU (user + system) seconds of one run of ``cmd``; CPU time says what the
     process itself costs when the machine is shared."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                   env=CHILD_ENV)
     wall = time.perf_counter() - start
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
@@ -216,6 +226,7 @@ def main() -> int:
     args = parser.parse_args()
     rows, data = [], {}
     with tempfile.TemporaryDirectory() as tmp:
+        CHILD_ENV["PYTHONPYCACHEPREFIX"] = str(Path(tmp) / "pycache")
         (Path(tmp) / "talk.fba").write_bytes(
             encode_fba(synthetic.talking_head(LONG_TALK_FRAMES, seed=7)))
         for label, cmd in commands(Path(tmp)).items():
@@ -241,6 +252,8 @@ def main() -> int:
     load = " ".join(f"{x:.1f}" for x in os.getloadavg())
     _report.update_section("startup", "### Start-up (issue #15 item 3)\n\n"
                            f"Fresh processes, numba's cache warm, {args.repeat} runs each; "
+                           "bytecode cached as after `pip install` (the children run without "
+                           "`PYTHONDONTWRITEBYTECODE`); "
                            f"inputs `{FBA.name}` ({FBA.stat().st_size} B) and "
                            f"`{FAP.name}` ({FAP.stat().st_size} B). Load average when "
                            f"run: {load} (1, 5, 15 min) on {os.cpu_count()} cores: on a "
