@@ -40,6 +40,7 @@ from mpeg4fa.probe import probe
 from mpeg4fa.speech.audio import load_audio
 from mpeg4fa.speech.coarticulation import EmotionSpan
 from mpeg4fa.speech.codecs import encode_speech
+from mpeg4fa.speech.languages import check_language
 from mpeg4fa.speech.lipsync import check_fps, lipsync
 from mpeg4fa.speech.track import SPEECH_CODECS
 
@@ -106,7 +107,8 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
     ``outputs`` (``.vrt``, ``.asf`` and/or ``.mp4``, chosen by suffix).
 
     ``text`` is the transcript (sharper lip sync by forced alignment) in ``language``
-    (ISO 639: en, de, fr, es; see docs/lipsync-languages.md); ``emotion`` e.g.
+    (ISO 639: en, de, fr, es, zh/cmn — characters and/or pinyin with tone digits; see
+    docs/lipsync-languages.md); ``emotion`` e.g.
     ``"joy:30"``; ``background`` (MP4) an image file or a colour (``"white"``,
     ``"#rrggbb"``, ``"r,g,b"``); ``mode`` the FAP coding (``arith``, ``dct`` or ``raw``);
     ``size`` the MP4 frame size in px; ``faps`` ``"paper"`` sends the paper's nine
@@ -145,6 +147,7 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
                             f"not {mp4_speech!r}")
     # Every argument is checked before the (seconds-long) lip sync starts.
     check_fps(fps)
+    check_language(language)
     spans = _emotion_spans(emotion)
     bg = None
     if any(p.suffix.lower() == ".mp4" for p in paths):

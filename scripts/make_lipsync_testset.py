@@ -118,34 +118,94 @@ TRAIN_SENTENCES = (
     "We thanked the driver and got off the bus.",
 )
 
-#: Sentences per language of the other-language set (``--set languages``, issue 17): the
-#: transcript is read by espeak-ng's phonemiser and aligned as English phones, scored
-#: against espeak-ng's own phoneme events; nothing is fitted on it.
-LANGUAGE_SENTENCES = {
-    "de": (
-        "Guten Morgen, wie geht es dir?",
-        "Der Hund spielt im großen Garten.",
-        "Wir fahren morgen mit dem Zug nach Berlin.",
-        "Meine Schwester trinkt gern heißen Tee.",
-        "Das Buch liegt auf dem kleinen Tisch.",
-        "Fünf Vögel sitzen über der Brücke.",
-    ),
-    "fr": (
-        "Bonjour, comment allez-vous?",
-        "Le chat dort sur le petit lit.",
-        "Nous partons demain matin pour Paris.",
-        "Ma mère boit un café chaud.",
-        "Il pleut beaucoup en automne.",
-        "Une belle fleur pousse dans le jardin.",
-    ),
-    "es": (
-        "Buenos días, ¿cómo estás?",
-        "El perro juega en el parque grande.",
-        "Mañana vamos a Madrid en tren.",
-        "Mi madre bebe un café caliente.",
-        "El libro está sobre la mesa pequeña.",
-        "Pablo compró fruta en el mercado.",
-    ),
+#: Sentences per language of the other-language sets (issue 17): the transcript is read by
+#: espeak-ng's phonemiser (Mandarin pinyin: our table) and aligned as English phones, scored
+#: against espeak-ng's own phoneme events. ``tune`` sentences are the ones the language
+#: tables were looked at and adjusted on (``--set languages-tune``, not committed);
+#: ``test`` sentences are held out (``--set languages``, committed in
+#: tests/data/lipsync-languages). Mandarin sentences are (characters, pinyin with tone
+#: digits); espeak-ng speaks the characters.
+LANGUAGE_SENTENCES: dict[str, dict[str, tuple]] = {
+    "de": {
+        "tune": (
+            "Guten Morgen, wie geht es dir?",
+            "Der Hund spielt im großen Garten.",
+            "Wir fahren morgen mit dem Zug nach Berlin.",
+            "Meine Schwester trinkt gern heißen Tee.",
+            "Das Buch liegt auf dem kleinen Tisch.",
+            "Fünf Vögel sitzen über der Brücke.",
+        ),
+        "test": (
+            "Am Abend gehen wir oft im Park spazieren.",
+            "Mein Bruder kocht heute eine warme Suppe.",
+            "Die Kinder spielen fröhlich auf der Wiese.",
+            "Bitte öffne das Fenster, es ist sehr warm.",
+            "Im Winter fällt in den Bergen viel Schnee.",
+            "Wir brauchen noch Milch, Brot und Butter.",
+            "Der Lehrer erklärt die Aufgabe noch einmal.",
+            "Peter malt ein Bild von seiner Mutter.",
+        ),
+    },
+    "fr": {
+        "tune": (
+            "Bonjour, comment allez-vous?",
+            "Le chat dort sur le petit lit.",
+            "Nous partons demain matin pour Paris.",
+            "Ma mère boit un café chaud.",
+            "Il pleut beaucoup en automne.",
+            "Une belle fleur pousse dans le jardin.",
+        ),
+        "test": (
+            "Mon frère aime beaucoup la musique.",
+            "Nous avons mangé une pomme verte.",
+            "Le bébé dort dans la chambre bleue.",
+            "Elle porte une jolie robe rouge.",
+            "Le train part à midi pour Lyon.",
+            "Je voudrais un verre d'eau, s'il vous plaît.",
+            "Les enfants jouent au ballon dans la cour.",
+            "Pierre a perdu son parapluie hier soir.",
+        ),
+    },
+    "es": {
+        "tune": (
+            "Buenos días, ¿cómo estás?",
+            "El perro juega en el parque grande.",
+            "Mañana vamos a Madrid en tren.",
+            "Mi madre bebe un café caliente.",
+            "El libro está sobre la mesa pequeña.",
+            "Pablo compró fruta en el mercado.",
+        ),
+        "test": (
+            "Mi hermano toca la guitarra por la noche.",
+            "Vamos a la playa el próximo verano.",
+            "La niña bebe un vaso de leche.",
+            "Compramos pan y queso en la tienda.",
+            "El gato duerme junto a la ventana.",
+            "Me gusta mucho pasear por el bosque.",
+            "Pedro escribe una carta a su abuela.",
+            "Hace mucho frío en las montañas.",
+        ),
+    },
+    "zh": {
+        "tune": (
+            ("你好，我们明天去北京。", "ni3 hao3, wo3 men5 ming2 tian1 qu4 Bei3 jing1."),
+            ("妈妈在家里做饭。", "ma1 ma5 zai4 jia1 li3 zuo4 fan4."),
+            ("今天的天气很好。", "jin1 tian1 de5 tian1 qi4 hen3 hao3."),
+            ("他喜欢喝绿茶。", "ta1 xi3 huan5 he1 lü4 cha2."),
+            ("我的朋友是老师。", "wo3 de5 peng2 you5 shi4 lao3 shi1."),
+            ("请把门关上。", "qing3 ba3 men2 guan1 shang4."),
+        ),
+        "test": (
+            ("爸爸每天早上跑步。", "ba4 ba5 mei3 tian1 zao3 shang5 pao3 bu4."),
+            ("我们一起去公园散步吧。", "wo3 men5 yi4 qi3 qu4 gong1 yuan2 san4 bu4 ba5."),
+            ("这本书非常有意思。", "zhe4 ben3 shu1 fei1 chang2 you3 yi4 si5."),
+            ("小猫在桌子下面睡觉。", "xiao3 mao1 zai4 zhuo1 zi5 xia4 mian4 shui4 jiao4."),
+            ("学生们正在教室里学习。", "xue2 sheng5 men5 zheng4 zai4 jiao4 shi4 li3 xue2 xi2."),
+            ("我想买一杯热咖啡。", "wo3 xiang3 mai3 yi4 bei1 re4 ka1 fei1."),
+            ("春天的花园很美丽。", "chun1 tian1 de5 hua1 yuan2 hen3 mei3 li4."),
+            ("妹妹喜欢画画和唱歌。", "mei4 mei5 xi3 huan5 hua4 hua4 he2 chang4 ge1."),
+        ),
+    },
 }
 #: Voice speed of the other-language set (words per minute).
 LANGUAGE_WPM = 160
@@ -253,30 +313,34 @@ class Espeak:
         return samples, list(self._events)
 
 
-def to_arpabet(name: str, language: str = "en") -> str:
-    """The ARPAbet phone of an espeak-ng phoneme event (other languages: the first of its
-    nearest model phones, :func:`mpeg4fa.speech.languages.arpabet`)."""
+def to_arpabet(name: str, language: str = "en") -> list[str]:
+    """The ARPAbet phones of an espeak-ng phoneme event (other languages: its nearest model
+    phones, :func:`mpeg4fa.speech.languages.arpabet`, e.g. cmn ``iA`` → Y AA)."""
     if language != "en":
         from mpeg4fa.speech.languages import arpabet
-        return arpabet(name, language).split()[0]
+        return arpabet(name, language).split()
     if name not in ESPEAK_TO_ARPABET:
         raise SystemExit(f"no ARPAbet mapping for espeak phoneme {name!r}")
-    return ESPEAK_TO_ARPABET[name]
+    return [ESPEAK_TO_ARPABET[name]]
 
 
 def segments(events: list[tuple[int, str]], n_samples: int, rate: int,
              language: str = "en") -> list[list]:
-    """Phone segments ``[arpabet, espeak, start_s, end_s]``; pauses merged into SIL."""
+    """Phone segments ``[arpabet, espeak, start_s, end_s]``; pauses merged into SIL; an
+    event of several model phones (cmn ``iA``, German ``ts``) shares its time evenly
+    among them (our choice: espeak-ng gives no time inside a phoneme)."""
     out: list[list] = []
     bounds = [s for s, _ in events[1:]] + [n_samples]
     for (start, name), end in zip(events, bounds, strict=True):
         if end <= start:
             continue
-        arpa = to_arpabet(name, language)
-        if out and arpa == "SIL" and out[-1][0] == "SIL":
+        phones = to_arpabet(name, language)
+        if out and phones == ["SIL"] and out[-1][0] == "SIL":
             out[-1][3] = round(end / rate, 5)
             continue
-        out.append([arpa, name, round(start / rate, 5), round(end / rate, 5)])
+        cuts = np.linspace(start, end, len(phones) + 1)
+        for arpa, a, b in zip(phones, cuts[:-1], cuts[1:], strict=True):
+            out.append([arpa, name, round(a / rate, 5), round(b / rate, 5)])
     return out
 
 
@@ -300,12 +364,17 @@ def write_flac(path: Path, samples: np.ndarray, rate: int) -> None:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("-o", "--out", type=Path, default=OUT)
-    parser.add_argument("--set", choices=("test", "train", "languages"), default="test",
-                        help="the committed test set (default), the training set, or the "
-                             "other-language set (default out: tests/data/lipsync-languages)")
+    parser.add_argument("--set", choices=("test", "train", "languages", "languages-tune"),
+                        default="test",
+                        help="the committed test set (default), the training set, the "
+                             "other-language test set (default out: "
+                             "tests/data/lipsync-languages) or its tuning sentences")
     args = parser.parse_args()
-    if args.set == "languages":
-        build_languages(LANGUAGES_OUT if args.out == OUT else args.out)
+    if args.set.startswith("languages"):
+        if args.set == "languages-tune" and args.out == OUT:
+            parser.error("--set languages-tune needs -o DIR (the tuning set is not committed)")
+        build_languages(LANGUAGES_OUT if args.out == OUT else args.out,
+                        "tune" if args.set == "languages-tune" else "test")
     else:
         build(args.out, train=args.set == "train")
     return 0
@@ -314,15 +383,25 @@ def main() -> int:
 LANGUAGES_OUT = OUT.parent / "lipsync-languages"
 
 
-def build_languages(out: Path) -> list[dict]:
-    """Synthesise :data:`LANGUAGE_SENTENCES` (espeak-ng voice of each language) into
-    ``out`` with a ``truth.json`` like :func:`build`'s (plus each utterance's language)."""
+def build_languages(out: Path, part: str = "test") -> list[dict]:
+    """Synthesise the ``part`` ("test" or "tune") sentences of :data:`LANGUAGE_SENTENCES`
+    (espeak-ng voice of each language) into ``out`` with a ``truth.json`` like
+    :func:`build`'s (plus each utterance's language, and the pinyin of a Mandarin one)."""
     from mpeg4fa.speech.languages import VOICES as LANGUAGE_VOICES
 
-    jobs = [(f"{language}_{k:02d}", LANGUAGE_VOICES[language], LANGUAGE_WPM, text, language)
-            for language, sentences in LANGUAGE_SENTENCES.items()
-            for k, text in enumerate(sentences)]
-    return synthesise(out, jobs, "scripts/make_lipsync_testset.py --set languages")
+    jobs = []
+    pinyin = {}
+    for language, parts in LANGUAGE_SENTENCES.items():
+        for k, sentence in enumerate(parts[part]):
+            name = f"{language}_{part}_{k:02d}"
+            text = sentence[0] if isinstance(sentence, tuple) else sentence
+            if isinstance(sentence, tuple):
+                pinyin[name] = sentence[1]
+            jobs.append((name, LANGUAGE_VOICES[language], LANGUAGE_WPM, text, language))
+    utterances = synthesise(out, jobs, f"scripts/make_lipsync_testset.py --set "
+                            f"{'languages' if part == 'test' else 'languages-tune'}",
+                            extra={n: {"pinyin": p} for n, p in pinyin.items()})
+    return utterances
 
 
 def build(out: Path, *, train: bool = False) -> list[dict]:
@@ -334,7 +413,7 @@ def build(out: Path, *, train: bool = False) -> list[dict]:
 
 
 def synthesise(out: Path, jobs: list[tuple[str, str, int, str, str]],
-               generator: str) -> list[dict]:
+               generator: str, extra: dict[str, dict] | None = None) -> list[dict]:
     """Speak every ``(name, voice, wpm, text, language)`` into ``out/NAME.flac`` and write
     ``out/truth.json``; utterances in another language than English record it."""
     out.mkdir(parents=True, exist_ok=True)
@@ -347,6 +426,7 @@ def synthesise(out: Path, jobs: list[tuple[str, str, int, str, str]],
             "name": name, "file": f"{name}.flac", "text": text,
             **({"language": language} if language != "en" else {}), "voice": voice,
             "wpm": wpm, "duration": round(len(samples) / engine.rate, 5),
+            **(extra or {}).get(name, {}),
             "phones": segments(events, len(samples), engine.rate, language)})
     truth = {"generator": generator,
              "timing_source": "libespeak-ng espeakEVENT_PHONEME sample positions",

@@ -28,8 +28,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--fps", type=float, default=30.0, help="output frame rate (default 30)")
     add_emotion_option(p)
     p.add_argument("--language", default="en",
-                   help="language of the transcript: en, de, fr, es (default en; read by "
-                        "espeak-ng, docs/lipsync-languages.md)")
+                   help="language of the transcript: en, de, fr, es, zh/cmn (characters or pinyin "
+                        "with tone digits) (default en; read by espeak-ng, "
+                        "docs/lipsync-languages.md); without --text a language other than "
+                        "en gets broad mouth classes")
     p.add_argument("--keyframes", type=Path, metavar="KEYS.json",
                    help="viseme key frames (mpeg4fa capture keyframes) for the jaw and lip "
                         "FAPs instead of the built-in ones")

@@ -129,7 +129,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--text", help="transcript (forced alignment: sharper lip sync)")
     p.add_argument("--text-file", help="transcript from a file")
     p.add_argument("--language", default="en",
-                   help="language of the transcript: en, de, fr, es (default en)")
+                   help="language of the transcript: en, de, fr, es, zh/cmn (characters or pinyin "
+                        "with tone digits) (default en)")
     p.add_argument("--portrait", help="front photo to individualise the head from")
     p.add_argument("--points", help="the photo's feature points (JSON)")
     p.add_argument("--head", help="a saved head model instead of the default")

@@ -26,6 +26,7 @@ from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.speech.audio import load_audio
 from mpeg4fa.speech.boundaries import shift_boundaries, timing_table
 from mpeg4fa.speech.boundary_model import AudioFeatures, boundary_model, move_boundaries
+from mpeg4fa.speech.broad_classes import broad_segments
 from mpeg4fa.speech.coarticulation import (
     EmotionSpan,
     VisemeSegment,
@@ -117,18 +118,24 @@ def lipsync(audio: str | Path | np.ndarray, text: str | None = None, *, fps: flo
     """Speech → FAP sequence at ``fps``: FAP 1 visemes, jaw/lip FAPs, FAP 2 when ``emotion``.
 
     ``audio`` is a file path or 16 kHz mono float samples; ``text`` (optional) is the
-    transcript used for forced alignment, in ``language`` (ISO 639: en, de, fr, es);
+    transcript used for forced alignment, in ``language`` (ISO 639: en, de, fr, es, zh or
+    cmn — Chinese characters and/or pinyin with tone digits); without ``text`` a language
+    other than English gets broad mouth classes (:mod:`mpeg4fa.speech.broad_classes`);
     ``emotion`` one span or several; ``keyframes`` replace the built-in viseme key frames
     the jaw and lip FAPs follow.
     """
     check_fps(fps)
-    check_language(language)
+    language = check_language(language)
     samples = as_samples(audio)
     phones = speech_phones(samples, text, recognizer=recognizer, language=language)
     kind = "aligned" if text else "recognised"
     # every language's phones arrive as the nearest English model phones (languages.py)
     segs = shift_boundaries(to_visemes(phones, viseme_table("en")), timing_table(kind))
     segs = move_boundaries(segs, AudioFeatures.of(samples), boundary_model(kind))
+    if not text and language != "en":
+        # audio alone in another language: the English recogniser's visemes only as their
+        # broad mouth class (broad_classes.py)
+        segs = broad_segments(segs)
     spans = [emotion] if isinstance(emotion, EmotionSpan) else list(emotion or ())
     seq = visemes_to_sequence(segs, samples, fps=fps, emotion=spans, keyframes=keyframes)
     seq.meta["phones"] = [(p.phone, p.start, p.end) for p in phones]

@@ -1,0 +1,136 @@
+"""Hanyu pinyin → the nearest phones of the English (en-us) acoustic model (issue 17, item 3).
+
+espeak-ng's ``cmn`` voice reads a pinyin tone digit as an English number (``ge4`` →
+"four"), so pinyin transcripts are read by this table of our own: a syllable is an initial
+(:data:`INITIALS`) and a final (:data:`FINALS`), after the spelling rules of the *Scheme
+for the Chinese Phonetic Alphabet* (1958): ``y``/``w`` spell a medial i/u/ü at the start of
+a syllable, ``j q x`` + ``u`` is ``ü``, ``iu ui un`` are ``iou uei uen`` written short, the
+``-i`` after ``z c s`` / ``zh ch sh r`` is an apical vowel. Tones (digits 1–5 or accents)
+change the pitch, not the lips, so they are read and dropped (our choice: visemes have no
+pitch). Each part maps to the ARPAbet phones nearest to it in place and lip shape; the
+viseme of a syllable is then the English table's viseme of those phones
+(``docs/lipsync-languages.md`` has the table).
+"""
+
+from __future__ import annotations
+
+import re
+import unicodedata
+
+from mpeg4fa.errors import LanguageError
+
+__all__ = ["FINALS", "INITIALS", "is_pinyin", "syllable_phones", "syllables", "word_phones"]
+
+#: Initial → ARPAbet. Aspiration (p/b, t/d, k/g, q/j, ch/zh, c/z) does not show on the lips;
+#: the alveolo-palatals j q x take the English postalveolars, the retroflex zh ch sh the same,
+#: r (a retroflex approximant, lips slightly rounded) the English R; z c are [ts] (two
+#: phones, as German ``z``).
+INITIALS: dict[str, str] = {
+    "b": "B", "p": "P", "m": "M", "f": "F", "d": "D", "t": "T", "n": "N", "l": "L",
+    "g": "G", "k": "K", "h": "HH", "j": "JH", "q": "CH", "x": "SH", "zh": "JH", "ch": "CH",
+    "sh": "SH", "r": "R", "z": "T S", "c": "T S", "s": "S",
+}
+
+#: Final (in its full form: ``iou``, ``uei``, ``uen``, ``ü``…) → ARPAbet, after the finals'
+#: usual phonetic values ([ɤ] e → AH, [ʊŋ] ong → UH NG, front rounded ü → UW: rounded lips).
+#: ``-i`` is the apical vowel after z c s (spread, IH); ``-ir`` the one after zh ch sh r
+#: (retroflex, ER).
+FINALS: dict[str, str] = {
+    "a": "AA", "o": "AO", "e": "AH", "ê": "EH", "er": "ER", "ai": "AY", "ei": "EY",
+    "ao": "AW", "ou": "OW", "an": "AA N", "en": "AH N", "ang": "AA NG", "eng": "AH NG",
+    "ong": "UH NG", "-i": "IH", "-ir": "ER",
+    "i": "IY", "ia": "Y AA", "ie": "Y EH", "iao": "Y AW", "iou": "Y OW", "ian": "Y EH N",
+    "in": "IY N", "iang": "Y AA NG", "ing": "IY NG", "iong": "Y UH NG",
+    "u": "UW", "ua": "W AA", "uo": "W AO", "uai": "W AY", "uei": "W EY", "uan": "W AA N",
+    "uen": "W AH N", "uang": "W AA NG", "ueng": "W AH NG",
+    "ü": "UW", "üe": "UW EH", "üan": "UW AE N", "ün": "UW N",
+}
+
+# y/w spellings of syllables without an initial (Scheme, part III)
+_Y_W = {"yi": "i", "ya": "ia", "ye": "ie", "yao": "iao", "you": "iou", "yan": "ian",
+        "yin": "in", "yang": "iang", "ying": "ing", "yong": "iong", "yu": "ü", "yue": "üe",
+        "yuan": "üan", "yun": "ün", "wu": "u", "wa": "ua", "wo": "uo", "wai": "uai",
+        "wei": "uei", "wan": "uan", "wen": "uen", "wang": "uang", "weng": "ueng"}
+# short spellings after an initial
+_SHORT = {"iu": "iou", "ui": "uei", "un": "uen"}
+_TONE_MARKS = {"\u0304": "1", "\u0301": "2", "\u030c": "3", "\u0300": "4"}
+
+
+def _parse(syl: str) -> tuple[str, str] | None:
+    """(initial, full final) of one toneless syllable, ``None`` if it is not pinyin."""
+    if syl in _Y_W:
+        return "", _Y_W[syl]
+    if syl in FINALS and not syl.startswith(("-", "i", "u", "ü")):
+        return "", syl
+    for n in (2, 1):
+        initial, rest = syl[:n], syl[n:]
+        if initial not in INITIALS or not rest:
+            continue
+        if initial in ("j", "q", "x") and rest.startswith("u"):
+            rest = "ü" + rest[1:]  # ju = jü
+        rest = _SHORT.get(rest, rest)
+        if rest == "i" and initial in ("z", "c", "s"):
+            rest = "-i"
+        elif rest == "i" and initial in ("zh", "ch", "sh", "r"):
+            rest = "-ir"
+        if rest in FINALS:
+            return initial, rest
+    return None
+
+
+def _plain(text: str) -> str:
+    """Lower case, ü written ü (``v``/``u:`` too), tone marks as trailing digits."""
+    out = []
+    for ch in unicodedata.normalize("NFD", text.lower().replace("u:", "ü").replace("v", "ü")):
+        if ch in _TONE_MARKS:
+            continue  # the tone goes with the pitch, not the lips
+        out.append(ch)
+    return unicodedata.normalize("NFC", "".join(out))
+
+
+def _split(chunk: str) -> list[str] | None:
+    """A run of toneless pinyin letters as syllables (longest syllable first, backtracking
+    over the rest), ``None`` if it cannot be split."""
+    if not chunk:
+        return []
+    for n in range(min(6, len(chunk)), 0, -1):
+        if _parse(chunk[:n]) is not None:
+            rest = _split(chunk[n:])
+            if rest is not None:
+                return [chunk[:n], *rest]
+    return None
+
+
+def syllables(word: str) -> list[str]:
+    """The toneless syllables of one pinyin word (``ni3hao3``, ``nǐhǎo``, ``xi'an``,
+    ``lü4``/``lv4``/``lu:4``); a :class:`LanguageError` names what is not pinyin."""
+    out: list[str] = []
+    for chunk in re.split(r"[1-5']+", _plain(word)):
+        parts = _split(chunk)
+        if parts is None:
+            raise LanguageError(f"{word!r} is not pinyin (cannot read {chunk!r} as "
+                                "initials and finals)")
+        out.extend(parts)
+    return out
+
+
+def syllable_phones(syl: str) -> str:
+    """ARPAbet phones (space-separated) of one toneless syllable."""
+    parsed = _parse(syl)
+    if parsed is None:
+        raise LanguageError(f"{syl!r} is not a pinyin syllable")
+    initial, final = parsed
+    return " ".join(p for p in (INITIALS.get(initial, ""), FINALS[final]) if p)
+
+
+def word_phones(word: str) -> str:
+    """ARPAbet phones of one pinyin word."""
+    return " ".join(syllable_phones(s) for s in syllables(word))
+
+
+def is_pinyin(word: str) -> bool:
+    """Whether ``word`` reads as pinyin syllables."""
+    try:
+        return bool(syllables(word))
+    except LanguageError:
+        return False
