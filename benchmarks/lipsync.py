@@ -42,6 +42,7 @@ from mpeg4fa.speech.boundary_model import (  # noqa: E402
     move_boundaries,
 )
 from mpeg4fa.speech.boundary_model import MODEL_FILE as BOUNDARY_MODEL_FILE  # noqa: E402
+from mpeg4fa.speech.broad_classes import class_accuracy  # noqa: E402
 from mpeg4fa.speech.coarticulation import VisemeSegment, to_visemes  # noqa: E402
 from mpeg4fa.speech.lipsync import as_samples, lipsync, visemes_to_sequence  # noqa: E402
 from mpeg4fa.speech.phonemes import (  # noqa: E402
@@ -417,45 +418,112 @@ def closure_markdown(data: dict) -> str:
 LANGUAGES_DATA = DATA.parent / "lipsync-languages"
 
 
-def languages_run(rec: PhoneRecognizer) -> dict:
-    """Per language of the other-language set: viseme accuracy with the transcript (espeak-ng
-    phonemiser, English model phones), audio only, and the bilabial closure share."""
-    utts = load_set(1, LANGUAGES_DATA)
+def languages_run(rec: PhoneRecognizer, tune: Path | None = None) -> dict:
+    """Per language, on the held-out test sentences (``tests/data/lipsync-languages``) and
+    the tuning sentences (``tune``, or synthesised into a temporary folder by
+    ``scripts/make_lipsync_testset.py --set languages-tune``): viseme accuracy with the
+    transcript (Mandarin: characters and pinyin), the English recogniser alone, the
+    broad-class fallback (:mod:`mpeg4fa.speech.broad_classes`), the bilabial closure share,
+    and the espeak-ng phonemes that lose most frames with the transcript."""
+    if tune is None:
+        sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+        from make_lipsync_testset import build_languages
+
+        with tempfile.TemporaryDirectory(prefix="lipsync-tune-") as tmp:
+            build_languages(Path(tmp), "tune")
+            tuned = _languages_of(load_set(1, Path(tmp)), rec)
+    else:
+        tuned = _languages_of(load_set(1, tune), rec)
+    return {"test": _languages_of(load_set(1, LANGUAGES_DATA), rec), "tune": tuned}
+
+
+def _languages_of(utts: list[dict], rec: PhoneRecognizer) -> dict:
     out = {}
     for language in sorted({u["language"] for u in utts}):
         subset = [u for u in utts if u["language"] == language]
         seqs = {u["name"]: lipsync(u["samples"], u["text"], fps=SCORE_RATE,
                                    language=language, recognizer=rec) for u in subset}
-        text = evaluate(subset, lambda u, seqs=seqs: dominant_visemes(
-            seqs[u["name"]])[:len(u["labels"])])
-        audio = evaluate(subset, lambda u: dominant_visemes(
+        r: dict = {"utterances": len(subset), "with_transcript": evaluate(
+            subset, lambda u, seqs=seqs: dominant_visemes(seqs[u["name"]])[:len(u["labels"])])}
+        if all("pinyin" in u for u in subset):
+            r["with_pinyin"] = evaluate(subset, lambda u, lang=language: dominant_visemes(
+                lipsync(u["samples"], u["pinyin"], fps=SCORE_RATE, language=lang,
+                        recognizer=rec))[:len(u["labels"])])
+        r["audio_only"] = evaluate(subset, lambda u: dominant_visemes(
             lipsync(u["samples"], fps=SCORE_RATE, recognizer=rec))[:len(u["labels"])])
+        broad = {u["name"]: dominant_visemes(lipsync(
+            u["samples"], fps=SCORE_RATE, language=language, recognizer=rec))
+            for u in subset}
+        r["broad_classes"] = float(np.mean([class_accuracy(broad[u["name"]], u["labels"])
+                                            for u in subset]))
+        # baseline: the same speech/silence decisions, an open mouth on every speech frame
+        r["broad_open_baseline"] = float(np.mean([class_accuracy(
+            np.where(broad[u["name"]] == 0, 0, 10), u["labels"]) for u in subset]))
+        r["broad_speech_silence"] = evaluate(
+            subset, lambda u, broad=broad: broad[u["name"]][:len(u["labels"])]
+        )["speech_silence_accuracy"]
         hits = np.concatenate([closure_hits(seqs[u["name"]], bilabial_segments(
             [(p[0], p[2], p[3]) for p in u["phones"]])) for u in subset])
-        out[language] = {"utterances": len(subset), "with_transcript": text,
-                         "audio_only": audio, "closures": int(hits.size),
-                         "closed": float(np.mean(hits)) if hits.size else 0.0}
+        r["closures"] = int(hits.size)
+        r["closed"] = float(np.mean(hits)) if hits.size else 0.0
+        r["lost_frames"] = _lost_frames(subset, seqs)
+        out[language] = r
     return out
+
+
+def _lost_frames(utts: list[dict], seqs: dict[str, FapSequence], top: int = 6) -> dict:
+    """espeak-ng phoneme → frames labelled wrong with the transcript (the largest ``top``)."""
+    lost: dict[str, int] = {}
+    for u in utts:
+        pred = dominant_visemes(seqs[u["name"]])[:len(u["labels"])]
+        for _, name, start, end in u["phones"]:
+            i, j = round(start * SCORE_RATE), min(round(end * SCORE_RATE), len(pred))
+            lost[name] = lost.get(name, 0) + int(np.sum(pred[i:j] != u["labels"][i:j]))
+    return dict(sorted(lost.items(), key=lambda kv: -kv[1])[:top])
 
 
 def languages_markdown(data: dict) -> str:
     res = data["languages"]
-    table = _report.markdown_table(
-        ["language", "utterances", "with transcript %", "verdict (≥ 80 %)",
-         "boundary err ms", "audio only %", "bilabials closed %"],
-        [[lang, r["utterances"], round(100 * r["with_transcript"]["accuracy"], 1),
-          "met" if r["with_transcript"]["accuracy"] >= 0.8 else "**not met**",
-          round(r["with_transcript"]["boundary_error_ms"], 1),
-          round(100 * r["audio_only"]["accuracy"], 1),
-          f"{100 * r['closed']:.1f} ({r['closures']})"] for lang, r in res.items()])
+
+    def row(lang: str, r: dict) -> list[object]:
+        text = r["with_transcript"]["accuracy"]
+        pinyin = r.get("with_pinyin", {}).get("accuracy")
+        worst = min(text, pinyin if pinyin is not None else text)
+        return [lang, r["utterances"], round(100 * text, 1),
+                round(100 * pinyin, 1) if pinyin is not None else "",
+                "met" if worst >= 0.8 else "**not met**",
+                round(r["with_transcript"]["boundary_error_ms"], 1),
+                round(100 * r["audio_only"]["accuracy"], 1),
+                round(100 * r["broad_classes"], 1), round(100 * r["broad_open_baseline"], 1),
+                round(100 * r["broad_speech_silence"], 1),
+                f"{100 * r['closed']:.1f} ({r['closures']})"]
+
+    columns = ["language", "utterances", "with transcript %", "with pinyin %",
+               "verdict (≥ 80 %)", "boundary err ms", "audio only, visemes %",
+               "audio only, broad classes %", "open-mouth baseline, broad classes %",
+               "audio only, speech/silence %",
+               "bilabials closed %"]
+    test = _report.markdown_table(columns, [row(k, r) for k, r in res["test"].items()])
+    tune = _report.markdown_table(columns, [row(k, r) for k, r in res["tune"].items()])
+    lost = _report.markdown_table(
+        ["language", "espeak-ng phonemes losing most frames, test sentences (frames)"],
+        [[k, ", ".join(f"`{p}` {n}" for p, n in r["lost_frames"].items())]
+         for k, r in res["test"].items()])
     return (
-        "Transcripts in other languages (issue 17, item 3): espeak-ng's phonemiser, the "
-        "nearest en-us model phones (docs/lipsync-languages.md), forced alignment with the "
-        "English model. Data: `tests/data/lipsync-languages` (6 sentences per language, "
-        "espeak-ng's formant voice of the language at 160 wpm, its phoneme events as truth; "
-        "nothing fitted on it — the timing tables and networks are the English ones). "
-        "*Audio only* is the English recogniser unchanged (no language-independent broad-"
-        "class fallback yet). Mandarin is not supported yet.\n\n" + table + "\n")
+        "Transcripts in other languages (issue 17, item 3): espeak-ng's phonemiser (Mandarin "
+        "characters: voice `cmn-latn-pinyin`; pinyin: our table), the nearest en-us model "
+        "phones (docs/lipsync-languages.md), forced alignment with the English model. "
+        "Truth: espeak-ng's formant voice of the language at 160 wpm and its phoneme events "
+        "(`scripts/make_lipsync_testset.py`). **Test** sentences (`tests/data/lipsync-"
+        "languages`, 8 per language) were not looked at while the language tables were "
+        "adjusted; the **tuning** sentences (6 per language, synthesised on the fly) were. "
+        "Nothing is fitted on either: the timing tables and networks are the English ones. "
+        "*Audio only, visemes*: the English recogniser's visemes; *broad classes*: the "
+        "language-independent fallback `lipsync(..., language=X)` without a transcript "
+        "gives, scored as silence / closed / open / rounded / spread (docs/lipsync-"
+        "languages.md); *open-mouth baseline*: the fallback's speech/silence with an open "
+        "mouth on every speech frame.\n\n**Test sentences**\n\n" + test
+        + "\n\n**Tuning sentences**\n\n" + tune + "\n\n" + lost + "\n")
 
 
 COLUMNS = ["configuration", "accuracy %", "speech frames %", "speech/silence %",
@@ -553,6 +621,9 @@ def main() -> int:
                         help="run only one part (its own docs section): closure = bilabial "
                              "lip closure, languages = other-language transcripts "
                              "(default: all)")
+    parser.add_argument("--tune-set", type=Path, metavar="DIR",
+                        help="with --part languages: the tuning sentences already built by "
+                             "scripts/make_lipsync_testset.py --set languages-tune -o DIR")
     parser.add_argument("--fit", action="store_true",
                         help="fit the boundary-shift tables and boundary models on the "
                              "training set and write them to mpeg4fa/data/lipsync/ "
@@ -579,7 +650,7 @@ def main() -> int:
             _report.update_section("lipsync-closure", closure_markdown(data))
         return 0
     if args.part == "languages":
-        data = {"languages": languages_run(PhoneRecognizer())}
+        data = {"languages": languages_run(PhoneRecognizer(), args.tune_set)}
         if args.json:
             _report.emit_json(data)
         else:

@@ -199,7 +199,7 @@ LANGUAGE_SENTENCES: dict[str, dict[str, tuple]] = {
             ("爸爸每天早上跑步。", "ba4 ba5 mei3 tian1 zao3 shang5 pao3 bu4."),
             ("我们一起去公园散步吧。", "wo3 men5 yi4 qi3 qu4 gong1 yuan2 san4 bu4 ba5."),
             ("这本书非常有意思。", "zhe4 ben3 shu1 fei1 chang2 you3 yi4 si5."),
-            ("小猫在桌子下面睡觉。", "xiao3 mao1 zai4 zhuo1 zi5 xia4 mian4 shui4 jiao4."),
+            ("小猫在桌子下面玩。", "xiao3 mao1 zai4 zhuo1 zi5 xia4 mian4 wan2."),
             ("学生们正在教室里学习。", "xue2 sheng5 men5 zheng4 zai4 jiao4 shi4 li3 xue2 xi2."),
             ("我想买一杯热咖啡。", "wo3 xiang3 mai3 yi4 bei1 re4 ka1 fei1."),
             ("春天的花园很美丽。", "chun1 tian1 de5 hua1 yuan2 hen3 mei3 li4."),

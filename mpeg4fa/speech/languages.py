@@ -17,11 +17,14 @@ import re
 import shutil
 import subprocess
 
+import numpy as np
+
 from mpeg4fa.errors import LanguageError
+from mpeg4fa.speech.phonemes import PhoneRecognizer, PhoneSegment
 from mpeg4fa.speech.pinyin import word_phones
 
-__all__ = ["ALIASES", "TO_ARPABET", "VOICES", "arpabet", "check_language", "espeak_words",
-           "pronunciations"]
+__all__ = ["ALIASES", "ALIGN_AS", "TO_ARPABET", "VOICES", "align", "arpabet", "check_language",
+           "espeak_words", "phone_words", "pronunciations"]
 
 #: ISO 639 code → espeak-ng voice. Mandarin is the ``cmn-latn-pinyin`` variant of espeak-ng's
 #: ``cmn`` voice: the plain one sends the pinyin its dictionary gives a character to the
@@ -71,6 +74,13 @@ TO_ARPABET: dict[str, dict[str, str]] = {
 }
 
 
+#: espeak-ng phonemes aligned as another model phone than the one whose viseme they show:
+#: the uvular r of German and French (shown as G, viseme 5) is aligned as L, the model phone
+#: whose segments covered most of the true r frames on the tuning sentences
+#: (docs/lipsync-languages.md).
+ALIGN_AS: dict[str, dict[str, str]] = {"de": {"r": "L", "R": "L"}, "fr": {"r": "L"}}
+
+
 def _phone_key(p: str) -> str:
     return p.replace("'", "").replace(",", "")
 
@@ -116,31 +126,67 @@ def espeak_words(text: str, language: str) -> list[list[str]]:
 _PINYIN_WORD = re.compile(r"([A-Za-z\u00c0-\u024f][A-Za-z\u00c0-\u024f\u0300-\u036f:'1-5]*)")
 
 
-def _mandarin_words(text: str) -> list[str]:
+#: A model phone (and its viseme), and the model phone it is aligned as.
+Phone = tuple[str, str]
+
+
+def _mandarin_words(text: str) -> list[list[Phone]]:
     """Mandarin: pinyin words read by our table (:mod:`.pinyin`), everything else
     (characters, numbers) by espeak-ng, in the order they come."""
-    words: list[str] = []
+    words: list[list[Phone]] = []
     for k, part in enumerate(_PINYIN_WORD.split(text)):
         if k % 2:
-            words.append(word_phones(part))
+            words.append([(p, p) for p in word_phones(part).split()])
         elif part.strip():
-            words.extend(_word_arpabet(w, "zh") for w in espeak_words(part, "zh"))
+            words.extend(_word_phones(w, "zh") for w in espeak_words(part, "zh"))
     return words
 
 
-def _word_arpabet(word: list[str], language: str) -> str:
-    phones: list[str] = []
-    for p in " ".join(arpabet(ph, language) for ph in word).split():
-        # a glide before a vowel that starts with it (cmn j + iA) is one Y
-        if p != "SIL" and not (p in ("Y", "W") and phones and phones[-1] == p):
-            phones.append(p)
-    return " ".join(phones)
+def _word_phones(word: list[str], language: str) -> list[Phone]:
+    phones: list[Phone] = []
+    for ph in word:
+        shown = arpabet(ph, language).split()
+        aligned = ALIGN_AS.get(language, {}).get(_phone_key(ph))
+        for p in shown:
+            # a glide before a vowel that starts with it (cmn j + iA) is one Y
+            if p != "SIL" and not (p in ("Y", "W") and phones and phones[-1][0] == p):
+                phones.append((p, aligned or p))
+    return phones
+
+
+def phone_words(text: str, language: str) -> list[list[Phone]]:
+    """Every word of ``text`` in ``language`` as (model phone, phone it is aligned as)
+    pairs: read by espeak-ng (Mandarin: characters and/or pinyin with tone digits,
+    :mod:`mpeg4fa.speech.pinyin`)."""
+    language = check_language(language)
+    words = (_mandarin_words(text) if language == "zh"
+             else [_word_phones(w, language) for w in espeak_words(text, language)])
+    return [w for w in words if w]
 
 
 def pronunciations(text: str, language: str) -> list[str]:
-    """ARPAbet pronunciation of every word of ``text`` read by espeak-ng in ``language``
-    (Mandarin: characters and/or pinyin with tone digits, :mod:`mpeg4fa.speech.pinyin`)."""
-    language = check_language(language)
-    words = (_mandarin_words(text) if language == "zh"
-             else [_word_arpabet(w, language) for w in espeak_words(text, language)])
-    return [w for w in words if w]
+    """ARPAbet pronunciation (the phones whose visemes show) of every word of ``text``."""
+    return [" ".join(p for p, _ in w) for w in phone_words(text, language)]
+
+
+def align(recognizer: PhoneRecognizer, samples: np.ndarray, text: str,
+          language: str) -> list[PhoneSegment]:
+    """Forced alignment of a transcript in ``language``: the words aligned as their
+    :data:`ALIGN_AS` phones, the aligned segments named back by the phones they show (in
+    order; a phone the aligner split around a silence keeps its name on both parts)."""
+    words = phone_words(text, language)
+    segs = recognizer.align(samples, text,
+                            pronunciations=[" ".join(a for _, a in w) for w in words])
+    expected = [p for w in words for p in w]
+    out, k, last = [], 0, None
+    for seg in segs:
+        match = next((j for j in range(k, min(k + 3, len(expected)))
+                      if expected[j][1] == seg.phone), None)
+        if match is not None:
+            k, last = match + 1, match
+            out.append(PhoneSegment(expected[match][0], seg.start, seg.end))
+        elif last is not None and expected[last][1] == seg.phone:
+            out.append(PhoneSegment(expected[last][0], seg.start, seg.end))
+        else:
+            out.append(seg)  # silence, or the recogniser's phones after a failed alignment
+    return out

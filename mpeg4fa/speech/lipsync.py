@@ -38,7 +38,7 @@ from mpeg4fa.speech.coarticulation import (
     lip_faps,
     to_visemes,
 )
-from mpeg4fa.speech.languages import check_language, pronunciations
+from mpeg4fa.speech.languages import align, check_language
 from mpeg4fa.speech.phonemes import SAMPLE_RATE, PhoneRecognizer, PhoneSegment
 from mpeg4fa.speech.viseme_map import viseme_table
 
@@ -86,7 +86,7 @@ def speech_phones(audio: str | Path | np.ndarray, text: str | None = None, *,
         return rec.recognize(samples)
     if check_language(language) == "en":
         return rec.align(samples, text)
-    return rec.align(samples, text, pronunciations=pronunciations(text, language))
+    return align(rec, samples, text, language)
 
 
 def visemes_to_sequence(segs: Sequence[VisemeSegment], samples: np.ndarray, *,

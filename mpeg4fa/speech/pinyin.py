@@ -73,9 +73,20 @@ def _parse(syl: str) -> tuple[str, str] | None:
             rest = "-i"
         elif rest == "i" and initial in ("zh", "ch", "sh", "r"):
             rest = "-ir"
-        if rest in FINALS:
+        if rest in FINALS and _combines(initial, rest):
             return initial, rest
     return None
+
+
+def _combines(initial: str, final: str) -> bool:
+    """Whether the Scheme's syllable table has ``initial`` + ``final``: j q x only before
+    i and ü, the dental/retroflex sibilants and g k h never; ü only after n l j q x."""
+    medial_i = final.startswith(("i", "ü"))
+    if initial in ("j", "q", "x"):
+        return medial_i
+    if final.startswith("ü"):
+        return initial in ("n", "l")
+    return not (medial_i and initial in ("g", "k", "h", "zh", "ch", "sh", "r", "z", "c", "s"))
 
 
 def _plain(text: str) -> str:
