@@ -17,7 +17,6 @@ import numpy as np
 import pytest
 
 from mpeg4fa.cli import main
-from mpeg4fa.container.files import read_talk
 from mpeg4fa.fap.fapfile import read_fap
 from mpeg4fa.speech.broad_classes import CLASS_VISEME, class_accuracy, classes_of
 from mpeg4fa.speech.languages import (
@@ -166,7 +165,8 @@ def test_cli_talk_mandarin(field, tmp_path):
     out = tmp_path / "zh.vrt"
     assert main(["talk", str(DATA / u["file"]), "--text", u[field], "--language", "zh",
                  "--quiet", "-o", str(out)]) == 0
-    faps = read_talk(out).faps
+    assert main(["decode", str(out), "-o", str(tmp_path / "zh.fap")]) == 0
+    faps = read_fap(tmp_path / "zh.fap")
     # the talk's viseme track follows the truth: every bilabial of the sentence (b m p)
     # shows as viseme 1 in the frames it covers
     v = dominant_visemes(faps)

@@ -75,10 +75,10 @@ TO_ARPABET: dict[str, dict[str, str]] = {
 
 
 #: espeak-ng phonemes aligned as another model phone than the one whose viseme they show:
-#: the uvular r of German and French (shown as G, viseme 5) is aligned as L, the model phone
-#: whose segments covered most of the true r frames on the tuning sentences
+#: French r (shown as G, viseme 5) is aligned as L, the model phone whose segments covered
+#: most of the true r frames on the tuning sentences; in German G itself covered most
 #: (docs/lipsync-languages.md).
-ALIGN_AS: dict[str, dict[str, str]] = {"de": {"r": "L", "R": "L"}, "fr": {"r": "L"}}
+ALIGN_AS: dict[str, dict[str, str]] = {"fr": {"r": "L"}}
 
 
 def _phone_key(p: str) -> str:
