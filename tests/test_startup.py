@@ -94,3 +94,22 @@ def test_help_after_an_option_still_lists_every_command(capsys):
 
 def test_the_check_sees_a_heavy_import():
     assert _loaded("import mpeg4fa.speech.codecs") == ["scipy.signal", "av"]
+
+
+def _threads_after(argv: list[str], env: dict[str, str]) -> int:
+    """Threads of a fresh process after ``mpeg4fa ARGV`` ran in it (numpy imported)."""
+    code = _command(argv) + "\nimport os\nprint(len(os.listdir('/proc/self/task')))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, env=env)
+    return int(out.stdout.strip().splitlines()[-1])
+
+
+def test_command_line_runs_openblas_on_one_thread_unless_told():
+    """numpy's OpenBLAS would start a thread per core at import; the command line starts
+    none, and a user's own ``OPENBLAS_NUM_THREADS`` still wins."""
+    import os
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    assert _threads_after(["inspect", str(FBA)], env) == 1
+    if (os.cpu_count() or 1) > 1:
+        assert _threads_after(["inspect", str(FBA)],
+                              env | {"OPENBLAS_NUM_THREADS": "2"}) == 2

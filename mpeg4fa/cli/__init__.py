@@ -95,6 +95,12 @@ def _command(args: argparse.Namespace) -> str:
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; return the process exit code (0 ok, 1 failure, 2 bad input)."""
     argv = sys.argv[1:] if argv is None else argv
+    # Our choice (issue #15, an instant start): numpy's bundled OpenBLAS starts one thread
+    # per core when numpy is imported (~0.05 s wall, ~0.1 s CPU on 2 cores). No command
+    # does linear algebra big enough to gain from them (the largest systems are the RBF
+    # fits over the ~100 feature points), so the command line runs OpenBLAS on one thread
+    # unless the user's environment says otherwise. Must precede numpy's first import.
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     parser = build_parser(argv)
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
