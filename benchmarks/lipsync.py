@@ -507,16 +507,18 @@ def languages_markdown(data: dict) -> str:
     tune = _report.markdown_table(columns, [row(k, r) for k, r in res["tune"].items()])
     lost = _report.markdown_table(
         ["language", "espeak-ng phonemes losing most frames, test sentences (frames)"],
-        [[k, ", ".join(f"`{p}` {n}" for p, n in r["lost_frames"].items())]
+        [[k, ", ".join(f"`{p}` {n}".replace("|", "\\|") for p, n in r["lost_frames"].items())]
          for k, r in res["test"].items()])
     return (
         "Transcripts in other languages (issue 17, item 3): espeak-ng's phonemiser (Mandarin "
         "characters: voice `cmn-latn-pinyin`; pinyin: our table), the nearest en-us model "
         "phones (docs/lipsync-languages.md), forced alignment with the English model. "
         "Truth: espeak-ng's formant voice of the language at 160 wpm and its phoneme events "
-        "(`scripts/make_lipsync_testset.py`). **Test** sentences (`tests/data/lipsync-"
-        "languages`, 8 per language) were not looked at while the language tables were "
-        "adjusted; the **tuning** sentences (6 per language, synthesised on the fly) were. "
+        "(`scripts/make_lipsync_testset.py`). The language tables were adjusted on the "
+        "**tuning** sentences (6 per language, synthesised on the fly); the **test** "
+        "sentences (`tests/data/lipsync-languages`, 8 per language) were scored once before "
+        "the last change (French r aligned as L, chosen on the tuning sentences; French "
+        "78.2 % then) and not otherwise looked at. "
         "Nothing is fitted on either: the timing tables and networks are the English ones. "
         "*Audio only, visemes*: the English recogniser's visemes; *broad classes*: the "
         "language-independent fallback `lipsync(..., language=X)` without a transcript "
