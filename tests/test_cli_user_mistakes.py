@@ -124,7 +124,7 @@ def test_lipsync_reports_what_it_wrote(capsys, tmp_path):
 def test_lipsync_language_error_is_not_quoted(capsys, tmp_path):
     assert one_line_error(capsys, ["lipsync", SPEECH, "--language", "xx",
                                    "-o", str(tmp_path / "a.fap")]) == \
-        "language 'xx': transcripts can be in de, en, es, fr"
+        "language 'xx': transcripts can be in de, en, es, fr, zh (or cmn for zh)"
 
 
 # -- speech that is not audio -------------------------------------------------------------
