@@ -34,6 +34,7 @@ would draw nothing.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, replace
 
 import numba
@@ -137,7 +138,8 @@ def _sincos(x: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
     return s.reshape(a.shape), c.reshape(a.shape)
 
 
-def rotation_matrices(pitch: np.ndarray, yaw: np.ndarray, roll: np.ndarray) -> np.ndarray:
+def rotation_matrices(pitch: np.ndarray | float, yaw: np.ndarray | float,
+                      roll: np.ndarray | float) -> np.ndarray:
     """(N,3,3) R = Ry(yaw) · Rx(pitch) · Rz(roll), radians, written out element by element
     (no BLAS, so no fused or reordered arithmetic)."""
     sp, cp = _sincos(pitch)
@@ -172,6 +174,10 @@ class _Field:
     influence: np.ndarray
 
 
+def _no_rows() -> np.ndarray:
+    return np.zeros(0, np.int64)
+
+
 @dataclass
 class _Eye:
     """Vertex indices of one eye opening and its lens profile (neutral face)."""
@@ -186,13 +192,14 @@ class _Eye:
     middle_at: np.ndarray  # where the middle row sits between the lids (0 lower, 1 upper)
     half_width: float
     corners: np.ndarray  # the two corner vertices
-    gap: float = 0.0  # lid gap at the middle, mm
-    blend: np.ndarray | None = None  # e of the lid rule, 0 in the middle, 1 at the corners
-    span: np.ndarray | None = None  # upper-lid vertex → its lower-lid partner, mm
-    offset: np.ndarray | None = None  # middle vertex − its point on that segment, mm
-    upper_c: np.ndarray | None = None  # the same vertices as control-table rows
-    lower_c: np.ndarray | None = None
-    middle_c: np.ndarray | None = None
+    gap: float  # lid gap at the middle, mm
+    blend: np.ndarray  # e of the lid rule, 0 in the middle, 1 at the corners
+    span: np.ndarray  # upper-lid vertex → its lower-lid partner, mm
+    offset: np.ndarray  # middle vertex − its point on that segment, mm
+    # the same vertices as control-table rows (set once the control table is built)
+    upper_c: np.ndarray = dataclasses.field(default_factory=_no_rows)
+    lower_c: np.ndarray = dataclasses.field(default_factory=_no_rows)
+    middle_c: np.ndarray = dataclasses.field(default_factory=_no_rows)
 
     def vertices(self) -> set[int]:
         return set(self.middle.tolist()) | set(self.upper.tolist()) | set(self.lower.tolist())
@@ -212,15 +219,14 @@ class _Weights:
         return cls(moving, steps[moving])
 
 
-def _sub_mesh(points: np.ndarray, triangles: np.ndarray, uv: np.ndarray, head: HeadModel
-              ) -> tuple[TexturedMesh, np.ndarray]:
+def _sub_mesh(points: np.ndarray, triangles: np.ndarray, uv: np.ndarray, texture: np.ndarray,
+              alpha: np.ndarray) -> tuple[TexturedMesh, np.ndarray]:
     """The image-plane mesh of ``triangles`` alone (vertices renumbered in their order) and
     the plane vertices it uses."""
     used = np.unique(triangles)
     renumber = np.zeros(len(points), dtype=np.int64)
     renumber[used] = np.arange(len(used))
-    return TexturedMesh(points[used], renumber[triangles], uv[used], head.texture,
-                        head.alpha), used
+    return TexturedMesh(points[used], renumber[triangles], uv[used], texture, alpha), used
 
 
 def _transparent(triangles: np.ndarray, uv: np.ndarray, alpha: np.ndarray) -> np.ndarray:
@@ -260,9 +266,10 @@ class FaceAnimator:
         missing = [p for p in REQUIRED_POINTS if p not in head.feature_points]
         if missing:
             raise AnimationError(f"head {head.name!r} lacks feature points {', '.join(missing)}")
-        if head.texture is None:
+        if head.texture is None or head.alpha is None:
             raise AnimationError(f"head {head.name!r} has no texture: individualise it first")
         self.head = head
+        self.texture, self.alpha = head.texture, head.alpha
         self.key_tables = key_tables(keyframes)
         self.neutral = head.vertices.astype(np.float64)
         self.fapu = Fapu.from_feature_points(head.feature_point_positions())
@@ -310,10 +317,16 @@ class FaceAnimator:
             gap_mid = v[fp[top], 1] - v[fp[bottom], 1]
             gaps = v[ups_a, 1] - v[los_a, 1]
             s_mid = (v[mids, 1] - v[los_a, 1]) / gaps
+            opening = gaps / gap_mid
+            on_segment = v[los_a] + s_mid[:, None] * (v[ups_a] - v[los_a])
             self._eyes.append(_Eye(fp[pupil], fp[top], fp[bottom], mids, ups_a, los_a,
-                                   gaps / gap_mid, s_mid,
+                                   opening, s_mid,
                                    abs(v[fp[corners[0]], 0] - v[fp[corners[1]], 0]) / 2,
-                                   np.array([fp[c] for c in corners])))
+                                   np.array([fp[c] for c in corners]),
+                                   gap=float(gap_mid),
+                                   blend=np.clip(2.0 * (1.0 - opening), 0.0, 1.0),
+                                   span=v[los_a] - v[ups_a],
+                                   offset=v[mids] - on_segment))
 
     def _setup_controls(self) -> None:
         """The control table: every vertex whose displacement is set explicitly."""
@@ -324,13 +337,7 @@ class FaceAnimator:
             ctrl |= eye.vertices()
         self._ctrl = np.array(sorted(ctrl))
         self._ctrl_pos = {int(v): i for i, v in enumerate(self._ctrl)}
-        v0 = self.neutral
         for eye in self._eyes:
-            eye.gap = float(v0[eye.top, 1] - v0[eye.bottom, 1])
-            eye.blend = np.clip(2.0 * (1.0 - eye.opening), 0.0, 1.0)
-            eye.span = v0[eye.lower] - v0[eye.upper]
-            on_segment = v0[eye.lower] + eye.middle_at[:, None] * (v0[eye.upper] - v0[eye.lower])
-            eye.offset = v0[eye.middle] - on_segment
             eye.upper_c, eye.lower_c, eye.middle_c = (
                 np.array([self._ctrl_pos[int(i)] for i in rows])
                 for rows in (eye.upper, eye.lower, eye.middle))
@@ -433,11 +440,11 @@ class FaceAnimator:
     def _rigid_mesh(self, points: np.ndarray) -> TexturedMesh:
         layer = self._rigid
         assert layer is not None
-        return TexturedMesh(points, layer.triangles, layer.uv, self.head.texture, layer.alpha)
+        return TexturedMesh(points, layer.triangles, layer.uv, self.texture, layer.alpha)
 
     def _setup_plane(self) -> None:
         head = self.head
-        h, w = head.texture.shape[:2]
+        h, w = self.texture.shape[:2]
         xs = np.unique(np.append(np.arange(0, w, PLANE_STEP_PX), w)).astype(np.float64)
         ys = np.unique(np.append(np.arange(0, h, PLANE_STEP_PX), h)).astype(np.float64)
         gx, gy = np.meshgrid(xs, ys)
@@ -451,7 +458,7 @@ class FaceAnimator:
         tris = np.concatenate([np.stack([a, c, b], -1).reshape(-1, 3),
                                np.stack([b, c, d], -1).reshape(-1, 3)])
         # grid cells over the photo's background (alpha 0) draw nothing in any pose: dropped
-        tris = tris[~_transparent(tris, self._plane_uv, head.alpha)]
+        tris = tris[~_transparent(tris, self._plane_uv, self.alpha)]
         weights = self._weights(xy)
         self._w_plane = _Weights.of(weights)
         # the unmoving part: weight 0 at all three corners, so never rotated
@@ -461,9 +468,9 @@ class FaceAnimator:
         self._plane_tris = np.concatenate([tris[still], tris[~still]])
         n_still = int(still.sum())
         self._plane_still = _sub_mesh(self._plane_neutral, self._plane_tris[:n_still],
-                                      self._plane_uv, head)[0]
+                                      self._plane_uv, self.texture, self.alpha)[0]
         moving, used = _sub_mesh(self._plane_neutral, self._plane_tris[n_still:], self._plane_uv,
-                                 head)
+                                 self.texture, self.alpha)
         self._plane_moving = (self._plane_neutral[used], _Weights.of(weights[used]),
                               moving.triangles, moving.uv)
 
@@ -614,12 +621,12 @@ class FaceAnimator:
         if split_plane:
             points, weights, tris, uv = self._plane_moving
             planes = [self._plane_still,
-                      TexturedMesh(self._rotate(points, weights, rot), tris, uv, head.texture,
-                                   head.alpha)]
+                      TexturedMesh(self._rotate(points, weights, rot), tris, uv, self.texture,
+                                   self.alpha)]
         else:
             plane_v = self._rotate(self._plane_neutral, self._w_plane, rot)
-            planes = [TexturedMesh(plane_v, self._plane_tris, self._plane_uv, head.texture,
-                                   head.alpha)]
+            planes = [TexturedMesh(plane_v, self._plane_tris, self._plane_uv, self.texture,
+                                   self.alpha)]
         layer = self._rigid
         # the mask before the interior: the z-buffer then drops the interior's hidden
         # fragments before texturing them (the same picture either way: it lies behind);
@@ -627,7 +634,7 @@ class FaceAnimator:
         # (seen at the mouth corners of the widest visemes)
         out = planes + [
             TexturedMesh(mask_v, self._mask_tris, head.uv,
-                         head.texture if layer is None else layer.mask_texture,
+                         self.texture if layer is None else layer.mask_texture,
                          smooth_edges=True),
             TexturedMesh(cav_v, self._interior.triangles, self._interior.uv,
                          self._interior.texture, smooth_edges=True),

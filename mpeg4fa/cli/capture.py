@@ -87,22 +87,33 @@ def _reference(args: argparse.Namespace, markers: MarkerSet | None) -> list[str]
                        f"({', '.join(DEFAULTS)}); give --reference A,B,C or --markers SET.json")
 
 
-def _compensate(args: argparse.Namespace, step: Callable[[str], None],
-                need_markers: bool = False
-                ) -> tuple[C3DData, C3DData, HeadMotion, list[str], MarkerSet | None]:
+def _read_capture(args: argparse.Namespace, step: Callable[[str], None]
+                  ) -> tuple[C3DData, MarkerSet | None]:
+    """The capture ``args.input`` and its marker set (``--markers``, or the built-in set its
+    labels match; None if none does)."""
     step("reading the capture")
     data = read_c3d(args.input)
-    markers = _markers(args.markers, data, args.input)
-    if markers is None and need_markers:
+    return data, _markers(args.markers, data, args.input)
+
+
+def _need_markers(args: argparse.Namespace, markers: MarkerSet | None) -> MarkerSet:
+    """``markers``, or a CaptureError when the capture has no marker set (the FAP
+    conversion needs the feature-point mapping)."""
+    if markers is None:
         raise CaptureError(f"{args.input}: the marker labels match no built-in set "
                            f"({', '.join(DEFAULTS)}); give --markers SET.json (feature-point "
                            f"mapping and regions)")
+    return markers
+
+
+def _compensate(args: argparse.Namespace, step: Callable[[str], None], data: C3DData,
+                markers: MarkerSet | None) -> tuple[C3DData, HeadMotion, list[str]]:
     reference = _reference(args, markers)
     options = _options(args, markers)
     step("fitting the head motion")
     with naming_file(args.input):
         out, motion = compensate_capture(data, reference, options)
-    return data, out, motion, reference, markers
+    return out, motion, reference
 
 
 def _report(data: C3DData, out: C3DData, motion: HeadMotion, reference: list[str]) -> dict:
@@ -125,7 +136,8 @@ def run_compensate(args: argparse.Namespace) -> int:
     outputs = [writable(args.output)]
     outputs += [writable(p) for p in (args.report, args.plot) if p]
     with progress_steps(args.quiet, 2 + len(outputs)) as step:
-        data, out, motion, reference, _ = _compensate(args, step)
+        data, markers = _read_capture(args, step)
+        out, motion, reference = _compensate(args, step, data, markers)
         step("writing the compensated capture")
         write_c3d(out, args.output)
         if args.report:
@@ -192,7 +204,9 @@ def _head_units(args: argparse.Namespace):
 def _convert(args: argparse.Namespace, step: Callable[[str], None], points, fapu,
              head_rotation: bool = False) -> FapConversion:
     """Compensate ``args.input`` and convert it to FAPs for the head (Section 4.2)."""
-    _, out, motion, _, markers = _compensate(args, step, need_markers=True)
+    data, found = _read_capture(args, step)
+    markers = _need_markers(args, found)
+    out, motion, _ = _compensate(args, step, data, markers)
     step("converting to FAPs")
     return capture_to_faps(out.points, out.labels, out.rate, markers, points, fapu,
                            neutral_frame=args.neutral_frame,
@@ -216,7 +230,7 @@ def run_to_fap(args: argparse.Namespace) -> int:
         seq = resample(conv.sequence, args.fps) if args.fps else conv.sequence
         step("writing the FAP file")
         write_fap(seq, args.output)
-        if keyframes is not None:
+        if keyframes is not None and labels is not None:
             write_keyframes(KeyFrameFile(extract_key_frames(seq, labels),
                                          Path(args.input).name), keyframes)
     print(f"{args.output}: {len(seq)} frames at {seq.frame_rate:g} fps, "

@@ -46,7 +46,7 @@ class Mp4Writer:
         self._video.width, self._video.height = width, height
         self._video.pix_fmt = "yuv420p"
         self._video.options = {"crf": str(H264_CRF), "preset": "medium"}
-        self._audio = None
+        self._audio: av.AudioStream | None = None
         if speech is not None:
             self._audio = self._container.add_stream("aac", rate=int(speech[1]))
             self._audio.layout = "mono"
@@ -80,10 +80,9 @@ class Mp4Writer:
         self._next_slot = slot + 1
         self.frames += 1
 
-    def _write_speech(self) -> None:
-        samples, rate = self._speech
+    def _write_speech(self, audio: av.AudioStream, samples: np.ndarray, rate: int) -> None:
         x = np.ascontiguousarray(np.clip(np.asarray(samples, np.float32), -1.0, 1.0))
-        size = self._audio.codec_context.frame_size or 1024
+        size = audio.codec_context.frame_size or 1024
         for start in range(0, len(x), size):
             chunk = x[start:start + size]
             if len(chunk) < size:
@@ -91,14 +90,14 @@ class Mp4Writer:
             af = av.AudioFrame.from_ndarray(chunk[None, :], format="fltp", layout="mono")
             af.sample_rate = int(rate)
             af.pts = start
-            self._container.mux(self._audio.encode(af))
-        self._container.mux(self._audio.encode(None))
+            self._container.mux(audio.encode(af))
+        self._container.mux(audio.encode(None))
 
     def close(self) -> None:
         """Flush the encoders and finish the file."""
         self._container.mux(self._video.encode(None))
-        if self._audio is not None:
-            self._write_speech()
+        if self._audio is not None and self._speech is not None:
+            self._write_speech(self._audio, *self._speech)
         self._container.close()
 
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 from functools import lru_cache
 from math import gcd
 from pathlib import Path
+from typing import Literal
 
 import av
 import numpy as np
@@ -60,7 +61,8 @@ def _s16(samples: np.ndarray) -> np.ndarray:
     return np.round(np.clip(samples, -1.0, 1.0) * 32767.0).astype(np.int16)
 
 
-def _encoder(name: str, rate: int, bitrate: int, options: dict[str, str]) -> av.CodecContext:
+def _encoder(name: Literal["g723_1", "libopus"], rate: int, bitrate: int,
+             options: dict[str, str]) -> av.AudioCodecContext:
     ctx = av.CodecContext.create(name, "w")
     ctx.sample_rate = rate
     ctx.layout = "mono"
@@ -75,7 +77,7 @@ def _encoder(name: str, rate: int, bitrate: int, options: dict[str, str]) -> av.
     return ctx
 
 
-def _encode_all(ctx: av.CodecContext, pcm: np.ndarray) -> list[av.Packet]:
+def _encode_all(ctx: av.AudioCodecContext, pcm: np.ndarray) -> list[av.Packet]:
     """Feed ``pcm`` (s16, a multiple of the frame size) frame by frame; flush."""
     size = ctx.frame_size
     packets: list[av.Packet] = []
@@ -115,7 +117,7 @@ def _sid_gain_levels() -> np.ndarray:
     lsp_frame = bytes(4)
     for gain in range(64):
         ctx = _g723_decoder()
-        out = []
+        out: list[np.ndarray] = []
         for data in [make_sid(lsp_frame, gain)] + [G723_UNTRANSMITTED] * 30:
             out.extend(f.to_ndarray().reshape(-1) for f in ctx.decode(av.Packet(data)))
         tail = np.concatenate(out)[-10 * G723_FRAME:].astype(np.float64) / 32768.0
@@ -138,7 +140,8 @@ def _encode_g723(x: np.ndarray, bitrate: int, silence: bool) -> SpeechTrack:
     ctx = _encoder("g723_1", G723_RATE, bitrate, {})
     active: dict[int, bytes] = {}
     for packet in _encode_all(ctx, pcm):
-        index = int(packet.pts) // G723_FRAME
+        # A packet without a time stamp has no slot: it is counted as missing below.
+        index = -1 if packet.pts is None else packet.pts // G723_FRAME
         if 0 <= index < n_slots:
             active[index] = bytes(packet)
     if len(active) != n_slots:
@@ -159,7 +162,7 @@ def _encode_g723(x: np.ndarray, bitrate: int, silence: bool) -> SpeechTrack:
     return SpeechTrack("g723_1", G723_RATE, 30, len(x), bitrate, frames)
 
 
-def _g723_decoder() -> av.CodecContext:
+def _g723_decoder() -> av.AudioCodecContext:
     ctx = av.CodecContext.create("g723_1", "r")
     ctx.sample_rate = G723_RATE
     ctx.layout = "mono"

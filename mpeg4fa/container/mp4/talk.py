@@ -13,6 +13,7 @@ import dataclasses
 import io
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
@@ -30,7 +31,7 @@ __all__ = ["MP4_SPEECH_BITRATE", "MP4_SPEECH_CODECS", "OPUS_FRAME_MS", "Mp4Talk"
            "mux_talk", "read_talk_mp4", "speech_track", "video_tracks"]
 
 #: Speech codecs of the MP4 speech track, with PyAV's encoder names.
-MP4_SPEECH_CODECS: dict[str, str] = {"opus": "libopus", "aac": "aac"}
+MP4_SPEECH_CODECS: dict[str, Literal["libopus", "aac"]] = {"opus": "libopus", "aac": "aac"}
 #: Default speech bit rates (bit/s). Opus: the talk's 6 kbit/s (speech.codecs); AAC-LC: our
 #: choice, the lowest rate at which FFmpeg's encoder keeps 16 kHz speech intelligible.
 MP4_SPEECH_BITRATE: dict[str, int] = {"opus": 6000, "aac": 16000}

@@ -38,7 +38,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mpeg4fa.errors import BitReadError, DctStreamError, DctTruncatedError, FapRangeError
+from mpeg4fa.errors import (
+    BitReadError,
+    DctStreamError,
+    DctTruncatedError,
+    FapRangeError,
+    ParameterError,
+)
 from mpeg4fa.fap.bitio import ZERO_RUN_LIMIT, BitReader, BitWriter, StuffingReader, StuffingWriter
 from mpeg4fa.fap.codecs import DCT
 from mpeg4fa.fap.dct.model import DctSegment, SegmentContext, ac_runs, from_runs, track_names
@@ -106,7 +112,7 @@ class SegmentBits:
 
 # -- bit costs (for the encoder's rate-distortion choices) -----------------------------------
 _AC_LENGTH = {sym: n for sym, (_, n) in AC.codes.items()}
-_SIZE_LENGTH = [INTRA_DC.code(c)[1] + c for c in INTRA_DC.symbols]
+_SIZE_LENGTH = [INTRA_DC.code(c)[1] + c for c in range(len(INTRA_DC.symbols))]
 _AC_ESCAPE = _AC_LENGTH[ESCAPE] + ESCAPE_RUN_BITS
 _AC_EOB = _AC_LENGTH[END_OF_BLOCK]
 
@@ -198,6 +204,9 @@ def _write_events(out: _Out, events, intra: bool, previous: tuple[int, ...] | No
         for w, v in zip(widths, previous, strict=True):
             out.put(w, v)
     for frame, state in todo:
+        if previous is None:
+            raise ParameterError(f"inter DCT event at frame {frame} without the state it "
+                                 "changes")
         out.put(1, 1)
         _put_delta(out, frame - last - 1)
         kind, fields = _change(state, previous)
@@ -230,12 +239,15 @@ def write_segment(writer: BitWriter, seg: DctSegment, previous: SegmentContext |
         out.put(1, 0)
         out.put(4, seg.length - 1)
     ctx = None if seg.intra else previous
+    if ctx is None and not seg.intra:
+        raise ParameterError(f"inter DCT segment at frame {seg.start} without the context "
+                             "of a previous segment")
     if seg.mask[0]:
-        _write_events(out, seg.viseme_events, seg.intra, ctx and ctx.viseme,
+        _write_events(out, seg.viseme_events, seg.intra, None if ctx is None else ctx.viseme,
                       VISEME_STATE_BITS)
     if seg.mask[1]:
-        _write_events(out, seg.expression_events, seg.intra, ctx and ctx.expression,
-                      EXPRESSION_STATE_BITS)
+        _write_events(out, seg.expression_events, seg.intra,
+                      None if ctx is None else ctx.expression, EXPRESSION_STATE_BITS)
     bits = SegmentBits(header_bits=out.pos - start)
     for t, name in enumerate(seg.tracks):
         t0 = out.pos
@@ -248,7 +260,7 @@ def write_segment(writer: BitWriter, seg: DctSegment, previous: SegmentContext |
                 continue
         dc = int(seg.levels[t, 0])
         _check_level(seg, t, dc)
-        if seg.intra:
+        if ctx is None:  # intra
             _put_sized(out, dc)
         else:
             diff = dc - int(ctx.dc[t])
@@ -363,6 +375,9 @@ def _read_events(inp: _In, intra: bool, previous: tuple[int, ...] | None,
         if kind >= 2:  # 1xx: the 3-bit codes 100..111 are kinds 2..5
             kind = 2 + ((kind & 1) << 1 | inp.bit())
         at = inp.pos
+        if previous is None:
+            raise inp.fail("inter event without a state to change (FAP not in the last "
+                           "segment)", at)
         s1, s2, *flags = previous
         if kind == 0:
             state = (s2, s1, *flags)
@@ -397,10 +412,11 @@ def read_segment(reader: BitReader, *, intra: bool, mask: np.ndarray, fap_quant:
         raise inp.fail("inter DCT segment without a preceding intra segment", begin)
     ctx = None if intra else previous
     if seg.mask[0]:
-        seg.viseme_events = _read_events(inp, intra, ctx and ctx.viseme, VISEME_STATE_BITS,
-                                         length)
+        seg.viseme_events = _read_events(inp, intra, None if ctx is None else ctx.viseme,
+                                         VISEME_STATE_BITS, length)
     if seg.mask[1]:
-        seg.expression_events = _read_events(inp, intra, ctx and ctx.expression,
+        seg.expression_events = _read_events(inp, intra,
+                                             None if ctx is None else ctx.expression,
                                              EXPRESSION_STATE_BITS, length)
     bits = SegmentBits(header_bits=inp.pos - begin)
     for t, name in enumerate(seg.tracks):
@@ -409,7 +425,7 @@ def read_segment(reader: BitReader, *, intra: bool, mask: np.ndarray, fap_quant:
             seg.levels[t] = seg.levels[t - 1]
             bits.tracks.append(TrackBits(name, inp.pos - t0, 0))
             continue
-        if intra:
+        if ctx is None:  # intra
             dc = inp.sized()
         else:
             sym = inp.symbol(DC_DIFF)

@@ -119,10 +119,12 @@ class DctDecoder:
         self.state = DctDecoderState()
         self.segments: list[SegmentRecord] = []
 
-    def _segment(self, r: BitReader, intra: bool, frame: int) -> FaceFrame:
+    def _segment(self, r: BitReader, header: IntraHeader, intra: bool,
+                 frame: int) -> FaceFrame:
+        """Decode the segment starting at ``frame`` in the intra period ``header`` opened."""
         s = self.state
         at = r.pos
-        seg, bits = read_segment(r, intra=intra, mask=s.header.mask, fap_quant=s.header.quant,
+        seg, bits = read_segment(r, intra=intra, mask=header.mask, fap_quant=header.quant,
                                  previous=s.context, start=frame)
         decoded = decode_values(seg, s.context)
         s.context = SegmentContext.after(seg, s.context)
@@ -143,7 +145,7 @@ class DctDecoder:
         # An intra plane always starts an intra segment; frames left of a segment cut short
         # (after a resync) are dropped.
         self.state = DctDecoderState(header)
-        return self._segment(r, True, frame)
+        return self._segment(r, header, True, frame)
 
     def decode_predictive(self, r: BitReader, frame: int) -> FaceFrame:
         s = self.state
@@ -152,7 +154,7 @@ class DctDecoder:
         if s.header is None:
             raise FbaStreamError("DCT P plane before an intra plane", bit_offset=r.pos,
                                  frame=frame)
-        return self._segment(r, False, frame)
+        return self._segment(r, s.header, False, frame)
 
 
 # -- encoding -------------------------------------------------------------------------------

@@ -31,6 +31,7 @@ from mpeg4fa.fap.fba.syntax import (
     PREDICTIVE_CODING,
     FaceDecoder,
     FaceFrame,
+    FrameRun,
     IntraHeader,
     PlaneHeader,
     RunStop,
@@ -309,19 +310,19 @@ def _decode_some(r: BitReader, state: _FaceStreamState, out: _Collector) -> None
     if run is None:
         return
     while True:
-        res = run(r, 1 << 30, out.count)
-        n = len(res["skip"])
+        res: FrameRun = run(r, 1 << 30, out.count)
+        n = len(res.skip)
         if n:
-            out.add(res["values"], res["viseme"], res["expression"], np.maximum(res["skip"], 0),
-                    res["start"], res["end"], False, np.zeros(n, dtype=bool), intra_idx,
+            out.add(res.values, res.viseme, res.expression, np.maximum(res.skip, 0),
+                    res.start, res.end, False, np.zeros(n, dtype=bool), intra_idx,
                     state.rate)
-        if res["error"] is not None:
-            raise res["error"]
-        if res["stop"] == RunStop.LIMIT:
+        if res.error is not None:
+            raise res.error
+        if res.stop == RunStop.LIMIT:
             continue
-        if res["stop"] == RunStop.PARAMSET:
+        if res.stop == RunStop.PARAMSET:
             read_plane_header(r)  # raises the paramset error at the right offset
-        if res["stop"] == RunStop.DATA and r.nextbits_bytealigned() not in END_CODES:
+        if res.stop == RunStop.DATA and r.nextbits_bytealigned() not in END_CODES:
             raise FbaTruncatedError("truncated stream: data ends inside a frame",
                                  bit_offset=r.pos, frame=out.count)
         return

@@ -33,6 +33,7 @@ from mpeg4fa.fap.fba.syntax import (
     PREDICTIVE_CODING,
     FaceCoder,
     FaceFrame,
+    FrameRun,
     IntraHeader,
     Ranges,
     RunStop,
@@ -96,7 +97,8 @@ class PredictiveState:
         self.quant = 1
         self.mask = np.zeros(NUM_FAPS, dtype=bool)
         self.low = np.zeros(0, dtype=np.int64)  # masked FAP indices 2..67
-        self.models: ModelSet | None = None
+        # every model empty until an intra frame sizes them (start_intra)
+        self.models = ModelSet(np.zeros(NUM_MODELS, dtype=np.int64))
         self.fap_prev = np.zeros(NUM_FAPS, dtype=np.int64)
         self.ve_prev = np.zeros(7, dtype=np.int64)
         self.flags = np.zeros(3, dtype=np.int64)  # viseme_def, init_face, expression_def
@@ -134,7 +136,7 @@ class PredictiveState:
         other = PredictiveState()
         other.ranges = self.ranges.copy()
         other.quant, other.mask, other.low = self.quant, self.mask.copy(), self.low.copy()
-        other.models = None if self.models is None else self.models.copy()
+        other.models = self.models.copy()
         other.fap_prev, other.ve_prev = self.fap_prev.copy(), self.ve_prev.copy()
         other.flags = self.flags.copy()
         return other
@@ -301,7 +303,7 @@ class PredictiveDecoder:
 
     def decode_intra(self, r: BitReader, header: IntraHeader, frame: int) -> FaceFrame:
         s = self.state
-        flags = tuple(r.read_flag() for _ in range(4))
+        flags = (r.read_flag(), r.read_flag(), r.read_flag(), r.read_flag())
         s.ranges.install_defaults_if_unset(header.quant)
         codes = read_minmax(r, flags, header.mask)
         s.ranges.apply_codes(codes, header.quant)
@@ -321,12 +323,10 @@ class PredictiveDecoder:
         s.fap_prev[s.low] = dequantize(sym + rg.i_min[s.low], s.steps[s.low])
         return s.frame()
 
-    def decode_run(self, r: BitReader, limit: int, first_frame: int) -> dict:
+    def decode_run(self, r: BitReader, limit: int, first_frame: int) -> FrameRun:
         """Decode up to ``limit`` P frames (headers included) from ``r.pos`` in one kernel
-        call; returns the per-frame arrays, why it stopped (a :class:`RunStop`) and the error that
-        stopped it (None, or an FbaStreamError for the caller to raise after keeping the
-        frames decoded before it). Plain Python decodes no more frames than the switch's
-        threshold has room for (then it stops at the limit and numba takes the rest)."""
+        call. Plain Python decodes no more frames than the switch's threshold has room for
+        (then it stops at the limit and numba takes the rest)."""
         s = self.state
         m = s.models
         cap = max(0, min(limit, RUN_CHUNK, (r.nbits - r.pos) // 4 + 1))
@@ -352,12 +352,12 @@ class PredictiveDecoder:
             out["skip"], out["start"], out["end"])
         if run is _decode_p_run:
             SWITCH.charge(n * per_frame)
-        res = {key: value[:n].copy() for key, value in out.items()}
-        res["values"][:, ~s.mask] = 0
-        res["stop"] = RunStop(stop)
-        res["error"] = None if status == OK else _status_error(status, pos, first_frame + n)
-        r.pos = int(res["end"][-1]) if n and status != OK else pos
-        return res
+        rows = {key: value[:n].copy() for key, value in out.items()}
+        rows["values"][:, ~s.mask] = 0
+        r.pos = int(rows["end"][-1]) if n and status != OK else pos
+        return FrameRun(**rows, stop=RunStop(stop),
+                        error=None if status == OK else _status_error(status, pos,
+                                                                       first_frame + n))
 
     def decode_predictive(self, r: BitReader, frame: int) -> FaceFrame:
         s = self.state
@@ -413,8 +413,8 @@ class PredictiveEncoder:
         #: turns it on.
         self.limit_reconstruction = False
 
-    def _limit(self, level: np.ndarray, prev: np.ndarray, step: np.ndarray, lo: np.ndarray,
-               hi: np.ndarray) -> np.ndarray:
+    def _limit(self, level: np.ndarray, prev: np.ndarray | int, step: np.ndarray,
+               lo: np.ndarray | int, hi: np.ndarray) -> np.ndarray:
         """``level`` moved toward zero where ``prev + level·step`` would leave [lo, hi]."""
         if not self.limit_reconstruction:
             return level

@@ -20,7 +20,7 @@ import importlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import IntEnum
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -30,12 +30,12 @@ from mpeg4fa.fap.tables import GROUP_BOUNDS, I_DEFAULT_MAX, NUM_FAPS, NUM_GROUPS
 
 __all__ = ["BAP_PARAMSET", "DCT_CODING", "DEFAULT_FRAME_RATE", "END_CODES", "FACE_CODER_MODULES",
            "FAP_PARAMSET", "FBA_OBJECT_END_CODE", "FBA_OBJECT_PLANE_START_CODE",
-           "FBA_OBJECT_PLANE_START_CODE_OLD", "FBA_OBJECT_START_CODE",
-           "FBA_OBJECT_START_CODE_OLD", "MAX_RANGE_CODE", "MINMAX_TABLES", "OBJECT_START_CODES",
-           "PLANE_START_CODES", "PREDICTIVE_CODING", "RANGE_DELTA", "VE_I_MAX", "VE_SCALED",
-           "FaceCoder", "FaceDecoder", "FaceEncoder", "FaceFrame", "FbaStreamError",
-           "FbaTruncatedError", "IntraHeader", "PlaneHeader", "Ranges", "RunStop", "cdiv",
-           "face_coder", "frame_rate_value", "mask_types_for", "read_intra_header", "read_minmax",
+           "FBA_OBJECT_PLANE_START_CODE_OLD", "FBA_OBJECT_START_CODE", "FBA_OBJECT_START_CODE_OLD",
+           "MAX_RANGE_CODE", "MINMAX_TABLES", "OBJECT_START_CODES", "PLANE_START_CODES",
+           "PREDICTIVE_CODING", "RANGE_DELTA", "VE_I_MAX", "VE_SCALED", "FaceCoder", "FaceDecoder",
+           "FaceEncoder", "FaceFrame", "FbaStreamError", "FbaTruncatedError", "FrameRun",
+           "IntraHeader", "PlaneHeader", "Ranges", "RunStop", "cdiv", "face_coder",
+           "frame_rate_value", "mask_types_for", "read_intra_header", "read_minmax",
            "read_plane_header", "read_skip_frames", "register_face_coder", "stream_coding_type",
            "ve_scaled_max", "write_intra_header", "write_minmax", "write_plane_header",
            "write_skip_frames"]
@@ -391,11 +391,28 @@ class RunStop(IntEnum):
     PARAMSET = 5
 
 
+@dataclass
+class FrameRun:
+    """The P frames a face decoder's ``decode_run`` decoded at once: one row per frame
+    (``values`` FAPU, the ``viseme``/``expression`` fields, ``skip`` frames skipped before
+    it, its ``start``/``end`` bit), why the run stopped, and the error that stopped it
+    (raised by the driver after it kept the frames decoded before it)."""
+
+    values: np.ndarray
+    viseme: np.ndarray
+    expression: np.ndarray
+    skip: np.ndarray
+    start: np.ndarray
+    end: np.ndarray
+    stop: RunStop
+    error: FbaStreamError | None
+
+
 class FaceDecoder(Protocol):
     """Decodes face data of one ``coding_type`` (everything after the common intra header
     in intra frames, everything after the plane header in P frames). A decoder may also
-    have ``decode_run(r, limit, first_frame) -> dict`` decoding many P frames at once; its
-    ``"stop"`` is a :class:`RunStop`."""
+    have ``decode_run(r, limit, first_frame) -> FrameRun`` decoding many P frames at
+    once."""
 
     def decode_intra(self, r: BitReader, header: IntraHeader, frame: int) -> FaceFrame: ...
 
@@ -404,10 +421,13 @@ class FaceDecoder(Protocol):
 
 class FaceEncoder(Protocol):
     """Encodes face data of one ``coding_type``; the mirror image of :class:`FaceDecoder`.
-    ``target`` holds the values to code; the return value is the decoder's reconstruction."""
+    ``target`` holds the values to code; the return value is the decoder's reconstruction.
+    ``encode_intra`` also takes the keyword arguments of its coding type (the predictive
+    coder's min/max flags and ranges, the DCT coder's planned segments), which the
+    coding type's driver passes through :class:`~mpeg4fa.fap.fba.encoder.FbaWriter`."""
 
     def encode_intra(self, w: BitWriter, header: IntraHeader, target: FaceFrame,
-                     frame: int) -> FaceFrame: ...
+                     frame: int, *args: Any, **options: Any) -> FaceFrame: ...
 
     def encode_predictive(self, w: BitWriter, target: FaceFrame, frame: int) -> FaceFrame: ...
 
