@@ -42,3 +42,21 @@ def test_every_public_module_lists_names_that_exist():
         undefined += [f"{name}.{n}" for n in exported if not hasattr(module, n)]
     assert missing == []
     assert undefined == []
+
+
+def test_mypy_checks_every_public_module():
+    """pyproject's ``[tool.mypy] files`` (what ``scripts/test.sh`` and CI type-check) holds
+    every public module, so that a new module is checked from its first commit; the only
+    private modules listed are the container probers."""
+    import tomllib
+
+    config = tomllib.loads((PACKAGE.parent / "pyproject.toml").read_text(encoding="utf-8"))
+    checked = set(config["tool"]["mypy"]["files"])
+    public = set()
+    for name in public_modules():
+        path = Path(*name.split("."))
+        public.add(str(path / "__init__.py") if (PACKAGE.parent / path).is_dir()
+                   else f"{path}.py")
+    assert sorted(public - checked) == []
+    assert sorted(checked - public) == [f"mpeg4fa/container/{c}/_probe.py"
+                                        for c in ("asf", "mp4", "vrt")]

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mpeg4fa.errors import AnimationError
 from mpeg4fa.fdp.head_model import HeadModel
 
 __all__ = ["ATLAS_W", "BAND", "BODY_FAPS", "IVORY", "JAW_FAPS", "LOWER_TEETH", "TIP_FAPS",
@@ -69,9 +70,16 @@ class Interior:
     eyeballs: tuple[np.ndarray, ...]  # per eye (left, right): the points that follow its pupil
 
 
+def _photo(head: HeadModel) -> np.ndarray:
+    """The head's (H, W, 3) uint8 portrait; an AnimationError for a head without one."""
+    if head.texture is None:
+        raise AnimationError(f"head {head.name!r} has no texture: individualise it first")
+    return head.texture
+
+
 def _texel(head: HeadModel, xy_px: np.ndarray) -> np.ndarray:
     """Bilinear photo colour (float RGB) at photo pixel positions (N, 2), pixel centres +0.5."""
-    tex = head.texture.astype(np.float64)
+    tex = _photo(head).astype(np.float64)
     h, w = tex.shape[:2]
     x = np.clip(xy_px[:, 0] - 0.5, 0, w - 1.001)
     y = np.clip(xy_px[:, 1] - 0.5, 0, h - 1.001)
@@ -101,7 +109,7 @@ def palette(head: HeadModel) -> Palette:
                                  ("8.7", "2.8"), ("8.8", "2.9")) if o in fp and i in fp]
     lip = around([(v[fp[o]] + v[fp[i]]) / 2 for o, i in pairs])
     skin = around([v[fp[p]] for p in ("5.1", "5.2", "2.10") if p in fp] or [v[fp["2.1"]]])
-    tex = head.texture.reshape(-1, 3).astype(np.float64)
+    tex = _photo(head).reshape(-1, 3).astype(np.float64)
     person = tex if head.alpha is None else tex[head.alpha.reshape(-1) == 255]
     hi, lo = person.max(axis=1), person.min(axis=1)
     grey = person[(hi - lo) < 0.2 * np.maximum(hi, 1.0)]

@@ -17,7 +17,7 @@ import io
 import math
 import struct
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -45,32 +45,41 @@ class C3DData:
     points: np.ndarray
     labels: list[str]
     rate: float
-    units: str = "mm"
-    residuals: np.ndarray | None = None
-    cameras: np.ndarray | None = None
-    first_frame: int = 1
-    analog: np.ndarray | None = None
-    analog_rate: float = 0.0
-    analog_labels: list[str] = field(default_factory=list)
-    processor: str = "intel"
-    storage: str = "float"
-    scale: float = -1.0
-    reader: str = "mpeg4fa"
+    units: str
+    residuals: np.ndarray
+    cameras: np.ndarray
+    first_frame: int
+    analog: np.ndarray
+    analog_rate: float
+    analog_labels: list[str]
+    processor: str
+    storage: str
+    scale: float
+    reader: str
 
-    def __post_init__(self) -> None:
-        self.points = np.asarray(self.points, dtype=np.float64)
+    def __init__(self, points: np.ndarray, labels: list[str], rate: float, units: str = "mm",
+                 residuals: np.ndarray | None = None, cameras: np.ndarray | None = None,
+                 first_frame: int = 1, analog: np.ndarray | None = None,
+                 analog_rate: float = 0.0, analog_labels: list[str] | None = None,
+                 processor: str = "intel", storage: str = "float", scale: float = -1.0,
+                 reader: str = "mpeg4fa") -> None:
+        # our own __init__ (not the dataclass's), as FapSequence has, so that residuals,
+        # cameras and analog are always arrays while the arguments may be left out
+        self.points = np.asarray(points, dtype=np.float64)
         if self.points.ndim != 3 or self.points.shape[2] != 3:
             raise C3DError(f"points must be (frames, markers, 3), got {self.points.shape}")
         n, m = self.points.shape[:2]
-        if len(self.labels) != m:
-            raise C3DError(f"{len(self.labels)} labels for {m} markers")
+        if len(labels) != m:
+            raise C3DError(f"{len(labels)} labels for {m} markers")
+        self.labels, self.rate, self.units = labels, rate, units
         valid = np.isfinite(self.points).all(axis=2)
-        if self.residuals is None:
-            self.residuals = np.where(valid, 0.0, np.nan)
-        if self.cameras is None:
-            self.cameras = np.zeros((n, m), dtype=np.uint8)
-        if self.analog is None:
-            self.analog = np.zeros((n, 0, 0))
+        self.residuals = np.where(valid, 0.0, np.nan) if residuals is None else residuals
+        self.cameras = np.zeros((n, m), dtype=np.uint8) if cameras is None else cameras
+        self.first_frame = first_frame
+        self.analog = np.zeros((n, 0, 0)) if analog is None else analog
+        self.analog_rate = analog_rate
+        self.analog_labels = [] if analog_labels is None else analog_labels
+        self.processor, self.storage, self.scale, self.reader = processor, storage, scale, reader
 
     @property
     def n_frames(self) -> int:

@@ -275,9 +275,10 @@ def _pivot_alternation(q: np.ndarray, p: np.ndarray, r: np.ndarray, t: np.ndarra
     xs: list[np.ndarray] = []     # iterates c_i and their images F(c_i) = the pivot search's
     fs: list[np.ndarray] = []
     evals = 0
-    res = None
     moved = np.inf
-    for it in range(1, max_iter + 1):
+    it = 0
+    while True:
+        it += 1
         # inexact fixed-point iteration: the search needs to be only a little more precise
         # than the pivot's last move (never less than the default 1e-6 mm, 1e-6)
         tol = max(1e-6, 1e-3 * moved) if np.isfinite(moved) else 1e-6
@@ -293,14 +294,13 @@ def _pivot_alternation(q: np.ndarray, p: np.ndarray, r: np.ndarray, t: np.ndarra
         moved = float(np.linalg.norm(res.pivot - pivot))
         if window <= 1 or moved < opt.tol_mm / 10:
             return res, it, evals
-        if evals >= budget:       # bounded work: the caller reports "not converged"
+        if evals >= budget or it >= max_iter:  # bounded: the caller reports "not converged"
             return res, it, evals
         if xs and moved > float(np.linalg.norm(fs[-1] - xs[-1])):
             xs, fs = [], []           # the accelerated point did worse: restart plainly
         xs.append(pivot)
         fs.append(res.pivot)
         pivot = _anderson(xs[-3:], fs[-3:])
-    return res, max_iter, evals
 
 
 def _anderson(xs: list[np.ndarray], fs: list[np.ndarray]) -> np.ndarray:

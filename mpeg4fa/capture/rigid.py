@@ -33,7 +33,7 @@ def nearest_rotation(m: np.ndarray) -> np.ndarray:
     return u @ vt
 
 
-def _weights(cur: np.ndarray, weights: np.ndarray) -> np.ndarray:
+def _weights(cur: np.ndarray, weights: np.ndarray | float) -> np.ndarray:
     """Per-frame weights ``(n, m)``: the given weights, zero where a marker is missing."""
     n, m = cur.shape[:2]
     w = np.broadcast_to(np.asarray(weights, dtype=np.float64), (n, m)).copy()

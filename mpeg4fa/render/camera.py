@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,9 +29,11 @@ __all__ = ["Camera", "Vec3"]
 Vec3 = tuple[float, float, float]
 
 
-def _vec(name: str, value: object) -> Vec3:
+def _vec(name: str, value: Iterable[float]) -> Vec3:
+    """``value`` as three finite floats (any iterable of three numbers: a tuple, an array);
+    anything else is a RenderError."""
     try:
-        x, y, z = (float(c) for c in value)  # type: ignore[union-attr]
+        x, y, z = (float(c) for c in value)
     except (TypeError, ValueError) as exc:
         raise RenderError(f"camera {name} must be three numbers, got {value!r}") from exc
     if not all(math.isfinite(c) for c in (x, y, z)):

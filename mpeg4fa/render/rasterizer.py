@@ -568,6 +568,13 @@ def _apply_layer(lkey, lrgb, lalpha, colour, depth, edges):
                                              np.int64(colour[j, i, ch]))
 
 
+#: A recorded fragment layer: depth key, colour, alpha, and the mesh's texture and alpha
+#: arrays (kept alive so that their ids in the cache key stay unique).
+_Layer = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]
+#: What the cache holds for a mesh: a cache state (_SEEN, _OVERLAPS) or its layer.
+_CacheEntry = str | _Layer
+
+
 class RenderCache:
     """Recorded fragments of meshes that are drawn unchanged frame after frame (typically the
     image plane while the head does not turn); owned by one caller, passed to :func:`render`.
@@ -583,7 +590,7 @@ class RenderCache:
     def __init__(self, capacity: int = 4) -> None:
         self.capacity = capacity
         self.hits = 0
-        self._entries: OrderedDict[tuple, object] = OrderedDict()
+        self._entries: OrderedDict[tuple, _CacheEntry] = OrderedDict()
 
     def key(self, mesh: TexturedMesh, camera: Camera, width: int, height: int) -> tuple:
         digest = hashlib.blake2b(digest_size=16)
@@ -591,13 +598,13 @@ class RenderCache:
             digest.update(arr.tobytes())
         return (digest.digest(), id(mesh.texture), id(mesh.alpha), camera, width, height)
 
-    def get(self, key: tuple) -> object:
+    def get(self, key: tuple) -> _CacheEntry | None:
         entry = self._entries.get(key)
         if entry is not None:
             self._entries.move_to_end(key)
         return entry
 
-    def put(self, key: tuple, entry: object) -> None:
+    def put(self, key: tuple, entry: _CacheEntry) -> None:
         self._entries[key] = entry
         self._entries.move_to_end(key)
         while len(self._entries) > self.capacity:
@@ -629,7 +636,7 @@ def _draw_cached(mesh: TexturedMesh, camera: Camera, vp: np.ndarray, colour: np.
         if entry is None:
             cache.put(key, _SEEN)
         return
-    if entry == _SEEN:
+    if isinstance(entry, str):  # _SEEN: drawn once before, record it as a layer now
         lkey = np.full((h, w), -np.inf)
         lrgb = np.zeros((h, w, 3), np.uint8)
         lalpha = np.zeros((h, w), np.uint8)

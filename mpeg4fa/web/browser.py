@@ -11,8 +11,12 @@ from __future__ import annotations
 import shutil
 import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from mpeg4fa.errors import BrowserError
+
+if TYPE_CHECKING:
+    from selenium.webdriver.chromium.webdriver import ChromiumDriver
 
 __all__ = ["CHROMEDRIVER", "CHROMIUM", "CHROMIUM_FLAGS", "Browser"]
 
@@ -34,7 +38,7 @@ class Browser:
 
     def __init__(self, width: int = 800, height: int = 600) -> None:
         self.width, self.height = width, height
-        self.driver = None
+        self.driver: ChromiumDriver | None = None
         self._profile: str | None = None
 
     def __enter__(self) -> Browser:
@@ -53,28 +57,34 @@ class Browser:
         options.add_argument(f"--window-size={self.width},{self.height}")
         options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
         try:
-            self.driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=options)
+            driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=options)
         except Exception as exc:  # selenium raises its own types; report them as ours
             shutil.rmtree(self._profile, ignore_errors=True)
             raise BrowserError(f"cannot start Chromium: {exc}") from exc
-        self.driver.set_script_timeout(120)
+        driver.set_script_timeout(120)
+        self.driver = driver
         return self
 
-    def run_async(self, script: str, *args):
+    def _running(self) -> ChromiumDriver:
+        if self.driver is None:
+            raise BrowserError("the browser is not running: use it as `with Browser() as b:`")
+        return self.driver
+
+    def run_async(self, script: str, *args: Any) -> Any:
         """Run ``script`` (body of an async function; ``arguments`` are ``args``) and return
         what it resolves to; a rejection raises :class:`BrowserError` with its message."""
         wrapped = ("const done = arguments[arguments.length - 1];"
                    "(async (...arguments) => {" + script + "})(...Array.from(arguments)"
                    ".slice(0, -1)).then((v) => done({ok: v}), (e) => done({error: "
                    "String(e && e.stack || e)}));")
-        result = self.driver.execute_async_script(wrapped, *args)
+        result = self._running().execute_async_script(wrapped, *args)
         if "error" in result:
             raise BrowserError(f"in the browser: {result['error']}")
         return result["ok"]
 
     def console(self) -> list[str]:
         """Browser console messages so far (for failure reports)."""
-        return [entry["message"] for entry in self.driver.get_log("browser")]
+        return [entry["message"] for entry in self._running().get_log("browser")]
 
     def __exit__(self, *exc) -> None:
         if self.driver is not None:

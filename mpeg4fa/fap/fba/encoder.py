@@ -15,6 +15,7 @@ Facts: ``mpeg4-fba-facts.md`` §1–§4, §12 (send min/max on every intra frame
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -31,6 +32,7 @@ from mpeg4fa.fap.fba.syntax import (
     PREDICTIVE_CODING,
     RANGE_DELTA,
     VE_SCALED,
+    FaceEncoder,
     FaceFrame,
     IntraHeader,
     PlaneHeader,
@@ -163,14 +165,10 @@ class FbaWriter:
         self.w = BitWriter()
         self.w.write(32, FBA_OBJECT_START_CODE)
         self.packetised = packetised
-        self.coder = None
+        self.coder: FaceEncoder | None = None
         self.coding_type: int | None = None
         self.spans: list[tuple[int, int]] = []  # (start bit, end bit) per frame
         self._packet_spans: list[tuple[int, int]] = []
-        #: level changes handed to the predictive coder (see FbaEncoder._write_period)
-        self.tweaks: dict[tuple[int, int], tuple[int, int]] = {}
-        #: keep reconstructions within the valid ranges (our encoder; not the EPF path)
-        self.limit_reconstruction = False
 
     def mark(self) -> tuple[int, int, int, int]:
         """A point :meth:`rewind` can return to (the next frame must be intra)."""
@@ -182,8 +180,9 @@ class FbaWriter:
         self.w.pos = pos
         del self.spans[spans:]
         del self._packet_spans[packets:]
-        if hasattr(self.coder, "segments"):
-            del self.coder.segments[segments:]
+        log = getattr(self.coder, "segments", None)
+        if log is not None:
+            del log[segments:]
 
     def find_hazard(self, mark: tuple[int, int, int, int], next_intra: bool,
                     start_code: bool) -> tuple[int, int] | None:
@@ -235,17 +234,12 @@ class FbaWriter:
             self._packet_spans[-1] = (begin, end)
 
     def intra(self, header: PlaneHeader, intra: IntraHeader, target: FaceFrame, frame: int,
-              ranges: Ranges | None = None, **coder_args) -> FaceFrame:
-        """Write an intra frame. ``ranges`` (predictive coding) are the encoder's symbol
-        ranges for the period it opens; ``coder_args`` go to the coder's ``encode_intra``."""
-        if intra.coding_type != self.coding_type:
+              **coder_args: Any) -> FaceFrame:
+        """Write an intra frame; ``coder_args`` go to the coder's ``encode_intra`` (the
+        predictive coder's ranges, min/max flags and tables, the DCT coder's segments)."""
+        if self.coder is None or intra.coding_type != self.coding_type:
             self.coder = face_coder(intra.coding_type).encoder()
             self.coding_type = intra.coding_type
-        if hasattr(self.coder, "tweaks"):
-            self.coder.tweaks = self.tweaks
-            self.coder.limit_reconstruction = self.limit_reconstruction
-        if ranges is not None:
-            self.coder.state.ranges = ranges
         start = self._begin(header)
         write_intra_header(self.w, intra)
         recon = self.coder.encode_intra(self.w, intra, target, frame, **coder_args)
@@ -253,6 +247,8 @@ class FbaWriter:
         return recon
 
     def predictive(self, header: PlaneHeader, target: FaceFrame, frame: int) -> FaceFrame:
+        if self.coder is None:
+            raise ParameterError(f"P frame {frame} before the first intra frame")
         start = self._begin(header)
         recon = self.coder.encode_predictive(self.w, target, frame)
         self._end(start)
@@ -322,7 +318,6 @@ class FbaEncoder:
         if opt.skip_frames and n > 1:
             self._skips[:-1] = np.diff(fn) - 1
         writer = FbaWriter(packetised)
-        writer.limit_reconstruction = True
         self._start_code = opt.start_codes  # plane start code before the next intra frame
         self._adjusted: list[tuple[int, int]] = []
         decoder_ranges = Ranges()  # the decoder's view, to mirror its default rules
@@ -346,8 +341,9 @@ class FbaEncoder:
             tc = time_code_fields(opt.time_code_start + (fn[i] - fn[0]) / rate) \
                 if opt.time_codes else None
             faces = self._write_period(writer, i, end, quant, ranges, flags, codes, tc)
-            if faces is None:
-                # the last frame must become an intra frame of its own (see _write_period)
+            while faces is None:
+                # the last frame must become an intra frame of its own (see _write_period;
+                # the shortened period no longer ends the stream, so this runs once)
                 end -= 1
                 faces = self._write_period(writer, i, end, quant, ranges, flags, codes, tc)
             for k, face in enumerate(faces, start=i):
@@ -386,13 +382,15 @@ class FbaEncoder:
         mark = writer.mark()
         hazard: tuple[int, int] | None = None
         for _ in range(self.MAX_ATTEMPTS):
-            writer.tweaks = tweaks
             try:
                 header = PlaneHeader(True, 1, self._intra_rate(start), tc,
                                      int(skips[start]) if skips[start] else None,
                                      start_code=self._start_code and not writer.packetised)
+                # our encoder keeps reconstructions within the valid ranges (the EPF path
+                # does not) and hands the coder the level changes that dodge the hazard
                 faces = [writer.intra(header, intra, self._frame(start), start,
-                                      ranges=ranges.copy(), flags=flags, codes=codes)]
+                                      ranges=ranges.copy(), flags=flags, codes=codes,
+                                      tweaks=tweaks, limit_reconstruction=True)]
                 for k in range(start + 1, end):
                     # a P frame with a start code of its own is never short (below)
                     header = PlaneHeader(False, 1, skip=int(skips[k]) if skips[k] else None,

@@ -23,6 +23,7 @@ import numpy as np
 from mpeg4fa._bytes import read_text
 from mpeg4fa.errors import EpfError, FapRangeError
 from mpeg4fa.fap.fba.encoder import FbaWriter
+from mpeg4fa.fap.fba.predictive import PredictiveEncoder
 from mpeg4fa.fap.fba.syntax import (
     MAX_RANGE_CODE,
     PREDICTIVE_CODING,
@@ -310,13 +311,14 @@ def _finish(st: _EpfEncoderState, writer: FbaWriter, records: _RecordReader, fra
             writer.intra(header, intra, target, frame, ranges=st.ranges.copy(),
                          flags=tuple(st.minmax_flags), codes=st.codes.copy())
         else:
-            if writer.coder is None:
+            coder = writer.coder  # the EPF writes predictive coding only
+            if not isinstance(coder, PredictiveEncoder):
                 raise EpfError("P frame (ISI 0) before the first intra frame",
                                path=records.path, line=line)
-            if not np.array_equal(writer.coder.state.mask, st.mask):
+            if not np.array_equal(coder.state.mask, st.mask):
                 raise EpfError("FMT changed the mask in a P frame (ISI 0); the mask is sent "
                                "only in intra frames", path=records.path, line=line)
-            writer.coder.state.quant = st.quant
+            coder.state.quant = st.quant
             writer.predictive(header, target, frame)
     except FapRangeError as exc:
         raise FapRangeError(f"{exc}; the EPF's ranges (FIX/FIN/FPX/FPN) or FQU do not hold "

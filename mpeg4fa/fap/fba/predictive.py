@@ -472,8 +472,17 @@ class PredictiveEncoder:
         return [(1 if k < 3 else 2, VE_FIELDS[k]) for k in fields]
 
     def encode_intra(self, w: BitWriter, header: IntraHeader, target: FaceFrame, frame: int,
-                     *, flags: tuple[bool, bool, bool, bool], codes: np.ndarray) -> FaceFrame:
-        """Write the rest of an intra frame: min/max flags and tables, the segments."""
+                     *, flags: tuple[bool, bool, bool, bool], codes: np.ndarray,
+                     ranges: Ranges | None = None,
+                     tweaks: dict[tuple[int, int], tuple[int, int]] | None = None,
+                     limit_reconstruction: bool = False) -> FaceFrame:
+        """Write the rest of an intra frame: min/max flags and tables, the segments.
+        ``ranges`` (if given) become the symbol ranges of the period it opens; ``tweaks``
+        and ``limit_reconstruction`` (the attributes) hold until the next intra frame."""
+        if ranges is not None:
+            self.state.ranges = ranges
+        self.tweaks = {} if tweaks is None else tweaks
+        self.limit_reconstruction = limit_reconstruction
         s = self.state
         for f in flags:
             w.write_flag(f)
