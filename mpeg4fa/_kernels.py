@@ -23,7 +23,7 @@ from __future__ import annotations
 import contextlib
 import types
 from collections.abc import Callable, Iterator
-from typing import Any, TypeVar
+from typing import Any, TypeVar, cast
 
 from mpeg4fa.errors import ParameterError
 
@@ -53,10 +53,10 @@ def kernel(fn: F | None = None, *, inline: bool = False) -> Any:
     return mark if fn is None else mark(fn)
 
 
-def compiled(fn: Callable) -> Callable:
+def compiled(fn: F) -> F:
     """The numba-compiled version of kernel ``fn`` (numba is imported on the first call)."""
     if fn in _COMPILED:
-        return _COMPILED[fn]
+        return cast(F, _COMPILED[fn])  # numba's dispatcher takes fn's arguments
     if fn not in _OPTIONS:
         raise ParameterError(f"{fn.__qualname__} is not a kernel")
     import numba
@@ -69,7 +69,7 @@ def compiled(fn: Callable) -> Callable:
     for name, value in namespace.items():
         if isinstance(value, types.FunctionType) and value in _OPTIONS:
             namespace[name] = compiled(value)
-    return _COMPILED[fn]
+    return cast(F, _COMPILED[fn])
 
 
 class KernelSwitch:
@@ -96,7 +96,7 @@ class KernelSwitch:
         :meth:`charge` for work known only afterwards)."""
         if work > self.left() or (work == 0 and not self.left()):
             self.switched = _mode == "auto"
-            return compiled(fn)  # type: ignore[return-value]
+            return compiled(fn)
         self.spent += work
         return fn
 

@@ -34,14 +34,14 @@ def parse_colour(text: str) -> tuple[int, int, int]:
     parts = text.split(",")
     try:
         if len(parts) == 3:
-            rgb = tuple(int(p) for p in parts)
+            r, g, b = (int(p) for p in parts)
         else:
-            rgb = ImageColor.getrgb(text.strip())[:3]
+            r, g, b = ImageColor.getrgb(text.strip())[:3]
     except ValueError as exc:
         raise RenderError(f"not a colour: {text!r}") from exc
-    if not all(0 <= c <= 255 for c in rgb):
+    if not all(0 <= c <= 255 for c in (r, g, b)):
         raise RenderError(f"colour components must lie in 0..255: {text!r}")
-    return rgb  # type: ignore[return-value]
+    return (r, g, b)
 
 
 def check_frame_size(size: int, what: str = "--size") -> int:
