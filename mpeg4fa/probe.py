@@ -15,8 +15,9 @@ leading bytes (``tests/test_probe.py`` checks).
 The bytes that identify a binary format (:data:`SIGNATURES`) are written here once; the
 formats' writers and readers take them from :func:`signature` and :func:`matches`. This
 module sits below the formats it detects, so it reaches them by module name: each kind's
-prober module defines a ``PROBER`` (:class:`Prober`), and the FBA modes are told apart by
-the codec table's ``detect`` (the first intra frame's ``coding_type``).
+prober module defines a ``PROBER`` (:class:`Prober`), and the FBA modes, which share the
+FBA signatures, are told apart by the codec table (:func:`mpeg4fa.fap.codecs.fba_mode`: the
+entry whose ``coding_type`` the first intra frame names).
 """
 
 from __future__ import annotations
@@ -31,15 +32,20 @@ from typing import Any
 
 from mpeg4fa.errors import FileFormatError
 
-__all__ = ["C3D_BLOCK", "C3D_KEY", "C3D_PROCESSORS", "FAP_TEXT", "FILE_KINDS", "HEAD_BYTES",
-           "RAW", "SIGNATURES", "FileKind", "Prober", "describe", "detect", "detect_bytes",
-           "matches", "open_file", "probe", "prober", "signature", "sniff"]
+__all__ = ["C3D_BLOCK", "C3D_KEY", "C3D_PROCESSORS", "FAP_TEXT", "FBA", "FBA_OLD", "FILE_KINDS",
+           "HEAD_BYTES", "RAW", "SIGNATURES", "FileKind", "Prober", "describe", "detect",
+           "detect_bytes", "matches", "open_file", "probe", "prober", "signature", "sniff"]
 
 #: How many leading bytes the detector sees.
 HEAD_BYTES = 4096
 
 #: The raw FAP stream's kind, also its codec name (:mod:`mpeg4fa.fap.codecs`).
 RAW = "raw"
+#: The signatures of an FBA face stream: ``fba_object_start_code`` (14496-2:2001 Table 6-3)
+#: and its old value, which the reference decoder still accepts (facts §1.1). Not kinds
+#: :func:`sniff` returns: both FBA modes start so, and the codec table tells them apart
+#: (:func:`mpeg4fa.fap.codecs.fba_mode`, by the first intra frame's ``coding_type``).
+FBA, FBA_OLD = "fba", "fba-old"
 #: ``kind`` → ``(offset, bytes)`` parts that all must match. The ASF Header Object GUID
 #: (ASF 01.20.03 §10.1) is stored in Windows layout; ``ftyp`` must be the first MP4 box
 #: (14496-12 §4.3); ``FAPR``, ``VRTS`` and ``M4HM`` are ours (docs/formats/).
@@ -48,6 +54,8 @@ SIGNATURES: dict[str, tuple[tuple[int, bytes], ...]] = {
     "asf": ((0, uuid.UUID("75B22630-668E-11CF-A6D9-00AA0062CE6C").bytes_le),),
     "mp4": ((4, b"ftyp"),),
     RAW: ((0, b"FAPR"),),
+    FBA: ((0, b"\x00\x00\x01\xba"),),
+    FBA_OLD: ((0, b"\x00\x00\x01\x01"),),
     "head": ((0, b"M4HM"),),
     "wav": ((0, b"RIFF"), (8, b"WAVE")),
     "flac": ((0, b"fLaC"),),
@@ -152,12 +160,11 @@ def sniff(head: bytes, path: str = "") -> str | None:
     head = head[:HEAD_BYTES]
     for kind in SIGNATURES:
         if matches(head, kind):
+            if kind in (FBA, FBA_OLD):  # which FBA mode: the codec table's to say
+                return importlib.import_module(_CODECS).fba_mode(head)
             return kind
-    if _is_fap_text(head):  # before the FBA modes: an FBA stream starts with zero bytes,
-        return FAP_TEXT     # and a .fap file need not load the codecs
-    for codec in _fap_codecs().values():  # the FBA modes, by their first intra frame
-        if codec.detect(head):
-            return str(codec.name)
+    if _is_fap_text(head):
+        return FAP_TEXT
     if _is_c3d(head, path):
         return "c3d"
     return None

@@ -19,6 +19,7 @@ from mpeg4fa.fap.codecs import (
     fap_codec,
     fap_codec_by_id,
     fap_codecs,
+    fba_mode,
 )
 from mpeg4fa.fap.fapfile import read_fap
 from mpeg4fa.fap.fba.decoder import decode_fba
@@ -44,17 +45,25 @@ def test_the_table_names_every_codec_once():
 
 
 @pytest.mark.parametrize("name", ["arith", "dct", "raw"])
-def test_each_entry_encodes_detects_and_decodes(name, crystal):
+def test_each_entry_encodes_is_told_by_its_bytes_and_decodes(name, crystal):
     codec = fap_codec(name)
     data = codec.encode(crystal)
-    assert codec.detect(data) and detect_fap_stream(data) == name
-    assert [c.name for c in fap_codecs().values() if c.detect(data)] == [name]
+    assert detect_fap_stream(data) == name
     decoded = codec.decode(data, "strict")
     assert decoded.equals(decode_any(data))
     config, units = codec.encode_packets(crystal)
     assert len(units) == len(crystal)
     assert codec.decode(codec.stream_bytes(config, units), "strict").equals(decoded,
                                                                              frame_numbers=False)
+
+
+@pytest.mark.parametrize("name", ["arith", "dct"])
+def test_the_fba_modes_are_told_apart_by_the_first_coding_type(name, crystal):
+    data = fap_codec(name).encode(crystal)
+    assert fap_codec(name).coding_type == {"arith": 0, "dct": 1}[name]
+    assert fba_mode(data) == name
+    # a stream whose first frame cannot be read: still FBA, taken to be the common mode
+    assert fba_mode(data[:6]) == "arith" == detect_fap_stream(data[:6])
 
 
 def test_open_reads_every_format_by_its_bytes(tmp_path, shared_data, crystal):

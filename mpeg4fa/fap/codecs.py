@@ -9,9 +9,10 @@ and :func:`decode_any` all go through :func:`fap_codecs`. The entry modules are 
 
 Streams are told apart by their first bytes, never by file name, by the one format
 detector :func:`mpeg4fa.probe.sniff`: :data:`ARITH` and :data:`DCT` are FBA face bitstreams
-(``fba_object_start_code``; each entry's ``detect`` reads the ``coding_type`` bit of the
-first intra frame), :data:`RAW` the raw FAP stream, :data:`FAP_TEXT` an ASCII FAP file (a
-file format, not a codec). The codec names are written here once.
+(the FBA signatures, ``fba_object_start_code``; :func:`fba_mode` picks the entry whose
+``coding_type`` the first intra frame names), :data:`RAW` the raw FAP stream (its own
+signature), :data:`FAP_TEXT` an ASCII FAP file (a file format, not a codec). The codec
+names are written here once.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from mpeg4fa.probe import FAP_TEXT, RAW, sniff
 
 __all__ = ["ARITH", "CODEC_MODULES", "DCT", "DEFAULT_CODEC", "FAP_TEXT", "RAW", "FapCodec",
            "FapCodecError", "decode_any", "detect_fap_stream", "fap_codec", "fap_codec_by_id",
-           "fap_codecs"]
+           "fap_codecs", "fba_mode"]
 
 #: The codec names (CLI ``--mode``/``--fap-codec``, containers' stream info); :data:`RAW`
 #: is also the raw stream's file kind in :mod:`mpeg4fa.probe`.
@@ -46,7 +47,8 @@ class FapCodec:
     of VRT and ASF), ``suffix`` of a stand-alone stream file, ``description`` (what
     messages call a stream), ``prober`` (the module whose ``PROBER`` inspects a stream
     file), ``carries_all`` (every FAP, as the FBA modes; else only some, as the raw
-    stream), ``detect(head)`` from a stream's first bytes, ``decode(data, errors)`` of a
+    stream), ``coding_type`` (the FBA modes: the ``coding_type`` their intra frames name;
+    None for a stream with a signature of its own), ``decode(data, errors)`` of a
     whole stream (``errors``: ``"strict"`` or ``"resync"``), ``encode(seq)`` to a whole
     stream, ``encode_packets(seq, drop_other)`` to ``(config, access units)`` one per
     frame (``drop_other``: drop the FAPs the codec cannot carry instead of failing),
@@ -60,7 +62,7 @@ class FapCodec:
     description: str
     prober: str
     carries_all: bool
-    detect: Callable[[bytes], bool]
+    coding_type: int | None
     decode: Callable[[bytes, str], FapSequence]
     encode: Callable[[FapSequence], bytes]
     encode_packets: Callable[[FapSequence, bool], tuple[bytes, list[bytes]]]
@@ -91,6 +93,16 @@ def fap_codec(name: str) -> FapCodec:
 def fap_codec_by_id(codec_id: int) -> FapCodec | None:
     """The codec with container id ``codec_id``, None if there is none."""
     return next((c for c in fap_codecs().values() if c.id == codec_id), None)
+
+
+def fba_mode(head: bytes) -> str | None:
+    """The codec of the FBA stream whose first bytes are ``head`` (after an FBA signature,
+    :func:`mpeg4fa.probe.sniff`): the entry whose ``coding_type`` its first intra frame
+    names; None if no codec has that coding type."""
+    from mpeg4fa.fap.fba.syntax import first_coding_type
+
+    coding_type = first_coding_type(head)
+    return next((c.name for c in fap_codecs().values() if c.coding_type == coding_type), None)
 
 
 def detect_fap_stream(data: bytes, name: str | None = None) -> str:

@@ -221,5 +221,5 @@ def _decode(data: bytes, errors: str) -> FapSequence:
 
 
 #: The raw FAP stream; container codec id 1.
-CODEC = FapCodec(RAW, 1, ".rfap", "a raw FAP stream", __name__, False, is_raw, _decode,
+CODEC = FapCodec(RAW, 1, ".rfap", "a raw FAP stream", __name__, False, None, _decode,
                  encode_raw, encode_raw_frames)

@@ -39,7 +39,6 @@ from mpeg4fa.fap.fba.syntax import (
     frame_rate_value,
     read_intra_header,
     read_plane_header,
-    stream_coding_type,
 )
 from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, FapSequence, VisemeParams
 from mpeg4fa.fap.tables import NUM_FAPS
@@ -502,9 +501,6 @@ def fba_codec(name: str, codec_id: int, coding_type: int, description: str,
     ``encoder_module``'s ``encode(seq)`` and ``encode_packets(seq)``, imported when first
     called (a decoding command never loads an encoder). The FBA modes carry every FAP
     (``drop_other`` is moot)."""
-    def detect(head: bytes) -> bool:
-        return stream_coding_type(head) == coding_type
-
     def decode(data: bytes, errors: str) -> FapSequence:
         return decode_fba(data, errors).sequence
 
@@ -517,7 +513,7 @@ def fba_codec(name: str, codec_id: int, coding_type: int, description: str,
     def encode_units(seq: FapSequence, drop_other: bool = False) -> tuple[bytes, list[bytes]]:
         return encoder(encode_packets)(seq)
 
-    return FapCodec(name, codec_id, ".fba", description, __name__, True, detect, decode,
+    return FapCodec(name, codec_id, ".fba", description, __name__, True, coding_type, decode,
                     encode_stream, encode_units,
                     struct.pack(">I", FBA_OBJECT_END_CODE),
                     struct.pack(">I", FBA_OBJECT_PLANE_START_CODE))

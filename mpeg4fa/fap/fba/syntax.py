@@ -27,6 +27,7 @@ import numpy as np
 from mpeg4fa.errors import BitReadError, FbaStreamError, FbaTruncatedError, ParameterError
 from mpeg4fa.fap.bitio import BitReader, BitWriter
 from mpeg4fa.fap.tables import GROUP_BOUNDS, I_DEFAULT_MAX, NUM_FAPS, NUM_GROUPS, P_DEFAULT_MAX
+from mpeg4fa.probe import FBA, FBA_OLD, signature
 
 __all__ = ["BAP_PARAMSET", "DCT_CODING", "DEFAULT_FRAME_RATE", "END_CODES", "FACE_CODER_MODULES",
            "FAP_PARAMSET", "FBA_OBJECT_END_CODE", "FBA_OBJECT_PLANE_START_CODE",
@@ -36,12 +37,12 @@ __all__ = ["BAP_PARAMSET", "DCT_CODING", "DEFAULT_FRAME_RATE", "END_CODES", "FAC
            "FaceEncoder", "FaceFrame", "FbaStreamError", "FbaTruncatedError", "FrameRun",
            "IntraHeader", "PlaneHeader", "Ranges", "RunStop", "cdiv", "face_coder",
            "frame_rate_value", "mask_types_for", "read_intra_header", "read_minmax",
-           "read_plane_header", "read_skip_frames", "register_face_coder", "stream_coding_type",
-           "ve_scaled_max", "write_intra_header", "write_minmax", "write_plane_header",
-           "write_skip_frames"]
+           "read_plane_header", "read_skip_frames", "register_face_coder", "ve_scaled_max",
+           "write_intra_header", "write_minmax", "write_plane_header", "write_skip_frames"]
 
-FBA_OBJECT_START_CODE = 0x000001BA
-FBA_OBJECT_START_CODE_OLD = 0x00000101
+#: ``fba_object_start_code`` and its old value: the FBA signatures of :mod:`mpeg4fa.probe`.
+FBA_OBJECT_START_CODE = int.from_bytes(signature(FBA), "big")
+FBA_OBJECT_START_CODE_OLD = int.from_bytes(signature(FBA_OLD), "big")
 FBA_OBJECT_PLANE_START_CODE = 0x000001BB
 FBA_OBJECT_PLANE_START_CODE_OLD = 0x00000103
 #: visual_object_sequence_end_code, which Visage writes at the end of a face stream.
@@ -464,12 +465,11 @@ def face_coder(coding_type: int) -> FaceCoder:
         raise FbaStreamError(f"coding_type {coding_type}: no face coder registered") from None
 
 
-def stream_coding_type(data: bytes) -> int | None:
-    """None if ``data`` does not start with an ``fba_object_start_code``; else the
-    ``coding_type`` of its first intra frame (:data:`PREDICTIVE_CODING` when the first frame
-    is not intra or cannot be read: still an FBA stream, assume the common mode)."""
-    if len(data) < 4 or int.from_bytes(data[:4], "big") not in OBJECT_START_CODES:
-        return None
+def first_coding_type(data: bytes) -> int:
+    """The ``coding_type`` of the first intra frame of the FBA stream ``data`` (which starts
+    with its ``fba_object_start_code``: :func:`mpeg4fa.probe.sniff` checked it);
+    :data:`PREDICTIVE_CODING` when the first frame is not intra or cannot be read (still an
+    FBA stream: assume the common mode)."""
     r = BitReader(data, 32)
     try:
         header = read_plane_header(r)
