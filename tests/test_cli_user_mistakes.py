@@ -256,6 +256,14 @@ def test_raw_mode_names_the_drop_other_flag(capsys, tmp_path, joy_fap):
                  "-o", str(tmp_path / "j.vrt")]) == 0
 
 
+def test_mux_raw_codec_has_no_quantiser(capsys, tmp_path, joy_fap):
+    # the raw entry of the codec table refuses the option (fap_track dispatches to it)
+    assert one_line_error(capsys, ["mux", "--faps", str(joy_fap), "--fap-codec", "raw",
+                                   "--drop-other", "--quant", "4",
+                                   "-o", str(tmp_path / "j.vrt")]) == \
+        f"{joy_fap}: the raw FAP stream has no quantiser"
+
+
 @pytest.mark.parametrize("argv, why", [
     (["--mode", "dct", "--quant", "99"], "fap_quant 99 outside 0..31"),
     (["--mode", "dct", "--intra", "-1"], "intra_period must be >= 0"),

@@ -66,6 +66,24 @@ def test_the_fba_modes_are_told_apart_by_the_first_coding_type(name, crystal):
     assert fba_mode(data[:6]) == "arith" == detect_fap_stream(data[:6])
 
 
+def test_an_entry_refuses_the_options_its_codec_does_not_have(crystal):
+    from mpeg4fa.fap.fba.rate_control import RateControlOptions
+
+    control = RateControlOptions(max_error=0.5)
+    with pytest.raises(FapCodecError, match="^the raw FAP stream has no quantiser$"):
+        fap_codec("raw").encode_packets(crystal, quant=4)
+    with pytest.raises(FapCodecError, match="^the raw FAP stream has no rate control$"):
+        fap_codec("raw").encode_packets(crystal, rate_control=control)
+    with pytest.raises(FapCodecError, match="^the dct FAP codec has no rate control$"):
+        fap_codec("dct").encode_packets(crystal, rate_control=control)
+    # arith has it: frames the encoder skips have no unit, units are indexed by frame
+    config, units = fap_codec("arith").encode_packets(crystal, rate_control=control)
+    indices = [u.index for u in units]
+    assert indices == sorted(set(indices)) and indices[0] == 0
+    decoded = decode_any(fap_codec("arith").stream_bytes(config, units))
+    assert len(decoded) == len(crystal) and set(indices) <= set(decoded.frame_numbers)
+
+
 def test_open_reads_every_format_by_its_bytes(tmp_path, shared_data, crystal):
     fap = shared_data / "fap" / "crystal" / "basic_emotion.fap"
     assert mpeg4fa.open(fap).equals(read_fap(fap))

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import struct
+from typing import TYPE_CHECKING
 
 import numpy as np
 from PIL import Image
@@ -12,32 +13,26 @@ from PIL import Image
 from mpeg4fa.container.talk import FapTrack, HeadAssets
 from mpeg4fa.errors import HeadModelError, PayloadError, naming_file
 from mpeg4fa.fap.codecs import (
-    ARITH,
-    DCT,
     DEFAULT_CODEC,
     FAP_TEXT,
     RAW,
     decode_any,
     detect_fap_stream,
     fap_codec,
-    fap_codecs,
 )
-from mpeg4fa.fap.dct.coder import encode_dct_fba_packets
 from mpeg4fa.fap.fba.decoder import decode_fba
-from mpeg4fa.fap.fba.encoder import encode_fba_packets
-from mpeg4fa.fap.fba.rate_control import RateControlOptions, encode_rate_controlled
 from mpeg4fa.fap.fba.syntax import PLANE_START_CODES
-from mpeg4fa.fap.raw import RawHeader, decode_raw, encode_raw_frames
+from mpeg4fa.fap.raw import RawHeader, decode_raw
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fdp.head_model import HeadModel
 from mpeg4fa.packet import Packet
 
-__all__ = ["PACKETISED_FAP_CODECS", "TEXTURE_QUALITY", "TEXTURE_SIDE", "fap_frame_count",
-           "fap_sequence", "fap_stream_bytes", "fap_track", "head_assets", "head_from_assets",
-           "scaled_head", "stream_track"]
+if TYPE_CHECKING:
+    from mpeg4fa.fap.fba.rate_control import RateControlOptions
 
-#: FAP codecs the muxers can packetise one access unit per frame: every codec of the table.
-PACKETISED_FAP_CODECS: tuple[str, ...] = tuple(fap_codecs())
+__all__ = ["TEXTURE_QUALITY", "TEXTURE_SIDE", "fap_frame_count", "fap_sequence", "fap_stream_bytes",
+           "fap_track", "head_assets", "head_from_assets", "scaled_head", "stream_track"]
+
 #: Our choice for the carried texture: longest side 256 pixels (the paper's 256×256
 #: texture budget), JPEG quality 80.
 TEXTURE_SIDE = 256
@@ -47,39 +42,16 @@ TEXTURE_QUALITY = 80
 def fap_track(seq: FapSequence, codec: str = DEFAULT_CODEC, drop_other: bool = False,
               quant: int | None = None, rate_control: RateControlOptions | None = None
               ) -> FapTrack:
-    """Encode ``seq`` as one access unit per frame: FBA arithmetic or DCT packets (config =
-    the 5-byte decoder configuration) or raw FAP packets (config = the 16-byte raw header;
-    ``drop_other`` drops the FAPs it cannot carry instead of failing). ``quant`` is the FBA
-    modes' ``fap_quant`` (None: the encoder's default). With ``rate_control`` (arith) the
-    rate-controlled encoder codes it: frames it skips have no unit (the previous unit's
-    ``skip_frames`` counts them)."""
-    if quant is not None and codec == RAW:
-        raise PayloadError("the raw FAP stream has no quantiser")
-    if codec == ARITH and rate_control is not None:
-        if quant is not None:
-            rate_control = dataclasses.replace(rate_control, quants=(quant,))
-        res = encode_rate_controlled(seq, rate_control, packetised=True)
-        numbers = seq.frame_numbers[res.coded] - seq.frame_numbers[0]
-        return FapTrack(codec, seq.frame_rate,
-                        [Packet(int(i), p) for i, p in zip(numbers, res.packets, strict=True)],
-                        res.data[:5])
-    if codec == ARITH:
-        from mpeg4fa.fap.fba.encoder import FbaEncoderOptions
-
-        config, packets = encode_fba_packets(
-            seq, None if quant is None else FbaEncoderOptions(quant=quant))
-    elif codec == DCT:
-        from mpeg4fa.fap.dct.coder import DctEncoderOptions
-
-        config, packets = encode_dct_fba_packets(
-            seq, None if quant is None else DctEncoderOptions(quant=quant))
-    elif codec == RAW:
-        config, packets = encode_raw_frames(seq, drop_other)
-    else:
-        raise PayloadError(f"FAP codec {codec!r} cannot be packetised per frame; use one of "
-                           f"{PACKETISED_FAP_CODECS}")
-    return FapTrack(codec, seq.frame_rate, [Packet(i, p) for i, p in enumerate(packets)],
-                    config)
+    """Encode ``seq`` as one access unit per frame with the packetiser of the codec table's
+    entry (:class:`mpeg4fa.fap.codecs.PacketEncoder`): FBA arithmetic or DCT packets
+    (config = the 5-byte decoder configuration) or raw FAP packets (config = the 16-byte
+    raw header; ``drop_other`` drops the FAPs it cannot carry instead of failing).
+    ``quant`` is the FBA modes' ``fap_quant`` (None: the encoder's default). With
+    ``rate_control`` (arith) the rate-controlled encoder codes it: frames it skips have no
+    unit (the previous unit's ``skip_frames`` counts them)."""
+    config, units = fap_codec(codec).encode_packets(seq, drop_other=drop_other, quant=quant,
+                                                    rate_control=rate_control)
+    return FapTrack(codec, seq.frame_rate, units, config)
 
 
 def fap_stream_bytes(track: FapTrack) -> bytes:

@@ -21,14 +21,19 @@ import functools
 import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Protocol
 
 from mpeg4fa.errors import FapCodecError, FileFormatError, naming_file
 from mpeg4fa.fap.sequence import FapSequence
+from mpeg4fa.packet import Packet
 from mpeg4fa.probe import FAP_TEXT, RAW, sniff
 
+if TYPE_CHECKING:
+    from mpeg4fa.fap.fba.rate_control import RateControlOptions
+
 __all__ = ["ARITH", "CODEC_MODULES", "DCT", "DEFAULT_CODEC", "FAP_TEXT", "RAW", "FapCodec",
-           "FapCodecError", "decode_any", "detect_fap_stream", "fap_codec", "fap_codec_by_id",
-           "fap_codecs", "fba_mode"]
+           "FapCodecError", "PacketEncoder", "decode_any", "detect_fap_stream", "fap_codec",
+           "fap_codec_by_id", "fap_codecs", "fba_mode"]
 
 #: The codec names (CLI ``--mode``/``--fap-codec``, containers' stream info); :data:`RAW`
 #: is also the raw stream's file kind in :mod:`mpeg4fa.probe`.
@@ -41,6 +46,19 @@ CODEC_MODULES: tuple[str, ...] = ("mpeg4fa.fap.fba.decoder", "mpeg4fa.fap.dct.co
 DEFAULT_CODEC = ARITH
 
 
+class PacketEncoder(Protocol):
+    """A codec's packetiser: ``(config, units)`` of ``seq``, one access unit per coded
+    frame (``Packet.index``: its frame number minus the first one's). ``drop_other``: drop
+    the FAPs the codec cannot carry instead of failing; ``quant``: the FBA modes'
+    ``fap_quant`` (None: the encoder's default); ``rate_control``: code within its error
+    bound (frames the encoder skips get no unit). An option the codec does not have is a
+    :class:`FapCodecError`."""
+
+    def __call__(self, seq: FapSequence, *, drop_other: bool = False, quant: int | None = None,
+                 rate_control: RateControlOptions | None = None
+                 ) -> tuple[bytes, list[Packet]]: ...
+
+
 @dataclass(frozen=True)
 class FapCodec:
     """One FAP codec: ``name`` (CLI, containers' stream info), ``id`` (the 1-byte codec id
@@ -50,11 +68,10 @@ class FapCodec:
     stream), ``coding_type`` (the FBA modes: the ``coding_type`` their intra frames name;
     None for a stream with a signature of its own), ``decode(data, errors)`` of a
     whole stream (``errors``: ``"strict"`` or ``"resync"``), ``encode(seq)`` to a whole
-    stream, ``encode_packets(seq, drop_other)`` to ``(config, access units)`` one per
-    frame (``drop_other``: drop the FAPs the codec cannot carry instead of failing),
-    ``end_code``: the bytes that follow the access units in a stand-alone stream, and
-    ``unit_start_code``: the start code an access unit begins with when the encoder writes
-    one (containers may leave it out)."""
+    stream, ``encode_packets(seq, ...)`` to ``(config, access units)``
+    (:class:`PacketEncoder`), ``end_code``: the bytes that follow the access units in a
+    stand-alone stream, and ``unit_start_code``: the start code an access unit begins
+    with when the encoder writes one (containers may leave it out)."""
 
     name: str
     id: int
@@ -65,13 +82,13 @@ class FapCodec:
     coding_type: int | None
     decode: Callable[[bytes, str], FapSequence]
     encode: Callable[[FapSequence], bytes]
-    encode_packets: Callable[[FapSequence, bool], tuple[bytes, list[bytes]]]
+    encode_packets: PacketEncoder
     end_code: bytes = b""
     unit_start_code: bytes = b""
 
-    def stream_bytes(self, config: bytes, units: list[bytes]) -> bytes:
+    def stream_bytes(self, config: bytes, units: list[Packet]) -> bytes:
         """The stand-alone stream of a configuration and its access units."""
-        return config + b"".join(units) + self.end_code
+        return config + b"".join(u.data for u in units) + self.end_code
 
 
 @functools.cache

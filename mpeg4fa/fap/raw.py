@@ -21,14 +21,19 @@ from __future__ import annotations
 import struct
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from mpeg4fa.errors import FapRangeError, RawFapError, RawFapsError
+from mpeg4fa.errors import FapCodecError, FapRangeError, RawFapError, RawFapsError
 from mpeg4fa.fap.codecs import RAW, FapCodec
 from mpeg4fa.fap.sequence import EXPRESSION_FIELDS, VISEME_FIELDS, FapSequence
 from mpeg4fa.fap.tables import MAX_BLEND, NUM_FAPS
+from mpeg4fa.packet import Packet
 from mpeg4fa.probe import Prober, matches, signature
+
+if TYPE_CHECKING:
+    from mpeg4fa.fap.fba.rate_control import RateControlOptions
 
 __all__ = ["CODEC", "FLAG_FRAME_NUMBERS", "FRAME_BYTES", "HEADER", "LOW_LEVEL", "MAGIC", "PROBER",
            "RAW_FAPS", "VERSION", "WORDS", "RawFapError", "RawHeader", "decode_raw",
@@ -220,6 +225,16 @@ def _decode(data: bytes, errors: str) -> FapSequence:
     return decode_raw(data)  # no resynchronisation: frames have no start codes
 
 
+def _units(seq: FapSequence, *, drop_other: bool = False, quant: int | None = None,
+           rate_control: RateControlOptions | None = None) -> tuple[bytes, list[Packet]]:
+    if quant is not None:
+        raise FapCodecError("the raw FAP stream has no quantiser")
+    if rate_control is not None:
+        raise FapCodecError("the raw FAP stream has no rate control")
+    config, frames = encode_raw_frames(seq, drop_other)
+    return config, [Packet(i, f) for i, f in enumerate(frames)]
+
+
 #: The raw FAP stream; container codec id 1.
 CODEC = FapCodec(RAW, 1, ".rfap", "a raw FAP stream", __name__, False, None, _decode,
-                 encode_raw, encode_raw_frames)
+                 encode_raw, _units)

@@ -469,4 +469,4 @@ def read_segment(reader: BitReader, *, intra: bool, mask: np.ndarray, fap_quant:
 # -- the codec entry of the DCT mode --------------------------------------------------------
 #: FBA stream, ``coding_type`` 1; container codec id 3.
 CODEC = fba_codec(DCT, 3, DCT_CODING, "an FBA stream (DCT)", "mpeg4fa.fap.dct.coder",
-                  "encode_dct_fba", "encode_dct_fba_packets")
+                  "encode_dct_fba", "encode_dct_fba_packets", "DctEncoderOptions")

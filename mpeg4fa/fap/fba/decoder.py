@@ -10,15 +10,23 @@ Facts: ``mpeg4-fba-facts.md`` §1.2 (layout, optional plane start codes, end det
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import struct
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from mpeg4fa.errors import BitReadError, FbaStreamError, FbaTruncatedError, ParameterError
+from mpeg4fa.errors import (
+    BitReadError,
+    FapCodecError,
+    FbaStreamError,
+    FbaTruncatedError,
+    ParameterError,
+)
 from mpeg4fa.fap.bitio import BitReader
 from mpeg4fa.fap.codecs import ARITH, FapCodec
 from mpeg4fa.fap.fba.syntax import (
@@ -42,7 +50,11 @@ from mpeg4fa.fap.fba.syntax import (
 )
 from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, FapSequence, VisemeParams
 from mpeg4fa.fap.tables import NUM_FAPS
+from mpeg4fa.packet import Packet
 from mpeg4fa.probe import Prober
+
+if TYPE_CHECKING:
+    from mpeg4fa.fap.fba.rate_control import RateControlOptions
 
 __all__ = ["CODEC", "ERROR_MODES", "PROBER", "FbaDecodeResult", "FbaFrameInfo",
            "FbaStreamDecoder", "LostRegion", "decode_fba", "describe_fba", "fba_codec"]
@@ -495,12 +507,15 @@ PROBER = Prober("fba", _probe, lambda path: decode_fba(Path(path).read_bytes()).
 
 # -- the codec entries of the FBA stream's modes ----------------------------------------
 def fba_codec(name: str, codec_id: int, coding_type: int, description: str,
-              encoder_module: str, encode: str, encode_packets: str) -> FapCodec:
-    """The codec entry of the FBA stream in one ``coding_type``: detected by the first
+              encoder_module: str, encode: str, encode_packets: str, options: str,
+              rate_controlled: bool = False) -> FapCodec:
+    """The codec entry of the FBA stream in one ``coding_type``: told apart by the first
     intra frame's coding type, decoded by :func:`decode_fba` (both modes), encoded by
-    ``encoder_module``'s ``encode(seq)`` and ``encode_packets(seq)``, imported when first
-    called (a decoding command never loads an encoder). The FBA modes carry every FAP
-    (``drop_other`` is moot)."""
+    ``encoder_module``'s ``encode(seq)`` and ``encode_packets(seq, options)`` (``options``:
+    its options class, which takes ``quant``), imported when first called (a decoding
+    command never loads an encoder). The FBA modes carry every FAP (``drop_other`` is
+    moot); ``rate_controlled``: the mode codes within an error bound
+    (:func:`mpeg4fa.fap.fba.rate_control.encode_rate_controlled`)."""
     def decode(data: bytes, errors: str) -> FapSequence:
         return decode_fba(data, errors).sequence
 
@@ -510,8 +525,23 @@ def fba_codec(name: str, codec_id: int, coding_type: int, description: str,
     def encode_stream(seq: FapSequence) -> bytes:
         return encoder(encode)(seq)
 
-    def encode_units(seq: FapSequence, drop_other: bool = False) -> tuple[bytes, list[bytes]]:
-        return encoder(encode_packets)(seq)
+    def encode_units(seq: FapSequence, *, drop_other: bool = False, quant: int | None = None,
+                     rate_control: RateControlOptions | None = None
+                     ) -> tuple[bytes, list[Packet]]:
+        if rate_control is not None:
+            if not rate_controlled:
+                raise FapCodecError(f"the {name} FAP codec has no rate control")
+            from mpeg4fa.fap.fba.rate_control import encode_rate_controlled
+
+            if quant is not None:
+                rate_control = dataclasses.replace(rate_control, quants=(quant,))
+            res = encode_rate_controlled(seq, rate_control, packetised=True)
+            numbers = seq.frame_numbers[res.coded] - seq.frame_numbers[0]
+            return res.data[:5], [Packet(int(i), p)
+                                  for i, p in zip(numbers, res.packets, strict=True)]
+        config, packets = encoder(encode_packets)(
+            seq, None if quant is None else encoder(options)(quant=quant))
+        return config, [Packet(i, p) for i, p in enumerate(packets)]
 
     return FapCodec(name, codec_id, ".fba", description, __name__, True, coding_type, decode,
                     encode_stream, encode_units,
@@ -521,4 +551,5 @@ def fba_codec(name: str, codec_id: int, coding_type: int, description: str,
 
 #: FBA stream, ``coding_type`` 0 (predictive, arithmetic coded); container codec id 2.
 CODEC = fba_codec(ARITH, 2, PREDICTIVE_CODING, "an FBA stream (arithmetic coding)",
-                  "mpeg4fa.fap.fba.encoder", "encode_fba", "encode_fba_packets")
+                  "mpeg4fa.fap.fba.encoder", "encode_fba", "encode_fba_packets",
+                  "FbaEncoderOptions", rate_controlled=True)
