@@ -27,6 +27,8 @@ const ZERO_RUN_LIMIT = 22; // §3.7
 const RANGE_DELTA = 60; // §3.4
 const DEFAULT_FRAME_RATE = 30.0; // V-COM DEF_FRAME_RATE
 const DCT_CODING = 1; // coding_type of the DCT mode (docs/formats/fap-dct.md)
+// The FAP codec of each coding_type (the Python codec table's: tests/test_web_tables.py).
+export const FBA_MODES = { 0: "arith", 1: "dct" };
 
 /** Malformed or unsupported FBA data; `bitOffset` and `frame` say where. */
 export class FbaError extends Error {

@@ -14,7 +14,9 @@
 // start codes the muxer leaves out put back), handed to the player's stream-framed FAP
 // decoder; the speech samples carry their presentation times from the edit list.
 
-import { BitReader, FBA_OBJECT_START, FBA_PLANE_START, FbaDecoder, FbaError } from "./fba.js";
+import {
+  BitReader, FBA_MODES, FBA_OBJECT_START, FBA_PLANE_START, FbaDecoder, FbaError,
+} from "./fba.js";
 
 export class Mp4Error extends Error {
   constructor(message, offset = null) {
@@ -656,7 +658,7 @@ export class Mp4TalkParser {
     let rate = 0;
     try {
       dec.decodeFrame(r);
-      codec = dec.codingType === 1 ? "dct" : "arith";
+      codec = FBA_MODES[dec.codingType];
       rate = dec.frameRate;
     } catch (e) {
       // a damaged first plane: the decoder reports it when it gets there; the rate then

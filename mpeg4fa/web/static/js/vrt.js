@@ -24,6 +24,8 @@ const T_BACKGROUND = 0x04;
 const T_ALPHA = 0x05;
 const T_MEDIA = 0x10;
 const T_END = 0x7f;
+// The codec ids of the VRT stream info, as the Python tables hold them (the speech ids of
+// container/vrt/packets.py, the FAP codec table's): tests/test_web_tables.py.
 export const SPEECH_CODECS = { 1: "g723_1", 2: "opus" };
 export const FAP_CODECS = { 1: "raw", 2: "arith", 3: "dct" };
 const G723_SIZES = [24, 20, 4, 1];
