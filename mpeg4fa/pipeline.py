@@ -19,7 +19,6 @@ from pathlib import Path
 import numpy as np
 
 from mpeg4fa.animation.idle_motion import add_idle_motion
-from mpeg4fa.animation.individualise import default_head
 from mpeg4fa.container.asf.mux import mux_asf
 from mpeg4fa.container.payloads import (
     fap_sequence,
@@ -31,11 +30,12 @@ from mpeg4fa.container.talk import FapTrack, Talk
 from mpeg4fa.container.vrt.packets import FileHeader
 from mpeg4fa.container.vrt.writer import header_packets, mux_vrt, stream_info
 from mpeg4fa.errors import TalkError
+from mpeg4fa.exchange import load
 from mpeg4fa.fap.codecs import ARITH, DEFAULT_CODEC, fap_codec, fap_codecs
 from mpeg4fa.fap.fba.rate_control import hold_skipped, rate_options
-from mpeg4fa.fap.keyframe_file import KeyFrameFile, read_keyframes
+from mpeg4fa.fap.keyframe_file import KeyFrameFile
 from mpeg4fa.fap.sequence import FapSequence
-from mpeg4fa.fdp.head_model import HeadModel, load_head
+from mpeg4fa.fdp.head_model import HeadModel
 from mpeg4fa.probe import probe
 from mpeg4fa.speech.audio import load_audio
 from mpeg4fa.speech.coarticulation import EmotionSpan
@@ -81,7 +81,7 @@ def resolve_head(*, head: str | Path | HeadModel | None = None,
         return individualise_files(portrait, points)
     if isinstance(head, HeadModel):
         return head
-    return load_head(head) if head is not None else default_head()
+    return load("head", head)
 
 
 def _emotion_spans(emotion: str | EmotionSpan | Sequence[str | EmotionSpan] | None
@@ -158,7 +158,7 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
     samples = load_audio(speech, LIPSYNC_RATE)
     if not len(samples):
         raise TalkError(f"{speech}: no audio samples")
-    keys = read_keyframes(keyframes) if keyframes is not None else None
+    keys = load("keyframes", keyframes) if keyframes is not None else None
     seq = lipsync(samples, text, fps=fps, emotion=spans, keyframes=keys, language=language)
     if faps == "paper":
         seq = paper_faps(seq)

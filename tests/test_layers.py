@@ -27,6 +27,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("fdp",),
     ("render",),          # the rasteriser: meshes, camera, pixels
     ("capture", "speech", "animation"),
+    ("exchange",),        # the loader table of the side files (heads, key frames, marker sets)
     ("container",),
     ("decoder",),         # FAP frames + head + speech → pictures, MP4
     ("conformance", "pipeline"),

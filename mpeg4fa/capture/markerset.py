@@ -141,6 +141,13 @@ def default_markerset(name: str) -> MarkerSet:
     return parse_markerset(json.loads(res.read_text(encoding="utf-8")), f"{name}.json")
 
 
+def markerset(spec: str | Path) -> MarkerSet:
+    """The marker-set file ``spec``, or the built-in set of that name (``--markers``)."""
+    if Path(spec).is_file():
+        return load_markerset(spec)
+    return default_markerset(str(spec))
+
+
 def recognise_markerset(labels: list[str]) -> MarkerSet | None:
     """The built-in marker set whose every label is among a capture's ``labels`` (the one
     naming the most markers if several are), or None."""

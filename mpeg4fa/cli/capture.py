@@ -17,7 +17,6 @@ from mpeg4fa.capture.adjust import (
     extract_key_frames,
     key_frame,
     kind_of,
-    load_labels,
     resample,
 )
 from mpeg4fa.capture.c3d_io import C3DData, read_c3d, write_c3d
@@ -30,13 +29,12 @@ from mpeg4fa.capture.compensate import (
 from mpeg4fa.capture.markerset import (
     DEFAULTS,
     MarkerSet,
-    default_markerset,
-    load_markerset,
     recognise_markerset,
 )
 from mpeg4fa.capture.pivot import COSTS
 from mpeg4fa.cli._common import progress_steps, writable
 from mpeg4fa.errors import CaptureError, ParameterError, naming_file
+from mpeg4fa.exchange import load
 from mpeg4fa.fap.keyframe_file import KeyFrameFile, write_keyframes
 
 __all__ = ["plot_trajectories", "register", "run_compensate", "run_keyframes", "run_to_fap"]
@@ -51,9 +49,7 @@ def _markers(spec: str | None, data: C3DData, path: str) -> MarkerSet | None:
             print(f"{path}: the marker labels match the built-in set {found.name!r}",
                   file=sys.stderr)
         return found
-    if Path(spec).is_file():
-        return load_markerset(spec)
-    return default_markerset(spec)
+    return load("markerset", spec)
 
 
 def _vector(text: str, what: str) -> np.ndarray:
@@ -189,11 +185,9 @@ def plot_trajectories(raw: C3DData, comp: C3DData, reference: list[str], path: s
 
 def _head_units(args: argparse.Namespace):
     """The head's feature points and FAPU (``--head``, default the built-in head)."""
-    from mpeg4fa.animation.individualise import default_head
     from mpeg4fa.fdp.fapu import Fapu
-    from mpeg4fa.fdp.head_model import load_head
 
-    head = load_head(args.head) if args.head else default_head()
+    head = load("head", args.head)
     points = head.feature_point_positions()
     try:
         return points, Fapu.from_feature_points(points)
@@ -224,7 +218,7 @@ def run_to_fap(args: argparse.Namespace) -> int:
     if args.fps is not None and not args.fps > 0:
         raise CaptureError(f"--fps {args.fps:g}: must be positive")
     points, fapu = _head_units(args)
-    labels = load_labels(args.labels) if args.labels else None
+    labels = load("labels", args.labels) if args.labels else None
     with progress_steps(args.quiet, 4) as step:
         conv = _convert(args, step, points, fapu, args.head_rotation)
         seq = resample(conv.sequence, args.fps) if args.fps else conv.sequence

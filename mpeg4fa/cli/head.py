@@ -16,6 +16,8 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from mpeg4fa.exchange import load
+
 __all__ = ["describe", "register", "run"]
 
 if TYPE_CHECKING:
@@ -60,10 +62,10 @@ def describe(head: HeadModel) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mpeg4fa.fdp.head_model import load_head, save_head
+    from mpeg4fa.fdp.head_model import save_head
 
     if args.head_command == "show":
-        info = describe(load_head(args.head))
+        info = describe(load("head", args.head))
         if args.json:
             print(json.dumps(info, indent=2))
         else:

@@ -54,8 +54,8 @@ def run(args: argparse.Namespace) -> int:
         text = read_transcript(args.text_file)
     keys = None
     if args.keyframes is not None:
-        from mpeg4fa.fap.keyframe_file import read_keyframes
-        keys = read_keyframes(args.keyframes)
+        from mpeg4fa.exchange import load
+        keys = load("keyframes", args.keyframes)
     seq = lipsync(args.speech, text, fps=args.fps, emotion=spans, language=args.language,
                   keyframes=keys)
     seq.name = args.speech.stem

@@ -14,6 +14,8 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from mpeg4fa.exchange import load
+
 __all__ = ["build_mp4", "build_talk", "fap_input_track", "fba_input", "register", "run"]
 
 if TYPE_CHECKING:
@@ -103,10 +105,8 @@ def fap_input_track(args: argparse.Namespace) -> FapTrack:
 
 
 def build_talk(args: argparse.Namespace) -> Talk:
-    from mpeg4fa.animation.individualise import default_head
     from mpeg4fa.container.payloads import head_assets
     from mpeg4fa.container.talk import Talk
-    from mpeg4fa.fdp.head_model import load_head
     from mpeg4fa.speech.codecs import encode_speech_file
 
     speech = None  # first: its option errors come before the FAP track's coding note
@@ -115,7 +115,7 @@ def build_talk(args: argparse.Namespace) -> Talk:
         speech = encode_speech_file(args.speech, codec,
                                     bitrate=args.speech_bitrate, silence=not args.no_silence)
     track = fap_input_track(args)
-    head = load_head(args.head) if args.head else default_head()
+    head = load("head", args.head)
     return Talk(speech, track, head_assets(head), args.title or Path(args.faps).stem)
 
 
@@ -134,10 +134,8 @@ def fba_input(args: argparse.Namespace) -> bytes:
 
 def build_mp4(args: argparse.Namespace) -> tuple[bytes, float]:
     """The MP4 file's bytes and its duration in seconds."""
-    from mpeg4fa.animation.individualise import default_head
     from mpeg4fa.container.mp4.talk import mux_talk, speech_track
     from mpeg4fa.decoder.video import render_video
-    from mpeg4fa.fdp.head_model import load_head
     from mpeg4fa.speech.audio import load_audio
 
     # the speech options first: their errors come before the FAP track's coding note
@@ -153,7 +151,7 @@ def build_mp4(args: argparse.Namespace) -> tuple[bytes, float]:
         from mpeg4fa.render.composite import check_frame_size
 
         check_frame_size(args.size)
-        head = load_head(args.head) if args.head else default_head()
+        head = load("head", args.head)
         video = render_video(seq, head, args.size)
     data = mux_talk(fba, speech, video)
     tracks = [t for t in (speech, *(video or [])) if t is not None]

@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 from mpeg4fa.cli._common import progress_bar, writable
+from mpeg4fa.exchange import load
 
 __all__ = ["register", "run"]
 
@@ -48,11 +49,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _head(args: argparse.Namespace, carried):
-    from mpeg4fa.animation.individualise import default_head
     from mpeg4fa.errors import RenderError
-    from mpeg4fa.fdp.head_model import load_head
 
-    head = load_head(args.head) if args.head else carried or default_head()
+    head = load("head", args.head) if args.head or carried is None else carried
     if head.texture is None:
         raise RenderError(f"{args.head or 'the head'}: a head without texture cannot be "
                           f"rendered (individualise it with a photo first)")
@@ -70,9 +69,8 @@ def _background(args: argparse.Namespace, carried, size: int):
 def _renderer(args: argparse.Namespace, head, background):
     from mpeg4fa.animation import default_camera
     from mpeg4fa.decoder.renderer import FaceRenderer
-    from mpeg4fa.fap.keyframe_file import read_keyframes
 
-    keys = read_keyframes(args.keyframes) if args.keyframes else None
+    keys = load("keyframes", args.keyframes) if args.keyframes else None
     return FaceRenderer(head, args.size, camera=default_camera(head, args.camera),
                         background=background, keyframes=keys)
 

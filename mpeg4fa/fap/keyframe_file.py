@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mpeg4fa._bytes import read_json
 from mpeg4fa.errors import KeyFrameFileError
 from mpeg4fa.fap.tables import NUM_EXPRESSIONS, NUM_FAPS, NUM_VISEMES
 
@@ -120,15 +121,7 @@ def parse_keyframes(obj: object, path: str = "<keyframes>") -> KeyFrameFile:
 
 def read_keyframes(path: str | Path) -> KeyFrameFile:
     """Read a key-frame JSON file."""
-    path = str(path)
-    try:
-        obj = json.loads(Path(path).read_text(encoding="utf-8"))
-    except json.JSONDecodeError as exc:
-        raise KeyFrameFileError(exc.msg, path=path, line=exc.lineno,
-                                column=exc.colno) from exc
-    except (OSError, UnicodeDecodeError) as exc:
-        raise KeyFrameFileError(f"cannot read: {exc}", path=path) from exc
-    return parse_keyframes(obj, path)
+    return parse_keyframes(read_json(path, KeyFrameFileError), str(path))
 
 
 def write_keyframes(keys: KeyFrameFile, path: str | Path) -> None:
