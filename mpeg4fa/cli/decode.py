@@ -61,8 +61,6 @@ def run(args: argparse.Namespace) -> int:
     from mpeg4fa.fap.codecs import decode_any, detect_fap_stream, fap_codec
     from mpeg4fa.fap.fapfile import write_fap
     from mpeg4fa.fap.fba.decoder import decode_fba
-    from mpeg4fa.fap.fba.encoder import encode_fba
-    from mpeg4fa.fap.raw import encode_raw
 
     path = Path(args.input)
     with naming_file(args.input):
@@ -77,11 +75,9 @@ def run(args: argparse.Namespace) -> int:
                       f"{lost.bit_offset}) to {end}: {lost.reason}", file=sys.stderr)
         else:
             seq = decode_any(data, name=args.input)
-    if args.mode == "fap":
+    if args.mode == FAP_TEXT:
         write_fap(seq, args.output)
-    elif args.mode == ARITH:
-        Path(args.output).write_bytes(encode_fba(seq))
-    else:
-        Path(args.output).write_bytes(encode_raw(seq))
+    else:  # a codec of the table
+        Path(args.output).write_bytes(fap_codec(args.mode).encode(seq))
     print(f"{args.output}: {len(seq)} frames decoded from {origin}")
     return 0
