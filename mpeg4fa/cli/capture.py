@@ -17,7 +17,6 @@ from mpeg4fa.capture.adjust import (
     extract_key_frames,
     key_frame,
     kind_of,
-    load_labels,
     resample,
 )
 from mpeg4fa.capture.c3d_io import C3DData, read_c3d, write_c3d
@@ -30,13 +29,12 @@ from mpeg4fa.capture.compensate import (
 from mpeg4fa.capture.markerset import (
     DEFAULTS,
     MarkerSet,
-    default_markerset,
-    load_markerset,
     recognise_markerset,
 )
 from mpeg4fa.capture.pivot import COSTS
 from mpeg4fa.cli._common import progress_steps, writable
 from mpeg4fa.errors import CaptureError, ParameterError, naming_file
+from mpeg4fa.exchange import load
 from mpeg4fa.fap.keyframe_file import KeyFrameFile, write_keyframes
 
 __all__ = ["plot_trajectories", "register", "run_compensate", "run_keyframes", "run_to_fap"]
@@ -51,9 +49,7 @@ def _markers(spec: str | None, data: C3DData, path: str) -> MarkerSet | None:
             print(f"{path}: the marker labels match the built-in set {found.name!r}",
                   file=sys.stderr)
         return found
-    if Path(spec).is_file():
-        return load_markerset(spec)
-    return default_markerset(spec)
+    return load("markerset", spec)
 
 
 def _vector(text: str, what: str) -> np.ndarray:
@@ -87,22 +83,33 @@ def _reference(args: argparse.Namespace, markers: MarkerSet | None) -> list[str]
                        f"({', '.join(DEFAULTS)}); give --reference A,B,C or --markers SET.json")
 
 
-def _compensate(args: argparse.Namespace, step: Callable[[str], None],
-                need_markers: bool = False
-                ) -> tuple[C3DData, C3DData, HeadMotion, list[str], MarkerSet | None]:
+def _read_capture(args: argparse.Namespace, step: Callable[[str], None]
+                  ) -> tuple[C3DData, MarkerSet | None]:
+    """The capture ``args.input`` and its marker set (``--markers``, or the built-in set its
+    labels match; None if none does)."""
     step("reading the capture")
     data = read_c3d(args.input)
-    markers = _markers(args.markers, data, args.input)
-    if markers is None and need_markers:
+    return data, _markers(args.markers, data, args.input)
+
+
+def _need_markers(args: argparse.Namespace, markers: MarkerSet | None) -> MarkerSet:
+    """``markers``, or a CaptureError when the capture has no marker set (the FAP
+    conversion needs the feature-point mapping)."""
+    if markers is None:
         raise CaptureError(f"{args.input}: the marker labels match no built-in set "
                            f"({', '.join(DEFAULTS)}); give --markers SET.json (feature-point "
                            f"mapping and regions)")
+    return markers
+
+
+def _compensate(args: argparse.Namespace, step: Callable[[str], None], data: C3DData,
+                markers: MarkerSet | None) -> tuple[C3DData, HeadMotion, list[str]]:
     reference = _reference(args, markers)
     options = _options(args, markers)
     step("fitting the head motion")
     with naming_file(args.input):
         out, motion = compensate_capture(data, reference, options)
-    return data, out, motion, reference, markers
+    return out, motion, reference
 
 
 def _report(data: C3DData, out: C3DData, motion: HeadMotion, reference: list[str]) -> dict:
@@ -125,7 +132,8 @@ def run_compensate(args: argparse.Namespace) -> int:
     outputs = [writable(args.output)]
     outputs += [writable(p) for p in (args.report, args.plot) if p]
     with progress_steps(args.quiet, 2 + len(outputs)) as step:
-        data, out, motion, reference, _ = _compensate(args, step)
+        data, markers = _read_capture(args, step)
+        out, motion, reference = _compensate(args, step, data, markers)
         step("writing the compensated capture")
         write_c3d(out, args.output)
         if args.report:
@@ -177,11 +185,9 @@ def plot_trajectories(raw: C3DData, comp: C3DData, reference: list[str], path: s
 
 def _head_units(args: argparse.Namespace):
     """The head's feature points and FAPU (``--head``, default the built-in head)."""
-    from mpeg4fa.animation.individualise import default_head
     from mpeg4fa.fdp.fapu import Fapu
-    from mpeg4fa.fdp.head_model import load_head
 
-    head = load_head(args.head) if args.head else default_head()
+    head = load("head", args.head)
     points = head.feature_point_positions()
     try:
         return points, Fapu.from_feature_points(points)
@@ -192,7 +198,9 @@ def _head_units(args: argparse.Namespace):
 def _convert(args: argparse.Namespace, step: Callable[[str], None], points, fapu,
              head_rotation: bool = False) -> FapConversion:
     """Compensate ``args.input`` and convert it to FAPs for the head (Section 4.2)."""
-    _, out, motion, _, markers = _compensate(args, step, need_markers=True)
+    data, found = _read_capture(args, step)
+    markers = _need_markers(args, found)
+    out, motion, _ = _compensate(args, step, data, markers)
     step("converting to FAPs")
     return capture_to_faps(out.points, out.labels, out.rate, markers, points, fapu,
                            neutral_frame=args.neutral_frame,
@@ -210,13 +218,13 @@ def run_to_fap(args: argparse.Namespace) -> int:
     if args.fps is not None and not args.fps > 0:
         raise CaptureError(f"--fps {args.fps:g}: must be positive")
     points, fapu = _head_units(args)
-    labels = load_labels(args.labels) if args.labels else None
+    labels = load("labels", args.labels) if args.labels else None
     with progress_steps(args.quiet, 4) as step:
         conv = _convert(args, step, points, fapu, args.head_rotation)
         seq = resample(conv.sequence, args.fps) if args.fps else conv.sequence
         step("writing the FAP file")
         write_fap(seq, args.output)
-        if keyframes is not None:
+        if keyframes is not None and labels is not None:
             write_keyframes(KeyFrameFile(extract_key_frames(seq, labels),
                                          Path(args.input).name), keyframes)
     print(f"{args.output}: {len(seq)} frames at {seq.frame_rate:g} fps, "

@@ -9,9 +9,10 @@ and :func:`decode_any` all go through :func:`fap_codecs`. The entry modules are 
 
 Streams are told apart by their first bytes, never by file name, by the one format
 detector :func:`mpeg4fa.probe.sniff`: :data:`ARITH` and :data:`DCT` are FBA face bitstreams
-(``fba_object_start_code``; each entry's ``detect`` reads the ``coding_type`` bit of the
-first intra frame), :data:`RAW` the raw FAP stream, :data:`FAP_TEXT` an ASCII FAP file (a
-file format, not a codec). The codec names are written here once.
+(the FBA signatures, ``fba_object_start_code``; :func:`fba_mode` picks the entry whose
+``coding_type`` the first intra frame names), :data:`RAW` the raw FAP stream (its own
+signature), :data:`FAP_TEXT` an ASCII FAP file (a file format, not a codec). The codec
+names are written here once.
 """
 
 from __future__ import annotations
@@ -20,14 +21,19 @@ import functools
 import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Protocol
 
 from mpeg4fa.errors import FapCodecError, FileFormatError, naming_file
 from mpeg4fa.fap.sequence import FapSequence
+from mpeg4fa.packet import Packet
 from mpeg4fa.probe import FAP_TEXT, RAW, sniff
 
+if TYPE_CHECKING:
+    from mpeg4fa.fap.fba.rate_control import RateControlOptions
+
 __all__ = ["ARITH", "CODEC_MODULES", "DCT", "DEFAULT_CODEC", "FAP_TEXT", "RAW", "FapCodec",
-           "FapCodecError", "decode_any", "detect_fap_stream", "fap_codec", "fap_codec_by_id",
-           "fap_codecs"]
+           "FapCodecError", "PacketEncoder", "decode_any", "detect_fap_stream", "fap_codec",
+           "fap_codec_by_id", "fap_codecs", "fba_mode"]
 
 #: The codec names (CLI ``--mode``/``--fap-codec``, containers' stream info); :data:`RAW`
 #: is also the raw stream's file kind in :mod:`mpeg4fa.probe`.
@@ -40,19 +46,32 @@ CODEC_MODULES: tuple[str, ...] = ("mpeg4fa.fap.fba.decoder", "mpeg4fa.fap.dct.co
 DEFAULT_CODEC = ARITH
 
 
+class PacketEncoder(Protocol):
+    """A codec's packetiser: ``(config, units)`` of ``seq``, one access unit per coded
+    frame (``Packet.index``: its frame number minus the first one's). ``drop_other``: drop
+    the FAPs the codec cannot carry instead of failing; ``quant``: the FBA modes'
+    ``fap_quant`` (None: the encoder's default); ``rate_control``: code within its error
+    bound (frames the encoder skips get no unit). An option the codec does not have is a
+    :class:`FapCodecError`."""
+
+    def __call__(self, seq: FapSequence, *, drop_other: bool = False, quant: int | None = None,
+                 rate_control: RateControlOptions | None = None
+                 ) -> tuple[bytes, list[Packet]]: ...
+
+
 @dataclass(frozen=True)
 class FapCodec:
     """One FAP codec: ``name`` (CLI, containers' stream info), ``id`` (the 1-byte codec id
     of VRT and ASF), ``suffix`` of a stand-alone stream file, ``description`` (what
     messages call a stream), ``prober`` (the module whose ``PROBER`` inspects a stream
     file), ``carries_all`` (every FAP, as the FBA modes; else only some, as the raw
-    stream), ``detect(head)`` from a stream's first bytes, ``decode(data, errors)`` of a
+    stream), ``coding_type`` (the FBA modes: the ``coding_type`` their intra frames name;
+    None for a stream with a signature of its own), ``decode(data, errors)`` of a
     whole stream (``errors``: ``"strict"`` or ``"resync"``), ``encode(seq)`` to a whole
-    stream, ``encode_packets(seq, drop_other)`` to ``(config, access units)`` one per
-    frame (``drop_other``: drop the FAPs the codec cannot carry instead of failing),
-    ``end_code``: the bytes that follow the access units in a stand-alone stream, and
-    ``unit_start_code``: the start code an access unit begins with when the encoder writes
-    one (containers may leave it out)."""
+    stream, ``encode_packets(seq, ...)`` to ``(config, access units)``
+    (:class:`PacketEncoder`), ``end_code``: the bytes that follow the access units in a
+    stand-alone stream, and ``unit_start_code``: the start code an access unit begins
+    with when the encoder writes one (containers may leave it out)."""
 
     name: str
     id: int
@@ -60,16 +79,16 @@ class FapCodec:
     description: str
     prober: str
     carries_all: bool
-    detect: Callable[[bytes], bool]
+    coding_type: int | None
     decode: Callable[[bytes, str], FapSequence]
     encode: Callable[[FapSequence], bytes]
-    encode_packets: Callable[[FapSequence, bool], tuple[bytes, list[bytes]]]
+    encode_packets: PacketEncoder
     end_code: bytes = b""
     unit_start_code: bytes = b""
 
-    def stream_bytes(self, config: bytes, units: list[bytes]) -> bytes:
+    def stream_bytes(self, config: bytes, units: list[Packet]) -> bytes:
         """The stand-alone stream of a configuration and its access units."""
-        return config + b"".join(units) + self.end_code
+        return config + b"".join(u.data for u in units) + self.end_code
 
 
 @functools.cache
@@ -91,6 +110,16 @@ def fap_codec(name: str) -> FapCodec:
 def fap_codec_by_id(codec_id: int) -> FapCodec | None:
     """The codec with container id ``codec_id``, None if there is none."""
     return next((c for c in fap_codecs().values() if c.id == codec_id), None)
+
+
+def fba_mode(head: bytes) -> str | None:
+    """The codec of the FBA stream whose first bytes are ``head`` (after an FBA signature,
+    :func:`mpeg4fa.probe.sniff`): the entry whose ``coding_type`` its first intra frame
+    names; None if no codec has that coding type."""
+    from mpeg4fa.fap.fba.syntax import first_coding_type
+
+    coding_type = first_coding_type(head)
+    return next((c.name for c in fap_codecs().values() if c.coding_type == coding_type), None)
 
 
 def detect_fap_stream(data: bytes, name: str | None = None) -> str:
