@@ -80,6 +80,11 @@ def test_pinyin_spelling_rules():
     for bad in ("hello", "ge9x", "qa1"):
         with pytest.raises(LanguageError, match=re.escape(bad)):
             word_phones(bad)
+    # a long run that splits many ways until its last letter: refused, the message short
+    with pytest.raises(LanguageError, match="is not pinyin") as err:
+        syllables("an" * 5000 + "x")
+    assert len(str(err.value)) < 200
+    assert len(syllables("a" * 100000)) == 100000
     for phones in (*INITIALS.values(), *FINALS.values()):
         for p in phones.split():
             ENGLISH.viseme(p)

@@ -90,7 +90,9 @@ def arpabet(phoneme: str, language: str) -> str:
     key = _phone_key(phoneme)
     if not key or key.startswith("_"):
         return "SIL"
-    table = TO_ARPABET[language]
+    table = TO_ARPABET.get(language)
+    if table is None:  # English is read by the model's own dictionary (phonemes.py)
+        raise LanguageError(f"no espeak-ng phoneme table for language {language!r}")
     for k in (key, key.rstrip("0123456789#"), key.rstrip(":")):
         if k in table:
             return table[k]

@@ -100,16 +100,23 @@ def _plain(text: str) -> str:
 
 
 def _split(chunk: str) -> list[str] | None:
-    """A run of toneless pinyin letters as syllables (longest syllable first, backtracking
-    over the rest), ``None`` if it cannot be split."""
-    if not chunk:
-        return []
-    for n in range(min(6, len(chunk)), 0, -1):
-        if _parse(chunk[:n]) is not None:
-            rest = _split(chunk[n:])
-            if rest is not None:
-                return [chunk[:n], *rest]
-    return None
+    """A run of toneless pinyin letters as syllables (at each point the longest syllable
+    after which the rest still splits), ``None`` if it cannot be split. Dynamic
+    programming from the end: linear in the run's length, whatever the input."""
+    n = len(chunk)
+    step = [0] * (n + 1)  # step[i]: length of the syllable at i, 0 if chunk[i:] cannot split
+    for i in range(n - 1, -1, -1):
+        for k in range(min(6, n - i), 0, -1):
+            if (i + k == n or step[i + k]) and _parse(chunk[i:i + k]) is not None:
+                step[i] = k
+                break
+    if n and not step[0]:
+        return None
+    out, i = [], 0
+    while i < n:
+        out.append(chunk[i:i + step[i]])
+        i += step[i]
+    return out
 
 
 def syllables(word: str) -> list[str]:
@@ -119,17 +126,21 @@ def syllables(word: str) -> list[str]:
     for chunk in re.split(r"[1-5']+", _plain(word)):
         parts = _split(chunk)
         if parts is None:
-            raise LanguageError(f"{word!r} is not pinyin (cannot read {chunk!r} as "
-                                "initials and finals)")
+            raise LanguageError(f"{_short(word)!r} is not pinyin (cannot read "
+                                f"{_short(chunk)!r} as initials and finals)")
         out.extend(parts)
     return out
+
+
+def _short(text: str, limit: int = 40) -> str:
+    return text if len(text) <= limit else text[:limit] + "…"
 
 
 def syllable_phones(syl: str) -> str:
     """ARPAbet phones (space-separated) of one toneless syllable."""
     parsed = _parse(syl)
     if parsed is None:
-        raise LanguageError(f"{syl!r} is not a pinyin syllable")
+        raise LanguageError(f"{_short(syl)!r} is not a pinyin syllable")
     initial, final = parsed
     return " ".join(p for p in (INITIALS.get(initial, ""), FINALS[final]) if p)
 
