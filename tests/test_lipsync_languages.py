@@ -217,3 +217,20 @@ def test_docs_tables_are_the_code():
         assert rows(f"### {lang} (espeak-ng voice `{VOICES[lang]}`)") == expect(TO_ARPABET[lang])
     assert rows("### zh pinyin initials") == expect(INITIALS)
     assert rows("### zh pinyin finals") == expect(FINALS)
+
+
+def test_test_sentences_are_held_out_from_the_tuning_sentences():
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    from make_lipsync_testset import LANGUAGE_SENTENCES
+
+    def first(s: str | tuple) -> str:
+        return s[0] if isinstance(s, tuple) else s
+
+    for language, parts in LANGUAGE_SENTENCES.items():
+        tune = {first(s) for s in parts["tune"]}
+        test = [first(s) for s in parts["test"]]
+        assert not tune & set(test) and len(test) == len(set(test)) == 8
+        # the committed audio is the test sentences, in order
+        assert [u["text"] for u in UTTS if u["language"] == language] == test
