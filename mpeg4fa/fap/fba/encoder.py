@@ -323,7 +323,7 @@ class FbaEncoder:
             self._skips[:-1] = np.diff(fn) - 1
         writer = FbaWriter(packetised)
         writer.limit_reconstruction = True
-        self._start_code = opt.start_codes  # plane start code before the next intra frame
+        self._start_code = self._start_code_at(0)  # plane start code before the next intra
         self._adjusted: list[tuple[int, int]] = []
         decoder_ranges = Ranges()  # the decoder's view, to mirror its default rules
         recon = FapSequence.empty(n, rate, name=seq.name)
@@ -411,7 +411,7 @@ class FbaEncoder:
                 if short and end == n:
                     writer.rewind(mark)
                     return None
-                next_code = opt.start_codes and end < n and not short
+                next_code = end < n and self._start_code_at(end) and not short
                 found = writer.find_hazard(mark, next_intra=end < n, start_code=next_code)
                 if found is None:
                     self._adjusted.extend(sorted(tweaks))
@@ -421,6 +421,11 @@ class FbaEncoder:
             writer.rewind(mark)
             tweaks[hazard] = self._next_tweak(hazard, tried)
         raise FapRangeError("could not avoid the decoder look-ahead hazard", frame=start)
+
+    def _start_code_at(self, start: int) -> bool:
+        """Does the intra frame at ``start`` get a plane start code (a resynchronisation
+        point)? Every one with ``start_codes``."""
+        return self.options.start_codes
 
     def _intra_rate(self, start: int) -> tuple[int, int, int] | None:
         """The frame-rate fields of the intra frame at ``start`` (None: not sent)."""

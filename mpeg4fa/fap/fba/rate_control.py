@@ -82,6 +82,9 @@ class RateControlOptions:
     * ``tables`` — send a min/max table only where it pays (else all four in every intra
       frame);
     * ``trellis`` — choose among in-budget lattice points by the adaptive models' costs;
+    * ``access_points`` — a plane start code only before the intra frames random access
+      needs (one at least every ``intra_seconds``; the object start code serves frame 0),
+      not before the intra frames placed to reset the models (else before every one);
     * ``frame_rate``, ``time_codes``, ``start_codes`` — as :class:`FbaEncoderOptions`.
     """
 
@@ -94,6 +97,7 @@ class RateControlOptions:
     placement: str = "cheapest"
     tables: bool = True
     trellis: bool = True
+    access_points: bool = True
     frame_rate: float | None = None
     time_codes: bool = False
     start_codes: bool = True
@@ -501,12 +505,16 @@ class _PlannedEncoder(FbaEncoder):
     look-ahead-hazard level changes only where they keep the budget (``allowed``)."""
 
     def __init__(self, options: FbaEncoderOptions, starts: list[int], quants: list[int],
-                 allowed=None, tables: bool = True) -> None:
+                 allowed=None, tables: bool = True, access: set[int] | None = None) -> None:
         super().__init__(options)
         self._tables = tables
+        self._access = access
         self._starts = np.asarray(starts, dtype=np.int64)
         self._quants = list(quants)
         self._allowed = allowed
+
+    def _start_code_at(self, start: int) -> bool:
+        return self.options.start_codes and (self._access is None or start in self._access)
 
     def _period_end(self, seq: FapSequence, start: int) -> int:
         k = int(np.searchsorted(self._starts, start, side="right"))
@@ -841,7 +849,7 @@ def _encode_placed(seq: FapSequence, tracks: _Tracks, planned: tuple[np.ndarray,
         coded[-1] |= packetised
         try:
             return _encode_plan(seq, plan, coded, mask, starts, quant, tracks, opt,
-                                fba_options, packetised)
+                                fba_options, packetised, window)
         except FapRangeError as exc:
             if placement == "fixed" or exc.frame is None:
                 return None
@@ -953,6 +961,21 @@ def _period_plans(tracks: _Tracks, seq: FapSequence, starts: np.ndarray, quant: 
     return plan, coded, mask
 
 
+def access_points(fn: np.ndarray, starts: np.ndarray, window: int) -> list[int]:
+    """The fewest intra rows among ``starts`` (ascending, the first 0) that keep a random
+    access point at least every ``window`` frame numbers, frame 0 (the object start code)
+    counted: each is the last intra frame within ``window`` of the one before."""
+    points: list[int] = []
+    last = 0
+    for k, row in enumerate(starts):
+        nxt = fn[starts[k + 1]] if k + 1 < len(starts) else None
+        # take this intra frame if the next one (or the last frame) is out of reach
+        if row and (fn[-1] if nxt is None else nxt) - fn[last] > window:
+            points.append(int(row))
+            last = int(row)
+    return points
+
+
 def _fixed_starts(fn: np.ndarray, must: np.ndarray, window: int) -> np.ndarray:
     """An intra frame on the last row within ``window`` frame numbers of the previous one,
     and at every mask change."""
@@ -970,11 +993,13 @@ def _fixed_starts(fn: np.ndarray, must: np.ndarray, window: int) -> np.ndarray:
             starts.append(max(bound - 1, a + 1))
 
 
-#: Estimated bits of an intra frame (start code and stuffing, plane header, fap_quant,
-#: mask, min/max flags), per low-level FAP of its mask (its share of the min/max tables
+#: Estimated bits of an intra frame (plane header, fap_quant, mask, min/max flags, and a
+#: share of the start codes: most intra frames placed to reset the models carry none, see
+#: :func:`access_points`), per low-level FAP of its mask (its share of the min/max tables
 #: sent), of a coded P frame's header and of an arithmetic-coded segment's flush. Our
-#: measurement of what FbaWriter writes; only the placement search uses them.
-INTRA_BITS, INTRA_BITS_PER_FAP, P_BITS, SEGMENT_BITS = 150, 10, 4, 2
+#: measurement of what FbaWriter writes, INTRA_BITS chosen on the talk (70..100 alike,
+#: 115..150 0.2 % more); only the placement search uses them.
+INTRA_BITS, INTRA_BITS_PER_FAP, P_BITS, SEGMENT_BITS = 100, 10, 4, 2
 
 
 def _cheapest_starts(tracks: _Tracks, seq: FapSequence, plan: np.ndarray, coded: np.ndarray,
@@ -1004,7 +1029,8 @@ def _cheapest_starts(tracks: _Tracks, seq: FapSequence, plan: np.ndarray, coded:
 
 def _encode_plan(seq: FapSequence, plan: np.ndarray, coded: np.ndarray, mask: np.ndarray,
                  starts: np.ndarray, quant: int, tracks: _Tracks, opt: RateControlOptions,
-                 fba_options: FbaEncoderOptions, packetised: bool) -> RateControlResult:
+                 fba_options: FbaEncoderOptions, packetised: bool, window: int
+                 ) -> RateControlResult:
     """Write the planned reconstruction of the coded rows; check the budget on the decoder's
     output."""
     rows = np.flatnonzero(coded)
@@ -1029,7 +1055,12 @@ def _encode_plan(seq: FapSequence, plan: np.ndarray, coded: np.ndarray, mask: np
         return bool(np.all(np.abs(x - r) <= tracks.budget[col])
                     and tracks.vmin[col] <= r <= tracks.vmax[col])
 
-    encoder = _PlannedEncoder(fba_options, sub_starts.tolist(), quants, allowed, opt.tables)
+    access = None
+    if opt.access_points:
+        access = set(np.searchsorted(rows, access_points(seq.frame_numbers, starts, window))
+                     .tolist())
+    encoder = _PlannedEncoder(fba_options, sub_starts.tolist(), quants, allowed, opt.tables,
+                              access)
     res = encoder.encode(sub, packetised=packetised)
     full = shown(hold_skipped(res.reconstruction, seq.frame_numbers - seq.frame_numbers[0]))
     return RateControlResult(res.data, full, rows, [int(rows[s]) for s in res.intra_frames],
