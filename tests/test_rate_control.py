@@ -13,6 +13,7 @@ from mpeg4fa.fap.fapfile import read_fap, write_fap
 from mpeg4fa.fap.fba.decoder import decode_fba
 from mpeg4fa.fap.fba.encoder import FbaEncoder, FbaEncoderOptions
 from mpeg4fa.fap.fba.rate_control import RateControlOptions, encode_rate_controlled
+from mpeg4fa.fap.fba.syntax import FBA_OBJECT_PLANE_START_CODE, FBA_OBJECT_START_CODE
 from mpeg4fa.fap.synthetic import talking_head
 from mpeg4fa.fap.tables import QP
 
@@ -74,6 +75,27 @@ def check_budget(data: bytes, seq, budget: float, intra_seconds: float = 2.0) ->
     assert intra[0] == 0
     assert np.all(np.diff(intra) <= window + 1e-9)
     assert fn[-1] - intra[-1] <= window + 1e-9
+    check_random_access(data, res, window)
+
+
+def check_random_access(data: bytes, res, window: float) -> None:
+    """A plane start code before an intra frame at least every ``window`` frame numbers
+    (frame 0 has the object start code), and decoding from each such intra frame (object start code,
+    stuffing byte, the bytes from that start code on) gives the tail of the full decode."""
+    dec = res.sequence
+    points = np.flatnonzero(res.start_code & res.is_intra)
+    starts = np.append(0, dec.frame_numbers[points])
+    assert np.all(np.diff(starts) <= window + 1e-9)
+    assert dec.frame_numbers[-1] - starts[-1] <= window + 1e-9
+    code = FBA_OBJECT_PLANE_START_CODE.to_bytes(4, "big")
+    offsets = [data.find(code, int(res.bit_offset[i]) // 8) for i in points]  # after stuffing
+    for at, first in zip(offsets, points, strict=True):
+        tail = decode_fba(FBA_OBJECT_START_CODE.to_bytes(4, "big") + b"\x7f" + data[at:])
+        part = tail.sequence
+        assert len(part) == len(dec) - first
+        assert np.array_equal(part.values, dec.values[first:])
+        assert np.array_equal(part.viseme, dec.viseme[first:])
+        assert np.array_equal(part.expression, dec.expression[first:])
 
 
 @pytest.mark.parametrize("name", FILES)
@@ -218,7 +240,7 @@ def test_min_max_tables_sent_only_where_they_pay():
     tables = encode_rate_controlled(seq, RateControlOptions(tables=False))
     check_budget(tables.data, seq, 1.0)
     assert all(all(flags) for flags in decode_fba(tables.data).minmax_sent)
-    assert len(res.data) < 0.97 * len(tables.data)
+    assert len(res.data) < 0.98 * len(tables.data)  # 2.9 % (access points send all four)
 
 
 def test_trellis_keeps_the_budget_and_pays():
@@ -232,3 +254,18 @@ def test_trellis_keeps_the_budget_and_pays():
             check_budget(res.data, seq, 1.0)
             total[trellis] += len(res.data)
     assert total[True] <= total[False]
+
+
+def test_start_codes_only_where_random_access_needs_them():
+    """The intra frames placed to reset the models carry no plane start code; the access
+    points alone keep one every 2 s, and the stream is smaller than with a start code
+    before every intra frame (held-out talk)."""
+    seq = talking_head(600, 30.0, seed=3)
+    res = encode_rate_controlled(seq)
+    check_budget(res.data, seq, 1.0)
+    dec = decode_fba(res.data)
+    assert dec.is_intra.sum() > dec.start_code.sum() + 1
+    every = encode_rate_controlled(seq, RateControlOptions(access_points=False))
+    check_budget(every.data, seq, 1.0)
+    assert decode_fba(every.data).start_code.sum() == len(every.intra_frames)
+    assert len(res.data) < len(every.data)

@@ -543,7 +543,28 @@ class _PlannedEncoder(FbaEncoder):
         """Send a min/max table only where it pays, by the estimated bits of this and the
         following intra periods (:func:`_choose_tables`): the I tables price the intra
         symbols (uniform: log2 of the range each), the P tables the adaptive models (whose
-        cost grows with the range, :func:`_table_cost`)."""
+        cost grows with the range, :func:`_table_cost`). A table is also sent where holding
+        it would leave a decoder that started at the last access point (fresh: the default
+        ranges, §4.7) with other ranges than one that decoded from the start."""
+        if start == 0 or self._start_code_at(start):
+            self._fresh = Ranges()
+            self._fresh.install_defaults_if_unset(quant)
+        # where the two decoders' ranges differ, no table can be held: priced as ranges
+        # that hold nothing (max -1, min +1)
+        agreed = ranges.copy()
+        for name, never in (("i_max", -1), ("i_min", 1), ("p_max", -1), ("p_min", 1)):
+            mine, fresh = getattr(agreed, name), getattr(self._fresh, name)
+            mine[mine != fresh] = never
+        flags, codes = self._choose(agreed, codes, start, end, quant)
+        mask = self._seq.mask[start]
+        sent = flags
+        self._fresh.apply_codes(np.where(np.array(sent)[:, None] & mask[None, :], codes, -1),
+                                quant)
+        return tuple(sent), codes
+
+    def _choose(self, ranges: Ranges, codes: np.ndarray, start: int, end: int,
+                quant: int) -> tuple[tuple[bool, ...], np.ndarray]:
+        """The tables that pay (:meth:`_minmax`)."""
         if not self._tables:
             return (True,) * 4, codes
         low, need, nsym = self._needs(start, end, quant)
@@ -964,7 +985,9 @@ def _period_plans(tracks: _Tracks, seq: FapSequence, starts: np.ndarray, quant: 
 def access_points(fn: np.ndarray, starts: np.ndarray, window: int) -> list[int]:
     """The fewest intra rows among ``starts`` (ascending, the first 0) that keep a random
     access point at least every ``window`` frame numbers, frame 0 (the object start code)
-    counted: each is the last intra frame within ``window`` of the one before."""
+    counted: each is the last intra frame within ``window`` of the one before. (A choice
+    of least estimated cost — start code plus the four tables an access point must send —
+    was measured 3.6 % larger on the demo lip sync, the same on the talk.)"""
     points: list[int] = []
     last = 0
     for k, row in enumerate(starts):
@@ -1055,8 +1078,8 @@ def _encode_plan(seq: FapSequence, plan: np.ndarray, coded: np.ndarray, mask: np
         return bool(np.all(np.abs(x - r) <= tracks.budget[col])
                     and tracks.vmin[col] <= r <= tracks.vmax[col])
 
-    access = None
-    if opt.access_points:
+    access = None  # every intra frame is an access point (a container marks each one)
+    if opt.access_points and not packetised:
         access = set(np.searchsorted(rows, access_points(seq.frame_numbers, starts, window))
                      .tolist())
     encoder = _PlannedEncoder(fba_options, sub_starts.tolist(), quants, allowed, opt.tables,
