@@ -200,6 +200,7 @@ ABLATIONS = {"all (default)": {}, "no skip_frames": {"skip_frames": False},
              "intra every 2 s (no placement search)": {"placement": "fixed"},
              "all min/max tables in every intra frame": {"tables": False},
              "no trellis": {"trellis": False},
+             "a start code before every intra frame": {"access_points": False},
              "fap_quant 1 only": {"quants": (1,)}, "fap_quant 2 only": {"quants": (2,)}}
 
 
