@@ -574,7 +574,9 @@ class _PlannedEncoder(FbaEncoder):
         held = np.array([ranges.i_max, -ranges.i_min, ranges.p_max, -ranges.p_min])
         future: list[tuple[np.ndarray, np.ndarray, int, int]] = []
         a = end
-        while a < len(self._seq) and len(future) < max(MINMAX_LOOKAHEAD):
+        # the look-ahead ends at the next access point, which sends its own tables
+        while (a < len(self._seq) and len(future) < max(MINMAX_LOOKAHEAD)
+               and not self._start_code_at(a)):
             b = self._period_end(self._seq, a)
             future.append((*self._needs(a, b, q), _minmax_layout(self._seq.mask[a])[2]))
             a = b
