@@ -989,7 +989,7 @@ def access_points(fn: np.ndarray, starts: np.ndarray, window: int) -> list[int]:
     access point at least every ``window`` frame numbers, frame 0 (the object start code)
     counted: each is the last intra frame within ``window`` of the one before. (A choice
     of least estimated cost — start code plus the four tables an access point must send —
-    was measured 3.6 % larger on the demo lip sync, the same on the talk.)"""
+    was measured 1.2 % larger on the demo lip sync, the same on the talk.)"""
     points: list[int] = []
     last = 0
     for k, row in enumerate(starts):
