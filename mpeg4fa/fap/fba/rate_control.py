@@ -25,8 +25,11 @@ trajectory that stays inside the error *budget* around the input and then hands 
 * **fap_quant** — every lattice that can hold the budget (coarsest first, ``max_quants``
   of them) is planned and written, the smallest stream is kept; the plain encoder at
   fap_quant ⌊2·max_error⌋ is a last candidate;
-* **min/max per intra period** — the tightest tables for the planned levels (what
-  ``FbaEncoder`` sends with ``minmax="always"``).
+* **min/max per intra period** — each table sent only where it pays, held elsewhere;
+* **access points** — a plane start code only before the intra frames random access
+  needs (one at least every ``intra_seconds``); a decoder that starts at one has the
+  default ranges, so no table is held there that would leave it other ranges than a
+  decoder that ran from the start.
 
 Everything the decoder sees is ordinary syntax: our decoder in strict mode and the
 reference decoder's rules decode it. The budget is checked against the input on the
