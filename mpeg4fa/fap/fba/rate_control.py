@@ -25,8 +25,11 @@ trajectory that stays inside the error *budget* around the input and then hands 
 * **fap_quant** — every lattice that can hold the budget (coarsest first, ``max_quants``
   of them) is planned and written, the smallest stream is kept; the plain encoder at
   fap_quant ⌊2·max_error⌋ is a last candidate;
-* **min/max per intra period** — the tightest tables for the planned levels (what
-  ``FbaEncoder`` sends with ``minmax="always"``).
+* **min/max per intra period** — each table sent only where it pays, held elsewhere;
+* **access points** — a plane start code only before the intra frames random access
+  needs (one at least every ``intra_seconds``); a decoder that starts at one has the
+  default ranges, so no table is held there that would leave it other ranges than a
+  decoder that ran from the start.
 
 Everything the decoder sees is ordinary syntax: our decoder in strict mode and the
 reference decoder's rules decode it. The budget is checked against the input on the
@@ -82,6 +85,9 @@ class RateControlOptions:
     * ``tables`` — send a min/max table only where it pays (else all four in every intra
       frame);
     * ``trellis`` — choose among in-budget lattice points by the adaptive models' costs;
+    * ``access_points`` — a plane start code only before the intra frames random access
+      needs (one at least every ``intra_seconds``; the object start code serves frame 0),
+      not before the intra frames placed to reset the models (else before every one);
     * ``frame_rate``, ``time_codes``, ``start_codes`` — as :class:`FbaEncoderOptions`.
     """
 
@@ -94,6 +100,7 @@ class RateControlOptions:
     placement: str = "cheapest"
     tables: bool = True
     trellis: bool = True
+    access_points: bool = True
     frame_rate: float | None = None
     time_codes: bool = False
     start_codes: bool = True
@@ -501,12 +508,16 @@ class _PlannedEncoder(FbaEncoder):
     look-ahead-hazard level changes only where they keep the budget (``allowed``)."""
 
     def __init__(self, options: FbaEncoderOptions, starts: list[int], quants: list[int],
-                 allowed=None, tables: bool = True) -> None:
+                 allowed=None, tables: bool = True, access: set[int] | None = None) -> None:
         super().__init__(options)
         self._tables = tables
+        self._access = access
         self._starts = np.asarray(starts, dtype=np.int64)
         self._quants = list(quants)
         self._allowed = allowed
+
+    def _start_code_at(self, start: int) -> bool:
+        return self.options.start_codes and (self._access is None or start in self._access)
 
     def _period_end(self, seq: FapSequence, start: int) -> int:
         k = int(np.searchsorted(self._starts, start, side="right"))
@@ -535,7 +546,28 @@ class _PlannedEncoder(FbaEncoder):
         """Send a min/max table only where it pays, by the estimated bits of this and the
         following intra periods (:func:`_choose_tables`): the I tables price the intra
         symbols (uniform: log2 of the range each), the P tables the adaptive models (whose
-        cost grows with the range, :func:`_table_cost`)."""
+        cost grows with the range, :func:`_table_cost`). A table is also sent where holding
+        it would leave a decoder that started at the last access point (fresh: the default
+        ranges, §4.7) with other ranges than one that decoded from the start."""
+        if start == 0 or self._start_code_at(start):
+            self._fresh = Ranges()
+            self._fresh.install_defaults_if_unset(quant)
+        # where the two decoders' ranges differ, no table can be held: priced as ranges
+        # that hold nothing (max -1, min +1)
+        agreed = ranges.copy()
+        for name, never in (("i_max", -1), ("i_min", 1), ("p_max", -1), ("p_min", 1)):
+            mine, fresh = getattr(agreed, name), getattr(self._fresh, name)
+            mine[mine != fresh] = never
+        flags, codes = self._choose(agreed, codes, start, end, quant)
+        mask = self._seq.mask[start]
+        sent = flags
+        self._fresh.apply_codes(np.where(np.array(sent)[:, None] & mask[None, :], codes, -1),
+                                quant)
+        return tuple(sent), codes
+
+    def _choose(self, ranges: Ranges, codes: np.ndarray, start: int, end: int,
+                quant: int) -> tuple[tuple[bool, ...], np.ndarray]:
+        """The tables that pay (:meth:`_minmax`)."""
         if not self._tables:
             return (True,) * 4, codes
         low, need, nsym = self._needs(start, end, quant)
@@ -545,7 +577,9 @@ class _PlannedEncoder(FbaEncoder):
         held = np.array([ranges.i_max, -ranges.i_min, ranges.p_max, -ranges.p_min])
         future: list[tuple[np.ndarray, np.ndarray, int, int]] = []
         a = end
-        while a < len(self._seq) and len(future) < max(MINMAX_LOOKAHEAD):
+        # the look-ahead ends at the next access point, which sends its own tables
+        while (a < len(self._seq) and len(future) < max(MINMAX_LOOKAHEAD)
+               and not self._start_code_at(a)):
             b = self._period_end(self._seq, a)
             future.append((*self._needs(a, b, q), _minmax_layout(self._seq.mask[a])[2]))
             a = b
@@ -841,7 +875,7 @@ def _encode_placed(seq: FapSequence, tracks: _Tracks, planned: tuple[np.ndarray,
         coded[-1] |= packetised
         try:
             return _encode_plan(seq, plan, coded, mask, starts, quant, tracks, opt,
-                                fba_options, packetised)
+                                fba_options, packetised, window)
         except FapRangeError as exc:
             if placement == "fixed" or exc.frame is None:
                 return None
@@ -953,6 +987,23 @@ def _period_plans(tracks: _Tracks, seq: FapSequence, starts: np.ndarray, quant: 
     return plan, coded, mask
 
 
+def access_points(fn: np.ndarray, starts: np.ndarray, window: int) -> list[int]:
+    """The fewest intra rows among ``starts`` (ascending, the first 0) that keep a random
+    access point at least every ``window`` frame numbers, frame 0 (the object start code)
+    counted: each is the last intra frame within ``window`` of the one before. (A choice
+    of least estimated cost — start code plus the four tables an access point must send —
+    was measured 1.2 % larger on the demo lip sync, the same on the talk.)"""
+    points: list[int] = []
+    last = 0
+    for k, row in enumerate(starts):
+        nxt = fn[starts[k + 1]] if k + 1 < len(starts) else None
+        # take this intra frame if the next one (or the last frame) is out of reach
+        if row and (fn[-1] if nxt is None else nxt) - fn[last] > window:
+            points.append(int(row))
+            last = int(row)
+    return points
+
+
 def _fixed_starts(fn: np.ndarray, must: np.ndarray, window: int) -> np.ndarray:
     """An intra frame on the last row within ``window`` frame numbers of the previous one,
     and at every mask change."""
@@ -970,11 +1021,13 @@ def _fixed_starts(fn: np.ndarray, must: np.ndarray, window: int) -> np.ndarray:
             starts.append(max(bound - 1, a + 1))
 
 
-#: Estimated bits of an intra frame (start code and stuffing, plane header, fap_quant,
-#: mask, min/max flags), per low-level FAP of its mask (its share of the min/max tables
+#: Estimated bits of an intra frame (plane header, fap_quant, mask, min/max flags, and a
+#: share of the start codes: most intra frames placed to reset the models carry none, see
+#: :func:`access_points`), per low-level FAP of its mask (its share of the min/max tables
 #: sent), of a coded P frame's header and of an arithmetic-coded segment's flush. Our
-#: measurement of what FbaWriter writes; only the placement search uses them.
-INTRA_BITS, INTRA_BITS_PER_FAP, P_BITS, SEGMENT_BITS = 150, 10, 4, 2
+#: measurement of what FbaWriter writes, INTRA_BITS chosen on the talk (70..100 alike,
+#: 115..150 0.2 % more); only the placement search uses them.
+INTRA_BITS, INTRA_BITS_PER_FAP, P_BITS, SEGMENT_BITS = 100, 10, 4, 2
 
 
 def _cheapest_starts(tracks: _Tracks, seq: FapSequence, plan: np.ndarray, coded: np.ndarray,
@@ -1004,7 +1057,8 @@ def _cheapest_starts(tracks: _Tracks, seq: FapSequence, plan: np.ndarray, coded:
 
 def _encode_plan(seq: FapSequence, plan: np.ndarray, coded: np.ndarray, mask: np.ndarray,
                  starts: np.ndarray, quant: int, tracks: _Tracks, opt: RateControlOptions,
-                 fba_options: FbaEncoderOptions, packetised: bool) -> RateControlResult:
+                 fba_options: FbaEncoderOptions, packetised: bool, window: int
+                 ) -> RateControlResult:
     """Write the planned reconstruction of the coded rows; check the budget on the decoder's
     output."""
     rows = np.flatnonzero(coded)
@@ -1029,7 +1083,12 @@ def _encode_plan(seq: FapSequence, plan: np.ndarray, coded: np.ndarray, mask: np
         return bool(np.all(np.abs(x - r) <= tracks.budget[col])
                     and tracks.vmin[col] <= r <= tracks.vmax[col])
 
-    encoder = _PlannedEncoder(fba_options, sub_starts.tolist(), quants, allowed, opt.tables)
+    access = None  # every intra frame is an access point (a container marks each one)
+    if opt.access_points and not packetised:
+        access = set(np.searchsorted(rows, access_points(seq.frame_numbers, starts, window))
+                     .tolist())
+    encoder = _PlannedEncoder(fba_options, sub_starts.tolist(), quants, allowed, opt.tables,
+                              access)
     res = encoder.encode(sub, packetised=packetised)
     full = shown(hold_skipped(res.reconstruction, seq.frame_numbers - seq.frame_numbers[0]))
     return RateControlResult(res.data, full, rows, [int(rows[s]) for s in res.intra_frames],
