@@ -127,3 +127,38 @@ def test_facial_sing_root_markers_become_still(shared_data):
     report = motion.report(data.labels)
     assert len(report["frames"]) == 3000 and len(report["pivot"]) == 3
     assert np.allclose(report["frames"][0]["R"], np.eye(3))
+
+
+#: every real capture here with a rigid marker cluster: the face's head band, and the gait
+#: captures' right-foot triangle (sample02's first complete frame is 10)
+REAL = [("Facial-Sing.c3d", ["--markers", "facial-sing"]),
+        ("sample01_Eb015pr.c3d", ["--reference", "RFT1,RFT2,RFT3"]),
+        ("sample02_dec_real.c3d", ["--reference", "RFT1,RFT2,RFT3", "--ref-frame", "10"]),
+        ("sample02_sgi_int.c3d", ["--reference", "RFT1,RFT2,RFT3", "--ref-frame", "10"])]
+
+
+@pytest.mark.parametrize("name, select", REAL)
+def test_the_default_alternation_converges_on_real_captures(shared_data, tmp_path, name,
+                                                             select):
+    import json
+
+    from mpeg4fa.cli import main
+
+    report = tmp_path / "r.json"
+    assert main(["capture", "compensate", str(shared_data / "c3d" / name), *select, "-q",
+                 "-o", str(tmp_path / "o.c3d"), "--report", str(report)]) == 0
+    r = json.loads(report.read_text())
+    used = sum(h["pivot_evaluations"] for h in r["history"])
+    # converged, and far inside the budget (Facial-Sing took 4,350 evaluations of eq. 4 with
+    # the bounded Anderson step, and the paper's cost there ran out of all 20,000)
+    assert r["converged"] and all(h["pivot_settled"] for h in r["history"])
+    assert used < 1000, used
+    assert r["history"][-1]["pivot_step_mm"] < CompensationOptions().tol_mm
+    # the paper's L1 cost: its searches scatter by 0.1–0.3 mm from nearby starts, so its
+    # alternation stalls — the estimate stops within the budget and says so
+    assert main(["capture", "compensate", str(shared_data / "c3d" / name), *select, "-q",
+                 "--pivot-cost", "paper", "-o", str(tmp_path / "p.c3d"), "--report",
+                 str(report)]) == 0
+    r = json.loads(report.read_text())
+    assert r["converged"] == all(h["pivot_settled"] for h in r["history"])
+    assert sum(h["pivot_evaluations"] for h in r["history"]) <= CompensationOptions().max_evals

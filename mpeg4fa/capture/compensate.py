@@ -207,11 +207,12 @@ def estimate_head_motion(points: np.ndarray, reference: list[int], rate: float,
         # eq. 4 over the reference markers (the paper's rigid triangle)
         w_frames = np.where(valid[:, ref], weights[ref], 0.0)
         w_frames[~ok] = 0.0
-        res, inner, used_evals = _pivot_alternation(
+        res, inner, used_evals, settled = _pivot_alternation(
             template[ref], points[:, ref], r, t, w_frames, origin, pivot, opt,
             int(round(opt.offset_window * rate)), opt.max_evals - evals)
         evals += used_evals
-        out_of_budget = evals >= opt.max_evals
+        # out of budget, or the pivot alternation stalled: the estimate stops, not converged
+        out_of_budget = evals >= opt.max_evals or not settled
         step_mm = float(np.linalg.norm(res.pivot - pivot))
         pivot = res.pivot
         big_t = t + np.einsum("nij,j->ni", r, pivot) - pivot          # eq. 3
@@ -238,6 +239,7 @@ def estimate_head_motion(points: np.ndarray, reference: list[int], rate: float,
                         "rotation_step_deg": None if r_prev is None else step_deg,
                         "descent_iterations": res.iterations,
                         "pivot_alternations": inner, "pivot_evaluations": used_evals,
+                        "pivot_settled": settled,
                         "markers_used": int((weights > 0).sum())})
         r_prev = r
         if out_of_budget:
@@ -258,28 +260,42 @@ def estimate_head_motion(points: np.ndarray, reference: list[int], rate: float,
 
 def _pivot_alternation(q: np.ndarray, p: np.ndarray, r: np.ndarray, t: np.ndarray,
                        w: np.ndarray, origin: np.ndarray, start: np.ndarray,
-                       opt: CompensationOptions, window: int, budget: int, max_iter: int = 200
-                       ) -> tuple[PivotResult, int, int]:
+                       opt: CompensationOptions, window: int, budget: int, max_iter: int = 200,
+                       patience: int = 8) -> tuple[PivotResult, int, int, bool]:
     """§3.3's alternation for the pivot: the translation about the current pivot (eq. 3),
     ``T_k = t_k + (R_k − I) c``, its moving average over ``window`` frames as each frame's
     translation offset, eq. 4 on the rigid points with those offsets removed, until the pivot
     moves less than ``opt.tol_mm / 10``. A free per-frame fit lets ``T_k`` absorb any pivot,
     so only the slow part is removed (our choice: the head's translation — posture, trunk
     sway — is slower than its rotation); the fixed point is the pivot about which what is
-    left of the translation is smallest. The plain alternation converges linearly (40–60
-    rounds); Anderson acceleration of the fixed point (depth 2, reset when the move grows)
-    reaches the same fixed point in a few. Returns the last pivot search, the number of
-    alternations (at most ``max_iter``) and the evaluations of eq. 4 it used (it stops
-    once ``budget`` is spent)."""
+    left of the translation is smallest.
+
+    The plain alternation ``c ← F(c)`` contracts by ``1 − (fast part of the rotation)``
+    per round: 0.7–0.9 on the synthetic captures, 0.975 on Facial-Sing.c3d (the singer's
+    head turns mostly slowly), i.e. 40–300 rounds. It is accelerated by Anderson mixing
+    (depth 3: on a map that is nearly affine in 3-D, the secant solve of its last four
+    rounds), safeguarded: a round whose move ``|F(c) − c|`` is not smaller than the best
+    round's so far is discarded, and the iteration continues plainly from the best round's
+    image. Where the searches' answers themselves scatter by more than the tolerance (the
+    paper's L1 cost on Facial-Sing.c3d: 0.1–0.3 mm from nearby starts), no round beats the
+    best one for ``patience`` rounds: the alternation has stalled and stops there.
+
+    Returns the best round's pivot search, the number of rounds (at most ``max_iter``), the
+    evaluations of eq. 4 used (it stops once ``budget`` is spent) and whether it converged
+    (False when stalled, out of rounds or out of budget)."""
     pivot = np.asarray(start, dtype=np.float64)
     xs: list[np.ndarray] = []     # iterates c_i and their images F(c_i) = the pivot search's
     fs: list[np.ndarray] = []
+    best: tuple[float, np.ndarray, PivotResult] | None = None   # (|F(c) − c|, c, F(c))
+    best_moved = np.inf
+    since_best = 0
     evals = 0
     res = None
     moved = np.inf
     for it in range(1, max_iter + 1):
-        # inexact fixed-point iteration: the search needs to be only a little more precise
-        # than the pivot's last move (never less than the default 1e-6 mm, 1e-6)
+        # inexact fixed-point iteration: each search stops once its steps are a little
+        # shorter than the pivot's last move (never less than 1e-6 mm); its gradient test
+        # stays strict (on a flat L1 cost a loose one stops at once wherever it starts)
         tol = max(1e-6, 1e-3 * moved) if np.isfinite(moved) else 1e-6
         if window > 1:
             big_t = t + np.einsum("nij,j->ni", r, pivot) - pivot            # eq. 3
@@ -288,26 +304,38 @@ def _pivot_alternation(q: np.ndarray, p: np.ndarray, r: np.ndarray, t: np.ndarra
             offsets = np.zeros_like(t)
         res = estimate_pivot(q, p - offsets[:, None, :], r, w, origin, start=pivot,
                              weights=opt.pivot_weights, optimizer=opt.optimizer,
-                             tol=tol, gtol=tol, max_evals=max(1, budget - evals))
+                             tol=tol, max_evals=max(1, budget - evals))
         evals += res.evaluations
         moved = float(np.linalg.norm(res.pivot - pivot))
         if window <= 1 or moved < opt.tol_mm / 10:
-            return res, it, evals
-        if evals >= budget:       # bounded work: the caller reports "not converged"
-            return res, it, evals
-        if xs and moved > float(np.linalg.norm(fs[-1] - xs[-1])):
-            xs, fs = [], []           # the accelerated point did worse: restart plainly
-        xs.append(pivot)
-        fs.append(res.pivot)
-        pivot = _anderson(xs[-3:], fs[-3:])
-    return res, max_iter, evals
+            return res, it, evals, True
+        if moved < best_moved:
+            best_moved, since_best, top = moved, 0, res
+        else:
+            since_best += 1
+        if evals >= budget or since_best >= patience:   # out of budget, or stalled
+            return top, it, evals, False
+        if best is not None and moved >= best[0]:
+            # the accelerated point did no better than the best round: drop it and go on
+            # plainly from the best round's image
+            xs, fs = [best[1]], [best[2].pivot]
+            pivot = best[2].pivot
+            best = None
+            continue
+        best = (moved, pivot, res)
+        xs = [*xs[-3:], pivot]
+        fs = [*fs[-3:], res.pivot]
+        pivot = _anderson(xs, fs)
+    return top, max_iter, evals, False
 
 
 def _anderson(xs: list[np.ndarray], fs: list[np.ndarray]) -> np.ndarray:
     """The next iterate of Anderson acceleration (type II) of ``c = F(c)`` from the last
     iterates ``xs`` and their images ``fs``: ``F(c_k) − ΔF γ`` with ``γ`` the least-squares
-    combination of the residual differences that cancels the residual ``F(c_k) − c_k``; the
-    plain ``F(c_k)`` when that would move more than 10 residuals beyond it."""
+    combination of the residual differences that cancels the residual ``F(c_k) − c_k``
+    (the plain ``F(c_k)`` if that is not finite). No bound on the extrapolation: at a
+    contraction of 0.975 the fixed point lies 40 residuals beyond ``F(c_k)``; a bad
+    extrapolation is caught by the caller's safeguard and the search ball."""
     f = np.asarray(fs)
     g = f - np.asarray(xs)
     if len(xs) < 2:
@@ -316,9 +344,7 @@ def _anderson(xs: list[np.ndarray], fs: list[np.ndarray]) -> np.ndarray:
     df = np.diff(f, axis=0).T
     gamma = np.linalg.lstsq(dg, g[-1], rcond=None)[0]
     out = f[-1] - df @ gamma
-    # an extrapolation far beyond the plain step is an ill-conditioned fit, not a shortcut
-    ok = np.isfinite(out).all() and np.linalg.norm(out - f[-1]) <= 10 * np.linalg.norm(g[-1])
-    return out if ok else f[-1]
+    return out if np.isfinite(out).all() else f[-1]
 
 
 def _rigidity_weights(comp: np.ndarray, ref: np.ndarray, cut: float

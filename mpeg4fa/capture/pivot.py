@@ -35,8 +35,8 @@ import numpy as np
 
 from mpeg4fa.errors import CaptureError
 
-__all__ = ["COSTS", "MAX_MOVE_MM", "MIN_MOVE_MM", "PaperWeights", "PivotResult", "PivotWeights",
-           "estimate_pivot", "pivot_cost"]
+__all__ = ["COSTS", "MAX_MOVE_MM", "MIN_MOVE_MM", "SEARCH_RADIUS_MM", "PaperWeights", "PivotResult",
+           "PivotWeights", "estimate_pivot", "pivot_cost"]
 
 
 @dataclass(frozen=True)
@@ -124,34 +124,53 @@ def pivot_cost(c: np.ndarray, q: np.ndarray, p: np.ndarray, r: np.ndarray | None
 MAX_MOVE_MM = 100.0
 #: A trial move shorter than this (mm) is no move: backtracking stops, the pivot is stationary.
 MIN_MOVE_MM = 1e-9
+#: Radius of the neighbourhood of the origin the pivot is searched in (mm, our choice: §3.2
+#: "we only search the neighbor of the origin … instead of searching in the whole
+#: three-dimension space"). A head is ~250 mm tall; the neck joint lies within 200 mm of any
+#: head marker (181 mm from the forehead triangle of the synthetic face). Where the data
+#: leave a direction free and the pull is weak (the paper's L1 cost on Facial-Sing.c3d), the
+#: unbounded search walks hundreds of mm away; bounded, it stops on the sphere.
+SEARCH_RADIUS_MM = 250.0
 
 
 def estimate_pivot(q: np.ndarray, p: np.ndarray, r: np.ndarray | None, w: np.ndarray,
                    origin: np.ndarray, start: np.ndarray | None = None,
                    weights: PivotWeights | PaperWeights = PivotWeights(), *,
                    optimizer: str = "gd", tol: float = 1e-6, gtol: float = 1e-6,
-                   max_iter: int = 500, max_evals: int = 2000) -> PivotResult:
-    """Minimise eq. 4 from ``start`` (default ``origin``).
+                   max_iter: int = 500, max_evals: int = 2000,
+                   radius: float = SEARCH_RADIUS_MM) -> PivotResult:
+    """Minimise eq. 4 from ``start`` (default ``origin``) over the ball of ``radius`` mm
+    about ``origin`` (:data:`SEARCH_RADIUS_MM`; ``inf``: all of space).
 
-    ``optimizer="gd"``: gradient descent with Barzilai–Borwein steps (each trial move at most
-    :data:`MAX_MOVE_MM`) and Armijo backtracking, stopping when a step moves the pivot by
-    less than ``tol`` mm and the gradient norm is below ``gtol`` × max(1, E) (a small step
-    alone is no proof of convergence along the flat directions of eq. 4; the gradient of a
-    large cost cannot get below its rounding), or when no trial move longer than
-    :data:`MIN_MOVE_MM` descends; at most ``max_iter`` steps and ``max_evals`` evaluations
-    of eq. 4 (each costs frames × markers), so damaged data cannot make it run long;
-    ``"scipy"``: ``scipy.optimize.minimize`` (L-BFGS-B) with the same cost and gradient.
-    A cost that is not finite at the start is a :class:`CaptureError`.
+    ``optimizer="gd"``: projected gradient descent with Barzilai–Borwein steps (each trial
+    move at most :data:`MAX_MOVE_MM`, projected onto the ball) and Armijo backtracking,
+    stopping when a step moves the pivot by less than ``tol`` mm and the projected gradient
+    ``c − P(c − ∇E)`` is below ``gtol`` × max(1, E) (a small step alone is no proof of
+    convergence along the flat directions of eq. 4; the gradient of a large cost cannot get
+    below its rounding), or when no trial move longer than :data:`MIN_MOVE_MM` descends; at
+    most ``max_iter`` steps and ``max_evals`` evaluations of eq. 4 (each costs frames ×
+    markers), so damaged data cannot make it run long; ``"scipy"``:
+    ``scipy.optimize.minimize`` (L-BFGS-B, the ball as a box of the same half-width) with
+    the same cost and gradient. A cost that is not finite at the start is a
+    :class:`CaptureError`.
     """
     origin = np.asarray(origin, dtype=np.float64)
     f = _objective(np.ascontiguousarray(q, dtype=np.float64),
                    np.nan_to_num(np.ascontiguousarray(p, dtype=np.float64)), r,
                    np.ascontiguousarray(w, dtype=np.float64), origin, weights)
     c = np.array(origin if start is None else start, dtype=np.float64)
+
+    def project(x: np.ndarray) -> np.ndarray:
+        d = x - origin
+        dn = float(np.sqrt(d @ d))
+        return x if dn <= radius else origin + d * (radius / dn)
+
+    c = project(c)
     if optimizer == "scipy":
         from scipy.optimize import minimize
 
-        res = minimize(f, c, jac=True, method="L-BFGS-B",
+        bounds = None if not np.isfinite(radius) else [(o - radius, o + radius) for o in origin]
+        res = minimize(f, c, jac=True, method="L-BFGS-B", bounds=bounds,
                        options={"maxiter": max_iter, "maxfun": max_evals, "ftol": 1e-15,
                                 "gtol": 1e-12})
         return PivotResult(np.asarray(res.x), float(res.fun), int(res.nit), bool(res.success),
@@ -170,10 +189,10 @@ def estimate_pivot(q: np.ndarray, p: np.ndarray, r: np.ndarray | None, w: np.nda
             return PivotResult(c, float(cost), it - 1, True, evals)
         step = min(step, MAX_MOVE_MM / gn)
         while True:   # Armijo backtracking on the BB step (NaN/inf trials fail the test)
-            c_new = c - step * g
+            c_new = project(c - step * g)
             cost_new, g_new = f(c_new)
             evals += 1
-            if cost_new <= cost - 1e-4 * step * gn * gn and np.isfinite(g_new).all():
+            if cost_new <= cost + 1e-4 * float(g @ (c_new - c)) and np.isfinite(g_new).all():
                 break
             step *= 0.5
             if step * gn < MIN_MOVE_MM:    # no descent left at this precision: stationary
@@ -183,7 +202,8 @@ def estimate_pivot(q: np.ndarray, p: np.ndarray, r: np.ndarray | None, w: np.nda
         dc, dg = c_new - c, g_new - g
         moved = float(np.sqrt(dc @ dc))
         c, cost, g = c_new, cost_new, g_new
-        if moved < tol and float(np.sqrt(g @ g)) < gtol * max(1.0, cost):
+        pg = c - project(c - g)       # the gradient, less what points out of the ball
+        if moved < tol and float(np.sqrt(pg @ pg)) < gtol * max(1.0, cost):
             return PivotResult(c, float(cost), it, True, evals)
         if evals >= max_evals:
             break
