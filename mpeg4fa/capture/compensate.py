@@ -278,7 +278,8 @@ def _pivot_alternation(q: np.ndarray, p: np.ndarray, r: np.ndarray, t: np.ndarra
     round's so far is discarded, and the iteration continues plainly from the best round's
     image. Where the searches' answers themselves scatter by more than the tolerance (the
     paper's L1 cost on Facial-Sing.c3d: 0.1–0.3 mm from nearby starts), no round beats the
-    best one for ``patience`` rounds: the alternation has stalled and stops there.
+    best one for ``patience`` rounds and the rounds go nowhere: the alternation has stalled
+    and stops there.
 
     Returns the best round's pivot search, the number of rounds (at most ``max_iter``), the
     evaluations of eq. 4 used (it stops once ``budget`` is spent) and whether it converged
@@ -289,6 +290,8 @@ def _pivot_alternation(q: np.ndarray, p: np.ndarray, r: np.ndarray, t: np.ndarra
     best: tuple[float, np.ndarray, PivotResult] | None = None   # (|F(c) − c|, c, F(c))
     best_moved = np.inf
     since_best = 0
+    images: list[np.ndarray] = []
+    moves: list[float] = []
     evals = 0
     res = None
     moved = np.inf
@@ -313,7 +316,13 @@ def _pivot_alternation(q: np.ndarray, p: np.ndarray, r: np.ndarray, t: np.ndarra
             best_moved, since_best, top = moved, 0, res
         else:
             since_best += 1
-        if evals >= budget or since_best >= patience:   # out of budget, or stalled
+        # stalled: no better round for `patience` rounds, and the accepted rounds go nowhere
+        # (their images move less in all than two of their steps; a slow crawl towards a
+        # distant fixed point, 0.2 mm a round in one direction, is not a stall)
+        stalled = since_best >= patience and len(images) >= patience and float(
+            np.linalg.norm(images[-1] - images[-patience])) < 2.0 * float(
+                np.mean(moves[-patience:]))
+        if evals >= budget or stalled:
             return top, it, evals, False
         if best is not None and moved >= best[0]:
             # the accelerated point did no better than the best round: drop it and go on
@@ -323,6 +332,8 @@ def _pivot_alternation(q: np.ndarray, p: np.ndarray, r: np.ndarray, t: np.ndarra
             best = None
             continue
         best = (moved, pivot, res)
+        images.append(res.pivot)
+        moves.append(moved)
         xs = [*xs[-3:], pivot]
         fs = [*fs[-3:], res.pivot]
         pivot = _anderson(xs, fs)
