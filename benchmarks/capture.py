@@ -54,9 +54,9 @@ METHODS = {
         pivot_weights=PaperWeights()),
     DEFAULT: CompensationOptions(),
 }
-#: a seed the defaults were chosen on (11; also 5) and a held-out one (23)
-TUNED_SEEDS = (11,)
-HELD_OUT_SEEDS = (23,)
+#: seeds the defaults were chosen on (11, 5) and held-out ones, never used to choose anything
+TUNED_SEEDS = (11, 5)
+HELD_OUT_SEEDS = (23, 37, 41)
 SCENARIOS = [  # name, noise mm, translation mm, residual target mm, pivot target mm
     ("pure rotation, noise 0", 0.0, 0.0, 0.05, 1.0),
     ("pure rotation, noise 0.1 mm", 0.1, 0.0, 0.2, 1.0),
@@ -104,8 +104,29 @@ def synthetic_rows(repeats: int) -> list[dict]:
                          "residual_target_mm": r_target, "pivot_target_mm": p_target,
                          "meets_target": ok if (r_target or p_target) else None,
                          "seconds_per_minute_60fps": secs, "wall_seconds": wall,
-                         "iterations": motion.iterations})
+                         "iterations": motion.iterations, "converged": motion.converged,
+                         "evaluations": sum(h["pivot_evaluations"] for h in motion.history)})
     return rows
+
+
+def held_out_summary(rows: list[dict]) -> tuple[list[str], list[list]]:
+    """Per method, on the held-out seeds only: mean residual at each noise level (with and
+    without translation together), mean and worst pivot error, slowest CPU time."""
+    cols = ["method (held-out seeds)", "residual 0 mm noise", "residual 0.1 mm",
+            "residual 0.5 mm", "pivot error mean / max (mm)", "converged",
+            "max CPU s per min"]
+    out = []
+    for name in METHODS:
+        mine = [r for r in rows if r["method"] == name and "tuned" not in r["scenario"]]
+
+        def mean_res(tag: str, mine: list[dict] = mine) -> float:
+            return float(np.mean([r["residual_mm"] for r in mine if r["scenario"].endswith(tag)]))
+        piv = [r["pivot_error_mm"] for r in mine]
+        out.append([name, mean_res("noise 0"), mean_res("noise 0.1 mm"),
+                    mean_res("noise 0.5 mm"), f"{np.mean(piv):.3g} / {max(piv):.3g}",
+                    f"{sum(r['converged'] for r in mine)} of {len(mine)}",
+                    max(r["seconds_per_minute_60fps"] for r in mine)])
+    return cols, out
 
 
 def verdicts(rows: list[dict]) -> str:
@@ -123,8 +144,20 @@ def verdicts(rows: list[dict]) -> str:
                    f"{worst[target]:g} mm)"
                    + ("" if not missed else "; missed: " + "; ".join(
                        f"{r['scenario']} {r[key]:.3g} mm" for r in missed)))
-    for name, label in ((PAPER, "the paper's method"), (DEFAULT, "the default (ours)")):
+    held = [r for r in rows if "tuned" not in r["scenario"]]
+    for noise in ("noise 0.1 mm", "noise 0.5 mm"):
+        means = {name: float(np.mean([r["residual_mm"] for r in held if r["method"] == name
+                                      and r["scenario"].endswith(noise)])) for name in METHODS}
+        best = min(means, key=lambda k: means[k])
+        out.append(f"* best measured residual at {noise} on the held-out seeds "
+                   f"{', '.join(map(str, HELD_OUT_SEEDS))}: {best} ({means[best]:.3g} mm); "
+                   f"the default: {means[DEFAULT]:.3g} mm — **"
+                   + ("the default is the best" if best == DEFAULT or
+                      means[DEFAULT] <= 1.02 * means[best] else "the default is NOT the best")
+                   + "** (within 2 %)")
+    for name in METHODS:
         secs = [r["seconds_per_minute_60fps"] for r in rows if r["method"] == name]
+        label = {PAPER: "the paper's method", DEFAULT: "the default (ours)"}.get(name, name)
         out.append(f"* speed, {label}: **{'met' if max(secs) <= SPEED_TARGET_S else 'MISSED'}"
                    f"** ({min(secs):.2f}–{max(secs):.2f} s CPU per minute at 60 fps, target "
                    f"≤ {SPEED_TARGET_S:g} s)")
@@ -153,6 +186,8 @@ def facial_sing(repeats: int) -> list[dict]:
                      "face_spread_compensated_mm": float(np.nanmean(np.nanstd(
                          out.points[:, face], axis=0))),
                      "pivot": [round(float(v), 1) for v in motion.pivot],
+                     "converged": motion.converged,
+                     "evaluations": sum(h["pivot_evaluations"] for h in motion.history),
                      "seconds": secs, "wall_seconds": wall, "frames": data.n_frames})
         if name == "svd, per frame, our eq. 4":
             from mpeg4fa.cli.capture import plot_trajectories
@@ -210,26 +245,31 @@ def main() -> int:
     if args.json:
         _report.emit_json(result)
     cols = ["scenario", "method", "rotation error (deg)", "pivot error (mm)",
-            "residual (mm)", "target", "CPU s for 1 min @60 fps", "wall s"]
+            "residual (mm)", "target", "converged (eq. 4 evaluations)",
+            "CPU s for 1 min @60 fps", "wall s"]
     rows = [[r["scenario"], r["method"], r["rotation_error_deg"], r["pivot_error_mm"],
              r["residual_mm"],
              "" if r["meets_target"] is None else
              ("met" if r["meets_target"] else "MISSED") + " (" + ", ".join(
                  f"{k} ≤ {v}" for k, v in (("residual", r["residual_target_mm"]),
                                            ("pivot", r["pivot_target_mm"])) if v) + ")",
+             f"{'yes' if r['converged'] else 'NO'} ({r['evaluations']})",
              r["seconds_per_minute_60fps"], r["wall_seconds"]] for r in syn]
     cols_real = ["method", "root spread raw (mm)", "root spread compensated (mm)",
                  "root pair-distance std mean / max (mm)", "face spread compensated (mm)",
-                 "pivot (mm)", "CPU s", "wall s"]
+                 "pivot (mm)", "converged (eq. 4 evaluations)", "CPU s", "wall s"]
     rows_real = [[r["method"], r["root_spread_raw_mm"], r["root_spread_compensated_mm"],
                   f"{r['root_pair_distance_std_mean_mm']:.2f} / "
                   f"{r['root_pair_distance_std_max_mm']:.2f}",
-                  r["face_spread_compensated_mm"], str(r["pivot"]), r["seconds"],
+                  r["face_spread_compensated_mm"], str(r["pivot"]),
+                  f"{'yes' if r['converged'] else 'NO'} ({r['evaluations']})", r["seconds"],
                   r["wall_seconds"]]
                  for r in real]
+    cols_sum, rows_sum = held_out_summary(syn)
     if not args.json:
         _report.print_table("Capture: synthetic ground truth (60 s, 60 fps, 23 markers)",
                             cols, rows)
+        _report.print_table("Capture: held-out seeds, per method", cols_sum, rows_sum)
         if real:
             _report.print_table("Capture: Facial-Sing.c3d (3000 frames, 100 Hz, 6 root "
                                 "markers)", cols_real, rows_real)
@@ -240,7 +280,10 @@ def main() -> int:
           "sequence; it includes the markers' own noise. Times are the best of "
           f"{args.repeats} runs, CPU time of the process (target ≤ {SPEED_TARGET_S} s) and "
           "wall-clock time, on a 2-core machine shared with other jobs.\n\n"
-          + _report.markdown_table(cols, rows) + "\n\n" + verdicts(syn))
+          + _report.markdown_table(cols, rows) + "\n\nSummary on the held-out seeds "
+          f"({', '.join(map(str, HELD_OUT_SEEDS))}; residuals are means over the "
+          "with/without-translation scenarios):\n\n"
+          + _report.markdown_table(cols_sum, rows_sum) + "\n\n" + verdicts(syn))
     if not args.json:
         print(verdicts(syn))
     if real:
