@@ -90,3 +90,22 @@ def test_a_cost_that_is_not_finite_at_the_start_is_a_capture_error():
     p[3, 1] = 1e300          # its square overflows eq. 4's sums
     with pytest.raises(CaptureError, match="not finite"):
         estimate_pivot(Q, p, r, np.ones((10, 4)), Q.mean(axis=0))
+
+
+@pytest.mark.parametrize("optimizer", ["gd", "scipy"])
+def test_the_search_stays_in_the_neighbourhood_of_the_origin(optimizer):
+    """§3.2: "we only search the neighbor of the origin". The true pivot lies 170 mm from
+    the markers' centroid; a search ball of 100 mm stops on its sphere (the box of scipy at
+    its faces), at the point of the ball where eq. 4 is least, nearer the truth than the start."""
+    r = rotations()
+    origin = Q.mean(axis=0)
+    res = estimate_pivot(Q, observe(r), r, np.ones((600, 4)), origin, optimizer=optimizer,
+                         radius=100.0)
+    d = res.pivot - origin
+    if optimizer == "gd":
+        assert np.linalg.norm(d) == pytest.approx(100.0, abs=1e-6)
+    else:
+        assert np.abs(d).max() == pytest.approx(100.0, abs=1e-6)
+    assert np.linalg.norm(res.pivot - C_TRUE) < np.linalg.norm(origin - C_TRUE) - 80.0
+    free = estimate_pivot(Q, observe(r), r, np.ones((600, 4)), origin, optimizer=optimizer)
+    assert np.linalg.norm(free.pivot - C_TRUE) < 0.05       # 250 mm by default: inside
