@@ -18,7 +18,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _report  # noqa: E402
 
-from mpeg4fa._tools.render_quality import BOUNDS, FRAMES, measure  # noqa: E402
+from mpeg4fa._tools.render_quality import BOUNDS, FRAMES, TURNS, measure  # noqa: E402
 from mpeg4fa.animation.individualise import default_head  # noqa: E402
 from mpeg4fa.decoder.renderer import FaceRenderer  # noqa: E402
 
@@ -49,7 +49,7 @@ def main() -> None:
         result["sizes"][str(size)] = {k: dataclasses.asdict(q) for k, q in res.items()}
         for spec in FRAMES:
             q = res[spec]
-            rows.append([spec, f"{size}²", q.contour_step, q.seam, q.mouth_step,
+            rows.append([TURNS.get(spec, spec), f"{size}²", q.contour_step, q.seam, q.mouth_step,
                          q.interior_step, q.interior_photo_step,
                          f"{q.outer_error_mean:.2f} / {q.outer_error_max}",
                          f"{q.mouth_error_mean:.2f} / {q.mouth_error_max}"])

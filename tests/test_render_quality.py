@@ -84,17 +84,19 @@ def head():
 
 
 def test_face_contours_are_anti_aliased(head):
-    """Contour pixels of the mask (outline and lip opening) get intermediate coverage: an ID
-    render of the mask in white over black through the decoder's own meshes has grey pixels
-    along the contour only (within one pixel of where the hard render changes)."""
+    """Contour pixels of the mask's openings (lips, eyes; its outer rim fades into the plane
+    instead, :mod:`mpeg4fa.animation.feather`) get intermediate coverage: an ID render of the
+    mask in white over black through the decoder's own meshes has grey pixels along the
+    contour only (within one pixel of where the hard render changes)."""
     renderer = FaceRenderer(head, 256)
     meshes = renderer.animator.meshes(frame_from_assignments(["viseme=10"]))
     mask = meshes[1]  # plane, mask, interior (FaceAnimator.meshes' draw order)
-    assert mask.smooth_edges and meshes[2].smooth_edges
-    white = dataclasses.replace(mask, texture=np.full((1, 1, 3), 255, np.uint8))
+    assert mask.smooth and meshes[2].smooth
+    white = dataclasses.replace(mask, texture=np.full((1, 1, 3), 255, np.uint8), alpha=None,
+                                opaque_triangles=0)
     img = render([white], renderer.camera, 256, 256, (0, 0, 0))[..., 0]
     grey = (img > 0) & (img < 255)
-    assert grey.sum() > 300
+    assert grey.sum() > 150
     hard = render([dataclasses.replace(white, smooth_edges=False)], renderer.camera, 256,
                   256, (0, 0, 0))[..., 0]
     edge = np.zeros_like(grey)  # pixels of the hard render with a neighbour of the other kind
@@ -133,3 +135,32 @@ def test_contours_stay_within_the_stated_bounds_at_every_viseme_and_expression(h
         q = edge_quality(renderer, frame_from_assignments([spec]))
         for name, bound in bounds.items():
             assert getattr(q, name) <= bound, (size, spec, name, getattr(q, name))
+
+
+def test_an_opaque_prefix_draws_the_same_picture_as_the_whole_mesh_with_alpha():
+    """A mesh with alpha whose first triangles sample only alpha-255 texels, drawn with
+    ``opaque_triangles`` (those first, with the opaque meshes), gives the same pixels as
+    drawn whole among the meshes with alpha, over a plane with alpha behind it and an
+    opaque mesh; and the prefix's pixels are not textured from the plane behind it."""
+    tex = np.zeros((8, 8, 3), np.uint8)
+    tex[..., 0] = np.arange(8)[None, :] * 30
+    tex[..., 1] = np.arange(8)[:, None] * 30
+    alpha = np.full((8, 8), 255, np.uint8)
+    alpha[:, 5:] = [160, 60, 0]  # fades out to the right
+    sx, sy = np.meshgrid(np.linspace(-12.0, 12.0, 4), np.linspace(12.0, -12.0, 4))
+    verts = np.column_stack([sx.ravel(), sy.ravel(), np.full(16, 2.0)])
+    uv = np.column_stack([(sx.ravel() + 12.0) / 24.0, (12.0 - sy.ravel()) / 24.0])
+    tris = np.array([[r * 4 + c, r * 4 + c + 4, r * 4 + c + 1] for r in range(3)
+                     for c in range(3)] + [[r * 4 + c + 1, r * 4 + c + 4, r * 4 + c + 5]
+                                           for r in range(3) for c in range(3)])
+    left = uv[tris, 0].max(axis=1) <= 0.5  # texels of alpha 255 only (within two texels)
+    ordered = np.concatenate([tris[left], tris[~left]])
+    behind = rectangle(0.0, 0.0, 32.0, 32.0, 90, z=-1.0, alpha=200, smooth=False)
+    cube = rectangle(2.0, 20.0, 9.0, 30.0, 250, z=5.0)
+    whole = TexturedMesh(verts, ordered, uv, tex, alpha, smooth_edges=True)
+    split = dataclasses.replace(whole, opaque_triangles=int(left.sum()))
+    assert 0 < split.opaque_triangles < len(ordered)
+    for size in (32, 57):
+        a = render([behind, whole, cube], CAMERA, size, size, (10, 20, 30))
+        b = render([behind, split, cube], CAMERA, size, size, (10, 20, 30))
+        assert np.array_equal(a, b), size

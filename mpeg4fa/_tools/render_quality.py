@@ -28,16 +28,18 @@ Definitions (docs/benchmarks.md, render-quality section):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from mpeg4fa._tools.contact_sheet import HEAD_TURNS
 from mpeg4fa.decoder.renderer import FaceRenderer
 from mpeg4fa.decoder.still import frame_from_assignments
 from mpeg4fa.fap.sequence import FapFrame
 from mpeg4fa.render import TexturedMesh, render
 
-__all__ = ["BOUNDS", "EdgeQuality", "FRAMES", "edge_quality", "frame_specs", "measure"]
+__all__ = ["BOUNDS", "EdgeQuality", "FRAMES", "TURNS", "edge_quality", "frame_specs", "measure"]
 
 #: The bounds the reference decoder holds at every frame of :data:`FRAMES`, per frame size
 #: (tests/test_render_quality.py; measured in docs/benchmarks.md, render-quality). Mouth
@@ -54,13 +56,18 @@ _ID_PLANE, _ID_CAVITY, _ID_MASK = 1, 2, 3
 
 
 def frame_specs() -> list[str]:
-    """The frames measured: every viseme 0–14 and the six expressions at 60 % intensity."""
+    """The frames measured: every viseme 0–14, the six expressions at 60 % intensity and the
+    head turns at the limits a talk uses (:data:`mpeg4fa._tools.contact_sheet.HEAD_TURNS`;
+    FAPs 48–50 in 1e-5 rad)."""
     visemes = [f"viseme={v}" for v in range(15)]
     expressions = [f"expression={e}:38" for e in ("joy", "sadness", "anger", "fear",
                                                  "disgust", "surprise")]
-    return visemes + expressions
+    return visemes + expressions + list(TURNS)
 
 
+#: The head-turn frames' specs → their names (``yaw -20`` …, degrees).
+TURNS = {",".join(f"{fap}={round(math.radians(deg) * 1e5)}" for fap, deg in turn.items()):
+         name for name, turn in HEAD_TURNS}
 FRAMES = frame_specs()
 
 
@@ -199,5 +206,5 @@ def edge_quality(renderer: FaceRenderer, frame: FapFrame) -> EdgeQuality:
 
 def measure(renderer: FaceRenderer, specs: list[str] | None = None) -> dict[str, EdgeQuality]:
     """:func:`edge_quality` of every frame of ``specs`` (default :data:`FRAMES`)."""
-    return {spec: edge_quality(renderer, frame_from_assignments([spec]))
+    return {spec: edge_quality(renderer, frame_from_assignments(spec.split(",")))
             for spec in (FRAMES if specs is None else specs)}

@@ -39,6 +39,7 @@ from dataclasses import dataclass, replace
 import numba
 import numpy as np
 
+from mpeg4fa.animation.feather import FEATHER_MM, boundary_edges, rim_feather, texel_counts
 from mpeg4fa.animation.interior import build_interior
 from mpeg4fa.animation.rbf import RbfSystem, apply
 from mpeg4fa.animation.rig import EyeRig, FieldRig, Rig
@@ -225,21 +226,8 @@ def _sub_mesh(points: np.ndarray, triangles: np.ndarray, uv: np.ndarray, head: H
 
 def _transparent(triangles: np.ndarray, uv: np.ndarray, alpha: np.ndarray) -> np.ndarray:
     """Triangles whose every fragment has alpha 0 (so the rasteriser draws nothing of them,
-    not even depth): all texels within two of their uv bounding box are 0. A fragment's
-    (u, v) is a convex combination of the corners' (perspective-correct interpolation, also
-    after clipping), and its bilinear footprint reaches at most one texel, plus one for the
-    rounding to 1/256, beyond the box (mpeg4fa.render.rasterizer._texel_grid)."""
-    th, tw = alpha.shape
-    u = uv[triangles, 0].astype(np.float64) * tw - 0.5
-    v = uv[triangles, 1].astype(np.float64) * th - 0.5
-    x0 = np.clip(np.floor(u.min(axis=1)).astype(np.int64) - 2, 0, tw - 1)
-    x1 = np.clip(np.floor(u.max(axis=1)).astype(np.int64) + 3, 0, tw - 1)
-    y0 = np.clip(np.floor(v.min(axis=1)).astype(np.int64) - 2, 0, th - 1)
-    y1 = np.clip(np.floor(v.max(axis=1)).astype(np.int64) + 3, 0, th - 1)
-    area = np.zeros((th + 1, tw + 1), dtype=np.int64)  # summed-area table of alpha > 0
-    area[1:, 1:] = np.cumsum(np.cumsum(alpha > 0, axis=0), axis=1)
-    count = area[y1 + 1, x1 + 1] - area[y0, x1 + 1] - area[y1 + 1, x0] + area[y0, x0]
-    return count == 0
+    not even depth): no texel they can sample has alpha > 0 (:func:`.feather.texel_counts`)."""
+    return texel_counts(triangles, uv, alpha > 0) == 0
 
 
 def _one_ring(triangles: np.ndarray, v: int) -> np.ndarray:
@@ -374,6 +362,17 @@ class FaceAnimator:
         self._cavity_neutral = self._interior.points
         middle = np.concatenate([e.middle for e in self._eyes])
         self._mask_tris = self.head.triangles[~np.isin(self.head.triangles, middle).any(axis=1)]
+        self._feather = rim_feather(self.head, self._mask_tris)
+        # the edges to anti-alias: the mask's openings (its rim fades out instead), the
+        # interior's outlines but the eyeballs' (always behind the lids and the skin)
+        edges = boundary_edges(self._mask_tris)
+        if self._feather is not None:
+            rim = {tuple(e) for e in self._feather.rim.tolist()}
+            edges = edges[[tuple(e) not in rim for e in edges.tolist()]]
+        self._mask_smooth = edges
+        edges = boundary_edges(self._interior.triangles)
+        balls = np.concatenate(self._interior.eyeballs)
+        self._interior_smooth = edges[~np.isin(edges, balls).all(axis=1)]
         up = np.flatnonzero(self.head.regions == UPPER_LIP)
         lo = np.flatnonzero(self.head.regions == LOWER_LIP)
         same = np.all(v[up][:, None, :] == v[lo][None, :, :], axis=2)
@@ -464,8 +463,15 @@ class FaceAnimator:
                                       self._plane_uv, head)[0]
         moving, used = _sub_mesh(self._plane_neutral, self._plane_tris[n_still:], self._plane_uv,
                                  head)
+        # the moving part's cells inside the photo's silhouette (alpha 255 wherever they
+        # sample) first: while the head turns they are drawn as opaque
+        # (TexturedMesh.opaque_triangles), so never textured behind the mask; a still head's
+        # plane comes from its fragment layers (RenderCache) instead
+        inside = texel_counts(moving.triangles, moving.uv, head.alpha < 255) == 0
         self._plane_moving = (self._plane_neutral[used], _Weights.of(weights[used]),
-                              moving.triangles, moving.uv)
+                              np.concatenate([moving.triangles[inside],
+                                              moving.triangles[~inside]]),
+                              moving.uv, int(inside.sum()))
 
     # -- per frame ------------------------------------------------------------------------
     def low_level(self, frame: FapFrame | None) -> np.ndarray:
@@ -558,7 +564,10 @@ class FaceAnimator:
                    pupil_limit_x=PUPIL_LIMIT_X, pupil_limit_y=PUPIL_LIMIT_Y,
                    chin_y=self._chin_y, neck_bottom_y=self._neck_bottom_y,
                    neck_half=self._neck_half, weight_steps=WEIGHT_STEPS,
-                   plane_step_px=PLANE_STEP_PX)
+                   plane_step_px=PLANE_STEP_PX,
+                   feather_segments=None if self._feather is None
+                   else self._feather.segments.copy(),
+                   feather_px=FEATHER_MM / float(self.head.pixel_mm))
 
     def deform(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Mask vertices (V,3) and cavity vertices, mm, for 68 FAP values (before rotation)."""
@@ -612,10 +621,10 @@ class FaceAnimator:
         cav_v = self._rotate(cav_v, self._w_cavity, rot)
         head = self.head
         if split_plane:
-            points, weights, tris, uv = self._plane_moving
+            points, weights, tris, uv, inside = self._plane_moving
             planes = [self._plane_still,
                       TexturedMesh(self._rotate(points, weights, rot), tris, uv, head.texture,
-                                   head.alpha)]
+                                   head.alpha, opaque_triangles=0 if rot is None else inside)]
         else:
             plane_v = self._rotate(self._plane_neutral, self._w_plane, rot)
             planes = [TexturedMesh(plane_v, self._plane_tris, self._plane_uv, head.texture,
@@ -623,14 +632,20 @@ class FaceAnimator:
         layer = self._rigid
         # the mask before the interior: the z-buffer then drops the interior's hidden
         # fragments before texturing them (the same picture either way: it lies behind);
-        # both anti-aliased: the mask's outline and lip opening, and the interior's outline
-        # (seen at the mouth corners of the widest visemes)
+        # both anti-aliased: the mask's lip and eye openings (its rim fades into the plane,
+        # :mod:`.feather`), and the interior's outlines (teeth and tongue over the back wall;
+        # the wall's at the mouth corners of the widest visemes)
+        feather = self._feather
+        mask_tex = head.texture if layer is None else layer.mask_texture
+        mask = (TexturedMesh(mask_v, self._mask_tris, head.uv, mask_tex,
+                             smooth_edges=self._mask_smooth)
+                if feather is None else
+                TexturedMesh(mask_v, feather.triangles, head.uv, mask_tex, feather.alpha,
+                             smooth_edges=self._mask_smooth, opaque_triangles=feather.opaque))
         out = planes + [
-            TexturedMesh(mask_v, self._mask_tris, head.uv,
-                         head.texture if layer is None else layer.mask_texture,
-                         smooth_edges=True),
+            mask,
             TexturedMesh(cav_v, self._interior.triangles, self._interior.uv,
-                         self._interior.texture, smooth_edges=True),
+                         self._interior.texture, smooth_edges=self._interior_smooth),
         ]
         if layer is not None:  # the accessories: the head's rotation only
             out.append(self._rigid_still if rot is None else

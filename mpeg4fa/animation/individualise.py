@@ -25,6 +25,7 @@ from PIL import Image
 from scipy import ndimage
 
 from mpeg4fa._bytes import read_json
+from mpeg4fa.animation.feather import rim_edges
 from mpeg4fa.animation.rbf import warp
 from mpeg4fa.errors import PhotoPointsError
 from mpeg4fa.fdp.generic_head import RIM_ANCHORS, generic_head
@@ -167,13 +168,9 @@ def decontaminate(photo: np.ndarray, signed: np.ndarray, ramp: float = RAMP_PX
 
 
 def rim_distance(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    """(V,) mm: front-projection distance of every vertex to the mask's rim (the boundary
-    edges lying on z = 0; the lip opening is a boundary too, but not on z = 0)."""
-    edges = np.sort(np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]],
-                                    triangles[:, [2, 0]]]), axis=1)
-    uniq, count = np.unique(edges, axis=0, return_counts=True)
-    rim = uniq[count == 1]
-    rim = rim[(vertices[rim[:, 0], 2] == 0) & (vertices[rim[:, 1], 2] == 0)]
+    """(V,) mm: front-projection distance of every vertex to the mask's rim
+    (:func:`mpeg4fa.animation.feather.rim_edges`)."""
+    rim = rim_edges(vertices, triangles)
     a, b = vertices[rim[:, 0], :2], vertices[rim[:, 1], :2]
     ab = b - a
     p = vertices[:, None, :2]

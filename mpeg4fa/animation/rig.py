@@ -82,3 +82,5 @@ class Rig:
     neck_half: float  # half width of the neck, mm
     weight_steps: int  # weights are quantised to k / weight_steps
     plane_step_px: int  # image-plane grid spacing, photo pixels
+    feather_segments: np.ndarray | None  # (E, 2, 2): the rim the mask fades in from, texels
+    feather_px: float  # width of that band, texels (mpeg4fa.animation.feather)

@@ -24,7 +24,12 @@ class TexturedMesh:
       the mesh is composited over what lies behind it;
     * ``smooth_edges`` — anti-alias the mesh's boundary edges (edges of one triangle only:
       its contour and holes): the pixels they cross are sampled at 16 points with exact
-      coverage and depth, and get the mean of the samples (:mod:`mpeg4fa.render.rasterizer`).
+      coverage and depth, and get the mean of the samples (:mod:`mpeg4fa.render.rasterizer`);
+      ``True`` for all of them, or an ``(E, 2)`` int array of the vertex pairs of the ones
+      to anti-alias (e.g. not those where the mesh's alpha is 0, or that are always hidden);
+    * ``opaque_triangles`` — for a mesh with ``alpha``: its first N triangles sample only
+      texels of alpha 255, so they are drawn with the opaque meshes (before the meshes with
+      alpha; what they hide is then never textured), the rest with the meshes with alpha.
 
     Arrays are converted to these dtypes (C-contiguous) on construction; shapes and index
     ranges are checked and a :class:`RenderError` names what is wrong.
@@ -35,21 +40,29 @@ class TexturedMesh:
     uv: np.ndarray
     texture: np.ndarray
     alpha: np.ndarray | None = None
-    smooth_edges: bool = False
+    smooth_edges: bool | np.ndarray = False
+    opaque_triangles: int = 0
 
     def __post_init__(self) -> None:
         self.vertices = np.ascontiguousarray(self.vertices, dtype=np.float32)
         self.triangles = np.ascontiguousarray(self.triangles, dtype=np.int32)
         self.uv = np.ascontiguousarray(self.uv, dtype=np.float32)
         self.texture = np.ascontiguousarray(self.texture)
-        self.smooth_edges = bool(self.smooth_edges)
+        if isinstance(self.smooth_edges, bool | np.bool_):
+            self.smooth_edges = bool(self.smooth_edges)
+        else:
+            self.smooth_edges = np.ascontiguousarray(self.smooth_edges, dtype=np.int64)
+            if self.smooth_edges.ndim != 2 or self.smooth_edges.shape[1] != 2:
+                raise RenderError(f"smooth_edges must be a bool or (E, 2) vertex pairs, got "
+                                  f"{self.smooth_edges.shape}")
         if self.vertices.ndim != 2 or self.vertices.shape[1] != 3:
             raise RenderError(f"vertices must be (V, 3), got {self.vertices.shape}")
         n = self.vertices.shape[0]
         if self.triangles.ndim != 2 or self.triangles.shape[1] != 3:
             raise RenderError(f"triangles must be (T, 3), got {self.triangles.shape}")
-        if self.triangles.size and (self.triangles.min() < 0 or self.triangles.max() >= n):
-            raise RenderError(f"triangle indices must lie in 0..{n - 1}")
+        for what, idx in (("triangle", self.triangles), ("smooth edge", self.smooth_edges)):
+            if isinstance(idx, np.ndarray) and idx.size and (idx.min() < 0 or idx.max() >= n):
+                raise RenderError(f"{what} indices must lie in 0..{n - 1}")
         if self.uv.shape != (n, 2):
             raise RenderError(f"uv must be ({n}, 2), got {self.uv.shape}")
         if not (np.isfinite(self.vertices).all() and np.isfinite(self.uv).all()):
@@ -58,11 +71,22 @@ class TexturedMesh:
                 or self.texture.shape[2] != 3 or 0 in self.texture.shape):
             raise RenderError(f"texture must be a non-empty (H, W, 3) uint8 array, got "
                               f"{self.texture.shape} {self.texture.dtype}")
+        self.opaque_triangles = int(self.opaque_triangles)
+        if not 0 <= self.opaque_triangles <= len(self.triangles):
+            raise RenderError(f"opaque_triangles must lie in 0..{len(self.triangles)}, got "
+                              f"{self.opaque_triangles}")
         if self.alpha is not None:
             self.alpha = np.ascontiguousarray(self.alpha)
             if self.alpha.dtype != np.uint8 or self.alpha.shape != self.texture.shape[:2]:
                 raise RenderError(f"alpha must be {self.texture.shape[:2]} uint8, got "
                                   f"{self.alpha.shape} {self.alpha.dtype}")
+
+    @property
+    def smooth(self) -> bool:
+        """Whether some of its edges are anti-aliased (then its triangles cover the samples
+        of every edge pixel exactly)."""
+        return self.smooth_edges is True or (isinstance(self.smooth_edges, np.ndarray)
+                                             and len(self.smooth_edges) > 0)
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Axis-aligned bounding box ``(lo, hi)`` of the vertices, mm (float64)."""

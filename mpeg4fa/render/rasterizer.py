@@ -430,6 +430,9 @@ def _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth, record, 
                         arow[i] = op
                         for ch in range(3):
                             crow[i, ch] = _bilerp(tex, ch, tx0, tx1, ty0, ty1, wx, wy)
+                    elif op == 255:  # blend(255, src, dst) = src
+                        for ch in range(3):
+                            crow[i, ch] = _bilerp(tex, ch, tx0, tx1, ty0, ty1, wx, wy)
                     else:
                         for ch in range(3):
                             src = _bilerp(tex, ch, tx0, tx1, ty0, ty1, wx, wy)
@@ -609,17 +612,41 @@ _SEEN, _OVERLAPS = "seen", "overlaps"
 
 
 def _draw(mesh: TexturedMesh, vp: np.ndarray, near: float, colour: np.ndarray,
-          depth: np.ndarray, record: bool, lalpha: np.ndarray, edges: tuple) -> int:
-    alpha = _NO_ALPHA if mesh.alpha is None else mesh.alpha[:, :, None]
-    return _draw_mesh(mesh.vertices.astype(np.float64), mesh.triangles, mesh.uv, mesh.texture,
-                      alpha, mesh.alpha is not None, vp, near, colour, depth, record, lalpha,
-                      edges, mesh.smooth_edges)
+          depth: np.ndarray, record: bool, lalpha: np.ndarray, edges: tuple,
+          prefix: bool | None = None) -> int:
+    """Draw ``mesh``; ``prefix`` True: only its opaque prefix (without its alpha), False:
+    only the triangles after it."""
+    k = mesh.opaque_triangles
+    tris = mesh.triangles if prefix is None else mesh.triangles[:k] if prefix else \
+        mesh.triangles[k:]
+    opaque = mesh.alpha is None or bool(prefix)
+    alpha = _NO_ALPHA if opaque else mesh.alpha[:, :, None]
+    return _draw_mesh(mesh.vertices.astype(np.float64), tris, mesh.uv, mesh.texture, alpha,
+                      not opaque, vp, near, colour, depth, record, lalpha, edges,
+                      mesh.smooth)
+
+
+def _view_depth(mesh: TexturedMesh, vp: np.ndarray) -> float:
+    """View depth (mm along the camera's axis) of the mesh's nearest vertex."""
+    if not len(mesh.vertices):
+        return 0.0
+    q = mesh.vertices.astype(np.float64) - vp[9:12]
+    return float((q[:, 0] * vp[6] + q[:, 1] * vp[7] + q[:, 2] * vp[8]).min())
+
+
+def _draw_mesh_in(mesh: TexturedMesh, camera: Camera, vp: np.ndarray, colour: np.ndarray,
+                  depth: np.ndarray, cache: RenderCache | None, edges: tuple) -> None:
+    """Draw the whole ``mesh``, from its fragment layer when ``cache`` has one."""
+    if cache is None:
+        _draw(mesh, vp, camera.near, colour, depth, False, _NO_LAYER, edges)
+    else:
+        _draw_cached(mesh, camera, vp, colour, depth, cache, edges)
 
 
 def _draw_cached(mesh: TexturedMesh, camera: Camera, vp: np.ndarray, colour: np.ndarray,
                  depth: np.ndarray, cache: RenderCache, edges: tuple) -> None:
     h, w = depth.shape
-    if mesh.smooth_edges:  # its samples are not a per-pixel layer: always drawn
+    if mesh.smooth:  # its samples are not a per-pixel layer: always drawn
         _draw(mesh, vp, camera.near, colour, depth, False, _NO_LAYER, edges)
         return
     key = cache.key(mesh, camera, w, h)
@@ -765,8 +792,11 @@ _CONTOURS: OrderedDict[int, tuple[np.ndarray, np.ndarray]] = OrderedDict()
 
 
 def _contour_of(mesh: TexturedMesh) -> np.ndarray:
-    """:func:`_boundary_edges` of ``mesh``, remembered for its triangle array (like the
-    fragment layers, the arrays must not be modified in place)."""
+    """The edges of ``mesh`` to anti-alias: the pairs it names, or :func:`_boundary_edges`
+    of it, remembered for its triangle array (like the fragment layers, the arrays must not
+    be modified in place)."""
+    if isinstance(mesh.smooth_edges, np.ndarray):
+        return mesh.smooth_edges
     tri = mesh.triangles
     entry = _CONTOURS.get(id(tri))
     if entry is None or entry[0] is not tri or (entry[1].size
@@ -786,7 +816,7 @@ def _edge_samples(meshes: list[TexturedMesh], vp: np.ndarray, near: float,
     h, w = colour.shape[:2]
     marks = np.zeros((h, w), np.uint8)
     for mesh in meshes:
-        if mesh.smooth_edges and len(mesh.triangles):
+        if mesh.smooth and len(mesh.triangles):
             edges = _contour_of(mesh)
             _mark_edge_pixels(mesh.vertices.astype(np.float64), edges, vp, near, marks)
     edges = _sample_buffers(marks, colour)
@@ -805,12 +835,14 @@ def render(meshes: Sequence[TexturedMesh], camera: Camera, width: int, height: i
     """Draw ``meshes`` through ``camera``; return a ``(height, width, 3)`` uint8 frame.
 
     ``background`` is an ``(height, width, 3)`` uint8 image, an RGB triple, a colour string
-    or ``None`` (neutral grey). Opaque meshes (``alpha`` None) are drawn first, then the
-    meshes with alpha, each group in list order (as a GPU renderer does: the z-buffer settles
-    opaque surfaces in any order, and what is hidden behind them is never textured). A
-    fragment is drawn where it is strictly nearer than what is already there and blended by
-    its alpha texel; fragments with alpha > 0 write depth. Among meshes with alpha, put the
-    ones behind first (the image plane before anything transparent on it). ``cache`` (a
+    or ``None`` (neutral grey). Opaque meshes (``alpha`` None) and the opaque prefixes of
+    meshes with alpha (``TexturedMesh.opaque_triangles``) are drawn first, front to back (by
+    the view depth of their nearest vertex), then the meshes with alpha (without their
+    prefixes) in list order — as a GPU renderer does: the z-buffer settles opaque surfaces in
+    any order, and what is hidden behind them is never textured. A fragment is drawn where
+    it is strictly nearer than what is already there and blended by its alpha texel;
+    fragments with alpha > 0 write depth. Among meshes with alpha, put the ones behind first
+    (the image plane before anything transparent on it). ``cache`` (a
     :class:`RenderCache`) speeds up meshes that do not change between calls; the pixels are
     the same with or without it.
     """
@@ -828,13 +860,23 @@ def render(meshes: Sequence[TexturedMesh], camera: Camera, width: int, height: i
             raise RenderError(f"meshes must be TexturedMesh, got {type(mesh).__name__}")
     ordered = [m for m in meshes if m.alpha is None] + [m for m in meshes if m.alpha is not None]
     edges = _edge_samples(ordered, vp, camera.near, colour)
+    # the opaque pass (opaque meshes, opaque prefixes of the others) front to back, so that
+    # what the nearer ones hide is never textured; the pixels do not depend on its order
+    front = [m for m in ordered if m.alpha is not None and m.opaque_triangles]
+    for mesh in sorted(front + [m for m in ordered if m.alpha is None],
+                       key=lambda m: _view_depth(m, vp)):
+        if mesh.alpha is not None:
+            _draw(mesh, vp, camera.near, colour, depth, False, _NO_LAYER, edges, True)
+        elif len(mesh.triangles):
+            _draw_mesh_in(mesh, camera, vp, colour, depth, cache, edges)
     for mesh in ordered:
-        if not len(mesh.triangles):
+        if mesh.alpha is None:
             continue
-        if cache is None:
-            _draw(mesh, vp, camera.near, colour, depth, False, _NO_LAYER, edges)
-        else:
-            _draw_cached(mesh, camera, vp, colour, depth, cache, edges)
+        if mesh.opaque_triangles:
+            if mesh.opaque_triangles < len(mesh.triangles):
+                _draw(mesh, vp, camera.near, colour, depth, False, _NO_LAYER, edges, False)
+        elif len(mesh.triangles):
+            _draw_mesh_in(mesh, camera, vp, colour, depth, cache, edges)
     if edges is not _NO_EDGES:
         _resolve(edges[0], edges[1], edges[3], colour)
     return colour

@@ -10,10 +10,11 @@ What is carried and what is recomputed (our choice):
   ``radius·sin(angle)``, :mod:`mpeg4fa.animation.rig`); per RBF field its control and target
   vertices; the interior (mouth and eyeballs: neutral points, triangles, uv, texture atlas,
   sparse linear map, the eyeball points of each pupil); the mask's triangles; the rigid
-  accessories' overlay with its alpha and the mask photo's texels filled under it; the numbers the
+  accessories' overlay with its alpha and the mask photo's texels filled under it; the mask's
+  rim (segments in texels) and the width of the band it fades in over; the numbers the
   rotation weights are made from; the camera;
 * recomputed in the browser: the RBF influence matrices (eq. 7, same φ, same 2⁻³⁰ rounding),
-  the image-plane grid and the rotation weights — each is a few lines of arithmetic on the
+  the image-plane grid, the mask's alpha table from its rim and the rotation weights — each is a few lines of arithmetic on the
   head model, whereas the matrices themselves would be ~0.5 MB.
 
 Everything comes from the animator's public export :meth:`FaceAnimator.rig` and
@@ -40,8 +41,9 @@ __all__ = ["RIG_VERSION", "animation_rig"]
 
 #: Version of the rig JSON (2: eyes carry the lid-closure clamp data; 3: the interior —
 #: mouth and eyeballs — moves by its own linear map and the pupils, the mask leaves out the
-#: eye openings, the closed lip line is sealed, rigid accessories).
-RIG_VERSION = 3
+#: eye openings, the closed lip line is sealed, rigid accessories; 4: the mask's rim fades
+#: into the image plane, ``maskFeather``).
+RIG_VERSION = 4
 
 
 def _linear_map(anim: FaceAnimator, rig: Rig) -> list[list[float]]:
@@ -135,6 +137,11 @@ def animation_rig(head: HeadModel) -> dict:
                         "rgb": base64.b64encode(cav_tex.tobytes()).decode("ascii")},
         },
         "rigid": None if rig.rigid_points is None else _rigid(rig, overlay[0], mask, head),
+        # the rim the mask fades in from (mpeg4fa.animation.feather): segments in texels
+        # (x0, y0, x1, y1 …) and the band's width in texels; the browser makes the table
+        "maskFeather": None if rig.feather_segments is None else {
+            "segments": rig.feather_segments.reshape(-1).tolist(),
+            "widthPx": rig.feather_px},
         "plane": {"stepPx": rig.plane_step_px},
         "weights": {"steps": rig.weight_steps, "chinY": rig.chin_y,
                     "neckBottomY": rig.neck_bottom_y, "neckHalf": rig.neck_half},

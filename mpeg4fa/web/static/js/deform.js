@@ -350,6 +350,41 @@ export class FaceAnimator {
     return new ImageData(rgba, width, height);
   }
 
+  /** The mask's alpha table as ImageData of the texture's size (null: the rig has no
+   * feather): 255·s(d / width), s the smoothstep of t clipped to 0..1, d the distance of a
+   * texel centre to the nearest rim segment (mpeg4fa.animation.feather.feather_alpha). */
+  maskAlpha(width, height) {
+    const f = this.rig.maskFeather;
+    if (!f) return null;
+    const w = f.widthPx;
+    const dist = new Float64Array(width * height).fill(w);
+    const s = f.segments;
+    for (let k = 0; k < s.length; k += 4) {
+      const [ax, ay, bx, by] = [s[k], s[k + 1], s[k + 2], s[k + 3]];
+      const dx = bx - ax;
+      const dy = by - ay;
+      const len2 = Math.max(dx * dx + dy * dy, 1e-12);
+      const y1 = Math.min(Math.ceil(Math.max(ay, by) + w), height);
+      const x1 = Math.min(Math.ceil(Math.max(ax, bx) + w), width);
+      for (let y = Math.max(Math.floor(Math.min(ay, by) - w), 0); y < y1; y++) {
+        for (let x = Math.max(Math.floor(Math.min(ax, bx) - w), 0); x < x1; x++) {
+          const px = x + 0.5;
+          const py = y + 0.5;
+          const t = Math.min(Math.max(((px - ax) * dx + (py - ay) * dy) / len2, 0), 1);
+          const d = Math.hypot(px - (ax + t * dx), py - (ay + t * dy));
+          if (d < dist[y * width + x]) dist[y * width + x] = d;
+        }
+      }
+    }
+    const rgba = new Uint8ClampedArray(width * height * 4);
+    for (let i = 0; i < width * height; i++) {
+      const t = dist[i] / w;
+      const v = Math.round(255 * t * t * (3 - 2 * t));
+      rgba[4 * i] = v; rgba[4 * i + 1] = v; rgba[4 * i + 2] = v; rgba[4 * i + 3] = 255;
+    }
+    return new ImageData(rgba, width, height);
+  }
+
   /** The interior's texture atlas as ImageData (RGB from the rig, opaque). */
   cavityImage() {
     const t = this.rig.cavity.texture;

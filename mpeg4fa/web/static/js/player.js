@@ -217,14 +217,18 @@ export class Player {
     const anim = this.animator;
     const neutral = anim.meshes(null);
     // Draw order of FaceAnimator.meshes: image plane (with the alpha table), face mask
-    // (opaque, photo texture, without the eye openings), interior (mouth and eyeballs).
+    // (photo texture, without the eye openings, its rim fading in), interior (mouth and
+    // eyeballs).
     this.planeMesh = r.mesh({ vertices: neutral.plane, triangles: anim.planeTriangles,
       uv: anim.planeUv, colour, alpha: alphaTex, dynamic: true });
     this.cavityMesh = r.mesh({ vertices: neutral.cavity, triangles: anim.cavityTriangles,
       uv: anim.cavityUv, colour: r.texture(anim.cavityImage()), dynamic: true });
     const maskPhoto = anim.maskPhoto(photo);
+    // the mask fades into the image plane over a band inside its rim (alpha table)
+    const maskAlpha = anim.maskAlpha(photo.width, photo.height);
     this.maskMesh = r.mesh({ vertices: neutral.mask, triangles: anim.maskTriangles, uv: head.uv,
-      colour: maskPhoto === photo ? colour : r.texture(maskPhoto), dynamic: true });
+      colour: maskPhoto === photo ? colour : r.texture(maskPhoto),
+      alpha: maskAlpha ? r.texture(maskAlpha) : null, dynamic: true });
     this.meshes = [this.planeMesh, this.maskMesh, this.cavityMesh];
     // the rigid accessories' overlay (glasses), drawn last: it blends over the mask
     this.rigidMesh = null;
