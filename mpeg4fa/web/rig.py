@@ -14,8 +14,9 @@ What is carried and what is recomputed (our choice):
   rim (segments in texels) and the width of the band it fades in over; the numbers the
   rotation weights are made from; the camera;
 * recomputed in the browser: the RBF influence matrices (eq. 7, same φ, same 2⁻³⁰ rounding),
-  the image-plane grid, the mask's alpha table from its rim and the rotation weights — each is a few lines of arithmetic on the
-  head model, whereas the matrices themselves would be ~0.5 MB.
+  the image-plane grid, the mask's alpha table from its rim and the rotation weights — each
+  is a few lines of arithmetic on the head model, whereas the matrices themselves would be
+  ~0.5 MB.
 
 Everything comes from the animator's public export :meth:`FaceAnimator.rig` and
 :meth:`FaceAnimator.control_displacements`. The linear map is measured with unit impulses
