@@ -18,7 +18,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _report  # noqa: E402
 
-from mpeg4fa._tools.render_quality import BOUNDS, FRAMES, TURNS, measure  # noqa: E402
+from mpeg4fa._tools.render_quality import FRAMES, TURNS, bounds, measure  # noqa: E402
 from mpeg4fa.animation.individualise import default_head  # noqa: E402
 from mpeg4fa.decoder.renderer import FaceRenderer  # noqa: E402
 
@@ -66,12 +66,16 @@ def main() -> None:
         _report.print_table("edge quality of the reference decoder", COLUMNS, rows)
     verdicts = []
     for size, data in result["sizes"].items():
-        for name, bound in BOUNDS.get(int(size), {}).items():
-            got = max(q[name] for k, q in data.items() if k != "largest")
-            verdicts.append(f"{size}² {name.replace('_', ' ')} ≤ {bound}: {got:.4g} "
-                            f"({'met' if got <= bound else 'NOT met'})")
+        for turns in (False, True):
+            specs = [k for k in FRAMES if (k in TURNS) == turns]
+            for name, bound in bounds(int(size), specs[0]).items():
+                got = max(data[k][name] for k in specs)
+                verdicts.append(f"{size}² {'head turns' if turns else 'face'} "
+                                f"{name.replace('_', ' ')} ≤ {bound}: {got:.4g} "
+                                f"({'met' if got <= bound else 'NOT met'})")
     notes = (f"Commit {result['commit']}; default head, default camera, grey background; "
-             "visemes at full blend, expressions at intensity 38 (60 % of 63). Steps and "
+             "visemes at full blend, expressions at intensity 38 (60 % of 63), head turns at "
+             "the limits of a talk. Steps and "
              "errors are max-over-RGB differences (0..255); bands and interior as defined in "
              "the section *Edge quality: definitions* above. Verdicts: "
              + "; ".join(verdicts) + ".")

@@ -9,7 +9,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from mpeg4fa._tools.render_quality import BOUNDS, FRAMES, edge_quality
+from mpeg4fa._tools.render_quality import BOUNDS, FRAMES, bounds, edge_quality
 from mpeg4fa.animation.individualise import default_head
 from mpeg4fa.decoder.renderer import FaceRenderer
 from mpeg4fa.decoder.still import frame_from_assignments
@@ -128,12 +128,12 @@ def test_face_frames_are_identical_run_to_run_and_with_the_cache(head):
 
 
 @pytest.mark.parametrize("size", sorted(BOUNDS))
-def test_contours_stay_within_the_stated_bounds_at_every_viseme_and_expression(head, size):
+def test_contours_stay_within_the_stated_bounds_at_every_viseme_expression_and_turn(head,
+                                                                                   size):
     renderer = FaceRenderer(head, size)
-    bounds = BOUNDS[size]
     for spec in FRAMES:
-        q = edge_quality(renderer, frame_from_assignments([spec]))
-        for name, bound in bounds.items():
+        q = edge_quality(renderer, frame_from_assignments(spec.split(",")))
+        for name, bound in bounds(size, spec).items():
             assert getattr(q, name) <= bound, (size, spec, name, getattr(q, name))
 
 

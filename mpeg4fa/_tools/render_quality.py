@@ -39,15 +39,30 @@ from mpeg4fa.decoder.still import frame_from_assignments
 from mpeg4fa.fap.sequence import FapFrame
 from mpeg4fa.render import TexturedMesh, render
 
-__all__ = ["BOUNDS", "EdgeQuality", "FRAMES", "TURNS", "edge_quality", "frame_specs", "measure"]
+__all__ = ["BOUNDS", "FRAMES", "TURNS", "TURN_BOUNDS", "EdgeQuality", "bounds", "edge_quality",
+           "frame_specs", "measure"]
 
 #: The bounds the reference decoder holds at every frame of :data:`FRAMES`, per frame size
 #: (tests/test_render_quality.py; measured in docs/benchmarks.md, render-quality). Mouth
-#: contour error: mean and largest over the band; seam: 0..255 over the photo's own step.
+#: contour error: mean and largest over the band; seam: 0..255 over the photo's own step
+#: (measured after the rim's feather, mpeg4fa.animation.feather: 72 / 26 at most).
 BOUNDS: dict[int, dict[str, float]] = {
-    256: {"mouth_error_mean": 8.0, "mouth_error_max": 90, "seam": 110},
-    512: {"mouth_error_mean": 5.0, "mouth_error_max": 72, "seam": 80},
+    256: {"mouth_error_mean": 8.0, "mouth_error_max": 90, "seam": 80},
+    512: {"mouth_error_mean": 5.0, "mouth_error_max": 72, "seam": 32},
 }
+#: What replaces them at the head turns (:data:`TURNS`): there the largest step in the
+#: outer band is the turned face's silhouette over the image plane's copy of the photo
+#: beside it (2½-D parallax, not the rim: measured 193 / 190), held as a regression guard.
+TURN_BOUNDS: dict[str, float] = {"seam": 200}
+
+
+def bounds(size: int, spec: str) -> dict[str, float]:
+    """The bounds frame ``spec`` is held to at ``size`` (:data:`BOUNDS`, :data:`TURN_BOUNDS`)."""
+    out = dict(BOUNDS.get(size, {}))
+    if spec in TURNS and out:
+        out.update(TURN_BOUNDS)
+    return out
+
 
 #: Feature-point groups whose neighbourhood is not "face interior".
 FEATURE_GROUPS = ("2", "3", "4", "8", "9")

@@ -363,16 +363,12 @@ class FaceAnimator:
         middle = np.concatenate([e.middle for e in self._eyes])
         self._mask_tris = self.head.triangles[~np.isin(self.head.triangles, middle).any(axis=1)]
         self._feather = rim_feather(self.head, self._mask_tris)
-        # the edges to anti-alias: the mask's openings (its rim fades out instead), the
-        # interior's outlines but the eyeballs' (always behind the lids and the skin)
+        # the mask's edges to anti-alias: its openings (its rim fades out instead)
         edges = boundary_edges(self._mask_tris)
         if self._feather is not None:
             rim = {tuple(e) for e in self._feather.rim.tolist()}
             edges = edges[[tuple(e) not in rim for e in edges.tolist()]]
         self._mask_smooth = edges
-        edges = boundary_edges(self._interior.triangles)
-        balls = np.concatenate(self._interior.eyeballs)
-        self._interior_smooth = edges[~np.isin(edges, balls).all(axis=1)]
         up = np.flatnonzero(self.head.regions == UPPER_LIP)
         lo = np.flatnonzero(self.head.regions == LOWER_LIP)
         same = np.all(v[up][:, None, :] == v[lo][None, :, :], axis=2)
@@ -634,7 +630,8 @@ class FaceAnimator:
         # fragments before texturing them (the same picture either way: it lies behind);
         # both anti-aliased: the mask's lip and eye openings (its rim fades into the plane,
         # :mod:`.feather`), and the interior's outlines (teeth and tongue over the back wall;
-        # the wall's at the mouth corners of the widest visemes)
+        # the wall's at the mouth corners of the widest visemes; the eyeballs' in the eye
+        # openings of a turned head)
         feather = self._feather
         mask_tex = head.texture if layer is None else layer.mask_texture
         mask = (TexturedMesh(mask_v, self._mask_tris, head.uv, mask_tex,
@@ -645,7 +642,7 @@ class FaceAnimator:
         out = planes + [
             mask,
             TexturedMesh(cav_v, self._interior.triangles, self._interior.uv,
-                         self._interior.texture, smooth_edges=self._interior_smooth),
+                         self._interior.texture, smooth_edges=True),
         ]
         if layer is not None:  # the accessories: the head's rotation only
             out.append(self._rigid_still if rot is None else

@@ -1,0 +1,64 @@
+"""The mask's rim fades into the image plane (issue 22, the jaw seam;
+mpeg4fa/animation/feather.py): the alpha table's values, where it is 0 and 255 on the default
+head, the opaque prefix, and what the browser is given to rebuild it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mpeg4fa.animation import FaceAnimator
+from mpeg4fa.animation.feather import (FEATHER_MM, feather_alpha, rim_edges, rim_feather,
+                                       texel_counts)
+from mpeg4fa.animation.individualise import default_head, rim_distance
+from mpeg4fa.web.rig import animation_rig
+
+
+def test_feather_alpha_is_the_smoothstep_of_the_distance_to_the_rim():
+    """One segment from (0, 10) to (40, 10) texels, width 8: a texel centre 4.5 texels off it
+    has t = 0.5625, s = t²(3 − 2t) = 0.59326…, alpha round(151.28) = 151; on it 0 (centre
+    0.5 off: t = 1/16, 255·0.01123 = 2.9 → 3); beyond the band 255; beyond the segment's end
+    the distance is to the end point."""
+    a = feather_alpha(np.array([[[0.0, 10.0], [40.0, 10.0]]]), (32, 64), 8.0)
+    assert a[14, 20] == 151 and a[10, 20] == 3 and a[9, 20] == 3
+    assert a[30, 20] == 255 and a[10, 60] == 255
+    d = np.hypot(44.5 - 40.0, 13.5 - 10.0) / 8.0  # texel (44, 13): nearest the end (40, 10)
+    assert a[13, 44] == round(255 * d * d * (3 - 2 * d))
+
+
+@pytest.fixture(scope="module")
+def anim() -> FaceAnimator:
+    return FaceAnimator(default_head())
+
+
+def test_the_default_mask_fades_in_from_its_rim_and_is_opaque_inside(anim):
+    head = anim.head
+    mask = anim.meshes(None)[1]
+    feather = rim_feather(head, anim._mask_tris)
+    assert feather is not None and mask.alpha is not None
+    assert np.array_equal(mask.alpha, feather.alpha)
+    assert mask.opaque_triangles == feather.opaque > 0.5 * len(mask.triangles)
+    th, tw = mask.alpha.shape
+    v = head.vertices.astype(np.float64)
+    rim = np.unique(rim_edges(v, anim._mask_tris))
+    assert len(rim) > 40
+    px = np.floor(head.uv * [tw, th]).astype(int)
+    assert (mask.alpha[px[rim, 1], px[rim, 0]] <= 40).all()  # within a texel of the rim
+    inside = rim_distance(v, head.triangles) >= FEATHER_MM + 1.0
+    assert (mask.alpha[px[inside, 1], px[inside, 0]] == 255).all()
+    # the prefix samples only alpha-255 texels, each of the rest samples a fading one
+    counts = texel_counts(mask.triangles, mask.uv, mask.alpha < 255)
+    assert (counts[:mask.opaque_triangles] == 0).all()
+    assert (counts[mask.opaque_triangles:] > 0).all()
+    # the rim is not anti-aliased (it fades out), the lip and eye openings are
+    smooth = {tuple(e) for e in mask.smooth_edges.tolist()}
+    assert smooth and not smooth & {tuple(e) for e in rim_edges(v, anim._mask_tris).tolist()}
+
+
+def test_the_browser_gets_the_rim_and_the_width(anim):
+    rig = animation_rig(anim.head)
+    f = rig["maskFeather"]
+    segs = np.array(f["segments"]).reshape(-1, 2, 2)
+    rebuilt = feather_alpha(segs, anim.head.alpha.shape, f["widthPx"])
+    assert np.array_equal(rebuilt, anim.meshes(None)[1].alpha)
+    assert f["widthPx"] == pytest.approx(FEATHER_MM / anim.head.pixel_mm)
