@@ -121,12 +121,13 @@ def _rotate_kernel(points: np.ndarray, moving: np.ndarray, steps: np.ndarray,
     out = points.copy()
     for i in range(moving.size):
         p = moving[i]
-        r = rotations[steps[i]]
+        m = steps[i]  # (indexed, not a view per point: a view costs more than the product)
         qx = points[p, 0] - joint[0]
         qy = points[p, 1] - joint[1]
         qz = points[p, 2] - joint[2]
         for k in range(3):
-            out[p, k] = joint[k] + (qx * r[k, 0] + qy * r[k, 1] + qz * r[k, 2])
+            out[p, k] = joint[k] + (qx * rotations[m, k, 0] + qy * rotations[m, k, 1]
+                                    + qz * rotations[m, k, 2])
     return out
 
 

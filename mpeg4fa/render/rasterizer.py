@@ -150,11 +150,12 @@ def _edge_bias(xa, ya, xb, yb):
 
 
 @numba.njit(cache=True)
-def _first_inside(r, step):
-    """Smallest k ≥ 0 with r + k·step ≥ 0 for r < 0 < step: a float estimate (an int64
-    division costs ten times more) corrected by the exact integer test, so the result is
-    exact."""
-    k = np.int64(np.float64(-r) / np.float64(step))
+def _first_inside(r, step, inv):
+    """Smallest k ≥ 0 with r + k·step ≥ 0 for r < 0 < step, ``inv`` ≈ 1/step: a float
+    estimate (a multiplication: an int64 or float division costs many times more, and this
+    runs three times per row of every triangle) corrected by the exact integer test, so the
+    result is exact."""
+    k = np.int64(np.float64(-r) * inv)
     while r + k * step < 0:
         k += 1
     while k > 0 and r + (k - 1) * step >= 0:
@@ -163,19 +164,26 @@ def _first_inside(r, step):
 
 
 @numba.njit(cache=True)
-def _span(r, step, lo, hi):
-    """Narrow ``lo..hi`` (pixel offsets along a row) to where ``r + k·step >= 0``, exactly."""
+def _span(r, step, inv, lo, hi):
+    """Narrow ``lo..hi`` (pixel offsets along a row) to where ``r + k·step >= 0``, exactly;
+    ``inv`` ≈ 1/|step|."""
     if step > 0:
         if r < 0:
-            lo = max(lo, _first_inside(r, step))
+            lo = max(lo, _first_inside(r, step, inv))
     elif step < 0:
         if r < 0:
             return 1, 0
         # last k with r + k·step ≥ 0 is one before the first k with (−r − 1) + k·(−step) ≥ 0
-        hi = min(hi, _first_inside(-r - 1, -step) - 1)
+        hi = min(hi, _first_inside(-r - 1, -step, inv) - 1)
     elif r < 0:
         return 1, 0
     return lo, hi
+
+
+@numba.njit(cache=True)
+def _inverse(step):
+    """≈ 1/|step| for :func:`_span` (0 for a zero step, which it never divides by)."""
+    return 1.0 / np.float64(abs(step)) if step != 0 else 0.0
 
 
 @numba.njit(cache=True)
@@ -262,13 +270,14 @@ def _sample_triangle(x0, y0, x1, y1, x2, y2, b0, b1, b2, inv_area, k0, k1, k2, w
     px = i_lo * _ONE + _HALF
     py = j_lo * _ONE + _HALF
     e0_r, e1_r, e2_r, dx0, dx1, dx2 = _edge_setup(x0, y0, x1, y1, x2, y2, b0, b1, b2, px, py)
+    i0, i1, i2 = _inverse(dx0), _inverse(dx1), _inverse(dx2)
     n_cols = i_hi - i_lo
     for j in range(j_lo, j_hi + 1):
         # the pixels of the row some sample of which may lie inside (exact: each edge bound
         # is linear along the row)
-        lo, hi = _span(e0_r + r0, dx0, 0, n_cols)
-        lo, hi = _span(e1_r + r1, dx1, lo, hi)
-        lo, hi = _span(e2_r + r2, dx2, lo, hi)
+        lo, hi = _span(e0_r + r0, dx0, i0, 0, n_cols)
+        lo, hi = _span(e1_r + r1, dx1, i1, lo, hi)
+        lo, hi = _span(e2_r + r2, dx2, i2, lo, hi)
         for k in range(lo, hi + 1):
             n = emap[j, i_lo + k]
             if n < 0:
@@ -359,6 +368,7 @@ def _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth, record, 
     b1 = _edge_bias(x2, y2, x0, y0)
     b2 = _edge_bias(x0, y0, x1, y1)
     e0, e1, e2, dx0, dx1, dx2 = _edge_setup(x0, y0, x1, y1, x2, y2, b0, b1, b2, px, py)
+    i0, i1, i2 = _inverse(dx0), _inverse(dx1), _inverse(dx2)
     dy0 = (x2 - x1) * _ONE
     dy1 = (x0 - x2) * _ONE
     dy2 = (x1 - x0) * _ONE
@@ -376,9 +386,7 @@ def _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth, record, 
     v1 = sv[b, 5]
     v2 = sv[c, 5]
     key_r = s_r = u_r = v_r = 0.0
-    drow = depth[0]
-    crow = colour[0]
-    arow = lalpha[0]
+    # (the arrays are indexed directly: a row view per row costs more than the indexing)
     overlaps = 0
     # Along a row, the exact edge values are F_i(k) = (e_i − b_i) + k·dx_i, so depth key and
     # the perspective numerators Σ F_i·w_i·(1, u, v) are affine in k: per row their value at
@@ -392,12 +400,10 @@ def _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth, record, 
     v_k = fdx0 * (w0 * v0) + fdx1 * (w1 * v1) + fdx2 * (w2 * v2)
     n = i_hi - i_lo
     for j in range(j_lo, j_hi + 1):
-        lo, hi = _span(e0, dx0, 0, n)
-        lo, hi = _span(e1, dx1, lo, hi)
-        lo, hi = _span(e2, dx2, lo, hi)
+        lo, hi = _span(e0, dx0, i0, 0, n)
+        lo, hi = _span(e1, dx1, i1, lo, hi)
+        lo, hi = _span(e2, dx2, i2, lo, hi)
         if lo <= hi:
-            if record:
-                arow = lalpha[j]
             f0 = np.float64(e0 - b0)
             f1 = np.float64(e1 - b1)
             f2 = np.float64(e2 - b2)
@@ -405,8 +411,6 @@ def _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth, record, 
             s_r = f0 * w0 + f1 * w1 + f2 * w2
             u_r = f0 * (w0 * u0) + f1 * (w1 * u1) + f2 * (w2 * u2)
             v_r = f0 * (w0 * v0) + f1 * (w1 * v1) + f2 * (w2 * v2)
-            drow = depth[j]
-            crow = colour[j]
         for k in range(lo, hi + 1):
             i = i_lo + k
             fk = np.float64(k)
@@ -416,27 +420,27 @@ def _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth, record, 
                     _whole_pixel(emap[j, i], key, s_r + fk * s_k, u_r + fk * u_k,
                                  v_r + fk * v_k, tex, alpha, has_alpha, scol, sdep)
                 continue
-            if record or key > drow[i]:
+            if record or key > depth[j, i]:
                 s = 1.0 / (s_r + fk * s_k)
                 u = (u_r + fk * u_k) * s
                 v = (v_r + fk * v_k) * s
                 tx0, tx1, ty0, ty1, wx, wy = _texel_grid(th, tw, u, v)
                 op = _bilerp(alpha, 0, tx0, tx1, ty0, ty1, wx, wy) if has_alpha else 255
                 if op > 0:
-                    drow[i] = key
+                    depth[j, i] = key
                     if record:
-                        if arow[i] != 0:
+                        if lalpha[j, i] != 0:
                             overlaps += 1
-                        arow[i] = op
+                        lalpha[j, i] = op
                         for ch in range(3):
-                            crow[i, ch] = _bilerp(tex, ch, tx0, tx1, ty0, ty1, wx, wy)
+                            colour[j, i, ch] = _bilerp(tex, ch, tx0, tx1, ty0, ty1, wx, wy)
                     elif op == 255:  # blend(255, src, dst) = src
                         for ch in range(3):
-                            crow[i, ch] = _bilerp(tex, ch, tx0, tx1, ty0, ty1, wx, wy)
+                            colour[j, i, ch] = _bilerp(tex, ch, tx0, tx1, ty0, ty1, wx, wy)
                     else:
                         for ch in range(3):
                             src = _bilerp(tex, ch, tx0, tx1, ty0, ty1, wx, wy)
-                            crow[i, ch] = blend(op, src, np.int64(crow[i, ch]))
+                            colour[j, i, ch] = blend(op, src, np.int64(colour[j, i, ch]))
         e0 += dy0
         e1 += dy1
         e2 += dy2
@@ -447,17 +451,18 @@ def _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth, record, 
 
 
 @numba.njit(cache=True)
-def _plane_value(row, p, near, guard):
-    """Signed distance-like value of clip row ``row`` to clip plane ``p`` (≥ 0 inside)."""
+def _plane_value(rows, i, p, near, guard):
+    """Signed distance-like value of clip row ``rows[i]`` to clip plane ``p`` (≥ 0 inside);
+    the row by index, not as a view (a view per call costs more than the test)."""
     if p == 0:
-        return row[3] - near
+        return rows[i, 3] - near
     if p == 1:
-        return guard * row[2] - row[0]
+        return guard * rows[i, 2] - rows[i, 0]
     if p == 2:
-        return guard * row[2] + row[0]
+        return guard * rows[i, 2] + rows[i, 0]
     if p == 3:
-        return guard * row[2] - row[1]
-    return guard * row[2] + row[1]
+        return guard * rows[i, 2] - rows[i, 1]
+    return guard * rows[i, 2] + rows[i, 1]
 
 
 @numba.njit(cache=True)
@@ -472,8 +477,8 @@ def _clip_polygon(poly, n, scratch, near, guard):
         m = 0
         for s in range(n):
             e = (s + 1) % n
-            fs = _plane_value(poly[s], p, near, guard)
-            fe = _plane_value(poly[e], p, near, guard)
+            fs = _plane_value(poly, s, p, near, guard)
+            fe = _plane_value(poly, e, p, near, guard)
             if fs >= 0.0:
                 scratch[m, :] = poly[s, :]
                 m += 1
@@ -516,7 +521,7 @@ def _draw_mesh(points, triangles, uv, tex, alpha, has_alpha, vp, near, colour, d
         clip[i, 5] = np.float64(uv[i, 1])
         ok = True
         for p in range(5):
-            if _plane_value(clip[i], p, near, GUARD_PX) < 0.0:
+            if _plane_value(clip, i, p, near, GUARD_PX) < 0.0:
                 ok = False
         inside[i] = ok
         if ok:
