@@ -8,8 +8,13 @@ import numpy as np
 import pytest
 
 from mpeg4fa.animation import FaceAnimator
-from mpeg4fa.animation.feather import (FEATHER_MM, feather_alpha, rim_edges, rim_feather,
-                                       texel_counts)
+from mpeg4fa.animation.feather import (
+    FEATHER_MM,
+    feather_alpha,
+    rim_edges,
+    rim_feather,
+    texel_counts,
+)
 from mpeg4fa.animation.individualise import default_head, rim_distance
 from mpeg4fa.web.rig import animation_rig
 
