@@ -1,6 +1,7 @@
 """The mask's rim fades into the image plane (issue 22, the jaw seam;
 mpeg4fa/animation/feather.py): the alpha table's values, where it is 0 and 255 on the default
-head, the opaque prefix, and what the browser is given to rebuild it."""
+head, the opaque prefix, what the browser is given to rebuild it; and, since the fix leaves
+the geometry alone, that the mouth corners never fold."""
 
 from __future__ import annotations
 
@@ -10,12 +11,15 @@ import pytest
 from mpeg4fa.animation import FaceAnimator
 from mpeg4fa.animation.feather import (
     FEATHER_MM,
+    boundary_edges,
     feather_alpha,
     rim_edges,
     rim_feather,
     texel_counts,
 )
 from mpeg4fa.animation.individualise import default_head, rim_distance
+from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, VisemeParams
+from mpeg4fa.fdp.head_model import LOWER_LIP, UPPER_LIP
 from mpeg4fa.web.rig import animation_rig
 
 
@@ -67,3 +71,32 @@ def test_the_browser_gets_the_rim_and_the_width(anim):
     rebuilt = feather_alpha(segs, anim.head.alpha.shape, f["widthPx"])
     assert np.array_equal(rebuilt, anim.meshes(None)[1].alpha)
     assert f["widthPx"] == pytest.approx(FEATHER_MM / anim.head.pixel_mm)
+
+
+def _crossing(p, q, r, s) -> bool:
+    """Segments pq and rs cross properly (each one's ends strictly on both sides of the
+    other's line): touching ends and the closed lip line's coinciding edges do not count."""
+    def side(a, b, c):
+        return (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+    return (side(p, q, r) * side(p, q, s) < 0) and (side(r, s, p) * side(r, s, q) < 0)
+
+
+def test_the_lip_contour_never_crosses_itself_at_full_visemes_and_expressions(anim):
+    """The mouth corners do not fold: the lip opening's boundary (mask edges of one triangle
+    between lip vertices), deformed and seen from the front, has no two edges that cross, at
+    every viseme at full blend, alone and with every expression at full intensity."""
+    head = anim.head
+    lips = np.isin(head.regions, (UPPER_LIP, LOWER_LIP))
+    edges = boundary_edges(anim._mask_tris)
+    contour = edges[lips[edges].all(axis=1)]
+    assert len(contour) >= 12
+    for vis in range(1, 15):
+        for expr in range(7):
+            frame = FapFrame.from_dict({}, viseme=VisemeParams(vis, 0, 63),
+                                       expression=ExpressionParams(expr, 63) if expr else None)
+            v = anim.deform(anim.low_level(frame))[0][:, :2]
+            for a in range(len(contour)):
+                for b in range(a + 1, len(contour)):
+                    if set(contour[a].tolist()) & set(contour[b].tolist()):
+                        continue  # neighbours share an end
+                    assert not _crossing(*v[contour[a]], *v[contour[b]]), (vis, expr, a, b)
