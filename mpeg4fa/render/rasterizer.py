@@ -150,11 +150,12 @@ def _edge_bias(xa, ya, xb, yb):
 
 
 @numba.njit(cache=True)
-def _first_inside(r, step):
-    """Smallest k ≥ 0 with r + k·step ≥ 0 for r < 0 < step: a float estimate (an int64
-    division costs ten times more) corrected by the exact integer test, so the result is
-    exact."""
-    k = np.int64(np.float64(-r) / np.float64(step))
+def _first_inside(r, step, inv):
+    """Smallest k ≥ 0 with r + k·step ≥ 0 for r < 0 < step, ``inv`` ≈ 1/step: a float
+    estimate (a multiplication: an int64 or float division costs many times more, and this
+    runs three times per row of every triangle) corrected by the exact integer test, so the
+    result is exact."""
+    k = np.int64(np.float64(-r) * inv)
     while r + k * step < 0:
         k += 1
     while k > 0 and r + (k - 1) * step >= 0:
@@ -163,19 +164,26 @@ def _first_inside(r, step):
 
 
 @numba.njit(cache=True)
-def _span(r, step, lo, hi):
-    """Narrow ``lo..hi`` (pixel offsets along a row) to where ``r + k·step >= 0``, exactly."""
+def _span(r, step, inv, lo, hi):
+    """Narrow ``lo..hi`` (pixel offsets along a row) to where ``r + k·step >= 0``, exactly;
+    ``inv`` ≈ 1/|step|."""
     if step > 0:
         if r < 0:
-            lo = max(lo, _first_inside(r, step))
+            lo = max(lo, _first_inside(r, step, inv))
     elif step < 0:
         if r < 0:
             return 1, 0
         # last k with r + k·step ≥ 0 is one before the first k with (−r − 1) + k·(−step) ≥ 0
-        hi = min(hi, _first_inside(-r - 1, -step) - 1)
+        hi = min(hi, _first_inside(-r - 1, -step, inv) - 1)
     elif r < 0:
         return 1, 0
     return lo, hi
+
+
+@numba.njit(cache=True)
+def _inverse(step):
+    """≈ 1/|step| for :func:`_span` (0 for a zero step, which it never divides by)."""
+    return 1.0 / np.float64(abs(step)) if step != 0 else 0.0
 
 
 @numba.njit(cache=True)
@@ -262,13 +270,14 @@ def _sample_triangle(x0, y0, x1, y1, x2, y2, b0, b1, b2, inv_area, k0, k1, k2, w
     px = i_lo * _ONE + _HALF
     py = j_lo * _ONE + _HALF
     e0_r, e1_r, e2_r, dx0, dx1, dx2 = _edge_setup(x0, y0, x1, y1, x2, y2, b0, b1, b2, px, py)
+    i0, i1, i2 = _inverse(dx0), _inverse(dx1), _inverse(dx2)
     n_cols = i_hi - i_lo
     for j in range(j_lo, j_hi + 1):
         # the pixels of the row some sample of which may lie inside (exact: each edge bound
         # is linear along the row)
-        lo, hi = _span(e0_r + r0, dx0, 0, n_cols)
-        lo, hi = _span(e1_r + r1, dx1, lo, hi)
-        lo, hi = _span(e2_r + r2, dx2, lo, hi)
+        lo, hi = _span(e0_r + r0, dx0, i0, 0, n_cols)
+        lo, hi = _span(e1_r + r1, dx1, i1, lo, hi)
+        lo, hi = _span(e2_r + r2, dx2, i2, lo, hi)
         for k in range(lo, hi + 1):
             n = emap[j, i_lo + k]
             if n < 0:
@@ -359,6 +368,7 @@ def _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth, record, 
     b1 = _edge_bias(x2, y2, x0, y0)
     b2 = _edge_bias(x0, y0, x1, y1)
     e0, e1, e2, dx0, dx1, dx2 = _edge_setup(x0, y0, x1, y1, x2, y2, b0, b1, b2, px, py)
+    i0, i1, i2 = _inverse(dx0), _inverse(dx1), _inverse(dx2)
     dy0 = (x2 - x1) * _ONE
     dy1 = (x0 - x2) * _ONE
     dy2 = (x1 - x0) * _ONE
@@ -376,9 +386,7 @@ def _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth, record, 
     v1 = sv[b, 5]
     v2 = sv[c, 5]
     key_r = s_r = u_r = v_r = 0.0
-    drow = depth[0]
-    crow = colour[0]
-    arow = lalpha[0]
+    # (the arrays are indexed directly: a row view per row costs more than the indexing)
     overlaps = 0
     # Along a row, the exact edge values are F_i(k) = (e_i − b_i) + k·dx_i, so depth key and
     # the perspective numerators Σ F_i·w_i·(1, u, v) are affine in k: per row their value at
@@ -392,12 +400,10 @@ def _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth, record, 
     v_k = fdx0 * (w0 * v0) + fdx1 * (w1 * v1) + fdx2 * (w2 * v2)
     n = i_hi - i_lo
     for j in range(j_lo, j_hi + 1):
-        lo, hi = _span(e0, dx0, 0, n)
-        lo, hi = _span(e1, dx1, lo, hi)
-        lo, hi = _span(e2, dx2, lo, hi)
+        lo, hi = _span(e0, dx0, i0, 0, n)
+        lo, hi = _span(e1, dx1, i1, lo, hi)
+        lo, hi = _span(e2, dx2, i2, lo, hi)
         if lo <= hi:
-            if record:
-                arow = lalpha[j]
             f0 = np.float64(e0 - b0)
             f1 = np.float64(e1 - b1)
             f2 = np.float64(e2 - b2)
@@ -405,8 +411,6 @@ def _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth, record, 
             s_r = f0 * w0 + f1 * w1 + f2 * w2
             u_r = f0 * (w0 * u0) + f1 * (w1 * u1) + f2 * (w2 * u2)
             v_r = f0 * (w0 * v0) + f1 * (w1 * v1) + f2 * (w2 * v2)
-            drow = depth[j]
-            crow = colour[j]
         for k in range(lo, hi + 1):
             i = i_lo + k
             fk = np.float64(k)
@@ -416,24 +420,27 @@ def _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth, record, 
                     _whole_pixel(emap[j, i], key, s_r + fk * s_k, u_r + fk * u_k,
                                  v_r + fk * v_k, tex, alpha, has_alpha, scol, sdep)
                 continue
-            if record or key > drow[i]:
+            if record or key > depth[j, i]:
                 s = 1.0 / (s_r + fk * s_k)
                 u = (u_r + fk * u_k) * s
                 v = (v_r + fk * v_k) * s
                 tx0, tx1, ty0, ty1, wx, wy = _texel_grid(th, tw, u, v)
                 op = _bilerp(alpha, 0, tx0, tx1, ty0, ty1, wx, wy) if has_alpha else 255
                 if op > 0:
-                    drow[i] = key
+                    depth[j, i] = key
                     if record:
-                        if arow[i] != 0:
+                        if lalpha[j, i] != 0:
                             overlaps += 1
-                        arow[i] = op
+                        lalpha[j, i] = op
                         for ch in range(3):
-                            crow[i, ch] = _bilerp(tex, ch, tx0, tx1, ty0, ty1, wx, wy)
+                            colour[j, i, ch] = _bilerp(tex, ch, tx0, tx1, ty0, ty1, wx, wy)
+                    elif op == 255:  # blend(255, src, dst) = src
+                        for ch in range(3):
+                            colour[j, i, ch] = _bilerp(tex, ch, tx0, tx1, ty0, ty1, wx, wy)
                     else:
                         for ch in range(3):
                             src = _bilerp(tex, ch, tx0, tx1, ty0, ty1, wx, wy)
-                            crow[i, ch] = blend(op, src, np.int64(crow[i, ch]))
+                            colour[j, i, ch] = blend(op, src, np.int64(colour[j, i, ch]))
         e0 += dy0
         e1 += dy1
         e2 += dy2
@@ -444,17 +451,18 @@ def _raster_triangle(sv, a, b, c, tex, alpha, has_alpha, colour, depth, record, 
 
 
 @numba.njit(cache=True)
-def _plane_value(row, p, near, guard):
-    """Signed distance-like value of clip row ``row`` to clip plane ``p`` (≥ 0 inside)."""
+def _plane_value(rows, i, p, near, guard):
+    """Signed distance-like value of clip row ``rows[i]`` to clip plane ``p`` (≥ 0 inside);
+    the row by index, not as a view (a view per call costs more than the test)."""
     if p == 0:
-        return row[3] - near
+        return rows[i, 3] - near
     if p == 1:
-        return guard * row[2] - row[0]
+        return guard * rows[i, 2] - rows[i, 0]
     if p == 2:
-        return guard * row[2] + row[0]
+        return guard * rows[i, 2] + rows[i, 0]
     if p == 3:
-        return guard * row[2] - row[1]
-    return guard * row[2] + row[1]
+        return guard * rows[i, 2] - rows[i, 1]
+    return guard * rows[i, 2] + rows[i, 1]
 
 
 @numba.njit(cache=True)
@@ -469,8 +477,8 @@ def _clip_polygon(poly, n, scratch, near, guard):
         m = 0
         for s in range(n):
             e = (s + 1) % n
-            fs = _plane_value(poly[s], p, near, guard)
-            fe = _plane_value(poly[e], p, near, guard)
+            fs = _plane_value(poly, s, p, near, guard)
+            fe = _plane_value(poly, e, p, near, guard)
             if fs >= 0.0:
                 scratch[m, :] = poly[s, :]
                 m += 1
@@ -513,7 +521,7 @@ def _draw_mesh(points, triangles, uv, tex, alpha, has_alpha, vp, near, colour, d
         clip[i, 5] = np.float64(uv[i, 1])
         ok = True
         for p in range(5):
-            if _plane_value(clip[i], p, near, GUARD_PX) < 0.0:
+            if _plane_value(clip, i, p, near, GUARD_PX) < 0.0:
                 ok = False
         inside[i] = ok
         if ok:
@@ -616,17 +624,41 @@ _SEEN, _OVERLAPS = "seen", "overlaps"
 
 
 def _draw(mesh: TexturedMesh, vp: np.ndarray, near: float, colour: np.ndarray,
-          depth: np.ndarray, record: bool, lalpha: np.ndarray, edges: tuple) -> int:
-    alpha = _NO_ALPHA if mesh.alpha is None else mesh.alpha[:, :, None]
-    return _draw_mesh(mesh.vertices.astype(np.float64), mesh.triangles, mesh.uv, mesh.texture,
-                      alpha, mesh.alpha is not None, vp, near, colour, depth, record, lalpha,
-                      edges, mesh.smooth_edges)
+          depth: np.ndarray, record: bool, lalpha: np.ndarray, edges: tuple,
+          prefix: bool | None = None) -> int:
+    """Draw ``mesh``; ``prefix`` True: only its opaque prefix (without its alpha), False:
+    only the triangles after it."""
+    k = mesh.opaque_triangles
+    tris = mesh.triangles if prefix is None else mesh.triangles[:k] if prefix else \
+        mesh.triangles[k:]
+    opaque = mesh.alpha is None or bool(prefix)
+    alpha = _NO_ALPHA if mesh.alpha is None or prefix else mesh.alpha[:, :, None]
+    return _draw_mesh(mesh.vertices.astype(np.float64), tris, mesh.uv, mesh.texture, alpha,
+                      not opaque, vp, near, colour, depth, record, lalpha, edges,
+                      mesh.smooth)
+
+
+def _view_depth(mesh: TexturedMesh, vp: np.ndarray) -> float:
+    """View depth (mm along the camera's axis) of the mesh's nearest vertex."""
+    if not len(mesh.vertices):
+        return 0.0
+    q = mesh.vertices.astype(np.float64) - vp[9:12]
+    return float((q[:, 0] * vp[6] + q[:, 1] * vp[7] + q[:, 2] * vp[8]).min())
+
+
+def _draw_mesh_in(mesh: TexturedMesh, camera: Camera, vp: np.ndarray, colour: np.ndarray,
+                  depth: np.ndarray, cache: RenderCache | None, edges: tuple) -> None:
+    """Draw the whole ``mesh``, from its fragment layer when ``cache`` has one."""
+    if cache is None:
+        _draw(mesh, vp, camera.near, colour, depth, False, _NO_LAYER, edges)
+    else:
+        _draw_cached(mesh, camera, vp, colour, depth, cache, edges)
 
 
 def _draw_cached(mesh: TexturedMesh, camera: Camera, vp: np.ndarray, colour: np.ndarray,
                  depth: np.ndarray, cache: RenderCache, edges: tuple) -> None:
     h, w = depth.shape
-    if mesh.smooth_edges:  # its samples are not a per-pixel layer: always drawn
+    if mesh.smooth:  # its samples are not a per-pixel layer: always drawn
         _draw(mesh, vp, camera.near, colour, depth, False, _NO_LAYER, edges)
         return
     key = cache.key(mesh, camera, w, h)
@@ -772,8 +804,11 @@ _CONTOURS: OrderedDict[int, tuple[np.ndarray, np.ndarray]] = OrderedDict()
 
 
 def _contour_of(mesh: TexturedMesh) -> np.ndarray:
-    """:func:`_boundary_edges` of ``mesh``, remembered for its triangle array (like the
-    fragment layers, the arrays must not be modified in place)."""
+    """The edges of ``mesh`` to anti-alias: the pairs it names, or :func:`_boundary_edges`
+    of it, remembered for its triangle array (like the fragment layers, the arrays must not
+    be modified in place)."""
+    if isinstance(mesh.smooth_edges, np.ndarray):
+        return mesh.smooth_edges
     tri = mesh.triangles
     entry = _CONTOURS.get(id(tri))
     if entry is None or entry[0] is not tri or (entry[1].size
@@ -793,7 +828,7 @@ def _edge_samples(meshes: list[TexturedMesh], vp: np.ndarray, near: float,
     h, w = colour.shape[:2]
     marks = np.zeros((h, w), np.uint8)
     for mesh in meshes:
-        if mesh.smooth_edges and len(mesh.triangles):
+        if mesh.smooth and len(mesh.triangles):
             edges = _contour_of(mesh)
             _mark_edge_pixels(mesh.vertices.astype(np.float64), edges, vp, near, marks)
     edges = _sample_buffers(marks, colour)
@@ -812,12 +847,14 @@ def render(meshes: Sequence[TexturedMesh], camera: Camera, width: int, height: i
     """Draw ``meshes`` through ``camera``; return a ``(height, width, 3)`` uint8 frame.
 
     ``background`` is an ``(height, width, 3)`` uint8 image, an RGB triple, a colour string
-    or ``None`` (neutral grey). Opaque meshes (``alpha`` None) are drawn first, then the
-    meshes with alpha, each group in list order (as a GPU renderer does: the z-buffer settles
-    opaque surfaces in any order, and what is hidden behind them is never textured). A
-    fragment is drawn where it is strictly nearer than what is already there and blended by
-    its alpha texel; fragments with alpha > 0 write depth. Among meshes with alpha, put the
-    ones behind first (the image plane before anything transparent on it). ``cache`` (a
+    or ``None`` (neutral grey). Opaque meshes (``alpha`` None) and the opaque prefixes of
+    meshes with alpha (``TexturedMesh.opaque_triangles``) are drawn first, front to back (by
+    the view depth of their nearest vertex), then the meshes with alpha (without their
+    prefixes) in list order — as a GPU renderer does: the z-buffer settles opaque surfaces in
+    any order, and what is hidden behind them is never textured. A fragment is drawn where
+    it is strictly nearer than what is already there and blended by its alpha texel;
+    fragments with alpha > 0 write depth. Among meshes with alpha, put the ones behind first
+    (the image plane before anything transparent on it). ``cache`` (a
     :class:`RenderCache`) speeds up meshes that do not change between calls; the pixels are
     the same with or without it.
     """
@@ -835,13 +872,23 @@ def render(meshes: Sequence[TexturedMesh], camera: Camera, width: int, height: i
             raise RenderError(f"meshes must be TexturedMesh, got {type(mesh).__name__}")
     ordered = [m for m in meshes if m.alpha is None] + [m for m in meshes if m.alpha is not None]
     edges = _edge_samples(ordered, vp, camera.near, colour)
+    # the opaque pass (opaque meshes, opaque prefixes of the others) front to back, so that
+    # what the nearer ones hide is never textured; the pixels do not depend on its order
+    front = [m for m in ordered if m.alpha is not None and m.opaque_triangles]
+    for mesh in sorted(front + [m for m in ordered if m.alpha is None],
+                       key=lambda m: _view_depth(m, vp)):
+        if mesh.alpha is not None:
+            _draw(mesh, vp, camera.near, colour, depth, False, _NO_LAYER, edges, True)
+        elif len(mesh.triangles):
+            _draw_mesh_in(mesh, camera, vp, colour, depth, cache, edges)
     for mesh in ordered:
-        if not len(mesh.triangles):
+        if mesh.alpha is None:
             continue
-        if cache is None:
-            _draw(mesh, vp, camera.near, colour, depth, False, _NO_LAYER, edges)
-        else:
-            _draw_cached(mesh, camera, vp, colour, depth, cache, edges)
+        if mesh.opaque_triangles:
+            if mesh.opaque_triangles < len(mesh.triangles):
+                _draw(mesh, vp, camera.near, colour, depth, False, _NO_LAYER, edges, False)
+        elif len(mesh.triangles):
+            _draw_mesh_in(mesh, camera, vp, colour, depth, cache, edges)
     if edges is not _NO_EDGES:
         _resolve(edges[0], edges[1], edges[3], colour)
     return colour
