@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import ctypes
 import json
+import subprocess
 from fractions import Fraction
 from pathlib import Path
 
@@ -197,6 +198,36 @@ ESPEAK_TO_ARPABET = {
     "u": "UW", "u:": "UW", "U": "UH", "U@": "UH", "u@": "UW",
 }
 
+#: MBROLA diphone voices (Debian contrib/non-free: ``scripts/install-mbrola-voices.sh``) of
+#: the leave-one-voice-out set (``--set voices``): (name, espeak-ng voice, words per minute).
+MBROLA_VOICES = (
+    ("mb_us1_160", "mb-us1", 160),
+    ("mb_us2_150", "mb-us2", 150),
+    ("mb_us3_175", "mb-us3", 175),
+    ("mb_en1_165", "mb-en1", 165),
+)
+#: The formant voices of the leave-one-voice-out set: five of the training voices (three
+#: American, one British, one New York; male and female variants, 145–190 wpm).
+FORMANT_LOVO_VOICES = TRAIN_VOICES[:5]
+#: Where the MBROLA databases are installed (``/usr/share/mbrola/NAME/NAME``).
+MBROLA_DIR = Path("/usr/share/mbrola")
+#: Rendered audio of ``--set voices`` (gitignored: the MBROLA voices' licence allows no
+#: redistribution, and the set is rebuilt from the voices in a minute).
+VOICES_OUT = Path(__file__).resolve().parents[1] / ".cache" / "lipsync-voices"
+
+#: MBROLA phoneme names (SAMPA, as espeak-ng's ``--pho`` writes them for us1/us2/us3 and
+#: en1) → ARPAbet; diphthongs by their nucleus as the scoring does, syllabic r/l as ER/L.
+MBROLA_TO_ARPABET = {
+    "_": "SIL", "p": "P", "p_h": "P", "b": "B", "m": "M", "f": "F", "v": "V", "T": "TH",
+    "D": "DH", "t": "T", "t_h": "T", "d": "D", "4": "DX", "k": "K", "k_h": "K", "g": "G",
+    "N": "NG", "h": "HH", "tS": "CH", "dZ": "JH", "S": "SH", "Z": "ZH", "s": "S", "z": "Z",
+    "n": "N", "l": "L", "l=": "L", "5": "L", "r": "R", "r=": "ER", "3:": "ER", "w": "W",
+    "j": "Y", "{": "AE", "A": "AA", "A:": "AA", "Q": "AA", "V": "AH", "@": "AH",
+    "AI": "AY", "aI": "AY", "aU": "AW", "E": "EH", "e": "EH", "e@": "EH", "EI": "EY",
+    "eI": "EY", "I": "IH", "I@": "IH", "i": "IY", "i:": "IY", "O": "AO", "O2": "AO",
+    "O:": "AO", "OI": "OY", "@U": "OW", "U": "UH", "u": "UW", "u:": "UW",
+}
+
 _PHONEME_EVENT, _END_EVENT, _SAMPLERATE_EVENT = 7, 6, 8
 
 
@@ -253,6 +284,50 @@ class Espeak:
         return samples, list(self._events)
 
 
+def synth_mbrola(text: str, voice: str, wpm: int) -> tuple[np.ndarray, int, list[list]]:
+    """Speak ``text`` with an MBROLA voice (``mb-us1`` …): espeak-ng writes the phonemes
+    and their durations (``--pho``), ``mbrola`` renders exactly those, so the segments
+    ``[arpabet, mbrola name, start_s, end_s]`` are the audio's own timing. Returns int16
+    samples, their rate and the segments."""
+    database = MBROLA_DIR / voice.removeprefix("mb-") / voice.removeprefix("mb-")
+    if not database.is_file():
+        raise SystemExit(f"MBROLA voice {database} not installed "
+                         "(run scripts/install-mbrola-voices.sh as root)")
+    pho = subprocess.run(["espeak-ng", "-v", voice, "-s", str(wpm), "-q", "--pho", text],
+                         check=True, capture_output=True, text=True).stdout
+    wav = subprocess.run(["mbrola", "-e", str(database), "-", "-.wav"], input=pho.encode(),
+                         check=True, capture_output=True).stdout
+    # written to a pipe, mbrola cannot seek back to fill in the sizes of its canonical
+    # 44-byte header (RIFF, fmt, data): the rate is read from it, the samples follow it
+    if wav[:4] != b"RIFF" or wav[36:40] != b"data":
+        raise SystemExit(f"mbrola wrote no canonical WAV header for {voice}")
+    rate = int.from_bytes(wav[24:28], "little")
+    samples = np.frombuffer(wav[44:44 + (len(wav) - 44) // 2 * 2], dtype="<i2").astype(np.int16)
+    out: list[list] = []
+    t = 0.0
+    for line in pho.splitlines():
+        fields = line.split()
+        if not fields or fields[0] == ";":
+            continue
+        name, end = fields[0], t + int(fields[1]) / 1000.0
+        if name not in MBROLA_TO_ARPABET:
+            raise SystemExit(f"no ARPAbet mapping for MBROLA phoneme {name!r} ({voice})")
+        arpa = MBROLA_TO_ARPABET[name]
+        if out and arpa == "SIL" and out[-1][0] == "SIL":
+            out[-1][3] = round(end, 5)
+        elif end > t:
+            out.append([arpa, name, round(t, 5), round(end, 5)])
+        t = end
+    # mbrola ends a few ms early or late of the summed durations: the last segment ends
+    # with the audio
+    duration = len(samples) / rate
+    while out and out[-1][2] >= duration:
+        out.pop()
+    if out:
+        out[-1][3] = round(duration, 5)
+    return samples, rate, out
+
+
 def to_arpabet(name: str, language: str = "en") -> str:
     """The ARPAbet phone of an espeak-ng phoneme event (other languages: the first of its
     nearest model phones, :func:`mpeg4fa.speech.languages.arpabet`)."""
@@ -300,11 +375,16 @@ def write_flac(path: Path, samples: np.ndarray, rate: int) -> None:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("-o", "--out", type=Path, default=OUT)
-    parser.add_argument("--set", choices=("test", "train", "languages"), default="test",
-                        help="the committed test set (default), the training set, or the "
-                             "other-language set (default out: tests/data/lipsync-languages)")
+    parser.add_argument("--set", choices=("test", "train", "languages", "voices"),
+                        default="test",
+                        help="the committed test set (default), the training set, the "
+                             "other-language set (default out: tests/data/lipsync-languages) "
+                             "or the leave-one-voice-out set of formant and MBROLA voices "
+                             "(default out: .cache/lipsync-voices, gitignored)")
     args = parser.parse_args()
-    if args.set == "languages":
+    if args.set == "voices":
+        build_voices(VOICES_OUT if args.out == OUT else args.out)
+    elif args.set == "languages":
         build_languages(LANGUAGES_OUT if args.out == OUT else args.out)
     else:
         build(args.out, train=args.set == "train")
@@ -325,6 +405,16 @@ def build_languages(out: Path) -> list[dict]:
     return synthesise(out, jobs, "scripts/make_lipsync_testset.py --set languages")
 
 
+def build_voices(out: Path) -> list[dict]:
+    """The leave-one-voice-out set: :data:`TRAIN_SENTENCES` spoken by the formant voices
+    :data:`FORMANT_LOVO_VOICES` and the MBROLA voices :data:`MBROLA_VOICES`; every
+    utterance records its voice ``family`` (``formant`` or ``diphone``)."""
+    jobs = [(f"{voice_name}_{k:02d}", voice, wpm, text, "en")
+            for voice_name, voice, wpm in (*FORMANT_LOVO_VOICES, *MBROLA_VOICES)
+            for k, text in enumerate(TRAIN_SENTENCES)]
+    return synthesise(out, jobs, "scripts/make_lipsync_testset.py --set voices")
+
+
 def build(out: Path, *, train: bool = False) -> list[dict]:
     """Synthesise the test (or training) set into ``out``; returns its utterances."""
     voices, sentences = (TRAIN_VOICES, TRAIN_SENTENCES) if train else (VOICES, SENTENCES)
@@ -341,15 +431,21 @@ def synthesise(out: Path, jobs: list[tuple[str, str, int, str, str]],
     engine = Espeak()
     utterances = []
     for name, voice, wpm, text, language in jobs:
-        samples, events = engine.synth(text, voice, wpm)
-        write_flac(out / f"{name}.flac", samples, engine.rate)
+        if voice.startswith("mb-"):
+            samples, rate, phones = synth_mbrola(text, voice, wpm)
+        else:
+            samples, events = engine.synth(text, voice, wpm)
+            rate, phones = engine.rate, segments(events, len(samples), engine.rate, language)
+        write_flac(out / f"{name}.flac", samples, rate)
         utterances.append({
             "name": name, "file": f"{name}.flac", "text": text,
             **({"language": language} if language != "en" else {}), "voice": voice,
-            "wpm": wpm, "duration": round(len(samples) / engine.rate, 5),
-            "phones": segments(events, len(samples), engine.rate, language)})
+            "family": "diphone" if voice.startswith("mb-") else "formant",
+            "wpm": wpm, "duration": round(len(samples) / rate, 5), "phones": phones})
     truth = {"generator": generator,
-             "timing_source": "libespeak-ng espeakEVENT_PHONEME sample positions",
+             "timing_source": "libespeak-ng espeakEVENT_PHONEME sample positions (formant "
+                              "voices); espeak-ng --pho durations rendered by mbrola "
+                              "(MBROLA voices)",
              "utterances": utterances}
     (out / "truth.json").write_text(json.dumps(truth, indent=1) + "\n")
     print(f"{len(utterances)} utterances in {out}")
