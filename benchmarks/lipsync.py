@@ -13,10 +13,10 @@ library ships (``mpeg4fa/data/lipsync/timing.json``), so the test set stays unse
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import re
 import sys
-import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import asdict, replace
@@ -28,6 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _report  # noqa: E402
 
 from mpeg4fa.fap.sequence import FapSequence  # noqa: E402
+from mpeg4fa.speech.boundaries import STEPS as TIMING_STEPS  # noqa: E402
 from mpeg4fa.speech.boundaries import (  # noqa: E402
     TIMING_FILE,
     shift_boundaries,
@@ -36,6 +37,7 @@ from mpeg4fa.speech.boundaries import (  # noqa: E402
 from mpeg4fa.speech.boundary_model import (  # noqa: E402
     MAX_MOVE,
     AudioFeatures,
+    BoundaryModel,
     boundary_features,
     boundary_model,
     fit_boundary_model,
@@ -68,6 +70,11 @@ from mpeg4fa.speech.viseme_scoring import (  # noqa: E402
 DATA = Path(__file__).resolve().parents[1] / "tests" / "data" / "lipsync"
 PACKAGE_DATA = Path(__file__).resolve().parents[1] / "mpeg4fa" / "data" / "lipsync"
 CHUNK = 320  # 20 ms of 16 kHz audio per streaming feed
+#: The plain pipeline: pocketsphinx's own defaults (spectral noise removal, phone LM weight
+#: 6.5, beams 1e-48, optional silences between words) and none of our steps.
+PLAIN = {"noise_removal": True, "phone_lw": 6.5, "phone_beam": 1e-48, "time_offset": 0.0,
+         "speech_floor_db": None, "align_retry": False, "quiet_floor_db": None,
+         "align_fillers": True}
 
 
 def load_set(every: int, data: Path = DATA) -> list[dict]:
@@ -196,53 +203,44 @@ def matched_starts(pred: list[VisemeSegment], truth: list[VisemeSegment]) -> dic
             if k - 1 in match and match[k - 1] == match[k] - 1}
 
 
-def fit(out_dir: Path, train_set: Path | None = None, **model_options: int) -> int:
+def fit(out_dir: Path, train_set: Path | None = None,
+        enabled: dict[str, list[str]] | None = None, **model_options: int) -> int:
     """Fit the shift tables and the boundary models on a training set and write them to
     ``out_dir``: ``train_set`` (a folder with ``truth.json`` and audio in the layout of
-    ``scripts/make_lipsync_testset.py``), or by default the espeak-ng training set
-    (other voices and sentences than the test set's), synthesised for the fit;
-    ``model_options`` go to :func:`fit_boundary_model` (its defaults are the shipped ones)."""
+    ``scripts/make_lipsync_testset.py``), or by default every utterance of the
+    leave-one-voice-out set (formant and MBROLA voices; other sentences than the test
+    set's); ``enabled`` (the steps on per kind) defaults to what the last ``--part voices``
+    run kept; ``model_options`` go to :func:`fit_boundary_model` (its defaults are the
+    shipped ones)."""
     if train_set is not None:
         utts = load_set(1, train_set)
         source = str(train_set)
+        rec = PhoneRecognizer()
+        phones = {"recognised": {u["name"]: rec.recognize(u["samples"]) for u in utts},
+                  "aligned": {u["name"]: rec.align(u["samples"], u["text"]) for u in utts}}
     else:
-        sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
-        import make_lipsync_testset
-
-        with tempfile.TemporaryDirectory(prefix="mpeg4fa-lipsync-train-") as tmp:
-            make_lipsync_testset.build(Path(tmp), train=True)
-            utts = load_set(1, Path(tmp))
-        source = "scripts/make_lipsync_testset.py --set train"
-    rec = PhoneRecognizer()
+        utts = voice_set()
+        source = "scripts/make_lipsync_testset.py --set voices"
+        phones = decoded(utts, {"recognised": PhoneRecognizer(), "aligned": PhoneRecognizer()})
+    if enabled is None:
+        if not LOVO_FILE.is_file():
+            raise SystemExit(f"{LOVO_FILE} missing: run benchmarks/lipsync.py --part voices "
+                             "first (it decides which timing steps are on)")
+        enabled = json.loads(LOVO_FILE.read_text())["voices"]["enabled"]
+    fitted = fit_components(utts, phones, **model_options)
     tables, report = {}, {}
-    for kind, phones_of in (("recognised", lambda u: rec.recognize(u["samples"])),
-                            ("aligned", lambda u: rec.align(u["samples"], u["text"]))):
-        vsegs = {u["name"]: to_visemes(phones_of(u)) for u in utts}
-        pairs = [(segs_labels(vsegs[u["name"]], len(u["labels"])), u["labels"]) for u in utts]
-        table = fit_shifts(pairs)
+    for kind, (table, model, rep) in fitted.items():
         tables[kind] = [[round(1000 * x, 1) for x in row] for row in table]
-        features, targets = [], []
-        for u in utts:
-            moved = shift_boundaries(vsegs[u["name"]], table)
-            x, index = boundary_features(moved, AudioFeatures.of(u["samples"]))
-            truth = matched_starts(moved, truth_segments(u))
-            for row, k in zip(x, index, strict=True):
-                if k in truth and abs(truth[k] - moved[k].start) < 2 * MAX_MOVE:
-                    features.append(row)
-                    targets.append(truth[k] - moved[k].start)
-        model = fit_boundary_model(np.array(features), np.array(targets), **model_options)
         (out_dir / BOUNDARY_MODEL_FILE.format(kind=kind).split("/")[-1]).write_bytes(
             model.to_bytes())
-        err = np.abs(np.array(targets) - model.predict(np.array(features)))
-        report[kind] = {"boundaries": len(targets),
-                        "mean_abs_before_ms": round(1000 * float(np.mean(np.abs(targets))), 2),
-                        "mean_abs_after_ms": round(1000 * float(np.mean(err)), 2)}
+        report[kind] = rep
     voices = sorted({u["voice"] for u in utts})
     data = {"generator": "benchmarks/lipsync.py --fit",
             "training_set": {"utterances": len(utts), "voices": voices,
                              "sentences": len({u["text"] for u in utts}),
                              "source": source},
             "boundary_models": report,
+            "enabled": enabled,
             "shrinkage_prior": 5.0,
             "layout": "shift_ms[kind][viseme left][viseme entered]; positive: later",
             "shift_ms": tables}
@@ -253,6 +251,33 @@ def fit(out_dir: Path, train_set: Path | None = None, **model_options: int) -> i
     (out_dir / TIMING_FILE.split("/")[-1]).write_text(text + "\n")
     print(f"fitted on {len(utts)} utterances ({', '.join(voices)}) → {out_dir}: {report}")
     return 0
+
+
+def fit_components(utts: list[dict], phones: dict[str, dict[str, list[PhoneSegment]]],
+                   **model_options: int) -> dict[str, tuple[np.ndarray, BoundaryModel, dict]]:
+    """Per kind of ``phones`` (``{kind: {utterance name: phones}}``): the pair-shift table
+    (s), the boundary model fitted on the shifted segments, and a report of the fit."""
+    out = {}
+    for kind, of_kind in phones.items():
+        vsegs = {u["name"]: to_visemes(of_kind[u["name"]]) for u in utts}
+        pairs = [(segs_labels(vsegs[u["name"]], len(u["labels"])), u["labels"]) for u in utts]
+        table = fit_shifts(pairs)
+        features, targets = [], []
+        for u in utts:
+            moved = shift_boundaries(vsegs[u["name"]], table)
+            x, index = boundary_features(moved, AudioFeatures.of(u["samples"]))
+            truth = matched_starts(moved, truth_segments(u))
+            for row, k in zip(x, index, strict=True):
+                if k in truth and abs(truth[k] - moved[k].start) < 2 * MAX_MOVE:
+                    features.append(row)
+                    targets.append(truth[k] - moved[k].start)
+        model = fit_boundary_model(np.array(features), np.array(targets), **model_options)
+        err = np.abs(np.array(targets) - model.predict(np.array(features)))
+        out[kind] = (table, model, {
+            "boundaries": len(targets),
+            "mean_abs_before_ms": round(1000 * float(np.mean(np.abs(targets))), 2),
+            "mean_abs_after_ms": round(1000 * float(np.mean(err)), 2)})
+    return out
 
 
 def segs_labels(segs: list[VisemeSegment], n: int) -> np.ndarray:
@@ -298,9 +323,7 @@ def run(every: int) -> dict:
                                                   AudioFeatures.of(u["samples"]),
                                                   boundary_model(kind)), u))
 
-    plain = PhoneRecognizer(noise_removal=True, phone_lw=6.5, phone_beam=1e-48,
-                            time_offset=0.0, speech_floor_db=None, align_retry=False,
-                            quiet_floor_db=None, align_fillers=True)
+    plain = PhoneRecognizer(**PLAIN)
     results["A0 allphone, pocketsphinx defaults"] = evaluate(
         utts, lambda u: phone_labels(plain.recognize(u["samples"]), n_of(u)))
     nonoise = PhoneRecognizer(phone_lw=6.5, phone_beam=1e-48, time_offset=0.0,
@@ -412,6 +435,214 @@ def closure_markdown(data: dict) -> str:
         f"{CLOSED_GAP} MNS FAPU (1/32 of the mouth–nose separation, ≈ 1 mm; our choice). "
         "*no closure frame* switches off `close_bilabials` (the frame nearest each "
         "bilabial's middle forced to viseme 1 alone).\n\n" + table + "\n")
+
+
+VOICES_DATA = Path(__file__).resolve().parents[1] / ".cache" / "lipsync-voices"
+#: The last leave-one-voice-out result (``--part voices``); ``--fit`` ships its steps.
+LOVO_FILE = VOICES_DATA / "lovo.json"
+#: Leave-one-voice-out folds: voice ``i`` of the voice set is held out with its sentences
+#: ``k ≡ i (mod SENTENCE_GROUPS)``; its fold is fitted on the other voices speaking the
+#: other sentences, so neither the voice nor the sentences were seen by the fit.
+SENTENCE_GROUPS = 4
+#: The pipeline's timing steps, each on top of the one before (``enabled`` in timing.json
+#: names the ones the held-out evaluation kept).
+STEPS = ("none", *TIMING_STEPS)
+
+
+def voice_set() -> list[dict]:
+    """The leave-one-voice-out set (``scripts/make_lipsync_testset.py --set voices``; built
+    into the gitignored ``.cache/`` on first use; needs the MBROLA voices)."""
+    if not (VOICES_DATA / "truth.json").is_file():
+        sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+        import make_lipsync_testset
+
+        make_lipsync_testset.build_voices(VOICES_DATA)
+    return load_set(1, VOICES_DATA)
+
+
+def decoded(utts: list[dict], recognizers: dict[str, PhoneRecognizer]) -> dict[str, dict]:
+    """``{decoding: {utterance: phones}}`` for ``recognizers`` ({name: recogniser}; a name
+    ending in ``aligned`` aligns the transcript, else recognises), cached in the set's
+    folder (the recognisers are not fitted: one decoding serves every fold)."""
+    cache = VOICES_DATA / "phones.json"
+    from importlib.metadata import version
+
+    import mpeg4fa.speech.phonemes
+
+    # stale when pocketsphinx, the decoding code or the plain settings change
+    key = hashlib.sha256(Path(mpeg4fa.speech.phonemes.__file__).read_bytes()
+                         + json.dumps(PLAIN).encode()).hexdigest()
+    key = f"pocketsphinx {version('pocketsphinx')} {key}"
+    stored = json.loads(cache.read_text()) if cache.is_file() else {}
+    if stored.get("key") != key or set(stored["phones"]) != set(recognizers):
+        stored = {"key": key, "phones": {
+            n: {u["name"]: [list(asdict(p).values()) for p in (
+                r.align(u["samples"], u["text"]) if n.endswith("aligned")
+                else r.recognize(u["samples"]))] for u in utts}
+            for n, r in recognizers.items()}}
+        cache.write_text(json.dumps(stored))
+    return {n: {name: [PhoneSegment(*p) for p in segs] for name, segs in by_utt.items()}
+            for n, by_utt in stored["phones"].items()}
+
+
+def steps_of(segs: list[VisemeSegment], audio: AudioFeatures, table: np.ndarray,
+             model: BoundaryModel) -> dict[str, list[VisemeSegment]]:
+    """The viseme segments after each of :data:`STEPS` (cumulative)."""
+    shifted_segs = shift_boundaries(segs, table)
+    return {"none": segs, "shift": shifted_segs,
+            "network": move_boundaries(shifted_segs, audio, model)}
+
+
+def voices_run(**model_options: int) -> dict:
+    """Leave-one-voice-out over the voice set: per held-out voice and kind (audio only /
+    with transcript), plain pocketsphinx and each timing step of ours with the tables and
+    networks refitted without the voice and its sentences — accuracy, boundary error and
+    the bilabial closure share at 30 fps."""
+    utts = voice_set()
+    plain = PhoneRecognizer(**PLAIN)
+    phones = decoded(utts, {"plain recognised": plain, "plain aligned": plain,
+                            "recognised": PhoneRecognizer(), "aligned": PhoneRecognizer()})
+    audio = {u["name"]: AudioFeatures.of(u["samples"]) for u in utts}
+    closures = {u["name"]: bilabial_segments([(p[0], p[2], p[3]) for p in u["phones"]])
+                for u in utts}
+    voices = list(dict.fromkeys(u["voice"] for u in utts))
+    folds = {}
+    for i, voice in enumerate(voices):
+        def group(u: dict) -> int:
+            return int(u["name"].rsplit("_", 1)[1]) % SENTENCE_GROUPS
+        test = [u for u in utts if u["voice"] == voice and group(u) == i % SENTENCE_GROUPS]
+        train = [u for u in utts if u["voice"] != voice and group(u) != i % SENTENCE_GROUPS]
+        t0 = time.process_time()
+        fitted = fit_components(train, {k: phones[k] for k in ("recognised", "aligned")},
+                                **model_options)
+        rows = {}
+        for kind in ("recognised", "aligned"):
+            rows[f"plain {kind}"] = evaluate(test, lambda u, k=kind: phone_labels(
+                phones[f"plain {k}"][u["name"]], len(u["labels"])))
+            table, model, _ = fitted[kind]
+            segs = {u["name"]: steps_of(to_visemes(phones[kind][u["name"]]), audio[u["name"]],
+                                        table, model) for u in test}
+            for step in STEPS:
+                row = evaluate(test, lambda u, st=step, sg=segs: sequence_labels(
+                    visemes_to_sequence(sg[u["name"]][st], u["samples"], fps=SCORE_RATE),
+                    len(u["labels"])))
+                hits = np.concatenate([closure_hits(visemes_to_sequence(
+                    segs[u["name"]][step], u["samples"], fps=30.0), closures[u["name"]])
+                    for u in test])
+                row["closures"], row["closed"] = int(hits.size), float(np.mean(hits))
+                rows[f"{kind} {step}"] = row
+        folds[voice] = {"family": test[0]["family"], "utterances": len(test),
+                        "train_utterances": len(train),
+                        "train_voices": len({u["voice"] for u in train}),
+                        "fit_cpu_s": round(time.process_time() - t0, 1), "rows": rows}
+        print(f"fold {i + 1}/{len(voices)} {voice}: " + ", ".join(
+            f"{k} {100 * r['accuracy']:.1f}" for k, r in rows.items()), flush=True)
+    return {"voices": voices, "utterances": len(utts),
+            "sentences": len({u["text"] for u in utts}), "folds": folds,
+            "enabled": choose_steps(folds)}
+
+
+def choose_steps(folds: dict) -> dict[str, list[str]]:
+    """Per kind, the timing steps kept on: the prefix of :data:`STEPS` (none, shift, shift
+    and network) with the best held-out accuracy averaged over the voices."""
+    out = {}
+    for kind in ("recognised", "aligned"):
+        means = [float(np.mean([f["rows"][f"{kind} {step}"]["accuracy"]
+                                for f in folds.values()])) for step in STEPS]
+        out[kind] = list(STEPS[1:int(np.argmax(means)) + 1])
+    return out
+
+
+def voices_markdown(data: dict) -> str:
+    """Per held-out voice and per family: the plain pipeline and each timing step."""
+    res = data["voices"]
+    folds = res["folds"]
+    names = {"plain aligned": "plain forced alignment (pocketsphinx defaults)",
+             "aligned none": "with transcript, no fitted step",
+             "aligned shift": "with transcript, + pair shifts",
+             "aligned network": "with transcript, + pair shifts + network",
+             "plain recognised": "plain allphone (pocketsphinx defaults)",
+             "recognised none": "audio only, no fitted step",
+             "recognised shift": "audio only, + pair shifts",
+             "recognised network": "audio only, + pair shifts + network"}
+    voices = list(folds)
+
+    def cell(voice: str, row: str) -> str:
+        r = folds[voice]["rows"][row]
+        return f"{100 * r['accuracy']:.1f}"
+
+    per_voice = _report.markdown_table(
+        ["configuration", *(f"{v} ({folds[v]['family'][0]})" for v in voices)],
+        [[label, *(cell(v, row) for v in voices)] for row, label in names.items()])
+
+    def family_mean(family: str, row: str, key: str) -> float:
+        return float(np.mean([f["rows"][row][key] for f in folds.values()
+                              if family in ("all", f["family"])]))
+    families = _report.markdown_table(
+        ["configuration", *(f"{fam} %" for fam in ("formant", "diphone", "all")),
+         "boundary err ms (all)", "bilabials closed % (all)"],
+        [[label, *(round(100 * family_mean(fam, row, "accuracy"), 1)
+                   for fam in ("formant", "diphone", "all")),
+          round(family_mean("all", row, "boundary_error_ms"), 1),
+          round(100 * family_mean("all", row, "closed"), 1) if "closed" in folds[
+              voices[0]]["rows"][row] else "–"]
+         for row, label in names.items()])
+    enabled = res["enabled"]
+    shipped = {k: f"{k} {enabled[k][-1] if enabled[k] else 'none'}" for k in enabled}
+
+    def worst(row: str, key: str = "accuracy") -> float:
+        return min(f["rows"][row][key] for f in folds.values())
+
+    def verdict(ok: bool) -> str:
+        return "met" if ok else "**not met**"
+    text, audio = shipped["aligned"], shipped["recognised"]
+    below_plain = [v for v in voices if folds[v]["rows"][text]["accuracy"]
+                   < folds[v]["rows"]["plain aligned"]["accuracy"]]
+    worst_family = {fam: min(f["rows"][audio]["accuracy"] for f in folds.values()
+                             if f["family"] == fam) for fam in ("formant", "diphone")}
+    targets = _report.markdown_table(
+        ["target (issue 17, held-out voices)", "measured (shipped steps)", "verdict"],
+        [["with transcript ≥ 90 % on every voice",
+          f"lowest {100 * worst(text):.1f} %", verdict(worst(text) >= 0.9)],
+         ["with transcript never below plain forced alignment",
+          f"below on {len(below_plain)} of {len(voices)} voices"
+          + (f" ({', '.join(below_plain)})" if below_plain else ""), verdict(not below_plain)],
+         ["audio only ≥ 70 % on every diphone voice",
+          f"lowest {100 * worst_family['diphone']:.1f} %",
+          verdict(worst_family["diphone"] >= 0.7)],
+         ["audio only ≥ 55 % on every formant voice",
+          f"lowest {100 * worst_family['formant']:.1f} %",
+          verdict(worst_family["formant"] >= 0.55)],
+         ["boundary error with the transcript ≤ 15 ms",
+          f"mean {family_mean('all', text, 'boundary_error_ms'):.1f} ms, worst voice "
+          f"{max(f['rows'][text]['boundary_error_ms'] for f in folds.values()):.1f} ms",
+          verdict(max(f["rows"][text]["boundary_error_ms"] for f in folds.values()) <= 15)],
+         ["bilabials closed with the transcript ≥ 95 % (item 4)",
+          f"lowest voice {100 * worst(text, 'closed'):.1f} %",
+          verdict(worst(text, "closed") >= 0.95)]])
+    first = folds[voices[0]]
+    return (
+        f"Leave-one-voice-out (issue 17, items 1, 2, 4): {len(voices)} voices — "
+        f"{sum(f['family'] == 'formant' for f in folds.values())} espeak-ng formant voices "
+        f"(f) and {sum(f['family'] == 'diphone' for f in folds.values())} MBROLA diphone "
+        "voices (d), audio rendered by `mbrola` from espeak-ng's `.pho` output so the "
+        "phone timings are exact (`scripts/install-mbrola-voices.sh`, "
+        "`scripts/make_lipsync_testset.py --set voices`; the voices and the audio are not "
+        f"committed) — each speaking the {res['sentences']} training sentences. Fold *v* "
+        f"holds out voice *v* with a quarter of the sentences ({first['utterances']} "
+        f"utterances) and refits every fitted step (pair-shift tables, boundary networks) "
+        f"on the other voices speaking the other sentences ({first['train_utterances']} "
+        f"utterances of {first['train_voices']} voices); the numbers are on the held-out "
+        "voice and sentences only. *No fitted step* is our decoding (phone LM weight, "
+        "beams, frame offset, silences, R colouring, FAP 1 track) without the fitted "
+        "corrections; the decoder settings are fixed, not fitted. Shipped steps "
+        f"(`enabled` in `mpeg4fa/data/lipsync/timing.json`, the prefix with the best mean "
+        f"held-out accuracy): with transcript {enabled['aligned'] or 'none'}, audio only "
+        f"{enabled['recognised'] or 'none'}. Bilabials closed: share of the true p/b/m "
+        "closures during which the 30 fps FAP output's lips close (as in the closure "
+        "section).\n\n"
+        + targets + "\n\nAccuracy per held-out voice (%):\n\n" + per_voice
+        + "\n\nPer family (mean over the family's voices):\n\n" + families + "\n")
 
 
 LANGUAGES_DATA = DATA.parent / "lipsync-languages"
@@ -549,10 +780,13 @@ def main() -> int:
                         help="do not update docs/benchmarks.md")
     parser.add_argument("--render", type=Path, metavar="JSON",
                         help="only rewrite the docs section from a saved --json output")
-    parser.add_argument("--part", choices=("all", "closure", "languages"), default="all",
+    parser.add_argument("--part", choices=("all", "closure", "languages", "voices"),
+                        default="all",
                         help="run only one part (its own docs section): closure = bilabial "
-                             "lip closure, languages = other-language transcripts "
-                             "(default: all)")
+                             "lip closure, languages = other-language transcripts, voices = "
+                             "leave-one-voice-out over formant and MBROLA voices (writes "
+                             "the steps it keeps on to .cache/lipsync-voices/lovo.json for "
+                             "--fit; default: all)")
     parser.add_argument("--fit", action="store_true",
                         help="fit the boundary-shift tables and boundary models on the "
                              "training set and write them to mpeg4fa/data/lipsync/ "
@@ -577,6 +811,16 @@ def main() -> int:
             print(closure_markdown(data))
         if not args.no_docs and args.every == 1:
             _report.update_section("lipsync-closure", closure_markdown(data))
+        return 0
+    if args.part == "voices":
+        data = {"voices": voices_run()}
+        LOVO_FILE.write_text(json.dumps(data, indent=1) + "\n")
+        if args.json:
+            _report.emit_json(data)
+        else:
+            print(voices_markdown(data))
+        if not args.no_docs:
+            _report.update_section("lipsync-voices", voices_markdown(data))
         return 0
     if args.part == "languages":
         data = {"languages": languages_run(PhoneRecognizer())}

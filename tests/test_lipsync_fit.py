@@ -28,7 +28,8 @@ def test_fit_on_a_labelled_set_writes_loadable_tables_and_models(tmp_path):
     (train / "truth.json").write_text(json.dumps({**truth, "utterances": utts}))
     out = tmp_path / "out"
     out.mkdir()
-    assert bench.fit(out, train, hidden=16, members=2) == 0  # small networks: a quick fit
+    enabled = {"recognised": ["shift"], "aligned": ["shift", "network"]}
+    assert bench.fit(out, train, enabled, hidden=16, members=2) == 0  # small networks: quick
     timing = json.loads((out / "timing.json").read_text())
     assert timing["training_set"]["utterances"] == 4
     assert timing["training_set"]["source"] == str(train)
@@ -40,3 +41,4 @@ def test_fit_on_a_labelled_set_writes_loadable_tables_and_models(tmp_path):
         report = timing["boundary_models"][kind]
         assert report["boundaries"] > 20
         assert report["mean_abs_after_ms"] < report["mean_abs_before_ms"]
+    assert timing["enabled"] == enabled

@@ -22,8 +22,9 @@ import numpy as np
 from mpeg4fa.errors import ParameterError, UnknownNameError
 from mpeg4fa.speech.coarticulation import VisemeSegment
 
-__all__ = ["FLUX_BANDS", "FLUX_FLOOR", "FLUX_HOP", "FLUX_WINDOW", "TIMING_FILE", "band_flux",
-           "log_bands", "shift_boundaries", "spectral_flux", "timing_table"]
+__all__ = ["FLUX_BANDS", "FLUX_FLOOR", "FLUX_HOP", "FLUX_WINDOW", "STEPS", "TIMING_FILE",
+           "band_flux", "enabled_steps", "log_bands", "shift_boundaries", "spectral_flux",
+           "timing_table"]
 
 #: The fitted shift tables (``benchmarks/lipsync.py --fit`` writes it).
 TIMING_FILE = "data/lipsync/timing.json"
@@ -35,13 +36,37 @@ FLUX_HOP, FLUX_WINDOW, FLUX_BANDS = 80, 320, 24
 FLUX_FLOOR = 1e-6
 
 
+#: The timing steps, in the order they apply: the pair shift (:func:`shift_boundaries`),
+#: then the boundary network (:mod:`mpeg4fa.speech.boundary_model`).
+STEPS = ("shift", "network")
+
+
+@cache
+def _timing_data() -> dict:
+    return json.loads(resources.files("mpeg4fa").joinpath(TIMING_FILE).read_text())
+
+
+def enabled_steps(kind: str) -> tuple[str, ...]:
+    """The timing steps of :data:`STEPS` on for ``kind`` (``"recognised"``/``"aligned"``):
+    those the leave-one-voice-out evaluation found to raise the accuracy on voices and
+    sentences they were not fitted on (``enabled`` in the timing file; our choice,
+    measured by ``benchmarks/lipsync.py --part voices``)."""
+    try:
+        steps = tuple(_timing_data()["enabled"][kind])
+    except KeyError:
+        raise UnknownNameError(f"no enabled timing steps {kind!r} in {TIMING_FILE}") from None
+    if steps != STEPS[:len(steps)]:
+        raise ParameterError(f"{TIMING_FILE}: enabled steps {list(steps)} of {kind!r} are not "
+                             f"a prefix of {list(STEPS)}")
+    return steps
+
+
 @cache
 def timing_table(kind: str) -> np.ndarray:
     """The 15 × 15 boundary shifts (s) for ``kind`` ``"recognised"`` (phones from the audio
     alone) or ``"aligned"`` (forced alignment): row = viseme left, column = viseme entered."""
-    data = json.loads(resources.files("mpeg4fa").joinpath(TIMING_FILE).read_text())
     try:
-        table = np.asarray(data["shift_ms"][kind], dtype=np.float64) / 1000.0
+        table = np.asarray(_timing_data()["shift_ms"][kind], dtype=np.float64) / 1000.0
     except KeyError:
         raise UnknownNameError(f"no boundary-shift table {kind!r} in {TIMING_FILE}") from None
     if table.shape != (15, 15):

@@ -27,13 +27,21 @@ import numpy as np
 from scipy.optimize import minimize
 
 from mpeg4fa.errors import ParameterError, UnknownNameError
-from mpeg4fa.speech.boundaries import FLUX_BANDS, FLUX_HOP, band_flux, log_bands
+from mpeg4fa.speech.boundaries import (
+    FLUX_BANDS,
+    FLUX_HOP,
+    band_flux,
+    enabled_steps,
+    log_bands,
+    shift_boundaries,
+    timing_table,
+)
 from mpeg4fa.speech.coarticulation import VisemeSegment
 
 __all__ = ["BAND_STEPS", "CONTEXT", "FLUX_STEPS", "MAX_DURATION", "MAX_MOVE", "MIN_SEGMENT",
            "MODEL_FILE", "NORM_RADIUS", "N_FEATURES", "SAMPLE_RATE", "STEP", "AudioFeatures",
-           "BoundaryModel", "boundary_features", "boundary_model", "fit_boundary_model",
-           "move_boundaries"]
+           "BoundaryModel", "boundary_features", "boundary_model", "correct_timing",
+           "fit_boundary_model", "move_boundaries"]
 
 SAMPLE_RATE = 16000
 #: Grid of the features (s): one spectral-flux and log-band frame every 5 ms.
@@ -167,6 +175,20 @@ def move_boundaries(segs: Sequence[VisemeSegment], audio: AudioFeatures,
         if prev.start < b < cur.end:
             out[k - 1] = VisemeSegment(prev.viseme, prev.start, b)
             out[k] = VisemeSegment(cur.viseme, b, cur.end)
+    return out
+
+
+def correct_timing(segs: Sequence[VisemeSegment], audio: AudioFeatures, kind: str
+                   ) -> list[VisemeSegment]:
+    """The shipped timing corrections of ``kind`` (``"recognised"``/``"aligned"``) that are
+    on (:func:`~mpeg4fa.speech.boundaries.enabled_steps`): the pair shift, then the
+    network."""
+    steps = enabled_steps(kind)
+    out = list(segs)
+    if "shift" in steps:
+        out = shift_boundaries(out, timing_table(kind))
+    if "network" in steps:
+        out = move_boundaries(out, audio, boundary_model(kind))
     return out
 
 

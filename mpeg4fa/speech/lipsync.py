@@ -3,7 +3,7 @@
 speech ─► :class:`~mpeg4fa.speech.phonemes.PhoneRecognizer` (recognise, or align with the
 text) ─► phones ─► :mod:`~mpeg4fa.speech.viseme_map` ─► viseme segments ─►
 :mod:`~mpeg4fa.speech.boundaries` (bias shift) ─► :mod:`~mpeg4fa.speech.boundary_model`
-(learned timing) ─►
+(learned timing; each step only where the held-out evaluation kept it on) ─►
 :mod:`~mpeg4fa.speech.coarticulation` ─► FAP 1 (+ jaw/lip FAPs, FAP 2) per frame.
 
 Frame ``i`` of the result covers [i/fps, (i+1)/fps) and is computed at its centre; the clip
@@ -24,8 +24,7 @@ from mpeg4fa.fap.keyframe_file import KeyFrameFile
 from mpeg4fa.fap.keyframes import key_tables
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.speech.audio import load_audio
-from mpeg4fa.speech.boundaries import shift_boundaries, timing_table
-from mpeg4fa.speech.boundary_model import AudioFeatures, boundary_model, move_boundaries
+from mpeg4fa.speech.boundary_model import AudioFeatures, correct_timing
 from mpeg4fa.speech.coarticulation import (
     EmotionSpan,
     VisemeSegment,
@@ -127,8 +126,7 @@ def lipsync(audio: str | Path | np.ndarray, text: str | None = None, *, fps: flo
     phones = speech_phones(samples, text, recognizer=recognizer, language=language)
     kind = "aligned" if text else "recognised"
     # every language's phones arrive as the nearest English model phones (languages.py)
-    segs = shift_boundaries(to_visemes(phones, viseme_table("en")), timing_table(kind))
-    segs = move_boundaries(segs, AudioFeatures.of(samples), boundary_model(kind))
+    segs = correct_timing(to_visemes(phones, viseme_table("en")), AudioFeatures.of(samples), kind)
     spans = [emotion] if isinstance(emotion, EmotionSpan) else list(emotion or ())
     seq = visemes_to_sequence(segs, samples, fps=fps, emotion=spans, keyframes=keyframes)
     seq.meta["phones"] = [(p.phone, p.start, p.end) for p in phones]

@@ -22,14 +22,7 @@ import numpy as np
 
 from mpeg4fa.errors import ParameterError
 from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, VisemeParams
-from mpeg4fa.speech.boundaries import shift_boundaries, timing_table
-from mpeg4fa.speech.boundary_model import (
-    CONTEXT,
-    MAX_MOVE,
-    AudioFeatures,
-    boundary_model,
-    move_boundaries,
-)
+from mpeg4fa.speech.boundary_model import CONTEXT, MAX_MOVE, AudioFeatures, correct_timing
 from mpeg4fa.speech.coarticulation import (
     RAMP,
     EmotionSpan,
@@ -193,10 +186,9 @@ class StreamingLipSync:
             phones = quiet_to_silence(phones, self._energy, self._rec.quiet_floor_db,
                                       time_offset=self._rec.time_offset,
                                       first_frame=self._energy_start, peak_db=self._peak_db)
-        segs = shift_boundaries(to_visemes(phones, self._table), timing_table("recognised"))
-        segs = move_boundaries(segs, AudioFeatures.of(self._audio,
-                                                      self._audio_start / SAMPLE_RATE),
-                               boundary_model("recognised"))
+        segs = correct_timing(to_visemes(phones, self._table),
+                              AudioFeatures.of(self._audio, self._audio_start / SAMPLE_RATE),
+                              "recognised")
         # one frame after the range for the flicker check (unless the stream is over)
         stop = last + 1 if final else last + 2
         times = frame_times(stop - first, self.fps, first)
