@@ -227,7 +227,7 @@ def fit(out_dir: Path, train_set: Path | None = None,
             raise SystemExit(f"{LOVO_FILE} missing: run benchmarks/lipsync.py --part voices "
                              "first (it decides which timing steps are on)")
         enabled = json.loads(LOVO_FILE.read_text())["voices"]["enabled"]
-    fitted = fit_components(utts, phones, **model_options)
+    fitted = fit_components(utts, phones, enabled, **model_options)
     tables, report = {}, {}
     for kind, (table, model, rep) in fitted.items():
         tables[kind] = [[round(1000 * x, 1) for x in row] for row in table]
@@ -254,30 +254,40 @@ def fit(out_dir: Path, train_set: Path | None = None,
 
 
 def fit_components(utts: list[dict], phones: dict[str, dict[str, list[PhoneSegment]]],
-                   **model_options: int) -> dict[str, tuple[np.ndarray, BoundaryModel, dict]]:
+                   enabled: dict[str, list[str]] | None = None, **model_options: int
+                   ) -> dict[str, tuple[np.ndarray, BoundaryModel, dict]]:
     """Per kind of ``phones`` (``{kind: {utterance name: phones}}``): the pair-shift table
-    (s), the boundary model fitted on the shifted segments, and a report of the fit."""
-    out = {}
-    for kind, of_kind in phones.items():
-        vsegs = {u["name"]: to_visemes(of_kind[u["name"]]) for u in utts}
-        pairs = [(segs_labels(vsegs[u["name"]], len(u["labels"])), u["labels"]) for u in utts]
-        table = fit_shifts(pairs)
-        features, targets = [], []
-        for u in utts:
-            moved = shift_boundaries(vsegs[u["name"]], table)
-            x, index = boundary_features(moved, AudioFeatures.of(u["samples"]))
-            truth = matched_starts(moved, truth_segments(u))
-            for row, k in zip(x, index, strict=True):
-                if k in truth and abs(truth[k] - moved[k].start) < 2 * MAX_MOVE:
-                    features.append(row)
-                    targets.append(truth[k] - moved[k].start)
-        model = fit_boundary_model(np.array(features), np.array(targets), **model_options)
-        err = np.abs(np.array(targets) - model.predict(np.array(features)))
-        out[kind] = (table, model, {
-            "boundaries": len(targets),
-            "mean_abs_before_ms": round(1000 * float(np.mean(np.abs(targets))), 2),
-            "mean_abs_after_ms": round(1000 * float(np.mean(err)), 2)})
-    return out
+    (s), the boundary model fitted on the segments the steps before it leave (shifted
+    unless ``enabled[kind]`` leaves the shift off), and a report of the fit."""
+    return {kind: fit_kind(utts, of_kind, "shift" in (enabled or {}).get(kind, TIMING_STEPS),
+                           **model_options) for kind, of_kind in phones.items()}
+
+
+def fit_kind(utts: list[dict], phones: dict[str, list[PhoneSegment]], shift: bool = True,
+             network: bool = True, **model_options: int
+             ) -> tuple[np.ndarray, BoundaryModel | None, dict]:
+    """The pair-shift table (s) of one kind of phones, and (if ``network``) the boundary
+    model fitted on the segments after the shift (or without it, ``shift=False``)."""
+    vsegs = {u["name"]: to_visemes(phones[u["name"]]) for u in utts}
+    pairs = [(segs_labels(vsegs[u["name"]], len(u["labels"])), u["labels"]) for u in utts]
+    table = fit_shifts(pairs)
+    if not network:
+        return table, None, {}
+    features, targets = [], []
+    for u in utts:
+        moved = shift_boundaries(vsegs[u["name"]], table) if shift else vsegs[u["name"]]
+        x, index = boundary_features(moved, AudioFeatures.of(u["samples"]))
+        truth = matched_starts(moved, truth_segments(u))
+        for row, k in zip(x, index, strict=True):
+            if k in truth and abs(truth[k] - moved[k].start) < 2 * MAX_MOVE:
+                features.append(row)
+                targets.append(truth[k] - moved[k].start)
+    model = fit_boundary_model(np.array(features), np.array(targets), **model_options)
+    err = np.abs(np.array(targets) - model.predict(np.array(features)))
+    return table, model, {
+        "boundaries": len(targets),
+        "mean_abs_before_ms": round(1000 * float(np.mean(np.abs(targets))), 2),
+        "mean_abs_after_ms": round(1000 * float(np.mean(err)), 2)}
 
 
 def segs_labels(segs: list[VisemeSegment], n: int) -> np.ndarray:
@@ -440,13 +450,22 @@ def closure_markdown(data: dict) -> str:
 VOICES_DATA = Path(__file__).resolve().parents[1] / ".cache" / "lipsync-voices"
 #: The last leave-one-voice-out result (``--part voices``); ``--fit`` ships its steps.
 LOVO_FILE = VOICES_DATA / "lovo.json"
+#: Finished folds of the leave-one-voice-out run (per voice and configuration).
+FOLDS_FILE = VOICES_DATA / "folds.json"
 #: Leave-one-voice-out folds: voice ``i`` of the voice set is held out with its sentences
 #: ``k ≡ i (mod SENTENCE_GROUPS)``; its fold is fitted on the other voices speaking the
 #: other sentences, so neither the voice nor the sentences were seen by the fit.
 SENTENCE_GROUPS = 4
-#: The pipeline's timing steps, each on top of the one before (``enabled`` in timing.json
-#: names the ones the held-out evaluation kept).
-STEPS = ("none", *TIMING_STEPS)
+#: Boundary networks of the leave-one-voice-out folds and of the shipped fit: 2 networks of
+#: 32 units, 200 L-BFGS steps (our choice for the CPU budget of 9 folds × 2 kinds; the
+#: formant-voice study in :func:`fit_boundary_model` measured 32 × 3 units 0.6 ms worse
+#: than 128 × 5).
+NETWORKS = {"hidden": 32, "members": 2, "max_iter": 200}
+#: The configurations of our timing steps compared per fold (``enabled`` in timing.json
+#: names the best one); a network is fitted on what the steps before it leave.
+CONFIGS: dict[str, tuple[str, ...]] = {"none": (), "shift": ("shift",),
+                                       "shift+network": ("shift", "network"),
+                                       "network": ("network",)}
 
 
 def voice_set() -> list[dict]:
@@ -460,19 +479,24 @@ def voice_set() -> list[dict]:
     return load_set(1, VOICES_DATA)
 
 
+def decoding_key() -> str:
+    """What the decoded phones depend on: stale when pocketsphinx, the decoding code or
+    the plain settings change."""
+    from importlib.metadata import version
+
+    import mpeg4fa.speech.phonemes
+
+    digest = hashlib.sha256(Path(mpeg4fa.speech.phonemes.__file__).read_bytes()
+                            + json.dumps(PLAIN).encode()).hexdigest()
+    return f"pocketsphinx {version('pocketsphinx')} {digest}"
+
+
 def decoded(utts: list[dict], recognizers: dict[str, PhoneRecognizer]) -> dict[str, dict]:
     """``{decoding: {utterance: phones}}`` for ``recognizers`` ({name: recogniser}; a name
     ending in ``aligned`` aligns the transcript, else recognises), cached in the set's
     folder (the recognisers are not fitted: one decoding serves every fold)."""
     cache = VOICES_DATA / "phones.json"
-    from importlib.metadata import version
-
-    import mpeg4fa.speech.phonemes
-
-    # stale when pocketsphinx, the decoding code or the plain settings change
-    key = hashlib.sha256(Path(mpeg4fa.speech.phonemes.__file__).read_bytes()
-                         + json.dumps(PLAIN).encode()).hexdigest()
-    key = f"pocketsphinx {version('pocketsphinx')} {key}"
+    key = decoding_key()
     stored = json.loads(cache.read_text()) if cache.is_file() else {}
     if stored.get("key") != key or set(stored["phones"]) != set(recognizers):
         stored = {"key": key, "phones": {
@@ -485,56 +509,71 @@ def decoded(utts: list[dict], recognizers: dict[str, PhoneRecognizer]) -> dict[s
             for n, by_utt in stored["phones"].items()}
 
 
-def steps_of(segs: list[VisemeSegment], audio: AudioFeatures, table: np.ndarray,
-             model: BoundaryModel) -> dict[str, list[VisemeSegment]]:
-    """The viseme segments after each of :data:`STEPS` (cumulative)."""
-    shifted_segs = shift_boundaries(segs, table)
-    return {"none": segs, "shift": shifted_segs,
-            "network": move_boundaries(shifted_segs, audio, model)}
+def with_steps(segs: list[VisemeSegment], steps: tuple[str, ...], audio: AudioFeatures,
+               table: np.ndarray, model: BoundaryModel | None) -> list[VisemeSegment]:
+    """``segs`` after the timing ``steps`` (a subset of :data:`TIMING_STEPS`, in order)."""
+    if "shift" in steps:
+        segs = shift_boundaries(segs, table)
+    if "network" in steps and model is not None:
+        segs = move_boundaries(segs, audio, model)
+    return segs
 
 
-def voices_run(**model_options: int) -> dict:
+def voices_run() -> dict:
     """Leave-one-voice-out over the voice set: per held-out voice and kind (audio only /
-    with transcript), plain pocketsphinx and each timing step of ours with the tables and
-    networks refitted without the voice and its sentences — accuracy, boundary error and
-    the bilabial closure share at 30 fps."""
+    with transcript), plain pocketsphinx and each :data:`CONFIGS` of ours with the tables
+    and networks refitted without the voice and its sentences — accuracy, boundary error
+    and the bilabial closure share at 30 fps. Finished folds are kept in
+    :data:`FOLDS_FILE`, so a run goes on where the last one stopped."""
     utts = voice_set()
     plain = PhoneRecognizer(**PLAIN)
-    phones = decoded(utts, {"plain recognised": plain, "plain aligned": plain,
-                            "recognised": PhoneRecognizer(), "aligned": PhoneRecognizer()})
+    recognizers = {"plain recognised": plain, "plain aligned": plain,
+                   "recognised": PhoneRecognizer(), "aligned": PhoneRecognizer()}
+    phones = decoded(utts, recognizers)
     audio = {u["name"]: AudioFeatures.of(u["samples"]) for u in utts}
     closures = {u["name"]: bilabial_segments([(p[0], p[2], p[3]) for p in u["phones"]])
                 for u in utts}
     voices = list(dict.fromkeys(u["voice"] for u in utts))
-    folds = {}
+    key = json.dumps([decoding_key(), NETWORKS, SENTENCE_GROUPS, voices])
+    stored = json.loads(FOLDS_FILE.read_text()) if FOLDS_FILE.is_file() else {}
+    folds = stored["folds"] if stored.get("key") == key else {}
+
+    def group(u: dict) -> int:
+        return int(u["name"].rsplit("_", 1)[1]) % SENTENCE_GROUPS
     for i, voice in enumerate(voices):
-        def group(u: dict) -> int:
-            return int(u["name"].rsplit("_", 1)[1]) % SENTENCE_GROUPS
         test = [u for u in utts if u["voice"] == voice and group(u) == i % SENTENCE_GROUPS]
         train = [u for u in utts if u["voice"] != voice and group(u) != i % SENTENCE_GROUPS]
+        fold = folds.setdefault(voice, {
+            "family": test[0]["family"], "utterances": len(test),
+            "train_utterances": len(train), "train_voices": len({u["voice"] for u in train}),
+            "rows": {}})
+        rows = fold["rows"]
         t0 = time.process_time()
-        fitted = fit_components(train, {k: phones[k] for k in ("recognised", "aligned")},
-                                **model_options)
-        rows = {}
         for kind in ("recognised", "aligned"):
-            rows[f"plain {kind}"] = evaluate(test, lambda u, k=kind: phone_labels(
-                phones[f"plain {k}"][u["name"]], len(u["labels"])))
-            table, model, _ = fitted[kind]
-            segs = {u["name"]: steps_of(to_visemes(phones[kind][u["name"]]), audio[u["name"]],
-                                        table, model) for u in test}
-            for step in STEPS:
-                row = evaluate(test, lambda u, st=step, sg=segs: sequence_labels(
-                    visemes_to_sequence(sg[u["name"]][st], u["samples"], fps=SCORE_RATE),
+            if f"plain {kind}" not in rows:
+                rows[f"plain {kind}"] = evaluate(test, lambda u, k=kind: phone_labels(
+                    phones[f"plain {k}"][u["name"]], len(u["labels"])))
+            fitted: dict[bool, tuple] = {}  # networks by "fitted after the shift"
+            for config, steps in CONFIGS.items():
+                if f"{kind} {config}" in rows:
+                    continue
+                shift = "shift" in steps
+                if shift not in fitted:
+                    fitted[shift] = fit_kind(train, phones[kind], shift,
+                                             network="network" in steps, **NETWORKS)
+                table, model, _ = fitted[shift]
+                segs = {u["name"]: with_steps(to_visemes(phones[kind][u["name"]]), steps,
+                                              audio[u["name"]], table, model) for u in test}
+                row = evaluate(test, lambda u, sg=segs: sequence_labels(
+                    visemes_to_sequence(sg[u["name"]], u["samples"], fps=SCORE_RATE),
                     len(u["labels"])))
                 hits = np.concatenate([closure_hits(visemes_to_sequence(
-                    segs[u["name"]][step], u["samples"], fps=30.0), closures[u["name"]])
+                    segs[u["name"]], u["samples"], fps=30.0), closures[u["name"]])
                     for u in test])
                 row["closures"], row["closed"] = int(hits.size), float(np.mean(hits))
-                rows[f"{kind} {step}"] = row
-        folds[voice] = {"family": test[0]["family"], "utterances": len(test),
-                        "train_utterances": len(train),
-                        "train_voices": len({u["voice"] for u in train}),
-                        "fit_cpu_s": round(time.process_time() - t0, 1), "rows": rows}
+                rows[f"{kind} {config}"] = row
+        fold["fit_cpu_s"] = round(fold.get("fit_cpu_s", 0.0) + time.process_time() - t0, 1)
+        FOLDS_FILE.write_text(json.dumps({"key": key, "folds": folds}))
         print(f"fold {i + 1}/{len(voices)} {voice}: " + ", ".join(
             f"{k} {100 * r['accuracy']:.1f}" for k, r in rows.items()), flush=True)
     return {"voices": voices, "utterances": len(utts),
@@ -543,13 +582,13 @@ def voices_run(**model_options: int) -> dict:
 
 
 def choose_steps(folds: dict) -> dict[str, list[str]]:
-    """Per kind, the timing steps kept on: the prefix of :data:`STEPS` (none, shift, shift
-    and network) with the best held-out accuracy averaged over the voices."""
+    """Per kind, the timing steps kept on: the :data:`CONFIGS` with the best held-out
+    accuracy averaged over the voices."""
     out = {}
     for kind in ("recognised", "aligned"):
-        means = [float(np.mean([f["rows"][f"{kind} {step}"]["accuracy"]
-                                for f in folds.values()])) for step in STEPS]
-        out[kind] = list(STEPS[1:int(np.argmax(means)) + 1])
+        best = max(CONFIGS, key=lambda c, k=kind: float(np.mean(
+            [f["rows"][f"{k} {c}"]["accuracy"] for f in folds.values()])))
+        out[kind] = list(CONFIGS[best])
     return out
 
 
@@ -557,23 +596,18 @@ def voices_markdown(data: dict) -> str:
     """Per held-out voice and per family: the plain pipeline and each timing step."""
     res = data["voices"]
     folds = res["folds"]
-    names = {"plain aligned": "plain forced alignment (pocketsphinx defaults)",
-             "aligned none": "with transcript, no fitted step",
-             "aligned shift": "with transcript, + pair shifts",
-             "aligned network": "with transcript, + pair shifts + network",
-             "plain recognised": "plain allphone (pocketsphinx defaults)",
-             "recognised none": "audio only, no fitted step",
-             "recognised shift": "audio only, + pair shifts",
-             "recognised network": "audio only, + pair shifts + network"}
+    steps = {"none": "no fitted step", "shift": "pair shifts",
+             "shift+network": "pair shifts + network", "network": "network (no shift)"}
+    names = {}
+    for kind, tag, plain in (("aligned", "with transcript", "plain forced alignment"),
+                             ("recognised", "audio only", "plain allphone")):
+        names[f"plain {kind}"] = f"{plain} (pocketsphinx defaults)"
+        names |= {f"{kind} {c}": f"{tag}, {steps[c]}" for c in CONFIGS}
     voices = list(folds)
 
     def cell(voice: str, row: str) -> str:
         r = folds[voice]["rows"][row]
         return f"{100 * r['accuracy']:.1f}"
-
-    per_voice = _report.markdown_table(
-        ["configuration", *(f"{v} ({folds[v]['family'][0]})" for v in voices)],
-        [[label, *(cell(v, row) for v in voices)] for row, label in names.items()])
 
     def family_mean(family: str, row: str, key: str) -> float:
         return float(np.mean([f["rows"][row][key] for f in folds.values()
@@ -588,7 +622,8 @@ def voices_markdown(data: dict) -> str:
               voices[0]]["rows"][row] else "–"]
          for row, label in names.items()])
     enabled = res["enabled"]
-    shipped = {k: f"{k} {enabled[k][-1] if enabled[k] else 'none'}" for k in enabled}
+    shipped = {k: f"{k} " + next(c for c, st in CONFIGS.items() if list(st) == enabled[k])
+               for k in enabled}
 
     def worst(row: str, key: str = "accuracy") -> float:
         return min(f["rows"][row][key] for f in folds.values())
@@ -620,6 +655,16 @@ def voices_markdown(data: dict) -> str:
          ["bilabials closed with the transcript ≥ 95 % (item 4)",
           f"lowest voice {100 * worst(text, 'closed'):.1f} %",
           verdict(worst(text, "closed") >= 0.95)]])
+    per_voice = _report.markdown_table(
+        ["configuration", *(f"{v} ({folds[v]['family'][0]})" for v in voices)],
+        [[label, *(cell(v, row) for v in voices)] for row, label in names.items()]
+        + [[f"{names[text]}: boundary err ms",
+            *(round(folds[v]["rows"][text]["boundary_error_ms"], 1) for v in voices)],
+           [f"{names[text]}: bilabials closed % (of n)",
+            *(f"{100 * folds[v]['rows'][text]['closed']:.0f} "
+              f"({folds[v]['rows'][text]['closures']})" for v in voices)],
+           [f"{names[audio]}: bilabials closed %",
+            *(round(100 * folds[v]["rows"][audio]["closed"]) for v in voices)]])
     first = folds[voices[0]]
     return (
         f"Leave-one-voice-out (issue 17, items 1, 2, 4): {len(voices)} voices — "
@@ -636,9 +681,9 @@ def voices_markdown(data: dict) -> str:
         "voice and sentences only. *No fitted step* is our decoding (phone LM weight, "
         "beams, frame offset, silences, R colouring, FAP 1 track) without the fitted "
         "corrections; the decoder settings are fixed, not fitted. Shipped steps "
-        f"(`enabled` in `mpeg4fa/data/lipsync/timing.json`, the prefix with the best mean "
-        f"held-out accuracy): with transcript {enabled['aligned'] or 'none'}, audio only "
-        f"{enabled['recognised'] or 'none'}. Bilabials closed: share of the true p/b/m "
+        f"(`enabled` in `mpeg4fa/data/lipsync/timing.json`, the configuration with the best "
+        f"mean held-out accuracy): with transcript *{names[text]}*, audio only "
+        f"*{names[audio]}*. Bilabials closed: share of the true p/b/m "
         "closures during which the 30 fps FAP output's lips close (as in the closure "
         "section).\n\n"
         + targets + "\n\nAccuracy per held-out voice (%):\n\n" + per_voice
@@ -801,7 +846,7 @@ def main() -> int:
     if args.render:
         return render(args.render)
     if args.fit:
-        return fit(args.out, args.train_set)
+        return fit(args.out, args.train_set, **NETWORKS)
     if args.part == "closure":
         utts = load_set(args.every)
         data = {"utterances": len(utts), "closure": closure_run(utts, PhoneRecognizer())}
@@ -849,6 +894,9 @@ def main() -> int:
 def render(path: Path) -> int:
     """Rewrite the docs section from a saved ``--json`` output (no re-run)."""
     data = json.loads(path.read_text())
+    if set(data) == {"voices"}:  # a --part voices result (e.g. .cache/lipsync-voices/lovo.json)
+        _report.update_section("lipsync-voices", voices_markdown(data))
+        return 0
     _report.update_section("lipsync", markdown(data))
     if "closure" in data:
         _report.update_section("lipsync-closure", closure_markdown(data))

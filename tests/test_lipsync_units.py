@@ -7,10 +7,18 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mpeg4fa.errors import VisemeMapError
+import mpeg4fa.speech.boundaries as boundaries
+from mpeg4fa.errors import ParameterError, VisemeMapError
 from mpeg4fa.fap.keyframes import VISEME_KEYFRAMES
 from mpeg4fa.fap.tables import expression_number
-from mpeg4fa.speech.boundaries import shift_boundaries, spectral_flux, timing_table
+from mpeg4fa.speech.boundaries import (
+    STEPS,
+    enabled_steps,
+    shift_boundaries,
+    spectral_flux,
+    timing_table,
+)
+from mpeg4fa.speech.boundary_model import AudioFeatures, correct_timing
 from mpeg4fa.speech.coarticulation import (
     JAW_LOUD,
     JAW_QUIET,
@@ -128,6 +136,28 @@ def test_shipped_timing_tables():
         assert not table.flags.writeable
     with pytest.raises(KeyError, match="nosuch"):
         timing_table("nosuch")
+
+
+def test_enabled_steps_are_read_checked_and_applied(monkeypatch):
+    for kind in ("recognised", "aligned"):
+        assert set(enabled_steps(kind)) <= set(STEPS)
+    with pytest.raises(KeyError, match="nosuch"):
+        enabled_steps("nosuch")
+    data = {"enabled": {"aligned": ["network", "shift"], "recognised": []},
+            "shift_ms": {"recognised": np.full((15, 15), 20.0).tolist()}}
+    monkeypatch.setattr(boundaries, "_timing_data", lambda: data)
+    with pytest.raises(ParameterError, match="in that order"):
+        enabled_steps("aligned")
+    # nothing enabled: the segments come back as they were, whatever the shift table says
+    segs = [VisemeSegment(10, 0.0, 0.2), VisemeSegment(1, 0.2, 0.4)]
+    audio = AudioFeatures.of(np.zeros(8000, dtype=np.float32))
+    assert correct_timing(segs, audio, "recognised") == segs
+    data["enabled"]["recognised"] = ["shift"]
+    timing_table.cache_clear()
+    try:
+        assert correct_timing(segs, audio, "recognised")[1] == VisemeSegment(1, 0.22, 0.4)
+    finally:
+        timing_table.cache_clear()
 
 
 def test_post_vocalic_r_keeps_the_vowel():

@@ -37,7 +37,8 @@ FLUX_FLOOR = 1e-6
 
 
 #: The timing steps, in the order they apply: the pair shift (:func:`shift_boundaries`),
-#: then the boundary network (:mod:`mpeg4fa.speech.boundary_model`).
+#: then the boundary network (:mod:`mpeg4fa.speech.boundary_model`; fitted on what the
+#: enabled shift, or no shift, leaves).
 STEPS = ("shift", "network")
 
 
@@ -55,9 +56,9 @@ def enabled_steps(kind: str) -> tuple[str, ...]:
         steps = tuple(_timing_data()["enabled"][kind])
     except KeyError:
         raise UnknownNameError(f"no enabled timing steps {kind!r} in {TIMING_FILE}") from None
-    if steps != STEPS[:len(steps)]:
+    if steps != tuple(step for step in STEPS if step in steps):
         raise ParameterError(f"{TIMING_FILE}: enabled steps {list(steps)} of {kind!r} are not "
-                             f"a prefix of {list(STEPS)}")
+                             f"some of {list(STEPS)} in that order")
     return steps
 
 

@@ -1,0 +1,100 @@
+"""Lip sync on MBROLA diphone voices (issue 17): the audio is rendered by ``mbrola`` from
+espeak-ng's ``.pho`` output, so the phone timings are exact; the voices are installed by
+scripts/install-mbrola-voices.sh, which scripts/install-system-packages.sh runs. A small
+held-out slice: test-set sentences (never fitted on) at speeds no fit used, driven through
+``mpeg4fa lipsync``."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mpeg4fa.cli import main
+from mpeg4fa.fap.fapfile import read_fap
+from mpeg4fa.speech.phonemes import PhoneRecognizer, PhoneSegment
+from mpeg4fa.speech.viseme_map import viseme_table
+from mpeg4fa.speech.viseme_scoring import (
+    bilabial_segments,
+    closure_hits,
+    dominant_visemes,
+    frame_labels,
+    score,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "scripts"))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+import lipsync as bench  # noqa: E402
+import make_lipsync_testset as testset  # noqa: E402
+
+#: (MBROLA voice, words per minute, test-set sentence): other speeds than the voice set's.
+SLICE = (("mb-us1", 135, testset.SENTENCES[0]),   # Please bring the blue map …
+         ("mb-us2", 185, testset.SENTENCES[16]),  # The boy pushed the heavy box …
+         ("mb-en1", 140, testset.SENTENCES[5]))   # A big gray goat kicked …
+
+
+@pytest.fixture(scope="module")
+def spoken(tmp_path_factory):
+    """The slice rendered to FLAC: ``[(path, text, phones)]``."""
+    out = tmp_path_factory.mktemp("mbrola")
+    items = []
+    for k, (voice, wpm, text) in enumerate(SLICE):
+        samples, rate, phones = testset.synth_mbrola(text, voice, wpm)
+        path = out / f"{voice}_{k}.flac"
+        testset.write_flac(path, samples, rate)
+        items.append((path, text, phones))
+    return items
+
+
+def test_mbrola_rendering_keeps_the_pho_durations():
+    pho = testset.subprocess.run(["espeak-ng", "-v", "mb-us3", "-s", "170", "-q", "--pho",
+                                  testset.SENTENCES[3]], check=True, capture_output=True,
+                                 text=True).stdout
+    durations = [int(line.split()[1]) for line in pho.splitlines() if line.strip()]
+    samples, rate, phones = testset.synth_mbrola(testset.SENTENCES[3], "mb-us3", 170)
+    assert rate == 16000 and samples.dtype == np.int16
+    # the segments tile the audio from 0 and start where the summed durations say
+    assert phones[0][2] == 0.0 and phones[-1][3] == pytest.approx(len(samples) / rate, abs=1e-5)
+    assert all(a[3] == b[2] for a, b in zip(phones, phones[1:], strict=False))
+    starts = {round(sum(durations[:i]) / 1000, 5) for i in range(len(durations))}
+    assert {p[2] for p in phones} <= starts
+    assert abs(sum(durations) / 1000 - len(samples) / rate) < 0.02
+    table = viseme_table("en")
+    assert {table.viseme(p[0]) for p in phones} >= {0, 1, 2, 3, 4, 8, 10}  # My father thinks
+
+
+def test_every_mbrola_phoneme_of_the_voice_set_is_mapped():
+    table = viseme_table("en")
+    for name, arpa in testset.MBROLA_TO_ARPABET.items():
+        assert table.viseme(arpa) in range(15), name
+    with pytest.raises(SystemExit, match="not installed"):
+        testset.synth_mbrola("Hello.", "mb-xx9", 160)
+
+
+def test_lipsync_with_transcript_on_held_out_diphone_speech(spoken, tmp_path):
+    plain = PhoneRecognizer(**bench.PLAIN)
+    ours, theirs = [], []
+    for path, text, phones in spoken:
+        out = tmp_path / f"{path.stem}.fap"
+        assert main(["lipsync", str(path), "--text", text, "--fps", "100", "-o", str(out)]) == 0
+        seq = read_fap(out)
+        truth = frame_labels([(p[0], p[2], p[3]) for p in phones], len(seq))
+        ours.append(score(dominant_visemes(seq), truth).accuracy)
+        aligned = plain.align(bench.as_samples(path), text)
+        theirs.append(score(bench.phone_labels(aligned, len(seq)), truth).accuracy)
+        assert all(isinstance(p, PhoneSegment) for p in aligned)
+    assert min(ours) > 0.8
+    assert np.mean(ours) >= np.mean(theirs)
+
+
+def test_bilabials_close_on_diphone_speech(spoken, tmp_path):
+    hits = []
+    for path, text, phones in spoken:
+        out = tmp_path / f"{path.stem}.fap"
+        assert main(["lipsync", str(path), "--text", text, "--fps", "30", "-o", str(out)]) == 0
+        hits += list(closure_hits(read_fap(out), bilabial_segments(
+            [(p[0], p[2], p[3]) for p in phones])))
+    assert len(hits) >= 8 and all(hits)
