@@ -31,6 +31,7 @@ from mpeg4fa.fap.sequence import FapSequence  # noqa: E402
 from mpeg4fa.speech.boundaries import STEPS as TIMING_STEPS  # noqa: E402
 from mpeg4fa.speech.boundaries import (  # noqa: E402
     TIMING_FILE,
+    enabled_steps,
     shift_boundaries,
     timing_table,
 )
@@ -592,6 +593,44 @@ def choose_steps(folds: dict) -> dict[str, list[str]]:
     return out
 
 
+def shipped_run(every: int = 2) -> dict:
+    """The shipped lip sync (the package's tables, networks and enabled steps) on every
+    ``every``-th utterance of the committed formant test set (voices and sentences outside
+    the voice set): accuracy per voice with the transcript and audio only, and streaming
+    (latency, CPU RTF)."""
+    utts = load_set(every)
+    rec = PhoneRecognizer()
+    out = {"utterances": len(utts), "enabled": {k: list(enabled_steps(k))
+                                                for k in ("recognised", "aligned")}}
+    for key, text in (("with_transcript", True), ("audio_only", False)):
+        out[key] = evaluate(utts, lambda u, t=text: dominant_visemes(lipsync(
+            u["samples"], u["text"] if t else None, fps=SCORE_RATE,
+            recognizer=rec))[:len(u["labels"])])
+    out["streaming"] = streaming_run(utts, rec)
+    return out
+
+
+def shipped_markdown(res: dict) -> str:
+    s = res["streaming"]
+    rows = [[name, round(100 * r["accuracy"], 1), round(r["boundary_error_ms"], 1),
+             round(r["cpu_rtf"], 3), *(round(100 * a, 1) for _, a in sorted(
+                 r["per_voice"].items()))]
+            for name, r in (("with transcript", res["with_transcript"]),
+                            ("audio only", res["audio_only"]),
+                            ("streaming, audio only, 20 ms chunks", s))]
+    voices = sorted(res["with_transcript"]["per_voice"])
+    return (
+        "The shipped fit (every voice of the voice set, enabled steps "
+        f"{res['enabled']}) on the committed formant test set (`tests/data/lipsync`, every "
+        f"2nd utterance: {res['utterances']}; its 4 voices and 20 sentences are outside the "
+        "voice set). Streaming latency: mean "
+        f"{s['latency_mean_ms']:.0f} ms, max {s['latency_max_ms']:.0f} ms (target ≤ 200 ms: "
+        f"{'met' if s['latency_max_ms'] <= 200 else '**not met**'}); CPU RTF ≤ 0.2: "
+        f"{'met' if max(r[3] for r in rows) <= 0.2 else '**not met**'}.\n\n"
+        + _report.markdown_table(["configuration", "accuracy %", "boundary err ms", "CPU RTF",
+                                  *voices], rows) + "\n")
+
+
 def voices_markdown(data: dict) -> str:
     """Per held-out voice and per family: the plain pipeline and each timing step."""
     res = data["voices"]
@@ -687,7 +726,8 @@ def voices_markdown(data: dict) -> str:
         "closures during which the 30 fps FAP output's lips close (as in the closure "
         "section).\n\n"
         + targets + "\n\nAccuracy per held-out voice (%):\n\n" + per_voice
-        + "\n\nPer family (mean over the family's voices):\n\n" + families + "\n")
+        + "\n\nPer family (mean over the family's voices):\n\n" + families + "\n"
+        + ("\n" + shipped_markdown(data["shipped"]) if "shipped" in data else ""))
 
 
 LANGUAGES_DATA = DATA.parent / "lipsync-languages"
@@ -860,6 +900,11 @@ def main() -> int:
     if args.part == "voices":
         data = {"voices": voices_run()}
         LOVO_FILE.write_text(json.dumps(data, indent=1) + "\n")
+        if data["voices"]["enabled"] == {k: list(enabled_steps(k))
+                                         for k in ("recognised", "aligned")}:
+            # the package ships what this run chose (after --fit): measure it as shipped
+            data["shipped"] = shipped_run()
+            LOVO_FILE.write_text(json.dumps(data, indent=1) + "\n")
         if args.json:
             _report.emit_json(data)
         else:
@@ -894,7 +939,7 @@ def main() -> int:
 def render(path: Path) -> int:
     """Rewrite the docs section from a saved ``--json`` output (no re-run)."""
     data = json.loads(path.read_text())
-    if set(data) == {"voices"}:  # a --part voices result (e.g. .cache/lipsync-voices/lovo.json)
+    if "voices" in data and "results" not in data:  # --part voices (lovo.json)
         _report.update_section("lipsync-voices", voices_markdown(data))
         return 0
     _report.update_section("lipsync", markdown(data))
