@@ -906,22 +906,10 @@ def main() -> int:
             # the package ships what this run chose (after --fit): measure it as shipped
             data["shipped"] = shipped_run()
             LOVO_FILE.write_text(json.dumps(data, indent=1) + "\n")
-        if args.json:
-            _report.emit_json(data)
-        else:
-            print(voices_markdown(data))
-        if not args.no_docs:
-            _report.update_section("lipsync-voices", voices_markdown(data))
-        return 0
+        return emit_part(args, data, "lipsync-voices", voices_markdown)
     if args.part == "languages":
-        data = {"languages": languages_run(PhoneRecognizer())}
-        if args.json:
-            _report.emit_json(data)
-        else:
-            print(languages_markdown(data))
-        if not args.no_docs:
-            _report.update_section("lipsync-languages", languages_markdown(data))
-        return 0
+        return emit_part(args, {"languages": languages_run(PhoneRecognizer())},
+                         "lipsync-languages", languages_markdown)
     data = run(args.every)
     if args.json:
         _report.emit_json(json.loads(json.dumps(data, default=lambda o: asdict(o))))
@@ -934,6 +922,18 @@ def main() -> int:
         _report.update_section("lipsync", markdown(data))
         _report.update_section("lipsync-closure", closure_markdown(data))
         _report.update_section("lipsync-languages", languages_markdown(data))
+    return 0
+
+
+def emit_part(args: argparse.Namespace, data: dict, section: str,
+              to_markdown: Callable[[dict], str]) -> int:
+    """Print one part's result (JSON or Markdown) and rewrite its docs section."""
+    if args.json:
+        _report.emit_json(data)
+    else:
+        print(to_markdown(data))
+    if not args.no_docs:
+        _report.update_section(section, to_markdown(data))
     return 0
 
 
