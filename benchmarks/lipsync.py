@@ -499,7 +499,7 @@ def decoded(utts: list[dict], recognizers: dict[str, PhoneRecognizer]) -> dict[s
     cache = VOICES_DATA / "phones.json"
     key = decoding_key()
     stored = json.loads(cache.read_text()) if cache.is_file() else {}
-    if stored.get("key") != key or set(stored["phones"]) != set(recognizers):
+    if stored.get("key") != key or not set(recognizers) <= set(stored["phones"]):
         stored = {"key": key, "phones": {
             n: {u["name"]: [list(asdict(p).values()) for p in (
                 r.align(u["samples"], u["text"]) if n.endswith("aligned")
@@ -507,7 +507,7 @@ def decoded(utts: list[dict], recognizers: dict[str, PhoneRecognizer]) -> dict[s
             for n, r in recognizers.items()}}
         cache.write_text(json.dumps(stored))
     return {n: {name: [PhoneSegment(*p) for p in segs] for name, segs in by_utt.items()}
-            for n, by_utt in stored["phones"].items()}
+            for n, by_utt in stored["phones"].items() if n in recognizers}
 
 
 def with_steps(segs: list[VisemeSegment], steps: tuple[str, ...], audio: AudioFeatures,
@@ -726,7 +726,17 @@ def voices_markdown(data: dict) -> str:
         "closures during which the 30 fps FAP output's lips close (as in the closure "
         "section).\n\n"
         + targets + "\n\nAccuracy per held-out voice (%):\n\n" + per_voice
-        + "\n\nPer family (mean over the family's voices):\n\n" + families + "\n"
+        + "\n\nPer family (mean over the family's voices):\n\n" + families + "\n\n"
+        "Why the pair shifts help one family and hurt the other: the two families' truths "
+        "put the same acoustic boundaries a few ms apart (espeak-ng's phoneme events for "
+        "the formant voices, the `.pho` durations mbrola renders for the diphone voices). "
+        "An exploratory probe (forced alignment alone, 15 utterances per voice, not "
+        "repeated here): the +7.8 ms frame-time offset, measured on the formant test set "
+        "before issue 17, gives 80.5 % on en-us+m1 (77.1 % without) but 75.8 % on mb-us1 "
+        "(83.3 % without); spectral noise removal and optional silences changed either by "
+        "< 1 point on mb-us1. A table fitted on both families lands between the two "
+        "conventions; the network, which sees the audio around each boundary, recovers "
+        "most of it on both.\n"
         + ("\n" + shipped_markdown(data["shipped"]) if "shipped" in data else ""))
 
 

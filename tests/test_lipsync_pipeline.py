@@ -15,7 +15,7 @@ from mpeg4fa.errors import AudioError
 from mpeg4fa.fap.fapfile import read_fap
 from mpeg4fa.fap.fba.decoder import decode_fba
 from mpeg4fa.fap.sequence import FapSequence
-from mpeg4fa.speech.boundaries import shift_boundaries, timing_table
+from mpeg4fa.speech.boundaries import enabled_steps
 from mpeg4fa.speech.coarticulation import RAMP, EmotionSpan, to_visemes
 from mpeg4fa.speech.lipsync import (
     as_samples,
@@ -31,6 +31,10 @@ from mpeg4fa.speech.viseme_scoring import SCORE_RATE, dominant_visemes, frame_la
 DATA = Path(__file__).resolve().parent / "data" / "lipsync"
 TRUTH = json.loads((DATA / "truth.json").read_text())
 UTTS = {u["name"]: u for u in TRUTH["utterances"]}
+#: Lower bounds for the slice of test_accuracy_on_a_slice_of_the_test_set, below what the
+#: shipped fit measures there (docs/benchmarks.md, lipsync-voices: held-out formant voices
+#: ~83 % with the network, ~80 % without the fitted steps).
+ALIGNED_MIN, GAIN_MIN = 0.8, 0.01
 
 
 def truth_labels(u: dict) -> np.ndarray:
@@ -74,11 +78,12 @@ def test_alignment_and_recognition_accuracy(rec, name):
 
 
 def test_accuracy_on_a_slice_of_the_test_set(rec):
-    """Every 8th utterance (all four voices): the learned timing is what lifts the aligned
-    track to ~90 % (benchmarks/lipsync.py has the whole set and every step)."""
+    """Every 8th utterance (all four voices, none of them in the voice set the timing steps
+    are fitted on): the shipped steps, chosen on held-out voices (benchmarks/lipsync.py
+    --part voices), lift the aligned track above the same pipeline without them."""
     utts = TRUTH["utterances"][::8]
     assert len({u["voice"] for u in utts}) == 4
-    aligned, heard, shifted_only = [], [], []
+    aligned, heard, unfitted = [], [], []
     for u in utts:
         x = as_samples(DATA / u["file"])
         truth = truth_labels(u)
@@ -86,12 +91,12 @@ def test_accuracy_on_a_slice_of_the_test_set(rec):
                              truth).accuracy)
         heard.append(score(dominant_visemes(lipsync(x, fps=100, recognizer=rec)),
                            truth).accuracy)
-        segs = shift_boundaries(to_visemes(speech_phones(x, u["text"], recognizer=rec)),
-                                timing_table("aligned"))
-        shifted_only.append(score(dominant_visemes(visemes_to_sequence(segs, x, fps=100)),
-                                  truth).accuracy)
-    assert np.mean(aligned) > 0.87
-    assert np.mean(aligned) > np.mean(shifted_only) + 0.05
+        segs = to_visemes(speech_phones(x, u["text"], recognizer=rec))
+        unfitted.append(score(dominant_visemes(visemes_to_sequence(segs, x, fps=100)),
+                              truth).accuracy)
+    assert enabled_steps("aligned")
+    assert np.mean(aligned) > ALIGNED_MIN
+    assert np.mean(aligned) > np.mean(unfitted) + GAIN_MIN
     assert np.mean(heard) > 0.45
 
 
