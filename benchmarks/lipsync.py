@@ -13,6 +13,7 @@ library ships (``mpeg4fa/data/lipsync/timing.json``), so the test set stays unse
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import re
 import sys
@@ -28,14 +29,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _report  # noqa: E402
 
 from mpeg4fa.fap.sequence import FapSequence  # noqa: E402
+from mpeg4fa.speech.boundaries import STEPS as TIMING_STEPS  # noqa: E402
 from mpeg4fa.speech.boundaries import (  # noqa: E402
     TIMING_FILE,
+    enabled_steps,
     shift_boundaries,
     timing_table,
 )
 from mpeg4fa.speech.boundary_model import (  # noqa: E402
     MAX_MOVE,
     AudioFeatures,
+    BoundaryModel,
     boundary_features,
     boundary_model,
     fit_boundary_model,
@@ -69,6 +73,11 @@ from mpeg4fa.speech.viseme_scoring import (  # noqa: E402
 DATA = Path(__file__).resolve().parents[1] / "tests" / "data" / "lipsync"
 PACKAGE_DATA = Path(__file__).resolve().parents[1] / "mpeg4fa" / "data" / "lipsync"
 CHUNK = 320  # 20 ms of 16 kHz audio per streaming feed
+#: The plain pipeline: pocketsphinx's own defaults (spectral noise removal, phone LM weight
+#: 6.5, beams 1e-48, optional silences between words) and none of our steps.
+PLAIN = {"noise_removal": True, "phone_lw": 6.5, "phone_beam": 1e-48, "time_offset": 0.0,
+         "speech_floor_db": None, "align_retry": False, "quiet_floor_db": None,
+         "align_fillers": True}
 
 
 def load_set(every: int, data: Path = DATA) -> list[dict]:
@@ -197,53 +206,44 @@ def matched_starts(pred: list[VisemeSegment], truth: list[VisemeSegment]) -> dic
             if k - 1 in match and match[k - 1] == match[k] - 1}
 
 
-def fit(out_dir: Path, train_set: Path | None = None, **model_options: int) -> int:
+def fit(out_dir: Path, train_set: Path | None = None,
+        enabled: dict[str, list[str]] | None = None, **model_options: int) -> int:
     """Fit the shift tables and the boundary models on a training set and write them to
     ``out_dir``: ``train_set`` (a folder with ``truth.json`` and audio in the layout of
-    ``scripts/make_lipsync_testset.py``), or by default the espeak-ng training set
-    (other voices and sentences than the test set's), synthesised for the fit;
-    ``model_options`` go to :func:`fit_boundary_model` (its defaults are the shipped ones)."""
+    ``scripts/make_lipsync_testset.py``), or by default every utterance of the
+    leave-one-voice-out set (formant and MBROLA voices; other sentences than the test
+    set's); ``enabled`` (the steps on per kind) defaults to what the last ``--part voices``
+    run kept; ``model_options`` go to :func:`fit_boundary_model` (its defaults are the
+    shipped ones)."""
     if train_set is not None:
         utts = load_set(1, train_set)
         source = str(train_set)
+        rec = PhoneRecognizer()
+        phones = {"recognised": {u["name"]: rec.recognize(u["samples"]) for u in utts},
+                  "aligned": {u["name"]: rec.align(u["samples"], u["text"]) for u in utts}}
     else:
-        sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
-        import make_lipsync_testset
-
-        with tempfile.TemporaryDirectory(prefix="mpeg4fa-lipsync-train-") as tmp:
-            make_lipsync_testset.build(Path(tmp), train=True)
-            utts = load_set(1, Path(tmp))
-        source = "scripts/make_lipsync_testset.py --set train"
-    rec = PhoneRecognizer()
+        utts = voice_set()
+        source = "scripts/make_lipsync_testset.py --set voices"
+        phones = decoded(utts, {"recognised": PhoneRecognizer(), "aligned": PhoneRecognizer()})
+    if enabled is None:
+        if not LOVO_FILE.is_file():
+            raise SystemExit(f"{LOVO_FILE} missing: run benchmarks/lipsync.py --part voices "
+                             "first (it decides which timing steps are on)")
+        enabled = json.loads(LOVO_FILE.read_text())["voices"]["enabled"]
+    fitted = fit_components(utts, phones, enabled, **model_options)
     tables, report = {}, {}
-    for kind, phones_of in (("recognised", lambda u: rec.recognize(u["samples"])),
-                            ("aligned", lambda u: rec.align(u["samples"], u["text"]))):
-        vsegs = {u["name"]: to_visemes(phones_of(u)) for u in utts}
-        pairs = [(segs_labels(vsegs[u["name"]], len(u["labels"])), u["labels"]) for u in utts]
-        table = fit_shifts(pairs)
+    for kind, (table, model, rep) in fitted.items():
         tables[kind] = [[round(1000 * x, 1) for x in row] for row in table]
-        features, targets = [], []
-        for u in utts:
-            moved = shift_boundaries(vsegs[u["name"]], table)
-            x, index = boundary_features(moved, AudioFeatures.of(u["samples"]))
-            truth = matched_starts(moved, truth_segments(u))
-            for row, k in zip(x, index, strict=True):
-                if k in truth and abs(truth[k] - moved[k].start) < 2 * MAX_MOVE:
-                    features.append(row)
-                    targets.append(truth[k] - moved[k].start)
-        model = fit_boundary_model(np.array(features), np.array(targets), **model_options)
         (out_dir / BOUNDARY_MODEL_FILE.format(kind=kind).split("/")[-1]).write_bytes(
             model.to_bytes())
-        err = np.abs(np.array(targets) - model.predict(np.array(features)))
-        report[kind] = {"boundaries": len(targets),
-                        "mean_abs_before_ms": round(1000 * float(np.mean(np.abs(targets))), 2),
-                        "mean_abs_after_ms": round(1000 * float(np.mean(err)), 2)}
+        report[kind] = rep
     voices = sorted({u["voice"] for u in utts})
     data = {"generator": "benchmarks/lipsync.py --fit",
             "training_set": {"utterances": len(utts), "voices": voices,
                              "sentences": len({u["text"] for u in utts}),
                              "source": source},
             "boundary_models": report,
+            "enabled": enabled,
             "shrinkage_prior": 5.0,
             "layout": "shift_ms[kind][viseme left][viseme entered]; positive: later",
             "shift_ms": tables}
@@ -254,6 +254,43 @@ def fit(out_dir: Path, train_set: Path | None = None, **model_options: int) -> i
     (out_dir / TIMING_FILE.split("/")[-1]).write_text(text + "\n")
     print(f"fitted on {len(utts)} utterances ({', '.join(voices)}) → {out_dir}: {report}")
     return 0
+
+
+def fit_components(utts: list[dict], phones: dict[str, dict[str, list[PhoneSegment]]],
+                   enabled: dict[str, list[str]] | None = None, **model_options: int
+                   ) -> dict[str, tuple[np.ndarray, BoundaryModel, dict]]:
+    """Per kind of ``phones`` (``{kind: {utterance name: phones}}``): the pair-shift table
+    (s), the boundary model fitted on the segments the steps before it leave (shifted
+    unless ``enabled[kind]`` leaves the shift off), and a report of the fit."""
+    return {kind: fit_kind(utts, of_kind, "shift" in (enabled or {}).get(kind, TIMING_STEPS),
+                           **model_options) for kind, of_kind in phones.items()}
+
+
+def fit_kind(utts: list[dict], phones: dict[str, list[PhoneSegment]], shift: bool = True,
+             network: bool = True, **model_options: int
+             ) -> tuple[np.ndarray, BoundaryModel | None, dict]:
+    """The pair-shift table (s) of one kind of phones, and (if ``network``) the boundary
+    model fitted on the segments after the shift (or without it, ``shift=False``)."""
+    vsegs = {u["name"]: to_visemes(phones[u["name"]]) for u in utts}
+    pairs = [(segs_labels(vsegs[u["name"]], len(u["labels"])), u["labels"]) for u in utts]
+    table = fit_shifts(pairs)
+    if not network:
+        return table, None, {}
+    features, targets = [], []
+    for u in utts:
+        moved = shift_boundaries(vsegs[u["name"]], table) if shift else vsegs[u["name"]]
+        x, index = boundary_features(moved, AudioFeatures.of(u["samples"]))
+        truth = matched_starts(moved, truth_segments(u))
+        for row, k in zip(x, index, strict=True):
+            if k in truth and abs(truth[k] - moved[k].start) < 2 * MAX_MOVE:
+                features.append(row)
+                targets.append(truth[k] - moved[k].start)
+    model = fit_boundary_model(np.array(features), np.array(targets), **model_options)
+    err = np.abs(np.array(targets) - model.predict(np.array(features)))
+    return table, model, {
+        "boundaries": len(targets),
+        "mean_abs_before_ms": round(1000 * float(np.mean(np.abs(targets))), 2),
+        "mean_abs_after_ms": round(1000 * float(np.mean(err)), 2)}
 
 
 def segs_labels(segs: list[VisemeSegment], n: int) -> np.ndarray:
@@ -299,9 +336,7 @@ def run(every: int) -> dict:
                                                   AudioFeatures.of(u["samples"]),
                                                   boundary_model(kind)), u))
 
-    plain = PhoneRecognizer(noise_removal=True, phone_lw=6.5, phone_beam=1e-48,
-                            time_offset=0.0, speech_floor_db=None, align_retry=False,
-                            quiet_floor_db=None, align_fillers=True)
+    plain = PhoneRecognizer(**PLAIN)
     results["A0 allphone, pocketsphinx defaults"] = evaluate(
         utts, lambda u: phone_labels(plain.recognize(u["samples"]), n_of(u)))
     nonoise = PhoneRecognizer(phone_lw=6.5, phone_beam=1e-48, time_offset=0.0,
@@ -413,6 +448,298 @@ def closure_markdown(data: dict) -> str:
         f"{CLOSED_GAP} MNS FAPU (1/32 of the mouth–nose separation, ≈ 1 mm; our choice). "
         "*no closure frame* switches off `close_bilabials` (the frame nearest each "
         "bilabial's middle forced to viseme 1 alone).\n\n" + table + "\n")
+
+
+VOICES_DATA = Path(__file__).resolve().parents[1] / ".cache" / "lipsync-voices"
+#: The last leave-one-voice-out result (``--part voices``); ``--fit`` ships its steps.
+LOVO_FILE = VOICES_DATA / "lovo.json"
+#: Finished folds of the leave-one-voice-out run (per voice and configuration).
+FOLDS_FILE = VOICES_DATA / "folds.json"
+#: Leave-one-voice-out folds: voice ``i`` of the voice set is held out with its sentences
+#: ``k ≡ i (mod SENTENCE_GROUPS)``; its fold is fitted on the other voices speaking the
+#: other sentences, so neither the voice nor the sentences were seen by the fit.
+SENTENCE_GROUPS = 4
+#: Boundary networks of the leave-one-voice-out folds and of the shipped fit: 2 networks of
+#: 32 units, 200 L-BFGS steps (our choice for the CPU budget of 9 folds × 2 kinds; the
+#: formant-voice study in :func:`fit_boundary_model` measured 32 × 3 units 0.6 ms worse
+#: than 128 × 5).
+NETWORKS = {"hidden": 32, "members": 2, "max_iter": 200}
+#: The configurations of our timing steps compared per fold (``enabled`` in timing.json
+#: names the best one); a network is fitted on what the steps before it leave.
+CONFIGS: dict[str, tuple[str, ...]] = {"none": (), "shift": ("shift",),
+                                       "shift+network": ("shift", "network"),
+                                       "network": ("network",)}
+
+
+def voice_set() -> list[dict]:
+    """The leave-one-voice-out set (``scripts/make_lipsync_testset.py --set voices``; built
+    into the gitignored ``.cache/`` on first use; needs the MBROLA voices)."""
+    if not (VOICES_DATA / "truth.json").is_file():
+        sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+        import make_lipsync_testset
+
+        make_lipsync_testset.build_voices(VOICES_DATA)
+    return load_set(1, VOICES_DATA)
+
+
+def decoding_key() -> str:
+    """What the decoded phones depend on: stale when pocketsphinx, the decoding code or
+    the plain settings change."""
+    from importlib.metadata import version
+
+    import mpeg4fa.speech.phonemes
+
+    digest = hashlib.sha256(Path(mpeg4fa.speech.phonemes.__file__).read_bytes()
+                            + json.dumps(PLAIN).encode()).hexdigest()
+    return f"pocketsphinx {version('pocketsphinx')} {digest}"
+
+
+def decoded(utts: list[dict], recognizers: dict[str, PhoneRecognizer]) -> dict[str, dict]:
+    """``{decoding: {utterance: phones}}`` for ``recognizers`` ({name: recogniser}; a name
+    ending in ``aligned`` aligns the transcript, else recognises), cached in the set's
+    folder (the recognisers are not fitted: one decoding serves every fold)."""
+    cache = VOICES_DATA / "phones.json"
+    key = decoding_key()
+    stored = json.loads(cache.read_text()) if cache.is_file() else {}
+    if stored.get("key") != key or not set(recognizers) <= set(stored["phones"]):
+        stored = {"key": key, "phones": {
+            n: {u["name"]: [list(asdict(p).values()) for p in (
+                r.align(u["samples"], u["text"]) if n.endswith("aligned")
+                else r.recognize(u["samples"]))] for u in utts}
+            for n, r in recognizers.items()}}
+        cache.write_text(json.dumps(stored))
+    return {n: {name: [PhoneSegment(*p) for p in segs] for name, segs in by_utt.items()}
+            for n, by_utt in stored["phones"].items() if n in recognizers}
+
+
+def with_steps(segs: list[VisemeSegment], steps: tuple[str, ...], audio: AudioFeatures,
+               table: np.ndarray, model: BoundaryModel | None) -> list[VisemeSegment]:
+    """``segs`` after the timing ``steps`` (a subset of :data:`TIMING_STEPS`, in order)."""
+    if "shift" in steps:
+        segs = shift_boundaries(segs, table)
+    if "network" in steps and model is not None:
+        segs = move_boundaries(segs, audio, model)
+    return segs
+
+
+def voices_run() -> dict:
+    """Leave-one-voice-out over the voice set: per held-out voice and kind (audio only /
+    with transcript), plain pocketsphinx and each :data:`CONFIGS` of ours with the tables
+    and networks refitted without the voice and its sentences — accuracy, boundary error
+    and the bilabial closure share at 30 fps. Finished folds are kept in
+    :data:`FOLDS_FILE`, so a run goes on where the last one stopped."""
+    utts = voice_set()
+    plain = PhoneRecognizer(**PLAIN)
+    recognizers = {"plain recognised": plain, "plain aligned": plain,
+                   "recognised": PhoneRecognizer(), "aligned": PhoneRecognizer()}
+    phones = decoded(utts, recognizers)
+    audio = {u["name"]: AudioFeatures.of(u["samples"]) for u in utts}
+    closures = {u["name"]: bilabial_segments([(p[0], p[2], p[3]) for p in u["phones"]])
+                for u in utts}
+    voices = list(dict.fromkeys(u["voice"] for u in utts))
+    key = json.dumps([decoding_key(), NETWORKS, SENTENCE_GROUPS, voices])
+    stored = json.loads(FOLDS_FILE.read_text()) if FOLDS_FILE.is_file() else {}
+    folds = stored["folds"] if stored.get("key") == key else {}
+
+    def group(u: dict) -> int:
+        return int(u["name"].rsplit("_", 1)[1]) % SENTENCE_GROUPS
+    for i, voice in enumerate(voices):
+        test = [u for u in utts if u["voice"] == voice and group(u) == i % SENTENCE_GROUPS]
+        train = [u for u in utts if u["voice"] != voice and group(u) != i % SENTENCE_GROUPS]
+        fold = folds.setdefault(voice, {
+            "family": test[0]["family"], "utterances": len(test),
+            "train_utterances": len(train), "train_voices": len({u["voice"] for u in train}),
+            "rows": {}})
+        rows = fold["rows"]
+        t0 = time.process_time()
+        for kind in ("recognised", "aligned"):
+            if f"plain {kind}" not in rows:
+                rows[f"plain {kind}"] = evaluate(test, lambda u, k=kind: phone_labels(
+                    phones[f"plain {k}"][u["name"]], len(u["labels"])))
+            fitted: dict[bool, tuple] = {}  # networks by "fitted after the shift"
+            for config, steps in CONFIGS.items():
+                if f"{kind} {config}" in rows:
+                    continue
+                shift = "shift" in steps
+                if shift not in fitted:
+                    fitted[shift] = fit_kind(train, phones[kind], shift,
+                                             network="network" in steps, **NETWORKS)
+                table, model, _ = fitted[shift]
+                segs = {u["name"]: with_steps(to_visemes(phones[kind][u["name"]]), steps,
+                                              audio[u["name"]], table, model) for u in test}
+                row = evaluate(test, lambda u, sg=segs: sequence_labels(
+                    visemes_to_sequence(sg[u["name"]], u["samples"], fps=SCORE_RATE),
+                    len(u["labels"])))
+                hits = np.concatenate([closure_hits(visemes_to_sequence(
+                    segs[u["name"]], u["samples"], fps=30.0), closures[u["name"]])
+                    for u in test])
+                row["closures"], row["closed"] = int(hits.size), float(np.mean(hits))
+                rows[f"{kind} {config}"] = row
+        fold["fit_cpu_s"] = round(fold.get("fit_cpu_s", 0.0) + time.process_time() - t0, 1)
+        FOLDS_FILE.write_text(json.dumps({"key": key, "folds": folds}))
+        print(f"fold {i + 1}/{len(voices)} {voice}: " + ", ".join(
+            f"{k} {100 * r['accuracy']:.1f}" for k, r in rows.items()), flush=True)
+    return {"voices": voices, "utterances": len(utts),
+            "sentences": len({u["text"] for u in utts}), "folds": folds,
+            "enabled": choose_steps(folds)}
+
+
+def choose_steps(folds: dict) -> dict[str, list[str]]:
+    """Per kind, the timing steps kept on: the :data:`CONFIGS` with the best held-out
+    accuracy averaged over the voices."""
+    out = {}
+    for kind in ("recognised", "aligned"):
+        best = max(CONFIGS, key=lambda c, k=kind: float(np.mean(
+            [f["rows"][f"{k} {c}"]["accuracy"] for f in folds.values()])))
+        out[kind] = list(CONFIGS[best])
+    return out
+
+
+def shipped_run(every: int = 2) -> dict:
+    """The shipped lip sync (the package's tables, networks and enabled steps) on every
+    ``every``-th utterance of the committed formant test set (voices and sentences outside
+    the voice set): accuracy per voice with the transcript and audio only, and streaming
+    (latency, CPU RTF)."""
+    utts = load_set(every)
+    rec = PhoneRecognizer()
+    out = {"utterances": len(utts), "enabled": {k: list(enabled_steps(k))
+                                                for k in ("recognised", "aligned")}}
+    for key, text in (("with_transcript", True), ("audio_only", False)):
+        out[key] = evaluate(utts, lambda u, t=text: dominant_visemes(lipsync(
+            u["samples"], u["text"] if t else None, fps=SCORE_RATE,
+            recognizer=rec))[:len(u["labels"])])
+    out["streaming"] = streaming_run(utts, rec)
+    return out
+
+
+def shipped_markdown(res: dict) -> str:
+    s = res["streaming"]
+    rows = [[name, round(100 * r["accuracy"], 1), round(r["boundary_error_ms"], 1),
+             round(r["cpu_rtf"], 3), *(round(100 * a, 1) for _, a in sorted(
+                 r["per_voice"].items()))]
+            for name, r in (("with transcript", res["with_transcript"]),
+                            ("audio only", res["audio_only"]),
+                            ("streaming, audio only, 20 ms chunks", s))]
+    voices = sorted(res["with_transcript"]["per_voice"])
+    return (
+        "The shipped fit (every voice of the voice set, enabled steps "
+        f"{res['enabled']}) on the committed formant test set (`tests/data/lipsync`, every "
+        f"2nd utterance: {res['utterances']}; its 4 voices and 20 sentences are outside the "
+        "voice set). Streaming latency: mean "
+        f"{s['latency_mean_ms']:.0f} ms, max {s['latency_max_ms']:.0f} ms (target ≤ 200 ms: "
+        f"{'met' if s['latency_max_ms'] <= 200 else '**not met**'}); CPU RTF ≤ 0.2: "
+        f"{'met' if max(r[3] for r in rows) <= 0.2 else '**not met**'}.\n\n"
+        + _report.markdown_table(["configuration", "accuracy %", "boundary err ms", "CPU RTF",
+                                  *voices], rows) + "\n")
+
+
+def voices_markdown(data: dict) -> str:
+    """Per held-out voice and per family: the plain pipeline and each timing step."""
+    res = data["voices"]
+    folds = res["folds"]
+    steps = {"none": "no fitted step", "shift": "pair shifts",
+             "shift+network": "pair shifts + network", "network": "network (no shift)"}
+    names = {}
+    for kind, tag, plain in (("aligned", "with transcript", "plain forced alignment"),
+                             ("recognised", "audio only", "plain allphone")):
+        names[f"plain {kind}"] = f"{plain} (pocketsphinx defaults)"
+        names |= {f"{kind} {c}": f"{tag}, {steps[c]}" for c in CONFIGS}
+    voices = list(folds)
+
+    def cell(voice: str, row: str) -> str:
+        r = folds[voice]["rows"][row]
+        return f"{100 * r['accuracy']:.1f}"
+
+    def family_mean(family: str, row: str, key: str) -> float:
+        return float(np.mean([f["rows"][row][key] for f in folds.values()
+                              if family in ("all", f["family"])]))
+    families = _report.markdown_table(
+        ["configuration", *(f"{fam} %" for fam in ("formant", "diphone", "all")),
+         "boundary err ms (all)", "bilabials closed % (all)"],
+        [[label, *(round(100 * family_mean(fam, row, "accuracy"), 1)
+                   for fam in ("formant", "diphone", "all")),
+          round(family_mean("all", row, "boundary_error_ms"), 1),
+          round(100 * family_mean("all", row, "closed"), 1) if "closed" in folds[
+              voices[0]]["rows"][row] else "–"]
+         for row, label in names.items()])
+    enabled = res["enabled"]
+    shipped = {k: f"{k} " + next(c for c, st in CONFIGS.items() if list(st) == enabled[k])
+               for k in enabled}
+
+    def worst(row: str, key: str = "accuracy") -> float:
+        return min(f["rows"][row][key] for f in folds.values())
+
+    def verdict(ok: bool) -> str:
+        return "met" if ok else "**not met**"
+    text, audio = shipped["aligned"], shipped["recognised"]
+    below_plain = [v for v in voices if folds[v]["rows"][text]["accuracy"]
+                   < folds[v]["rows"]["plain aligned"]["accuracy"]]
+    worst_family = {fam: min(f["rows"][audio]["accuracy"] for f in folds.values()
+                             if f["family"] == fam) for fam in ("formant", "diphone")}
+    targets = _report.markdown_table(
+        ["target (issue 17, held-out voices)", "measured (shipped steps)", "verdict"],
+        [["with transcript ≥ 90 % on every voice",
+          f"lowest {100 * worst(text):.1f} %", verdict(worst(text) >= 0.9)],
+         ["with transcript never below plain forced alignment",
+          f"below on {len(below_plain)} of {len(voices)} voices"
+          + (f" ({', '.join(below_plain)})" if below_plain else ""), verdict(not below_plain)],
+         ["audio only ≥ 70 % on every diphone voice",
+          f"lowest {100 * worst_family['diphone']:.1f} %",
+          verdict(worst_family["diphone"] >= 0.7)],
+         ["audio only ≥ 55 % on every formant voice",
+          f"lowest {100 * worst_family['formant']:.1f} %",
+          verdict(worst_family["formant"] >= 0.55)],
+         ["boundary error with the transcript ≤ 15 ms",
+          f"mean {family_mean('all', text, 'boundary_error_ms'):.1f} ms, worst voice "
+          f"{max(f['rows'][text]['boundary_error_ms'] for f in folds.values()):.1f} ms",
+          verdict(max(f["rows"][text]["boundary_error_ms"] for f in folds.values()) <= 15)],
+         ["bilabials closed with the transcript ≥ 95 % (item 4)",
+          f"lowest voice {100 * worst(text, 'closed'):.1f} %",
+          verdict(worst(text, "closed") >= 0.95)]])
+    per_voice = _report.markdown_table(
+        ["configuration", *(f"{v} ({folds[v]['family'][0]})" for v in voices)],
+        [[label, *(cell(v, row) for v in voices)] for row, label in names.items()]
+        + [[f"{names[text]}: boundary err ms",
+            *(round(folds[v]["rows"][text]["boundary_error_ms"], 1) for v in voices)],
+           [f"{names[text]}: bilabials closed % (of n)",
+            *(f"{100 * folds[v]['rows'][text]['closed']:.0f} "
+              f"({folds[v]['rows'][text]['closures']})" for v in voices)],
+           [f"{names[audio]}: bilabials closed %",
+            *(round(100 * folds[v]["rows"][audio]["closed"]) for v in voices)]])
+    first = folds[voices[0]]
+    return (
+        f"Leave-one-voice-out (issue 17, items 1, 2, 4): {len(voices)} voices — "
+        f"{sum(f['family'] == 'formant' for f in folds.values())} espeak-ng formant voices "
+        f"(f) and {sum(f['family'] == 'diphone' for f in folds.values())} MBROLA diphone "
+        "voices (d), audio rendered by `mbrola` from espeak-ng's `.pho` output so the "
+        "phone timings are exact (`scripts/install-mbrola-voices.sh`, "
+        "`scripts/make_lipsync_testset.py --set voices`; the voices and the audio are not "
+        f"committed) — each speaking the {res['sentences']} training sentences. Fold *v* "
+        f"holds out voice *v* with a quarter of the sentences ({first['utterances']} "
+        f"utterances) and refits every fitted step (pair-shift tables, boundary networks) "
+        f"on the other voices speaking the other sentences ({first['train_utterances']} "
+        f"utterances of {first['train_voices']} voices); the numbers are on the held-out "
+        "voice and sentences only. *No fitted step* is our decoding (phone LM weight, "
+        "beams, frame offset, silences, R colouring, FAP 1 track) without the fitted "
+        "corrections; the decoder settings are fixed, not fitted. Shipped steps "
+        f"(`enabled` in `mpeg4fa/data/lipsync/timing.json`, the configuration with the best "
+        f"mean held-out accuracy): with transcript *{names[text]}*, audio only "
+        f"*{names[audio]}*. Bilabials closed: share of the true p/b/m "
+        "closures during which the 30 fps FAP output's lips close (as in the closure "
+        "section).\n\n"
+        + targets + "\n\nAccuracy per held-out voice (%):\n\n" + per_voice
+        + "\n\nPer family (mean over the family's voices):\n\n" + families + "\n\n"
+        "Why the pair shifts help one family and hurt the other: the two families' truths "
+        "put the same acoustic boundaries a few ms apart (espeak-ng's phoneme events for "
+        "the formant voices, the `.pho` durations mbrola renders for the diphone voices). "
+        "An exploratory probe (forced alignment alone, 15 utterances per voice, not "
+        "repeated here): the +7.8 ms frame-time offset, measured on the formant test set "
+        "before issue 17, gives 80.5 % on en-us+m1 (77.1 % without) but 75.8 % on mb-us1 "
+        "(83.3 % without); spectral noise removal and optional silences changed either by "
+        "< 1 point on mb-us1. A table fitted on both families lands between the two "
+        "conventions; the network, which sees the audio around each boundary, recovers "
+        "most of it on both.\n"
+        + ("\n" + shipped_markdown(data["shipped"]) if "shipped" in data else ""))
 
 
 LANGUAGES_DATA = DATA.parent / "lipsync-languages"
@@ -586,9 +913,10 @@ def markdown(data: dict) -> str:
         f"{s['latency_mean_ms']:.0f} ms, max {s['latency_max_ms']:.0f} ms.\n\n"
         "Accuracy per voice (%):\n\n" + per_voice + "\n\n"
         "The rows marked *fitted on the training set* use the tables and networks in "
-        "`mpeg4fa/data/lipsync/`, fitted by `benchmarks/lipsync.py --fit` on 600 other "
-        "utterances (60 other sentences × 10 other espeak-ng voices); nothing is fitted on "
-        "this test set.\n\n"
+        "`mpeg4fa/data/lipsync/`, fitted by `benchmarks/lipsync.py --fit` on the voice set "
+        "(540 utterances: 60 other sentences × 5 other espeak-ng formant voices and 4 MBROLA "
+        "voices); nothing is fitted on this test set. `lipsync()` applies only the steps "
+        "the leave-one-voice-out run kept on (section lipsync-voices).\n\n"
         "Tried and dropped (exploratory runs on every 2nd or 4th utterance, not repeated "
         "here): decoding words with the bundled trigram LM and dictionary and aligning that "
         "hypothesis, 44–45 % (the word decoder loses most words of these voices, e.g. "
@@ -619,10 +947,13 @@ def main() -> int:
                         help="do not update docs/benchmarks.md")
     parser.add_argument("--render", type=Path, metavar="JSON",
                         help="only rewrite the docs section from a saved --json output")
-    parser.add_argument("--part", choices=("all", "closure", "languages"), default="all",
+    parser.add_argument("--part", choices=("all", "closure", "languages", "voices"),
+                        default="all",
                         help="run only one part (its own docs section): closure = bilabial "
-                             "lip closure, languages = other-language transcripts "
-                             "(default: all)")
+                             "lip closure, languages = other-language transcripts, voices = "
+                             "leave-one-voice-out over formant and MBROLA voices (writes "
+                             "the steps it keeps on to .cache/lipsync-voices/lovo.json for "
+                             "--fit; default: all)")
     parser.add_argument("--tune-set", type=Path, metavar="DIR",
                         help="with --part languages: the tuning sentences already built by "
                              "scripts/make_lipsync_testset.py --set languages-tune -o DIR")
@@ -640,7 +971,7 @@ def main() -> int:
     if args.render:
         return render(args.render)
     if args.fit:
-        return fit(args.out, args.train_set)
+        return fit(args.out, args.train_set, **NETWORKS)
     if args.part == "closure":
         utts = load_set(args.every)
         data = {"utterances": len(utts), "closure": closure_run(utts, PhoneRecognizer())}
@@ -651,15 +982,18 @@ def main() -> int:
         if not args.no_docs and args.every == 1:
             _report.update_section("lipsync-closure", closure_markdown(data))
         return 0
+    if args.part == "voices":
+        data = {"voices": voices_run()}
+        LOVO_FILE.write_text(json.dumps(data, indent=1) + "\n")
+        if data["voices"]["enabled"] == {k: list(enabled_steps(k))
+                                         for k in ("recognised", "aligned")}:
+            # the package ships what this run chose (after --fit): measure it as shipped
+            data["shipped"] = shipped_run()
+            LOVO_FILE.write_text(json.dumps(data, indent=1) + "\n")
+        return emit_part(args, data, "lipsync-voices", voices_markdown)
     if args.part == "languages":
-        data = {"languages": languages_run(PhoneRecognizer(), args.tune_set)}
-        if args.json:
-            _report.emit_json(data)
-        else:
-            print(languages_markdown(data))
-        if not args.no_docs:
-            _report.update_section("lipsync-languages", languages_markdown(data))
-        return 0
+        return emit_part(args, {"languages": languages_run(PhoneRecognizer(), args.tune_set)},
+                         "lipsync-languages", languages_markdown)
     data = run(args.every)
     if args.json:
         _report.emit_json(json.loads(json.dumps(data, default=lambda o: asdict(o))))
@@ -675,9 +1009,24 @@ def main() -> int:
     return 0
 
 
+def emit_part(args: argparse.Namespace, data: dict, section: str,
+              to_markdown: Callable[[dict], str]) -> int:
+    """Print one part's result (JSON or Markdown) and rewrite its docs section."""
+    if args.json:
+        _report.emit_json(data)
+    else:
+        print(to_markdown(data))
+    if not args.no_docs:
+        _report.update_section(section, to_markdown(data))
+    return 0
+
+
 def render(path: Path) -> int:
     """Rewrite the docs section from a saved ``--json`` output (no re-run)."""
     data = json.loads(path.read_text())
+    if "voices" in data and "results" not in data:  # --part voices (lovo.json)
+        _report.update_section("lipsync-voices", voices_markdown(data))
+        return 0
     _report.update_section("lipsync", markdown(data))
     if "closure" in data:
         _report.update_section("lipsync-closure", closure_markdown(data))
