@@ -113,3 +113,9 @@ def test_command_line_runs_openblas_on_one_thread_unless_told():
     if (os.cpu_count() or 1) > 1:
         assert _threads_after(["inspect", str(FBA)],
                               env | {"OPENBLAS_NUM_THREADS": "2"}) == 2
+
+
+@pytest.mark.parametrize("path", [FBA, FAP, DCT], ids=lambda p: p.name)
+def test_inspect_summary_imports_no_styling_library(path):
+    """The summary is plain text: ``inspect`` loads no rich (its import is ~2/3 of numpy's)."""
+    assert _loaded(_command(["inspect", str(path)]), HEAVY + ("rich",)) == []

@@ -3,19 +3,18 @@
 The format is detected from the file's bytes (``mpeg4fa.probe``); every format module
 supplies the description as a dict, printed here as JSON (full precision, the probers'
 units: seconds, bytes, bit/s, Hz) or as a readable summary (units written out, numbers
-rounded; a table that would not fit the terminal becomes one wrapped line per row).
+rounded; a table that would not fit the terminal becomes one wrapped line per row). The
+summary is plain text, as ffprobe's: no styling library is imported for it (an instant start,
+issue #15; rich's import alone cost about two thirds of numpy's).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import textwrap
 from collections.abc import Callable
-
-from rich.console import Console
-from rich.markup import escape
-from rich.table import Table
 
 from mpeg4fa.probe import probe
 
@@ -64,42 +63,43 @@ def text(key: str, value: object) -> str:
     return json.dumps(value, separators=(", ", ": "))
 
 
-def _rows(console: Console, key: str, rows: list[dict]) -> None:
-    """A list of records: a table if it fits the console, else one wrapped line per row."""
+def _rows(width: int, key: str, rows: list[dict]) -> None:
+    """A list of records: an aligned table if it fits ``width`` columns, else one wrapped
+    line per row."""
     cols = list(dict.fromkeys(k for row in rows for k in row))
     cells = [[text(c, row[c]) if c in row else "" for c in cols] for row in rows]
     widths = [max(len(c), *(len(r[i]) for r in cells)) for i, c in enumerate(cols)]
-    if sum(widths) + 3 * len(cols) + 1 <= console.width:  # cells, padding and rules
-        table = Table(title=key)
-        for c in cols:
-            table.add_column(c, no_wrap=True)
-        for r in cells:
-            table.add_row(*map(escape, r))
-        console.print(table)
+    print(f"{key}:")
+    if 2 + sum(widths) + 2 * (len(cols) - 1) <= width:  # indent, cells, gaps
+        for r in [cols, ["-" * w for w in widths], *cells]:
+            print("  " + "  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip())
         return
-    console.print(f"[bold]{escape(key)}[/bold]:")
     for i, row in enumerate(rows):
         label = row.get("index", i)
         body = ", ".join(f"{k}={text(k, v)}" for k, v in row.items() if k != "index")
-        console.print(escape(textwrap.fill(f"{label}: {body}", console.width,
-                                           initial_indent="  ", subsequent_indent="     ")),
-                      soft_wrap=True)
+        print(textwrap.fill(f"{label}: {body}", width, initial_indent="  ",
+                            subsequent_indent="     ", break_long_words=False,
+                            break_on_hyphens=False))
 
 
 def _print_summary(info: dict) -> None:
-    console = Console()
+    width = shutil.get_terminal_size().columns
+
+    def line(key: str, body: str) -> None:
+        # wrapped at the terminal's width between words; a word (a path) is never cut
+        print(textwrap.fill(f"{key}: {body}", width, subsequent_indent="    ",
+                            break_long_words=False, break_on_hyphens=False))
+
     for key, value in info.items():
         if _scalar(value):
-            console.print(f"[bold]{escape(key)}[/bold]: {escape(text(key, value))}")
+            line(key, text(key, value))
         elif isinstance(value, list) and all(_scalar(v) for v in value):
-            console.print(f"[bold]{escape(key)}[/bold]: "
-                          + escape(" ".join(text(key, v) for v in value) or "none"))
+            line(key, " ".join(text(key, v) for v in value) or "none")
     for key, value in info.items():
         if isinstance(value, dict) and value and all(_scalar(v) for v in value.values()):
-            console.print(f"[bold]{escape(key)}[/bold]: "
-                          + escape(", ".join(f"{k}={text(k, v)}" for k, v in value.items())))
+            line(key, ", ".join(f"{k}={text(k, v)}" for k, v in value.items()))
         elif isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
-            _rows(console, key, value)
+            _rows(width, key, value)
 
 
 def run(args: argparse.Namespace) -> int:
