@@ -210,8 +210,9 @@ def verdict_line(rows: list[list]) -> str:
             f"CPU (least of the runs). None of them imports numba, scipy.signal or PyAV "
             f"(tests/test_startup.py); `mpeg4fa --help` imports no numpy either. What the "
             f"CPU time of the file commands goes to (cProfile, `python -X importtime`): "
-            f"about half is numpy's import (the FAP records are numpy arrays), then rich "
-            f"(`inspect`'s output), the modules' dataclasses and the interpreter itself; "
+            f"about half is numpy's import (the FAP records are numpy arrays), then the "
+            f"modules' dataclasses and the interpreter itself (OpenBLAS runs on one thread "
+            f"and `inspect` prints plain text without rich: both cut start-up); "
             f"coding a short stream in plain Python is a few tens of ms (the kernel-switch "
             f"section). The long stream is past the switch's threshold, so it pays for "
             f"numba's import and decodes the rest compiled.")
