@@ -141,7 +141,9 @@ def test_bad_pinyin_is_one_line_exit_2(tmp_path, capsys):
 
 @pytest.mark.parametrize("language", ["de", "fr", "es"])
 def test_cli_aligns_transcripts_in_the_language(language, tmp_path):
-    utts = [u for u in UTTS if u["language"] == language][:2]
+    # all eight held-out sentences: the target (≥ 80 %) is on their mean, and two sentences
+    # alone spread ±3 points around it
+    utts = [u for u in UTTS if u["language"] == language]
     accuracies = []
     for u in utts:
         out = tmp_path / f"{u['name']}.fap"
@@ -175,7 +177,7 @@ def test_cli_talk_mandarin(field, tmp_path):
     # the talk's viseme track follows the truth: every bilabial of the sentence (b m p)
     # shows as viseme 1 in the frames it covers
     v = dominant_visemes(faps)
-    t = np.arange(len(v)) / faps.frame_rate
+    t = faps.timestamps       # the rate control leaves out frames where nothing moves
     for ph in (p for p in u["phones"] if p[0] in ("B", "P", "M")):
         inside = (t >= ph[2] - 0.05) & (t <= ph[3] + 0.05)
         assert (v[inside] == 1).any(), ph
