@@ -376,9 +376,10 @@ class FaceAnimator:
         def frac(y: float) -> float:
             return float((y_top - y) / span)
 
-        self._cavity_texture = _cavity_texture(
-            (frac(slit + 2.0 * scale), frac(split)),
-            (frac(lower_top - 0.2 * scale), frac(lower_top - 3.0 * scale)))
+        self._cavity_grid = (nx, ny)
+        self._cavity_teeth = ((frac(slit + 2.0 * scale), frac(split)),
+                              (frac(lower_top - 0.2 * scale), frac(lower_top - 3.0 * scale)))
+        self._cavity_texture = _cavity_texture(*self._cavity_teeth)
 
     def _setup_fields(self) -> None:
         head, fp, v = self.head, self.head.feature_points, self.neutral
@@ -547,7 +548,8 @@ class FaceAnimator:
                      cavity=None if cav_sel is None else cav_sel.copy(), follow=float(follow))
             for field, cav_sel, follow in self._fields)
         return Rig(controls=self._ctrl.copy(), fields=fields, eyes=eyes,
-                   cavity_points=self._cavity_neutral.copy(),
+                   cavity_points=self._cavity_neutral.copy(), cavity_grid=self._cavity_grid,
+                   cavity_teeth=self._cavity_teeth,
                    eyeball_radius=EYEBALL_RADIUS_ES * self.fapu.es0,
                    pupil_limit_x=PUPIL_LIMIT_X, pupil_limit_y=PUPIL_LIMIT_Y,
                    chin_y=self._chin_y, neck_bottom_y=self._neck_bottom_y,

@@ -66,6 +66,9 @@ class Rig:
     fields: tuple[FieldRig, ...]  # in the order the animator applies them
     eyes: tuple[EyeRig, ...]  # left, right
     cavity_points: np.ndarray  # (K, 3) float64: neutral mouth-cavity grid
+    cavity_grid: tuple[int, int]  # (columns, rows) of the cavity grid, rows top to bottom
+    cavity_teeth: tuple[tuple[float, float], tuple[float, float]]  # texture v ranges of the
+    # upper and lower teeth (0 = top row) of the procedural cavity texture
     eyeball_radius: float  # r of the pupil term, mm
     pupil_limit_x: float  # horizontal pupil limit, fraction of the eye half-width
     pupil_limit_y: float  # vertical pupil limit, fraction of the current lid opening

@@ -8,7 +8,7 @@ What is carried and what is recomputed (our choice):
   ride, derived points and the eyelid lens profiles); per eye the data of the two non-linear
   control terms (the lid closure clamp of the middle row and the clipped pupil
   ``radius·sin(angle)``, :mod:`mpeg4fa.animation.rig`); per RBF field its control and target
-  vertices; the mouth cavity (neutral points, triangles, uv, texture); the numbers the
+  vertices; the mouth cavity (neutral points, grid size, teeth rows); the numbers the
   rotation weights are made from; the camera;
 * recomputed in the browser: the RBF influence matrices (eq. 7, same φ, same 2⁻³⁰ rounding),
   the image-plane grid and the rotation weights — each is a few lines of arithmetic on the
@@ -23,8 +23,6 @@ browser's vertices with :meth:`FaceAnimator.meshes`).
 
 from __future__ import annotations
 
-import base64
-
 import numpy as np
 
 from mpeg4fa.animation.animator import FaceAnimator, default_camera
@@ -33,8 +31,9 @@ from mpeg4fa.fap.keyframes import EXPRESSION_KEYFRAMES, VISEME_KEYFRAMES
 from mpeg4fa.fdp.fapu import ANGLE_UNIT
 from mpeg4fa.fdp.head_model import HeadModel
 
-#: Version of the rig JSON (2: eyes carry the lid-closure clamp data).
-RIG_VERSION = 2
+#: Version of the rig JSON (2: eyes carry the lid-closure clamp data; 3: the cavity is its
+#: grid size and teeth rows, not triangles, uv and texture).
+RIG_VERSION = 3
 
 
 def _linear_map(anim: FaceAnimator, rig: Rig) -> list[list[float]]:
@@ -76,21 +75,18 @@ def animation_rig(head: HeadModel) -> dict:
                "follow": f.follow}  # how much of the field's displacement the cavity takes
               for f in rig.fields]
     cam = default_camera(head)
-    _, cavity, _ = anim.meshes(None)
-    cav_tex = cavity.texture
+    nx, ny = rig.cavity_grid
     return {
         "version": RIG_VERSION,
         "controls": rig.controls.tolist(),
         "linear": _linear_map(anim, rig),
         "eyes": eyes,
         "fields": fields,
-        "cavity": {
-            "vertices": rig.cavity_points.reshape(-1).tolist(),
-            "triangles": cavity.triangles.reshape(-1).tolist(),
-            "uv": cavity.uv.reshape(-1).tolist(),
-            "texture": {"width": int(cav_tex.shape[1]), "height": int(cav_tex.shape[0]),
-                        "rgb": base64.b64encode(cav_tex.tobytes()).decode("ascii")},
-        },
+        # the grid's triangles and uv and the procedural texture are rebuilt in the browser
+        # from the grid size and the teeth rows (a 128×128 RGB texture would be 8 KB of the
+        # bytes the first frame waits for)
+        "cavity": {"vertices": rig.cavity_points.reshape(-1).tolist(), "grid": [nx, ny],
+                   "teeth": [list(band) for band in rig.cavity_teeth]},
         "plane": {"stepPx": rig.plane_step_px},
         "weights": {"steps": rig.weight_steps, "chinY": rig.chin_y,
                     "neckBottomY": rig.neck_bottom_y, "neckHalf": rig.neck_half},

@@ -92,8 +92,7 @@ export class FaceAnimator {
     this.au = rig.angleUnit;
     const cav = rig.cavity;
     this.cavityNeutral = Float64Array.from(cav.vertices);
-    this.cavityTriangles = Uint32Array.from(cav.triangles);
-    this.cavityUv = Float32Array.from(cav.uv);
+    this._setupCavityGrid(cav.grid[0], cav.grid[1]);
     this.fields = rig.fields.map((f) => {
       const centres = new Float64Array(3 * f.controls.length);
       f.controls.forEach((ci, j) => {
@@ -284,17 +283,68 @@ export class FaceAnimator {
     };
   }
 
-  /** The cavity texture as ImageData (RGB from the rig, opaque). */
-  cavityImage() {
-    const t = this.rig.cavity.texture;
-    const rgb = Uint8Array.from(atob(t.rgb), (ch) => ch.charCodeAt(0));
-    const rgba = new Uint8ClampedArray(t.width * t.height * 4);
-    for (let i = 0; i < t.width * t.height; i++) {
-      rgba[4 * i] = rgb[3 * i];
-      rgba[4 * i + 1] = rgb[3 * i + 1];
-      rgba[4 * i + 2] = rgb[3 * i + 2];
-      rgba[4 * i + 3] = 255;
+  /** Triangles and uv of the cavity grid (nx columns, ny rows, row-major, rows going down),
+   * as the animator's _setup_cavity makes them: the (a, c, b) triangles of every cell, then
+   * the (b, c, d) ones (counter-clockwise seen from +z); u = (x − x0)/(x1 − x0) and
+   * v = (yTop − y)/(yTop − yBottom) over the grid's corners. */
+  _setupCavityGrid(nx, ny) {
+    const cells = (nx - 1) * (ny - 1);
+    const tris = new Uint32Array(6 * cells);
+    let k = 0;
+    for (const second of [false, true]) {
+      for (let r = 0; r < ny - 1; r++) {
+        for (let c = 0; c < nx - 1; c++) {
+          const a = r * nx + c;
+          const b = a + 1;
+          const cc = a + nx;
+          const d = cc + 1;
+          tris.set(second ? [b, cc, d] : [a, cc, b], 3 * k++);
+        }
+      }
     }
-    return new ImageData(rgba, t.width, t.height);
+    this.cavityTriangles = tris;
+    const v = this.cavityNeutral;
+    const n = nx * ny;
+    const x0 = v[0];
+    const x1 = v[3 * (nx - 1)];
+    const yTop = v[1];
+    const span = yTop - v[3 * (n - 1) + 1];
+    this.cavityUv = new Float32Array(2 * n);
+    for (let i = 0; i < n; i++) {
+      this.cavityUv[2 * i] = (v[3 * i] - x0) / (x1 - x0);
+      this.cavityUv[2 * i + 1] = (yTop - v[3 * i + 1]) / span;
+    }
+  }
+
+  /** The procedural cavity texture (animator.py _cavity_texture) as opaque ImageData: a dark
+   * mouth, darker towards the corners, with a row of upper and lower teeth between the rig's
+   * texture v ranges. */
+  cavityImage() {
+    const size = 128;
+    const [upper, lower] = this.rig.cavity.teeth;
+    const bands = [[upper, [230, 222, 204], true], [lower, [205, 196, 178], false]];
+    const rgba = new Uint8ClampedArray(size * size * 4);
+    for (let i = 0; i < size; i++) {
+      const y = (i + 0.5) / size;
+      for (let j = 0; j < size; j++) {
+        const x = (j + 0.5) / size;
+        const sx = Math.sin(Math.PI * x);
+        const shade = 0.35 + 0.65 * sx;
+        let col = [70 * shade, 24 * shade, 28 * shade];
+        const toothX = Math.abs(((x * 12) % 1.0) - 0.5) * 2.0;
+        const gap = 1.0 - 0.22 * Math.min(Math.max((toothX - 0.75) / 0.25, 0), 1);
+        for (const [[top, bottom], colour, gumAtTop] of bands) {
+          if (!(y >= top && y < bottom)) continue;
+          const t = Math.min(Math.max((y - top) / Math.max(bottom - top, 1e-6), 0), 1);
+          const gum = gumAtTop ? 1 - t : t;
+          const light = (0.6 + 0.4 * sx) * gap * (1.0 - 0.25 * gum ** 3);
+          col = colour.map((c) => c * light);
+        }
+        const o = 4 * (i * size + j);
+        for (let a = 0; a < 3; a++) rgba[o + a] = Math.min(Math.max(rint(col[a]), 0), 255);
+        rgba[o + 3] = 255;
+      }
+    }
+    return new ImageData(rgba, size, size);
   }
 }
