@@ -10,7 +10,8 @@ import pytest
 
 from mpeg4fa.cli import main
 from mpeg4fa.container.files import read_talk
-from mpeg4fa.container.payloads import fap_sequence, fap_stream_bytes, fap_track
+from mpeg4fa.animation.individualise import default_head
+from mpeg4fa.container.payloads import fap_sequence, fap_stream_bytes, fap_track, head_assets
 from mpeg4fa.fap.fapfile import read_fap
 from mpeg4fa.speech.audio import save_wav
 from mpeg4fa.speech.silence import speech_like_signal
@@ -33,6 +34,9 @@ def test_mux_demux_inspect(inputs, suffix, capsys):
     assert talk.faps.units == expected.units and talk.faps.config == expected.config
     assert len(fap_sequence(talk.faps)) == len(read_fap(fap))
     assert talk.head is not None and len(talk.head.texture) > 1000
+    # the full texture the muxer was given, also behind a VRT's progressive header
+    texture = head_assets(default_head()).texture
+    assert talk.head.texture == texture and not talk.head.previews
     assert main(["demux", str(out), "-o", str(d / f"demux{suffix}")]) == 0
     fba = (d / f"demux{suffix}" / "faps.fba").read_bytes()
     assert fba == fap_stream_bytes(expected)
@@ -47,7 +51,17 @@ def test_mux_demux_inspect(inputs, suffix, capsys):
     kinds = {s["type"]: s for s in info["streams"]}
     assert kinds["audio"]["codec"] == "g723_1" and kinds["data"]["codec"] == "arith"
     assert all(s["bitrate"] > 0 for s in info["streams"])
-    assert info["header_bytes"] > 10000
+    assert texture == (d / f"demux{suffix}" / "texture.jpg").read_bytes()
+    if suffix == ".vrt":
+        # the progressive header (VRT 3): the head model and 64-px previews, the full
+        # texture and alpha table among the media
+        head = info["head"]
+        previews = head["preview_bytes"]
+        assert set(previews) == {"texture", "alpha"} and previews["texture"] < 2000
+        assert head["texture_bytes"] == len(texture) and not head["incomplete"]
+        assert info["header_bytes"] < head["model_bytes"] + sum(previews.values()) + 200
+    else:
+        assert info["header_bytes"] > len(texture) + 6000
 
 
 def test_mux_opus_vrt_and_errors(inputs, capsys):

@@ -92,7 +92,7 @@ def test_round_trip_bit_exact(codec):
 def test_layout_matches_the_spec_page():
     talk = synthetic_talk(seconds=1)
     data = mux_vrt(talk)
-    assert data[:4] == b"VRTS" and data[4] == 2 and data[5] == 0
+    assert data[:4] == b"VRTS" and data[4] == 3 and data[5] == 0
     assert struct.unpack_from("<H", data, 6)[0] == 4  # info, model, texture, alpha
     assert struct.unpack_from("<I", data, 8)[0] == zlib.crc32(data[:8])
     assert data[12:14] == b"VP" and data[14] == 0x01

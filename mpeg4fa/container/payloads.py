@@ -172,7 +172,7 @@ def head_from_assets(assets: HeadAssets, path: str | None = None) -> HeadModel:
     try:
         texture = HeadModel.texture_from_jpeg(assets.texture) if assets.texture else None
         alpha = HeadModel.alpha_from_bytes(assets.alpha) if assets.alpha else None
-        return HeadModel.from_bytes(assets.model, texture, alpha)
+        return HeadModel.from_bytes(assets.model, texture, alpha, fit=assets.previews)
     except HeadModelError as exc:
         if path is None:
             raise

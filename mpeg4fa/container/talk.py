@@ -73,12 +73,14 @@ class FapTrack:
 class HeadAssets:
     """The head as carried in a container header (§5, Fig. 7): the serialised head model,
     the texture JPEG, an optional background JPEG and the alpha-blending table as a
-    greyscale PNG in texture space."""
+    greyscale PNG in texture space. ``previews`` names the images that are only the small
+    preview of a progressive VRT header, their full version lost to damage."""
 
     model: bytes
     texture: bytes = b""
     background: bytes = b""
     alpha: bytes = b""
+    previews: tuple[str, ...] = ()
 
     @property
     def total_bytes(self) -> int:

@@ -206,12 +206,16 @@ class HeadModel:
 
     @classmethod
     def from_bytes(cls, data: bytes, texture: np.ndarray | None = None,
-                   alpha: np.ndarray | None = None, *, path: str = "<head>") -> HeadModel:
+                   alpha: np.ndarray | None = None, *, path: str = "<head>",
+                   fit: tuple[str, ...] = ()) -> HeadModel:
         """Parse a :meth:`to_bytes` blob; attach ``texture``/``alpha`` decoded elsewhere.
 
-        Raises :class:`HeadModelError` naming the byte offset of the first problem.
+        ``fit`` names images ("texture", "alpha") that are a smaller preview of the one the
+        blob was made for (a progressive VRT whose full image was lost): they are scaled
+        (bilinear) to the blob's texture size instead of refused. Raises
+        :class:`HeadModelError` naming the byte offset of the first problem.
         """
-        return _decode(bytes(data), texture, alpha, path)
+        return _decode(bytes(data), texture, alpha, path, fit)
 
 
 # -- blob encoding --------------------------------------------------------------------------
@@ -287,8 +291,12 @@ def _encode(head: HeadModel) -> bytes:
     return MAGIC + struct.pack("<BBI", VERSION, 0, len(payload)) + body
 
 
+def _fit(image: np.ndarray, w: int, h: int) -> np.ndarray:
+    return np.asarray(Image.fromarray(image).resize((w, h), Image.BILINEAR))
+
+
 def _decode(data: bytes, texture: np.ndarray | None, alpha: np.ndarray | None,
-            path: str) -> HeadModel:
+            path: str, fit: tuple[str, ...] = ()) -> HeadModel:
     if len(data) < 10 or data[:4] != MAGIC:
         raise HeadModelError("not a head-model blob (magic 'M4HM' missing)", path=path, offset=0)
     version, flags, size = struct.unpack_from("<BBI", data, 4)
@@ -348,6 +356,11 @@ def _decode(data: bytes, texture: np.ndarray | None, alpha: np.ndarray | None,
         raise r.fail("feature point vertex index out of range")
     if r.pos != len(payload):
         raise r.fail(f"{len(payload) - r.pos} unparsed payload bytes")
+    if tex_w and tex_h:
+        if "texture" in fit and texture is not None:
+            texture = _fit(texture, tex_w, tex_h)
+        if "alpha" in fit and alpha is not None:
+            alpha = _fit(alpha, tex_w, tex_h)
     if texture is not None and texture.shape[:2] != (tex_h, tex_w):
         raise HeadModelError(f"texture is {texture.shape[1]}×{texture.shape[0]}, the head "
                              f"expects {tex_w}×{tex_h}", path=path)

@@ -1,6 +1,7 @@
 """The VRT stream of the paper's §5 (Fig. 7), defined in ``docs/formats/vrt.md``."""
 
 from mpeg4fa.container.vrt.reader import (
+    AssetEvent,
     DropEvent,
     HeaderEvent,
     PacketEvent,
@@ -12,5 +13,5 @@ from mpeg4fa.container.vrt.reader import (
 from mpeg4fa.container.vrt.writer import mux_vrt, write_vrt
 from mpeg4fa.errors import VrtError
 
-__all__ = ["DropEvent", "HeaderEvent", "PacketEvent", "VrtError", "VrtFile", "VrtStreamReader",
-           "iter_vrt", "mux_vrt", "read_vrt", "write_vrt"]
+__all__ = ["AssetEvent", "DropEvent", "HeaderEvent", "PacketEvent", "VrtError", "VrtFile",
+           "VrtStreamReader", "iter_vrt", "mux_vrt", "read_vrt", "write_vrt"]

@@ -25,7 +25,10 @@ from mpeg4fa.packet import Packet
 from mpeg4fa.speech.track import g723_frame_size
 
 MAGIC = b"VRTS"
-VERSION = 2
+#: The version the writer writes: 3 (a progressive header: small images first, the full ones
+#: in AssetPart packets among the media). Version 2 streams (no AssetPart) are read too.
+VERSION = 3
+VERSIONS = (2, 3)
 FILE_HEADER_SIZE = 12
 SYNC = b"VP"
 PACKET_HEADER_SIZE = 10
@@ -78,7 +81,7 @@ class FileHeader:
         if data[:4] != MAGIC:
             raise VrtError(f"bad magic {data[:4]!r}, expected {MAGIC!r}", path=path, offset=0)
         version, flags, count = struct.unpack_from("<BBH", data, 4)
-        if version != VERSION:
+        if version not in VERSIONS:
             raise VrtError(f"unsupported VRT version {version}", path=path, offset=4)
         (crc,) = struct.unpack_from("<I", data, 8)
         if crc != crc32(data[:8]):
@@ -315,6 +318,41 @@ class AlphaPacket(_BlobPacket):
     """Type 0x05: the alpha-blending table in texture space, a greyscale PNG file."""
 
     TYPE: ClassVar[int] = 0x05
+
+
+#: The header image an AssetPart completes, by the type of its header packet.
+ASSET_NAMES: dict[int, str] = {0x03: "texture", 0x04: "background", 0x05: "alpha"}
+
+
+@_register
+@dataclass
+class AssetPartPacket(VrtPacket):
+    """Type 0x11 (version 3): bytes ``offset .. offset + len(data)`` of a header image of
+    ``total`` bytes (``asset``: the type of its header packet, 0x03/0x04/0x05). The parts of
+    one image come in order; once they are all in, the image replaces the one of the header
+    (there a small preview of it)."""
+
+    TYPE: ClassVar[int] = 0x11
+    HEADER: ClassVar[bool] = False
+    asset: int = 0x03
+    total: int = 0
+    offset: int = 0
+    data: bytes = b""
+    pts_ms: int = 0
+
+    def render_payload(self) -> bytes:
+        return struct.pack("<BII", self.asset, self.total, self.offset) + self.data
+
+    @classmethod
+    def parse_payload(cls, cursor: _Cursor, pts_ms: int) -> AssetPartPacket:
+        asset, total, offset = cursor.unpack("<BII")
+        if asset not in ASSET_NAMES:
+            raise cursor.fail(f"asset part of unknown header image type 0x{asset:02x}")
+        data = cursor.take(cursor.left)
+        if offset + len(data) > total:
+            raise cursor.fail(f"asset part {offset}..{offset + len(data)} runs past the "
+                              f"image's {total} bytes")
+        return cls(asset, total, offset, data, pts_ms)
 
 
 @_register

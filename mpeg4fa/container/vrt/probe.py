@@ -59,7 +59,10 @@ def _probe(path: str, show_frames: bool) -> dict:
         "head": None if talk.head is None else {
             "model_bytes": len(talk.head.model), "texture_bytes": len(talk.head.texture),
             "background_bytes": len(talk.head.background),
-            "alpha_bytes": len(talk.head.alpha)},
+            "alpha_bytes": len(talk.head.alpha),
+            # version 3: the header's previews of the images that followed in full
+            "preview_bytes": {name: len(data) for name, data in vrt.previews.items()},
+            "incomplete": list(talk.head.previews)},
         "drops": [{"offset": d.offset, "size": d.size, "reason": d.reason}
                   for d in vrt.drops],
     }

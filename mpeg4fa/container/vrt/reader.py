@@ -10,6 +10,7 @@ damaged length never makes the reader allocate or wait for more than its capacit
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,10 +19,12 @@ from typing import BinaryIO
 from mpeg4fa.container.ring import RingBuffer
 from mpeg4fa.container.talk import FapTrack, HeadAssets, Talk
 from mpeg4fa.container.vrt.packets import (
+    ASSET_NAMES,
     FILE_HEADER_SIZE,
     PACKET_HEADER_SIZE,
     SYNC,
     AlphaPacket,
+    AssetPartPacket,
     BackgroundPacket,
     EndPacket,
     FileHeader,
@@ -69,6 +72,15 @@ class HeaderEvent:
 
 
 @dataclass(frozen=True)
+class AssetEvent:
+    """The last AssetPart of a header image is in: ``data`` (the whole image) replaces the
+    header's preview of ``name`` ("texture", "background" or "alpha")."""
+
+    name: str
+    data: bytes
+
+
+@dataclass(frozen=True)
 class DropEvent:
     """``size`` damaged bytes from stream ``offset`` were skipped; ``reason`` says why."""
 
@@ -77,7 +89,7 @@ class DropEvent:
     reason: str
 
 
-Event = PacketEvent | HeaderEvent | DropEvent
+Event = PacketEvent | HeaderEvent | AssetEvent | DropEvent
 
 
 class VrtStreamReader:
@@ -104,6 +116,9 @@ class VrtStreamReader:
         self._header_seen = 0
         self._header_bytes = FILE_HEADER_SIZE
         self._assets: dict[int, bytes] = {}
+        #: header image type → (total bytes, bytes so far) of its AssetParts; None once a
+        #: part was lost (the image cannot complete, the preview stays)
+        self._parts: dict[int, tuple[int, bytearray] | None] = {}
         self._drop: tuple[int, str] | None = None
         self._fed = 0
 
@@ -240,9 +255,28 @@ class VrtStreamReader:
                 self._assets[packet.TYPE] = packet.data
             if self._header_seen == self._header_count:
                 events.append(self._header_event())
+        if isinstance(packet, AssetPartPacket):
+            events += self._asset_part(packet)
         if isinstance(packet, EndPacket):
             self.ended = True
         return events
+
+    def _asset_part(self, part: AssetPartPacket) -> list[Event]:
+        """Gather the parts of a header image; a gap (a part lost to damage) or a part that
+        disagrees on the size leaves the image incomplete."""
+        state = self._parts.get(part.asset, (part.total, bytearray()))
+        if state is None:
+            return []
+        total, data = state
+        if part.total != total or part.offset != len(data):
+            self._parts[part.asset] = None
+            return []
+        data += part.data
+        self._parts[part.asset] = state
+        if len(data) < total:
+            return []
+        del self._parts[part.asset]
+        return [AssetEvent(ASSET_NAMES[part.asset], bytes(data))]
 
     def _header_event(self) -> HeaderEvent:
         self.header_done = True
@@ -288,13 +322,19 @@ class VrtFile:
     packets: list[PacketEvent] = field(default_factory=list)
     drops: list[DropEvent] = field(default_factory=list)
     info: StreamInfo | None = None
+    #: the header's preview of each image a complete AssetPart series replaced (version 3)
+    previews: dict[str, bytes] = field(default_factory=dict)
+    #: images whose full version did not complete (the talk's head keeps the preview)
+    incomplete: tuple[str, ...] = ()
 
 
 def assemble(events: Iterable[Event]) -> VrtFile:
-    """Gather reader events into a :class:`VrtFile` (speech and FAP tracks rebuilt)."""
+    """Gather reader events into a :class:`VrtFile` (speech and FAP tracks rebuilt; the head
+    with the full images of a progressive header where they arrived)."""
     packets: list[PacketEvent] = []
     drops: list[DropEvent] = []
     header: HeaderEvent | None = None
+    full: dict[str, bytes] = {}
     size = 0
     for event in events:
         if isinstance(event, PacketEvent):
@@ -302,10 +342,22 @@ def assemble(events: Iterable[Event]) -> VrtFile:
             size = event.offset + event.size
         elif isinstance(event, DropEvent):
             drops.append(event)
+        elif isinstance(event, AssetEvent):
+            full[event.name] = event.data
         else:
             header = event
     info = header.info if header is not None else None
-    talk = Talk(head=header.head if header else None, title=info.title if info else "")
+    head = header.head if header else None
+    previews = {}
+    if head is not None and full:
+        previews = {name: getattr(head, name) for name in full}
+        head = dataclasses.replace(head, **full)
+    started = {ASSET_NAMES[e.packet.asset] for e in packets
+               if isinstance(e.packet, AssetPartPacket)}
+    incomplete = tuple(sorted(started - set(full)))
+    if head is not None and incomplete:
+        head = dataclasses.replace(head, previews=incomplete)
+    talk = Talk(head=head, title=info.title if info else "")
     media = [e.packet for e in packets if isinstance(e.packet, MediaPacket)]
     if info is not None and info.speech_codec:
         talk.speech = SpeechTrack(info.speech_codec, info.speech_rate, info.speech_frame_ms,
@@ -315,7 +367,8 @@ def assemble(events: Iterable[Event]) -> VrtFile:
         talk.faps = FapTrack(info.fap_codec, info.fap_rate_num / info.fap_rate_den,
                              [u for p in media for u in p.faps], info.fap_config,
                              fap_framing(info.fap_flags))
-    return VrtFile(talk, size, header.header_bytes if header else 0, packets, drops, info)
+    return VrtFile(talk, size, header.header_bytes if header else 0, packets, drops, info,
+                   previews, incomplete)
 
 
 def parse_header_packets(blob: bytes, path: str | None = None) -> HeaderEvent:

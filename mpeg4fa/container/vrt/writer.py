@@ -1,21 +1,27 @@
 """VRT muxer: a :class:`Talk` to a VRT byte stream (``docs/formats/vrt.md``).
 
-Header packets first (stream info, head model, texture, background, alpha table), then
-Media packets each covering one time window, with speech frames and FAP units interleaved
-by timestamp, then the End packet. The first windows are short so that a player reading
-over a slow link starts soon after the header; later windows are longer to keep the
-per-packet overhead (14 bytes) small.
+Header packets first (stream info, head model, then small previews of the texture,
+background and alpha table), then Media packets each covering one time window, with speech
+frames and FAP units interleaved by timestamp, the full images in AssetPart packets among
+them, then the End packet. The first windows are short so that a player reading over a slow
+link starts soon after the header; later windows are longer to keep the per-packet overhead
+(14 bytes) small.
 """
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
+
+from PIL import Image
 
 from mpeg4fa.container.talk import Talk
 from mpeg4fa.container.vrt.packets import (
     FAP_FLAG_BYTE_STREAM,
     FAP_FLAG_NO_START_CODE,
+    PACKET_OVERHEAD,
     AlphaPacket,
+    AssetPartPacket,
     BackgroundPacket,
     EndPacket,
     FileHeader,
@@ -27,10 +33,24 @@ from mpeg4fa.container.vrt.packets import (
 )
 from mpeg4fa.errors import VrtError
 from mpeg4fa.fap.codecs import fap_codec
+from mpeg4fa.fdp.head_model import MAX_IMAGE_PIXELS
 
 #: Media window lengths (ms): the first ones, then WINDOW_MS repeated.
 START_WINDOWS_MS = (250, 500, 1000)
 WINDOW_MS = 2000
+#: Our choice for the progressive header (version 3): previews at most 64 pixels on their
+#: longer side (the texture JPEG at quality 50: ~1.1 KB for the default head, against
+#: 12.9 KB for the 256-px texture) ...
+PREVIEW_SIDE = 64
+PREVIEW_QUALITY = 50
+#: ... and the full images spread among the Media packets so that, after the header, the
+#: stream up to the end of each media window carries at most this many bytes per second of
+#: talk (12 kbit/s: a 14.4 kbit/s modem link stays ahead of playback while they arrive).
+REFINE_BYTES_PER_S = 1500
+#: An AssetPart is at least this long (smaller budgets wait for the next window) and at
+#: most MAX_PART bytes (after the last Media packet the rest goes in parts of this size).
+MIN_PART = 256
+MAX_PART = 1 << 16
 
 
 def stream_info(talk: Talk) -> StreamInfo:
@@ -61,7 +81,8 @@ def stream_info(talk: Talk) -> StreamInfo:
 
 
 def header_packets(talk: Talk) -> list[VrtPacket]:
-    """Stream info then one packet per head asset present."""
+    """Stream info then one packet per head asset present (the full assets: what ASF's
+    Talk object carries)."""
     packets: list[VrtPacket] = [stream_info(talk)]
     if talk.head is not None:
         packets.append(HeadModelPacket(talk.head.model))
@@ -71,6 +92,47 @@ def header_packets(talk: Talk) -> list[VrtPacket]:
             if data:
                 packets.append(cls(data))
     return packets
+
+
+def preview_image(data: bytes, kind: str) -> bytes | None:
+    """A small version of a header image (``kind`` "jpeg" or "png"): longer side scaled to
+    :data:`PREVIEW_SIDE`, JPEG at :data:`PREVIEW_QUALITY` or 8-bit greyscale PNG; None when
+    the image does not decode (it is carried as it is) or the preview would not be smaller."""
+    try:
+        with Image.open(io.BytesIO(data)) as im:
+            if im.width * im.height > MAX_IMAGE_PIXELS:
+                return None  # not decoded here either (HeadModel refuses it)
+            im.load()
+            scale = PREVIEW_SIDE / max(im.size)
+            size = (max(1, round(im.width * scale)), max(1, round(im.height * scale)))
+            buf = io.BytesIO()
+            if kind == "jpeg":
+                im.convert("RGB").resize(size, Image.LANCZOS).save(
+                    buf, format="JPEG", quality=PREVIEW_QUALITY, optimize=True)
+            else:
+                im.convert("L").resize(size, Image.BILINEAR).save(buf, format="PNG",
+                                                                  optimize=True)
+    except Exception:  # Pillow raises many types; a damaged image is carried unchanged
+        return None
+    preview = buf.getvalue()
+    return preview if len(preview) < len(data) else None
+
+
+def progressive_header(talk: Talk) -> tuple[list[VrtPacket], list[tuple[int, bytes]]]:
+    """The header packets of a version-3 stream — the head images replaced by their
+    previews where :func:`preview_image` makes one — and the full images still to send, as
+    (header packet type, bytes), texture first."""
+    packets = header_packets(talk)
+    later: list[tuple[int, bytes]] = []
+    for k, packet in enumerate(packets):
+        if isinstance(packet, TexturePacket | BackgroundPacket | AlphaPacket):
+            preview = preview_image(packet.data,
+                                    "png" if isinstance(packet, AlphaPacket) else "jpeg")
+            if preview is not None:
+                later.append((packet.TYPE, packet.data))
+                packets[k] = type(packet)(preview)
+    order = (TexturePacket.TYPE, AlphaPacket.TYPE, BackgroundPacket.TYPE)
+    return packets, sorted(later, key=lambda item: order.index(item[0]))
 
 
 def _window_starts(duration_ms: int) -> list[int]:
@@ -107,10 +169,46 @@ def media_packets(talk: Talk, info: StreamInfo) -> list[MediaPacket]:
     return [p for p in packets if p.speech or p.faps]
 
 
+def _window_end(starts: list[int], pts_ms: int, duration_ms: int) -> int:
+    return next((t for t in starts if t > pts_ms), max(duration_ms, pts_ms))
+
+
+def interleave(media: list[MediaPacket], later: list[tuple[int, bytes]], duration_ms: int
+               ) -> list[VrtPacket]:
+    """The timed packets: the Media packets with the full images cut into AssetParts after
+    them, within :data:`REFINE_BYTES_PER_S` of talk up to each window's end; what is left
+    follows the last Media packet."""
+    starts = _window_starts(duration_ms)
+    queue = [(asset, data, 0) for asset, data in later]
+    out: list[VrtPacket] = []
+    sent = 0
+
+    def part(budget: int, pts: int) -> int:
+        asset, data, offset = queue[0]
+        size = min(len(data) - offset, budget)
+        out.append(AssetPartPacket(asset, len(data), offset, data[offset:offset + size], pts))
+        if offset + size == len(data):
+            queue.pop(0)
+        else:
+            queue[0] = (asset, data, offset + size)
+        return PACKET_OVERHEAD + 9 + size
+
+    for packet in media:
+        out.append(packet)
+        sent += len(packet.render())
+        budget = REFINE_BYTES_PER_S * _window_end(starts, packet.pts_ms, duration_ms) // 1000
+        while queue and budget - sent - PACKET_OVERHEAD - 9 >= MIN_PART:
+            sent += part(budget - sent - PACKET_OVERHEAD - 9, packet.pts_ms)
+    pts = media[-1].pts_ms if media else 0
+    while queue:
+        part(MAX_PART, pts)
+    return out
+
+
 def mux_vrt(talk: Talk) -> bytes:
-    """The whole VRT stream of ``talk``."""
-    head = header_packets(talk)
-    body = head + media_packets(talk, head[0])
+    """The whole VRT stream of ``talk`` (version 3, progressive header)."""
+    head, later = progressive_header(talk)
+    body = head + interleave(media_packets(talk, head[0]), later, talk.duration_ms)
     parts = [FileHeader(len(head)).render()] + [p.render() for p in body]
     parts.append(EndPacket(len(body), talk.duration_ms).render())
     return b"".join(parts)

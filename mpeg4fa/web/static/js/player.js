@@ -1,7 +1,9 @@
 // The talking-head player: fetch a VRT talk progressively (through the parser's bounded
 // ring buffer), decode its FAP units and speech as they arrive, and draw the deformed head
 // at the frame the audio clock says is audible now. Playback pauses, resumes and seeks within
-// what has been received: the decoded FAP frames and speech are kept for the talk.
+// what has been received: the decoded FAP frames and speech are kept for the talk. A version-3
+// talk's header carries small previews of the texture, alpha table and background: the head
+// is drawn with them first and the full images are swapped in as they arrive.
 
 import { AudioClock, SpeechPlayer } from "./audio.js";
 import { FaceAnimator } from "./deform.js";
@@ -118,7 +120,7 @@ export class Player {
     this.position = 0;
     this.expressionOverride = null;
     this.stats = { bytes: 0, headerBytes: 0, loadStart: 0, headerAt: null, firstFrameAt: null,
-      framesDrawn: 0, drawMs: 0, drops: [], avLog: [], errors: [], lastIndex: -1 };
+      refinedAt: {}, firstFrameRefined: null, framesDrawn: 0, drawMs: 0, drops: [], avLog: [], errors: [], lastIndex: -1 };
   }
 
   /** Load and play the talk at `url`; resolves when the whole stream has been read. */
@@ -172,6 +174,7 @@ export class Player {
   async _event(ev) {
     if (ev.type === "header") await this._header(ev);
     else if (ev.type === "media") this._media(ev);
+    else if (ev.type === "asset") await this._asset(ev);
     else if (ev.type === "drop") this.stats.drops.push(ev);
   }
 
@@ -213,6 +216,33 @@ export class Player {
     if (this.info.speechCodec) {
       this.speech = new SpeechPlayer(this.ctx, this.clock, this.info);
     }
+  }
+
+  /** A full header image replaces its preview (version 3): the textures are swapped and the
+   * picture redrawn. */
+  async _asset(ev) {
+    if (!this.animator) return;
+    const r = this.renderer;
+    const bitmap = await image(ev.data, ev.key === "alpha" ? "image/png" : "image/jpeg");
+    if (ev.key === "texture") {
+      const old = this.maskMesh.colour;
+      const colour = r.texture(bitmap);
+      this.planeMesh.colour = colour;
+      this.maskMesh.colour = colour;
+      r.gl.deleteTexture(old);
+      this.photo = bitmap;
+      if (this.backgroundChoice === "photo") r.setBackground(bitmap);
+    } else if (ev.key === "alpha") {
+      const old = this.alphaTexture;
+      this.alphaTexture = r.texture(bitmap);
+      if (this.planeMesh.alpha) this.planeMesh.alpha = this.alphaTexture;
+      if (old) r.gl.deleteTexture(old);
+    } else if (ev.key === "background") {
+      this.talkBackground = bitmap;
+      if (!this.backgroundChoice || this.backgroundChoice === "talk") r.setBackground(bitmap);
+    }
+    this.stats.refinedAt[ev.key] = performance.now();
+    this._redraw();
   }
 
   _media(ev) {
@@ -350,7 +380,11 @@ export class Player {
       this.stats.drawMs += performance.now() - t1;
       this.stats.framesDrawn++;
       this.stats.lastIndex = i;
-      if (this.stats.firstFrameAt === null) this.stats.firstFrameAt = performance.now();
+      if (this.stats.firstFrameAt === null) {
+        this.stats.firstFrameAt = performance.now();
+        // whether the first picture already had the full texture (false: its preview)
+        this.stats.firstFrameRefined = "texture" in this.stats.refinedAt;
+      }
     }
     return true;
   }

@@ -5,12 +5,13 @@
 //
 // Events: {type: "header", info, assets: {model, texture, background, alpha}, headerBytes}
 //         {type: "media", pts, speech: [{index, data}], faps: [{index, data}]}
+//         {type: "asset", key, data}   (version 3: the full image replacing a header preview)
 //         {type: "drop", offset, size, reason}   {type: "end", packetCount, pts}
 
 import { RingBuffer } from "./ring.js";
 
 const MAGIC = [0x56, 0x52, 0x54, 0x53]; // "VRTS"
-const VERSION = 2;
+const VERSIONS = [2, 3];
 const FILE_HEADER_SIZE = 12;
 const SYNC0 = 0x56; // "V"
 const SYNC1 = 0x50; // "P"
@@ -23,6 +24,8 @@ const T_TEXTURE = 0x03;
 const T_BACKGROUND = 0x04;
 const T_ALPHA = 0x05;
 const T_MEDIA = 0x10;
+const T_ASSET_PART = 0x11;
+const ASSET_KEYS = { [T_TEXTURE]: "texture", [T_BACKGROUND]: "background", [T_ALPHA]: "alpha" };
 const T_END = 0x7f;
 export const SPEECH_CODECS = { 1: "g723_1", 2: "opus" };
 export const FAP_CODECS = { 1: "raw", 2: "arith", 3: "dct" };
@@ -204,6 +207,22 @@ function parseMedia(c, pts, info) {
   return out;
 }
 
+/** AssetPart (type 0x11): BYTE header image type, DWORD total size, DWORD offset, bytes. */
+function parseAssetPart(c) {
+  const asset = c.u8();
+  const total = c.u32();
+  const offset = c.u32();
+  if (!ASSET_KEYS[asset]) {
+    throw new VrtError(`asset part of unknown header image type ${asset}`, c.base);
+  }
+  const data = c.take(c.left);
+  if (offset + data.length > total) {
+    throw new VrtError(`asset part ${offset}..${offset + data.length} runs past the image's `
+      + `${total} bytes`, c.base);
+  }
+  return { type: "part", asset, total, offset, data };
+}
+
 /** Incremental VRT parser: push(bytes) returns events; close() the last ones. */
 export class VrtParser {
   constructor(capacity = DEFAULT_CAPACITY) {
@@ -216,6 +235,8 @@ export class VrtParser {
     this.headerSeen = 0;
     this.headerBytes = FILE_HEADER_SIZE;
     this.assets = {};
+    // header image type → {total, chunks, size} of its AssetParts; null once a part is lost
+    this.parts = {};
     this.drop = null;
     this.drops = [];
     this.packets = 0;
@@ -255,7 +276,7 @@ export class VrtParser {
       }
       const h = ring.peek(FILE_HEADER_SIZE);
       if (MAGIC.some((m, i) => h[i] !== m)) throw new VrtError("bad magic, not a VRT stream", 0);
-      if (h[4] !== VERSION) throw new VrtError(`unsupported VRT version ${h[4]}`, 4);
+      if (!VERSIONS.includes(h[4])) throw new VrtError(`unsupported VRT version ${h[4]}`, 4);
       const view = new DataView(h.buffer);
       if (view.getUint32(8, true) !== crc32(h, 0, 8)) {
         throw new VrtError("file header CRC mismatch", 8);
@@ -327,6 +348,7 @@ export class VrtParser {
       case T_BACKGROUND: event = { type: "asset", key: "background", data: c.take(c.left) }; break;
       case T_ALPHA: event = { type: "asset", key: "alpha", data: c.take(c.left) }; break;
       case T_MEDIA: event = parseMedia(c, pts, this.info); break;
+      case T_ASSET_PART: event = parseAssetPart(c); break;
       case T_END: event = { type: "end", packetCount: c.u32(), pts }; break;
       default: event = { type: "unknown", ptype, pts }; c.take(c.left);
     }
@@ -346,8 +368,31 @@ export class VrtParser {
       if (this.headerSeen === this.headerCount) events.push(this._headerEvent());
     } else if (event.type === "media" || event.type === "end") {
       events.push(event);
+    } else if (event.type === "part") {
+      this._assetPart(event, events);
     }
     if (event.type === "end") this.ended = true;
+  }
+
+  /** Gather the parts of a header image (in order); a gap or a disagreeing size leaves it
+   * incomplete (the preview stays). */
+  _assetPart(part, events) {
+    let state = this.parts[part.asset];
+    if (state === null) return;
+    if (state === undefined) state = { total: part.total, chunks: [], size: 0 };
+    if (part.total !== state.total || part.offset !== state.size) {
+      this.parts[part.asset] = null;
+      return;
+    }
+    state.chunks.push(part.data);
+    state.size += part.data.length;
+    this.parts[part.asset] = state;
+    if (state.size < state.total) return;
+    delete this.parts[part.asset];
+    const data = new Uint8Array(state.total);
+    let at = 0;
+    for (const chunk of state.chunks) { data.set(chunk, at); at += chunk.length; }
+    events.push({ type: "asset", key: ASSET_KEYS[part.asset], data });
   }
 
   _headerEvent() {
