@@ -8,9 +8,9 @@ import json
 import av
 import pytest
 
+from mpeg4fa.animation.individualise import default_head
 from mpeg4fa.cli import main
 from mpeg4fa.container.files import read_talk
-from mpeg4fa.animation.individualise import default_head
 from mpeg4fa.container.payloads import fap_sequence, fap_stream_bytes, fap_track, head_assets
 from mpeg4fa.fap.fapfile import read_fap
 from mpeg4fa.speech.audio import save_wav

@@ -121,6 +121,39 @@ def test_blob_round_trip_is_exact_and_small():
     assert bare.texture is None
 
 
+def test_blob_of_a_rescaled_texture_stores_uv_residuals():
+    """The head as the containers carry it (texture scaled to 256 px: pixel_mm and origin
+    rounded to float32, the uv no longer exactly the projection): uv mode 2, version 2,
+    exact uv back, ~1.5 KB smaller than explicit uv; a version-1 blob may not use mode 2."""
+    import zlib
+
+    from mpeg4fa.container.payloads import scaled_head
+
+    h = scaled_head(default_head())
+    blob = h.to_bytes()
+    assert blob[4] == 2
+    payload = zlib.decompress(blob[10:])
+    assert payload[7] == 2  # uv_mode, after vertex count (2), triangle count (4), labels (1)
+    back = HeadModel.from_bytes(blob, h.texture, h.alpha)
+    quantised = np.rint(np.clip(h.uv.astype(np.float64), 0, 1) * 65535) / 65535
+    np.testing.assert_array_equal(back.uv, quantised.astype(np.float32))
+    assert back.to_bytes() == blob
+    assert len(blob) < 5000
+    old = b"M4HM\x01" + blob[5:]
+    with pytest.raises(HeadModelError, match="out of range"):
+        HeadModel.from_bytes(old)
+
+
+def test_a_preview_texture_is_fitted_to_the_blob_size_when_asked():
+    h = default_head()
+    small = np.zeros((60, 51, 3), np.uint8)
+    with pytest.raises(HeadModelError, match="texture is 51×60"):
+        HeadModel.from_bytes(h.to_bytes(), small)
+    fitted = HeadModel.from_bytes(h.to_bytes(), small, np.zeros((60, 51), np.uint8),
+                                  fit=("texture", "alpha"))
+    assert fitted.texture.shape == h.texture.shape and fitted.alpha.shape == h.alpha.shape
+
+
 def test_blob_of_a_generic_head_keeps_explicit_uv():
     h = generic_head()
     back = HeadModel.from_bytes(h.to_bytes())
@@ -130,7 +163,7 @@ def test_blob_of_a_generic_head_keeps_explicit_uv():
 
 @pytest.mark.parametrize("bad, what", [
     (b"XXXX" + bytes(20), "magic"),
-    (b"M4HM\x02\x00" + bytes(10), "version"),
+    (b"M4HM\x03\x00" + bytes(10), "version"),
     (b"M4HM\x01\x00\xff\xff\xff\x7f" + bytes(10), "exceeds"),
 ])
 def test_blob_header_errors(bad, what):

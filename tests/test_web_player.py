@@ -23,6 +23,7 @@ from mpeg4fa.conformance import DEFAULT_DIR
 from mpeg4fa.container.payloads import fap_track
 from mpeg4fa.container.talk import FapTrack, HeadAssets, Talk
 from mpeg4fa.container.vrt import mux_vrt, read_vrt
+from mpeg4fa.container.vrt.packets import AssetPartPacket, MediaPacket
 from mpeg4fa.errors import FbaStreamError, Mpeg4faError
 from mpeg4fa.fap.dct.coder import DctEncoderOptions, encode_dct_fba
 from mpeg4fa.fap.fapfile import read_fap
@@ -382,63 +383,99 @@ def test_js_resync_equals_python(page):
     assert resumed > 10  # the damage is followed by decoded intra planes
 
 
-def test_js_vrt_parser_equals_python_reader(page, talks):
-    """Fed in awkward chunk sizes, with one packet damaged, the JS parser yields what the
-    Python reader yields: header size, every speech frame and FAP unit, the same drop."""
-    data = bytearray(talks["opus"])
-    py = read_vrt(bytes(data))
-    victim = py.packets[len(py.packets) // 2]
-    data[victim.offset + 14] ^= 0xFF  # corrupt a payload byte: CRC mismatch
-    damaged = read_vrt(bytes(data))
-    assert len(damaged.drops) == 1
+JS_PARSE = B64 + """
+  const { VrtParser } = await import('/static/js/vrt.js');
+  const data = bytes(arguments[0]);
+  const p = new VrtParser(1 << 17);
+  const events = [];
+  for (let i = 0; i < data.length; i += arguments[1]) {
+    events.push(...p.push(data.subarray(i, i + arguments[1])));
+  }
+  events.push(...p.close());
+  const hex = (u) => Array.from(u, (b) => b.toString(16).padStart(2, '0')).join('');
+  const media = events.filter((e) => e.type === 'media');
+  const header = events.find((e) => e.type === 'header');
+  return { headerBytes: header.headerBytes, title: header.info.title,
+           header: Object.fromEntries(Object.entries(header.assets).map(([k, v]) => [k, hex(v)])),
+           assets: events.filter((e) => e.type === 'asset').map((e) => [e.key, hex(e.data)]),
+           speech: media.flatMap((m) => m.speech.map((u) => [u.index, hex(u.data)])),
+           faps: media.flatMap((m) => m.faps.map((u) => [u.index, hex(u.data)])),
+           drops: events.filter((e) => e.type === 'drop').map((d) => [d.offset, d.size]),
+           ended: p.ended };
+"""
+
+
+def assert_js_parser_equals_python(page: Browser, data: bytes) -> None:
+    """Fed in awkward chunk sizes, the JS parser yields what the Python reader yields: header
+    size and images (a version-3 header: the previews), the full images of AssetParts, every
+    speech frame and FAP unit, the same drops."""
+    py = read_vrt(data)
+    talk = py.talk
+    names = ("model", "texture", "background", "alpha")
+    header = {k: getattr(talk.head, k) for k in names if getattr(talk.head, k)}
+    header.update(py.previews)
     for chunk in (7, 4096):
-        js = page.run_async(B64 + """
-          const { VrtParser } = await import('/static/js/vrt.js');
-          const data = bytes(arguments[0]);
-          const p = new VrtParser(1 << 17);
-          const events = [];
-          for (let i = 0; i < data.length; i += arguments[1]) {
-            events.push(...p.push(data.subarray(i, i + arguments[1])));
-          }
-          events.push(...p.close());
-          const hex = (u) => Array.from(u, (b) => b.toString(16).padStart(2, '0')).join('');
-          const media = events.filter((e) => e.type === 'media');
-          const header = events.find((e) => e.type === 'header');
-          return { headerBytes: header.headerBytes, title: header.info.title,
-                   speech: media.flatMap((m) => m.speech.map((u) => [u.index, hex(u.data)])),
-                   faps: media.flatMap((m) => m.faps.map((u) => [u.index, hex(u.data)])),
-                   drops: events.filter((e) => e.type === 'drop').map((d) => [d.offset, d.size]),
-                   ended: p.ended };
-        """, b64(bytes(data)), chunk)
-        talk = damaged.talk
-        assert js["headerBytes"] == damaged.header_bytes
+        js = page.run_async(JS_PARSE, b64(data), chunk)
+        assert js["headerBytes"] == py.header_bytes
         assert js["title"] == talk.title
+        assert js["header"] == {k: v.hex() for k, v in header.items()}
+        assert js["assets"] == [[k, getattr(talk.head, k).hex()] for k in py.previews]
         assert js["speech"] == [[f.index, f.data.hex()] for f in talk.speech.frames]
         assert js["faps"] == [[u.index, u.data.hex()] for u in talk.faps.units]
-        assert js["drops"] == [[d.offset, d.size] for d in damaged.drops]
+        assert js["drops"] == [[d.offset, d.size] for d in py.drops]
         assert js["ended"]
 
 
+def test_js_vrt_parser_equals_python_reader(page, talks, project_root: Path):
+    """Python reader and JS parser agree on a version-3 talk (previews, then the full
+    images among the media), with a Media packet damaged, with an AssetPart damaged (the
+    texture stays the preview: no asset event, the Python head marks it), and on the
+    committed version-2 file."""
+    py = read_vrt(talks["opus"])
+    assert set(py.previews) == {"texture", "alpha"}
+    assert_js_parser_equals_python(page, talks["opus"])
+    for kind in (MediaPacket, AssetPartPacket):
+        data = bytearray(talks["opus"])
+        victims = [e for e in py.packets if isinstance(e.packet, kind)]
+        data[victims[len(victims) // 2].offset + 14] ^= 0xFF  # a payload byte: bad CRC
+        damaged = read_vrt(bytes(data))
+        assert len(damaged.drops) == 1
+        if kind is AssetPartPacket:
+            assert damaged.incomplete == ("texture",) and "texture" not in damaged.previews
+            assert damaged.talk.head.previews == ("texture",)
+            assert damaged.talk.head.texture == py.previews["texture"]
+        assert_js_parser_equals_python(page, bytes(data))
+    old = (project_root / "tests" / "data" / "vrt-v2" / "talk-v2.vrt").read_bytes()
+    assert old[4] == 2 and not read_vrt(old).previews
+    assert_js_parser_equals_python(page, old)
+
+
 def test_js_head_model_parser_equals_python(page, talks):
-    blob = talks["head_blob"]
-    py = HeadModel.from_bytes(blob)
-    js = page.run_async(B64 + """
-      const { parseHeadModel } = await import('/static/js/headmodel.js');
-      const h = await parseHeadModel(bytes(arguments[0]));
-      return { vertices: Array.from(h.vertices), triangles: Array.from(h.triangles),
-               uv: Array.from(h.uv), regions: Array.from(h.regions),
-               static: Array.from(h.static), fp: Object.fromEntries(h.featurePoints),
-               neck: h.neckJoint, pixelMm: h.pixelMm, origin: h.imageOrigin,
-               planeZ: h.planeZ, size: h.textureSize };
-    """, b64(blob))
-    assert np.array_equal(np.array(js["vertices"], np.float32).reshape(-1, 3), py.vertices)
-    assert np.array_equal(np.array(js["triangles"]).reshape(-1, 3), py.triangles)
-    assert np.array_equal(np.array(js["uv"], np.float32).reshape(-1, 2), py.uv)
-    assert np.array_equal(js["regions"], py.regions)
-    assert np.array_equal(np.array(js["static"], bool), py.static)
-    assert js["fp"] == py.feature_points
-    assert np.array_equal(np.array(js["neck"], np.float32), py.neck_joint)
-    assert js["planeZ"] == py.plane_z and js["pixelMm"] == py.pixel_mm
+    """Both blob forms of the default head: uv mode 1 (uv = the front projection) and, for
+    the head as the muxers carry it (256-px texture, version-2 blob), uv mode 2."""
+    from mpeg4fa.container.payloads import head_assets
+
+    carried = head_assets(default_head()).model
+    assert talks["head_blob"][4] == 1 and carried[4] == 2
+    for blob in (talks["head_blob"], carried):
+        py = HeadModel.from_bytes(blob)
+        js = page.run_async(B64 + """
+          const { parseHeadModel } = await import('/static/js/headmodel.js');
+          const h = await parseHeadModel(bytes(arguments[0]));
+          return { vertices: Array.from(h.vertices), triangles: Array.from(h.triangles),
+                   uv: Array.from(h.uv), regions: Array.from(h.regions),
+                   static: Array.from(h.static), fp: Object.fromEntries(h.featurePoints),
+                   neck: h.neckJoint, pixelMm: h.pixelMm, origin: h.imageOrigin,
+                   planeZ: h.planeZ, size: h.textureSize };
+        """, b64(blob))
+        assert np.array_equal(np.array(js["vertices"], np.float32).reshape(-1, 3), py.vertices)
+        assert np.array_equal(np.array(js["triangles"]).reshape(-1, 3), py.triangles)
+        assert np.array_equal(np.array(js["uv"], np.float32).reshape(-1, 2), py.uv)
+        assert np.array_equal(js["regions"], py.regions)
+        assert np.array_equal(np.array(js["static"], bool), py.static)
+        assert js["fp"] == py.feature_points
+        assert np.array_equal(np.array(js["neck"], np.float32), py.neck_joint)
+        assert js["planeZ"] == py.plane_z and js["pixelMm"] == py.pixel_mm
 
 
 def frame_json(frame: FapFrame) -> dict:
@@ -573,6 +610,81 @@ def test_player_draws_frames_that_follow_the_faps(page, talks, head):
                  background=(128, 128, 128))
     corr = np.corrcoef(ref.reshape(-1).astype(float), frame0.reshape(-1).astype(float))[0, 1]
     assert corr > 0.9, corr
+
+
+PROGRESSIVE = B64 + """
+  const p = window.mpeg4fa.player;
+  p.canvas.width = 256; p.canvas.height = 256;
+  const read = () => {
+    const px = p.renderer.pixels();
+    let s = ''; for (let i = 0; i < px.length; i += 8192)
+      s += String.fromCharCode(...px.subarray(i, i + 8192));
+    return btoa(s);
+  };
+  const show0 = () => {""" + SHOW.replace("arguments[0]", "0") + """};
+  let failed = null;
+  const loading = p.load('/talks/progressive.vrt').catch((e) => { failed = String(e); });
+  while (p.stats.firstFrameAt === null && !failed) await new Promise((r) => setTimeout(r, 5));
+  if (failed) return { errors: [failed] };
+  // the moment the first picture is up: what had arrived, and frame 0 as drawn then
+  const first = { refined: Object.keys(p.stats.refinedAt), bytes: p.stats.bytes,
+                  firstFrameRefined: p.stats.firstFrameRefined };
+  p.pause();
+  show0();
+  first.pixels = read();
+  await loading;
+  show0();
+  const stats = p.stats;
+  return { first, refined: Object.keys(stats.refinedAt).sort(),
+           errors: failed ? [failed] : stats.errors,
+           pixels: read() };
+"""
+
+
+def test_player_draws_the_preview_first_then_the_full_texture(talks):
+    """Over a 56 kbit/s link (+100 ms, Chromium's network emulation) the player draws the
+    first animated frame with the header's 64-px previews — before the bytes of the full
+    texture have arrived — and swaps in the full texture and alpha table when their last
+    AssetPart is in: frame 0 drawn then resembles the reference rasteriser's picture of
+    the carried head more closely than the preview's."""
+    from mpeg4fa.container.payloads import head_assets, head_from_assets
+
+    assets = head_assets(default_head())
+    seq = talks["seq"]
+    data = mux_vrt(Talk(talks["opus_speech"], fap_track(seq, "arith"), assets, "progressive"))
+    (talks["root"] / "progressive.vrt").write_bytes(data)
+    vrt = read_vrt(data)
+    parts = [e for e in vrt.packets if isinstance(e.packet, AssetPartPacket)
+             and e.packet.asset == 0x03]
+    texture_in = parts[-1].offset + parts[-1].size  # bytes up to the texture's last part
+    with ServerThread(talks["root"]) as server, Browser(400, 400) as b:
+        b.driver.get(server.url + "/")
+        b.run_async("while (!window.mpeg4fa) await new Promise(r => setTimeout(r, 50));"
+                    "return true;")
+        b.driver.set_network_conditions(offline=False, latency=100,
+                                        download_throughput=56000 // 8,
+                                        upload_throughput=56000 // 8)
+        got = b.run_async(PROGRESSIVE)
+    assert not got["errors"]
+    first = got["first"]
+    assert first["refined"] == [] and first["firstFrameRefined"] is False
+    assert vrt.header_bytes < first["bytes"] < texture_in
+    assert got["refined"] == ["alpha", "texture"]
+
+    def picture(b64text: str) -> np.ndarray:
+        return np.frombuffer(base64.b64decode(b64text), np.uint8).reshape(256, 256, 4)[..., :3]
+
+    preview, full = picture(first["pixels"]), picture(got["pixels"])
+    head = head_from_assets(assets)
+    ref = render(FaceAnimator(head).meshes(seq[0]), default_camera(head), 256, 256,
+                 background=(128, 128, 128)).astype(float)
+
+    def corr(a: np.ndarray) -> float:
+        return float(np.corrcoef(ref.reshape(-1), a.reshape(-1).astype(float))[0, 1])
+
+    assert not np.array_equal(preview, full)
+    assert corr(preview) > 0.8  # the same face, blurred
+    assert corr(full) > corr(preview) and corr(full) > 0.9
 
 
 def test_player_plays_a_dct_talk(page, talks, head):

@@ -36,7 +36,9 @@ VERTEX_STEP = 1.0 / 64.0
 #: Texture coordinates are stored as 16-bit fractions of 65535.
 UV_SCALE = 65535.0
 MAGIC = b"M4HM"
-VERSION = 1
+#: Blob versions: 1; 2 adds uv mode 2 (uv = front projection + stored residuals). The writer
+#: writes the lowest version that has what the head needs.
+VERSIONS = (1, 2)
 #: Upper bounds a blob may claim (a 16-bit index space).
 MAX_VERTICES = 65535
 MAX_TRIANGLES = 131072
@@ -258,13 +260,21 @@ def _encode(head: HeadModel) -> bytes:
     qv = _quantise_vertices(head.vertices)
     qv_delta = np.diff(qv, axis=0, prepend=np.zeros((1, 3), np.int64))
     quv = _quantise_uv(head.uv)
-    # uv mode 1: the uv are exactly the (quantised) orthographic projection onto the photo.
+    # uv mode 1: the uv are exactly the (quantised) orthographic projection onto the photo;
+    # mode 2: they are close to it (a texture rescaled for a container: pixel_mm and origin
+    # rounded to float32), the residuals are stored — a few hundred bytes instead of ~1.8 KB
+    # of uv deltas for the default head.
     uv_mode = 0
     if head.texture is not None:
         h, w = head.texture.shape[:2]
         proj = _projection_q(qv * VERTEX_STEP, head.pixel_mm, head.image_origin, w, h)
-        if np.array_equal(proj, quv):
+        residual = quv - proj
+        if not residual.any():
             uv_mode = 1
+        elif len(leb128_array(_zigzag(residual.T.reshape(-1)))) < len(
+                leb128_array(_zigzag(np.diff(quv, axis=0, prepend=np.zeros((1, 2), np.int64))
+                                     .T.reshape(-1)))):
+            uv_mode = 2
     tri = head.triangles.astype(np.int64).reshape(-1)
     tri_delta = np.diff(tri, prepend=0)
     labels = sorted(head.feature_points, key=LABELS.index)
@@ -280,6 +290,8 @@ def _encode(head: HeadModel) -> bytes:
     if uv_mode == 0:
         uv_delta = np.diff(quv, axis=0, prepend=np.zeros((1, 2), np.int64))
         payload += leb128_array(_zigzag(uv_delta.T.reshape(-1)))
+    elif uv_mode == 2:
+        payload += leb128_array(_zigzag(residual.T.reshape(-1)))
     payload += leb128_array(_zigzag(tri_delta))
     payload += head.regions.tobytes()
     payload += np.packbits(head.static, bitorder="little").tobytes()
@@ -288,7 +300,8 @@ def _encode(head: HeadModel) -> bytes:
         payload += struct.pack("<BB", g, i)
     payload += leb128_array(np.array([head.feature_points[lb] for lb in labels], np.int64))
     body = zlib.compress(bytes(payload), 9)
-    return MAGIC + struct.pack("<BBI", VERSION, 0, len(payload)) + body
+    version = 2 if uv_mode == 2 else 1
+    return MAGIC + struct.pack("<BBI", version, 0, len(payload)) + body
 
 
 def _fit(image: np.ndarray, w: int, h: int) -> np.ndarray:
@@ -300,7 +313,7 @@ def _decode(data: bytes, texture: np.ndarray | None, alpha: np.ndarray | None,
     if len(data) < 10 or data[:4] != MAGIC:
         raise HeadModelError("not a head-model blob (magic 'M4HM' missing)", path=path, offset=0)
     version, flags, size = struct.unpack_from("<BBI", data, 4)
-    if version != VERSION:
+    if version not in VERSIONS:
         raise HeadModelError(f"unsupported head-model version {version}", path=path, offset=4)
     if flags != 0:
         raise HeadModelError(f"reserved flags {flags:#x} must be 0", path=path, offset=5)
@@ -325,7 +338,7 @@ def _decode(data: bytes, texture: np.ndarray | None, alpha: np.ndarray | None,
     # offsets of payload errors count from the payload's start (it is inflated data)
     r = ByteReader(payload, 0, path, HeadModelError, where="in the inflated payload")
     n, t, n_labels, uv_mode = r.unpack("<HIBB")
-    if t > MAX_TRIANGLES or n_labels > len(LABELS) or uv_mode > 1:
+    if t > MAX_TRIANGLES or n_labels > len(LABELS) or uv_mode > (2 if version == 2 else 1):
         raise r.fail(f"header out of range (triangles {t}, labels {n_labels}, uv mode "
                      f"{uv_mode})")
     neck = np.array(r.unpack("<3f"), np.float32)
@@ -336,6 +349,8 @@ def _decode(data: bytes, texture: np.ndarray | None, alpha: np.ndarray | None,
     vertices = (qv * VERTEX_STEP).astype(np.float32)
     if uv_mode == 0:
         quv = np.cumsum(_unzigzag(r.leb128_array(2 * n)).reshape(2, n).T, axis=0)
+    elif uv_mode == 2:
+        residual = _unzigzag(r.leb128_array(2 * n)).reshape(2, n).T
     tri = np.cumsum(_unzigzag(r.leb128_array(3 * t)))
     if t and (tri.min() < 0 or tri.max() >= n):
         raise r.fail(f"triangle index outside 0..{n - 1}")
@@ -371,10 +386,12 @@ def _decode(data: bytes, texture: np.ndarray | None, alpha: np.ndarray | None,
                          name)
     except HeadModelError as exc:
         raise exc.located(path=path) from None
-    if uv_mode == 1:
+    if uv_mode:
         if tex_w == 0 or tex_h == 0:
-            raise r.fail("uv mode 1 needs the texture size")
+            raise r.fail(f"uv mode {uv_mode} needs the texture size")
         quv = _projection_q(vertices, head.pixel_mm, head.image_origin, tex_w, tex_h)
+        if uv_mode == 2:
+            quv = quv + residual
     head.uv = (quv / UV_SCALE).astype(np.float32)
     return head
 

@@ -50,7 +50,8 @@ from pathlib import Path
 from aiohttp import web
 
 from mpeg4fa import probe as probe_mod
-from mpeg4fa.container.vrt import HeaderEvent, iter_vrt, mux_vrt, read_vrt
+from mpeg4fa.container.payloads import head_from_assets
+from mpeg4fa.container.vrt import mux_vrt, read_vrt
 from mpeg4fa.errors import Mpeg4faError, ParameterError, ServeError
 from mpeg4fa.fdp.head_model import HeadModel
 from mpeg4fa.speech.codecs import decode_speech, encode_speech
@@ -262,17 +263,13 @@ OPUS_CACHE_TALKS = 8
 
 
 def talk_head(path: Path, data: bytes | None = None) -> HeadModel:
-    """The head model carried in the header of the VRT talk at ``path`` (texture, alpha),
-    or in the VRT stream ``data`` made from it."""
-    for event in iter_vrt(path if data is None else io.BytesIO(data)):
-        if isinstance(event, HeaderEvent):
-            assets = event.head
-            if assets is None:
-                raise ServeError(f"{path.name}: the talk carries no head model")
-            texture = HeadModel.texture_from_jpeg(assets.texture) if assets.texture else None
-            alpha = HeadModel.alpha_from_bytes(assets.alpha) if assets.alpha else None
-            return HeadModel.from_bytes(assets.model, texture, alpha, path=str(path))
-    raise ServeError(f"{path.name}: no VRT header")
+    """The head model the VRT talk at ``path`` (or the VRT stream ``data`` made from it)
+    carries, with the full texture and alpha table (a version-3 stream sends them after
+    its header's previews)."""
+    head = read_vrt(path if data is None else data).talk.head
+    if head is None:
+        raise ServeError(f"{path.name}: the talk carries no head model")
+    return head_from_assets(head, str(path))
 
 
 def transcode_to_opus(path: Path) -> bytes | None:

@@ -323,26 +323,39 @@ export class FaceAnimator {
     const size = 128;
     const [upper, lower] = this.rig.cavity.teeth;
     const bands = [[upper, [230, 222, 204], true], [lower, [205, 196, 178], false]];
+    // the x-dependent factors, once per column
+    const sx = new Float64Array(size);
+    const gap = new Float64Array(size);
+    for (let j = 0; j < size; j++) {
+      const x = (j + 0.5) / size;
+      sx[j] = Math.sin(Math.PI * x);
+      const toothX = Math.abs(((x * 12) % 1.0) - 0.5) * 2.0;
+      gap[j] = 1.0 - 0.22 * Math.min(Math.max((toothX - 0.75) / 0.25, 0), 1);
+    }
     const rgba = new Uint8ClampedArray(size * size * 4);
+    const put = (o, r, g, b) => {
+      rgba[o] = Math.min(Math.max(rint(r), 0), 255);
+      rgba[o + 1] = Math.min(Math.max(rint(g), 0), 255);
+      rgba[o + 2] = Math.min(Math.max(rint(b), 0), 255);
+      rgba[o + 3] = 255;
+    };
     for (let i = 0; i < size; i++) {
       const y = (i + 0.5) / size;
+      // the last band that holds this row wins (np.where in band order)
+      let band = null;
+      for (const b of bands) if (y >= b[0][0] && y < b[0][1]) band = b;
       for (let j = 0; j < size; j++) {
-        const x = (j + 0.5) / size;
-        const sx = Math.sin(Math.PI * x);
-        const shade = 0.35 + 0.65 * sx;
-        let col = [70 * shade, 24 * shade, 28 * shade];
-        const toothX = Math.abs(((x * 12) % 1.0) - 0.5) * 2.0;
-        const gap = 1.0 - 0.22 * Math.min(Math.max((toothX - 0.75) / 0.25, 0), 1);
-        for (const [[top, bottom], colour, gumAtTop] of bands) {
-          if (!(y >= top && y < bottom)) continue;
-          const t = Math.min(Math.max((y - top) / Math.max(bottom - top, 1e-6), 0), 1);
-          const gum = gumAtTop ? 1 - t : t;
-          const light = (0.6 + 0.4 * sx) * gap * (1.0 - 0.25 * gum ** 3);
-          col = colour.map((c) => c * light);
-        }
         const o = 4 * (i * size + j);
-        for (let a = 0; a < 3; a++) rgba[o + a] = Math.min(Math.max(rint(col[a]), 0), 255);
-        rgba[o + 3] = 255;
+        if (band === null) {
+          const shade = 0.35 + 0.65 * sx[j];
+          put(o, 70 * shade, 24 * shade, 28 * shade);
+          continue;
+        }
+        const [[top, bottom], colour, gumAtTop] = band;
+        const t = Math.min(Math.max((y - top) / Math.max(bottom - top, 1e-6), 0), 1);
+        const gum = gumAtTop ? 1 - t : t;
+        const light = (0.6 + 0.4 * sx[j]) * gap[j] * (1.0 - 0.25 * gum ** 3);
+        put(o, colour[0] * light, colour[1] * light, colour[2] * light);
       }
     }
     return new ImageData(rgba, size, size);

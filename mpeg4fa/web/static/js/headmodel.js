@@ -92,7 +92,8 @@ export async function parseHeadModel(blob) {
     throw new HeadModelError("not a head-model blob (magic 'M4HM' missing)");
   }
   const header = new DataView(blob.buffer, blob.byteOffset, 10);
-  if (blob[4] !== 1) throw new HeadModelError(`unsupported version ${blob[4]}`);
+  const version = blob[4];
+  if (version !== 1 && version !== 2) throw new HeadModelError(`unsupported version ${version}`);
   if (blob[5] !== 0) throw new HeadModelError("reserved flags must be 0");
   const size = header.getUint32(6, true);
   const payload = await inflate(blob.subarray(10));
@@ -104,7 +105,7 @@ export async function parseHeadModel(blob) {
   const t = r.u32();
   const nLabels = r.u8();
   const uvMode = r.u8();
-  if (t > MAX_TRIANGLES || nLabels > 84 || uvMode > 1) {
+  if (t > MAX_TRIANGLES || nLabels > 84 || uvMode > (version === 2 ? 2 : 1)) {
     throw new HeadModelError(`header out of range (${t} triangles, ${nLabels} labels)`);
   }
   const neckJoint = [r.f32(), r.f32(), r.f32()];
@@ -123,6 +124,8 @@ export async function parseHeadModel(blob) {
     }
   }
   const uv = new Float32Array(2 * n);
+  // uv mode 2 (version 2): residuals against the projection, u of every vertex then v
+  const residual = uvMode === 2 ? r.zigzags(2 * n) : null;
   if (uvMode === 0) {
     const du = r.zigzags(2 * n);
     for (let axis = 0; axis < 2; axis++) {
@@ -157,16 +160,19 @@ export async function parseHeadModel(blob) {
   if (r.pos !== payload.length) {
     throw new HeadModelError(`${payload.length - r.pos} unparsed payload bytes`);
   }
-  if (uvMode === 1) {
-    // uv = the orthographic front projection onto the photo, quantised like the writer.
+  if (uvMode) {
+    // uv = the orthographic front projection onto the photo, quantised like the writer
+    // (mode 2: plus the stored residuals).
     const [w, h] = textureSize;
-    if (!w || !h) throw new HeadModelError("uv mode 1 needs the texture size");
+    if (!w || !h) throw new HeadModelError(`uv mode ${uvMode} needs the texture size`);
     const [ox, oy] = imageOrigin;
     for (let i = 0; i < n; i++) {
       const u = (vertices[3 * i] / pixelMm + ox) / w;
       const v = (oy - vertices[3 * i + 1] / pixelMm) / h;
-      uv[2 * i] = rint(Math.min(1, Math.max(0, u)) * UV_SCALE) / UV_SCALE;
-      uv[2 * i + 1] = rint(Math.min(1, Math.max(0, v)) * UV_SCALE) / UV_SCALE;
+      const du = residual ? residual[i] : 0;
+      const dv = residual ? residual[n + i] : 0;
+      uv[2 * i] = (rint(Math.min(1, Math.max(0, u)) * UV_SCALE) + du) / UV_SCALE;
+      uv[2 * i + 1] = (rint(Math.min(1, Math.max(0, v)) * UV_SCALE) + dv) / UV_SCALE;
     }
   }
   return { vertices, triangles, uv, regions, static: isStatic, featurePoints, neckJoint,
