@@ -53,7 +53,7 @@ def test_mux_demux_inspect(inputs, suffix, capsys):
     assert all(s["bitrate"] > 0 for s in info["streams"])
     assert texture == (d / f"demux{suffix}" / "texture.jpg").read_bytes()
     if suffix == ".vrt":
-        # the progressive header (VRT 3): the head model and 64-px previews, the full
+        # the progressive header (VRT 3): the head model and 48-px previews, the full
         # texture and alpha table among the media
         head = info["head"]
         previews = head["preview_bytes"]

@@ -496,7 +496,8 @@ def assert_js_meshes_equal_python(page: Browser, head: HeadModel, frames: list[F
       const header = new VrtParser().push(new Uint8Array(talk)).find((e) => e.type === 'header');
       const head = await parseHeadModel(header.assets.model);
       const rig = await (await fetch('/api/rig/opus.vrt')).json();
-      const anim = new FaceAnimator(head, rig);
+      const tables = await (await fetch('/api/fap-tables')).json();
+      const anim = new FaceAnimator(head, rig, tables.keyframes);
       return arguments[0].map((f) => {
         const m = anim.meshes(f);
         return [Array.from(m.plane), Array.from(m.cavity), Array.from(m.mask)];
@@ -523,8 +524,9 @@ def test_js_deformation_equals_python_animator(page, talks, head):
 
 
 def test_js_cavity_grid_and_texture_equal_python_animator(page, head):
-    """The rig carries the mouth cavity as its points, grid size and teeth rows: the
-    triangles, uv and procedural texture the browser rebuilds equal the animator's."""
+    """The rig carries the mouth cavity as its grid (column x, row y, point z) and teeth
+    rows: the triangles, uv and procedural texture the browser rebuilds equal the
+    animator's (its points are checked with the deformation tests)."""
     js = page.run_async("""
       const { FaceAnimator } = await import('/static/js/deform.js');
       const { parseHeadModel } = await import('/static/js/headmodel.js');
@@ -532,14 +534,16 @@ def test_js_cavity_grid_and_texture_equal_python_animator(page, head):
       const talk = await (await fetch('/talks/opus.vrt')).arrayBuffer();
       const header = new VrtParser().push(new Uint8Array(talk)).find((e) => e.type === 'header');
       const rig = await (await fetch('/api/rig/opus.vrt')).json();
-      const anim = new FaceAnimator(await parseHeadModel(header.assets.model), rig);
+      const tables = await (await fetch('/api/fap-tables')).json();
+      const anim = new FaceAnimator(await parseHeadModel(header.assets.model), rig,
+                                    tables.keyframes);
       const img = anim.cavityImage();
       return { keys: Object.keys(rig.cavity).sort(), triangles: Array.from(anim.cavityTriangles),
                uv: Array.from(anim.cavityUv), size: [img.width, img.height],
                rgba: Array.from(img.data) };
     """)
     _, cavity, _ = FaceAnimator(head).meshes(None)
-    assert js["keys"] == ["grid", "teeth", "vertices"]
+    assert js["keys"] == ["teeth", "x", "y", "z"]
     assert np.array_equal(np.array(js["triangles"]).reshape(-1, 3), cavity.triangles)
     assert np.array_equal(np.array(js["uv"], np.float32).reshape(-1, 2),
                           cavity.uv.astype(np.float32))
@@ -643,7 +647,7 @@ PROGRESSIVE = B64 + """
 
 def test_player_draws_the_preview_first_then_the_full_texture(talks):
     """Over a 56 kbit/s link (+100 ms, Chromium's network emulation) the player draws the
-    first animated frame with the header's 64-px previews — before the bytes of the full
+    first animated frame with the header's 48-px previews — before the bytes of the full
     texture have arrived — and swaps in the full texture and alpha table when their last
     AssetPart is in: frame 0 drawn then resembles the reference rasteriser's picture of
     the carried head more closely than the preview's."""

@@ -27,12 +27,12 @@ import numpy as np
 
 from mpeg4fa.animation.animator import FaceAnimator, default_camera
 from mpeg4fa.animation.rig import Rig
-from mpeg4fa.fap.keyframes import EXPRESSION_KEYFRAMES, VISEME_KEYFRAMES
 from mpeg4fa.fdp.fapu import ANGLE_UNIT
 from mpeg4fa.fdp.head_model import HeadModel
 
 #: Version of the rig JSON (2: eyes carry the lid-closure clamp data; 3: the cavity is its
-#: grid size and teeth rows, not triangles, uv and texture).
+#: grid size and teeth rows, not triangles, uv and texture, and the viseme/expression key
+#: frames, the same for every head, come with /api/fap-tables).
 RIG_VERSION = 3
 
 
@@ -75,7 +75,9 @@ def animation_rig(head: HeadModel) -> dict:
                "follow": f.follow}  # how much of the field's displacement the cavity takes
               for f in rig.fields]
     cam = default_camera(head)
-    nx, ny = rig.cavity_grid
+    nx, _ = rig.cavity_grid
+    cav = rig.cavity_points
+    # a grid (animator._setup_cavity): row r, column c is point r·nx + c, at (x[c], y[r])
     return {
         "version": RIG_VERSION,
         "controls": rig.controls.tolist(),
@@ -83,16 +85,15 @@ def animation_rig(head: HeadModel) -> dict:
         "eyes": eyes,
         "fields": fields,
         # the grid's triangles and uv and the procedural texture are rebuilt in the browser
-        # from the grid size and the teeth rows (a 128×128 RGB texture would be 8 KB of the
-        # bytes the first frame waits for)
-        "cavity": {"vertices": rig.cavity_points.reshape(-1).tolist(), "grid": [nx, ny],
-                   "teeth": [list(band) for band in rig.cavity_teeth]},
+        # from the grid and the teeth rows (a 128×128 RGB texture would be 8 KB of the bytes
+        # the first frame waits for)
+        # the grid's points as its column x, row y and per-point z (mm)
+        "cavity": {"x": cav[:nx, 0].tolist(), "y": cav[::nx, 1].tolist(),
+                   "z": cav[:, 2].tolist(), "teeth": [list(band) for band in rig.cavity_teeth]},
         "plane": {"stepPx": rig.plane_step_px},
         "weights": {"steps": rig.weight_steps, "chinY": rig.chin_y,
                     "neckBottomY": rig.neck_bottom_y, "neckHalf": rig.neck_half},
         "angleUnit": ANGLE_UNIT,
-        "keyframes": {"visemes": VISEME_KEYFRAMES.tolist(),
-                      "expressions": EXPRESSION_KEYFRAMES.tolist()},
         "camera": {"eye": list(map(float, cam.eye)), "target": list(map(float, cam.target)),
                    "up": list(map(float, cam.up)), "fovY": cam.fov_y},
     }

@@ -348,8 +348,10 @@ def dct_tables() -> dict:
 
 async def _fap_tables(request: web.Request) -> web.Response:
     """The FAP tables the JavaScript FBA decoder needs, from :mod:`mpeg4fa.fap.tables`, and
-    its DCT face coder's (:func:`dct_tables`)."""
+    its DCT face coder's (:func:`dct_tables`), and the viseme/expression key frames the
+    deformation needs (the same for every head, so loaded with the page, not with a talk)."""
     from mpeg4fa.fap import tables
+    from mpeg4fa.fap.keyframes import EXPRESSION_KEYFRAMES, VISEME_KEYFRAMES
 
     return web.json_response({
         "qp": tables.QP.tolist(),
@@ -358,6 +360,8 @@ async def _fap_tables(request: web.Request) -> web.Response:
         "groupBounds": list(tables.GROUP_BOUNDS),
         "expressions": [e.name for e in tables.EXPRESSIONS],
         "dct": dct_tables(),
+        "keyframes": {"visemes": VISEME_KEYFRAMES.tolist(),
+                      "expressions": EXPRESSION_KEYFRAMES.tolist()},
     }, headers={"Cache-Control": "max-age=3600"})
 
 

@@ -38,10 +38,10 @@ from mpeg4fa.fdp.head_model import MAX_IMAGE_PIXELS
 #: Media window lengths (ms): the first ones, then WINDOW_MS repeated.
 START_WINDOWS_MS = (250, 500, 1000)
 WINDOW_MS = 2000
-#: Our choice for the progressive header (version 3): previews at most 64 pixels on their
-#: longer side (the texture JPEG at quality 50: ~1.1 KB for the default head, against
+#: Our choice for the progressive header (version 3): previews at most 48 pixels on their
+#: longer side (the texture JPEG at quality 50: 870 B for the default head, against
 #: 12.9 KB for the 256-px texture) ...
-PREVIEW_SIDE = 64
+PREVIEW_SIDE = 48
 PREVIEW_QUALITY = 50
 #: ... and the full images spread among the Media packets so that, after the header, the
 #: stream up to the end of each media window carries at most this many bytes per second of

@@ -79,10 +79,13 @@ function gridTriangles(nx, ny) {
 }
 
 export class FaceAnimator {
-  /** `head` from parseHeadModel, `rig` from /api/rig/NAME. */
-  constructor(head, rig) {
+  /** `head` from parseHeadModel, `rig` from /api/rig/NAME, `keyframes` {visemes,
+   * expressions} from /api/fap-tables (fap/keyframes.py: 68 FAP values per viseme and per
+   * expression at full intensity). */
+  constructor(head, rig, keyframes) {
     this.head = head;
     this.rig = rig;
+    this.keyframes = keyframes;
     const nv = head.vertices.length / 3;
     this.nv = nv;
     this.neutral = Float64Array.from(head.vertices);
@@ -91,8 +94,14 @@ export class FaceAnimator {
     this.joint = head.neckJoint.map(Number);
     this.au = rig.angleUnit;
     const cav = rig.cavity;
-    this.cavityNeutral = Float64Array.from(cav.vertices);
-    this._setupCavityGrid(cav.grid[0], cav.grid[1]);
+    // the grid's points: row r, column c at (x[c], y[r], z[r·nx + c])
+    const nx = cav.x.length;
+    const ny = cav.y.length;
+    this.cavityNeutral = new Float64Array(3 * nx * ny);
+    for (let i = 0; i < nx * ny; i++) {
+      this.cavityNeutral.set([cav.x[i % nx], cav.y[Math.floor(i / nx)], cav.z[i]], 3 * i);
+    }
+    this._setupCavityGrid(nx, ny);
     this.fields = rig.fields.map((f) => {
       const centres = new Float64Array(3 * f.controls.length);
       f.controls.forEach((ci, j) => {
@@ -168,7 +177,7 @@ export class FaceAnimator {
   lowLevel(frame, override = null) {
     const v = new Float64Array(NUM_FAPS);
     if (!frame) return v;
-    const kf = this.rig.keyframes;
+    const kf = this.keyframes;
     if (frame.mask[0] && frame.viseme) {
       const [s1, s2, blend] = frame.viseme;
       const a = weight(blend, MAX_BLEND);

@@ -107,6 +107,7 @@ export class Player {
       if (this.speech.decoder.state !== "closed") this.speech.decoder.close();
     }
     this.abort = null;
+    this._prepared = null;
     // a new talk gets a new clock: speech of the next talk is scheduled from its own start
     this.clock = new AudioClock(this.ctx);
     this.info = null;
@@ -172,10 +173,22 @@ export class Player {
   }
 
   async _event(ev) {
-    if (ev.type === "header") await this._header(ev);
+    if (ev.type === "model") {
+      this._prepared = this._prepare(ev.data);
+      this._prepared.catch(() => {}); // a failure is reported where the header awaits it
+    }
+    else if (ev.type === "header") await this._header(ev);
     else if (ev.type === "media") this._media(ev);
     else if (ev.type === "asset") await this._asset(ev);
     else if (ev.type === "drop") this.stats.drops.push(ev);
+  }
+
+  /** The head and its animator from the head-model blob: started when the HeadModel packet
+   * is in, so that the animator's set-up (RBF influence matrices) overlaps the rest of the
+   * header's bytes. */
+  async _prepare(model) {
+    const head = await parseHeadModel(model);
+    return { head, animator: new FaceAnimator(head, await this.rig, this.tables.keyframes) };
   }
 
   async _header(ev) {
@@ -184,7 +197,8 @@ export class Player {
     this.stats.headerAt = performance.now();
     const a = ev.assets;
     if (!a.model) throw new Error("the talk carries no head model");
-    const head = await parseHeadModel(a.model);
+    const prepared = await (this._prepared || this._prepare(a.model));
+    const head = prepared.head;
     this.head = head;
     const r = this.renderer;
     const photo = await image(a.texture, "image/jpeg");
@@ -195,7 +209,7 @@ export class Player {
     const colour = r.texture(photo);
     const alphaTex = alpha ? r.texture(alpha) : null;
     this.alphaTexture = alphaTex;
-    this.animator = new FaceAnimator(head, await this.rig);
+    this.animator = prepared.animator;
     const anim = this.animator;
     const neutral = anim.meshes(null);
     // Draw order of FaceAnimator.meshes: image plane (with the alpha table), mouth cavity,

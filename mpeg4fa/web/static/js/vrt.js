@@ -6,6 +6,7 @@
 // Events: {type: "header", info, assets: {model, texture, background, alpha}, headerBytes}
 //         {type: "media", pts, speech: [{index, data}], faps: [{index, data}]}
 //         {type: "asset", key, data}   (version 3: the full image replacing a header preview)
+//         {type: "model", data}   (the head model, as soon as its header packet is in)
 //         {type: "drop", offset, size, reason}   {type: "end", packetCount, pts}
 
 import { RingBuffer } from "./ring.js";
@@ -365,6 +366,8 @@ export class VrtParser {
       this.headerBytes = endOffset;
       if (event.type === "info") this.info = event.info;
       else if (event.type === "asset") this.assets[event.key] = event.data;
+      // a player can start building the head while the rest of the header arrives
+      if (event.key === "model") events.push({ type: "model", data: event.data });
       if (this.headerSeen === this.headerCount) events.push(this._headerEvent());
     } else if (event.type === "media" || event.type === "end") {
       events.push(event);
