@@ -139,9 +139,39 @@ def test_blob_of_a_rescaled_texture_stores_uv_residuals():
     np.testing.assert_array_equal(back.uv, quantised.astype(np.float32))
     assert back.to_bytes() == blob
     assert len(blob) < 5000
-    old = b"M4HM\x01" + blob[5:]
+    old = b"M4HM\x01\x00" + blob[6:]  # version 1 has neither uv mode 2 nor flags
     with pytest.raises(HeadModelError, match="out of range"):
         HeadModel.from_bytes(old)
+
+
+def test_blob_names_the_generic_topology_instead_of_storing_it():
+    """An individualised head keeps the generic head's triangles, regions, static flags and
+    feature points: its blob (version 2, flag 1) carries the CRC-32 of that section, not the
+    section; a head of another topology stores it (version 1, no flag). A blob naming a
+    topology of another CRC, or with the flag in version 1, is refused."""
+    import dataclasses
+    import struct
+    import zlib
+
+    from mpeg4fa.fdp.head_model import generic_topology
+
+    h = default_head()
+    blob = h.to_bytes()
+    assert blob[4:6] == b"\x02\x01"
+    other = dataclasses.replace(h, triangles=h.triangles[::-1])
+    own = other.to_bytes()
+    assert own[4:6] == b"\x01\x00" and len(own) - len(blob) > 2000
+    np.testing.assert_array_equal(HeadModel.from_bytes(own).triangles, other.triangles)
+    back = HeadModel.from_bytes(blob)
+    np.testing.assert_array_equal(back.triangles, h.triangles)
+    assert back.feature_points == h.feature_points
+    payload = zlib.decompress(blob[10:])
+    assert payload.endswith(struct.pack("<I", zlib.crc32(generic_topology())))
+    wrong = payload[:-4] + struct.pack("<I", zlib.crc32(generic_topology()) ^ 1)
+    with pytest.raises(HeadModelError, match="not this package's"):
+        HeadModel.from_bytes(blob[:10] + zlib.compress(wrong))
+    with pytest.raises(HeadModelError, match="reserved flags"):
+        HeadModel.from_bytes(b"M4HM\x01" + blob[5:])
 
 
 def test_a_preview_texture_is_fitted_to_the_blob_size_when_asked():

@@ -452,16 +452,24 @@ def test_js_vrt_parser_equals_python_reader(page, talks, project_root: Path):
 
 def test_js_head_model_parser_equals_python(page, talks):
     """Both blob forms of the default head: uv mode 1 (uv = the front projection) and, for
-    the head as the muxers carry it (256-px texture, version-2 blob), uv mode 2."""
+    the head as the muxers carry it (256-px texture), uv mode 2 — both version 2 naming the
+    generic head's topology (flag 1) — and a head of another topology (stored, version 1)."""
+    import dataclasses
+
     from mpeg4fa.container.payloads import head_assets
 
     carried = head_assets(default_head()).model
-    assert talks["head_blob"][4] == 1 and carried[4] == 2
-    for blob in (talks["head_blob"], carried):
+    other = dataclasses.replace(default_head(), triangles=default_head().triangles[::-1])
+    own = other.to_bytes()
+    assert tuple(talks["head_blob"][4:6]) == (2, 1) and tuple(carried[4:6]) == (2, 1)
+    assert tuple(own[4:6]) == (1, 0) and len(own) > len(talks["head_blob"]) + 2000
+    for blob in (talks["head_blob"], carried, own):
         py = HeadModel.from_bytes(blob)
         js = page.run_async(B64 + """
           const { parseHeadModel } = await import('/static/js/headmodel.js');
-          const h = await parseHeadModel(bytes(arguments[0]));
+          const tables = await (await fetch('/api/fap-tables')).json();
+          const generic = Uint8Array.from(atob(tables.genericTopology), (c) => c.charCodeAt(0));
+          const h = await parseHeadModel(bytes(arguments[0]), generic);
           return { vertices: Array.from(h.vertices), triangles: Array.from(h.triangles),
                    uv: Array.from(h.uv), regions: Array.from(h.regions),
                    static: Array.from(h.static), fp: Object.fromEntries(h.featurePoints),
@@ -494,9 +502,10 @@ def assert_js_meshes_equal_python(page: Browser, head: HeadModel, frames: list[F
       const talk = await (await fetch('/talks/opus.vrt')).arrayBuffer();
       const { VrtParser } = await import('/static/js/vrt.js');
       const header = new VrtParser().push(new Uint8Array(talk)).find((e) => e.type === 'header');
-      const head = await parseHeadModel(header.assets.model);
-      const rig = await (await fetch('/api/rig/opus.vrt')).json();
       const tables = await (await fetch('/api/fap-tables')).json();
+      const generic = Uint8Array.from(atob(tables.genericTopology), (c) => c.charCodeAt(0));
+      const head = await parseHeadModel(header.assets.model, generic);
+      const rig = await (await fetch('/api/rig/opus.vrt')).json();
       const anim = new FaceAnimator(head, rig, tables.keyframes);
       return arguments[0].map((f) => {
         const m = anim.meshes(f);
@@ -535,7 +544,8 @@ def test_js_cavity_grid_and_texture_equal_python_animator(page, head):
       const header = new VrtParser().push(new Uint8Array(talk)).find((e) => e.type === 'header');
       const rig = await (await fetch('/api/rig/opus.vrt')).json();
       const tables = await (await fetch('/api/fap-tables')).json();
-      const anim = new FaceAnimator(await parseHeadModel(header.assets.model), rig,
+      const generic = Uint8Array.from(atob(tables.genericTopology), (c) => c.charCodeAt(0));
+      const anim = new FaceAnimator(await parseHeadModel(header.assets.model, generic), rig,
                                     tables.keyframes);
       const img = anim.cavityImage();
       return { keys: Object.keys(rig.cavity).sort(), triangles: Array.from(anim.cavityTriangles),

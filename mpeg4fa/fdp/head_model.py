@@ -12,6 +12,7 @@ Units: millimetres; axes +x towards the face's own left, +y up, +z out of the fa
 
 from __future__ import annotations
 
+import functools
 import io
 import json
 import struct
@@ -36,9 +37,12 @@ VERTEX_STEP = 1.0 / 64.0
 #: Texture coordinates are stored as 16-bit fractions of 65535.
 UV_SCALE = 65535.0
 MAGIC = b"M4HM"
-#: Blob versions: 1; 2 adds uv mode 2 (uv = front projection + stored residuals). The writer
-#: writes the lowest version that has what the head needs.
+#: Blob versions: 1; 2 adds uv mode 2 (uv = front projection + stored residuals) and the
+#: flag below. The writer writes the lowest version that has what the head needs.
 VERSIONS = (1, 2)
+#: Blob flag (version 2): the topology section (triangles, regions, static flags, labels)
+#: is the packaged generic head's and is not stored; a CRC-32 of it stands in its place.
+FLAG_GENERIC_TOPOLOGY = 0x01
 #: Upper bounds a blob may claim (a 16-bit index space).
 MAX_VERTICES = 65535
 MAX_TRIANGLES = 131072
@@ -275,8 +279,6 @@ def _encode(head: HeadModel) -> bytes:
                 leb128_array(_zigzag(np.diff(quv, axis=0, prepend=np.zeros((1, 2), np.int64))
                                      .T.reshape(-1)))):
             uv_mode = 2
-    tri = head.triangles.astype(np.int64).reshape(-1)
-    tri_delta = np.diff(tri, prepend=0)
     labels = sorted(head.feature_points, key=LABELS.index)
     tex_h, tex_w = head.texture.shape[:2] if head.texture is not None else (0, 0)
     payload = bytearray()
@@ -292,16 +294,42 @@ def _encode(head: HeadModel) -> bytes:
         payload += leb128_array(_zigzag(uv_delta.T.reshape(-1)))
     elif uv_mode == 2:
         payload += leb128_array(_zigzag(residual.T.reshape(-1)))
-    payload += leb128_array(_zigzag(tri_delta))
-    payload += head.regions.tobytes()
-    payload += np.packbits(head.static, bitorder="little").tobytes()
+    topology = _topology_section(head)
+    flags = 0
+    if topology == generic_topology():
+        # a head individualised from the generic head keeps its topology: name it by the
+        # CRC-32 of the generic head's section instead of storing 2.2 KB of it
+        flags = FLAG_GENERIC_TOPOLOGY
+        payload += struct.pack("<I", zlib.crc32(topology))
+    else:
+        payload += topology
+    body = zlib.compress(bytes(payload), 9)
+    version = 2 if uv_mode == 2 or flags else 1
+    return MAGIC + struct.pack("<BBI", version, flags, len(payload)) + body
+
+
+def _topology_section(head: HeadModel) -> bytes:
+    """The payload's topology section: triangles, regions, static flags, labels and their
+    vertices (docs/formats/head-model.md)."""
+    tri = head.triangles.astype(np.int64).reshape(-1)
+    labels = sorted(head.feature_points, key=LABELS.index)
+    out = bytearray(leb128_array(_zigzag(np.diff(tri, prepend=0))))
+    out += head.regions.tobytes()
+    out += np.packbits(head.static, bitorder="little").tobytes()
     for label in labels:
         g, i = (int(x) for x in label.split("."))
-        payload += struct.pack("<BB", g, i)
-    payload += leb128_array(np.array([head.feature_points[lb] for lb in labels], np.int64))
-    body = zlib.compress(bytes(payload), 9)
-    version = 2 if uv_mode == 2 else 1
-    return MAGIC + struct.pack("<BBI", version, 0, len(payload)) + body
+        out += struct.pack("<BB", g, i)
+    out += leb128_array(np.array([head.feature_points[lb] for lb in labels], np.int64))
+    return bytes(out)
+
+
+@functools.cache
+def generic_topology() -> bytes:
+    """The topology section of the packaged generic head, which a version-2 blob with flag
+    :data:`FLAG_GENERIC_TOPOLOGY` refers to (the web player loads it with its tables)."""
+    from mpeg4fa.fdp.generic_head import generic_head  # it imports this module
+
+    return _topology_section(generic_head())
 
 
 def _fit(image: np.ndarray, w: int, h: int) -> np.ndarray:
@@ -315,7 +343,7 @@ def _decode(data: bytes, texture: np.ndarray | None, alpha: np.ndarray | None,
     version, flags, size = struct.unpack_from("<BBI", data, 4)
     if version not in VERSIONS:
         raise HeadModelError(f"unsupported head-model version {version}", path=path, offset=4)
-    if flags != 0:
+    if flags & ~(FLAG_GENERIC_TOPOLOGY if version == 2 else 0):
         raise HeadModelError(f"reserved flags {flags:#x} must be 0", path=path, offset=5)
     # the payload size is bounded by what the largest legal model needs
     limit = 64 + MAX_VERTICES * 32 + MAX_TRIANGLES * 15 + 84 * 7 + 255
@@ -351,24 +379,37 @@ def _decode(data: bytes, texture: np.ndarray | None, alpha: np.ndarray | None,
         quv = np.cumsum(_unzigzag(r.leb128_array(2 * n)).reshape(2, n).T, axis=0)
     elif uv_mode == 2:
         residual = _unzigzag(r.leb128_array(2 * n)).reshape(2, n).T
-    tri = np.cumsum(_unzigzag(r.leb128_array(3 * t)))
+    if flags & FLAG_GENERIC_TOPOLOGY:
+        (crc,) = r.unpack("<I")
+        section = generic_topology()
+        if crc != zlib.crc32(section):
+            raise r.fail(f"the blob refers to a generic-head topology (CRC-32 {crc:#010x}) "
+                         f"that is not this package's ({zlib.crc32(section):#010x})")
+        topo = ByteReader(section, 0, path, HeadModelError,
+                          where="in the generic head's topology")
+    else:
+        topo = r
+    tri = np.cumsum(_unzigzag(topo.leb128_array(3 * t)))
     if t and (tri.min() < 0 or tri.max() >= n):
-        raise r.fail(f"triangle index outside 0..{n - 1}")
-    regions = np.frombuffer(r.take(n), np.uint8).copy()
+        raise topo.fail(f"triangle index outside 0..{n - 1}")
+    regions = np.frombuffer(topo.take(n), np.uint8).copy()
     if n and regions.max() >= len(REGIONS):
-        raise r.fail(f"region index {int(regions.max())} outside 0..{len(REGIONS) - 1}")
-    static = np.unpackbits(np.frombuffer(r.take((n + 7) // 8), np.uint8),
+        raise topo.fail(f"region index {int(regions.max())} outside 0..{len(REGIONS) - 1}")
+    static = np.unpackbits(np.frombuffer(topo.take((n + 7) // 8), np.uint8),
                            bitorder="little")[:n].astype(bool)
     labels = []
     for _ in range(n_labels):
-        g, i = r.unpack("<BB")
+        g, i = topo.unpack("<BB")
         label = f"{g}.{i}"
         if label not in LABELS:
-            raise r.fail(f"unknown feature point {label}")
+            raise topo.fail(f"unknown feature point {label}")
         labels.append(label)
-    fp_vertices = r.leb128_array(n_labels)
+    fp_vertices = topo.leb128_array(n_labels)
     if n_labels and fp_vertices.max() >= n:
-        raise r.fail("feature point vertex index out of range")
+        raise topo.fail("feature point vertex index out of range")
+    if topo is not r and topo.pos != len(section):
+        raise r.fail("the generic head's topology does not fit the blob's vertex, triangle "
+                     "and label counts")
     if r.pos != len(payload):
         raise r.fail(f"{len(payload) - r.pos} unparsed payload bytes")
     if tex_w and tex_h:

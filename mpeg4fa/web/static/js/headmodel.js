@@ -1,12 +1,17 @@
 // The head-model blob of a VRT header (docs/formats/head-model.md; the same bytes
 // mpeg4fa.fdp.head_model.HeadModel.to_bytes writes): "M4HM", version, flags, payload size,
 // then the zlib-compressed payload (quantised vertices and uv as zig-zag delta varints,
-// triangles, regions, static flags, feature points).
+// triangles, regions, static flags, feature points). A version-2 blob with flag 1 refers to
+// the generic head's topology section instead of storing it: the player gets that section
+// with its tables (/api/fap-tables "genericTopology").
+
+import { crc32 } from "./vrt.js";
 
 export const REGIONS = ["hindbrain", "upper_lip", "lower_lip", "face", "neck"];
 const VERTEX_STEP = 1 / 64;
 const UV_SCALE = 65535;
 const MAX_TRIANGLES = 131072;
+const FLAG_GENERIC_TOPOLOGY = 0x01;
 
 export class HeadModelError extends Error {
   constructor(message) {
@@ -85,16 +90,20 @@ class Reader {
  * Parse a head-model blob. Returns {vertices: Float32Array(3V) mm, triangles: Uint32Array(3T),
  * uv: Float32Array(2V) (v = 0 at the top row of the texture), regions: Uint8Array(V),
  * static: Uint8Array(V), featurePoints: Map("g.i" → vertex), neckJoint: [x, y, z] mm,
- * pixelMm, imageOrigin: [px, py], planeZ, textureSize: [w, h], name}.
+ * pixelMm, imageOrigin: [px, py], planeZ, textureSize: [w, h], name}. `genericTopology`
+ * (Uint8Array): the generic head's topology section, for blobs that refer to it.
  */
-export async function parseHeadModel(blob) {
+export async function parseHeadModel(blob, genericTopology = null) {
   if (blob.length < 10 || String.fromCharCode(...blob.subarray(0, 4)) !== "M4HM") {
     throw new HeadModelError("not a head-model blob (magic 'M4HM' missing)");
   }
   const header = new DataView(blob.buffer, blob.byteOffset, 10);
   const version = blob[4];
   if (version !== 1 && version !== 2) throw new HeadModelError(`unsupported version ${version}`);
-  if (blob[5] !== 0) throw new HeadModelError("reserved flags must be 0");
+  const flags = blob[5];
+  if (flags & ~(version === 2 ? FLAG_GENERIC_TOPOLOGY : 0)) {
+    throw new HeadModelError("reserved flags must be 0");
+  }
   const size = header.getUint32(6, true);
   const payload = await inflate(blob.subarray(10));
   if (payload.length !== size) {
@@ -136,7 +145,16 @@ export async function parseHeadModel(blob) {
       }
     }
   }
-  const dt = r.zigzags(3 * t);
+  let topo = r;
+  if (flags & FLAG_GENERIC_TOPOLOGY) {
+    const crc = r.u32();
+    if (!genericTopology) throw new HeadModelError("the blob needs the generic head's topology");
+    if (crc !== crc32(genericTopology)) {
+      throw new HeadModelError("the blob refers to another generic-head topology");
+    }
+    topo = new Reader(genericTopology);
+  }
+  const dt = topo.zigzags(3 * t);
   const triangles = new Uint32Array(3 * t);
   let idx = 0;
   for (let i = 0; i < 3 * t; i++) {
@@ -144,19 +162,22 @@ export async function parseHeadModel(blob) {
     if (idx < 0 || idx >= n) throw new HeadModelError(`triangle index ${idx} outside 0..${n - 1}`);
     triangles[i] = idx;
   }
-  const regions = r.take(n).slice();
+  const regions = topo.take(n).slice();
   for (const g of regions) if (g >= REGIONS.length) throw new HeadModelError(`bad region ${g}`);
-  const staticBits = r.take((n + 7) >> 3);
+  const staticBits = topo.take((n + 7) >> 3);
   const isStatic = new Uint8Array(n);
   for (let i = 0; i < n; i++) isStatic[i] = (staticBits[i >> 3] >> (i & 7)) & 1;
   const labels = [];
-  for (let k = 0; k < nLabels; k++) labels.push(`${r.u8()}.${r.u8()}`);
-  const fpVertices = r.varints(nLabels);
+  for (let k = 0; k < nLabels; k++) labels.push(`${topo.u8()}.${topo.u8()}`);
+  const fpVertices = topo.varints(nLabels);
   const featurePoints = new Map();
   labels.forEach((label, k) => {
     if (fpVertices[k] >= n) throw new HeadModelError("feature point vertex out of range");
     featurePoints.set(label, fpVertices[k]);
   });
+  if (topo !== r && topo.pos !== genericTopology.length) {
+    throw new HeadModelError("the generic head's topology does not fit the blob's counts");
+  }
   if (r.pos !== payload.length) {
     throw new HeadModelError(`${payload.length - r.pos} unparsed payload bytes`);
   }

@@ -95,6 +95,8 @@ export class Player {
     this.canvas = canvas;
     this.tables = tables;
     this.renderer = new Renderer(canvas);
+    // the generic head's topology section, which head blobs may refer to
+    this.genericTopology = Uint8Array.from(atob(tables.genericTopology), (c) => c.charCodeAt(0));
     this.ctx = new AudioContext({ latencyHint: "interactive" });
     this.reset();
   }
@@ -187,7 +189,7 @@ export class Player {
    * is in, so that the animator's set-up (RBF influence matrices) overlaps the rest of the
    * header's bytes. */
   async _prepare(model) {
-    const head = await parseHeadModel(model);
+    const head = await parseHeadModel(model, this.genericTopology);
     return { head, animator: new FaceAnimator(head, await this.rig, this.tables.keyframes) };
   }
 
