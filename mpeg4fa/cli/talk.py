@@ -16,8 +16,10 @@ from mpeg4fa.cli._common import (
     writable,
 )
 from mpeg4fa.errors import UsageError
-from mpeg4fa.fap.codecs import DEFAULT_CODEC, fap_codecs
+from mpeg4fa.fap.codecs import DEFAULT_CODEC, fap_codec, fap_codecs
 from mpeg4fa.speech.track import SPEECH_CODECS
+
+__all__ = ["add_talk_options", "print_report", "register", "run", "run_talk"]
 
 if TYPE_CHECKING:
     from mpeg4fa.pipeline import TalkResult
@@ -58,6 +60,10 @@ def run_talk(speech: str | Path, outputs: list[Path], args: argparse.Namespace,
     for out in outputs:
         writable(out)
     check_fps(args.fps, "--fps")
+    if fap_codec(args.mode).carries_all:  # an FBA stream: its 8-bit frame rate
+        from mpeg4fa.fap.fba.encoder import check_frame_rate
+
+        check_frame_rate(args.fps, "--fps")
     spans = emotion_spans(args)
     with progress_updates(args.quiet or args.json, "lip sync, coding, muxing") as progress:
         result = talk(speech, outputs, emotion=spans, background=args.background,

@@ -30,6 +30,8 @@ from mpeg4fa.animation.rig import Rig
 from mpeg4fa.fdp.fapu import ANGLE_UNIT
 from mpeg4fa.fdp.head_model import HeadModel
 
+__all__ = ["RIG_VERSION", "animation_rig"]
+
 #: Version of the rig JSON (2: eyes carry the lid-closure clamp data; 3: the cavity is its
 #: grid size and teeth rows, not triangles, uv and texture, and the viseme/expression key
 #: frames, the same for every head, come with /api/fap-tables).

@@ -6,7 +6,6 @@ from __future__ import annotations
 from mpeg4fa.container.vrt.packets import (
     FAP_FLAG_NO_START_CODE,
     FBA_PLANE_START_CODE,
-    MAGIC,
     PACKET_OVERHEAD,
     MediaPacket,
     UnknownPacket,
@@ -14,9 +13,7 @@ from mpeg4fa.container.vrt.packets import (
 from mpeg4fa.container.vrt.reader import read_vrt
 from mpeg4fa.probe import Prober
 
-
-def _detect(head: bytes, path: str) -> bool:
-    return head[:4] == MAGIC
+__all__ = ["PROBER"]
 
 
 def _probe(path: str, show_frames: bool) -> dict:
@@ -78,4 +75,4 @@ def _probe(path: str, show_frames: bool) -> dict:
     return result
 
 
-PROBER = Prober("vrt", _detect, _probe, lambda path: read_vrt(path).talk)
+PROBER = Prober("vrt", _probe, lambda path: read_vrt(path).talk)

@@ -35,6 +35,10 @@ from mpeg4fa.errors import VrtError
 from mpeg4fa.fap.codecs import fap_codec
 from mpeg4fa.fdp.head_model import MAX_IMAGE_PIXELS
 
+__all__ = ["MAX_PART", "MIN_PART", "PREVIEW_QUALITY", "PREVIEW_SIDE", "REFINE_BYTES_PER_S",
+           "START_WINDOWS_MS", "WINDOW_MS", "header_packets", "interleave", "media_packets",
+           "mux_vrt", "preview_image", "progressive_header", "stream_info", "write_vrt"]
+
 #: Media window lengths (ms): the first ones, then WINDOW_MS repeated.
 START_WINDOWS_MS = (250, 500, 1000)
 WINDOW_MS = 2000
