@@ -278,3 +278,110 @@ def test_rice_length_tables_are_short_and_bounded():
         read_rice_lengths(_Cursor(b"\x00\x00\xff", 0, "t.vrt"), 9)
     with pytest.raises(VrtError, match="Rice parameter"):
         read_rice_lengths(_Cursor(b"\x00\x19\x00", 0, "t.vrt"), 1)
+
+
+def _real_head_talk(seconds: int = 12) -> tuple[Talk, bytes]:
+    from mpeg4fa.animation.individualise import default_head
+    from mpeg4fa.container.payloads import head_assets
+
+    talk = synthetic_talk(seconds, codec="g723_1")
+    talk.head = head_assets(default_head())
+    return talk, mux_vrt(talk)
+
+
+def test_progressive_header_previews_then_the_full_images_among_the_media():
+    """Version 3: the header carries 48-px previews of the texture and alpha table; the
+    full images follow in AssetParts after Media packets, within 1500 bytes per second of
+    talk up to each window's end, texture first; the reader gives the full images back
+    (the talk round-trips bit-exactly) and re-muxing gives the same bytes."""
+    from PIL import Image
+
+    from mpeg4fa.container.vrt.packets import AssetPartPacket, TexturePacket
+    from mpeg4fa.container.vrt.writer import REFINE_BYTES_PER_S, _window_starts
+
+    talk, data = _real_head_talk()
+    vrt = read_vrt(data)
+    assert data[4] == 3 and not vrt.drops and not vrt.incomplete
+    assert_same(talk, vrt.talk)
+    assert mux_vrt(vrt.talk) == data
+    assert set(vrt.previews) == {"texture", "alpha"}
+    for name, mode in (("texture", "RGB"), ("alpha", "L")):
+        with Image.open(io.BytesIO(vrt.previews[name])) as im:
+            assert max(im.size) == 48 and im.mode == mode
+        assert len(vrt.previews[name]) < len(getattr(talk.head, name)) / 4
+    header = [e for e in vrt.packets if e.offset < vrt.header_bytes]
+    texture = next(e.packet for e in header if isinstance(e.packet, TexturePacket))
+    assert texture.data == vrt.previews["texture"]
+    parts = [e for e in vrt.packets if isinstance(e.packet, AssetPartPacket)]
+    assert [p.packet.asset for p in parts] == sorted(p.packet.asset for p in parts)  # 3, 5
+    starts = _window_starts(talk.duration_ms)
+    last_media = max(e.offset for e in vrt.packets if isinstance(e.packet, MediaPacket))
+    sent, end, among = 0, 0, 0
+    for e in vrt.packets:
+        if e.offset < vrt.header_bytes or isinstance(e.packet, EndPacket):
+            continue
+        sent += e.size
+        if isinstance(e.packet, MediaPacket):
+            end = next((t for t in starts if t > e.packet.pts_ms), talk.duration_ms)
+        elif e.offset < last_media:  # a part among the media: within the budget
+            among += 1
+            assert sent <= REFINE_BYTES_PER_S * end // 1000, (e.offset, sent, end)
+    assert among >= 2
+    media_first = min(e.offset for e in vrt.packets if isinstance(e.packet, MediaPacket))
+    assert media_first == vrt.header_bytes  # the first Media packet right after the header
+
+
+def test_a_lost_asset_part_keeps_the_preview_and_the_head_still_decodes(tmp_path, capsys):
+    """A damaged AssetPart: the texture stays the header's preview (reported as incomplete)
+    and the decoder scales it to the head model's texture size; demux writes what arrived."""
+    from mpeg4fa.cli import main
+    from mpeg4fa.container.payloads import head_from_assets
+    from mpeg4fa.container.vrt.packets import AssetPartPacket
+
+    talk, data = _real_head_talk()
+    vrt = read_vrt(data)
+    part = next(e for e in vrt.packets if isinstance(e.packet, AssetPartPacket))
+    damaged = bytearray(data)
+    damaged[part.offset + 20] ^= 0xFF
+    got = read_vrt(bytes(damaged))
+    assert [d.offset for d in got.drops] == [part.offset]
+    assert got.incomplete == ("texture",) and got.talk.head.previews == ("texture",)
+    assert got.talk.head.texture == vrt.previews["texture"]
+    assert got.talk.head.alpha == talk.head.alpha  # its parts all arrived
+    head = head_from_assets(got.talk.head)
+    assert head.texture.shape == head_from_assets(talk.head).texture.shape
+    path = tmp_path / "damaged.vrt"
+    path.write_bytes(bytes(damaged))
+    assert main(["demux", str(path), "-o", str(tmp_path / "out")]) == 0
+    assert (tmp_path / "out" / "texture.jpg").read_bytes() == vrt.previews["texture"]
+    capsys.readouterr()
+
+
+def test_a_version_2_file_written_by_the_old_writer_still_reads(project_root, tmp_path):
+    """tests/data/vrt-v2/talk-v2.vrt (SOURCE.md there): header with the full images, no
+    AssetParts; read, decoded and demuxed by the command as before."""
+    from mpeg4fa.cli import main
+    from mpeg4fa.container.payloads import fap_sequence, head_from_assets
+
+    path = project_root / "tests" / "data" / "vrt-v2" / "talk-v2.vrt"
+    data = path.read_bytes()
+    assert data[4] == 2 and zlib.crc32(data) == 0x5357758F
+    vrt = read_vrt(path)
+    assert not vrt.drops and not vrt.previews and vrt.header_bytes == 10637
+    talk = vrt.talk
+    assert talk.title == "version 2 talk" and talk.duration_ms == 2000
+    assert len(talk.speech.frames) == 51 and talk.speech.codec == "opus"
+    seq = fap_sequence(talk.faps)
+    assert len(seq) == 50
+    n = np.arange(50)
+    # the values the old writer was given, within one quantiser step (QP, fap_quant 1)
+    from mpeg4fa.fap.tables import QP
+
+    for k, want in ((2, 400 * np.abs(np.sin(n / 4))), (47, 8000 * np.sin(n / 10)),
+                    (48, 15000 * np.sin(n / 12))):
+        assert np.abs(seq.values[:, k] - want.astype(int)).max() <= QP[k], k
+    assert (seq.viseme[:, 0] == (n // 3) % 15).all()
+    head = head_from_assets(talk.head)
+    assert head.texture.shape[0] == 96 and talk.head.model[4] == 1
+    assert main(["demux", str(path), "-o", str(tmp_path / "out")]) == 0
+    assert (tmp_path / "out" / "texture.jpg").read_bytes() == talk.head.texture
