@@ -258,7 +258,8 @@ export class Player {
       if (!this.backgroundChoice || this.backgroundChoice === "talk") r.setBackground(bitmap);
     }
     this.stats.refinedAt[ev.key] = performance.now();
-    this._redraw();
+    // the picture on screen, if there is one yet, gets the full image
+    if (this.stats.lastIndex >= 0) this._redraw();
   }
 
   _media(ev) {
