@@ -37,8 +37,7 @@ from mpeg4fa.speech.track import SPEECH_CODECS
 
 def register(subparsers: argparse._SubParsersAction) -> None:
 
-    p = subparsers.add_parser("mux", help="mux FAPs, speech and a head into .vrt, .asf or .mp4",
-                              description=__doc__)
+    p = subparsers.add_parser("mux", description=__doc__)
     p.add_argument("--faps", required=True, help="FAP input: .fap text, .fba or raw FAP")
     p.add_argument("--speech", help="any audio file PyAV can open")
     p.add_argument("--speech-codec",
@@ -145,7 +144,7 @@ def build_mp4(args: argparse.Namespace) -> tuple[bytes, float]:
     codec = _speech_codec(args, tuple(MP4_SPEECH_CODECS), ".mp4") if args.speech else None
     fba = fba_input(args)
     speech = None
-    if args.speech:
+    if codec is not None:
         speech = speech_track(load_audio(args.speech, 16000), 16000, codec,
                               args.speech_bitrate)
     seq = decode_any(fba)

@@ -18,7 +18,7 @@ __all__ = ["register", "run"]
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
-        "render", help="render FAPs to video, PNG frames or a still picture",
+        "render",
         description="Decode a FAP stream (ASCII .fap, FBA bitstream, raw FAP) or a VRT/ASF "
                     "container and render the head: an .mp4 (H.264, with the speech track "
                     "when the input carries one) or a directory of PNG frames. With --still, "
@@ -126,6 +126,7 @@ def run(args: argparse.Namespace) -> int:
         seq = seq.slice(0, args.frames)
     renderer = _renderer(args, _head(args, source.head),
                          _background(args, source.background, args.size))
+    sink: Mp4Writer | PngWriter
     if out.suffix:
         sink = Mp4Writer(out, args.size, args.size, seq.frame_rate, source.speech)
     else:

@@ -34,6 +34,7 @@ from mpeg4fa.container.vrt.packets import (
 from mpeg4fa.errors import VrtError
 from mpeg4fa.fap.codecs import fap_codec
 from mpeg4fa.fdp.head_model import MAX_IMAGE_PIXELS
+from mpeg4fa.packet import Packet
 
 __all__ = ["MAX_PART", "MIN_PART", "PREVIEW_QUALITY", "PREVIEW_SIDE", "REFINE_BYTES_PER_S",
            "START_WINDOWS_MS", "WINDOW_MS", "header_packets", "interleave", "media_packets",
@@ -84,10 +85,10 @@ def stream_info(talk: Talk) -> StreamInfo:
     return info
 
 
-def header_packets(talk: Talk) -> list[VrtPacket]:
-    """Stream info then one packet per head asset present (the full assets: what ASF's
-    Talk object carries)."""
-    packets: list[VrtPacket] = [stream_info(talk)]
+def header_packets(talk: Talk, info: StreamInfo) -> list[VrtPacket]:
+    """``info`` (:func:`stream_info` of ``talk``) then one packet per head asset present (the
+    full assets: what ASF's Talk object carries)."""
+    packets: list[VrtPacket] = [info]
     if talk.head is not None:
         packets.append(HeadModelPacket(talk.head.model))
         for cls, data in ((TexturePacket, talk.head.texture),
@@ -122,11 +123,12 @@ def preview_image(data: bytes, kind: str) -> bytes | None:
     return preview if len(preview) < len(data) else None
 
 
-def progressive_header(talk: Talk) -> tuple[list[VrtPacket], list[tuple[int, bytes]]]:
+def progressive_header(talk: Talk, info: StreamInfo
+                       ) -> tuple[list[VrtPacket], list[tuple[int, bytes]]]:
     """The header packets of a version-3 stream — the head images replaced by their
     previews where :func:`preview_image` makes one — and the full images still to send, as
     (header packet type, bytes), texture first."""
-    packets = header_packets(talk)
+    packets = header_packets(talk, info)
     later: list[tuple[int, bytes]] = []
     for k, packet in enumerate(packets):
         if isinstance(packet, TexturePacket | BackgroundPacket | AlphaPacket):
@@ -152,7 +154,7 @@ def _window_starts(duration_ms: int) -> list[int]:
 
 def media_packets(talk: Talk, info: StreamInfo) -> list[MediaPacket]:
     """The Media packets of ``talk`` (stored as ``info`` says): one per non-empty window."""
-    units: list[tuple[int, int, object]] = []
+    units: list[tuple[int, int, Packet]] = []
     if talk.speech is not None:
         units += [(talk.speech.pts_ms(f), 0, f) for f in talk.speech.frames]
     if talk.faps is not None:
@@ -211,8 +213,9 @@ def interleave(media: list[MediaPacket], later: list[tuple[int, bytes]], duratio
 
 def mux_vrt(talk: Talk) -> bytes:
     """The whole VRT stream of ``talk`` (version 3, progressive header)."""
-    head, later = progressive_header(talk)
-    body = head + interleave(media_packets(talk, head[0]), later, talk.duration_ms)
+    info = stream_info(talk)
+    head, later = progressive_header(talk, info)
+    body = head + interleave(media_packets(talk, info), later, talk.duration_ms)
     parts = [FileHeader(len(head)).render()] + [p.render() for p in body]
     parts.append(EndPacket(len(body), talk.duration_ms).render())
     return b"".join(parts)

@@ -499,8 +499,8 @@ def fba_codec(name: str, codec_id: int, coding_type: int, description: str,
     """The codec entry of the FBA stream in one ``coding_type``: detected by the first
     intra frame's coding type, decoded by :func:`decode_fba` (both modes), encoded by
     ``encoder_module``'s ``encode(seq)`` and ``encode_packets(seq)``, imported when first
-    called (the encoders need numba). The FBA modes carry every FAP (``drop_other`` is
-    moot)."""
+    called (a decoding command never loads an encoder). The FBA modes carry every FAP
+    (``drop_other`` is moot)."""
     def detect(head: bytes) -> bool:
         return stream_coding_type(head) == coding_type
 
@@ -510,9 +510,14 @@ def fba_codec(name: str, codec_id: int, coding_type: int, description: str,
     def encoder(function: str) -> Callable:
         return getattr(importlib.import_module(encoder_module), function)
 
+    def encode_stream(seq: FapSequence) -> bytes:
+        return encoder(encode)(seq)
+
+    def encode_units(seq: FapSequence, drop_other: bool = False) -> tuple[bytes, list[bytes]]:
+        return encoder(encode_packets)(seq)
+
     return FapCodec(name, codec_id, ".fba", description, __name__, True, detect, decode,
-                    lambda seq: encoder(encode)(seq),
-                    lambda seq, drop_other=False: encoder(encode_packets)(seq),
+                    encode_stream, encode_units,
                     struct.pack(">I", FBA_OBJECT_END_CODE),
                     struct.pack(">I", FBA_OBJECT_PLANE_START_CODE))
 
