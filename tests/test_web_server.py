@@ -18,6 +18,7 @@ from aiohttp.test_utils import TestClient, TestServer
 
 from mpeg4fa.cli import main
 from mpeg4fa.errors import ServeError
+from mpeg4fa.web.rig import RIG_VERSION
 from mpeg4fa.web.server import (
     STATIC_DIR,
     Limits,
@@ -302,7 +303,7 @@ def test_mp4_talks_are_sent_as_stored_with_the_head_apart(tmp_path: Path, shared
             assert r.status == 200 and r.content_type == "application/x-mpeg4fa-vrt"
             heads[name] = read_vrt(await r.read())
             rig = await client.get(f"/api/rig/{name}")
-            assert rig.status == 200 and (await rig.json())["version"] == 2
+            assert rig.status == 200 and (await rig.json())["version"] == RIG_VERSION == 3
         for name, want in (("t.mp4", mp4_head_assets()), ("t.vrt", vrt_head)):
             got = heads[name].talk
             assert got.head == want and got.speech is None and got.faps is None
