@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
+import zlib
 
 import numpy as np
 import pytest
@@ -115,6 +117,9 @@ def test_blob_round_trip_is_exact_and_small():
     assert back.feature_points == h.feature_points
     assert (back.pixel_mm, back.plane_z, back.name) == (h.pixel_mm, h.plane_z, h.name)
     assert back.to_bytes() == blob
+    # the glasses of the point file travel in a version-3 blob, exactly
+    assert blob[4] == 3 and list(back.rigid) == ["glasses"]
+    np.testing.assert_array_equal(back.rigid["glasses"], h.rigid["glasses"])
     # without its texture the blob still carries the geometry (uv from the projection)
     bare = HeadModel.from_bytes(blob)
     np.testing.assert_array_equal(bare.uv, h.uv)
@@ -129,7 +134,7 @@ def test_blob_of_a_rescaled_texture_stores_uv_residuals():
 
     from mpeg4fa.container.payloads import scaled_head
 
-    h = scaled_head(default_head())
+    h = scaled_head(dataclasses.replace(default_head(), rigid={}))  # no glasses: version 2
     blob = h.to_bytes()
     assert blob[4] == 2
     payload = zlib.decompress(blob[10:])
@@ -155,7 +160,7 @@ def test_blob_names_the_generic_topology_instead_of_storing_it():
 
     from mpeg4fa.fdp.head_model import generic_topology
 
-    h = default_head()
+    h = dataclasses.replace(default_head(), rigid={})  # no glasses: version 2, not 3
     blob = h.to_bytes()
     assert blob[4:6] == b"\x02\x01"
     other = dataclasses.replace(h, triangles=h.triangles[::-1])
@@ -184,6 +189,35 @@ def test_a_preview_texture_is_fitted_to_the_blob_size_when_asked():
     assert fitted.texture.shape == h.texture.shape and fitted.alpha.shape == h.alpha.shape
 
 
+def test_rigid_accessories_bad_sections_are_head_model_errors():
+    """A head without accessories stays a version-2 blob (flag 1: the generic topology), one
+    with them is version 3 with the same flag; a version-3 blob whose accessory section is
+    damaged is a HeadModelError at the section (never a crash)."""
+    h = default_head()
+    plain = dataclasses.replace(h, rigid={})
+    assert plain.to_bytes()[4:6] == b"\x02\x01"
+    v2 = h.to_bytes()
+    assert v2[4:6] == b"\x03\x01"
+    payload = bytearray(zlib.decompress(v2[10:]))
+    tail = payload.rindex(b"glasses") - 4  # count, name length, point count (u16)
+
+    def blob(p: bytes) -> bytes:
+        return v2[:6] + len(p).to_bytes(4, "little") + zlib.compress(bytes(p))
+
+    for pos, value, what in ((tail, 0, "rigid accessories"), (tail + 2, 2, "points"),
+                             (tail + 2, 0xFF, "only 336 left")):
+        bad = bytearray(payload)
+        bad[pos] = value
+        with pytest.raises(HeadModelError, match=what):
+            HeadModel.from_bytes(blob(bytes(bad)))
+    nan = bytearray(payload)
+    nan[-4:] = np.array([np.nan], "<f4").tobytes()
+    with pytest.raises(HeadModelError, match="non-finite"):
+        HeadModel.from_bytes(blob(bytes(nan)))
+    with pytest.raises(HeadModelError, match="rigid"):
+        dataclasses.replace(h, rigid={"glasses": [[0.0, 0.0], [1.0, 1.0]]})
+
+
 def test_blob_of_a_generic_head_keeps_explicit_uv():
     h = generic_head()
     back = HeadModel.from_bytes(h.to_bytes())
@@ -193,7 +227,7 @@ def test_blob_of_a_generic_head_keeps_explicit_uv():
 
 @pytest.mark.parametrize("bad, what", [
     (b"XXXX" + bytes(20), "magic"),
-    (b"M4HM\x03\x00" + bytes(10), "version"),
+    (b"M4HM\x04\x00" + bytes(10), "version"),
     (b"M4HM\x01\x00\xff\xff\xff\x7f" + bytes(10), "exceeds"),
 ])
 def test_blob_header_errors(bad, what):
@@ -235,6 +269,7 @@ def test_save_and_load_round_trip(tmp_path, ext):
     np.testing.assert_array_equal(back.alpha, h.alpha)
     assert back.feature_points == h.feature_points
     assert back.to_bytes() == h.to_bytes()
+    assert list(back.rigid) == ["glasses"]
 
 
 def test_load_errors_name_the_file(tmp_path):

@@ -457,8 +457,9 @@ def test_js_vrt_parser_equals_python_reader(page, talks, project_root: Path):
 
 def test_js_head_model_parser_equals_python(page, talks):
     """Both blob forms of the default head: uv mode 1 (uv = the front projection) and, for
-    the head as the muxers carry it (256-px texture), uv mode 2 — both version 2 naming the
-    generic head's topology (flag 1) — and a head of another topology (stored, version 1)."""
+    the head as the muxers carry it (256-px texture), uv mode 2 — both version 3 (the
+    glasses) naming the generic head's topology (flag 1) — and a head of another topology
+    (stored, version 3 without the flag)."""
     import dataclasses
 
     from mpeg4fa.container.payloads import head_assets
@@ -466,8 +467,8 @@ def test_js_head_model_parser_equals_python(page, talks):
     carried = head_assets(default_head()).model
     other = dataclasses.replace(default_head(), triangles=default_head().triangles[::-1])
     own = other.to_bytes()
-    assert tuple(talks["head_blob"][4:6]) == (2, 1) and tuple(carried[4:6]) == (2, 1)
-    assert tuple(own[4:6]) == (1, 0) and len(own) > len(talks["head_blob"]) + 2000
+    assert tuple(talks["head_blob"][4:6]) == (3, 1) and tuple(carried[4:6]) == (3, 1)
+    assert tuple(own[4:6]) == (3, 0) and len(own) > len(talks["head_blob"]) + 2000
     for blob in (talks["head_blob"], carried, own):
         py = HeadModel.from_bytes(blob)
         js = page.run_async(B64 + """
@@ -479,8 +480,12 @@ def test_js_head_model_parser_equals_python(page, talks):
                    uv: Array.from(h.uv), regions: Array.from(h.regions),
                    static: Array.from(h.static), fp: Object.fromEntries(h.featurePoints),
                    neck: h.neckJoint, pixelMm: h.pixelMm, origin: h.imageOrigin,
-                   planeZ: h.planeZ, size: h.textureSize };
+                   planeZ: h.planeZ, size: h.textureSize,
+                   rigid: Object.fromEntries([...h.rigid].map(([k, p]) => [k, Array.from(p)])) };
         """, b64(blob))
+        assert py.rigid  # the default head's glasses
+        assert {k: np.array(p, np.float32).reshape(-1, 2).tolist()
+                for k, p in js["rigid"].items()} == {k: p.tolist() for k, p in py.rigid.items()}
         assert np.array_equal(np.array(js["vertices"], np.float32).reshape(-1, 3), py.vertices)
         assert np.array_equal(np.array(js["triangles"]).reshape(-1, 3), py.triangles)
         assert np.array_equal(np.array(js["uv"], np.float32).reshape(-1, 2), py.uv)
@@ -499,8 +504,9 @@ def frame_json(frame: FapFrame) -> dict:
 
 def assert_js_meshes_equal_python(page: Browser, head: HeadModel, frames: list[FapFrame]
                                   ) -> None:
-    """The browser's plane, cavity and mask vertices for ``frames`` (on the opus talk's head
-    and rig) equal FaceAnimator.meshes within 1e-4 mm (identical in practice)."""
+    """The browser's plane, interior, mask and rigid-overlay vertices for ``frames`` (on the
+    opus talk's head and rig) equal FaceAnimator.meshes within 1e-4 mm (identical in
+    practice)."""
     js = page.run_async("""
       const { FaceAnimator } = await import('/static/js/deform.js');
       const { parseHeadModel } = await import('/static/js/headmodel.js');
@@ -514,7 +520,8 @@ def assert_js_meshes_equal_python(page: Browser, head: HeadModel, frames: list[F
       const anim = new FaceAnimator(head, rig, tables.keyframes);
       return arguments[0].map((f) => {
         const m = anim.meshes(f);
-        return [Array.from(m.plane), Array.from(m.cavity), Array.from(m.mask)];
+        return [Array.from(m.plane), Array.from(m.mask), Array.from(m.cavity),
+          ...(m.rigid ? [Array.from(m.rigid)] : [])];
       });
     """, [frame_json(f) for f in frames])
     anim = FaceAnimator(head)
@@ -605,6 +612,7 @@ SHOW = """
   p.renderer.updateVertices(p.planeMesh, m.plane);
   p.renderer.updateVertices(p.cavityMesh, m.cavity);
   p.renderer.updateVertices(p.maskMesh, m.mask);
+  if (p.rigidMesh) p.renderer.updateVertices(p.rigidMesh, m.rigid);
   p.renderer.draw(p.meshes);
 """
 
@@ -737,7 +745,8 @@ def test_player_plays_a_dct_talk(page, talks, head):
         index: f.index }));
       const meshes = arguments[0].map((i) => {
         const m = p.animator.meshes(p.frames[i]);
-        return [Array.from(m.plane), Array.from(m.cavity), Array.from(m.mask)];
+        return [Array.from(m.plane), Array.from(m.mask), Array.from(m.cavity),
+          ...(m.rigid ? [Array.from(m.rigid)] : [])];
       });
       return { errors: stats.errors, codec: p.info.fapCodec, frames, meshes,
                count: p.frames.length };""", picked)

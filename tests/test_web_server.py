@@ -303,7 +303,7 @@ def test_mp4_talks_are_sent_as_stored_with_the_head_apart(tmp_path: Path, shared
             assert r.status == 200 and r.content_type == "application/x-mpeg4fa-vrt"
             heads[name] = read_vrt(await r.read())
             rig = await client.get(f"/api/rig/{name}")
-            assert rig.status == 200 and (await rig.json())["version"] == RIG_VERSION == 3
+            assert rig.status == 200 and (await rig.json())["version"] == RIG_VERSION == 4
         for name, want in (("t.mp4", mp4_head_assets()), ("t.vrt", vrt_head)):
             got = heads[name].talk
             assert got.head == want and got.speech is None and got.faps is None

@@ -14,29 +14,35 @@ Pipeline for one frame:
    all face points, so there are no seams. Static vertices (hindbrain rim, bottom of the neck)
    are zero-displacement controls in every field.
 4. Head rotation (FAPs 48–50, about the neck joint) with a weight that is 1 on the head and
-   falls to 0 down the neck, applied alike to the mask, the mouth cavity and the image plane.
+   falls to 0 down the neck, applied alike to the mask, the interior and the image plane.
+   The interior moves linearly with the jaw and tongue FAPs (upper teeth with the head only);
+   each eyeball takes its pupil's displacement.
 
-:meth:`FaceAnimator.meshes` returns, in draw order, the image plane (a 16-pixel grid carrying
-the photo and its alpha table), the mouth cavity (a grid behind the lips with a procedural
-teeth texture, seen only when the lips part) and the mask. With ``split_plane`` the image plane
-comes as two meshes: its unmoving part (triangles whose three vertices have rotation weight 0:
-the body and the sides of the neck), one and the same :class:`TexturedMesh` every frame, and
-the rest; a :class:`mpeg4fa.render.RenderCache` then composites the unmoving part from its
-recorded fragments while the head turns. The pictures are the same either way
-(tests/test_animation_animator.py). Grid cells over the photo's background (alpha 0 wherever
-their fragments can sample) are left out of the plane: they would draw nothing.
+:meth:`FaceAnimator.meshes` returns, in draw order, the image plane (a 16-pixel grid
+carrying the photo and its alpha table), the mask, the interior (:mod:`.interior`: the mouth
+— back wall, teeth, tongue — and the eyeballs, behind the mask and seen only through its
+openings: the parted lips and the eye openings, whose triangles the mask leaves out), then
+the rigid accessories' overlay (:mod:`.rigid`) if the head has some. With
+``split_plane`` the image plane comes as two meshes: its unmoving part (triangles whose three
+vertices have rotation weight 0: the body and the sides of the neck), one and the same
+:class:`TexturedMesh` every frame, and the rest; a :class:`mpeg4fa.render.RenderCache` then
+composites the unmoving part from its recorded fragments while the head turns. The pictures
+are the same either way (tests/test_animation_animator.py). Grid cells over the photo's
+background (alpha 0 wherever their fragments can sample) are left out of the plane: they
+would draw nothing.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numba
 import numpy as np
-from scipy.interpolate import LinearNDInterpolator
 
+from mpeg4fa.animation.interior import build_interior
 from mpeg4fa.animation.rbf import RbfSystem, apply
 from mpeg4fa.animation.rig import EyeRig, FieldRig, Rig
+from mpeg4fa.animation.rigid import rigid_layer
 from mpeg4fa.errors import AnimationError
 from mpeg4fa.fap.keyframe_file import KeyFrameFile
 from mpeg4fa.fap.keyframes import key_tables, low_level_from_high
@@ -46,8 +52,8 @@ from mpeg4fa.fdp.fapu import ANGLE_UNIT, Fapu
 from mpeg4fa.fdp.head_model import LOWER_LIP, NECK, UPPER_LIP, HeadModel
 from mpeg4fa.render import Camera, TexturedMesh
 
-__all__ = ["CAVITY_LOWER_FOLLOW", "DERIVED", "EYEBALL_PITCH_FAPS", "EYEBALL_RADIUS_ES",
-           "EYEBALL_YAW_FAPS", "INNER_LOWER", "INNER_UPPER", "JAW_RIDE", "LOWER_FIELD",
+__all__ = ["DERIVED", "EYEBALL_PITCH_FAPS", "EYEBALL_RADIUS_ES", "EYEBALL_YAW_FAPS",
+           "INNER_LOWER", "INNER_UPPER", "JAW_RIDE", "LIP_SEAL_MM", "LOWER_FIELD",
            "PLANE_STEP_PX", "PUPIL_LIMIT_X", "PUPIL_LIMIT_Y", "REQUIRED_POINTS", "UPPER_FIELD",
            "WEIGHT_STEPS", "FaceAnimator", "default_camera", "head_box_y", "rotation_matrices",
            "rotation_matrix"]
@@ -77,8 +83,10 @@ PUPIL_LIMIT_Y = 0.3
 #: 0-based FAP indices turning (FAPs 23, 24) and tilting (FAPs 25, 26) the left, right eyeball.
 EYEBALL_YAW_FAPS = (22, 23)
 EYEBALL_PITCH_FAPS = (24, 25)
-#: Fraction of the lower-lip field the lower part of the mouth cavity follows (our choice).
-CAVITY_LOWER_FOLLOW = 0.75
+#: Lip pairs (the upper and lower lip's vertices at one place on the closed mouth line) whose
+#: heights differ by less than this (mm) are closed: both take their mean, so that no
+#: hairline crack shows the teeth (the two lip fields differ by ~0.03 mm there).
+LIP_SEAL_MM = 0.01
 #: Rotation weights are quantised to this many steps (a few distinct rotations per frame).
 WEIGHT_STEPS = 64
 #: Image-plane grid spacing, photo pixels.
@@ -177,6 +185,7 @@ class _Eye:
     opening: np.ndarray  # lid gap at each column / gap at the middle
     middle_at: np.ndarray  # where the middle row sits between the lids (0 lower, 1 upper)
     half_width: float
+    corners: np.ndarray  # the two corner vertices
     gap: float = 0.0  # lid gap at the middle, mm
     blend: np.ndarray | None = None  # e of the lid rule, 0 in the middle, 1 at the corners
     span: np.ndarray | None = None  # upper-lid vertex → its lower-lid partner, mm
@@ -235,30 +244,6 @@ def _transparent(triangles: np.ndarray, uv: np.ndarray, alpha: np.ndarray) -> np
 
 def _one_ring(triangles: np.ndarray, v: int) -> np.ndarray:
     return np.setdiff1d(np.unique(triangles[(triangles == v).any(axis=1)]), [v])
-
-
-def _cavity_texture(upper_teeth: tuple[float, float], lower_teeth: tuple[float, float]
-                    ) -> np.ndarray:
-    """A small procedural mouth interior: dark mouth with an upper and a lower row of teeth
-    between the given texture v ranges (0 = top of the cavity grid)."""
-    h, w = 128, 128
-    y = (np.arange(h)[:, None] + 0.5) / h
-    x = (np.arange(w)[None, :] + 0.5) / w
-    # darker towards the corners of the mouth
-    shade = (0.35 + 0.65 * np.sin(np.pi * x)) * np.ones_like(y)
-    img = np.array([70.0, 24.0, 28.0]) * shade[..., None]
-    # teeth: soft gaps between them, shaded towards the gums and the mouth corners
-    tooth_x = np.abs(((x * 12) % 1.0) - 0.5) * 2.0
-    gap = 1.0 - 0.22 * np.clip((tooth_x - 0.75) / 0.25, 0.0, 1.0)
-    for (top, bottom), colour, gum_at_top in ((upper_teeth, (230.0, 222.0, 204.0), True),
-                                              (lower_teeth, (205.0, 196.0, 178.0), False)):
-        t = np.clip((y - top) / max(bottom - top, 1e-6), 0.0, 1.0)
-        band = (y >= top) & (y < bottom)
-        gum = (1 - t) if gum_at_top else t
-        light = (0.6 + 0.4 * np.sin(np.pi * x)) * gap * (1.0 - 0.25 * gum**3)
-        col = np.array(colour) * light[..., None]
-        img = np.where(band[..., None], col, img)
-    return np.clip(np.rint(img), 0, 255).astype(np.uint8)
 
 
 #: Feature points the animator needs on the mask (FAPU, eyes, lips, jaw).
@@ -327,7 +312,8 @@ class FaceAnimator:
             s_mid = (v[mids, 1] - v[los_a, 1]) / gaps
             self._eyes.append(_Eye(fp[pupil], fp[top], fp[bottom], mids, ups_a, los_a,
                                    gaps / gap_mid, s_mid,
-                                   abs(v[fp[corners[0]], 0] - v[fp[corners[1]], 0]) / 2))
+                                   abs(v[fp[corners[0]], 0] - v[fp[corners[1]], 0]) / 2,
+                                   np.array([fp[c] for c in corners])))
 
     def _setup_controls(self) -> None:
         """The control table: every vertex whose displacement is set explicitly."""
@@ -351,41 +337,47 @@ class FaceAnimator:
         self._setup_linear_map()
 
     def _setup_cavity(self) -> None:
-        """A grid behind the mouth, set back from the neutral mask surface (hidden when the
-        lips are closed); its upper rows move with the upper lip, the rest with the lower."""
-        v, fp = self.neutral, self.head.feature_points
-        scale = self.fapu.es0 / 64.0
-        x0, x1 = v[fp["8.4"], 0] - 1.5 * scale, v[fp["8.3"], 0] + 1.5 * scale
-        y_top, y_bot = v[fp["8.1"], 1] + 1.0 * scale, v[fp["8.2"], 1] - 8.0 * scale
-        slit = v[fp["2.2"], 1]
-        split = slit - 2.5 * scale  # upper teeth hang this far below the lip line
-        xs = np.linspace(x0, x1, 11)
-        lower_top = split - 0.6 * scale  # the strip above it stretches as the mouth opens
-        ys = np.concatenate([np.linspace(y_top, split, 5), np.linspace(lower_top, y_bot, 6)])
-        gx, gy = np.meshgrid(xs, ys)
-        xy = np.column_stack([gx.ravel(), gy.ravel()])
-        pts, keep = np.unique(np.round(v[:, :2], 4), axis=0, return_index=True)
-        surface = LinearNDInterpolator(pts, v[keep, 2])(xy)
-        z = np.nan_to_num(surface, nan=np.nanmin(surface)) - 6.0 * scale
-        self._cavity_neutral = np.column_stack([xy, z])
-        nx, ny = len(xs), len(ys)
-        idx = np.arange(nx * ny).reshape(ny, nx)
-        a, b, c, d = idx[:-1, :-1], idx[:-1, 1:], idx[1:, :-1], idx[1:, 1:]
-        # counter-clockwise seen from +z (rows go down in y)
-        self._cavity_tris = np.concatenate([np.stack([a, c, b], -1).reshape(-1, 3),
-                                            np.stack([b, c, d], -1).reshape(-1, 3)])
-        span = y_top - y_bot
-        self._cavity_uv = np.column_stack([(gx.ravel() - x0) / (x1 - x0),
-                                           (y_top - gy.ravel()) / span])
-        self._cavity_upper = gy.ravel() > split - 1e-9
+        """The interior behind the mask's openings (:mod:`.interior`): mouth and eyeballs.
+        The mask loses the triangles of the eye openings (those with a middle-row vertex),
+        so that the eyeball behind shows through them."""
+        v, tris = self.neutral, self.head.triangles
+        a, b, c = v[tris[:, 0]], v[tris[:, 1]], v[tris[:, 2]]
+        det = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (c[:, 0] - a[:, 0]) * (b[:, 1] - a[:, 1])
+        floor = float(v[:, 2].min())
 
-        def frac(y: float) -> float:
-            return float((y_top - y) / span)
+        def surface(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+            """The neutral mask's depth at x, y (mm): on the mask's own triangles (the lowest
+            mask depth outside it)."""
+            dx, dy = np.ravel(x)[:, None] - a[:, 0], np.ravel(y)[:, None] - a[:, 1]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                l1 = (dx * (c[:, 1] - a[:, 1]) - (c[:, 0] - a[:, 0]) * dy) / det
+                l2 = ((b[:, 0] - a[:, 0]) * dy - dx * (b[:, 1] - a[:, 1])) / det
+            inside = (l1 >= -1e-9) & (l2 >= -1e-9) & (l1 + l2 <= 1 + 1e-9) & (det != 0)
+            hit = inside.any(axis=1)
+            k = np.argmax(inside, axis=1)
+            rows = np.arange(len(k))
+            z = (a[k, 2] + l1[rows, k] * (b[k, 2] - a[k, 2]) + l2[rows, k] * (c[k, 2] - a[k, 2]))
+            return np.where(hit, z, floor).reshape(np.shape(x))
 
-        self._cavity_grid = (nx, ny)
-        self._cavity_teeth = ((frac(slit + 2.0 * scale), frac(split)),
-                              (frac(lower_top - 0.2 * scale), frac(lower_top - 3.0 * scale)))
-        self._cavity_texture = _cavity_texture(*self._cavity_teeth)
+        fp, pos = self.head.feature_points, self._ctrl_pos
+        lin = self._linear.reshape(-1, 3, NUM_FAPS)
+        corners = np.stack([lin[pos[fp[p]], 0] for p in ("2.4", "2.5")])
+        self._interior = build_interior(self.head, surface, self._fap_matrix, corners,
+                                        [(e.upper, e.lower, e.corners, e.gap)
+                                         for e in self._eyes],
+                                        self.fapu.es0)
+        self._rigid = rigid_layer(self.head, self.fapu.es0)
+        if self._rigid is not None:
+            layer = self._rigid
+            drawn = layer.triangles[~_transparent(layer.triangles, layer.uv, layer.alpha)]
+            self._rigid = replace(layer, triangles=drawn)
+        self._cavity_neutral = self._interior.points
+        middle = np.concatenate([e.middle for e in self._eyes])
+        self._mask_tris = self.head.triangles[~np.isin(self.head.triangles, middle).any(axis=1)]
+        up = np.flatnonzero(self.head.regions == UPPER_LIP)
+        lo = np.flatnonzero(self.head.regions == LOWER_LIP)
+        same = np.all(v[up][:, None, :] == v[lo][None, :, :], axis=2)
+        self._lip_pairs = np.column_stack([up[np.nonzero(same)[0]], lo[np.nonzero(same)[1]]])
 
     def _setup_fields(self) -> None:
         head, fp, v = self.head, self.head.feature_points, self.neutral
@@ -404,18 +396,13 @@ class FaceAnimator:
         upper_t = np.flatnonzero((regions == UPPER_LIP) & ~explicit)
         lower_t = np.flatnonzero((regions == LOWER_LIP) & ~explicit)
         face_t = np.flatnonzero((regions != UPPER_LIP) & (regions != LOWER_LIP) & ~explicit)
-        cav = self._cavity_neutral
         self._fields = []
-        for ctrl, targets, cav_sel, follow in (
-                (face_ctrl, face_t, None, 0.0),
-                (upper_ctrl, upper_t, self._cavity_upper, 1.0),
-                # the lower teeth lag behind the lower lip so that they show when it drops
-                (lower_ctrl, lower_t, ~self._cavity_upper, CAVITY_LOWER_FOLLOW)):
+        for ctrl, targets in ((face_ctrl, face_t), (upper_ctrl, upper_t),
+                              (lower_ctrl, lower_t)):
             c = np.array(sorted(ctrl))
             system = RbfSystem.fit(v[c])
-            pts = v[targets] if cav_sel is None else np.vstack([v[targets], cav[cav_sel]])
-            self._fields.append((_Field(np.array([self._ctrl_pos[int(i)] for i in c]),
-                                        targets, system.influence(pts)), cav_sel, follow))
+            self._fields.append(_Field(np.array([self._ctrl_pos[int(i)] for i in c]),
+                                       targets, system.influence(v[targets])))
 
     def _weights(self, xy: np.ndarray) -> np.ndarray:
         """Rotation weight at neutral positions: 1 on the head, 0 on the body (quantised)."""
@@ -439,6 +426,14 @@ class FaceAnimator:
         self._neck_half = float(np.abs(v[neck, 0]).max()) if neck.any() else 40.0
         self._w_mask = _Weights.of(self._weights(v[:, :2]))
         self._w_cavity = _Weights.of(self._weights(self._cavity_neutral[:, :2]))
+        if self._rigid is not None:
+            self._w_rigid = _Weights.of(self._weights(self._rigid.points[:, :2]))
+            self._rigid_still = self._rigid_mesh(self._rigid.points)
+
+    def _rigid_mesh(self, points: np.ndarray) -> TexturedMesh:
+        layer = self._rigid
+        assert layer is not None
+        return TexturedMesh(points, layer.triangles, layer.uv, self.head.texture, layer.alpha)
 
     def _setup_plane(self) -> None:
         head = self.head
@@ -549,13 +544,16 @@ class FaceAnimator:
                    half_width=float(eye.half_width), yaw_fap=EYEBALL_YAW_FAPS[side],
                    pitch_fap=EYEBALL_PITCH_FAPS[side])
             for side, eye in enumerate(self._eyes))
-        fields = tuple(
-            FieldRig(controls=field.controls.copy(), targets=field.targets.copy(),
-                     cavity=None if cav_sel is None else cav_sel.copy(), follow=float(follow))
-            for field, cav_sel, follow in self._fields)
+        fields = tuple(FieldRig(controls=field.controls.copy(), targets=field.targets.copy())
+                       for field in self._fields)
+        interior = self._interior
         return Rig(controls=self._ctrl.copy(), fields=fields, eyes=eyes,
-                   cavity_points=self._cavity_neutral.copy(), cavity_grid=self._cavity_grid,
-                   cavity_teeth=self._cavity_teeth,
+                   cavity_points=self._cavity_neutral.copy(),
+                   cavity_linear=interior.linear.copy(),
+                   eyeballs=tuple(e.copy() for e in interior.eyeballs),
+                   mask_triangles=self._mask_tris.copy(),
+                   rigid_points=None if self._rigid is None else self._rigid.points.copy(),
+                   lip_pairs=self._lip_pairs.copy(), lip_seal=LIP_SEAL_MM,
                    eyeball_radius=EYEBALL_RADIUS_ES * self.fapu.es0,
                    pupil_limit_x=PUPIL_LIMIT_X, pupil_limit_y=PUPIL_LIMIT_Y,
                    chin_y=self._chin_y, neck_bottom_y=self._neck_bottom_y,
@@ -567,14 +565,21 @@ class FaceAnimator:
         ctrl_d = self.control_displacements(np.asarray(values, dtype=np.float64))
         disp = np.zeros_like(self.neutral)
         disp[self._ctrl] = ctrl_d
-        cav_disp = np.zeros_like(self._cavity_neutral)
-        for field, cav_sel, follow in self._fields:
-            res = apply(field.influence, np.ascontiguousarray(ctrl_d[field.controls]))
-            nt = len(field.targets)
-            disp[field.targets] = res[:nt]
-            if cav_sel is not None:
-                cav_disp[cav_sel] = follow * res[nt:]
-        return self.neutral + disp, self._cavity_neutral + cav_disp
+        for field in self._fields:
+            disp[field.targets] = apply(field.influence,
+                                        np.ascontiguousarray(ctrl_d[field.controls]))
+        mask = self.neutral + disp
+        # the closed lip line: pairs that meet are one point (LIP_SEAL_MM)
+        top, bottom = mask[self._lip_pairs[:, 0]], mask[self._lip_pairs[:, 1]]
+        closed = np.abs(top[:, 1] - bottom[:, 1]) < LIP_SEAL_MM
+        mean = 0.5 * (top[closed] + bottom[closed])
+        mask[self._lip_pairs[closed, 0]] = mean
+        mask[self._lip_pairs[closed, 1]] = mean
+        cav_disp = apply(self._interior.linear,
+                         np.asarray(values, dtype=np.float64).reshape(-1, 1)).reshape(-1, 3)
+        for eye, ball in zip(self._eyes, self._interior.eyeballs, strict=True):
+            cav_disp[ball] += ctrl_d[self._ctrl_pos[eye.pupil]]
+        return mask, self._cavity_neutral + cav_disp
 
     def _rotations(self, values: np.ndarray) -> np.ndarray | None:
         """(65,3,3) rotations for the weights k/64 of the head angles, None if there are none."""
@@ -595,8 +600,9 @@ class FaceAnimator:
 
     def meshes(self, frame: FapFrame | None = None, values: np.ndarray | None = None, *,
                split_plane: bool = False) -> list[TexturedMesh]:
-        """Image plane, mouth cavity and mask for one frame (or 68 ``values``), in draw order;
-        with ``split_plane`` the plane is two meshes, its unmoving part first (module doc)."""
+        """Image plane, mask and interior for one frame (or 68 ``values``), in draw order,
+        then, for a head with rigid accessories, their overlay (:mod:`.rigid`); with
+        ``split_plane`` the plane is two meshes, its unmoving part first (module doc)."""
         vals = self.low_level(frame) if values is None else np.asarray(values, np.float64)
         if vals.shape != (NUM_FAPS,) or not np.isfinite(vals).all():
             raise AnimationError(f"need 68 finite FAP values, got shape {vals.shape}")
@@ -614,13 +620,22 @@ class FaceAnimator:
             plane_v = self._rotate(self._plane_neutral, self._w_plane, rot)
             planes = [TexturedMesh(plane_v, self._plane_tris, self._plane_uv, head.texture,
                                    head.alpha)]
-        return planes + [
-            # anti-aliased contours: the mask's outline and lip opening, and the cavity's
-            # outline (seen at the mouth corners of the widest visemes)
-            TexturedMesh(cav_v, self._cavity_tris, self._cavity_uv, self._cavity_texture,
+        layer = self._rigid
+        # the mask before the interior: the z-buffer then drops the interior's hidden
+        # fragments before texturing them (the same picture either way: it lies behind);
+        # both anti-aliased: the mask's outline and lip opening, and the interior's outline
+        # (seen at the mouth corners of the widest visemes)
+        out = planes + [
+            TexturedMesh(mask_v, self._mask_tris, head.uv,
+                         head.texture if layer is None else layer.mask_texture,
                          smooth_edges=True),
-            TexturedMesh(mask_v, head.triangles, head.uv, head.texture, smooth_edges=True),
+            TexturedMesh(cav_v, self._interior.triangles, self._interior.uv,
+                         self._interior.texture, smooth_edges=True),
         ]
+        if layer is not None:  # the accessories: the head's rotation only
+            out.append(self._rigid_still if rot is None else
+                       self._rigid_mesh(self._rotate(layer.points, self._w_rigid, rot)))
+        return out
 
 
 def head_box_y(head: HeadModel) -> tuple[float, float]:

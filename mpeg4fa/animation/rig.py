@@ -3,8 +3,8 @@
 A :class:`Rig` holds what another implementation of the animator (the browser player,
 ``mpeg4fa/web/static/js/deform.js``) needs besides the head model to deform the head exactly
 as the Python decoder does (paper Section 4.2): the control table, the three RBF fields, the
-eye data of the two non-linear control terms, the mouth cavity points and the numbers the
-rotation weights are made from. ``FaceAnimator.rig()`` builds it; arrays are copies.
+eye data of the two non-linear control terms, the interior points and their motion, and the
+numbers the rotation weights are made from. ``FaceAnimator.rig()`` builds it; arrays are copies.
 
 Control displacements (:meth:`FaceAnimator.control_displacements`) are linear in the 68 FAP
 values except for two terms, per eye (all rows below are rows of :attr:`Rig.controls`):
@@ -19,8 +19,12 @@ values except for two terms, per eye (all rows below are rows of :attr:`Rig.cont
   ``g = max(gap + d[top].y − d[bottom].y, 0)`` the lid opening after the lid FAPs.
 
 RBF field ``f`` moves its ``targets`` by ``B·D`` with ``D`` the displacements of its
-``controls`` and ``B`` the eq. 7 influence matrix at the targets' (then the selected cavity
-points') neutral positions; the selected cavity points take ``follow`` of it.
+``controls`` and ``B`` the eq. 7 influence matrix at the targets' neutral positions. The
+interior (mouth and eyeballs, :mod:`mpeg4fa.animation.interior`) moves by
+``cavity_linear · values``, plus, for the points of ``eyeballs[i]``, the displacement of eye
+``i``'s pupil row. The rigid accessories' overlay (``rigid_points``, :mod:`.rigid`) only
+turns with the head. Last, before the rotation, a lip pair whose heights differ by less than
+``lip_seal`` (the closed mouth) moves both to their mean position.
 """
 
 from __future__ import annotations
@@ -50,14 +54,10 @@ class EyeRig:
 
 @dataclass(frozen=True)
 class FieldRig:
-    """One RBF field: its control-table rows, the mask vertices it moves and the cavity
-    points it moves (boolean selection over :attr:`Rig.cavity_points`, None: none) by
-    ``follow`` (0..1) of its displacement."""
+    """One RBF field: its control-table rows and the mask vertices it moves."""
 
     controls: np.ndarray  # (n,) int, rows of Rig.controls
     targets: np.ndarray  # (m,) int, mask vertex indices
-    cavity: np.ndarray | None  # (K,) bool
-    follow: float
 
 
 @dataclass(frozen=True)
@@ -67,10 +67,13 @@ class Rig:
     controls: np.ndarray  # (C,) int: the mask vertex of each control-table row
     fields: tuple[FieldRig, ...]  # in the order the animator applies them
     eyes: tuple[EyeRig, ...]  # left, right
-    cavity_points: np.ndarray  # (K, 3) float64: neutral mouth-cavity grid
-    cavity_grid: tuple[int, int]  # (columns, rows) of the cavity grid, rows top to bottom
-    cavity_teeth: tuple[tuple[float, float], tuple[float, float]]  # texture v ranges of the
-    # upper and lower teeth (0 = top row) of the procedural cavity texture
+    cavity_points: np.ndarray  # (K, 3) float64: the neutral interior (mouth, eyeballs)
+    cavity_linear: np.ndarray  # (3K, 68) float64: interior displacement, mm per FAPU
+    eyeballs: tuple[np.ndarray, ...]  # per eye: interior points that take its pupil's motion
+    mask_triangles: np.ndarray  # (T', 3) int: the mask's triangles drawn (eye openings left out)
+    rigid_points: np.ndarray | None  # (R, 3): the rigid accessories' overlay (head rotation only)
+    lip_pairs: np.ndarray  # (n, 2) int: upper- and lower-lip vertex at one place of the lip line
+    lip_seal: float  # mm: a pair whose heights differ by less than this is closed
     eyeball_radius: float  # r of the pupil term, mm
     pupil_limit_x: float  # horizontal pupil limit, fraction of the eye half-width
     pupil_limit_y: float  # vertical pupil limit, fraction of the current lid opening

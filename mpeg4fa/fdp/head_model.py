@@ -32,9 +32,9 @@ from mpeg4fa.fdp.points import LABELS, FeaturePoints
 from mpeg4fa.probe import matches, signature
 
 __all__ = ["DATA_DIR", "FACE", "FLAG_GENERIC_TOPOLOGY", "HINDBRAIN", "LOWER_LIP", "MAGIC",
-           "MAX_IMAGE_PIXELS", "MAX_TRIANGLES", "MAX_VERTICES", "NECK", "REGIONS", "UPPER_LIP",
-           "UV_SCALE", "VERSIONS", "VERTEX_STEP", "HeadModel", "generic_topology", "load_head",
-           "save_head"]
+           "MAX_IMAGE_PIXELS", "MAX_RIGID", "MAX_RIGID_POINTS", "MAX_TRIANGLES", "MAX_VERTICES",
+           "NECK", "REGIONS", "UPPER_LIP", "UV_SCALE", "VERSIONS", "VERSION_RIGID", "VERTEX_STEP",
+           "HeadModel", "generic_topology", "load_head", "save_head"]
 
 #: Region names; ``HeadModel.regions`` holds indices into this tuple.
 REGIONS: tuple[str, ...] = ("hindbrain", "upper_lip", "lower_lip", "face", "neck")
@@ -46,14 +46,19 @@ VERTEX_STEP = 1.0 / 64.0
 UV_SCALE = 65535.0
 MAGIC = signature("head")
 #: Blob versions: 1; 2 adds uv mode 2 (uv = front projection + stored residuals) and the
-#: flag below. The writer writes the lowest version that has what the head needs.
-VERSIONS = (1, 2)
-#: Blob flag (version 2): the topology section (triangles, regions, static flags, labels)
-#: is the packaged generic head's and is not stored; a CRC-32 of it stands in its place.
+#: flag below; 3 is version 2 plus the rigid accessories section. The writer writes the
+#: lowest version that has what the head needs.
+VERSIONS = (1, 2, 3)
+VERSION_RIGID = 3
+#: Blob flag (versions 2 and 3): the topology section (triangles, regions, static flags,
+#: labels) is the packaged generic head's and is not stored; a CRC-32 of it stands in its place.
 FLAG_GENERIC_TOPOLOGY = 0x01
 #: Upper bounds a blob may claim (a 16-bit index space).
 MAX_VERTICES = 65535
 MAX_TRIANGLES = 131072
+#: At most this many rigid accessories, each a polygon of at most MAX_RIGID_POINTS points.
+MAX_RIGID = 16
+MAX_RIGID_POINTS = 1024
 
 
 #: Largest texture or alpha table we decode, in pixels (our choice: 4096 × 4096, 48 MiB as
@@ -96,7 +101,9 @@ class HeadModel:
     * ``texture`` (H,W,3) uint8 photo, ``alpha`` (H,W) uint8 (255 = person, 0 = background,
       a linear ramp across the contour), both in texture space, or None for a generic head;
     * the image plane: photo pixel ``(px, py)`` lies at ``x = (px − image_origin[0])·pixel_mm``,
-      ``y = (image_origin[1] − py)·pixel_mm``, ``z = plane_z`` (pixel centres at +0.5).
+      ``y = (image_origin[1] − py)·pixel_mm``, ``z = plane_z`` (pixel centres at +0.5);
+    * ``rigid`` ``{name: (P,2) float32}``: accessories of the photo that move with the head
+      only (glasses), each a polygon of model x, y (mm, on the image plane).
     """
 
     vertices: np.ndarray
@@ -112,6 +119,7 @@ class HeadModel:
     image_origin: np.ndarray = field(default_factory=lambda: np.zeros(2, np.float32))
     plane_z: float = 0.0
     name: str = ""
+    rigid: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         try:
@@ -128,6 +136,16 @@ class HeadModel:
         self.pixel_mm = float(np.float32(self.pixel_mm))
         self.plane_z = float(np.float32(self.plane_z))
         self.feature_points = {str(k): int(v) for k, v in self.feature_points.items()}
+        try:
+            self.rigid = {str(k): np.ascontiguousarray(p, dtype=np.float32).reshape(-1, 2)
+                          for k, p in self.rigid.items()}
+        except (TypeError, ValueError, OverflowError) as exc:
+            raise _invalid(f"rigid accessories must be (P, 2) polygons: {exc}") from None
+        if len(self.rigid) > MAX_RIGID or any(
+                not 3 <= len(p) <= MAX_RIGID_POINTS or not np.isfinite(p).all()
+                or len(k.encode("utf-8")) > 255 for k, p in self.rigid.items()):
+            raise _invalid(f"at most {MAX_RIGID} rigid accessories, each named in at most 255 "
+                           f"bytes with 3..{MAX_RIGID_POINTS} finite points")
         if self.triangles.size and (self.triangles.min() < 0 or self.triangles.max() >= n):
             raise _invalid(f"triangle indices must lie in 0..{n - 1}")
         if self.regions.size and self.regions.max() >= len(REGIONS):
@@ -311,8 +329,14 @@ def _encode(head: HeadModel) -> bytes:
         payload += struct.pack("<I", zlib.crc32(topology))
     else:
         payload += topology
+    if head.rigid:
+        payload += struct.pack("<B", len(head.rigid))
+        for key, polygon in head.rigid.items():
+            name = key.encode("utf-8")
+            payload += struct.pack("<BH", len(name), len(polygon)) + name
+            payload += polygon.astype("<f4").tobytes()
     body = zlib.compress(bytes(payload), 9)
-    version = 2 if uv_mode == 2 or flags else 1
+    version = VERSION_RIGID if head.rigid else 2 if uv_mode == 2 or flags else 1
     return MAGIC + struct.pack("<BBI", version, flags, len(payload)) + body
 
 
@@ -351,10 +375,12 @@ def _decode(data: bytes, texture: np.ndarray | None, alpha: np.ndarray | None,
     version, flags, size = struct.unpack_from("<BBI", data, 4)
     if version not in VERSIONS:
         raise HeadModelError(f"unsupported head-model version {version}", path=path, offset=4)
-    if flags & ~(FLAG_GENERIC_TOPOLOGY if version == 2 else 0):
+    if flags & ~(FLAG_GENERIC_TOPOLOGY if version >= 2 else 0):
         raise HeadModelError(f"reserved flags {flags:#x} must be 0", path=path, offset=5)
     # the payload size is bounded by what the largest legal model needs
     limit = 64 + MAX_VERTICES * 32 + MAX_TRIANGLES * 15 + 84 * 7 + 255
+    if version == VERSION_RIGID:
+        limit += 1 + MAX_RIGID * (3 + 255 + 8 * MAX_RIGID_POINTS)
     if size > limit:
         raise HeadModelError(f"declared payload size {size} exceeds the limit {limit}",
                              path=path, offset=6)
@@ -374,7 +400,7 @@ def _decode(data: bytes, texture: np.ndarray | None, alpha: np.ndarray | None,
     # offsets of payload errors count from the payload's start (it is inflated data)
     r = ByteReader(payload, 0, path, HeadModelError, where="in the inflated payload")
     n, t, n_labels, uv_mode = r.unpack("<HIBB")
-    if t > MAX_TRIANGLES or n_labels > len(LABELS) or uv_mode > (2 if version == 2 else 1):
+    if t > MAX_TRIANGLES or n_labels > len(LABELS) or uv_mode > (2 if version >= 2 else 1):
         raise r.fail(f"header out of range (triangles {t}, labels {n_labels}, uv mode "
                      f"{uv_mode})")
     neck = np.array(r.unpack("<3f"), np.float32)
@@ -418,6 +444,21 @@ def _decode(data: bytes, texture: np.ndarray | None, alpha: np.ndarray | None,
     if topo is not r and topo.pos != len(section):
         raise r.fail("the generic head's topology does not fit the blob's vertex, triangle "
                      "and label counts")
+    rigid: dict[str, np.ndarray] = {}
+    if version == VERSION_RIGID:
+        (count,) = r.unpack("<B")
+        if not 1 <= count <= MAX_RIGID:
+            raise r.fail(f"{count} rigid accessories, not 1..{MAX_RIGID}")
+        for _ in range(count):
+            name_len, points = r.unpack("<BH")
+            key = r.take(name_len).decode("utf-8", errors="replace")
+            if not 3 <= points <= MAX_RIGID_POINTS or key in rigid:
+                raise r.fail(f"rigid accessory {key!r}: {points} points (3..{MAX_RIGID_POINTS}"
+                             ", names unique)")
+            polygon = np.frombuffer(r.take(8 * points), "<f4").reshape(points, 2)
+            if not np.isfinite(polygon).all():
+                raise r.fail(f"rigid accessory {key!r} has a non-finite point")
+            rigid[key] = polygon.astype(np.float32)
     if r.pos != len(payload):
         raise r.fail(f"{len(payload) - r.pos} unparsed payload bytes")
     if tex_w and tex_h:
@@ -432,7 +473,7 @@ def _decode(data: bytes, texture: np.ndarray | None, alpha: np.ndarray | None,
         head = HeadModel(vertices, tri.reshape(t, 3), np.zeros((n, 2), np.float32), regions,
                          dict(zip(labels, fp_vertices.tolist(), strict=True)), static, neck,
                          texture, alpha, pixel_mm, np.array([ox, oy], np.float32), plane_z,
-                         name)
+                         name, rigid)
     except HeadModelError as exc:
         raise exc.located(path=path) from None
     if uv_mode:
@@ -487,6 +528,7 @@ def save_head(head: HeadModel, path: str | Path) -> None:
         "plane_z": head.plane_z,
         "texture": tex_path.name if head.texture is not None else None,
         "alpha": alpha_path.name if head.alpha is not None else None,
+        "rigid": {k: p.astype(np.float64).tolist() for k, p in head.rigid.items()},
     }
     meta_path.write_text(json.dumps(meta, separators=(",", ":")) + "\n")
     if head.texture is not None:
@@ -524,7 +566,7 @@ def load_head(path: str | Path) -> HeadModel:
         return HeadModel(np.asarray(mesh.vertices), np.asarray(mesh.faces), meta["uv"],
                          meta["regions"], meta["feature_points"], static, meta["neck_joint"],
                          texture, alpha, meta["pixel_mm"], meta["image_origin"],
-                         meta["plane_z"], meta.get("name", ""))
+                         meta["plane_z"], meta.get("name", ""), meta.get("rigid", {}))
     except (KeyError, IndexError, TypeError, ValueError, OSError) as exc:
         raise HeadModelError(f"inconsistent head files: {exc}", path=str(meta_path)) from None
 

@@ -1,9 +1,10 @@
 // The head-model blob of a VRT header (docs/formats/head-model.md; the same bytes
 // mpeg4fa.fdp.head_model.HeadModel.to_bytes writes): "M4HM", version, flags, payload size,
 // then the zlib-compressed payload (quantised vertices and uv as zig-zag delta varints,
-// triangles, regions, static flags, feature points). A version-2 blob with flag 1 refers to
+// triangles, regions, static flags, feature points). A version-2 or -3 blob with flag 1 refers to
 // the generic head's topology section instead of storing it: the player gets that section
 // with its tables (/api/fap-tables "genericTopology").
+// Version 3 adds the rigid accessories (polygons) after the labels.
 
 import { crc32 } from "./vrt.js";
 
@@ -90,8 +91,9 @@ class Reader {
  * Parse a head-model blob. Returns {vertices: Float32Array(3V) mm, triangles: Uint32Array(3T),
  * uv: Float32Array(2V) (v = 0 at the top row of the texture), regions: Uint8Array(V),
  * static: Uint8Array(V), featurePoints: Map("g.i" → vertex), neckJoint: [x, y, z] mm,
- * pixelMm, imageOrigin: [px, py], planeZ, textureSize: [w, h], name}. `genericTopology`
- * (Uint8Array): the generic head's topology section, for blobs that refer to it.
+ * pixelMm, imageOrigin: [px, py], planeZ, textureSize: [w, h], name, rigid: Map(name →
+ * Float32Array(2P) polygon, model mm)}. `genericTopology` (Uint8Array): the generic head's
+ * topology section, for blobs that refer to it.
  */
 export async function parseHeadModel(blob, genericTopology = null) {
   if (blob.length < 10 || String.fromCharCode(...blob.subarray(0, 4)) !== "M4HM") {
@@ -99,9 +101,9 @@ export async function parseHeadModel(blob, genericTopology = null) {
   }
   const header = new DataView(blob.buffer, blob.byteOffset, 10);
   const version = blob[4];
-  if (version !== 1 && version !== 2) throw new HeadModelError(`unsupported version ${version}`);
+  if (version < 1 || version > 3) throw new HeadModelError(`unsupported version ${version}`);
   const flags = blob[5];
-  if (flags & ~(version === 2 ? FLAG_GENERIC_TOPOLOGY : 0)) {
+  if (flags & ~(version >= 2 ? FLAG_GENERIC_TOPOLOGY : 0)) {
     throw new HeadModelError("reserved flags must be 0");
   }
   const size = header.getUint32(6, true);
@@ -114,7 +116,7 @@ export async function parseHeadModel(blob, genericTopology = null) {
   const t = r.u32();
   const nLabels = r.u8();
   const uvMode = r.u8();
-  if (t > MAX_TRIANGLES || nLabels > 84 || uvMode > (version === 2 ? 2 : 1)) {
+  if (t > MAX_TRIANGLES || nLabels > 84 || uvMode > (version >= 2 ? 2 : 1)) {
     throw new HeadModelError(`header out of range (${t} triangles, ${nLabels} labels)`);
   }
   const neckJoint = [r.f32(), r.f32(), r.f32()];
@@ -133,7 +135,7 @@ export async function parseHeadModel(blob, genericTopology = null) {
     }
   }
   const uv = new Float32Array(2 * n);
-  // uv mode 2 (version 2): residuals against the projection, u of every vertex then v
+  // uv mode 2 (versions 2, 3): residuals against the projection, u of every vertex then v
   const residual = uvMode === 2 ? r.zigzags(2 * n) : null;
   if (uvMode === 0) {
     const du = r.zigzags(2 * n);
@@ -178,6 +180,23 @@ export async function parseHeadModel(blob, genericTopology = null) {
   if (topo !== r && topo.pos !== genericTopology.length) {
     throw new HeadModelError("the generic head's topology does not fit the blob's counts");
   }
+  // version 3: the rigid accessories, name → polygon of model x, y (mm)
+  const rigid = new Map();
+  if (version === 3) {
+    const count = r.u8();
+    if (count < 1 || count > 16) throw new HeadModelError(`${count} rigid accessories`);
+    for (let k = 0; k < count; k++) {
+      const nameLen = r.u8();
+      const points = r.u16();
+      const key = new TextDecoder().decode(r.take(nameLen));
+      if (points < 3 || points > 1024 || rigid.has(key)) {
+        throw new HeadModelError(`rigid accessory ${key}: ${points} points`);
+      }
+      const polygon = new Float32Array(2 * points);
+      for (let i = 0; i < 2 * points; i++) polygon[i] = r.f32();
+      rigid.set(key, polygon);
+    }
+  }
   if (r.pos !== payload.length) {
     throw new HeadModelError(`${payload.length - r.pos} unparsed payload bytes`);
   }
@@ -197,7 +216,7 @@ export async function parseHeadModel(blob, genericTopology = null) {
     }
   }
   return { vertices, triangles, uv, regions, static: isStatic, featurePoints, neckJoint,
-    pixelMm, imageOrigin, planeZ, textureSize, name };
+    pixelMm, imageOrigin, planeZ, textureSize, name, rigid };
 }
 
 /** (4 corners × xyz) of the image plane: top-left, top-right, bottom-right, bottom-left of

@@ -235,15 +235,24 @@ export class Player {
     this.animator = prepared.animator;
     const anim = this.animator;
     const neutral = anim.meshes(null);
-    // Draw order of FaceAnimator.meshes: image plane (with the alpha table), mouth cavity,
-    // face mask (opaque, photo texture).
+    // Draw order of FaceAnimator.meshes: image plane (with the alpha table), face mask
+    // (opaque, photo texture, without the eye openings), interior (mouth and eyeballs).
     this.planeMesh = r.mesh({ vertices: neutral.plane, triangles: anim.planeTriangles,
       uv: anim.planeUv, colour, alpha: alphaTex, dynamic: true });
     this.cavityMesh = r.mesh({ vertices: neutral.cavity, triangles: anim.cavityTriangles,
       uv: anim.cavityUv, colour: r.texture(anim.cavityImage()), dynamic: true });
-    this.maskMesh = r.mesh({ vertices: neutral.mask, triangles: head.triangles, uv: head.uv,
-      colour, dynamic: true });
-    this.meshes = [this.planeMesh, this.cavityMesh, this.maskMesh];
+    const maskPhoto = anim.maskPhoto(photo);
+    this.maskMesh = r.mesh({ vertices: neutral.mask, triangles: anim.maskTriangles, uv: head.uv,
+      colour: maskPhoto === photo ? colour : r.texture(maskPhoto), dynamic: true });
+    this.meshes = [this.planeMesh, this.maskMesh, this.cavityMesh];
+    // the rigid accessories' overlay (glasses), drawn last: it blends over the mask
+    this.rigidMesh = null;
+    if (neutral.rigid) {
+      this.rigidMesh = r.mesh({ vertices: neutral.rigid, triangles: anim.rigidTriangles,
+        uv: anim.rigidUv, colour, alpha: r.texture(anim.rigidAlpha(...head.textureSize)),
+        dynamic: true });
+      this.meshes.push(this.rigidMesh);
+    }
     const cam = this.animator.rig.camera;
     r.setCamera({ ...cam, near: 1 });
     if (!this.backgroundChoice) r.setBackground(this.talkBackground || [128, 128, 128]);
@@ -262,11 +271,13 @@ export class Player {
     const r = this.renderer;
     const bitmap = await image(ev.data, ev.key === "alpha" ? "image/png" : "image/jpeg");
     if (ev.key === "texture") {
-      const old = this.maskMesh.colour;
+      const old = new Set([this.planeMesh.colour, this.maskMesh.colour]);
       const colour = r.texture(bitmap);
       this.planeMesh.colour = colour;
-      this.maskMesh.colour = colour;
-      r.gl.deleteTexture(old);
+      if (this.rigidMesh) this.rigidMesh.colour = colour;
+      const maskPhoto = this.animator.maskPhoto(bitmap);
+      this.maskMesh.colour = maskPhoto === bitmap ? colour : r.texture(maskPhoto);
+      for (const t of old) r.gl.deleteTexture(t);
       this.photo = bitmap;
       if (this.backgroundChoice === "photo") r.setBackground(bitmap);
     } else if (ev.key === "alpha") {
@@ -413,6 +424,7 @@ export class Player {
       this.renderer.updateVertices(this.planeMesh, m.plane);
       this.renderer.updateVertices(this.cavityMesh, m.cavity);
       this.renderer.updateVertices(this.maskMesh, m.mask);
+      if (this.rigidMesh) this.renderer.updateVertices(this.rigidMesh, m.rigid);
       this._dirty = false;
       this.renderer.draw(this.meshes);
       this.stats.drawMs += performance.now() - t1;
