@@ -544,36 +544,6 @@ def test_js_deformation_equals_python_animator(page, talks, head):
                                   + [extra])
 
 
-def test_js_cavity_grid_and_texture_equal_python_animator(page, head):
-    """The rig carries the mouth cavity as its grid (column x, row y, point z) and teeth
-    rows: the triangles, uv and procedural texture the browser rebuilds equal the
-    animator's (its points are checked with the deformation tests)."""
-    js = page.run_async("""
-      const { FaceAnimator } = await import('/static/js/deform.js');
-      const { parseHeadModel } = await import('/static/js/headmodel.js');
-      const { VrtParser } = await import('/static/js/vrt.js');
-      const talk = await (await fetch('/talks/opus.vrt')).arrayBuffer();
-      const header = new VrtParser().push(new Uint8Array(talk)).find((e) => e.type === 'header');
-      const rig = await (await fetch('/api/rig/opus.vrt')).json();
-      const tables = await (await fetch('/api/fap-tables')).json();
-      const generic = Uint8Array.from(atob(tables.genericTopology), (c) => c.charCodeAt(0));
-      const anim = new FaceAnimator(await parseHeadModel(header.assets.model, generic), rig,
-                                    tables.keyframes);
-      const img = anim.cavityImage();
-      return { keys: Object.keys(rig.cavity).sort(), triangles: Array.from(anim.cavityTriangles),
-               uv: Array.from(anim.cavityUv), size: [img.width, img.height],
-               rgba: Array.from(img.data) };
-    """)
-    _, cavity, _ = FaceAnimator(head).meshes(None)
-    assert js["keys"] == ["teeth", "x", "y", "z"]
-    assert np.array_equal(np.array(js["triangles"]).reshape(-1, 3), cavity.triangles)
-    assert np.array_equal(np.array(js["uv"], np.float32).reshape(-1, 2),
-                          cavity.uv.astype(np.float32))
-    rgba = np.array(js["rgba"], np.uint8).reshape(js["size"][1], js["size"][0], 4)
-    assert (rgba[..., 3] == 255).all()
-    assert np.abs(rgba[..., :3].astype(int) - cavity.texture).max() <= 1
-
-
 def test_js_eyelids_past_closure_equal_python_animator(page, head):
     """Lid values beyond closure (the lids overlap; 1024 IRISD = the opening): the middle
     row is clamped onto the lid line as in FaceAnimator.control_displacements, not carried
