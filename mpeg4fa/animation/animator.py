@@ -542,7 +542,8 @@ class FaceAnimator:
             EyeRig(pupil=pos[eye.pupil], top=pos[eye.top], bottom=pos[eye.bottom],
                    middle=eye.middle_c.copy(), middle_offset=eye.offset.copy(), gap=eye.gap,
                    half_width=float(eye.half_width), yaw_fap=EYEBALL_YAW_FAPS[side],
-                   pitch_fap=EYEBALL_PITCH_FAPS[side])
+                   pitch_fap=EYEBALL_PITCH_FAPS[side], upper=eye.upper.copy(),
+                   lower=eye.lower.copy(), corners=eye.corners.copy())
             for side, eye in enumerate(self._eyes))
         fields = tuple(FieldRig(controls=field.controls.copy(), targets=field.targets.copy())
                        for field in self._fields)

@@ -50,6 +50,9 @@ class EyeRig:
     half_width: float  # half the corner-to-corner width, mm
     yaw_fap: int  # 0-based index of the FAP turning this eyeball (23/24 → 22/23)
     pitch_fap: int  # 0-based index of the FAP tilting it (25/26 → 24/25)
+    upper: np.ndarray  # (n,) int mask vertices: the upper lid above the middle row
+    lower: np.ndarray  # (n,) int mask vertices: the lower lid below it
+    corners: np.ndarray  # (2,) int mask vertices: the eye corners (3.7/3.11, 3.8/3.12)
 
 
 @dataclass(frozen=True)

@@ -7,14 +7,17 @@ What is carried and what is recomputed (our choice):
   displacements (sparse, mm per FAPU — it folds in the FAPU, the FAP directions, the jaw
   ride, derived points and the eyelid lens profiles); per eye the data of the two non-linear
   control terms (the lid closure clamp of the middle row and the clipped pupil
-  ``radius·sin(angle)``, :mod:`mpeg4fa.animation.rig`); per RBF field its control and target
-  vertices; the interior (mouth and eyeballs: neutral points, triangles, uv, texture atlas,
-  sparse linear map, the eyeball points of each pupil); the mask's triangles; the rigid
-  accessories' overlay with its alpha and the mask photo's texels filled under it; the numbers the
-  rotation weights are made from; the camera;
+  ``radius·sin(angle)``, :mod:`mpeg4fa.animation.rig`) and its lid and corner vertices; per
+  RBF field its control and target vertices; the mask's triangles left out; what the interior
+  is built from besides the head model (ES0 and the displacement directions of the jaw and
+  tongue FAPs); the numbers the rotation weights are made from; the camera;
 * recomputed in the browser: the RBF influence matrices (eq. 7, same φ, same 2⁻³⁰ rounding),
   the image-plane grid and the rotation weights — each is a few lines of arithmetic on the
-  head model, whereas the matrices themselves would be ~0.5 MB.
+  head model, whereas the matrices themselves would be ~0.5 MB; the interior (mouth and
+  eyeballs: mesh, motion and, from the portrait, its texture atlas, ``static/js/interior.js``)
+  and the rigid accessories' overlay, alpha and mask photo (``static/js/rigid.js``), built as
+  :mod:`mpeg4fa.animation.interior` and :mod:`mpeg4fa.animation.rigid` build them — ~45 KB
+  gzip the first frame would otherwise wait for (issue 21).
 
 Everything comes from the animator's public export :meth:`FaceAnimator.rig` and
 :meth:`FaceAnimator.control_displacements`. The linear map is measured with unit impulses
@@ -25,23 +28,23 @@ browser's vertices with :meth:`FaceAnimator.meshes`).
 
 from __future__ import annotations
 
-import base64
-
 import numpy as np
 
 from mpeg4fa.animation.animator import FaceAnimator, default_camera
+from mpeg4fa.animation.interior import BODY_FAPS, JAW_FAPS, TIP_FAPS
 from mpeg4fa.animation.rig import Rig
 from mpeg4fa.fdp.fapu import ANGLE_UNIT
 from mpeg4fa.fdp.head_model import HeadModel
-from mpeg4fa.render import TexturedMesh
 
 __all__ = ["RIG_VERSION", "animation_rig"]
 
 #: Version of the rig JSON (2: eyes carry the lid-closure clamp data; 3: the interior —
 #: mouth and eyeballs — moves by its own linear map and the pupils, the mask leaves out the
 #: eye openings, the closed lip line is sealed, rigid accessories; 4: as 3, without the
-#: viseme/expression key frames, the same for every head, which come with /api/fap-tables).
-RIG_VERSION = 4
+#: viseme/expression key frames, the same for every head, which come with /api/fap-tables;
+#: 5: the interior and the accessories are built in the browser, ``interior`` holds what it
+#: needs besides the head model, the eyes their lid and corner vertices).
+RIG_VERSION = 5
 
 
 def _linear_map(anim: FaceAnimator, rig: Rig) -> list[list[float]]:
@@ -69,28 +72,6 @@ def _dropped(triangles: np.ndarray, drawn: np.ndarray) -> list[int]:
     return [i for i, t in enumerate(triangles.tolist()) if tuple(t) not in kept]
 
 
-def _patch(image: np.ndarray, changed: np.ndarray) -> dict:
-    """The bounding box of the ``changed`` texels of ``image`` ((H, W) or (H, W, 3)) and its
-    bytes, base64."""
-    rows, cols = np.flatnonzero(changed.any(axis=1)), np.flatnonzero(changed.any(axis=0))
-    y0, y1, x0, x1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
-    part = np.ascontiguousarray(image[y0:y1, x0:x1])
-    return {"x": int(x0), "y": int(y0), "width": int(x1 - x0), "height": int(y1 - y0),
-            "data": base64.b64encode(part.tobytes()).decode("ascii")}
-
-
-def _rigid(rig: Rig, overlay: TexturedMesh, mask: TexturedMesh, head: HeadModel) -> dict:
-    """The accessories' overlay (neutral points, triangles, uv), its alpha table and the
-    texels of the mask's photo filled under it, each as a patch of the texture."""
-    assert rig.rigid_points is not None and overlay.alpha is not None
-    filled = np.any(mask.texture != head.texture, axis=2)
-    return {"vertices": rig.rigid_points.reshape(-1).tolist(),
-            "triangles": overlay.triangles.reshape(-1).tolist(),
-            "uv": overlay.uv.reshape(-1).tolist(),
-            "alpha": _patch(overlay.alpha, overlay.alpha > 0),
-            "maskPatch": _patch(mask.texture, filled)}
-
-
 def animation_rig(head: HeadModel) -> dict:
     """The JSON-able rig of ``head`` (see the module docstring)."""
     anim = FaceAnimator(head)
@@ -104,18 +85,14 @@ def animation_rig(head: HeadModel) -> dict:
              "gap": eye.gap, "middle": eye.middle.tolist(),
              "middleOffset": eye.middle_offset.reshape(-1).tolist(),
              "radius": rig.eyeball_radius, "limitX": rig.pupil_limit_x * eye.half_width,
-             "gapFraction": rig.pupil_limit_y, "yawFap": eye.yaw_fap, "pitchFap": eye.pitch_fap}
+             "gapFraction": rig.pupil_limit_y, "yawFap": eye.yaw_fap, "pitchFap": eye.pitch_fap,
+             "upper": eye.upper.tolist(), "lower": eye.lower.tolist(),
+             "corners": eye.corners.tolist()}
             for eye in rig.eyes]
     fields = [{"controls": f.controls.tolist(), "targets": f.targets.tolist()}
               for f in rig.fields]
-    lin = rig.cavity_linear.reshape(-1, 3, 68)
-    points, faps = np.nonzero(np.any(lin != 0.0, axis=1))
-    cavity_linear = [[int(k), int(p), *lin[p, :, k].tolist()]
-                     for p, k in sorted(zip(points.tolist(), faps.tolist(), strict=True),
-                                        key=lambda pk: (pk[1], pk[0]))]
     cam = default_camera(head)
-    _, mask, cavity, *overlay = anim.meshes(None)
-    cav_tex = cavity.texture
+    directions = anim.fapu.displacement_matrix()  # (68, 3) mm per FAPU
     return {
         "version": RIG_VERSION,
         "controls": rig.controls.tolist(),
@@ -125,16 +102,10 @@ def animation_rig(head: HeadModel) -> dict:
         # the mask's triangles the animator leaves out (the eye openings), by index
         "maskDropped": _dropped(head.triangles, rig.mask_triangles),
         "lipPairs": rig.lip_pairs.tolist(), "lipSeal": rig.lip_seal,
-        "cavity": {
-            "vertices": rig.cavity_points.reshape(-1).tolist(),
-            "triangles": cavity.triangles.reshape(-1).tolist(),
-            "uv": cavity.uv.reshape(-1).tolist(),
-            "linear": cavity_linear,
-            "eyeballs": [e.tolist() for e in rig.eyeballs],
-            "texture": {"width": int(cav_tex.shape[1]), "height": int(cav_tex.shape[0]),
-                        "rgb": base64.b64encode(cav_tex.tobytes()).decode("ascii")},
-        },
-        "rigid": None if rig.rigid_points is None else _rigid(rig, overlay[0], mask, head),
+        # what interior.js builds the mouth and eyeballs from besides the head model
+        "interior": {"es0": anim.fapu.es0,
+                     "faps": {str(k): directions[k].tolist()
+                              for k in (*JAW_FAPS, *TIP_FAPS, *BODY_FAPS)}},
         "plane": {"stepPx": rig.plane_step_px},
         "weights": {"steps": rig.weight_steps, "chinY": rig.chin_y,
                     "neckBottomY": rig.neck_bottom_y, "neckHalf": rig.neck_half},

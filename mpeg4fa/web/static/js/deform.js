@@ -1,11 +1,14 @@
 // FAP frame → deformed and rotated meshes of the 2½-D head, the browser side of
 // mpeg4fa/animation/animator.py (FaceAnimator.meshes). The server sends the head's animation
 // rig (mpeg4fa/web/rig.py: control vertices, the linear FAP → control map, lid closure and
-// pupils, RBF field memberships, the interior — mouth and eyeballs — and its motion, camera);
-// the RBF influence matrices, the image-plane grid and the rotation weights are recomputed
-// here with the Python decoder's arithmetic.
+// pupils, RBF field memberships, camera); the RBF influence matrices, the image-plane grid
+// and the rotation weights are recomputed here with the Python decoder's arithmetic, the
+// interior (mouth and eyeballs, interior.js) and the rigid accessories (rigid.js) are built
+// from the head model and the portrait.
 
+import { buildInterior, interiorAtlas, ATLAS_W } from "./interior.js";
 import { apply, influence } from "./rbf.js";
+import { filledPatch, rigidLayer } from "./rigid.js";
 
 const NUM_FAPS = 68;
 const MAX_BLEND = 63;
@@ -107,14 +110,15 @@ export class FaceAnimator {
     this.linear = rig.linear;
     this.joint = head.neckJoint.map(Number);
     this.au = rig.angleUnit;
-    const cav = rig.cavity;
-    this.cavityNeutral = Float64Array.from(cav.vertices);
-    this.cavityTriangles = Uint32Array.from(cav.triangles);
-    this.cavityUv = Float32Array.from(cav.uv);
+    const cav = buildInterior(head, rig);
+    this.interior = cav;
+    this.cavityNeutral = cav.points;
+    this.cavityTriangles = cav.triangles;
+    this.cavityUv = cav.uv;
     // the interior (mouth, eyeballs): sparse rows [fap, point, dx, dy, dz] (mm per FAPU),
     // and per eye the points that take its pupil's displacement
     this.cavityLinear = cav.linear;
-    this.eyeballs = cav.eyeballs.map((e) => Int32Array.from(e));
+    this.eyeballs = cav.eyeballs;
     const dropped = new Set(rig.maskDropped);  // the eye openings: the eyeballs show there
     const kept = [];
     for (let t = 0; t < head.triangles.length / 3; t++) {
@@ -122,10 +126,11 @@ export class FaceAnimator {
     }
     this.maskTriangles = Uint32Array.from(kept);
     // rigid accessories (glasses): an overlay that only turns with the head
-    const rigid = rig.rigid;
-    this.rigidNeutral = rigid ? Float64Array.from(rigid.vertices) : null;
-    this.rigidTriangles = rigid ? Uint32Array.from(rigid.triangles) : null;
-    this.rigidUv = rigid ? Float32Array.from(rigid.uv) : null;
+    const rigid = rigidLayer(head, rig.interior.es0);
+    this.rigidLayer = rigid;
+    this.rigidNeutral = rigid ? rigid.points : null;
+    this.rigidTriangles = rigid ? rigid.triangles : null;
+    this.rigidUv = rigid ? rigid.uv : null;
     this.fields = rig.fields.map((f) => {
       const centres = new Float64Array(3 * f.controls.length);
       f.controls.forEach((ci, j) => {
@@ -316,57 +321,67 @@ export class FaceAnimator {
     };
   }
 
-  /** The photo for the mask: `photo` (the texture or its preview) with the texels
-   * filled under the rigid accessories; the photo itself for a head without them. */
-  maskPhoto(photo) {
-    const rigid = this.rig.rigid;
-    if (!rigid) return photo;
-    // the head's texture size: a VRT-3 preview is scaled up to it, as the patch's texel
-    // coordinates are the full image's
+  /** The portrait's pixels at the head's texture size: {rgb, alpha} (Uint8Arrays) from the
+   * texture and alpha-table images (ImageBitmap, canvas; a VRT-3 preview is scaled up to the
+   * texture size as the Python decoder scales it); `alpha` null gives none. */
+  portrait(photo, alpha) {
     const [w, h] = this.head.textureSize;
-    const canvas = new OffscreenCanvas(w, h);
-    const ctx = canvas.getContext("2d");
-    ctx.drawImage(photo, 0, 0, w, h);
-    const p = rigid.maskPatch;
-    const rgb = Uint8Array.from(atob(p.data), (ch) => ch.charCodeAt(0));
-    // the bounding box of the filled texels, as the Python decoder's mask photo has it
-    const img = ctx.createImageData(p.width, p.height);
-    for (let i = 0; i < p.width * p.height; i++) {
-      for (let a = 0; a < 3; a++) img.data[4 * i + a] = rgb[3 * i + a];
-      img.data[4 * i + 3] = 255;
+    const read = (img) => {
+      const ctx = new OffscreenCanvas(w, h).getContext("2d", { willReadFrequently: true });
+      ctx.drawImage(img, 0, 0, w, h);
+      return ctx.getImageData(0, 0, w, h).data;
+    };
+    const px = read(photo);
+    const rgb = new Uint8Array(3 * w * h);
+    for (let i = 0; i < w * h; i++) for (let a = 0; a < 3; a++) rgb[3 * i + a] = px[4 * i + a];
+    let a8 = null;
+    if (alpha) {
+      const pa = read(alpha);
+      a8 = new Uint8Array(w * h);
+      for (let i = 0; i < w * h; i++) a8[i] = pa[4 * i];
     }
-    ctx.putImageData(img, p.x, p.y);
-    return canvas;
+    return { rgb, alpha: a8 };
+  }
+
+  /** The photo for the mask (ImageData of the texture size): the portrait's `rgb` with the
+   * texels under the rigid accessories filled (rigid.js); null for a head without them
+   * (the mask takes the photo itself). */
+  maskPhoto(rgb) {
+    const layer = this.rigidLayer;
+    if (!layer) return null;
+    const [w, h] = this.head.textureSize;
+    const out = new Uint8ClampedArray(4 * w * h);
+    for (let i = 0; i < w * h; i++) {
+      for (let a = 0; a < 3; a++) out[4 * i + a] = rgb[3 * i + a];
+      out[4 * i + 3] = 255;
+    }
+    const patch = filledPatch(layer, rgb, w);
+    const [x0, x1, y0, y1] = layer.box;
+    for (let y = y0; y < y1; y++) {
+      for (let x = x0; x < x1; x++) {
+        const o = 3 * ((y - y0) * (x1 - x0) + x - x0);
+        for (let a = 0; a < 3; a++) out[4 * (y * w + x) + a] = patch[o + a];
+      }
+    }
+    return new ImageData(out, w, h);
   }
 
   /** The rigid accessories' alpha table as ImageData of the texture's size (null: none). */
-  rigidAlpha(width, height) {
-    const rigid = this.rig.rigid;
-    if (!rigid) return null;
-    const p = rigid.alpha;
-    const a = Uint8Array.from(atob(p.data), (ch) => ch.charCodeAt(0));
-    const rgba = new Uint8ClampedArray(width * height * 4);
-    for (let y = 0; y < p.height; y++) {
-      for (let x = 0; x < p.width; x++) {
-        const o = 4 * ((p.y + y) * width + p.x + x);
-        const v = a[y * p.width + x];
-        rgba[o] = v; rgba[o + 1] = v; rgba[o + 2] = v; rgba[o + 3] = 255;
-      }
-    }
-    return new ImageData(rgba, width, height);
+  rigidAlpha() {
+    const layer = this.rigidLayer;
+    if (!layer) return null;
+    const [w, h] = this.head.textureSize;
+    const rgba = new Uint8ClampedArray(4 * w * h);
+    layer.alpha.forEach((v, i) => {
+      rgba[4 * i] = v; rgba[4 * i + 1] = v; rgba[4 * i + 2] = v; rgba[4 * i + 3] = 255;
+    });
+    return new ImageData(rgba, w, h);
   }
 
-  /** The interior's texture atlas as ImageData (RGB from the rig, opaque). */
-  cavityImage() {
-    const t = this.rig.cavity.texture;
-    const rgb = Uint8Array.from(atob(t.rgb), (ch) => ch.charCodeAt(0));
-    const rgba = new Uint8ClampedArray(t.width * t.height * 4);
-    for (let i = 0; i < t.width * t.height; i++) {
-      rgba[4 * i] = rgb[3 * i];
-      rgba[4 * i + 1] = rgb[3 * i + 1];
-      rgba[4 * i + 2] = rgb[3 * i + 2];
-      rgba[4 * i + 3] = 255;
-    }
-    return new ImageData(rgba, t.width, t.height);
+  /** The interior's texture atlas (ImageData) from the portrait's `rgb` and `alpha`
+   * (interior.js, as mpeg4fa/animation/interior.py makes it from the head's texture). */
+  cavityImage(rgb, alpha) {
+    const data = interiorAtlas(this.head, this.interior, rgb, alpha);
+    return new ImageData(data, ATLAS_W, data.length / (4 * ATLAS_W));
   }
 }

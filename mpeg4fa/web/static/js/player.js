@@ -232,25 +232,29 @@ export class Player {
     const colour = r.texture(photo);
     const alphaTex = alpha ? r.texture(alpha) : null;
     this.alphaTexture = alphaTex;
+    this.alphaImage = alpha;
     this.animator = prepared.animator;
     const anim = this.animator;
     const neutral = anim.meshes(null);
+    // the interior's atlas and the mask's photo are made from the portrait's pixels (the
+    // previews first: _refine makes them again from the full images)
+    this.portrait = anim.portrait(photo, alpha);
     // Draw order of FaceAnimator.meshes: image plane (with the alpha table), face mask
     // (opaque, photo texture, without the eye openings), interior (mouth and eyeballs).
     this.planeMesh = r.mesh({ vertices: neutral.plane, triangles: anim.planeTriangles,
       uv: anim.planeUv, colour, alpha: alphaTex, dynamic: true });
     this.cavityMesh = r.mesh({ vertices: neutral.cavity, triangles: anim.cavityTriangles,
-      uv: anim.cavityUv, colour: r.texture(anim.cavityImage()), dynamic: true });
-    const maskPhoto = anim.maskPhoto(photo);
+      uv: anim.cavityUv, colour: r.texture(anim.cavityImage(this.portrait.rgb,
+        this.portrait.alpha)), dynamic: true });
+    const maskPhoto = anim.maskPhoto(this.portrait.rgb);
     this.maskMesh = r.mesh({ vertices: neutral.mask, triangles: anim.maskTriangles, uv: head.uv,
-      colour: maskPhoto === photo ? colour : r.texture(maskPhoto), dynamic: true });
+      colour: maskPhoto ? r.texture(maskPhoto) : colour, dynamic: true });
     this.meshes = [this.planeMesh, this.maskMesh, this.cavityMesh];
     // the rigid accessories' overlay (glasses), drawn last: it blends over the mask
     this.rigidMesh = null;
     if (neutral.rigid) {
       this.rigidMesh = r.mesh({ vertices: neutral.rigid, triangles: anim.rigidTriangles,
-        uv: anim.rigidUv, colour, alpha: r.texture(anim.rigidAlpha(...head.textureSize)),
-        dynamic: true });
+        uv: anim.rigidUv, colour, alpha: r.texture(anim.rigidAlpha()), dynamic: true });
       this.meshes.push(this.rigidMesh);
     }
     const cam = this.animator.rig.camera;
@@ -264,27 +268,42 @@ export class Player {
     }
   }
 
-  /** A full header image replaces its preview (version 3): the textures are swapped and the
-   * picture redrawn. */
+  /** A full header image replaces its preview (version 3): the textures are swapped, the
+   * interior's atlas and the mask's photo made again from it, and the picture redrawn. */
   async _asset(ev) {
     if (!this.animator) return;
     const r = this.renderer;
+    const anim = this.animator;
     const bitmap = await image(ev.data, ev.key === "alpha" ? "image/png" : "image/jpeg");
-    if (ev.key === "texture") {
-      const old = new Set([this.planeMesh.colour, this.maskMesh.colour]);
-      const colour = r.texture(bitmap);
-      this.planeMesh.colour = colour;
-      if (this.rigidMesh) this.rigidMesh.colour = colour;
-      const maskPhoto = this.animator.maskPhoto(bitmap);
-      this.maskMesh.colour = maskPhoto === bitmap ? colour : r.texture(maskPhoto);
-      for (const t of old) r.gl.deleteTexture(t);
-      this.photo = bitmap;
-      if (this.backgroundChoice === "photo") r.setBackground(bitmap);
-    } else if (ev.key === "alpha") {
-      const old = this.alphaTexture;
-      this.alphaTexture = r.texture(bitmap);
-      if (this.planeMesh.alpha) this.planeMesh.alpha = this.alphaTexture;
-      if (old) r.gl.deleteTexture(old);
+    if (ev.key === "texture" || ev.key === "alpha") {
+      const oldPhoto = this.planeMesh.colour;
+      const oldMask = this.maskMesh.colour;
+      if (ev.key === "texture") {
+        const colour = r.texture(bitmap);
+        this.planeMesh.colour = colour;
+        if (this.rigidMesh) this.rigidMesh.colour = colour;
+        this.photo = bitmap;
+        if (this.backgroundChoice === "photo") r.setBackground(bitmap);
+      } else {
+        const old = this.alphaTexture;
+        this.alphaTexture = r.texture(bitmap);
+        this.alphaImage = bitmap;
+        if (this.planeMesh.alpha) this.planeMesh.alpha = this.alphaTexture;
+        if (old) r.gl.deleteTexture(old);
+      }
+      // the interior's colours come from the portrait and its alpha table, the mask's
+      // photo under the accessories from the portrait
+      this.portrait = anim.portrait(this.photo, this.alphaImage);
+      const oldCavity = this.cavityMesh.colour;
+      this.cavityMesh.colour = r.texture(anim.cavityImage(this.portrait.rgb,
+        this.portrait.alpha));
+      r.gl.deleteTexture(oldCavity);
+      if (ev.key === "texture") {
+        const maskPhoto = anim.maskPhoto(this.portrait.rgb);
+        this.maskMesh.colour = maskPhoto ? r.texture(maskPhoto) : this.planeMesh.colour;
+        if (oldMask !== oldPhoto) r.gl.deleteTexture(oldMask);
+        r.gl.deleteTexture(oldPhoto);
+      }
     } else if (ev.key === "background") {
       this.talkBackground = bitmap;
       if (!this.backgroundChoice || this.backgroundChoice === "talk") r.setBackground(bitmap);
