@@ -3,17 +3,18 @@
 
 What is carried and what is recomputed (our choice):
 
-* carried (small): the control vertices; the linear map from the 68 FAP values to control
+* carried (small): the linear map from the 68 FAP values to control
   displacements (sparse, mm per FAPU — it folds in the FAPU, the FAP directions, the jaw
   ride, derived points and the eyelid lens profiles); per eye the data of the two non-linear
   control terms (the lid closure clamp of the middle row and the clipped pupil
-  ``radius·sin(angle)``, :mod:`mpeg4fa.animation.rig`) and its lid and corner vertices; per
-  RBF field its control and target vertices; the mask's triangles left out; what the interior
+  ``radius·sin(angle)``, :mod:`mpeg4fa.animation.rig`) and its lid, middle-row and corner
+  vertices; the feature points of the RBF fields and the lip region codes; what the interior
   is built from besides the head model (ES0 and the displacement directions of the jaw and
   tongue FAPs); the numbers the rotation weights are made from; the camera;
 * recomputed in the browser: the RBF influence matrices (eq. 7, same φ, same 2⁻³⁰ rounding),
   the image-plane grid and the rotation weights — each is a few lines of arithmetic on the
-  head model, whereas the matrices themselves would be ~0.5 MB; the interior (mouth and
+  head model, whereas the matrices themselves would be ~0.5 MB; the control table, the
+  fields' controls and targets, the mask's triangles and the closed-lip pairs; the interior (mouth and
   eyeballs: mesh, motion and, from the portrait, its texture atlas, ``static/js/interior.js``)
   and the rigid accessories' overlay, alpha and mask photo (``static/js/rigid.js``), built as
   :mod:`mpeg4fa.animation.interior` and :mod:`mpeg4fa.animation.rigid` build them — ~45 KB
@@ -30,11 +31,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from mpeg4fa.animation.animator import FaceAnimator, default_camera
+from mpeg4fa.animation.animator import (
+    INNER_LOWER,
+    INNER_UPPER,
+    LOWER_FIELD,
+    UPPER_FIELD,
+    FaceAnimator,
+    default_camera,
+)
 from mpeg4fa.animation.interior import BODY_FAPS, JAW_FAPS, TIP_FAPS
 from mpeg4fa.animation.rig import Rig
 from mpeg4fa.fdp.fapu import ANGLE_UNIT
-from mpeg4fa.fdp.head_model import HeadModel
+from mpeg4fa.fdp.head_model import LOWER_LIP, UPPER_LIP, HeadModel
 
 __all__ = ["RIG_VERSION", "animation_rig"]
 
@@ -43,7 +51,8 @@ __all__ = ["RIG_VERSION", "animation_rig"]
 #: eye openings, the closed lip line is sealed, rigid accessories; 4: as 3, without the
 #: viseme/expression key frames, the same for every head, which come with /api/fap-tables;
 #: 5: the interior and the accessories are built in the browser, ``interior`` holds what it
-#: needs besides the head model, the eyes their lid and corner vertices).
+#: needs besides the head model, the eyes their lid and corner vertices; the control table,
+#: fields, dropped mask triangles and lip pairs are made in the browser from labels).
 RIG_VERSION = 5
 
 
@@ -66,12 +75,6 @@ def _linear_map(anim: FaceAnimator, rig: Rig) -> list[list[float]]:
     return rows
 
 
-def _dropped(triangles: np.ndarray, drawn: np.ndarray) -> list[int]:
-    """Indices of the rows of ``triangles`` that ``drawn`` (a subset in order) lacks."""
-    kept = {tuple(t) for t in drawn.tolist()}
-    return [i for i, t in enumerate(triangles.tolist()) if tuple(t) not in kept]
-
-
 def animation_rig(head: HeadModel) -> dict:
     """The JSON-able rig of ``head`` (see the module docstring)."""
     anim = FaceAnimator(head)
@@ -82,26 +85,26 @@ def animation_rig(head: HeadModel) -> dict:
     # x += clip(r·sin(yaw), ±limitX), y += clip(−r·sin(pitch), ±gapFraction·opening).
     eyes = [{"pupil": eye.pupil, "top": eye.top, "bottom": eye.bottom,
              "topY": float(neutral_y[eye.top]), "bottomY": float(neutral_y[eye.bottom]),
-             "gap": eye.gap, "middle": eye.middle.tolist(),
+             "gap": eye.gap, "middle": rig.controls[eye.middle].tolist(),
              "middleOffset": eye.middle_offset.reshape(-1).tolist(),
              "radius": rig.eyeball_radius, "limitX": rig.pupil_limit_x * eye.half_width,
              "gapFraction": rig.pupil_limit_y, "yawFap": eye.yaw_fap, "pitchFap": eye.pitch_fap,
              "upper": eye.upper.tolist(), "lower": eye.lower.tolist(),
              "corners": eye.corners.tolist()}
             for eye in rig.eyes]
-    fields = [{"controls": f.controls.tolist(), "targets": f.targets.tolist()}
-              for f in rig.fields]
     cam = default_camera(head)
     directions = anim.fapu.displacement_matrix()  # (68, 3) mm per FAPU
     return {
         "version": RIG_VERSION,
-        "controls": rig.controls.tolist(),
         "linear": _linear_map(anim, rig),
         "eyes": eyes,
-        "fields": fields,
-        # the mask's triangles the animator leaves out (the eye openings), by index
-        "maskDropped": _dropped(head.triangles, rig.mask_triangles),
-        "lipPairs": rig.lip_pairs.tolist(), "lipSeal": rig.lip_seal,
+        # what deform.js makes the control table, the RBF fields, the mask's triangles and
+        # the closed lip line from (FaceAnimator._setup_controls, _setup_fields,
+        # _setup_cavity): feature-point labels and region codes
+        "fields": {"innerUpper": list(INNER_UPPER), "innerLower": list(INNER_LOWER),
+                   "upper": list(UPPER_FIELD), "lower": list(LOWER_FIELD),
+                   "upperLip": UPPER_LIP, "lowerLip": LOWER_LIP},
+        "lipSeal": rig.lip_seal,
         # what interior.js builds the mouth and eyeballs from besides the head model
         "interior": {"es0": anim.fapu.es0,
                      "faps": {str(k): directions[k].tolist()

@@ -95,6 +95,56 @@ function gridTriangles(nx, ny) {
   return new Uint32Array(first.concat(second));
 }
 
+/** What FaceAnimator._setup_controls, _setup_fields and _setup_cavity make from the head
+ * model (rig.fields: the fields' feature-point labels and the lip region codes; rig.eyes:
+ * the lid and middle-row vertices): the control table (sorted vertices), each eye's middle
+ * row as control rows, the RBF fields {controls (rows), targets (vertices)}, the mask's
+ * triangles without the eye openings and the closed-lip pairs. */
+function controlTable(head, rig) {
+  const fp = head.featurePoints;
+  const labels = rig.fields;
+  const isStatic = [];
+  head.static.forEach((f, i) => { if (f) isStatic.push(i); });
+  const lids = new Set(rig.eyes.flatMap((e) => [...e.middle, ...e.upper, ...e.lower]));
+  const pointsOf = (names) => names.filter((p) => fp.has(p)).map((p) => fp.get(p));
+  const sorted = (set) => Int32Array.from([...set]).sort();
+  const controls = sorted(new Set([...isStatic, ...fp.values(), ...lids]));
+  const row = new Map(Array.from(controls, (v, i) => [v, i]));
+  const inner = new Set(pointsOf([...labels.innerUpper, ...labels.innerLower]));
+  const face = new Set([...isStatic, ...fp.values(), ...lids].filter((v) => !inner.has(v)));
+  const upper = new Set([...isStatic, ...pointsOf(labels.upper)]);
+  const lower = new Set([...isStatic, ...pointsOf(labels.lower)]);
+  const targets = [[], [], []];
+  head.regions.forEach((g, v) => {
+    if (row.has(v)) return;
+    if (g === labels.upperLip) targets[1].push(v);
+    else if (g === labels.lowerLip) targets[2].push(v);
+    else targets[0].push(v);
+  });
+  const fields = [face, upper, lower].map((set, k) => ({
+    controls: Array.from(sorted(set), (v) => row.get(v)), targets: targets[k] }));
+  const middle = new Set(rig.eyes.flatMap((e) => e.middle));
+  const tri = head.triangles;
+  const kept = [];
+  for (let t = 0; t < tri.length / 3; t++) {
+    const abc = tri.subarray(3 * t, 3 * t + 3);
+    if (!abc.some((v) => middle.has(v))) kept.push(...abc);
+  }
+  const v = head.vertices;
+  const lip = (g) => Array.from(head.regions.keys()).filter((i) => head.regions[i] === g);
+  const lo = lip(labels.lowerLip);
+  const lipPairs = [];
+  for (const u of lip(labels.upperLip)) {
+    for (const l of lo) {
+      if (v[3 * u] === v[3 * l] && v[3 * u + 1] === v[3 * l + 1] && v[3 * u + 2] === v[3 * l + 2]) {
+        lipPairs.push([u, l]);
+      }
+    }
+  }
+  return { controls, middleRows: rig.eyes.map((e) => e.middle.map((m) => row.get(m))), fields,
+    maskTriangles: Uint32Array.from(kept), lipPairs };
+}
+
 export class FaceAnimator {
   /** `head` from parseHeadModel, `rig` from /api/rig/NAME, `keyframes` {visemes,
    * expressions} from /api/fap-tables (fap/keyframes.py: 68 FAP values per viseme and per
@@ -106,11 +156,14 @@ export class FaceAnimator {
     const nv = head.vertices.length / 3;
     this.nv = nv;
     this.neutral = Float64Array.from(head.vertices);
-    this.controls = Int32Array.from(rig.controls);
+    const table = controlTable(head, rig);
+    this.controls = table.controls;
+    this.middleRows = table.middleRows;
+    this.lipPairs = table.lipPairs;
     this.linear = rig.linear;
     this.joint = head.neckJoint.map(Number);
     this.au = rig.angleUnit;
-    const cav = buildInterior(head, rig);
+    const cav = buildInterior(head, rig, this.controls);
     this.interior = cav;
     this.cavityNeutral = cav.points;
     this.cavityTriangles = cav.triangles;
@@ -119,19 +172,15 @@ export class FaceAnimator {
     // and per eye the points that take its pupil's displacement
     this.cavityLinear = cav.linear;
     this.eyeballs = cav.eyeballs;
-    const dropped = new Set(rig.maskDropped);  // the eye openings: the eyeballs show there
-    const kept = [];
-    for (let t = 0; t < head.triangles.length / 3; t++) {
-      if (!dropped.has(t)) kept.push(...head.triangles.subarray(3 * t, 3 * t + 3));
-    }
-    this.maskTriangles = Uint32Array.from(kept);
+    // the mask without the eye openings: the eyeballs show there
+    this.maskTriangles = table.maskTriangles;
     // rigid accessories (glasses): an overlay that only turns with the head
     const rigid = rigidLayer(head, rig.interior.es0);
     this.rigidLayer = rigid;
     this.rigidNeutral = rigid ? rigid.points : null;
     this.rigidTriangles = rigid ? rigid.triangles : null;
     this.rigidUv = rigid ? rigid.uv : null;
-    this.fields = rig.fields.map((f) => {
+    this.fields = table.fields.map((f) => {
       const centres = new Float64Array(3 * f.controls.length);
       f.controls.forEach((ci, j) => {
         const v = this.controls[ci];
@@ -224,12 +273,12 @@ export class FaceAnimator {
   controlDisplacements(values) {
     const out = addSparse(this.linear, values, new Float64Array(3 * this.controls.length));
     // the two non-linear terms of FaceAnimator.control_displacements (mpeg4fa/animation/rig.py)
-    for (const eye of this.rig.eyes) {
+    this.rig.eyes.forEach((eye, e) => {
       // lid closure: past closure (s > 1, the lids overlap) the middle row stays on the
       // lid-to-lid segment, where the linear map would carry it on by (1 − s)·offset
       const s = (out[3 * eye.bottom + 1] - out[3 * eye.top + 1]) / eye.gap;
       if (s > 1) {
-        eye.middle.forEach((c, i) => {
+        this.middleRows[e].forEach((c, i) => {
           for (let a = 0; a < 3; a++) out[3 * c + a] += (s - 1) * eye.middleOffset[3 * i + a];
         });
       }
@@ -241,7 +290,7 @@ export class FaceAnimator {
       const limY = eye.gapFraction * gap;
       out[3 * eye.pupil] += clip(eye.radius * sy, -eye.limitX, eye.limitX);
       out[3 * eye.pupil + 1] += clip(-eye.radius * sp, -limY, limY);
-    }
+    });
     return out;
   }
 
@@ -301,7 +350,7 @@ export class FaceAnimator {
     const mask = new Float64Array(3 * this.nv);
     for (let i = 0; i < mask.length; i++) mask[i] = this.neutral[i] + disp[i];
     // the closed lip line: pairs that meet are one point (FaceAnimator.deform)
-    for (const [u, l] of this.rig.lipPairs) {
+    for (const [u, l] of this.lipPairs) {
       if (Math.abs(mask[3 * u + 1] - mask[3 * l + 1]) < this.rig.lipSeal) {
         for (let a = 0; a < 3; a++) {
           const m = 0.5 * (mask[3 * u + a] + mask[3 * l + a]);

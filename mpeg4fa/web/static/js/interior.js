@@ -138,9 +138,9 @@ function grid(xs, ys, z) {
 /** The interior's geometry and motion (interior.py build_interior without the colours):
  * `rig.interior` = {es0, faps: {k: [dx, dy, dz]} (mm per FAPU of the jaw and tongue FAPs)},
  * per eye of `rig.eyes` its lid and corner vertices and gap, the lip corners' x motion from
- * `rig.linear`. Returns {points, triangles, uv, linear: sparse rows [fap, point,
+ * `rig.linear` (rows of the control table `controls`). Returns {points, triangles, uv, linear: sparse rows [fap, point,
  * dx, dy, dz], eyeballs, bands (what the atlas needs per part)}. */
-export function buildInterior(head, rig) {
+export function buildInterior(head, rig, controls) {
   const v = head.vertices;
   const fp = head.featurePoints;
   const P = (label, a) => v[3 * fp.get(label) + a];
@@ -223,7 +223,7 @@ export function buildInterior(head, rig) {
     parts.push(ball);
   }
   // the lip corners' x motion (mm per FAPU, control rows of 2.4 and 2.5)
-  const ctrlOf = (label) => rig.controls.indexOf(fp.get(label));
+  const ctrlOf = (label) => controls.indexOf(fp.get(label));
   const corners = [new Float64Array(68), new Float64Array(68)];
   ["2.4", "2.5"].forEach((label, j) => {
     const c = ctrlOf(label);
@@ -309,19 +309,28 @@ export function palette(head, rgb, alpha) {
   const lip = around(pairs.map(([o, i]) => [0, 1].map((a) => (at(o)[a] + at(i)[a]) / 2)));
   const cheeks = ["5.1", "5.2", "2.10"].filter((p) => fp.has(p));
   const skin = around((cheeks.length ? cheeks : ["2.1"]).map(at));
-  const grey = [];
+  // the person's unsaturated texels (typed arrays: the photo has ~10⁵ of them)
+  const grey = new Uint8Array(3 * w * h);
+  let n = 0;
   for (let i = 0; i < w * h; i++) {
     if (alpha && alpha[i] !== 255) continue;
-    const c = [rgb[3 * i], rgb[3 * i + 1], rgb[3 * i + 2]];
-    const hi = Math.max(...c);
-    const lo = Math.min(...c);
-    if (hi - lo < 0.2 * Math.max(hi, 1.0)) grey.push(c);
+    const r = rgb[3 * i];
+    const g = rgb[3 * i + 1];
+    const b = rgb[3 * i + 2];
+    const hi = Math.max(r, g, b);
+    if (hi - Math.min(r, g, b) < 0.2 * Math.max(hi, 1.0)) {
+      grey[3 * n] = r; grey[3 * n + 1] = g; grey[3 * n + 2] = b;
+      n++;
+    }
   }
   let white;
-  if (grey.length >= 50) {
-    const l = grey.map(luma);
+  if (n >= 50) {
+    const l = new Float64Array(n);
+    for (let i = 0; i < n; i++) l[i] = luma(grey.subarray(3 * i, 3 * i + 3));
     const cut = percentileSorted(Float64Array.from(l).sort(), 99.9);
-    white = median3(grey.filter((c, i) => l[i] >= cut));
+    const top = [];
+    for (let i = 0; i < n; i++) if (l[i] >= cut) top.push(grey.subarray(3 * i, 3 * i + 3));
+    white = median3(top);
   } else {
     white = skin.map((c) => 0.4 * c + 0.6 * 255.0);
   }
