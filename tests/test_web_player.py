@@ -517,7 +517,7 @@ def assert_js_meshes_equal_python(page: Browser, head: HeadModel, frames: list[F
       const generic = Uint8Array.from(atob(tables.genericTopology), (c) => c.charCodeAt(0));
       const head = await parseHeadModel(header.assets.model, generic);
       const rig = await (await fetch('/api/rig/opus.vrt')).json();
-      const anim = new FaceAnimator(head, rig, tables.keyframes);
+      const anim = new FaceAnimator(head, rig, tables);
       return arguments[0].map((f) => {
         const m = anim.meshes(f);
         return [Array.from(m.plane), Array.from(m.mask), Array.from(m.cavity),

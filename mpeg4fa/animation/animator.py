@@ -53,7 +53,7 @@ from mpeg4fa.fdp.head_model import LOWER_LIP, NECK, UPPER_LIP, HeadModel
 from mpeg4fa.render import Camera, TexturedMesh
 
 __all__ = ["DERIVED", "EYEBALL_PITCH_FAPS", "EYEBALL_RADIUS_ES", "EYEBALL_YAW_FAPS",
-           "INNER_LOWER", "INNER_UPPER", "JAW_RIDE", "LIP_SEAL_MM", "LOWER_FIELD",
+           "EYE_POINTS", "INNER_LOWER", "INNER_UPPER", "JAW_RIDE", "LIP_SEAL_MM", "LOWER_FIELD",
            "PLANE_STEP_PX", "PUPIL_LIMIT_X", "PUPIL_LIMIT_Y", "REQUIRED_POINTS", "UPPER_FIELD",
            "WEIGHT_STEPS", "FaceAnimator", "default_camera", "head_box_y", "rotation_matrices",
            "rotation_matrix"]
@@ -74,6 +74,9 @@ UPPER_FIELD = INNER_UPPER + ("2.4", "2.5", "8.1", "8.5", "8.6", "8.9", "8.10", "
                              "9.15", "9.1", "9.2", "9.3", "5.1", "5.2", "5.3", "5.4")
 LOWER_FIELD = INNER_LOWER + ("2.4", "2.5", "8.2", "8.7", "8.8", "8.3", "8.4", "2.1", "2.10",
                              "2.11", "2.12", "2.13", "2.14", "5.1", "5.2")
+#: Per eye (left, right): the feature points of its pupil, upper-lid and lower-lid middles and
+#: its two corners.
+EYE_POINTS = (("3.5", "3.1", "3.3", ("3.7", "3.11")), ("3.6", "3.2", "3.4", ("3.8", "3.12")))
 #: Eyeball radius relative to the eye separation ES0 (≈ 12 mm for 64 mm), our choice.
 EYEBALL_RADIUS_ES = 12.0 / 64.0
 #: The pupil stays within this fraction of the eye half-width from its neutral place
@@ -284,8 +287,7 @@ class FaceAnimator:
         corners; above and below each middle vertex sit its lid vertices."""
         fp, v, tri = self.head.feature_points, self.neutral, self.head.triangles
         self._eyes = []
-        for pupil, top, bottom, corners in (("3.5", "3.1", "3.3", ("3.7", "3.11")),
-                                            ("3.6", "3.2", "3.4", ("3.8", "3.12"))):
+        for pupil, top, bottom, corners in EYE_POINTS:
             ends = {fp[corners[0]], fp[corners[1]]}
             row = [fp[pupil]]
             for direction in (1.0, -1.0):

@@ -380,12 +380,14 @@ def dct_tables() -> dict:
 
 async def _fap_tables(request: web.Request) -> web.Response:
     """The FAP tables the JavaScript FBA decoder needs, from :mod:`mpeg4fa.fap.tables`, and
-    its DCT face coder's (:func:`dct_tables`), the viseme/expression key frames the
+    its DCT face coder's (:func:`dct_tables`), the viseme/expression key frames and the
+    animator's head-independent tables (:func:`mpeg4fa.web.rig.animator_tables`) the
     deformation needs and the generic head's topology section the head blobs refer to (the
     same for every talk, so loaded with the page, not with a talk)."""
     from mpeg4fa.fap import tables
     from mpeg4fa.fap.keyframes import EXPRESSION_KEYFRAMES, VISEME_KEYFRAMES
     from mpeg4fa.fdp.head_model import generic_topology
+    from mpeg4fa.web.rig import animator_tables
 
     return web.json_response({
         "qp": tables.QP.tolist(),
@@ -396,6 +398,7 @@ async def _fap_tables(request: web.Request) -> web.Response:
         "dct": dct_tables(),
         "keyframes": {"visemes": VISEME_KEYFRAMES.tolist(),
                       "expressions": EXPRESSION_KEYFRAMES.tolist()},
+        "animator": animator_tables(),
         # the generic head's topology section, which head blobs of individualised heads
         # name instead of storing (docs/formats/head-model.md, flag 1)
         "genericTopology": base64.b64encode(generic_topology()).decode("ascii"),

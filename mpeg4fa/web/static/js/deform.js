@@ -1,10 +1,11 @@
 // FAP frame → deformed and rotated meshes of the 2½-D head, the browser side of
 // mpeg4fa/animation/animator.py (FaceAnimator.meshes). The server sends the head's animation
-// rig (mpeg4fa/web/rig.py: control vertices, the linear FAP → control map, lid closure and
-// pupils, RBF field memberships, camera); the RBF influence matrices, the image-plane grid
-// and the rotation weights are recomputed here with the Python decoder's arithmetic, the
-// interior (mouth and eyeballs, interior.js) and the rigid accessories (rigid.js) are built
-// from the head model and the portrait.
+// rig (mpeg4fa/web/rig.py: the eyes' lid and middle-row vertices, the camera) and, with the
+// page, the animator's head-independent tables; everything else — FAPU, the linear FAP →
+// control map, the lid rule and pupils, the RBF fields and influence matrices, the
+// image-plane grid, the rotation weights — is rebuilt here with the Python decoder's
+// arithmetic, the interior (mouth and eyeballs, interior.js) and the rigid accessories
+// (rigid.js) from the head model and the portrait.
 
 import { buildInterior, interiorAtlas, ATLAS_W } from "./interior.js";
 import { apply, influence } from "./rbf.js";
@@ -95,75 +96,155 @@ function gridTriangles(nx, ny) {
   return new Uint32Array(first.concat(second));
 }
 
-/** What FaceAnimator._setup_controls, _setup_fields and _setup_cavity make from the head
- * model (rig.fields: the fields' feature-point labels and the lip region codes; rig.eyes:
- * the lid and middle-row vertices): the control table (sorted vertices), each eye's middle
- * row as control rows, the RBF fields {controls (rows), targets (vertices)}, the mask's
- * triangles without the eye openings and the closed-lip pairs. */
-function controlTable(head, rig) {
+/** What FaceAnimator's set-up makes from the head model (`A` the animator tables of
+ * /api/fap-tables, mpeg4fa/web/rig.py animator_tables; `rig.eyes` each eye's lid, middle-row
+ * and corner vertices): the FAPU and the FAP displacement table (Fapu), the control table
+ * (sorted vertices) and its linear FAP map (_setup_linear_map, as sparse rows [fap, row,
+ * dx, dy, dz], mm per FAPU), the eyes (_setup_eyes, _setup_controls), the RBF fields
+ * {controls (rows), targets (vertices)} (_setup_fields), the mask's triangles without the
+ * eye openings and the closed-lip pairs (_setup_cavity), the rotation-weight numbers. */
+function setup(head, rig, A) {
   const fp = head.featurePoints;
-  const labels = rig.fields;
+  const v = head.vertices;
+  const P = (label, a) => v[3 * fp.get(label) + a];
+  // FAPU (mpeg4fa/fdp/fapu.py): neutral-face distances / 1024
+  const dist = { IRISD: P("3.1", 1) - P("3.3", 1), ES: P("3.5", 0) - P("3.6", 0),
+    ENS: P("3.5", 1) - P("9.15", 1), MNS: P("9.15", 1) - P("2.2", 1),
+    MW: P("8.3", 0) - P("8.4", 0) };
+  const fm = A.faps.map((f) => (f.axis && f.unit
+    ? f.axis.map((x) => x * (dist[f.unit] / A.fapuDivisor)) : [0, 0, 0]));
   const isStatic = [];
   head.static.forEach((f, i) => { if (f) isStatic.push(i); });
   const lids = new Set(rig.eyes.flatMap((e) => [...e.middle, ...e.upper, ...e.lower]));
   const pointsOf = (names) => names.filter((p) => fp.has(p)).map((p) => fp.get(p));
   const sorted = (set) => Int32Array.from([...set]).sort();
   const controls = sorted(new Set([...isStatic, ...fp.values(), ...lids]));
-  const row = new Map(Array.from(controls, (v, i) => [v, i]));
-  const inner = new Set(pointsOf([...labels.innerUpper, ...labels.innerLower]));
-  const face = new Set([...isStatic, ...fp.values(), ...lids].filter((v) => !inner.has(v)));
-  const upper = new Set([...isStatic, ...pointsOf(labels.upper)]);
-  const lower = new Set([...isStatic, ...pointsOf(labels.lower)]);
-  const targets = [[], [], []];
-  head.regions.forEach((g, v) => {
-    if (row.has(v)) return;
-    if (g === labels.upperLip) targets[1].push(v);
-    else if (g === labels.lowerLip) targets[2].push(v);
-    else targets[0].push(v);
+  const row = new Map(Array.from(controls, (c, i) => [c, i]));
+  const nc = controls.length;
+  // the linear map: each FAP on its feature point, the jaw ride, the derived points
+  const m = new Float64Array(nc * 3 * 68);
+  const at = (c, a, k) => (3 * c + a) * 68 + k;
+  A.faps.forEach((f, k) => {
+    if (f.featurePoint && f.axis && fp.has(f.featurePoint)) {
+      const c = row.get(fp.get(f.featurePoint));
+      for (let a = 0; a < 3; a++) m[at(c, a, k)] += fm[k][a];
+    }
   });
-  const fields = [face, upper, lower].map((set, k) => ({
-    controls: Array.from(sorted(set), (v) => row.get(v)), targets: targets[k] }));
+  for (const [label, frac] of Object.entries(A.jawRide)) {
+    if (!fp.has(label)) continue;
+    const c = row.get(fp.get(label));
+    for (const k of A.jawFaps) for (let a = 0; a < 3; a++) m[at(c, a, k)] += frac * fm[k][a];
+  }
+  for (const [label, sources] of Object.entries(A.derived)) {
+    if (!fp.has(label)) continue;
+    const src = sources.filter((q) => fp.has(q)).map((q) => row.get(fp.get(q)));
+    const c = row.get(fp.get(label));
+    for (let i = 0; i < 3 * 68; i++) {
+      let sum = 0;
+      for (const q of src) sum += m[q * 3 * 68 + i];
+      m[c * 3 * 68 + i] = sum / src.length;
+    }
+  }
+  const linear = [];
+  for (let k = 0; k < 68; k++) {
+    for (let c = 0; c < nc; c++) {
+      const d = [0, 1, 2].map((a) => m[at(c, a, k)]);
+      if (d.some((x) => x !== 0)) linear.push([k, c, ...d]);
+    }
+  }
+  // the eyes: gap, lid blend, spans and the middle row's place between the lids
+  const es0 = dist.ES;
+  const xyz = (i) => [v[3 * i], v[3 * i + 1], v[3 * i + 2]];
+  const eyes = rig.eyes.map((e, side) => {
+    const names = A.eyes[side];
+    const top = fp.get(names.top);
+    const bottom = fp.get(names.bottom);
+    const gap = v[3 * top + 1] - v[3 * bottom + 1];
+    const col = e.middle.map((mid, i) => {
+      const up = xyz(e.upper[i]);
+      const lo = xyz(e.lower[i]);
+      const gapI = up[1] - lo[1];
+      const middleAt = (v[3 * mid + 1] - lo[1]) / gapI;
+      const blend = Math.min(Math.max(2.0 * (1.0 - gapI / gap), 0.0), 1.0);
+      const span = [0, 1, 2].map((a) => lo[a] - up[a]);
+      const onSegment = [0, 1, 2].map((a) => lo[a] + middleAt * (up[a] - lo[a]));
+      const offset = [0, 1, 2].map((a) => v[3 * mid + a] - onSegment[a]);
+      return { up, lo, neutral: xyz(mid), middleAt, blend, span, offset,
+        upper: row.get(e.upper[i]), lower: row.get(e.lower[i]), middle: row.get(mid) };
+    });
+    const [c0, c1] = names.corners.map((q) => fp.get(q));
+    return { pupil: row.get(fp.get(names.pupil)), top: row.get(top), bottom: row.get(bottom),
+      gap, columns: col, halfWidth: Math.abs(v[3 * c0] - v[3 * c1]) / 2,
+      yawFap: names.yawFap, pitchFap: names.pitchFap,
+      upper: e.upper, lower: e.lower, corners: e.corners };
+  });
+  // the RBF fields
+  const inner = new Set(pointsOf([...A.innerUpper, ...A.innerLower]));
+  const face = new Set([...isStatic, ...fp.values(), ...lids].filter((q) => !inner.has(q)));
+  const upperF = new Set([...isStatic, ...pointsOf(A.upperField)]);
+  const lowerF = new Set([...isStatic, ...pointsOf(A.lowerField)]);
+  const targets = [[], [], []];
+  head.regions.forEach((g, q) => {
+    if (row.has(q)) return;
+    if (g === A.regions.upperLip) targets[1].push(q);
+    else if (g === A.regions.lowerLip) targets[2].push(q);
+    else targets[0].push(q);
+  });
+  const fields = [face, upperF, lowerF].map((set, k) => ({
+    controls: Array.from(sorted(set), (q) => row.get(q)), targets: targets[k] }));
+  // the mask without the eye openings (triangles with a middle-row vertex)
   const middle = new Set(rig.eyes.flatMap((e) => e.middle));
   const tri = head.triangles;
   const kept = [];
   for (let t = 0; t < tri.length / 3; t++) {
     const abc = tri.subarray(3 * t, 3 * t + 3);
-    if (!abc.some((v) => middle.has(v))) kept.push(...abc);
+    if (!abc.some((q) => middle.has(q))) kept.push(...abc);
   }
-  const v = head.vertices;
-  const lip = (g) => Array.from(head.regions.keys()).filter((i) => head.regions[i] === g);
-  const lo = lip(labels.lowerLip);
+  // the closed lip line: upper- and lower-lip vertices at one place
+  const region = (g) => Array.from(head.regions.keys()).filter((i) => head.regions[i] === g);
+  const lo = region(A.regions.lowerLip);
   const lipPairs = [];
-  for (const u of lip(labels.upperLip)) {
+  for (const u of region(A.regions.upperLip)) {
     for (const l of lo) {
       if (v[3 * u] === v[3 * l] && v[3 * u + 1] === v[3 * l + 1] && v[3 * u + 2] === v[3 * l + 2]) {
         lipPairs.push([u, l]);
       }
     }
   }
-  return { controls, middleRows: rig.eyes.map((e) => e.middle.map((m) => row.get(m))), fields,
-    maskTriangles: Uint32Array.from(kept), lipPairs };
+  // the rotation weights' numbers (FaceAnimator._setup_rotation_weights)
+  let neckBottomY = Infinity;
+  for (let i = 0; i < v.length / 3; i++) neckBottomY = Math.min(neckBottomY, v[3 * i + 1]);
+  const neck = region(A.regions.neck);
+  const weights = { steps: A.weightSteps, chinY: P("2.1", 1), neckBottomY,
+    neckHalf: neck.length ? Math.max(...neck.map((i) => Math.abs(v[3 * i]))) : 40.0 };
+  return { es0, fm, controls, linear, eyes, fields, maskTriangles: Uint32Array.from(kept),
+    lipPairs, weights, radius: A.eyeballRadiusEs * es0 };
 }
 
 export class FaceAnimator {
-  /** `head` from parseHeadModel, `rig` from /api/rig/NAME, `keyframes` {visemes,
-   * expressions} from /api/fap-tables (fap/keyframes.py: 68 FAP values per viseme and per
-   * expression at full intensity). */
-  constructor(head, rig, keyframes) {
+  /** `head` from parseHeadModel, `rig` from /api/rig/NAME, `tables` from /api/fap-tables:
+   * its `keyframes` {visemes, expressions} (fap/keyframes.py: 68 FAP values per viseme and
+   * per expression at full intensity) and `animator` (mpeg4fa/web/rig.py animator_tables). */
+  constructor(head, rig, tables) {
     this.head = head;
     this.rig = rig;
-    this.keyframes = keyframes;
+    this.keyframes = tables.keyframes;
+    const A = tables.animator;
+    this.A = A;
     const nv = head.vertices.length / 3;
     this.nv = nv;
     this.neutral = Float64Array.from(head.vertices);
-    const table = controlTable(head, rig);
-    this.controls = table.controls;
-    this.middleRows = table.middleRows;
-    this.lipPairs = table.lipPairs;
-    this.linear = rig.linear;
+    const s = setup(head, rig, A);
+    this.controls = s.controls;
+    this.eyes = s.eyes;
+    this.lipPairs = s.lipPairs;
+    this.linear = s.linear;
+    this.weights = s.weights;
+    this.radius = s.radius;
     this.joint = head.neckJoint.map(Number);
-    this.au = rig.angleUnit;
-    const cav = buildInterior(head, rig, this.controls);
+    this.au = A.angleUnit;
+    const cav = buildInterior(head, { es0: s.es0, fm: s.fm, linear: s.linear,
+      controls: s.controls, eyes: s.eyes });
     this.interior = cav;
     this.cavityNeutral = cav.points;
     this.cavityTriangles = cav.triangles;
@@ -173,22 +254,22 @@ export class FaceAnimator {
     this.cavityLinear = cav.linear;
     this.eyeballs = cav.eyeballs;
     // the mask without the eye openings: the eyeballs show there
-    this.maskTriangles = table.maskTriangles;
+    this.maskTriangles = s.maskTriangles;
     // rigid accessories (glasses): an overlay that only turns with the head
-    const rigid = rigidLayer(head, rig.interior.es0);
+    const rigid = rigidLayer(head, s.es0);
     this.rigidLayer = rigid;
     this.rigidNeutral = rigid ? rigid.points : null;
     this.rigidTriangles = rigid ? rigid.triangles : null;
     this.rigidUv = rigid ? rigid.uv : null;
-    this.fields = table.fields.map((f) => {
+    this.fields = s.fields.map((f) => {
       const centres = new Float64Array(3 * f.controls.length);
       f.controls.forEach((ci, j) => {
-        const v = this.controls[ci];
-        for (let a = 0; a < 3; a++) centres[3 * j + a] = this.neutral[3 * v + a];
+        const q = this.controls[ci];
+        for (let a = 0; a < 3; a++) centres[3 * j + a] = this.neutral[3 * q + a];
       });
       const points = new Float64Array(3 * f.targets.length);
-      f.targets.forEach((v, i) => {
-        for (let a = 0; a < 3; a++) points[3 * i + a] = this.neutral[3 * v + a];
+      f.targets.forEach((q, i) => {
+        for (let a = 0; a < 3; a++) points[3 * i + a] = this.neutral[3 * q + a];
       });
       return { controls: Int32Array.from(f.controls), targets: Int32Array.from(f.targets),
         m: f.targets.length, n: f.controls.length, b: influence(centres, points) };
@@ -209,7 +290,7 @@ export class FaceAnimator {
   _setupPlane() {
     const h = this.head;
     const [tw, th] = h.textureSize;
-    const step = this.rig.plane.stepPx;
+    const step = this.A.planeStepPx;
     const axis = (n) => {
       const out = [];
       for (let p = 0; p < n; p += step) out.push(p);
@@ -234,7 +315,7 @@ export class FaceAnimator {
 
   /** Rotation weight level (0..steps) at a neutral x, y: the animator's _weights. */
   _weight(x, y) {
-    const { steps, chinY, neckBottomY, neckHalf } = this.rig.weights;
+    const { steps, chinY, neckBottomY, neckHalf } = this.weights;
     const span = chinY - neckBottomY;
     let neck = smooth(clip((y - neckBottomY) / span, 0, 1));
     const side = clip((Math.abs(x) - neckHalf) / neckHalf + 1.0, 0, 1);
@@ -269,35 +350,51 @@ export class FaceAnimator {
     return v;
   }
 
-  /** (C×3) control displacements, mm. */
+  /** (C×3) control displacements, mm: FaceAnimator.control_displacements — the linear map,
+   * then per eye the lid rule (each column closes by its share τ of the lids' closed
+   * fractions, the middle row keeps its place between the lids) and the pupil. */
   controlDisplacements(values) {
     const out = addSparse(this.linear, values, new Float64Array(3 * this.controls.length));
-    // the two non-linear terms of FaceAnimator.control_displacements (mpeg4fa/animation/rig.py)
-    this.rig.eyes.forEach((eye, e) => {
-      // lid closure: past closure (s > 1, the lids overlap) the middle row stays on the
-      // lid-to-lid segment, where the linear map would carry it on by (1 − s)·offset
-      const s = (out[3 * eye.bottom + 1] - out[3 * eye.top + 1]) / eye.gap;
-      if (s > 1) {
-        this.middleRows[e].forEach((c, i) => {
-          for (let a = 0; a < 3; a++) out[3 * c + a] += (s - 1) * eye.middleOffset[3 * i + a];
-        });
+    const L = this.A;
+    for (const eye of this.eyes) {
+      const fu = -out[3 * eye.top + 1] / eye.gap;
+      const fl = out[3 * eye.bottom + 1] / eye.gap;
+      const half = 0.5 * (fu + fl);
+      const moves = eye.columns.map((c) => {
+        const tu = fu * (1 - c.blend) + c.blend * half;
+        const tl = fl * (1 - c.blend) + c.blend * half;
+        return { c, tu, tl, du: c.span.map((x) => tu * x), dl: c.span.map((x) => -tl * x) };
+      });
+      for (const { c, du, dl } of moves) {
+        for (let a = 0; a < 3; a++) {
+          out[3 * c.upper + a] = du[a];
+          out[3 * c.lower + a] = dl[a];
+        }
+      }
+      for (const { c, tu, tl, du, dl } of moves) {
+        const stillOpen = Math.max(1.0 - tu - tl, 0.0);
+        for (let a = 0; a < 3; a++) {
+          const top = c.up[a] + du[a];
+          const bot = c.lo[a] + dl[a];
+          out[3 * c.middle + a] = bot + c.middleAt * (top - bot) + stillOpen * c.offset[a]
+            - c.neutral[a];
+        }
       }
       // the pupils turn with the eyeballs within the lid opening
       const [sy] = sincos(values[eye.yawFap] * this.au);
       const [sp] = sincos(values[eye.pitchFap] * this.au);
-      const gap = Math.max(eye.topY + out[3 * eye.top + 1] - eye.bottomY
-        - out[3 * eye.bottom + 1], 0);
-      const limY = eye.gapFraction * gap;
-      out[3 * eye.pupil] += clip(eye.radius * sy, -eye.limitX, eye.limitX);
-      out[3 * eye.pupil + 1] += clip(-eye.radius * sp, -limY, limY);
-    });
+      const gap = Math.max(eye.gap + out[3 * eye.top + 1] - out[3 * eye.bottom + 1], 0.0);
+      const limit = L.pupilLimitX * eye.halfWidth;
+      out[3 * eye.pupil] += clip(this.radius * sy, -limit, limit);
+      out[3 * eye.pupil + 1] += clip(-this.radius * sp, -L.pupilLimitY * gap, L.pupilLimitY * gap);
+    }
     return out;
   }
 
   _rotate(points, weights, values) {
     const angles = [values[47] * this.au, values[48] * this.au, values[49] * this.au];
     if (!angles.some((a) => a !== 0)) return points;
-    const steps = this.rig.weights.steps;
+    const steps = this.weights.steps;
     const [jx, jy, jz] = this.joint;
     const out = Float64Array.from(points);
     const mats = new Map();
@@ -342,7 +439,7 @@ export class FaceAnimator {
     }
     const cavDisp = addSparse(this.cavityLinear, values,
       new Float64Array(this.cavityNeutral.length));
-    this.rig.eyes.forEach((eye, i) => {
+    this.eyes.forEach((eye, i) => {
       for (const p of this.eyeballs[i]) {
         for (let a = 0; a < 3; a++) cavDisp[3 * p + a] += ctrl[3 * eye.pupil + a];
       }
@@ -351,7 +448,7 @@ export class FaceAnimator {
     for (let i = 0; i < mask.length; i++) mask[i] = this.neutral[i] + disp[i];
     // the closed lip line: pairs that meet are one point (FaceAnimator.deform)
     for (const [u, l] of this.lipPairs) {
-      if (Math.abs(mask[3 * u + 1] - mask[3 * l + 1]) < this.rig.lipSeal) {
+      if (Math.abs(mask[3 * u + 1] - mask[3 * l + 1]) < this.A.lipSeal) {
         for (let a = 0; a < 3; a++) {
           const m = 0.5 * (mask[3 * u + a] + mask[3 * l + a]);
           mask[3 * u + a] = m;

@@ -136,16 +136,15 @@ function grid(xs, ys, z) {
 }
 
 /** The interior's geometry and motion (interior.py build_interior without the colours):
- * `rig.interior` = {es0, faps: {k: [dx, dy, dz]} (mm per FAPU of the jaw and tongue FAPs)},
- * per eye of `rig.eyes` its lid and corner vertices and gap, the lip corners' x motion from
- * `rig.linear` (rows of the control table `controls`). Returns {points, triangles, uv, linear: sparse rows [fap, point,
+ * `rig` = {es0 (mm), fm (68 × [dx, dy, dz], mm per FAPU), linear (sparse rows [fap, row,
+ * dx, dy, dz] of the control table `controls`: the lip corners' x motion), eyes (per eye its
+ * `upper`, `lower` and `corners` vertices and `gap`)}. Returns {points, triangles, uv, linear: sparse rows [fap, point,
  * dx, dy, dz], eyeballs, bands (what the atlas needs per part)}. */
-export function buildInterior(head, rig, controls) {
+export function buildInterior(head, rig) {
   const v = head.vertices;
   const fp = head.featurePoints;
   const P = (label, a) => v[3 * fp.get(label) + a];
-  const inner = rig.interior;
-  const s = inner.es0 / 64.0;
+  const s = rig.es0 / 64.0;
   const surface = surfaceOf(head);
   const right = P("8.4", 0);
   const left = P("8.3", 0);
@@ -223,14 +222,14 @@ export function buildInterior(head, rig, controls) {
     parts.push(ball);
   }
   // the lip corners' x motion (mm per FAPU, control rows of 2.4 and 2.5)
-  const ctrlOf = (label) => controls.indexOf(fp.get(label));
+  const ctrlOf = (label) => rig.controls.indexOf(fp.get(label));
   const corners = [new Float64Array(68), new Float64Array(68)];
   ["2.4", "2.5"].forEach((label, j) => {
     const c = ctrlOf(label);
     for (const [k, ci, dx] of rig.linear) if (ci === c) corners[j][k] = dx;
   });
   const edge = 1.0 + (9.0 * s) / hw;
-  const fm = inner.faps;
+  const fm = rig.fm;
   const points = [];
   const triangles = [];
   const uv = [];

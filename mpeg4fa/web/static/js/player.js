@@ -211,7 +211,7 @@ export class Player {
    * header's bytes. */
   async _prepare(model) {
     const head = await parseHeadModel(model, this.genericTopology);
-    return { head, animator: new FaceAnimator(head, await this.rig, this.tables.keyframes) };
+    return { head, animator: new FaceAnimator(head, await this.rig, this.tables) };
   }
 
   async _header(ev) {
