@@ -544,6 +544,69 @@ def test_js_deformation_equals_python_animator(page, talks, head):
                                   + [extra])
 
 
+JS_BUILT = B64 + """
+  const { parseHeadModel } = await import('/static/js/headmodel.js');
+  const { FaceAnimator } = await import('/static/js/deform.js');
+  const tables = await (await fetch('/api/fap-tables')).json();
+  const generic = Uint8Array.from(atob(tables.genericTopology), (c) => c.charCodeAt(0));
+  const head = await parseHeadModel(bytes(arguments[0]), generic);
+  const anim = new FaceAnimator(head, arguments[1], tables);
+  const rgb = bytes(arguments[2]);
+  const alpha = bytes(arguments[3]);
+  const L = anim.rigidLayer;
+  return { points: Array.from(anim.cavityNeutral), triangles: Array.from(anim.cavityTriangles),
+    uv: Array.from(anim.cavityUv), linear: anim.cavityLinear,
+    eyeballs: anim.eyeballs.map((e) => Array.from(e)),
+    atlas: b64(anim.cavityImage(rgb, alpha).data), mask: b64(anim.maskPhoto(rgb).data),
+    rigid: { points: Array.from(L.points), triangles: Array.from(L.triangles),
+             uv: Array.from(L.uv), alpha: b64(L.alpha) } };
+"""
+
+
+def rgba_bytes(text: str, shape: tuple[int, ...]) -> np.ndarray:
+    """RGB of base64 RGBA bytes, (H, W, 3)."""
+    return np.frombuffer(base64.b64decode(text), np.uint8).reshape(*shape, 4)[..., :3]
+
+
+def test_js_interior_and_accessories_equal_python(page, head):
+    """What the browser builds instead of receiving it in the rig (issue 21), from the head
+    model and the portrait's pixels, equals the Python animator's: the interior's points,
+    triangles, uv, linear motion and eyeballs, its texture atlas (stated tolerance: 1 level
+    per channel for libm differences between JS and numpy; measured: identical), the rigid
+    accessories' overlay and alpha table and the mask's photo filled under them — for the
+    default head and for the head as the containers carry it (256-px texture)."""
+    from mpeg4fa.container.payloads import head_assets, head_from_assets
+    from mpeg4fa.web.rig import animation_rig
+
+    page.run_async("window.b64 = (u) => { let s = ''; for (let i = 0; i < u.length; i += 8192)"
+                   " s += String.fromCharCode(...u.subarray(i, i + 8192)); return btoa(s); };"
+                   "return true;")
+    for h in (head, head_from_assets(head_assets(head))):
+        anim = FaceAnimator(h)
+        rig = anim.rig()
+        _, mask, cavity, overlay = anim.meshes(None)
+        js = page.run_async(JS_BUILT, b64(h.to_bytes()), animation_rig(h),
+                            b64(h.texture.tobytes()), b64(h.alpha.tobytes()))
+        assert np.abs(np.array(js["points"]).reshape(-1, 3) - rig.cavity_points).max() <= 1e-9
+        assert np.array_equal(np.array(js["triangles"]).reshape(-1, 3), cavity.triangles)
+        assert np.array_equal(np.array(js["uv"], np.float32).reshape(-1, 2), cavity.uv)
+        dense = np.zeros((len(rig.cavity_points), 3, 68))
+        for k, p, *d in js["linear"]:
+            dense[p, :, k] = d
+        assert np.abs(dense.reshape(-1, 68) - rig.cavity_linear).max() <= 1e-12
+        assert [list(e) for e in rig.eyeballs] == js["eyeballs"]
+        atlas = rgba_bytes(js["atlas"], cavity.texture.shape[:2]).astype(int)
+        assert np.abs(atlas - cavity.texture).max() <= 1
+        photo = rgba_bytes(js["mask"], mask.texture.shape[:2])
+        assert np.array_equal(photo, mask.texture) and not np.array_equal(photo, h.texture)
+        r = js["rigid"]
+        assert np.abs(np.array(r["points"]).reshape(-1, 3) - rig.rigid_points).max() <= 1e-9
+        assert np.array_equal(np.array(r["triangles"]).reshape(-1, 3), overlay.triangles)
+        assert np.array_equal(np.array(r["uv"], np.float32).reshape(-1, 2), overlay.uv)
+        alpha = np.frombuffer(base64.b64decode(r["alpha"]), np.uint8).reshape(overlay.alpha.shape)
+        assert np.array_equal(alpha, overlay.alpha) and alpha.max() == 255
+
+
 def test_js_eyelids_past_closure_equal_python_animator(page, head):
     """Lid values beyond closure (the lids overlap; 1024 IRISD = the opening): the middle
     row is clamped onto the lid line as in FaceAnimator.control_displacements, not carried
