@@ -703,12 +703,18 @@ PROGRESSIVE = B64 + """
   p.pause();
   show0();
   first.pixels = read();
+  // the interior's atlas as the player made it from the previews, then from the full images
+  const atlas = () => { const a = p.animator.cavityImage(p.portrait.rgb, p.portrait.alpha).data;
+    let s = ''; for (let i = 0; i < a.length; i += 8192)
+      s += String.fromCharCode(...a.subarray(i, i + 8192));
+    return btoa(s); };
+  first.atlas = atlas();
   await loading;
   show0();
   const stats = p.stats;
   return { first, refined: Object.keys(stats.refinedAt).sort(),
            errors: failed ? [failed] : stats.errors,
-           pixels: read() };
+           pixels: read(), atlas: atlas() };
 """
 
 
@@ -756,6 +762,14 @@ def test_player_draws_the_preview_first_then_the_full_texture(talks, tmp_path):
     assert not np.array_equal(preview, full)
     assert corr(preview) > 0.8  # the same face, blurred
     assert corr(full) > corr(preview) and corr(full) > 0.9
+    # the interior's atlas, made in the browser from the portrait, is made again from the
+    # full images: then it is the Python animator's (from the same JPEG and PNG, decoded by
+    # Pillow there and by Chromium here: within 2 levels), from the previews it is not
+    want = FaceAnimator(head).meshes(None)[2].texture.astype(int)
+    shape = want.shape[:2]
+    got_first = np.abs(rgba_bytes(got["first"]["atlas"], shape).astype(int) - want)
+    got_full = np.abs(rgba_bytes(got["atlas"], shape).astype(int) - want)
+    assert got_full.max() <= 2 < got_first.max()
 
 
 def test_player_plays_a_dct_talk(page, talks, head):
