@@ -310,3 +310,50 @@ def test_mp4_talks_are_sent_as_stored_with_the_head_apart(tmp_path: Path, shared
         assert (await client.get("/api/head/../t.mp4")).status == 404
         assert (await client.get("/api/head/missing.mp4")).status == 404
     run_client(make_app(root), go)
+
+
+#: Issue 21: bytes the player may need before it draws the first animated frame. Over the
+#: 14 kbit/s link of benchmarks/web.py (1750 B/s, +100 ms latency) Chromium's first talk
+#: bytes arrive ~2.5 s after the request (latency, requests sent at 14 kbit/s, its
+#: throttle's ~1.5 KB delivery steps); 6 s then leaves ~3.5 s, 6.1 KB. Measured with this
+#: budget met: 5.1 s at 14 kbit/s, 1.4 s at 56 kbit/s (docs/benchmarks.md).
+FIRST_FRAME_BYTES = 6000
+
+
+def test_first_frame_byte_budget(tmp_path: Path, shared_data: Path):
+    """What the first frame of a talk made by ``mpeg4fa mux`` (third-party FAPs, the default
+    head) waits for — the talk as the player fetches it (``?speech=opus``) up to the end of
+    its first Media packet (file header, stream info, head model, 48-px previews, 0.25 s of
+    speech and FAPs) and the rig, gzip-compressed as served — fits FIRST_FRAME_BYTES; the full
+    texture and alpha table follow in AssetParts after it."""
+    from mpeg4fa.container.vrt import read_vrt
+    from mpeg4fa.container.vrt.packets import AssetPartPacket, MediaPacket
+    from mpeg4fa.container.vrt.reader import PacketEvent, iter_vrt
+    from mpeg4fa.speech.audio import save_wav
+    from mpeg4fa.speech.silence import speech_like_signal
+
+    root = tmp_path / "talks"
+    root.mkdir()
+    save_wav(tmp_path / "s.wav", speech_like_signal(4.0, 16000, ((0.2, 3.5),)), 16000)
+    fap = shared_data / "fap" / "xface" / "anger.fap"
+    assert main(["mux", "--faps", str(fap), "--speech", str(tmp_path / "s.wav"),
+                 "-o", str(root / "t.vrt")]) == 0
+
+    async def go():
+        async with TestClient(TestServer(make_app(root)), auto_decompress=False) as client:
+            talk = await (await client.get("/talks/t.vrt?speech=opus")).read()
+            r = await client.get("/api/rig/t.vrt", headers={"Accept-Encoding": "gzip"})
+            assert r.headers["Content-Encoding"] == "gzip"
+            return talk, await r.read()
+
+    talk, rig = asyncio.run(go())
+    vrt = read_vrt(talk)
+    assert vrt.talk.speech.codec == "opus" and set(vrt.previews) == {"texture", "alpha"}
+    packets = [e for e in iter_vrt([talk]) if isinstance(e, PacketEvent)]
+    first = next(e for e in packets if isinstance(e.packet, MediaPacket))
+    parts = [e for e in packets if isinstance(e.packet, AssetPartPacket)]
+    assert parts and parts[0].offset > first.offset
+    needed = first.offset + first.size + len(rig)
+    assert needed <= FIRST_FRAME_BYTES, (first.offset, first.size, len(rig))
+    # version 2 put ~22 KB of images before the first frame
+    assert vrt.header_bytes + sum(len(getattr(vrt.talk.head, k)) for k in vrt.previews) > 18000
