@@ -455,6 +455,52 @@ def test_js_vrt_parser_equals_python_reader(page, talks, project_root: Path):
     assert_js_parser_equals_python(page, old)
 
 
+def test_js_vrt_parser_equals_python_reader_on_every_talk(page, talks, shared_data: Path,
+                                                          tmp_path: Path):
+    """The same on every other kind of VRT file: G.723.1 and DCT talks, what ``mpeg4fa talk``
+    writes, what ``mpeg4fa mux`` writes from a third-party .fap, a talk with a background
+    photo (its preview and AssetParts too) and the version-2 file, each also with ten packets damaged at once (bytes flipped
+    in the pts, payloads and CRCs of Media and AssetPart packets: the same drops, the same
+    units and images kept)."""
+    import dataclasses
+    import io
+
+    from PIL import Image
+
+    from mpeg4fa.cli import main
+    from mpeg4fa.container.payloads import head_assets
+    from mpeg4fa.speech.audio import save_wav
+    from mpeg4fa.speech.silence import speech_like_signal
+
+    save_wav(tmp_path / "s.wav", speech_like_signal(3.0, 16000, ((0.3, 2.5),)), 16000)
+    photo = io.BytesIO()
+    Image.fromarray((np.indices((360, 480)).sum(axis=0) % 251).astype(np.uint8)).convert(
+        "RGB").save(photo, "JPEG", quality=90)
+    assets = dataclasses.replace(head_assets(default_head()), background=photo.getvalue())
+    with_bg = mux_vrt(Talk(talks["opus_speech"], talks["dct_track"], assets, "background"))
+    out = tmp_path / "talk.vrt"
+    assert main(["talk", str(tmp_path / "s.wav"), "-o", str(out)]) == 0
+    mux = tmp_path / "mux.vrt"
+    assert main(["mux", "--faps", str(shared_data / "fap" / "xface" / "anger.fap"),
+                 "--speech", str(tmp_path / "s.wav"), "-o", str(mux)]) == 0
+    v2 = Path(__file__).parent / "data" / "vrt-v2" / "talk-v2.vrt"
+    files = [talks["g723"], talks["dct"], out.read_bytes(), mux.read_bytes(), with_bg,
+             v2.read_bytes()]
+    assert set(read_vrt(with_bg).previews) == {"texture", "alpha", "background"}
+    rng = np.random.default_rng(21)
+    for data in files:
+        assert_js_parser_equals_python(page, data)
+        # timed packets (not the End packet: a stream without one is cut short, an error)
+        timed = [e for e in read_vrt(data).packets
+                 if isinstance(e.packet, (MediaPacket, AssetPartPacket))]
+        damaged = bytearray(data)
+        for e in rng.choice(len(timed), size=min(10, len(timed) - 1), replace=False):
+            entry = timed[int(e)]
+            damaged[entry.offset + int(rng.integers(6, entry.size))] ^= 0x5A
+        assert read_vrt(bytes(damaged)).drops
+        assert_js_parser_equals_python(page, bytes(damaged))
+
+
 def test_js_head_model_parser_equals_python(page, talks):
     """Both blob forms of the default head: uv mode 1 (uv = the front projection) and, for
     the head as the muxers carry it (256-px texture), uv mode 2 — both version 3 (the
