@@ -459,9 +459,9 @@ def test_js_vrt_parser_equals_python_reader_on_every_talk(page, talks, shared_da
                                                           tmp_path: Path):
     """The same on every other kind of VRT file: G.723.1 and DCT talks, what ``mpeg4fa talk``
     writes, what ``mpeg4fa mux`` writes from a third-party .fap, a talk with a background
-    photo (its preview and AssetParts too) and the version-2 file, each also with ten packets damaged at once (bytes flipped
-    in the pts, payloads and CRCs of Media and AssetPart packets: the same drops, the same
-    units and images kept)."""
+    photo (its preview and AssetParts too) and the version-2 file, each also with ten
+    packets damaged at once (bytes flipped in the pts, payloads and CRCs of Media and
+    AssetPart packets: the same drops, the same units and images kept)."""
     import dataclasses
     import io
 

@@ -365,7 +365,7 @@ def generic_topology() -> bytes:
 
 
 def _fit(image: np.ndarray, w: int, h: int) -> np.ndarray:
-    return np.asarray(Image.fromarray(image).resize((w, h), Image.BILINEAR))
+    return np.asarray(Image.fromarray(image).resize((w, h), Image.Resampling.BILINEAR))
 
 
 def _decode(data: bytes, texture: np.ndarray | None, alpha: np.ndarray | None,

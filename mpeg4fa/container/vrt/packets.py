@@ -350,7 +350,7 @@ ASSET_NAMES: dict[int, str] = {0x03: "texture", 0x04: "background", 0x05: "alpha
 
 @_register
 @dataclass
-class AssetPartPacket(VrtPacket):
+class AssetPartPacket(KnownPacket):
     """Type 0x11 (version 3): bytes ``offset .. offset + len(data)`` of a header image of
     ``total`` bytes (``asset``: the type of its header packet, 0x03/0x04/0x05). The parts of
     one image come in order; once they are all in, the image replaces the one of the header

@@ -354,10 +354,12 @@ def assemble(events: Iterable[Event]) -> VrtFile:
             header = event
     info = header.info if header is not None else None
     head = header.head if header else None
-    previews = {}
+    previews: dict[str, bytes] = {}
     if head is not None and full:
         previews = {name: getattr(head, name) for name in full}
-        head = dataclasses.replace(head, **full)
+        head = dataclasses.replace(head, texture=full.get("texture", head.texture),
+                                   background=full.get("background", head.background),
+                                   alpha=full.get("alpha", head.alpha))
     started = {ASSET_NAMES[e.packet.asset] for e in packets
                if isinstance(e.packet, AssetPartPacket)}
     incomplete = tuple(sorted(started - set(full)))

@@ -112,10 +112,10 @@ def preview_image(data: bytes, kind: str) -> bytes | None:
             size = (max(1, round(im.width * scale)), max(1, round(im.height * scale)))
             buf = io.BytesIO()
             if kind == "jpeg":
-                im.convert("RGB").resize(size, Image.LANCZOS).save(
+                im.convert("RGB").resize(size, Image.Resampling.LANCZOS).save(
                     buf, format="JPEG", quality=PREVIEW_QUALITY, optimize=True)
             else:
-                im.convert("L").resize(size, Image.BILINEAR).save(buf, format="PNG",
+                im.convert("L").resize(size, Image.Resampling.BILINEAR).save(buf, format="PNG",
                                                                   optimize=True)
     except Exception:  # Pillow raises many types; a damaged image is carried unchanged
         return None
