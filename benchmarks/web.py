@@ -97,18 +97,29 @@ WAIT_FIRST_FRAME = """
 """
 
 
+#: The page is open (its talk list filled): what it loaded, bytes on the wire.
+PAGE_READY = """
+  while (!window.mpeg4fa || !document.getElementById('talk').options.length) {
+    await new Promise((r) => setTimeout(r, 50));
+  }
+  const nav = performance.getEntriesByType('navigation')[0];
+  const res = performance.getEntriesByType('resource');
+  return { bytes: nav.transferSize + res.reduce((n, e) => n + e.transferSize, 0),
+           files: res.length + 1 };
+"""
+
+
 def time_to_first_frame(url: str, kbit: int, timeout_s: float,
                         talk: str = "/talks/bench.vrt") -> dict:
-    """Open the player over a link of ``kbit`` kbit/s and time the first drawn frame of
-    ``talk``."""
+    """Open the player (unthrottled: the page is loaded once, before a talk is chosen), then
+    over a link of ``kbit`` kbit/s time the first drawn frame of ``talk``."""
     with Browser(640, 640) as b:
         b.driver.get(url + "/")
-        b.run_async("while (!window.mpeg4fa) await new Promise(r => setTimeout(r, 50));"
-                    "return true;")
+        page = b.run_async(PAGE_READY)
         b.driver.set_network_conditions(offline=False, latency=LINK_LATENCY_MS,
                                         download_throughput=kbit * 1000 // 8,
                                         upload_throughput=kbit * 1000 // 8)
-        return b.run_async(WAIT_FIRST_FRAME, timeout_s, talk)
+        return {**b.run_async(WAIT_FIRST_FRAME, timeout_s, talk), "page": page}
 
 
 PLAY_FOR = """
@@ -271,11 +282,15 @@ def main() -> int:
         rows.append([f"full texture swapped in, {k} kbit/s (target ≤ {texture_target:g} s, "
                      "version 2's first frame)",
                      f"{secs(v['texture'])} ({verdict(v['texture'], texture_target)})"])
+    page = ttff[LINKS_KBIT[0]]["page"]
     rows += [
         ["talk / header bytes (VRT 3: head model + 48-px previews)",
          f"{len(data)} / {header_bytes}"],
         ["animation rig on the wire (gzip) / built on the server at its first request",
          f"{rig_bytes} B / {rig_build_s:.2f} s (cached afterwards; not in the times above)"],
+        ["the player page (HTML, CSS, JS modules, /api/fap-tables, talk list), loaded "
+         "before a talk is chosen, unthrottled (not in the times above)",
+         f"{page['bytes'] / 1000:.1f} KB in {page['files']} files"],
         *[[f"frames drawn per second, {k}² canvas (talk at 25 fps; ticks/s)",
            f"{v['fps']:.1f} ({v['tickRate']:.0f})"] for k, v in rates.items()],
         ["frame rate the per-frame work allows", f"{fps['capacityFps']:.0f} fps"],
@@ -306,11 +321,15 @@ def main() -> int:
                            "first Media packet and the animation rig, which share the link; "
                            "the full texture and alpha table follow among the media "
                            "(docs/formats/vrt.md) and are swapped in as they arrive. With the "
-                           "default head that is ~9.9 KB before the first frame — header "
-                           "4.2 KB (head model 2.7 KB: vertices, uv residuals, the generic "
-                           "head's topology named by its CRC; previews 0.9 + 0.5 KB), first "
-                           "Media packet 0.4 KB, rig 5.2 KB — 5.6 s of a 14 kbit/s link before "
-                           "latency, HTTP overhead and the browser's set-up. Before issue 21 "
+                           "default head that is ~5.2 KB before the first frame — header "
+                           "4.5 KB (head model 2.7 KB; previews 0.9 + 0.5 KB), first Media "
+                           "packet 0.5 KB, rig 0.2 KB (version 5: the browser rebuilds the "
+                           "linear FAP map, the fields, the interior with its atlas and the "
+                           "glasses from the head model and the portrait, docs/web.md; "
+                           "version 4 was 49.9 KB, ~7 s of a 56 kbit/s link) — plus HTTP "
+                           "headers and two requests sent at the link's rate; Chromium's "
+                           "throttle delivers ~1.5 KB at a time, so a talk's first bytes "
+                           "arrive ~2.5 s after the request at 14 kbit/s. Before issue 21 "
                            "(VRT 2, 22.3 KB header, rig 16.6 KB) the first frame took 6.22 s "
                            "and 24.85 s.\n\n"
                            "Sync is measured from what is seen and heard "

@@ -29,7 +29,7 @@ from mpeg4fa.container.payloads import (
 )
 from mpeg4fa.container.talk import FapTrack, Talk
 from mpeg4fa.container.vrt.packets import FileHeader
-from mpeg4fa.container.vrt.writer import header_packets, mux_vrt, stream_info
+from mpeg4fa.container.vrt.writer import mux_vrt, progressive_header, stream_info
 from mpeg4fa.errors import TalkError
 from mpeg4fa.fap.codecs import ARITH, DEFAULT_CODEC, fap_codec, fap_codecs
 from mpeg4fa.fap.fba.rate_control import hold_skipped, rate_options
@@ -170,7 +170,9 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
     faps_track = fap_track(seq, mode, rate_control=control)
     container = Talk(track, faps_track, head_assets(head_model), Path(speech).stem)
     duration = max(container.duration_ms, 1) / 1000
-    head_packets = header_packets(container, stream_info(container))
+    # the VRT header: what a player waits for before the first frame (version 3: the head
+    # model and previews of its images; the full images follow among the media)
+    head_packets, _ = progressive_header(container, stream_info(container))
     header = len(FileHeader(len(head_packets)).render()) + sum(
         len(p.render()) for p in head_packets)
     report.update({
@@ -181,6 +183,7 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
         # where the format signals packet boundaries (see the per-file figures).
         "fap_kbits": 8 * faps_track.payload_bytes / duration / 1000,
         "header_bytes": header,
+        "head_bytes": container.head.total_bytes if container.head is not None else 0,
         "paper": {"total_kbits": PAPER_KBITS, "header_kb": PAPER_HEADER_KB},
         "files": {},
     })

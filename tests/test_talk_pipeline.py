@@ -81,6 +81,10 @@ def test_rates_and_sizes_beat_the_paper(result):
     assert r["duration"] == pytest.approx(SECONDS, abs=0.05)
     assert r["speech_kbits"] + r["fap_kbits"] < r["paper"]["total_kbits"]
     assert r["header_bytes"] < 30_000 < r["paper"]["header_kb"] * 1000
+    # the report's header is the VRT file's (version 3: head model and previews), the full
+    # images follow it
+    vrt = next(v for k, v in r["files"].items() if k.endswith(".vrt"))
+    assert r["header_bytes"] == vrt["header_bytes"] < 6000 < 15_000 < r["head_bytes"]
 
 
 def test_mp4_plays_with_speech_and_moving_lips(result, clip):

@@ -1034,6 +1034,8 @@ def test_seek_keeps_speech_and_animation_locked(page, talks):
         await new Promise((r) => requestAnimationFrame(r));
         shown.slider = Number(document.getElementById('seek').value);
         shown.max = Number(document.getElementById('seek').max);
+        // the time by the frame the slider was updated in (a loaded machine may skip frames)
+        shown.later = p.currentTime;
         seeks.push({ issued, ...shown });
         if (until_ !== null) await until(() => p.currentTime >= until_);
       }
@@ -1049,7 +1051,9 @@ def test_seek_keeps_speech_and_animation_locked(page, talks):
     for k, (to, seek) in enumerate(zip((2.0, 0.6, 0.0, end_s), r["seeks"], strict=False)):
         assert seek["got"] == seek["t"] == pytest.approx(to, abs=1e-9), k
         assert seek["index"] == min(int(round(to * FPS)), len(talks["seq"]) - 1), k
-        assert seek["slider"] == pytest.approx(to, abs=0.01) and seek["max"] == end_s, k
+        # the slider shows the new time (or, after a late frame, the time played since)
+        assert to - 0.005 <= seek["slider"] <= seek["later"] + 0.005, k
+        assert seek["max"] == end_s, k
         if to < end_s:
             until_s = r["seeks"][k + 1]["issued"] - seek["t0"] - 0.02
             lag, corr = heard_lag(r["rec"], ref, seek["t0"], to, until_s)

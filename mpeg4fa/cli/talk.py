@@ -94,8 +94,10 @@ def print_report(report: dict, as_json: bool) -> None:
                   "")
     table.add_row(f"FAPs ({report['fap_mode']})", f"{report['fap_kbits']:.3f} kbit/s", "")
     table.add_row("speech + FAPs", f"{total:.2f} kbit/s", f"{paper['total_kbits']:g} kbit/s")
-    table.add_row("header (head model, texture, alpha)",
+    table.add_row("VRT header (head model, previews of texture and alpha)",
                   f"{report['header_bytes'] / 1000:.1f} KB", f"{paper['header_kb']:g} KB")
+    table.add_row("head in all (the full images follow among the media)",
+                  f"{report['head_bytes'] / 1000:.1f} KB", "")
     for path, info in report["files"].items():
         if "media_kbits" in info:
             table.add_row(path, f"{info['bytes']} B: speech {info['speech_kbits']:.2f} + FAPs "
