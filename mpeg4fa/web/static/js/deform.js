@@ -7,6 +7,7 @@
 // arithmetic, the interior (mouth and eyeballs, interior.js) and the rigid accessories
 // (rigid.js) from the head model and the portrait.
 
+import { rint } from "./headmodel.js";
 import { buildInterior, interiorAtlas, ATLAS_W } from "./interior.js";
 import { apply, influence } from "./rbf.js";
 import { filledPatch, rigidLayer } from "./rigid.js";
@@ -21,14 +22,6 @@ function weight(value, top) {
   return Math.min(Math.max(value / top, 0), 1);
 }
 
-/** numpy's rint (round half to even). */
-function rint(x) {
-  const f = Math.floor(x);
-  const d = x - f;
-  if (d > 0.5) return f + 1;
-  if (d < 0.5) return f;
-  return f % 2 === 0 ? f : f + 1;
-}
 
 /** sin and cos by the animator's fixed Taylor evaluation (same bits as the Python side). */
 function sincos(x) {

@@ -22,7 +22,7 @@ export class HeadModelError extends Error {
 }
 
 /** numpy's rint: round half to even (so uv mode 1 gives the Python decoder's values). */
-function rint(x) {
+export function rint(x) {
   const f = Math.floor(x);
   const d = x - f;
   if (d > 0.5) return f + 1;

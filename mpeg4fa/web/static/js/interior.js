@@ -1,10 +1,12 @@
 // What the mask's openings show — the mouth interior and the eyeballs — built in the browser
 // from the head model and the portrait, as mpeg4fa/animation/interior.py builds them (same
 // parts, sizes, colours and arithmetic, in float64 and in the same order), so that the rig
-// need not carry the interior's mesh, motion and texture atlas (~35 KB gzip, issue 21): the
-// geometry and motion come from the head model and a few rig numbers (es0, the jaw and
-// tongue FAPs' displacement directions, the eye lids), the atlas from the portrait — its
-// preview first, rebuilt when the full texture is in.
+// need not carry the interior's mesh, motion and texture atlas (~37 KB gzip, issue 21): the
+// geometry and motion come from the head model and what deform.js sets up from it (ES0, the
+// jaw and tongue FAPs' displacement directions, the lip corners' motion, the eye lids), the
+// atlas from the portrait — its preview first, made again when the full images are in.
+
+import { rint } from "./headmodel.js";
 
 /** Rows of texels per part in the atlas, and its width (interior.py BAND, ATLAS_W). */
 export const BAND = 32;
@@ -417,14 +419,6 @@ function eyeBand(head, band, texel, colours) {
   });
 }
 
-/** numpy's rint (round half to even). */
-function rint(x) {
-  const f = Math.floor(x);
-  const d = x - f;
-  if (d > 0.5) return f + 1;
-  if (d < 0.5) return f;
-  return f % 2 === 0 ? f : f + 1;
-}
 
 /** The interior's texture atlas (ATLAS_W × BAND·parts, RGBA bytes) from the portrait `rgb`
  * (texture size) and its `alpha` table: interior.py's bands, rounded as its atlas. */

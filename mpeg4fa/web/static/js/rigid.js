@@ -4,6 +4,8 @@
 // fully transparent triangles dropped as FaceAnimator does) and the mask's photo with the
 // covered texels filled from the skin above. Nothing of it travels in the rig (issue 21).
 
+import { rint } from "./headmodel.js";
+
 /** The overlay lies this far (ES0/64 units) in front of the neutral mask; samples per texel
  * side for the coverage (rigid.py OFFSET, SAMPLES). */
 const OFFSET = 2.0;
@@ -12,14 +14,6 @@ const SAMPLES = 4;
 const f32 = Math.fround;
 const clip = (x, lo, hi) => Math.min(hi, Math.max(lo, x));
 
-/** numpy's rint (round half to even). */
-function rint(x) {
-  const f = Math.floor(x);
-  const d = x - f;
-  if (d > 0.5) return f + 1;
-  if (d < 0.5) return f;
-  return f % 2 === 0 ? f : f + 1;
-}
 
 /** Coverage of the box's texels by the polygons (even-odd over all of them), from SAMPLES²
  * points per texel: rigid.py coverage. */
