@@ -76,9 +76,14 @@ function texelSampler(rgb, w, h) {
     const y0 = Math.floor(y);
     const fx = x - x0;
     const fy = y - y0;
-    const at = (yy, xx, a) => rgb[3 * (yy * w + xx) + a];
-    return [0, 1, 2].map((a) => (1 - fy) * ((1 - fx) * at(y0, x0, a) + fx * at(y0, x0 + 1, a))
-      + fy * ((1 - fx) * at(y0 + 1, x0, a) + fx * at(y0 + 1, x0 + 1, a)));
+    const o00 = 3 * (y0 * w + x0);
+    const o10 = o00 + 3 * w;
+    const out = [0, 0, 0];
+    for (let a = 0; a < 3; a++) {
+      out[a] = (1 - fy) * ((1 - fx) * rgb[o00 + a] + fx * rgb[o00 + 3 + a])
+        + fy * ((1 - fx) * rgb[o10 + a] + fx * rgb[o10 + 3 + a]);
+    }
+    return out;
   };
 }
 
