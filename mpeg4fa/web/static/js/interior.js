@@ -237,6 +237,11 @@ export function buildInterior(head, rig) {
   });
   const edge = 1.0 + (9.0 * s) / hw;
   const fm = rig.fm;
+  // per FAP: which weight moves with it (0 jaw, 1 tongue tip, 2 tongue body, -1 none) and
+  // whether it moves a lip corner
+  const group = Array.from({ length: 68 }, (_, k) => [JAW_FAPS, TIP_FAPS, BODY_FAPS]
+    .findIndex((faps) => faps.includes(k)));
+  const moving = group.map((g, k) => g >= 0 || corners[0][k] !== 0 || corners[1][k] !== 0);
   const points = [];
   const triangles = [];
   const uv = [];
@@ -277,10 +282,9 @@ export function buildInterior(head, rig) {
           u = clip(ux, -1, 1) * clip((edge - Math.abs(ux)) / (edge - 1.0), 0, 1);
         }
         for (let k = 0; k < 68; k++) {
-          const d = [0, 0, 0];
-          for (const [group, faps] of [[0, JAW_FAPS], [1, TIP_FAPS], [2, BODY_FAPS]]) {
-            if (faps.includes(k)) for (let a = 0; a < 3; a++) d[a] = w[group] * fm[k][a];
-          }
+          if (!moving[k]) continue;
+          const g = group[k];
+          const d = g >= 0 ? [w[g] * fm[k][0], w[g] * fm[k][1], w[g] * fm[k][2]] : [0, 0, 0];
           if (b < 4) d[0] += Math.max(u, 0.0) * corners[0][k] + Math.max(-u, 0.0) * corners[1][k];
           if (d[0] !== 0 || d[1] !== 0 || d[2] !== 0) linear.push([k, p, d[0], d[1], d[2]]);
         }
@@ -332,7 +336,9 @@ export function palette(head, rgb, alpha) {
   let white;
   if (n >= 50) {
     const l = new Float64Array(n);
-    for (let i = 0; i < n; i++) l[i] = luma(grey.subarray(3 * i, 3 * i + 3));
+    for (let i = 0; i < n; i++) {
+      l[i] = grey[3 * i] * LUMA[0] + grey[3 * i + 1] * LUMA[1] + grey[3 * i + 2] * LUMA[2];
+    }
     const cut = percentileSorted(Float64Array.from(l).sort(), 99.9);
     const top = [];
     for (let i = 0; i < n; i++) if (l[i] >= cut) top.push(grey.subarray(3 * i, 3 * i + 3));

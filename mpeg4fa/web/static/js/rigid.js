@@ -21,24 +21,28 @@ function coverage(polygons, [x0, x1, y0, y1]) {
   const w = x1 - x0;
   const h = y1 - y0;
   const count = new Float64Array(w * h);
+  const edges = [];
+  for (const poly of polygons) {
+    const n = poly.length / 2;
+    for (let i = 0; i < n; i++) {
+      const j = (i + 1) % n;
+      if (poly[2 * i + 1] !== poly[2 * j + 1]) {
+        edges.push([poly[2 * i], poly[2 * i + 1], poly[2 * j], poly[2 * j + 1]]);
+      }
+    }
+  }
   for (let sy = 0; sy < h * SAMPLES; sy++) {
     const py = y0 + Math.floor(sy / SAMPLES) + ((sy % SAMPLES) + 0.5) / SAMPLES;
+    // where this row of samples crosses the edges: a sample is inside when an odd number
+    // of crossings lies to its right (the even-odd rule)
+    const xs = [];
+    for (const [ax, ay, bx, by] of edges) {
+      if ((ay > py) !== (by > py)) xs.push(ax + ((py - ay) * (bx - ax)) / (by - ay));
+    }
     for (let sx = 0; sx < w * SAMPLES; sx++) {
       const px = x0 + Math.floor(sx / SAMPLES) + ((sx % SAMPLES) + 0.5) / SAMPLES;
       let inside = false;
-      for (const poly of polygons) {
-        const n = poly.length / 2;
-        for (let i = 0; i < n; i++) {
-          const ax = poly[2 * i];
-          const ay = poly[2 * i + 1];
-          const bx = poly[2 * ((i + 1) % n)];
-          const by = poly[2 * ((i + 1) % n) + 1];
-          if (ay === by) continue;
-          if ((ay > py) !== (by > py) && px < ax + ((py - ay) * (bx - ax)) / (by - ay)) {
-            inside = !inside;
-          }
-        }
-      }
+      for (const xt of xs) if (px < xt) inside = !inside;
       if (inside) count[Math.floor(sy / SAMPLES) * w + Math.floor(sx / SAMPLES)] += 1;
     }
   }
