@@ -323,7 +323,7 @@ def test_serve_plays_an_mp4_talk(muxed, tmp_path):
             assert r.status == 200 and r.content_type == "video/mp4"
             assert await r.read() == path.read_bytes()
             rig = await client.get("/api/rig/t.mp4")
-            assert rig.status == 200 and "controls" in await rig.json()
+            assert rig.status == 200 and len((await rig.json())["eyes"]) == 2
             return await (await client.get("/api/head/t.mp4")).read()
 
     head = read_vrt(asyncio.run(go())).talk
