@@ -117,8 +117,8 @@ def test_blob_round_trip_is_exact_and_small():
     assert back.feature_points == h.feature_points
     assert (back.pixel_mm, back.plane_z, back.name) == (h.pixel_mm, h.plane_z, h.name)
     assert back.to_bytes() == blob
-    # the glasses of the point file travel in a version-2 blob, exactly
-    assert blob[4] == 2 and list(back.rigid) == ["glasses"]
+    # the glasses of the point file travel in a version-3 blob, exactly
+    assert blob[4] == 3 and list(back.rigid) == ["glasses"]
     np.testing.assert_array_equal(back.rigid["glasses"], h.rigid["glasses"])
     # without its texture the blob still carries the geometry (uv from the projection)
     bare = HeadModel.from_bytes(blob)
@@ -126,13 +126,78 @@ def test_blob_round_trip_is_exact_and_small():
     assert bare.texture is None
 
 
+def test_blob_of_a_rescaled_texture_stores_uv_residuals():
+    """The head as the containers carry it (texture scaled to 256 px: pixel_mm and origin
+    rounded to float32, the uv no longer exactly the projection): uv mode 2, version 2,
+    exact uv back, ~1.5 KB smaller than explicit uv; a version-1 blob may not use mode 2."""
+    import zlib
+
+    from mpeg4fa.container.payloads import scaled_head
+
+    h = scaled_head(dataclasses.replace(default_head(), rigid={}))  # no glasses: version 2
+    blob = h.to_bytes()
+    assert blob[4] == 2
+    payload = zlib.decompress(blob[10:])
+    assert payload[7] == 2  # uv_mode, after vertex count (2), triangle count (4), labels (1)
+    back = HeadModel.from_bytes(blob, h.texture, h.alpha)
+    quantised = np.rint(np.clip(h.uv.astype(np.float64), 0, 1) * 65535) / 65535
+    np.testing.assert_array_equal(back.uv, quantised.astype(np.float32))
+    assert back.to_bytes() == blob
+    assert len(blob) < 5000
+    old = b"M4HM\x01\x00" + blob[6:]  # version 1 has neither uv mode 2 nor flags
+    with pytest.raises(HeadModelError, match="out of range"):
+        HeadModel.from_bytes(old)
+
+
+def test_blob_names_the_generic_topology_instead_of_storing_it():
+    """An individualised head keeps the generic head's triangles, regions, static flags and
+    feature points: its blob (version 2, flag 1) carries the CRC-32 of that section, not the
+    section; a head of another topology stores it (version 1, no flag). A blob naming a
+    topology of another CRC, or with the flag in version 1, is refused."""
+    import dataclasses
+    import struct
+    import zlib
+
+    from mpeg4fa.fdp.head_model import generic_topology
+
+    h = dataclasses.replace(default_head(), rigid={})  # no glasses: version 2, not 3
+    blob = h.to_bytes()
+    assert blob[4:6] == b"\x02\x01"
+    other = dataclasses.replace(h, triangles=h.triangles[::-1])
+    own = other.to_bytes()
+    assert own[4:6] == b"\x01\x00" and len(own) - len(blob) > 2000
+    np.testing.assert_array_equal(HeadModel.from_bytes(own).triangles, other.triangles)
+    back = HeadModel.from_bytes(blob)
+    np.testing.assert_array_equal(back.triangles, h.triangles)
+    assert back.feature_points == h.feature_points
+    payload = zlib.decompress(blob[10:])
+    assert payload.endswith(struct.pack("<I", zlib.crc32(generic_topology())))
+    wrong = payload[:-4] + struct.pack("<I", zlib.crc32(generic_topology()) ^ 1)
+    with pytest.raises(HeadModelError, match="not this package's"):
+        HeadModel.from_bytes(blob[:10] + zlib.compress(wrong))
+    with pytest.raises(HeadModelError, match="reserved flags"):
+        HeadModel.from_bytes(b"M4HM\x01" + blob[5:])
+
+
+def test_a_preview_texture_is_fitted_to_the_blob_size_when_asked():
+    h = default_head()
+    small = np.zeros((60, 51, 3), np.uint8)
+    with pytest.raises(HeadModelError, match="texture is 51×60"):
+        HeadModel.from_bytes(h.to_bytes(), small)
+    fitted = HeadModel.from_bytes(h.to_bytes(), small, np.zeros((60, 51), np.uint8),
+                                  fit=("texture", "alpha"))
+    assert fitted.texture.shape == h.texture.shape and fitted.alpha.shape == h.alpha.shape
+
+
 def test_rigid_accessories_bad_sections_are_head_model_errors():
-    """A head without accessories stays a version-1 blob; a version-2 blob whose accessory
-    section is damaged is a HeadModelError at the section (never a crash)."""
+    """A head without accessories stays a version-2 blob (flag 1: the generic topology), one
+    with them is version 3 with the same flag; a version-3 blob whose accessory section is
+    damaged is a HeadModelError at the section (never a crash)."""
     h = default_head()
     plain = dataclasses.replace(h, rigid={})
-    assert plain.to_bytes()[4] == 1
+    assert plain.to_bytes()[4:6] == b"\x02\x01"
     v2 = h.to_bytes()
+    assert v2[4:6] == b"\x03\x01"
     payload = bytearray(zlib.decompress(v2[10:]))
     tail = payload.rindex(b"glasses") - 4  # count, name length, point count (u16)
 
@@ -162,7 +227,7 @@ def test_blob_of_a_generic_head_keeps_explicit_uv():
 
 @pytest.mark.parametrize("bad, what", [
     (b"XXXX" + bytes(20), "magic"),
-    (b"M4HM\x03\x00" + bytes(10), "version"),
+    (b"M4HM\x04\x00" + bytes(10), "version"),
     (b"M4HM\x01\x00\xff\xff\xff\x7f" + bytes(10), "exceeds"),
 ])
 def test_blob_header_errors(bad, what):

@@ -1,11 +1,16 @@
 // FAP frame → deformed and rotated meshes of the 2½-D head, the browser side of
 // mpeg4fa/animation/animator.py (FaceAnimator.meshes). The server sends the head's animation
-// rig (mpeg4fa/web/rig.py: control vertices, the linear FAP → control map, lid closure and
-// pupils, RBF field memberships, the interior — mouth and eyeballs — and its motion, camera);
-// the RBF influence matrices, the image-plane grid and the rotation weights are recomputed
-// here with the Python decoder's arithmetic.
+// rig (mpeg4fa/web/rig.py: the eyes' lid and middle-row vertices, the camera) and, with the
+// page, the animator's head-independent tables; everything else — FAPU, the linear FAP →
+// control map, the lid rule and pupils, the RBF fields and influence matrices, the
+// image-plane grid, the rotation weights — is rebuilt here with the Python decoder's
+// arithmetic, the interior (mouth and eyeballs, interior.js) and the rigid accessories
+// (rigid.js) from the head model and the portrait.
 
+import { rint } from "./headmodel.js";
+import { buildInterior, interiorAtlas, ATLAS_W } from "./interior.js";
 import { apply, influence } from "./rbf.js";
+import { filledPatch, rigidLayer } from "./rigid.js";
 
 const NUM_FAPS = 68;
 const MAX_BLEND = 63;
@@ -17,14 +22,6 @@ function weight(value, top) {
   return Math.min(Math.max(value / top, 0), 1);
 }
 
-/** numpy's rint (round half to even). */
-function rint(x) {
-  const f = Math.floor(x);
-  const d = x - f;
-  if (d > 0.5) return f + 1;
-  if (d < 0.5) return f;
-  return f % 2 === 0 ? f : f + 1;
-}
 
 /** sin and cos by the animator's fixed Taylor evaluation (same bits as the Python side). */
 function sincos(x) {
@@ -92,46 +89,201 @@ function gridTriangles(nx, ny) {
   return new Uint32Array(first.concat(second));
 }
 
+/** What FaceAnimator's set-up makes from the head model (`A` the animator tables of
+ * /api/fap-tables, mpeg4fa/web/rig.py animator_tables; `rig.eyes` each eye's lid, middle-row
+ * and corner vertices): the FAPU and the FAP displacement table (Fapu), the control table
+ * (sorted vertices) and its linear FAP map (_setup_linear_map, as sparse rows [fap, row,
+ * dx, dy, dz], mm per FAPU), the eyes (_setup_eyes, _setup_controls), the RBF fields
+ * {controls (rows), targets (vertices)} (_setup_fields), the mask's triangles without the
+ * eye openings and the closed-lip pairs (_setup_cavity), the rotation-weight numbers. */
+function setup(head, rig, A) {
+  const fp = head.featurePoints;
+  const v = head.vertices;
+  const P = (label, a) => v[3 * fp.get(label) + a];
+  // FAPU (mpeg4fa/fdp/fapu.py): neutral-face distances / 1024
+  const dist = { IRISD: P("3.1", 1) - P("3.3", 1), ES: P("3.5", 0) - P("3.6", 0),
+    ENS: P("3.5", 1) - P("9.15", 1), MNS: P("9.15", 1) - P("2.2", 1),
+    MW: P("8.3", 0) - P("8.4", 0) };
+  const fm = A.faps.map((f) => (f.axis && f.unit
+    ? f.axis.map((x) => x * (dist[f.unit] / A.fapuDivisor)) : [0, 0, 0]));
+  const isStatic = [];
+  head.static.forEach((f, i) => { if (f) isStatic.push(i); });
+  const lids = new Set(rig.eyes.flatMap((e) => [...e.middle, ...e.upper, ...e.lower]));
+  const pointsOf = (names) => names.filter((p) => fp.has(p)).map((p) => fp.get(p));
+  const sorted = (set) => Int32Array.from([...set]).sort();
+  const controls = sorted(new Set([...isStatic, ...fp.values(), ...lids]));
+  const row = new Map(Array.from(controls, (c, i) => [c, i]));
+  const nc = controls.length;
+  // the linear map: each FAP on its feature point, the jaw ride, the derived points
+  const m = new Float64Array(nc * 3 * 68);
+  const at = (c, a, k) => (3 * c + a) * 68 + k;
+  A.faps.forEach((f, k) => {
+    if (f.featurePoint && f.axis && fp.has(f.featurePoint)) {
+      const c = row.get(fp.get(f.featurePoint));
+      for (let a = 0; a < 3; a++) m[at(c, a, k)] += fm[k][a];
+    }
+  });
+  for (const [label, frac] of Object.entries(A.jawRide)) {
+    if (!fp.has(label)) continue;
+    const c = row.get(fp.get(label));
+    for (const k of A.jawFaps) for (let a = 0; a < 3; a++) m[at(c, a, k)] += frac * fm[k][a];
+  }
+  for (const [label, sources] of Object.entries(A.derived)) {
+    if (!fp.has(label)) continue;
+    const src = sources.filter((q) => fp.has(q)).map((q) => row.get(fp.get(q)));
+    const c = row.get(fp.get(label));
+    for (let i = 0; i < 3 * 68; i++) {
+      let sum = 0;
+      for (const q of src) sum += m[q * 3 * 68 + i];
+      m[c * 3 * 68 + i] = sum / src.length;
+    }
+  }
+  const linear = [];
+  for (let k = 0; k < 68; k++) {
+    for (let c = 0; c < nc; c++) {
+      const d = [0, 1, 2].map((a) => m[at(c, a, k)]);
+      if (d.some((x) => x !== 0)) linear.push([k, c, ...d]);
+    }
+  }
+  // the eyes: gap, lid blend, spans and the middle row's place between the lids
+  const es0 = dist.ES;
+  const xyz = (i) => [v[3 * i], v[3 * i + 1], v[3 * i + 2]];
+  const eyes = rig.eyes.map((e, side) => {
+    const names = A.eyes[side];
+    const top = fp.get(names.top);
+    const bottom = fp.get(names.bottom);
+    const gap = v[3 * top + 1] - v[3 * bottom + 1];
+    const col = e.middle.map((mid, i) => {
+      const up = xyz(e.upper[i]);
+      const lo = xyz(e.lower[i]);
+      const gapI = up[1] - lo[1];
+      const middleAt = (v[3 * mid + 1] - lo[1]) / gapI;
+      const blend = Math.min(Math.max(2.0 * (1.0 - gapI / gap), 0.0), 1.0);
+      const span = [0, 1, 2].map((a) => lo[a] - up[a]);
+      const onSegment = [0, 1, 2].map((a) => lo[a] + middleAt * (up[a] - lo[a]));
+      const offset = [0, 1, 2].map((a) => v[3 * mid + a] - onSegment[a]);
+      return { up, lo, neutral: xyz(mid), middleAt, blend, span, offset,
+        upper: row.get(e.upper[i]), lower: row.get(e.lower[i]), middle: row.get(mid) };
+    });
+    const [c0, c1] = names.corners.map((q) => fp.get(q));
+    return { pupil: row.get(fp.get(names.pupil)), top: row.get(top), bottom: row.get(bottom),
+      gap, columns: col, halfWidth: Math.abs(v[3 * c0] - v[3 * c1]) / 2,
+      yawFap: names.yawFap, pitchFap: names.pitchFap,
+      upper: e.upper, lower: e.lower, corners: e.corners };
+  });
+  // the RBF fields
+  const inner = new Set(pointsOf([...A.innerUpper, ...A.innerLower]));
+  const face = new Set([...isStatic, ...fp.values(), ...lids].filter((q) => !inner.has(q)));
+  const upperF = new Set([...isStatic, ...pointsOf(A.upperField)]);
+  const lowerF = new Set([...isStatic, ...pointsOf(A.lowerField)]);
+  const targets = [[], [], []];
+  head.regions.forEach((g, q) => {
+    if (row.has(q)) return;
+    if (g === A.regions.upperLip) targets[1].push(q);
+    else if (g === A.regions.lowerLip) targets[2].push(q);
+    else targets[0].push(q);
+  });
+  const fields = [face, upperF, lowerF].map((set, k) => ({
+    controls: Array.from(sorted(set), (q) => row.get(q)), targets: targets[k] }));
+  // the mask without the eye openings (triangles with a middle-row vertex)
+  const middle = new Set(rig.eyes.flatMap((e) => e.middle));
+  const tri = head.triangles;
+  const kept = [];
+  for (let t = 0; t < tri.length / 3; t++) {
+    const abc = tri.subarray(3 * t, 3 * t + 3);
+    if (!abc.some((q) => middle.has(q))) kept.push(...abc);
+  }
+  // the mask's rim (mpeg4fa.animation.feather.rim_edges): the edges of one drawn triangle
+  // only with both ends on z = 0, in numpy's unique order (smaller vertex first, sorted)
+  const nv = v.length / 3;
+  const edgeCount = new Map();
+  for (let t = 0; t < kept.length; t += 3) {
+    for (let e = 0; e < 3; e++) {
+      const a = kept[t + e];
+      const b = kept[t + ((e + 1) % 3)];
+      const key = Math.min(a, b) * nv + Math.max(a, b);
+      edgeCount.set(key, (edgeCount.get(key) || 0) + 1);
+    }
+  }
+  const rim = [];
+  for (const [key, count] of edgeCount) {
+    const a = Math.floor(key / nv);
+    const b = key % nv;
+    if (count === 1 && v[3 * a + 2] === 0 && v[3 * b + 2] === 0) rim.push([a, b]);
+  }
+  rim.sort((p, q) => p[0] - q[0] || p[1] - q[1]);
+  // the closed lip line: upper- and lower-lip vertices at one place
+  const region = (g) => Array.from(head.regions.keys()).filter((i) => head.regions[i] === g);
+  const lo = region(A.regions.lowerLip);
+  const lipPairs = [];
+  for (const u of region(A.regions.upperLip)) {
+    for (const l of lo) {
+      if (v[3 * u] === v[3 * l] && v[3 * u + 1] === v[3 * l + 1] && v[3 * u + 2] === v[3 * l + 2]) {
+        lipPairs.push([u, l]);
+      }
+    }
+  }
+  // the rotation weights' numbers (FaceAnimator._setup_rotation_weights)
+  let neckBottomY = Infinity;
+  for (let i = 0; i < v.length / 3; i++) neckBottomY = Math.min(neckBottomY, v[3 * i + 1]);
+  const neck = region(A.regions.neck);
+  const weights = { steps: A.weightSteps, chinY: P("2.1", 1), neckBottomY,
+    neckHalf: neck.length ? Math.max(...neck.map((i) => Math.abs(v[3 * i]))) : 40.0 };
+  return { es0, fm, controls, linear, eyes, fields, maskTriangles: Uint32Array.from(kept),
+    maskRim: rim, lipPairs, weights, radius: A.eyeballRadiusEs * es0 };
+}
+
 export class FaceAnimator {
-  /** `head` from parseHeadModel, `rig` from /api/rig/NAME. */
-  constructor(head, rig) {
+  /** `head` from parseHeadModel, `rig` from /api/rig/NAME, `tables` from /api/fap-tables:
+   * its `keyframes` {visemes, expressions} (fap/keyframes.py: 68 FAP values per viseme and
+   * per expression at full intensity) and `animator` (mpeg4fa/web/rig.py animator_tables). */
+  constructor(head, rig, tables) {
     this.head = head;
     this.rig = rig;
+    this.keyframes = tables.keyframes;
+    const A = tables.animator;
+    this.A = A;
     const nv = head.vertices.length / 3;
     this.nv = nv;
     this.neutral = Float64Array.from(head.vertices);
-    this.controls = Int32Array.from(rig.controls);
-    this.linear = rig.linear;
+    const s = setup(head, rig, A);
+    this.controls = s.controls;
+    this.eyes = s.eyes;
+    this.lipPairs = s.lipPairs;
+    this.linear = s.linear;
+    this.weights = s.weights;
+    this.radius = s.radius;
     this.joint = head.neckJoint.map(Number);
-    this.au = rig.angleUnit;
-    const cav = rig.cavity;
-    this.cavityNeutral = Float64Array.from(cav.vertices);
-    this.cavityTriangles = Uint32Array.from(cav.triangles);
-    this.cavityUv = Float32Array.from(cav.uv);
+    this.au = A.angleUnit;
+    const cav = buildInterior(head, { es0: s.es0, fm: s.fm, linear: s.linear,
+      controls: s.controls, eyes: s.eyes });
+    this.interior = cav;
+    this.cavityNeutral = cav.points;
+    this.cavityTriangles = cav.triangles;
+    this.cavityUv = cav.uv;
     // the interior (mouth, eyeballs): sparse rows [fap, point, dx, dy, dz] (mm per FAPU),
     // and per eye the points that take its pupil's displacement
     this.cavityLinear = cav.linear;
-    this.eyeballs = cav.eyeballs.map((e) => Int32Array.from(e));
-    const dropped = new Set(rig.maskDropped);  // the eye openings: the eyeballs show there
-    const kept = [];
-    for (let t = 0; t < head.triangles.length / 3; t++) {
-      if (!dropped.has(t)) kept.push(...head.triangles.subarray(3 * t, 3 * t + 3));
-    }
-    this.maskTriangles = Uint32Array.from(kept);
+    this.eyeballs = cav.eyeballs;
+    // the mask without the eye openings: the eyeballs show there
+    this.maskTriangles = s.maskTriangles;
+    // its rim ([a, b] vertex pairs), from which it fades into the image plane (maskAlpha)
+    this.maskRim = s.maskRim;
     // rigid accessories (glasses): an overlay that only turns with the head
-    const rigid = rig.rigid;
-    this.rigidNeutral = rigid ? Float64Array.from(rigid.vertices) : null;
-    this.rigidTriangles = rigid ? Uint32Array.from(rigid.triangles) : null;
-    this.rigidUv = rigid ? Float32Array.from(rigid.uv) : null;
-    this.fields = rig.fields.map((f) => {
+    const rigid = rigidLayer(head, s.es0);
+    this.rigidLayer = rigid;
+    this.rigidNeutral = rigid ? rigid.points : null;
+    this.rigidTriangles = rigid ? rigid.triangles : null;
+    this.rigidUv = rigid ? rigid.uv : null;
+    this.fields = s.fields.map((f) => {
       const centres = new Float64Array(3 * f.controls.length);
       f.controls.forEach((ci, j) => {
-        const v = this.controls[ci];
-        for (let a = 0; a < 3; a++) centres[3 * j + a] = this.neutral[3 * v + a];
+        const q = this.controls[ci];
+        for (let a = 0; a < 3; a++) centres[3 * j + a] = this.neutral[3 * q + a];
       });
       const points = new Float64Array(3 * f.targets.length);
-      f.targets.forEach((v, i) => {
-        for (let a = 0; a < 3; a++) points[3 * i + a] = this.neutral[3 * v + a];
+      f.targets.forEach((q, i) => {
+        for (let a = 0; a < 3; a++) points[3 * i + a] = this.neutral[3 * q + a];
       });
       return { controls: Int32Array.from(f.controls), targets: Int32Array.from(f.targets),
         m: f.targets.length, n: f.controls.length, b: influence(centres, points) };
@@ -152,7 +304,7 @@ export class FaceAnimator {
   _setupPlane() {
     const h = this.head;
     const [tw, th] = h.textureSize;
-    const step = this.rig.plane.stepPx;
+    const step = this.A.planeStepPx;
     const axis = (n) => {
       const out = [];
       for (let p = 0; p < n; p += step) out.push(p);
@@ -177,7 +329,7 @@ export class FaceAnimator {
 
   /** Rotation weight level (0..steps) at a neutral x, y: the animator's _weights. */
   _weight(x, y) {
-    const { steps, chinY, neckBottomY, neckHalf } = this.rig.weights;
+    const { steps, chinY, neckBottomY, neckHalf } = this.weights;
     const span = chinY - neckBottomY;
     let neck = smooth(clip((y - neckBottomY) / span, 0, 1));
     const side = clip((Math.abs(x) - neckHalf) / neckHalf + 1.0, 0, 1);
@@ -191,7 +343,7 @@ export class FaceAnimator {
   lowLevel(frame, override = null) {
     const v = new Float64Array(NUM_FAPS);
     if (!frame) return v;
-    const kf = this.rig.keyframes;
+    const kf = this.keyframes;
     if (frame.mask[0] && frame.viseme) {
       const [s1, s2, blend] = frame.viseme;
       const a = weight(blend, MAX_BLEND);
@@ -212,27 +364,43 @@ export class FaceAnimator {
     return v;
   }
 
-  /** (C×3) control displacements, mm. */
+  /** (C×3) control displacements, mm: FaceAnimator.control_displacements — the linear map,
+   * then per eye the lid rule (each column closes by its share τ of the lids' closed
+   * fractions, the middle row keeps its place between the lids) and the pupil. */
   controlDisplacements(values) {
     const out = addSparse(this.linear, values, new Float64Array(3 * this.controls.length));
-    // the two non-linear terms of FaceAnimator.control_displacements (mpeg4fa/animation/rig.py)
-    for (const eye of this.rig.eyes) {
-      // lid closure: past closure (s > 1, the lids overlap) the middle row stays on the
-      // lid-to-lid segment, where the linear map would carry it on by (1 − s)·offset
-      const s = (out[3 * eye.bottom + 1] - out[3 * eye.top + 1]) / eye.gap;
-      if (s > 1) {
-        eye.middle.forEach((c, i) => {
-          for (let a = 0; a < 3; a++) out[3 * c + a] += (s - 1) * eye.middleOffset[3 * i + a];
-        });
+    const L = this.A;
+    for (const eye of this.eyes) {
+      const fu = -out[3 * eye.top + 1] / eye.gap;
+      const fl = out[3 * eye.bottom + 1] / eye.gap;
+      const half = 0.5 * (fu + fl);
+      const moves = eye.columns.map((c) => {
+        const tu = fu * (1 - c.blend) + c.blend * half;
+        const tl = fl * (1 - c.blend) + c.blend * half;
+        return { c, tu, tl, du: c.span.map((x) => tu * x), dl: c.span.map((x) => -tl * x) };
+      });
+      for (const { c, du, dl } of moves) {
+        for (let a = 0; a < 3; a++) {
+          out[3 * c.upper + a] = du[a];
+          out[3 * c.lower + a] = dl[a];
+        }
+      }
+      for (const { c, tu, tl, du, dl } of moves) {
+        const stillOpen = Math.max(1.0 - tu - tl, 0.0);
+        for (let a = 0; a < 3; a++) {
+          const top = c.up[a] + du[a];
+          const bot = c.lo[a] + dl[a];
+          out[3 * c.middle + a] = bot + c.middleAt * (top - bot) + stillOpen * c.offset[a]
+            - c.neutral[a];
+        }
       }
       // the pupils turn with the eyeballs within the lid opening
       const [sy] = sincos(values[eye.yawFap] * this.au);
       const [sp] = sincos(values[eye.pitchFap] * this.au);
-      const gap = Math.max(eye.topY + out[3 * eye.top + 1] - eye.bottomY
-        - out[3 * eye.bottom + 1], 0);
-      const limY = eye.gapFraction * gap;
-      out[3 * eye.pupil] += clip(eye.radius * sy, -eye.limitX, eye.limitX);
-      out[3 * eye.pupil + 1] += clip(-eye.radius * sp, -limY, limY);
+      const gap = Math.max(eye.gap + out[3 * eye.top + 1] - out[3 * eye.bottom + 1], 0.0);
+      const limit = L.pupilLimitX * eye.halfWidth;
+      out[3 * eye.pupil] += clip(this.radius * sy, -limit, limit);
+      out[3 * eye.pupil + 1] += clip(-this.radius * sp, -L.pupilLimitY * gap, L.pupilLimitY * gap);
     }
     return out;
   }
@@ -240,7 +408,7 @@ export class FaceAnimator {
   _rotate(points, weights, values) {
     const angles = [values[47] * this.au, values[48] * this.au, values[49] * this.au];
     if (!angles.some((a) => a !== 0)) return points;
-    const steps = this.rig.weights.steps;
+    const steps = this.weights.steps;
     const [jx, jy, jz] = this.joint;
     const out = Float64Array.from(points);
     const mats = new Map();
@@ -285,7 +453,7 @@ export class FaceAnimator {
     }
     const cavDisp = addSparse(this.cavityLinear, values,
       new Float64Array(this.cavityNeutral.length));
-    this.rig.eyes.forEach((eye, i) => {
+    this.eyes.forEach((eye, i) => {
       for (const p of this.eyeballs[i]) {
         for (let a = 0; a < 3; a++) cavDisp[3 * p + a] += ctrl[3 * eye.pupil + a];
       }
@@ -293,8 +461,8 @@ export class FaceAnimator {
     const mask = new Float64Array(3 * this.nv);
     for (let i = 0; i < mask.length; i++) mask[i] = this.neutral[i] + disp[i];
     // the closed lip line: pairs that meet are one point (FaceAnimator.deform)
-    for (const [u, l] of this.rig.lipPairs) {
-      if (Math.abs(mask[3 * u + 1] - mask[3 * l + 1]) < this.rig.lipSeal) {
+    for (const [u, l] of this.lipPairs) {
+      if (Math.abs(mask[3 * u + 1] - mask[3 * l + 1]) < this.A.lipSeal) {
         for (let a = 0; a < 3; a++) {
           const m = 0.5 * (mask[3 * u + a] + mask[3 * l + a]);
           mask[3 * u + a] = m;
@@ -313,52 +481,82 @@ export class FaceAnimator {
     };
   }
 
-  /** The photo for the mask: `photo` (an image of the texture's size) with the texels
-   * filled under the rigid accessories; the photo itself for a head without them. */
-  maskPhoto(photo) {
-    const rigid = this.rig.rigid;
-    if (!rigid) return photo;
-    const canvas = new OffscreenCanvas(photo.width, photo.height);
-    const ctx = canvas.getContext("2d");
-    ctx.drawImage(photo, 0, 0);
-    const p = rigid.maskPatch;
-    const rgb = Uint8Array.from(atob(p.data), (ch) => ch.charCodeAt(0));
-    // the bounding box of the filled texels, as the Python decoder's mask photo has it
-    const img = ctx.createImageData(p.width, p.height);
-    for (let i = 0; i < p.width * p.height; i++) {
-      for (let a = 0; a < 3; a++) img.data[4 * i + a] = rgb[3 * i + a];
-      img.data[4 * i + 3] = 255;
+  /** The portrait's pixels at the head's texture size: {rgb, alpha} (Uint8Arrays) from the
+   * texture and alpha-table images (ImageBitmap, canvas; a VRT-3 preview is scaled up to the
+   * texture size as the Python decoder scales it); `alpha` null gives none. */
+  portrait(photo, alpha) {
+    const [w, h] = this.head.textureSize;
+    const read = (img) => {
+      const ctx = new OffscreenCanvas(w, h).getContext("2d", { willReadFrequently: true });
+      ctx.drawImage(img, 0, 0, w, h);
+      return ctx.getImageData(0, 0, w, h).data;
+    };
+    const px = read(photo);
+    const rgb = new Uint8Array(3 * w * h);
+    for (let i = 0; i < w * h; i++) for (let a = 0; a < 3; a++) rgb[3 * i + a] = px[4 * i + a];
+    let a8 = null;
+    if (alpha) {
+      const pa = read(alpha);
+      a8 = new Uint8Array(w * h);
+      for (let i = 0; i < w * h; i++) a8[i] = pa[4 * i];
     }
-    ctx.putImageData(img, p.x, p.y);
-    return canvas;
+    return { rgb, alpha: a8 };
+  }
+
+  /** The photo for the mask (ImageData of the texture size): the portrait's `rgb` with the
+   * texels under the rigid accessories filled (rigid.js); null for a head without them
+   * (the mask takes the photo itself). */
+  maskPhoto(rgb) {
+    const layer = this.rigidLayer;
+    if (!layer) return null;
+    const [w, h] = this.head.textureSize;
+    const out = new Uint8ClampedArray(4 * w * h);
+    for (let i = 0; i < w * h; i++) {
+      for (let a = 0; a < 3; a++) out[4 * i + a] = rgb[3 * i + a];
+      out[4 * i + 3] = 255;
+    }
+    const patch = filledPatch(layer, rgb, w);
+    const [x0, x1, y0, y1] = layer.box;
+    for (let y = y0; y < y1; y++) {
+      for (let x = x0; x < x1; x++) {
+        const o = 3 * ((y - y0) * (x1 - x0) + x - x0);
+        for (let a = 0; a < 3; a++) out[4 * (y * w + x) + a] = patch[o + a];
+      }
+    }
+    return new ImageData(out, w, h);
   }
 
   /** The rigid accessories' alpha table as ImageData of the texture's size (null: none). */
-  rigidAlpha(width, height) {
-    const rigid = this.rig.rigid;
-    if (!rigid) return null;
-    const p = rigid.alpha;
-    const a = Uint8Array.from(atob(p.data), (ch) => ch.charCodeAt(0));
-    const rgba = new Uint8ClampedArray(width * height * 4);
-    for (let y = 0; y < p.height; y++) {
-      for (let x = 0; x < p.width; x++) {
-        const o = 4 * ((p.y + y) * width + p.x + x);
-        const v = a[y * p.width + x];
-        rgba[o] = v; rgba[o + 1] = v; rgba[o + 2] = v; rgba[o + 3] = 255;
-      }
-    }
-    return new ImageData(rgba, width, height);
+  rigidAlpha() {
+    const layer = this.rigidLayer;
+    if (!layer) return null;
+    const [w, h] = this.head.textureSize;
+    const rgba = new Uint8ClampedArray(4 * w * h);
+    layer.alpha.forEach((v, i) => {
+      rgba[4 * i] = v; rgba[4 * i + 1] = v; rgba[4 * i + 2] = v; rgba[4 * i + 3] = 255;
+    });
+    return new ImageData(rgba, w, h);
   }
 
-  /** The mask's alpha table as ImageData of the texture's size (null: the rig has no
-   * feather): 255·s(d / width), s the smoothstep of t clipped to 0..1, d the distance of a
-   * texel centre to the nearest rim segment (mpeg4fa.animation.feather.feather_alpha). */
-  maskAlpha(width, height) {
-    const f = this.rig.maskFeather;
-    if (!f) return null;
-    const w = f.widthPx;
+  /** The mask's rim as segments in texels: x0, y0, x1, y1 of each rim edge's ends
+   * (mpeg4fa.animation.feather.rim_feather). */
+  maskSegments() {
+    const [tw, th] = this.head.textureSize;
+    const uv = this.head.uv;
+    return Float64Array.from(this.maskRim.flatMap(([a, b]) => [uv[2 * a] * tw,
+      uv[2 * a + 1] * th, uv[2 * b] * tw, uv[2 * b + 1] * th]));
+  }
+
+  /** The mask's alpha table as ImageData of the texture's size (null: the mask has no
+   * rim): 255·s(d / width), s the smoothstep of t clipped to 0..1, d the distance of a
+   * texel centre to the nearest rim segment, width the tables' featherMm in texels
+   * (mpeg4fa.animation.feather.feather_alpha, rim_feather). */
+  maskAlpha() {
+    if (!this.maskRim.length) return null;
+    const [width, height] = this.head.textureSize;
+    const w = this.A.featherMm / this.head.pixelMm;
     const dist = new Float64Array(width * height).fill(w);
-    const s = f.segments;
+    const s = this.maskSegments();
     for (let k = 0; k < s.length; k += 4) {
       const [ax, ay, bx, by] = [s[k], s[k + 1], s[k + 2], s[k + 3]];
       const dx = bx - ax;
@@ -379,23 +577,16 @@ export class FaceAnimator {
     const rgba = new Uint8ClampedArray(width * height * 4);
     for (let i = 0; i < width * height; i++) {
       const t = dist[i] / w;
-      const v = Math.round(255 * t * t * (3 - 2 * t));
+      const v = rint(255 * t * t * (3 - 2 * t));
       rgba[4 * i] = v; rgba[4 * i + 1] = v; rgba[4 * i + 2] = v; rgba[4 * i + 3] = 255;
     }
     return new ImageData(rgba, width, height);
   }
 
-  /** The interior's texture atlas as ImageData (RGB from the rig, opaque). */
-  cavityImage() {
-    const t = this.rig.cavity.texture;
-    const rgb = Uint8Array.from(atob(t.rgb), (ch) => ch.charCodeAt(0));
-    const rgba = new Uint8ClampedArray(t.width * t.height * 4);
-    for (let i = 0; i < t.width * t.height; i++) {
-      rgba[4 * i] = rgb[3 * i];
-      rgba[4 * i + 1] = rgb[3 * i + 1];
-      rgba[4 * i + 2] = rgb[3 * i + 2];
-      rgba[4 * i + 3] = 255;
-    }
-    return new ImageData(rgba, t.width, t.height);
+  /** The interior's texture atlas (ImageData) from the portrait's `rgb` and `alpha`
+   * (interior.js, as mpeg4fa/animation/interior.py makes it from the head's texture). */
+  cavityImage(rgb, alpha) {
+    const data = interiorAtlas(this.head, this.interior, rgb, alpha);
+    return new ImageData(data, ATLAS_W, data.length / (4 * ATLAS_W));
   }
 }

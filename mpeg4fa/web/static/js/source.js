@@ -29,7 +29,10 @@ export async function fetchHeadAssets(url, signal) {
   events.push(...parser.close());
   const header = events.find((e) => e.type === "header");
   if (!header || !header.assets.model) throw new Error(`head of ${url}: no head model`);
-  return header.assets;
+  // a version-3 head stream: the full images (asset events) replace the header's previews
+  const assets = { ...header.assets };
+  for (const e of events) if (e.type === "asset") assets[e.key] = e.data;
+  return assets;
 }
 
 /** How to load talk `url`: the URL to fetch and a promise of its parser (`tables`: the
