@@ -19,7 +19,7 @@ from mpeg4fa.container.vrt.packets import (
     MAGIC,
     SPEECH_CODEC_NAMES,
     SYNC,
-    VERSION,
+    VERSIONS,
     EndPacket,
     MediaPacket,
     StreamInfo,
@@ -63,7 +63,7 @@ def test_fba_modes_are_the_codec_tables_coding_types():
 
 
 @pytest.mark.parametrize("name, expected", [
-    ("MAGIC", list(MAGIC)), ("VERSION", VERSION), ("SYNC0", SYNC[0]), ("SYNC1", SYNC[1]),
+    ("MAGIC", list(MAGIC)), ("VERSIONS", list(VERSIONS)), ("SYNC0", SYNC[0]), ("SYNC1", SYNC[1]),
     ("T_INFO", StreamInfo.TYPE), ("T_MEDIA", MediaPacket.TYPE), ("T_END", EndPacket.TYPE),
     ("G723_SIZES", list(G723_SIZES)),
 ])
