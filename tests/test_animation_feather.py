@@ -1,7 +1,7 @@
 """The mask's rim fades into the image plane (issue 22, the jaw seam;
 mpeg4fa/animation/feather.py): the alpha table's values, where it is 0 and 255 on the default
-head, the opaque prefix, what the browser is given to rebuild it; and, since the fix leaves
-the geometry alone, that the mouth corners never fold."""
+head, the opaque prefix, what the browser is given to rebuild it (the band width); and,
+since the fix leaves the geometry alone, that the mouth corners never fold."""
 
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ from mpeg4fa.animation.feather import (
 from mpeg4fa.animation.individualise import default_head, rim_distance
 from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, VisemeParams
 from mpeg4fa.fdp.head_model import LOWER_LIP, UPPER_LIP
-from mpeg4fa.web.rig import animation_rig
+from mpeg4fa.web.rig import animation_rig, animator_tables
 
 
 def test_feather_alpha_is_the_smoothstep_of_the_distance_to_the_rim():
@@ -64,13 +64,20 @@ def test_the_default_mask_fades_in_from_its_rim_and_is_opaque_inside(anim):
     assert smooth and not smooth & {tuple(e) for e in rim_edges(v, anim._mask_tris).tolist()}
 
 
-def test_the_browser_gets_the_rim_and_the_width(anim):
+def test_the_browser_gets_the_width_with_the_page_and_the_rim_from_the_head(anim):
+    """Rig version 6: the per-head rig carries nothing of the feather (the browser rebuilds
+    the rim from the head model, tests/test_web_player.py compares it), the band width comes
+    with the animator tables, the same for every head, and the rim's segments with that width
+    give the animator's table."""
     rig = animation_rig(anim.head)
-    f = rig["maskFeather"]
-    segs = np.array(f["segments"]).reshape(-1, 2, 2)
-    rebuilt = feather_alpha(segs, anim.head.alpha.shape, f["widthPx"])
+    assert set(rig) == {"version", "eyes", "camera"} and rig["version"] == 6
+    width_mm = animator_tables()["featherMm"]
+    assert width_mm == FEATHER_MM
+    feather = rim_feather(anim.head, anim._mask_tris)
+    assert feather is not None
+    rebuilt = feather_alpha(feather.segments, anim.head.alpha.shape,
+                            width_mm / float(anim.head.pixel_mm))
     assert np.array_equal(rebuilt, anim.meshes(None)[1].alpha)
-    assert f["widthPx"] == pytest.approx(FEATHER_MM / anim.head.pixel_mm)
 
 
 def _crossing(p, q, r, s) -> bool:

@@ -18,11 +18,13 @@ import numpy as np
 import pytest
 
 from mpeg4fa.animation.animator import FaceAnimator, default_camera
+from mpeg4fa.animation.feather import rim_feather
 from mpeg4fa.animation.individualise import default_head
 from mpeg4fa.conformance import DEFAULT_DIR
 from mpeg4fa.container.payloads import fap_track
 from mpeg4fa.container.talk import FapTrack, HeadAssets, Talk
 from mpeg4fa.container.vrt import mux_vrt, read_vrt
+from mpeg4fa.container.vrt.packets import AssetPartPacket, MediaPacket
 from mpeg4fa.errors import FbaStreamError, Mpeg4faError
 from mpeg4fa.fap.dct.coder import DctEncoderOptions, encode_dct_fba
 from mpeg4fa.fap.fapfile import read_fap
@@ -387,67 +389,158 @@ def test_js_resync_equals_python(page):
     assert resumed > 10  # the damage is followed by decoded intra planes
 
 
-def test_js_vrt_parser_equals_python_reader(page, talks):
-    """Fed in awkward chunk sizes, with one packet damaged, the JS parser yields what the
-    Python reader yields: header size, every speech frame and FAP unit, the same drop."""
-    data = bytearray(talks["opus"])
-    py = read_vrt(bytes(data))
-    victim = py.packets[len(py.packets) // 2]
-    data[victim.offset + 14] ^= 0xFF  # corrupt a payload byte: CRC mismatch
-    damaged = read_vrt(bytes(data))
-    assert len(damaged.drops) == 1
+JS_PARSE = B64 + """
+  const { VrtParser } = await import('/static/js/vrt.js');
+  const data = bytes(arguments[0]);
+  const p = new VrtParser(1 << 17);
+  const events = [];
+  for (let i = 0; i < data.length; i += arguments[1]) {
+    events.push(...p.push(data.subarray(i, i + arguments[1])));
+  }
+  events.push(...p.close());
+  const hex = (u) => Array.from(u, (b) => b.toString(16).padStart(2, '0')).join('');
+  const media = events.filter((e) => e.type === 'media');
+  const header = events.find((e) => e.type === 'header');
+  return { headerBytes: header.headerBytes, title: header.info.title,
+           header: Object.fromEntries(Object.entries(header.assets).map(([k, v]) => [k, hex(v)])),
+           assets: events.filter((e) => e.type === 'asset').map((e) => [e.key, hex(e.data)]),
+           speech: media.flatMap((m) => m.speech.map((u) => [u.index, hex(u.data)])),
+           faps: media.flatMap((m) => m.faps.map((u) => [u.index, hex(u.data)])),
+           drops: events.filter((e) => e.type === 'drop').map((d) => [d.offset, d.size]),
+           ended: p.ended };
+"""
+
+
+def assert_js_parser_equals_python(page: Browser, data: bytes) -> None:
+    """Fed in awkward chunk sizes, the JS parser yields what the Python reader yields: header
+    size and images (a version-3 header: the previews), the full images of AssetParts, every
+    speech frame and FAP unit, the same drops."""
+    py = read_vrt(data)
+    talk = py.talk
+    names = ("model", "texture", "background", "alpha")
+    header = {k: getattr(talk.head, k) for k in names if getattr(talk.head, k)}
+    header.update(py.previews)
     for chunk in (7, 4096):
-        js = page.run_async(B64 + """
-          const { VrtParser } = await import('/static/js/vrt.js');
-          const data = bytes(arguments[0]);
-          const p = new VrtParser(1 << 17);
-          const events = [];
-          for (let i = 0; i < data.length; i += arguments[1]) {
-            events.push(...p.push(data.subarray(i, i + arguments[1])));
-          }
-          events.push(...p.close());
-          const hex = (u) => Array.from(u, (b) => b.toString(16).padStart(2, '0')).join('');
-          const media = events.filter((e) => e.type === 'media');
-          const header = events.find((e) => e.type === 'header');
-          return { headerBytes: header.headerBytes, title: header.info.title,
-                   speech: media.flatMap((m) => m.speech.map((u) => [u.index, hex(u.data)])),
-                   faps: media.flatMap((m) => m.faps.map((u) => [u.index, hex(u.data)])),
-                   drops: events.filter((e) => e.type === 'drop').map((d) => [d.offset, d.size]),
-                   ended: p.ended };
-        """, b64(bytes(data)), chunk)
-        talk = damaged.talk
-        assert js["headerBytes"] == damaged.header_bytes
+        js = page.run_async(JS_PARSE, b64(data), chunk)
+        assert js["headerBytes"] == py.header_bytes
         assert js["title"] == talk.title
+        assert js["header"] == {k: v.hex() for k, v in header.items()}
+        assert js["assets"] == [[k, getattr(talk.head, k).hex()] for k in py.previews]
         assert js["speech"] == [[f.index, f.data.hex()] for f in talk.speech.frames]
         assert js["faps"] == [[u.index, u.data.hex()] for u in talk.faps.units]
-        assert js["drops"] == [[d.offset, d.size] for d in damaged.drops]
+        assert js["drops"] == [[d.offset, d.size] for d in py.drops]
         assert js["ended"]
 
 
+def test_js_vrt_parser_equals_python_reader(page, talks, project_root: Path):
+    """Python reader and JS parser agree on a version-3 talk (previews, then the full
+    images among the media), with a Media packet damaged, with an AssetPart damaged (the
+    texture stays the preview: no asset event, the Python head marks it), and on the
+    committed version-2 file."""
+    py = read_vrt(talks["opus"])
+    assert set(py.previews) == {"texture", "alpha"}
+    assert_js_parser_equals_python(page, talks["opus"])
+    for kind in (MediaPacket, AssetPartPacket):
+        data = bytearray(talks["opus"])
+        victims = [e for e in py.packets if isinstance(e.packet, kind)]
+        data[victims[len(victims) // 2].offset + 14] ^= 0xFF  # a payload byte: bad CRC
+        damaged = read_vrt(bytes(data))
+        assert len(damaged.drops) == 1
+        if kind is AssetPartPacket:
+            assert damaged.incomplete == ("texture",) and "texture" not in damaged.previews
+            assert damaged.talk.head.previews == ("texture",)
+            assert damaged.talk.head.texture == py.previews["texture"]
+        assert_js_parser_equals_python(page, bytes(data))
+    old = (project_root / "tests" / "data" / "vrt-v2" / "talk-v2.vrt").read_bytes()
+    assert old[4] == 2 and not read_vrt(old).previews
+    assert_js_parser_equals_python(page, old)
+
+
+def test_js_vrt_parser_equals_python_reader_on_every_talk(page, talks, shared_data: Path,
+                                                          tmp_path: Path):
+    """The same on every other kind of VRT file: G.723.1 and DCT talks, what ``mpeg4fa talk``
+    writes, what ``mpeg4fa mux`` writes from a third-party .fap, a talk with a background
+    photo (its preview and AssetParts too) and the version-2 file, each also with ten
+    packets damaged at once (bytes flipped in the pts, payloads and CRCs of Media and
+    AssetPart packets: the same drops, the same units and images kept)."""
+    import dataclasses
+    import io
+
+    from PIL import Image
+
+    from mpeg4fa.cli import main
+    from mpeg4fa.container.payloads import head_assets
+    from mpeg4fa.speech.audio import save_wav
+    from mpeg4fa.speech.silence import speech_like_signal
+
+    save_wav(tmp_path / "s.wav", speech_like_signal(3.0, 16000, ((0.3, 2.5),)), 16000)
+    photo = io.BytesIO()
+    Image.fromarray((np.indices((360, 480)).sum(axis=0) % 251).astype(np.uint8)).convert(
+        "RGB").save(photo, "JPEG", quality=90)
+    assets = dataclasses.replace(head_assets(default_head()), background=photo.getvalue())
+    with_bg = mux_vrt(Talk(talks["opus_speech"], talks["dct_track"], assets, "background"))
+    out = tmp_path / "talk.vrt"
+    assert main(["talk", str(tmp_path / "s.wav"), "-o", str(out)]) == 0
+    mux = tmp_path / "mux.vrt"
+    assert main(["mux", "--faps", str(shared_data / "fap" / "xface" / "anger.fap"),
+                 "--speech", str(tmp_path / "s.wav"), "-o", str(mux)]) == 0
+    v2 = Path(__file__).parent / "data" / "vrt-v2" / "talk-v2.vrt"
+    files = [talks["g723"], talks["dct"], out.read_bytes(), mux.read_bytes(), with_bg,
+             v2.read_bytes()]
+    assert set(read_vrt(with_bg).previews) == {"texture", "alpha", "background"}
+    rng = np.random.default_rng(21)
+    for data in files:
+        assert_js_parser_equals_python(page, data)
+        # timed packets (not the End packet: a stream without one is cut short, an error)
+        timed = [e for e in read_vrt(data).packets
+                 if isinstance(e.packet, (MediaPacket, AssetPartPacket))]
+        damaged = bytearray(data)
+        for e in rng.choice(len(timed), size=min(10, len(timed) - 1), replace=False):
+            entry = timed[int(e)]
+            damaged[entry.offset + int(rng.integers(6, entry.size))] ^= 0x5A
+        assert read_vrt(bytes(damaged)).drops
+        assert_js_parser_equals_python(page, bytes(damaged))
+
+
 def test_js_head_model_parser_equals_python(page, talks):
-    blob = talks["head_blob"]
-    py = HeadModel.from_bytes(blob)
-    js = page.run_async(B64 + """
-      const { parseHeadModel } = await import('/static/js/headmodel.js');
-      const h = await parseHeadModel(bytes(arguments[0]));
-      return { vertices: Array.from(h.vertices), triangles: Array.from(h.triangles),
-               uv: Array.from(h.uv), regions: Array.from(h.regions),
-               static: Array.from(h.static), fp: Object.fromEntries(h.featurePoints),
-               neck: h.neckJoint, pixelMm: h.pixelMm, origin: h.imageOrigin,
-               planeZ: h.planeZ, size: h.textureSize,
-               rigid: Object.fromEntries([...h.rigid].map(([k, p]) => [k, Array.from(p)])) };
-    """, b64(blob))
-    assert py.rigid  # the default head's glasses: a version-2 blob
-    assert {k: np.array(p, np.float32).reshape(-1, 2).tolist() for k, p in js["rigid"].items()} \
-        == {k: p.tolist() for k, p in py.rigid.items()}
-    assert np.array_equal(np.array(js["vertices"], np.float32).reshape(-1, 3), py.vertices)
-    assert np.array_equal(np.array(js["triangles"]).reshape(-1, 3), py.triangles)
-    assert np.array_equal(np.array(js["uv"], np.float32).reshape(-1, 2), py.uv)
-    assert np.array_equal(js["regions"], py.regions)
-    assert np.array_equal(np.array(js["static"], bool), py.static)
-    assert js["fp"] == py.feature_points
-    assert np.array_equal(np.array(js["neck"], np.float32), py.neck_joint)
-    assert js["planeZ"] == py.plane_z and js["pixelMm"] == py.pixel_mm
+    """Both blob forms of the default head: uv mode 1 (uv = the front projection) and, for
+    the head as the muxers carry it (256-px texture), uv mode 2 — both version 3 (the
+    glasses) naming the generic head's topology (flag 1) — and a head of another topology
+    (stored, version 3 without the flag)."""
+    import dataclasses
+
+    from mpeg4fa.container.payloads import head_assets
+
+    carried = head_assets(default_head()).model
+    other = dataclasses.replace(default_head(), triangles=default_head().triangles[::-1])
+    own = other.to_bytes()
+    assert tuple(talks["head_blob"][4:6]) == (3, 1) and tuple(carried[4:6]) == (3, 1)
+    assert tuple(own[4:6]) == (3, 0) and len(own) > len(talks["head_blob"]) + 2000
+    for blob in (talks["head_blob"], carried, own):
+        py = HeadModel.from_bytes(blob)
+        js = page.run_async(B64 + """
+          const { parseHeadModel } = await import('/static/js/headmodel.js');
+          const tables = await (await fetch('/api/fap-tables')).json();
+          const generic = Uint8Array.from(atob(tables.genericTopology), (c) => c.charCodeAt(0));
+          const h = await parseHeadModel(bytes(arguments[0]), generic);
+          return { vertices: Array.from(h.vertices), triangles: Array.from(h.triangles),
+                   uv: Array.from(h.uv), regions: Array.from(h.regions),
+                   static: Array.from(h.static), fp: Object.fromEntries(h.featurePoints),
+                   neck: h.neckJoint, pixelMm: h.pixelMm, origin: h.imageOrigin,
+                   planeZ: h.planeZ, size: h.textureSize,
+                   rigid: Object.fromEntries([...h.rigid].map(([k, p]) => [k, Array.from(p)])) };
+        """, b64(blob))
+        assert py.rigid  # the default head's glasses
+        assert {k: np.array(p, np.float32).reshape(-1, 2).tolist()
+                for k, p in js["rigid"].items()} == {k: p.tolist() for k, p in py.rigid.items()}
+        assert np.array_equal(np.array(js["vertices"], np.float32).reshape(-1, 3), py.vertices)
+        assert np.array_equal(np.array(js["triangles"]).reshape(-1, 3), py.triangles)
+        assert np.array_equal(np.array(js["uv"], np.float32).reshape(-1, 2), py.uv)
+        assert np.array_equal(js["regions"], py.regions)
+        assert np.array_equal(np.array(js["static"], bool), py.static)
+        assert js["fp"] == py.feature_points
+        assert np.array_equal(np.array(js["neck"], np.float32), py.neck_joint)
+        assert js["planeZ"] == py.plane_z and js["pixelMm"] == py.pixel_mm
 
 
 def frame_json(frame: FapFrame) -> dict:
@@ -467,9 +560,11 @@ def assert_js_meshes_equal_python(page: Browser, head: HeadModel, frames: list[F
       const talk = await (await fetch('/talks/opus.vrt')).arrayBuffer();
       const { VrtParser } = await import('/static/js/vrt.js');
       const header = new VrtParser().push(new Uint8Array(talk)).find((e) => e.type === 'header');
-      const head = await parseHeadModel(header.assets.model);
+      const tables = await (await fetch('/api/fap-tables')).json();
+      const generic = Uint8Array.from(atob(tables.genericTopology), (c) => c.charCodeAt(0));
+      const head = await parseHeadModel(header.assets.model, generic);
       const rig = await (await fetch('/api/rig/opus.vrt')).json();
-      const anim = new FaceAnimator(head, rig);
+      const anim = new FaceAnimator(head, rig, tables);
       return arguments[0].map((f) => {
         const m = anim.meshes(f);
         return [Array.from(m.plane), Array.from(m.mask), Array.from(m.cavity),
@@ -494,6 +589,76 @@ def test_js_deformation_equals_python_animator(page, talks, head):
                                expression=ExpressionParams(6, 63, 2, 30))
     assert_js_meshes_equal_python(page, head, [seq[i] for i in (0, 7, 13, 33, 58, 77, 99)]
                                   + [extra])
+
+
+JS_BUILT = B64 + """
+  const { parseHeadModel } = await import('/static/js/headmodel.js');
+  const { FaceAnimator } = await import('/static/js/deform.js');
+  const tables = await (await fetch('/api/fap-tables')).json();
+  const generic = Uint8Array.from(atob(tables.genericTopology), (c) => c.charCodeAt(0));
+  const head = await parseHeadModel(bytes(arguments[0]), generic);
+  const anim = new FaceAnimator(head, arguments[1], tables);
+  const rgb = bytes(arguments[2]);
+  const alpha = bytes(arguments[3]);
+  const L = anim.rigidLayer;
+  return { points: Array.from(anim.cavityNeutral), triangles: Array.from(anim.cavityTriangles),
+    uv: Array.from(anim.cavityUv), linear: anim.cavityLinear,
+    eyeballs: anim.eyeballs.map((e) => Array.from(e)),
+    atlas: b64(anim.cavityImage(rgb, alpha).data), mask: b64(anim.maskPhoto(rgb).data),
+    rim: anim.maskRim, maskAlpha: b64(anim.maskAlpha().data),
+    rigid: { points: Array.from(L.points), triangles: Array.from(L.triangles),
+             uv: Array.from(L.uv), alpha: b64(L.alpha) } };
+"""
+
+
+def rgba_bytes(text: str, shape: tuple[int, ...]) -> np.ndarray:
+    """RGB of base64 RGBA bytes, (H, W, 3)."""
+    return np.frombuffer(base64.b64decode(text), np.uint8).reshape(*shape, 4)[..., :3]
+
+
+def test_js_interior_and_accessories_equal_python(page, head):
+    """What the browser builds instead of receiving it in the rig (issue 21), from the head
+    model and the portrait's pixels, equals the Python animator's: the interior's points,
+    triangles, uv, linear motion and eyeballs, its texture atlas (stated tolerance: 1 level
+    per channel for libm differences between JS and numpy; measured: identical), the rigid
+    accessories' overlay and alpha table, the mask's photo filled under them and the mask's
+    rim and the alpha table it fades in with (issue 22; stated tolerance: 1 level where
+    Math.hypot and numpy's hypot differ in the last bit; measured: identical) — for the
+    default head and for the head as the containers carry it (256-px texture)."""
+    from mpeg4fa.container.payloads import head_assets, head_from_assets
+    from mpeg4fa.web.rig import animation_rig
+
+    page.run_async("window.b64 = (u) => { let s = ''; for (let i = 0; i < u.length; i += 8192)"
+                   " s += String.fromCharCode(...u.subarray(i, i + 8192)); return btoa(s); };"
+                   "return true;")
+    for h in (head, head_from_assets(head_assets(head))):
+        anim = FaceAnimator(h)
+        rig = anim.rig()
+        _, mask, cavity, overlay = anim.meshes(None)
+        js = page.run_async(JS_BUILT, b64(h.to_bytes()), animation_rig(h),
+                            b64(h.texture.tobytes()), b64(h.alpha.tobytes()))
+        assert np.abs(np.array(js["points"]).reshape(-1, 3) - rig.cavity_points).max() <= 1e-9
+        assert np.array_equal(np.array(js["triangles"]).reshape(-1, 3), cavity.triangles)
+        assert np.array_equal(np.array(js["uv"], np.float32).reshape(-1, 2), cavity.uv)
+        dense = np.zeros((len(rig.cavity_points), 3, 68))
+        for k, p, *d in js["linear"]:
+            dense[p, :, k] = d
+        assert np.abs(dense.reshape(-1, 68) - rig.cavity_linear).max() <= 1e-12
+        assert [list(e) for e in rig.eyeballs] == js["eyeballs"]
+        atlas = rgba_bytes(js["atlas"], cavity.texture.shape[:2]).astype(int)
+        assert np.abs(atlas - cavity.texture).max() <= 1
+        photo = rgba_bytes(js["mask"], mask.texture.shape[:2])
+        assert np.array_equal(photo, mask.texture) and not np.array_equal(photo, h.texture)
+        r = js["rigid"]
+        assert np.abs(np.array(r["points"]).reshape(-1, 3) - rig.rigid_points).max() <= 1e-9
+        assert np.array_equal(np.array(r["triangles"]).reshape(-1, 3), overlay.triangles)
+        assert np.array_equal(np.array(r["uv"], np.float32).reshape(-1, 2), overlay.uv)
+        alpha = np.frombuffer(base64.b64decode(r["alpha"]), np.uint8).reshape(overlay.alpha.shape)
+        assert np.array_equal(alpha, overlay.alpha) and alpha.max() == 255
+        feather = rim_feather(h, rig.mask_triangles)
+        assert feather is not None and np.array_equal(np.array(js["rim"]), feather.rim)
+        fade = rgba_bytes(js["maskAlpha"], mask.alpha.shape)[..., 0].astype(int)
+        assert np.abs(fade - mask.alpha).max() <= 1 and (fade == 0).any()
 
 
 def test_js_eyelids_past_closure_equal_python_animator(page, head):
@@ -570,6 +735,95 @@ def test_player_draws_frames_that_follow_the_faps(page, talks, head):
     ref = render(anim.meshes(talks["seq"][0]), default_camera(head), 256, 256,
                  background=(128, 128, 128))
     assert_same_face(frame0, ref)
+
+
+PROGRESSIVE = B64 + """
+  const p = window.mpeg4fa.player;
+  p.canvas.width = 256; p.canvas.height = 256;
+  const read = () => {
+    const px = p.renderer.pixels();
+    let s = ''; for (let i = 0; i < px.length; i += 8192)
+      s += String.fromCharCode(...px.subarray(i, i + 8192));
+    return btoa(s);
+  };
+  const show0 = () => {""" + SHOW.replace("arguments[0]", "0") + """};
+  let failed = null;
+  const loading = p.load('/talks/progressive.vrt').catch((e) => { failed = String(e); });
+  while (p.stats.firstFrameAt === null && !failed) await new Promise((r) => setTimeout(r, 5));
+  if (failed) return { errors: [failed] };
+  // the moment the first picture is up: what had arrived, and frame 0 as drawn then
+  const first = { refined: Object.keys(p.stats.refinedAt), bytes: p.stats.bytes,
+                  firstFrameRefined: p.stats.firstFrameRefined };
+  p.pause();
+  show0();
+  first.pixels = read();
+  // the interior's atlas as the player made it from the previews, then from the full images
+  const atlas = () => { const a = p.animator.cavityImage(p.portrait.rgb, p.portrait.alpha).data;
+    let s = ''; for (let i = 0; i < a.length; i += 8192)
+      s += String.fromCharCode(...a.subarray(i, i + 8192));
+    return btoa(s); };
+  first.atlas = atlas();
+  await loading;
+  show0();
+  const stats = p.stats;
+  return { first, refined: Object.keys(stats.refinedAt).sort(),
+           errors: failed ? [failed] : stats.errors,
+           pixels: read(), atlas: atlas() };
+"""
+
+
+def test_player_draws_the_preview_first_then_the_full_texture(talks, tmp_path):
+    """Over a 56 kbit/s link (+100 ms, Chromium's network emulation) the player draws the
+    first animated frame with the header's 48-px previews — before the bytes of the full
+    texture have arrived — and swaps in the full texture and alpha table when their last
+    AssetPart is in: frame 0 drawn then resembles the reference rasteriser's picture of
+    the carried head more closely than the preview's."""
+    from mpeg4fa.container.payloads import head_assets, head_from_assets
+
+    assets = head_assets(default_head())
+    seq = talks["seq"]
+    data = mux_vrt(Talk(talks["opus_speech"], fap_track(seq, "arith"), assets, "progressive"))
+    (tmp_path / "progressive.vrt").write_bytes(data)
+    vrt = read_vrt(data)
+    assert any(isinstance(e.packet, AssetPartPacket) for e in vrt.packets)
+    with ServerThread(tmp_path) as server, Browser(400, 400) as b:
+        b.driver.get(server.url + "/")
+        b.run_async("while (!window.mpeg4fa) await new Promise(r => setTimeout(r, 50));"
+                    "return true;")
+        b.driver.set_network_conditions(offline=False, latency=100,
+                                        download_throughput=56000 // 8,
+                                        upload_throughput=56000 // 8)
+        got = b.run_async(PROGRESSIVE)
+    assert not got["errors"]
+    first = got["first"]
+    # the frame was up before the player had handled the texture's last AssetPart (the
+    # bytes read by then may run further: they come in chunks)
+    assert first["refined"] == [] and first["firstFrameRefined"] is False
+    assert first["bytes"] > vrt.header_bytes
+    assert got["refined"] == ["alpha", "texture"]
+
+    def picture(b64text: str) -> np.ndarray:
+        return np.frombuffer(base64.b64decode(b64text), np.uint8).reshape(256, 256, 4)[..., :3]
+
+    preview, full = picture(first["pixels"]), picture(got["pixels"])
+    head = head_from_assets(assets)
+    ref = render(FaceAnimator(head).meshes(seq[0]), default_camera(head), 256, 256,
+                 background=(128, 128, 128)).astype(float)
+
+    def corr(a: np.ndarray) -> float:
+        return float(np.corrcoef(ref.reshape(-1), a.reshape(-1).astype(float))[0, 1])
+
+    assert not np.array_equal(preview, full)
+    assert corr(preview) > 0.8  # the same face, blurred
+    assert corr(full) > corr(preview) and corr(full) > 0.9
+    # the interior's atlas, made in the browser from the portrait, is made again from the
+    # full images: then it is the Python animator's (from the same JPEG and PNG, decoded by
+    # Pillow there and by Chromium here: within 2 levels), from the previews it is not
+    want = FaceAnimator(head).meshes(None)[2].texture.astype(int)
+    shape = want.shape[:2]
+    got_first = np.abs(rgba_bytes(got["first"]["atlas"], shape).astype(int) - want)
+    got_full = np.abs(rgba_bytes(got["atlas"], shape).astype(int) - want)
+    assert got_full.max() <= 2 < got_first.max()
 
 
 def test_player_plays_a_dct_talk(page, talks, head):
@@ -788,6 +1042,8 @@ def test_seek_keeps_speech_and_animation_locked(page, talks):
         await new Promise((r) => requestAnimationFrame(r));
         shown.slider = Number(document.getElementById('seek').value);
         shown.max = Number(document.getElementById('seek').max);
+        // the time by the frame the slider was updated in (a loaded machine may skip frames)
+        shown.later = p.currentTime;
         seeks.push({ issued, ...shown });
         if (until_ !== null) await until(() => p.currentTime >= until_);
       }
@@ -803,7 +1059,9 @@ def test_seek_keeps_speech_and_animation_locked(page, talks):
     for k, (to, seek) in enumerate(zip((2.0, 0.6, 0.0, end_s), r["seeks"], strict=False)):
         assert seek["got"] == seek["t"] == pytest.approx(to, abs=1e-9), k
         assert seek["index"] == min(int(round(to * FPS)), len(talks["seq"]) - 1), k
-        assert seek["slider"] == pytest.approx(to, abs=0.01) and seek["max"] == end_s, k
+        # the slider shows the new time (or, after a late frame, the time played since)
+        assert to - 0.005 <= seek["slider"] <= seek["later"] + 0.005, k
+        assert seek["max"] == end_s, k
         if to < end_s:
             until_s = r["seeks"][k + 1]["issued"] - seek["t0"] - 0.02
             lag, corr = heard_lag(r["rec"], ref, seek["t0"], to, until_s)

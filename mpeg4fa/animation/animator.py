@@ -40,7 +40,7 @@ from dataclasses import dataclass, replace
 import numba
 import numpy as np
 
-from mpeg4fa.animation.feather import FEATHER_MM, boundary_edges, rim_feather, texel_counts
+from mpeg4fa.animation.feather import boundary_edges, rim_feather, texel_counts
 from mpeg4fa.animation.interior import build_interior
 from mpeg4fa.animation.rbf import RbfSystem, apply
 from mpeg4fa.animation.rig import EyeRig, FieldRig, Rig
@@ -55,7 +55,7 @@ from mpeg4fa.fdp.head_model import LOWER_LIP, NECK, UPPER_LIP, HeadModel
 from mpeg4fa.render import Camera, TexturedMesh
 
 __all__ = ["DERIVED", "EYEBALL_PITCH_FAPS", "EYEBALL_RADIUS_ES", "EYEBALL_YAW_FAPS",
-           "INNER_LOWER", "INNER_UPPER", "JAW_RIDE", "LIP_SEAL_MM", "LOWER_FIELD",
+           "EYE_POINTS", "INNER_LOWER", "INNER_UPPER", "JAW_RIDE", "LIP_SEAL_MM", "LOWER_FIELD",
            "PLANE_STEP_PX", "PUPIL_LIMIT_X", "PUPIL_LIMIT_Y", "REQUIRED_POINTS", "UPPER_FIELD",
            "WEIGHT_STEPS", "FaceAnimator", "default_camera", "head_box_y", "rotation_matrices",
            "rotation_matrix"]
@@ -76,6 +76,9 @@ UPPER_FIELD = INNER_UPPER + ("2.4", "2.5", "8.1", "8.5", "8.6", "8.9", "8.10", "
                              "9.15", "9.1", "9.2", "9.3", "5.1", "5.2", "5.3", "5.4")
 LOWER_FIELD = INNER_LOWER + ("2.4", "2.5", "8.2", "8.7", "8.8", "8.3", "8.4", "2.1", "2.10",
                              "2.11", "2.12", "2.13", "2.14", "5.1", "5.2")
+#: Per eye (left, right): the feature points of its pupil, upper-lid and lower-lid middles and
+#: its two corners.
+EYE_POINTS = (("3.5", "3.1", "3.3", ("3.7", "3.11")), ("3.6", "3.2", "3.4", ("3.8", "3.12")))
 #: Eyeball radius relative to the eye separation ES0 (≈ 12 mm for 64 mm), our choice.
 EYEBALL_RADIUS_ES = 12.0 / 64.0
 #: The pupil stays within this fraction of the eye half-width from its neutral place
@@ -280,8 +283,7 @@ class FaceAnimator:
         corners; above and below each middle vertex sit its lid vertices."""
         fp, v, tri = self.head.feature_points, self.neutral, self.head.triangles
         self._eyes = []
-        for pupil, top, bottom, corners in (("3.5", "3.1", "3.3", ("3.7", "3.11")),
-                                            ("3.6", "3.2", "3.4", ("3.8", "3.12"))):
+        for pupil, top, bottom, corners in EYE_POINTS:
             ends = {fp[corners[0]], fp[corners[1]]}
             row = [fp[pupil]]
             for direction in (1.0, -1.0):
@@ -552,7 +554,8 @@ class FaceAnimator:
             EyeRig(pupil=pos[eye.pupil], top=pos[eye.top], bottom=pos[eye.bottom],
                    middle=eye.middle_c.copy(), middle_offset=eye.offset.copy(), gap=eye.gap,
                    half_width=float(eye.half_width), yaw_fap=EYEBALL_YAW_FAPS[side],
-                   pitch_fap=EYEBALL_PITCH_FAPS[side])
+                   pitch_fap=EYEBALL_PITCH_FAPS[side], upper=eye.upper.copy(),
+                   lower=eye.lower.copy(), corners=eye.corners.copy())
             for side, eye in enumerate(self._eyes))
         fields = tuple(FieldRig(controls=field.controls.copy(), targets=field.targets.copy())
                        for field in self._fields)
@@ -568,10 +571,7 @@ class FaceAnimator:
                    pupil_limit_x=PUPIL_LIMIT_X, pupil_limit_y=PUPIL_LIMIT_Y,
                    chin_y=self._chin_y, neck_bottom_y=self._neck_bottom_y,
                    neck_half=self._neck_half, weight_steps=WEIGHT_STEPS,
-                   plane_step_px=PLANE_STEP_PX,
-                   feather_segments=None if self._feather is None
-                   else self._feather.segments.copy(),
-                   feather_px=FEATHER_MM / float(self.head.pixel_mm))
+                   plane_step_px=PLANE_STEP_PX)
 
     def deform(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Mask vertices (V,3) and cavity vertices, mm, for 68 FAP values (before rotation)."""

@@ -13,6 +13,7 @@ Units: millimetres; axes +x towards the face's own left, +y up, +z out of the fa
 from __future__ import annotations
 
 import errno
+import functools
 import io
 import json
 import os
@@ -30,10 +31,10 @@ from mpeg4fa.errors import HeadModelError
 from mpeg4fa.fdp.points import LABELS, FeaturePoints
 from mpeg4fa.probe import matches, signature
 
-__all__ = ["DATA_DIR", "FACE", "HINDBRAIN", "LOWER_LIP", "MAGIC", "MAX_IMAGE_PIXELS",
-           "MAX_RIGID", "MAX_RIGID_POINTS", "MAX_TRIANGLES", "MAX_VERTICES", "NECK", "REGIONS",
-           "UPPER_LIP", "UV_SCALE", "VERSION", "VERSION_RIGID", "VERTEX_STEP", "HeadModel",
-           "load_head", "save_head"]
+__all__ = ["DATA_DIR", "FACE", "FLAG_GENERIC_TOPOLOGY", "HINDBRAIN", "LOWER_LIP", "MAGIC",
+           "MAX_IMAGE_PIXELS", "MAX_RIGID", "MAX_RIGID_POINTS", "MAX_TRIANGLES", "MAX_VERTICES",
+           "NECK", "REGIONS", "UPPER_LIP", "UV_SCALE", "VERSIONS", "VERSION_RIGID", "VERTEX_STEP",
+           "HeadModel", "generic_topology", "load_head", "save_head"]
 
 #: Region names; ``HeadModel.regions`` holds indices into this tuple.
 REGIONS: tuple[str, ...] = ("hindbrain", "upper_lip", "lower_lip", "face", "neck")
@@ -44,9 +45,14 @@ VERTEX_STEP = 1.0 / 64.0
 #: Texture coordinates are stored as 16-bit fractions of 65535.
 UV_SCALE = 65535.0
 MAGIC = signature("head")
-#: Blob version 1; version 2 adds the rigid accessories (written only for a head with some).
-VERSION = 1
-VERSION_RIGID = 2
+#: Blob versions: 1; 2 adds uv mode 2 (uv = front projection + stored residuals) and the
+#: flag below; 3 is version 2 plus the rigid accessories section. The writer writes the
+#: lowest version that has what the head needs.
+VERSIONS = (1, 2, 3)
+VERSION_RIGID = 3
+#: Blob flag (versions 2 and 3): the topology section (triangles, regions, static flags,
+#: labels) is the packaged generic head's and is not stored; a CRC-32 of it stands in its place.
+FLAG_GENERIC_TOPOLOGY = 0x01
 #: Upper bounds a blob may claim (a 16-bit index space).
 MAX_VERTICES = 65535
 MAX_TRIANGLES = 131072
@@ -232,12 +238,16 @@ class HeadModel:
 
     @classmethod
     def from_bytes(cls, data: bytes, texture: np.ndarray | None = None,
-                   alpha: np.ndarray | None = None, *, path: str = "<head>") -> HeadModel:
+                   alpha: np.ndarray | None = None, *, path: str = "<head>",
+                   fit: tuple[str, ...] = ()) -> HeadModel:
         """Parse a :meth:`to_bytes` blob; attach ``texture``/``alpha`` decoded elsewhere.
 
-        Raises :class:`HeadModelError` naming the byte offset of the first problem.
+        ``fit`` names images ("texture", "alpha") that are a smaller preview of the one the
+        blob was made for (a progressive VRT whose full image was lost): they are scaled
+        (bilinear) to the blob's texture size instead of refused. Raises
+        :class:`HeadModelError` naming the byte offset of the first problem.
         """
-        return _decode(bytes(data), texture, alpha, path)
+        return _decode(bytes(data), texture, alpha, path, fit)
 
 
 # -- blob encoding --------------------------------------------------------------------------
@@ -280,15 +290,21 @@ def _encode(head: HeadModel) -> bytes:
     qv = _quantise_vertices(head.vertices)
     qv_delta = np.diff(qv, axis=0, prepend=np.zeros((1, 3), np.int64))
     quv = _quantise_uv(head.uv)
-    # uv mode 1: the uv are exactly the (quantised) orthographic projection onto the photo.
+    # uv mode 1: the uv are exactly the (quantised) orthographic projection onto the photo;
+    # mode 2: they are close to it (a texture rescaled for a container: pixel_mm and origin
+    # rounded to float32), the residuals are stored — a few hundred bytes instead of ~1.8 KB
+    # of uv deltas for the default head.
     uv_mode = 0
     if head.texture is not None:
         h, w = head.texture.shape[:2]
         proj = _projection_q(qv * VERTEX_STEP, head.pixel_mm, head.image_origin, w, h)
-        if np.array_equal(proj, quv):
+        residual = quv - proj
+        if not residual.any():
             uv_mode = 1
-    tri = head.triangles.astype(np.int64).reshape(-1)
-    tri_delta = np.diff(tri, prepend=0)
+        elif len(leb128_array(_zigzag(residual.T.reshape(-1)))) < len(
+                leb128_array(_zigzag(np.diff(quv, axis=0, prepend=np.zeros((1, 2), np.int64))
+                                     .T.reshape(-1)))):
+            uv_mode = 2
     labels = sorted(head.feature_points, key=LABELS.index)
     tex_h, tex_w = head.texture.shape[:2] if head.texture is not None else (0, 0)
     payload = bytearray()
@@ -302,13 +318,17 @@ def _encode(head: HeadModel) -> bytes:
     if uv_mode == 0:
         uv_delta = np.diff(quv, axis=0, prepend=np.zeros((1, 2), np.int64))
         payload += leb128_array(_zigzag(uv_delta.T.reshape(-1)))
-    payload += leb128_array(_zigzag(tri_delta))
-    payload += head.regions.tobytes()
-    payload += np.packbits(head.static, bitorder="little").tobytes()
-    for label in labels:
-        g, i = (int(x) for x in label.split("."))
-        payload += struct.pack("<BB", g, i)
-    payload += leb128_array(np.array([head.feature_points[lb] for lb in labels], np.int64))
+    elif uv_mode == 2:
+        payload += leb128_array(_zigzag(residual.T.reshape(-1)))
+    topology = _topology_section(head)
+    flags = 0
+    if topology == generic_topology():
+        # a head individualised from the generic head keeps its topology: name it by the
+        # CRC-32 of the generic head's section instead of storing 2.2 KB of it
+        flags = FLAG_GENERIC_TOPOLOGY
+        payload += struct.pack("<I", zlib.crc32(topology))
+    else:
+        payload += topology
     if head.rigid:
         payload += struct.pack("<B", len(head.rigid))
         for key, polygon in head.rigid.items():
@@ -316,18 +336,46 @@ def _encode(head: HeadModel) -> bytes:
             payload += struct.pack("<BH", len(name), len(polygon)) + name
             payload += polygon.astype("<f4").tobytes()
     body = zlib.compress(bytes(payload), 9)
-    version = VERSION_RIGID if head.rigid else VERSION
-    return MAGIC + struct.pack("<BBI", version, 0, len(payload)) + body
+    version = VERSION_RIGID if head.rigid else 2 if uv_mode == 2 or flags else 1
+    return MAGIC + struct.pack("<BBI", version, flags, len(payload)) + body
+
+
+def _topology_section(head: HeadModel) -> bytes:
+    """The payload's topology section: triangles, regions, static flags, labels and their
+    vertices (docs/formats/head-model.md)."""
+    tri = head.triangles.astype(np.int64).reshape(-1)
+    labels = sorted(head.feature_points, key=LABELS.index)
+    out = bytearray(leb128_array(_zigzag(np.diff(tri, prepend=0))))
+    out += head.regions.tobytes()
+    out += np.packbits(head.static, bitorder="little").tobytes()
+    for label in labels:
+        g, i = (int(x) for x in label.split("."))
+        out += struct.pack("<BB", g, i)
+    out += leb128_array(np.array([head.feature_points[lb] for lb in labels], np.int64))
+    return bytes(out)
+
+
+@functools.cache
+def generic_topology() -> bytes:
+    """The topology section of the packaged generic head, which a version-2 blob with flag
+    :data:`FLAG_GENERIC_TOPOLOGY` refers to (the web player loads it with its tables)."""
+    from mpeg4fa.fdp.generic_head import generic_head  # it imports this module
+
+    return _topology_section(generic_head())
+
+
+def _fit(image: np.ndarray, w: int, h: int) -> np.ndarray:
+    return np.asarray(Image.fromarray(image).resize((w, h), Image.Resampling.BILINEAR))
 
 
 def _decode(data: bytes, texture: np.ndarray | None, alpha: np.ndarray | None,
-            path: str) -> HeadModel:
+            path: str, fit: tuple[str, ...] = ()) -> HeadModel:
     if len(data) < 10 or not matches(data, "head"):
         raise HeadModelError("not a head-model blob (magic 'M4HM' missing)", path=path, offset=0)
     version, flags, size = struct.unpack_from("<BBI", data, 4)
-    if version not in (VERSION, VERSION_RIGID):
+    if version not in VERSIONS:
         raise HeadModelError(f"unsupported head-model version {version}", path=path, offset=4)
-    if flags != 0:
+    if flags & ~(FLAG_GENERIC_TOPOLOGY if version >= 2 else 0):
         raise HeadModelError(f"reserved flags {flags:#x} must be 0", path=path, offset=5)
     # the payload size is bounded by what the largest legal model needs
     limit = 64 + MAX_VERTICES * 32 + MAX_TRIANGLES * 15 + 84 * 7 + 255
@@ -352,7 +400,7 @@ def _decode(data: bytes, texture: np.ndarray | None, alpha: np.ndarray | None,
     # offsets of payload errors count from the payload's start (it is inflated data)
     r = ByteReader(payload, 0, path, HeadModelError, where="in the inflated payload")
     n, t, n_labels, uv_mode = r.unpack("<HIBB")
-    if t > MAX_TRIANGLES or n_labels > len(LABELS) or uv_mode > 1:
+    if t > MAX_TRIANGLES or n_labels > len(LABELS) or uv_mode > (2 if version >= 2 else 1):
         raise r.fail(f"header out of range (triangles {t}, labels {n_labels}, uv mode "
                      f"{uv_mode})")
     neck = np.array(r.unpack("<3f"), np.float32)
@@ -363,24 +411,39 @@ def _decode(data: bytes, texture: np.ndarray | None, alpha: np.ndarray | None,
     vertices = (qv * VERTEX_STEP).astype(np.float32)
     if uv_mode == 0:
         quv = np.cumsum(_unzigzag(r.leb128_array(2 * n)).reshape(2, n).T, axis=0)
-    tri = np.cumsum(_unzigzag(r.leb128_array(3 * t)))
+    elif uv_mode == 2:
+        residual = _unzigzag(r.leb128_array(2 * n)).reshape(2, n).T
+    if flags & FLAG_GENERIC_TOPOLOGY:
+        (crc,) = r.unpack("<I")
+        section = generic_topology()
+        if crc != zlib.crc32(section):
+            raise r.fail(f"the blob refers to a generic-head topology (CRC-32 {crc:#010x}) "
+                         f"that is not this package's ({zlib.crc32(section):#010x})")
+        topo = ByteReader(section, 0, path, HeadModelError,
+                          where="in the generic head's topology")
+    else:
+        topo = r
+    tri = np.cumsum(_unzigzag(topo.leb128_array(3 * t)))
     if t and (tri.min() < 0 or tri.max() >= n):
-        raise r.fail(f"triangle index outside 0..{n - 1}")
-    regions = np.frombuffer(r.take(n), np.uint8).copy()
+        raise topo.fail(f"triangle index outside 0..{n - 1}")
+    regions = np.frombuffer(topo.take(n), np.uint8).copy()
     if n and regions.max() >= len(REGIONS):
-        raise r.fail(f"region index {int(regions.max())} outside 0..{len(REGIONS) - 1}")
-    static = np.unpackbits(np.frombuffer(r.take((n + 7) // 8), np.uint8),
+        raise topo.fail(f"region index {int(regions.max())} outside 0..{len(REGIONS) - 1}")
+    static = np.unpackbits(np.frombuffer(topo.take((n + 7) // 8), np.uint8),
                            bitorder="little")[:n].astype(bool)
     labels = []
     for _ in range(n_labels):
-        g, i = r.unpack("<BB")
+        g, i = topo.unpack("<BB")
         label = f"{g}.{i}"
         if label not in LABELS:
-            raise r.fail(f"unknown feature point {label}")
+            raise topo.fail(f"unknown feature point {label}")
         labels.append(label)
-    fp_vertices = r.leb128_array(n_labels)
+    fp_vertices = topo.leb128_array(n_labels)
     if n_labels and fp_vertices.max() >= n:
-        raise r.fail("feature point vertex index out of range")
+        raise topo.fail("feature point vertex index out of range")
+    if topo is not r and topo.pos != len(section):
+        raise r.fail("the generic head's topology does not fit the blob's vertex, triangle "
+                     "and label counts")
     rigid: dict[str, np.ndarray] = {}
     if version == VERSION_RIGID:
         (count,) = r.unpack("<B")
@@ -398,6 +461,11 @@ def _decode(data: bytes, texture: np.ndarray | None, alpha: np.ndarray | None,
             rigid[key] = polygon.astype(np.float32)
     if r.pos != len(payload):
         raise r.fail(f"{len(payload) - r.pos} unparsed payload bytes")
+    if tex_w and tex_h:
+        if "texture" in fit and texture is not None:
+            texture = _fit(texture, tex_w, tex_h)
+        if "alpha" in fit and alpha is not None:
+            alpha = _fit(alpha, tex_w, tex_h)
     if texture is not None and texture.shape[:2] != (tex_h, tex_w):
         raise HeadModelError(f"texture is {texture.shape[1]}×{texture.shape[0]}, the head "
                              f"expects {tex_w}×{tex_h}", path=path)
@@ -408,10 +476,12 @@ def _decode(data: bytes, texture: np.ndarray | None, alpha: np.ndarray | None,
                          name, rigid)
     except HeadModelError as exc:
         raise exc.located(path=path) from None
-    if uv_mode == 1:
+    if uv_mode:
         if tex_w == 0 or tex_h == 0:
-            raise r.fail("uv mode 1 needs the texture size")
+            raise r.fail(f"uv mode {uv_mode} needs the texture size")
         quv = _projection_q(vertices, head.pixel_mm, head.image_origin, tex_w, tex_h)
+        if uv_mode == 2:
+            quv = quv + residual
     head.uv = (quv / UV_SCALE).astype(np.float32)
     return head
 

@@ -37,6 +37,7 @@ reader.
 from __future__ import annotations
 
 import asyncio
+import base64
 import errno
 import functools
 import io
@@ -54,7 +55,7 @@ from aiohttp import web
 
 from mpeg4fa import probe as probe_mod
 from mpeg4fa.container.talk import HeadAssets, Talk
-from mpeg4fa.container.vrt import HeaderEvent, iter_vrt, mux_vrt, read_vrt
+from mpeg4fa.container.vrt import mux_vrt, read_vrt
 from mpeg4fa.errors import Mpeg4faError, ParameterError, ServeError
 from mpeg4fa.fdp.head_model import HeadModel
 from mpeg4fa.speech.codecs import decode_speech, encode_speech
@@ -276,13 +277,12 @@ OPUS_CACHE_TALKS = 8
 
 
 def talk_assets(path: Path) -> HeadAssets:
-    """The head assets carried in the header of the VRT talk at ``path``."""
-    for event in iter_vrt(path):
-        if isinstance(event, HeaderEvent):
-            if event.head is None:
-                raise ServeError(f"{path.name}: the talk carries no head model")
-            return event.head
-    raise ServeError(f"{path.name}: no VRT header")
+    """The head assets the VRT talk at ``path`` carries, with the full texture and alpha
+    table (a version-3 stream sends them after its header's previews)."""
+    head = read_vrt(path).talk.head
+    if head is None:
+        raise ServeError(f"{path.name}: the talk carries no head model")
+    return head
 
 
 def talk_head(path: Path) -> HeadModel:
@@ -380,8 +380,14 @@ def dct_tables() -> dict:
 
 async def _fap_tables(request: web.Request) -> web.Response:
     """The FAP tables the JavaScript FBA decoder needs, from :mod:`mpeg4fa.fap.tables`, and
-    its DCT face coder's (:func:`dct_tables`)."""
+    its DCT face coder's (:func:`dct_tables`), the viseme/expression key frames and the
+    animator's head-independent tables (:func:`mpeg4fa.web.rig.animator_tables`) the
+    deformation needs and the generic head's topology section the head blobs refer to (the
+    same for every talk, so loaded with the page, not with a talk)."""
     from mpeg4fa.fap import tables
+    from mpeg4fa.fap.keyframes import EXPRESSION_KEYFRAMES, VISEME_KEYFRAMES
+    from mpeg4fa.fdp.head_model import generic_topology
+    from mpeg4fa.web.rig import animator_tables
 
     return web.json_response({
         "qp": tables.QP.tolist(),
@@ -390,6 +396,12 @@ async def _fap_tables(request: web.Request) -> web.Response:
         "groupBounds": list(tables.GROUP_BOUNDS),
         "expressions": [e.name for e in tables.EXPRESSIONS],
         "dct": dct_tables(),
+        "keyframes": {"visemes": VISEME_KEYFRAMES.tolist(),
+                      "expressions": EXPRESSION_KEYFRAMES.tolist()},
+        "animator": animator_tables(),
+        # the generic head's topology section, which head blobs of individualised heads
+        # name instead of storing (docs/formats/head-model.md, flag 1)
+        "genericTopology": base64.b64encode(generic_topology()).decode("ascii"),
     }, headers={"Cache-Control": "max-age=3600"})
 
 

@@ -1,12 +1,18 @@
 // The head-model blob of a VRT header (docs/formats/head-model.md; the same bytes
 // mpeg4fa.fdp.head_model.HeadModel.to_bytes writes): "M4HM", version, flags, payload size,
 // then the zlib-compressed payload (quantised vertices and uv as zig-zag delta varints,
-// triangles, regions, static flags, feature points).
+// triangles, regions, static flags, feature points). A version-2 or -3 blob with flag 1 refers to
+// the generic head's topology section instead of storing it: the player gets that section
+// with its tables (/api/fap-tables "genericTopology").
+// Version 3 adds the rigid accessories (polygons) after the labels.
+
+import { crc32 } from "./vrt.js";
 
 export const REGIONS = ["hindbrain", "upper_lip", "lower_lip", "face", "neck"];
 const VERTEX_STEP = 1 / 64;
 const UV_SCALE = 65535;
 const MAX_TRIANGLES = 131072;
+const FLAG_GENERIC_TOPOLOGY = 0x01;
 
 export class HeadModelError extends Error {
   constructor(message) {
@@ -16,7 +22,7 @@ export class HeadModelError extends Error {
 }
 
 /** numpy's rint: round half to even (so uv mode 1 gives the Python decoder's values). */
-function rint(x) {
+export function rint(x) {
   const f = Math.floor(x);
   const d = x - f;
   if (d > 0.5) return f + 1;
@@ -86,16 +92,20 @@ class Reader {
  * uv: Float32Array(2V) (v = 0 at the top row of the texture), regions: Uint8Array(V),
  * static: Uint8Array(V), featurePoints: Map("g.i" → vertex), neckJoint: [x, y, z] mm,
  * pixelMm, imageOrigin: [px, py], planeZ, textureSize: [w, h], name, rigid: Map(name →
- * Float32Array(2P) polygon, model mm)}.
+ * Float32Array(2P) polygon, model mm)}. `genericTopology` (Uint8Array): the generic head's
+ * topology section, for blobs that refer to it.
  */
-export async function parseHeadModel(blob) {
+export async function parseHeadModel(blob, genericTopology = null) {
   if (blob.length < 10 || String.fromCharCode(...blob.subarray(0, 4)) !== "M4HM") {
     throw new HeadModelError("not a head-model blob (magic 'M4HM' missing)");
   }
   const header = new DataView(blob.buffer, blob.byteOffset, 10);
   const version = blob[4];
-  if (version !== 1 && version !== 2) throw new HeadModelError(`unsupported version ${version}`);
-  if (blob[5] !== 0) throw new HeadModelError("reserved flags must be 0");
+  if (version < 1 || version > 3) throw new HeadModelError(`unsupported version ${version}`);
+  const flags = blob[5];
+  if (flags & ~(version >= 2 ? FLAG_GENERIC_TOPOLOGY : 0)) {
+    throw new HeadModelError("reserved flags must be 0");
+  }
   const size = header.getUint32(6, true);
   const payload = await inflate(blob.subarray(10));
   if (payload.length !== size) {
@@ -106,7 +116,7 @@ export async function parseHeadModel(blob) {
   const t = r.u32();
   const nLabels = r.u8();
   const uvMode = r.u8();
-  if (t > MAX_TRIANGLES || nLabels > 84 || uvMode > 1) {
+  if (t > MAX_TRIANGLES || nLabels > 84 || uvMode > (version >= 2 ? 2 : 1)) {
     throw new HeadModelError(`header out of range (${t} triangles, ${nLabels} labels)`);
   }
   const neckJoint = [r.f32(), r.f32(), r.f32()];
@@ -125,6 +135,8 @@ export async function parseHeadModel(blob) {
     }
   }
   const uv = new Float32Array(2 * n);
+  // uv mode 2 (versions 2, 3): residuals against the projection, u of every vertex then v
+  const residual = uvMode === 2 ? r.zigzags(2 * n) : null;
   if (uvMode === 0) {
     const du = r.zigzags(2 * n);
     for (let axis = 0; axis < 2; axis++) {
@@ -135,7 +147,16 @@ export async function parseHeadModel(blob) {
       }
     }
   }
-  const dt = r.zigzags(3 * t);
+  let topo = r;
+  if (flags & FLAG_GENERIC_TOPOLOGY) {
+    const crc = r.u32();
+    if (!genericTopology) throw new HeadModelError("the blob needs the generic head's topology");
+    if (crc !== crc32(genericTopology)) {
+      throw new HeadModelError("the blob refers to another generic-head topology");
+    }
+    topo = new Reader(genericTopology);
+  }
+  const dt = topo.zigzags(3 * t);
   const triangles = new Uint32Array(3 * t);
   let idx = 0;
   for (let i = 0; i < 3 * t; i++) {
@@ -143,22 +164,25 @@ export async function parseHeadModel(blob) {
     if (idx < 0 || idx >= n) throw new HeadModelError(`triangle index ${idx} outside 0..${n - 1}`);
     triangles[i] = idx;
   }
-  const regions = r.take(n).slice();
+  const regions = topo.take(n).slice();
   for (const g of regions) if (g >= REGIONS.length) throw new HeadModelError(`bad region ${g}`);
-  const staticBits = r.take((n + 7) >> 3);
+  const staticBits = topo.take((n + 7) >> 3);
   const isStatic = new Uint8Array(n);
   for (let i = 0; i < n; i++) isStatic[i] = (staticBits[i >> 3] >> (i & 7)) & 1;
   const labels = [];
-  for (let k = 0; k < nLabels; k++) labels.push(`${r.u8()}.${r.u8()}`);
-  const fpVertices = r.varints(nLabels);
+  for (let k = 0; k < nLabels; k++) labels.push(`${topo.u8()}.${topo.u8()}`);
+  const fpVertices = topo.varints(nLabels);
   const featurePoints = new Map();
   labels.forEach((label, k) => {
     if (fpVertices[k] >= n) throw new HeadModelError("feature point vertex out of range");
     featurePoints.set(label, fpVertices[k]);
   });
-  // version 2: the rigid accessories, name → polygon of model x, y (mm)
+  if (topo !== r && topo.pos !== genericTopology.length) {
+    throw new HeadModelError("the generic head's topology does not fit the blob's counts");
+  }
+  // version 3: the rigid accessories, name → polygon of model x, y (mm)
   const rigid = new Map();
-  if (version === 2) {
+  if (version === 3) {
     const count = r.u8();
     if (count < 1 || count > 16) throw new HeadModelError(`${count} rigid accessories`);
     for (let k = 0; k < count; k++) {
@@ -176,16 +200,19 @@ export async function parseHeadModel(blob) {
   if (r.pos !== payload.length) {
     throw new HeadModelError(`${payload.length - r.pos} unparsed payload bytes`);
   }
-  if (uvMode === 1) {
-    // uv = the orthographic front projection onto the photo, quantised like the writer.
+  if (uvMode) {
+    // uv = the orthographic front projection onto the photo, quantised like the writer
+    // (mode 2: plus the stored residuals).
     const [w, h] = textureSize;
-    if (!w || !h) throw new HeadModelError("uv mode 1 needs the texture size");
+    if (!w || !h) throw new HeadModelError(`uv mode ${uvMode} needs the texture size`);
     const [ox, oy] = imageOrigin;
     for (let i = 0; i < n; i++) {
       const u = (vertices[3 * i] / pixelMm + ox) / w;
       const v = (oy - vertices[3 * i + 1] / pixelMm) / h;
-      uv[2 * i] = rint(Math.min(1, Math.max(0, u)) * UV_SCALE) / UV_SCALE;
-      uv[2 * i + 1] = rint(Math.min(1, Math.max(0, v)) * UV_SCALE) / UV_SCALE;
+      const du = residual ? residual[i] : 0;
+      const dv = residual ? residual[n + i] : 0;
+      uv[2 * i] = (rint(Math.min(1, Math.max(0, u)) * UV_SCALE) + du) / UV_SCALE;
+      uv[2 * i + 1] = (rint(Math.min(1, Math.max(0, v)) * UV_SCALE) + dv) / UV_SCALE;
     }
   }
   return { vertices, triangles, uv, regions, static: isStatic, featurePoints, neckJoint,

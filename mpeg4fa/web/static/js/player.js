@@ -1,7 +1,9 @@
 // The talking-head player: fetch a VRT or MP4 talk progressively (through the parser's bounded
 // ring buffer), decode its FAP units and speech as they arrive, and draw the deformed head
 // at the frame the audio clock says is audible now. Playback pauses, resumes and seeks within
-// what has been received: the decoded FAP frames and speech are kept for the talk.
+// what has been received: the decoded FAP frames and speech are kept for the talk. A version-3
+// talk's header carries small previews of the texture, alpha table and background: the head
+// is drawn with them first and the full images are swapped in as they arrive.
 
 import { AudioClock, SpeechPlayer } from "./audio.js";
 import { FaceAnimator } from "./deform.js";
@@ -112,6 +114,8 @@ export class Player {
     this.canvas = canvas;
     this.tables = tables;
     this.renderer = new Renderer(canvas);
+    // the generic head's topology section, which head blobs may refer to
+    this.genericTopology = Uint8Array.from(atob(tables.genericTopology), (c) => c.charCodeAt(0));
     this.ctx = new AudioContext({ latencyHint: "interactive" });
     this.reset();
   }
@@ -124,6 +128,7 @@ export class Player {
       if (this.speech.decoder.state !== "closed") this.speech.decoder.close();
     }
     this.abort = null;
+    this._prepared = null;
     // a new talk gets a new clock: speech of the next talk is scheduled from its own start
     this.clock = new AudioClock(this.ctx);
     this.info = null;
@@ -137,7 +142,7 @@ export class Player {
     this.position = 0;
     this.expressionOverride = null;
     this.stats = { bytes: 0, headerBytes: 0, loadStart: 0, headerAt: null, firstFrameAt: null,
-      framesDrawn: 0, drawMs: 0, drops: [], avLog: [], errors: [], lastIndex: -1 };
+      refinedAt: {}, firstFrameRefined: null, framesDrawn: 0, drawMs: 0, drops: [], avLog: [], errors: [], lastIndex: -1 };
   }
 
   /** Load and play the talk at `url`; resolves when the whole stream has been read. */
@@ -191,9 +196,22 @@ export class Player {
   }
 
   async _event(ev) {
-    if (ev.type === "header") await this._header(ev);
+    if (ev.type === "model") {
+      this._prepared = this._prepare(ev.data);
+      this._prepared.catch(() => {}); // a failure is reported where the header awaits it
+    }
+    else if (ev.type === "header") await this._header(ev);
     else if (ev.type === "media") this._media(ev);
+    else if (ev.type === "asset") await this._asset(ev);
     else if (ev.type === "drop") this.stats.drops.push(ev);
+  }
+
+  /** The head and its animator from the head-model blob: started when the HeadModel packet
+   * is in, so that the animator's set-up (RBF influence matrices) overlaps the rest of the
+   * header's bytes. */
+  async _prepare(model) {
+    const head = await parseHeadModel(model, this.genericTopology);
+    return { head, animator: new FaceAnimator(head, await this.rig, this.tables) };
   }
 
   async _header(ev) {
@@ -202,7 +220,8 @@ export class Player {
     this.stats.headerAt = performance.now();
     const a = ev.assets;
     if (!a.model) throw new Error("the talk carries no head model");
-    const head = await parseHeadModel(a.model);
+    const prepared = await (this._prepared || this._prepare(a.model));
+    const head = prepared.head;
     this.head = head;
     const r = this.renderer;
     const photo = await image(a.texture, "image/jpeg");
@@ -213,29 +232,33 @@ export class Player {
     const colour = r.texture(photo);
     const alphaTex = alpha ? r.texture(alpha) : null;
     this.alphaTexture = alphaTex;
-    this.animator = new FaceAnimator(head, await this.rig);
+    this.alphaImage = alpha;
+    this.animator = prepared.animator;
     const anim = this.animator;
     const neutral = anim.meshes(null);
+    // the interior's atlas and the mask's photo are made from the portrait's pixels (the
+    // previews first: _refine makes them again from the full images)
+    this.portrait = anim.portrait(photo, alpha);
     // Draw order of FaceAnimator.meshes: image plane (with the alpha table), face mask
     // (photo texture, without the eye openings, its rim fading in), interior (mouth and
     // eyeballs).
     this.planeMesh = r.mesh({ vertices: neutral.plane, triangles: anim.planeTriangles,
       uv: anim.planeUv, colour, alpha: alphaTex, dynamic: true });
     this.cavityMesh = r.mesh({ vertices: neutral.cavity, triangles: anim.cavityTriangles,
-      uv: anim.cavityUv, colour: r.texture(anim.cavityImage()), dynamic: true });
-    const maskPhoto = anim.maskPhoto(photo);
+      uv: anim.cavityUv, colour: r.texture(anim.cavityImage(this.portrait.rgb,
+        this.portrait.alpha)), dynamic: true });
+    const maskPhoto = anim.maskPhoto(this.portrait.rgb);
     // the mask fades into the image plane over a band inside its rim (alpha table)
-    const maskAlpha = anim.maskAlpha(photo.width, photo.height);
+    const maskAlpha = anim.maskAlpha();
     this.maskMesh = r.mesh({ vertices: neutral.mask, triangles: anim.maskTriangles, uv: head.uv,
-      colour: maskPhoto === photo ? colour : r.texture(maskPhoto),
+      colour: maskPhoto ? r.texture(maskPhoto) : colour,
       alpha: maskAlpha ? r.texture(maskAlpha) : null, dynamic: true });
     this.meshes = [this.planeMesh, this.maskMesh, this.cavityMesh];
     // the rigid accessories' overlay (glasses), drawn last: it blends over the mask
     this.rigidMesh = null;
     if (neutral.rigid) {
       this.rigidMesh = r.mesh({ vertices: neutral.rigid, triangles: anim.rigidTriangles,
-        uv: anim.rigidUv, colour, alpha: r.texture(anim.rigidAlpha(photo.width, photo.height)),
-        dynamic: true });
+        uv: anim.rigidUv, colour, alpha: r.texture(anim.rigidAlpha()), dynamic: true });
       this.meshes.push(this.rigidMesh);
     }
     const cam = this.animator.rig.camera;
@@ -247,6 +270,51 @@ export class Player {
     if (this.info.speechCodec) {
       this.speech = new SpeechPlayer(this.ctx, this.clock, this.info);
     }
+  }
+
+  /** A full header image replaces its preview (version 3): the textures are swapped, the
+   * interior's atlas and the mask's photo made again from it, and the picture redrawn. */
+  async _asset(ev) {
+    if (!this.animator) return;
+    const r = this.renderer;
+    const anim = this.animator;
+    const bitmap = await image(ev.data, ev.key === "alpha" ? "image/png" : "image/jpeg");
+    if (ev.key === "texture" || ev.key === "alpha") {
+      const oldPhoto = this.planeMesh.colour;
+      const oldMask = this.maskMesh.colour;
+      if (ev.key === "texture") {
+        const colour = r.texture(bitmap);
+        this.planeMesh.colour = colour;
+        if (this.rigidMesh) this.rigidMesh.colour = colour;
+        this.photo = bitmap;
+        if (this.backgroundChoice === "photo") r.setBackground(bitmap);
+      } else {
+        const old = this.alphaTexture;
+        this.alphaTexture = r.texture(bitmap);
+        this.alphaImage = bitmap;
+        if (this.planeMesh.alpha) this.planeMesh.alpha = this.alphaTexture;
+        if (old) r.gl.deleteTexture(old);
+      }
+      // the interior's colours come from the portrait and its alpha table, the mask's
+      // photo under the accessories from the portrait
+      this.portrait = anim.portrait(this.photo, this.alphaImage);
+      const oldCavity = this.cavityMesh.colour;
+      this.cavityMesh.colour = r.texture(anim.cavityImage(this.portrait.rgb,
+        this.portrait.alpha));
+      r.gl.deleteTexture(oldCavity);
+      if (ev.key === "texture") {
+        const maskPhoto = anim.maskPhoto(this.portrait.rgb);
+        this.maskMesh.colour = maskPhoto ? r.texture(maskPhoto) : this.planeMesh.colour;
+        if (oldMask !== oldPhoto) r.gl.deleteTexture(oldMask);
+        r.gl.deleteTexture(oldPhoto);
+      }
+    } else if (ev.key === "background") {
+      this.talkBackground = bitmap;
+      if (!this.backgroundChoice || this.backgroundChoice === "talk") r.setBackground(bitmap);
+    }
+    this.stats.refinedAt[ev.key] = performance.now();
+    // the picture on screen, if there is one yet, gets the full image
+    if (this.stats.lastIndex >= 0) this._redraw();
   }
 
   _media(ev) {
@@ -385,7 +453,11 @@ export class Player {
       this.stats.drawMs += performance.now() - t1;
       this.stats.framesDrawn++;
       this.stats.lastIndex = i;
-      if (this.stats.firstFrameAt === null) this.stats.firstFrameAt = performance.now();
+      if (this.stats.firstFrameAt === null) {
+        this.stats.firstFrameAt = performance.now();
+        // whether the first picture already had the full texture (false: its preview)
+        this.stats.firstFrameRefined = "texture" in this.stats.refinedAt;
+      }
     }
     return true;
   }
