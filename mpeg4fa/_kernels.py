@@ -100,6 +100,13 @@ class KernelSwitch:
         self.spent += work
         return fn
 
+    def expect(self, work: int) -> None:
+        """A job of ``work`` units starts: if it alone is more than plain Python may still
+        do, use the compiled kernels from its first unit on (the import is paid anyway, and
+        the plain-Python part would only add to it). Nothing is charged."""
+        if work > self.left():
+            self.switched = _mode == "auto"
+
     def charge(self, work: int) -> None:
         """Count ``work`` done by a plain-Python call whose size was known only after it."""
         self.spent += work

@@ -98,3 +98,21 @@ def test_kernel_mode_and_kernels_are_checked():
         pass
     with pytest.raises(ParameterError, match="not a kernel"):
         _kernels.compiled(json.dumps)
+
+
+def test_a_job_known_to_be_long_is_coded_by_numba_from_its_first_symbol(fresh_switch):
+    """The encoder announces its job (``KernelSwitch.expect``): a sequence whose symbols
+    alone pass the threshold goes to numba at once, plain Python codes none of it, and the
+    bytes are those of a plain-Python encode; a short job leaves the switch alone."""
+    from mpeg4fa.fap.fba.encoder import coded_symbols
+
+    seq = decode_fba((DEFAULT_DIR / "streams" / "all68_q1.fba").read_bytes()).sequence
+    assert coded_symbols(seq.mask) > fresh_switch.threshold
+    fresh_switch.spent, fresh_switch.switched = 0, False  # as if the decode had not run
+    auto = encode_fba(seq)
+    assert fresh_switch.switched and fresh_switch.spent == 0
+    with _kernels.forced("python"):
+        assert encode_fba(seq) == auto
+    fresh_switch.spent, fresh_switch.switched = 0, False
+    encode_fba(seq.slice(0, 2))
+    assert not fresh_switch.switched and fresh_switch.spent == coded_symbols(seq.mask[:2])

@@ -21,7 +21,7 @@ import numpy as np
 
 from mpeg4fa.errors import FapRangeError, ParameterError
 from mpeg4fa.fap.bitio import BitWriter
-from mpeg4fa.fap.fba.arithmetic import LOOKAHEAD_BITS, ZERO_RUN_LIMIT
+from mpeg4fa.fap.fba.arithmetic import LOOKAHEAD_BITS, SWITCH, ZERO_RUN_LIMIT
 from mpeg4fa.fap.fba.predictive import VE_QUANTISED, dequantize, quantize
 from mpeg4fa.fap.fba.syntax import (
     DEFAULT_FRAME_RATE,
@@ -48,7 +48,7 @@ from mpeg4fa.fap.sequence import ClampReport, FapSequence
 from mpeg4fa.fap.tables import NUM_FAPS, NUM_GROUPS, QP
 
 __all__ = ["MINMAX_MODES", "QP64", "FbaEncodeResult", "FbaEncoder", "FbaEncoderOptions",
-           "FbaWriter", "check_frame_rate", "encode_fba", "encode_fba_packets",
+           "FbaWriter", "check_frame_rate", "coded_symbols", "encode_fba", "encode_fba_packets",
            "frame_rate_fields", "time_code_fields"]
 
 QP64 = QP.astype(np.int64)
@@ -289,6 +289,13 @@ def _levels_fit(levels: np.ndarray, quant: int) -> np.ndarray:
     return np.abs(levels) <= limit
 
 
+def coded_symbols(mask: np.ndarray) -> int:
+    """Arithmetic-coded symbols of a stream whose frames have the FAP ``mask`` rows (one per
+    masked FAP 3..68, three for FAP 1, four for FAP 2: §3.5): the size of an encoding job."""
+    mask = np.asarray(mask, dtype=bool)
+    return int(mask[:, 2:].sum() + 3 * mask[:, 0].sum() + 4 * mask[:, 1].sum())
+
+
 def _codes_for(levels_max: np.ndarray, quant: int) -> np.ndarray:
     """Smallest codes whose range (code·60/q, truncated) covers ``levels_max`` ≥ 0."""
     return -(-(levels_max * (quant or 1)) // RANGE_DELTA)
@@ -306,6 +313,7 @@ class FbaEncoder:
         if opt.clamp:
             seq, clamped = seq.clamped()
         seq.validate()
+        SWITCH.expect(coded_symbols(seq.mask))
         n = len(seq)
         values = np.rint(seq.values).astype(np.int64) if seq.is_decimal else \
             seq.values.astype(np.int64)

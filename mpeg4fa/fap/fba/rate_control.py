@@ -47,7 +47,8 @@ import numba
 import numpy as np
 
 from mpeg4fa.errors import FapRangeError, Mpeg4faError, ParameterError
-from mpeg4fa.fap.fba.encoder import FbaEncoder, FbaEncoderOptions
+from mpeg4fa.fap.fba.arithmetic import SWITCH
+from mpeg4fa.fap.fba.encoder import FbaEncoder, FbaEncoderOptions, coded_symbols
 from mpeg4fa.fap.fba.syntax import MAX_RANGE_CODE, RANGE_DELTA, Ranges, _minmax_layout
 from mpeg4fa.fap.sequence import CODABLE_MAX, FapSequence
 from mpeg4fa.fap.tables import MAX_BLEND, MAX_INTENSITY, NUM_EXPRESSIONS, NUM_VISEMES, QP
@@ -326,6 +327,16 @@ def _log2_rising(m, n):
 
 
 @numba.njit(cache=True)
+def _log2_gamma(size):
+    """``log2 Γ(i)`` for i = 0..size-1 (entry 0 unused): :func:`_log2_rising` by lookup,
+    and ``log2(c) = lg[c + 1] - lg[c]``."""
+    out = np.zeros(size)
+    for i in range(1, size):
+        out[i] = math.lgamma(i) / math.log(2.0)
+    return out
+
+
+@numba.njit(cache=True)
 def _place_intra(lev, ilev, coded, active, fitted, p_size, i_size, unit_num, quant, x, budget,
                  group, flags, intra_bits, fap_bits, must, fn, window):
     """Intra frames of least estimated cost: a shortest path over period boundaries.
@@ -346,6 +357,8 @@ def _place_intra(lev, ilev, coded, active, fitted, p_size, i_size, unit_num, qua
     """
     n, k = lev.shape
     off = unit_num * 31
+    # the largest model (two widest range codes, or a fixed size) plus n symbols
+    lg = _log2_gamma(max(2 * off + 2, int(p_size.max()) + 1) + n + 1)
     counts = np.zeros((k, 2 * off + 1), dtype=np.int64)
     best = np.full(n + 1, np.inf)
     prev = np.zeros(n + 1, dtype=np.int64)
@@ -402,7 +415,7 @@ def _place_intra(lev, ilev, coded, active, fitted, p_size, i_size, unit_num, qua
                         if fitted[j]:
                             m = (-(-hi[j] * quant // 60) * 60 // quant
                                  + -(-lo[j] * quant // 60) * 60 // quant + 1)
-                        total += _log2_rising(m, nsym) - s2[j]
+                        total += lg[m + nsym] - lg[m] - s2[j]  # _log2_rising
                 total += nsym * (P_BITS + SEGMENT_BITS * (1 + on[1] + on[2]) + on[1] + 2 * on[2])
                 if total < best[b]:
                     best[b] = total
@@ -419,7 +432,7 @@ def _place_intra(lev, ilev, coded, active, fitted, p_size, i_size, unit_num, qua
                 for j in range(k):
                     if active[a, j]:
                         c = counts[j, lev[b, j] + off]
-                        s2[j] += math.log2(1 + c)
+                        s2[j] += lg[c + 2] - lg[c + 1]  # log2(1 + c)
                         counts[j, lev[b, j] + off] = c + 1
                         hi[j] = max(hi[j], lev[b, j])
                         lo[j] = max(lo[j], -lev[b, j])
@@ -811,6 +824,9 @@ def encode_rate_controlled(seq: FapSequence, options: RateControlOptions | None 
     if window < 1:
         raise FapRangeError(f"intra_seconds {opt.intra_seconds} is shorter than one frame")
     tracks = _Tracks(seq, opt.max_error)
+    # the whole job for the coder's kernel switch: an encoder pass per fap_quant tried,
+    # the plain candidate and the decode that checks the budget
+    SWITCH.expect((opt.max_quants + 2) * coded_symbols(seq.mask))
     must = np.ones(n, dtype=bool)
     must[1:] = np.any(seq.mask[1:] != seq.mask[:-1], axis=1)
     fba_options = _writer_options(opt)
