@@ -337,9 +337,10 @@ def _log2_gamma(size):
 
 
 @numba.njit(cache=True)
-def _place_intra(lev, ilev, coded, active, fitted, p_size, i_size, unit_num, quant, x, budget,
-                 group, flags, intra_bits, fap_bits, must, fn, window):
-    """Intra frames of least estimated cost: a shortest path over period boundaries.
+def _period_costs(lev, ilev, coded, active, fitted, p_size, i_size, unit_num, quant, x, budget,
+                  group, flags, intra_bits, fap_bits, must, fn, window):
+    """Estimated bits of every intra period ``[a, a + d)``: ``cost[a, d]`` (inf where no
+    period may be).
 
     A period ``[a, b)`` costs its intra frame (``intra_bits``, plus ``fap_bits`` and one
     uniform I symbol per low-level FAP in its mask) plus, per coded P frame, the plane
@@ -352,17 +353,14 @@ def _place_intra(lev, ilev, coded, active, fitted, p_size, i_size, unit_num, qua
     FAP 2 and their flags) whose input stays within its budget of its value at ``a - 1``
     (0 at the start) over the whole period is priced as left out of the period's mask (the
     per-period masks of :func:`_period_plans`), FAP 1/2 only after the first period.
-    Periods start at every ``must`` row and span at most ``window`` frame numbers. Returns
-    the start rows.
+    Periods start at every ``must`` row and span at most ``window`` frame numbers.
     """
     n, k = lev.shape
+    cost = np.full((n, window + 1), np.inf)
     off = unit_num * 31
     # the largest model (two widest range codes, or a fixed size) plus n symbols
     lg = _log2_gamma(max(2 * off + 2, int(p_size.max()) + 1) + n + 1)
     counts = np.zeros((k, 2 * off + 1), dtype=np.int64)
-    best = np.full(n + 1, np.inf)
-    prev = np.zeros(n + 1, dtype=np.int64)
-    best[0] = 0.0
     s2 = np.zeros(k)
     hi = np.zeros(k, dtype=np.int64)
     lo = np.zeros(k, dtype=np.int64)
@@ -372,8 +370,6 @@ def _place_intra(lev, ilev, coded, active, fitted, p_size, i_size, unit_num, qua
     ref = np.zeros(k)
     on = np.zeros(3, dtype=np.bool_)
     for a in range(n):
-        if best[a] == np.inf:
-            continue
         for j in range(k):
             # left out of the mask, a track shows what it showed at a - 1 (0 if never sent)
             ref[j] = x[a - 1, j] if a > 0 else 0.0
@@ -405,7 +401,7 @@ def _place_intra(lev, ilev, coded, active, fitted, p_size, i_size, unit_num, qua
                 for j in range(k - NUM_VE, k):
                     if active[a, j] and not (still[j] and still_flags[group[j]]):
                         on[group[j]] = True
-                total = best[a] + intra_bits
+                total = intra_bits
                 for j in range(k):
                     if not active[a, j] or (still[j] if group[j] == 0 else not on[group[j]]):
                         continue
@@ -417,9 +413,7 @@ def _place_intra(lev, ilev, coded, active, fitted, p_size, i_size, unit_num, qua
                                  + -(-lo[j] * quant // 60) * 60 // quant + 1)
                         total += lg[m + nsym] - lg[m] - s2[j]  # _log2_rising
                 total += nsym * (P_BITS + SEGMENT_BITS * (1 + on[1] + on[2]) + on[1] + 2 * on[2])
-                if total < best[b]:
-                    best[b] = total
-                    prev[b] = a
+                cost[a, b - a] = total
             if b == n or must[b] or fn[b] - fn[a] > window:
                 break
             for j in range(k):
@@ -441,12 +435,60 @@ def _place_intra(lev, ilev, coded, active, fitted, p_size, i_size, unit_num, qua
         for r in range(a + 1, b):
             for j in range(k):
                 counts[j, lev[r, j] + off] = 0
+    return cost
+
+
+@numba.njit(cache=True)
+def _place_periods(cost, fn, window, access_bits, aware):
+    """Intra frames of least estimated cost (``cost`` of :func:`_period_costs`): a shortest
+    path over period boundaries. With ``aware`` the path also decides which intra frames
+    are access points (``access_bits`` more each; frame 0 is one, the object start code
+    serves it): each within ``window`` frame numbers of the one before, the last frame
+    within ``window`` of the last one (the states: an intra row and the rows back to the
+    last access point). Returns (start rows, is access point) in row order; without
+    ``aware`` every start counts as one."""
+    n, w = cost.shape
+    best = np.full((n + 1, w), np.inf)
+    back = np.full((n + 1, w), -1, dtype=np.int64)  # predecessor state: row · w + back
+    best[0, 0] = 0.0
+    for a in range(n):
+        for j in range(w):
+            here = best[a, j]
+            if here == np.inf:
+                continue
+            p = a - j  # the last access point
+            for d in range(1, min(w, n - a + 1)):
+                b = a + d
+                total = here + cost[a, d]
+                if total == np.inf:
+                    continue
+                if b == n:
+                    if (not aware or fn[n - 1] - fn[p] <= window) and total < best[n, 0]:
+                        best[n, 0] = total
+                        back[n, 0] = a * w + j
+                    continue
+                if not aware:
+                    if total < best[b, 0]:
+                        best[b, 0] = total
+                        back[b, 0] = a * w + j
+                    continue
+                if fn[b] - fn[p] > window:
+                    break
+                if j + d < w and total < best[b, j + d]:
+                    best[b, j + d] = total
+                    back[b, j + d] = a * w + j
+                if total + access_bits < best[b, 0]:
+                    best[b, 0] = total + access_bits
+                    back[b, 0] = a * w + j
     starts = []
-    b = n
-    while b > 0:
-        b = prev[b]
-        starts.append(b)
-    return starts[::-1]
+    points = []
+    state = back[n, 0]
+    while state >= 0:
+        a, j = divmod(state, w)
+        starts.append(a)
+        points.append(j == 0)
+        state = back[a, j]
+    return starts[::-1], points[::-1]
 
 
 class _Tracks:
@@ -878,10 +920,12 @@ def _encode_placed(seq: FapSequence, tracks: _Tracks, planned: tuple[np.ndarray,
     frame an intra frame, and the cheapest placement is searched again."""
     forced = must.copy()
     for _ in range(HAZARD_RETRIES + 1):
+        points = None
         if placement == "fixed":
             starts = _fixed_starts(seq.frame_numbers, must, window)
         else:
-            starts = _cheapest_starts(tracks, seq, *planned, forced, quant, window)
+            starts, points = _cheapest_starts(tracks, seq, *planned, forced, quant, window,
+                                              opt.access_points and not packetised)
         periods = _period_plans(tracks, seq, starts, quant, opt)
         if periods is None:
             return None
@@ -890,7 +934,7 @@ def _encode_placed(seq: FapSequence, tracks: _Tracks, planned: tuple[np.ndarray,
         # the track's duration (last unit + 1 frame) stays the input's
         coded[-1] |= packetised
         try:
-            return _encode_plan(seq, plan, coded, mask, starts, quant, tracks, opt,
+            return _encode_plan(seq, plan, coded, mask, starts, points, quant, tracks, opt,
                                 fba_options, packetised, window)
         except FapRangeError as exc:
             if placement == "fixed" or exc.frame is None:
@@ -1044,11 +1088,16 @@ def _fixed_starts(fn: np.ndarray, must: np.ndarray, window: int) -> np.ndarray:
 #: measurement of what FbaWriter writes, INTRA_BITS chosen on the talk (70..100 alike,
 #: 115..150 0.2 % more); only the placement search uses them.
 INTRA_BITS, INTRA_BITS_PER_FAP, P_BITS, SEGMENT_BITS = 100, 10, 4, 2
+#: Estimated bits an access point adds to an intra frame: the plane start code and the
+#: stuffing before it (4.5 bits on average).
+ACCESS_BITS = 37
 
 
 def _cheapest_starts(tracks: _Tracks, seq: FapSequence, plan: np.ndarray, coded: np.ndarray,
-                     must: np.ndarray, quant: int, window: int) -> np.ndarray:
-    """Intra rows that minimise the estimated bits (:func:`_place_intra`)."""
+                     must: np.ndarray, quant: int, window: int, aware: bool
+                     ) -> tuple[np.ndarray, np.ndarray | None]:
+    """Intra rows that minimise the estimated bits (:func:`_period_costs`,
+    :func:`_place_periods`), and with ``aware`` the access points among them."""
     step, _ = tracks.lattice(quant)
     lev = np.zeros_like(plan)
     lev[1:] = (plan[1:] - plan[:-1]) // step
@@ -1064,17 +1113,19 @@ def _cheapest_starts(tracks: _Tracks, seq: FapSequence, plan: np.ndarray, coded:
     i_size[NUM_LOW:] = ranges.ve_i_max - ranges.ve_i_min + 1
     group = np.zeros(NUM_TRACKS, dtype=np.int64)
     group[_FAP1], group[_FAP2] = 1, 2
-    starts = _place_intra(lev, ilev, coded, tracks.active, fitted, p_size, i_size,
-                          RANGE_DELTA, max(quant, 1), tracks.x, tracks.budget, group,
-                          tracks.flags, float(INTRA_BITS), float(INTRA_BITS_PER_FAP), must,
-                          seq.frame_numbers, window)
-    return np.array(starts, dtype=np.int64)
+    cost = _period_costs(lev, ilev, coded, tracks.active, fitted, p_size, i_size, RANGE_DELTA,
+                         max(quant, 1), tracks.x, tracks.budget, group, tracks.flags,
+                         float(INTRA_BITS), float(INTRA_BITS_PER_FAP), must,
+                         seq.frame_numbers, window)
+    starts, points = _place_periods(cost, seq.frame_numbers, window, float(ACCESS_BITS), aware)
+    starts = np.array(starts, dtype=np.int64)
+    return starts, (starts[np.array(points, dtype=bool) & (starts > 0)] if aware else None)
 
 
 def _encode_plan(seq: FapSequence, plan: np.ndarray, coded: np.ndarray, mask: np.ndarray,
-                 starts: np.ndarray, quant: int, tracks: _Tracks, opt: RateControlOptions,
-                 fba_options: FbaEncoderOptions, packetised: bool, window: int
-                 ) -> RateControlResult:
+                 starts: np.ndarray, points: np.ndarray | None, quant: int, tracks: _Tracks,
+                 opt: RateControlOptions, fba_options: FbaEncoderOptions, packetised: bool,
+                 window: int) -> RateControlResult:
     """Write the planned reconstruction of the coded rows; check the budget on the decoder's
     output."""
     rows = np.flatnonzero(coded)
@@ -1101,8 +1152,9 @@ def _encode_plan(seq: FapSequence, plan: np.ndarray, coded: np.ndarray, mask: np
 
     access = None  # every intra frame is an access point (a container marks each one)
     if opt.access_points and not packetised:
-        access = set(np.searchsorted(rows, access_points(seq.frame_numbers, starts, window))
-                     .tolist())
+        if points is None:
+            points = np.array(access_points(seq.frame_numbers, starts, window), dtype=np.int64)
+        access = set(np.searchsorted(rows, points).tolist())
     encoder = _PlannedEncoder(fba_options, sub_starts.tolist(), quants, allowed, opt.tables,
                               access)
     res = encoder.encode(sub, packetised=packetised)
