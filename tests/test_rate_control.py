@@ -213,15 +213,16 @@ def _intra_headers(data: bytes):
 
 @pytest.mark.parametrize("rate", [30.0, 25.0])
 def test_frame_rate_sent_once_at_the_default_rate(rate):
-    """repeat_frame_rate=False: at the decoder's default of 30 fps only the first intra
-    frame carries the rate (a decoder starting later assumes 30); at 25 fps every one."""
+    """repeat_frame_rate=False: at the decoder's default of 30 fps no intra frame carries
+    the rate (a decoder that never read one assumes 30, §2), yet the decoder reports 30;
+    at 25 fps every one carries it."""
     seq = talking_head(90, rate, seed=1)
     every = FbaEncoder(FbaEncoderOptions(intra_period=30)).encode(seq).data
     once = FbaEncoder(FbaEncoderOptions(intra_period=30, repeat_frame_rate=False)
                       ).encode(seq).data
     res, headers = _intra_headers(once)
     sent = [h.frame_rate is not None for h in headers]
-    assert len(sent) == 3 and sent == ([True, False, False] if rate == 30 else [True] * 3)
+    assert len(sent) == 3 and sent == [rate != 30] * 3
     assert set(res.frame_rates.tolist()) == {rate}
     assert np.array_equal(res.sequence.values, decode_fba(every).sequence.values)
     assert (len(once) < len(every)) == (rate == 30)

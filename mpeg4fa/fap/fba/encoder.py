@@ -68,9 +68,10 @@ class FbaEncoderOptions:
       do not hold the data; ``"needed"``: the same, table by table (the four flags are
       independent, §3.2);
     * ``frame_rate`` — fps written in the intra frames (None: the sequence's rate);
-    * ``repeat_frame_rate`` — write it in every intra frame; False: in the first one, and in
-      every one only when it is not the decoder's default of 30 fps (a decoder that starts
-      at a later intra frame assumes 30 fps, §2; our choice);
+    * ``repeat_frame_rate`` — write it in every intra frame; False: in every one when it is
+      not the decoder's default of 30 fps, in none when it is (a decoder that never read a
+      rate assumes 30 fps, §2 ``DEF_FRAME_RATE``, whether it starts at the first intra frame
+      or at a later one; our choice);
     * ``time_codes`` — write a time code (h:m:s of the frame's time) in intra frames;
     * ``time_code_start`` — the clock time (seconds) of the first frame, which the time
       codes count from;
@@ -435,7 +436,7 @@ class FbaEncoder:
 
     def _intra_rate(self, start: int) -> tuple[int, int, int] | None:
         """The frame-rate fields of the intra frame at ``start`` (None: not sent)."""
-        if (self.options.repeat_frame_rate or start == 0
+        if (self.options.repeat_frame_rate
                 or frame_rate_value(self._rate_fields) != DEFAULT_FRAME_RATE):
             return self._rate_fields
         return None
