@@ -272,22 +272,33 @@ def test_start_codes_only_where_random_access_needs_them():
     assert len(res.data) < len(every.data)
 
 
-def test_placement_decides_the_access_points_with_the_intra_frames():
-    """The shortest path of ``_place_periods`` by hand: five frames, window 2; a period of
-    one frame costs 12 bits, of two 10, but [0, 1), [1, 3) and [3, 5) only 5 each.
-    Unaware of access points the path is 0, 1, 3 (15 bits), and every intra frame counts
-    as one. Aware, with 5 bits per access point, it stays (1 and 3 must both be access
-    points: 25 bits); with 100 bits it takes 0, 2, 3 with one access point, at 2 (10 + 12
-    + 5 + 100 = 127 bits, against 215 and, for 0, 2, 4, 132)."""
-    from mpeg4fa.fap.fba.rate_control import _place_periods
+def _shortest(cost, fn, window, access_bits, aware):
+    """The placement path (``_relax`` row by row, ``_backtrack``) over a cost matrix."""
+    from mpeg4fa.fap.fba.rate_control import _backtrack, _relax
 
+    n, w = cost.shape
+    best = np.full((n + 1, w if aware else 1), np.inf)
+    best[0, 0] = 0.0
+    back = np.full(best.shape, -1, dtype=np.int64)
+    for a in range(n):
+        _relax(a, cost[a], best, back, fn, window, access_bits, aware)
+    return _backtrack(back)
+
+
+def test_placement_decides_the_access_points_with_the_intra_frames():
+    """The shortest path of the placement by hand: five frames, window 2; a period of one
+    frame costs 12 bits, of two 10, but [0, 1), [1, 3) and [3, 5) only 5 each. Unaware of
+    access points the path is 0, 1, 3 (15 bits), and every intra frame counts as one.
+    Aware, with 5 bits per access point, it stays (1 and 3 must both be access points:
+    25 bits); with 100 bits it takes 0, 2, 3 with one access point, at 2 (10 + 12 + 5 + 100
+    = 127 bits, against 215 and, for 0, 2, 4, 132)."""
     fn = np.arange(5)
     cost = np.full((5, 3), np.inf)
     cost[:, 1], cost[:4, 2] = 12.0, 10.0
     cost[0, 1] = cost[1, 2] = cost[3, 2] = 5.0
-    starts, points = _place_periods(cost, fn, 2, 5.0, False)
+    starts, points = _shortest(cost, fn, 2, 5.0, False)
     assert list(starts) == [0, 1, 3] and all(points)
-    starts, points = _place_periods(cost, fn, 2, 5.0, True)
+    starts, points = _shortest(cost, fn, 2, 5.0, True)
     assert list(starts) == [0, 1, 3] and all(points)
-    starts, points = _place_periods(cost, fn, 2, 100.0, True)
+    starts, points = _shortest(cost, fn, 2, 100.0, True)
     assert list(starts) == [0, 2, 3] and list(points) == [True, True, False]

@@ -337,10 +337,11 @@ def _log2_gamma(size):
 
 
 @numba.njit(cache=True)
-def _period_costs(lev, ilev, coded, active, fitted, p_size, i_size, unit_num, quant, x, budget,
-                  group, flags, intra_bits, fap_bits, must, fn, window):
-    """Estimated bits of every intra period ``[a, a + d)``: ``cost[a, d]`` (inf where no
-    period may be).
+def _place_intra(lev, ilev, coded, active, fitted, p_size, i_size, unit_num, quant, x, budget,
+                 group, flags, intra_bits, fap_bits, must, fn, window, access_bits, aware):
+    """Intra frames of least estimated cost: a shortest path over period boundaries
+    (:func:`_relax`), with ``aware`` deciding the access points too. Returns (start rows,
+    is access point).
 
     A period ``[a, b)`` costs its intra frame (``intra_bits``, plus ``fap_bits`` and one
     uniform I symbol per low-level FAP in its mask) plus, per coded P frame, the plane
@@ -356,7 +357,11 @@ def _period_costs(lev, ilev, coded, active, fitted, p_size, i_size, unit_num, qu
     Periods start at every ``must`` row and span at most ``window`` frame numbers.
     """
     n, k = lev.shape
-    cost = np.full((n, window + 1), np.inf)
+    w = min(window, n) + 1
+    row = np.zeros(w)
+    best = np.full((n + 1, w if aware else 1), np.inf)
+    best[0, 0] = 0.0
+    back = np.full(best.shape, -1, dtype=np.int64)
     off = unit_num * 31
     # the largest model (two widest range codes, or a fixed size) plus n symbols
     lg = _log2_gamma(max(2 * off + 2, int(p_size.max()) + 1) + n + 1)
@@ -370,6 +375,7 @@ def _period_costs(lev, ilev, coded, active, fitted, p_size, i_size, unit_num, qu
     ref = np.zeros(k)
     on = np.zeros(3, dtype=np.bool_)
     for a in range(n):
+        row[:] = np.inf
         for j in range(k):
             # left out of the mask, a track shows what it showed at a - 1 (0 if never sent)
             ref[j] = x[a - 1, j] if a > 0 else 0.0
@@ -413,7 +419,7 @@ def _period_costs(lev, ilev, coded, active, fitted, p_size, i_size, unit_num, qu
                                  + -(-lo[j] * quant // 60) * 60 // quant + 1)
                         total += lg[m + nsym] - lg[m] - s2[j]  # _log2_rising
                 total += nsym * (P_BITS + SEGMENT_BITS * (1 + on[1] + on[2]) + on[1] + 2 * on[2])
-                cost[a, b - a] = total
+                row[b - a] = total
             if b == n or must[b] or fn[b] - fn[a] > window:
                 break
             for j in range(k):
@@ -435,51 +441,57 @@ def _period_costs(lev, ilev, coded, active, fitted, p_size, i_size, unit_num, qu
         for r in range(a + 1, b):
             for j in range(k):
                 counts[j, lev[r, j] + off] = 0
-    return cost
+        _relax(a, row, best, back, fn, window, access_bits, aware)
+    return _backtrack(back)
 
 
 @numba.njit(cache=True)
-def _place_periods(cost, fn, window, access_bits, aware):
-    """Intra frames of least estimated cost (``cost`` of :func:`_period_costs`): a shortest
-    path over period boundaries. With ``aware`` the path also decides which intra frames
-    are access points (``access_bits`` more each; frame 0 is one, the object start code
-    serves it): each within ``window`` frame numbers of the one before, the last frame
-    within ``window`` of the last one (the states: an intra row and the rows back to the
-    last access point). Returns (start rows, is access point) in row order; without
-    ``aware`` every start counts as one."""
-    n, w = cost.shape
-    best = np.full((n + 1, w), np.inf)
-    back = np.full((n + 1, w), -1, dtype=np.int64)  # predecessor state: row · w + back
-    best[0, 0] = 0.0
-    for a in range(n):
-        for j in range(w):
-            here = best[a, j]
-            if here == np.inf:
+def _relax(a, row, best, back, fn, window, access_bits, aware):
+    """One step of :func:`_place_intra`'s shortest path: from the states of row ``a`` (all
+    final: every period ends later than it starts) over the periods ``[a, a + d)`` of
+    estimated cost ``row[d]``. Unaware (one column), a state is an intra row. Aware, it is
+    an intra row and the rows back to the last access point (column): an intra frame may
+    be an access point (``access_bits`` more; frame 0 is one, the object start code serves
+    it) and must be one within ``window`` frame numbers of the one before, the last frame
+    within ``window`` of the last one. ``back`` keeps each state's predecessor (row · width
+    + column)."""
+    n = best.shape[0] - 1
+    w = best.shape[1]
+    for j in range(w):
+        here = best[a, j]
+        if here == np.inf:
+            continue
+        p = a - j  # the last access point
+        for d in range(1, min(row.shape[0], n - a + 1)):
+            b = a + d
+            total = here + row[d]
+            if total == np.inf:
                 continue
-            p = a - j  # the last access point
-            for d in range(1, min(w, n - a + 1)):
-                b = a + d
-                total = here + cost[a, d]
-                if total == np.inf:
-                    continue
-                if b == n:
-                    if (not aware or fn[n - 1] - fn[p] <= window) and total < best[n, 0]:
-                        best[n, 0] = total
-                        back[n, 0] = a * w + j
-                    continue
-                if not aware:
-                    if total < best[b, 0]:
-                        best[b, 0] = total
-                        back[b, 0] = a * w + j
-                    continue
-                if fn[b] - fn[p] > window:
-                    break
-                if j + d < w and total < best[b, j + d]:
-                    best[b, j + d] = total
-                    back[b, j + d] = a * w + j
-                if total + access_bits < best[b, 0]:
-                    best[b, 0] = total + access_bits
+            if b == n:
+                if (not aware or fn[n - 1] - fn[p] <= window) and total < best[n, 0]:
+                    best[n, 0] = total
+                    back[n, 0] = a * w + j
+                continue
+            if not aware:
+                if total < best[b, 0]:
+                    best[b, 0] = total
                     back[b, 0] = a * w + j
+                continue
+            if fn[b] - fn[p] > window:
+                break
+            if total < best[b, j + d]:
+                best[b, j + d] = total
+                back[b, j + d] = a * w + j
+            if total + access_bits < best[b, 0]:
+                best[b, 0] = total + access_bits
+                back[b, 0] = a * w + j
+
+
+@numba.njit(cache=True)
+def _backtrack(back):
+    """The path of :func:`_relax` ending at the last row: (start rows, is access point)."""
+    n = back.shape[0] - 1
+    w = back.shape[1]
     starts = []
     points = []
     state = back[n, 0]
@@ -1089,15 +1101,17 @@ def _fixed_starts(fn: np.ndarray, must: np.ndarray, window: int) -> np.ndarray:
 #: 115..150 0.2 % more); only the placement search uses them.
 INTRA_BITS, INTRA_BITS_PER_FAP, P_BITS, SEGMENT_BITS = 100, 10, 4, 2
 #: Estimated bits an access point adds to an intra frame: the plane start code and the
-#: stuffing before it (4.5 bits on average).
-ACCESS_BITS = 37
+#: stuffing before it (4.5 bits on average). The placement search decides the access
+#: points while its states (rows × rows in a window, 16 bytes each) stay within
+#: ACCESS_STATES: 36 min at 30 fps with 2 s.
+ACCESS_BITS, ACCESS_STATES = 37, 4_000_000
 
 
 def _cheapest_starts(tracks: _Tracks, seq: FapSequence, plan: np.ndarray, coded: np.ndarray,
                      must: np.ndarray, quant: int, window: int, aware: bool
                      ) -> tuple[np.ndarray, np.ndarray | None]:
-    """Intra rows that minimise the estimated bits (:func:`_period_costs`,
-    :func:`_place_periods`), and with ``aware`` the access points among them."""
+    """Intra rows that minimise the estimated bits (:func:`_place_intra`), and with
+    ``aware`` the access points among them (None: to be picked afterwards)."""
     step, _ = tracks.lattice(quant)
     lev = np.zeros_like(plan)
     lev[1:] = (plan[1:] - plan[:-1]) // step
@@ -1113,11 +1127,15 @@ def _cheapest_starts(tracks: _Tracks, seq: FapSequence, plan: np.ndarray, coded:
     i_size[NUM_LOW:] = ranges.ve_i_max - ranges.ve_i_min + 1
     group = np.zeros(NUM_TRACKS, dtype=np.int64)
     group[_FAP1], group[_FAP2] = 1, 2
-    cost = _period_costs(lev, ilev, coded, tracks.active, fitted, p_size, i_size, RANGE_DELTA,
-                         max(quant, 1), tracks.x, tracks.budget, group, tracks.flags,
-                         float(INTRA_BITS), float(INTRA_BITS_PER_FAP), must,
-                         seq.frame_numbers, window)
-    starts, points = _place_periods(cost, seq.frame_numbers, window, float(ACCESS_BITS), aware)
+    fn = seq.frame_numbers
+    # no access point is needed within reach of frame 0; and the search's states (rows ×
+    # rows back to the last access point) are bounded: past that, the access points are
+    # picked after the placement (access_points)
+    aware &= fn[-1] - fn[0] > window and len(fn) * (min(window, len(fn)) + 1) <= ACCESS_STATES
+    starts, points = _place_intra(lev, ilev, coded, tracks.active, fitted, p_size, i_size,
+                                  RANGE_DELTA, max(quant, 1), tracks.x, tracks.budget, group,
+                                  tracks.flags, float(INTRA_BITS), float(INTRA_BITS_PER_FAP),
+                                  must, fn, window, float(ACCESS_BITS), aware)
     starts = np.array(starts, dtype=np.int64)
     return starts, (starts[np.array(points, dtype=bool) & (starts > 0)] if aware else None)
 
