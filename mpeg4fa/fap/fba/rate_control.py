@@ -337,7 +337,7 @@ def _log2_gamma(size):
 
 
 @numba.njit(cache=True)
-def _place_intra(lev, ilev, coded, active, fitted, p_size, i_size, unit_num, quant, x, budget,
+def _place_intra(lev, coded, active, fitted, p_size, i_size, unit_num, quant, x, budget,
                  group, flags, intra_bits, fap_bits, must, fn, window, access_bits, aware):
     """Intra frames of least estimated cost: a shortest path over period boundaries
     (:func:`_relax`), with ``aware`` deciding the access points too. Returns (start rows,
@@ -382,12 +382,7 @@ def _place_intra(lev, ilev, coded, active, fitted, p_size, i_size, unit_num, qua
             still[j] = (group[j] == 0 or a > 0) and abs(x[a, j] - ref[j]) <= budget[j]
             icost[j] = 0.0
             if active[a, j] and group[j] == 0:
-                if fitted[j]:
-                    up = -(-max(ilev[a, j], 0) * quant // 60) * 60 // quant
-                    down = -(-max(-ilev[a, j], 0) * quant // 60) * 60 // quant
-                    icost[j] = fap_bits + math.log2(up + down + 1)
-                else:
-                    icost[j] = fap_bits + math.log2(i_size[j])
+                icost[j] = fap_bits + math.log2(i_size[j])
             elif active[a, j]:
                 icost[j] = math.log2(i_size[j])
         still_flags[:] = a > 0
@@ -1093,13 +1088,13 @@ def _fixed_starts(fn: np.ndarray, must: np.ndarray, window: int) -> np.ndarray:
             starts.append(max(bound - 1, a + 1))
 
 
-#: Estimated bits of an intra frame (plane header, fap_quant, mask, min/max flags, and a
-#: share of the start codes: most intra frames placed to reset the models carry none, see
-#: :func:`access_points`), per low-level FAP of its mask (its share of the min/max tables
-#: sent), of a coded P frame's header and of an arithmetic-coded segment's flush. Our
-#: measurement of what FbaWriter writes, INTRA_BITS chosen on the talk (70..100 alike,
-#: 115..150 0.2 % more); only the placement search uses them.
-INTRA_BITS, INTRA_BITS_PER_FAP, P_BITS, SEGMENT_BITS = 100, 10, 4, 2
+#: Estimated bits of an intra frame (plane header, fap_quant, mask, min/max flags; the
+#: start code of an access point is ACCESS_BITS more), per low-level FAP of its mask (its
+#: share of the min/max tables sent and of the mask), of a coded P frame's header and of
+#: an arithmetic-coded segment's flush. Our measurement of what FbaWriter writes, INTRA_BITS
+#: and INTRA_BITS_PER_FAP chosen on the talk (the middle of the plateau 60..80 × 12..18;
+#: 40 or 90..100 +0.1..0.3 %, INTRA_BITS_PER_FAP 10 +0.5 %); only the placement uses them.
+INTRA_BITS, INTRA_BITS_PER_FAP, P_BITS, SEGMENT_BITS = 70, 15, 4, 2
 #: Estimated bits an access point adds to an intra frame: the plane start code and the
 #: stuffing before it (4.5 bits on average). The placement search decides the access
 #: points while its states (rows × rows in a window, 16 bytes each) stay within
@@ -1116,7 +1111,6 @@ def _cheapest_starts(tracks: _Tracks, seq: FapSequence, plan: np.ndarray, coded:
     lev = np.zeros_like(plan)
     lev[1:] = (plan[1:] - plan[:-1]) // step
     lev[must] = 0
-    ilev = plan // step
     fitted = np.zeros(NUM_TRACKS, dtype=np.bool_)
     fitted[:NUM_LOW] = True
     ranges = Ranges()
@@ -1125,6 +1119,10 @@ def _cheapest_starts(tracks: _Tracks, seq: FapSequence, plan: np.ndarray, coded:
     i_size = np.ones(NUM_TRACKS, dtype=np.int64)
     p_size[NUM_LOW:] = ranges.ve_p_max - ranges.ve_p_min + 1
     i_size[NUM_LOW:] = ranges.ve_i_max - ranges.ve_i_min + 1
+    # the I tables stay at the decoder's defaults (_minmax: an access point resets them,
+    # so sending them rarely pays), so an intra symbol is priced over the default I range
+    ranges.install_defaults_if_unset(max(quant, 1))
+    i_size[:NUM_LOW] = (ranges.i_max - ranges.i_min + 1)[2:]
     group = np.zeros(NUM_TRACKS, dtype=np.int64)
     group[_FAP1], group[_FAP2] = 1, 2
     fn = seq.frame_numbers
@@ -1132,7 +1130,7 @@ def _cheapest_starts(tracks: _Tracks, seq: FapSequence, plan: np.ndarray, coded:
     # rows back to the last access point) are bounded: past that, the access points are
     # picked after the placement (access_points)
     aware &= fn[-1] - fn[0] > window and len(fn) * (min(window, len(fn)) + 1) <= ACCESS_STATES
-    starts, points = _place_intra(lev, ilev, coded, tracks.active, fitted, p_size, i_size,
+    starts, points = _place_intra(lev, coded, tracks.active, fitted, p_size, i_size,
                                   RANGE_DELTA, max(quant, 1), tracks.x, tracks.budget, group,
                                   tracks.flags, float(INTRA_BITS), float(INTRA_BITS_PER_FAP),
                                   must, fn, window, float(ACCESS_BITS), aware)
