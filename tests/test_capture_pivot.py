@@ -38,7 +38,7 @@ def test_gradient_matches_finite_differences():
     assert np.allclose(g, num, rtol=1e-5, atol=1e-8)
 
 
-@pytest.mark.parametrize("optimizer", ["gd", "scipy"])
+@pytest.mark.parametrize("optimizer", ["gn", "gd", "scipy"])
 def test_recovers_pivot_of_pure_rotation(optimizer):
     r = rotations()
     origin = Q.mean(axis=0)
@@ -72,7 +72,7 @@ def test_zero_weights_ignore_samples():
 def test_unknown_optimizer():
     r = rotations(10)
     with pytest.raises(ValueError):
-        estimate_pivot(Q, observe(r), r, np.ones((10, 4)), np.zeros(3), optimizer="newton")
+        estimate_pivot(Q, observe(r), r, np.ones((10, 4)), np.zeros(3), optimizer="simplex")
 
 
 def test_descent_is_bounded_by_its_evaluation_budget():
@@ -92,7 +92,7 @@ def test_a_cost_that_is_not_finite_at_the_start_is_a_capture_error():
         estimate_pivot(Q, p, r, np.ones((10, 4)), Q.mean(axis=0))
 
 
-@pytest.mark.parametrize("optimizer", ["gd", "scipy"])
+@pytest.mark.parametrize("optimizer", ["gn", "gd", "scipy"])
 def test_the_search_stays_in_the_neighbourhood_of_the_origin(optimizer):
     """§3.2: "we only search the neighbor of the origin". The true pivot lies 170 mm from
     the markers' centroid; a search ball of 100 mm stops on its sphere (the box of scipy at
@@ -102,7 +102,7 @@ def test_the_search_stays_in_the_neighbourhood_of_the_origin(optimizer):
     res = estimate_pivot(Q, observe(r), r, np.ones((600, 4)), origin, optimizer=optimizer,
                          radius=100.0)
     d = res.pivot - origin
-    if optimizer == "gd":
+    if optimizer != "scipy":
         assert np.linalg.norm(d) == pytest.approx(100.0, abs=1e-6)
     else:
         assert np.abs(d).max() == pytest.approx(100.0, abs=1e-6)

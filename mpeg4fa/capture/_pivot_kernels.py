@@ -20,62 +20,83 @@ def _unit_angle(a0, a1, a2, b0, b1, b2):  # pragma: no cover - compiled
 
 @numba.njit(cache=True)
 def _cost_grad(c, q, p, r, w, w1, w2, pull, origin):  # pragma: no cover - compiled
+    """Our eq. 4, its gradient and its Gauss–Newton matrix ``2 Σ w ∇ρ ∇ρᵀ`` (the residuals
+    ``ρ = l θ`` and ``|p − c| − l``), for the Newton-type search."""
     n, m = w.shape
     total = 0.0
     g = np.zeros(3)
+    h = np.zeros((3, 3))
     s_w = 0.0
+    a = np.empty((m, 3))           # reference edges q_i − c and their lengths, once per call
+    la = np.empty(m)
     for i in range(m):
-        a0 = q[i, 0] - c[0]
-        a1 = q[i, 1] - c[1]
-        a2 = q[i, 2] - c[2]
-        l2 = a0 * a0 + a1 * a1 + a2 * a2
-        li = np.sqrt(l2)
-        if li < 1e-12:
-            continue
-        for k in range(n):
+        a[i, 0], a[i, 1], a[i, 2] = q[i, 0] - c[0], q[i, 1] - c[1], q[i, 2] - c[2]
+        la[i] = np.sqrt(a[i, 0] * a[i, 0] + a[i, 1] * a[i, 1] + a[i, 2] * a[i, 2])
+    for k in range(n):             # frame by frame: p[k] and r[k] are contiguous
+        rr = r[k]
+        for i in range(m):
             wk = w[k, i]
-            if wk <= 0.0:
+            li = la[i]
+            if wk <= 0.0 or li < 1e-12:
                 continue
             s_w += wk
+            a0, a1, a2 = a[i, 0], a[i, 1], a[i, 2]
             b0 = p[k, i, 0] - c[0]
             b1 = p[k, i, 1] - c[1]
             b2 = p[k, i, 2] - c[2]
             bl = np.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
             if bl < 1e-12:
                 continue
-            rr = r[k]
             r0 = rr[0, 0] * a0 + rr[0, 1] * a1 + rr[0, 2] * a2
             r1 = rr[1, 0] * a0 + rr[1, 1] * a1 + rr[1, 2] * a2
             r2 = rr[2, 0] * a0 + rr[2, 1] * a1 + rr[2, 2] * a2
             bh0, bh1, bh2 = b0 / bl, b1 / bl, b2 / bl
             rh0, rh1, rh2 = r0 / li, r1 / li, r2 / li
             cos_t, sin_t, theta = _unit_angle(bh0, bh1, bh2, rh0, rh1, rh2)
-            s = theta / sin_t if sin_t > 1e-12 else 1.0
             e = bl - li
-            total += wk * (w1 * l2 * theta * theta + w2 * e * e)
-            # θ∇θ = s [(r̂ - cosθ b̂)/|b| + Rᵀ (b̂ - cosθ r̂)/|r|]
+            total += wk * (w1 * li * li * theta * theta + w2 * e * e)
+            # ∇θ = [(r̂ − cosθ b̂)/|b| + Rᵀ (b̂ − cosθ r̂)/|r|] / sinθ (0 where θ = 0: θ² is
+            # flat there), ∇l = −a/l, ∇e = a/l − b̂
             u0 = (rh0 - cos_t * bh0) / bl
             u1 = (rh1 - cos_t * bh1) / bl
             u2 = (rh2 - cos_t * bh2) / bl
             v0 = (bh0 - cos_t * rh0) / li
             v1 = (bh1 - cos_t * rh1) / li
             v2 = (bh2 - cos_t * rh2) / li
-            tg0 = s * (u0 + rr[0, 0] * v0 + rr[1, 0] * v1 + rr[2, 0] * v2)
-            tg1 = s * (u1 + rr[0, 1] * v0 + rr[1, 1] * v1 + rr[2, 1] * v2)
-            tg2 = s * (u2 + rr[0, 2] * v0 + rr[1, 2] * v1 + rr[2, 2] * v2)
-            th2 = theta * theta
-            g[0] += wk * (w1 * (-2.0 * th2 * a0 + 2.0 * l2 * tg0) + w2 * 2.0 * e * (a0 / li - bh0))
-            g[1] += wk * (w1 * (-2.0 * th2 * a1 + 2.0 * l2 * tg1) + w2 * 2.0 * e * (a1 / li - bh1))
-            g[2] += wk * (w1 * (-2.0 * th2 * a2 + 2.0 * l2 * tg2) + w2 * 2.0 * e * (a2 / li - bh2))
+            s = 1.0 / sin_t if sin_t > 1e-12 else 0.0
+            t0 = s * (u0 + rr[0, 0] * v0 + rr[1, 0] * v1 + rr[2, 0] * v2)
+            t1 = s * (u1 + rr[0, 1] * v0 + rr[1, 1] * v1 + rr[2, 1] * v2)
+            t2 = s * (u2 + rr[0, 2] * v0 + rr[1, 2] * v1 + rr[2, 2] * v2)
+            # ρ1 = l θ: ∇ρ1 = θ ∇l + l ∇θ; ρ2 = e
+            j0 = -theta * a0 / li + li * t0
+            j1 = -theta * a1 / li + li * t1
+            j2 = -theta * a2 / li + li * t2
+            e0, e1, e2 = a0 / li - bh0, a1 / li - bh1, a2 / li - bh2
+            f1 = 2.0 * wk * w1
+            f2 = 2.0 * wk * w2
+            rho = li * theta
+            g[0] += f1 * rho * j0 + f2 * e * e0
+            g[1] += f1 * rho * j1 + f2 * e * e1
+            g[2] += f1 * rho * j2 + f2 * e * e2
+            h[0, 0] += f1 * j0 * j0 + f2 * e0 * e0
+            h[0, 1] += f1 * j0 * j1 + f2 * e0 * e1
+            h[0, 2] += f1 * j0 * j2 + f2 * e0 * e2
+            h[1, 1] += f1 * j1 * j1 + f2 * e1 * e1
+            h[1, 2] += f1 * j1 * j2 + f2 * e1 * e2
+            h[2, 2] += f1 * j2 * j2 + f2 * e2 * e2
     if s_w > 0.0:
         total /= s_w
         g /= s_w
+        h /= s_w
+    h[1, 0], h[2, 0], h[2, 1] = h[0, 1], h[0, 2], h[1, 2]
     d0, d1, d2 = c[0] - origin[0], c[1] - origin[1], c[2] - origin[2]
     total += pull * (d0 * d0 + d1 * d1 + d2 * d2)
     g[0] += 2.0 * pull * d0
     g[1] += 2.0 * pull * d1
     g[2] += 2.0 * pull * d2
-    return total, g
+    for i in range(3):
+        h[i, i] += 2.0 * pull
+    return total, g, h
 
 
 @numba.njit(cache=True, inline="always")
@@ -102,8 +123,23 @@ def _edges(x, c, unit, length):  # pragma: no cover - compiled
         unit[j, 0], unit[j, 1], unit[j, 2] = e0 / lj, e1 / lj, e2 / lj
 
 
+@numba.njit(cache=True, inline="always")
+def _outer(h, f, x0, x1, x2):  # pragma: no cover - compiled
+    """``h += f · x xᵀ`` on the upper triangle (the caller mirrors it)."""
+    h[0, 0] += f * x0 * x0
+    h[0, 1] += f * x0 * x1
+    h[0, 2] += f * x0 * x2
+    h[1, 1] += f * x1 * x1
+    h[1, 2] += f * x1 * x2
+    h[2, 2] += f * x2 * x2
+
+
 @numba.njit(cache=True)
 def _paper(c, q, p, w, w1l, w2, pull, eps_a, eps_l, origin):  # pragma: no cover - compiled
+    """The paper's eq. 4 (smoothed |·|), its gradient and its IRLS matrix
+    ``Σ w ∇d ∇dᵀ / sqrt(d² + ε²)`` (the curvature of the quadratic that majorises each
+    smoothed |d| at the current point, as in Weiszfeld's algorithm), for the Newton-type
+    search."""
     n, m = w.shape
     # the reference frame's edges, angles and angle gradients (fixed for this c)
     ua = np.empty((m, 3))
@@ -119,6 +155,8 @@ def _paper(c, q, p, w, w1l, w2, pull, eps_a, eps_l, origin):  # pragma: no cover
     lb = np.empty(m)
     g_a = np.zeros(3)
     g_l = np.zeros(3)
+    h_a = np.zeros((3, 3))
+    h_l = np.zeros((3, 3))
     ang = 0.0
     lng = 0.0
     s_a = 0.0
@@ -135,9 +173,11 @@ def _paper(c, q, p, w, w1l, w2, pull, eps_a, eps_l, origin):  # pragma: no cover
             dd = wj * d / rd
             lng += wj * rd
             s_l += wj
-            g_l[0] += dd * (ub[j, 0] - ua[j, 0])
-            g_l[1] += dd * (ub[j, 1] - ua[j, 1])
-            g_l[2] += dd * (ub[j, 2] - ua[j, 2])
+            x0, x1, x2 = ub[j, 0] - ua[j, 0], ub[j, 1] - ua[j, 1], ub[j, 2] - ua[j, 2]
+            g_l[0] += dd * x0
+            g_l[1] += dd * x1
+            g_l[2] += dd * x2
+            _outer(h_l, wj / rd, x0, x1, x2)
             j2 = (j + 1) % m
             if m < 3 or w[i, j2] <= 0.0:
                 continue
@@ -150,21 +190,31 @@ def _paper(c, q, p, w, w1l, w2, pull, eps_a, eps_l, origin):  # pragma: no cover
             s_a += ww
             # every vector OP depends on c with d(P − c)/dc = −I
             dd = ww * d / rd
-            g_a[0] += dd * (k0 - h[j, 0])
-            g_a[1] += dd * (k1 - h[j, 1])
-            g_a[2] += dd * (k2 - h[j, 2])
+            x0, x1, x2 = k0 - h[j, 0], k1 - h[j, 1], k2 - h[j, 2]
+            g_a[0] += dd * x0
+            g_a[1] += dd * x1
+            g_a[2] += dd * x2
+            _outer(h_a, ww / rd, x0, x1, x2)
     total = 0.0
     g = np.zeros(3)
+    hess = np.zeros((3, 3))
     if s_l > 0.0:
         total += w2 * lng / s_l
         g += w2 * g_l / s_l
+        hess += w2 * h_l / s_l
     if s_a > 0.0:
         total += w1l * ang / s_a
         g += w1l * g_a / s_a
+        hess += w1l * h_a / s_a
     d0, d1, d2 = c[0] - origin[0], c[1] - origin[1], c[2] - origin[2]
     dn = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2 + eps_l * eps_l)
     total += pull * dn
     g[0] += pull * d0 / dn
     g[1] += pull * d1 / dn
     g[2] += pull * d2 / dn
-    return total, g
+    for k in range(3):      # the pull's majoriser (Weiszfeld): pull · |x|² / (2 |x₀|)
+        hess[k, k] += pull / dn
+    for k in range(3):
+        for k2 in range(k):
+            hess[k, k2] = hess[k2, k]
+    return total, g, hess

@@ -80,7 +80,7 @@ class CompensationOptions:
     pivot_guess: np.ndarray | None = None
     pivot_weights: PaperWeights | PivotWeights = field(default_factory=PivotWeights)
     offset_window: float = 2.0
-    optimizer: str = "gd"
+    optimizer: str = "gn"
     tol_mm: float = 1e-2
     tol_deg: float = 1e-3
     max_iter: int = 30
@@ -192,6 +192,8 @@ def estimate_head_motion(points: np.ndarray, reference: list[int], rate: float,
         raise CaptureError(f"smoothing window {opt.smooth:g} s is {window} frames at "
                            f"{rate:g} Hz: it must span {opt.smooth_order + 2}..{n} frames")
 
+    seen_sets: list[frozenset[int]] = []     # quasi-rigid marker sets, iteration by iteration
+    members: np.ndarray | None = None        # the frozen set, once a set has come back
     pivot = origin.copy()
     evals = 0           # of eq. 4 over all iterations: bounded by opt.max_evals
     r_prev = None
@@ -226,7 +228,19 @@ def estimate_head_motion(points: np.ndarray, reference: list[int], rate: float,
         if opt.quasi_rigid:
             comp = np.einsum("nji,nmj->nmi", r, points - t[:, None, :])
             comp[~ok] = np.nan
-            shape, new_w = _rigidity_weights(comp, ref, opt.rigidity_cut)
+            shape, new_w = _rigidity_weights(comp, ref, opt.rigidity_cut, members)
+            used_set = frozenset(np.flatnonzero(new_w > 0).tolist())
+            if members is None and used_set in seen_sets[:-1]:
+                # the set has come back: the markers on the cut flip in and out with each
+                # other's weight (one lip marker at 1.97 / 2.01 × the reference spread on
+                # seed 37 at 0.5 mm noise: 30 iterations, never converged). Freeze it to the
+                # markers the whole cycle agreed on; from now on their weights follow their
+                # spreads without the cut, a continuous map that settles.
+                cycle = seen_sets[seen_sets.index(used_set):]
+                members = np.zeros(m, dtype=bool)
+                members[sorted(frozenset.intersection(*cycle))] = True
+                shape, new_w = _rigidity_weights(comp, ref, opt.rigidity_cut, members)
+            seen_sets.append(used_set)
             # keep the template's pose (the mean shape is only defined up to a rigid motion;
             # without this the smoothed fits let it drift a little every iteration)
             both = np.flatnonzero((new_w > 0) & np.isfinite(template).all(axis=1))
@@ -358,9 +372,11 @@ def _anderson(xs: list[np.ndarray], fs: list[np.ndarray]) -> np.ndarray:
     return out if np.isfinite(out).all() else f[-1]
 
 
-def _rigidity_weights(comp: np.ndarray, ref: np.ndarray, cut: float
-                      ) -> tuple[np.ndarray, np.ndarray]:
-    """Head template (mean compensated shape) and rigidity weights in [0, 1]."""
+def _rigidity_weights(comp: np.ndarray, ref: np.ndarray, cut: float,
+                      members: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Head template (mean compensated shape) and rigidity weights in [0, 1]: markers
+    spreading beyond ``cut`` × the reference markers' median spread get 0, or, once the set
+    is frozen, every marker outside ``members`` (bool mask) and none inside."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)   # markers never seen: NaN, weight 0
         template = np.nanmean(comp, axis=0)
@@ -368,7 +384,10 @@ def _rigidity_weights(comp: np.ndarray, ref: np.ndarray, cut: float
     spread_ref = max(float(np.median(spread[ref])), SPREAD_FLOOR)
     spread = np.where(np.isfinite(spread), spread, np.inf)
     w = (spread_ref / np.maximum(spread, spread_ref)) ** 2
-    w[spread > cut * spread_ref] = 0.0
+    if members is None:
+        w[spread > cut * spread_ref] = 0.0
+    else:
+        w[~members] = 0.0
     w[ref] = np.maximum(w[ref], 1e-3)
     w[~np.isfinite(template).all(axis=1)] = 0.0
     return template, w

@@ -29,13 +29,15 @@ direction the data leave free (rotation about a single axis).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from mpeg4fa.errors import CaptureError
 
-__all__ = ["COSTS", "MAX_MOVE_MM", "MIN_MOVE_MM", "SEARCH_RADIUS_MM", "PaperWeights", "PivotResult",
+__all__ = ["COSTS", "MAX_MOVE_MM", "MIN_MOVE_MM", "OPTIMIZERS", "SEARCH_RADIUS_MM", "PaperWeights",
+           "PivotResult",
            "PivotWeights", "estimate_pivot", "pivot_cost"]
 
 
@@ -78,9 +80,14 @@ class PivotResult:
     evaluations: int = 0       # of eq. 4 (cost and gradient)
 
 
+Objective = Callable[[np.ndarray], tuple[float, np.ndarray, np.ndarray]]
+
+
 def _objective(q: np.ndarray, p: np.ndarray, r: np.ndarray | None, w: np.ndarray,
-               origin: np.ndarray, weights: PivotWeights | PaperWeights):
-    """``c ↦ (E(c), ∇E(c))`` of the chosen eq. 4 variant (contiguous float64 inputs)."""
+               origin: np.ndarray, weights: PivotWeights | PaperWeights) -> Objective:
+    """``c ↦ (E(c), ∇E(c), H(c))`` of the chosen eq. 4 variant (contiguous float64 inputs):
+    ``H`` is the positive semi-definite curvature model of the Newton-type search (Gauss–Newton
+    for our squared terms, the IRLS majoriser for the paper's absolute values)."""
     from mpeg4fa.capture._pivot_kernels import _cost_grad, _paper
 
     if isinstance(weights, PaperWeights):
@@ -91,7 +98,7 @@ def _objective(q: np.ndarray, p: np.ndarray, r: np.ndarray | None, w: np.ndarray
         pull = weights.w3 / weights.C
         eps = weights.eps
 
-        def f(c: np.ndarray) -> tuple[float, np.ndarray]:
+        def f(c: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
             return _paper(c, q, p, w, w1l, weights.w2, pull, eps / length, eps, origin)
         return f
     if r is None:
@@ -99,7 +106,7 @@ def _objective(q: np.ndarray, p: np.ndarray, r: np.ndarray | None, w: np.ndarray
     r = np.ascontiguousarray(r, dtype=np.float64)
     pull = weights.w3 * weights.C
 
-    def g(c: np.ndarray) -> tuple[float, np.ndarray]:
+    def g(c: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
         return _cost_grad(c, q, p, r, w, weights.w1, weights.w2, pull, origin)
     return g
 
@@ -115,7 +122,7 @@ def pivot_cost(c: np.ndarray, q: np.ndarray, p: np.ndarray, r: np.ndarray | None
                    np.nan_to_num(np.ascontiguousarray(p, dtype=np.float64)), r,
                    np.ascontiguousarray(w, dtype=np.float64),
                    np.asarray(origin, dtype=np.float64), weights)
-    cost, grad = f(np.asarray(c, dtype=np.float64))
+    cost, grad, _ = f(np.asarray(c, dtype=np.float64))
     return float(cost), grad
 
 
@@ -133,27 +140,39 @@ MIN_MOVE_MM = 1e-9
 SEARCH_RADIUS_MM = 250.0
 
 
+#: The searches of :func:`estimate_pivot` (``--optimizer``).
+OPTIMIZERS = ("gn", "gd", "scipy")
+
+
 def estimate_pivot(q: np.ndarray, p: np.ndarray, r: np.ndarray | None, w: np.ndarray,
                    origin: np.ndarray, start: np.ndarray | None = None,
                    weights: PivotWeights | PaperWeights = PivotWeights(), *,
-                   optimizer: str = "gd", tol: float = 1e-6, gtol: float = 1e-6,
+                   optimizer: str = "gn", tol: float = 1e-6, gtol: float = 1e-6,
                    max_iter: int = 500, max_evals: int = 2000,
                    radius: float = SEARCH_RADIUS_MM) -> PivotResult:
     """Minimise eq. 4 from ``start`` (default ``origin``) over the ball of ``radius`` mm
     about ``origin`` (:data:`SEARCH_RADIUS_MM`; ``inf``: all of space).
 
-    ``optimizer="gd"``: projected gradient descent with Barzilai–Borwein steps (each trial
-    move at most :data:`MAX_MOVE_MM`, projected onto the ball) and Armijo backtracking,
-    stopping when a step moves the pivot by less than ``tol`` mm and the projected gradient
-    ``c − P(c − ∇E)`` is below ``gtol`` × max(1, E) (a small step alone is no proof of
-    convergence along the flat directions of eq. 4; the gradient of a large cost cannot get
-    below its rounding), or when no trial move longer than :data:`MIN_MOVE_MM` descends; at
-    most ``max_iter`` steps and ``max_evals`` evaluations of eq. 4 (each costs frames ×
-    markers), so damaged data cannot make it run long; ``"scipy"``:
-    ``scipy.optimize.minimize`` (L-BFGS-B, the ball as a box of the same half-width) with
-    the same cost and gradient. A cost that is not finite at the start is a
-    :class:`CaptureError`.
+    ``optimizer="gn"`` (the default): projected Newton-type descent, each step
+    ``−H⁻¹∇E`` with ``H`` the Gauss–Newton matrix of our squared terms or, for the
+    paper's absolute values, the curvature of the quadratic that majorises each smoothed
+    ``|d|`` at the current point (iteratively reweighted least squares: on an L1 cost's
+    flat valley a gradient step has no scale, this one has the scale of the data), tried
+    at full length first; ``"gd"``: projected gradient descent with Barzilai–Borwein
+    steps. Both cap each trial move at :data:`MAX_MOVE_MM`, project it onto the ball and
+    backtrack (Armijo), stopping when a step moves the pivot by less than ``tol`` mm and
+    the projected gradient ``c − P(c − ∇E)`` is below ``gtol`` × max(1, E) (a small step
+    alone is no proof of convergence along the flat directions of eq. 4; the gradient of
+    a large cost cannot get below its rounding), or when no trial move longer than
+    :data:`MIN_MOVE_MM` descends; at most ``max_iter`` steps and ``max_evals`` evaluations
+    of eq. 4 (each costs frames × markers), so damaged data cannot make it run long;
+    ``"scipy"``: ``scipy.optimize.minimize`` (L-BFGS-B, the ball as a box of the same
+    half-width) with the same cost and gradient. A cost that is not finite at the start is
+    a :class:`CaptureError`.
     """
+    if optimizer not in OPTIMIZERS:
+        raise CaptureError(f"optimizer must be one of {', '.join(OPTIMIZERS)}, "
+                           f"not {optimizer!r}")
     origin = np.asarray(origin, dtype=np.float64)
     f = _objective(np.ascontiguousarray(q, dtype=np.float64),
                    np.nan_to_num(np.ascontiguousarray(p, dtype=np.float64)), r,
@@ -170,43 +189,61 @@ def estimate_pivot(q: np.ndarray, p: np.ndarray, r: np.ndarray | None, w: np.nda
         from scipy.optimize import minimize
 
         bounds = None if not np.isfinite(radius) else [(o - radius, o + radius) for o in origin]
-        res = minimize(f, c, jac=True, method="L-BFGS-B", bounds=bounds,
+        res = minimize(lambda x: f(x)[:2], c, jac=True, method="L-BFGS-B", bounds=bounds,
                        options={"maxiter": max_iter, "maxfun": max_evals, "ftol": 1e-15,
                                 "gtol": 1e-12})
         return PivotResult(np.asarray(res.x), float(res.fun), int(res.nit), bool(res.success),
                            int(res.nfev))
-    if optimizer != "gd":
-        raise CaptureError(f"optimizer must be 'gd' or 'scipy', not {optimizer!r}")
-    cost, g = f(c)
+    cost, g, h = f(c)
     evals = 1
     if not (np.isfinite(cost) and np.isfinite(g).all()):
         raise CaptureError(f"eq. 4 is not finite at the pivot "
                            f"{', '.join(f'{v:.1f}' for v in c)} mm: damaged marker data")
     step = 1.0
+    b = h       # the "gn" search's curvature: the model, rescaled along each step
     for it in range(1, max_iter + 1):
         gn = float(np.sqrt(g @ g))
         if gn == 0.0:
             return PivotResult(c, float(cost), it - 1, True, evals)
-        step = min(step, MAX_MOVE_MM / gn)
-        while True:   # Armijo backtracking on the BB step (NaN/inf trials fail the test)
-            c_new = project(c - step * g)
-            cost_new, g_new = f(c_new)
+        direction = _newton_direction(g, b) if optimizer == "gn" else None
+        if direction is None:       # gradient step of Barzilai–Borwein length
+            direction, step = -g, min(step, MAX_MOVE_MM / gn)
+        else:
+            step = min(1.0, MAX_MOVE_MM / float(np.sqrt(direction @ direction)))
+        size = float(np.sqrt(direction @ direction))
+        while True:   # Armijo backtracking (NaN/inf trials fail the test)
+            c_new = project(c + step * direction)
+            cost_new, g_new, h_new = f(c_new)
             evals += 1
             if cost_new <= cost + 1e-4 * float(g @ (c_new - c)) and np.isfinite(g_new).all():
                 break
             step *= 0.5
-            if step * gn < MIN_MOVE_MM:    # no descent left at this precision: stationary
+            if step * size < MIN_MOVE_MM:    # no descent left at this precision: stationary
                 return PivotResult(c, float(cost), it, True, evals)
             if evals >= max_evals:
                 return PivotResult(c, float(cost), it, False, evals)
         dc, dg = c_new - c, g_new - g
         moved = float(np.sqrt(dc @ dc))
         c, cost, g = c_new, cost_new, g_new
+        curv = float(dc @ dg)
+        model = float(dc @ h @ dc)
+        # the model at the new point, scaled by the curvature measured along the step
+        # (secant): the IRLS model overstates the curvature of an L1 sum near its kinks
+        scale = min(max(curv / model, 1e-3), 1e3) if curv > 0 and model > 0 else 1.0
+        b, h = h_new * scale, h_new
         pg = c - project(c - g)       # the gradient, less what points out of the ball
         if moved < tol and float(np.sqrt(pg @ pg)) < gtol * max(1.0, cost):
             return PivotResult(c, float(cost), it, True, evals)
         if evals >= max_evals:
             break
-        curv = float(dc @ dg)
         step = float(dc @ dc) / curv if curv > 0 else step * 2.0
     return PivotResult(c, float(cost), it, False, evals)
+
+
+def _newton_direction(g: np.ndarray, h: np.ndarray) -> np.ndarray | None:
+    """``−H⁻¹ g``, or None where ``H`` gives no descent direction (singular, not finite)."""
+    try:
+        d = -np.linalg.solve(h, g)
+    except np.linalg.LinAlgError:
+        return None
+    return d if np.isfinite(d).all() and float(g @ d) < 0.0 else None

@@ -31,7 +31,7 @@ from mpeg4fa.capture.markerset import (
     MarkerSet,
     recognise_markerset,
 )
-from mpeg4fa.capture.pivot import COSTS
+from mpeg4fa.capture.pivot import COSTS, OPTIMIZERS
 from mpeg4fa.cli._common import progress_steps, writable
 from mpeg4fa.errors import CaptureError, ParameterError, naming_file
 from mpeg4fa.exchange import load
@@ -294,8 +294,9 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--offset-window", type=float, default=d.offset_window, metavar="SECONDS",
                    help="moving average giving the translation offsets the pivot step "
                         f"removes (default {d.offset_window} s; 0 = none)")
-    p.add_argument("--optimizer", choices=("gd", "scipy"), default="gd",
-                   help="pivot search: gradient descent (default) or scipy L-BFGS-B")
+    p.add_argument("--optimizer", choices=OPTIMIZERS, default=d.optimizer,
+                   help="pivot search: Gauss-Newton / IRLS (default), gradient descent or "
+                        "scipy L-BFGS-B")
     p.add_argument("--w1", type=float, help="eq. 4 angle-term weight (default 1)")
     p.add_argument("--w2", type=float, help="eq. 4 edge-length weight (default 1)")
     p.add_argument("--w3", type=float, help="eq. 4 pull weight (default 1)")
