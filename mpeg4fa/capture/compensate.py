@@ -65,6 +65,11 @@ class CompensationOptions:
     selects the eq. 4 variant (:class:`PaperWeights`: the paper's; :class:`PivotWeights`:
     ours); ``offset_window`` (s) is the moving average that makes the per-frame translation
     offsets the pivot step removes (§3.3; 0: none, the pivot then minimises the raw motion).
+    The outer alternation stops when, from one iteration to the next, the pivot moves less
+    than ``tol_mm``, no frame's rotation changes by more than ``tol_deg`` (0.005°: under
+    0.01 mm at a marker 100 mm from the axis) and no quasi-rigid weight by more than
+    ``tol_weight`` (our choices: far below the 0.1 mm noise of a marker).
+    ``optimizer`` is the pivot search (:data:`mpeg4fa.capture.pivot.OPTIMIZERS`).
     ``max_iter`` bounds the outer iterations and ``max_evals`` the evaluations of eq. 4 over
     the whole estimate (each costs frames × reference markers; a clean capture needs a few
     hundred to a few thousand): the estimate then stops, ``converged`` False, not a hang.
@@ -82,7 +87,8 @@ class CompensationOptions:
     offset_window: float = 2.0
     optimizer: str = "gn"
     tol_mm: float = 1e-2
-    tol_deg: float = 1e-3
+    tol_deg: float = 5e-3
+    tol_weight: float = 5e-3
     max_iter: int = 30
     max_evals: int = 20000
 
@@ -129,8 +135,8 @@ class HeadMotion:
 
 def compensate(points: np.ndarray, motion: HeadMotion) -> np.ndarray:
     """Remove the head motion: ``R_kᵀ (p_k - t_k)`` for every frame (NaN stays NaN)."""
-    return np.einsum("nji,nmj->nmi", motion.rotations,
-                     points - motion.translations[:, None, :])
+    # row vectors: (p − t) R is Rᵀ (p − t) for every marker
+    return (points - motion.translations[:, None, :]) @ motion.rotations
 
 
 def _smooth(x: np.ndarray, window: int, order: int) -> np.ndarray:
@@ -226,7 +232,7 @@ def estimate_head_motion(points: np.ndarray, reference: list[int], rate: float,
             np.einsum("nij,nkj->nik", r, r_prev)).max())) if r_prev is not None else np.inf)
         w_step = 0.0
         if opt.quasi_rigid:
-            comp = np.einsum("nji,nmj->nmi", r, points - t[:, None, :])
+            comp = (points - t[:, None, :]) @ r            # Rᵀ (p − t), row vectors
             comp[~ok] = np.nan
             shape, new_w = _rigidity_weights(comp, ref, opt.rigidity_cut, members)
             used_set = frozenset(np.flatnonzero(new_w > 0).tolist())
@@ -253,12 +259,13 @@ def estimate_head_motion(points: np.ndarray, reference: list[int], rate: float,
                         "rotation_step_deg": None if r_prev is None else step_deg,
                         "descent_iterations": res.iterations,
                         "pivot_alternations": inner, "pivot_evaluations": used_evals,
-                        "pivot_settled": settled,
+                        "pivot_settled": settled, "weight_step": w_step,
                         "markers_used": int((weights > 0).sum())})
         r_prev = r
         if out_of_budget:
             break
-        if it > 1 and step_mm < opt.tol_mm and step_deg < opt.tol_deg and w_step < 1e-3:
+        if it > 1 and step_mm < opt.tol_mm and step_deg < opt.tol_deg and \
+                w_step < opt.tol_weight:
             converged = True
             break
 

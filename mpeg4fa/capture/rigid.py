@@ -45,7 +45,7 @@ def _weights(cur: np.ndarray, weights: np.ndarray | float) -> np.ndarray:
 def _translation(ref: np.ndarray, cur: np.ndarray, w: np.ndarray, r: np.ndarray) -> np.ndarray:
     """Eq. 2 by substitution: the weighted mean of ``cur - R ref`` over the markers."""
     cur0 = np.nan_to_num(cur)
-    resid = cur0 - np.einsum("nij,mj->nmi", r, ref)
+    resid = cur0 - ref @ np.transpose(r, (0, 2, 1))       # R ref for every frame
     total = w.sum(axis=1)
     return (w[:, :, None] * resid).sum(axis=1) / np.where(total > 0, total, 1.0)[:, None]
 
@@ -79,14 +79,15 @@ def _consecutive_basis(ref: np.ndarray, cur: np.ndarray, w: np.ndarray
                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The paper's eq. 2 vectors ``m̂_i = unit(p_{i+1} − p_i)`` of consecutive markers and
     the pseudo-correspondences ``m̂_i × m̂_{i+1}``."""
-    ua = _unit(np.broadcast_to(ref[1:] - ref[:-1], cur[:, 1:].shape))
+    n = cur.shape[0]
+    ua = _unit(ref[1:] - ref[:-1])          # the reference's: once, not per frame
     ub = _unit(cur[:, 1:] - cur[:, :-1])
     wu = np.sqrt(w[:, 1:] * w[:, :-1])
-    ca = np.cross(ua[:, :-1], ua[:, 1:])
+    ca = np.cross(ua[:-1], ua[1:])
     cb = np.cross(ub[:, :-1], ub[:, 1:])
     wc = np.sqrt(wu[:, :-1] * wu[:, 1:])
-    return (np.concatenate([ua, ca], axis=1), np.concatenate([ub, cb], axis=1),
-            np.concatenate([wu, wc], axis=1))
+    return (np.broadcast_to(np.concatenate([ua, ca]), (n, 2 * len(ua) - 1, 3)),
+            np.concatenate([ub, cb], axis=1), np.concatenate([wu, wc], axis=1))
 
 
 #: Bases of the linear method: the paper's consecutive differences, or ours from an anchor.
