@@ -38,7 +38,10 @@ def test_noise_free_pure_rotation_is_exact(method):
                                   CompensationOptions(method=method, **PER_FRAME))
     resid, rot, pivot_err = _score(sc, motion)
     assert resid <= 0.05 and rot < 1e-6 and pivot_err <= 1.0
-    assert motion.converged and motion.iterations == 2
+    # a per-frame fit does not depend on the pivot: the passes after the first only finish
+    # the pivot's alternation (the first stops at 1 % of its first move) and confirm it
+    assert motion.converged and 2 <= motion.iterations <= 3
+    assert motion.history[-1]["rotation_step_deg"] < 1e-5       # the same fit (rounding)
     assert np.allclose(motion.rotations[0], np.eye(3)) and np.allclose(motion.translations[0], 0)
     # the eq. 3 translation about the pivot vanishes for a pure rotation (up to the pivot
     # error times the rotation: 0.05 mm × 0.25 rad)

@@ -286,10 +286,10 @@ def _pivot_alternation(q: np.ndarray, p: np.ndarray, r: np.ndarray, t: np.ndarra
     """§3.3's alternation for the pivot: the translation about the current pivot (eq. 3),
     ``T_k = t_k + (R_k − I) c``, its moving average over ``window`` frames as each frame's
     translation offset, eq. 4 on the rigid points with those offsets removed, until the pivot
-    moves less than ``opt.tol_mm / 10``. A free per-frame fit lets ``T_k`` absorb any pivot,
-    so only the slow part is removed (our choice: the head's translation — posture, trunk
-    sway — is slower than its rotation); the fixed point is the pivot about which what is
-    left of the translation is smallest.
+    moves less than ``opt.tol_mm`` or 1 % of its first move, whichever is larger. A free
+    per-frame fit lets ``T_k`` absorb any pivot, so only the slow part is removed (our
+    choice: the head's translation — posture, trunk sway — is slower than its rotation);
+    the fixed point is the pivot about which what is left of the translation is smallest.
 
     The plain alternation ``c ← F(c)`` contracts by ``1 − (fast part of the rotation)``
     per round: 0.7–0.9 on the synthetic captures, 0.975 on Facial-Sing.c3d (the singer's
@@ -331,7 +331,12 @@ def _pivot_alternation(q: np.ndarray, p: np.ndarray, r: np.ndarray, t: np.ndarra
                              tol=tol, max_evals=max(1, budget - evals))
         evals += res.evaluations
         moved = float(np.linalg.norm(res.pivot - pivot))
-        if window <= 1 or moved < opt.tol_mm / 10:
+        if it == 1:
+            # inexact alternation: the motion it is given changes in the next outer iteration,
+            # so it need not settle far below the distance it starts from (1 % of its first
+            # move); the outer loop converges only once that first move is below tol_mm too
+            stop = max(opt.tol_mm, 1e-2 * moved)
+        if window <= 1 or moved < stop:
             return res, it, evals, True
         if moved < best_moved:
             best_moved, since_best, top = moved, 0, res
