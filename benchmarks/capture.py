@@ -14,6 +14,7 @@ Run: ``.venv/bin/python benchmarks/capture.py [--json]``.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -164,6 +165,64 @@ def verdicts(rows: list[dict]) -> str:
     return "Verdicts against issue #16's targets:\n\n" + "\n".join(out)
 
 
+def alternation_rows() -> list[dict]:
+    """Why the paper's method (per-frame linear fit, paper eq. 4, the §3.3 offsets) puts the
+    pivot tens of mm off on noisy captures, on the held-out seeds (pure rotation): the pivot
+    of one eq. 4 search without offsets, of one alternation round started at the true
+    pivot, and of the whole alternation; the contraction of the round map ``F`` (moduli of
+    the eigenvalues of its Jacobian, differences over 5 mm), whose fixed point amplifies a
+    round's error by about 1 / (1 − κ); and the largest local ratio
+    ``|F(c + δ) − F(c)| / δ`` over three random directions and δ = 0.001…5 mm for both
+    costs (above 1: the map does not contract there)."""
+    from mpeg4fa.capture.compensate import _pivot_alternation
+    from mpeg4fa.capture.pivot import PivotWeights, estimate_pivot
+    from mpeg4fa.capture.rigid import fit_linear
+
+    rows = []
+    for seed in HELD_OUT_SEEDS:
+        for noise in (0.1, 0.5):
+            sc = generate(60.0, 60.0, noise, translation_mm=0.0, seed=seed)
+            ref = sc.reference_indices()
+            q, p = sc.points[0, ref], np.ascontiguousarray(sc.points[:, ref])
+            r, t, _ = fit_linear(q, p, np.ones(3))
+            w, origin = np.ones((len(p), 3)), q.mean(axis=0)
+            row: dict = {"seed": seed, "noise_mm": noise}
+            for cost, weights in (("paper", PaperWeights()), ("ours", PivotWeights())):
+                opt = CompensationOptions(method="linear", smooth=0.0, quasi_rigid=False,
+                                          pivot_weights=weights)
+
+                def round_map(c, opt=opt, q=q, p=p, r=r, t=t, w=w, origin=origin,
+                              rate=sc.rate):
+                    return _pivot_alternation(q, p, r, t, w, origin, c, opt,
+                                              int(round(opt.offset_window * rate)), 10 ** 6,
+                                              max_iter=1)[0].pivot
+                f0 = round_map(sc.pivot)
+                jac = np.stack([(round_map(sc.pivot + 5.0 * e) - f0) / 5.0 for e in np.eye(3)],
+                               axis=1)
+                rng = np.random.default_rng(1)
+                c0 = sc.pivot + np.array([3.0, -2.0, 4.0])
+                fc = round_map(c0)
+                ratios = []
+                for d in (0.001, 0.01, 0.1, 1.0, 5.0):
+                    for _ in range(3):
+                        e = rng.normal(size=3)
+                        ratios.append(float(np.linalg.norm(
+                            round_map(c0 + d * e / np.linalg.norm(e)) - fc)) / d)
+                row[f"{cost}_lipschitz_max"] = max(ratios)
+                if cost == "paper":
+                    single = estimate_pivot(q, p, r, w, origin, weights=weights,
+                                            max_evals=5000).pivot
+                    full = estimate_head_motion(sc.points, ref, sc.rate, METHODS[PAPER])
+                    row.update({
+                        "no_offsets_mm": float(np.linalg.norm(single - sc.pivot)),
+                        "one_round_mm": float(np.linalg.norm(f0 - sc.pivot)),
+                        "kappa": sorted(np.abs(np.linalg.eigvals(jac)).tolist())[::-1],
+                        "alternation_mm": float(np.linalg.norm(full.pivot - sc.pivot)),
+                        "converged": full.converged})
+            rows.append(row)
+    return rows
+
+
 def facial_sing(repeats: int) -> list[dict]:
     if not FACIAL_SING.exists():
         return []
@@ -238,10 +297,14 @@ def main() -> int:
     facial_sing_sheet()
     if args.sheet_only:
         return 0
+    load_start = os.getloadavg()[0]
     syn = synthetic_rows(args.repeats)
+    load_end = os.getloadavg()[0]
     real = facial_sing(args.repeats)
+    alt = alternation_rows()
     result = {"machine": _report.machine(), "synthetic": syn, "facial_sing": real,
-              "speed_target_s": SPEED_TARGET_S}
+              "alternation": alt, "speed_target_s": SPEED_TARGET_S,
+              "load_average_1min": [load_start, load_end]}
     if args.json:
         _report.emit_json(result)
     cols = ["scenario", "method", "rotation error (deg)", "pivot error (mm)",
@@ -279,7 +342,9 @@ def main() -> int:
           "compensated and true non-rigid positions after one rigid alignment of the whole "
           "sequence; it includes the markers' own noise. Times are the best of "
           f"{args.repeats} runs, CPU time of the process (target ≤ {SPEED_TARGET_S} s) and "
-          "wall-clock time, on a 2-core machine shared with other jobs.\n\n"
+          "wall-clock time, on a 2-core machine shared with other jobs (1-minute load "
+          f"average {load_start:.1f} when the synthetic runs began, {load_end:.1f} when "
+          "they ended).\n\n"
           + _report.markdown_table(cols, rows) + "\n\nSummary on the held-out seeds "
           f"({', '.join(map(str, HELD_OUT_SEEDS))}; residuals are means over the "
           "with/without-translation scenarios):\n\n"
@@ -293,6 +358,23 @@ def main() -> int:
                "per-frame rigid transforms, so their spread (the markers' own non-rigidity) "
                "is the same before and after. Plot: `docs/img/capture-facial-sing.png`.\n\n"
                + _report.markdown_table(cols_real, rows_real))
+    cols_alt = ["seed, noise", "paper: no offsets (mm)", "paper: one round from the truth (mm)",
+                "paper: whole alternation (mm)", "paper: |eig J_F|",
+                "paper: max local ratio", "ours: max local ratio"]
+    rows_alt = [[f"{a['seed']}, {a['noise_mm']:g} mm", a["no_offsets_mm"], a["one_round_mm"],
+                 f"{a['alternation_mm']:.3g} ({'converged' if a['converged'] else 'stalled'})",
+                 " / ".join(f"{k:.3f}" for k in a["kappa"]), a["paper_lipschitz_max"],
+                 a["ours_lipschitz_max"]] for a in alt]
+    if not args.json:
+        _report.print_table("Capture: the paper's method's pivot and the §3.3 alternation",
+                            cols_alt, rows_alt)
+    md += ("\n\nThe paper's method's pivot error (pure rotation, held-out seeds; "
+           "`alternation_rows`): eq. 4 alone (no offsets), one round of the §3.3 alternation "
+           "started at the true pivot, the whole alternation; the moduli of the eigenvalues "
+           "of the round map's Jacobian (its contraction κ: the fixed point amplifies a "
+           "round's error by about 1/(1 − κ)); the largest local ratio |F(c + δ) − F(c)|/δ "
+           "(δ = 0.001–5 mm) for the paper's cost and ours (above 1: no contraction there).\n\n"
+           + _report.markdown_table(cols_alt, rows_alt))
     _report.update_section("capture", md)
     return 0
 
