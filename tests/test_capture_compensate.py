@@ -165,3 +165,22 @@ def test_the_default_alternation_converges_on_real_captures(shared_data, tmp_pat
     r = json.loads(report.read_text())
     assert r["converged"] == all(h["pivot_settled"] for h in r["history"])
     assert sum(h["pivot_evaluations"] for h in r["history"]) <= CompensationOptions().max_evals
+
+
+def test_a_quasi_rigid_marker_set_that_comes_back_is_frozen():
+    """Seed 37 at 0.5 mm noise with the linear fit: the lower lip's spread lies on the cut
+    (2.01 × the reference spread when used, 1.97 × when not). Before the freeze its set
+    flipped between 21 and 22 markers in every pass and all 30 passes ran; now the set is
+    frozen to the markers the cycle shared and the estimate converges."""
+    sc = generate(60.0, 60.0, 0.5, translation_mm=2.0, seed=37)
+    ref = sc.reference_indices()
+    motion = estimate_head_motion(sc.points, ref, sc.rate, CompensationOptions(method="linear"))
+    used = [h["markers_used"] for h in motion.history]
+    # the set came back (21, 22, 21 markers), then stays
+    flip = next(i for i in range(2, len(used)) if used[i] == used[i - 2] != used[i - 1])
+    assert len(set(used[flip:])) == 1
+    assert motion.converged and motion.iterations <= 12
+    lip = sc.labels.index("lip_lower")
+    assert motion.weights[lip] == 0.0            # the doubtful marker stays out
+    resid, _, pivot_err = _score(sc, motion)
+    assert resid <= 0.7 and pivot_err < 10.0     # the issue's residual target at 0.5 mm noise

@@ -109,3 +109,43 @@ def test_the_search_stays_in_the_neighbourhood_of_the_origin(optimizer):
     assert np.linalg.norm(res.pivot - C_TRUE) < np.linalg.norm(origin - C_TRUE) - 80.0
     free = estimate_pivot(Q, observe(r), r, np.ones((600, 4)), origin, optimizer=optimizer)
     assert np.linalg.norm(free.pivot - C_TRUE) < 0.05       # 250 mm by default: inside
+
+
+def test_gauss_newton_matrix_is_the_hessian_where_the_residuals_vanish():
+    """Our eq. 4's edge-length term and pull at the true pivot of a noise-free rotation:
+    every residual is 0, so the Gauss–Newton matrix the search uses is the exact Hessian
+    (central differences of the analytic gradient). (The angle term's model is Gauss–Newton
+    in θ, one rank per term: θ is not differentiable where it vanishes, θ² is.)"""
+    from mpeg4fa.capture.pivot import _objective
+
+    r = rotations(200)
+    wts = PivotWeights(0.0, 0.5, 1.0, 1e-3)
+    f = _objective(Q, np.ascontiguousarray(observe(r)), r, np.ones((200, 4)), Q.mean(axis=0),
+                   wts)
+    _, _, h = f(C_TRUE)
+    step = 1e-4
+    num = np.stack([(f(C_TRUE + step * e)[1] - f(C_TRUE - step * e)[1]) / (2 * step)
+                    for e in np.eye(3)])
+    assert np.allclose(h, h.T) and np.allclose(h, num, rtol=1e-4, atol=1e-8)
+
+
+@pytest.mark.parametrize("cost", ["ours", "paper"])
+def test_newton_type_search_finds_the_same_minimum_in_fewer_evaluations(cost):
+    """The default search (Gauss–Newton / IRLS curvature, secant-rescaled) against the
+    Barzilai–Borwein gradient descent on a noisy capture: the same pivot, and on the
+    paper's L1 cost a fraction of the evaluations (158 → 21 on a minute of seed 37)."""
+    from mpeg4fa.capture.pivot import PaperWeights
+    from mpeg4fa.capture.rigid import fit_linear
+    from mpeg4fa.capture.synthetic import generate
+
+    sc = generate(20.0, 60.0, 0.5, translation_mm=2.0, seed=37)
+    ref = sc.reference_indices()
+    q, p = sc.points[0, ref], np.ascontiguousarray(sc.points[:, ref])
+    r, _, _ = fit_linear(q, p, np.ones(3))
+    w = np.ones((len(p), 3))
+    wts = PaperWeights() if cost == "paper" else PivotWeights()
+    gd, gn = (estimate_pivot(q, p, r, w, q.mean(axis=0), weights=wts, optimizer=o,
+                             max_evals=5000) for o in ("gd", "gn"))
+    assert gd.converged and gn.converged
+    assert np.linalg.norm(gn.pivot - gd.pivot) < 1e-3 and gn.cost <= gd.cost + 1e-9
+    assert gn.evaluations < (gd.evaluations / 3 if cost == "paper" else gd.evaluations)
