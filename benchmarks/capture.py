@@ -359,7 +359,7 @@ def main() -> int:
                "is the same before and after. Plot: `docs/img/capture-facial-sing.png`.\n\n"
                + _report.markdown_table(cols_real, rows_real))
     cols_alt = ["seed, noise", "paper: no offsets (mm)", "paper: one round from the truth (mm)",
-                "paper: whole alternation (mm)", "paper: |eig J_F|",
+                "paper: whole alternation (mm)", "paper: eigenvalue moduli of J_F",
                 "paper: max local ratio", "ours: max local ratio"]
     rows_alt = [[f"{a['seed']}, {a['noise_mm']:g} mm", a["no_offsets_mm"], a["one_round_mm"],
                  f"{a['alternation_mm']:.3g} ({'converged' if a['converged'] else 'stalled'})",
