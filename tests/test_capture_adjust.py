@@ -65,7 +65,7 @@ def test_same_face_gives_unit_scaling_and_exact_faps(capture):
 def test_head_rotation_faps(capture):
     sc, motion, comp = capture
     conv = capture_to_faps(comp, sc.labels, sc.rate, default_markerset("paper23"), _head(),
-                           FAPU, motion=motion)
+                           FAPU, motion=motion, head_pose="neutral")
     a = conv.axes
     r_face = np.einsum("ij,njk,lk->nil", a, sc.rotations, a)
     yaw, pitch, roll = Rotation.from_matrix(r_face).as_euler("YXZ").T
@@ -74,6 +74,40 @@ def test_head_rotation_faps(capture):
     assert np.abs(vals[:, 48] - yaw / 1e-5).max() <= 1.0
     assert np.abs(vals[:, 49] - roll / 1e-5).max() <= 1.0
     assert np.abs(vals[:, 48]).max() > 10000       # the head does turn
+
+
+def test_head_rotation_faps_from_the_median_pose(capture):
+    """The default: FAPs 48–50 from the take's median head pose (R_med⁻¹ R_k), computed
+    here from the true rotations; and a take whose every pose is turned 14° up from the
+    neutral frame's (Facial-Sing's singer holds the head up in frame 0, down on the median):
+    from the neutral frame every FAP 48 shifts by those 14°, from the median pose it
+    hardly moves."""
+    sc, motion, comp = capture
+    ms = default_markerset("paper23")
+    a = capture_to_faps(comp, sc.labels, sc.rate, ms, _head(), FAPU, motion=motion).axes
+    truth = Rotation.from_matrix(np.einsum("ij,njk,lk->nil", a, sc.rotations, a))
+    med = Rotation.from_rotvec(np.median(truth.as_rotvec(), axis=0))
+    yaw, pitch, roll = (med.inv() * truth).as_euler("YXZ").T
+    vals = capture_to_faps(comp, sc.labels, sc.rate, ms, _head(), FAPU,
+                           motion=motion).sequence.values
+    for k, angle in zip((47, 48, 49), (pitch, yaw, roll), strict=True):
+        assert np.abs(vals[:, k] - angle / 1e-5).max() <= 1.0
+    # every pose turned 14° up about the face's x axis (R_k T): nearly the same
+    # median-relative pitch (the median of rotation vectors does not commute exactly with
+    # the tilt: 0.03° here), whereas from the neutral frame every FAP 48 moves by −14°
+    tilt = Rotation.from_euler("x", -np.radians(14.0))
+    tilted = motion.rotations @ (a.T @ tilt.as_matrix() @ a)      # R_k T in capture axes
+    moved = type(motion)(**{**vars(motion), "rotations": tilted})
+    again = capture_to_faps(comp, sc.labels, sc.rate, ms, _head(), FAPU,
+                            motion=moved).sequence.values
+    before, after = (capture_to_faps(comp, sc.labels, sc.rate, ms, _head(), FAPU, motion=mo,
+                                     head_pose="neutral").sequence.values for mo in (motion, moved))
+    assert np.median(np.abs(again[:, 47] - vals[:, 47])) <= 175.0      # 0.1°
+    assert np.median(after[:, 47] - before[:, 47]) == pytest.approx(-np.radians(14.0) / 1e-5,
+                                                                    rel=0.05)
+    with pytest.raises(CaptureError, match="head pose"):
+        capture_to_faps(comp, sc.labels, sc.rate, ms, _head(), FAPU, motion=motion,
+                        head_pose="first")
 
 
 def test_scaling_to_a_larger_head(capture):

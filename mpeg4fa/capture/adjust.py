@@ -32,10 +32,10 @@ from mpeg4fa.fap.tables import FAPS, NUM_FAPS, expression_number, viseme_number
 from mpeg4fa.fdp.fapu import Fapu
 from mpeg4fa.fdp.points import FeaturePoints
 
-__all__ = ["FACE_RANGES", "HEAD_LANDMARKS", "HEAD_ROTATION_FAPS", "INNER_FROM_OUTER", "LIP_PAIRS",
-           "RANGE_GROUPS", "FapConversion", "Scaling", "capture_to_faps", "extract_key_frames",
-           "face_axes", "head_distances", "key_frame", "kind_of", "load_labels", "plausible",
-           "resample", "scaling", "subject_distances"]
+__all__ = ["FACE_RANGES", "HEAD_LANDMARKS", "HEAD_POSES", "HEAD_ROTATION_FAPS",
+           "INNER_FROM_OUTER", "LIP_PAIRS", "RANGE_GROUPS", "FapConversion", "Scaling",
+           "capture_to_faps", "extract_key_frames", "face_axes", "head_distances", "key_frame",
+           "kind_of", "load_labels", "plausible", "resample", "scaling", "subject_distances"]
 
 #: The landmarks measured on the head model, as feature points (mean of the list). The FDP
 #: has no sourced forehead point: our choice is the midpoint of the inner eyebrows 4.1/4.2.
@@ -47,6 +47,10 @@ HEAD_LANDMARKS: dict[str, tuple[str, ...]] = {
 #: FAPs 48, 49, 50: head pitch (about +x, positive = down), yaw (about +y, positive =
 #: left), roll (about +z, positive = right), facts §6.2 axis convention.
 HEAD_ROTATION_FAPS = (48, 49, 50)
+#: What FAPs 48–50 are measured from (``--head-pose``): the capture's median head pose over
+#: the take (our choice, the default: the pose the actor mostly holds faces the viewer) or
+#: the neutral frame's.
+HEAD_POSES = ("median", "neutral")
 
 
 def _ranges() -> dict[int, tuple[int, int]]:
@@ -221,10 +225,14 @@ class FapConversion:
 def capture_to_faps(compensated: np.ndarray, labels: list[str], rate: float,
                     markers: MarkerSet, head_points: FeaturePoints | dict,
                     fapu: Fapu, *, neutral_frame: int = 0, motion: HeadMotion | None = None,
-                    name: str = "") -> FapConversion:
+                    head_pose: str = "median", name: str = "") -> FapConversion:
     """Convert compensated trajectories ``(n, m, 3)`` (mm) to a FAP sequence for a head with
     feature points ``head_points`` and units ``fapu``. FAPs of a marker missing in a frame
-    are left unmasked in that frame (never zero-filled)."""
+    are left unmasked in that frame (never zero-filled). With ``motion``, FAPs 48–50 give
+    the head's rotation from ``head_pose`` (:data:`HEAD_POSES`)."""
+    if head_pose not in HEAD_POSES:
+        raise CaptureError(f"head pose must be one of {', '.join(HEAD_POSES)}, not "
+                           f"{head_pose!r}")
     n, m = compensated.shape[:2]
     if not 0 <= neutral_frame < n:
         raise CaptureError(f"neutral frame {neutral_frame} outside 0..{n - 1}")
@@ -262,9 +270,14 @@ def capture_to_faps(compensated: np.ndarray, labels: list[str], rate: float,
             values[:, k] = v
             mask[:, k] = ok
     if motion is not None:
-        r_face = np.einsum("ij,njk,lk->nil", axes, motion.rotations, axes)
+        rot = Rotation.from_matrix(np.einsum("ij,njk,lk->nil", axes, motion.rotations, axes))
+        if head_pose == "median":
+            # the median pose: the per-component median of the rotation vectors from the
+            # neutral frame (robust to the moments the head is thrown back); each frame's
+            # rotation from it, R_med⁻¹ R_k, in the median pose's own axes
+            rot = Rotation.from_rotvec(np.median(rot.as_rotvec(), axis=0)).inv() * rot
         # our choice of composition: R = R_y(yaw) R_x(pitch) R_z(roll) (intrinsic Y-X-Z)
-        yaw, pitch, roll = Rotation.from_matrix(r_face).as_euler("YXZ").T
+        yaw, pitch, roll = rot.as_euler("YXZ").T
         for fap, angle in zip(HEAD_ROTATION_FAPS, (pitch, yaw, roll), strict=True):
             values[:, fap - 1] = angle / fapu.unit("AU")
             mask[:, fap - 1] = True

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from mpeg4fa.capture.adjust import (
+    HEAD_POSES,
     FapConversion,
     capture_to_faps,
     extract_key_frames,
@@ -196,7 +197,7 @@ def _head_units(args: argparse.Namespace):
 
 
 def _convert(args: argparse.Namespace, step: Callable[[str], None], points, fapu,
-             head_rotation: bool = False) -> FapConversion:
+             head_rotation: bool = False, head_pose: str = "median") -> FapConversion:
     """Compensate ``args.input`` and convert it to FAPs for the head (Section 4.2)."""
     data, found = _read_capture(args, step)
     markers = _need_markers(args, found)
@@ -205,6 +206,7 @@ def _convert(args: argparse.Namespace, step: Callable[[str], None], points, fapu
     return capture_to_faps(out.points, out.labels, out.rate, markers, points, fapu,
                            neutral_frame=args.neutral_frame,
                            motion=motion if head_rotation else None,
+                           head_pose=head_pose,
                            name=Path(args.input).stem)
 
 
@@ -220,7 +222,7 @@ def run_to_fap(args: argparse.Namespace) -> int:
     points, fapu = _head_units(args)
     labels = load("labels", args.labels) if args.labels else None
     with progress_steps(args.quiet, 4) as step:
-        conv = _convert(args, step, points, fapu, args.head_rotation)
+        conv = _convert(args, step, points, fapu, args.head_rotation, args.head_pose)
         seq = resample(conv.sequence, args.fps) if args.fps else conv.sequence
         step("writing the FAP file")
         write_fap(seq, args.output)
@@ -326,6 +328,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     f.add_argument("--fps", type=float, help="output frame rate (default: the capture's)")
     f.add_argument("--head-rotation", action="store_true",
                    help="also write head pitch/yaw/roll (FAPs 48-50)")
+    f.add_argument("--head-pose", choices=HEAD_POSES, default="median",
+                   help="FAPs 48-50 measured from the take's median head pose (default) or "
+                        "from the neutral frame's")
     f.add_argument("--labels", metavar="RANGES.json",
                    help="labelled viseme/expression time ranges for key frames")
     f.add_argument("--keyframes", metavar="OUT.json",
