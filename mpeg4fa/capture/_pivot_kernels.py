@@ -55,8 +55,8 @@ def _cost_grad(c, q, p, r, w, w1, w2, pull, origin):  # pragma: no cover - compi
             cos_t, sin_t, theta = _unit_angle(bh0, bh1, bh2, rh0, rh1, rh2)
             e = bl - li
             total += wk * (w1 * li * li * theta * theta + w2 * e * e)
-            # ∇θ = [(r̂ − cosθ b̂)/|b| + Rᵀ (b̂ − cosθ r̂)/|r|] / sinθ (0 where θ = 0: θ² is
-            # flat there), ∇l = −a/l, ∇e = a/l − b̂
+            # ∇θ = [(r̂ − cosθ b̂)/|b| + Rᵀ (b̂ − cosθ r̂)/|r|] / sinθ (taken as 0 where θ = 0,
+            # where θ² has no slope), ∇l = −a/l, ∇e = a/l − b̂
             u0 = (rh0 - cos_t * bh0) / bl
             u1 = (rh1 - cos_t * bh1) / bl
             u2 = (rh2 - cos_t * bh2) / bl

@@ -153,22 +153,23 @@ def estimate_pivot(q: np.ndarray, p: np.ndarray, r: np.ndarray | None, w: np.nda
     """Minimise eq. 4 from ``start`` (default ``origin``) over the ball of ``radius`` mm
     about ``origin`` (:data:`SEARCH_RADIUS_MM`; ``inf``: all of space).
 
-    ``optimizer="gn"`` (the default): projected Newton-type descent, each step
-    ``−H⁻¹∇E`` with ``H`` the Gauss–Newton matrix of our squared terms or, for the
-    paper's absolute values, the curvature of the quadratic that majorises each smoothed
-    ``|d|`` at the current point (iteratively reweighted least squares: on an L1 cost's
-    flat valley a gradient step has no scale, this one has the scale of the data), tried
-    at full length first; ``"gd"``: projected gradient descent with Barzilai–Borwein
-    steps. Both cap each trial move at :data:`MAX_MOVE_MM`, project it onto the ball and
-    backtrack (Armijo), stopping when a step moves the pivot by less than ``tol`` mm and
-    the projected gradient ``c − P(c − ∇E)`` is below ``gtol`` × max(1, E) (a small step
-    alone is no proof of convergence along the flat directions of eq. 4; the gradient of
-    a large cost cannot get below its rounding), or when no trial move longer than
-    :data:`MIN_MOVE_MM` descends; at most ``max_iter`` steps and ``max_evals`` evaluations
-    of eq. 4 (each costs frames × markers), so damaged data cannot make it run long;
-    ``"scipy"``: ``scipy.optimize.minimize`` (L-BFGS-B, the ball as a box of the same
-    half-width) with the same cost and gradient. A cost that is not finite at the start is
-    a :class:`CaptureError`.
+    ``optimizer="gn"`` (the default): projected Newton-type descent, each step ``−H⁻¹∇E``
+    with ``H`` the Gauss–Newton matrix of our squared terms or, for the paper's absolute
+    values, the curvature of the quadratic that majorises each smoothed ``|d|`` at the
+    current point (iteratively reweighted least squares: on an L1 cost's flat valley a
+    gradient step has no scale, this one has the scale of the data), the model scaled by the
+    curvature the last step measured (secant ratio; the IRLS model overstates it near the
+    kinks), tried at full length first; ``"gd"``: projected gradient descent with
+    Barzilai–Borwein steps. Both cap each trial move at :data:`MAX_MOVE_MM`, project it onto
+    the ball and backtrack (Armijo), stopping when a step moves the pivot by less than
+    ``tol`` mm and the projected gradient ``c − P(c − ∇E)`` is below ``gtol`` × max(1, E) (a
+    small step alone is no proof of convergence along the flat directions of eq. 4; the
+    gradient of a large cost cannot get below its rounding), or when no trial move longer
+    than :data:`MIN_MOVE_MM` descends; at most ``max_iter`` steps and ``max_evals``
+    evaluations of eq. 4 (each costs frames × markers), so damaged data cannot make it run
+    long; ``"scipy"``: ``scipy.optimize.minimize`` (L-BFGS-B, the ball as a box of the same
+    half-width) with the same cost and gradient. A cost that is not finite at the start is a
+    :class:`CaptureError`.
     """
     if optimizer not in OPTIMIZERS:
         raise CaptureError(f"optimizer must be one of {', '.join(OPTIMIZERS)}, "
