@@ -72,7 +72,7 @@ def test_zero_weights_ignore_samples():
 def test_unknown_optimizer():
     r = rotations(10)
     with pytest.raises(ValueError):
-        estimate_pivot(Q, observe(r), r, np.ones((10, 4)), np.zeros(3), optimizer="simplex")
+        estimate_pivot(Q, observe(r), r, np.ones((10, 4)), np.zeros(3), optimizer="newton")
 
 
 def test_descent_is_bounded_by_its_evaluation_budget():
