@@ -65,6 +65,11 @@ class CompensationOptions:
     selects the eq. 4 variant (:class:`PaperWeights`: the paper's; :class:`PivotWeights`:
     ours); ``offset_window`` (s) is the moving average that makes the per-frame translation
     offsets the pivot step removes (§3.3; 0: none, the pivot then minimises the raw motion).
+    The outer alternation stops when, from one iteration to the next, the pivot moves less
+    than ``tol_mm``, no frame's rotation changes by more than ``tol_deg`` (0.005°: under
+    0.01 mm at a marker 100 mm from the axis) and no quasi-rigid weight by more than
+    ``tol_weight`` (our choices: far below the 0.1 mm noise of a marker).
+    ``optimizer`` is the pivot search (:data:`mpeg4fa.capture.pivot.OPTIMIZERS`).
     ``max_iter`` bounds the outer iterations and ``max_evals`` the evaluations of eq. 4 over
     the whole estimate (each costs frames × reference markers; a clean capture needs a few
     hundred to a few thousand): the estimate then stops, ``converged`` False, not a hang.
@@ -80,9 +85,10 @@ class CompensationOptions:
     pivot_guess: np.ndarray | None = None
     pivot_weights: PaperWeights | PivotWeights = field(default_factory=PivotWeights)
     offset_window: float = 2.0
-    optimizer: str = "gd"
+    optimizer: str = "gn"
     tol_mm: float = 1e-2
-    tol_deg: float = 1e-3
+    tol_deg: float = 5e-3
+    tol_weight: float = 5e-3
     max_iter: int = 30
     max_evals: int = 20000
 
@@ -129,8 +135,8 @@ class HeadMotion:
 
 def compensate(points: np.ndarray, motion: HeadMotion) -> np.ndarray:
     """Remove the head motion: ``R_kᵀ (p_k - t_k)`` for every frame (NaN stays NaN)."""
-    return np.einsum("nji,nmj->nmi", motion.rotations,
-                     points - motion.translations[:, None, :])
+    # row vectors: (p − t) R is Rᵀ (p − t) for every marker
+    return (points - motion.translations[:, None, :]) @ motion.rotations
 
 
 def _smooth(x: np.ndarray, window: int, order: int) -> np.ndarray:
@@ -192,6 +198,8 @@ def estimate_head_motion(points: np.ndarray, reference: list[int], rate: float,
         raise CaptureError(f"smoothing window {opt.smooth:g} s is {window} frames at "
                            f"{rate:g} Hz: it must span {opt.smooth_order + 2}..{n} frames")
 
+    seen_sets: list[frozenset[int]] = []     # quasi-rigid marker sets, iteration by iteration
+    members: np.ndarray | None = None        # the frozen set, once a set has come back
     pivot = origin.copy()
     evals = 0           # of eq. 4 over all iterations: bounded by opt.max_evals
     r_prev = None
@@ -224,9 +232,21 @@ def estimate_head_motion(points: np.ndarray, reference: list[int], rate: float,
             np.einsum("nij,nkj->nik", r, r_prev)).max())) if r_prev is not None else np.inf)
         w_step = 0.0
         if opt.quasi_rigid:
-            comp = np.einsum("nji,nmj->nmi", r, points - t[:, None, :])
+            comp = (points - t[:, None, :]) @ r            # Rᵀ (p − t), row vectors
             comp[~ok] = np.nan
-            shape, new_w = _rigidity_weights(comp, ref, opt.rigidity_cut)
+            shape, new_w = _rigidity_weights(comp, ref, opt.rigidity_cut, members)
+            used_set = frozenset(np.flatnonzero(new_w > 0).tolist())
+            if members is None and used_set in seen_sets[:-1]:
+                # the set has come back: the markers on the cut flip in and out with each
+                # other's weight (one lip marker at 1.97 / 2.01 × the reference spread on
+                # seed 37 at 0.5 mm noise: 30 iterations, never converged). Freeze it to the
+                # markers the whole cycle agreed on; from now on their weights follow their
+                # spreads without the cut, a continuous map that settles.
+                cycle = seen_sets[seen_sets.index(used_set):]
+                members = np.zeros(m, dtype=bool)
+                members[sorted(frozenset.intersection(*cycle))] = True
+                shape, new_w = _rigidity_weights(comp, ref, opt.rigidity_cut, members)
+            seen_sets.append(used_set)
             # keep the template's pose (the mean shape is only defined up to a rigid motion;
             # without this the smoothed fits let it drift a little every iteration)
             both = np.flatnonzero((new_w > 0) & np.isfinite(template).all(axis=1))
@@ -239,12 +259,13 @@ def estimate_head_motion(points: np.ndarray, reference: list[int], rate: float,
                         "rotation_step_deg": None if r_prev is None else step_deg,
                         "descent_iterations": res.iterations,
                         "pivot_alternations": inner, "pivot_evaluations": used_evals,
-                        "pivot_settled": settled,
+                        "pivot_settled": settled, "weight_step": w_step,
                         "markers_used": int((weights > 0).sum())})
         r_prev = r
         if out_of_budget:
             break
-        if it > 1 and step_mm < opt.tol_mm and step_deg < opt.tol_deg and w_step < 1e-3:
+        if it > 1 and step_mm < opt.tol_mm and step_deg < opt.tol_deg and \
+                w_step < opt.tol_weight:
             converged = True
             break
 
@@ -265,10 +286,10 @@ def _pivot_alternation(q: np.ndarray, p: np.ndarray, r: np.ndarray, t: np.ndarra
     """§3.3's alternation for the pivot: the translation about the current pivot (eq. 3),
     ``T_k = t_k + (R_k − I) c``, its moving average over ``window`` frames as each frame's
     translation offset, eq. 4 on the rigid points with those offsets removed, until the pivot
-    moves less than ``opt.tol_mm / 10``. A free per-frame fit lets ``T_k`` absorb any pivot,
-    so only the slow part is removed (our choice: the head's translation — posture, trunk
-    sway — is slower than its rotation); the fixed point is the pivot about which what is
-    left of the translation is smallest.
+    moves less than ``opt.tol_mm`` or 1 % of its first move, whichever is larger. A free
+    per-frame fit lets ``T_k`` absorb any pivot, so only the slow part is removed (our
+    choice: the head's translation — posture, trunk sway — is slower than its rotation);
+    the fixed point is the pivot about which what is left of the translation is smallest.
 
     The plain alternation ``c ← F(c)`` contracts by ``1 − (fast part of the rotation)``
     per round: 0.7–0.9 on the synthetic captures, 0.975 on Facial-Sing.c3d (the singer's
@@ -310,7 +331,12 @@ def _pivot_alternation(q: np.ndarray, p: np.ndarray, r: np.ndarray, t: np.ndarra
                              tol=tol, max_evals=max(1, budget - evals))
         evals += res.evaluations
         moved = float(np.linalg.norm(res.pivot - pivot))
-        if window <= 1 or moved < opt.tol_mm / 10:
+        if it == 1:
+            # inexact alternation: the motion it is given changes in the next outer iteration,
+            # so it need not settle far below the distance it starts from (1 % of its first
+            # move); the outer loop converges only once that first move is below tol_mm too
+            stop = max(opt.tol_mm, 1e-2 * moved)
+        if window <= 1 or moved < stop:
             return res, it, evals, True
         if moved < best_moved:
             best_moved, since_best, top = moved, 0, res
@@ -358,9 +384,11 @@ def _anderson(xs: list[np.ndarray], fs: list[np.ndarray]) -> np.ndarray:
     return out if np.isfinite(out).all() else f[-1]
 
 
-def _rigidity_weights(comp: np.ndarray, ref: np.ndarray, cut: float
-                      ) -> tuple[np.ndarray, np.ndarray]:
-    """Head template (mean compensated shape) and rigidity weights in [0, 1]."""
+def _rigidity_weights(comp: np.ndarray, ref: np.ndarray, cut: float,
+                      members: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Head template (mean compensated shape) and rigidity weights in [0, 1]: markers
+    spreading beyond ``cut`` × the reference markers' median spread get 0, or, once the set
+    is frozen, every marker outside ``members`` (bool mask) and none inside."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)   # markers never seen: NaN, weight 0
         template = np.nanmean(comp, axis=0)
@@ -368,7 +396,10 @@ def _rigidity_weights(comp: np.ndarray, ref: np.ndarray, cut: float
     spread_ref = max(float(np.median(spread[ref])), SPREAD_FLOOR)
     spread = np.where(np.isfinite(spread), spread, np.inf)
     w = (spread_ref / np.maximum(spread, spread_ref)) ** 2
-    w[spread > cut * spread_ref] = 0.0
+    if members is None:
+        w[spread > cut * spread_ref] = 0.0
+    else:
+        w[~members] = 0.0
     w[ref] = np.maximum(w[ref], 1e-3)
     w[~np.isfinite(template).all(axis=1)] = 0.0
     return template, w
