@@ -7,7 +7,8 @@ import pytest
 
 from mpeg4fa.animation import FaceAnimator, default_camera
 from mpeg4fa.animation.animator import rotation_matrix
-from mpeg4fa.animation.individualise import default_head
+from mpeg4fa.animation.individualise import default_head, rim_distance
+from mpeg4fa.animation.skirt import SKIRT_HEIGHT_MM, SKIRT_INNER_MM
 from mpeg4fa.errors import AnimationError, FapRangeError
 from mpeg4fa.fap.keyframes import EXPRESSION_KEYFRAMES, VISEME_KEYFRAMES, viseme_vector
 from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, VisemeParams
@@ -36,7 +37,15 @@ def _areas(v, tri):
 
 def test_neutral_frame_is_the_head(anim):
     plane, mask, cavity, glasses = anim.meshes(None)
-    np.testing.assert_array_equal(mask.vertices, anim.head.vertices)
+    head = anim.head.vertices
+    np.testing.assert_array_equal(mask.vertices[:, :2], head[:, :2])
+    # the depth: the head's plus the skirt's (mpeg4fa/animation/skirt.py), 35 mm on the rim
+    # (z = 0 there) and nothing from 25 mm inside it
+    lift = mask.vertices[:, 2].astype(np.float64) - head[:, 2]
+    rim = head[:, 2] == 0
+    np.testing.assert_allclose(lift[rim], SKIRT_HEIGHT_MM, atol=1e-5)
+    far = rim_distance(head.astype(np.float64), anim.head.triangles) >= SKIRT_INNER_MM
+    assert far.sum() > 200 and np.abs(lift[far]).max() <= 1e-5
     np.testing.assert_array_equal(mask.uv, anim.head.uv)
     assert plane.alpha is anim.head.alpha
     corners = anim.head.plane_rectangle()
@@ -136,7 +145,7 @@ def test_head_rotation_about_the_neck_joint(anim):
     yaw = np.radians(30)
     vals = _vals(f49=yaw / 1e-5)
     mask = anim.meshes(values=vals)[1]
-    v0 = anim.neutral
+    v0 = anim.meshes(None)[1].vertices.astype(np.float64)  # neutral, with the skirt's depth
     j = head.neck_joint.astype(np.float64)
     nose = head.feature_points["9.3"]
     r = rotation_matrix(0, yaw, 0)

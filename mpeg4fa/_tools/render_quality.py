@@ -21,6 +21,20 @@ Definitions (docs/benchmarks.md, render-quality section):
   (lips, eyes, brows, nose), and without the rectangle around the eyes and brows that holds
   the glasses. The **interior step** is the largest step between two interior pixels; the
   photo render's largest step over the same pixel pairs is given beside it.
+* The **turn step** (doubled or cut features at the silhouette of a turned face) compares
+  each step in the outer band with what the photo has at the places shown: a *pre-image
+  render* of the same meshes with the photo replaced by its own texel coordinates (mask
+  opaque, plane and overlay where their alpha is > 0, no anti-aliasing) gives for every pixel
+  the photo texel P(p) it shows (8-bit coordinates: within 2.4 texels). The photo's *local
+  contrast* at a texel is the largest ``max over R, G, B`` range of the photo in the square of
+  half-width k texels around it (k = the texels one screen pixel spans at the neutral pose,
+  rounded up, plus 2 for the coordinates' rounding). The turn step is the largest excess of a
+  step between two 4-neighbours of the outer band that both show the photo over the larger of
+  the local contrasts at their pre-images: a step the photo has at that place (the jaw
+  shadow, the glasses) is not counted, the photo's content cut or repeated across the rim is.
+  The **content gap** is the largest distance (mm, in the photo) between the pre-images of
+  two such neighbours, less the size of one pixel there: how much of the photo a turned
+  face's far side leaves out between two pixels.
 * The **edge error** of a contour band is the mean and the largest ``max over R, G, B`` of
   ``|P − Q|`` over the band, with ``Q`` the same frame rendered at 4× the size and
   box-filtered down (16 samples per pixel): what exact coverage would give.
@@ -32,6 +46,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from PIL import Image
 
 from mpeg4fa._tools.contact_sheet import HEAD_TURNS
 from mpeg4fa.decoder.renderer import FaceRenderer
@@ -92,6 +107,8 @@ class EdgeQuality:
 
     contour_step: int
     seam: int
+    turn_step: int
+    gap_mm: float
     mouth_step: int
     interior_step: int
     interior_photo_step: int
@@ -166,6 +183,79 @@ def _pair_excess(steps: tuple[np.ndarray, np.ndarray], ref: tuple[np.ndarray, np
     return max(_pair_max(diff, region), 0)
 
 
+def _preimage(meshes: list[TexturedMesh], renderer: FaceRenderer, size: int
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """(size, size, 2) photo texel (x, y) each pixel shows and (size, size) whether it shows
+    the photo (plane, mask or overlay; not the interior or the background)."""
+    plane, mask, cavity, *accessories = meshes  # FaceAnimator.meshes' draw order
+    th, tw = plane.texture.shape[:2]
+    code = np.zeros((th, tw, 3), np.uint8)  # the texel coordinates as colours, blue 0
+    code[..., 0] = np.rint(np.arange(tw) * 255.0 / (tw - 1))[None, :]
+    code[..., 1] = np.rint(np.arange(th) * 255.0 / (th - 1))[:, None]
+
+    def coded(m: TexturedMesh, keep_alpha: bool) -> TexturedMesh:
+        alpha = None
+        if keep_alpha and m.alpha is not None:
+            alpha = np.where(m.alpha > 0, 255, 0).astype(np.uint8)
+        return TexturedMesh(m.vertices, m.triangles, m.uv, code, alpha)
+
+    flat = [coded(plane, True), coded(mask, False),
+            TexturedMesh(cavity.vertices, cavity.triangles, cavity.uv,
+                         np.full((1, 1, 3), 255, np.uint8))]
+    flat += [coded(m, True) for m in accessories]
+    img = render(flat, renderer.camera, size, size, (255, 255, 255)).astype(np.float64)
+    texel = np.stack([img[..., 0] * (tw - 1) / 255.0, img[..., 1] * (th - 1) / 255.0], -1)
+    return texel, img[..., 2] == 0
+
+
+def _turn_measures(picture: np.ndarray, meshes: list[TexturedMesh], renderer: FaceRenderer,
+                   size: int, band: np.ndarray) -> tuple[int, float]:
+    """Turn step and content gap (module docstring) over the pixel pairs of ``band``."""
+    from scipy import ndimage
+
+    head = renderer.head
+    texel, photo_px = _preimage(meshes, renderer, size)
+    pixel_mm = _pixel_mm(renderer, size)
+    per_px = pixel_mm / float(head.pixel_mm)  # texels one screen pixel spans
+    # the photo's own steps at the screen's scale: resampled to one sample per pixel, the
+    # step to the 4-neighbours, the largest within the pre-images' rounding (1.2 texels)
+    tex = renderer.animator.texture
+    th, tw = tex.shape[:2]
+    small = np.asarray(Image.fromarray(tex).resize(
+        (max(round(tw / per_px), 2), max(round(th / per_px), 2)), Image.Resampling.BOX))
+    sh, sv = _steps(small)
+    own = np.zeros(small.shape[:2], np.int64)
+    own[:, 1:] = np.maximum(own[:, 1:], sh)
+    own[:, :-1] = np.maximum(own[:, :-1], sh)
+    own[1:] = np.maximum(own[1:], sv)
+    own[:-1] = np.maximum(own[:-1], sv)
+    r = 1 + math.ceil(1.2 / per_px)
+    own = ndimage.maximum_filter(own, size=2 * r + 1)
+    ix = np.clip((texel[..., 0] / tw * own.shape[1]).astype(np.int64), 0, own.shape[1] - 1)
+    iy = np.clip((texel[..., 1] / th * own.shape[0]).astype(np.int64), 0, own.shape[0] - 1)
+    local = own[iy, ix]
+    h, v = _steps(picture)
+    ok = band & photo_px
+    step, gap = 0, 0.0
+    for d, (a, b) in ((h, (np.s_[:, 1:], np.s_[:, :-1])), (v, (np.s_[1:], np.s_[:-1]))):
+        sel = ok[a] & ok[b]
+        if not sel.any():
+            continue
+        excess = d - np.maximum(local[a], local[b])
+        step = max(step, int(excess[sel].max()))
+        dist = np.hypot(*(texel[a] - texel[b]).transpose(2, 0, 1)) * float(head.pixel_mm)
+        gap = max(gap, float(dist[sel].max()) - pixel_mm)
+    return max(step, 0), max(gap, 0.0)
+
+
+def _pixel_mm(renderer: FaceRenderer, size: int) -> float:
+    """Size (mm) of one screen pixel at the depth of the image plane, neutral pose."""
+    head = renderer.head
+    pts = np.array([[0.0, 0.0, head.plane_z], [10.0, 0.0, head.plane_z]])
+    scr = renderer.camera.project(pts, size, size)
+    return 10.0 / float(abs(scr[1, 0] - scr[0, 0]))
+
+
 def _interior(ids: np.ndarray, renderer: FaceRenderer, meshes: list[TexturedMesh],
               size: int) -> np.ndarray:
     mask = ids == _ID_MASK
@@ -206,9 +296,11 @@ def edge_quality(renderer: FaceRenderer, frame: FapFrame) -> EdgeQuality:
     interior = _interior(ids, renderer, meshes, size)
     exact = _downsampled(renderer, meshes, size)
     err = np.abs(picture.astype(np.int64) - exact).max(axis=2)
+    turn_step, gap = _turn_measures(picture, meshes, renderer, size, outer)
     return EdgeQuality(
         contour_step=_pair_max(steps, outer),
         seam=_pair_excess(steps, photo_steps, outer),
+        turn_step=turn_step, gap_mm=gap,
         mouth_step=_pair_max(steps, mouth),
         interior_step=_pair_max(steps, interior),
         interior_photo_step=_pair_max(photo_steps, interior),

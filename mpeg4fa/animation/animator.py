@@ -45,6 +45,7 @@ from mpeg4fa.animation.interior import build_interior
 from mpeg4fa.animation.rbf import RbfSystem, apply
 from mpeg4fa.animation.rig import EyeRig, FieldRig, Rig
 from mpeg4fa.animation.rigid import rigid_layer
+from mpeg4fa.animation.skirt import SKIRT_PLANE_INNER_MM, lift_field, rim_lift
 from mpeg4fa.errors import AnimationError
 from mpeg4fa.fap.keyframe_file import KeyFrameFile
 from mpeg4fa.fap.keyframes import key_tables, low_level_from_high
@@ -373,6 +374,12 @@ class FaceAnimator:
         middle = np.concatenate([e.middle for e in self._eyes])
         self._mask_tris = self.head.triangles[~np.isin(self.head.triangles, middle).any(axis=1)]
         self._feather = rim_feather(self.head, self._mask_tris)
+        # the skirt (:mod:`.skirt`): one static depth field over the photo, added to every
+        # point drawn — mask, interior, overlay, image plane — after the deformation (the RBF
+        # fields keep the neutral mask's distances)
+        rim = self._feather.rim if self._feather is not None else np.zeros((0, 2), np.int64)
+        self._rim_xy = v[rim][:, :, :2]
+        self._lift_field = lift_field(self._rim_xy)
         # the mask's edges to anti-alias: its openings (its rim fades out instead)
         edges = boundary_edges(self._mask_tris)
         if self._feather is not None:
@@ -383,6 +390,14 @@ class FaceAnimator:
         lo = np.flatnonzero(self.head.regions == LOWER_LIP)
         same = np.all(v[up][:, None, :] == v[lo][None, :, :], axis=2)
         self._lip_pairs = np.column_stack([up[np.nonzero(same)[0]], lo[np.nonzero(same)[1]]])
+
+    def _lifted(self, points: np.ndarray) -> np.ndarray:
+        """``points`` (N, 3) mm raised by the skirt's depth where they are
+        (:class:`.skirt.LiftField`): the deformed mask and interior, the overlay — so that a
+        vertex the face moves under the overlay (a lid in a blink) keeps its depth below it."""
+        out = points.copy()
+        out[:, 2] += self._lift_field.at(points)
+        return out
 
     def _setup_fields(self) -> None:
         head, fp, v = self.head, self.head.feature_points, self.neutral
@@ -430,10 +445,12 @@ class FaceAnimator:
         self._neck_bottom_y = float(v[:, 1].min())
         self._neck_half = float(np.abs(v[neck, 0]).max()) if neck.any() else 40.0
         self._w_mask = _Weights.of(self._weights(v[:, :2]))
+        if self._rigid is not None:
+            self._rigid_points = self._lifted(self._rigid.points)
         self._w_cavity = _Weights.of(self._weights(self._cavity_neutral[:, :2]))
         if self._rigid is not None:
             self._w_rigid = _Weights.of(self._weights(self._rigid.points[:, :2]))
-            self._rigid_still = self._rigid_mesh(self._rigid.points)
+            self._rigid_still = self._rigid_mesh(self._rigid_points)
 
     def _rigid_mesh(self, points: np.ndarray) -> TexturedMesh:
         layer = self._rigid
@@ -448,7 +465,10 @@ class FaceAnimator:
         gx, gy = np.meshgrid(xs, ys)
         px = np.column_stack([gx.ravel(), gy.ravel()])
         xy = head.photo_to_model(px)
-        self._plane_neutral = np.column_stack([xy, np.full(len(xy), head.plane_z)])
+        # the plane's skirt: the same height and outer fall, a wider one inside (hidden but
+        # under the rim's feather)
+        lift = rim_lift(xy, self._rim_xy, inner=SKIRT_PLANE_INNER_MM)
+        self._plane_neutral = np.column_stack([xy, head.plane_z + lift])
         self._plane_uv = np.column_stack([px[:, 0] / w, px[:, 1] / h]).astype(np.float32)
         nx, ny = len(xs), len(ys)
         idx = np.arange(nx * ny).reshape(ny, nx)
@@ -478,6 +498,13 @@ class FaceAnimator:
                               np.concatenate([moving.triangles[inside],
                                               moving.triangles[~inside]]),
                               moving.uv, int(inside.sum()))
+        # the whole plane of a turning head in the order the two parts draw in: the moving
+        # cells inside the silhouette (its opaque prefix), the unmoving part, the other
+        # moving cells — the same pixels where the lifted plane (:mod:`.skirt`) turns over
+        # parts of itself (opaque cells behind a semi-transparent edge)
+        rest = self._plane_tris[n_still:]
+        self._plane_turning = np.concatenate([rest[inside], self._plane_tris[:n_still],
+                                              rest[~inside]])
 
     # -- per frame ------------------------------------------------------------------------
     def low_level(self, frame: FapFrame | None) -> np.ndarray:
@@ -620,6 +647,7 @@ class FaceAnimator:
         if vals.shape != (NUM_FAPS,) or not np.isfinite(vals).all():
             raise AnimationError(f"need 68 finite FAP values, got shape {vals.shape}")
         mask_v, cav_v = self.deform(vals)
+        mask_v, cav_v = self._lifted(mask_v), self._lifted(cav_v)
         rot = self._rotations(vals)
         mask_v = self._rotate(mask_v, self._w_mask, rot)
         cav_v = self._rotate(cav_v, self._w_cavity, rot)
@@ -632,7 +660,9 @@ class FaceAnimator:
         else:
             plane_v = self._rotate(self._plane_neutral, self._w_plane, rot)
             planes = [TexturedMesh(plane_v, self._plane_tris, self._plane_uv, self.texture,
-                                   self.alpha)]
+                                   self.alpha) if rot is None else
+                      TexturedMesh(plane_v, self._plane_turning, self._plane_uv, self.texture,
+                                   self.alpha, opaque_triangles=self._plane_moving[4])]
         layer = self._rigid
         # the mask before the interior: the z-buffer then drops the interior's hidden
         # fragments before texturing them (the same picture either way: it lies behind);
@@ -654,7 +684,7 @@ class FaceAnimator:
         ]
         if layer is not None:  # the accessories: the head's rotation only
             out.append(self._rigid_still if rot is None else
-                       self._rigid_mesh(self._rotate(layer.points, self._w_rigid, rot)))
+                       self._rigid_mesh(self._rotate(self._rigid_points, self._w_rigid, rot)))
         return out
 
 

@@ -45,6 +45,8 @@ from mpeg4fa.animation.animator import (
     default_camera,
 )
 from mpeg4fa.animation.feather import FEATHER_MM
+from mpeg4fa.animation.skirt import (SKIRT_GRID_MM, SKIRT_HEIGHT_MM, SKIRT_INNER_MM,
+                                     SKIRT_OUTER_MM, SKIRT_PLANE_INNER_MM)
 from mpeg4fa.animation.interior import JAW_FAPS
 from mpeg4fa.fap.tables import FAPS
 from mpeg4fa.fdp.fapu import ANGLE_UNIT, FAPU_DIVISOR
@@ -68,7 +70,8 @@ def animator_tables() -> dict:
     (the FAPU displacement table, :meth:`Fapu.displacement_matrix`), the jaw ride and the
     derived points (:meth:`FaceAnimator._setup_linear_map`), the RBF fields' feature points,
     the region codes and the animator's constants (with the width of the band the mask fades
-    in over, :data:`~mpeg4fa.animation.feather.FEATHER_MM`)."""
+    in over, :data:`~mpeg4fa.animation.feather.FEATHER_MM`, and the skirt's height and
+    widths, :mod:`mpeg4fa.animation.skirt`)."""
     return {
         "faps": [{"unit": f.unit, "axis": list(f.axis) if f.axis else None,
                   "featurePoint": f.feature_point} for f in FAPS],
@@ -84,6 +87,9 @@ def animator_tables() -> dict:
         "eyeballRadiusEs": EYEBALL_RADIUS_ES, "pupilLimitX": PUPIL_LIMIT_X,
         "pupilLimitY": PUPIL_LIMIT_Y, "lipSeal": LIP_SEAL_MM, "weightSteps": WEIGHT_STEPS,
         "planeStepPx": PLANE_STEP_PX, "featherMm": FEATHER_MM,
+        "skirtHeightMm": SKIRT_HEIGHT_MM, "skirtInnerMm": SKIRT_INNER_MM,
+        "skirtOuterMm": SKIRT_OUTER_MM, "skirtPlaneInnerMm": SKIRT_PLANE_INNER_MM,
+        "skirtGridMm": SKIRT_GRID_MM,
     }
 
 

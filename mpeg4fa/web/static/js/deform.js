@@ -73,6 +73,72 @@ function addSparse(rows, values, out) {
 const clip = (x, lo, hi) => Math.min(hi, Math.max(lo, x));
 
 /** Grid of quads (a c b, then b c d per cell, like the animator) over nx × ny points. */
+/** The skirt's depth (mm) at x, y for the rim segments `seg` (ax, ay, bx, by in mm each),
+ * falling over `inner` mm inside the rim and `outer` mm outside:
+ * mpeg4fa.animation.skirt.rim_lift, the same operations in the same order. */
+function rimLift(x, y, seg, height, inner, outer) {
+  let dist = Infinity;
+  let inside = false;
+  for (let k = 0; k < seg.length; k += 4) {
+    const [ax, ay, bx, by] = [seg[k], seg[k + 1], seg[k + 2], seg[k + 3]];
+    const dx = bx - ax;
+    const dy = by - ay;
+    const t = Math.min(Math.max(((x - ax) * dx + (y - ay) * dy) / Math.max(dx * dx + dy * dy,
+      1e-12), 0), 1);
+    const ex = x - (ax + t * dx);
+    const ey = y - (ay + t * dy);
+    dist = Math.min(dist, Math.sqrt(ex * ex + ey * ey));
+    if ((ay > y) !== (by > y) && x < ax + (y - ay) * dx / dy) inside = !inside;
+  }
+  const t = Math.min(dist / (inside ? inner : outer), 1);
+  return height * (1 - t * t * (3 - 2 * t));
+}
+
+/** The skirt's field tabulated every `step` mm over the rim's bounding box grown by the
+ * outer width: mpeg4fa.animation.skirt.lift_field. */
+function liftField(seg, A) {
+  const step = A.skirtGridMm;
+  if (!seg.length) return { x0: 0, y0: 0, step, nx: 2, ny: 2, values: new Float64Array(4) };
+  let [minX, minY, maxX, maxY] = [Infinity, Infinity, -Infinity, -Infinity];
+  for (let k = 0; k < seg.length; k += 2) {
+    minX = Math.min(minX, seg[k]); maxX = Math.max(maxX, seg[k]);
+    minY = Math.min(minY, seg[k + 1]); maxY = Math.max(maxY, seg[k + 1]);
+  }
+  const x0 = Math.floor(minX) - A.skirtOuterMm;
+  const y0 = Math.floor(minY) - A.skirtOuterMm;
+  const nx = Math.ceil((maxX + A.skirtOuterMm - x0) / step) + 1;
+  const ny = Math.ceil((maxY + A.skirtOuterMm - y0) / step) + 1;
+  const values = new Float64Array(nx * ny);
+  for (let j = 0; j < ny; j++) {
+    for (let i = 0; i < nx; i++) {
+      values[j * nx + i] = rimLift(x0 + step * i, y0 + step * j, seg, A.skirtHeightMm,
+        A.skirtInnerMm, A.skirtOuterMm);
+    }
+  }
+  return { x0, y0, step, nx, ny, values };
+}
+
+/** A copy of the (N×3) `points` raised by the field where they are (bilinear, 0 outside
+ * the table): mpeg4fa.animation.skirt.LiftField.at, FaceAnimator._lifted. */
+function lifted(points, f) {
+  const out = Float64Array.from(points);
+  const v = f.values;
+  for (let p = 0; p < out.length; p += 3) {
+    const gx = (out[p] - f.x0) / f.step;
+    const gy = (out[p + 1] - f.y0) / f.step;
+    if (!(gx >= 0 && gx <= f.nx - 1 && gy >= 0 && gy <= f.ny - 1)) continue;
+    const i = Math.min(Math.max(Math.floor(gx), 0), f.nx - 2);
+    const j = Math.min(Math.max(Math.floor(gy), 0), f.ny - 2);
+    const fx = gx - i;
+    const fy = gy - j;
+    const r0 = j * f.nx + i;
+    const r1 = r0 + f.nx;
+    out[p + 2] += (v[r0] * (1 - fx) + v[r0 + 1] * fx) * (1 - fy)
+      + (v[r1] * (1 - fx) + v[r1 + 1] * fx) * fy;
+  }
+  return out;
+}
+
 function gridTriangles(nx, ny) {
   const first = [];
   const second = [];
@@ -230,7 +296,8 @@ function setup(head, rig, A) {
   const weights = { steps: A.weightSteps, chinY: P("2.1", 1), neckBottomY,
     neckHalf: neck.length ? Math.max(...neck.map((i) => Math.abs(v[3 * i]))) : 40.0 };
   return { es0, fm, controls, linear, eyes, fields, maskTriangles: Uint32Array.from(kept),
-    maskRim: rim, lipPairs, weights, radius: A.eyeballRadiusEs * es0 };
+    maskRim: rim, rimXy: Float64Array.from(rim.flatMap(([a, b]) => [v[3 * a], v[3 * a + 1],
+      v[3 * b], v[3 * b + 1]])), lipPairs, weights, radius: A.eyeballRadiusEs * es0 };
 }
 
 export class FaceAnimator {
@@ -269,12 +336,16 @@ export class FaceAnimator {
     this.maskTriangles = s.maskTriangles;
     // its rim ([a, b] vertex pairs), from which it fades into the image plane (maskAlpha)
     this.maskRim = s.maskRim;
+    // the skirt (mpeg4fa/animation/skirt.py): one static depth added to every point drawn
+    this.rimXy = s.rimXy;
+    this.liftField = liftField(this.rimXy, A);
     // rigid accessories (glasses): an overlay that only turns with the head
     const rigid = rigidLayer(head, s.es0);
     this.rigidLayer = rigid;
     this.rigidNeutral = rigid ? rigid.points : null;
     this.rigidTriangles = rigid ? rigid.triangles : null;
     this.rigidUv = rigid ? rigid.uv : null;
+    this.rigidLifted = rigid ? lifted(rigid.points, this.liftField) : null;
     this.fields = s.fields.map((f) => {
       const centres = new Float64Array(3 * f.controls.length);
       f.controls.forEach((ci, j) => {
@@ -318,7 +389,11 @@ export class FaceAnimator {
     const uv = [];
     for (const py of ys) {
       for (const px of xs) {
-        pts.push((px - ox) * h.pixelMm, (oy - py) * h.pixelMm, h.planeZ);
+        const x = (px - ox) * h.pixelMm;
+        const y = (oy - py) * h.pixelMm;
+        // the plane's skirt: a wider fall inside the rim (FaceAnimator._setup_plane)
+        pts.push(x, y, h.planeZ + rimLift(x, y, this.rimXy, this.A.skirtHeightMm,
+          this.A.skirtPlaneInnerMm, this.A.skirtOuterMm));
         uv.push(px / tw, py / th);
       }
     }
@@ -474,10 +549,11 @@ export class FaceAnimator {
     for (let i = 0; i < cav.length; i++) cav[i] = this.cavityNeutral[i] + cavDisp[i];
     return {
       plane: Float32Array.from(this._rotate(this.planeNeutral, this.wPlane, values)),
-      cavity: Float32Array.from(this._rotate(cav, this.wCavity, values)),
-      mask: Float32Array.from(this._rotate(mask, this.wMask, values)),
+      // the skirt's depth where the deformed points are (FaceAnimator.meshes)
+      cavity: Float32Array.from(this._rotate(lifted(cav, this.liftField), this.wCavity, values)),
+      mask: Float32Array.from(this._rotate(lifted(mask, this.liftField), this.wMask, values)),
       rigid: this.rigidNeutral
-        ? Float32Array.from(this._rotate(this.rigidNeutral, this.wRigid, values)) : null,
+        ? Float32Array.from(this._rotate(this.rigidLifted, this.wRigid, values)) : null,
     };
   }
 
