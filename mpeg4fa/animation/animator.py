@@ -377,8 +377,9 @@ class FaceAnimator:
         # the skirt (:mod:`.skirt`): one static depth field over the photo, added to every
         # point drawn — mask, interior, overlay, image plane — after the deformation (the RBF
         # fields keep the neutral mask's distances)
-        rim = self._feather.rim if self._feather is not None else np.zeros((0, 2), np.int64)
-        self._rim_xy = v[rim][:, :, :2]
+        rim_pairs = (self._feather.rim if self._feather is not None
+                     else np.zeros((0, 2), np.int64))
+        self._rim_xy = v[rim_pairs][:, :, :2]
         self._lift_field = lift_field(self._rim_xy)
         # the mask's edges to anti-alias: its openings (its rim fades out instead)
         edges = boundary_edges(self._mask_tris)

@@ -45,9 +45,14 @@ from mpeg4fa.animation.animator import (
     default_camera,
 )
 from mpeg4fa.animation.feather import FEATHER_MM
-from mpeg4fa.animation.skirt import (SKIRT_GRID_MM, SKIRT_HEIGHT_MM, SKIRT_INNER_MM,
-                                     SKIRT_OUTER_MM, SKIRT_PLANE_INNER_MM)
 from mpeg4fa.animation.interior import JAW_FAPS
+from mpeg4fa.animation.skirt import (
+    SKIRT_GRID_MM,
+    SKIRT_HEIGHT_MM,
+    SKIRT_INNER_MM,
+    SKIRT_OUTER_MM,
+    SKIRT_PLANE_INNER_MM,
+)
 from mpeg4fa.fap.tables import FAPS
 from mpeg4fa.fdp.fapu import ANGLE_UNIT, FAPU_DIVISOR
 from mpeg4fa.fdp.head_model import LOWER_LIP, NECK, UPPER_LIP, HeadModel
