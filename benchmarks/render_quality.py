@@ -22,8 +22,8 @@ from mpeg4fa._tools.render_quality import FRAMES, TURNS, bounds, measure  # noqa
 from mpeg4fa.animation.individualise import default_head  # noqa: E402
 from mpeg4fa.decoder.renderer import FaceRenderer  # noqa: E402
 
-COLUMNS = ["frame", "size", "contour step", "seam", "mouth step", "interior step",
-           "(photo)", "outer err mean/max", "mouth err mean/max"]
+COLUMNS = ["frame", "size", "contour step", "seam", "turn step", "gap mm", "mouth step",
+           "interior step", "(photo)", "outer err mean/max", "mouth err mean/max"]
 
 
 def _commit() -> str:
@@ -49,15 +49,18 @@ def main() -> None:
         result["sizes"][str(size)] = {k: dataclasses.asdict(q) for k, q in res.items()}
         for spec in FRAMES:
             q = res[spec]
-            rows.append([TURNS.get(spec, spec), f"{size}²", q.contour_step, q.seam, q.mouth_step,
+            rows.append([TURNS.get(spec, spec), f"{size}²", q.contour_step, q.seam, q.turn_step,
+                         f"{q.gap_mm:.1f}", q.mouth_step,
                          q.interior_step, q.interior_photo_step,
                          f"{q.outer_error_mean:.2f} / {q.outer_error_max}",
                          f"{q.mouth_error_mean:.2f} / {q.mouth_error_max}"])
         worst = {f: max(getattr(q, f) for q in res.values())
-                 for f in ("contour_step", "seam", "mouth_step", "interior_step",
+                 for f in ("contour_step", "seam", "turn_step", "gap_mm", "mouth_step",
+                           "interior_step",
                            "interior_photo_step", "outer_error_max", "mouth_error_max")}
         rows.append(["**largest**", f"{size}²", worst["contour_step"], worst["seam"],
-                     worst["mouth_step"], worst["interior_step"], worst["interior_photo_step"],
+                     worst["turn_step"], f"{worst['gap_mm']:.1f}", worst["mouth_step"],
+                     worst["interior_step"], worst["interior_photo_step"],
                      f"— / {worst['outer_error_max']}", f"— / {worst['mouth_error_max']}"])
         result["sizes"][str(size)]["largest"] = worst
     if args.json:
