@@ -16,7 +16,9 @@ Pipeline for one frame:
 4. Head rotation (FAPs 48–50, about the neck joint) with a weight that is 1 on the head and
    falls to 0 down the neck, applied alike to the mask, the interior and the image plane.
    The interior moves linearly with the jaw and tongue FAPs (upper teeth with the head only);
-   each eyeball takes its pupil's displacement.
+   each eyeball takes its pupil's displacement. Before the rotation every point drawn is
+   raised by the skirt's static depth field around the mask's rim (:mod:`.skirt`), so that a
+   turned head compresses the outer cheek and ear instead of cutting the face against them.
 
 :meth:`FaceAnimator.meshes` returns, in draw order, the image plane (a 16-pixel grid
 carrying the photo and its alpha table), the mask, the interior (:mod:`.interior`: the mouth
