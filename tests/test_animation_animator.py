@@ -7,8 +7,9 @@ import pytest
 
 from mpeg4fa.animation import FaceAnimator, default_camera
 from mpeg4fa.animation.animator import rotation_matrix
+from mpeg4fa.animation.feather import rim_feather
 from mpeg4fa.animation.individualise import default_head, rim_distance
-from mpeg4fa.animation.skirt import SKIRT_HEIGHT_MM, SKIRT_INNER_MM
+from mpeg4fa.animation.skirt import SKIRT_HEIGHT_MM, SKIRT_INNER_MM, lift_field
 from mpeg4fa.errors import AnimationError, FapRangeError
 from mpeg4fa.fap.keyframes import EXPRESSION_KEYFRAMES, VISEME_KEYFRAMES, viseme_vector
 from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, VisemeParams
@@ -39,12 +40,16 @@ def test_neutral_frame_is_the_head(anim):
     plane, mask, cavity, glasses = anim.meshes(None)
     head = anim.head.vertices
     np.testing.assert_array_equal(mask.vertices[:, :2], head[:, :2])
-    # the depth: the head's plus the skirt's (mpeg4fa/animation/skirt.py), 35 mm on the rim
-    # (z = 0 there) and nothing from 25 mm inside it
+    # the depth: the head's plus the skirt's (mpeg4fa/animation/skirt.py): its table at the
+    # vertices, 35 mm on the rim (z = 0 there; within the 2 mm table's bilinear rounding)
+    # and nothing from 23 mm inside it (20 mm and the table's 2 mm nodes)
     lift = mask.vertices[:, 2].astype(np.float64) - head[:, 2]
-    rim = head[:, 2] == 0
-    np.testing.assert_allclose(lift[rim], SKIRT_HEIGHT_MM, atol=1e-5)
-    far = rim_distance(head.astype(np.float64), anim.head.triangles) >= SKIRT_INNER_MM
+    rim = rim_feather(anim.head, anim.rig().mask_triangles).rim
+    field = lift_field(head.astype(np.float64)[rim][:, :, :2])
+    np.testing.assert_allclose(lift, field.at(head.astype(np.float64)), atol=1e-5)
+    on_rim = head[:, 2] == 0
+    assert on_rim.sum() > 50 and np.abs(lift[on_rim] - SKIRT_HEIGHT_MM).max() < 0.5
+    far = rim_distance(head.astype(np.float64), anim.head.triangles) >= SKIRT_INNER_MM + 3
     assert far.sum() > 200 and np.abs(lift[far]).max() <= 1e-5
     np.testing.assert_array_equal(mask.uv, anim.head.uv)
     assert plane.alpha is anim.head.alpha

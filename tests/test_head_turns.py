@@ -12,6 +12,7 @@ from scipy import ndimage
 
 from mpeg4fa._tools.contact_sheet import HEAD_TURNS
 from mpeg4fa.animation.individualise import RIM_SLOPE, default_head, flatten_rim, rim_distance
+from mpeg4fa.animation.skirt import lift_field, rim_lift
 from mpeg4fa.cli import main
 
 #: Two backgrounds no pixel of the portrait has: a pixel that differs between the two
@@ -66,3 +67,45 @@ def test_rim_distance_is_zero_on_the_rim_and_grows_inside():
     t = np.array([[0, 1, 4], [1, 2, 4], [2, 3, 4], [3, 0, 4]])
     d = rim_distance(v, t)
     assert np.allclose(d, [0, 0, 0, 0, 5])
+
+
+def test_rim_lift_is_the_smoothstep_of_the_distance_inside_and_outside():
+    # a 20 mm square outline; inside points fall over `inner`, outside ones over `outer`
+    seg = np.array([[[0, 0], [20, 0]], [[20, 0], [20, 20]], [[20, 20], [0, 20]],
+                    [[0, 20], [0, 0]]], np.float64)
+    pts = np.array([[10.0, 0.0], [10.0, 5.0], [10.0, 10.0], [10.0, -5.0], [10.0, -40.0],
+                    [30.0, 10.0]])
+    got = rim_lift(pts, seg, height=40.0, inner=10.0, outer=20.0)
+    want = [40.0, 40.0 * (1 - 0.5), 0.0, 40.0 * (1 - 0.15625), 0.0, 40.0 * (1 - 0.5)]
+    np.testing.assert_allclose(got, want, atol=1e-12)
+    # the table is bilinear between its nodes and 0 beyond its border (50 mm outside)
+    field = lift_field(seg)
+    assert field.values.shape == (61, 61) and np.all(field.values[[0, -1]] == 0)
+    node = np.array([[field.origin[0] + 2 * 30, field.origin[1] + 2 * 37, 0.0]])
+    assert field.at(node)[0] == field.values[37, 30]
+    mid = node + np.array([[1.0, 0.0, 0.0]])
+    assert field.at(mid)[0] == pytest.approx(0.5 * (field.values[37, 30] + field.values[37, 31]))
+    assert field.at(np.array([[-500.0, 0.0, 0.0]]))[0] == 0.0
+
+
+def test_the_skirt_keeps_the_far_cheek_whole_at_yaw_20(monkeypatch):
+    """The turned face's far side (yaw ±20° at 256²): with the skirt at most ≈ 8 mm of photo
+    is left out between two neighbouring pixels of the rim band; with the skirt's height set to
+    0 (the mask's rim band climbs 12 mm over 5 mm and is seen edge-on) more than 20 mm is."""
+    import functools
+
+    import mpeg4fa.animation.animator as animator
+    from mpeg4fa._tools.render_quality import edge_quality
+    from mpeg4fa.decoder.renderer import FaceRenderer
+    from mpeg4fa.decoder.still import frame_from_assignments
+
+    def gaps() -> list[float]:
+        renderer = FaceRenderer(default_head(), 256)
+        return [edge_quality(renderer, frame_from_assignments(
+            [f"49={round(math.radians(deg) * 1e5)}"])).gap_mm for deg in (-20, 20)]
+
+    with_skirt = gaps()
+    monkeypatch.setattr(animator, "lift_field", functools.partial(lift_field, height=0.0))
+    monkeypatch.setattr(animator, "rim_lift", functools.partial(rim_lift, height=0.0))
+    without = gaps()
+    assert max(with_skirt) < 9.0 and min(without) > 20.0, (with_skirt, without)

@@ -10,19 +10,24 @@ individualise.RIM_SLOPE` = 2.75 mm per mm: the default head climbs 0 → 12 mm o
 2½-D parallax between the relief and the flat plane (docs/benchmarks.md, Edge quality).
 
 The *skirt* spreads that fall over a wider band on both sides of the rim: one static depth
-field ``L(x, y)`` (mm, a function of the neutral position in the photo) is added to every
+field ``L(x, y)`` (mm, a function of the position over the photo) is added to every
 point of the head — mask, interior, rigid overlay and image plane alike, so their relative
 depths (what hides what) do not change — that is :data:`SKIRT_HEIGHT_MM` on the rim and falls
 to 0 by a smoothstep of the distance to the rim, over :data:`SKIRT_INNER_MM` inside and
-:data:`SKIRT_OUTER_MM` outside. The rim band now rises 25 → 33 mm over its first 5 mm
+:data:`SKIRT_OUTER_MM` outside. The rim band now rises 35 → 41 mm over its first 5 mm
 instead of 0 → 12, and the plane around the mask (outer cheek, ear, hair, sides of the neck)
-leans back to the flat plane over 30 mm, so a turned head compresses and stretches them
+leans back to the flat plane over 60 mm, so a turned head compresses and stretches them
 smoothly instead of cutting the face against them. Beyond both widths nothing moves: the
 face's own relief, the mouth and the eyes are as before.
 
+The mask and the interior take the field where they are after the deformation (a table
+every :data:`SKIRT_GRID_MM`, bilinear): a vertex the face moves under the rigid glasses (a
+lid in a blink) keeps its depth below them. The field's gradient still limits how high it can
+be: at 40 mm a blink brings the mask through the overlay's 2 mm at the outer frame corners.
+
 Our choice (the standard draws a 3-D head, not a photo over a plane): the field, its shape
-(smoothstep, flat at the rim from both sides so the 16-pixel plane grid follows it) and its
-three widths, chosen on the head-turn frames at 256² (docs/benchmarks.md, render-quality).
+(smoothstep, flat at the rim from both sides so the 16-pixel plane grid follows it), its
+height and widths, chosen on the head-turn frames at 256² (docs/benchmarks.md, Edge quality).
 """
 
 from __future__ import annotations
@@ -35,10 +40,10 @@ __all__ = ["SKIRT_GRID_MM", "SKIRT_HEIGHT_MM", "SKIRT_INNER_MM", "SKIRT_OUTER_MM
            "SKIRT_PLANE_INNER_MM", "LiftField", "lift_field", "rim_lift"]
 
 #: Height of the field on the mask's rim, mm (towards the viewer).
-SKIRT_HEIGHT_MM = 45.0
+SKIRT_HEIGHT_MM = 35.0
 #: Distance from the rim over which it falls to 0 inside the mask and outside it, mm.
 SKIRT_INNER_MM = 20.0
-SKIRT_OUTER_MM = 50.0
+SKIRT_OUTER_MM = 60.0
 #: The image plane's fall inside the mask (mm): hidden there but where the rim's feather
 #: shows it, so wider than the mask's — a flatter ridge, which its 16-pixel grid follows
 #: within ≈ 4 mm — and below the mouth's interior at the mouth corners.
@@ -97,14 +102,15 @@ class LiftField:
         return np.where(inside, out, 0.0)
 
 
-def lift_field(segments: np.ndarray, step: float = SKIRT_GRID_MM) -> LiftField:
-    """The field of :func:`rim_lift` (default widths) for the rim ``segments`` as a table
-    over their bounding box grown by the outer width (so 0 on its border)."""
+def lift_field(segments: np.ndarray, height: float = SKIRT_HEIGHT_MM,
+               step: float = SKIRT_GRID_MM) -> LiftField:
+    """The field of :func:`rim_lift` (``height``, default widths) for the rim ``segments`` as
+    a table over their bounding box grown by the outer width (so 0 on its border)."""
     seg = np.asarray(segments, np.float64).reshape(-1, 2)
     if not len(seg):
         return LiftField(np.zeros(2), step, np.zeros((2, 2)))
     lo = np.floor(seg.min(axis=0)) - SKIRT_OUTER_MM
     n = (np.ceil((seg.max(axis=0) + SKIRT_OUTER_MM - lo) / step)).astype(np.int64) + 1
     gx, gy = np.meshgrid(lo[0] + step * np.arange(n[0]), lo[1] + step * np.arange(n[1]))
-    values = rim_lift(np.column_stack([gx.ravel(), gy.ravel()]), segments)
+    values = rim_lift(np.column_stack([gx.ravel(), gy.ravel()]), segments, height)
     return LiftField(lo, step, values.reshape(n[1], n[0]))
