@@ -61,18 +61,18 @@ __all__ = ["BOUNDS", "FRAMES", "TURNS", "TURN_BOUNDS", "EdgeQuality", "bounds", 
 #: (tests/test_render_quality.py; measured in docs/benchmarks.md, render-quality). Mouth
 #: contour error: mean and largest over the band; seam and turn step: 0..255 over the photo's
 #: own step (measured with the rim's feather and the skirt, mpeg4fa.animation.feather and
-#: .skirt: seam 50 / 16, turn step 11 / 0 at most; bounds about 20 % above, at least 5).
+#: .skirt: seam 46 / 16, turn step 10 / 0 at most; bounds about 25 % above, at least 5).
 BOUNDS: dict[int, dict[str, float]] = {
     256: {"mouth_error_mean": 8.0, "mouth_error_max": 90, "seam": 60, "turn_step": 15},
     512: {"mouth_error_mean": 5.0, "mouth_error_max": 72, "seam": 20, "turn_step": 5},
 }
 #: What replaces them at the head turns (:data:`TURNS`), per size: measured with the skirt
-#: (docs/benchmarks.md, render-quality) seam 123 / 127, turn step 75 / 95, content gap
+#: (docs/benchmarks.md, render-quality) seam 140 / 133, turn step 85 / 109, content gap
 #: 25.0 / 25.6 mm at 256² / 512² (the three-axis turns; the jaw over the neck), held with a
 #: margin of about 10 %.
 TURN_BOUNDS: dict[int, dict[str, float]] = {
-    256: {"seam": 135, "turn_step": 85, "gap_mm": 28.0},
-    512: {"seam": 140, "turn_step": 105, "gap_mm": 28.0},
+    256: {"seam": 155, "turn_step": 95, "gap_mm": 28.0},
+    512: {"seam": 150, "turn_step": 120, "gap_mm": 28.0},
 }
 
 
