@@ -12,7 +12,7 @@ from scipy import ndimage
 
 from mpeg4fa._tools.contact_sheet import HEAD_TURNS
 from mpeg4fa.animation.individualise import RIM_SLOPE, default_head, flatten_rim, rim_distance
-from mpeg4fa.animation.skirt import lift_field, rim_lift
+from mpeg4fa.animation.skirt import SKIRT_GRID_MM, SKIRT_OUTER_MM, lift_field, rim_lift
 from mpeg4fa.cli import main
 
 #: Two backgrounds no pixel of the portrait has: a pixel that differs between the two
@@ -78,9 +78,10 @@ def test_rim_lift_is_the_smoothstep_of_the_distance_inside_and_outside():
     got = rim_lift(pts, seg, height=40.0, inner=10.0, outer=20.0)
     want = [40.0, 40.0 * (1 - 0.5), 0.0, 40.0 * (1 - 0.15625), 0.0, 40.0 * (1 - 0.5)]
     np.testing.assert_allclose(got, want, atol=1e-12)
-    # the table is bilinear between its nodes and 0 beyond its border (50 mm outside)
+    # the table is bilinear between its nodes and 0 beyond its border (the outer width out)
     field = lift_field(seg)
-    assert field.values.shape == (61, 61) and np.all(field.values[[0, -1]] == 0)
+    n = round((20 + 2 * SKIRT_OUTER_MM) / SKIRT_GRID_MM) + 1
+    assert field.values.shape == (n, n) and np.all(field.values[[0, -1]] == 0)
     node = np.array([[field.origin[0] + 2 * 30, field.origin[1] + 2 * 37, 0.0]])
     assert field.at(node)[0] == field.values[37, 30]
     mid = node + np.array([[1.0, 0.0, 0.0]])

@@ -23,8 +23,12 @@ RBF field ``f`` moves its ``targets`` by ``B·D`` with ``D`` the displacements o
 interior (mouth and eyeballs, :mod:`mpeg4fa.animation.interior`) moves by
 ``cavity_linear · values``, plus, for the points of ``eyeballs[i]``, the displacement of eye
 ``i``'s pupil row. The rigid accessories' overlay (``rigid_points``, :mod:`.rigid`) only
-turns with the head. Last, before the rotation, a lip pair whose heights differ by less than
-``lip_seal`` (the closed mouth) moves both to their mean position.
+turns with the head. Then a lip pair whose heights differ by less than ``lip_seal`` (the
+closed mouth) moves both to their mean position. Last, before the rotation, every point is
+raised along z by the skirt's depth field around the mask's rim (:mod:`.skirt`, built from
+the rim and its constants alone): the mask and interior where they are after the
+deformation (the 2 mm table, :class:`.skirt.LiftField`), the overlay at its place, the image
+plane's grid exactly (its wider inner fall).
 """
 
 from __future__ import annotations
