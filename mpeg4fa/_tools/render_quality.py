@@ -25,13 +25,15 @@ Definitions (docs/benchmarks.md, render-quality section):
   each step in the outer band with what the photo has at the places shown: a *pre-image
   render* of the same meshes with the photo replaced by its own texel coordinates (mask
   opaque, plane and overlay where their alpha is > 0, no anti-aliasing) gives for every pixel
-  the photo texel P(p) it shows (8-bit coordinates: within 2.4 texels). The photo's *local
-  contrast* at a texel is the largest ``max over R, G, B`` range of the photo in the square of
-  half-width k texels around it (k = the texels one screen pixel spans at the neutral pose,
-  rounded up, plus 2 for the coordinates' rounding). The turn step is the largest excess of a
-  step between two 4-neighbours of the outer band that both show the photo over the larger of
-  the local contrasts at their pre-images: a step the photo has at that place (the jaw
-  shadow, the glasses) is not counted, the photo's content cut or repeated across the rim is.
+  the photo texel P(p) it shows (8-bit coordinates: within 2.4 texels). The photo's *own
+  step* at a texel is its largest step to a 4-neighbour once resampled to one sample per
+  screen pixel (box filter; the texels one pixel spans at the image plane's depth, neutral
+  pose), the largest within 1 + ⌈1.2 texels / texels per pixel⌉ samples (the coordinates'
+  rounding). The turn step is the largest excess of a step between two 4-neighbours of the
+  outer band that both show the photo over the larger of the photo's own steps at their
+  pre-images: a step the photo has at that place (the jaw shadow, the glasses) is not
+  counted; photo content cut out between two pixels, or the plane's copy seen through the
+  rim's feather at another place, is.
   The **content gap** is the largest distance (mm, in the photo) between the pre-images of
   two such neighbours, less the size of one pixel there: how much of the photo a turned
   face's far side leaves out between two pixels.
