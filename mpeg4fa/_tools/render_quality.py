@@ -21,6 +21,22 @@ Definitions (docs/benchmarks.md, render-quality section):
   (lips, eyes, brows, nose), and without the rectangle around the eyes and brows that holds
   the glasses. The **interior step** is the largest step between two interior pixels; the
   photo render's largest step over the same pixel pairs is given beside it.
+* The **turn step** (doubled or cut features at the silhouette of a turned face) compares
+  each step in the outer band with what the photo has at the places shown: a *pre-image
+  render* of the same meshes with the photo replaced by its own texel coordinates (mask
+  opaque, plane and overlay where their alpha is > 0, no anti-aliasing) gives for every pixel
+  the photo texel P(p) it shows (8-bit coordinates: within 2.4 texels). The photo's *own
+  step* at a texel is its largest step to a 4-neighbour once resampled to one sample per
+  screen pixel (box filter; the texels one pixel spans at the image plane's depth, neutral
+  pose), the largest within 1 + ⌈1.2 texels / texels per pixel⌉ samples (the coordinates'
+  rounding). The turn step is the largest excess of a step between two 4-neighbours of the
+  outer band that both show the photo over the larger of the photo's own steps at their
+  pre-images: a step the photo has at that place (the jaw shadow, the glasses) is not
+  counted; photo content cut out between two pixels, or the plane's copy seen through the
+  rim's feather at another place, is.
+  The **content gap** is the largest distance (mm, in the photo) between the pre-images of
+  two such neighbours, less the size of one pixel there: how much of the photo a turned
+  face's far side leaves out between two pixels.
 * The **edge error** of a contour band is the mean and the largest ``max over R, G, B`` of
   ``|P − Q|`` over the band, with ``Q`` the same frame rendered at 4× the size and
   box-filtered down (16 samples per pixel): what exact coverage would give.
@@ -32,6 +48,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from PIL import Image
 
 from mpeg4fa._tools.contact_sheet import HEAD_TURNS
 from mpeg4fa.decoder.renderer import FaceRenderer
@@ -44,23 +61,28 @@ __all__ = ["BOUNDS", "FRAMES", "TURNS", "TURN_BOUNDS", "EdgeQuality", "bounds", 
 
 #: The bounds the reference decoder holds at every frame of :data:`FRAMES`, per frame size
 #: (tests/test_render_quality.py; measured in docs/benchmarks.md, render-quality). Mouth
-#: contour error: mean and largest over the band; seam: 0..255 over the photo's own step
-#: (measured after the rim's feather, mpeg4fa.animation.feather: 72 / 26 at most).
+#: contour error: mean and largest over the band; seam and turn step: 0..255 over the photo's
+#: own step (measured with the rim's feather and the skirt, mpeg4fa.animation.feather and
+#: .skirt: seam 46 / 16, turn step 10 / 0 at most; bounds about 25 % above, at least 5).
 BOUNDS: dict[int, dict[str, float]] = {
-    256: {"mouth_error_mean": 8.0, "mouth_error_max": 90, "seam": 80},
-    512: {"mouth_error_mean": 5.0, "mouth_error_max": 72, "seam": 32},
+    256: {"mouth_error_mean": 8.0, "mouth_error_max": 90, "seam": 60, "turn_step": 15},
+    512: {"mouth_error_mean": 5.0, "mouth_error_max": 72, "seam": 20, "turn_step": 5},
 }
-#: What replaces them at the head turns (:data:`TURNS`): there the largest step in the
-#: outer band is the turned face's silhouette over the image plane's copy of the photo
-#: beside it (2½-D parallax, not the rim: measured 193 / 190), held as a regression guard.
-TURN_BOUNDS: dict[str, float] = {"seam": 200}
+#: What replaces them at the head turns (:data:`TURNS`), per size: measured with the skirt
+#: (docs/benchmarks.md, render-quality) seam 140 / 133, turn step 85 / 109, content gap
+#: 25.0 / 25.6 mm at 256² / 512² (the three-axis turns; the jaw over the neck), held with a
+#: margin of about 10 %.
+TURN_BOUNDS: dict[int, dict[str, float]] = {
+    256: {"seam": 155, "turn_step": 95, "gap_mm": 28.0},
+    512: {"seam": 150, "turn_step": 120, "gap_mm": 28.0},
+}
 
 
 def bounds(size: int, spec: str) -> dict[str, float]:
     """The bounds frame ``spec`` is held to at ``size`` (:data:`BOUNDS`, :data:`TURN_BOUNDS`)."""
     out = dict(BOUNDS.get(size, {}))
     if spec in TURNS and out:
-        out.update(TURN_BOUNDS)
+        out.update(TURN_BOUNDS.get(size, {}))
     return out
 
 
@@ -92,6 +114,8 @@ class EdgeQuality:
 
     contour_step: int
     seam: int
+    turn_step: int
+    gap_mm: float
     mouth_step: int
     interior_step: int
     interior_photo_step: int
@@ -166,6 +190,79 @@ def _pair_excess(steps: tuple[np.ndarray, np.ndarray], ref: tuple[np.ndarray, np
     return max(_pair_max(diff, region), 0)
 
 
+def _preimage(meshes: list[TexturedMesh], renderer: FaceRenderer, size: int
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """(size, size, 2) photo texel (x, y) each pixel shows and (size, size) whether it shows
+    the photo (plane, mask or overlay; not the interior or the background)."""
+    plane, mask, cavity, *accessories = meshes  # FaceAnimator.meshes' draw order
+    th, tw = plane.texture.shape[:2]
+    code = np.zeros((th, tw, 3), np.uint8)  # the texel coordinates as colours, blue 0
+    code[..., 0] = np.rint(np.arange(tw) * 255.0 / (tw - 1))[None, :]
+    code[..., 1] = np.rint(np.arange(th) * 255.0 / (th - 1))[:, None]
+
+    def coded(m: TexturedMesh, keep_alpha: bool) -> TexturedMesh:
+        alpha = None
+        if keep_alpha and m.alpha is not None:
+            alpha = np.where(m.alpha > 0, 255, 0).astype(np.uint8)
+        return TexturedMesh(m.vertices, m.triangles, m.uv, code, alpha)
+
+    flat = [coded(plane, True), coded(mask, False),
+            TexturedMesh(cavity.vertices, cavity.triangles, cavity.uv,
+                         np.full((1, 1, 3), 255, np.uint8))]
+    flat += [coded(m, True) for m in accessories]
+    img = render(flat, renderer.camera, size, size, (255, 255, 255)).astype(np.float64)
+    texel = np.stack([img[..., 0] * (tw - 1) / 255.0, img[..., 1] * (th - 1) / 255.0], -1)
+    return texel, img[..., 2] == 0
+
+
+def _turn_measures(picture: np.ndarray, meshes: list[TexturedMesh], renderer: FaceRenderer,
+                   size: int, band: np.ndarray) -> tuple[int, float]:
+    """Turn step and content gap (module docstring) over the pixel pairs of ``band``."""
+    from scipy import ndimage
+
+    head = renderer.head
+    texel, photo_px = _preimage(meshes, renderer, size)
+    pixel_mm = _pixel_mm(renderer, size)
+    per_px = pixel_mm / float(head.pixel_mm)  # texels one screen pixel spans
+    # the photo's own steps at the screen's scale: resampled to one sample per pixel, the
+    # step to the 4-neighbours, the largest within the pre-images' rounding (1.2 texels)
+    tex = renderer.animator.texture
+    th, tw = tex.shape[:2]
+    small = np.asarray(Image.fromarray(tex).resize(
+        (max(round(tw / per_px), 2), max(round(th / per_px), 2)), Image.Resampling.BOX))
+    sh, sv = _steps(small)
+    own = np.zeros(small.shape[:2], np.int64)
+    own[:, 1:] = np.maximum(own[:, 1:], sh)
+    own[:, :-1] = np.maximum(own[:, :-1], sh)
+    own[1:] = np.maximum(own[1:], sv)
+    own[:-1] = np.maximum(own[:-1], sv)
+    r = 1 + math.ceil(1.2 / per_px)
+    own = ndimage.maximum_filter(own, size=2 * r + 1)
+    ix = np.clip((texel[..., 0] / tw * own.shape[1]).astype(np.int64), 0, own.shape[1] - 1)
+    iy = np.clip((texel[..., 1] / th * own.shape[0]).astype(np.int64), 0, own.shape[0] - 1)
+    local = own[iy, ix]
+    h, v = _steps(picture)
+    ok = band & photo_px
+    step, gap = 0, 0.0
+    for d, (a, b) in ((h, (np.s_[:, 1:], np.s_[:, :-1])), (v, (np.s_[1:], np.s_[:-1]))):
+        sel = ok[a] & ok[b]
+        if not sel.any():
+            continue
+        excess = d - np.maximum(local[a], local[b])
+        step = max(step, int(excess[sel].max()))
+        dist = np.hypot(*(texel[a] - texel[b]).transpose(2, 0, 1)) * float(head.pixel_mm)
+        gap = max(gap, float(dist[sel].max()) - pixel_mm)
+    return max(step, 0), max(gap, 0.0)
+
+
+def _pixel_mm(renderer: FaceRenderer, size: int) -> float:
+    """Size (mm) of one screen pixel at the depth of the image plane, neutral pose."""
+    head = renderer.head
+    pts = np.array([[0.0, 0.0, head.plane_z], [10.0, 0.0, head.plane_z]])
+    scr = renderer.camera.project(pts, size, size)
+    return 10.0 / float(abs(scr[1, 0] - scr[0, 0]))
+
+
 def _interior(ids: np.ndarray, renderer: FaceRenderer, meshes: list[TexturedMesh],
               size: int) -> np.ndarray:
     mask = ids == _ID_MASK
@@ -206,9 +303,11 @@ def edge_quality(renderer: FaceRenderer, frame: FapFrame) -> EdgeQuality:
     interior = _interior(ids, renderer, meshes, size)
     exact = _downsampled(renderer, meshes, size)
     err = np.abs(picture.astype(np.int64) - exact).max(axis=2)
+    turn_step, gap = _turn_measures(picture, meshes, renderer, size, outer)
     return EdgeQuality(
         contour_step=_pair_max(steps, outer),
         seam=_pair_excess(steps, photo_steps, outer),
+        turn_step=turn_step, gap_mm=gap,
         mouth_step=_pair_max(steps, mouth),
         interior_step=_pair_max(steps, interior),
         interior_photo_step=_pair_max(photo_steps, interior),
