@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from mpeg4fa._tools.dct_train import speech_like
 from mpeg4fa.errors import DctStreamError, FbaTruncatedError
 from mpeg4fa.fap.bitio import BitReader, BitWriter
-from mpeg4fa.fap.dct.codec import ac_bits, read_segment, write_segment
+from mpeg4fa.fap.dct.codec import read_segment, write_segment
 from mpeg4fa.fap.dct.huffman import HuffmanCode, limited_lengths
 from mpeg4fa.fap.dct.model import (
     DctSegment,
@@ -23,6 +23,7 @@ from mpeg4fa.fap.dct.model import (
     segment_bounds,
     track_names,
 )
+from mpeg4fa.fap.dct.rdo import ac_bits
 from mpeg4fa.fap.dct.tables import AC, DC_DIFF, END_OF_BLOCK, ESCAPE, INTRA_DC
 from mpeg4fa.fap.dct.transform import (
     FLOAT_BASIS,

@@ -48,13 +48,13 @@ def test_decoder_reproduces_the_encoder_reconstruction(quant):
 def test_third_party_sequences_round_trip(shared_data):
     for path in sorted((shared_data / "fap").rglob("*.fap")):
         seq = read_fap(path)
-        res = _encode(seq, quant=2)
+        # max_error 4 QP steps = 2 DC steps Q = QP·fap_quant (AC step Q/3)
+        res = _encode(seq, quant=2, max_error=4)
         dec = decode_fba(res.data).sequence
         assert dec.equals(res.reconstruction), path.name
         assert np.array_equal(dec.mask, seq.mask), path.name
         low = seq.mask.copy()
         low[:, :2] = False
-        # in units of the DC step Q = QP·fap_quant (AC step Q/3), the worst error is small
         err = (np.abs(dec.values - seq.values) / (QP * 2))[low]
         assert err.size == 0 or err.max() <= 2.0, path.name
 
@@ -280,7 +280,7 @@ def test_frame_rate_only_in_the_first_intra_plane_at_30_fps():
     out (13 bits each, less what the stuffing before their start codes takes back), the
     decoded frames and their rate are the same."""
     seq = _talk(150)
-    every = _encode(seq, quant=4, intra_period=48)
+    every = _encode(seq, quant=4, intra_period=48, repeat_frame_rate=True)
     once = _encode(seq, quant=4, intra_period=48, repeat_frame_rate=False)
     a, b = decode_fba(every.data), decode_fba(once.data)
     assert b.sequence.equals(a.sequence) and b.sequence.equals(once.reconstruction)

@@ -83,7 +83,7 @@ CASES: tuple[GoldenCase, ...] = (
     GoldenCase("dct_talk_q4", "9 high-level FAPs at 30 fps, inter segments, intra period",
                _talk, {"quant": 4, "intra_period": 64}),
     GoldenCase("dct_talk_q1", "fap_quant 1 (finest steps, many AC levels)", _talk,
-               {"quant": 1, "intra_period": 0}),
+               {"quant": 1, "intra_seconds": None}),
     GoldenCase("dct_talk_q31", "fap_quant 31 (coarsest steps)", _talk, {"quant": 31}),
     GoldenCase("dct_talk_q0", "fap_quant 0 (acts as 1)", _talk, {"quant": 0}),
     GoldenCase("dct_lips_q8", "jaw/lip FAPs at 25 fps, no rate-distortion pruning", _lips,

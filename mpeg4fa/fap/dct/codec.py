@@ -64,8 +64,7 @@ from mpeg4fa.fap.fba.syntax import (
 from mpeg4fa.fap.tables import NUM_EXPRESSIONS, NUM_VISEMES
 
 __all__ = ["CHANGE_CODES", "CLOSING_RUN", "CODEC", "EXPRESSION_STATE_BITS", "MAX_LEVEL",
-           "VISEME_STATE_BITS", "SegmentBits", "TrackBits", "ac_bits", "read_segment",
-           "sized_bits", "write_segment"]
+           "VISEME_STATE_BITS", "SegmentBits", "TrackBits", "read_segment", "write_segment"]
 
 #: Bits of the categorical state fields: viseme select1, select2, viseme_def.
 VISEME_STATE_BITS: tuple[int, ...] = (4, 4, 1)
@@ -108,28 +107,6 @@ class SegmentBits:
     @property
     def total(self) -> int:
         return self.header_bits + sum(t.dc_bits + t.ac_bits for t in self.tracks)
-
-
-# -- bit costs (for the encoder's rate-distortion choices) -----------------------------------
-_AC_LENGTH = {sym: n for sym, (_, n) in AC.codes.items()}
-_SIZE_LENGTH = [INTRA_DC.code(c)[1] + c for c in range(len(INTRA_DC.symbols))]
-_AC_ESCAPE = _AC_LENGTH[ESCAPE] + ESCAPE_RUN_BITS
-_AC_EOB = _AC_LENGTH[END_OF_BLOCK]
-
-
-def sized_bits(value: int) -> int:
-    """Bits of ``value`` size coded (INTRA_DC category and mantissa)."""
-    return _SIZE_LENGTH[abs(int(value)).bit_length()]
-
-
-def ac_bits(ac_levels: np.ndarray) -> int:
-    """Bits of one track's 15 AC levels in this syntax (codes, signs, escapes, EOB)."""
-    total, pos = 0, 0
-    for run, level in ac_runs(ac_levels):
-        n = _AC_LENGTH.get((run, abs(level)))
-        total += n + 1 if n is not None else _AC_ESCAPE + sized_bits(level)
-        pos += run + 1
-    return total if pos == _AC_COUNT else total + _AC_EOB
 
 
 # -- writing ------------------------------------------------------------------------------

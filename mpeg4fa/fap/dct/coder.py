@@ -16,6 +16,7 @@ The encoder therefore needs a look-ahead of one segment (16 frames).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -23,14 +24,17 @@ import numpy as np
 from mpeg4fa.errors import FbaStreamError, ParameterError
 from mpeg4fa.fap.bitio import BitReader, BitWriter
 from mpeg4fa.fap.codecs import DCT
-from mpeg4fa.fap.dct.codec import SegmentBits, ac_bits, read_segment, write_segment
+from mpeg4fa.fap.dct.codec import SegmentBits, read_segment, write_segment
 from mpeg4fa.fap.dct.model import (
     DctSegment,
     DecodedSegment,
     SegmentContext,
     decode_values,
     plan_segments,
+    quant_scale,
+    rms_error,
 )
+from mpeg4fa.fap.dct.transform import AC_DIVISOR, SEGMENT_LENGTH
 from mpeg4fa.fap.fba.encoder import (
     FbaEncodeResult,
     FbaEncoderOptions,
@@ -49,6 +53,7 @@ from mpeg4fa.fap.fba.syntax import (
     register_face_coder,
 )
 from mpeg4fa.fap.sequence import FapSequence
+from mpeg4fa.fap.tables import QP
 
 __all__ = ["DctDecoder", "DctDecoderState", "DctEncoder", "DctEncoderOptions", "DctFbaEncoder",
            "SegmentRecord", "encode_dct_fba", "encode_dct_fba_packets"]
@@ -200,18 +205,63 @@ class DctEncoder:
 
 @dataclass
 class DctEncoderOptions(FbaEncoderOptions):
-    """:class:`~mpeg4fa.fap.fba.encoder.FbaEncoderOptions` for the DCT mode.
+    """:class:`~mpeg4fa.fap.fba.encoder.FbaEncoderOptions` for the DCT mode (the encoder's
+    choices, none normative; docs/formats/fap-dct.md §5).
 
-    ``quant`` is ``fap_quant`` (DC step ``QP · fap_quant``, AC step a third of it; 0 acts as
-    1); intra segments start at the first segment boundary ``intra_period`` frames or more
-    after the last one, and at mask changes. ``rd_lambda`` > 0 lets the encoder drop AC
-    levels whose bits cost more than they buy (``J = D + λ·step²·R``, not normative);
-    ``minmax`` does not apply. Defaults chosen on the talking-head benchmark.
+    * ``quant`` — ``fap_quant`` (DC step ``QP · fap_quant``, AC step a third of it; 0 acts
+      as 1);
+    * ``intra_period`` — an intra segment every ``intra_period`` frames (the segment before
+      it cut short if needed); 0: every ``intra_seconds`` instead (the largest multiple of
+      16 frames within it at the sequence's frame rate), the first only if that is None;
+      and at every mask change;
+    * ``rd_lambda`` — λ of the low-level FAPs' rate–distortion choice of levels (``dct.rdo``),
+      per bit, in units of the square of the coarsest AC step among them (``QP · s / 3``
+      of the masked FAP with the largest QP): one λ for all of them minimises the bits at
+      their RMS error (FAPU), whatever their QP; 0: plain rounding;
+    * ``rd_lambda_high``, ``max_error_high`` — λ of blend and intensities in units of the
+      square of their AC step (``s / 3``), and the largest error (units) that choice may
+      leave in them;
+    * ``max_error`` — the largest error (QP steps) the choice may leave in a low-level FAP
+      (inf: RMS alone decides);
+    * ``max_rms`` — rate control: the largest λ whose RMS error over the low-level FAPs
+      (FAPU, as ``benchmarks/fap_rd.py`` measures it) stays within ``max_rms`` replaces
+      ``rd_lambda`` (bisection); a ``ParameterError`` if even plain rounding at ``quant``
+      misses it.
+
+    ``minmax`` does not apply. Defaults: the best measured on the 20 s talking head
+    (``benchmarks/fap_rd.py``; docs/benchmarks.md).
     """
 
-    quant: int = 4
-    intra_period: int = 128
-    rd_lambda: float = 0.2
+    quant: int = 6
+    intra_period: int = 0
+    repeat_frame_rate: bool = False
+    intra_seconds: float | None = 2.0
+    rd_lambda: float = 0.032
+    rd_lambda_high: float = 4.0
+    max_error: float = float("inf")
+    max_error_high: float = 3.0
+    max_rms: float | None = None
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.intra_seconds is not None and not self.intra_seconds > 0:
+            raise ParameterError(f"intra_seconds {self.intra_seconds} must be > 0")
+        if self.max_rms is not None and not self.max_rms >= 0:
+            raise ParameterError(f"max_rms {self.max_rms} must be >= 0")
+        if min(self.rd_lambda, self.rd_lambda_high, self.max_error, self.max_error_high) < 0:
+            raise ParameterError("rd_lambda, rd_lambda_high, max_error and max_error_high "
+                                 "must be >= 0")
+
+    def period(self, frame_rate: float) -> int:
+        """Frames from one intra segment to the next (0: the first only)."""
+        if self.intra_period or self.intra_seconds is None:
+            return self.intra_period
+        frames = max(int(self.intra_seconds * frame_rate + 1e-9), 1)
+        return frames - frames % SEGMENT_LENGTH if frames >= SEGMENT_LENGTH else frames
+
+
+#: Bisection steps of the rate control's λ search (on a log scale, λ up to _LAMBDA_MAX).
+_SEARCH_STEPS, _LAMBDA_MAX = 14, 100.0
 
 
 class DctFbaEncoder:
@@ -220,11 +270,36 @@ class DctFbaEncoder:
     def __init__(self, options: DctEncoderOptions | None = None) -> None:
         self.options = options or DctEncoderOptions()
 
+    def _plan(self, seq: FapSequence, lam: float) -> list[DctSegment]:
+        """Segments with λ = ``lam`` (relative, as ``rd_lambda``)."""
+        opt = self.options
+        s = quant_scale(opt.quant)
+        low = seq.faps_used()
+        coarsest = max((int(QP[f - 1]) for f in low if f > 2), default=1) * s / AC_DIVISOR
+        return plan_segments(seq, opt.quant, intra_frames=opt.period(seq.frame_rate),
+                             rd_lambda=lam * coarsest ** 2,
+                             rd_lambda_high=opt.rd_lambda_high * (s / AC_DIVISOR) ** 2,
+                             max_error=opt.max_error, max_error_high=opt.max_error_high)
+
     def plan(self, seq: FapSequence) -> list[DctSegment]:
         """The segments the stream will carry (validated input)."""
         opt = self.options
-        return plan_segments(seq, opt.quant, intra_frames=opt.intra_period,
-                             rd_lambda=opt.rd_lambda, rate=ac_bits)
+        if opt.max_rms is None:
+            return self._plan(seq, opt.rd_lambda)
+        best = self._plan(seq, 0.0)
+        if rms_error(seq, best) > opt.max_rms:
+            raise ParameterError(f"RMS error {rms_error(seq, best):.1f} FAPU of fap_quant "
+                                 f"{opt.quant} exceeds max_rms {opt.max_rms:g}; use a smaller "
+                                 "fap_quant")
+        lo, hi = 0.0, math.log(_LAMBDA_MAX)
+        for _ in range(_SEARCH_STEPS):
+            mid = (lo + hi) / 2
+            segments = self._plan(seq, math.expm1(mid))
+            if rms_error(seq, segments) <= opt.max_rms:
+                lo, best = mid, segments
+            else:
+                hi = mid
+        return best
 
     def encode(self, seq: FapSequence, packetised: bool = False) -> FbaEncodeResult:
         opt = self.options

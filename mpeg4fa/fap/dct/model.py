@@ -20,13 +20,14 @@ signalled by the syntax, see ``dct.codec``).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
+import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from mpeg4fa.fap.dct.rdo import choose_track
 from mpeg4fa.fap.dct.transform import (
-    AC_DIVISOR,
     SEGMENT_LENGTH,
     forward,
     pad_segment,
@@ -39,7 +40,7 @@ from mpeg4fa.fap.tables import MAX_BLEND, MAX_INTENSITY, QP
 __all__ = ["EXPRESSION_STATE_COLUMNS", "EXPRESSION_TRACKS", "VISEME_STATE_COLUMNS",
            "VISEME_TRACKS", "DctSegment", "DecodedSegment", "SegmentContext", "ac_runs",
            "decode_values", "from_runs", "make_segment", "plan_segments", "quant_scale",
-           "rd_optimise", "segment_bounds", "track_names", "track_steps", "track_values"]
+           "rms_error", "segment_bounds", "track_names", "track_steps", "track_values"]
 
 #: Names of the DCT-coded FAP 1/2 sub-fields, in track order.
 VISEME_TRACKS: tuple[str, ...] = ("viseme_blend",)
@@ -147,43 +148,16 @@ def track_values(seq, names: tuple[str, ...], frames: slice) -> np.ndarray:
     return np.array(rows, dtype=np.float64).reshape(len(names), frames.stop - frames.start)
 
 
-def rd_optimise(coeffs: np.ndarray, levels: np.ndarray, step: float, lam: float,
-                rate: Callable[[np.ndarray], int]) -> np.ndarray:
-    """Rate-distortion refinement of one track's AC levels (encoder only, not normative).
-
-    Greedy: while some change of one non-zero level towards zero (to 0, or by one step)
-    lowers ``J = Σ (coeff - level·step)² + lam · rate(levels)``, make the best one.
-    ``coeffs``/``levels`` are the 15 AC values; ``step`` the AC step (FAPU).
-    """
-    levels = levels.copy()
-    bits = rate(levels)
-    while True:
-        best, best_gain = None, 1e-9
-        for k in np.flatnonzero(levels):
-            old = int(levels[k])
-            err_old = (coeffs[k] - old * step) ** 2
-            for cand in {0, old - (1 if old > 0 else -1)}:
-                levels[k] = cand
-                new_bits = rate(levels)
-                gain = err_old - (coeffs[k] - cand * step) ** 2 + lam * (bits - new_bits)
-                if gain > best_gain:
-                    best, best_gain = (k, cand, new_bits), gain
-            levels[k] = old
-        if best is None:
-            return levels
-        k, cand, bits = best
-        levels[k] = cand
-
-
 def make_segment(seq, start: int, length: int, *, intra: bool, fap_quant: int,
                  previous: SegmentContext | None = None, ac_dead_zone: float = 0.0,
-                 rd_lambda: float = 0.0,
-                 rate: Callable[[np.ndarray], int] | None = None) -> DctSegment:
+                 rd_lambda: float = 0.0, rd_lambda_high: float = 0.0,
+                 max_error: float = np.inf, max_error_high: float = np.inf) -> DctSegment:
     """Quantise frames ``start .. start+length-1`` of ``seq`` (a FapSequence whose mask is
     constant over them) into a segment; ``previous`` is the context after the previous
-    segment (ignored for an intra segment). With ``rd_lambda`` > 0 and a ``rate`` function
-    (bits of 15 AC levels), the AC levels are refined by :func:`rd_optimise` with
-    ``lam = rd_lambda · step²``."""
+    segment (ignored for an intra segment). With ``rd_lambda`` > 0 (FAPU² per bit) the
+    levels of the low-level FAP tracks are chosen by rate and distortion (``dct.rdo``), with
+    ``rd_lambda_high`` > 0 (units² per bit) those of blend and intensities; otherwise they
+    are rounded (AC with ``ac_dead_zone``)."""
     mask = seq.mask[start].copy()
     frames = slice(start, start + length)
     names = track_names(mask)
@@ -191,13 +165,15 @@ def make_segment(seq, start: int, length: int, *, intra: bool, fap_quant: int,
     values = pad_segment(track_values(seq, names, frames))
     coeffs = forward(values)
     levels = quantise(coeffs, steps, ac_dead_zone=ac_dead_zone)
-    if rd_lambda > 0 and rate is not None:
-        for t in range(len(names)):
-            step = steps[t] / AC_DIVISOR
-            levels[t, 1:] = rd_optimise(coeffs[t, 1:], levels[t, 1:], step,
-                                        rd_lambda * step * step, rate)
-    seg = DctSegment(intra, start, length, mask, fap_quant, levels)
     ctx = None if intra else previous
+    for t, name in enumerate(names):
+        low = name.startswith("fap")
+        lam = rd_lambda if low else rd_lambda_high
+        if lam > 0:
+            bound = max_error * QP[int(name[3:]) - 1] if low else max_error_high
+            levels[t] = choose_track(values[t, :length], coeffs[t], int(steps[t]), lam,
+                                     None if ctx is None else int(ctx.dc[t]), bound)
+    seg = DctSegment(intra, start, length, mask, fap_quant, levels)
     if mask[0]:
         seg.viseme_events = _events(seq.viseme[frames][:, VISEME_STATE_COLUMNS],
                                     None if ctx is None else ctx.viseme)
@@ -213,8 +189,8 @@ def segment_bounds(seq, *, intra_frames: int = 0,
 
     A segment ends after 16 frames and before every intra frame. Intra frames: the first,
     every mask change, every frame in ``forced_intra`` (an encoder driver's schedule), and
-    the first segment boundary at least ``intra_frames`` frames after the last intra frame
-    (0: no period).
+    the frame ``intra_frames`` frames after the last intra frame (0: no period; the segment
+    before it is cut short when ``intra_frames`` is not a multiple of 16).
     """
     n = len(seq)
     forced = set(forced_intra)
@@ -228,7 +204,8 @@ def segment_bounds(seq, *, intra_frames: int = 0,
         if intra:
             last_intra = start
         stop = start + 1
-        while stop < n and stop - start < SEGMENT_LENGTH and stop not in forced:
+        while (stop < n and stop - start < SEGMENT_LENGTH and stop not in forced
+               and not (intra_frames > 0 and stop - last_intra >= intra_frames)):
             stop += 1
         bounds.append((start, stop - start, intra))
         start = stop
@@ -237,8 +214,8 @@ def segment_bounds(seq, *, intra_frames: int = 0,
 
 def plan_segments(seq, fap_quant: int, *, intra_frames: int = 0,
                   forced_intra: Iterable[int] = (), ac_dead_zone: float = 0.0,
-                  rd_lambda: float = 0.0,
-                  rate: Callable[[np.ndarray], int] | None = None) -> list[DctSegment]:
+                  rd_lambda: float = 0.0, rd_lambda_high: float = 0.0,
+                  max_error: float = np.inf, max_error_high: float = np.inf) -> list[DctSegment]:
     """Split ``seq`` into segments (:func:`segment_bounds`) and quantise them (options as
     :func:`make_segment`)."""
     segments: list[DctSegment] = []
@@ -247,7 +224,8 @@ def plan_segments(seq, fap_quant: int, *, intra_frames: int = 0,
                                                forced_intra=forced_intra):
         seg = make_segment(seq, start, length, intra=intra, fap_quant=fap_quant,
                            previous=ctx, ac_dead_zone=ac_dead_zone, rd_lambda=rd_lambda,
-                           rate=rate)
+                           rd_lambda_high=rd_lambda_high, max_error=max_error,
+                           max_error_high=max_error_high)
         ctx = SegmentContext.after(seg, ctx)
         segments.append(seg)
     return segments
@@ -319,3 +297,19 @@ def decode_values(seg: DctSegment, previous: SegmentContext | None) -> DecodedSe
         expression[:, EXPRESSION_STATE_COLUMNS] = _state_rows(
             seg.expression_events, None if ctx is None else ctx.expression, length, 4)
     return DecodedSegment(seg.mask.copy(), values, viseme, expression)
+
+
+def rms_error(seq, segments: list[DctSegment]) -> float:
+    """RMS error (FAPU) of the decoded ``segments`` against ``seq`` over every masked
+    low-level FAP value (0 if there is none): the measure of ``benchmarks/fap_rd.py``."""
+    total, count = 0.0, 0
+    ctx: SegmentContext | None = None
+    for seg in segments:
+        dec = decode_values(seg, ctx)
+        ctx = SegmentContext.after(seg, ctx)
+        low = seg.mask.copy()
+        low[:2] = False
+        diff = dec.values[:, low] - seq.values[seg.start:seg.start + seg.length, low]
+        total += float(np.sum(np.square(diff, dtype=np.float64)))
+        count += diff.size
+    return math.sqrt(total / count) if count else 0.0
