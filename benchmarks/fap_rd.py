@@ -14,9 +14,11 @@ error of fap_quant 2), *RMS* over every masked low-level value in FAPU (rotation
   streams in ``tests/data/third_party/fba/visage-ref``; on the talks our EPF path, which
   writes its streams byte for byte (tests/test_codec_visage.py), driven by an EPF with one
   intra frame and its default ranges;
-* DCT — the mpeg4fa DCT profile with an intra segment every 48 frames (≤ 2 s at 25–30 fps;
-  at 60 frames, 16 + 16 + 16 + 12, the extra segment costs more than the intra segments
-  saved), the frame rate only in the first intra plane at 30 fps.
+* DCT — the mpeg4fa DCT profile with its defaults (an intra segment every 2 s, i.e. every
+  48 frames at 25–30 fps: at 60 frames, 16 + 16 + 16 + 12, the extra segment costs more than
+  the intra segments save; the frame rate only in the first intra plane), rate-controlled
+  to several RMS budgets (``max_rms``) and to the RMS of the arithmetic mode's max error 1;
+  "dct, rounding" — the same without the rate–distortion choice of levels, over fap_quant.
 
 Targets (issue 19), on the 20 s 9-FAP talk and the lip sync of the demo speech at max error
 1 with an intra frame every ≤ 2 s: arithmetic ≤ 1.0 kbit/s; DCT ≤ 0.6 kbit/s at an RMS no
@@ -43,7 +45,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _report  # noqa: E402
 
-from mpeg4fa.errors import FapRangeError  # noqa: E402
+from mpeg4fa.errors import FapRangeError, ParameterError  # noqa: E402
 from mpeg4fa.fap.dct.coder import DctEncoderOptions, DctFbaEncoder  # noqa: E402
 from mpeg4fa.fap.dct.transform import SEGMENT_LENGTH  # noqa: E402
 from mpeg4fa.fap.fapfile import read_fap  # noqa: E402
@@ -68,8 +70,8 @@ PLOT = ROOT / "docs" / "img" / "fap-rd.png"
 BUDGETS = (0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 8.0)
 PLAIN_QUANTS = (1, 2, 3, 4, 6, 8, 16)
 REF_QUANTS = (1, 2, 4, 8, 16, 31)
-DCT_QUANTS = (1, 2, 4, 5, 6, 8, 12, 16, 24, 31)
-DCT_PERIOD = 48  # the largest multiple of the 16-frame segment within 2 s at 25 fps
+DCT_QUANTS = (1, 2, 4, 6, 8, 12, 16, 31)
+DCT_RMS = (5.0, 10.0, 20.0, 40.0, 80.0, 160.0)
 TALK = "talk (20 s, 9 FAPs, 30 fps)"
 DEMO = "demo lip sync (9 FAPs, 30 fps)"
 STYLES = {"rate control": {"marker": "o", "color": "tab:red"},
@@ -77,6 +79,7 @@ STYLES = {"rate control": {"marker": "o", "color": "tab:red"},
           "plain": {"marker": "^", "color": "tab:blue"},
           "reference": {"marker": "s", "color": "black"},
           "dct": {"marker": "D", "color": "tab:green"},
+          "dct, rounding": {"marker": "d", "color": "tab:olive", "ls": "--"},
           "raw": {"marker": "x", "color": "tab:gray"}}
 
 
@@ -187,10 +190,19 @@ def measure(name: str, seq: FapSequence) -> list[dict]:
         data = FbaEncoder(FbaEncoderOptions(quant=q, intra_period=two)).encode(seq).data
         points.append(_point("plain", f"q={q}", data, decode_fba(data).sequence, seq))
     points += reference_points(name, seq)
+    arith = next(p for p in points if p["codec"] == "rate control"
+                 and p["setting"].startswith("max 1,"))
+    for budget in sorted({*DCT_RMS, round(arith["rms"], 1)}):
+        try:
+            res = DctFbaEncoder(DctEncoderOptions(max_rms=budget)).encode(seq)
+        except ParameterError:
+            continue  # not even fap_quant 1 rounds this finely
+        points.append(_point("dct", f"rms ≤ {budget:g}, q={res.quants[0]}", res.data,
+                             decode_fba(res.data).sequence, seq))
     for q in DCT_QUANTS:
-        data = DctFbaEncoder(DctEncoderOptions(quant=q, intra_period=DCT_PERIOD,
-                                               repeat_frame_rate=False)).encode(seq).data
-        points.append(_point("dct", f"q={q}", data, decode_fba(data).sequence, seq))
+        data = DctFbaEncoder(DctEncoderOptions(quant=q, rd_lambda=0, rd_lambda_high=0)
+                             ).encode(seq).data
+        points.append(_point("dct, rounding", f"q={q}", data, decode_fba(data).sequence, seq))
     return points
 
 
@@ -315,7 +327,8 @@ def markdown(data: dict) -> str:
             + (f"{ref:.3f}" if ref is not None else "-")
             + " at its fap_quant 2 (one intra frame). DCT at an RMS ≤ "
             f"{t['arith_rms']:.1f}: "
-            + (f"{d['setting']}, **{d['kbps']:.3f} kbit/s**" if d else "no point")
+            + (f"{d['setting']}, **{d['kbps']:.3f} kbit/s**, RMS {d['rms']:.1f}, max error "
+               f"{_fmt(d['max_steps'], 1)} steps" if d else "no point")
             + f" (target ≤ 0.6: {'met' if t['dct_met'] else 'NOT met'}).")
     s = data["speed"]
     parts.append(f"Rate-controlled encoding of 68 FAPs at 30 fps ({s['frames']} frames): "

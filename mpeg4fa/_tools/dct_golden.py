@@ -86,8 +86,10 @@ CASES: tuple[GoldenCase, ...] = (
                {"quant": 1, "intra_seconds": None}),
     GoldenCase("dct_talk_q31", "fap_quant 31 (coarsest steps)", _talk, {"quant": 31}),
     GoldenCase("dct_talk_q0", "fap_quant 0 (acts as 1)", _talk, {"quant": 0}),
-    GoldenCase("dct_lips_q8", "jaw/lip FAPs at 25 fps, no rate-distortion pruning", _lips,
-               {"quant": 8, "rd_lambda": 0.0}),
+    GoldenCase("dct_lips_q8", "jaw/lip FAPs at 25 fps, no rate-distortion choice (plain "
+               "rounding)", _lips, {"quant": 8, "rd_lambda": 0.0, "rd_lambda_high": 0.0}),
+    GoldenCase("dct_talk_rms", "rate control to an RMS budget (fap_quant and λ chosen)", _talk,
+               {"max_rms": 40.0}),
     GoldenCase("dct_mask_changes", "masks changing mid-segment (new intra segments), "
                "explicit group masks of type 2", _mask_changes,
                {"quant": 3, "explicit_mask_type": 2}),

@@ -123,4 +123,5 @@ def add_rate_control_options(p: argparse.ArgumentParser, max_error: float | None
                    help="arith: rate control, every value within STEPS quantiser steps (QP; 1 "
                         f"for blend/intensities) of the input, selects exact ({default})")
     p.add_argument("--intra-seconds", type=float, default=2.0, metavar="S",
-                   help="rate control: an intra frame at least every S seconds (default 2)")
+                   help="rate control and dct: an intra frame at least every S seconds "
+                        "(default 2)")

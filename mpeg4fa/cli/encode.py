@@ -1,10 +1,11 @@
 """``mpeg4fa encode IN -o OUT [--mode arith|raw|dct] [--quant Q] [--intra N] [--epf PARAMS.epf]
-[--clamp]``.
+[--max-error STEPS | --max-rms FAPU] [--clamp]``.
 
 The input may be any FAP stream (format detected from its bytes, usually an ASCII .fap);
 the output is an FBA face bitstream (``arith``, predictive arithmetic coding) or the raw
 FAP stream, or an FBA stream in the DCT mode (``dct``, the mpeg4fa DCT profile,
-docs/formats/fap-dct.md; 16-frame look-ahead). ``--epf`` drives the encoder by an encoder
+docs/formats/fap-dct.md; 16-frame look-ahead; ``--max-rms``: the RMS error of its
+low-level FAPs within a budget). ``--epf`` drives the encoder by an encoder
 parameter file exactly as the reference encoder does (the input must then be the FAP file
 the EPF refers to).
 """
@@ -32,10 +33,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="arith: FBA predictive arithmetic coding (default); raw: raw FAP stream;"
                         " dct: FBA DCT mode (mpeg4fa DCT profile)")
     p.add_argument("--quant", type=int, default=None,
-                   help="fap_quant 0..31 (default 2; dct: 4)")
+                   help="fap_quant 0..31 (default 2; dct: 6)")
     p.add_argument("--intra", type=int, default=None,
-                   help="intra frame every N frames (0: first only; default 25; dct: 128, "
-                        "rounded up to a segment boundary)")
+                   help="intra frame every N frames (0: first only; default 25; dct: every "
+                        "--intra-seconds)")
     p.add_argument("--minmax", choices=["always", "auto", "needed"], default="always",
                    help="send the min/max tables in every intra frame (default), only when "
                         "the decoder's ranges do not hold the data (auto), or table by table "
@@ -52,6 +53,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="fap_mask_type (1 or 2) of partly coded groups; one value, "
                         "or 10 comma-separated values, one per group (default 1)")
     add_rate_control_options(p, None)
+    p.add_argument("--max-rms", type=float, default=None, metavar="FAPU",
+                   help="dct: rate control, the RMS error of the low-level FAPs within FAPU "
+                        "(default: the encoder's fixed λ)")
     p.add_argument("--epf", help="encoder parameter file (reference-encoder behaviour)")
     p.add_argument("--drop-other", action="store_true",
                    help="raw mode: drop FAPs the raw stream cannot carry instead of failing")
@@ -131,6 +135,8 @@ def _encode(args: argparse.Namespace, seq: FapSequence) -> tuple[bytes, FapSeque
     used = [name for name, given in fba_only.items() if given]
     if used and (args.epf or args.mode == RAW):
         raise UsageError(f"{', '.join(used)} needs --mode arith or dct, without --epf")
+    if args.max_rms is not None and (args.mode != DCT or args.epf):
+        raise UsageError(f"--max-rms needs --mode {DCT}, without --epf")
     if args.epf:
         if args.mode != ARITH:
             raise UsageError(f"--epf needs --mode {ARITH}")
@@ -150,8 +156,11 @@ def _encode(args: argparse.Namespace, seq: FapSequence) -> tuple[bytes, FapSeque
     elif args.mode == DCT:
         from mpeg4fa.fap.dct.coder import DctEncoderOptions, encode_dct_fba
 
+        # --intra N (frames) replaces the default of an intra segment every --intra-seconds
+        seconds = None if args.intra is not None else args.intra_seconds
         data = encode_dct_fba(_clamp(args, seq, VE_CODABLE_MAX),
-                              _options(DctEncoderOptions, args))
+                              _options(DctEncoderOptions, args, max_rms=args.max_rms,
+                                       intra_seconds=seconds))
     else:
         options = _options(FbaEncoderOptions, args, minmax=args.minmax, clamp=args.clamp)
         result = FbaEncoder(options).encode(seq)

@@ -270,31 +270,38 @@ class DctFbaEncoder:
     def __init__(self, options: DctEncoderOptions | None = None) -> None:
         self.options = options or DctEncoderOptions()
 
-    def _plan(self, seq: FapSequence, lam: float) -> list[DctSegment]:
-        """Segments with λ = ``lam`` (relative, as ``rd_lambda``)."""
+    def _plan(self, seq: FapSequence, quant: int, lam: float) -> list[DctSegment]:
+        """Segments at ``quant`` with λ = ``lam`` (relative, as ``rd_lambda``)."""
         opt = self.options
-        s = quant_scale(opt.quant)
+        s = quant_scale(quant)
         low = seq.faps_used()
         coarsest = max((int(QP[f - 1]) for f in low if f > 2), default=1) * s / AC_DIVISOR
-        return plan_segments(seq, opt.quant, intra_frames=opt.period(seq.frame_rate),
+        return plan_segments(seq, quant, intra_frames=opt.period(seq.frame_rate),
                              rd_lambda=lam * coarsest ** 2,
                              rd_lambda_high=opt.rd_lambda_high * (s / AC_DIVISOR) ** 2,
                              max_error=opt.max_error, max_error_high=opt.max_error_high)
 
     def plan(self, seq: FapSequence) -> list[DctSegment]:
-        """The segments the stream will carry (validated input)."""
+        """The segments the stream will carry (validated input).
+
+        With ``max_rms``: the largest fap_quant up to ``quant`` whose plain rounding keeps
+        the RMS within the budget, then the largest λ that still does (bisection on a log
+        scale; the RMS grows with λ)."""
         opt = self.options
         if opt.max_rms is None:
-            return self._plan(seq, opt.rd_lambda)
-        best = self._plan(seq, 0.0)
-        if rms_error(seq, best) > opt.max_rms:
-            raise ParameterError(f"RMS error {rms_error(seq, best):.1f} FAPU of fap_quant "
-                                 f"{opt.quant} exceeds max_rms {opt.max_rms:g}; use a smaller "
-                                 "fap_quant")
-        lo, hi = 0.0, math.log(_LAMBDA_MAX)
+            return self._plan(seq, opt.quant, opt.rd_lambda)
+        quant = opt.quant
+        best = self._plan(seq, quant, 0.0)
+        while rms_error(seq, best) > opt.max_rms:
+            if quant <= 1:
+                raise ParameterError(f"RMS error {rms_error(seq, best):.2f} FAPU even at "
+                                     f"fap_quant {quant} exceeds max_rms {opt.max_rms:g}")
+            quant -= 1
+            best = self._plan(seq, quant, 0.0)
+        lo, hi = 0.0, math.log1p(_LAMBDA_MAX)
         for _ in range(_SEARCH_STEPS):
             mid = (lo + hi) / 2
-            segments = self._plan(seq, math.expm1(mid))
+            segments = self._plan(seq, quant, math.expm1(mid))
             if rms_error(seq, segments) <= opt.max_rms:
                 lo, best = mid, segments
             else:
@@ -336,7 +343,8 @@ class DctFbaEncoder:
             header = PlaneHeader(True, 1, rate_fields if send_rate else None, tc,
                                  int(skips[first]) or None,
                                  start_code=opt.start_codes and not packetised)
-            intra = IntraHeader(opt.quant, mask_types_for(mask, opt.explicit_mask_type),
+            intra = IntraHeader(period[0].fap_quant,
+                                mask_types_for(mask, opt.explicit_mask_type),
                                 mask.copy(), 0, DCT_CODING)
             faces = [writer.intra(header, intra, empty, first, segments=period)]
             for k in range(first + 1, stop):
@@ -353,7 +361,7 @@ class DctFbaEncoder:
         data = writer.finish()
         bits = np.array([e - b for b, e in writer.spans], dtype=np.int64)
         return FbaEncodeResult(data, recon, [p[0].start for p in periods],
-                               [opt.quant] * len(periods), bits,
+                               [p[0].fap_quant for p in periods], bits,
                                writer.packets(data) if packetised else [])
 
 
