@@ -47,3 +47,24 @@ def test_bad_dct_stream_is_a_clean_cli_error(tmp_path, capsys):
     assert main(["decode", str(bad), "-o", str(tmp_path / "x.fap")]) == 2
     err = capsys.readouterr().err
     assert "bit" in err and "frame 0" in err
+
+
+def test_encode_dct_to_an_rms_budget(tmp_path, shared_data, capsys):
+    src = shared_data / "fap" / "xface" / "anger.fap"
+    out, dec = tmp_path / "anger.fba", tmp_path / "anger.dec.fap"
+    assert main(["encode", str(src), "-o", str(out), "--mode", "dct", "--max-rms", "15"]) == 0
+    assert main(["decode", str(out), "-o", str(dec)]) == 0
+    seq, got = read_fap(src), read_fap(dec)
+    low = seq.mask.copy()
+    low[:, :2] = False
+    rms = float(np.sqrt(np.mean((got.values.astype(float) - seq.values)[low] ** 2)))
+    assert 12 <= rms <= 15
+    # an intra segment every 2 s by default: 48 frames at 25 fps
+    assert list(np.flatnonzero(decode_fba(out.read_bytes()).is_intra)) == [0, 48, 96]
+    capsys.readouterr()
+    assert main(["encode", str(src), "-o", str(out), "--max-rms", "15"]) == 2
+    assert capsys.readouterr().err.strip() == (
+        "mpeg4fa encode: error: --max-rms needs --mode dct, without --epf")
+    assert main(["encode", str(src), "-o", str(out), "--mode", "dct", "--max-rms", "0.1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "exceeds max_rms 0.1" in err[0]

@@ -21,6 +21,7 @@ from mpeg4fa.fap.fapfile import read_fap
 from mpeg4fa.fap.fba.decoder import FbaStreamDecoder, decode_fba
 from mpeg4fa.fap.fba.syntax import DCT_CODING, FBA_OBJECT_PLANE_START_CODE, FBA_OBJECT_START_CODE
 from mpeg4fa.fap.sequence import FapSequence
+from mpeg4fa.fap.synthetic import talking_head
 from mpeg4fa.fap.tables import QP
 
 
@@ -286,3 +287,64 @@ def test_frame_rate_only_in_the_first_intra_plane_at_30_fps():
     assert b.sequence.equals(a.sequence) and b.sequence.equals(once.reconstruction)
     assert set(b.frame_rates.tolist()) == {30.0}
     assert int(a.is_intra.sum()) == 4 and len(once.data) < len(every.data)
+
+
+def _rms(decoded: FapSequence, source: FapSequence) -> float:
+    low = source.mask.copy()
+    low[:, :2] = False
+    diff = (decoded.values.astype(np.float64) - source.values)[low]
+    return float(np.sqrt(np.mean(diff ** 2)))
+
+
+def test_rms_budget_holds_and_every_intra_segment_decodes(shared_data):
+    """Rate control (max_rms) on the synthetic talk and two third-party files: the stream
+    decodes to the encoder's reconstruction, its RMS error is within the budget and close
+    to it (the λ search spends what it may), intra segments are at most 2 s apart (the
+    default), selects and flags are exact, and decoding can start at every intra plane."""
+    talk = talking_head(300, 30.0, seed=2)
+    seqs = [(talk, 65.0), (read_fap(shared_data / "fap" / "xface" / "anger.fap"), 20.0),
+            (read_fap(shared_data / "fap" / "vreng" / "eyes.fap"), 10.0)]
+    for seq, budget in seqs:
+        res = _encode(seq, max_rms=budget)
+        dec = decode_fba(res.data)
+        assert dec.sequence.equals(res.reconstruction)
+        assert 0.8 * budget <= _rms(dec.sequence, seq) <= budget
+        vm = seq.mask[:, 0]
+        assert np.array_equal(dec.sequence.viseme[vm][:, [0, 1, 3]],
+                              seq.viseme[vm][:, [0, 1, 3]])
+        starts = list(np.flatnonzero(dec.is_intra))
+        assert starts == res.intra_frames
+        assert max(np.diff([*starts, len(seq)])) <= 2 * seq.frame_rate
+        for at, first in zip(_intra_plane_offsets(res.data), starts, strict=True):
+            tail = FBA_OBJECT_START_CODE.to_bytes(4, "big") + b"\x7f" + res.data[at:]
+            assert np.array_equal(decode_fba(tail).sequence.values,
+                                  dec.sequence.values[first:])
+
+
+def test_rate_control_spends_fewer_bits_than_rounding_at_the_same_rms():
+    """At the RMS plain rounding gives at fap_quant 8, the rate–distortion choice at the
+    default fap_quant 6 (finer steps; its λ moves error to where it saves the most bits)
+    needs at least 10 % fewer bits; blend stays within max_error_high units."""
+    seq = talking_head(300, 30.0, seed=2)
+    plain = _encode(seq, quant=8, rd_lambda=0, rd_lambda_high=0)
+    budget = _rms(decode_fba(plain.data).sequence, seq)
+    rd = _encode(seq, max_rms=budget)
+    assert rd.quants[0] == 6
+    assert _rms(decode_fba(rd.data).sequence, seq) <= budget
+    assert len(rd.data) < 0.9 * len(plain.data)
+    blend = np.abs(rd.reconstruction.viseme[:, 2] - seq.viseme[:, 2])
+    assert blend.max() <= 3
+
+
+def test_unreachable_rms_budget_is_a_parameter_error():
+    seq = talking_head(60, 30.0, seed=2)
+    with pytest.raises(Mpeg4faError, match="even at fap_quant 1"):
+        _encode(seq, max_rms=0.01)
+
+
+def test_intra_seconds_cut_segments_short_when_needed():
+    seq = _talk(130)
+    assert _encode(seq).intra_frames == [0, 48, 96]  # 2 s at 30 fps: 48 = 3 segments
+    res = _encode(seq, intra_period=40, intra_seconds=None)
+    assert res.intra_frames == [0, 40, 80, 120]
+    assert decode_fba(res.data).sequence.equals(res.reconstruction)
