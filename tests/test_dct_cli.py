@@ -10,6 +10,7 @@ from mpeg4fa.cli import main
 from mpeg4fa.fap.codecs import detect_fap_stream
 from mpeg4fa.fap.fapfile import read_fap
 from mpeg4fa.fap.fba.decoder import decode_fba
+from mpeg4fa.fap.tables import QP
 
 
 def test_encode_decode_inspect(tmp_path, shared_data, capsys):
@@ -30,8 +31,13 @@ def test_encode_decode_inspect(tmp_path, shared_data, capsys):
     info = json.loads(capsys.readouterr().out)
     assert info["coding"] == "dct" and info["frame_count"] == len(read_fap(src))
     assert info["segments"][0]["type"] == "I" and info["segments"][0]["length"] == 16
-    assert {row["track"] for row in info["segment_tracks"]} == {
-        f"fap{n}" for n in read_fap(src).faps_used()}
+    # a FAP within half a DC step (QP·5/2) of 0 over a whole intra period is left out of
+    # its mask (held)
+    seq = read_fap(src)
+    sent = {int(row["track"][3:]) for row in info["segment_tracks"]}
+    assert sent <= set(seq.faps_used()) and len(sent) >= 30
+    for fap in set(seq.faps_used()) - sent:
+        assert np.abs(seq.values[:, fap - 1]).max() <= QP[fap - 1] * 5 / 2
 
 
 def test_bad_dct_stream_is_a_clean_cli_error(tmp_path, capsys):

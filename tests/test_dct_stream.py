@@ -19,6 +19,7 @@ from mpeg4fa.fap.dct.coder import (
 )
 from mpeg4fa.fap.fapfile import read_fap
 from mpeg4fa.fap.fba.decoder import FbaStreamDecoder, decode_fba
+from mpeg4fa.fap.fba.rate_control import shown
 from mpeg4fa.fap.fba.syntax import DCT_CODING, FBA_OBJECT_PLANE_START_CODE, FBA_OBJECT_START_CODE
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fap.synthetic import talking_head
@@ -50,7 +51,7 @@ def test_third_party_sequences_round_trip(shared_data):
     for path in sorted((shared_data / "fap").rglob("*.fap")):
         seq = read_fap(path)
         # max_error 4 QP steps = 2 DC steps Q = QP·fap_quant (AC step Q/3)
-        res = _encode(seq, quant=2, max_error=4)
+        res = _encode(seq, quant=2, max_error=4, masks=False)
         dec = decode_fba(res.data).sequence
         assert dec.equals(res.reconstruction), path.name
         assert np.array_equal(dec.mask, seq.mask), path.name
@@ -64,7 +65,7 @@ def test_masks_changing_mid_segment_start_an_intra_segment():
     seq = _talk(60)
     seq.mask[23:, 18:22] = False  # eyelids stop being sent at frame 23
     seq.mask[41:, 19] = True
-    res = _encode(seq, quant=3)
+    res = _encode(seq, quant=3, masks=False)
     dec = decode_fba(res.data)
     assert list(np.flatnonzero(dec.is_intra)) == [0, 23, 41]
     assert np.array_equal(dec.sequence.mask, seq.mask)
@@ -266,7 +267,7 @@ def _sequences(draw):
 @given(_sequences(), st.integers(0, 31), st.sampled_from([0, 7, 16]))
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 def test_any_valid_sequence_encodes_and_decodes(seq, quant, period):
-    res = _encode(seq, quant=quant, intra_period=period)
+    res = _encode(seq, quant=quant, intra_period=period, masks=False)
     dec = decode_fba(res.data).sequence
     assert dec.equals(res.reconstruction)
     assert np.array_equal(dec.mask, seq.mask)
@@ -348,3 +349,26 @@ def test_intra_seconds_cut_segments_short_when_needed():
     res = _encode(seq, intra_period=40, intra_seconds=None)
     assert res.intra_frames == [0, 40, 80, 120]
     assert decode_fba(res.data).sequence.equals(res.reconstruction)
+
+
+def test_still_faps_are_left_out_of_a_periods_mask_and_held():
+    """The eyelids between blinks (0 for whole 1.6 s periods) are left out of those intra
+    periods' masks: the stream is smaller than with the source's mask, what the face shows
+    (a FAP not sent keeps its value) is within half a DC step of the source, and a decoder
+    starting at such an intra plane (which shows 0 for what it never got) agrees."""
+    seq = talking_head(600, 30.0, seed=0)
+    res, full = _encode(seq), _encode(seq, masks=False)
+    assert len(res.data) < len(full.data)
+    dec = decode_fba(res.data)
+    held = seq.mask & ~dec.sequence.mask
+    assert held[:, 18:22].sum() >= 3 * 48 * 4 and not held[:, :2].any()
+    face = shown(dec.sequence)
+    half = QP * 6 / 2
+    assert np.all(np.abs(face.values - seq.values)[held]
+                  <= np.broadcast_to(half, held.shape)[held])
+    for at, first in zip(_intra_plane_offsets(res.data), res.intra_frames, strict=True):
+        tail = FBA_OBJECT_START_CODE.to_bytes(4, "big") + b"\x7f" + res.data[at:]
+        part = shown(decode_fba(tail).sequence)
+        assert np.array_equal(part.values[held[first:]], np.zeros(held[first:].sum()))
+        sent = dec.sequence.mask[first:]
+        assert np.array_equal(part.values[sent], dec.sequence.values[first:][sent])

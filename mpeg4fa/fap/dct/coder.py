@@ -223,6 +223,8 @@ class DctEncoderOptions(FbaEncoderOptions):
       leave in them;
     * ``max_error`` — the largest error (QP steps) the choice may leave in a low-level FAP
       (inf: RMS alone decides);
+    * ``masks`` — per-period masks: an intra period leaves out the FAPs that are still at
+      the value shown before and at 0 (``model.held_mask``; a decoder holds them);
     * ``max_rms`` — rate control: the largest λ whose RMS error over the low-level FAPs
       (FAPU, as ``benchmarks/fap_rd.py`` measures it) stays within ``max_rms`` replaces
       ``rd_lambda`` (bisection); a ``ParameterError`` if even plain rounding at ``quant``
@@ -240,6 +242,7 @@ class DctEncoderOptions(FbaEncoderOptions):
     rd_lambda_high: float = 4.0
     max_error: float = float("inf")
     max_error_high: float = 3.0
+    masks: bool = True
     max_rms: float | None = None
 
     def __post_init__(self) -> None:
@@ -279,7 +282,8 @@ class DctFbaEncoder:
         return plan_segments(seq, quant, intra_frames=opt.period(seq.frame_rate),
                              rd_lambda=lam * coarsest ** 2,
                              rd_lambda_high=opt.rd_lambda_high * (s / AC_DIVISOR) ** 2,
-                             max_error=opt.max_error, max_error_high=opt.max_error_high)
+                             max_error=opt.max_error, max_error_high=opt.max_error_high,
+                             hold=opt.masks)
 
     def plan(self, seq: FapSequence) -> list[DctSegment]:
         """The segments the stream will carry (validated input).
@@ -321,7 +325,6 @@ class DctFbaEncoder:
             skips[:-1] = np.diff(fn) - 1
         writer = FbaWriter(packetised)
         recon = FapSequence.empty(n, rate, name=seq.name)
-        recon.mask[:] = seq.mask
         recon.frame_numbers[:] = fn - (fn[0] if n else 0)
         periods: list[list[DctSegment]] = []
         for seg in segments:
@@ -333,7 +336,8 @@ class DctFbaEncoder:
         for p, period in enumerate(periods):
             first = period[0].start
             stop = period[-1].start + period[-1].length
-            mask = seq.mask[first]
+            mask = period[0].mask  # with masks, smaller than the source's (held FAPs)
+            recon.mask[first:stop] = mask
             tc = time_code_fields(opt.time_code_start + (fn[first] - fn[0]) / rate) \
                 if opt.time_codes else None
             # the plane before a start code or the end code must not fit in the byte the

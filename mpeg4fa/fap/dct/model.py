@@ -38,9 +38,10 @@ from mpeg4fa.fap.sequence import CODABLE_MAX
 from mpeg4fa.fap.tables import MAX_BLEND, MAX_INTENSITY, QP
 
 __all__ = ["EXPRESSION_STATE_COLUMNS", "EXPRESSION_TRACKS", "VISEME_STATE_COLUMNS",
-           "VISEME_TRACKS", "DctSegment", "DecodedSegment", "SegmentContext", "ac_runs",
-           "decode_values", "from_runs", "make_segment", "plan_segments", "quant_scale",
-           "rms_error", "segment_bounds", "track_names", "track_steps", "track_values"]
+           "VISEME_TRACKS", "DctSegment", "DecodedSegment", "SegmentContext",
+           "Shown", "ac_runs", "decode_values", "from_runs", "held_mask", "make_segment",
+           "plan_segments", "quant_scale", "rms_error", "segment_bounds", "track_names",
+           "track_steps", "track_values"]
 
 #: Names of the DCT-coded FAP 1/2 sub-fields, in track order.
 VISEME_TRACKS: tuple[str, ...] = ("viseme_blend",)
@@ -212,20 +213,78 @@ def segment_bounds(seq, *, intra_frames: int = 0,
     return bounds
 
 
+@dataclass
+class Shown:
+    """What a decoder shows after the segments so far (``dct`` receiver semantics, as
+    ``rate_control.shown``): the last decoded value of every FAP (0 before its first
+    transmission), and which FAPs were ever transmitted."""
+
+    values: np.ndarray = field(default_factory=lambda: np.zeros(68, dtype=np.int64))
+    viseme: np.ndarray = field(default_factory=lambda: np.zeros(4, dtype=np.int64))
+    expression: np.ndarray = field(default_factory=lambda: np.zeros(6, dtype=np.int64))
+    seen: np.ndarray = field(default_factory=lambda: np.zeros(68, dtype=bool))
+
+    def update(self, dec: DecodedSegment) -> None:
+        self.values[dec.mask] = dec.values[-1, dec.mask]
+        if dec.mask[0]:
+            self.viseme[:] = dec.viseme[-1]
+        if dec.mask[1]:
+            self.expression[:] = dec.expression[-1]
+        self.seen |= dec.mask
+
+
+def held_mask(seq, start: int, stop: int, shown: Shown, fap_quant: int,
+              max_error_high: float) -> np.ndarray:
+    """The mask of the intra period ``start .. stop-1``: ``seq``'s, less the FAPs a decoder
+    may hold instead (our choice, docs/formats/fap-dct.md §5): a low-level FAP whose values
+    over the period stay within half its DC step (``QP · s / 2``) of the value shown before
+    it *and* of 0 (so a decoder starting at this intra plane, which shows 0, sees the
+    same); FAP 2 when its state equals the one shown before and both intensities stay
+    within ``max_error_high`` of the shown ones and of 0. FAP 1 always stays; a mask never
+    becomes empty."""
+    mask = seq.mask[start].copy()
+    frames = slice(start, stop)
+    half = QP * quant_scale(fap_quant) / 2
+    for k in np.flatnonzero(mask[2:]) + 2:
+        v = seq.values[frames, k]
+        if np.abs(v - shown.values[k]).max() <= half[k] and np.abs(v).max() <= half[k]:
+            mask[k] = False
+    if mask[1] and shown.seen[1]:
+        exp = seq.expression[frames]
+        states = exp[:, list(EXPRESSION_STATE_COLUMNS)]
+        ints = exp[:, list(_EXPRESSION_COLUMN.values())].astype(np.int64)
+        held = shown.expression[list(_EXPRESSION_COLUMN.values())]
+        if ((states == shown.expression[list(EXPRESSION_STATE_COLUMNS)]).all()
+                and np.abs(ints - held).max() <= max_error_high
+                and np.abs(ints).max() <= max_error_high):
+            mask[1] = False
+    return mask if mask.any() else seq.mask[start].copy()
+
+
 def plan_segments(seq, fap_quant: int, *, intra_frames: int = 0,
                   forced_intra: Iterable[int] = (), ac_dead_zone: float = 0.0,
                   rd_lambda: float = 0.0, rd_lambda_high: float = 0.0,
-                  max_error: float = np.inf, max_error_high: float = np.inf) -> list[DctSegment]:
+                  max_error: float = np.inf, max_error_high: float = np.inf,
+                  hold: bool = False) -> list[DctSegment]:
     """Split ``seq`` into segments (:func:`segment_bounds`) and quantise them (options as
-    :func:`make_segment`)."""
+    :func:`make_segment`). ``hold``: each intra period leaves out of its mask the FAPs
+    :func:`held_mask` finds still, so a segment's mask may be smaller than ``seq``'s."""
+    bounds = segment_bounds(seq, intra_frames=intra_frames, forced_intra=forced_intra)
+    work = seq.copy() if hold else seq
+    shown = Shown()
     segments: list[DctSegment] = []
     ctx: SegmentContext | None = None
-    for start, length, intra in segment_bounds(seq, intra_frames=intra_frames,
-                                               forced_intra=forced_intra):
-        seg = make_segment(seq, start, length, intra=intra, fap_quant=fap_quant,
+    for i, (start, length, intra) in enumerate(bounds):
+        if hold and intra:
+            nxt = next((j for j in range(i + 1, len(bounds)) if bounds[j][2]), len(bounds))
+            stop = bounds[nxt - 1][0] + bounds[nxt - 1][1]
+            work.mask[start:stop] = held_mask(seq, start, stop, shown, fap_quant,
+                                              max_error_high)
+        seg = make_segment(work, start, length, intra=intra, fap_quant=fap_quant,
                            previous=ctx, ac_dead_zone=ac_dead_zone, rd_lambda=rd_lambda,
                            rd_lambda_high=rd_lambda_high, max_error=max_error,
                            max_error_high=max_error_high)
+        shown.update(decode_values(seg, ctx))
         ctx = SegmentContext.after(seg, ctx)
         segments.append(seg)
     return segments
@@ -300,16 +359,22 @@ def decode_values(seg: DctSegment, previous: SegmentContext | None) -> DecodedSe
 
 
 def rms_error(seq, segments: list[DctSegment]) -> float:
-    """RMS error (FAPU) of the decoded ``segments`` against ``seq`` over every masked
-    low-level FAP value (0 if there is none): the measure of ``benchmarks/fap_rd.py``."""
+    """RMS error (FAPU) of what the decoded ``segments`` show (a FAP left out of a
+    segment's mask holds its last value, :class:`Shown`) against ``seq`` over every
+    low-level FAP value ``seq`` masks (0 if there is none): the measure of
+    ``benchmarks/fap_rd.py``."""
     total, count = 0.0, 0
     ctx: SegmentContext | None = None
+    shown = Shown()
     for seg in segments:
         dec = decode_values(seg, ctx)
         ctx = SegmentContext.after(seg, ctx)
-        low = seg.mask.copy()
+        frames = slice(seg.start, seg.start + seg.length)
+        low = seq.mask[seg.start].copy()
         low[:2] = False
-        diff = dec.values[:, low] - seq.values[seg.start:seg.start + seg.length, low]
+        face = np.where(seg.mask[low], dec.values[:, low], shown.values[low])
+        diff = face - seq.values[frames, low]
         total += float(np.sum(np.square(diff, dtype=np.float64)))
         count += diff.size
+        shown.update(dec)
     return math.sqrt(total / count) if count else 0.0
