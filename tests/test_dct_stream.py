@@ -323,14 +323,14 @@ def test_rms_budget_holds_and_every_intra_segment_decodes(shared_data):
 
 
 def test_rate_control_spends_fewer_bits_than_rounding_at_the_same_rms():
-    """At the RMS plain rounding gives at fap_quant 8, the rate–distortion choice at the
-    default fap_quant 6 (finer steps; its λ moves error to where it saves the most bits)
-    needs at least 10 % fewer bits; blend stays within max_error_high units."""
+    """At the RMS plain rounding gives at fap_quant 8, the rate–distortion choice (finer
+    steps, fap_quant ≤ 5; its λ moves error to where it saves the most bits) needs at least
+    10 % fewer bits; blend stays within max_error_high units."""
     seq = talking_head(300, 30.0, seed=2)
     plain = _encode(seq, quant=8, rd_lambda=0, rd_lambda_high=0)
     budget = _rms(decode_fba(plain.data).sequence, seq)
     rd = _encode(seq, max_rms=budget)
-    assert rd.quants[0] == 6
+    assert rd.quants[0] <= 5
     assert _rms(decode_fba(rd.data).sequence, seq) <= budget
     assert len(rd.data) < 0.9 * len(plain.data)
     blend = np.abs(rd.reconstruction.viseme[:, 2] - seq.viseme[:, 2])

@@ -209,7 +209,7 @@ class DctEncoderOptions(FbaEncoderOptions):
     choices, none normative; docs/formats/fap-dct.md §5).
 
     * ``quant`` — ``fap_quant`` (DC step ``QP · fap_quant``, AC step a third of it; 0 acts
-      as 1);
+      as 1); with ``max_rms`` the largest one tried;
     * ``intra_period`` — an intra segment every ``intra_period`` frames (the segment before
       it cut short if needed); 0: every ``intra_seconds`` instead (the largest multiple of
       16 frames within it at the sequence's frame rate), the first only if that is None;
@@ -234,11 +234,11 @@ class DctEncoderOptions(FbaEncoderOptions):
     (``benchmarks/fap_rd.py``; docs/benchmarks.md).
     """
 
-    quant: int = 6
+    quant: int = 5
     intra_period: int = 0
     repeat_frame_rate: bool = False
     intra_seconds: float | None = 2.0
-    rd_lambda: float = 0.032
+    rd_lambda: float = 0.12
     rd_lambda_high: float = 4.0
     max_error: float = float("inf")
     max_error_high: float = 3.0
@@ -263,8 +263,18 @@ class DctEncoderOptions(FbaEncoderOptions):
         return frames - frames % SEGMENT_LENGTH if frames >= SEGMENT_LENGTH else frames
 
 
-#: Bisection steps of the rate control's λ search (on a log scale, λ up to _LAMBDA_MAX).
-_SEARCH_STEPS, _LAMBDA_MAX = 14, 100.0
+#: The rate control's λ search: bisection steps on a log scale between _LAMBDA_MIN and
+#: _LAMBDA_MAX (relative λ, as ``rd_lambda``; 10 steps: λ within 1.4 %).
+_SEARCH_STEPS, _LAMBDA_MIN, _LAMBDA_MAX = 10, 1e-4, 100.0
+
+
+def _segment_bits(segments: list[DctSegment]) -> int:
+    """Bits of the segments' data (the planes around them cost the same at any λ)."""
+    w, ctx = BitWriter(), None
+    for seg in segments:
+        write_segment(w, seg, ctx)
+        ctx = SegmentContext.after(seg, ctx)
+    return w.pos
 
 
 class DctFbaEncoder:
@@ -288,25 +298,37 @@ class DctFbaEncoder:
     def plan(self, seq: FapSequence) -> list[DctSegment]:
         """The segments the stream will carry (validated input).
 
-        With ``max_rms``: the largest fap_quant up to ``quant`` whose plain rounding keeps
-        the RMS within the budget, then the largest λ that still does (bisection on a log
-        scale; the RMS grows with λ)."""
+        With ``max_rms``: for every fap_quant from the largest up to ``quant`` whose plain
+        rounding keeps the RMS within the budget down to 1, the largest λ that still does
+        (bisection on a log scale; the RMS grows with λ); the fewest bits of them. (The
+        bits are not unimodal in fap_quant, and the largest one can be far from the best:
+        when its rounding only just meets the budget, λ has no room left.)"""
         opt = self.options
         if opt.max_rms is None:
             return self._plan(seq, opt.quant, opt.rd_lambda)
         quant = opt.quant
-        best = self._plan(seq, quant, 0.0)
-        while rms_error(seq, best) > opt.max_rms:
+        rounded = self._plan(seq, quant, 0.0)
+        while rms_error(seq, rounded) > opt.max_rms:
             if quant <= 1:
-                raise ParameterError(f"RMS error {rms_error(seq, best):.2f} FAPU even at "
+                raise ParameterError(f"RMS error {rms_error(seq, rounded):.2f} FAPU even at "
                                      f"fap_quant {quant} exceeds max_rms {opt.max_rms:g}")
             quant -= 1
-            best = self._plan(seq, quant, 0.0)
-        lo, hi = 0.0, math.log1p(_LAMBDA_MAX)
+            rounded = self._plan(seq, quant, 0.0)
+        choices = [self._search(seq, q, opt.max_rms) for q in range(quant, 0, -1)]
+        return min((c for c in choices if c is not None), key=_segment_bits)
+
+    def _search(self, seq: FapSequence, quant: int, max_rms: float,
+                ) -> list[DctSegment] | None:
+        """The segments of the largest λ within ``max_rms`` at ``quant`` (None if not even
+        plain rounding is)."""
+        best = self._plan(seq, quant, 0.0)
+        if rms_error(seq, best) > max_rms:
+            return None
+        lo, hi = math.log(_LAMBDA_MIN), math.log(_LAMBDA_MAX)
         for _ in range(_SEARCH_STEPS):
             mid = (lo + hi) / 2
-            segments = self._plan(seq, quant, math.expm1(mid))
-            if rms_error(seq, segments) <= opt.max_rms:
+            segments = self._plan(seq, quant, math.exp(mid))
+            if rms_error(seq, segments) <= max_rms:
                 lo, best = mid, segments
             else:
                 hi = mid

@@ -59,14 +59,14 @@ def _ac_cost_table() -> np.ndarray:
 _AC_COST = _ac_cost_table()
 
 
-def _level_bits(run: int, m: np.ndarray) -> np.ndarray:
-    """Bits of magnitudes ``m`` (≥ 1) after ``run`` zeros."""
+def _level_bits(runs: int, m: np.ndarray) -> np.ndarray:
+    """``[run, i]``: bits of magnitudes ``m`` (≥ 1) after 0 .. ``runs`` - 1 zeros."""
+    out = np.empty((runs, m.size), dtype=np.int64)
     small = m < _TABLE_MAX
-    out = np.empty(m.shape, dtype=np.int64)
-    out[small] = _AC_COST[run, m[small]]
+    out[:, small] = _AC_COST[:runs, m[small]]
     big = m[~small]
-    if big.size:
-        out[~small] = _AC_ESCAPE + _SIZE_LENGTH[np.floor(np.log2(big)).astype(np.int64) + 1]
+    if big.size:  # always escaped: the cost does not depend on the run
+        out[:, ~small] = _AC_ESCAPE + _SIZE_LENGTH[np.floor(np.log2(big)).astype(np.int64) + 1]
     return out
 
 
@@ -76,7 +76,8 @@ def ac_bits(ac_levels: np.ndarray) -> int:
     nz = np.flatnonzero(levels)
     total, last = 0, -1
     for k in nz:
-        total += int(_level_bits(int(k - last - 1), np.array([abs(levels[k])]))[0])
+        run = int(k - last - 1)
+        total += int(_level_bits(run + 1, np.array([abs(levels[k])]))[run, 0])
         last = int(k)
     return total if last == _AC_COUNT - 1 else total + _AC_EOB
 
@@ -126,16 +127,15 @@ def choose_ac(coeffs: np.ndarray, step: float, lam: float) -> np.ndarray:
     for k in range(_AC_COUNT):
         if not cands[k].size:
             continue
-        for j in range(-1, k):
-            if not np.isfinite(best[j + 1]):
-                continue
-            run = k - j - 1
-            costs = dists[k] + lam * _level_bits(run, cands[k])
-            i = int(np.argmin(costs))
-            total = best[j + 1] + zcum[k] - zcum[j + 1] + costs[i]
-            if total < best[k + 1]:
-                best[k + 1] = total
-                back[k + 1] = (j, int(cands[k][i]))
+        # row r: the previous non-zero level at k - 1 - r (r zeros between), r = 0 .. k
+        costs = dists[k][None, :] + lam * _level_bits(k + 1, cands[k])
+        pick = np.argmin(costs, axis=1)
+        prev = best[k::-1]  # best[k - r]
+        totals = prev + zcum[k] - zcum[k::-1] + costs[np.arange(k + 1), pick]
+        r = int(np.argmin(totals))
+        if np.isfinite(totals[r]):
+            best[k + 1] = totals[r]
+            back[k + 1] = (k - 1 - r, int(cands[k][pick[r]]))
     ends = best + (zcum[-1] - zcum) + lam * _AC_EOB
     ends[-1] = best[-1]  # a last level at coefficient 15 needs no end of block
     levels = np.zeros(_AC_COUNT, dtype=np.int64)
