@@ -33,7 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="arith: FBA predictive arithmetic coding (default); raw: raw FAP stream;"
                         " dct: FBA DCT mode (mpeg4fa DCT profile)")
     p.add_argument("--quant", type=int, default=None,
-                   help="fap_quant 0..31 (default 2; dct: 6)")
+                   help="fap_quant 0..31 (default 2; dct: 5, with --max-rms the largest tried)")
     p.add_argument("--intra", type=int, default=None,
                    help="intra frame every N frames (0: first only; default 25; dct: every "
                         "--intra-seconds)")
