@@ -263,7 +263,7 @@ def test_js_dct_decoder_equals_python_decoder(page, project_root: Path):
     (the JS decoder has no resync, like its arithmetic path) is refused with an FbaError at
     the Python decoder's frame and bit, after the same frames."""
     paths = sorted((DEFAULT_DIR / "dct").glob("*.fba"))
-    assert len(paths) == 11
+    assert len(paths) == 12
     results = page.run_async(JS_DECODE_UNTIL_ERROR, [b64(p.read_bytes()) for p in paths])
     for path, js in zip(paths, results, strict=True):
         data = path.read_bytes()
@@ -297,8 +297,10 @@ def js_zeroed(js: dict) -> dict:
 
 def damaged_dct_streams() -> list[bytes]:
     """A DCT stream (intra and inter segments, FAP 1/2 events) with one bit flipped, for
-    every fifth bit after the object start code, and cut short every 61 bits."""
-    data = encode_dct_fba(talking_sequence(60), DctEncoderOptions(quant=2, intra_period=32))
+    every fifth bit after the object start code, and cut short every 61 bits. Plain
+    rounding (no rate–distortion choice): more AC levels, so the flips reach every check."""
+    data = encode_dct_fba(talking_sequence(60), DctEncoderOptions(
+        quant=2, intra_period=32, rd_lambda=0, rd_lambda_high=0))
     out = []
     for bit in range(32, 8 * len(data) - 32, 5):
         damaged = bytearray(data)

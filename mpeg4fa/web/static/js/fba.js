@@ -253,6 +253,8 @@ export class FbaDecoder {
     while (reader.pos < reader.nbits) {
       if (reader.nextbitsBytealigned() === FBA_END) break;
       if (reader.nbits - reader.pos < 8 && this._onlyStuffingLeft(reader)) break;
+      // no plane is shorter than a 4-bit P plane header: fewer bits left are a cut stream
+      if (reader.nbits - reader.pos < 4) break;
       const start = reader.pos;
       try {
         frames.push(this.decodeFrame(reader));
