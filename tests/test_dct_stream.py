@@ -341,6 +341,9 @@ def test_unreachable_rms_budget_is_a_parameter_error():
     seq = talking_head(60, 30.0, seed=2)
     with pytest.raises(Mpeg4faError, match="even at fap_quant 1"):
         _encode(seq, max_rms=0.01)
+    res = _encode(seq, quant=0, max_rms=100.0)  # fap_quant 0 (acts as 1) is the only one
+    assert res.quants == [0, 0]
+    assert _rms(decode_fba(res.data).sequence, seq) <= 100.0
 
 
 def test_intra_seconds_cut_segments_short_when_needed():

@@ -225,10 +225,11 @@ class DctEncoderOptions(FbaEncoderOptions):
       (inf: RMS alone decides);
     * ``masks`` — per-period masks: an intra period leaves out the FAPs that are still at
       the value shown before and at 0 (``model.held_mask``; a decoder holds them);
-    * ``max_rms`` — rate control: the largest λ whose RMS error over the low-level FAPs
-      (FAPU, as ``benchmarks/fap_rd.py`` measures it) stays within ``max_rms`` replaces
-      ``rd_lambda`` (bisection); a ``ParameterError`` if even plain rounding at ``quant``
-      misses it.
+    * ``max_rms`` — rate control: ``rd_lambda`` is replaced by the largest λ whose RMS
+      error over the low-level FAPs (FAPU, as ``benchmarks/fap_rd.py`` measures it) stays
+      within ``max_rms``, at the fap_quant ≤ ``quant`` that then needs the fewest bits
+      (:meth:`DctFbaEncoder.plan`); a ``ParameterError`` if even plain rounding at
+      fap_quant 1 misses it.
 
     ``minmax`` does not apply. Defaults: the best measured on the 20 s talking head
     (``benchmarks/fap_rd.py``; docs/benchmarks.md).
@@ -314,7 +315,7 @@ class DctFbaEncoder:
                                      f"fap_quant {quant} exceeds max_rms {opt.max_rms:g}")
             quant -= 1
             rounded = self._plan(seq, quant, 0.0)
-        choices = [self._search(seq, q, opt.max_rms) for q in range(quant, 0, -1)]
+        choices = [self._search(seq, q, opt.max_rms) for q in range(quant, 0, -1) or [0]]
         return min((c for c in choices if c is not None), key=_segment_bits)
 
     def _search(self, seq: FapSequence, quant: int, max_rms: float,
