@@ -10,6 +10,7 @@ from mpeg4fa.cli import main
 from mpeg4fa.fap.codecs import detect_fap_stream
 from mpeg4fa.fap.fapfile import read_fap
 from mpeg4fa.fap.fba.decoder import decode_fba
+from mpeg4fa.fap.tables import QP
 
 
 def test_encode_decode_inspect(tmp_path, shared_data, capsys):
@@ -30,8 +31,13 @@ def test_encode_decode_inspect(tmp_path, shared_data, capsys):
     info = json.loads(capsys.readouterr().out)
     assert info["coding"] == "dct" and info["frame_count"] == len(read_fap(src))
     assert info["segments"][0]["type"] == "I" and info["segments"][0]["length"] == 16
-    assert {row["track"] for row in info["segment_tracks"]} == {
-        f"fap{n}" for n in read_fap(src).faps_used()}
+    # a FAP within half a DC step (QP·5/2) of 0 over a whole intra period is left out of
+    # its mask (held)
+    seq = read_fap(src)
+    sent = {int(row["track"][3:]) for row in info["segment_tracks"]}
+    assert sent <= set(seq.faps_used()) and len(sent) >= 30
+    for fap in set(seq.faps_used()) - sent:
+        assert np.abs(seq.values[:, fap - 1]).max() <= QP[fap - 1] * 5 / 2
 
 
 def test_bad_dct_stream_is_a_clean_cli_error(tmp_path, capsys):
@@ -47,3 +53,24 @@ def test_bad_dct_stream_is_a_clean_cli_error(tmp_path, capsys):
     assert main(["decode", str(bad), "-o", str(tmp_path / "x.fap")]) == 2
     err = capsys.readouterr().err
     assert "bit" in err and "frame 0" in err
+
+
+def test_encode_dct_to_an_rms_budget(tmp_path, shared_data, capsys):
+    src = shared_data / "fap" / "xface" / "anger.fap"
+    out, dec = tmp_path / "anger.fba", tmp_path / "anger.dec.fap"
+    assert main(["encode", str(src), "-o", str(out), "--mode", "dct", "--max-rms", "15"]) == 0
+    assert main(["decode", str(out), "-o", str(dec)]) == 0
+    seq, got = read_fap(src), read_fap(dec)
+    low = seq.mask.copy()
+    low[:, :2] = False
+    rms = float(np.sqrt(np.mean((got.values.astype(float) - seq.values)[low] ** 2)))
+    assert 12 <= rms <= 15
+    # an intra segment every 2 s by default: 48 frames at 25 fps
+    assert list(np.flatnonzero(decode_fba(out.read_bytes()).is_intra)) == [0, 48, 96]
+    capsys.readouterr()
+    assert main(["encode", str(src), "-o", str(out), "--max-rms", "15"]) == 2
+    assert capsys.readouterr().err.strip() == (
+        "mpeg4fa encode: error: --max-rms needs --mode dct, without --epf")
+    assert main(["encode", str(src), "-o", str(out), "--mode", "dct", "--max-rms", "0.1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "exceeds max_rms 0.1" in err[0]

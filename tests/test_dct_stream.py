@@ -19,8 +19,10 @@ from mpeg4fa.fap.dct.coder import (
 )
 from mpeg4fa.fap.fapfile import read_fap
 from mpeg4fa.fap.fba.decoder import FbaStreamDecoder, decode_fba
+from mpeg4fa.fap.fba.rate_control import shown
 from mpeg4fa.fap.fba.syntax import DCT_CODING, FBA_OBJECT_PLANE_START_CODE, FBA_OBJECT_START_CODE
 from mpeg4fa.fap.sequence import FapSequence
+from mpeg4fa.fap.synthetic import talking_head
 from mpeg4fa.fap.tables import QP
 
 
@@ -48,13 +50,13 @@ def test_decoder_reproduces_the_encoder_reconstruction(quant):
 def test_third_party_sequences_round_trip(shared_data):
     for path in sorted((shared_data / "fap").rglob("*.fap")):
         seq = read_fap(path)
-        res = _encode(seq, quant=2)
+        # max_error 4 QP steps = 2 DC steps Q = QP·fap_quant (AC step Q/3)
+        res = _encode(seq, quant=2, max_error=4, masks=False)
         dec = decode_fba(res.data).sequence
         assert dec.equals(res.reconstruction), path.name
         assert np.array_equal(dec.mask, seq.mask), path.name
         low = seq.mask.copy()
         low[:, :2] = False
-        # in units of the DC step Q = QP·fap_quant (AC step Q/3), the worst error is small
         err = (np.abs(dec.values - seq.values) / (QP * 2))[low]
         assert err.size == 0 or err.max() <= 2.0, path.name
 
@@ -63,7 +65,7 @@ def test_masks_changing_mid_segment_start_an_intra_segment():
     seq = _talk(60)
     seq.mask[23:, 18:22] = False  # eyelids stop being sent at frame 23
     seq.mask[41:, 19] = True
-    res = _encode(seq, quant=3)
+    res = _encode(seq, quant=3, masks=False)
     dec = decode_fba(res.data)
     assert list(np.flatnonzero(dec.is_intra)) == [0, 23, 41]
     assert np.array_equal(dec.sequence.mask, seq.mask)
@@ -265,7 +267,7 @@ def _sequences(draw):
 @given(_sequences(), st.integers(0, 31), st.sampled_from([0, 7, 16]))
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 def test_any_valid_sequence_encodes_and_decodes(seq, quant, period):
-    res = _encode(seq, quant=quant, intra_period=period)
+    res = _encode(seq, quant=quant, intra_period=period, masks=False)
     dec = decode_fba(res.data).sequence
     assert dec.equals(res.reconstruction)
     assert np.array_equal(dec.mask, seq.mask)
@@ -280,9 +282,96 @@ def test_frame_rate_only_in_the_first_intra_plane_at_30_fps():
     out (13 bits each, less what the stuffing before their start codes takes back), the
     decoded frames and their rate are the same."""
     seq = _talk(150)
-    every = _encode(seq, quant=4, intra_period=48)
+    every = _encode(seq, quant=4, intra_period=48, repeat_frame_rate=True)
     once = _encode(seq, quant=4, intra_period=48, repeat_frame_rate=False)
     a, b = decode_fba(every.data), decode_fba(once.data)
     assert b.sequence.equals(a.sequence) and b.sequence.equals(once.reconstruction)
     assert set(b.frame_rates.tolist()) == {30.0}
     assert int(a.is_intra.sum()) == 4 and len(once.data) < len(every.data)
+
+
+def _rms(decoded: FapSequence, source: FapSequence) -> float:
+    low = source.mask.copy()
+    low[:, :2] = False
+    diff = (decoded.values.astype(np.float64) - source.values)[low]
+    return float(np.sqrt(np.mean(diff ** 2)))
+
+
+def test_rms_budget_holds_and_every_intra_segment_decodes(shared_data):
+    """Rate control (max_rms) on the synthetic talk and two third-party files: the stream
+    decodes to the encoder's reconstruction, its RMS error is within the budget and close
+    to it (the λ search spends what it may), intra segments are at most 2 s apart (the
+    default), selects and flags are exact, and decoding can start at every intra plane."""
+    talk = talking_head(300, 30.0, seed=2)
+    seqs = [(talk, 65.0), (read_fap(shared_data / "fap" / "xface" / "anger.fap"), 20.0),
+            (read_fap(shared_data / "fap" / "vreng" / "eyes.fap"), 10.0)]
+    for seq, budget in seqs:
+        res = _encode(seq, max_rms=budget)
+        dec = decode_fba(res.data)
+        assert dec.sequence.equals(res.reconstruction)
+        assert 0.8 * budget <= _rms(dec.sequence, seq) <= budget
+        vm = seq.mask[:, 0]
+        assert np.array_equal(dec.sequence.viseme[vm][:, [0, 1, 3]],
+                              seq.viseme[vm][:, [0, 1, 3]])
+        starts = list(np.flatnonzero(dec.is_intra))
+        assert starts == res.intra_frames
+        assert max(np.diff([*starts, len(seq)])) <= 2 * seq.frame_rate
+        for at, first in zip(_intra_plane_offsets(res.data), starts, strict=True):
+            tail = FBA_OBJECT_START_CODE.to_bytes(4, "big") + b"\x7f" + res.data[at:]
+            assert np.array_equal(decode_fba(tail).sequence.values,
+                                  dec.sequence.values[first:])
+
+
+def test_rate_control_spends_fewer_bits_than_rounding_at_the_same_rms():
+    """At the RMS plain rounding gives at fap_quant 8, the rate–distortion choice (finer
+    steps, fap_quant ≤ 5; its λ moves error to where it saves the most bits) needs at least
+    10 % fewer bits; blend stays within max_error_high units."""
+    seq = talking_head(300, 30.0, seed=2)
+    plain = _encode(seq, quant=8, rd_lambda=0, rd_lambda_high=0)
+    budget = _rms(decode_fba(plain.data).sequence, seq)
+    rd = _encode(seq, max_rms=budget)
+    assert rd.quants[0] <= 5
+    assert _rms(decode_fba(rd.data).sequence, seq) <= budget
+    assert len(rd.data) < 0.9 * len(plain.data)
+    blend = np.abs(rd.reconstruction.viseme[:, 2] - seq.viseme[:, 2])
+    assert blend.max() <= 3
+
+
+def test_unreachable_rms_budget_is_a_parameter_error():
+    seq = talking_head(60, 30.0, seed=2)
+    with pytest.raises(Mpeg4faError, match="even at fap_quant 1"):
+        _encode(seq, max_rms=0.01)
+    res = _encode(seq, quant=0, max_rms=100.0)  # fap_quant 0 (acts as 1) is the only one
+    assert res.quants == [0, 0]
+    assert _rms(decode_fba(res.data).sequence, seq) <= 100.0
+
+
+def test_intra_seconds_cut_segments_short_when_needed():
+    seq = _talk(130)
+    assert _encode(seq).intra_frames == [0, 48, 96]  # 2 s at 30 fps: 48 = 3 segments
+    res = _encode(seq, intra_period=40, intra_seconds=None)
+    assert res.intra_frames == [0, 40, 80, 120]
+    assert decode_fba(res.data).sequence.equals(res.reconstruction)
+
+
+def test_still_faps_are_left_out_of_a_periods_mask_and_held():
+    """The eyelids between blinks (0 for whole 1.6 s periods) are left out of those intra
+    periods' masks: the stream is smaller than with the source's mask, what the face shows
+    (a FAP not sent keeps its value) is within half a DC step of the source, and a decoder
+    starting at such an intra plane (which shows 0 for what it never got) agrees."""
+    seq = talking_head(600, 30.0, seed=0)
+    res, full = _encode(seq), _encode(seq, masks=False)
+    assert len(res.data) < len(full.data)
+    dec = decode_fba(res.data)
+    held = seq.mask & ~dec.sequence.mask
+    assert held[:, 18:22].sum() >= 3 * 48 * 4 and not held[:, :2].any()
+    face = shown(dec.sequence)
+    half = QP * 6 / 2
+    assert np.all(np.abs(face.values - seq.values)[held]
+                  <= np.broadcast_to(half, held.shape)[held])
+    for at, first in zip(_intra_plane_offsets(res.data), res.intra_frames, strict=True):
+        tail = FBA_OBJECT_START_CODE.to_bytes(4, "big") + b"\x7f" + res.data[at:]
+        part = shown(decode_fba(tail).sequence)
+        assert np.array_equal(part.values[held[first:]], np.zeros(held[first:].sum()))
+        sent = dec.sequence.mask[first:]
+        assert np.array_equal(part.values[sent], dec.sequence.values[first:][sent])

@@ -16,6 +16,7 @@ The encoder therefore needs a look-ahead of one segment (16 frames).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -23,14 +24,17 @@ import numpy as np
 from mpeg4fa.errors import FbaStreamError, ParameterError
 from mpeg4fa.fap.bitio import BitReader, BitWriter
 from mpeg4fa.fap.codecs import DCT
-from mpeg4fa.fap.dct.codec import SegmentBits, ac_bits, read_segment, write_segment
+from mpeg4fa.fap.dct.codec import SegmentBits, read_segment, write_segment
 from mpeg4fa.fap.dct.model import (
     DctSegment,
     DecodedSegment,
     SegmentContext,
     decode_values,
     plan_segments,
+    quant_scale,
+    rms_error,
 )
+from mpeg4fa.fap.dct.transform import AC_DIVISOR, SEGMENT_LENGTH
 from mpeg4fa.fap.fba.encoder import (
     FbaEncodeResult,
     FbaEncoderOptions,
@@ -49,6 +53,7 @@ from mpeg4fa.fap.fba.syntax import (
     register_face_coder,
 )
 from mpeg4fa.fap.sequence import FapSequence
+from mpeg4fa.fap.tables import QP
 
 __all__ = ["DctDecoder", "DctDecoderState", "DctEncoder", "DctEncoderOptions", "DctFbaEncoder",
            "SegmentRecord", "encode_dct_fba", "encode_dct_fba_packets"]
@@ -200,18 +205,77 @@ class DctEncoder:
 
 @dataclass
 class DctEncoderOptions(FbaEncoderOptions):
-    """:class:`~mpeg4fa.fap.fba.encoder.FbaEncoderOptions` for the DCT mode.
+    """:class:`~mpeg4fa.fap.fba.encoder.FbaEncoderOptions` for the DCT mode (the encoder's
+    choices, none normative; docs/formats/fap-dct.md §5).
 
-    ``quant`` is ``fap_quant`` (DC step ``QP · fap_quant``, AC step a third of it; 0 acts as
-    1); intra segments start at the first segment boundary ``intra_period`` frames or more
-    after the last one, and at mask changes. ``rd_lambda`` > 0 lets the encoder drop AC
-    levels whose bits cost more than they buy (``J = D + λ·step²·R``, not normative);
-    ``minmax`` does not apply. Defaults chosen on the talking-head benchmark.
+    * ``quant`` — ``fap_quant`` (DC step ``QP · fap_quant``, AC step a third of it; 0 acts
+      as 1); with ``max_rms`` the largest one tried;
+    * ``intra_period`` — an intra segment every ``intra_period`` frames (the segment before
+      it cut short if needed); 0: every ``intra_seconds`` instead (the largest multiple of
+      16 frames within it at the sequence's frame rate), the first only if that is None;
+      and at every mask change;
+    * ``rd_lambda`` — λ of the low-level FAPs' rate–distortion choice of levels (``dct.rdo``),
+      per bit, in units of the square of the coarsest AC step among them (``QP · s / 3``
+      of the masked FAP with the largest QP): one λ for all of them minimises the bits at
+      their RMS error (FAPU), whatever their QP; 0: plain rounding;
+    * ``rd_lambda_high``, ``max_error_high`` — λ of blend and intensities in units of the
+      square of their AC step (``s / 3``), and the largest error (units) that choice may
+      leave in them;
+    * ``max_error`` — the largest error (QP steps) the choice may leave in a low-level FAP
+      (inf: RMS alone decides);
+    * ``masks`` — per-period masks: an intra period leaves out the FAPs that are still at
+      the value shown before and at 0 (``model.held_mask``; a decoder holds them);
+    * ``max_rms`` — rate control: ``rd_lambda`` is replaced by the largest λ whose RMS
+      error over the low-level FAPs (FAPU, as ``benchmarks/fap_rd.py`` measures it) stays
+      within ``max_rms``, at the fap_quant ≤ ``quant`` that then needs the fewest bits
+      (:meth:`DctFbaEncoder.plan`); a ``ParameterError`` if even plain rounding at
+      fap_quant 1 misses it.
+
+    ``minmax`` does not apply. Defaults: the best measured on the 20 s talking head
+    (``benchmarks/fap_rd.py``; docs/benchmarks.md).
     """
 
-    quant: int = 4
-    intra_period: int = 128
-    rd_lambda: float = 0.2
+    quant: int = 5
+    intra_period: int = 0
+    repeat_frame_rate: bool = False
+    intra_seconds: float | None = 2.0
+    rd_lambda: float = 0.12
+    rd_lambda_high: float = 4.0
+    max_error: float = float("inf")
+    max_error_high: float = 3.0
+    masks: bool = True
+    max_rms: float | None = None
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.intra_seconds is not None and not self.intra_seconds > 0:
+            raise ParameterError(f"intra_seconds {self.intra_seconds} must be > 0")
+        if self.max_rms is not None and not self.max_rms >= 0:
+            raise ParameterError(f"max_rms {self.max_rms} must be >= 0")
+        if min(self.rd_lambda, self.rd_lambda_high, self.max_error, self.max_error_high) < 0:
+            raise ParameterError("rd_lambda, rd_lambda_high, max_error and max_error_high "
+                                 "must be >= 0")
+
+    def period(self, frame_rate: float) -> int:
+        """Frames from one intra segment to the next (0: the first only)."""
+        if self.intra_period or self.intra_seconds is None:
+            return self.intra_period
+        frames = max(int(self.intra_seconds * frame_rate + 1e-9), 1)
+        return frames - frames % SEGMENT_LENGTH if frames >= SEGMENT_LENGTH else frames
+
+
+#: The rate control's λ search: bisection steps on a log scale between _LAMBDA_MIN and
+#: _LAMBDA_MAX (relative λ, as ``rd_lambda``; 10 steps: λ within 1.4 %).
+_SEARCH_STEPS, _LAMBDA_MIN, _LAMBDA_MAX = 10, 1e-4, 100.0
+
+
+def _segment_bits(segments: list[DctSegment]) -> int:
+    """Bits of the segments' data (the planes around them cost the same at any λ)."""
+    w, ctx = BitWriter(), None
+    for seg in segments:
+        write_segment(w, seg, ctx)
+        ctx = SegmentContext.after(seg, ctx)
+    return w.pos
 
 
 class DctFbaEncoder:
@@ -220,11 +284,56 @@ class DctFbaEncoder:
     def __init__(self, options: DctEncoderOptions | None = None) -> None:
         self.options = options or DctEncoderOptions()
 
-    def plan(self, seq: FapSequence) -> list[DctSegment]:
-        """The segments the stream will carry (validated input)."""
+    def _plan(self, seq: FapSequence, quant: int, lam: float) -> list[DctSegment]:
+        """Segments at ``quant`` with λ = ``lam`` (relative, as ``rd_lambda``)."""
         opt = self.options
-        return plan_segments(seq, opt.quant, intra_frames=opt.intra_period,
-                             rd_lambda=opt.rd_lambda, rate=ac_bits)
+        s = quant_scale(quant)
+        low = seq.faps_used()
+        coarsest = max((int(QP[f - 1]) for f in low if f > 2), default=1) * s / AC_DIVISOR
+        return plan_segments(seq, quant, intra_frames=opt.period(seq.frame_rate),
+                             rd_lambda=lam * coarsest ** 2,
+                             rd_lambda_high=opt.rd_lambda_high * (s / AC_DIVISOR) ** 2,
+                             max_error=opt.max_error, max_error_high=opt.max_error_high,
+                             hold=opt.masks)
+
+    def plan(self, seq: FapSequence) -> list[DctSegment]:
+        """The segments the stream will carry (validated input).
+
+        With ``max_rms``: for every fap_quant from the largest up to ``quant`` whose plain
+        rounding keeps the RMS within the budget down to 1, the largest λ that still does
+        (bisection on a log scale; the RMS grows with λ); the fewest bits of them. (The
+        bits are not unimodal in fap_quant, and the largest one can be far from the best:
+        when its rounding only just meets the budget, λ has no room left.)"""
+        opt = self.options
+        if opt.max_rms is None:
+            return self._plan(seq, opt.quant, opt.rd_lambda)
+        quant = opt.quant
+        rounded = self._plan(seq, quant, 0.0)
+        while rms_error(seq, rounded) > opt.max_rms:
+            if quant <= 1:
+                raise ParameterError(f"RMS error {rms_error(seq, rounded):.2f} FAPU even at "
+                                     f"fap_quant {quant} exceeds max_rms {opt.max_rms:g}")
+            quant -= 1
+            rounded = self._plan(seq, quant, 0.0)
+        choices = [self._search(seq, q, opt.max_rms) for q in range(quant, 0, -1) or [0]]
+        return min((c for c in choices if c is not None), key=_segment_bits)
+
+    def _search(self, seq: FapSequence, quant: int, max_rms: float,
+                ) -> list[DctSegment] | None:
+        """The segments of the largest λ within ``max_rms`` at ``quant`` (None if not even
+        plain rounding is)."""
+        best = self._plan(seq, quant, 0.0)
+        if rms_error(seq, best) > max_rms:
+            return None
+        lo, hi = math.log(_LAMBDA_MIN), math.log(_LAMBDA_MAX)
+        for _ in range(_SEARCH_STEPS):
+            mid = (lo + hi) / 2
+            segments = self._plan(seq, quant, math.exp(mid))
+            if rms_error(seq, segments) <= max_rms:
+                lo, best = mid, segments
+            else:
+                hi = mid
+        return best
 
     def encode(self, seq: FapSequence, packetised: bool = False) -> FbaEncodeResult:
         opt = self.options
@@ -239,7 +348,6 @@ class DctFbaEncoder:
             skips[:-1] = np.diff(fn) - 1
         writer = FbaWriter(packetised)
         recon = FapSequence.empty(n, rate, name=seq.name)
-        recon.mask[:] = seq.mask
         recon.frame_numbers[:] = fn - (fn[0] if n else 0)
         periods: list[list[DctSegment]] = []
         for seg in segments:
@@ -251,7 +359,8 @@ class DctFbaEncoder:
         for p, period in enumerate(periods):
             first = period[0].start
             stop = period[-1].start + period[-1].length
-            mask = seq.mask[first]
+            mask = period[0].mask  # with masks, smaller than the source's (held FAPs)
+            recon.mask[first:stop] = mask
             tc = time_code_fields(opt.time_code_start + (fn[first] - fn[0]) / rate) \
                 if opt.time_codes else None
             # the plane before a start code or the end code must not fit in the byte the
@@ -261,7 +370,8 @@ class DctFbaEncoder:
             header = PlaneHeader(True, 1, rate_fields if send_rate else None, tc,
                                  int(skips[first]) or None,
                                  start_code=opt.start_codes and not packetised)
-            intra = IntraHeader(opt.quant, mask_types_for(mask, opt.explicit_mask_type),
+            intra = IntraHeader(period[0].fap_quant,
+                                mask_types_for(mask, opt.explicit_mask_type),
                                 mask.copy(), 0, DCT_CODING)
             faces = [writer.intra(header, intra, empty, first, segments=period)]
             for k in range(first + 1, stop):
@@ -278,7 +388,7 @@ class DctFbaEncoder:
         data = writer.finish()
         bits = np.array([e - b for b, e in writer.spans], dtype=np.int64)
         return FbaEncodeResult(data, recon, [p[0].start for p in periods],
-                               [opt.quant] * len(periods), bits,
+                               [p[0].fap_quant for p in periods], bits,
                                writer.packets(data) if packetised else [])
 
 

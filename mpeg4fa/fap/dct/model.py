@@ -20,13 +20,14 @@ signalled by the syntax, see ``dct.codec``).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
+import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from mpeg4fa.fap.dct.rdo import choose_track
 from mpeg4fa.fap.dct.transform import (
-    AC_DIVISOR,
     SEGMENT_LENGTH,
     forward,
     pad_segment,
@@ -37,9 +38,10 @@ from mpeg4fa.fap.sequence import CODABLE_MAX
 from mpeg4fa.fap.tables import MAX_BLEND, MAX_INTENSITY, QP
 
 __all__ = ["EXPRESSION_STATE_COLUMNS", "EXPRESSION_TRACKS", "VISEME_STATE_COLUMNS",
-           "VISEME_TRACKS", "DctSegment", "DecodedSegment", "SegmentContext", "ac_runs",
-           "decode_values", "from_runs", "make_segment", "plan_segments", "quant_scale",
-           "rd_optimise", "segment_bounds", "track_names", "track_steps", "track_values"]
+           "VISEME_TRACKS", "DctSegment", "DecodedSegment", "SegmentContext",
+           "Shown", "ac_runs", "decode_values", "from_runs", "held_mask", "make_segment",
+           "plan_segments", "quant_scale", "rms_error", "segment_bounds", "track_names",
+           "track_steps", "track_values"]
 
 #: Names of the DCT-coded FAP 1/2 sub-fields, in track order.
 VISEME_TRACKS: tuple[str, ...] = ("viseme_blend",)
@@ -147,43 +149,16 @@ def track_values(seq, names: tuple[str, ...], frames: slice) -> np.ndarray:
     return np.array(rows, dtype=np.float64).reshape(len(names), frames.stop - frames.start)
 
 
-def rd_optimise(coeffs: np.ndarray, levels: np.ndarray, step: float, lam: float,
-                rate: Callable[[np.ndarray], int]) -> np.ndarray:
-    """Rate-distortion refinement of one track's AC levels (encoder only, not normative).
-
-    Greedy: while some change of one non-zero level towards zero (to 0, or by one step)
-    lowers ``J = Σ (coeff - level·step)² + lam · rate(levels)``, make the best one.
-    ``coeffs``/``levels`` are the 15 AC values; ``step`` the AC step (FAPU).
-    """
-    levels = levels.copy()
-    bits = rate(levels)
-    while True:
-        best, best_gain = None, 1e-9
-        for k in np.flatnonzero(levels):
-            old = int(levels[k])
-            err_old = (coeffs[k] - old * step) ** 2
-            for cand in {0, old - (1 if old > 0 else -1)}:
-                levels[k] = cand
-                new_bits = rate(levels)
-                gain = err_old - (coeffs[k] - cand * step) ** 2 + lam * (bits - new_bits)
-                if gain > best_gain:
-                    best, best_gain = (k, cand, new_bits), gain
-            levels[k] = old
-        if best is None:
-            return levels
-        k, cand, bits = best
-        levels[k] = cand
-
-
 def make_segment(seq, start: int, length: int, *, intra: bool, fap_quant: int,
                  previous: SegmentContext | None = None, ac_dead_zone: float = 0.0,
-                 rd_lambda: float = 0.0,
-                 rate: Callable[[np.ndarray], int] | None = None) -> DctSegment:
+                 rd_lambda: float = 0.0, rd_lambda_high: float = 0.0,
+                 max_error: float = np.inf, max_error_high: float = np.inf) -> DctSegment:
     """Quantise frames ``start .. start+length-1`` of ``seq`` (a FapSequence whose mask is
     constant over them) into a segment; ``previous`` is the context after the previous
-    segment (ignored for an intra segment). With ``rd_lambda`` > 0 and a ``rate`` function
-    (bits of 15 AC levels), the AC levels are refined by :func:`rd_optimise` with
-    ``lam = rd_lambda · step²``."""
+    segment (ignored for an intra segment). With ``rd_lambda`` > 0 (FAPU² per bit) the
+    levels of the low-level FAP tracks are chosen by rate and distortion (``dct.rdo``), with
+    ``rd_lambda_high`` > 0 (units² per bit) those of blend and intensities; otherwise they
+    are rounded (AC with ``ac_dead_zone``)."""
     mask = seq.mask[start].copy()
     frames = slice(start, start + length)
     names = track_names(mask)
@@ -191,13 +166,15 @@ def make_segment(seq, start: int, length: int, *, intra: bool, fap_quant: int,
     values = pad_segment(track_values(seq, names, frames))
     coeffs = forward(values)
     levels = quantise(coeffs, steps, ac_dead_zone=ac_dead_zone)
-    if rd_lambda > 0 and rate is not None:
-        for t in range(len(names)):
-            step = steps[t] / AC_DIVISOR
-            levels[t, 1:] = rd_optimise(coeffs[t, 1:], levels[t, 1:], step,
-                                        rd_lambda * step * step, rate)
-    seg = DctSegment(intra, start, length, mask, fap_quant, levels)
     ctx = None if intra else previous
+    for t, name in enumerate(names):
+        low = name.startswith("fap")
+        lam = rd_lambda if low else rd_lambda_high
+        if lam > 0:
+            bound = max_error * QP[int(name[3:]) - 1] if low else max_error_high
+            levels[t] = choose_track(values[t, :length], coeffs[t], int(steps[t]), lam,
+                                     None if ctx is None else int(ctx.dc[t]), bound)
+    seg = DctSegment(intra, start, length, mask, fap_quant, levels)
     if mask[0]:
         seg.viseme_events = _events(seq.viseme[frames][:, VISEME_STATE_COLUMNS],
                                     None if ctx is None else ctx.viseme)
@@ -213,8 +190,8 @@ def segment_bounds(seq, *, intra_frames: int = 0,
 
     A segment ends after 16 frames and before every intra frame. Intra frames: the first,
     every mask change, every frame in ``forced_intra`` (an encoder driver's schedule), and
-    the first segment boundary at least ``intra_frames`` frames after the last intra frame
-    (0: no period).
+    the frame ``intra_frames`` frames after the last intra frame (0: no period; the segment
+    before it is cut short when ``intra_frames`` is not a multiple of 16).
     """
     n = len(seq)
     forced = set(forced_intra)
@@ -228,26 +205,86 @@ def segment_bounds(seq, *, intra_frames: int = 0,
         if intra:
             last_intra = start
         stop = start + 1
-        while stop < n and stop - start < SEGMENT_LENGTH and stop not in forced:
+        while (stop < n and stop - start < SEGMENT_LENGTH and stop not in forced
+               and not (intra_frames > 0 and stop - last_intra >= intra_frames)):
             stop += 1
         bounds.append((start, stop - start, intra))
         start = stop
     return bounds
 
 
+@dataclass
+class Shown:
+    """What a decoder shows after the segments so far (``dct`` receiver semantics, as
+    ``rate_control.shown``): the last decoded value of every FAP (0 before its first
+    transmission), and which FAPs were ever transmitted."""
+
+    values: np.ndarray = field(default_factory=lambda: np.zeros(68, dtype=np.int64))
+    viseme: np.ndarray = field(default_factory=lambda: np.zeros(4, dtype=np.int64))
+    expression: np.ndarray = field(default_factory=lambda: np.zeros(6, dtype=np.int64))
+    seen: np.ndarray = field(default_factory=lambda: np.zeros(68, dtype=bool))
+
+    def update(self, dec: DecodedSegment) -> None:
+        self.values[dec.mask] = dec.values[-1, dec.mask]
+        if dec.mask[0]:
+            self.viseme[:] = dec.viseme[-1]
+        if dec.mask[1]:
+            self.expression[:] = dec.expression[-1]
+        self.seen |= dec.mask
+
+
+def held_mask(seq, start: int, stop: int, shown: Shown, fap_quant: int,
+              max_error_high: float) -> np.ndarray:
+    """The mask of the intra period ``start .. stop-1``: ``seq``'s, less the FAPs a decoder
+    may hold instead (our choice, docs/formats/fap-dct.md §5): a low-level FAP whose values
+    over the period stay within half its DC step (``QP · s / 2``) of the value shown before
+    it *and* of 0 (so a decoder starting at this intra plane, which shows 0, sees the
+    same); FAP 2 when its state equals the one shown before and both intensities stay
+    within ``max_error_high`` of the shown ones and of 0. FAP 1 always stays; a mask never
+    becomes empty."""
+    mask = seq.mask[start].copy()
+    frames = slice(start, stop)
+    half = QP * quant_scale(fap_quant) / 2
+    for k in np.flatnonzero(mask[2:]) + 2:
+        v = seq.values[frames, k]
+        if np.abs(v - shown.values[k]).max() <= half[k] and np.abs(v).max() <= half[k]:
+            mask[k] = False
+    if mask[1] and shown.seen[1]:
+        exp = seq.expression[frames]
+        states = exp[:, list(EXPRESSION_STATE_COLUMNS)]
+        ints = exp[:, list(_EXPRESSION_COLUMN.values())].astype(np.int64)
+        held = shown.expression[list(_EXPRESSION_COLUMN.values())]
+        if ((states == shown.expression[list(EXPRESSION_STATE_COLUMNS)]).all()
+                and np.abs(ints - held).max() <= max_error_high
+                and np.abs(ints).max() <= max_error_high):
+            mask[1] = False
+    return mask if mask.any() else seq.mask[start].copy()
+
+
 def plan_segments(seq, fap_quant: int, *, intra_frames: int = 0,
                   forced_intra: Iterable[int] = (), ac_dead_zone: float = 0.0,
-                  rd_lambda: float = 0.0,
-                  rate: Callable[[np.ndarray], int] | None = None) -> list[DctSegment]:
+                  rd_lambda: float = 0.0, rd_lambda_high: float = 0.0,
+                  max_error: float = np.inf, max_error_high: float = np.inf,
+                  hold: bool = False) -> list[DctSegment]:
     """Split ``seq`` into segments (:func:`segment_bounds`) and quantise them (options as
-    :func:`make_segment`)."""
+    :func:`make_segment`). ``hold``: each intra period leaves out of its mask the FAPs
+    :func:`held_mask` finds still, so a segment's mask may be smaller than ``seq``'s."""
+    bounds = segment_bounds(seq, intra_frames=intra_frames, forced_intra=forced_intra)
+    work = seq.copy() if hold else seq
+    shown = Shown()
     segments: list[DctSegment] = []
     ctx: SegmentContext | None = None
-    for start, length, intra in segment_bounds(seq, intra_frames=intra_frames,
-                                               forced_intra=forced_intra):
-        seg = make_segment(seq, start, length, intra=intra, fap_quant=fap_quant,
+    for i, (start, length, intra) in enumerate(bounds):
+        if hold and intra:
+            nxt = next((j for j in range(i + 1, len(bounds)) if bounds[j][2]), len(bounds))
+            stop = bounds[nxt - 1][0] + bounds[nxt - 1][1]
+            work.mask[start:stop] = held_mask(seq, start, stop, shown, fap_quant,
+                                              max_error_high)
+        seg = make_segment(work, start, length, intra=intra, fap_quant=fap_quant,
                            previous=ctx, ac_dead_zone=ac_dead_zone, rd_lambda=rd_lambda,
-                           rate=rate)
+                           rd_lambda_high=rd_lambda_high, max_error=max_error,
+                           max_error_high=max_error_high)
+        shown.update(decode_values(seg, ctx))
         ctx = SegmentContext.after(seg, ctx)
         segments.append(seg)
     return segments
@@ -319,3 +356,25 @@ def decode_values(seg: DctSegment, previous: SegmentContext | None) -> DecodedSe
         expression[:, EXPRESSION_STATE_COLUMNS] = _state_rows(
             seg.expression_events, None if ctx is None else ctx.expression, length, 4)
     return DecodedSegment(seg.mask.copy(), values, viseme, expression)
+
+
+def rms_error(seq, segments: list[DctSegment]) -> float:
+    """RMS error (FAPU) of what the decoded ``segments`` show (a FAP left out of a
+    segment's mask holds its last value, :class:`Shown`) against ``seq`` over every
+    low-level FAP value ``seq`` masks (0 if there is none): the measure of
+    ``benchmarks/fap_rd.py``."""
+    total, count = 0.0, 0
+    ctx: SegmentContext | None = None
+    shown = Shown()
+    for seg in segments:
+        dec = decode_values(seg, ctx)
+        ctx = SegmentContext.after(seg, ctx)
+        frames = slice(seg.start, seg.start + seg.length)
+        low = seq.mask[seg.start].copy()
+        low[:2] = False
+        face = np.where(seg.mask[low], dec.values[:, low], shown.values[low])
+        diff = face - seq.values[frames, low]
+        total += float(np.sum(np.square(diff, dtype=np.float64)))
+        count += diff.size
+        shown.update(dec)
+    return math.sqrt(total / count) if count else 0.0
