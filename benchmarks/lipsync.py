@@ -57,7 +57,7 @@ from mpeg4fa.speech.phonemes import (  # noqa: E402
     frame_energy_db,
     quiet_to_silence,
 )
-from mpeg4fa.speech.streaming import StreamingLipSync  # noqa: E402
+from mpeg4fa.speech.streaming import CMN_FILE, StreamingLipSync, mean_utterance_cmn  # noqa: E402
 from mpeg4fa.speech.viseme_map import viseme_table  # noqa: E402
 from mpeg4fa.speech.viseme_scoring import (  # noqa: E402
     CLOSED_GAP,
@@ -252,8 +252,18 @@ def fit(out_dir: Path, train_set: Path | None = None,
     text = re.sub(r"\[\s+(-?[\d.]+(?:,\s+-?[\d.]+)*)\s+\]",
                   lambda m: "[" + ", ".join(m.group(1).split()).replace(",,", ",") + "]", text)
     (out_dir / TIMING_FILE.split("/")[-1]).write_text(text + "\n")
+    fit_stream_cmn(utts, out_dir, data["training_set"])
     print(f"fitted on {len(utts)} utterances ({', '.join(voices)}) → {out_dir}: {report}")
     return 0
+
+
+def fit_stream_cmn(utts: list[dict], out_dir: Path, training_set: dict) -> None:
+    """Write the initial cepstral mean of a stream (:func:`initial_cmn`): the mean over
+    ``utts`` of each utterance's own cepstral mean."""
+    cmn = mean_utterance_cmn((u["samples"] for u in utts), PhoneRecognizer())
+    data = {"generator": "benchmarks/lipsync.py --fit", "training_set": training_set,
+            "initial_cmn": [round(float(x), 2) for x in cmn]}
+    (out_dir / CMN_FILE.split("/")[-1]).write_text(json.dumps(data, indent=1) + "\n")
 
 
 def fit_components(utts: list[dict], phones: dict[str, dict[str, list[PhoneSegment]]],

@@ -10,15 +10,27 @@ settled part. Emitted frames never change.
 Latency (audio fed − end of the newest emitted frame) is therefore about
 ``lookahead + RAMP + 1.5 frames`` plus up to one chunk: 120 + 40 + 15–50 ms at the
 defaults. Differences from :func:`mpeg4fa.speech.lipsync.lipsync`: the envelope reference is
-the loudest 30 ms window so far instead of the clip's 95th percentile, and silence filling
-uses the peak energy so far.
+the loudest 30 ms window so far instead of the clip's 95th percentile, silence filling
+uses the peak energy so far, and the cepstral mean is live rather than the utterance's.
+
+A stream cannot know its utterance's cepstral mean in advance, so pocketsphinx's live
+cepstral-mean normalisation starts from an initial mean and follows the audio. The model's
+own initial mean (``40,3,-1``, the rest 0) is far from any of our voices; the stream starts
+instead from :func:`initial_cmn`, the mean of the per-utterance cepstral means of a training
+set (``benchmarks/lipsync.py --fit`` writes it to :data:`CMN_FILE`; our choice, measured on
+voices and sentences outside that set: streaming accuracy 46.0 → 54.3 % on the formant test
+set in an exploratory run).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import json
+from collections.abc import Iterable, Sequence
+from functools import cache
+from importlib import resources
 
 import numpy as np
+from pocketsphinx import Decoder
 
 from mpeg4fa.errors import ParameterError
 from mpeg4fa.fap.sequence import ExpressionParams, FapFrame, VisemeParams
@@ -48,8 +60,8 @@ from mpeg4fa.speech.phonemes import (
 )
 from mpeg4fa.speech.viseme_map import viseme_table
 
-__all__ = ["HOP", "KEEP", "LOOKAHEAD", "MAX_UTTERANCE", "MIN_REFERENCE", "MIN_UTTERANCE", "PAUSE",
-           "StreamingLipSync"]
+__all__ = ["CMN_FILE", "HOP", "KEEP", "LOOKAHEAD", "MAX_UTTERANCE", "MIN_REFERENCE",
+           "MIN_UTTERANCE", "PAUSE", "StreamingLipSync", "initial_cmn", "mean_utterance_cmn"]
 
 #: Default seconds of audio kept unsettled at the end of the stream.
 LOOKAHEAD = 0.12
@@ -62,6 +74,39 @@ PAUSE, MIN_UTTERANCE, MAX_UTTERANCE = 0.25, 3.0, 20.0
 #: Seconds of finished utterances and of energy kept for the cross-fade and silence checks.
 KEEP = 1.0
 HOP = 160  # samples per 10 ms energy frame
+#: The fitted initial cepstral mean of a stream (``benchmarks/lipsync.py --fit`` writes it).
+CMN_FILE = "data/lipsync/streaming.json"
+
+
+@cache
+def initial_cmn() -> str:
+    """The cepstral mean a stream starts from (13 values, pocketsphinx's ``set_cmn`` text)."""
+    data = json.loads(resources.files("mpeg4fa").joinpath(CMN_FILE).read_text())
+    values = [float(x) for x in data["initial_cmn"]]
+    if len(values) != 13:
+        raise ParameterError(f"{CMN_FILE}: initial_cmn has {len(values)} values, not 13")
+    return ",".join(f"{x:.2f}" for x in values)
+
+
+def mean_utterance_cmn(utterances: Iterable[np.ndarray],
+                       recognizer: PhoneRecognizer | None = None) -> np.ndarray:
+    """The mean over ``utterances`` (16 kHz mono samples) of each whole utterance's cepstral
+    mean (13 values), as the offline decoder's batch normalisation computes it — the fit of
+    :func:`initial_cmn`."""
+    rec = recognizer or default_recognizer()
+    # a decoder of its own: one that has streamed has switched to live normalisation
+    template = rec.new_phone_decoder()
+    dec = Decoder(template.config)
+    rec.release_phone_decoder(template)
+    means = []
+    for samples in utterances:
+        dec.start_utt()
+        dec.process_raw(to_pcm16(samples), full_utt=True)
+        dec.end_utt()
+        means.append([float(x) for x in dec.get_cmn().split(",")])
+    if not means:
+        raise ParameterError("no utterances to fit the initial cepstral mean on")
+    return np.mean(means, axis=0)
 
 
 class StreamingLipSync:
@@ -85,6 +130,7 @@ class StreamingLipSync:
         self._table = viseme_table(language)
         self._rec = recognizer or default_recognizer()
         self._dec = self._rec.new_phone_decoder()
+        self._dec.set_cmn(initial_cmn())
         self._dec.start_utt()
         self._utt_start = 0.0
         self._done: list[PhoneSegment] = []
