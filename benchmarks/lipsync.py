@@ -124,14 +124,15 @@ def evaluate(utts: list[dict], predict: Callable[[dict], np.ndarray]) -> dict:
     return out
 
 
-def streaming_run(utts: list[dict], rec: PhoneRecognizer) -> dict:
-    """Streaming at 100 fps in 20 ms chunks: accuracy of the emitted frames and latency."""
+def streaming_run(utts: list[dict], rec: PhoneRecognizer, cmn: str | None = None) -> dict:
+    """Streaming at 100 fps in 20 ms chunks: accuracy of the emitted frames and latency
+    (``cmn``: the initial cepstral mean, default the fitted one)."""
     lat_mean, lat_max, cpu = [], [], 0.0
 
     def predict(u: dict) -> np.ndarray:
         nonlocal cpu
         t0 = time.process_time()
-        s = StreamingLipSync(fps=SCORE_RATE, recognizer=rec)
+        s = StreamingLipSync(fps=SCORE_RATE, recognizer=rec, cmn=cmn)
         frames = []
         x = u["samples"]
         for i in range(0, len(x), CHUNK):
@@ -619,7 +620,17 @@ def shipped_run(every: int = 2) -> dict:
             u["samples"], u["text"] if t else None, fps=SCORE_RATE,
             recognizer=rec))[:len(u["labels"])])
     out["streaming"] = streaming_run(utts, rec)
+    out["streaming_model_cmn"] = streaming_run(utts, rec, cmn=model_cmn(rec))
     return out
+
+
+def model_cmn(rec: PhoneRecognizer) -> str:
+    """The acoustic model's own initial cepstral mean (streams started from it before the
+    fitted :func:`initial_cmn`)."""
+    dec = rec.new_phone_decoder()  # a reused decoder is reset to the model's mean
+    cmn = dec.get_cmn()
+    rec.release_phone_decoder(dec)
+    return cmn
 
 
 def shipped_markdown(res: dict) -> str:
@@ -629,7 +640,10 @@ def shipped_markdown(res: dict) -> str:
                  r["per_voice"].items()))]
             for name, r in (("with transcript", res["with_transcript"]),
                             ("audio only", res["audio_only"]),
-                            ("streaming, audio only, 20 ms chunks", s))]
+                            ("streaming, audio only, 20 ms chunks", s),
+                            *((("streaming, the model's initial cepstral mean",
+                                res["streaming_model_cmn"]),) if "streaming_model_cmn" in res
+                              else ()))]
     voices = sorted(res["with_transcript"]["per_voice"])
     return (
         "The shipped fit (every voice of the voice set, enabled steps "

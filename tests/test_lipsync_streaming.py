@@ -25,10 +25,10 @@ TRUTH = json.loads((DATA / "truth.json").read_text())
 NAMES = ("us_m_165_03", "us_f3_140_07", "us_m3_200_11", "rp_m_170_14")
 
 
-def stream_accuracy(name: str) -> float:
+def stream_accuracy(name: str, cmn: str | None = None) -> float:
     u = next(u for u in TRUTH["utterances"] if u["name"] == name)
     x = as_samples(DATA / u["file"])
-    s = StreamingLipSync(fps=SCORE_RATE, recognizer=default_recognizer())
+    s = StreamingLipSync(fps=SCORE_RATE, recognizer=default_recognizer(), cmn=cmn)
     frames = [f for i in range(0, len(x), 320) for f in s.feed(x[i:i + 320])] + s.flush()
     n = math.ceil(u["duration"] * SCORE_RATE - 1e-9)
     truth = frame_labels([(p[0], p[2], p[3]) for p in u["phones"]], n)
@@ -48,11 +48,14 @@ def test_fitted_mean_is_the_voice_sets_and_a_stream_starts_from_it():
     assert started == pytest.approx(values, abs=0.01)
 
 
-def test_fitted_mean_beats_the_models_initial_mean_on_held_out_voices(monkeypatch):
+def test_fitted_mean_beats_the_models_initial_mean_on_held_out_voices():
     fitted = [stream_accuracy(n) for n in NAMES]
-    model_mean = default_recognizer()._initial_cmn  # pocketsphinx's 40,3,-1,0,…
-    monkeypatch.setattr(streaming, "initial_cmn", lambda: model_mean)
-    model = [stream_accuracy(n) for n in NAMES]
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import lipsync as bench
+
+    model_mean = bench.model_cmn(default_recognizer())  # pocketsphinx's 40,3,-1,0,…
+    assert model_mean.startswith("40,3,-1")
+    model = [stream_accuracy(n, model_mean) for n in NAMES]
     # measured on these four: about +9 points (20 utterances: 46.0 → 54.3 %)
     assert np.mean(fitted) > np.mean(model) + 0.03
     assert min(fitted) > 0.4

@@ -121,7 +121,9 @@ class StreamingLipSync:
 
     def __init__(self, fps: float = 30.0, *, emotion: Sequence[EmotionSpan] = (),
                  lookahead: float = LOOKAHEAD, language: str = "en",
-                 recognizer: PhoneRecognizer | None = None) -> None:
+                 recognizer: PhoneRecognizer | None = None, cmn: str | None = None) -> None:
+        """``cmn``: the cepstral mean the stream starts from (13 comma-separated values, as
+        pocketsphinx's ``set_cmn`` takes them); default :func:`initial_cmn`."""
         if not fps > 0:
             raise ParameterError(f"frame rate {fps} must be positive")
         self.fps = float(fps)
@@ -130,7 +132,7 @@ class StreamingLipSync:
         self._table = viseme_table(language)
         self._rec = recognizer or default_recognizer()
         self._dec = self._rec.new_phone_decoder()
-        self._dec.set_cmn(initial_cmn())
+        self._dec.set_cmn(initial_cmn() if cmn is None else cmn)
         self._dec.start_utt()
         self._utt_start = 0.0
         self._done: list[PhoneSegment] = []
