@@ -48,6 +48,14 @@ from mpeg4fa.speech.boundary_model import (  # noqa: E402
 from mpeg4fa.speech.boundary_model import MODEL_FILE as BOUNDARY_MODEL_FILE  # noqa: E402
 from mpeg4fa.speech.broad_classes import class_accuracy  # noqa: E402
 from mpeg4fa.speech.coarticulation import VisemeSegment, to_visemes  # noqa: E402
+from mpeg4fa.speech.frame_classifier import (  # noqa: E402
+    CLASSIFIER_FILE,
+    FrameClassifier,
+    classify_frames,
+    fit_frame_classifier,
+    frame_features,
+    segment_labels,
+)
 from mpeg4fa.speech.lipsync import as_samples, lipsync, visemes_to_sequence  # noqa: E402
 from mpeg4fa.speech.phonemes import (  # noqa: E402
     TIME_OFFSET,
@@ -232,6 +240,11 @@ def fit(out_dir: Path, train_set: Path | None = None,
                              "first (it decides which timing steps are on)")
         enabled = json.loads(LOVO_FILE.read_text())["voices"]["enabled"]
     fitted = fit_components(utts, phones, enabled, **model_options)
+    if "classifier" in enabled["recognised"]:
+        table, model, _ = fitted["recognised"]
+        before = tuple(st for st in enabled["recognised"] if st != "classifier")
+        (out_dir / CLASSIFIER_FILE.split("/")[-1]).write_bytes(fit_classifier(
+            utts, phones["recognised"], before, table, model).to_bytes())
     tables, report = {}, {}
     for kind, (table, model, rep) in fitted.items():
         tables[kind] = [[round(1000 * x, 1) for x in row] for row in table]
@@ -479,7 +492,15 @@ NETWORKS = {"hidden": 32, "members": 2, "max_iter": 200}
 #: names the best one); a network is fitted on what the steps before it leave.
 CONFIGS: dict[str, tuple[str, ...]] = {"none": (), "shift": ("shift",),
                                        "shift+network": ("shift", "network"),
-                                       "network": ("network",)}
+                                       "network": ("network",),
+                                       "shift+classifier": ("shift", "classifier"),
+                                       "shift+network+classifier": (
+                                           "shift", "network", "classifier")}
+
+
+def kind_configs(kind: str) -> dict[str, tuple[str, ...]]:
+    """The :data:`CONFIGS` compared for ``kind``: the frame classifier is audio-only."""
+    return {c: st for c, st in CONFIGS.items() if kind == "recognised" or "classifier" not in st}
 
 
 def voice_set() -> list[dict]:
@@ -524,13 +545,31 @@ def decoded(utts: list[dict], recognizers: dict[str, PhoneRecognizer]) -> dict[s
 
 
 def with_steps(segs: list[VisemeSegment], steps: tuple[str, ...], audio: AudioFeatures,
-               table: np.ndarray, model: BoundaryModel | None) -> list[VisemeSegment]:
+               table: np.ndarray, model: BoundaryModel | None,
+               classifier: FrameClassifier | None = None) -> list[VisemeSegment]:
     """``segs`` after the timing ``steps`` (a subset of :data:`TIMING_STEPS`, in order)."""
     if "shift" in steps:
         segs = shift_boundaries(segs, table)
     if "network" in steps and model is not None:
         segs = move_boundaries(segs, audio, model)
+    if "classifier" in steps and classifier is not None:
+        segs = classify_frames(segs, audio, classifier)
     return segs
+
+
+def fit_classifier(utts: list[dict], phones: dict[str, list[PhoneSegment]],
+                   steps: tuple[str, ...], table: np.ndarray, model: BoundaryModel | None,
+                   audio: dict[str, AudioFeatures] | None = None) -> FrameClassifier:
+    """The frame classifier fitted on ``utts``' recognised segments after the ``steps``
+    before it (with their fitted ``table`` and ``model``) against the true visemes."""
+    features, truths = [], []
+    for u in utts:
+        feats = audio[u["name"]] if audio else AudioFeatures.of(u["samples"])
+        segs = with_steps(to_visemes(phones[u["name"]]), steps, feats, table, model)
+        n = min(len(u["labels"]), (len(feats.bands) + 1) // 2)
+        features.append(frame_features(segment_labels(segs, n), feats))
+        truths.append(np.asarray(u["labels"][:n]))
+    return fit_frame_classifier(features, truths)
 
 
 def voices_run() -> dict:
@@ -567,17 +606,22 @@ def voices_run() -> dict:
             if f"plain {kind}" not in rows:
                 rows[f"plain {kind}"] = evaluate(test, lambda u, k=kind: phone_labels(
                     phones[f"plain {k}"][u["name"]], len(u["labels"])))
-            fitted: dict[bool, tuple] = {}  # networks by "fitted after the shift"
-            for config, steps in CONFIGS.items():
+            fitted: dict[tuple[bool, bool], tuple] = {}  # by (shift, network)
+            classifiers: dict[tuple[str, ...], FrameClassifier] = {}
+            for config, steps in kind_configs(kind).items():
                 if f"{kind} {config}" in rows:
                     continue
-                shift = "shift" in steps
-                if shift not in fitted:
-                    fitted[shift] = fit_kind(train, phones[kind], shift,
-                                             network="network" in steps, **NETWORKS)
-                table, model, _ = fitted[shift]
+                fkey = ("shift" in steps, "network" in steps)
+                if fkey not in fitted:
+                    fitted[fkey] = fit_kind(train, phones[kind], *fkey, **NETWORKS)
+                table, model, _ = fitted[fkey]
+                before = tuple(st for st in steps if st != "classifier")
+                if "classifier" in steps and before not in classifiers:
+                    classifiers[before] = fit_classifier(train, phones[kind], before, table,
+                                                         model, audio)
                 segs = {u["name"]: with_steps(to_visemes(phones[kind][u["name"]]), steps,
-                                              audio[u["name"]], table, model) for u in test}
+                                              audio[u["name"]], table, model,
+                                              classifiers.get(before)) for u in test}
                 row = evaluate(test, lambda u, sg=segs: sequence_labels(
                     visemes_to_sequence(sg[u["name"]], u["samples"], fps=SCORE_RATE),
                     len(u["labels"])))
@@ -600,7 +644,7 @@ def choose_steps(folds: dict) -> dict[str, list[str]]:
     accuracy averaged over the voices."""
     out = {}
     for kind in ("recognised", "aligned"):
-        best = max(CONFIGS, key=lambda c, k=kind: float(np.mean(
+        best = max(kind_configs(kind), key=lambda c, k=kind: float(np.mean(
             [f["rows"][f"{k} {c}"]["accuracy"] for f in folds.values()])))
         out[kind] = list(CONFIGS[best])
     return out
@@ -662,12 +706,14 @@ def voices_markdown(data: dict) -> str:
     res = data["voices"]
     folds = res["folds"]
     steps = {"none": "no fitted step", "shift": "pair shifts",
-             "shift+network": "pair shifts + network", "network": "network (no shift)"}
+             "shift+network": "pair shifts + network", "network": "network (no shift)",
+             "shift+classifier": "pair shifts + frame classifier",
+             "shift+network+classifier": "pair shifts + network + frame classifier"}
     names = {}
     for kind, tag, plain in (("aligned", "with transcript", "plain forced alignment"),
                              ("recognised", "audio only", "plain allphone")):
         names[f"plain {kind}"] = f"{plain} (pocketsphinx defaults)"
-        names |= {f"{kind} {c}": f"{tag}, {steps[c]}" for c in CONFIGS}
+        names |= {f"{kind} {c}": f"{tag}, {steps[c]}" for c in kind_configs(kind)}
     voices = list(folds)
 
     def cell(voice: str, row: str) -> str:

@@ -38,8 +38,9 @@ FLUX_FLOOR = 1e-6
 
 #: The timing steps, in the order they apply: the pair shift (:func:`shift_boundaries`),
 #: then the boundary network (:mod:`mpeg4fa.speech.boundary_model`; fitted on what the
-#: enabled shift, or no shift, leaves).
-STEPS = ("shift", "network")
+#: enabled shift, or no shift, leaves), then (recognised kind, offline) the frame classifier
+#: (:mod:`mpeg4fa.speech.frame_classifier`; fitted on what the steps before it leave).
+STEPS = ("shift", "network", "classifier")
 
 
 @cache

@@ -3,7 +3,8 @@
 speech ─► :class:`~mpeg4fa.speech.phonemes.PhoneRecognizer` (recognise, or align with the
 text) ─► phones ─► :mod:`~mpeg4fa.speech.viseme_map` ─► viseme segments ─►
 :mod:`~mpeg4fa.speech.boundaries` (bias shift) ─► :mod:`~mpeg4fa.speech.boundary_model`
-(learned timing; each step only where the held-out evaluation kept it on) ─►
+(learned timing) ─► :mod:`~mpeg4fa.speech.frame_classifier` (audio only; each step only
+where the held-out evaluation kept it on) ─►
 :mod:`~mpeg4fa.speech.coarticulation` ─► FAP 1 (+ jaw/lip FAPs, FAP 2) per frame.
 
 Frame ``i`` of the result covers [i/fps, (i+1)/fps) and is computed at its centre; the clip
@@ -24,6 +25,7 @@ from mpeg4fa.fap.keyframe_file import KeyFrameFile
 from mpeg4fa.fap.keyframes import key_tables
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.speech.audio import load_audio
+from mpeg4fa.speech.boundaries import enabled_steps
 from mpeg4fa.speech.boundary_model import AudioFeatures, correct_timing
 from mpeg4fa.speech.broad_classes import broad_segments
 from mpeg4fa.speech.coarticulation import (
@@ -37,6 +39,7 @@ from mpeg4fa.speech.coarticulation import (
     lip_faps,
     to_visemes,
 )
+from mpeg4fa.speech.frame_classifier import classify_frames, frame_classifier
 from mpeg4fa.speech.languages import align, check_language
 from mpeg4fa.speech.phonemes import SAMPLE_RATE, PhoneRecognizer, PhoneSegment
 from mpeg4fa.speech.viseme_map import viseme_table
@@ -129,7 +132,10 @@ def lipsync(audio: str | Path | np.ndarray, text: str | None = None, *, fps: flo
     phones = speech_phones(samples, text, recognizer=recognizer, language=language)
     kind = "aligned" if text else "recognised"
     # every language's phones arrive as the nearest English model phones (languages.py)
-    segs = correct_timing(to_visemes(phones, viseme_table("en")), AudioFeatures.of(samples), kind)
+    audio_features = AudioFeatures.of(samples)
+    segs = correct_timing(to_visemes(phones, viseme_table("en")), audio_features, kind)
+    if kind == "recognised" and "classifier" in enabled_steps(kind):
+        segs = classify_frames(segs, audio_features, frame_classifier())
     if not text and language != "en":
         # audio alone in another language: the English recogniser's visemes only as their
         # broad mouth class (broad_classes.py)
