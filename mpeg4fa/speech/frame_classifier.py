@@ -144,8 +144,8 @@ def classify_frames(segs: Sequence[VisemeSegment], audio: AudioFeatures,
     cuts = np.flatnonzero(np.diff(labels)) + 1
     starts = np.concatenate([[0], cuts])
     ends = np.concatenate([cuts, [n]])
+    end = segs[-1].end  # the recognised end (the grid may run up to 5 ms past the audio)
     out = [VisemeSegment(int(labels[a]), a * FRAME, b * FRAME)
-           for a, b in zip(starts, ends, strict=True)]
-    if segs[-1].end > out[-1].end:  # keep the recognised end of the last segment
-        out[-1] = VisemeSegment(out[-1].viseme, out[-1].start, segs[-1].end)
+           for a, b in zip(starts, ends, strict=True) if a * FRAME < end]
+    out[-1] = VisemeSegment(out[-1].viseme, out[-1].start, end)
     return out
