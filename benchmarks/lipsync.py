@@ -808,8 +808,26 @@ def voices_markdown(data: dict) -> str:
         "(83.3 % without); spectral noise removal and optional silences changed either by "
         "< 1 point on mb-us1. A table fitted on both families lands between the two "
         "conventions; the network, which sees the audio around each boundary, recovers "
-        "most of it on both.\n"
+        "most of it on both.\n\n" + audio_only_notes()
         + ("\n" + shipped_markdown(data["shipped"]) if "shipped" in data else ""))
+
+
+def audio_only_notes() -> str:
+    """What was tried for audio-only decoding in issue 17 and left off (exploratory runs,
+    not repeated by the benchmark)."""
+    return (
+        "Audio only, tried and left off (exploratory, no fitted step, on tuning utterances "
+        "outside the voice set's sentences: every 2nd utterance of the committed formant "
+        "test set, and the four MBROLA voices speaking its 20 sentences at other speeds; "
+        "formant / diphone points against 50.3 / 57.3 %): pocketsphinx's allphone search "
+        "takes its phone insertion penalty from `wip` (`pip` and `silprob` change nothing "
+        "there) — `wip` 0.1–4 instead of 0.65, −1.1 … 0 / −0.4 … +0.2; `topn` 8 instead "
+        "of 4, +0.5 / +0.5; a vocal-tract-length warp chosen per utterance by the decoder's "
+        "score among 0.88, 1.0 and 1.12, −2.3 / +0.3 (0.88 alone −2.3 / +0.2, 1.12 alone "
+        "−2.3 / −1.1); offline live cepstral-mean normalisation started from the voice "
+        "set's mean instead of each utterance's own batch mean, +1.4 / −1.7 (a stream has "
+        "no batch mean: there it pays, below); a frame-wise majority vote of three or five "
+        "of these decodings, +0.3 … +0.4 / +0.3 … +0.8 at 3–5 times the CPU.\n")
 
 
 LANGUAGES_DATA = DATA.parent / "lipsync-languages"
