@@ -493,9 +493,12 @@ NETWORKS = {"hidden": 32, "members": 2, "max_iter": 200}
 CONFIGS: dict[str, tuple[str, ...]] = {"none": (), "shift": ("shift",),
                                        "shift+network": ("shift", "network"),
                                        "network": ("network",),
-                                       "shift+classifier": ("shift", "classifier"),
-                                       "shift+network+classifier": (
-                                           "shift", "network", "classifier")}
+                                       "shift+classifier": ("shift", "classifier")}
+
+
+#: The frame classifier's fit (folds and shipped): every CLASSIFIER_STRIDE-th training
+#: frame, CLASSIFIER_ITER L-BFGS steps (our choice for the CPU budget of 9 folds).
+CLASSIFIER_STRIDE, CLASSIFIER_ITER = 2, 200
 
 
 def kind_configs(kind: str) -> dict[str, tuple[str, ...]]:
@@ -567,9 +570,10 @@ def fit_classifier(utts: list[dict], phones: dict[str, list[PhoneSegment]],
         feats = audio[u["name"]] if audio else AudioFeatures.of(u["samples"])
         segs = with_steps(to_visemes(phones[u["name"]]), steps, feats, table, model)
         n = min(len(u["labels"]), (len(feats.bands) + 1) // 2)
-        features.append(frame_features(segment_labels(segs, n), feats))
-        truths.append(np.asarray(u["labels"][:n]))
-    return fit_frame_classifier(features, truths)
+        # every 2nd frame: neighbouring frames say nearly the same (halves the CPU)
+        features.append(frame_features(segment_labels(segs, n), feats)[::CLASSIFIER_STRIDE])
+        truths.append(np.asarray(u["labels"][:n])[::CLASSIFIER_STRIDE])
+    return fit_frame_classifier(features, truths, max_iter=CLASSIFIER_ITER)
 
 
 def voices_run() -> dict:
@@ -707,8 +711,7 @@ def voices_markdown(data: dict) -> str:
     folds = res["folds"]
     steps = {"none": "no fitted step", "shift": "pair shifts",
              "shift+network": "pair shifts + network", "network": "network (no shift)",
-             "shift+classifier": "pair shifts + frame classifier",
-             "shift+network+classifier": "pair shifts + network + frame classifier"}
+             "shift+classifier": "pair shifts + frame classifier"}
     names = {}
     for kind, tag, plain in (("aligned", "with transcript", "plain forced alignment"),
                              ("recognised", "audio only", "plain allphone")):
@@ -1073,9 +1076,10 @@ def main() -> int:
     if args.part == "voices":
         data = {"voices": voices_run()}
         LOVO_FILE.write_text(json.dumps(data, indent=1) + "\n")
-        if data["voices"]["enabled"] == {k: list(enabled_steps(k))
-                                         for k in ("recognised", "aligned")}:
-            # the package ships what this run chose (after --fit): measure it as shipped
+        if any(data["voices"]["enabled"][k] == list(enabled_steps(k))
+               for k in ("recognised", "aligned")):
+            # the package ships what this run chose for a kind (after --fit): measure the
+            # package as shipped (its table names the steps each kind ships)
             data["shipped"] = shipped_run()
             LOVO_FILE.write_text(json.dumps(data, indent=1) + "\n")
         return emit_part(args, data, "lipsync-voices", voices_markdown)
