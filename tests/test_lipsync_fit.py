@@ -11,6 +11,8 @@ from pathlib import Path
 import numpy as np
 
 from mpeg4fa.speech.boundary_model import N_FEATURES, BoundaryModel
+from mpeg4fa.speech.frame_classifier import N_FEATURES as FRAME_FEATURES
+from mpeg4fa.speech.frame_classifier import FrameClassifier
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
@@ -28,7 +30,7 @@ def test_fit_on_a_labelled_set_writes_loadable_tables_and_models(tmp_path):
     (train / "truth.json").write_text(json.dumps({**truth, "utterances": utts}))
     out = tmp_path / "out"
     out.mkdir()
-    enabled = {"recognised": ["shift"], "aligned": ["shift", "network"]}
+    enabled = {"recognised": ["shift", "classifier"], "aligned": ["shift", "network"]}
     assert bench.fit(out, train, enabled, hidden=16, members=2) == 0  # small networks: quick
     timing = json.loads((out / "timing.json").read_text())
     assert timing["training_set"]["utterances"] == 4
@@ -42,3 +44,8 @@ def test_fit_on_a_labelled_set_writes_loadable_tables_and_models(tmp_path):
         assert report["boundaries"] > 20
         assert report["mean_abs_after_ms"] < report["mean_abs_before_ms"]
     assert timing["enabled"] == enabled
+    # the frame classifier (on for recognised here) and the stream's initial cepstral mean
+    clf = FrameClassifier.from_bytes((out / "frames-recognised.npz").read_bytes())
+    assert clf.weights.shape == (FRAME_FEATURES, 15) and np.any(clf.weights != 0)
+    stream = json.loads((out / "streaming.json").read_text())
+    assert len(stream["initial_cmn"]) == 13 and stream["training_set"]["utterances"] == 4

@@ -30,6 +30,8 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 import lipsync as bench  # noqa: E402
 import make_lipsync_testset as testset  # noqa: E402
 
+#: Lowest audio-only accuracy of the slice (measured 45–63 % with pair shifts + network).
+AUDIO_ONLY_MIN = 0.4
 #: (MBROLA voice, words per minute, test-set sentence): other speeds than the voice set's.
 SLICE = (("mb-us1", 135, testset.SENTENCES[0]),   # Please bring the blue map …
          ("mb-us2", 185, testset.SENTENCES[16]),  # The boy pushed the heavy box …
@@ -98,3 +100,20 @@ def test_bilabials_close_on_diphone_speech(spoken, tmp_path):
         hits += list(closure_hits(read_fap(out), bilabial_segments(
             [(p[0], p[2], p[3]) for p in phones])))
     assert len(hits) >= 8 and all(hits)
+
+
+def test_lipsync_audio_only_on_held_out_diphone_speech(spoken, tmp_path):
+    """Without the transcript (the shipped audio-only steps, frame classifier included when
+    the held-out run kept it on) above plain pocketsphinx allphone decoding."""
+    plain = PhoneRecognizer(**bench.PLAIN)
+    ours, theirs = [], []
+    for path, _, phones in spoken:
+        out = tmp_path / f"{path.stem}-heard.fap"
+        assert main(["lipsync", str(path), "--fps", "100", "-o", str(out)]) == 0
+        seq = read_fap(out)
+        truth = frame_labels([(p[0], p[2], p[3]) for p in phones], len(seq))
+        ours.append(score(dominant_visemes(seq), truth).accuracy)
+        heard = plain.recognize(bench.as_samples(path))
+        theirs.append(score(bench.phone_labels(heard, len(seq)), truth).accuracy)
+    assert min(ours) > AUDIO_ONLY_MIN
+    assert np.mean(ours) > np.mean(theirs) + 0.03
