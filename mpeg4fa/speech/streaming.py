@@ -18,8 +18,8 @@ cepstral-mean normalisation starts from an initial mean and follows the audio. T
 own initial mean (``40,3,-1``, the rest 0) is far from any of our voices; the stream starts
 instead from :func:`initial_cmn`, the mean of the per-utterance cepstral means of a training
 set (``benchmarks/lipsync.py --fit`` writes it to :data:`CMN_FILE`; our choice, measured on
-voices and sentences outside that set: streaming accuracy 46.0 → 54.3 % on the formant test
-set in an exploratory run).
+voices and sentences outside that set: streaming accuracy 41.2 → 47.9 % on the formant test
+set, docs/benchmarks.md, lipsync-voices).
 """
 
 from __future__ import annotations
