@@ -56,7 +56,7 @@ def test_fitted_mean_beats_the_models_initial_mean_on_held_out_voices():
     model_mean = bench.model_cmn(default_recognizer())  # pocketsphinx's 40,3,-1,0,…
     assert model_mean.startswith("40,3,-1")
     model = [stream_accuracy(n, model_mean) for n in NAMES]
-    # measured on these four: about +9 points (20 utterances: 46.0 → 54.3 %)
+    # the shipped steps on 40 test-set utterances: 41.2 → 47.9 % (docs/benchmarks.md)
     assert np.mean(fitted) > np.mean(model) + 0.03
     assert min(fitted) > 0.4
 
