@@ -48,6 +48,14 @@ from mpeg4fa.speech.boundary_model import (  # noqa: E402
 from mpeg4fa.speech.boundary_model import MODEL_FILE as BOUNDARY_MODEL_FILE  # noqa: E402
 from mpeg4fa.speech.broad_classes import class_accuracy  # noqa: E402
 from mpeg4fa.speech.coarticulation import VisemeSegment, to_visemes  # noqa: E402
+from mpeg4fa.speech.frame_classifier import (  # noqa: E402
+    CLASSIFIER_FILE,
+    FrameClassifier,
+    classify_frames,
+    fit_frame_classifier,
+    frame_features,
+    segment_labels,
+)
 from mpeg4fa.speech.lipsync import as_samples, lipsync, visemes_to_sequence  # noqa: E402
 from mpeg4fa.speech.phonemes import (  # noqa: E402
     TIME_OFFSET,
@@ -57,7 +65,7 @@ from mpeg4fa.speech.phonemes import (  # noqa: E402
     frame_energy_db,
     quiet_to_silence,
 )
-from mpeg4fa.speech.streaming import StreamingLipSync  # noqa: E402
+from mpeg4fa.speech.streaming import CMN_FILE, StreamingLipSync, mean_utterance_cmn  # noqa: E402
 from mpeg4fa.speech.viseme_map import viseme_table  # noqa: E402
 from mpeg4fa.speech.viseme_scoring import (  # noqa: E402
     CLOSED_GAP,
@@ -124,14 +132,15 @@ def evaluate(utts: list[dict], predict: Callable[[dict], np.ndarray]) -> dict:
     return out
 
 
-def streaming_run(utts: list[dict], rec: PhoneRecognizer) -> dict:
-    """Streaming at 100 fps in 20 ms chunks: accuracy of the emitted frames and latency."""
+def streaming_run(utts: list[dict], rec: PhoneRecognizer, cmn: str | None = None) -> dict:
+    """Streaming at 100 fps in 20 ms chunks: accuracy of the emitted frames and latency
+    (``cmn``: the initial cepstral mean, default the fitted one)."""
     lat_mean, lat_max, cpu = [], [], 0.0
 
     def predict(u: dict) -> np.ndarray:
         nonlocal cpu
         t0 = time.process_time()
-        s = StreamingLipSync(fps=SCORE_RATE, recognizer=rec)
+        s = StreamingLipSync(fps=SCORE_RATE, recognizer=rec, cmn=cmn)
         frames = []
         x = u["samples"]
         for i in range(0, len(x), CHUNK):
@@ -231,6 +240,11 @@ def fit(out_dir: Path, train_set: Path | None = None,
                              "first (it decides which timing steps are on)")
         enabled = json.loads(LOVO_FILE.read_text())["voices"]["enabled"]
     fitted = fit_components(utts, phones, enabled, **model_options)
+    if "classifier" in enabled["recognised"]:
+        table, model, _ = fitted["recognised"]
+        before = tuple(st for st in enabled["recognised"] if st != "classifier")
+        (out_dir / CLASSIFIER_FILE.split("/")[-1]).write_bytes(fit_classifier(
+            utts, phones["recognised"], before, table, model).to_bytes())
     tables, report = {}, {}
     for kind, (table, model, rep) in fitted.items():
         tables[kind] = [[round(1000 * x, 1) for x in row] for row in table]
@@ -252,8 +266,18 @@ def fit(out_dir: Path, train_set: Path | None = None,
     text = re.sub(r"\[\s+(-?[\d.]+(?:,\s+-?[\d.]+)*)\s+\]",
                   lambda m: "[" + ", ".join(m.group(1).split()).replace(",,", ",") + "]", text)
     (out_dir / TIMING_FILE.split("/")[-1]).write_text(text + "\n")
+    fit_stream_cmn(utts, out_dir, data["training_set"])
     print(f"fitted on {len(utts)} utterances ({', '.join(voices)}) → {out_dir}: {report}")
     return 0
+
+
+def fit_stream_cmn(utts: list[dict], out_dir: Path, training_set: dict) -> None:
+    """Write the initial cepstral mean of a stream (:func:`initial_cmn`): the mean over
+    ``utts`` of each utterance's own cepstral mean."""
+    cmn = mean_utterance_cmn((u["samples"] for u in utts), PhoneRecognizer())
+    data = {"generator": "benchmarks/lipsync.py --fit", "training_set": training_set,
+            "initial_cmn": [round(float(x), 2) for x in cmn]}
+    (out_dir / CMN_FILE.split("/")[-1]).write_text(json.dumps(data, indent=1) + "\n")
 
 
 def fit_components(utts: list[dict], phones: dict[str, dict[str, list[PhoneSegment]]],
@@ -468,7 +492,18 @@ NETWORKS = {"hidden": 32, "members": 2, "max_iter": 200}
 #: names the best one); a network is fitted on what the steps before it leave.
 CONFIGS: dict[str, tuple[str, ...]] = {"none": (), "shift": ("shift",),
                                        "shift+network": ("shift", "network"),
-                                       "network": ("network",)}
+                                       "network": ("network",),
+                                       "shift+classifier": ("shift", "classifier")}
+
+
+#: The frame classifier's fit (folds and shipped): every CLASSIFIER_STRIDE-th training
+#: frame, CLASSIFIER_ITER L-BFGS steps (our choice for the CPU budget of 9 folds).
+CLASSIFIER_STRIDE, CLASSIFIER_ITER = 2, 200
+
+
+def kind_configs(kind: str) -> dict[str, tuple[str, ...]]:
+    """The :data:`CONFIGS` compared for ``kind``: the frame classifier is audio-only."""
+    return {c: st for c, st in CONFIGS.items() if kind == "recognised" or "classifier" not in st}
 
 
 def voice_set() -> list[dict]:
@@ -513,13 +548,32 @@ def decoded(utts: list[dict], recognizers: dict[str, PhoneRecognizer]) -> dict[s
 
 
 def with_steps(segs: list[VisemeSegment], steps: tuple[str, ...], audio: AudioFeatures,
-               table: np.ndarray, model: BoundaryModel | None) -> list[VisemeSegment]:
+               table: np.ndarray, model: BoundaryModel | None,
+               classifier: FrameClassifier | None = None) -> list[VisemeSegment]:
     """``segs`` after the timing ``steps`` (a subset of :data:`TIMING_STEPS`, in order)."""
     if "shift" in steps:
         segs = shift_boundaries(segs, table)
     if "network" in steps and model is not None:
         segs = move_boundaries(segs, audio, model)
+    if "classifier" in steps and classifier is not None:
+        segs = classify_frames(segs, audio, classifier)
     return segs
+
+
+def fit_classifier(utts: list[dict], phones: dict[str, list[PhoneSegment]],
+                   steps: tuple[str, ...], table: np.ndarray, model: BoundaryModel | None,
+                   audio: dict[str, AudioFeatures] | None = None) -> FrameClassifier:
+    """The frame classifier fitted on ``utts``' recognised segments after the ``steps``
+    before it (with their fitted ``table`` and ``model``) against the true visemes."""
+    features, truths = [], []
+    for u in utts:
+        feats = audio[u["name"]] if audio else AudioFeatures.of(u["samples"])
+        segs = with_steps(to_visemes(phones[u["name"]]), steps, feats, table, model)
+        n = min(len(u["labels"]), (len(feats.bands) + 1) // 2)
+        # every 2nd frame: neighbouring frames say nearly the same (halves the CPU)
+        features.append(frame_features(segment_labels(segs, n), feats)[::CLASSIFIER_STRIDE])
+        truths.append(np.asarray(u["labels"][:n])[::CLASSIFIER_STRIDE])
+    return fit_frame_classifier(features, truths, max_iter=CLASSIFIER_ITER)
 
 
 def voices_run() -> dict:
@@ -556,17 +610,22 @@ def voices_run() -> dict:
             if f"plain {kind}" not in rows:
                 rows[f"plain {kind}"] = evaluate(test, lambda u, k=kind: phone_labels(
                     phones[f"plain {k}"][u["name"]], len(u["labels"])))
-            fitted: dict[bool, tuple] = {}  # networks by "fitted after the shift"
-            for config, steps in CONFIGS.items():
+            fitted: dict[tuple[bool, bool], tuple] = {}  # by (shift, network)
+            classifiers: dict[tuple[str, ...], FrameClassifier] = {}
+            for config, steps in kind_configs(kind).items():
                 if f"{kind} {config}" in rows:
                     continue
-                shift = "shift" in steps
-                if shift not in fitted:
-                    fitted[shift] = fit_kind(train, phones[kind], shift,
-                                             network="network" in steps, **NETWORKS)
-                table, model, _ = fitted[shift]
+                fkey = ("shift" in steps, "network" in steps)
+                if fkey not in fitted:
+                    fitted[fkey] = fit_kind(train, phones[kind], *fkey, **NETWORKS)
+                table, model, _ = fitted[fkey]
+                before = tuple(st for st in steps if st != "classifier")
+                if "classifier" in steps and before not in classifiers:
+                    classifiers[before] = fit_classifier(train, phones[kind], before, table,
+                                                         model, audio)
                 segs = {u["name"]: with_steps(to_visemes(phones[kind][u["name"]]), steps,
-                                              audio[u["name"]], table, model) for u in test}
+                                              audio[u["name"]], table, model,
+                                              classifiers.get(before)) for u in test}
                 row = evaluate(test, lambda u, sg=segs: sequence_labels(
                     visemes_to_sequence(sg[u["name"]], u["samples"], fps=SCORE_RATE),
                     len(u["labels"])))
@@ -589,7 +648,7 @@ def choose_steps(folds: dict) -> dict[str, list[str]]:
     accuracy averaged over the voices."""
     out = {}
     for kind in ("recognised", "aligned"):
-        best = max(CONFIGS, key=lambda c, k=kind: float(np.mean(
+        best = max(kind_configs(kind), key=lambda c, k=kind: float(np.mean(
             [f["rows"][f"{k} {c}"]["accuracy"] for f in folds.values()])))
         out[kind] = list(CONFIGS[best])
     return out
@@ -609,7 +668,17 @@ def shipped_run(every: int = 2) -> dict:
             u["samples"], u["text"] if t else None, fps=SCORE_RATE,
             recognizer=rec))[:len(u["labels"])])
     out["streaming"] = streaming_run(utts, rec)
+    out["streaming_model_cmn"] = streaming_run(utts, rec, cmn=model_cmn(rec))
     return out
+
+
+def model_cmn(rec: PhoneRecognizer) -> str:
+    """The acoustic model's own initial cepstral mean (streams started from it before the
+    fitted :func:`initial_cmn`)."""
+    dec = rec.new_phone_decoder()  # a reused decoder is reset to the model's mean
+    cmn = dec.get_cmn()
+    rec.release_phone_decoder(dec)
+    return cmn
 
 
 def shipped_markdown(res: dict) -> str:
@@ -619,7 +688,10 @@ def shipped_markdown(res: dict) -> str:
                  r["per_voice"].items()))]
             for name, r in (("with transcript", res["with_transcript"]),
                             ("audio only", res["audio_only"]),
-                            ("streaming, audio only, 20 ms chunks", s))]
+                            ("streaming, audio only, 20 ms chunks", s),
+                            *((("streaming, the model's initial cepstral mean",
+                                res["streaming_model_cmn"]),) if "streaming_model_cmn" in res
+                              else ()))]
     voices = sorted(res["with_transcript"]["per_voice"])
     return (
         "The shipped fit (every voice of the voice set, enabled steps "
@@ -638,12 +710,13 @@ def voices_markdown(data: dict) -> str:
     res = data["voices"]
     folds = res["folds"]
     steps = {"none": "no fitted step", "shift": "pair shifts",
-             "shift+network": "pair shifts + network", "network": "network (no shift)"}
+             "shift+network": "pair shifts + network", "network": "network (no shift)",
+             "shift+classifier": "pair shifts + frame classifier"}
     names = {}
     for kind, tag, plain in (("aligned", "with transcript", "plain forced alignment"),
                              ("recognised", "audio only", "plain allphone")):
         names[f"plain {kind}"] = f"{plain} (pocketsphinx defaults)"
-        names |= {f"{kind} {c}": f"{tag}, {steps[c]}" for c in CONFIGS}
+        names |= {f"{kind} {c}": f"{tag}, {steps[c]}" for c in kind_configs(kind)}
     voices = list(folds)
 
     def cell(voice: str, row: str) -> str:
@@ -716,7 +789,8 @@ def voices_markdown(data: dict) -> str:
         "`scripts/make_lipsync_testset.py --set voices`; the voices and the audio are not "
         f"committed) — each speaking the {res['sentences']} training sentences. Fold *v* "
         f"holds out voice *v* with a quarter of the sentences ({first['utterances']} "
-        f"utterances) and refits every fitted step (pair-shift tables, boundary networks) "
+        f"utterances) and refits every fitted step (pair-shift tables, boundary networks, "
+        "frame classifier) "
         f"on the other voices speaking the other sentences ({first['train_utterances']} "
         f"utterances of {first['train_voices']} voices); the numbers are on the held-out "
         "voice and sentences only. *No fitted step* is our decoding (phone LM weight, "
@@ -738,8 +812,26 @@ def voices_markdown(data: dict) -> str:
         "(83.3 % without); spectral noise removal and optional silences changed either by "
         "< 1 point on mb-us1. A table fitted on both families lands between the two "
         "conventions; the network, which sees the audio around each boundary, recovers "
-        "most of it on both.\n"
+        "most of it on both.\n\n" + audio_only_notes()
         + ("\n" + shipped_markdown(data["shipped"]) if "shipped" in data else ""))
+
+
+def audio_only_notes() -> str:
+    """What was tried for audio-only decoding in issue 17 and left off (exploratory runs,
+    not repeated by the benchmark)."""
+    return (
+        "Audio only, tried and left off (exploratory, no fitted step, on tuning utterances "
+        "outside the voice set's sentences: every 2nd utterance of the committed formant "
+        "test set, and the four MBROLA voices speaking its 20 sentences at other speeds; "
+        "formant / diphone points against 50.3 / 57.3 %): pocketsphinx's allphone search "
+        "takes its phone insertion penalty from `wip` (`pip` and `silprob` change nothing "
+        "there) — `wip` 0.1–4 instead of 0.65, −1.1 … 0 / −0.4 … +0.2; `topn` 8 instead "
+        "of 4, +0.5 / +0.5; a vocal-tract-length warp chosen per utterance by the decoder's "
+        "score among 0.88, 1.0 and 1.12, −2.3 / +0.3 (0.88 alone −2.3 / +0.2, 1.12 alone "
+        "−2.3 / −1.1); offline live cepstral-mean normalisation started from the voice "
+        "set's mean instead of each utterance's own batch mean, +1.4 / −1.7 (a stream has "
+        "no batch mean: there it pays, below); a frame-wise majority vote of three or five "
+        "of these decodings, +0.3 … +0.4 / +0.3 … +0.8 at 3–5 times the CPU.\n")
 
 
 LANGUAGES_DATA = DATA.parent / "lipsync-languages"
@@ -985,9 +1077,10 @@ def main() -> int:
     if args.part == "voices":
         data = {"voices": voices_run()}
         LOVO_FILE.write_text(json.dumps(data, indent=1) + "\n")
-        if data["voices"]["enabled"] == {k: list(enabled_steps(k))
-                                         for k in ("recognised", "aligned")}:
-            # the package ships what this run chose (after --fit): measure it as shipped
+        if any(data["voices"]["enabled"][k] == list(enabled_steps(k))
+               for k in ("recognised", "aligned")):
+            # the package ships what this run chose for a kind (after --fit): measure the
+            # package as shipped (its table names the steps each kind ships)
             data["shipped"] = shipped_run()
             LOVO_FILE.write_text(json.dumps(data, indent=1) + "\n")
         return emit_part(args, data, "lipsync-voices", voices_markdown)
