@@ -288,6 +288,14 @@ MBROLA_TO_ARPABET = {
     "O:": "AO", "OI": "OY", "@U": "OW", "U": "UH", "u": "UW", "u:": "UW",
 }
 
+#: Phonemes espeak-ng's ``--pho`` names that a voice's database has no diphones for, and
+#: the nearest one it has (same ARPAbet phone, so the truth's labels do not change); a key
+#: ``"P X"`` renames ``X`` only after ``P`` (us3 has ``l=`` but no ``u-l=``). Without
+#: this, ``mbrola -e`` renders each missing diphone as silence (``t-O2 unknown, replaced
+#: with _-_``): 14 of the 60 sentences of mb-us3 had a silent gap where the truth says a
+#: vowel (issue 17, item 1; docs/lipsync-voices.md).
+MBROLA_SUBSTITUTES = {"mb-us3": {"O2": "O", "u l=": "l"}}
+
 _PHONEME_EVENT, _END_EVENT, _SAMPLERATE_EVENT = 7, 6, 8
 
 
@@ -355,8 +363,13 @@ def synth_mbrola(text: str, voice: str, wpm: int) -> tuple[np.ndarray, int, list
                          "(run scripts/install-mbrola-voices.sh as root)")
     pho = subprocess.run(["espeak-ng", "-v", voice, "-s", str(wpm), "-q", "--pho", text],
                          check=True, capture_output=True, text=True).stdout
-    wav = subprocess.run(["mbrola", "-e", str(database), "-", "-.wav"], input=pho.encode(),
-                         check=True, capture_output=True).stdout
+    pho = substitute_phonemes(pho, MBROLA_SUBSTITUTES.get(voice, {}))
+    # no -e: a diphone the database lacks must stop the build, not become silence
+    run = subprocess.run(["mbrola", str(database), "-", "-.wav"], input=pho.encode(),
+                         capture_output=True)
+    if run.returncode or run.stderr.strip():
+        raise SystemExit(f"mbrola {voice} on {text!r}: {run.stderr.decode().strip()}")
+    wav = run.stdout
     # written to a pipe, mbrola cannot seek back to fill in the sizes of its canonical
     # 44-byte header (RIFF, fmt, data): the rate is read from it, the samples follow it
     if wav[:4] != b"RIFF" or wav[36:40] != b"data":
@@ -386,6 +399,18 @@ def synth_mbrola(text: str, voice: str, wpm: int) -> tuple[np.ndarray, int, list
     if out:
         out[-1][3] = round(duration, 5)
     return samples, rate, out
+
+
+def substitute_phonemes(pho: str, substitutes: dict[str, str]) -> str:
+    """``pho`` (MBROLA's text format) with each phoneme of ``substitutes`` renamed, the
+    durations and pitch points kept."""
+    lines, previous = [], ""
+    for line in pho.splitlines():
+        name, sep, rest = line.partition("\t")
+        renamed = substitutes.get(f"{previous} {name}", substitutes.get(name, name))
+        lines.append(renamed + sep + rest)
+        previous = renamed if sep else previous
+    return "\n".join(lines) + "\n"
 
 
 def to_arpabet(name: str, language: str = "en") -> list[str]:
