@@ -66,6 +66,30 @@ def test_mbrola_rendering_keeps_the_pho_durations():
     assert {table.viseme(p[0]) for p in phones} >= {0, 1, 2, 3, 4, 8, 10}  # My father thinks
 
 
+def test_mbrola_voices_render_every_vowel_the_truth_names(monkeypatch):
+    # espeak-ng's mb-us3 writes O2 ("along"), which the us3 database has no diphones for:
+    # renamed to O, the vowel is in the audio where the truth puts it
+    text = testset.TRAIN_SENTENCES[0]  # The old man walked his dog along the beach.
+    samples, rate, phones = testset.synth_mbrola(text, "mb-us3", 175)
+    x = samples.astype(np.float64)
+    peak = np.max(np.convolve(x * x, np.ones(160) / 160, mode="valid"))
+    vowels = [p for p in phones if p[0] == "AO"]
+    assert [p[1] for p in vowels] == ["O", "O"]  # walked, along
+    for _, _, start, end in vowels:
+        inside = x[int(start * rate):int(end * rate)]
+        assert np.mean(inside * inside) > peak / 100  # within 20 dB of the loudest 10 ms
+    # without the renaming mbrola would have rendered silence there: the build stops
+    monkeypatch.setattr(testset, "MBROLA_SUBSTITUTES", {})
+    with pytest.raises(SystemExit, match="O2"):
+        testset.synth_mbrola(text, "mb-us3", 175)
+
+
+def test_substitute_phonemes_keeps_durations_and_pitch():
+    pho = "u\t60\t0 120\nl=\t80\t50 110\nl=\t70\n_\t100\n"
+    out = testset.substitute_phonemes(pho, {"u l=": "l", "O2": "O"})
+    assert out == "u\t60\t0 120\nl\t80\t50 110\nl=\t70\n_\t100\n"
+
+
 def test_every_mbrola_phoneme_of_the_voice_set_is_mapped():
     table = viseme_table("en")
     for name, arpa in testset.MBROLA_TO_ARPABET.items():
