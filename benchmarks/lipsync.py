@@ -37,6 +37,7 @@ from mpeg4fa.speech.boundaries import (  # noqa: E402
     timing_table,
 )
 from mpeg4fa.speech.boundary_model import (  # noqa: E402
+    FEATURE_SETS,
     MAX_MOVE,
     AudioFeatures,
     BoundaryModel,
@@ -257,20 +258,23 @@ def fit(out_dir: Path, train_set: Path | None = None,
 
 
 def fit_components(utts: list[dict], phones: dict[str, dict[str, list[PhoneSegment]]],
-                   enabled: dict[str, list[str]] | None = None, **model_options: int
+                   enabled: dict[str, list[str]] | None = None, **model_options: float
                    ) -> dict[str, tuple[np.ndarray, BoundaryModel, dict]]:
     """Per kind of ``phones`` (``{kind: {utterance name: phones}}``): the pair-shift table
     (s), the boundary model fitted on the segments the steps before it leave (shifted
     unless ``enabled[kind]`` leaves the shift off), and a report of the fit."""
     return {kind: fit_kind(utts, of_kind, "shift" in (enabled or {}).get(kind, TIMING_STEPS),
-                           **model_options) for kind, of_kind in phones.items()}
+                           feature_set=FEATURE_SETS[kind],
+                           **{**model_options, **KIND_NETWORKS.get(kind, {})})
+            for kind, of_kind in phones.items()}
 
 
 def fit_kind(utts: list[dict], phones: dict[str, list[PhoneSegment]], shift: bool = True,
-             network: bool = True, **model_options: int
+             network: bool = True, feature_set: str = "local", **model_options: float
              ) -> tuple[np.ndarray, BoundaryModel | None, dict]:
     """The pair-shift table (s) of one kind of phones, and (if ``network``) the boundary
-    model fitted on the segments after the shift (or without it, ``shift=False``)."""
+    model fitted on the segments after the shift (or without it, ``shift=False``) on the
+    boundary feature set ``feature_set`` (``FEATURE_SETS[kind]``)."""
     vsegs = {u["name"]: to_visemes(phones[u["name"]]) for u in utts}
     pairs = [(segs_labels(vsegs[u["name"]], len(u["labels"])), u["labels"]) for u in utts]
     table = fit_shifts(pairs)
@@ -279,7 +283,7 @@ def fit_kind(utts: list[dict], phones: dict[str, list[PhoneSegment]], shift: boo
     features, targets = [], []
     for u in utts:
         moved = shift_boundaries(vsegs[u["name"]], table) if shift else vsegs[u["name"]]
-        x, index = boundary_features(moved, AudioFeatures.of(u["samples"]))
+        x, index = boundary_features(moved, AudioFeatures.of(u["samples"]), feature_set)
         truth = matched_starts(moved, truth_segments(u))
         for row, k in zip(x, index, strict=True):
             if k in truth and abs(truth[k] - moved[k].start) < 2 * MAX_MOVE:
@@ -464,6 +468,11 @@ SENTENCE_GROUPS = 4
 #: formant-voice study in :func:`fit_boundary_model` measured 32 × 3 units 0.6 ms worse
 #: than 128 × 5).
 NETWORKS = {"hidden": 32, "members": 2, "max_iter": 200}
+#: Per kind, fit options that differ from :data:`NETWORKS` and the fit's defaults: the
+#: aligned kind's networks decay their weights 10× harder (L2 10⁻², our choice: on the
+#: exploration folds it gained 0.5 points held out although it fits the training boundaries
+#: worse, i.e. less of the training voices' own timing is learned).
+KIND_NETWORKS: dict[str, dict[str, float]] = {"aligned": {"l2": 1e-2}}
 #: The configurations of our timing steps compared per fold (``enabled`` in timing.json
 #: names the best one); a network is fitted on what the steps before it leave.
 CONFIGS: dict[str, tuple[str, ...]] = {"none": (), "shift": ("shift",),
@@ -473,24 +482,29 @@ CONFIGS: dict[str, tuple[str, ...]] = {"none": (), "shift": ("shift",),
 
 def voice_set() -> list[dict]:
     """The leave-one-voice-out set (``scripts/make_lipsync_testset.py --set voices``; built
-    into the gitignored ``.cache/`` on first use; needs the MBROLA voices)."""
-    if not (VOICES_DATA / "truth.json").is_file():
-        sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
-        import make_lipsync_testset
+    into the gitignored ``.cache/`` on first use, and again when the builder's revision
+    changed; needs the MBROLA voices)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    import make_lipsync_testset
 
+    truth = VOICES_DATA / "truth.json"
+    if not truth.is_file() or json.loads(truth.read_text())["generator"] != \
+            make_lipsync_testset.VOICES_GENERATOR:
         make_lipsync_testset.build_voices(VOICES_DATA)
     return load_set(1, VOICES_DATA)
 
 
 def decoding_key() -> str:
-    """What the decoded phones depend on: stale when pocketsphinx, the decoding code or
-    the plain settings change."""
+    """What the decoded phones depend on: stale when pocketsphinx, the decoding code, the
+    plain settings or the voice set's truth (so its audio) change."""
     from importlib.metadata import version
 
     import mpeg4fa.speech.phonemes
 
+    truth = VOICES_DATA / "truth.json"
     digest = hashlib.sha256(Path(mpeg4fa.speech.phonemes.__file__).read_bytes()
-                            + json.dumps(PLAIN).encode()).hexdigest()
+                            + json.dumps(PLAIN).encode()
+                            + (truth.read_bytes() if truth.is_file() else b"")).hexdigest()
     return f"pocketsphinx {version('pocketsphinx')} {digest}"
 
 
@@ -537,7 +551,8 @@ def voices_run() -> dict:
     closures = {u["name"]: bilabial_segments([(p[0], p[2], p[3]) for p in u["phones"]])
                 for u in utts}
     voices = list(dict.fromkeys(u["voice"] for u in utts))
-    key = json.dumps([decoding_key(), NETWORKS, SENTENCE_GROUPS, voices])
+    key = json.dumps([decoding_key(), NETWORKS, KIND_NETWORKS, FEATURE_SETS, SENTENCE_GROUPS,
+                      voices])
     stored = json.loads(FOLDS_FILE.read_text()) if FOLDS_FILE.is_file() else {}
     folds = stored["folds"] if stored.get("key") == key else {}
 
@@ -563,7 +578,9 @@ def voices_run() -> dict:
                 shift = "shift" in steps
                 if shift not in fitted:
                     fitted[shift] = fit_kind(train, phones[kind], shift,
-                                             network="network" in steps, **NETWORKS)
+                                             network="network" in steps,
+                                             feature_set=FEATURE_SETS[kind],
+                                             **NETWORKS, **KIND_NETWORKS.get(kind, {}))
                 table, model, _ = fitted[shift]
                 segs = {u["name"]: with_steps(to_visemes(phones[kind][u["name"]]), steps,
                                               audio[u["name"]], table, model) for u in test}

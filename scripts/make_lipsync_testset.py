@@ -509,6 +509,11 @@ def build_languages(out: Path, part: str = "test") -> list[dict]:
     return utterances
 
 
+#: What ``--set voices`` writes as its generator; a cached set with another one is stale
+#: (revision 2: :data:`MBROLA_SUBSTITUTES`, no silent diphone replacement).
+VOICES_GENERATOR = "scripts/make_lipsync_testset.py --set voices (revision 2)"
+
+
 def build_voices(out: Path) -> list[dict]:
     """The leave-one-voice-out set: :data:`TRAIN_SENTENCES` spoken by the formant voices
     :data:`FORMANT_LOVO_VOICES` and the MBROLA voices :data:`MBROLA_VOICES`; every
@@ -516,7 +521,7 @@ def build_voices(out: Path) -> list[dict]:
     jobs = [(f"{voice_name}_{k:02d}", voice, wpm, text, "en")
             for voice_name, voice, wpm in (*FORMANT_LOVO_VOICES, *MBROLA_VOICES)
             for k, text in enumerate(TRAIN_SENTENCES)]
-    return synthesise(out, jobs, "scripts/make_lipsync_testset.py --set voices")
+    return synthesise(out, jobs, VOICES_GENERATOR)
 
 
 def build(out: Path, *, train: bool = False) -> list[dict]:

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from mpeg4fa.speech.boundary_model import (
+    FEATURE_SETS,
     MAX_MOVE,
     MIN_SEGMENT,
     N_FEATURES,
@@ -15,6 +16,7 @@ from mpeg4fa.speech.boundary_model import (
     BoundaryModel,
     boundary_features,
     boundary_model,
+    feature_count,
     fit_boundary_model,
     move_boundaries,
 )
@@ -109,10 +111,30 @@ def test_features_are_local_so_streams_match_files():
     assert np.allclose(part, whole, atol=1e-6)
 
 
+def test_utterance_features_add_the_change_near_each_boundary():
+    # every boundary placed 20 ms before the tone → noise change: the flux peak nearest it
+    # lies 20 ms later, and so does the utterance's median (the per-utterance bias)
+    rng = np.random.default_rng(7)
+    x = np.concatenate([_tone_then_noise(0.4, rng), _tone_then_noise(0.4, rng)])
+    segs = [VisemeSegment(10, 0.0, 0.38), VisemeSegment(7, 0.38, 0.8),
+            VisemeSegment(10, 0.8, 1.18), VisemeSegment(7, 1.18, 1.6)]
+    audio = AudioFeatures.of(x)
+    local, index = boundary_features(segs, audio)
+    both, again = boundary_features(segs, audio, "utterance")
+    assert again == index and both.shape == (len(index), feature_count("utterance"))
+    assert np.array_equal(both[:, :N_FEATURES], local)
+    offset, _, median, mean = both[[0, 2], -4:].T
+    assert np.allclose(offset, 0.02, atol=0.0051) and np.allclose(median, 0.02, atol=0.0051)
+    with pytest.raises(KeyError, match="global"):
+        boundary_features(segs, audio, "global")
+
+
 def test_shipped_models():
     for kind in ("recognised", "aligned"):
         model = boundary_model(kind)
-        assert model.mean.shape == (N_FEATURES,) and model.w1.shape[1] == N_FEATURES
+        d = feature_count(FEATURE_SETS[kind])
+        assert model.features == FEATURE_SETS[kind]
+        assert model.mean.shape == (d,) and model.w1.shape[1] == d
         assert np.all(np.abs(model.predict(np.tile(model.mean, (3, 1)))) <= MAX_MOVE)
     with pytest.raises(KeyError, match="nosuch"):
         boundary_model("nosuch")

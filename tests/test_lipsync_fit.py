@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mpeg4fa.speech.boundary_model import N_FEATURES, BoundaryModel
+from mpeg4fa.speech.boundary_model import FEATURE_SETS, BoundaryModel, feature_count
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
@@ -37,7 +37,7 @@ def test_fit_on_a_labelled_set_writes_loadable_tables_and_models(tmp_path):
         table = np.array(timing["shift_ms"][kind])
         assert table.shape == (15, 15) and np.all(np.abs(table) < 60)
         model = BoundaryModel.from_bytes((out / f"boundary-{kind}.npz").read_bytes())
-        assert model.w1.shape == (2, N_FEATURES, 16)
+        assert model.w1.shape == (2, feature_count(FEATURE_SETS[kind]), 16)
         report = timing["boundary_models"][kind]
         assert report["boundaries"] > 20
         assert report["mean_abs_after_ms"] < report["mean_abs_before_ms"]

@@ -8,7 +8,11 @@ around the boundary explain. For each boundary between touching viseme segments,
 :func:`boundary_features` describes the audio around it (spectral-flux profile and log band
 energies on a 5 ms grid, normalised over the surrounding :data:`NORM_RADIUS` seconds, so a
 stream sees the same numbers as a whole file), the two visemes and the neighbours'
-durations; an ensemble of one-hidden-layer networks predicts the offset (s), limited to
+durations; with the transcript (:data:`FEATURE_SETS`) also the same audio normalised over
+the whole utterance (cepstral-style mean and variance per band, energy relative to the
+utterance's loud frames) and where the spectrum changes most near the boundary and, as a
+median, near all of the utterance's boundaries (a per-utterance bias read from the audio);
+an ensemble of one-hidden-layer networks predicts the offset (s), limited to
 ±:data:`MAX_MOVE`. The networks are fitted on a training set of other espeak-ng voices and
 sentences than the test set's (``benchmarks/lipsync.py --fit``, :func:`fit_boundary_model`);
 they encode how that kind of speech is timed, so speech of another kind wants its own fit
@@ -38,10 +42,11 @@ from mpeg4fa.speech.boundaries import (
 )
 from mpeg4fa.speech.coarticulation import VisemeSegment
 
-__all__ = ["BAND_STEPS", "CONTEXT", "FLUX_STEPS", "MAX_DURATION", "MAX_MOVE", "MIN_SEGMENT",
-           "MODEL_FILE", "NORM_RADIUS", "N_FEATURES", "SAMPLE_RATE", "STEP", "AudioFeatures",
-           "BoundaryModel", "boundary_features", "boundary_model", "correct_timing",
-           "fit_boundary_model", "move_boundaries"]
+__all__ = ["BAND_STEPS", "CHANGE_STEPS", "CONTEXT", "ENERGY_STEPS", "FEATURE_SETS", "FLUX_STEPS",
+           "MAX_DURATION", "MAX_MOVE", "MIN_SEGMENT", "MODEL_FILE", "NORM_RADIUS", "N_FEATURES",
+           "SAMPLE_RATE", "STEP", "AudioFeatures", "BoundaryModel", "boundary_features",
+           "boundary_model", "correct_timing", "feature_count", "fit_boundary_model",
+           "move_boundaries"]
 
 SAMPLE_RATE = 16000
 #: Grid of the features (s): one spectral-flux and log-band frame every 5 ms.
@@ -61,8 +66,26 @@ MAX_DURATION = 0.3
 CONTEXT = NORM_RADIUS + STEP
 #: Model files in the package, by kind (``"recognised"``, ``"aligned"``).
 MODEL_FILE = "data/lipsync/boundary-{kind}.npz"
-#: Length of a feature vector: flux profile, log bands, two one-hot visemes, two durations.
+#: Length of a ``"local"`` feature vector: flux profile, log bands, two one-hot visemes,
+#: two durations.
 N_FEATURES = len(FLUX_STEPS) + FLUX_BANDS * len(BAND_STEPS) + 30 + 2
+#: Energy (relative to the utterance) at these steps, in the ``"utterance"`` features.
+ENERGY_STEPS = np.arange(-8, 9, 2)
+#: The spectral change nearest a boundary is looked for within ±this many steps (±30 ms).
+CHANGE_STEPS = 6
+#: Feature set of each kind: ``"local"`` (audio within :data:`NORM_RADIUS`, so a stream sees
+#: the numbers a file does: the recognised kind streams) or ``"utterance"`` (adds features
+#: normalised over the whole utterance; our choice for the aligned kind, measured by
+#: ``benchmarks/lipsync.py --part voices``: docs/benchmarks.md, lipsync-voices).
+FEATURE_SETS = {"recognised": "local", "aligned": "utterance"}
+_UTTERANCE_EXTRA = len(FLUX_STEPS) + FLUX_BANDS * len(BAND_STEPS) + len(ENERGY_STEPS) + 4
+
+
+def feature_count(features: str) -> int:
+    """Length of a feature vector of the set ``features`` (``"local"``/``"utterance"``)."""
+    if features not in ("local", "utterance"):
+        raise UnknownNameError(f"no boundary feature set {features!r}")
+    return N_FEATURES + (_UTTERANCE_EXTRA if features == "utterance" else 0)
 #: The networks are fitted on offsets in units of 10 ms (targets of order 1).
 _OUTPUT_UNIT = 0.01
 
@@ -77,6 +100,11 @@ class BoundaryModel:
     b1: np.ndarray     # (m, h)
     w2: np.ndarray     # (m, h)
     b2: np.ndarray     # (m,)
+
+    @property
+    def features(self) -> str:
+        """The feature set the model reads (told by its input size)."""
+        return "utterance" if self.mean.shape[0] == feature_count("utterance") else "local"
 
     def predict(self, features: np.ndarray) -> np.ndarray:
         """Offsets (s) for ``(n, d)`` features: the ensemble mean, limited to ±MAX_MOVE."""
@@ -98,8 +126,10 @@ class BoundaryModel:
             model = cls(**{k: z[k].astype(np.float64)
                            for k in ("mean", "scale", "w1", "b1", "w2", "b2")})
         d = model.mean.shape[0]
-        if d != N_FEATURES or model.w1.shape[1] != d:
-            raise ParameterError(f"boundary model has {d} features, this version uses {N_FEATURES}")
+        sizes = (N_FEATURES, feature_count("utterance"))
+        if d not in sizes or model.w1.shape[1] != d:
+            raise ParameterError(f"boundary model has {d} features, this version uses one of "
+                                 f"{list(sizes)}")
         return model
 
 
@@ -129,10 +159,11 @@ class AudioFeatures:
         return cls(band_flux(bands), bands, start)
 
 
-def boundary_features(segs: Sequence[VisemeSegment], audio: AudioFeatures
-                      ) -> tuple[np.ndarray, list[int]]:
-    """Features ``(n, N_FEATURES)`` of the boundaries between touching segments that lie
-    inside the audio, and the index ``k`` of the segment each one starts."""
+def boundary_features(segs: Sequence[VisemeSegment], audio: AudioFeatures,
+                      features: str = "local") -> tuple[np.ndarray, list[int]]:
+    """Features ``(n, feature_count(features))`` of the boundaries between touching segments
+    that lie inside the audio, and the index ``k`` of the segment each one starts."""
+    width = feature_count(features)
     n = len(audio.flux)
     rows, index = [], []
     radius = int(round(NORM_RADIUS / STEP))
@@ -158,7 +189,42 @@ def boundary_features(segs: Sequence[VisemeSegment], audio: AudioFeatures
             [min(prev.end - prev.start, MAX_DURATION), min(cur.end - cur.start, MAX_DURATION)],
         ]))
         index.append(k)
-    return np.asarray(rows, dtype=np.float64).reshape(-1, N_FEATURES), index
+    x = np.asarray(rows, dtype=np.float64).reshape(-1, N_FEATURES)
+    if features == "utterance":
+        x = np.hstack([x, _utterance_features(segs, index, audio)])
+    return x.reshape(-1, width), index
+
+
+def _utterance_features(segs: Sequence[VisemeSegment], index: list[int],
+                        audio: AudioFeatures) -> np.ndarray:
+    """The ``"utterance"`` additions for the boundaries starting segments ``index``: flux
+    profile over the utterance's median flux, log bands minus the utterance's mean over its
+    standard deviation per band, energy (log10) relative to the utterance's 95th percentile,
+    the offset (s) and height of the largest flux within ±:data:`CHANGE_STEPS` and the
+    median and mean of those offsets over the utterance."""
+    n = len(audio.flux)
+    if not index:
+        return np.zeros((0, _UTTERANCE_EXTRA))
+    positive = audio.flux[audio.flux > 0]
+    flux_unit = float(np.median(positive)) if positive.size else 1.0
+    band_mean, band_std = audio.bands.mean(axis=0), audio.bands.std(axis=0) + 1e-6
+    energy = np.log10(np.sum(10.0 ** audio.bands, axis=1))
+    loud = float(np.percentile(energy, 95))
+    centres = [int(round((segs[k].start - audio.start) / STEP)) for k in index]
+    window = np.arange(-CHANGE_STEPS, CHANGE_STEPS + 1)
+    peaks = []
+    for c in centres:
+        near = audio.flux[np.clip(c + window, 0, n - 1)]
+        peaks.append((window[int(np.argmax(near))] * STEP, float(near.max()) / flux_unit))
+    offsets = np.array([p[0] for p in peaks])
+    rows = []
+    for c, (offset, height) in zip(centres, peaks, strict=True):
+        rows.append(np.concatenate([
+            audio.flux[np.clip(c + FLUX_STEPS, 0, n - 1)] / flux_unit,
+            ((audio.bands[np.clip(c + BAND_STEPS, 0, n - 1)] - band_mean) / band_std).ravel(),
+            energy[np.clip(c + ENERGY_STEPS, 0, n - 1)] - loud,
+            [offset, height, float(np.median(offsets)), float(offsets.mean())]]))
+    return np.asarray(rows)
 
 
 def move_boundaries(segs: Sequence[VisemeSegment], audio: AudioFeatures,
@@ -166,7 +232,7 @@ def move_boundaries(segs: Sequence[VisemeSegment], audio: AudioFeatures,
     """Move every boundary that lies inside the audio by the model's offset, keeping each
     segment at least :data:`MIN_SEGMENT` long."""
     out = list(segs)
-    features, index = boundary_features(out, audio)
+    features, index = boundary_features(out, audio, model.features)
     if not index:
         return out
     for offset, k in zip(model.predict(features), index, strict=True):
@@ -204,9 +270,10 @@ def fit_boundary_model(features: np.ndarray, targets: np.ndarray, *, hidden: int
     """
     x = np.asarray(features, dtype=np.float64)
     y = np.asarray(targets, dtype=np.float64) / _OUTPUT_UNIT
-    if x.ndim != 2 or x.shape[1] != N_FEATURES or len(x) != len(y) or len(y) < 2:
-        raise ParameterError(f"need (n, {N_FEATURES}) features and n ≥ 2 targets, "
-                         f"got {x.shape} and {y.shape}")
+    sizes = (N_FEATURES, feature_count("utterance"))
+    if x.ndim != 2 or x.shape[1] not in sizes or len(x) != len(y) or len(y) < 2:
+        raise ParameterError(f"need (n, d ∈ {list(sizes)}) features and n ≥ 2 targets, "
+                             f"got {x.shape} and {y.shape}")
     mean = x.mean(axis=0)
     scale = x.std(axis=0)
     scale[scale < 1e-9] = 1.0
