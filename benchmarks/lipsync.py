@@ -571,17 +571,18 @@ def voices_run() -> dict:
             if f"plain {kind}" not in rows:
                 rows[f"plain {kind}"] = evaluate(test, lambda u, k=kind: phone_labels(
                     phones[f"plain {k}"][u["name"]], len(u["labels"])))
-            fitted: dict[bool, tuple] = {}  # networks by "fitted after the shift"
+            # fits by (after the shift, with a network): a fit without a network must not
+            # stand in for one with it
+            fitted: dict[tuple[bool, bool], tuple] = {}
             for config, steps in CONFIGS.items():
                 if f"{kind} {config}" in rows:
                     continue
-                shift = "shift" in steps
-                if shift not in fitted:
-                    fitted[shift] = fit_kind(train, phones[kind], shift,
-                                             network="network" in steps,
-                                             feature_set=FEATURE_SETS[kind],
-                                             **NETWORKS, **KIND_NETWORKS.get(kind, {}))
-                table, model, _ = fitted[shift]
+                need = ("shift" in steps, "network" in steps)
+                if need not in fitted:
+                    fitted[need] = fit_kind(train, phones[kind], *need,
+                                            feature_set=FEATURE_SETS[kind],
+                                            **NETWORKS, **KIND_NETWORKS.get(kind, {}))
+                table, model, _ = fitted[need]
                 segs = {u["name"]: with_steps(to_visemes(phones[kind][u["name"]]), steps,
                                               audio[u["name"]], table, model) for u in test}
                 row = evaluate(test, lambda u, sg=segs: sequence_labels(
