@@ -110,7 +110,7 @@ def test_lipsync_with_transcript_on_held_out_diphone_speech(spoken, tmp_path):
         aligned = plain.align(bench.as_samples(path), text)
         theirs.append(score(bench.phone_labels(aligned, len(seq)), truth).accuracy)
         assert all(isinstance(p, PhoneSegment) for p in aligned)
-    assert min(ours) > 0.75  # 77–85 % measured (the held-out diphone voices: 67–85 %)
+    assert min(ours) > 0.75  # 76–90 % measured (the held-out diphone voices: docs/benchmarks.md)
     assert np.mean(ours) >= np.mean(theirs)
 
 
