@@ -468,11 +468,10 @@ SENTENCE_GROUPS = 4
 #: formant-voice study in :func:`fit_boundary_model` measured 32 × 3 units 0.6 ms worse
 #: than 128 × 5).
 NETWORKS = {"hidden": 32, "members": 2, "max_iter": 200}
-#: Per kind, fit options that differ from :data:`NETWORKS` and the fit's defaults: the
-#: aligned kind's networks decay their weights 10× harder (L2 10⁻², our choice: on the
-#: exploration folds it gained 0.5 points held out although it fits the training boundaries
-#: worse, i.e. less of the training voices' own timing is learned).
-KIND_NETWORKS: dict[str, dict[str, float]] = {"aligned": {"l2": 1e-2}}
+#: Per kind, fit options that differ from :data:`NETWORKS` and the fit's defaults. Measured
+#: with the ``"utterance"`` features of the aligned kind (``FEATURE_SETS``): ``{"aligned":
+#: {"l2": 1e-2}}`` gained 0.5–1 point held out (docs/conformance.md); off with them.
+KIND_NETWORKS: dict[str, dict[str, float]] = {}
 #: The configurations of our timing steps compared per fold (``enabled`` in timing.json
 #: names the best one); a network is fitted on what the steps before it leave.
 CONFIGS: dict[str, tuple[str, ...]] = {"none": (), "shift": ("shift",),

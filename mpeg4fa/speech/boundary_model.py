@@ -75,9 +75,11 @@ ENERGY_STEPS = np.arange(-8, 9, 2)
 CHANGE_STEPS = 6
 #: Feature set of each kind: ``"local"`` (audio within :data:`NORM_RADIUS`, so a stream sees
 #: the numbers a file does: the recognised kind streams) or ``"utterance"`` (adds features
-#: normalised over the whole utterance; our choice for the aligned kind, measured by
-#: ``benchmarks/lipsync.py --part voices``: docs/benchmarks.md, lipsync-voices).
-FEATURE_SETS = {"recognised": "local", "aligned": "utterance"}
+#: normalised over the whole utterance: +1.3 … +2.6 points on six held-out English voices
+#: with the aligned kind, but the other languages' aligned speech, which no fit has seen,
+#: lost a little (Mandarin test 79.9 %), so it is off until that is measured;
+#: docs/conformance.md, lip sync).
+FEATURE_SETS = {"recognised": "local", "aligned": "local"}
 _UTTERANCE_EXTRA = len(FLUX_STEPS) + FLUX_BANDS * len(BAND_STEPS) + len(ENERGY_STEPS) + 4
 
 
