@@ -59,9 +59,9 @@ from mpeg4fa.render import Camera, TexturedMesh
 
 __all__ = ["DERIVED", "EYEBALL_PITCH_FAPS", "EYEBALL_RADIUS_ES", "EYEBALL_YAW_FAPS",
            "EYE_POINTS", "INNER_LOWER", "INNER_UPPER", "JAW_RIDE", "LIP_SEAL_MM", "LOWER_FIELD",
-           "PLANE_STEP_PX", "PUPIL_LIMIT_X", "PUPIL_LIMIT_Y", "REQUIRED_POINTS", "UPPER_FIELD",
-           "WEIGHT_STEPS", "FaceAnimator", "default_camera", "head_box_y", "rotation_matrices",
-           "rotation_matrix"]
+           "NECK_FALL", "PLANE_STEP_PX", "PUPIL_LIMIT_X", "PUPIL_LIMIT_Y", "REQUIRED_POINTS",
+           "UPPER_FIELD", "WEIGHT_STEPS", "FaceAnimator", "default_camera", "head_box_y",
+           "rotation_matrices", "rotation_matrix"]
 
 #: Feature points whose displacement follows the jaw, with the fraction (our choice).
 JAW_RIDE: dict[str, float] = {
@@ -99,6 +99,10 @@ LIP_SEAL_MM = 0.01
 WEIGHT_STEPS = 64
 #: Image-plane grid spacing, photo pixels.
 PLANE_STEP_PX = 16
+#: Fraction of the neck (chin to its bottom) over which the head's rotation weight falls
+#: under the jaw (within two neck half-widths of the middle): slow enough that nodding by
+#: 15° does not fold the lifted jaw over the neck (:meth:`FaceAnimator._weights`; our choice).
+NECK_FALL = 0.75
 
 
 @numba.njit(cache=True)
@@ -435,10 +439,18 @@ class FaceAnimator:
         neck_w = ramp * ramp * (3 - 2 * ramp)
         side = np.clip((np.abs(x) - self._neck_half) / self._neck_half + 1.0, 0, 1)
         neck_w = neck_w * (1 - side * side * (3 - 2 * side))
-        head_t = np.clip((y - (y_top - 0.25 * (y_top - self._neck_bottom_y))) /
-                         (0.25 * (y_top - self._neck_bottom_y)), 0, 1)
+        span = y_top - self._neck_bottom_y
+        head_t = np.clip((y - (y_top - 0.25 * span)) / (0.25 * span), 0, 1)
         head_w = head_t * head_t * (3 - 2 * head_t)
-        w = np.maximum(neck_w, head_w)
+        # under the jaw, within two neck half-widths, the head's weight falls over
+        # NECK_FALL of the neck instead: a point of depth z above the joint moves by
+        # −w·θ·z on screen when the head nods by θ, so a fall steeper than 1/(θ·z) folds
+        # the jaw over the neck — the skirt's 35 mm lift (:mod:`.skirt`) made it so there
+        # (largest θ·z·w′ at 15°: 1.5 with the 25 % fall alone, 0.7 with this one)
+        fall_t = np.clip((y - (y_top - NECK_FALL * span)) / (NECK_FALL * span), 0, 1)
+        fall_x = np.clip((np.abs(x) - self._neck_half) / self._neck_half, 0, 1)
+        fall_w = (fall_t * fall_t * (3 - 2 * fall_t)) * (1 - fall_x * fall_x * (3 - 2 * fall_x))
+        w = np.maximum(np.maximum(neck_w, head_w), fall_w)
         return np.rint(w * WEIGHT_STEPS).astype(np.int64)
 
     def _setup_rotation_weights(self) -> None:

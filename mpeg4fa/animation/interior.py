@@ -33,11 +33,17 @@ import numpy as np
 from mpeg4fa.errors import AnimationError
 from mpeg4fa.fdp.head_model import HeadModel
 
-__all__ = ["ATLAS_W", "BAND", "BODY_FAPS", "IVORY", "JAW_FAPS", "LOWER_TEETH", "TIP_FAPS",
-           "UPPER_TEETH", "Interior", "Palette", "build_interior", "palette"]
+__all__ = ["ATLAS_W", "BAND", "BODY_FAPS", "EYEBALL_CORNER_MARGIN", "IVORY", "JAW_FAPS",
+           "LOWER_TEETH", "TIP_FAPS", "UPPER_TEETH", "Interior", "Palette", "build_interior",
+           "palette"]
 
 #: Rows of texels per part in the atlas, and its width.
 BAND, ATLAS_W = 32, 128
+#: How far (in lid gaps) each eyeball reaches beyond the eye's corners: the ball lies a few
+#: mm behind the opening, so a head turned by 20° shifts it by ≈ 0.3 gap against the lids;
+#: at 0.1 the plane behind showed through the inner corner (a 1–2 pixel hole, the photo
+#: 20 mm away: docs/benchmarks.md, Edge quality; our choice).
+EYEBALL_CORNER_MARGIN = 0.4
 #: 0-based FAP indices: jaw (3, 14, 15), tongue tip (43, 44, 45), tongue body (46).
 JAW_FAPS = (2, 13, 14)
 TIP_FAPS = (42, 43, 44)
@@ -316,8 +322,8 @@ def build_interior(head: HeadModel, surface: Callable[[np.ndarray, np.ndarray], 
         # the opening's outline: each lid from corner to corner
         up = np.vstack([v[upper_ids, :2], v[corner_ids, :2]])
         lo = np.vstack([v[lower_ids, :2], v[corner_ids, :2]])
-        x0 = min(up[:, 0].min(), lo[:, 0].min()) - 0.1 * gap
-        x1 = max(up[:, 0].max(), lo[:, 0].max()) + 0.1 * gap
+        x0 = min(up[:, 0].min(), lo[:, 0].min()) - EYEBALL_CORNER_MARGIN * gap
+        x1 = max(up[:, 0].max(), lo[:, 0].max()) + EYEBALL_CORNER_MARGIN * gap
         y0, y1 = lo[:, 1].min() - 0.5 * gap, up[:, 1].max() + 0.7 * gap
         mid = len(upper_ids) // 2
         pupil = 0.5 * (v[upper_ids[mid], :2] + v[lower_ids[mid], :2])

@@ -293,7 +293,7 @@ function setup(head, rig, A) {
   let neckBottomY = Infinity;
   for (let i = 0; i < v.length / 3; i++) neckBottomY = Math.min(neckBottomY, v[3 * i + 1]);
   const neck = region(A.regions.neck);
-  const weights = { steps: A.weightSteps, chinY: P("2.1", 1), neckBottomY,
+  const weights = { steps: A.weightSteps, fall: A.neckFall, chinY: P("2.1", 1), neckBottomY,
     neckHalf: neck.length ? Math.max(...neck.map((i) => Math.abs(v[3 * i]))) : 40.0 };
   return { es0, fm, controls, linear, eyes, fields, maskTriangles: Uint32Array.from(kept),
     maskRim: rim, rimXy: Float64Array.from(rim.flatMap(([a, b]) => [v[3 * a], v[3 * a + 1],
@@ -404,13 +404,17 @@ export class FaceAnimator {
 
   /** Rotation weight level (0..steps) at a neutral x, y: the animator's _weights. */
   _weight(x, y) {
-    const { steps, chinY, neckBottomY, neckHalf } = this.weights;
+    const { steps, fall, chinY, neckBottomY, neckHalf } = this.weights;
     const span = chinY - neckBottomY;
     let neck = smooth(clip((y - neckBottomY) / span, 0, 1));
     const side = clip((Math.abs(x) - neckHalf) / neckHalf + 1.0, 0, 1);
     neck *= 1 - side * side * (3 - 2 * side);
     const headT = clip((y - (chinY - 0.25 * span)) / (0.25 * span), 0, 1);
-    return rint(Math.max(neck, smooth(headT)) * steps);
+    // under the jaw the head's weight falls over NECK_FALL of the neck (no fold when nodding)
+    const fallT = clip((y - (chinY - fall * span)) / (fall * span), 0, 1);
+    const fallX = clip((Math.abs(x) - neckHalf) / neckHalf, 0, 1);
+    const under = smooth(fallT) * (1 - fallX * fallX * (3 - 2 * fallX));
+    return rint(Math.max(Math.max(neck, smooth(headT)), under) * steps);
   }
 
   /** 68 FAPU values of a decoded frame: FAP 1/2 through the key frames plus the masked

@@ -207,8 +207,9 @@ export function buildInterior(head, rig) {
     const up = xy([...eye.upper, ...eye.corners]);
     const lo = xy([...eye.lower, ...eye.corners]);
     const all = [...up, ...lo];
-    const x0 = Math.min(...all.map((p) => p[0])) - 0.1 * gap;
-    const x1 = Math.max(...all.map((p) => p[0])) + 0.1 * gap;
+    // EYEBALL_CORNER_MARGIN: the ball reaches 0.4 lid gaps beyond the corners
+    const x0 = Math.min(...all.map((p) => p[0])) - 0.4 * gap;
+    const x1 = Math.max(...all.map((p) => p[0])) + 0.4 * gap;
     const y0 = Math.min(...lo.map((p) => p[1])) - 0.5 * gap;
     const y1 = Math.max(...up.map((p) => p[1])) + 0.7 * gap;
     const mid = Math.floor(eye.upper.length / 2);
