@@ -110,3 +110,59 @@ def test_the_skirt_keeps_the_far_cheek_whole_at_yaw_20(monkeypatch):
     monkeypatch.setattr(animator, "rim_lift", functools.partial(rim_lift, height=0.0))
     without = gaps()
     assert max(with_skirt) < 9.0 and min(without) > 20.0, (with_skirt, without)
+
+
+def _turn(degrees: dict[int, float], *extra: str):
+    from mpeg4fa.decoder.still import frame_from_assignments
+
+    return frame_from_assignments([f"{fap}={round(math.radians(deg) * 1e5)}"
+                                   for fap, deg in degrees.items()] + list(extra))
+
+
+def _holes(renderer, frame) -> int:
+    """Pixels of the image plane enclosed by the face (mask, overlay, interior): the plane
+    seen through a crack of the face, the photo there from another place."""
+    from mpeg4fa._tools.render_quality import _regions
+
+    ids = _regions(renderer.animator.meshes(frame), renderer, renderer.width)
+    face = ids >= 2  # cavity (mouth and eyeballs) or mask
+    return int((ndimage.binary_fill_holes(face) & ~face).sum())
+
+
+def test_no_plane_shows_through_the_corners_of_a_turned_eye(monkeypatch):
+    """At yaw ±20° (and the three-axis turns, a wide-eyed surprise) at 512² the eyeballs
+    cover the eye openings to their corners: no pixel of the plane is enclosed by the face.
+    With the eyeballs reaching 0.1 lid gaps beyond the corners (before) the plane showed
+    through the inner corners (12, 6, 8 and 5 pixels), the photo there ≈ 20 mm away from
+    its neighbours' (the content gap of docs/benchmarks.md)."""
+    import mpeg4fa.animation.interior as interior
+    from mpeg4fa.decoder.renderer import FaceRenderer
+
+    turns = [d for name, d in HEAD_TURNS if "yaw" in name]
+    frames = [_turn(d) for d in turns] + [_turn({49: 20.0}, "expression=surprise:63")]
+    renderer = FaceRenderer(default_head(), 512)
+    assert [_holes(renderer, f) for f in frames] == [0] * len(frames)
+    monkeypatch.setattr(interior, "EYEBALL_CORNER_MARGIN", 0.1)
+    before = FaceRenderer(default_head(), 512)
+    assert all(_holes(before, f) > 0 for f in frames[:4])
+
+
+def test_nodding_does_not_fold_the_jaw_over_the_neck(monkeypatch):
+    """Pitch +15° at 256²: the lifted jaw (the skirt) moves down with the head while the neck
+    under it has less rotation weight; with the weight falling over a quarter of the neck
+    only (before, ``NECK_FALL`` 0.25) the jaw folds over the neck and cuts ≈ 10 mm of photo
+    out between two pixels (the jaw shadow against the bright neck), with the fall over
+    three quarters at most ≈ 5 mm, no more than the other turns leave out."""
+    import mpeg4fa.animation.animator as animator
+    from mpeg4fa._tools.render_quality import edge_quality
+    from mpeg4fa.decoder.renderer import FaceRenderer
+
+    def measured():
+        q = edge_quality(FaceRenderer(default_head(), 256), _turn({48: 15.0}))
+        return q.gap_mm, q.turn_step
+
+    gap, step = measured()
+    monkeypatch.setattr(animator, "NECK_FALL", 0.25)
+    gap_before, step_before = measured()
+    assert gap < 5.0 and step < 15, (gap, step)
+    assert gap_before > 8.0 and step_before > 25, (gap_before, step_before)
