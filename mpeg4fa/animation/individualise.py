@@ -20,7 +20,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from matplotlib.path import Path as PolyPath
 from PIL import Image
 from scipy import ndimage
 
@@ -108,6 +107,10 @@ def load_photo_points(path: str | Path) -> dict:
 def contour_distance(contour: np.ndarray, width: int, height: int) -> np.ndarray:
     """(H,W) float64 signed distance (pixels, positive inside) from every pixel centre to the
     polygon ``contour``."""
+    # matplotlib is imported here, not at module top: only building a head needs it, and
+    # every command that renders imports this module.
+    from matplotlib.path import Path as PolyPath
+
     yy, xx = np.mgrid[0:height, 0:width]
     centres = np.column_stack([xx.ravel() + 0.5, yy.ravel() + 0.5])
     inside = PolyPath(np.vstack([contour, contour[:1]]), closed=True).contains_points(centres)
