@@ -41,6 +41,7 @@ from mpeg4fa.container.vrt import PacketEvent, VrtStreamReader, mux_vrt, read_vr
 from mpeg4fa.container.vrt.packets import (  # noqa: E402
     FAP_FLAG_NO_START_CODE,
     FBA_PLANE_START_CODE,
+    AssetPartPacket,
     MediaPacket,
 )
 from mpeg4fa.decoder.video import render_video  # noqa: E402
@@ -151,7 +152,7 @@ def measure_mp4_bytes(data: bytes) -> dict:
     header = len(f.boxes[0].render()) + len(f.movie.render())
     return {
         "speech_codec": "opus", "seconds": seconds, "file_bytes": len(data), "header_bytes": header,
-        "head_asset_bytes": 0, "total_kbps": 8 * len(data) / seconds / 1000,
+        "late_head_bytes": 0, "head_asset_bytes": 0, "total_kbps": 8 * len(data) / seconds / 1000,
         "media_kbps": 8 * (len(data) - header) / seconds / 1000,
         "speech_kbps": 8 * by_kind["soun"] / seconds / 1000,
         "fap_kbps": 8 * by_kind["fba"] / seconds / 1000,
@@ -189,10 +190,12 @@ def measure(container: str, codec: str, faps: str = "visemes+jaw") -> dict:
     seconds = talk.duration_ms / 1000
     speech_bytes = talk.speech.payload_bytes
     fap_bytes = talk.faps.payload_bytes
+    late_head = 0  # head images sent after the header (VRT 3: among the media packets)
     if container == "vrt":
         data = mux_vrt(talk)
         vrt = read_vrt(data)
         header = vrt.header_bytes
+        late_head = sum(e.size for e in vrt.packets if isinstance(e.packet, AssetPartPacket))
         first = vrt_first_frame(data)
         if vrt.info.fap_flags & FAP_FLAG_NO_START_CODE:
             # The plane start codes are implied, not carried: count what is stored.
@@ -206,11 +209,11 @@ def measure(container: str, codec: str, faps: str = "visemes+jaw") -> dict:
         # units are stored without their plane start code (stream info FAP flags bit 0).
         speech_bytes = sum(len(o.data) for o in asf.objects if o.stream == 1)
         fap_bytes = sum(len(o.data) for o in asf.objects if o.stream == 2)
-    media = len(data) - header
+    media = len(data) - header - late_head
     payload = speech_bytes + fap_bytes
     return {
         "container": container, "speech_codec": codec, "faps": faps, "seconds": seconds,
-        "file_bytes": len(data), "header_bytes": header,
+        "file_bytes": len(data), "header_bytes": header, "late_head_bytes": late_head,
         "head_asset_bytes": talk.head.total_bytes,
         "total_kbps": 8 * len(data) / seconds / 1000,
         "media_kbps": 8 * media / seconds / 1000,
@@ -234,11 +237,13 @@ def main() -> None:
                talk]
     if not args.no_video:
         results.append(measure_mp4(video=True))
-    columns = ["container", "speech", "FAPs", "header KB", "total kbit/s (header incl.)",
-               "media kbit/s (header excl.)", "speech kbit/s", "FAP kbit/s", "video kbit/s",
+    columns = ["container", "speech", "FAPs", "header KB", "head after the header KB",
+               "total kbit/s (header incl.)", "media kbit/s (head excl.)", "speech kbit/s",
+               "FAP kbit/s", "video kbit/s",
                "overhead kbit/s", "overhead % of payload", "first frame s @56k"]
     rows = [[r["container"], r["speech_codec"], r["faps"], r["header_bytes"] / 1000,
-             r["total_kbps"], r["media_kbps"], r["speech_kbps"], r["fap_kbps"],
+             r["late_head_bytes"] / 1000, r["total_kbps"], r["media_kbps"], r["speech_kbps"],
+             r["fap_kbps"],
              r.get("video_kbps", 0.0), r["overhead_kbps"], 100 * r["overhead"],
              r["first_frame_s"]] for r in results]
     if args.json:
@@ -250,7 +255,10 @@ def main() -> None:
         "kbit/s for a 30 s talk (paper: 14), overhead ≤ 5 % of the media payload, first "
         "frame ≤ 5 s through a 56 kbit/s link. *total* counts every byte of the file over "
         "30 s, the one-off header (head model, texture, alpha table: its own target ≤ 30 KB) "
-        "included; *media* = speech + FAP + overhead, the header left out; *overhead* is "
+        "included; *head after the header*: VRT 3 sends a preview of the texture and alpha "
+        "table in the header and the full images as AssetPart packets among the media "
+        "(docs/formats/vrt.md), counted here with their framing; *media* = speech + FAP + "
+        "overhead, the header and those images left out; *overhead* is "
         "framing bytes (VRT: packet headers, CRCs, run headers and length tables; ASF: "
         "packet and payload headers, sub-payload lengths, padding, Data Object header and "
         "Simple Index) over speech + FAP payload bytes, the FAP bytes being those stored "

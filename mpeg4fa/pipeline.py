@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -191,9 +191,19 @@ def talk(speech: str | Path, outputs: Sequence[str | Path], *, text: str | None 
         "files": {},
     })
     result = TalkResult(seq, container, head_model, report=report, keyframes=keys)
+    mp4_faps = faps_track
+    if control is not None and control.skip_frames and any(
+            p.suffix.lower() == ".mp4" for p in paths):
+        # Our choice: the MP4 gets every frame coded. A skipped frame lengthens the sample
+        # before it, and each change of duration is an 8-byte ``stts`` entry (and uneven
+        # chunks ``stsc`` entries): on a 30 s talk skipping 227 of 900 frames saves 259 B of
+        # FBA samples and costs ~2 KB of sample tables (the file: 30,013 B with skips, 28,227
+        # with every frame coded; docs/formats/mp4.md). VRT and ASF carry a skipped frame for
+        # nothing.
+        mp4_faps = fap_track(seq, mode, rate_control=replace(control, skip_frames=False))
     for p in paths:
         if p.suffix.lower() == ".mp4":
-            _write_mp4(result, faps_track, p, samples, bg, size if video else 0, mp4_speech,
+            _write_mp4(result, mp4_faps, p, samples, bg, size if video else 0, mp4_speech,
                        progress)
             continue
         data = mux_vrt(container) if p.suffix.lower() == ".vrt" else mux_asf(container)

@@ -11,6 +11,8 @@ import pytest
 
 from mpeg4fa.cli import main
 from mpeg4fa.container.files import read_talk
+from mpeg4fa.container.mp4.fba import FBA_HANDLER
+from mpeg4fa.container.mp4.file import parse_mp4
 from mpeg4fa.container.payloads import fap_sequence, fap_stream_bytes
 from mpeg4fa.errors import TalkError
 from mpeg4fa.fap.codecs import decode_any
@@ -55,8 +57,13 @@ def test_containers_carry_the_talk_bit_exactly(result, clip):
         assert carried.head.model == result.container.head.model
     # the rate-controlled encoder (the default) skips frames where nothing moves beyond
     # its budget and leaves out FAPs that hold: compare what the face shows, frame by frame
-    seq = result.sequence
-    face = shown(hold_skipped(fap_sequence(result.container.faps), seq.frame_numbers))
+    assert_within_budget(fap_sequence(result.container.faps), result.sequence)
+
+
+def assert_within_budget(decoded, seq):
+    """What the face shows from ``decoded`` (skipped frames held) is ``seq`` within the rate
+    control's budget: selects exact, blend within 1, low-level FAPs within one QP step."""
+    face = shown(hold_skipped(decoded, seq.frame_numbers))
     # FAP 1 is shown wherever it is sent; a low-level FAP never sent shows 0 (neutral)
     assert np.all(face.mask[:, :2] | ~seq.mask[:, :2])
     assert np.array_equal(face.viseme[:, :2], seq.viseme[:, :2])
@@ -91,7 +98,15 @@ def test_mp4_plays_with_speech_and_moving_lips(result, clip):
     from mpeg4fa.container.mp4.talk import read_talk_mp4
 
     carried = read_talk_mp4(clip.parent / "t.mp4")  # the FBA stream as its own track
-    assert carried.fba_bytes() == fap_stream_bytes(result.container.faps)
+    # in an MP4 every frame is coded (a skip would cost a sample-table entry, more than the
+    # frame): the VRT's stream skips frames, the MP4's does not, both within the budget
+    assert carried.fba_bytes() != fap_stream_bytes(result.container.faps)
+    in_mp4 = decode_any(carried.fba_bytes())
+    assert len(in_mp4) == len(result.sequence) > len(result.container.faps.units)
+    assert_within_budget(in_mp4, result.sequence)
+    fba_track = next(t for t in parse_mp4((clip.parent / "t.mp4").read_bytes()).tracks
+                     if t.handler == FBA_HANDLER)
+    assert len({s.duration for s in fba_track.samples}) == 1  # one stts entry
     # real readers: ffprobe opens it without a message, MediaInfo counts the FBA samples
     probe = subprocess.run(["ffprobe", "-v", "error", "-show_streams", str(clip.parent /
                                                                          "t.mp4")],
@@ -100,9 +115,7 @@ def test_mp4_plays_with_speech_and_moving_lips(result, clip):
     info = subprocess.run(["mediainfo", "--Inform=Other;%FrameCount%", str(clip.parent /
                                                                            "t.mp4")],
                           capture_output=True, text=True, timeout=60)
-    # one FBA sample per coded frame: the rate-controlled stream skips frames that hold
-    coded = len(decode_any(carried.fba_bytes()))
-    assert int(info.stdout) == coded < len(result.sequence)
+    assert int(info.stdout) == len(result.sequence)  # one FBA sample per frame
     with av.open(str(clip.parent / "t.mp4")) as container:
         video, audio = container.streams.video[0], container.streams.audio[0]
         assert (video.codec_context.name, audio.codec_context.name) == ("h264", "opus")

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import asyncio
+import gzip
 import logging
 import os
 import re
+import shutil
 import signal
 import socket
 import subprocess
@@ -18,6 +20,7 @@ from aiohttp.test_utils import TestClient, TestServer
 
 from mpeg4fa.cli import main
 from mpeg4fa.errors import ServeError
+from mpeg4fa.web import server
 from mpeg4fa.web.rig import RIG_VERSION
 from mpeg4fa.web.server import (
     STATIC_DIR,
@@ -100,6 +103,38 @@ def test_index_page_and_static(talks: Path):
             assert await r.read() == js.read_bytes()
         r = await client.get("/static/../server.py")
         assert r.status in (403, 404)
+    run_client(make_app(talks), go)
+
+
+def test_player_files_are_sent_compressed_and_revalidated(talks: Path, tmp_path: Path,
+                                                           monkeypatch: pytest.MonkeyPatch):
+    js = STATIC_DIR / "js" / "deform.js"
+    raw = js.read_bytes()
+
+    async def go(client: TestClient):
+        r = await client.get("/static/js/deform.js", headers={"Accept-Encoding": "gzip"},
+                             auto_decompress=False)
+        assert r.status == 200
+        assert r.headers["Content-Encoding"] == "gzip"
+        body = await r.read()
+        assert gzip.decompress(body) == raw
+        assert len(body) < len(raw) / 2
+        etag = r.headers["ETag"]
+        again = await client.get("/static/js/deform.js", headers={"If-None-Match": etag})
+        assert again.status == 304
+        assert await again.read() == b""
+        plain = await client.get("/static/js/deform.js", headers={"Accept-Encoding": "identity"},
+                                 auto_decompress=False)
+        assert "Content-Encoding" not in plain.headers
+        assert await plain.read() == raw
+        # a symlink under the player's folder is not followed (as for talks)
+        r = await client.get("/static/link.py")
+        assert r.status == 404
+    # a copy of the player folder with a symlink leading out of it
+    static = tmp_path / "static"
+    shutil.copytree(STATIC_DIR, static)
+    (static / "link.py").symlink_to(Path(__file__))
+    monkeypatch.setattr(server, "STATIC_DIR", static)
     run_client(make_app(talks), go)
 
 

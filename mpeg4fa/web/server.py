@@ -40,8 +40,10 @@ import asyncio
 import base64
 import errno
 import functools
+import hashlib
 import io
 import logging
+import mimetypes
 import os
 import re
 import stat
@@ -348,9 +350,41 @@ async def _limit_middleware(request: web.Request, handler):
         state["active"] -= 1
 
 
-async def _player_page(request: web.Request) -> web.FileResponse:
-    return web.FileResponse(STATIC_DIR / "index.html",
-                            headers={"Cache-Control": "no-cache"})
+async def _player_page(request: web.Request) -> web.Response:
+    return _static_response(request, STATIC_DIR / "index.html")
+
+
+@functools.lru_cache(maxsize=64)
+def _static_file(path: Path, mtime_ns: int) -> tuple[bytes, str]:
+    """The bytes of a player file and their ETag (keyed by the file's mtime, so an edited
+    file in a development checkout is served anew)."""
+    data = path.read_bytes()
+    return data, '"' + hashlib.sha256(data).hexdigest()[:32] + '"'
+
+
+def _static_response(request: web.Request, path: Path) -> web.Response:
+    """A player file, gzip-compressed when the client accepts it (the player's files are
+    ~197 KB as written, ~68 KB compressed), revalidated by its ETag (``304`` when unchanged)."""
+    data, etag = _static_file(path, path.stat().st_mtime_ns)
+    headers = {"Cache-Control": "no-cache", "ETag": etag}
+    if request.headers.get("If-None-Match") == etag:
+        return web.Response(status=304, headers=headers)
+    media_type = mimetypes.guess_type(path.name)[0] or "application/octet-stream"
+    resp = web.Response(body=data, content_type=media_type, headers=headers)
+    resp.enable_compression()
+    return resp
+
+
+async def _static(request: web.Request) -> web.Response:
+    """``GET /static/PATH``: a file of the player under :data:`STATIC_DIR`; ``..``, absolute
+    paths and symlinks are refused with 404, as for talks."""
+    rel = request.match_info["path"]
+    root = STATIC_DIR.resolve()
+    asked = root / rel.lstrip("/")
+    # a path that resolves elsewhere went through ``..`` or a symlink
+    if "\0" in rel or asked.resolve() != asked or not asked.is_file():
+        raise web.HTTPNotFound(text="no such file\n")
+    return _static_response(request, asked)
 
 
 def dct_tables() -> dict:
@@ -533,7 +567,7 @@ def make_app(path: str | Path, limits: Limits | None = None) -> web.Application:
     app.router.add_get("/talks/{name:.+}", _talk)
     app.router.add_get("/api/rig/{name:.+}", _rig)
     app.router.add_get("/api/head/{name:.+}", _head)
-    app.router.add_static("/static/", STATIC_DIR, follow_symlinks=False)
+    app.router.add_get("/static/{path:.+}", _static)
     return app
 
 
