@@ -68,13 +68,14 @@ BOUNDS: dict[int, dict[str, float]] = {
     256: {"mouth_error_mean": 8.0, "mouth_error_max": 90, "seam": 60, "turn_step": 15},
     512: {"mouth_error_mean": 5.0, "mouth_error_max": 72, "seam": 20, "turn_step": 5},
 }
-#: What replaces them at the head turns (:data:`TURNS`), per size: measured with the skirt
-#: (docs/benchmarks.md, render-quality) seam 140 / 133, turn step 85 / 109, content gap
-#: 25.0 / 25.6 mm at 256² / 512² (the three-axis turns; the jaw over the neck), held with a
-#: margin of about 10 %.
+#: What replaces them at the head turns (:data:`TURNS`), per size: measured with the skirt,
+#: the head's weight falling over three quarters of the neck under the jaw and the eyeballs
+#: reaching past the eye corners (docs/benchmarks.md, render-quality) seam 110 / 80, turn
+#: step 41 / 22, content gap 7.4 / 6.5 mm at 256² / 512² (the three-axis turns), held with
+#: a margin of about 10 %.
 TURN_BOUNDS: dict[int, dict[str, float]] = {
-    256: {"seam": 155, "turn_step": 95, "gap_mm": 28.0},
-    512: {"seam": 150, "turn_step": 120, "gap_mm": 28.0},
+    256: {"seam": 121, "turn_step": 45, "gap_mm": 8.2},
+    512: {"seam": 88, "turn_step": 25, "gap_mm": 7.2},
 }
 
 
