@@ -39,10 +39,11 @@ __all__ = ["ATLAS_W", "BAND", "BODY_FAPS", "EYEBALL_CORNER_MARGIN", "IVORY", "JA
 
 #: Rows of texels per part in the atlas, and its width.
 BAND, ATLAS_W = 32, 128
-#: How far (in lid gaps) each eyeball reaches beyond the eye's corners: the ball lies a few
-#: mm behind the opening, so a head turned by 20° shifts it by ≈ 0.3 gap against the lids;
-#: at 0.1 the plane behind showed through the inner corner (a 1–2 pixel hole, the photo
-#: 20 mm away: docs/benchmarks.md, Edge quality; our choice).
+#: How far (in lid gaps) each eyeball reaches beyond the eye's corners: the ball lies ≈ 4 mm
+#: behind the opening at the corners, so a head turned by 20° shifts it sideways against the
+#: lids by ≈ 1.5 mm (4 mm · tan 20°, 0.2 gap); at 0.1 the plane behind showed through the
+#: inner corner (up to 12 pixels at 512², the photo there 20 mm away: docs/benchmarks.md,
+#: Edge quality; our choice).
 EYEBALL_CORNER_MARGIN = 0.4
 #: 0-based FAP indices: jaw (3, 14, 15), tongue tip (43, 44, 45), tongue body (46).
 JAW_FAPS = (2, 13, 14)
