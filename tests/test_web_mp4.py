@@ -33,7 +33,7 @@ from mpeg4fa.web.server import ServerThread, mp4_head
 from mpeg4fa.web.sync import RECORD_JS, SYNC_BURSTS, SYNC_SECONDS, sync_talk
 
 #: The MP4 talks every equality test runs on.
-GOOD = ("demo.mp4", "dct.mp4", "aac.mp4", "visage.mp4", "moov-last.mp4")
+GOOD = ("demo.mp4", "dct.mp4", "aac.mp4", "visage.mp4", "moov-last.mp4", "skips.mp4")
 
 
 def moov_last(data: bytes) -> bytes:
@@ -86,9 +86,13 @@ def talks(tmp_path_factory, shared_data: Path) -> Path:
     save_wav(wav, speech_like_signal(4.0, 16000, ((1.5, 2.5),)), 16000)
     anger = shared_data / "fap" / "xface" / "anger.fap"
     visage = shared_data / "fba" / "visage-ref" / "vreng_joy.q31.fba"
+    # the demo's rate-controlled FBA stream as the VRT carries it: it skips frames (the
+    # demo's MP4 codes every frame)
+    assert main(["demux", str(work / "demo.vrt"), "-o", str(work / "vrt")]) == 0
     for name, faps, extra in (("dct", anger, ["--fap-codec", "dct"]),
                               ("aac", anger, ["--speech-codec", "aac"]),
-                              ("visage", visage, [])):
+                              ("visage", visage, []),
+                              ("skips", work / "vrt" / "faps.fba", [])):
         assert main(["mux", "--faps", str(faps), *extra, "--speech", str(wav),
                      "-o", str(root / f"{name}.mp4")]) == 0
     (root / "moov-last.mp4").write_bytes(moov_last((root / "dct.mp4").read_bytes()))
@@ -218,8 +222,10 @@ def test_player_decodes_the_fap_frames_of_the_python_decoder(page, talks, name):
     vis, exp = seq.mask[:, 0], seq.mask[:, 1]
     assert (np.array([f[3] for f in js["frames"]])[vis] == seq.viseme[vis]).all()
     assert (np.array([f[4] for f in js["frames"]])[exp] == seq.expression[exp]).all()
+    if name == "skips.mp4":
+        assert len(numbers) < numbers[-1] + 1  # the rate control skipped frames
     if name == "demo.mp4":
-        assert len(numbers) < numbers[-1] + 1  # the demo's rate control skipped frames
+        assert len(numbers) == numbers[-1] + 1  # in an MP4 the talk codes every frame
 
 
 def test_player_uses_the_servers_head_for_mp4(page, talks):
