@@ -230,12 +230,19 @@ def test_player_decodes_the_fap_frames_of_the_python_decoder(page, talks, name):
 
 def test_player_uses_the_servers_head_for_mp4(page, talks):
     """An MP4 carries no head: the page gets the one the server plays MP4 talks with
-    (/api/head/NAME), the same model the server's rig is made from."""
+    (/api/head/NAME), the same model the server's rig is made from, previews first."""
     js = page.run_async("""
       const p = window.mpeg4fa.player;
       await p.load('/talks/dct.mp4', { autoplay: false });
       return { vertices: Array.from(p.head.vertices), triangles: Array.from(p.head.triangles),
-               uv: Array.from(p.head.uv), photo: [p.photo.width, p.photo.height]};""")
+               uv: Array.from(p.head.uv), photo: [p.photo.width, p.photo.height],
+               headerAt: p.stats.headerAt, refinedAt: p.stats.refinedAt,
+               errors: p.stats.errors };""")
+    assert js["errors"] == []
+    # progressive, as a VRT talk's header: the face is set up from the head stream's
+    # previews, and the full texture and alpha table are swapped in when they arrive
+    assert sorted(js["refinedAt"]) == ["alpha", "texture"]
+    assert all(t > js["headerAt"] for t in js["refinedAt"].values())
     head = mp4_head()
     assert np.array_equal(np.array(js["vertices"], np.float32).reshape(-1, 3), head.vertices)
     assert np.array_equal(np.array(js["triangles"]).reshape(-1, 3), head.triangles)

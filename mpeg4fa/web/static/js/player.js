@@ -129,6 +129,9 @@ export class Player {
     }
     this.abort = null;
     this._prepared = null;
+    // an MP4 talk's full head images (load): waiting for the header, then applied in order
+    this._lateAssets = null;
+    this._assetChain = Promise.resolve();
     // a new talk gets a new clock: speech of the next talk is scheduled from its own start
     this.clock = new AudioClock(this.ctx);
     this.info = null;
@@ -167,6 +170,16 @@ export class Player {
     const resp = await fetch(source.url, { signal: this.abort.signal });
     if (!resp.ok) throw new Error(`${url}: HTTP ${resp.status}`);
     this.parser = parser;
+    if (source.head) {
+      // an MP4 talk's full head images arrive on their own request, while the talk plays
+      // (the first frame is drawn with the previews); those in before the header wait
+      this._lateAssets = [];
+      source.head.onAsset((ev) => {
+        if (generation !== this.generation) return;
+        if (this._lateAssets) this._lateAssets.push(ev);
+        else this._queueAsset(ev);
+      });
+    }
     const reader = resp.body.getReader();
     this.autoplay = autoplay;
     for (;;) {
@@ -188,6 +201,10 @@ export class Player {
       }
     }
     for (const ev of parser.close()) await this._event(ev);
+    if (source.head) {
+      await source.head.done;
+      await this._assetChain;
+    }
     this.ended = true;
     if (this.speech) await this.speech.flush();
     if (parser.error) this.stats.errors.push(parser.error.message);
@@ -270,6 +287,16 @@ export class Player {
     if (this.info.speechCodec) {
       this.speech = new SpeechPlayer(this.ctx, this.clock, this.info);
     }
+    const late = this._lateAssets;
+    this._lateAssets = null;
+    for (const e of late || []) this._queueAsset(e);
+  }
+
+  /** Apply a full head image that came on its own request (an MP4 talk's head), after the
+   * ones before it. */
+  _queueAsset(ev) {
+    this._assetChain = this._assetChain.then(() => this._asset(ev))
+      .catch((e) => this.stats.errors.push(`${ev.key}: ${e.message}`));
   }
 
   /** A full header image replaces its preview (version 3): the textures are swapped, the
