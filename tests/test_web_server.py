@@ -342,6 +342,15 @@ def test_mp4_talks_are_sent_as_stored_with_the_head_apart(tmp_path: Path, shared
         for name, want in (("t.mp4", mp4_head_assets()), ("t.vrt", vrt_head)):
             got = heads[name].talk
             assert got.head == want and got.speech is None and got.faps is None
+        # in two parts (the player asks for the full images after its first frame): the
+        # header (head model and previews) and the rest, which together are the whole
+        whole = await (await client.get("/api/head/t.mp4")).read()
+        header = await (await client.get("/api/head/t.mp4?part=header")).read()
+        images = await (await client.get("/api/head/t.mp4?part=images")).read()
+        assert header + images == whole
+        assert len(header) == heads["t.mp4"].header_bytes < 6000 < len(images)
+        r = await client.get("/api/head/t.mp4?part=texture")
+        assert r.status == 400 and "part must be one of header, images" in await r.text()
         assert (await client.get("/api/head/../t.mp4")).status == 404
         assert (await client.get("/api/head/missing.mp4")).status == 404
     run_client(make_app(root), go)

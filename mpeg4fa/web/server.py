@@ -476,8 +476,19 @@ async def _rig(request: web.Request) -> web.Response:
     return resp
 
 
+#: ``/api/head/NAME?part=``: the bytes of the head stream a player asks for apart — the
+#: header (head model and previews) before the talk, the full images after its first frame.
+HEAD_PARTS = ("header", "images")
+
+
 async def _head(request: web.Request) -> web.Response:
+    part = request.query.get("part")
+    if part is not None and part not in HEAD_PARTS:
+        raise web.HTTPBadRequest(text=f"part must be one of {', '.join(HEAD_PARTS)}\n")
     body = await _of_talk(request, request.app[LIBRARY].head_stream, "head")
+    if part is not None:
+        cut = read_vrt(body).header_bytes
+        body = body[:cut] if part == "header" else body[cut:]
     return web.Response(body=body, content_type=VRT_MEDIA_TYPE,
                         headers={"Cache-Control": "no-cache"})
 

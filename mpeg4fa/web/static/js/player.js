@@ -131,6 +131,7 @@ export class Player {
     this._prepared = null;
     // an MP4 talk's full head images (load): waiting for the header, then applied in order
     this._lateAssets = null;
+    this._headImages = null;
     this._assetChain = Promise.resolve();
     // a new talk gets a new clock: speech of the next talk is scheduled from its own start
     this.clock = new AudioClock(this.ctx);
@@ -172,8 +173,11 @@ export class Player {
     this.parser = parser;
     if (source.head) {
       // an MP4 talk's full head images arrive on their own request, while the talk plays
-      // (the first frame is drawn with the previews); those in before the header wait
+      // (the first frame is drawn with the previews); any in before the header wait
       this._lateAssets = [];
+      // the full images are asked for once the first frame is drawn (_drawAt), so that
+      // they do not share the link with the talk's first samples
+      this._headImages = () => source.head.loadImages();
       source.head.onAsset((ev) => {
         if (generation !== this.generation) return;
         if (this._lateAssets) this._lateAssets.push(ev);
@@ -202,6 +206,7 @@ export class Player {
     }
     for (const ev of parser.close()) await this._event(ev);
     if (source.head) {
+      source.head.loadImages(); // if no frame was drawn yet
       await source.head.done;
       await this._assetChain;
     }
@@ -484,6 +489,7 @@ export class Player {
         this.stats.firstFrameAt = performance.now();
         // whether the first picture already had the full texture (false: its preview)
         this.stats.firstFrameRefined = "texture" in this.stats.refinedAt;
+        if (this._headImages) this._headImages();
       }
     }
     return true;

@@ -4,8 +4,8 @@
 // VRT: asked for with ?speech=opus (browsers have no G.723.1 decoder); the head travels in
 // the talk's header. MP4: asked for as stored (Opus or AAC speech, both decoded with
 // WebCodecs); an MP4 carries no head model, so the head the server plays it with comes from
-// /api/head/NAME — a VRT stream of the head alone (header with previews, then the full
-// images), read with the VRT parser as it arrives.
+// /api/head/NAME — a VRT stream of the head alone, read with the VRT parser: its header
+// (model and previews) before the talk, its full images once the first frame is drawn.
 
 import { Mp4TalkParser } from "./mp4.js";
 import { VrtParser } from "./vrt.js";
@@ -15,50 +15,56 @@ export function talkKind(url) {
   return /\.mp4(\?|$)/i.test(url) ? "mp4" : "vrt";
 }
 
-/** The head the server plays talk `url` with, read as it arrives (a version-3 head stream:
- * the header holds the head model and previews of its images, the full images follow).
- * `header`: a promise of the header's assets {model, texture, background, alpha};
- * `onAsset(fn)`: `fn` gets every full-image "asset" event (those already in at once);
- * `done`: resolves when the whole stream has been read. */
+/** The head the server plays talk `url` with, in two requests so that the full images do
+ * not share the link with the talk's first bytes: `/api/head/NAME?part=header` (head model
+ * and previews of its images) at once, `?part=images` (the full images) when `loadImages()`
+ * is called — both read by one VRT parser. `header`: a promise of the header's assets
+ * {model, texture, background, alpha}; `onAsset(fn)`: `fn` gets every full-image "asset"
+ * event; `done`: resolves when the images have been read (after `loadImages()`). */
 export function fetchHead(url, signal) {
+  const base = url.replace(/^\/talks\//, "/api/head/");
+  const parser = new VrtParser();
   let listener = null;
   const early = [];
-  let resolveHeader;
-  let rejectHeader;
-  const header = new Promise((res, rej) => { resolveHeader = res; rejectHeader = rej; });
-  const done = (async () => {
-    const resp = await fetch(url.replace(/^\/talks\//, "/api/head/"), { signal });
-    if (!resp.ok) throw new Error(`head of ${url}: HTTP ${resp.status}`);
-    const parser = new VrtParser();
-    let seen = false;
-    const handle = (events) => {
-      for (const e of events) {
-        if (e.type === "header") {
-          if (!e.assets.model) throw new Error(`head of ${url}: no head model`);
-          seen = true;
-          resolveHeader({ ...e.assets });
-        } else if (e.type === "asset") {
-          if (listener) listener(e);
-          else early.push(e);
-        }
+  let seen = false;
+  const handle = (events, resolveHeader) => {
+    for (const e of events) {
+      if (e.type === "header") {
+        if (!e.assets.model) throw new Error(`head of ${url}: no head model`);
+        seen = true;
+        resolveHeader({ ...e.assets });
+      } else if (e.type === "asset") {
+        if (listener) listener(e);
+        else early.push(e);
       }
-    };
+    }
+  };
+  const read = async (part, resolveHeader) => {
+    const resp = await fetch(`${base}?part=${part}`, { signal });
+    if (!resp.ok) throw new Error(`head of ${url} (${part}): HTTP ${resp.status}`);
     const reader = resp.body.getReader();
     for (;;) {
       const { done: end, value } = await reader.read();
-      if (end) break;
+      if (end) return;
       for (let pos = 0; pos < value.length;) {
         const n = Math.min(parser.free, value.length - pos);
-        handle(parser.push(value.subarray(pos, pos + n)));
+        handle(parser.push(value.subarray(pos, pos + n)), resolveHeader);
         pos += n;
       }
     }
-    handle(parser.close());
-    if (!seen) throw new Error(`head of ${url}: no head model`);
-  })();
-  done.catch(rejectHeader); // a failure before the header fails the header's promise
+  };
+  const header = new Promise((resolve, reject) => {
+    read("header", resolve).then(() => {
+      if (!seen) throw new Error(`head of ${url}: no head model`);
+    }).catch(reject);
+  });
+  let start;
+  const asked = new Promise((resolve) => { start = resolve; });
+  const done = asked.then(() => header).then(() => read("images", () => {}))
+    .then(() => handle(parser.close(), () => {}));
   return {
     header, done,
+    loadImages() { start(); },
     onAsset(fn) {
       listener = fn;
       for (const e of early.splice(0)) fn(e);
@@ -69,7 +75,7 @@ export function fetchHead(url, signal) {
 /** How to load talk `url`: the URL to fetch, a promise of its parser (`tables`: the FAP
  * tables; `signal` aborts the head's request) and, for an MP4 talk, its head stream
  * (`fetchHead`). An MP4 talk's parser comes once its head's header (model and previews) has
- * arrived; the full images follow through `head.onAsset`. */
+ * arrived; the full images follow through `head.onAsset` after `head.loadImages()`. */
 export function talkSource(url, tables, signal) {
   if (talkKind(url) === "mp4") {
     const head = fetchHead(url, signal);
