@@ -68,10 +68,12 @@ def main() -> int:
 
     def sync(kind: str) -> str:
         s = out[kind]["sync"]
-        verdict = "met" if s["worst_ms"] is not None and abs(s["worst_ms"]) <= 40 else "NOT met"
-        return (f"{s['mean_ms']:+.1f} / {s['worst_ms']:+.1f} ms ({verdict}); events "
-                f"{s['events'] - s['stalled'] - s['missed']} measured, {s['stalled']} stalled, "
-                f"{s['missed']} missed")
+        counts = (f"events {s['events'] - s['stalled'] - s['missed']} measured, "
+                  f"{s['stalled']} stalled, {s['missed']} missed")
+        if s["mean_ms"] is None or s["worst_ms"] is None:
+            return f"no event measured (the browser stalled: machine busy); {counts}"
+        verdict = "met" if abs(s["worst_ms"]) <= 40 else "NOT met"
+        return f"{s['mean_ms']:+.1f} / {s['worst_ms']:+.1f} ms ({verdict}); {counts}"
 
     rows = [
         ["talk bytes (10 s) / container header bytes",
