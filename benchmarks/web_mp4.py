@@ -93,10 +93,17 @@ def main() -> int:
                            "talk as VRT:\n\n" + _report.markdown_table(columns, rows)
                            + "\n\nThe MP4 is what `mpeg4fa mux` writes (moov first, FBA and "
                            "Opus tracks, no video). Its container header (ftyp + moov) is "
-                           "small, but an MP4 carries no head model: the player fetches the "
-                           "server's head (`/api/head/NAME`, the same ~22 KB a VRT header "
-                           "holds) before the talk, so the first frame waits for the same bytes "
-                           "and the moov (and one more request). Sync: the scenario of "
+                           "small, but an MP4 carries no head model: the player asks for the "
+                           "header of the server's head (`/api/head/NAME?part=header`: head "
+                           "model and 48-px previews, the ~4.5 KB a VRT 3 header holds) "
+                           "together with the talk, so the first frame waits for those bytes, "
+                           "the moov and the first chunks; the full images "
+                           "(`?part=images`) are asked for once the first frame is drawn "
+                           "(docs/web.md). Before that (2026-12-19) the whole head (~22 KB) "
+                           "came first: 7.15 s at 56 kbit/s, 26.01 s at 14 kbit/s. The sync "
+                           "rows need an idle machine: events in which the browser got no "
+                           "animation frame for over 30 ms are counted as stalled and left "
+                           "out. Sync: the scenario of "
                            "`mpeg4fa/web/sync.py` "
                            f"({web.SYNC_RUNS} runs each; stalled events counted apart).")
     return 0 if not out.get("errors") else 1

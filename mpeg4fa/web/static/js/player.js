@@ -165,8 +165,9 @@ export class Player {
         return r.json();
       });
     this.rig.catch(() => {}); // a failure is reported where the header awaits it
-    // the parser first: an MP4 talk's head is fetched before the talk, which would
-    // otherwise share the link with it (the head is needed for the first frame)
+    // the parser first: an MP4 talk's head's header is fetched before the talk, which would
+    // otherwise share the link with it (both are needed for the first frame; measured: at 14
+    // kbit/s asking for both at once drew the first frame later, 8.4 s against 7.3 s)
     const parser = await source.parser;
     const resp = await fetch(source.url, { signal: this.abort.signal });
     if (!resp.ok) throw new Error(`${url}: HTTP ${resp.status}`);
