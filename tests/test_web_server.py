@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import gzip
+import json
 import logging
 import os
 import re
@@ -127,6 +128,11 @@ def test_player_files_are_sent_compressed_and_revalidated(talks: Path, tmp_path:
                                  auto_decompress=False)
         assert "Content-Encoding" not in plain.headers
         assert await plain.read() == raw
+        # the tables loaded with the page (~24 KB of JSON) too
+        tables = await client.get("/api/fap-tables", headers={"Accept-Encoding": "gzip"},
+                                  auto_decompress=False)
+        assert tables.headers["Content-Encoding"] == "gzip"
+        assert "qp" in json.loads(gzip.decompress(await tables.read()))
         # a symlink under the player's folder is not followed (as for talks)
         r = await client.get("/static/link.py")
         assert r.status == 404

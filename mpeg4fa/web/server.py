@@ -423,7 +423,7 @@ async def _fap_tables(request: web.Request) -> web.Response:
     from mpeg4fa.fdp.head_model import generic_topology
     from mpeg4fa.web.rig import animator_tables
 
-    return web.json_response({
+    resp = web.json_response({
         "qp": tables.QP.tolist(),
         "iDefaultMax": tables.I_DEFAULT_MAX.tolist(),
         "pDefaultMax": tables.P_DEFAULT_MAX.tolist(),
@@ -437,6 +437,8 @@ async def _fap_tables(request: web.Request) -> web.Response:
         # name instead of storing (docs/formats/head-model.md, flag 1)
         "genericTopology": base64.b64encode(generic_topology()).decode("ascii"),
     }, headers={"Cache-Control": "max-age=3600"})
+    resp.enable_compression()
+    return resp
 
 
 async def _talk_index(request: web.Request) -> web.Response:
@@ -445,7 +447,9 @@ async def _talk_index(request: web.Request) -> web.Response:
     # Probing reads files: keep it off the event loop.
     talks = await loop.run_in_executor(None, lambda: [library.describe(n)
                                                       for n in library.names()])
-    return web.json_response({"talks": talks})
+    resp = web.json_response({"talks": talks})
+    resp.enable_compression()
+    return resp
 
 
 def _not_found(request: web.Request, name: str) -> web.HTTPNotFound:
