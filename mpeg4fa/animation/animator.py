@@ -43,7 +43,7 @@ import numba
 import numpy as np
 
 from mpeg4fa.animation.feather import boundary_edges, rim_feather, texel_counts
-from mpeg4fa.animation.interior import build_interior
+from mpeg4fa.animation.interior import build_curtain, build_interior
 from mpeg4fa.animation.rbf import RbfSystem, apply
 from mpeg4fa.animation.rig import EyeRig, FieldRig, Rig
 from mpeg4fa.animation.rigid import rigid_layer
@@ -379,6 +379,15 @@ class FaceAnimator:
         self._cavity_neutral = self._interior.points
         middle = np.concatenate([e.middle for e in self._eyes])
         self._mask_tris = self.head.triangles[~np.isin(self.head.triangles, middle).any(axis=1)]
+        # the curtain spanning the mouth opening, drawn as part of the interior's mesh (its
+        # rim on the mask's inner-lip contour: not anti-aliased, the mask's edge is)
+        interior = self._interior
+        self._curtain = build_curtain(self._mask_tris, fp["2.2"], self.fapu.es0,
+                                      interior.texture.shape[0])
+        k = len(interior.points)
+        self._cavity_tris = np.concatenate([interior.triangles, self._curtain.triangles + k])
+        self._cavity_uv = np.concatenate([interior.uv, self._curtain.uv])
+        self._cavity_smooth = boundary_edges(interior.triangles)
         self._feather = rim_feather(self.head, self._mask_tris)
         # the skirt (:mod:`.skirt`): one static depth field over the photo, added to every
         # point drawn — mask, interior, overlay, image plane — after the deformation (the RBF
@@ -463,6 +472,7 @@ class FaceAnimator:
         if self._rigid is not None:
             self._rigid_points = self._lifted(self._rigid.points)
         self._w_cavity = _Weights.of(self._weights(self._cavity_neutral[:, :2]))
+        self._w_curtain = _Weights.of(self._weights(self._curtain.points(v)[:, :2]))
         if self._rigid is not None:
             self._w_rigid = _Weights.of(self._weights(self._rigid.points[:, :2]))
             self._rigid_still = self._rigid_mesh(self._rigid_points)
@@ -662,10 +672,12 @@ class FaceAnimator:
         if vals.shape != (NUM_FAPS,) or not np.isfinite(vals).all():
             raise AnimationError(f"need 68 finite FAP values, got shape {vals.shape}")
         mask_v, cav_v = self.deform(vals)
+        curtain_v = self._lifted(self._curtain.points(mask_v))
         mask_v, cav_v = self._lifted(mask_v), self._lifted(cav_v)
         rot = self._rotations(vals)
         mask_v = self._rotate(mask_v, self._w_mask, rot)
-        cav_v = self._rotate(cav_v, self._w_cavity, rot)
+        cav_v = np.concatenate([self._rotate(cav_v, self._w_cavity, rot),
+                                self._rotate(curtain_v, self._w_curtain, rot)])
         head = self.head
         if split_plane:
             points, weights, tris, uv, inside = self._plane_moving
@@ -694,8 +706,8 @@ class FaceAnimator:
                              smooth_edges=self._mask_smooth, opaque_triangles=feather.opaque))
         out = planes + [
             mask,
-            TexturedMesh(cav_v, self._interior.triangles, self._interior.uv,
-                         self._interior.texture, smooth_edges=True),
+            TexturedMesh(cav_v, self._cavity_tris, self._cavity_uv, self._interior.texture,
+                         smooth_edges=self._cavity_smooth),
         ]
         if layer is not None:  # the accessories: the head's rotation only
             out.append(self._rigid_still if rot is None else

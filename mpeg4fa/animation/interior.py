@@ -33,9 +33,9 @@ import numpy as np
 from mpeg4fa.errors import AnimationError
 from mpeg4fa.fdp.head_model import HeadModel
 
-__all__ = ["ATLAS_W", "BAND", "BODY_FAPS", "EYEBALL_CORNER_MARGIN", "IVORY", "JAW_FAPS",
-           "LOWER_TEETH", "TIP_FAPS", "UPPER_TEETH", "Interior", "Palette", "build_interior",
-           "palette"]
+__all__ = ["ATLAS_W", "BAND", "BODY_FAPS", "CURTAIN_DEPTH", "CURTAIN_RING",
+           "EYEBALL_CORNER_MARGIN", "IVORY", "JAW_FAPS", "LOWER_TEETH", "TIP_FAPS", "UPPER_TEETH",
+           "Curtain", "Interior", "Palette", "build_curtain", "build_interior", "palette"]
 
 #: Rows of texels per part in the atlas, and its width.
 BAND, ATLAS_W = 32, 128
@@ -45,6 +45,12 @@ BAND, ATLAS_W = 32, 128
 #: inner corner (up to 12 pixels at 512², the photo there 20 mm away: docs/benchmarks.md,
 #: Edge quality; our choice).
 EYEBALL_CORNER_MARGIN = 0.4
+#: The curtain behind the mouth (:class:`Curtain`): its inner ring lies this fraction of the
+#: way from the inner-lip contour to the contour's centre, and it and the centre this far
+#: behind the lips (units of ES0/64, ≈ 1 mm): behind the back wall (11–17 units behind the
+#: lips) so that only a strip next to the lips is ever in front of it (our choice).
+CURTAIN_RING = 0.1
+CURTAIN_DEPTH = 20.0
 #: 0-based FAP indices: jaw (3, 14, 15), tongue tip (43, 44, 45), tongue body (46).
 JAW_FAPS = (2, 13, 14)
 TIP_FAPS = (42, 43, 44)
@@ -75,6 +81,73 @@ class Interior:
     texture: np.ndarray  # (H, W, 3) uint8 atlas
     linear: np.ndarray  # (3K, 68) float64: displacement (mm) per FAPU, rows x, y, z per point
     eyeballs: tuple[np.ndarray, ...]  # per eye (left, right): the points that follow its pupil
+
+
+@dataclass(frozen=True)
+class Curtain:
+    """A dark surface spanning the mouth opening, drawn with the interior behind the teeth,
+    tongue and back wall: its rim is the mask's inner-lip contour itself (the deformed
+    vertices ``rim``), so a turned head cannot slide it off the lip corners as it slides the
+    back wall (11–17 mm behind the lips) — and any surface whose border is the contour covers
+    all of the opening on screen, whatever the turn (the winding number of the contour about
+    a pixel inside it is ±1, the sum of the fan's triangles covering it). Points: the rim,
+    a ring :data:`CURTAIN_RING` of the way to the rim's mean point and the mean point, both
+    ``depth`` behind; coloured like the back wall, from its lit sides (the rim) to the throat
+    (the centre)."""
+
+    rim: np.ndarray  # (R,) mask vertex ids of the inner-lip contour, in loop order
+    depth: float  # mm
+    triangles: np.ndarray  # (4R, 3) int64 into the 2R + 1 points
+    uv: np.ndarray  # (2R + 1, 2) float32 into the interior's atlas (its back-wall band)
+
+    def points(self, mask: np.ndarray) -> np.ndarray:
+        """(2R + 1, 3) points (mm) for the deformed mask vertices ``mask`` (before the skirt's
+        lift and the head's rotation, as the interior's)."""
+        rim = mask[self.rim]
+        centre = rim.mean(axis=0)
+        back = np.array([0.0, 0.0, self.depth])
+        return np.vstack([rim, rim + CURTAIN_RING * (centre - rim) - back, centre - back])
+
+
+def build_curtain(triangles: np.ndarray, start: int, es0: float, atlas_height: int
+                  ) -> Curtain:
+    """The :class:`Curtain` of a mask with ``triangles`` (the drawn ones): the loop of its
+    boundary edges through vertex ``start`` (feature point 2.2, the inner upper lip's middle),
+    walked from there towards its neighbour of smaller id."""
+    edges = np.sort(np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]],
+                                    triangles[:, [2, 0]]]), axis=1)
+    uniq, count = np.unique(edges, axis=0, return_counts=True)
+    nbrs: dict[int, list[int]] = {}
+    for a, b in uniq[count == 1].tolist():
+        nbrs.setdefault(a, []).append(b)
+        nbrs.setdefault(b, []).append(a)
+
+    def two(v: int) -> list[int]:
+        if len(nbrs.get(v, ())) != 2:
+            raise AnimationError(f"the mask's mouth opening is not a simple loop at vertex {v}")
+        return nbrs[v]
+
+    rim = [start, min(two(start))]
+    while len(rim) <= len(nbrs):
+        a, b = two(rim[-1])
+        nxt = b if a == rim[-2] else a
+        if nxt == start:
+            break
+        rim.append(nxt)
+    n = len(rim)
+    i = np.arange(n)
+    j = (i + 1) % n
+    centre = np.full(n, 2 * n)
+    tris = np.concatenate([np.stack([i, j, n + i], 1), np.stack([j, n + j, n + i], 1),
+                           np.stack([n + i, n + j, centre], 1)])
+    # the back wall's band (the first of the atlas) along its middle row, from its lit
+    # side (texel column 1) to the throat (its middle)
+    row = (1 + 0.5 * (BAND - 2)) / atlas_height
+    u_rim, u_mid = 1.0 / ATLAS_W, 0.5
+    u_ring = u_rim + CURTAIN_RING * (u_mid - u_rim)
+    uv = np.array([[u_rim, row]] * n + [[u_ring, row]] * n + [[u_mid, row]], np.float32)
+    return Curtain(np.array(rim, np.int64), CURTAIN_DEPTH * es0 / 64.0, tris.astype(np.int64),
+                   uv)
 
 
 def _photo(head: HeadModel) -> np.ndarray:
