@@ -45,12 +45,15 @@ BAND, ATLAS_W = 32, 128
 #: inner corner (up to 12 pixels at 512², the photo there 20 mm away: docs/benchmarks.md,
 #: Edge quality; our choice).
 EYEBALL_CORNER_MARGIN = 0.4
-#: The curtain behind the mouth (:class:`Curtain`): its inner ring lies this fraction of the
-#: way from the inner-lip contour to the contour's centre, and it and the centre this far
-#: behind the lips (units of ES0/64, ≈ 1 mm): behind the back wall (11–17 units behind the
-#: lips) so that only a strip next to the lips is ever in front of it (our choice).
-CURTAIN_RING = 0.1
+#: The curtain behind the mouth (:class:`Curtain`): its ring lies this far behind the lips
+#: (units of ES0/64, ≈ 1 mm), behind the back wall (11–17 units) so that of the curtain only
+#: what the interior leaves open shows; and it lies away from the opening's middle row by this
+#: fraction of the rim's height above or below it, under the lips: straight behind the rim
+#: the perspective moved it into the opening, a band over the gums and teeth along the lower
+#: lip; towards the middle it covered them, and a ring beyond the corners too showed through
+#: the smiling cheeks (docs/benchmarks.md, the mouth corners; our choice).
 CURTAIN_DEPTH = 20.0
+CURTAIN_RING = 0.3
 #: 0-based FAP indices: jaw (3, 14, 15), tongue tip (43, 44, 45), tongue body (46).
 JAW_FAPS = (2, 13, 14)
 TIP_FAPS = (42, 43, 44)
@@ -90,10 +93,10 @@ class Curtain:
     vertices ``rim``), so a turned head cannot slide it off the lip corners as it slides the
     back wall (11–17 mm behind the lips) — and any surface whose border is the contour covers
     all of the opening on screen, whatever the turn (the winding number of the contour about
-    a pixel inside it is ±1, the sum of the fan's triangles covering it). Points: the rim,
-    a ring :data:`CURTAIN_RING` of the way to the rim's mean point and the mean point, both
-    ``depth`` behind; coloured like the back wall, from its lit sides (the rim) to the throat
-    (the centre)."""
+    a pixel inside it is ±1, the sum of the signs of the triangles covering it). Points: the
+    rim, a ring :data:`CURTAIN_DEPTH` behind it (moved up under the upper lip and down under
+    the lower one by :data:`CURTAIN_RING`) and the rim's mean point as far behind; coloured
+    like the back wall, lit from the rim to the ring, darkening to the throat in the middle."""
 
     rim: np.ndarray  # (R,) mask vertex ids of the inner-lip contour, in loop order
     depth: float  # mm
@@ -105,8 +108,9 @@ class Curtain:
         lift and the head's rotation, as the interior's)."""
         rim = mask[self.rim]
         centre = rim.mean(axis=0)
-        back = np.array([0.0, 0.0, self.depth])
-        return np.vstack([rim, rim + CURTAIN_RING * (centre - rim) - back, centre - back])
+        ring = rim - np.array([0.0, 0.0, self.depth])
+        ring[:, 1] += CURTAIN_RING * (rim[:, 1] - centre[1])
+        return np.vstack([rim, ring, centre - np.array([0.0, 0.0, self.depth])])
 
 
 def build_curtain(triangles: np.ndarray, start: int, es0: float, atlas_height: int
@@ -143,9 +147,7 @@ def build_curtain(triangles: np.ndarray, start: int, es0: float, atlas_height: i
     # the back wall's band (the first of the atlas) along its middle row, from its lit
     # side (texel column 1) to the throat (its middle)
     row = (1 + 0.5 * (BAND - 2)) / atlas_height
-    u_rim, u_mid = 1.0 / ATLAS_W, 0.5
-    u_ring = u_rim + CURTAIN_RING * (u_mid - u_rim)
-    uv = np.array([[u_rim, row]] * n + [[u_ring, row]] * n + [[u_mid, row]], np.float32)
+    uv = np.array([[1.0 / ATLAS_W, row]] * (2 * n) + [[0.5, row]], np.float32)
     return Curtain(np.array(rim, np.int64), CURTAIN_DEPTH * es0 / 64.0, tris.astype(np.int64),
                    uv)
 
