@@ -8,7 +8,7 @@
 // (rigid.js) from the head model and the portrait.
 
 import { rint } from "./headmodel.js";
-import { buildInterior, interiorAtlas, ATLAS_W } from "./interior.js";
+import { buildCurtain, buildInterior, curtainPoints, interiorAtlas, ATLAS_W, BAND } from "./interior.js";
 import { apply, influence } from "./rbf.js";
 import { filledPatch, rigidLayer } from "./rigid.js";
 
@@ -326,8 +326,14 @@ export class FaceAnimator {
       controls: s.controls, eyes: s.eyes });
     this.interior = cav;
     this.cavityNeutral = cav.points;
-    this.cavityTriangles = cav.triangles;
-    this.cavityUv = cav.uv;
+    // the curtain spanning the mouth opening, drawn as part of the interior's mesh
+    // (FaceAnimator._setup_cavity)
+    this.curtain = buildCurtain(s.maskTriangles, nv, head.featurePoints.get("2.2"), s.es0,
+      cav.bands.length * BAND);
+    const k = cav.points.length / 3;
+    this.cavityTriangles = Uint32Array.from([...cav.triangles,
+      ...Array.from(this.curtain.triangles, (q) => q + k)]);
+    this.cavityUv = Float32Array.from([...cav.uv, ...this.curtain.uv]);
     // the interior (mouth, eyeballs): sparse rows [fap, point, dx, dy, dz] (mm per FAPU),
     // and per eye the points that take its pupil's displacement
     this.cavityLinear = cav.linear;
@@ -368,6 +374,7 @@ export class FaceAnimator {
     };
     this.wMask = w(this.neutral);
     this.wCavity = w(this.cavityNeutral);
+    this.wCurtain = w(curtainPoints(this.curtain, this.neutral));
     this.wPlane = w(this.planeNeutral);
     this.wRigid = rigid ? w(this.rigidNeutral) : null;
   }
@@ -554,7 +561,10 @@ export class FaceAnimator {
     return {
       plane: Float32Array.from(this._rotate(this.planeNeutral, this.wPlane, values)),
       // the skirt's depth where the deformed points are (FaceAnimator.meshes)
-      cavity: Float32Array.from(this._rotate(lifted(cav, this.liftField), this.wCavity, values)),
+      cavity: Float32Array.from([
+        ...this._rotate(lifted(cav, this.liftField), this.wCavity, values),
+        ...this._rotate(lifted(curtainPoints(this.curtain, mask), this.liftField),
+          this.wCurtain, values)]),
       mask: Float32Array.from(this._rotate(lifted(mask, this.liftField), this.wMask, values)),
       rigid: this.rigidNeutral
         ? Float32Array.from(this._rotate(this.rigidLifted, this.wRigid, values)) : null,

@@ -33,6 +33,83 @@ function linspace(start, stop, n) {
   out[n - 1] = stop;
   return out;
 }
+/** The curtain behind the mouth (interior.py Curtain, CURTAIN_DEPTH, CURTAIN_RING): its ring
+ * 20 units of ES0/64 behind the lips, 0.3 of the rim's height above or below the opening's
+ * middle row further out (under the lips). */
+const CURTAIN_DEPTH = 20.0;
+const CURTAIN_RING = 0.3;
+
+/** The curtain of a mask with `triangles` (the drawn ones, a flat index array into its `nv`
+ * vertices): the loop of
+ * its boundary edges through vertex `start` (feature point 2.2), walked towards its
+ * neighbour of smaller id (interior.py build_curtain). {rim, depth, triangles, uv}. */
+export function buildCurtain(triangles, nv, start, es0, atlasHeight) {
+  const count = new Map();
+  for (let t = 0; t < triangles.length; t += 3) {
+    for (const [p, q] of [[0, 1], [1, 2], [2, 0]]) {
+      const a = triangles[t + p];
+      const b = triangles[t + q];
+      const key = Math.min(a, b) * nv + Math.max(a, b);
+      count.set(key, (count.get(key) || 0) + 1);
+    }
+  }
+  const nbrs = new Map();
+  for (const [key, c] of count) {
+    if (c !== 1) continue;
+    const a = Math.floor(key / nv);
+    const b = key % nv;
+    if (!nbrs.has(a)) nbrs.set(a, []);
+    if (!nbrs.has(b)) nbrs.set(b, []);
+    nbrs.get(a).push(b);
+    nbrs.get(b).push(a);
+  }
+  const two = (q) => {
+    const n = nbrs.get(q);
+    if (!n || n.length !== 2) throw new Error(`the mask's mouth opening is not a simple loop at vertex ${q}`);
+    return n;
+  };
+  const rim = [start, Math.min(...two(start))];
+  while (rim.length <= nbrs.size) {
+    const [a, b] = two(rim[rim.length - 1]);
+    const next = a === rim[rim.length - 2] ? b : a;
+    if (next === start) break;
+    rim.push(next);
+  }
+  const n = rim.length;
+  const tris = [];
+  for (let i = 0; i < n; i++) tris.push(i, (i + 1) % n, n + i);
+  for (let i = 0; i < n; i++) tris.push((i + 1) % n, n + (i + 1) % n, n + i);
+  for (let i = 0; i < n; i++) tris.push(n + i, n + (i + 1) % n, 2 * n);
+  // the back wall's band along its middle row: lit side (texel column 1), throat (middle)
+  const row = (1 + 0.5 * (BAND - 2)) / atlasHeight;
+  const uv = [];
+  for (let i = 0; i < 2 * n; i++) uv.push(1.0 / ATLAS_W, row);
+  uv.push(0.5, row);
+  return { rim: Int32Array.from(rim), depth: CURTAIN_DEPTH * es0 / 64.0,
+    triangles: Uint32Array.from(tris), uv: Float32Array.from(uv) };
+}
+
+/** The curtain's 2R + 1 points (flat, mm) for the deformed mask vertices `mask` (flat). */
+export function curtainPoints(curtain, mask) {
+  const { rim, depth } = curtain;
+  const n = rim.length;
+  const centre = [0, 1, 2].map((a) => {
+    let sum = 0;
+    for (const q of rim) sum += mask[3 * q + a];
+    return sum / n;
+  });
+  const out = new Float64Array(3 * (2 * n + 1));
+  rim.forEach((q, i) => {
+    for (let a = 0; a < 3; a++) out[3 * i + a] = mask[3 * q + a];
+    out[3 * (n + i)] = mask[3 * q];
+    out[3 * (n + i) + 1] = mask[3 * q + 1] + CURTAIN_RING * (mask[3 * q + 1] - centre[1]);
+    out[3 * (n + i) + 2] = mask[3 * q + 2] - depth;
+  });
+  out[6 * n] = centre[0];
+  out[6 * n + 1] = centre[1];
+  out[6 * n + 2] = centre[2] - depth;
+  return out;
+}
 /** numpy's median of a list of numbers. */
 function median(xs) {
   const s = Float64Array.from(xs).sort();
