@@ -166,3 +166,52 @@ def test_nodding_does_not_fold_the_jaw_over_the_neck(monkeypatch):
     gap_before, step_before = measured()
     assert gap < 5.0 and step < 15, (gap, step)
     assert gap_before > 8.0 and step_before > 25, (gap_before, step_before)
+
+
+def _mouth_holes(renderer, frame) -> int:
+    """Pixels of the image plane enclosed by the face next to the mouth opening (the
+    interior seen in the lower half of the frame: the eyeballs lie above it)."""
+    from mpeg4fa._tools.render_quality import _regions
+
+    ids = _regions(renderer.animator.meshes(frame), renderer, renderer.width)
+    face = ids >= 2
+    holes = ndimage.binary_fill_holes(face) & ~face
+    mouth = ids == 2
+    mouth[: renderer.width // 2] = False
+    near = ndimage.binary_dilation(mouth, iterations=2)
+    found, m = ndimage.label(holes)
+    return sum(int((found == k).sum()) for k in range(1, m + 1) if (near & (found == k)).any())
+
+
+MOUTH_TURNS = [({49: -20.0}, "viseme=10", "expression=joy:40"),
+               ({49: 20.0}, "viseme=10", "expression=joy:40"),
+               ({49: -20.0, 48: -15.0, 50: -10.0}, "viseme=10", "expression=joy:40"),
+               ({48: -15.0}, "viseme=13", "expression=surprise:40"),
+               ({49: 20.0, 48: 15.0, 50: 10.0}, "viseme=13", "expression=surprise:40")]
+
+
+@pytest.mark.parametrize("size", [256, 512])
+def test_no_plane_shows_through_the_corners_of_a_turned_open_mouth(monkeypatch, size):
+    """An open or smiling mouth turned to the limits of a talk: no pixel of the plane is
+    enclosed by the face at the mouth opening, which the curtain on the inner-lip contour
+    fills (:class:`mpeg4fa.animation.interior.Curtain`). Without it (before) the back wall,
+    11–17 mm behind the lips, slides off the corners (and at pitch −15° off the top of an
+    open mouth): 26–57 such pixels in each of these frames at 512², 7–14 at 256²."""
+    import dataclasses
+
+    import mpeg4fa.animation.animator as animator
+    from mpeg4fa.animation.interior import build_curtain
+    from mpeg4fa.decoder.renderer import FaceRenderer
+
+    frames = [_turn(d, *extra) for d, *extra in MOUTH_TURNS]
+    renderer = FaceRenderer(default_head(), size)
+    assert [_mouth_holes(renderer, f) for f in frames] == [0] * len(frames)
+
+    def no_curtain(*args, **kwargs):
+        c = build_curtain(*args, **kwargs)
+        return dataclasses.replace(c, triangles=c.triangles[:0])
+
+    monkeypatch.setattr(animator, "build_curtain", no_curtain)
+    before = FaceRenderer(default_head(), size)
+    assert all(_mouth_holes(before, f) > 0 for f in frames), [
+        _mouth_holes(before, f) for f in frames]
