@@ -312,7 +312,7 @@ def _p_bits(sym, nrows, inn, kind, grp, size, p_lo, psize):
 
 
 @numba.njit(cache=True)
-def _period(a, b, access, lo, hi, x, budget, kind, flags, active, psize, isize, pdef_hi,
+def _period(a, b, lo, hi, kind, flags, active, psize, isize, pdef_hi,
             pdef_lo, idef_hi, idef_lo, q, group_of, group_size, off, mode, n):
     """Bound of the bits of intra period ``[a, b)``: ``mode`` 0 the strict bound, 1 the
     per-segment bound on the fewest coded frames, 2 the coder's own bits for those frames'
@@ -325,7 +325,8 @@ def _period(a, b, access, lo, hi, x, budget, kind, flags, active, psize, isize, 
     nrows = rows.shape[0]
     # the intra frame: header, partial masks (strict: a group could be filled with FAPs
     # that cost nothing, except at an access point: 5 bits of table each at least)
-    bits = float(INTRA_FIXED + (START_CODE if access and a > 0 else 0))
+    bits = float(INTRA_FIXED)
+    at_access = START_CODE if a > 0 else 0.0  # and below: the strict mask bits
     in_group = np.zeros(group_size.shape[0], dtype=np.int64)
     act_group = np.zeros(group_size.shape[0], dtype=np.int64)
     for j in range(k):
@@ -339,8 +340,8 @@ def _period(a, b, access, lo, hi, x, budget, kind, flags, active, psize, isize, 
         if 0 < in_group[g] < group_size[g]:
             if rounded or g == 0:
                 bits += group_size[g]  # FAP 2 in the mask would cost its I symbols (> 2)
-            elif access:
-                bits += min(group_size[g], TABLE_CODE * (group_size[g] - in_group[g]))
+            else:
+                at_access += min(group_size[g], TABLE_CODE * (group_size[g] - in_group[g]))
             # elsewhere the group could be filled with FAPs that cost nothing
     # chosen levels: rounded, greedily along the coded frames; strict: fixed or free
     lev = np.zeros((nrows + 1, k), dtype=np.int64)
@@ -483,7 +484,8 @@ def _period(a, b, access, lo, hi, x, budget, kind, flags, active, psize, isize, 
             if gap > 0 and nxt < n:  # frames after the last coded one need no count
                 bits += 4 * (gap // 15 + 1)
             last = nxt
-    return bits, icost, pcost, (TABLE_MARKERS + TABLE_CODE * nlow) if nlow else np.inf
+    table = (TABLE_MARKERS + TABLE_CODE * nlow) if nlow else np.inf
+    return bits, bits + at_access, icost, pcost, table
 
 
 @numba.njit(cache=True)
@@ -598,11 +600,10 @@ def rate_bound(seq: FapSequence, max_error: float = 1.0, intra_seconds: float = 
                 b = a + d
                 if b > n or (b < n and fn[b] - fn[a] > window):
                     break
-                for acc in (0, 1):
-                    base[a, d, acc], icost[a, d], pcost[a, d], table[a, d] = _period(
-                        a, b, bool(acc), lo, hi, tracks.x, tracks.budget, kind, tracks.flags,
-                        tracks.active, psize, isize, pdef_hi, pdef_lo, idef_hi, idef_lo, quant,
-                        group_of, group_size, off, mode, n)
+                (base[a, d, 0], base[a, d, 1], icost[a, d], pcost[a, d],
+                 table[a, d]) = _period(a, b, lo, hi, kind, tracks.flags, tracks.active, psize,
+                                        isize, pdef_hi, pdef_lo, idef_hi, idef_lo, quant,
+                                        group_of, group_size, off, mode, n)
                 if b < n and must[b]:
                     break
         total, back = _place(base, icost, pcost, table, n, window, fn, must, kind_at)
