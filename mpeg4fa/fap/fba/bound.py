@@ -52,8 +52,8 @@ import numba
 import numpy as np
 
 from mpeg4fa.errors import FapRangeError
-from mpeg4fa.fap.fba.rate_control import NUM_LOW, NUM_TRACKS, _Tracks
-from mpeg4fa.fap.fba.syntax import DEFAULT_FRAME_RATE, Ranges
+from mpeg4fa.fap.fba.rate_control import NUM_LOW, NUM_TRACKS, _Tracks, model_sizes
+from mpeg4fa.fap.fba.syntax import DEFAULT_FRAME_RATE
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fap.tables import GROUP_BOUNDS
 
@@ -566,12 +566,7 @@ def rate_bound(seq: FapSequence, max_error: float = 1.0, intra_seconds: float = 
     for j in range(NUM_LOW):
         group_of[j] = int(np.searchsorted(GROUP_BOUNDS, j + 2, side="right")) - 1
     group_size = np.diff(np.array(GROUP_BOUNDS, dtype=np.int64))
-    ranges = Ranges()
-    ranges.install_defaults_if_unset(quant)
-    psize = np.ones(NUM_TRACKS, dtype=np.int64)
-    isize = np.ones(NUM_TRACKS, dtype=np.int64)
-    psize[NUM_LOW:] = ranges.ve_p_max - ranges.ve_p_min + 1
-    isize[NUM_LOW:] = ranges.ve_i_max - ranges.ve_i_min + 1
+    ranges, psize, isize = model_sizes(quant)
     pad = np.zeros(NUM_TRACKS - NUM_LOW, dtype=np.int64)
     pdef_hi = np.concatenate([ranges.p_max[2:], pad])
     pdef_lo = np.concatenate([-ranges.p_min[2:], pad])

@@ -55,7 +55,7 @@ from mpeg4fa.fap.tables import MAX_BLEND, MAX_INTENSITY, NUM_EXPRESSIONS, NUM_VI
 
 __all__ = ["INTRA_BITS", "INTRA_BITS_PER_FAP", "NUM_LOW", "NUM_TRACKS", "PLACEMENTS", "P_BITS",
            "SEGMENT_BITS", "RateControlOptions", "RateControlResult", "encode_rate_controlled",
-           "error_steps", "hold_skipped", "rate_options", "shown"]
+           "error_steps", "model_sizes", "hold_skipped", "rate_options", "shown"]
 
 #: Tracks the planner works on: the 66 low-level FAPs (3..68), then the seven coded
 #: viseme/expression fields (select1, select2, blend, expression select1, intensity1,
@@ -1102,6 +1102,18 @@ INTRA_BITS, INTRA_BITS_PER_FAP, P_BITS, SEGMENT_BITS = 70, 15, 4, 2
 ACCESS_BITS, ACCESS_STATES = 37, 4_000_000
 
 
+def model_sizes(quant: int) -> tuple[Ranges, np.ndarray, np.ndarray]:
+    """The decoder's default ranges at ``quant`` (§4.7; blend/intensity ranges by §3.8)
+    and the P and I model sizes of the viseme/expression tracks (1 for the others)."""
+    ranges = Ranges()
+    ranges.install_defaults_if_unset(max(quant, 1))
+    p_size = np.ones(NUM_TRACKS, dtype=np.int64)
+    i_size = np.ones(NUM_TRACKS, dtype=np.int64)
+    p_size[NUM_LOW:] = ranges.ve_p_max - ranges.ve_p_min + 1
+    i_size[NUM_LOW:] = ranges.ve_i_max - ranges.ve_i_min + 1
+    return ranges, p_size, i_size
+
+
 def _cheapest_starts(tracks: _Tracks, seq: FapSequence, plan: np.ndarray, coded: np.ndarray,
                      must: np.ndarray, quant: int, window: int, aware: bool
                      ) -> tuple[np.ndarray, np.ndarray | None]:
@@ -1113,15 +1125,9 @@ def _cheapest_starts(tracks: _Tracks, seq: FapSequence, plan: np.ndarray, coded:
     lev[must] = 0
     fitted = np.zeros(NUM_TRACKS, dtype=np.bool_)
     fitted[:NUM_LOW] = True
-    ranges = Ranges()
-    ranges.set_ve_scaled(quant)
-    p_size = np.ones(NUM_TRACKS, dtype=np.int64)
-    i_size = np.ones(NUM_TRACKS, dtype=np.int64)
-    p_size[NUM_LOW:] = ranges.ve_p_max - ranges.ve_p_min + 1
-    i_size[NUM_LOW:] = ranges.ve_i_max - ranges.ve_i_min + 1
+    ranges, p_size, i_size = model_sizes(quant)
     # the I tables stay at the decoder's defaults (_minmax: an access point resets them,
     # so sending them rarely pays), so an intra symbol is priced over the default I range
-    ranges.install_defaults_if_unset(max(quant, 1))
     i_size[:NUM_LOW] = (ranges.i_max - ranges.i_min + 1)[2:]
     group = np.zeros(NUM_TRACKS, dtype=np.int64)
     group[_FAP1], group[_FAP2] = 1, 2
