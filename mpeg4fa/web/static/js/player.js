@@ -129,6 +129,10 @@ export class Player {
     }
     this.abort = null;
     this._prepared = null;
+    // an MP4 talk's full head images (load): waiting for the header, then applied in order
+    this._lateAssets = null;
+    this._headImages = null;
+    this._assetChain = Promise.resolve();
     // a new talk gets a new clock: speech of the next talk is scheduled from its own start
     this.clock = new AudioClock(this.ctx);
     this.info = null;
@@ -161,12 +165,26 @@ export class Player {
         return r.json();
       });
     this.rig.catch(() => {}); // a failure is reported where the header awaits it
-    // the parser first: an MP4 talk's head is fetched before the talk, which would
-    // otherwise share the link with it (the head is needed for the first frame)
+    // the parser first: an MP4 talk's head's header is fetched before the talk, which would
+    // otherwise share the link with it (both are needed for the first frame; measured: at 14
+    // kbit/s asking for both at once drew the first frame later, 8.4 s against 7.3 s)
     const parser = await source.parser;
     const resp = await fetch(source.url, { signal: this.abort.signal });
     if (!resp.ok) throw new Error(`${url}: HTTP ${resp.status}`);
     this.parser = parser;
+    if (source.head) {
+      // an MP4 talk's full head images arrive on their own request, while the talk plays
+      // (the first frame is drawn with the previews); any in before the header wait
+      this._lateAssets = [];
+      // the full images are asked for once the first frame is drawn (_drawAt), so that
+      // they do not share the link with the talk's first samples
+      this._headImages = () => source.head.loadImages();
+      source.head.onAsset((ev) => {
+        if (generation !== this.generation) return;
+        if (this._lateAssets) this._lateAssets.push(ev);
+        else this._queueAsset(ev);
+      });
+    }
     const reader = resp.body.getReader();
     this.autoplay = autoplay;
     for (;;) {
@@ -188,6 +206,11 @@ export class Player {
       }
     }
     for (const ev of parser.close()) await this._event(ev);
+    if (source.head) {
+      source.head.loadImages(); // if no frame was drawn yet
+      await source.head.done;
+      await this._assetChain;
+    }
     this.ended = true;
     if (this.speech) await this.speech.flush();
     if (parser.error) this.stats.errors.push(parser.error.message);
@@ -270,6 +293,16 @@ export class Player {
     if (this.info.speechCodec) {
       this.speech = new SpeechPlayer(this.ctx, this.clock, this.info);
     }
+    const late = this._lateAssets;
+    this._lateAssets = null;
+    for (const e of late || []) this._queueAsset(e);
+  }
+
+  /** Apply a full head image that came on its own request (an MP4 talk's head), after the
+   * ones before it. */
+  _queueAsset(ev) {
+    this._assetChain = this._assetChain.then(() => this._asset(ev))
+      .catch((e) => this.stats.errors.push(`${ev.key}: ${e.message}`));
   }
 
   /** A full header image replaces its preview (version 3): the textures are swapped, the
@@ -457,6 +490,7 @@ export class Player {
         this.stats.firstFrameAt = performance.now();
         // whether the first picture already had the full texture (false: its preview)
         this.stats.firstFrameRefined = "texture" in this.stats.refinedAt;
+        if (this._headImages) this._headImages();
       }
     }
     return true;
