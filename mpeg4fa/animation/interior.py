@@ -13,6 +13,8 @@ with its own band of one texture atlas:
 * the tongue, on the jaw, behind the lower teeth: its top shows above the lower teeth when
   the mouth opens; the tongue FAPs raise and push its tip (43–45, feature point 6.1) and
   raise its body (46);
+* behind them the curtain (:class:`Curtain`, not part of :class:`Interior`: its rim is the
+  deformed mask's inner-lip contour, so the animator builds its points each frame);
 * two eyeballs behind the lids, carrying the photo's own eye inside the neutral opening and
   a sclera and iris made from the portrait outside it (what widened lids uncover); each
   follows its pupil control (the eyeball FAPs 23–26).
