@@ -518,6 +518,17 @@ export class FaceAnimator {
     return out;
   }
 
+  /** The interior's points and the curtain's after them, lifted and rotated (Float32Array). */
+  _cavity(cav, mask, values) {
+    const inner = this._rotate(lifted(cav, this.liftField), this.wCavity, values);
+    const curtain = this._rotate(lifted(curtainPoints(this.curtain, mask), this.liftField),
+      this.wCurtain, values);
+    const out = new Float32Array(inner.length + curtain.length);
+    out.set(inner);
+    out.set(curtain, inner.length);
+    return out;
+  }
+
   /** {plane, cavity, mask, rigid}: Float32Array vertex positions (mm) for one frame (rigid:
    * null for a head without accessories). */
   meshes(frame, override = null) {
@@ -561,10 +572,7 @@ export class FaceAnimator {
     return {
       plane: Float32Array.from(this._rotate(this.planeNeutral, this.wPlane, values)),
       // the skirt's depth where the deformed points are (FaceAnimator.meshes)
-      cavity: Float32Array.from([
-        ...this._rotate(lifted(cav, this.liftField), this.wCavity, values),
-        ...this._rotate(lifted(curtainPoints(this.curtain, mask), this.liftField),
-          this.wCurtain, values)]),
+      cavity: this._cavity(cav, mask, values),
       mask: Float32Array.from(this._rotate(lifted(mask, this.liftField), this.wMask, values)),
       rigid: this.rigidNeutral
         ? Float32Array.from(this._rotate(this.rigidLifted, this.wRigid, values)) : null,
