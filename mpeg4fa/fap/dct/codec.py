@@ -34,7 +34,9 @@ what surrounds it, can emulate a start code, and resync at plane start codes sta
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -42,6 +44,7 @@ from mpeg4fa.errors import (
     BitReadError,
     DctStreamError,
     DctTruncatedError,
+    FapCodecError,
     FapRangeError,
     ParameterError,
 )
@@ -62,6 +65,11 @@ from mpeg4fa.fap.fba.syntax import (
     DCT_CODING,
 )
 from mpeg4fa.fap.tables import NUM_EXPRESSIONS, NUM_VISEMES
+from mpeg4fa.packet import Packet
+
+if TYPE_CHECKING:
+    from mpeg4fa.fap.fba.rate_control import RateControlOptions
+    from mpeg4fa.fap.sequence import FapSequence
 
 __all__ = ["CHANGE_CODES", "CLOSING_RUN", "CODEC", "EXPRESSION_STATE_BITS", "MAX_LEVEL",
            "VISEME_STATE_BITS", "SegmentBits", "TrackBits", "read_segment", "write_segment"]
@@ -444,6 +452,20 @@ def read_segment(reader: BitReader, *, intra: bool, mask: np.ndarray, fap_quant:
 
 
 # -- the codec entry of the DCT mode --------------------------------------------------------
+def _encode_units(seq: FapSequence, *, drop_other: bool = False, quant: int | None = None,
+                  rate_control: RateControlOptions | None = None,
+                  ) -> tuple[bytes, list[Packet]]:
+    """The DCT mode's :class:`~mpeg4fa.fap.codecs.PacketEncoder`: one unit per plane,
+    indexed by its frame (a plane may stand for a whole segment, §2)."""
+    if rate_control is not None:
+        raise FapCodecError(f"the {DCT} FAP codec has no rate control")
+    from mpeg4fa.fap.dct.coder import DctEncoderOptions, encode_dct_fba_packets
+
+    return encode_dct_fba_packets(seq, None if quant is None else DctEncoderOptions(quant=quant))
+
+
 #: FBA stream, ``coding_type`` 1; container codec id 3.
-CODEC = fba_codec(DCT, 3, DCT_CODING, "an FBA stream (DCT)", "mpeg4fa.fap.dct.coder",
-                  "encode_dct_fba", "encode_dct_fba_packets", "DctEncoderOptions")
+CODEC = dataclasses.replace(
+    fba_codec(DCT, 3, DCT_CODING, "an FBA stream (DCT)", "mpeg4fa.fap.dct.coder",
+              "encode_dct_fba", "encode_dct_fba_packets", "DctEncoderOptions"),
+    encode_packets=_encode_units)

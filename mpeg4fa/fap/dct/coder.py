@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 
@@ -54,6 +55,7 @@ from mpeg4fa.fap.fba.syntax import (
 )
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.fap.tables import QP
+from mpeg4fa.packet import Packet
 
 __all__ = ["DctDecoder", "DctDecoderState", "DctEncoder", "DctEncoderOptions", "DctFbaEncoder",
            "SegmentRecord", "encode_dct_fba", "encode_dct_fba_packets"]
@@ -152,6 +154,13 @@ class DctDecoder:
         self.state = DctDecoderState(header)
         return self._segment(r, header, True, frame)
 
+    def fill_skipped(self, count: int) -> list[FaceFrame]:
+        """The frames of up to ``count`` slots the plane just decoded skips: the current
+        segment's next values (a segment's plane stands for its frames, §2)."""
+        s = self.state
+        taken, s.pending = s.pending[:count], s.pending[count:]
+        return taken
+
     def decode_predictive(self, r: BitReader, frame: int) -> FaceFrame:
         s = self.state
         if s.pending:
@@ -187,6 +196,12 @@ class DctEncoder:
         self.context = SegmentContext.after(seg, self.context)
         self.pending = _frames(decoded)
         return self.pending.pop(0)
+
+    def fill_skipped(self, count: int) -> list[FaceFrame]:
+        """The decoder's frames of the ``count`` slots the plane just written skips (the
+        mirror image of :meth:`DctDecoder.fill_skipped`)."""
+        taken, self.pending = self.pending[:count], self.pending[count:]
+        return taken
 
     def encode_intra(self, w: BitWriter, header: IntraHeader, target: FaceFrame, frame: int,
                      *, segments: list[DctSegment]) -> FaceFrame:
@@ -229,7 +244,11 @@ class DctEncoderOptions(FbaEncoderOptions):
       error over the low-level FAPs (FAPU, as ``benchmarks/fap_rd.py`` measures it) stays
       within ``max_rms``, at the fap_quant ≤ ``quant`` that then needs the fewest bits
       (:meth:`DctFbaEncoder.plan`); a ``ParameterError`` if even plain rounding at
-      fap_quant 1 misses it.
+      fap_quant 1 misses it;
+    * ``plane_per_frame`` — a plane for every frame (the segment's first carries its data,
+      the others only a header) instead of one plane per segment that skips the slots of
+      the segment's other frames (§2; both decode alike, the default saves ~52 bits a
+      segment).
 
     ``minmax`` does not apply. Defaults: the best measured on the 20 s talking head
     (``benchmarks/fap_rd.py``; docs/benchmarks.md).
@@ -245,6 +264,7 @@ class DctEncoderOptions(FbaEncoderOptions):
     max_error_high: float = 3.0
     masks: bool = True
     max_rms: float | None = None
+    plane_per_frame: bool = False
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -294,7 +314,7 @@ class DctFbaEncoder:
                              rd_lambda=lam * coarsest ** 2,
                              rd_lambda_high=opt.rd_lambda_high * (s / AC_DIVISOR) ** 2,
                              max_error=opt.max_error, max_error_high=opt.max_error_high,
-                             hold=opt.masks)
+                             hold=opt.masks, gaps=opt.skip_frames)
 
     def plan(self, seq: FapSequence) -> list[DctSegment]:
         """The segments the stream will carry (validated input).
@@ -356,6 +376,7 @@ class DctFbaEncoder:
             periods[-1].append(seg)
         empty = FaceFrame(np.zeros(68, dtype=np.int64), np.zeros(4, dtype=np.int64),
                           np.zeros(6, dtype=np.int64))
+        plane_at: list[int] = []  # the frame of every plane written
         for p, period in enumerate(periods):
             first = period[0].start
             stop = period[-1].start + period[-1].length
@@ -363,33 +384,56 @@ class DctFbaEncoder:
             recon.mask[first:stop] = mask
             tc = time_code_fields(opt.time_code_start + (fn[first] - fn[0]) / rate) \
                 if opt.time_codes else None
-            # the plane before a start code or the end code must not fit in the byte the
-            # stuffing fills, or a decoder takes it for stuffing (§1.3): see _skip_field
-            before_code = packetised or p + 1 == len(periods) or opt.start_codes
             send_rate = opt.repeat_frame_rate or p == 0 or rate != DEFAULT_FRAME_RATE
-            header = PlaneHeader(True, 1, rate_fields if send_rate else None, tc,
-                                 int(skips[first]) or None,
-                                 start_code=opt.start_codes and not packetised)
             intra = IntraHeader(period[0].fap_quant,
                                 mask_types_for(mask, opt.explicit_mask_type),
                                 mask.copy(), 0, DCT_CODING)
-            faces = [writer.intra(header, intra, empty, first, segments=period)]
-            for k in range(first + 1, stop):
-                # with p_start_codes every plane is followed by a start code, as when packetised
-                last = packetised or opt.p_start_codes or (k + 1 == stop and before_code)
-                skip = _skip_field(int(skips[k]), last)
-                header = PlaneHeader(False, 1, skip=skip,
-                                     start_code=opt.p_start_codes and not packetised)
-                faces.append(writer.predictive(header, empty, k))
+            faces: list[FaceFrame] = []
+            planes = self._planes(period, skips, packetised,
+                                  packetised or p + 1 == len(periods) or opt.start_codes)
+            for j, (k, skip) in enumerate(planes):
+                if j == 0:
+                    header = PlaneHeader(True, 1, rate_fields if send_rate else None, tc, skip,
+                                         start_code=opt.start_codes and not packetised)
+                    face = writer.intra(header, intra, empty, k, segments=period)
+                else:
+                    header = PlaneHeader(False, 1, skip=skip,
+                                         start_code=opt.p_start_codes and not packetised)
+                    face = writer.predictive(header, empty, k)
+                coder = cast(DctEncoder, writer.coder)
+                faces += [face, *coder.fill_skipped(skip or 0)]
+                plane_at.append(k)
             for k, face in enumerate(faces, start=first):
                 recon.values[k] = np.where(mask, face.values, 0)
                 recon.viseme[k] = face.viseme if mask[0] else 0
                 recon.expression[k] = face.expression if mask[1] else 0
         data = writer.finish()
-        bits = np.array([e - b for b, e in writer.spans], dtype=np.int64)
+        bits = np.zeros(n, dtype=np.int64)  # a frame its plane fills has no bits of its own
+        bits[plane_at] = [e - b for b, e in writer.spans]
         return FbaEncodeResult(data, recon, [p[0].start for p in periods],
                                [p[0].fap_quant for p in periods], bits,
                                writer.packets(data) if packetised else [])
+
+
+    def _planes(self, period: list[DctSegment], skips: np.ndarray, packetised: bool,
+                before_code: bool) -> list[tuple[int, int | None]]:
+        """``(frame, number_of_frames_to_skip or None)`` of every plane of an intra period.
+
+        Default: one plane per segment, at its first frame, skipping the segment's other
+        frames (and the gap after its last one): the plane stands for the segment's frames
+        (§2). ``plane_per_frame``: a plane for every frame, as before, the frames after a
+        segment's first carrying no data; ``before_code`` says the period is followed by a
+        start code or the end code (see :func:`_skip_field`)."""
+        opt = self.options
+        if not opt.plane_per_frame:
+            return [(seg.start, (seg.length - 1 + int(skips[seg.start + seg.length - 1]))
+                     or None) for seg in period]
+        first, stop = period[0].start, period[-1].start + period[-1].length
+        # with p_start_codes every plane is followed by a start code, as when packetised
+        every = packetised or opt.p_start_codes
+        return [(first, int(skips[first]) or None)] + [
+            (k, _skip_field(int(skips[k]), every or (k + 1 == stop and before_code)))
+            for k in range(first + 1, stop)]
 
 
 def _skip_field(skip: int, pad: bool) -> int | None:
@@ -414,12 +458,18 @@ def encode_dct_fba(seq: FapSequence, options: DctEncoderOptions | None = None) -
 
 
 def encode_dct_fba_packets(seq: FapSequence, options: DctEncoderOptions | None = None,
-                           ) -> tuple[bytes, list[bytes]]:
-    """``(config, packets)`` of ``seq`` in the DCT mode, one access unit per frame, as
-    :func:`mpeg4fa.fap.fba.encoder.encode_fba_packets` makes them for the predictive mode
-    (a segment's packets after the first carry only a padded plane header)."""
+                           ) -> tuple[bytes, list[Packet]]:
+    """``(config, units)`` of ``seq`` in the DCT mode, one access unit per plane, as
+    :func:`mpeg4fa.fap.fba.encoder.encode_fba_packets` makes them for the predictive mode;
+    ``Packet.index`` is the plane's frame number (minus the first one's). By default a
+    plane, hence a unit, stands for a whole segment (up to 16 frames: it lasts until the
+    next unit's index); with ``plane_per_frame`` a segment's units after the first carry
+    only a padded plane header."""
     result = DctFbaEncoder(options).encode(seq, packetised=True)
-    return result.data[:5], result.packets
+    fn = seq.frame_numbers
+    planes = np.flatnonzero(result.frame_bits)
+    return result.data[:5], [Packet(int(fn[k] - fn[0]), data)
+                             for k, data in zip(planes, result.packets, strict=True)]
 
 
 register_face_coder(FaceCoder(DCT_CODING, DCT, DctDecoder, DctEncoder))

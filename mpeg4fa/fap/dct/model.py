@@ -184,11 +184,13 @@ def make_segment(seq, start: int, length: int, *, intra: bool, fap_quant: int,
     return seg
 
 
-def segment_bounds(seq, *, intra_frames: int = 0,
-                   forced_intra: Iterable[int] = ()) -> list[tuple[int, int, bool]]:
+def segment_bounds(seq, *, intra_frames: int = 0, forced_intra: Iterable[int] = (),
+                   gaps: bool = True) -> list[tuple[int, int, bool]]:
     """``(start, length, intra)`` of every segment of ``seq``.
 
-    A segment ends after 16 frames and before every intra frame. Intra frames: the first,
+    A segment ends after 16 frames, before every intra frame and, with ``gaps``, before a
+    gap in the frame numbers (a segment's values fill consecutive slots, and the slots a
+    plane skips beyond its segment are a gap: docs/formats/fap-dct.md §2). Intra frames: the first,
     every mask change, every frame in ``forced_intra`` (an encoder driver's schedule), and
     the frame ``intra_frames`` frames after the last intra frame (0: no period; the segment
     before it is cut short when ``intra_frames`` is not a multiple of 16).
@@ -198,6 +200,8 @@ def segment_bounds(seq, *, intra_frames: int = 0,
     changes = np.flatnonzero((seq.mask[1:] != seq.mask[:-1]).any(axis=1)) + 1
     forced.update(int(c) for c in changes)
     forced.add(0)
+    breaks = set((np.flatnonzero(np.diff(seq.frame_numbers) > 1) + 1).tolist()) if gaps \
+        else set()
     bounds: list[tuple[int, int, bool]] = []
     start, last_intra = 0, 0
     while start < n:
@@ -206,7 +210,7 @@ def segment_bounds(seq, *, intra_frames: int = 0,
             last_intra = start
         stop = start + 1
         while (stop < n and stop - start < SEGMENT_LENGTH and stop not in forced
-               and not (intra_frames > 0 and stop - last_intra >= intra_frames)):
+               and stop not in breaks and not (intra_frames > 0 and stop - last_intra >= intra_frames)):
             stop += 1
         bounds.append((start, stop - start, intra))
         start = stop
@@ -265,11 +269,13 @@ def plan_segments(seq, fap_quant: int, *, intra_frames: int = 0,
                   forced_intra: Iterable[int] = (), ac_dead_zone: float = 0.0,
                   rd_lambda: float = 0.0, rd_lambda_high: float = 0.0,
                   max_error: float = np.inf, max_error_high: float = np.inf,
-                  hold: bool = False) -> list[DctSegment]:
-    """Split ``seq`` into segments (:func:`segment_bounds`) and quantise them (options as
-    :func:`make_segment`). ``hold``: each intra period leaves out of its mask the FAPs
-    :func:`held_mask` finds still, so a segment's mask may be smaller than ``seq``'s."""
-    bounds = segment_bounds(seq, intra_frames=intra_frames, forced_intra=forced_intra)
+                  hold: bool = False, gaps: bool = True) -> list[DctSegment]:
+    """Split ``seq`` into segments (:func:`segment_bounds`, ``gaps`` as there) and quantise
+    them (options as :func:`make_segment`). ``hold``: each intra period leaves out of its
+    mask the FAPs :func:`held_mask` finds still, so a segment's mask may be smaller than
+    ``seq``'s."""
+    bounds = segment_bounds(seq, intra_frames=intra_frames, forced_intra=forced_intra,
+                            gaps=gaps)
     work = seq.copy() if hold else seq
     shown = Shown()
     segments: list[DctSegment] = []

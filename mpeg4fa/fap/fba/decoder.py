@@ -241,6 +241,15 @@ class _FaceStreamState:
             face = self.coder.decode_predictive(r, index)
         return h, face, start
 
+    def plane_frames(self, h: PlaneHeader, face: FaceFrame) -> list[tuple[FaceFrame, int]]:
+        """The frames the plane just decoded stands for, each with the slots skipped after
+        it: the plane's own frame, then those its coder fills in the slots the plane skips
+        (``fill_skipped``: a DCT segment's values); the rest of the skip follows the last."""
+        skip = h.frames_skipped
+        fill = getattr(self.coder, "fill_skipped", None)
+        faces = [face, *(fill(skip) if fill is not None and skip else [])]
+        return [(f, 0) for f in faces[:-1]] + [(faces[-1], skip - len(faces) + 1)]
+
 
 def _mask_face(face: FaceFrame, mask: np.ndarray) -> np.ndarray:
     return np.where(mask, face.values, 0)
@@ -314,9 +323,17 @@ def _decode_some(r: BitReader, state: _FaceStreamState, out: _Collector) -> None
     h, face, start = state.decode_frame(r, index)
     intra_idx = len(state.intra_headers) - 1
     mask = state.intra_headers[intra_idx].mask
+    frames = state.plane_frames(h, face)
     out.add(_mask_face(face, mask)[None], face.viseme[None], face.expression[None],
-            [h.frames_skipped], [start], [r.pos], h.is_intra, h.start_code, intra_idx,
+            [frames[0][1]], [start], [r.pos], h.is_intra, h.start_code, intra_idx,
             state.rate)
+    if len(frames) > 1:  # slots the plane fills: 0 bits each, at the plane's end
+        filled = frames[1:]
+        n = len(filled)
+        out.add(np.stack([_mask_face(f, mask) for f, _ in filled]),
+                np.stack([f.viseme for f, _ in filled]),
+                np.stack([f.expression for f, _ in filled]), [s for _, s in filled],
+                [r.pos] * n, [r.pos] * n, False, False, intra_idx, state.rate)
     run = getattr(state.coder, "decode_run", None)
     if run is None:
         return
@@ -390,15 +407,19 @@ class FbaStreamDecoder:
     def frame_rate(self) -> float:
         return self._state.rate
 
-    def _frame(self, h: PlaneHeader, face: FaceFrame) -> FapFrame:
+    def _frames(self, h: PlaneHeader, face: FaceFrame) -> list[FapFrame]:
+        """The frames of the plane just decoded (its own and those it fills)."""
         mask = self._state.intra_headers[-1].mask
-        frame = FapFrame(_mask_face(face, mask).astype(np.int32), mask.copy(),
-                         VisemeParams(*map(int, face.viseme)) if mask[0] else None,
-                         ExpressionParams(*map(int, face.expression)) if mask[1] else None,
-                         self._next_number)
-        self._next_number += h.frames_skipped + 1
-        self.frames_decoded += 1
-        return frame
+        frames = []
+        for f, skip in self._state.plane_frames(h, face):
+            frames.append(FapFrame(
+                _mask_face(f, mask).astype(np.int32), mask.copy(),
+                VisemeParams(*map(int, f.viseme)) if mask[0] else None,
+                ExpressionParams(*map(int, f.expression)) if mask[1] else None,
+                self._next_number))
+            self._next_number += skip + 1
+            self.frames_decoded += 1
+        return frames
 
     def feed(self, data: bytes, final: bool = False) -> list[FapFrame]:
         """Add bytes; return the frames completed by them (``final`` at end of input)."""
@@ -434,22 +455,34 @@ class FbaStreamDecoder:
                     r.pos = start
                     break
                 raise
-            frames.append(self._frame(h, face))
+            frames += self._frames(h, face)
         self._pos = r.pos
         return frames
 
-    def decode_packet(self, packet: bytes) -> FapFrame | None:
-        """Decode one access unit (plane start code, one plane, stuffing). A packet holding
-        only the fba_object_start_code (the decoder configuration) returns None."""
+    def decode_packet_frames(self, packet: bytes) -> list[FapFrame]:
+        """Decode one access unit (plane start code, one plane, stuffing): the frames of
+        its plane — one, or more when the plane's data covers the slots it skips (a DCT
+        segment's plane, docs/formats/fap-dct.md §2). A packet holding only the
+        fba_object_start_code (the decoder configuration) returns no frame."""
         r = BitReader(packet)
         if r.nbits >= 32 and r.peek(32) in OBJECT_START_CODES:
             if r.nbits <= 40:
-                return None
+                return []
             r.pos = 32
         if r.nbits >= 32 and r.peek(32) in PLANE_START_CODES:
             r.pos = 32
         h, face, _ = self._state.decode_frame(r, self.frames_decoded)
-        return self._frame(h, face)
+        return self._frames(h, face)
+
+    def decode_packet(self, packet: bytes) -> FapFrame | None:
+        """:meth:`decode_packet_frames` for a unit of at most one frame (None: the decoder
+        configuration); a unit of several frames is a :class:`ParameterError` (use
+        :meth:`decode_packet_frames`), never a frame lost."""
+        frames = self.decode_packet_frames(packet)
+        if len(frames) > 1:
+            raise ParameterError(f"this unit holds {len(frames)} frames (a DCT segment's "
+                                 "plane): use decode_packet_frames")
+        return frames[0] if frames else None
 
     def _snapshot(self):
         s = self._state

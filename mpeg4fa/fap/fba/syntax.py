@@ -413,7 +413,10 @@ class FaceDecoder(Protocol):
     """Decodes face data of one ``coding_type`` (everything after the common intra header
     in intra frames, everything after the plane header in P frames). A decoder may also
     have ``decode_run(r, limit, first_frame) -> FrameRun`` decoding many P frames at
-    once."""
+    once, and ``fill_skipped(count) -> list[FaceFrame]``: the frames of up to ``count``
+    slots the plane just decoded skips (``number_of_frames_to_skip``) that its data
+    covers — a DCT segment's values past its plane (docs/formats/fap-dct.md §2); the
+    driver hands them out at their slots' presentation times."""
 
     def decode_intra(self, r: BitReader, header: IntraHeader, frame: int) -> FaceFrame: ...
 
