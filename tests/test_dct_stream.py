@@ -9,7 +9,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mpeg4fa._tools.dct_train import speech_like
-from mpeg4fa.errors import FbaStreamError, Mpeg4faError
+from mpeg4fa.errors import FbaStreamError, Mpeg4faError, ParameterError
 from mpeg4fa.fap.dct.coder import (
     DctDecoder,
     DctEncoderOptions,
@@ -90,20 +90,28 @@ def test_planes_before_start_codes_are_padded_so_no_frame_is_lost():
             assert len(decode_fba(res.data)) == n
 
 
-def test_packets_decode_one_by_one():
+@pytest.mark.parametrize("per_frame", [False, True])
+def test_packets_decode_one_by_one(per_frame):
+    # 40 frames, intra every 32: segments at 0, 16 and 32 (8 frames)
     seq = _talk(40)
-    enc = DctFbaEncoder(DctEncoderOptions(quant=4, intra_period=32))
-    res = enc.encode(seq, packetised=True)
-    assert len(res.packets) == 40
+    options = DctEncoderOptions(quant=4, intra_period=32, plane_per_frame=per_frame)
+    res = DctFbaEncoder(options).encode(seq, packetised=True)
+    starts = list(range(40)) if per_frame else [0, 16, 32]
+    assert len(res.packets) == len(starts)
     dec = FbaStreamDecoder()
-    frames = [dec.decode_packet(p) for p in res.packets]
+    frames = [f for p in res.packets for f in dec.decode_packet_frames(p)]
+    assert [f.frame_number for f in frames] == list(range(40))
     got = FapSequence.from_frames(frames, 30.0)
     assert got.equals(res.reconstruction)
     assert len(decode_fba(res.data)) == 40
-    config, packets = encode_dct_fba_packets(seq, DctEncoderOptions(quant=4, intra_period=32))
-    assert dec.decode_packet(config) is None and packets == res.packets
-    assert decode_fba(config + b"".join(packets) + b"\x00\x00\x01\xb1").sequence.equals(
+    config, units = encode_dct_fba_packets(seq, options)
+    assert dec.decode_packet_frames(config) == [] and [u.data for u in units] == res.packets
+    assert [u.index for u in units] == starts
+    assert decode_fba(config + b"".join(res.packets) + b"\x00\x00\x01\xb1").sequence.equals(
         res.reconstruction)
+    if not per_frame:  # a unit of 16 frames is never cut down to one
+        with pytest.raises(ParameterError, match="decode_packet_frames"):
+            FbaStreamDecoder().decode_packet(res.packets[0])
 
 
 def test_streaming_feed_byte_by_byte():
@@ -218,9 +226,26 @@ def test_inspect_shows_segments(tmp_path):
     assert [s["frame"] for s in info["segments"]] == [0, 16, 32]
     assert [s["type"] for s in info["segments"]] == ["I", "P", "P"]
     assert len(info["segment_tracks"]) == 3 * 10
-    # the plane carrying a segment holds its bits; the others are header-only
+    # one plane per segment: it holds the segment's bits and skips the segment's other
+    # frames (15 = 1111 0000), which its data fills: they have no bits of their own
+    frames = info["frames"]
+    assert [f["index"] for f in frames if f["bits"]] == [0, 16, 32]
+    assert [f["skip"] for f in frames if f["bits"]] == [0, 0, 0]
+    assert [f["pts"] for f in frames] == [k / 30 for k in range(40)]
+    assert frames[16]["bits"] == 12 + info["segments"][1]["bits"]  # 4 + 8 skip bits
+    assert info["planes"] == 3
+
+
+def test_inspect_of_the_per_frame_layout(tmp_path):
+    from mpeg4fa.probe import probe
+
+    path = tmp_path / "talk.fba"
+    path.write_bytes(encode_dct_fba(_talk(40), DctEncoderOptions(quant=4,
+                                                                 plane_per_frame=True)))
+    info = probe(path, show_frames=True)
+    assert info["frame_count"] == info["planes"] == 40
     frame_bits = {f["index"]: f["bits"] for f in info["frames"]}
-    assert frame_bits[17] in (4, 8) and frame_bits[16] > info["segments"][1]["bits"]
+    assert frame_bits[17] in (4, 8) and frame_bits[16] == 4 + info["segments"][1]["bits"]
 
 
 _GOLDEN = encode_dct_fba(_talk(48, seed=9), DctEncoderOptions(quant=3, intra_period=16))
@@ -238,8 +263,9 @@ def test_fuzzed_streams_fail_cleanly(mutations, mode):
         res = decode_fba(bytes(data), errors=mode)
     except Mpeg4faError:
         return
-    # whatever decodes is bounded by what the bytes can hold: at least 4 bits per frame
-    assert len(res) <= 2 * len(data)
+    # whatever decodes is bounded by what the bytes can hold: a plane (at least 4 bits)
+    # stands for at most one segment (16 frames)
+    assert len(res) <= 16 * 2 * len(data)
 
 
 @st.composite

@@ -94,8 +94,14 @@ CASES: tuple[GoldenCase, ...] = (
                "explicit group masks of type 2", _mask_changes,
                {"quant": 3, "explicit_mask_type": 2}),
     GoldenCase("dct_short", "one 5-frame segment, FAP 1 only", _short, {"quant": 2}),
-    GoldenCase("dct_gaps_timecodes", "skipped frames and time codes", _gaps,
+    GoldenCase("dct_gaps_timecodes", "skipped frames and time codes (a segment ends at a "
+               "gap; its plane skips the segment's other frames and the gap)", _gaps,
                {"quant": 5, "time_codes": True}),
+    GoldenCase("dct_talk_per_frame", "one plane per frame (header-only planes inside "
+               "segments, padded before start codes)", _talk,
+               {"quant": 4, "intra_period": 64, "plane_per_frame": True}),
+    GoldenCase("dct_gaps_per_frame", "one plane per frame with skipped frames", _gaps,
+               {"quant": 5, "plane_per_frame": True}),
     GoldenCase("dct_no_start_codes", "no plane start codes", _talk,
                {"quant": 6, "intra_period": 48, "start_codes": False}),
     GoldenCase("dct_extremes", "values at the codable limits: escapes, size-coded levels",

@@ -509,6 +509,9 @@ def describe_fba(result: FbaDecodeResult, nbytes: int, show_frames: bool) -> dic
             "bitrate": result.total_bits / result.duration if result.duration else 0.0,
             "bytes": nbytes,
             "intra_frames": int(result.is_intra.sum()),
+            # frames with bits of their own (a DCT segment's plane also stands for the
+            # frames its data fills, which have none)
+            "planes": int(np.count_nonzero(result.bits)),
             "plane_start_codes": int(result.start_code.sum()),
             "faps": result.sequence.faps_used()}
     if result.lost:
