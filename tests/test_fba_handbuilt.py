@@ -936,7 +936,10 @@ def test_dct_mode_takes_the_same_feature_options(tmp_path):
                  "--time-codes", "--time-code-start", "1:00:00", "--mask-type", "2"]) == 0
     result = decode_fba(out.read_bytes())
     assert {h.coding_type for h in result.intra_headers} == {1}
-    assert result.start_code.all()
+    # every plane has its start code (a DCT segment's plane also stands for the frames
+    # its data fills, which have no plane, hence no bits, of their own)
+    planes = result.bits > 0
+    assert result.start_code[planes].all() and not result.start_code[~planes].any()
     assert result.time_codes[0] == (1, 0, 1, 0)
     assert [h.mask_types for h in result.intra_headers] == [(0, 2, 0, 0, 0, 0, 2, 0, 0, 0)] * 2
 

@@ -52,7 +52,10 @@ def test_each_entry_encodes_is_told_by_its_bytes_and_decodes(name, crystal):
     decoded = codec.decode(data, "strict")
     assert decoded.equals(decode_any(data))
     config, units = codec.encode_packets(crystal)
-    assert len(units) == len(crystal)
+    # one unit per coded frame, or per plane (a DCT plane stands for its segment's frames)
+    index = [u.index for u in units]
+    assert index == sorted(set(index)) and index[0] == 0 and index[-1] < len(crystal)
+    assert len(units) == (len(crystal) if name != "dct" else -(-len(crystal) // 16))
     assert codec.decode(codec.stream_bytes(config, units), "strict").equals(decoded,
                                                                              frame_numbers=False)
 
