@@ -44,14 +44,16 @@ def inputs(tmp_path_factory, shared_data):
     save_wav(d / "speech.wav", speech_like_signal(SPEECH_SECONDS, 16000, ((1.5, 2.5),)), 16000)
     visage = shared_data / "fba" / "visage-ref" / "vreng_joy.q31.fba"
     ours = d / "anger.fba"  # one access unit per frame (plane start code before each)
-    ours.write_bytes(fap_stream_bytes(fap_track(read_fap(shared_data / "fap" / "xface" /
-                                                          "anger.fap"), "arith")))
-    return {"dir": d, "wav": d / "speech.wav", "visage": visage, "ours": ours}
+    anger = read_fap(shared_data / "fap" / "xface" / "anger.fap")
+    ours.write_bytes(fap_stream_bytes(fap_track(anger, "arith")))
+    dct = d / "anger-dct.fba"  # one access unit per DCT segment (up to 16 frames each)
+    dct.write_bytes(fap_stream_bytes(fap_track(anger, "dct")))
+    return {"dir": d, "wav": d / "speech.wav", "visage": visage, "ours": ours, "dct": dct}
 
 
 #: The MP4s every real-reader test runs on: (FBA input, speech codec, rendered video).
 WRITTEN = {"ours_opus": ("ours", "opus", False), "visage_aac": ("visage", "aac", False),
-           "ours_video": ("ours", "opus", True)}
+           "ours_video": ("ours", "opus", True), "dct_opus": ("dct", "opus", False)}
 
 
 @pytest.fixture(scope="module")
@@ -135,6 +137,27 @@ def test_ffprobe_and_ffmpeg(muxed, name):
     assert decode.returncode == 0 and decode.stderr == ""
 
 
+def test_ffprobe_times_dct_samples_by_their_segments(muxed, inputs):
+    """A DCT segment's plane stands for up to 16 frames: its sample starts at the
+    segment's first frame and lasts until the next segment (ffprobe's packet times)."""
+    path, fba = muxed["dct_opus"]
+    result = decode_fba(fba.read_bytes())
+    planes = [i for i in range(len(result)) if result.bits[i]]
+    assert len(planes) < len(result) / 10  # 25 fps, intra every 48 frames: 16-frame segments
+    probe = run(tool("ffprobe"), "-v", "error", "-select_streams", "d", "-show_packets",
+                "-of", "json", str(path))
+    assert probe.returncode == 0 and probe.stderr == ""
+    packets = json.loads(probe.stdout)["packets"]
+    rate = float(result.frame_rates[0])
+    frames = [round(float(result.pts[i]) * rate) for i in planes]
+    assert [round(float(p["pts_time"]) * rate) for p in packets] == frames
+    ends = frames[1:] + [round(result.duration * rate)]
+    assert [round(float(p["duration_time"]) * rate) for p in packets] == [
+        e - f for f, e in zip(frames, ends, strict=True)]
+    lasts = [e - f for f, e in zip(frames, ends, strict=True)]
+    assert max(lasts) == 16 and sum(lasts) == len(result)
+
+
 @pytest.mark.parametrize("name", list(WRITTEN))
 def test_mediainfo(muxed, name):
     path, fba = muxed[name]
@@ -176,8 +199,9 @@ def test_mediainfo_box_trace_matches_our_layout(muxed, name):
     """MediaInfo's own parser finds every box we wrote at the offset we wrote it."""
     path, _ = muxed[name]
     trace = run(tool("mediainfo"), "--Details=1", str(path)).stdout
+    # MediaInfo pads offsets to the width of the file size (3 hex digits below 4 KiB)
     found = {(int(m.group(1), 16) - 4, m.group(2).encode())
-             for m in re.finditer(r"^([0-9A-F]{4,})\s+Name:\s+(\S{4})\s*$", trace, re.M)}
+             for m in re.finditer(r"^([0-9A-F]{3,})\s+Name:\s+(\S{4})\s*$", trace, re.M)}
     ours = _our_boxes(path.read_bytes())
     # the sample entries' names are not printed as "Name:" lines; all other boxes are
     expected = {(o, k) for o, k in ours if k not in (b"mp4s", b"mp4a", b"Opus", b"avc1")}
