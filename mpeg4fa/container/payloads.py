@@ -69,12 +69,14 @@ def stream_track(data: bytes, name: str | None = None) -> FapTrack:
     :func:`fap_stream_bytes` of the result is ``data``.
 
     Raw: config = the 16-byte header, one unit per frame. FBA: the stream is cut where
-    each frame ends — before the plane start code of the next frame where there is one,
-    else after the byte holding the frame's last bit; unit ``i`` is what completes frame
-    ``i`` (frames ending in the byte of the previous cut get no unit of their own), the
-    last unit keeps the stuffing and end code. When every frame but the first begins with
-    a plane start code the units are whole planes (``framing="plane"``, what
-    :func:`fap_track` makes); otherwise ``framing="stream"``. ``name`` labels errors.
+    each plane ends — before the plane start code of the next plane where there is one,
+    else after the byte holding the plane's last bit; the unit of a plane is what
+    completes it (planes ending in the byte of the previous cut get no unit of their own;
+    a DCT segment's plane also stands for the frames its data fills, so its unit lasts
+    until the next one), the last unit keeps the stuffing and end code. When every plane
+    but the first begins with a plane start code the units are whole planes
+    (``framing="plane"``, what :func:`fap_track` makes); otherwise ``framing="stream"``.
+    ``name`` labels errors.
     """
     with naming_file(name):
         kind = detect_fap_stream(data)
@@ -101,24 +103,25 @@ def stream_track(data: bytes, name: str | None = None) -> FapTrack:
         # bit where frame i begins (the whole 4 bytes: a stuffing byte may be 00)
         return min(at for at in (data.find(c, int(start[i]) // 8) for c in codes) if at >= 0)
 
+    # a frame of no bits is one its plane's data fills (a DCT segment, fap-dct.md §2): it
+    # belongs to that plane's unit
+    planes = [i for i in range(n) if i == 0 or result.bits[i]]
     cuts = [plane_code_at(0) if result.start_code[0] else 4]
     cuts += [plane_code_at(i) if result.start_code[i] else -(-int(end[i - 1]) // 8)
-             for i in range(1, n)]
+             for i in planes[1:]]
     cuts.append(len(data))
     numbers = result.sequence.frame_numbers
-    units = [Packet(int(numbers[i]), data[cuts[i]:cuts[i + 1]]) for i in range(n)
-             if cuts[i + 1] > cuts[i]]
+    units = [Packet(int(numbers[i]), data[cuts[k]:cuts[k + 1]]) for k, i in enumerate(planes)
+             if cuts[k + 1] > cuts[k]]
     codec = detect_fap_stream(data)
-    framing = "plane" if bool(result.start_code[1:].all()) else "stream"
+    framing = "plane" if bool(result.start_code[planes[1:]].all()) else "stream"
     return FapTrack(codec, result.frame_rate, units, data[:cuts[0]], framing)
 
 
 def fap_frame_count(track: FapTrack) -> int:
-    """Frames in ``track``: one per unit, except for a stream carried as given (units cut at
-    frame ends), which is decoded to count them."""
-    if track.framing == "plane":
-        return len(track.units)
-    return len(decode_fba(fap_stream_bytes(track)))
+    """Frames in ``track``, decoded to count them: a unit is a plane, and a DCT segment's
+    plane stands for all its frames (a stream carried as given is cut at frame ends)."""
+    return len(fap_sequence(track))
 
 
 def fap_sequence(track: FapTrack) -> FapSequence:
