@@ -26,7 +26,7 @@ from mpeg4fa.container.talk import FapTrack, HeadAssets, Talk
 from mpeg4fa.container.vrt import mux_vrt, read_vrt
 from mpeg4fa.container.vrt.packets import AssetPartPacket, MediaPacket
 from mpeg4fa.errors import FbaStreamError, Mpeg4faError
-from mpeg4fa.fap.dct.coder import DctEncoderOptions, encode_dct_fba
+from mpeg4fa.fap.dct.coder import DctEncoderOptions, encode_dct_fba, encode_dct_fba_packets
 from mpeg4fa.fap.fapfile import read_fap
 from mpeg4fa.fap.fba.decoder import FbaStreamDecoder, decode_fba
 from mpeg4fa.fap.fba.encoder import FbaEncoderOptions, encode_fba, encode_fba_packets
@@ -222,7 +222,9 @@ JS_DECODE_UNTIL_ERROR = B64 + """
     const dec = new FbaDecoder(tables);
     const frames = [];
     const decodeFrame = dec.decodeFrame.bind(dec);
-    dec.decodeFrame = (r) => { const f = decodeFrame(r); frames.push(f); return f; };
+    dec.decodeFrame = (r) => {
+      const f = decodeFrame(r); frames.push(f, ...f.filled); return f;
+    };
     let error = null;
     try { dec.decodeStream(bytes(s)); } catch (e) {
       error = { name: e.name, message: e.message, bitOffset: e.bitOffset, frame: e.frame };
@@ -263,7 +265,7 @@ def test_js_dct_decoder_equals_python_decoder(page, project_root: Path):
     (the JS decoder has no resync, like its arithmetic path) is refused with an FbaError at
     the Python decoder's frame and bit, after the same frames."""
     paths = sorted((DEFAULT_DIR / "dct").glob("*.fba"))
-    assert len(paths) == 12
+    assert len(paths) == 14
     results = page.run_async(JS_DECODE_UNTIL_ERROR, [b64(p.read_bytes()) for p in paths])
     for path, js in zip(paths, results, strict=True):
         data = path.read_bytes()
@@ -835,10 +837,12 @@ def test_player_plays_a_dct_talk(page, talks, head):
     the FAPs, and played, its frames are drawn in order through the talk."""
     track = talks["dct_track"]
     py_dec = FbaStreamDecoder()
-    assert py_dec.decode_packet(track.config) is None
-    py = [py_dec.decode_packet(u.data) for u in track.units]
+    assert py_dec.decode_packet_frames(track.config) == []
+    py = [f for u in track.units for f in py_dec.decode_packet_frames(u.data)]
     assert len(py) == len(talks["seq"]) == 100
-    picked = [0, 1, 7, 15, 16, 17, 33, 58, 77, 99]  # segment starts and continuation planes
+    # one unit per segment (a plane standing for its frames): 0, 16, 32, 48 (intra), ...
+    assert [u.index for u in track.units] == [0, 16, 32, 48, 64, 80, 96]
+    picked = [0, 1, 7, 15, 16, 17, 33, 58, 77, 99]  # segment starts and frames they fill
     got = page.run_async("""
       const p = window.mpeg4fa.player;
       p.canvas.width = 256; p.canvas.height = 256;
@@ -895,16 +899,25 @@ def test_player_plays_a_dct_talk(page, talks, head):
     assert (np.diff(shown) >= 0).all() and shown.max() >= 1.4
 
 
-def test_player_dct_talk_with_lost_units(page, talks, head):
-    """A DCT talk whose units 5–8 (inside the first 16-frame segment) and 20 (after the
-    second segment's first unit) were lost: every frame the player keeps is the Python
-    packet decoder's frame of that unit on the whole track — the units after a gap get their
-    own frames, not shifted by it."""
-    track = talks["dct_track"]
+@pytest.mark.parametrize("per_frame", [False, True])
+def test_player_dct_talk_with_lost_units(page, talks, head, per_frame):
+    """A DCT talk with lost units: every frame the player keeps is the Python packet
+    decoder's frame of that unit on the whole track — the units after a gap get their own
+    frames, not shifted by it. One plane per segment (the default): unit 16 (a whole inter
+    segment) lost takes its 16 frames and the inter segment after it (its DC prediction is
+    gone) until the intra plane at 48. One plane per frame: units 5–8 (inside the first
+    16-frame segment) and 20 (after the second segment's first unit) lose their frames
+    only."""
+    if per_frame:
+        config, units = encode_dct_fba_packets(talks["seq"],
+                                               DctEncoderOptions(plane_per_frame=True))
+        track = FapTrack("dct", FPS, units, config)
+        lost, gone = [5, 6, 7, 8, 20], {5, 6, 7, 8, 20}
+    else:
+        track, lost, gone = talks["dct_track"], [16], set(range(16, 48))
     starts = {u.index for u in track.units if len(u.data) > 8}  # units carrying a segment
     assert {0, 16, 32} <= starts
-    lost = [5, 6, 7, 8, 20]
-    assert not set(lost) & starts
+    assert bool(set(lost) & starts) != per_frame
     kept = FapTrack("dct", FPS, [u for u in track.units if u.index not in lost], track.config)
     assets = HeadAssets(head.to_bytes(), head.texture_jpeg(), b"", head.alpha_bytes())
     (talks["root"] / "dct-lost.vrt").write_bytes(
@@ -919,10 +932,10 @@ def test_player_dct_talk_with_lost_units(page, talks, head):
     finally:
         (talks["root"] / "dct-lost.vrt").unlink()
     dec = FbaStreamDecoder()
-    dec.decode_packet(track.config)
-    py = [dec.decode_packet(u.data) for u in track.units]
+    dec.decode_packet_frames(track.config)
+    py = [f for u in track.units for f in dec.decode_packet_frames(u.data)]
     shown = [i for i in range(100) if got[i] is not None]
-    assert shown == sorted(set(range(100)) - set(lost))
+    assert shown == sorted(set(range(100)) - gone)
     for i in shown:
         assert got[i]["values"] == py[i].values.tolist(), i
         assert got[i]["mask"] == py[i].mask.astype(int).tolist(), i

@@ -194,6 +194,12 @@ export class DctDecoder {
     return this._segment(reader, true, frame);
   }
 
+  /** The faces of up to `count` slots the plane just decoded skips: the segment's next
+   * frames (a segment's plane stands for its frames, fap-dct.md §2). */
+  fill(count) {
+    return this.pending.splice(0, count);
+  }
+
   /** The face of a P plane: the next frame of the segment, or a new inter segment. */
   predictive(reader, frame) {
     if (this.pending.length) return this.pending.shift();

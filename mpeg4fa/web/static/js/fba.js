@@ -207,7 +207,10 @@ const ceil60 = (v) => Math.ceil(Math.abs(v) / RANGE_DELTA) * RANGE_DELTA;
  * /api/fap-tables serves them).
  *
  * decodeStream(bytes) decodes a whole stream (with or without the object start code);
- * decodeFrame(reader) decodes one fba_object_plane at reader.pos.
+ * decodeFrame(reader) decodes one fba_object_plane at reader.pos: its frame, whose
+ * `filled` lists the frames of the slots the plane skips that its data covers (a DCT
+ * segment's plane stands for the segment's frames, fap-dct.md §2; [] otherwise) — each
+ * frame's `skip` counts the slots skipped after it.
  * A frame is {index, pts (ms), timeCodeMs (of the governing intra frame, or null), intra, values: Int32Array(68) (FAPU; 0 where unmasked),
  * mask: Uint8Array(68), viseme: [select1, select2, blend, def] | null,
  * expression: [select1, intensity1, select2, intensity2, init_face, def] | null, bits}.
@@ -257,7 +260,8 @@ export class FbaDecoder {
       if (reader.nbits - reader.pos < 4) break;
       const start = reader.pos;
       try {
-        frames.push(this.decodeFrame(reader));
+        const frame = this.decodeFrame(reader);
+        frames.push(frame, ...frame.filled);
       } catch (e) {
         if (errors !== "resync" || !(e instanceof FbaError)) throw e;
         const resume = this._resync(reader, Math.max(start, e.bitOffset || 0));
@@ -343,7 +347,7 @@ export class FbaDecoder {
     }
     const out = {
       index: frame, pts: 0, intra, skip, values: new Int32Array(NUM_FAPS),
-      mask: null, viseme: null, expression: null, bits: 0,
+      mask: null, viseme: null, expression: null, bits: 0, filled: [],
     };
     if (intra) {
       this._intraHeader(reader, frame);
@@ -359,9 +363,21 @@ export class FbaDecoder {
     // time code is wall-clock information and is reported, not used for timing.
     out.pts = this.nextPts;
     out.timeCodeMs = this.isTimeCode ? this.timeCodeMs : null;
-    this.nextPts += ((skip + 1) * 1000) / rate;
     out.bits = reader.pos - start;
+    const faces = this.codingType === DCT_CODING && skip ? this.dct.fill(skip) : [];
+    if (faces.length) out.skip = 0;
+    this.nextPts += ((out.skip + 1) * 1000) / rate;
     this.frameIndex++;
+    faces.forEach((face, k) => {
+      const last = k + 1 === faces.length;
+      out.filled.push({
+        index: this.frameIndex, pts: this.nextPts, timeCodeMs: out.timeCodeMs, intra: false,
+        skip: last ? skip - faces.length : 0, values: face.values, mask: out.mask,
+        viseme: face.viseme, expression: face.expression, bits: 0, filled: [],
+      });
+      this.nextPts += ((last ? skip - faces.length + 1 : 1) * 1000) / rate;
+      this.frameIndex++;
+    });
     return out;
   }
 

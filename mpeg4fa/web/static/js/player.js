@@ -71,16 +71,19 @@ function fapStreamDecoder(info, tables) {
         pos = 8 * buffer.length - 8;
         throw e;
       }
-      out.push([number, frame]);
-      number += 1 + frame.skip;
+      for (const f of [frame, ...frame.filled]) {
+        out.push([number, f]);
+        number += 1 + f.skip;
+      }
     }
     pos = r.pos;
     return out;
   };
 }
 
-/** Decoder of FAP units (VRT access units {index, data}, in order) → frame {values, mask,
- * viseme, expression}. */
+/** Decoder of FAP units (VRT access units {index, data}, in order) → the frames {values,
+ * mask, viseme, expression} of the unit, as [number, frame] pairs: one, or a DCT segment's
+ * (its plane stands for the segment's frames, fap-dct.md §2). */
 function fapDecoder(info, tables) {
   if ((info.fapCodec === "arith" || info.fapCodec === "dct")
       && info.fapFlags & FAP_FLAG_BYTE_STREAM) {
@@ -91,15 +94,27 @@ function fapDecoder(info, tables) {
     let next = 0; // index of the unit expected next
     return (unit) => {
       // An access unit: plane start code, one fba_object_plane, stuffing (docs/formats/fba.md).
-      // DCT units too are one plane, one frame: a segment's first plane carries the whole
-      // segment, the decoder hands its frames out one per plane (docs/formats/fap-dct.md §2);
-      // units lost before this one take their frames with them.
+      // A DCT unit is one plane: a segment's plane carries the whole segment and stands for
+      // its frames (or, in the per-frame layout, the segment's first plane carries it and
+      // the decoder hands its frames out one per plane; docs/formats/fap-dct.md §2); units
+      // lost before this one take their frames with them.
       if (unit.index > next) dec.skipFrames(unit.index - next);
-      next = unit.index + 1;
       const r = new BitReader(unit.data);
       if (r.nbits >= 32 && FBA_OBJECT_START.includes(r.peek(32))) r.pos = 32;
       if (r.nbits - r.pos >= 32 && FBA_PLANE_START.includes(r.peek(32))) r.pos += 32;
-      return dec.decodeFrame(r);
+      const frame = dec.decodeFrame(r);
+      if (!frame.filled.length) {
+        next = unit.index + 1;
+        return [[unit.index, frame]];
+      }
+      // the slots after a segment's frames that its plane skips are a gap, not lost units
+      const out = [];
+      next = unit.index;
+      for (const f of [frame, ...frame.filled]) {
+        out.push([next, f]);
+        next += 1 + f.skip;
+      }
+      return out;
     };
   }
   if (info.fapCodec === "raw") {
@@ -321,10 +336,11 @@ export class Player {
     if (this.speech && ev.speech.length) this.speech.push(ev.speech);
     for (const unit of ev.faps) {
       try {
-        if (this.fapStream) {
-          for (const [number, frame] of this.decodeFap(unit)) this.frames[number] = frame;
+        const decoded = this.decodeFap(unit);
+        if (Array.isArray(decoded)) {
+          for (const [number, frame] of decoded) this.frames[number] = frame;
         } else {
-          this.frames[unit.index] = this.decodeFap(unit);
+          this.frames[unit.index] = decoded;
         }
       } catch (e) {
         this.stats.errors.push(`FAP unit ${unit.index}: ${e.message}`);
