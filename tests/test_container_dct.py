@@ -30,8 +30,8 @@ def test_a_dct_stream_carried_as_given_keeps_one_unit_per_segment(shared_data, t
     """``mux --faps X.fba`` carries the stream's bytes: a segment's plane (16 frames here)
     is one unit at the segment's first frame, and the frames count as decoded."""
     from mpeg4fa.cli import main
-    from mpeg4fa.container.payloads import fap_frame_count, stream_track
     from mpeg4fa.container.files import read_talk
+    from mpeg4fa.container.payloads import fap_frame_count, stream_track
 
     seq = read_fap(shared_data / "fap/xface/joy.fap")
     packetised = fap_track(seq, "dct")

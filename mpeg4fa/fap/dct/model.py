@@ -210,7 +210,8 @@ def segment_bounds(seq, *, intra_frames: int = 0, forced_intra: Iterable[int] = 
             last_intra = start
         stop = start + 1
         while (stop < n and stop - start < SEGMENT_LENGTH and stop not in forced
-               and stop not in breaks and not (intra_frames > 0 and stop - last_intra >= intra_frames)):
+               and stop not in breaks
+               and not (intra_frames > 0 and stop - last_intra >= intra_frames)):
             stop += 1
         bounds.append((start, stop - start, intra))
         start = stop
