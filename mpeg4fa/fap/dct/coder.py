@@ -261,7 +261,7 @@ class DctEncoderOptions(FbaEncoderOptions):
     rd_lambda: float = 0.12
     rd_lambda_high: float = 4.0
     max_error: float = float("inf")
-    max_error_high: float = 3.0
+    max_error_high: float = 2.0
     masks: bool = True
     max_rms: float | None = None
     plane_per_frame: bool = False
