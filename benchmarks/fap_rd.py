@@ -18,7 +18,9 @@ error of fap_quant 2), *RMS* over every masked low-level value in FAPU (rotation
   48 frames at 25–30 fps: at 60 frames, 16 + 16 + 16 + 12, the extra segment costs more than
   the intra segments save; the frame rate only in the first intra plane), rate-controlled
   to several RMS budgets (``max_rms``) and to the RMS of the arithmetic mode's max error 1;
-  "dct, rounding" — the same without the rate–distortion choice of levels, over fap_quant.
+  "dct, rounding" — the same without the rate–distortion choice of levels, over fap_quant;
+  "dct, plane per frame" — the earlier stream layout (header-only planes inside segments,
+  docs/formats/fap-dct.md §2) at the arithmetic mode's RMS.
 
 Targets (issue 19), on the 20 s 9-FAP talk and the lip sync of the demo speech at max error
 1 with an intra frame every ≤ 2 s: arithmetic ≤ 1.0 kbit/s; DCT ≤ 0.6 kbit/s at an RMS no
@@ -80,6 +82,7 @@ STYLES = {"rate control": {"marker": "o", "color": "tab:red"},
           "reference": {"marker": "s", "color": "black"},
           "dct": {"marker": "D", "color": "tab:green"},
           "dct, rounding": {"marker": "d", "color": "tab:olive", "ls": "--"},
+          "dct, plane per frame": {"marker": "x", "color": "tab:cyan", "ls": ""},
           "raw": {"marker": "x", "color": "tab:gray"}}
 
 
@@ -199,6 +202,11 @@ def measure(name: str, seq: FapSequence) -> list[dict]:
             continue  # not even fap_quant 1 rounds this finely
         points.append(_point("dct", f"rms ≤ {budget:g}, q={res.quants[0]}", res.data,
                              decode_fba(res.data).sequence, seq))
+    # the earlier stream layout (a plane for every frame) at the arithmetic mode's RMS
+    budget = round(arith["rms"], 1)
+    res = DctFbaEncoder(DctEncoderOptions(max_rms=budget, plane_per_frame=True)).encode(seq)
+    points.append(_point("dct, plane per frame", f"rms ≤ {budget:g}, q={res.quants[0]}",
+                         res.data, decode_fba(res.data).sequence, seq))
     for q in DCT_QUANTS:
         data = DctFbaEncoder(DctEncoderOptions(quant=q, rd_lambda=0, rd_lambda_high=0)
                              ).encode(seq).data

@@ -2,12 +2,15 @@
 
 Registered with :func:`mpeg4fa.fap.fba.syntax.register_face_coder`. Stream structure (our
 choice, facts §5 is silent on how planes relate to segments; ``docs/formats/fap-dct.md``
-§2): every frame keeps its own ``fba_object_plane`` (so plane headers, PTS, skip counts,
-packets and plane start codes work as in the predictive mode), and
+§2): a plane stands for its own frame and the slots its ``number_of_frames_to_skip``
+skips, as far as its segment's values go (the PTS rule of facts §2 times them), and
 
 * the plane of a segment's first frame carries the whole segment: an intra plane
   (``coding_type`` = 1) an intra segment, a P plane an inter segment;
-* the planes of the segment's other frames carry no face data at all (header only);
+* by default that plane skips the segment's other frames (and the gap after it), so a
+  segment is one plane; with ``plane_per_frame`` the other frames get planes of their own
+  with no face data (header only) — both decode by the same rule;
+* segments end at gaps in the frame numbers, at 16 frames and before intra planes;
 * intra segments start at intra planes only, so a decoder can start (seek, resync) at any
   intra plane; a mask change starts an intra plane, hence an intra segment.
 
@@ -177,7 +180,9 @@ class DctEncoder:
 
     Segments are planned ahead from the whole sequence (the 16-frame look-ahead):
     :meth:`encode_intra` receives the segments of the intra period it opens and writes each
-    one at the plane of its first frame; the other planes get no face data. ``targets`` are
+    one at the plane of its first frame (:meth:`fill_skipped` gives the reconstruction of
+    the frames the plane skips); planes of the segment's other frames (per-frame layout)
+    get no face data. ``targets`` are
     therefore not used. ``segment_bits`` logs the bits of every segment written.
     """
 
