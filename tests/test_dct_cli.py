@@ -74,3 +74,39 @@ def test_encode_dct_to_an_rms_budget(tmp_path, shared_data, capsys):
     assert main(["encode", str(src), "-o", str(out), "--mode", "dct", "--max-rms", "0.1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "exceeds max_rms 0.1" in err[0]
+
+
+def test_cli_dct_default_is_one_plane_per_segment_through_mux(tmp_path, shared_data,
+                                                               capsys):
+    """``encode --mode dct`` writes a plane per segment (48-frame intra periods at 25 fps:
+    planes at 0, 16, 32, 48, ...), ``inspect`` counts the planes and every frame, and
+    ``mux --fap-codec dct`` into VRT and MP4 carries units that decode to the same frames
+    at the same times."""
+    from mpeg4fa.container.files import read_talk
+    from mpeg4fa.container.payloads import fap_sequence
+
+    src = shared_data / "fap" / "xface" / "anger.fap"
+    seq = read_fap(src)
+    out = tmp_path / "anger.fba"
+    assert main(["encode", str(src), "-o", str(out), "--mode", "dct"]) == 0
+    capsys.readouterr()
+    assert main(["inspect", str(out), "--show-frames", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    planes = [f["index"] for f in info["frames"] if f["bits"]]
+    assert info["frame_count"] == len(seq) and info["planes"] == len(planes)
+    assert planes == [s["frame"] for s in info["segments"]]
+    assert planes == [k for period in range(0, len(seq), 48)
+                      for k in range(period, min(period + 48, len(seq)), 16)]
+    decoded = decode_fba(out.read_bytes()).sequence
+    for suffix in ("vrt", "mp4"):
+        muxed = tmp_path / f"anger.{suffix}"
+        assert main(["mux", "--faps", str(src), "--fap-codec", "dct", "-o", str(muxed)]) == 0
+        if suffix == "vrt":
+            track = read_talk(muxed).faps
+            assert [u.index for u in track.units] == planes
+            assert fap_sequence(track).equals(decoded)
+        back = tmp_path / f"back-{suffix}.fap"
+        assert main(["decode", str(muxed), "-o", str(back)]) == 0
+        got = read_fap(back)
+        assert np.array_equal(got.values, decoded.values)
+        assert got.frame_numbers.tolist() == decoded.frame_numbers.tolist()
