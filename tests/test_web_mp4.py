@@ -174,8 +174,10 @@ def test_js_mp4_demuxer_equals_python_reader(page, talks, name):
             assert js["moovEnd"] == len(py.boxes[0].render()) + len(moov.render())
             assert js["late"] == 0
         else:
-            assert js["moovEnd"] == (talks / name).stat().st_size
-            assert js["late"] > 0
+            size = (talks / name).stat().st_size
+            assert js["moovEnd"] == size
+            # the samples wait for the movie box; a file within one chunk has none late
+            assert (js["late"] > 0) == (chunk < size)
     if name == "demo.mp4":
         assert [t.handler for t in py.tracks] == [b"vide", b"soun", b"gesm"]
 
