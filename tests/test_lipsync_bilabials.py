@@ -14,7 +14,8 @@ from mpeg4fa.fap.fapfile import read_fap
 from mpeg4fa.fap.keyframes import VISEME_KEYFRAMES
 from mpeg4fa.fap.sequence import FapSequence
 from mpeg4fa.speech.coarticulation import VisemeSegment
-from mpeg4fa.speech.lipsync import visemes_to_sequence
+from mpeg4fa.speech.lipsync import as_samples, visemes_to_sequence
+from mpeg4fa.speech.phonemes import PhoneRecognizer
 from mpeg4fa.speech.viseme_scoring import (
     CLOSED_GAP,
     bilabial_segments,
@@ -75,3 +76,18 @@ def test_cli_output_closes_every_bilabial_of_a_held_out_slice(tmp_path):
         hits += list(closure_hits(seq, closures))
     assert len(hits) >= 15
     assert np.mean(hits) >= 0.95
+
+
+def test_an_alignment_that_stops_early_is_retried_with_wide_beams(tmp_path):
+    """pocketsphinx's default beams end this alignment at ``</s>`` after "yellow", without
+    "bowl" (its /b/ never closed the lips); the aligner tries the wide beams instead and
+    the CLI output closes every bilabial of the utterance."""
+    u = next(u for u in UTTS if u["name"] == "us_f3_140_10")  # … the yellow bowl?
+    phones = [p.phone for p in PhoneRecognizer().align(as_samples(DATA / u["file"]),
+                                                       u["text"])]
+    assert [p for p in phones if p != "SIL"][-6:] == ["EH", "L", "OW", "B", "OW", "L"]
+    out = tmp_path / "bowl.fap"
+    assert main(["lipsync", str(DATA / u["file"]), "--text", u["text"], "--fps", "30",
+                 "-o", str(out)]) == 0
+    closures = bilabial_segments([(p[0], p[2], p[3]) for p in u["phones"]])
+    assert len(closures) == 3 and closure_hits(read_fap(out), closures).all()

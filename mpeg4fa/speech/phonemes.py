@@ -259,17 +259,27 @@ class PhoneRecognizer:
         if not words or len(samples) < MIN_SAMPLES:
             return self.recognize(samples)
         pcm = to_pcm16(samples)
+        partial: list[PhoneSegment] = []
         for dec in self._alignment_decoders():
-            segs = self._align_with(dec, pcm, words, prons)
-            if segs:
-                if self.quiet_floor_db is None:
-                    return segs
-                return quiet_to_silence(segs, frame_energy_db(samples), self.quiet_floor_db,
-                                        time_offset=self.time_offset)
-        return self.recognize(samples)
+            segs, complete = self._align_with(dec, pcm, words, prons)
+            if segs and complete:
+                break
+            # pocketsphinx's default beams can end the alignment early, at ``</s>``, with
+            # the last words missing (their bilabials never close): the next, wider
+            # decoder is tried; an incomplete alignment is kept only when none completes
+            partial = partial or segs
+        else:
+            segs = partial
+        if not segs:
+            return self.recognize(samples)
+        if self.quiet_floor_db is None:
+            return segs
+        return quiet_to_silence(segs, frame_energy_db(samples), self.quiet_floor_db,
+                                time_offset=self.time_offset)
 
     def _align_with(self, dec: Decoder, pcm: bytes, words: list[str],
-                    prons: dict[str, str]) -> list[PhoneSegment]:
+                    prons: dict[str, str]) -> tuple[list[PhoneSegment], bool]:
+        """The phones of one alignment attempt and whether it covers every word."""
         for w in set(words):
             if dec.lookup_word(w) is None:
                 dec.add_word(w, prons.get(w) or spell_out(w), True)
@@ -279,18 +289,21 @@ class PhoneRecognizer:
             dec.process_raw(pcm, full_utt=True)
             dec.end_utt()
             if dec.hyp() is None:
-                return []
+                return [], False
             dec.set_alignment()
             dec.start_utt()
             dec.process_raw(pcm, full_utt=True)
             dec.end_utt()
             alignment = dec.get_alignment()
         except RuntimeError:
-            return []
+            return [], False
         if alignment is None:
-            return []
-        return [self._segment(p.name, p.start, p.start + p.duration - 1)
-                for word in alignment for p in word]
+            return [], False
+        # fillers (<s>, </s>, <sil>, [NOISE]) aside; "the(2)" is the word "the"
+        aligned = [re.sub(r"\(\d+\)$", "", w.name) for w in alignment
+                   if not w.name.startswith(("<", "["))]
+        return ([self._segment(p.name, p.start, p.start + p.duration - 1)
+                 for word in alignment for p in word], aligned == words)
 
 
 def frame_energy_db(samples: np.ndarray, hop: int = 160, window: int = 400) -> np.ndarray:
