@@ -38,15 +38,16 @@ from mpeg4fa.speech.boundaries import (  # noqa: E402
 )
 from mpeg4fa.speech.boundary_model import (  # noqa: E402
     FEATURE_SETS,
+    LANGUAGE_FEATURES,
     MAX_MOVE,
     AudioFeatures,
     BoundaryModel,
     boundary_features,
     boundary_model,
     fit_boundary_model,
+    model_file,
     move_boundaries,
 )
-from mpeg4fa.speech.boundary_model import MODEL_FILE as BOUNDARY_MODEL_FILE  # noqa: E402
 from mpeg4fa.speech.broad_classes import class_accuracy  # noqa: E402
 from mpeg4fa.speech.coarticulation import VisemeSegment, to_visemes  # noqa: E402
 from mpeg4fa.speech.frame_classifier import (  # noqa: E402
@@ -223,8 +224,10 @@ def fit(out_dir: Path, train_set: Path | None = None,
     ``scripts/make_lipsync_testset.py``), or by default every utterance of the
     leave-one-voice-out set (formant and MBROLA voices; other sentences than the test
     set's); ``enabled`` (the steps on per kind) defaults to what the last ``--part voices``
-    run kept; ``model_options`` go to :func:`fit_boundary_model` (its defaults are the
-    shipped ones)."""
+    run kept (without one, what the package ships); ``model_options`` go to
+    :func:`fit_boundary_model` (its defaults are the shipped ones). Besides each kind's
+    model on its :data:`FEATURE_SETS`, the aligned kind gets one on every other feature set
+    :data:`LANGUAGE_FEATURES` names (the other languages' transcripts)."""
     if train_set is not None:
         utts = load_set(1, train_set)
         source = str(train_set)
@@ -236,10 +239,9 @@ def fit(out_dir: Path, train_set: Path | None = None,
         source = "scripts/make_lipsync_testset.py --set voices"
         phones = decoded(utts, {"recognised": PhoneRecognizer(), "aligned": PhoneRecognizer()})
     if enabled is None:
-        if not LOVO_FILE.is_file():
-            raise SystemExit(f"{LOVO_FILE} missing: run benchmarks/lipsync.py --part voices "
-                             "first (it decides which timing steps are on)")
-        enabled = json.loads(LOVO_FILE.read_text())["voices"]["enabled"]
+        enabled = (json.loads(LOVO_FILE.read_text())["voices"]["enabled"]
+                   if LOVO_FILE.is_file() else
+                   {k: list(enabled_steps(k)) for k in ("recognised", "aligned")})
     fitted = fit_components(utts, phones, enabled, **model_options)
     if "classifier" in enabled["recognised"]:
         table, model, _ = fitted["recognised"]
@@ -249,9 +251,16 @@ def fit(out_dir: Path, train_set: Path | None = None,
     tables, report = {}, {}
     for kind, (table, model, rep) in fitted.items():
         tables[kind] = [[round(1000 * x, 1) for x in row] for row in table]
-        (out_dir / BOUNDARY_MODEL_FILE.format(kind=kind).split("/")[-1]).write_bytes(
+        (out_dir / model_file(kind, FEATURE_SETS[kind]).split("/")[-1]).write_bytes(
             model.to_bytes())
         report[kind] = rep
+    for features in sorted(set(LANGUAGE_FEATURES.values()) - {FEATURE_SETS["aligned"]}):
+        _, model, rep = fit_kind(utts, phones["aligned"], "shift" in enabled["aligned"],
+                                 feature_set=features,
+                                 **{**model_options, **FEATURE_NETWORKS.get(features, {})})
+        (out_dir / model_file("aligned", features).split("/")[-1]).write_bytes(
+            model.to_bytes())
+        report[f"aligned-{features}"] = rep
     voices = sorted({u["voice"] for u in utts})
     data = {"generator": "benchmarks/lipsync.py --fit",
             "training_set": {"utterances": len(utts), "voices": voices,
@@ -289,16 +298,18 @@ def fit_components(utts: list[dict], phones: dict[str, dict[str, list[PhoneSegme
     unless ``enabled[kind]`` leaves the shift off), and a report of the fit."""
     return {kind: fit_kind(utts, of_kind, "shift" in (enabled or {}).get(kind, TIMING_STEPS),
                            feature_set=FEATURE_SETS[kind],
-                           **{**model_options, **KIND_NETWORKS.get(kind, {})})
+                           **{**model_options, **FEATURE_NETWORKS.get(FEATURE_SETS[kind], {})})
             for kind, of_kind in phones.items()}
 
 
 def fit_kind(utts: list[dict], phones: dict[str, list[PhoneSegment]], shift: bool = True,
-             network: bool = True, feature_set: str = "local", **model_options: float
+             network: bool = True, feature_set: str = "local",
+             audio: dict[str, AudioFeatures] | None = None, **model_options: float
              ) -> tuple[np.ndarray, BoundaryModel | None, dict]:
     """The pair-shift table (s) of one kind of phones, and (if ``network``) the boundary
     model fitted on the segments after the shift (or without it, ``shift=False``) on the
-    boundary feature set ``feature_set`` (``FEATURE_SETS[kind]``)."""
+    boundary feature set ``feature_set`` (``FEATURE_SETS[kind]``); ``audio``: the
+    utterances' features by name, when already computed."""
     vsegs = {u["name"]: to_visemes(phones[u["name"]]) for u in utts}
     pairs = [(segs_labels(vsegs[u["name"]], len(u["labels"])), u["labels"]) for u in utts]
     table = fit_shifts(pairs)
@@ -307,7 +318,8 @@ def fit_kind(utts: list[dict], phones: dict[str, list[PhoneSegment]], shift: boo
     features, targets = [], []
     for u in utts:
         moved = shift_boundaries(vsegs[u["name"]], table) if shift else vsegs[u["name"]]
-        x, index = boundary_features(moved, AudioFeatures.of(u["samples"]), feature_set)
+        feats = audio[u["name"]] if audio else AudioFeatures.of(u["samples"])
+        x, index = boundary_features(moved, feats, feature_set)
         truth = matched_starts(moved, truth_segments(u))
         for row, k in zip(x, index, strict=True):
             if k in truth and abs(truth[k] - moved[k].start) < 2 * MAX_MOVE:
@@ -492,10 +504,10 @@ SENTENCE_GROUPS = 4
 #: formant-voice study in :func:`fit_boundary_model` measured 32 × 3 units 0.6 ms worse
 #: than 128 × 5).
 NETWORKS = {"hidden": 32, "members": 2, "max_iter": 200}
-#: Per kind, fit options that differ from :data:`NETWORKS` and the fit's defaults. Measured
-#: with the ``"utterance"`` features of the aligned kind (``FEATURE_SETS``): ``{"aligned":
-#: {"l2": 1e-2}}`` gained 0.5–1 point held out (docs/conformance.md); off with them.
-KIND_NETWORKS: dict[str, dict[str, float]] = {}
+#: Per boundary feature set, fit options that differ from :data:`NETWORKS` and the fit's
+#: defaults: with the ``"utterance"`` features, L2 10⁻² gained 0.5–1 point held out
+#: (docs/conformance.md, lip sync); the ``"local"`` networks keep the default.
+FEATURE_NETWORKS: dict[str, dict[str, float]] = {"utterance": {"l2": 1e-2}}
 #: The configurations of our timing steps compared per fold (``enabled`` in timing.json
 #: names the best one); a network is fitted on what the steps before it leave.
 CONFIGS: dict[str, tuple[str, ...]] = {"none": (), "shift": ("shift",),
@@ -589,74 +601,125 @@ def fit_classifier(utts: list[dict], phones: dict[str, list[PhoneSegment]],
     return fit_frame_classifier(features, truths, max_iter=CLASSIFIER_ITER)
 
 
+#: Folds run in this many processes (the machine has 2 cores; 1 runs them in order in this
+#: process).
+FOLD_PROCESSES = 2
+#: What a fold reads (:func:`_fold_input`): the voice set, its decodings, audio features
+#: and true closures, loaded once per process.
+_FOLD_INPUT: dict = {}
+
+
+def _fold_input() -> dict:
+    """:data:`_FOLD_INPUT`, loaded on first use (from the caches :func:`voices_run` made)."""
+    if not _FOLD_INPUT:
+        utts = voice_set()
+        plain = PhoneRecognizer(**PLAIN)
+        _FOLD_INPUT.update(utts=utts, phones=decoded(utts, {
+            "plain recognised": plain, "plain aligned": plain,
+            "recognised": PhoneRecognizer(), "aligned": PhoneRecognizer()}), audio={
+            u["name"]: AudioFeatures.of(u["samples"]) for u in utts}, closures={
+            u["name"]: bilabial_segments([(p[0], p[2], p[3]) for p in u["phones"]])
+            for u in utts})
+    return _FOLD_INPUT
+
+
 def voices_run() -> dict:
     """Leave-one-voice-out over the voice set: per held-out voice and kind (audio only /
     with transcript), plain pocketsphinx and each :data:`CONFIGS` of ours with the tables
     and networks refitted without the voice and its sentences — accuracy, boundary error
     and the bilabial closure share at 30 fps. Finished folds are kept in
-    :data:`FOLDS_FILE`, so a run goes on where the last one stopped."""
-    utts = voice_set()
-    plain = PhoneRecognizer(**PLAIN)
-    recognizers = {"plain recognised": plain, "plain aligned": plain,
-                   "recognised": PhoneRecognizer(), "aligned": PhoneRecognizer()}
-    phones = decoded(utts, recognizers)
-    audio = {u["name"]: AudioFeatures.of(u["samples"]) for u in utts}
-    closures = {u["name"]: bilabial_segments([(p[0], p[2], p[3]) for p in u["phones"]])
-                for u in utts}
+    :data:`FOLDS_FILE`, so a run goes on where the last one stopped; folds run in
+    :data:`FOLD_PROCESSES` processes."""
+    utts = _fold_input()["utts"]  # builds the set and decodes it (cached) before any fold
     voices = list(dict.fromkeys(u["voice"] for u in utts))
-    key = json.dumps([decoding_key(), NETWORKS, KIND_NETWORKS, FEATURE_SETS, SENTENCE_GROUPS,
-                      voices])
+    key = json.dumps([decoding_key(), NETWORKS, FEATURE_NETWORKS, FEATURE_SETS,
+                      SENTENCE_GROUPS, voices])
     stored = json.loads(FOLDS_FILE.read_text()) if FOLDS_FILE.is_file() else {}
     folds = stored["folds"] if stored.get("key") == key else {}
+    todo = [(i, v, folds.get(v)) for i, v in enumerate(voices)
+            if not fold_done(folds.get(v, {}))]
+    if FOLD_PROCESSES > 1 and len(todo) > 1:
+        # spawned, not forked: a fork of a process that has run espeak-ng or pocketsphinx
+        # can deadlock; each worker loads the cached set once
+        from multiprocessing import get_context
 
-    def group(u: dict) -> int:
-        return int(u["name"].rsplit("_", 1)[1]) % SENTENCE_GROUPS
-    for i, voice in enumerate(voices):
-        test = [u for u in utts if u["voice"] == voice and group(u) == i % SENTENCE_GROUPS]
-        train = [u for u in utts if u["voice"] != voice and group(u) != i % SENTENCE_GROUPS]
-        fold = folds.setdefault(voice, {
-            "family": test[0]["family"], "utterances": len(test),
-            "train_utterances": len(train), "train_voices": len({u["voice"] for u in train}),
-            "rows": {}})
-        rows = fold["rows"]
-        t0 = time.process_time()
-        for kind in ("recognised", "aligned"):
-            if f"plain {kind}" not in rows:
-                rows[f"plain {kind}"] = evaluate(test, lambda u, k=kind: phone_labels(
-                    phones[f"plain {k}"][u["name"]], len(u["labels"])))
-            fitted: dict[tuple[bool, bool], tuple] = {}  # by (shift, network)
-            classifiers: dict[tuple[str, ...], FrameClassifier] = {}
-            for config, steps in kind_configs(kind).items():
-                if f"{kind} {config}" in rows:
-                    continue
-                fkey = ("shift" in steps, "network" in steps)
-                if fkey not in fitted:
-                    fitted[fkey] = fit_kind(train, phones[kind], *fkey,
-                                            feature_set=FEATURE_SETS[kind],
-                                            **NETWORKS, **KIND_NETWORKS.get(kind, {}))
-                table, model, _ = fitted[fkey]
-                before = tuple(st for st in steps if st != "classifier")
-                if "classifier" in steps and before not in classifiers:
-                    classifiers[before] = fit_classifier(train, phones[kind], before, table,
-                                                         model, audio)
-                segs = {u["name"]: with_steps(to_visemes(phones[kind][u["name"]]), steps,
-                                              audio[u["name"]], table, model,
-                                              classifiers.get(before)) for u in test}
-                row = evaluate(test, lambda u, sg=segs: sequence_labels(
-                    visemes_to_sequence(sg[u["name"]], u["samples"], fps=SCORE_RATE),
-                    len(u["labels"])))
-                hits = np.concatenate([closure_hits(visemes_to_sequence(
-                    segs[u["name"]], u["samples"], fps=30.0), closures[u["name"]])
-                    for u in test])
-                row["closures"], row["closed"] = int(hits.size), float(np.mean(hits))
-                rows[f"{kind} {config}"] = row
-        fold["fit_cpu_s"] = round(fold.get("fit_cpu_s", 0.0) + time.process_time() - t0, 1)
+        pool = get_context("spawn").Pool(FOLD_PROCESSES)
+        finished = pool.imap_unordered(_run_fold, todo)
+    else:
+        pool, finished = None, map(_run_fold, todo)
+    for voice, fold in finished:
+        folds[voice] = fold
         FOLDS_FILE.write_text(json.dumps({"key": key, "folds": folds}))
-        print(f"fold {i + 1}/{len(voices)} {voice}: " + ", ".join(
-            f"{k} {100 * r['accuracy']:.1f}" for k, r in rows.items()), flush=True)
+        print(f"fold {voices.index(voice) + 1}/{len(voices)} {voice} "
+              f"({fold['fit_cpu_s']} s CPU): " + ", ".join(
+                  f"{k} {100 * r['accuracy']:.1f}" for k, r in fold["rows"].items()),
+              flush=True)
+    if pool is not None:
+        pool.close()
+        pool.join()
+    folds = {v: folds[v] for v in voices}
     return {"voices": voices, "utterances": len(utts),
             "sentences": len({u["text"] for u in utts}), "folds": folds,
             "enabled": choose_steps(folds)}
+
+
+def fold_done(fold: dict) -> bool:
+    """Whether a stored fold has every row :func:`_run_fold` makes."""
+    rows = fold.get("rows", {})
+    return all(f"plain {k}" in rows and all(f"{k} {c}" in rows for c in kind_configs(k))
+               for k in ("recognised", "aligned"))
+
+
+def _run_fold(job: tuple[int, str, dict | None]) -> tuple[str, dict]:
+    """Fold ``job`` = (index, held-out voice, its stored part or None) of
+    :func:`voices_run`: the voice's rows, each kind's steps refitted on the other voices
+    and sentences."""
+    i, voice, stored = job
+    utts, phones, audio, closures = (_fold_input()[k] for k in
+                                     ("utts", "phones", "audio", "closures"))
+
+    def group(u: dict) -> int:
+        return int(u["name"].rsplit("_", 1)[1]) % SENTENCE_GROUPS
+    test = [u for u in utts if u["voice"] == voice and group(u) == i % SENTENCE_GROUPS]
+    train = [u for u in utts if u["voice"] != voice and group(u) != i % SENTENCE_GROUPS]
+    fold = stored or {
+        "family": test[0]["family"], "utterances": len(test),
+        "train_utterances": len(train), "train_voices": len({u["voice"] for u in train}),
+        "rows": {}}
+    rows = fold["rows"]
+    t0 = time.process_time()
+    for kind in ("recognised", "aligned"):
+        if f"plain {kind}" not in rows:
+            rows[f"plain {kind}"] = evaluate(test, lambda u, k=kind: phone_labels(
+                phones[f"plain {k}"][u["name"]], len(u["labels"])))
+        fitted: dict[tuple[bool, bool], tuple] = {}  # by (shift, network)
+        classifiers: dict[tuple[str, ...], FrameClassifier] = {}
+        for config, steps in kind_configs(kind).items():
+            if f"{kind} {config}" in rows:
+                continue
+            fkey = ("shift" in steps, "network" in steps)
+            if fkey not in fitted:
+                fitted[fkey] = fit_kind(train, phones[kind], *fkey, audio=audio,
+                                        feature_set=FEATURE_SETS[kind],
+                                        **NETWORKS, **FEATURE_NETWORKS.get(FEATURE_SETS[kind], {}))
+            table, model, _ = fitted[fkey]
+            before = tuple(st for st in steps if st != "classifier")
+            if "classifier" in steps and before not in classifiers:
+                classifiers[before] = fit_classifier(train, phones[kind], before, table,
+                                                     model, audio)
+            segs = {u["name"]: with_steps(to_visemes(phones[kind][u["name"]]), steps,
+                                          audio[u["name"]], table, model,
+                                          classifiers.get(before)) for u in test}
+            row = evaluate(test, lambda u, sg=segs: sequence_labels(
+                visemes_to_sequence(sg[u["name"]], u["samples"], fps=SCORE_RATE),
+                len(u["labels"])))
+            hits = np.concatenate([closure_hits(visemes_to_sequence(
+                segs[u["name"]], u["samples"], fps=30.0), closures[u["name"]])
+                for u in test])
+            row["closures"], row["closed"] = int(hits.size), float(np.mean(hits))
+            rows[f"{kind} {config}"] = row
+    fold["fit_cpu_s"] = round(fold.get("fit_cpu_s", 0.0) + time.process_time() - t0, 1)
+    return voice, fold
 
 
 def choose_steps(folds: dict) -> dict[str, list[str]]:
