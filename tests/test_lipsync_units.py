@@ -75,14 +75,14 @@ def dominant(track: np.ndarray) -> np.ndarray:
 
 
 def test_fap1_steady_state_and_crossfade():
-    segs = [VisemeSegment(1, 0.0, 0.3), VisemeSegment(10, 0.3, 0.6)]
+    segs = [VisemeSegment(2, 0.0, 0.3), VisemeSegment(10, 0.3, 0.6)]  # f → aa
     times = frame_times(70, 100)
     track = fap1_track(segs, times)
     # inside a long segment: only select1
-    assert tuple(track[10]) == (1, 1, 63)
+    assert tuple(track[10]) == (2, 2, 63)
     assert tuple(track[45]) == (10, 10, 63)
     # the switch of the dominant viseme is at the boundary (frame centres at 0.295/0.305)
-    assert dominant(track)[29] == 1 and dominant(track)[30] == 10
+    assert dominant(track)[29] == 2 and dominant(track)[30] == 10
     # anticipation: before the boundary the next viseme is already blended in
     assert track[28, 1] == 10 and track[28, 2] < 63
     # select1 is always the dominant viseme; blend weights are valid
@@ -93,6 +93,10 @@ def test_fap1_steady_state_and_crossfade():
     w10 = np.where(track[:, 0] == 10, track[:, 2], 63 - track[:, 2]) / 63
     ramp = slice(int((0.3 - RAMP) * 100), int((0.3 + RAMP) * 100))
     assert np.all(np.diff(w10[ramp]) >= 0)
+    # a bilabial keeps the lips shut on every frame of its segment: the fade starts after it
+    closed = fap1_track([VisemeSegment(1, 0.0, 0.3), VisemeSegment(10, 0.3, 0.6)], times)
+    assert np.all(closed[:30] == (1, 1, 63))
+    assert tuple(closed[30]) == (10, 1, track[30, 2])
 
 
 @settings(max_examples=60, deadline=None)

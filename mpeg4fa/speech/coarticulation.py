@@ -11,10 +11,11 @@ Coarticulation model (our choice; the standard only defines the FAP 1 fields, §
 * ``viseme_select1`` is always the dominant viseme, ``viseme_select2`` the one it blends with
   and ``viseme_blend`` = 63 × weight of select1 (≥ 32 in every frame);
 * no viseme is dominant for a single frame only: a one-frame run takes its neighbour's FAP 1;
-* except that every bilabial (viseme 1: p, b, m) closes the lips fully in at least one frame,
-  the one nearest the middle of its segment (:func:`close_bilabials`): the eye catches a
-  /p b m/ whose lips never meet, and at 25–30 fps a 40 ms closure otherwise blends away or
-  is a one-frame run that the flicker rule removes;
+* except that every bilabial (viseme 1: p, b, m) closes the lips fully in every frame whose
+  centre lies in its segment, and in the frame nearest its middle when none does
+  (:func:`close_bilabials`): the eye catches a /p b m/ whose lips never meet, and at
+  25–30 fps a 40 ms closure otherwise blends away or is a one-frame run that the flicker
+  rule removes;
 * jaw (FAP 3) and the lip FAPs (:data:`LIP_FAPS`) blend the animation's viseme key frames
   (:data:`mpeg4fa.fap.keyframes.VISEME_KEYFRAMES`, FAPU) with the FAP 1 weights, as
   §9.3 blends visemes; the jaw is then scaled by the audio envelope (louder → wider, between
@@ -198,20 +199,32 @@ BILABIAL = 1
 
 def close_bilabials(track: np.ndarray, segs: Sequence[VisemeSegment],
                     times: np.ndarray) -> np.ndarray:
-    """``track`` with the frame nearest the middle of every bilabial segment set to viseme 1
-    alone (blend 63, lips closed), if that frame's centre is within half a frame period of
-    the segment (frames at ``times``, s)."""
+    """``track`` with every frame whose centre lies in a bilabial segment set to viseme 1
+    alone (blend 63, lips closed); a segment no frame centre falls in closes the frame
+    nearest its middle, if that frame's centre is within half a frame period of it (frames
+    at ``times``, s).
+
+    All of the segment, not only its middle frame: the lips stay shut through a /p b m/,
+    and an alignment a frame early or late still closes them during the true closure
+    (held-out voices: 12 of 14 misses were a 30–40 ms /p/ whose middle frame fell just
+    outside it; docs/benchmarks.md, lipsync-voices).
+    """
     times = np.asarray(times, dtype=np.float64)
     if not len(times):
         return track
     half = 0.5 * (times[1] - times[0]) if len(times) > 1 else 0.0
     out = track.copy()
+    closed = (BILABIAL, BILABIAL, MAX_BLEND)
     for s in segs:
         if s.viseme != BILABIAL:
             continue
+        lo, hi = np.searchsorted(times, [s.start, s.end])
+        if hi > lo:
+            out[lo:hi] = closed
+            continue
         i = int(np.argmin(np.abs(times - 0.5 * (s.start + s.end))))
         if s.start - half - 1e-9 <= times[i] <= s.end + half + 1e-9:
-            out[i] = (BILABIAL, BILABIAL, MAX_BLEND)
+            out[i] = closed
     return out
 
 
