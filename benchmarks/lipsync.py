@@ -513,7 +513,12 @@ FEATURE_NETWORKS: dict[str, dict[str, float]] = {"utterance": {"l2": 1e-2}}
 CONFIGS: dict[str, tuple[str, ...]] = {"none": (), "shift": ("shift",),
                                        "shift+network": ("shift", "network"),
                                        "network": ("network",),
-                                       "shift+classifier": ("shift", "classifier")}
+                                       "shift+classifier": ("shift", "classifier"),
+                                       "shift+classifier gated 0.5": ("shift", "classifier"),
+                                       "shift+classifier gated 0.7": ("shift", "classifier")}
+#: The frame classifier's gate (:func:`classify_frames`) per configuration (default 0: the
+#: classifier decides every frame); the gate needs no fit of its own.
+CONFIG_GATES = {"shift+classifier gated 0.5": 0.5, "shift+classifier gated 0.7": 0.7}
 
 
 #: The frame classifier's fit (folds and shipped): every CLASSIFIER_STRIDE-th training
@@ -574,14 +579,16 @@ def decoded(utts: list[dict], recognizers: dict[str, PhoneRecognizer]) -> dict[s
 
 def with_steps(segs: list[VisemeSegment], steps: tuple[str, ...], audio: AudioFeatures,
                table: np.ndarray, model: BoundaryModel | None,
-               classifier: FrameClassifier | None = None) -> list[VisemeSegment]:
-    """``segs`` after the timing ``steps`` (a subset of :data:`TIMING_STEPS`, in order)."""
+               classifier: FrameClassifier | None = None, gate: float = 0.0
+               ) -> list[VisemeSegment]:
+    """``segs`` after the timing ``steps`` (a subset of :data:`TIMING_STEPS`, in order;
+    ``gate``: the classifier's)."""
     if "shift" in steps:
         segs = shift_boundaries(segs, table)
     if "network" in steps and model is not None:
         segs = move_boundaries(segs, audio, model)
     if "classifier" in steps and classifier is not None:
-        segs = classify_frames(segs, audio, classifier)
+        segs = classify_frames(segs, audio, classifier, gate)
     return segs
 
 
@@ -660,7 +667,7 @@ def voices_run() -> dict:
     folds = {v: folds[v] for v in voices}
     return {"voices": voices, "utterances": len(utts),
             "sentences": len({u["text"] for u in utts}), "folds": folds,
-            "enabled": choose_steps(folds)}
+            "enabled": choose_steps(folds), "best": best_configs(folds)}
 
 
 def fold_done(fold: dict) -> bool:
@@ -709,7 +716,8 @@ def _run_fold(job: tuple[int, str, dict | None]) -> tuple[str, dict]:
                                                      model, audio)
             segs = {u["name"]: with_steps(to_visemes(phones[kind][u["name"]]), steps,
                                           audio[u["name"]], table, model,
-                                          classifiers.get(before)) for u in test}
+                                          classifiers.get(before), CONFIG_GATES.get(config, 0.0))
+                    for u in test}
             row = evaluate(test, lambda u, sg=segs: sequence_labels(
                 visemes_to_sequence(sg[u["name"]], u["samples"], fps=SCORE_RATE),
                 len(u["labels"])))
@@ -722,15 +730,18 @@ def _run_fold(job: tuple[int, str, dict | None]) -> tuple[str, dict]:
     return voice, fold
 
 
+def best_configs(folds: dict) -> dict[str, str]:
+    """Per kind, the :data:`CONFIGS` with the best held-out accuracy averaged over the
+    voices."""
+    return {kind: max(kind_configs(kind), key=lambda c, k=kind: float(np.mean(
+        [f["rows"][f"{k} {c}"]["accuracy"] for f in folds.values()])))
+        for kind in ("recognised", "aligned")}
+
+
 def choose_steps(folds: dict) -> dict[str, list[str]]:
-    """Per kind, the timing steps kept on: the :data:`CONFIGS` with the best held-out
-    accuracy averaged over the voices."""
-    out = {}
-    for kind in ("recognised", "aligned"):
-        best = max(kind_configs(kind), key=lambda c, k=kind: float(np.mean(
-            [f["rows"][f"{k} {c}"]["accuracy"] for f in folds.values()])))
-        out[kind] = list(CONFIGS[best])
-    return out
+    """Per kind, the timing steps kept on: those of :func:`best_configs` (a gated
+    classifier's gate is :data:`~mpeg4fa.speech.frame_classifier.GATE`)."""
+    return {kind: list(CONFIGS[c]) for kind, c in best_configs(folds).items()}
 
 
 def shipped_run(every: int = 2) -> dict:
@@ -790,7 +801,9 @@ def voices_markdown(data: dict) -> str:
     folds = res["folds"]
     steps = {"none": "no fitted step", "shift": "pair shifts",
              "shift+network": "pair shifts + network", "network": "network (no shift)",
-             "shift+classifier": "pair shifts + frame classifier"}
+             "shift+classifier": "pair shifts + frame classifier",
+             **{c: f"pair shifts + frame classifier where its probability ≥ {g:g}"
+                for c, g in CONFIG_GATES.items()}}
     names = {}
     for kind, tag, plain in (("aligned", "with transcript", "plain forced alignment"),
                              ("recognised", "audio only", "plain allphone")):
@@ -815,8 +828,8 @@ def voices_markdown(data: dict) -> str:
               voices[0]]["rows"][row] else "–"]
          for row, label in names.items()])
     enabled = res["enabled"]
-    shipped = {k: f"{k} " + next(c for c, st in CONFIGS.items() if list(st) == enabled[k])
-               for k in enabled}
+    shipped = {k: f"{k} " + res.get("best", {}).get(k, next(
+        c for c, st in CONFIGS.items() if list(st) == enabled[k])) for k in enabled}
 
     def worst(row: str, key: str = "accuracy") -> float:
         return min(f["rows"][row][key] for f in folds.values())

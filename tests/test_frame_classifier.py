@@ -66,6 +66,24 @@ def test_identity_weights_keep_the_segments_on_the_10_ms_grid():
     assert [round(s.start, 6) for s in early] == [0.0, 0.02, 0.09, 0.27]
 
 
+def test_a_gate_keeps_the_recognised_viseme_where_the_classifier_is_unsure():
+    segs = [VisemeSegment(0, 0.0, 0.05), VisemeSegment(1, 0.05, 0.12),
+            VisemeSegment(10, 0.12, 0.3), VisemeSegment(0, 0.3, 0.4031)]
+    sure, unsure = copy_of(3), FrameClassifier(copy_of(3).weights / 40)
+    features = frame_features(segment_labels(segs, 41), audio_of(41))
+    # weights 10: the copied viseme has p ≈ 1; 0.25: p = e^0.25 / (e^0.25 + 14) ≈ 0.084
+    assert np.all(sure.confidence(features) > 0.99)
+    assert np.allclose(unsure.confidence(features), np.exp(0.25) / (np.exp(0.25) + 14))
+    moved = [round(s.start, 6) for s in classify_frames(segs, audio_of(41), sure, gate=0.5)]
+    assert moved == [0.0, 0.02, 0.09, 0.27]
+    kept = classify_frames(segs, audio_of(41), unsure, gate=0.5)
+    assert [(s.viseme, round(s.start, 6)) for s in kept] == [(0, 0.0), (1, 0.05), (10, 0.12),
+                                                             (0, 0.3)]
+    # no gate: the unsure classifier still decides every frame
+    assert [round(s.start, 6) for s in classify_frames(segs, audio_of(41), unsure,
+                                                       gate=0.0)] == moved
+
+
 def test_fit_recovers_a_rule_it_was_not_told():
     rng = np.random.default_rng(1)
 

@@ -27,12 +27,16 @@ from mpeg4fa.speech.boundaries import FLUX_BANDS
 from mpeg4fa.speech.boundary_model import AudioFeatures
 from mpeg4fa.speech.coarticulation import VisemeSegment
 
-__all__ = ["BAND_OFFSETS", "CLASSIFIER_FILE", "FRAME", "LABEL_OFFSETS", "N_FEATURES",
+__all__ = ["BAND_OFFSETS", "CLASSIFIER_FILE", "FRAME", "GATE", "LABEL_OFFSETS", "N_FEATURES",
            "FrameClassifier", "classify_frames", "fit_frame_classifier", "frame_classifier",
            "frame_features", "segment_labels"]
 
 #: The fitted classifier (``benchmarks/lipsync.py --fit`` writes it).
 CLASSIFIER_FILE = "data/lipsync/frames-recognised.npz"
+#: The classifier overrules the recognised viseme of a frame only where its own
+#: probability is at least this (0: everywhere). Our choice, by the leave-one-voice-out
+#: run (docs/benchmarks.md, lipsync-voices: configurations "gated classifier").
+GATE = 0.0
 #: Frame length (s) of the classified grid (the scoring's 100 Hz).
 FRAME = 0.01
 #: Frames around the classified one whose recognised viseme is read / whose bands are read.
@@ -52,6 +56,12 @@ class FrameClassifier:
     def predict(self, features: np.ndarray) -> np.ndarray:
         """The most probable viseme of each feature row."""
         return np.argmax(features @ self.weights, axis=1)
+
+    def confidence(self, features: np.ndarray) -> np.ndarray:
+        """The softmax probability of each row's most probable viseme."""
+        z = features @ self.weights
+        z = np.exp(z - z.max(axis=1, keepdims=True))
+        return z.max(axis=1) / z.sum(axis=1)
 
     def to_bytes(self) -> bytes:
         buf = BytesIO()
@@ -134,13 +144,19 @@ def fit_frame_classifier(features: Sequence[np.ndarray], truths: Sequence[np.nda
 
 
 def classify_frames(segs: Sequence[VisemeSegment], audio: AudioFeatures,
-                    model: FrameClassifier) -> list[VisemeSegment]:
+                    model: FrameClassifier, gate: float | None = None) -> list[VisemeSegment]:
     """``segs`` (of a whole utterance) replaced by the classifier's visemes, one run of
-    equal frames per segment on the 10 ms grid."""
+    equal frames per segment on the 10 ms grid; a frame whose most probable viseme has a
+    probability below ``gate`` (default :data:`GATE`) keeps the recognised one."""
     n = (len(audio.bands) + 1) // 2
     if n == 0 or not segs:
         return list(segs)
-    labels = model.predict(frame_features(segment_labels(segs, n), audio))
+    recognised = segment_labels(segs, n)
+    features = frame_features(recognised, audio)
+    labels = model.predict(features)
+    gate = GATE if gate is None else gate
+    if gate > 0:
+        labels = np.where(model.confidence(features) >= gate, labels, recognised)
     cuts = np.flatnonzero(np.diff(labels)) + 1
     starts = np.concatenate([[0], cuts])
     ends = np.concatenate([cuts, [n]])
