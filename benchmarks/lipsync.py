@@ -526,9 +526,21 @@ CONFIG_GATES = {"shift+classifier gated 0.5": 0.5, "shift+classifier gated 0.7":
 CLASSIFIER_STRIDE, CLASSIFIER_ITER = 2, 200
 
 
+#: Configurations the leave-one-voice-out run no longer repeats (CPU budget: each is a
+#: network fit per fold on a machine shared by several jobs); every one of them stayed
+#: below the kept configurations of its kind on the held-out mean of the last run that had
+#: them (2026-12-20, docs/conformance.md, lip sync): with transcript pair shifts + network
+#: 81.5 % against network alone 81.7; audio only pair shifts + network 57.3 and network
+#: alone 57.0 against pair shifts + frame classifier 61.8.
+DROPPED_CONFIGS = {"aligned": {"shift+network"}, "recognised": {"shift+network", "network"}}
+
+
 def kind_configs(kind: str) -> dict[str, tuple[str, ...]]:
-    """The :data:`CONFIGS` compared for ``kind``: the frame classifier is audio-only."""
-    return {c: st for c, st in CONFIGS.items() if kind == "recognised" or "classifier" not in st}
+    """The :data:`CONFIGS` compared for ``kind``: the frame classifier is audio-only; the
+    :data:`DROPPED_CONFIGS` are left out."""
+    return {c: st for c, st in CONFIGS.items()
+            if (kind == "recognised" or "classifier" not in st)
+            and c not in DROPPED_CONFIGS[kind]}
 
 
 def voice_set() -> list[dict]:
@@ -887,7 +899,11 @@ def voices_markdown(data: dict) -> str:
         f"utterances of {first['train_voices']} voices); the numbers are on the held-out "
         "voice and sentences only. *No fitted step* is our decoding (phone LM weight, "
         "beams, frame offset, silences, R colouring, FAP 1 track) without the fitted "
-        "corrections; the decoder settings are fixed, not fitted. Shipped steps "
+        "corrections; the decoder settings are fixed, not fitted. The networks read the "
+        f"boundary features {FEATURE_SETS['aligned']!r} with the transcript and "
+        f"{FEATURE_SETS['recognised']!r} audio only (`FEATURE_SETS`; fit options per "
+        f"feature set {json.dumps(FEATURE_NETWORKS)}); a *gated* classifier changes only "
+        "the frames where its own probability reaches the gate. Shipped steps "
         f"(`enabled` in `mpeg4fa/data/lipsync/timing.json`, the configuration with the best "
         f"mean held-out accuracy): with transcript *{names[text]}*, audio only "
         f"*{names[audio]}*. Bilabials closed: share of the true p/b/m "
