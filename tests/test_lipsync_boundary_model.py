@@ -9,15 +9,19 @@ import pytest
 
 from mpeg4fa.speech.boundary_model import (
     FEATURE_SETS,
+    LANGUAGE_FEATURES,
     MAX_MOVE,
     MIN_SEGMENT,
+    MODEL_FILE,
     N_FEATURES,
     AudioFeatures,
     BoundaryModel,
     boundary_features,
     boundary_model,
     feature_count,
+    feature_set,
     fit_boundary_model,
+    model_file,
     move_boundaries,
 )
 from mpeg4fa.speech.coarticulation import VisemeSegment
@@ -138,3 +142,15 @@ def test_shipped_models():
         assert np.all(np.abs(model.predict(np.tile(model.mean, (3, 1)))) <= MAX_MOVE)
     with pytest.raises(KeyError, match="nosuch"):
         boundary_model("nosuch")
+
+
+def test_feature_set_per_language():
+    """English transcripts read the whole utterance; the other languages' aligned speech
+    gets the network on the features their tuning sentences measured best (shipped too)."""
+    assert feature_set("aligned") == FEATURE_SETS["aligned"] == "utterance"
+    assert feature_set("recognised", "fr") == feature_set("recognised") == "local"
+    for language, features in LANGUAGE_FEATURES.items():
+        assert feature_set("aligned", language) == features
+        assert boundary_model("aligned", features).features == features
+    assert model_file("aligned", "utterance") == MODEL_FILE.format(kind="aligned")
+    assert model_file("aligned", "local") == "data/lipsync/boundary-aligned-local.npz"

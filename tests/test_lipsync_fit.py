@@ -44,6 +44,11 @@ def test_fit_on_a_labelled_set_writes_loadable_tables_and_models(tmp_path):
         assert report["boundaries"] > 20
         assert report["mean_abs_after_ms"] < report["mean_abs_before_ms"]
     assert timing["enabled"] == enabled
+    # the other languages' aligned network: the same kind on their feature set
+    local = BoundaryModel.from_bytes((out / "boundary-aligned-local.npz").read_bytes())
+    assert local.features == "local" != FEATURE_SETS["aligned"]
+    assert local.w1.shape == (2, feature_count("local"), 16)
+    assert timing["boundary_models"]["aligned-local"]["boundaries"] > 20
     # the frame classifier (on for recognised here) and the stream's initial cepstral mean
     clf = FrameClassifier.from_bytes((out / "frames-recognised.npz").read_bytes())
     assert clf.weights.shape == (FRAME_FEATURES, 15) and np.any(clf.weights != 0)

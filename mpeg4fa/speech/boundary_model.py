@@ -8,10 +8,11 @@ around the boundary explain. For each boundary between touching viseme segments,
 :func:`boundary_features` describes the audio around it (spectral-flux profile and log band
 energies on a 5 ms grid, normalised over the surrounding :data:`NORM_RADIUS` seconds, so a
 stream sees the same numbers as a whole file), the two visemes and the neighbours'
-durations; with the transcript (:data:`FEATURE_SETS`) also the same audio normalised over
-the whole utterance (cepstral-style mean and variance per band, energy relative to the
-utterance's loud frames) and where the spectrum changes most near the boundary and, as a
-median, near all of the utterance's boundaries (a per-utterance bias read from the audio);
+durations; with an English transcript (:data:`FEATURE_SETS`, :func:`feature_set`) also the
+same audio normalised over the whole utterance (cepstral-style mean and variance per band,
+energy relative to the utterance's loud frames) and where the spectrum changes most near
+the boundary and, as a median, near all of the utterance's boundaries (a per-utterance bias
+read from the audio);
 an ensemble of one-hidden-layer networks predicts the offset (s), limited to
 ±:data:`MAX_MOVE`. The networks are fitted on a training set of other espeak-ng voices and
 sentences than the test set's (``benchmarks/lipsync.py --fit``, :func:`fit_boundary_model`);
@@ -43,10 +44,10 @@ from mpeg4fa.speech.boundaries import (
 from mpeg4fa.speech.coarticulation import VisemeSegment
 
 __all__ = ["BAND_STEPS", "CHANGE_STEPS", "CONTEXT", "ENERGY_STEPS", "FEATURE_SETS", "FLUX_STEPS",
-           "MAX_DURATION", "MAX_MOVE", "MIN_SEGMENT", "MODEL_FILE", "NORM_RADIUS", "N_FEATURES",
-           "SAMPLE_RATE", "STEP", "AudioFeatures", "BoundaryModel", "boundary_features",
-           "boundary_model", "correct_timing", "feature_count", "fit_boundary_model",
-           "move_boundaries"]
+           "LANGUAGE_FEATURES", "MAX_DURATION", "MAX_MOVE", "MIN_SEGMENT", "MODEL_FILE",
+           "NORM_RADIUS", "N_FEATURES", "SAMPLE_RATE", "STEP", "AudioFeatures", "BoundaryModel",
+           "boundary_features", "boundary_model", "correct_timing", "feature_count",
+           "feature_set", "fit_boundary_model", "model_file", "move_boundaries"]
 
 SAMPLE_RATE = 16000
 #: Grid of the features (s): one spectral-flux and log-band frame every 5 ms.
@@ -64,7 +65,8 @@ MIN_SEGMENT = 0.01
 MAX_DURATION = 0.3
 #: Audio (s) a boundary's features need on either side (for streams).
 CONTEXT = NORM_RADIUS + STEP
-#: Model files in the package, by kind (``"recognised"``, ``"aligned"``).
+#: Model files in the package, by kind (``"recognised"``, ``"aligned"``) for the kind's
+#: :data:`FEATURE_SETS`; a kind's model on another feature set is ``boundary-KIND-SET.npz``.
 MODEL_FILE = "data/lipsync/boundary-{kind}.npz"
 #: Length of a ``"local"`` feature vector: flux profile, log bands, two one-hot visemes,
 #: two durations.
@@ -73,13 +75,16 @@ N_FEATURES = len(FLUX_STEPS) + FLUX_BANDS * len(BAND_STEPS) + 30 + 2
 ENERGY_STEPS = np.arange(-8, 9, 2)
 #: The spectral change nearest a boundary is looked for within ±this many steps (±30 ms).
 CHANGE_STEPS = 6
-#: Feature set of each kind: ``"local"`` (audio within :data:`NORM_RADIUS`, so a stream sees
-#: the numbers a file does: the recognised kind streams) or ``"utterance"`` (adds features
-#: normalised over the whole utterance: +1.3 … +2.6 points on six held-out English voices
-#: with the aligned kind, but the other languages' aligned speech, which no fit has seen,
-#: lost a little (Mandarin test 79.9 %), so it is off until that is measured;
-#: docs/conformance.md, lip sync).
-FEATURE_SETS = {"recognised": "local", "aligned": "local"}
+#: Feature set of each kind for English, the language of the fit: ``"local"`` (audio within
+#: :data:`NORM_RADIUS`, so a stream sees the numbers a file does: the recognised kind
+#: streams) or ``"utterance"`` (adds features normalised over the whole utterance:
+#: +1.3 … +2.6 points on six held-out English voices with the aligned kind; our choice,
+#: docs/lipsync-languages.md).
+FEATURE_SETS = {"recognised": "local", "aligned": "utterance"}
+#: The aligned kind's feature set in the other languages (our choice, measured on their
+#: tuning sentences: docs/lipsync-languages.md): their speech, which no fit has seen, lost
+#: with the ``"utterance"`` features (Mandarin test 79.9 % against 83.1 % with ``"local"``).
+LANGUAGE_FEATURES = {"de": "local", "es": "local", "fr": "local", "zh": "local"}
 _UTTERANCE_EXTRA = len(FLUX_STEPS) + FLUX_BANDS * len(BAND_STEPS) + len(ENERGY_STEPS) + 4
 
 
@@ -135,10 +140,26 @@ class BoundaryModel:
         return model
 
 
+def feature_set(kind: str, language: str = "en") -> str:
+    """The boundary feature set of ``kind`` for speech in ``language`` (ISO 639 code as
+    :func:`~mpeg4fa.speech.languages.check_language` returns it)."""
+    if kind == "aligned" and language != "en":
+        return LANGUAGE_FEATURES.get(language, "local")
+    return FEATURE_SETS[kind]
+
+
+def model_file(kind: str, features: str) -> str:
+    """Package path of ``kind``'s boundary model on the feature set ``features``."""
+    if features == FEATURE_SETS.get(kind):
+        return MODEL_FILE.format(kind=kind)
+    return MODEL_FILE.format(kind=f"{kind}-{features}")
+
+
 @cache
-def boundary_model(kind: str) -> BoundaryModel:
-    """The shipped model for ``kind`` ``"recognised"`` or ``"aligned"``."""
-    path = MODEL_FILE.format(kind=kind)
+def boundary_model(kind: str, features: str | None = None) -> BoundaryModel:
+    """The shipped model for ``kind`` ``"recognised"`` or ``"aligned"`` on the feature set
+    ``features`` (default: the kind's :data:`FEATURE_SETS`)."""
+    path = model_file(kind, features or FEATURE_SETS.get(kind, "local"))
     try:
         data = resources.files("mpeg4fa").joinpath(path).read_bytes()
     except FileNotFoundError:
@@ -246,17 +267,17 @@ def move_boundaries(segs: Sequence[VisemeSegment], audio: AudioFeatures,
     return out
 
 
-def correct_timing(segs: Sequence[VisemeSegment], audio: AudioFeatures, kind: str
-                   ) -> list[VisemeSegment]:
+def correct_timing(segs: Sequence[VisemeSegment], audio: AudioFeatures, kind: str,
+                   language: str = "en") -> list[VisemeSegment]:
     """The shipped timing corrections of ``kind`` (``"recognised"``/``"aligned"``) that are
     on (:func:`~mpeg4fa.speech.boundaries.enabled_steps`): the pair shift, then the
-    network."""
+    network of the feature set for ``language`` (:func:`feature_set`)."""
     steps = enabled_steps(kind)
     out = list(segs)
     if "shift" in steps:
         out = shift_boundaries(out, timing_table(kind))
     if "network" in steps:
-        out = move_boundaries(out, audio, boundary_model(kind))
+        out = move_boundaries(out, audio, boundary_model(kind, feature_set(kind, language)))
     return out
 
 

@@ -133,7 +133,8 @@ def lipsync(audio: str | Path | np.ndarray, text: str | None = None, *, fps: flo
     kind = "aligned" if text else "recognised"
     # every language's phones arrive as the nearest English model phones (languages.py)
     audio_features = AudioFeatures.of(samples)
-    segs = correct_timing(to_visemes(phones, viseme_table("en")), audio_features, kind)
+    segs = correct_timing(to_visemes(phones, viseme_table("en")), audio_features, kind,
+                          language)
     if kind == "recognised" and "classifier" in enabled_steps(kind):
         segs = classify_frames(segs, audio_features, frame_classifier())
     if not text and language != "en":
