@@ -486,8 +486,9 @@ def closure_markdown(data: dict) -> str:
         "output frame whose interval overlaps it has an inner-lip gap — open_jaw (FAP 3) − "
         "lower_t_midlip (FAP 4) − raise_b_midlip (FAP 5) — of at most "
         f"{CLOSED_GAP} MNS FAPU (1/32 of the mouth–nose separation, ≈ 1 mm; our choice). "
-        "*no closure frame* switches off `close_bilabials` (the frame nearest each "
-        "bilabial's middle forced to viseme 1 alone).\n\n" + table + "\n")
+        "*no closure frame* switches off `close_bilabials` (the frames inside each "
+        "bilabial segment, or the one nearest a short one's middle, forced to viseme 1 "
+        "alone).\n\n" + table + "\n")
 
 
 VOICES_DATA = Path(__file__).resolve().parents[1] / ".cache" / "lipsync-voices"

@@ -54,3 +54,26 @@ def test_fit_on_a_labelled_set_writes_loadable_tables_and_models(tmp_path):
     assert clf.weights.shape == (FRAME_FEATURES, 15) and np.any(clf.weights != 0)
     stream = json.loads((out / "streaming.json").read_text())
     assert len(stream["initial_cmn"]) == 13 and stream["training_set"]["utterances"] == 4
+
+
+def test_the_voices_run_ships_the_best_held_out_configuration():
+    """``choose_steps`` keeps, per kind, the configuration with the best mean accuracy over
+    the held-out voices (not the best single voice); a fold missing a row is redone."""
+    def fold(**acc: float) -> dict:
+        rows = {f"plain {k}": {"accuracy": 0.5} for k in ("recognised", "aligned")}
+        for kind in ("recognised", "aligned"):
+            rows |= {f"{kind} {c}": {"accuracy": 0.6} for c in bench.kind_configs(kind)}
+        rows |= {k.replace("_", " ", 1): {"accuracy": v} for k, v in acc.items()}
+        return {"rows": rows}
+    folds = {"a": fold(aligned_network=0.9, aligned_none=0.99,
+                       **{"recognised_shift+classifier gated 0.5": 0.7}),
+             "b": fold(aligned_network=0.9, aligned_none=0.5,
+                       **{"recognised_shift+classifier gated 0.5": 0.7})}
+    assert bench.best_configs(folds) == {"recognised": "shift+classifier gated 0.5",
+                                         "aligned": "network"}
+    assert bench.choose_steps(folds) == {"recognised": ["shift", "classifier"],
+                                         "aligned": ["network"]}
+    assert bench.fold_done(folds["a"])
+    del folds["a"]["rows"]["aligned shift"]
+    assert not bench.fold_done(folds["a"])
+    assert "aligned shift+network" not in fold()["rows"]  # dropped from the run

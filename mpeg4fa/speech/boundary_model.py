@@ -81,10 +81,10 @@ CHANGE_STEPS = 6
 #: +1.3 … +2.6 points on six held-out English voices with the aligned kind; our choice,
 #: docs/lipsync-languages.md).
 FEATURE_SETS = {"recognised": "local", "aligned": "utterance"}
-#: The aligned kind's feature set in the other languages (our choice, measured on their
-#: tuning sentences: docs/lipsync-languages.md): their speech, which no fit has seen, lost
-#: with the ``"utterance"`` features (Mandarin test 79.9 % against 83.1 % with ``"local"``).
-LANGUAGE_FEATURES = {"de": "local", "es": "local", "fr": "local", "zh": "local"}
+#: The aligned kind's feature set in the other languages (our choice, the better one on each
+#: language's tuning sentences, docs/lipsync-languages.md: utterance − local = de +0.8,
+#: es +1.6, fr +2.7, zh −0.2 points).
+LANGUAGE_FEATURES = {"de": "utterance", "es": "utterance", "fr": "utterance", "zh": "local"}
 _UTTERANCE_EXTRA = len(FLUX_STEPS) + FLUX_BANDS * len(BAND_STEPS) + len(ENERGY_STEPS) + 4
 
 
