@@ -18,6 +18,7 @@ import pytest
 
 from mpeg4fa.cli import main
 from mpeg4fa.fap.fapfile import read_fap
+from mpeg4fa.speech.boundary_model import LANGUAGE_FEATURES
 from mpeg4fa.speech.broad_classes import CLASS_VISEME, class_accuracy, classes_of
 from mpeg4fa.speech.languages import (
     TO_ARPABET,
@@ -219,6 +220,14 @@ def test_docs_tables_are_the_code():
         assert rows(f"### {lang} (espeak-ng voice `{VOICES[lang]}`)") == expect(TO_ARPABET[lang])
     assert rows("### zh pinyin initials") == expect(INITIALS)
     assert rows("### zh pinyin finals") == expect(FINALS)
+    # the boundary network per language (item 3a's table, last column)
+    shipped = {}
+    for line in text.split("3a. **Boundary network per language**", 1)[1].split("\n4. ")[0] \
+            .splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 4 and cells[0] in VOICES:
+            shipped[cells[0]] = cells[3]
+    assert shipped == LANGUAGE_FEATURES
 
 
 def test_test_sentences_are_held_out_from_the_tuning_sentences():
