@@ -52,6 +52,7 @@ from mpeg4fa.speech.broad_classes import class_accuracy  # noqa: E402
 from mpeg4fa.speech.coarticulation import VisemeSegment, to_visemes  # noqa: E402
 from mpeg4fa.speech.frame_classifier import (  # noqa: E402
     CLASSIFIER_FILE,
+    GATE,
     FrameClassifier,
     classify_frames,
     fit_frame_classifier,
@@ -921,7 +922,14 @@ def voices_markdown(data: dict) -> str:
         "(83.3 % without); spectral noise removal and optional silences changed either by "
         "< 1 point on mb-us1. A table fitted on both families lands between the two "
         "conventions; the network, which sees the audio around each boundary, recovers "
-        "most of it on both.\n\n" + audio_only_notes()
+        "most of it on both.\n\n"
+        "Not repeated by this run (`DROPPED_CONFIGS`: a network fit per fold each, and each "
+        "below the kept configuration of its kind in the last full run, 2026-12-20, before "
+        "the complete-alignment fix): with transcript pair shifts + network 81.5 % (network "
+        "alone 81.7); audio only pair shifts + network 57.3 and network alone 57.0 (pair "
+        "shifts + frame classifier 61.8). The gated classifier rows trade one family for "
+        "the other (a voice's family is not known at run time), so the gate stays off "
+        f"(`GATE` = {GATE:g}).\n\n" + audio_only_notes()
         + ("\n" + shipped_markdown(data["shipped"]) if "shipped" in data else ""))
 
 

@@ -30,8 +30,9 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 import lipsync as bench  # noqa: E402
 import make_lipsync_testset as testset  # noqa: E402
 
-#: Lowest audio-only accuracy of the slice (measured 45–63 % with pair shifts + network).
-AUDIO_ONLY_MIN = 0.4
+#: Lowest audio-only accuracy of the slice (measured 49.0, 68.5, 51.4 % with the shipped
+#: pair shifts + frame classifier; plain allphone 44.1, 52.1, 51.8 %).
+AUDIO_ONLY_MIN = 0.45
 #: (MBROLA voice, words per minute, test-set sentence): other speeds than the voice set's.
 SLICE = (("mb-us1", 135, testset.SENTENCES[0]),   # Please bring the blue map …
          ("mb-us2", 185, testset.SENTENCES[16]),  # The boy pushed the heavy box …
@@ -112,7 +113,9 @@ def test_lipsync_with_transcript_on_held_out_diphone_speech(spoken, tmp_path):
         aligned = plain.align(bench.as_samples(path), text)
         theirs.append(score(bench.phone_labels(aligned, len(seq)), truth).accuracy)
         assert all(isinstance(p, PhoneSegment) for p in aligned)
-    assert min(ours) > 0.75  # 76–90 % measured (the held-out diphone voices: docs/benchmarks.md)
+    # 75.2, 85.0, 89.8 % measured (plain forced alignment 74.8, 52.6, 51.8 %; the held-out
+    # diphone voices: docs/benchmarks.md)
+    assert min(ours) > 0.75
     assert np.mean(ours) >= np.mean(theirs)
 
 
