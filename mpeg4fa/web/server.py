@@ -423,7 +423,7 @@ async def _fap_tables(request: web.Request) -> web.Response:
     from mpeg4fa.fdp.head_model import generic_topology
     from mpeg4fa.web.rig import animator_tables
 
-    return web.json_response({
+    resp = web.json_response({
         "qp": tables.QP.tolist(),
         "iDefaultMax": tables.I_DEFAULT_MAX.tolist(),
         "pDefaultMax": tables.P_DEFAULT_MAX.tolist(),
@@ -437,6 +437,8 @@ async def _fap_tables(request: web.Request) -> web.Response:
         # name instead of storing (docs/formats/head-model.md, flag 1)
         "genericTopology": base64.b64encode(generic_topology()).decode("ascii"),
     }, headers={"Cache-Control": "max-age=3600"})
+    resp.enable_compression()
+    return resp
 
 
 async def _talk_index(request: web.Request) -> web.Response:
@@ -445,7 +447,9 @@ async def _talk_index(request: web.Request) -> web.Response:
     # Probing reads files: keep it off the event loop.
     talks = await loop.run_in_executor(None, lambda: [library.describe(n)
                                                       for n in library.names()])
-    return web.json_response({"talks": talks})
+    resp = web.json_response({"talks": talks})
+    resp.enable_compression()
+    return resp
 
 
 def _not_found(request: web.Request, name: str) -> web.HTTPNotFound:
@@ -476,8 +480,19 @@ async def _rig(request: web.Request) -> web.Response:
     return resp
 
 
+#: ``/api/head/NAME?part=``: the bytes of the head stream a player asks for apart — the
+#: header (head model and previews) before the talk, the full images after its first frame.
+HEAD_PARTS = ("header", "images")
+
+
 async def _head(request: web.Request) -> web.Response:
+    part = request.query.get("part")
+    if part is not None and part not in HEAD_PARTS:
+        raise web.HTTPBadRequest(text=f"part must be one of {', '.join(HEAD_PARTS)}\n")
     body = await _of_talk(request, request.app[LIBRARY].head_stream, "head")
+    if part is not None:
+        cut = read_vrt(body).header_bytes
+        body = body[:cut] if part == "header" else body[cut:]
     return web.Response(body=body, content_type=VRT_MEDIA_TYPE,
                         headers={"Cache-Control": "no-cache"})
 
