@@ -188,3 +188,69 @@ def test_interior_colours_come_from_the_portrait(anim):
     band = slice(0, 4 * BAND)
     assert mouth[band, :, 0].mean() > mouth[band, :, 2].mean() + 20
     assert tex[band, :, 2].mean() > tex[band, :, 0].mean() + 20
+
+
+def _stray_cavity(renderer, anim: FaceAnimator, frame) -> int:
+    """Pixels of the interior seen (the ID render's cavity) outside the inner lip contour and
+    the eye openings, each drawn as a polygon on screen and widened by 2 px, away from the
+    face's silhouette."""
+    from PIL import ImageDraw
+    from scipy import ndimage
+    from scipy.spatial import ConvexHull
+
+    from mpeg4fa._tools.render_quality import _ID_CAVITY, _ID_PLANE, _regions
+    from mpeg4fa.animation.interior import build_curtain
+
+    size = renderer.width
+    meshes = anim.meshes(frame)
+    mask_v = meshes[1].vertices
+    tris = anim.rig().mask_triangles
+    lips = build_curtain(tris, anim.head.feature_points["2.2"], anim.fapu.es0, 1).rim
+    drawn = {tuple(t) for t in tris.tolist()}
+    opening = np.unique([t for t in anim.head.triangles.tolist() if tuple(t) not in drawn])
+    eyes = [opening[anim.neutral[opening, 0] > 0], opening[anim.neutral[opening, 0] < 0]]
+    allowed = Image.new("1", (size, size))
+    draw = ImageDraw.Draw(allowed)
+    for ids, hull in ((lips, False), *((e, True) for e in eyes)):
+        p = renderer.camera.project(mask_v[ids], size, size)[:, :2]
+        if hull:
+            p = p[ConvexHull(p).vertices]
+        draw.polygon([tuple(q) for q in p.tolist()], fill=1)
+    near = ndimage.binary_dilation(np.array(allowed), iterations=2)
+    ids = _regions(meshes, renderer, size)
+    # our choice: not the face's silhouette, where a turned head leaves single cavity pixels
+    # between the mask's rim and the plane (no cheek there to see through)
+    rim = ndimage.binary_dilation(ids <= _ID_PLANE)
+    return int(((ids == _ID_CAVITY) & ~near & ~rim).sum())
+
+
+@pytest.mark.parametrize("size", [256, 512])
+def test_no_mouth_interior_through_the_cheek_of_a_smile(size, monkeypatch):
+    """Visemes aa, E and I (10, 11, 13) under joy, fear and surprise at 63, frontal and at
+    every head turn: the interior is seen only through the inner lip contour and the eye
+    openings. The stretched corners slide skin from further out in front of the teeth and
+    the back wall's side; behind the neutral skin at their own place only (``CORNER_REACH``
+    1, before) the lower teeth showed through the cheek below the corner (88 pixels at 512²
+    for aa under joy, 84 at 256² for E)."""
+    import mpeg4fa.animation.interior as interior
+    from mpeg4fa._tools.render_quality import TURNS
+    from mpeg4fa.decoder.renderer import FaceRenderer
+
+    def stray(spec: str) -> int:
+        renderer = FaceRenderer(default_head(), size)
+        return _stray_cavity(renderer, renderer.animator, frame_from_assignments(spec.split()))
+
+    renderer = FaceRenderer(default_head(), size)
+    poses = ["", *(t.replace(",", " ") for t in TURNS)]
+    found = {}
+    for v in (10, 11, 13):
+        for e in ("joy", "fear", "surprise"):
+            for pose in poses:
+                spec = f"viseme={v} expression={e}:63 {pose}"
+                n = _stray_cavity(renderer, renderer.animator,
+                                  frame_from_assignments(spec.split()))
+                if n:
+                    found[spec] = n
+    assert not found, found
+    monkeypatch.setattr(interior, "CORNER_REACH", 1.0)
+    assert stray("viseme=11 expression=joy:63") >= 40 * (size / 256) ** 2

@@ -35,7 +35,7 @@ import numpy as np
 from mpeg4fa.errors import AnimationError
 from mpeg4fa.fdp.head_model import HeadModel
 
-__all__ = ["ATLAS_W", "BAND", "BODY_FAPS", "CURTAIN_DEPTH", "CURTAIN_RING",
+__all__ = ["ATLAS_W", "BAND", "BODY_FAPS", "CORNER_REACH", "CURTAIN_DEPTH", "CURTAIN_RING",
            "EYEBALL_CORNER_MARGIN", "IVORY", "JAW_FAPS", "LOWER_TEETH", "TIP_FAPS", "UPPER_TEETH",
            "Curtain", "Interior", "Palette", "build_curtain", "build_interior", "palette"]
 
@@ -56,6 +56,14 @@ EYEBALL_CORNER_MARGIN = 0.4
 #: the smiling cheeks (docs/benchmarks.md, the mouth corners; our choice).
 CURTAIN_DEPTH = 20.0
 CURTAIN_RING = 0.3
+#: The mouth parts lie behind the neutral skin this many times further from the mouth's middle
+#: than they are: they follow the lip corners sideways (by their fraction of the half-width)
+#: but the mask's skin does not move in depth, so a stretched corner brings skin from further
+#: out — further back where the cheek curves away — in front of them. The corners move out
+#: by up to 0.22 of the half-width (6.5 of 30 mm at joy 63, viseme 10); without it the lower
+#: teeth and the back wall's side lay up to 3.7 mm in front of the cheek below the corner and
+#: showed through it (88 pixels at 512², docs/benchmarks.md, the mouth corners; our choice).
+CORNER_REACH = 1.25
 #: 0-based FAP indices: jaw (3, 14, 15), tongue tip (43, 44, 45), tongue body (46).
 JAW_FAPS = (2, 13, 14)
 TIP_FAPS = (42, 43, 44)
@@ -343,9 +351,11 @@ def build_interior(head: HeadModel, surface: Callable[[np.ndarray, np.ndarray], 
     def behind(depth: float, recede: float = 0.0) -> Callable[[np.ndarray, np.ndarray],
                                                               np.ndarray]:
         def z(gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
-            # behind the lips and behind the skin in front of the point (the chin recedes)
+            # behind the lips and behind the skin in front of the point (the chin recedes),
+            # and behind the skin a smile slides in front of it (CORNER_REACH)
             u = (gx - cx) / hw
             front = np.minimum(surface(gx, np.full_like(gx, slit)), surface(gx, gy))
+            front = np.minimum(front, surface(cx + CORNER_REACH * (gx - cx), gy))
             return front - depth * s - recede * s * u * u
         return z
 

@@ -237,7 +237,9 @@ export function buildInterior(head, rig) {
   const slit = P("2.2", 1);
   const behind = (depth, recede = 0) => (gx, gy) => {
     const u = (gx - cx) / hw;
-    const front = Math.min(surface(gx, slit), surface(gx, gy));
+    // and behind the skin a smile slides in front of it (CORNER_REACH 1.25)
+    const front = Math.min(surface(gx, slit), surface(gx, gy),
+      surface(cx + 1.25 * (gx - cx), gy));
     return front - depth * s - recede * s * u * u;
   };
   const across = (span, n) => linspace(-span, span, n).map((u) => cx + u * hw);
