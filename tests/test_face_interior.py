@@ -226,7 +226,7 @@ def _stray_cavity(renderer, anim: FaceAnimator, frame) -> int:
 
 @pytest.mark.parametrize("size", [256, 512])
 def test_no_mouth_interior_through_the_cheek_of_a_smile(size, monkeypatch):
-    """Visemes aa, E and I (10, 11, 13) under joy, fear and surprise at 63, frontal and at
+    """Visemes aa, E and O (10, 11, 13) under joy, fear and surprise at 63, frontal and at
     every head turn: the interior is seen only through the inner lip contour and the eye
     openings. The stretched corners slide skin from further out in front of the teeth and
     the back wall's side; behind the neutral skin at their own place only (``CORNER_REACH``
