@@ -100,8 +100,11 @@ def print_report(report: dict, as_json: bool) -> None:
                   f"{report['head_bytes'] / 1000:.1f} KB", "")
     for path, info in report["files"].items():
         if "media_kbits" in info:
+            # a VRT 3 file sends the head's full images after its header, among the media
+            rest = "framing and the head's full images" if path.lower().endswith(".vrt") \
+                else "framing"
             table.add_row(path, f"{info['bytes']} B: speech {info['speech_kbits']:.2f} + FAPs "
-                                f"{info['fap_kbits']:.2f} + framing = {info['media_kbits']:.2f} "
+                                f"{info['fap_kbits']:.2f} + {rest} = {info['media_kbits']:.2f} "
                                 f"kbit/s, header {info['header_bytes'] / 1000:.1f} KB", "")
         else:
             video = (f", video {info['video_kbits']:.1f} kbit/s {info['size']}×{info['size']}"
