@@ -165,6 +165,7 @@ class TalkLibrary:
                              "file")
         self._probe_cache: dict[str, tuple[tuple[int, int], dict]] = {}
         self._rig_cache: dict[str, tuple[tuple[int, int], dict]] = {}
+        self._head_cache: dict[str, tuple[tuple[int, int], tuple[bytes, int]]] = {}
         self._opus_cache: OrderedDict[str, tuple[tuple[int, int], bytes | None]] = \
             OrderedDict()
 
@@ -246,12 +247,20 @@ class TalkLibrary:
             self._rig_cache[name] = cached
         return cached[1]
 
-    def head_stream(self, name: str) -> bytes:
-        """The head talk ``name`` is played with, as a VRT stream of header packets only:
-        the talk's own (VRT), the default head (MP4, which carries none)."""
-        path = self.root / name
-        assets = mp4_head_assets() if name.endswith(MP4_SUFFIX) else talk_assets(path)
-        return mux_vrt(Talk(head=assets, title=f"head of {name}"))
+    def head_stream(self, name: str) -> tuple[bytes, int]:
+        """The head talk ``name`` is played with, as a VRT stream of the head alone — the
+        talk's own (VRT), the default head (MP4, which carries none) — and the length of its
+        header (head model and previews; the full images follow). Kept per talk: a player
+        asks for the two parts separately."""
+        key = self._key(name)
+        cached = self._head_cache.get(name)
+        if cached is None or cached[0] != key:
+            path = self.root / name
+            assets = mp4_head_assets() if name.endswith(MP4_SUFFIX) else talk_assets(path)
+            stream = mux_vrt(Talk(head=assets, title=f"head of {name}"))
+            cached = (key, (stream, read_vrt(stream).header_bytes))
+            self._head_cache[name] = cached
+        return cached[1]
 
     def opus_version(self, name: str) -> bytes | None:
         """The talk with its G.723.1 speech transcoded to Opus (None if it has no G.723.1
@@ -489,9 +498,8 @@ async def _head(request: web.Request) -> web.Response:
     part = request.query.get("part")
     if part is not None and part not in HEAD_PARTS:
         raise web.HTTPBadRequest(text=f"part must be one of {', '.join(HEAD_PARTS)}\n")
-    body = await _of_talk(request, request.app[LIBRARY].head_stream, "head")
+    body, cut = await _of_talk(request, request.app[LIBRARY].head_stream, "head")
     if part is not None:
-        cut = read_vrt(body).header_bytes
         body = body[:cut] if part == "header" else body[cut:]
     return web.Response(body=body, content_type=VRT_MEDIA_TYPE,
                         headers={"Cache-Control": "no-cache"})
